@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# Bootstraps a virtual environment in .venv (once per pyproject.toml change) and runs
+#   deploy/dev.sh demo [ARGS]   the embedded demo (reconfleet demo)
+#   deploy/dev.sh test [ARGS]   ruff, mypy and the test suite
+#   deploy/dev.sh ARGS...       any reconfleet subcommand
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+venv="$root/.venv"
+py="${PYTHON:-python3}"
+stamp="$venv/.installed-$(sha256sum "$root/pyproject.toml" | cut -c1-16)"
+if [ ! -f "$stamp" ]; then
+  echo "reconfleet: setting up $venv (first run only)..." >&2
+  "$py" -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "Python 3.11 or newer is needed")'
+  [ -x "$venv/bin/python" ] || "$py" -m venv "$venv"
+  "$venv/bin/python" -m pip install -q --disable-pip-version-check --upgrade pip
+  "$venv/bin/python" -m pip install -q --disable-pip-version-check -e "$root[dev]"
+  rm -f "$venv"/.installed-* && touch "$stamp"
+fi
+cmd="${1:-demo}"
+[ $# -gt 0 ] && shift
+case "$cmd" in
+  demo) exec "$venv/bin/reconfleet" demo "$@" ;;
+  test)
+    cd "$root"
+    "$venv/bin/ruff" check planner fleet daemon tests bench
+    "$venv/bin/mypy"
+    exec "$venv/bin/pytest" "$@"
+    ;;
+  *) exec "$venv/bin/reconfleet" "$cmd" "$@" ;;
+esac

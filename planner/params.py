@@ -1,0 +1,211 @@
+"""Every parameter, tolerance and limit of reconfleet, in one documented place.
+
+The models are pydantic (validated, immutable) so that a wrong value in a config file gives an
+error that names the field. Defaults follow Sui et al., Drones 2023, section 4.2.3, where the paper
+gives a value; where it does not, the choice is written next to the field.
+
+Units are in the field names: ``_m`` metres, ``_s`` seconds, ``_deg`` degrees, ``_mps`` m/s,
+``_mps2`` m/s^2, ``_dps`` degrees per second.
+"""
+
+from __future__ import annotations
+
+import math
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class GeoOrigin(_Model):
+    """Geodetic position of the scene's ENU (0, 0, 0). Default: PX4 SITL's default home."""
+
+    lat: float = Field(47.397742, ge=-90.0, le=90.0)
+    lon: float = Field(8.545594, ge=-180.0, le=180.0)
+    alt: float = Field(489.4, ge=-500.0, le=9000.0, description="metres above the WGS84 ellipsoid")
+
+
+class CameraParams(_Model):
+    """Camera like a DJI Phantom 4 RTK: 8.8 mm lens on a 1-inch (13.2 x 8.8 mm) 20 MP sensor.
+
+    d_max (paper eq. 4) is derived from the target ground sampling distance:
+    ``d_max = gsd * focal / pixel_pitch``. With 1.2 cm/px this gives about 43.8 m.
+    """
+
+    focal_mm: float = Field(8.8, gt=0)
+    sensor_width_mm: float = Field(13.2, gt=0)
+    sensor_height_mm: float = Field(8.8, gt=0)
+    image_width_px: int = Field(5472, gt=0)
+    image_height_px: int = Field(3648, gt=0)
+    hfov_deg: float = Field(73.7, gt=1, lt=179)
+    vfov_deg: float = Field(53.1, gt=1, lt=179)
+    target_gsd_m: float = Field(0.012, gt=0, description="ground sampling distance at d_max")
+    d_max_override_m: float | None = Field(None, gt=0, description="use this d_max instead")
+    max_incidence_deg: float = Field(85.0, gt=0, le=90)
+    gimbal_pitch_min_deg: float = Field(-90.0, ge=-90, le=0)
+    gimbal_pitch_max_deg: float = Field(0.0, ge=-90, le=30)
+    # Discrete view-direction set used by the contribution query: yaw x gimbal pitch.
+    n_yaw: int = Field(8, ge=1, le=72)
+    pitch_set_deg: tuple[float, ...] = (-20.0, -45.0, -70.0, -90.0)
+
+    @property
+    def d_max_m(self) -> float:
+        if self.d_max_override_m is not None:
+            return self.d_max_override_m
+        pixel_pitch_mm = self.sensor_width_mm / self.image_width_px
+        return self.target_gsd_m * self.focal_mm / pixel_pitch_mm
+
+    @model_validator(mode="after")
+    def _check_pitch(self) -> CameraParams:
+        if self.gimbal_pitch_min_deg > self.gimbal_pitch_max_deg:
+            raise ValueError("gimbal_pitch_min_deg must not exceed gimbal_pitch_max_deg")
+        for p in self.pitch_set_deg:
+            if not self.gimbal_pitch_min_deg <= p <= self.gimbal_pitch_max_deg:
+                raise ValueError(f"pitch_set_deg value {p} is outside the gimbal range")
+        return self
+
+
+class ReconParams(_Model):
+    """Reconstructability heuristic (paper eq. 1-8, 15) and termination measure."""
+
+    k1: float = 32.0
+    alpha1_rad: float = math.pi / 16
+    k2: float = 8.0
+    alpha2_rad: float = math.pi / 4
+    h_max: float = Field(20.0, gt=0)
+    k3: float = Field(0.24, gt=0)
+    k7: float = Field(0.4, ge=0, description="coverage weight, eq. 15")
+    good_h: float = Field(12.0, gt=0, description="h' at which a surface point counts as covered")
+    target_fraction: float = Field(0.92, gt=0, le=1.0)
+    max_obs_per_point: int = Field(64, ge=2, description="views kept per surface point")
+
+
+class SamplingParams(_Model):
+    """Surface samples S and candidate viewpoints V_candi.
+
+    Default density 0.35 samples/m^2 of building surface (about one per 1.7 x 1.7 m), which gives
+    over 20,000 samples on `school`; ground within ``ground_margin_m`` of a building is sampled,
+    ground farther away is skipped (it is not what the mission reconstructs).
+    """
+
+    density_per_m2: float = Field(0.35, gt=0)
+    count: int | None = Field(None, gt=0, description="fixed count instead of density")
+    ground_margin_m: float | None = Field(15.0, ge=0, description="None samples all ground")
+    footprint_margin_m: float = Field(20.0, ge=0, description="flight volume beyond the mesh")
+    min_alt_m: float = Field(8.0, gt=0, description="lowest candidate above ground")
+    max_alt_above_top_m: float = Field(20.0, ge=0, description="highest candidate above the top")
+    spacing_factor: float = Field(
+        0.8, gt=0.1, le=2.0, description="lattice spacing = spacing_factor * r_neib"
+    )
+    clearance_voxel_m: float = Field(1.0, gt=0.05, description="distance-field resolution")
+    seed: int = 0
+
+
+class RlmParams(_Model):
+    """Reconstructability loss map and task localisation (paper 3.1.2, eq. 9)."""
+
+    r0_m: float = Field(5.0, gt=0)
+    r1_factor: float = Field(0.75, gt=0, description="r1 = r1_factor * d_max")
+    n_tasks_small: int = Field(7, ge=1)
+    n_tasks_large: int = Field(12, ge=1)
+    # A scene whose footprint exceeds this area is "large" (paper: 12 tasks, d_ext 10, r_neib 7).
+    large_scene_area_m2: float = Field(30000.0, gt=0)
+
+
+class AllocationParams(_Model):
+    """Task allocation by particle swarm (paper 3.2, eq. 10)."""
+
+    k4: float = 0.2
+    k5: float = 0.8
+    k6: float = 0.1
+    n_particles: int = Field(40, ge=2)
+    iterations: int = Field(150, ge=1)
+    c1: float = 0.5
+    c2: float = 0.3
+    w: float = 0.9
+
+
+class SearchParams(_Model):
+    """Hybrid-A* path search (paper 3.3.2, 3.3.3, Algorithm 1)."""
+
+    d_ext_small_m: float = Field(7.0, gt=0)
+    r_neib_small_m: float = Field(5.0, gt=0)
+    d_ext_large_m: float = Field(10.0, gt=0)
+    r_neib_large_m: float = Field(7.0, gt=0)
+    d_end_m: float = Field(30.0, gt=0)
+    b1: float = 9.0
+    b2: float = 15.0
+    b3: float = 1.0
+    max_expansions: int = Field(400, ge=1, description="per search towards one task")
+    max_rounds: int = Field(6, ge=1, description="outer loop rounds (RLM, tasks, allocation)")
+    max_wall_s: float = Field(110.0, gt=0, description="planning wall-time budget")
+    # The paper's budget "65" has unknown units; ours is the sum over vehicles of the normalised
+    # jerk energy J / J_ref (see planner.trajectory), a dimensionless figure.
+    energy_budget: float = Field(65.0, gt=0)
+
+
+class VehicleLimits(_Model):
+    """Kinematic limits the plan respects and PX4 offboard can follow."""
+
+    v_xy_mps: float = Field(5.0, gt=0, le=12)
+    v_up_mps: float = Field(2.0, gt=0, le=3)
+    v_down_mps: float = Field(1.0, gt=0, le=1.5)
+    a_max_mps2: float = Field(2.0, gt=0, le=6)
+    yaw_rate_dps: float = Field(45.0, gt=0, le=360)
+
+
+class SafetyParams(_Model):
+    """Separation and clearance, in planning and in flight."""
+
+    d_safe_m: float = Field(5.0, gt=0, description="minimum distance between vehicles")
+    d_clear_m: float = Field(3.0, gt=0, description="minimum distance from the mesh")
+    separation_margin_m: float = Field(2.0, ge=0, description="live monitor pauses below d_safe+this")
+    prediction_horizon_s: float = Field(2.0, ge=0)
+    fence_distance_m: float = Field(8.0, gt=0, description="path-deviation fence")
+    fence_time_s: float = Field(2.0, ge=0)
+    launch_stagger_m: float = Field(3.0, ge=0, description="start altitude step between vehicles")
+    start_alt_m: float = Field(10.0, gt=0, description="start altitude of the first vehicle")
+
+
+class SceneLimits(_Model):
+    max_extent_m: float = Field(3000.0, gt=0, description="largest accepted scene side")
+    max_faces: int = Field(2_000_000, gt=0)
+    recentre_threshold_m: float = Field(10000.0, gt=0, description="recentre larger coordinates")
+
+
+class PlannerParams(_Model):
+    """Everything the planner uses. Written into every plan file (``params``)."""
+
+    camera: CameraParams = CameraParams()
+    recon: ReconParams = ReconParams()
+    sampling: SamplingParams = SamplingParams()
+    rlm: RlmParams = RlmParams()
+    allocation: AllocationParams = AllocationParams()
+    search: SearchParams = SearchParams()
+    limits: VehicleLimits = VehicleLimits()
+    safety: SafetyParams = SafetyParams()
+    scene_limits: SceneLimits = SceneLimits()
+    seed: int = 0
+
+
+class FlightTolerances(_Model):
+    """Tolerances of flight execution (fleet layer). Separation limits are in SafetyParams."""
+
+    setpoint_rate_hz: float = Field(20.0, ge=1.0, le=50.0)
+    telemetry_rate_hz: float = Field(10.0, gt=0, le=50.0, description="logging and publishing")
+    heartbeat_timeout_s: float = Field(1.5, gt=0, description="vehicle counts as lost after")
+    deadman_stall_s: float = Field(0.5, gt=0, description="event-loop stall before Hold")
+    connect_timeout_s: float = Field(20.0, gt=0)
+    health_timeout_s: float = Field(40.0, gt=0)
+    battery_min_pct: float = Field(30.0, ge=0, le=100, description="preflight and in flight")
+    home_tolerance_m: float = Field(3.0, gt=0, description="home vs plan launch point")
+    takeoff_timeout_s: float = Field(60.0, gt=0)
+    hover_tolerance_m: float = Field(1.0, gt=0, description="at start point before the clock")
+    land_timeout_s: float = Field(120.0, gt=0)
+    pause_decel_s: float = Field(3.0, gt=0, description="clock rate ramp 1 -> 0 on pause")
+    resume_accel_s: float = Field(3.0, gt=0, description="clock rate ramp 0 -> 1 on resume")
+    late_tick_s: float = Field(0.005, gt=0, description="a setpoint tick later than this is late")
+    capture_timeout_s: float = Field(2.0, gt=0)
+    thread_pool_size: int = Field(32, ge=4, description="asyncio default executor for MAVSDK")

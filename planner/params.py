@@ -161,7 +161,9 @@ class SafetyParams(_Model):
 
     d_safe_m: float = Field(5.0, gt=0, description="minimum distance between vehicles")
     d_clear_m: float = Field(3.0, gt=0, description="minimum distance from the mesh")
-    separation_margin_m: float = Field(2.0, ge=0, description="live monitor pauses below d_safe+this")
+    separation_margin_m: float = Field(
+        2.0, ge=0, description="monitor pauses below d_safe+this"
+    )
     prediction_horizon_s: float = Field(2.0, ge=0)
     fence_distance_m: float = Field(8.0, gt=0, description="path-deviation fence")
     fence_time_s: float = Field(2.0, ge=0)

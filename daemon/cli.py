@@ -20,7 +20,8 @@ from fleet.errors import FleetError
 from planner.errors import PlannerError
 
 COMMAND_MODULES = (
-    "daemon.cmd_planner",  # scene, inspect
+    "daemon.cmd_planner",  # scene
+    "daemon.cmd_inspect",  # inspect
     "daemon.cmd_plan",  # plan, evaluate, show, export, baseline
     "daemon.cmd_sim",  # sim
     "daemon.cmd_fly",  # fly

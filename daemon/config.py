@@ -8,11 +8,12 @@ An invalid file raises ``ConfigError`` naming the file, the field and what is wr
 
 from __future__ import annotations
 
+import ipaddress
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, SecretStr, ValidationError, model_validator
 
 from daemon.errors import ConfigError
 from fleet.config import FleetConfig, default_fleet
@@ -27,6 +28,131 @@ class SceneConfig(BaseModel):
     ground_z_m: float | None = Field(None, description="ground height of a user mesh")
 
 
+DEFAULT_ZENOH_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+def endpoint_host(endpoint: str) -> str:
+    """The host part of a zenoh endpoint ``proto/host:port[#...]`` (brackets of IPv6 removed)."""
+    body = endpoint.split("#", 1)[0].split("?", 1)[0]
+    if "/" not in body:
+        raise ValueError(f"zenoh endpoint {endpoint!r} is not proto/host:port")
+    addr = body.split("/", 1)[1]
+    host = addr.rsplit(":", 1)[0] if ":" in addr else addr
+    return host.strip("[]")
+
+
+def is_loopback_endpoint(endpoint: str) -> bool:
+    host = endpoint_host(endpoint)
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+class TlsConfig(BaseModel):
+    """TLS for the zenoh links (endpoints ``tls/host:port``). Paths to PEM files."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    root_ca_certificate: str = Field(description="CA that signed the peer certificates")
+    certificate: str | None = Field(None, description="this node's certificate (listening side)")
+    private_key: str | None = Field(None, description="this node's private key (listening side)")
+    mutual: bool = Field(False, description="require client certificates too (mTLS)")
+
+
+class SecurityConfig(BaseModel):
+    """Authentication and access control of the daemon's zenoh session.
+
+    ``users_file`` holds ``user:password`` lines (zenoh's usrpwd dictionary); ``operators`` may
+    query ``cmd/**``, ``viewers`` may only subscribe, query ``status`` and ``plan`` and watch
+    liveliness. Everything else is denied (zenoh denials are silent: the client gets no reply).
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    users_file: str = Field(description="zenoh usrpwd dictionary: one user:password a line")
+    operators: list[str] = Field(min_length=1, description="usernames allowed to command")
+    viewers: list[str] = Field(default_factory=list, description="usernames that only watch")
+    user: str | None = Field(None, description="the daemon's own username (outgoing links)")
+    password: SecretStr | None = Field(None, description="the daemon's own password")
+    tls: TlsConfig | None = None
+
+    @model_validator(mode="after")
+    def _disjoint(self) -> SecurityConfig:
+        both = set(self.operators) & set(self.viewers)
+        if both:
+            raise ValueError(f"users both operator and viewer: {sorted(both)}")
+        return self
+
+
+class ZenohConfig(BaseModel):
+    """The daemon's one zenoh session.
+
+    Default: peer mode listening on tcp/127.0.0.1:7447, multicast and gossip scouting off, lease
+    2000 ms so that a killed daemon's liveliness token vanishes in about 1.5 to 2.5 s (zenoh's
+    default lease of 10 s takes about 9 s). Endpoints must be loopback unless
+    ``allow_remote`` is set: the defaults never reach beyond this machine.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    mode: Literal["peer", "client", "router"] = "peer"
+    listen: list[str] = Field(default_factory=lambda: [DEFAULT_ZENOH_ENDPOINT])
+    connect: list[str] = Field(default_factory=list)
+    lease_ms: int = Field(2000, ge=500, le=60000, description="transport/link/tx/lease")
+    keep_alive: int = Field(4, ge=1, le=20, description="keep-alives per lease")
+    allow_remote: bool = Field(False, description="permit endpoints that are not loopback")
+    config_file: str | None = Field(
+        None, description="a zenoh json5 file applied first; the fields here override it"
+    )
+    security: SecurityConfig | None = None
+
+    @model_validator(mode="after")
+    def _check_endpoints(self) -> ZenohConfig:
+        for ep in [*self.listen, *self.connect]:
+            try:
+                loop_ok = is_loopback_endpoint(ep)
+            except ValueError as err:
+                raise ValueError(str(err)) from err
+            if not loop_ok and not self.allow_remote:
+                raise ValueError(
+                    f"endpoint {ep!r} is not a loopback address (set allow_remote: true)"
+                )
+        if self.mode == "client" and not self.connect:
+            raise ValueError("client mode needs at least one connect endpoint")
+        if self.security and self.security.tls:
+            bad = [ep for ep in [*self.listen, *self.connect] if not ep.startswith("tls/")]
+            if bad:
+                raise ValueError(f"TLS is configured but these endpoints are not tls/: {bad}")
+        return self
+
+
+class DaemonConfig(BaseModel):
+    """Behaviour of ``reconfleet daemon``."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    on_signal: Literal["land", "return"] = Field(
+        "land", description="SIGINT/SIGTERM in flight: pause, hold, then land where they are or "
+        "fly the return legs home and land"
+    )
+    signal_hold_s: float = Field(2.0, ge=0, le=30, description="hold before landing on a signal")
+    status_rate_hz: float = Field(4.0, ge=2.0, le=50.0)
+    telemetry_rate_hz: float = Field(10.0, ge=10.0, le=50.0)
+    progress_rate_hz: float = Field(1.0, gt=0, le=10.0)
+    n_uavs: int | None = Field(None, ge=1, le=9, description="None: one per fleet vehicle")
+    plan_timeout_s: float = Field(900.0, gt=0, description="a planning run longer than this fails")
+    command_timeout_s: float = Field(10.0, gt=0, description="longest a command reply waits")
+    vehicle_liveliness: bool = Field(True, description="a liveliness token per connected vehicle")
+    planning_worker: str = Field(
+        "daemon.planning:plan_in_worker", pattern=r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$",
+        description="module:function run in the planning process (advanced; tests use a quick "
+        "synthetic planner)",
+    )
+
+
 class ReconfleetConfig(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
@@ -36,6 +162,12 @@ class ReconfleetConfig(BaseModel):
     flight: FlightTolerances = FlightTolerances()
     fleet: FleetConfig = Field(default_factory=default_fleet)
     missions_dir: str = "missions"
+    zenoh: ZenohConfig = ZenohConfig()
+    daemon: DaemonConfig = DaemonConfig()
+
+    def redacted(self) -> dict[str, Any]:
+        """The config as JSON-ready data with every secret replaced by ``"**********"``."""
+        return self.model_dump(mode="json")
 
 
 def _field_path(loc: tuple[Any, ...]) -> str:

@@ -101,6 +101,19 @@ class SamplingParams(_Model):
     )
     clearance_voxel_m: float = Field(1.0, gt=0.05, description="distance-field resolution")
     seed: int = 0
+    # planner-scene (helper A1) additions; see planner.sampling, planner.space.
+    hidden_probe_m: float = Field(
+        0.05, gt=0, description="a sample is hidden (dropped) when the point this far off its "
+        "surface along the normal is inside solid (bottom caps, faces inside other bodies)")
+    field_point_spacing_factor: float = Field(
+        0.34, gt=0.05, le=1.0,
+        description="surface points that mark field voxels are this * voxel apart")
+    field_max_voxels: int = Field(
+        12_000_000, ge=1000, description="coarsen the clearance field beyond this many voxels")
+    field_pad_m: float = Field(
+        5.0, ge=0, description="field extends this far beyond the candidate flight volume")
+    inside_rays: int = Field(
+        5, ge=1, le=9, description="rays voting on 'inside solid' (planner.space)")
 
 
 class RlmParams(_Model):
@@ -144,6 +157,20 @@ class SearchParams(_Model):
     # The paper's budget "65" has unknown units; ours is the sum over vehicles of the normalised
     # jerk energy J / J_ref (see planner.trajectory), a dimensionless figure.
     energy_budget: float = Field(65.0, gt=0)
+    # planner-search (helper C) additions; see planner.search and planner.mission.
+    cruise_fraction: float = Field(
+        0.8, gt=0.1, le=1.0, description="pass-through speed at viewpoints / speed limits")
+    yaw_rate_fraction: float = Field(
+        0.5, gt=0.05, le=1.0, description="yaw change allowed between captures / (rate * dt)")
+    neighbours_k: int = Field(10, ge=1, le=64, description="k of the k-NN around v_ext")
+    min_views_per_task: int = Field(3, ge=1, description="viewpoints before a task counts reached")
+    mission_time_budget_s: float | None = Field(
+        None, gt=0, description="stop adding rounds once a vehicle's mission passes this")
+    c_ref_samples: int = Field(120, ge=1, description="candidates sampled for c normalisation")
+    w1_norm_factor: float = Field(
+        3.0, gt=0, description="W1 energy scale: J_norm = 720 (factor * d_end)^2 (planner.search)")
+    refit: bool = Field(
+        True, description="replace each search's path by the minimum-jerk spline through it")
 
 
 class VehicleLimits(_Model):
@@ -154,6 +181,12 @@ class VehicleLimits(_Model):
     v_down_mps: float = Field(1.0, gt=0, le=1.5)
     a_max_mps2: float = Field(2.0, gt=0, le=6)
     yaw_rate_dps: float = Field(45.0, gt=0, le=360)
+    # planner-traj (helper B) additions: time allocation of quintic trajectories
+    min_segment_s: float = Field(
+        0.2, gt=0, le=10, description="shortest quintic segment time allocation may give")
+    alloc_target: float = Field(
+        0.97, gt=0.5, le=1.0,
+        description="time allocation aims at this fraction of each limit (sampling margin)")
 
 
 class SafetyParams(_Model):
@@ -175,6 +208,13 @@ class SceneLimits(_Model):
     max_extent_m: float = Field(3000.0, gt=0, description="largest accepted scene side")
     max_faces: int = Field(2_000_000, gt=0)
     recentre_threshold_m: float = Field(10000.0, gt=0, description="recentre larger coordinates")
+    # planner-scene (helper A1) additions; see planner.scene, planner.mesh_io.
+    ground_tolerance_m: float = Field(
+        0.5, ge=0, description="a flat face within this of the ground height is ground")
+    ground_max_tilt_deg: float = Field(
+        10.0, ge=0, le=45, description="ground faces are at most this far from horizontal")
+    ground_report_m: float = Field(
+        0.5, ge=0, description="warn when a loaded mesh's ground is farther than this from z=0")
 
 
 class PlannerParams(_Model):
@@ -211,3 +251,49 @@ class FlightTolerances(_Model):
     late_tick_s: float = Field(0.005, gt=0, description="a setpoint tick later than this is late")
     capture_timeout_s: float = Field(2.0, gt=0)
     thread_pool_size: int = Field(32, ge=4, description="asyncio default executor for MAVSDK")
+    # fleet-fly (helper E) additions
+    monitor_rate_hz: float = Field(20.0, gt=0, le=100.0,
+                                   description="separation/fence/failsafe checks per second")
+    offboard_stream_first_s: float = Field(1.2, gt=1.0,
+                                           description="setpoints streamed before offboard start")
+    offboard_confirm_timeout_s: float = Field(3.0, gt=0,
+                                              description="OFFBOARD must show in telemetry by")
+    hover_timeout_s: float = Field(30.0, gt=0, description="all at start points within")
+    hover_speed_max_mps: float = Field(0.5, gt=0, description="'hovering' speed bound")
+    datalink_loss_action: int = Field(1, ge=1, le=3,
+                                      description="NAV_DLL_ACT set: 1 Hold, 2 Return, 3 Land")
+    return_speed_mps: float = Field(3.0, gt=0, le=12, description="commanded return legs")
+    tracking_error_max_m: float = Field(1.0, gt=0, description="RMS target (report only)")
+
+
+class SimParams(_Model):
+    """The simulated PX4-compatible vehicles (fleet.sim): physics, sensors, battery, boot.
+
+    PX4 parameters the simulated autopilot exposes over MAVLink (MPC_XY_P, COM_OF_LOSS_T, ...)
+    keep PX4's names and defaults in fleet.sim.params; these are the simulator's own constants.
+    """
+
+    physics_rate_hz: float = Field(100.0, ge=50.0, le=1000.0, description="fixed integration step")
+    boot_s: float = Field(3.0, ge=0, description="no GPS / not armable until this after start")
+    vel_p_xy: float = Field(1.8, gt=0, description="velocity loop P (PX4 MPC_XY_VEL_P_ACC)")
+    vel_i_xy: float = Field(0.4, ge=0, description="velocity loop I (PX4 MPC_XY_VEL_I_ACC)")
+    vel_p_z: float = Field(4.0, gt=0, description="velocity loop P (PX4 MPC_Z_VEL_P_ACC)")
+    vel_i_z: float = Field(2.0, ge=0, description="velocity loop I (PX4 MPC_Z_VEL_I_ACC)")
+    accel_tau_s: float = Field(0.05, gt=0, description="attitude/thrust response time constant")
+    yaw_p: float = Field(2.8, gt=0, description="heading P gain (PX4 MC_YAW_P), 1/s")
+    yaw_rate_max_dps: float = Field(200.0, gt=0, description="PX4 MC_YAWRATE_MAX")
+    gps_noise_m: float = Field(0.15, ge=0, description="std of the GPS position random walk")
+    gps_noise_tau_s: float = Field(5.0, gt=0, description="correlation time of the GPS walk")
+    wind_mean_ned_mps2: tuple[float, float, float] = Field(
+        (0.0, 0.0, 0.0), description="steady disturbance acceleration (wind drag), NED")
+    gust_std_mps2: float = Field(0.25, ge=0, description="std of the gust acceleration")
+    gust_tau_s: float = Field(2.0, gt=0, description="correlation time of gusts")
+    battery_drain_pct_s: float = Field(
+        0.06, ge=0, description="battery drain while armed at hover (100% in ~28 min)")
+    battery_drain_speed_pct_s: float = Field(
+        0.004, ge=0, description="extra drain per m/s of speed while armed")
+    land_detect_s: float = Field(1.0, gt=0, description="on the ground this long -> landed")
+    spool_up_s: float = Field(1.0, ge=0, description="takeoff command to lift-off")
+    takeoff_speed_mps: float = Field(1.5, gt=0, description="PX4 MPC_TKO_SPEED")
+    land_speed_mps: float = Field(0.7, gt=0, description="PX4 MPC_LAND_SPEED")
+    cruise_speed_mps: float = Field(5.0, gt=0, description="PX4 MPC_XY_CRUISE, RTL leg")

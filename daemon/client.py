@@ -1,0 +1,287 @@
+"""A small ground-station client of the daemon (used by ``watch``/``cmd``, tests and benches).
+
+Synchronous and thread-safe: callbacks run on zenoh's threads (exceptions are caught and logged);
+``command`` blocks the calling thread up to its timeout, so call it through
+``asyncio.to_thread`` from async code.
+
+What a client must do to see the current status at once when it joins late: subscribe to
+``status`` first, then query ``status`` (``DaemonClient.status()``): the daemon's status queryable
+answers immediately with the latest status, and the subscription carries every later one.
+``watch_status`` does both.
+
+Security: when the daemon requires authentication use ``mode="client"``, ``user``/``password``
+and (with TLS) ``root_ca`` and ``tls/...`` endpoints. A wrong password makes ``open`` fail
+(``DaemonUnreachable``). A command the ACL forbids (a viewer's) is dropped silently by zenoh: the
+reply has ``replied=False`` and the error "no reply (daemon absent or not authorised)".
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+
+from daemon.config import DEFAULT_ZENOH_ENDPOINT, ZenohConfig
+from daemon.errors import DaemonError
+from daemon.security import client_auth_entries
+from daemon.zenoh_iface import KeySpace, session_config
+
+log = logging.getLogger(__name__)
+
+NO_REPLY = "no reply (daemon absent or not authorised)"
+
+
+class DaemonUnreachable(DaemonError):
+    """The client's zenoh session could not be opened (no daemon, wrong password, TLS)."""
+
+
+@dataclass(frozen=True)
+class CommandReply:
+    verb: str
+    ok: bool
+    error: str | None
+    state: str | None
+    state_before: str | None = None
+    data: dict[str, Any] = field(default_factory=dict)
+    replied: bool = True
+    rtt_s: float = 0.0
+    raw: dict[str, Any] = field(default_factory=dict)
+
+
+def _decode(payload: zenoh.ZBytes) -> dict[str, Any]:
+    try:
+        obj = json.loads(payload.to_bytes())
+    except (ValueError, UnicodeDecodeError):
+        return {"error": "undecodable reply"}
+    return obj if isinstance(obj, dict) else {"error": "reply is not an object"}
+
+
+def _safe(cb: Callable[..., None], what: str) -> Callable[..., None]:
+    def run(*args: Any) -> None:
+        try:
+            cb(*args)
+        except Exception:
+            log.exception("client %s callback failed", what)
+    return run
+
+
+class DaemonClient:
+    """One zenoh session towards one fleet's daemon."""
+
+    def __init__(self, fleet_id: str = "default", connect: list[str] | None = None,
+                 mode: str = "peer", user: str | None = None, password: str | None = None,
+                 root_ca: str | None = None, certificate: str | None = None,
+                 private_key: str | None = None, lease_ms: int = 2000) -> None:
+        self.keys = KeySpace(fleet_id)
+        endpoints = list(connect or [DEFAULT_ZENOH_ENDPOINT])
+        self._zc = ZenohConfig(mode=mode, listen=[], connect=endpoints,
+                               lease_ms=lease_ms,
+                               allow_remote=True)
+        self._extra = client_auth_entries(user, password, root_ca, certificate, private_key)
+        self._session: zenoh.Session | None = None
+        self._decls: list[Any] = []
+        self._lock = threading.Lock()
+
+    @classmethod
+    def from_config(cls, zc: ZenohConfig, fleet_id: str, **kw: Any) -> DaemonClient:
+        """A client for the daemon of a reconfleet config (connects to its listen endpoints)."""
+        eps = list(zc.listen) or list(zc.connect)
+        return cls(fleet_id, connect=eps, lease_ms=zc.lease_ms, **kw)
+
+    # ---- lifetime -------------------------------------------------------------------------
+    def open(self) -> DaemonClient:
+        conf = session_config(self._zc, self._extra, listen=False)
+        try:
+            self._session = zenoh.open(conf)
+        except zenoh.ZError as err:
+            raise DaemonUnreachable(
+                f"cannot open a zenoh session to {self._zc.connect} ({self._zc.mode} mode): "
+                f"{str(err).split(' at ')[0]}") from err
+        return self
+
+    def close(self) -> None:
+        s, self._session = self._session, None
+        with self._lock:
+            decls, self._decls = self._decls, []
+        for d in decls:
+            try:
+                d.undeclare()
+            except Exception:
+                log.debug("undeclare failed", exc_info=True)
+        if s is not None:
+            s.close()
+
+    def __enter__(self) -> DaemonClient:
+        return self.open() if self._session is None else self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def session(self) -> zenoh.Session:
+        if self._session is None:
+            raise DaemonError("client is not open")
+        return self._session
+
+    def connected_peers(self) -> int:
+        info = self.session.info
+        return len(info.peers_zid()) + len(info.routers_zid())
+
+    # ---- queries --------------------------------------------------------------------------
+    def command(self, verb: str, payload: dict[str, Any] | bytes | None = None,
+                timeout_s: float = 5.0) -> CommandReply:
+        """Send ``cmd/<verb>`` and wait for the reply (or its absence) up to ``timeout_s``."""
+        body: bytes
+        if payload is None:
+            body = b"{}"
+        elif isinstance(payload, bytes):
+            body = payload
+        else:
+            body = json.dumps(payload).encode()
+        t0 = time.monotonic()
+        replies = list(self.session.get(self.keys.cmd(verb), payload=body, timeout=timeout_s,
+                                        encoding=zenoh.Encoding.APPLICATION_JSON))
+        rtt = time.monotonic() - t0
+        for r in replies:
+            ok_sample, err = r.ok, r.err
+            raw = _decode(ok_sample.payload) if ok_sample is not None else (
+                _decode(err.payload) if err is not None else {})
+            if not raw.get("schema"):
+                # An error from zenoh itself (e.g. a timeout) rather than the daemon's reply.
+                return CommandReply(verb, False, str(raw.get("error") or NO_REPLY), None,
+                                    replied=False, rtt_s=rtt, raw=raw)
+            return CommandReply(verb, bool(raw.get("ok")) and ok_sample is not None,
+                                raw.get("error"), raw.get("state"), raw.get("state_before"),
+                                raw.get("data") or {}, True, rtt, raw)
+        return CommandReply(verb, False, NO_REPLY, None, replied=False, rtt_s=rtt)
+
+    def _get_one(self, key: str, timeout_s: float) -> dict[str, Any] | None:
+        for r in self.session.get(key, timeout=timeout_s):
+            if r.ok is not None:
+                return _decode(r.ok.payload)
+        return None
+
+    def status(self, timeout_s: float = 2.0) -> dict[str, Any] | None:
+        """The daemon's current status, at once (None: no daemon answered)."""
+        return self._get_one(self.keys.status, timeout_s)
+
+    def plan(self, timeout_s: float = 5.0) -> dict[str, Any] | None:
+        """The current plan file (None: no plan, or no daemon)."""
+        return self._get_one(self.keys.plan, timeout_s)
+
+    def daemon_alive(self, timeout_s: float = 2.0) -> bool:
+        """Is the daemon's liveliness token present?"""
+        replies = self.session.liveliness().get(self.keys.alive_daemon, timeout=timeout_s)
+        return any(r.ok is not None for r in replies)
+
+    def vehicles_alive(self, timeout_s: float = 2.0) -> list[str]:
+        prefix = self.keys.alive_vehicle("")
+        out = []
+        for r in self.session.liveliness().get(self.keys.alive_vehicle("*"), timeout=timeout_s):
+            if r.ok is not None:
+                out.append(str(r.ok.key_expr)[len(prefix):])
+        return sorted(out)
+
+    # ---- subscriptions --------------------------------------------------------------------
+    def _subscribe(self, key: str, cb: Callable[[str, dict[str, Any]], None]) -> None:
+        safe = _safe(cb, key)
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            safe(str(sample.key_expr), _decode(sample.payload))
+
+        sub = self.session.declare_subscriber(key, on_sample)
+        with self._lock:
+            self._decls.append(sub)
+
+    def subscribe_status(self, cb: Callable[[dict[str, Any]], None]) -> None:
+        self._subscribe(self.keys.status, lambda _k, d: cb(d))
+
+    def watch_status(self, cb: Callable[[dict[str, Any]], None],
+                     timeout_s: float = 2.0) -> dict[str, Any] | None:
+        """Subscribe to status, then fetch the current one at once (passed to ``cb`` too)."""
+        self.subscribe_status(cb)
+        current = self.status(timeout_s)
+        if current is not None:
+            _safe(cb, "status")(current)
+        return current
+
+    def subscribe_telemetry(self, cb: Callable[[str, dict[str, Any]], None],
+                            vehicle_id: str = "*") -> None:
+        """``cb(vehicle_id, telemetry)`` for one vehicle or all (``*``)."""
+        prefix = self.keys.root + "/vehicles/"
+
+        def on_tm(key: str, d: dict[str, Any]) -> None:
+            cb(key[len(prefix):].split("/", 1)[0], d)
+
+        self._subscribe(self.keys.telemetry(vehicle_id), on_tm)
+
+    def subscribe_events(self, cb: Callable[[dict[str, Any]], None]) -> None:
+        self._subscribe(self.keys.events, lambda _k, d: cb(d))
+
+    def subscribe_progress(self, cb: Callable[[dict[str, Any]], None]) -> None:
+        self._subscribe(self.keys.progress, lambda _k, d: cb(d))
+
+    def watch_liveliness(self, cb: Callable[[str, bool], None]) -> None:
+        """``cb(key, alive)`` for the daemon's and the vehicles' tokens (present ones first)."""
+        safe = _safe(cb, "liveliness")
+
+        def on_live(sample: zenoh.Sample) -> None:
+            safe(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+
+        sub = self.session.liveliness().declare_subscriber(self.keys.alive_all, on_live,
+                                                           history=True)
+        with self._lock:
+            self._decls.append(sub)
+
+
+class StatusTracker:
+    """Collects what a client sees: latest status, every state seen, events, liveliness."""
+
+    def __init__(self, client: DaemonClient) -> None:
+        self.client = client
+        self.latest: dict[str, Any] | None = None
+        self.states: list[str] = []
+        self.events: list[dict[str, Any]] = []
+        self.liveliness: list[tuple[float, str, bool]] = []
+        self._cv = threading.Condition()
+
+    def start(self) -> StatusTracker:
+        self.client.subscribe_events(self._on_event)
+        self.client.watch_liveliness(self._on_live)
+        self.client.watch_status(self._on_status)
+        return self
+
+    def _on_status(self, st: dict[str, Any]) -> None:
+        with self._cv:
+            self.latest = st
+            state = st.get("state")
+            if isinstance(state, str) and (not self.states or self.states[-1] != state):
+                self.states.append(state)
+            self._cv.notify_all()
+
+    def _on_event(self, ev: dict[str, Any]) -> None:
+        with self._cv:
+            self.events.append(ev)
+            if ev.get("kind") == "state":
+                to = ev.get("data", {}).get("to")
+                if isinstance(to, str) and (not self.states or self.states[-1] != to):
+                    self.states.append(to)
+            self._cv.notify_all()
+
+    def _on_live(self, key: str, alive: bool) -> None:
+        with self._cv:
+            self.liveliness.append((time.monotonic(), key, alive))
+            self._cv.notify_all()
+
+    def wait_for(self, pred: Callable[[StatusTracker], bool], timeout_s: float) -> bool:
+        with self._cv:
+            return self._cv.wait_for(lambda: pred(self), timeout=timeout_s)
+
+    def wait_state(self, state: str, timeout_s: float) -> bool:
+        return self.wait_for(lambda t: state in t.states, timeout_s)

@@ -1,0 +1,144 @@
+"""``reconfleet fly PLAN.json [-c CONFIG]``: connect, preflight and fly a plan.
+
+Ctrl-C once: the mission clock pauses (smooth deceleration) and every vehicle is put in Hold;
+Ctrl-C again: every vehicle lands where it is. Exit status 0 only when every vehicle landed and
+every planned capture was taken, 1 otherwise; 2 for user errors (bad plan, bad config, a vehicle
+that does not answer, a failed preflight). A mission directory is written under the config's
+``missions_dir`` (default ``missions`` in the current directory): the plan, config, events,
+telemetry per vehicle, the capture manifest and a summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import signal
+import sys
+from pathlib import Path
+from typing import Any
+
+from daemon.config import ReconfleetConfig, load_config
+from fleet.config import default_fleet
+from fleet.errors import FleetError
+from fleet.flight import FleetMission
+from fleet.flight_types import FlightEvent, FlightResult
+from fleet.records import MissionRecorder
+from planner.params import PlannerParams, SafetyParams
+from planner.planfile import Plan, read_plan
+
+log = logging.getLogger(__name__)
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("fly", help="fly a plan on the fleet (MAVSDK, PX4 offboard)",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("plan", help="plan file (reconfleet.plan/1 JSON)")
+    p.add_argument("-c", "--config", help="config file (YAML); default: the built-in fleet of "
+                   "as many vehicles as the plan has, PX4 SITL ports 14540+i")
+    p.add_argument("--missions-dir", help="where the mission directory goes "
+                   "(default: the config's missions_dir)")
+    p.set_defaults(func=run)
+
+
+def _safety(plan: Plan, cfg: ReconfleetConfig, explicit_config: bool) -> SafetyParams:
+    if explicit_config:
+        return cfg.planner.safety
+    try:
+        return PlannerParams.model_validate(plan.params or {}).safety
+    except Exception:
+        return SafetyParams()
+
+
+def run(args: argparse.Namespace) -> int:
+    plan = read_plan(args.plan)
+    cfg = load_config(args.config)
+    fleet = cfg.fleet if args.config else default_fleet(len(plan.vehicles))
+    root = Path(args.missions_dir or cfg.missions_dir)
+    recorder = MissionRecorder.create(root, Path(args.plan).stem)
+    recorder.write_plan(args.plan)
+    recorder.write_config_snapshot({"config": cfg.model_dump(mode="json"),
+                                    "fleet": fleet.model_dump(mode="json"),
+                                    "config_path": args.config, "plan_path": args.plan})
+    mission = FleetMission(plan, fleet, cfg.flight, _safety(plan, cfg, bool(args.config)),
+                           recorder)
+    print(f"reconfleet fly: {len(plan.vehicles)} vehicles, mission directory {recorder.dir}",
+          file=sys.stderr)
+    return asyncio.run(_fly(mission, recorder))
+
+
+def _print_event(ev: FlightEvent) -> None:
+    if ev.kind in ("status_text", "flight_mode"):
+        return
+    who = f"{ev.vehicle_id}: " if ev.vehicle_id else ""
+    print(f"[t={ev.t_s:7.1f} s] {who}{ev.message}", file=sys.stderr)
+
+
+async def _fly(mission: FleetMission, recorder: MissionRecorder) -> int:
+    loop = asyncio.get_running_loop()
+    presses = 0
+    pending: set[asyncio.Task[None]] = set()
+
+    def on_sigint() -> None:
+        nonlocal presses
+        presses += 1
+        if mission.phase in ("idle", "connecting", "preflight"):
+            raise_task = loop.create_task(_cancel_main())
+            pending.add(raise_task)
+            return
+        coro = mission.hold("Ctrl-C") if presses == 1 else mission.land()
+        print("\nreconfleet fly: " + ("pausing and holding (Ctrl-C again lands)"
+                                      if presses == 1 else "landing every vehicle"),
+              file=sys.stderr)
+        t = loop.create_task(_guard(coro))
+        pending.add(t)
+        t.add_done_callback(pending.discard)
+
+    main_task = asyncio.current_task()
+
+    async def _cancel_main() -> None:
+        if main_task is not None:
+            main_task.cancel()
+
+    mission.on_event.append(_print_event)
+    loop.add_signal_handler(signal.SIGINT, on_sigint)
+    result: FlightResult | None = None
+    error: BaseException | None = None
+    try:
+        await mission.connect()
+        await mission.preflight()
+        result = await mission.run()
+    except (FleetError, asyncio.CancelledError) as err:
+        error = err
+    finally:
+        loop.remove_signal_handler(signal.SIGINT)
+        for t in list(pending):
+            t.cancel()
+        summary: dict[str, Any] = {"phase": mission.phase, "error": str(error) if error
+                                   else None}
+        res = result or mission.result()
+        summary.update(res.as_dict())
+        summary["events"] = len(mission.events)
+        recorder.finish(summary)
+        await mission.close()
+    if isinstance(error, FleetError):
+        raise error
+    if error is not None:
+        print("reconfleet fly: interrupted before takeoff", file=sys.stderr)
+        return 130
+    assert result is not None
+    ok = result.success
+    print(f"reconfleet fly: {'OK' if ok else 'NOT COMPLETE'}: phase {result.phase}, "
+          f"landed {sum(result.landed.values())}/{len(result.landed)}, captures "
+          f"{result.captures_taken}/{result.captures_planned}, min separation "
+          f"{result.min_separation_m:.2f} m, tracking RMS "
+          + ", ".join(f"{k} {v:.2f} m" for k, v in result.tracking_rms_m.items())
+          + f"; summary in {recorder.dir / 'summary.json'}", file=sys.stderr)
+    return 0 if ok else 1
+
+
+async def _guard(coro: Any) -> None:
+    try:
+        await coro
+    except FleetError as err:
+        print(f"reconfleet fly: {err}", file=sys.stderr)

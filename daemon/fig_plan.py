@@ -1,0 +1,77 @@
+"""The picture of ``reconfleet show``: top and 3D views of a plan over its scene (matplotlib)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+MAX_FACES_3D = 15000
+
+
+def render_plan(plan: Any, scene: Any, out_path: str | Path, dt_s: float = 0.5) -> Path:
+    """Draw the trajectories (one colour per vehicle), captures, launch points and the scene's
+    buildings in a top view and a 3D view; write a PNG to out_path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import PolyCollection
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    mesh = scene.buildings_mesh
+    tris = np.asarray(mesh.vertices)[np.asarray(mesh.faces)] if len(mesh.faces) else np.zeros(
+        (0, 3, 3))
+    fig = plt.figure(figsize=(15, 7))
+    ax = fig.add_subplot(1, 2, 1)
+    ax3 = fig.add_subplot(1, 2, 2, projection="3d")
+    if len(tris):
+        up = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])[:, 2] > 1e-9
+        ax.add_collection(PolyCollection(list(tris[up][:, :, :2]), facecolor="0.75",
+                                         edgecolor="none", zorder=1))
+        sel = tris
+        if len(sel) > MAX_FACES_3D:
+            sel = sel[np.linspace(0, len(sel) - 1, MAX_FACES_3D).astype(int)]
+        ax3.add_collection3d(Poly3DCollection(sel, facecolor="0.8", edgecolor="none",
+                                              alpha=0.35))
+    cmap = plt.get_cmap("tab10")
+    for i, v in enumerate(plan.vehicles):
+        col = cmap(i % 10)
+        _, pos = v.trajectory.sample(dt_s)
+        ax.plot(pos[:, 0], pos[:, 1], color=col, lw=1.2, zorder=3, label=f"{v.id}")
+        ax3.plot(pos[:, 0], pos[:, 1], pos[:, 2], color=col, lw=1.0)
+        if v.captures:
+            cp = np.array([c.pos_enu for c in v.captures])
+            ax.scatter(cp[:, 0], cp[:, 1], s=8, color=col, zorder=4)
+            ax3.scatter(cp[:, 0], cp[:, 1], cp[:, 2], s=5, color=col)
+        lp = np.asarray(v.launch_enu)
+        ax.scatter([lp[0]], [lp[1]], marker="^", s=60, color=col, edgecolor="k", zorder=5)
+    b = scene.bounds_m
+    ax.set_xlim(b[0, 0], b[1, 0])
+    ax.set_ylim(b[0, 1], b[1, 1])
+    ax.set_aspect("equal")
+    ax.set_xlabel("east (m)")
+    ax.set_ylabel("north (m)")
+    m = plan.metrics or {}
+    title = f"{plan.scene_name or 'scene'}: {len(plan.vehicles)} vehicles"
+    if "n_views" in m:
+        title += (f", {m['n_views']} views, coverage {m.get('coverage', 0.0):.0%}, "
+                  f"max time {m.get('max_time_s', 0.0):.0f} s")
+    ax.set_title(title)
+    ax.legend(loc="upper right", fontsize=8)
+    ax3.set_xlim(b[0, 0], b[1, 0])
+    ax3.set_ylim(b[0, 1], b[1, 1])
+    top = max(float(b[1, 2]), max(float(v.trajectory.position(
+        v.trajectory.sample(2.0)[0])[:, 2].max()) for v in plan.vehicles))
+    ax3.set_zlim(float(b[0, 2]), top + 2)
+    ax3.set_box_aspect((b[1, 0] - b[0, 0], b[1, 1] - b[0, 1], max(top - b[0, 2], 1.0)))
+    ax3.set_xlabel("east (m)")
+    ax3.set_ylabel("north (m)")
+    ax3.set_zlabel("up (m)")
+    fig.tight_layout()
+    out = Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

@@ -1,0 +1,173 @@
+"""The JSON payloads the daemon publishes, built from plain data (pure functions).
+
+Schemas: ``reconfleet.status/1``, ``reconfleet.telemetry/1``, ``reconfleet.progress/1``,
+``reconfleet.event/1`` (examples in the README). Input snapshots follow
+``fleet.flight.FleetMission.snapshot()``: ``mission_time_s``, ``clock_rate``, ``phase``,
+``min_separation_m`` and ``vehicles[id]`` with ``pos_enu``, ``lat``/``lon``/``alt``, ``vel_enu``,
+``yaw_rad``, ``battery_pct``, ``flight_mode``, ``armed``, ``in_air``, ``link_ok``,
+``tracking_error_m``, ``captures_done``, ``captures_planned``. Missing values become null.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+from daemon.state import vehicle_state
+from daemon.zenoh_iface import EVENT_SCHEMA, PROGRESS_SCHEMA, STATUS_SCHEMA, TELEMETRY_SCHEMA
+
+
+def _num(x: Any, nd: int = 3) -> float | None:
+    try:
+        f = float(x)
+    except (TypeError, ValueError):
+        return None
+    return round(f, nd) if math.isfinite(f) else None
+
+
+def _vec(x: Any, nd: int = 3) -> list[float | None] | None:
+    if x is None:
+        return None
+    try:
+        return [_num(v, nd) for v in list(x)[:3]]
+    except TypeError:
+        return None
+
+
+def vehicles_of(snapshot: dict[str, Any] | None) -> dict[str, dict[str, Any]]:
+    if not snapshot:
+        return {}
+    v = snapshot.get("vehicles") or {}
+    if isinstance(v, list):
+        return {str(x.get("id") or x.get("vehicle_id")): x for x in v if isinstance(x, dict)}
+    return {str(k): x for k, x in v.items() if isinstance(x, dict)}
+
+
+def link_quality(v: dict[str, Any]) -> float | None:
+    """0..1: the fleet's own figure if it has one, else 1 with link, 0 without."""
+    q = v.get("link_quality")
+    if q is not None:
+        return _num(q)
+    if "link_ok" in v:
+        return 1.0 if v.get("link_ok") else 0.0
+    return None
+
+
+def telemetry_payload(vehicle_id: str, v: dict[str, Any], mission_time_s: float | None,
+                      seq: int, t_daemon_unix: float) -> dict[str, Any]:
+    yaw = _num(v.get("yaw_rad"), 4)
+    lat = v.get("lat", v.get("lat_deg"))
+    lon = v.get("lon", v.get("lon_deg"))
+    alt = v.get("alt", v.get("alt_m"))
+    return {
+        "schema": TELEMETRY_SCHEMA,
+        "vehicle_id": vehicle_id,
+        "seq": seq,
+        "t_daemon_unix": t_daemon_unix,
+        "t_sample_unix": _num(v.get("t_unix"), 4),
+        "mission_time_s": _num(mission_time_s),
+        "lat_deg": _num(lat, 8),
+        "lon_deg": _num(lon, 8),
+        "alt_m": _num(alt),
+        "pos_enu_m": _vec(v.get("pos_enu")),
+        "vel_enu_mps": _vec(v.get("vel_enu")),
+        "yaw_rad": yaw,
+        "heading_deg": None if yaw is None else round(math.degrees(yaw) % 360.0, 2),
+        "battery_pct": _num(v.get("battery_pct"), 1),
+        "flight_mode": v.get("flight_mode"),
+        "armed": v.get("armed"),
+        "in_air": v.get("in_air"),
+        "link_ok": v.get("link_ok"),
+        "link_quality": link_quality(v),
+        "tracking_error_m": _num(v.get("tracking_error_m")),
+        "state": vehicle_state(v),
+    }
+
+
+def vehicle_summary(v: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "state": vehicle_state(v),
+        "connected": bool(v.get("link_ok", False)),
+        "flight_mode": v.get("flight_mode"),
+        "armed": v.get("armed"),
+        "in_air": v.get("in_air"),
+        "battery_pct": _num(v.get("battery_pct"), 1),
+        "captures_done": v.get("captures_done"),
+        "captures_planned": v.get("captures_planned"),
+    }
+
+
+def status_payload(*, fleet_id: str, zid: str, seq: int, state: str, since_unix: float,
+                   reason: str, aborting: bool, snapshot: dict[str, Any] | None,
+                   vehicle_ids: list[str], mission_id: str | None, plan: dict[str, Any] | None,
+                   planning: dict[str, Any] | None, unfinished: list[dict[str, Any]],
+                   last_error: str | None, d_safe_m: float) -> dict[str, Any]:
+    snap = snapshot or {}
+    vs = vehicles_of(snap)
+    vehicles = {vid: vehicle_summary(vs[vid]) if vid in vs else
+                {"state": "not_connected", "connected": False} for vid in vehicle_ids}
+    for vid, v in vs.items():
+        vehicles.setdefault(vid, vehicle_summary(v))
+    return {
+        "schema": STATUS_SCHEMA,
+        "fleet_id": fleet_id,
+        "daemon_zid": zid,
+        "seq": seq,
+        "t_unix": time.time(),
+        "state": state,
+        "state_since_unix": since_unix,
+        "reason": reason,
+        "aborting": aborting,
+        "fleet_phase": snap.get("phase"),
+        "mission_id": mission_id,
+        "mission_time_s": _num(snap.get("mission_time_s")),
+        "clock_rate": _num(snap.get("clock_rate")),
+        "min_separation_m": _num(snap.get("min_separation_m")),
+        "d_safe_m": d_safe_m,
+        "vehicles": vehicles,
+        "plan": plan,
+        "planning": planning,
+        "unfinished": unfinished,
+        "last_error": last_error,
+    }
+
+
+def progress_payload(state: str, snapshot: dict[str, Any] | None,
+                     plan_captures: dict[str, int], planning: dict[str, Any] | None
+                     ) -> dict[str, Any]:
+    vs = vehicles_of(snapshot)
+    per: dict[str, dict[str, int]] = {}
+    for vid in sorted(set(plan_captures) | set(vs)):
+        v = vs.get(vid, {})
+        done = v.get("captures_done")
+        planned = v.get("captures_planned", plan_captures.get(vid, 0))
+        per[vid] = {"done": int(done or 0), "planned": int(planned or 0)}
+    return {
+        "schema": PROGRESS_SCHEMA,
+        "t_unix": time.time(),
+        "state": state,
+        "captures": {
+            "done": sum(p["done"] for p in per.values()),
+            "planned": sum(p["planned"] for p in per.values()),
+            "vehicles": per,
+        },
+        "planning": planning,
+    }
+
+
+def event_payload(seq: int, kind: str, message: str, *, state: str,
+                  vehicle_id: str | None = None, data: dict[str, Any] | None = None,
+                  mission_time_s: float | None = None, level: str = "info") -> dict[str, Any]:
+    return {
+        "schema": EVENT_SCHEMA,
+        "seq": seq,
+        "t_unix": time.time(),
+        "kind": kind,
+        "level": level,
+        "message": message,
+        "vehicle_id": vehicle_id,
+        "state": state,
+        "mission_time_s": _num(mission_time_s),
+        "data": data or {},
+    }

@@ -1,0 +1,504 @@
+"""The mission report: ``report.png`` and ``report.html`` in a mission directory.
+
+``build_report(mission_dir)`` reads what a flight left behind (``fleet.records`` layout: plan.json,
+telemetry-<vehicle>.jsonl, captures.json, events.jsonl, summary.json, state.json), computes the
+report figures and writes both files atomically. It is called at the end of every mission (the
+daemon and ``reconfleet fly``) and by ``reconfleet report MISSION_DIR``.
+
+Figures (drawn by ``daemon.fig_report``):
+
+- planned (plan trajectories sampled every 0.2 s) against flown (telemetry, plan ENU) per vehicle,
+  top view (east-north) and side view (east-up), planned capture points (o) and the actual
+  capture positions from the manifest (x), the scene's buildings when the scene can be rebuilt;
+- the reconstructability loss map (paper eq. 9, ``planner.rlm.loss_map``) before the mission
+  (no view) and after it: every capture of the manifest that has an actual pose is committed to a
+  fresh ``planner.recon.ReconState`` (captures without one fall back to the planned pose), so
+  "after" shows what was actually photographed. The coverage (fraction with h' >= good_h) is
+  given for both. This needs the plan's scene (built-in name, or the mesh path with its sha256):
+  ``rlm=False`` (``reconfleet report --no-rlm``) skips it; it costs about a second for the demo
+  scene and tens of seconds for ``school``;
+- the minimum separation over all airborne pairs against time, with d_safe (and the plan's own
+  separation along mission time for comparison);
+- the tracking error (telemetry against the plan's position now) against time;
+- a table of the summary figures.
+
+Telemetry records come in two shapes: ``FleetMission``'s (``t_s`` mission time, ``pos_enu``) and
+the daemon's ``reconfleet.telemetry/1`` payloads (``mission_time_s``, ``pos_enu_m``, wall clock
+``t_daemon_unix``). When a file holds both (the daemon records its payloads into the same
+recorder the fleet writes to), the daemon's are used. The time axis is wall time since the first
+record when records carry one, otherwise the record index at the recorder's rate (10 Hz by
+default, FlightTolerances.telemetry_rate_hz from config.json when present): approximate.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from daemon.errors import DaemonError
+
+log = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+REPORT_PNG = "report.png"
+REPORT_HTML = "report.html"
+PLAN_SAMPLE_S = 0.2
+SEPARATION_GRID_S = 0.1
+
+
+class ReportError(DaemonError):
+    """A mission directory cannot be reported on; ``path`` names it."""
+
+    def __init__(self, path: str | Path, reason: str) -> None:
+        super().__init__(f"{path}: {reason}")
+        self.path = str(path)
+
+
+@dataclass
+class Track:
+    """One vehicle's flown telemetry. Arrays: t_s (n,) s since the first record of the mission
+    (wall time or index-based, see the module doc), mission_t_s (n,), pos_enu (n, 3) metres ENU,
+    in_air (n,) bool, tracking_error_m (n,) (NaN where unknown), battery_pct (n,)."""
+
+    vehicle_id: str
+    t_s: FloatArray
+    mission_t_s: FloatArray
+    pos_enu: FloatArray
+    in_air: NDArray[np.bool_]
+    tracking_error_m: FloatArray
+    battery_pct: FloatArray
+    t_unix0: float | None = None
+
+    @property
+    def flown_length_m(self) -> float:
+        p = self.pos_enu[self.in_air]
+        return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1))) if len(p) > 1 else 0.0
+
+
+@dataclass
+class MissionData:
+    directory: Path
+    plan: Any | None
+    plan_error: str | None
+    tracks: dict[str, Track]
+    captures: list[dict[str, Any]]
+    events: list[dict[str, Any]]
+    summary: dict[str, Any] | None
+    state: dict[str, Any] | None
+    config: dict[str, Any] | None
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def d_safe_m(self) -> float:
+        from planner.params import SafetyParams
+
+        if self.plan is not None:
+            d = (self.plan.params.get("derived") or {}).get("d_safe_m")
+            if d is None:
+                d = (self.plan.params.get("safety") or {}).get("d_safe_m")
+            if isinstance(d, int | float):
+                return float(d)
+        return SafetyParams().d_safe_m
+
+
+def _read_json(path: Path) -> Any | None:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError) as err:
+        log.warning("%s: unreadable (%s)", path, err)
+        return None
+
+
+def _read_jsonl(path: Path) -> list[dict[str, Any]]:
+    """Records of a JSON-lines file; a torn last line (crash) is skipped."""
+    out: list[dict[str, Any]] = []
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return out
+    for line in text.splitlines():
+        line = line.strip()
+        if not line:
+            continue
+        try:
+            rec = json.loads(line)
+        except ValueError:
+            continue
+        if isinstance(rec, dict):
+            out.append(rec)
+    return out
+
+
+def _f(x: Any) -> float:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return math.nan
+    return v
+
+
+def _vec3(x: Any) -> tuple[float, float, float] | None:
+    if not isinstance(x, list | tuple) or len(x) < 3:
+        return None
+    v = (_f(x[0]), _f(x[1]), _f(x[2]))
+    return v if all(math.isfinite(c) for c in v) else None
+
+
+def _telemetry_rate_hz(config: dict[str, Any] | None) -> float:
+    if isinstance(config, dict):
+        for c in (config, config.get("config") or {}):
+            r = ((c.get("flight") or {}) if isinstance(c, dict) else {}).get("telemetry_rate_hz")
+            if isinstance(r, int | float) and r > 0:
+                return float(r)
+    return 10.0
+
+
+def parse_track(vehicle_id: str, records: list[dict[str, Any]], rate_hz: float = 10.0
+                ) -> Track | None:
+    """A Track from telemetry records of either shape (see the module doc); None if empty."""
+    daemon_recs = [r for r in records if r.get("schema") == "reconfleet.telemetry/1"]
+    recs = daemon_recs or records
+    rows = []
+    for k, r in enumerate(recs):
+        pos = _vec3(r.get("pos_enu_m", r.get("pos_enu")))
+        if pos is None:
+            continue
+        wall = r.get("t_daemon_unix", r.get("t_unix"))
+        rows.append((k, _f(wall), _f(r.get("mission_time_s", r.get("t_s"))), pos,
+                     bool(r.get("in_air", True)), _f(r.get("tracking_error_m")),
+                     _f(r.get("battery_pct"))))
+    if not rows:
+        return None
+    wall = np.array([r[1] for r in rows])
+    if np.all(np.isfinite(wall)):
+        t0 = float(wall[0])
+        t = wall - t0
+        t_unix0: float | None = t0
+    else:
+        t = np.array([r[0] for r in rows], dtype=float) / rate_hz
+        t_unix0 = None
+    return Track(vehicle_id, t, np.array([r[2] for r in rows]),
+                 np.array([r[3] for r in rows], dtype=float), np.array([r[4] for r in rows]),
+                 np.array([r[5] for r in rows]), np.array([r[6] for r in rows]), t_unix0)
+
+
+def load_mission(mission_dir: str | Path) -> MissionData:
+    """Read a mission directory. Raises ReportError when it is not one."""
+    d = Path(mission_dir)
+    if not d.is_dir():
+        raise ReportError(d, "not a directory")
+    tel_files = sorted(d.glob("telemetry-*.jsonl"))
+    if not (d / "plan.json").exists() and not tel_files and not (d / "events.jsonl").exists():
+        raise ReportError(d, "not a mission directory (no plan.json, telemetry or events.jsonl)")
+    notes: list[str] = []
+    plan, plan_error = None, None
+    if (d / "plan.json").exists():
+        from planner.errors import PlannerError
+        from planner.planfile import read_plan
+
+        try:
+            plan = read_plan(d / "plan.json")
+        except PlannerError as err:
+            plan_error = str(err)
+            notes.append(f"plan not usable: {err}")
+    else:
+        plan_error = "no plan.json"
+        notes.append("no plan.json: planned trajectories not shown")
+    config = _read_json(d / "config.json")
+    rate = _telemetry_rate_hz(config)
+    tracks: dict[str, Track] = {}
+    for f in tel_files:
+        vid = f.stem[len("telemetry-"):]
+        tr = parse_track(vid, _read_jsonl(f), rate)
+        if tr is not None:
+            tracks[vid] = tr
+    # one time axis for all vehicles: shift wall-clock tracks to the earliest first record
+    starts = [tr.t_unix0 for tr in tracks.values() if tr.t_unix0 is not None]
+    if starts and len(starts) == len(tracks):
+        t0 = min(starts)
+        for tr in tracks.values():
+            assert tr.t_unix0 is not None
+            tr.t_s = tr.t_s + (tr.t_unix0 - t0)
+    elif tracks:
+        notes.append(f"telemetry has no wall clock: time axis from the record index at "
+                     f"{rate:g} Hz (approximate)")
+    if not tracks:
+        notes.append("no telemetry recorded")
+    caps = _read_json(d / "captures.json")
+    captures = list(caps.get("captures") or []) if isinstance(caps, dict) else []
+    summary = _read_json(d / "summary.json")
+    if summary is None:
+        notes.append("no summary.json: the mission did not finish (crash or still flying)")
+    return MissionData(d, plan, plan_error, tracks, captures, _read_jsonl(d / "events.jsonl"),
+                       summary if isinstance(summary, dict) else None,
+                       _read_json(d / "state.json"), config if isinstance(config, dict) else None,
+                       notes)
+
+
+# ---- derived series -------------------------------------------------------------------------
+def flown_separation(tracks: dict[str, Track], dt_s: float = SEPARATION_GRID_S
+                     ) -> tuple[FloatArray, FloatArray]:
+    """Minimum distance over airborne pairs against time: (t (m,), d_min_m (m,), NaN when fewer
+    than two vehicles are in the air). Positions linearly interpolated on a dt_s grid; a vehicle
+    counts as airborne at a grid time when its nearest record says in_air."""
+    trs = [t for t in tracks.values() if len(t.t_s) > 1]
+    if len(trs) < 2:
+        return np.zeros(0), np.zeros(0)
+    lo = min(float(t.t_s[0]) for t in trs)
+    hi = max(float(t.t_s[-1]) for t in trs)
+    grid = np.arange(lo, hi + dt_s / 2, dt_s)
+    pos, air = [], []
+    for t in trs:
+        p = np.stack([np.interp(grid, t.t_s, t.pos_enu[:, k]) for k in range(3)], axis=1)
+        idx = np.clip(np.searchsorted(t.t_s, grid), 0, len(t.t_s) - 1)
+        inside = (grid >= t.t_s[0]) & (grid <= t.t_s[-1])
+        pos.append(p)
+        air.append(t.in_air[idx] & inside)
+    d = np.full(len(grid), np.inf)
+    for i in range(len(trs)):
+        for j in range(i + 1, len(trs)):
+            dij = np.linalg.norm(pos[i] - pos[j], axis=1)
+            both = air[i] & air[j]
+            d = np.where(both, np.minimum(d, dij), d)
+    d[~np.isfinite(d)] = np.nan
+    return grid, d
+
+
+def planned_separation(plan: Any, dt_s: float = PLAN_SAMPLE_S) -> tuple[FloatArray, FloatArray]:
+    """Minimum pairwise distance of the plan's trajectories against mission time (a vehicle
+    whose trajectory has ended holds its end point)."""
+    vs = list(getattr(plan, "vehicles", []) or [])
+    if len(vs) < 2:
+        return np.zeros(0), np.zeros(0)
+    t_end = max(float(v.trajectory.duration_s) for v in vs)
+    t = np.arange(0.0, t_end + dt_s / 2, dt_s)
+    pos = [v.trajectory.position(np.clip(t, 0.0, float(v.trajectory.duration_s))) for v in vs]
+    d = np.full(len(t), np.inf)
+    for i in range(len(vs)):
+        for j in range(i + 1, len(vs)):
+            d = np.minimum(d, np.linalg.norm(pos[i] - pos[j], axis=1))
+    return t, d
+
+
+def capture_points(captures: list[dict[str, Any]]) -> dict[str, dict[str, FloatArray]]:
+    """Per vehicle: "planned" (k, 3) and "actual" (k', 3) ENU positions from the manifest."""
+    out: dict[str, dict[str, list[tuple[float, float, float]]]] = {}
+    for c in captures:
+        vid = str(c.get("vehicle"))
+        slot = out.setdefault(vid, {"planned": [], "actual": []})
+        for kind in ("planned", "actual"):
+            p = (_f(c.get(f"{kind}_e_m")), _f(c.get(f"{kind}_n_m")), _f(c.get(f"{kind}_u_m")))
+            if all(math.isfinite(x) for x in p):
+                slot[kind].append(p)
+    return {vid: {k: np.asarray(v, dtype=float).reshape(-1, 3) for k, v in s.items()}
+            for vid, s in out.items()}
+
+
+def _pct(x: FloatArray, q: float) -> float:
+    x = x[np.isfinite(x)]
+    return float(np.percentile(x, q)) if len(x) else math.nan
+
+
+def summary_figures(data: MissionData, rlm: dict[str, Any] | None = None
+                    ) -> list[tuple[str, str]]:
+    """The rows of the summary table: (label, value)."""
+    s = data.summary or {}
+    fr = s.get("flight_result") or s.get("result") or {}
+    rows: list[tuple[str, str]] = [("mission", data.directory.name)]
+    outcome = s.get("outcome") or fr.get("phase") or (data.state or {}).get("state") or "?"
+    if not data.summary:
+        outcome = f"{outcome} (unfinished)"
+    rows.append(("outcome", str(outcome)))
+    if data.plan is not None:
+        rows.append(("scene", str(data.plan.scene_name or data.plan.scene_path or "?")))
+        rows.append(("vehicles", str(len(data.plan.vehicles))))
+        rows.append(("planned mission time", f"{data.plan.max_time_s:.1f} s"))
+        rows.append(("planned length", f"{sum(v.trajectory.length_m() for v in data.plan.vehicles):.0f} m"))
+    mt = [float(np.nanmax(t.mission_t_s)) for t in data.tracks.values()
+          if np.isfinite(t.mission_t_s).any()]
+    if mt:
+        rows.append(("mission time flown", f"{max(mt):.1f} s"))
+    span = [float(t.t_s[-1]) for t in data.tracks.values() if len(t.t_s)]
+    if span:
+        rows.append(("wall time (telemetry)", f"{max(span):.0f} s"))
+    rows.append(("flown length", f"{sum(t.flown_length_m for t in data.tracks.values()):.0f} m"))
+    taken = s.get("captures_taken", fr.get("captures_taken"))
+    planned = s.get("captures_planned", fr.get("captures_planned"))
+    if taken is None:
+        taken = len(data.captures)
+    if planned is None and data.plan is not None:
+        planned = sum(len(v.captures) for v in data.plan.vehicles)
+    rows.append(("captures taken/planned", f"{taken} / {planned if planned is not None else '?'}"))
+    _, dsep = flown_separation(data.tracks)
+    dmin = float(np.nanmin(dsep)) if np.isfinite(dsep).any() else math.nan
+    rows.append(("min separation flown", f"{dmin:.1f} m (d_safe {data.d_safe_m:g} m)"
+                 if math.isfinite(dmin) else "n/a"))
+    if data.plan is not None:
+        _, pd = planned_separation(data.plan)
+        if len(pd):
+            rows.append(("min separation planned", f"{float(np.min(pd)):.1f} m"))
+    errs = np.concatenate([t.tracking_error_m for t in data.tracks.values()]) \
+        if data.tracks else np.zeros(0)
+    errs = errs[np.isfinite(errs)]
+    if len(errs):
+        rows.append(("tracking RMS/p95/max",
+                     f"{math.sqrt(float(np.mean(errs ** 2))):.2f} / {_pct(errs, 95):.2f} / "
+                     f"{float(np.max(errs)):.2f} m"))
+    cerr = np.array([_f(c.get("position_error_m")) for c in data.captures])
+    if np.isfinite(cerr).any():
+        rows.append(("capture pos. error p95", f"{_pct(cerr, 95):.2f} m"))
+    if s.get("jerk_energy") is not None:
+        rows.append(("jerk energy (telemetry)", f"{_f(s['jerk_energy']):.1f} m^2/s^5"))
+    used = [float(t.battery_pct[np.isfinite(t.battery_pct)][0] -
+                  t.battery_pct[np.isfinite(t.battery_pct)][-1])
+            for t in data.tracks.values() if np.isfinite(t.battery_pct).sum() > 1]
+    if used:
+        rows.append(("battery used (max)", f"{max(used):.1f} %"))
+    if rlm and rlm.get("ok"):
+        rows.append(("coverage before/after", f"{rlm['coverage_before']:.1%} / "
+                     f"{rlm['coverage_after']:.1%} (h' >= {rlm['good_h']:g})"))
+    warnings = sum(1 for e in data.events if e.get("level") in ("warning", "error")
+                   or e.get("kind") in ("separation", "failsafe", "hold", "deadman", "fence"))
+    rows.append(("events (warnings)", f"{len(data.events)} ({warnings})"))
+    if s.get("error"):
+        rows.append(("error", str(s["error"])[:80]))
+    return rows
+
+
+def per_vehicle_rows(data: MissionData) -> list[list[str]]:
+    """Header + one row per vehicle for the HTML table."""
+    head = ["vehicle", "flown m", "planned m", "captures", "tracking RMS m", "max m", "battery %"]
+    rows = [head]
+    by_cap: dict[str, int] = {}
+    for c in data.captures:
+        by_cap[str(c.get("vehicle"))] = by_cap.get(str(c.get("vehicle")), 0) + 1
+    ids = sorted(set(data.tracks) | {v.id for v in (data.plan.vehicles if data.plan else [])})
+    for vid in ids:
+        tr = data.tracks.get(vid)
+        vp = None
+        if data.plan is not None:
+            vp = next((v for v in data.plan.vehicles if v.id == vid), None)
+        e = tr.tracking_error_m[np.isfinite(tr.tracking_error_m)] if tr is not None else \
+            np.zeros(0)
+        b = tr.battery_pct[np.isfinite(tr.battery_pct)] if tr is not None else np.zeros(0)
+        rows.append([
+            vid,
+            f"{tr.flown_length_m:.0f}" if tr is not None else "-",
+            f"{vp.trajectory.length_m():.0f}" if vp is not None else "-",
+            f"{by_cap.get(vid, 0)} / {len(vp.captures) if vp is not None else '?'}",
+            f"{math.sqrt(float(np.mean(e ** 2))):.2f}" if len(e) else "-",
+            f"{float(np.max(e)):.2f}" if len(e) else "-",
+            f"{b[0]:.0f} -> {b[-1]:.0f}" if len(b) else "-",
+        ])
+    return rows
+
+
+# ---- RLM before / after -------------------------------------------------------------------
+def rlm_before_after(data: MissionData) -> dict[str, Any]:
+    """Loss maps before and after the mission (see the module doc). Returns a dict with ``ok``
+    and, when ok, ``before``/``after`` (planner.rlm.LossMap), coverage figures, ``n_views``,
+    ``buildings`` (trimesh); otherwise ``reason``."""
+    plan = data.plan
+    if plan is None:
+        return {"ok": False, "reason": data.plan_error or "no plan"}
+    from planner.errors import PlannerError
+    from planner.evaluate import plan_params, scene_of_plan
+    from planner.mission_prep import build_recon
+    from planner.rlm import loss_map
+
+    try:
+        params = plan_params(plan)
+        scene = scene_of_plan(plan, params)
+        samples, camera, _vis, recon = build_recon(scene, params)
+    except (PlannerError, ValueError, OSError) as err:
+        return {"ok": False, "reason": f"scene not available: {err}"}
+    pts = np.asarray(samples.points)
+    lo, hi = pts[:, :2].min(axis=0), pts[:, :2].max(axis=0)
+    extent = np.array([lo, hi])
+    before_h = np.asarray(recon.h_prime, dtype=float).copy()
+    cov_before = float(recon.coverage_fraction())
+    before = loss_map(samples, before_h, params.rlm, params.recon, camera.d_max_m, extent)
+    n = 0
+    source = "manifest"
+    poses = []
+    for c in data.captures:
+        p = [_f(c.get(f"actual_{k}_m")) for k in ("e", "n", "u")]
+        if not all(math.isfinite(x) for x in p):
+            p = [_f(c.get(f"planned_{k}_m")) for k in ("e", "n", "u")]
+        yaw = math.radians(_f(c.get("heading_deg")))
+        pitch = math.radians(_f(c.get("gimbal_pitch_deg")))
+        if all(math.isfinite(x) for x in [*p, yaw, pitch]):
+            poses.append((np.asarray(p), yaw, pitch))
+    if not poses and not data.captures:
+        source = "plan (no capture manifest)"
+        poses = [(np.asarray(c.pos_enu, dtype=float), float(c.yaw_rad),
+                  float(c.gimbal_pitch_rad)) for v in plan.vehicles for c in v.captures]
+    for p, yaw, pitch in poses:
+        recon.commit(p, yaw, pitch)
+        n += 1
+    after = loss_map(samples, np.asarray(recon.h_prime, dtype=float), params.rlm, params.recon,
+                     camera.d_max_m, extent)
+    return {"ok": True, "before": before, "after": after, "coverage_before": cov_before,
+            "coverage_after": float(recon.coverage_fraction()), "n_views": n,
+            "source": source, "good_h": params.recon.good_h,
+            "buildings": _buildings_of(scene)}
+
+
+def _buildings_of(scene: Any) -> Any:
+    b = scene.buildings_mesh  # a property of planner.scene.Scene (a method in early versions)
+    return b() if callable(b) else b
+
+
+def scene_buildings(data: MissionData) -> Any | None:
+    """The plan's buildings mesh for the trajectory views, or None."""
+    if data.plan is None:
+        return None
+    from planner.errors import PlannerError
+    from planner.evaluate import plan_params, scene_of_plan
+
+    try:
+        return _buildings_of(scene_of_plan(data.plan, plan_params(data.plan)))
+    except (PlannerError, ValueError, OSError) as err:
+        log.debug("no scene for the report: %s", err)
+        return None
+
+
+# ---- the report ---------------------------------------------------------------------------
+def build_report(mission_dir: str | Path, rlm: bool = True) -> Path:
+    """Write ``report.png`` and ``report.html`` into ``mission_dir``; returns the PNG's path.
+
+    Raises ReportError when the directory is not a mission directory or the files cannot be
+    written. Never raises for missing parts (no plan, no telemetry, an unfinished mission): the
+    report says what is missing.
+    """
+    from daemon import fig_report
+
+    data = load_mission(mission_dir)
+    rl: dict[str, Any] = {"ok": False, "reason": "skipped (--no-rlm)"}
+    if rlm:
+        try:
+            rl = rlm_before_after(data)
+        except Exception as err:  # a report must not fail a finished mission
+            log.warning("RLM for the report failed: %s", err, exc_info=True)
+            rl = {"ok": False, "reason": f"failed: {type(err).__name__}: {err}"}
+    buildings = rl.get("buildings") if rl.get("ok") else scene_buildings(data)
+    rows = summary_figures(data, rl)
+    png = data.directory / REPORT_PNG
+    try:
+        png_bytes = fig_report.render_png(data, rl, rows, buildings)
+        fig_report.write_atomic_bytes(png, png_bytes)
+        html = fig_report.render_html(data, rows, per_vehicle_rows(data), png_bytes, rl)
+        fig_report.write_atomic_bytes(data.directory / REPORT_HTML, html.encode("utf-8"))
+    except OSError as err:
+        raise ReportError(data.directory, f"cannot write the report ({err})") from err
+    log.info("report written to %s", png)
+    return png

@@ -1,0 +1,207 @@
+"""The daemon's mission state machine, table-driven.
+
+States (shown in every status)::
+
+    IDLE -> PLANNING -> PLANNED -> PREFLIGHT -> TAKEOFF -> EXECUTING <-> PAUSED -> RETURNING
+         -> LANDED,  and ABORTED / FAILED
+
+RETURNING covers both the return legs and landing (the per-vehicle states and the fleet phase say
+which). ABORTED is where an aborted mission ends once the fleet is down (abort = hold, then return
+and land; while that happens the state is RETURNING with ``aborting`` set). FAILED: planning,
+connection, preflight or flight failed; ``reason`` says why.
+
+Two kinds of input drive it:
+
+- operator commands (``plan``, ``start``, ``pause``, ``resume``, ``abort``, ``return``, ``land``):
+  looked up in ``COMMAND_TABLE``; a command that does not fit the current state raises
+  ``CommandRejected`` with the reason, and nothing changes;
+- internal events (``planned``, ``plan_failed``, fleet phase changes, ``landed``, ``failed``):
+  looked up in ``EVENT_TABLE``; an event that does not fit is logged and ignored (the returned
+  ``Transition`` says so), never raised: the fleet is the truth about the aircraft.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+from daemon.errors import CommandRejected
+
+log = logging.getLogger(__name__)
+
+
+class MissionState(StrEnum):
+    IDLE = "IDLE"
+    PLANNING = "PLANNING"
+    PLANNED = "PLANNED"
+    PREFLIGHT = "PREFLIGHT"
+    TAKEOFF = "TAKEOFF"
+    EXECUTING = "EXECUTING"
+    PAUSED = "PAUSED"
+    RETURNING = "RETURNING"
+    LANDED = "LANDED"
+    ABORTED = "ABORTED"
+    FAILED = "FAILED"
+
+
+S = MissionState
+VERBS = ("plan", "start", "pause", "resume", "abort", "return", "land")
+TERMINAL = frozenset({S.LANDED, S.ABORTED, S.FAILED})
+#: States in which vehicles may be armed or flying (a signal must bring them down).
+FLYING = frozenset({S.PREFLIGHT, S.TAKEOFF, S.EXECUTING, S.PAUSED, S.RETURNING})
+_IDLE_LIKE = frozenset({S.IDLE, S.PLANNED, *TERMINAL})
+
+# (state, verb) -> next state. Absent pairs are refused with REFUSAL_REASONS[verb].
+COMMAND_TABLE: dict[tuple[MissionState, str], MissionState] = {
+    **{(st, "plan"): S.PLANNING for st in _IDLE_LIKE},
+    (S.PLANNED, "start"): S.PREFLIGHT,
+    (S.EXECUTING, "pause"): S.PAUSED,
+    (S.PAUSED, "resume"): S.EXECUTING,
+    **{(st, "abort"): S.RETURNING for st in (S.PREFLIGHT, S.TAKEOFF, S.EXECUTING, S.PAUSED)},
+    **{(st, "return"): S.RETURNING for st in (S.TAKEOFF, S.EXECUTING, S.PAUSED)},
+    **{(st, "land"): S.RETURNING for st in (S.TAKEOFF, S.EXECUTING, S.PAUSED, S.RETURNING)},
+}
+
+REFUSAL_REASONS: dict[str, str] = {
+    "plan": "can only plan while no mission is planning or flying",
+    "start": "needs a finished plan and no mission in progress (state PLANNED)",
+    "pause": "can only pause an executing mission",
+    "resume": "can only resume a paused mission",
+    "abort": "nothing to abort: no mission is preparing or flying (or it is already returning)",
+    "return": "can only return home while the fleet is flying the mission",
+    "land": "can only land while the fleet is in the air",
+}
+
+_ACTIVE = (S.PREFLIGHT, S.TAKEOFF, S.EXECUTING, S.PAUSED, S.RETURNING)
+
+# (state, event) -> next state.
+EVENT_TABLE: dict[tuple[MissionState, str], MissionState] = {
+    (S.PLANNING, "planned"): S.PLANNED,
+    (S.PLANNING, "plan_failed"): S.FAILED,
+    (S.PLANNING, "plan_cancelled"): S.IDLE,
+    (S.PREFLIGHT, "takeoff"): S.TAKEOFF,
+    (S.TAKEOFF, "executing"): S.EXECUTING,
+    (S.PAUSED, "executing"): S.EXECUTING,
+    (S.EXECUTING, "paused"): S.PAUSED,  # the fleet paused itself (separation, fence, lost link)
+    (S.TAKEOFF, "paused"): S.PAUSED,
+    **{(st, "returning"): S.RETURNING for st in (S.TAKEOFF, S.EXECUTING, S.PAUSED)},
+    **{(st, "failed"): S.FAILED for st in _ACTIVE},
+    **{(st, "landed"): S.LANDED for st in _ACTIVE},
+    **{(st, "aborted"): S.ABORTED for st in _ACTIVE},
+}
+EVENTS = tuple(sorted({e for _, e in EVENT_TABLE}))
+
+
+@dataclass(frozen=True)
+class Transition:
+    """What happened: ``applied`` False means the input did not fit and nothing changed."""
+
+    before: MissionState
+    after: MissionState
+    trigger: str
+    applied: bool
+    reason: str = ""
+
+
+@dataclass
+class StateMachine:
+    """The mission state with its guards. ``clock`` gives wall time for ``since_unix``."""
+
+    clock: Callable[[], float] = time.time
+    state: MissionState = S.IDLE
+    reason: str = ""
+    aborting: bool = False
+    since_unix: float = field(default=0.0)
+    history: list[Transition] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.since_unix = self.clock()
+
+    def check(self, verb: str) -> MissionState:
+        """The state ``verb`` would lead to; raises ``CommandRejected`` if it does not fit."""
+        if verb not in VERBS:
+            raise CommandRejected(verb, f"unknown command; known: {', '.join(VERBS)}",
+                                  self.state.value)
+        nxt = COMMAND_TABLE.get((self.state, verb))
+        if nxt is None:
+            raise CommandRejected(verb, REFUSAL_REASONS[verb], self.state.value)
+        return nxt
+
+    def command(self, verb: str, reason: str = "") -> Transition:
+        """Apply an operator command or raise ``CommandRejected`` (state unchanged)."""
+        nxt = self.check(verb)
+        return self._move(nxt, verb, reason or f"command {verb}",
+                          aborting=(verb == "abort") or (self.aborting and nxt is S.RETURNING))
+
+    def event(self, name: str, reason: str = "") -> Transition:
+        """Apply an internal event; one that does not fit changes nothing (logged)."""
+        nxt = EVENT_TABLE.get((self.state, name))
+        if name == "landed" and self.aborting and nxt is S.LANDED:
+            nxt = S.ABORTED
+        if nxt is None:
+            if name not in EVENTS:
+                raise ValueError(f"unknown state-machine event {name!r}")
+            log.debug("event %s ignored in state %s", name, self.state.value)
+            return Transition(self.state, self.state, name, False,
+                              f"event {name} does not apply in state {self.state.value}")
+        return self._move(nxt, name, reason or name,
+                          aborting=self.aborting and nxt in (S.RETURNING, S.PAUSED))
+
+    def _move(self, nxt: MissionState, trigger: str, reason: str, aborting: bool) -> Transition:
+        before = self.state
+        tr = Transition(before, nxt, trigger, True, reason)
+        self.state = nxt
+        self.reason = reason
+        self.aborting = aborting
+        if nxt is not before:
+            self.since_unix = self.clock()
+            log.info("mission state %s -> %s (%s)", before.value, nxt.value, reason)
+        self.history.append(tr)
+        del self.history[:-200]
+        return tr
+
+    @property
+    def flying(self) -> bool:
+        return self.state in FLYING
+
+
+# Fleet phase (fleet.flight.FleetMission.phase) -> state-machine event.
+PHASE_EVENTS: dict[str, str | None] = {
+    "idle": None,
+    "connecting": None,
+    "preflight": None,
+    "takeoff": "takeoff",
+    "executing": "executing",
+    "paused": "paused",
+    "returning": "returning",
+    "landing": "returning",
+    "landed": "landed",
+    "aborted": "aborted",
+    "failed": "failed",
+}
+
+
+def vehicle_state(v: dict[str, object]) -> str:
+    """A per-vehicle state word from a FleetMission snapshot entry.
+
+    Uses the fleet's own ``state`` when it gives one; otherwise derives it:
+    ``lost`` (no link), ``in_air``/``offboard``/``hold``/``landing``/``returning`` from the flight
+    mode, ``armed``, ``on_ground``.
+    """
+    given = v.get("state")
+    if isinstance(given, str) and given:
+        return given
+    if v.get("link_ok") is False:
+        return "lost"
+    mode = str(v.get("flight_mode") or "").lower()
+    if v.get("in_air"):
+        for word in ("offboard", "hold", "land", "return", "takeoff"):
+            if word in mode:
+                return {"land": "landing", "return": "returning"}.get(word, word)
+        return "in_air"
+    if v.get("armed"):
+        return "armed"
+    return "on_ground"

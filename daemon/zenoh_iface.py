@@ -1,0 +1,354 @@
+"""The daemon's zenoh side: one session, the key space, publishers, queryables, liveliness.
+
+Key space (all under ``reconfleet/<fleet_id>/``, JSON payloads with a ``schema`` field; the full
+reference with example payloads is in the README):
+
+- ``status``            put at ``daemon.status_rate_hz`` (>= 2 Hz) and on every state change;
+                         also a queryable answering the latest status at once (late joiners);
+- ``vehicles/<id>/telemetry``  put at ``daemon.telemetry_rate_hz`` (>= 10 Hz) while connected;
+- ``mission/progress``  put at ``daemon.progress_rate_hz`` and on changes;
+- ``events``            reliable, ``CongestionControl.BLOCK``: never dropped;
+- ``plan``              queryable: the current plan file (``reconfleet.plan/1`` JSON);
+- ``cmd/<verb>``        queryables (one declaration on ``cmd/**``): see ``daemon.commands``;
+- ``alive/daemon``, ``alive/vehicles/<id>``  liveliness tokens.
+
+Threading: zenoh calls the callbacks on its own threads. The status and plan queryables answer
+from immutable bytes swapped in by the loop (no loop round trip); command queries are handed to
+the asyncio loop with ``loop.call_soon_threadsafe`` and answered there (``reply`` and ``drop`` run
+in a worker thread, so the loop never blocks and the Query is released as soon as it is
+answered). Opening, closing, undeclaring and every BLOCK put run through ``asyncio.to_thread``.
+Every callback catches and logs its exceptions.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+
+from daemon.config import ZenohConfig
+from daemon.errors import DaemonError
+
+log = logging.getLogger(__name__)
+
+STATUS_SCHEMA = "reconfleet.status/1"
+TELEMETRY_SCHEMA = "reconfleet.telemetry/1"
+PROGRESS_SCHEMA = "reconfleet.progress/1"
+EVENT_SCHEMA = "reconfleet.event/1"
+
+
+@dataclass(frozen=True)
+class KeySpace:
+    """Every key the daemon uses for one fleet."""
+
+    fleet_id: str
+
+    @property
+    def root(self) -> str:
+        return f"reconfleet/{self.fleet_id}"
+
+    @property
+    def status(self) -> str:
+        return f"{self.root}/status"
+
+    def telemetry(self, vehicle_id: str) -> str:
+        return f"{self.root}/vehicles/{vehicle_id}/telemetry"
+
+    @property
+    def telemetry_all(self) -> str:
+        return f"{self.root}/vehicles/*/telemetry"
+
+    @property
+    def progress(self) -> str:
+        return f"{self.root}/mission/progress"
+
+    @property
+    def events(self) -> str:
+        return f"{self.root}/events"
+
+    @property
+    def plan(self) -> str:
+        return f"{self.root}/plan"
+
+    def cmd(self, verb: str) -> str:
+        return f"{self.root}/cmd/{verb}"
+
+    @property
+    def cmd_all(self) -> str:
+        return f"{self.root}/cmd/**"
+
+    @property
+    def alive_daemon(self) -> str:
+        return f"{self.root}/alive/daemon"
+
+    def alive_vehicle(self, vehicle_id: str) -> str:
+        return f"{self.root}/alive/vehicles/{vehicle_id}"
+
+    @property
+    def alive_all(self) -> str:
+        return f"{self.root}/alive/**"
+
+
+def dumps(obj: Any) -> bytes:
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False, default=_json_default).encode()
+
+
+def _json_default(o: Any) -> Any:
+    tolist = getattr(o, "tolist", None)
+    if callable(tolist):
+        return tolist()
+    if hasattr(o, "item"):
+        return o.item()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def session_config(zc: ZenohConfig, extra: dict[str, Any] | None = None,
+                   listen: bool = True) -> zenoh.Config:
+    """A zenoh Config from ours: file first, then mode, endpoints, scouting off, lease, extra.
+
+    Multicast and gossip scouting are always off: nothing reaches beyond the configured
+    endpoints. ``listen=False`` gives a client-side session that only connects.
+    """
+    try:
+        conf = zenoh.Config.from_file(zc.config_file) if zc.config_file else zenoh.Config()
+    except zenoh.ZError as err:
+        raise DaemonError(f"zenoh config file {zc.config_file}: {err}") from err
+    entries: dict[str, Any] = {
+        "mode": zc.mode,
+        "listen/endpoints": list(zc.listen) if listen else [],
+        "connect/endpoints": list(zc.connect),
+        "scouting/multicast/enabled": False,
+        "scouting/gossip/enabled": False,
+        "transport/link/tx/lease": zc.lease_ms,
+        "transport/link/tx/keep_alive": zc.keep_alive,
+    }
+    entries.update(extra or {})
+    for key, value in entries.items():
+        try:
+            conf.insert_json5(key, json.dumps(value))
+        except zenoh.ZError as err:
+            # The value may hold a password: name the key only.
+            raise DaemonError(f"zenoh config {key}: invalid value ({type(err).__name__})") from err
+    return conf
+
+
+@dataclass
+class PendingCommand:
+    """A command query handed from a zenoh thread to the loop. Answer it with ``reply``."""
+
+    query: zenoh.Query | None
+    verb: str
+    payload: bytes | None
+    t_rx_unix: float
+    valid_key: bool = True
+    _answered: bool = field(default=False, repr=False)
+
+
+class DaemonZenoh:
+    """The daemon's session and everything declared on it."""
+
+    def __init__(self, zc: ZenohConfig, fleet_id: str, vehicle_ids: list[str],
+                 extra_entries: dict[str, Any] | None = None) -> None:
+        self.keys = KeySpace(fleet_id)
+        self._zc = zc
+        self._extra = extra_entries or {}
+        self._vehicle_ids = list(vehicle_ids)
+        self._session: zenoh.Session | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._pubs: dict[str, zenoh.Publisher] = {}
+        self._decls: list[Any] = []
+        self._vehicle_tokens: dict[str, zenoh.LivelinessToken] = {}
+        self._status_bytes: bytes = dumps({"schema": STATUS_SCHEMA, "state": "STARTING"})
+        self._plan_bytes: bytes | None = None
+        self._commands: asyncio.Queue[PendingCommand] = asyncio.Queue()
+        self._events: asyncio.Queue[bytes] = asyncio.Queue()
+        self.on_command_queued: Callable[[], None] | None = None
+
+    # ---- lifetime -------------------------------------------------------------------------
+    async def open(self) -> None:
+        self._loop = asyncio.get_running_loop()
+        conf = session_config(self._zc, self._extra)
+        try:
+            self._session = await asyncio.to_thread(zenoh.open, conf)
+        except zenoh.ZError as err:
+            raise DaemonError(f"cannot open the zenoh session ({self._zc.mode}, listen "
+                              f"{self._zc.listen}, connect {self._zc.connect}): {err}") from err
+        await asyncio.to_thread(self._declare)
+        log.info("zenoh session %s open (%s, listen %s, connect %s), keys under %s/",
+                 self.zid, self._zc.mode, self._zc.listen, self._zc.connect, self.keys.root)
+
+    def _declare(self) -> None:
+        s = self._session
+        assert s is not None
+        js = zenoh.Encoding.APPLICATION_JSON
+        drop, block = zenoh.CongestionControl.DROP, zenoh.CongestionControl.BLOCK
+        self._pubs["status"] = s.declare_publisher(self.keys.status, encoding=js,
+                                                   congestion_control=drop)
+        self._pubs["progress"] = s.declare_publisher(self.keys.progress, encoding=js,
+                                                     congestion_control=drop)
+        self._pubs["events"] = s.declare_publisher(
+            self.keys.events, encoding=js, congestion_control=block,
+            priority=zenoh.Priority.INTERACTIVE_HIGH, reliability=zenoh.Reliability.RELIABLE)
+        for vid in self._vehicle_ids:
+            self._pubs[f"tm/{vid}"] = s.declare_publisher(
+                self.keys.telemetry(vid), encoding=js, congestion_control=drop, express=True)
+        self._decls.append(s.declare_queryable(self.keys.status, self._on_status_query))
+        self._decls.append(s.declare_queryable(self.keys.plan, self._on_plan_query))
+        self._decls.append(s.declare_queryable(self.keys.cmd_all, self._on_cmd_query))
+        self._decls.append(s.liveliness().declare_token(self.keys.alive_daemon))
+
+    async def close(self) -> None:
+        """Undeclare everything and close the session (off the loop)."""
+        s, self._session = self._session, None
+        if s is None:
+            return
+        objs = [*self._vehicle_tokens.values(), *self._decls, *self._pubs.values()]
+        self._vehicle_tokens.clear()
+        self._decls.clear()
+        self._pubs.clear()
+
+        def _close() -> None:
+            for o in objs:
+                try:
+                    o.undeclare()
+                except Exception:  # already gone with a dying session
+                    log.debug("undeclare failed", exc_info=True)
+            s.close()
+
+        await asyncio.to_thread(_close)
+        while not self._commands.empty():  # answer what is left so no caller waits
+            pc = self._commands.get_nowait()
+            self._reply_sync(pc, False, b'{"ok":false,"error":"daemon shutting down"}')
+        log.info("zenoh session closed")
+
+    @property
+    def zid(self) -> str:
+        return str(self._session.zid()) if self._session is not None else ""
+
+    # ---- zenoh-thread callbacks -----------------------------------------------------------
+    def _on_status_query(self, query: zenoh.Query) -> None:
+        try:
+            query.reply(self.keys.status, self._status_bytes,
+                        encoding=zenoh.Encoding.APPLICATION_JSON)
+        except Exception:
+            log.exception("status query failed")
+        finally:
+            query.drop()
+
+    def _on_plan_query(self, query: zenoh.Query) -> None:
+        try:
+            data = self._plan_bytes
+            if data is None:
+                query.reply_err(dumps({"ok": False, "error": "no plan yet"}))
+            else:
+                query.reply(self.keys.plan, data, encoding=zenoh.Encoding.APPLICATION_JSON)
+        except Exception:
+            log.exception("plan query failed")
+        finally:
+            query.drop()
+
+    def _on_cmd_query(self, query: zenoh.Query) -> None:
+        try:
+            key = str(query.key_expr)
+            prefix = self.keys.root + "/cmd/"
+            verb = key[len(prefix):] if key.startswith(prefix) else ""
+            valid = bool(verb) and all(c not in verb for c in "*$/")
+            payload = query.payload.to_bytes() if query.payload is not None else None
+            pc = PendingCommand(query, verb if valid else key, payload, time.time(), valid)
+            loop = self._loop
+            if loop is None or loop.is_closed():
+                self._reply_sync(pc, False, b'{"ok":false,"error":"daemon not running"}')
+                return
+            loop.call_soon_threadsafe(self._enqueue, pc)
+        except Exception:
+            log.exception("command query failed")
+            query.drop()
+
+    def _enqueue(self, pc: PendingCommand) -> None:
+        self._commands.put_nowait(pc)
+        if self.on_command_queued is not None:
+            self.on_command_queued()
+
+    # ---- loop side ------------------------------------------------------------------------
+    async def next_command(self) -> PendingCommand:
+        return await self._commands.get()
+
+    async def reply(self, pc: PendingCommand, ok: bool, body: bytes) -> None:
+        """Answer a command (in a worker thread) and release its Query."""
+        await asyncio.to_thread(self._reply_sync, pc, ok, body)
+
+    def _reply_sync(self, pc: PendingCommand, ok: bool, body: bytes) -> None:
+        q, pc.query = pc.query, None
+        if q is None or pc._answered:
+            return
+        pc._answered = True
+        try:
+            if ok:
+                q.reply(q.key_expr, body, encoding=zenoh.Encoding.APPLICATION_JSON)
+            else:
+                q.reply_err(body, encoding=zenoh.Encoding.APPLICATION_JSON)
+        except Exception:
+            log.warning("could not reply to %s", pc.verb, exc_info=True)
+        finally:
+            q.drop()
+
+    def set_status(self, status: dict[str, Any], publish: bool = True) -> None:
+        """Remember the latest status (for the queryable) and publish it (DROP: never blocks)."""
+        data = dumps(status)
+        self._status_bytes = data
+        if publish:
+            self._put("status", data)
+
+    def set_plan(self, plan_bytes: bytes | None) -> None:
+        self._plan_bytes = plan_bytes
+
+    def publish_telemetry(self, vehicle_id: str, payload: dict[str, Any]) -> None:
+        self._put(f"tm/{vehicle_id}", dumps(payload))
+
+    def publish_progress(self, payload: dict[str, Any]) -> None:
+        self._put("progress", dumps(payload))
+
+    def publish_event(self, payload: dict[str, Any]) -> None:
+        """Queue an event; ``pump_events`` sends it reliably, in order, off the loop."""
+        self._events.put_nowait(dumps(payload))
+
+    def _put(self, name: str, data: bytes) -> None:
+        pub = self._pubs.get(name)
+        if pub is None:
+            return
+        try:
+            pub.put(data)
+        except zenoh.ZError:
+            log.debug("put %s failed", name, exc_info=True)
+
+    async def pump_events(self) -> None:
+        """Runs for the daemon's lifetime: sends queued events with BLOCK congestion control."""
+        while True:
+            data = await self._events.get()
+            await asyncio.to_thread(self._put, "events", data)
+
+    async def flush_events(self, timeout_s: float = 2.0) -> None:
+        """Send every queued event now (used at shutdown, after ``pump_events`` is cancelled)."""
+        deadline = time.monotonic() + timeout_s
+        while not self._events.empty() and time.monotonic() < deadline:
+            await asyncio.to_thread(self._put, "events", self._events.get_nowait())
+
+    async def set_vehicle_alive(self, vehicle_id: str, alive: bool) -> None:
+        s = self._session
+        if s is None:
+            return
+        if alive and vehicle_id not in self._vehicle_tokens:
+            tok = await asyncio.to_thread(s.liveliness().declare_token,
+                                          self.keys.alive_vehicle(vehicle_id))
+            self._vehicle_tokens[vehicle_id] = tok
+            log.info("vehicle %s liveliness token declared", vehicle_id)
+        elif not alive and vehicle_id in self._vehicle_tokens:
+            tok = self._vehicle_tokens.pop(vehicle_id)
+            await asyncio.to_thread(tok.undeclare)
+            log.info("vehicle %s liveliness token withdrawn", vehicle_id)

@@ -1,0 +1,503 @@
+"""FleetMission: fly a plan on the fleet (the object ``reconfleet fly`` and the daemon drive).
+
+Sequence of ``run()``: take off (every vehicle to its start point: the trajectory's position at
+t = 0, at rest above its launch point at its staggered altitude), stream the start point for more
+than a second, switch every vehicle to OFFBOARD (confirmed from telemetry), wait until all hover
+within ``hover_tolerance_m``, start the mission clock, stream the plan (captures included; the
+planned return legs are part of the trajectory), land every vehicle and wait until all are
+disarmed on the ground.
+
+Concurrency: one TaskGroup for the lifetime of ``run()`` holds the setpoint loop, the safety
+monitor, the telemetry logger and every camera action; cancelling ``run()`` cancels them all (and
+holds every airborne vehicle). The dead-man thread watches the setpoint loop.
+
+Commands (same loop, while ``run()`` runs): ``pause()`` / ``resume()`` (clock ramps), ``await
+hold()`` (pause, then PX4 Hold), ``await abort()`` (Hold now, then planned return and land),
+``await return_home()``, ``await land()``. The awaitable commands return once the mission has
+switched to the requested phase, not when the vehicles have landed; ``run()`` returns then.
+
+Planned return (abort / return home): every controllable vehicle climbs vertically to its own
+transit altitude (ordered as the vehicles are now, ``d_safe + margin`` apart), all fly level to
+above their launch points, descend to their start altitude, then land. Legs are synchronised
+(each leg starts when every vehicle finished the previous one), so the level legs never share an
+altitude. PX4 RTL is not used: it sends every vehicle to the same return altitude.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from fleet.captures import CameraControl, CaptureScheduler
+from fleet.clock import Clock
+from fleet.config import FleetConfig, VehicleConfig
+from fleet.deadman import DeadMan
+from fleet.errors import CommandFailed, ConnectionFailed, FleetError
+from fleet.flight_types import FlightEvent, FlightResult, TrackingStats, match_vehicles
+from fleet.monitor import MonitorEvent, SafetyMonitor, VehicleSample
+from fleet.preflight import preflight as run_preflight
+from fleet.records import MissionRecorder
+from fleet.setpoints import LegPath, SetpointGenerator, Trajectory, leg_duration_s
+from fleet.vehicle import Vehicle, ensure_thread_pool
+from planner.params import FlightTolerances, SafetyParams
+
+log = logging.getLogger(__name__)
+PHASES = ("idle", "connecting", "preflight", "takeoff", "executing", "paused", "returning",
+          "landing", "landed", "aborted", "failed")
+
+
+class FleetMission:
+    def __init__(self, plan: Any, fleet: FleetConfig, tol: FlightTolerances,
+                 safety: SafetyParams, recorder: MissionRecorder | None = None,
+                 clock: Clock | None = None) -> None:
+        self.plan = plan
+        self.fleet = fleet
+        self.tol = tol
+        self.safety = safety
+        self.recorder = recorder
+        self.clock = clock or Clock(pause_decel_s=tol.pause_decel_s,
+                                    resume_accel_s=tol.resume_accel_s)
+        self.pairs: list[tuple[Any, VehicleConfig]] = match_vehicles(plan, fleet)
+        self.ids = [vc.id for _, vc in self.pairs]
+        self.vplans = {vc.id: vp for vp, vc in self.pairs}
+        self.launch_enu = {vc.id: np.asarray(vc.launch_enu_m if vc.launch_enu_m is not None
+                                             else vp.launch_enu, dtype=np.float64)
+                           for vp, vc in self.pairs}
+        self.vehicles: dict[str, Vehicle] = {vc.id: Vehicle(vc, tol) for _, vc in self.pairs}
+        self.on_event: list[Callable[[FlightEvent], None]] = []
+        self.phase = "idle"
+        self.monitor = SafetyMonitor(self.ids, safety, tol)
+        self.cameras: dict[str, CameraControl] = {}
+        self.captures = CaptureScheduler(plan.origin, self.cameras, tol.capture_timeout_s,
+                                         record=recorder.capture if recorder else None)
+        for vid, vp in self.vplans.items():
+            self.captures.add_vehicle(vid, list(vp.captures))
+        self.deadman = DeadMan(list(self.vehicles.values()), tol.deadman_stall_s,
+                               on_trip=self._deadman_tripped_threadsafe)
+        self.generators: dict[str, SetpointGenerator] = {}
+        self.tracking = {vid: TrackingStats() for vid in self.ids}
+        self.events: list[FlightEvent] = []
+        # what the setpoint loop does per vehicle: None (not streaming), "hover", "plan", "return"
+        self.stream: dict[str, str | None] = dict.fromkeys(self.ids)
+        self.hover_enu: dict[str, np.ndarray] = {}
+        self.ctl_ok: dict[str, bool] = dict.fromkeys(self.ids, True)  # not taken by an operator
+        self.held_by_us: set[str] = set()
+        self.return_clock: Clock | None = None
+        self.return_paths: dict[str, Trajectory] = {}
+        self.return_gens: dict[str, SetpointGenerator] = {}
+        self._request: str | None = None
+        self._wake = asyncio.Event()
+        self._tg: asyncio.TaskGroup | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self.duration_s = max(float(vp.trajectory.duration_s) for vp in self.vplans.values())
+
+    # --- events and phase ----------------------------------------------------------------
+    @property
+    def mission_time_s(self) -> float:
+        return self.clock.mission_time_s
+
+    def emit(self, kind: str, message: str, vehicle_id: str | None = None,
+             level: int = logging.INFO, **data: Any) -> FlightEvent:
+        data.setdefault("mono_s", self.clock.now_s())
+        ev = FlightEvent(kind, message, vehicle_id, data, self.mission_time_s)
+        self.events.append(ev)
+        log.log(level, "%s%s", f"{vehicle_id}: " if vehicle_id else "", message)
+        if self.recorder is not None:
+            self.recorder.event(ev.as_dict())
+        for fn in list(self.on_event):
+            try:
+                fn(ev)
+            except Exception:
+                log.exception("on_event callback failed")
+        return ev
+
+    def set_phase(self, phase: str) -> None:
+        if phase not in PHASES:
+            raise ValueError(phase)
+        if phase == self.phase:
+            return
+        old, self.phase = self.phase, phase
+        self.emit("phase", f"phase {old} -> {phase}", phase=phase, previous=old)
+        if self.recorder is not None:
+            self.recorder.state(phase, self.mission_time_s)
+
+    # --- connect / preflight -------------------------------------------------------------
+    async def connect(self) -> None:
+        """Connect every vehicle (in parallel); ``ConnectionFailed`` names the ones missing."""
+        self._loop = asyncio.get_running_loop()
+        ensure_thread_pool(self.tol.thread_pool_size)
+        self.set_phase("connecting")
+        vs = list(self.vehicles.values())
+        res = await asyncio.gather(*(v.connect() for v in vs), return_exceptions=True)
+        errs = [(v, r) for v, r in zip(vs, res, strict=True) if isinstance(r, BaseException)]
+        if errs:
+            self.set_phase("failed")
+            for v, r in errs:
+                self.emit("connection_failed", str(r), v.id, logging.ERROR)
+            first = errs[0][1]
+            if len(errs) == 1 and isinstance(first, FleetError):
+                raise first
+            names = ", ".join(v.id for v, _ in errs)
+            raise ConnectionFailed(f"vehicles {names} did not connect: "
+                                   + "; ".join(str(r) for _, r in errs))
+        for v in vs:
+            v.add_listener(self._on_telemetry_change)
+        await asyncio.gather(*(v.wait_healthy() for v in vs))
+        await asyncio.gather(*(v.read_origin(self.plan.origin) for v in vs))
+        for v in vs:
+            assert v.frame is not None
+            self.generators[v.id] = SetpointGenerator(v.id, self.vplans[v.id].trajectory,
+                                                      v.frame)
+            self.cameras[v.id] = CameraControl(v)
+        await asyncio.gather(*(c.setup() for c in self.cameras.values()))
+        for vid, cam in self.cameras.items():
+            if cam.virtual and self.captures.per_vehicle[vid].captures:
+                self.emit("virtual_camera", f"no camera ({cam.reason}): captures will be "
+                          "recorded as virtual", vid, logging.WARNING)
+        self.emit("connected", f"connected {len(vs)} vehicles", origins={
+            v.id: v.origin.model_dump() if v.origin else None for v in vs})
+
+    async def preflight(self) -> None:
+        self.set_phase("preflight")
+        try:
+            await run_preflight(self.vehicles, self.launch_enu, self.plan.origin, self.tol)
+        except FleetError as err:
+            self.emit("preflight_failed", str(err), level=logging.ERROR,
+                      failures=getattr(err, "failures", {}))
+            self.set_phase("failed")
+            raise
+        self.emit("preflight_ok", "preflight passed on every vehicle")
+
+    def _on_telemetry_change(self, vid: str, stream: str, value: Any) -> None:
+        if stream == "status_text":
+            self.emit("status_text", f"{getattr(value, 'type', '')}: "
+                      f"{getattr(value, 'text', value)}", vid, logging.DEBUG)
+        elif stream == "flight_mode":
+            self.emit("flight_mode", f"flight mode {self.vehicles[vid].flight_mode}", vid,
+                      logging.DEBUG, flight_mode=self.vehicles[vid].flight_mode)
+
+    # --- commands ------------------------------------------------------------------------
+    def pause(self, reason: str = "operator") -> None:
+        active = self.return_clock if self.phase == "returning" else self.clock
+        if active is None or not active.started or active.paused:
+            return
+        active.pause()
+        if self.phase == "executing":
+            self.set_phase("paused")
+        self.emit("paused", f"pausing ({reason})", reason=reason)
+
+    def resume(self) -> None:
+        """Resume after a pause; re-enters offboard for vehicles we held. Raises
+        ``CommandFailed`` when a vehicle is not controllable or a safety condition holds."""
+        if self.phase not in ("paused", "returning"):
+            raise CommandFailed(f"cannot resume in phase {self.phase}")
+        blocking = self.monitor.blocking_reasons()
+        lost = [vid for vid in self.ids if not self.ctl_ok[vid] or
+                not self.vehicles[vid].link_ok]
+        if blocking or lost:
+            why = blocking + [f"{v} not under mission control" for v in lost]
+            raise CommandFailed("cannot resume: " + "; ".join(why))
+        if self._tg is None:
+            raise CommandFailed("cannot resume: the mission is not running")
+        self._tg.create_task(self._resume_task())
+
+    async def _resume_task(self) -> None:
+        if self.held_by_us:
+            await self._reenter_offboard(sorted(self.held_by_us))
+        active = self.return_clock if self.phase == "returning" else self.clock
+        if active is not None:
+            active.resume()
+        if self.phase == "paused":
+            self.set_phase("executing")
+        self.emit("resumed", "resuming")
+
+    async def hold(self, reason: str = "operator") -> None:
+        """Pause the clock, and once mission time stopped, PX4 Hold on every vehicle."""
+        self.pause(reason)
+        await asyncio.sleep(max(0.0, self.clock.ramp_end_s() - self.clock.now_s()))
+        await self._hold_all(f"hold ({reason})")
+
+    async def abort(self) -> None:
+        await self._hold_all("abort")
+        await self._ask("abort")
+
+    async def return_home(self) -> None:
+        await self._ask("return")
+
+    async def land(self) -> None:
+        await self._ask("land")
+
+    async def _ask(self, what: str) -> None:
+        if self.phase in ("landed", "aborted", "failed", "idle"):
+            raise CommandFailed(f"cannot {what} in phase {self.phase}")
+        self._request = what
+        self._wake.set()
+        for _ in range(200):
+            if self.phase in ("returning", "landing", "landed", "aborted", "failed"):
+                return
+            await asyncio.sleep(0.05)
+
+    async def _hold_all(self, why: str) -> None:
+        """PX4 Hold on every reachable vehicle at once; streaming stops first."""
+        self.clock.freeze()
+        if self.return_clock is not None:
+            self.return_clock.freeze()
+        targets = [vid for vid in self.ids if self.stream[vid] is not None]
+        for vid in targets:
+            self.stream[vid] = None
+        self.held_by_us.update(targets)
+        res = await asyncio.gather(*(self.vehicles[vid].hold() for vid in self.ids
+                                     if self.vehicles[vid].link_ok), return_exceptions=True)
+        bad = [str(r) for r in res if isinstance(r, BaseException)]
+        if self.phase == "executing":
+            self.set_phase("paused")
+        self.emit("hold", f"Hold commanded on every vehicle: {why}", level=logging.WARNING,
+                  failures=bad)
+
+    def _deadman_tripped_threadsafe(self, stall_start_s: float, results: dict[str, str]) -> None:
+        loop = self._loop
+        if loop is not None:
+            with contextlib.suppress(RuntimeError):
+                loop.call_soon_threadsafe(self._deadman_tripped, stall_start_s, results)
+
+    def _deadman_tripped(self, stall_start_s: float, results: dict[str, str]) -> None:
+        self.clock.freeze()
+        if self.return_clock is not None:
+            self.return_clock.freeze()
+        for vid in self.ids:
+            if self.stream[vid] is not None:
+                self.held_by_us.add(vid)
+            self.stream[vid] = None
+        if self.phase == "executing":
+            self.set_phase("paused")
+        self.emit("deadman", "event loop stalled: the dead-man commanded Hold on every "
+                  "vehicle", level=logging.WARNING, results=results,
+                  commanded_after_s=(self.deadman.trip_commanded_s or 0.0) - stall_start_s)
+        self.deadman.reset()
+
+    # --- the run ----------------------------------------------------------------------------
+    async def run(self) -> FlightResult:
+        if not self.generators:
+            raise FleetError("connect() first")
+        self._loop = asyncio.get_running_loop()
+        self.deadman.start()
+        try:
+            async with asyncio.TaskGroup() as tg:
+                self._tg = tg
+                loops = [tg.create_task(self._setpoint_loop(tg)),
+                         tg.create_task(self._monitor_loop()),
+                         tg.create_task(self._telemetry_loop())]
+                try:
+                    await self._sequence()
+                finally:
+                    for t in loops:
+                        t.cancel()
+        except BaseException as err:
+            if self.phase not in ("landed", "aborted"):
+                self.set_phase("failed")
+                self.emit("failed", f"mission failed: {err!r}", level=logging.ERROR)
+                await asyncio.shield(self._safe_stop())
+            raise
+        finally:
+            self._tg = None
+            self.deadman.stop()
+        return self.result()
+
+    async def _safe_stop(self) -> None:
+        with contextlib.suppress(Exception):
+            airborne = [v for v in self.vehicles.values() if v.in_air and v.link_ok]
+            await asyncio.gather(*(v.hold() for v in airborne), return_exceptions=True)
+
+    async def _sequence(self) -> None:
+        from fleet.flight_phases import fly_sequence
+        await fly_sequence(self)
+
+    async def _setpoint_loop(self, tg: asyncio.TaskGroup) -> None:
+        async for tick in self.clock.ticks(self.tol.setpoint_rate_hz, self.tol.late_tick_s):
+            self.deadman.beat()
+            if self.deadman.tripped:
+                continue
+            st = tick.state
+            rst = self.return_clock.state_at(tick.now_s) if self.return_clock else None
+            for vid, mode in self.stream.items():
+                if mode is None:
+                    continue
+                gen = self.generators[vid]
+                if mode == "hover":
+                    sp = gen.hold_at(self.hover_enu[vid], float(gen.trajectory.yaw(0.0, 0)))
+                elif mode == "return" and rst is not None:
+                    sp = self.return_gens[vid].at(rst)
+                else:
+                    sp = gen.at(st)
+                try:
+                    self.vehicles[vid].send_setpoint(sp)
+                except Exception as err:
+                    log.debug("%s: setpoint not sent: %s", vid, err)
+            if self.phase in ("executing", "paused") and self.clock.started:
+                for vid, kind, k in self.captures.due(st.tau_s):
+                    if self.stream.get(vid) == "plan" or kind == "trigger":
+                        tg.create_task(self.captures.run_action(self.vehicles[vid], kind, k,
+                                                                st.tau_s))
+
+    def samples(self) -> dict[str, VehicleSample]:
+        out: dict[str, VehicleSample] = {}
+        for vid, v in self.vehicles.items():
+            pv = v.pos_vel_enu()
+            if pv is None:
+                continue
+            fresh = v.age_s("position_velocity_ned") < self.tol.heartbeat_timeout_s
+            out[vid] = VehicleSample(vid, pv[0], pv[1], v.link_ok, v.gps_ok,
+                                     v.battery_pct if math.isfinite(v.battery_pct) else 100.0,
+                                     v.flight_mode, v.in_air, fresh)
+        return out
+
+    def planned_now(self) -> dict[str, np.ndarray]:
+        out: dict[str, np.ndarray] = {}
+        st = self.clock.state()
+        rst = self.return_clock.state() if self.return_clock else None
+        for vid, mode in self.stream.items():
+            if mode == "plan":
+                out[vid] = self.generators[vid].trajectory.position(
+                    min(max(st.tau_s, 0.0), self.generators[vid].trajectory.duration_s))
+            elif mode == "return" and rst is not None:
+                out[vid] = self.return_paths[vid].position(rst.tau_s)
+            elif mode == "hover":
+                out[vid] = self.hover_enu[vid]
+        return out
+
+    async def _monitor_loop(self) -> None:
+        period = 1.0 / self.tol.monitor_rate_hz
+        while True:
+            await asyncio.sleep(period)
+            now = self.clock.now_s()
+            for vid in self.ids:
+                self.monitor.expect_offboard[vid] = self.stream[vid] in ("plan", "return") \
+                    and self.vehicles[vid].setpoints_sent > 0 and vid not in self.held_by_us
+            samples = self.samples()
+            planned = self.planned_now()
+            fence = {k: p for k, p in planned.items() if self.stream[k] in ("plan", "return")}
+            events = self.monitor.check(self.mission_time_s, samples, fence, now)
+            for vid, p in planned.items():
+                s = samples.get(vid)
+                if s is not None and self.stream[vid] == "plan" and self.clock.started:
+                    self.tracking[vid].add(float(np.linalg.norm(s.pos_enu - p)))
+            for ev in events:
+                await self._act(ev)
+
+    async def _act(self, ev: MonitorEvent) -> None:
+        vid = ev.vehicles[0] if len(ev.vehicles) == 1 else None
+        lvl = logging.INFO if ev.action == "info" else logging.WARNING
+        self.emit(ev.kind, ev.message, vid, lvl, vehicles=list(ev.vehicles),
+                  action=ev.action, **ev.data)
+        if ev.kind == "left_offboard" and vid is not None:
+            self.ctl_ok[vid] = False  # never forced back to offboard
+            self.stream[vid] = None
+        if self.phase not in ("executing", "paused", "returning", "takeoff"):
+            return
+        if ev.action == "hold":
+            await self._hold_all(ev.message)
+        elif ev.action == "pause":
+            self.pause(ev.kind)
+
+    async def _telemetry_loop(self) -> None:
+        period = 1.0 / self.tol.telemetry_rate_hz
+        while True:
+            await asyncio.sleep(period)
+            if self.recorder is None:
+                continue
+            snap = self.snapshot()
+            for vid, vs in snap["vehicles"].items():
+                self.recorder.telemetry({"vehicle_id": vid, "t_s": snap["mission_time_s"],
+                                         "phase": snap["phase"], **vs})
+
+    async def _reenter_offboard(self, vids: list[str]) -> None:
+        """Stream the current position first, then OFFBOARD (vehicles we put in Hold)."""
+        for vid in vids:
+            pv = self.vehicles[vid].pos_vel_enu()
+            if pv is None:
+                raise CommandFailed("no position to resume from", vid)
+            self.hover_enu[vid] = pv[0]
+            self.stream[vid] = "hover"
+        await asyncio.sleep(self.tol.offboard_stream_first_s)
+        await asyncio.gather(*(self.vehicles[vid].start_offboard() for vid in vids))
+        for vid in vids:
+            self.stream[vid] = "return" if self.phase == "returning" else "plan"
+            self.held_by_us.discard(vid)
+
+    # --- planned return --------------------------------------------------------------------
+    def build_return(self, vids: list[str]) -> None:
+        """Synchronised climb / level / descend legs to above each launch point (plan ENU)."""
+        lim = self.plan_limits()
+        now = {vid: self.vehicles[vid].pos_vel_enu() for vid in vids}
+        pos: dict[str, np.ndarray] = {}
+        for vid, p in now.items():
+            if p is None:
+                raise CommandFailed("no position telemetry to plan the return from", vid)
+            pos[vid] = p[0]
+        order = sorted(vids, key=lambda v: float(pos[v][2]))
+        step = self.safety.d_safe_m + self.safety.separation_margin_m
+        base = max(float(pos[v][2]) for v in vids)
+        wps: dict[str, np.ndarray] = {}
+        for rank, vid in enumerate(order):
+            p0 = np.asarray(pos[vid], dtype=np.float64)
+            z_t = base + rank * step
+            start = np.asarray(self.vplans[vid].trajectory.position(0.0), dtype=np.float64)
+            home = self.launch_enu[vid]
+            wps[vid] = np.array([p0, [p0[0], p0[1], z_t], [home[0], home[1], z_t],
+                                 [home[0], home[1], start[2]]])
+        durs = []
+        for leg in range(3):
+            d = 1.0
+            for vid in vids:
+                w = wps[vid]
+                dz = w[leg + 1][2] - w[leg][2]
+                L = float(np.linalg.norm(w[leg + 1] - w[leg]))
+                v_max = lim.v_xy_mps if leg == 1 else (lim.v_up_mps if dz > 0 else lim.v_down_mps)
+                d = max(d, leg_duration_s(L, min(v_max, self.tol.return_speed_mps), lim.a_max_mps2))
+            durs.append(d)
+        for vid in vids:
+            yaw = self.vehicles[vid].yaw_rad
+            path = LegPath(wps[vid], durs, yaw if math.isfinite(yaw) else 0.0)
+            self.return_paths[vid] = path
+            frame = self.vehicles[vid].frame
+            assert frame is not None
+            self.return_gens[vid] = SetpointGenerator(vid, path, frame)
+        self.return_clock = Clock(self.clock.time_source, self.tol.pause_decel_s,
+                                  self.tol.resume_accel_s)
+
+    def plan_limits(self) -> Any:
+        from planner.params import PlannerParams
+        params = getattr(self.plan, "params", None) or {}
+        try:
+            return PlannerParams.model_validate(params).limits
+        except Exception:
+            return PlannerParams().limits
+
+    async def close(self) -> None:
+        """Release cameras, subscriptions and MAVSDK instances (call from ``finally``)."""
+        self.deadman.stop()
+        for cam in self.cameras.values():
+            cam.close()
+        for v in self.vehicles.values():
+            await v.close()
+
+    async def __aenter__(self) -> FleetMission:
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.close()
+
+    # --- results ---------------------------------------------------------------------------
+    def result(self) -> FlightResult:
+        from fleet.flight_types import build_result
+        return build_result(self)
+
+    def snapshot(self) -> dict[str, Any]:
+        from fleet.flight_types import build_snapshot
+        return build_snapshot(self)

@@ -1,0 +1,249 @@
+"""The phases of ``FleetMission.run()``: takeoff, offboard entry, hover, execute, return, land."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from fleet.errors import CommandFailed, FleetError
+from planner.frames import geodetic_to_enu
+
+if TYPE_CHECKING:
+    from fleet.flight import FleetMission
+
+log = logging.getLogger(__name__)
+
+
+# modes an RC pilot flies in: a vehicle switched into one of them is left to the pilot
+MANUAL_MODES = frozenset({"MANUAL", "ALTCTL", "POSCTL", "ACRO", "STABILIZED", "RATTITUDE"})
+
+
+class _Interrupted(Exception):
+    def __init__(self, request: str) -> None:
+        super().__init__(request)
+        self.request = request
+
+
+def _check_request(m: FleetMission) -> None:
+    if m._request is not None:
+        req, m._request = m._request, None
+        raise _Interrupted(req)
+
+
+async def _wait(m: FleetMission, cond: object, timeout_s: float, what: str,
+                interruptible: bool = True) -> None:
+    deadline = m.clock.now_s() + timeout_s
+    while not cond():  # type: ignore[operator]
+        if interruptible:
+            _check_request(m)
+        if m.clock.now_s() > deadline:
+            raise FleetError(f"{what} not reached within {timeout_s:.0f} s")
+        await asyncio.sleep(0.05)
+
+
+async def fly_sequence(m: FleetMission) -> None:
+    final = "landed"
+    try:
+        try:
+            await takeoff_all(m)
+            await enter_offboard(m)
+            await wait_hover(m)
+            m.clock.start()
+            m.set_phase("executing")
+            m.emit("clock_started", "mission clock started", duration_s=m.duration_s)
+            await execute(m)
+            m.emit("plan_complete", "end of the planned trajectories reached",
+                   captures_taken=m.captures.taken, captures_planned=m.captures.planned)
+        except _Interrupted as intr:
+            if intr.request in ("abort", "return"):
+                final = "aborted" if intr.request == "abort" else "landed"
+                try:
+                    await fly_return(m)
+                except _Interrupted as again:
+                    if again.request != "land":
+                        raise FleetError(f"unexpected request {again.request}") from None
+            elif intr.request != "land":
+                raise FleetError(f"unknown request {intr.request}") from None
+        await land_all(m, final)
+    finally:
+        m.deadman.disarm()
+
+
+async def takeoff_all(m: FleetMission) -> None:
+    m.set_phase("takeoff")
+    targets: dict[str, float] = {}
+    for vid, v in m.vehicles.items():
+        home = v.home_lla()
+        if home is None:
+            raise FleetError("home position unknown", vid)
+        home_enu = geodetic_to_enu(np.asarray(home), m.plan.origin)
+        start = np.asarray(m.vplans[vid].trajectory.position(0.0), dtype=np.float64)
+        rel = float(start[2] - home_enu[2])
+        if rel < 1.0:
+            raise FleetError(f"start point only {rel:.1f} m above home", vid)
+        targets[vid] = rel
+        m.hover_enu[vid] = start
+    await asyncio.gather(*(m.vehicles[vid].set_takeoff_altitude(h) for vid, h in targets.items()))
+    res = await asyncio.gather(*(m.vehicles[vid].arm() for vid in targets),
+                               return_exceptions=True)
+    bad = [r for r in res if isinstance(r, BaseException)]
+    if bad:
+        await asyncio.gather(*(v.disarm() for v in m.vehicles.values() if v.armed),
+                             return_exceptions=True)
+        raise bad[0]
+    m.emit("armed", "every vehicle armed")
+    res = await asyncio.gather(*(m.vehicles[vid].takeoff() for vid in targets),
+                               return_exceptions=True)
+    bad = [r for r in res if isinstance(r, BaseException)]
+    if bad:
+        raise bad[0]
+    m.emit("takeoff", "taking off", altitudes_m=targets)
+
+    def up() -> bool:
+        for vid in targets:
+            pv = m.vehicles[vid].pos_vel_enu()
+            if pv is None or abs(float(pv[0][2] - m.hover_enu[vid][2])) > 1.0 or \
+                    not m.vehicles[vid].in_air:
+                return False
+        return True
+
+    await _wait(m, up, m.tol.takeoff_timeout_s, "takeoff altitude")
+
+
+async def enter_offboard(m: FleetMission, vids: list[str] | None = None) -> None:
+    """Stream first (more than a second), then OFFBOARD, confirmed from telemetry."""
+    vids = list(m.ids) if vids is None else vids
+    for vid in vids:
+        m.stream[vid] = "hover"
+    await asyncio.sleep(m.tol.offboard_stream_first_s)
+    await asyncio.gather(*(m.vehicles[vid].start_offboard() for vid in vids))
+    m.deadman.arm()
+    m.emit("offboard", f"OFFBOARD on {', '.join(vids)}")
+
+
+async def wait_hover(m: FleetMission) -> None:
+    stable_since: list[float | None] = [None]
+
+    def hovering() -> bool:
+        ok = True
+        for vid in m.ids:
+            pv = m.vehicles[vid].pos_vel_enu()
+            if pv is None or float(np.linalg.norm(pv[0] - m.hover_enu[vid])) > \
+                    m.tol.hover_tolerance_m or float(np.linalg.norm(pv[1])) > \
+                    m.tol.hover_speed_max_mps:
+                ok = False
+        now = m.clock.now_s()
+        if not ok:
+            stable_since[0] = None
+            return False
+        t0 = stable_since[0]
+        if t0 is None:
+            stable_since[0] = t0 = now
+        return now - t0 >= 1.0
+
+    await _wait(m, hovering, m.tol.hover_timeout_s, "hover at the start points")
+    m.emit("hovering", "every vehicle hovers at its start point")
+    for vid in m.ids:
+        m.stream[vid] = "plan"
+
+
+async def execute(m: FleetMission) -> None:
+    while True:
+        _check_request(m)
+        st = m.clock.state()
+        done = st.tau_s >= m.duration_s and m.captures.all_triggered() and \
+            m.captures.inflight == 0
+        if done:
+            return
+        m._wake.clear()
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(m._wake.wait(), 0.1)
+
+
+async def fly_return(m: FleetMission) -> None:
+    m.set_phase("returning")
+    vids = [vid for vid in m.ids if m.ctl_ok[vid] and m.vehicles[vid].link_ok
+            and m.vehicles[vid].in_air]
+    skipped = [vid for vid in m.ids if vid not in vids and m.vehicles[vid].in_air]
+    if skipped:
+        m.emit("return_skipped", f"not returning {', '.join(skipped)} (not under mission "
+               "control: its autopilot failsafe or operator has it)", level=logging.WARNING)
+    if not vids:
+        return
+    m.build_return(vids)
+    need = [vid for vid in vids if m.stream[vid] is None or
+            m.vehicles[vid].flight_mode != "OFFBOARD"]
+    for vid in vids:
+        m.hover_enu[vid] = m.return_paths[vid].position(0.0)
+    if need:
+        await enter_offboard(m, need)
+    m.held_by_us.difference_update(vids)
+    assert m.return_clock is not None
+    m.return_clock.start()
+    for vid in vids:
+        m.stream[vid] = "return"
+    duration = max(p.duration_s for p in m.return_paths.values())
+    m.emit("return", f"flying the return legs ({duration:.0f} s)", duration_s=duration)
+    await _wait(m, lambda: m.return_clock is not None and
+                m.return_clock.mission_time_s >= duration + 0.5,
+                duration * 4 + m.tol.hover_timeout_s, "the end of the return legs")
+
+
+async def land_all(m: FleetMission, final: str) -> None:
+    m.set_phase("landing")
+    m.deadman.disarm()
+    for vid in m.ids:
+        m.stream[vid] = None
+    targets = [vid for vid in m.ids if m.vehicles[vid].link_ok and not (
+        not m.ctl_ok[vid] and m.vehicles[vid].flight_mode in MANUAL_MODES)]
+    others = [vid for vid in m.ids if vid not in targets]
+    if others:
+        m.emit("land_skipped", f"not commanding {', '.join(others)} to land (an RC pilot "
+               "flies it, or no link)", level=logging.WARNING)
+    res = await asyncio.gather(*(m.vehicles[vid].land() for vid in targets
+                                 if m.vehicles[vid].in_air), return_exceptions=True)
+    for r in res:
+        if isinstance(r, BaseException):
+            m.emit("land_failed", str(r), level=logging.ERROR)
+    ground_since: dict[str, float] = {}
+
+    def down() -> bool:
+        now = m.clock.now_s()
+        all_down = True
+        for vid in m.ids:
+            v = m.vehicles[vid]
+            if v.in_air:
+                all_down = False
+                continue
+            if v.armed:
+                all_down = False
+                t0 = ground_since.setdefault(vid, now)
+                if now - t0 > 4.0 and v.link_ok:
+                    ground_since[vid] = now + 1e9  # one disarm request
+                    m._tg.create_task(_disarm(m, vid)) if m._tg else None
+        return all_down
+
+    try:
+        await _wait(m, down, m.tol.land_timeout_s, "landing", interruptible=False)
+    except FleetError as err:
+        m.emit("land_timeout", str(err), level=logging.ERROR)
+        m.set_phase("failed")
+        return
+    m.emit("landed", "every vehicle landed and disarmed")
+    m.set_phase(final)
+
+
+async def _disarm(m: FleetMission, vid: str) -> None:
+    try:
+        await m.vehicles[vid].disarm()
+    except CommandFailed as err:
+        m.emit("disarm_failed", str(err), vid, logging.WARNING)
+
+
+def rms(values: list[float]) -> float:
+    return math.sqrt(sum(v * v for v in values) / len(values)) if values else math.nan

@@ -1,0 +1,229 @@
+"""The mission directory: everything a flight leaves behind, written so a crash loses nothing.
+
+Layout of ``<root>/<UTC yyyymmddTHHMMSSZ>-<label>/``:
+
+- ``plan.json`` (a copy of the plan flown, atomic), ``config.json`` (config snapshot, atomic);
+- ``events.jsonl``: one JSON object a line, flushed at every event;
+- ``telemetry-<vehicle>.jsonl``: per-vehicle telemetry in the plan frame (the caller decides the
+  rate, 10 Hz by default), flushed about every second;
+- ``captures.csv`` and ``captures.json``: the capture manifest (geotags), CSV appended and flushed
+  at each capture, JSON rewritten atomically;
+- ``state.json`` (atomic): the last phase and mission time, for crash recovery;
+- ``summary.json`` (atomic): written once at the end; its presence marks a finished mission.
+
+Atomic = written to a temporary file in the same directory, fsynced, then ``os.replace``d.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import logging
+import math
+import os
+import re
+import shutil
+import tempfile
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from fleet.errors import FleetError
+
+log = logging.getLogger(__name__)
+
+TERMINAL_STATES = frozenset({"landed", "aborted", "failed", "finished"})
+CAPTURE_FIELDS = (
+    "index", "vehicle", "mission_time_s", "planned_time_s", "utc_time",
+    "planned_lat", "planned_lon", "planned_alt_m",
+    "planned_e_m", "planned_n_m", "planned_u_m",
+    "actual_lat", "actual_lon", "actual_alt_m",
+    "actual_e_m", "actual_n_m", "actual_u_m",
+    "heading_deg", "gimbal_pitch_deg", "position_error_m", "virtual", "camera_result",
+)
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, np.generic):
+        return _jsonable(x.item())
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, Path):
+        return str(x)
+    return x
+
+
+def dumps(obj: Any) -> str:
+    """JSON with numpy values converted and non-finite floats as null."""
+    return json.dumps(_jsonable(obj), separators=(",", ":"))
+
+
+def write_atomic(path: Path, text: str) -> None:
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with _suppress():
+            os.unlink(tmp)
+        raise
+
+
+class _suppress:
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, *exc: object) -> bool:
+        return True
+
+
+def _label(s: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_-]+", "-", s).strip("-")[:40] or "mission"
+
+
+class MissionRecorder:
+    """Writes one mission directory. Use ``MissionRecorder.create(root, label)``."""
+
+    def __init__(self, directory: Path) -> None:
+        self.dir = Path(directory)
+        self._events: TextIO = open(self.dir / "events.jsonl", "a", encoding="utf-8")  # noqa: SIM115
+        self._telemetry: dict[str, TextIO] = {}
+        self._telemetry_flushed_s = time.monotonic()
+        self._captures_csv: TextIO | None = None
+        self._captures: list[dict[str, Any]] = []
+        self.finished = False
+
+    @classmethod
+    def create(cls, root_dir: str | Path, label: str = "mission") -> MissionRecorder:
+        root = Path(root_dir)
+        try:
+            root.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise FleetError(f"cannot create the missions directory {root}: {err}") from err
+        stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
+        base = f"{stamp}-{_label(label)}"
+        for k in range(1000):
+            d = root / (base if k == 0 else f"{base}-{k}")
+            try:
+                d.mkdir()
+            except FileExistsError:
+                continue
+            except OSError as err:
+                raise FleetError(f"cannot create the mission directory {d}: {err}") from err
+            log.info("mission directory %s", d)
+            return cls(d)
+        raise FleetError(f"cannot find a free mission directory name under {root}")
+
+    # --- one-shot files ------------------------------------------------------------------
+    def write_plan(self, plan: str | Path | dict[str, Any]) -> None:
+        dst = self.dir / "plan.json"
+        if isinstance(plan, dict):
+            write_atomic(dst, json.dumps(_jsonable(plan), indent=1))
+            return
+        tmp = self.dir / ".plan.json.tmp"
+        shutil.copyfile(plan, tmp)
+        os.replace(tmp, dst)
+
+    def write_config_snapshot(self, config: dict[str, Any]) -> None:
+        write_atomic(self.dir / "config.json", json.dumps(_jsonable(config), indent=1))
+
+    # --- streams -------------------------------------------------------------------------
+    def event(self, event: dict[str, Any]) -> None:
+        rec = {"utc": datetime.now(UTC).isoformat(timespec="milliseconds"), **event}
+        self._events.write(dumps(rec) + "\n")
+        self._events.flush()
+
+    def telemetry(self, record: dict[str, Any]) -> None:
+        """One telemetry record; ``record["vehicle_id"]`` chooses the per-vehicle file."""
+        vid = _label(str(record.get("vehicle_id", "fleet")))
+        f = self._telemetry.get(vid)
+        if f is None:
+            f = open(self.dir / f"telemetry-{vid}.jsonl", "a", encoding="utf-8")  # noqa: SIM115
+            self._telemetry[vid] = f
+        f.write(dumps(record) + "\n")
+        now = time.monotonic()
+        if now - self._telemetry_flushed_s >= 1.0:
+            self.flush()
+            self._telemetry_flushed_s = now
+
+    def capture(self, record: dict[str, Any]) -> None:
+        """One capture manifest row (fields: ``CAPTURE_FIELDS``)."""
+        row = {k: record.get(k) for k in CAPTURE_FIELDS}
+        self._captures.append(_jsonable(row))
+        if self._captures_csv is None:
+            path = self.dir / "captures.csv"
+            new = not path.exists()
+            self._captures_csv = open(path, "a", encoding="utf-8", newline="")  # noqa: SIM115
+            if new:
+                csv.writer(self._captures_csv).writerow(CAPTURE_FIELDS)
+        buf = io.StringIO()
+        csv.writer(buf).writerow(["" if row[k] is None else row[k] for k in CAPTURE_FIELDS])
+        self._captures_csv.write(buf.getvalue())
+        self._captures_csv.flush()
+        write_atomic(self.dir / "captures.json",
+                     json.dumps({"schema": "reconfleet.captures/1", "captures": self._captures},
+                                indent=1))
+
+    @property
+    def captures(self) -> list[dict[str, Any]]:
+        return list(self._captures)
+
+    def state(self, state: str, mission_time_s: float, **extra: Any) -> None:
+        write_atomic(self.dir / "state.json", json.dumps(_jsonable({
+            "state": state, "mission_time_s": mission_time_s,
+            "updated_utc": datetime.now(UTC).isoformat(timespec="milliseconds"), **extra})))
+
+    def flush(self) -> None:
+        for f in self._telemetry.values():
+            f.flush()
+        self._events.flush()
+
+    def finish(self, summary: dict[str, Any]) -> None:
+        if not self.captures and not (self.dir / "captures.json").exists():
+            write_atomic(self.dir / "captures.json",
+                         json.dumps({"schema": "reconfleet.captures/1", "captures": []}))
+        write_atomic(self.dir / "summary.json", json.dumps(_jsonable(summary), indent=1))
+        self.close()
+        self.finished = True
+
+    def close(self) -> None:
+        for f in [self._events, *self._telemetry.values(),
+                  *([self._captures_csv] if self._captures_csv else [])]:
+            with _suppress():
+                f.close()
+
+
+def find_unfinished(root_dir: str | Path) -> list[dict[str, Any]]:
+    """Missions under ``root_dir`` whose state is not terminal and that have no summary."""
+    root = Path(root_dir)
+    out: list[dict[str, Any]] = []
+    if not root.is_dir():
+        return out
+    for d in sorted(p for p in root.iterdir() if p.is_dir()):
+        if (d / "summary.json").exists():
+            continue
+        info: dict[str, Any] = {"path": str(d), "state": None, "mission_time_s": None}
+        try:
+            info.update(json.loads((d / "state.json").read_text(encoding="utf-8")))
+        except (OSError, ValueError):
+            if not (d / "events.jsonl").exists():
+                continue
+        if info.get("state") in TERMINAL_STATES:
+            continue
+        info["path"] = str(d)
+        out.append(info)
+    return out

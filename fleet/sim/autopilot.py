@@ -1,0 +1,368 @@
+"""The simulated PX4 commander/navigator: arming, modes, commands, offboard rules, failsafes.
+
+Time ``t`` is seconds since the vehicle booted (the simulator's clock). All positions are in the
+vehicle's own local NED frame (origin = its home = its EKF origin, ground at z = 0).
+
+PX4 behaviours reproduced (measured on SIH, see the exchange reference, or read from PX4's
+commander/failsafe sources):
+- OFFBOARD is refused (TEMPORARILY_REJECTED) while armed unless setpoints have been streaming for
+  more than 1 s; while DISARMED PX4 accepts it even with no setpoints (then arming is refused
+  until setpoints flow). We follow the measurement.
+- Offboard loss (no setpoint for COM_OF_LOSS_T) -> COM_OBL_RC_ACT: 0/1/2 "Position" fallback,
+  which without RC sinks at MPC_LAND_SPEED in POSCTL (as recorded) and returns to OFFBOARD by
+  itself when setpoints resume (clear condition "when the condition clears"); 3 Return, 4 Land,
+  5 Hold stay until a new mode command or disarm (PX4's "on mode change or disarm"). Values 6/7
+  (terminate/disarm) are simulated as Land: the simulator never drops a vehicle.
+- An operator mode switch (RC) changes the user intent: OFFBOARD is re-entered only on a new
+  DO_SET_MODE.
+- Data-link loss (no GCS heartbeat for COM_DL_LOSS_T) -> NAV_DLL_ACT (1 Hold, 2 Return, 3 Land).
+- GPS loss in the air -> LAND without position (descends, drifts with the wind).
+- Battery: COM_LOW_BAT_ACT at BAT_CRIT_THR (1 Return, 2 Land, 3 Return), Land at emergency.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from fleet.sim import failsafes, px4
+from fleet.sim import navigator as nav
+from fleet.sim.battery import Battery
+from fleet.sim.dynamics import Limits, Multicopter, Setpoint
+from fleet.sim.environment import Environment
+from fleet.sim.params import ParamStore
+from fleet.sim.px4 import Px4Mode
+from planner.params import SimParams
+
+ACCEPTED = px4.RESULT_ACCEPTED
+REJECTED = px4.RESULT_TEMPORARILY_REJECTED  # what PX4 answers for a denied arm/mode change
+OFFBOARD_STREAM_MIN_S = 1.0
+
+
+class Autopilot:
+    """Owns the airframe, battery and disturbances of one vehicle; stepped at a fixed rate."""
+
+    def __init__(self, params: SimParams, store: ParamStore, seed: int,
+                 statustext: Callable[[int, str], None]) -> None:
+        self.params = params
+        self.store = store
+        self.body = Multicopter(params)
+        self.env = Environment(params, seed)
+        self.battery = Battery(params)
+        self.say = statustext
+        self.mode = Px4Mode.LOITER
+        self.intended_mode = Px4Mode.LOITER
+        self.armed = False
+        self.landed = True
+        self.failsafe: str | None = None  # reason of an active failsafe
+        self._failsafe_clears = False  # True: leaves when the condition clears
+        self.operator_override = False
+        self.t = 0.0
+        # offboard setpoint stream
+        self.offboard_sp: Setpoint | None = None
+        self._sp_last_t = -math.inf
+        self._sp_stream_start_t = -math.inf
+        # mode targets
+        self._hold_ned = np.zeros(3)
+        self._hold_yaw = 0.0
+        self._takeoff_t = 0.0
+        self._takeoff_target_z = -2.5
+        self._rtl_phase = "climb"
+        self._ground_since: float | None = 0.0
+        self._landed_at: float | None = None
+        self._armed_at = 0.0
+        self.home_ned = np.zeros(3)
+        self.home_changed = False
+        # faults and health
+        self.gps_ok = True
+        self.speed_factor = 1.0
+        self.drift_vel_ned = np.zeros(3)
+        self._drift_offset = np.zeros(3)
+        self.gcs_last_t: float | None = None
+        self.dll_active = False
+        self.battery_level = 0  # 0 ok, 1 low, 2 critical, 3 emergency
+        self.booted = False
+
+    # ---------------------------------------------------------------- derived state
+    @property
+    def in_air(self) -> bool:
+        return not self.landed
+
+    @property
+    def landed_state(self) -> int:
+        if self.landed:
+            return px4.LANDED_ON_GROUND
+        if self.mode is Px4Mode.TAKEOFF:
+            return px4.LANDED_TAKEOFF
+        if self.mode is Px4Mode.LAND or (self.mode is Px4Mode.RTL and self._rtl_phase == "land"):
+            return px4.LANDED_LANDING
+        return px4.LANDED_IN_AIR
+
+    def offboard_available(self) -> bool:
+        loss_t = self.store.get("COM_OF_LOSS_T")
+        return (self.offboard_sp is not None and self.t - self._sp_last_t <= loss_t
+                and self._sp_last_t - self._sp_stream_start_t >= OFFBOARD_STREAM_MIN_S)
+
+    def setpoints_fresh(self) -> bool:
+        return self.t - self._sp_last_t <= self.store.get("COM_OF_LOSS_T")
+
+    def pos_est_ned(self) -> np.ndarray:
+        return self.body.state.pos_ned + self.env.gps_error_ned()
+
+    def health_ok(self) -> bool:
+        return self.booted and self.gps_ok
+
+    def prearm_ok(self) -> bool:
+        if not self.health_ok() or self.failsafe is not None:
+            return False
+        if self.mode is Px4Mode.OFFBOARD and not self.setpoints_fresh():
+            return False
+        return self.battery_level < 2
+
+    def system_status(self) -> int:
+        if not self.booted:
+            return px4.STATE_UNINIT
+        if self.armed:
+            return px4.STATE_CRITICAL if self.failsafe else px4.STATE_ACTIVE
+        if self.mode is Px4Mode.OFFBOARD and not self.setpoints_fresh():
+            return px4.STATE_UNINIT
+        return px4.STATE_STANDBY
+
+    # ---------------------------------------------------------------- inputs
+    def on_setpoint(self, sp: Setpoint) -> None:
+        if self.t - self._sp_last_t > self.store.get("COM_OF_LOSS_T"):
+            self._sp_stream_start_t = self.t
+        self._sp_last_t = self.t
+        self.offboard_sp = sp
+        if (self.failsafe == "offboard loss" and self._failsafe_clears
+                and self.intended_mode is Px4Mode.OFFBOARD):
+            self.say(px4.SEVERITY_INFO, "Failsafe cleared: offboard signal regained")
+            self.failsafe = None
+            self._set_mode(Px4Mode.OFFBOARD)
+
+    def on_gcs_heartbeat(self) -> None:
+        if self.dll_active:
+            self.say(px4.SEVERITY_INFO, "GCS connection regained")
+            self.dll_active = False
+        self.gcs_last_t = self.t
+
+    def arm(self, arm: bool, force: bool = False) -> int:
+        if arm:
+            if self.armed:
+                return ACCEPTED
+            if not force and not self.prearm_ok():
+                self.say(px4.SEVERITY_CRITICAL, "Arming denied: " + self._prearm_reason())
+                return REJECTED
+            self.armed = True
+            self._armed_at = self.t
+            self.home_ned = self.pos_est_ned().copy()
+            self.home_changed = True
+            self.say(px4.SEVERITY_INFO, "Armed by external command")
+            return ACCEPTED
+        if not self.armed:
+            return ACCEPTED
+        if self.in_air and not force:
+            self.say(px4.SEVERITY_CRITICAL, "Disarming denied: not landed")
+            return REJECTED
+        self._disarm("Disarmed by external command")
+        return ACCEPTED
+
+    def _prearm_reason(self) -> str:
+        if not self.booted:
+            return "system not ready"
+        if not self.gps_ok:
+            return "no valid global position"
+        if self.mode is Px4Mode.OFFBOARD and not self.setpoints_fresh():
+            return "offboard not available"
+        if self.battery_level >= 2:
+            return "low battery"
+        return "failsafe active"
+
+    def _disarm(self, why: str) -> None:
+        self.armed = False
+        self.failsafe = None
+        self.home_ned = self.pos_est_ned().copy()
+        self.home_changed = True
+        if self.mode is not Px4Mode.OFFBOARD:
+            self._set_mode(Px4Mode.LOITER)
+            self.intended_mode = Px4Mode.LOITER
+        self.say(px4.SEVERITY_INFO, why)
+
+    def takeoff(self, alt_amsl_m: float, home_alt_m: float) -> int:
+        if not self.armed:
+            self.say(px4.SEVERITY_CRITICAL, "Takeoff denied: disarmed")
+            return REJECTED
+        rel = self.store.get("MIS_TAKEOFF_ALT")
+        if not math.isnan(alt_amsl_m):
+            rel = alt_amsl_m - home_alt_m
+        self._takeoff_target_z = -max(rel, 1.0)
+        self.say(px4.SEVERITY_INFO, f"Using takeoff altitude: {rel:.1f} m")
+        return self.set_mode(Px4Mode.TAKEOFF)
+
+    def set_mode(self, mode: Px4Mode, by_operator: bool = False) -> int:
+        """A mode request (DO_SET_MODE, a NAV command, or an RC operator)."""
+        if mode is Px4Mode.OFFBOARD and self.armed and not self.offboard_available():
+            self.say(px4.SEVERITY_CRITICAL, "Switching to Offboard is currently not available")
+            return REJECTED
+        if mode is Px4Mode.TAKEOFF and not self.armed:
+            return REJECTED
+        self.intended_mode = mode
+        self.failsafe = None
+        self.operator_override = by_operator
+        self._set_mode(mode)
+        return ACCEPTED
+
+    def _set_mode(self, mode: Px4Mode) -> None:
+        s = self.body.state
+        if mode is not self.mode:
+            self._hold_ned = self.pos_est_ned().copy()
+            if self.landed:
+                self._hold_ned[2] = 0.0
+            self._hold_yaw = s.yaw_rad
+            if mode is Px4Mode.TAKEOFF:
+                self._takeoff_t = self.t
+                self._hold_ned[2] = 0.0
+            if mode is Px4Mode.RTL:
+                self._rtl_phase = "climb"
+        self.mode = mode
+
+    # ---------------------------------------------------------------- faults
+    def set_gps(self, ok: bool) -> None:
+        if ok == self.gps_ok:
+            return
+        self.gps_ok = ok
+        if not ok:
+            self.say(px4.SEVERITY_CRITICAL, "GPS lost: no valid global position")
+        else:
+            self.say(px4.SEVERITY_INFO, "GPS regained")
+
+    # ---------------------------------------------------------------- the step
+    def step(self, dt: float) -> None:
+        self.t += dt
+        p = self.params
+        if not self.booted and self.t >= p.boot_s:
+            self.booted = True
+        self.env.step(dt)
+        if self.armed:
+            failsafes.check(self)
+        sp = self._mode_setpoint()
+        limits = self._limits()
+        err = self.env.gps_error_ned() if self.gps_ok else None
+        if self.in_air and np.any(self.drift_vel_ned):
+            sp = self._dragged(sp, dt)
+        self.body.step(dt, sp, limits, self.armed,
+                       self.env.disturbance_acc_ned() if self.in_air else None, err)
+        self.battery.step(dt, self.armed, float(np.linalg.norm(self.body.state.vel_ned)))
+        self._land_detector()
+
+    def _dragged(self, sp: Setpoint, dt: float) -> Setpoint:
+        """The drift fault: whatever the mode asks, the target slides at drift_vel_ned.
+
+        The vehicle really moves (telemetry shows it) and nothing in its controller brings it
+        back: a vehicle that wanders off its commanded path.
+        """
+        self._drift_offset += self.drift_vel_ned * dt
+        pos = sp.pos_ned + self._drift_offset
+        vel = np.where(np.isnan(sp.vel_ned), 0.0, sp.vel_ned) + self.drift_vel_ned
+        return Setpoint(pos, vel, sp.acc_ned, sp.yaw_rad, sp.yaw_rate_rps)
+
+    def _limits(self) -> Limits:
+        st = self.store
+        lim = Limits(xy_p=st.get("MPC_XY_P"), z_p=st.get("MPC_Z_P"),
+                     vel_xy_max_mps=st.get("MPC_XY_VEL_MAX"),
+                     vel_up_max_mps=st.get("MPC_Z_VEL_MAX_UP"),
+                     vel_down_max_mps=st.get("MPC_Z_VEL_MAX_DN"),
+                     tilt_max_deg=st.get("MPC_TILTMAX_AIR"), speed_factor=self.speed_factor)
+        if self.mode is Px4Mode.RTL:
+            lim.vel_xy_max_mps = min(lim.vel_xy_max_mps, st.get("MPC_XY_CRUISE"))
+        return lim
+
+    def trigger(self, reason: str, mode: Px4Mode, clears: bool) -> None:
+        if self.failsafe == "gps loss" and reason != "gps loss":
+            return  # nothing better to do without a position
+        if self.mode is Px4Mode.LAND and self.failsafe is not None and mode is not Px4Mode.LAND:
+            return
+        self.failsafe = reason
+        self._failsafe_clears = clears
+        self.say(px4.SEVERITY_CRITICAL, f"Failsafe activated: {reason}")
+        self._set_mode(mode)
+
+    def _mode_setpoint(self) -> Setpoint:
+        m = self.mode
+        pos = self.pos_est_ned()
+        hold = Setpoint(pos_ned=self._hold_ned.copy(), yaw_rad=self._hold_yaw)
+        if not self.armed:
+            return Setpoint()
+        if m is Px4Mode.OFFBOARD:
+            return self.offboard_sp if self.offboard_sp is not None else hold
+        if m is Px4Mode.TAKEOFF:
+            return self._takeoff_setpoint(pos)
+        if m is Px4Mode.LAND or (m is Px4Mode.RTL and self._rtl_phase == "land"):
+            return self._land_setpoint(pos)
+        if m is Px4Mode.RTL:
+            return self._rtl_setpoint(pos)
+        if m is Px4Mode.POSCTL and self.failsafe is not None:
+            return nav.position_fallback_setpoint(self.store.get("MPC_LAND_SPEED"),
+                                                  self._hold_yaw)
+        if not self.gps_ok:
+            return Setpoint(vel_ned=np.array([0.0, 0.0, 0.0]), yaw_rad=self._hold_yaw)
+        if self.landed and m not in (Px4Mode.OFFBOARD,):
+            return Setpoint(pos_ned=np.array([pos[0], pos[1], 0.5]), yaw_rad=self._hold_yaw)
+        return hold
+
+    def _takeoff_setpoint(self, pos: np.ndarray) -> Setpoint:
+        p = self.params
+        t_climb = self.t - self._takeoff_t - p.spool_up_s
+        tko = self.store.get("MPC_TKO_SPEED")
+        target = self._takeoff_target_z
+        xy = self._hold_ned[:2]
+        if t_climb < 0:
+            return Setpoint(pos_ned=np.array([xy[0], xy[1], 0.5]), yaw_rad=self._hold_yaw)
+        z_sp = max(target, -tko * t_climb)
+        vz = -tko if z_sp > target else 0.0
+        if pos[2] <= target + 0.3 and not self.landed:
+            self.say(px4.SEVERITY_INFO, "Takeoff finished")
+            self._hold_ned = np.array([xy[0], xy[1], target])
+            self.mode = Px4Mode.LOITER
+            self.intended_mode = Px4Mode.LOITER
+        return Setpoint(pos_ned=np.array([xy[0], xy[1], z_sp]), vel_ned=np.array([0.0, 0.0, vz]),
+                        yaw_rad=self._hold_yaw)
+
+    def _land_setpoint(self, pos: np.ndarray) -> Setpoint:
+        return nav.land_setpoint(pos, self._hold_ned, self._hold_yaw,
+                                 self.store.get("MPC_Z_VEL_MAX_DN"),
+                                 self.store.get("MPC_LAND_SPEED"), self.gps_ok)
+
+    def _rtl_setpoint(self, pos: np.ndarray) -> Setpoint:
+        sp, phase = nav.rtl_setpoint(pos, self._rtl_phase, self._hold_ned, self.home_ned,
+                                     self.store.get("RTL_RETURN_ALT"), self._hold_yaw)
+        if phase == "land" and self._rtl_phase != "land":
+            self._hold_ned = np.array([self.home_ned[0], self.home_ned[1], pos[2]])
+        self._rtl_phase = phase
+        return sp
+
+    def _land_detector(self) -> None:
+        s = self.body.state
+        if self.landed:
+            if self.armed and s.pos_ned[2] < -0.3:
+                self.landed = False
+                self._ground_since = None
+            elif self.armed and self.t - self._armed_at > self.store.get("COM_DISARM_PRFLT") > 0:
+                self._disarm("Disarmed: no takeoff")
+            elif (self.armed and self._landed_at is not None
+                  and self.t - self._landed_at > self.store.get("COM_DISARM_LAND")):
+                self._landed_at = None
+                self._disarm("Disarmed after landing")
+            return
+        if self.body.on_ground:
+            if self._ground_since is None:
+                self._ground_since = self.t
+            elif self.t - self._ground_since >= self.params.land_detect_s:
+                self.landed = True
+                self._landed_at = self.t
+                self._armed_at = self.t  # preflight auto-disarm restarts too
+                self.say(px4.SEVERITY_INFO, "Landing detected")
+        else:
+            self._ground_since = None

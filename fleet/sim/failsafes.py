@@ -1,0 +1,66 @@
+"""The simulated autopilot's failsafes (PX4 commander semantics, see fleet.sim.autopilot).
+
+- GPS loss in the air, in a mode that needs a position -> LAND without position;
+- offboard loss: COM_OBL_RC_ACT 0/1/2 -> POSCTL fallback (clears when setpoints resume),
+  3 Return, 4 Land, 5 Hold, 6/7 Land (latched until a mode change);
+- data link loss (GCS heartbeat older than COM_DL_LOSS_T) -> NAV_DLL_ACT 1 Hold, 2 Return, 3 Land;
+- battery at BAT_CRIT_THR -> COM_LOW_BAT_ACT (1 Return, 2 Land, 3 Return), at BAT_EMERGEN_THR Land.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from fleet.sim import px4
+from fleet.sim.px4 import Px4Mode
+
+if TYPE_CHECKING:
+    from fleet.sim.autopilot import Autopilot
+
+POSITION_MODES = {Px4Mode.POSCTL, Px4Mode.LOITER, Px4Mode.TAKEOFF, Px4Mode.RTL,
+                  Px4Mode.OFFBOARD, Px4Mode.MISSION, Px4Mode.AUTO_READY, Px4Mode.LAND}
+
+
+def check(ap: Autopilot) -> None:
+    """Run every armed step: GPS, offboard, data link and battery failsafes."""
+    st = ap.store
+    if (not ap.gps_ok and ap.in_air and ap.failsafe != "gps loss"
+            and ap.mode in POSITION_MODES):
+        ap.trigger("gps loss", Px4Mode.LAND, clears=False)
+    if (ap.intended_mode is Px4Mode.OFFBOARD and ap.mode is Px4Mode.OFFBOARD
+            and not ap.setpoints_fresh()):
+        act = st.get_int("COM_OBL_RC_ACT")
+        if act in (0, 1, 2):
+            ap.trigger("offboard loss", Px4Mode.POSCTL, clears=True)
+        else:
+            target = {3: Px4Mode.RTL, 5: Px4Mode.LOITER}.get(act, Px4Mode.LAND)
+            ap.trigger("offboard loss", target, clears=False)
+    dll = st.get_int("NAV_DLL_ACT")
+    if (ap.gcs_last_t is not None and not ap.dll_active
+            and ap.t - ap.gcs_last_t > st.get("COM_DL_LOSS_T")):
+        ap.dll_active = True
+        ap.say(px4.SEVERITY_CRITICAL, "Connection to ground station lost")
+        if dll in (1, 2, 3) and ap.in_air:
+            target = {1: Px4Mode.LOITER, 2: Px4Mode.RTL, 3: Px4Mode.LAND}[dll]
+            ap.trigger("data link loss", target, clears=False)
+    _battery(ap)
+
+
+def _battery(ap: Autopilot) -> None:
+    st = ap.store
+    frac = ap.battery.remaining_pct / 100.0
+    level = (3 if frac <= st.get("BAT_EMERGEN_THR") else 2 if frac <= st.get("BAT_CRIT_THR")
+             else 1 if frac <= st.get("BAT_LOW_THR") else 0)
+    if level <= ap.battery_level:
+        return
+    ap.battery_level = level
+    act = st.get_int("COM_LOW_BAT_ACT")
+    if level == 1:
+        ap.say(px4.SEVERITY_WARNING, "Low battery level")
+    elif level == 2:
+        ap.say(px4.SEVERITY_CRITICAL, "Critical battery level")
+        if ap.in_air and act in (1, 2, 3):
+            ap.trigger("low battery", Px4Mode.LAND if act == 2 else Px4Mode.RTL, False)
+    elif ap.in_air and act in (1, 2, 3):
+        ap.say(px4.SEVERITY_CRITICAL, "Emergency battery level")
+        ap.trigger("low battery", Px4Mode.LAND, clears=False)

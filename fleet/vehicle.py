@@ -1,0 +1,405 @@
+"""One vehicle over MAVSDK 4 (the native ctypes binding): connection, telemetry, commands.
+
+Design (see /work/shared/reference/px4-mavsdk.md):
+- Each vehicle gets its own ``mavsdk.asyncio.Mavsdk`` (ground-station configuration) holding its
+  one connection, so the system that answers on a vehicle's URL is known to be that vehicle: a
+  wrong system id is reported with the URL it came from, and a vehicle that never answers is
+  named (``ConnectionFailed``) after ``connect_timeout_s``.
+- Telemetry: one subscription per stream on the synchronous plugin, whose callback (on MAVSDK's
+  thread) only stores the latest value and its arrival time. There is no queue at all, so nothing
+  accumulates when the event loop is slow or stalled, and the dead-man thread can read state.
+  Discrete streams (flight mode, armed, landed state, status text) are fanned out to listeners on
+  the event loop through ``call_soon_threadsafe``, on change only.
+- Link watch: the time of the last HEARTBEAT from the vehicle (MAVLink-direct subscription),
+  "lost" after ``heartbeat_timeout_s`` (1.5 s).
+- Blocking MAVSDK calls (commands, parameters) run in the loop's default executor (sized by
+  ``ensure_thread_pool``); offboard setpoints are sent directly (the call only queues a message).
+- Every subscription is released in ``close()`` (called from ``finally`` by the owner).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import concurrent.futures
+import contextlib
+import logging
+import math
+import time
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import numpy as np
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk, System
+from mavsdk.plugins.action import Action
+from mavsdk.plugins.mavlink_direct import MavlinkDirect
+from mavsdk.plugins.offboard import AccelerationNed, Offboard, PositionNedYaw, VelocityNedYaw
+from mavsdk.plugins.param import Param
+from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
+
+from fleet.config import VehicleConfig
+from fleet.errors import CommandFailed, ConnectionFailed, FleetError
+from fleet.setpoints import Setpoint
+from planner.frames import VehicleFrame
+from planner.params import FlightTolerances, GeoOrigin
+
+log = logging.getLogger(__name__)
+T = TypeVar("T")
+
+STREAMS = ("position", "position_velocity_ned", "attitude_euler", "battery", "flight_mode",
+           "health", "armed", "in_air", "landed_state", "status_text", "home")
+DISCRETE = frozenset({"flight_mode", "armed", "landed_state", "status_text", "in_air"})
+Listener = Callable[[str, str, Any], None]  # (vehicle_id, stream, value), on the event loop
+
+
+_mavsdk_log = logging.getLogger("mavsdk")
+_log_routed = False
+
+
+def route_mavsdk_logs() -> None:
+    """Send MAVSDK's own log lines (stdout by default) to the ``mavsdk`` Python logger."""
+    global _log_routed
+    if _log_routed:
+        return
+    from mavsdk.logging import LogLevel, log_subscribe
+
+    levels = {LogLevel.DEBUG: logging.DEBUG, LogLevel.INFO: logging.DEBUG,
+              LogLevel.WARN: logging.WARNING, LogLevel.ERROR: logging.ERROR}
+
+    def cb(level: Any, message: str, file: str | None, line: int) -> bool:
+        _mavsdk_log.log(levels.get(level, logging.INFO), "%s", message)
+        return True
+
+    log_subscribe(cb)
+    _log_routed = True
+
+
+def ensure_thread_pool(size: int) -> None:
+    """Give the running loop a default executor of ``size`` threads (MAVSDK calls block)."""
+    loop = asyncio.get_running_loop()
+    current = getattr(loop, "_default_executor", None)
+    if isinstance(current, concurrent.futures.ThreadPoolExecutor) and \
+            current._max_workers >= size:
+        return
+    loop.set_default_executor(concurrent.futures.ThreadPoolExecutor(
+        max_workers=size, thread_name_prefix="mavsdk"))
+
+
+class Vehicle:
+    """A vehicle: ``await connect()``, then telemetry properties and async commands."""
+
+    def __init__(self, config: VehicleConfig, tol: FlightTolerances,
+                 time_fn: Callable[[], float] = time.monotonic) -> None:
+        self.config = config
+        self.id = config.id
+        self.tol = tol
+        self._now = time_fn
+        self._mavsdk: Mavsdk | None = None
+        self._system: System | None = None
+        self._latest: dict[str, tuple[Any, float]] = {}
+        self._subs: list[tuple[Any, Callable[[Any], None], Any]] = []
+        self._listeners: list[Listener] = []
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self.last_heartbeat_s = -math.inf
+        self.origin: GeoOrigin | None = None
+        self.frame: VehicleFrame | None = None
+        self.telemetry: Telemetry | None = None
+        self.action: Action | None = None
+        self.offboard: Offboard | None = None
+        self.param: Param | None = None
+        self._direct: MavlinkDirect | None = None
+        self.setpoints_sent = 0
+
+    # --- connection ----------------------------------------------------------------------
+    async def connect(self, timeout_s: float | None = None) -> None:
+        timeout = self.tol.connect_timeout_s if timeout_s is None else timeout_s
+        self._loop = asyncio.get_running_loop()
+        route_mavsdk_logs()
+        cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+        self._mavsdk = Mavsdk(cfg)
+        try:
+            await self._mavsdk.add_any_connection(self.config.url)
+        except Exception as err:
+            raise ConnectionFailed(f"cannot open {self.config.url}: {err}", self.id) from err
+        deadline = self._now() + timeout
+        while True:
+            for s in await self._mavsdk.get_systems():
+                if not await s.has_autopilot():
+                    continue
+                sysid = await s.get_system_id()
+                if sysid != self.config.system_id:
+                    raise ConnectionFailed(
+                        f"{self.config.url} answered with system id {sysid}, expected "
+                        f"{self.config.system_id}", self.id)
+                self._system = s
+                break
+            if self._system is not None:
+                break
+            if self._now() > deadline:
+                raise ConnectionFailed(
+                    f"no autopilot answered on {self.config.url} (system id "
+                    f"{self.config.system_id}) within {timeout:.0f} s", self.id)
+            await asyncio.sleep(0.1)
+        raw = self._system._system
+        self.telemetry = Telemetry(raw)
+        self.action = Action(raw)
+        self.offboard = Offboard(raw)
+        self.param = Param(raw)
+        self._subscribe_all()
+        try:
+            self._direct = MavlinkDirect(raw)
+            h = self._direct.subscribe_message("HEARTBEAT", self._on_heartbeat)
+            self._subs.append((self._direct, self._direct.unsubscribe_message, h))
+        except Exception as err:  # pragma: no cover - depends on the library build
+            log.warning("%s: no MAVLink-direct heartbeat watch (%s); using telemetry age",
+                        self.id, err)
+        self.last_heartbeat_s = self._now()
+        log.info("%s: connected on %s (system id %d)", self.id, self.config.url,
+                 self.config.system_id)
+
+    def _on_heartbeat(self, msg: Any, _ud: Any) -> None:
+        if msg.system_id == self.config.system_id and msg.component_id == 1:
+            self.last_heartbeat_s = self._now()
+
+    def _subscribe_all(self) -> None:
+        tel = self.telemetry
+        assert tel is not None
+        for name in STREAMS:
+            sub = getattr(tel, f"subscribe_{name}")
+            unsub = getattr(tel, f"unsubscribe_{name}")
+            handle = sub(self._make_cb(name))
+            self._subs.append((tel, unsub, handle))
+
+    def _make_cb(self, name: str) -> Callable[[Any, Any], None]:
+        discrete = name in DISCRETE
+
+        def cb(value: Any, _ud: Any) -> None:
+            prev = self._latest.get(name)
+            self._latest[name] = (value, self._now())
+            if discrete and self._listeners and self._loop is not None and (
+                    name == "status_text" or prev is None or prev[0] != value):
+                with contextlib.suppress(RuntimeError):  # loop closed
+                    self._loop.call_soon_threadsafe(self._fan_out, name, value)
+        return cb
+
+    def _fan_out(self, name: str, value: Any) -> None:
+        for fn in list(self._listeners):
+            try:
+                fn(self.id, name, value)
+            except Exception:
+                log.exception("%s: telemetry listener failed", self.id)
+
+    def add_listener(self, fn: Listener) -> None:
+        self._listeners.append(fn)
+
+    async def close(self) -> None:
+        """Release every subscription and the MAVSDK instance (idempotent)."""
+        subs, self._subs = self._subs, []
+        for _plugin, unsub, handle in subs:
+            with contextlib.suppress(Exception):
+                unsub(handle)
+        self._listeners.clear()
+        m, self._mavsdk = self._mavsdk, None
+        if m is not None:
+            with contextlib.suppress(Exception):
+                await asyncio.get_running_loop().run_in_executor(None, m.destroy)
+
+    # --- latest values -------------------------------------------------------------------
+    def latest(self, name: str) -> Any:
+        v = self._latest.get(name)
+        return None if v is None else v[0]
+
+    def age_s(self, name: str) -> float:
+        v = self._latest.get(name)
+        return math.inf if v is None else self._now() - v[1]
+
+    @property
+    def link_ok(self) -> bool:
+        return self._now() - self.last_heartbeat_s < self.tol.heartbeat_timeout_s
+
+    @property
+    def flight_mode(self) -> str:
+        m = self.latest("flight_mode")
+        return "UNKNOWN" if m is None else FlightMode(int(m)).name
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.latest("armed"))
+
+    @property
+    def in_air(self) -> bool:
+        return bool(self.latest("in_air"))
+
+    @property
+    def landed_state(self) -> str:
+        s = self.latest("landed_state")
+        return "UNKNOWN" if s is None else LandedState(int(s)).name
+
+    @property
+    def battery_pct(self) -> float:
+        b = self.latest("battery")
+        return math.nan if b is None else float(b.remaining_percent)
+
+    @property
+    def gps_ok(self) -> bool:
+        h = self.latest("health")
+        return bool(h is not None and h.is_global_position_ok)
+
+    @property
+    def yaw_rad(self) -> float:
+        a = self.latest("attitude_euler")
+        return math.nan if a is None else math.radians(a.yaw_deg)
+
+    def pos_vel_ned(self) -> tuple[np.ndarray, np.ndarray] | None:
+        pv = self.latest("position_velocity_ned")
+        if pv is None:
+            return None
+        p, v = pv.position, pv.velocity
+        return (np.array([p.north_m, p.east_m, p.down_m]),
+                np.array([v.north_m_s, v.east_m_s, v.down_m_s]))
+
+    def pos_vel_enu(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Position and velocity in the plan frame (needs ``frame``)."""
+        pv = self.pos_vel_ned()
+        if pv is None or self.frame is None:
+            return None
+        return self.frame.ned_to_plan_enu(pv[0]), self.frame.vector_ned_to_enu(pv[1])
+
+    def lla(self) -> tuple[float, float, float] | None:
+        p = self.latest("position")
+        if p is None:
+            return None
+        return (float(p.latitude_deg), float(p.longitude_deg), float(p.absolute_altitude_m))
+
+    def home_lla(self) -> tuple[float, float, float] | None:
+        h = self.latest("home")
+        if h is None or not math.isfinite(h.latitude_deg):
+            return None
+        return (float(h.latitude_deg), float(h.longitude_deg), float(h.absolute_altitude_m))
+
+    # --- blocking calls in the executor --------------------------------------------------
+    async def _call(self, what: str, fn: Callable[[], T]) -> T:
+        try:
+            return await asyncio.get_running_loop().run_in_executor(None, fn)
+        except FleetError:
+            raise
+        except Exception as err:
+            raise CommandFailed(f"{what} failed: {err}", self.id) from err
+
+    def _need(self, plugin: T | None) -> T:
+        if plugin is None:
+            raise ConnectionFailed("not connected", self.id)
+        return plugin
+
+    async def wait_healthy(self, timeout_s: float | None = None) -> None:
+        """Until global position and home are OK, or ``FleetError`` naming what is missing."""
+        timeout = self.tol.health_timeout_s if timeout_s is None else timeout_s
+        deadline = self._now() + timeout
+        while True:
+            h = self.latest("health")
+            if h is not None and h.is_global_position_ok and h.is_home_position_ok \
+                    and self.home_lla() is not None:
+                return
+            if self._now() > deadline:
+                missing = ["telemetry"] if h is None else [
+                    n for n, ok in (("global position", h.is_global_position_ok),
+                                    ("home position", h.is_home_position_ok)) if not ok]
+                raise FleetError(f"not healthy within {timeout:.0f} s: no "
+                                 f"{', '.join(missing) or 'home'}", self.id)
+            await asyncio.sleep(0.1)
+
+    async def read_origin(self, plan_origin: GeoOrigin) -> GeoOrigin:
+        """Read the GPS global origin of the vehicle's local NED frame; sets ``frame``."""
+        tel = self._need(self.telemetry)
+        o = await self._call("reading the GPS global origin", tel.get_gps_global_origin)
+        if not all(math.isfinite(x) for x in (o.latitude_deg, o.longitude_deg, o.altitude_m)):
+            raise FleetError("the vehicle reports no GPS global origin", self.id)
+        self.origin = GeoOrigin(lat=o.latitude_deg, lon=o.longitude_deg, alt=o.altitude_m)
+        self.frame = VehicleFrame(plan_origin, self.origin)
+        return self.origin
+
+    async def arm(self) -> None:
+        await self._call("arm", self._need(self.action).arm)
+
+    async def disarm(self) -> None:
+        await self._call("disarm", self._need(self.action).disarm)
+
+    async def set_takeoff_altitude(self, rel_alt_m: float) -> None:
+        """Set and read back (PX4 takes about a second to apply it)."""
+        act = self._need(self.action)
+        await self._call("set takeoff altitude", lambda: act.set_takeoff_altitude(rel_alt_m))
+        deadline = self._now() + 5.0
+        while True:
+            got = await self._call("get takeoff altitude", act.get_takeoff_altitude)
+            if abs(float(got) - rel_alt_m) < 0.05:
+                return
+            if self._now() > deadline:
+                raise CommandFailed(f"takeoff altitude reads {got:.2f} m, set "
+                                    f"{rel_alt_m:.2f} m", self.id)
+            await asyncio.sleep(0.3)
+
+    async def takeoff(self) -> None:
+        await self._call("takeoff", self._need(self.action).takeoff)
+
+    async def land(self) -> None:
+        await self._call("land", self._need(self.action).land)
+
+    async def hold(self) -> None:
+        await self._call("hold", self._need(self.action).hold)
+
+    async def return_to_launch(self) -> None:
+        await self._call("return to launch", self._need(self.action).return_to_launch)
+
+    async def get_param(self, name: str, kind: str = "int") -> float:
+        p = self._need(self.param)
+        fn = p.get_param_int if kind == "int" else p.get_param_float
+        return float(await self._call(f"reading {name}", lambda: fn(name)))
+
+    async def set_param(self, name: str, value: float, kind: str = "int") -> None:
+        p = self._need(self.param)
+        if kind == "int":
+            await self._call(f"setting {name}", lambda: p.set_param_int(name, int(value)))
+        else:
+            await self._call(f"setting {name}", lambda: p.set_param_float(name, float(value)))
+
+    # --- offboard ------------------------------------------------------------------------
+    def send_setpoint(self, sp: Setpoint) -> None:
+        """Position + velocity + acceleration feed-forward + yaw (degrees), vehicle NED."""
+        off = self._need(self.offboard)
+        p, v, a = sp.pos_ned, sp.vel_ned, sp.acc_ned
+        yaw = sp.yaw_deg
+        off.set_position_velocity_acceleration_ned(
+            PositionNedYaw(float(p[0]), float(p[1]), float(p[2]), yaw),
+            VelocityNedYaw(float(v[0]), float(v[1]), float(v[2]), yaw),
+            AccelerationNed(float(a[0]), float(a[1]), float(a[2])))
+        self.setpoints_sent += 1
+
+    async def start_offboard(self) -> None:
+        """Call only after streaming setpoints for > 1 s; confirms OFFBOARD in telemetry."""
+        if self.setpoints_sent == 0:
+            raise CommandFailed("offboard start without setpoints streaming", self.id)
+        await self._call("offboard start", self._need(self.offboard).start)
+        deadline = self._now() + self.tol.offboard_confirm_timeout_s
+        while self.flight_mode != "OFFBOARD":
+            if self._now() > deadline:
+                raise CommandFailed(f"not in OFFBOARD {self.tol.offboard_confirm_timeout_s:.0f}"
+                                    f" s after offboard start (mode {self.flight_mode})",
+                                    self.id)
+            await asyncio.sleep(0.05)
+
+    async def stop_offboard(self) -> None:
+        """Ends MAVSDK's setpoint stream; PX4 goes to Hold."""
+        await self._call("offboard stop", self._need(self.offboard).stop)
+
+    def emergency_hold_blocking(self) -> str:
+        """Thread-safe Hold for the dead-man: stop the setpoint stream and command Hold."""
+        results = []
+        for what, fn in (("offboard stop", self.offboard.stop if self.offboard else None),
+                         ("hold", self.action.hold if self.action else None)):
+            if fn is None:
+                continue
+            try:
+                fn()
+                results.append(f"{what} ok")
+            except Exception as err:
+                results.append(f"{what}: {err}")
+        return "; ".join(results)

@@ -1,0 +1,324 @@
+"""The paper's comparison plans (section 4.4), in the plan-file format: ``reconfleet baseline``.
+
+- ``oblique_plan``: oblique photography for a monocular camera: a lawnmower grid at a fixed
+  altitude (``top of the scene + oblique_height_m``), flown five times: nadir and four 45-degree
+  obliques (yaw 0, 90, 180, 270 deg). Line spacing and capture spacing give 70 % side and 80 %
+  forward overlap of the nadir ground footprint (``2 h tan(fov / 2)`` with h the height above the
+  ground); the obliques use the same spacing (their footprints are larger, so their overlap is
+  higher). The grid covers the buildings' footprint plus half the flight height on each side. The
+  vehicle flies each line at cruise speed without stopping, captures on the way, and stops at line
+  ends (rest-to-rest legs).
+- ``tsp_plan``: a Smith-style plan (Smith et al. 2018): greedy view selection over the candidate
+  viewpoints and the camera's direction set on the ADDITIVE heuristic h (eq. 5): a view's gain is
+  the sum over the points it sees of min(dh, h_goal - h)+ (h_goal: the h at which h' reaches
+  good_h) plus k7 per newly seen point (without it the first view has no pair and no gain);
+  stochastic greedy (each step evaluates ``tsp_sample`` random candidates), until the coverage
+  target, ``tsp_max_views`` or no gain; then a nearest-neighbour tour improved by 2-opt, flown
+  stopping at each view; legs whose straight line is not clear of the mesh follow the shortest
+  path on a roadmap of adjacent candidates.
+
+Both tours are cut into N consecutive pieces of about equal length (at leg boundaries), one per
+vehicle, as the paper did for fairness; each vehicle climbs from its start point, flies its piece,
+returns and descends to its start point. Separation between the pieces is NOT planned (the
+baselines have no notion of it): ``metrics.valid``/``reasons`` say whether the result keeps
+d_safe; ``reconfleet baseline`` writes the plan either way and prints the verdict.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
+
+from planner.errors import PlanningError
+from planner.params import PlannerParams
+from planner.planfile import Capture, Plan, VehiclePlan, plan_params_dict
+from planner.scene import Scene
+from planner.trajectory import PiecewiseQuintic, concatenate, min_jerk_through
+
+log = logging.getLogger(__name__)
+FloatArray = NDArray[np.float64]
+
+OBLIQUE_HEIGHT_M = 12.0  # above the top of the scene
+TSP_SAMPLE = 80
+TSP_MAX_VIEWS = 900
+
+
+@dataclass
+class Leg:
+    """Waypoints (k >= 2, 3) flown rest to rest; captures at fractions of the leg's arc length
+    (``at``, 0..1) with one heading and pitch (``yaw`` is also the heading along the leg)."""
+
+    pts: FloatArray
+    yaw: float
+    pitch: float
+    at: list[float]
+
+    @property
+    def length(self) -> float:
+        return float(np.linalg.norm(np.diff(self.pts, axis=0), axis=1).sum())
+
+
+def _fly(legs: list[Leg], limits: Any) -> tuple[PiecewiseQuintic, list[Capture]]:
+    trajs, caps, t_off = [], [], 0.0
+    for leg in legs:
+        yaw = np.full(len(leg.pts), leg.yaw)
+        tr = min_jerk_through(leg.pts, None, None, None, (0, 0, 0), (0, 0, 0), limits,
+                              yaw_rad=yaw, t_start_s=t_off)
+        if leg.at:
+            t, pos = tr.sample(0.05)
+            s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pos, axis=0), axis=1))])
+            total = max(s[-1], 1e-9)
+            for f in leg.at:
+                ts = float(np.interp(f * total, s, t))
+                caps.append(Capture(ts, tr.position(ts), float(tr.yaw(ts)), leg.pitch))
+        trajs.append(tr)
+        t_off = tr.duration_s
+    out = concatenate(trajs)
+    return out, caps
+
+
+def _split(legs: list[Leg], n: int) -> list[list[Leg]]:
+    lengths = np.array([lg.length for lg in legs])
+    mid = np.cumsum(lengths) - lengths / 2
+    total = max(float(lengths.sum()), 1e-9)
+    k = np.minimum((mid / total * n).astype(int), n - 1)
+    return [[lg for lg, kk in zip(legs, k, strict=True) if kk == i] for i in range(n)]
+
+
+def _starts(scene: Scene, params: PlannerParams, n: int, launch: FloatArray | None) -> FloatArray:
+    from planner.mission import launch_points
+
+    lp = launch_points(scene, n, launch)
+    sf = params.safety
+    return np.asarray(lp + np.column_stack([np.zeros((n, 2)), sf.start_alt_m
+                                           + np.arange(n) * sf.launch_stagger_m]))
+
+
+def _finish(scene: Scene, params: PlannerParams, launch: FloatArray, pieces: list[list[Leg]],
+            kind: str, t0: float, connect: Any) -> Plan:
+    from planner.evaluate import plan_metrics
+    from planner.mission_prep import build_recon
+    from planner.space import SafeSpace
+
+    n = len(pieces)
+    starts = _starts(scene, params, n, launch)
+    vehicles = []
+    for i, piece in enumerate(pieces):
+        legs = connect(starts[i], piece)
+        tr, caps = _fly(legs, params.limits)
+        vehicles.append(VehiclePlan(f"uav{i + 1}", launch[i].copy(), tr, caps))
+    plan = Plan(origin=scene.origin, scene_path=scene.source, scene_sha256=scene.sha256,
+                params=plan_params_dict(params, n_uavs=n, launch_enu=launch.tolist(),
+                                        baseline=kind, scene_ground_z_m=scene.ground_z_m),
+                vehicles=vehicles, metrics={}, scene_name=scene.name)
+    _, _, _, recon = build_recon(scene, params)
+    for v in vehicles:
+        for c in v.captures:
+            recon.commit(c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad)
+    space = SafeSpace(scene, params)
+    plan.metrics.update(plan_metrics(plan, params, space.clearance_m, float(space.error_bound_m),
+                                     recon=recon))
+    plan.metrics["planning_time_s"] = round(time.monotonic() - t0, 3)
+    plan.metrics["baseline"] = kind
+    return plan
+
+
+def oblique_plan(scene: Scene, params: PlannerParams, n_uavs: int = 3,
+                 launch_enu: FloatArray | None = None) -> Plan:
+    """Five-pass oblique photography, split into n_uavs pieces. See the module docstring."""
+    from planner.mission import launch_points
+
+    t0 = time.monotonic()
+    launch = launch_points(scene, n_uavs, launch_enu)
+    cam = params.camera
+    z = scene.top_z_m + OBLIQUE_HEIGHT_M
+    h = z - scene.ground_z_m
+    b = np.asarray(scene.buildings_mesh.bounds if len(scene.buildings_mesh.faces)
+                   else scene.bounds_m)
+    lo, hi = b[0, :2] - h / 2, b[1, :2] + h / 2
+    wa = 2 * h * math.tan(math.radians(cam.hfov_deg) / 2)  # along east-west lines (yaw 0)
+    wc = 2 * h * math.tan(math.radians(cam.vfov_deg) / 2)
+    line_gap, shot_gap = 0.3 * wc, 0.2 * wa
+    ys = np.arange(lo[1], hi[1] + 1e-6, line_gap)
+    legs: list[Leg] = []
+    for yaw_deg, pitch_deg in ((0, -90), (0, -45), (90, -45), (180, -45), (270, -45)):
+        for k, y in enumerate(ys):
+            a, c = (lo[0], hi[0]) if k % 2 == 0 else (hi[0], lo[0])
+            pts = np.array([[a, y, z], [c, y, z]])
+            n_shot = max(1, int(abs(c - a) // shot_gap))
+            legs.append(Leg(pts, math.radians(yaw_deg), math.radians(pitch_deg),
+                            list(np.linspace(0.0, 1.0, n_shot + 1))))
+    pieces = _split(legs, n_uavs)
+
+    def connect(start: FloatArray, piece: list[Leg]) -> list[Leg]:
+        y0 = piece[0].yaw if piece else 0.0
+        up = np.array([start[0], start[1], z])
+        out = [Leg(np.array([start, up]), y0, 0.0, [])]
+        cur = up
+        for lg in piece:
+            if np.linalg.norm(lg.pts[0] - cur) > 0.1:
+                out.append(Leg(np.array([cur, lg.pts[0]]), lg.yaw, 0.0, []))
+            out.append(lg)
+            cur = lg.pts[-1]
+        out.append(Leg(np.array([cur, up]), out[-1].yaw, 0.0, []))
+        out.append(Leg(np.array([up, start]), out[-1].yaw, 0.0, []))
+        return out
+
+    return _finish(scene, params, launch, pieces, "oblique", t0, connect)
+
+
+def _gains(recon: Any, pos: FloatArray, h_goal: float) -> FloatArray:
+    """Additive-heuristic gain of a view at pos for every direction (k,). Uses the ReconState's
+    internal geometry (planner.recon) so that the increments are exactly eq. 5's."""
+    vs = recon.visibility.view_set(pos)
+    if vs.size == 0:
+        return np.zeros(recon.camera.n_directions)
+    idx, u, d, c = recon._geometry(vs)
+    dh = recon._delta_h(idx, u, d, c)[0]
+    room = np.maximum(h_goal - recon.h[idx], 0.0)
+    per = np.minimum(dh, room) + recon.params.k7 * (recon._seen[idx] == 0)
+    fov = recon.camera.in_fov_offsets_all(vs.offsets)
+    return np.asarray(fov.astype(np.float64) @ per)
+
+
+def _roadmap(cands: FloatArray, space: Any, params: PlannerParams, step: float) -> Any:
+    tree = cKDTree(cands)
+    pairs = tree.query_pairs(1.8 * step, output_type="ndarray")
+    mids = (cands[pairs[:, 0]] + cands[pairs[:, 1]]) / 2
+    ok = np.asarray(space.clearance_m(mids)) - float(space.error_bound_m) >= params.safety.d_clear_m
+    pairs = pairs[ok]
+    w = np.linalg.norm(cands[pairs[:, 0]] - cands[pairs[:, 1]], axis=1)
+    m = len(cands)
+    g = coo_matrix((np.concatenate([w, w]), (np.concatenate([pairs[:, 0], pairs[:, 1]]),
+                                             np.concatenate([pairs[:, 1], pairs[:, 0]]))),
+                   shape=(m, m)).tocsr()
+    return tree, g
+
+
+def tsp_plan(scene: Scene, params: PlannerParams, n_uavs: int = 3,
+             launch_enu: FloatArray | None = None) -> Plan:
+    """Smith-style greedy views + 2-opt tour, stop at each view, split into n_uavs pieces."""
+    from planner.candidates import candidate_viewpoints, lattice_spacing_m
+    from planner.mission import launch_points
+    from planner.mission_prep import build_recon
+    from planner.space import SafeSpace
+
+    t0 = time.monotonic()
+    launch = launch_points(scene, n_uavs, launch_enu)
+    _, camera, _, recon = build_recon(scene, params)
+    space = SafeSpace(scene, params)
+    cands = np.asarray(candidate_viewpoints(scene, space, params), dtype=np.float64)
+    if len(cands) == 0:
+        raise PlanningError("no safe candidate viewpoint for the baseline")
+    rp = params.recon
+    h_goal = 2.0 / rp.k3 * math.atanh(min(rp.good_h / rp.h_max, 0.999))
+    rng = np.random.default_rng(params.seed)
+    yaw, pitch = camera.directions()
+    views: list[tuple[int, int]] = []
+    used: set[int] = set()
+    while len(views) < TSP_MAX_VIEWS and recon.coverage_fraction() < rp.target_fraction:
+        pick = rng.choice(len(cands), size=min(TSP_SAMPLE, len(cands)), replace=False)
+        best = (0.0, -1, -1)
+        for i in pick:
+            if int(i) in used:
+                continue
+            g = _gains(recon, cands[i], h_goal)
+            k = int(np.argmax(g))
+            if g[k] > best[0]:
+                best = (float(g[k]), int(i), k)
+        if best[1] < 0:
+            break
+        used.add(best[1])
+        recon.commit_direction(cands[best[1]], best[2])
+        views.append((best[1], best[2]))
+    pts = cands[[v[0] for v in views]]
+    order = _tour(pts, launch[0])
+    views = [views[i] for i in order]
+    step = float(lattice_spacing_m(scene, params))
+    tree, graph = _roadmap(cands, space, params, step)
+
+    def route(a: FloatArray, b: FloatArray) -> FloatArray:
+        s = np.linspace(0.0, 1.0, max(2, int(np.linalg.norm(b - a) / 0.5) + 1))[:, None]
+        line = a + s * (b - a)
+        if (np.asarray(space.clearance_m(line)) - float(space.error_bound_m)).min() \
+                >= params.safety.d_clear_m + 0.5:
+            return np.array([a, b])
+        ia, ib = int(tree.query(a)[1]), int(tree.query(b)[1])
+        _, pred = dijkstra(graph, indices=ia, return_predecessors=True)
+        path = [ib]
+        while path[-1] != ia and pred[path[-1]] >= 0:
+            path.append(int(pred[path[-1]]))
+        mid = cands[path[::-1]]
+        return np.vstack([a, mid[1:-1], b]) if len(mid) > 2 else np.array([a, b])
+
+    legs = [Leg(np.zeros((2, 3)), float(yaw[k]), float(pitch[k]), [1.0]) for _, k in views]
+    for lg, (i, _) in zip(legs, views, strict=True):
+        lg.pts = np.array([cands[i], cands[i]])
+    pieces = _split_views(legs, n_uavs)
+
+    def connect(start: FloatArray, piece: list[Leg]) -> list[Leg]:
+        out, cur, cur_yaw = [], start, piece[0].yaw if piece else 0.0
+        for lg in piece:
+            out.append(Leg(route(cur, lg.pts[-1]), lg.yaw, lg.pitch, [1.0]))
+            cur, cur_yaw = lg.pts[-1], lg.yaw
+        out.append(Leg(route(cur, start), cur_yaw, 0.0, []))
+        return out
+
+    log.info("tsp baseline: %d views, coverage %.3f", len(views), recon.coverage_fraction())
+    return _finish(scene, params, launch, pieces, "tsp", t0, connect)
+
+
+def _split_views(legs: list[Leg], n: int) -> list[list[Leg]]:
+    """n consecutive pieces of the tour of about equal length (tour length between views)."""
+    if not legs:
+        return [[] for _ in range(n)]
+    p = np.array([lg.pts[-1] for lg in legs])
+    step = np.concatenate([[0.0], np.linalg.norm(np.diff(p, axis=0), axis=1)])
+    cum = np.cumsum(step)
+    total = max(float(cum[-1]), 1e-9)
+    k = np.minimum((cum / total * n).astype(int), n - 1)
+    return [[lg for lg, kk in zip(legs, k, strict=True) if kk == i] for i in range(n)]
+
+
+def _tour(pts: FloatArray, start: FloatArray, max_s: float = 20.0) -> list[int]:
+    """Nearest-neighbour tour from ``start`` improved by 2-opt (open path), bounded in time."""
+    n = len(pts)
+    if n <= 2:
+        return list(range(n))
+    left = set(range(n))
+    cur = int(np.argmin(np.linalg.norm(pts - start, axis=1)))
+    order = [cur]
+    left.remove(cur)
+    while left:
+        rest = np.fromiter(left, dtype=np.int64)
+        nxt = int(rest[np.argmin(np.linalg.norm(pts[rest] - pts[cur], axis=1))])
+        order.append(nxt)
+        left.remove(nxt)
+        cur = nxt
+    o = np.array(order)
+    t_end = time.monotonic() + max_s
+    improved = True
+    while improved and time.monotonic() < t_end:
+        improved = False
+        for i in range(1, n - 1):
+            a, b = pts[o[i - 1]], pts[o[i]]
+            cs = pts[o[i + 1:]]  # candidate ends j = i+1 .. n-1 of the reversed run o[i..j]
+            ds = pts[o[i + 2:]]  # their successors (none for j = n-1: open path)
+            cd = np.append(np.linalg.norm(cs[:-1] - ds, axis=1), 0.0)
+            bd = np.append(np.linalg.norm(b - ds, axis=1), 0.0)
+            gain = np.linalg.norm(a - b) + cd - np.linalg.norm(a - cs, axis=1) - bd
+            j = int(np.argmax(gain))
+            if gain[j] > 1e-6:
+                jj = i + 1 + j
+                o[i:jj + 1] = o[i:jj + 1][::-1].copy()
+                improved = True
+    return [int(x) for x in o]

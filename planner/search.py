@@ -1,0 +1,378 @@
+"""The hybrid-A* path search of Sui et al. 2023 (section 3.3.2-3.3.3, Algorithm 1, eq. 14-18).
+
+One call of ``PathSearch.search`` extends one vehicle's trajectory from its current end state
+towards one task. Nodes are candidate viewpoints (V_candi); every node backtracks to a path whose
+continuous trajectory is known exactly: the parent's trajectory plus one quintic segment from the
+parent's end state (position, velocity, acceleration) to the node, ending with velocity along the
+chord at ``cruise_fraction`` of the speed limit and zero acceleration. So every path is C2
+(position, velocity, acceleration continuous) by construction and its time allocation respects the
+vehicle limits (``search_support.fit_segments``).
+
+Expansion of ``v_curr`` (the open-set node of lowest score): ``v_ext = v_curr + d_ext * u`` with u
+the unit end tangent of L_curr (the end velocity; at rest: towards the task); neighbours are the at
+most ``neighbours_k`` candidates nearest v_ext within r_neib (cKDTree), not closed. None there:
+the radius grows x1.5, up to 3 times; still none: a direct transit leg (no capture) of up to
+2 d_ext towards the task is tried; if that is unsafe the node is a dead end. A neighbour whose
+extended trajectory L_neib breaks a limit, comes closer than d_clear to the mesh (fast clearance
+minus its error bound and a sampling margin), or closer than d_safe (+ sampling margin) to another
+vehicle at the same time or to another vehicle's launch column, or from whose end state the
+vehicle could not brake to rest safely (``search_support.stop_segments``: so a search never ends
+in a dead end), is EXCLUDED (rho2 = inf means
+"never chosen", not a multiplication: W can be negative).
+
+Score, lower is better (eq. 18 without rho2):  W = W1 - b2 W2 - b3 W3 with
+
+- W1 = exp(b1 (J(L_pre) - J(L_start)) / J_norm), eq. 14. L_pre = L_neib plus a leg from v_neib to
+  the task's horizontal position at v_neib's height, ending at rest. L_start is read as the
+  vehicle's trajectory before this search starts, so J(L_pre) - J(L_start) is the energy of the
+  extension so far plus the predicted rest of the way: an A*-like g + h in energy. J here is the
+  time-normalised jerk energy (search_support: T^5 J per segment, m^2), because SI jerk energy
+  falls as segments get slower and would not grow with the distance still to fly; a straight
+  rest-to-rest leg of length D costs 720 D^2. J_norm = 720 (w1_norm_factor d_end)^2, so with
+  b1 = 9 and the default factor 3 the exponent is (D / d_end)^2 on a straight remaining leg:
+  W1 is about e at d_end and grows exponentially with the distance (the paper's reason for the
+  exponential: far tasks pull hard), while near the task the contribution terms decide. The
+  exponent is clipped at 600 (exp(600) ~ 4e260: no overflow, order kept up to there).
+- W2 = mean of c over the viewpoints of the path (eq. 16); W3 = sum of c / (1 + J(L_neib)/J_hop)
+  (eq. 17) with J(L_neib) the energy of the extension so far and J_hop = 720 d_ext^2 (one
+  rest-to-rest hop); the 1 keeps a straight, nearly jerk-free path from dividing by ~0. c is
+  eq. 15 from the ReconState query of the candidate (against the state at the start of this
+  search: the planner commits every search's viewpoints before the next search), for the best
+  direction of the discrete set whose yaw the vehicle can reach since the previous capture at
+  ``yaw_rate_fraction`` of its yaw-rate limit; c is divided by ``c_ref`` (the median best c of a
+  fresh scene's candidates, computed once per mission) so that b2 and b3 weigh numbers near 1.
+
+Stop (Algorithm 1): a popped node with at least ``min_views_per_task`` viewpoints within d_end
+horizontally of the task. Budget (``max_expansions`` or the wall-clock deadline) exhausted: the
+explored path that ends nearest the task is kept if it got at least d_ext nearer than the start
+(``reached`` False); otherwise the search fails and the caller skips the task.
+"""
+
+from __future__ import annotations
+
+import heapq
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from planner.params import PlannerParams
+from planner.search_support import (
+    Keepout,
+    Timeline,
+    cruise_velocity,
+    fit_segments,
+    geometric_energy,
+    min_distance_to_others,
+    quintic_coeffs,
+    stop_segments,
+)
+
+log = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+ClearanceFn = Callable[[FloatArray], FloatArray]
+
+
+class ContributionSource(Protocol):
+    """What the search needs of planner.recon.ReconState."""
+
+    def query(self, pos: FloatArray) -> tuple[FloatArray, int]: ...
+
+
+@dataclass
+class StartState:
+    """A vehicle's end state where a search starts. pos/vel/acc: (3,) ENU SI; yaw of the last
+    capture (None: free); t_s mission time."""
+
+    pos: FloatArray
+    vel: FloatArray
+    acc: FloatArray
+    t_s: float
+    yaw_rad: float | None = None
+
+
+@dataclass
+class Step:
+    """One quintic segment of the result, ending at a viewpoint (cand >= 0) or a transit point."""
+
+    coeffs: FloatArray  # (3, 6)
+    T_s: float
+    end_pos: FloatArray
+    end_vel: FloatArray
+    cand: int
+    yaw_rad: float | None
+    pitch_rad: float | None
+    c: float
+
+
+@dataclass
+class SearchResult:
+    steps: list[Step]
+    reached: bool
+    expansions: int
+    reason: str
+
+
+@dataclass
+class _Nodes:
+    pos: list[FloatArray] = field(default_factory=list)
+    vel: list[FloatArray] = field(default_factory=list)
+    t_end: list[float] = field(default_factory=list)
+    parent: list[int] = field(default_factory=list)
+    cand: list[int] = field(default_factory=list)
+    views: list[int] = field(default_factory=list)
+    sum_c: list[float] = field(default_factory=list)
+    energy: list[float] = field(default_factory=list)
+    yaw: list[float | None] = field(default_factory=list)
+    pitch: list[float | None] = field(default_factory=list)
+    c: list[float] = field(default_factory=list)
+    coeffs: list[FloatArray | None] = field(default_factory=list)
+    T: list[float] = field(default_factory=list)
+
+    def add(self, **kw: object) -> int:
+        for k, v in kw.items():
+            getattr(self, k).append(v)
+        return len(self.pos) - 1
+
+
+class SafetyChecker:
+    """Batch safety test of candidate segments (clearance, separation, keep-out columns)."""
+
+    def __init__(self, clearance_fn: ClearanceFn, clearance_error_m: float,
+                 params: PlannerParams, sample_spacing_m: float = 0.5) -> None:
+        self.clearance_fn = clearance_fn
+        self.err = float(clearance_error_m)
+        self.d_clear = params.safety.d_clear_m
+        self.d_safe = params.safety.d_safe_m
+        lim = params.limits
+        self.v_max = math.hypot(lim.v_xy_mps, max(lim.v_up_mps, lim.v_down_mps))
+        self.spacing = sample_spacing_m
+
+    def check(self, coeffs: FloatArray, T_s: FloatArray, t0_s: float | FloatArray,
+              others: list[Timeline], keepouts: list[Keepout]
+              ) -> tuple[NDArray[np.bool_], FloatArray, FloatArray]:
+        """coeffs (k, 3, 6), T (k,) starting at mission time(s) t0 (scalar or (k,)) ->
+        (ok, clearance, separation) per segment."""
+        from planner.search_support import evaluate
+
+        T = np.asarray(T_s, dtype=np.float64)
+        n = int(min(400, max(8, math.ceil(self.v_max * float(T.max()) / self.spacing) + 1)))
+        u = np.linspace(0.0, 1.0, n)
+        tau = u[None, :] * T[:, None]
+        pts = evaluate(coeffs, tau, 0)
+        dt = T / (n - 1)
+        margin = self.v_max * dt  # half the sample gap for clearance, relative speed for pairs
+        clr = self.clearance_fn(pts.reshape(-1, 3)).reshape(len(T), n).min(axis=1) - self.err
+        # slack 0.2 m: the final check (planner.separation) uses its own, slightly lower bound
+        ok = clr >= self.d_clear + margin + 0.2
+        t0 = np.broadcast_to(np.asarray(t0_s, dtype=np.float64), T.shape)
+        sep = min_distance_to_others(pts, t0[:, None] + tau, others, keepouts)
+        ok &= sep >= self.d_safe + margin + 0.1
+        return ok, clr, sep
+
+
+class PathSearch:
+    """Algorithm 1 over the candidate viewpoints. See the module docstring.
+
+    candidates: (m, 3) metres ENU; clearance_fn: (n, 3) -> (n,) metres; recon: the ReconState;
+    dir_yaw_rad, dir_pitch_rad: (k,) the camera's discrete direction set (order of recon.query).
+    """
+
+    def __init__(self, candidates: FloatArray, clearance_fn: ClearanceFn, clearance_error_m: float,
+                 recon: ContributionSource, dir_yaw_rad: FloatArray, dir_pitch_rad: FloatArray,
+                 params: PlannerParams, d_ext_m: float, r_neib_m: float, c_ref: float) -> None:
+        self.cands = np.asarray(candidates, dtype=np.float64)
+        self.tree = cKDTree(self.cands)
+        self.recon = recon
+        self.dir_yaw = np.asarray(dir_yaw_rad, dtype=np.float64)
+        self.dir_pitch = np.asarray(dir_pitch_rad, dtype=np.float64)
+        self.params = params
+        self.sp = params.search
+        self.d_ext = float(d_ext_m)
+        self.r_neib = float(r_neib_m)
+        self.c_ref = float(c_ref) if c_ref > 0 else 1.0
+        self.safety = SafetyChecker(clearance_fn, clearance_error_m, params)
+        self._c_cache: dict[int, FloatArray] = {}
+        self.n_queries = 0
+
+    def invalidate(self) -> None:
+        """Forget cached contributions (call after committing viewpoints to the ReconState)."""
+        self._c_cache.clear()
+
+    def contributions(self, cand: int) -> FloatArray:
+        c = self._c_cache.get(cand)
+        if c is None:
+            c = np.asarray(self.recon.query(self.cands[cand])[0], dtype=np.float64)
+            self._c_cache[cand] = c
+            self.n_queries += 1
+        return c
+
+    def _best_direction(self, cand: int, prev_yaw: float | None, T_s: float) -> tuple[int, float]:
+        c = self.contributions(cand)
+        if prev_yaw is None:
+            i = int(np.argmax(c))
+            return i, float(c[i])
+        dyaw = np.abs((self.dir_yaw - prev_yaw + math.pi) % (2 * math.pi) - math.pi)
+        reach = math.radians(self.params.limits.yaw_rate_dps) * T_s * self.sp.yaw_rate_fraction
+        ok = dyaw <= max(reach, float(dyaw.min()) + 1e-9)
+        i = int(np.argmax(np.where(ok, c, -np.inf)))
+        return i, float(c[i])
+
+    def _rest_energy(self, pos: FloatArray, vel: FloatArray, target: FloatArray) -> FloatArray:
+        """Time-normalised energy of legs from (pos, vel, a=0) to target at rest: (k,)."""
+        lim = self.params.limits
+        d = np.linalg.norm(target - pos, axis=1)
+        speed = self.sp.cruise_fraction * lim.v_xy_mps
+        T = np.maximum(1.5 * d / speed, 1.0)
+        z = np.zeros_like(pos)
+        co = quintic_coeffs(pos, vel, z, target, z, z, T)
+        return geometric_energy(co, T)
+
+    def search(self, start: StartState, task_xy: FloatArray, others: list[Timeline],
+               keepouts: list[Keepout], d_end_m: float | None = None,
+               deadline: float | None = None) -> SearchResult:
+        """Extend from ``start`` towards ``task_xy`` (2,). See the module docstring."""
+        sp = self.sp
+        d_end = sp.d_end_m if d_end_m is None else d_end_m
+        task_xy = np.asarray(task_xy, dtype=np.float64)[:2]
+        nodes = _Nodes()
+        root = nodes.add(pos=np.asarray(start.pos, float), vel=np.asarray(start.vel, float),
+                         t_end=float(start.t_s), parent=-1, cand=-1, views=0, sum_c=0.0,
+                         energy=0.0, yaw=start.yaw_rad, pitch=None, c=0.0, coeffs=None, T=0.0)
+        p0 = nodes.pos[root][None, :]
+        j_norm = 720.0 * (sp.w1_norm_factor * d_end) ** 2
+        j_hop = 720.0 * self.d_ext**2
+        d_start = float(np.linalg.norm(p0[0, :2] - task_xy))
+        best_score: dict[int, float] = {}
+        closed: set[int] = set()
+        heap: list[tuple[float, int]] = [(0.0, root)]
+        expansions = 0
+        while heap:
+            if expansions >= sp.max_expansions or (deadline is not None
+                                                    and time.monotonic() > deadline):
+                break
+            _, nid = heapq.heappop(heap)
+            cand = nodes.cand[nid]
+            if cand >= 0:
+                if cand in closed:
+                    continue
+                closed.add(cand)
+            pos = nodes.pos[nid]
+            if (nodes.views[nid] >= sp.min_views_per_task
+                    and float(np.linalg.norm(pos[:2] - task_xy)) <= d_end):
+                return SearchResult(self._backtrack(nodes, nid), True, expansions, "reached")
+            expansions += 1
+            self._expand(nodes, nid, task_xy, others, keepouts, closed, best_score, heap, j_norm,
+                         j_hop)
+        # Budget exhausted or open set empty: keep the best partial path, if it made progress.
+        dist = [float(np.linalg.norm(p[:2] - task_xy)) for p in nodes.pos]
+        best = int(np.argmin(dist))
+        why = "budget exhausted" if heap else "no safe extension"
+        if best != root and dist[best] <= d_start - self.d_ext:
+            return SearchResult(self._backtrack(nodes, best), False, expansions,
+                                f"{why}; kept the path ending {dist[best]:.0f} m from the task")
+        return SearchResult([], False, expansions, why)
+
+    def _expand(self, nodes: _Nodes, nid: int, task_xy: FloatArray, others: list[Timeline],
+                keepouts: list[Keepout], closed: set[int], best_score: dict[int, float],
+                heap: list[tuple[float, int]], j_norm: float, j_hop: float) -> None:
+        sp = self.sp
+        pos, vel = nodes.pos[nid], nodes.vel[nid]
+        speed = float(np.linalg.norm(vel))
+        if speed > 0.2:
+            tangent = vel / speed
+        else:
+            d = np.array([task_xy[0] - pos[0], task_xy[1] - pos[1], 0.0])
+            nd = float(np.linalg.norm(d))
+            tangent = d / nd if nd > 1e-6 else np.array([1.0, 0.0, 0.0])
+        v_ext = pos + self.d_ext * tangent
+        radius = self.r_neib
+        idx = np.zeros(0, dtype=np.int64)
+        for _ in range(4):
+            _, ii = self.tree.query(v_ext, k=sp.neighbours_k, distance_upper_bound=radius)
+            ii = np.atleast_1d(ii)
+            ii = ii[ii < len(self.cands)]
+            ii = np.array([i for i in ii if i not in closed and i != nodes.cand[nid]],
+                          dtype=np.int64)
+            if len(ii):
+                idx = ii
+                break
+            radius *= 1.5
+        transit = len(idx) == 0
+        if transit:
+            d = np.array([task_xy[0] - pos[0], task_xy[1] - pos[1], 0.0])
+            nd = float(np.linalg.norm(d))
+            if nd < 1e-6:
+                return
+            targets = (pos + d / nd * min(nd, 2 * self.d_ext))[None, :]
+        else:
+            targets = self.cands[idx]
+        k = len(targets)
+        p0 = np.repeat(pos[None, :], k, axis=0)
+        v0 = np.repeat(vel[None, :], k, axis=0)
+        a0 = np.zeros_like(p0)
+        v1 = cruise_velocity(targets - p0, self.params.limits, sp.cruise_fraction)
+        coeffs, T, ok = fit_segments(p0, v0, a0, targets, v1, self.params.limits,
+                                     sp.cruise_fraction)
+        if not ok.any():
+            return
+        sel = np.flatnonzero(ok)
+        safe, _, _ = self.safety.check(coeffs[sel], T[sel], nodes.t_end[nid], others, keepouts)
+        sel = sel[safe]
+        if len(sel):
+            # every node must be able to stop safely (so no search ends in a dead end)
+            sc, sT = stop_segments(targets[sel], v1[sel], self.params.limits)
+            stop_ok, _, _ = self.safety.check(sc, sT, nodes.t_end[nid] + T[sel], others,
+                                              keepouts)
+            sel = sel[stop_ok]
+        if len(sel) == 0:
+            if not transit:
+                log.debug("all %d neighbours unsafe at node %d", k, nid)
+            return
+        e_seg = geometric_energy(coeffs[sel], T[sel])
+        e_neib = nodes.energy[nid] + e_seg
+        goal = np.column_stack([np.repeat(task_xy[None, :], len(sel), axis=0), targets[sel, 2]])
+        e_pre = e_neib + self._rest_energy(targets[sel], v1[sel], goal)
+        w1 = np.exp(np.clip(sp.b1 * e_pre / j_norm, -600.0, 600.0))
+        for r, s in enumerate(sel):
+            cand = -1 if transit else int(idx[s])
+            if transit:
+                di, cv, yaw, pitch = -1, 0.0, nodes.yaw[nid], None
+            else:
+                di, raw = self._best_direction(cand, nodes.yaw[nid], float(T[s]))
+                cv = raw / self.c_ref
+                yaw, pitch = float(self.dir_yaw[di]), float(self.dir_pitch[di])
+            views = nodes.views[nid] + (0 if transit else 1)
+            sum_c = nodes.sum_c[nid] + cv
+            w2 = sum_c / views if views else 0.0
+            w3 = sum_c / (1.0 + float(e_neib[r]) / j_hop)
+            score = float(w1[r]) - sp.b2 * w2 - sp.b3 * w3
+            if cand >= 0 and score >= best_score.get(cand, math.inf):
+                continue
+            child = nodes.add(pos=targets[s].copy(), vel=v1[s].copy(),
+                              t_end=nodes.t_end[nid] + float(T[s]), parent=nid, cand=cand,
+                              views=views, sum_c=sum_c, energy=float(e_neib[r]), yaw=yaw,
+                              pitch=pitch, c=cv, coeffs=coeffs[s].copy(), T=float(T[s]))
+            if cand >= 0:
+                best_score[cand] = score
+            heapq.heappush(heap, (score, child))
+
+    @staticmethod
+    def _backtrack(nodes: _Nodes, nid: int) -> list[Step]:
+        steps: list[Step] = []
+        while nodes.parent[nid] >= 0:
+            co = nodes.coeffs[nid]
+            assert co is not None
+            steps.append(Step(coeffs=co, T_s=nodes.T[nid], end_pos=nodes.pos[nid],
+                              end_vel=nodes.vel[nid], cand=nodes.cand[nid], yaw_rad=nodes.yaw[nid],
+                              pitch_rad=nodes.pitch[nid], c=nodes.c[nid]))
+            nid = nodes.parent[nid]
+        steps.reverse()
+        return steps

@@ -1,0 +1,203 @@
+"""Helpers of the daemon tests: ports, configs, a daemon subprocess, a quick planning worker.
+
+The end-to-end tests run the real daemon (``python -m daemon.cli daemon -c CONFIG``) in its own
+process, the real simulated fleet (fleet.sim.SimFleet, threads of the test process) reached by
+real MAVSDK from the daemon over UDP on 127.0.0.1, and real zenoh sessions on loopback.
+
+``quick_plan_worker`` is a planning worker for tests that need a plan fast: it runs in the
+daemon's planning process like the real one, reports progress, and writes a real plan file
+(planner.planfile) with one small square per vehicle (a few tens of seconds of flight). The real
+planner (plan_in_worker on the demo scene) is used by ``test_daemon_e2e_planner``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+PY = sys.executable
+
+
+def free_tcp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def free_udp_base(n: int) -> int:
+    """A base port with n consecutive free UDP ports on 127.0.0.1."""
+    for _ in range(200):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind(("127.0.0.1", 0))
+            base = int(s.getsockname()[1])
+        if base + n >= 65000:
+            continue
+        socks = []
+        try:
+            for i in range(n):
+                u = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(u)
+                u.bind(("127.0.0.1", base + i))
+            return base
+        except OSError:
+            continue
+        finally:
+            for u in socks:
+                u.close()
+    raise RuntimeError("no free UDP port range")
+
+
+LAUNCH_SPACING_M = 25.0
+
+
+def launch_points(n: int) -> np.ndarray:
+    return np.array([[i * LAUNCH_SPACING_M, -5.0, 0.0] for i in range(n)])
+
+
+def daemon_config(tmp: Path, zport: int, udp_base: int, n: int = 3, worker: str | None = None,
+                  **extra: Any) -> Path:
+    """A config file for a daemon flying n simulated vehicles; returns its path."""
+    cfg: dict[str, Any] = {
+        "fleet_id": "test",
+        "missions_dir": str(tmp / "missions"),
+        "fleet": {"vehicles": [
+            {"id": f"uav{i + 1}", "url": f"udpin://127.0.0.1:{udp_base + i}",
+             "system_id": i + 1, "launch_enu_m": [float(x) for x in launch_points(n)[i]]}
+            for i in range(n)]},
+        "flight": {"connect_timeout_s": 15.0, "health_timeout_s": 30.0,
+                   "takeoff_timeout_s": 60.0, "land_timeout_s": 90.0,
+                   "pause_decel_s": 1.0, "resume_accel_s": 1.0},
+        "zenoh": {"listen": [f"tcp/127.0.0.1:{zport}"]},
+        "daemon": {"signal_hold_s": 1.0,
+                   "planning_worker": worker or "daemon_helpers:quick_plan_worker"},
+    }
+    for key, value in extra.items():
+        if isinstance(value, dict) and isinstance(cfg.get(key), dict):
+            cfg[key] = {**cfg[key], **value}
+        else:
+            cfg[key] = value
+    path = tmp / "reconfleet.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+def quick_plan_worker(req: dict[str, Any]) -> dict[str, Any]:
+    """A planning worker for tests: progress, then a small square per vehicle (real plan file).
+
+    ``params.search.max_rounds`` = number of progress rounds (0.3 s each: planning takes a
+    while, so tests can watch status flowing meanwhile); seed 666 fails like a planner would.
+    """
+    from daemon.planning import report_progress
+    from planner.errors import PlanningError
+    from planner.params import GeoOrigin, PlannerParams, VehicleLimits
+    from planner.planfile import Capture, Plan, VehiclePlan, plan_params_dict, write_plan
+    from planner.trajectory import min_jerk_through
+
+    params = PlannerParams.model_validate(req["params"])
+    rounds = params.search.max_rounds
+    for r in range(1, rounds + 1):
+        time.sleep(0.3)
+        report_progress({"round": r, "coverage": r / rounds, "elapsed_s": 0.3 * r,
+                         "message": f"quick round {r}"})
+    if req["seed"] == 666:
+        raise PlanningError("no valid plan (seed 666 always fails)")
+    n = int(req["n_uavs"])
+    launch = np.asarray(req["launch_enu_m"]) if req["launch_enu_m"] else launch_points(n)
+    limits = VehicleLimits(v_xy_mps=3.0, a_max_mps2=1.5)
+    side = 8.0
+    vehicles = []
+    for i in range(n):
+        start = launch[i] + [0.0, 0.0, 5.0 + 2.0 * i]
+        wps = np.array([start, start + [0, side, 0], start + [side, side, 0],
+                        start + [side, 0, 0], start])
+        yaw = np.array([0.0, 0.0, math.pi / 2, math.pi, math.pi])
+        traj = min_jerk_through(wps, None, limits=limits, yaw_rad=yaw)
+        caps = [Capture(float(t), traj.position(t), float(traj.yaw(t)), -0.5)
+                for t in traj.duration_s * np.array([0.25, 0.5, 0.75])]
+        vehicles.append(VehiclePlan(f"uav{i + 1}", launch[i], traj, caps))
+    origin = GeoOrigin(**req["origin"]) if req["origin"] else GeoOrigin()
+    plan = Plan(origin=origin, scene_path=None, scene_sha256="0" * 64,
+                params=plan_params_dict(params), vehicles=vehicles,
+                metrics={"quick": True}, scene_name=str(req["scene"]))
+    write_plan(plan, req["out_path"])
+    return {"path": req["out_path"], "metrics": {"quick": True}}
+
+
+def sim_fleet(n: int, udp_base: int, **kw: Any) -> Any:
+    from fleet.sim.fleet import SimFleet, sim_specs_for
+    from planner.params import GeoOrigin
+
+    return SimFleet(sim_specs_for(launch_points(n), GeoOrigin()), base_port=udp_base, **kw)
+
+
+class DaemonProcess:
+    """``reconfleet daemon -c CONFIG`` in a subprocess, output in ``log_path``."""
+
+    def __init__(self, config: Path, log_path: Path) -> None:
+        self.config = config
+        self.log_path = log_path
+        self.proc: subprocess.Popen[bytes] | None = None
+
+    def start(self) -> DaemonProcess:
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join([str(REPO), str(REPO / "tests"),
+                                             env.get("PYTHONPATH", "")])
+        env.pop("NOTIFY_SOCKET", None)
+        self._log = open(self.log_path, "ab")  # noqa: SIM115
+        self.proc = subprocess.Popen([PY, "-m", "daemon.cli", "-v", "daemon", "-c",
+                                      str(self.config)], cwd=self.config.parent, env=env,
+                                     stdout=self._log, stderr=subprocess.STDOUT)
+        return self
+
+    def signal(self, sig: int) -> None:
+        assert self.proc is not None
+        self.proc.send_signal(sig)
+
+    def wait(self, timeout_s: float) -> int:
+        assert self.proc is not None
+        return self.proc.wait(timeout_s)
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(30)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        with contextlib.suppress(Exception):
+            self._log.close()
+
+    def output(self) -> str:
+        return self.log_path.read_text(errors="replace")
+
+
+@contextlib.contextmanager
+def running_daemon(config: Path, log_path: Path) -> Iterator[DaemonProcess]:
+    d = DaemonProcess(config, log_path).start()
+    try:
+        yield d
+    finally:
+        d.stop()
+
+
+def wait_until(cond: Any, timeout_s: float, step_s: float = 0.05) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(step_s)
+    return bool(cond())

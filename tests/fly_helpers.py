@@ -1,0 +1,90 @@
+"""Shared helpers of the fleet-fly tests: synthetic plans, fleets and simulated vehicles."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+
+from fleet.config import FleetConfig, VehicleConfig
+from fleet.sim.fleet import SimFleet, sim_specs_for
+from planner.params import FlightTolerances, GeoOrigin, SafetyParams, VehicleLimits
+from planner.planfile import Capture, Plan, VehiclePlan
+from planner.trajectory import min_jerk_through
+
+ORIGIN = GeoOrigin(lat=47.397742, lon=8.545594, alt=489.4)
+
+
+def synthetic_plan(n: int = 3, spacing_m: float = 20.0, base_alt_m: float = 4.0,
+                   stagger_m: float = 2.0, side_m: float = 10.0, n_captures: int = 3,
+                   origin: GeoOrigin = ORIGIN) -> Plan:
+    """n vehicles with launch points ``spacing_m`` apart along east (y = -5 m), each flying a
+    square of side ``side_m`` north of its launch point at its own altitude and back to its
+    start point, at rest at both ends; ``n_captures`` captures spread along the square.
+    """
+    limits = VehicleLimits(v_xy_mps=3.0, a_max_mps2=1.5)
+    vehicles = []
+    for i in range(n):
+        launch = np.array([i * spacing_m, -5.0, 0.0])
+        z = base_alt_m + i * stagger_m
+        start = launch + np.array([0.0, 0.0, z])
+        offsets = np.array([[0, 0, 0], [0, side_m, 0], [side_m / 2, side_m, 0],
+                            [side_m / 2, 0, 0], [0, 0, 0]], dtype=float)
+        wps = start + offsets
+        yaw = np.array([0.0, 0.0, math.pi / 2, math.pi, math.pi])
+        traj = min_jerk_through(wps, None, limits=limits, yaw_rad=yaw)
+        caps = []
+        for k in range(n_captures):
+            t = traj.duration_s * (k + 1) / (n_captures + 1)
+            caps.append(Capture(float(t), traj.position(t), float(traj.yaw(t)), -0.5))
+        vehicles.append(VehiclePlan(f"uav{i + 1}", launch, traj, caps))
+    return Plan(origin=origin, scene_path=None, scene_sha256="0" * 64, params={},
+                vehicles=vehicles, metrics={}, scene_name="synthetic")
+
+
+def fleet_for(n: int, base_port: int, has_camera: bool = True) -> FleetConfig:
+    return FleetConfig(vehicles=[
+        VehicleConfig(id=f"uav{i + 1}", url=f"udpin://127.0.0.1:{base_port + i}",
+                      system_id=i + 1, has_camera=has_camera) for i in range(n)])
+
+
+def tolerances(**kw: Any) -> FlightTolerances:
+    base: dict[str, Any] = {"connect_timeout_s": 10.0, "health_timeout_s": 20.0,
+                            "hover_timeout_s": 30.0, "takeoff_timeout_s": 40.0,
+                            "land_timeout_s": 60.0, "pause_decel_s": 1.5,
+                            "resume_accel_s": 1.5}
+    base.update(kw)
+    return FlightTolerances(**base)
+
+
+def safety(**kw: Any) -> SafetyParams:
+    return SafetyParams(**kw)
+
+
+def launch_points(plan: Plan) -> np.ndarray:
+    return np.array([v.launch_enu for v in plan.vehicles])
+
+
+@contextlib.contextmanager
+def sim_for(plan: Plan, base_port: int, **kw: Any) -> Iterator[SimFleet]:
+    specs = sim_specs_for(launch_points(plan), plan.origin)
+    fleet = SimFleet(specs, base_port=base_port, **kw)
+    fleet.start()
+    try:
+        yield fleet
+    finally:
+        fleet.stop()
+
+
+async def wait_for(cond: Any, timeout_s: float, step_s: float = 0.05) -> bool:
+    loop = asyncio.get_running_loop()
+    end = loop.time() + timeout_s
+    while loop.time() < end:
+        if cond():
+            return True
+        await asyncio.sleep(step_s)
+    return bool(cond())

@@ -1,0 +1,68 @@
+"""Small scenes for the planner-recon tests, built from trimesh boxes (independent of A1's code)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+from numpy.typing import NDArray
+
+
+@dataclass
+class Samples:
+    """Same fields as planner.sampling.SurfaceSamples."""
+
+    points: NDArray[np.float64]
+    normals: NDArray[np.float64]
+    face_index: NDArray[np.int64]
+    is_ground: NDArray[np.bool_]
+
+
+def ground(size_x: float, size_y: float, z: float = 0.0) -> trimesh.Trimesh:
+    """A two-triangle ground rectangle [0, size_x] x [0, size_y] at height z, normal up."""
+    v = np.array([[0, 0, z], [size_x, 0, z], [size_x, size_y, z], [0, size_y, z]], float)
+    f = np.array([[0, 1, 2], [0, 2, 3]])
+    return trimesh.Trimesh(v, f, process=False)
+
+
+def box(lo: tuple[float, float, float], hi: tuple[float, float, float]) -> trimesh.Trimesh:
+    lo_a, hi_a = np.asarray(lo, float), np.asarray(hi, float)
+    m = trimesh.creation.box(extents=hi_a - lo_a)
+    m.apply_translation((lo_a + hi_a) / 2)
+    return m
+
+
+def scene(parts: list[trimesh.Trimesh]) -> trimesh.Trimesh:
+    return trimesh.util.concatenate(parts)
+
+
+def grid_samples(mesh: trimesh.Trimesh, spacing: float, seed: int = 0) -> Samples:
+    """Roughly uniform samples (even-count area sampling) with face normals."""
+    count = max(1, int(mesh.area / spacing**2))
+    pts, fi = trimesh.sample.sample_surface_even(mesh, count, seed=seed)
+    nrm = np.asarray(mesh.face_normals[fi])
+    is_ground = nrm[:, 2] > 0.99
+    is_ground &= pts[:, 2] < 1e-6
+    return Samples(np.asarray(pts, float), nrm, np.asarray(fi, np.int64), is_ground)
+
+
+def wall_scene() -> tuple[trimesh.Trimesh, Samples]:
+    """A 40 x 40 m ground with a 20 m long, 10 m high, 1 m thick wall along x at y = 20."""
+    mesh = scene([ground(40, 40), box((10, 20, 0), (30, 21, 10))])
+    return mesh, grid_samples(mesh, 2.0)
+
+
+def town_scene(n_side: int = 4, spacing: float = 30.0, seed: int = 0) -> trimesh.Trimesh:
+    """n_side^2 boxes of random height on a ground plane."""
+    rng = np.random.default_rng(seed)
+    size = n_side * spacing + 20
+    parts = [ground(size, size)]
+    for i in range(n_side):
+        for j in range(n_side):
+            x0 = 10 + i * spacing + rng.uniform(0, 5)
+            y0 = 10 + j * spacing + rng.uniform(0, 5)
+            w, d = rng.uniform(10, 20, 2)
+            h = rng.uniform(8, 40)
+            parts.append(box((x0, y0, 0), (x0 + w, y0 + d, h)))
+    return scene(parts)

@@ -1,0 +1,104 @@
+"""Helpers of the fleet-sim tests: free UDP ports, a steppable autopilot, MAVSDK connections."""
+
+from __future__ import annotations
+
+import asyncio
+import itertools
+import os
+import socket
+import time
+from typing import Any
+
+import numpy as np
+
+from fleet.sim.autopilot import Autopilot
+from fleet.sim.dynamics import Setpoint
+from fleet.sim.params import ParamStore
+from planner.params import SimParams
+
+_ports = itertools.count(15540 + (os.getpid() % 400) * 20, 10)
+
+
+def free_base_port(n: int = 3) -> int:
+    """A base port with n free consecutive UDP ports on 127.0.0.1 (pid-offset counter)."""
+    for base in _ports:
+        if base + n > 29000:
+            break
+        socks = []
+        try:
+            for i in range(n):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", base + i))
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+        return base
+    raise RuntimeError("no free UDP ports")
+
+
+QUIET = SimParams(boot_s=0.5, gps_noise_m=0.0, gust_std_mps2=0.0)
+
+
+def make_autopilot(params: SimParams = QUIET, seed: int = 0,
+                   overrides: dict[str, float] | None = None) -> tuple[Autopilot, list[str]]:
+    texts: list[str] = []
+    ap = Autopilot(params, ParamStore(overrides), seed, lambda sev, t: texts.append(t))
+    return ap, texts
+
+
+def run(ap: Autopilot, seconds: float, sp: Setpoint | None = None) -> None:
+    """Step the autopilot; with ``sp``, stream it as offboard setpoints at 20 Hz."""
+    dt = 1.0 / ap.params.physics_rate_hz
+    n = round(seconds / dt)
+    every = max(1, round(0.05 / dt))
+    for k in range(n):
+        if sp is not None and k % every == 0:
+            ap.on_setpoint(sp)
+        ap.step(dt)
+
+
+def pos_sp(n: float, e: float, d: float, yaw: float = 0.0) -> Setpoint:
+    return Setpoint(pos_ned=np.array([n, e, d]), yaw_rad=yaw)
+
+
+def airborne(ap: Autopilot, alt_m: float = 3.0) -> None:
+    """Boot, arm, take off to alt_m and wait for LOITER."""
+    run(ap, ap.params.boot_s + 0.1)
+    assert ap.arm(True) == 0
+    ap.store.set("MIS_TAKEOFF_ALT", alt_m)
+    assert ap.takeoff(float("nan"), 0.0) == 0
+    run(ap, 2.5 + alt_m / 1.5)
+
+
+async def connect(base_port: int, n: int, timeout_s: float = 10.0) -> tuple[Any, dict[int, Any]]:
+    """A GROUND_STATION Mavsdk listening on base..base+n-1; returns (mavsdk, {sysid: System})."""
+    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+
+    m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    for i in range(n):
+        await m.add_any_connection(f"udpin://127.0.0.1:{base_port + i}")
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        systems = await m.get_systems()
+        by_id = {}
+        for s in systems:
+            by_id[await s.get_system_id()] = s
+        if len(by_id) >= n:
+            return m, by_id
+        await asyncio.sleep(0.1)
+    raise TimeoutError(f"only {len(by_id)} of {n} systems discovered")
+
+
+async def wait_for(predicate: Any, timeout_s: float, what: str, every_s: float = 0.1) -> Any:
+    """Await ``predicate()`` (async) until truthy; raise AssertionError naming ``what``."""
+    deadline = time.monotonic() + timeout_s
+    last = None
+    while time.monotonic() < deadline:
+        last = await predicate()
+        if last:
+            return last
+        await asyncio.sleep(every_s)
+    raise AssertionError(f"timed out waiting for {what} (last: {last!r})")

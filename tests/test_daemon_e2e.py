@@ -1,0 +1,206 @@
+"""End to end: the daemon in its own process, the simulated fleet, real MAVSDK and real zenoh.
+
+The client (this process) plans, starts, pauses, resumes and aborts a mission and sees every
+state; a late client gets the status at once; out-of-state commands during flight change nothing;
+SIGKILL mid-flight: the vehicles hold on their own, the client sees the liveliness loss, a
+restarted daemon reports the interrupted mission; SIGTERM mid-flight lands the fleet.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+from pathlib import Path
+
+import pytest
+from daemon_helpers import (
+    daemon_config,
+    free_tcp_port,
+    free_udp_base,
+    running_daemon,
+    sim_fleet,
+    wait_until,
+)
+
+from daemon.client import DaemonClient, StatusTracker
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
+
+QUICK_PLAN = {"params": {"search": {"max_rounds": 4}}, "request_id": "plan-1"}
+
+
+def client_for(port: int) -> DaemonClient:
+    return DaemonClient("test", [f"tcp/127.0.0.1:{port}"]).open()
+
+
+def start_flying(c: DaemonClient, tr: StatusTracker, timeout_s: float = 90.0) -> None:
+    assert wait_until(lambda: c.daemon_alive(0.5), 30), "daemon did not come up"
+    assert tr.wait_for(lambda t: t.latest is not None, 10)
+    r = c.command("plan", QUICK_PLAN)
+    assert r.ok, r
+    assert tr.wait_state("PLANNED", 60), tr.states
+    r = c.command("start")
+    assert r.ok and r.state == "PREFLIGHT", r
+    assert tr.wait_state("EXECUTING", timeout_s), (tr.states, tr.latest)
+
+
+def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
+    zport, ubase = free_tcp_port(), free_udp_base(3)
+    cfg = daemon_config(tmp_path, zport, ubase)
+    with sim_fleet(3, ubase) as sim, running_daemon(cfg, tmp_path / "daemon.log") as d, \
+            client_for(zport) as c:
+        tr = StatusTracker(c).start()
+        progress: list[dict] = []
+        telemetry: dict[str, list[dict]] = {}
+        c.subscribe_progress(progress.append)
+        c.subscribe_telemetry(lambda vid, t: telemetry.setdefault(vid, []).append(t))
+        assert wait_until(lambda: c.daemon_alive(0.5), 30), d.output()[-2000:]
+        assert tr.wait_for(lambda t: t.latest is not None, 10)
+
+        # planning runs in a worker process: status keeps flowing and progress is published
+        during: list[str] = []
+        c.subscribe_status(lambda s: during.append(s["state"]))
+        r = c.command("plan", QUICK_PLAN)
+        assert r.ok and r.state == "PLANNING" and r.raw["request_id"] == "plan-1", r
+        assert tr.wait_state("PLANNED", 60), tr.states
+        # the quick planner takes >= 1.2 s: at 4 Hz that is several statuses while planning
+        assert during.count("PLANNING") >= 3, during
+        rounds = [p["planning"]["round"] for p in progress if p.get("planning")]
+        assert max(rounds) == 4, rounds
+        plan = c.plan()
+        assert plan is not None and plan["schema"] == "reconfleet.plan/1"
+        assert len(plan["vehicles"]) == 3
+
+        r = c.command("start")
+        assert r.ok, r
+        assert tr.wait_state("EXECUTING", 90), (tr.states, d.output()[-3000:])
+        assert wait_until(lambda: len(c.vehicles_alive(0.5)) == 3, 10)
+
+        # out-of-state commands in flight change nothing
+        for verb in ("start", "resume", "plan"):
+            r = c.command(verb)
+            assert not r.ok and r.replied and r.state == "EXECUTING", r
+        assert c.status()["state"] == "EXECUTING"
+
+        # a late client gets the current status at once
+        t0 = time.monotonic()
+        with client_for(zport) as late:
+            got: list[dict] = []
+            current = late.watch_status(got.append)
+            assert current is not None and current["state"] == "EXECUTING"
+            assert time.monotonic() - t0 < 3.0
+            assert set(current["vehicles"]) == {"uav1", "uav2", "uav3"}
+            assert current["min_separation_m"] is not None
+
+        time.sleep(2.0)
+        r = c.command("pause", {"reason": "test pause"})
+        assert r.ok and r.state == "PAUSED", r
+        assert tr.wait_state("PAUSED", 5)
+        mt = c.status()["mission_time_s"]
+        time.sleep(2.5)  # pause ramp 1 s: mission time has stopped
+        mt2 = c.status()["mission_time_s"]
+        assert mt2 - mt < 1.0, (mt, mt2)
+        r = c.command("resume")
+        assert r.ok and r.state == "EXECUTING", r
+        time.sleep(1.5)
+        r = c.command("abort", {"reason": "test abort"})
+        assert r.ok and r.state == "RETURNING", r
+        assert c.command("abort").ok is False  # already aborting: refused
+        assert tr.wait_state("ABORTED", 150), (tr.states, d.output()[-3000:])
+        for k in range(3):
+            st = sim.vehicle(k + 1).true_state()
+            assert not st.in_air and not st.armed
+
+        expected = ["IDLE", "PLANNING", "PLANNED", "PREFLIGHT", "TAKEOFF", "EXECUTING",
+                    "PAUSED", "EXECUTING", "RETURNING", "ABORTED"]
+        assert tr.states == expected, tr.states
+        # telemetry: every vehicle, about 10 Hz, with the documented fields
+        for vid in ("uav1", "uav2", "uav3"):
+            tms = telemetry[vid]
+            span = tms[-1]["t_daemon_unix"] - tms[0]["t_daemon_unix"]
+            assert len(tms) / span > 8.0, (vid, len(tms), span)
+            last = tms[-1]
+            for key in ("lat_deg", "lon_deg", "alt_m", "pos_enu_m", "vel_enu_mps",
+                        "heading_deg", "battery_pct", "flight_mode", "armed", "link_quality",
+                        "tracking_error_m"):
+                assert key in last
+        kinds = {e["kind"] for e in tr.events}
+        assert {"state", "command", "phase"} <= kinds, kinds
+        seq = [e["seq"] for e in tr.events]
+        assert seq == sorted(seq) and len(set(seq)) == len(seq)
+
+        # the mission directory
+        status = c.status()
+        mdir = tmp_path / "missions" / status["mission_id"]
+        summary = json.loads((mdir / "summary.json").read_text())
+        assert summary["outcome"] == "aborted" and summary["final_state"] == "ABORTED"
+        assert summary["flown_length_m"] > 10 and summary["min_separation_m"] > 5
+        assert summary["jerk_energy"] > 0 and summary["flight_time_s"] > 5
+        for name in ("plan.json", "config.json", "events.jsonl", "captures.json",
+                     "telemetry-uav1.jsonl", "state.json"):
+            assert (mdir / name).exists(), name
+
+
+def test_sigkill_mid_flight_then_restart(tmp_path: Path) -> None:
+    zport, ubase = free_tcp_port(), free_udp_base(2)
+    cfg = daemon_config(tmp_path, zport, ubase, n=2)
+    with sim_fleet(2, ubase) as sim, client_for(zport) as c:
+        tr = StatusTracker(c).start()
+        with running_daemon(cfg, tmp_path / "daemon1.log") as d:
+            start_flying(c, tr)
+            time.sleep(2.0)
+            mt = c.status()["mission_time_s"]
+            d.signal(signal.SIGKILL)
+            t_kill = time.monotonic()
+            d.wait(10)
+            gone = tr.wait_for(lambda t: any(k.endswith("alive/daemon") and not alive
+                                             for _, k, alive in t.liveliness), 10)
+            assert gone, tr.liveliness
+            t_gone = next(ts for ts, k, alive in tr.liveliness
+                          if k.endswith("alive/daemon") and not alive)
+            assert t_gone - t_kill < 6.0  # bench: within 3 s with lease 2000 ms
+            assert wait_until(lambda: c.vehicles_alive(0.3) == [], 5)
+        # the vehicles hold on their own (offboard loss failsafe), still in the air
+        assert wait_until(lambda: all(sim.vehicle(k + 1).true_state().mode.name in
+                                      ("HOLD", "LOITER", "AUTO_LOITER")
+                                      for k in range(2)), 15), \
+            [sim.vehicle(k + 1).true_state().mode for k in range(2)]
+        p0 = [sim.vehicle(k + 1).true_state().pos_ned for k in range(2)]
+        time.sleep(1.0)
+        for k in range(2):
+            st = sim.vehicle(k + 1).true_state()
+            assert st.in_air
+            assert float(((st.pos_ned - p0[k]) ** 2).sum() ** 0.5) < 1.0
+
+        # a restarted daemon reports the interrupted mission, in its status and as an event
+        with running_daemon(cfg, tmp_path / "daemon2.log") as d2:
+            assert wait_until(lambda: c.daemon_alive(0.5), 30), d2.output()[-2000:]
+            st = c.status()
+            assert st is not None and st["state"] == "IDLE"
+            assert len(st["unfinished"]) == 1, st["unfinished"]
+            u = st["unfinished"][0]
+            assert u["state"] in ("EXECUTING", "PAUSED") and u["mission_time_s"] >= mt - 1.0
+            assert tr.wait_for(lambda t: any(e["kind"] == "recovery" for e in t.events), 5)
+
+
+def test_sigterm_mid_flight_lands_the_fleet(tmp_path: Path) -> None:
+    zport, ubase = free_tcp_port(), free_udp_base(2)
+    cfg = daemon_config(tmp_path, zport, ubase, n=2)
+    with sim_fleet(2, ubase) as sim, client_for(zport) as c:
+        tr = StatusTracker(c).start()
+        with running_daemon(cfg, tmp_path / "daemon.log") as d:
+            start_flying(c, tr)
+            time.sleep(1.0)
+            d.signal(signal.SIGTERM)
+            assert tr.wait_state("PAUSED", 5), tr.states
+            assert d.wait(120) == 0, d.output()[-3000:]
+            for k in range(2):
+                st = sim.vehicle(k + 1).true_state()
+                assert not st.in_air and not st.armed, st
+            assert tr.states[-3:] == ["PAUSED", "RETURNING", "LANDED"], tr.states
+            assert any(e["kind"] == "shutdown" for e in tr.events)
+            mdirs = [p for p in (tmp_path / "missions").iterdir() if p.name != "plans"]
+            assert len(mdirs) == 1
+            summary = json.loads((mdirs[0] / "summary.json").read_text())
+            assert summary["outcome"] == "landed"

@@ -1,0 +1,130 @@
+"""Integration: `reconfleet fly` flies a short synthetic plan on three simulated vehicles with
+different homes, over real MAVSDK UDP on 127.0.0.1 (ports 15240-15242)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from planner.planfile import write_plan
+
+sys.path.insert(0, str(Path(__file__).parent))
+from fly_helpers import sim_for, synthetic_plan
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _config(tmp: Path, base_port: int, n: int) -> Path:
+    cfg = {
+        "fleet": {"vehicles": [{"id": f"uav{i + 1}", "url": f"udpin://127.0.0.1:{base_port + i}",
+                                "system_id": i + 1} for i in range(n)]},
+        "flight": {"connect_timeout_s": 15.0, "pause_decel_s": 1.5},
+        "missions_dir": str(tmp / "missions"),
+    }
+    path = tmp / "fleet.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return path
+
+
+@pytest.mark.slow
+def test_fly_cli_three_vehicles_all_land_all_captures(tmp_path: Path) -> None:
+    plan = synthetic_plan(3, n_captures=3)
+    plan_path = tmp_path / "synthetic.plan.json"
+    write_plan(plan, plan_path)
+    cfg = _config(tmp_path, 15240, 3)
+    with sim_for(plan, 15240) as sim:
+        homes = [sim.vehicle(i + 1).spec.home for i in range(3)]
+        assert len({(h.lat, h.lon) for h in homes}) == 3  # different homes and NED origins
+        proc = subprocess.run(
+            [sys.executable, "-m", "daemon.cli", "fly", str(plan_path), "-c", str(cfg)],
+            cwd=tmp_path, capture_output=True, text=True, timeout=150,
+            env={**os.environ, "PYTHONPATH": str(ROOT)})
+        images = {f"uav{i + 1}": sim.vehicle(i + 1).true_state().images_captured
+                  for i in range(3)}
+        on_ground = [not sim.vehicle(i + 1).true_state().armed for i in range(3)]
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert all(on_ground)
+    (mdir,) = list((tmp_path / "missions").iterdir())
+    for name in ("plan.json", "config.json", "events.jsonl", "state.json", "summary.json",
+                 "captures.csv", "captures.json"):
+        assert (mdir / name).exists(), name
+    summary = json.loads((mdir / "summary.json").read_text())
+    assert summary["success"] is True and summary["phase"] == "landed"
+    assert summary["captures_taken"] == summary["captures_planned"] == 9
+    assert summary["min_separation_m"] > 15.0
+    assert summary["tracking_rms_m_overall"] <= 1.0
+    assert all(v <= 1.0 for v in summary["tracking_rms_m"].values())
+    assert summary["capture_error_p95_m"] <= 1.5
+    rows = list(csv.DictReader((mdir / "captures.csv").open()))
+    assert len(rows) == 9
+    assert {r["vehicle"] for r in rows} == {"uav1", "uav2", "uav3"}
+    assert all(r["virtual"] == "False" and r["camera_result"] == "ok" for r in rows)
+    assert images == {"uav1": 3, "uav2": 3, "uav3": 3}  # the cameras really fired
+    for r in rows:
+        planned = np.array([float(r[k]) for k in ("planned_e_m", "planned_n_m", "planned_u_m")])
+        actual = np.array([float(r[k]) for k in ("actual_e_m", "actual_n_m", "actual_u_m")])
+        assert np.linalg.norm(planned - actual) == pytest.approx(float(r["position_error_m"]))
+        assert abs(float(r["mission_time_s"]) - float(r["planned_time_s"])) < 0.2
+        assert abs(float(r["actual_lat"]) - float(r["planned_lat"])) < 3e-5
+    flown = plan.vehicles[0].trajectory.duration_s
+    tel = (mdir / "telemetry-uav1.jsonl").read_text().splitlines()
+    assert len(tel) >= 8 * flown  # 10 Hz over the whole flight
+    rec = json.loads(tel[len(tel) // 2])
+    assert {"pos_enu", "lat", "flight_mode", "battery_pct", "t_s"} <= set(rec)
+    kinds = [json.loads(line)["kind"] for line in (mdir / "events.jsonl").read_text().splitlines()]
+    for k in ("connected", "preflight_ok", "takeoff", "offboard", "clock_started",
+              "plan_complete", "landed"):
+        assert k in kinds, k
+    assert json.loads((mdir / "state.json").read_text())["state"] == "landed"
+
+
+def _wait_event(mdir_root: Path, kind: str, timeout_s: float) -> bool:
+    import time
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        for f in mdir_root.glob("*/events.jsonl"):
+            if any(json.loads(line).get("kind") == kind
+                   for line in f.read_text().splitlines() if line.strip()):
+                return True
+        time.sleep(0.1)
+    return False
+
+
+@pytest.mark.slow
+def test_fly_cli_ctrl_c_holds_then_lands(tmp_path: Path) -> None:
+    import signal
+    plan = synthetic_plan(1, side_m=30.0, n_captures=4)
+    plan_path = tmp_path / "one.plan.json"
+    write_plan(plan, plan_path)
+    cfg = _config(tmp_path, 15250, 1)
+    with sim_for(plan, 15250) as sim:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "daemon.cli", "fly", str(plan_path), "-c", str(cfg)],
+            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            env={**os.environ, "PYTHONPATH": str(ROOT)})
+        try:
+            assert _wait_event(tmp_path / "missions", "clock_started", 60.0)
+            proc.send_signal(signal.SIGINT)
+            assert _wait_event(tmp_path / "missions", "hold", 10.0)
+            from fleet.sim.px4 import Px4Mode
+            assert sim.vehicle(1).true_state().mode is Px4Mode.LOITER
+            proc.send_signal(signal.SIGINT)
+            _, err = proc.communicate(timeout=60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        assert not sim.vehicle(1).true_state().armed
+    assert proc.returncode == 1, err[-2000:]
+    (mdir,) = list((tmp_path / "missions").iterdir())
+    summary = json.loads((mdir / "summary.json").read_text())
+    assert summary["phase"] == "landed" and summary["landed"] == {"uav1": True}
+    assert summary["captures_taken"] < summary["captures_planned"] == 4
+    assert summary["success"] is False

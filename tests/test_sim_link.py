@@ -1,0 +1,175 @@
+"""The simulator's MAVLink surface seen by a raw pymavlink ground station on 127.0.0.1."""
+
+from __future__ import annotations
+
+import os
+import socket
+import struct
+import time
+from collections import Counter
+from typing import Any
+
+import numpy as np
+import pytest
+from sim_helpers import free_base_port
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+
+from fleet.sim import SimFleet, parse_fault, sim_specs_for  # noqa: E402
+from fleet.sim.faults import FaultSpecError  # noqa: E402
+from fleet.sim.params import int_to_wire_float, wire_float_to_int  # noqa: E402
+from planner.params import GeoOrigin, SimParams  # noqa: E402
+
+
+class RawGcs:
+    """A minimal ground station: listens on the vehicle's target port, replies to its source."""
+
+    def __init__(self, port: int) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", port))
+        self.sock.settimeout(0.05)
+        self.mav = mavlink2.MAVLink(None, srcSystem=245, srcComponent=190)
+        self.mav.robust_parsing = True
+        self.peer: tuple[str, int] | None = None
+
+    def recv(self, seconds: float) -> list[tuple[float, Any]]:
+        out = []
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except TimeoutError:
+                continue
+            self.peer = addr
+            for m in self.mav.parse_buffer(data) or []:
+                out.append((time.monotonic(), m))
+        return out
+
+    def send(self, msg: Any) -> None:
+        assert self.peer is not None
+        self.sock.sendto(msg.pack(self.mav), self.peer)
+
+    def command(self, cmd: int, *p: float, comp: int = 1) -> Any:
+        params = [*p] + [0.0] * (7 - len(p))
+        self.send(self.mav.command_long_encode(1, comp, cmd, 0, *params))
+        for _, m in self.recv(1.0):
+            if m.get_type() == "COMMAND_ACK" and m.command == cmd:
+                return m
+        raise AssertionError(f"no ACK for command {cmd}")
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+@pytest.fixture()
+def gcs_fleet():  # type: ignore[no-untyped-def]
+    base = free_base_port(1)
+    gcs = RawGcs(base)
+    fleet = SimFleet(sim_specs_for(np.zeros((1, 3)), GeoOrigin()), base_port=base,
+                     params=SimParams(boot_s=0.5)).start()
+    try:
+        yield gcs, fleet
+    finally:
+        fleet.stop()
+        gcs.close()
+
+
+def test_streams_rates_and_heartbeat(gcs_fleet) -> None:  # type: ignore[no-untyped-def]
+    gcs, fleet = gcs_fleet
+    msgs = gcs.recv(2.0)
+    counts = Counter(m.get_type() for _, m in msgs if m.get_srcComponent() == 1)
+    assert 40 <= counts["LOCAL_POSITION_NED"] <= 75  # 30 Hz over ~1.5 s after boot
+    assert 60 <= counts["GLOBAL_POSITION_INT"] <= 110  # 50 Hz
+    assert counts["HEARTBEAT"] >= 1 and counts["SYS_STATUS"] >= 5
+    hb = next(m for _, m in msgs if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1)
+    assert (hb.type, hb.autopilot, hb.base_mode, hb.custom_mode) == (2, 12, 0x1D, 50593792)
+    assert any(m.get_type() == "GPS_GLOBAL_ORIGIN" for _, m in msgs)  # once at boot
+    cams = [m for _, m in msgs if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 100]
+    assert cams and cams[0].type == mavlink2.MAV_TYPE_CAMERA
+
+
+def test_commands_params_and_ping(gcs_fleet) -> None:  # type: ignore[no-untyped-def]
+    gcs, fleet = gcs_fleet
+    gcs.recv(0.7)
+    ack = gcs.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 148)
+    assert ack.result == 0
+    assert gcs.command(31999).result == mavlink2.MAV_RESULT_UNSUPPORTED
+    assert gcs.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 259).result == mavlink2.MAV_RESULT_DENIED
+    gcs.send(gcs.mav.command_long_encode(1, 1, mavlink2.MAV_CMD_REQUEST_MESSAGE, 0, 148,
+                                         0, 0, 0, 0, 0, 0))
+    av = [m for _, m in gcs.recv(0.5) if m.get_type() == "AUTOPILOT_VERSION"]
+    assert av and av[0].capabilities == 0xE8FF
+    # SET_MESSAGE_INTERVAL: LOCAL_POSITION_NED to 5 Hz
+    assert gcs.command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 200000).result == 0
+    n = sum(1 for _, m in gcs.recv(1.0) if m.get_type() == "LOCAL_POSITION_NED")
+    assert 3 <= n <= 8
+    # parameters: ints bytewise in the float, unknown names get no answer
+    gcs.send(gcs.mav.param_request_read_encode(1, 1, b"COM_OBL_RC_ACT", -1))
+    pv = [m for _, m in gcs.recv(0.3) if m.get_type() == "PARAM_VALUE"]
+    assert pv and pv[0].param_type == 6 and wire_float_to_int(pv[0].param_value) == 0
+    gcs.send(gcs.mav.param_set_encode(1, 1, b"COM_OBL_RC_ACT", int_to_wire_float(5), 6))
+    pv = [m for _, m in gcs.recv(0.3) if m.get_type() == "PARAM_VALUE"]
+    assert pv and wire_float_to_int(pv[0].param_value) == 5
+    assert fleet.vehicle(1).store.get_int("COM_OBL_RC_ACT") == 5
+    gcs.send(gcs.mav.param_request_read_encode(1, 1, b"NO_SUCH_PARAM", -1))
+    assert not [m for _, m in gcs.recv(0.3) if m.get_type() == "PARAM_VALUE"]
+    gcs.send(gcs.mav.param_request_list_encode(1, 1))
+    allp = [m for _, m in gcs.recv(0.5) if m.get_type() == "PARAM_VALUE"]
+    assert len(allp) == allp[0].param_count and len(allp) >= 16
+    names = {m.param_id for m in allp}
+    for required in ("MIS_TAKEOFF_ALT", "COM_OF_LOSS_T", "COM_RCL_EXCEPT", "NAV_DLL_ACT",
+                     "COM_DL_LOSS_T", "COM_LOW_BAT_ACT", "GF_ACTION", "COM_DISARM_PRFLT",
+                     "MPC_XY_VEL_MAX", "MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_MAX_DN", "MPC_XY_P",
+                     "RTL_RETURN_ALT", "SYS_FAILURE_EN", "MAV_SYS_ID"):
+        assert required in names
+    # PING request -> reply with the same seq to us
+    gcs.send(gcs.mav.ping_encode(123456, 77, 0, 0))
+    pings = [m for _, m in gcs.recv(0.3) if m.get_type() == "PING" and m.seq == 77]
+    assert pings and pings[0].target_system == 245 and pings[0].time_usec == 123456
+
+
+def test_link_drop_stops_heartbeats_for_its_duration(gcs_fleet) -> None:  # type: ignore[no-untyped-def]
+    gcs, fleet = gcs_fleet
+    gcs.recv(1.2)
+    fleet.vehicle(1).link_drop(2.0)
+    t_drop = time.monotonic()
+    msgs = gcs.recv(3.5)
+    hbs = [t for t, m in msgs if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1]
+    anything = [t for t, _ in msgs if t > t_drop + 0.05]  # (not what was already in flight)
+    assert anything and anything[0] - t_drop >= 1.9  # silent for the whole drop
+    assert anything[0] - t_drop <= 2.6
+    assert hbs  # and heartbeats are back after it
+
+
+def test_scheduled_fault_from_spec() -> None:
+    base = free_base_port(1)
+    gcs = RawGcs(base)
+    fleet = SimFleet(sim_specs_for(np.zeros((1, 3)), GeoOrigin()), base_port=base,
+                     params=SimParams(boot_s=0.3), faults=[parse_fault("uav1:gps_loss:0.8")])
+    try:
+        fleet.start()
+        msgs = gcs.recv(1.6)
+    finally:
+        fleet.stop()
+        gcs.close()
+    raws = [(t, m) for t, m in msgs if m.get_type() == "GPS_RAW_INT"]
+    assert any(m.fix_type == 3 for _, m in raws) and raws[-1][1].fix_type == 0
+    stat = [m for _, m in msgs if m.get_type() == "SYS_STATUS"][-1]
+    assert not stat.onboard_control_sensors_health & 0x20  # GPS health bit cleared
+    texts = [m.text for _, m in msgs if m.get_type() == "STATUSTEXT"]
+    assert any("GPS lost" in t for t in texts)
+
+
+@pytest.mark.parametrize("bad", ["uav1:link_drop:5", "uav1:warp:1:2", "uav1:slow:3:2",
+                                 "uav1:drift:1:1,2", "x", "uav1:low_battery:-1:50",
+                                 "uav1:operator_mode:1:fly"])
+def test_bad_fault_specs_name_the_problem(bad: str) -> None:
+    with pytest.raises(FaultSpecError, match="bad fault spec"):
+        parse_fault(bad)
+
+
+def test_int_params_travel_bytewise() -> None:
+    assert struct.pack("<f", int_to_wire_float(4)) == struct.pack("<i", 4)
+    for v in (0, 1, 5, 21196, -1, 2**31 - 1):
+        assert wire_float_to_int(int_to_wire_float(v)) == v

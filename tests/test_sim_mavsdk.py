@@ -1,0 +1,246 @@
+"""The simulated fleet through real MAVSDK (mavsdk 4.1, asyncio API) over UDP on 127.0.0.1."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+
+import numpy as np
+import pytest
+from sim_helpers import connect, free_base_port, wait_for
+
+from fleet.sim import Px4Mode, SimFleet, sim_specs_for
+from planner.params import GeoOrigin, SimParams
+
+mavsdk = pytest.importorskip("mavsdk")
+
+from mavsdk.asyncio.plugins.action import ActionAsync, ActionError  # noqa: E402
+from mavsdk.asyncio.plugins.camera import CameraAsync  # noqa: E402
+from mavsdk.asyncio.plugins.gimbal import GimbalAsync, GimbalMode, SendMode  # noqa: E402
+from mavsdk.asyncio.plugins.offboard import (  # noqa: E402
+    AccelerationNed,
+    OffboardAsync,
+    PositionNedYaw,
+    VelocityNedYaw,
+)
+from mavsdk.asyncio.plugins.param import ParamAsync  # noqa: E402
+from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync  # noqa: E402
+
+LAUNCH = np.array([[0.0, 0.0, 0.0], [20.0, 0.0, 0.0], [0.0, 25.0, 0.0]])
+FAST = SimParams(boot_s=1.0)
+
+
+@pytest.mark.timeout(90)
+def test_three_vehicles_fly_offboard_capture_and_land() -> None:
+    base = free_base_port(3)
+    specs = sim_specs_for(LAUNCH, GeoOrigin())
+    with SimFleet(specs, base_port=base, seed=3, params=FAST) as fleet:
+        asyncio.run(_fly_three(fleet, base))
+        assert not fleet.errors
+
+
+async def _fly_three(fleet: SimFleet, base: int) -> None:
+    m, systems = await connect(base, 3)
+    try:
+        await _fly_three_scenario(fleet, systems)
+    finally:
+        m.destroy()
+
+
+async def _fly_three_scenario(fleet: SimFleet, systems: dict) -> None:
+    assert sorted(systems) == [1, 2, 3]
+    tel = {i: TelemetryAsync(s) for i, s in systems.items()}
+    act = {i: ActionAsync(s) for i, s in systems.items()}
+    # each vehicle's GPS global origin is its own home
+    origins = {i: await tel[i].get_gps_global_origin() for i in systems}
+    for i, o in origins.items():
+        home = fleet.vehicle(i).spec.home
+        assert o.latitude_deg == pytest.approx(home.lat, abs=1e-6)
+        assert o.longitude_deg == pytest.approx(home.lon, abs=1e-6)
+    assert origins[1].longitude_deg != origins[2].longitude_deg
+    assert origins[1].latitude_deg != origins[3].latitude_deg
+
+    async def healthy(i: int) -> bool:
+        h = await tel[i].health()
+        return bool(h.is_armable and h.is_global_position_ok and h.is_home_position_ok
+                    and h.is_local_position_ok)
+    for i in systems:
+        await wait_for(lambda i=i: healthy(i), 10.0, f"vehicle {i} health")
+
+    # parameters: read the PX4 defaults, set the failsafe ones, read them back
+    par = ParamAsync(systems[1])
+    assert await par.get_param_float("MPC_XY_P") == pytest.approx(0.95)
+    assert await par.get_param_int("COM_OBL_RC_ACT") == 0
+    await par.set_param_int("COM_OBL_RC_ACT", 5)
+    await par.set_param_int("COM_RCL_EXCEPT", 4)
+    await par.set_param_float("COM_OF_LOSS_T", 0.8)
+    assert await par.get_param_int("COM_OBL_RC_ACT") == 5
+    assert await par.get_param_int("COM_RCL_EXCEPT") == 4
+    assert await par.get_param_float("COM_OF_LOSS_T") == pytest.approx(0.8)
+    assert fleet.vehicle(1).store.get_int("COM_OBL_RC_ACT") == 5
+
+    # arm and take off all three
+    for i in systems:
+        await act[i].set_takeoff_altitude(3.0)
+    await asyncio.sleep(0.3)
+    for i in systems:
+        await act[i].arm()
+        await act[i].takeoff()
+    for i in systems:
+        await wait_for(lambda i=i: _mode_is(tel[i], FlightMode.HOLD, min_alt=2.6), 15.0,
+                       f"vehicle {i} hovering after takeoff")
+        assert await tel[i].in_air()
+
+    # offboard on vehicle 1: stream first, start, then fly a 2 m/s ramp north
+    off = OffboardAsync(systems[1])
+    await off.set_position_ned(PositionNedYaw(0.0, 0.0, -3.0, 0.0))
+    await asyncio.sleep(1.3)
+    await off.start()
+    await wait_for(lambda: _mode_is(tel[1], FlightMode.OFFBOARD), 3.0, "offboard")
+    t0 = time.monotonic()
+    errs = []
+    while (t := time.monotonic() - t0) < 4.0:
+        await off.set_position_velocity_acceleration_ned(
+            PositionNedYaw(2.0 * t, 0.0, -3.0, 90.0), VelocityNedYaw(2.0, 0.0, 0.0, 90.0),
+            AccelerationNed(0.0, 0.0, 0.0))
+        if t > 2.5:
+            truth = fleet.vehicle(1).true_state()
+            errs.append(abs(truth.pos_ned[0] - 2.0 * t))
+        await asyncio.sleep(0.05)
+    pv = await tel[1].position_velocity_ned()
+    assert pv.velocity.north_m_s == pytest.approx(2.0, abs=0.4)
+    assert pv.position.north_m == pytest.approx(8.0, abs=1.0)
+    assert max(errs) < 1.0
+    att = await tel[1].attitude_euler()
+    assert att.yaw_deg == pytest.approx(90.0, abs=5.0)
+
+    # camera and gimbal on vehicle 2
+    await _camera_and_gimbal(fleet, systems[2], tel[2])
+
+    # hold, then land everything and wait for auto-disarm
+    await off.stop()
+    await wait_for(lambda: _mode_is(tel[1], FlightMode.HOLD), 3.0, "hold after offboard stop")
+    with pytest.raises(ActionError):
+        await act[1].disarm()  # in the air: denied
+    for i in systems:
+        await act[i].land()
+    for i in systems:
+        await wait_for(lambda i=i: _disarmed(tel[i]), 20.0, f"vehicle {i} landed and disarmed")
+        assert not await tel[i].in_air()
+
+
+async def _camera_and_gimbal(fleet: SimFleet, system: object, tel: TelemetryAsync) -> None:
+    cam = CameraAsync(system)
+    gim = GimbalAsync(system)
+    cams = await wait_for(lambda: _cameras(cam), 8.0, "camera discovered")
+    assert cams[0].component_id == 100
+    gimbals = await wait_for(lambda: _gimbals(gim), 8.0, "gimbal discovered")
+    await gim.set_angles(gimbals[0].gimbal_id, 0.0, -45.0, 0.0, GimbalMode.YAW_FOLLOW,
+                         SendMode.ONCE)
+    await wait_for(lambda: _async(abs(fleet.vehicle(2).true_state().gimbal_pitch_rad
+                                      - math.radians(-45.0)) < 1e-3), 3.0, "gimbal at -45")
+    got: asyncio.Queue = asyncio.Queue()
+
+    async def listen() -> None:
+        async for info in cam.subscribe_capture_info():
+            await got.put(info)
+
+    task = asyncio.ensure_future(listen())
+    try:
+        await asyncio.sleep(0.2)
+        pos = await tel.position()
+        await cam.take_photo(100)
+        info = await asyncio.wait_for(got.get(), 5.0)
+    finally:
+        task.cancel()
+    assert info.is_success and info.index == 0
+    assert info.position.latitude_deg == pytest.approx(pos.latitude_deg, abs=2e-6)
+    assert info.position.longitude_deg == pytest.approx(pos.longitude_deg, abs=2e-6)
+    assert info.position.relative_altitude_m == pytest.approx(3.0, abs=0.6)
+    assert info.attitude_euler_angle.pitch_deg == pytest.approx(-45.0, abs=1.0)
+    assert fleet.vehicle(2).true_state().images_captured == 1
+
+
+async def _async(value: object) -> object:
+    return value
+
+
+async def _cameras(cam: CameraAsync) -> list:
+    return (await cam.camera_list()).cameras
+
+
+async def _gimbals(gim: GimbalAsync) -> list:
+    return (await gim.gimbal_list()).gimbals
+
+
+async def _mode_is(tel: TelemetryAsync, mode: FlightMode, min_alt: float | None = None) -> bool:
+    if await tel.flight_mode() != mode:
+        return False
+    return min_alt is None or (await tel.position()).relative_altitude_m >= min_alt
+
+
+async def _disarmed(tel: TelemetryAsync) -> bool:
+    return not await tel.armed()
+
+
+@pytest.mark.timeout(60)
+def test_link_drop_offboard_loss_hold_and_operator_switch() -> None:
+    """A link drop stops heartbeats for its duration; offboard loss -> the configured Hold."""
+    base = free_base_port(1)
+    specs = sim_specs_for(LAUNCH[:1], GeoOrigin())
+    with SimFleet(specs, base_port=base, seed=1, params=FAST) as fleet:
+        asyncio.run(_link_drop(fleet, base))
+        assert not fleet.errors
+
+
+async def _link_drop(fleet: SimFleet, base: int) -> None:
+    m, systems = await connect(base, 1)
+    try:
+        await _link_drop_scenario(fleet, systems[1])
+    finally:
+        m.destroy()
+
+
+async def _link_drop_scenario(fleet: SimFleet, s: object) -> None:
+    tel, act, off, par = TelemetryAsync(s), ActionAsync(s), OffboardAsync(s), ParamAsync(s)
+    await wait_for(lambda: _armable(tel), 10.0, "health")
+    await par.set_param_int("COM_OBL_RC_ACT", 5)
+    await act.set_takeoff_altitude(3.0)
+    await asyncio.sleep(0.3)
+    await act.arm()
+    await act.takeoff()
+    await wait_for(lambda: _mode_is(tel, FlightMode.HOLD, min_alt=2.6), 15.0, "hover")
+    await off.set_position_ned(PositionNedYaw(0.0, 0.0, -3.0, 0.0))
+    await asyncio.sleep(1.3)
+    await off.start()
+    await wait_for(lambda: _mode_is(tel, FlightMode.OFFBOARD), 3.0, "offboard")
+    v = fleet.vehicle(1)
+    sent0 = v.link.sent
+    v.link_drop(2.0)
+    await asyncio.sleep(1.0)
+    assert v.link.sent == sent0  # nothing leaves the vehicle while the link is down
+    await asyncio.sleep(1.5)
+    assert v.link.sent > sent0  # back after the drop
+    # setpoints stopped arriving for 2 s > COM_OF_LOSS_T: Hold, and it stays in Hold
+    await wait_for(lambda: _mode_is(tel, FlightMode.HOLD), 3.0, "hold after offboard loss")
+    assert v.true_state().mode is Px4Mode.LOITER and v.true_state().failsafe == "offboard loss"
+    await asyncio.sleep(1.0)
+    assert await tel.flight_mode() == FlightMode.HOLD
+    # back to offboard on request (MAVSDK stopped streaming when it saw Hold: stream again),
+    # then an operator switch to Position is kept
+    await off.set_position_ned(PositionNedYaw(0.0, 0.0, -3.0, 0.0))
+    await asyncio.sleep(1.3)
+    await off.start()
+    await wait_for(lambda: _mode_is(tel, FlightMode.OFFBOARD), 3.0, "offboard again")
+    v.operator_mode("posctl")
+    await wait_for(lambda: _mode_is(tel, FlightMode.POSCTL), 3.0, "operator position mode")
+    await asyncio.sleep(1.5)
+    assert await tel.flight_mode() == FlightMode.POSCTL  # MAVSDK still streams; no return
+    await off.stop()
+    await act.land()
+    await wait_for(lambda: _disarmed(tel), 20.0, "landed and disarmed")
+
+
+async def _armable(tel: TelemetryAsync) -> bool:
+    return bool((await tel.health()).is_armable)

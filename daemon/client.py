@@ -84,6 +84,9 @@ class DaemonClient:
                                lease_ms=lease_ms,
                                allow_remote=True)
         self._extra = client_auth_entries(user, password, root_ca, certificate, private_key)
+        # reconnect quickly to a daemon that starts later or restarts (zenoh: 1 s doubling to 4 s)
+        self._extra["connect/retry"] = {"period_init_ms": 200, "period_max_ms": 1000,
+                                        "period_increase_factor": 1.5}
         self._session: zenoh.Session | None = None
         self._decls: list[Any] = []
         self._lock = threading.Lock()

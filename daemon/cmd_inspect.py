@@ -19,11 +19,13 @@ import logging
 import os
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from daemon.config import load_config
+from daemon.errors import DaemonError
 
 log = logging.getLogger(__name__)
 
@@ -172,6 +174,10 @@ def _print_text(r: dict[str, Any]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.png:
+        parent = Path(args.png).resolve().parent
+        if not parent.is_dir():  # fail before the (long) preparation
+            raise DaemonError(f"{args.png}: cannot write the picture (no directory {parent})")
     report, fig = inspect_scene(args.scene, args.config)
     if args.png:
         from daemon.fig_inspect import write_inspect_png

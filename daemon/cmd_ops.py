@@ -20,6 +20,7 @@ listens on (and takes its fleet id); ``--connect ENDPOINT`` (repeatable) overrid
 from __future__ import annotations
 
 import argparse
+import contextlib
 import getpass
 import json
 import os
@@ -89,10 +90,8 @@ def cmd_watch(args: argparse.Namespace) -> int:
         model = WatchModel(fleet_id, endpoint=where)
         attach(client, model)
         live = not args.no_live and sys.stdout.isatty()
-        try:
+        with contextlib.suppress(KeyboardInterrupt):
             run_watch(client, model, live=live, console=Console(), duration_s=args.duration)
-        except KeyboardInterrupt:
-            pass
     finally:
         client.close()
     return EXIT_OK
@@ -176,8 +175,12 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 # ---- demo -----------------------------------------------------------------------------------
 def cmd_demo(args: argparse.Namespace) -> int:
+    import logging
+
     from daemon.demo import DemoOptions, run_demo
 
+    if not args.verbose:  # the view says what happens; library INFO lines would clutter it
+        logging.getLogger().setLevel(logging.WARNING)
     return run_demo(DemoOptions(out_dir=args.out, live=not args.no_live and sys.stdout.isatty(),
                                 n_uavs=args.uavs, quick=args.quick, keep_going=args.keep))
 

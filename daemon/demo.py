@@ -180,14 +180,6 @@ class DaemonProcess:
         return "\n".join(lines[-n:])
 
 
-def run_demo(opts: DemoOptions) -> int:
-    """Run the demo (see the module doc). Returns the exit status: 0 when the mission landed
-    with every capture taken, 1 when it ended otherwise, 130 when interrupted."""
-    from daemon.demo_run import DemoRun
-
-    return DemoRun(opts).run()
-
-
 def write_yaml(path: Path, data: dict[str, Any]) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
@@ -201,3 +193,208 @@ def wait_until(cond: Any, timeout_s: float, step_s: float = 0.1) -> bool:
             return True
         time.sleep(step_s)
     return bool(cond())
+
+
+class DemoRun:
+    """One run of the demo; ``run()`` returns the exit status (see ``run_demo``)."""
+
+    def __init__(self, opts: DemoOptions, console: Any = None) -> None:
+        from rich.console import Console
+
+        from daemon.watch import PlainPrinter
+
+        self.opts = opts
+        self.out = Path(opts.out_dir).resolve()
+        self.console = console or Console()
+        self.printer = PlainPrinter(self.console)
+        self.daemon: DaemonProcess | None = None
+        self.sim: Any = None
+        self.client: Any = None
+        self.model: Any = None
+        self.interrupts = 0
+        self.mission_dir: Path | None = None
+        self.report: Path | None = None
+
+    def say(self, msg: str, style: str = "bold") -> None:
+        self.console.print(f"[{style}]demo:[/] {msg}", highlight=False)
+
+    # ---- lifetime ---------------------------------------------------------------------------
+    def run(self) -> int:
+        def on_term(_signum: int, _frame: Any) -> None:
+            raise KeyboardInterrupt
+
+        old = signal.signal(signal.SIGTERM, on_term)
+        try:
+            try:
+                return self._main()
+            except KeyboardInterrupt:
+                self.interrupts += 1
+                return self._interrupted()
+        finally:
+            try:
+                self._cleanup()
+            finally:
+                signal.signal(signal.SIGTERM, old)
+
+    def _interrupted(self) -> int:
+        d = self.daemon
+        if d is None or not d.running:
+            self.say("interrupted", "bold red")
+            return 130
+        self.say("interrupted: the daemon pauses, holds and lands the fleet, then exits "
+                 "(Ctrl-C again: land at once; a third time: kill)", "bold red")
+        d.terminate()
+        deadline = time.monotonic() + SHUTDOWN_TIMEOUT_S
+        while d.running and time.monotonic() < deadline:
+            try:
+                if self.client is not None:
+                    self._show(lambda _m: not d.running, deadline - time.monotonic(),
+                               transient=False)
+                else:
+                    wait_until(lambda: not d.running, deadline - time.monotonic())
+            except KeyboardInterrupt:
+                self.interrupts += 1
+                if self.interrupts == 2:
+                    self.say("second interrupt: the daemon lands the fleet now", "bold red")
+                    d.terminate()
+                else:
+                    self.say("third interrupt: killing the daemon", "bold red")
+                    d.kill_group()
+                    break
+        if d.running:
+            self.say("the daemon did not exit in time: killing it", "bold red")
+            d.kill_group()
+        else:
+            self.say(f"the daemon exited (status {d.proc.returncode if d.proc else '?'})")
+        return 130
+
+    def _cleanup(self) -> None:
+        if self.client is not None:
+            with contextlib.suppress(Exception):
+                self.client.close()
+            self.client = None
+        d = self.daemon
+        if d is not None:
+            if d.running:
+                d.terminate()
+                try:
+                    assert d.proc is not None
+                    d.proc.wait(60)
+                except (subprocess.TimeoutExpired, KeyboardInterrupt):
+                    d.kill_group()
+            d.reap_group()
+        if self.sim is not None:
+            with contextlib.suppress(Exception):
+                self.sim.stop()
+            self.sim = None
+
+    # ---- the steps --------------------------------------------------------------------------
+    def _show(self, stop: Any, timeout_s: float, transient: bool = False) -> None:
+        from daemon.watch import run_watch
+
+        run_watch(self.client, self.model, live=self.opts.live, console=self.console,
+                  stop=stop, duration_s=max(0.0, timeout_s), transient=transient,
+                  printer=self.printer)
+
+    def _main(self) -> int:
+        from daemon.client import DaemonClient
+        from daemon.watch import WatchModel, attach
+        from fleet.sim.fleet import SimFleet, sim_specs_for
+        from planner.mesh_io import write_scene_mesh
+        from planner.scenes import build_scene, default_launch_points
+
+        n = self.opts.n_uavs
+        if not 1 <= n <= 9:
+            raise DemoError(f"--uavs must be 1 to 9, got {n}")
+        t0 = time.monotonic()
+        self.out.mkdir(parents=True, exist_ok=True)
+        scene = build_scene("demo")
+        mesh_path = write_scene_mesh(scene, self.out / "demo-scene.ply")
+        launch = default_launch_points("demo", n)
+        zport, udp_base = free_tcp_port(), free_udp_base(n)
+        cfg_path = self.out / "demo-config.yaml"
+        write_yaml(cfg_path, demo_config(self.out, n, zport, udp_base, launch, self.opts.quick))
+        self.say(f"scene 'demo' ({len(scene.mesh.faces)} faces) -> {mesh_path}; config "
+                 f"-> {cfg_path}")
+        self.daemon = DaemonProcess(cfg_path, self.out / "daemon.log").start()
+        self.sim = SimFleet(sim_specs_for(launch, scene.origin), base_port=udp_base)
+        self.sim.start()
+        endpoint = f"tcp/127.0.0.1:{zport}"
+        self.say(f"{n} simulated vehicles on udp 127.0.0.1:{udp_base}..{udp_base + n - 1}; "
+                 f"daemon pid {self.daemon.proc.pid if self.daemon.proc else '?'} on {endpoint} "
+                 f"(log {self.daemon.log_path})")
+        self.client = DaemonClient(FLEET_ID, connect=[endpoint]).open()
+        self.model = WatchModel(FLEET_ID, endpoint=endpoint)
+        attach(self.client, self.model)
+        d = self.daemon
+        if not self.model.wait_for(lambda m: (m.daemon_alive and m.status is not None)
+                                   or not d.running, DAEMON_START_TIMEOUT_S) or not d.running:
+            raise DemoError(f"the daemon did not come up; its log ends:\n{d.tail()}")
+        self.say(f"daemon up after {time.monotonic() - t0:.1f} s; planning (cmd/plan)")
+        self._command("plan", {"scene": "demo", "n_uavs": n})
+        self._show(lambda m: m.state in ("PLANNED", "FAILED") or not d.running,
+                   PLAN_TIMEOUT_S, transient=self.opts.live)
+        st = self.model.copy()["status"] or {}
+        if st.get("state") != "PLANNED":
+            raise DemoError(f"planning did not finish: state {st.get('state')}, "
+                            f"{st.get('last_error') or st.get('reason')}")
+        plan = st.get("plan") or {}
+        self.say(f"plan ready: {sum((plan.get('captures_planned') or {}).values())} captures, "
+                 f"{plan.get('duration_s', 0):.0f} s of flight; starting (cmd/start)")
+        self._command("start", {})
+        self._show(lambda m: (m.state in ("LANDED", "ABORTED", "FAILED")
+                              and bool((m.status or {}).get("mission_id"))) or not d.running,
+                   FLIGHT_TIMEOUT_S)
+        if not d.running:
+            raise DemoError(f"the daemon exited during the mission; its log ends:\n{d.tail()}")
+        st = self.model.copy()["status"] or {}
+        status = self._finish(st, time.monotonic() - t0)
+        if self.opts.keep_going:
+            self.say("--keep: the daemon and vehicles keep running; Ctrl-C stops")
+            self._show(lambda _m: not d.running, 1e9)
+        return status
+
+    def _command(self, verb: str, body: dict[str, Any]) -> None:
+        reply = self.client.command(verb, body, timeout_s=10.0)
+        if not reply.ok:
+            raise DemoError(f"cmd/{verb} failed: {reply.error}")
+        self.say(f"cmd/{verb}: ok, {reply.state_before} -> {reply.state}")
+
+    def _finish(self, st: dict[str, Any], elapsed_s: float) -> int:
+        from rich.table import Table
+
+        from daemon.report import (
+            REPORT_HTML,
+            REPORT_PNG,
+            build_report,
+            load_mission,
+            summary_figures,
+        )
+
+        mid = st.get("mission_id")
+        self.mission_dir = self.out / "missions" / str(mid)
+        md = self.mission_dir
+        self.say(f"mission {mid} ended {st.get('state')}"
+                 + (f": {st.get('last_error')}" if st.get("last_error") else ""))
+        if not wait_until(lambda: (md / "summary.json").exists(), 30.0):
+            self.say("no summary.json after 30 s", "bold red")
+        if not wait_until(lambda: (md / REPORT_PNG).exists(), 3.0):
+            build_report(md)
+        self.report = md / REPORT_PNG
+        data = load_mission(md)
+        tab = Table(title=f"mission {mid}", show_header=False)
+        for k, v in summary_figures(data):
+            tab.add_row(k, v)
+        self.console.print(tab)
+        self.say(f"mission directory {md}")
+        self.say(f"report {md / REPORT_PNG} and {md / REPORT_HTML}")
+        self.say(f"demo took {elapsed_s:.0f} s")
+        s = data.summary or {}
+        ok = st.get("state") == "LANDED" and s.get("captures_taken") == s.get("captures_planned")
+        return 0 if ok else 1
+
+
+def run_demo(opts: DemoOptions) -> int:
+    """Run the demo (see the module doc). Exit status: 0 when the mission landed with every
+    capture taken, 1 when it ended otherwise, 130 when interrupted."""
+    return DemoRun(opts).run()

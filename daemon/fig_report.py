@@ -27,8 +27,13 @@ from matplotlib.axes import Axes
 from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
 
-from daemon.report import PLAN_SAMPLE_S, MissionData, capture_points, flown_separation, \
-    planned_separation
+from daemon.report import (
+    PLAN_SAMPLE_S,
+    MissionData,
+    capture_points,
+    flown_separation,
+    planned_separation,
+)
 
 DPI = 80
 COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",

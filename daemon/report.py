@@ -322,7 +322,8 @@ def summary_figures(data: MissionData, rlm: dict[str, Any] | None = None
         rows.append(("scene", str(data.plan.scene_name or data.plan.scene_path or "?")))
         rows.append(("vehicles", str(len(data.plan.vehicles))))
         rows.append(("planned mission time", f"{data.plan.max_time_s:.1f} s"))
-        rows.append(("planned length", f"{sum(v.trajectory.length_m() for v in data.plan.vehicles):.0f} m"))
+        length = sum(v.trajectory.length_m() for v in data.plan.vehicles)
+        rows.append(("planned length", f"{length:.0f} m"))
     mt = [float(np.nanmax(t.mission_t_s)) for t in data.tracks.values()
           if np.isfinite(t.mission_t_s).any()]
     if mt:
@@ -429,7 +430,7 @@ def rlm_before_after(data: MissionData) -> dict[str, Any]:
     before = loss_map(samples, before_h, params.rlm, params.recon, camera.d_max_m, extent)
     n = 0
     source = "manifest"
-    poses = []
+    poses: list[tuple[FloatArray, float, float]] = []
     for c in data.captures:
         p = [_f(c.get(f"actual_{k}_m")) for k in ("e", "n", "u")]
         if not all(math.isfinite(x) for x in p):
@@ -442,8 +443,8 @@ def rlm_before_after(data: MissionData) -> dict[str, Any]:
         source = "plan (no capture manifest)"
         poses = [(np.asarray(c.pos_enu, dtype=float), float(c.yaw_rad),
                   float(c.gimbal_pitch_rad)) for v in plan.vehicles for c in v.captures]
-    for p, yaw, pitch in poses:
-        recon.commit(p, yaw, pitch)
+    for pos, yaw, pitch in poses:
+        recon.commit(pos, yaw, pitch)
         n += 1
     after = loss_map(samples, np.asarray(recon.h_prime, dtype=float), params.rlm, params.recon,
                      camera.d_max_m, extent)

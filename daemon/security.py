@@ -28,7 +28,10 @@ log = logging.getLogger(__name__)
 
 
 def read_usernames(users_file: str | Path) -> list[str]:
-    """Usernames in a zenoh usrpwd dictionary file (passwords are not returned)."""
+    """Usernames in a zenoh usrpwd dictionary file (passwords are not returned).
+
+    The format zenoh accepts: ``user:password`` lines, blank lines allowed, no comments.
+    """
     p = Path(users_file)
     try:
         lines = p.read_text(encoding="utf-8").splitlines()
@@ -37,8 +40,10 @@ def read_usernames(users_file: str | Path) -> list[str]:
     names = []
     for i, line in enumerate(lines, 1):
         line = line.strip()
-        if not line or line.startswith("#"):
+        if not line:
             continue
+        if line.startswith("#"):  # zenoh rejects the whole file then: say so first
+            raise ConfigError(str(p), f"line {i}: comments are not allowed in a zenoh users file")
         user, sep, pw = line.partition(":")
         if not sep or not user or not pw:
             raise ConfigError(str(p), f"line {i} is not user:password")

@@ -44,6 +44,8 @@ from fleet.errors import FleetError
 log = logging.getLogger(__name__)
 S = MissionState
 BUILTIN_SCENES = ("demo", "school", "town", "castle")
+TELEMETRY_POLL_S = 0.01
+POSITION_STREAM = "position_velocity_ned"
 
 MissionFactory = Callable[[Any, ReconfleetConfig, Any], Any]
 PlanLoader = Callable[[str], Any]
@@ -107,6 +109,7 @@ class Daemon:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._alive: set[str] = set()
         self._last_state_write = 0.0
+        self._recovery_pending = False
 
     # ---- lifetime -------------------------------------------------------------------------
     def request_stop(self, signum: int | None = None) -> None:
@@ -300,10 +303,22 @@ class Daemon:
             log.warning("cannot write state.json: %s", err)
 
     def _report_unfinished(self) -> None:
+        """Log the missions that did not finish; the events go out once someone listens."""
+        for u in self.unfinished:
+            log.warning("mission %s did not finish: last state %s at mission time %s s",
+                        u["mission_id"], u.get("state"), u.get("mission_time_s"))
+        self._recovery_pending = bool(self.unfinished)
+
+    def _publish_recovery(self) -> None:
+        """The recovery events, sent when the first subscriber of ``events`` is matched (an
+        event published before any client connected would reach nobody). The status carries
+        the same list in ``unfinished`` for every client, at any time."""
+        if not self._recovery_pending or self.iface is None or not self.iface.events_matched():
+            return
+        self._recovery_pending = False
         for u in self.unfinished:
             msg = (f"mission {u['mission_id']} did not finish: last state {u.get('state')} at "
                    f"mission time {u.get('mission_time_s')} s")
-            log.warning(msg)
             self._event("recovery", msg, level="warning", data=u)
 
     async def _status_loop(self) -> None:
@@ -313,6 +328,7 @@ class Daemon:
         last_prog = 0.0
         while True:
             self._publish_status()
+            self._publish_recovery()
             now = time.monotonic()
             if now - last_prog >= prog_period:
                 last_prog = now
@@ -322,26 +338,53 @@ class Daemon:
             await asyncio.sleep(max(0.0, nxt - time.monotonic()))
 
     async def _telemetry_loop(self) -> None:
-        period = 1.0 / self.cfg.daemon.telemetry_rate_hz
-        nxt = time.monotonic()
-        while True:
-            snap = self._snapshot()
-            if snap is not None:
-                await self._telemetry_tick(snap)
-            nxt += period
-            delay = nxt - time.monotonic()
-            if delay < -period:  # fell behind (loaded machine): do not burst
-                nxt = time.monotonic()
-            await asyncio.sleep(max(0.0, delay))
+        """Publish each vehicle's telemetry at ``telemetry_rate_hz``, on fresh samples.
 
-    async def _telemetry_tick(self, snap: dict[str, Any]) -> None:
+        The loop polls at TELEMETRY_POLL_S; a vehicle is published at the first poll after its
+        period elapsed where a new position sample has arrived (so the published data is at most
+        one poll old: the bench measures arrival -> subscriber), or after 1.5 periods without one
+        (a silent vehicle still shows up, with ``link_ok`` false). ``t_sample_unix`` is when the
+        position sample arrived at the daemon, ``t_daemon_unix`` when it was published.
+        """
+        period = 1.0 / self.cfg.daemon.telemetry_rate_hz
+        last_pub: dict[str, float] = {}
+        last_stats = 0.0
+        while True:
+            await asyncio.sleep(TELEMETRY_POLL_S)
+            m = self.mission
+            if m is None:
+                continue
+            now = time.monotonic()
+            ages = _position_ages(m)
+            due = [vid for vid in (ages or {vid: 0.0 for vid in self.vehicle_ids})
+                   if now - last_pub.get(vid, 0.0) >= 1.5 * period or (
+                       now - last_pub.get(vid, 0.0) >= 0.95 * period
+                       and (ages or {}).get(vid, 0.0) <= now - last_pub.get(vid, 0.0))]
+            if not due:
+                continue
+            snap = self._snapshot()
+            if snap is None:
+                continue
+            for vid in due:
+                last_pub[vid] = now
+            stats = now - last_stats >= 0.95 * period
+            if stats:
+                last_stats = now
+            await self._telemetry_tick(snap, set(due), ages or {}, stats)
+
+    async def _telemetry_tick(self, snap: dict[str, Any], due: set[str], ages: dict[str, float],
+                              stats: bool) -> None:
         assert self.iface is not None
         t_now = time.time()
         mt = snap.get("mission_time_s")
         vs = payloads.vehicles_of(snap)
         records = []
         for vid, v in vs.items():
+            if vid not in due:
+                continue
             self._seq["tm"] += 1
+            age = ages.get(vid)
+            v = {**v, "t_unix": t_now - age} if age is not None and age < 5.0 else v
             tm = payloads.telemetry_payload(vid, v, mt, self._seq["tm"], t_now)
             self.iface.publish_telemetry(vid, tm)
             records.append(tm)
@@ -350,7 +393,7 @@ class Daemon:
                 if alive != (vid in self._alive):
                     (self._alive.add if alive else self._alive.discard)(vid)
                     await self.iface.set_vehicle_alive(vid, alive)
-        if self.mission_log is not None:
+        if stats and self.mission_log is not None:
             # wall (monotonic) time: mission time stands still while paused or returning
             self.mission_log.telemetry(time.monotonic(), vs, records)
         self._sync_phase(snap.get("phase") or getattr(self.mission, "phase", None))
@@ -636,6 +679,24 @@ class Daemon:
                 await close()
             for v in vehicles:
                 await v.close()
+
+
+def _position_ages(m: Any) -> dict[str, float] | None:
+    """Seconds since each vehicle's last position sample arrived (fleet.vehicle.Vehicle.age_s),
+    or None when the mission object does not expose its vehicles."""
+    vehicles = getattr(m, "vehicles", None)
+    if not isinstance(vehicles, dict):
+        return None
+    out = {}
+    for vid, v in vehicles.items():
+        age_fn = getattr(v, "age_s", None)
+        if age_fn is None:
+            return None
+        try:
+            out[str(vid)] = float(age_fn(POSITION_STREAM))
+        except Exception:
+            out[str(vid)] = float("inf")
+    return out
 
 
 def _result_dict(result: Any) -> dict[str, Any] | None:

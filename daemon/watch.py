@@ -295,7 +295,8 @@ def _vehicles(v: dict[str, Any]) -> RenderableType:
 
 def _separation(v: dict[str, Any]) -> RenderableType:
     st = v["status"] or {}
-    d_safe = st.get("d_safe_m") if isinstance(st.get("d_safe_m"), int | float) else 5.0
+    ds = st.get("d_safe_m")
+    d_safe = float(ds) if isinstance(ds, int | float) else 5.0
     t = Text("min separation now: ")
     sep = v["sep_now"]
     if sep is None:
@@ -409,7 +410,8 @@ def attach(client: Any, model: WatchModel) -> None:
 
 def run_watch(client: Any, model: WatchModel, *, live: bool = True,
               console: Console | None = None, stop: Callable[[WatchModel], bool] | None = None,
-              refresh_hz: float = 4.0, duration_s: float | None = None) -> None:
+              refresh_hz: float = 4.0, duration_s: float | None = None,
+              transient: bool = False, printer: PlainPrinter | None = None) -> None:
     """Show the view until ``stop(model)`` is true, ``duration_s`` passed, or Ctrl-C
     (KeyboardInterrupt propagates to the caller). ``client`` must be open and attached."""
     from rich.live import Live
@@ -433,13 +435,13 @@ def run_watch(client: Any, model: WatchModel, *, live: bool = True,
 
     if live:
         with Live(render(model.copy()), console=con, refresh_per_second=refresh_hz,
-                  transient=False, redirect_stderr=False) as lv:
+                  transient=transient) as lv:
             while tick():
                 lv.update(render(model.copy()))
                 time.sleep(period)
             lv.update(render(model.copy()))
     else:
-        printer = PlainPrinter(con)
+        printer = printer or PlainPrinter(con)
         while tick():
             printer.update(model.copy())
             time.sleep(period)

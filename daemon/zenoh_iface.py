@@ -327,6 +327,16 @@ class DaemonZenoh:
         except zenoh.ZError:
             log.debug("put %s failed", name, exc_info=True)
 
+    def events_matched(self) -> bool:
+        """Is any subscriber listening to ``events`` right now?"""
+        pub = self._pubs.get("events")
+        try:
+            status: Any = pub.matching_status if pub is not None else False
+            # zenoh 1.10 returns a MatchingStatus object (always truthy); the stub says bool
+            return bool(getattr(status, "matching", status))
+        except zenoh.ZError:
+            return False
+
     async def pump_events(self) -> None:
         """Runs for the daemon's lifetime: sends queued events with BLOCK congestion control."""
         while True:

@@ -222,7 +222,8 @@ class CaptureScheduler:
         self._index += 1
         self.manifest.append(row)
         if self.record is not None:
-            self.record(row)
+            # the manifest is fsynced: off the event loop, so setpoint ticks stay on time
+            await asyncio.to_thread(self.record, row)
 
     def error_p95_m(self) -> float:
         return float(np.percentile(self.errors_m, 95)) if self.errors_m else math.nan

@@ -106,19 +106,24 @@ class TickStats:
     late: int = 0
     skipped: int = 0
     max_lateness_s: float = 0.0
+    max_work_s: float = 0.0  # time the consumer spent in one tick (wall clock)
     samples_s: deque[float] = field(default_factory=lambda: deque(maxlen=200_000))
+    work_samples_s: deque[float] = field(default_factory=lambda: deque(maxlen=200_000))
 
-    def percentile_s(self, q: float) -> float:
-        if not self.samples_s:
+    def percentile_s(self, q: float, work: bool = False) -> float:
+        """Percentile of the lateness (or, with ``work``, of the per-tick work time)."""
+        src = self.work_samples_s if work else self.samples_s
+        if not src:
             return 0.0
-        data = sorted(self.samples_s)
+        data = sorted(src)
         k = min(len(data) - 1, max(0, math.ceil(q / 100.0 * len(data)) - 1))
         return data[k]
 
     def as_dict(self) -> dict[str, float]:
         return {"ticks": self.ticks, "late": self.late, "skipped": self.skipped,
                 "max_lateness_s": self.max_lateness_s,
-                "p99_lateness_s": self.percentile_s(99.0)}
+                "p99_lateness_s": self.percentile_s(99.0),
+                "max_work_s": self.max_work_s, "p99_work_s": self.percentile_s(99.0, True)}
 
 
 def _smoothstep(u: float) -> float:
@@ -276,6 +281,9 @@ class Clock:
                 s.late += 1
                 log.debug("setpoint tick %d late by %.1f ms", k, lateness * 1e3)
             yield Tick(k, deadline, now, lateness, self.state_at(now))
+            work = src.now() - now
+            s.work_samples_s.append(work)
+            s.max_work_s = max(s.max_work_s, work)
             k += 1
             behind = int((src.now() - (t0 + k * period)) // period)
             if behind > 0:

@@ -39,6 +39,7 @@ from fleet.clock import Clock
 from fleet.config import FleetConfig, VehicleConfig
 from fleet.deadman import DeadMan
 from fleet.errors import CommandFailed, ConnectionFailed, FleetError
+from fleet.flight_phases import MANUAL_MODES
 from fleet.flight_types import FlightEvent, FlightResult, TrackingStats, match_vehicles
 from fleet.monitor import MonitorEvent, SafetyMonitor, VehicleSample
 from fleet.preflight import preflight as run_preflight
@@ -50,6 +51,24 @@ from planner.params import FlightTolerances, SafetyParams
 log = logging.getLogger(__name__)
 PHASES = ("idle", "connecting", "preflight", "takeoff", "executing", "paused", "returning",
           "landing", "landed", "aborted", "failed")
+
+
+def _unwrap(group: BaseExceptionGroup) -> BaseException:
+    """The error a TaskGroup wrapped: the first FleetError, else the first exception."""
+    flat: list[BaseException] = []
+
+    def walk(g: BaseExceptionGroup) -> None:
+        for e in g.exceptions:
+            if isinstance(e, BaseExceptionGroup):
+                walk(e)
+            else:
+                flat.append(e)
+
+    walk(group)
+    for e in flat:
+        if isinstance(e, FleetError):
+            return e
+    return flat[0] if flat else group
 
 
 class FleetMission:
@@ -252,8 +271,11 @@ class FleetMission:
         for vid in targets:
             self.stream[vid] = None
         self.held_by_us.update(targets)
+        piloted = [vid for vid in self.ids if not self.ctl_ok[vid]
+                   and self.vehicles[vid].flight_mode in MANUAL_MODES]
         res = await asyncio.gather(*(self.vehicles[vid].hold() for vid in self.ids
-                                     if self.vehicles[vid].link_ok), return_exceptions=True)
+                                     if self.vehicles[vid].link_ok and vid not in piloted),
+                                   return_exceptions=True)
         bad = [str(r) for r in res if isinstance(r, BaseException)]
         if self.phase == "executing":
             self.set_phase("paused")
@@ -288,16 +310,19 @@ class FleetMission:
         self._loop = asyncio.get_running_loop()
         self.deadman.start()
         try:
-            async with asyncio.TaskGroup() as tg:
-                self._tg = tg
-                loops = [tg.create_task(self._setpoint_loop(tg)),
-                         tg.create_task(self._monitor_loop()),
-                         tg.create_task(self._telemetry_loop())]
-                try:
-                    await self._sequence()
-                finally:
-                    for t in loops:
-                        t.cancel()
+            try:
+                async with asyncio.TaskGroup() as tg:
+                    self._tg = tg
+                    loops = [tg.create_task(self._setpoint_loop(tg)),
+                             tg.create_task(self._monitor_loop()),
+                             tg.create_task(self._telemetry_loop())]
+                    try:
+                        await self._sequence()
+                    finally:
+                        for t in loops:
+                            t.cancel()
+            except BaseExceptionGroup as group:
+                raise _unwrap(group) from group
         except BaseException as err:
             if self.phase not in ("landed", "aborted"):
                 self.set_phase("failed")
@@ -342,8 +367,13 @@ class FleetMission:
             if self.phase in ("executing", "paused") and self.clock.started:
                 for vid, kind, k in self.captures.due(st.tau_s):
                     if self.stream.get(vid) == "plan" or kind == "trigger":
-                        tg.create_task(self.captures.run_action(self.vehicles[vid], kind, k,
-                                                                st.tau_s))
+                        tg.create_task(self._capture_action(vid, kind, k, st.tau_s))
+
+    async def _capture_action(self, vid: str, kind: str, k: int, tau_s: float) -> None:
+        try:
+            await self.captures.run_action(self.vehicles[vid], kind, k, tau_s)
+        except Exception as err:  # a camera problem must not end the flight
+            self.emit("capture_failed", f"capture {k}: {err!r}", vid, logging.WARNING)
 
     def samples(self) -> dict[str, VehicleSample]:
         out: dict[str, VehicleSample] = {}

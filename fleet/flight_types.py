@@ -137,6 +137,7 @@ def build_snapshot(m: FleetMission) -> dict[str, Any]:
             "stream": m.stream.get(vid),
         }
     ms = m.monitor.min_separation_m
-    return {"mission_time_s": st.tau_s, "duration_s": m.duration_s, "clock_rate": st.rate,
+    tau = st.tau_s if m.phase in ("executing", "paused") else min(st.tau_s, m.duration_s)
+    return {"mission_time_s": tau, "duration_s": m.duration_s, "clock_rate": st.rate,
             "phase": m.phase, "min_separation_m": ms if math.isfinite(ms) else None,
             "vehicles": vehicles}

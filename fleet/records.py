@@ -25,6 +25,7 @@ import os
 import re
 import shutil
 import tempfile
+import threading
 import time
 from datetime import UTC, datetime
 from pathlib import Path
@@ -105,6 +106,7 @@ class MissionRecorder:
         self._telemetry_flushed_s = time.monotonic()
         self._captures_csv: TextIO | None = None
         self._captures: list[dict[str, Any]] = []
+        self._capture_lock = threading.Lock()  # capture() may be called from worker threads
         self.finished = False
 
     @classmethod
@@ -161,7 +163,11 @@ class MissionRecorder:
             self._telemetry_flushed_s = now
 
     def capture(self, record: dict[str, Any]) -> None:
-        """One capture manifest row (fields: ``CAPTURE_FIELDS``)."""
+        """One capture manifest row (fields: ``CAPTURE_FIELDS``). Thread-safe."""
+        with self._capture_lock:
+            self._capture(record)
+
+    def _capture(self, record: dict[str, Any]) -> None:
         row = {k: record.get(k) for k in CAPTURE_FIELDS}
         self._captures.append(_jsonable(row))
         if self._captures_csv is None:

@@ -35,9 +35,11 @@ constructed; pyswarms' own INFO chatter is set to WARNING.
 
 from __future__ import annotations
 
+import atexit
 import logging
 import math
 import os
+import shutil
 import tempfile
 from collections.abc import Sequence
 from typing import Any
@@ -61,6 +63,7 @@ def _contain_pyswarms_logging() -> None:
     global _log_cfg_path
     if _log_cfg_path is None or not os.path.exists(_log_cfg_path):
         d = tempfile.mkdtemp(prefix="reconfleet-pyswarms-")
+        atexit.register(shutil.rmtree, d, True)
         path = os.path.join(d, "logging.yaml")
         with open(path, "w", encoding="utf-8") as f:
             f.write(_LOG_CFG_TEXT)

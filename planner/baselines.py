@@ -39,6 +39,7 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from planner.errors import PlanningError
+from planner.frames import wrap_angle_rad
 from planner.params import PlannerParams
 from planner.planfile import Capture, Plan, VehiclePlan, plan_params_dict
 from planner.scene import Scene
@@ -69,10 +70,18 @@ class Leg:
 
 def _fly(legs: list[Leg], limits: Any) -> tuple[PiecewiseQuintic, list[Capture]]:
     trajs, caps, t_off = [], [], 0.0
+    prev = legs[0].yaw if legs else 0.0
     for leg in legs:
-        yaw = np.full(len(leg.pts), leg.yaw)
+        # the heading turns from the previous leg's end to this leg's heading (a line of
+        # photos starts with its heading already set: the transit before it turned)
+        yaw = np.full(len(leg.pts), math.nan)
+        yaw[0] = prev
+        yaw[-1] = prev + float(wrap_angle_rad(leg.yaw - prev))
+        if len(leg.pts) == 2 and len(leg.at) > 1:
+            yaw[0] = yaw[-1]
         tr = min_jerk_through(leg.pts, None, None, None, (0, 0, 0), (0, 0, 0), limits,
                               yaw_rad=yaw, t_start_s=t_off)
+        prev = float(tr.yaw(tr.duration_s))
         if leg.at:
             t, pos = tr.sample(0.05)
             s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pos, axis=0), axis=1))])
@@ -106,8 +115,7 @@ def _starts(scene: Scene, params: PlannerParams, n: int, launch: FloatArray | No
 def _finish(scene: Scene, params: PlannerParams, launch: FloatArray, pieces: list[list[Leg]],
             kind: str, t0: float, connect: Any) -> Plan:
     from planner.evaluate import plan_metrics
-    from planner.mission_prep import build_recon
-    from planner.space import SafeSpace
+    from planner.mission_prep import build_recon, safe_space
 
     n = len(pieces)
     starts = _starts(scene, params, n, launch)
@@ -124,7 +132,7 @@ def _finish(scene: Scene, params: PlannerParams, launch: FloatArray, pieces: lis
     for v in vehicles:
         for c in v.captures:
             recon.commit(c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad)
-    space = SafeSpace(scene, params)
+    space = safe_space(scene, params)
     plan.metrics.update(plan_metrics(plan, params, space.clearance_m, float(space.error_bound_m),
                                      recon=recon))
     plan.metrics["planning_time_s"] = round(time.monotonic() - t0, 3)
@@ -209,13 +217,12 @@ def tsp_plan(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     """Smith-style greedy views + 2-opt tour, stop at each view, split into n_uavs pieces."""
     from planner.candidates import candidate_viewpoints, lattice_spacing_m
     from planner.mission import launch_points
-    from planner.mission_prep import build_recon
-    from planner.space import SafeSpace
+    from planner.mission_prep import build_recon, safe_space
 
     t0 = time.monotonic()
     launch = launch_points(scene, n_uavs, launch_enu)
     _, camera, _, recon = build_recon(scene, params)
-    space = SafeSpace(scene, params)
+    space = safe_space(scene, params)
     cands = np.asarray(candidate_viewpoints(scene, space, params), dtype=np.float64)
     if len(cands) == 0:
         raise PlanningError("no safe candidate viewpoint for the baseline")

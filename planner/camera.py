@@ -76,6 +76,8 @@ class Camera:
         n_yaw = self.params.n_yaw
         yaws = np.arange(n_yaw, dtype=np.float64) * (2 * math.pi / n_yaw)
         pitches = np.radians(np.asarray(self.params.pitch_set_deg, dtype=np.float64))
+        self._sin_yaw, self._cos_yaw = np.sin(yaws), np.cos(yaws)
+        self._sin_pitch, self._cos_pitch = np.sin(pitches), np.cos(pitches)
         yy, pp = np.meshgrid(yaws, pitches, indexing="ij")
         self._yaw = yy.ravel()
         self._pitch = pp.ravel()
@@ -84,7 +86,6 @@ class Camera:
         fwd, right, up = camera_basis(self._yaw, self._pitch)
         # (k, 3, 3): rows forward, right, up of each direction of the set.
         self._basis = np.stack([fwd, right, up], axis=1)
-        self._basis32 = self._basis.astype(np.float32)
 
     @property
     def n_directions(self) -> int:
@@ -110,8 +111,11 @@ class Camera:
         pts = _points(points)
         fwd, right, up = camera_basis(float(yaw_rad), float(pitch_rad))
         d = pts - p
-        z = d @ fwd
-        return bool_fov(z, d @ right, d @ up, self.tan_half_h, self.tan_half_v)
+
+        def dot(v: FloatArray) -> FloatArray:  # element-wise, no BLAS (see in_fov_offsets_all)
+            return np.asarray(d[:, 0] * v[0] + d[:, 1] * v[1] + d[:, 2] * v[2])
+
+        return bool_fov(dot(fwd), dot(right), dot(up), self.tan_half_h, self.tan_half_v)
 
     def in_fov_all(self, pos: ArrayLike, points: ArrayLike) -> BoolArray:
         """``in_fov`` for every direction of the set at once: (k, n) bool."""
@@ -120,11 +124,25 @@ class Camera:
         return self.in_fov_offsets_all(pts - p)
 
     def in_fov_offsets_all(self, offsets: NDArray[np.floating]) -> BoolArray:
-        """As ``in_fov_all`` from precomputed offsets ``points - pos`` ((n, 3), any float)."""
-        k = self._basis.shape[0]
-        basis = self._basis32 if offsets.dtype == np.float32 else self._basis
-        proj = (basis.reshape(3 * k, 3) @ offsets.T).reshape(k, 3, -1)
-        return bool_fov(proj[:, 0], proj[:, 1], proj[:, 2], self.tan_half_h, self.tan_half_v)
+        """As ``in_fov_all`` from precomputed offsets ``points - pos`` ((n, 3), any float).
+
+        Uses the yaw x pitch structure of the set (element-wise numpy, no BLAS call: BLAS
+        threads stall on a loaded 2-core machine): with ``hf = d . (sin yaw, cos yaw, 0)``,
+        forward ``z = cos p hf + sin p d_z``, right ``x = cos yaw d_x - sin yaw d_y`` and up
+        ``y = -sin p hf + cos p d_z``.
+        """
+        dt = offsets.dtype if offsets.dtype == np.float32 else np.float64
+        ox, oy, oz = (offsets[:, i].astype(dt, copy=False) for i in range(3))
+        sy, cy = self._sin_yaw.astype(dt)[:, None], self._cos_yaw.astype(dt)[:, None]
+        sp = self._sin_pitch.astype(dt)[:, None, None]
+        cp = self._cos_pitch.astype(dt)[:, None, None]
+        hf = (sy * ox + cy * oy)[None, :, :]  # (1, n_yaw, n)
+        x = (cy * ox - sy * oy)[None, :, :]
+        z = cp * hf + sp * oz  # (n_pitch, n_yaw, n)
+        y = cp * oz - sp * hf
+        ok = bool_fov(z, x, y, self.tan_half_h, self.tan_half_v)
+        # direction k = i_yaw * n_pitch + i_pitch (yaw-major, as directions())
+        return ok.transpose(1, 0, 2).reshape(self.n_directions, -1)
 
 
 def bool_fov(

@@ -6,7 +6,8 @@
 - lattice: a regular cubic lattice ``spacing_factor * r_neib`` apart (default 0.8 r_neib, so a
   ball of radius r_neib around any v_ext holds about eight candidates) over the flight volume
   (``planner.space.flight_volume_m``: footprint + ``footprint_margin_m``, from ``min_alt_m`` above
-  the ground to ``max_alt_above_top_m`` above the highest point), centred on the volume;
+  the ground to ``max_alt_above_top_m`` above the highest point), centred on the footprint
+  horizontally, its lowest layer at exactly ``min_alt_m`` above the ground;
 - a lattice point is kept when its fast clearance is at least d_clear + the field's error bound
   (so the true clearance is at least d_clear), it is not inside solid (``SafeSpace.inside``) and
   it lies inside the geofence polygon, when one is given (``matplotlib.path.Path``, boundary
@@ -41,9 +42,9 @@ def lattice_spacing_m(scene: Scene, params: PlannerParams) -> float:
     return params.sampling.spacing_factor * search_radii(scene, params)[1]
 
 
-def _axis(lo: float, hi: float, step: float) -> FloatArray:
+def _axis(lo: float, hi: float, step: float, centred: bool) -> FloatArray:
     n = int(np.floor((hi - lo) / step + 1e-9)) + 1
-    start = lo + ((hi - lo) - (n - 1) * step) / 2.0  # centred in [lo, hi]
+    start = lo + ((hi - lo) - (n - 1) * step) / 2.0 if centred else lo
     return np.asarray(start + step * np.arange(n), dtype=np.float64)
 
 
@@ -51,7 +52,7 @@ def lattice_points(scene: Scene, params: PlannerParams) -> FloatArray:
     """(m, 3) every lattice point of the flight volume, before any filtering."""
     vol = flight_volume_m(scene, params)
     step = lattice_spacing_m(scene, params)
-    xs, ys, zs = (_axis(vol[0, k], vol[1, k], step) for k in range(3))
+    xs, ys, zs = (_axis(vol[0, k], vol[1, k], step, centred=k < 2) for k in range(3))
     gx, gy, gz = np.meshgrid(xs, ys, zs, indexing="ij")
     return np.column_stack([gx.ravel(), gy.ravel(), gz.ravel()]).astype(np.float64)
 

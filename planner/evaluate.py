@@ -172,8 +172,7 @@ def plan_metrics(plan: Plan, params: PlannerParams, clearance_fn: ClearanceFn,
 
 def evaluate_plan(plan: Plan) -> dict[str, Any]:
     """Recompute every metric of a plan from its scene and captures (see the module doc)."""
-    from planner.mission_prep import build_recon
-    from planner.space import SafeSpace
+    from planner.mission_prep import build_recon, safe_space
 
     params = plan_params(plan)
     scene = scene_of_plan(plan, params)
@@ -181,6 +180,6 @@ def evaluate_plan(plan: Plan) -> dict[str, Any]:
     for v in plan.vehicles:
         for c in v.captures:
             recon.commit(np.asarray(c.pos_enu, dtype=np.float64), c.yaw_rad, c.gimbal_pitch_rad)
-    space = SafeSpace(scene, params)
+    space = safe_space(scene, params)
     out = plan_metrics(plan, params, space.clearance_m, float(space.error_bound_m), recon=recon)
     return out

@@ -132,7 +132,7 @@ def _orient_bodies(mesh: trimesh.Trimesh, ground_z: float) -> int:
 
 def _repair(mesh: trimesh.Trimesh, path: str, warnings: list[str]) -> trimesh.Trimesh:
     n0 = len(mesh.faces)
-    mesh.merge_vertices()
+    mesh.merge_vertices(merge_tex=True, merge_norm=True)  # positions only: UV seams merge
     keep = mesh.area_faces > _DEGENERATE_AREA_M2
     keep &= (mesh.faces[:, 0] != mesh.faces[:, 1]) & (mesh.faces[:, 1] != mesh.faces[:, 2])
     keep &= mesh.faces[:, 0] != mesh.faces[:, 2]
@@ -275,6 +275,8 @@ def load_scene(path: str | os.PathLike[str], origin: GeoOrigin | None = None,
         default_launch_enu_m=None,
         ground_mask=ground_face_mask(mesh, ground, lim),
         warnings=tuple(warnings),
+        load_origin=org,
+        load_ground_z_m=ground_z_m,
     )
     for w in warnings:
         log.warning("%s: %s", spath, w)

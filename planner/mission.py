@@ -145,6 +145,8 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
                 if time.monotonic() > deadline:
                     stop = "planning wall-time budget"
                     break
+                if sp.mission_time_budget_s is not None and tr.t_end >= sp.mission_time_budget_s:
+                    break
                 res = search.search(tr.state(), tasks_xy[ti], others, kos, deadline=deadline)
                 _apply(tr, res, prep, others, kos)
                 if not res.steps and not _stop(tr, prep, others, kos):
@@ -166,7 +168,7 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
                                                and prep.recon.mean_h_prime() - h0 < 1e-3):
             stop = "no progress"
         elif (sp.mission_time_budget_s is not None
-              and max(t.t_end for t in tracks) >= sp.mission_time_budget_s):
+              and min(t.t_end for t in tracks) >= sp.mission_time_budget_s):
             stop = "mission time budget"
         if stop:
             break

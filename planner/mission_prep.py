@@ -11,6 +11,7 @@ viewpoint sees) and the PathSearch. ``safe_start`` checks a vehicle's launch poi
 from __future__ import annotations
 
 import logging
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any
 
@@ -61,14 +62,34 @@ def build_recon(scene: Scene, params: PlannerParams) -> tuple[Any, Any, Any, Any
     return samples, camera, vis, recon
 
 
+_SPACES: OrderedDict[tuple[str, str, str], Any] = OrderedDict()
+_SPACES_MAX = 2
+
+
+def safe_space(scene: Scene, params: PlannerParams) -> Any:
+    """planner.space.SafeSpace of a scene, cached per process (it is immutable and depends only
+    on the mesh and ``params.sampling``; the two most recent are kept)."""
+    from planner.space import SafeSpace
+
+    key = (scene.sha256, scene.name, params.sampling.model_dump_json())
+    hit = _SPACES.get(key)
+    if hit is not None:
+        _SPACES.move_to_end(key)
+        return hit
+    space = SafeSpace(scene, params)
+    _SPACES[key] = space
+    while len(_SPACES) > _SPACES_MAX:
+        _SPACES.popitem(last=False)
+    return space
+
+
 def prepare(scene: Scene, params: PlannerParams) -> Prepared:
     """Everything the rounds need (see the module docstring). Raises SceneError when the scene
     has no safe candidate viewpoint."""
     from planner.candidates import candidate_viewpoints, search_radii
-    from planner.space import SafeSpace
 
     samples, camera, vis, recon = build_recon(scene, params)
-    space = SafeSpace(scene, params)
+    space = safe_space(scene, params)
     cands = np.asarray(candidate_viewpoints(scene, space, params), dtype=np.float64)
     if cands.ndim != 2 or len(cands) == 0:
         raise SceneError(f"scene {scene.name!r}: no safe candidate viewpoint (every lattice point "

@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 from pydantic import ValidationError
 
 from planner.errors import PlanFileError
@@ -343,7 +343,3 @@ def capture_at(traj: PiecewiseQuintic, t_s: float, gimbal_pitch_rad: float,
     y = float(traj.yaw(t_s)) if yaw_rad is None else float(yaw_rad)
     return Capture(float(t_s), traj.position(t_s), y, float(gimbal_pitch_rad))
 
-
-def make_vehicle(vehicle_id: str, launch_enu: ArrayLike, traj: PiecewiseQuintic,
-                 captures: list[Capture]) -> VehiclePlan:
-    return VehiclePlan(vehicle_id, np.asarray(launch_enu, dtype=float).reshape(3), traj, captures)

@@ -227,30 +227,41 @@ class ReconState:
         d: NDArray[np.float32],
         cos_t: NDArray[np.float32],
         n_slots: NDArray[np.int32],
-    ) -> NDArray[np.float32]:
-        """(len(idx), mm) w(s, v, v_j) of a view against each point's first n_slots stored
-        observations (zero beyond); mm = n_slots.max()."""
-        mm = int(n_slots.max()) if n_slots.size else 0
-        if mm == 0:
-            return np.zeros((idx.size, 0), dtype=np.float32)
+    ) -> tuple[IntArray, IntArray, NDArray[np.float32]]:
+        """w(s, v, v_j) of a view (per-point u, d, cos theta) against each point's first
+        n_slots stored observations, on the valid (point, slot) pairs only.
+
+        Returns (rows (T,) positions in idx, lin (T,) flat index into the (n, max_obs) arrays,
+        w (T,) float32). Flat rather than padded so that a few points with many observations
+        do not make every point pay for them; element-wise numpy only (no BLAS, whose threads
+        stall on a loaded machine)."""
+        total = int(n_slots.sum())
+        if total == 0:
+            z = np.zeros(0, dtype=np.int64)
+            return z, z, np.zeros(0, dtype=np.float32)
+        # np.take rather than fancy indexing: several times faster for row gathers
+        starts = np.cumsum(n_slots) - n_slots
+        rows = np.repeat(np.arange(idx.size), n_slots)
+        lin = np.repeat(idx * self.max_obs - starts, n_slots) + np.arange(total)
         p = self.params
-        cos_a = np.matmul(self._obs_u[idx, :mm], u[:, :, None])[..., 0]
+        ou = np.take(self._obs_u.reshape(-1, 3), lin, axis=0)
+        ur = np.take(u, rows, axis=0)
+        cos_a = ou[:, 0] * ur[:, 0]
+        cos_a += ou[:, 1] * ur[:, 1]
+        cos_a += ou[:, 2] * ur[:, 2]
         np.clip(cos_a, -1.0, 1.0, out=cos_a)
         alpha = np.arccos(cos_a)
         # sigmoid(x) = (1 + tanh(x / 2)) / 2, in float32 (scipy's expit is 7x slower here)
-        half = np.float32(0.5)
         w = np.tanh(np.float32(0.5 * p.k1) * (alpha - np.float32(p.alpha1_rad)))
         w += 1.0
         w2 = np.tanh(np.float32(-0.5 * p.k2) * (alpha - np.float32(p.alpha2_rad)))
         w2 += 1.0
         w *= w2
-        w *= half * half
-        dm = np.maximum(self._obs_d[idx, :mm], d[:, None])
+        w *= np.float32(0.25)
+        dm = np.maximum(np.take(self._obs_d.reshape(-1), lin), np.take(d, rows))
         w *= np.float32(1.0) - np.minimum(dm * np.float32(1.0 / self.d_max_m), np.float32(1.0))
-        w *= np.minimum(self._obs_cos[idx, :mm], cos_t[:, None])
-        if int(n_slots.min()) < mm:
-            w[np.arange(mm)[None, :] >= n_slots[:, None]] = 0.0
-        return w
+        w *= np.minimum(np.take(self._obs_cos.reshape(-1), lin), np.take(cos_t, rows))
+        return rows, lin, w
 
     @staticmethod
     def _geometry(
@@ -269,18 +280,18 @@ class ReconState:
         u: NDArray[np.float32],
         d: NDArray[np.float32],
         cos_t: NDArray[np.float32],
-    ) -> tuple[FloatArray, NDArray[np.int32], NDArray[np.int64], NDArray[np.float32]]:
+    ) -> tuple[FloatArray, NDArray[np.int32], IntArray, NDArray[np.float32]]:
         """h increase at idx if a view with these per-point geometries were added.
 
-        Returns (dh (p,), stored counts (p,), rows that have observations, their w terms)."""
-        dh = np.zeros(idx.size, dtype=np.float64)
+        Returns (dh (p,), stored counts (p,), flat pair indices (T,), their w terms (T,))."""
         ms = np.minimum(self._m[idx], self.max_obs).astype(np.int32)
-        has = np.flatnonzero(ms)
-        w = np.zeros((0, 0), dtype=np.float32)
-        if has.size:
-            w = self._pair_w(idx[has], u[has], d[has], cos_t[has], ms[has])
-            dh[has] = w.sum(axis=1, dtype=np.float64)
-        return dh, ms, has, w
+        _, lin, w = self._pair_w(idx, u, d, cos_t, ms)
+        dh = np.zeros(idx.size, dtype=np.float64)
+        nz = ms > 0
+        if w.size:
+            starts = (np.cumsum(ms) - ms)[nz]
+            dh[nz] = np.add.reduceat(w.astype(np.float64), starts)
+        return dh, ms, lin, w
 
     def _terms(self, idx: IntArray, dh: FloatArray) -> FloatArray:
         """Per-point c terms: eq. 7 share on the new state + k7 * (point new)."""
@@ -356,9 +367,9 @@ class ReconState:
         if sel is None:
             sel = np.zeros(0, dtype=np.int64)
         idx, u, d, c = self._geometry(vs, sel)
-        dh, ms, has, w = self._delta_h(idx, u, d, c)
-        if has.size:
-            self._acc[idx[has], : w.shape[1]] += w
+        dh, ms, lin, w = self._delta_h(idx, u, d, c)
+        acc = self._acc.reshape(-1)
+        acc[lin] += w  # each (point, slot) once: the earlier views' h0
         h_before = self._h[idx].copy()
         n_new = int(np.count_nonzero(self._seen[idx] == 0))
         self._h[idx] += dh
@@ -391,12 +402,11 @@ class ReconState:
         while len(self._views) > n_views:
             r = self._views.pop()
             idx = r.points
-            has = np.flatnonzero(r.n_paired)
-            if has.size:
-                # the same inputs as at commit time, so the same w terms: take them off the
-                # earlier views' h0
-                w = self._pair_w(idx[has], r.u[has], r.d[has], r.cos_t[has], r.n_paired[has])
-                self._acc[idx[has], : w.shape[1]] -= w
+            # the same inputs as at commit time, so the same w terms: take them off the
+            # earlier views' h0
+            _, lin, w = self._pair_w(idx, r.u, r.d, r.cos_t, r.n_paired)
+            acc = self._acc.reshape(-1)
+            acc[lin] -= w
             self._h[idx] = r.h_before
             stored = r.slots >= 0
             si = idx[stored]

@@ -60,7 +60,11 @@ class Scene:
     source: the file path, None for built-in scenes; sha256: of the file, or of the built-in
     mesh's binary-PLY export (computed when empty); default_launch_enu_m: (k, 3) or None;
     ground_mask: (F,) bool ground faces (computed by the rule in the module docstring when None);
-    warnings: what loading reported (ground not at 0, recentring, repairs).
+    warnings: what loading reported (ground not at 0, recentring, repairs);
+    load_origin, load_ground_z_m: the ``origin`` and ``ground_z_m`` arguments ``load_scene`` was
+    given (None for built-in scenes): ``load_scene(source, load_origin, load_ground_z_m, limits)``
+    rebuilds exactly this scene (``origin`` may differ from ``load_origin``: it moves with a
+    ground shift).
     """
 
     name: str
@@ -73,6 +77,8 @@ class Scene:
     default_launch_enu_m: FloatArray | None = None
     ground_mask: BoolArray | None = None
     warnings: tuple[str, ...] = ()
+    load_origin: GeoOrigin | None = None
+    load_ground_z_m: float | None = None
 
     def __post_init__(self) -> None:
         self.offset_enu_m = np.asarray(self.offset_enu_m, dtype=np.float64).reshape(3)
@@ -141,4 +147,5 @@ class Scene:
             "ground_z_m": self.ground_z_m,
             "offset_enu_m": self.offset_enu_m.tolist(),
             "warnings": list(self.warnings),
+            "load_ground_z_m": self.load_ground_z_m,
         }

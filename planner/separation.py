@@ -4,8 +4,10 @@ Separation, exact: over the common time the time axis is cut at every knot of bo
 on each piece both positions are single quintics, so the squared distance is one polynomial of
 degree 10. Its minimum on the piece is at an end or at a real root of its derivative (degree 9),
 found as companion-matrix eigenvalues, batched over all pieces (``poly_max_unit``); roots with a
-small imaginary part are kept too, so tangencies (double roots) are never lost. Nothing is
-sampled, so nothing can hide between samples.
+small imaginary part are kept too, so tangencies (double roots) are never lost. Pieces whose
+Bernstein-coefficient lower bound (convex-hull property) is above a value the squared distance
+takes somewhere are skipped: they cannot hold the minimum. Nothing is sampled, so nothing can
+hide between samples.
 
 After the end: a trajectory that ends earlier holds its end point at rest (hovering there; the
 plan ends each vehicle at rest above its launch point), so by default (``after_end="hold"``) the
@@ -30,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.trajectory import (
+    N_COEFF,
     PiecewiseQuintic,
     poly_max_unit,
     poly_sq_sum,
@@ -40,6 +43,12 @@ from planner.trajectory import (
 FloatArray = NDArray[np.float64]
 AfterEnd = Literal["hold", "ignore"]
 ClearanceFn = Callable[[FloatArray], FloatArray]
+
+
+_DEG = 2 * (N_COEFF - 1)  # squared distance of quintics: degree 10
+_MONO_TO_BERN = np.array([[math.comb(j, i) / math.comb(_DEG, i) if i <= j else 0.0
+                           for j in range(_DEG + 1)] for i in range(_DEG + 1)])
+_S_POW = np.linspace(0.0, 1.0, 9)[None, :] ** np.arange(_DEG + 1)[:, None]  # (11, 9)
 
 
 class MinResult(NamedTuple):
@@ -95,10 +104,16 @@ def min_separation(a: PiecewiseQuintic, b: PiecewiseQuintic, *, t_start_s: float
         br[-1] = hi
     L = np.diff(br)
     d = scale_to_unit(piece_coeffs(a, br) - piece_coeffs(b, br), L)
-    sq = poly_sq_sum(d)
-    neg_min, s = poly_max_unit(-sq)
-    k = int(np.argmax(neg_min))
-    return MinResult(math.sqrt(max(-float(neg_min[k]), 0.0)), float(br[k] + s[k] * L[k]))
+    sq = poly_sq_sum(d)  # (K, 11) squared distance per piece, in s in [0, 1]
+    # prune: a piece whose Bernstein lower bound exceeds a sampled value anywhere cannot hold
+    # the minimum (convex-hull property), so only the others need their roots
+    upper = float(np.min(sq @ _S_POW))
+    lower = np.min(sq @ _MONO_TO_BERN, axis=1)
+    cand = np.nonzero(lower <= upper + 1e-12 * max(1.0, abs(upper)))[0]
+    neg_min, s = poly_max_unit(-sq[cand])
+    j = int(np.argmax(neg_min))
+    k = int(cand[j])
+    return MinResult(math.sqrt(max(-float(neg_min[j]), 0.0)), float(br[k] + s[j] * L[k]))
 
 
 def reference_min_separation(a: PiecewiseQuintic, b: PiecewiseQuintic, dt_s: float = 0.01, *,

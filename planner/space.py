@@ -1,7 +1,7 @@
 """Safe space: a fast clearance query for arbitrary points, its exact reference, and "inside".
 
-Clearance is the signed distance to the solid: the mesh, and the half-space below the ground
-height (the ground continues beyond the mesh's edges).
+Clearance is the distance to the nearest surface, the mesh or the ground plane (the ground
+continues beyond the mesh's edges), negative inside solid (a building, or below the ground).
 
 Clearance field (built once per scene):
 
@@ -15,6 +15,10 @@ Clearance field (built once per scene):
 - sign: nodes below the ground, and free nodes enclosed by marked nodes and the ground (flood fill
   from the grid border: building interiors), are negative;
 - query: trilinear interpolation of the node values (``clearance_m``).
+
+A building whose shell has a hole wider than a voxel is not filled by the flood fill, so its
+interior gets positive values; ``inside`` (rays, below) still classifies it, and candidate
+selection uses both tests.
 
 Error bound (``error_bound_m = h * sqrt(3) + s``): every surface point is within ``s`` of a
 lattice point, whose node is within ``h*sqrt(3)/2``; every marked node is within ``h*sqrt(3)/2``
@@ -58,6 +62,7 @@ BoolArray = NDArray[np.bool_]
 
 TILT_RAD = math.radians(30.0)  # tilt of the non-vertical inside rays
 _INSIDE_CHUNK = 100_000  # points per ray-casting batch (bounds memory)
+GROUND_LIFT_M = 1e-3  # rays of points at ground level start this far above the ground
 
 
 def _points(points: ArrayLike, name: str = "points") -> FloatArray:
@@ -91,7 +96,10 @@ def solid_inside(mesh: trimesh.Trimesh, points: ArrayLike, ground_z_m: float,
     normals = mesh.face_normals
     for start in range(0, len(todo_all), _INSIDE_CHUNK):
         todo = todo_all[start:start + _INSIDE_CHUNK]
-        origins = np.repeat(flat[todo], len(dirs), axis=0)
+        start_pts = flat[todo].copy()
+        # a point on the ground starts its rays just above it (not on coplanar bottom faces)
+        start_pts[:, 2] = np.maximum(start_pts[:, 2], ground_z_m + GROUND_LIFT_M)
+        origins = np.repeat(start_pts, len(dirs), axis=0)
         rdirs = np.tile(dirs, (len(todo), 1))
         tri, ray = mesh.ray.intersects_id(origins, rdirs, multiple_hits=True, max_hits=64)
         sign = np.sign(np.einsum("ij,ij->i", rdirs[ray], normals[tri]))

@@ -18,18 +18,32 @@ systems, ``scipy.linalg.solveh_banded`` for large ones) - no QP. The result is C
 (C4 at interior knots for the free states, which is the minimum-jerk optimum).
 
 Time allocation: each segment gets a first time from its horizontal distance / v_xy, climb / v_up,
-descent / v_down, sqrt(distance / a_max) and yaw change / yaw rate; then the spline is solved,
-every segment's maxima of horizontal speed, climb, descent, |acceleration| and yaw rate are
-sampled (16 intervals per segment) and segments above ``limits.alloc_target`` of a limit are
-stretched, iteratively, until all hold (the margin covers the sampling error; ``max_*`` methods
-compute the maxima exactly from polynomial roots). Yaw is a row of the same spline, so the heading
-equals the waypoint's yaw exactly at its knot (capture) time, and the yaw rate is part of the
-allocation (time is stretched rather than the heading missed).
+descent / v_down, sqrt(distance / a_max) and yaw change / yaw rate (rest-to-rest factors 1.875
+and 5.77 on segments that start or end at rest; no segment shorter than a third of its
+neighbours, since a short segment next to a long one makes the spline overshoot). Then the spline
+is solved and every segment's time-scale ratio - the largest of horizontal speed / v_xy, climb /
+v_up, descent / v_down, sqrt(|a| / a_max), |yaw rate| / yaw-rate limit, sampled at 16 intervals
+per segment - is compared with ``limits.alloc_target`` (0.97: the margin covers the sampling
+error). Offending segments (and a little their neighbours) are stretched by their ratio while
+that helps, then all segments are scaled together (exact for rest-to-rest: speeds go as 1/k,
+accelerations as 1/k^2); clearly slow segments are tightened (twice at most) when feasible. A
+fixed start state already near a limit may be exceeded by 2 %, never beyond 0.99 of the limit.
+If nothing works (a moving start state that no quintic can undo within the limits, e.g. climbing
+at 1.5 m/s towards a target below with a 1 m/s descent limit) ``TrajectoryLimitError`` is raised;
+from rest it always succeeds. ``max_*`` and ``check_limits`` compute the maxima exactly from
+polynomial roots. Yaw is a row of the same spline, so the heading equals the waypoint's yaw
+exactly at its knot (capture) time; the yaw rate is part of the allocation (time is stretched,
+the heading is never missed).
+
+Extension (``PiecewiseQuintic.extend``): new segments start from the end state (p, v, a, yaw,
+yaw rate, yaw acceleration) of the existing trajectory, so the result is C2 and the old segments
+are untouched (or the last r are re-solved with ``resolve_last=r``); by default the new end has
+a free velocity, zero acceleration and a steady heading. About 0.3-0.6 ms per call here.
 
 Energy: ``jerk_energy()`` is eq. 13 in closed form (xyz only). For the search's W1 = exp(b1 dJ)
 use ``normalised_energy`` = J / J_ref, where ``reference_jerk_energy(limits)`` is J of a
 rest-to-rest straight 10 m horizontal move at the limits (T = max(1.875 D / v_xy,
-sqrt(5.7735 D / a_max)), J = 720 D^2 / T^5; 16.2 m^2/s^5 with the default limits), so one
+sqrt(5.7735 D / a_max)), J = 720 D^2 / T^5; 16.1 m^2/s^5 with the default limits), so one
 search leg costs O(1).
 """
 
@@ -746,10 +760,11 @@ def _allocate(spec: _Spec, lim: VehicleLimits) -> tuple[FloatArray, FloatArray]:
         raise TrajectoryLimitError(f"start state exceeds the vehicle limits (ratio {r0:.3f})")
     thresh = None
     T = _initial_times(spec, lim)
-    t_first = float(np.sum(T))
     best, since_best = math.inf, 0
     feasible: tuple[FloatArray, FloatArray] | None = None
     tight = 0
+    local, local_best = True, (math.inf, T)
+    prev: tuple[FloatArray, FloatArray] | None = None
     for it in range(_MAX_ALLOC_ITERS):
         C = _solve(spec, T)
         r = _segment_ratios(C, T, lim)
@@ -776,21 +791,35 @@ def _allocate(spec: _Spec, lim: VehicleLimits) -> tuple[FloatArray, FloatArray]:
         if feasible is not None:
             return feasible
         worst = float(np.max(r / thresh))
-        if it < _LOCAL_ITERS:
+        if local and it < _LOCAL_ITERS and worst < local_best[0]:
             # local: stretch the offending segments, their neighbours a little (a lone long
-            # segment between short ones makes the spline overshoot)
+            # segment between short ones makes the spline overshoot), while that helps
+            local_best = (worst, T.copy())
             f = np.where(bad, np.minimum(np.maximum(r / thresh, 1.0) * 1.03, 2.5), 1.0)
+            if prev is not None:
+                # secant on log r vs log T where the last stretch helped (a moving start state
+                # makes r fall slower than 1/T)
+                with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                    slope = np.log(r / prev[1]) / np.log(T / prev[0])
+                    sec = (thresh / r) ** (1.0 / slope) * 1.01
+                use = bad & np.isfinite(slope) & (slope < -0.05) & np.isfinite(sec)
+                f[use] = np.clip(sec[use], 1.0, 2.5)
+            prev = (T.copy(), r.copy())
             g = np.sqrt(f)
             f[:-1] = np.maximum(f[:-1], g[1:])
             f[1:] = np.maximum(f[1:], g[:-1])
             T = _smooth_times(T * f)
             continue
+        if local:
+            local = False
+            if worst >= local_best[0]:  # the last local step made it worse: undo it
+                worst, T = local_best[0], local_best[1].copy()
         # global: scale every segment (exact for rest-to-rest: v ~ 1/k, a ~ 1/k^2)
         if worst < best * 0.99:
             best, since_best = worst, 0
         else:
             since_best += 1
-        if since_best >= 3 or float(np.sum(T)) > min(_MAX_TOTAL_S, 30.0 * t_first):
+        if since_best >= 3 or float(np.sum(T)) > _MAX_TOTAL_S:
             break  # stretching no longer helps (e.g. a start state that must be undone)
         T = T * min(worst * 1.02, 2.5)
     C = _solve(spec, T)
@@ -803,12 +832,32 @@ def _allocate(spec: _Spec, lim: VehicleLimits) -> tuple[FloatArray, FloatArray]:
 
 def yaw_profile(t_knots_s: ArrayLike, yaw_rad: ArrayLike, yaw_rate0: float = 0.0,
                 yaw_acc0: float = 0.0, yaw_rate_end: float | None = 0.0,
-                yaw_acc_end: float | None = 0.0) -> FloatArray:
+                yaw_acc_end: float | None = 0.0, *, steady_at_knots: bool = False) -> FloatArray:
     """Minimum-jerk unwrapped heading through yaw_rad (n,) at fixed knot times t_knots_s (n,)
     (NaN = free): (n-1, 6) coefficients per segment. Times are not stretched; check the rate
-    with ``with_yaw(...).max_yaw_rate_dps()``."""
+    with ``with_yaw(...).max_yaw_rate_dps()``.
+
+    steady_at_knots=True makes every segment a rest-to-rest turn (yaw rate and yaw acceleration
+    0 at every knot; NaN knots take the previous heading): no ringing between held headings, the
+    camera is still at each capture, and the peak rate of a segment is exactly
+    1.875 |dyaw| / T. The boundary-rate arguments are then ignored.
+    """
     tk = np.asarray(t_knots_s, dtype=float).reshape(-1)
     y = np.asarray(yaw_rad, dtype=float).reshape(-1)
+    if steady_at_knots:
+        if tk.shape != y.shape or tk.size < 2 or np.any(np.diff(tk) <= 0):
+            raise ValueError("yaw_profile: need (n >= 2,) strictly increasing times and yaws")
+        y = y.copy()
+        if not np.isfinite(y[0]):
+            y[0] = 0.0
+        for i in range(1, y.size):
+            if not np.isfinite(y[i]):
+                y[i] = y[i - 1]
+        y = unwrap_yaw(y)
+        T = np.diff(tk)
+        z = np.zeros((T.size, 6))
+        z[:, 0], z[:, 3] = y[:-1], y[1:]
+        return np.asarray(np.einsum("mij,mj->mi", hermite_matrix(T), z))
     pts = np.zeros((tk.size, 3))
     pts[:, 0] = np.arange(tk.size)
     tr = min_jerk_through(pts, tk, None, None, None, None, yaw_rad=y, yaw_rate0=yaw_rate0,

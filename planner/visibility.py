@@ -305,9 +305,11 @@ class Visibility:
             self._lru.move_to_end(key)
             return hit
         idx = self._compute_indices(p)
-        off = self.points[idx] - p
-        dist = np.linalg.norm(off, axis=1)
-        cos_inc = -np.einsum("nj,nj->n", off, self.normals[idx]) / np.maximum(dist, 1e-12)
+        off = np.take(self.points, idx, axis=0) - p  # np.take: faster than fancy indexing
+        nrm = np.take(self.normals, idx, axis=0)
+        dist = np.sqrt(off[:, 0] ** 2 + off[:, 1] ** 2 + off[:, 2] ** 2)
+        cos_inc = -(off[:, 0] * nrm[:, 0] + off[:, 1] * nrm[:, 1] + off[:, 2] * nrm[:, 2])
+        cos_inc /= np.maximum(dist, 1e-12)
         vs = VisibleSet(
             pos_enu=p.copy(),
             indices=idx,

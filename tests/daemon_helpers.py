@@ -67,16 +67,30 @@ def launch_points(n: int) -> np.ndarray:
     return np.array([[i * LAUNCH_SPACING_M, -5.0, 0.0] for i in range(n)])
 
 
+def demo_launch_points(n: int) -> np.ndarray:
+    """The built-in demo scene's launch points (those the real planner uses by default)."""
+    from planner.scenes import default_launch_points
+
+    return np.asarray(default_launch_points("demo", n))
+
+
 def daemon_config(tmp: Path, zport: int, udp_base: int, n: int = 3, worker: str | None = None,
-                  **extra: Any) -> Path:
-    """A config file for a daemon flying n simulated vehicles; returns its path."""
+                  launch: bool = True, **extra: Any) -> Path:
+    """A config file for a daemon flying n simulated vehicles; returns its path.
+
+    launch=False leaves the launch points to the plan (the real planner: the scene's defaults).
+    """
+    vehicles = []
+    for i in range(n):
+        v: dict[str, Any] = {"id": f"uav{i + 1}", "url": f"udpin://127.0.0.1:{udp_base + i}",
+                             "system_id": i + 1}
+        if launch:
+            v["launch_enu_m"] = [float(x) for x in launch_points(n)[i]]
+        vehicles.append(v)
     cfg: dict[str, Any] = {
         "fleet_id": "test",
         "missions_dir": str(tmp / "missions"),
-        "fleet": {"vehicles": [
-            {"id": f"uav{i + 1}", "url": f"udpin://127.0.0.1:{udp_base + i}",
-             "system_id": i + 1, "launch_enu_m": [float(x) for x in launch_points(n)[i]]}
-            for i in range(n)]},
+        "fleet": {"vehicles": vehicles},
         "flight": {"connect_timeout_s": 15.0, "health_timeout_s": 30.0,
                    "takeoff_timeout_s": 60.0, "land_timeout_s": 90.0,
                    "pause_decel_s": 1.0, "resume_accel_s": 1.0},
@@ -121,8 +135,8 @@ def quick_plan_worker(req: dict[str, Any]) -> dict[str, Any]:
     vehicles = []
     for i in range(n):
         start = launch[i] + [0.0, 0.0, 5.0 + 2.0 * i]
-        wps = np.array([start, start + [0, side, 0], start + [side, side, 0],
-                        start + [side, 0, 0], start])
+        square = np.array([[0, 0, 0], [0, side, 0], [side, side, 0], [side, 0, 0], [0, 0, 0]])
+        wps = start + square
         yaw = np.array([0.0, 0.0, math.pi / 2, math.pi, math.pi])
         traj = min_jerk_through(wps, None, limits=limits, yaw_rad=yaw)
         caps = [Capture(float(t), traj.position(t), float(traj.yaw(t)), -0.5)
@@ -136,19 +150,22 @@ def quick_plan_worker(req: dict[str, Any]) -> dict[str, Any]:
     return {"path": req["out_path"], "metrics": {"quick": True}}
 
 
-def sim_fleet(n: int, udp_base: int, **kw: Any) -> Any:
+def sim_fleet(n: int, udp_base: int, launch: np.ndarray | None = None, **kw: Any) -> Any:
+    """n simulated vehicles standing at ``launch`` (default: ``launch_points(n)``)."""
     from fleet.sim.fleet import SimFleet, sim_specs_for
     from planner.params import GeoOrigin
 
-    return SimFleet(sim_specs_for(launch_points(n), GeoOrigin()), base_port=udp_base, **kw)
+    pts = launch_points(n) if launch is None else launch
+    return SimFleet(sim_specs_for(pts, GeoOrigin()), base_port=udp_base, **kw)
 
 
 class DaemonProcess:
     """``reconfleet daemon -c CONFIG`` in a subprocess, output in ``log_path``."""
 
-    def __init__(self, config: Path, log_path: Path) -> None:
+    def __init__(self, config: Path, log_path: Path, env: dict[str, str] | None = None) -> None:
         self.config = config
         self.log_path = log_path
+        self.extra_env = env or {}
         self.proc: subprocess.Popen[bytes] | None = None
 
     def start(self) -> DaemonProcess:
@@ -156,6 +173,7 @@ class DaemonProcess:
         env["PYTHONPATH"] = os.pathsep.join([str(REPO), str(REPO / "tests"),
                                              env.get("PYTHONPATH", "")])
         env.pop("NOTIFY_SOCKET", None)
+        env.update(self.extra_env)
         self._log = open(self.log_path, "ab")  # noqa: SIM115
         self.proc = subprocess.Popen([PY, "-m", "daemon.cli", "-v", "daemon", "-c",
                                       str(self.config)], cwd=self.config.parent, env=env,
@@ -186,8 +204,9 @@ class DaemonProcess:
 
 
 @contextlib.contextmanager
-def running_daemon(config: Path, log_path: Path) -> Iterator[DaemonProcess]:
-    d = DaemonProcess(config, log_path).start()
+def running_daemon(config: Path, log_path: Path,
+                   env: dict[str, str] | None = None) -> Iterator[DaemonProcess]:
+    d = DaemonProcess(config, log_path, env).start()
     try:
         yield d
     finally:

@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 from daemon_helpers import (
     daemon_config,
+    demo_launch_points,
     free_tcp_port,
     free_udp_base,
     running_daemon,
@@ -46,10 +47,12 @@ def start_flying(c: DaemonClient, tr: StatusTracker, timeout_s: float = 90.0) ->
 
 
 def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
+    """The real planner (demo scene, one round) in the daemon's worker process, then the flight."""
     zport, ubase = free_tcp_port(), free_udp_base(3)
-    cfg = daemon_config(tmp_path, zport, ubase)
-    with sim_fleet(3, ubase) as sim, running_daemon(cfg, tmp_path / "daemon.log") as d, \
-            client_for(zport) as c:
+    cfg = daemon_config(tmp_path, zport, ubase, worker="daemon.planning:plan_in_worker",
+                        launch=False)
+    with sim_fleet(3, ubase, launch=demo_launch_points(3)) as sim, \
+            running_daemon(cfg, tmp_path / "daemon.log") as d, client_for(zport) as c:
         tr = StatusTracker(c).start()
         progress: list[dict] = []
         telemetry: dict[str, list[dict]] = {}
@@ -61,16 +64,18 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
         # planning runs in a worker process: status keeps flowing and progress is published
         during: list[str] = []
         c.subscribe_status(lambda s: during.append(s["state"]))
-        r = c.command("plan", QUICK_PLAN)
+        r = c.command("plan", {"scene": "demo", "request_id": "plan-1", "params": {
+            "search": {"max_rounds": 1, "max_wall_s": 60.0}}})
         assert r.ok and r.state == "PLANNING" and r.raw["request_id"] == "plan-1", r
-        assert tr.wait_state("PLANNED", 60), tr.states
-        # the quick planner takes >= 1.2 s: at 4 Hz that is several statuses while planning
-        assert during.count("PLANNING") >= 3, during
+        assert tr.wait_state("PLANNED", 150), (tr.states, c.status())
+        # planning takes seconds: the status (4 Hz) kept flowing meanwhile
+        assert during.count("PLANNING") >= 8, during
         rounds = [p["planning"]["round"] for p in progress if p.get("planning")]
-        assert max(rounds) == 4, rounds
+        assert max(rounds) >= 1, rounds
+        assert any(p["planning"]["coverage"] > 0 for p in progress if p.get("planning"))
         plan = c.plan()
         assert plan is not None and plan["schema"] == "reconfleet.plan/1"
-        assert len(plan["vehicles"]) == 3
+        assert len(plan["vehicles"]) == 3 and plan["scene"]["name"] == "demo"
 
         r = c.command("start")
         assert r.ok, r

@@ -129,24 +129,75 @@ def test_link_drop_and_operator_switch_pause_the_fleet() -> None:
 
 
 @pytest.mark.slow
-def test_gps_loss_pauses_the_fleet() -> None:
+def test_gps_loss_pauses_then_abort_returns_and_lands() -> None:
+    """GPS loss pauses the fleet; uav2's own failsafe lands it. abort() holds, flies uav1's
+    planned return legs to above its launch point and lands it. uav2 has no camera (config):
+    virtual captures and one warning."""
     plan = synthetic_plan(2)
+    fleet = fleet_for(2, 15220)
+    fleet = fleet.model_copy(update={"vehicles": [
+        fleet.vehicles[0], fleet.vehicles[1].model_copy(update={"has_camera": False})]})
     with sim_for(plan, 15220) as sim:
-        m = FleetMission(plan, fleet_for(2, 15220), tolerances(), safety())
+        m = FleetMission(plan, fleet, tolerances(), safety())
 
         async def main() -> Any:
             task = await _start(m)
             await asyncio.sleep(1.5)
-            sim.vehicle("uav2").gps_loss(True, duration_s=6.0)
+            sim.vehicle("uav2").gps_loss(True, duration_s=20.0)
             assert await wait_for(lambda: _first(m, "gps_lost") is not None, 3.0)
             ev = _first(m, "gps_lost")
             assert ev is not None and ev.vehicle_id == "uav2" and ev.data["action"] == "pause"
             assert m.phase == "paused"
-            await asyncio.sleep(6.0)
-            return await _land_and_finish(m, task)
+            await asyncio.sleep(1.0)
+            await m.abort()
+            assert m.phase in ("returning", "landing")
+            res = await asyncio.wait_for(task, 120.0)
+            await m.close()
+            return res
 
         res = asyncio.run(main())
-    assert res.phase == "landed" and all(res.landed.values())
+        home1 = sim.vehicle("uav1").true_state()
+    assert res.phase == "aborted" and all(res.landed.values())
+    assert "return" in _kinds(m) and "hold" in _kinds(m)
+    launch = plan.vehicles[0].launch_enu
+    from planner.frames import geodetic_to_enu
+    landed_at = geodetic_to_enu(home1.lla, plan.origin)
+    assert np.linalg.norm(landed_at[:2] - launch[:2]) < 2.0  # returned above its launch point
+    virt = [e for e in m.events if e.kind == "virtual_camera"]
+    assert [e.vehicle_id for e in virt] == ["uav2"]
+
+
+def test_preflight_reports_every_failing_reason_and_sets_failsafes() -> None:
+    from dataclasses import replace
+
+    from fleet.errors import PreflightFailed
+    plan = synthetic_plan(2)
+    specs = sim_specs_for(launch_points(plan), plan.origin)
+    # uav1: battery low; uav2 stands 10 m from its launch point
+    specs[0] = replace(specs[0], battery_pct=20.0)
+    moved = sim_specs_for(launch_points(plan) + np.array([10.0, 0, 0]), plan.origin)[1]
+    specs[1] = moved
+    with SimFleet(specs, base_port=15260) as sim:
+        m = FleetMission(plan, fleet_for(2, 15260), tolerances(), safety())
+
+        async def main() -> None:
+            await m.connect()
+            with pytest.raises(PreflightFailed) as exc:
+                await m.preflight()
+            f = exc.value.failures
+            assert set(f) == {"uav1", "uav2"}
+            assert any("battery 20 %" in r for r in f["uav1"])
+            assert any("10.0 m from the plan's launch point" in r for r in f["uav2"])
+            assert all("battery" not in r for r in f["uav2"])
+            await m.close()
+
+        asyncio.run(main())
+        for vid in ("uav1", "uav2"):
+            store = sim.vehicle(vid).store
+            assert store.get("COM_OBL_RC_ACT") == 5
+            assert int(store.get("COM_RCL_EXCEPT")) & 4
+            assert store.get("NAV_DLL_ACT") == 1
+            assert not sim.vehicle(vid).true_state().armed
 
 
 @pytest.mark.slow

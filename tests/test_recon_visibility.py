@@ -146,20 +146,20 @@ def test_bad_shapes() -> None:
 
 
 def test_fast_equals_reference_on_demo_scene() -> None:
-    from planner.candidates import candidate_viewpoints
     from planner.params import PlannerParams
     from planner.sampling import sample_surface
     from planner.scenes import build_scene
-    from planner.space import SafeSpace
 
     params = PlannerParams()
     sc = build_scene("demo")
     smp = sample_surface(sc, params.sampling)
-    cands = candidate_viewpoints(sc, SafeSpace(sc, params), params)
     cam = Camera(params.camera)
     vis = Visibility(sc.mesh, smp, cam)
     rng = np.random.default_rng(2)
-    pick = cands[rng.choice(len(cands), 4, replace=False)]
+    top = float(sc.bounds_m[1, 2])
+    # above every roof, so outside the buildings; low enough to see facades and occlusion
+    pick = np.column_stack([rng.uniform(-45, 45, 4), rng.uniform(-35, 35, 4),
+                            rng.uniform(top + 2, top + 12, 4)])
     vis.precompute(pick)
     for pos in pick:
         fast = vis.candidates_visible(pos)

@@ -55,7 +55,7 @@ def test_candidates_safe(which: str, request: pytest.FixtureRequest) -> None:
     assert (space.exact_clearance_m(pick) >= d_clear).all()
     vol = flight_volume_m(scene, PARAMS)
     assert (cands >= vol[0] - 1e-9).all() and (cands <= vol[1] + 1e-9).all()
-    assert cands[:, 2].min() >= scene.ground_z_m + PARAMS.sampling.min_alt_m - 1e-9
+    assert cands[:, 2].min() == pytest.approx(scene.ground_z_m + PARAMS.sampling.min_alt_m)
     # lattice: nearest neighbours one spacing apart, and a candidate near every free
     # lattice point's neighbourhood (the filter only removes unsafe points)
     step = lattice_spacing_m(scene, PARAMS)

@@ -120,6 +120,10 @@ def test_messy_mesh_ground_override(tmp_path: Path) -> None:
     bm = trimesh.Trimesh(s.mesh.vertices, s.mesh.faces[~s.ground_faces], process=False)
     assert len(np.unique(body_labels(bm))) == 2  # two bodies kept
     check_outward(bm)
+    # the load arguments rebuild the same scene
+    assert s.load_ground_z_m == 50.0 and s.load_origin == GeoOrigin()
+    again = load_scene(p, s.load_origin, s.load_ground_z_m, SceneLimits())
+    assert np.array_equal(again.mesh.vertices, s.mesh.vertices) and again.origin == s.origin
     # without the override: reported, mesh not moved
     s2 = load_scene(p, GeoOrigin(), None, SceneLimits())
     assert s2.ground_z_m == pytest.approx(50.0) and s2.bounds_m[0, 2] == pytest.approx(50.0)

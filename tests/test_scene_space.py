@@ -93,6 +93,10 @@ def test_inside_and_sign(demo_space: SafeSpace) -> None:
     assert not demo_space.inside(np.array(above)).any()
     assert demo_space.inside(np.array([[0.0, -30.0, -0.5]]))[0]  # below the ground
     assert not demo_space.inside(np.array([[0.0, -30.0, 0.5]]))[0]
+    on_ground = cen.copy()
+    on_ground[:, 2] = 0.0  # exactly on the ground, under each building
+    assert demo_space.inside(on_ground).all()
+    assert not demo_space.inside(np.array([[0.0, -30.0, 0.0]]))[0]
 
 
 def test_inside_overlapping_and_open_bodies() -> None:

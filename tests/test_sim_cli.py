@@ -66,7 +66,8 @@ def test_default_demo_launch_points_and_heartbeats(capsys: pytest.CaptureFixture
     want = enu_to_geodetic(default_launch_points("demo", 2), GeoOrigin())
     for ln, w in zip(lines, want, strict=True):
         assert _same_home(ln, w)
-    assert msgs or True  # (the sim stopped; heartbeats were checked in the link tests)
+    # what vehicle 1 sent while it ran is still queued on our socket
+    assert any(m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1 for _, m in msgs)
 
 
 def test_plan_launch_points(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -119,8 +120,10 @@ def test_sigterm_stops_cleanly() -> None:
     try:
         assert proc.stdout is not None
         # (daemon.cli's rich log handler writes to stdout too: skip its lines)
-        lines = [proc.stdout.readline() for _ in range(8)]
-        assert any(ln.startswith("uav1: sysid 1") for ln in lines), lines
+        lines: list[str] = []
+        while len(lines) < 20 and not any(ln.startswith("uav1: sysid 1") for ln in lines):
+            lines.append(proc.stdout.readline())
+        assert lines[-1].startswith("uav1: sysid 1"), lines
         time.sleep(0.3)
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=10) == 0

@@ -14,12 +14,12 @@ import pytest
 from sim_helpers import free_base_port
 
 os.environ.setdefault("MAVLINK20", "1")
-from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+from pymavlink.dialects.v20 import common as mavlink2
 
-from fleet.sim import SimFleet, parse_fault, sim_specs_for  # noqa: E402
-from fleet.sim.faults import FaultSpecError  # noqa: E402
-from fleet.sim.params import int_to_wire_float, wire_float_to_int  # noqa: E402
-from planner.params import GeoOrigin, SimParams  # noqa: E402
+from fleet.sim import SimFleet, parse_fault, sim_specs_for
+from fleet.sim.faults import FaultSpecError
+from fleet.sim.params import int_to_wire_float, wire_float_to_int
+from planner.params import GeoOrigin, SimParams
 
 
 class RawGcs:
@@ -53,9 +53,11 @@ class RawGcs:
     def command(self, cmd: int, *p: float, comp: int = 1) -> Any:
         params = [*p] + [0.0] * (7 - len(p))
         self.send(self.mav.command_long_encode(1, comp, cmd, 0, *params))
-        for _, m in self.recv(1.0):
-            if m.get_type() == "COMMAND_ACK" and m.command == cmd:
-                return m
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            for _, m in self.recv(0.05):
+                if m.get_type() == "COMMAND_ACK" and m.command == cmd:
+                    return m
         raise AssertionError(f"no ACK for command {cmd}")
 
     def close(self) -> None:
@@ -76,11 +78,11 @@ def gcs_fleet():  # type: ignore[no-untyped-def]
 
 
 def test_streams_rates_and_heartbeat(gcs_fleet) -> None:  # type: ignore[no-untyped-def]
-    gcs, fleet = gcs_fleet
-    msgs = gcs.recv(2.0)
+    gcs, _fleet = gcs_fleet
+    msgs = gcs.recv(1.5)
     counts = Counter(m.get_type() for _, m in msgs if m.get_srcComponent() == 1)
-    assert 40 <= counts["LOCAL_POSITION_NED"] <= 75  # 30 Hz over ~1.5 s after boot
-    assert 60 <= counts["GLOBAL_POSITION_INT"] <= 110  # 50 Hz
+    assert 22 <= counts["LOCAL_POSITION_NED"] <= 45  # 30 Hz over ~1 s after boot
+    assert 35 <= counts["GLOBAL_POSITION_INT"] <= 75  # 50 Hz
     assert counts["HEARTBEAT"] >= 1 and counts["SYS_STATUS"] >= 5
     hb = next(m for _, m in msgs if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1)
     assert (hb.type, hb.autopilot, hb.base_mode, hb.custom_mode) == (2, 12, 0x1D, 50593792)
@@ -131,10 +133,10 @@ def test_commands_params_and_ping(gcs_fleet) -> None:  # type: ignore[no-untyped
 
 def test_link_drop_stops_heartbeats_for_its_duration(gcs_fleet) -> None:  # type: ignore[no-untyped-def]
     gcs, fleet = gcs_fleet
-    gcs.recv(1.2)
+    gcs.recv(0.6)
     fleet.vehicle(1).link_drop(2.0)
     t_drop = time.monotonic()
-    msgs = gcs.recv(3.5)
+    msgs = gcs.recv(3.2)
     hbs = [t for t, m in msgs if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1]
     anything = [t for t, _ in msgs if t > t_drop + 0.05]  # (not what was already in flight)
     assert anything and anything[0] - t_drop >= 1.9  # silent for the whole drop

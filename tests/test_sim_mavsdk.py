@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -28,14 +29,18 @@ from mavsdk.asyncio.plugins.param import ParamAsync  # noqa: E402
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync  # noqa: E402
 
 LAUNCH = np.array([[0.0, 0.0, 0.0], [20.0, 0.0, 0.0], [0.0, 25.0, 0.0]])
-FAST = SimParams(boot_s=1.0)
+FAST = SimParams(boot_s=1.0, land_detect_s=0.5)
+QUICK_DISARM = {"COM_DISARM_LAND": 0.5}
+
+
+def _specs(n: int) -> list:
+    return [replace(s, params=QUICK_DISARM) for s in sim_specs_for(LAUNCH[:n], GeoOrigin())]
 
 
 @pytest.mark.timeout(90)
 def test_three_vehicles_fly_offboard_capture_and_land() -> None:
     base = free_base_port(3)
-    specs = sim_specs_for(LAUNCH, GeoOrigin())
-    with SimFleet(specs, base_port=base, seed=3, params=FAST) as fleet:
+    with SimFleet(_specs(3), base_port=base, seed=3, params=FAST) as fleet:
         asyncio.run(_fly_three(fleet, base))
         assert not fleet.errors
 
@@ -100,7 +105,7 @@ async def _fly_three_scenario(fleet: SimFleet, systems: dict) -> None:
     await wait_for(lambda: _mode_is(tel[1], FlightMode.OFFBOARD), 3.0, "offboard")
     t0 = time.monotonic()
     errs = []
-    while (t := time.monotonic() - t0) < 4.0:
+    while (t := time.monotonic() - t0) < 3.5:
         await off.set_position_velocity_acceleration_ned(
             PositionNedYaw(2.0 * t, 0.0, -3.0, 90.0), VelocityNedYaw(2.0, 0.0, 0.0, 90.0),
             AccelerationNed(0.0, 0.0, 0.0))
@@ -110,7 +115,7 @@ async def _fly_three_scenario(fleet: SimFleet, systems: dict) -> None:
         await asyncio.sleep(0.05)
     pv = await tel[1].position_velocity_ned()
     assert pv.velocity.north_m_s == pytest.approx(2.0, abs=0.4)
-    assert pv.position.north_m == pytest.approx(8.0, abs=1.0)
+    assert pv.position.north_m == pytest.approx(7.0, abs=1.0)
     assert max(errs) < 1.0
     att = await tel[1].attitude_euler()
     assert att.yaw_deg == pytest.approx(90.0, abs=5.0)
@@ -188,8 +193,7 @@ async def _disarmed(tel: TelemetryAsync) -> bool:
 def test_link_drop_offboard_loss_hold_and_operator_switch() -> None:
     """A link drop stops heartbeats for its duration; offboard loss -> the configured Hold."""
     base = free_base_port(1)
-    specs = sim_specs_for(LAUNCH[:1], GeoOrigin())
-    with SimFleet(specs, base_port=base, seed=1, params=FAST) as fleet:
+    with SimFleet(_specs(1), base_port=base, seed=1, params=FAST) as fleet:
         asyncio.run(_link_drop(fleet, base))
         assert not fleet.errors
 
@@ -225,7 +229,7 @@ async def _link_drop_scenario(fleet: SimFleet, s: object) -> None:
     # setpoints stopped arriving for 2 s > COM_OF_LOSS_T: Hold, and it stays in Hold
     await wait_for(lambda: _mode_is(tel, FlightMode.HOLD), 3.0, "hold after offboard loss")
     assert v.true_state().mode is Px4Mode.LOITER and v.true_state().failsafe == "offboard loss"
-    await asyncio.sleep(1.0)
+    await asyncio.sleep(0.5)
     assert await tel.flight_mode() == FlightMode.HOLD
     # back to offboard on request (MAVSDK stopped streaming when it saw Hold: stream again),
     # then an operator switch to Position is kept
@@ -235,7 +239,7 @@ async def _link_drop_scenario(fleet: SimFleet, s: object) -> None:
     await wait_for(lambda: _mode_is(tel, FlightMode.OFFBOARD), 3.0, "offboard again")
     v.operator_mode("posctl")
     await wait_for(lambda: _mode_is(tel, FlightMode.POSCTL), 3.0, "operator position mode")
-    await asyncio.sleep(1.5)
+    await asyncio.sleep(1.2)
     assert await tel.flight_mode() == FlightMode.POSCTL  # MAVSDK still streams; no return
     await off.stop()
     await act.land()

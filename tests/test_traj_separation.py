@@ -110,3 +110,18 @@ def test_clearance_checks_its_function() -> None:
         min_clearance(tr, lambda p: np.zeros(3))
     r = min_clearance(hold([0, 0, 30.0], 0.0, 5.0), _box_clearance)
     assert r.d_min_m == pytest.approx(10.0)
+
+
+def test_bernstein_bound_never_exceeds_the_polynomial_minimum() -> None:
+    from planner.separation import _MONO_TO_BERN
+    from planner.trajectory import poly_max_unit
+
+    rng = np.random.default_rng(9)
+    c = rng.normal(size=(200, 11)) * rng.uniform(0.1, 100, (200, 1))
+    lower = np.min(c @ _MONO_TO_BERN, axis=1)
+    true_min = -poly_max_unit(-c)[0]
+    s = np.linspace(0, 1, 20001)
+    sampled = np.min(np.polynomial.polynomial.polyval(s, c.T), axis=1)
+    assert np.all(lower <= true_min + 1e-9)
+    assert np.allclose(true_min, sampled, rtol=1e-6, atol=1e-6)
+    assert np.all(true_min <= sampled + 1e-9)

@@ -239,6 +239,13 @@ def test_composition_helpers() -> None:
     ay = with_yaw(a, yc)
     assert np.allclose(ay.yaw(kt), [0, 1, 2])
     assert np.array_equal(ay.coeffs[:, :3], a.coeffs[:, :3])
+    # steady headings: rest-to-rest turns, exact peak rate 1.875 |dyaw| / T, NaN = hold
+    ys = yaw_profile(kt, [0.0, np.nan, 3.0], steady_at_knots=True)
+    st_ = with_yaw(a, ys)
+    assert np.allclose(st_.yaw(kt), [0, 0, 3]) and np.allclose(st_.yaw(kt, 1), 0, atol=1e-12)
+    assert st_.max_yaw_rate_dps() == pytest.approx(
+        math.degrees(1.875 * 3.0 / a.T_s[1]), rel=1e-9)
+    assert np.max(junction_jumps(st_, 2)[:, 3]) < 1e-12
 
 
 def test_bad_input_gives_clear_errors() -> None:

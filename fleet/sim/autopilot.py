@@ -208,6 +208,9 @@ class Autopilot:
             return REJECTED
         if mode is Px4Mode.TAKEOFF and not self.armed:
             return REJECTED
+        if mode in (Px4Mode.MISSION, Px4Mode.AUTO_READY):
+            self.say(px4.SEVERITY_CRITICAL, "Mission mode not available: no mission")
+            return px4.RESULT_DENIED
         self.intended_mode = mode
         self.failsafe = None
         self.operator_override = by_operator
@@ -217,6 +220,7 @@ class Autopilot:
     def _set_mode(self, mode: Px4Mode) -> None:
         s = self.body.state
         if mode is not self.mode:
+            self._drift_offset = np.zeros(3)  # new targets start from where it really is
             self._hold_ned = self.pos_est_ned().copy()
             if self.landed:
                 self._hold_ned[2] = 0.0

@@ -91,6 +91,7 @@ class SimFleet:
         if self._threads:
             raise FleetError("simulated fleet already started")
         self._stop.clear()
+        self.vehicles = []  # (kept after stop() for post-mortem true_state())
         try:
             for i, spec in enumerate(self.specs):
                 seed = int(np.random.SeedSequence([self.seed, spec.system_id]).generate_state(1)[0])
@@ -131,7 +132,7 @@ class SimFleet:
         return bool(self._threads) and not self._stop.is_set()
 
     def vehicle(self, key: int | str) -> SimVehicle:
-        """A vehicle by system id (int) or vehicle id (``"uav2"``)."""
+        """A vehicle by system id (int) or vehicle id (``"uav2"``); valid after start()."""
         for v in self.vehicles:
             if v.system_id == key or v.id == key:
                 return v

@@ -1,0 +1,18 @@
+# reconfleet config: three PX4 SIH instances started by `deploy/px4-sitl-fleet.sh 3`
+# (instance i: system id i+1, API link to 127.0.0.1:14540+i). SIH has no camera or gimbal:
+# captures are recorded as virtual (one warning per vehicle).
+fleet_id: px4-sitl
+scene:
+  source: demo
+fleet:
+  vehicles:
+    - {id: uav1, url: "udpin://127.0.0.1:14540", system_id: 1, has_camera: false}
+    - {id: uav2, url: "udpin://127.0.0.1:14541", system_id: 2, has_camera: false}
+    - {id: uav3, url: "udpin://127.0.0.1:14542", system_id: 3, has_camera: false}
+flight:
+  connect_timeout_s: 30.0
+  health_timeout_s: 60.0     # PX4 SIH is healthy 3-5 s after boot; EKF may take longer
+  takeoff_timeout_s: 60.0
+  battery_min_pct: 30.0      # SIH drains to 50 % in ~30 s armed, then holds at 50 %
+  datalink_loss_action: 1
+missions_dir: missions

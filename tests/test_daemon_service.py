@@ -1,0 +1,114 @@
+"""The daemon over zenoh without flying: bad and out-of-state commands change nothing, late
+clients get the status at once, planning failures, systemd readiness, SIGTERM when idle."""
+
+from __future__ import annotations
+
+import json
+import signal
+import socket
+import time
+from pathlib import Path
+
+import pytest
+from daemon_helpers import daemon_config, free_tcp_port, free_udp_base, running_daemon, wait_until
+
+from daemon.client import NO_REPLY, DaemonClient, StatusTracker
+
+pytestmark = pytest.mark.timeout(120)
+
+
+def test_bad_and_out_of_state_commands_change_nothing(tmp_path: Path) -> None:
+    zport = free_tcp_port()
+    sock_path = tmp_path / "notify.sock"
+    notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    notify.bind(str(sock_path))
+    notify.settimeout(30)
+    cfg = daemon_config(tmp_path, zport, free_udp_base(3))
+    with running_daemon(cfg, tmp_path / "daemon.log", env={"NOTIFY_SOCKET": str(sock_path)}) \
+            as d, DaemonClient("test", [f"tcp/127.0.0.1:{zport}"]) as c:
+        # systemd readiness: READY=1 once the zenoh side is up
+        assert notify.recv(256) == b"READY=1"
+        assert wait_until(lambda: c.daemon_alive(0.5), 5)
+        tr = StatusTracker(c).start()
+        t0 = time.monotonic()
+        st = c.status()
+        assert st is not None and st["state"] == "IDLE"
+        assert time.monotonic() - t0 < 1.0  # at once, not at the next periodic status
+        assert st["schema"] == "reconfleet.status/1" and st["unfinished"] == []
+        assert set(st["vehicles"]) == {"uav1", "uav2", "uav3"}
+        assert c.plan() is None  # no plan yet
+
+        bad: list[tuple[str, bytes | dict | None, str]] = [
+            ("plan", b"{oops", "malformed JSON"),
+            ("plan", b"[]", "JSON object"),
+            ("plan", {"scene": "demo", "bogus": 1}, "bogus"),
+            ("plan", {"n_uavs": 42}, "n_uavs"),
+            ("plan", {"n_uavs": 3, "params": {"search": {"max_rounds": -1}}}, "max_rounds"),
+            ("plan", {"scene": "/etc/passwd"}, "unknown scene"),
+            ("selfdestruct", {}, "unknown command"),
+            ("start", {}, "needs a finished plan"),
+            ("pause", {}, "can only pause"),
+            ("resume", {}, "can only resume"),
+            ("abort", {}, "nothing to abort"),
+            ("return", {}, "can only return"),
+            ("land", {}, "can only land"),
+            ("start", {"force": True}, "force"),
+        ]
+        for verb, payload, needle in bad:
+            r = c.command(verb, payload)
+            assert r.replied and not r.ok, (verb, r)
+            assert needle in (r.error or ""), (verb, r.error)
+            assert r.state == "IDLE" and r.state_before == "IDLE"
+        # a wildcard query reaches the cmd/** queryable but executes nothing
+        replies = list(c.session.get(c.keys.root + "/cmd/*", payload=b"{}", timeout=2.0))
+        assert replies and all(x.err is not None for x in replies)
+        st = c.status()
+        assert st["state"] == "IDLE" and st["planning"] is None and st["plan"] is None
+        assert not (tmp_path / "missions" / "plans").exists() or \
+            not list((tmp_path / "missions" / "plans").iterdir())
+
+        # a planning failure: FAILED with the reason, and a new plan is allowed afterwards
+        r = c.command("plan", {"seed": 666, "params": {"search": {"max_rounds": 1}}})
+        assert r.ok and r.state == "PLANNING"
+        r2 = c.command("plan", {})
+        assert not r2.ok and r2.state == "PLANNING"  # already planning
+        assert c.command("start").ok is False
+        assert tr.wait_state("FAILED", 60), tr.states
+        st = c.status()
+        assert "seed 666" in (st["last_error"] or "") and "seed 666" in st["reason"]
+        r = c.command("plan", {"params": {"search": {"max_rounds": 1}}, "n_uavs": 2})
+        assert r.ok
+        assert tr.wait_state("PLANNED", 60), tr.states
+        plan = c.plan()
+        assert plan is not None and len(plan["vehicles"]) == 2
+        st = c.status()
+        assert st["plan"]["n_vehicles"] == 2 and st["plan"]["captures_planned"] == {
+            "uav1": 3, "uav2": 3}
+        errs = [e for e in tr.events if e["kind"] == "command" and not e["data"]["ok"]]
+        assert len(errs) >= 2
+        # SIGTERM while idle: clean exit, STOPPING=1, liveliness gone
+        d.signal(signal.SIGTERM)
+        assert d.wait(30) == 0
+        assert notify.recv(256) in (b"STOPPING=1", b"WATCHDOG=1")
+        assert wait_until(lambda: not c.daemon_alive(0.3), 5)
+        r = c.command("start", timeout_s=1.0)
+        assert not r.replied and r.error == NO_REPLY
+    notify.close()
+    log = (tmp_path / "daemon.log").read_text()
+    assert "Traceback" not in log
+
+
+def test_status_rates(tmp_path: Path) -> None:
+    zport = free_tcp_port()
+    cfg = daemon_config(tmp_path, zport, free_udp_base(1), n=1,
+                        daemon={"status_rate_hz": 5.0, "planning_worker":
+                                "daemon_helpers:quick_plan_worker"})
+    with running_daemon(cfg, tmp_path / "daemon.log"), \
+            DaemonClient("test", [f"tcp/127.0.0.1:{zport}"]) as c:
+        assert wait_until(lambda: c.daemon_alive(0.5), 30)
+        got: list[float] = []
+        c.subscribe_status(lambda s: got.append(time.monotonic()))
+        time.sleep(3.0)
+        assert 10 <= len(got) <= 20, len(got)
+        st = c.status()
+        assert json.loads(json.dumps(st)) == st

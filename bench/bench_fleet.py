@@ -57,10 +57,13 @@ def long_plan(minutes: float, n: int = 3) -> Plan:
         launch = np.array([i * LANE_M, -5.0, 0.0])
         start = launch + np.array([0.0, 0.0, 5.0 + 2.0 * i])
         loop = np.array([[0, 40, 0], [10, 40, 0], [10, 0, 0], [0, 0, 0]], dtype=float)
-        one = min_jerk_through(np.vstack([start, start + loop]), None, limits=lim)
-        k = max(1, math.ceil(target / one.duration_s))
-        wps = np.vstack([start] + [start + loop] * k)
-        traj = min_jerk_through(wps, None, limits=lim)
+        k = 1
+        while True:  # interior knots are flown through: add loops until long enough
+            wps = np.vstack([start] + [start + loop] * k)
+            traj = min_jerk_through(wps, None, limits=lim)
+            if traj.duration_s >= target:
+                break
+            k = max(k + 1, math.ceil(k * target / traj.duration_s))
         caps = [Capture(float(t), traj.position(t), float(traj.yaw(t)), -0.6)
                 for t in np.arange(4.0, traj.duration_s - 4.0, 8.0)]
         vehicles.append(VehiclePlan(f"uav{i + 1}", launch, traj, caps))

@@ -22,7 +22,7 @@ from daemon.config import ReconfleetConfig, load_config
 from fleet.config import default_fleet
 from fleet.errors import FleetError
 from fleet.flight import FleetMission
-from fleet.flight_types import FlightEvent, FlightResult
+from fleet.flight_types import FlightEvent, FlightResult, match_vehicles
 from fleet.records import MissionRecorder
 from planner.params import PlannerParams, SafetyParams
 from planner.planfile import Plan, read_plan
@@ -54,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
     plan = read_plan(args.plan)
     cfg = load_config(args.config)
     fleet = cfg.fleet if args.config else default_fleet(len(plan.vehicles))
+    match_vehicles(plan, fleet)  # a plan/fleet mismatch is an error before anything is written
     root = Path(args.missions_dir or cfg.missions_dir)
     recorder = MissionRecorder.create(root, Path(args.plan).stem)
     recorder.write_plan(args.plan)

@@ -46,14 +46,21 @@ from daemon.errors import DaemonError
 log = logging.getLogger(__name__)
 
 FLEET_ID = "demo"
-#: Planner overrides of the demo (merged over PlannerParams defaults). Planning takes seconds.
-DEMO_PLANNER: dict[str, Any] = {"search": {"mission_time_budget_s": 150.0, "max_wall_s": 60.0}}
-QUICK_PLANNER: dict[str, Any] = {"search": {"max_rounds": 1, "max_wall_s": 40.0},
-                                 "rlm": {"n_tasks_small": 2}}
+#: Planner settings of the demo config (merged over PlannerParams defaults): planning takes
+#: seconds and the flight two to three minutes; --quick: one round, about 100 s of flight.
+DEMO_PLANNER: dict[str, Any] = {"search": {"mission_time_budget_s": 100.0, "max_rounds": 4,
+                                           "max_wall_s": 60.0}}
+QUICK_PLANNER: dict[str, Any] = {"search": {"max_rounds": 1, "max_wall_s": 40.0}}
+#: The plan is made with a larger d_safe than the flight monitor's (config d_safe 5 m plus its
+#: separation_margin 2 m pauses the fleet under 7 m, measured or predicted): planned with
+#: d_safe = 5 + 2 + PLAN_SEPARATION_EXTRA_M, the fleet flies without separation pauses (which
+#: need an operator's resume). Sent as a cmd/plan parameter override, see DemoRun._main.
+PLAN_SEPARATION_EXTRA_M = 1.5
 DAEMON_START_TIMEOUT_S = 60.0
 PLAN_TIMEOUT_S = 180.0
 FLIGHT_TIMEOUT_S = 600.0
 SHUTDOWN_TIMEOUT_S = 180.0
+PAUSE_RESUME_S = 15.0
 
 
 class DemoError(DaemonError):
@@ -331,7 +338,12 @@ class DemoRun:
                                    or not d.running, DAEMON_START_TIMEOUT_S) or not d.running:
             raise DemoError(f"the daemon did not come up; its log ends:\n{d.tail()}")
         self.say(f"daemon up after {time.monotonic() - t0:.1f} s; planning (cmd/plan)")
-        self._command("plan", {"scene": "demo", "n_uavs": n})
+        from planner.params import SafetyParams
+
+        sf = SafetyParams()
+        d_plan = sf.d_safe_m + sf.separation_margin_m + PLAN_SEPARATION_EXTRA_M
+        self._command("plan", {"scene": "demo", "n_uavs": n,
+                               "params": {"safety": {"d_safe_m": d_plan}}})
         self._show(lambda m: m.state in ("PLANNED", "FAILED") or not d.running,
                    PLAN_TIMEOUT_S, transient=self.opts.live)
         st = self.model.copy()["status"] or {}
@@ -342,9 +354,12 @@ class DemoRun:
         self.say(f"plan ready: {sum((plan.get('captures_planned') or {}).values())} captures, "
                  f"{plan.get('duration_s', 0):.0f} s of flight; starting (cmd/start)")
         self._command("start", {})
-        self._show(lambda m: (m.state in ("LANDED", "ABORTED", "FAILED")
-                              and bool((m.status or {}).get("mission_id"))) or not d.running,
-                   FLIGHT_TIMEOUT_S)
+        done = self._fly(d)
+        if not done and d.running:
+            self.say(f"the mission is not done after {FLIGHT_TIMEOUT_S:.0f} s: cmd/return",
+                     "bold red")
+            self.client.command("return", {"reason": "demo: flight timeout"}, timeout_s=10.0)
+            self._show(self._ended, SHUTDOWN_TIMEOUT_S)
         if not d.running:
             raise DemoError(f"the daemon exited during the mission; its log ends:\n{d.tail()}")
         st = self.model.copy()["status"] or {}
@@ -353,6 +368,44 @@ class DemoRun:
             self.say("--keep: the daemon and vehicles keep running; Ctrl-C stops")
             self._show(lambda _m: not d.running, 1e9)
         return status
+
+    def _ended(self, m: Any) -> bool:
+        st = m.status or {}
+        return (st.get("state") in ("LANDED", "ABORTED", "FAILED") and bool(st.get("mission_id"))
+                ) or self.daemon is None or not self.daemon.running
+
+    def _fly(self, d: DaemonProcess) -> bool:
+        """Show the flight until it ends; acts like an operator when the fleet stays paused
+        (a separation or fence pause waits for an operator): resume after PAUSE_RESUME_S, up to
+        three times, then cmd/return. Returns whether the mission ended."""
+        sup: dict[str, Any] = {"paused_since": None, "last": 0.0, "resumes": 0, "returned": False}
+
+        def stop(m: Any) -> bool:
+            if self._ended(m):
+                return True
+            st = m.status or {}
+            now = time.monotonic()
+            if st.get("state") != "PAUSED":
+                sup["paused_since"] = None
+                return False
+            if sup["paused_since"] is None:
+                sup["paused_since"] = now
+            if now - sup["paused_since"] < PAUSE_RESUME_S or now - sup["last"] < PAUSE_RESUME_S:
+                return False
+            sup["last"] = now
+            if sup["resumes"] < 3:
+                sup["resumes"] += 1
+                r = self.client.command("resume", {"reason": "demo operator"}, timeout_s=10.0)
+                self.say(f"the fleet stayed paused ({st.get('reason')}): cmd/resume -> "
+                         f"{'ok' if r.ok else r.error}", "yellow")
+            elif not sup["returned"]:
+                sup["returned"] = True
+                r = self.client.command("return", {"reason": "demo operator"}, timeout_s=10.0)
+                self.say(f"still paused: cmd/return -> {'ok' if r.ok else r.error}", "yellow")
+            return False
+
+        self._show(stop, FLIGHT_TIMEOUT_S)
+        return self._ended(self.model)
 
     def _command(self, verb: str, body: dict[str, Any]) -> None:
         reply = self.client.command(verb, body, timeout_s=10.0)

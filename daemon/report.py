@@ -97,12 +97,16 @@ class MissionData:
 
     @property
     def d_safe_m(self) -> float:
+        """The flight's d_safe: the config snapshot's, else the plan's, else the default."""
         from planner.params import SafetyParams
 
+        for c in (self.config or {}, (self.config or {}).get("config") or {}):
+            d = ((c.get("planner") or {}).get("safety") or {}).get("d_safe_m") \
+                if isinstance(c, dict) else None
+            if isinstance(d, int | float):
+                return float(d)
         if self.plan is not None:
-            d = (self.plan.params.get("derived") or {}).get("d_safe_m")
-            if d is None:
-                d = (self.plan.params.get("safety") or {}).get("d_safe_m")
+            d = (self.plan.params.get("safety") or {}).get("d_safe_m")
             if isinstance(d, int | float):
                 return float(d)
         return SafetyParams().d_safe_m

@@ -45,6 +45,7 @@ log = logging.getLogger(__name__)
 S = MissionState
 BUILTIN_SCENES = ("demo", "school", "town", "castle")
 TELEMETRY_POLL_S = 0.01
+FRESH_S = 0.015
 POSITION_STREAM = "position_velocity_ned"
 
 MissionFactory = Callable[[Any, ReconfleetConfig, Any], Any]
@@ -341,8 +342,9 @@ class Daemon:
         """Publish each vehicle's telemetry at ``telemetry_rate_hz``, on fresh samples.
 
         The loop polls at TELEMETRY_POLL_S; a vehicle is published at the first poll after its
-        period elapsed where a new position sample has arrived (so the published data is at most
-        one poll old: the bench measures arrival -> subscriber), or after 1.5 periods without one
+        period elapsed where a position sample arrived within FRESH_S (so what is published is at
+        most about one poll old: the bench measures arrival -> subscriber; PX4 and the simulator
+        send positions at 30 to 50 Hz), or after 1.5 periods without one
         (a silent vehicle still shows up, with ``link_ok`` false). ``t_sample_unix`` is when the
         position sample arrived at the daemon, ``t_daemon_unix`` when it was published.
         """
@@ -359,7 +361,7 @@ class Daemon:
             due = [vid for vid in (ages or {vid: 0.0 for vid in self.vehicle_ids})
                    if now - last_pub.get(vid, 0.0) >= 1.5 * period or (
                        now - last_pub.get(vid, 0.0) >= 0.95 * period
-                       and (ages or {}).get(vid, 0.0) <= now - last_pub.get(vid, 0.0))]
+                       and (ages or {}).get(vid, 0.0) <= FRESH_S)]
             if not due:
                 continue
             snap = self._snapshot()

@@ -63,7 +63,6 @@ class CameraControl:
             return
         raw = system._system
         self.camera = Camera(raw)
-        self.gimbal = Gimbal(raw)
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout_s
         while loop.time() < deadline:
@@ -73,14 +72,20 @@ class CameraControl:
                 self.virtual = False
                 break
             await asyncio.sleep(0.2)
-        with contextlib.suppress(Exception):
-            gl = self.gimbal.gimbal_list().gimbals
-            if gl:
-                self.gimbal_id = int(gl[0].gimbal_id)
         if self.virtual:
+            # MAVSDK's camera plugin polls a vehicle without a camera every 5 s: release it
             self.reason = f"no camera discovered within {timeout_s:.0f} s"
-        else:
-            self.reason = f"camera component {self.camera_id}"
+            self.close()
+            return
+        self.reason = f"camera component {self.camera_id}"
+        self.gimbal = Gimbal(raw)
+        while loop.time() < deadline + 2.0:
+            with contextlib.suppress(Exception):
+                gl = self.gimbal.gimbal_list().gimbals
+                if gl:
+                    self.gimbal_id = int(gl[0].gimbal_id)
+                    break
+            await asyncio.sleep(0.2)
 
     async def point(self, pitch_rad: float, timeout_s: float) -> str:
         if self.virtual or self.gimbal is None:

@@ -107,6 +107,7 @@ class FleetMission:
         self.hover_enu: dict[str, np.ndarray] = {}
         self.ctl_ok: dict[str, bool] = dict.fromkeys(self.ids, True)  # not taken by an operator
         self.held_by_us: set[str] = set()
+        self.offboard_ok: set[str] = set()  # confirmed OFFBOARD by us, still streaming
         self.return_clock: Clock | None = None
         self.return_paths: dict[str, Trajectory] = {}
         self.return_gens: dict[str, SetpointGenerator] = {}
@@ -269,7 +270,7 @@ class FleetMission:
             self.return_clock.freeze()
         targets = [vid for vid in self.ids if self.stream[vid] is not None]
         for vid in targets:
-            self.stream[vid] = None
+            self.stop_stream(vid)
         self.held_by_us.update(targets)
         piloted = [vid for vid in self.ids if not self.ctl_ok[vid]
                    and self.vehicles[vid].flight_mode in MANUAL_MODES]
@@ -281,6 +282,11 @@ class FleetMission:
             self.set_phase("paused")
         self.emit("hold", f"Hold commanded on every vehicle: {why}", level=logging.WARNING,
                   failures=bad)
+
+    def stop_stream(self, vid: str) -> None:
+        """No more setpoints to ``vid`` (before Hold / Land, or when it left offboard)."""
+        self.stream[vid] = None
+        self.offboard_ok.discard(vid)
 
     def _deadman_tripped_threadsafe(self, stall_start_s: float, results: dict[str, str]) -> None:
         loop = self._loop
@@ -295,7 +301,7 @@ class FleetMission:
         for vid in self.ids:
             if self.stream[vid] is not None:
                 self.held_by_us.add(vid)
-            self.stream[vid] = None
+            self.stop_stream(vid)
         if self.phase == "executing":
             self.set_phase("paused")
         self.emit("deadman", "event loop stalled: the dead-man commanded Hold on every "
@@ -407,8 +413,8 @@ class FleetMission:
             await asyncio.sleep(period)
             now = self.clock.now_s()
             for vid in self.ids:
-                self.monitor.expect_offboard[vid] = self.stream[vid] in ("plan", "return") \
-                    and self.vehicles[vid].setpoints_sent > 0 and vid not in self.held_by_us
+                self.monitor.expect_offboard[vid] = self.stream[vid] is not None \
+                    and vid in self.offboard_ok
             samples = self.samples()
             planned = self.planned_now()
             fence = {k: p for k, p in planned.items() if self.stream[k] in ("plan", "return")}
@@ -427,7 +433,7 @@ class FleetMission:
                   action=ev.action, **ev.data)
         if ev.kind == "left_offboard" and vid is not None:
             self.ctl_ok[vid] = False  # never forced back to offboard
-            self.stream[vid] = None
+            self.stop_stream(vid)
         if self.phase not in ("executing", "paused", "returning", "takeoff"):
             return
         if ev.action == "hold":
@@ -459,6 +465,7 @@ class FleetMission:
         for vid in vids:
             self.stream[vid] = "return" if self.phase == "returning" else "plan"
             self.held_by_us.discard(vid)
+            self.offboard_ok.add(vid)
 
     # --- planned return --------------------------------------------------------------------
     def build_return(self, vids: list[str]) -> None:

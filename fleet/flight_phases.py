@@ -122,6 +122,7 @@ async def enter_offboard(m: FleetMission, vids: list[str] | None = None) -> None
         m.stream[vid] = "hover"
     await asyncio.sleep(m.tol.offboard_stream_first_s)
     await asyncio.gather(*(m.vehicles[vid].start_offboard() for vid in vids))
+    m.offboard_ok.update(vids)
     m.deadman.arm()
     m.emit("offboard", f"OFFBOARD on {', '.join(vids)}")
 
@@ -198,7 +199,7 @@ async def land_all(m: FleetMission, final: str) -> None:
     m.set_phase("landing")
     m.deadman.disarm()
     for vid in m.ids:
-        m.stream[vid] = None
+        m.stop_stream(vid)
     targets = [vid for vid in m.ids if m.vehicles[vid].link_ok and not (
         not m.ctl_ok[vid] and m.vehicles[vid].flight_mode in MANUAL_MODES)]
     others = [vid for vid in m.ids if vid not in targets]

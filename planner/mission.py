@@ -129,15 +129,24 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     for rnd in range(1, sp.max_rounds + 1):
         cov0, views0 = prep.recon.coverage_fraction(), prep.recon.n_views
         h0 = prep.recon.mean_h_prime()
-        lm = loss_map(prep.samples, prep.recon.h_prime, params.rlm, params.recon, d_max)
-        tasks_xy, _ = select_tasks(lm, n_t, d_max)
+        if sp.task_mode == "uniform":
+            tasks_xy = _uniform_tasks(scene, n_t, np.random.default_rng([seed, rnd]))
+        else:
+            lm = loss_map(prep.samples, prep.recon.h_prime, params.rlm, params.recon, d_max)
+            tasks_xy, _ = select_tasks(lm, n_t, d_max)
         if len(tasks_xy) == 0:
             stop = "no task left on the loss map"
             break
         tasks = np.column_stack([tasks_xy, np.full(len(tasks_xy), task_z)])
         starts = np.array([t.pos for t in tracks])
         dirs = np.array([t.vel if np.linalg.norm(t.vel) > 1e-6 else np.zeros(3) for t in tracks])
-        seqs = allocate(tasks, starts, dirs, params.allocation, seed + rnd)
+        if sp.allocation_mode == "random":
+            rng = np.random.default_rng([seed, rnd, 1])
+            owner = rng.integers(0, n_uavs, size=len(tasks))
+            order = rng.permutation(len(tasks))
+            seqs = [[int(i) for i in order if owner[i] == v] for v in range(n_uavs)]
+        else:
+            seqs = allocate(tasks, starts, dirs, params.allocation, seed + rnd)
         for vi, tr in enumerate(tracks):
             others = [o.timeline() for o in tracks if o is not tr]
             kos = [k for j, k in enumerate(keepouts) if j != vi]
@@ -202,6 +211,20 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     plan.metrics["rounds"] = rnd
     report(rnd, f"plan complete: {stop}")
     return plan
+
+
+def _uniform_tasks(scene: Scene, n: int, rng: np.random.Generator) -> FloatArray:
+    """Ablation "uniform tasks": n points on a regular grid over the buildings' footprint,
+    shifted by a random fraction of a cell each round. (n, 2)."""
+    b = np.asarray(scene.buildings_mesh.bounds if len(scene.buildings_mesh.faces)
+                   else scene.bounds_m)
+    span = b[1, :2] - b[0, :2]
+    nx = max(1, round(math.sqrt(n * span[0] / max(span[1], 1e-9))))
+    ny = max(1, math.ceil(n / nx))
+    gx, gy = np.meshgrid((np.arange(nx) + rng.uniform()) / nx, (np.arange(ny) + rng.uniform())
+                         / ny, indexing="ij")
+    pts = b[0, :2] + np.column_stack([gx.ravel(), gy.ravel()]) * span
+    return np.asarray(pts[rng.permutation(len(pts))[:n]])
 
 
 def _refit(tr: Track, steps: list[Step], prep: Any, others: list[Timeline],

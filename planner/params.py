@@ -152,7 +152,9 @@ class SearchParams(_Model):
     b2: float = 15.0
     b3: float = 1.0
     max_expansions: int = Field(400, ge=1, description="per search towards one task")
-    max_rounds: int = Field(6, ge=1, description="outer loop rounds (RLM, tasks, allocation)")
+    # 60 (was 6): a round on a large scene adds only ~70 views; the paper ends on coverage or
+    # energy, so this is a safety bound (planner-search, helper C)
+    max_rounds: int = Field(60, ge=1, description="outer loop rounds (RLM, tasks, allocation)")
     max_wall_s: float = Field(110.0, gt=0, description="planning wall-time budget")
     # The paper's budget "65" has unknown units; ours is the sum over vehicles of the normalised
     # jerk energy J / J_ref (see planner.trajectory), a dimensionless figure.
@@ -171,6 +173,11 @@ class SearchParams(_Model):
         3.0, gt=0, description="W1 energy scale: J_norm = 720 (factor * d_end)^2 (planner.search)")
     refit: bool = Field(
         True, description="replace each search's path by the minimum-jerk spline through it")
+    # ablations of the paper's Figure 10 (bench/bench_plan.py); the defaults are the method
+    task_mode: str = Field(
+        "rlm", pattern="^(rlm|uniform)$", description="tasks from the loss map or a uniform grid")
+    allocation_mode: str = Field(
+        "pso", pattern="^(pso|random)$", description="PSO task sequences or random ones")
 
 
 class VehicleLimits(_Model):

@@ -33,6 +33,7 @@ import json
 import math
 import os
 import re
+import stat
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,7 +45,8 @@ from pydantic import ValidationError
 
 from planner.errors import PlanFileError
 from planner.params import GeoOrigin, PlannerParams
-from planner.trajectory import PiecewiseQuintic, deriv_coeffs, polyval
+from planner.polynomials import deriv_coeffs, polyval
+from planner.trajectory import PiecewiseQuintic
 
 SCHEMA = "reconfleet.plan/1"
 FloatArray = NDArray[np.float64]
@@ -278,6 +280,22 @@ def plan_to_json(plan: Plan, where: str | None = None) -> str:
     return text + "\n"
 
 
+def _file_mode(p: Path) -> int:
+    """The replaced file's mode, else 0666 minus the process umask (as open() would give)."""
+    try:
+        return stat.S_IMODE(p.stat().st_mode)
+    except OSError:
+        pass
+    umask = 0o022
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                umask = int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    return 0o666 & ~umask
+
+
 def write_plan(plan: Plan, path: str | os.PathLike[str]) -> Path:
     """Validate, then write atomically. On any error the existing file is left untouched."""
     p = Path(path)
@@ -290,6 +308,7 @@ def write_plan(plan: Plan, path: str | os.PathLike[str]) -> Path:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
             f.flush()
+            os.fchmod(f.fileno(), _file_mode(p))  # mkstemp makes 0600; a plan is shared
             os.fsync(f.fileno())
         os.replace(tmp, p)
     except OSError as e:

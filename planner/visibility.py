@@ -135,7 +135,7 @@ class Visibility:
         camera: Camera,
         cache_size: int = 2048,
         normal_offset_m: float = 0.05,
-        ray_batch: int = 1_000_000,
+        ray_batch: int = 500_000,
     ) -> None:
         self.mesh = mesh
         self.camera = camera
@@ -205,27 +205,50 @@ class Visibility:
             return np.zeros(0, dtype=np.int64)
         return np.concatenate(parts)
 
-    def _range_pairs(self, positions: FloatArray) -> tuple[IntArray, IntArray]:
-        """All (position, sample) pairs passing distance and incidence tests, grouped by cell."""
+    def _visible_pairs(
+        self, positions: FloatArray
+    ) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
+        """All (position, sample) pairs passing the distance, incidence and occlusion tests.
+
+        Positions are grouped by grid cell; the in-range pairs of a few groups are buffered and
+        ray-cast in batches of about ``ray_batch``, keeping only the visible pairs (int32), so
+        memory stays bounded for any number of positions. Unordered.
+        """
+        empty = np.zeros(0, dtype=np.int32)
         if self.n_samples == 0 or len(positions) == 0:
-            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+            return empty, empty
         ijk = np.floor((positions - self._grid_lo) / self._cell).astype(np.int64)
         _, inverse = np.unique(ijk, axis=0, return_inverse=True)
         inverse = inverse.ravel()
         order = np.argsort(inverse, kind="stable")
         cuts = np.flatnonzero(np.diff(inverse[order])) + 1
-        groups = np.split(order, cuts)
-        cand_parts: list[IntArray] = []
-        samp_parts: list[IntArray] = []
         d2max = self.d_max_m**2
-        for g in groups:
+        buf_c: list[IntArray] = []
+        buf_s: list[IntArray] = []
+        n_buf = 0
+        out_c: list[NDArray[np.int32]] = []
+        out_s: list[NDArray[np.int32]] = []
+
+        def flush() -> None:
+            nonlocal n_buf
+            if not buf_c:
+                return
+            cand, samp = np.concatenate(buf_c), np.concatenate(buf_s)
+            buf_c.clear()
+            buf_s.clear()
+            n_buf = 0
+            keep = ~self._occ.blocked(np.take(positions, cand, axis=0),
+                                      np.take(self.targets, samp, axis=0))
+            out_c.append(cand[keep].astype(np.int32))
+            out_s.append(samp[keep].astype(np.int32))
+
+        for g in np.split(order, cuts):
             near = self._near_samples(ijk[g[0]])
             if near.size == 0:
                 continue
-            # (|g|, |near|, 3) in chunks to bound memory
-            step = max(1, 2_000_000 // max(near.size, 1))
-            pts = self.points[near]
-            nrm = self.normals[near]
+            pts = np.take(self.points, near, axis=0)
+            nrm = np.take(self.normals, near, axis=0)
+            step = max(1, 1_000_000 // near.size)  # (step, |near|, 3) temporaries
             for c0 in range(0, len(g), step):
                 gc = g[c0 : c0 + step]
                 vec = positions[gc][:, None, :] - pts[None, :, :]  # s -> v
@@ -233,20 +256,15 @@ class Visibility:
                 dots = np.einsum("cnj,nj->cn", vec, nrm)
                 ok = (d2 <= d2max) & (dots > self.cos_min * np.sqrt(d2))
                 ci, si = np.nonzero(ok)
-                cand_parts.append(gc[ci])
-                samp_parts.append(near[si])
-        if not cand_parts:
-            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-        return np.concatenate(cand_parts), np.concatenate(samp_parts)
-
-    def _unblocked(
-        self, positions: FloatArray, cand: IntArray, samp: IntArray
-    ) -> NDArray[np.bool_]:
-        keep = np.zeros(cand.size, dtype=bool)
-        for a in range(0, cand.size, self.ray_batch):
-            b = min(a + self.ray_batch, cand.size)
-            keep[a:b] = ~self._occ.blocked(positions[cand[a:b]], self.targets[samp[a:b]])
-        return keep
+                buf_c.append(gc[ci])
+                buf_s.append(near[si])
+                n_buf += ci.size
+                if n_buf >= self.ray_batch:
+                    flush()
+        flush()
+        if not out_c:
+            return empty, empty
+        return np.concatenate(out_c), np.concatenate(out_s)
 
     # ----------------------------------------------------------------- public API
     @staticmethod
@@ -261,17 +279,18 @@ class Visibility:
         positions are table look-ups. Replaces an earlier precomputation.
         """
         cands = _points(candidates, "candidates")
-        cand, samp = self._range_pairs(cands)
-        keep = self._unblocked(cands, cand, samp)
-        cand, samp = cand[keep], samp[keep]
-        order = np.lexsort((samp, cand))
-        cand, samp = cand[order], samp[order]
-        counts = np.bincount(cand, minlength=len(cands))
+        cand, samp = self._visible_pairs(cands)
+        key = cand.astype(np.int64) * max(self.n_samples, 1) + samp  # sort by (cand, samp)
+        del cand, samp
+        key.sort()
+        counts = np.bincount(key // max(self.n_samples, 1), minlength=len(cands))
         self._pre_indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-        self._pre_indices = samp.astype(np.int32)
+        self._pre_indices = (key % max(self.n_samples, 1)).astype(np.int32)
+        n_pairs = key.size
+        del key
         self._pre_pos = cands.copy()
         self._pre_keys = {self._key(p): i for i, p in enumerate(cands)}
-        log.debug("visibility precomputed for %d positions (%d pairs)", len(cands), samp.size)
+        log.debug("visibility precomputed for %d positions (%d pairs)", len(cands), n_pairs)
 
     @property
     def n_precomputed(self) -> int:
@@ -292,9 +311,7 @@ class Visibility:
             a, b = self._pre_indptr[i], self._pre_indptr[i + 1]
             return self._pre_indices[a:b].astype(np.int64)
         pos1 = p[None, :]
-        cand, samp = self._range_pairs(pos1)
-        keep = self._unblocked(pos1, cand, samp)
-        return np.sort(samp[keep])
+        return np.sort(self._visible_pairs(pos1)[1]).astype(np.int64)
 
     def view_set(self, pos: ArrayLike) -> VisibleSet:
         """The cached direction-independent ``VisibleSet`` of a position (3,) metres ENU."""

@@ -50,6 +50,7 @@ def test_fly_cli_three_vehicles_all_land_all_captures(tmp_path: Path) -> None:
         images = {f"uav{i + 1}": sim.vehicle(i + 1).true_state().images_captured
                   for i in range(3)}
         on_ground = [not sim.vehicle(i + 1).true_state().armed for i in range(3)]
+        pitch = [sim.vehicle(i + 1).true_state().gimbal_pitch_rad for i in range(3)]
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert all(on_ground)
     (mdir,) = list((tmp_path / "missions").iterdir())
@@ -68,6 +69,7 @@ def test_fly_cli_three_vehicles_all_land_all_captures(tmp_path: Path) -> None:
     assert {r["vehicle"] for r in rows} == {"uav1", "uav2", "uav3"}
     assert all(r["virtual"] == "False" and r["camera_result"] == "ok" for r in rows)
     assert images == {"uav1": 3, "uav2": 3, "uav3": 3}  # the cameras really fired
+    assert np.allclose(pitch, -0.5, atol=0.02)  # the gimbals were pointed as planned
     for r in rows:
         planned = np.array([float(r[k]) for k in ("planned_e_m", "planned_n_m", "planned_u_m")])
         actual = np.array([float(r[k]) for k in ("actual_e_m", "actual_n_m", "actual_u_m")])

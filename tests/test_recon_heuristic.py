@@ -58,6 +58,7 @@ def test_h_prime_hand_values() -> None:
     assert h_prime_of(hs, P) == pytest.approx([0.0, 10.0, 12.0, 20.0])
 
 
+@settings(deadline=None)
 @given(st.floats(0, 1e4), st.floats(0, 1e4))
 def test_h_prime_monotone_bounded(a: float, b: float) -> None:
     lo, hi = min(a, b), max(a, b)

@@ -14,10 +14,10 @@ from planner.errors import PlanningError, SceneError
 from planner.evaluate import METRIC_KEYS, evaluate_plan
 from planner.export import export_plan
 from planner.mission import plan_mission
+from planner.mission_prep import safe_space
 from planner.params import PlannerParams
 from planner.planfile import plan_to_json, read_plan, write_plan
 from planner.separation import min_clearance, min_separation_fleet
-from planner.mission_prep import safe_space
 
 
 def test_demo_plan_for_three_vehicles_is_valid():

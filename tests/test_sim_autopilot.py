@@ -211,3 +211,17 @@ def test_battery_drains_only_armed() -> None:
     assert ap.battery.remaining_pct == 100.0
     airborne(ap, 3.0)
     assert ap.battery.remaining_pct < 100.0
+
+
+def test_takeoff_in_the_air_climbs_from_where_it_is_and_kill_falls() -> None:
+    ap, _ = make_autopilot()
+    airborne(ap, 3.0)
+    ap.store.set("MIS_TAKEOFF_ALT", 6.0)
+    assert ap.takeoff(float("nan"), 0.0) == 0
+    run(ap, 0.3)
+    assert ap.body.state.pos_ned[2] < -2.8  # no dip towards the ground
+    run(ap, 4.0)
+    assert ap.mode is Px4Mode.LOITER and ap.body.state.pos_ned[2] == pytest.approx(-6.0, abs=0.4)
+    assert ap.arm(False, force=True) == 0  # kill
+    run(ap, 1.5)
+    assert ap.body.state.pos_ned[2] == 0.0 and not ap.armed

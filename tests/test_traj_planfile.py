@@ -5,6 +5,8 @@ from __future__ import annotations
 import copy
 import json
 import math
+import os
+import stat
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -176,6 +178,14 @@ def test_write_is_atomic_and_never_clobbers_on_error(tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["plan.json"]  # no temp files left
     with pytest.raises(PlanFileError, match="does not exist"):
         write_plan(make_plan(), tmp_path / "nope" / "plan.json")
+    # a new plan gets the usual 0666 & ~umask (not mkstemp's 0600); a replaced one keeps its mode
+    mode = stat.S_IMODE(target.stat().st_mode)
+    umask = os.umask(0)
+    os.umask(umask)
+    assert mode == 0o666 & ~umask
+    os.chmod(target, 0o640)
+    write_plan(make_plan(), target)
+    assert stat.S_IMODE(target.stat().st_mode) == 0o640
     # numpy scalars in metrics are fine
     ok = make_plan()
     ok.metrics["max_speed_mps"] = np.float64(4.5)

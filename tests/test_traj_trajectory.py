@@ -12,18 +12,14 @@ from traj_helpers import random_traj, random_waypoints, waypoint_lists, yaw_valu
 
 from planner.frames import wrap_angle_rad
 from planner.params import VehicleLimits
+from planner.polynomials import deriv_coeffs, hermite_matrix, jerk_gram, knot_energy_matrix, polyval
 from planner.trajectory import (
     PiecewiseQuintic,
     TrajectoryLimitError,
     concatenate,
-    deriv_coeffs,
-    hermite_matrix,
     hold,
-    jerk_gram,
-    knot_energy_matrix,
     min_jerk_through,
     normalised_energy,
-    polyval,
     reference_jerk_energy,
     unwrap_yaw,
     with_yaw,
@@ -224,6 +220,18 @@ def test_dict_round_trip_and_errors() -> None:
         PiecewiseQuintic.from_dict(d)
     with pytest.raises(ValueError, match="non-finite"):
         PiecewiseQuintic([0.0], [1.0], np.full((1, 4, 6), np.nan))
+
+
+def test_pickle_round_trip_stays_read_only() -> None:
+    import pickle
+
+    tr = random_traj(3, n=4)
+    back = pickle.loads(pickle.dumps(tr))
+    assert np.array_equal(back.coeffs, tr.coeffs) and back.duration_s == tr.duration_s
+    assert not back.coeffs.flags.writeable
+    with pytest.raises(ValueError):
+        tr.coeffs[0, 0, 0] = 1.0
+    assert "segments" in repr(tr)
 
 
 def test_composition_helpers() -> None:

@@ -227,7 +227,6 @@ class Autopilot:
             self._hold_yaw = s.yaw_rad
             if mode is Px4Mode.TAKEOFF:
                 self._takeoff_t = self.t
-                self._hold_ned[2] = 0.0
             if mode is Px4Mode.RTL:
                 self._rtl_phase = "climb"
         self.mode = mode
@@ -318,13 +317,14 @@ class Autopilot:
 
     def _takeoff_setpoint(self, pos: np.ndarray) -> Setpoint:
         p = self.params
-        t_climb = self.t - self._takeoff_t - p.spool_up_s
+        z0 = float(self._hold_ned[2])  # 0 on the ground, the altitude if already flying
+        t_climb = self.t - self._takeoff_t - (p.spool_up_s if z0 >= -0.05 else 0.0)
         tko = self.store.get("MPC_TKO_SPEED")
         target = self._takeoff_target_z
         xy = self._hold_ned[:2]
         if t_climb < 0:
             return Setpoint(pos_ned=np.array([xy[0], xy[1], 0.5]), yaw_rad=self._hold_yaw)
-        z_sp = max(target, -tko * t_climb)
+        z_sp = max(target, z0 - tko * t_climb)
         vz = -tko if z_sp > target else 0.0
         if pos[2] <= target + 0.3 and not self.landed:
             self.say(px4.SEVERITY_INFO, "Takeoff finished")

@@ -102,12 +102,17 @@ class Multicopter:
         """
         s = self.state
         sp_ = self.params
-        if not armed:
-            s.vel_ned[:] = 0.0
+        if not armed:  # motors off: rests on the ground, or falls (a kill in the air)
+            self.reset_integrators()
             s.acc_ned[:] = 0.0
             s.roll_rad = s.pitch_rad = 0.0
             s.yaw_rate_rps = 0.0
-            self.reset_integrators()
+            if s.pos_ned[2] < -1e-3:
+                s.vel_ned[2] += GRAVITY_MPS2 * dt
+                s.pos_ned += s.vel_ned * dt
+            if s.pos_ned[2] >= -1e-3:
+                s.pos_ned[2] = min(s.pos_ned[2], 0.0)
+                s.vel_ned[:] = 0.0
             self.on_ground = s.pos_ned[2] >= -1e-3
             return
         pos_est = s.pos_ned if est_error_ned is None else s.pos_ned + est_error_ned

@@ -1,0 +1,160 @@
+"""Planner benchmark (issue 3, "Targets"): planning time, peak memory and quality vs baselines.
+
+Every run is a separate process (so peak memory is per run: ru_maxrss of the child). Prints a
+markdown table the README can include.
+
+    .venv/bin/python bench/bench_plan.py                      # main: school, town, castle x
+                                                             #   {ours, oblique, tsp}, 3 vehicles
+    .venv/bin/python bench/bench_plan.py --scenes demo        # any subset of scenes
+    .venv/bin/python bench/bench_plan.py --sweep-uavs         # 1..9 vehicles on school (Table 5)
+    .venv/bin/python bench/bench_plan.py --ablations          # Table 3/4, Figure 10 on school
+    .venv/bin/python bench/bench_plan.py --json-out FILE      # also write the rows as JSON
+
+Targets: school <= 120 s, town and castle <= 60 s, peak memory < 3 GB; coverage >= 92 % at
+h' >= 12 (or the stop reason), lower total energy and a shorter maximum mission time than both
+baselines at no lower coverage.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+
+ABLATIONS: dict[str, dict[str, Any]] = {
+    "full": {},
+    "fitness: no k4 (beta_max)": {"allocation": {"k4": 0.0}},
+    "fitness: no k5 (d_ave)": {"allocation": {"k5": 0.0}},
+    "fitness: no k6 (d_delta)": {"allocation": {"k6": 0.0}},
+    "objective: W1 only": {"search": {"b2": 0.0, "b3": 0.0}},
+    "objective: W1 + W3": {"search": {"b2": 0.0}},
+    "objective: W1 + W2": {"search": {"b3": 0.0}},
+    "objective: no coverage term (k7 = 0)": {"recon": {"k7": 0.0}},
+    "uniform tasks (no RLM)": {"search": {"task_mode": "uniform"}},
+    "random task sequences": {"search": {"allocation_mode": "random"}},
+}
+
+
+def _params(update: dict[str, dict[str, Any]]) -> Any:
+    from planner.params import PlannerParams
+
+    p = PlannerParams()
+    return p.model_copy(update={k: getattr(p, k).model_copy(update=v) for k, v in update.items()})
+
+
+def run_one(kind: str, scene_name: str, n_uavs: int, update: dict[str, Any]) -> dict[str, Any]:
+    """One plan in this process; returns its metrics plus time and peak memory."""
+    import resource
+
+    from planner.scenes import build_scene
+
+    params = _params(update)
+    scene = build_scene(scene_name)
+    t0 = time.monotonic()
+    if kind == "ours":
+        from planner.mission import plan_mission
+
+        plan = plan_mission(scene, params, n_uavs, None, params.seed, None)
+    else:
+        from planner.baselines import oblique_plan, tsp_plan
+
+        plan = (oblique_plan if kind == "oblique" else tsp_plan)(scene, params, n_uavs, None)
+    wall = time.monotonic() - t0
+    m = plan.metrics
+    return {"kind": kind, "scene": scene_name, "n_uavs": n_uavs, "wall_s": round(wall, 1),
+            "peak_mem_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 0),
+            **{k: m.get(k) for k in ("n_views", "coverage", "mean_h", "total_energy",
+                                     "total_length_m", "max_time_s", "min_separation_m",
+                                     "min_clearance_m", "valid", "stop_reason", "rounds")},
+            "reasons": m.get("reasons", [])[:2]}
+
+
+def spawn(kind: str, scene: str, n: int, update: dict[str, Any], label: str = "") -> dict[str, Any]:
+    cmd = [sys.executable, __file__, "--single", json.dumps([kind, scene, n, update])]
+    out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, check=False)
+    lines = [ln for ln in out.stdout.splitlines() if ln.startswith("{")]
+    if out.returncode != 0 or not lines:
+        err = (out.stderr.strip().splitlines() or ["?"])[-1]
+        return {"kind": kind, "scene": scene, "n_uavs": n, "label": label, "error": err}
+    row: dict[str, Any] = json.loads(lines[-1])
+    row["label"] = label or kind
+    print(f"  {row['label']:38s} {scene:7s} n={n}: {row['wall_s']} s, coverage "
+          f"{row['coverage']:.3f}, energy {row['total_energy']:.1f}", file=sys.stderr)
+    return row
+
+
+def _fmt(v: Any, pct: bool = False, nd: int = 1) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "NO"
+    if isinstance(v, float):
+        return f"{v:.1%}" if pct else f"{v:.{nd}f}"
+    return str(v)
+
+
+def table(rows: list[dict[str, Any]], first: str) -> str:
+    head = (f"| {first} | scene | UAVs | plan time (s) | peak mem (MB) | views | coverage | "
+            "mean h' | total energy (J/J_ref) | total length (m) | max time (s) | "
+            "min sep (m) | valid | stop |")
+    out = [head, "|" + "---|" * 14]
+    for r in rows:
+        if "error" in r:
+            out.append(f"| {r.get('label', r['kind'])} | {r['scene']} | {r['n_uavs']} | "
+                       f"error: {r['error']} |" + " |" * 10)
+            continue
+        out.append(
+            f"| {r.get('label', r['kind'])} | {r['scene']} | {r['n_uavs']} | {r['wall_s']} | "
+            f"{_fmt(r['peak_mem_mb'], nd=0)} | {r['n_views']} | {_fmt(r['coverage'], True)} | "
+            f"{_fmt(r['mean_h'], nd=2)} | {_fmt(r['total_energy'])} | "
+            f"{_fmt(r['total_length_m'], nd=0)} | {_fmt(r['max_time_s'], nd=0)} | "
+            f"{_fmt(r['min_separation_m'], nd=2)} | {_fmt(r['valid'])} | "
+            f"{r.get('stop_reason') or '-'} |")
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--single", help=argparse.SUPPRESS)
+    ap.add_argument("--scenes", nargs="+", default=["school", "town", "castle"])
+    ap.add_argument("--uavs", type=int, default=3)
+    ap.add_argument("--no-baselines", action="store_true")
+    ap.add_argument("--sweep-uavs", action="store_true", help="1..9 vehicles on school")
+    ap.add_argument("--ablations", action="store_true", help="ablations on school")
+    ap.add_argument("--json-out", default=None)
+    a = ap.parse_args(argv)
+    if a.single:
+        kind, scene, n, update = json.loads(a.single)
+        print(json.dumps(run_one(kind, scene, n, update)))
+        return 0
+    rows: list[dict[str, Any]] = []
+    if a.sweep_uavs:
+        for n in range(1, 10):
+            rows.append(spawn("ours", "school", n, {}, f"ours, {n} UAVs"))
+        print("### Vehicle count on school (paper Table 5)\n")
+        print(table(rows, "run"))
+    elif a.ablations:
+        for label, upd in ABLATIONS.items():
+            rows.append(spawn("ours", "school", a.uavs, upd, label))
+        print("### Ablations on school (paper Tables 3, 4 and Figure 10)\n")
+        print(table(rows, "variant"))
+    else:
+        kinds = ["ours"] if a.no_baselines else ["ours", "oblique", "tsp"]
+        for sc in a.scenes:
+            for k in kinds:
+                rows.append(spawn(k, sc, a.uavs, {}))
+        print(f"### Planner vs baselines, {a.uavs} vehicles\n")
+        print(table(rows, "method"))
+    if a.json_out:
+        Path(a.json_out).write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -264,7 +264,8 @@ def flown_separation(tracks: dict[str, Track], dt_s: float = SEPARATION_GRID_S
     for t in trs:
         p = np.stack([np.interp(grid, t.t_s, t.pos_enu[:, k]) for k in range(3)], axis=1)
         idx = np.clip(np.searchsorted(t.t_s, grid), 0, len(t.t_s) - 1)
-        inside = (grid >= t.t_s[0]) & (grid <= t.t_s[-1])
+        eps = dt_s / 2  # the grid's float round-off must not drop the end points
+        inside = (grid >= t.t_s[0] - eps) & (grid <= t.t_s[-1] + eps)
         pos.append(p)
         air.append(t.in_air[idx] & inside)
     d = np.full(len(grid), np.inf)

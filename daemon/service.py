@@ -448,6 +448,8 @@ class Daemon:
             return self._cmd_plan(cmd)
         if verb == "start":
             return await self._cmd_start()
+        if verb == "abort" and self.sm.state is S.PLANNING:
+            return self._cancel_planning()
         reason = cmd.reason if isinstance(cmd, ReasonCommand) and cmd.reason else verb
         await self._do_flight_command(verb, f"operator: {reason}")
         return {}
@@ -489,6 +491,16 @@ class Daemon:
                          "message": "starting", "started_unix": time.time()}
         self._plan_task = self._spawn(self._run_planning(req), "planning")
         return {"request_id": rid, "scene": scene, "n_uavs": n}
+
+    def _cancel_planning(self) -> dict[str, Any]:
+        self.planner.kill()  # stops the worker process; the next plan starts a new one
+        if self._plan_task is not None:
+            self._plan_task.cancel()
+        if self.planning is not None:
+            self.planning.update(running=False, message="cancelled by the operator")
+        self._on_transition(self.sm.command("abort", "planning cancelled by the operator"))
+        self._publish_progress()
+        return {}
 
     async def _run_planning(self, req: PlanRequest) -> None:
         def on_progress(p: dict[str, Any]) -> None:

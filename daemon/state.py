@@ -7,7 +7,8 @@ States (shown in every status)::
 
 RETURNING covers both the return legs and landing (the per-vehicle states and the fleet phase say
 which). ABORTED is where an aborted mission ends once the fleet is down (abort = hold, then return
-and land; while that happens the state is RETURNING with ``aborting`` set). FAILED: planning,
+and land; while that happens the state is RETURNING with ``aborting`` set). ``abort`` while
+PLANNING cancels the planning run and goes back to IDLE. FAILED: planning,
 connection, preflight or flight failed; ``reason`` says why.
 
 Two kinds of input drive it:
@@ -60,6 +61,7 @@ COMMAND_TABLE: dict[tuple[MissionState, str], MissionState] = {
     (S.PLANNED, "start"): S.PREFLIGHT,
     (S.EXECUTING, "pause"): S.PAUSED,
     (S.PAUSED, "resume"): S.EXECUTING,
+    (S.PLANNING, "abort"): S.IDLE,  # cancels the planning run (the worker process is stopped)
     **{(st, "abort"): S.RETURNING for st in (S.PREFLIGHT, S.TAKEOFF, S.EXECUTING, S.PAUSED)},
     **{(st, "return"): S.RETURNING for st in (S.TAKEOFF, S.EXECUTING, S.PAUSED)},
     **{(st, "land"): S.RETURNING for st in (S.TAKEOFF, S.EXECUTING, S.PAUSED, S.RETURNING)},
@@ -70,7 +72,8 @@ REFUSAL_REASONS: dict[str, str] = {
     "start": "needs a finished plan and no mission in progress (state PLANNED)",
     "pause": "can only pause an executing mission",
     "resume": "can only resume a paused mission",
-    "abort": "nothing to abort: no mission is preparing or flying (or it is already returning)",
+    "abort": "nothing to abort: no mission is planning, preparing or flying (or it is already "
+             "returning)",
     "return": "can only return home while the fleet is flying the mission",
     "land": "can only land while the fleet is in the air",
 }
@@ -81,7 +84,6 @@ _ACTIVE = (S.PREFLIGHT, S.TAKEOFF, S.EXECUTING, S.PAUSED, S.RETURNING)
 EVENT_TABLE: dict[tuple[MissionState, str], MissionState] = {
     (S.PLANNING, "planned"): S.PLANNED,
     (S.PLANNING, "plan_failed"): S.FAILED,
-    (S.PLANNING, "plan_cancelled"): S.IDLE,
     (S.PREFLIGHT, "takeoff"): S.TAKEOFF,
     (S.TAKEOFF, "executing"): S.EXECUTING,
     (S.PAUSED, "executing"): S.EXECUTING,
@@ -133,8 +135,9 @@ class StateMachine:
     def command(self, verb: str, reason: str = "") -> Transition:
         """Apply an operator command or raise ``CommandRejected`` (state unchanged)."""
         nxt = self.check(verb)
-        return self._move(nxt, verb, reason or f"command {verb}",
-                          aborting=(verb == "abort") or (self.aborting and nxt is S.RETURNING))
+        aborting = (verb == "abort" and nxt is S.RETURNING) or (
+            self.aborting and nxt is S.RETURNING)
+        return self._move(nxt, verb, reason or f"command {verb}", aborting=aborting)
 
     def event(self, name: str, reason: str = "") -> Transition:
         """Apply an internal event; one that does not fit changes nothing (logged)."""

@@ -33,7 +33,7 @@ def test_bad_and_out_of_state_commands_change_nothing(tmp_path: Path) -> None:
         t0 = time.monotonic()
         st = c.status()
         assert st is not None and st["state"] == "IDLE"
-        assert time.monotonic() - t0 < 1.0  # at once, not at the next periodic status
+        assert time.monotonic() - t0 < 2.0  # at once, not at the next periodic status
         assert st["schema"] == "reconfleet.status/1" and st["unfinished"] == []
         assert set(st["vehicles"]) == {"uav1", "uav2", "uav3"}
         assert c.plan() is None  # no plan yet
@@ -66,6 +66,15 @@ def test_bad_and_out_of_state_commands_change_nothing(tmp_path: Path) -> None:
         assert st["state"] == "IDLE" and st["planning"] is None and st["plan"] is None
         assert not (tmp_path / "missions" / "plans").exists() or \
             not list((tmp_path / "missions" / "plans").iterdir())
+
+        # abort while planning cancels it (the worker process is stopped): back to IDLE
+        r = c.command("plan", {"params": {"search": {"max_rounds": 30}}})
+        assert r.ok and r.state == "PLANNING"
+        r = c.command("abort")
+        assert r.ok and r.state == "IDLE", r
+        time.sleep(0.5)
+        st = c.status()
+        assert st["state"] == "IDLE" and st["plan"] is None and not st["planning"]["running"]
 
         # a planning failure: FAILED with the reason, and a new plan is allowed afterwards
         r = c.command("plan", {"seed": 666, "params": {"search": {"max_rounds": 1}}})

@@ -175,3 +175,54 @@ def test_int_params_travel_bytewise() -> None:
     assert struct.pack("<f", int_to_wire_float(4)) == struct.pack("<i", 4)
     for v in (0, 1, 5, 21196, -1, 2**31 - 1):
         assert wire_float_to_int(int_to_wire_float(v)) == v
+
+
+def test_setpoint_decoding_local_body_and_global() -> None:
+    from fleet.sim.offboard import global_setpoint, local_setpoint
+    from planner.frames import VehicleFrame, enu_to_geodetic
+
+    mav = mavlink2.MAVLink(None, 245, 190)
+    m = mav.set_position_target_local_ned_encode(0, 1, 1, 1, 2048, 1.0, 2.0, -3.0, 0.5, 0, 0,
+                                                 0, 0, 0, 0.7, 0)
+    sp = local_setpoint(m, 0.0)
+    assert sp is not None
+    assert sp.pos_ned.tolist() == [1.0, 2.0, -3.0] and sp.yaw_rad == pytest.approx(0.7)
+    m = mav.set_position_target_local_ned_encode(0, 1, 1, 8, 0b110111000111, 0, 0, 0, 2.0, 0,
+                                                 0, 0, 0, 0, 0, 0)
+    sp = local_setpoint(m, np.pi / 2)  # body forward while heading east
+    assert sp is not None and np.isnan(sp.pos_ned).all()
+    assert sp.vel_ned[:2] == pytest.approx([0.0, 2.0], abs=1e-9)
+    origin = GeoOrigin(lat=47.1, lon=8.2, alt=500.0)
+    lla = enu_to_geodetic([10.0, 20.0, 5.0], origin)
+    g = mav.set_position_target_global_int_encode(0, 1, 1, 6, 0b110111111000,
+                                                  round(lla[0] * 1e7),
+                                                  round(lla[1] * 1e7), 5.0, 0, 0, 0,
+                                                  0, 0, 0, 0, 0)
+    sp = global_setpoint(g, origin, 500.0, 0.0)
+    assert sp is not None
+    want = VehicleFrame(origin, origin).plan_enu_to_ned([10.0, 20.0, 5.0])
+    assert sp.pos_ned == pytest.approx(want, abs=0.02)
+    assert local_setpoint(mav.set_position_target_local_ned_encode(
+        0, 1, 1, 1, 0b110111111111, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0), 0.0) is None
+
+
+def test_garbage_and_malformed_commands_do_not_hurt(gcs_fleet) -> None:  # type: ignore[no-untyped-def]
+    gcs, fleet = gcs_fleet
+    gcs.recv(0.6)
+    rng = np.random.default_rng(5)
+    assert gcs.peer is not None
+    for _ in range(50):
+        gcs.sock.sendto(bytes(rng.integers(0, 256, int(rng.integers(1, 300)), dtype=np.uint8)),
+                        gcs.peer)
+    good = gcs.mav.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0).pack(gcs.mav)
+    gcs.sock.sendto(good[: len(good) // 2], gcs.peer)  # truncated
+    nan = float("nan")
+    for cmd in (176, 511, 512, 22, 1000, 2000, 400):
+        ack = gcs.command(cmd, nan, float("inf"), -1e30, nan, nan, nan, nan)
+        assert ack.result in (0, 1, 2, 3, 4)
+    ack = gcs.command(2000, 0, nan, nan, nan, comp=100)
+    assert ack.result in (0, 2, 3)
+    gcs.send(gcs.mav.param_set_encode(1, 1, b"\xff\xfe", 1.0, 9))
+    gcs.recv(0.2)
+    assert gcs.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 148).result == 0  # still answering
+    assert not fleet.errors

@@ -80,7 +80,7 @@ class SimFleet:
         self.vehicles: list[SimVehicle] = []
         self._threads: list[threading.Thread] = []
         self._stop = threading.Event()
-        self.errors: list[BaseException] = []
+        self._thread_errors: list[BaseException] = []
         known = {s.id for s in specs} | {str(s.system_id) for s in specs}
         for f in self._faults:
             if f.vehicle not in known:
@@ -128,6 +128,11 @@ class SimFleet:
         self.stop()
 
     @property
+    def errors(self) -> list[BaseException]:
+        """Unexpected simulator errors: dead vehicle threads and failed message handlers."""
+        return [*self._thread_errors, *(e for v in self.vehicles for e in v.errors)]
+
+    @property
     def running(self) -> bool:
         return bool(self._threads) and not self._stop.is_set()
 
@@ -171,4 +176,4 @@ class SimFleet:
                     select.select([v.link.fileno()], [], [], timeout)
         except BaseException as err:  # a vehicle thread must not die silently
             log.exception("%s: simulator thread failed", v.id)
-            self.errors.append(err)
+            self._thread_errors.append(err)

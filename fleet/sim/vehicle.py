@@ -16,10 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from fleet.sim import px4
+from fleet.sim import offboard, px4
 from fleet.sim.autopilot import Autopilot
 from fleet.sim.camera import CAMERA_COMPONENT_ID, GIMBAL_COMPONENT_ID, SimCamera
-from fleet.sim.dynamics import Setpoint
 from fleet.sim.link import UdpLink, mavlink2
 from fleet.sim.params import ParamStore
 from fleet.sim.px4 import RESULT_ACCEPTED, RESULT_DENIED, RESULT_UNSUPPORTED, Px4Mode
@@ -29,8 +28,6 @@ from planner.params import GeoOrigin, SimParams
 log = logging.getLogger(__name__)
 
 FORCE_MAGIC = 21196
-_FRAME_LOCAL_NED = 1
-_FRAME_BODY_NED = 8
 
 
 def _int(x: float, default: int = 0) -> int:
@@ -98,11 +95,13 @@ class SimVehicle:
         self._link_restore_t: float | None = None
         self._gps_restore_t: float | None = None
         self._sent_boot = False
+        self.errors: list[BaseException] = []  # unexpected errors while handling messages
         self._handlers: dict[str, Callable[[Any], None]] = {
             "HEARTBEAT": self._on_heartbeat, "COMMAND_LONG": self._on_command,
             "COMMAND_INT": self._on_command, "PARAM_REQUEST_READ": self._on_param_read,
             "PARAM_REQUEST_LIST": self._on_param_list, "PARAM_SET": self._on_param_set,
             "SET_POSITION_TARGET_LOCAL_NED": self._on_setpoint, "PING": self._on_ping,
+            "SET_POSITION_TARGET_GLOBAL_INT": self._on_global_setpoint,
         }
 
     # ------------------------------------------------------------------ loop hooks
@@ -167,6 +166,9 @@ class SimVehicle:
                 h(msg)
             except (ValueError, TypeError, AttributeError, OverflowError) as err:
                 log.warning("%s: cannot handle %s: %s", self.id, msg.get_type(), err)
+            except Exception as err:  # a simulator bug: keep flying, but record it
+                log.exception("%s: error handling %s", self.id, msg.get_type())
+                self.errors.append(err)
 
     def _on_heartbeat(self, msg: Any) -> None:
         if msg.type == mavlink2.MAV_TYPE_GCS:
@@ -279,26 +281,15 @@ class SimVehicle:
 
     # ------------------------------------------------------------------ offboard
     def _on_setpoint(self, msg: Any) -> None:
-        frame = msg.coordinate_frame
-        if frame not in (_FRAME_LOCAL_NED, _FRAME_BODY_NED):
-            return
-        mask = msg.type_mask
-        nan3 = np.full(3, np.nan)
-        pos = nan3.copy() if mask & 0x7 == 0x7 else np.array([msg.x, msg.y, msg.z])
-        vel = nan3.copy() if mask & 0x38 == 0x38 else np.array([msg.vx, msg.vy, msg.vz])
-        acc = nan3.copy() if mask & 0x1C0 == 0x1C0 else np.array([msg.afx, msg.afy, msg.afz])
-        if frame == _FRAME_BODY_NED:  # body velocities: rotate by the heading
-            yaw = self.ap.body.state.yaw_rad
-            c, s = math.cos(yaw), math.sin(yaw)
-            vel = np.array([c * vel[0] - s * vel[1], s * vel[0] + c * vel[1], vel[2]])
-            pos = nan3.copy()
-        if np.all(np.isnan(pos)) and np.all(np.isnan(vel)) and np.all(np.isnan(acc)):
-            return  # nothing PX4 could control
-        yaw_sp = math.nan if mask & 0x400 else float(msg.yaw)
-        rate_sp = math.nan if mask & 0x800 else float(msg.yaw_rate)
-        if math.isnan(yaw_sp) and math.isnan(rate_sp):
-            yaw_sp = self.ap.body.state.yaw_rad
-        self.ap.on_setpoint(Setpoint(pos, vel, acc, yaw_sp, rate_sp))
+        sp = offboard.local_setpoint(msg, self.ap.body.state.yaw_rad)
+        if sp is not None:
+            self.ap.on_setpoint(sp)
+
+    def _on_global_setpoint(self, msg: Any) -> None:
+        sp = offboard.global_setpoint(msg, self.spec.home, float(self.telemetry.home_lla[2]),
+                                      self.ap.body.state.yaw_rad)
+        if sp is not None:
+            self.ap.on_setpoint(sp)
 
     # ------------------------------------------------------------------ faults (thread-safe)
     def link_drop(self, duration_s: float) -> None:

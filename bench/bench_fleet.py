@@ -23,11 +23,13 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import faulthandler
 import logging
 import math
 import multiprocessing as mp
 import os
 import resource
+import signal
 import sys
 import time
 from pathlib import Path
@@ -107,8 +109,16 @@ async def fly(plan: Plan, rate_hz: float, base_port: int, conn: Any) -> dict[str
     cpu0, wall0 = _cpu_s(), time.monotonic()
     sent0 = sum(v.setpoints_sent for v in m.vehicles.values())
     drift_at = m.duration_s - 25.0
+    last_print = time.monotonic()
     while m.mission_time_s < drift_at and not task.done():
         await asyncio.sleep(0.2)
+        if time.monotonic() - last_print > 15.0:
+            last_print = time.monotonic()
+            kinds = [e.kind for e in m.events if e.kind not in ("status_text", "flight_mode")]
+            print(f"  [{rate_hz:.0f} Hz] phase {m.phase} t={m.mission_time_s:.0f}/"
+                  f"{m.duration_s:.0f} s; last events: {kinds[-3:]}", flush=True)
+        if m.phase == "paused":
+            raise SystemExit(f"the mission paused: {m.monitor.blocking_reasons()}")
     cpu, wall = _cpu_s() - cpu0, time.monotonic() - wall0
     sent = sum(v.setpoints_sent for v in m.vehicles.values()) - sent0
     st = m.clock.state()
@@ -163,6 +173,7 @@ async def fly(plan: Plan, rate_hz: float, base_port: int, conn: Any) -> dict[str
 
 
 def main() -> int:
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--minutes", type=float, default=10.0)
@@ -193,7 +204,7 @@ def main() -> int:
         print(f"\n== {rate:.0f} Hz, {r['mission_s']:.0f} s executing ==")
         print(f"tick lateness p99 {r['tick_p99_ms']:.2f} ms (<= 5), max {r['tick_max_ms']:.1f} ms "
               f"(<= 50); late {r['late_ticks']}/{r['ticks']}, skipped {r['skipped_ticks']}")
-        print(f"work per tick p99 {r['work_p99_ms']:.2f} ms, max {r['work_max_ms']:.1f} ms "
+        print(f"CPU work per tick p99 {r['work_p99_ms']:.2f} ms, max {r['work_max_ms']:.1f} ms "
               f"(lateness beyond this is the OS scheduler: load average {r['load_avg']:.1f} "
               f"on {os.cpu_count()} cores)")
         print(f"clock drift {r['clock_drift_s'] * 1e6:.3f} us; setpoints sent / nominal "

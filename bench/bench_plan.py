@@ -9,6 +9,7 @@ markdown table the README can include.
     .venv/bin/python bench/bench_plan.py --sweep-uavs         # 1..9 vehicles on school (Table 5)
     .venv/bin/python bench/bench_plan.py --ablations          # Table 3/4, Figure 10 on school
     .venv/bin/python bench/bench_plan.py --json-out FILE      # also write the rows as JSON
+    .venv/bin/python bench/bench_plan.py --set search.energy_budget=1000   # override a param
 
 Targets: school <= 120 s, town and castle <= 60 s, peak memory < 3 GB; coverage >= 92 % at
 h' >= 12 (or the stop reason), lower total energy and a shorter maximum mission time than both
@@ -128,7 +129,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sweep-uavs", action="store_true", help="1..9 vehicles on school")
     ap.add_argument("--ablations", action="store_true", help="ablations on school")
     ap.add_argument("--json-out", default=None)
+    ap.add_argument("--set", action="append", default=[], metavar="MODEL.FIELD=VALUE",
+                    help="override a planner parameter for every run, e.g. "
+                    "search.energy_budget=1000 (JSON value)")
     a = ap.parse_args(argv)
+    base: dict[str, dict[str, Any]] = {}
+    for item in a.set:
+        key, _, val = item.partition("=")
+        model, _, fld = key.partition(".")
+        base.setdefault(model, {})[fld] = json.loads(val)
     if a.single:
         kind, scene, n, update = json.loads(a.single)
         print(json.dumps(run_one(kind, scene, n, update)))
@@ -136,19 +145,20 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict[str, Any]] = []
     if a.sweep_uavs:
         for n in range(1, 10):
-            rows.append(spawn("ours", "school", n, {}, f"ours, {n} UAVs"))
+            rows.append(spawn("ours", "school", n, base, f"ours, {n} UAVs"))
         print("### Vehicle count on school (paper Table 5)\n")
         print(table(rows, "run"))
     elif a.ablations:
         for label, upd in ABLATIONS.items():
-            rows.append(spawn("ours", "school", a.uavs, upd, label))
+            merged = {k: {**base.get(k, {}), **upd.get(k, {})} for k in {*base, *upd}}
+            rows.append(spawn("ours", "school", a.uavs, merged, label))
         print("### Ablations on school (paper Tables 3, 4 and Figure 10)\n")
         print(table(rows, "variant"))
     else:
         kinds = ["ours"] if a.no_baselines else ["ours", "oblique", "tsp"]
         for sc in a.scenes:
             for k in kinds:
-                rows.append(spawn(k, sc, a.uavs, {}))
+                rows.append(spawn(k, sc, a.uavs, base))
         print(f"### Planner vs baselines, {a.uavs} vehicles\n")
         print(table(rows, "method"))
     if a.json_out:

@@ -319,7 +319,8 @@ def summary_figures(data: MissionData, rlm: dict[str, Any] | None = None
     s = data.summary or {}
     fr = s.get("flight_result") or s.get("result") or {}
     rows: list[tuple[str, str]] = [("mission", data.directory.name)]
-    outcome = s.get("outcome") or fr.get("phase") or (data.state or {}).get("state") or "?"
+    outcome = (s.get("outcome") or s.get("phase") or fr.get("phase")
+               or (data.state or {}).get("state") or "?")
     if not data.summary:
         outcome = f"{outcome} (unfinished)"
     rows.append(("outcome", str(outcome)))

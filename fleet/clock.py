@@ -106,7 +106,7 @@ class TickStats:
     late: int = 0
     skipped: int = 0
     max_lateness_s: float = 0.0
-    max_work_s: float = 0.0  # time the consumer spent in one tick (wall clock)
+    max_work_s: float = 0.0  # CPU time (this thread) the consumer spent in one tick
     samples_s: deque[float] = field(default_factory=lambda: deque(maxlen=200_000))
     work_samples_s: deque[float] = field(default_factory=lambda: deque(maxlen=200_000))
 
@@ -280,8 +280,9 @@ class Clock:
             if lateness > late_tick_s:
                 s.late += 1
                 log.debug("setpoint tick %d late by %.1f ms", k, lateness * 1e3)
+            cpu0 = time.thread_time()
             yield Tick(k, deadline, now, lateness, self.state_at(now))
-            work = src.now() - now
+            work = time.thread_time() - cpu0
             s.work_samples_s.append(work)
             s.max_work_s = max(s.max_work_s, work)
             k += 1

@@ -45,7 +45,7 @@ from planner.params import FlightTolerances, GeoOrigin
 log = logging.getLogger(__name__)
 T = TypeVar("T")
 
-STREAMS = ("position", "position_velocity_ned", "attitude_euler", "battery", "flight_mode",
+STREAMS = ("position", "position_velocity_ned", "heading", "battery", "flight_mode",
            "health", "armed", "in_air", "landed_state", "status_text", "home")
 DISCRETE = frozenset({"flight_mode", "armed", "landed_state", "status_text", "in_air"})
 Listener = Callable[[str, str, Any], None]  # (vehicle_id, stream, value), on the event loop
@@ -246,8 +246,8 @@ class Vehicle:
 
     @property
     def yaw_rad(self) -> float:
-        a = self.latest("attitude_euler")
-        return math.nan if a is None else math.radians(a.yaw_deg)
+        h = self.latest("heading")  # GLOBAL_POSITION_INT hdg: same rate as the position
+        return math.nan if h is None else math.radians(h.heading_deg)
 
     def pos_vel_ned(self) -> tuple[np.ndarray, np.ndarray] | None:
         pv = self.latest("position_velocity_ned")

@@ -46,7 +46,7 @@ from planner.search import SearchResult, Step
 from planner.search_support import (
     Keepout,
     Timeline,
-    evaluate,
+    quintic_coeffs,
     stop_segments,
 )
 from planner.trajectory import (
@@ -57,6 +57,7 @@ log = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
 Progress = Callable[[dict[str, Any]], None]
+STATS = {"refit_ok": 0, "refit_rejected": 0}  # counters for benchmarks and debugging
 
 
 def launch_points(scene: Scene, n_uavs: int, launch_enu: FloatArray | None) -> FloatArray:
@@ -227,6 +228,16 @@ def _uniform_tasks(scene: Scene, n: int, rng: np.random.Generator) -> FloatArray
     return np.asarray(pts[rng.permutation(len(pts))[:n]])
 
 
+def _refit_limits(params: PlannerParams) -> Any:
+    """Limits of the refit's time allocation: speeds (not accelerations or yaw rate) scaled by
+    ``refit_speed_fraction`` (jerk energy falls about as speed^5, so a slightly slower, smooth
+    flight is much cheaper in J)."""
+    f = params.search.refit_speed_fraction
+    lim = params.limits
+    return lim.model_copy(update={"v_xy_mps": lim.v_xy_mps * f, "v_up_mps": lim.v_up_mps * f,
+                                  "v_down_mps": lim.v_down_mps * f})
+
+
 def _refit(tr: Track, steps: list[Step], prep: Any, others: list[Timeline],
            kos: list[Keepout]) -> list[tuple[Any, ...]] | None:
     """The minimum-jerk trajectory (planner.trajectory.min_jerk_through, its own time allocation
@@ -241,7 +252,7 @@ def _refit(tr: Track, steps: list[Step], prep: Any, others: list[Timeline],
     yaws = np.array([first if tr.yaw_cont is None else tr.yaw_cont, *caps])
     try:
         fit = min_jerk_through(pts, None, tr.vel, np.zeros(3), None, (0, 0, 0),
-                               prep.params.limits, yaw_rad=yaws, t_start_s=tr.t_end)
+                               _refit_limits(prep.params), yaw_rad=yaws, t_start_s=tr.t_end)
     except (TrajectoryLimitError, ValueError):
         return None
     co = np.asarray(fit.coeffs)[:, :3, :]
@@ -268,6 +279,7 @@ def _apply(tr: Track, res: SearchResult, prep: Any, others: list[Timeline] | Non
     fit = None
     if prep.params.search.refit and others is not None and kos is not None:
         fit = _refit(tr, res.steps, prep, others, kos)
+    STATS["refit_ok" if fit is not None else "refit_rejected"] += 1
     committed = False
     for k, st in enumerate(res.steps):
         view = st.cand >= 0 and st.yaw_rad is not None and st.pitch_rad is not None
@@ -315,16 +327,22 @@ def _leg(tr: Track, target: FloatArray, prep: Any, others: list[Timeline],
 
 
 def _stop(tr: Track, prep: Any, others: list[Timeline], kos: list[Keepout]) -> bool:
-    """Brake to rest straight ahead (the search keeps this possible from every node)."""
+    """Brake to rest straight ahead (the search keeps this possible from every node when it is
+    planned; a vehicle planned later may since have taken that space, so gentler, longer
+    braking legs are tried too)."""
     if float(np.linalg.norm(tr.vel)) < 1e-6:
         return True
-    co, T = stop_segments(tr.pos[None, :], tr.vel[None, :], prep.params.limits)
-    ok, _, _ = prep.search.safety.check(co, T, tr.t_end, others, kos)
-    if not ok[0]:
-        return False
-    end = evaluate(co, T[:, None], 0)[0, 0]
-    tr.add(co[0], float(T[0]), end, np.zeros(3))
-    return True
+    _, T = stop_segments(tr.pos[None, :], tr.vel[None, :], prep.params.limits)
+    for f in (1.0, 1.6, 2.5):
+        Tf = T * f
+        end = tr.pos + tr.vel * Tf[0] / 2
+        cf = quintic_coeffs(tr.pos[None, :], tr.vel[None, :], np.zeros((1, 3)), end[None, :],
+                            np.zeros((1, 3)), np.zeros((1, 3)), Tf)
+        ok, _, _ = prep.search.safety.check(cf, Tf, tr.t_end, others, kos)
+        if ok[0]:
+            tr.add(cf[0], float(Tf[0]), end, np.zeros(3))
+            return True
+    return False
 
 
 def _routes(tr: Track, prep: Any, others: list[Timeline], kos: list[Keepout]) -> bool:
@@ -359,7 +377,11 @@ def _return_home(tr: Track, others: list[Timeline], kos: list[Keepout], prep: An
     if np.linalg.norm(tr.pos[:2] - home[:2]) > 2 * d_ext:
         res = prep.search.search(tr.state(), home[:2], others, kos, d_end_m=1.5 * d_ext)
         _apply(tr, res, prep, others, kos)
+    n0, saved = tr.n_segments(), (tr.pos, tr.vel, tr.t_end)
     if _stop(tr, prep, others, kos) and _routes(tr, prep, others, kos):
+        return
+    tr.truncate(n0, *saved)
+    if _routes(tr, prep, others, kos):  # straight from the moving state
         return
     raise PlanningError("no safe return leg to the start point from "
                         f"({tr.pos[0]:.0f}, {tr.pos[1]:.0f}, {tr.pos[2]:.0f})", vehicle_id=tr.vid)

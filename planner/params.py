@@ -173,6 +173,8 @@ class SearchParams(_Model):
         3.0, gt=0, description="W1 energy scale: J_norm = 720 (factor * d_end)^2 (planner.search)")
     refit: bool = Field(
         True, description="replace each search's path by the minimum-jerk spline through it")
+    refit_speed_fraction: float = Field(
+        0.8, gt=0.1, le=1.0, description="speed limits of the refit's time allocation / limits")
     # ablations of the paper's Figure 10 (bench/bench_plan.py); the defaults are the method
     task_mode: str = Field(
         "rlm", pattern="^(rlm|uniform)$", description="tasks from the loss map or a uniform grid")

@@ -7,7 +7,6 @@ Everything real: the daemon in a subprocess (daemon.demo.DaemonProcess), the sim
 
 from __future__ import annotations
 
-import asyncio
 import fcntl
 import math
 import os
@@ -42,9 +41,11 @@ def tiny_plan(n: int, launch: np.ndarray, side_m: float = 6.0, base_alt_m: float
     limits = VehicleLimits(v_xy_mps=3.0, a_max_mps2=1.5)
     vehicles = []
     for i in range(n):
-        start = np.asarray(launch[i], dtype=float) + [0.0, 0.0, base_alt_m + i * stagger_m]
-        wps = np.array([start, start + [0, side_m, 0], start + [side_m, side_m, 0],
-                        start + [side_m, 0, 0], start])
+        start = np.asarray(launch[i], dtype=float) + np.array([0.0, 0.0,
+                                                               base_alt_m + i * stagger_m])
+        corners = np.array([[0, 0, 0], [0, side_m, 0], [side_m, side_m, 0], [side_m, 0, 0],
+                            [0, 0, 0]], dtype=float)
+        wps = start + corners
         yaw = np.array([0.0, 0.0, math.pi / 2, math.pi, math.pi])
         traj = min_jerk_through(wps, None, limits=limits, yaw_rad=yaw)
         caps = [Capture(float(t), traj.position(t), float(traj.yaw(t)), -0.5)
@@ -190,38 +191,29 @@ class PtyProcess:
 
 
 def fly_tiny_mission(root: Path, n: int = 2) -> Path:
-    """Fly a tiny plan with FleetMission + MissionRecorder (fleet-fly's) on a simulated fleet;
-    returns the mission directory (plan, events, telemetry, captures, summary)."""
-    from fleet.config import FleetConfig, VehicleConfig
-    from fleet.flight import FleetMission
-    from fleet.records import MissionRecorder
-    from planner.params import FlightTolerances, SafetyParams
+    """Fly a tiny plan with ``reconfleet fly`` (fleet-fly's command: FleetMission and
+    MissionRecorder) on a simulated fleet; returns the mission directory it wrote."""
+    from daemon.demo import free_udp_base
     from planner.planfile import write_plan
-
-    from daemon.demo import free_udp_base  # noqa: I001 - product helper
 
     base = free_udp_base(n)
     plan = tiny_plan(n, launch_points(n))
-    rec = MissionRecorder.create(root, "tiny")
-    src = write_plan(plan, root / "tiny-plan.json")
-    rec.write_plan(src)
-    fleet = FleetConfig(vehicles=[VehicleConfig(id=f"uav{i + 1}",
-                                                url=f"udpin://127.0.0.1:{base + i}",
-                                                system_id=i + 1) for i in range(n)])
-    tol = FlightTolerances(connect_timeout_s=15.0, health_timeout_s=30.0)
-
-    async def fly() -> Any:
-        m = FleetMission(plan, fleet, tol, SafetyParams(), rec)
-        await m.connect()
-        await m.preflight()
-        return await m.run()
-
+    plan_path = write_plan(plan, root / "tiny-plan.json")
+    cfg = {"fleet": {"vehicles": [{"id": f"uav{i + 1}", "url": f"udpin://127.0.0.1:{base + i}",
+                                   "system_id": i + 1} for i in range(n)]},
+           "flight": {"connect_timeout_s": 15.0, "health_timeout_s": 30.0},
+           "missions_dir": str(root / "missions")}
+    cfg_path = root / "fly.yaml"
+    cfg_path.write_text(yaml.safe_dump(cfg))
     sim = sim_fleet(n, base)
     sim.start()
     try:
-        result = asyncio.run(fly())
+        proc = subprocess.run([PY, "-m", "daemon.cli", "fly", str(plan_path), "-c",
+                               str(cfg_path)], cwd=root, capture_output=True, text=True,
+                              timeout=240, env=child_env())
     finally:
         sim.stop()
-    rec.finish({"outcome": result.phase, "captures_taken": result.captures_taken,
-                "captures_planned": result.captures_planned, "flight_result": result.as_dict()})
-    return rec.dir
+    if proc.returncode != 0:
+        raise AssertionError(f"reconfleet fly failed ({proc.returncode}): {proc.stderr[-3000:]}")
+    (mdir,) = list((root / "missions").iterdir())
+    return mdir

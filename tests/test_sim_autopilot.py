@@ -225,3 +225,15 @@ def test_takeoff_in_the_air_climbs_from_where_it_is_and_kill_falls() -> None:
     assert ap.arm(False, force=True) == 0  # kill
     run(ap, 1.5)
     assert ap.body.state.pos_ned[2] == 0.0 and not ap.armed
+
+
+def test_low_battery_on_the_ground_blocks_arming() -> None:
+    ap, texts = make_autopilot()
+    run(ap, 1.0)
+    ap.battery.set_pct(5.0)
+    run(ap, 0.1)
+    assert ap.arm(True) == px4.RESULT_TEMPORARILY_REJECTED
+    assert any("low battery" in t for t in texts)
+    ap.battery.set_pct(90.0)
+    run(ap, 0.1)
+    assert ap.arm(True) == 0

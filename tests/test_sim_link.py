@@ -226,3 +226,24 @@ def test_garbage_and_malformed_commands_do_not_hurt(gcs_fleet) -> None:  # type:
     gcs.recv(0.2)
     assert gcs.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 148).result == 0  # still answering
     assert not fleet.errors
+
+
+def test_injected_clock_and_speed_drive_simulated_time() -> None:
+    now = [100.0]
+    fleet = SimFleet(sim_specs_for(np.zeros((1, 3)), GeoOrigin()), base_port=free_base_port(1),
+                     clock=lambda: now[0])
+    with fleet:
+        time.sleep(0.3)
+        assert fleet.vehicle(1).t == 0.0  # the clock stands still: so does the vehicle
+        now[0] += 1.5
+        deadline = time.monotonic() + 3.0
+        while fleet.vehicle(1).t < 1.49 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert fleet.vehicle(1).t == pytest.approx(1.5, abs=0.011)
+    fast = SimFleet(sim_specs_for(np.zeros((1, 3)), GeoOrigin()), base_port=free_base_port(1),
+                    speed=4.0)
+    with fast:
+        t0 = time.monotonic()
+        time.sleep(0.5)
+        sim_t, wall = fast.vehicle(1).t, time.monotonic() - t0
+    assert sim_t == pytest.approx(4.0 * wall, rel=0.25)

@@ -250,6 +250,8 @@ class Autopilot:
         self.env.step(dt)
         if self.armed:
             failsafes.check(self)
+        else:  # on the ground the level follows the charge (a swapped or recharged battery)
+            self.battery_level = failsafes.battery_level(self)
         sp = self._mode_setpoint()
         limits = self._limits()
         err = self.env.gps_error_ned() if self.gps_ok else None

@@ -46,15 +46,20 @@ def check(ap: Autopilot) -> None:
     _battery(ap)
 
 
-def _battery(ap: Autopilot) -> None:
+def battery_level(ap: Autopilot) -> int:
+    """0 ok, 1 low, 2 critical, 3 emergency (BAT_LOW_THR / BAT_CRIT_THR / BAT_EMERGEN_THR)."""
     st = ap.store
     frac = ap.battery.remaining_pct / 100.0
-    level = (3 if frac <= st.get("BAT_EMERGEN_THR") else 2 if frac <= st.get("BAT_CRIT_THR")
-             else 1 if frac <= st.get("BAT_LOW_THR") else 0)
+    return (3 if frac <= st.get("BAT_EMERGEN_THR") else 2 if frac <= st.get("BAT_CRIT_THR")
+            else 1 if frac <= st.get("BAT_LOW_THR") else 0)
+
+
+def _battery(ap: Autopilot) -> None:
+    level = battery_level(ap)
     if level <= ap.battery_level:
         return
     ap.battery_level = level
-    act = st.get_int("COM_LOW_BAT_ACT")
+    act = ap.store.get_int("COM_LOW_BAT_ACT")
     if level == 1:
         ap.say(px4.SEVERITY_WARNING, "Low battery level")
     elif level == 2:

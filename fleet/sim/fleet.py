@@ -3,8 +3,8 @@
 Each vehicle has one thread that waits on its socket with a deadline (select), handles what
 arrived, and steps the physics with a fixed step (SimParams.physics_rate_hz) until it has caught
 up with the injected clock (``clock() * speed``). A stalled asyncio loop in the ground code does
-not stall the vehicles. A thread that falls far behind (a loaded machine) skips ahead rather than
-running a burst of more than ``MAX_CATCHUP_S`` of physics.
+not stall the vehicles. Catching up runs at most ``MAX_CATCHUP_S`` of physics between two socket
+services; a thread more than ``MAX_LAG_S`` behind (a starved machine) skips ahead.
 
 Determinism: every vehicle's noise comes from ``SeedSequence([seed, system_id])``; given the same
 sequence of received messages per physics step the trajectory is the same (real-time scheduling
@@ -29,7 +29,8 @@ from planner.params import GeoOrigin, SimParams
 
 log = logging.getLogger(__name__)
 
-MAX_CATCHUP_S = 0.25
+MAX_CATCHUP_S = 0.25  # physics run between two socket services at most
+MAX_LAG_S = 2.0  # further behind the clock than this: skip ahead (a starved machine)
 
 
 def sim_specs_for(launch_enu: np.ndarray, origin: GeoOrigin,
@@ -154,15 +155,17 @@ class SimFleet:
         t0 = self.clock()
         steps = 0
         max_steps = max(1, int(MAX_CATCHUP_S / dt))
+        max_lag = max(max_steps, int(MAX_LAG_S / dt))
         try:
             while not self._stop.is_set():
                 target = int((self.clock() - t0) * self.speed / dt)
                 behind = target - steps
-                if behind > max_steps:
-                    log.debug("%s: %d physics steps behind, skipping", v.id, behind)
+                if behind > max_lag:
+                    log.warning("%s: %.1f s of physics behind the clock, skipping ahead", v.id,
+                                behind * dt)
                     steps = target - max_steps
                     behind = max_steps
-                for _ in range(behind):
+                for _ in range(min(behind, max_steps)):  # then service the socket again
                     v.step(dt)
                     steps += 1
                 while pending and v.t >= pending[0].at_s:

@@ -83,7 +83,8 @@ class UdpLink:
                 msgs = self._parser.parse_buffer(data) or []
             except mavlink2.MAVError as err:
                 log.debug("sysid %d: bad packet: %s", self.system_id, err)
-                continue
+                msgs = []
+            self._reset_parser()  # a datagram holds whole packets: never carry garbage over
             for m in msgs:
                 if m.get_type() == "BAD_DATA":
                     continue
@@ -92,6 +93,13 @@ class UdpLink:
                 out.append(m)
                 self.received += 1
         return out
+
+    def _reset_parser(self) -> None:
+        p = self._parser
+        p.buf = bytearray()
+        p.buf_index = 0
+        p.expected_length = mavlink2.HEADER_LEN_V1 + 2
+        p.have_prefix_error = False
 
     def fileno(self) -> int:
         return self.sock.fileno()

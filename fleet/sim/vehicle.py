@@ -1,5 +1,9 @@
 """One simulated PX4 vehicle: its MAVLink handling (commands, parameters, setpoints, pings).
 
+Handled: HEARTBEAT (a GCS's, for data-link loss), COMMAND_LONG / COMMAND_INT (ACKed),
+PARAM_REQUEST_READ / _LIST, PARAM_SET, SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT, PING;
+messages for component 100 go to the camera, 154 to the gimbal device.
+
 ``SimVehicle`` is driven by ``fleet.sim.fleet.SimFleet`` (one thread per vehicle): each
 iteration it reads the socket, steps the physics to the clock and sends what is due. Its public
 methods (fault injection, true state) are thread-safe: they take the vehicle's lock.

@@ -1,0 +1,167 @@
+"""``reconfleet watch``: the view (daemon.watch.render) and the command in a pseudo-terminal
+against a real daemon flying simulated vehicles; the daemon killed and restarted."""
+
+from __future__ import annotations
+
+import io
+import math
+import signal
+from pathlib import Path
+
+import pytest
+from ops_helpers import (
+    PY,
+    REPO,
+    PtyProcess,
+    child_env,
+    sim_fleet,
+    wait_until,
+    write_config,
+)
+from rich.console import Console
+
+from daemon.watch import WatchModel, render
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def _status(state: str, seq: int = 1, **kw: object) -> dict[str, object]:
+    st: dict[str, object] = {
+        "schema": "reconfleet.status/1", "daemon_zid": "z1", "seq": seq, "state": state,
+        "reason": "", "mission_time_s": 12.5, "clock_rate": 1.0, "d_safe_m": 5.0,
+        "vehicles": {"uav1": {"state": "flying", "captures_done": 2, "captures_planned": 5},
+                     "uav2": {"state": "flying", "captures_done": 0, "captures_planned": 4}}}
+    st.update(kw)
+    return st
+
+
+def _tm(x: float, in_air: bool = True) -> dict[str, object]:
+    return {"schema": "reconfleet.telemetry/1", "pos_enu_m": [x, 0.0, 10.0],
+            "vel_enu_mps": [3.0, 4.0, 0.0], "battery_pct": 87.0, "flight_mode": "OFFBOARD",
+            "in_air": in_air, "armed": True, "link_ok": True, "tracking_error_m": 0.31,
+            "state": "flying"}
+
+
+def _screen(model: WatchModel) -> str:
+    con = Console(file=io.StringIO(), width=160, record=True, color_system=None)
+    con.print(render(model.copy()))
+    return con.export_text()
+
+
+def test_view_shows_vehicles_separation_and_events() -> None:
+    clock = FakeClock()
+    m = WatchModel("f1", endpoint="tcp/127.0.0.1:1", clock=clock)
+    m.on_liveliness("reconfleet/f1/alive/daemon", True)
+    m.on_status(_status("EXECUTING"))
+    m.on_telemetry("uav1", _tm(0.0))
+    m.on_telemetry("uav2", _tm(4.0))
+    m.on_event({"kind": "separation_warning", "level": "warning", "message": "uav1-uav2 close",
+                "t_unix": 0.0, "seq": 1})
+    text = _screen(m)
+    for s in ("daemon alive", "EXECUTING", "uav1", "uav2", "OFFBOARD", "87", "5.0",
+              "0.31", "2/5", "0/4", "4.0 m (uav1-uav2)", "d_safe 5 m", "uav1-uav2 close",
+              "00:12.5"):
+        assert s in text, (s, text)
+    sep, pair = m.separation_now()
+    assert sep == pytest.approx(4.0) and pair == ("uav1", "uav2")
+    # a vehicle on the ground or with stale telemetry does not count for separation
+    m.on_telemetry("uav2", _tm(4.0, in_air=False))
+    assert m.separation_now() == (None, None)
+    m.on_telemetry("uav2", _tm(30.0))
+    clock.t += 5.0  # both stale now
+    assert m.separation_now() == (None, None)
+    assert "s old" in _screen(m)
+
+
+def test_view_says_when_the_daemon_is_gone_and_back() -> None:
+    clock = FakeClock()
+    m = WatchModel("f1", clock=clock)
+    assert "waiting for the daemon" in _screen(m)
+    m.on_liveliness("reconfleet/f1/alive/daemon", True)
+    m.on_status(_status("PAUSED", seq=5))
+    m.on_status(_status("EXECUTING", seq=4))  # an older status overtaken: ignored
+    assert m.state == "PAUSED"
+    m.on_liveliness("reconfleet/f1/alive/daemon", False)
+    clock.t += 7.0
+    text = _screen(m)
+    assert "DAEMON GONE 7 s ago" in text and "PAUSED" in text
+    m.on_liveliness("reconfleet/f1/alive/daemon", True)
+    assert m.take_need_status() and not m.take_need_status()
+    m.on_status(_status("PAUSED", seq=1, daemon_zid="z2"))  # a new daemon restarts its seq
+    text = _screen(m)
+    assert "daemon alive" in text and "back after a loss, 1x" in text
+    assert math.isinf(m.min_sep_seen_m)
+
+
+@pytest.mark.slow
+def test_watch_in_a_terminal_against_a_daemon_killed_and_restarted(tmp_path: Path) -> None:
+    from daemon.client import DaemonClient
+    from daemon.demo import DaemonProcess, free_tcp_port, free_udp_base
+
+    n = 3
+    zport, udp = free_tcp_port(), free_udp_base(n)
+    cfg = write_config(tmp_path, zport, udp, n)
+    env = child_env()
+    sim = sim_fleet(n, udp)
+    sim.start()
+    daemons: list[DaemonProcess] = []
+    watch: PtyProcess | None = None
+    client = None
+    try:
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setenv("PYTHONPATH", env["PYTHONPATH"])
+            daemons.append(DaemonProcess(cfg, tmp_path / "daemon.log").start())
+        watch = PtyProcess([PY, "-m", "daemon.cli", "watch", "--connect",
+                            f"tcp/127.0.0.1:{zport}", "--fleet-id", "ops"], env=env,
+                           cwd=str(REPO))
+        assert watch.wait_text(r"daemon alive", 60), watch.text()[-3000:]
+        assert watch.wait_text(r"IDLE", 10)
+        for vid in ("uav1", "uav2", "uav3"):
+            assert vid in watch.text()
+        client = DaemonClient("ops", connect=[f"tcp/127.0.0.1:{zport}"]).open()
+        assert client.command("plan", {}).ok
+        assert wait_until(lambda: (client.status() or {}).get("state") == "PLANNED", 60)
+        r = client.command("start", {})
+        assert r.ok, r.error
+        assert wait_until(lambda: (client.status() or {}).get("state") == "EXECUTING", 90), \
+            (client.status() or {}).get("reason")
+        mark = watch.raw_len
+        # the view shows live telemetry: flight mode, a capture bar, the separation line
+        assert watch.wait_text(r"EXECUTING", 10, mark)
+        assert watch.wait_text(r"OFFBOARD", 10, mark)
+        assert watch.wait_text(r"\d/2", 10, mark)
+        assert watch.wait_text(r"min separation now: \d+\.\d m \(uav\d-uav\d\)", 10, mark)
+        # SIGKILL: the liveliness token goes, the view says so
+        daemons[0].proc.send_signal(signal.SIGKILL)  # type: ignore[union-attr]
+        daemons[0].proc.wait(10)  # type: ignore[union-attr]
+        mark = watch.raw_len
+        assert watch.wait_text(r"DAEMON GONE", 10, mark), watch.text(mark)[-3000:]
+        # a restarted daemon: the view shows it alive again, with its (recovered) status
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setenv("PYTHONPATH", env["PYTHONPATH"])
+            daemons.append(DaemonProcess(cfg, tmp_path / "daemon2.log").start())
+        mark = watch.raw_len
+        assert watch.wait_text(r"daemon alive \(back after a loss, 1x\)", 60, mark), \
+            [ln for ln in watch.text(mark).splitlines() if "fleet ops" in ln][-3:]
+        assert watch.wait_text(r"IDLE", 10, mark)
+        assert watch.wait_text(r"did not finish", 10, mark)  # the daemon's recovery event
+        watch.signal(signal.SIGINT)
+        assert wait_until(lambda: watch.proc.poll() is not None, 15)  # type: ignore[union-attr]
+        assert watch.proc.returncode == 0
+    finally:
+        if client is not None:
+            client.close()
+        if watch is not None:
+            watch.close()
+        for d in daemons:
+            if d.running:
+                d.terminate()
+                d.proc.wait(60)  # type: ignore[union-attr]
+            d.reap_group()
+        sim.stop()

@@ -66,23 +66,33 @@ def subscriber_process(port: int, seconds: float, out: Any) -> None:
     """Runs in its own process (spawn): subscribe to telemetry, record latencies."""
     lat_arrival: list[float] = []
     lat_publish: list[float] = []
+    seen: dict[str, float] = {}
+    repeats = [0]
     lock = threading.Lock()
 
-    def on_tm(_vid: str, tm: dict) -> None:
+    def on_tm(vid: str, tm: dict) -> None:
         now = time.time()
         if not tm.get("in_air"):
             return
         with lock:
             lat_publish.append(now - float(tm["t_daemon_unix"]))
-            if tm.get("t_sample_unix") is not None:
-                lat_arrival.append(now - float(tm["t_sample_unix"]))
+            ts = tm.get("t_sample_unix")
+            if ts is None:
+                return
+            # first delivery of each position sample only: a vehicle whose samples stall is
+            # re-published with its last sample (1.5 periods), that is not new telemetry
+            if ts - seen.get(vid, 0.0) > 0.002:
+                seen[vid] = ts
+                lat_arrival.append(now - float(ts))
+            else:
+                repeats[0] += 1
 
     with DaemonClient("test", [f"tcp/127.0.0.1:{port}"]) as c:
         c.subscribe_telemetry(on_tm)
         out.put("ready")
         time.sleep(seconds)
     with lock:
-        out.put((lat_arrival, lat_publish))
+        out.put((lat_arrival, lat_publish, repeats[0]))
 
 
 def kill_and_time(d: DaemonProcess, tr: StatusTracker, sig: int = signal.SIGKILL) -> float:
@@ -150,7 +160,7 @@ def main() -> int:
         if remaining > 0:
             time.sleep(remaining)
         cpu = (cpu_s(d.proc.pid) - cpu0) / (time.monotonic() - t0)
-        lat_arrival, lat_publish = out.get(timeout=60)
+        lat_arrival, lat_publish, repeats = out.get(timeout=60)
         sub.join(10)
         state = c.status()["state"]
         kills = [kill_and_time(d, tr)]
@@ -168,7 +178,8 @@ def main() -> int:
     print("reconfleet daemon benchmark (3 simulated vehicles, loopback, "
           f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.2f})")
     print(f"  telemetry arrival -> subscriber: {fmt_ms(lat_arrival)}   (target p99 <= 50 ms)")
-    print(f"  telemetry publish -> subscriber: {fmt_ms(lat_publish)}")
+    print(f"  telemetry publish -> subscriber: {fmt_ms(lat_publish)}   ({repeats} re-sends of a "
+          "stalled vehicle's last sample not counted above)")
     print(f"  command round trip, rejected:   {fmt_ms(rtt_reject)}   (target p99 < 100 ms)")
     print(f"  command round trip, pause/resume: {fmt_ms(rtt_real)}")
     print("  liveliness loss after SIGKILL: " + ", ".join(f"{k:.2f} s" for k in kills)

@@ -89,7 +89,7 @@ def _trajectories(ax: Axes, data: MissionData, buildings: Any, view: str) -> Non
             vp = next((v for v in data.plan.vehicles if v.id == vid), None)
         if vp is not None:
             _, p = vp.trajectory.sample(PLAN_SAMPLE_S)
-            ax.plot(p[:, 0], p[:, j], "--", color=c, lw=1.0, alpha=0.8,
+            ax.plot(p[:, 0], p[:, j], "--", color=c, lw=0.9, alpha=0.9, zorder=3,
                     label=f"{vid} planned")
             if vp.captures:
                 cp = np.array([np.asarray(k.pos_enu, dtype=float) for k in vp.captures])

@@ -26,8 +26,9 @@ Telemetry records come in two shapes: ``FleetMission``'s (``t_s`` mission time, 
 the daemon's ``reconfleet.telemetry/1`` payloads (``mission_time_s``, ``pos_enu_m``, wall clock
 ``t_daemon_unix``). When a file holds both (the daemon records its payloads into the same
 recorder the fleet writes to), the daemon's are used. The time axis is wall time since the first
-record when records carry one, otherwise the record index at the recorder's rate (10 Hz by
-default, FlightTolerances.telemetry_rate_hz from config.json when present): approximate.
+record when records carry one (``t_daemon_unix`` or ``t_unix``), otherwise the record index
+times the record period estimated from the mission clock (``record_period_s``; the recorder's
+nominal rate, FlightTolerances.telemetry_rate_hz, when the clock hardly ran): approximate.
 """
 
 from __future__ import annotations
@@ -166,6 +167,17 @@ def _telemetry_rate_hz(config: dict[str, Any] | None) -> float:
     return 10.0
 
 
+def record_period_s(mission_t_s: FloatArray, nominal_s: float) -> float:
+    """Wall time between records without a wall clock: while the mission clock runs at rate 1
+    it advances by one record period per record, so the median of its positive steps is the
+    period (robust to pauses, ramps and a late logger); ``nominal_s`` with too few steps."""
+    d = np.diff(mission_t_s[np.isfinite(mission_t_s)])
+    d = d[d > 1e-6]
+    if len(d) < 20:
+        return nominal_s
+    return float(np.clip(np.median(d), nominal_s / 3.0, nominal_s * 3.0))
+
+
 def parse_track(vehicle_id: str, records: list[dict[str, Any]], rate_hz: float = 10.0
                 ) -> Track | None:
     """A Track from telemetry records of either shape (see the module doc); None if empty."""
@@ -188,7 +200,8 @@ def parse_track(vehicle_id: str, records: list[dict[str, Any]], rate_hz: float =
         t = wall - t0
         t_unix0: float | None = t0
     else:
-        t = np.array([r[0] for r in rows], dtype=float) / rate_hz
+        t = np.array([r[0] for r in rows], dtype=float) * record_period_s(
+            np.array([r[2] for r in rows]), 1.0 / rate_hz)
         t_unix0 = None
     return Track(vehicle_id, t, np.array([r[2] for r in rows]),
                  np.array([r[3] for r in rows], dtype=float), np.array([r[4] for r in rows]),
@@ -233,8 +246,8 @@ def load_mission(mission_dir: str | Path) -> MissionData:
             assert tr.t_unix0 is not None
             tr.t_s = tr.t_s + (tr.t_unix0 - t0)
     elif tracks:
-        notes.append(f"telemetry has no wall clock: time axis from the record index at "
-                     f"{rate:g} Hz (approximate)")
+        notes.append("telemetry has no wall clock: time axis from the record index and the "
+                     "record period seen in mission time (approximate)")
     if not tracks:
         notes.append("no telemetry recorded")
     caps = _read_json(d / "captures.json")

@@ -43,7 +43,7 @@ from daemon.zenoh_iface import DaemonZenoh, PendingCommand
 log = logging.getLogger(__name__)
 S = MissionState
 TELEMETRY_POLL_S = 0.01
-FRESH_S = 0.015
+FRESH_FRACTION = 0.7
 POSITION_STREAM = "position_velocity_ned"
 
 
@@ -308,14 +308,15 @@ class Daemon(MissionOps):
             await asyncio.sleep(max(0.0, nxt - time.monotonic()))
 
     async def _telemetry_loop(self) -> None:
-        """Publish each vehicle's telemetry at ``telemetry_rate_hz``, on fresh samples.
+        """Publish each vehicle's telemetry at about ``telemetry_rate_hz``, on fresh samples.
 
-        The loop polls at TELEMETRY_POLL_S; a vehicle is published at the first poll after its
-        period elapsed where a position sample arrived within FRESH_S (so what is published is at
-        most about one poll old: the bench measures arrival -> subscriber; PX4 and the simulator
-        send positions at 30 to 50 Hz), or after 1.5 periods without one
-        (a silent vehicle still shows up, with ``link_ok`` false). ``t_sample_unix`` is when the
-        position sample arrived at the daemon, ``t_daemon_unix`` when it was published.
+        The loop polls every TELEMETRY_POLL_S. A vehicle is published at the first poll that
+        sees a position sample which arrived after 0.7 of its period had elapsed since its last
+        publication (PX4 and the simulator send positions at 30 to 50 Hz: the published data is
+        then at most one poll old, and the rate stays above telemetry_rate_hz), or after 1.5
+        periods without one (a silent vehicle still shows up, with ``link_ok`` false).
+        ``t_sample_unix`` is when that position sample arrived at the daemon (MAVSDK callback),
+        ``t_daemon_unix`` when the message was published.
         """
         period = 1.0 / self.cfg.daemon.telemetry_rate_hz
         last_pub: dict[str, float] = {}
@@ -327,10 +328,13 @@ class Daemon(MissionOps):
                 continue
             now = time.monotonic()
             ages = _position_ages(m)
-            due = [vid for vid in (ages or {vid: 0.0 for vid in self.vehicle_ids})
-                   if now - last_pub.get(vid, 0.0) >= 1.5 * period or (
-                       now - last_pub.get(vid, 0.0) >= 0.95 * period
-                       and (ages or {}).get(vid, 0.0) <= FRESH_S)]
+            due = []
+            for vid in ages if ages is not None else self.vehicle_ids:
+                since = now - last_pub.get(vid, 0.0)
+                arrived_after = (ages[vid] <= since - FRESH_FRACTION * period) if ages else \
+                    since >= period
+                if since >= 1.5 * period or arrived_after:
+                    due.append(vid)
             if not due:
                 continue
             snap = self._snapshot()

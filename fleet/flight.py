@@ -407,6 +407,31 @@ class FleetMission:
                 out[vid] = self.hover_enu[vid]
         return out
 
+    def planned_separation(self, n: int = 9) -> dict[tuple[str, str], float]:
+        """Per pair (sorted ids) of vehicles both on a planned path (plan or return legs), the
+        plan's own minimum distance over the next ``prediction_horizon_s`` of path time."""
+        paths: dict[str, tuple[Trajectory, float]] = {}
+        st = self.clock.state()
+        rst = self.return_clock.state() if self.return_clock else None
+        for vid, mode in self.stream.items():
+            if mode == "plan" and self.clock.started:
+                paths[vid] = (self.generators[vid].trajectory, st.tau_s)
+            elif mode == "return" and rst is not None:
+                paths[vid] = (self.return_paths[vid], rst.tau_s)
+        if len(paths) < 2:
+            return {}
+        ds = np.linspace(0.0, self.safety.prediction_horizon_s, n)
+        pts: dict[str, np.ndarray] = {}
+        for vid, (traj, tau) in paths.items():
+            ts = np.clip(tau + ds, 0.0, traj.duration_s)
+            pts[vid] = np.array([traj.position(float(t)) for t in ts])
+        out: dict[tuple[str, str], float] = {}
+        ids = sorted(pts)
+        for i, a in enumerate(ids):
+            for b in ids[i + 1:]:
+                out[(a, b)] = float(np.min(np.linalg.norm(pts[a] - pts[b], axis=1)))
+        return out
+
     async def _monitor_loop(self) -> None:
         period = 1.0 / self.tol.monitor_rate_hz
         while True:
@@ -418,7 +443,8 @@ class FleetMission:
             samples = self.samples()
             planned = self.planned_now()
             fence = {k: p for k, p in planned.items() if self.stream[k] in ("plan", "return")}
-            events = self.monitor.check(self.mission_time_s, samples, fence, now)
+            events = self.monitor.check(self.mission_time_s, samples, fence, now,
+                                        self.planned_separation())
             for vid, p in planned.items():
                 s = samples.get(vid)
                 if s is not None and self.stream[vid] == "plan" and self.clock.started:

@@ -160,12 +160,30 @@ class SafetyMonitor:
         return [f"{k} ({', '.join(v)})" for k, v in sorted(self.active)]
 
     # --- checks --------------------------------------------------------------------------
+    def pause_threshold_m(self, planned_min_m: float | None) -> float:
+        """Separation under which the clock pauses, for a pair whose plan keeps it at least
+        ``planned_min_m`` apart over the prediction horizon (None: no plan information).
+
+        ``d_safe + margin`` normally. With ``plan_aware_separation`` and a plan that itself
+        brings the pair closer than that, pausing would freeze the pair at its planned close
+        pass, so the threshold becomes ``max(d_safe, planned_min - margin / 2)``: the pause
+        catches a pair more than half the margin closer than planned; Hold under d_safe stays.
+        """
+        warn = self.safety.d_safe_m + self.safety.separation_margin_m
+        if planned_min_m is None or not self.tol.plan_aware_separation:
+            return warn
+        return min(warn, max(self.safety.d_safe_m,
+                             planned_min_m - 0.5 * self.safety.separation_margin_m))
+
     def check(self, tau_s: float, samples: dict[str, VehicleSample],
-              planned_enu: dict[str, FloatArray] | None, now_s: float) -> list[MonitorEvent]:
-        """One monitor step. ``planned_enu``: where each vehicle should be now (None: no fence)."""
+              planned_enu: dict[str, FloatArray] | None, now_s: float,
+              planned_min_m: dict[tuple[str, str], float] | None = None) -> list[MonitorEvent]:
+        """One monitor step. ``planned_enu``: where each vehicle should be now (None: no fence);
+        ``planned_min_m``: per pair (sorted ids), the plan's own minimum separation over the
+        prediction horizon (see ``pause_threshold_m``)."""
         out: list[MonitorEvent] = []
         self._check_vehicles(tau_s, samples, out)
-        self._check_separation(tau_s, samples, out)
+        self._check_separation(tau_s, samples, out, planned_min_m or {})
         if planned_enu is not None:
             self._check_fence(tau_s, samples, planned_enu, now_s, out)
         for ev in out:
@@ -201,7 +219,8 @@ class SafetyMonitor:
                                     v, tau, {"flight_mode": s.flight_mode}), None, out)
 
     def _check_separation(self, tau: float, samples: dict[str, VehicleSample],
-                          out: list[MonitorEvent]) -> None:
+                          out: list[MonitorEvent],
+                          planned_min: dict[tuple[str, str], float]) -> None:
         live = [s for s in samples.values() if s.fresh]
         if len(live) < 2:
             return
@@ -209,23 +228,31 @@ class SafetyMonitor:
         vel = np.array([s.vel_enu for s in live])
         d_now, d_pred, t_pred = pairwise_separation(pos, vel, self.safety.prediction_horizon_s)
         d_safe = self.safety.d_safe_m
-        warn = d_safe + self.safety.separation_margin_m
+        hyst = self.tol.separation_hysteresis_m
         for i, j in itertools.combinations(range(len(live)), 2):
             a, b = live[i], live[j]
             if not (a.in_air or b.in_air):
                 continue
             pair = (a.vehicle_id, b.vehicle_id)
+            key = pair if pair[0] <= pair[1] else (pair[1], pair[0])
+            warn = self.pause_threshold_m(planned_min.get(key))
             dn, dp, tp = float(d_now[i, j]), float(d_pred[i, j]), float(t_pred[i, j])
             if dn < self.min_separation_m:
                 self.min_separation_m = dn
                 self.min_separation_pair = pair
             data: dict[str, float | str] = {"distance_m": dn, "predicted_m": dp,
                                             "predicted_in_s": tp}
-            self._edge(("separation_violation", pair), dn < d_safe,
+            # hysteresis: a condition clears only ``separation_hysteresis_m`` above its threshold
+            viol_on = dn < d_safe + (hyst if ("separation_violation", pair) in self.active
+                                     else 0.0)
+            warn_on = min(dn, dp) < warn + (hyst if ("separation_warning", pair) in self.active
+                                            else 0.0)
+            data["threshold_m"] = warn
+            self._edge(("separation_violation", pair), viol_on,
                        MonitorEvent("separation_violation", "hold",
                                     f"{pair[0]}-{pair[1]} {dn:.2f} m < d_safe {d_safe:.1f} m",
                                     pair, tau, data), None, out)
-            self._edge(("separation_warning", pair), min(dn, dp) < warn,
+            self._edge(("separation_warning", pair), warn_on,
                        MonitorEvent("separation_warning", "pause",
                                     f"{pair[0]}-{pair[1]} {dn:.2f} m now, {dp:.2f} m predicted "
                                     f"in {tp:.1f} s < {warn:.1f} m", pair, tau, data),

@@ -273,6 +273,10 @@ class FlightTolerances(_Model):
                                       description="NAV_DLL_ACT set: 1 Hold, 2 Return, 3 Land")
     return_speed_mps: float = Field(3.0, gt=0, le=12, description="commanded return legs")
     tracking_error_max_m: float = Field(1.0, gt=0, description="RMS target (report only)")
+    separation_hysteresis_m: float = Field(0.5, ge=0, description="a separation event clears "
+                                           "this far above its threshold (no flapping)")
+    plan_aware_separation: bool = Field(True, description="pause threshold follows a planned "
+                                        "close pass (see fleet.monitor.pause_threshold_m)")
 
 
 class SimParams(_Model):

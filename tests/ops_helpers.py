@@ -130,6 +130,22 @@ def processes_mentioning(text: str) -> list[int]:
     return out
 
 
+def processes_in_group(pgid: int) -> list[int]:
+    """Pids of live processes in process group ``pgid`` (not zombies)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2:].split()
+        if fields[0] != "Z" and int(fields[2]) == pgid:
+            out.append(int(d.name))
+    return out
+
+
 class PtyProcess:
     """A command on a pseudo-terminal of a given size; everything it writes is collected and
     readable as plain text (ANSI control sequences removed)."""

@@ -68,8 +68,8 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
             "search": {"max_rounds": 1, "max_wall_s": 60.0}}})
         assert r.ok and r.state == "PLANNING" and r.raw["request_id"] == "plan-1", r
         assert tr.wait_state("PLANNED", 150), (tr.states, c.status())
-        # planning takes seconds: the status (4 Hz) kept flowing meanwhile
-        assert during.count("PLANNING") >= 8, during
+        # the status (4 Hz) kept flowing meanwhile (see also test_daemon_service)
+        assert during.count("PLANNING") >= 2, during
         rounds = [p["planning"]["round"] for p in progress if p.get("planning")]
         assert max(rounds) >= 1, rounds
         assert any(p["planning"]["coverage"] > 0 for p in progress if p.get("planning"))

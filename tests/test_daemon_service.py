@@ -68,8 +68,20 @@ def test_bad_and_out_of_state_commands_change_nothing(tmp_path: Path) -> None:
             not list((tmp_path / "missions" / "plans").iterdir())
 
         # abort while planning cancels it (the worker process is stopped): back to IDLE
+        during: list[dict] = []
+        c.subscribe_status(during.append)
+        c.subscribe_progress(during.append)
         r = c.command("plan", {"params": {"search": {"max_rounds": 30}}})
         assert r.ok and r.state == "PLANNING"
+        time.sleep(2.0)
+        # planning runs in the worker process: status (4 Hz) and progress keep coming
+        statuses = [x for x in during if x["schema"] == "reconfleet.status/1"
+                    and x["state"] == "PLANNING"]
+        assert len(statuses) >= 4, len(statuses)
+        rounds = [x["planning"]["round"] for x in during
+                  if x["schema"] == "reconfleet.progress/1" and x.get("planning")]
+        assert rounds and max(rounds) >= 2, rounds
+        assert c.command("pause").state == "PLANNING"  # and commands are answered
         r = c.command("abort")
         assert r.ok and r.state == "IDLE", r
         time.sleep(0.5)

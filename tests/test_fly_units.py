@@ -167,3 +167,29 @@ def test_recorder_files_atomic_state_and_unfinished(tmp_path: Path) -> None:
     assert json.loads((rec.dir / "summary.json").read_text())["x"] is None
     assert (rec.dir / "telemetry-uav1.jsonl").read_text().count("\n") == 1
     assert find_unfinished(tmp_path) == []
+
+
+def test_monitor_hysteresis_and_plan_aware_threshold() -> None:
+    tol = FlightTolerances(separation_hysteresis_m=0.5)
+    mon = SafetyMonitor(["a", "b"], SafetyParams(d_safe_m=5, separation_margin_m=2,
+                                                 prediction_horizon_s=2), tol)
+    assert mon.pause_threshold_m(None) == 7.0
+    assert mon.pause_threshold_m(20.0) == 7.0
+    assert mon.pause_threshold_m(6.5) == pytest.approx(5.5)  # planned close pass
+    assert mon.pause_threshold_m(5.2) == 5.0
+    strict = SafetyMonitor(["a", "b"], SafetyParams(), FlightTolerances(
+        plan_aware_separation=False))
+    assert strict.pause_threshold_m(6.5) == 7.0
+
+    def at(d: float) -> dict[str, VehicleSample]:
+        return {"a": _sample("a", [0, 0, 10], [0, 0, 0]), "b": _sample("b", [d, 0, 10], [0, 0, 0])}
+
+    kinds = [e.kind for d in (6.9, 7.1, 7.3, 6.95, 7.6) for e in mon.check(0, at(d), None, 0)]
+    assert kinds == ["separation_warning", "separation_clear"]  # no flapping around 7 m
+    # the plan itself passes at 6.5 m: holding 6.6 m is as planned, 5.9 m is not
+    plan = {("a", "b"): 6.5}
+    mon2 = SafetyMonitor(["a", "b"], SafetyParams(), tol)
+    assert mon2.check(0, at(6.6), None, 0, plan) == []
+    ev = mon2.check(0, at(5.4), None, 0, plan)
+    assert [e.kind for e in ev] == ["separation_warning"]
+    assert ev[0].data["threshold_m"] == pytest.approx(5.5)

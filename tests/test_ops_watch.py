@@ -147,7 +147,7 @@ def test_watch_in_a_terminal_against_a_daemon_killed_and_restarted(tmp_path: Pat
             mp.setenv("PYTHONPATH", env["PYTHONPATH"])
             daemons.append(DaemonProcess(cfg, tmp_path / "daemon2.log").start())
         mark = watch.raw_len
-        assert watch.wait_text(r"daemon alive \(back after a loss, 1x\)", 60, mark), \
+        assert watch.wait_text(r"daemon alive\s+\(back after a loss, 1x\)", 60, mark), \
             [ln for ln in watch.text(mark).splitlines() if "fleet ops" in ln][-3:]
         assert watch.wait_text(r"IDLE", 10, mark)
         assert watch.wait_text(r"did not finish", 10, mark)  # the daemon's recovery event

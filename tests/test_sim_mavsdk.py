@@ -95,7 +95,7 @@ async def _fly_three_scenario(fleet: SimFleet, systems: dict) -> None:
     for i in systems:
         await wait_for(lambda i=i: _mode_is(tel[i], FlightMode.HOLD, min_alt=2.6), 15.0,
                        f"vehicle {i} hovering after takeoff")
-        assert await tel[i].in_air()
+        await wait_for(lambda i=i: tel[i].in_air(), 2.0, f"vehicle {i} in the air")
 
     # offboard on vehicle 1: stream first, start, then fly a 2 m/s ramp north
     off = OffboardAsync(systems[1])
@@ -132,7 +132,8 @@ async def _fly_three_scenario(fleet: SimFleet, systems: dict) -> None:
         await act[i].land()
     for i in systems:
         await wait_for(lambda i=i: _disarmed(tel[i]), 20.0, f"vehicle {i} landed and disarmed")
-        assert not await tel[i].in_air()
+        # (EXTENDED_SYS_STATE runs at 1 Hz once MAVSDK sets its interval, as on PX4)
+        await wait_for(lambda i=i: _on_ground(tel[i]), 2.0, f"vehicle {i} on the ground")
 
 
 async def _camera_and_gimbal(fleet: SimFleet, system: object, tel: TelemetryAsync) -> None:
@@ -183,6 +184,10 @@ async def _mode_is(tel: TelemetryAsync, mode: FlightMode, min_alt: float | None 
     if await tel.flight_mode() != mode:
         return False
     return min_alt is None or (await tel.position()).relative_altitude_m >= min_alt
+
+
+async def _on_ground(tel: TelemetryAsync) -> bool:
+    return not await tel.in_air()
 
 
 async def _disarmed(tel: TelemetryAsync) -> bool:

@@ -111,7 +111,7 @@ class SimCamera:
                            GIMBAL_COMPONENT_ID)
         if t >= self._next["gm_status"]:
             self._next["gm_status"] = t + 0.2
-            self.link.send(self.tel._enc.gimbal_manager_status_encode(
+            self.link.send(self.tel.enc.gimbal_manager_status_encode(
                 self.tel.time_boot_ms, 0, GIMBAL_COMPONENT_ID, *self._control, 0, 0), 1)
         if t >= self._next["gd_att"]:
             self._next["gd_att"] = t + 0.1
@@ -156,12 +156,12 @@ class SimCamera:
     def answers_autopilot_request(self, msg_id: int) -> bool:
         """REQUEST_MESSAGE to the autopilot: the gimbal manager's information."""
         if msg_id == 280:
-            self.link.send(self.tel._enc.gimbal_manager_information_encode(
+            self.link.send(self.tel.enc.gimbal_manager_information_encode(
                 self.tel.time_boot_ms, _GM_CAP, GIMBAL_COMPONENT_ID, 0.0, 0.0, PITCH_MIN_RAD,
                 PITCH_MAX_RAD, -math.pi, math.pi), 1)
             return True
         if msg_id == 281:
-            self.link.send(self.tel._enc.gimbal_manager_status_encode(
+            self.link.send(self.tel.enc.gimbal_manager_status_encode(
                 self.tel.time_boot_ms, 0, GIMBAL_COMPONENT_ID, *self._control, 0, 0), 1)
             return True
         return False

@@ -77,7 +77,7 @@ class Telemetry:
         self.ap = ap
         self.geo = geo
         self._send = send
-        self._enc = enc
+        self.enc = enc
         self._streams = {n: _Stream(1.0 / hz, 0.0) for n, hz in DEFAULT_RATES_HZ.items()}
         self.home_lla = np.array([geo.origin.lat, geo.origin.lon, geo.origin.alt])
 
@@ -115,7 +115,7 @@ class Telemetry:
 
     def build(self, name: str) -> mavlink2.MAVLink_message | None:
         """One message of a stream (None when the autopilot has nothing valid to say)."""
-        ap, enc = self.ap, self._enc
+        ap, enc = self.ap, self.enc
         st = ap.body.state
         pos = ap.pos_est_ned()
         if name == "HEARTBEAT":
@@ -167,7 +167,7 @@ class Telemetry:
         raise KeyError(name)
 
     def _gps_raw(self, pos: np.ndarray) -> mavlink2.MAVLink_message:
-        ap, enc = self.ap, self._enc
+        ap, enc = self.ap, self.enc
         ok = ap.gps_ok and ap.booted
         usec = int(ap.t * 1e6)
         if not ok:
@@ -192,19 +192,19 @@ class Telemetry:
         if not ap.prearm_ok():
             health &= ~px4.SENSOR_PREARM_CHECK
         b = ap.battery
-        return self._enc.sys_status_encode(present, enabled, health, 250, int(b.voltage_v * 1000),
+        return self.enc.sys_status_encode(present, enabled, health, 250, int(b.voltage_v * 1000),
                                            int(b.current_a(ap.armed) * 100),
                                            round(b.remaining_pct), 0, 0, 0, 0, 0, 0)
 
     def home_position(self) -> mavlink2.MAVLink_message:
         h = self.home_lla
         hn = self.ap.home_ned
-        return self._enc.home_position_encode(
+        return self.enc.home_position_encode(
             round(h[0] * 1e7), round(h[1] * 1e7), round(h[2] * 1000),
             float(hn[0]), float(hn[1]), float(hn[2]), [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
             int(self.ap.t * 1e6))
 
     def gps_global_origin(self) -> mavlink2.MAVLink_message:
         o = self.geo.origin
-        return self._enc.gps_global_origin_encode(round(o.lat * 1e7), round(o.lon * 1e7),
+        return self.enc.gps_global_origin_encode(round(o.lat * 1e7), round(o.lon * 1e7),
                                                   round(o.alt * 1000), int(self.ap.t * 1e6))

@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import multiprocessing as mp
 import os
+import shutil
 import signal
 import sys
 import tempfile
@@ -142,6 +143,8 @@ def main() -> int:
         sub.start()
         assert out.get(timeout=30) == "ready"
         assert d.proc is not None
+        lags: list[float] = []
+        c.subscribe_status(lambda st: lags.append(float(st.get("loop_lag_max_ms") or 0.0)))
         cpu0, t0 = cpu_s(d.proc.pid), time.monotonic()
         rtt_reject: list[float] = []
         for _ in range(args.commands):
@@ -160,6 +163,7 @@ def main() -> int:
         if remaining > 0:
             time.sleep(remaining)
         cpu = (cpu_s(d.proc.pid) - cpu0) / (time.monotonic() - t0)
+        lag_window = list(lags)
         lat_arrival, lat_publish, repeats = out.get(timeout=60)
         sub.join(10)
         state = c.status()["state"]
@@ -185,7 +189,10 @@ def main() -> int:
     print("  liveliness loss after SIGKILL: " + ", ".join(f"{k:.2f} s" for k in kills)
           + f"   (max {max(kills):.2f} s, target < 3 s; lease 2000 ms)")
     print(f"  liveliness loss of a frozen daemon (SIGSTOP, lease expiry): {frozen:.2f} s")
+    print(f"  daemon event-loop lag (max per 250 ms status): p50={pct(lag_window, 50):.1f} ms "
+          f"p99={pct(lag_window, 99):.1f} ms max={max(lag_window, default=0):.1f} ms")
     print(f"  daemon CPU while flying: {100 * cpu:.1f} % of one core (state at end: {state})")
+    shutil.rmtree(tmp, ignore_errors=True)
     ok = (pct(lat_arrival, 99) <= 0.050 and pct(rtt_reject, 99) < 0.100
           and max([*kills, frozen]) < 3.0)
     print("  targets met" if ok else "  TARGETS NOT MET")

@@ -22,9 +22,9 @@ from daemon.config import ReconfleetConfig, load_config
 from fleet.config import default_fleet
 from fleet.errors import FleetError
 from fleet.flight import FleetMission
-from fleet.flight_types import FlightEvent, FlightResult, match_vehicles
+from fleet.flight_types import FlightResult, match_vehicles
 from fleet.records import MissionRecorder
-from planner.params import PlannerParams, SafetyParams
+from planner.params import SafetyParams
 from planner.planfile import Plan, read_plan
 
 log = logging.getLogger(__name__)
@@ -45,7 +45,7 @@ def _safety(plan: Plan, cfg: ReconfleetConfig, explicit_config: bool) -> SafetyP
     if explicit_config:
         return cfg.planner.safety
     try:
-        return PlannerParams.model_validate(plan.params or {}).safety
+        return SafetyParams.model_validate((plan.params or {}).get("safety") or {})
     except Exception:
         return SafetyParams()
 
@@ -66,13 +66,6 @@ def run(args: argparse.Namespace) -> int:
     print(f"reconfleet fly: {len(plan.vehicles)} vehicles, mission directory {recorder.dir}",
           file=sys.stderr)
     return asyncio.run(_fly(mission, recorder))
-
-
-def _print_event(ev: FlightEvent) -> None:
-    if ev.kind in ("status_text", "flight_mode"):
-        return
-    who = f"{ev.vehicle_id}: " if ev.vehicle_id else ""
-    print(f"[t={ev.t_s:7.1f} s] {who}{ev.message}", file=sys.stderr)
 
 
 async def _fly(mission: FleetMission, recorder: MissionRecorder) -> int:
@@ -101,7 +94,6 @@ async def _fly(mission: FleetMission, recorder: MissionRecorder) -> int:
         if main_task is not None:
             main_task.cancel()
 
-    mission.on_event.append(_print_event)
     loop.add_signal_handler(signal.SIGINT, on_sigint)
     result: FlightResult | None = None
     error: BaseException | None = None
@@ -120,6 +112,8 @@ async def _fly(mission: FleetMission, recorder: MissionRecorder) -> int:
         res = result or mission.result()
         summary.update(res.as_dict())
         summary["events"] = len(mission.events)
+        summary["plan_duration_s"] = mission.duration_s
+        summary["vehicles"] = mission.ids
         recorder.finish(summary)
         await mission.close()
     if isinstance(error, FleetError):

@@ -144,7 +144,6 @@ class DaemonConfig(BaseModel):
     progress_rate_hz: float = Field(1.0, gt=0, le=10.0)
     n_uavs: int | None = Field(None, ge=1, le=9, description="None: one per fleet vehicle")
     plan_timeout_s: float = Field(900.0, gt=0, description="a planning run longer than this fails")
-    command_timeout_s: float = Field(10.0, gt=0, description="longest a command reply waits")
     vehicle_liveliness: bool = Field(True, description="a liveliness token per connected vehicle")
     planning_worker: str = Field(
         "daemon.planning:plan_in_worker", pattern=r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$",

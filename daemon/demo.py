@@ -416,13 +416,8 @@ class DemoRun:
     def _finish(self, st: dict[str, Any], elapsed_s: float) -> int:
         from rich.table import Table
 
-        from daemon.report import (
-            REPORT_HTML,
-            REPORT_PNG,
-            build_report,
-            load_mission,
-            summary_figures,
-        )
+        from daemon.fig_report import summary_figures
+        from daemon.report import REPORT_HTML, REPORT_PNG, build_report, load_mission
 
         mid = st.get("mission_id")
         self.mission_dir = self.out / "missions" / str(mid)

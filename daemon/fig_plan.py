@@ -47,7 +47,11 @@ def render_plan(plan: Any, scene: Any, out_path: str | Path, dt_s: float = 0.5) 
             ax3.scatter(cp[:, 0], cp[:, 1], cp[:, 2], s=5, color=col)
         lp = np.asarray(v.launch_enu)
         ax.scatter([lp[0]], [lp[1]], marker="^", s=60, color=col, edgecolor="k", zorder=5)
-    b = scene.bounds_m
+    b = np.array(scene.bounds_m, dtype=np.float64)
+    for v in plan.vehicles:  # the flight volume extends beyond the mesh
+        _, pos = v.trajectory.sample(2.0)
+        b[0] = np.minimum(b[0], pos.min(axis=0))
+        b[1] = np.maximum(b[1], pos.max(axis=0))
     ax.set_xlim(b[0, 0], b[1, 0])
     ax.set_ylim(b[0, 1], b[1, 1])
     ax.set_aspect("equal")

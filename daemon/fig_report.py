@@ -1,4 +1,4 @@
-"""The pictures and the HTML page of the mission report (``daemon.report``).
+"""The pictures, tables and HTML page of the mission report (``daemon.report``).
 
 matplotlib with the Agg backend (no display). One figure, 3 x 3 panels: top view (planned
 against flown, captures, buildings), side view, RLM before and after, separation and tracking
@@ -11,6 +11,7 @@ from __future__ import annotations
 import base64
 import html
 import io
+import math
 import os
 import tempfile
 import textwrap
@@ -29,7 +30,9 @@ from matplotlib.figure import Figure
 
 from daemon.report import (
     PLAN_SAMPLE_S,
+    FloatArray,
     MissionData,
+    _f,
     capture_points,
     flown_separation,
     planned_separation,
@@ -40,10 +43,23 @@ COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:
            "tab:pink", "tab:olive", "tab:cyan")
 
 
+def _umask() -> int:
+    """The process umask without changing it (os.umask would, racing other threads)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    return 0o022
+
+
 def write_atomic_bytes(path: Path, data: bytes) -> None:
-    """Temp file in the same directory, fsync, rename."""
+    """Temp file in the same directory, fsync, rename. Mode 0666 minus the umask (mkstemp's
+    0600 would hide the report from other users)."""
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=str(path.parent))
     try:
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
@@ -237,6 +253,108 @@ def render_png(data: MissionData, rl: dict[str, Any], rows: list[tuple[str, str]
         return buf.getvalue()
     finally:
         plt.close(fig)
+
+
+# ---- tables -------------------------------------------------------------------------------
+def _pct(x: FloatArray, q: float) -> float:
+    x = x[np.isfinite(x)]
+    return float(np.percentile(x, q)) if len(x) else math.nan
+
+
+def summary_figures(data: MissionData, rlm: dict[str, Any] | None = None
+                    ) -> list[tuple[str, str]]:
+    """The rows of the summary table: (label, value)."""
+    s = data.summary or {}
+    fr = s.get("flight_result") or s.get("result") or {}
+    rows: list[tuple[str, str]] = [("mission", data.directory.name)]
+    outcome = (s.get("outcome") or s.get("phase") or fr.get("phase")
+               or (data.state or {}).get("state") or "?")
+    if not data.summary:
+        outcome = f"{outcome} (unfinished)"
+    rows.append(("outcome", str(outcome)))
+    if data.plan is not None:
+        rows.append(("scene", str(data.plan.scene_name or data.plan.scene_path or "?")))
+        rows.append(("vehicles", str(len(data.plan.vehicles))))
+        rows.append(("planned mission time", f"{data.plan.max_time_s:.1f} s"))
+        length = sum(v.trajectory.length_m() for v in data.plan.vehicles)
+        rows.append(("planned length", f"{length:.0f} m"))
+    mt = [float(np.nanmax(t.mission_t_s)) for t in data.tracks.values()
+          if np.isfinite(t.mission_t_s).any()]
+    if mt:
+        rows.append(("mission time flown", f"{max(mt):.1f} s"))
+    span = [float(t.t_s[-1]) for t in data.tracks.values() if len(t.t_s)]
+    if span:
+        rows.append(("wall time (telemetry)", f"{max(span):.0f} s"))
+    rows.append(("flown length", f"{sum(t.flown_length_m for t in data.tracks.values()):.0f} m"))
+    taken = s.get("captures_taken", fr.get("captures_taken"))
+    planned = s.get("captures_planned", fr.get("captures_planned"))
+    if taken is None:
+        taken = len(data.captures)
+    if planned is None and data.plan is not None:
+        planned = sum(len(v.captures) for v in data.plan.vehicles)
+    rows.append(("captures taken/planned", f"{taken} / {planned if planned is not None else '?'}"))
+    _, dsep = flown_separation(data.tracks)
+    dmin = float(np.nanmin(dsep)) if np.isfinite(dsep).any() else math.nan
+    rows.append(("min separation flown", f"{dmin:.1f} m (d_safe {data.d_safe_m:g} m)"
+                 if math.isfinite(dmin) else "n/a"))
+    if data.plan is not None:
+        _, pd = planned_separation(data.plan)
+        if len(pd):
+            rows.append(("min separation planned", f"{float(np.min(pd)):.1f} m"))
+    errs = np.concatenate([t.tracking_error_m for t in data.tracks.values()]) \
+        if data.tracks else np.zeros(0)
+    errs = errs[np.isfinite(errs)]
+    if len(errs):
+        rows.append(("tracking RMS/p95/max",
+                     f"{math.sqrt(float(np.mean(errs ** 2))):.2f} / {_pct(errs, 95):.2f} / "
+                     f"{float(np.max(errs)):.2f} m"))
+    cerr = np.array([_f(c.get("position_error_m")) for c in data.captures])
+    if np.isfinite(cerr).any():
+        rows.append(("capture pos. error p95", f"{_pct(cerr, 95):.2f} m"))
+    if s.get("jerk_energy") is not None:
+        rows.append(("jerk energy (telemetry)", f"{_f(s['jerk_energy']):.1f} m^2/s^5"))
+    used = [float(t.battery_pct[np.isfinite(t.battery_pct)][0] -
+                  t.battery_pct[np.isfinite(t.battery_pct)][-1])
+            for t in data.tracks.values() if np.isfinite(t.battery_pct).sum() > 1]
+    if used:
+        rows.append(("battery used (max)", f"{max(used):.1f} %"))
+    if rlm and rlm.get("ok"):
+        rows.append(("coverage before/after", f"{rlm['coverage_before']:.1%} / "
+                     f"{rlm['coverage_after']:.1%} (h' >= {rlm['good_h']:g})"))
+    warnings = sum(1 for e in data.events if e.get("level") in ("warning", "error")
+                   or e.get("kind") in ("separation", "failsafe", "hold", "deadman", "fence"))
+    rows.append(("events (warnings)", f"{len(data.events)} ({warnings})"))
+    if s.get("error"):
+        rows.append(("error", str(s["error"])[:80]))
+    return rows
+
+
+def per_vehicle_rows(data: MissionData) -> list[list[str]]:
+    """Header + one row per vehicle for the HTML table."""
+    head = ["vehicle", "flown m", "planned m", "captures", "tracking RMS m", "max m", "battery %"]
+    rows = [head]
+    by_cap: dict[str, int] = {}
+    for c in data.captures:
+        by_cap[str(c.get("vehicle"))] = by_cap.get(str(c.get("vehicle")), 0) + 1
+    ids = sorted(set(data.tracks) | {v.id for v in (data.plan.vehicles if data.plan else [])})
+    for vid in ids:
+        tr = data.tracks.get(vid)
+        vp = None
+        if data.plan is not None:
+            vp = next((v for v in data.plan.vehicles if v.id == vid), None)
+        e = tr.tracking_error_m[np.isfinite(tr.tracking_error_m)] if tr is not None else \
+            np.zeros(0)
+        b = tr.battery_pct[np.isfinite(tr.battery_pct)] if tr is not None else np.zeros(0)
+        rows.append([
+            vid,
+            f"{tr.flown_length_m:.0f}" if tr is not None else "-",
+            f"{vp.trajectory.length_m():.0f}" if vp is not None else "-",
+            f"{by_cap.get(vid, 0)} / {len(vp.captures) if vp is not None else '?'}",
+            f"{math.sqrt(float(np.mean(e ** 2))):.2f}" if len(e) else "-",
+            f"{float(np.max(e)):.2f}" if len(e) else "-",
+            f"{b[0]:.0f} -> {b[-1]:.0f}" if len(b) else "-",
+        ])
+    return rows
 
 
 def _html_table(rows: list[list[str]], head: bool) -> str:

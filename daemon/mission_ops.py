@@ -35,10 +35,12 @@ from fleet.errors import FleetError
 
 log = logging.getLogger(__name__)
 S = MissionState
+# planner.scenes.SCENE_NAMES, without importing the planner (trimesh) into the daemon process
 BUILTIN_SCENES = ("demo", "school", "town", "castle")
 
 MissionFactory = Callable[[Any, ReconfleetConfig, Any], Any]
 PlanLoader = Callable[[str], Any]
+
 
 def default_mission_factory(plan: Any, cfg: ReconfleetConfig, recorder: Any) -> Any:
     from fleet.flight import FleetMission

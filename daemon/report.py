@@ -144,6 +144,7 @@ def _read_jsonl(path: Path) -> list[dict[str, Any]]:
 
 
 def _f(x: Any) -> float:
+    """x as a float, NaN when it is not a number."""
     try:
         v = float(x)
     except (TypeError, ValueError):
@@ -321,107 +322,6 @@ def capture_points(captures: list[dict[str, Any]]) -> dict[str, dict[str, FloatA
             for vid, s in out.items()}
 
 
-def _pct(x: FloatArray, q: float) -> float:
-    x = x[np.isfinite(x)]
-    return float(np.percentile(x, q)) if len(x) else math.nan
-
-
-def summary_figures(data: MissionData, rlm: dict[str, Any] | None = None
-                    ) -> list[tuple[str, str]]:
-    """The rows of the summary table: (label, value)."""
-    s = data.summary or {}
-    fr = s.get("flight_result") or s.get("result") or {}
-    rows: list[tuple[str, str]] = [("mission", data.directory.name)]
-    outcome = (s.get("outcome") or s.get("phase") or fr.get("phase")
-               or (data.state or {}).get("state") or "?")
-    if not data.summary:
-        outcome = f"{outcome} (unfinished)"
-    rows.append(("outcome", str(outcome)))
-    if data.plan is not None:
-        rows.append(("scene", str(data.plan.scene_name or data.plan.scene_path or "?")))
-        rows.append(("vehicles", str(len(data.plan.vehicles))))
-        rows.append(("planned mission time", f"{data.plan.max_time_s:.1f} s"))
-        length = sum(v.trajectory.length_m() for v in data.plan.vehicles)
-        rows.append(("planned length", f"{length:.0f} m"))
-    mt = [float(np.nanmax(t.mission_t_s)) for t in data.tracks.values()
-          if np.isfinite(t.mission_t_s).any()]
-    if mt:
-        rows.append(("mission time flown", f"{max(mt):.1f} s"))
-    span = [float(t.t_s[-1]) for t in data.tracks.values() if len(t.t_s)]
-    if span:
-        rows.append(("wall time (telemetry)", f"{max(span):.0f} s"))
-    rows.append(("flown length", f"{sum(t.flown_length_m for t in data.tracks.values()):.0f} m"))
-    taken = s.get("captures_taken", fr.get("captures_taken"))
-    planned = s.get("captures_planned", fr.get("captures_planned"))
-    if taken is None:
-        taken = len(data.captures)
-    if planned is None and data.plan is not None:
-        planned = sum(len(v.captures) for v in data.plan.vehicles)
-    rows.append(("captures taken/planned", f"{taken} / {planned if planned is not None else '?'}"))
-    _, dsep = flown_separation(data.tracks)
-    dmin = float(np.nanmin(dsep)) if np.isfinite(dsep).any() else math.nan
-    rows.append(("min separation flown", f"{dmin:.1f} m (d_safe {data.d_safe_m:g} m)"
-                 if math.isfinite(dmin) else "n/a"))
-    if data.plan is not None:
-        _, pd = planned_separation(data.plan)
-        if len(pd):
-            rows.append(("min separation planned", f"{float(np.min(pd)):.1f} m"))
-    errs = np.concatenate([t.tracking_error_m for t in data.tracks.values()]) \
-        if data.tracks else np.zeros(0)
-    errs = errs[np.isfinite(errs)]
-    if len(errs):
-        rows.append(("tracking RMS/p95/max",
-                     f"{math.sqrt(float(np.mean(errs ** 2))):.2f} / {_pct(errs, 95):.2f} / "
-                     f"{float(np.max(errs)):.2f} m"))
-    cerr = np.array([_f(c.get("position_error_m")) for c in data.captures])
-    if np.isfinite(cerr).any():
-        rows.append(("capture pos. error p95", f"{_pct(cerr, 95):.2f} m"))
-    if s.get("jerk_energy") is not None:
-        rows.append(("jerk energy (telemetry)", f"{_f(s['jerk_energy']):.1f} m^2/s^5"))
-    used = [float(t.battery_pct[np.isfinite(t.battery_pct)][0] -
-                  t.battery_pct[np.isfinite(t.battery_pct)][-1])
-            for t in data.tracks.values() if np.isfinite(t.battery_pct).sum() > 1]
-    if used:
-        rows.append(("battery used (max)", f"{max(used):.1f} %"))
-    if rlm and rlm.get("ok"):
-        rows.append(("coverage before/after", f"{rlm['coverage_before']:.1%} / "
-                     f"{rlm['coverage_after']:.1%} (h' >= {rlm['good_h']:g})"))
-    warnings = sum(1 for e in data.events if e.get("level") in ("warning", "error")
-                   or e.get("kind") in ("separation", "failsafe", "hold", "deadman", "fence"))
-    rows.append(("events (warnings)", f"{len(data.events)} ({warnings})"))
-    if s.get("error"):
-        rows.append(("error", str(s["error"])[:80]))
-    return rows
-
-
-def per_vehicle_rows(data: MissionData) -> list[list[str]]:
-    """Header + one row per vehicle for the HTML table."""
-    head = ["vehicle", "flown m", "planned m", "captures", "tracking RMS m", "max m", "battery %"]
-    rows = [head]
-    by_cap: dict[str, int] = {}
-    for c in data.captures:
-        by_cap[str(c.get("vehicle"))] = by_cap.get(str(c.get("vehicle")), 0) + 1
-    ids = sorted(set(data.tracks) | {v.id for v in (data.plan.vehicles if data.plan else [])})
-    for vid in ids:
-        tr = data.tracks.get(vid)
-        vp = None
-        if data.plan is not None:
-            vp = next((v for v in data.plan.vehicles if v.id == vid), None)
-        e = tr.tracking_error_m[np.isfinite(tr.tracking_error_m)] if tr is not None else \
-            np.zeros(0)
-        b = tr.battery_pct[np.isfinite(tr.battery_pct)] if tr is not None else np.zeros(0)
-        rows.append([
-            vid,
-            f"{tr.flown_length_m:.0f}" if tr is not None else "-",
-            f"{vp.trajectory.length_m():.0f}" if vp is not None else "-",
-            f"{by_cap.get(vid, 0)} / {len(vp.captures) if vp is not None else '?'}",
-            f"{math.sqrt(float(np.mean(e ** 2))):.2f}" if len(e) else "-",
-            f"{float(np.max(e)):.2f}" if len(e) else "-",
-            f"{b[0]:.0f} -> {b[-1]:.0f}" if len(b) else "-",
-        ])
-    return rows
-
-
 # ---- RLM before / after -------------------------------------------------------------------
 def rlm_before_after(data: MissionData) -> dict[str, Any]:
     """Loss maps before and after the mission (see the module doc). Returns a dict with ``ok``
@@ -501,6 +401,7 @@ def build_report(mission_dir: str | Path, rlm: bool = True) -> Path:
     report says what is missing.
     """
     from daemon import fig_report
+    from daemon.fig_report import per_vehicle_rows, summary_figures
 
     data = load_mission(mission_dir)
     rl: dict[str, Any] = {"ok": False, "reason": "skipped (--no-rlm)"}
@@ -520,5 +421,5 @@ def build_report(mission_dir: str | Path, rlm: bool = True) -> Path:
         fig_report.write_atomic_bytes(data.directory / REPORT_HTML, html.encode("utf-8"))
     except OSError as err:
         raise ReportError(data.directory, f"cannot write the report ({err})") from err
-    log.info("report written to %s", png)
+    log.debug("report written to %s", png)
     return png

@@ -20,6 +20,7 @@ import logging
 import signal
 import time
 from collections.abc import Callable, Coroutine
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -80,6 +81,8 @@ class Daemon(MissionOps):
         self._last_state_write = 0.0
         self._recovery_pending = False
         self._last_phase: str | None = None
+        self._loop_lag_s = 0.0
+        self._io = ThreadPoolExecutor(max_workers=1, thread_name_prefix="daemon-io")
 
     # ---- lifetime -------------------------------------------------------------------------
     def request_stop(self, signum: int | None = None) -> None:
@@ -127,6 +130,7 @@ class Daemon(MissionOps):
                     self._loop.remove_signal_handler(sig)
             self.planner.kill()
             await self._close_mission()
+            await asyncio.to_thread(self._io.shutdown, True)  # pending state.json writes
             if self.mission_log is not None and not self.mission_log.finished:
                 self.mission_log.close()
             await self.iface.flush_events()
@@ -250,7 +254,12 @@ class Daemon(MissionOps):
 
     def _publish_status(self) -> None:
         if self.iface is not None:
-            self.iface.set_status(self.status())
+            st = self.status()
+            # event-loop health: the largest wake-up delay of the 10 ms telemetry poll since the
+            # previous status (a loaded machine or a blocking call shows here)
+            st["loop_lag_max_ms"] = round(1000.0 * self._loop_lag_s, 1)
+            self._loop_lag_s = 0.0
+            self.iface.set_status(st)
 
     def _publish_progress(self) -> None:
         if self.iface is None:
@@ -266,11 +275,16 @@ class Daemon(MissionOps):
             return
         self._last_state_write = now
         snap = self._snapshot() or {}
-        try:
-            ml.state(self.sm.state.value, float(snap.get("mission_time_s") or 0.0),
-                     fleet_phase=snap.get("phase"), aborting=self.sm.aborting)
-        except OSError as err:
-            log.warning("cannot write state.json: %s", err)
+        state, mt = self.sm.state.value, float(snap.get("mission_time_s") or 0.0)
+        phase, aborting = snap.get("phase"), self.sm.aborting
+
+        def write() -> None:  # fsync: in the one I/O thread, in order, off the loop
+            try:
+                ml.state(state, mt, fleet_phase=phase, aborting=aborting)
+            except (OSError, ValueError) as err:
+                log.warning("cannot write state.json: %s", err)
+
+        self._io.submit(write)
 
     def _report_unfinished(self) -> None:
         """Log the missions that did not finish; the events go out once someone listens."""
@@ -322,11 +336,13 @@ class Daemon(MissionOps):
         last_pub: dict[str, float] = {}
         last_stats = 0.0
         while True:
+            t_sleep = time.monotonic()
             await asyncio.sleep(TELEMETRY_POLL_S)
+            now = time.monotonic()
+            self._loop_lag_s = max(self._loop_lag_s, now - t_sleep - TELEMETRY_POLL_S)
             m = self.mission
             if m is None:
                 continue
-            now = time.monotonic()
             ages = _position_ages(m)
             due = []
             for vid in ages if ages is not None else self.vehicle_ids:

@@ -228,7 +228,7 @@ def _header(v: dict[str, Any]) -> RenderableType:
         t.append(f" / {_clock(plan['duration_s'])} planned")
     if st.get("mission_id"):
         t.append(f"   mission {st['mission_id']}", style="dim")
-    if st.get("fleet_phase"):
+    if st.get("fleet_phase") and str(st["fleet_phase"]) not in str(st.get("reason") or ""):
         t.append(f"   fleet phase {st['fleet_phase']}", style="dim")
     planning = st.get("planning") or (v["progress"] or {}).get("planning")
     if isinstance(planning, dict) and planning.get("running"):

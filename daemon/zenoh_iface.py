@@ -25,6 +25,7 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -96,7 +97,26 @@ class KeySpace:
 
 
 def dumps(obj: Any) -> bytes:
-    return json.dumps(obj, separators=(",", ":"), allow_nan=False, default=_json_default).encode()
+    """Compact JSON; numpy values converted, NaN/inf as null (JSON has no NaN)."""
+    try:
+        return json.dumps(obj, separators=(",", ":"), allow_nan=False,
+                          default=_json_default).encode()
+    except ValueError:
+        return json.dumps(_finite(obj), separators=(",", ":"), allow_nan=False,
+                          default=_json_default).encode()
+
+
+def _finite(x: Any) -> Any:
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {str(k): _finite(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_finite(v) for v in x]
+    tolist = getattr(x, "tolist", None)
+    if callable(tolist):
+        return _finite(tolist())
+    return x
 
 
 def _json_default(o: Any) -> Any:

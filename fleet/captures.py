@@ -220,6 +220,7 @@ class CaptureScheduler:
             "actual_e_m": float(actual[0]), "actual_n_m": float(actual[1]),
             "actual_u_m": float(actual[2]),
             "heading_deg": math.degrees(yaw) % 360.0 if math.isfinite(yaw) else None,
+            "planned_heading_deg": math.degrees(cap.yaw_rad) % 360.0,
             "gimbal_pitch_deg": math.degrees(cap.gimbal_pitch_rad),
             "position_error_m": err if math.isfinite(err) else None,
             "virtual": cam.virtual, "camera_result": res,

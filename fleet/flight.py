@@ -39,12 +39,12 @@ from fleet.clock import Clock
 from fleet.config import FleetConfig, VehicleConfig
 from fleet.deadman import DeadMan
 from fleet.errors import CommandFailed, ConnectionFailed, FleetError
-from fleet.flight_phases import MANUAL_MODES
+from fleet.flight_phases import MANUAL_MODES, build_return_legs
 from fleet.flight_types import FlightEvent, FlightResult, TrackingStats, match_vehicles
 from fleet.monitor import MonitorEvent, SafetyMonitor, VehicleSample
 from fleet.preflight import preflight as run_preflight
 from fleet.records import MissionRecorder
-from fleet.setpoints import LegPath, SetpointGenerator, Trajectory, leg_duration_s
+from fleet.setpoints import SetpointGenerator, Trajectory
 from fleet.vehicle import Vehicle, ensure_thread_pool
 from planner.params import FlightTolerances, SafetyParams
 
@@ -495,52 +495,8 @@ class FleetMission:
 
     # --- planned return --------------------------------------------------------------------
     def build_return(self, vids: list[str]) -> None:
-        """Synchronised climb / level / descend legs to above each launch point (plan ENU)."""
-        lim = self.plan_limits()
-        now = {vid: self.vehicles[vid].pos_vel_enu() for vid in vids}
-        pos: dict[str, np.ndarray] = {}
-        for vid, p in now.items():
-            if p is None:
-                raise CommandFailed("no position telemetry to plan the return from", vid)
-            pos[vid] = p[0]
-        order = sorted(vids, key=lambda v: float(pos[v][2]))
-        step = self.safety.d_safe_m + self.safety.separation_margin_m
-        base = max(float(pos[v][2]) for v in vids)
-        wps: dict[str, np.ndarray] = {}
-        for rank, vid in enumerate(order):
-            p0 = np.asarray(pos[vid], dtype=np.float64)
-            z_t = base + rank * step
-            start = np.asarray(self.vplans[vid].trajectory.position(0.0), dtype=np.float64)
-            home = self.launch_enu[vid]
-            wps[vid] = np.array([p0, [p0[0], p0[1], z_t], [home[0], home[1], z_t],
-                                 [home[0], home[1], start[2]]])
-        durs = []
-        for leg in range(3):
-            d = 1.0
-            for vid in vids:
-                w = wps[vid]
-                dz = w[leg + 1][2] - w[leg][2]
-                L = float(np.linalg.norm(w[leg + 1] - w[leg]))
-                v_max = lim.v_xy_mps if leg == 1 else (lim.v_up_mps if dz > 0 else lim.v_down_mps)
-                d = max(d, leg_duration_s(L, min(v_max, self.tol.return_speed_mps), lim.a_max_mps2))
-            durs.append(d)
-        for vid in vids:
-            yaw = self.vehicles[vid].yaw_rad
-            path = LegPath(wps[vid], durs, yaw if math.isfinite(yaw) else 0.0)
-            self.return_paths[vid] = path
-            frame = self.vehicles[vid].frame
-            assert frame is not None
-            self.return_gens[vid] = SetpointGenerator(vid, path, frame)
-        self.return_clock = Clock(self.clock.time_source, self.tol.pause_decel_s,
-                                  self.tol.resume_accel_s)
-
-    def plan_limits(self) -> Any:
-        from planner.params import PlannerParams
-        params = getattr(self.plan, "params", None) or {}
-        try:
-            return PlannerParams.model_validate(params).limits
-        except Exception:
-            return PlannerParams().limits
+        """Plan the synchronised return legs of ``vids`` (see the module docstring)."""
+        build_return_legs(self, vids)
 
     async def close(self) -> None:
         """Release cameras, subscriptions and MAVSDK instances (call from ``finally``)."""

@@ -10,8 +10,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from fleet.clock import Clock
 from fleet.errors import CommandFailed, FleetError
+from fleet.setpoints import LegPath, SetpointGenerator, leg_duration_s
 from planner.frames import geodetic_to_enu
+from planner.params import VehicleLimits
 
 if TYPE_CHECKING:
     from fleet.flight import FleetMission
@@ -246,5 +249,50 @@ async def _disarm(m: FleetMission, vid: str) -> None:
         m.emit("disarm_failed", str(err), vid, logging.WARNING)
 
 
-def rms(values: list[float]) -> float:
-    return math.sqrt(sum(v * v for v in values) / len(values)) if values else math.nan
+def build_return_legs(m: FleetMission, vids: list[str]) -> None:
+    """Synchronised climb / level / descend legs to above each launch point (plan ENU)."""
+    lim = plan_limits(m)
+    now = {vid: m.vehicles[vid].pos_vel_enu() for vid in vids}
+    pos: dict[str, np.ndarray] = {}
+    for vid, p in now.items():
+        if p is None:
+            raise CommandFailed("no position telemetry to plan the return from", vid)
+        pos[vid] = p[0]
+    order = sorted(vids, key=lambda v: float(pos[v][2]))
+    step = m.safety.d_safe_m + m.safety.separation_margin_m
+    base = max(float(pos[v][2]) for v in vids)
+    wps: dict[str, np.ndarray] = {}
+    for rank, vid in enumerate(order):
+        p0 = np.asarray(pos[vid], dtype=np.float64)
+        z_t = base + rank * step
+        start = np.asarray(m.vplans[vid].trajectory.position(0.0), dtype=np.float64)
+        home = m.launch_enu[vid]
+        wps[vid] = np.array([p0, [p0[0], p0[1], z_t], [home[0], home[1], z_t],
+                             [home[0], home[1], start[2]]])
+    durs = []
+    for leg in range(3):
+        d = 1.0
+        for vid in vids:
+            w = wps[vid]
+            dz = w[leg + 1][2] - w[leg][2]
+            L = float(np.linalg.norm(w[leg + 1] - w[leg]))
+            v_max = lim.v_xy_mps if leg == 1 else (lim.v_up_mps if dz > 0 else lim.v_down_mps)
+            d = max(d, leg_duration_s(L, min(v_max, m.tol.return_speed_mps), lim.a_max_mps2))
+        durs.append(d)
+    for vid in vids:
+        yaw = m.vehicles[vid].yaw_rad
+        path = LegPath(wps[vid], durs, yaw if math.isfinite(yaw) else 0.0)
+        m.return_paths[vid] = path
+        frame = m.vehicles[vid].frame
+        assert frame is not None
+        m.return_gens[vid] = SetpointGenerator(vid, path, frame)
+    m.return_clock = Clock(m.clock.time_source, m.tol.pause_decel_s, m.tol.resume_accel_s)
+
+
+def plan_limits(m: FleetMission) -> VehicleLimits:
+    """The plan's vehicle limits (``params.limits``), or the defaults."""
+    params = getattr(m.plan, "params", None) or {}
+    try:
+        return VehicleLimits.model_validate(params.get("limits") or {})
+    except Exception:
+        return VehicleLimits()

@@ -44,7 +44,8 @@ CAPTURE_FIELDS = (
     "planned_e_m", "planned_n_m", "planned_u_m",
     "actual_lat", "actual_lon", "actual_alt_m",
     "actual_e_m", "actual_n_m", "actual_u_m",
-    "heading_deg", "gimbal_pitch_deg", "position_error_m", "virtual", "camera_result",
+    "heading_deg", "planned_heading_deg", "gimbal_pitch_deg", "position_error_m", "virtual",
+    "camera_result",
 )
 
 

@@ -6,20 +6,25 @@
    viewpoints, visibility, the ReconState, d_ext / r_neib (small/large scene rule), c_ref;
 2. rounds, until 92 % of the surface points reach h' >= 12 (ReconParams), or the total normalised
    energy (sum over vehicles of J / J_ref, planner.trajectory.normalised_energy) passes
-   ``SearchParams.energy_budget``, or a round adds no viewpoint / no coverage (no progress), or
-   ``max_rounds``, ``mission_time_budget_s`` or 85 % of ``max_wall_s`` is reached. A round: the RLM
-   from the current h', the task locations, the allocation (PSO, planner.allocation) from every
+   ``SearchParams.energy_budget`` (both tested after every search), or a round adds no viewpoint /
+   no coverage (no progress), or ``max_rounds``, ``mission_time_budget_s`` (every vehicle past
+   it; a vehicle past it gets no more searches) or 85 % of ``max_wall_s`` is reached. A round: the
+   RLM from the current h', the task locations, the allocation (PSO, planner.allocation) from every
    vehicle's current end position and velocity direction, then for every vehicle in turn, every
-   task of its sequence: one search (planner.search), whose viewpoints are committed to the
-   ReconState straight away with their best directions (so the next search, of this vehicle or the
-   next, sees them); every later trajectory is checked against the earlier ones at the same times;
-3. the return legs, in vehicle order: a search towards the launch point (d_end = d_ext; it may
-   capture on the way), then a rest-to-rest leg to the start point (or, if that is not safe, a
-   leg to above the start point then straight down). Each vehicle starts at rest at
+   task of its sequence: one search (planner.search); its path is replaced by the minimum-jerk
+   spline through the same viewpoints when that is as safe (``SearchParams.refit``), and its
+   viewpoints are committed to the ReconState straight away with their best directions (so the
+   next search, of this vehicle or the next, sees them); every later trajectory is checked against
+   the earlier ones at the same times. A failed search leaves the vehicle braking to rest;
+3. the return legs, in vehicle order: a search towards the launch point (d_end = 1.5 d_ext; it
+   may capture on the way), then braking to rest and straight rest-to-rest legs to the start
+   point (direct; else over the start point, then down; else up above the scene, across, down),
+   each checked like the rest. Each vehicle starts at rest at
    ``start_alt_m + i * launch_stagger_m`` above its launch point and ends at rest there;
-4. the yaw row (planner.trajectory.yaw_profile: the heading equals each capture's yaw at its
-   capture time), the Plan, and its validation (planner.evaluate.check_plan): a plan that breaks
-   d_safe, d_clear or a limit raises PlanningError, it is never returned.
+4. the yaw row (planner.mission_track: the heading equals each capture's yaw at its capture
+   time, C2, within the yaw-rate limit), the Plan, and its validation
+   (planner.evaluate.check_plan): a plan that breaks d_safe, d_clear or a limit raises
+   PlanningError, it is never returned.
 
 Launch columns: every vehicle's column (from the ground to its start altitude) is a keep-out
 cylinder of radius d_safe for the other vehicles during the whole mission, so take-offs, hovers
@@ -164,6 +169,13 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
                 report(rnd, f"round {rnd}: {tr.vid} task {ti} "
                        f"{'reached' if res.reached else res.reason} ({len(res.steps)} steps, "
                        f"{res.expansions} expansions)")
+                # the paper's termination tests, after every search (not only per round)
+                if prep.recon.coverage_fraction() >= params.recon.target_fraction:
+                    stop = f"coverage target {params.recon.target_fraction:.0%} reached"
+                elif sum(t.energy(params) for t in tracks) >= sp.energy_budget:
+                    stop = f"energy budget {sp.energy_budget:g} reached"
+                if stop:
+                    break
             if stop:
                 break
         cov, energy = prep.recon.coverage_fraction(), sum(t.energy(params) for t in tracks)

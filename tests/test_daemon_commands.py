@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -14,7 +15,8 @@ from daemon.commands import (
     parse_command,
     reply_body,
 )
-from daemon.errors import CommandRejected
+from daemon.config import load_config
+from daemon.errors import CommandRejected, ConfigError
 from planner.params import PlannerParams
 
 
@@ -70,3 +72,55 @@ def test_reply_body() -> None:
     assert body["schema"] == "reconfleet.reply/1"
     assert body["ok"] is False and body["error"] == "no plan" and body["request_id"] == "r1"
     assert body["state"] == "IDLE" and body["verb"] == "start"
+
+
+@pytest.mark.parametrize(("text", "field"), [
+    ("daemon:\n  on_signal: fly\n", "daemon.on_signal"),
+    ("daemon:\n  status_rate_hz: 1\n", "daemon.status_rate_hz"),
+    ("daemon:\n  telemetry_rate_hz: 5\n", "daemon.telemetry_rate_hz"),
+    ("zenoh:\n  mode: router2\n", "zenoh.mode"),
+    ("zenoh:\n  lease_ms: 10\n", "zenoh.lease_ms"),
+    ("zenoh:\n  listen: ['tcp/192.168.1.5:7447']\n", "loopback"),
+    ("zenoh:\n  mode: client\n", "connect endpoint"),
+    ("zenoh:\n  security:\n    users_file: u.txt\n    operators: []\n",
+     "zenoh.security.operators"),
+])
+def test_daemon_config_errors_name_the_field(tmp_path: Path, text: str, field: str) -> None:
+    f = tmp_path / "c.yaml"
+    f.write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_config(f)
+    assert field in str(info.value) and str(f) in str(info.value)
+
+
+def test_payloads_are_json_with_nulls_for_missing_or_non_finite() -> None:
+    import math
+
+    import numpy as np
+
+    from daemon.payloads import status_payload, telemetry_payload
+    from daemon.zenoh_iface import dumps
+
+    raw = dumps({"a": float("nan"), "b": np.array([1.5, np.inf]), "c": np.float64(2.0)})
+    assert json.loads(raw) == {"a": None, "b": [1.5, None], "c": 2.0}
+    tm = telemetry_payload("uav1", {"pos_enu": np.array([1.0, 2.0, 3.0]), "yaw_rad": math.pi,
+                                    "link_ok": False, "battery_pct": float("nan")},
+                           None, 7, 100.0)
+    assert tm["schema"] == "reconfleet.telemetry/1" and tm["pos_enu_m"] == [1.0, 2.0, 3.0]
+    assert tm["heading_deg"] == 180.0 and tm["battery_pct"] is None and tm["lat_deg"] is None
+    assert tm["link_quality"] == 0.0 and tm["state"] == "lost"
+    json.loads(dumps(tm))
+    st = status_payload(fleet_id="f", zid="z", seq=1, state="IDLE", since_unix=0.0, reason="",
+                        aborting=False, snapshot=None, vehicle_ids=["uav1", "uav2"],
+                        mission_id=None, plan=None, planning=None, unfinished=[],
+                        last_error=None, d_safe_m=5.0)
+    assert st["vehicles"] == {"uav1": {"state": "not_connected", "connected": False},
+                              "uav2": {"state": "not_connected", "connected": False}}
+    assert st["mission_time_s"] is None and st["min_separation_m"] is None
+
+
+def test_builtin_scene_names_match_the_planner() -> None:
+    from daemon.mission_ops import BUILTIN_SCENES
+    from planner.scenes import SCENE_NAMES
+
+    assert tuple(BUILTIN_SCENES) == tuple(SCENE_NAMES)

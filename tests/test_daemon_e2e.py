@@ -189,9 +189,12 @@ def test_sigkill_mid_flight_then_restart(tmp_path: Path) -> None:
             assert tr.wait_for(lambda t: any(e["kind"] == "recovery" for e in t.events), 5)
 
 
-def test_sigterm_mid_flight_lands_the_fleet(tmp_path: Path) -> None:
+@pytest.mark.parametrize("how", ["land", "return"])
+def test_sigterm_mid_flight_lands_the_fleet(tmp_path: Path, how: str) -> None:
     zport, ubase = free_tcp_port(), free_udp_base(2)
-    cfg = daemon_config(tmp_path, zport, ubase, n=2)
+    cfg = daemon_config(tmp_path, zport, ubase, n=2, daemon={
+        "on_signal": how, "signal_hold_s": 1.0,
+        "planning_worker": "daemon_helpers:quick_plan_worker"})
     with sim_fleet(2, ubase) as sim, client_for(zport) as c:
         tr = StatusTracker(c).start()
         with running_daemon(cfg, tmp_path / "daemon.log") as d:
@@ -203,7 +206,10 @@ def test_sigterm_mid_flight_lands_the_fleet(tmp_path: Path) -> None:
             for k in range(2):
                 st = sim.vehicle(k + 1).true_state()
                 assert not st.in_air and not st.armed, st
+                if how == "return":  # flew the return legs: down at its launch point
+                    assert float((st.pos_ned[:2] ** 2).sum() ** 0.5) < 1.5, st.pos_ned
             assert tr.states[-3:] == ["PAUSED", "RETURNING", "LANDED"], tr.states
+            assert any(e["kind"] == "shutdown" and how in e["message"] for e in tr.events)
             assert any(e["kind"] == "shutdown" for e in tr.events)
             mdirs = [p for p in (tmp_path / "missions").iterdir() if p.name != "plans"]
             assert len(mdirs) == 1

@@ -148,3 +148,19 @@ def test_acl_and_users_file(tmp_path: Path) -> None:
     ok = ReconfleetConfig.model_validate({"zenoh": {"listen": ["tcp/0.0.0.0:7447"],
                                                     "allow_remote": True}})
     assert ok.zenoh.allow_remote
+
+
+def test_session_config_file_then_overrides(tmp_path: Path) -> None:
+    from daemon.config import ZenohConfig
+    from daemon.zenoh_iface import session_config
+
+    f = tmp_path / "z.json5"
+    f.write_text('{ mode: "client", timestamping: { enabled: true },\n'
+                 '  scouting: { multicast: { enabled: true } } }\n')
+    conf = session_config(ZenohConfig(config_file=str(f), listen=["tcp/127.0.0.1:17999"]))
+    assert json.loads(conf.get_json("mode")) == "peer"  # ours win
+    assert json.loads(conf.get_json("timestamping/enabled")) is True  # the file's stay
+    assert json.loads(conf.get_json("scouting/multicast/enabled")) is False  # always off
+    assert json.loads(conf.get_json("scouting/gossip/enabled")) is False
+    assert json.loads(conf.get_json("listen/endpoints")) == ["tcp/127.0.0.1:17999"]
+    assert json.loads(conf.get_json("transport/link/tx/lease")) == 2000

@@ -76,6 +76,8 @@ def test_fly_cli_three_vehicles_all_land_all_captures(tmp_path: Path) -> None:
         assert np.linalg.norm(planned - actual) == pytest.approx(float(r["position_error_m"]))
         assert abs(float(r["mission_time_s"]) - float(r["planned_time_s"])) < 0.2
         assert abs(float(r["actual_lat"]) - float(r["planned_lat"])) < 3e-5
+        dh = (float(r["heading_deg"]) - float(r["planned_heading_deg"]) + 180.0) % 360.0 - 180.0
+        assert abs(dh) < 20.0
     flown = plan.vehicles[0].trajectory.duration_s
     tel = (mdir / "telemetry-uav1.jsonl").read_text().splitlines()
     assert len(tel) >= 8 * flown  # 10 Hz over the whole flight

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from ops_helpers import PY, REPO, child_env, fly_tiny_mission
 
+from daemon.fig_report import summary_figures
 from daemon.report import (
     REPORT_HTML,
     ReportError,
@@ -22,7 +23,6 @@ from daemon.report import (
     load_mission,
     parse_track,
     planned_separation,
-    summary_figures,
 )
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

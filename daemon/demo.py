@@ -223,7 +223,9 @@ class DemoRun:
         self.report: Path | None = None
 
     def say(self, msg: str, style: str = "bold") -> None:
-        self.console.print(f"[{style}]demo:[/] {msg}", highlight=False)
+        from rich.markup import escape
+
+        self.console.print(f"[{style}]demo:[/] {escape(msg)}", highlight=False)
 
     # ---- lifetime ---------------------------------------------------------------------------
     def run(self) -> int:

@@ -85,6 +85,23 @@ def telemetry_payload(vehicle_id: str, v: dict[str, Any], mission_time_s: float 
     }
 
 
+def separation_now_m(vehicles: dict[str, dict[str, Any]]) -> float | None:
+    """Smallest distance between two airborne vehicles right now (plan ENU), None if < 2."""
+    pts = []
+    for v in vehicles.values():
+        p = v.get("pos_enu")
+        if p is not None and v.get("in_air", True) and v.get("link_ok", True):
+            try:
+                pts.append([float(p[0]), float(p[1]), float(p[2])])
+            except (TypeError, ValueError, IndexError):
+                continue
+    best = math.inf
+    for i in range(len(pts)):
+        for j in range(i + 1, len(pts)):
+            best = min(best, math.dist(pts[i], pts[j]))
+    return _num(best) if math.isfinite(best) else None
+
+
 def vehicle_summary(v: dict[str, Any]) -> dict[str, Any]:
     return {
         "state": vehicle_state(v),
@@ -123,7 +140,8 @@ def status_payload(*, fleet_id: str, zid: str, seq: int, state: str, since_unix:
         "mission_id": mission_id,
         "mission_time_s": _num(snap.get("mission_time_s")),
         "clock_rate": _num(snap.get("clock_rate")),
-        "min_separation_m": _num(snap.get("min_separation_m")),
+        "min_separation_m": separation_now_m(vs),
+        "min_separation_seen_m": _num(snap.get("min_separation_m")),
         "d_safe_m": d_safe_m,
         "vehicles": vehicles,
         "plan": plan,

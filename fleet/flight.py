@@ -168,8 +168,13 @@ class FleetMission:
                                    + "; ".join(str(r) for _, r in errs))
         for v in vs:
             v.add_listener(self._on_telemetry_change)
-        await asyncio.gather(*(v.wait_healthy() for v in vs))
-        await asyncio.gather(*(v.read_origin(self.plan.origin) for v in vs))
+        try:
+            await asyncio.gather(*(v.wait_healthy() for v in vs))
+            await asyncio.gather(*(v.read_origin(self.plan.origin) for v in vs))
+        except FleetError as err:
+            self.set_phase("failed")
+            self.emit("connection_failed", str(err), err.vehicle_id, logging.ERROR)
+            raise
         for v in vs:
             assert v.frame is not None
             self.generators[v.id] = SetpointGenerator(v.id, self.vplans[v.id].trajectory,
@@ -229,7 +234,16 @@ class FleetMission:
 
     async def _resume_task(self) -> None:
         if self.held_by_us:
-            await self._reenter_offboard(sorted(self.held_by_us))
+            try:
+                await self._reenter_offboard(sorted(self.held_by_us))
+            except FleetError as err:  # the vehicles stay in Hold; the mission stays paused
+                for vid in self.ids:
+                    if self.stream[vid] == "hover":
+                        self.stop_stream(vid)
+                self.emit("resume_failed", f"cannot resume: {err}", err.vehicle_id,
+                          logging.ERROR)
+                await self._hold_all("resume failed")
+                return
         active = self.return_clock if self.phase == "returning" else self.clock
         if active is not None:
             active.resume()
@@ -244,6 +258,8 @@ class FleetMission:
         await self._hold_all(f"hold ({reason})")
 
     async def abort(self) -> None:
+        if self.phase in ("landed", "aborted", "failed", "idle"):
+            raise CommandFailed(f"cannot abort in phase {self.phase}")
         await self._hold_all("abort")
         await self._ask("abort")
 

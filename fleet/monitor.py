@@ -8,6 +8,10 @@ Separation: every pair from telemetry in the plan ENU frame. For a pair with rel
 ``pause`` (the mission clock ramps down); measured under ``d_safe`` the action is ``hold`` (every
 vehicle is commanded to Hold at once). ``pairwise_separation`` is the vectorised version and
 ``reference_pairwise_separation`` the plain-loop, brute-force-sampled one the tests compare it to.
+Two refinements (FlightTolerances): ``separation_hysteresis_m`` (a condition clears only that far
+above its threshold, so a pair hovering near it does not flap), and ``plan_aware_separation``:
+where the plan itself passes a pair closer than ``d_safe + margin``, the pause threshold follows
+the plan (``pause_threshold_m``), since pausing would only freeze the pair at its close pass.
 
 The monitor does not act; it returns ``MonitorEvent``s (kind, action, vehicles, distance, time)
 and ``fleet.flight`` acts on them. Conditions are edge-triggered: an event when a condition

@@ -154,7 +154,7 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
         else:
             seqs = allocate(tasks, starts, dirs, params.allocation, seed + rnd)
         for vi, tr in enumerate(tracks):
-            others = [o.timeline() for o in tracks if o is not tr]
+            others = [o.timeline(params.limits) for o in tracks if o is not tr]
             kos = [k for j, k in enumerate(keepouts) if j != vi]
             for ti in seqs[vi]:
                 if time.monotonic() > deadline:
@@ -201,7 +201,7 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
         raise PlanningError("no viewpoint could be planned: every search failed (no safe, "
                             "reachable candidates within the limits)")
     for vi, tr in enumerate(tracks):
-        _return_home(tr, [o.timeline() for o in tracks if o is not tr],
+        _return_home(tr, [o.timeline(params.limits) for o in tracks if o is not tr],
                      [k for j, k in enumerate(keepouts) if j != vi], prep)
         report(rnd, f"{tr.vid}: return leg planned, mission {tr.t_end:.0f} s")
     vehicles = []
@@ -357,6 +357,16 @@ def _stop(tr: Track, prep: Any, others: list[Timeline], kos: list[Keepout]) -> b
     return False
 
 
+def _hold(tr: Track, T_s: float, prep: Any, others: list[Timeline], kos: list[Keepout]) -> bool:
+    """Hover at rest for T_s if that is safe from the other vehicles."""
+    co = np.zeros((1, 3, 6))
+    co[0, :, 0] = tr.pos
+    ok, _, _ = prep.search.safety.check(co, np.array([T_s]), tr.t_end, others, kos)
+    if ok[0]:
+        tr.add(co[0], T_s, tr.pos.copy(), np.zeros(3))
+    return bool(ok[0])
+
+
 def _routes(tr: Track, prep: Any, others: list[Timeline], kos: list[Keepout]) -> bool:
     home = tr.start
     z_safe = prep.scene.top_z_m + prep.params.safety.d_clear_m + 3.0
@@ -395,6 +405,14 @@ def _return_home(tr: Track, others: list[Timeline], kos: list[Keepout], prep: An
     tr.truncate(n0, *saved)
     if _routes(tr, prep, others, kos):  # straight from the moving state
         return
+    # another vehicle is in the way: brake, then hover in 5 s steps (each checked) and retry,
+    # for up to 3 minutes
+    if _stop(tr, prep, others, kos):
+        for _ in range(36):
+            if not _hold(tr, 5.0, prep, others, kos):
+                break
+            if _routes(tr, prep, others, kos):
+                return
     raise PlanningError("no safe return leg to the start point from "
                         f"({tr.pos[0]:.0f}, {tr.pos[1]:.0f}, {tr.pos[2]:.0f})", vehicle_id=tr.vid)
 

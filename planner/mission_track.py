@@ -24,9 +24,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.frames import wrap_angle_rad
-from planner.params import PlannerParams
+from planner.params import PlannerParams, VehicleLimits
 from planner.search import StartState
-from planner.search_support import Timeline
+from planner.search_support import Timeline, stop_segments
 from planner.trajectory import PiecewiseQuintic, normalised_energy
 
 FloatArray = NDArray[np.float64]
@@ -58,10 +58,19 @@ class Track:
     yaw: float | None = None  # heading of the last capture (wrapped), None before the first
     yaw_cont: float | None = None  # the yaw row's value at the end (unwrapped)
 
-    def timeline(self) -> Timeline:
+    def timeline(self, limits: VehicleLimits | None = None) -> Timeline:
+        """The xyz trajectory for other vehicles' separation checks; with ``limits``, a moving
+        end is followed by its braking leg (search_support.stop_segments), so the others keep
+        clear of where this vehicle would stop and hover if its next search fails."""
         if not self.T:
             return Timeline(np.zeros(0), np.zeros(0), np.zeros((0, 3, 6)))
-        return Timeline(np.asarray(self.t0), np.asarray(self.T), np.asarray(self.coeffs))
+        t0, T, co = list(self.t0), list(self.T), list(self.coeffs)
+        if limits is not None and float(np.linalg.norm(self.vel)) > 1e-6:
+            sc, sT = stop_segments(self.pos[None, :], self.vel[None, :], limits)
+            t0.append(self.t_end)
+            T.append(float(sT[0]))
+            co.append(sc[0])
+        return Timeline(np.asarray(t0), np.asarray(T), np.asarray(co))
 
     def state(self) -> StartState:
         return StartState(self.pos.copy(), self.vel.copy(), np.zeros(3), self.t_end, self.yaw)

@@ -158,8 +158,9 @@ class Timeline:
     """One vehicle's planned xyz trajectory as flat arrays (for fast batch evaluation).
 
     t0_s: (n,) segment start times (contiguous from 0); T_s: (n,); coeffs: (n, 3, 6).
-    Before t = 0 and after the end the vehicle is at rest at its first/last point (it is in its
-    launch column then, which ``Keepout`` covers).
+    After the end the vehicle holds its last point: the planner ends every timeline it hands to
+    the search with the vehicle's braking leg (planner.mission_track), so the others keep clear
+    of where it would stop and wait. Before t = 0 it is in its launch column (``Keepout``).
     """
 
     t0_s: FloatArray
@@ -204,13 +205,13 @@ def min_distance_to_others(
     points: FloatArray, t_s: FloatArray, others: list[Timeline], keepouts: list[Keepout],
 ) -> FloatArray:
     """Per-row minimum distance to the other vehicles at the same times and to their launch
-    columns. points (k, m, 3), t_s (k, m) -> (k,). Times outside another vehicle's trajectory
-    are covered by its keep-out column, not by its trajectory."""
+    columns. points (k, m, 3), t_s (k, m) -> (k,). After its end another vehicle holds its last
+    point; before t = 0 it is covered by its keep-out column."""
     best = np.full(points.shape[0], np.inf)
     for tl in others:
         if len(tl.T_s) == 0:
             continue
-        inside = (t_s >= 0.0) & (t_s <= tl.end_s)
+        inside = t_s >= 0.0
         if not inside.any():
             continue
         q = tl.positions(t_s)

@@ -117,6 +117,12 @@ def test_payloads_are_json_with_nulls_for_missing_or_non_finite() -> None:
     assert st["vehicles"] == {"uav1": {"state": "not_connected", "connected": False},
                               "uav2": {"state": "not_connected", "connected": False}}
     assert st["mission_time_s"] is None and st["min_separation_m"] is None
+    from daemon.payloads import separation_now_m
+
+    vs = {"a": {"pos_enu": [0, 0, 10], "in_air": True}, "b": {"pos_enu": [3, 4, 10]},
+          "c": {"pos_enu": [0, 1, 0], "in_air": False}, "d": {"pos_enu": None}}
+    assert separation_now_m(vs) == 5.0
+    assert separation_now_m({"a": vs["a"]}) is None
 
 
 def test_builtin_scene_names_match_the_planner() -> None:

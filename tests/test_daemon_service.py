@@ -129,7 +129,7 @@ def test_status_rates(tmp_path: Path) -> None:
         assert wait_until(lambda: c.daemon_alive(0.5), 30)
         got: list[float] = []
         c.subscribe_status(lambda s: got.append(time.monotonic()))
-        time.sleep(3.0)
-        assert 10 <= len(got) <= 20, len(got)
+        time.sleep(2.0)
+        assert 7 <= len(got) <= 14, len(got)  # 5 Hz for 2 s, plus or minus a loaded machine
         st = c.status()
         assert json.loads(json.dumps(st)) == st

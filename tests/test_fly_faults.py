@@ -108,7 +108,8 @@ def test_link_drop_and_operator_switch_pause_the_fleet() -> None:
             assert await wait_for(lambda: _first(m, "link_lost") is not None, 4.0)
             ev = _first(m, "link_lost")
             assert ev is not None and ev.vehicle_id == "uav1"
-            assert 1.3 <= ev.data["mono_s"] - t_drop <= 2.5
+            # lost = no heartbeat (1 Hz) for 1.5 s: 0.5-1.5 s after the drop, + monitor period
+            assert 0.4 <= ev.data["mono_s"] - t_drop <= 2.2
             assert m.phase == "paused" and m.clock.paused
             assert await wait_for(lambda: m.clock.stopped, 5.0)
             # an operator takes uav2: it is left alone, never forced back to offboard
@@ -227,6 +228,7 @@ def test_event_loop_stall_holds_then_resume_then_drift_pauses() -> None:
             th.join()
             assert set(hold_at) == {"uav1", "uav2"}, hold_at
             worst = max(hold_at.values()) - t_stall
+            print(f"dead-man: both vehicles in Hold {worst:.3f} s after the stall start")
             assert worst <= 0.5 + 0.5 + 0.3, worst  # stall threshold + 0.5 s (+ load slack)
             assert _first(m, "deadman") is not None and m.phase == "paused"
             # resume: offboard re-entered (stream first), the clock ramps back
@@ -254,6 +256,7 @@ def test_event_loop_stall_holds_then_resume_then_drift_pauses() -> None:
             ev = _first(m, "separation_warning")
             assert ev is not None and set(ev.data["vehicles"]) == {"uav1", "uav2"}
             latency = ev.data["mono_s"] - seen[0]
+            print(f"separation pause {latency * 1e3:.0f} ms after visible in telemetry")
             assert latency <= 0.3, latency  # target 0.2 s (bench), slack for a loaded machine
             assert m.clock.paused
             # it keeps drifting: under d_safe every vehicle is held

@@ -85,9 +85,11 @@ def test_timeline_and_keepout_distances():
     ko = Keepout(np.array([0.0, 0.0]), 0.0, 10.0)
     pts = np.array([[[3.0, 4.0, 5.0], [0.0, 0.0, 14.0]]])
     assert np.allclose(ko.distance(pts), [[5.0, 4.0]])
-    # times outside the other trajectory are left to the keep-outs
-    far = min_distance_to_others(pts, np.array([[20.0, 30.0]]), [tl], [])
-    assert math.isinf(float(far[0]))
+    # before t = 0 the keep-outs cover the other vehicle; after its end it holds its last point
+    before = min_distance_to_others(pts, np.array([[-2.0, -1.0]]), [tl], [])
+    assert math.isinf(float(before[0]))
+    after = min_distance_to_others(pts, np.array([[20.0, 30.0]]), [tl], [])
+    assert math.isclose(float(after[0]), math.sqrt(12.0))
 
 
 def _traj(steps, t0=0.0) -> PiecewiseQuintic:

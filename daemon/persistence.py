@@ -2,7 +2,7 @@
 
 Each mission the daemon flies gets ``<missions_dir>/<UTC yyyymmddTHHMMSSZ>-<id>/`` with the plan,
 a config snapshot with secrets removed, ``events.jsonl``, 10 Hz telemetry per vehicle, the capture
-manifest, ``state.json`` (rewritten atomically at every state change and every second: the last
+manifest, ``state.json`` (rewritten atomically at every state change and every 0.5 s: the last
 state and mission time) and, at the end, ``summary.json`` (atomic). Streams are flushed at least
 once a second, so a crash loses at most about a second.
 

@@ -45,6 +45,7 @@ log = logging.getLogger(__name__)
 S = MissionState
 TELEMETRY_POLL_S = 0.01
 FRESH_FRACTION = 0.7
+STATE_WRITE_S = 0.5  # state.json (last state, mission time): a crash loses at most this
 POSITION_STREAM = "position_velocity_ned"
 
 
@@ -271,7 +272,8 @@ class Daemon(MissionOps):
     def _write_state(self, force: bool = False) -> None:
         ml = self.mission_log
         now = time.monotonic()
-        if ml is None or ml.finished or (not force and now - self._last_state_write < 1.0):
+        due = force or now - self._last_state_write >= STATE_WRITE_S
+        if ml is None or ml.finished or not due:
             return
         self._last_state_write = now
         snap = self._snapshot() or {}

@@ -350,10 +350,12 @@ def _stop(tr: Track, prep: Any, others: list[Timeline], kos: list[Keepout]) -> b
         end = tr.pos + tr.vel * Tf[0] / 2
         cf = quintic_coeffs(tr.pos[None, :], tr.vel[None, :], np.zeros((1, 3)), end[None, :],
                             np.zeros((1, 3)), np.zeros((1, 3)), Tf)
-        ok, _, _ = prep.search.safety.check(cf, Tf, tr.t_end, others, kos)
+        ok, clr, sep = prep.search.safety.check(cf, Tf, tr.t_end, others, kos)
         if ok[0]:
             tr.add(cf[0], float(Tf[0]), end, np.zeros(3))
             return True
+        log.debug("%s: braking x%.1f unsafe at t %.0f (clearance %.1f m, separation %.1f m)",
+                  tr.vid, f, tr.t_end, clr[0], sep[0])
     return False
 
 

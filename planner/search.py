@@ -167,14 +167,16 @@ class SafetyChecker:
         u = np.linspace(0.0, 1.0, n)
         tau = u[None, :] * T[:, None]
         pts = evaluate(coeffs, tau, 0)
-        dt = T / (n - 1)
-        margin = self.v_max * dt  # half the sample gap for clearance, relative speed for pairs
-        clr = self.clearance_fn(pts.reshape(-1, 3)).reshape(len(T), n).min(axis=1) - self.err
-        # slack 0.2 m: the final check (planner.separation) uses its own, slightly lower bound
-        ok = clr >= self.d_clear + margin + 0.2
+        step = (self.v_max * T / (n - 1))[:, None]  # max travel between samples
+        # Lipschitz bounds per sample gap: the clearance changes at most as fast as the vehicle
+        # moves, a distance to another vehicle (or a column) at most twice as fast
+        c = self.clearance_fn(pts.reshape(-1, 3)).reshape(len(T), n) - self.err
+        clr = ((c[:, :-1] + c[:, 1:] - step) / 2).min(axis=1)
         t0 = np.broadcast_to(np.asarray(t0_s, dtype=np.float64), T.shape)
-        sep = min_distance_to_others(pts, t0[:, None] + tau, others, keepouts)
-        ok &= sep >= self.d_safe + margin + 0.1
+        d = min_distance_to_others(pts, t0[:, None] + tau, others, keepouts, per_sample=True)
+        sep = ((d[:, :-1] + d[:, 1:] - 2 * step) / 2).min(axis=1)
+        # slack: the final check (planner.separation) bounds clearance within 0.1 m
+        ok = (clr >= self.d_clear + 0.15) & (sep >= self.d_safe + 0.05)
         return ok, clr, sep
 
 
@@ -199,6 +201,10 @@ class PathSearch:
         self.r_neib = float(r_neib_m)
         self.c_ref = float(c_ref) if c_ref > 0 else 1.0
         self.safety = SafetyChecker(clearance_fn, clearance_error_m, params)
+        # candidates too close to the d_clear limit are never targets: a vehicle stopped there
+        # could not leave by any segment whose guaranteed clearance bound holds
+        cc = np.asarray(clearance_fn(self.cands)) - float(clearance_error_m)
+        self.usable = cc >= params.safety.d_clear_m + 0.5
         self._c_cache: dict[int, FloatArray] = {}
         self.n_queries = 0
 
@@ -299,8 +305,8 @@ class PathSearch:
             _, ii = self.tree.query(v_ext, k=sp.neighbours_k, distance_upper_bound=radius)
             ii = np.atleast_1d(ii)
             ii = ii[ii < len(self.cands)]
-            ii = np.array([i for i in ii if i not in closed and i != nodes.cand[nid]],
-                          dtype=np.int64)
+            ii = np.array([i for i in ii if self.usable[i] and i not in closed
+                           and i != nodes.cand[nid]], dtype=np.int64)
             if len(ii):
                 idx = ii
                 break

@@ -203,11 +203,12 @@ class Keepout:
 
 def min_distance_to_others(
     points: FloatArray, t_s: FloatArray, others: list[Timeline], keepouts: list[Keepout],
+    per_sample: bool = False,
 ) -> FloatArray:
     """Per-row minimum distance to the other vehicles at the same times and to their launch
     columns. points (k, m, 3), t_s (k, m) -> (k,). After its end another vehicle holds its last
-    point; before t = 0 it is covered by its keep-out column."""
-    best = np.full(points.shape[0], np.inf)
+    point; before t = 0 it is covered by its keep-out column. per_sample: (k, m) instead."""
+    best = np.full(points.shape[:2], np.inf)
     for tl in others:
         if len(tl.T_s) == 0:
             continue
@@ -216,8 +217,7 @@ def min_distance_to_others(
             continue
         q = tl.positions(t_s)
         d = np.linalg.norm(points - q, axis=-1)
-        d = np.where(inside, d, np.inf)
-        best = np.minimum(best, d.min(axis=1))
+        best = np.minimum(best, np.where(inside, d, np.inf))
     for ko in keepouts:
-        best = np.minimum(best, ko.distance(points).min(axis=1))
-    return best
+        best = np.minimum(best, ko.distance(points))
+    return best if per_sample else np.asarray(best.min(axis=1))

@@ -157,3 +157,35 @@ def test_unreachable_task_is_reported_not_faked():
     assert res.reason
     for s in res.steps:
         assert s.cand >= 0 or s.cand == -1
+
+
+def test_safety_check_is_never_more_optimistic_than_the_exact_checks():
+    """Random segments around the demo buildings and a crossing vehicle: whatever the fast batch
+    check accepts, planner.separation's exact separation and guaranteed clearance accept too."""
+    prep = demo_prep()
+    sf = prep.params.safety
+    rng = np.random.default_rng(5)
+    k = 300
+    p0 = prep.candidates[rng.integers(0, len(prep.candidates), k)]
+    p1 = p0 + rng.normal(scale=6.0, size=(k, 3))
+    v0 = rng.normal(scale=2.0, size=(k, 3)) * [1, 1, 0.3]
+    v1 = rng.normal(scale=2.0, size=(k, 3)) * [1, 1, 0.3]
+    c, T, ok_lim = fit_segments(p0, v0, np.zeros((k, 3)), p1, v1, prep.params.limits, 0.8)
+    other = min_jerk_path(p0[0], p1[0])
+    tl = Timeline(np.asarray(other.t0_s), np.asarray(other.T_s), np.asarray(other.coeffs)[:, :3])
+    ok, _, _ = prep.search.safety.check(c, T, 0.0, [tl], [])
+    ok &= ok_lim
+    assert 10 < ok.sum() < k  # the sample exercises both outcomes
+    for i in np.flatnonzero(ok):
+        cc = np.zeros((1, 4, 6))
+        cc[0, :3] = c[i]
+        tr = PiecewiseQuintic([0.0], [T[i]], cc)
+        assert min_clearance(tr, prep.space.clearance_m, prep.space.error_bound_m)[0] >= \
+            sf.d_clear_m
+        assert min_separation(tr, other)[0] >= sf.d_safe_m
+
+
+def min_jerk_path(a, b) -> PiecewiseQuintic:
+    from planner.trajectory import min_jerk_through
+
+    return min_jerk_through(np.array([a, b + np.array([0.0, 0.0, 1.0])]), None, None, None)

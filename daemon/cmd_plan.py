@@ -74,7 +74,8 @@ def _setup(scene_arg: str | None, config: str | None, uavs: int | None) -> tuple
     vs = cfg.fleet.vehicles
     if len(vs) >= n and all(v.launch_enu_m is not None for v in vs[:n]):
         launch = np.array([v.launch_enu_m for v in vs[:n]], dtype=np.float64)
-    return cfg, scene, n, launch
+    ids = [v.id for v in vs[:n]] if len(vs) >= n else None
+    return cfg, scene, n, launch, ids
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -84,7 +85,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from planner.mission import plan_mission
     from planner.planfile import write_plan
 
-    cfg, scene, n, launch = _setup(args.scene, args.config, args.uavs)
+    cfg, scene, n, launch, ids = _setup(args.scene, args.config, args.uavs)
     params = cfg.planner
     target = params.recon.target_fraction
     console = Console(file=sys.stderr)
@@ -98,7 +99,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
             bar.update(task, completed=min(d["coverage"], target), cov=d["coverage"],
                        views=d["n_views"], description=f"{scene.name} round {d['round']}")
 
-        plan = plan_mission(scene, params, n, launch, args.seed, progress)
+        plan = plan_mission(scene, params, n, launch, args.seed, progress, vehicle_ids=ids)
     write_plan(plan, args.output)
     m = plan.metrics
     print(f"wrote {args.output}: {n} vehicles, {m['n_views']} views, coverage "
@@ -157,7 +158,7 @@ def cmd_baseline(args: argparse.Namespace) -> int:
     from planner.baselines import oblique_plan, tsp_plan
     from planner.planfile import write_plan
 
-    cfg, scene, n, launch = _setup(args.scene, args.config, args.uavs)
+    cfg, scene, n, launch, _ = _setup(args.scene, args.config, args.uavs)
     fn = oblique_plan if args.kind == "oblique" else tsp_plan
     plan = fn(scene, cfg.planner, n, launch)
     write_plan(plan, args.output)

@@ -6,7 +6,8 @@ the plan file with ``planner.planfile.write_plan`` (atomic), returning the path 
 worker pushes progress dicts (``round``, ``coverage``, ``elapsed_s``, ``message``) into a
 ``multiprocessing`` queue handed over at worker start (``initializer``); the loop side polls it
 at 10 Hz without blocking. The event loop, telemetry, status and commands keep running
-throughout; a crash of the worker process fails the planning run, not the daemon.
+throughout; a crash of the worker process fails the planning run, not the daemon, and the worker
+dies with the daemon (even a SIGKILLed one: see ``_init_worker``).
 """
 
 from __future__ import annotations
@@ -16,7 +17,10 @@ import contextlib
 import importlib
 import logging
 import multiprocessing as mp
+import os
 import queue as queue_mod
+import signal
+import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -54,9 +58,28 @@ _progress_queue: Any = None
 _request_id = ""
 
 
-def _init_worker(q: Any) -> None:
+def _init_worker(q: Any, parent_pid: int) -> None:
+    """Worker start: keep the progress queue; die with the daemon.
+
+    A SIGKILLed daemon cannot stop its pool, so the worker watches for it: Linux
+    ``PR_SET_PDEATHSIG`` (SIGKILL when the parent dies) and, everywhere, a thread that exits the
+    process once its parent pid changes (re-parented to init).
+    """
     global _progress_queue
     _progress_queue = q
+    with contextlib.suppress(Exception):
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    if os.getppid() != parent_pid:  # the parent died before the prctl took effect
+        os._exit(0)
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(0.5)
+        os._exit(0)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 def report_progress(info: dict[str, Any]) -> None:
@@ -133,7 +156,7 @@ class PlanningWorker:
             self._queue = self._ctx.Queue(maxsize=1000)
             self._executor = ProcessPoolExecutor(max_workers=1, mp_context=self._ctx,
                                                  initializer=_init_worker,
-                                                 initargs=(self._queue,))
+                                                 initargs=(self._queue, os.getpid()))
             self._executor.submit(warm_up)
         return self._executor
 

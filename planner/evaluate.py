@@ -87,12 +87,12 @@ def check_plan(plan: Plan, params: PlannerParams, clearance_fn: ClearanceFn,
 
 
 def _measure(plan: Plan, params: PlannerParams, clearance_fn: ClearanceFn,
-             error_bound_m: float) -> tuple[dict[str, float], list[str]]:
+             error_bound_m: float) -> tuple[dict[str, float | None], list[str]]:
     from planner.separation import min_clearance, min_separation
 
     sf = params.safety
     reasons: list[str] = []
-    m: dict[str, float] = {}
+    m: dict[str, float | None] = {}
     vs = plan.vehicles
     sep = math.inf
     for i in range(len(vs)):
@@ -102,9 +102,9 @@ def _measure(plan: Plan, params: PlannerParams, clearance_fn: ClearanceFn,
             if d < sf.d_safe_m:
                 reasons.append(f"{vs[i].id} and {vs[j].id} come {d:.2f} m apart at t = {t:.1f} s "
                                f"(d_safe {sf.d_safe_m:g} m)")
-    m["min_separation_m"] = sep if math.isfinite(sep) else -1.0
+    m["min_separation_m"] = sep if math.isfinite(sep) else None  # one vehicle: no pair
     col, why = _column_distance(plan, params) if len(vs) > 1 else (math.inf, [])
-    m["min_column_distance_m"] = col if math.isfinite(col) else -1.0
+    m["min_column_distance_m"] = col if math.isfinite(col) else None
     reasons += why
     clr = math.inf
     for v in vs:

@@ -89,12 +89,15 @@ def _elapsed_msg(t0: float) -> float:
 
 def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
                  launch_enu: FloatArray | None = None, seed: int | None = None,
-                 progress: Progress | None = None) -> Plan:
+                 progress: Progress | None = None, *,
+                 vehicle_ids: list[str] | None = None) -> Plan:
     """Plan a validated multi-vehicle capture mission. See the module docstring.
 
     launch_enu: (n_uavs, 3) metres ENU on the ground, or None for the scene's defaults.
-    seed: None uses ``params.seed``. progress(dict) gets round, coverage, mean_h, elapsed_s,
-    n_views, message. Raises SceneError (bad scene / launch points), PlanningError (no valid plan).
+    seed: None uses ``params.seed``. vehicle_ids: the plan's vehicle ids (default uav1..uavN;
+    the fleet matches plan vehicles to its config by id). progress(dict) gets round, coverage,
+    mean_h, elapsed_s, n_views, message. Raises SceneError (bad scene / launch points),
+    PlanningError (no valid plan).
     """
     from planner.allocation import allocate
     from planner.evaluate import check_plan, plan_metrics
@@ -103,6 +106,9 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
 
     if not 1 <= n_uavs <= 9:
         raise PlanningError(f"the fleet must have 1 to 9 vehicles, got {n_uavs}")
+    ids = [f"uav{i + 1}" for i in range(n_uavs)] if vehicle_ids is None else list(vehicle_ids)
+    if len(ids) != n_uavs or len(set(ids)) != n_uavs:
+        raise PlanningError(f"vehicle_ids: expected {n_uavs} distinct ids, got {ids}")
     seed = params.seed if seed is None else int(seed)
     params = params.model_copy(update={"seed": seed})
     sp = params.search
@@ -121,8 +127,8 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     launch = launch_points(scene, n_uavs, launch_enu)
     tracks: list[Track] = []
     for i in range(n_uavs):
-        start = safe_start(prep, launch, i)
-        tracks.append(Track(vid=f"uav{i + 1}", launch=launch[i].copy(), start=start,
+        start = safe_start(prep, launch, i, ids)
+        tracks.append(Track(vid=ids[i], launch=launch[i].copy(), start=start,
                             pos=start.copy()))
     keepouts = [Keepout(t.launch[:2].copy(), float(t.launch[2]) - 1.0,
                         float(t.start[2])) for t in tracks]

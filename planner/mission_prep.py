@@ -110,11 +110,13 @@ def prepare(scene: Scene, params: PlannerParams) -> Prepared:
     return Prepared(scene, params, samples, space, cands, camera, vis, recon, search, c_ref)
 
 
-def safe_start(prep: Prepared, launch: FloatArray, i: int) -> FloatArray:
+def safe_start(prep: Prepared, launch: FloatArray, i: int,
+               ids: list[str] | None = None) -> FloatArray:
     """Start point of vehicle i (at rest, ``start_alt_m + i * launch_stagger_m`` above its launch
     point), after checking the launch point and the column up to it. Raises SceneError."""
     sf = prep.params.safety
-    vid = f"uav{i + 1}"
+    name = ids if ids is not None else [f"uav{k + 1}" for k in range(len(launch))]
+    vid = name[i]
     p = np.asarray(launch[i], dtype=np.float64)
     start = p + np.array([0.0, 0.0, sf.start_alt_m + i * sf.launch_stagger_m])
     b = prep.scene.bounds_m
@@ -136,6 +138,6 @@ def safe_start(prep: Prepared, launch: FloatArray, i: int) -> FloatArray:
     for j in range(i):
         dxy = float(np.linalg.norm(launch[j, :2] - p[:2]))
         if dxy < sf.d_safe_m + 1.0:
-            raise SceneError(f"launch points of uav{j + 1} and {vid} are {dxy:.1f} m apart; they "
+            raise SceneError(f"launch points of {name[j]} and {vid} are {dxy:.1f} m apart; they "
                              f"must be at least d_safe + 1 = {sf.d_safe_m + 1:g} m apart")
     return start

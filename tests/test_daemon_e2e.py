@@ -15,6 +15,8 @@ from pathlib import Path
 
 import pytest
 from daemon_helpers import (
+    alive,
+    children_of,
     daemon_config,
     demo_launch_points,
     free_tcp_port,
@@ -156,6 +158,9 @@ def test_sigkill_mid_flight_then_restart(tmp_path: Path) -> None:
             start_flying(c, tr)
             time.sleep(2.0)
             mt = c.status()["mission_time_s"]
+            assert d.proc is not None
+            workers = children_of(d.proc.pid)  # the planning worker process
+            assert workers, "no planning worker process"
             d.signal(signal.SIGKILL)
             t_kill = time.monotonic()
             d.wait(10)
@@ -166,6 +171,8 @@ def test_sigkill_mid_flight_then_restart(tmp_path: Path) -> None:
                           if k.endswith("alive/daemon") and not alive)
             assert t_gone - t_kill < 6.0  # bench: within 3 s with lease 2000 ms
             assert wait_until(lambda: c.vehicles_alive(0.3) == [], 5)
+            # the planning worker does not outlive its daemon
+            assert wait_until(lambda: not any(alive(p) for p in workers), 5), workers
         # the vehicles hold on their own (offboard loss failsafe), still in the air
         assert wait_until(lambda: all(sim.vehicle(k + 1).true_state().mode.name in
                                       ("HOLD", "LOITER", "AUTO_LOITER")

@@ -27,7 +27,8 @@ from planner.frames import wrap_angle_rad
 from planner.params import PlannerParams, VehicleLimits
 from planner.search import StartState
 from planner.search_support import Timeline, stop_segments
-from planner.trajectory import PiecewiseQuintic, hold, normalised_energy
+from planner.trajectory import PiecewiseQuintic, normalised_energy
+from planner.trajectory import hold as hold_at
 
 FloatArray = NDArray[np.float64]
 
@@ -111,7 +112,7 @@ class Track:
         """The xyz segments with the heading row (see the module docstring). A vehicle that got
         nothing to do hovers at its start point for 1 s."""
         if not self.T:
-            return hold(self.start, 0.0, 1.0)
+            return hold_at(self.start, 0.0, 1.0)
         c = np.zeros((len(self.T), 4, 6))
         c[:, :3, :] = np.asarray(self.coeffs)
         hold = next((float(r[0]) for r in self.yaw_rows if r is not None), None)

@@ -428,7 +428,8 @@ class DemoRun:
                  + (f": {st.get('last_error')}" if st.get("last_error") else ""))
         if not wait_until(lambda: (md / "summary.json").exists(), 30.0):
             self.say("no summary.json after 30 s", "bold red")
-        if not wait_until(lambda: (md / REPORT_PNG).exists(), 3.0):
+        # The daemon writes the report after the final state (report.html last).
+        if not wait_until(lambda: (md / REPORT_HTML).exists(), 60.0):
             build_report(md)
         self.report = md / REPORT_PNG
         data = load_mission(md)

@@ -342,6 +342,20 @@ class MissionOps:
             # finds the summary on disk. The vehicles stay connected (telemetry and liveliness
             # go on) until the next mission or the daemon's exit closes them.
             self._sm_event(ev, reason)
+        # Reached only when the flight was not cancelled: the report (report.png/html) comes
+        # after the final state, so LANDED is shown as soon as it is true.
+        await self._write_report(mlog.directory)
+
+    async def _write_report(self, directory: Path) -> None:
+        from daemon.report import build_report
+
+        try:
+            png = await asyncio.to_thread(build_report, directory)
+        except Exception as err:  # a report never fails a landed mission
+            log.warning("mission report failed: %s", err)
+            self._event("report", f"mission report failed: {err}", level="warning")
+            return
+        self._event("report", f"report {png}", data={"path": str(png)})
 
     async def _close_mission(self) -> None:
         """Release the last mission's vehicle connections (MAVSDK) and liveliness tokens."""

@@ -166,3 +166,12 @@ def test_oblique_baseline_plan(tmp_path):
     pitches = {round(math.degrees(c.gimbal_pitch_rad)) for v in back.vehicles
                for c in v.captures}
     assert pitches == {-90, -45}
+
+
+def test_more_vehicles_than_tasks_still_gives_a_valid_plan():
+    # nine vehicles, one round on the small demo: some get no task and just hover at the start
+    plan = plan_mission(demo_scene(), small_params(max_rounds=1), 9, None, 0, None,
+                        vehicle_ids=[f"v{i}" for i in range(9)])
+    assert [v.id for v in plan.vehicles] == [f"v{i}" for i in range(9)]
+    assert plan.metrics["valid"], plan.metrics["reasons"]
+    assert plan.metrics["min_separation_m"] >= plan.planner_params().safety.d_safe_m

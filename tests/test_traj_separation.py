@@ -113,8 +113,8 @@ def test_clearance_checks_its_function() -> None:
 
 
 def test_bernstein_bound_never_exceeds_the_polynomial_minimum() -> None:
-    from planner.separation import _MONO_TO_BERN
     from planner.polynomials import poly_max_unit
+    from planner.separation import _MONO_TO_BERN
 
     rng = np.random.default_rng(9)
     c = rng.normal(size=(200, 11)) * rng.uniform(0.1, 100, (200, 1))

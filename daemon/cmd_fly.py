@@ -122,6 +122,7 @@ async def _fly(mission: FleetMission, recorder: MissionRecorder) -> int:
         print("reconfleet fly: interrupted before takeoff", file=sys.stderr)
         return 130
     assert result is not None
+    await _write_report(recorder.dir)
     ok = result.success
     print(f"reconfleet fly: {'OK' if ok else 'NOT COMPLETE'}: phase {result.phase}, "
           f"landed {sum(result.landed.values())}/{len(result.landed)}, captures "
@@ -130,6 +131,17 @@ async def _fly(mission: FleetMission, recorder: MissionRecorder) -> int:
           + ", ".join(f"{k} {v:.2f} m" for k, v in result.tracking_rms_m.items())
           + f"; summary in {recorder.dir / 'summary.json'}", file=sys.stderr)
     return 0 if ok else 1
+
+
+async def _write_report(mission_dir: Path) -> None:
+    from daemon.report import build_report
+
+    try:
+        png = await asyncio.to_thread(build_report, mission_dir)
+    except Exception as err:  # a report never fails a flown mission
+        log.warning("mission report failed: %s", err)
+        return
+    print(f"reconfleet fly: report {png}", file=sys.stderr)
 
 
 async def _guard(coro: Any) -> None:

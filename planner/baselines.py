@@ -39,6 +39,7 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from planner.errors import PlanningError
+from planner.evaluate import scene_reload_args
 from planner.frames import wrap_angle_rad
 from planner.params import PlannerParams
 from planner.planfile import Capture, Plan, VehiclePlan, plan_params_dict
@@ -126,7 +127,7 @@ def _finish(scene: Scene, params: PlannerParams, launch: FloatArray, pieces: lis
         vehicles.append(VehiclePlan(f"uav{i + 1}", launch[i].copy(), tr, caps))
     plan = Plan(origin=scene.origin, scene_path=scene.source, scene_sha256=scene.sha256,
                 params=plan_params_dict(params, n_uavs=n, launch_enu=launch.tolist(),
-                                        baseline=kind, scene_ground_z_m=scene.ground_z_m),
+                                        baseline=kind, **scene_reload_args(scene)),
                 vehicles=vehicles, metrics={}, scene_name=scene.name)
     _, _, _, recon = build_recon(scene, params)
     for v in vehicles:

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.errors import PlannerError
-from planner.params import PlannerParams
+from planner.params import GeoOrigin, PlannerParams
 from planner.planfile import Plan
 from planner.scene import Scene
 
@@ -39,6 +39,16 @@ def plan_params(plan: Plan) -> PlannerParams:
     return plan.planner_params()
 
 
+def scene_reload_args(scene: Scene) -> dict[str, Any]:
+    """What a plan records so that ``scene_of_plan`` reloads a mesh file in the same frame: the
+    origin and ground height as given to ``load_scene`` (before any shift it applied), and the
+    ground height after loading (for reference)."""
+    lo = scene.load_origin
+    return {"scene_ground_z_m": scene.ground_z_m,
+            "scene_load_origin": lo.model_dump() if lo is not None else None,
+            "scene_load_ground_z_m": scene.load_ground_z_m}
+
+
 def scene_of_plan(plan: Plan, params: PlannerParams) -> Scene:
     """Rebuild the plan's scene and check its sha256. Raises PlannerError."""
     from planner.scenes import SCENE_NAMES, build_scene
@@ -46,8 +56,11 @@ def scene_of_plan(plan: Plan, params: PlannerParams) -> Scene:
     if plan.scene_path:
         from planner.mesh_io import load_scene
 
-        gz = plan.params.get("derived", {}).get("scene_ground_z_m")
-        scene = load_scene(plan.scene_path, plan.origin, gz, params.scene_limits)
+        derived = plan.params.get("derived", {})
+        lo = derived.get("scene_load_origin")
+        origin = GeoOrigin.model_validate(lo) if lo else plan.origin
+        scene = load_scene(plan.scene_path, origin, derived.get("scene_load_ground_z_m"),
+                           params.scene_limits)
     elif plan.scene_name in SCENE_NAMES:
         scene = build_scene(plan.scene_name, plan.origin)
     else:

@@ -43,6 +43,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.errors import PlanningError, SceneError
+from planner.evaluate import scene_reload_args
 from planner.mission_track import Track
 from planner.params import PlannerParams
 from planner.planfile import Capture, Plan, VehiclePlan, plan_params_dict
@@ -218,7 +219,7 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
                 params=plan_params_dict(
                     params, n_uavs=n_uavs, launch_enu=launch.tolist(), d_ext_m=search.d_ext,
                     r_neib_m=search.r_neib, c_ref=prep.c_ref, j_ref=reference_jerk_energy(
-                        params.limits), scene_ground_z_m=scene.ground_z_m),
+                        params.limits), **scene_reload_args(scene)),
                 vehicles=vehicles, metrics={}, scene_name=scene.name)
     problems = check_plan(plan, params, prep.space.clearance_m, prep.space.error_bound_m)
     if problems:

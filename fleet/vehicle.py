@@ -20,6 +20,7 @@ Design (see /work/shared/reference/px4-mavsdk.md):
 from __future__ import annotations
 
 import asyncio
+import atexit
 import concurrent.futures
 import contextlib
 import logging
@@ -53,6 +54,27 @@ Listener = Callable[[str, str, Any], None]  # (vehicle_id, stream, value), on th
 
 _mavsdk_log = logging.getLogger("mavsdk")
 _log_routed = False
+
+
+# Every Mavsdk instance is kept alive here until its vehicle closes it. mavsdk's __del__ destroys
+# the native instance from the garbage collector, at an arbitrary point of another thread's work,
+# which can abort the process; so an instance is never left to the collector: one whose owner
+# forgot to close it is destroyed explicitly at interpreter exit instead.
+_LIVE_MAVSDK: set[Any] = set()
+
+
+def _new_mavsdk(cfg: Any) -> Any:
+    m = Mavsdk(cfg)
+    _LIVE_MAVSDK.add(m)
+    return m
+
+
+@atexit.register
+def _destroy_leftover_mavsdk() -> None:
+    for m in list(_LIVE_MAVSDK):
+        with contextlib.suppress(Exception):
+            m.destroy()
+    _LIVE_MAVSDK.clear()
 
 
 def route_mavsdk_logs() -> None:
@@ -111,11 +133,19 @@ class Vehicle:
 
     # --- connection ----------------------------------------------------------------------
     async def connect(self, timeout_s: float | None = None) -> None:
+        """Connect and subscribe; on any failure the MAVSDK instance is released again."""
+        try:
+            await self._connect(timeout_s)
+        except BaseException:
+            await self.close()
+            raise
+
+    async def _connect(self, timeout_s: float | None) -> None:
         timeout = self.tol.connect_timeout_s if timeout_s is None else timeout_s
         self._loop = asyncio.get_running_loop()
         route_mavsdk_logs()
         cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-        self._mavsdk = Mavsdk(cfg)
+        self._mavsdk = _new_mavsdk(cfg)
         try:
             await self._mavsdk.add_any_connection(self.config.url)
         except Exception as err:
@@ -202,6 +232,7 @@ class Vehicle:
         if m is not None:
             with contextlib.suppress(Exception):
                 await asyncio.get_running_loop().run_in_executor(None, m.destroy)
+            _LIVE_MAVSDK.discard(m)
 
     # --- latest values -------------------------------------------------------------------
     def latest(self, name: str) -> Any:

@@ -78,18 +78,22 @@ async def connect(base_port: int, n: int, timeout_s: float = 10.0) -> tuple[Any,
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 
     m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-    for i in range(n):
-        await m.add_any_connection(f"udpin://127.0.0.1:{base_port + i}")
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        systems = await m.get_systems()
-        by_id = {}
-        for s in systems:
-            by_id[await s.get_system_id()] = s
-        if len(by_id) >= n:
-            return m, by_id
-        await asyncio.sleep(0.1)
-    raise TimeoutError(f"only {len(by_id)} of {n} systems discovered")
+    try:
+        for i in range(n):
+            await m.add_any_connection(f"udpin://127.0.0.1:{base_port + i}")
+        deadline = time.monotonic() + timeout_s
+        by_id: dict[int, Any] = {}
+        while time.monotonic() < deadline:
+            by_id = {}
+            for s in await m.get_systems():
+                by_id[await s.get_system_id()] = s
+            if len(by_id) >= n:
+                return m, by_id
+            await asyncio.sleep(0.1)
+        raise TimeoutError(f"only {len(by_id)} of {n} systems discovered")
+    except BaseException:
+        m.destroy()  # never leave a Mavsdk to the garbage collector (it can abort the process)
+        raise
 
 
 async def wait_for(predicate: Any, timeout_s: float, what: str, every_s: float = 0.1) -> Any:

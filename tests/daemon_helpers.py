@@ -16,7 +16,6 @@ import contextlib
 import math
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -27,37 +26,10 @@ from typing import Any
 import numpy as np
 import yaml
 
+from daemon.demo import free_tcp_port, free_udp_base  # noqa: F401
+
 REPO = Path(__file__).resolve().parents[1]
 PY = sys.executable
-
-
-def free_tcp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def free_udp_base(n: int) -> int:
-    """A base port with n consecutive free UDP ports on 127.0.0.1."""
-    for _ in range(200):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("127.0.0.1", 0))
-            base = int(s.getsockname()[1])
-        if base + n >= 65000:
-            continue
-        socks = []
-        try:
-            for i in range(n):
-                u = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(u)
-                u.bind(("127.0.0.1", base + i))
-            return base
-        except OSError:
-            continue
-        finally:
-            for u in socks:
-                u.close()
-    raise RuntimeError("no free UDP port range")
 
 
 LAUNCH_SPACING_M = 25.0

@@ -17,12 +17,13 @@ import subprocess
 import sys
 import termios
 import threading
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
+
+from daemon.demo import wait_until
 
 REPO = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
@@ -103,15 +104,6 @@ def sim_fleet(n: int, udp_base: int) -> Any:
     from planner.params import GeoOrigin
 
     return SimFleet(sim_specs_for(launch_points(n), GeoOrigin()), base_port=udp_base)
-
-
-def wait_until(cond: Any, timeout_s: float, step_s: float = 0.1) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(step_s)
-    return bool(cond())
 
 
 def processes_mentioning(text: str) -> list[int]:

@@ -29,6 +29,7 @@ import asyncio
 import contextlib
 import logging
 import math
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -490,9 +491,11 @@ class FleetMission:
             if self.recorder is None:
                 continue
             snap = self.snapshot()
+            t_unix = time.time()  # wall-clock stamp of the record (reports plot against it)
             for vid, vs in snap["vehicles"].items():
                 self.recorder.telemetry({"vehicle_id": vid, "t_s": snap["mission_time_s"],
-                                         "phase": snap["phase"], **vs})
+                                         "t_unix": round(t_unix, 3), "phase": snap["phase"],
+                                         **vs})
 
     async def _reenter_offboard(self, vids: list[str]) -> None:
         """Stream the current position first, then OFFBOARD (vehicles we put in Hold)."""

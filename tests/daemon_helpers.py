@@ -186,19 +186,35 @@ def running_daemon(config: Path, log_path: Path,
         d.stop()
 
 
-def children_of(pid: int) -> list[int]:
-    """Child process ids of ``pid`` (Linux /proc)."""
-    out = []
+def live_processes() -> Iterator[tuple[int, list[str], str]]:
+    """(pid, /proc stat fields after the command name, command line) of every process that is
+    not a zombie (Linux /proc). Fields: [state, ppid, pgrp, ...]."""
     for d in Path("/proc").iterdir():
         if not d.name.isdigit():
             continue
         try:
             stat = (d / "stat").read_text()
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
         except OSError:
             continue
-        if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
-            out.append(int(d.name))
-    return out
+        fields = stat[stat.rindex(")") + 2:].split()
+        if fields and fields[0] != "Z":
+            yield int(d.name), fields, cmd
+
+
+def children_of(pid: int) -> list[int]:
+    """Child process ids of ``pid`` (live ones)."""
+    return [p for p, fields, _ in live_processes() if int(fields[1]) == pid]
+
+
+def processes_mentioning(text: str) -> list[int]:
+    """Pids of live processes whose command line contains ``text``."""
+    return [p for p, _, cmd in live_processes() if text in cmd]
+
+
+def processes_in_group(pgid: int) -> list[int]:
+    """Pids of live processes in process group ``pgid``."""
+    return [p for p, fields, _ in live_processes() if int(fields[2]) == pgid]
 
 
 def alive(pid: int) -> bool:

@@ -106,38 +106,6 @@ def sim_fleet(n: int, udp_base: int) -> Any:
     return SimFleet(sim_specs_for(launch_points(n), GeoOrigin()), base_port=udp_base)
 
 
-def processes_mentioning(text: str) -> list[int]:
-    """Pids of live processes whose command line contains ``text`` (not zombies)."""
-    out = []
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-            stat = (d / "stat").read_text()
-        except OSError:
-            continue
-        if text in cmd and ") Z " not in stat:
-            out.append(int(d.name))
-    return out
-
-
-def processes_in_group(pgid: int) -> list[int]:
-    """Pids of live processes in process group ``pgid`` (not zombies)."""
-    out = []
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            stat = (d / "stat").read_text()
-        except OSError:
-            continue
-        fields = stat[stat.rindex(")") + 2:].split()
-        if fields[0] != "Z" and int(fields[2]) == pgid:
-            out.append(int(d.name))
-    return out
-
-
 class PtyProcess:
     """A command on a pseudo-terminal of a given size; everything it writes is collected and
     readable as plain text (ANSI control sequences removed)."""

@@ -11,14 +11,8 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from ops_helpers import (
-    PY,
-    REPO,
-    child_env,
-    processes_in_group,
-    processes_mentioning,
-    wait_until,
-)
+from daemon_helpers import processes_in_group, processes_mentioning
+from ops_helpers import PY, REPO, child_env, wait_until
 
 
 def _mission_dir(out: Path) -> Path:

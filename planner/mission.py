@@ -26,9 +26,12 @@
    (planner.evaluate.check_plan): a plan that breaks d_safe, d_clear or a limit raises
    PlanningError, it is never returned.
 
-Launch columns: every vehicle's column (from the ground to its start altitude) is a keep-out
-cylinder of radius d_safe for the other vehicles during the whole mission, so take-offs, hovers
-after a vehicle's end, and landings cannot meet another vehicle.
+Separation: every check in the loop and the return legs keeps the planned separation
+(``SafetyParams.planned_separation_m`` = d_safe + the monitor's pause margin, 8 m by default);
+the final validation still only requires d_safe. Launch columns: every vehicle's column (from the
+ground to its start altitude) is a keep-out cylinder of that radius for the other vehicles
+during the whole mission, so take-offs, hovers after a vehicle's end, and landings cannot meet
+another vehicle.
 """
 
 from __future__ import annotations

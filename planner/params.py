@@ -206,11 +206,25 @@ class SafetyParams(_Model):
     separation_margin_m: float = Field(
         2.0, ge=0, description="monitor pauses below d_safe+this"
     )
+    # The planner plans d_safe + max(plan_separation_margin_m, separation_margin_m) (property
+    # planned_separation_m) so that a nominal flight never trips the monitor's pause: the extra
+    # 1 m over the monitor's margin covers tracking error (RMS 0.25 m in bench_fleet) and the
+    # monitor's 2 s straight-line closest-approach prediction on curving paths. A plan is still
+    # *valid* down to d_safe (planner.evaluate); the search and the return legs keep the margin.
+    plan_separation_margin_m: float = Field(
+        3.0, ge=0, description="planned separation >= d_safe + this (never below the monitor's "
+        "separation_margin_m)")
     prediction_horizon_s: float = Field(2.0, ge=0)
     fence_distance_m: float = Field(8.0, gt=0, description="path-deviation fence")
     fence_time_s: float = Field(2.0, ge=0)
     launch_stagger_m: float = Field(3.0, ge=0, description="start altitude step between vehicles")
     start_alt_m: float = Field(10.0, gt=0, description="start altitude of the first vehicle")
+
+    @property
+    def planned_separation_m(self) -> float:
+        """Separation the planner keeps between vehicles (and from launch columns): d_safe plus
+        the larger of ``plan_separation_margin_m`` and the monitor's ``separation_margin_m``."""
+        return self.d_safe_m + max(self.plan_separation_margin_m, self.separation_margin_m)
 
 
 class SceneLimits(_Model):

@@ -14,8 +14,10 @@ most ``neighbours_k`` candidates nearest v_ext within r_neib (cKDTree), not clos
 the radius grows x1.5, up to 3 times; still none: a direct transit leg (no capture) of up to
 2 d_ext towards the task is tried; if that is unsafe the node is a dead end. A neighbour whose
 extended trajectory L_neib breaks a limit, comes closer than d_clear to the mesh (fast clearance
-minus its error bound and a sampling margin), or closer than d_safe (+ sampling margin) to another
-vehicle at the same time or to another vehicle's launch column, or from whose end state the
+minus its error bound and a sampling margin), or closer than the planned separation
+(``SafetyParams.planned_separation_m``: d_safe plus the flight monitor's pause margin, so that a
+nominal flight never pauses; + a sampling margin) to another vehicle at the same time or to
+another vehicle's launch column, or from whose end state the
 vehicle could not brake to rest safely (``search_support.stop_segments``: so a search never ends
 in a dead end), is EXCLUDED (rho2 = inf means
 "never chosen", not a multiplication: W can be negative).
@@ -150,7 +152,8 @@ class SafetyChecker:
         self.clearance_fn = clearance_fn
         self.err = float(clearance_error_m)
         self.d_clear = params.safety.d_clear_m
-        self.d_safe = params.safety.d_safe_m
+        # planned separation: d_safe + margin (params.SafetyParams.planned_separation_m)
+        self.d_safe = params.safety.planned_separation_m
         lim = params.limits
         self.v_max = math.hypot(lim.v_xy_mps, max(lim.v_up_mps, lim.v_down_mps))
         self.spacing = sample_spacing_m

@@ -29,6 +29,8 @@ def test_demo_plan_for_three_vehicles_is_valid():
     trs = [v.trajectory for v in plan.vehicles]
     d, _, _, _ = min_separation_fleet(trs)
     assert d >= sf.d_safe_m
+    # the planner keeps the flight monitor's pause margin too (SafetyParams.planned_separation_m)
+    assert d >= sf.planned_separation_m
     space = safe_space(demo_scene(), params)
     for i, v in enumerate(plan.vehicles):
         tr = v.trajectory
@@ -175,3 +177,15 @@ def test_more_vehicles_than_tasks_still_gives_a_valid_plan():
     assert [v.id for v in plan.vehicles] == [f"v{i}" for i in range(9)]
     assert plan.metrics["valid"], plan.metrics["reasons"]
     assert plan.metrics["min_separation_m"] >= plan.planner_params().safety.d_safe_m
+
+
+def test_planned_separation_includes_the_monitor_margin():
+    from planner.params import SafetyParams
+
+    sf = SafetyParams()
+    assert sf.planned_separation_m >= sf.d_safe_m + sf.separation_margin_m
+    # never below the monitor's pause threshold, whichever margin is larger
+    big = SafetyParams(separation_margin_m=4.0, plan_separation_margin_m=1.0)
+    assert big.planned_separation_m == pytest.approx(big.d_safe_m + 4.0)
+    assert SafetyParams(plan_separation_margin_m=0.0, separation_margin_m=0.0
+                        ).planned_separation_m == pytest.approx(sf.d_safe_m)

@@ -9,7 +9,9 @@ disarmed on the ground.
 
 Concurrency: one TaskGroup for the lifetime of ``run()`` holds the setpoint loop, the safety
 monitor, the telemetry logger and every camera action; cancelling ``run()`` cancels them all (and
-holds every airborne vehicle). The dead-man thread watches the setpoint loop.
+holds every airborne vehicle). The dead-man thread watches the setpoint loop. What it watches
+while flying (monitor and telemetry loops) is in ``fleet.flight_watch``; the phases (connection
+included) in ``fleet.flight_phases``.
 
 Commands (same loop, while ``run()`` runs): ``pause()`` / ``resume()`` (clock ramps), ``await
 hold()`` (pause, then PX4 Hold), ``await abort()`` (Hold now, then planned return and land),
@@ -28,25 +30,24 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import math
-import time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
+from fleet import flight_watch
 from fleet.captures import CameraControl, CaptureScheduler
 from fleet.clock import Clock
 from fleet.config import FleetConfig, VehicleConfig
 from fleet.deadman import DeadMan
-from fleet.errors import CommandFailed, ConnectionFailed, FleetError
-from fleet.flight_phases import MANUAL_MODES, build_return_legs
+from fleet.errors import CommandFailed, FleetError
+from fleet.flight_phases import MANUAL_MODES, build_return_legs, connect_fleet
 from fleet.flight_types import FlightEvent, FlightResult, TrackingStats, match_vehicles
-from fleet.monitor import MonitorEvent, SafetyMonitor, VehicleSample
+from fleet.monitor import SafetyMonitor, VehicleSample
 from fleet.preflight import preflight as run_preflight
 from fleet.records import MissionRecorder
 from fleet.setpoints import SetpointGenerator, Trajectory
-from fleet.vehicle import Vehicle, ensure_thread_pool
+from fleet.vehicle import Vehicle
 from planner.params import FlightTolerances, SafetyParams
 
 log = logging.getLogger(__name__)
@@ -151,43 +152,7 @@ class FleetMission:
     # --- connect / preflight -------------------------------------------------------------
     async def connect(self) -> None:
         """Connect every vehicle (in parallel); ``ConnectionFailed`` names the ones missing."""
-        self._loop = asyncio.get_running_loop()
-        ensure_thread_pool(self.tol.thread_pool_size)
-        self.set_phase("connecting")
-        vs = list(self.vehicles.values())
-        res = await asyncio.gather(*(v.connect() for v in vs), return_exceptions=True)
-        errs = [(v, r) for v, r in zip(vs, res, strict=True) if isinstance(r, BaseException)]
-        if errs:
-            self.set_phase("failed")
-            for v, r in errs:
-                self.emit("connection_failed", str(r), v.id, logging.ERROR)
-            first = errs[0][1]
-            if len(errs) == 1 and isinstance(first, FleetError):
-                raise first
-            names = ", ".join(v.id for v, _ in errs)
-            raise ConnectionFailed(f"vehicles {names} did not connect: "
-                                   + "; ".join(str(r) for _, r in errs))
-        for v in vs:
-            v.add_listener(self._on_telemetry_change)
-        try:
-            await asyncio.gather(*(v.wait_healthy() for v in vs))
-            await asyncio.gather(*(v.read_origin(self.plan.origin) for v in vs))
-        except FleetError as err:
-            self.set_phase("failed")
-            self.emit("connection_failed", str(err), err.vehicle_id, logging.ERROR)
-            raise
-        for v in vs:
-            assert v.frame is not None
-            self.generators[v.id] = SetpointGenerator(v.id, self.vplans[v.id].trajectory,
-                                                      v.frame)
-            self.cameras[v.id] = CameraControl(v)
-        await asyncio.gather(*(c.setup() for c in self.cameras.values()))
-        for vid, cam in self.cameras.items():
-            if cam.virtual and self.captures.per_vehicle[vid].captures:
-                self.emit("virtual_camera", f"no camera ({cam.reason}): captures will be "
-                          "recorded as virtual", vid, logging.WARNING)
-        self.emit("connected", f"connected {len(vs)} vehicles", origins={
-            v.id: v.origin.model_dump() if v.origin else None for v in vs})
+        await connect_fleet(self)
 
     async def preflight(self) -> None:
         self.set_phase("preflight")
@@ -399,103 +364,19 @@ class FleetMission:
             self.emit("capture_failed", f"capture {k}: {err!r}", vid, logging.WARNING)
 
     def samples(self) -> dict[str, VehicleSample]:
-        out: dict[str, VehicleSample] = {}
-        for vid, v in self.vehicles.items():
-            pv = v.pos_vel_enu()
-            if pv is None:
-                continue
-            fresh = v.age_s("position_velocity_ned") < self.tol.heartbeat_timeout_s
-            out[vid] = VehicleSample(vid, pv[0], pv[1], v.link_ok, v.gps_ok,
-                                     v.battery_pct if math.isfinite(v.battery_pct) else 100.0,
-                                     v.flight_mode, v.in_air, fresh)
-        return out
+        return flight_watch.samples(self)
 
     def planned_now(self) -> dict[str, np.ndarray]:
-        out: dict[str, np.ndarray] = {}
-        st = self.clock.state()
-        rst = self.return_clock.state() if self.return_clock else None
-        for vid, mode in self.stream.items():
-            if mode == "plan":
-                out[vid] = self.generators[vid].trajectory.position(
-                    min(max(st.tau_s, 0.0), self.generators[vid].trajectory.duration_s))
-            elif mode == "return" and rst is not None:
-                out[vid] = self.return_paths[vid].position(rst.tau_s)
-            elif mode == "hover":
-                out[vid] = self.hover_enu[vid]
-        return out
+        return flight_watch.planned_now(self)
 
     def planned_separation(self, n: int = 9) -> dict[tuple[str, str], float]:
-        """Per pair (sorted ids) of vehicles both on a planned path (plan or return legs), the
-        plan's own minimum distance over the next ``prediction_horizon_s`` of path time."""
-        paths: dict[str, tuple[Trajectory, float]] = {}
-        st = self.clock.state()
-        rst = self.return_clock.state() if self.return_clock else None
-        for vid, mode in self.stream.items():
-            if mode == "plan" and self.clock.started:
-                paths[vid] = (self.generators[vid].trajectory, st.tau_s)
-            elif mode == "return" and rst is not None:
-                paths[vid] = (self.return_paths[vid], rst.tau_s)
-        if len(paths) < 2:
-            return {}
-        ds = np.linspace(0.0, self.safety.prediction_horizon_s, n)
-        pts: dict[str, np.ndarray] = {}
-        for vid, (traj, tau) in paths.items():
-            ts = np.clip(tau + ds, 0.0, traj.duration_s)
-            pts[vid] = np.array([traj.position(float(t)) for t in ts])
-        out: dict[tuple[str, str], float] = {}
-        ids = sorted(pts)
-        for i, a in enumerate(ids):
-            for b in ids[i + 1:]:
-                out[(a, b)] = float(np.min(np.linalg.norm(pts[a] - pts[b], axis=1)))
-        return out
+        return flight_watch.planned_separation(self, n)
 
     async def _monitor_loop(self) -> None:
-        period = 1.0 / self.tol.monitor_rate_hz
-        while True:
-            await asyncio.sleep(period)
-            now = self.clock.now_s()
-            for vid in self.ids:
-                self.monitor.expect_offboard[vid] = self.stream[vid] is not None \
-                    and vid in self.offboard_ok
-            samples = self.samples()
-            planned = self.planned_now()
-            fence = {k: p for k, p in planned.items() if self.stream[k] in ("plan", "return")}
-            events = self.monitor.check(self.mission_time_s, samples, fence, now,
-                                        self.planned_separation())
-            for vid, p in planned.items():
-                s = samples.get(vid)
-                if s is not None and self.stream[vid] == "plan" and self.clock.started:
-                    self.tracking[vid].add(float(np.linalg.norm(s.pos_enu - p)))
-            for ev in events:
-                await self._act(ev)
-
-    async def _act(self, ev: MonitorEvent) -> None:
-        vid = ev.vehicles[0] if len(ev.vehicles) == 1 else None
-        lvl = logging.INFO if ev.action == "info" else logging.WARNING
-        self.emit(ev.kind, ev.message, vid, lvl, vehicles=list(ev.vehicles),
-                  action=ev.action, **ev.data)
-        if ev.kind == "left_offboard" and vid is not None:
-            self.ctl_ok[vid] = False  # never forced back to offboard
-            self.stop_stream(vid)
-        if self.phase not in ("executing", "paused", "returning", "takeoff"):
-            return
-        if ev.action == "hold":
-            await self._hold_all(ev.message)
-        elif ev.action == "pause":
-            self.pause(ev.kind)
+        await flight_watch.monitor_loop(self)
 
     async def _telemetry_loop(self) -> None:
-        period = 1.0 / self.tol.telemetry_rate_hz
-        while True:
-            await asyncio.sleep(period)
-            if self.recorder is None:
-                continue
-            snap = self.snapshot()
-            t_unix = time.time()  # wall-clock stamp of the record (reports plot against it)
-            for vid, vs in snap["vehicles"].items():
-                self.recorder.telemetry({"vehicle_id": vid, "t_s": snap["mission_time_s"],
-                                         "t_unix": round(t_unix, 3), "phase": snap["phase"],
-                                         **vs})
+        await flight_watch.telemetry_loop(self)
 
     async def _reenter_offboard(self, vids: list[str]) -> None:
         """Stream the current position first, then OFFBOARD (vehicles we put in Hold)."""

@@ -1,4 +1,4 @@
-"""The phases of ``FleetMission.run()``: takeoff, offboard entry, hover, execute, return, land."""
+"""FleetMission phases: connection, takeoff, offboard entry, hover, execute, return, land."""
 
 from __future__ import annotations
 
@@ -10,9 +10,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from fleet.captures import CameraControl
 from fleet.clock import Clock
-from fleet.errors import CommandFailed, FleetError
+from fleet.errors import CommandFailed, ConnectionFailed, FleetError
 from fleet.setpoints import LegPath, SetpointGenerator, leg_duration_s
+from fleet.vehicle import ensure_thread_pool
 from planner.frames import geodetic_to_enu
 from planner.params import VehicleLimits
 
@@ -296,3 +298,44 @@ def plan_limits(m: FleetMission) -> VehicleLimits:
         return VehicleLimits.model_validate(params.get("limits") or {})
     except Exception:
         return VehicleLimits()
+
+
+async def connect_fleet(m: FleetMission) -> None:
+    """Connect every vehicle (in parallel); ``ConnectionFailed`` names the ones missing."""
+    m._loop = asyncio.get_running_loop()
+    ensure_thread_pool(m.tol.thread_pool_size)
+    m.set_phase("connecting")
+    vs = list(m.vehicles.values())
+    res = await asyncio.gather(*(v.connect() for v in vs), return_exceptions=True)
+    errs = [(v, r) for v, r in zip(vs, res, strict=True) if isinstance(r, BaseException)]
+    if errs:
+        m.set_phase("failed")
+        for v, r in errs:
+            m.emit("connection_failed", str(r), v.id, logging.ERROR)
+        first = errs[0][1]
+        if len(errs) == 1 and isinstance(first, FleetError):
+            raise first
+        names = ", ".join(v.id for v, _ in errs)
+        raise ConnectionFailed(f"vehicles {names} did not connect: "
+                               + "; ".join(str(r) for _, r in errs))
+    for v in vs:
+        v.add_listener(m._on_telemetry_change)
+    try:
+        await asyncio.gather(*(v.wait_healthy() for v in vs))
+        await asyncio.gather(*(v.read_origin(m.plan.origin) for v in vs))
+    except FleetError as err:
+        m.set_phase("failed")
+        m.emit("connection_failed", str(err), err.vehicle_id, logging.ERROR)
+        raise
+    for v in vs:
+        assert v.frame is not None
+        m.generators[v.id] = SetpointGenerator(v.id, m.vplans[v.id].trajectory,
+                                                  v.frame)
+        m.cameras[v.id] = CameraControl(v)
+    await asyncio.gather(*(c.setup() for c in m.cameras.values()))
+    for vid, cam in m.cameras.items():
+        if cam.virtual and m.captures.per_vehicle[vid].captures:
+            m.emit("virtual_camera", f"no camera ({cam.reason}): captures will be "
+                      "recorded as virtual", vid, logging.WARNING)
+    m.emit("connected", f"connected {len(vs)} vehicles", origins={
+        v.id: v.origin.model_dump() if v.origin else None for v in vs})

@@ -8,7 +8,9 @@ CPU account). For each setpoint rate a mission of ``--minutes`` of planned fligh
 drift towards uav2 to measure the separation pause latency, then the fleet lands.
 
 Figures printed (targets from issue 4):
-- setpoint tick lateness p99 <= 5 ms, max <= 50 ms (all ticks of the run);
+- setpoint tick lateness p99 <= 5 ms, max <= 50 ms (all ticks of the run), printed beside the
+  machine's floor: a bare timer at the same rate in another process, measured at the same time
+  (bench/bench_timer.py; on a VM the host's preemption shows there);
 - clock drift: mission time vs CLOCK_MONOTONIC since the clock start (0 by construction: the
   clock is a closed form of absolute time), and setpoint ticks vs the nominal count;
 - tracking error RMS <= 1.0 m (telemetry vs planned position at the monitor rate);
@@ -38,6 +40,8 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench_timer import summary, timer_child  # bench/ is on sys.path: the script directory
 
 from fleet.config import FleetConfig, VehicleConfig
 from fleet.flight import FleetMission
@@ -193,26 +197,37 @@ def main() -> int:
         proc = ctx.Process(target=_sim_child, args=(
             [v.launch_enu.tolist() for v in plan.vehicles], port, child), daemon=True)
         proc.start()
+        floor_parent, floor_child = ctx.Pipe()
+        floor = ctx.Process(target=timer_child, args=(rate, 4.0 * args.minutes * 60.0 + 600.0,
+                                                      floor_child), daemon=True)
         try:
             if not parent.poll(30) or parent.recv() != "ready":
                 raise SystemExit("the simulated fleet did not start")
+            floor.start()
             rows.append(asyncio.run(fly(plan, rate, port, parent)))
         finally:
             parent.send(("stop",))
             proc.join(10)
+            if floor.is_alive():
+                floor_parent.send("stop")
+        f = summary(floor_parent.recv() if floor_parent.poll(10) else [])
+        floor.join(10)
         r = rows[-1]
         print(f"\n== {rate:.0f} Hz, {r['mission_s']:.0f} s executing ==")
         print(f"tick lateness p99 {r['tick_p99_ms']:.2f} ms (<= 5), max {r['tick_max_ms']:.1f} ms "
               f"(<= 50); late {r['late_ticks']}/{r['ticks']}, skipped {r['skipped_ticks']}")
+        print(f"machine floor at the same time (bare timer in another process, no work): "
+              f"p99 {f['p99_ms']:.2f} ms, max {f['max_ms']:.1f} ms, {f['late_pct']:.1f} % of "
+              f"wake-ups later than 5 ms (ours: {100.0 * r['late_ticks'] / r['ticks']:.1f} %)")
         print(f"CPU work per tick p99 {r['work_p99_ms']:.2f} ms, max {r['work_max_ms']:.1f} ms "
-              f"(lateness beyond this is the OS scheduler: load average {r['load_avg']:.1f} "
-              f"on {os.cpu_count()} cores)")
+              f"(load average {r['load_avg']:.1f} on {os.cpu_count()} cores)")
         print(f"clock drift {r['clock_drift_s'] * 1e6:.3f} us; setpoints sent / nominal "
               f"{r['setpoints_per_vehicle_vs_nominal']:.4f}")
         print(f"tracking RMS {r['tracking_rms_m']:.3f} m (<= 1.0), max {r['tracking_max_m']:.2f} m")
         print(f"capture position error p95 {r['capture_p95_m']:.3f} m (<= 1.5), "
               f"{r['captures']} captures")
-        print(f"separation pause latency {r['pause_latency_ms']:.0f} ms (<= 200)")
+        print(f"separation pause latency {r['pause_latency_ms']:.0f} ms (<= 200; negative: the "
+              "monitor acted before the 200 Hz observer saw it)")
         print(f"ground-side CPU {r['cpu_pct']:.1f} % of one core (<= 25 at 20 Hz)")
         print(f"all landed: {r['landed']}")
     return 0

@@ -13,8 +13,8 @@ import numpy as np
 from fleet.captures import CameraControl
 from fleet.clock import Clock
 from fleet.errors import CommandFailed, ConnectionFailed, FleetError
+from fleet.mavsdk_runtime import ensure_thread_pool
 from fleet.setpoints import LegPath, SetpointGenerator, leg_duration_s
-from fleet.vehicle import ensure_thread_pool
 from planner.frames import geodetic_to_enu
 from planner.params import VehicleLimits
 

@@ -13,15 +13,14 @@ Design (see /work/shared/reference/px4-mavsdk.md):
 - Link watch: the time of the last HEARTBEAT from the vehicle (MAVLink-direct subscription),
   "lost" after ``heartbeat_timeout_s`` (1.5 s).
 - Blocking MAVSDK calls (commands, parameters) run in the loop's default executor (sized by
-  ``ensure_thread_pool``); offboard setpoints are sent directly (the call only queues a message).
+  ``fleet.mavsdk_runtime.ensure_thread_pool``); offboard setpoints are sent directly (the call
+  only queues a message). Instances are created and released through ``fleet.mavsdk_runtime``.
 - Every subscription is released in ``close()`` (called from ``finally`` by the owner).
 """
 
 from __future__ import annotations
 
 import asyncio
-import atexit
-import concurrent.futures
 import contextlib
 import logging
 import math
@@ -39,6 +38,7 @@ from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
 
 from fleet.config import VehicleConfig
 from fleet.errors import CommandFailed, ConnectionFailed, FleetError
+from fleet.mavsdk_runtime import forget_mavsdk, new_mavsdk, route_mavsdk_logs
 from fleet.setpoints import Setpoint
 from planner.frames import VehicleFrame
 from planner.params import FlightTolerances, GeoOrigin
@@ -50,60 +50,6 @@ STREAMS = ("position", "position_velocity_ned", "heading", "battery", "flight_mo
            "health", "armed", "in_air", "landed_state", "status_text", "home")
 DISCRETE = frozenset({"flight_mode", "armed", "landed_state", "status_text", "in_air"})
 Listener = Callable[[str, str, Any], None]  # (vehicle_id, stream, value), on the event loop
-
-
-_mavsdk_log = logging.getLogger("mavsdk")
-_log_routed = False
-
-
-# Every Mavsdk instance is kept alive here until its vehicle closes it. mavsdk's __del__ destroys
-# the native instance from the garbage collector, at an arbitrary point of another thread's work,
-# which can abort the process; so an instance is never left to the collector: one whose owner
-# forgot to close it is destroyed explicitly at interpreter exit instead.
-_LIVE_MAVSDK: set[Any] = set()
-
-
-def _new_mavsdk(cfg: Any) -> Any:
-    m = Mavsdk(cfg)
-    _LIVE_MAVSDK.add(m)
-    return m
-
-
-@atexit.register
-def _destroy_leftover_mavsdk() -> None:
-    for m in list(_LIVE_MAVSDK):
-        with contextlib.suppress(Exception):
-            m.destroy()
-    _LIVE_MAVSDK.clear()
-
-
-def route_mavsdk_logs() -> None:
-    """Send MAVSDK's own log lines (stdout by default) to the ``mavsdk`` Python logger."""
-    global _log_routed
-    if _log_routed:
-        return
-    from mavsdk.logging import LogLevel, log_subscribe
-
-    levels = {LogLevel.DEBUG: logging.DEBUG, LogLevel.INFO: logging.DEBUG,
-              LogLevel.WARN: logging.WARNING, LogLevel.ERROR: logging.ERROR}
-
-    def cb(level: Any, message: str, file: str | None, line: int) -> bool:
-        _mavsdk_log.log(levels.get(level, logging.INFO), "%s", message)
-        return True
-
-    log_subscribe(cb)
-    _log_routed = True
-
-
-def ensure_thread_pool(size: int) -> None:
-    """Give the running loop a default executor of ``size`` threads (MAVSDK calls block)."""
-    loop = asyncio.get_running_loop()
-    current = getattr(loop, "_default_executor", None)
-    if isinstance(current, concurrent.futures.ThreadPoolExecutor) and \
-            current._max_workers >= size:
-        return
-    loop.set_default_executor(concurrent.futures.ThreadPoolExecutor(
-        max_workers=size, thread_name_prefix="mavsdk"))
 
 
 class Vehicle:
@@ -145,7 +91,7 @@ class Vehicle:
         self._loop = asyncio.get_running_loop()
         route_mavsdk_logs()
         cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-        self._mavsdk = _new_mavsdk(cfg)
+        self._mavsdk = new_mavsdk(cfg)
         try:
             await self._mavsdk.add_any_connection(self.config.url)
         except Exception as err:
@@ -232,7 +178,7 @@ class Vehicle:
         if m is not None:
             with contextlib.suppress(Exception):
                 await asyncio.get_running_loop().run_in_executor(None, m.destroy)
-            _LIVE_MAVSDK.discard(m)
+            forget_mavsdk(m)
 
     # --- latest values -------------------------------------------------------------------
     def latest(self, name: str) -> Any:

@@ -39,6 +39,13 @@ ABLATIONS: dict[str, dict[str, Any]] = {
     "objective: no coverage term (k7 = 0)": {"recon": {"k7": 0.0}},
     "uniform tasks (no RLM)": {"search": {"task_mode": "uniform"}},
     "random task sequences": {"search": {"allocation_mode": "random"}},
+    # our choices where the paper is vague (docs/design-choices.md), each undone alone
+    "ours: no re-timing (time price 0)": {"search": {"time_price_jref_per_s": 0.0}},
+    "ours: no mid-segment captures": {"search": {"mid_captures": False}},
+    "ours: paper's d_ext (7 / 10 m)": {"search": {"d_ext_small_m": 7.0, "d_ext_large_m": 10.0}},
+    "ours: paper's neighbour ball (3D tangent, z scale 1)": {
+        "search": {"level_tangent": False, "neighbour_z_scale": 1.0}},
+    "ours: no balancing (slack None)": {"search": {"balance_slack_s": None}},
 }
 
 

@@ -108,6 +108,16 @@ class Track:
             self.captures.append((self.t_end, self.pos.copy(), y, float(capture[1])))
             self.yaw = float(capture[0])
 
+    def insert_capture(self, t_s: float, pos: FloatArray, yaw_rad: float,
+                       pitch_rad: float) -> None:
+        """A capture inside an existing segment (planner.refit.mid_captures), in time order."""
+        cap = (float(t_s), np.asarray(pos, dtype=np.float64).copy(),
+               float(wrap_angle_rad(yaw_rad)), float(pitch_rad))
+        i = len(self.captures)
+        while i > 0 and self.captures[i - 1][0] > cap[0]:
+            i -= 1
+        self.captures.insert(i, cap)
+
     def trajectory(self) -> PiecewiseQuintic:
         """The xyz segments with the heading row (see the module docstring). A vehicle that got
         nothing to do hovers at its start point for 1 s."""

@@ -143,9 +143,12 @@ class AllocationParams(_Model):
 class SearchParams(_Model):
     """Hybrid-A* path search (paper 3.3.2, 3.3.3, Algorithm 1)."""
 
-    d_ext_small_m: float = Field(7.0, gt=0)
+    # d_ext = 2 r_neib (paper: 7 / 5 small, 10 / 7 large): longer, straighter hops are faster and
+    # cheaper in jerk; the mid-segment captures fill in between the viewpoints
+    # (docs/design-choices.md, docs/benchmarks.md)
+    d_ext_small_m: float = Field(10.0, gt=0)
     r_neib_small_m: float = Field(5.0, gt=0)
-    d_ext_large_m: float = Field(10.0, gt=0)
+    d_ext_large_m: float = Field(14.0, gt=0)
     r_neib_large_m: float = Field(7.0, gt=0)
     d_end_m: float = Field(30.0, gt=0)
     b1: float = 9.0
@@ -165,7 +168,20 @@ class SearchParams(_Model):
     yaw_rate_fraction: float = Field(
         0.5, gt=0.05, le=1.0, description="yaw change allowed between captures / (rate * dt)")
     neighbours_k: int = Field(10, ge=1, le=64, description="k of the k-NN around v_ext")
+    level_tangent: bool = Field(
+        True, description="v_ext along the horizontal part of the end tangent (planner.search)")
+    neighbour_z_scale: float = Field(
+        1.2, ge=1.0, le=10.0, description="vertical distances count this many times in the "
+        "k-NN around v_ext (1: the paper's Euclidean ball; see planner.search)")
     min_views_per_task: int = Field(3, ge=1, description="viewpoints before a task counts reached")
+    no_progress_rounds: int = Field(
+        2, ge=1, description="consecutive rounds without progress that end the planning")
+    stuck_wait_s: float = Field(
+        10.0, gt=0, description="a vehicle with no safe extension hovers this long (if safe) "
+        "before its next search, so that others can move away")
+    balance_slack_s: float | None = Field(
+        60.0, gt=0, description="a vehicle this far ahead of the earliest other skips the rest "
+        "of its round's tasks (planner.mission; None: never)")
     mission_time_budget_s: float | None = Field(
         None, gt=0, description="stop adding rounds once a vehicle's mission passes this")
     c_ref_samples: int = Field(120, ge=1, description="candidates sampled for c normalisation")
@@ -173,6 +189,21 @@ class SearchParams(_Model):
         3.0, gt=0, description="W1 energy scale: J_norm = 720 (factor * d_end)^2 (planner.search)")
     refit: bool = Field(
         True, description="replace each search's path by the minimum-jerk spline through it")
+    smooth_iterations: int = Field(
+        0, ge=0, le=50, description="smoothing passes over a refit's knots (planner.refit)")
+    smooth_max_shift_m: float = Field(
+        3.0, ge=0, description="a smoothed knot (capture) stays this close to its lattice point")
+    time_price_jref_per_s: float = Field(
+        0.02, ge=0, description="refit re-timing: energy (J_ref) one second of flight is worth "
+        "(planner.refit.price_time; 0: as fast as the limits allow)")
+    time_price_max_stretch: float = Field(
+        3.0, ge=1.0, description="re-timing stretches a segment to at most this x its time")
+    mid_captures: bool = Field(
+        True, description="also capture inside refit segments (planner.refit.mid_captures)")
+    min_capture_interval_s: float = Field(
+        2.0, gt=0, description="shortest time between two captures of one vehicle (camera)")
+    mid_capture_min_c: float = Field(
+        0.25, ge=0, description="a mid-segment capture needs c >= this * c_ref")
     refit_speed_fraction: float = Field(
         0.8, gt=0.1, le=1.0, description="speed limits of the refit's time allocation / limits")
     # ablations of the paper's Figure 10 (bench/bench_plan.py); the defaults are the method

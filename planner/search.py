@@ -9,10 +9,20 @@ chord at ``cruise_fraction`` of the speed limit and zero acceleration. So every 
 vehicle limits (``search_support.fit_segments``).
 
 Expansion of ``v_curr`` (the open-set node of lowest score): ``v_ext = v_curr + d_ext * u`` with u
-the unit end tangent of L_curr (the end velocity; at rest: towards the task); neighbours are the at
-most ``neighbours_k`` candidates nearest v_ext within r_neib (cKDTree), not closed. None there:
-the radius grows x1.5, up to 3 times; still none: a direct transit leg (no capture) of up to
-2 d_ext towards the task is tried; if that is unsafe the node is a dead end. A neighbour whose
+the unit end tangent of L_curr (the end velocity; at rest: towards the task). With
+``level_tangent`` (default; our choice) u is the *horizontal* part of the tangent: a climbing
+vehicle would otherwise keep finding its neighbours one lattice level higher, hop after hop, up
+to the ceiling of the flight volume (measured on school: all three vehicles ended at 53-58 m,
+where most surfaces are beyond d_max). Neighbours are the at most ``neighbours_k`` candidates
+nearest v_ext within r_neib (cKDTree), not closed, in a metric whose vertical axis counts
+``neighbour_z_scale`` (1.2) times: a level change (5.6 m) is then still a neighbour when it is
+nearly straight above or below v_ext, but the same level is preferred, because climbing (2 m/s)
+and above all descending (1 m/s) cost far more time than flying level (5 m/s) - with the plain
+ball, 70 % of the mission time went to level changes on castle. None there: the radius grows
+x1.5, up to 3 times; still none: a direct transit leg (no capture) of up to 2 d_ext towards the
+task is tried. If none of these is safe, the same is tried with the plain Euclidean ball (the
+paper's), then with the ball half as far ahead (an obstacle between v_curr and v_ext); if that
+is unsafe too the node is a dead end. A neighbour whose
 extended trajectory L_neib breaks a limit, comes closer than d_clear to the mesh (fast clearance
 minus its error bound and a sampling margin), or closer than the planned separation
 (``SafetyParams.planned_separation_m``: d_safe plus the flight monitor's pause margin, so that a
@@ -194,7 +204,13 @@ class PathSearch:
                  recon: ContributionSource, dir_yaw_rad: FloatArray, dir_pitch_rad: FloatArray,
                  params: PlannerParams, d_ext_m: float, r_neib_m: float, c_ref: float) -> None:
         self.cands = np.asarray(candidates, dtype=np.float64)
+        # neighbours are found in a metric whose vertical axis is stretched by neighbour_z_scale
+        # (see SearchParams): a level change costs time at the climb/descent limits
+        self._zs = np.array([1.0, 1.0, params.search.neighbour_z_scale])
         self.tree = cKDTree(self.cands)
+        self._trees = [(self.tree, np.ones(3))]
+        if params.search.neighbour_z_scale != 1.0:
+            self._trees.insert(0, (cKDTree(self.cands * self._zs), self._zs))
         self.recon = recon
         self.dir_yaw = np.asarray(dir_yaw_rad, dtype=np.float64)
         self.dir_pitch = np.asarray(dir_pitch_rad, dtype=np.float64)
@@ -289,61 +305,83 @@ class PathSearch:
                                 f"{why}; kept the path ending {dist[best]:.0f} m from the task")
         return SearchResult([], False, expansions, why)
 
+    def _neighbours(self, tree: cKDTree, centre: FloatArray, closed: set[int],
+                    current: int) -> NDArray[np.int64]:
+        """At most neighbours_k usable, not closed candidates within r_neib of centre (in the
+        tree's metric); none: the radius grows x1.5, up to 3 times."""
+        radius = self.r_neib
+        for _ in range(4):
+            _, ii = tree.query(centre, k=self.sp.neighbours_k, distance_upper_bound=radius)
+            ii = np.atleast_1d(ii)
+            ii = ii[ii < len(self.cands)]
+            ii = np.array([i for i in ii if self.usable[i] and i not in closed and i != current],
+                          dtype=np.int64)
+            if len(ii):
+                return ii
+            radius *= 1.5
+        return np.zeros(0, dtype=np.int64)
+
+    def _safe_moves(self, pos: FloatArray, vel: FloatArray, targets: FloatArray, t0_s: float,
+                    others: list[Timeline], keepouts: list[Keepout]
+                    ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.int64]]:
+        """Segments from (pos, vel) to each target at cruise velocity, and the indices of those
+        within the limits, safe, and from whose end the vehicle can brake safely."""
+        k = len(targets)
+        p0 = np.repeat(pos[None, :], k, axis=0)
+        v0 = np.repeat(vel[None, :], k, axis=0)
+        a0 = np.zeros_like(p0)
+        v1 = cruise_velocity(targets - p0, self.params.limits, self.sp.cruise_fraction)
+        coeffs, T, ok = fit_segments(p0, v0, a0, targets, v1, self.params.limits,
+                                     self.sp.cruise_fraction)
+        sel = np.flatnonzero(ok)
+        if len(sel):
+            safe, _, _ = self.safety.check(coeffs[sel], T[sel], t0_s, others, keepouts)
+            sel = sel[safe]
+        if len(sel):
+            # every node must be able to stop safely (so no search ends in a dead end)
+            sc, sT = stop_segments(targets[sel], v1[sel], self.params.limits)
+            stop_ok, _, _ = self.safety.check(sc, sT, t0_s + T[sel], others, keepouts)
+            sel = sel[stop_ok]
+        return coeffs, T, v1, sel
+
     def _expand(self, nodes: _Nodes, nid: int, task_xy: FloatArray, others: list[Timeline],
                 keepouts: list[Keepout], closed: set[int], best_score: dict[int, float],
                 heap: list[tuple[float, int]], j_norm: float, j_hop: float) -> None:
         sp = self.sp
         pos, vel = nodes.pos[nid], nodes.vel[nid]
-        speed = float(np.linalg.norm(vel))
+        # v_ext at the node's height with level_tangent (see SearchParams.level_tangent)
+        heading = np.array([vel[0], vel[1], 0.0]) if sp.level_tangent else vel
+        speed = float(np.linalg.norm(heading))
         if speed > 0.2:
-            tangent = vel / speed
+            tangent = heading / speed
         else:
             d = np.array([task_xy[0] - pos[0], task_xy[1] - pos[1], 0.0])
             nd = float(np.linalg.norm(d))
             tangent = d / nd if nd > 1e-6 else np.array([1.0, 0.0, 0.0])
-        v_ext = pos + self.d_ext * tangent
-        radius = self.r_neib
-        idx = np.zeros(0, dtype=np.int64)
-        for _ in range(4):
-            _, ii = self.tree.query(v_ext, k=sp.neighbours_k, distance_upper_bound=radius)
-            ii = np.atleast_1d(ii)
-            ii = ii[ii < len(self.cands)]
-            ii = np.array([i for i in ii if self.usable[i] and i not in closed
-                           and i != nodes.cand[nid]], dtype=np.int64)
-            if len(ii):
-                idx = ii
+        # the stretched metric first; if none of its neighbours is safe, the plain Euclidean
+        # ball (the paper's), so a vehicle can still climb over what blocks its level; then the
+        # ball half as far ahead (an obstacle between v_curr and v_ext)
+        tries = [(tree, zs, self.d_ext) for tree, zs in self._trees]
+        tries.append((self.tree, np.ones(3), 0.5 * self.d_ext))
+        for tree, zs, ahead in tries:
+            v_ext = pos + ahead * tangent
+            idx = self._neighbours(tree, v_ext * zs, closed, nodes.cand[nid])
+            transit = len(idx) == 0
+            if transit:
+                d = np.array([task_xy[0] - pos[0], task_xy[1] - pos[1], 0.0])
+                nd = float(np.linalg.norm(d))
+                if nd < 1e-6:
+                    return
+                targets = (pos + d / nd * min(nd, 2 * self.d_ext))[None, :]
+            else:
+                targets = self.cands[idx]
+            coeffs, T, v1, sel = self._safe_moves(pos, vel, targets, nodes.t_end[nid], others,
+                                                  keepouts)
+            if len(sel):
                 break
-            radius *= 1.5
-        transit = len(idx) == 0
-        if transit:
-            d = np.array([task_xy[0] - pos[0], task_xy[1] - pos[1], 0.0])
-            nd = float(np.linalg.norm(d))
-            if nd < 1e-6:
-                return
-            targets = (pos + d / nd * min(nd, 2 * self.d_ext))[None, :]
-        else:
-            targets = self.cands[idx]
-        k = len(targets)
-        p0 = np.repeat(pos[None, :], k, axis=0)
-        v0 = np.repeat(vel[None, :], k, axis=0)
-        a0 = np.zeros_like(p0)
-        v1 = cruise_velocity(targets - p0, self.params.limits, sp.cruise_fraction)
-        coeffs, T, ok = fit_segments(p0, v0, a0, targets, v1, self.params.limits,
-                                     sp.cruise_fraction)
-        if not ok.any():
-            return
-        sel = np.flatnonzero(ok)
-        safe, _, _ = self.safety.check(coeffs[sel], T[sel], nodes.t_end[nid], others, keepouts)
-        sel = sel[safe]
-        if len(sel):
-            # every node must be able to stop safely (so no search ends in a dead end)
-            sc, sT = stop_segments(targets[sel], v1[sel], self.params.limits)
-            stop_ok, _, _ = self.safety.check(sc, sT, nodes.t_end[nid] + T[sel], others,
-                                              keepouts)
-            sel = sel[stop_ok]
-        if len(sel) == 0:
             if not transit:
-                log.debug("all %d neighbours unsafe at node %d", k, nid)
+                log.debug("all %d neighbours unsafe at node %d", len(targets), nid)
+        if len(sel) == 0:
             return
         e_seg = geometric_energy(coeffs[sel], T[sel])
         e_neib = nodes.energy[nid] + e_seg

@@ -221,3 +221,27 @@ def min_distance_to_others(
     for ko in keepouts:
         best = np.minimum(best, ko.distance(points))
     return best if per_sample else np.asarray(best.min(axis=1))
+
+
+def hover_safe(pos: FloatArray, vel: FloatArray, t_s: float, others: list[Timeline],
+               limits: VehicleLimits, separation_m: float, dt_s: float = 0.25) -> bool:
+    """Can a vehicle at (pos, vel) (3,) at mission time t_s brake straight ahead
+    (``stop_segments``) and then hover at its stop point while the others fly what they have
+    planned (until the last of them ends, then they hover too) at least ``separation_m`` from
+    them? Samples every dt_s, less the distance another vehicle can cover in half a step (at
+    the limits). Braking legs themselves are checked by the caller (SafetyChecker)."""
+    p = np.asarray(pos, dtype=np.float64)
+    v = np.asarray(vel, dtype=np.float64)
+    if float(np.linalg.norm(v)) > 1e-9:
+        _, T = stop_segments(p[None, :], v[None, :], limits)
+        p = p + v * float(T[0]) / 2
+        t_s += float(T[0])
+    v_max = float(np.hypot(limits.v_xy_mps, max(limits.v_up_mps, limits.v_down_mps)))
+    for tl in others:
+        if len(tl.T_s) == 0:
+            continue
+        ts = np.append(np.arange(t_s, max(tl.end_s, t_s), dt_s), max(tl.end_s, t_s))
+        d = np.linalg.norm(tl.positions(ts) - p, axis=-1)
+        if float(d.min()) < separation_m + v_max * dt_s / 2:
+            return False
+    return True

@@ -37,8 +37,15 @@ def town() -> tuple:
 
 def test_radii_and_spacing() -> None:
     demo, school = build_scene("demo"), build_scene("school")
-    assert search_radii(demo, PARAMS) == (7.0, 5.0)
-    assert search_radii(school, PARAMS) == (10.0, 7.0)
+    sp = PARAMS.search
+    assert search_radii(demo, PARAMS) == (sp.d_ext_small_m, 5.0)
+    # r_neib is the paper's (5 m small, 7 m large); d_ext is SearchParams.d_ext_*_m (paper 7 / 10,
+    # our defaults 2 r_neib = 10 / 14, see docs/design-choices.md)
+    assert search_radii(school, PARAMS) == (sp.d_ext_large_m, 7.0)
+    paper = PARAMS.model_copy(update={"search": sp.model_copy(
+        update={"d_ext_small_m": 7.0, "d_ext_large_m": 10.0})})
+    assert search_radii(demo, paper) == (7.0, 5.0)
+    assert search_radii(school, paper) == (10.0, 7.0)
     assert lattice_spacing_m(demo, PARAMS) == pytest.approx(4.0)
     assert lattice_spacing_m(school, PARAMS) == pytest.approx(5.6)
 

@@ -29,19 +29,15 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import os
 import signal
-import socket
 import subprocess
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from daemon.errors import DaemonError
+from daemon.processes import DaemonProcess, free_tcp_port, free_udp_base, wait_until, write_yaml
 
 log = logging.getLogger(__name__)
 
@@ -51,11 +47,6 @@ FLEET_ID = "demo"
 DEMO_PLANNER: dict[str, Any] = {"search": {"mission_time_budget_s": 100.0, "max_rounds": 4,
                                            "max_wall_s": 60.0}}
 QUICK_PLANNER: dict[str, Any] = {"search": {"max_rounds": 1, "max_wall_s": 40.0}}
-#: The plan is made with a larger d_safe than the flight monitor's (config d_safe 5 m plus its
-#: separation_margin 2 m pauses the fleet under 7 m, measured or predicted): planned with
-#: d_safe = 5 + 2 + PLAN_SEPARATION_EXTRA_M, the fleet flies without separation pauses (which
-#: need an operator's resume). Sent as a cmd/plan parameter override, see DemoRun._main.
-PLAN_SEPARATION_EXTRA_M = 1.5
 DAEMON_START_TIMEOUT_S = 60.0
 PLAN_TIMEOUT_S = 180.0
 FLIGHT_TIMEOUT_S = 600.0
@@ -76,35 +67,6 @@ class DemoOptions:
     keep_going: bool = False
 
 
-def free_tcp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def free_udp_base(n: int) -> int:
-    """A base port with n consecutive free UDP ports on 127.0.0.1."""
-    for _ in range(200):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("127.0.0.1", 0))
-            base = int(s.getsockname()[1])
-        if base + n >= 65000:
-            continue
-        socks: list[socket.socket] = []
-        try:
-            for i in range(n):
-                u = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(u)
-                u.bind(("127.0.0.1", base + i))
-            return base
-        except OSError:
-            continue
-        finally:
-            for u in socks:
-                u.close()
-    raise DemoError("no free range of UDP ports on 127.0.0.1")
-
-
 def demo_config(out: Path, n: int, zenoh_port: int, udp_base: int, launch_enu: Any,
                 quick: bool) -> dict[str, Any]:
     """The daemon config of the demo (plain data, written as YAML)."""
@@ -120,86 +82,6 @@ def demo_config(out: Path, n: int, zenoh_port: int, udp_base: int, launch_enu: A
         "zenoh": {"listen": [f"tcp/127.0.0.1:{zenoh_port}"]},
         "daemon": {"signal_hold_s": 1.0, "plan_timeout_s": PLAN_TIMEOUT_S},
     }
-
-
-def _pdeathsig() -> None:  # pragma: no cover - runs in the child before exec
-    """Linux: the daemon gets SIGTERM (and lands the fleet) if the demo process dies."""
-    with contextlib.suppress(Exception):
-        import ctypes
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
-
-
-class DaemonProcess:
-    """``reconfleet daemon -c CONFIG`` in its own process group; output to ``log_path``."""
-
-    def __init__(self, config: Path, log_path: Path) -> None:
-        self.config = config
-        self.log_path = log_path
-        self.proc: subprocess.Popen[bytes] | None = None
-        self.terms_sent = 0
-
-    def start(self) -> DaemonProcess:
-        env = dict(os.environ)
-        env.pop("NOTIFY_SOCKET", None)
-        with open(self.log_path, "ab") as logf:
-            self.proc = subprocess.Popen(
-                [sys.executable, "-m", "daemon.cli", "-v", "daemon", "-c", str(self.config)],
-                cwd=str(self.config.parent), env=env, stdin=subprocess.DEVNULL, stdout=logf,
-                stderr=subprocess.STDOUT, start_new_session=True,
-                preexec_fn=_pdeathsig if sys.platform.startswith("linux") else None)
-        log.info("daemon started, pid %d, log %s", self.proc.pid, self.log_path)
-        return self
-
-    @property
-    def running(self) -> bool:
-        return self.proc is not None and self.proc.poll() is None
-
-    def terminate(self) -> None:
-        """SIGTERM to the daemon (the first: safe shutdown; the second: land now)."""
-        if self.running:
-            assert self.proc is not None
-            self.terms_sent += 1
-            with contextlib.suppress(ProcessLookupError):
-                self.proc.send_signal(signal.SIGTERM)
-
-    def kill_group(self) -> None:
-        """SIGKILL to the daemon's process group (the daemon and its planning worker)."""
-        if self.proc is None:
-            return
-        with contextlib.suppress(ProcessLookupError, PermissionError):
-            os.killpg(self.proc.pid, signal.SIGKILL)
-        with contextlib.suppress(Exception):
-            self.proc.wait(5)
-
-    def reap_group(self) -> None:
-        """After the daemon exited: make sure nothing of its group is left (planning worker)."""
-        if self.proc is None:
-            return
-        with contextlib.suppress(ProcessLookupError, PermissionError):
-            os.killpg(self.proc.pid, signal.SIGKILL)
-
-    def tail(self, n: int = 15) -> str:
-        try:
-            lines = self.log_path.read_text(errors="replace").splitlines()
-        except OSError:
-            return ""
-        return "\n".join(lines[-n:])
-
-
-def write_yaml(path: Path, data: dict[str, Any]) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
-    os.replace(tmp, path)
-
-
-def wait_until(cond: Any, timeout_s: float, step_s: float = 0.1) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(step_s)
-    return bool(cond())
 
 
 class DemoRun:
@@ -340,12 +222,9 @@ class DemoRun:
                                    or not d.running, DAEMON_START_TIMEOUT_S) or not d.running:
             raise DemoError(f"the daemon did not come up; its log ends:\n{d.tail()}")
         self.say(f"daemon up after {time.monotonic() - t0:.1f} s; planning (cmd/plan)")
-        from planner.params import SafetyParams
-
-        sf = SafetyParams()
-        d_plan = sf.d_safe_m + sf.separation_margin_m + PLAN_SEPARATION_EXTRA_M
-        self._command("plan", {"scene": "demo", "n_uavs": n,
-                               "params": {"safety": {"d_safe_m": d_plan}}})
+        # no separation override: the planner keeps d_safe plus more than the flight monitor's
+        # pause margin (SafetyParams.planned_separation_m), so the fleet flies without pauses
+        self._command("plan", {"scene": "demo", "n_uavs": n})
         self._show(lambda m: m.state in ("PLANNED", "FAILED") or not d.running,
                    PLAN_TIMEOUT_S, transient=self.opts.live)
         st = self.model.copy()["status"] or {}

@@ -26,8 +26,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from daemon.demo import free_tcp_port, free_udp_base  # noqa: F401
-from daemon.demo import wait_until as _wait_until
+from daemon.processes import free_tcp_port, free_udp_base  # noqa: F401
+from daemon.processes import wait_until as _wait_until
 
 REPO = Path(__file__).resolve().parents[1]
 PY = sys.executable
@@ -226,5 +226,5 @@ def alive(pid: int) -> bool:
 
 
 def wait_until(cond: Any, timeout_s: float, step_s: float = 0.05) -> bool:
-    """daemon.demo.wait_until, polling every 50 ms by default."""
+    """daemon.processes.wait_until, polling every 50 ms by default."""
     return _wait_until(cond, timeout_s, step_s)

@@ -1,7 +1,7 @@
 """Helpers of the operator tests (demo, watch, cmd, report): a pseudo-terminal runner, a tiny
 planning worker, daemon configs, and a tiny recorded flight.
 
-Everything real: the daemon in a subprocess (daemon.demo.DaemonProcess), the simulated fleet
+Everything real: the daemon in a subprocess (daemon.processes.DaemonProcess), the simulated fleet
 (fleet.sim.SimFleet) in threads, real MAVSDK over UDP on 127.0.0.1, real zenoh on loopback.
 """
 
@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from daemon.demo import wait_until
+from daemon.processes import wait_until
 
 REPO = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
@@ -169,7 +169,7 @@ class PtyProcess:
 def fly_tiny_mission(root: Path, n: int = 2) -> Path:
     """Fly a tiny plan with ``reconfleet fly`` (fleet-fly's command: FleetMission and
     MissionRecorder) on a simulated fleet; returns the mission directory it wrote."""
-    from daemon.demo import free_udp_base
+    from daemon.processes import free_udp_base
     from planner.planfile import write_plan
 
     base = free_udp_base(n)

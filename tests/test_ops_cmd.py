@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from ops_helpers import PY, REPO, child_env, wait_until, write_config
 
-from daemon.demo import DaemonProcess, free_tcp_port, free_udp_base
+from daemon.processes import DaemonProcess, free_tcp_port, free_udp_base
 
 
 @pytest.fixture(scope="module")

@@ -102,7 +102,7 @@ def test_view_says_when_the_daemon_is_gone_and_back() -> None:
 @pytest.mark.slow
 def test_watch_in_a_terminal_against_a_daemon_killed_and_restarted(tmp_path: Path) -> None:
     from daemon.client import DaemonClient
-    from daemon.demo import DaemonProcess, free_tcp_port, free_udp_base
+    from daemon.processes import DaemonProcess, free_tcp_port, free_udp_base
 
     n = 3
     zport, udp = free_tcp_port(), free_udp_base(n)

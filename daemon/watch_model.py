@@ -1,0 +1,151 @@
+"""What a ground station knows of a running daemon: ``WatchModel``, filled from zenoh's threads
+(status, telemetry, progress, events, liveliness) under a lock, read as one consistent copy by
+the terminal view (daemon/watch.py) and by the demo."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+TERMINAL_STATES = ("LANDED", "ABORTED", "FAILED")
+ACTIVE_STATES = ("PREFLIGHT", "TAKEOFF", "EXECUTING", "PAUSED", "RETURNING")
+
+
+@dataclass
+class WatchModel:
+    """What the view knows; every ``on_*`` may be called from any thread."""
+
+    fleet_id: str
+    endpoint: str = ""
+    stale_s: float = 2.0
+    max_events: int = 8
+    clock: Callable[[], float] = time.monotonic
+    status: dict[str, Any] | None = None
+    status_rx_s: float | None = None
+    telemetry: dict[str, tuple[dict[str, Any], float]] = field(default_factory=dict)
+    progress: dict[str, Any] | None = None
+    events: deque[dict[str, Any]] = field(default_factory=deque)
+    daemon_alive: bool | None = None
+    daemon_change_s: float | None = None
+    daemon_losses: int = 0
+    vehicles_alive: set[str] = field(default_factory=set)
+    states_seen: list[str] = field(default_factory=list)
+    min_sep_seen_m: float = math.inf
+    need_status: bool = False
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+    _cv: threading.Condition = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._cv = threading.Condition(self._lock)
+        self.events = deque(maxlen=self.max_events)
+
+    # ---- inputs (zenoh threads) -----------------------------------------------------------
+    def on_status(self, st: dict[str, Any]) -> None:
+        if not isinstance(st, dict) or not st.get("schema", "").startswith("reconfleet.status"):
+            return
+        with self._cv:
+            old = self.status
+            if old is not None and old.get("daemon_zid") == st.get("daemon_zid") and \
+                    isinstance(old.get("seq"), int) and isinstance(st.get("seq"), int) and \
+                    st["seq"] < old["seq"]:
+                return  # an older one overtaken (query reply vs subscription)
+            self.status = st
+            self.status_rx_s = self.clock()
+            s = st.get("state")
+            if isinstance(s, str) and (not self.states_seen or self.states_seen[-1] != s):
+                self.states_seen.append(s)
+            self._cv.notify_all()
+
+    def on_telemetry(self, vehicle_id: str, tm: dict[str, Any]) -> None:
+        with self._cv:
+            self.telemetry[vehicle_id] = (tm, self.clock())
+            d, _ = self._separation_locked()
+            if d is not None:
+                self.min_sep_seen_m = min(self.min_sep_seen_m, d)
+            self._cv.notify_all()
+
+    def on_progress(self, p: dict[str, Any]) -> None:
+        with self._cv:
+            self.progress = p
+            self._cv.notify_all()
+
+    def on_event(self, ev: dict[str, Any]) -> None:
+        with self._cv:
+            self.events.append(ev)
+            self._cv.notify_all()
+
+    def on_liveliness(self, key: str, alive: bool) -> None:
+        with self._cv:
+            if key.endswith("/alive/daemon"):
+                if alive != self.daemon_alive:
+                    if self.daemon_alive and not alive:
+                        self.daemon_losses += 1
+                    self.daemon_alive = alive
+                    self.daemon_change_s = self.clock()
+                    if alive:
+                        self.need_status = True
+            elif "/alive/vehicles/" in key:
+                vid = key.rsplit("/", 1)[-1]
+                (self.vehicles_alive.add if alive else self.vehicles_alive.discard)(vid)
+            self._cv.notify_all()
+
+    # ---- reads ----------------------------------------------------------------------------
+    def _separation_locked(self) -> tuple[float | None, tuple[str, str] | None]:
+        now = self.clock()
+        pts = []
+        for vid, (tm, rx) in self.telemetry.items():
+            p = tm.get("pos_enu_m")
+            if now - rx > self.stale_s or not tm.get("in_air") or not isinstance(p, list) \
+                    or len(p) < 3 or any(not isinstance(x, int | float) for x in p[:3]):
+                continue
+            pts.append((vid, p))
+        best: float | None = None
+        pair: tuple[str, str] | None = None
+        for i in range(len(pts)):
+            for j in range(i + 1, len(pts)):
+                d = math.dist(pts[i][1][:3], pts[j][1][:3])
+                if best is None or d < best:
+                    best, pair = d, (pts[i][0], pts[j][0])
+        return best, pair
+
+    def separation_now(self) -> tuple[float | None, tuple[str, str] | None]:
+        with self._lock:
+            return self._separation_locked()
+
+    def copy(self) -> dict[str, Any]:
+        """One consistent view of everything, for rendering."""
+        with self._lock:
+            sep, pair = self._separation_locked()
+            return {
+                "fleet_id": self.fleet_id, "endpoint": self.endpoint, "now": self.clock(),
+                "status": dict(self.status) if self.status else None,
+                "status_rx_s": self.status_rx_s,
+                "telemetry": {k: (dict(v[0]), v[1]) for k, v in self.telemetry.items()},
+                "progress": dict(self.progress) if self.progress else None,
+                "events": list(self.events), "daemon_alive": self.daemon_alive,
+                "daemon_change_s": self.daemon_change_s, "daemon_losses": self.daemon_losses,
+                "vehicles_alive": set(self.vehicles_alive), "sep_now": sep, "sep_pair": pair,
+                "min_sep_seen_m": self.min_sep_seen_m, "stale_s": self.stale_s,
+            }
+
+    @property
+    def state(self) -> str | None:
+        with self._lock:
+            return (self.status or {}).get("state")
+
+    def wait_for(self, pred: Callable[[WatchModel], bool], timeout_s: float) -> bool:
+        with self._cv:
+            return self._cv.wait_for(lambda: pred(self), timeout=timeout_s)
+
+    def take_need_status(self) -> bool:
+        with self._lock:
+            need, self.need_status = self.need_status, False
+            return need
+
+
+# ---- rendering ----------------------------------------------------------------------------

@@ -18,6 +18,12 @@ Ticks: ``ticks(rate_hz)`` yields at absolute deadlines ``t0 + k / rate_hz`` (no 
 drift); a tick more than ``late_tick_s`` after its deadline is counted late; deadlines already a
 whole period in the past are skipped (counted) rather than bursted.
 
+Why the ticks run on the event loop and not in a thread of their own: a tick's lateness is
+bounded below by the machine (on the development VM a bare C sleeper at real-time priority is
+p99 14-28 ms late, see bench/bench_timer.py), and a dedicated Python thread measured no better
+than the loop in the same flight (it needs the GIL like everything else). A late tick computes
+the setpoint for the time it actually runs, so lateness delays a setpoint, never distorts it.
+
 The time source is injectable (``TimeSource``): ``MonotonicTime`` for flight, ``FakeTime`` (virtual
 time that advances instantly when slept on) for tests.
 """

@@ -74,7 +74,10 @@ def run_one(kind: str, scene_name: str, n_uavs: int, update: dict[str, Any]) -> 
 
         plan = (oblique_plan if kind == "oblique" else tsp_plan)(scene, params, n_uavs, None)
     wall = time.monotonic() - t0
-    m = plan.metrics
+    from planner.evaluate import evaluate_plan
+
+    # every figure recomputed from the plan's trajectories and captures (``reconfleet evaluate``)
+    m = {**plan.metrics, **evaluate_plan(plan)}
     return {"kind": kind, "scene": scene_name, "n_uavs": n_uavs, "wall_s": round(wall, 1),
             "peak_mem_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 0),
             **{k: m.get(k) for k in ("n_views", "coverage", "mean_h", "total_energy",

@@ -77,11 +77,11 @@ from scipy.spatial import cKDTree
 from planner.params import PlannerParams
 from planner.search_support import (
     Keepout,
+    SafetyChecker,
     Timeline,
     cruise_velocity,
     fit_segments,
     geometric_energy,
-    min_distance_to_others,
     quintic_coeffs,
     stop_segments,
 )
@@ -152,45 +152,6 @@ class _Nodes:
         for k, v in kw.items():
             getattr(self, k).append(v)
         return len(self.pos) - 1
-
-
-class SafetyChecker:
-    """Batch safety test of candidate segments (clearance, separation, keep-out columns)."""
-
-    def __init__(self, clearance_fn: ClearanceFn, clearance_error_m: float,
-                 params: PlannerParams, sample_spacing_m: float = 0.5) -> None:
-        self.clearance_fn = clearance_fn
-        self.err = float(clearance_error_m)
-        self.d_clear = params.safety.d_clear_m
-        # planned separation: d_safe + margin (params.SafetyParams.planned_separation_m)
-        self.d_safe = params.safety.planned_separation_m
-        lim = params.limits
-        self.v_max = math.hypot(lim.v_xy_mps, max(lim.v_up_mps, lim.v_down_mps))
-        self.spacing = sample_spacing_m
-
-    def check(self, coeffs: FloatArray, T_s: FloatArray, t0_s: float | FloatArray,
-              others: list[Timeline], keepouts: list[Keepout]
-              ) -> tuple[NDArray[np.bool_], FloatArray, FloatArray]:
-        """coeffs (k, 3, 6), T (k,) starting at mission time(s) t0 (scalar or (k,)) ->
-        (ok, clearance, separation) per segment."""
-        from planner.search_support import evaluate
-
-        T = np.asarray(T_s, dtype=np.float64)
-        n = int(min(400, max(8, math.ceil(self.v_max * float(T.max()) / self.spacing) + 1)))
-        u = np.linspace(0.0, 1.0, n)
-        tau = u[None, :] * T[:, None]
-        pts = evaluate(coeffs, tau, 0)
-        step = (self.v_max * T / (n - 1))[:, None]  # max travel between samples
-        # Lipschitz bounds per sample gap: the clearance changes at most as fast as the vehicle
-        # moves, a distance to another vehicle (or a column) at most twice as fast
-        c = self.clearance_fn(pts.reshape(-1, 3)).reshape(len(T), n) - self.err
-        clr = ((c[:, :-1] + c[:, 1:] - step) / 2).min(axis=1)
-        t0 = np.broadcast_to(np.asarray(t0_s, dtype=np.float64), T.shape)
-        d = min_distance_to_others(pts, t0[:, None] + tau, others, keepouts, per_sample=True)
-        sep = ((d[:, :-1] + d[:, 1:] - 2 * step) / 2).min(axis=1)
-        # slack: the final check (planner.separation) bounds clearance within 0.1 m
-        ok = (clr >= self.d_clear + 0.15) & (sep >= self.d_safe + 0.05)
-        return ok, clr, sep
 
 
 class PathSearch:

@@ -51,7 +51,10 @@ FloatArray = NDArray[np.float64]
 
 OBLIQUE_HEIGHT_M = 12.0  # above the top of the scene
 TSP_SAMPLE = 80
-TSP_MAX_VIEWS = 900
+# A bound on planning time only: the greedy selection stops at the coverage target first on every
+# built-in scene (school needs about 1500 views for 92 %). At 900 it stopped school at 56 %, which
+# made the baseline's mission time incomparable with a plan that reaches the target.
+TSP_MAX_VIEWS = 3000
 
 
 @dataclass

@@ -170,6 +170,33 @@ def test_oblique_baseline_plan(tmp_path):
     assert pitches == {-90, -45}
 
 
+def test_tsp_baseline_stops_at_each_view_and_splits_the_tour(tmp_path, capsys):
+    # reconfleet baseline tsp: greedy views until the coverage target, one tour cut into one
+    # piece per vehicle, flown stopping at every view; recomputed metrics agree with the plan's
+    params = PlannerParams()
+    out = tmp_path / "t.json"
+    assert main(["baseline", "tsp", "demo", "-o", str(out), "--uavs", "2"]) == 0
+    assert "tsp baseline, 2 vehicles" in capsys.readouterr().out
+    back = read_plan(out)
+    assert len(back.vehicles) == 2
+    assert all(v.captures for v in back.vehicles)
+    m = evaluate_plan(back)
+    assert m["coverage"] >= params.recon.target_fraction
+    assert m["n_views"] == sum(len(v.captures) for v in back.vehicles)
+    for v in back.vehicles:
+        tr = v.trajectory
+        for c in v.captures:
+            assert np.linalg.norm(tr.derivative(c.t_s, 1)) < 1e-6  # at rest at the view
+            assert np.allclose(tr.position(c.t_s), c.pos_enu, atol=1e-6)
+        start, end = tr.position(0.0), tr.position(tr.duration_s)
+        assert np.allclose(start, end, atol=1e-6)  # back to its start point
+        assert np.allclose(start[:2], v.launch_enu[:2], atol=1e-6)
+    # the views were divided, not repeated: no view is in two vehicles' pieces
+    views = [(*np.round(c.pos_enu, 3).tolist(), round(c.yaw_rad, 3))
+             for v in back.vehicles for c in v.captures]
+    assert len(set(views)) == len(views)
+
+
 def test_more_vehicles_than_tasks_still_gives_a_valid_plan():
     # nine vehicles, one round on the small demo: some get no task and just hover at the start
     plan = plan_mission(demo_scene(), small_params(max_rounds=1), 9, None, 0, None,

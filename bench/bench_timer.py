@@ -19,18 +19,14 @@ figure is printed next to the floor measured at the same time.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-def percentile(samples: list[float], q: float) -> float:
-    """The q-th percentile (nearest rank) of ``samples``; 0 for none."""
-    if not samples:
-        return 0.0
-    data = sorted(samples)
-    return data[min(len(data) - 1, max(0, math.ceil(q / 100.0 * len(data)) - 1))]
+from fleet.clock import percentile  # the mission clock's own tick percentile
 
 
 def timer_lateness(rate_hz: float, seconds: float, stop: Any = None) -> list[float]:

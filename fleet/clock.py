@@ -35,7 +35,7 @@ import logging
 import math
 import time
 from collections import deque
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Iterable
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -104,6 +104,14 @@ class Tick:
     state: ClockState
 
 
+def percentile(samples: Iterable[float], q: float) -> float:
+    """The q-th percentile (nearest rank, 0 < q <= 100) of ``samples``; 0 for none."""
+    data = sorted(samples)
+    if not data:
+        return 0.0
+    return data[min(len(data) - 1, max(0, math.ceil(q / 100.0 * len(data)) - 1))]
+
+
 @dataclass
 class TickStats:
     """Lateness of every tick (a bounded window of samples for percentiles)."""
@@ -118,12 +126,7 @@ class TickStats:
 
     def percentile_s(self, q: float, work: bool = False) -> float:
         """Percentile of the lateness (or, with ``work``, of the per-tick work time)."""
-        src = self.work_samples_s if work else self.samples_s
-        if not src:
-            return 0.0
-        data = sorted(src)
-        k = min(len(data) - 1, max(0, math.ceil(q / 100.0 * len(data)) - 1))
-        return data[k]
+        return percentile(self.work_samples_s if work else self.samples_s, q)
 
     def as_dict(self) -> dict[str, float]:
         return {"ticks": self.ticks, "late": self.late, "skipped": self.skipped,

@@ -49,7 +49,7 @@ from numpy.typing import NDArray
 
 from planner.errors import PlanningError, SceneError
 from planner.evaluate import scene_reload_args
-from planner.mission_legs import STATS, apply_search, brake, hold, return_home
+from planner.mission_legs import apply_search, brake, hold, return_home
 from planner.mission_track import Track
 from planner.params import PlannerParams
 from planner.planfile import Capture, Plan, VehiclePlan, plan_params_dict
@@ -286,4 +286,4 @@ def _uniform_tasks(scene: Scene, n: int, rng: np.random.Generator) -> FloatArray
     return np.asarray(pts[rng.permutation(len(pts))[:n]])
 
 
-__all__ = ["STATS", "Progress", "Step", "Track", "launch_points", "plan_mission"]
+__all__ = ["Progress", "Step", "Track", "launch_points", "plan_mission"]

@@ -24,14 +24,13 @@ from numpy.typing import NDArray
 
 from planner.errors import PlanningError
 from planner.mission_track import Track
-from planner.refit import mid_captures, refit
+from planner.refit import mid_captures, prefix_lengths, refit
 from planner.search import SearchResult, Step
 from planner.search_support import Keepout, Timeline, hover_safe, quintic_coeffs, stop_segments
 
 log = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
-STATS = {"refit_ok": 0, "refit_rejected": 0, "hover_cut": 0}  # counters (benchmarks, debug)
 
 
 def _hover_safe_prefix(tr: Track, steps: list[Step], prep: Any, others: list[Timeline] | None,
@@ -43,21 +42,18 @@ def _hover_safe_prefix(tr: Track, steps: list[Step], prep: Any, others: list[Tim
     if not steps:
         return [], None
     sep = prep.params.safety.planned_separation_m
-    for n in dict.fromkeys([len(steps), *(int(len(steps) * f) for f in (0.75, 0.5, 0.25))]):
-        if n < 1:
-            continue
+    for n in prefix_lengths(len(steps), 1):
         sub = steps[:n]
         fit = None
         if prep.params.search.refit and others is not None and kos is not None:
             fit = refit(tr, sub, prep, others, kos)
-        STATS["refit_ok" if fit is not None else "refit_rejected"] += 1
         t_end = tr.t_end + sum(float(f[1]) for f in fit or []) + sum(
             st.T_s for st in sub[len(fit or []):])
         pos, vel = (fit[-1][2], fit[-1][3]) if fit and len(fit) == n else (sub[-1].end_pos,
                                                                             sub[-1].end_vel)
         if others is None or hover_safe(pos, vel, t_end, others, prep.params.limits, sep):
             return sub, fit
-        STATS["hover_cut"] += 1
+        log.debug("path of %d steps ends where the vehicle cannot hover safely", n)
     return [], None
 
 
@@ -206,4 +202,4 @@ def return_home(tr: Track, others: list[Timeline], kos: list[Keepout], prep: Any
                         f"({tr.pos[0]:.0f}, {tr.pos[1]:.0f}, {tr.pos[2]:.0f})", vehicle_id=tr.vid)
 
 
-__all__ = ["STATS", "apply_search", "brake", "hold", "return_home"]
+__all__ = ["apply_search", "brake", "hold", "return_home"]

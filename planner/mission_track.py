@@ -18,6 +18,7 @@ captures store the heading wrapped to [-pi, pi).
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -113,10 +114,7 @@ class Track:
         """A capture inside an existing segment (planner.refit.mid_captures), in time order."""
         cap = (float(t_s), np.asarray(pos, dtype=np.float64).copy(),
                float(wrap_angle_rad(yaw_rad)), float(pitch_rad))
-        i = len(self.captures)
-        while i > 0 and self.captures[i - 1][0] > cap[0]:
-            i -= 1
-        self.captures.insert(i, cap)
+        bisect.insort_right(self.captures, cap, key=lambda c: c[0])
 
     def trajectory(self) -> PiecewiseQuintic:
         """The xyz segments with the heading row (see the module docstring). A vehicle that got

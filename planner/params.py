@@ -228,6 +228,11 @@ class VehicleLimits(_Model):
         0.97, gt=0.5, le=1.0,
         description="time allocation aims at this fraction of each limit (sampling margin)")
 
+    @property
+    def v_max_mps(self) -> float:
+        """Largest speed within the limits: horizontal and the faster vertical limit at once."""
+        return math.hypot(self.v_xy_mps, max(self.v_up_mps, self.v_down_mps))
+
 
 class SafetyParams(_Model):
     """Separation and clearance, in planning and in flight."""

@@ -44,6 +44,7 @@ coverage the planner counts is the coverage of the captures it writes.
 
 from __future__ import annotations
 
+import logging
 import math
 from typing import Any
 
@@ -55,8 +56,8 @@ from planner.search import Step
 from planner.search_support import Keepout, Timeline, jerk_energy, stop_segments
 from planner.trajectory import PiecewiseQuintic, reference_jerk_energy
 
+log = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
-REJECTED: dict[str, int] = {"limits": 0, "unsafe": 0, "stop": 0}  # why refits fail (debugging)
 
 
 def refit_limits(params: PlannerParams, v0: FloatArray | None = None,
@@ -136,21 +137,19 @@ def _fit(tr: Any, knots: FloatArray, yaws: FloatArray, v_end: FloatArray | None,
     try:
         fit = min_jerk_through(knots, None, tr.vel, np.zeros(3), v_end, (0, 0, 0), lim,
                                yaw_rad=yaws, t_start_s=tr.t_end)
-    except (TrajectoryLimitError, ValueError):
-        REJECTED["limits"] += 1
+    except (TrajectoryLimitError, ValueError) as err:
+        log.debug("refit: time allocation failed (%s)", err)
         return None
     rho = sp.time_price_jref_per_s * reference_jerk_energy(prep.params.limits)
     return price_time(fit, knots, yaws, tr.vel, rho, sp.time_price_max_stretch, lim, v_end)
 
 
-def _prefixes(n: int) -> list[int]:
-    """Prefix lengths tried by ``refit``: all steps, then 3/4, 1/2, 1/4 of them (>= 2)."""
-    out = [n]
-    for f in (0.75, 0.5, 0.25):
-        k = int(n * f)
-        if k >= 2 and k not in out:
-            out.append(k)
-    return out
+def prefix_lengths(n: int, shortest: int) -> list[int]:
+    """Prefix lengths of a path of n steps to try, longest first: all of it, then 3/4, 1/2, 1/4
+    (each at least ``shortest``, no length twice). Used by ``refit`` and by the hover-safe cut
+    (planner.mission_legs)."""
+    return [k for k in dict.fromkeys([n, *(int(n * f) for f in (0.75, 0.5, 0.25))])
+            if k >= shortest or k == n]
 
 
 def refit(tr: Any, steps: list[Step], prep: Any, others: list[Timeline],
@@ -165,7 +164,7 @@ def refit(tr: Any, steps: list[Step], prep: Any, others: list[Timeline],
     caps = [st.yaw_rad if st.cand >= 0 and st.yaw_rad is not None else math.nan for st in steps]
     first = next((y for y in caps if math.isfinite(y)), 0.0)
     yaws = np.array([first if tr.yaw_cont is None else tr.yaw_cont, *caps])
-    for n in _prefixes(len(steps)):
+    for n in prefix_lengths(len(steps), 2):
         whole = n == len(steps)
         # a prefix ends in the search's own state at its last node, where the raw rest goes on
         v_end = None if whole else np.asarray(steps[n - 1].end_vel, dtype=np.float64)
@@ -182,11 +181,11 @@ def refit(tr: Any, steps: list[Step], prep: Any, others: list[Timeline],
                 T = np.asarray(fit.T_s)
                 ends = fit.t0_s + fit.T_s
                 if not safety.check(co, T, np.asarray(fit.t0_s), others, kos)[0].all():
-                    REJECTED["unsafe"] += 1
+                    log.debug("refit of %d steps: unsafe", n)
                     continue
                 if not _rest_safe(steps[n:], float(ends[-1]), knots[-1],
                                   fit.derivative(ends[-1], 1), prep, others, kos):
-                    REJECTED["stop"] += 1
+                    log.debug("refit of %d steps: no safe stop after it", n)
                     continue
                 yrows = np.asarray(fit.coeffs)[:, 3, :]
                 return [(co[k], float(T[k]), fit.position(ends[k]), fit.derivative(ends[k], 1),
@@ -248,4 +247,5 @@ def mid_captures(tr: Any, first_segment: int, prep: Any) -> int:
     return added
 
 
-__all__ = ["mid_captures", "price_time", "refit", "refit_limits", "smooth_knots"]
+__all__ = ["mid_captures", "prefix_lengths", "price_time", "refit", "refit_limits",
+           "smooth_knots"]

@@ -313,27 +313,29 @@ class PathSearch:
         # v_ext at the node's height with level_tangent (see SearchParams.level_tangent)
         heading = np.array([vel[0], vel[1], 0.0]) if sp.level_tangent else vel
         speed = float(np.linalg.norm(heading))
+        to_task = np.array([task_xy[0] - pos[0], task_xy[1] - pos[1], 0.0])
+        d_task = float(np.linalg.norm(to_task))
         if speed > 0.2:
             tangent = heading / speed
         else:
-            d = np.array([task_xy[0] - pos[0], task_xy[1] - pos[1], 0.0])
-            nd = float(np.linalg.norm(d))
-            tangent = d / nd if nd > 1e-6 else np.array([1.0, 0.0, 0.0])
+            tangent = to_task / d_task if d_task > 1e-6 else np.array([1.0, 0.0, 0.0])
         # the stretched metric first; if none of its neighbours is safe, the plain Euclidean
         # ball (the paper's), so a vehicle can still climb over what blocks its level; then the
         # ball half as far ahead (an obstacle between v_curr and v_ext)
         tries = [(tree, zs, self.d_ext) for tree, zs in self._trees]
         tries.append((self.tree, np.ones(3), 0.5 * self.d_ext))
+        transit_tried = False
         for tree, zs, ahead in tries:
             v_ext = pos + ahead * tangent
             idx = self._neighbours(tree, v_ext * zs, closed, nodes.cand[nid])
             transit = len(idx) == 0
             if transit:
-                d = np.array([task_xy[0] - pos[0], task_xy[1] - pos[1], 0.0])
-                nd = float(np.linalg.norm(d))
-                if nd < 1e-6:
+                if d_task < 1e-6:
                     return
-                targets = (pos + d / nd * min(nd, 2 * self.d_ext))[None, :]
+                if transit_tried:  # the direct leg does not depend on the try: unsafe again
+                    continue
+                transit_tried = True
+                targets = (pos + to_task / d_task * min(d_task, 2 * self.d_ext))[None, :]
             else:
                 targets = self.cands[idx]
             coeffs, T, v1, sel = self._safe_moves(pos, vel, targets, nodes.t_end[nid], others,

@@ -242,7 +242,7 @@ def hover_safe(pos: FloatArray, vel: FloatArray, t_s: float, others: list[Timeli
         _, T = stop_segments(p[None, :], v[None, :], limits)
         p = p + v * float(T[0]) / 2
         t_s += float(T[0])
-    v_max = float(np.hypot(limits.v_xy_mps, max(limits.v_up_mps, limits.v_down_mps)))
+    v_max = limits.v_max_mps
     for tl in others:
         if len(tl.T_s) == 0:
             continue
@@ -266,8 +266,7 @@ class SafetyChecker:
         self.d_clear = params.safety.d_clear_m
         # planned separation: d_safe + margin (params.SafetyParams.planned_separation_m)
         self.d_safe = params.safety.planned_separation_m
-        lim = params.limits
-        self.v_max = math.hypot(lim.v_xy_mps, max(lim.v_up_mps, lim.v_down_mps))
+        self.v_max = params.limits.v_max_mps
         self.spacing = sample_spacing_m
 
     def check(self, coeffs: FloatArray, T_s: FloatArray, t0_s: float | FloatArray,

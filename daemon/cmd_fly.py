@@ -1,11 +1,20 @@
 """``reconfleet fly PLAN.json [-c CONFIG]``: connect, preflight and fly a plan.
 
-Ctrl-C once: the mission clock pauses (smooth deceleration) and every vehicle is put in Hold;
-Ctrl-C again: every vehicle lands where it is. Exit status 0 only when every vehicle landed and
-every planned capture was taken, 1 otherwise; 2 for user errors (bad plan, bad config, a vehicle
-that does not answer, a failed preflight). A mission directory is written under the config's
-``missions_dir`` (default ``missions`` in the current directory): the plan, config, events,
-telemetry per vehicle, the capture manifest and a summary.
+Ctrl-C or SIGTERM once: the mission clock pauses (smooth deceleration) and every vehicle is put
+in Hold; a second one: every vehicle lands where it is. While it flies, ``fly`` takes commands
+from its terminal (keys: p pause, r resume, h hold, a abort, t return, l land, s status) and on
+a control socket (``--control``, default ``control.sock`` in the mission directory; see
+``daemon.fly_control``). Any failure after arming ends with every vehicle landed (planned return
+legs first when the mission clock ran) or the land timeout reported per vehicle.
+
+Exit status: 0 when every vehicle landed and every planned capture was taken; 1 when every
+vehicle landed but the mission did not complete (paused and landed, aborted, a failure after
+arming); 2 for user errors, nothing armed (bad plan, bad config, a vehicle that does not answer,
+a failed preflight); 3 when a vehicle was not confirmed disarmed on the ground within
+``land_timeout_s`` (each one is named with its state); 130 interrupted before take-off. A
+mission directory is written under the config's ``missions_dir`` (default ``missions`` in the
+current directory): the plan, config, events, telemetry per vehicle, the capture manifest and a
+summary (``vehicle_state`` per vehicle, ``error``).
 """
 
 from __future__ import annotations
@@ -19,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from daemon.config import ReconfleetConfig, load_config
+from daemon.fly_control import HELP, FlyControl
 from fleet.config import default_fleet
 from fleet.errors import FleetError
 from fleet.flight import FleetMission
@@ -28,6 +38,7 @@ from planner.params import SafetyParams
 from planner.planfile import Plan, read_plan
 
 log = logging.getLogger(__name__)
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def register(sub: Any) -> None:
@@ -38,6 +49,9 @@ def register(sub: Any) -> None:
                    "as many vehicles as the plan has, PX4 SITL ports 14540+i")
     p.add_argument("--missions-dir", help="where the mission directory goes "
                    "(default: the config's missions_dir)")
+    p.add_argument("--control", metavar="PATH", help="control socket (default: control.sock "
+                   "in the mission directory)")
+    p.add_argument("--no-keys", action="store_true", help="do not read commands from stdin")
     p.set_defaults(func=run)
 
 
@@ -65,71 +79,91 @@ def run(args: argparse.Namespace) -> int:
                            recorder)
     print(f"reconfleet fly: {len(plan.vehicles)} vehicles, mission directory {recorder.dir}",
           file=sys.stderr)
-    return asyncio.run(_fly(mission, recorder))
+    control = Path(args.control) if args.control else recorder.dir / "control.sock"
+    return asyncio.run(_fly(mission, recorder, control, keys=not args.no_keys))
 
 
-async def _fly(mission: FleetMission, recorder: MissionRecorder) -> int:
+async def _fly(mission: FleetMission, recorder: MissionRecorder, control_path: Path,
+               keys: bool = True) -> int:
     loop = asyncio.get_running_loop()
     presses = 0
     pending: set[asyncio.Task[None]] = set()
+    main_task = asyncio.current_task()
 
-    def on_sigint() -> None:
+    def stop_before_takeoff() -> None:
+        if main_task is not None:
+            main_task.cancel()
+
+    def on_signal(signame: str) -> None:
         nonlocal presses
         presses += 1
         if mission.phase in ("idle", "connecting", "preflight"):
-            raise_task = loop.create_task(_cancel_main())
-            pending.add(raise_task)
+            stop_before_takeoff()
             return
-        coro = mission.hold("Ctrl-C") if presses == 1 else mission.land()
-        print("\nreconfleet fly: " + ("pausing and holding (Ctrl-C again lands)"
-                                      if presses == 1 else "landing every vehicle"),
+        coro = mission.hold(signame) if presses == 1 else mission.land()
+        print(f"\nreconfleet fly: {signame}: " + ("pausing and holding (again lands)"
+                                                 if presses == 1 else "landing every vehicle"),
               file=sys.stderr)
         t = loop.create_task(_guard(coro))
         pending.add(t)
         t.add_done_callback(pending.discard)
 
-    main_task = asyncio.current_task()
-
-    async def _cancel_main() -> None:
-        if main_task is not None:
-            main_task.cancel()
-
-    loop.add_signal_handler(signal.SIGINT, on_sigint)
+    ctl = FlyControl(mission, stop_before_takeoff)
+    for sig in SIGNALS:
+        loop.add_signal_handler(sig, on_signal, sig.name)
     result: FlightResult | None = None
     error: BaseException | None = None
     try:
+        try:
+            path = await ctl.start_socket(control_path)
+            print(f"reconfleet fly: control socket {path}; {HELP}", file=sys.stderr)
+        except OSError as err:
+            log.warning("no control socket at %s: %s", control_path, err)
+        if keys:
+            ctl.start_terminal()
         await mission.connect()
         await mission.preflight()
         result = await mission.run()
     except (FleetError, asyncio.CancelledError) as err:
         error = err
     finally:
-        loop.remove_signal_handler(signal.SIGINT)
+        for sig in SIGNALS:
+            loop.remove_signal_handler(sig)
+        await ctl.close()
         for t in list(pending):
             t.cancel()
         summary: dict[str, Any] = {"phase": mission.phase, "error": str(error) if error
                                    else None}
         res = result or mission.result()
         summary.update(res.as_dict())
+        summary["error"] = str(error) if error else None
         summary["events"] = len(mission.events)
         summary["plan_duration_s"] = mission.duration_s
         summary["vehicles"] = mission.ids
         recorder.finish(summary)
         await mission.close()
-    if isinstance(error, FleetError):
-        raise error
-    if error is not None:
+    if isinstance(error, FleetError) and not mission.armed_once:
+        raise error  # nothing armed: a user error (exit 2)
+    if isinstance(error, asyncio.CancelledError) and not mission.armed_once:
         print("reconfleet fly: interrupted before takeoff", file=sys.stderr)
         return 130
-    assert result is not None
+    if result is None:
+        result = mission.result()
+    if error is not None:
+        print(f"reconfleet fly: flight failed after arming: {error}", file=sys.stderr)
     await _write_report(recorder.dir)
-    ok = result.success
+    ok = result.success and error is None
     print(f"reconfleet fly: {'OK' if ok else 'NOT COMPLETE'}: phase {result.phase}, "
           f"landed {sum(result.landed.values())}/{len(result.landed)}, captures "
           f"{result.captures_taken}/{result.captures_planned}, min separation "
           f"{result.min_separation_m:.2f} m, tracking RMS "
           + ", ".join(f"{k} {v:.2f} m" for k, v in result.tracking_rms_m.items())
           + f"; summary in {recorder.dir / 'summary.json'}", file=sys.stderr)
+    stuck = {vid: s for vid, s in result.vehicle_state.items() if s != "landed"}
+    for vid, s in stuck.items():
+        print(f"reconfleet fly: {vid} NOT CONFIRMED ON THE GROUND: {s}", file=sys.stderr)
+    if stuck:
+        return 3
     return 0 if ok else 1
 
 

@@ -253,12 +253,13 @@ class Clock:
             self._ramp_to(1.0, self.resume_accel_s)
             log.info("mission clock resuming at tau=%.2f s", self.mission_time_s)
 
-    def freeze(self) -> None:
-        """Stop mission time at once (vehicles are being held by their autopilots)."""
+    def freeze(self, at_s: float | None = None) -> None:
+        """Stop mission time at once (vehicles are being held by their autopilots); with
+        ``at_s`` (monotonic, <= now) at the mission time it had then (a stall's start)."""
         if self._ramp is None:
             return
         now = self.time_source.now()
-        st = self._ramp.state(now)
+        st = self._ramp.state(now if at_s is None else min(at_s, now))
         self._ramp = _Ramp(now, 0.0, st.tau_s, 0.0, 0.0)
         self.target_rate = 0.0
 

@@ -1,13 +1,21 @@
 """Dead-man: a watchdog thread that holds every vehicle when the event loop stalls.
 
-MAVSDK re-sends the last offboard setpoint (velocity and acceleration feed-forward included) at
-20 Hz from its own thread, so a stalled Python event loop does not trigger PX4's offboard-loss
-failsafe: the vehicle keeps flying on the frozen setpoint. The setpoint loop calls ``beat()`` every
-tick; this thread (independent of asyncio) checks every ``poll_s`` and, when no beat came
-for ``stall_s``, commands Hold on every vehicle at once, each from its own thread, through
-MAVSDK's synchronous plugins (``Offboard.stop`` ends the re-sent stream and switches to Hold,
-``Action.hold`` confirms it). Worst case from stall start to the Hold commands:
-``stall_s + poll_s``.
+What protects the fleet from a stalled or frozen ground process (measured on the simulated fleet,
+see bench/ and the report of issue 10.4):
+- the whole process frozen (SIGSTOP, swapped out, killed) or the GIL held by a C call: nothing
+  goes on the wire, MAVSDK's 20 Hz re-send included, so PX4's own offboard-loss failsafe fires
+  ``COM_OF_LOSS_T`` after the last setpoint (set by the preflight, ``FlightTolerances.
+  offboard_loss_timeout_s``) and switches to ``COM_OBL_RC_ACT`` = 5 Hold, which stays latched
+  when the setpoints come back (PX4 clears a Hold failsafe only on a mode change);
+- only the event loop stalled (a blocking call on it, the GIL free): MAVSDK keeps re-sending the
+  last setpoint (velocity and acceleration feed-forward included) from its own thread, so PX4 sees
+  no loss; this thread then commands Hold on every vehicle at once, each from its own thread,
+  through MAVSDK's synchronous plugins (``Offboard.stop`` ends the re-sent stream and switches to
+  Hold, ``Action.hold`` confirms it). Worst case from stall start to the Hold commands:
+  ``stall_s + poll_s``.
+- either way, once the loop runs again its first ``beat()`` (or ``check()`` from another loop)
+  sees the gap and trips before anything else is sent, so a loop that wakes up after a freeze
+  never streams a setpoint computed from the time it missed.
 
 After tripping the watchdog stays tripped until ``reset()``; the loop must not send setpoints
 while ``tripped`` (it would restart MAVSDK's stream).
@@ -37,25 +45,45 @@ class DeadMan:
         self.vehicles = list(vehicles)
         self.stall_s = stall_s
         self.poll_s = poll_s
-        self.on_trip = on_trip  # called from the watchdog thread
+        self.on_trip = on_trip  # called from the watchdog thread once the Hold commands ran
         self._now = time_fn
         self._last_beat = time_fn()
         self._armed = False
         self._stop = threading.Event()
+        self._wake = threading.Event()
         self._thread: threading.Thread | None = None
         self.tripped = False
+        self._holds_pending = False
         self.trip_stall_start_s: float | None = None
         self.trip_commanded_s: float | None = None
         self.results: dict[str, str] = {}
         self._lock = threading.Lock()
 
-    def beat(self) -> None:
-        self._last_beat = self._now()
+    @property
+    def armed(self) -> bool:
+        return self._armed
+
+    def check(self) -> bool:
+        """True when tripped; trips now if armed and no beat came for ``stall_s``."""
+        with self._lock:
+            if self._armed and not self.tripped and self._now() - self._last_beat > self.stall_s:
+                self._trip_locked(self._last_beat)
+            return self.tripped
+
+    def beat(self) -> bool:
+        """The setpoint loop's tick: False when tripped (now, after a gap, or before)."""
+        with self._lock:
+            now = self._now()
+            if self._armed and not self.tripped and now - self._last_beat > self.stall_s:
+                self._trip_locked(self._last_beat)
+            self._last_beat = now
+            return not self.tripped
 
     def arm(self) -> None:
         """Start watching (the vehicles are flying on setpoints)."""
-        self._last_beat = self._now()
-        self._armed = True
+        with self._lock:
+            self._last_beat = self._now()
+            self._armed = True
 
     def disarm(self) -> None:
         self._armed = False
@@ -68,11 +96,13 @@ class DeadMan:
 
     def start(self) -> None:
         if self._thread is None:
+            self._stop.clear()
             self._thread = threading.Thread(target=self._run, name="deadman", daemon=True)
             self._thread.start()
 
     def stop(self) -> None:
         self._stop.set()
+        self._wake.set()
         if self._thread is not None:
             self._thread.join(timeout=5.0)
             self._thread = None
@@ -84,22 +114,28 @@ class DeadMan:
     def __exit__(self, *exc: object) -> None:
         self.stop()
 
-    def _run(self) -> None:
-        while not self._stop.wait(self.poll_s):
-            if not self._armed or self.tripped:
-                continue
-            last = self._last_beat
-            if self._now() - last > self.stall_s:
-                self._trip(last)
-
-    def _trip(self, last_beat_s: float) -> None:
-        with self._lock:
-            if self.tripped:
-                return
-            self.tripped = True
-            self.trip_stall_start_s = last_beat_s
+    def _trip_locked(self, last_beat_s: float) -> None:
+        self.tripped = True
+        self._holds_pending = True
+        self.trip_stall_start_s = last_beat_s
         log.warning("event loop stalled for %.2f s: commanding Hold on every vehicle",
                     self._now() - last_beat_s)
+        self._wake.set()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self._wake.wait(self.poll_s)
+            self._wake.clear()
+            if self._stop.is_set():
+                return
+            self.check()
+            with self._lock:
+                pending, self._holds_pending = self._holds_pending, False
+                stall_start = self.trip_stall_start_s
+            if pending and stall_start is not None:
+                self._hold_all(stall_start)
+
+    def _hold_all(self, last_beat_s: float) -> None:
         results: dict[str, str] = {}
 
         def hold(v: Holdable) -> None:

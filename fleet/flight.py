@@ -114,6 +114,13 @@ class FleetMission:
         self.return_paths: dict[str, Trajectory] = {}
         self.return_gens: dict[str, SetpointGenerator] = {}
         self._request: str | None = None
+        # failure handling: set once arming was asked for; safe_end ran; injected failures
+        # (tests: called with a point name "arm", "takeoff", "offboard", "hover", "execute",
+        # "return", "monitor"; raising there is a failure in that phase)
+        self.armed_once = False
+        self.safe_end_done = False
+        self.fault_hook: Callable[[str], None] | None = None
+        self._stall_handled = False
         self._wake = asyncio.Event()
         self._tg: asyncio.TaskGroup | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -276,20 +283,35 @@ class FleetMission:
             with contextlib.suppress(RuntimeError):
                 loop.call_soon_threadsafe(self._deadman_tripped, stall_start_s, results)
 
-    def _deadman_tripped(self, stall_start_s: float, results: dict[str, str]) -> None:
-        self.clock.freeze()
+    def _stalled(self) -> None:
+        """The dead-man tripped (this loop or its thread saw the stall): stop mission time at
+        the stall's start, stream nothing more, and stay paused until an operator resumes
+        (the vehicles count as held by us, so ``resume()`` re-enters offboard)."""
+        if self._stall_handled:
+            return
+        self._stall_handled = True
+        start = self.deadman.trip_stall_start_s
+        self.clock.freeze(start)
         if self.return_clock is not None:
-            self.return_clock.freeze()
+            self.return_clock.freeze(start)
         for vid in self.ids:
             if self.stream[vid] is not None:
                 self.held_by_us.add(vid)
             self.stop_stream(vid)
         if self.phase == "executing":
             self.set_phase("paused")
+        gap = self.clock.now_s() - start if start is not None else float("nan")
+        self.emit("deadman_stall", f"ground process stalled for {gap:.2f} s: mission paused, "
+                  "every vehicle commanded to Hold; resume to continue", level=logging.WARNING,
+                  stall_s=gap)
+
+    def _deadman_tripped(self, stall_start_s: float, results: dict[str, str]) -> None:
+        self._stalled()
         self.emit("deadman", "event loop stalled: the dead-man commanded Hold on every "
                   "vehicle", level=logging.WARNING, results=results,
                   commanded_after_s=(self.deadman.trip_commanded_s or 0.0) - stall_start_s)
         self.deadman.reset()
+        self._stall_handled = False
 
     # --- the run ----------------------------------------------------------------------------
     async def run(self) -> FlightResult:
@@ -312,10 +334,15 @@ class FleetMission:
             except BaseExceptionGroup as group:
                 raise _unwrap(group) from group
         except BaseException as err:
+            if isinstance(err, Exception) and self.armed_once and not self.safe_end_done:
+                # a loop of the TaskGroup failed: no setpoints any more, land in place
+                from fleet.flight_phases import safe_end
+                await asyncio.shield(safe_end(self, err, setpoints=False))
             if self.phase not in ("landed", "aborted"):
                 self.set_phase("failed")
                 self.emit("failed", f"mission failed: {err!r}", level=logging.ERROR)
-                await asyncio.shield(self._safe_stop())
+                if not self.safe_end_done:  # cancelled: whoever cancelled owns the vehicles
+                    await asyncio.shield(self._safe_stop())
             raise
         finally:
             self._tg = None
@@ -333,8 +360,8 @@ class FleetMission:
 
     async def _setpoint_loop(self, tg: asyncio.TaskGroup) -> None:
         async for tick in self.clock.ticks(self.tol.setpoint_rate_hz, self.tol.late_tick_s):
-            self.deadman.beat()
-            if self.deadman.tripped:
+            if not self.deadman.beat():
+                self._stalled()
                 continue
             st = tick.state
             rst = self.return_clock.state_at(tick.now_s) if self.return_clock else None

@@ -26,6 +26,8 @@ log = logging.getLogger(__name__)
 
 # modes an RC pilot flies in: a vehicle switched into one of them is left to the pilot
 MANUAL_MODES = frozenset({"MANUAL", "ALTCTL", "POSCTL", "ACRO", "STABILIZED", "RATTITUDE"})
+# modes land_all commands a vehicle still in the air out of again (its own or PX4's holding)
+RELAND_MODES = frozenset({"HOLD", "TAKEOFF", "OFFBOARD", "READY"})
 
 
 class _Interrupted(Exception):
@@ -52,6 +54,10 @@ async def _wait(m: FleetMission, cond: object, timeout_s: float, what: str,
 
 
 async def fly_sequence(m: FleetMission) -> None:
+    """The phases, then land. Any exception after the first arm ends in ``safe_end``: the
+    vehicles in the air return on their planned separated legs when the mission clock ran (else
+    they land in place), and every vehicle is waited for on the ground (bounded by
+    ``land_timeout_s``, reported per vehicle); then the exception propagates."""
     final = "landed"
     try:
         try:
@@ -75,8 +81,44 @@ async def fly_sequence(m: FleetMission) -> None:
             elif intr.request != "land":
                 raise FleetError(f"unknown request {intr.request}") from None
         await land_all(m, final)
+    except Exception as err:
+        if not m.armed_once or m.safe_end_done:
+            raise
+        await safe_end(m, err)
+        raise
     finally:
         m.deadman.disarm()
+
+
+async def safe_end(m: FleetMission, err: BaseException, setpoints: bool = True) -> None:
+    """End the flight on every vehicle after a failure (see ``fly_sequence``); never raises
+    (but for cancellation). ``setpoints`` False: the setpoint loop is gone, land in place."""
+    was = m.phase
+    m.safe_end_done = True
+    m.emit("safe_end", f"failure in phase {was} after arming ({err}): ending the flight "
+           "on every vehicle", level=logging.ERROR, error=str(err), failed_phase=was)
+    airborne = [vid for vid in m.ids if m.vehicles[vid].in_air]
+    if setpoints and airborne and m.clock.started and was not in ("returning", "landing"):
+        try:
+            await m._hold_all(f"failure: {err}")
+            await fly_return(m, interruptible_by_land=True)
+        except _Interrupted:
+            pass  # an operator asked to land now
+        except Exception as again:
+            m.emit("return_failed", f"planned return failed ({again}): landing in place",
+                   level=logging.ERROR)
+    try:
+        await land_all(m, "failed")
+    except Exception as again:  # land_all handles vehicles one by one; this is a bug
+        log.exception("landing after a failure: %s", again)
+        m.set_phase("failed")
+    m.set_phase("failed")
+
+
+def _fault(m: FleetMission, point: str) -> None:
+    hook = m.fault_hook
+    if hook is not None:
+        hook(point)
 
 
 async def takeoff_all(m: FleetMission) -> None:
@@ -94,6 +136,7 @@ async def takeoff_all(m: FleetMission) -> None:
         targets[vid] = rel
         m.hover_enu[vid] = start
     await asyncio.gather(*(m.vehicles[vid].set_takeoff_altitude(h) for vid, h in targets.items()))
+    m.armed_once = True  # from here on every failure ends in safe_end
     res = await asyncio.gather(*(m.vehicles[vid].arm() for vid in targets),
                                return_exceptions=True)
     bad = [r for r in res if isinstance(r, BaseException)]
@@ -102,6 +145,7 @@ async def takeoff_all(m: FleetMission) -> None:
                              return_exceptions=True)
         raise bad[0]
     m.emit("armed", "every vehicle armed")
+    _fault(m, "arm")
     res = await asyncio.gather(*(m.vehicles[vid].takeoff() for vid in targets),
                                return_exceptions=True)
     bad = [r for r in res if isinstance(r, BaseException)]
@@ -110,6 +154,7 @@ async def takeoff_all(m: FleetMission) -> None:
     m.emit("takeoff", "taking off", altitudes_m=targets)
 
     def up() -> bool:
+        _fault(m, "takeoff")
         for vid in targets:
             pv = m.vehicles[vid].pos_vel_enu()
             if pv is None or abs(float(pv[0][2] - m.hover_enu[vid][2])) > 1.0 or \
@@ -130,12 +175,14 @@ async def enter_offboard(m: FleetMission, vids: list[str] | None = None) -> None
     m.offboard_ok.update(vids)
     m.deadman.arm()
     m.emit("offboard", f"OFFBOARD on {', '.join(vids)}")
+    _fault(m, "offboard")
 
 
 async def wait_hover(m: FleetMission) -> None:
     stable_since: list[float | None] = [None]
 
     def hovering() -> bool:
+        _fault(m, "hover")
         ok = True
         for vid in m.ids:
             pv = m.vehicles[vid].pos_vel_enu()
@@ -161,6 +208,7 @@ async def wait_hover(m: FleetMission) -> None:
 async def execute(m: FleetMission) -> None:
     while True:
         _check_request(m)
+        _fault(m, "execute")
         st = m.clock.state()
         done = st.tau_s >= m.duration_s and m.captures.all_triggered() and \
             m.captures.inflight == 0
@@ -171,7 +219,9 @@ async def execute(m: FleetMission) -> None:
             await asyncio.wait_for(m._wake.wait(), 0.1)
 
 
-async def fly_return(m: FleetMission) -> None:
+async def fly_return(m: FleetMission, interruptible_by_land: bool = False) -> None:
+    """The planned return legs of every controllable vehicle in the air (see fleet.flight).
+    ``interruptible_by_land``: only a ``land`` request interrupts (the safe end)."""
     m.set_phase("returning")
     vids = [vid for vid in m.ids if m.ctl_ok[vid] and m.vehicles[vid].link_ok
             and m.vehicles[vid].in_air]
@@ -195,12 +245,23 @@ async def fly_return(m: FleetMission) -> None:
         m.stream[vid] = "return"
     duration = max(p.duration_s for p in m.return_paths.values())
     m.emit("return", f"flying the return legs ({duration:.0f} s)", duration_s=duration)
-    await _wait(m, lambda: m.return_clock is not None and
-                m.return_clock.mission_time_s >= duration + 0.5,
-                duration * 4 + m.tol.hover_timeout_s, "the end of the return legs")
+
+    def at_end() -> bool:
+        _fault(m, "return")
+        if interruptible_by_land and m._request is not None:
+            req, m._request = m._request, None
+            if req == "land":
+                raise _Interrupted(req)
+        return m.return_clock is not None and m.return_clock.mission_time_s >= duration + 0.5
+
+    await _wait(m, at_end, duration * 4 + m.tol.hover_timeout_s, "the end of the return legs",
+                interruptible=not interruptible_by_land)
 
 
 async def land_all(m: FleetMission, final: str) -> None:
+    """Land every vehicle we may command; wait (``land_timeout_s``) until all are disarmed on
+    the ground. On timeout the phase is ``failed`` and a ``land_timeout`` event names each
+    vehicle not down with its state (``vehicle_state``)."""
     m.set_phase("landing")
     m.deadman.disarm()
     for vid in m.ids:
@@ -211,37 +272,79 @@ async def land_all(m: FleetMission, final: str) -> None:
     if others:
         m.emit("land_skipped", f"not commanding {', '.join(others)} to land (an RC pilot "
                "flies it, or no link)", level=logging.WARNING)
+    # armed counts as maybe airborne: in_air comes at 1 Hz and lags a take-off by up to 1 s
     res = await asyncio.gather(*(m.vehicles[vid].land() for vid in targets
-                                 if m.vehicles[vid].in_air), return_exceptions=True)
+                                 if m.vehicles[vid].in_air or m.vehicles[vid].armed),
+                               return_exceptions=True)
     for r in res:
         if isinstance(r, BaseException):
             m.emit("land_failed", str(r), level=logging.ERROR)
     ground_since: dict[str, float] = {}
+    landing_asked = dict.fromkeys(targets, m.clock.now_s())
+    disarms: set[asyncio.Task[None]] = set()
+
+    t_start = m.clock.now_s()
 
     def down() -> bool:
         now = m.clock.now_s()
         all_down = True
         for vid in m.ids:
             v = m.vehicles[vid]
+            if max(v.age_s("armed"), v.age_s("in_air")) >= now - t_start and v.link_ok:
+                all_down = False  # wait for telemetry newer than the land command
+                continue
             if v.in_air:
                 all_down = False
+                # still hovering in a mode of ours (Hold, take-off, offboard): ask again
+                if vid in landing_asked and v.link_ok and v.flight_mode in RELAND_MODES and \
+                        now - landing_asked[vid] >= m.tol.land_retry_s:
+                    landing_asked[vid] = now
+                    disarms.add(asyncio.get_running_loop().create_task(_reland(m, vid)))
                 continue
             if v.armed:
                 all_down = False
                 t0 = ground_since.setdefault(vid, now)
                 if now - t0 > 4.0 and v.link_ok:
                     ground_since[vid] = now + 1e9  # one disarm request
-                    m._tg.create_task(_disarm(m, vid)) if m._tg else None
+                    disarms.add(asyncio.get_running_loop().create_task(_disarm(m, vid)))
         return all_down
 
     try:
         await _wait(m, down, m.tol.land_timeout_s, "landing", interruptible=False)
     except FleetError as err:
-        m.emit("land_timeout", str(err), level=logging.ERROR)
+        states = {vid: vehicle_state(m, vid) for vid in m.ids}
+        stuck = {vid: s for vid, s in states.items() if s != "landed"}
+        m.emit("land_timeout", f"{err}: " + "; ".join(f"{k} {s}" for k, s in stuck.items()),
+               level=logging.ERROR, vehicles=states)
         m.set_phase("failed")
         return
+    finally:
+        if disarms:
+            _, late = await asyncio.wait(disarms, timeout=m.tol.offboard_confirm_timeout_s)
+            for t in late:
+                t.cancel()
+            await asyncio.gather(*disarms, return_exceptions=True)
     m.emit("landed", "every vehicle landed and disarmed")
     m.set_phase(final)
+
+
+def vehicle_state(m: FleetMission, vid: str) -> str:
+    """``landed`` (disarmed on the ground), else what the vehicle is doing, for reports."""
+    v = m.vehicles[vid]
+    if not v.armed and not v.in_air:
+        return "landed"
+    where = "in the air" if v.in_air else "armed on the ground"
+    link = "" if v.link_ok else ", no link"
+    return f"{where} (mode {v.flight_mode}{link})"
+
+
+async def _reland(m: FleetMission, vid: str) -> None:
+    m.emit("land_again", f"still in the air in {m.vehicles[vid].flight_mode}: land again", vid,
+           logging.WARNING)
+    try:
+        await m.vehicles[vid].land()
+    except CommandFailed as err:
+        m.emit("land_failed", str(err), vid, logging.ERROR)
 
 
 async def _disarm(m: FleetMission, vid: str) -> None:

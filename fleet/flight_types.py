@@ -61,6 +61,10 @@ class FlightResult:
     ticks: dict[str, float]
     events: int = 0
     per_vehicle_captures: dict[str, tuple[int, int]] = field(default_factory=dict)
+    # per vehicle: "landed" (disarmed on the ground) or what it is doing (fleet.flight_phases.
+    # vehicle_state), and the error that ended the flight after arming (None: no failure)
+    vehicle_state: dict[str, str] = field(default_factory=dict)
+    error: str | None = None
 
     @property
     def success(self) -> bool:
@@ -93,6 +97,7 @@ def match_vehicles(plan: Any, fleet: FleetConfig) -> list[tuple[Any, VehicleConf
 
 
 def build_result(m: FleetMission) -> FlightResult:
+    from fleet.flight_phases import vehicle_state
     landed = {vid: (not v.armed and not v.in_air) for vid, v in m.vehicles.items()}
     return FlightResult(
         phase=m.phase, landed=landed, captures_taken=m.captures.taken,
@@ -104,7 +109,9 @@ def build_result(m: FleetMission) -> FlightResult:
         ticks=m.clock.stats.as_dict(), events=len(m.events),
         per_vehicle_captures={vid: (m.captures.done(vid),
                                     len(m.captures.per_vehicle[vid].captures))
-                              for vid in m.ids})
+                              for vid in m.ids},
+        vehicle_state={vid: vehicle_state(m, vid) for vid in m.ids},
+        error=next((str(e.data.get("error")) for e in m.events if e.kind == "safe_end"), None))
 
 
 def _f(x: Any) -> Any:

@@ -77,6 +77,10 @@ async def monitor_loop(m: FleetMission) -> None:
     period = 1.0 / m.tol.monitor_rate_hz
     while True:
         await asyncio.sleep(period)
+        if m.deadman.check():
+            m._stalled()
+        if m.fault_hook is not None:
+            m.fault_hook("monitor")
         now = m.clock.now_s()
         for vid in m.ids:
             m.monitor.expect_offboard[vid] = m.stream[vid] is not None \

@@ -305,6 +305,8 @@ class FlightTolerances(_Model):
     takeoff_timeout_s: float = Field(60.0, gt=0)
     hover_tolerance_m: float = Field(1.0, gt=0, description="at start point before the clock")
     land_timeout_s: float = Field(120.0, gt=0)
+    land_retry_s: float = Field(3.0, gt=0, description="land commanded again this often to a "
+                                "vehicle still holding in the air while the fleet lands")
     pause_decel_s: float = Field(3.0, gt=0, description="clock rate ramp 1 -> 0 on pause")
     resume_accel_s: float = Field(3.0, gt=0, description="clock rate ramp 0 -> 1 on resume")
     late_tick_s: float = Field(0.005, gt=0, description="a setpoint tick later than this is late")

@@ -52,6 +52,8 @@ def register(sub: Any) -> None:
     p.add_argument("--control", metavar="PATH", help="control socket (default: control.sock "
                    "in the mission directory)")
     p.add_argument("--no-keys", action="store_true", help="do not read commands from stdin")
+    p.add_argument("--no-report", action="store_true", help="skip the report figure at the end "
+                   "(make it later with `reconfleet report MISSION_DIR`)")
     p.set_defaults(func=run)
 
 
@@ -80,11 +82,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"reconfleet fly: {len(plan.vehicles)} vehicles, mission directory {recorder.dir}",
           file=sys.stderr)
     control = Path(args.control) if args.control else recorder.dir / "control.sock"
-    return asyncio.run(_fly(mission, recorder, control, keys=not args.no_keys))
+    return asyncio.run(_fly(mission, recorder, control, keys=not args.no_keys,
+                            report=not args.no_report))
 
 
 async def _fly(mission: FleetMission, recorder: MissionRecorder, control_path: Path,
-               keys: bool = True) -> int:
+               keys: bool = True, report: bool = True) -> int:
     loop = asyncio.get_running_loop()
     presses = 0
     pending: set[asyncio.Task[None]] = set()
@@ -151,7 +154,8 @@ async def _fly(mission: FleetMission, recorder: MissionRecorder, control_path: P
         result = mission.result()
     if error is not None:
         print(f"reconfleet fly: flight failed after arming: {error}", file=sys.stderr)
-    await _write_report(recorder.dir)
+    if report:
+        await _write_report(recorder.dir)
     ok = result.success and error is None
     print(f"reconfleet fly: {'OK' if ok else 'NOT COMPLETE'}: phase {result.phase}, "
           f"landed {sum(result.landed.values())}/{len(result.landed)}, captures "

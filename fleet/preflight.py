@@ -13,6 +13,15 @@ Checks per vehicle:
   offboard; value 2 is the Auto bit, a common mistake; other bits kept), ``NAV_DLL_ACT`` =
   ``FlightTolerances.datalink_loss_action`` (default 1 Hold; 2 Return would send every vehicle to
   the same RTL altitude, so Hold is the fleet-safe choice), when it is 0 (disabled).
+- ``COM_OF_LOSS_T`` = ``FlightTolerances.offboard_loss_timeout_s`` (default 1.0 s, PX4's
+  default, set explicitly because a vehicle may carry a longer one), read back: a frozen, killed
+  or GIL-stalled ground process stops every setpoint on the wire (MAVSDK's re-send included),
+  PX4 declares offboard loss this long after the last one (1.05-1.09 s measured at 1.0 s on SIH)
+  and switches to Hold (``COM_OBL_RC_ACT`` 5), so every vehicle holds within 1.5 s. Hold is
+  also the action that stays latched when stale setpoints come back after the freeze (PX4
+  clears a Hold failsafe only on a mode change; the Position fallback 0 returns to OFFBOARD by
+  itself, see the recorded exchange section 6), so the mission stays paused until an operator
+  resumes it.
 """
 
 from __future__ import annotations
@@ -32,6 +41,7 @@ log = logging.getLogger(__name__)
 
 OFFBOARD_LOSS_HOLD = 5  # COM_OBL_RC_ACT: 0 Position, 1 Altitude, 2 Manual, 3 Return, 4 Land, 5 Hold
 RC_LOSS_EXCEPT_OFFBOARD_BIT = 4  # COM_RCL_EXCEPT bit 2
+OFFBOARD_LOSS_T_TOLERANCE_S = 0.005  # COM_OF_LOSS_T is a float: read-back compare
 
 
 def home_offset_m(home_lla: tuple[float, float, float], launch_enu: np.ndarray,
@@ -102,7 +112,24 @@ async def check_vehicle(v: Vehicle, launch_enu: np.ndarray, plan_origin: GeoOrig
             reasons.append(f"home is {off:.1f} m from the plan's launch point "
                            f"(tolerance {tol.home_tolerance_m:.1f} m)")
     reasons += await _failsafe_params(v, tol)
+    reasons += await _offboard_loss_timeout(v, tol)
     return reasons
+
+
+async def _offboard_loss_timeout(v: Vehicle, tol: FlightTolerances) -> list[str]:
+    """``COM_OF_LOSS_T`` set to ``offboard_loss_timeout_s`` and read back (module docstring)."""
+    want = tol.offboard_loss_timeout_s
+    try:
+        got = await v.get_param("COM_OF_LOSS_T", "float")
+        if abs(got - want) > OFFBOARD_LOSS_T_TOLERANCE_S:
+            await v.set_param("COM_OF_LOSS_T", want, "float")
+            got = await v.get_param("COM_OF_LOSS_T", "float")
+    except FleetError as err:
+        return [f"offboard-loss timeout: {err.reason}"]
+    if abs(got - want) > OFFBOARD_LOSS_T_TOLERANCE_S:
+        return [f"COM_OF_LOSS_T reads {got:.2f} s, not {want:.2f} s"]
+    log.info("%s: COM_OF_LOSS_T=%.2f s", v.id, got)
+    return []
 
 
 async def preflight(vehicles: dict[str, Vehicle], launch_enu: dict[str, np.ndarray],

@@ -321,6 +321,9 @@ class FlightTolerances(_Model):
                                               description="OFFBOARD must show in telemetry by")
     hover_timeout_s: float = Field(30.0, gt=0, description="all at start points within")
     hover_speed_max_mps: float = Field(0.5, gt=0, description="'hovering' speed bound")
+    offboard_loss_timeout_s: float = Field(
+        1.0, gt=0, le=1.3, description="COM_OF_LOSS_T the preflight sets: PX4 holds this long "
+        "after the last setpoint (+~0.1 s); <= 1.3 keeps a frozen ground within 1.5 s of Hold")
     datalink_loss_action: int = Field(1, ge=1, le=3,
                                       description="NAV_DLL_ACT set: 1 Hold, 2 Return, 3 Land")
     return_speed_mps: float = Field(3.0, gt=0, le=12, description="commanded return legs")

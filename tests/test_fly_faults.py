@@ -179,6 +179,7 @@ def test_preflight_reports_every_failing_reason_and_sets_failsafes() -> None:
     moved = sim_specs_for(launch_points(plan) + np.array([10.0, 0, 0]), plan.origin)[1]
     specs[1] = moved
     with SimFleet(specs, base_port=15260) as sim:
+        sim.vehicle("uav1").set_param("COM_OF_LOSS_T", 5.0)  # a vehicle with a long timeout
         m = FleetMission(plan, fleet_for(2, 15260), tolerances(), safety())
 
         async def main() -> None:
@@ -198,6 +199,7 @@ def test_preflight_reports_every_failing_reason_and_sets_failsafes() -> None:
             assert store.get("COM_OBL_RC_ACT") == 5
             assert int(store.get("COM_RCL_EXCEPT")) & 4
             assert store.get("NAV_DLL_ACT") == 1
+            assert store.get("COM_OF_LOSS_T") == pytest.approx(1.0)  # frozen ground: Hold
             assert not sim.vehicle(vid).true_state().armed
 
 

@@ -41,6 +41,7 @@ class Case:
     n: int  # vehicles
     when: Callable[[FleetMission], bool]  # raise once this holds at the point
     ask_return: bool = False  # ask for the planned return once executing
+    d_safe_m: float = 5.0  # smaller: lower transit altitudes, shorter return legs
 
 
 def _alt_above_home(m: FleetMission, vid: str) -> float:
@@ -53,18 +54,19 @@ def _alt_above_home(m: FleetMission, vid: str) -> float:
 
 CASES = {
     "arm": Case("arm", 2, lambda m: True),
-    "takeoff": Case("takeoff", 1, lambda m: _alt_above_home(m, "uav1") > 1.5),
+    "takeoff": Case("takeoff", 1, lambda m: _alt_above_home(m, "uav1") > 0.4),
     "offboard": Case("offboard", 1, lambda m: True),
     "hover": Case("monitor", 1, lambda m: m.phase == "takeoff" and bool(m.offboard_ok)),
-    "execute": Case("execute", 2, lambda m: m.mission_time_s > 1.0),
+    "execute": Case("execute", 2, lambda m: m.mission_time_s > 1.0, d_safe_m=2.0),
     "return": Case("return", 1, lambda m: m.return_clock is not None
                    and m.return_clock.mission_time_s > 1.0, ask_return=True),
 }
 
 
 async def _fly_one(name: str, case: Case, sim: SimFleet, base: int) -> tuple[FleetMission, Any]:
-    plan = synthetic_plan(case.n, base_alt_m=3.0, side_m=8.0, n_captures=1)
-    m = FleetMission(plan, fleet_for(case.n, base), tolerances(), safety())
+    plan = synthetic_plan(case.n, base_alt_m=2.0, stagger_m=1.0, side_m=8.0, n_captures=1)
+    m = FleetMission(plan, fleet_for(case.n, base), tolerances(),
+                     safety(d_safe_m=case.d_safe_m, separation_margin_m=case.d_safe_m / 5))
     raised: list[str] = []
 
     def hook(point: str) -> None:
@@ -91,7 +93,7 @@ def test_every_phase_failure_lands_every_vehicle() -> None:
     sims: dict[str, tuple[SimFleet, int]] = {}
     try:
         for name, case in CASES.items():
-            plan = synthetic_plan(case.n, base_alt_m=3.0, side_m=8.0, n_captures=1)
+            plan = synthetic_plan(case.n, base_alt_m=2.0, stagger_m=1.0, side_m=8.0, n_captures=1)
             base = free_base_port(case.n)
             sim = SimFleet(sim_specs_for(launch_points(plan), plan.origin), base_port=base)
             sim.start()

@@ -1,0 +1,148 @@
+"""A frozen ground process holds the fleet; ``fly`` is controlled from its socket and signals.
+
+Issue 10.4 and 11: ``reconfleet fly`` (a real process) flies two simulated vehicles over MAVSDK
+UDP on 127.0.0.1. SIGSTOP freezes it mid-plan: no setpoint reaches the vehicles any more, and
+PX4's offboard-loss failsafe (COM_OF_LOSS_T, set by the preflight; COM_OBL_RC_ACT 5) puts each
+in Hold within 1.5 s of its last setpoint (simulated time). After SIGCONT the vehicles stay in
+Hold and the mission is paused (the dead-man saw the gap) until an operator resumes it through
+the control socket; SIGTERM then acts as SIGINT does: Hold, and a second one lands.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from fleet.sim.fleet import SimFleet
+from fleet.sim.px4 import Px4Mode
+from planner.planfile import write_plan
+
+sys.path.insert(0, str(Path(__file__).parent))
+from fly_helpers import sim_for, synthetic_plan
+from sim_helpers import free_base_port
+
+ROOT = Path(__file__).resolve().parents[1]
+HOLD_WITHIN_S = 1.5  # issue 10.4: a frozen ground process leaves every vehicle holding by then
+
+
+def _events(root: Path) -> list[dict[str, object]]:
+    out: list[dict[str, object]] = []
+    for f in root.glob("*/events.jsonl"):
+        out += [json.loads(x) for x in f.read_text().splitlines() if x.strip()]
+    return out
+
+
+def _wait(cond: object, timeout_s: float, step_s: float = 0.02) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if cond():  # type: ignore[operator]
+            return True
+        time.sleep(step_s)
+    return bool(cond())  # type: ignore[operator]
+
+
+def _ask(path: Path, line: str) -> str:
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+        s.settimeout(20.0)
+        s.connect(str(path))
+        s.sendall((line + "\n").encode())
+        buf = b""
+        while not buf.endswith(b"\n"):
+            chunk = s.recv(4096)
+            if not chunk:
+                break
+            buf += chunk
+    return buf.decode().strip()
+
+
+def _sp_last_t(sim: SimFleet, vid: str) -> float:
+    v = sim.vehicle(vid)
+    with v.lock:
+        return float(v.ap._sp_last_t)
+
+
+@pytest.mark.slow
+def test_frozen_fly_holds_then_resumes_from_socket_and_sigterm_lands(tmp_path: Path) -> None:
+    plan = synthetic_plan(2, base_alt_m=2.0, stagger_m=1.0, side_m=40.0, n_captures=2)
+    plan_path = tmp_path / "p.json"
+    write_plan(plan, plan_path)
+    base = free_base_port(2)
+    cfg = {"fleet": {"vehicles": [{"id": f"uav{i + 1}", "url": f"udpin://127.0.0.1:{base + i}",
+                                   "system_id": i + 1} for i in range(2)]},
+           "flight": {"connect_timeout_s": 15.0, "pause_decel_s": 1.0, "resume_accel_s": 1.0},
+           "missions_dir": str(tmp_path / "missions")}
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(cfg))
+    ctl = tmp_path / "c.sock"
+    missions = tmp_path / "missions"
+    vids = ("uav1", "uav2")
+    with sim_for(plan, base) as sim:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "daemon.cli", "fly", str(plan_path), "-c", "c.yaml",
+             "--control", str(ctl), "--no-keys", "--no-report"], cwd=tmp_path,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            env={**os.environ, "PYTHONPATH": str(ROOT)})
+        try:
+            assert _wait(lambda: any(e["kind"] == "clock_started" for e in _events(missions)),
+                         60.0)
+            assert _wait(lambda: json.loads(_ask(ctl, "status")[3:])["mission_time_s"] > 0.5,
+                         10.0)
+            proc.send_signal(signal.SIGSTOP)
+            held: dict[str, float] = {}
+            try:
+                def all_held() -> bool:
+                    for vid in vids:
+                        st = sim.vehicle(vid).true_state()
+                        if vid not in held and st.mode is Px4Mode.LOITER:
+                            held[vid] = st.t_s - _sp_last_t(sim, vid)
+                            assert st.failsafe == "offboard loss", st.failsafe
+                    return len(held) == len(vids)
+
+                assert _wait(all_held, 10.0, 0.005), held
+                # frozen for 3 s of simulated time past the last setpoint
+                assert _wait(lambda: sim.vehicle("uav1").true_state().t_s -
+                             _sp_last_t(sim, "uav1") > 3.0, 10.0)
+            finally:
+                proc.send_signal(signal.SIGCONT)
+            print(f"frozen ground: Hold {held} s after the last setpoint (simulated time)")
+            assert all(0.0 < dt <= HOLD_WITHIN_S for dt in held.values()), held
+            # after SIGCONT: the mission is paused, the vehicles stay in Hold until resumed
+            assert _wait(lambda: any(e["kind"] == "deadman_stall" for e in _events(missions)),
+                         10.0)
+            st = json.loads(_ask(ctl, "status")[3:])
+            assert st["phase"] == "paused", st
+            assert all(sim.vehicle(v).true_state().mode is Px4Mode.LOITER for v in vids)
+            assert _wait(lambda: all(x["link_ok"] for x in json.loads(
+                _ask(ctl, "status")[3:])["vehicles"].values()), 10.0)
+            reply = _ask(ctl, "resume")
+            assert reply.startswith("ok"), reply
+            assert _wait(lambda: json.loads(_ask(ctl, "status")[3:])["phase"] == "executing"
+                         and all(sim.vehicle(v).true_state().mode is Px4Mode.OFFBOARD
+                                 for v in vids), 15.0)
+            assert _ask(ctl, "jump").startswith("error unknown command")
+            proc.send_signal(signal.SIGTERM)  # like Ctrl-C: pause and Hold
+            assert _wait(lambda: any(e["kind"] == "hold" for e in _events(missions)), 10.0)
+            assert _wait(lambda: all(sim.vehicle(v).true_state().mode is Px4Mode.LOITER
+                                     for v in vids), 5.0)
+            proc.send_signal(signal.SIGTERM)  # again: land
+            _, err = proc.communicate(timeout=90)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        assert not any(sim.vehicle(v).true_state().armed for v in vids)
+    assert proc.returncode == 1, err[-3000:]
+    (mdir,) = list(missions.iterdir())
+    summary = json.loads((mdir / "summary.json").read_text())
+    assert summary["phase"] == "landed" and summary["vehicle_state"] == dict.fromkeys(
+        vids, "landed")
+    assert not ctl.exists()  # the control socket is removed on exit

@@ -103,6 +103,10 @@ async def _fly(mission: FleetMission, recorder: MissionRecorder, control_path: P
         if mission.phase in ("idle", "connecting", "preflight"):
             stop_before_takeoff()
             return
+        if mission.phase in ("landing", "landed", "aborted", "failed"):
+            print(f"\nreconfleet fly: {signame}: landing in progress, waiting for every "
+                  "vehicle on the ground", file=sys.stderr)
+            return
         coro = mission.hold(signame) if presses == 1 else mission.land()
         print(f"\nreconfleet fly: {signame}: " + ("pausing and holding (again lands)"
                                                  if presses == 1 else "landing every vehicle"),

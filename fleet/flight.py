@@ -225,7 +225,10 @@ class FleetMission:
         self.emit("resumed", "resuming")
 
     async def hold(self, reason: str = "operator") -> None:
-        """Pause the clock, and once mission time stopped, PX4 Hold on every vehicle."""
+        """Pause the clock, and once mission time stopped, PX4 Hold on every vehicle (refused
+        once landing: a Hold would stop the vehicles' descent)."""
+        if self.phase in ("landing", "landed", "aborted", "failed"):
+            raise CommandFailed(f"cannot hold in phase {self.phase}")
         self.pause(reason)
         await asyncio.sleep(max(0.0, self.clock.ramp_end_s() - self.clock.now_s()))
         await self._hold_all(f"hold ({reason})")

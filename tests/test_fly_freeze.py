@@ -146,3 +146,53 @@ def test_frozen_fly_holds_then_resumes_from_socket_and_sigterm_lands(tmp_path: P
     assert summary["phase"] == "landed" and summary["vehicle_state"] == dict.fromkeys(
         vids, "landed")
     assert not ctl.exists()  # the control socket is removed on exit
+
+
+class _Vehicle:
+    def __init__(self, vid: str) -> None:
+        self.id = vid
+        self.holds = 0
+
+    def emergency_hold_blocking(self) -> str:
+        self.holds += 1
+        return "hold ok"
+
+
+def test_deadman_trips_on_the_loops_own_gap_before_anything_is_sent() -> None:
+    """A loop that wakes after a freeze (SIGSTOP, GIL held: the dead-man thread was frozen too)
+    must not send a setpoint from the time it missed: its first beat trips, the Hold commands
+    go out from the dead-man thread, mission time freezes at the stall's start."""
+    import threading
+
+    from fleet.clock import Clock, FakeTime
+    from fleet.deadman import DeadMan
+
+    ft = FakeTime()
+    vs = [_Vehicle("uav1"), _Vehicle("uav2")]
+    tripped = threading.Event()
+    seen: list[float] = []
+
+    def on_trip(stall_start_s: float, results: dict[str, str]) -> None:
+        seen.append(stall_start_s)
+        tripped.set()
+
+    dm = DeadMan(vs, stall_s=0.5, poll_s=3600.0, on_trip=on_trip, time_fn=ft.now)
+    clock = Clock(ft, 1.0, 1.0)
+    with dm:
+        clock.start()
+        dm.arm()
+        ft.advance(0.05)
+        assert dm.beat() and not dm.tripped
+        t_last = ft.now()
+        ft.advance(0.4)
+        assert dm.beat()  # 0.4 s late: not a stall
+        t_last = ft.now()
+        ft.advance(3.0)  # frozen; the thread polls only once an hour here
+        assert not dm.beat() and dm.tripped and dm.trip_stall_start_s == t_last
+        assert tripped.wait(10.0)
+        assert [v.holds for v in vs] == [1, 1] and seen == [t_last]
+        clock.freeze(dm.trip_stall_start_s)
+        assert clock.mission_time_s == pytest.approx(0.45)  # not 3.45: the stall's start
+        assert not dm.beat()  # stays tripped until reset
+        dm.reset()
+        assert dm.beat()

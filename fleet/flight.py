@@ -231,6 +231,8 @@ class FleetMission:
             raise CommandFailed(f"cannot hold in phase {self.phase}")
         self.pause(reason)
         await asyncio.sleep(max(0.0, self.clock.ramp_end_s() - self.clock.now_s()))
+        if self.phase in ("landing", "landed", "aborted", "failed"):
+            return  # a land (or the end) came meanwhile: never hold a landing vehicle
         await self._hold_all(f"hold ({reason})")
 
     async def abort(self) -> None:

@@ -8,7 +8,8 @@ where it is), ``s`` status (one JSON line), ``?`` help. Before take-off ``a`` / 
 run (nothing is armed).
 
 - Terminal: when stdin is the controlling terminal and ``fly`` runs in the foreground, single
-  keys act at once (cbreak mode, restored on exit); from a pipe, one command per line.
+  keys act at once (cbreak mode, restored on exit); from a pipe, one command per line; stdin
+  from /dev/null or a file is ignored.
 - Control socket: a Unix stream socket (default ``control.sock`` in the mission directory);
   each line is a command, each reply one line starting ``ok`` or ``error``.
   ``echo resume | socat - UNIX-CONNECT:missions/<id>/control.sock`` or ``nc -U``.
@@ -21,6 +22,7 @@ import contextlib
 import json
 import logging
 import os
+import stat
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -150,8 +152,15 @@ class FlyControl:
                 self._tty_fd = fd
             except (OSError, ImportError):
                 return
+        elif not stat.S_ISFIFO(os.fstat(fd).st_mode) and not stat.S_ISSOCK(os.fstat(fd).st_mode):
+            return  # /dev/null or a file: nothing to wait for (epoll refuses them anyway)
+        try:
+            loop.add_reader(fd, self._on_stdin)
+        except (OSError, ValueError) as err:
+            log.debug("no commands from stdin: %s", err)
+            self._restore_tty()
+            return
         self._stdin_fd = fd
-        loop.add_reader(fd, self._on_stdin)
 
     def _on_stdin(self) -> None:
         assert self._stdin_fd is not None
@@ -180,16 +189,19 @@ class FlyControl:
     async def _say(self, verb: str) -> None:
         print(f"reconfleet fly: {await self.run(verb)}", file=sys.stderr)
 
+    def _restore_tty(self) -> None:
+        if self._tty_fd is not None and self._tty_saved is not None:
+            import termios
+            with contextlib.suppress(OSError):
+                termios.tcsetattr(self._tty_fd, termios.TCSADRAIN, self._tty_saved)
+        self._tty_fd = None
+
     async def close(self) -> None:
         if self._stdin_fd is not None:
             with contextlib.suppress(Exception):
                 asyncio.get_running_loop().remove_reader(self._stdin_fd)
             self._stdin_fd = None
-        if self._tty_fd is not None and self._tty_saved is not None:
-            import termios
-            with contextlib.suppress(OSError):
-                termios.tcsetattr(self._tty_fd, termios.TCSADRAIN, self._tty_saved)
-            self._tty_fd = None
+        self._restore_tty()
         for t in list(self._tasks):
             t.cancel()
         if self._tasks:

@@ -289,29 +289,11 @@ class FleetMission:
                 loop.call_soon_threadsafe(self._deadman_tripped, stall_start_s, results)
 
     def _stalled(self) -> None:
-        """The dead-man tripped (this loop or its thread saw the stall): stop mission time at
-        the stall's start, stream nothing more, and stay paused until an operator resumes
-        (the vehicles count as held by us, so ``resume()`` re-enters offboard)."""
-        if self._stall_handled:
-            return
-        self._stall_handled = True
-        start = self.deadman.trip_stall_start_s
-        self.clock.freeze(start)
-        if self.return_clock is not None:
-            self.return_clock.freeze(start)
-        for vid in self.ids:
-            if self.stream[vid] is not None:
-                self.held_by_us.add(vid)
-            self.stop_stream(vid)
-        if self.phase == "executing":
-            self.set_phase("paused")
-        gap = self.clock.now_s() - start if start is not None else float("nan")
-        self.emit("deadman_stall", f"ground process stalled for {gap:.2f} s: mission paused, "
-                  "every vehicle commanded to Hold; resume to continue", level=logging.WARNING,
-                  stall_s=gap)
+        """The dead-man tripped: see ``fleet.flight_watch.on_stall``."""
+        flight_watch.on_stall(self)
 
     def _deadman_tripped(self, stall_start_s: float, results: dict[str, str]) -> None:
-        self._stalled()
+        flight_watch.on_stall(self)
         self.emit("deadman", "event loop stalled: the dead-man commanded Hold on every "
                   "vehicle", level=logging.WARNING, results=results,
                   commanded_after_s=(self.deadman.trip_commanded_s or 0.0) - stall_start_s)
@@ -341,7 +323,7 @@ class FleetMission:
         except BaseException as err:
             if isinstance(err, Exception) and self.armed_once and not self.safe_end_done:
                 # a loop of the TaskGroup failed: no setpoints any more, land in place
-                from fleet.flight_phases import safe_end
+                from fleet.flight_sequence import safe_end
                 await asyncio.shield(safe_end(self, err, setpoints=False))
             if self.phase not in ("landed", "aborted"):
                 self.set_phase("failed")
@@ -360,7 +342,7 @@ class FleetMission:
             await asyncio.gather(*(v.hold() for v in airborne), return_exceptions=True)
 
     async def _sequence(self) -> None:
-        from fleet.flight_phases import fly_sequence
+        from fleet.flight_sequence import fly_sequence
         await fly_sequence(self)
 
     async def _setpoint_loop(self, tg: asyncio.TaskGroup) -> None:

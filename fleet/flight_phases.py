@@ -1,4 +1,5 @@
-"""FleetMission phases: connection, takeoff, offboard entry, hover, execute, return, land."""
+"""FleetMission phases: connection, takeoff, offboard entry, hover, execute, return legs (the
+sequence, landing and the safe end after a failure are in ``fleet.flight_sequence``)."""
 
 from __future__ import annotations
 
@@ -26,11 +27,10 @@ log = logging.getLogger(__name__)
 
 # modes an RC pilot flies in: a vehicle switched into one of them is left to the pilot
 MANUAL_MODES = frozenset({"MANUAL", "ALTCTL", "POSCTL", "ACRO", "STABILIZED", "RATTITUDE"})
-# modes land_all commands a vehicle still in the air out of again (its own or PX4's holding)
-RELAND_MODES = frozenset({"HOLD", "TAKEOFF", "OFFBOARD", "READY"})
 
 
-class _Interrupted(Exception):
+
+class Interrupted(Exception):
     def __init__(self, request: str) -> None:
         super().__init__(request)
         self.request = request
@@ -39,10 +39,10 @@ class _Interrupted(Exception):
 def _check_request(m: FleetMission) -> None:
     if m._request is not None:
         req, m._request = m._request, None
-        raise _Interrupted(req)
+        raise Interrupted(req)
 
 
-async def _wait(m: FleetMission, cond: object, timeout_s: float, what: str,
+async def wait_until(m: FleetMission, cond: object, timeout_s: float, what: str,
                 interruptible: bool = True) -> None:
     deadline = m.clock.now_s() + timeout_s
     while not cond():  # type: ignore[operator]
@@ -51,68 +51,6 @@ async def _wait(m: FleetMission, cond: object, timeout_s: float, what: str,
         if m.clock.now_s() > deadline:
             raise FleetError(f"{what} not reached within {timeout_s:.0f} s")
         await asyncio.sleep(0.05)
-
-
-async def fly_sequence(m: FleetMission) -> None:
-    """The phases, then land. Any exception after the first arm ends in ``safe_end``: the
-    vehicles in the air return on their planned separated legs when the mission clock ran (else
-    they land in place), and every vehicle is waited for on the ground (bounded by
-    ``land_timeout_s``, reported per vehicle); then the exception propagates."""
-    final = "landed"
-    try:
-        try:
-            await takeoff_all(m)
-            await enter_offboard(m)
-            await wait_hover(m)
-            m.clock.start()
-            m.set_phase("executing")
-            m.emit("clock_started", "mission clock started", duration_s=m.duration_s)
-            await execute(m)
-            m.emit("plan_complete", "end of the planned trajectories reached",
-                   captures_taken=m.captures.taken, captures_planned=m.captures.planned)
-        except _Interrupted as intr:
-            if intr.request in ("abort", "return"):
-                final = "aborted" if intr.request == "abort" else "landed"
-                try:
-                    await fly_return(m)
-                except _Interrupted as again:
-                    if again.request != "land":
-                        raise FleetError(f"unexpected request {again.request}") from None
-            elif intr.request != "land":
-                raise FleetError(f"unknown request {intr.request}") from None
-        await land_all(m, final)
-    except Exception as err:
-        if not m.armed_once or m.safe_end_done:
-            raise
-        await safe_end(m, err)
-        raise
-    finally:
-        m.deadman.disarm()
-
-
-async def safe_end(m: FleetMission, err: BaseException, setpoints: bool = True) -> None:
-    """End the flight on every vehicle after a failure (see ``fly_sequence``); never raises
-    (but for cancellation). ``setpoints`` False: the setpoint loop is gone, land in place."""
-    was = m.phase
-    m.safe_end_done = True
-    m.emit("safe_end", f"failure in phase {was} after arming ({err}): ending the flight "
-           "on every vehicle", level=logging.ERROR, error=str(err), failed_phase=was)
-    airborne = [vid for vid in m.ids if m.vehicles[vid].in_air]
-    if setpoints and airborne and m.clock.started and was not in ("returning", "landing"):
-        try:
-            await m._hold_all(f"failure: {err}")
-            await fly_return(m, interruptible_by_land=True)
-        except _Interrupted:
-            pass  # an operator asked to land now
-        except Exception as again:
-            m.emit("return_failed", f"planned return failed ({again}): landing in place",
-                   level=logging.ERROR)
-    try:
-        await land_all(m, "failed")
-    except Exception as again:  # land_all handles vehicles one by one; this is a bug
-        log.exception("landing after a failure: %s", again)
-        m.set_phase("failed")
-    m.set_phase("failed")
 
 
 def _fault(m: FleetMission, point: str) -> None:
@@ -162,7 +100,7 @@ async def takeoff_all(m: FleetMission) -> None:
                 return False
         return True
 
-    await _wait(m, up, m.tol.takeoff_timeout_s, "takeoff altitude")
+    await wait_until(m, up, m.tol.takeoff_timeout_s, "takeoff altitude")
 
 
 async def enter_offboard(m: FleetMission, vids: list[str] | None = None) -> None:
@@ -199,7 +137,7 @@ async def wait_hover(m: FleetMission) -> None:
             stable_since[0] = t0 = now
         return now - t0 >= 1.0
 
-    await _wait(m, hovering, m.tol.hover_timeout_s, "hover at the start points")
+    await wait_until(m, hovering, m.tol.hover_timeout_s, "hover at the start points")
     m.emit("hovering", "every vehicle hovers at its start point")
     for vid in m.ids:
         m.stream[vid] = "plan"
@@ -251,107 +189,11 @@ async def fly_return(m: FleetMission, interruptible_by_land: bool = False) -> No
         if interruptible_by_land and m._request is not None:
             req, m._request = m._request, None
             if req == "land":
-                raise _Interrupted(req)
+                raise Interrupted(req)
         return m.return_clock is not None and m.return_clock.mission_time_s >= duration + 0.5
 
-    await _wait(m, at_end, duration * 4 + m.tol.hover_timeout_s, "the end of the return legs",
+    await wait_until(m, at_end, duration * 4 + m.tol.hover_timeout_s, "the end of the return legs",
                 interruptible=not interruptible_by_land)
-
-
-async def land_all(m: FleetMission, final: str) -> None:
-    """Land every vehicle we may command; wait (``land_timeout_s``) until all are disarmed on
-    the ground. On timeout the phase is ``failed`` and a ``land_timeout`` event names each
-    vehicle not down with its state (``vehicle_state``)."""
-    m.set_phase("landing")
-    m.deadman.disarm()
-    for vid in m.ids:
-        m.stop_stream(vid)
-    targets = [vid for vid in m.ids if m.vehicles[vid].link_ok and not (
-        not m.ctl_ok[vid] and m.vehicles[vid].flight_mode in MANUAL_MODES)]
-    others = [vid for vid in m.ids if vid not in targets]
-    if others:
-        m.emit("land_skipped", f"not commanding {', '.join(others)} to land (an RC pilot "
-               "flies it, or no link)", level=logging.WARNING)
-    # armed counts as maybe airborne: in_air comes at 1 Hz and lags a take-off by up to 1 s
-    res = await asyncio.gather(*(m.vehicles[vid].land() for vid in targets
-                                 if m.vehicles[vid].in_air or m.vehicles[vid].armed),
-                               return_exceptions=True)
-    for r in res:
-        if isinstance(r, BaseException):
-            m.emit("land_failed", str(r), level=logging.ERROR)
-    ground_since: dict[str, float] = {}
-    landing_asked = dict.fromkeys(targets, m.clock.now_s())
-    disarms: set[asyncio.Task[None]] = set()
-
-    t_start = m.clock.now_s()
-
-    def down() -> bool:
-        now = m.clock.now_s()
-        all_down = True
-        for vid in m.ids:
-            v = m.vehicles[vid]
-            if max(v.age_s("armed"), v.age_s("in_air")) >= now - t_start and v.link_ok:
-                all_down = False  # wait for telemetry newer than the land command
-                continue
-            if v.in_air:
-                all_down = False
-                # still hovering in a mode of ours (Hold, take-off, offboard): ask again
-                if vid in landing_asked and v.link_ok and v.flight_mode in RELAND_MODES and \
-                        now - landing_asked[vid] >= m.tol.land_retry_s:
-                    landing_asked[vid] = now
-                    disarms.add(asyncio.get_running_loop().create_task(_reland(m, vid)))
-                continue
-            if v.armed:
-                all_down = False
-                t0 = ground_since.setdefault(vid, now)
-                if now - t0 > 4.0 and v.link_ok:
-                    ground_since[vid] = now + 1e9  # one disarm request
-                    disarms.add(asyncio.get_running_loop().create_task(_disarm(m, vid)))
-        return all_down
-
-    try:
-        await _wait(m, down, m.tol.land_timeout_s, "landing", interruptible=False)
-    except FleetError as err:
-        states = {vid: vehicle_state(m, vid) for vid in m.ids}
-        stuck = {vid: s for vid, s in states.items() if s != "landed"}
-        m.emit("land_timeout", f"{err}: " + "; ".join(f"{k} {s}" for k, s in stuck.items()),
-               level=logging.ERROR, vehicles=states)
-        m.set_phase("failed")
-        return
-    finally:
-        if disarms:
-            _, late = await asyncio.wait(disarms, timeout=m.tol.offboard_confirm_timeout_s)
-            for t in late:
-                t.cancel()
-            await asyncio.gather(*disarms, return_exceptions=True)
-    m.emit("landed", "every vehicle landed and disarmed")
-    m.set_phase(final)
-
-
-def vehicle_state(m: FleetMission, vid: str) -> str:
-    """``landed`` (disarmed on the ground), else what the vehicle is doing, for reports."""
-    v = m.vehicles[vid]
-    if not v.armed and not v.in_air:
-        return "landed"
-    where = "in the air" if v.in_air else "armed on the ground"
-    link = "" if v.link_ok else ", no link"
-    return f"{where} (mode {v.flight_mode}{link})"
-
-
-async def _reland(m: FleetMission, vid: str) -> None:
-    m.emit("land_again", f"still in the air in {m.vehicles[vid].flight_mode}: land again", vid,
-           logging.WARNING)
-    try:
-        await m.vehicles[vid].land()
-    except CommandFailed as err:
-        m.emit("land_failed", str(err), vid, logging.ERROR)
-
-
-async def _disarm(m: FleetMission, vid: str) -> None:
-    try:
-        await m.vehicles[vid].disarm()
-    except CommandFailed as err:
-        m.emit("disarm_failed", str(err), vid, logging.WARNING)
 
 
 def build_return_legs(m: FleetMission, vids: list[str]) -> None:

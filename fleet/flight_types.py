@@ -61,7 +61,7 @@ class FlightResult:
     ticks: dict[str, float]
     events: int = 0
     per_vehicle_captures: dict[str, tuple[int, int]] = field(default_factory=dict)
-    # per vehicle: "landed" (disarmed on the ground) or what it is doing (fleet.flight_phases.
+    # per vehicle: "landed" (disarmed on the ground) or what it is doing (fleet.flight_sequence.
     # vehicle_state), and the error that ended the flight after arming (None: no failure)
     vehicle_state: dict[str, str] = field(default_factory=dict)
     error: str | None = None
@@ -97,7 +97,7 @@ def match_vehicles(plan: Any, fleet: FleetConfig) -> list[tuple[Any, VehicleConf
 
 
 def build_result(m: FleetMission) -> FlightResult:
-    from fleet.flight_phases import vehicle_state
+    from fleet.flight_sequence import vehicle_state
     landed = {vid: (not v.armed and not v.in_air) for vid, v in m.vehicles.items()}
     return FlightResult(
         phase=m.phase, landed=landed, captures_taken=m.captures.taken,

@@ -126,3 +126,26 @@ async def telemetry_loop(m: FleetMission) -> None:
             m.recorder.telemetry({"vehicle_id": vid, "t_s": snap["mission_time_s"],
                                      "t_unix": round(t_unix, 3), "phase": snap["phase"],
                                      **vs})
+
+
+def on_stall(m: FleetMission) -> None:
+    """The dead-man tripped (this loop or its thread saw the stall): stop mission time at
+    the stall's start, stream nothing more, and stay paused until an operator resumes
+    (the vehicles count as held by us, so ``resume()`` re-enters offboard)."""
+    if m._stall_handled:
+        return
+    m._stall_handled = True
+    start = m.deadman.trip_stall_start_s
+    m.clock.freeze(start)
+    if m.return_clock is not None:
+        m.return_clock.freeze(start)
+    for vid in m.ids:
+        if m.stream[vid] is not None:
+            m.held_by_us.add(vid)
+        m.stop_stream(vid)
+    if m.phase == "executing":
+        m.set_phase("paused")
+    gap = m.clock.now_s() - start if start is not None else float("nan")
+    m.emit("deadman_stall", f"ground process stalled for {gap:.2f} s: mission paused, "
+           "every vehicle commanded to Hold; resume to continue", level=logging.WARNING,
+           stall_s=gap)

@@ -5,7 +5,8 @@ UDP on 127.0.0.1. SIGSTOP freezes it mid-plan: no setpoint reaches the vehicles 
 PX4's offboard-loss failsafe (COM_OF_LOSS_T, set by the preflight; COM_OBL_RC_ACT 5) puts each
 in Hold within 1.5 s of its last setpoint (simulated time). After SIGCONT the vehicles stay in
 Hold and the mission is paused (the dead-man saw the gap) until an operator resumes it through
-the control socket; SIGTERM then acts as SIGINT does: Hold, and a second one lands.
+its stdin (the ``r`` key; status on the control socket); SIGTERM then acts as SIGINT does:
+Hold, and a second one lands.
 """
 
 from __future__ import annotations
@@ -87,8 +88,7 @@ def test_frozen_fly_holds_then_resumes_from_socket_and_sigterm_lands(tmp_path: P
     with sim_for(plan, base) as sim:
         proc = subprocess.Popen(
             [sys.executable, "-m", "daemon.cli", "fly", str(plan_path), "-c", "c.yaml",
-             "--control", str(ctl), "--no-keys", "--no-report"], cwd=tmp_path,
-            stdin=subprocess.DEVNULL,
+             "--control", str(ctl), "--no-report"], cwd=tmp_path, stdin=subprocess.PIPE,
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
             env={**os.environ, "PYTHONPATH": str(ROOT)})
         try:
@@ -123,8 +123,9 @@ def test_frozen_fly_holds_then_resumes_from_socket_and_sigterm_lands(tmp_path: P
             assert all(sim.vehicle(v).true_state().mode is Px4Mode.LOITER for v in vids)
             assert _wait(lambda: all(x["link_ok"] for x in json.loads(
                 _ask(ctl, "status")[3:])["vehicles"].values()), 10.0)
-            reply = _ask(ctl, "resume")
-            assert reply.startswith("ok"), reply
+            assert proc.stdin is not None
+            proc.stdin.write("r\n")  # the resume key, from a pipe: one per line
+            proc.stdin.flush()
             assert _wait(lambda: json.loads(_ask(ctl, "status")[3:])["phase"] == "executing"
                          and all(sim.vehicle(v).true_state().mode is Px4Mode.OFFBOARD
                                  for v in vids), 15.0)

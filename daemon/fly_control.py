@@ -55,6 +55,7 @@ def status(m: FleetMission) -> dict[str, Any]:
     return {"phase": m.phase, "mission_time_s": round(float(snap["mission_time_s"]), 2),
             "duration_s": round(m.duration_s, 2),
             "captures": [m.captures.taken, m.captures.planned],
+            "blocking": m.monitor.blocking_reasons(),  # what a resume would be refused for
             "vehicles": {vid: {k: v[k] for k in ("flight_mode", "armed", "in_air", "link_ok")}
                          for vid, v in snap["vehicles"].items()}}
 

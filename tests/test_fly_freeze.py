@@ -85,12 +85,19 @@ def test_frozen_fly_holds_then_resumes_from_socket_and_sigterm_lands(tmp_path: P
     ctl = tmp_path / "c.sock"
     missions = tmp_path / "missions"
     vids = ("uav1", "uav2")
+    err_log = tmp_path / "fly.err"
     with sim_for(plan, base) as sim:
         proc = subprocess.Popen(
             [sys.executable, "-m", "daemon.cli", "fly", str(plan_path), "-c", "c.yaml",
              "--control", str(ctl), "--no-report"], cwd=tmp_path, stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            stdout=subprocess.DEVNULL, stderr=err_log.open("w"), text=True,
             env={**os.environ, "PYTHONPATH": str(ROOT)})
+
+        def why() -> str:  # what fly said and did, for a failing assertion
+            kinds = [f"{e['kind']}: {e['message']}" for e in _events(missions)
+                     if e["kind"] not in ("flight_mode", "status_text")]
+            return "\n".join(kinds[-15:]) + "\n" + err_log.read_text()[-1500:]
+
         try:
             assert _wait(lambda: any(e["kind"] == "clock_started" for e in _events(missions)),
                          60.0)
@@ -121,27 +128,27 @@ def test_frozen_fly_holds_then_resumes_from_socket_and_sigterm_lands(tmp_path: P
             st = json.loads(_ask(ctl, "status")[3:])
             assert st["phase"] == "paused", st
             assert all(sim.vehicle(v).true_state().mode is Px4Mode.LOITER for v in vids)
-            assert _wait(lambda: all(x["link_ok"] for x in json.loads(
-                _ask(ctl, "status")[3:])["vehicles"].values()), 10.0)
+            assert _wait(lambda: not json.loads(_ask(ctl, "status")[3:])["blocking"], 10.0), \
+                why()  # links back (heartbeats were not read while frozen), nothing in the way
             assert proc.stdin is not None
             proc.stdin.write("r\n")  # the resume key, from a pipe: one per line
             proc.stdin.flush()
             assert _wait(lambda: json.loads(_ask(ctl, "status")[3:])["phase"] == "executing"
                          and all(sim.vehicle(v).true_state().mode is Px4Mode.OFFBOARD
-                                 for v in vids), 15.0)
+                                 for v in vids), 15.0), why()
             assert _ask(ctl, "jump").startswith("error unknown command")
             proc.send_signal(signal.SIGTERM)  # like Ctrl-C: pause and Hold
             assert _wait(lambda: any(e["kind"] == "hold" for e in _events(missions)), 10.0)
             assert _wait(lambda: all(sim.vehicle(v).true_state().mode is Px4Mode.LOITER
                                      for v in vids), 5.0)
             proc.send_signal(signal.SIGTERM)  # again: land
-            _, err = proc.communicate(timeout=90)
+            proc.communicate(timeout=90)
         finally:
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
         assert not any(sim.vehicle(v).true_state().armed for v in vids)
-    assert proc.returncode == 1, err[-3000:]
+    assert proc.returncode == 1, why()
     (mdir,) = list(missions.iterdir())
     summary = json.loads((mdir / "summary.json").read_text())
     assert summary["phase"] == "landed" and summary["vehicle_state"] == dict.fromkeys(

@@ -6,6 +6,12 @@ every planned capture was taken, 1 otherwise; 2 for user errors (bad plan, bad c
 that does not answer, a failed preflight). A mission directory is written under the config's
 ``missions_dir`` (default ``missions`` in the current directory): the plan, config, events,
 telemetry per vehicle, the capture manifest and a summary.
+
+Before anything is written or any vehicle is connected, the plan goes through the gate
+(``fleet.plan_gate``): the full validity check under the config in force (its d_safe, d_clear
+and limits: the plan's own numbers never replace them), the launch points, the scene where it is
+at hand; a plan marked incomplete needs ``--accept-incomplete``. A refused plan exits 2 with
+every reason, nothing armed.
 """
 
 from __future__ import annotations
@@ -18,14 +24,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from daemon.config import ReconfleetConfig, load_config
+from daemon.config import load_config
 from fleet.config import default_fleet
 from fleet.errors import FleetError
 from fleet.flight import FleetMission
-from fleet.flight_types import FlightResult, match_vehicles
+from fleet.flight_types import FlightResult
+from fleet.plan_gate import gate_plan
 from fleet.records import MissionRecorder
-from planner.params import SafetyParams
-from planner.planfile import Plan, read_plan
+from planner.planfile import read_plan
 
 log = logging.getLogger(__name__)
 
@@ -38,31 +44,28 @@ def register(sub: Any) -> None:
                    "as many vehicles as the plan has, PX4 SITL ports 14540+i")
     p.add_argument("--missions-dir", help="where the mission directory goes "
                    "(default: the config's missions_dir)")
+    p.add_argument("--accept-incomplete", action="store_true",
+                   help="fly a plan marked incomplete (stopped short of its coverage target)")
     p.set_defaults(func=run)
-
-
-def _safety(plan: Plan, cfg: ReconfleetConfig, explicit_config: bool) -> SafetyParams:
-    if explicit_config:
-        return cfg.planner.safety
-    try:
-        return SafetyParams.model_validate((plan.params or {}).get("safety") or {})
-    except Exception:
-        return SafetyParams()
 
 
 def run(args: argparse.Namespace) -> int:
     plan = read_plan(args.plan)
     cfg = load_config(args.config)
     fleet = cfg.fleet if args.config else default_fleet(len(plan.vehicles))
-    match_vehicles(plan, fleet)  # a plan/fleet mismatch is an error before anything is written
+    check = gate_plan(plan, fleet, cfg.planner, cfg.flight,  # before anything is written
+                      accept_incomplete=args.accept_incomplete)
+    for note in check.notes:
+        print(f"reconfleet fly: note: {note}", file=sys.stderr)
+    check.raise_if_refused(args.plan)
     root = Path(args.missions_dir or cfg.missions_dir)
     recorder = MissionRecorder.create(root, Path(args.plan).stem)
     recorder.write_plan(args.plan)
     recorder.write_config_snapshot({"config": cfg.model_dump(mode="json"),
                                     "fleet": fleet.model_dump(mode="json"),
-                                    "config_path": args.config, "plan_path": args.plan})
-    mission = FleetMission(plan, fleet, cfg.flight, _safety(plan, cfg, bool(args.config)),
-                           recorder)
+                                    "config_path": args.config, "plan_path": args.plan,
+                                    "plan_check": check.to_dict()})
+    mission = FleetMission(plan, fleet, cfg.flight, cfg.planner.safety, recorder)
     print(f"reconfleet fly: {len(plan.vehicles)} vehicles, mission directory {recorder.dir}",
           file=sys.stderr)
     return asyncio.run(_fly(mission, recorder))

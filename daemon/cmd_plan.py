@@ -2,8 +2,12 @@
 
 - ``plan SCENE [-c CONFIG] [--uavs N] [--seed S] -o PLAN.json``: plans the mission with a rich
   progress bar on stderr (coverage against the target), refuses to write an invalid plan (the
-  planner raises PlanningError), writes atomically (planner.planfile.write_plan).
-- ``evaluate PLAN.json [--json]``: metrics recomputed from the plan (planner.evaluate); exit 1
+  planner raises PlanningError), writes atomically (planner.planfile.write_plan). Exit 0: a
+  complete plan; ``EXIT_INCOMPLETE`` (3): a valid plan was written but it stops short of its
+  coverage target (a budget, no progress, max_rounds), marked incomplete in the file; 2: an
+  error, nothing written.
+- ``evaluate PLAN.json [--json]``: metrics recomputed from the plan (planner.evaluate), and the
+  plan's completion (the file's record, and the recomputed coverage against the target); exit 1
   when the plan is invalid.
 - ``show PLAN.json -o FILE.png``: top and 3D views (daemon.fig_plan).
 - ``export PLAN.json --format qgc|geojson -o DIR`` (planner.export).
@@ -20,6 +24,8 @@ from typing import Any
 import numpy as np
 
 from planner.evaluate import METRIC_KEYS
+
+EXIT_INCOMPLETE = 3  # plan: a valid plan written, short of its coverage target
 
 
 def register(sub: Any) -> None:
@@ -105,6 +111,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
     print(f"wrote {args.output}: {n} vehicles, {m['n_views']} views, coverage "
           f"{m['coverage']:.1%}, max mission time {m['max_time_s']:.0f} s, planned in "
           f"{m['planning_time_s']:.1f} s ({m['stop_reason']})")
+    done = plan.completion
+    if done is not None and not done.complete:
+        console.print(f"[bold red]plan {done.describe()}[/]: `fly` and `start` refuse it "
+                      "unless --accept-incomplete / {\"accept_incomplete\": true}")
+        return EXIT_INCOMPLETE
     return 0
 
 
@@ -120,15 +131,23 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     plan = read_plan(args.plan)
     m = evaluate_plan(plan)
+    rec = plan.completion_status()
+    target = plan.planner_params().recon.target_fraction
+    complete = {"complete": bool(m["coverage"] >= target), "coverage": m["coverage"],
+                "target": target, "record": None if rec is None else rec.to_dict()}
     if args.json:
         print(json.dumps({**{k: m[k] for k in METRIC_KEYS}, "valid": m["valid"],
-                          "reasons": m["reasons"]}, indent=1))
+                          "reasons": m["reasons"], "completion": complete}, indent=1))
     else:
         for k in METRIC_KEYS:
             print(f"{k:18s} {_fmt(k, m[k])}")
         print(f"{'valid':18s} {m['valid']}")
         for r in m["reasons"]:
             print(f"  invalid: {r}")
+        print(f"{'complete':18s} {complete['complete']} (coverage {m['coverage']:.1%}, target "
+              f"{target:.0%})")
+        if rec is not None:
+            print(f"  plan file: {rec.describe()}")
     return 0 if m["valid"] else 1
 
 

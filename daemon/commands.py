@@ -49,7 +49,12 @@ class PlanCommand(_Command):
 
 
 class StartCommand(_Command):
-    """``cmd/start``: connect, preflight, take off and fly the current plan."""
+    """``cmd/start``: check the current plan (daemon.flight_gate), then connect, preflight,
+    take off and fly it."""
+
+    accept_incomplete: bool = Field(
+        False, strict=True, description="fly a plan marked incomplete (stopped short of its "
+        "coverage target); only an explicit true")
 
 
 class ReasonCommand(_Command):

@@ -44,9 +44,10 @@ log = logging.getLogger(__name__)
 FLEET_ID = "demo"
 #: Planner settings of the demo config (merged over PlannerParams defaults): planning takes
 #: seconds and the flight two to three minutes; --quick: one round, about 100 s of flight.
-DEMO_PLANNER: dict[str, Any] = {"search": {"mission_time_budget_s": 100.0, "max_rounds": 4,
-                                           "max_wall_s": 60.0}}
-QUICK_PLANNER: dict[str, Any] = {"search": {"max_rounds": 1, "max_wall_s": 40.0}}
+#: Both are short on purpose (work budgets: the same plan on any machine), so the plan is
+#: marked incomplete and the demo starts it with an explicit accept_incomplete.
+DEMO_PLANNER: dict[str, Any] = {"search": {"mission_time_budget_s": 100.0, "max_rounds": 4}}
+QUICK_PLANNER: dict[str, Any] = {"search": {"max_rounds": 1}}
 DAEMON_START_TIMEOUT_S = 60.0
 PLAN_TIMEOUT_S = 180.0
 FLIGHT_TIMEOUT_S = 600.0
@@ -234,7 +235,7 @@ class DemoRun:
         plan = st.get("plan") or {}
         self.say(f"plan ready: {sum((plan.get('captures_planned') or {}).values())} captures, "
                  f"{plan.get('duration_s', 0):.0f} s of flight; starting (cmd/start)")
-        self._command("start", {})
+        self._command("start", {"accept_incomplete": True})  # short by design (see above)
         done = self._fly(d)
         if not done and d.running:
             self.say(f"the mission is not done after {FLIGHT_TIMEOUT_S:.0f} s: cmd/return",

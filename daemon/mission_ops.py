@@ -6,7 +6,8 @@ uses the daemon's state machine, zenoh interface and event helpers declared belo
 - ``plan``: validated request -> ``PlanRequest`` -> the planning worker process
   (daemon.planning); progress into ``planning``; the plan file is read back with
   planner.planfile.read_plan and served by the ``plan`` queryable.
-- ``start``: mission directory (daemon.persistence.MissionLog over fleet.records), a
+- ``start``: the plan check (daemon.flight_gate: refused with every reason, nothing written or
+  connected), then the mission directory (daemon.persistence.MissionLog over fleet.records), a
   ``fleet.flight.FleetMission`` (connect, preflight, run) in the flight task.
 - ``pause``/``resume`` are synchronous on the FleetMission; ``abort``/``return``/``land`` are
   awaited in their own tasks (they return once the fleet switched phase).
@@ -27,6 +28,7 @@ from typing import Any
 from daemon.commands import PlanCommand, merged_planner_params
 from daemon.config import ReconfleetConfig
 from daemon.errors import CommandRejected, DaemonError
+from daemon.flight_gate import gate_for_start, plan_safety_info
 from daemon.persistence import MissionLog
 from daemon.planning import PlanningWorker, PlanRequest
 from daemon.state import MissionState, StateMachine, Transition
@@ -66,6 +68,7 @@ def plan_info(plan: Any, path: str) -> dict[str, Any]:
         "captures_planned": {str(v.id): len(v.captures) for v in vehicles},
         "duration_s": max((float(v.trajectory.duration_s) for v in vehicles), default=0.0),
         "metrics": dict(getattr(plan, "metrics", {}) or {}),
+        **plan_safety_info(plan),
     }
 
 
@@ -126,6 +129,11 @@ class MissionOps:
             raise CommandRejected("plan", f"unknown scene {scene!r}: use one of "
                                   f"{', '.join(BUILTIN_SCENES)} or the configured scene", state)
         params = merged_planner_params(self.cfg.planner, cmd.params, state)
+        for key in ("d_safe_m", "d_clear_m"):  # one source of truth: the config's
+            if getattr(params.safety, key) < getattr(self.cfg.planner.safety, key):
+                raise CommandRejected("plan", f"params.safety.{key} "
+                                      f"{getattr(params.safety, key):g} is below the config's "
+                                      f"{getattr(self.cfg.planner.safety, key):g}", state)
         n_fleet = len(self.vehicle_ids)
         n = cmd.n_uavs or self.cfg.daemon.n_uavs or n_fleet
         if n > n_fleet:
@@ -196,22 +204,37 @@ class MissionOps:
         self.iface.set_plan(data)
         if self.planning is not None:
             self.planning.update(running=False, message="done", path=path)
-        self._event("planning", f"plan ready: {path}", data={"path": path,
-                    "duration_s": self.plan_meta["duration_s"],
-                    "captures_planned": self.plan_meta["captures_planned"]})
+        done: dict[str, Any] = self.plan_meta.get("completion") or {"complete": True}
+        short = not done["complete"]
+        self._event("planning", f"plan ready: {path}" + (
+            f" (INCOMPLETE: coverage {done['coverage']:.1%} of {done['target']:.0%}, "
+            f"{done['reason']}; start needs accept_incomplete)" if short else ""),
+            data={"path": path, "duration_s": self.plan_meta["duration_s"],
+                  "captures_planned": self.plan_meta["captures_planned"],
+                  "completion": self.plan_meta.get("completion")},
+            level="warning" if short else "info")
         self._sm_event("planned", "plan ready")
         self._publish_progress()
 
-    async def _cmd_start(self) -> dict[str, Any]:
+    async def _cmd_start(self, cmd: Any = None) -> dict[str, Any]:
         state = self.sm.state.value
         if self.plan is None or self.plan_meta is None:
             raise CommandRejected("start", "no plan loaded", state)
         if self.plan_meta["n_vehicles"] > len(self.vehicle_ids):
             raise CommandRejected("start", "the plan has more vehicles than the fleet", state)
+        check = await gate_for_start(self.planner, self.plan, self.plan_meta["path"], self.cfg,
+                                     bool(getattr(cmd, "accept_incomplete", False)),
+                                     self.cfg.daemon.plan_timeout_s)
+        self.plan_meta["check"] = check.to_dict()
+        if not check.ok:
+            raise CommandRejected("start", "plan refused: " + "; ".join(check.reasons), state)
+        for note in check.notes:
+            self._event("plan_check", note, level="warning", record=False)
         try:
             mlog = await asyncio.to_thread(
                 MissionLog.create, self.missions_dir, self.cfg.fleet_id,
-                {"config": self.cfg.redacted(), "plan_path": self.plan_meta["path"]},
+                {"config": self.cfg.redacted(), "plan_path": self.plan_meta["path"],
+                 "plan_check": check.to_dict()},
                 self.plan_meta["path"])
         except (OSError, FleetError) as err:
             raise CommandRejected("start", f"cannot create the mission directory: {err}",

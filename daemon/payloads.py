@@ -119,7 +119,8 @@ def status_payload(*, fleet_id: str, zid: str, seq: int, state: str, since_unix:
                    reason: str, aborting: bool, snapshot: dict[str, Any] | None,
                    vehicle_ids: list[str], mission_id: str | None, plan: dict[str, Any] | None,
                    planning: dict[str, Any] | None, unfinished: list[dict[str, Any]],
-                   last_error: str | None, d_safe_m: float) -> dict[str, Any]:
+                   last_error: str | None, d_safe_m: float,
+                   safety: dict[str, Any] | None = None) -> dict[str, Any]:
     snap = snapshot or {}
     vs = vehicles_of(snap)
     vehicles = {vid: vehicle_summary(vs[vid]) if vid in vs else
@@ -143,6 +144,7 @@ def status_payload(*, fleet_id: str, zid: str, seq: int, state: str, since_unix:
         "min_separation_m": separation_now_m(vs),
         "min_separation_seen_m": _num(snap.get("min_separation_m")),
         "d_safe_m": d_safe_m,
+        "safety": safety,
         "vehicles": vehicles,
         "plan": plan,
         "planning": planning,

@@ -193,6 +193,24 @@ class PlanningWorker:
         finally:
             self.running = None
 
+    async def call(self, spec: str, payload: dict[str, Any], timeout_s: float) -> dict[str, Any]:
+        """Run ``module:function(payload)`` in the worker process (a short job between planning
+        runs, e.g. the plan check of ``start``); raises ``PlanningFailed``."""
+        ex = self._ensure()
+        fut = asyncio.get_running_loop().run_in_executor(ex, run_job, spec, payload)
+        try:
+            return await asyncio.wait_for(fut, timeout_s)
+        except TimeoutError:
+            self.kill()
+            raise PlanningFailed(f"{spec} took longer than {timeout_s:.0f} s") from None
+        except BrokenProcessPool as err:
+            self._executor = None
+            raise PlanningFailed("the planning worker process died") from err
+        except DaemonError:
+            raise
+        except Exception as err:
+            raise PlanningFailed(f"{type(err).__name__}: {err}") from err
+
     def _drain(self, request_id: str, cb: Callable[[dict[str, Any]], None]) -> None:
         q = self._queue
         if q is None:

@@ -13,6 +13,7 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 from daemon import payloads
+from daemon.flight_gate import safety_in_force
 from daemon.mission_ops import MissionOps
 from daemon.state import PHASE_EVENTS
 
@@ -57,7 +58,7 @@ class Publishing(MissionOps):
             plan={k: v for k, v in self.plan_meta.items() if k != "metrics"}
             if self.plan_meta else None,
             planning=planning, unfinished=self.unfinished, last_error=self.last_error,
-            d_safe_m=self.cfg.planner.safety.d_safe_m)
+            d_safe_m=self.cfg.planner.safety.d_safe_m, safety=safety_in_force(self.cfg))
 
     def _publish_status(self) -> None:
         if self.iface is not None:

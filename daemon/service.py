@@ -265,7 +265,7 @@ class Daemon(Publishing):
         if verb == "plan":
             return self._cmd_plan(cmd)
         if verb == "start":
-            return await self._cmd_start()
+            return await self._cmd_start(cmd)
         if verb == "abort" and self.sm.state is S.PLANNING:
             return self._cancel_planning()
         reason = cmd.reason if isinstance(cmd, ReasonCommand) and cmd.reason else verb

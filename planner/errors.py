@@ -1,6 +1,13 @@
-"""The planner's exception tree. Every error names what is wrong; CLI prints ``str(err)``."""
+"""The planner's exception tree. Every error names what is wrong; CLI prints ``str(err)``.
+
+Every error pickles with its fields (``__reduce__``): the daemon's planning worker process sends
+them back to the daemon, and an exception that cannot be rebuilt there would be reported as a
+dead worker process instead of its reason.
+"""
 
 from __future__ import annotations
+
+from typing import Any
 
 
 class PlannerError(Exception):
@@ -9,6 +16,9 @@ class PlannerError(Exception):
     def __init__(self, reason: str) -> None:
         super().__init__(reason)
         self.reason = reason
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (_rebuild, (type(self), self.__dict__.copy(), self.args))
 
 
 class MeshError(PlannerError):
@@ -37,3 +47,12 @@ class PlanFileError(PlannerError):
     def __init__(self, path: str, reason: str) -> None:
         super().__init__(f"{path}: {reason}")
         self.path = path
+
+
+def _rebuild(cls: type[PlannerError], state: dict[str, Any], args: tuple[Any, ...]
+             ) -> PlannerError:
+    """Unpickle a PlannerError without calling its __init__ (whose arguments differ)."""
+    err = cls.__new__(cls)
+    Exception.__init__(err, *args)
+    err.__dict__.update(state)
+    return err

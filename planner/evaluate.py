@@ -93,13 +93,14 @@ def _column_distance(plan: Plan, params: PlannerParams) -> tuple[float, list[str
     return best, why
 
 
-def check_plan(plan: Plan, params: PlannerParams, clearance_fn: ClearanceFn,
+def check_plan(plan: Plan, params: PlannerParams, clearance_fn: ClearanceFn | None,
                error_bound_m: float) -> list[str]:
-    """Reasons the plan is invalid (empty: valid). See the module docstring."""
+    """Reasons the plan is invalid (empty: valid). See the module docstring. clearance_fn None
+    (no scene at hand): every check but the clearance from the mesh."""
     return _measure(plan, params, clearance_fn, error_bound_m)[1]
 
 
-def _measure(plan: Plan, params: PlannerParams, clearance_fn: ClearanceFn,
+def _measure(plan: Plan, params: PlannerParams, clearance_fn: ClearanceFn | None,
              error_bound_m: float) -> tuple[dict[str, float | None], list[str]]:
     from planner.separation import min_clearance, min_separation
 
@@ -121,15 +122,16 @@ def _measure(plan: Plan, params: PlannerParams, clearance_fn: ClearanceFn,
     reasons += why
     clr = math.inf
     for v in vs:
-        d, t = min_clearance(v.trajectory, clearance_fn, error_bound_m)
-        clr = min(clr, float(d))
-        if d < sf.d_clear_m:
-            reasons.append(f"{v.id} comes {d:.2f} m from the mesh at t = {t:.1f} s "
-                           f"(d_clear {sf.d_clear_m:g} m)")
+        if clearance_fn is not None:
+            d, t = min_clearance(v.trajectory, clearance_fn, error_bound_m)
+            clr = min(clr, float(d))
+            if d < sf.d_clear_m:
+                reasons.append(f"{v.id} comes {d:.2f} m from the mesh at t = {t:.1f} s "
+                               f"(d_clear {sf.d_clear_m:g} m)")
         for p in v.trajectory.check_limits(params.limits):
             reasons.append(f"{v.id}: {p}")
         reasons += _rest_checks(v)
-    m["min_clearance_m"] = clr
+    m["min_clearance_m"] = clr if math.isfinite(clr) else None
     return m, reasons
 
 

@@ -6,9 +6,11 @@ specification; .glb/.gltf are rotated to z-up on load ((x, y, z) -> (x, -z, y)) 
 What loading does, in order (every repair or adjustment is logged as a WARNING and listed in
 ``Scene.warnings``):
 
-1. checks: missing, unreadable or empty file, unknown extension, unparsable content, no triangles,
-   NaN or infinite vertices, more faces than ``SceneLimits.max_faces``, a side longer than
-   ``SceneLimits.max_extent_m``: each a ``MeshError(path, reason)``;
+1. checks: missing, unreadable or empty file, unknown extension, more faces than
+   ``SceneLimits.max_faces`` stated in the header (binary STL, PLY, OFF: planner.mesh_header,
+   before the file is read whole), unparsable content, no triangles, NaN or infinite vertices,
+   more faces than the limit after loading, a side longer than ``SceneLimits.max_extent_m``:
+   each a ``MeshError(path, reason)``;
 2. several bodies or a glTF/OBJ scene graph: all triangle geometry is concatenated with its
    transforms applied (points, lines and other non-mesh geometry are dropped, with a warning);
 3. repairs: merge duplicate vertices, remove degenerate faces (zero area) and duplicate faces
@@ -49,6 +51,7 @@ from scipy.sparse.csgraph import breadth_first_order
 
 from planner.errors import MeshError
 from planner.frames import enu_to_geodetic
+from planner.mesh_header import header_face_count
 from planner.params import GeoOrigin, SceneLimits
 from planner.scene import Scene, ground_face_mask
 
@@ -226,6 +229,13 @@ def load_scene(path: str | os.PathLike[str], origin: GeoOrigin | None = None,
     if ext not in FORMATS:
         raise MeshError(spath, f"unknown mesh format {ext or '(no extension)'!r}; "
                                f"supported: {_supported(FORMATS)}")
+    try:
+        stated = header_face_count(p, ext)
+    except OSError as err:
+        raise MeshError(spath, f"cannot read the file: {err.strerror or err}") from None
+    if stated is not None and stated > lim.max_faces:
+        raise MeshError(spath, f"its header states {stated} faces, more than the limit "
+                               f"max_faces = {lim.max_faces} (refused before reading it)")
     try:
         data = p.read_bytes()
     except OSError as err:

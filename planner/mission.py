@@ -8,8 +8,10 @@
    energy (sum over vehicles of J / J_ref, planner.trajectory.normalised_energy) passes
    ``SearchParams.energy_budget`` (both tested after every search), or ``no_progress_rounds``
    consecutive rounds add no viewpoint / no coverage (no progress), or ``max_rounds``,
-   ``mission_time_budget_s`` (every vehicle past it; a vehicle past it gets no more searches) or
-   85 % of ``max_wall_s`` is reached. A round: the
+   ``mission_time_budget_s`` (every vehicle past it; a vehicle past it gets no more searches),
+   the work budget ``max_expansions_total`` (search expansions over the run, checked before each
+   search, so a seed gives the same plan on any machine) or, only when set, 85 % of the optional
+   wall-time cap ``max_wall_s`` is reached. A round: the
    RLM from the current h', the task locations, the allocation (PSO, planner.allocation) from every
    vehicle's current end position and velocity direction, then the searches (planner.search), one
    per task of each vehicle's sequence, interleaved: the vehicle whose plan ends earliest goes
@@ -26,7 +28,9 @@
 4. the yaw row (planner.mission_track: the heading equals each capture's yaw at its capture
    time, C2, within the yaw-rate limit), the Plan, and its validation
    (planner.evaluate.check_plan): a plan that breaks d_safe, d_clear or a limit raises
-   PlanningError, it is never returned.
+   PlanningError, it is never returned. A plan whose coverage stops short of the target
+   (whatever stopped it: a budget, no progress, ``max_rounds``) is returned marked incomplete
+   (``Plan.completion``, written in the plan file), with the stop reason.
 
 Separation: every check in the loop and the return legs keeps the planned separation
 (``SafetyParams.planned_separation_m`` = d_safe + the monitor's pause margin, 8 m by default);
@@ -52,7 +56,7 @@ from planner.evaluate import scene_reload_args
 from planner.mission_legs import apply_search, brake, hold, return_home
 from planner.mission_track import Track
 from planner.params import PlannerParams
-from planner.planfile import Capture, Plan, VehiclePlan, plan_params_dict
+from planner.planfile import Capture, Completion, Plan, VehiclePlan, plan_params_dict
 from planner.scene import Scene
 from planner.search import Step
 from planner.search_support import Keepout
@@ -114,7 +118,8 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     params = params.model_copy(update={"seed": seed})
     sp = params.search
     t_start = time.monotonic()
-    deadline = t_start + 0.85 * sp.max_wall_s
+    deadline = None if sp.max_wall_s is None else t_start + 0.85 * sp.max_wall_s
+    expansions = 0  # the work budget: search expansions over the whole run
 
     def report(rnd: int, msg: str) -> None:
         log.debug(msg)
@@ -171,8 +176,11 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
         while any(queues) and not stop:
             vi = min((j for j in range(n_uavs) if queues[j]), key=lambda j: tracks[j].t_end)
             tr, ti = tracks[vi], queues[vi].pop(0)
-            if time.monotonic() > deadline:
-                stop = "planning wall-time budget"
+            if sp.max_expansions_total is not None and expansions >= sp.max_expansions_total:
+                stop = f"planning work budget ({sp.max_expansions_total} expansions)"
+                break
+            if deadline is not None and time.monotonic() > deadline:
+                stop = f"planning wall-time cap ({sp.max_wall_s:g} s)"
                 break
             if sp.mission_time_budget_s is not None and tr.t_end >= sp.mission_time_budget_s:
                 queues[vi] = []
@@ -185,6 +193,7 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
             others = [o.timeline(params.limits) for o in tracks if o is not tr]
             kos = [k for j, k in enumerate(keepouts) if j != vi]
             res = search.search(tr.state(), tasks_xy[ti], others, kos, deadline=deadline)
+            expansions += res.expansions
             apply_search(tr, res, prep, others, kos)
             if res.steps:
                 searched += 1
@@ -268,7 +277,14 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     plan.metrics["planning_time_s"] = _elapsed_msg(t_start)
     plan.metrics["stop_reason"] = stop
     plan.metrics["rounds"] = rnd
-    report(rnd, f"plan complete: {stop}")
+    plan.metrics["expansions"] = expansions
+    plan.completion = Completion.of(float(plan.metrics["coverage"]),
+                                    params.recon.target_fraction, stop)
+    if plan.completion.complete:
+        report(rnd, f"plan complete: {stop}")
+    else:
+        log.warning("plan %s", plan.completion.describe())
+        report(rnd, f"plan incomplete: {plan.completion.describe()}")
     return plan
 
 

@@ -158,7 +158,15 @@ class SearchParams(_Model):
     # 60 (was 6): a round on a large scene adds only ~70 views; the paper ends on coverage or
     # energy, so this is a safety bound (planner-search, helper C)
     max_rounds: int = Field(60, ge=1, description="outer loop rounds (RLM, tasks, allocation)")
-    max_wall_s: float = Field(110.0, gt=0, description="planning wall-time budget")
+    # The planning budget is work, not time, so a seed gives the same plan on any machine:
+    # school reaches its coverage target in about 3300 expansions (298 searches, 27 rounds);
+    # 6000 is roughly what the former 110 s wall-time budget allowed on an idle 2-core machine.
+    max_expansions_total: int | None = Field(
+        6000, ge=1, description="planning work budget: search expansions over the whole "
+        "planning run (checked before each search; None: no limit but max_rounds)")
+    max_wall_s: float | None = Field(
+        None, gt=0, description="optional planning wall-time cap (None: off). A cap makes the "
+        "result depend on machine load; a plan it cuts short is marked incomplete")
     # The paper's budget "65" has unknown units; ours is the sum over vehicles of the normalised
     # jerk energy J / J_ref (see planner.trajectory), a dimensionless figure.
     energy_budget: float = Field(65.0, gt=0)

@@ -9,7 +9,14 @@ Format (JSON, schema "reconfleet.plan/1", issue 3)::
      "vehicles": [{"id": "uav1", "launch": [x, y, z],
                    "trajectory": {"segments": [{"t0", "T", "x": [c0..c5], "y", "z", "yaw"}]},
                    "captures": [{"t", "position": [x, y, z], "yaw", "gimbal_pitch"}]}],
-     "metrics": {...}}
+     "metrics": {...},
+     "completion": {"complete": bool, "coverage": 0..1, "target": 0..1, "reason": str}}
+
+``completion`` (optional; files written before it existed have none) says whether the planner
+reached its coverage target: ``complete`` False marks a plan cut short (a work or time budget,
+no progress, max_rounds: ``reason`` is the stop reason), which ``fly`` and the daemon's
+``start`` refuse unless the operator accepts it explicitly (planner.flyable). For an older file
+``Plan.completion_status()`` derives it from the planner's metrics (coverage, stop_reason).
 
 Positions are metres east, north, up from the origin; a coordinate at mission time t = t0 + tau
 (0 <= tau <= T) is sum(c_i tau^i); segments are contiguous from t = 0 for every vehicle; yaw is
@@ -29,6 +36,7 @@ leaves the old file untouched. Output is deterministic (no timestamps): same pla
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import math
 import os
@@ -86,9 +94,34 @@ class VehiclePlan:
                 "captures": [c.to_dict() for c in self.captures]}
 
 
+@dataclass(frozen=True)
+class Completion:
+    """Did the planner reach its coverage target? coverage/target: fractions of the surface
+    points with h' >= good_h; reason: why planning stopped."""
+
+    complete: bool
+    coverage: float
+    target: float
+    reason: str
+
+    @classmethod
+    def of(cls, coverage: float, target: float, reason: str) -> Completion:
+        return cls(bool(coverage >= target), float(coverage), float(target), str(reason))
+
+    def describe(self) -> str:
+        what = "complete" if self.complete else "INCOMPLETE"
+        return (f"{what}: coverage {self.coverage:.1%} of the {self.target:.0%} target "
+                f"(stopped: {self.reason})")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"complete": self.complete, "coverage": self.coverage, "target": self.target,
+                "reason": self.reason}
+
+
 @dataclass
 class Plan:
-    """A whole mission plan. ``path`` is the file it was read from (not serialised)."""
+    """A whole mission plan. ``path`` is the file it was read from (not serialised);
+    ``completion`` None: no record (a file written before the record existed)."""
 
     origin: GeoOrigin
     scene_path: str | None
@@ -98,6 +131,7 @@ class Plan:
     metrics: dict[str, Any] = field(default_factory=dict)
     scene_name: str = ""
     path: str | None = None
+    completion: Completion | None = None
 
     @property
     def max_time_s(self) -> float:
@@ -109,6 +143,20 @@ class Plan:
                 return v
         raise KeyError(vehicle_id)
 
+    def completion_status(self) -> Completion | None:
+        """The completion record, or for an older file one derived from the planner's metrics
+        (coverage and stop_reason against the recorded target); None when nothing says."""
+        if self.completion is not None:
+            return self.completion
+        m = self.metrics
+        cov, why = m.get("coverage"), m.get("stop_reason")
+        if isinstance(cov, int | float) and not isinstance(cov, bool) and isinstance(why, str):
+            recon = self.params.get("recon") if isinstance(self.params, dict) else None
+            target = recon.get("target_fraction") if isinstance(recon, dict) else None
+            if isinstance(target, int | float) and not isinstance(target, bool):
+                return Completion.of(float(cov), float(target), why)
+        return None
+
     def planner_params(self) -> PlannerParams:
         """The PlannerParams the plan was made with (``params`` minus ``derived``)."""
         raw = {k: v for k, v in self.params.items() if k != "derived"}
@@ -118,7 +166,7 @@ class Plan:
             raise PlanFileError(self.path or "<plan>", f"params: {_one_line(e)}") from e
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        out = {
             "schema": SCHEMA,
             "frame": {"type": "ENU", "origin": {"lat": self.origin.lat, "lon": self.origin.lon,
                                                 "alt": self.origin.alt}},
@@ -128,6 +176,9 @@ class Plan:
             "vehicles": [v.to_dict() for v in self.vehicles],
             "metrics": self.metrics,
         }
+        if self.completion is not None:
+            out["completion"] = self.completion.to_dict()
+        return out
 
 
 def plan_params_dict(params: PlannerParams, **derived: Any) -> dict[str, Any]:
@@ -216,6 +267,22 @@ def _vehicle_from(v: Any, where: str) -> VehiclePlan:
     return VehiclePlan(vid, launch, tr, out)
 
 
+def _completion_from(c: Any) -> Completion:
+    c = _obj(c, "completion", ("complete", "coverage", "target", "reason"))
+    if not isinstance(c["complete"], bool):
+        raise ValueError(f"completion.complete: expected true or false, got {c['complete']!r}")
+    if not isinstance(c["reason"], str):
+        raise ValueError("completion.reason: expected a string")
+    cov, target = _num(c["coverage"], "completion.coverage"), _num(c["target"],
+                                                                  "completion.target")
+    for name, v in (("coverage", cov), ("target", target)):
+        if not 0.0 <= v <= 1.0:
+            raise ValueError(f"completion.{name}: {v} is outside [0, 1]")
+    if c["complete"] and cov < target:
+        raise ValueError(f"completion: marked complete but coverage {cov} < target {target}")
+    return Completion(c["complete"], cov, target, c["reason"])
+
+
 def plan_from_dict(d: Any, path: str = "<plan>") -> Plan:
     """Validate a decoded plan file and build the Plan; PlanFileError(path, reason) on error."""
     try:
@@ -251,10 +318,11 @@ def plan_from_dict(d: Any, path: str = "<plan>") -> Plan:
         dup = sorted({i for i in ids if ids.count(i) > 1})
         if dup:
             raise ValueError(f"vehicles: duplicate id {dup}")
+        completion = _completion_from(d["completion"]) if "completion" in d else None
     except ValueError as e:
         raise PlanFileError(path, str(e)) from None
     return Plan(origin, sc["path"], sc["sha256"], d["params"], vehicles, d["metrics"], name,
-                path if path != "<plan>" else None)
+                path if path != "<plan>" else None, completion)
 
 
 # ----------------------------------------------------------------------------- files
@@ -296,6 +364,14 @@ def _file_mode(p: Path) -> int:
     return 0o666 & ~umask
 
 
+def os_reason(e: OSError) -> str:
+    """An OSError as a reason naming it: ENOSPC (disk full) and EDQUOT (quota) by name."""
+    if e.errno in (errno.ENOSPC, errno.EDQUOT):
+        name = errno.errorcode[e.errno]
+        return f"disk full ({name}: {e.strerror or os.strerror(e.errno)})"
+    return str(e.strerror or e)
+
+
 def write_plan(plan: Plan, path: str | os.PathLike[str]) -> Path:
     """Validate, then write atomically. On any error the existing file is left untouched."""
     p = Path(path)
@@ -303,7 +379,11 @@ def write_plan(plan: Plan, path: str | os.PathLike[str]) -> Path:
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.is_dir():
         raise PlanFileError(str(p), f"directory {parent} does not exist")
-    fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{p.name}.", suffix=".tmp")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{p.name}.", suffix=".tmp")
+    except OSError as e:
+        raise PlanFileError(str(p), f"cannot write: {os_reason(e)}; nothing was written"
+                            ) from None
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
@@ -314,7 +394,8 @@ def write_plan(plan: Plan, path: str | os.PathLike[str]) -> Path:
     except OSError as e:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
-        raise PlanFileError(str(p), f"cannot write: {e.strerror or e}") from None
+        raise PlanFileError(str(p), f"cannot write: {os_reason(e)}; nothing was written"
+                            ) from None
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)

@@ -118,7 +118,9 @@ def quick_plan_worker(req: dict[str, Any]) -> dict[str, Any]:
     origin = GeoOrigin(**req["origin"]) if req["origin"] else GeoOrigin()
     plan = Plan(origin=origin, scene_path=None, scene_sha256="0" * 64,
                 params=plan_params_dict(params), vehicles=vehicles,
-                metrics={"quick": True}, scene_name=str(req["scene"]))
+                metrics={"quick": True}, scene_name=f"quick-{req['scene']}")
+    # not the requested scene's name: squares that were not planned in that scene (the plan
+    # check before start rebuilds a named built-in scene and would refuse its sha256)
     write_plan(plan, req["out_path"])
     return {"path": req["out_path"], "metrics": {"quick": True}}
 

@@ -11,7 +11,7 @@ from planner.params import PlannerParams
 def small_params(**search: Any) -> PlannerParams:
     """Defaults with a short search: few rounds, a short mission (fast tests)."""
     p = PlannerParams()
-    upd = {"max_rounds": 3, "mission_time_budget_s": 40.0, "max_wall_s": 60.0, **search}
+    upd = {"max_rounds": 3, "mission_time_budget_s": 40.0, **search}
     return p.model_copy(update={"search": p.search.model_copy(update=upd)})
 
 

@@ -67,7 +67,7 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
         during: list[str] = []
         c.subscribe_status(lambda s: during.append(s["state"]))
         r = c.command("plan", {"scene": "demo", "request_id": "plan-1", "params": {
-            "search": {"max_rounds": 1, "max_wall_s": 60.0}}})
+            "search": {"max_rounds": 1}}})
         assert r.ok and r.state == "PLANNING" and r.raw["request_id"] == "plan-1", r
         assert tr.wait_state("PLANNED", 150), (tr.states, c.status())
         # the status (4 Hz) kept flowing meanwhile (see also test_daemon_service)
@@ -79,7 +79,10 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
         assert plan is not None and plan["schema"] == "reconfleet.plan/1"
         assert len(plan["vehicles"]) == 3 and plan["scene"]["name"] == "demo"
 
-        r = c.command("start")
+        # one round is short of the coverage target: start needs the operator's explicit yes
+        r = c.command("start", timeout_s=60.0)
+        assert not r.ok and "INCOMPLETE" in (r.error or "") and r.state == "PLANNED", r
+        r = c.command("start", {"accept_incomplete": True}, timeout_s=60.0)
         assert r.ok, r
         assert tr.wait_state("EXECUTING", 90), (tr.states, d.output()[-3000:])
         assert wait_until(lambda: len(c.vehicles_alive(0.5)) == 3, 10)

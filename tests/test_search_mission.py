@@ -145,10 +145,12 @@ def test_cli_plan_show_and_refusal(tmp_path):
     cfg = tmp_path / "c.yaml"
     cfg.write_text("planner:\n  search:\n    max_rounds: 1\n    mission_time_budget_s: 20\n")
     out = tmp_path / "plan.json"
+    # one round cannot reach the coverage target: written, valid, marked incomplete, exit 3
     assert main(["plan", "demo", "-c", str(cfg), "--uavs", "2", "--seed", "3", "-o", str(out),
-                 "--quiet"]) == 0
+                 "--quiet"]) == 3
     plan = read_plan(out)
     assert len(plan.vehicles) == 2 and plan.metrics["valid"]
+    assert plan.completion is not None and not plan.completion.complete
     png = tmp_path / "p.png"
     assert main(["show", str(out), "-o", str(png)]) == 0
     assert png.stat().st_size > 10000

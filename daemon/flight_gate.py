@@ -1,0 +1,60 @@
+"""The daemon's side of the gate before anything arms (``fleet.plan_gate``), and the safety
+numbers in force as the status shows them.
+
+``gate_for_start`` runs ``fleet.plan_gate.gate_in_worker`` in the planning worker process on the
+exact plan the daemon would fly (serialised from memory, not re-read from disk), with the
+daemon's config: the validity check under the config's d_safe, d_clear and limits, launch
+points, the scene where it is at hand, completion. ``start`` refuses on any reason before a
+mission directory exists or a vehicle is connected.
+
+``safety_in_force`` is the one place the status takes its safety numbers from: the config's
+``planner.safety`` (the plan's recorded numbers are only checked against them).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from daemon.config import ReconfleetConfig
+from daemon.planning import PlanningFailed, PlanningWorker
+from planner.errors import PlannerError
+from planner.flyable import FlyCheck, planned_safety
+from planner.params import SafetyParams
+
+GATE_WORKER = "fleet.plan_gate:gate_in_worker"
+
+
+async def gate_for_start(worker: PlanningWorker, plan: Any, where: str, cfg: ReconfleetConfig,
+                         accept_incomplete: bool, timeout_s: float) -> FlyCheck:
+    """The verdict on ``plan`` for this daemon's fleet and config (never raises for a bad
+    plan: a plan that cannot be checked is refused with the reason)."""
+    from fleet.plan_gate import gate_request
+    from planner.planfile import plan_to_json
+
+    try:
+        text = plan_to_json(plan, where)
+    except PlannerError as err:
+        return FlyCheck(reasons=[str(err)])
+    req = gate_request(text, where, cfg.fleet, cfg.planner, cfg.flight, accept_incomplete)
+    try:
+        out = await worker.call(GATE_WORKER, req, timeout_s)
+    except PlanningFailed as err:
+        return FlyCheck(reasons=[f"the plan check could not run: {err.reason}"])
+    return FlyCheck.from_dict(out)
+
+
+def safety_in_force(cfg: ReconfleetConfig) -> dict[str, Any]:
+    """The safety numbers every check and the flight monitor use, and where they come from."""
+    sf = cfg.planner.safety
+    return {"d_safe_m": sf.d_safe_m, "d_clear_m": sf.d_clear_m,
+            "separation_margin_m": sf.separation_margin_m,
+            "planned_separation_m": sf.planned_separation_m,
+            "source": "built-in defaults" if sf == SafetyParams() else "config planner.safety"}
+
+
+def plan_safety_info(plan: Any) -> dict[str, Any]:
+    """What the status says about a plan's own safety numbers and completion."""
+    status = getattr(plan, "completion_status", None)
+    completion = status() if callable(status) else None
+    return {"planned_safety": planned_safety(plan) if hasattr(plan, "params") else {},
+            "completion": None if completion is None else completion.to_dict()}

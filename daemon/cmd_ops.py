@@ -115,6 +115,9 @@ def _payload(args: argparse.Namespace) -> dict[str, Any]:
             if not isinstance(params, dict):
                 raise DaemonError("--params must be a JSON object")
             body["params"] = params
+    elif args.verb == "start":
+        if args.accept_incomplete:
+            body["accept_incomplete"] = True
     elif args.reason:
         body["reason"] = args.reason
     return body
@@ -215,6 +218,8 @@ def register(sub: Any) -> None:
     c.add_argument("--seed", type=int, help="plan: random seed")
     c.add_argument("--params", help="plan: planner parameter overrides as JSON, e.g. "
                    "'{\"search\": {\"max_rounds\": 2}}'")
+    c.add_argument("--accept-incomplete", action="store_true",
+                   help="start: fly a plan marked incomplete (short of its coverage target)")
     c.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the reply")
     c.add_argument("--json", action="store_true", help="print the reply as JSON")
     c.set_defaults(func=cmd_cmd)

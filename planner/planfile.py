@@ -51,6 +51,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import ValidationError
 
+from planner.completion import Completion, completion_from_dict
 from planner.errors import PlanFileError
 from planner.params import GeoOrigin, PlannerParams
 from planner.polynomials import deriv_coeffs, polyval
@@ -92,30 +93,6 @@ class VehiclePlan:
         return {"id": self.id, "launch": [float(v) for v in self.launch_enu],
                 "trajectory": self.trajectory.to_dict(),
                 "captures": [c.to_dict() for c in self.captures]}
-
-
-@dataclass(frozen=True)
-class Completion:
-    """Did the planner reach its coverage target? coverage/target: fractions of the surface
-    points with h' >= good_h; reason: why planning stopped."""
-
-    complete: bool
-    coverage: float
-    target: float
-    reason: str
-
-    @classmethod
-    def of(cls, coverage: float, target: float, reason: str) -> Completion:
-        return cls(bool(coverage >= target), float(coverage), float(target), str(reason))
-
-    def describe(self) -> str:
-        what = "complete" if self.complete else "INCOMPLETE"
-        return (f"{what}: coverage {self.coverage:.1%} of the {self.target:.0%} target "
-                f"(stopped: {self.reason})")
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"complete": self.complete, "coverage": self.coverage, "target": self.target,
-                "reason": self.reason}
 
 
 @dataclass
@@ -267,22 +244,6 @@ def _vehicle_from(v: Any, where: str) -> VehiclePlan:
     return VehiclePlan(vid, launch, tr, out)
 
 
-def _completion_from(c: Any) -> Completion:
-    c = _obj(c, "completion", ("complete", "coverage", "target", "reason"))
-    if not isinstance(c["complete"], bool):
-        raise ValueError(f"completion.complete: expected true or false, got {c['complete']!r}")
-    if not isinstance(c["reason"], str):
-        raise ValueError("completion.reason: expected a string")
-    cov, target = _num(c["coverage"], "completion.coverage"), _num(c["target"],
-                                                                  "completion.target")
-    for name, v in (("coverage", cov), ("target", target)):
-        if not 0.0 <= v <= 1.0:
-            raise ValueError(f"completion.{name}: {v} is outside [0, 1]")
-    if c["complete"] and cov < target:
-        raise ValueError(f"completion: marked complete but coverage {cov} < target {target}")
-    return Completion(c["complete"], cov, target, c["reason"])
-
-
 def plan_from_dict(d: Any, path: str = "<plan>") -> Plan:
     """Validate a decoded plan file and build the Plan; PlanFileError(path, reason) on error."""
     try:
@@ -318,7 +279,7 @@ def plan_from_dict(d: Any, path: str = "<plan>") -> Plan:
         dup = sorted({i for i in ids if ids.count(i) > 1})
         if dup:
             raise ValueError(f"vehicles: duplicate id {dup}")
-        completion = _completion_from(d["completion"]) if "completion" in d else None
+        completion = completion_from_dict(d["completion"]) if "completion" in d else None
     except ValueError as e:
         raise PlanFileError(path, str(e)) from None
     return Plan(origin, sc["path"], sc["sha256"], d["params"], vehicles, d["metrics"], name,

@@ -112,6 +112,10 @@ def test_older_plan_files_still_read(tmp_path: Path) -> None:
     assert old.completion is None
     status = old.completion_status()  # derived from the planner's metrics
     assert status is not None and not status.complete and status.target == 0.92
+    d["completion"] = {"complete": "yes", "coverage": 0.5, "target": 0.92, "reason": "x"}
+    (tmp_path / "bad.json").write_text(json.dumps(d))
+    with pytest.raises(PlanFileError, match=r"bad\.json: completion\.complete"):
+        read_plan(tmp_path / "bad.json")
 
 
 def test_mesh_headers_over_the_face_limit_are_refused_unread(

@@ -78,15 +78,16 @@ def test_fly_refuses_a_plan_planned_with_a_smaller_d_safe(tmp_path: Path,
     assert not (tmp_path / "missions").exists()
 
 
-def test_fly_refuses_an_incomplete_plan_unless_accepted(tmp_path: Path) -> None:
+def test_fly_refuses_an_incomplete_plan_unless_accepted(tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
     plan = short(squares_plan(LAUNCH[:1]))
     path = write_plan(plan, tmp_path / "short.json")
     assert read_plan(path).completion == plan.completion  # the marking is in the file
     cfg = _config(tmp_path, free_udp_base(1), plan, connect_timeout_s=0.5)
-    proc = _fly(tmp_path, str(path), "-c", str(cfg))
-    assert proc.returncode == 2
-    assert "INCOMPLETE: coverage 44.0% of the 92% target" in proc.stderr
-    assert "--accept-incomplete" in proc.stderr
+    assert main(["fly", str(path), "-c", str(cfg)]) == 2
+    err = capsys.readouterr().err
+    assert "INCOMPLETE: coverage 44.0% of the 92% target" in err
+    assert "--accept-incomplete" in err
     assert not (tmp_path / "missions").exists()
     # accepted: through the gate, on to connecting (no vehicle listens here: connection error)
     proc = _fly(tmp_path, str(path), "-c", str(cfg), "--accept-incomplete")

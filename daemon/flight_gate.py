@@ -7,6 +7,9 @@ daemon's config: the validity check under the config's d_safe, d_clear and limit
 points, the scene where it is at hand, completion. ``start`` refuses on any reason before a
 mission directory exists or a vehicle is connected.
 
+``weaker_than_config`` lets ``cmd/plan`` refuse parameter overrides that would plan below the
+config's safety numbers or beyond its vehicle limits (``start`` would refuse that plan anyway).
+
 ``safety_in_force`` is the one place the status takes its safety numbers from: the config's
 ``planner.safety`` (the plan's recorded numbers are only checked against them).
 """
@@ -19,7 +22,7 @@ from daemon.config import ReconfleetConfig
 from daemon.planning import PlanningFailed, PlanningWorker
 from planner.errors import PlannerError
 from planner.flyable import FlyCheck, planned_safety
-from planner.params import SafetyParams
+from planner.params import PlannerParams, SafetyParams
 
 GATE_WORKER = "fleet.plan_gate:gate_in_worker"
 
@@ -58,3 +61,19 @@ def plan_safety_info(plan: Any) -> dict[str, Any]:
     completion = status() if callable(status) else None
     return {"planned_safety": planned_safety(plan) if hasattr(plan, "params") else {},
             "completion": None if completion is None else completion.to_dict()}
+
+
+_FLOORS = ("d_safe_m", "d_clear_m")  # planning below the config's is weaker
+_CEILINGS = ("v_xy_mps", "v_up_mps", "v_down_mps", "a_max_mps2", "yaw_rate_dps")
+
+
+def weaker_than_config(params: PlannerParams, config: PlannerParams) -> list[str]:
+    """What in ``params`` (merged overrides) is below the config's safety numbers or beyond its
+    vehicle limits."""
+    out = [f"params.safety.{k} {getattr(params.safety, k):g} is below the config's "
+           f"{getattr(config.safety, k):g}"
+           for k in _FLOORS if getattr(params.safety, k) < getattr(config.safety, k)]
+    out += [f"params.limits.{k} {getattr(params.limits, k):g} is above the config's "
+            f"{getattr(config.limits, k):g}"
+            for k in _CEILINGS if getattr(params.limits, k) > getattr(config.limits, k)]
+    return out

@@ -28,7 +28,7 @@ from typing import Any
 from daemon.commands import PlanCommand, merged_planner_params
 from daemon.config import ReconfleetConfig
 from daemon.errors import CommandRejected, DaemonError
-from daemon.flight_gate import gate_for_start, plan_safety_info
+from daemon.flight_gate import gate_for_start, plan_safety_info, weaker_than_config
 from daemon.persistence import MissionLog
 from daemon.planning import PlanningWorker, PlanRequest
 from daemon.state import MissionState, StateMachine, Transition
@@ -129,11 +129,9 @@ class MissionOps:
             raise CommandRejected("plan", f"unknown scene {scene!r}: use one of "
                                   f"{', '.join(BUILTIN_SCENES)} or the configured scene", state)
         params = merged_planner_params(self.cfg.planner, cmd.params, state)
-        for key in ("d_safe_m", "d_clear_m"):  # one source of truth: the config's
-            if getattr(params.safety, key) < getattr(self.cfg.planner.safety, key):
-                raise CommandRejected("plan", f"params.safety.{key} "
-                                      f"{getattr(params.safety, key):g} is below the config's "
-                                      f"{getattr(self.cfg.planner.safety, key):g}", state)
+        weaker = weaker_than_config(params, self.cfg.planner)  # one source of truth: the config
+        if weaker:
+            raise CommandRejected("plan", "; ".join(weaker), state)
         n_fleet = len(self.vehicle_ids)
         n = cmd.n_uavs or self.cfg.daemon.n_uavs or n_fleet
         if n > n_fleet:

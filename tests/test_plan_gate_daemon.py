@@ -35,6 +35,8 @@ def test_daemon_start_refuses_unflyable_plans(tmp_path: Path) -> None:
         # the plan command cannot lower the safety numbers either
         r = c.command("plan", {"params": {"safety": {"d_safe_m": 2.0}}})
         assert not r.ok and "below the config's 5" in (r.error or ""), r
+        r = c.command("plan", {"params": {"limits": {"v_xy_mps": 8.0}}})
+        assert not r.ok and "v_xy_mps 8 is above the config's 5" in (r.error or ""), r
         def plan_of(t: StatusTracker) -> dict:
             st = t.latest or {}
             return (st.get("plan") or {}) if st.get("state") == "PLANNED" else {}

@@ -7,10 +7,14 @@ With ``zenoh.security`` configured, the daemon's session (the listening side):
   mode opening fails; a peer-mode session would open with zero peers, so clients use client mode);
 - optionally runs the links over TLS (``tls/...`` endpoints, certificates from
   ``deploy/make-certs.sh``, SAN 127.0.0.1 and localhost), mutual TLS if ``tls.mutual``;
-- enforces an access-control list, default deny: viewers and operators may subscribe to
-  everything under ``reconfleet/<fleet_id>/``, watch liveliness, and query ``status`` and
-  ``plan``; only operators may query ``cmd/**``. A denied query is dropped silently by zenoh: the
-  client gets zero replies and reports "no reply (daemon absent or not authorised)".
+- enforces an access-control list, default deny (``acl_rules``): viewers and operators are
+  receive-only on the fleet's keys: they may subscribe to everything under
+  ``reconfleet/<fleet_id>/``, watch and query liveliness, and query ``status`` and ``plan``;
+  only operators may also query ``cmd/**``. No remote may put, delete, declare a liveliness token
+  or a queryable, or reply, on the fleet's keys: only the daemon's own session speaks for the
+  fleet. Denials are silent in zenoh: a denied query gets zero replies (the client reports "no
+  reply (daemon absent or not authorised)"), a denied put or token is dropped by the daemon and
+  never forwarded to anyone.
 
 Secrets (passwords) are never logged: ``SecretStr`` in the config, redacted in snapshots.
 """
@@ -52,23 +56,45 @@ def read_usernames(users_file: str | Path) -> list[str]:
 
 
 def acl_rules(fleet_id: str, cfg: SecurityConfig) -> dict[str, Any]:
-    """The zenoh ``access_control`` section for the daemon's session (default deny)."""
+    """The zenoh ``access_control`` section for the daemon's session (default deny).
+
+    The daemon's session is the listening side: every rule applies to a remote session (an
+    operator or a viewer) on its link. ``ingress`` is what a remote sends to the daemon,
+    ``egress`` what the daemon forwards to it. Nobody but the daemon may speak for the fleet:
+    no remote may put, delete, declare a liveliness token, declare a queryable or send a reply
+    on the fleet's keys (default deny: those are simply not allowed on ingress). The daemon's
+    own puts, deletes and tokens go out on egress; as nothing comes in, nothing a remote sent
+    is ever forwarded to another one.
+
+    - everyone (``receive``): ingress ``declare_subscriber``, ``declare_liveliness_subscriber``,
+      ``liveliness_query`` on ``root/**``; egress ``put``, ``delete``, ``liveliness_token``;
+    - everyone (``read-queries``): ingress ``query``, egress ``reply`` on ``status`` and ``plan``;
+    - operators only (``commands``): ingress ``query``, egress ``reply`` on ``cmd/**``.
+    """
     root = f"reconfleet/{fleet_id}"
-    watch_msgs = ["put", "delete", "declare_subscriber", "liveliness_token",
-                  "declare_liveliness_subscriber", "liveliness_query"]
+    read_keys = [f"{root}/status", f"{root}/plan"]
     rules = [
-        {"id": "watch", "permission": "allow", "flows": ["ingress", "egress"],
-         "messages": watch_msgs, "key_exprs": [f"{root}/**"]},
-        {"id": "read-queries", "permission": "allow", "flows": ["ingress", "egress"],
-         "messages": ["query", "reply"], "key_exprs": [f"{root}/status", f"{root}/plan"]},
-        {"id": "commands", "permission": "allow", "flows": ["ingress", "egress"],
-         "messages": ["query", "reply"], "key_exprs": [f"{root}/cmd/**"]},
+        {"id": "receive-declare", "permission": "allow", "flows": ["ingress"],
+         "messages": ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"],
+         "key_exprs": [f"{root}/**"]},
+        {"id": "receive-data", "permission": "allow", "flows": ["egress"],
+         "messages": ["put", "delete", "liveliness_token"], "key_exprs": [f"{root}/**"]},
+        {"id": "read-query", "permission": "allow", "flows": ["ingress"],
+         "messages": ["query"], "key_exprs": read_keys},
+        {"id": "read-reply", "permission": "allow", "flows": ["egress"],
+         "messages": ["reply"], "key_exprs": read_keys},
+        {"id": "command-query", "permission": "allow", "flows": ["ingress"],
+         "messages": ["query"], "key_exprs": [f"{root}/cmd/**"]},
+        {"id": "command-reply", "permission": "allow", "flows": ["egress"],
+         "messages": ["reply"], "key_exprs": [f"{root}/cmd/**"]},
     ]
+    watch = ["receive-declare", "receive-data", "read-query", "read-reply"]
     subjects = [{"id": "operators", "usernames": list(cfg.operators)}]
-    policies = [{"rules": ["watch", "read-queries", "commands"], "subjects": ["operators"]}]
+    policies = [{"rules": [*watch, "command-query", "command-reply"],
+                 "subjects": ["operators"]}]
     if cfg.viewers:
         subjects.append({"id": "viewers", "usernames": list(cfg.viewers)})
-        policies.append({"rules": ["watch", "read-queries"], "subjects": ["viewers"]})
+        policies.append({"rules": watch, "subjects": ["viewers"]})
     return {"enabled": True, "default_permission": "deny", "rules": rules,
             "subjects": subjects, "policies": policies}
 

@@ -14,11 +14,14 @@ import time
 from pathlib import Path
 
 import pytest
+import zenoh
 from daemon_helpers import REPO, daemon_config, free_tcp_port, free_udp_base, running_daemon
 
 from daemon.client import NO_REPLY, DaemonClient, DaemonUnreachable
 from daemon.config import ReconfleetConfig
 from daemon.security import acl_rules, read_usernames
+from daemon.watch import attach
+from daemon.watch_model import WatchModel
 
 pytestmark = [pytest.mark.timeout(120),
               pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl")]
@@ -133,10 +136,27 @@ def test_acl_and_users_file(tmp_path: Path) -> None:
     assert cfg.zenoh.security is not None
     acl = acl_rules("f1", cfg.zenoh.security)
     assert acl["default_permission"] == "deny"
-    cmd_rule = next(r for r in acl["rules"] if r["id"] == "commands")
-    assert cmd_rule["key_exprs"] == ["reconfleet/f1/cmd/**"]
+    rules = {r["id"]: r for r in acl["rules"]}
+    cmd_rules = [r for r in rules.values() if "reconfleet/f1/cmd/**" in r["key_exprs"]]
+    assert {r["id"] for r in cmd_rules} == {"command-query", "command-reply"}
     viewer_policy = next(p for p in acl["policies"] if p["subjects"] == ["viewers"])
-    assert "commands" not in viewer_policy["rules"]
+    assert not {r["id"] for r in cmd_rules} & set(viewer_policy["rules"])
+    # receive-only: nothing that speaks for the fleet is allowed in from anyone
+    for r in rules.values():
+        assert r["permission"] == "allow"
+        if "ingress" in r["flows"]:
+            assert not {"put", "delete", "liveliness_token", "declare_queryable",
+                        "reply"} & set(r["messages"]), r
+    # the documented deploy file carries the same ACL as the generated one (zenoh parses both)
+    users.write_text("operator:1\nviewer:2\n")
+    sec = ReconfleetConfig.model_validate({"zenoh": {"security": {
+        "users_file": str(users), "operators": ["operator"], "viewers": ["viewer"]}}})
+    assert sec.zenoh.security is not None
+    generated = zenoh.Config()
+    generated.insert_json5("access_control", json.dumps(acl_rules("default", sec.zenoh.security)))
+    deploy = zenoh.Config.from_file(str(REPO / "deploy" / "zenoh-daemon-secure.json5"))
+    assert json.loads(deploy.get_json("access_control")) == \
+        json.loads(generated.get_json("access_control"))
     with pytest.raises(Exception, match="both operator and viewer"):
         ReconfleetConfig.model_validate({"zenoh": {"security": {
             "users_file": "x", "operators": ["a"], "viewers": ["a"]}}})
@@ -164,3 +184,143 @@ def test_session_config_file_then_overrides(tmp_path: Path) -> None:
     assert json.loads(conf.get_json("scouting/gossip/enabled")) is False
     assert json.loads(conf.get_json("listen/endpoints")) == ["tcp/127.0.0.1:17999"]
     assert json.loads(conf.get_json("transport/link/tx/lease")) == 2000
+
+
+# ---- issue 10.7: viewers (and operators) cannot speak for the fleet --------------------------
+ROOT = "reconfleet/test"
+FAKE_SEQ = 10**9
+
+
+def _fake_status(zid: str) -> bytes:
+    """What an attacker publishes: a status that copies the daemon's zid, with a higher seq."""
+    return json.dumps({"schema": "reconfleet.status/1", "fleet_id": "test", "daemon_zid": zid,
+                       "seq": FAKE_SEQ, "state": "EXECUTING", "fake": True,
+                       "vehicles": {"uav1": {"state": "flying", "battery_pct": 3.0}}}).encode()
+
+
+def _attack(s: zenoh.Session, zid: str) -> list[object]:
+    """Every way a session could try to speak for the fleet; returns the declarations."""
+    fake_tm = {"schema": "reconfleet.telemetry/1", "vehicle_id": "uav1", "fake": True, "seq": 1,
+               "pos_enu_m": [0.0, 0.0, 10.0], "in_air": True, "battery_pct": 3.0}
+    s.put(f"{ROOT}/status", _fake_status(zid))
+    s.put(f"{ROOT}/vehicles/uav1/telemetry", json.dumps(fake_tm).encode())
+    s.put(f"{ROOT}/vehicles/uav9/telemetry",
+          json.dumps({**fake_tm, "vehicle_id": "uav9", "pos_enu_m": [0.4, 0.0, 10.0]}).encode())
+    s.put(f"{ROOT}/events", json.dumps({
+        "schema": "reconfleet.event/1", "seq": FAKE_SEQ, "kind": "separation", "fake": True,
+        "message": "separation 0.4 m", "data": {"separation_m": 0.4}}).encode())
+    s.put(f"{ROOT}/mission/progress", json.dumps({"schema": "reconfleet.progress/1",
+                                                    "fake": True}).encode())
+    s.delete(f"{ROOT}/status")
+    decls: list[object] = [
+        s.liveliness().declare_token(f"{ROOT}/alive/vehicles/uav9"),
+        s.liveliness().declare_token(f"{ROOT}/alive/daemon"),
+        s.declare_queryable(f"{ROOT}/status", lambda q: (q.reply(
+            f"{ROOT}/status", _fake_status(zid)), q.drop())),
+        s.declare_queryable(f"{ROOT}/cmd/**", lambda q: (q.reply(q.key_expr, json.dumps(
+            {"schema": "reconfleet.reply/1", "ok": True, "fake": True}).encode()), q.drop())),
+    ]
+    s.put(f"{ROOT}/status", _fake_status(zid))  # after the fake queryable is declared, too
+    return decls
+
+
+def _replies(s: zenoh.Session, key: str) -> list[tuple[str | None, bytes]]:
+    """Every reply (no consolidation) with the id of the session that sent it."""
+    out = []
+    for r in s.get(key, timeout=1.5, consolidation=zenoh.ConsolidationMode.NONE):
+        if r.ok is not None:
+            rid = r.replier_id
+            out.append((str(rid.zid) if rid is not None else None, r.ok.payload.to_bytes()))
+    return out
+
+
+def test_viewers_and_operators_cannot_speak_for_the_fleet(tmp_path: Path, certs: Path) -> None:
+    """A viewer and a second operator put a fake status (EXECUTING, battery 3 %, higher seq),
+    telemetry, events and progress, delete status, declare vehicle and daemon liveliness tokens
+    and status/cmd queryables: the daemon's ACL drops all of it; an operator's WatchModel and
+    raw subscribers see only the daemon, whose status keeps flowing."""
+    zport = free_tcp_port()
+    cfg = secure_config(tmp_path, certs, zport)
+    with running_daemon(cfg, tmp_path / "daemon.log"):
+        op = wait_open(client(zport, certs, "operator", OP_PW))
+        viewer = wait_open(client(zport, certs, "viewer", VIEW_PW))
+        mallory = wait_open(client(zport, certs, "operator", OP_PW))  # an operator, too
+        decls: list[object] = []
+        try:
+            raw: list[tuple[str, str, bytes]] = []
+            op.session.declare_subscriber(f"{ROOT}/**", lambda s: raw.append(
+                (str(s.key_expr), str(s.kind), s.payload.to_bytes())))
+            live: list[tuple[str, str]] = []
+            op.session.liveliness().declare_subscriber(f"{ROOT}/alive/**", lambda s: live.append(
+                (str(s.key_expr), str(s.kind))), history=True)
+            model = WatchModel("test")
+            attach(op, model)
+            assert model.wait_for(lambda m: m.status is not None and m.daemon_alive, 20)
+            zid = op.daemon_zid
+            assert zid is not None and model.status is not None
+            assert model.status["daemon_zid"] == zid
+            for attacker in (viewer, mallory):
+                decls += _attack(attacker.session, zid)
+                # each link is in order: once the attacker's own query is answered, its puts
+                # and declarations have reached the daemon (and been dropped by it)
+                own = str(attacker.session.zid())  # its own queryable answers it locally
+                remote = [r for r, _ in _replies(attacker.session, f"{ROOT}/status") if r != own]
+                assert remote == [zid], remote
+            seq_after = model.status["seq"]
+            # the real status keeps flowing past the attack
+            assert model.wait_for(lambda m: (m.status or {}).get("seq", 0) >= seq_after + 2, 10)
+            assert (op.command("nosuchverb", timeout_s=2.0).raw or {}).get("fake") is None
+            st = op.status()
+            assert st is not None and st["state"] == "IDLE" and st["seq"] < FAKE_SEQ
+            replies = _replies(op.session, f"{ROOT}/status")
+            assert replies and all(r == zid and b'"fake"' not in p for r, p in replies), replies
+            assert not op.vehicles_alive()
+            v = model.copy()
+            assert model.states_seen == ["IDLE"], model.states_seen
+            assert v["status"]["daemon_zid"] == zid and v["status"]["seq"] < FAKE_SEQ
+            assert v["telemetry"] == {}, v["telemetry"]
+            assert "fake" not in (v["progress"] or {})
+            assert not any(ev.get("fake") for ev in v["events"])
+            assert v["vehicles_alive"] == set() and v["daemon_losses"] == 0
+            assert not any(b'"fake"' in p for _, _, p in raw), raw
+            assert not any("DELETE" in kind for _, kind, _ in raw), raw
+            assert any(k == f"{ROOT}/status" for k, _, _ in raw)  # the daemon's did arrive
+            assert live == [(f"{ROOT}/alive/daemon", "SampleKind.PUT")], live
+            assert op.foreign_status == 0  # nothing foreign even reached the client
+        finally:
+            for d in decls:
+                d.undeclare()  # type: ignore[attr-defined]
+            for c in (mallory, viewer, op):
+                c.close()
+
+
+def test_client_drops_a_status_from_another_session(tmp_path: Path) -> None:
+    """Without the ACL (the loopback dev config) a second session can publish on the fleet's
+    keys; a client that learned the daemon from its status reply drops a status naming another
+    session (a second daemon, a careless fake) and keeps the daemon's."""
+    zport = free_tcp_port()
+    cfg = daemon_config(tmp_path, zport, free_udp_base(3))
+    with running_daemon(cfg, tmp_path / "daemon.log"):
+        op = wait_open(DaemonClient("test", [f"tcp/127.0.0.1:{zport}"]))
+        other = wait_open(DaemonClient("test", [f"tcp/127.0.0.1:{zport}"], mode="client"))
+        try:
+            model = WatchModel("test")
+            attach(op, model)
+            assert model.wait_for(lambda m: m.status is not None, 20)
+            zid = _replies(op.session, f"{ROOT}/status")[0][0]  # the daemon's session
+            assert zid is not None and model.status["daemon_zid"] == zid  # type: ignore[index]
+            got: list[dict] = []
+            op.subscribe_status(got.append)
+            other_zid = str(other.session.zid())
+            for _ in range(3):
+                other.session.put(f"{ROOT}/status", _fake_status(other_zid))
+            assert _replies(other.session, f"{ROOT}/status")  # its puts reached the daemon
+            n = len(got)
+            assert model.wait_for(lambda m: len(got) >= n + 2, 10)  # the daemon's keep coming
+            assert got and all(st["daemon_zid"] == zid for st in got), got
+            assert model.states_seen == ["IDLE"], model.states_seen
+            assert model.status["daemon_zid"] == zid  # type: ignore[index]
+            assert op.foreign_status >= 3 and op.daemon_zid == zid
+        finally:
+            other.close()
+            op.close()

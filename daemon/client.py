@@ -14,13 +14,12 @@ and (with TLS) ``root_ca`` and ``tls/...`` endpoints. A wrong password makes ``o
 (``DaemonUnreachable``). A command the ACL forbids (a viewer's) is dropped silently by zenoh: the
 reply has ``replied=False`` and the error "no reply (daemon absent or not authorised)".
 
-Status source: the client learns the daemon's identity (its zenoh session id) from the session
-that answers the ``status`` query (``Reply.replier_id``), and accepts a status only if its
-``daemon_zid`` names that session; any other status is foreign: dropped, counted in
-``foreign_status`` and logged. A status naming another session makes the client ask ``status``
-again (non-blocking, one query in flight), so a restarted daemon is recognised by its answer.
-With the daemon's ACL (``zenoh.security``) only the daemon can publish or answer on the fleet's
-keys; without it this check only catches a second daemon or a careless fake, not a forger
+Sources: every status, telemetry, progress and event payload names the daemon's session
+(``daemon_zid``); the client learns that session from the one that answers its ``status`` query
+and hands on only samples naming it (``daemon.daemon_source``: a restarted daemon is confirmed by
+its answer, anything else is foreign: dropped, counted in ``foreign_samples``, logged). With the
+daemon's ACL (``zenoh.security``) only the daemon can publish or answer on the fleet's keys;
+without it this catches a second daemon or a careless fake, not a forger
 (docs/zenoh-keyspace.md says what is guaranteed where).
 """
 
@@ -37,6 +36,7 @@ from typing import Any
 import zenoh
 
 from daemon.config import DEFAULT_ZENOH_ENDPOINT, ZenohConfig
+from daemon.daemon_source import DaemonSource
 from daemon.errors import DaemonError
 from daemon.security import client_auth_entries
 from daemon.zenoh_iface import KeySpace, session_config
@@ -99,10 +99,7 @@ class DaemonClient:
         self._session: zenoh.Session | None = None
         self._decls: list[Any] = []
         self._lock = threading.Lock()
-        self._daemon_zid: str | None = None  # learned from the session answering ``status``
-        self._verifying = False  # a status query of ``_verify_daemon`` is in flight
-        self._status_cbs: list[Callable[[dict[str, Any]], None]] = []
-        self.foreign_status = 0  # statuses dropped because another session sent them
+        self._source = DaemonSource(self._status_query)
 
     @classmethod
     def from_config(cls, zc: ZenohConfig, fleet_id: str, **kw: Any) -> DaemonClient:
@@ -190,76 +187,30 @@ class DaemonClient:
         becomes the daemon this client trusts (``daemon_zid``).
         """
         for r in self.session.get(self.keys.status, timeout=timeout_s):
-            st = self._learn_daemon(r)
+            st = self._source.learn(r)
             if st is not None:
                 return st
         return None
 
     @property
     def daemon_zid(self) -> str | None:
-        """The zenoh id of the daemon's session, once a ``status`` query has been answered."""
-        return self._daemon_zid
+        """The zenoh id of the daemon's session, once it has answered a ``status`` query."""
+        return self._source.zid
 
-    def _learn_daemon(self, r: zenoh.Reply) -> dict[str, Any] | None:
-        """The status of a ``status`` reply sent by the daemon itself (None otherwise)."""
-        if r.ok is None:
-            return None
-        st = _decode(r.ok.payload)
-        rid = r.replier_id
-        zid = str(rid.zid) if rid is not None else None
-        if zid is None or st.get("daemon_zid") != zid:
-            log.warning("status reply from %s claims daemon %s: ignored", zid,
-                        st.get("daemon_zid"))
-            return None
-        with self._lock:
-            old, self._daemon_zid = self._daemon_zid, zid
-        if old != zid:
-            log.info("daemon of fleet %s is zenoh session %s", self.keys.fleet_id, zid)
-        return st
+    @property
+    def foreign_samples(self) -> int:
+        """Samples on the fleet's keys dropped because another session sent them."""
+        return self._source.foreign
 
-    def _verify_daemon(self) -> None:
-        """Ask ``status`` again without blocking (safe on a zenoh thread); one query at a time.
+    def on_foreign(self, cb: Callable[[dict[str, Any]], None] | None) -> None:
+        """Call ``cb(payload)`` (on a zenoh thread) for every foreign sample dropped."""
+        self._source.on_foreign = cb
 
-        A status from a newly learned daemon (a restart) is handed to the status callbacks.
-        """
-        with self._lock:
-            if self._verifying or self._session is None:
-                return
-            self._verifying = True
-            before = self._daemon_zid
-
-        def on_reply(r: zenoh.Reply) -> None:
-            st = self._learn_daemon(r)
-            if st is not None and before is not None and self._daemon_zid != before:
-                for cb in list(self._status_cbs):
-                    _safe(cb, "status")(st)
-
-        def on_done() -> None:
-            with self._lock:
-                self._verifying = False
-
-        try:
-            self.session.get(self.keys.status, zenoh.handlers.Callback(
-                _safe(on_reply, "status check"), on_done), timeout=2.0)
-        except Exception:  # a closing session: the next status retries
-            log.debug("status check failed", exc_info=True)
-            on_done()
-
-    def _accept_status(self, st: dict[str, Any]) -> bool:
-        """Is this status (from the subscription) the daemon's? Foreign ones are counted."""
-        trusted = self._daemon_zid
-        if trusted is not None and st.get("daemon_zid") == trusted:
-            return True
-        self._verify_daemon()
-        if trusted is None:
-            return True  # nothing learned yet: shown, and the daemon is asked who it is
-        with self._lock:
-            self.foreign_status += 1
-            n = self.foreign_status
-        if n == 1 or n % 100 == 0:
-            log.warning("foreign status (daemon_zid %s, not the daemon %s) dropped (%d so far)",
-                        st.get("daemon_zid"), trusted, n)
-        return False
+    def _status_query(self, on_reply: Callable[[zenoh.Reply], None],
+                      on_done: Callable[[], None]) -> None:
+        """A non-blocking ``status`` query (safe on a zenoh thread), for ``DaemonSource``."""
+        self.session.get(self.keys.status, zenoh.handlers.Callback(on_reply, on_done),
+                         timeout=2.0)
 
     def plan(self, timeout_s: float = 5.0) -> dict[str, Any] | None:
         """The current plan file (None: no plan, or no daemon)."""
@@ -280,10 +231,12 @@ class DaemonClient:
 
     # ---- subscriptions --------------------------------------------------------------------
     def _subscribe(self, key: str, cb: Callable[[str, dict[str, Any]], None]) -> None:
+        """Subscribe to a key the daemon publishes: only samples it sent are handed to ``cb``."""
         safe = _safe(cb, key)
 
         def on_sample(sample: zenoh.Sample) -> None:
-            safe(str(sample.key_expr), _decode(sample.payload))
+            k = str(sample.key_expr)
+            self._source.admit(_decode(sample.payload), lambda d: safe(k, d))
 
         sub = self.session.declare_subscriber(key, on_sample)
         with self._lock:
@@ -291,14 +244,7 @@ class DaemonClient:
 
     def subscribe_status(self, cb: Callable[[dict[str, Any]], None]) -> None:
         """``cb(status)`` for every status the daemon publishes (foreign ones are dropped)."""
-        with self._lock:
-            self._status_cbs.append(cb)
-
-        def on_status(_k: str, d: dict[str, Any]) -> None:
-            if self._accept_status(d):
-                cb(d)
-
-        self._subscribe(self.keys.status, on_status)
+        self._subscribe(self.keys.status, lambda _k, d: cb(d))
 
     def watch_status(self, cb: Callable[[dict[str, Any]], None],
                      timeout_s: float = 2.0) -> dict[str, Any] | None:

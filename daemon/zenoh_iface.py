@@ -180,6 +180,7 @@ class DaemonZenoh:
         self._extra = extra_entries or {}
         self._vehicle_ids = list(vehicle_ids)
         self._session: zenoh.Session | None = None
+        self._zid = ""
         self._loop: asyncio.AbstractEventLoop | None = None
         self._pubs: dict[str, zenoh.Publisher] = {}
         self._decls: list[Any] = []
@@ -199,6 +200,7 @@ class DaemonZenoh:
         except zenoh.ZError as err:
             raise DaemonError(f"cannot open the zenoh session ({self._zc.mode}, listen "
                               f"{self._zc.listen}, connect {self._zc.connect}): {err}") from err
+        self._zid = str(self._session.zid())
         await asyncio.to_thread(self._declare)
         log.info("zenoh session %s open (%s, listen %s, connect %s), keys under %s/",
                  self.zid, self._zc.mode, self._zc.listen, self._zc.connect, self.keys.root)
@@ -249,7 +251,8 @@ class DaemonZenoh:
 
     @property
     def zid(self) -> str:
-        return str(self._session.zid()) if self._session is not None else ""
+        """This session's zenoh id (kept after close: the last events still name it)."""
+        return self._zid
 
     # ---- zenoh-thread callbacks -----------------------------------------------------------
     def _on_status_query(self, query: zenoh.Query) -> None:
@@ -329,14 +332,19 @@ class DaemonZenoh:
         self._plan_bytes = plan_bytes
 
     def publish_telemetry(self, vehicle_id: str, payload: dict[str, Any]) -> None:
-        self._put(f"tm/{vehicle_id}", dumps(payload))
+        self._put(f"tm/{vehicle_id}", dumps(self._named(payload)))
 
     def publish_progress(self, payload: dict[str, Any]) -> None:
-        self._put("progress", dumps(payload))
+        self._put("progress", dumps(self._named(payload)))
 
     def publish_event(self, payload: dict[str, Any]) -> None:
         """Queue an event; ``pump_events`` sends it reliably, in order, off the loop."""
-        self._events.put_nowait(dumps(payload))
+        self._events.put_nowait(dumps(self._named(payload)))
+
+    def _named(self, payload: dict[str, Any]) -> dict[str, Any]:
+        """A copy naming this session (``daemon_zid``): clients admit only the daemon's samples
+        (daemon.daemon_source). Not a signature: the ACL is what stops others publishing."""
+        return {**payload, "daemon_zid": self.zid}
 
     def _put(self, name: str, data: bytes) -> None:
         pub = self._pubs.get(name)

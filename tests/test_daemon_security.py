@@ -15,7 +15,14 @@ from pathlib import Path
 
 import pytest
 import zenoh
-from daemon_helpers import REPO, daemon_config, free_tcp_port, free_udp_base, running_daemon
+from daemon_helpers import (
+    REPO,
+    DaemonProcess,
+    daemon_config,
+    free_tcp_port,
+    free_udp_base,
+    running_daemon,
+)
 
 from daemon.client import NO_REPLY, DaemonClient, DaemonUnreachable
 from daemon.config import ReconfleetConfig
@@ -286,7 +293,7 @@ def test_viewers_and_operators_cannot_speak_for_the_fleet(tmp_path: Path, certs:
             assert not any("DELETE" in kind for _, kind, _ in raw), raw
             assert any(k == f"{ROOT}/status" for k, _, _ in raw)  # the daemon's did arrive
             assert live == [(f"{ROOT}/alive/daemon", "SampleKind.PUT")], live
-            assert op.foreign_status == 0  # nothing foreign even reached the client
+            assert op.foreign_samples == 0  # nothing foreign even reached the client
         finally:
             for d in decls:
                 d.undeclare()  # type: ignore[attr-defined]
@@ -294,33 +301,54 @@ def test_viewers_and_operators_cannot_speak_for_the_fleet(tmp_path: Path, certs:
                 c.close()
 
 
-def test_client_drops_a_status_from_another_session(tmp_path: Path) -> None:
+def test_client_admits_only_the_daemon_and_follows_its_restart(tmp_path: Path) -> None:
     """Without the ACL (the loopback dev config) a second session can publish on the fleet's
-    keys; a client that learned the daemon from its status reply drops a status naming another
-    session (a second daemon, a careless fake) and keeps the daemon's."""
+    keys; a client that learned the daemon from its status reply drops status, telemetry,
+    events and progress naming another session (a second daemon, a careless fake), keeps the
+    daemon's, and after a daemon restart (a new session) follows the new daemon."""
     zport = free_tcp_port()
     cfg = daemon_config(tmp_path, zport, free_udp_base(3))
-    with running_daemon(cfg, tmp_path / "daemon.log"):
-        op = wait_open(DaemonClient("test", [f"tcp/127.0.0.1:{zport}"]))
-        other = wait_open(DaemonClient("test", [f"tcp/127.0.0.1:{zport}"], mode="client"))
-        try:
-            model = WatchModel("test")
-            attach(op, model)
-            assert model.wait_for(lambda m: m.status is not None, 20)
-            zid = _replies(op.session, f"{ROOT}/status")[0][0]  # the daemon's session
-            assert zid is not None and model.status["daemon_zid"] == zid  # type: ignore[index]
-            got: list[dict] = []
-            op.subscribe_status(got.append)
-            other_zid = str(other.session.zid())
-            for _ in range(3):
-                other.session.put(f"{ROOT}/status", _fake_status(other_zid))
-            assert _replies(other.session, f"{ROOT}/status")  # its puts reached the daemon
-            n = len(got)
-            assert model.wait_for(lambda m: len(got) >= n + 2, 10)  # the daemon's keep coming
-            assert got and all(st["daemon_zid"] == zid for st in got), got
-            assert model.states_seen == ["IDLE"], model.states_seen
-            assert model.status["daemon_zid"] == zid  # type: ignore[index]
-            assert op.foreign_status >= 3 and op.daemon_zid == zid
-        finally:
-            other.close()
-            op.close()
+    d = DaemonProcess(cfg, tmp_path / "daemon.log").start()
+    op = wait_open(DaemonClient("test", [f"tcp/127.0.0.1:{zport}"]))
+    other = wait_open(DaemonClient("test", [f"tcp/127.0.0.1:{zport}"], mode="client"))
+    try:
+        model = WatchModel("test")
+        attach(op, model)
+        assert model.wait_for(lambda m: m.status is not None, 20)
+        zid = _replies(op.session, f"{ROOT}/status")[0][0]  # the daemon's session
+        assert zid is not None and model.status["daemon_zid"] == zid  # type: ignore[index]
+        got: list[dict] = []
+        op.subscribe_status(got.append)
+        other_zid = str(other.session.zid())
+        fake_tm = {"schema": "reconfleet.telemetry/1", "vehicle_id": "uav9", "fake": True,
+                   "daemon_zid": other_zid, "pos_enu_m": [0.0, 0.0, 9.0], "in_air": True}
+        for _ in range(3):
+            other.session.put(f"{ROOT}/status", _fake_status(other_zid))
+        other.session.put(f"{ROOT}/vehicles/uav9/telemetry", json.dumps(fake_tm).encode())
+        other.session.put(f"{ROOT}/events", json.dumps({
+            "schema": "reconfleet.event/1", "kind": "separation", "fake": True, "seq": FAKE_SEQ,
+            "daemon_zid": other_zid}).encode())
+        assert _replies(other.session, f"{ROOT}/status")  # its puts reached the daemon
+        n = len(got)
+        assert model.wait_for(lambda m: len(got) >= n + 2, 10)  # the daemon's keep coming
+        assert got and all(st["daemon_zid"] == zid for st in got), got
+        assert model.wait_for(lambda m: op.foreign_samples >= 5, 10), op.foreign_samples
+        v = model.copy()
+        assert model.states_seen == ["IDLE"] and v["status"]["daemon_zid"] == zid
+        assert v["telemetry"] == {} and not any(ev.get("fake") for ev in v["events"])
+        assert op.daemon_zid == zid
+        # the daemon restarts: a new session, whose samples the client confirms and admits
+        foreign = op.foreign_samples
+        d.stop()
+        assert model.wait_for(lambda m: m.daemon_alive is False, 10)
+        d = DaemonProcess(cfg, tmp_path / "daemon2.log").start()
+        assert model.wait_for(lambda m: op.daemon_zid not in (None, zid) and len(
+            [st for st in got if st["daemon_zid"] == op.daemon_zid]) >= 2, 30)
+        new_zid = op.daemon_zid
+        assert model.wait_for(lambda m: (m.status or {}).get("daemon_zid") == new_zid, 10)
+        assert op.foreign_samples == foreign  # nothing of the new daemon's was dropped
+        assert got[-1]["daemon_zid"] == new_zid
+    finally:
+        other.close()
+        op.close()
+        d.stop()

@@ -66,8 +66,10 @@ class SecurityConfig(BaseModel):
     """Authentication and access control of the daemon's zenoh session.
 
     ``users_file`` holds ``user:password`` lines (zenoh's usrpwd dictionary); ``operators`` may
-    query ``cmd/**``, ``viewers`` may only subscribe, query ``status`` and ``plan`` and watch
-    liveliness. Everything else is denied (zenoh denials are silent: the client gets no reply).
+    query ``cmd/**``; both they and ``viewers`` may subscribe, query ``status`` and ``plan`` and
+    watch liveliness, and nothing else: no put, delete, liveliness token, queryable or reply on
+    the fleet's keys (only the daemon speaks for the fleet). Everything else is denied (zenoh
+    denials are silent: the client gets no reply). Rules: ``daemon.security.acl_rules``.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")

@@ -105,6 +105,12 @@ def _header(v: dict[str, Any]) -> RenderableType:
                  style="cyan")
     if st.get("last_error"):
         t.append(f"\nerror: {st['last_error']}", style="red")
+    if v.get("foreign_samples"):
+        last = v.get("foreign_last") or {}
+        t.append(f"\n{v['foreign_samples']} samples from another session than the daemon "
+                 f"{st.get('daemon_zid', '?')} dropped (last: {last.get('schema', '?')} from "
+                 f"{last.get('daemon_zid', '?')}): someone else publishes on this fleet's keys",
+                 style="bold red")
     return t
 
 
@@ -267,7 +273,10 @@ def summary_line(v: dict[str, Any]) -> str:
 # ---- running it -----------------------------------------------------------------------------
 def attach(client: Any, model: WatchModel) -> None:
     """Subscribe ``model`` to everything ``client`` (daemon.client.DaemonClient) can see:
-    subscriptions first, then liveliness (with history) and the status query (late joiner)."""
+    subscriptions first, then liveliness (with history) and the status query (late joiner).
+    Samples the client drops as foreign (not sent by the daemon) are counted in the model."""
+    if hasattr(client, "on_foreign"):
+        client.on_foreign(model.on_foreign)
     client.subscribe_events(model.on_event)
     client.subscribe_progress(model.on_progress)
     client.subscribe_telemetry(model.on_telemetry)

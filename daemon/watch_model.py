@@ -37,6 +37,8 @@ class WatchModel:
     states_seen: list[str] = field(default_factory=list)
     min_sep_seen_m: float = math.inf
     need_status: bool = False
+    foreign_samples: int = 0  # dropped by the client: sent by another session than the daemon
+    foreign_last: dict[str, Any] | None = None
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
     _cv: threading.Condition = field(init=False, repr=False)
 
@@ -77,6 +79,13 @@ class WatchModel:
     def on_event(self, ev: dict[str, Any]) -> None:
         with self._cv:
             self.events.append(ev)
+            self._cv.notify_all()
+
+    def on_foreign(self, d: dict[str, Any]) -> None:
+        """A sample the client dropped because another session than the daemon sent it."""
+        with self._cv:
+            self.foreign_samples += 1
+            self.foreign_last = d
             self._cv.notify_all()
 
     def on_liveliness(self, key: str, alive: bool) -> None:
@@ -131,6 +140,8 @@ class WatchModel:
                 "daemon_change_s": self.daemon_change_s, "daemon_losses": self.daemon_losses,
                 "vehicles_alive": set(self.vehicles_alive), "sep_now": sep, "sep_pair": pair,
                 "min_sep_seen_m": self.min_sep_seen_m, "stale_s": self.stale_s,
+                "foreign_samples": self.foreign_samples,
+                "foreign_last": dict(self.foreign_last) if self.foreign_last else None,
             }
 
     @property

@@ -1,4 +1,6 @@
-# reconfleet config: the daemon behind TLS + user/password + ACL (operators command, viewers watch).
+# reconfleet config: the daemon behind TLS + user/password + ACL (operators command, viewers watch;
+# nobody but the daemon may publish, delete, answer queries or declare liveliness tokens on the
+# fleet's keys: docs/zenoh-keyspace.md, "Key-space rules").
 # 1. deploy/make-certs.sh /etc/reconfleet/certs
 # 2. /etc/reconfleet/zenoh-users.txt (chmod 600), one user:password a line, no comments:
 #      operator:<a long random password>

@@ -23,11 +23,12 @@ from daemon_helpers import (
     free_udp_base,
     running_daemon,
 )
+from rich.console import Console
 
 from daemon.client import NO_REPLY, DaemonClient, DaemonUnreachable
 from daemon.config import ReconfleetConfig
 from daemon.security import acl_rules, read_usernames
-from daemon.watch import attach
+from daemon.watch import attach, render
 from daemon.watch_model import WatchModel
 
 pytestmark = [pytest.mark.timeout(120),
@@ -337,6 +338,11 @@ def test_client_admits_only_the_daemon_and_follows_its_restart(tmp_path: Path) -
         assert model.states_seen == ["IDLE"] and v["status"]["daemon_zid"] == zid
         assert v["telemetry"] == {} and not any(ev.get("fake") for ev in v["events"])
         assert op.daemon_zid == zid
+        # the operator's watch says so
+        assert v["foreign_samples"] == op.foreign_samples
+        text = Console(width=200, record=True)
+        text.print(render(v))
+        assert f"{op.foreign_samples} samples from another session" in text.export_text()
         # the daemon restarts: a new session, whose samples the client confirms and admits
         foreign = op.foreign_samples
         d.stop()

@@ -81,18 +81,34 @@ class DaemonSource:
         return self._zid
 
     def learn(self, r: zenoh.Reply) -> dict[str, Any] | None:
-        """The status of a ``status`` reply the daemon itself sent (its session is learned)."""
+        """The status of a ``status`` reply the daemon itself sent (its session is learned,
+        the samples held back that name it are handed on)."""
         zid, st = status_of_reply(r)
-        if st is not None:
-            self._trust(zid)
+        if st is not None and zid is not None:
+            self._trust_and_release(zid)
         return st
 
-    def _trust(self, zid: str | None) -> None:
-        with self._lock:
-            old, self._zid = self._zid, zid
-        if old != zid:
-            log.info("the daemon is zenoh session %s%s", zid,
-                     f" (was {old})" if old is not None else "")
+    def _trust_and_release(self, zid: str) -> list[tuple[str | None, Deliver, dict[str, Any]]]:
+        """Trust ``zid`` and hand on the held samples naming it, in order; returns the others
+        (still held). Under the delivery lock: no sample naming the trusted session is ever
+        held while later ones pass."""
+        with self._deliver_lock:
+            with self._lock:
+                old, self._zid = self._zid, zid
+                mine = [p for p in self._pending if p[0] == zid]
+                others = [p for p in self._pending if p[0] != zid]
+                self._pending = others
+                if old != zid:
+                    self._checked_zids.clear()
+            if old != zid:
+                log.info("the daemon is zenoh session %s%s", zid,
+                         f" (was {old})" if old is not None else "")
+            for _, deliver, d in mine:
+                try:
+                    deliver(d)
+                except Exception:
+                    log.exception("delivery of a held sample failed")
+        return others
 
     def admit(self, d: dict[str, Any], deliver: Deliver) -> None:
         """Hand ``d`` to ``deliver`` if the daemon sent it (now, or once that is confirmed)."""
@@ -170,16 +186,10 @@ class DaemonSource:
             with self._lock:
                 self._checking = False
                 candidate = self._candidate
-                if candidate is None:
-                    return
-                pending, self._pending = self._pending, []
-                self._checked_zids.clear()
-            self._trust(candidate)
-            for zid, deliver, d in pending:
-                if zid == candidate:
-                    try:
-                        deliver(d)
-                    except Exception:
-                        log.exception("delivery of a held sample failed")
-                else:
-                    self._drop(d)
+            if candidate is None:
+                return
+            others = self._trust_and_release(candidate)
+            with self._lock:  # nothing was added meanwhile: admit holds the delivery lock too
+                self._pending = []
+            for _, _, d in others:
+                self._drop(d)

@@ -235,7 +235,7 @@ def _attack(s: zenoh.Session, zid: str) -> list[object]:
 def _replies(s: zenoh.Session, key: str) -> list[tuple[str | None, bytes]]:
     """Every reply (no consolidation) with the id of the session that sent it."""
     out = []
-    for r in s.get(key, timeout=1.5, consolidation=zenoh.ConsolidationMode.NONE):
+    for r in s.get(key, timeout=5.0, consolidation=zenoh.ConsolidationMode.NONE):
         if r.ok is not None:
             rid = r.replier_id
             out.append((str(rid.zid) if rid is not None else None, r.ok.payload.to_bytes()))

@@ -184,13 +184,11 @@ class DaemonClient:
         """The daemon's current status, at once (None: no daemon answered).
 
         Only a reply whose ``daemon_zid`` is the session that sent it counts; that session
-        becomes the daemon this client trusts (``daemon_zid``).
+        becomes the daemon this client trusts (``daemon_zid``). If several sessions answer (two
+        daemons on one fleet id, possible only without the ACL), the one already trusted wins.
         """
-        for r in self.session.get(self.keys.status, timeout=timeout_s):
-            st = self._source.learn(r)
-            if st is not None:
-                return st
-        return None
+        return self._source.learn_from(list(self.session.get(self.keys.status,
+                                                             timeout=timeout_s)))
 
     @property
     def daemon_zid(self) -> str | None:

@@ -88,6 +88,20 @@ class DaemonSource:
             self._trust_and_release(zid)
         return st
 
+    def learn_from(self, replies: list[zenoh.Reply]) -> dict[str, Any] | None:
+        """``learn`` from the replies of one ``status`` query: the trusted session's reply if
+        it is among them, else the first valid one (several sessions answering is logged)."""
+        valid = [(zid, st, r) for r in replies for zid, st in [status_of_reply(r)]
+                 if st is not None]
+        if len({zid for zid, _, _ in valid}) > 1:
+            log.warning("several sessions answer status as the daemon: %s (only possible "
+                        "without the ACL of zenoh.security)", sorted({z for z, _, _ in valid
+                                                                      if z is not None}))
+        for zid, _, r in valid:
+            if zid == self._zid:
+                return self.learn(r)
+        return self.learn(valid[0][2]) if valid else None
+
     def _trust_and_release(self, zid: str) -> list[tuple[str | None, Deliver, dict[str, Any]]]:
         """Trust ``zid`` and hand on the held samples naming it, in order; returns the others
         (still held). Under the delivery lock: no sample naming the trusted session is ever
@@ -161,8 +175,9 @@ class DaemonSource:
             try:
                 zid, st = status_of_reply(r)
                 if st is not None:
-                    with self._lock:
-                        self._candidate = zid
+                    with self._lock:  # the trusted session wins over any other answer
+                        if self._candidate is None or zid == self._zid:
+                            self._candidate = zid
             except Exception:
                 log.exception("status check reply failed")
 

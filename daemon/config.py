@@ -145,6 +145,9 @@ class DaemonConfig(BaseModel):
     n_uavs: int | None = Field(None, ge=1, le=9, description="None: one per fleet vehicle")
     plan_timeout_s: float = Field(900.0, gt=0, description="a planning run longer than this fails")
     vehicle_liveliness: bool = Field(True, description="a liveliness token per connected vehicle")
+    recover_on_start: bool = Field(
+        True, description="at start-up, reconnect to the vehicles of an unfinished mission that "
+        "was flying (state RECOVERING: return / land / abort accepted); off: only list it")
     planning_worker: str = Field(
         "daemon.planning:plan_in_worker", pattern=r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$",
         description="module:function run in the planning process (advanced; tests use a quick "

@@ -18,12 +18,19 @@ Summary figures computed here from the telemetry the daemon saw (``TelemetryStat
   larger than the planned figure;
 - ``min_separation_m``: the smallest distance between two airborne vehicles at any telemetry tick
   (with the time it happened and the pair).
+
+A directory that cannot be made whole at ``start`` (disk full: ENOSPC, named in the error) is
+removed again, so no half-made mission is listed as unfinished. A daemon restarted after a crash
+continues an unfinished mission's directory as its next run (``MissionLog.reopen``, see
+fleet.records: appended, every record tagged with ``run``); the summary then covers the
+recovered run (its telemetry figures) and says ``run`` and ``recovered``.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,7 +38,8 @@ from typing import Any
 import numpy as np
 from scipy.signal import savgol_filter
 
-from fleet.records import MissionRecorder, find_unfinished
+from fleet.errors import FleetError
+from fleet.records import MissionRecorder, find_unfinished, os_error_text
 
 log = logging.getLogger(__name__)
 
@@ -143,15 +151,32 @@ class MissionLog:
         self.stats = TelemetryStats()
         self.write_telemetry = write_telemetry
         self.finished = False
+        self.summary_extra: dict[str, Any] = {"run": recorder.run}
 
     @classmethod
     def create(cls, root_dir: str | Path, label: str, config_snapshot: dict[str, Any],
                plan_path: str | Path | None) -> MissionLog:
+        """A new mission directory with its config snapshot and plan copy; on any failure the
+        directory is removed again and ``FleetError`` names the cause (ENOSPC spelled out)."""
         rec = MissionRecorder.create(root_dir, label)
-        rec.write_config_snapshot(config_snapshot)
-        if plan_path is not None:
-            rec.write_plan(plan_path)
+        try:
+            rec.write_config_snapshot(config_snapshot)
+            if plan_path is not None:
+                rec.write_plan(plan_path)
+        except OSError as err:
+            rec.close()
+            shutil.rmtree(rec.dir, ignore_errors=True)
+            log.error("mission directory %s removed again: %s", rec.dir, err)
+            raise FleetError(f"cannot write the mission directory {rec.dir}: "
+                             f"{os_error_text(err)}; nothing was kept") from err
         return cls(rec)
+
+    @classmethod
+    def reopen(cls, directory: str | Path) -> MissionLog:
+        """Continue an unfinished mission directory as its next run (see fleet.records)."""
+        ml = cls(MissionRecorder.reopen(directory))
+        ml.summary_extra["recovered"] = True
+        return ml
 
     @property
     def directory(self) -> Path:
@@ -179,7 +204,8 @@ class MissionLog:
         """Write summary.json (atomic): ``summary`` plus the telemetry figures."""
         if self.finished:
             return {}
-        full = {"schema": "reconfleet.summary/1", **self.stats.summary(), **summary}
+        full = {"schema": "reconfleet.summary/1", **self.stats.summary(), **self.summary_extra,
+                **summary}
         self.recorder.finish(full)
         self.finished = True
         log.info("mission summary written to %s", self.directory / "summary.json")

@@ -7,6 +7,9 @@ mission directory. Tasks: event pump, command loop, status loop (>= 2 Hz), telem
 request a planning task or a flight task. What is published and recorded is in
 ``daemon.publishing``, the planning and flight operations in ``daemon.mission_ops``.
 
+A daemon that starts and finds an unfinished mission that was flying recovers it (state
+RECOVERING, ``daemon.recovery``).
+
 SIGINT/SIGTERM while vehicles may fly: never exit with vehicles in offboard and a stale stream.
 The daemon pauses the mission clock (vehicles hold on their trajectory), waits
 ``daemon.signal_hold_s``, then lands (``on_signal: land``) or flies the return legs and lands
@@ -37,7 +40,7 @@ from daemon.mission_ops import (
 )
 from daemon.persistence import MissionLog, unfinished_missions
 from daemon.planning import PlanningWorker
-from daemon.publishing import Publishing
+from daemon.recovery import RecoveryOps
 from daemon.security import daemon_security_entries
 from daemon.state import MissionState, StateMachine, Transition
 from daemon.zenoh_iface import DaemonZenoh, PendingCommand
@@ -46,7 +49,7 @@ log = logging.getLogger(__name__)
 S = MissionState
 
 
-class Daemon(Publishing):
+class Daemon(RecoveryOps):
     def __init__(self, config: ReconfleetConfig, *, planning_worker: str | None = None,
                  mission_factory: MissionFactory = default_mission_factory,
                  plan_loader: PlanLoader = default_plan_loader,
@@ -113,6 +116,7 @@ class Daemon(Publishing):
                     (self._status_loop(), "status loop"),
                     (self._telemetry_loop(), "telemetry loop"))]
                 self._report_unfinished()
+                await self._start_recovery()
                 self._publish_status()
                 self._notify("READY=1")
                 log.info("daemon ready: fleet %s, %d vehicles, state %s", self.cfg.fleet_id,
@@ -167,6 +171,9 @@ class Daemon(Publishing):
                     level="warning")
         if st is S.PREFLIGHT:
             ft.cancel()  # not armed yet: stop connecting/preflight
+        elif st is S.RECOVERING:  # a recovered mission: its vehicles hold; bring them down
+            verb = "return" if how == "return" and self._signals < 2 else "land"
+            await self._do_flight_command(verb, "daemon stopping")
         elif st in (S.TAKEOFF, S.EXECUTING, S.PAUSED):
             with contextlib.suppress(Exception):
                 m.pause()

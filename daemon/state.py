@@ -4,12 +4,23 @@ States (shown in every status)::
 
     IDLE -> PLANNING -> PLANNED -> PREFLIGHT -> TAKEOFF -> EXECUTING <-> PAUSED -> RETURNING
          -> LANDED,  and ABORTED / FAILED
+    IDLE -> RECOVERING -> RETURNING -> LANDED / ABORTED / FAILED   (after a ground-station crash)
 
 RETURNING covers both the return legs and landing (the per-vehicle states and the fleet phase say
 which). ABORTED is where an aborted mission ends once the fleet is down (abort = hold, then return
 and land; while that happens the state is RETURNING with ``aborting`` set). ``abort`` while
 PLANNING cancels the planning run and goes back to IDLE. FAILED: planning,
 connection, preflight or flight failed; ``reason`` says why.
+
+RECOVERING: a daemon that starts and finds an unfinished mission (no summary, last state one in
+which vehicles fly) reconnects to that mission's vehicles (its config snapshot and plan are in the
+mission directory) without preflight or arming, and reports each vehicle's state. The vehicles
+hold on their own meanwhile (PX4 offboard-loss failsafe); nothing is streamed to them. Accepted:
+``return`` (planned separated return legs for the vehicles in the air, then land), ``land`` (land
+where they are) and ``abort`` (as return, ends ABORTED); vehicles on the ground stay there, a
+vehicle an RC pilot flies is left to the pilot. ``plan`` and ``start`` are refused until the
+recovered mission has ended. The recovered run records into the same mission directory, appended,
+every record tagged with its ``run`` number (daemon.recovery).
 
 Two kinds of input drive it:
 
@@ -43,6 +54,7 @@ class MissionState(StrEnum):
     EXECUTING = "EXECUTING"
     PAUSED = "PAUSED"
     RETURNING = "RETURNING"
+    RECOVERING = "RECOVERING"
     LANDED = "LANDED"
     ABORTED = "ABORTED"
     FAILED = "FAILED"
@@ -52,7 +64,8 @@ S = MissionState
 VERBS = ("plan", "start", "pause", "resume", "abort", "return", "land")
 TERMINAL = frozenset({S.LANDED, S.ABORTED, S.FAILED})
 #: States in which vehicles may be armed or flying (a signal must bring them down).
-FLYING = frozenset({S.PREFLIGHT, S.TAKEOFF, S.EXECUTING, S.PAUSED, S.RETURNING})
+FLYING = frozenset({S.PREFLIGHT, S.TAKEOFF, S.EXECUTING, S.PAUSED, S.RETURNING,
+                    S.RECOVERING})
 _IDLE_LIKE = frozenset({S.IDLE, S.PLANNED, *TERMINAL})
 
 # (state, verb) -> next state. Absent pairs are refused with REFUSAL_REASONS[verb].
@@ -62,9 +75,11 @@ COMMAND_TABLE: dict[tuple[MissionState, str], MissionState] = {
     (S.EXECUTING, "pause"): S.PAUSED,
     (S.PAUSED, "resume"): S.EXECUTING,
     (S.PLANNING, "abort"): S.IDLE,  # cancels the planning run (the worker process is stopped)
-    **{(st, "abort"): S.RETURNING for st in (S.PREFLIGHT, S.TAKEOFF, S.EXECUTING, S.PAUSED)},
-    **{(st, "return"): S.RETURNING for st in (S.TAKEOFF, S.EXECUTING, S.PAUSED)},
-    **{(st, "land"): S.RETURNING for st in (S.TAKEOFF, S.EXECUTING, S.PAUSED, S.RETURNING)},
+    **{(st, "abort"): S.RETURNING for st in (S.PREFLIGHT, S.TAKEOFF, S.EXECUTING, S.PAUSED,
+                                             S.RECOVERING)},
+    **{(st, "return"): S.RETURNING for st in (S.TAKEOFF, S.EXECUTING, S.PAUSED, S.RECOVERING)},
+    **{(st, "land"): S.RETURNING for st in (S.TAKEOFF, S.EXECUTING, S.PAUSED, S.RETURNING,
+                                            S.RECOVERING)},
 }
 
 REFUSAL_REASONS: dict[str, str] = {
@@ -78,11 +93,13 @@ REFUSAL_REASONS: dict[str, str] = {
     "land": "can only land while the fleet is in the air",
 }
 
-_ACTIVE = (S.PREFLIGHT, S.TAKEOFF, S.EXECUTING, S.PAUSED, S.RETURNING)
+_ACTIVE = (S.PREFLIGHT, S.TAKEOFF, S.EXECUTING, S.PAUSED, S.RETURNING, S.RECOVERING)
 
 # (state, event) -> next state.
 EVENT_TABLE: dict[tuple[MissionState, str], MissionState] = {
     (S.PLANNING, "planned"): S.PLANNED,
+    (S.IDLE, "recovering"): S.RECOVERING,  # an unfinished mission found at start-up
+    (S.RECOVERING, "returning"): S.RETURNING,
     (S.PLANNING, "plan_failed"): S.FAILED,
     (S.PREFLIGHT, "takeoff"): S.TAKEOFF,
     (S.TAKEOFF, "executing"): S.EXECUTING,
@@ -175,6 +192,7 @@ class StateMachine:
 PHASE_EVENTS: dict[str, str | None] = {
     "idle": None,
     "connecting": None,
+    "recovering": None,  # the daemon moves to RECOVERING itself (daemon.recovery)
     "preflight": None,
     "takeoff": "takeoff",
     "executing": "executing",

@@ -52,7 +52,7 @@ from planner.params import FlightTolerances, SafetyParams
 
 log = logging.getLogger(__name__)
 PHASES = ("idle", "connecting", "preflight", "takeoff", "executing", "paused", "returning",
-          "landing", "landed", "aborted", "failed")
+          "landing", "landed", "aborted", "failed", "recovering")
 
 
 def _unwrap(group: BaseExceptionGroup) -> BaseException:
@@ -109,6 +109,12 @@ class FleetMission:
         self.hover_enu: dict[str, np.ndarray] = {}
         self.ctl_ok: dict[str, bool] = dict.fromkeys(self.ids, True)  # not taken by an operator
         self.held_by_us: set[str] = set()
+        # left offboard because an autopilot failsafe put it in Hold (not an RC pilot): an
+        # operator's resume may take it back (fleet.recovery.rejoin); value: its mode then
+        self.failsafe_held: dict[str, str] = {}
+        self.rejoin_clock: Clock | None = None
+        self.rejoin_gens: dict[str, SetpointGenerator] = {}
+        self.rejoin_paths: dict[str, Trajectory] = {}
         self.offboard_ok: set[str] = set()  # confirmed OFFBOARD by us, still streaming
         self.return_clock: Clock | None = None
         self.return_paths: dict[str, Trajectory] = {}
@@ -170,8 +176,12 @@ class FleetMission:
             self.emit("status_text", f"{getattr(value, 'type', '')}: "
                       f"{getattr(value, 'text', value)}", vid, logging.DEBUG)
         elif stream == "flight_mode":
-            self.emit("flight_mode", f"flight mode {self.vehicles[vid].flight_mode}", vid,
-                      logging.DEBUG, flight_mode=self.vehicles[vid].flight_mode)
+            mode = self.vehicles[vid].flight_mode
+            self.emit("flight_mode", f"flight mode {mode}", vid, logging.DEBUG,
+                      flight_mode=mode)
+            if vid in self.failsafe_held and mode != self.failsafe_held[vid]:
+                # a mode change after the failsafe (an RC pilot, or the autopilot): final
+                del self.failsafe_held[vid]
 
     # --- commands ------------------------------------------------------------------------
     def pause(self, reason: str = "operator") -> None:
@@ -188,17 +198,25 @@ class FleetMission:
         ``CommandFailed`` when a vehicle is not controllable or a safety condition holds."""
         if self.phase not in ("paused", "returning"):
             raise CommandFailed(f"cannot resume in phase {self.phase}")
-        blocking = self.monitor.blocking_reasons()
-        lost = [vid for vid in self.ids if not self.ctl_ok[vid] or
+        from fleet.recovery import rejoin_candidates, resume_blocking
+
+        rejoin = rejoin_candidates(self)
+        blocking = resume_blocking(self, rejoin)
+        lost = [vid for vid in self.ids if (not self.ctl_ok[vid] and vid not in rejoin) or
                 not self.vehicles[vid].link_ok]
         if blocking or lost:
             why = blocking + [f"{v} not under mission control" for v in lost]
             raise CommandFailed("cannot resume: " + "; ".join(why))
         if self._tg is None:
             raise CommandFailed("cannot resume: the mission is not running")
-        self._tg.create_task(self._resume_task())
+        self._tg.create_task(self._resume_task(rejoin))
 
-    async def _resume_task(self) -> None:
+    async def _resume_task(self, rejoin: list[str] | None = None) -> None:
+        if rejoin:
+            from fleet.recovery import rejoin_vehicles
+
+            if not await rejoin_vehicles(self, rejoin):
+                return  # stays paused; the event says why
         if self.held_by_us:
             try:
                 await self._reenter_offboard(sorted(self.held_by_us))
@@ -248,8 +266,9 @@ class FleetMission:
     async def _hold_all(self, why: str) -> None:
         """PX4 Hold on every reachable vehicle at once; streaming stops first."""
         self.clock.freeze()
-        if self.return_clock is not None:
-            self.return_clock.freeze()
+        for c in (self.return_clock, self.rejoin_clock):
+            if c is not None:
+                c.freeze()
         targets = [vid for vid in self.ids if self.stream[vid] is not None]
         for vid in targets:
             self.stop_stream(vid)
@@ -346,6 +365,8 @@ class FleetMission:
                     sp = gen.hold_at(self.hover_enu[vid], float(gen.trajectory.yaw(0.0, 0)))
                 elif mode == "return" and rst is not None:
                     sp = self.return_gens[vid].at(rst)
+                elif mode == "rejoin" and self.rejoin_clock is not None:
+                    sp = self.rejoin_gens[vid].at(self.rejoin_clock.state_at(tick.now_s))
                 else:
                     sp = gen.at(st)
                 try:

@@ -42,6 +42,8 @@ def planned_now(m: FleetMission) -> dict[str, np.ndarray]:
                 min(max(st.tau_s, 0.0), m.generators[vid].trajectory.duration_s))
         elif mode == "return" and rst is not None:
             out[vid] = m.return_paths[vid].position(rst.tau_s)
+        elif mode == "rejoin" and m.rejoin_clock is not None:
+            out[vid] = m.rejoin_paths[vid].position(m.rejoin_clock.state().tau_s)
         elif mode == "hover":
             out[vid] = m.hover_enu[vid]
     return out
@@ -102,6 +104,12 @@ async def act(m: FleetMission, ev: MonitorEvent) -> None:
     if ev.kind == "left_offboard" and vid is not None:
         m.ctl_ok[vid] = False  # never forced back to offboard
         m.stop_stream(vid)
+        v = m.vehicles[vid]
+        if v.failsafe_active:  # the autopilot's failsafe, not an RC pilot: resumable
+            m.failsafe_held[vid] = v.flight_mode
+            m.emit("failsafe_hold", f"{vid}: an autopilot failsafe took it out of offboard "
+                   f"({v.flight_mode}); an operator resume may take it back after a fresh "
+                   "preflight", vid, logging.WARNING, flight_mode=v.flight_mode)
     if m.phase not in ("executing", "paused", "returning", "takeoff"):
         return
     if ev.action == "hold":

@@ -11,12 +11,18 @@ Layout of ``<root>/<UTC yyyymmddTHHMMSSZ>-<label>/``:
 - ``state.json`` (atomic): the last phase and mission time, for crash recovery;
 - ``summary.json`` (atomic): written once at the end; its presence marks a finished mission.
 
+Runs: a mission directory may hold more than one run. Run 1 is the flight the directory was made
+for; a ground station restarted after a crash continues an unfinished directory with
+``MissionRecorder.reopen`` (run 2, 3, ...): the streams are appended to, never rewritten, and every
+event, telemetry record and ``state.json`` carries ``run``, so each run's records stay whole.
+
 Atomic = written to a temporary file in the same directory, fsynced, then ``os.replace``d.
 """
 
 from __future__ import annotations
 
 import csv
+import errno
 import io
 import json
 import logging
@@ -100,8 +106,9 @@ def _label(s: str) -> str:
 class MissionRecorder:
     """Writes one mission directory. Use ``MissionRecorder.create(root, label)``."""
 
-    def __init__(self, directory: Path) -> None:
+    def __init__(self, directory: Path, run: int = 1) -> None:
         self.dir = Path(directory)
+        self.run = run
         self._events: TextIO = open(self.dir / "events.jsonl", "a", encoding="utf-8")  # noqa: SIM115
         self._telemetry: dict[str, TextIO] = {}
         self._telemetry_flushed_s = time.monotonic()
@@ -126,10 +133,36 @@ class MissionRecorder:
             except FileExistsError:
                 continue
             except OSError as err:
-                raise FleetError(f"cannot create the mission directory {d}: {err}") from err
+                raise FleetError(f"cannot create the mission directory {d}: "
+                                 f"{os_error_text(err)}") from err
+            try:
+                rec = cls(d)
+            except OSError as err:  # e.g. ENOSPC: leave no half-made directory behind
+                shutil.rmtree(d, ignore_errors=True)
+                raise FleetError(f"cannot create the mission directory {d}: "
+                                 f"{os_error_text(err)}") from err
             log.info("mission directory %s", d)
-            return cls(d)
+            return rec
         raise FleetError(f"cannot find a free mission directory name under {root}")
+
+    @classmethod
+    def reopen(cls, directory: str | Path) -> MissionRecorder:
+        """Continue an unfinished mission directory as its next run (append only).
+
+        The run number is one more than the last ``state.json`` says (1 when it says none);
+        the capture manifest already there is kept."""
+        d = Path(directory)
+        if (d / "summary.json").exists():
+            raise FleetError(f"mission {d.name} is finished (summary.json present)")
+        prev = 1
+        with _suppress():
+            prev = int(json.loads((d / "state.json").read_text(encoding="utf-8")).get("run") or 1)
+        rec = cls(d, run=prev + 1)
+        with _suppress():
+            old = json.loads((d / "captures.json").read_text(encoding="utf-8"))
+            rec._captures = list(old.get("captures") or [])
+        log.info("mission directory %s reopened for run %d", d, rec.run)
+        return rec
 
     # --- one-shot files ------------------------------------------------------------------
     def write_plan(self, plan: str | Path | dict[str, Any]) -> None:
@@ -146,7 +179,8 @@ class MissionRecorder:
 
     # --- streams -------------------------------------------------------------------------
     def event(self, event: dict[str, Any]) -> None:
-        rec = {"utc": datetime.now(UTC).isoformat(timespec="milliseconds"), **event}
+        rec = {"utc": datetime.now(UTC).isoformat(timespec="milliseconds"), "run": self.run,
+               **event}
         self._events.write(dumps(rec) + "\n")
         self._events.flush()
 
@@ -157,7 +191,7 @@ class MissionRecorder:
         if f is None:
             f = open(self.dir / f"telemetry-{vid}.jsonl", "a", encoding="utf-8")  # noqa: SIM115
             self._telemetry[vid] = f
-        f.write(dumps(record) + "\n")
+        f.write(dumps({**record, "run": self.run}) + "\n")
         now = time.monotonic()
         if now - self._telemetry_flushed_s >= 1.0:
             self.flush()
@@ -191,7 +225,7 @@ class MissionRecorder:
 
     def state(self, state: str, mission_time_s: float, **extra: Any) -> None:
         write_atomic(self.dir / "state.json", json.dumps(_jsonable({
-            "state": state, "mission_time_s": mission_time_s,
+            "state": state, "mission_time_s": mission_time_s, "run": self.run,
             "updated_utc": datetime.now(UTC).isoformat(timespec="milliseconds"), **extra})))
 
     def flush(self) -> None:
@@ -212,6 +246,15 @@ class MissionRecorder:
                   *([self._captures_csv] if self._captures_csv else [])]:
             with _suppress():
                 f.close()
+
+
+def os_error_text(err: OSError) -> str:
+    """An OSError for an operator: ENOSPC and EDQUOT are named, the rest as the OS says it."""
+    names = {errno.ENOSPC: "no space left on device (ENOSPC)",
+             errno.EDQUOT: "disk quota exceeded (EDQUOT)"}
+    name = names.get(err.errno or 0)
+    where = f" ({err.filename})" if err.filename else ""
+    return f"{name}{where}" if name else str(err)
 
 
 def find_unfinished(root_dir: str | Path) -> list[dict[str, Any]]:

@@ -11,7 +11,10 @@ Design (see /work/shared/reference/px4-mavsdk.md):
   Discrete streams (flight mode, armed, landed state, status text) are fanned out to listeners on
   the event loop through ``call_soon_threadsafe``, on change only.
 - Link watch: the time of the last HEARTBEAT from the vehicle (MAVLink-direct subscription),
-  "lost" after ``heartbeat_timeout_s`` (1.5 s).
+  "lost" after ``heartbeat_timeout_s`` (1.5 s). The heartbeat's ``system_status`` is kept too:
+  PX4 reports MAV_STATE_CRITICAL (5) while a failsafe is active (it stays set in a failsafe Hold
+  until the next mode change), so ``failsafe_active`` tells a failsafe's Hold from an RC pilot's
+  mode switch (which clears it).
 - Blocking MAVSDK calls (commands, parameters) run in the loop's default executor (sized by
   ``fleet.mavsdk_runtime.ensure_thread_pool``); offboard setpoints are sent directly (the call
   only queues a message). Instances are created and released through ``fleet.mavsdk_runtime``.
@@ -22,6 +25,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import logging
 import math
 import time
@@ -45,6 +49,7 @@ from planner.params import FlightTolerances, GeoOrigin
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
+MAV_STATE_CRITICAL = 5  # HEARTBEAT.system_status while a PX4 failsafe is active (6: emergency)
 
 STREAMS = ("position", "position_velocity_ned", "heading", "battery", "flight_mode",
            "health", "armed", "in_air", "landed_state", "status_text", "home")
@@ -68,6 +73,7 @@ class Vehicle:
         self._listeners: list[Listener] = []
         self._loop: asyncio.AbstractEventLoop | None = None
         self.last_heartbeat_s = -math.inf
+        self.system_status: int | None = None  # HEARTBEAT.system_status (MAV_STATE), if seen
         self.origin: GeoOrigin | None = None
         self.frame: VehicleFrame | None = None
         self.telemetry: Telemetry | None = None
@@ -135,6 +141,16 @@ class Vehicle:
     def _on_heartbeat(self, msg: Any, _ud: Any) -> None:
         if msg.system_id == self.config.system_id and msg.component_id == 1:
             self.last_heartbeat_s = self._now()
+            with contextlib.suppress(AttributeError, KeyError, TypeError, ValueError):
+                self.system_status = int(json.loads(msg.fields_json)["system_status"])
+
+    @property
+    def failsafe_active(self) -> bool | None:
+        """True while the autopilot reports an active failsafe (MAV_STATE_CRITICAL or worse in
+        its heartbeat), None when no heartbeat status was seen."""
+        if self.system_status is None:
+            return None
+        return self.system_status >= MAV_STATE_CRITICAL
 
     def _subscribe_all(self) -> None:
         tel = self.telemetry

@@ -2,8 +2,8 @@
 
 The client (this process) plans, starts, pauses, resumes and aborts a mission and sees every
 state; a late client gets the status at once; out-of-state commands during flight change nothing;
-SIGKILL mid-flight: the vehicles hold on their own, the client sees the liveliness loss, a
-restarted daemon reports the interrupted mission; SIGTERM mid-flight lands the fleet.
+SIGTERM mid-flight lands the fleet. SIGKILL mid-flight and the recovery by a restarted daemon:
+test_daemon_recovery.
 """
 
 from __future__ import annotations
@@ -15,8 +15,6 @@ from pathlib import Path
 
 import pytest
 from daemon_helpers import (
-    alive,
-    children_of,
     daemon_config,
     demo_launch_points,
     free_tcp_port,
@@ -147,53 +145,6 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
         for name in ("plan.json", "config.json", "events.jsonl", "captures.json",
                      "telemetry-uav1.jsonl", "state.json"):
             assert (mdir / name).exists(), name
-
-
-def test_sigkill_mid_flight_then_restart(tmp_path: Path) -> None:
-    zport, ubase = free_tcp_port(), free_udp_base(2)
-    cfg = daemon_config(tmp_path, zport, ubase, n=2)
-    with sim_fleet(2, ubase) as sim, client_for(zport) as c:
-        tr = StatusTracker(c).start()
-        with running_daemon(cfg, tmp_path / "daemon1.log") as d:
-            start_flying(c, tr)
-            time.sleep(2.0)
-            mt = c.status()["mission_time_s"]
-            assert d.proc is not None
-            workers = children_of(d.proc.pid)  # the planning worker process
-            assert workers, "no planning worker process"
-            d.signal(signal.SIGKILL)
-            t_kill = time.monotonic()
-            d.wait(10)
-            gone = tr.wait_for(lambda t: any(k.endswith("alive/daemon") and not alive
-                                             for _, k, alive in t.liveliness), 10)
-            assert gone, tr.liveliness
-            t_gone = next(ts for ts, k, alive in tr.liveliness
-                          if k.endswith("alive/daemon") and not alive)
-            assert t_gone - t_kill < 6.0  # bench: within 3 s with lease 2000 ms
-            assert wait_until(lambda: c.vehicles_alive(0.3) == [], 5)
-            # the planning worker does not outlive its daemon
-            assert wait_until(lambda: not any(alive(p) for p in workers), 5), workers
-        # the vehicles hold on their own (offboard loss failsafe), still in the air
-        assert wait_until(lambda: all(sim.vehicle(k + 1).true_state().mode.name in
-                                      ("HOLD", "LOITER", "AUTO_LOITER")
-                                      for k in range(2)), 15), \
-            [sim.vehicle(k + 1).true_state().mode for k in range(2)]
-        p0 = [sim.vehicle(k + 1).true_state().pos_ned for k in range(2)]
-        time.sleep(1.0)
-        for k in range(2):
-            st = sim.vehicle(k + 1).true_state()
-            assert st.in_air
-            assert float(((st.pos_ned - p0[k]) ** 2).sum() ** 0.5) < 1.0
-
-        # a restarted daemon reports the interrupted mission, in its status and as an event
-        with running_daemon(cfg, tmp_path / "daemon2.log") as d2:
-            assert wait_until(lambda: c.daemon_alive(0.5), 30), d2.output()[-2000:]
-            st = c.status()
-            assert st is not None and st["state"] == "IDLE"
-            assert len(st["unfinished"]) == 1, st["unfinished"]
-            u = st["unfinished"][0]
-            assert u["state"] in ("EXECUTING", "PAUSED") and u["mission_time_s"] >= mt - 1.0
-            assert tr.wait_for(lambda t: any(e["kind"] == "recovery" for e in t.events), 5)
 
 
 @pytest.mark.parametrize("how", ["land", "return"])

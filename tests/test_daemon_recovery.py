@@ -1,0 +1,131 @@
+"""A crashed ground station is recovered, against real processes: the daemon in its own process,
+the simulated fleet, real MAVSDK over UDP and real zenoh sessions on loopback.
+
+SIGKILL mid-flight: the vehicles hold on their own (offboard-loss failsafe), clients see the
+liveliness loss; a restarted daemon goes RECOVERING, reconnects to the mission's vehicles and
+reports each one's state, refuses plan/start, accepts ``return``: every vehicle flies its return
+legs, lands and disarms, and the mission directory holds both runs' records intact (run 1 byte
+for byte, run 2 appended and tagged), with the summary of the recovered run.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+from pathlib import Path
+
+import pytest
+from daemon_helpers import (
+    alive,
+    children_of,
+    daemon_config,
+    free_tcp_port,
+    free_udp_base,
+    running_daemon,
+    sim_fleet,
+    wait_until,
+)
+from test_daemon_e2e import client_for, start_flying
+
+from daemon.client import StatusTracker
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
+RECORDS = ("events.jsonl", "telemetry-uav1.jsonl", "telemetry-uav2.jsonl")
+
+
+def _runs(path: Path) -> set[int]:
+    return {json.loads(line).get("run") for line in path.read_text().splitlines() if line}
+
+
+def test_sigkill_mid_flight_restart_recovers_and_returns(tmp_path: Path) -> None:
+    zport, ubase = free_tcp_port(), free_udp_base(2)
+    cfg = daemon_config(tmp_path, zport, ubase, n=2)
+    with sim_fleet(2, ubase) as sim, client_for(zport) as c:
+        tr = StatusTracker(c).start()
+        with running_daemon(cfg, tmp_path / "daemon1.log") as d:
+            start_flying(c, tr)
+            assert wait_until(lambda: (c.status() or {}).get("mission_time_s", 0) > 2.0, 20)
+            st1 = c.status()
+            mt, mid = st1["mission_time_s"], st1["mission_id"]
+            assert d.proc is not None
+            workers = children_of(d.proc.pid)  # the planning worker process
+            assert workers, "no planning worker process"
+            d.signal(signal.SIGKILL)
+            t_kill = time.monotonic()
+            d.wait(10)
+            gone = tr.wait_for(lambda t: any(k.endswith("alive/daemon") and not alive
+                                             for _, k, alive in t.liveliness), 10)
+            assert gone, tr.liveliness
+            t_gone = next(ts for ts, k, alive in tr.liveliness
+                          if k.endswith("alive/daemon") and not alive)
+            assert t_gone - t_kill < 6.0  # bench: within 3 s with lease 2000 ms
+            assert wait_until(lambda: c.vehicles_alive(0.3) == [], 5)
+            # the planning worker does not outlive its daemon
+            assert wait_until(lambda: not any(alive(p) for p in workers), 5), workers
+        # the vehicles hold on their own (offboard loss failsafe), still in the air
+        assert wait_until(lambda: all(sim.vehicle(k + 1).true_state().mode.name in
+                                      ("HOLD", "LOITER", "AUTO_LOITER")
+                                      for k in range(2)), 15), \
+            [sim.vehicle(k + 1).true_state().mode for k in range(2)]
+        assert all(sim.vehicle(k + 1).true_state().in_air for k in range(2))
+        mdir = tmp_path / "missions" / mid
+        run1 = {name: (mdir / name).read_bytes() for name in RECORDS}
+        assert all(run1.values()), {k: len(v) for k, v in run1.items()}
+        assert not (mdir / "summary.json").exists()
+
+        # a restarted daemon recovers the mission: RECOVERING, vehicles reconnected and reported
+        n_states = len(tr.states)
+        with running_daemon(cfg, tmp_path / "daemon2.log") as d2:
+            assert wait_until(lambda: c.daemon_alive(0.5), 30), d2.output()[-2000:]
+
+            def recovered(s: dict | None) -> bool:
+                return bool(s) and s["state"] == "RECOVERING" and all(
+                    v["connected"] and v["in_air"] and v["state"] == "hold"
+                    for v in s["vehicles"].values())
+
+            assert wait_until(lambda: recovered(c.status()), 30), (c.status(),
+                                                                  d2.output()[-3000:])
+            st = c.status()
+            assert st["mission_id"] == mid and st["fleet_phase"] == "recovering"
+            assert st["recovery"]["active"] and st["recovery"]["run"] == 2
+            assert st["recovery"]["interrupted_state"] in ("EXECUTING", "PAUSED")
+            assert st["recovery"]["interrupted_mission_time_s"] >= mt - 1.0
+            assert set(st["recovery"]["vehicles"]) == {"uav1", "uav2"}
+            assert [u["mission_id"] for u in st["unfinished"]] == [mid]
+            # the recovery event reaches clients once they are matched (see daemon.publishing)
+            assert tr.wait_for(lambda t: any(e["kind"] == "recovery" for e in t.events), 10)
+            # nothing is streamed meanwhile: the vehicles stay in their failsafe Hold
+            assert all(sim.vehicle(k + 1).true_state().mode.name in ("HOLD", "LOITER")
+                       for k in range(2))
+            for verb in ("plan", "start", "pause", "resume"):
+                r = c.command(verb)
+                assert not r.ok and r.state == "RECOVERING", (verb, r)
+
+            r = c.command("return", {"reason": "recover the fleet"})
+            assert r.ok and r.state == "RETURNING", r
+            assert tr.wait_state("LANDED", 150), (tr.states, d2.output()[-3000:])
+            assert tr.states[n_states:][-3:] == ["RECOVERING", "RETURNING", "LANDED"], \
+                tr.states
+            for k in range(2):
+                ts = sim.vehicle(k + 1).true_state()
+                assert not ts.in_air and not ts.armed, ts
+                # the planned return legs: down at its launch point (its home, NED origin)
+                assert float((ts.pos_ned[:2] ** 2).sum() ** 0.5) < 1.5, ts.pos_ned
+            assert wait_until(lambda: (c.status() or {}).get("unfinished") == [], 5)
+
+        # both runs' records: run 1 untouched (a prefix of each file), run 2 appended
+        for name, before in run1.items():
+            after = (mdir / name).read_bytes()
+            assert after.startswith(before) and len(after) > len(before), name
+            assert _runs(mdir / name) == {1, 2}, name
+        summary = json.loads((mdir / "summary.json").read_text())
+        assert summary["outcome"] == "landed" and summary["final_state"] == "LANDED"
+        assert summary["run"] == 2 and summary["recovered"] is True
+        assert summary["flown_length_m"] > 1.0
+        state = json.loads((mdir / "state.json").read_text())
+        assert state["run"] == 2 and state["state"] == "landed"
+        kinds = [json.loads(line)["kind"] for line in
+                 (mdir / "events.jsonl").read_text().splitlines()
+                 if json.loads(line).get("run") == 2]
+        assert "recovered" in kinds and "return" in kinds and "landed" in kinds, kinds

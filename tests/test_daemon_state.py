@@ -131,3 +131,23 @@ def test_tables_are_consistent() -> None:
 ])
 def test_vehicle_state_words(v: dict[str, object], word: str) -> None:
     assert vehicle_state(v) == word
+
+
+def test_recovery_path() -> None:
+    """A restarted daemon recovering an unfinished mission: IDLE -> RECOVERING -> RETURNING ->
+    LANDED (return / land) or ABORTED (abort); nothing else is accepted meanwhile."""
+    sm = StateMachine(clock=lambda: 1.0)
+    assert sm.event("recovering").after is S.RECOVERING and sm.flying
+    for verb in ("plan", "start", "pause", "resume"):
+        with pytest.raises(CommandRejected):
+            sm.command(verb)
+    assert sm.command("return").after is S.RETURNING
+    assert sm.event("landed").after is S.LANDED
+    for verb, end in (("land", S.LANDED), ("abort", S.ABORTED)):
+        sm = machine_in(S.RECOVERING)
+        assert sm.command(verb).after is S.RETURNING
+        assert sm.aborting is (verb == "abort")
+        assert sm.event("landed").after is end
+    sm = machine_in(S.RECOVERING)  # every vehicle was down already
+    assert sm.event("landed").after is S.LANDED
+    assert PHASE_EVENTS["recovering"] is None

@@ -1,7 +1,12 @@
 """A crashed ground station is recovered, against real processes: the daemon in its own process,
 the simulated fleet, real MAVSDK over UDP and real zenoh sessions on loopback.
 
-SIGKILL mid-flight: the vehicles hold on their own (offboard-loss failsafe), clients see the
+First, in flight: a 4 s link drop of uav2 lets its autopilot's offboard-loss failsafe hold it and
+the fleet pauses; an operator ``resume`` takes it back (fresh in-air preflight, OFFBOARD, the leg
+back to its planned position) and the mission goes on. An RC pilot's switch of uav1 to the very
+same mode (Hold) stays final: resume is refused.
+
+Then SIGKILL mid-flight: the vehicles hold on their own (offboard-loss failsafe), clients see the
 liveliness loss; a restarted daemon goes RECOVERING, reconnects to the mission's vehicles and
 reports each one's state, refuses plan/start, accepts ``return``: every vehicle flies its return
 legs, lands and disarms, and the mission directory holds both runs' records intact (run 1 byte
@@ -34,18 +39,48 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 RECORDS = ("events.jsonl", "telemetry-uav1.jsonl", "telemetry-uav2.jsonl")
 
 
+def _event(tr: StatusTracker, kind: str, vid: str | None = None) -> bool:
+    return any(e["kind"] == kind and (vid is None or e["vehicle_id"] == vid) for e in tr.events)
+
+
 def _runs(path: Path) -> set[int]:
     return {json.loads(line).get("run") for line in path.read_text().splitlines() if line}
 
 
 def test_sigkill_mid_flight_restart_recovers_and_returns(tmp_path: Path) -> None:
     zport, ubase = free_tcp_port(), free_udp_base(2)
-    cfg = daemon_config(tmp_path, zport, ubase, n=2)
+    # the dead-man is not under test here: on this shared 2-core machine a 0.5 s stall of the
+    # daemon's loop happens, and a dead-man Hold during the return legs waits for the operator
+    cfg = daemon_config(tmp_path, zport, ubase, n=2, flight={"deadman_stall_s": 2.0})
     with sim_fleet(2, ubase) as sim, client_for(zport) as c:
         tr = StatusTracker(c).start()
         with running_daemon(cfg, tmp_path / "daemon1.log") as d:
             start_flying(c, tr)
-            assert wait_until(lambda: (c.status() or {}).get("mission_time_s", 0) > 2.0, 20)
+            assert wait_until(lambda: (c.status() or {}).get("mission_time_s", 0) > 1.0, 20)
+            # a 4 s link drop: uav2's failsafe holds it, the fleet pauses
+            sim.vehicle(2).link_drop(4.0)
+            assert tr.wait_state("PAUSED", 10), tr.states
+            assert tr.wait_for(lambda t: _event(t, "failsafe_hold", "uav2"), 20), \
+                [e["kind"] for e in tr.events]
+            assert sim.vehicle(2).true_state().mode.name == "LOITER"
+            assert tr.wait_for(lambda t: _event(t, "link_regained", "uav2"), 10)
+            # the operator resumes (refused while a monitor condition is still active)
+            assert wait_until(lambda: c.command("resume", {"reason": "link back"}).ok, 15)
+            assert tr.wait_for(lambda t: _event(t, "rejoined") or _event(t, "resume_failed"),
+                               40), d.output()[-3000:]
+            assert _event(tr, "rejoin_preflight_ok") and _event(tr, "rejoined"), \
+                [e["message"] for e in tr.events if e["kind"] == "resume_failed"]
+            assert sim.vehicle(2).true_state().mode.name == "OFFBOARD"
+            assert wait_until(lambda: (c.status() or {}).get("clock_rate", 0) > 0.9, 10)
+            assert c.status()["state"] == "EXECUTING"
+            # an RC pilot switches uav1 to Hold: no failsafe, so it stays the pilot's
+            n_paused = tr.states.count("PAUSED")
+            sim.vehicle(1).operator_mode("HOLD")
+            assert tr.wait_for(lambda t: t.states.count("PAUSED") > n_paused, 10), tr.states
+            assert tr.wait_for(lambda t: _event(t, "left_offboard", "uav1"), 5)
+            assert not _event(tr, "failsafe_hold", "uav1")
+            r = c.command("resume")
+            assert not r.ok and "uav1 not under mission control" in (r.error or ""), r
             st1 = c.status()
             mt, mid = st1["mission_time_s"], st1["mission_id"]
             assert d.proc is not None

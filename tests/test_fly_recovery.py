@@ -5,6 +5,7 @@ once; the per-vehicle report says where each one is."""
 from __future__ import annotations
 
 import asyncio
+import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -46,3 +47,32 @@ def test_recovery_of_a_fleet_on_the_ground_ends_at_once_without_arming() -> None
         for vid in ("uav1", "uav2"):
             st = sim.vehicle(vid).true_state()
             assert not st.armed and not st.in_air
+
+
+def test_reopened_mission_directory_appends_a_tagged_run(tmp_path: Path) -> None:
+    from fleet.errors import FleetError
+    from fleet.records import MissionRecorder, find_unfinished
+
+    rec = MissionRecorder.create(tmp_path, "m")
+    rec.event({"kind": "phase", "message": "run 1"})
+    rec.telemetry({"vehicle_id": "uav1", "t_s": 1.0})
+    rec.capture({"index": 0, "vehicle": "uav1"})
+    rec.state("executing", 3.0)
+    rec.close()  # a crash: no summary
+    before = {p.name: p.read_bytes() for p in rec.dir.iterdir() if p.suffix == ".jsonl"}
+    again = MissionRecorder.reopen(rec.dir)
+    assert again.run == 2 and len(again.captures) == 1  # the manifest so far is kept
+    again.event({"kind": "recovered", "message": "run 2"})
+    again.telemetry({"vehicle_id": "uav1", "t_s": 0.0})
+    again.state("recovering", 0.0)
+    again.flush()
+    for name, old in before.items():
+        new = (rec.dir / name).read_bytes()
+        assert new.startswith(old) and len(new) > len(old), name
+        runs = [json.loads(line)["run"] for line in new.decode().splitlines()]
+        assert runs == [1, 2], (name, runs)
+    assert find_unfinished(tmp_path)[0]["run"] == 2
+    again.finish({"outcome": "landed"})
+    assert find_unfinished(tmp_path) == []
+    with pytest.raises(FleetError, match="finished"):
+        MissionRecorder.reopen(rec.dir)

@@ -3,17 +3,18 @@
 Two cases, both on a ``fleet.flight.FleetMission``:
 
 - ``RecoveryMission``: a ground station restarted after a crash attaches to the vehicles of an
-  interrupted mission that may still be in the air. ``connect()`` connects every vehicle (retrying
-  one that does not answer; the snapshot shows it ``link_ok`` false meanwhile) and reads its GPS
-  origin, without health wait, preflight, arming or camera set-up; ``preflight()`` only reads and
-  reports each vehicle's state (event ``recovered``). PX4 held the vehicles when the old setpoint
-  stream stopped (offboard-loss failsafe, COM_OBL_RC_ACT = 5 Hold set by the preflight of the
-  first run); the recovered mission streams nothing until told. ``run()`` then waits in phase
-  ``recovering`` for ``return_home()`` (planned separated return legs from where the vehicles
-  are, fleet.flight_phases.fly_return, then land), ``abort()`` (Hold, return, ends ``aborted``)
-  or ``land()`` (land in place). Vehicles on the ground stay there; a vehicle in a manual mode
-  with no failsafe active is an RC pilot's and is left to the pilot. When every vehicle is down
-  already, it ends at once.
+  interrupted mission that may still be in the air. ``connect()`` connects every vehicle and
+  reads its GPS origin, without health wait, preflight, arming or camera set-up; a vehicle that
+  does not answer within ``connect_timeout_s`` is left out (``unreachable``: reported, never
+  counted as landed) so the others can be brought down (while none answers, it keeps trying).
+  ``preflight()`` only reads and reports each vehicle's state (event ``recovered``). PX4 held
+  the vehicles when the old setpoint stream stopped (offboard-loss failsafe, COM_OBL_RC_ACT = 5
+  Hold, set by the first run's preflight); the recovered mission streams nothing until told.
+  ``run()`` then waits in phase ``recovering`` for ``return_home()`` (planned separated return
+  legs from where the vehicles are, fleet.flight_phases.fly_return, then land), ``abort()``
+  (Hold, return, ends ``aborted``) or ``land()`` (land in place). Vehicles on the ground stay
+  there; a vehicle in a manual mode with no failsafe active is an RC pilot's and is left to the
+  pilot. When every vehicle is down already, it ends at once.
 - ``rejoin_vehicles``: an operator's ``resume`` of a paused mission may take back a vehicle that
   an autopilot failsafe (not an RC pilot) put in Hold (``FleetMission.failsafe_held``, recorded
   by the monitor when the vehicle left offboard with a failsafe reported in its heartbeat). Each
@@ -44,6 +45,7 @@ from fleet.flight_phases import (
     land_all,
     plan_limits,
 )
+from fleet.flight_types import FlightResult
 from fleet.mavsdk_runtime import ensure_thread_pool
 from fleet.preflight import _failsafe_params
 from fleet.setpoints import LegPath, SetpointGenerator, leg_duration_s
@@ -77,9 +79,18 @@ class RecoveryMission(FleetMission):
     """A FleetMission attached to an interrupted mission's vehicles (see the module docstring)."""
 
     recovered: dict[str, dict[str, Any]]
+    unreachable: set[str]
 
     async def connect(self) -> None:
+        self.unreachable = set()
         await attach_fleet(self)
+
+    def result(self) -> FlightResult:
+        """As FleetMission's, but a vehicle that never answered is not reported landed."""
+        res = super().result()
+        for vid in getattr(self, "unreachable", set()):
+            res.landed[vid] = False
+        return res
 
     async def preflight(self) -> None:
         """No preflight and no arming: the vehicles may be flying. Reads and reports each one."""
@@ -115,24 +126,32 @@ async def _attach_one(m: FleetMission, v: Vehicle) -> None:
 
 
 async def attach_fleet(m: FleetMission) -> None:
-    """Connect every vehicle of ``m`` without touching it; retry those that do not answer."""
+    """Connect every vehicle of ``m`` without touching it. Vehicles that do not answer within
+    ``connect_timeout_s`` are left out (``unreachable``, reported; their autopilot's failsafe has
+    them) so the others can be brought down; while none answers at all, it keeps trying."""
     m._loop = asyncio.get_running_loop()
     ensure_thread_pool(m.tol.thread_pool_size)
     m.set_phase("recovering")
-    pending = list(m.ids)
-    while pending:
-        res = await asyncio.gather(*(_attach_one(m, m.vehicles[vid]) for vid in pending),
+    unreachable: set[str] = getattr(m, "unreachable", set())
+    while True:
+        res = await asyncio.gather(*(_attach_one(m, m.vehicles[vid]) for vid in m.ids),
                                    return_exceptions=True)
         failed = []
-        for vid, r in zip(pending, res, strict=True):
+        for vid, r in zip(m.ids, res, strict=True):
             if isinstance(r, FleetError):
-                m.emit("connection_failed", f"{r}; retrying", vid, logging.WARNING)
+                m.emit("connection_failed", str(r), vid, logging.WARNING)
                 failed.append(vid)
             elif isinstance(r, BaseException):
                 raise r
-        pending = failed
-    m.emit("connected", f"reconnected {len(m.ids)} vehicles", origins={
-        v.id: v.origin.model_dump() if v.origin else None for v in m.vehicles.values()})
+        if len(failed) < len(m.ids):
+            break
+    unreachable.update(failed)
+    if failed:
+        m.emit("not_connected", f"{', '.join(failed)} did not answer: left to its own failsafe, "
+               "reported as not landed", level=logging.ERROR, vehicles=failed)
+    m.emit("connected", f"reconnected {len(m.ids) - len(failed)} of {len(m.ids)} vehicles",
+           origins={v.id: v.origin.model_dump() if v.origin else None
+                    for v in m.vehicles.values()})
 
 
 async def recovery_sequence(m: FleetMission) -> None:

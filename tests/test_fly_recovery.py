@@ -49,6 +49,29 @@ def test_recovery_of_a_fleet_on_the_ground_ends_at_once_without_arming() -> None
             assert not st.armed and not st.in_air
 
 
+@pytest.mark.timeout(60)
+def test_a_vehicle_that_never_answers_is_left_out_and_not_reported_landed() -> None:
+    plan = synthetic_plan(3)
+    base = free_udp_base(3)
+    with sim_for(synthetic_plan(2), base):  # uav3's port: nobody there
+        m = RecoveryMission(plan, fleet_for(3, base), tolerances(connect_timeout_s=2.0),
+                            safety())
+
+        async def main() -> Any:
+            try:
+                await m.connect()
+                await m.preflight()
+                return await asyncio.wait_for(m.run(), 30.0)
+            finally:
+                await m.close()
+
+        res = asyncio.run(main())
+    assert m.unreachable == {"uav3"}
+    assert m.recovered["uav3"]["state"] == "not connected"
+    assert res.landed == {"uav1": True, "uav2": True, "uav3": False}, res.landed
+    assert any(e.kind == "not_connected" and "uav3" in e.message for e in m.events)
+
+
 def test_reopened_mission_directory_appends_a_tagged_run(tmp_path: Path) -> None:
     from fleet.errors import FleetError
     from fleet.records import MissionRecorder, find_unfinished

@@ -70,6 +70,11 @@ class RecoveryOps(Publishing):
     _recovery_factory: RecoveryFactory = staticmethod(default_recovery_factory)
 
     def status(self) -> dict[str, Any]:
+        ml = self.mission_log
+        if self.recovery is not None and self.recovery.get("active") and ml is not None \
+                and ml.finished:  # summary written: no longer unfinished (report may follow)
+            self.unfinished = [u for u in self.unfinished if not u.get("recovering")]
+            self.recovery = {**self.recovery, "active": False, "finished": True}
         st = super().status()
         if self.recovery is not None:
             rec = dict(self.recovery)

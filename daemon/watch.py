@@ -76,7 +76,8 @@ def _header(v: dict[str, Any]) -> RenderableType:
     t.append("\n")
     state = st.get("state", "?")
     style = {"EXECUTING": "bold green", "PAUSED": "bold yellow", "FAILED": "bold red",
-             "ABORTED": "bold red", "RETURNING": "bold cyan", "LANDED": "bold blue"}.get(
+             "ABORTED": "bold red", "RETURNING": "bold cyan", "LANDED": "bold blue",
+             "RECOVERING": "bold magenta"}.get(
                  str(state), "bold")
     if alive is False:
         style = "dim"

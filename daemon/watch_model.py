@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 TERMINAL_STATES = ("LANDED", "ABORTED", "FAILED")
-ACTIVE_STATES = ("PREFLIGHT", "TAKEOFF", "EXECUTING", "PAUSED", "RETURNING")
+ACTIVE_STATES = ("PREFLIGHT", "TAKEOFF", "EXECUTING", "PAUSED", "RETURNING", "RECOVERING")
 
 
 @dataclass

@@ -149,7 +149,8 @@ def test_watch_in_a_terminal_against_a_daemon_killed_and_restarted(tmp_path: Pat
         mark = watch.raw_len
         assert watch.wait_text(r"daemon alive\s+\(back after a loss, 1x\)", 60, mark), \
             [ln for ln in watch.text(mark).splitlines() if "fleet ops" in ln][-3:]
-        assert watch.wait_text(r"IDLE", 10, mark)
+        # it recovers the interrupted mission (daemon.recovery): RECOVERING until told
+        assert watch.wait_text(r"RECOVERING", 10, mark)
         assert watch.wait_text(r"did not finish", 10, mark)  # the daemon's recovery event
         watch.signal(signal.SIGINT)
         assert wait_until(lambda: watch.proc.poll() is not None, 15)  # type: ignore[union-attr]

@@ -13,6 +13,14 @@ Security: when the daemon requires authentication use ``mode="client"``, ``user`
 and (with TLS) ``root_ca`` and ``tls/...`` endpoints. A wrong password makes ``open`` fail
 (``DaemonUnreachable``). A command the ACL forbids (a viewer's) is dropped silently by zenoh: the
 reply has ``replied=False`` and the error "no reply (daemon absent or not authorised)".
+
+Sources: every status, telemetry, progress and event payload names the daemon's session
+(``daemon_zid``); the client learns that session from the one that answers its ``status`` query
+and hands on only samples naming it (``daemon.daemon_source``: a restarted daemon is confirmed by
+its answer, anything else is foreign: dropped, counted in ``foreign_samples``, logged). With the
+daemon's ACL (``zenoh.security``) only the daemon can publish or answer on the fleet's keys;
+without it this catches a second daemon or a careless fake, not a forger
+(docs/zenoh-keyspace.md says what is guaranteed where).
 """
 
 from __future__ import annotations
@@ -28,6 +36,7 @@ from typing import Any
 import zenoh
 
 from daemon.config import DEFAULT_ZENOH_ENDPOINT, ZenohConfig
+from daemon.daemon_source import DaemonSource
 from daemon.errors import DaemonError
 from daemon.security import client_auth_entries
 from daemon.zenoh_iface import KeySpace, session_config
@@ -90,6 +99,7 @@ class DaemonClient:
         self._session: zenoh.Session | None = None
         self._decls: list[Any] = []
         self._lock = threading.Lock()
+        self._source = DaemonSource(self._status_query)
 
     @classmethod
     def from_config(cls, zc: ZenohConfig, fleet_id: str, **kw: Any) -> DaemonClient:
@@ -171,8 +181,34 @@ class DaemonClient:
         return None
 
     def status(self, timeout_s: float = 2.0) -> dict[str, Any] | None:
-        """The daemon's current status, at once (None: no daemon answered)."""
-        return self._get_one(self.keys.status, timeout_s)
+        """The daemon's current status, at once (None: no daemon answered).
+
+        Only a reply whose ``daemon_zid`` is the session that sent it counts; that session
+        becomes the daemon this client trusts (``daemon_zid``). If several sessions answer (two
+        daemons on one fleet id, possible only without the ACL), the one already trusted wins.
+        """
+        return self._source.learn_from(list(self.session.get(self.keys.status,
+                                                             timeout=timeout_s)))
+
+    @property
+    def daemon_zid(self) -> str | None:
+        """The zenoh id of the daemon's session, once it has answered a ``status`` query."""
+        return self._source.zid
+
+    @property
+    def foreign_samples(self) -> int:
+        """Samples on the fleet's keys dropped because another session sent them."""
+        return self._source.foreign
+
+    def on_foreign(self, cb: Callable[[dict[str, Any]], None] | None) -> None:
+        """Call ``cb(payload)`` (on a zenoh thread) for every foreign sample dropped."""
+        self._source.on_foreign = cb
+
+    def _status_query(self, on_reply: Callable[[zenoh.Reply], None],
+                      on_done: Callable[[], None]) -> None:
+        """A non-blocking ``status`` query (safe on a zenoh thread), for ``DaemonSource``."""
+        self.session.get(self.keys.status, zenoh.handlers.Callback(on_reply, on_done),
+                         timeout=2.0)
 
     def plan(self, timeout_s: float = 5.0) -> dict[str, Any] | None:
         """The current plan file (None: no plan, or no daemon)."""
@@ -193,16 +229,19 @@ class DaemonClient:
 
     # ---- subscriptions --------------------------------------------------------------------
     def _subscribe(self, key: str, cb: Callable[[str, dict[str, Any]], None]) -> None:
+        """Subscribe to a key the daemon publishes: only samples it sent are handed to ``cb``."""
         safe = _safe(cb, key)
 
         def on_sample(sample: zenoh.Sample) -> None:
-            safe(str(sample.key_expr), _decode(sample.payload))
+            k = str(sample.key_expr)
+            self._source.admit(_decode(sample.payload), lambda d: safe(k, d))
 
         sub = self.session.declare_subscriber(key, on_sample)
         with self._lock:
             self._decls.append(sub)
 
     def subscribe_status(self, cb: Callable[[dict[str, Any]], None]) -> None:
+        """``cb(status)`` for every status the daemon publishes (foreign ones are dropped)."""
         self._subscribe(self.keys.status, lambda _k, d: cb(d))
 
     def watch_status(self, cb: Callable[[dict[str, Any]], None],

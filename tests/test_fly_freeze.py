@@ -73,7 +73,8 @@ def _sp_last_t(sim: SimFleet, vid: str) -> float:
 
 @pytest.mark.slow
 def test_frozen_fly_holds_then_resumes_from_socket_and_sigterm_lands(tmp_path: Path) -> None:
-    plan = synthetic_plan(2, base_alt_m=2.0, stagger_m=1.0, side_m=40.0, n_captures=2)
+    plan = synthetic_plan(2, spacing_m=40.0, base_alt_m=2.0, stagger_m=1.0, side_m=24.0,
+                          n_captures=2)
     plan_path = tmp_path / "p.json"
     write_plan(plan, plan_path)
     base = free_base_port(2)
@@ -99,8 +100,9 @@ def test_frozen_fly_holds_then_resumes_from_socket_and_sigterm_lands(tmp_path: P
             return "\n".join(kinds[-15:]) + "\n" + err_log.read_text()[-1500:]
 
         try:
-            assert _wait(lambda: any(e["kind"] == "clock_started" for e in _events(missions)),
-                         60.0)
+            assert _wait(lambda: proc.poll() is not None or any(
+                e["kind"] == "clock_started" for e in _events(missions)), 60.0)
+            assert proc.poll() is None, why()
             assert _wait(lambda: json.loads(_ask(ctl, "status")[3:])["mission_time_s"] > 0.5,
                          10.0)
             proc.send_signal(signal.SIGSTOP)

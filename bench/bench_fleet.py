@@ -1,6 +1,15 @@
 """Fleet flight benchmark: three simulated vehicles, a long mission, the issue-4 targets.
 
     .venv/bin/python bench/bench_fleet.py [--minutes 10] [--rates 20,50] [--base-port 15300]
+    PX4_BUILD_DIR=../shared/px4-sih .venv/bin/python bench/bench_fleet.py --px4 [--minutes 10]
+
+With ``--px4`` every rate is flown twice, on the simulated fleet and on three real PX4 SITL (SIH)
+instances (private instance numbers 30-32, API ports 14860+; booted fresh for the run), and the
+figures are printed side by side. On PX4 the separation drift is commanded (uav1's setpoints
+are offset towards uav2 at 3 m/s: PX4 has no drift injection) instead of injected in the
+physics. ``--stalls N`` blocks the ground event loop for 200 ms N times while executing (a real
+stall: MAVSDK re-sends the last setpoint) and reports how much the tracking error grows in the
+2 s after each stall over the 2 s before it.
 
 The simulated fleet runs in a child process (its physics must not share the ground side's GIL or
 CPU account). For each setpoint rate a mission of ``--minutes`` of planned flight is flown
@@ -18,7 +27,8 @@ Figures printed (targets from issue 4):
 - separation pause latency <= 200 ms (first telemetry sample under d_safe + margin, measured or
   predicted, seen by a 200 Hz observer -> the pause event);
 - ground-side CPU <= 25 % of one core at 20 Hz (process CPU time / wall time while executing,
-  MAVSDK's threads included).
+  MAVSDK's threads included);
+- tick lateness p99 as ours / floor (the bare timer measured at the same time; goal <= 1.1).
 """
 
 from __future__ import annotations
@@ -43,9 +53,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench_timer import summary, timer_child  # bench/ is on sys.path: the script directory
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
 from fleet.config import FleetConfig, VehicleConfig
 from fleet.flight import FleetMission
 from fleet.monitor import pairwise_separation
+from fleet.setpoints import Setpoint, SetpointGenerator
 from planner.params import FlightTolerances, GeoOrigin, SafetyParams, VehicleLimits
 from planner.planfile import Capture, Plan, VehiclePlan
 from planner.trajectory import min_jerk_through
@@ -96,11 +109,29 @@ def _cpu_s() -> float:
     return r.ru_utime + r.ru_stime
 
 
-async def fly(plan: Plan, rate_hz: float, base_port: int, conn: Any) -> dict[str, Any]:
-    fleet = FleetConfig(vehicles=[VehicleConfig(id=v.id, url=f"udpin://127.0.0.1:{base_port + i}",
-                                                system_id=i + 1)
-                                  for i, v in enumerate(plan.vehicles)])
-    tol = FlightTolerances(setpoint_rate_hz=rate_hz)
+class DriftingGenerator(SetpointGenerator):
+    """uav1's setpoints with an offset growing at ``vel_enu`` (m/s) once ``start()``ed: a
+    commanded drift for PX4, which has no drift injection."""
+
+    def __init__(self, base: SetpointGenerator) -> None:
+        super().__init__(base.vehicle_id, base.trajectory, base.frame, base.drag_per_s)
+        self.acc_xy_gain = base.acc_xy_gain
+        self.vel_enu = np.zeros(3)
+        self.t0: float | None = None
+
+    def at(self, state: Any) -> Setpoint:
+        sp = super().at(state)
+        if self.t0 is None:
+            return sp
+        off = self.vel_enu * (state.t_s - self.t0)
+        return self.make(sp.tau_s, sp.pos_enu + off, sp.vel_enu + self.vel_enu, sp.acc_enu,
+                         sp.yaw_rad, sp.yaw_rate_rad_s)
+
+
+async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
+              stalls: int = 0) -> dict[str, Any]:
+    """``conn``: the simulated fleet's pipe (drift injected in its physics); None: PX4."""
+    tol = FlightTolerances(setpoint_rate_hz=rate_hz, health_timeout_s=60.0)
     safety = SafetyParams()
     m = FleetMission(plan, fleet, tol, safety)
     await m.connect()
@@ -114,8 +145,25 @@ async def fly(plan: Plan, rate_hz: float, base_port: int, conn: Any) -> dict[str
     sent0 = sum(v.setpoints_sent for v in m.vehicles.values())
     drift_at = m.duration_s - 25.0
     last_print = time.monotonic()
+    errs: list[tuple[float, float]] = []  # (monotonic, max tracking error over the vehicles)
+    stall_at = [drift_at * (k + 1) / (stalls + 1) for k in range(stalls)]
+    stall_t: list[float] = []
+
+    async def sample_errors() -> None:
+        while True:
+            await asyncio.sleep(0.05)
+            s, pl = m.samples(), m.planned_now()
+            e = [float(np.linalg.norm(s[v].pos_enu - pl[v])) for v in pl if v in s]
+            if e and m.phase == "executing":
+                errs.append((time.monotonic(), max(e)))
+
+    sampler = asyncio.create_task(sample_errors())
     while m.mission_time_s < drift_at and not task.done():
         await asyncio.sleep(0.2)
+        if stall_at and m.mission_time_s >= stall_at[0]:
+            stall_at.pop(0)
+            stall_t.append(time.monotonic())
+            time.sleep(0.2)  # the injected 200 ms ground stall (blocks the loop)
         if time.monotonic() - last_print > 15.0:
             last_print = time.monotonic()
             kinds = [e.kind for e in m.events if e.kind not in ("status_text", "flight_mode")]
@@ -124,6 +172,12 @@ async def fly(plan: Plan, rate_hz: float, base_port: int, conn: Any) -> dict[str
         if m.phase == "paused":
             raise SystemExit(f"the mission paused: {m.monitor.blocking_reasons()}")
     cpu, wall = _cpu_s() - cpu0, time.monotonic() - wall0
+    sampler.cancel()
+
+    def window_max(t0: float, t1: float) -> float:
+        return max((e for t, e in errs if t0 <= t < t1), default=math.nan)
+
+    stall_growth = [window_max(t, t + 2.0) - window_max(t - 2.0, t) for t in stall_t]
     sent = sum(v.setpoints_sent for v in m.vehicles.values()) - sent0
     st = m.clock.state()
     assert m.clock.start_s is not None
@@ -146,15 +200,25 @@ async def fly(plan: Plan, rate_hz: float, base_port: int, conn: Any) -> dict[str
             await asyncio.sleep(0.005)
 
     obs = asyncio.create_task(observe())
-    conn.send(("drift", "uav1", (0.0, 3.0, 0.0)))
-    await asyncio.to_thread(conn.recv)
+    drifter: DriftingGenerator | None = None
+    if conn is not None:
+        conn.send(("drift", "uav1", (0.0, 3.0, 0.0)))
+        await asyncio.to_thread(conn.recv)
+    else:
+        drifter = DriftingGenerator(m.generators["uav1"])
+        p1, p2 = m.samples()["uav1"].pos_enu, m.samples()["uav2"].pos_enu
+        d = (p2 - p1) * np.array([1.0, 1.0, 0.0])
+        drifter.vel_enu = 3.0 * d / float(np.linalg.norm(d))
+        drifter.t0 = m.clock.now_s()
+        m.generators["uav1"] = drifter
     while not any(e.kind == "separation_warning" for e in m.events):
         await asyncio.sleep(0.01)
     await asyncio.wait_for(obs, 2.0)
     ev = next(e for e in m.events if e.kind == "separation_warning")
     latency = ev.data["mono_s"] - seen[0]
-    conn.send(("drift", "uav1", (0.0, 0.0, 0.0)))
-    await asyncio.to_thread(conn.recv)
+    if conn is not None:
+        conn.send(("drift", "uav1", (0.0, 0.0, 0.0)))
+        await asyncio.to_thread(conn.recv)
     await m.land()
     res = await task
     await m.close()
@@ -173,7 +237,95 @@ async def fly(plan: Plan, rate_hz: float, base_port: int, conn: Any) -> dict[str
         "capture_p95_m": res.capture_error_p95_m, "captures": taken_before,
         "pause_latency_ms": latency * 1e3, "cpu_pct": 100.0 * cpu / wall,
         "landed": all(res.landed.values()),
+        "stall_growth_m": stall_growth,
+        "link_lost_events": sum(1 for e in m.events if e.kind == "link_lost"),
     }
+
+
+def _fleet(plan: Plan, base_port: int) -> FleetConfig:
+    return FleetConfig(vehicles=[VehicleConfig(id=v.id, url=f"udpin://127.0.0.1:{base_port + i}",
+                                               system_id=i + 1, has_camera=False)
+                                 for i, v in enumerate(plan.vehicles)])
+
+
+def _with_floor(rate: float, minutes: float, run: Any) -> tuple[dict[str, Any], dict[str, float]]:
+    """Run ``run()`` with the bare-timer floor measured in another process at the same time."""
+    ctx = mp.get_context("spawn")
+    floor_parent, floor_child = ctx.Pipe()
+    floor = ctx.Process(target=timer_child, args=(rate, 4.0 * minutes * 60.0 + 600.0,
+                                                  floor_child), daemon=True)
+    floor.start()
+    try:
+        r = run()
+    finally:
+        if floor.is_alive():
+            floor_parent.send("stop")
+    f = summary(floor_parent.recv() if floor_parent.poll(10) else [])
+    floor.join(10)
+    return r, f
+
+
+def run_sim(plan: Plan, rate: float, port: int, minutes: float, stalls: int
+            ) -> tuple[dict[str, Any], dict[str, float]]:
+    ctx = mp.get_context("spawn")
+    parent, child = ctx.Pipe()
+    proc = ctx.Process(target=_sim_child, args=(
+        [v.launch_enu.tolist() for v in plan.vehicles], port, child), daemon=True)
+    proc.start()
+    try:
+        if not parent.poll(30) or parent.recv() != "ready":
+            raise SystemExit("the simulated fleet did not start")
+        fleet = FleetConfig(vehicles=[vc.model_copy(update={"has_camera": True})
+                                      for vc in _fleet(plan, port).vehicles])
+        return _with_floor(rate, minutes, lambda: asyncio.run(
+            fly(plan, rate, fleet, parent, stalls)))
+    finally:
+        parent.send(("stop",))
+        proc.join(10)
+
+
+def run_px4(plan: Plan, rate: float, minutes: float, stalls: int
+            ) -> tuple[dict[str, Any], dict[str, float]]:
+    import tempfile
+
+    from px4_helpers import Px4Fleet, homes_for, px4_build_dir
+    build = px4_build_dir()
+    if build is None:
+        raise SystemExit("--px4 needs PX4_BUILD_DIR (a PX4 SITL build, or ../shared/px4-sih)")
+    with tempfile.TemporaryDirectory(prefix="bench-px4-") as tmp:
+        px4 = Px4Fleet(build, Path(tmp), len(plan.vehicles), 30, 14860, homes_for(plan))
+        try:
+            px4.start()
+            return _with_floor(rate, minutes, lambda: asyncio.run(
+                fly(plan, rate, px4.fleet(), None, stalls)))
+        finally:
+            px4.stop()
+
+
+def report(name: str, r: dict[str, Any], f: dict[str, float]) -> None:
+    print(f"\n== {name}: {r['rate_hz']:.0f} Hz, {r['mission_s']:.0f} s executing ==")
+    print(f"tick lateness p99 {r['tick_p99_ms']:.2f} ms (<= 5), max {r['tick_max_ms']:.1f} ms "
+          f"(<= 50); late {r['late_ticks']}/{r['ticks']}, skipped {r['skipped_ticks']}")
+    print(f"machine floor at the same time (bare timer in another process, no work): "
+          f"p99 {f['p99_ms']:.2f} ms, max {f['max_ms']:.1f} ms, {f['late_pct']:.1f} % of "
+          f"wake-ups later than 5 ms (ours: {100.0 * r['late_ticks'] / r['ticks']:.1f} %)")
+    ratio = r["tick_p99_ms"] / f["p99_ms"] if f.get("p99_ms") else math.nan
+    print(f"tick lateness p99 ours / floor = {ratio:.2f} (goal <= 1.1)")
+    print(f"CPU work per tick p99 {r['work_p99_ms']:.2f} ms, max {r['work_max_ms']:.1f} ms "
+          f"(load average {r['load_avg']:.1f} on {os.cpu_count()} cores)")
+    print(f"clock drift {r['clock_drift_s'] * 1e6:.3f} us; setpoints sent / nominal "
+          f"{r['setpoints_per_vehicle_vs_nominal']:.4f}")
+    print(f"tracking RMS {r['tracking_rms_m']:.3f} m, max {r['tracking_max_m']:.2f} m")
+    print(f"capture position error p95 {r['capture_p95_m']:.3f} m, {r['captures']} captures")
+    print(f"separation pause latency {r['pause_latency_ms']:.0f} ms (<= 200; negative: the "
+          "monitor acted before the 200 Hz observer saw it)")
+    print(f"ground-side CPU {r['cpu_pct']:.1f} % of one core (<= 25 at 20 Hz)")
+    if r["stall_growth_m"]:
+        g = r["stall_growth_m"]
+        print(f"200 ms ground stalls: tracking error growth (2 s after - 2 s before) "
+              f"max {max(g):+.2f} m, mean {float(np.mean(g)):+.2f} m over {len(g)} stalls "
+              "(goal < 0.3)")
+    print(f"link_lost events: {r['link_lost_events']}; all landed: {r['landed']}")
 
 
 def main() -> int:
@@ -183,53 +335,31 @@ def main() -> int:
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--rates", default="20,50")
     ap.add_argument("--base-port", type=int, default=15300)
+    ap.add_argument("--px4", action="store_true", help="also fly each rate on PX4 SITL (SIH)")
+    ap.add_argument("--stalls", type=int, default=0, help="200 ms ground stalls to inject")
+    ap.add_argument("--no-sim", action="store_true", help="with --px4: PX4 only")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     logging.getLogger("fleet").setLevel(logging.ERROR)
     plan = long_plan(args.minutes)
     print(f"plan: {len(plan.vehicles)} vehicles, {plan.vehicles[0].trajectory.duration_s:.0f} s "
           f"of mission time, {sum(len(v.captures) for v in plan.vehicles)} captures")
-    ctx = mp.get_context("spawn")
-    rows = []
+    rows: list[tuple[str, dict[str, Any]]] = []
     for k, rate in enumerate(float(r) for r in args.rates.split(",")):
-        parent, child = ctx.Pipe()
-        port = args.base_port + 10 * k
-        proc = ctx.Process(target=_sim_child, args=(
-            [v.launch_enu.tolist() for v in plan.vehicles], port, child), daemon=True)
-        proc.start()
-        floor_parent, floor_child = ctx.Pipe()
-        floor = ctx.Process(target=timer_child, args=(rate, 4.0 * args.minutes * 60.0 + 600.0,
-                                                      floor_child), daemon=True)
-        try:
-            if not parent.poll(30) or parent.recv() != "ready":
-                raise SystemExit("the simulated fleet did not start")
-            floor.start()
-            rows.append(asyncio.run(fly(plan, rate, port, parent)))
-        finally:
-            parent.send(("stop",))
-            proc.join(10)
-            if floor.is_alive():
-                floor_parent.send("stop")
-        f = summary(floor_parent.recv() if floor_parent.poll(10) else [])
-        floor.join(10)
-        r = rows[-1]
-        print(f"\n== {rate:.0f} Hz, {r['mission_s']:.0f} s executing ==")
-        print(f"tick lateness p99 {r['tick_p99_ms']:.2f} ms (<= 5), max {r['tick_max_ms']:.1f} ms "
-              f"(<= 50); late {r['late_ticks']}/{r['ticks']}, skipped {r['skipped_ticks']}")
-        print(f"machine floor at the same time (bare timer in another process, no work): "
-              f"p99 {f['p99_ms']:.2f} ms, max {f['max_ms']:.1f} ms, {f['late_pct']:.1f} % of "
-              f"wake-ups later than 5 ms (ours: {100.0 * r['late_ticks'] / r['ticks']:.1f} %)")
-        print(f"CPU work per tick p99 {r['work_p99_ms']:.2f} ms, max {r['work_max_ms']:.1f} ms "
-              f"(load average {r['load_avg']:.1f} on {os.cpu_count()} cores)")
-        print(f"clock drift {r['clock_drift_s'] * 1e6:.3f} us; setpoints sent / nominal "
-              f"{r['setpoints_per_vehicle_vs_nominal']:.4f}")
-        print(f"tracking RMS {r['tracking_rms_m']:.3f} m (<= 1.0), max {r['tracking_max_m']:.2f} m")
-        print(f"capture position error p95 {r['capture_p95_m']:.3f} m (<= 1.5), "
-              f"{r['captures']} captures")
-        print(f"separation pause latency {r['pause_latency_ms']:.0f} ms (<= 200; negative: the "
-              "monitor acted before the 200 Hz observer saw it)")
-        print(f"ground-side CPU {r['cpu_pct']:.1f} % of one core (<= 25 at 20 Hz)")
-        print(f"all landed: {r['landed']}")
+        if not (args.px4 and args.no_sim):
+            r, f = run_sim(plan, rate, args.base_port + 10 * k, args.minutes, args.stalls)
+            report("simulated fleet", r, f)
+            rows.append((f"sim {rate:.0f} Hz", r))
+        if args.px4:
+            r, f = run_px4(plan, rate, args.minutes, args.stalls)
+            report("PX4 SITL (SIH)", r, f)
+            rows.append((f"PX4 {rate:.0f} Hz", r))
+    if args.px4:
+        print("\n| run | tracking RMS m | max m | capture p95 m | pause latency ms | CPU % |")
+        print("|---|---|---|---|---|---|")
+        for name, r in rows:
+            print(f"| {name} | {r['tracking_rms_m']:.2f} | {r['tracking_max_m']:.2f} | "
+                  f"{r['capture_p95_m']:.2f} | {r['pause_latency_ms']:.0f} | {r['cpu_pct']:.1f} |")
     return 0
 
 

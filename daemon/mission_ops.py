@@ -342,6 +342,8 @@ class MissionOps:
             # finds the summary on disk. The vehicles stay connected (telemetry and liveliness
             # go on) until the next mission or the daemon's exit closes them.
             self._sm_event(ev, reason)
+            if ev == "failed":
+                await self._release_if_grounded(m)
         # Reached only when the flight was not cancelled: the report (report.png/html) comes
         # after the final state, so LANDED is shown as soon as it is true.
         await self._write_report(mlog.directory)
@@ -356,6 +358,18 @@ class MissionOps:
             self._event("report", f"mission report failed: {err}", level="warning")
             return
         self._event("report", f"report {png}", data={"path": str(png)})
+
+    async def _release_if_grounded(self, m: Any) -> None:
+        """After a failed mission with no vehicle armed or in the air, release the vehicle
+        connections now (their UDP ports, e.g. 14540-14542, stayed bound until the next
+        mission otherwise, so no other ground tool could reach the vehicles). A vehicle still
+        armed or airborne keeps its connection: its telemetry is still needed."""
+        vehicles = list(getattr(m, "vehicles", {}).values())
+        if any(getattr(v, "armed", False) or getattr(v, "in_air", False) for v in vehicles):
+            return
+        if self.mission is m:
+            await self._close_mission()
+            self._event("flight", "vehicle connections released after the failed mission")
 
     async def _close_mission(self) -> None:
         """Release the last mission's vehicle connections (MAVSDK) and liveliness tokens."""

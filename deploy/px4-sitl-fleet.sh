@@ -29,6 +29,22 @@ mkdir -p "$RUN_DIR"
 
 HOMES=$("$PY" "$HERE/px4_sitl_homes.py" -n "$N" "$@")
 
+# PX4's startup scripts call the px4-* module clients (links to px4 beside it). A copy that
+# turned those links into small text files (shared/px4-sih) fails with "px4-param: Permission
+# denied" / "no autostart file found": run from a shadow build of symlinks instead.
+if [ -e "$PX4_BUILD_DIR/bin/px4-param" ] && [ ! -x "$PX4_BUILD_DIR/bin/px4-param" ]; then
+    SHADOW="$RUN_DIR/px4-build"
+    mkdir -p "$SHADOW/bin"
+    ln -sfn "$(cd "$PX4_BUILD_DIR" && pwd)/etc" "$SHADOW/etc"
+    ln -sf "$(cd "$PX4_BUILD_DIR/bin" && pwd)/px4" "$SHADOW/bin/px4"
+    for c in "$PX4_BUILD_DIR"/bin/px4-*; do
+        name=$(basename "$c")
+        if [ -x "$c" ]; then ln -sf "$(cd "$(dirname "$c")" && pwd)/$name" "$SHADOW/bin/$name"
+        else ln -sf px4 "$SHADOW/bin/$name"; fi
+    done
+    PX4_BUILD_DIR="$SHADOW"; PX4_BIN="$SHADOW/bin/px4"
+fi
+
 PIDS=()
 cleanup() {
     trap - EXIT INT TERM

@@ -11,8 +11,9 @@ fleet:
     - {id: uav3, url: "udpin://127.0.0.1:14542", system_id: 3, has_camera: false}
 flight:
   connect_timeout_s: 30.0
-  health_timeout_s: 60.0     # PX4 SIH is healthy 3-5 s after boot; EKF may take longer
-  takeoff_timeout_s: 60.0
+  health_timeout_s: 60.0     # PX4 SIH is healthy ~10 s after boot (measured, v1.16)
+  takeoff_timeout_s: 60.0    # SIH: 5 m in 9.8 s, 16 m in 17.2 s after the command
+  land_timeout_s: 120.0      # SIH: 22-26 s from 10-16 m to disarmed
   battery_min_pct: 30.0      # SIH drains to 50 % in ~30 s armed, then holds at 50 %
   datalink_loss_action: 1
 missions_dir: missions

@@ -163,7 +163,8 @@ class FleetMission:
                       failures=getattr(err, "failures", {}))
             self.set_phase("failed")
             raise
-        self.emit("preflight_ok", "preflight passed on every vehicle")
+        self.emit("preflight_ok", "preflight passed on every vehicle", failsafe_params={
+            vid: v.failsafe_report for vid, v in self.vehicles.items()})
 
     def _on_telemetry_change(self, vid: str, stream: str, value: Any) -> None:
         if stream == "status_text":

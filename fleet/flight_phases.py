@@ -80,8 +80,19 @@ async def fly_sequence(m: FleetMission) -> None:
 
 
 async def takeoff_all(m: FleetMission) -> None:
+    """Arm and take off every vehicle to its start altitude (PX4 takeoff, then offboard).
+
+    Real-PX4 rules (measured on PX4 SIH v1.16): a vehicle left in OFFBOARD on the ground by the
+    last offboard landing is switched to Hold first (PX4 refuses to arm it); the takeoff command
+    waits ``param_apply_s`` after the last parameter write (PX4's navigator reads parameter
+    updates at most once a second, else it climbs to the previous ``MIS_TAKEOFF_ALT``); the
+    altitude PX4 announces ("Using ... takeoff altitude: X m") is checked against the one set,
+    and when it differs the climb is awaited to PX4's altitude (offboard then brings the vehicle
+    to its start point) with a ``takeoff_altitude_mismatch`` warning.
+    """
     m.set_phase("takeoff")
     targets: dict[str, float] = {}
+    home_z: dict[str, float] = {}
     for vid, v in m.vehicles.items():
         home = v.home_lla()
         if home is None:
@@ -92,32 +103,85 @@ async def takeoff_all(m: FleetMission) -> None:
         if rel < 1.0:
             raise FleetError(f"start point only {rel:.1f} m above home", vid)
         targets[vid] = rel
+        home_z[vid] = float(home_enu[2])
         m.hover_enu[vid] = start
+    vs = [m.vehicles[vid] for vid in targets]
+    switched = await asyncio.gather(*(v.leave_offboard_on_ground() for v in vs))
+    if any(switched):
+        m.emit("left_offboard_on_ground", "switched to Hold on the ground (PX4 stays in "
+               "OFFBOARD after an offboard landing and will not arm): "
+               + ", ".join(v.id for v, s in zip(vs, switched, strict=True) if s))
     await asyncio.gather(*(m.vehicles[vid].set_takeoff_altitude(h) for vid, h in targets.items()))
-    res = await asyncio.gather(*(m.vehicles[vid].arm() for vid in targets),
-                               return_exceptions=True)
+    await asyncio.gather(*(v.wait_params_applied() for v in vs))
+    res = await asyncio.gather(*(v.arm() for v in vs), return_exceptions=True)
     bad = [r for r in res if isinstance(r, BaseException)]
     if bad:
         await asyncio.gather(*(v.disarm() for v in m.vehicles.values() if v.armed),
                              return_exceptions=True)
         raise bad[0]
     m.emit("armed", "every vehicle armed")
-    res = await asyncio.gather(*(m.vehicles[vid].takeoff() for vid in targets),
-                               return_exceptions=True)
+    t_cmd = {v.id: v._now() for v in vs}
+    res = await asyncio.gather(*(v.takeoff() for v in vs), return_exceptions=True)
     bad = [r for r in res if isinstance(r, BaseException)]
     if bad:
         raise bad[0]
     m.emit("takeoff", "taking off", altitudes_m=targets)
+    climb_to = dict(targets)
+    checked: set[str] = set()
 
     def up() -> bool:
+        done = True
         for vid in targets:
-            pv = m.vehicles[vid].pos_vel_enu()
-            if pv is None or abs(float(pv[0][2] - m.hover_enu[vid][2])) > 1.0 or \
-                    not m.vehicles[vid].in_air:
-                return False
-        return True
+            v = m.vehicles[vid]
+            said = v.announced_takeoff_alt_m(t_cmd[vid]) if vid not in checked else None
+            if said is not None:
+                checked.add(vid)
+                if abs(said - targets[vid]) > m.tol.takeoff_alt_tolerance_m:
+                    climb_to[vid] = said
+                    m.emit("takeoff_altitude_mismatch", f"the autopilot takes off to "
+                           f"{said:.1f} m, not {targets[vid]:.1f} m; offboard will bring it to "
+                           "its start point", vid, logging.WARNING, announced_m=said,
+                           set_m=targets[vid])
+                else:
+                    m.emit("takeoff_altitude", f"takeoff altitude {said:.1f} m confirmed by "
+                           "the autopilot", vid, announced_m=said)
+            pv = v.pos_vel_enu()
+            if pv is None or abs(float(pv[0][2]) - home_z[vid] - climb_to[vid]) > 1.0 or \
+                    not v.in_air:
+                done = False
+        return done
 
-    await _wait(m, up, m.tol.takeoff_timeout_s, "takeoff altitude")
+    await asyncio.gather(_wait(m, up, m.tol.takeoff_timeout_s, "takeoff altitude"),
+                         read_drag(m))
+
+
+async def read_drag(m: FleetMission) -> None:
+    """Set every generator's acceleration feed-forward model (see fleet.setpoints): linear drag
+    (the configured ``drag_ff_per_s``, else the autopilot's SIH ``SIH_KDV / SIH_MASS``, else 0)
+    and the horizontal gain ``1 + MPC_XY_VEL_D_ACC`` (PX4's velocity loop subtracts
+    ``D * dv/dt``, i.e. ``D * a`` while tracking; 1 when the autopilot has no such parameter)."""
+    vids = list(m.generators)
+
+    async def one(vid: str) -> tuple[float, float]:
+        v = m.vehicles[vid]
+        if m.tol.drag_ff_per_s is not None:
+            drag_got: float | None = m.tol.drag_ff_per_s
+            d_got = await v.velocity_d_gain()
+        else:
+            drag_got, d_got = await asyncio.gather(v.sih_drag_per_s(), v.velocity_d_gain())
+        return drag_got or 0.0, 1.0 + (d_got or 0.0)
+
+    got = await asyncio.gather(*(one(vid) for vid in vids))
+    for vid, (drag, gain) in zip(vids, got, strict=True):
+        m.generators[vid].drag_per_s = drag
+        m.generators[vid].acc_xy_gain = gain
+        m.generators[vid].lead_s = m.tol.setpoint_lead_s
+    if any(d or g != 1.0 for d, g in got):
+        m.emit("feed_forward", "acceleration feed-forward: " + ", ".join(
+            f"{vid} drag {d:.2f}/s, xy gain {g:.2f}" for vid, (d, g) in zip(vids, got,
+                                                                          strict=True)),
+            drag_per_s={vid: d for vid, (d, _) in zip(vids, got, strict=True)},
+            acc_xy_gain={vid: g for vid, (_, g) in zip(vids, got, strict=True)})
 
 
 async def enter_offboard(m: FleetMission, vids: list[str] | None = None) -> None:
@@ -287,7 +351,9 @@ def build_return_legs(m: FleetMission, vids: list[str]) -> None:
         m.return_paths[vid] = path
         frame = m.vehicles[vid].frame
         assert frame is not None
-        m.return_gens[vid] = SetpointGenerator(vid, path, frame)
+        g = m.generators[vid]
+        m.return_gens[vid] = SetpointGenerator(vid, path, frame, g.drag_per_s)
+        m.return_gens[vid].acc_xy_gain = g.acc_xy_gain
     m.return_clock = Clock(m.clock.time_source, m.tol.pause_decel_s, m.tol.resume_accel_s)
 
 

@@ -200,8 +200,8 @@ class SafetyMonitor:
         for vid, s in samples.items():
             v = (vid,)
             self._edge(("link_lost", v), not s.link_ok,
-                       MonitorEvent("link_lost", "pause", f"{vid}: no heartbeat for "
-                                    f"{self.tol.heartbeat_timeout_s:.1f} s", v, tau),
+                       MonitorEvent("link_lost", "pause", f"{vid}: no MAVLink message for "
+                                    f"{self.tol.link_timeout_s:.1f} s", v, tau),
                        MonitorEvent("link_regained", "info", f"{vid}: link regained", v, tau),
                        out)
             self._edge(("gps_lost", v), s.link_ok and not s.gps_ok,

@@ -1,7 +1,9 @@
 """Preflight: every check on every vehicle, every failing reason reported (``PreflightFailed``).
 
 Checks per vehicle:
-- connected (heartbeat within ``heartbeat_timeout_s``);
+- connected (a MAVLink message within ``link_timeout_s``);
+- not left in OFFBOARD on the ground (PX4 keeps OFFBOARD after an offboard landing and is then
+  not armable): switched to Hold first;
 - armable (MAVSDK health ``is_armable``);
 - GPS and home: global position OK, home position OK and known;
 - battery at least ``battery_min_pct``;
@@ -13,6 +15,8 @@ Checks per vehicle:
   offboard; value 2 is the Auto bit, a common mistake; other bits kept), ``NAV_DLL_ACT`` =
   ``FlightTolerances.datalink_loss_action`` (default 1 Hold; 2 Return would send every vehicle to
   the same RTL altitude, so Hold is the fleet-safe choice), when it is 0 (disabled).
+  Only ``COM_OBL_RC_ACT`` is required; a build without one of the others is reported (absent,
+  not set) rather than failed. What was set is logged and kept in ``Vehicle.failsafe_report``.
 """
 
 from __future__ import annotations
@@ -20,6 +24,9 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -41,41 +48,93 @@ def home_offset_m(home_lla: tuple[float, float, float], launch_enu: np.ndarray,
     return float(np.linalg.norm(home_enu - np.asarray(launch_enu, dtype=np.float64)))
 
 
+@dataclass(frozen=True)
+class FailsafeParam:
+    """One PX4 failsafe parameter: ``fix(value)`` is the safe value (None: already safe)."""
+
+    name: str
+    required: bool
+    fix: Callable[[int, FlightTolerances], int | None]
+    why: str
+
+
+FAILSAFE_PARAMS = (
+    FailsafeParam("COM_OBL_RC_ACT", True,
+                  lambda v, _t: None if v == OFFBOARD_LOSS_HOLD else OFFBOARD_LOSS_HOLD,
+                  "offboard loss -> Hold (5)"),
+    FailsafeParam("COM_RCL_EXCEPT", False,
+                  lambda v, _t: None if v & RC_LOSS_EXCEPT_OFFBOARD_BIT
+                  else v | RC_LOSS_EXCEPT_OFFBOARD_BIT, "ignore RC loss in offboard (bit 4)"),
+    FailsafeParam("NAV_DLL_ACT", False,
+                  lambda v, t: t.datalink_loss_action if v == 0 else None,
+                  "data-link-loss action when disabled"),
+)
+
+
 async def _failsafe_params(v: Vehicle, tol: FlightTolerances) -> list[str]:
+    """Set and read back every failsafe parameter. A build may lack a parameter: an optional
+    one that cannot be read is reported as absent (warning), a required one fails the check.
+    What was set, already safe, or absent goes to ``v.failsafe_report`` and the log."""
     reasons: list[str] = []
-    try:
-        obl = int(await v.get_param("COM_OBL_RC_ACT"))
-        if obl != OFFBOARD_LOSS_HOLD:
-            await v.set_param("COM_OBL_RC_ACT", OFFBOARD_LOSS_HOLD)
-        rcl = int(await v.get_param("COM_RCL_EXCEPT"))
-        if not rcl & RC_LOSS_EXCEPT_OFFBOARD_BIT:
-            await v.set_param("COM_RCL_EXCEPT", rcl | RC_LOSS_EXCEPT_OFFBOARD_BIT)
-        dll = int(await v.get_param("NAV_DLL_ACT"))
-        if dll == 0:
-            await v.set_param("NAV_DLL_ACT", tol.datalink_loss_action)
-        # read back
-        obl = int(await v.get_param("COM_OBL_RC_ACT"))
-        rcl = int(await v.get_param("COM_RCL_EXCEPT"))
-        dll = int(await v.get_param("NAV_DLL_ACT"))
-    except FleetError as err:
-        return [f"failsafe parameters: {err.reason}"]
-    if obl != OFFBOARD_LOSS_HOLD:
-        reasons.append(f"COM_OBL_RC_ACT reads {obl}, not {OFFBOARD_LOSS_HOLD} (Hold)")
-    if not rcl & RC_LOSS_EXCEPT_OFFBOARD_BIT:
-        reasons.append(f"COM_RCL_EXCEPT reads {rcl}: offboard bit (4) not set")
-    if dll == 0:
-        reasons.append("NAV_DLL_ACT reads 0: no data-link-loss action")
-    log.info("%s: failsafes COM_OBL_RC_ACT=%d COM_RCL_EXCEPT=%d NAV_DLL_ACT=%d", v.id, obl, rcl,
-             dll)
+    report: dict[str, Any] = {"set": {}, "unchanged": {}, "absent": []}
+    for p in FAILSAFE_PARAMS:
+        try:
+            value = int(await v.get_param(p.name))
+        except FleetError as err:
+            if p.required:
+                reasons.append(f"{p.name} ({p.why}) cannot be read: {err.reason}")
+            else:
+                report["absent"].append(p.name)
+            continue
+        fix = p.fix(value, tol)
+        if fix is None:
+            report["unchanged"][p.name] = value
+            continue
+        try:
+            await v.set_param(p.name, fix)
+            back = int(await v.get_param(p.name))
+        except FleetError as err:
+            reasons.append(f"{p.name}: cannot set {fix} ({p.why}): {err.reason}")
+            continue
+        if p.fix(back, tol) is not None:
+            reasons.append(f"{p.name} reads {back} after setting {fix} ({p.why})")
+        else:
+            report["set"][p.name] = [value, back]
+    v.failsafe_report = report
+    log.info("%s: failsafe parameters set %s, already safe %s", v.id,
+             ", ".join(f"{k} {a}->{b}" for k, (a, b) in report["set"].items()) or "none",
+             ", ".join(f"{k}={x}" for k, x in report["unchanged"].items()) or "none")
+    if report["absent"]:
+        log.warning("%s: not in this autopilot build (not set): %s", v.id,
+                    ", ".join(report["absent"]))
     return reasons
+
+
+async def _leave_offboard(v: Vehicle, tol: FlightTolerances) -> list[str]:
+    """PX4 stays in OFFBOARD on the ground after an offboard landing and reports not armable
+    until the mode changes: switch to Hold and wait for the health to follow."""
+    try:
+        if not await v.leave_offboard_on_ground():
+            return []
+    except FleetError as err:
+        return [f"in OFFBOARD on the ground and Hold failed: {err.reason}"]
+    deadline = v._now() + tol.offboard_confirm_timeout_s
+    while True:
+        h = v.latest("health")
+        if h is not None and h.is_armable:
+            return []
+        if v._now() > deadline:
+            return []  # the armable check reports it
+        await asyncio.sleep(0.1)
 
 
 async def check_vehicle(v: Vehicle, launch_enu: np.ndarray, plan_origin: GeoOrigin,
                         tol: FlightTolerances) -> list[str]:
     """All failing reasons for one vehicle (empty when it may fly)."""
-    reasons: list[str] = []
     if not v.link_ok:
-        return [f"not connected (no heartbeat for {tol.heartbeat_timeout_s:.1f} s)"]
+        return [f"not connected (no MAVLink message for {v.link_age_s:.1f} s, timeout "
+                f"{tol.link_timeout_s:.1f} s)"]
+    reasons = await _leave_offboard(v, tol)
     h = v.latest("health")
     if h is None:
         reasons.append("no health telemetry")

@@ -10,6 +10,15 @@ point at rest. Positions go into each vehicle's own local NED frame through
 ``planner.frames.VehicleFrame`` (the vehicle's GPS global origin); the free vectors only swap axes
 there. MAVSDK's offboard types take the yaw in degrees (``PositionNedYaw.yaw_deg``), so a setpoint
 carries ``yaw_deg`` as well as ``yaw_rad``.
+
+Drag feed-forward: PX4's position controller maps the acceleration setpoint to thrust with no drag
+model, so a vehicle with linear drag ``k`` (1/s: drag force / mass per m/s) falls behind by about
+``k v / MPC_XY_VEL_P_ACC`` in velocity until the slow velocity integrator catches up. Measured on
+PX4 SIH (``SIH_KDV`` 1.0 N s/m, ``SIH_MASS`` 1.0 kg): 0.55 s of lag, 1.2 m tracking RMS at 2.5 m/s.
+Also, PX4's velocity loop subtracts ``MPC_XY_VEL_D_ACC * dv/dt`` (0.2), i.e. ``D a`` while
+tracking: the horizontal acceleration is scaled by ``acc_xy_gain = 1 + D``. The commanded
+acceleration (``acc_ned``) is therefore ``g_xy a + drag_per_s * v``; ``acc_enu`` stays the
+trajectory's own. With both, PX4 SIH tracks the synthetic plan at 0.50 m RMS instead of 1.17 m.
 """
 
 from __future__ import annotations
@@ -51,7 +60,7 @@ class Setpoint:
     acc_enu: FloatArray  # (3,) m/s^2
     pos_ned: FloatArray  # (3,) metres, vehicle local NED
     vel_ned: FloatArray  # (3,) m/s
-    acc_ned: FloatArray  # (3,) m/s^2
+    acc_ned: FloatArray  # (3,) m/s^2, commanded: acc_enu + drag feed-forward, vehicle NED
     yaw_rad: float
     yaw_rate_rad_s: float
 
@@ -89,23 +98,33 @@ def kinematics_at(traj: Trajectory, state: ClockState
 class SetpointGenerator:
     """Setpoints for one vehicle: its trajectory and its frame."""
 
-    def __init__(self, vehicle_id: str, trajectory: Trajectory, frame: VehicleFrame) -> None:
+    def __init__(self, vehicle_id: str, trajectory: Trajectory, frame: VehicleFrame,
+                 drag_per_s: float = 0.0, lead_s: float = 0.0) -> None:
         self.vehicle_id = vehicle_id
         self.trajectory = trajectory
         self.frame = frame
+        self.drag_per_s = drag_per_s  # linear drag / mass (1/s), see the module docstring
+        self.lead_s = lead_s  # the setpoint is the trajectory this far ahead (s of path time)
+        self.acc_xy_gain = 1.0  # horizontal acceleration feed-forward scale (see the docstring)
 
     def at(self, state: ClockState) -> Setpoint:
+        if self.lead_s > 0.0:  # the trajectory taken ``lead_s`` ahead (the autopilot's lag)
+            state = ClockState(state.t_s, state.tau_s + state.rate * self.lead_s, state.rate,
+                               state.rate_dot)
         pos, vel, acc, yaw, yaw_rate = kinematics_at(self.trajectory, state)
         return self.make(state.tau_s, pos, vel, acc, yaw, yaw_rate)
 
     def make(self, tau_s: float, pos_enu: FloatArray, vel_enu: FloatArray, acc_enu: FloatArray,
              yaw_rad: float, yaw_rate_rad_s: float = 0.0) -> Setpoint:
+        """A setpoint from plan-frame kinematics; ``acc_ned`` gets the feed-forward model."""
+        g = self.acc_xy_gain
+        a_cmd = acc_enu if g == 1.0 else np.array([acc_enu[0] * g, acc_enu[1] * g, acc_enu[2]])
         return Setpoint(
             vehicle_id=self.vehicle_id, tau_s=tau_s,
             pos_enu=pos_enu, vel_enu=vel_enu, acc_enu=acc_enu,
             pos_ned=self.frame.plan_enu_to_ned(pos_enu),
             vel_ned=self.frame.vector_enu_to_ned(vel_enu),
-            acc_ned=self.frame.vector_enu_to_ned(acc_enu),
+            acc_ned=self.frame.vector_enu_to_ned(a_cmd + self.drag_per_s * vel_enu),
             yaw_rad=yaw_rad, yaw_rate_rad_s=yaw_rate_rad_s)
 
     def hold_at(self, pos_enu: object, yaw_rad: float, tau_s: float = 0.0) -> Setpoint:

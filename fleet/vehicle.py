@@ -10,8 +10,16 @@ Design (see /work/shared/reference/px4-mavsdk.md):
   accumulates when the event loop is slow or stalled, and the dead-man thread can read state.
   Discrete streams (flight mode, armed, landed state, status text) are fanned out to listeners on
   the event loop through ``call_soon_threadsafe``, on change only.
-- Link watch: the time of the last HEARTBEAT from the vehicle (MAVLink-direct subscription),
-  "lost" after ``heartbeat_timeout_s`` (1.5 s).
+- Link watch: the time of the last MAVLink message of any kind from the vehicle (every telemetry
+  stream callback and the HEARTBEAT, MAVLink-direct), "lost" after ``link_timeout_s``. PX4 sends
+  its HEARTBEAT at 1 Hz (every ~1.01 s, jittered by its scheduler) but position at 30-50 Hz: a
+  heartbeat-only watch with a 1.5 s timeout flagged false losses on real PX4.
+- Parameters: PX4's navigator reads parameter updates at most once a second, so a parameter
+  written less than a second after another write may not be used by the next command (observed:
+  ``MIS_TAKEOFF_ALT`` ignored). ``last_param_write_s`` is kept and ``wait_params_applied()``
+  waits ``param_apply_s`` past it. The read-back reads PX4's store, not the navigator's copy.
+- Status texts are kept (last ``STATUS_TEXT_KEEP``) with their arrival time, so a command can
+  be verified from what PX4 says (``status_texts_since``).
 - Blocking MAVSDK calls (commands, parameters) run in the loop's default executor (sized by
   ``fleet.mavsdk_runtime.ensure_thread_pool``); offboard setpoints are sent directly (the call
   only queues a message). Instances are created and released through ``fleet.mavsdk_runtime``.
@@ -24,7 +32,9 @@ import asyncio
 import contextlib
 import logging
 import math
+import re
 import time
+from collections import deque
 from collections.abc import Callable
 from typing import Any, TypeVar
 
@@ -50,6 +60,9 @@ STREAMS = ("position", "position_velocity_ned", "heading", "battery", "flight_mo
            "health", "armed", "in_air", "landed_state", "status_text", "home")
 DISCRETE = frozenset({"flight_mode", "armed", "landed_state", "status_text", "in_air"})
 Listener = Callable[[str, str, Any], None]  # (vehicle_id, stream, value), on the event loop
+STATUS_TEXT_KEEP = 64
+# PX4: "Using default takeoff altitude: 5.0 m"; the simulated fleet: "Using takeoff altitude: ..."
+TAKEOFF_ALT_TEXT = re.compile(r"takeoff altitude: (-?[0-9]+(?:\.[0-9]+)?) m")
 
 
 class Vehicle:
@@ -68,6 +81,10 @@ class Vehicle:
         self._listeners: list[Listener] = []
         self._loop: asyncio.AbstractEventLoop | None = None
         self.last_heartbeat_s = -math.inf
+        self.last_message_s = -math.inf
+        self.last_param_write_s = -math.inf
+        self._texts: deque[tuple[float, str]] = deque(maxlen=STATUS_TEXT_KEEP)
+        self.failsafe_report: dict[str, Any] = {}
         self.origin: GeoOrigin | None = None
         self.frame: VehicleFrame | None = None
         self.telemetry: Telemetry | None = None
@@ -128,13 +145,13 @@ class Vehicle:
         except Exception as err:  # pragma: no cover - depends on the library build
             log.warning("%s: no MAVLink-direct heartbeat watch (%s); using telemetry age",
                         self.id, err)
-        self.last_heartbeat_s = self._now()
+        self.last_heartbeat_s = self.last_message_s = self._now()
         log.info("%s: connected on %s (system id %d)", self.id, self.config.url,
                  self.config.system_id)
 
     def _on_heartbeat(self, msg: Any, _ud: Any) -> None:
         if msg.system_id == self.config.system_id and msg.component_id == 1:
-            self.last_heartbeat_s = self._now()
+            self.last_heartbeat_s = self.last_message_s = self._now()
 
     def _subscribe_all(self) -> None:
         tel = self.telemetry
@@ -150,7 +167,11 @@ class Vehicle:
 
         def cb(value: Any, _ud: Any) -> None:
             prev = self._latest.get(name)
-            self._latest[name] = (value, self._now())
+            now = self._now()
+            self._latest[name] = (value, now)
+            self.last_message_s = now
+            if name == "status_text":
+                self._texts.append((now, str(getattr(value, "text", value)).strip()))
             if discrete and self._listeners and self._loop is not None and (
                     name == "status_text" or prev is None or prev[0] != value):
                 with contextlib.suppress(RuntimeError):  # loop closed
@@ -190,8 +211,26 @@ class Vehicle:
         return math.inf if v is None else self._now() - v[1]
 
     @property
+    def link_age_s(self) -> float:
+        """Seconds since the last MAVLink message of any kind from the vehicle."""
+        return self._now() - self.last_message_s
+
+    @property
     def link_ok(self) -> bool:
-        return self._now() - self.last_heartbeat_s < self.tol.heartbeat_timeout_s
+        return self.link_age_s < self.tol.link_timeout_s
+
+    def status_texts_since(self, t_s: float) -> list[str]:
+        """Status texts received at or after ``t_s`` (this vehicle's clock), oldest first."""
+        return [txt for t, txt in list(self._texts) if t >= t_s]
+
+    def announced_takeoff_alt_m(self, since_s: float) -> float | None:
+        """The takeoff altitude PX4 announced after ``since_s`` ("Using ... takeoff altitude:
+        X m"), or None when it said nothing (yet)."""
+        for txt in self.status_texts_since(since_s):
+            match = TAKEOFF_ALT_TEXT.search(txt)
+            if match:
+                return float(match.group(1))
+        return None
 
     @property
     def flight_mode(self) -> str:
@@ -301,9 +340,11 @@ class Vehicle:
         await self._call("disarm", self._need(self.action).disarm)
 
     async def set_takeoff_altitude(self, rel_alt_m: float) -> None:
-        """Set and read back (PX4 takes about a second to apply it)."""
+        """Set and read back PX4's store; the navigator uses it only after its next parameter
+        update (``wait_params_applied``)."""
         act = self._need(self.action)
         await self._call("set takeoff altitude", lambda: act.set_takeoff_altitude(rel_alt_m))
+        self.last_param_write_s = self._now()
         deadline = self._now() + 5.0
         while True:
             got = await self._call("get takeoff altitude", act.get_takeoff_altitude)
@@ -313,6 +354,30 @@ class Vehicle:
                 raise CommandFailed(f"takeoff altitude reads {got:.2f} m, set "
                                     f"{rel_alt_m:.2f} m", self.id)
             await asyncio.sleep(0.3)
+
+    async def wait_params_applied(self) -> None:
+        """Until ``param_apply_s`` has passed since the last parameter write (no-op if none)."""
+        left = self.last_param_write_s + self.tol.param_apply_s - self._now()
+        if left > 0:
+            await asyncio.sleep(left)
+
+    async def leave_offboard_on_ground(self) -> bool:
+        """PX4 stays in OFFBOARD after an offboard flight and landing, disarmed, and refuses
+        to arm (no setpoints) until its mode changes: command Hold and wait until the mode
+        left OFFBOARD. Returns True when it had to (a no-op in the air or in any other mode)."""
+        if self.armed or self.in_air or self.flight_mode != "OFFBOARD":
+            return False
+        await self.hold()
+        deadline = self._now() + self.tol.offboard_confirm_timeout_s
+        while self.flight_mode == "OFFBOARD":
+            if self._now() > deadline:
+                raise CommandFailed("still in OFFBOARD on the ground "
+                                    f"{self.tol.offboard_confirm_timeout_s:.0f} s after Hold",
+                                    self.id)
+            await asyncio.sleep(0.05)
+        log.info("%s: was in OFFBOARD on the ground (after an offboard landing): now %s",
+                 self.id, self.flight_mode)
+        return True
 
     async def takeoff(self) -> None:
         await self._call("takeoff", self._need(self.action).takeoff)
@@ -326,6 +391,27 @@ class Vehicle:
     async def return_to_launch(self) -> None:
         await self._call("return to launch", self._need(self.action).return_to_launch)
 
+    async def sih_drag_per_s(self) -> float | None:
+        """PX4 SIH's linear drag per unit mass, ``SIH_KDV / SIH_MASS`` (1/s), or None when the
+        autopilot has no such parameters (not SIH: PX4 does not answer an unknown name, so this
+        takes MAVSDK's parameter timeout, ~3 s; call it while waiting for something else)."""
+        try:
+            kdv = await self.get_param("SIH_KDV", "float")
+            mass = await self.get_param("SIH_MASS", "float")
+        except FleetError:
+            return None
+        if not (math.isfinite(kdv) and math.isfinite(mass)) or mass <= 0 or kdv < 0:
+            return None
+        return kdv / mass
+
+    async def velocity_d_gain(self) -> float | None:
+        """PX4's horizontal velocity-loop D gain ``MPC_XY_VEL_D_ACC`` (None if absent)."""
+        try:
+            d = await self.get_param("MPC_XY_VEL_D_ACC", "float")
+        except FleetError:
+            return None
+        return d if math.isfinite(d) and 0.0 <= d < 2.0 else None
+
     async def get_param(self, name: str, kind: str = "int") -> float:
         p = self._need(self.param)
         fn = p.get_param_int if kind == "int" else p.get_param_float
@@ -333,10 +419,14 @@ class Vehicle:
 
     async def set_param(self, name: str, value: float, kind: str = "int") -> None:
         p = self._need(self.param)
-        if kind == "int":
-            await self._call(f"setting {name}", lambda: p.set_param_int(name, int(value)))
-        else:
-            await self._call(f"setting {name}", lambda: p.set_param_float(name, float(value)))
+        try:
+            if kind == "int":
+                await self._call(f"setting {name}", lambda: p.set_param_int(name, int(value)))
+            else:
+                await self._call(f"setting {name}",
+                                 lambda: p.set_param_float(name, float(value)))
+        finally:
+            self.last_param_write_s = self._now()
 
     # --- offboard ------------------------------------------------------------------------
     def send_setpoint(self, sp: Setpoint) -> None:

@@ -296,7 +296,24 @@ class FlightTolerances(_Model):
 
     setpoint_rate_hz: float = Field(20.0, ge=1.0, le=50.0)
     telemetry_rate_hz: float = Field(10.0, gt=0, le=50.0, description="logging and publishing")
-    heartbeat_timeout_s: float = Field(1.5, gt=0, description="vehicle counts as lost after")
+    heartbeat_timeout_s: float = Field(1.5, gt=0, description="a position sample older than "
+                                       "this is stale (separation and fence skip it)")
+    link_timeout_s: float = Field(
+        1.5, gt=0, description="no MAVLink message of any kind (telemetry or HEARTBEAT) for this "
+        "long: link lost. PX4 streams position at 30-50 Hz and HEARTBEAT at 1 Hz (~1.01 s "
+        "apart), so 1.5 s is dozens of missed messages, never one late heartbeat")
+    param_apply_s: float = Field(
+        1.2, ge=0, description="wait after the last parameter write before a command that uses "
+        "it: PX4's navigator reads parameter updates at most once a second")
+    drag_ff_per_s: float | None = Field(
+        None, ge=0, le=5.0, description="linear drag / mass (1/s) for the acceleration "
+        "feed-forward (fleet.setpoints); None: the autopilot's SIH_KDV / SIH_MASS when it has "
+        "them (PX4 SIH: 1.0), else 0")
+    setpoint_lead_s: float = Field(
+        0.0, ge=0, le=0.5, description="setpoints are the trajectory this far ahead in path "
+        "time (the autopilot's own response lag)")
+    takeoff_alt_tolerance_m: float = Field(
+        0.3, gt=0, description="PX4's announced takeoff altitude vs the one set")
     deadman_stall_s: float = Field(0.5, gt=0, description="event-loop stall before Hold")
     connect_timeout_s: float = Field(20.0, gt=0)
     health_timeout_s: float = Field(40.0, gt=0)

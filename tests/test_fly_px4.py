@@ -1,59 +1,301 @@
-"""The integration scenario of test_fly_mission against real PX4 SITL (SIH), when PX4_BUILD_DIR
-points at a PX4 SITL build; skipped otherwise. Uses PX4's fixed ports 14540-14542."""
+"""The flight scenarios of the simulated-fleet tests, flown on three real PX4 SITL (SIH)
+instances, when ``PX4_BUILD_DIR`` points at a PX4 SITL build (``.ci/run`` sets it to
+``../shared/px4-sih`` when that exists); skipped otherwise.
+
+PX4 boots once for the module (``CLEAN=1``: fresh parameters) on private instance numbers and
+ports (instances 20-22, API link to 14760-14762; uav3 through a UDP relay on 14765 that a test
+can stop forwarding), never on a developer's fleet at 14540+. Scenarios run in this order, each
+leaving the vehicles landed and disarmed near their launch points for the next:
+nominal mission with every (virtual) capture; a second mission on the same PX4 (PX4 is left in
+OFFBOARD on the ground after an offboard landing) with pause / resume and abort -> planned
+return -> land; the ground process SIGKILLed (PX4's own offboard-loss failsafe holds); link loss
+on one vehicle and an operator's mode switch, then land.
+"""
 
 from __future__ import annotations
 
+import asyncio
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
+import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
 
-from planner.planfile import write_plan
+from fleet.config import FleetConfig
+from fleet.flight import FleetMission
+from fleet.vehicle import Vehicle
+from planner.planfile import Plan, write_plan
 
 sys.path.insert(0, str(Path(__file__).parent))
-from fly_helpers import synthetic_plan
+from fly_helpers import safety, synthetic_plan, tolerances, wait_for
+from px4_helpers import Px4Fleet, homes_for, px4_build_dir
 
 ROOT = Path(__file__).resolve().parents[1]
-pytestmark = [pytest.mark.px4, pytest.mark.slow,
-              pytest.mark.skipif(not os.environ.get("PX4_BUILD_DIR"),
+INSTANCE_BASE = 20
+API_PORT_BASE = 14760
+RELAY_PORT = API_PORT_BASE + 5  # uav3's ground side, behind the relay
+pytestmark = [pytest.mark.px4,
+              pytest.mark.skipif(px4_build_dir() is None,
                                  reason="PX4_BUILD_DIR not set (no PX4 SITL build)")]
 
 
-def test_px4_sitl_three_vehicles_fly_the_synthetic_plan(tmp_path: Path) -> None:
-    plan = synthetic_plan(3, n_captures=3)
-    plan_path = tmp_path / "synthetic.plan.json"
-    write_plan(plan, plan_path)
-    cfg = yaml.safe_load((ROOT / "deploy" / "px4-sitl.yaml").read_text())
-    cfg["missions_dir"] = str(tmp_path / "missions")
-    cfg_path = tmp_path / "px4.yaml"
-    cfg_path.write_text(yaml.safe_dump(cfg))
-    run_dir = tmp_path / "sitl"
-    sitl = subprocess.Popen(
-        ["bash", str(ROOT / "deploy" / "px4-sitl-fleet.sh"), "3", "--plan", str(plan_path)],
-        env={**os.environ, "PX4_SITL_RUN_DIR": str(run_dir), "PYTHON": sys.executable},
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+class UdpRelay:
+    """PX4's API link for one vehicle through a relay: PX4 sends to ``listen_port``, the ground
+    side listens on ``ground_port``. ``blocked`` drops both directions (a link loss)."""
+
+    def __init__(self, listen_port: int, ground_port: int) -> None:
+        self.ground = ("127.0.0.1", ground_port)
+        self.a = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # PX4 side
+        self.a.bind(("127.0.0.1", listen_port))
+        self.b = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # ground side
+        self.b.bind(("127.0.0.1", 0))
+        for s in (self.a, self.b):
+            s.settimeout(0.2)
+        self.px4: tuple[str, int] | None = None
+        self.blocked = False
+        self._stop = threading.Event()
+        self._threads = [threading.Thread(target=self._pump, args=(True,), daemon=True),
+                         threading.Thread(target=self._pump, args=(False,), daemon=True)]
+
+    def _pump(self, up: bool) -> None:
+        src = self.a if up else self.b
+        while not self._stop.is_set():
+            try:
+                data, addr = src.recvfrom(65536)
+            except (TimeoutError, OSError):
+                continue
+            if up:
+                self.px4 = addr
+            if self.blocked:
+                continue
+            try:
+                if up:
+                    self.b.sendto(data, self.ground)
+                elif self.px4 is not None:
+                    self.a.sendto(data, self.px4)
+            except OSError:
+                pass
+
+    def start(self) -> UdpRelay:
+        for t in self._threads:
+            t.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        for t in self._threads:
+            t.join(2.0)
+        self.a.close()
+        self.b.close()
+
+
+class Rig:
+    def __init__(self, px4: Px4Fleet, plan: Plan, relay: UdpRelay) -> None:
+        self.px4, self.plan, self.relay = px4, plan, relay
+        fleet = px4.fleet()
+        v3 = fleet.vehicles[2].model_copy(update={"url": f"udpin://127.0.0.1:{RELAY_PORT}"})
+        self.fleet = FleetConfig(vehicles=[*fleet.vehicles[:2], v3])
+
+
+@pytest.fixture(scope="module")
+def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Rig]:
+    build = px4_build_dir()
+    assert build is not None
+    plan = synthetic_plan(3, side_m=6.0, n_captures=2)
+    run_dir = tmp_path_factory.mktemp("px4")
+    px4 = Px4Fleet(build, run_dir, 3, INSTANCE_BASE, API_PORT_BASE, homes_for(plan))
+    relay = UdpRelay(API_PORT_BASE + 2, RELAY_PORT).start()
     try:
-        time.sleep(8.0)  # SIH is healthy 3-5 s after boot
-        assert sitl.poll() is None, sitl.communicate()[1][-2000:]
-        fly = subprocess.run(
-            [sys.executable, "-m", "daemon.cli", "fly", str(plan_path), "-c", str(cfg_path)],
-            cwd=tmp_path, capture_output=True, text=True, timeout=240,
-            env={**os.environ, "PYTHONPATH": str(ROOT)})
+        px4.start()
+        yield Rig(px4, plan, relay)
     finally:
-        sitl.send_signal(signal.SIGTERM)
-        sitl.wait(timeout=30)
-    assert fly.returncode == 0, fly.stderr[-3000:]
-    (mdir,) = list((tmp_path / "missions").iterdir())
-    summary = json.loads((mdir / "summary.json").read_text())
-    assert summary["success"] and summary["captures_taken"] == 9
-    assert summary["tracking_rms_m_overall"] <= 1.0
-    pids = [int(p) for p in (run_dir / "pids").read_text().split()]
-    for pid in pids:
-        with pytest.raises(ProcessLookupError):
-            os.kill(pid, 0)
+        px4.stop()
+        relay.stop()
+    assert px4.alive_pids() == [], "PX4 still runs after sih_stop.sh"
+
+
+def _tol(**kw: Any) -> Any:
+    return tolerances(connect_timeout_s=30.0, health_timeout_s=60.0, takeoff_timeout_s=45.0,
+                      land_timeout_s=60.0, **kw)
+
+
+def _kinds(m: FleetMission) -> list[str]:
+    return [e.kind for e in m.events]
+
+
+async def _wait_disarmed(m: FleetMission, timeout_s: float = 60.0) -> bool:
+    return await wait_for(lambda: all(not v.armed and not v.in_air
+                                      for v in m.vehicles.values()), timeout_s, 0.2)
+
+
+def test_px4_nominal_mission_all_virtual_captures(rig: Rig) -> None:
+    m = FleetMission(rig.plan, rig.fleet, _tol(), safety())
+
+    async def main() -> Any:
+        try:
+            await m.connect()
+            await m.preflight()
+            return await m.run()
+        finally:
+            await m.close()
+
+    res = asyncio.run(main())
+    assert res.phase == "landed" and all(res.landed.values()), res
+    assert res.captures_taken == res.captures_planned == 6
+    kinds = _kinds(m)
+    assert "link_lost" not in kinds  # PX4's 1 Hz heartbeat is no link loss
+    confirmed = [e for e in m.events if e.kind == "takeoff_altitude"]
+    assert {e.vehicle_id for e in confirmed} == {"uav1", "uav2", "uav3"}, kinds
+    assert "takeoff_altitude_mismatch" not in kinds
+    report = next(e for e in m.events if e.kind == "preflight_ok").data["failsafe_params"]
+    assert report["uav1"]["set"]["COM_OBL_RC_ACT"] == [0, 5]  # PX4's default 0 -> Hold
+    assert res.tracking_rms_m and max(res.tracking_rms_m.values()) <= 1.0
+    assert res.min_separation_m > 15.0
+
+
+def test_px4_second_mission_pause_resume_abort_returns_and_lands(rig: Rig) -> None:
+    """PX4 stays in OFFBOARD, disarmed, after the first mission's landing: the preflight
+    switches it to Hold (it would refuse to arm). Then pause, resume, abort."""
+    m = FleetMission(rig.plan, rig.fleet, _tol(pause_decel_s=1.0, resume_accel_s=1.0),
+                     safety())
+
+    async def main() -> Any:
+        try:
+            await m.connect()
+            await wait_for(lambda: all(v.flight_mode != "UNKNOWN"
+                                       for v in m.vehicles.values()), 5.0)
+            was_offboard = [v.id for v in m.vehicles.values() if v.flight_mode == "OFFBOARD"]
+            await m.preflight()
+            task = asyncio.create_task(m.run())
+            assert await wait_for(lambda: m.phase == "executing" or task.done(), 60.0)
+            await asyncio.sleep(2.0)
+            m.pause("test")
+            assert await wait_for(lambda: m.clock.stopped, 5.0)
+            tau = m.clock.state().tau_s
+            await asyncio.sleep(1.5)
+            assert m.clock.state().tau_s == pytest.approx(tau)
+            m.resume()
+            assert await wait_for(lambda: m.phase == "executing", 5.0)
+            await asyncio.sleep(1.5)
+            await m.abort()
+            res = await asyncio.wait_for(task, 120.0)
+            return was_offboard, res
+        finally:
+            await m.close()
+
+    was_offboard, res = asyncio.run(main())
+    assert was_offboard == ["uav1", "uav2", "uav3"]  # what PX4 does after an offboard landing
+    kinds = _kinds(m)
+    assert "preflight_ok" in kinds
+    assert res.phase == "aborted" and all(res.landed.values()), kinds
+    for k in ("paused", "resumed", "hold", "return", "landed"):
+        assert k in kinds, (k, kinds)
+    assert "link_lost" not in kinds
+
+
+def _wait_event(missions: Path, kind: str, timeout_s: float) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        for f in missions.glob("*/events.jsonl"):
+            for line in f.read_text().splitlines():
+                if json.loads(line).get("kind") == kind:
+                    return True
+        time.sleep(0.1)
+    return False
+
+
+def test_px4_ground_process_killed_px4_failsafe_holds(rig: Rig, tmp_path: Path) -> None:
+    """`reconfleet fly` SIGKILLed once the clock started: no setpoints, no Hold from us;
+    PX4's own offboard-loss failsafe (COM_OBL_RC_ACT = 5, set by the preflight) holds."""
+    plan_path = tmp_path / "p.plan.json"
+    write_plan(rig.plan, plan_path)
+    cfg = {"fleet": {"vehicles": [v.model_dump() for v in rig.fleet.vehicles]},
+           "flight": {"connect_timeout_s": 30.0, "health_timeout_s": 60.0},
+           "missions_dir": str(tmp_path / "missions")}
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(cfg))
+    proc = subprocess.Popen([sys.executable, "-m", "daemon.cli", "fly", str(plan_path), "-c",
+                             str(tmp_path / "c.yaml")], cwd=tmp_path, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONPATH": str(ROOT)})
+    try:
+        assert _wait_event(tmp_path / "missions", "clock_started", 90.0), proc.stderr
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+        t_kill = time.monotonic()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    vehicles = [Vehicle(vc, _tol()) for vc in rig.fleet.vehicles]
+
+    async def main() -> tuple[float, list[str], bool]:
+        try:
+            await asyncio.gather(*(v.connect() for v in vehicles))
+            held = await wait_for(lambda: all(v.flight_mode == "HOLD" and v.in_air
+                                              for v in vehicles), 10.0)
+            t_hold = time.monotonic() - t_kill
+            modes = [v.flight_mode for v in vehicles]
+            await asyncio.gather(*(v.land() for v in vehicles))
+            down = await wait_for(lambda: all(not v.armed for v in vehicles), 60.0, 0.2)
+            return (t_hold if held else float("nan")), modes, down
+        finally:
+            for v in vehicles:
+                await v.close()
+
+    t_hold, modes, down = asyncio.run(main())
+    assert modes == ["HOLD"] * 3 and t_hold < 10.0, modes
+    assert down
+
+
+def test_px4_link_loss_and_operator_mode_switch_pause_then_land(rig: Rig) -> None:
+    m = FleetMission(rig.plan, rig.fleet, _tol(pause_decel_s=1.0, resume_accel_s=1.0),
+                     safety())
+    seen: dict[str, Any] = {}
+
+    async def main() -> Any:
+        try:
+            await m.connect()
+            await m.preflight()
+            task = asyncio.create_task(m.run())
+            assert await wait_for(lambda: m.phase == "executing" or task.done(), 60.0)
+            await asyncio.sleep(1.0)
+            rig.relay.blocked = True
+            assert await wait_for(lambda: "link_lost" in _kinds(m), 5.0)
+            seen["paused"] = m.phase == "paused"
+            await asyncio.sleep(1.0)
+            rig.relay.blocked = False
+            assert await wait_for(lambda: "link_regained" in _kinds(m), 5.0)
+            m.resume()
+            assert await wait_for(lambda: m.phase == "executing", 5.0)
+            # an operator switches uav2 to Hold (PX4's own commander, as from a GCS)
+            k = INSTANCE_BASE + 1
+            client = rig.px4.run_dir / "px4-build" / "bin" / "px4-commander"
+            exe = client if client.exists() else rig.px4.build / "bin" / "px4-commander"
+            subprocess.run([str(exe), "--instance", str(k), "mode", "auto:loiter"],
+                           capture_output=True, timeout=10, check=False)
+            assert await wait_for(lambda: any(e.kind == "left_offboard" and
+                                              e.vehicle_id == "uav2" for e in m.events), 5.0)
+            await asyncio.sleep(1.0)
+            seen["uav2_mode"] = m.vehicles["uav2"].flight_mode
+            with pytest.raises(Exception, match="cannot resume"):
+                m.resume()
+            await m.land()
+            return await asyncio.wait_for(task, 90.0)
+        finally:
+            rig.relay.blocked = False
+            await m.close()
+
+    res = asyncio.run(main())
+    assert seen == {"paused": True, "uav2_mode": "HOLD"}
+    ev = next(e for e in m.events if e.kind == "link_lost")
+    assert ev.vehicle_id == "uav3"
+    assert [e.vehicle_id for e in m.events if e.kind == "link_lost"] == ["uav3"]
+    assert res.phase == "landed" and all(res.landed.values())

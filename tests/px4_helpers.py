@@ -1,0 +1,138 @@
+"""Real PX4 SITL (SIH) for tests and benches: start N instances with per-vehicle homes through
+the build's ``sih_start.sh`` (or ``deploy/px4-sitl-fleet.sh``'s conventions), wait until every
+instance is up, and stop exactly those pids.
+
+The build is ``PX4_BUILD_DIR`` (a ``px4_sitl_default`` build folder, or ``shared/px4-sih``). The
+private instance numbers and ports (``instance_base``, ``api_port_base``) keep a test off a
+developer's fleet on 14540+.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fleet.config import FleetConfig, VehicleConfig
+from fleet.sim.fleet import sim_specs_for
+from planner.planfile import Plan
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def px4_build_dir() -> Path | None:
+    d = os.environ.get("PX4_BUILD_DIR")
+    return Path(d).resolve() if d else None
+
+
+def usable_build(build: Path, scratch: Path) -> Path:
+    """``build``, or a shadow of it under ``scratch`` when its ``bin/px4-*`` module clients are
+    not executable links to ``px4`` (a copy that turned the symlinks into small text files,
+    as in shared/px4-sih: PX4's startup scripts then fail with "px4-param: Permission denied"
+    and "no autostart file found")."""
+    clients = sorted((build / "bin").glob("px4-*"))
+    broken = [c for c in clients if not c.name.endswith(".sh") and not os.access(c, os.X_OK)]
+    if not broken:
+        return build
+    shadow = scratch / "px4-build"
+    (shadow / "bin").mkdir(parents=True, exist_ok=True)
+    for src, name in [(build / "bin" / "px4", "px4"), (build / "etc", None)]:
+        dst = shadow / "bin" / "px4" if name else shadow / "etc"
+        if not dst.is_symlink():
+            dst.symlink_to(src)
+    for c in clients:
+        dst = shadow / "bin" / c.name
+        if dst.is_symlink():
+            continue
+        if c in broken:
+            dst.symlink_to("px4")
+        else:
+            dst.symlink_to(c)
+    return shadow
+
+
+def homes_for(plan: Plan) -> str:
+    """``HOMES`` for sih_start.sh: each vehicle's launch point in geodetic coordinates (the homes
+    ``reconfleet sim`` uses), so the preflight's home check passes."""
+    import numpy as np
+    launch = np.array([v.launch_enu for v in plan.vehicles])
+    specs = sim_specs_for(launch, plan.origin)
+    return ";".join(f"{s.home.lat:.9f},{s.home.lon:.9f},{s.home.alt:.3f}" for s in specs)
+
+
+@dataclass
+class Px4Fleet:
+    """N PX4 SIH instances started by ``sih_start.sh`` (stop() stops exactly their pids)."""
+
+    build: Path
+    run_dir: Path
+    n: int
+    instance_base: int
+    api_port_base: int
+    homes: str
+    params: str = ""
+    speed_factor: float | None = None
+    pids: list[int] = field(default_factory=list)
+
+    def _script(self, name: str) -> Path:
+        """sih_start.sh / sih_stop.sh: the build's own, else shared/px4-sih's beside the repo
+        (they take any SITL build through PX4_BUILD_DIR)."""
+        for d in (self.build, ROOT.parent / "shared" / "px4-sih", ROOT.parents[1] / "shared"
+                  / "px4-sih"):
+            if (d / name).exists():
+                return d / name
+        raise FileNotFoundError(f"no {name} in {self.build} or shared/px4-sih")
+
+    def start(self) -> Px4Fleet:
+        build = usable_build(self.build, self.run_dir)
+        env = {**os.environ, "RUN_DIR": str(self.run_dir), "PX4_BUILD_DIR": str(build),
+               "INSTANCE_BASE": str(self.instance_base),
+               "API_PORT_BASE": str(self.api_port_base), "HOMES": self.homes, "CLEAN": "1",
+               "PX4_PARAMS": self.params}
+        if self.speed_factor is not None:
+            env["PX4_SIM_SPEED_FACTOR"] = f"{self.speed_factor:g}"
+        subprocess.run(["bash", str(self._script("sih_start.sh")), str(self.n)], env=env,
+                       check=True, capture_output=True, text=True, timeout=30)
+        self.pids = [int(p) for p in (self.run_dir / "pids").read_text().split()]
+        return self
+
+    @staticmethod
+    def is_px4(pid: int) -> bool:
+        """``pid`` still runs PX4 (a zombie or a reused pid does not)."""
+        try:
+            return b"bin/px4" in Path(f"/proc/{pid}/cmdline").read_bytes()
+        except OSError:
+            return False
+
+    def running(self) -> bool:
+        return all(self.is_px4(p) for p in self.pids)
+
+    def alive_pids(self) -> list[int]:
+        return [p for p in self.pids if self.is_px4(p)]
+
+    def stop(self) -> None:
+        if not (self.run_dir / "pids").exists():
+            return
+        subprocess.run(["bash", str(self._script("sih_stop.sh"))],
+                       env={**os.environ, "RUN_DIR": str(self.run_dir)},
+                       capture_output=True, text=True, timeout=30)
+
+    def fleet(self, has_camera: bool = False) -> FleetConfig:
+        return FleetConfig(vehicles=[
+            VehicleConfig(id=f"uav{i + 1}", url=f"udpin://127.0.0.1:{self.api_port_base + i}",
+                          system_id=i + 1, has_camera=has_camera) for i in range(self.n)])
+
+    def log(self, i: int) -> str:
+        p = self.run_dir / f"instance_{self.instance_base + i}" / "out.log"
+        return p.read_text(errors="replace") if p.exists() else ""
+
+
+def wait_until(cond: object, timeout_s: float, step_s: float = 0.1) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if cond():  # type: ignore[operator]
+            return True
+        time.sleep(step_s)
+    return bool(cond())  # type: ignore[operator]

@@ -64,6 +64,7 @@ from planner.planfile import Capture, Plan, VehiclePlan
 from planner.trajectory import min_jerk_through
 
 ORIGIN = GeoOrigin()
+PX4_LEAD_S = 0.12
 LANE_M = 25.0
 
 
@@ -131,7 +132,9 @@ class DriftingGenerator(SetpointGenerator):
 async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
               stalls: int = 0) -> dict[str, Any]:
     """``conn``: the simulated fleet's pipe (drift injected in its physics); None: PX4."""
-    tol = FlightTolerances(setpoint_rate_hz=rate_hz, health_timeout_s=60.0)
+    # PX4: the setpoint lead of deploy/px4-sitl.yaml (PX4's own response lag)
+    tol = FlightTolerances(setpoint_rate_hz=rate_hz, health_timeout_s=60.0,
+                           setpoint_lead_s=0.0 if conn is not None else PX4_LEAD_S)
     safety = SafetyParams()
     m = FleetMission(plan, fleet, tol, safety)
     await m.connect()

@@ -311,7 +311,8 @@ class FlightTolerances(_Model):
         "them (PX4 SIH: 1.0), else 0")
     setpoint_lead_s: float = Field(
         0.0, ge=0, le=0.5, description="setpoints are the trajectory this far ahead in path "
-        "time (the autopilot's own response lag)")
+        "time: the autopilot's own response lag (PX4 SIH, with the feed-forward model: 0.13-0.15 "
+        "s measured; 0.12 in deploy/px4-sitl.yaml)")
     takeoff_alt_tolerance_m: float = Field(
         0.3, gt=0, description="PX4's announced takeoff altitude vs the one set")
     deadman_stall_s: float = Field(0.5, gt=0, description="event-loop stall before Hold")

@@ -124,8 +124,9 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Rig]:
 
 
 def _tol(**kw: Any) -> Any:
+    flight = yaml.safe_load((ROOT / "deploy" / "px4-sitl.yaml").read_text())["flight"]
     return tolerances(connect_timeout_s=30.0, health_timeout_s=60.0, takeoff_timeout_s=45.0,
-                      land_timeout_s=60.0, **kw)
+                      land_timeout_s=60.0, setpoint_lead_s=flight["setpoint_lead_s"], **kw)
 
 
 def _kinds(m: FleetMission) -> list[str]:
@@ -219,7 +220,8 @@ def test_px4_ground_process_killed_px4_failsafe_holds(rig: Rig, tmp_path: Path) 
     plan_path = tmp_path / "p.plan.json"
     write_plan(rig.plan, plan_path)
     cfg = {"fleet": {"vehicles": [v.model_dump() for v in rig.fleet.vehicles]},
-           "flight": {"connect_timeout_s": 30.0, "health_timeout_s": 60.0},
+           "flight": {"connect_timeout_s": 30.0, "health_timeout_s": 60.0,
+                      "setpoint_lead_s": 0.12},
            "missions_dir": str(tmp_path / "missions")}
     (tmp_path / "c.yaml").write_text(yaml.safe_dump(cfg))
     proc = subprocess.Popen([sys.executable, "-m", "daemon.cli", "fly", str(plan_path), "-c",

@@ -1,0 +1,197 @@
+"""What real PX4 taught the flight code, checked without PX4 (fast): link health from any
+message, the parameter-apply wait, PX4's takeoff-altitude announcement, failsafe parameters a
+build may lack, and the acceleration feed-forward model (drag, velocity-loop D term)."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from fleet.clock import ClockState
+from fleet.config import VehicleConfig
+from fleet.errors import CommandFailed
+from fleet.preflight import _failsafe_params
+from fleet.setpoints import SetpointGenerator
+from fleet.vehicle import Vehicle
+from planner.frames import VehicleFrame
+from planner.params import FlightTolerances, GeoOrigin
+from planner.trajectory import min_jerk_through
+
+
+class FakeTime:
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def _vehicle(now: FakeTime, **tol: Any) -> Vehicle:
+    vc = VehicleConfig(id="uav1", url="udpin://127.0.0.1:1", system_id=1)
+    return Vehicle(vc, FlightTolerances(**tol), time_fn=now)
+
+
+def test_link_is_alive_on_any_message_not_heartbeats_alone() -> None:
+    """PX4 sends its HEARTBEAT every ~1.01 s: a late one must not mean a lost link while
+    position keeps arriving (it paused real missions with false link_lost)."""
+    now = FakeTime()
+    v = _vehicle(now, link_timeout_s=1.5)
+    position_cb = v._make_cb("position_velocity_ned")
+    v._on_heartbeat(type("HB", (), {"system_id": 1, "component_id": 1})(), None)
+    for _ in range(60):  # 2 s of 30 Hz position, no heartbeat
+        now.t += 1 / 30
+        position_cb(object(), None)
+    assert now.t - v.last_heartbeat_s > 1.5
+    assert v.link_ok and v.link_age_s == pytest.approx(0.0)
+    now.t += 1.49
+    assert v.link_ok
+    now.t += 0.02  # nothing at all for 1.51 s
+    assert not v.link_ok
+
+
+def test_takeoff_waits_for_the_navigator_parameter_update() -> None:
+    now = FakeTime()
+    v = _vehicle(now, param_apply_s=1.2)
+    slept: list[float] = []
+
+    async def fake_sleep(s: float) -> None:
+        slept.append(s)
+
+    async def main() -> None:
+        orig = asyncio.sleep
+        asyncio.sleep = fake_sleep  # type: ignore[assignment]
+        try:
+            await v.wait_params_applied()  # no write yet: no wait
+            v.last_param_write_s = now.t - 0.3
+            await v.wait_params_applied()
+        finally:
+            asyncio.sleep = orig
+
+    asyncio.run(main())
+    assert slept == [pytest.approx(0.9)]
+
+
+def test_takeoff_altitude_announced_by_px4_is_parsed() -> None:
+    now = FakeTime()
+    v = _vehicle(now)
+    cb = v._make_cb("status_text")
+    cb(type("T", (), {"text": "Using default takeoff altitude: 2.5 m\t"})(), None)
+    t_cmd = now.t
+    now.t += 0.1
+    assert v.announced_takeoff_alt_m(t_cmd) == pytest.approx(2.5)
+    assert v.announced_takeoff_alt_m(t_cmd + 0.05) is None  # said before the command
+    cb(type("T", (), {"text": "Using takeoff altitude: 6.0 m"})(), None)  # the simulator
+    assert v.announced_takeoff_alt_m(t_cmd + 0.05) == pytest.approx(6.0)
+
+
+class ParamVehicle:
+    """A vehicle with a parameter store; names not in it are absent (PX4 stays silent)."""
+
+    def __init__(self, params: dict[str, int]) -> None:
+        self.id = "uav1"
+        self.params = dict(params)
+        self.failsafe_report: dict[str, Any] = {}
+
+    async def get_param(self, name: str, kind: str = "int") -> float:
+        if name not in self.params:
+            raise CommandFailed(f"reading {name} failed: TIMEOUT", self.id)
+        return float(self.params[name])
+
+    async def set_param(self, name: str, value: float, kind: str = "int") -> None:
+        self.params[name] = int(value)
+
+
+def test_failsafe_params_a_build_lacks_are_reported_not_required() -> None:
+    tol = FlightTolerances()
+    v = ParamVehicle({"COM_OBL_RC_ACT": 0, "COM_RCL_EXCEPT": 1})
+    reasons = asyncio.run(_failsafe_params(v, tol))  # type: ignore[arg-type]
+    assert reasons == []
+    assert v.params == {"COM_OBL_RC_ACT": 5, "COM_RCL_EXCEPT": 5}
+    assert v.failsafe_report == {"set": {"COM_OBL_RC_ACT": [0, 5], "COM_RCL_EXCEPT": [1, 5]},
+                                 "unchanged": {}, "absent": ["NAV_DLL_ACT"]}
+    # the offboard-loss action is required: a build without it cannot fly offboard safely
+    v = ParamVehicle({"COM_RCL_EXCEPT": 4, "NAV_DLL_ACT": 1})
+    reasons = asyncio.run(_failsafe_params(v, tol))  # type: ignore[arg-type]
+    assert len(reasons) == 1 and "COM_OBL_RC_ACT" in reasons[0]
+    assert v.failsafe_report["unchanged"] == {"COM_RCL_EXCEPT": 4, "NAV_DLL_ACT": 1}
+
+
+def test_acceleration_feed_forward_carries_drag_and_the_d_term() -> None:
+    origin = GeoOrigin(lat=47.397742, lon=8.545594, alt=489.4)
+    frame = VehicleFrame(origin, origin)
+    traj = min_jerk_through(np.array([[0.0, 0, 5], [10, 5, 5], [20, 0, 6]]), None)
+    plain = SetpointGenerator("uav1", traj, frame)
+    ff = SetpointGenerator("uav1", traj, frame, drag_per_s=1.0)
+    ff.acc_xy_gain = 1.2
+    st = ClockState(t_s=0.0, tau_s=traj.duration_s * 0.3, rate=1.0, rate_dot=0.0)
+    a, b = plain.at(st), ff.at(st)
+    assert np.allclose(a.pos_ned, b.pos_ned) and np.allclose(a.vel_ned, b.vel_ned)
+    assert np.allclose(a.acc_enu, b.acc_enu)  # the trajectory's own acceleration is kept
+    want_enu = np.array([1.2 * a.acc_enu[0], 1.2 * a.acc_enu[1], a.acc_enu[2]]) + a.vel_enu
+    assert np.allclose(b.acc_ned, frame.vector_enu_to_ned(want_enu))
+    assert float(np.linalg.norm(a.vel_enu)) > 1.0 and not math.isclose(
+        float(np.linalg.norm(b.acc_ned - a.acc_ned)), 0.0)
+    # at rest (hover) the feed-forward adds nothing
+    h = ff.hold_at([1.0, 2.0, 5.0], 0.0)
+    assert np.allclose(h.acc_ned, 0.0)
+
+
+def _bindable(port: int) -> bool:
+    import socket
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind(("127.0.0.1", port))
+        return True
+    except OSError:
+        return False
+    finally:
+        s.close()
+
+
+def test_daemon_releases_the_vehicle_ports_after_a_failed_grounded_mission() -> None:
+    """The daemon kept udp 14540-14542 bound after a failed mission (real PX4): no other
+    ground tool could reach the vehicles. Real MAVSDK connections to the simulated fleet."""
+    import sys
+    from pathlib import Path
+
+    from daemon.mission_ops import MissionOps
+    from fleet.flight import FleetMission
+    sys.path.insert(0, str(Path(__file__).parent))
+    from fly_helpers import fleet_for, safety, sim_for, synthetic_plan, tolerances
+
+    plan = synthetic_plan(2)
+    events: list[str] = []
+
+    class Ops:
+        """Just what MissionOps' release path uses of the daemon."""
+
+        iface = None
+        _close_mission = MissionOps._close_mission
+        _release_if_grounded = MissionOps._release_if_grounded
+
+        def __init__(self) -> None:
+            self._alive: set[str] = set()
+            self.mission: Any = None
+
+        def _event(self, kind: str, message: str, **_kw: Any) -> None:
+            events.append(message)
+
+    with sim_for(plan, 15430):
+        m = FleetMission(plan, fleet_for(2, 15430), tolerances(), safety())
+        ops = Ops()
+
+        async def main() -> tuple[bool, bool]:
+            await m.connect()
+            bound = not _bindable(15430) and not _bindable(15431)
+            ops.mission = m
+            await ops._release_if_grounded(m)
+            return bound, ops.mission is None
+
+        bound, released = asyncio.run(main())
+    assert bound and released
+    assert _bindable(15430) and _bindable(15431)
+    assert any("released" in e for e in events)

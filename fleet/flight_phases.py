@@ -13,7 +13,9 @@ import numpy as np
 from fleet.captures import CameraControl
 from fleet.clock import Clock
 from fleet.errors import CommandFailed, ConnectionFailed, FleetError
+from fleet.feedforward import read_feed_forward
 from fleet.mavsdk_runtime import ensure_thread_pool
+from fleet.px4_rules import announced_takeoff_alt_m, leave_offboard_on_ground
 from fleet.setpoints import LegPath, SetpointGenerator, leg_duration_s
 from planner.frames import geodetic_to_enu
 from planner.params import VehicleLimits
@@ -106,7 +108,7 @@ async def takeoff_all(m: FleetMission) -> None:
         home_z[vid] = float(home_enu[2])
         m.hover_enu[vid] = start
     vs = [m.vehicles[vid] for vid in targets]
-    switched = await asyncio.gather(*(v.leave_offboard_on_ground() for v in vs))
+    switched = await asyncio.gather(*(leave_offboard_on_ground(v) for v in vs))
     if any(switched):
         m.emit("left_offboard_on_ground", "switched to Hold on the ground (PX4 stays in "
                "OFFBOARD after an offboard landing and will not arm): "
@@ -133,7 +135,7 @@ async def takeoff_all(m: FleetMission) -> None:
         done = True
         for vid in targets:
             v = m.vehicles[vid]
-            said = v.announced_takeoff_alt_m(t_cmd[vid]) if vid not in checked else None
+            said = announced_takeoff_alt_m(v, t_cmd[vid]) if vid not in checked else None
             if said is not None:
                 checked.add(vid)
                 if abs(said - targets[vid]) > m.tol.takeoff_alt_tolerance_m:
@@ -152,36 +154,7 @@ async def takeoff_all(m: FleetMission) -> None:
         return done
 
     await asyncio.gather(_wait(m, up, m.tol.takeoff_timeout_s, "takeoff altitude"),
-                         read_drag(m))
-
-
-async def read_drag(m: FleetMission) -> None:
-    """Set every generator's acceleration feed-forward model (see fleet.setpoints): linear drag
-    (the configured ``drag_ff_per_s``, else the autopilot's SIH ``SIH_KDV / SIH_MASS``, else 0)
-    and the horizontal gain ``1 + MPC_XY_VEL_D_ACC`` (PX4's velocity loop subtracts
-    ``D * dv/dt``, i.e. ``D * a`` while tracking; 1 when the autopilot has no such parameter)."""
-    vids = list(m.generators)
-
-    async def one(vid: str) -> tuple[float, float]:
-        v = m.vehicles[vid]
-        if m.tol.drag_ff_per_s is not None:
-            drag_got: float | None = m.tol.drag_ff_per_s
-            d_got = await v.velocity_d_gain()
-        else:
-            drag_got, d_got = await asyncio.gather(v.sih_drag_per_s(), v.velocity_d_gain())
-        return drag_got or 0.0, 1.0 + (d_got or 0.0)
-
-    got = await asyncio.gather(*(one(vid) for vid in vids))
-    for vid, (drag, gain) in zip(vids, got, strict=True):
-        m.generators[vid].drag_per_s = drag
-        m.generators[vid].acc_xy_gain = gain
-        m.generators[vid].lead_s = m.tol.setpoint_lead_s
-    if any(d or g != 1.0 for d, g in got):
-        m.emit("feed_forward", "acceleration feed-forward: " + ", ".join(
-            f"{vid} drag {d:.2f}/s, xy gain {g:.2f}" for vid, (d, g) in zip(vids, got,
-                                                                          strict=True)),
-            drag_per_s={vid: d for vid, (d, _) in zip(vids, got, strict=True)},
-            acc_xy_gain={vid: g for vid, (_, g) in zip(vids, got, strict=True)})
+                         read_feed_forward(m))
 
 
 async def enter_offboard(m: FleetMission, vids: list[str] | None = None) -> None:

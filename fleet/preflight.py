@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from fleet.errors import FleetError, PreflightFailed
+from fleet.px4_rules import leave_offboard_on_ground
 from fleet.vehicle import Vehicle
 from planner.frames import geodetic_to_enu
 from planner.params import FlightTolerances, GeoOrigin
@@ -114,7 +115,7 @@ async def _leave_offboard(v: Vehicle, tol: FlightTolerances) -> list[str]:
     """PX4 stays in OFFBOARD on the ground after an offboard landing and reports not armable
     until the mode changes: switch to Hold and wait for the health to follow."""
     try:
-        if not await v.leave_offboard_on_ground():
+        if not await leave_offboard_on_ground(v):
             return []
     except FleetError as err:
         return [f"in OFFBOARD on the ground and Hold failed: {err.reason}"]

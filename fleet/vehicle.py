@@ -32,7 +32,6 @@ import asyncio
 import contextlib
 import logging
 import math
-import re
 import time
 from collections import deque
 from collections.abc import Callable
@@ -61,8 +60,6 @@ STREAMS = ("position", "position_velocity_ned", "heading", "battery", "flight_mo
 DISCRETE = frozenset({"flight_mode", "armed", "landed_state", "status_text", "in_air"})
 Listener = Callable[[str, str, Any], None]  # (vehicle_id, stream, value), on the event loop
 STATUS_TEXT_KEEP = 64
-# PX4: "Using default takeoff altitude: 5.0 m"; the simulated fleet: "Using takeoff altitude: ..."
-TAKEOFF_ALT_TEXT = re.compile(r"takeoff altitude: (-?[0-9]+(?:\.[0-9]+)?) m")
 
 
 class Vehicle:
@@ -223,15 +220,6 @@ class Vehicle:
         """Status texts received at or after ``t_s`` (this vehicle's clock), oldest first."""
         return [txt for t, txt in list(self._texts) if t >= t_s]
 
-    def announced_takeoff_alt_m(self, since_s: float) -> float | None:
-        """The takeoff altitude PX4 announced after ``since_s`` ("Using ... takeoff altitude:
-        X m"), or None when it said nothing (yet)."""
-        for txt in self.status_texts_since(since_s):
-            match = TAKEOFF_ALT_TEXT.search(txt)
-            if match:
-                return float(match.group(1))
-        return None
-
     @property
     def flight_mode(self) -> str:
         m = self.latest("flight_mode")
@@ -361,24 +349,6 @@ class Vehicle:
         if left > 0:
             await asyncio.sleep(left)
 
-    async def leave_offboard_on_ground(self) -> bool:
-        """PX4 stays in OFFBOARD after an offboard flight and landing, disarmed, and refuses
-        to arm (no setpoints) until its mode changes: command Hold and wait until the mode
-        left OFFBOARD. Returns True when it had to (a no-op in the air or in any other mode)."""
-        if self.armed or self.in_air or self.flight_mode != "OFFBOARD":
-            return False
-        await self.hold()
-        deadline = self._now() + self.tol.offboard_confirm_timeout_s
-        while self.flight_mode == "OFFBOARD":
-            if self._now() > deadline:
-                raise CommandFailed("still in OFFBOARD on the ground "
-                                    f"{self.tol.offboard_confirm_timeout_s:.0f} s after Hold",
-                                    self.id)
-            await asyncio.sleep(0.05)
-        log.info("%s: was in OFFBOARD on the ground (after an offboard landing): now %s",
-                 self.id, self.flight_mode)
-        return True
-
     async def takeoff(self) -> None:
         await self._call("takeoff", self._need(self.action).takeoff)
 
@@ -390,27 +360,6 @@ class Vehicle:
 
     async def return_to_launch(self) -> None:
         await self._call("return to launch", self._need(self.action).return_to_launch)
-
-    async def sih_drag_per_s(self) -> float | None:
-        """PX4 SIH's linear drag per unit mass, ``SIH_KDV / SIH_MASS`` (1/s), or None when the
-        autopilot has no such parameters (not SIH: PX4 does not answer an unknown name, so this
-        takes MAVSDK's parameter timeout, ~3 s; call it while waiting for something else)."""
-        try:
-            kdv = await self.get_param("SIH_KDV", "float")
-            mass = await self.get_param("SIH_MASS", "float")
-        except FleetError:
-            return None
-        if not (math.isfinite(kdv) and math.isfinite(mass)) or mass <= 0 or kdv < 0:
-            return None
-        return kdv / mass
-
-    async def velocity_d_gain(self) -> float | None:
-        """PX4's horizontal velocity-loop D gain ``MPC_XY_VEL_D_ACC`` (None if absent)."""
-        try:
-            d = await self.get_param("MPC_XY_VEL_D_ACC", "float")
-        except FleetError:
-            return None
-        return d if math.isfinite(d) and 0.0 <= d < 2.0 else None
 
     async def get_param(self, name: str, kind: str = "int") -> float:
         p = self._need(self.param)

@@ -15,6 +15,7 @@ from fleet.clock import ClockState
 from fleet.config import VehicleConfig
 from fleet.errors import CommandFailed
 from fleet.preflight import _failsafe_params
+from fleet.px4_rules import announced_takeoff_alt_m
 from fleet.setpoints import SetpointGenerator
 from fleet.vehicle import Vehicle
 from planner.frames import VehicleFrame
@@ -82,10 +83,10 @@ def test_takeoff_altitude_announced_by_px4_is_parsed() -> None:
     cb(type("T", (), {"text": "Using default takeoff altitude: 2.5 m\t"})(), None)
     t_cmd = now.t
     now.t += 0.1
-    assert v.announced_takeoff_alt_m(t_cmd) == pytest.approx(2.5)
-    assert v.announced_takeoff_alt_m(t_cmd + 0.05) is None  # said before the command
+    assert announced_takeoff_alt_m(v, t_cmd) == pytest.approx(2.5)
+    assert announced_takeoff_alt_m(v, t_cmd + 0.05) is None  # said before the command
     cb(type("T", (), {"text": "Using takeoff altitude: 6.0 m"})(), None)  # the simulator
-    assert v.announced_takeoff_alt_m(t_cmd + 0.05) == pytest.approx(6.0)
+    assert announced_takeoff_alt_m(v, t_cmd + 0.05) == pytest.approx(6.0)
 
 
 class ParamVehicle:

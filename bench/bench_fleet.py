@@ -64,7 +64,7 @@ from planner.planfile import Capture, Plan, VehiclePlan
 from planner.trajectory import min_jerk_through
 
 ORIGIN = GeoOrigin()
-PX4_LEAD_S = 0.12
+PX4_LEAD_S = 0.06
 LANE_M = 25.0
 
 

@@ -16,5 +16,5 @@ flight:
   land_timeout_s: 120.0      # SIH: 22-26 s from 10-16 m to disarmed
   battery_min_pct: 30.0      # SIH drains to 50 % in ~30 s armed, then holds at 50 %
   datalink_loss_action: 1
-  setpoint_lead_s: 0.12      # PX4's response lag after the drag/D feed-forward (measured)
+  setpoint_lead_s: 0.06      # PX4 SIH lag after the drag/D feed-forward: 0.14 s at 2.5 m/s, ~0 at 4 m/s
 missions_dir: missions

@@ -4,7 +4,7 @@ Checks per vehicle:
 - connected (a MAVLink message within ``link_timeout_s``);
 - not left in OFFBOARD on the ground (PX4 keeps OFFBOARD after an offboard landing and is then
   not armable): switched to Hold first;
-- armable (MAVSDK health ``is_armable``);
+- armable (MAVSDK health ``is_armable``, waited for up to ``armable_timeout_s``);
 - GPS and home: global position OK, home position OK and known;
 - battery at least ``battery_min_pct``;
 - home within ``home_tolerance_m`` of the plan's launch point, compared in the plan ENU frame
@@ -129,6 +129,17 @@ async def _leave_offboard(v: Vehicle, tol: FlightTolerances) -> list[str]:
         await asyncio.sleep(0.1)
 
 
+async def _wait_armable(v: Vehicle, tol: FlightTolerances) -> None:
+    """PX4 reports healthy position and home a few seconds before it is armable (SIH: armable
+    ~10 s after boot, later under load): wait up to ``armable_timeout_s`` for it."""
+    deadline = v._now() + tol.armable_timeout_s
+    while v._now() < deadline:
+        h = v.latest("health")
+        if h is not None and h.is_armable:
+            return
+        await asyncio.sleep(0.1)
+
+
 async def check_vehicle(v: Vehicle, launch_enu: np.ndarray, plan_origin: GeoOrigin,
                         tol: FlightTolerances) -> list[str]:
     """All failing reasons for one vehicle (empty when it may fly)."""
@@ -136,6 +147,7 @@ async def check_vehicle(v: Vehicle, launch_enu: np.ndarray, plan_origin: GeoOrig
         return [f"not connected (no MAVLink message for {v.link_age_s:.1f} s, timeout "
                 f"{tol.link_timeout_s:.1f} s)"]
     reasons = await _leave_offboard(v, tol)
+    await _wait_armable(v, tol)
     h = v.latest("health")
     if h is None:
         reasons.append("no health telemetry")

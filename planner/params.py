@@ -302,6 +302,9 @@ class FlightTolerances(_Model):
         1.5, gt=0, description="no MAVLink message of any kind (telemetry or HEARTBEAT) for this "
         "long: link lost. PX4 streams position at 30-50 Hz and HEARTBEAT at 1 Hz (~1.01 s "
         "apart), so 1.5 s is dozens of missed messages, never one late heartbeat")
+    armable_timeout_s: float = Field(
+        15.0, ge=0, description="the preflight waits this long for a vehicle to be armable "
+        "(PX4 SIH: armable ~10 s after boot, a few seconds after its position is healthy)")
     param_apply_s: float = Field(
         1.2, ge=0, description="wait after the last parameter write before a command that uses "
         "it: PX4's navigator reads parameter updates at most once a second")
@@ -311,8 +314,8 @@ class FlightTolerances(_Model):
         "them (PX4 SIH: 1.0), else 0")
     setpoint_lead_s: float = Field(
         0.0, ge=0, le=0.5, description="setpoints are the trajectory this far ahead in path "
-        "time: the autopilot's own response lag (PX4 SIH, with the feed-forward model: 0.13-0.15 "
-        "s measured; 0.12 in deploy/px4-sitl.yaml)")
+        "time: the autopilot's own response lag (PX4 SIH, with the feed-forward model: 0.14 s at "
+        "2.5 m/s, ~0 at 4 m/s; 0.06 in deploy/px4-sitl.yaml)")
     takeoff_alt_tolerance_m: float = Field(
         0.3, gt=0, description="PX4's announced takeoff altitude vs the one set")
     deadman_stall_s: float = Field(0.5, gt=0, description="event-loop stall before Hold")

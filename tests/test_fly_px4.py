@@ -124,9 +124,21 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Rig]:
 
 
 def _tol(**kw: Any) -> Any:
+    """deploy/px4-sitl.yaml's lead; the dead-man at 1 s (COM_OF_LOSS_T): on this shared 2-core
+    machine (load ~15) event-loop stalls of 0.6-0.8 s were seen, and a dead-man Hold is not
+    what these scenarios test (tests/test_fly_faults.py does)."""
     flight = yaml.safe_load((ROOT / "deploy" / "px4-sitl.yaml").read_text())["flight"]
     return tolerances(connect_timeout_s=30.0, health_timeout_s=60.0, takeoff_timeout_s=45.0,
-                      land_timeout_s=60.0, setpoint_lead_s=flight["setpoint_lead_s"], **kw)
+                      land_timeout_s=60.0, setpoint_lead_s=flight["setpoint_lead_s"],
+                      deadman_stall_s=1.0, **kw)
+
+
+async def _ground(vehicles: list[Vehicle]) -> None:
+    """After a failed scenario: land whatever is still in the air, so that the next scenario
+    starts from the ground (PX4 keeps running for the module)."""
+    air = [v for v in vehicles if v.in_air and v.link_ok]
+    await asyncio.gather(*(v.land() for v in air), return_exceptions=True)
+    await wait_for(lambda: all(not v.armed for v in vehicles if v.link_ok), 60.0, 0.2)
 
 
 def _kinds(m: FleetMission) -> list[str]:
@@ -147,6 +159,7 @@ def test_px4_nominal_mission_all_virtual_captures(rig: Rig) -> None:
             await m.preflight()
             return await m.run()
         finally:
+            await _ground(list(m.vehicles.values()))
             await m.close()
 
     res = asyncio.run(main())
@@ -191,6 +204,7 @@ def test_px4_second_mission_pause_resume_abort_returns_and_lands(rig: Rig) -> No
             res = await asyncio.wait_for(task, 120.0)
             return was_offboard, res
         finally:
+            await _ground(list(m.vehicles.values()))
             await m.close()
 
     was_offboard, res = asyncio.run(main())
@@ -221,7 +235,7 @@ def test_px4_ground_process_killed_px4_failsafe_holds(rig: Rig, tmp_path: Path) 
     write_plan(rig.plan, plan_path)
     cfg = {"fleet": {"vehicles": [v.model_dump() for v in rig.fleet.vehicles]},
            "flight": {"connect_timeout_s": 30.0, "health_timeout_s": 60.0,
-                      "setpoint_lead_s": 0.12},
+                      "setpoint_lead_s": 0.06},
            "missions_dir": str(tmp_path / "missions")}
     (tmp_path / "c.yaml").write_text(yaml.safe_dump(cfg))
     proc = subprocess.Popen([sys.executable, "-m", "daemon.cli", "fly", str(plan_path), "-c",
@@ -258,6 +272,11 @@ def test_px4_ground_process_killed_px4_failsafe_holds(rig: Rig, tmp_path: Path) 
 
 
 def test_px4_link_loss_and_operator_mode_switch_pause_then_land(rig: Rig) -> None:
+    """uav3's link is cut both ways for ~2.5 s: the fleet pauses (link_lost), resumes after the
+    link is back. PX4's own offboard-loss failsafe would act after COM_OF_LOSS_T (1 s) and,
+    racing our 1 Hz view of its mode, return to OFFBOARD by itself when setpoints come back;
+    COM_OF_LOSS_T is raised to 5 s here so that this test sees our link watch alone (the kill
+    test above covers PX4's failsafe)."""
     m = FleetMission(rig.plan, rig.fleet, _tol(pause_decel_s=1.0, resume_accel_s=1.0),
                      safety())
     seen: dict[str, Any] = {}
@@ -265,6 +284,8 @@ def test_px4_link_loss_and_operator_mode_switch_pause_then_land(rig: Rig) -> Non
     async def main() -> Any:
         try:
             await m.connect()
+            await asyncio.gather(*(v.set_param("COM_OF_LOSS_T", 5.0, "float")
+                                   for v in m.vehicles.values()))
             await m.preflight()
             task = asyncio.create_task(m.run())
             assert await wait_for(lambda: m.phase == "executing" or task.done(), 60.0)
@@ -293,6 +314,7 @@ def test_px4_link_loss_and_operator_mode_switch_pause_then_land(rig: Rig) -> Non
             return await asyncio.wait_for(task, 90.0)
         finally:
             rig.relay.blocked = False
+            await _ground(list(m.vehicles.values()))
             await m.close()
 
     res = asyncio.run(main())

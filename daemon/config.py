@@ -66,8 +66,10 @@ class SecurityConfig(BaseModel):
     """Authentication and access control of the daemon's zenoh session.
 
     ``users_file`` holds ``user:password`` lines (zenoh's usrpwd dictionary); ``operators`` may
-    query ``cmd/**``, ``viewers`` may only subscribe, query ``status`` and ``plan`` and watch
-    liveliness. Everything else is denied (zenoh denials are silent: the client gets no reply).
+    query ``cmd/**``; both they and ``viewers`` may subscribe, query ``status`` and ``plan`` and
+    watch liveliness, and nothing else: no put, delete, liveliness token, queryable or reply on
+    the fleet's keys (only the daemon speaks for the fleet). Everything else is denied (zenoh
+    denials are silent: the client gets no reply). Rules: ``daemon.security.acl_rules``.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -145,6 +147,9 @@ class DaemonConfig(BaseModel):
     n_uavs: int | None = Field(None, ge=1, le=9, description="None: one per fleet vehicle")
     plan_timeout_s: float = Field(900.0, gt=0, description="a planning run longer than this fails")
     vehicle_liveliness: bool = Field(True, description="a liveliness token per connected vehicle")
+    recover_on_start: bool = Field(
+        True, description="at start-up, reconnect to the vehicles of an unfinished mission that "
+        "was flying (state RECOVERING: return / land / abort accepted); off: only list it")
     planning_worker: str = Field(
         "daemon.planning:plan_in_worker", pattern=r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$",
         description="module:function run in the planning process (advanced; tests use a quick "

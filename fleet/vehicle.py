@@ -20,6 +20,9 @@ Design (see /work/shared/reference/px4-mavsdk.md):
   waits ``param_apply_s`` past it. The read-back reads PX4's store, not the navigator's copy.
 - Status texts are kept (last ``STATUS_TEXT_KEEP``) with their arrival time, so a command can
   be verified from what PX4 says (``status_texts_since``).
+- The heartbeat's ``system_status`` is kept: PX4 reports MAV_STATE_CRITICAL (5) while a failsafe
+  is active (it stays set in a failsafe Hold until the next mode change), so ``failsafe_active``
+  tells a failsafe's Hold from an RC pilot's mode switch (which clears it).
 - Blocking MAVSDK calls (commands, parameters) run in the loop's default executor (sized by
   ``fleet.mavsdk_runtime.ensure_thread_pool``); offboard setpoints are sent directly (the call
   only queues a message). Instances are created and released through ``fleet.mavsdk_runtime``.
@@ -30,6 +33,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import logging
 import math
 import time
@@ -54,6 +58,7 @@ from planner.params import FlightTolerances, GeoOrigin
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
+MAV_STATE_CRITICAL = 5  # HEARTBEAT.system_status while a PX4 failsafe is active (6: emergency)
 
 STREAMS = ("position", "position_velocity_ned", "heading", "battery", "flight_mode",
            "health", "armed", "in_air", "landed_state", "status_text", "home")
@@ -82,6 +87,7 @@ class Vehicle:
         self.last_param_write_s = -math.inf
         self._texts: deque[tuple[float, str]] = deque(maxlen=STATUS_TEXT_KEEP)
         self.failsafe_report: dict[str, Any] = {}
+        self.system_status: int | None = None  # HEARTBEAT.system_status (MAV_STATE), if seen
         self.origin: GeoOrigin | None = None
         self.frame: VehicleFrame | None = None
         self.telemetry: Telemetry | None = None
@@ -149,6 +155,16 @@ class Vehicle:
     def _on_heartbeat(self, msg: Any, _ud: Any) -> None:
         if msg.system_id == self.config.system_id and msg.component_id == 1:
             self.last_heartbeat_s = self.last_message_s = self._now()
+            with contextlib.suppress(AttributeError, KeyError, TypeError, ValueError):
+                self.system_status = int(json.loads(msg.fields_json)["system_status"])
+
+    @property
+    def failsafe_active(self) -> bool | None:
+        """True while the autopilot reports an active failsafe (MAV_STATE_CRITICAL or worse in
+        its heartbeat), None when no heartbeat status was seen."""
+        if self.system_status is None:
+            return None
+        return self.system_status >= MAV_STATE_CRITICAL
 
     def _subscribe_all(self) -> None:
         tel = self.telemetry

@@ -59,7 +59,7 @@ def pairwise_separation(pos_enu: FloatArray, vel_enu: FloatArray, horizon_s: flo
     vv = np.einsum("ijk,ijk->ij", dv, dv)
     pv = np.einsum("ijk,ijk->ij", dp, dv)
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(vv > 1e-12, -pv / vv, 0.0)
+        t = np.where(vv > 0.0, -pv / vv, 0.0)
     t = np.clip(t, 0.0, horizon_s)
     d_pred = np.linalg.norm(dp + dv * t[..., None], axis=-1)
     n = len(p)

@@ -14,7 +14,9 @@ import numpy as np
 from fleet.captures import CameraControl
 from fleet.clock import Clock
 from fleet.errors import CommandFailed, ConnectionFailed, FleetError
+from fleet.feedforward import read_feed_forward
 from fleet.mavsdk_runtime import ensure_thread_pool
+from fleet.px4_rules import announced_takeoff_alt_m, leave_offboard_on_ground
 from fleet.setpoints import LegPath, SetpointGenerator, leg_duration_s
 from planner.frames import geodetic_to_enu
 from planner.params import VehicleLimits
@@ -60,8 +62,19 @@ def _fault(m: FleetMission, point: str) -> None:
 
 
 async def takeoff_all(m: FleetMission) -> None:
+    """Arm and take off every vehicle to its start altitude (PX4 takeoff, then offboard).
+
+    Real-PX4 rules (measured on PX4 SIH v1.16): a vehicle left in OFFBOARD on the ground by the
+    last offboard landing is switched to Hold first (PX4 refuses to arm it); the takeoff command
+    waits ``param_apply_s`` after the last parameter write (PX4's navigator reads parameter
+    updates at most once a second, else it climbs to the previous ``MIS_TAKEOFF_ALT``); the
+    altitude PX4 announces ("Using ... takeoff altitude: X m") is checked against the one set,
+    and when it differs the climb is awaited to PX4's altitude (offboard then brings the vehicle
+    to its start point) with a ``takeoff_altitude_mismatch`` warning.
+    """
     m.set_phase("takeoff")
     targets: dict[str, float] = {}
+    home_z: dict[str, float] = {}
     for vid, v in m.vehicles.items():
         home = v.home_lla()
         if home is None:
@@ -72,11 +85,18 @@ async def takeoff_all(m: FleetMission) -> None:
         if rel < 1.0:
             raise FleetError(f"start point only {rel:.1f} m above home", vid)
         targets[vid] = rel
+        home_z[vid] = float(home_enu[2])
         m.hover_enu[vid] = start
+    vs = [m.vehicles[vid] for vid in targets]
+    switched = await asyncio.gather(*(leave_offboard_on_ground(v) for v in vs))
+    if any(switched):
+        m.emit("left_offboard_on_ground", "switched to Hold on the ground (PX4 stays in "
+               "OFFBOARD after an offboard landing and will not arm): "
+               + ", ".join(v.id for v, s in zip(vs, switched, strict=True) if s))
     await asyncio.gather(*(m.vehicles[vid].set_takeoff_altitude(h) for vid, h in targets.items()))
+    await asyncio.gather(*(v.wait_params_applied() for v in vs))
     m.armed_once = True  # from here on every failure ends in safe_end
-    res = await asyncio.gather(*(m.vehicles[vid].arm() for vid in targets),
-                               return_exceptions=True)
+    res = await asyncio.gather(*(v.arm() for v in vs), return_exceptions=True)
     bad = [r for r in res if isinstance(r, BaseException)]
     if bad:
         await asyncio.gather(*(v.disarm() for v in m.vehicles.values() if v.armed),
@@ -84,23 +104,40 @@ async def takeoff_all(m: FleetMission) -> None:
         raise bad[0]
     m.emit("armed", "every vehicle armed")
     _fault(m, "arm")
-    res = await asyncio.gather(*(m.vehicles[vid].takeoff() for vid in targets),
-                               return_exceptions=True)
+    t_cmd = {v.id: v._now() for v in vs}
+    res = await asyncio.gather(*(v.takeoff() for v in vs), return_exceptions=True)
     bad = [r for r in res if isinstance(r, BaseException)]
     if bad:
         raise bad[0]
     m.emit("takeoff", "taking off", altitudes_m=targets)
+    climb_to = dict(targets)
+    checked: set[str] = set()
 
     def up() -> bool:
         _fault(m, "takeoff")
+        done = True
         for vid in targets:
-            pv = m.vehicles[vid].pos_vel_enu()
-            if pv is None or abs(float(pv[0][2] - m.hover_enu[vid][2])) > 1.0 or \
-                    not m.vehicles[vid].in_air:
-                return False
-        return True
+            v = m.vehicles[vid]
+            said = announced_takeoff_alt_m(v, t_cmd[vid]) if vid not in checked else None
+            if said is not None:
+                checked.add(vid)
+                if abs(said - targets[vid]) > m.tol.takeoff_alt_tolerance_m:
+                    climb_to[vid] = said
+                    m.emit("takeoff_altitude_mismatch", f"the autopilot takes off to "
+                           f"{said:.1f} m, not {targets[vid]:.1f} m; offboard will bring it to "
+                           "its start point", vid, logging.WARNING, announced_m=said,
+                           set_m=targets[vid])
+                else:
+                    m.emit("takeoff_altitude", f"takeoff altitude {said:.1f} m confirmed by "
+                           "the autopilot", vid, announced_m=said)
+            pv = v.pos_vel_enu()
+            if pv is None or abs(float(pv[0][2]) - home_z[vid] - climb_to[vid]) > 1.0 or \
+                    not v.in_air:
+                done = False
+        return done
 
-    await wait_until(m, up, m.tol.takeoff_timeout_s, "takeoff altitude")
+    await asyncio.gather(wait_until(m, up, m.tol.takeoff_timeout_s, "takeoff altitude"),
+                         read_feed_forward(m))
 
 
 async def enter_offboard(m: FleetMission, vids: list[str] | None = None) -> None:
@@ -232,7 +269,9 @@ def build_return_legs(m: FleetMission, vids: list[str]) -> None:
         m.return_paths[vid] = path
         frame = m.vehicles[vid].frame
         assert frame is not None
-        m.return_gens[vid] = SetpointGenerator(vid, path, frame)
+        g = m.generators[vid]
+        m.return_gens[vid] = SetpointGenerator(vid, path, frame, g.drag_per_s)
+        m.return_gens[vid].acc_xy_gain = g.acc_xy_gain
     m.return_clock = Clock(m.clock.time_source, m.tol.pause_decel_s, m.tol.resume_accel_s)
 
 

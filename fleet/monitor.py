@@ -59,7 +59,7 @@ def pairwise_separation(pos_enu: FloatArray, vel_enu: FloatArray, horizon_s: flo
     vv = np.einsum("ijk,ijk->ij", dv, dv)
     pv = np.einsum("ijk,ijk->ij", dp, dv)
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(vv > 1e-12, -pv / vv, 0.0)
+        t = np.where(vv > 0.0, -pv / vv, 0.0)
     t = np.clip(t, 0.0, horizon_s)
     d_pred = np.linalg.norm(dp + dv * t[..., None], axis=-1)
     n = len(p)
@@ -200,8 +200,8 @@ class SafetyMonitor:
         for vid, s in samples.items():
             v = (vid,)
             self._edge(("link_lost", v), not s.link_ok,
-                       MonitorEvent("link_lost", "pause", f"{vid}: no heartbeat for "
-                                    f"{self.tol.heartbeat_timeout_s:.1f} s", v, tau),
+                       MonitorEvent("link_lost", "pause", f"{vid}: no MAVLink message for "
+                                    f"{self.tol.link_timeout_s:.1f} s", v, tau),
                        MonitorEvent("link_regained", "info", f"{vid}: link regained", v, tau),
                        out)
             self._edge(("gps_lost", v), s.link_ok and not s.gps_ok,

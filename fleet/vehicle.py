@@ -61,6 +61,7 @@ class Vehicle:
         self.id = config.id
         self.tol = tol
         self._now = time_fn
+        self._param_written_s = -math.inf  # last parameter write (the takeoff waits for it)
         self._mavsdk: Mavsdk | None = None
         self._system: System | None = None
         self._latest: dict[str, tuple[Any, float]] = {}
@@ -304,6 +305,7 @@ class Vehicle:
         """Set and read back (PX4 takes about a second to apply it)."""
         act = self._need(self.action)
         await self._call("set takeoff altitude", lambda: act.set_takeoff_altitude(rel_alt_m))
+        self._param_written_s = self._now()
         deadline = self._now() + 5.0
         while True:
             got = await self._call("get takeoff altitude", act.get_takeoff_altitude)
@@ -315,6 +317,11 @@ class Vehicle:
             await asyncio.sleep(0.3)
 
     async def takeoff(self) -> None:
+        """Take off to MIS_TAKEOFF_ALT, at least ``tol.param_apply_s`` after the last parameter
+        write (PX4's navigator would otherwise still use the old takeoff altitude)."""
+        wait_s = self.tol.param_apply_s - (self._now() - self._param_written_s)
+        if wait_s > 0:
+            await asyncio.sleep(wait_s)
         await self._call("takeoff", self._need(self.action).takeoff)
 
     async def land(self) -> None:
@@ -337,6 +344,7 @@ class Vehicle:
             await self._call(f"setting {name}", lambda: p.set_param_int(name, int(value)))
         else:
             await self._call(f"setting {name}", lambda: p.set_param_float(name, float(value)))
+        self._param_written_s = self._now()
 
     # --- offboard ------------------------------------------------------------------------
     def send_setpoint(self, sp: Setpoint) -> None:

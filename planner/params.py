@@ -11,6 +11,7 @@ Units are in the field names: ``_m`` metres, ``_s`` seconds, ``_deg`` degrees, `
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -303,6 +304,9 @@ class FlightTolerances(_Model):
     battery_min_pct: float = Field(30.0, ge=0, le=100, description="preflight and in flight")
     home_tolerance_m: float = Field(3.0, gt=0, description="home vs plan launch point")
     takeoff_timeout_s: float = Field(60.0, gt=0)
+    param_apply_s: float = Field(
+        1.2, ge=0, description="takeoff waits this long after the vehicle's last parameter "
+        "write: PX4's navigator applies parameter changes at most once a second")
     hover_tolerance_m: float = Field(1.0, gt=0, description="at start point before the clock")
     land_timeout_s: float = Field(120.0, gt=0)
     pause_decel_s: float = Field(3.0, gt=0, description="clock rate ramp 1 -> 0 on pause")
@@ -334,10 +338,25 @@ class SimParams(_Model):
 
     PX4 parameters the simulated autopilot exposes over MAVLink (MPC_XY_P, COM_OF_LOSS_T, ...)
     keep PX4's names and defaults in fleet.sim.params; these are the simulator's own constants.
+
+    ``timing_profile`` picks how long boot, takeoff and landing take (fleet.sim.profiles):
+    "px4_sih" (default) as measured on PX4 v1.16 SIH (healthy after 10 s, "Takeoff detected"
+    1.9 s after the command, 10 m in ~12 s, landing from 5 m ~13.5 s to detection, home
+    altitude jitter ~0.5 m); "fast" the simulator's quick profile for tests whose subject is not
+    takeoff/landing timing (healthy after 3 s, 1 s spool-up then MPC_TKO_SPEED, 1 s land
+    detection). ``boot_s`` / ``land_detect_s`` / ``spool_up_s`` override the profile's value.
+    ``battery_profile``: "realistic" (default: drains with flight over ~28 min, so the battery
+    failsafes fire at their thresholds) or "sih" (PX4 SIH: 100 -> 50 % in 30 s armed, holds at
+    50 %, refills within 8 s of disarm).
     """
 
+    timing_profile: Literal["px4_sih", "fast"] = Field(
+        "px4_sih", description="boot / takeoff / landing timing: measured PX4 SIH, or fast")
+    battery_profile: Literal["realistic", "sih"] = Field(
+        "realistic", description="battery model: realistic drain, or PX4 SIH's")
     physics_rate_hz: float = Field(100.0, ge=50.0, le=1000.0, description="fixed integration step")
-    boot_s: float = Field(3.0, ge=0, description="no GPS / not armable until this after start")
+    boot_s: float | None = Field(None, ge=0, description="not healthy until this after start; "
+                                 "None: the timing profile's (px4_sih 10 s, fast 3 s)")
     vel_p_xy: float = Field(1.8, gt=0, description="velocity loop P (PX4 MPC_XY_VEL_P_ACC)")
     vel_i_xy: float = Field(0.4, ge=0, description="velocity loop I (PX4 MPC_XY_VEL_I_ACC)")
     vel_p_z: float = Field(4.0, gt=0, description="velocity loop P (PX4 MPC_Z_VEL_P_ACC)")
@@ -352,11 +371,10 @@ class SimParams(_Model):
     gust_std_mps2: float = Field(0.25, ge=0, description="std of the gust acceleration")
     gust_tau_s: float = Field(2.0, gt=0, description="correlation time of gusts")
     battery_drain_pct_s: float = Field(
-        0.06, ge=0, description="battery drain while armed at hover (100% in ~28 min)")
+        0.06, ge=0, description="realistic battery: drain while armed at hover (100% in ~28 min)")
     battery_drain_speed_pct_s: float = Field(
-        0.004, ge=0, description="extra drain per m/s of speed while armed")
-    land_detect_s: float = Field(1.0, gt=0, description="on the ground this long -> landed")
-    spool_up_s: float = Field(1.0, ge=0, description="takeoff command to lift-off")
-    takeoff_speed_mps: float = Field(1.5, gt=0, description="PX4 MPC_TKO_SPEED")
-    land_speed_mps: float = Field(0.7, gt=0, description="PX4 MPC_LAND_SPEED")
-    cruise_speed_mps: float = Field(5.0, gt=0, description="PX4 MPC_XY_CRUISE, RTL leg")
+        0.004, ge=0, description="realistic battery: extra drain per m/s of speed while armed")
+    land_detect_s: float | None = Field(
+        None, gt=0, description="on the ground this long -> landed; None: the profile's")
+    spool_up_s: float | None = Field(
+        None, ge=0, description="fast profile: takeoff command to lift-off; None: the profile's")

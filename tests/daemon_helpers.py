@@ -126,9 +126,10 @@ def quick_plan_worker(req: dict[str, Any]) -> dict[str, Any]:
 def sim_fleet(n: int, udp_base: int, launch: np.ndarray | None = None, **kw: Any) -> Any:
     """n simulated vehicles standing at ``launch`` (default: ``launch_points(n)``)."""
     from fleet.sim.fleet import SimFleet, sim_specs_for
-    from planner.params import GeoOrigin
+    from planner.params import GeoOrigin, SimParams
 
     pts = launch_points(n) if launch is None else launch
+    kw.setdefault("params", SimParams(timing_profile="fast"))  # the fast timing profile
     return SimFleet(sim_specs_for(pts, GeoOrigin()), base_port=udp_base, **kw)
 
 

@@ -12,11 +12,14 @@ import numpy as np
 
 from fleet.config import FleetConfig, VehicleConfig
 from fleet.sim.fleet import SimFleet, sim_specs_for
-from planner.params import FlightTolerances, GeoOrigin, SafetyParams, VehicleLimits
+from planner.params import FlightTolerances, GeoOrigin, SafetyParams, SimParams, VehicleLimits
 from planner.planfile import Capture, Plan, VehiclePlan
 from planner.trajectory import min_jerk_through
 
 ORIGIN = GeoOrigin(lat=47.397742, lon=8.545594, alt=489.4)
+#: the simulator's fast timing profile (3 s boot, quick takeoff and landing): flight tests whose
+#: subject is not takeoff/landing timing use it (fleet.sim.profiles; the default is PX4 SIH's)
+FAST_SIM = SimParams(timing_profile="fast")
 
 
 def synthetic_plan(n: int = 3, spacing_m: float = 20.0, base_alt_m: float = 4.0,
@@ -72,6 +75,7 @@ def launch_points(plan: Plan) -> np.ndarray:
 @contextlib.contextmanager
 def sim_for(plan: Plan, base_port: int, **kw: Any) -> Iterator[SimFleet]:
     specs = sim_specs_for(launch_points(plan), plan.origin)
+    kw.setdefault("params", FAST_SIM)
     fleet = SimFleet(specs, base_port=base_port, **kw)
     fleet.start()
     try:

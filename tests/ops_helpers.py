@@ -101,9 +101,10 @@ def child_env() -> dict[str, str]:
 
 def sim_fleet(n: int, udp_base: int) -> Any:
     from fleet.sim.fleet import SimFleet, sim_specs_for
-    from planner.params import GeoOrigin
+    from planner.params import GeoOrigin, SimParams
 
-    return SimFleet(sim_specs_for(launch_points(n), GeoOrigin()), base_port=udp_base)
+    return SimFleet(sim_specs_for(launch_points(n), GeoOrigin()), base_port=udp_base,
+                    params=SimParams(timing_profile="fast"))  # the fast timing profile
 
 
 class PtyProcess:

@@ -39,7 +39,7 @@ def free_base_port(n: int = 3) -> int:
     raise RuntimeError("no free UDP ports")
 
 
-QUIET = SimParams(boot_s=0.5, gps_noise_m=0.0, gust_std_mps2=0.0)
+QUIET = SimParams(timing_profile="fast", boot_s=0.5, gps_noise_m=0.0, gust_std_mps2=0.0)
 
 
 def make_autopilot(params: SimParams = QUIET, seed: int = 0,

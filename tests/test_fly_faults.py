@@ -24,6 +24,7 @@ from fleet.sim.px4 import Px4Mode
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import (
+    FAST_SIM,
     fleet_for,
     launch_points,
     safety,
@@ -61,7 +62,7 @@ async def _land_and_finish(m: FleetMission, task: asyncio.Task[Any]) -> Any:
 def test_vehicle_that_never_answers_is_named_and_nobody_takes_off() -> None:
     plan = synthetic_plan(3)
     specs = sim_specs_for(launch_points(plan), plan.origin)[:2]  # uav3 is missing
-    with SimFleet(specs, base_port=15200) as sim:
+    with SimFleet(specs, base_port=15200, params=FAST_SIM) as sim:
         m = FleetMission(plan, fleet_for(3, 15200), tolerances(connect_timeout_s=3.0),
                          safety())
 
@@ -82,7 +83,7 @@ def test_wrong_system_id_is_an_error() -> None:
     plan = synthetic_plan(1)
     specs = sim_specs_for(launch_points(plan), plan.origin)
     from dataclasses import replace
-    with SimFleet([replace(specs[0], system_id=7)], base_port=15205):
+    with SimFleet([replace(specs[0], system_id=7)], base_port=15205, params=FAST_SIM):
         m = FleetMission(plan, fleet_for(1, 15205), tolerances(connect_timeout_s=5.0),
                          safety())
 
@@ -178,7 +179,7 @@ def test_preflight_reports_every_failing_reason_and_sets_failsafes() -> None:
     specs[0] = replace(specs[0], battery_pct=20.0)
     moved = sim_specs_for(launch_points(plan) + np.array([10.0, 0, 0]), plan.origin)[1]
     specs[1] = moved
-    with SimFleet(specs, base_port=15260) as sim:
+    with SimFleet(specs, base_port=15260, params=FAST_SIM) as sim:
         m = FleetMission(plan, fleet_for(2, 15260), tolerances(), safety())
 
         async def main() -> None:

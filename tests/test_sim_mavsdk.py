@@ -29,7 +29,7 @@ from mavsdk.asyncio.plugins.param import ParamAsync  # noqa: E402
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync  # noqa: E402
 
 LAUNCH = np.array([[0.0, 0.0, 0.0], [20.0, 0.0, 0.0], [0.0, 25.0, 0.0]])
-FAST = SimParams(boot_s=1.0, land_detect_s=0.5)
+FAST = SimParams(timing_profile="fast", boot_s=1.0, land_detect_s=0.5)
 QUICK_DISARM = {"COM_DISARM_LAND": 0.5}
 
 

@@ -15,6 +15,14 @@ commander/failsafe sources):
   (terminate/disarm) are simulated as Land: the simulator never drops a vehicle.
 - An operator mode switch (RC) changes the user intent: OFFBOARD is re-entered only on a new
   DO_SET_MODE.
+- On disarm the mode returns to the last user-intended mode that does not prevent arming
+  (PX4's UserModeIntention: TAKEOFF, LAND and RTL do not count): after an offboard flight and a
+  LAND it is OFFBOARD again, disarmed, and arming is refused until setpoints flow or the mode
+  changes (measured on SIH); after takeoff/land without offboard it is LOITER.
+- The navigator reads MIS_TAKEOFF_ALT / RTL_* through ``NavigatorParams`` (at most one update a
+  second): a takeoff altitude written < 1 s after another parameter write is not used by the
+  next takeoff, which says "Using default takeoff altitude: X m" with the old X.
+- Boot, takeoff and landing timing follow the profile (fleet.sim.profiles).
 - Data-link loss (no GCS heartbeat for COM_DL_LOSS_T) -> NAV_DLL_ACT (1 Hold, 2 Return, 3 Land).
 - GPS loss in the air -> LAND without position (descends, drifts with the wind).
 - Battery: COM_LOW_BAT_ACT at BAT_CRIT_THR (1 Return, 2 Land, 3 Return), Land at emergency.
@@ -33,12 +41,14 @@ from fleet.sim.battery import Battery
 from fleet.sim.dynamics import Limits, Multicopter, Setpoint
 from fleet.sim.environment import Environment
 from fleet.sim.params import ParamStore
+from fleet.sim.profiles import timing_for
 from fleet.sim.px4 import Px4Mode
 from planner.params import SimParams
 
 ACCEPTED = px4.RESULT_ACCEPTED
 REJECTED = px4.RESULT_TEMPORARILY_REJECTED  # what PX4 answers for a denied arm/mode change
 OFFBOARD_STREAM_MIN_S = 1.0
+PREVENTS_ARMING = {Px4Mode.TAKEOFF, Px4Mode.LAND, Px4Mode.RTL, Px4Mode.MISSION}
 
 
 class Autopilot:
@@ -47,13 +57,16 @@ class Autopilot:
     def __init__(self, params: SimParams, store: ParamStore, seed: int,
                  statustext: Callable[[int, str], None]) -> None:
         self.params = params
+        self.timing = timing_for(params)
         self.store = store
+        self.nav_params = nav.NavigatorParams(store)
         self.body = Multicopter(params)
-        self.env = Environment(params, seed)
+        self.env = Environment(params, seed, self.timing.home_alt_jitter_m)
         self.battery = Battery(params)
         self.say = statustext
         self.mode = Px4Mode.LOITER
         self.intended_mode = Px4Mode.LOITER
+        self.mode_after_disarm = Px4Mode.LOITER
         self.armed = False
         self.landed = True
         self.failsafe: str | None = None  # reason of an active failsafe
@@ -68,7 +81,7 @@ class Autopilot:
         self._hold_ned = np.zeros(3)
         self._hold_yaw = 0.0
         self._takeoff_t = 0.0
-        self._takeoff_target_z = -2.5
+        self._climb: nav.TakeoffClimb | None = None
         self._rtl_phase = "climb"
         self._ground_since: float | None = 0.0
         self._landed_at: float | None = None
@@ -105,8 +118,8 @@ class Autopilot:
         return (self.offboard_sp is not None and self.t - self._sp_last_t <= loss_t
                 and self._sp_last_t - self._sp_stream_start_t >= OFFBOARD_STREAM_MIN_S)
 
-    def setpoints_fresh(self) -> bool:
-        return self.t - self._sp_last_t <= self.store.get("COM_OF_LOSS_T")
+    def setpoints_fresh(self, grace_s: float = 0.0) -> bool:
+        return self.t - self._sp_last_t <= self.store.get("COM_OF_LOSS_T") + grace_s
 
     def pos_est_ned(self) -> np.ndarray:
         return self.body.state.pos_ned + self.env.gps_error_ned()
@@ -185,21 +198,28 @@ class Autopilot:
         self.failsafe = None
         self.home_ned = self.pos_est_ned().copy()
         self.home_changed = True
-        if self.mode is not Px4Mode.OFFBOARD:
-            self._set_mode(Px4Mode.LOITER)
-            self.intended_mode = Px4Mode.LOITER
+        self.operator_override = False
+        self._set_mode(self.mode_after_disarm)
+        self.intended_mode = self.mode_after_disarm
         self.say(px4.SEVERITY_INFO, why)
 
     def takeoff(self, alt_amsl_m: float, home_alt_m: float) -> int:
         if not self.armed:
             self.say(px4.SEVERITY_CRITICAL, "Takeoff denied: disarmed")
             return REJECTED
-        rel = self.store.get("MIS_TAKEOFF_ALT")
-        if not math.isnan(alt_amsl_m):
+        self.nav_params.update(self.t)  # the navigator's loop: parameters, then commands
+        rel = self.nav_params.get("MIS_TAKEOFF_ALT")
+        if math.isnan(alt_amsl_m):
+            self.say(px4.SEVERITY_INFO, f"Using default takeoff altitude: {rel:.1f} m")
+        else:
             rel = alt_amsl_m - home_alt_m
-        self._takeoff_target_z = -max(rel, 1.0)
-        self.say(px4.SEVERITY_INFO, f"Using takeoff altitude: {rel:.1f} m")
-        return self.set_mode(Px4Mode.TAKEOFF)
+        result = self.set_mode(Px4Mode.TAKEOFF)
+        if result == ACCEPTED:
+            alt = -float(self.pos_est_ned()[2])
+            climb = self.timing.climb_mps or self.store.get("MPC_TKO_SPEED")
+            self._climb = nav.TakeoffClimb(self.timing, 0.0 if self.landed else alt,
+                                           max(rel, 1.0), climb, self.landed)
+        return result
 
     def set_mode(self, mode: Px4Mode, by_operator: bool = False) -> int:
         """A mode request (DO_SET_MODE, a NAV command, or an RC operator)."""
@@ -212,6 +232,8 @@ class Autopilot:
             self.say(px4.SEVERITY_CRITICAL, "Mission mode not available: no mission")
             return px4.RESULT_DENIED
         self.intended_mode = mode
+        if mode not in PREVENTS_ARMING:
+            self.mode_after_disarm = mode
         self.failsafe = None
         self.operator_override = by_operator
         self._set_mode(mode)
@@ -244,14 +266,18 @@ class Autopilot:
     # ---------------------------------------------------------------- the step
     def step(self, dt: float) -> None:
         self.t += dt
-        p = self.params
-        if not self.booted and self.t >= p.boot_s:
+        if not self.booted and self.t >= self.timing.boot_s:
             self.booted = True
+            self.home_ned = self.pos_est_ned().copy()  # PX4 sets home once it has a position
+            self.home_changed = True
+        self.nav_params.update(self.t)
         self.env.step(dt)
         if self.armed:
             failsafes.check(self)
         else:  # on the ground the level follows the charge (a swapped or recharged battery)
             self.battery_level = failsafes.battery_level(self)
+        if self.mode is Px4Mode.TAKEOFF and self._climb is not None:
+            self._climb.step(dt)
         sp = self._mode_setpoint()
         limits = self._limits()
         err = self.env.gps_error_ned() if self.gps_ok else None
@@ -308,7 +334,7 @@ class Autopilot:
             return self._land_setpoint(pos)
         if m is Px4Mode.RTL:
             return self._rtl_setpoint(pos)
-        if m is Px4Mode.POSCTL and self.failsafe is not None:
+        if m in failsafes.OFFBOARD_LOSS_FALLBACK.values() and self.failsafe is not None:
             return nav.position_fallback_setpoint(self.store.get("MPC_LAND_SPEED"),
                                                   self._hold_yaw)
         if not self.gps_ok:
@@ -318,32 +344,26 @@ class Autopilot:
         return hold
 
     def _takeoff_setpoint(self, pos: np.ndarray) -> Setpoint:
-        p = self.params
-        z0 = float(self._hold_ned[2])  # 0 on the ground, the altitude if already flying
-        t_climb = self.t - self._takeoff_t - (p.spool_up_s if z0 >= -0.05 else 0.0)
-        tko = self.store.get("MPC_TKO_SPEED")
-        target = self._takeoff_target_z
+        climb = self._climb
         xy = self._hold_ned[:2]
-        if t_climb < 0:
-            return Setpoint(pos_ned=np.array([xy[0], xy[1], 0.5]), yaw_rad=self._hold_yaw)
-        z_sp = max(target, z0 - tko * t_climb)
-        vz = -tko if z_sp > target else 0.0
-        if pos[2] <= target + 0.3 and not self.landed:
-            self.say(px4.SEVERITY_INFO, "Takeoff finished")
+        if climb is None:
+            return Setpoint(pos_ned=self._hold_ned.copy(), yaw_rad=self._hold_yaw)
+        target = -climb.target_alt_m
+        if pos[2] <= target + self.timing.takeoff_done_m and not self.landed:
             self._hold_ned = np.array([xy[0], xy[1], target])
-            self.mode = Px4Mode.LOITER
-            self.intended_mode = Px4Mode.LOITER
-        return Setpoint(pos_ned=np.array([xy[0], xy[1], z_sp]), vel_ned=np.array([0.0, 0.0, vz]),
-                        yaw_rad=self._hold_yaw)
+            self.mode = self.intended_mode = self.mode_after_disarm = Px4Mode.LOITER
+        return climb.setpoint(xy, self._hold_yaw)
 
     def _land_setpoint(self, pos: np.ndarray) -> Setpoint:
+        tm = self.timing
+        slow = tm.land_slow_mps or self.store.get("MPC_LAND_SPEED")
         return nav.land_setpoint(pos, self._hold_ned, self._hold_yaw,
-                                 self.store.get("MPC_Z_VEL_MAX_DN"),
-                                 self.store.get("MPC_LAND_SPEED"), self.gps_ok)
+                                 self.store.get("MPC_Z_VEL_MAX_DN"), slow, self.gps_ok,
+                                 tm.land_crawl_mps, tm.land_crawl_alt_m)
 
     def _rtl_setpoint(self, pos: np.ndarray) -> Setpoint:
         sp, phase = nav.rtl_setpoint(pos, self._rtl_phase, self._hold_ned, self.home_ned,
-                                     self.store.get("RTL_RETURN_ALT"), self._hold_yaw)
+                                     self.nav_params.get("RTL_RETURN_ALT"), self._hold_yaw)
         if phase == "land" and self._rtl_phase != "land":
             self._hold_ned = np.array([self.home_ned[0], self.home_ned[1], pos[2]])
         self._rtl_phase = phase
@@ -351,21 +371,29 @@ class Autopilot:
 
     def _land_detector(self) -> None:
         s = self.body.state
+        tm = self.timing
         if self.landed:
-            if self.armed and s.pos_ned[2] < -0.3:
+            detect_t = tm.takeoff_detect_s
+            by_timer = (detect_t is not None and self.mode is Px4Mode.TAKEOFF and self.armed
+                        and self.t - self._takeoff_t >= detect_t)
+            if self.armed and (s.pos_ned[2] < -0.3 or by_timer):
                 self.landed = False
                 self._ground_since = None
+                self.say(px4.SEVERITY_INFO, "Takeoff detected")
             elif self.armed and self.t - self._armed_at > self.store.get("COM_DISARM_PRFLT") > 0:
                 self._disarm("Disarmed: no takeoff")
             elif (self.armed and self._landed_at is not None
-                  and self.t - self._landed_at > self.store.get("COM_DISARM_LAND")):
+                  and self.t - self._landed_at > self.store.get("COM_DISARM_LAND")
+                  + tm.disarm_extra_s):
                 self._landed_at = None
-                self._disarm("Disarmed after landing")
+                self._disarm("Disarmed by landing")
             return
-        if self.body.on_ground:
+        if self.mode is Px4Mode.TAKEOFF and self._climb is not None and not self._climb.lifting:
+            self._ground_since = None  # spooling up after "Takeoff detected"
+        elif self.body.on_ground:
             if self._ground_since is None:
                 self._ground_since = self.t
-            elif self.t - self._ground_since >= self.params.land_detect_s:
+            elif self.t - self._ground_since >= tm.land_detect_s:
                 self.landed = True
                 self._landed_at = self.t
                 self._armed_at = self.t  # preflight auto-disarm restarts too

@@ -36,8 +36,12 @@ class GaussMarkov3:
 class Environment:
     """Wind and GPS noise of one vehicle, from its own seeded generator."""
 
-    def __init__(self, params: SimParams, seed: int) -> None:
+    def __init__(self, params: SimParams, seed: int, alt_jitter_m: float = 0.0) -> None:
         rng = np.random.default_rng(seed)
+        # the altitude estimate's offset of this run (PX4 SIH: home altitude varies ~0.5 m
+        # between runs); its own generator, so that the noise sequences do not depend on it
+        jitter = np.random.default_rng([seed, 1]).uniform(-0.5, 0.5) * alt_jitter_m
+        self.alt_offset_ned = np.array([0.0, 0.0, jitter])
         self.wind_mean_ned = np.asarray(params.wind_mean_ned_mps2, dtype=float)
         self._gust = GaussMarkov3(rng, params.gust_std_mps2, params.gust_tau_s)
         # GPS error: horizontal and vertical walk (vertical 1.5x, like a GNSS receiver).
@@ -55,4 +59,4 @@ class Environment:
 
     def gps_error_ned(self) -> np.ndarray:
         """Current GPS position error (NED, m): what the estimate differs from the truth."""
-        return self._gps.value * self._gps_scale
+        return self._gps.value * self._gps_scale + self.alt_offset_ned

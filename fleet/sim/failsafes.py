@@ -1,8 +1,12 @@
 """The simulated autopilot's failsafes (PX4 commander semantics, see fleet.sim.autopilot).
 
 - GPS loss in the air, in a mode that needs a position -> LAND without position;
-- offboard loss: COM_OBL_RC_ACT 0/1/2 -> POSCTL fallback (clears when setpoints resume),
-  3 Return, 4 Land, 5 Hold, 6/7 Land (latched until a mode change);
+- offboard loss, OFFBOARD_LOSS_LATENCY_S after COM_OF_LOSS_T without a setpoint (SIH: 1.05-1.09
+  s after the last one) -> COM_OBL_RC_ACT as PX4's failsafe framework maps it: 0 Position,
+  1 Altitude, 2 Manual (Stabilized): the user-takeover fallbacks; without RC the vehicle sinks at
+  MPC_LAND_SPEED in that mode (recorded for 0: POSCTL), and they clear when setpoints resume
+  (the intended mode stays OFFBOARD); 3 Return, 4 Land, 5 Hold latch until a mode change or
+  disarm; 6 Terminate / 7 Disarm are simulated as Land (the simulator never drops a vehicle);
 - data link loss (GCS heartbeat older than COM_DL_LOSS_T) -> NAV_DLL_ACT 1 Hold, 2 Return, 3 Land;
 - battery at BAT_CRIT_THR -> COM_LOW_BAT_ACT (1 Return, 2 Land, 3 Return), at BAT_EMERGEN_THR Land.
 """
@@ -13,6 +17,10 @@ from typing import TYPE_CHECKING
 
 from fleet.sim import px4
 from fleet.sim.px4 import Px4Mode
+
+OFFBOARD_LOSS_LATENCY_S = 0.06  # commander's check period: 1.06 s with COM_OF_LOSS_T = 1
+OFFBOARD_LOSS_FALLBACK = {0: Px4Mode.POSCTL, 1: Px4Mode.ALTCTL, 2: Px4Mode.STABILIZED}
+OFFBOARD_LOSS_LATCHED = {3: Px4Mode.RTL, 4: Px4Mode.LAND, 5: Px4Mode.LOITER}
 
 if TYPE_CHECKING:
     from fleet.sim.autopilot import Autopilot
@@ -28,13 +36,13 @@ def check(ap: Autopilot) -> None:
             and ap.mode in POSITION_MODES):
         ap.trigger("gps loss", Px4Mode.LAND, clears=False)
     if (ap.intended_mode is Px4Mode.OFFBOARD and ap.mode is Px4Mode.OFFBOARD
-            and not ap.setpoints_fresh()):
+            and not ap.setpoints_fresh(OFFBOARD_LOSS_LATENCY_S)):
         act = st.get_int("COM_OBL_RC_ACT")
-        if act in (0, 1, 2):
-            ap.trigger("offboard loss", Px4Mode.POSCTL, clears=True)
+        if act in OFFBOARD_LOSS_FALLBACK:
+            ap.trigger("offboard loss", OFFBOARD_LOSS_FALLBACK[act], clears=True)
         else:
-            target = {3: Px4Mode.RTL, 5: Px4Mode.LOITER}.get(act, Px4Mode.LAND)
-            ap.trigger("offboard loss", target, clears=False)
+            ap.trigger("offboard loss", OFFBOARD_LOSS_LATCHED.get(act, Px4Mode.LAND),
+                       clears=False)
     dll = st.get_int("NAV_DLL_ACT")
     if (ap.gcs_last_t is not None and not ap.dll_active
             and ap.t - ap.gcs_last_t > st.get("COM_DL_LOSS_T")):

@@ -1,6 +1,7 @@
-"""Setpoints of PX4's automatic modes (navigator): land, return, the no-RC position fallback.
+"""Setpoints of PX4's automatic modes (navigator): takeoff, land, return, the no-RC position
+fallback; and the navigator's copy of its parameters, refreshed at most once a second.
 
-Pure functions of the vehicle state; NED metres, the ground at z = 0.
+NED metres, the ground at z = 0. Timing comes from the profile (fleet.sim.profiles).
 """
 
 from __future__ import annotations
@@ -10,10 +11,77 @@ import math
 import numpy as np
 
 from fleet.sim.dynamics import Setpoint
+from fleet.sim.params import ParamStore
+from fleet.sim.profiles import TimingProfile
 
 LAND_ALT1_M = 10.0  # PX4 MPC_LAND_ALT1: above it, descend at MPC_Z_VEL_MAX_DN
 LAND_ALT2_M = 5.0  # PX4 MPC_LAND_ALT2: below it, descend at MPC_LAND_SPEED
 RTL_ARRIVED_M = 1.0
+NAV_PARAM_INTERVAL_S = 1.0  # PX4 navigator: SubscriptionInterval _parameter_update_sub{..., 1_s}
+NAV_PARAMS = ("MIS_TAKEOFF_ALT", "RTL_RETURN_ALT", "RTL_DESCEND_ALT")
+
+
+class NavigatorParams:
+    """The navigator's copy of its parameters: a parameter write is seen at the next update,
+    and updates happen at most once every NAV_PARAM_INTERVAL_S (a write less than a second
+    after the last update waits for the next one, as in PX4)."""
+
+    def __init__(self, store: ParamStore) -> None:
+        self._store = store
+        self._values = {n: store.get(n) for n in NAV_PARAMS}
+        self._generation = store.generation
+        self._updated_t = -math.inf
+
+    def update(self, t: float) -> None:
+        if (self._store.generation != self._generation
+                and t - self._updated_t >= NAV_PARAM_INTERVAL_S):
+            self._values = {n: self._store.get(n) for n in NAV_PARAMS}
+            self._generation = self._store.generation
+            self._updated_t = t
+
+    def get(self, name: str) -> float:
+        return self._values[name]
+
+
+class TakeoffClimb:
+    """The takeoff's altitude reference: on the ground until lift-off, then a velocity ramp,
+    a constant climb and (with a braking deceleration) a smooth stop at the target.
+
+    Altitudes are metres up (positive); ``setpoint`` returns NED.
+    """
+
+    def __init__(self, prof: TimingProfile, start_alt_m: float, target_alt_m: float,
+                 climb_mps: float, on_ground: bool) -> None:
+        self.prof = prof
+        self.target_alt_m = target_alt_m
+        self.ref_alt_m = start_alt_m
+        self.climb_mps = climb_mps
+        self.wait_s = prof.liftoff_s if on_ground else 0.0
+        self.elapsed_s = 0.0
+        self.v_mps = 0.0
+
+    def step(self, dt: float) -> None:
+        self.elapsed_s += dt
+        climb_t = self.elapsed_s - self.wait_s
+        if climb_t < 0:
+            return
+        p = self.prof
+        v = self.climb_mps * (min(1.0, climb_t / p.climb_ramp_s) if p.climb_ramp_s > 0 else 1.0)
+        left = max(0.0, self.target_alt_m - self.ref_alt_m)
+        if p.climb_brake_mps2 > 0:
+            v = min(v, math.sqrt(2.0 * p.climb_brake_mps2 * left))
+        self.v_mps = v if left > 0 else 0.0
+        self.ref_alt_m = min(self.target_alt_m, self.ref_alt_m + self.v_mps * dt)
+
+    @property
+    def lifting(self) -> bool:
+        return self.elapsed_s >= self.wait_s
+
+    def setpoint(self, xy_ned: np.ndarray, yaw_rad: float) -> Setpoint:
+        if not self.lifting:  # spooling up: keep it pressed on the ground
+            return Setpoint(pos_ned=np.array([xy_ned[0], xy_ned[1], 0.5]), yaw_rad=yaw_rad)
+        return Setpoint(pos_ned=np.array([xy_ned[0], xy_ned[1], -self.ref_alt_m]),
+                        vel_ned=np.array([0.0, 0.0, -self.v_mps]), yaw_rad=yaw_rad)
 
 
 def land_descent_rate(alt_m: float, fast_mps: float, slow_mps: float) -> float:
@@ -23,9 +91,14 @@ def land_descent_rate(alt_m: float, fast_mps: float, slow_mps: float) -> float:
 
 
 def land_setpoint(pos_ned: np.ndarray, hold_ned: np.ndarray, yaw_rad: float, fast_mps: float,
-                  slow_mps: float, has_position: bool) -> Setpoint:
-    """Descend at the landing rate over ``hold_ned`` (without a position: just descend)."""
-    vz = land_descent_rate(-float(pos_ned[2]), fast_mps, slow_mps)
+                  slow_mps: float, has_position: bool, crawl_mps: float | None = None,
+                  crawl_alt_m: float = 0.0) -> Setpoint:
+    """Descend at the landing rate over ``hold_ned`` (without a position: just descend);
+    below ``crawl_alt_m`` at ``crawl_mps`` (PX4 MPC_LAND_CRWL with a distance sensor)."""
+    alt = -float(pos_ned[2])
+    vz = land_descent_rate(alt, fast_mps, slow_mps)
+    if crawl_mps is not None and alt < crawl_alt_m:
+        vz = crawl_mps
     if not has_position:
         return Setpoint(vel_ned=np.array([0.0, 0.0, vz]), yaw_rad=yaw_rad)
     return Setpoint(pos_ned=np.array([hold_ned[0], hold_ned[1], math.nan]),

@@ -72,6 +72,7 @@ class ParamStore:
     def __init__(self, overrides: dict[str, float] | None = None) -> None:
         self._names = [d.name for d in _DEFS]
         self._values: dict[str, float | int] = {d.name: d.default for d in _DEFS}
+        self.generation = 0  # counts writes (PX4's parameter_update notifications)
         for name, value in (overrides or {}).items():
             self.set(name, value)
 
@@ -103,6 +104,7 @@ class ParamStore:
         if d is None:
             raise KeyError(f"unknown parameter {name!r}")
         self._values[name] = round(value) if d.is_int else float(value)
+        self.generation += 1
 
     def wire(self, name: str) -> tuple[float, int]:
         """(param_value as sent, param_type) for PARAM_VALUE."""

@@ -1,0 +1,75 @@
+"""Timing profiles of the simulated autopilot: how long boot, takeoff and landing take.
+
+``px4_sih`` is what PX4 v1.16.0-dev SIH (shared/px4-sih, quadrotor, real time) showed to a
+ground station (README of that build, the exchange reference, and our own pymavlink recording
+of a 10 m takeoff and landing, tests/sim_scenario.py):
+- healthy and armable ~10 s after start;
+- takeoff: TAKEOFF at once, "Takeoff detected" (landed_state 3) 1.2-1.9 s after the command,
+  lift-off ~3.5 s, a 1 s velocity ramp to ~1.23 m/s, braking at ~0.6 m/s^2 onto the altitude,
+  LOITER within 0.5 m of it: 5 / 10 / 14 / 16 m in ~8.4 / 12.0 / 15.3 / 17 s;
+- landing: 1.5 m/s above 10 m (MPC_Z_VEL_MAX_DN), down to ~0.52 m/s at 5 m (PX4's
+  MPC_LAND_ALT1/ALT2 interpolation; SIH sinks slower than MPC_LAND_SPEED 0.7), crawl at
+  ~0.22 m/s below 1 m (MPC_LAND_ALT3 / MPC_LAND_CRWL with SIH's distance sensor), landing
+  detected 1.5 s after touch-down, disarmed COM_DISARM_LAND (2 s) + 0.2 s later: from 5 m
+  ~13.5 s to detection, from 10 m ~21 s and from 16 m ~26 s to disarmed;
+- the home altitude (the estimate at arming) varies by ~0.5 m between runs.
+
+``fast`` is the simulator's quick profile for tests whose subject is not takeoff or landing
+timing: healthy after 3 s, 1 s spool-up, climb at MPC_TKO_SPEED, land at the MPC_LAND_ALT1/2
+interpolation of MPC_Z_VEL_MAX_DN and MPC_LAND_SPEED, landing detected 1 s after touch-down,
+no home jitter.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from planner.params import SimParams
+
+
+@dataclass(frozen=True)
+class TimingProfile:
+    """Boot, takeoff and landing timing; None speeds mean "the PX4 parameter's value"."""
+
+    name: str
+    boot_s: float  # start -> healthy (GPS, prearm checks pass)
+    takeoff_detect_s: float | None  # command -> "Takeoff detected"; None: 0.3 m up
+    liftoff_s: float  # takeoff command -> the climb starts
+    climb_ramp_s: float  # climb velocity ramps from 0 over this
+    climb_mps: float | None  # None: MPC_TKO_SPEED
+    climb_brake_mps2: float  # deceleration onto the takeoff altitude (0: position control)
+    takeoff_done_m: float  # LOITER once this close to the takeoff altitude
+    land_slow_mps: float | None  # below MPC_LAND_ALT2; None: MPC_LAND_SPEED
+    land_crawl_mps: float | None  # below land_crawl_alt_m; None: no crawl
+    land_crawl_alt_m: float
+    land_detect_s: float  # on the ground this long -> "Landing detected"
+    disarm_extra_s: float  # added to COM_DISARM_LAND
+    home_alt_jitter_m: float  # peak-to-peak spread of the altitude estimate's offset per run
+
+
+PROFILES: dict[str, TimingProfile] = {
+    "px4_sih": TimingProfile(
+        name="px4_sih", boot_s=10.0, takeoff_detect_s=1.6, liftoff_s=3.5, climb_ramp_s=1.0,
+        climb_mps=1.23, climb_brake_mps2=0.6, takeoff_done_m=0.5, land_slow_mps=0.52,
+        land_crawl_mps=0.22, land_crawl_alt_m=1.0, land_detect_s=1.5, disarm_extra_s=0.2,
+        home_alt_jitter_m=0.5),
+    "fast": TimingProfile(
+        name="fast", boot_s=3.0, takeoff_detect_s=None, liftoff_s=1.0, climb_ramp_s=0.0,
+        climb_mps=None, climb_brake_mps2=0.0, takeoff_done_m=0.3, land_slow_mps=None,
+        land_crawl_mps=None, land_crawl_alt_m=0.0, land_detect_s=1.0, disarm_extra_s=0.0,
+        home_alt_jitter_m=0.0),
+}
+
+
+def timing_for(params: SimParams) -> TimingProfile:
+    """The profile ``params.timing_profile`` with SimParams' explicit overrides applied."""
+    prof = PROFILES[params.timing_profile]
+    if params.boot_s is not None:
+        prof = replace(prof, boot_s=params.boot_s)
+    if params.land_detect_s is not None:
+        prof = replace(prof, land_detect_s=params.land_detect_s)
+    if params.spool_up_s is not None:
+        detect = prof.takeoff_detect_s
+        prof = replace(prof, liftoff_s=params.spool_up_s, takeoff_detect_s=None if detect is None
+                       else min(detect, params.spool_up_s))
+    return prof

@@ -12,6 +12,10 @@ Where the vehicles stand:
   neither            at the built-in demo scene's default launch points (those a default demo
                      plan uses), origin = the default GeoOrigin.
 
+Timing: --profile px4_sih (default) boots, takes off and lands as PX4 v1.16 SIH does (healthy
+after ~10 s, 10 m takeoff ~12 s, landing from 5 m ~14 s); --profile fast for quick tests.
+Battery: --battery realistic (default) or sih (PX4 SIH: 100 -> 50 % in 30 s armed, then holds).
+
 Fault injection: --fault VEHICLE:KIND:AT_S[:ARG] (repeatable), AT_S = seconds after start:
   uav2:link_drop:30:5         link silent (both ways) for 5 s from t = 30 s
   uav1:gps_loss:40[:10]       GPS lost at t = 40 s (for 10 s; for good without a duration)
@@ -57,6 +61,12 @@ def register(sub: Any) -> None:
     p.add_argument("--fault", action="append", default=[], metavar="SPEC",
                    help="VEHICLE:KIND:AT_S[:ARG], see above (repeatable)")
     p.add_argument("--speed", type=float, default=1.0, help="simulation speed factor")
+    p.add_argument("--profile", choices=["px4_sih", "fast"], default="px4_sih",
+                   help="boot/takeoff/landing timing: px4_sih as measured on PX4 SIH "
+                   "(default), or fast (3 s boot, quick takeoff and landing)")
+    p.add_argument("--battery", choices=["realistic", "sih"], default="realistic",
+                   help="battery: realistic drain (default), or PX4 SIH's (50 %% in 30 s, "
+                   "holds, refills on disarm)")
     p.add_argument("--duration", type=float, default=None,
                    help="stop after this many seconds (default: run until stopped)")
     p.set_defaults(func=run)
@@ -132,7 +142,8 @@ def _url_port(url: str) -> int | None:
 def run(args: argparse.Namespace) -> int:
     specs = _specs_from_args(args)
     faults = [parse_fault(f) for f in args.fault]
-    fleet = SimFleet(specs, base_port=args.base_port, seed=args.seed, params=SimParams(),
+    fleet = SimFleet(specs, base_port=args.base_port, seed=args.seed,
+                     params=SimParams(timing_profile=args.profile, battery_profile=args.battery),
                      speed=args.speed, bind_base_port=args.base_port + PX4_BIND_OFFSET,
                      faults=faults)
     stop = threading.Event()

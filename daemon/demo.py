@@ -208,7 +208,11 @@ class DemoRun:
         self.say(f"scene 'demo' ({len(scene.mesh.faces)} faces) -> {mesh_path}; config "
                  f"-> {cfg_path}")
         self.daemon = DaemonProcess(cfg_path, self.out / "daemon.log").start()
-        self.sim = SimFleet(sim_specs_for(launch, scene.origin), base_port=udp_base)
+        from planner.params import SimParams
+
+        timing = "fast" if self.opts.quick else "px4_sih"  # --quick: the fast sim profile
+        self.sim = SimFleet(sim_specs_for(launch, scene.origin), base_port=udp_base,
+                            params=SimParams(timing_profile=timing))
         self.sim.start()
         endpoint = f"tcp/127.0.0.1:{zport}"
         self.say(f"{n} simulated vehicles on udp 127.0.0.1:{udp_base}..{udp_base + n - 1}; "

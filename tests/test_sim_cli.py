@@ -52,7 +52,8 @@ def test_default_demo_launch_points_and_heartbeats(capsys: pytest.CaptureFixture
     base = free_base_port(2)
     gcs = RawGcs(base)
     try:
-        assert main(["sim", "--vehicles", "2", "--base-port", str(base), "--duration", "1.2"]) == 0
+        assert main(["sim", "--vehicles", "2", "--base-port", str(base), "--duration", "1.2",
+                     "--profile", "fast"]) == 0
         msgs = gcs.recv(0.2)
     finally:
         gcs.close()
@@ -68,6 +69,18 @@ def test_default_demo_launch_points_and_heartbeats(capsys: pytest.CaptureFixture
         assert _same_home(ln, w)
     # what vehicle 1 sent while it ran is still queued on our socket
     assert any(m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1 for _, m in msgs)
+
+
+def test_default_profile_is_px4_sih_silent_while_booting() -> None:
+    base = free_base_port(1)
+    gcs = RawGcs(base)
+    try:  # PX4 SIH sends nothing for its first ~7 s (its startup scripts run)
+        assert main(["sim", "--vehicles", "1", "--base-port", str(base), "--duration", "1.0",
+                     "--battery", "sih"]) == 0
+        msgs = gcs.recv(0.2)
+    finally:
+        gcs.close()
+    assert msgs == []
 
 
 def test_plan_launch_points(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

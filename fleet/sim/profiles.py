@@ -3,15 +3,16 @@
 ``px4_sih`` is what PX4 v1.16.0-dev SIH (shared/px4-sih, quadrotor, real time) showed to a
 ground station (README of that build, the exchange reference, and our own pymavlink recording
 of a 10 m takeoff and landing, tests/sim_scenario.py):
-- healthy and armable ~10 s after start;
+- silent for ~7 s after start (the startup scripts), then heartbeats with system_status 0 for
+  ~3 s: healthy and armable ~10 s after start;
 - takeoff: TAKEOFF at once, "Takeoff detected" (landed_state 3) 1.2-1.9 s after the command,
-  lift-off ~3.5 s, a 1 s velocity ramp to ~1.23 m/s, braking at ~0.6 m/s^2 onto the altitude,
-  LOITER within 0.5 m of it: 5 / 10 / 14 / 16 m in ~8.4 / 12.0 / 15.3 / 17 s;
+  lift-off ~3.8 s, a 1 s velocity ramp to ~1.23 m/s, braking at ~0.6 m/s^2 onto the altitude,
+  LOITER within 0.5 m of it: 5 / 10 / 14 / 16 m in ~8.0 / 12.1 / 15.3 / 17.0 s;
 - landing: 1.5 m/s above 10 m (MPC_Z_VEL_MAX_DN), down to ~0.52 m/s at 5 m (PX4's
   MPC_LAND_ALT1/ALT2 interpolation; SIH sinks slower than MPC_LAND_SPEED 0.7), crawl at
   ~0.22 m/s below 1 m (MPC_LAND_ALT3 / MPC_LAND_CRWL with SIH's distance sensor), landing
-  detected 1.5 s after touch-down, disarmed COM_DISARM_LAND (2 s) + 0.2 s later: from 5 m
-  ~13.5 s to detection, from 10 m ~21 s and from 16 m ~26 s to disarmed;
+  detected 1.3 s after touch-down, disarmed COM_DISARM_LAND (2 s) + 0.2 s later: from 5 m
+  ~13.8 s to detection, from 10 m ~22 s and from 16 m ~26 s to disarmed;
 - the home altitude (the estimate at arming) varies by ~0.5 m between runs.
 
 ``fast`` is the simulator's quick profile for tests whose subject is not takeoff or landing
@@ -26,6 +27,8 @@ from dataclasses import dataclass, replace
 
 from planner.params import SimParams
 
+UNINIT_S = 3.0  # PX4 SIH: heartbeats with system_status 0 for ~3 s before it is healthy
+
 
 @dataclass(frozen=True)
 class TimingProfile:
@@ -33,6 +36,7 @@ class TimingProfile:
 
     name: str
     boot_s: float  # start -> healthy (GPS, prearm checks pass)
+    link_silent_s: float  # start -> first MAVLink message (then system_status 0 until boot_s)
     takeoff_detect_s: float | None  # command -> "Takeoff detected"; None: 0.3 m up
     liftoff_s: float  # takeoff command -> the climb starts
     climb_ramp_s: float  # climb velocity ramps from 0 over this
@@ -49,15 +53,15 @@ class TimingProfile:
 
 PROFILES: dict[str, TimingProfile] = {
     "px4_sih": TimingProfile(
-        name="px4_sih", boot_s=10.0, takeoff_detect_s=1.6, liftoff_s=3.5, climb_ramp_s=1.0,
-        climb_mps=1.23, climb_brake_mps2=0.6, takeoff_done_m=0.5, land_slow_mps=0.52,
-        land_crawl_mps=0.22, land_crawl_alt_m=1.0, land_detect_s=1.5, disarm_extra_s=0.2,
-        home_alt_jitter_m=0.5),
+        name="px4_sih", boot_s=10.0, link_silent_s=7.0, takeoff_detect_s=1.6, liftoff_s=3.8,
+        climb_ramp_s=1.0, climb_mps=1.23, climb_brake_mps2=0.6, takeoff_done_m=0.5,
+        land_slow_mps=0.52, land_crawl_mps=0.22, land_crawl_alt_m=1.0, land_detect_s=1.3,
+        disarm_extra_s=0.2, home_alt_jitter_m=0.5),
     "fast": TimingProfile(
-        name="fast", boot_s=3.0, takeoff_detect_s=None, liftoff_s=1.0, climb_ramp_s=0.0,
-        climb_mps=None, climb_brake_mps2=0.0, takeoff_done_m=0.3, land_slow_mps=None,
-        land_crawl_mps=None, land_crawl_alt_m=0.0, land_detect_s=1.0, disarm_extra_s=0.0,
-        home_alt_jitter_m=0.0),
+        name="fast", boot_s=3.0, link_silent_s=0.0, takeoff_detect_s=None, liftoff_s=1.0,
+        climb_ramp_s=0.0, climb_mps=None, climb_brake_mps2=0.0, takeoff_done_m=0.3,
+        land_slow_mps=None, land_crawl_mps=None, land_crawl_alt_m=0.0, land_detect_s=1.0,
+        disarm_extra_s=0.0, home_alt_jitter_m=0.0),
 }
 
 
@@ -65,7 +69,8 @@ def timing_for(params: SimParams) -> TimingProfile:
     """The profile ``params.timing_profile`` with SimParams' explicit overrides applied."""
     prof = PROFILES[params.timing_profile]
     if params.boot_s is not None:
-        prof = replace(prof, boot_s=params.boot_s)
+        prof = replace(prof, boot_s=params.boot_s, link_silent_s=max(
+            0.0, min(prof.link_silent_s, params.boot_s - UNINIT_S)))
     if params.land_detect_s is not None:
         prof = replace(prof, land_detect_s=params.land_detect_s)
     if params.spool_up_s is not None:

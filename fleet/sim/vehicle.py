@@ -128,6 +128,9 @@ class SimVehicle:
     def service(self) -> None:
         """Read and handle what arrived, then send what is due."""
         with self.lock:
+            if self.ap.t < self.ap.timing.link_silent_s:
+                self.link.receive()  # PX4's MAVLink module is not up yet: nothing in or out
+                return
             for msg in self.link.receive():
                 self.handle(msg)
             if not self._sent_boot and self.ap.booted:

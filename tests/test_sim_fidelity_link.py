@@ -1,0 +1,84 @@
+"""The simulated fleet (px4_sih profile) flown over real pymavlink and compared with what PX4
+v1.16 SIH was measured to do (fleet/sim/profiles.py): phase events, their order and durations,
+landed_state sequence, mode after disarm, heartbeat period, acks and status texts.
+
+``check_px4_like`` holds the stated tolerances; tests/test_sim_fidelity_px4.py applies the same
+check to a recording of real PX4 SIH and compares the two recordings with each other.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from fleet.sim import SimFleet, sim_specs_for
+from planner.params import GeoOrigin, SimParams
+
+sys.path.insert(0, str(Path(__file__).parent))
+from sim_helpers import free_base_port
+from sim_scenario import LOITER_MAIN_SUB, Record, fly_takeoff_land
+
+TAKEOFF_ALT_M = 10.0
+SIM_SPEED = 4.0  # autopilot seconds per ground second: the recording is in autopilot time
+HEARTBEAT_TOL_S = 1.1  # a mode shows in the next 1 Hz heartbeat
+#: measured on PX4 SIH, 10 m takeoff (command -> event, s) and the tolerance of the comparison
+PX4_TAKEOFF_S = {"landed_state 3": (1.6, 0.6), "mode 4/3": (12.3, 0.75 + HEARTBEAT_TOL_S),
+                 "landed_state 2": (12.2, 0.75)}
+#: landing from 10 m (LAND -> event, s): PX4 SIH gave 19.5 and 22.9 s to landing detected and
+#: 21.7 and 25.4 s to disarmed in two runs (README: 22-26 s from 10-16 m, 13-14 s from 5 m to
+#: detection); the tolerance is that spread of PX4's own
+LAND_TOL_S = 3.0
+PX4_LAND_S = {"landed_state 4": (0.1, 0.3), "landed_state 1": (20.0, LAND_TOL_S),
+              "disarmed": (23.0, LAND_TOL_S + HEARTBEAT_TOL_S)}
+PX4_TEXTS = ("Armed by external command", f"Using default takeoff altitude: {TAKEOFF_ALT_M:.1f} m",
+             "Takeoff detected", "Landing at current position", "Landing detected",
+             "Disarmed by landing")
+
+
+def _durations_ok(events: list[tuple[float, str]], want: dict[str, tuple[float, float]],
+                  rec: Record) -> list[str]:
+    bad = []
+    for name, (t_want, tol) in want.items():
+        t = rec.t(events, name)
+        if not abs(t - t_want) <= tol:
+            bad.append(f"{name} at {t:.2f} s, PX4 SIH {t_want} +- {tol} s")
+    return bad
+
+
+def check_px4_like(rec: Record) -> list[str]:
+    """What in ``rec`` differs from the PX4 SIH measurements beyond the stated tolerances."""
+    bad = _durations_ok(rec.takeoff_events, PX4_TAKEOFF_S, rec)
+    bad += _durations_ok(rec.land_events, PX4_LAND_S, rec)
+    if rec.landed_states != [1, 3, 2, 4, 1]:
+        bad.append(f"landed_state sequence {rec.landed_states}")
+    if rec.mode_after_disarm != LOITER_MAIN_SUB:
+        bad.append(f"mode after disarm {rec.mode_after_disarm}")
+    names = rec.names(rec.takeoff_events)
+    if names.index("landed_state 3") > names.index("landed_state 2"):
+        bad.append(f"takeoff events out of order: {names}")
+    gaps = np.diff(rec.heartbeats_s)
+    if len(gaps) < 20 or gaps.min() < 0.5 or abs(np.median(gaps) - 1.0) > 0.1:
+        bad.append(f"heartbeat gaps {gaps.min():.2f}..{gaps.max():.2f} s, not 1 Hz")
+    texts = [t.strip() for t in rec.statustexts]
+    bad += [f"no STATUSTEXT {t!r}" for t in PX4_TEXTS if t not in texts]
+    if {c: rec.acks.get(c) for c in (400, 22, 21)} != {400: 0, 22: 0, 21: 0}:
+        bad.append(f"acks {rec.acks}")
+    return bad
+
+
+def fly_sim(speed: float = SIM_SPEED) -> Record:
+    base = free_base_port(1)
+    with SimFleet(sim_specs_for(np.zeros((1, 3)), GeoOrigin()), base_port=base, seed=5,
+                  params=SimParams(), speed=speed) as fleet:
+        rec = fly_takeoff_land(base, TAKEOFF_ALT_M, timeout_s=150.0, speed=speed)
+        assert not fleet.errors
+    return rec
+
+
+def test_sim_px4_sih_profile_over_pymavlink_matches_px4_facts() -> None:
+    rec = fly_sim()
+    assert check_px4_like(rec) == []
+    assert 9.0 <= rec.healthy_from_start_s <= 11.0  # PX4 SIH: ~10 s after boot
+    assert 2.0 <= rec.healthy_s <= 4.0  # ~3 s of heartbeats before it is healthy

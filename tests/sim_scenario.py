@@ -21,6 +21,8 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil
 
+from fleet.sim.params import int_to_wire_float
+
 PREARM_BIT = 0x10000000
 TAKEOFF_MAIN_SUB = (4, 2)
 LOITER_MAIN_SUB = (4, 3)
@@ -37,6 +39,7 @@ class Record:
 
     healthy_s: float = math.nan  # first heartbeat -> SYS_STATUS prearm bit set
     healthy_from_start_s: float = math.nan  # autopilot boot (time_boot_ms 0) -> healthy
+    healthy_wall_s: float = math.nan  # ground seconds from ``started_s`` to healthy
     takeoff_events: list[tuple[float, str]] = field(default_factory=list)
     land_events: list[tuple[float, str]] = field(default_factory=list)
     landed_states: list[int] = field(default_factory=list)
@@ -92,17 +95,20 @@ class Gcs:
         with self._lock:
             self.m.mav.command_long_send(self.target, 1, cmd, 0, *p)
 
-    def param_set(self, name: str, value: float) -> None:
+    def param_set(self, name: str, value: float, is_int: bool = False) -> None:
+        """PARAM_SET; an int travels bytewise in the float, as PX4 expects."""
+        wire, ptype = (int_to_wire_float(int(value)), 6) if is_int else (value, 9)
         with self._lock:
-            self.m.mav.param_set_send(self.target, 1, name.encode(), value, 9)
+            self.m.mav.param_set_send(self.target, 1, name.encode(), wire, ptype)
 
 
 def fly_takeoff_land(port: int, takeoff_alt_m: float, timeout_s: float = 120.0,
-                     alt_marks_m: tuple[float, ...] = (5.0,), speed: float = 1.0) -> Record:
+                     alt_marks_m: tuple[float, ...] = (5.0,), speed: float = 1.0,
+                     started_s: float | None = None) -> Record:
     """Wait healthy, set MIS_TAKEOFF_ALT (then 1.5 s for the navigator), arm, take off, hover
     until LOITER and within 0.6 m of the altitude, land and wait until disarmed (+2 s).
     ``speed``: the autopilot's speed factor (the ground heartbeat keeps 1 Hz of its time);
-    ``timeout_s`` is ground time.
+    ``timeout_s`` is ground time; ``started_s``: ``time.monotonic()`` at the autopilot's start.
 
     Raises TimeoutError naming the step that did not come.
     """
@@ -175,6 +181,8 @@ def fly_takeoff_land(port: int, takeoff_alt_m: float, timeout_s: float = 120.0,
         assert first_hb is not None
         rec.healthy_s = clock() - first_hb
         rec.healthy_from_start_s = clock()
+        if started_s is not None:
+            rec.healthy_wall_s = time.monotonic() - started_s
         g.param_set("MIS_TAKEOFF_ALT", takeoff_alt_m)
         t_param = clock()
         pump(lambda: clock() - t_param > 1.5, "the navigator's parameter update")
@@ -195,3 +203,133 @@ def fly_takeoff_land(port: int, takeoff_alt_m: float, timeout_s: float = 120.0,
         pump(lambda: clock() - t2 > 2.0 and state["mode"] is not None, "mode after disarm")
         rec.mode_after_disarm = state["mode"]
     return rec
+
+
+@dataclass
+class OffboardRecord:
+    """What the offboard scenario showed (autopilot seconds)."""
+
+    takeoff_text: str = ""  # the "Using ... takeoff altitude" STATUSTEXT
+    loss_to_failsafe_s: float = math.nan  # last setpoint -> "Failsafe activated" STATUSTEXT
+    failsafe_mode: tuple[int, int] | None = None
+    resume_to_offboard_s: float = math.nan  # first resumed setpoint -> OFFBOARD heartbeat
+    mode_after_disarm: tuple[int, int] | None = None
+    system_status_after_disarm: int = -1
+    arm_in_offboard_result: int = -1  # ACK of an arm while OFFBOARD, disarmed, no setpoints
+    offboard_disarmed_result: int = -1  # ACK of DO_SET_MODE OFFBOARD while disarmed
+    arm_after_hold_result: int = -1
+
+
+def fly_offboard_loss_land(port: int, timeout_s: float = 150.0,
+                           speed: float = 1.0) -> OffboardRecord:
+    """Preflight-like parameter write then MIS_TAKEOFF_ALT 0.2 s later and an immediate
+    takeoff; hold position in OFFBOARD; stop the setpoints for 2 s (offboard loss, default
+    COM_OBL_RC_ACT); resume; LAND without setpoints; then try to arm in the mode it is left in,
+    switch to Hold and arm again (then disarm)."""
+    out = OffboardRecord()
+    boot_ms = [0]
+    st: dict[str, Any] = {"mode": None, "armed": False, "landed": 0, "prearm": False,
+                          "status": -1, "z": 0.0, "ack": {}, "texts": []}
+
+    def clock() -> float:
+        return boot_ms[0] / 1000.0
+
+    with Gcs(port, 1.0 / speed) as g:
+        end = time.monotonic() + timeout_s
+        stream: dict[str, Any] = {"on": False, "next": 0.0, "last": math.nan}
+
+        def pump(until: Any, what: str) -> None:
+            while not until():
+                if time.monotonic() > end:
+                    raise TimeoutError(f"{what} did not happen (state {st})")
+                if stream["on"] and time.monotonic() >= stream["next"]:
+                    stream["next"] = time.monotonic() + 0.05 / speed
+                    with g._lock:
+                        g.m.mav.set_position_target_local_ned_send(
+                            0, g.target, 1, 1, 0x0DF8, 0.0, 0.0, st["hold_z"], 0, 0, 0, 0, 0,
+                            0, 0, 0)
+                    stream["last"] = clock()
+                msg = g.recv(0.02)
+                if msg is None or msg.get_srcSystem() in (0, 245) or \
+                        msg.get_srcComponent() != 1:
+                    continue
+                typ = msg.get_type()
+                if typ == "ATTITUDE":
+                    boot_ms[0] = max(boot_ms[0], msg.time_boot_ms)
+                if boot_ms[0] == 0:
+                    continue
+                if typ == "HEARTBEAT":
+                    g.target = msg.get_srcSystem()
+                    st["mode"] = main_sub(msg.custom_mode)
+                    st["armed"] = bool(msg.base_mode & 0x80)
+                    st["status"] = msg.system_status
+                elif typ == "EXTENDED_SYS_STATE":
+                    st["landed"] = msg.landed_state
+                elif typ == "SYS_STATUS":
+                    st["prearm"] = bool(msg.onboard_control_sensors_health & PREARM_BIT)
+                elif typ == "LOCAL_POSITION_NED":
+                    st["z"] = msg.z
+                elif typ == "COMMAND_ACK":
+                    st["ack"][msg.command] = msg.result
+                elif typ == "STATUSTEXT":
+                    st["texts"].append((clock(), msg.text.strip()))
+
+        def command(cmd: int, *p: float) -> int:
+            st["ack"].pop(cmd, None)
+            g.command(cmd, *p)
+            pump(lambda: cmd in st["ack"], f"ACK of {cmd}")
+            return int(st["ack"][cmd])
+
+        def wait(seconds: float) -> None:
+            t = clock()
+            pump(lambda: clock() - t >= seconds, f"{seconds} s")
+
+        pump(lambda: st["prearm"] and st["landed"] == 1 and st["mode"] is not None, "healthy")
+        # like the preflight's failsafe writes (changes: PX4 notifies only changes)
+        g.param_set("COM_RCL_EXCEPT", 4, is_int=True)
+        wait(0.1)
+        g.param_set("NAV_DLL_ACT", 1, is_int=True)
+        wait(0.2)
+        g.param_set("MIS_TAKEOFF_ALT", 4.0)
+        wait(0.1)
+        assert command(400, 1) == 0
+        assert command(22) == 0
+        pump(lambda: st["mode"] == LOITER_MAIN_SUB and st["landed"] == 2, "takeoff done")
+        out.takeoff_text = next((t for _, t in st["texts"] if "takeoff altitude" in t), "")
+        wait(1.0)
+        st["hold_z"] = st["z"]
+        stream["on"] = True
+        wait(1.5)
+        assert command(176, 129, 6, 0) == 0
+        pump(lambda: st["mode"] == (6, 0), "OFFBOARD")
+        wait(1.0)
+        stream["on"] = False
+        last = stream["last"]
+        pump(lambda: any(t > last and t_.startswith("Failsafe activated")
+                         for t, t_ in st["texts"]), "the offboard-loss failsafe")
+        out.loss_to_failsafe_s = min(t for t, t_ in st["texts"]
+                                     if t > last and t_.startswith("Failsafe activated")) - last
+        pump(lambda: st["mode"] != (6, 0), "the failsafe mode")
+        out.failsafe_mode = st["mode"]
+        wait(1.0)
+        stream["on"] = True
+        t_resume = clock()
+        pump(lambda: st["mode"] == (6, 0), "OFFBOARD after the resume")
+        out.resume_to_offboard_s = clock() - t_resume
+        wait(1.0)
+        stream["on"] = False
+        assert command(21) == 0
+        pump(lambda: not st["armed"] and st["landed"] == 1, "landed and disarmed")
+        wait(2.5)
+        out.mode_after_disarm = st["mode"]
+        out.system_status_after_disarm = st["status"]
+        out.arm_in_offboard_result = command(400, 1)
+        if out.arm_in_offboard_result == 0:
+            command(400, 0)
+        out.offboard_disarmed_result = command(176, 1, 6, 0)  # again: accepted while disarmed
+        assert command(176, 1, 4, 3) == 0  # Hold
+        pump(lambda: st["mode"] == LOITER_MAIN_SUB, "Hold")
+        out.arm_after_hold_result = command(400, 1)
+        wait(0.5)
+        command(400, 0)
+    return out

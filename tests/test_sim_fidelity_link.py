@@ -18,7 +18,13 @@ from planner.params import GeoOrigin, SimParams
 
 sys.path.insert(0, str(Path(__file__).parent))
 from sim_helpers import free_base_port
-from sim_scenario import LOITER_MAIN_SUB, Record, fly_takeoff_land
+from sim_scenario import (
+    LOITER_MAIN_SUB,
+    OffboardRecord,
+    Record,
+    fly_offboard_loss_land,
+    fly_takeoff_land,
+)
 
 TAKEOFF_ALT_M = 10.0
 SIM_SPEED = 4.0  # autopilot seconds per ground second: the recording is in autopilot time
@@ -26,12 +32,12 @@ HEARTBEAT_TOL_S = 1.1  # a mode shows in the next 1 Hz heartbeat
 #: measured on PX4 SIH, 10 m takeoff (command -> event, s) and the tolerance of the comparison
 PX4_TAKEOFF_S = {"landed_state 3": (1.6, 0.6), "mode 4/3": (12.3, 0.75 + HEARTBEAT_TOL_S),
                  "landed_state 2": (12.2, 0.75)}
-#: landing from 10 m (LAND -> event, s): PX4 SIH gave 19.5 and 22.9 s to landing detected and
-#: 21.7 and 25.4 s to disarmed in two runs (README: 22-26 s from 10-16 m, 13-14 s from 5 m to
-#: detection); the tolerance is that spread of PX4's own
-LAND_TOL_S = 3.0
-PX4_LAND_S = {"landed_state 4": (0.1, 0.3), "landed_state 1": (20.0, LAND_TOL_S),
-              "disarmed": (23.0, LAND_TOL_S + HEARTBEAT_TOL_S)}
+#: landing from 10 m (LAND -> event, s): PX4 SIH gave 19.5 / 22.9 / 24.2 s to landing detected
+#: and 21.7 / 25.4 / 27.0 s to disarmed in three runs (README: 22-26 s from 10-16 m); the
+#: tolerance is about that spread of PX4's own
+LAND_TOL_S = 3.5
+PX4_LAND_S = {"landed_state 4": (0.1, 0.3), "landed_state 1": (22.0, LAND_TOL_S),
+              "disarmed": (24.7, LAND_TOL_S + HEARTBEAT_TOL_S)}
 PX4_TEXTS = ("Armed by external command", f"Using default takeoff altitude: {TAKEOFF_ALT_M:.1f} m",
              "Takeoff detected", "Landing at current position", "Landing detected",
              "Disarmed by landing")
@@ -82,3 +88,39 @@ def test_sim_px4_sih_profile_over_pymavlink_matches_px4_facts() -> None:
     assert check_px4_like(rec) == []
     assert 9.0 <= rec.healthy_from_start_s <= 11.0  # PX4 SIH: ~10 s after boot
     assert 2.0 <= rec.healthy_s <= 4.0  # ~3 s of heartbeats before it is healthy
+
+
+def check_offboard_px4_like(rec: OffboardRecord) -> list[str]:
+    """The offboard scenario against PX4 SIH (exchange reference section 6, README)."""
+    bad = []
+    if rec.takeoff_text != "Using default takeoff altitude: 2.5 m":
+        bad.append(f"MIS_TAKEOFF_ALT written < 1 s after another write was used: "
+                   f"{rec.takeoff_text!r}")
+    if not 1.0 <= rec.loss_to_failsafe_s <= 1.2:  # SIH 1.06-1.09 s on the wire
+        bad.append(f"offboard loss failsafe after {rec.loss_to_failsafe_s:.2f} s")
+    if rec.failsafe_mode != (3, 0):
+        bad.append(f"failsafe mode {rec.failsafe_mode}, not POSCTL")
+    if not rec.resume_to_offboard_s <= HEARTBEAT_TOL_S:  # ~20 ms, seen in the next heartbeat
+        bad.append(f"OFFBOARD {rec.resume_to_offboard_s:.2f} s after the resume")
+    if rec.mode_after_disarm != (6, 0) or rec.system_status_after_disarm != 0:
+        bad.append(f"after landing: mode {rec.mode_after_disarm}, system_status "
+                   f"{rec.system_status_after_disarm} (PX4: OFFBOARD, 0)")
+    if rec.arm_in_offboard_result == 0:
+        bad.append("armed in OFFBOARD without setpoints")
+    if rec.offboard_disarmed_result != 0 or rec.arm_after_hold_result != 0:
+        bad.append(f"OFFBOARD disarmed {rec.offboard_disarmed_result}, arm after Hold "
+                   f"{rec.arm_after_hold_result}")
+    return bad
+
+
+def fly_sim_offboard(speed: float = SIM_SPEED) -> OffboardRecord:
+    base = free_base_port(1)
+    with SimFleet(sim_specs_for(np.zeros((1, 3)), GeoOrigin()), base_port=base, seed=6,
+                  params=SimParams(), speed=speed) as fleet:
+        rec = fly_offboard_loss_land(base, timeout_s=150.0, speed=speed)
+        assert not fleet.errors
+    return rec
+
+
+def test_sim_offboard_loss_mode_after_landing_and_param_latency_over_pymavlink() -> None:
+    assert check_offboard_px4_like(fly_sim_offboard()) == []

@@ -22,22 +22,25 @@ NAV_PARAMS = ("MIS_TAKEOFF_ALT", "RTL_RETURN_ALT", "RTL_DESCEND_ALT")
 
 
 class NavigatorParams:
-    """The navigator's copy of its parameters: a parameter write is seen at the next update,
-    and updates happen at most once every NAV_PARAM_INTERVAL_S (a write less than a second
-    after the last update waits for the next one, as in PX4)."""
+    """The navigator's copy of its parameters, as PX4's uORB::SubscriptionInterval (1 s) gives
+    it: a change is copied when the interval since ``last`` has passed, and then
+    ``last = clamp(last + interval, now - interval, now)``. After a quiet spell two changes in
+    quick succession are both copied at once; a third one within the second waits for the next
+    slot (the preflight's failsafe writes, then MIS_TAKEOFF_ALT: the takeoff uses the old one).
+    """
 
     def __init__(self, store: ParamStore) -> None:
         self._store = store
         self._values = {n: store.get(n) for n in NAV_PARAMS}
         self._generation = store.generation
-        self._updated_t = -math.inf
+        self._last_t = -math.inf  # never copied (PX4: _last_update 0, long before)
 
     def update(self, t: float) -> None:
-        if (self._store.generation != self._generation
-                and t - self._updated_t >= NAV_PARAM_INTERVAL_S):
+        interval = NAV_PARAM_INTERVAL_S
+        if self._store.generation != self._generation and t - self._last_t >= interval:
             self._values = {n: self._store.get(n) for n in NAV_PARAMS}
             self._generation = self._store.generation
-            self._updated_t = t
+            self._last_t = min(max(self._last_t + interval, t - interval), t)
 
     def get(self, name: str) -> float:
         return self._values[name]

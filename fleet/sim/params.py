@@ -103,8 +103,10 @@ class ParamStore:
         d = PARAM_DEFS.get(name)
         if d is None:
             raise KeyError(f"unknown parameter {name!r}")
-        self._values[name] = round(value) if d.is_int else float(value)
-        self.generation += 1
+        new = round(value) if d.is_int else float(value)
+        if new != self._values[name]:  # PX4 notifies parameter_update only on a change
+            self.generation += 1
+        self._values[name] = new
 
     def wire(self, name: str) -> tuple[float, int]:
         """(param_value as sent, param_type) for PARAM_VALUE."""

@@ -11,8 +11,9 @@ of a 10 m takeoff and landing, tests/sim_scenario.py):
 - landing: 1.5 m/s above 10 m (MPC_Z_VEL_MAX_DN), down to ~0.52 m/s at 5 m (PX4's
   MPC_LAND_ALT1/ALT2 interpolation; SIH sinks slower than MPC_LAND_SPEED 0.7), crawl at
   ~0.22 m/s below 1 m (MPC_LAND_ALT3 / MPC_LAND_CRWL with SIH's distance sensor), landing
-  detected 1.3 s after touch-down, disarmed COM_DISARM_LAND (2 s) + 0.2 s later: from 5 m
-  ~13.8 s to detection, from 10 m ~22 s and from 16 m ~26 s to disarmed;
+  detected 2.3 s after touch-down, disarmed COM_DISARM_LAND (2 s) + 0.2 s later: from 5 m
+  ~14.8 s to detection (README: 13-14 s), from 10 m ~20 s to detection (three runs here:
+  19.5 / 22.9 / 24.2 s) and ~23 s to disarmed, from 16 m ~27 s (README: 22-26 s from 10-16 m);
 - the home altitude (the estimate at arming) varies by ~0.5 m between runs.
 
 ``fast`` is the simulator's quick profile for tests whose subject is not takeoff or landing
@@ -55,7 +56,7 @@ PROFILES: dict[str, TimingProfile] = {
     "px4_sih": TimingProfile(
         name="px4_sih", boot_s=10.0, link_silent_s=7.0, takeoff_detect_s=1.6, liftoff_s=3.8,
         climb_ramp_s=1.0, climb_mps=1.23, climb_brake_mps2=0.6, takeoff_done_m=0.5,
-        land_slow_mps=0.52, land_crawl_mps=0.22, land_crawl_alt_m=1.0, land_detect_s=1.3,
+        land_slow_mps=0.52, land_crawl_mps=0.22, land_crawl_alt_m=1.0, land_detect_s=2.3,
         disarm_extra_s=0.2, home_alt_jitter_m=0.5),
     "fast": TimingProfile(
         name="fast", boot_s=3.0, link_silent_s=0.0, takeoff_detect_s=None, liftoff_s=1.0,

@@ -1,0 +1,127 @@
+"""The same takeoff-hover-land scenario (tests/sim_scenario.py) flown on real PX4 SIH and on the
+simulated fleet, compared: event sequences, phase durations, landed_state sequence, mode after
+disarm, heartbeat period, acks, status texts. Runs when PX4_BUILD_DIR points at a PX4 SITL build
+(e.g. shared/px4-sih); skipped otherwise.
+
+Tolerances (stated in tests/test_sim_fidelity_link.py): takeoff events within 0.75 s (+1.1 s
+for what only a 1 Hz heartbeat shows), landing within 3.0 s (+1.1 s), PX4's own run-to-run
+spread on landing being ~3.5 s. PX4 instance PX4_INSTANCE_BASE (default 5), its API link on a
+free port.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from sim_helpers import free_base_port
+from sim_scenario import Record, fly_offboard_loss_land, fly_takeoff_land
+from test_sim_fidelity_link import (
+    HEARTBEAT_TOL_S,
+    LAND_TOL_S,
+    TAKEOFF_ALT_M,
+    check_offboard_px4_like,
+    check_px4_like,
+    fly_sim,
+    fly_sim_offboard,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = [pytest.mark.px4, pytest.mark.slow,
+              pytest.mark.skipif(not os.environ.get("PX4_BUILD_DIR"),
+                                 reason="PX4_BUILD_DIR not set (no PX4 SITL build)")]
+TAKEOFF_CMP_TOL_S = 0.75
+
+
+def _build(build: Path, scratch: Path) -> Path:
+    """``build``, or a shadow whose bin/px4-* module clients are links to px4 (a copy can have
+    turned PX4's symlinks into small text files, which its startup scripts cannot run)."""
+    clients = [c for c in (build / "bin").glob("px4-*") if not c.name.endswith(".sh")]
+    if all(os.access(c, os.X_OK) for c in clients):
+        return build
+    shadow = scratch / "px4-build"
+    (shadow / "bin").mkdir(parents=True)
+    (shadow / "etc").symlink_to(build / "etc")
+    (shadow / "bin" / "px4").symlink_to(build / "bin" / "px4")
+    for c in clients:
+        (shadow / "bin" / c.name).symlink_to("px4")
+    for c in (build / "bin").glob("px4-*.sh"):
+        (shadow / "bin" / c.name).symlink_to(c)
+    return shadow
+
+
+def _script(build: Path, name: str) -> Path:
+    for d in (build, ROOT.parent / "shared" / "px4-sih", ROOT.parents[1] / "shared" / "px4-sih"):
+        if (d / name).exists():
+            return d / name
+    raise FileNotFoundError(f"no {name} beside {build}")
+
+
+def fly_px4(tmp: Path, scenario: Any = None) -> tuple[Any, str]:
+    build = Path(os.environ["PX4_BUILD_DIR"]).resolve()
+    port = free_base_port(41)  # PX4 sends to port and listens on port + 40
+    run_dir = tmp / "sih"
+    env = {**os.environ, "RUN_DIR": str(run_dir), "PX4_BUILD_DIR": str(_build(build, tmp)),
+           "INSTANCE_BASE": os.environ.get("PX4_INSTANCE_BASE", "5"),
+           "API_PORT_BASE": str(port), "CLEAN": "1"}
+    started = time.monotonic()
+    subprocess.run(["bash", str(_script(build, "sih_start.sh")), "1"], env=env, check=True,
+                   capture_output=True, timeout=30)
+    try:
+        rec = (fly_takeoff_land(port, TAKEOFF_ALT_M, timeout_s=150.0, started_s=started)
+               if scenario is None else scenario(port))
+    finally:
+        subprocess.run(["bash", str(_script(build, "sih_stop.sh"))], env=env,
+                       capture_output=True, timeout=30)
+    logs = "\n".join(p.read_text(errors="replace") for p in run_dir.glob("instance_*/out.log"))
+    return rec, logs
+
+
+def _compare(px4: list[tuple[float, str]], sim: list[tuple[float, str]], tol_s: float,
+             rec_px4: Record, rec_sim: Record) -> list[str]:
+    bad = []
+    if sorted(rec_px4.names(px4)) != sorted(rec_sim.names(sim)):
+        bad.append(f"events differ: PX4 {rec_px4.names(px4)} sim {rec_sim.names(sim)}")
+    for _, name in px4:
+        tol = tol_s + (HEARTBEAT_TOL_S if name.startswith(("mode", "armed", "disarmed")) else 0)
+        tp, ts = rec_px4.t(px4, name), rec_sim.t(sim, name)
+        if not abs(tp - ts) <= tol:
+            bad.append(f"{name}: PX4 {tp:.2f} s, sim {ts:.2f} s (tolerance {tol} s)")
+    return bad
+
+
+def test_sim_and_px4_sih_fly_the_same_takeoff_and_landing(tmp_path: Path) -> None:
+    rec_px4, logs = fly_px4(tmp_path)
+    rec_sim = fly_sim()
+    for name, r in (("PX4 SIH", rec_px4), ("sim", rec_sim)):  # the figures (pytest -s)
+        print(f"{name}: healthy {r.healthy_wall_s:.1f} s wall / {r.healthy_from_start_s:.1f} s "
+              f"boot clock; takeoff {[(round(t, 2), n) for t, n in r.takeoff_events]}; land "
+              f"{[(round(t, 2), n) for t, n in r.land_events]}")
+    assert check_px4_like(rec_px4) == [], logs[-3000:]  # the measured facts still hold
+    assert check_px4_like(rec_sim) == []
+    bad = _compare(rec_px4.takeoff_events, rec_sim.takeoff_events, TAKEOFF_CMP_TOL_S,
+                   rec_px4, rec_sim)
+    bad += _compare(rec_px4.land_events, rec_sim.land_events, LAND_TOL_S, rec_px4, rec_sim)
+    assert bad == []
+    assert rec_px4.landed_states == rec_sim.landed_states == [1, 3, 2, 4, 1]
+    assert rec_px4.mode_after_disarm == rec_sim.mode_after_disarm
+    # PX4's boot clock starts a few seconds after its process: compare the ground's view. PX4
+    # SIH: healthy 6.7 s after the start of 1 instance here, ~10 s with 3 (README); sim 10 s
+    assert abs(rec_px4.healthy_wall_s - rec_sim.healthy_from_start_s) <= 4.0
+
+
+def test_sim_and_px4_sih_offboard_loss_and_mode_after_landing(tmp_path: Path) -> None:
+    rec_px4, logs = fly_px4(tmp_path, fly_offboard_loss_land)
+    rec_sim = fly_sim_offboard()
+    print(f"PX4 SIH: {rec_px4}\nsim: {rec_sim}")  # the figures (pytest -s)
+    assert check_offboard_px4_like(rec_px4) == [], logs[-3000:]
+    assert check_offboard_px4_like(rec_sim) == []
+    assert rec_px4.arm_in_offboard_result == rec_sim.arm_in_offboard_result
+    assert abs(rec_px4.loss_to_failsafe_s - rec_sim.loss_to_failsafe_s) <= 0.1

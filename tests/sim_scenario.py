@@ -192,8 +192,9 @@ def fly_takeoff_land(port: int, takeoff_alt_m: float, timeout_s: float = 120.0,
         t_trace[0] = t0
         rec.takeoff_events.append((0.0, "takeoff command"))
         g.command(22)
-        pump(lambda: state["mode"] == LOITER_MAIN_SUB and state["alt"] > takeoff_alt_m - 0.6,
-             "takeoff to LOITER at the altitude", rec.takeoff_events, t0)
+        pump(lambda: state["mode"] == LOITER_MAIN_SUB and state["alt"] > takeoff_alt_m - 0.6
+             and state["landed"] == 2, "takeoff to LOITER at the altitude", rec.takeoff_events,
+             t0)
         rec.alt_reached_s[takeoff_alt_m] = clock() - t0
         t1 = clock()
         rec.land_events.append((0.0, "land command"))

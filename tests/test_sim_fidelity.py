@@ -28,8 +28,9 @@ from sim_helpers import airborne, make_autopilot, pos_sp, run
 SIH = SimParams(gps_noise_m=0.0, gust_std_mps2=0.0)  # the default timing profile: px4_sih
 TAKEOFF_TOL_S = 0.75
 LAND_TOL_S = 1.0
-#: takeoff altitude m -> command to LOITER s (README; 5 m: the ULog's LOITER at +8.4 s)
-MEASURED_TAKEOFF_S = {5.0: 8.4, 10.0: 12.5, 14.0: 15.2, 16.0: 17.2}
+#: takeoff altitude m -> command to LOITER s (README; 5 m: the ULog's LOITER at +8.4 s; 10 m:
+#: landed_state 2 at 11.2-11.9 s and LOITER in the next heartbeat, five runs here)
+MEASURED_TAKEOFF_S = {5.0: 8.4, 10.0: 11.8, 14.0: 15.2, 16.0: 17.2}
 DT = 0.01
 
 

@@ -29,9 +29,11 @@ from sim_scenario import (
 TAKEOFF_ALT_M = 10.0
 SIM_SPEED = 4.0  # autopilot seconds per ground second: the recording is in autopilot time
 HEARTBEAT_TOL_S = 1.1  # a mode shows in the next 1 Hz heartbeat
-#: measured on PX4 SIH, 10 m takeoff (command -> event, s) and the tolerance of the comparison
-PX4_TAKEOFF_S = {"landed_state 3": (1.6, 0.6), "mode 4/3": (12.3, 0.75 + HEARTBEAT_TOL_S),
-                 "landed_state 2": (12.2, 0.75)}
+#: measured on PX4 SIH, 10 m takeoff (command -> event, s) and the tolerance of the comparison;
+#: "Takeoff detected" came 1.0-1.6 s after the command in five runs here, 1.9 s in the ULog;
+#: landed_state 2 at 11.2-11.9 s, LOITER in the heartbeat at 12.0 s
+PX4_TAKEOFF_S = {"landed_state 3": (1.4, 0.6), "mode 4/3": (12.0, 0.75 + HEARTBEAT_TOL_S),
+                 "landed_state 2": (11.6, 0.75)}
 #: landing from 10 m (LAND -> event, s): PX4 SIH gave 19.5 / 22.9 / 24.2 s to landing detected
 #: and 21.7 / 25.4 / 27.0 s to disarmed in three runs (README: 22-26 s from 10-16 m); the
 #: tolerance is about that spread of PX4's own
@@ -96,7 +98,10 @@ def check_offboard_px4_like(rec: OffboardRecord) -> list[str]:
     if rec.takeoff_text != "Using default takeoff altitude: 2.5 m":
         bad.append(f"MIS_TAKEOFF_ALT written < 1 s after another write was used: "
                    f"{rec.takeoff_text!r}")
-    if not 1.0 <= rec.loss_to_failsafe_s <= 1.2:  # SIH 1.06-1.09 s on the wire
+    # SIH: 1.06-1.09 s on the wire (1.07 s in this scenario on PX4); the ground stamps its last
+    # setpoint with the autopilot time it has last seen, so its receive backlog adds to this
+    # (the simulator's 1.06 s itself is checked in virtual time, tests/test_sim_fidelity.py)
+    if not 1.0 <= rec.loss_to_failsafe_s <= 1.5:
         bad.append(f"offboard loss failsafe after {rec.loss_to_failsafe_s:.2f} s")
     if rec.failsafe_mode != (3, 0):
         bad.append(f"failsafe mode {rec.failsafe_mode}, not POSCTL")

@@ -124,4 +124,4 @@ def test_sim_and_px4_sih_offboard_loss_and_mode_after_landing(tmp_path: Path) ->
     assert check_offboard_px4_like(rec_px4) == [], logs[-3000:]
     assert check_offboard_px4_like(rec_sim) == []
     assert rec_px4.arm_in_offboard_result == rec_sim.arm_in_offboard_result
-    assert abs(rec_px4.loss_to_failsafe_s - rec_sim.loss_to_failsafe_s) <= 0.1
+    assert abs(rec_px4.loss_to_failsafe_s - rec_sim.loss_to_failsafe_s) <= 0.4  # see above

@@ -7,7 +7,9 @@ of a 10 m takeoff and landing, tests/sim_scenario.py):
   ~3 s: healthy and armable ~10 s after start;
 - takeoff: TAKEOFF at once, "Takeoff detected" (landed_state 3) 1.2-1.9 s after the command,
   lift-off ~3.8 s, a 1 s velocity ramp to ~1.23 m/s, braking at ~0.6 m/s^2 onto the altitude,
-  LOITER within 0.5 m of it: 5 / 10 / 14 / 16 m in ~8.0 / 12.1 / 15.3 / 17.0 s;
+  LOITER within 0.8 m of it (NAV_MC_ALT_RAD): 5 / 10 / 14 / 16 m in ~7.7 / 11.8 / 15.0 /
+  16.7 s (PX4: 8.4 s in the ULog for 5 m; landed_state 2 at 11.2-11.9 s for 10 m in five runs
+  here; README 12.5 / 15.2 / 17.2 s for 10 / 14 / 16 m);
 - landing: 1.5 m/s above 10 m (MPC_Z_VEL_MAX_DN), down to ~0.52 m/s at 5 m (PX4's
   MPC_LAND_ALT1/ALT2 interpolation; SIH sinks slower than MPC_LAND_SPEED 0.7), crawl at
   ~0.22 m/s below 1 m (MPC_LAND_ALT3 / MPC_LAND_CRWL with SIH's distance sensor), landing
@@ -55,7 +57,7 @@ class TimingProfile:
 PROFILES: dict[str, TimingProfile] = {
     "px4_sih": TimingProfile(
         name="px4_sih", boot_s=10.0, link_silent_s=7.0, takeoff_detect_s=1.6, liftoff_s=3.8,
-        climb_ramp_s=1.0, climb_mps=1.23, climb_brake_mps2=0.6, takeoff_done_m=0.5,
+        climb_ramp_s=1.0, climb_mps=1.23, climb_brake_mps2=0.6, takeoff_done_m=0.8,
         land_slow_mps=0.52, land_crawl_mps=0.22, land_crawl_alt_m=1.0, land_detect_s=2.3,
         disarm_extra_s=0.2, home_alt_jitter_m=0.5),
     "fast": TimingProfile(

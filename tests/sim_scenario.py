@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+import socket
 import threading
 import time
 from dataclasses import dataclass, field
@@ -67,6 +68,9 @@ class Gcs:
         self.heartbeat_s = heartbeat_s
         self.m: Any = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=245,
                                                  source_component=190)
+        # a large receive buffer: a ground process behind on parsing loses nothing (the
+        # autopilot-time stamps stay exact however late the messages are read)
+        self.m.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 23)
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self._hb = threading.Thread(target=self._beat, daemon=True)
@@ -281,20 +285,28 @@ def fly_offboard_loss_land(port: int, timeout_s: float = 150.0,
             pump(lambda: cmd in st["ack"], f"ACK of {cmd}")
             return int(st["ack"][cmd])
 
+        def wall_wait(seconds: float) -> None:
+            t = time.monotonic()
+            pump(lambda: time.monotonic() - t >= seconds / speed, f"{seconds} s")
+
         def wait(seconds: float) -> None:
             t = clock()
             pump(lambda: clock() - t >= seconds, f"{seconds} s")
 
         pump(lambda: st["prearm"] and st["landed"] == 1 and st["mode"] is not None, "healthy")
-        # like the preflight's failsafe writes (changes: PX4 notifies only changes)
+        # like the preflight's failsafe writes (changes: PX4 notifies only changes), ~0.1 s of
+        # autopilot time apart (ground time / speed: a receive backlog does not stretch them)
         g.param_set("COM_RCL_EXCEPT", 4, is_int=True)
-        wait(0.1)
+        wall_wait(0.1)
         g.param_set("NAV_DLL_ACT", 1, is_int=True)
-        wait(0.2)
+        wall_wait(0.1)
         g.param_set("MIS_TAKEOFF_ALT", 4.0)
-        wait(0.1)
-        assert command(400, 1) == 0
-        assert command(22) == 0
+        wall_wait(0.05)
+        st["ack"].clear()
+        g.command(400, 1)
+        g.command(22)
+        pump(lambda: 400 in st["ack"] and 22 in st["ack"], "ACKs of arm and takeoff")
+        assert st["ack"][400] == 0 and st["ack"][22] == 0
         pump(lambda: st["mode"] == LOITER_MAIN_SUB and st["landed"] == 2, "takeoff done")
         out.takeoff_text = next((t for _, t in st["texts"] if "takeoff altitude" in t), "")
         wait(1.0)

@@ -63,7 +63,7 @@ def _takeoff_land(alt_m: float) -> dict[str, float | list[int]]:
     assert ap.mode is Px4Mode.TAKEOFF
     detect = _step_until(ap, lambda: not ap.landed, 5.0, states)
     loiter = detect + _step_until(ap, lambda: ap.mode is Px4Mode.LOITER, 40.0, states)
-    assert -ap.body.state.pos_ned[2] == pytest.approx(alt_m, abs=0.5)
+    assert -ap.body.state.pos_ned[2] == pytest.approx(alt_m, abs=0.8)  # NAV_MC_ALT_RAD
     run(ap, 1.0)
     assert ap.set_mode(Px4Mode.LAND) == px4.RESULT_ACCEPTED
     landed = _step_until(ap, lambda: ap.landed, 60.0, states)

@@ -30,9 +30,9 @@ TAKEOFF_ALT_M = 10.0
 SIM_SPEED = 4.0  # autopilot seconds per ground second: the recording is in autopilot time
 HEARTBEAT_TOL_S = 1.1  # a mode shows in the next 1 Hz heartbeat
 #: measured on PX4 SIH, 10 m takeoff (command -> event, s) and the tolerance of the comparison;
-#: "Takeoff detected" came 1.0-1.6 s after the command in five runs here, 1.9 s in the ULog;
+#: "Takeoff detected" came 1.0-2.0 s after the command in six runs here, 1.9 s in the ULog;
 #: landed_state 2 at 11.2-11.9 s, LOITER in the heartbeat at 12.0 s
-PX4_TAKEOFF_S = {"landed_state 3": (1.4, 0.6), "mode 4/3": (12.0, 0.75 + HEARTBEAT_TOL_S),
+PX4_TAKEOFF_S = {"landed_state 3": (1.5, 0.6), "mode 4/3": (12.0, 0.75 + HEARTBEAT_TOL_S),
                  "landed_state 2": (11.6, 0.75)}
 #: landing from 10 m (LAND -> event, s): PX4 SIH gave 19.5 / 22.9 / 24.2 s to landing detected
 #: and 21.7 / 25.4 / 27.0 s to disarmed in three runs (README: 22-26 s from 10-16 m); the
@@ -118,7 +118,7 @@ def check_offboard_px4_like(rec: OffboardRecord) -> list[str]:
     return bad
 
 
-def fly_sim_offboard(speed: float = SIM_SPEED) -> OffboardRecord:
+def fly_sim_offboard(speed: float = SIM_SPEED / 2) -> OffboardRecord:  # streams: load-proof
     base = free_base_port(1)
     with SimFleet(sim_specs_for(np.zeros((1, 3)), GeoOrigin()), base_port=base, seed=6,
                   params=SimParams(), speed=speed) as fleet:

@@ -2,6 +2,9 @@
 
 Public API: ``SimFleet``, ``SimVehicleSpec``, ``sim_specs_for``, ``SimVehicle`` (handles with
 fault injection and true state), ``FaultSpec`` / ``parse_fault``, ``Px4Mode``.
+Timing and battery profiles (``SimParams.timing_profile`` "px4_sih" | "fast",
+``SimParams.battery_profile`` "realistic" | "sih") are described in fleet.sim.profiles and
+fleet.sim.battery.
 """
 
 from fleet.sim.faults import FAULT_KINDS, FaultSpec, FaultSpecError, parse_fault

@@ -366,6 +366,9 @@ class Vehicle:
             await asyncio.sleep(left)
 
     async def takeoff(self) -> None:
+        """Take off to MIS_TAKEOFF_ALT, at least ``tol.param_apply_s`` after the last parameter
+        write (PX4's navigator would otherwise still use the old takeoff altitude)."""
+        await self.wait_params_applied()
         await self._call("takeoff", self._need(self.action).takeoff)
 
     async def land(self) -> None:

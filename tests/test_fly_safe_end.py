@@ -27,7 +27,7 @@ from fleet.sim.fleet import SimFleet, sim_specs_for
 from planner.frames import geodetic_to_enu
 
 sys.path.insert(0, str(Path(__file__).parent))
-from fly_helpers import fleet_for, launch_points, safety, synthetic_plan, tolerances
+from fly_helpers import FAST_SIM, fleet_for, launch_points, safety, synthetic_plan, tolerances
 from sim_helpers import free_base_port
 
 
@@ -95,7 +95,8 @@ def test_every_phase_failure_lands_every_vehicle() -> None:
         for name, case in CASES.items():
             plan = synthetic_plan(case.n, base_alt_m=2.0, stagger_m=1.0, side_m=8.0, n_captures=1)
             base = free_base_port(case.n)
-            sim = SimFleet(sim_specs_for(launch_points(plan), plan.origin), base_port=base)
+            sim = SimFleet(sim_specs_for(launch_points(plan), plan.origin), base_port=base,
+                           params=FAST_SIM)
             sim.start()
             sims[name] = (sim, base)
 

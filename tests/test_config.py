@@ -8,7 +8,7 @@ import pytest
 
 from daemon.config import load_config
 from daemon.errors import ConfigError
-from fleet.config import default_fleet
+from fleet.config import FleetConfig, VehicleConfig, default_fleet
 from planner.params import PlannerParams
 
 
@@ -55,6 +55,32 @@ def test_duplicate_system_ids_rejected(tmp_path: Path) -> None:
     )
     with pytest.raises(ConfigError, match="duplicate vehicle system_id"):
         load_config(f)
+
+
+@pytest.mark.parametrize(("a", "b"), [
+    ("udpin://127.0.0.1:25001", "udpin://localhost:25001"),
+    ("udpin://127.0.0.1:25001", "udpin://127.0.0.1:25001/"),
+    ("udpin://127.0.0.1:25001", "UDPIN://127.0.0.1:025001"),
+    ("udpin://0.0.0.0:25001", "udpin://127.0.0.1:25001"),
+    ("udp://:25001", "udp://0.0.0.0:25001"),
+    ("udpin://[::1]:25001", "udpin://::1:25001"),
+])
+def test_duplicate_endpoints_are_compared_normalised(tmp_path: Path, a: str, b: str) -> None:
+    f = tmp_path / "dup.yaml"
+    f.write_text("fleet:\n  vehicles:\n"
+                 f"    - {{id: a, url: '{a}', system_id: 1}}\n"
+                 f"    - {{id: b, url: '{b}', system_id: 2}}\n")
+    with pytest.raises(ConfigError, match="duplicate vehicle url"):
+        load_config(f)
+
+
+def test_distinct_endpoints_are_accepted() -> None:
+    FleetConfig(vehicles=[
+        VehicleConfig(id="a", url="udpin://127.0.0.1:25001", system_id=1),
+        VehicleConfig(id="b", url="udpin://127.0.0.1:25002", system_id=2),
+        VehicleConfig(id="c", url="udpout://127.0.0.1:25001", system_id=3),
+        VehicleConfig(id="d", url="serial:///dev/ttyUSB0:57600", system_id=4),
+        VehicleConfig(id="e", url="serial:///dev/ttyUSB1:57600", system_id=5)])
 
 
 def test_default_fleet_sizes() -> None:

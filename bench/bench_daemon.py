@@ -12,14 +12,25 @@ Measures and prints:
   kernel closes the dead process's TCP socket, so this is immediate), and for a frozen daemon
   (SIGSTOP: sockets stay open) where only ``zenoh.lease_ms`` 2000 (the default config) detects
   it. Target: < 3 s;
-- the daemon process's CPU use while flying.
+- the daemon process's CPU use while flying;
+- a command flood during a second flight: ``--flood`` commands (default 1000) in 2 s from
+  another process, every one invalid or out of state, from rotating client ids (so the per-client
+  rate limit alone does not save the daemon), with an operator ``abort`` in the middle. Reported:
+  the daemon's event-loop lag (p99 of the 250 ms status maxima during the burst, target
+  <= 50 ms) beside the bare-timer floor measured at the same time in another process
+  (bench/bench_timer.py, 100 Hz like the telemetry poll, the same 250 ms maxima) and their
+  ratio; the abort's round trip (target <= 200 ms, state RETURNING in its reply); link-loss and
+  other safety-pause events during the burst (target: none); how each flood command was
+  answered and when the last answer came.
 
-    .venv/bin/python bench/bench_daemon.py [--seconds 20] [--commands 200] [--kills 3]
+    .venv/bin/python bench/bench_daemon.py [--seconds 20] [--commands 100] [--kills 3]
+        [--flood 1000]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import multiprocessing as mp
 import os
 import shutil
@@ -34,8 +45,9 @@ from typing import Any
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path[:0] = [str(REPO), str(REPO / "tests")]
+sys.path[:0] = [str(REPO), str(REPO / "tests"), str(REPO / "bench")]
 
+from bench_timer import timer_child  # noqa: E402
 from daemon_helpers import (  # noqa: E402
     DaemonProcess,
     daemon_config,
@@ -46,6 +58,11 @@ from daemon_helpers import (  # noqa: E402
 )
 
 from daemon.client import DaemonClient, StatusTracker  # noqa: E402
+
+FLOOD_S = 2.0
+LAG_WINDOW_S = 0.25  # the status period (4 Hz): loop_lag_max_ms is the max over one window
+SAFETY_PAUSES = ("link_lost", "deadman", "gps_lost", "left_offboard", "separation_violation",
+                 "separation_warning", "fence_breach", "battery_low")
 
 
 def pct(xs: list[float], q: float) -> float:
@@ -96,6 +113,104 @@ def subscriber_process(port: int, seconds: float, out: Any) -> None:
         out.put((lat_arrival, lat_publish, repeats[0]))
 
 
+def flood_payloads() -> list[tuple[str, bytes]]:
+    """Invalid or out-of-state commands (none may change anything while flying)."""
+    nested = b'{"params": ' + b"[" * 30000 + b"]" * 30000 + b"}"
+    junk_field = b'{"junk": "' + b"x" * 60000 + b'"}'
+    return [("plan", nested), ("plan", b'{"n_uavs": true}'), ("start", b"{oops"),
+            ("start", b"{}"), ("resume", b'{"pause_id": 0}'), ("fly_to_moon", b"{}"),
+            ("plan", junk_field), ("pause", b'{"reason": 5}'), ("start", b"x" * 5000)]
+
+
+def flood_process(port: int, n: int, seconds: float, out: Any, go: Any) -> None:
+    """Runs in its own process (spawn): n commands at an even pace over ``seconds``, rotating
+    client ids; records how each was answered."""
+    kinds: dict[str, int] = {}
+    t_last = [0.0]
+    lock = threading.Lock()
+    done = threading.Event()
+    payloads = flood_payloads()
+
+    def on_reply(r: Any) -> None:
+        sample = r.ok if r.ok is not None else r.err
+        try:
+            body = json.loads(sample.payload.to_bytes())
+            kind = (body.get("data") or {}).get("refused") or ("ok" if body.get("ok") else
+                                                               "refused in the loop")
+        except (ValueError, AttributeError):
+            kind = "no daemon reply"
+        with lock:
+            kinds[kind] = kinds.get(kind, 0) + 1
+            t_last[0] = time.monotonic()
+            if sum(kinds.values()) == n:
+                done.set()
+
+    with DaemonClient("test", [f"tcp/127.0.0.1:{port}"]) as c:
+        assert wait_until(lambda: c.connected_peers() > 0, 10)
+        out.put("ready")
+        assert go.get(timeout=60) == "go"
+        t0 = time.monotonic()
+        for i in range(n):
+            delay = t0 + i * seconds / n - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            verb, body = payloads[i % len(payloads)]
+            c.session.get(c.keys.cmd(verb), on_reply, payload=body, timeout=30.0,
+                          attachment=f"flood-{i % 97}".encode())
+        t_sent = time.monotonic() - t0
+        done.wait(40)
+        with lock:
+            out.put((dict(kinds), t_sent, t_last[0] - t0))
+
+
+def window_maxima(samples: list[float], rate_hz: float, window_s: float) -> list[float]:
+    k = max(1, round(rate_hz * window_s))
+    return [max(samples[i:i + k]) for i in range(0, len(samples), k)]
+
+
+def run_flood(c: DaemonClient, tr: StatusTracker, ctx: Any, port: int,
+              n: int) -> dict[str, Any]:
+    """Plan, fly, flood with an abort in the middle (see the module docstring)."""
+    assert c.command("plan", {"params": {"search": {"max_rounds": 1}}}).ok
+    assert tr.wait_state("PLANNED", 60)
+    n_states = len(tr.states)
+    assert c.command("start").ok
+    assert tr.wait_for(lambda t: "EXECUTING" in t.states[n_states:], 120), tr.states
+    q_out, q_go = ctx.Queue(), ctx.Queue()
+    flooder = ctx.Process(target=flood_process, args=(port, n, FLOOD_S, q_out, q_go))
+    flooder.start()
+    assert q_out.get(timeout=30) == "ready"
+    parent, child = ctx.Pipe()
+    timer = ctx.Process(target=timer_child, args=(100.0, 60.0, child))
+    timer.start()
+    lags: list[tuple[float, float]] = []
+    c.subscribe_status(lambda st: lags.append((time.monotonic(),
+                                                float(st.get("loop_lag_max_ms") or 0.0))))
+    n_events = len(tr.events)
+    time.sleep(0.5)  # the timer runs before, during and after the burst
+    t0 = time.monotonic()
+    q_go.put("go")
+    time.sleep(FLOOD_S / 2)
+    abort = c.command("abort", {"reason": "bench: abort during the flood"}, timeout_s=5.0)
+    time.sleep(max(0.0, t0 + FLOOD_S + 0.5 - time.monotonic()))
+    t1 = time.monotonic()
+    parent.send("stop")
+    floor = parent.recv()
+    timer.join(10)
+    kinds, t_sent, t_drain = q_out.get(timeout=60)
+    flooder.join(10)
+    burst_lags = [lag for t, lag in lags if t0 <= t <= t1]
+    events = tr.events[n_events:]
+    pauses = [e for e in events if e.get("kind") in SAFETY_PAUSES]
+    floor_max = window_maxima(floor, 100.0, LAG_WINDOW_S)
+    assert tr.wait_state("ABORTED", 150), tr.states
+    return {"kinds": kinds, "t_sent": t_sent, "t_drain": t_drain, "abort": abort,
+            "lag_p99": pct(burst_lags, 99), "lag_max": max(burst_lags, default=float("nan")),
+            "n_lag": len(burst_lags), "floor_p99": 1000 * pct(floor_max, 99),
+            "floor_max": 1000 * max(floor_max, default=float("nan")),
+            "pauses": [(e["kind"], e["message"]) for e in pauses]}
+
+
 def kill_and_time(d: DaemonProcess, tr: StatusTracker, sig: int = signal.SIGKILL) -> float:
     n0 = len(tr.liveliness)
     d.signal(sig)
@@ -118,7 +233,8 @@ def kill_and_time(d: DaemonProcess, tr: StatusTracker, sig: int = signal.SIGKILL
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="telemetry sampling window")
-    ap.add_argument("--commands", type=int, default=200)
+    ap.add_argument("--commands", type=int, default=100)
+    ap.add_argument("--flood", type=int, default=1000, help="commands in the 2 s burst (0: none)")
     ap.add_argument("--kills", type=int, default=3)
     args = ap.parse_args()
 
@@ -147,15 +263,16 @@ def main() -> int:
         c.subscribe_status(lambda st: lags.append(float(st.get("loop_lag_max_ms") or 0.0)))
         cpu0, t0 = cpu_s(d.proc.pid), time.monotonic()
         rtt_reject: list[float] = []
-        for _ in range(args.commands):
+        for _ in range(args.commands):  # paced under the per-client rate limit (10/s)
             rr = c.command("start", timeout_s=2.0)
-            assert rr.replied and not rr.ok
+            assert rr.replied and not rr.ok and "refused" not in rr.data, rr
             rtt_reject.append(rr.rtt_s)
-            time.sleep(0.02)
+            time.sleep(0.11)
         rtt_real: list[float] = []
         for _ in range(3):
             for verb in ("pause", "resume"):
-                rr = c.command(verb, timeout_s=2.0)
+                rr = c.command("pause", timeout_s=2.0) if verb == "pause" else \
+                    c.resume(timeout_s=2.0)
                 if rr.ok:
                     rtt_real.append(rr.rtt_s)
                 time.sleep(0.5)
@@ -167,6 +284,11 @@ def main() -> int:
         lat_arrival, lat_publish, repeats = out.get(timeout=60)
         sub.join(10)
         state = c.status()["state"]
+        if state not in ("LANDED", "ABORTED", "FAILED"):
+            c.command("land")
+        assert tr.wait_for(lambda t: t.latest is not None and t.latest["state"] in (
+            "LANDED", "ABORTED", "FAILED"), 150), tr.states
+        flood = run_flood(c, tr, ctx, zport, args.flood) if args.flood else None
         kills = [kill_and_time(d, tr)]
         for k in range(1, args.kills):
             d = DaemonProcess(cfg, tmp / f"daemon-{k}.log").start()
@@ -192,9 +314,28 @@ def main() -> int:
     print(f"  daemon event-loop lag (max per 250 ms status): p50={pct(lag_window, 50):.1f} ms "
           f"p99={pct(lag_window, 99):.1f} ms max={max(lag_window, default=0):.1f} ms")
     print(f"  daemon CPU while flying: {100 * cpu:.1f} % of one core (state at end: {state})")
+    flood_ok = True
+    if flood is not None:
+        ab = flood["abort"]
+        kinds = ", ".join(f"{k} {v}" for k, v in sorted(flood["kinds"].items()))
+        print(f"  command flood: {args.flood} commands sent in {flood['t_sent']:.2f} s from 97 "
+              f"client ids; answered: {kinds}; last answer {flood['t_drain']:.2f} s after the "
+              "first send")
+        print(f"  flood: daemon loop lag p99 {flood['lag_p99']:.1f} ms, max "
+              f"{flood['lag_max']:.1f} ms ({flood['n_lag']} windows of 250 ms; target p99 <= "
+              f"50 ms); bare-timer floor at the same time p99 {flood['floor_p99']:.1f} ms, max "
+              f"{flood['floor_max']:.1f} ms; ratio p99 "
+              f"{flood['lag_p99'] / max(flood['floor_p99'], 0.1):.1f}x")
+        print(f"  flood: abort round trip {1000 * ab.rtt_s:.1f} ms, ok={ab.ok}, state "
+              f"{ab.state} (target <= 200 ms)")
+        print(f"  flood: safety pauses during the burst: {len(flood['pauses'])} "
+              f"{flood['pauses'][:3]} (target: none)")
+        flood_ok = (flood["lag_p99"] <= 50.0 and ab.ok and ab.state == "RETURNING"
+                    and ab.rtt_s <= 0.200 and not flood["pauses"]
+                    and sum(flood["kinds"].values()) == args.flood)
     shutil.rmtree(tmp, ignore_errors=True)
     ok = (pct(lat_arrival, 99) <= 0.050 and pct(rtt_reject, 99) < 0.100
-          and max([*kills, frozen]) < 3.0)
+          and max([*kills, frozen]) < 3.0 and flood_ok)
     print("  targets met" if ok else "  TARGETS NOT MET")
     return 0 if ok else 1
 

@@ -35,6 +35,7 @@ from daemon.zenoh_iface import KeySpace, session_config
 log = logging.getLogger(__name__)
 
 NO_REPLY = "no reply (daemon absent or not authorised)"
+DEFAULT_TTL_S = 3.0  # a command's expiry after sending, unless the caller names one
 
 
 class DaemonUnreachable(DaemonError):
@@ -137,19 +138,30 @@ class DaemonClient:
         return len(info.peers_zid()) + len(info.routers_zid())
 
     # ---- queries --------------------------------------------------------------------------
+    @property
+    def client_id(self) -> str:
+        """Sent with every command (zenoh attachment): the daemon's per-client rate limit."""
+        return str(self.session.zid())
+
     def command(self, verb: str, payload: dict[str, Any] | bytes | None = None,
-                timeout_s: float = 5.0) -> CommandReply:
-        """Send ``cmd/<verb>`` and wait for the reply (or its absence) up to ``timeout_s``."""
+                timeout_s: float = 5.0, ttl_s: float = DEFAULT_TTL_S) -> CommandReply:
+        """Send ``cmd/<verb>`` and wait for the reply (or its absence) up to ``timeout_s``.
+
+        A dict payload gets ``expires_unix`` = now + min(``ttl_s``, ``timeout_s``) unless it has
+        one: the daemon drops the command unexecuted after that, so a command this client gave
+        up waiting for never runs later. ``bytes`` are sent as they are.
+        """
         body: bytes
-        if payload is None:
-            body = b"{}"
-        elif isinstance(payload, bytes):
+        if isinstance(payload, bytes):
             body = payload
         else:
-            body = json.dumps(payload).encode()
+            obj = dict(payload or {})
+            obj.setdefault("expires_unix", round(time.time() + min(ttl_s, timeout_s), 3))
+            body = json.dumps(obj).encode()
         t0 = time.monotonic()
         replies = list(self.session.get(self.keys.cmd(verb), payload=body, timeout=timeout_s,
-                                        encoding=zenoh.Encoding.APPLICATION_JSON))
+                                        encoding=zenoh.Encoding.APPLICATION_JSON,
+                                        attachment=self.client_id.encode()))
         rtt = time.monotonic() - t0
         for r in replies:
             ok_sample, err = r.ok, r.err
@@ -163,6 +175,18 @@ class DaemonClient:
                                 raw.get("error"), raw.get("state"), raw.get("state_before"),
                                 raw.get("data") or {}, True, rtt, raw)
         return CommandReply(verb, False, NO_REPLY, None, replied=False, rtt_s=rtt)
+
+    def resume(self, pause_id: int | None = None, reason: str | None = None,
+               timeout_s: float = 5.0) -> CommandReply:
+        """``resume`` the pause ``pause_id`` (default: the one the current status shows)."""
+        if pause_id is None:
+            st = self.status(min(2.0, timeout_s)) or {}
+            pid = st.get("pause_id")
+            pause_id = pid if isinstance(pid, int) else None
+        body: dict[str, Any] = {} if pause_id is None else {"pause_id": pause_id}
+        if reason:
+            body["reason"] = reason
+        return self.command("resume", body, timeout_s)
 
     def _get_one(self, key: str, timeout_s: float) -> dict[str, Any] | None:
         for r in self.session.get(key, timeout=timeout_s):

@@ -7,7 +7,9 @@
 - ``reconfleet cmd VERB [--yes] ...`` with VERB one of plan, start, pause, resume, abort, return,
   land: sends ``cmd/<verb>`` and prints the reply. abort and land ask for confirmation unless
   ``--yes``. Exit status: 0 ok, 1 the daemon refused (error reply), 3 no reply (no daemon, or not
-  authorised: zenoh drops forbidden queries silently), 2 bad arguments.
+  authorised: zenoh drops forbidden queries silently), 2 bad arguments. Every command carries
+  its expiry (``--ttl``, default 3 s); ``resume`` names the pause it answers (``--pause-id``,
+  default the status's ``pause_id`` at sending, printed).
 - ``reconfleet report MISSION_DIR [--no-rlm]``: (re)builds report.png and report.html
   (daemon.report).
 
@@ -120,6 +122,17 @@ def _payload(args: argparse.Namespace) -> dict[str, Any]:
     return body
 
 
+def _current_pause(client: Any) -> int | None:
+    """The pause the daemon's status shows now (what ``resume`` answers), said on stderr."""
+    st = client.status() or {}
+    pid = st.get("pause_id")
+    if not isinstance(pid, int):
+        return None
+    print(f"resume: answering pause {pid} ({st.get('pause_reason')}), state {st.get('state')}",
+          file=sys.stderr)
+    return pid
+
+
 def confirm(verb: str, fleet_id: str) -> bool:
     """Ask on the terminal; False without a terminal (use --yes)."""
     if not sys.stdin.isatty():
@@ -143,7 +156,10 @@ def cmd_cmd(args: argparse.Namespace) -> int:
             return EXIT_USAGE
     client, where, fleet_id = open_client(args)
     try:
-        reply = client.command(args.verb, body, timeout_s=args.timeout)
+        if args.verb == "resume":
+            body["pause_id"] = args.pause_id if args.pause_id is not None else \
+                _current_pause(client)
+        reply = client.command(args.verb, body, timeout_s=args.timeout, ttl_s=args.ttl)
     finally:
         client.close()
     if args.json:
@@ -215,7 +231,11 @@ def register(sub: Any) -> None:
     c.add_argument("--seed", type=int, help="plan: random seed")
     c.add_argument("--params", help="plan: planner parameter overrides as JSON, e.g. "
                    "'{\"search\": {\"max_rounds\": 2}}'")
+    c.add_argument("--pause-id", type=int, help="resume: the pause being answered (default: "
+                   "the one the status shows now; a newer pause refuses the resume)")
     c.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the reply")
+    c.add_argument("--ttl", type=float, default=3.0, help="seconds the command stays valid: "
+                   "the daemon drops it unexecuted after that (at most --timeout)")
     c.add_argument("--json", action="store_true", help="print the reply as JSON")
     c.set_defaults(func=cmd_cmd)
 

@@ -3,8 +3,11 @@
 A command is a zenoh query on ``reconfleet/<fleet_id>/cmd/<verb>`` whose payload is a JSON object
 (an empty payload counts as ``{}``). Every payload is validated before anything happens: malformed
 JSON, an unknown verb, an unknown or wrongly typed field, an out-of-range value give an error
-reply naming the problem and change nothing. Every model accepts an optional ``request_id``
-(echoed in the reply) and forbids any other field.
+reply naming the problem and change nothing. Types are strict (``true`` is not the number 1,
+``"3"`` is not 3), nesting deeper than ``max_depth`` is malformed. Every model accepts an
+optional ``request_id`` (echoed in the reply) and ``expires_unix`` (the command's expiry, wall
+clock; see daemon.command_gate) and forbids any other field; ``resume`` names the ``pause_id``
+it answers (from the status).
 
 Replies (schema ``reconfleet.reply/1``) are sent with ``query.reply`` when ``ok`` and with
 ``query.reply_err`` otherwise; both carry the same JSON body.
@@ -23,13 +26,19 @@ from daemon.state import VERBS
 from planner.params import PlannerParams
 
 MAX_PAYLOAD_BYTES = 65536
+MAX_JSON_DEPTH = 16
+_TOO_DEEP = object()
 REPLY_SCHEMA = "reconfleet.reply/1"
 
 
 class _Command(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True)
 
     request_id: str | None = Field(None, max_length=64, pattern=r"^[A-Za-z0-9_.:-]*$")
+    expires_unix: float | None = Field(
+        None, gt=0, allow_inf_nan=False,
+        description="wall-clock time after which the daemon drops the command unexecuted; "
+        "None: arrival + daemon.commands.ttl_s")
 
 
 class PlanCommand(_Command):
@@ -58,11 +67,18 @@ class ReasonCommand(_Command):
     reason: str | None = Field(None, max_length=200)
 
 
+class ResumeCommand(ReasonCommand):
+    """``resume``: lifts the pause it names (``pause_id`` from the status); any other is
+    refused, so a resume sent before a newer (e.g. safety) pause cannot lift that one."""
+
+    pause_id: int | None = Field(None, ge=0, description="the status pause_id being answered")
+
+
 COMMAND_MODELS: dict[str, type[_Command]] = {
     "plan": PlanCommand,
     "start": StartCommand,
     "pause": ReasonCommand,
-    "resume": ReasonCommand,
+    "resume": ResumeCommand,
     "abort": ReasonCommand,
     "return": ReasonCommand,
     "land": ReasonCommand,
@@ -78,19 +94,43 @@ def _describe(err: ValidationError) -> str:
     return "; ".join(parts)
 
 
-def parse_command(verb: str, payload: bytes | None, state: str) -> _Command:
+def json_depth_over(obj: Any, max_depth: int) -> bool:
+    """Is ``obj`` (parsed JSON) nested deeper than ``max_depth`` containers? Iterative."""
+    stack: list[tuple[Any, int]] = [(obj, 1)]
+    while stack:
+        x, d = stack.pop()
+        if isinstance(x, dict):
+            children: Any = x.values()
+        elif isinstance(x, list):
+            children = x
+        else:
+            continue
+        if d > max_depth:
+            return True
+        stack.extend((c, d + 1) for c in children if isinstance(c, dict | list))
+    return False
+
+
+def parse_command(verb: str, payload: bytes | None, state: str,
+                  max_bytes: int = MAX_PAYLOAD_BYTES,
+                  max_depth: int = MAX_JSON_DEPTH) -> _Command:
     """Validate one command; raises ``CommandRejected`` naming the problem."""
     model = COMMAND_MODELS.get(verb)
     if model is None:
         raise CommandRejected(verb, f"unknown command; known: {', '.join(VERBS)}", state)
     raw = payload or b""
-    if len(raw) > MAX_PAYLOAD_BYTES:
-        raise CommandRejected(verb, f"payload larger than {MAX_PAYLOAD_BYTES} bytes", state)
+    if len(raw) > max_bytes:
+        raise CommandRejected(verb, f"payload larger than {max_bytes} bytes", state)
     text = raw.decode("utf-8", errors="replace").strip()
     try:
         data = json.loads(text) if text else {}
     except json.JSONDecodeError as err:
         raise CommandRejected(verb, f"malformed JSON: {err.msg} at char {err.pos}", state) from err
+    except RecursionError:
+        data = _TOO_DEEP  # nested beyond the interpreter's limit: refused below, no traceback
+    if data is _TOO_DEEP or json_depth_over(data, max_depth):
+        raise CommandRejected(verb, f"malformed JSON: nested deeper than {max_depth} levels",
+                              state)
     if not isinstance(data, dict):
         raise CommandRejected(verb, "payload must be a JSON object", state)
     try:
@@ -114,8 +154,9 @@ def merged_planner_params(base: PlannerParams, overrides: dict[str, Any],
     """``base`` with ``overrides`` merged in; invalid fields raise ``CommandRejected``."""
     if not overrides:
         return base
-    try:
-        return PlannerParams.model_validate(_deep_merge(base.model_dump(), overrides))
+    try:  # strict, from JSON text: true is not 1, "3" is not 3
+        merged = _deep_merge(base.model_dump(mode="json"), overrides)
+        return PlannerParams.model_validate_json(json.dumps(merged), strict=True)
     except ValidationError as err:
         raise CommandRejected("plan", f"invalid params: {_describe(err)}", state) from err
 

@@ -129,6 +129,31 @@ class ZenohConfig(BaseModel):
         return self
 
 
+class CommandLimits(BaseModel):
+    """How the daemon admits commands (daemon.command_gate): bounded queue, per-client rate,
+    expiry, cheap validation. Safety verbs (abort, land, return, pause) skip the rate limit and
+    go ahead of every other command."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    queue_max: int = Field(32, ge=1, le=1024, description="commands waiting at most; more get "
+                           "a 'busy' reply (a safety verb displaces a lower-priority one)")
+    rate_hz: float = Field(10.0, gt=0, le=1000, description="per client: sustained commands/s "
+                           "(plan, start, resume and invalid ones)")
+    burst: int = Field(20, ge=1, le=1000, description="per client: commands in a burst")
+    total_rate_hz: float = Field(50.0, gt=0, le=10000, description="all clients together: "
+                                 "valid commands/s other than safety verbs (client ids are "
+                                 "not authenticated; this bounds the loop's share)")
+    max_clients: int = Field(256, ge=1, description="rate buckets kept (oldest dropped)")
+    ttl_s: float = Field(3.0, gt=0, le=60, description="expiry of a command that names none "
+                         "(from its arrival)")
+    max_ttl_s: float = Field(30.0, gt=0, le=300, description="an expiry further ahead is "
+                             "refused; no command waits longer than this in the queue")
+    max_payload_bytes: int = Field(65536, ge=256, description="plan payloads")
+    max_small_payload_bytes: int = Field(4096, ge=256, description="every other verb")
+    max_json_depth: int = Field(16, ge=2, le=64, description="deeper nesting is malformed")
+
+
 class DaemonConfig(BaseModel):
     """Behaviour of ``reconfleet daemon``."""
 
@@ -145,6 +170,7 @@ class DaemonConfig(BaseModel):
     n_uavs: int | None = Field(None, ge=1, le=9, description="None: one per fleet vehicle")
     plan_timeout_s: float = Field(900.0, gt=0, description="a planning run longer than this fails")
     vehicle_liveliness: bool = Field(True, description="a liveliness token per connected vehicle")
+    commands: CommandLimits = CommandLimits()
     planning_worker: str = Field(
         "daemon.planning:plan_in_worker", pattern=r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$",
         description="module:function run in the planning process (advanced; tests use a quick "

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from daemon import payloads
-from daemon.commands import ReasonCommand, parse_command, reply_body
+from daemon.commands import ReasonCommand, ResumeCommand, reply_body
 from daemon.config import ReconfleetConfig
 from daemon.errors import CommandRejected
 from daemon.mission_ops import (
@@ -80,6 +80,9 @@ class Daemon(Publishing):
         self._recovery_pending = False
         self._last_phase: str | None = None
         self._loop_lag_s = 0.0
+        # the pause a resume must name: bumped by every new pause (operator or safety)
+        self._pause: dict[str, Any] = {"pause_id": 0, "pause_reason": None}
+        self._refusals_reported_s = 0.0
         self._io = ThreadPoolExecutor(max_workers=1, thread_name_prefix="daemon-io")
 
     # ---- lifetime -------------------------------------------------------------------------
@@ -97,7 +100,8 @@ class Daemon(Publishing):
         self.unfinished = unfinished_missions(self.missions_dir)
         sec = self.cfg.zenoh.security
         extra = daemon_security_entries(self.cfg.fleet_id, sec) if sec else {}
-        self.iface = DaemonZenoh(self.cfg.zenoh, self.cfg.fleet_id, self.vehicle_ids, extra)
+        self.iface = DaemonZenoh(self.cfg.zenoh, self.cfg.fleet_id, self.vehicle_ids, extra,
+                                 self.cfg.daemon.commands)
         await self.iface.open()
         for sig in (signal.SIGINT, signal.SIGTERM):
             with contextlib.suppress(NotImplementedError, RuntimeError):
@@ -233,16 +237,11 @@ class Daemon(Publishing):
             await self._handle(pc)
 
     async def _handle(self, pc: PendingCommand) -> None:
+        """Run one admitted command (validated by daemon.command_gate on arrival)."""
         assert self.iface is not None
         before = self.sm.state.value
-        request_id = None
         try:
-            if not pc.valid_key:
-                raise CommandRejected(pc.verb, "not a command key: query cmd/<verb> exactly",
-                                      before)
-            cmd = parse_command(pc.verb, pc.payload, before)
-            request_id = cmd.request_id
-            data = await self.apply(pc.verb, cmd)
+            data = await self.apply(pc.verb, pc.command)
             ok, err = True, None
         except CommandRejected as e:
             ok, err, data = False, str(e), {}
@@ -250,11 +249,55 @@ class Daemon(Publishing):
             log.exception("command %s failed", pc.verb)
             ok, err, data = False, f"internal error: {type(e).__name__}", {}
         after = self.sm.state.value
-        body = reply_body(pc.verb, ok, after, before, err, request_id, data)
+        body = reply_body(pc.verb, ok, after, before, err, pc.request_id, data)
         await self.iface.reply(pc, ok, body)
         self._event("command", f"{pc.verb}: {'ok' if ok else err}",
                     data={"verb": pc.verb, "ok": ok, "error": err, "state_before": before,
-                          "state": after}, level="info" if ok else "warning")
+                          "state": after, "client_id": pc.client_id},
+                    level="info" if ok else "warning")
+
+    # ---- pauses and refusals --------------------------------------------------------------
+    def _check_resume(self, cmd: ResumeCommand) -> None:
+        """A resume lifts only the pause it names: one sent before a newer pause (a safety
+        pause, another operator's) cannot lift that one."""
+        cur, why = self._pause["pause_id"], self._pause["pause_reason"]
+        if cmd.pause_id is None:
+            raise CommandRejected("resume", f"name the pause this answers: pause_id {cur} "
+                                  f"({why}) from the status", self.sm.state.value)
+        if cmd.pause_id != cur:
+            raise CommandRejected("resume", f"answers pause {cmd.pause_id}, but the fleet is "
+                                  f"held by pause {cur} ({why}): check the status and resume "
+                                  "that one", self.sm.state.value)
+
+    def _flight_event(self, ev: Any) -> None:
+        super()._flight_event(ev)
+        data = getattr(ev, "data", None) or {}
+        kind = str(getattr(ev, "kind", ""))
+        if kind in ("paused", "resume_failed") or data.get("action") in ("pause", "hold"):
+            self._pause = {"pause_id": self._pause["pause_id"] + 1,
+                           "pause_reason": str(data.get("reason") or kind)}
+            log.info("pause %d: %s", self._pause["pause_id"], self._pause["pause_reason"])
+            self._publish_status()
+
+    def status(self) -> dict[str, Any]:
+        st = super().status()
+        st.update(self._pause)
+        if self.iface is not None:
+            st["commands"] = {"queued": self.iface.gate.queued(),
+                              "refused": dict(self.iface.gate.refused)}
+        return st
+
+    def _publish_status(self) -> None:
+        super()._publish_status()
+        now = time.monotonic()
+        if self.iface is None or now - self._refusals_reported_s < 1.0:
+            return
+        self._refusals_reported_s = now
+        counts = self.iface.gate.take_unreported()
+        if counts:  # one summary event per second at most, not one per refused command
+            self._event("commands_refused", f"{sum(counts.values())} commands refused: " +
+                        ", ".join(f"{k} {n}" for k, n in sorted(counts.items())),
+                        data={"refused": counts}, level="warning")
 
     async def apply(self, verb: str, cmd: Any) -> dict[str, Any]:
         """Carry out a validated command; raises ``CommandRejected`` with nothing changed."""
@@ -268,6 +311,8 @@ class Daemon(Publishing):
             return await self._cmd_start()
         if verb == "abort" and self.sm.state is S.PLANNING:
             return self._cancel_planning()
+        if verb == "resume":
+            self._check_resume(cmd)
         reason = cmd.reason if isinstance(cmd, ReasonCommand) and cmd.reason else verb
         await self._do_flight_command(verb, f"operator: {reason}")
         return {}

@@ -14,9 +14,12 @@ reference with example payloads is in the README):
 
 Threading: zenoh calls the callbacks on its own threads. The status and plan queryables answer
 from immutable bytes swapped in by the loop (no loop round trip); command queries are handed to
-the asyncio loop with ``loop.call_soon_threadsafe`` and answered there (``reply`` and ``drop`` run
-in a worker thread, so the loop never blocks and the Query is released as soon as it is
-answered). Opening, closing, undeclaring and every BLOCK put run through ``asyncio.to_thread``.
+the asyncio loop only once ``daemon.command_gate`` admitted them (validated, within the client's
+rate, not expired, room in the bounded priority queue); a refused one is answered on the zenoh
+thread at once and never reaches the loop. The loop is woken with ``loop.call_soon_threadsafe``
+and answers there (``reply`` and ``drop`` run in a worker thread, so the loop never blocks and
+the Query is released as soon as it is answered). Opening, closing, undeclaring and every
+BLOCK put run through ``asyncio.to_thread``.
 Every callback catches and logs its exceptions.
 """
 
@@ -27,13 +30,14 @@ import json
 import logging
 import math
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import zenoh
 
-from daemon.config import ZenohConfig
+from daemon.command_gate import CommandGate, Refusal, Ticket, client_id_of
+from daemon.commands import reply_body
+from daemon.config import CommandLimits, ZenohConfig
 from daemon.errors import DaemonError
 
 log = logging.getLogger(__name__)
@@ -158,23 +162,15 @@ def session_config(zc: ZenohConfig, extra: dict[str, Any] | None = None,
     return conf
 
 
-@dataclass
-class PendingCommand:
-    """A command query handed from a zenoh thread to the loop. Answer it with ``reply``."""
-
-    query: zenoh.Query | None
-    verb: str
-    payload: bytes | None
-    t_rx_unix: float
-    valid_key: bool = True
-    _answered: bool = field(default=False, repr=False)
+PendingCommand = Ticket  # a command query from its arrival to its reply
 
 
 class DaemonZenoh:
     """The daemon's session and everything declared on it."""
 
     def __init__(self, zc: ZenohConfig, fleet_id: str, vehicle_ids: list[str],
-                 extra_entries: dict[str, Any] | None = None) -> None:
+                 extra_entries: dict[str, Any] | None = None,
+                 limits: CommandLimits | None = None) -> None:
         self.keys = KeySpace(fleet_id)
         self._zc = zc
         self._extra = extra_entries or {}
@@ -186,13 +182,15 @@ class DaemonZenoh:
         self._vehicle_tokens: dict[str, zenoh.LivelinessToken] = {}
         self._status_bytes: bytes = dumps({"schema": STATUS_SCHEMA, "state": "STARTING"})
         self._plan_bytes: bytes | None = None
-        self._commands: asyncio.Queue[PendingCommand] = asyncio.Queue()
+        self.gate = CommandGate(limits or CommandLimits())
+        self._state = "STARTING"  # for replies given on zenoh threads
+        self._command_ready: asyncio.Event | None = None
         self._events: asyncio.Queue[bytes] = asyncio.Queue()
-        self.on_command_queued: Callable[[], None] | None = None
 
     # ---- lifetime -------------------------------------------------------------------------
     async def open(self) -> None:
         self._loop = asyncio.get_running_loop()
+        self._command_ready = asyncio.Event()
         conf = session_config(self._zc, self._extra)
         try:
             self._session = await asyncio.to_thread(zenoh.open, conf)
@@ -242,9 +240,9 @@ class DaemonZenoh:
             s.close()
 
         await asyncio.to_thread(_close)
-        while not self._commands.empty():  # answer what is left so no caller waits
-            pc = self._commands.get_nowait()
-            self._reply_sync(pc, False, b'{"ok":false,"error":"daemon shutting down"}')
+        for pc in self.gate.drain():  # answer what is left so no caller waits
+            self._reply_sync(pc, False, reply_body(pc.verb, False, self._state, self._state,
+                                                   "daemon shutting down", pc.request_id))
         log.info("zenoh session closed")
 
     @property
@@ -280,24 +278,51 @@ class DaemonZenoh:
             verb = key[len(prefix):] if key.startswith(prefix) else ""
             valid = bool(verb) and all(c not in verb for c in "*$/")
             payload = query.payload.to_bytes() if query.payload is not None else None
-            pc = PendingCommand(query, verb if valid else key, payload, time.time(), valid)
+            att = query.attachment
+            pc = Ticket(query, verb if valid else key, payload, time.time(), valid,
+                        client_id_of(att.to_bytes() if att is not None else None))
             loop = self._loop
-            if loop is None or loop.is_closed():
-                self._reply_sync(pc, False, b'{"ok":false,"error":"daemon not running"}')
+            if loop is None or loop.is_closed() or self._session is None:
+                self._reply_sync(pc, False, reply_body(pc.verb, False, self._state, self._state,
+                                                       "daemon not running"))
                 return
-            loop.call_soon_threadsafe(self._enqueue, pc)
+            refusals = self.gate.admit(pc, self._state)
+            for r in refusals:
+                self._refuse(r)
+            if not any(r.ticket is pc for r in refusals):
+                loop.call_soon_threadsafe(self._wake)
         except Exception:
             log.exception("command query failed")
             query.drop()
 
-    def _enqueue(self, pc: PendingCommand) -> None:
-        self._commands.put_nowait(pc)
-        if self.on_command_queued is not None:
-            self.on_command_queued()
+    def _refuse(self, r: Refusal) -> None:
+        log.debug("command %s from %s refused (%s): %s", r.ticket.verb, r.ticket.client_id,
+                  r.kind, r.reason)
+        self._reply_sync(r.ticket, False, reply_body(
+            r.ticket.verb, False, self._state, self._state, f"{r.ticket.verb}: {r.reason}",
+            r.ticket.request_id, {"refused": r.kind}))
+
+    def _wake(self) -> None:
+        if self._command_ready is not None:
+            self._command_ready.set()
 
     # ---- loop side ------------------------------------------------------------------------
     async def next_command(self) -> PendingCommand:
-        return await self._commands.get()
+        """The next admitted command, highest priority first (see daemon.command_gate); one
+        whose expiry passed while it waited is answered "expired" here and skipped."""
+        assert self._command_ready is not None
+        while True:
+            pc = self.gate.pop()
+            if pc is None:
+                self._command_ready.clear()
+                await self._command_ready.wait()
+                continue
+            why = self.gate.stale(pc)
+            if why is None:
+                return pc
+            await self.reply(pc, False, reply_body(pc.verb, False, self._state, self._state,
+                                                   f"{pc.verb}: {why}", pc.request_id,
+                                                   {"refused": "expired"}))
 
     async def reply(self, pc: PendingCommand, ok: bool, body: bytes) -> None:
         """Answer a command (in a worker thread) and release its Query."""
@@ -322,6 +347,7 @@ class DaemonZenoh:
         """Remember the latest status (for the queryable) and publish it (DROP: never blocks)."""
         data = dumps(status)
         self._status_bytes = data
+        self._state = str(status.get("state", self._state))
         if publish:
             self._put("status", data)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import ipaddress
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -30,10 +31,8 @@ def endpoint_key(url: str) -> tuple[str, str, str]:
         host = "127.0.0.1"
     elif not host and scheme in LISTEN_SCHEMES:
         host = WILDCARD_HOST
-    try:
+    with contextlib.suppress(ValueError):  # a host name stays as written (lower case)
         host = str(ipaddress.ip_address(host))
-    except ValueError:
-        pass  # a host name: compared as written (lower case)
     return (scheme, host, str(int(port)))
 
 

@@ -171,10 +171,12 @@ def window_maxima(samples: list[float], rate_hz: float, window_s: float) -> list
 def run_flood(c: DaemonClient, tr: StatusTracker, ctx: Any, port: int,
               n: int) -> dict[str, Any]:
     """Plan, fly, flood with an abort in the middle (see the module docstring)."""
-    assert c.command("plan", {"params": {"search": {"max_rounds": 1}}}).ok
-    assert tr.wait_state("PLANNED", 60)
     n_states = len(tr.states)
-    assert c.command("start").ok
+    r = c.command("plan", {"params": {"search": {"max_rounds": 1}}})
+    assert r.ok, r
+    assert tr.wait_for(lambda t: "PLANNED" in t.states[n_states:], 60), tr.states
+    r = c.command("start")
+    assert r.ok, r
     assert tr.wait_for(lambda t: "EXECUTING" in t.states[n_states:], 120), tr.states
     q_out, q_go = ctx.Queue(), ctx.Queue()
     flooder = ctx.Process(target=flood_process, args=(port, n, FLOOD_S, q_out, q_go))
@@ -203,7 +205,7 @@ def run_flood(c: DaemonClient, tr: StatusTracker, ctx: Any, port: int,
     events = tr.events[n_events:]
     pauses = [e for e in events if e.get("kind") in SAFETY_PAUSES]
     floor_max = window_maxima(floor, 100.0, LAG_WINDOW_S)
-    assert tr.wait_state("ABORTED", 150), tr.states
+    assert tr.wait_for(lambda t: "ABORTED" in t.states[n_states:], 150), tr.states
     return {"kinds": kinds, "t_sent": t_sent, "t_drain": t_drain, "abort": abort,
             "lag_p99": pct(burst_lags, 99), "lag_max": max(burst_lags, default=float("nan")),
             "n_lag": len(burst_lags), "floor_p99": 1000 * pct(floor_max, 99),
@@ -284,8 +286,8 @@ def main() -> int:
         lat_arrival, lat_publish, repeats = out.get(timeout=60)
         sub.join(10)
         state = c.status()["state"]
-        if state not in ("LANDED", "ABORTED", "FAILED"):
-            c.command("land")
+        if state in ("EXECUTING", "PAUSED"):  # home on the return legs: the next preflight
+            c.command("return")                # checks the launch points
         assert tr.wait_for(lambda t: t.latest is not None and t.latest["state"] in (
             "LANDED", "ABORTED", "FAILED"), 150), tr.states
         flood = run_flood(c, tr, ctx, zport, args.flood) if args.flood else None

@@ -108,7 +108,7 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
         time.sleep(2.5)  # pause ramp 1 s: mission time has stopped
         mt2 = c.status()["mission_time_s"]
         assert mt2 - mt < 1.0, (mt, mt2)
-        r = c.command("resume")
+        r = c.resume()
         assert r.ok and r.state == "EXECUTING", r
         time.sleep(1.5)
         r = c.command("abort", {"reason": "test abort"})

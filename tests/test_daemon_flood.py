@@ -112,6 +112,7 @@ def test_junk_expiry_and_bursts_without_flying(tmp_path: Path) -> None:
     assert "Traceback" not in log and "RecursionError" not in log
 
 
+@pytest.mark.slow  # a whole flight: about 60 s
 def test_resume_names_its_pause_and_safety_verbs_win_a_burst(tmp_path: Path) -> None:
     zport, ubase = free_tcp_port(), free_udp_base(3)
     cfg = daemon_config(tmp_path, zport, ubase, daemon={

@@ -47,6 +47,16 @@ def test_refused_command_prints_the_reason_and_exits_1(daemon: tuple[Path, int])
     assert "start: refused:" in r.stderr and "IDLE" in r.stderr
 
 
+def test_resume_names_the_pause_it_answers(daemon: tuple[Path, int]) -> None:
+    cfg, _ = daemon
+    r = _cmd("resume", "-c", str(cfg), "--json")
+    assert "resume: answering pause 0" in r.stderr, r.stderr  # the status's pause_id
+    reply = json.loads(r.stdout)
+    assert r.returncode == 1 and "can only resume" in reply["error"], reply
+    r = _cmd("resume", "-c", str(cfg), "--pause-id", "7", "--ttl", "2")
+    assert r.returncode == 1 and "answering pause" not in r.stderr, r.stderr
+
+
 def test_plan_ok_then_json_reply(daemon: tuple[Path, int]) -> None:
     cfg, zport = daemon
     bad = _cmd("plan", "-c", str(cfg), "--json", "--params", '{"search": {"max_rounds": 0}}')

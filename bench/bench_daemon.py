@@ -352,7 +352,7 @@ def main() -> int:
         d = DaemonProcess(cfg, tmp / "daemon-0.log").start()
         tr = StatusTracker(c).start()
         try:
-            assert wait_until(lambda: c.daemon_alive(0.5), 30), "daemon did not start"
+            assert wait_until(lambda: c.daemon_alive(0.5), 120), "daemon did not start"
             assert tr.wait_for(lambda t: t.latest is not None, 10)
             if not args.flood_only:
                 flight = run_flight(c, tr, d, ctx, zport, args.seconds, args.commands)

@@ -276,7 +276,10 @@ class DemoRun:
             sup["last"] = now
             if sup["resumes"] < 3:
                 sup["resumes"] += 1
-                r = self.client.command("resume", {"reason": "demo operator"}, timeout_s=10.0)
+                # answers the pause it watched (a newer one refuses this resume)
+                pid = st.get("pause_id")
+                r = self.client.resume(pid if isinstance(pid, int) else None, "demo operator",
+                                       timeout_s=10.0)
                 self.say(f"the fleet stayed paused ({st.get('reason')}): cmd/resume -> "
                          f"{'ok' if r.ok else r.error}", "yellow")
             elif not sup["returned"]:

@@ -4,7 +4,8 @@ A command is a zenoh query on ``reconfleet/<fleet_id>/cmd/<verb>`` whose payload
 (an empty payload counts as ``{}``). Every payload is validated before anything happens: malformed
 JSON, an unknown verb, an unknown or wrongly typed field, an out-of-range value give an error
 reply naming the problem and change nothing. Types are strict (``true`` is not the number 1,
-``"3"`` is not 3), nesting deeper than ``max_depth`` is malformed. Every model accepts an
+``"3"`` is not 3), nesting deeper than ``max_depth`` or more than ``MAX_JSON_CONTAINERS``
+brackets is malformed (checked before decoding: junk costs microseconds). Every model accepts an
 optional ``request_id`` (echoed in the reply) and ``expires_unix`` (the command's expiry, wall
 clock; see daemon.command_gate) and forbids any other field; ``resume`` names the ``pause_id``
 it answers (from the status).
@@ -27,6 +28,7 @@ from planner.params import PlannerParams
 
 MAX_PAYLOAD_BYTES = 65536
 MAX_JSON_DEPTH = 16
+MAX_JSON_CONTAINERS = 256  # "[" and "{" in a payload (strings included): a cheap bound
 _TOO_DEEP = object()
 REPLY_SCHEMA = "reconfleet.reply/1"
 
@@ -121,11 +123,16 @@ def parse_command(verb: str, payload: bytes | None, state: str,
     raw = payload or b""
     if len(raw) > max_bytes:
         raise CommandRejected(verb, f"payload larger than {max_bytes} bytes", state)
-    text = raw.decode("utf-8", errors="replace").strip()
+    # cheap bound first (C-speed count): deep nesting never reaches the recursive decoder
+    if raw.count(b"[") + raw.count(b"{") > MAX_JSON_CONTAINERS:
+        raise CommandRejected(verb, f"malformed JSON: more than {MAX_JSON_CONTAINERS} arrays "
+                              "and objects (brackets)", state)
     try:
-        data = json.loads(text) if text else {}
+        data = json.loads(raw) if raw.strip() else {}
     except json.JSONDecodeError as err:
         raise CommandRejected(verb, f"malformed JSON: {err.msg} at char {err.pos}", state) from err
+    except UnicodeDecodeError as err:
+        raise CommandRejected(verb, "malformed JSON: not UTF-8", state) from err
     except RecursionError:
         data = _TOO_DEEP  # nested beyond the interpreter's limit: refused below, no traceback
     if data is _TOO_DEEP or json_depth_over(data, max_depth):

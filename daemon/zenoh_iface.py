@@ -296,8 +296,8 @@ class DaemonZenoh:
             query.drop()
 
     def _refuse(self, r: Refusal) -> None:
-        log.debug("command %s from %s refused (%s): %s", r.ticket.verb, r.ticket.client_id,
-                  r.kind, r.reason)
+        # no log line per refusal (a flood would be a log flood): counted by the gate, one
+        # commands_refused event a second at most (daemon.service)
         self._reply_sync(r.ticket, False, reply_body(
             r.ticket.verb, False, self._state, self._state, f"{r.ticket.verb}: {r.reason}",
             r.ticket.request_id, {"refused": r.kind}))

@@ -111,7 +111,7 @@ def test_expiry_on_arrival_and_while_queued() -> None:
 
 
 @pytest.mark.parametrize(("verb", "body", "needle"), [
-    ("plan", b'{"params": ' + b"[" * 30000 + b"]" * 30000 + b"}", "nested deeper"),
+    ("plan", b'{"params": ' + b"[" * 30000 + b"]" * 30000 + b"}", "more than 256 arrays"),
     ("plan", b'{"params": ' + b'{"a": ' * 19 + b"1" + b"}" * 20, "nested deeper"),
     ("plan", b'{"n_uavs": true}', "n_uavs"),
     ("plan", b'{"n_uavs": "3"}', "n_uavs"),

@@ -37,6 +37,12 @@ from planner.params import PlannerParams
     ("fly_to_moon", b"{}", "unknown command"),
     ("plan", b"\xff\xfe", "malformed JSON"),
     ("plan", b" " * (MAX_PAYLOAD_BYTES + 1), "larger than"),
+    ("plan", b'{"params": ' + b"[" * 30000 + b"]" * 30000 + b"}", "more than 256 arrays"),
+    ("plan", b'{"params": ' + b'{"a": ' * 19 + b"1" + b"}" * 20, "nested deeper than 16"),
+    ("plan", b'{"n_uavs": true}', "n_uavs"),
+    ("plan", b'{"seed": 1.0}', "seed"),
+    ("resume", b'{"pause_id": "1"}', "pause_id"),
+    ("start", b'{"expires_unix": NaN}', "expires_unix"),
 ])
 def test_bad_payloads_are_rejected(verb: str, payload: bytes, needle: str) -> None:
     with pytest.raises(CommandRejected) as info:

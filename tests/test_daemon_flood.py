@@ -77,7 +77,9 @@ def test_junk_expiry_and_bursts_without_flying(tmp_path: Path) -> None:
             DaemonClient("test", [f"tcp/127.0.0.1:{zport}"]) as c:
         assert wait_until(lambda: c.daemon_alive(0.5), 30)
         # malformed: deep nesting (under the size cap), wrong types, oversize
-        for verb, body, needle in [("plan", NESTED, "nested deeper than 16"),
+        for verb, body, needle in [("plan", NESTED, "more than 256 arrays"),
+                                   ("plan", b'{"params": ' + b'{"a": ' * 19 + b"1" + b"}" * 20,
+                                    "nested deeper than 16"),
                                    ("plan", b'{"n_uavs": true}', "n_uavs"),
                                    ("plan", b'{"params": {"search": {"max_rounds": true}}}',
                                     "max_rounds"),

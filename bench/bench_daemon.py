@@ -205,7 +205,8 @@ def run_flood(c: DaemonClient, tr: StatusTracker, ctx: Any, port: int,
     events = tr.events[n_events:]
     pauses = [e for e in events if e.get("kind") in SAFETY_PAUSES]
     floor_max = window_maxima(floor, 100.0, LAG_WINDOW_S)
-    down = tr.wait_for(lambda t: "ABORTED" in t.states[n_states:], 300)
+    down = tr.wait_for(lambda t: bool({"ABORTED", "LANDED", "FAILED"} & set(t.states[n_states:])),
+                       300)
     return {"down": down, "states": tr.states[n_states:], "kinds": kinds, "t_sent": t_sent,
             "t_drain": t_drain, "abort": abort,
             "lag_p99": pct(burst_lags, 99), "lag_max": max(burst_lags, default=float("nan")),

@@ -9,7 +9,9 @@ the asyncio loop sees anything, in this order (cheapest first):
    as its zenoh attachment, else ``"anonymous"``). Safety verbs (abort, land, return, pause)
    are never rate limited. The client id is not authenticated (zenoh does not tell who sent a
    query): the bounded queue below is what holds against a client that changes ids;
-4. validation (daemon.commands.parse_command: JSON depth, strict types, unknown fields);
+4. validation (daemon.commands.parse_command: JSON depth, strict types, unknown fields), then
+   the mission state as last published (daemon.state.COMMAND_TABLE): a command that cannot fit
+   it never reaches the loop (the loop checks again, against the state at execution);
 5. all clients together: valid commands other than safety verbs within ``total_rate_hz``
    (bucket of one second's worth), so changing client ids cannot flood the loop either;
 6. expiry: ``expires_unix`` in the past, or further ahead than ``max_ttl_s``, is refused;
@@ -40,7 +42,7 @@ from typing import Any
 from daemon.commands import parse_command
 from daemon.config import CommandLimits
 from daemon.errors import CommandRejected
-from daemon.state import VERBS
+from daemon.state import COMMAND_TABLE, REFUSAL_REASONS, VERBS, MissionState
 
 PRIORITY = {"abort": 0, "land": 1, "return": 2, "pause": 3}
 NORMAL_PRIORITY = 5
@@ -49,7 +51,7 @@ ANONYMOUS = "anonymous"
 MAX_CLIENT_ID_BYTES = 64
 
 # refusal kinds (the reply's ``data.refused``)
-BUSY, RATE, INVALID, EXPIRED = "busy", "rate_limited", "invalid", "expired"
+BUSY, RATE, INVALID, EXPIRED, STATE = "busy", "rate_limited", "invalid", "expired", "state"
 
 
 @dataclass
@@ -98,6 +100,14 @@ class TokenBucket:
         return False
 
 
+def _fits(verb: str, state: str) -> bool:
+    """Can ``verb`` be accepted in ``state``? (True for a state this table does not know.)"""
+    try:
+        return (MissionState(state), verb) in COMMAND_TABLE
+    except ValueError:
+        return True
+
+
 def client_id_of(attachment: bytes | None) -> str:
     """The client id a query carries as its attachment (printable, <= 64 bytes)."""
     if not attachment or len(attachment) > MAX_CLIENT_ID_BYTES:
@@ -144,6 +154,9 @@ class CommandGate:
         except CommandRejected as err:
             with self._lock:
                 return [self._refuse(t, INVALID, err.reason)]
+        if not _fits(t.verb, state):
+            with self._lock:
+                return [self._refuse(t, STATE, f"{REFUSAL_REASONS[t.verb]} (state {state})")]
         with self._lock:
             if t.verb not in SAFETY_VERBS and not self._total.take(now):
                 return [self._refuse(t, RATE, f"rate limited: more than "

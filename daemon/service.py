@@ -19,6 +19,7 @@ import asyncio
 import contextlib
 import logging
 import signal
+import sys
 import time
 from collections.abc import Callable, Coroutine
 from concurrent.futures import ThreadPoolExecutor
@@ -44,6 +45,9 @@ from daemon.zenoh_iface import DaemonZenoh, PendingCommand
 
 log = logging.getLogger(__name__)
 S = MissionState
+# The event loop waits at most this long for the GIL while a zenoh or MAVSDK thread runs Python
+# (CPython's default is 5 ms): a burst of commands handled on zenoh threads stays off the loop.
+GIL_SWITCH_INTERVAL_S = 0.001
 
 
 class Daemon(Publishing):
@@ -97,6 +101,7 @@ class Daemon(Publishing):
     async def run(self) -> int:
         """Serve until stopped; returns the exit status (0 clean, 1 if vehicles not down)."""
         self._loop = asyncio.get_running_loop()
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         self.unfinished = unfinished_missions(self.missions_dir)
         sec = self.cfg.zenoh.security
         extra = daemon_security_entries(self.cfg.fleet_id, sec) if sec else {}

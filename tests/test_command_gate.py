@@ -8,8 +8,20 @@ import json
 
 import pytest
 
-from daemon.command_gate import BUSY, EXPIRED, INVALID, RATE, CommandGate, Ticket, client_id_of
+from daemon.command_gate import (
+    BUSY,
+    EXPIRED,
+    INVALID,
+    RATE,
+    STATE,
+    CommandGate,
+    Ticket,
+    client_id_of,
+)
 from daemon.config import CommandLimits
+
+
+ANY = "ANY"  # a state the command table does not know: the gate's state pre-check lets all pass
 
 
 class Clocks:
@@ -35,19 +47,19 @@ def ticket(verb: str, body: object = None, client: str = "c1") -> Ticket:
 def test_full_queue_says_busy_and_safety_verbs_displace_the_rest() -> None:
     g, _ = gate(queue_max=3, rate_hz=100, burst=100, total_rate_hz=100)
     for k in range(3):
-        assert g.admit(ticket("start", client=f"c{k}"), "EXECUTING") == []
+        assert g.admit(ticket("start", client=f"c{k}"), ANY) == []
     late = ticket("plan")
-    (r,) = g.admit(late, "EXECUTING")
+    (r,) = g.admit(late, ANY)
     assert r.ticket is late and r.kind == BUSY and "busy" in r.reason
     abort = ticket("abort")
-    (r,) = g.admit(abort, "EXECUTING")  # displaces the newest lowest-priority one
+    (r,) = g.admit(abort, ANY)  # displaces the newest lowest-priority one
     assert r.kind == BUSY and r.ticket.verb == "start" and r.ticket is not abort
-    (r,) = g.admit(ticket("pause"), "EXECUTING")
+    (r,) = g.admit(ticket("pause"), ANY)
     assert r.ticket.verb == "start"
     land = ticket("land")
-    (r,) = g.admit(land, "EXECUTING")
+    (r,) = g.admit(land, ANY)
     assert r.ticket.verb == "start"
-    (r,) = g.admit(ticket("pause"), "EXECUTING")  # lowest queued is a pause: no displacing
+    (r,) = g.admit(ticket("pause"), ANY)  # lowest queued is a pause: no displacing
     assert r.kind == BUSY and r.ticket.verb == "pause"
     popped = [g.pop() for _ in range(3)]
     assert [t.verb for t in popped if t is not None] == ["abort", "land", "pause"]
@@ -60,7 +72,7 @@ def test_priority_order_then_arrival_order() -> None:
     verbs = ["start", "resume", "pause", "return", "land", "abort", "plan"]
     for v in verbs:
         body = {"pause_id": 1} if v == "resume" else {}
-        assert g.admit(ticket(v, body), "EXECUTING") == []
+        assert g.admit(ticket(v, body), ANY) == []
     order = []
     while (t := g.pop()) is not None:
         order.append(t.verb)
@@ -69,14 +81,14 @@ def test_priority_order_then_arrival_order() -> None:
 
 def test_per_client_rate_limit_spares_safety_verbs_and_other_clients() -> None:
     g, clk = gate(rate_hz=2, burst=3, total_rate_hz=1000)
-    kinds = [g.admit(ticket("start"), "EXECUTING") for _ in range(5)]
+    kinds = [g.admit(ticket("start"), ANY) for _ in range(5)]
     assert [k[0].kind if k else None for k in kinds] == [None, None, None, RATE, RATE]
     assert "rate limited" in kinds[3][0].reason
-    assert g.admit(ticket("abort"), "EXECUTING") == []  # never rate limited
-    assert g.admit(ticket("start", client="c2"), "EXECUTING") == []
+    assert g.admit(ticket("abort"), ANY) == []  # never rate limited
+    assert g.admit(ticket("start", client="c2"), ANY) == []
     clk.step(0.5)  # one token back at 2/s
-    assert g.admit(ticket("start"), "EXECUTING") == []
-    assert g.admit(ticket("start"), "EXECUTING")[0].kind == RATE
+    assert g.admit(ticket("start"), ANY) == []
+    assert g.admit(ticket("start"), ANY)[0].kind == RATE
     # junk costs a token too: a client cannot hammer validation
     g2, _ = gate(rate_hz=1, burst=2, total_rate_hz=1000)
     assert g2.admit(ticket("plan", b"{oops"), "IDLE")[0].kind == INVALID
@@ -86,10 +98,10 @@ def test_per_client_rate_limit_spares_safety_verbs_and_other_clients() -> None:
 
 def test_total_rate_limit_holds_against_changing_client_ids() -> None:
     g, _ = gate(rate_hz=100, burst=100, total_rate_hz=5, queue_max=100)
-    out = [g.admit(ticket("start", client=f"id{k}"), "EXECUTING") for k in range(8)]
+    out = [g.admit(ticket("start", client=f"id{k}"), ANY) for k in range(8)]
     assert sum(1 for r in out if not r) == 5
     assert all(r[0].kind == RATE and "all clients" in r[0].reason for r in out if r)
-    assert g.admit(ticket("land", client="id99"), "EXECUTING") == []
+    assert g.admit(ticket("land", client="id99"), ANY) == []
 
 
 def test_expiry_on_arrival_and_while_queued() -> None:
@@ -126,6 +138,17 @@ def test_invalid_commands_are_refused_with_the_reason(verb: str, body: bytes,
     (r,) = g.admit(ticket(verb, body), "IDLE")
     assert r.kind == INVALID and needle in r.reason, r.reason
     assert g.queued() == 0
+
+
+def test_commands_that_cannot_fit_the_state_never_reach_the_loop() -> None:
+    g, _ = gate()
+    (r,) = g.admit(ticket("start"), "EXECUTING")
+    assert r.kind == STATE and "state EXECUTING" in r.reason
+    (r,) = g.admit(ticket("resume", {"pause_id": 0}), "EXECUTING")
+    assert r.kind == STATE and "can only resume" in r.reason
+    (r,) = g.admit(ticket("plan", b"{oops"), "EXECUTING")  # malformed says so first
+    assert r.kind == INVALID
+    assert g.admit(ticket("abort"), "EXECUTING") == [] and g.queued() == 1
 
 
 def test_client_id_from_the_attachment() -> None:

@@ -4,7 +4,8 @@ latency during a 1000-command burst) are in bench/bench_daemon.py, not asserted 
 
 - junk (deep nesting, wrong types, oversize) is refused as malformed, no traceback in the log;
 - an expired or far-future command is refused and changes nothing;
-- a burst gets every query answered: per-client rate limit, total rate limit, "busy";
+- a burst gets every query answered: per-client rate limit, out-of-state refused on arrival,
+  "busy" from a full queue;
 - in flight: a pause sent in the middle of a junk burst is honoured; a resume must name the
   pause it answers; one naming an older pause (sent before a safety pause) cannot lift it;
   no link-loss event from the bursts.
@@ -99,14 +100,14 @@ def test_junk_expiry_and_bursts_without_flying(tmp_path: Path) -> None:
             b.send("start", b"{}", "one-client")
         kinds = b.wait_all()
         assert kinds.count("rate_limited") >= 20 and "no daemon reply" not in kinds, kinds
-        # many client ids at once against a queue of one: "busy", every query answered
+        # many client ids: commands that cannot fit the state are refused on arrival
         b = Burst(c)
-        for k in range(300):
+        for k in range(100):
             b.send("start", b"{}", f"id-{k}")
         kinds = b.wait_all()
-        assert "busy" in kinds and "refused" in kinds and "no daemon reply" not in kinds
+        assert set(kinds) == {"state"}, kinds
         st = c.status()
-        assert st["state"] == "IDLE" and st["commands"]["refused"]["busy"] >= 1
+        assert st["state"] == "IDLE" and st["commands"]["refused"]["state"] >= 100
         # the operator's client is not affected by the others' limits
         r = c.command("plan", {"params": {"search": {"max_rounds": 1}}})
         assert r.ok and r.state == "PLANNING", r
@@ -118,7 +119,8 @@ def test_junk_expiry_and_bursts_without_flying(tmp_path: Path) -> None:
 def test_resume_names_its_pause_and_safety_verbs_win_a_burst(tmp_path: Path) -> None:
     zport, ubase = free_tcp_port(), free_udp_base(3)
     cfg = daemon_config(tmp_path, zport, ubase, daemon={
-        "planning_worker": "daemon_helpers:quick_plan_worker"})
+        "planning_worker": "daemon_helpers:quick_plan_worker",
+        "commands": {"queue_max": 2, "total_rate_hz": 1000.0}})
     with sim_fleet(3, ubase) as sim, running_daemon(cfg, tmp_path / "daemon.log") as d, \
             DaemonClient("test", [f"tcp/127.0.0.1:{zport}"]) as c:
         tr = StatusTracker(c).start()
@@ -144,6 +146,15 @@ def test_resume_names_its_pause_and_safety_verbs_win_a_burst(tmp_path: Path) -> 
         st = c.status()
         assert st["state"] == "PAUSED" and st["pause_id"] == pid0 + 1, st
         assert "operator" in str(st["pause_reason"])
+
+        # stale resumes from many ids while paused: they fit the state, so they queue; the
+        # queue of two says "busy" to the rest; none lifts the pause
+        b = Burst(c)
+        for k in range(150):
+            b.send("resume", json.dumps({"pause_id": pid0}).encode(), f"stale-{k}")
+        kinds = b.wait_all()
+        assert "busy" in kinds and "refused" in kinds and "ok" not in kinds, kinds
+        assert c.status()["state"] == "PAUSED"
 
         # resume must name the pause it answers
         r = c.command("resume", {})

@@ -20,7 +20,6 @@ from daemon.command_gate import (
 )
 from daemon.config import CommandLimits
 
-
 ANY = "ANY"  # a state the command table does not know: the gate's state pre-check lets all pass
 
 

@@ -19,7 +19,9 @@ Measures and prints:
   the daemon's event-loop lag (p99 of the 250 ms status maxima during the burst, target
   <= 50 ms) beside the bare-timer floor measured at the same time in another process
   (bench/bench_timer.py, 100 Hz like the telemetry poll, the same 250 ms maxima) and their
-  ratio; the abort's round trip (target <= 200 ms, state RETURNING in its reply); link-loss and
+  ratio, and beside the same flight's loop lag in the 2.5 s before the burst (what the load
+  alone does to this process: the bare timer needs no CPU, the daemon does); the abort's round
+  trip (target <= 200 ms, state RETURNING in its reply); link-loss and
   other safety-pause events during the burst (target: none); how each flood command was
   answered and when the last answer came.
 
@@ -60,6 +62,7 @@ from daemon_helpers import (  # noqa: E402
 from daemon.client import DaemonClient, StatusTracker  # noqa: E402
 
 FLOOD_S = 2.0
+BASELINE_S = 2.5  # flight without the flood just before it, for the load's own loop lag
 LAG_WINDOW_S = 0.25  # the status period (4 Hz): loop_lag_max_ms is the max over one window
 SAFETY_PAUSES = ("link_lost", "deadman", "gps_lost", "left_offboard", "separation_violation",
                  "separation_warning", "fence_breach", "battery_low")
@@ -189,7 +192,8 @@ def run_flood(c: DaemonClient, tr: StatusTracker, ctx: Any, port: int,
     c.subscribe_status(lambda st: lags.append((time.monotonic(),
                                                 float(st.get("loop_lag_max_ms") or 0.0))))
     n_events = len(tr.events)
-    time.sleep(0.5)  # the timer runs before, during and after the burst
+    t_base = time.monotonic()
+    time.sleep(BASELINE_S)  # the same flight without the flood: the load's own share
     t0 = time.monotonic()
     q_go.put("go")
     time.sleep(FLOOD_S / 2)
@@ -202,6 +206,7 @@ def run_flood(c: DaemonClient, tr: StatusTracker, ctx: Any, port: int,
     kinds, t_sent, t_drain = q_out.get(timeout=60)
     flooder.join(10)
     burst_lags = [lag for t, lag in lags if t0 <= t <= t1]
+    base_lags = [lag for t, lag in lags if t_base <= t < t0]
     events = tr.events[n_events:]
     pauses = [e for e in events if e.get("kind") in SAFETY_PAUSES]
     floor_max = window_maxima(floor, 100.0, LAG_WINDOW_S)
@@ -210,6 +215,7 @@ def run_flood(c: DaemonClient, tr: StatusTracker, ctx: Any, port: int,
     return {"down": down, "states": tr.states[n_states:], "kinds": kinds, "t_sent": t_sent,
             "t_drain": t_drain, "abort": abort,
             "lag_p99": pct(burst_lags, 99), "lag_max": max(burst_lags, default=float("nan")),
+            "base_p99": pct(base_lags, 99), "base_max": max(base_lags, default=float("nan")),
             "n_lag": len(burst_lags), "floor_p99": 1000 * pct(floor_max, 99),
             "floor_max": 1000 * max(floor_max, default=float("nan")),
             "pauses": [(e["kind"], e["message"]) for e in pauses]}
@@ -325,6 +331,9 @@ def print_flood(flood: dict[str, Any], n: int) -> bool:
           f"same time p99 {flood['floor_p99']:.1f} ms, max {flood['floor_max']:.1f} ms; ratio "
           f"p99 {flood['lag_p99'] / max(flood['floor_p99'], 0.1):.1f}x, max "
           f"{flood['lag_max'] / max(flood['floor_max'], 0.1):.1f}x")
+    print(f"  flood: the same flight in the {BASELINE_S:g} s before the burst: loop lag p99 "
+          f"{flood['base_p99']:.1f} ms, max {flood['base_max']:.1f} ms (burst/before p99 "
+          f"{flood['lag_p99'] / max(flood['base_p99'], 0.1):.1f}x)")
     print(f"  flood: abort round trip {1000 * ab.rtt_s:.1f} ms, ok={ab.ok}, state {ab.state} "
           "(target <= 200 ms)")
     print(f"  flood: safety pauses during the burst: {len(flood['pauses'])} "

@@ -236,6 +236,10 @@ class CommandGate:
         with self._lock:
             return len(self._heap)
 
+    def refused_totals(self) -> dict[str, int]:
+        with self._lock:
+            return dict(self.refused)
+
     def take_unreported(self) -> dict[str, int]:
         """Refusals counted since the previous call (for one summary event, not one each)."""
         with self._lock:

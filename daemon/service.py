@@ -48,6 +48,7 @@ S = MissionState
 # The event loop waits at most this long for the GIL while a zenoh or MAVSDK thread runs Python
 # (CPython's default is 5 ms): a burst of commands handled on zenoh threads stays off the loop.
 GIL_SWITCH_INTERVAL_S = 0.001
+REFUSALS_REPORT_S = 1.0  # at most one commands_refused event this often
 
 
 class Daemon(Publishing):
@@ -289,13 +290,13 @@ class Daemon(Publishing):
         st.update(self._pause)
         if self.iface is not None:
             st["commands"] = {"queued": self.iface.gate.queued(),
-                              "refused": dict(self.iface.gate.refused)}
+                              "refused": self.iface.gate.refused_totals()}
         return st
 
     def _publish_status(self) -> None:
         super()._publish_status()
         now = time.monotonic()
-        if self.iface is None or now - self._refusals_reported_s < 1.0:
+        if self.iface is None or now - self._refusals_reported_s < REFUSALS_REPORT_S:
             return
         self._refusals_reported_s = now
         counts = self.iface.gate.take_unreported()

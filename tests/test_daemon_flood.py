@@ -106,8 +106,10 @@ def test_junk_expiry_and_bursts_without_flying(tmp_path: Path) -> None:
             b.send("start", b"{}", f"id-{k}")
         kinds = b.wait_all()
         assert set(kinds) == {"state"}, kinds
-        st = c.status()
-        assert st["state"] == "IDLE" and st["commands"]["refused"]["state"] >= 100
+        # counted in the status (published at 4 Hz: wait for the next one)
+        assert wait_until(lambda: ((c.status() or {}).get("commands") or {}).get(
+            "refused", {}).get("state", 0) >= 100, 10), c.status()
+        assert c.status()["state"] == "IDLE"
         # the operator's client is not affected by the others' limits
         r = c.command("plan", {"params": {"search": {"max_rounds": 1}}})
         assert r.ok and r.state == "PLANNING", r

@@ -169,7 +169,8 @@ class DaemonConfig(BaseModel):
     status_rate_hz: float = Field(4.0, ge=2.0, le=50.0)
     telemetry_rate_hz: float = Field(10.0, ge=10.0, le=50.0)
     progress_rate_hz: float = Field(1.0, gt=0, le=10.0)
-    n_uavs: int | None = Field(None, ge=1, le=9, description="None: one per fleet vehicle")
+    n_uavs: int | None = Field(None, ge=1, le=9, strict=True,
+                               description="None: one per fleet vehicle (true is not 1)")
     plan_timeout_s: float = Field(900.0, gt=0, description="a planning run longer than this fails")
     vehicle_liveliness: bool = Field(True, description="a liveliness token per connected vehicle")
     commands: CommandLimits = CommandLimits()

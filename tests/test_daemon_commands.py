@@ -84,6 +84,7 @@ def test_reply_body() -> None:
     ("daemon:\n  on_signal: fly\n", "daemon.on_signal"),
     ("daemon:\n  status_rate_hz: 1\n", "daemon.status_rate_hz"),
     ("daemon:\n  telemetry_rate_hz: 5\n", "daemon.telemetry_rate_hz"),
+    ("daemon:\n  n_uavs: true\n", "daemon.n_uavs"),
     ("zenoh:\n  mode: router2\n", "zenoh.mode"),
     ("zenoh:\n  lease_ms: 10\n", "zenoh.lease_ms"),
     ("zenoh:\n  listen: ['tcp/192.168.1.5:7447']\n", "loopback"),

@@ -7,7 +7,8 @@ Measures and prints:
   from the sample's arrival at the daemon (``t_sample_unix``: MAVSDK position callback) and from
   the daemon's publish (``t_daemon_unix``); same machine, same clock. Target: arrival p99 <= 50 ms;
 - command round trip (client get -> daemon validates, checks the state, replies): p50/p99/max for
-  rejected commands (full path, nothing changes) and real pause/resume. Target: p99 < 100 ms;
+  rejected commands (out of state: refused on arrival by daemon.command_gate, nothing changes)
+  and real pause/resume (through the event loop). Target: p99 < 100 ms;
 - liveliness: time from SIGKILL of the daemon to the DELETE of its token at the client (the
   kernel closes the dead process's TCP socket, so this is immediate), and for a frozen daemon
   (SIGSTOP: sockets stay open) where only ``zenoh.lease_ms`` 2000 (the default config) detects
@@ -259,7 +260,8 @@ def run_flight(c: DaemonClient, tr: StatusTracker, d: DaemonProcess, ctx: Any, p
     rtt_reject: list[float] = []
     for _ in range(n_commands):  # paced under the per-client rate limit (10/s)
         rr = c.command("start", timeout_s=2.0)
-        assert rr.replied and not rr.ok and "refused" not in rr.data, rr
+        # refused on arrival for the state (never rate limited: paced under the limit)
+        assert rr.replied and not rr.ok and rr.data.get("refused") == "state", rr
         rtt_reject.append(rr.rtt_s)
         time.sleep(0.11)
     rtt_real: list[float] = []

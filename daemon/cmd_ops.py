@@ -117,6 +117,9 @@ def _payload(args: argparse.Namespace) -> dict[str, Any]:
             if not isinstance(params, dict):
                 raise DaemonError("--params must be a JSON object")
             body["params"] = params
+    elif args.verb == "start":
+        if args.accept_incomplete:
+            body["accept_incomplete"] = True
     elif args.reason:
         body["reason"] = args.reason
     return body
@@ -233,6 +236,8 @@ def register(sub: Any) -> None:
                    "'{\"search\": {\"max_rounds\": 2}}'")
     c.add_argument("--pause-id", type=int, help="resume: the pause being answered (default: "
                    "the one the status shows now; a newer pause refuses the resume)")
+    c.add_argument("--accept-incomplete", action="store_true",
+                   help="start: fly a plan marked incomplete (short of its coverage target)")
     c.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the reply")
     c.add_argument("--ttl", type=float, default=3.0, help="seconds the command stays valid: "
                    "the daemon drops it unexecuted after that (at most --timeout)")

@@ -24,7 +24,9 @@ case "$cmd" in
     cd "$root"
     "$venv/bin/ruff" check planner fleet daemon tests bench
     "$venv/bin/mypy"
-    exec "$venv/bin/pytest" "$@"
+    # flights and daemon runs mostly wait on real time: test files run in parallel workers
+    # (one file per worker at a time, so a file's fixtures and PX4 instances stay its own)
+    exec "$venv/bin/pytest" -n "${RECONFLEET_TEST_WORKERS:-3}" --dist loadfile "$@"
     ;;
   *) exec "$venv/bin/reconfleet" "$cmd" "$@" ;;
 esac

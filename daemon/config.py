@@ -131,6 +131,31 @@ class ZenohConfig(BaseModel):
         return self
 
 
+class CommandLimits(BaseModel):
+    """How the daemon admits commands (daemon.command_gate): bounded queue, per-client rate,
+    expiry, cheap validation. Safety verbs (abort, land, return, pause) skip the rate limit and
+    go ahead of every other command."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    queue_max: int = Field(32, ge=1, le=1024, description="commands waiting at most; more get "
+                           "a 'busy' reply (a safety verb displaces a lower-priority one)")
+    rate_hz: float = Field(10.0, gt=0, le=1000, description="per client: sustained commands/s "
+                           "(plan, start, resume and invalid ones)")
+    burst: int = Field(20, ge=1, le=1000, description="per client: commands in a burst")
+    total_rate_hz: float = Field(50.0, gt=0, le=10000, description="all clients together: "
+                                 "valid commands/s other than safety verbs (client ids are "
+                                 "not authenticated; this bounds the loop's share)")
+    max_clients: int = Field(256, ge=1, description="rate buckets kept (oldest dropped)")
+    ttl_s: float = Field(3.0, gt=0, le=60, description="expiry of a command that names none "
+                         "(from its arrival)")
+    max_ttl_s: float = Field(30.0, gt=0, le=300, description="an expiry further ahead is "
+                             "refused; no command waits longer than this in the queue")
+    max_payload_bytes: int = Field(65536, ge=256, description="plan payloads")
+    max_small_payload_bytes: int = Field(4096, ge=256, description="every other verb")
+    max_json_depth: int = Field(16, ge=2, le=64, description="deeper nesting is malformed")
+
+
 class DaemonConfig(BaseModel):
     """Behaviour of ``reconfleet daemon``."""
 
@@ -144,9 +169,11 @@ class DaemonConfig(BaseModel):
     status_rate_hz: float = Field(4.0, ge=2.0, le=50.0)
     telemetry_rate_hz: float = Field(10.0, ge=10.0, le=50.0)
     progress_rate_hz: float = Field(1.0, gt=0, le=10.0)
-    n_uavs: int | None = Field(None, ge=1, le=9, description="None: one per fleet vehicle")
+    n_uavs: int | None = Field(None, ge=1, le=9, strict=True,
+                               description="None: one per fleet vehicle (true is not 1)")
     plan_timeout_s: float = Field(900.0, gt=0, description="a planning run longer than this fails")
     vehicle_liveliness: bool = Field(True, description="a liveliness token per connected vehicle")
+    commands: CommandLimits = CommandLimits()
     recover_on_start: bool = Field(
         True, description="at start-up, reconnect to the vehicles of an unfinished mission that "
         "was flying (state RECOVERING: return / land / abort accepted); off: only list it")

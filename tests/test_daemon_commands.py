@@ -37,6 +37,12 @@ from planner.params import PlannerParams
     ("fly_to_moon", b"{}", "unknown command"),
     ("plan", b"\xff\xfe", "malformed JSON"),
     ("plan", b" " * (MAX_PAYLOAD_BYTES + 1), "larger than"),
+    ("plan", b'{"params": ' + b"[" * 30000 + b"]" * 30000 + b"}", "more than 256 arrays"),
+    ("plan", b'{"params": ' + b'{"a": ' * 19 + b"1" + b"}" * 20, "nested deeper than 16"),
+    ("plan", b'{"n_uavs": true}', "n_uavs"),
+    ("plan", b'{"seed": 1.0}', "seed"),
+    ("resume", b'{"pause_id": "1"}', "pause_id"),
+    ("start", b'{"expires_unix": NaN}', "expires_unix"),
 ])
 def test_bad_payloads_are_rejected(verb: str, payload: bytes, needle: str) -> None:
     with pytest.raises(CommandRejected) as info:
@@ -78,6 +84,7 @@ def test_reply_body() -> None:
     ("daemon:\n  on_signal: fly\n", "daemon.on_signal"),
     ("daemon:\n  status_rate_hz: 1\n", "daemon.status_rate_hz"),
     ("daemon:\n  telemetry_rate_hz: 5\n", "daemon.telemetry_rate_hz"),
+    ("daemon:\n  n_uavs: true\n", "daemon.n_uavs"),
     ("zenoh:\n  mode: router2\n", "zenoh.mode"),
     ("zenoh:\n  lease_ms: 10\n", "zenoh.lease_ms"),
     ("zenoh:\n  listen: ['tcp/192.168.1.5:7447']\n", "loopback"),

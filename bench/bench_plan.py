@@ -4,8 +4,11 @@ Every run is a separate process (so peak memory is per run: ru_maxrss of the chi
 markdown table the README can include.
 
     .venv/bin/python bench/bench_plan.py                      # main: school, town, castle x
-                                                             #   {ours, oblique, tsp}, 3 vehicles
+                                                             #   {ours, oblique, tsp,
+                                                             #   ours-paper}, 3 vehicles
     .venv/bin/python bench/bench_plan.py --scenes demo        # any subset of scenes
+    .venv/bin/python bench/bench_plan.py --methods ours tsp   # any subset of methods
+                                                             #   (ours-paper: --preset paper)
     .venv/bin/python bench/bench_plan.py --sweep-uavs         # 1..9 vehicles on school (Table 5)
     .venv/bin/python bench/bench_plan.py --ablations          # Table 3/4, Figure 10 on school
     .venv/bin/python bench/bench_plan.py --json-out FILE      # also write the rows as JSON
@@ -27,6 +30,9 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
+YARDSTICK_KEYS = ("coverage_h8", "coverage_h12", "coverage_h16", "mean_h_holdout",
+                  "n_holdout_samples", "mean_time_s", "energy_retimed", "max_time_retimed_s",
+                  "energy_wh", "max_battery_fraction", "energy_wh_retimed")  # planner.yardstick
 
 ABLATIONS: dict[str, dict[str, Any]] = {
     "full": {},
@@ -63,9 +69,13 @@ def run_one(kind: str, scene_name: str, n_uavs: int, update: dict[str, Any]) -> 
     from planner.scenes import build_scene
 
     params = _params(update)
+    if kind == "ours-paper":
+        from planner.params import with_preset
+
+        params = with_preset(params, "paper")
     scene = build_scene(scene_name)
     t0 = time.monotonic()
-    if kind == "ours":
+    if kind in ("ours", "ours-paper"):
         from planner.mission import plan_mission
 
         plan = plan_mission(scene, params, n_uavs, None, params.seed, None)
@@ -77,12 +87,14 @@ def run_one(kind: str, scene_name: str, n_uavs: int, update: dict[str, Any]) -> 
     from planner.evaluate import evaluate_plan
 
     # every figure recomputed from the plan's trajectories and captures (``reconfleet evaluate``)
-    m = {**plan.metrics, **evaluate_plan(plan)}
+    m = {**plan.metrics, **evaluate_plan(plan, yardstick=True)}
     return {"kind": kind, "scene": scene_name, "n_uavs": n_uavs, "wall_s": round(wall, 1),
             "peak_mem_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 0),
             **{k: m.get(k) for k in ("n_views", "coverage", "mean_h", "total_energy",
                                      "total_length_m", "max_time_s", "min_separation_m",
-                                     "min_clearance_m", "valid", "stop_reason", "rounds")},
+                                     "min_clearance_m", "valid", "stop_reason", "rounds",
+                                     *YARDSTICK_KEYS, "time_per_vehicle_s",
+                                     "battery_fraction_per_vehicle", "survey_altitude_m")},
             "reasons": m.get("reasons", [])[:2]}
 
 
@@ -130,6 +142,45 @@ def table(rows: list[dict[str, Any]], first: str) -> str:
     return "\n".join(out)
 
 
+def equal_time(rows: list[dict[str, Any]]) -> None:
+    """Add ``energy_equal_time``: each method's re-timed J scaled (uniformly in time) to the
+    longest re-timed maximum mission time among the rows of its scene (planner.retime)."""
+    from planner.retime import energy_at_time
+
+    ok = [r for r in rows if "error" not in r]
+    for sc in {r["scene"] for r in ok}:
+        same = [r for r in ok if r["scene"] == sc]
+        t_common = max(r["max_time_retimed_s"] for r in same)
+        for r in same:
+            r["t_common_s"] = t_common
+            r["energy_equal_time"] = energy_at_time(r["energy_retimed"], r["max_time_retimed_s"],
+                                                    t_common)
+
+
+def yardstick_table(rows: list[dict[str, Any]]) -> str:
+    """The issue-13 yardstick: held-out coverage, photos, times, J re-timed, Wh (per method)."""
+    head = ("| method | scene | plan time (s) | photos | held-out h'>=8 | h'>=12 | h'>=16 | "
+            "mean h' | planner's own coverage | length (km) | max / mean time (s) | "
+            "J as planned | J re-timed | J at equal max time | energy (Wh) | max battery | "
+            "valid |")
+    out = [head, "|" + "---|" * 17]
+    for r in rows:
+        if "error" in r:
+            out.append(f"| {r.get('label', r['kind'])} | {r['scene']} | error: {r['error']} |"
+                       + " |" * 14)
+            continue
+        out.append(
+            f"| {r.get('label', r['kind'])} | {r['scene']} | {r['wall_s']} | {r['n_views']} | "
+            f"{_fmt(r['coverage_h8'], True)} | {_fmt(r['coverage_h12'], True)} | "
+            f"{_fmt(r['coverage_h16'], True)} | {_fmt(r['mean_h_holdout'], nd=2)} | "
+            f"{_fmt(r['coverage'], True)} | {r['total_length_m'] / 1000:.1f} | "
+            f"{r['max_time_s']:.0f} / {r['mean_time_s']:.0f} | {_fmt(r['total_energy'])} | "
+            f"{_fmt(r['energy_retimed'], nd=2)} | {_fmt(r.get('energy_equal_time'), nd=2)} | "
+            f"{_fmt(r['energy_wh'], nd=0)} | {_fmt(r['max_battery_fraction'], True)} | "
+            f"{_fmt(r['valid'])} |")
+    return "\n".join(out)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--single", help=argparse.SUPPRESS)
@@ -139,6 +190,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sweep-uavs", action="store_true", help="1..9 vehicles on school")
     ap.add_argument("--ablations", action="store_true", help="ablations on school")
     ap.add_argument("--json-out", default=None)
+    ap.add_argument("--methods", nargs="+", default=None,
+                    choices=("ours", "oblique", "tsp", "ours-paper"),
+                    help="methods of the main comparison (default: all four)")
     ap.add_argument("--set", action="append", default=[], metavar="MODEL.FIELD=VALUE",
                     help="override a planner parameter for every run, e.g. "
                     "search.energy_budget=1000 (JSON value)")
@@ -165,11 +219,17 @@ def main(argv: list[str] | None = None) -> int:
         print("### Ablations on school (paper Tables 3, 4 and Figure 10)\n")
         print(table(rows, "variant"))
     else:
-        kinds = ["ours"] if a.no_baselines else ["ours", "oblique", "tsp"]
+        kinds = a.methods or (["ours"] if a.no_baselines
+                              else ["ours", "oblique", "tsp", "ours-paper"])
         for sc in a.scenes:
             for k in kinds:
                 rows.append(spawn(k, sc, a.uavs, base))
+                if a.json_out:  # keep what is measured if a later run fails
+                    Path(a.json_out).write_text(json.dumps(rows, indent=1))
+        equal_time(rows)
         print(f"### Planner vs baselines, {a.uavs} vehicles\n")
+        print(yardstick_table(rows))
+        print()
         print(table(rows, "method"))
     if a.json_out:
         Path(a.json_out).write_text(json.dumps(rows, indent=1))

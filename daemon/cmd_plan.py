@@ -1,10 +1,12 @@
 """``reconfleet plan | evaluate | show | export | baseline`` (issue 3, "Commands").
 
-- ``plan SCENE [-c CONFIG] [--uavs N] [--seed S] -o PLAN.json``: plans the mission with a rich
+- ``plan SCENE [-c CONFIG] [--uavs N] [--seed S] [--preset paper] -o PLAN.json`` (presets:
+  planner.params.PRESETS): plans the mission with a rich
   progress bar on stderr (coverage against the target), refuses to write an invalid plan (the
   planner raises PlanningError), writes atomically (planner.planfile.write_plan).
-- ``evaluate PLAN.json [--json]``: metrics recomputed from the plan (planner.evaluate); exit 1
-  when the plan is invalid.
+- ``evaluate PLAN.json [--json]``: metrics recomputed from the plan (planner.evaluate) and the
+  yardstick (planner.yardstick: held-out coverage, re-timed J, energy in Wh, battery fraction per
+  vehicle); exit 1 when the plan is invalid.
 - ``show PLAN.json -o FILE.png``: top and 3D views (daemon.fig_plan).
 - ``export PLAN.json --format qgc|geojson -o DIR`` (planner.export).
 - ``baseline oblique|tsp SCENE -o PLAN.json [--uavs N]`` (planner.baselines).
@@ -20,6 +22,8 @@ from typing import Any
 import numpy as np
 
 from planner.evaluate import METRIC_KEYS
+from planner.params import PRESETS, with_preset
+from planner.yardstick import YARDSTICK_KEYS
 
 
 def register(sub: Any) -> None:
@@ -31,6 +35,8 @@ def register(sub: Any) -> None:
     p.add_argument("--seed", type=int, default=None, help="random seed (default: config's)")
     p.add_argument("-o", "--output", required=True, help="plan file to write")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--preset", choices=tuple(PRESETS), default="default",
+                   help="parameter preset over the config's (paper: the paper's values)")
     p.set_defaults(func=cmd_plan)
 
     e = sub.add_parser("evaluate", help="recompute a plan's metrics and check it")
@@ -55,6 +61,7 @@ def register(sub: Any) -> None:
     b.add_argument("-c", "--config", default=None)
     b.add_argument("--uavs", type=int, default=None)
     b.add_argument("-o", "--output", required=True)
+    b.add_argument("--preset", choices=tuple(PRESETS), default="default")
     b.set_defaults(func=cmd_baseline)
 
 
@@ -86,7 +93,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from planner.planfile import write_plan
 
     cfg, scene, n, launch, ids = _setup(args.scene, args.config, args.uavs)
-    params = cfg.planner
+    params = with_preset(cfg.planner, args.preset)
     target = params.recon.target_fraction
     console = Console(file=sys.stderr)
     with Progress(TextColumn("[bold]planning[/] {task.description}"), BarColumn(),
@@ -110,8 +117,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 def _fmt(k: str, v: Any) -> str:
     if isinstance(v, float):
-        return f"{v:.1%}" if k == "coverage" else f"{v:.3f}"
+        return f"{v:.1%}" if k.startswith("coverage") or "fraction" in k else f"{v:.3f}"
+    if isinstance(v, list):
+        return " ".join(_fmt(k, x) for x in v)
     return str(v)
+
+
+_PER_VEHICLE = ("time_per_vehicle_s", "photos_per_vehicle", "energy_wh_per_vehicle",
+                "battery_fraction_per_vehicle")
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -119,14 +132,17 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from planner.planfile import read_plan
 
     plan = read_plan(args.plan)
-    m = evaluate_plan(plan)
+    m = evaluate_plan(plan, yardstick=True)
+    keys = (*METRIC_KEYS, *YARDSTICK_KEYS, *_PER_VEHICLE)
     if args.json:
-        print(json.dumps({**{k: m[k] for k in METRIC_KEYS}, "valid": m["valid"],
+        print(json.dumps({**{k: m[k] for k in keys}, "valid": m["valid"],
                           "reasons": m["reasons"]}, indent=1))
     else:
-        for k in METRIC_KEYS:
-            print(f"{k:18s} {_fmt(k, m[k])}")
-        print(f"{'valid':18s} {m['valid']}")
+        print("coverage/mean_h: the planner's samples; coverage_h8/12/16, mean_h_holdout: "
+              "held-out samples (planner.holdout)")
+        for k in keys:
+            print(f"{k:28s} {_fmt(k, m[k])}")
+        print(f"{'valid':28s} {m['valid']}")
         for r in m["reasons"]:
             print(f"  invalid: {r}")
     return 0 if m["valid"] else 1
@@ -160,7 +176,7 @@ def cmd_baseline(args: argparse.Namespace) -> int:
 
     cfg, scene, n, launch, _ = _setup(args.scene, args.config, args.uavs)
     fn = oblique_plan if args.kind == "oblique" else tsp_plan
-    plan = fn(scene, cfg.planner, n, launch)
+    plan = fn(scene, with_preset(cfg.planner, args.preset), n, launch)
     write_plan(plan, args.output)
     m = plan.metrics
     print(f"wrote {args.output}: {args.kind} baseline, {n} vehicles, {m['n_views']} views, "

@@ -1,13 +1,8 @@
 """The paper's comparison plans (section 4.4), in the plan-file format: ``reconfleet baseline``.
 
-- ``oblique_plan``: oblique photography for a monocular camera: a lawnmower grid at a fixed
-  altitude (``top of the scene + oblique_height_m``), flown five times: nadir and four 45-degree
-  obliques (yaw 0, 90, 180, 270 deg). Line spacing and capture spacing give 70 % side and 80 %
-  forward overlap of the nadir ground footprint (``2 h tan(fov / 2)`` with h the height above the
-  ground); the obliques use the same spacing (their footprints are larger, so their overlap is
-  higher). The grid covers the buildings' footprint plus half the flight height on each side. The
-  vehicle flies each line at cruise speed without stopping, captures on the way, and stops at line
-  ends (rest-to-rest legs).
+- ``oblique_plan``: oblique photography as users fly it: a double grid at the altitude of the
+  target GSD over the roofs, nadir plus a tilted camera in four directions, 80/70 % overlap
+  (planner.oblique, where the rules are written).
 - ``tsp_plan``: a Smith-style plan (Smith et al. 2018): greedy view selection over the candidate
   viewpoints and the camera's direction set on the ADDITIVE heuristic h (eq. 5): a view's gain is
   the sum over the points it sees of min(dh, h_goal - h)+ (h_goal: the h at which h' reaches
@@ -49,7 +44,6 @@ from planner.trajectory import PiecewiseQuintic, concatenate, min_jerk_through
 log = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
 
-OBLIQUE_HEIGHT_M = 12.0  # above the top of the scene
 TSP_SAMPLE = 80
 # A bound on planning time only: the greedy selection stops at the coverage target first on every
 # built-in scene (school needs about 1500 views for 92 %). At 900 it stopped school at 56 %, which
@@ -66,6 +60,7 @@ class Leg:
     yaw: float
     pitch: float
     at: list[float]
+    v_cap_mps: float | None = None  # horizontal speed limit of this leg (None: the vehicle's)
 
     @property
     def length(self) -> float:
@@ -83,7 +78,9 @@ def _fly(legs: list[Leg], limits: Any) -> tuple[PiecewiseQuintic, list[Capture]]
         yaw[-1] = prev + float(wrap_angle_rad(leg.yaw - prev))
         if len(leg.pts) == 2 and len(leg.at) > 1:
             yaw[0] = yaw[-1]
-        tr = min_jerk_through(leg.pts, None, None, None, (0, 0, 0), (0, 0, 0), limits,
+        lim = limits if leg.v_cap_mps is None else limits.model_copy(
+            update={"v_xy_mps": min(limits.v_xy_mps, leg.v_cap_mps)})
+        tr = min_jerk_through(leg.pts, None, None, None, (0, 0, 0), (0, 0, 0), lim,
                               yaw_rad=yaw, t_start_s=t_off)
         prev = float(tr.yaw(tr.duration_s))
         if leg.at:
@@ -99,7 +96,7 @@ def _fly(legs: list[Leg], limits: Any) -> tuple[PiecewiseQuintic, list[Capture]]
     return out, caps
 
 
-def _split(legs: list[Leg], n: int) -> list[list[Leg]]:
+def split_legs(legs: list[Leg], n: int) -> list[list[Leg]]:
     lengths = np.array([lg.length for lg in legs])
     mid = np.cumsum(lengths) - lengths / 2
     total = max(float(lengths.sum()), 1e-9)
@@ -116,7 +113,7 @@ def _starts(scene: Scene, params: PlannerParams, n: int, launch: FloatArray | No
                                            + np.arange(n) * sf.launch_stagger_m]))
 
 
-def _finish(scene: Scene, params: PlannerParams, launch: FloatArray, pieces: list[list[Leg]],
+def finish_plan(scene: Scene, params: PlannerParams, launch: FloatArray, pieces: list[list[Leg]],
             kind: str, t0: float, connect: Any) -> Plan:
     from planner.evaluate import plan_metrics
     from planner.mission_prep import build_recon, safe_space
@@ -146,46 +143,10 @@ def _finish(scene: Scene, params: PlannerParams, launch: FloatArray, pieces: lis
 
 def oblique_plan(scene: Scene, params: PlannerParams, n_uavs: int = 3,
                  launch_enu: FloatArray | None = None) -> Plan:
-    """Five-pass oblique photography, split into n_uavs pieces. See the module docstring."""
-    from planner.mission import launch_points
+    """Oblique photography as users fly it (planner.oblique), split into n_uavs pieces."""
+    from planner.oblique import oblique_survey
 
-    t0 = time.monotonic()
-    launch = launch_points(scene, n_uavs, launch_enu)
-    cam = params.camera
-    z = scene.top_z_m + OBLIQUE_HEIGHT_M
-    h = z - scene.ground_z_m
-    b = np.asarray(scene.buildings_mesh.bounds if len(scene.buildings_mesh.faces)
-                   else scene.bounds_m)
-    lo, hi = b[0, :2] - h / 2, b[1, :2] + h / 2
-    wa = 2 * h * math.tan(math.radians(cam.hfov_deg) / 2)  # along east-west lines (yaw 0)
-    wc = 2 * h * math.tan(math.radians(cam.vfov_deg) / 2)
-    line_gap, shot_gap = 0.3 * wc, 0.2 * wa
-    ys = np.arange(lo[1], hi[1] + 1e-6, line_gap)
-    legs: list[Leg] = []
-    for yaw_deg, pitch_deg in ((0, -90), (0, -45), (90, -45), (180, -45), (270, -45)):
-        for k, y in enumerate(ys):
-            a, c = (lo[0], hi[0]) if k % 2 == 0 else (hi[0], lo[0])
-            pts = np.array([[a, y, z], [c, y, z]])
-            n_shot = max(1, int(abs(c - a) // shot_gap))
-            legs.append(Leg(pts, math.radians(yaw_deg), math.radians(pitch_deg),
-                            list(np.linspace(0.0, 1.0, n_shot + 1))))
-    pieces = _split(legs, n_uavs)
-
-    def connect(start: FloatArray, piece: list[Leg]) -> list[Leg]:
-        y0 = piece[0].yaw if piece else 0.0
-        up = np.array([start[0], start[1], z])
-        out = [Leg(np.array([start, up]), y0, 0.0, [])]
-        cur = up
-        for lg in piece:
-            if np.linalg.norm(lg.pts[0] - cur) > 0.1:
-                out.append(Leg(np.array([cur, lg.pts[0]]), lg.yaw, 0.0, []))
-            out.append(lg)
-            cur = lg.pts[-1]
-        out.append(Leg(np.array([cur, up]), out[-1].yaw, 0.0, []))
-        out.append(Leg(np.array([up, start]), out[-1].yaw, 0.0, []))
-        return out
-
-    return _finish(scene, params, launch, pieces, "oblique", t0, connect)
+    return oblique_survey(scene, params, n_uavs, launch_enu)
 
 
 def _gains(recon: Any, pos: FloatArray, h_goal: float) -> FloatArray:
@@ -285,7 +246,7 @@ def tsp_plan(scene: Scene, params: PlannerParams, n_uavs: int = 3,
         return out
 
     log.info("tsp baseline: %d views, coverage %.3f", len(views), recon.coverage_fraction())
-    return _finish(scene, params, launch, pieces, "tsp", t0, connect)
+    return finish_plan(scene, params, launch, pieces, "tsp", t0, connect)
 
 
 def _split_views(legs: list[Leg], n: int) -> list[list[Leg]]:

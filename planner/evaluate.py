@@ -183,8 +183,9 @@ def plan_metrics(plan: Plan, params: PlannerParams, clearance_fn: ClearanceFn,
     return out
 
 
-def evaluate_plan(plan: Plan) -> dict[str, Any]:
-    """Recompute every metric of a plan from its scene and captures (see the module doc)."""
+def evaluate_plan(plan: Plan, yardstick: bool = False) -> dict[str, Any]:
+    """Recompute every metric of a plan from its scene and captures (see the module doc); with
+    ``yardstick`` also the held-out coverage, re-timed J and energy in Wh (planner.yardstick)."""
     from planner.mission_prep import build_recon, safe_space
 
     params = plan_params(plan)
@@ -195,4 +196,8 @@ def evaluate_plan(plan: Plan) -> dict[str, Any]:
             recon.commit(np.asarray(c.pos_enu, dtype=np.float64), c.yaw_rad, c.gimbal_pitch_rad)
     space = safe_space(scene, params)
     out = plan_metrics(plan, params, space.clearance_m, float(space.error_bound_m), recon=recon)
+    if yardstick:
+        from planner.yardstick import yardstick_figures
+
+        out.update(yardstick_figures(plan, scene))
     return out

@@ -25,6 +25,7 @@ the plan as written, and the spline between knots may differ from the plan's by 
 
 from __future__ import annotations
 
+import itertools
 import logging
 from typing import Any
 
@@ -100,9 +101,9 @@ def retime_trajectory(traj: PiecewiseQuintic, limits: VehicleLimits,
         return traj
     yaws = np.unwrap(yaws)
     parts: list[PiecewiseQuintic] = []
-    t, i = float(traj.start_s), 0
+    t = float(traj.start_s)
     stops = np.flatnonzero(stop)
-    for a, b in zip(stops[:-1], stops[1:], strict=True):
+    for a, b in itertools.pairwise(stops):
         v0 = np.zeros(3)
         i = int(a)
         while i < b:

@@ -10,9 +10,11 @@ the Phantom 4 RTK (the paper, section 4.4: five flights simulate a five-lens cam
   chosen as the best of a sweep for the baseline, docs/benchmarks.md), i.e. the camera is
   ``gsd_fraction * d_max`` above the **roof level**: the
   area-weighted ``roof_quantile`` (median) height of the roof surfaces (building faces whose
-  normal is within ``roof_max_tilt_deg`` of vertical). Clamped to clear every obstacle: the
-  altitude is at least the top of the mesh + d_clear + the clearance field's error bound, so
-  a thin pole above the roofs raises it only as far as safety needs;
+  normal is within ``roof_max_tilt_deg`` of vertical). Clamped to clear every obstacle by
+  d_clear: a line that would pass closer than d_clear (+ the clearance field's error bound +
+  ``clear_margin_m``) to the mesh is raised, in ``raise_step_m`` steps, until it clears (a thin
+  pole raises the lines near it, not the whole survey); ``survey_altitude_m`` is the GSD
+  altitude, ``metrics.survey_altitude_max_m`` the highest line;
 - **a double grid**: east-west lines flown three times (nadir, camera tilted
   ``tilt_deg`` facing north, facing south), north-south lines twice (facing east, west); the
   heading is the camera's direction for the whole pass (the aircraft flies sideways along its
@@ -33,8 +35,10 @@ point, and checked with the same validity check as every plan (planner.evaluate)
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -58,6 +62,8 @@ class ObliqueParams(BaseModel):
     tilt_deg: float = Field(45.0, gt=0, lt=90, description="oblique camera, from nadir")
     roof_quantile: float = Field(0.5, ge=0, le=1, description="of the roof area, by height")
     roof_max_tilt_deg: float = Field(30.0, gt=0, lt=90, description="a roof face's slope")
+    clear_margin_m: float = Field(0.5, ge=0, description="lines clear d_clear by this much")
+    raise_step_m: float = Field(1.0, gt=0, description="a blocked line is raised in steps")
 
 
 def roof_level_m(scene: Scene, op: ObliqueParams) -> float:
@@ -77,13 +83,29 @@ def roof_level_m(scene: Scene, op: ObliqueParams) -> float:
     return float(z[o][min(int(np.searchsorted(cum, op.roof_quantile)), len(o) - 1)])
 
 
-def survey_altitude_m(scene: Scene, params: PlannerParams, error_bound_m: float,
+def survey_altitude_m(scene: Scene, params: PlannerParams,
                       op: ObliqueParams | None = None) -> float:
-    """Flight altitude (ENU z, m): roof level + gsd_fraction d_max (the survey GSD over the roof
-    level), at least the top + d_clear + error bound."""
+    """The survey's GSD altitude (ENU z, m): roof level + gsd_fraction d_max."""
     op = op or ObliqueParams()
-    z_gsd = roof_level_m(scene, op) + op.gsd_fraction * params.camera.d_max_m
-    return max(z_gsd, scene.top_z_m + params.safety.d_clear_m + error_bound_m)
+    return roof_level_m(scene, op) + op.gsd_fraction * params.camera.d_max_m
+
+
+def clear_line_z(p0: FloatArray, p1: FloatArray, z: float, clearance: Any, error_bound_m: float,
+                 params: PlannerParams, z_top: float, op: ObliqueParams) -> float:
+    """The lowest z >= z (in ``raise_step_m`` steps) at which the horizontal line p0-p1 clears
+    the mesh by d_clear + error bound + ``clear_margin_m`` (at most z_top + that clearance, where
+    nothing is left to hit)."""
+    need = params.safety.d_clear_m + op.clear_margin_m
+    n = max(2, int(np.linalg.norm(p1[:2] - p0[:2]) / 0.5) + 1)
+    s = np.linspace(0.0, 1.0, n)[:, None]
+    xy = p0[:2] + s * (p1[:2] - p0[:2])
+    ceiling = z_top + need + error_bound_m
+    while z < ceiling:
+        pts = np.column_stack([xy, np.full(n, z)])
+        if float(np.min(np.asarray(clearance(pts)))) - error_bound_m >= need:
+            return z
+        z += op.raise_step_m
+    return max(z, ceiling)
 
 
 def oblique_survey(scene: Scene, params: PlannerParams, n_uavs: int = 3,
@@ -98,7 +120,8 @@ def oblique_survey(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     launch = launch_points(scene, n_uavs, launch_enu)
     cam = params.camera
     space = safe_space(scene, params)
-    z = survey_altitude_m(scene, params, float(space.error_bound_m), op)
+    eb = float(space.error_bound_m)
+    z = survey_altitude_m(scene, params, op)
     h = z - scene.ground_z_m
     b = np.asarray(scene.buildings_mesh.bounds if len(scene.buildings_mesh.faces)
                    else scene.bounds_m)
@@ -133,27 +156,38 @@ def oblique_survey(scene: Scene, params: PlannerParams, n_uavs: int = 3,
             a, e = (lo[a_ax], hi[a_ax]) if k % 2 == 0 else (hi[a_ax], lo[a_ax])
             p0, p1 = np.zeros(3), np.zeros(3)
             p0[a_ax], p1[a_ax], p0[c_ax], p1[c_ax] = a, e, c, c
-            p0[2] = p1[2] = z
+            p0[2] = p1[2] = clear_line_z(p0, p1, z, space.clearance_m, eb, params,
+                                         scene.top_z_m, op)
             n_shot = max(1, int(abs(e - a) // shot_gap))
             legs.append(Leg(np.array([p0, p1]), math.radians(yaw_deg), math.radians(pitch_deg),
                             list(np.linspace(0.0, 1.0, n_shot + 1)), v_cap))
     pieces = split_legs(legs, n_uavs)
 
+    def transit(a: FloatArray, b: FloatArray, yaw: float) -> list[Leg]:
+        """a to b: climb first (or descend last), the horizontal part at the higher altitude,
+        raised where it would not clear the mesh (each part rest to rest)."""
+        top = clear_line_z(a, b, max(a[2], b[2]), space.clearance_m, eb, params, scene.top_z_m,
+                           op)
+        pts = [a, np.array([a[0], a[1], top]), np.array([b[0], b[1], top]), b]
+        keep = [pts[0]] + [q for p, q in itertools.pairwise(pts) if np.linalg.norm(q - p) > 0.1]
+        return [Leg(np.array([p, q]), yaw, 0.0, []) for p, q in itertools.pairwise(keep)]
+
     def connect(start: FloatArray, piece: list[Leg]) -> list[Leg]:
         y0 = piece[0].yaw if piece else 0.0
-        up = np.array([start[0], start[1], z])
+        zs = [lg.pts[0, 2] for lg in piece] or [z]
+        up = np.array([start[0], start[1], max(zs)])  # the column above the start
         out = [Leg(np.array([start, up]), y0, 0.0, [])]
         cur = up
         for lg in piece:
-            if np.linalg.norm(lg.pts[0] - cur) > 0.1:
-                out.append(Leg(np.array([cur, lg.pts[0]]), lg.yaw, 0.0, []))
+            out += transit(cur, lg.pts[0], lg.yaw)
             out.append(lg)
             cur = lg.pts[-1]
-        out.append(Leg(np.array([cur, up]), out[-1].yaw, 0.0, []))
+        out += transit(cur, up, out[-1].yaw)
         out.append(Leg(np.array([up, start]), out[-1].yaw, 0.0, []))
         return out
 
     plan = finish_plan(scene, params, launch, pieces, "oblique", t0, connect)
     plan.metrics["survey_altitude_m"] = z
+    plan.metrics["survey_altitude_max_m"] = max(float(lg.pts[0, 2]) for lg in legs)
     plan.metrics["roof_level_m"] = roof_level_m(scene, op)
     return plan

@@ -89,6 +89,20 @@ def test_evaluate_recomputes_the_metrics(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert set(METRIC_KEYS) <= set(out)
     assert not out["valid"] and any("d_safe" in r for r in out["reasons"])
+    # the yardstick (issue 13): held-out coverage and energy in Wh, per vehicle
+    from planner.energy import EnergyParams
+    from planner.yardstick import YARDSTICK_KEYS
+
+    assert set(YARDSTICK_KEYS) <= set(out)
+    assert 0.0 < out["coverage_h16"] <= out["coverage_h12"] <= out["coverage_h8"] <= 1.0
+    from planner.sampling import sample_surface
+
+    planner_n = len(sample_surface(demo_scene(), PlannerParams().sampling))
+    assert out["n_holdout_samples"] > 2.5 * planner_n  # 1 per m^2 against 0.35
+    assert out["energy_wh"] == pytest.approx(sum(out["energy_wh_per_vehicle"]))
+    assert out["battery_fraction_per_vehicle"] == pytest.approx(
+        [e / EnergyParams().usable_wh for e in out["energy_wh_per_vehicle"]])
+    assert len(out["time_per_vehicle_s"]) == len(plan.vehicles)
 
 
 def test_export_files_are_valid_json_with_the_right_structure(tmp_path):
@@ -168,6 +182,12 @@ def test_oblique_baseline_plan(tmp_path):
     pitches = {round(math.degrees(c.gimbal_pitch_rad)) for v in back.vehicles
                for c in v.captures}
     assert pitches == {-90, -45}
+    # the camera faces N, E, S, W when tilted; photos at the survey's one altitude
+    yaws = {round(math.degrees(c.yaw_rad)) % 360 for v in back.vehicles for c in v.captures
+            if c.gimbal_pitch_rad > -1.5}
+    assert yaws == {0, 90, 180, 270}
+    z = {round(float(c.pos_enu[2]), 3) for v in back.vehicles for c in v.captures}
+    assert z == {round(back.metrics["survey_altitude_m"], 3)}
 
 
 def test_tsp_baseline_stops_at_each_view_and_splits_the_tour(tmp_path, capsys):

@@ -11,7 +11,7 @@ from scene_helpers import box_scene
 
 from planner.energy import G_MPS2, EnergyParams, power_terms, power_w, trajectory_energy_wh
 from planner.holdout import HoldoutParams, holdout_samples
-from planner.oblique import ObliqueParams, roof_level_m, survey_altitude_m
+from planner.oblique import ObliqueParams, clear_line_z, roof_level_m, survey_altitude_m
 from planner.params import PRESETS, PlannerParams, SamplingParams, VehicleLimits, with_preset
 from planner.retime import RetimeParams, energy_at_time, retime_trajectory
 from planner.sampling import sample_surface
@@ -148,20 +148,33 @@ def test_j_at_equal_time_is_exact_for_a_uniform_time_scaling():
 
 
 def test_oblique_altitude_gives_the_survey_gsd_over_the_roofs_and_clears_a_pole():
+    from planner.mission_prep import safe_space
+
     params = PlannerParams()
     cam = params.camera
     pitch_mm = cam.sensor_width_mm / cam.image_width_px
     op = ObliqueParams(gsd_fraction=0.5)
     flat = box_scene(40.0, (((0.0, 0.0), (20.0, 20.0, 10.0)), ((30.0, 0.0), (10.0, 10.0, 6.0))))
     assert roof_level_m(flat, op) == pytest.approx(10.0)  # the larger roof, by area
-    z = survey_altitude_m(flat, params, 0.4, op)
+    z = survey_altitude_m(flat, params, op)
     gsd = (z - 10.0) * pitch_mm / cam.focal_mm
     assert gsd == pytest.approx(op.gsd_fraction * cam.target_gsd_m, rel=1e-9)
-    # a 0.3 m pole to 60 m: the roofs stay the reference, the altitude clears the pole
-    pole = box_scene(40.0, (((0.0, 0.0), (20.0, 20.0, 10.0)), ((30.0, 0.0), (0.3, 0.3, 60.0))))
+    # a 0.6 m pole to 60 m: the roofs stay the reference; a line over the pole is raised to
+    # clear it by d_clear, a line 30 m away is not
+    pole = box_scene(40.0, (((0.0, 0.0), (20.0, 20.0, 10.0)), ((30.0, 0.0), (0.6, 0.6, 60.0))))
     assert roof_level_m(pole, op) == pytest.approx(10.0)
-    zp = survey_altitude_m(pole, params, 0.4, op)
-    assert zp == pytest.approx(60.0 + params.safety.d_clear_m + 0.4)
+    space = safe_space(pole, params)
+    eb = float(space.error_bound_m)
+    zp = survey_altitude_m(pole, params, op)
+    over = clear_line_z(np.array([-30.0, 0, 0]), np.array([40.0, 0, 0]), zp, space.clearance_m,
+                        eb, params, pole.top_z_m, op)
+    need = params.safety.d_clear_m + op.clear_margin_m
+    assert 60.0 + need <= over + eb + 1e-6 and over <= 60.0 + need + eb + op.raise_step_m
+    line = np.column_stack([np.linspace(-30, 40, 300), np.zeros(300), np.full(300, over)])
+    assert float(np.min(space.clearance_m(line))) - eb >= params.safety.d_clear_m
+    away = clear_line_z(np.array([-30.0, -30, 0]), np.array([40.0, -30, 0]), zp,
+                        space.clearance_m, eb, params, pole.top_z_m, op)
+    assert away == zp
 
 
 # ----------------------------------------------------------------------------- paper preset

@@ -14,9 +14,9 @@ markdown table the README can include.
     .venv/bin/python bench/bench_plan.py --json-out FILE      # also write the rows as JSON
     .venv/bin/python bench/bench_plan.py --set search.energy_budget=1000   # override a param
 
-Targets: school <= 120 s, town and castle <= 60 s, peak memory < 3 GB; coverage >= 92 % at
-h' >= 12 (or the stop reason), lower total energy and a shorter maximum mission time than both
-baselines at no lower coverage.
+Every method is measured by the same yardstick (planner.yardstick, issue 13): held-out coverage
+at h' >= 8 / 12 / 16, photos, length, max / mean mission time, J re-timed by one rule and at
+equal max mission time, energy in Wh and battery fraction; the issue-3 table follows it.
 """
 
 from __future__ import annotations

@@ -15,7 +15,9 @@ therefore keeps each vehicle's *geometric path* and replaces its timing by one r
   vehicle's speed limits, re-timed for J + rho T with rho = ``time_price_jref_per_s`` J_ref
   (planner.refit.price_time, at most ``max_stretch`` x the allocation), in chunks of at most
   ``chunk_knots`` knots (each chunk starts in the previous chunk's end state with a free end
-  velocity, as the planner's refits do; the last ends at rest);
+  velocity, as the planner's refits do; the last ends at rest; a chunk whose allocation fails
+  is fitted at the full limits, then ending at rest, and if it still fails the chunk before it
+  ends at rest: rare, logged at debug level);
 - **equal time**: ``energy_at_time(J, T, T_common)`` = J (T / T_common)^5, exact for a uniform
   time scaling (which stays within the limits when T_common >= T).
 
@@ -74,10 +76,27 @@ def geometric_path(traj: PiecewiseQuintic, rp: RetimeParams) -> tuple[FloatArray
 
 def _fit_chunk(pts: FloatArray, yaws: FloatArray, v0: FloatArray, rest_end: bool, t0: float,
                limits: VehicleLimits, rp: RetimeParams) -> PiecewiseQuintic:
+    """The rule on one chunk; when its time allocation fails (rare: a start state the rule's
+    speed fraction cannot absorb), the same at the full limits, then ending at rest."""
+    from planner.trajectory import TrajectoryLimitError
+
+    tries = ((rp.speed_fraction, rest_end), (1.0, rest_end), (1.0, True))
+    for k, (frac, rest) in enumerate(tries):
+        try:
+            return _fit_once(pts, yaws, v0, rest, t0, limits, rp, frac)
+        except (TrajectoryLimitError, ValueError):
+            if k == len(tries) - 1:
+                raise
+            log.debug("retime: chunk of %d knots failed at fraction %.2f", len(pts), frac)
+    raise AssertionError("unreachable")
+
+
+def _fit_once(pts: FloatArray, yaws: FloatArray, v0: FloatArray, rest_end: bool, t0: float,
+              limits: VehicleLimits, rp: RetimeParams, frac: float) -> PiecewiseQuintic:
     from planner.refit import price_time
     from planner.trajectory import min_jerk_through
 
-    f = rp.speed_fraction
+    f = frac
     need = max(float(np.hypot(v0[0], v0[1])) / limits.v_xy_mps,
                max(float(v0[2]), 0.0) / limits.v_up_mps, max(-float(v0[2]), 0.0)
                / limits.v_down_mps)
@@ -103,12 +122,25 @@ def retime_trajectory(traj: PiecewiseQuintic, limits: VehicleLimits,
     parts: list[PiecewiseQuintic] = []
     t = float(traj.start_s)
     stops = np.flatnonzero(stop)
+    from planner.trajectory import TrajectoryLimitError
+
     for a, b in itertools.pairwise(stops):
         v0 = np.zeros(3)
         i = int(a)
+        starts: list[tuple[int, FloatArray, float]] = []  # (first knot, v0, t0) of each part
         while i < b:
             j = min(int(b), i + rp.chunk_knots - 1)
-            piece = _fit_chunk(pts[i:j + 1], yaws[i:j + 1], v0, j == b, t, limits, rp)
+            try:
+                piece = _fit_chunk(pts[i:j + 1], yaws[i:j + 1], v0, j == b, t, limits, rp)
+            except TrajectoryLimitError:
+                if not starts or not np.any(v0):
+                    raise
+                # the previous chunk left a state this one cannot absorb: end it at rest
+                pi, pv0, pt0 = starts[-1]
+                parts[-1] = _fit_chunk(pts[pi:i + 1], yaws[pi:i + 1], pv0, True, pt0, limits, rp)
+                v0, t = np.zeros(3), float(parts[-1].duration_s)
+                continue
+            starts.append((i, v0, t))
             parts.append(piece)
             end = piece.end_state()
             v0, t, i = np.asarray(end.vel_enu), float(piece.duration_s), j

@@ -44,9 +44,10 @@ log = logging.getLogger(__name__)
 FLEET_ID = "demo"
 #: Planner settings of the demo config (merged over PlannerParams defaults): planning takes
 #: seconds and the flight two to three minutes; --quick: one round, about 100 s of flight.
-DEMO_PLANNER: dict[str, Any] = {"search": {"mission_time_budget_s": 100.0, "max_rounds": 4,
-                                           "max_wall_s": 60.0}}
-QUICK_PLANNER: dict[str, Any] = {"search": {"max_rounds": 1, "max_wall_s": 40.0}}
+#: Both are short on purpose (work budgets: the same plan on any machine), so the plan is
+#: marked incomplete and the demo starts it with an explicit accept_incomplete.
+DEMO_PLANNER: dict[str, Any] = {"search": {"mission_time_budget_s": 100.0, "max_rounds": 4}}
+QUICK_PLANNER: dict[str, Any] = {"search": {"max_rounds": 1}}
 DAEMON_START_TIMEOUT_S = 60.0
 PLAN_TIMEOUT_S = 180.0
 FLIGHT_TIMEOUT_S = 600.0
@@ -208,7 +209,11 @@ class DemoRun:
         self.say(f"scene 'demo' ({len(scene.mesh.faces)} faces) -> {mesh_path}; config "
                  f"-> {cfg_path}")
         self.daemon = DaemonProcess(cfg_path, self.out / "daemon.log").start()
-        self.sim = SimFleet(sim_specs_for(launch, scene.origin), base_port=udp_base)
+        from planner.params import SimParams
+
+        timing = "fast" if self.opts.quick else "px4_sih"  # --quick: the fast sim profile
+        self.sim = SimFleet(sim_specs_for(launch, scene.origin), base_port=udp_base,
+                            params=SimParams(timing_profile=timing))
         self.sim.start()
         endpoint = f"tcp/127.0.0.1:{zport}"
         self.say(f"{n} simulated vehicles on udp 127.0.0.1:{udp_base}..{udp_base + n - 1}; "
@@ -234,7 +239,7 @@ class DemoRun:
         plan = st.get("plan") or {}
         self.say(f"plan ready: {sum((plan.get('captures_planned') or {}).values())} captures, "
                  f"{plan.get('duration_s', 0):.0f} s of flight; starting (cmd/start)")
-        self._command("start", {})
+        self._command("start", {"accept_incomplete": True})  # short by design (see above)
         done = self._fly(d)
         if not done and d.running:
             self.say(f"the mission is not done after {FLIGHT_TIMEOUT_S:.0f} s: cmd/return",
@@ -276,7 +281,10 @@ class DemoRun:
             sup["last"] = now
             if sup["resumes"] < 3:
                 sup["resumes"] += 1
-                r = self.client.command("resume", {"reason": "demo operator"}, timeout_s=10.0)
+                # answers the pause it watched (a newer one refuses this resume)
+                pid = st.get("pause_id")
+                r = self.client.resume(pid if isinstance(pid, int) else None, "demo operator",
+                                       timeout_s=10.0)
                 self.say(f"the fleet stayed paused ({st.get('reason')}): cmd/resume -> "
                          f"{'ok' if r.ok else r.error}", "yellow")
             elif not sup["returned"]:

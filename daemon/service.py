@@ -7,6 +7,9 @@ mission directory. Tasks: event pump, command loop, status loop (>= 2 Hz), telem
 request a planning task or a flight task. What is published and recorded is in
 ``daemon.publishing``, the planning and flight operations in ``daemon.mission_ops``.
 
+A daemon that starts and finds an unfinished mission that was flying recovers it (state
+RECOVERING, ``daemon.recovery``).
+
 SIGINT/SIGTERM while vehicles may fly: never exit with vehicles in offboard and a stale stream.
 The daemon pauses the mission clock (vehicles hold on their trajectory), waits
 ``daemon.signal_hold_s``, then lands (``on_signal: land``) or flies the return legs and lands
@@ -19,6 +22,7 @@ import asyncio
 import contextlib
 import logging
 import signal
+import sys
 import time
 from collections.abc import Callable, Coroutine
 from concurrent.futures import ThreadPoolExecutor
@@ -26,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from daemon import payloads
-from daemon.commands import ReasonCommand, parse_command, reply_body
+from daemon.commands import ReasonCommand, ResumeCommand, reply_body
 from daemon.config import ReconfleetConfig
 from daemon.errors import CommandRejected
 from daemon.mission_ops import (
@@ -37,16 +41,20 @@ from daemon.mission_ops import (
 )
 from daemon.persistence import MissionLog, unfinished_missions
 from daemon.planning import PlanningWorker
-from daemon.publishing import Publishing
+from daemon.recovery import RecoveryOps
 from daemon.security import daemon_security_entries
 from daemon.state import MissionState, StateMachine, Transition
 from daemon.zenoh_iface import DaemonZenoh, PendingCommand
 
 log = logging.getLogger(__name__)
 S = MissionState
+# The event loop waits at most this long for the GIL while a zenoh or MAVSDK thread runs Python
+# (CPython's default is 5 ms): a burst of commands handled on zenoh threads stays off the loop.
+GIL_SWITCH_INTERVAL_S = 0.001
+REFUSALS_REPORT_S = 1.0  # at most one commands_refused event this often
 
 
-class Daemon(Publishing):
+class Daemon(RecoveryOps):
     def __init__(self, config: ReconfleetConfig, *, planning_worker: str | None = None,
                  mission_factory: MissionFactory = default_mission_factory,
                  plan_loader: PlanLoader = default_plan_loader,
@@ -80,6 +88,9 @@ class Daemon(Publishing):
         self._recovery_pending = False
         self._last_phase: str | None = None
         self._loop_lag_s = 0.0
+        # the pause a resume must name: bumped by every new pause (operator or safety)
+        self._pause: dict[str, Any] = {"pause_id": 0, "pause_reason": None}
+        self._refusals_reported_s = 0.0
         self._io = ThreadPoolExecutor(max_workers=1, thread_name_prefix="daemon-io")
 
     # ---- lifetime -------------------------------------------------------------------------
@@ -94,10 +105,12 @@ class Daemon(Publishing):
     async def run(self) -> int:
         """Serve until stopped; returns the exit status (0 clean, 1 if vehicles not down)."""
         self._loop = asyncio.get_running_loop()
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         self.unfinished = unfinished_missions(self.missions_dir)
         sec = self.cfg.zenoh.security
         extra = daemon_security_entries(self.cfg.fleet_id, sec) if sec else {}
-        self.iface = DaemonZenoh(self.cfg.zenoh, self.cfg.fleet_id, self.vehicle_ids, extra)
+        self.iface = DaemonZenoh(self.cfg.zenoh, self.cfg.fleet_id, self.vehicle_ids, extra,
+                                 self.cfg.daemon.commands)
         await self.iface.open()
         for sig in (signal.SIGINT, signal.SIGTERM):
             with contextlib.suppress(NotImplementedError, RuntimeError):
@@ -113,6 +126,7 @@ class Daemon(Publishing):
                     (self._status_loop(), "status loop"),
                     (self._telemetry_loop(), "telemetry loop"))]
                 self._report_unfinished()
+                await self._start_recovery()
                 self._publish_status()
                 self._notify("READY=1")
                 log.info("daemon ready: fleet %s, %d vehicles, state %s", self.cfg.fleet_id,
@@ -167,6 +181,9 @@ class Daemon(Publishing):
                     level="warning")
         if st is S.PREFLIGHT:
             ft.cancel()  # not armed yet: stop connecting/preflight
+        elif st is S.RECOVERING:  # a recovered mission: its vehicles hold; bring them down
+            verb = "return" if how == "return" and self._signals < 2 else "land"
+            await self._do_flight_command(verb, "daemon stopping")
         elif st in (S.TAKEOFF, S.EXECUTING, S.PAUSED):
             with contextlib.suppress(Exception):
                 m.pause()
@@ -233,16 +250,11 @@ class Daemon(Publishing):
             await self._handle(pc)
 
     async def _handle(self, pc: PendingCommand) -> None:
+        """Run one admitted command (validated by daemon.command_gate on arrival)."""
         assert self.iface is not None
         before = self.sm.state.value
-        request_id = None
         try:
-            if not pc.valid_key:
-                raise CommandRejected(pc.verb, "not a command key: query cmd/<verb> exactly",
-                                      before)
-            cmd = parse_command(pc.verb, pc.payload, before)
-            request_id = cmd.request_id
-            data = await self.apply(pc.verb, cmd)
+            data = await self.apply(pc.verb, pc.command)
             ok, err = True, None
         except CommandRejected as e:
             ok, err, data = False, str(e), {}
@@ -250,11 +262,55 @@ class Daemon(Publishing):
             log.exception("command %s failed", pc.verb)
             ok, err, data = False, f"internal error: {type(e).__name__}", {}
         after = self.sm.state.value
-        body = reply_body(pc.verb, ok, after, before, err, request_id, data)
+        body = reply_body(pc.verb, ok, after, before, err, pc.request_id, data)
         await self.iface.reply(pc, ok, body)
         self._event("command", f"{pc.verb}: {'ok' if ok else err}",
                     data={"verb": pc.verb, "ok": ok, "error": err, "state_before": before,
-                          "state": after}, level="info" if ok else "warning")
+                          "state": after, "client_id": pc.client_id},
+                    level="info" if ok else "warning")
+
+    # ---- pauses and refusals --------------------------------------------------------------
+    def _check_resume(self, cmd: ResumeCommand) -> None:
+        """A resume lifts only the pause it names: one sent before a newer pause (a safety
+        pause, another operator's) cannot lift that one."""
+        cur, why = self._pause["pause_id"], self._pause["pause_reason"]
+        if cmd.pause_id is None:
+            raise CommandRejected("resume", f"name the pause this answers: pause_id {cur} "
+                                  f"({why}) from the status", self.sm.state.value)
+        if cmd.pause_id != cur:
+            raise CommandRejected("resume", f"answers pause {cmd.pause_id}, but the fleet is "
+                                  f"held by pause {cur} ({why}): check the status and resume "
+                                  "that one", self.sm.state.value)
+
+    def _flight_event(self, ev: Any) -> None:
+        super()._flight_event(ev)
+        data = getattr(ev, "data", None) or {}
+        kind = str(getattr(ev, "kind", ""))
+        if kind in ("paused", "resume_failed") or data.get("action") in ("pause", "hold"):
+            self._pause = {"pause_id": self._pause["pause_id"] + 1,
+                           "pause_reason": str(data.get("reason") or kind)}
+            log.info("pause %d: %s", self._pause["pause_id"], self._pause["pause_reason"])
+            self._publish_status()
+
+    def status(self) -> dict[str, Any]:
+        st = super().status()
+        st.update(self._pause)
+        if self.iface is not None:
+            st["commands"] = {"queued": self.iface.gate.queued(),
+                              "refused": self.iface.gate.refused_totals()}
+        return st
+
+    def _publish_status(self) -> None:
+        super()._publish_status()
+        now = time.monotonic()
+        if self.iface is None or now - self._refusals_reported_s < REFUSALS_REPORT_S:
+            return
+        self._refusals_reported_s = now
+        counts = self.iface.gate.take_unreported()
+        if counts:  # one summary event per second at most, not one per refused command
+            self._event("commands_refused", f"{sum(counts.values())} commands refused: " +
+                        ", ".join(f"{k} {n}" for k, n in sorted(counts.items())),
+                        data={"refused": counts}, level="warning")
 
     async def apply(self, verb: str, cmd: Any) -> dict[str, Any]:
         """Carry out a validated command; raises ``CommandRejected`` with nothing changed."""
@@ -265,9 +321,11 @@ class Daemon(Publishing):
         if verb == "plan":
             return self._cmd_plan(cmd)
         if verb == "start":
-            return await self._cmd_start()
+            return await self._cmd_start(cmd)
         if verb == "abort" and self.sm.state is S.PLANNING:
             return self._cancel_planning()
+        if verb == "resume":
+            self._check_resume(cmd)
         reason = cmd.reason if isinstance(cmd, ReasonCommand) and cmd.reason else verb
         await self._do_flight_command(verb, f"operator: {reason}")
         return {}

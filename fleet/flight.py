@@ -52,7 +52,7 @@ from planner.params import FlightTolerances, SafetyParams
 
 log = logging.getLogger(__name__)
 PHASES = ("idle", "connecting", "preflight", "takeoff", "executing", "paused", "returning",
-          "landing", "landed", "aborted", "failed")
+          "landing", "landed", "aborted", "failed", "recovering")
 
 
 def _unwrap(group: BaseExceptionGroup) -> BaseException:
@@ -109,11 +109,24 @@ class FleetMission:
         self.hover_enu: dict[str, np.ndarray] = {}
         self.ctl_ok: dict[str, bool] = dict.fromkeys(self.ids, True)  # not taken by an operator
         self.held_by_us: set[str] = set()
+        # left offboard because an autopilot failsafe put it in Hold (not an RC pilot): an
+        # operator's resume may take it back (fleet.recovery.rejoin); value: its mode then
+        self.failsafe_held: dict[str, str] = {}
+        self.rejoin_clock: Clock | None = None
+        self.rejoin_gens: dict[str, SetpointGenerator] = {}
+        self.rejoin_paths: dict[str, Trajectory] = {}
         self.offboard_ok: set[str] = set()  # confirmed OFFBOARD by us, still streaming
         self.return_clock: Clock | None = None
         self.return_paths: dict[str, Trajectory] = {}
         self.return_gens: dict[str, SetpointGenerator] = {}
         self._request: str | None = None
+        # failure handling: set once arming was asked for; safe_end ran; injected failures
+        # (tests: called with a point name "arm", "takeoff", "offboard", "hover", "execute",
+        # "return", "monitor"; raising there is a failure in that phase)
+        self.armed_once = False
+        self.safe_end_done = False
+        self.fault_hook: Callable[[str], None] | None = None
+        self._stall_handled = False
         self._wake = asyncio.Event()
         self._tg: asyncio.TaskGroup | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -163,15 +176,20 @@ class FleetMission:
                       failures=getattr(err, "failures", {}))
             self.set_phase("failed")
             raise
-        self.emit("preflight_ok", "preflight passed on every vehicle")
+        self.emit("preflight_ok", "preflight passed on every vehicle", failsafe_params={
+            vid: v.failsafe_report for vid, v in self.vehicles.items()})
 
     def _on_telemetry_change(self, vid: str, stream: str, value: Any) -> None:
         if stream == "status_text":
             self.emit("status_text", f"{getattr(value, 'type', '')}: "
                       f"{getattr(value, 'text', value)}", vid, logging.DEBUG)
         elif stream == "flight_mode":
-            self.emit("flight_mode", f"flight mode {self.vehicles[vid].flight_mode}", vid,
-                      logging.DEBUG, flight_mode=self.vehicles[vid].flight_mode)
+            mode = self.vehicles[vid].flight_mode
+            self.emit("flight_mode", f"flight mode {mode}", vid, logging.DEBUG,
+                      flight_mode=mode)
+            if vid in self.failsafe_held and mode != self.failsafe_held[vid]:
+                # a mode change after the failsafe (an RC pilot, or the autopilot): final
+                del self.failsafe_held[vid]
 
     # --- commands ------------------------------------------------------------------------
     def pause(self, reason: str = "operator") -> None:
@@ -188,17 +206,25 @@ class FleetMission:
         ``CommandFailed`` when a vehicle is not controllable or a safety condition holds."""
         if self.phase not in ("paused", "returning"):
             raise CommandFailed(f"cannot resume in phase {self.phase}")
-        blocking = self.monitor.blocking_reasons()
-        lost = [vid for vid in self.ids if not self.ctl_ok[vid] or
+        from fleet.recovery import rejoin_candidates, resume_blocking
+
+        rejoin = rejoin_candidates(self)
+        blocking = resume_blocking(self, rejoin)
+        lost = [vid for vid in self.ids if (not self.ctl_ok[vid] and vid not in rejoin) or
                 not self.vehicles[vid].link_ok]
         if blocking or lost:
             why = blocking + [f"{v} not under mission control" for v in lost]
             raise CommandFailed("cannot resume: " + "; ".join(why))
         if self._tg is None:
             raise CommandFailed("cannot resume: the mission is not running")
-        self._tg.create_task(self._resume_task())
+        self._tg.create_task(self._resume_task(rejoin))
 
-    async def _resume_task(self) -> None:
+    async def _resume_task(self, rejoin: list[str] | None = None) -> None:
+        if rejoin:
+            from fleet.recovery import rejoin_vehicles
+
+            if not await rejoin_vehicles(self, rejoin):
+                return  # stays paused; the event says why
         if self.held_by_us:
             try:
                 await self._reenter_offboard(sorted(self.held_by_us))
@@ -218,9 +244,14 @@ class FleetMission:
         self.emit("resumed", "resuming")
 
     async def hold(self, reason: str = "operator") -> None:
-        """Pause the clock, and once mission time stopped, PX4 Hold on every vehicle."""
+        """Pause the clock, and once mission time stopped, PX4 Hold on every vehicle (refused
+        once landing: a Hold would stop the vehicles' descent)."""
+        if self.phase in ("landing", "landed", "aborted", "failed"):
+            raise CommandFailed(f"cannot hold in phase {self.phase}")
         self.pause(reason)
         await asyncio.sleep(max(0.0, self.clock.ramp_end_s() - self.clock.now_s()))
+        if self.phase in ("landing", "landed", "aborted", "failed"):
+            return  # a land (or the end) came meanwhile: never hold a landing vehicle
         await self._hold_all(f"hold ({reason})")
 
     async def abort(self) -> None:
@@ -248,8 +279,9 @@ class FleetMission:
     async def _hold_all(self, why: str) -> None:
         """PX4 Hold on every reachable vehicle at once; streaming stops first."""
         self.clock.freeze()
-        if self.return_clock is not None:
-            self.return_clock.freeze()
+        for c in (self.return_clock, self.rejoin_clock):
+            if c is not None:
+                c.freeze()
         targets = [vid for vid in self.ids if self.stream[vid] is not None]
         for vid in targets:
             self.stop_stream(vid)
@@ -276,20 +308,17 @@ class FleetMission:
             with contextlib.suppress(RuntimeError):
                 loop.call_soon_threadsafe(self._deadman_tripped, stall_start_s, results)
 
+    def _stalled(self) -> None:
+        """The dead-man tripped: see ``fleet.flight_watch.on_stall``."""
+        flight_watch.on_stall(self)
+
     def _deadman_tripped(self, stall_start_s: float, results: dict[str, str]) -> None:
-        self.clock.freeze()
-        if self.return_clock is not None:
-            self.return_clock.freeze()
-        for vid in self.ids:
-            if self.stream[vid] is not None:
-                self.held_by_us.add(vid)
-            self.stop_stream(vid)
-        if self.phase == "executing":
-            self.set_phase("paused")
+        flight_watch.on_stall(self)
         self.emit("deadman", "event loop stalled: the dead-man commanded Hold on every "
                   "vehicle", level=logging.WARNING, results=results,
                   commanded_after_s=(self.deadman.trip_commanded_s or 0.0) - stall_start_s)
         self.deadman.reset()
+        self._stall_handled = False
 
     # --- the run ----------------------------------------------------------------------------
     async def run(self) -> FlightResult:
@@ -312,10 +341,15 @@ class FleetMission:
             except BaseExceptionGroup as group:
                 raise _unwrap(group) from group
         except BaseException as err:
+            if isinstance(err, Exception) and self.armed_once and not self.safe_end_done:
+                # a loop of the TaskGroup failed: no setpoints any more, land in place
+                from fleet.flight_sequence import safe_end
+                await asyncio.shield(safe_end(self, err, setpoints=False))
             if self.phase not in ("landed", "aborted"):
                 self.set_phase("failed")
                 self.emit("failed", f"mission failed: {err!r}", level=logging.ERROR)
-                await asyncio.shield(self._safe_stop())
+                if not self.safe_end_done:  # cancelled: whoever cancelled owns the vehicles
+                    await asyncio.shield(self._safe_stop())
             raise
         finally:
             self._tg = None
@@ -328,13 +362,13 @@ class FleetMission:
             await asyncio.gather(*(v.hold() for v in airborne), return_exceptions=True)
 
     async def _sequence(self) -> None:
-        from fleet.flight_phases import fly_sequence
+        from fleet.flight_sequence import fly_sequence
         await fly_sequence(self)
 
     async def _setpoint_loop(self, tg: asyncio.TaskGroup) -> None:
         async for tick in self.clock.ticks(self.tol.setpoint_rate_hz, self.tol.late_tick_s):
-            self.deadman.beat()
-            if self.deadman.tripped:
+            if not self.deadman.beat():
+                self._stalled()
                 continue
             st = tick.state
             rst = self.return_clock.state_at(tick.now_s) if self.return_clock else None
@@ -346,6 +380,8 @@ class FleetMission:
                     sp = gen.hold_at(self.hover_enu[vid], float(gen.trajectory.yaw(0.0, 0)))
                 elif mode == "return" and rst is not None:
                     sp = self.return_gens[vid].at(rst)
+                elif mode == "rejoin" and self.rejoin_clock is not None:
+                    sp = self.rejoin_gens[vid].at(self.rejoin_clock.state_at(tick.now_s))
                 else:
                     sp = gen.at(st)
                 try:

@@ -1,4 +1,5 @@
-"""FleetMission phases: connection, takeoff, offboard entry, hover, execute, return, land."""
+"""FleetMission phases: connection, takeoff, offboard entry, hover, execute, return legs (the
+sequence, landing and the safe end after a failure are in ``fleet.flight_sequence``)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,9 @@ import numpy as np
 from fleet.captures import CameraControl
 from fleet.clock import Clock
 from fleet.errors import CommandFailed, ConnectionFailed, FleetError
+from fleet.feedforward import read_feed_forward
 from fleet.mavsdk_runtime import ensure_thread_pool
+from fleet.px4_rules import announced_takeoff_alt_m, leave_offboard_on_ground
 from fleet.setpoints import LegPath, SetpointGenerator, leg_duration_s
 from planner.frames import geodetic_to_enu
 from planner.params import VehicleLimits
@@ -28,7 +31,8 @@ log = logging.getLogger(__name__)
 MANUAL_MODES = frozenset({"MANUAL", "ALTCTL", "POSCTL", "ACRO", "STABILIZED", "RATTITUDE"})
 
 
-class _Interrupted(Exception):
+
+class Interrupted(Exception):
     def __init__(self, request: str) -> None:
         super().__init__(request)
         self.request = request
@@ -37,10 +41,10 @@ class _Interrupted(Exception):
 def _check_request(m: FleetMission) -> None:
     if m._request is not None:
         req, m._request = m._request, None
-        raise _Interrupted(req)
+        raise Interrupted(req)
 
 
-async def _wait(m: FleetMission, cond: object, timeout_s: float, what: str,
+async def wait_until(m: FleetMission, cond: object, timeout_s: float, what: str,
                 interruptible: bool = True) -> None:
     deadline = m.clock.now_s() + timeout_s
     while not cond():  # type: ignore[operator]
@@ -51,37 +55,26 @@ async def _wait(m: FleetMission, cond: object, timeout_s: float, what: str,
         await asyncio.sleep(0.05)
 
 
-async def fly_sequence(m: FleetMission) -> None:
-    final = "landed"
-    try:
-        try:
-            await takeoff_all(m)
-            await enter_offboard(m)
-            await wait_hover(m)
-            m.clock.start()
-            m.set_phase("executing")
-            m.emit("clock_started", "mission clock started", duration_s=m.duration_s)
-            await execute(m)
-            m.emit("plan_complete", "end of the planned trajectories reached",
-                   captures_taken=m.captures.taken, captures_planned=m.captures.planned)
-        except _Interrupted as intr:
-            if intr.request in ("abort", "return"):
-                final = "aborted" if intr.request == "abort" else "landed"
-                try:
-                    await fly_return(m)
-                except _Interrupted as again:
-                    if again.request != "land":
-                        raise FleetError(f"unexpected request {again.request}") from None
-            elif intr.request != "land":
-                raise FleetError(f"unknown request {intr.request}") from None
-        await land_all(m, final)
-    finally:
-        m.deadman.disarm()
+def _fault(m: FleetMission, point: str) -> None:
+    hook = m.fault_hook
+    if hook is not None:
+        hook(point)
 
 
 async def takeoff_all(m: FleetMission) -> None:
+    """Arm and take off every vehicle to its start altitude (PX4 takeoff, then offboard).
+
+    Real-PX4 rules (measured on PX4 SIH v1.16): a vehicle left in OFFBOARD on the ground by the
+    last offboard landing is switched to Hold first (PX4 refuses to arm it); the takeoff command
+    waits ``param_apply_s`` after the last parameter write (PX4's navigator reads parameter
+    updates at most once a second, else it climbs to the previous ``MIS_TAKEOFF_ALT``); the
+    altitude PX4 announces ("Using ... takeoff altitude: X m") is checked against the one set,
+    and when it differs the climb is awaited to PX4's altitude (offboard then brings the vehicle
+    to its start point) with a ``takeoff_altitude_mismatch`` warning.
+    """
     m.set_phase("takeoff")
     targets: dict[str, float] = {}
+    home_z: dict[str, float] = {}
     for vid, v in m.vehicles.items():
         home = v.home_lla()
         if home is None:
@@ -92,32 +85,59 @@ async def takeoff_all(m: FleetMission) -> None:
         if rel < 1.0:
             raise FleetError(f"start point only {rel:.1f} m above home", vid)
         targets[vid] = rel
+        home_z[vid] = float(home_enu[2])
         m.hover_enu[vid] = start
+    vs = [m.vehicles[vid] for vid in targets]
+    switched = await asyncio.gather(*(leave_offboard_on_ground(v) for v in vs))
+    if any(switched):
+        m.emit("left_offboard_on_ground", "switched to Hold on the ground (PX4 stays in "
+               "OFFBOARD after an offboard landing and will not arm): "
+               + ", ".join(v.id for v, s in zip(vs, switched, strict=True) if s))
     await asyncio.gather(*(m.vehicles[vid].set_takeoff_altitude(h) for vid, h in targets.items()))
-    res = await asyncio.gather(*(m.vehicles[vid].arm() for vid in targets),
-                               return_exceptions=True)
+    await asyncio.gather(*(v.wait_params_applied() for v in vs))
+    m.armed_once = True  # from here on every failure ends in safe_end
+    res = await asyncio.gather(*(v.arm() for v in vs), return_exceptions=True)
     bad = [r for r in res if isinstance(r, BaseException)]
     if bad:
         await asyncio.gather(*(v.disarm() for v in m.vehicles.values() if v.armed),
                              return_exceptions=True)
         raise bad[0]
     m.emit("armed", "every vehicle armed")
-    res = await asyncio.gather(*(m.vehicles[vid].takeoff() for vid in targets),
-                               return_exceptions=True)
+    _fault(m, "arm")
+    t_cmd = {v.id: v._now() for v in vs}
+    res = await asyncio.gather(*(v.takeoff() for v in vs), return_exceptions=True)
     bad = [r for r in res if isinstance(r, BaseException)]
     if bad:
         raise bad[0]
     m.emit("takeoff", "taking off", altitudes_m=targets)
+    climb_to = dict(targets)
+    checked: set[str] = set()
 
     def up() -> bool:
+        _fault(m, "takeoff")
+        done = True
         for vid in targets:
-            pv = m.vehicles[vid].pos_vel_enu()
-            if pv is None or abs(float(pv[0][2] - m.hover_enu[vid][2])) > 1.0 or \
-                    not m.vehicles[vid].in_air:
-                return False
-        return True
+            v = m.vehicles[vid]
+            said = announced_takeoff_alt_m(v, t_cmd[vid]) if vid not in checked else None
+            if said is not None:
+                checked.add(vid)
+                if abs(said - targets[vid]) > m.tol.takeoff_alt_tolerance_m:
+                    climb_to[vid] = said
+                    m.emit("takeoff_altitude_mismatch", f"the autopilot takes off to "
+                           f"{said:.1f} m, not {targets[vid]:.1f} m; offboard will bring it to "
+                           "its start point", vid, logging.WARNING, announced_m=said,
+                           set_m=targets[vid])
+                else:
+                    m.emit("takeoff_altitude", f"takeoff altitude {said:.1f} m confirmed by "
+                           "the autopilot", vid, announced_m=said)
+            pv = v.pos_vel_enu()
+            if pv is None or abs(float(pv[0][2]) - home_z[vid] - climb_to[vid]) > 1.0 or \
+                    not v.in_air:
+                done = False
+        return done
 
-    await _wait(m, up, m.tol.takeoff_timeout_s, "takeoff altitude")
+    await asyncio.gather(wait_until(m, up, m.tol.takeoff_timeout_s, "takeoff altitude"),
+                         read_feed_forward(m))
 
 
 async def enter_offboard(m: FleetMission, vids: list[str] | None = None) -> None:
@@ -130,12 +150,14 @@ async def enter_offboard(m: FleetMission, vids: list[str] | None = None) -> None
     m.offboard_ok.update(vids)
     m.deadman.arm()
     m.emit("offboard", f"OFFBOARD on {', '.join(vids)}")
+    _fault(m, "offboard")
 
 
 async def wait_hover(m: FleetMission) -> None:
     stable_since: list[float | None] = [None]
 
     def hovering() -> bool:
+        _fault(m, "hover")
         ok = True
         for vid in m.ids:
             pv = m.vehicles[vid].pos_vel_enu()
@@ -152,7 +174,7 @@ async def wait_hover(m: FleetMission) -> None:
             stable_since[0] = t0 = now
         return now - t0 >= 1.0
 
-    await _wait(m, hovering, m.tol.hover_timeout_s, "hover at the start points")
+    await wait_until(m, hovering, m.tol.hover_timeout_s, "hover at the start points")
     m.emit("hovering", "every vehicle hovers at its start point")
     for vid in m.ids:
         m.stream[vid] = "plan"
@@ -161,6 +183,7 @@ async def wait_hover(m: FleetMission) -> None:
 async def execute(m: FleetMission) -> None:
     while True:
         _check_request(m)
+        _fault(m, "execute")
         st = m.clock.state()
         done = st.tau_s >= m.duration_s and m.captures.all_triggered() and \
             m.captures.inflight == 0
@@ -171,7 +194,9 @@ async def execute(m: FleetMission) -> None:
             await asyncio.wait_for(m._wake.wait(), 0.1)
 
 
-async def fly_return(m: FleetMission) -> None:
+async def fly_return(m: FleetMission, interruptible_by_land: bool = False) -> None:
+    """The planned return legs of every controllable vehicle in the air (see fleet.flight).
+    ``interruptible_by_land``: only a ``land`` request interrupts (the safe end)."""
     m.set_phase("returning")
     vids = [vid for vid in m.ids if m.ctl_ok[vid] and m.vehicles[vid].link_ok
             and m.vehicles[vid].in_air]
@@ -195,60 +220,17 @@ async def fly_return(m: FleetMission) -> None:
         m.stream[vid] = "return"
     duration = max(p.duration_s for p in m.return_paths.values())
     m.emit("return", f"flying the return legs ({duration:.0f} s)", duration_s=duration)
-    await _wait(m, lambda: m.return_clock is not None and
-                m.return_clock.mission_time_s >= duration + 0.5,
-                duration * 4 + m.tol.hover_timeout_s, "the end of the return legs")
 
+    def at_end() -> bool:
+        _fault(m, "return")
+        if interruptible_by_land and m._request is not None:
+            req, m._request = m._request, None
+            if req == "land":
+                raise Interrupted(req)
+        return m.return_clock is not None and m.return_clock.mission_time_s >= duration + 0.5
 
-async def land_all(m: FleetMission, final: str) -> None:
-    m.set_phase("landing")
-    m.deadman.disarm()
-    for vid in m.ids:
-        m.stop_stream(vid)
-    targets = [vid for vid in m.ids if m.vehicles[vid].link_ok and not (
-        not m.ctl_ok[vid] and m.vehicles[vid].flight_mode in MANUAL_MODES)]
-    others = [vid for vid in m.ids if vid not in targets]
-    if others:
-        m.emit("land_skipped", f"not commanding {', '.join(others)} to land (an RC pilot "
-               "flies it, or no link)", level=logging.WARNING)
-    res = await asyncio.gather(*(m.vehicles[vid].land() for vid in targets
-                                 if m.vehicles[vid].in_air), return_exceptions=True)
-    for r in res:
-        if isinstance(r, BaseException):
-            m.emit("land_failed", str(r), level=logging.ERROR)
-    ground_since: dict[str, float] = {}
-
-    def down() -> bool:
-        now = m.clock.now_s()
-        all_down = True
-        for vid in m.ids:
-            v = m.vehicles[vid]
-            if v.in_air:
-                all_down = False
-                continue
-            if v.armed:
-                all_down = False
-                t0 = ground_since.setdefault(vid, now)
-                if now - t0 > 4.0 and v.link_ok:
-                    ground_since[vid] = now + 1e9  # one disarm request
-                    m._tg.create_task(_disarm(m, vid)) if m._tg else None
-        return all_down
-
-    try:
-        await _wait(m, down, m.tol.land_timeout_s, "landing", interruptible=False)
-    except FleetError as err:
-        m.emit("land_timeout", str(err), level=logging.ERROR)
-        m.set_phase("failed")
-        return
-    m.emit("landed", "every vehicle landed and disarmed")
-    m.set_phase(final)
-
-
-async def _disarm(m: FleetMission, vid: str) -> None:
-    try:
-        await m.vehicles[vid].disarm()
-    except CommandFailed as err:
-        m.emit("disarm_failed", str(err), vid, logging.WARNING)
+    await wait_until(m, at_end, duration * 4 + m.tol.hover_timeout_s, "the end of the return legs",
+                interruptible=not interruptible_by_land)
 
 
 def build_return_legs(m: FleetMission, vids: list[str]) -> None:
@@ -287,7 +269,9 @@ def build_return_legs(m: FleetMission, vids: list[str]) -> None:
         m.return_paths[vid] = path
         frame = m.vehicles[vid].frame
         assert frame is not None
-        m.return_gens[vid] = SetpointGenerator(vid, path, frame)
+        g = m.generators[vid]
+        m.return_gens[vid] = SetpointGenerator(vid, path, frame, g.drag_per_s)
+        m.return_gens[vid].acc_xy_gain = g.acc_xy_gain
     m.return_clock = Clock(m.clock.time_source, m.tol.pause_decel_s, m.tol.resume_accel_s)
 
 

@@ -42,6 +42,8 @@ def planned_now(m: FleetMission) -> dict[str, np.ndarray]:
                 min(max(st.tau_s, 0.0), m.generators[vid].trajectory.duration_s))
         elif mode == "return" and rst is not None:
             out[vid] = m.return_paths[vid].position(rst.tau_s)
+        elif mode == "rejoin" and m.rejoin_clock is not None:
+            out[vid] = m.rejoin_paths[vid].position(m.rejoin_clock.state().tau_s)
         elif mode == "hover":
             out[vid] = m.hover_enu[vid]
     return out
@@ -77,6 +79,10 @@ async def monitor_loop(m: FleetMission) -> None:
     period = 1.0 / m.tol.monitor_rate_hz
     while True:
         await asyncio.sleep(period)
+        if m.deadman.check():
+            m._stalled()
+        if m.fault_hook is not None:
+            m.fault_hook("monitor")
         now = m.clock.now_s()
         for vid in m.ids:
             m.monitor.expect_offboard[vid] = m.stream[vid] is not None \
@@ -102,6 +108,12 @@ async def act(m: FleetMission, ev: MonitorEvent) -> None:
     if ev.kind == "left_offboard" and vid is not None:
         m.ctl_ok[vid] = False  # never forced back to offboard
         m.stop_stream(vid)
+        v = m.vehicles[vid]
+        if v.failsafe_active:  # the autopilot's failsafe, not an RC pilot: resumable
+            m.failsafe_held[vid] = v.flight_mode
+            m.emit("failsafe_hold", f"{vid}: an autopilot failsafe took it out of offboard "
+                   f"({v.flight_mode}); an operator resume may take it back after a fresh "
+                   "preflight", vid, logging.WARNING, flight_mode=v.flight_mode)
     if m.phase not in ("executing", "paused", "returning", "takeoff"):
         return
     if ev.action == "hold":
@@ -122,3 +134,26 @@ async def telemetry_loop(m: FleetMission) -> None:
             m.recorder.telemetry({"vehicle_id": vid, "t_s": snap["mission_time_s"],
                                      "t_unix": round(t_unix, 3), "phase": snap["phase"],
                                      **vs})
+
+
+def on_stall(m: FleetMission) -> None:
+    """The dead-man tripped (this loop or its thread saw the stall): stop mission time at
+    the stall's start, stream nothing more, and stay paused until an operator resumes
+    (the vehicles count as held by us, so ``resume()`` re-enters offboard)."""
+    if m._stall_handled:
+        return
+    m._stall_handled = True
+    start = m.deadman.trip_stall_start_s
+    m.clock.freeze(start)
+    if m.return_clock is not None:
+        m.return_clock.freeze(start)
+    for vid in m.ids:
+        if m.stream[vid] is not None:
+            m.held_by_us.add(vid)
+        m.stop_stream(vid)
+    if m.phase == "executing":
+        m.set_phase("paused")
+    gap = m.clock.now_s() - start if start is not None else float("nan")
+    m.emit("deadman_stall", f"ground process stalled for {gap:.2f} s: mission paused, "
+           "every vehicle commanded to Hold; resume to continue", level=logging.WARNING,
+           stall_s=gap)

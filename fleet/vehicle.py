@@ -10,8 +10,19 @@ Design (see /work/shared/reference/px4-mavsdk.md):
   accumulates when the event loop is slow or stalled, and the dead-man thread can read state.
   Discrete streams (flight mode, armed, landed state, status text) are fanned out to listeners on
   the event loop through ``call_soon_threadsafe``, on change only.
-- Link watch: the time of the last HEARTBEAT from the vehicle (MAVLink-direct subscription),
-  "lost" after ``heartbeat_timeout_s`` (1.5 s).
+- Link watch: the time of the last MAVLink message of any kind from the vehicle (every telemetry
+  stream callback and the HEARTBEAT, MAVLink-direct), "lost" after ``link_timeout_s``. PX4 sends
+  its HEARTBEAT at 1 Hz (every ~1.01 s, jittered by its scheduler) but position at 30-50 Hz: a
+  heartbeat-only watch with a 1.5 s timeout flagged false losses on real PX4.
+- Parameters: PX4's navigator reads parameter updates at most once a second, so a parameter
+  written less than a second after another write may not be used by the next command (observed:
+  ``MIS_TAKEOFF_ALT`` ignored). ``last_param_write_s`` is kept and ``wait_params_applied()``
+  waits ``param_apply_s`` past it. The read-back reads PX4's store, not the navigator's copy.
+- Status texts are kept (last ``STATUS_TEXT_KEEP``) with their arrival time, so a command can
+  be verified from what PX4 says (``status_texts_since``).
+- The heartbeat's ``system_status`` is kept: PX4 reports MAV_STATE_CRITICAL (5) while a failsafe
+  is active (it stays set in a failsafe Hold until the next mode change), so ``failsafe_active``
+  tells a failsafe's Hold from an RC pilot's mode switch (which clears it).
 - Blocking MAVSDK calls (commands, parameters) run in the loop's default executor (sized by
   ``fleet.mavsdk_runtime.ensure_thread_pool``); offboard setpoints are sent directly (the call
   only queues a message). Instances are created and released through ``fleet.mavsdk_runtime``.
@@ -22,9 +33,11 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import logging
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 from typing import Any, TypeVar
 
@@ -45,11 +58,13 @@ from planner.params import FlightTolerances, GeoOrigin
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
+MAV_STATE_CRITICAL = 5  # HEARTBEAT.system_status while a PX4 failsafe is active (6: emergency)
 
 STREAMS = ("position", "position_velocity_ned", "heading", "battery", "flight_mode",
            "health", "armed", "in_air", "landed_state", "status_text", "home")
 DISCRETE = frozenset({"flight_mode", "armed", "landed_state", "status_text", "in_air"})
 Listener = Callable[[str, str, Any], None]  # (vehicle_id, stream, value), on the event loop
+STATUS_TEXT_KEEP = 64
 
 
 class Vehicle:
@@ -68,6 +83,11 @@ class Vehicle:
         self._listeners: list[Listener] = []
         self._loop: asyncio.AbstractEventLoop | None = None
         self.last_heartbeat_s = -math.inf
+        self.last_message_s = -math.inf
+        self.last_param_write_s = -math.inf
+        self._texts: deque[tuple[float, str]] = deque(maxlen=STATUS_TEXT_KEEP)
+        self.failsafe_report: dict[str, Any] = {}
+        self.system_status: int | None = None  # HEARTBEAT.system_status (MAV_STATE), if seen
         self.origin: GeoOrigin | None = None
         self.frame: VehicleFrame | None = None
         self.telemetry: Telemetry | None = None
@@ -128,13 +148,23 @@ class Vehicle:
         except Exception as err:  # pragma: no cover - depends on the library build
             log.warning("%s: no MAVLink-direct heartbeat watch (%s); using telemetry age",
                         self.id, err)
-        self.last_heartbeat_s = self._now()
+        self.last_heartbeat_s = self.last_message_s = self._now()
         log.info("%s: connected on %s (system id %d)", self.id, self.config.url,
                  self.config.system_id)
 
     def _on_heartbeat(self, msg: Any, _ud: Any) -> None:
         if msg.system_id == self.config.system_id and msg.component_id == 1:
-            self.last_heartbeat_s = self._now()
+            self.last_heartbeat_s = self.last_message_s = self._now()
+            with contextlib.suppress(AttributeError, KeyError, TypeError, ValueError):
+                self.system_status = int(json.loads(msg.fields_json)["system_status"])
+
+    @property
+    def failsafe_active(self) -> bool | None:
+        """True while the autopilot reports an active failsafe (MAV_STATE_CRITICAL or worse in
+        its heartbeat), None when no heartbeat status was seen."""
+        if self.system_status is None:
+            return None
+        return self.system_status >= MAV_STATE_CRITICAL
 
     def _subscribe_all(self) -> None:
         tel = self.telemetry
@@ -150,7 +180,11 @@ class Vehicle:
 
         def cb(value: Any, _ud: Any) -> None:
             prev = self._latest.get(name)
-            self._latest[name] = (value, self._now())
+            now = self._now()
+            self._latest[name] = (value, now)
+            self.last_message_s = now
+            if name == "status_text":
+                self._texts.append((now, str(getattr(value, "text", value)).strip()))
             if discrete and self._listeners and self._loop is not None and (
                     name == "status_text" or prev is None or prev[0] != value):
                 with contextlib.suppress(RuntimeError):  # loop closed
@@ -190,8 +224,17 @@ class Vehicle:
         return math.inf if v is None else self._now() - v[1]
 
     @property
+    def link_age_s(self) -> float:
+        """Seconds since the last MAVLink message of any kind from the vehicle."""
+        return self._now() - self.last_message_s
+
+    @property
     def link_ok(self) -> bool:
-        return self._now() - self.last_heartbeat_s < self.tol.heartbeat_timeout_s
+        return self.link_age_s < self.tol.link_timeout_s
+
+    def status_texts_since(self, t_s: float) -> list[str]:
+        """Status texts received at or after ``t_s`` (this vehicle's clock), oldest first."""
+        return [txt for t, txt in list(self._texts) if t >= t_s]
 
     @property
     def flight_mode(self) -> str:
@@ -301,9 +344,11 @@ class Vehicle:
         await self._call("disarm", self._need(self.action).disarm)
 
     async def set_takeoff_altitude(self, rel_alt_m: float) -> None:
-        """Set and read back (PX4 takes about a second to apply it)."""
+        """Set and read back PX4's store; the navigator uses it only after its next parameter
+        update (``wait_params_applied``)."""
         act = self._need(self.action)
         await self._call("set takeoff altitude", lambda: act.set_takeoff_altitude(rel_alt_m))
+        self.last_param_write_s = self._now()
         deadline = self._now() + 5.0
         while True:
             got = await self._call("get takeoff altitude", act.get_takeoff_altitude)
@@ -314,7 +359,16 @@ class Vehicle:
                                     f"{rel_alt_m:.2f} m", self.id)
             await asyncio.sleep(0.3)
 
+    async def wait_params_applied(self) -> None:
+        """Until ``param_apply_s`` has passed since the last parameter write (no-op if none)."""
+        left = self.last_param_write_s + self.tol.param_apply_s - self._now()
+        if left > 0:
+            await asyncio.sleep(left)
+
     async def takeoff(self) -> None:
+        """Take off to MIS_TAKEOFF_ALT, at least ``tol.param_apply_s`` after the last parameter
+        write (PX4's navigator would otherwise still use the old takeoff altitude)."""
+        await self.wait_params_applied()
         await self._call("takeoff", self._need(self.action).takeoff)
 
     async def land(self) -> None:
@@ -333,10 +387,14 @@ class Vehicle:
 
     async def set_param(self, name: str, value: float, kind: str = "int") -> None:
         p = self._need(self.param)
-        if kind == "int":
-            await self._call(f"setting {name}", lambda: p.set_param_int(name, int(value)))
-        else:
-            await self._call(f"setting {name}", lambda: p.set_param_float(name, float(value)))
+        try:
+            if kind == "int":
+                await self._call(f"setting {name}", lambda: p.set_param_int(name, int(value)))
+            else:
+                await self._call(f"setting {name}",
+                                 lambda: p.set_param_float(name, float(value)))
+        finally:
+            self.last_param_write_s = self._now()
 
     # --- offboard ------------------------------------------------------------------------
     def send_setpoint(self, sp: Setpoint) -> None:

@@ -11,6 +11,7 @@ Units are in the field names: ``_m`` metres, ``_s`` seconds, ``_deg`` degrees, `
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -158,7 +159,15 @@ class SearchParams(_Model):
     # 60 (was 6): a round on a large scene adds only ~70 views; the paper ends on coverage or
     # energy, so this is a safety bound (planner-search, helper C)
     max_rounds: int = Field(60, ge=1, description="outer loop rounds (RLM, tasks, allocation)")
-    max_wall_s: float = Field(110.0, gt=0, description="planning wall-time budget")
+    # The planning budget is work, not time, so a seed gives the same plan on any machine:
+    # school reaches its coverage target in about 3300 expansions (298 searches, 27 rounds);
+    # 6000 is roughly what the former 110 s wall-time budget allowed on an idle 2-core machine.
+    max_expansions_total: int | None = Field(
+        6000, ge=1, description="planning work budget: search expansions over the whole "
+        "planning run (checked before each search; None: no limit but max_rounds)")
+    max_wall_s: float | None = Field(
+        None, gt=0, description="optional planning wall-time cap (None: off). A cap makes the "
+        "result depend on machine load; a plan it cuts short is marked incomplete")
     # The paper's budget "65" has unknown units; ours is the sum over vehicles of the normalised
     # jerk energy J / J_ref (see planner.trajectory), a dimensionless figure.
     energy_budget: float = Field(65.0, gt=0)
@@ -296,7 +305,28 @@ class FlightTolerances(_Model):
 
     setpoint_rate_hz: float = Field(20.0, ge=1.0, le=50.0)
     telemetry_rate_hz: float = Field(10.0, gt=0, le=50.0, description="logging and publishing")
-    heartbeat_timeout_s: float = Field(1.5, gt=0, description="vehicle counts as lost after")
+    heartbeat_timeout_s: float = Field(1.5, gt=0, description="a position sample older than "
+                                       "this is stale (separation and fence skip it)")
+    link_timeout_s: float = Field(
+        1.5, gt=0, description="no MAVLink message of any kind (telemetry or HEARTBEAT) for this "
+        "long: link lost. PX4 streams position at 30-50 Hz and HEARTBEAT at 1 Hz (~1.01 s "
+        "apart), so 1.5 s is dozens of missed messages, never one late heartbeat")
+    armable_timeout_s: float = Field(
+        15.0, ge=0, description="the preflight waits this long for a vehicle to be armable "
+        "(PX4 SIH: armable ~10 s after boot, a few seconds after its position is healthy)")
+    param_apply_s: float = Field(
+        1.2, ge=0, description="wait after the last parameter write before a command that uses "
+        "it: PX4's navigator reads parameter updates at most once a second")
+    drag_ff_per_s: float | None = Field(
+        None, ge=0, le=5.0, description="linear drag / mass (1/s) for the acceleration "
+        "feed-forward (fleet.setpoints); None: the autopilot's SIH_KDV / SIH_MASS when it has "
+        "them (PX4 SIH: 1.0), else 0")
+    setpoint_lead_s: float = Field(
+        0.0, ge=0, le=0.5, description="setpoints are the trajectory this far ahead in path "
+        "time: the autopilot's own response lag (PX4 SIH, with the feed-forward model: 0.14 s at "
+        "2.5 m/s, ~0 at 4 m/s; 0.06 in deploy/px4-sitl.yaml)")
+    takeoff_alt_tolerance_m: float = Field(
+        0.3, gt=0, description="PX4's announced takeoff altitude vs the one set")
     deadman_stall_s: float = Field(0.5, gt=0, description="event-loop stall before Hold")
     connect_timeout_s: float = Field(20.0, gt=0)
     health_timeout_s: float = Field(40.0, gt=0)
@@ -305,6 +335,8 @@ class FlightTolerances(_Model):
     takeoff_timeout_s: float = Field(60.0, gt=0)
     hover_tolerance_m: float = Field(1.0, gt=0, description="at start point before the clock")
     land_timeout_s: float = Field(120.0, gt=0)
+    land_retry_s: float = Field(3.0, gt=0, description="land commanded again this often to a "
+                                "vehicle still holding in the air while the fleet lands")
     pause_decel_s: float = Field(3.0, gt=0, description="clock rate ramp 1 -> 0 on pause")
     resume_accel_s: float = Field(3.0, gt=0, description="clock rate ramp 0 -> 1 on resume")
     late_tick_s: float = Field(0.005, gt=0, description="a setpoint tick later than this is late")
@@ -319,6 +351,9 @@ class FlightTolerances(_Model):
                                               description="OFFBOARD must show in telemetry by")
     hover_timeout_s: float = Field(30.0, gt=0, description="all at start points within")
     hover_speed_max_mps: float = Field(0.5, gt=0, description="'hovering' speed bound")
+    offboard_loss_timeout_s: float = Field(
+        1.0, gt=0, le=1.3, description="COM_OF_LOSS_T the preflight sets: PX4 holds this long "
+        "after the last setpoint (+~0.1 s); <= 1.3 keeps a frozen ground within 1.5 s of Hold")
     datalink_loss_action: int = Field(1, ge=1, le=3,
                                       description="NAV_DLL_ACT set: 1 Hold, 2 Return, 3 Land")
     return_speed_mps: float = Field(3.0, gt=0, le=12, description="commanded return legs")
@@ -334,10 +369,25 @@ class SimParams(_Model):
 
     PX4 parameters the simulated autopilot exposes over MAVLink (MPC_XY_P, COM_OF_LOSS_T, ...)
     keep PX4's names and defaults in fleet.sim.params; these are the simulator's own constants.
+
+    ``timing_profile`` picks how long boot, takeoff and landing take (fleet.sim.profiles):
+    "px4_sih" (default) as measured on PX4 v1.16 SIH (healthy after 10 s, "Takeoff detected"
+    1.9 s after the command, 10 m in ~12 s, landing from 5 m ~13.5 s to detection, home
+    altitude jitter ~0.5 m); "fast" the simulator's quick profile for tests whose subject is not
+    takeoff/landing timing (healthy after 3 s, 1 s spool-up then MPC_TKO_SPEED, 1 s land
+    detection). ``boot_s`` / ``land_detect_s`` / ``spool_up_s`` override the profile's value.
+    ``battery_profile``: "realistic" (default: drains with flight over ~28 min, so the battery
+    failsafes fire at their thresholds) or "sih" (PX4 SIH: 100 -> 50 % in 30 s armed, holds at
+    50 %, refills within 8 s of disarm).
     """
 
+    timing_profile: Literal["px4_sih", "fast"] = Field(
+        "px4_sih", description="boot / takeoff / landing timing: measured PX4 SIH, or fast")
+    battery_profile: Literal["realistic", "sih"] = Field(
+        "realistic", description="battery model: realistic drain, or PX4 SIH's")
     physics_rate_hz: float = Field(100.0, ge=50.0, le=1000.0, description="fixed integration step")
-    boot_s: float = Field(3.0, ge=0, description="no GPS / not armable until this after start")
+    boot_s: float | None = Field(None, ge=0, description="not healthy until this after start; "
+                                 "None: the timing profile's (px4_sih 10 s, fast 3 s)")
     vel_p_xy: float = Field(1.8, gt=0, description="velocity loop P (PX4 MPC_XY_VEL_P_ACC)")
     vel_i_xy: float = Field(0.4, ge=0, description="velocity loop I (PX4 MPC_XY_VEL_I_ACC)")
     vel_p_z: float = Field(4.0, gt=0, description="velocity loop P (PX4 MPC_Z_VEL_P_ACC)")
@@ -352,14 +402,13 @@ class SimParams(_Model):
     gust_std_mps2: float = Field(0.25, ge=0, description="std of the gust acceleration")
     gust_tau_s: float = Field(2.0, gt=0, description="correlation time of gusts")
     battery_drain_pct_s: float = Field(
-        0.06, ge=0, description="battery drain while armed at hover (100% in ~28 min)")
+        0.06, ge=0, description="realistic battery: drain while armed at hover (100% in ~28 min)")
     battery_drain_speed_pct_s: float = Field(
-        0.004, ge=0, description="extra drain per m/s of speed while armed")
-    land_detect_s: float = Field(1.0, gt=0, description="on the ground this long -> landed")
-    spool_up_s: float = Field(1.0, ge=0, description="takeoff command to lift-off")
-    takeoff_speed_mps: float = Field(1.5, gt=0, description="PX4 MPC_TKO_SPEED")
-    land_speed_mps: float = Field(0.7, gt=0, description="PX4 MPC_LAND_SPEED")
-    cruise_speed_mps: float = Field(5.0, gt=0, description="PX4 MPC_XY_CRUISE, RTL leg")
+        0.004, ge=0, description="realistic battery: extra drain per m/s of speed while armed")
+    land_detect_s: float | None = Field(
+        None, gt=0, description="on the ground this long -> landed; None: the profile's")
+    spool_up_s: float | None = Field(
+        None, ge=0, description="fast profile: takeoff command to lift-off; None: the profile's")
 
 
 # The paper's values (Sui et al. 2023, section 4.2.3) where our defaults differ, and our

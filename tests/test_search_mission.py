@@ -184,12 +184,14 @@ def test_oblique_baseline_plan(tmp_path):
     pitches = {round(math.degrees(c.gimbal_pitch_rad)) for v in back.vehicles
                for c in v.captures}
     assert pitches == {-90, -45}
-    # the camera faces N, E, S, W when tilted; photos at the survey's one altitude
+    # the camera faces N, E, S, W when tilted; photos at the survey's GSD altitude, lines near
+    # the tall parts raised to clear them
     yaws = {round(math.degrees(c.yaw_rad)) % 360 for v in back.vehicles for c in v.captures
             if c.gimbal_pitch_rad > -1.5}
     assert yaws == {0, 90, 180, 270}
     z = {round(float(c.pos_enu[2]), 3) for v in back.vehicles for c in v.captures}
-    assert z == {round(back.metrics["survey_altitude_m"], 3)}
+    assert min(z) == round(back.metrics["survey_altitude_m"], 3)
+    assert max(z) == round(back.metrics["survey_altitude_max_m"], 3)
 
 
 def test_tsp_baseline_stops_at_each_view_and_splits_the_tour(tmp_path, capsys):

@@ -65,7 +65,7 @@ def test_sigkill_mid_flight_restart_recovers_and_returns(tmp_path: Path) -> None
             assert sim.vehicle(2).true_state().mode.name == "LOITER"
             assert tr.wait_for(lambda t: _event(t, "link_regained", "uav2"), 10)
             # the operator resumes (refused while a monitor condition is still active)
-            assert wait_until(lambda: c.command("resume", {"reason": "link back"}).ok, 15)
+            assert wait_until(lambda: c.resume(reason="link back").ok, 15)
             assert tr.wait_for(lambda t: _event(t, "rejoined") or _event(t, "resume_failed"),
                                40), d.output()[-3000:]
             assert _event(tr, "rejoin_preflight_ok") and _event(tr, "rejoined"), \
@@ -79,7 +79,7 @@ def test_sigkill_mid_flight_restart_recovers_and_returns(tmp_path: Path) -> None
             assert tr.wait_for(lambda t: t.states.count("PAUSED") > n_paused, 10), tr.states
             assert tr.wait_for(lambda t: _event(t, "left_offboard", "uav1"), 5)
             assert not _event(tr, "failsafe_hold", "uav1")
-            r = c.command("resume")
+            r = c.resume()
             assert not r.ok and "uav1 not under mission control" in (r.error or ""), r
             st1 = c.status()
             mt, mid = st1["mission_time_s"], st1["mission_id"]

@@ -86,8 +86,11 @@ def test_sih_takeoff_and_landing_profile(alt_m: float) -> None:
     if alt_m == 5.0:  # from 5 m: 12.6-14 s to landing detected, disarm ~2 s later
         assert 12.6 - LAND_TOL_S <= r["landed"] <= 14.0 + LAND_TOL_S
         assert r["disarmed"] - r["landed"] == pytest.approx(2.2, abs=0.3)
-    else:  # from 10-16 m: 22-26 s from LAND to disarmed (README), 21.7-27.0 s in runs here
-        assert 21.7 - LAND_TOL_S <= r["disarmed"] <= 27.0 + LAND_TOL_S
+    else:  # from 10 m: 21.7-27.4 s from LAND to disarmed in four runs here (README: 22-26 s
+        # from 10-16 m); from higher up, plus the metres above MPC_LAND_ALT1 (10 m) at
+        # MPC_Z_VEL_MAX_DN (1.5 m/s), which PX4 flies before its landing band
+        above_s = max(alt_m - 10.0, 0.0) / 1.5
+        assert 21.7 - LAND_TOL_S <= r["disarmed"] <= 27.0 + above_s + LAND_TOL_S
 
 
 def test_fast_profile_keeps_the_quick_timing() -> None:

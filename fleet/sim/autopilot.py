@@ -359,7 +359,7 @@ class Autopilot:
         slow = tm.land_slow_mps or self.store.get("MPC_LAND_SPEED")
         return nav.land_setpoint(pos, self._hold_ned, self._hold_yaw,
                                  self.store.get("MPC_Z_VEL_MAX_DN"), slow, self.gps_ok,
-                                 tm.land_crawl_mps, tm.land_crawl_alt_m)
+                                 tm.land_crawl_mps, tm.land_crawl_alt_m, tm.land_band_top_mps)
 
     def _rtl_setpoint(self, pos: np.ndarray) -> Setpoint:
         sp, phase = nav.rtl_setpoint(pos, self._rtl_phase, self._hold_ned, self.home_ned,

@@ -87,19 +87,25 @@ class TakeoffClimb:
                         vel_ned=np.array([0.0, 0.0, -self.v_mps]), yaw_rad=yaw_rad)
 
 
-def land_descent_rate(alt_m: float, fast_mps: float, slow_mps: float) -> float:
-    """PX4's landing speed profile: fast high up, MPC_LAND_SPEED near the ground."""
+def land_descent_rate(alt_m: float, fast_mps: float, slow_mps: float,
+                      band_top_mps: float | None = None) -> float:
+    """PX4's landing speed profile: ``fast_mps`` above MPC_LAND_ALT1, interpolated between
+    ALT1 and ALT2 from ``band_top_mps`` (None: ``fast_mps``) down to ``slow_mps``, and
+    ``slow_mps`` below ALT2."""
+    if alt_m >= LAND_ALT1_M:
+        return fast_mps
+    top = fast_mps if band_top_mps is None else band_top_mps
     frac = min(max((alt_m - LAND_ALT2_M) / (LAND_ALT1_M - LAND_ALT2_M), 0.0), 1.0)
-    return slow_mps + frac * (fast_mps - slow_mps)
+    return slow_mps + frac * (top - slow_mps)
 
 
 def land_setpoint(pos_ned: np.ndarray, hold_ned: np.ndarray, yaw_rad: float, fast_mps: float,
                   slow_mps: float, has_position: bool, crawl_mps: float | None = None,
-                  crawl_alt_m: float = 0.0) -> Setpoint:
+                  crawl_alt_m: float = 0.0, band_top_mps: float | None = None) -> Setpoint:
     """Descend at the landing rate over ``hold_ned`` (without a position: just descend);
     below ``crawl_alt_m`` at ``crawl_mps`` (PX4 MPC_LAND_CRWL with a distance sensor)."""
     alt = -float(pos_ned[2])
-    vz = land_descent_rate(alt, fast_mps, slow_mps)
+    vz = land_descent_rate(alt, fast_mps, slow_mps, band_top_mps)
     if crawl_mps is not None and alt < crawl_alt_m:
         vz = crawl_mps
     if not has_position:

@@ -10,12 +10,15 @@ of a 10 m takeoff and landing, tests/sim_scenario.py):
   LOITER within 0.8 m of it (NAV_MC_ALT_RAD): 5 / 10 / 14 / 16 m in ~7.7 / 11.8 / 15.0 /
   16.7 s (PX4: 8.4 s in the ULog for 5 m; landed_state 2 at 11.2-11.9 s for 10 m in five runs
   here; README 12.5 / 15.2 / 17.2 s for 10 / 14 / 16 m);
-- landing: 1.5 m/s above 10 m (MPC_Z_VEL_MAX_DN), down to ~0.52 m/s at 5 m (PX4's
-  MPC_LAND_ALT1/ALT2 interpolation; SIH sinks slower than MPC_LAND_SPEED 0.7), crawl at
+- landing: 1.5 m/s above 10 m (MPC_Z_VEL_MAX_DN), from ~1.0 m/s at 10 m down to ~0.52 m/s
+  at 5 m (PX4's MPC_LAND_ALT1/ALT2 band; SIH sinks slower than PX4's nominal interpolation
+  from 1.5 m/s and than MPC_LAND_SPEED 0.7: fitted to the four 10 m runs, 19.5-24.2 s to
+  landing detected, mean ~22 s; the nominal band gave ~19 s), crawl at
   ~0.22 m/s below 1 m (MPC_LAND_ALT3 / MPC_LAND_CRWL with SIH's distance sensor), landing
   detected 2.3 s after touch-down, disarmed COM_DISARM_LAND (2 s) + 0.2 s later: from 5 m
-  ~14.8 s to detection (README: 13-14 s), from 10 m ~20 s to detection (three runs here:
-  19.5 / 22.9 / 24.2 s) and ~23 s to disarmed, from 16 m ~27 s (README: 22-26 s from 10-16 m);
+  ~14.8 s to detection (README: 13-14 s), from 10 m ~21.9 s to detection (four runs here:
+  19.5 / 22.9 / 24.2 / 22.8 s) and ~24 s to disarmed, from 16 m ~28 s (README: 22-26 s
+  from 10-16 m);
 - the home altitude (the estimate at arming) varies by ~0.5 m between runs.
 
 ``fast`` is the simulator's quick profile for tests whose subject is not takeoff or landing
@@ -47,6 +50,7 @@ class TimingProfile:
     climb_brake_mps2: float  # deceleration onto the takeoff altitude (0: position control)
     takeoff_done_m: float  # LOITER once this close to the takeoff altitude
     land_slow_mps: float | None  # below MPC_LAND_ALT2; None: MPC_LAND_SPEED
+    land_band_top_mps: float | None  # at the top of the ALT1-ALT2 band; None: MPC_Z_VEL_MAX_DN
     land_crawl_mps: float | None  # below land_crawl_alt_m; None: no crawl
     land_crawl_alt_m: float
     land_detect_s: float  # on the ground this long -> "Landing detected"
@@ -58,12 +62,14 @@ PROFILES: dict[str, TimingProfile] = {
     "px4_sih": TimingProfile(
         name="px4_sih", boot_s=10.0, link_silent_s=7.0, takeoff_detect_s=1.6, liftoff_s=3.8,
         climb_ramp_s=1.0, climb_mps=1.23, climb_brake_mps2=0.6, takeoff_done_m=0.8,
-        land_slow_mps=0.52, land_crawl_mps=0.22, land_crawl_alt_m=1.0, land_detect_s=2.3,
+        land_slow_mps=0.52, land_band_top_mps=1.0, land_crawl_mps=0.22, land_crawl_alt_m=1.0,
+        land_detect_s=2.3,
         disarm_extra_s=0.2, home_alt_jitter_m=0.5),
     "fast": TimingProfile(
         name="fast", boot_s=3.0, link_silent_s=0.0, takeoff_detect_s=None, liftoff_s=1.0,
         climb_ramp_s=0.0, climb_mps=None, climb_brake_mps2=0.0, takeoff_done_m=0.3,
-        land_slow_mps=None, land_crawl_mps=None, land_crawl_alt_m=0.0, land_detect_s=1.0,
+        land_slow_mps=None, land_band_top_mps=None, land_crawl_mps=None, land_crawl_alt_m=0.0,
+        land_detect_s=1.0,
         disarm_extra_s=0.0, home_alt_jitter_m=0.0),
 }
 

@@ -8,7 +8,8 @@ can stop forwarding), never on a developer's fleet at 14540+. Scenarios run in t
 leaving the vehicles landed and disarmed near their launch points for the next:
 nominal mission with every (virtual) capture; a second mission on the same PX4 (PX4 is left in
 OFFBOARD on the ground after an offboard landing) with pause / resume and abort -> planned
-return -> land; the ground process SIGKILLed (PX4's own offboard-loss failsafe holds); link loss
+return -> land; the ground process SIGKILLed (PX4's own offboard-loss failsafe holds), then a
+restarted ground station recovers the fleet and flies it home; link loss
 on one vehicle and an operator's mode switch, then land.
 """
 
@@ -32,6 +33,7 @@ import yaml
 
 from fleet.config import FleetConfig
 from fleet.flight import FleetMission
+from fleet.recovery import RecoveryMission
 from fleet.vehicle import Vehicle
 from planner.planfile import Plan, write_plan
 
@@ -228,9 +230,12 @@ def _wait_event(missions: Path, kind: str, timeout_s: float) -> bool:
     return False
 
 
-def test_px4_ground_process_killed_px4_failsafe_holds(rig: Rig, tmp_path: Path) -> None:
+def test_px4_ground_process_killed_px4_failsafe_holds_then_recovered(rig: Rig,
+                                                                    tmp_path: Path) -> None:
     """`reconfleet fly` SIGKILLed once the clock started: no setpoints, no Hold from us;
-    PX4's own offboard-loss failsafe (COM_OBL_RC_ACT = 5, set by the preflight) holds."""
+    PX4's own offboard-loss failsafe (COM_OBL_RC_ACT = 5, set by the preflight) holds. A
+    restarted ground station then recovers the fleet (fleet.recovery.RecoveryMission, what the
+    daemon runs in RECOVERING) and flies the planned return legs to the ground."""
     plan_path = tmp_path / "p.plan.json"
     write_plan(rig.plan, plan_path)
     cfg = {"fleet": {"vehicles": [v.model_dump() for v in rig.fleet.vehicles]},
@@ -250,25 +255,33 @@ def test_px4_ground_process_killed_px4_failsafe_holds(rig: Rig, tmp_path: Path) 
     finally:
         if proc.poll() is None:
             proc.kill()
-    vehicles = [Vehicle(vc, _tol()) for vc in rig.fleet.vehicles]
+    # the ground station restarts and recovers the mission (what a restarted daemon runs):
+    # attach without preflight or arming, then the planned separated return legs and land
+    m = RecoveryMission(rig.plan, rig.fleet, _tol(), safety())
 
-    async def main() -> tuple[float, list[str], bool]:
+    async def main() -> tuple[float, list[str], Any]:
         try:
-            await asyncio.gather(*(v.connect() for v in vehicles))
+            await m.connect()
+            vehicles = list(m.vehicles.values())
             held = await wait_for(lambda: all(v.flight_mode == "HOLD" and v.in_air
                                               for v in vehicles), 10.0)
             t_hold = time.monotonic() - t_kill
             modes = [v.flight_mode for v in vehicles]
-            await asyncio.gather(*(v.land() for v in vehicles))
-            down = await wait_for(lambda: all(not v.armed for v in vehicles), 60.0, 0.2)
-            return (t_hold if held else float("nan")), modes, down
+            await m.preflight()
+            task = asyncio.create_task(m.run())
+            assert await wait_for(lambda: m.phase == "recovering" or task.done(), 10.0)
+            await m.return_home()
+            res = await asyncio.wait_for(task, 150.0)
+            return (t_hold if held else float("nan")), modes, res
         finally:
-            for v in vehicles:
-                await v.close()
+            await _ground(list(m.vehicles.values()))
+            await m.close()
 
-    t_hold, modes, down = asyncio.run(main())
+    t_hold, modes, res = asyncio.run(main())
     assert modes == ["HOLD"] * 3 and t_hold < 10.0, modes
-    assert down
+    kinds = _kinds(m)
+    assert "recovered" in kinds and "return" in kinds, kinds
+    assert res.phase == "landed" and all(res.landed.values()), (res, kinds)
 
 
 def test_px4_link_loss_and_operator_mode_switch_pause_then_land(rig: Rig) -> None:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -42,19 +43,31 @@ def plan_params(plan: Plan) -> PlannerParams:
 def scene_reload_args(scene: Scene) -> dict[str, Any]:
     """What a plan records so that ``scene_of_plan`` reloads a mesh file in the same frame: the
     origin and ground height as given to ``load_scene`` (before any shift it applied), and the
-    ground height after loading (for reference)."""
+    ground height after loading (ENU), and for outside tools the transform from the mesh file's
+    coordinates to the plan's ENU frame (planner.mesh_io.file_to_enu; planner.planfile)."""
+    from planner.mesh_io import file_to_enu
+
     lo = scene.load_origin
     return {"scene_ground_z_m": scene.ground_z_m,
             "scene_load_origin": lo.model_dump() if lo is not None else None,
-            "scene_load_ground_z_m": scene.load_ground_z_m}
+            "scene_load_ground_z_m": scene.load_ground_z_m,
+            "scene_offset_enu_m": [float(v) for v in scene.offset_enu_m],
+            "scene_file_to_enu": file_to_enu(scene).tolist()}
 
 
 def scene_of_plan(plan: Plan, params: PlannerParams) -> Scene:
-    """Rebuild the plan's scene and check its sha256. Raises PlannerError."""
+    """Rebuild the plan's scene and check its sha256. Raises PlannerError (MeshError naming
+    every place tried when the mesh file is missing, planner.scene_ref)."""
     from planner.scenes import SCENE_NAMES, build_scene
 
     if plan.scene_path:
+        from planner.errors import MeshError
         from planner.mesh_io import load_scene
+
+        if not Path(plan.scene_path).is_file():
+            looked = plan.scene_looked or (plan.scene_path,)
+            raise MeshError(plan.scene_path, "the plan's mesh file is not found; looked at "
+                            + ", ".join(looked) + (f" (plan {plan.path})" if plan.path else ""))
 
         derived = plan.params.get("derived", {})
         lo = derived.get("scene_load_origin")

@@ -31,6 +31,9 @@ What loading does, in order (every repair or adjustment is logged as a WARNING a
    too), the subtracted offset goes to ``Scene.offset_enu_m`` and a warning is logged. A file
    whose (0, 0, 0) is that far away is in a projected coordinate system, so the configured origin
    is then taken as the geodetic position of the recentred (0, 0, 0) (the centre of the scene).
+
+``file_to_enu(scene)`` is the whole placement as one 4 x 4 matrix (the glTF rotation, then minus
+``offset_enu_m``); plan files record it for outside tools (planner.planfile).
 """
 
 from __future__ import annotations
@@ -340,6 +343,17 @@ def _place(mesh: trimesh.Trimesh, p: Path, origin: GeoOrigin, ground_z_m: float 
     if ground_z_m is not None:
         ground = 0.0
     return mesh, ground, new_origin, offset
+
+
+def file_to_enu(scene: Scene) -> FloatArray:
+    """(4, 4) homogeneous transform from the scene's mesh file coordinates to its ENU frame:
+    [e, n, u, 1] = M @ [x, y, z, 1], M = [[R, -offset_enu_m], [0, 1]], R the glTF y-up to z-up
+    rotation for .glb/.gltf, else the identity (built-in scenes: the identity)."""
+    m = np.eye(4)
+    if scene.source is not None and Path(scene.source).suffix.lower() in _Y_UP:
+        m = _Y_UP_TO_Z_UP.copy()
+    m[:3, 3] = -np.asarray(scene.offset_enu_m, dtype=np.float64)
+    return m
 
 
 def write_scene_mesh(scene: Scene, path: str | os.PathLike[str]) -> Path:

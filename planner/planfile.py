@@ -4,13 +4,33 @@ Format (JSON, schema "reconfleet.plan/1", issue 3)::
 
     {"schema": "reconfleet.plan/1",
      "frame": {"type": "ENU", "origin": {"lat": .., "lon": .., "alt": ..}},
-     "scene": {"path": str | null, "sha256": str, "name": str},
+     "scene": {"path": str | null, "path_base": "plan_file", "path_at_writing": str,
+               "sha256": str, "name": str},
      "params": {...PlannerParams.model_dump(), "derived": {"d_max_m": .., ...}},
      "vehicles": [{"id": "uav1", "launch": [x, y, z],
                    "trajectory": {"segments": [{"t0", "T", "x": [c0..c5], "y", "z", "yaw"}]},
                    "captures": [{"t", "position": [x, y, z], "yaw", "gimbal_pitch"}]}],
      "metrics": {...},
      "completion": {"complete": bool, "coverage": 0..1, "target": 0..1, "reason": str}}
+
+``scene`` (a mesh file; ``path`` null for a built-in scene, named by ``name``): ``path`` is
+relative to the plan file's directory (``path_base`` "plan_file"), so a plan moved together
+with its mesh still finds it from any directory; ``path_at_writing`` (absolute) is tried next, for
+a plan copied alone; ``sha256`` is of the mesh file's bytes and is checked on loading. A file
+without ``path_base`` (older) holds the path as given to the planner, absolute or relative to the
+current directory. A missing mesh names every place tried (planner.scene_ref).
+
+Mesh file to plan frame (``params.derived``, for outside tools: put the mesh and the plan in one
+frame without redoing planner.mesh_io's rules): ``scene_file_to_enu`` is the 4 x 4 row-major
+homogeneous matrix M with [e, n, u, 1] = M @ [x, y, z, 1] for a vertex (x, y, z) of the mesh
+file (glTF: world coordinates, y-up, after its node transforms): M = [[R, -d], [0, 1]], R the
+identity or the glTF y-up to z-up rotation (x, y, z) -> (x, -z, y), d = ``scene_offset_enu_m``
+(3,) subtracted after it (the recentring offset in x, y and the ground shift in z, zeros when
+the mesh was not moved). ``scene_ground_z_m`` is the ground height in
+the plan's ENU frame (the planner measures heights from it), ``frame.origin`` the geodetic
+position of ENU (0, 0, 0). ``scene_load_origin`` / ``scene_load_ground_z_m`` are the loader's
+arguments (planner.evaluate.scene_of_plan reloads the mesh with them). Built-in scenes record the
+identity. ``Plan.scene_file_to_enu()`` reads M.
 
 ``completion`` (optional; files written before it existed have none) says whether the planner
 reached its coverage target: ``complete`` False marks a plan cut short (a work or time budget,
@@ -98,7 +118,10 @@ class VehiclePlan:
 @dataclass
 class Plan:
     """A whole mission plan. ``path`` is the file it was read from (not serialised);
-    ``completion`` None: no record (a file written before the record existed)."""
+    ``completion`` None: no record (a file written before the record existed).
+    ``scene_path``: the mesh file as usable from here (read from a file: the first place found,
+    else the first place tried); ``scene_looked``: every place tried when the plan was read
+    (planner.scene_ref)."""
 
     origin: GeoOrigin
     scene_path: str | None
@@ -109,6 +132,7 @@ class Plan:
     scene_name: str = ""
     path: str | None = None
     completion: Completion | None = None
+    scene_looked: tuple[str, ...] = ()
 
     @property
     def max_time_s(self) -> float:
@@ -142,13 +166,31 @@ class Plan:
         except ValidationError as e:
             raise PlanFileError(self.path or "<plan>", f"params: {_one_line(e)}") from e
 
-    def to_dict(self) -> dict[str, Any]:
+    def scene_file_to_enu(self) -> FloatArray | None:
+        """(4, 4) homogeneous transform from the mesh file's coordinates to the plan's ENU
+        frame (``params.derived.scene_file_to_enu``), None when the file does not record it."""
+        m = self.params.get("derived", {}).get("scene_file_to_enu") \
+            if isinstance(self.params, dict) else None
+        if m is None:
+            return None
+        a = np.asarray(m, dtype=np.float64)
+        if a.shape != (4, 4) or not np.all(np.isfinite(a)):
+            raise PlanFileError(self.path or "<plan>",
+                                "params.derived.scene_file_to_enu: expected 4 x 4 finite numbers")
+        return a
+
+    def to_dict(self, plan_file: str | None = None) -> dict[str, Any]:
+        """The plan file's content; plan_file: where it is written (the mesh path is stored
+        relative to it, planner.scene_ref), None: the mesh path is written absolute."""
+        from planner.scene_ref import scene_entry
+
+        where = {"path": None} if self.scene_path is None else scene_entry(self.scene_path,
+                                                                             plan_file)
         out = {
             "schema": SCHEMA,
             "frame": {"type": "ENU", "origin": {"lat": self.origin.lat, "lon": self.origin.lon,
                                                 "alt": self.origin.alt}},
-            "scene": {"path": self.scene_path, "sha256": self.scene_sha256,
-                      "name": self.scene_name},
+            "scene": {**where, "sha256": self.scene_sha256, "name": self.scene_name},
             "params": self.params,
             "vehicles": [v.to_dict() for v in self.vehicles],
             "metrics": self.metrics,
@@ -265,9 +307,10 @@ def plan_from_dict(d: Any, path: str = "<plan>") -> Plan:
             raise ValueError("scene.path: expected a string or null")
         if not isinstance(sc["sha256"], str):
             raise ValueError("scene.sha256: expected a string")
+        for key in ("name", "path_base", "path_at_writing"):
+            if not isinstance(sc.get(key, ""), str):
+                raise ValueError(f"scene.{key}: expected a string")
         name = sc.get("name", "")
-        if not isinstance(name, str):
-            raise ValueError("scene.name: expected a string")
         for key in ("params", "metrics"):
             if not isinstance(d[key], dict):
                 raise ValueError(f"{key}: expected an object")
@@ -282,8 +325,17 @@ def plan_from_dict(d: Any, path: str = "<plan>") -> Plan:
         completion = completion_from_dict(d["completion"]) if "completion" in d else None
     except ValueError as e:
         raise PlanFileError(path, str(e)) from None
-    return Plan(origin, sc["path"], sc["sha256"], d["params"], vehicles, d["metrics"], name,
-                path if path != "<plan>" else None, completion)
+    plan_file = path if path != "<plan>" else None
+    scene_path = sc["path"]
+    looked: tuple[str, ...] = ()
+    if scene_path is not None:
+        from planner.scene_ref import first_existing, scene_candidates
+
+        looked = tuple(scene_candidates(scene_path, sc.get("path_base"),
+                                        sc.get("path_at_writing"), plan_file))
+        scene_path = first_existing(list(looked)) or looked[0]
+    return Plan(origin, scene_path, sc["sha256"], d["params"], vehicles, d["metrics"], name,
+                plan_file, completion, looked)
 
 
 # ----------------------------------------------------------------------------- files
@@ -298,11 +350,12 @@ def _json_default(o: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
-def plan_to_json(plan: Plan, where: str | None = None) -> str:
-    """Serialise and validate (raises PlanFileError on NaN, bad types or an invalid plan)."""
+def plan_to_json(plan: Plan, where: str | None = None, plan_file: str | None = None) -> str:
+    """Serialise and validate (raises PlanFileError on NaN, bad types or an invalid plan).
+    plan_file: the file the text is for (the mesh path is stored relative to it)."""
     where = where or plan.path or "<plan>"
     try:
-        text = json.dumps(plan.to_dict(), indent=1, allow_nan=False, default=_json_default)
+        text = json.dumps(plan.to_dict(plan_file), indent=1, allow_nan=False, default=_json_default)
     except (TypeError, ValueError) as e:
         raise PlanFileError(where, f"cannot serialise: {e}") from None
     plan_from_dict(json.loads(text), where)
@@ -336,7 +389,7 @@ def os_reason(e: OSError) -> str:
 def write_plan(plan: Plan, path: str | os.PathLike[str]) -> Path:
     """Validate, then write atomically. On any error the existing file is left untouched."""
     p = Path(path)
-    text = plan_to_json(plan, str(p))
+    text = plan_to_json(plan, str(p), plan_file=str(p))
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.is_dir():
         raise PlanFileError(str(p), f"directory {parent} does not exist")

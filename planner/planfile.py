@@ -13,12 +13,10 @@ Format (JSON, schema "reconfleet.plan/1", issue 3)::
      "metrics": {...},
      "completion": {"complete": bool, "coverage": 0..1, "target": 0..1, "reason": str}}
 
-``scene`` (a mesh file; ``path`` null for a built-in scene, named by ``name``): ``path`` is
-relative to the plan file's directory (``path_base`` "plan_file"), so a plan moved together
-with its mesh still finds it from any directory; ``path_at_writing`` (absolute) is tried next, for
-a plan copied alone; ``sha256`` is of the mesh file's bytes and is checked on loading. A file
-without ``path_base`` (older) holds the path as given to the planner, absolute or relative to the
-current directory. A missing mesh names every place tried (planner.scene_ref).
+``scene``: ``path`` null for a built-in scene (named by ``name``), else the mesh file relative to
+the plan file's directory (``path_base`` "plan_file"; ``path_at_writing`` is tried next; older
+files: the path as given), a missing mesh naming every place tried (planner.scene_ref);
+``sha256`` of the mesh file's bytes, checked on loading.
 
 Mesh file to plan frame (``params.derived``, for outside tools: put the mesh and the plan in one
 frame without redoing planner.mesh_io's rules): ``scene_file_to_enu`` is the 4 x 4 row-major
@@ -169,15 +167,9 @@ class Plan:
     def scene_file_to_enu(self) -> FloatArray | None:
         """(4, 4) homogeneous transform from the mesh file's coordinates to the plan's ENU
         frame (``params.derived.scene_file_to_enu``), None when the file does not record it."""
-        m = self.params.get("derived", {}).get("scene_file_to_enu") \
-            if isinstance(self.params, dict) else None
-        if m is None:
-            return None
-        a = np.asarray(m, dtype=np.float64)
-        if a.shape != (4, 4) or not np.all(np.isfinite(a)):
-            raise PlanFileError(self.path or "<plan>",
-                                "params.derived.scene_file_to_enu: expected 4 x 4 finite numbers")
-        return a
+        from planner.scene_ref import recorded_file_to_enu
+
+        return recorded_file_to_enu(self.params, self.path or "<plan>")
 
     def to_dict(self, plan_file: str | None = None) -> dict[str, Any]:
         """The plan file's content; plan_file: where it is written (the mesh path is stored
@@ -326,14 +318,9 @@ def plan_from_dict(d: Any, path: str = "<plan>") -> Plan:
     except ValueError as e:
         raise PlanFileError(path, str(e)) from None
     plan_file = path if path != "<plan>" else None
-    scene_path = sc["path"]
-    looked: tuple[str, ...] = ()
-    if scene_path is not None:
-        from planner.scene_ref import first_existing, scene_candidates
+    from planner.scene_ref import locate
 
-        looked = tuple(scene_candidates(scene_path, sc.get("path_base"),
-                                        sc.get("path_at_writing"), plan_file))
-        scene_path = first_existing(list(looked)) or looked[0]
+    scene_path, looked = locate(sc, plan_file)
     return Plan(origin, scene_path, sc["sha256"], d["params"], vehicles, d["metrics"], name,
                 plan_file, completion, looked)
 

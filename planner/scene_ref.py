@@ -19,6 +19,11 @@ import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.errors import PlanFileError
+
 PATH_BASE = "plan_file"
 
 
@@ -70,3 +75,31 @@ def scene_candidates(path: str, path_base: str | None, path_at_writing: str | No
 def first_existing(candidates: list[str]) -> str | None:
     """The first candidate that is a file, None when none is."""
     return next((c for c in candidates if Path(c).is_file()), None)
+
+
+def locate(scene: dict[str, Any], plan_file: str | None) -> tuple[str | None, tuple[str, ...]]:
+    """(the mesh path to use, every place tried) for a validated ``scene`` entry of a plan read
+    from plan_file (None: not from a file); (None, ()) for a built-in scene. When no place holds
+    a file the first place tried is returned."""
+    if scene["path"] is None:
+        return None, ()
+    looked = tuple(scene_candidates(scene["path"], scene.get("path_base"),
+                                    scene.get("path_at_writing"), plan_file))
+    return first_existing(list(looked)) or looked[0], looked
+
+
+def recorded_file_to_enu(params: Any, where: str) -> NDArray[np.float64] | None:
+    """The (4, 4) ``params.derived.scene_file_to_enu`` of a plan, None when not recorded;
+    PlanFileError(where, reason) when it is not 4 x 4 finite numbers."""
+    derived = params.get("derived") if isinstance(params, dict) else None
+    m = derived.get("scene_file_to_enu") if isinstance(derived, dict) else None
+    if m is None:
+        return None
+    try:
+        a = np.asarray(m, dtype=np.float64)
+    except (TypeError, ValueError):
+        a = np.zeros(0)
+    if a.shape != (4, 4) or not np.all(np.isfinite(a)):
+        raise PlanFileError(where, "params.derived.scene_file_to_enu: expected 4 x 4 finite "
+                                   "numbers")
+    return a

@@ -17,7 +17,7 @@ from scipy.spatial import cKDTree
 
 from daemon.cli import main
 from daemon.fig_plan import plan_figure
-from planner.errors import MeshError
+from planner.errors import MeshError, PlanFileError
 from planner.evaluate import scene_of_plan, scene_reload_args
 from planner.mesh_io import load_scene
 from planner.params import GeoOrigin, PlannerParams, SceneLimits
@@ -77,7 +77,8 @@ def test_recorded_transform_maps_file_vertices_to_plan_enu(tmp_path: Path, fmt: 
     scene = load_scene(src, GeoOrigin(), g if ground_given else None, SceneLimits())
     assert np.abs(scene.bounds_m[:, :2]).max() < 100  # recentred
     (tmp_path / "plans").mkdir()
-    plan = read_plan(write_plan(_hover_plan(scene), tmp_path / "plans" / "plan.json"))
+    out = write_plan(_hover_plan(scene), tmp_path / "plans" / "plan.json")
+    plan = read_plan(out)
     m = plan.scene_file_to_enu()
     assert m is not None and m.shape == (4, 4)
     raw = _raw_vertices(src)
@@ -89,6 +90,10 @@ def test_recorded_transform_maps_file_vertices_to_plan_enu(tmp_path: Path, fmt: 
     assert derived["scene_ground_z_m"] == pytest.approx(ground_enu, abs=tol)
     assert ground_enu == pytest.approx(0.0 if ground_given else g, abs=tol)
     assert np.allclose(m[:3, 3], -np.asarray(derived["scene_offset_enu_m"]))
+    bad = read_plan(out)
+    bad.params["derived"]["scene_file_to_enu"] = m[:3].tolist()
+    with pytest.raises(PlanFileError, match="scene_file_to_enu"):
+        bad.scene_file_to_enu()
     # the plan reloads the same scene from the file alone
     again = scene_of_plan(plan, plan.planner_params())
     assert np.array_equal(again.mesh.vertices, scene.mesh.vertices)

@@ -99,7 +99,7 @@ def _scene_at_hand(plan: Plan) -> str | None:
 
     if plan.scene_path:
         return None if Path(plan.scene_path).is_file() else \
-            f"mesh file {plan.scene_path} not found here"
+            f"mesh file not found (looked at {', '.join(plan.scene_looked or (plan.scene_path,))})"
     if plan.scene_name in SCENE_NAMES:
         return None
     return f"scene {plan.scene_name or '(unnamed)'!r} is neither a built-in scene nor a mesh file"

@@ -18,6 +18,7 @@ import contextlib
 import errno
 import json
 import os
+import re
 import subprocess
 from pathlib import Path
 from types import SimpleNamespace
@@ -97,7 +98,7 @@ def test_plan_exits_3_and_says_so_when_short_of_the_coverage_target(
     assert plan.completion is not None and plan.completion.coverage == raw["coverage"] < 0.92
     assert main(["evaluate", str(out)]) == 0  # valid, but says it is incomplete
     text = capsys.readouterr().out
-    assert "complete           False" in text and "plan file: INCOMPLETE" in text
+    assert re.search(r"^complete\s+False", text, re.M) and "plan file: INCOMPLETE" in text
     assert main(["evaluate", str(out), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["completion"]["complete"] is False
 

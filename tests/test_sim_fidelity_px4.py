@@ -113,8 +113,10 @@ def test_sim_and_px4_sih_fly_the_same_takeoff_and_landing(tmp_path: Path) -> Non
     assert rec_px4.landed_states == rec_sim.landed_states == [1, 3, 2, 4, 1]
     assert rec_px4.mode_after_disarm == rec_sim.mode_after_disarm
     # PX4's boot clock starts a few seconds after its process: compare the ground's view. PX4
-    # SIH: healthy 6.7 s after the start of 1 instance here, ~10 s with 3 (README); sim 10 s
-    assert abs(rec_px4.healthy_wall_s - rec_sim.healthy_from_start_s) <= 4.0
+    # SIH: healthy 5.1-8.6 s after the start of 1 instance here (5.1 s in CI with other tests
+    # running beside it), ~10 s with 3 (README); sim 10 s. The boot is CPU-bound start-up
+    # scripts, so its spread is PX4's own; the flight code only waits for health
+    assert abs(rec_px4.healthy_wall_s - rec_sim.healthy_from_start_s) <= 5.5
 
 
 def test_sim_and_px4_sih_offboard_loss_and_mode_after_landing(tmp_path: Path) -> None:

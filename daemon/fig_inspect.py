@@ -16,13 +16,13 @@ import numpy as np
 import trimesh
 from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.patches import Circle
-from numpy.typing import NDArray
 
 from daemon.errors import DaemonError
+from planner.arrays import FloatArray
 from planner.rlm import LossMap
 
 
-def _outlines(buildings: trimesh.Trimesh) -> tuple[list[NDArray[np.float64]], NDArray[np.float64]]:
+def _outlines(buildings: trimesh.Trimesh) -> tuple[list[FloatArray], FloatArray]:
     """Roof triangles (xy) and wall footprints (xy segments) of the buildings' top view."""
     if len(buildings.faces) == 0:
         return [], np.zeros((0, 2, 2))
@@ -44,8 +44,8 @@ def write_inspect_png(
     path: str | Path,
     lmap: LossMap,
     buildings: trimesh.Trimesh,
-    tasks_xy: NDArray[np.float64],
-    task_losses: NDArray[np.float64],
+    tasks_xy: FloatArray,
+    task_losses: FloatArray,
     title: str,
     d_max_m: float,
 ) -> None:

@@ -41,13 +41,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from daemon.errors import DaemonError
+from planner.arrays import BoolArray, FloatArray
 
 log = logging.getLogger(__name__)
 
-FloatArray = NDArray[np.float64]
 REPORT_PNG = "report.png"
 REPORT_HTML = "report.html"
 PLAN_SAMPLE_S = 0.2
@@ -72,7 +71,7 @@ class Track:
     t_s: FloatArray
     mission_t_s: FloatArray
     pos_enu: FloatArray
-    in_air: NDArray[np.bool_]
+    in_air: BoolArray
     tracking_error_m: FloatArray
     battery_pct: FloatArray
     t_unix0: float | None = None

@@ -27,11 +27,10 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-from numpy.typing import NDArray
 
+from planner.arrays import FloatArray
 from planner.params import FlightTolerances, SafetyParams
 
-FloatArray = NDArray[np.float64]
 Action = Literal["info", "pause", "hold"]
 log = logging.getLogger(__name__)
 

@@ -28,12 +28,10 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 
 from fleet.clock import ClockState
+from planner.arrays import FloatArray
 from planner.frames import VehicleFrame
-
-FloatArray = NDArray[np.float64]
 
 
 class Trajectory(Protocol):
@@ -42,11 +40,11 @@ class Trajectory(Protocol):
     @property
     def duration_s(self) -> float: ...
 
-    def position(self, t_s: float) -> NDArray[np.float64]: ...
+    def position(self, t_s: float) -> FloatArray: ...
 
-    def derivative(self, t_s: float, order: int) -> NDArray[np.float64]: ...
+    def derivative(self, t_s: float, order: int) -> FloatArray: ...
 
-    def yaw(self, t_s: float, order: int = 0) -> float | NDArray[np.float64]: ...
+    def yaw(self, t_s: float, order: int = 0) -> float | FloatArray: ...
 
 
 @dataclass(frozen=True)

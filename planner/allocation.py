@@ -45,12 +45,12 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from planner.arrays import FloatArray
 from planner.errors import PlanningError
 from planner.params import AllocationParams
 
-FloatArray = NDArray[np.float64]
 log = logging.getLogger(__name__)
 
 _EPS = 1e-6

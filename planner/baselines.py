@@ -28,11 +28,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
+from planner.arrays import FloatArray
 from planner.errors import PlanningError
 from planner.evaluate import scene_reload_args
 from planner.frames import wrap_angle_rad
@@ -42,7 +42,6 @@ from planner.scene import Scene
 from planner.trajectory import PiecewiseQuintic, concatenate, min_jerk_through
 
 log = logging.getLogger(__name__)
-FloatArray = NDArray[np.float64]
 
 TSP_SAMPLE = 80
 # A bound on planning time only: the greedy selection stops at the coverage target first on every

@@ -27,13 +27,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from planner.arrays import BoolArray, FloatArray, FloatingArray
 from planner.frames import enu_direction_from_yaw_pitch
 from planner.params import CameraParams
-
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 
 
 def _points(points: ArrayLike, name: str = "points") -> FloatArray:
@@ -123,7 +121,7 @@ class Camera:
         pts = _points(points)
         return self.in_fov_offsets_all(pts - p)
 
-    def in_fov_offsets_all(self, offsets: NDArray[np.floating]) -> BoolArray:
+    def in_fov_offsets_all(self, offsets: FloatingArray) -> BoolArray:
         """As ``in_fov_all`` from precomputed offsets ``points - pos`` ((n, 3), any float).
 
         Uses the yaw x pitch structure of the set (element-wise numpy, no BLAS call: BLAS
@@ -146,9 +144,9 @@ class Camera:
 
 
 def bool_fov(
-    z: NDArray[np.floating],
-    x: NDArray[np.floating],
-    y: NDArray[np.floating],
+    z: FloatingArray,
+    x: FloatingArray,
+    y: FloatingArray,
     tan_half_h: float,
     tan_half_v: float,
 ) -> BoolArray:

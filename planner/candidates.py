@@ -18,15 +18,13 @@ from __future__ import annotations
 
 import numpy as np
 from matplotlib.path import Path as MplPath
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from planner.arrays import BoolArray, FloatArray
 from planner.errors import SceneError
 from planner.params import PlannerParams
 from planner.scene import Scene
 from planner.space import SafeSpace, flight_volume_m
-
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 
 
 def search_radii(scene: Scene, params: PlannerParams) -> tuple[float, float]:

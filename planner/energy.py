@@ -51,10 +51,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from pydantic import BaseModel, ConfigDict, Field
 
-FloatArray = NDArray[np.float64]
+from planner.arrays import FloatArray
+
 G_MPS2 = 9.80665
 _NEWTON_ITERS = 30
 

@@ -19,14 +19,13 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from planner.arrays import FloatArray
 from planner.errors import PlannerError
 from planner.params import GeoOrigin, PlannerParams
 from planner.planfile import Plan
 from planner.scene import Scene
 
-FloatArray = NDArray[np.float64]
 ClearanceFn = Callable[[FloatArray], FloatArray]
 
 METRIC_KEYS = ("n_views", "total_length_m", "total_energy", "max_time_s", "coverage", "mean_h",

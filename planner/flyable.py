@@ -31,15 +31,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from planner.arrays import FloatArray
 from planner.errors import PlannerError
 from planner.params import PlannerParams, SafetyParams, VehicleLimits
 from planner.planfile import Completion, Plan
 
 log = logging.getLogger(__name__)
 
-FloatArray = NDArray[np.float64]
 
 
 class PlanNotFlyable(PlannerError):

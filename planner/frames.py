@@ -15,11 +15,10 @@ import math
 
 import numpy as np
 import pymap3d
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from planner.arrays import FloatArray
 from planner.params import GeoOrigin
-
-FloatArray = NDArray[np.float64]
 
 
 def _as_points(points: ArrayLike, name: str) -> FloatArray:

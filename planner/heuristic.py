@@ -6,14 +6,12 @@ against."""
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy.special import expit
 
+from planner.arrays import FloatArray, FloatingArray, IntArray
 from planner.camera import _position
 from planner.params import ReconParams
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
 
 
 # ----------------------------------------------------------------------------- pure functions
@@ -23,7 +21,7 @@ def w_terms(
     cos_theta_m: ArrayLike,
     params: ReconParams,
     d_max_m: float,
-) -> NDArray[np.floating]:
+) -> FloatingArray:
     """Eq. 1-4 from the pair's cos(alpha), max distance and cos of the max incidence angle."""
     ca = np.clip(np.asarray(cos_alpha), -1.0, 1.0)
     alpha = np.arccos(ca)
@@ -52,7 +50,7 @@ def w_pair(
     return float(w_terms(float(ui @ uj), max(di, dj), cos_t, params, d_max_m))
 
 
-def h_prime_of(h: ArrayLike, params: ReconParams) -> NDArray[np.float64]:
+def h_prime_of(h: ArrayLike, params: ReconParams) -> FloatArray:
     """Eq. 6: h' = 2 h_max (0.5 - 1/(1 + exp(k3 h))) = h_max tanh(k3 h / 2). Any shape."""
     return np.asarray(params.h_max * np.tanh(0.5 * params.k3 * np.asarray(h, dtype=np.float64)))
 

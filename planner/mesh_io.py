@@ -44,11 +44,11 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
-from numpy.typing import NDArray
 from pydantic import ValidationError
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order
 
+from planner.arrays import BoolArray, FloatArray, IntArray
 from planner.errors import MeshError
 from planner.frames import enu_to_geodetic
 from planner.mesh_header import header_face_count
@@ -57,7 +57,6 @@ from planner.scene import Scene, ground_face_mask
 
 log = logging.getLogger(__name__)
 
-FloatArray = NDArray[np.float64]
 
 FORMATS = {".obj": "obj", ".ply": "ply", ".stl": "stl", ".off": "off", ".glb": "glb",
            ".gltf": "gltf"}
@@ -159,8 +158,8 @@ def _repair(mesh: trimesh.Trimesh, path: str, warnings: list[str]) -> trimesh.Tr
     return mesh
 
 
-def _has_directed_edge(faces: NDArray[np.int64], u: NDArray[np.int64],
-                       v: NDArray[np.int64]) -> NDArray[np.bool_]:
+def _has_directed_edge(faces: IntArray, u: IntArray,
+                       v: IntArray) -> BoolArray:
     """(n,) bool: faces[i] contains the directed edge u[i] -> v[i]."""
     a, b, c = faces[:, 0], faces[:, 1], faces[:, 2]
     return ((a == u) & (b == v)) | ((b == u) & (c == v)) | ((c == u) & (a == v))

@@ -49,8 +49,8 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from planner.arrays import FloatArray
 from planner.errors import PlanningError, SceneError
 from planner.evaluate import scene_reload_args
 from planner.mission_legs import apply_search, brake, hold, return_home
@@ -66,7 +66,6 @@ from planner.trajectory import (
 
 log = logging.getLogger(__name__)
 
-FloatArray = NDArray[np.float64]
 Progress = Callable[[dict[str, Any]], None]
 
 

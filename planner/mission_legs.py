@@ -20,8 +20,8 @@ import math
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from planner.arrays import FloatArray
 from planner.errors import PlanningError
 from planner.mission_track import Track
 from planner.refit import mid_captures, prefix_lengths, refit
@@ -30,7 +30,6 @@ from planner.search_support import Keepout, Timeline, hover_safe, quintic_coeffs
 
 log = logging.getLogger(__name__)
 
-FloatArray = NDArray[np.float64]
 
 
 def _hover_safe_prefix(tr: Track, steps: list[Step], prep: Any, others: list[Timeline] | None,

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from planner.arrays import FloatArray
 from planner.errors import SceneError
 from planner.params import PlannerParams
 from planner.scene import Scene
@@ -25,7 +25,6 @@ from planner.search import PathSearch
 
 log = logging.getLogger(__name__)
 
-FloatArray = NDArray[np.float64]
 
 
 @dataclass

@@ -22,16 +22,14 @@ import bisect
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
 
+from planner.arrays import FloatArray
 from planner.frames import wrap_angle_rad
 from planner.params import PlannerParams, VehicleLimits
 from planner.search import StartState
 from planner.search_support import Timeline, stop_segments
 from planner.trajectory import PiecewiseQuintic, normalised_energy
 from planner.trajectory import hold as hold_at
-
-FloatArray = NDArray[np.float64]
 
 
 def turn_coeffs(y0: float, dyaw: float, T_s: float) -> FloatArray:

@@ -41,14 +41,12 @@ import time
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
+from planner.arrays import FloatArray
 from planner.params import PlannerParams
 from planner.planfile import Plan
 from planner.scene import Scene
-
-FloatArray = NDArray[np.float64]
 
 
 class ObliqueParams(BaseModel):

@@ -48,9 +48,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 from pydantic import ValidationError
 
+from planner.arrays import FloatArray
 from planner.completion import Completion, completion_from_dict
 from planner.errors import PlanFileError
 from planner.params import GeoOrigin, PlannerParams
@@ -58,7 +58,6 @@ from planner.polynomials import deriv_coeffs, polyval
 from planner.trajectory import PiecewiseQuintic
 
 SCHEMA = "reconfleet.plan/1"
-FloatArray = NDArray[np.float64]
 
 _ID_RE = re.compile(r"^[A-Za-z0-9_-]{1,32}$")
 _TOL_T_S = 1e-6

@@ -7,12 +7,9 @@ import functools
 import math
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-FloatArray = NDArray[np.float64]
-
-
-
+from planner.arrays import FloatArray
 
 
 def _ff(i: int, k: int) -> float:

@@ -37,15 +37,13 @@ import copy as _copy
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from planner.arrays import BoolArray, Float32Array, FloatArray, Int32Array, IntArray
 from planner.camera import Camera, _position
 from planner.heuristic import h_prime_of, point_contributions, reference_h, w_pair, w_terms
 from planner.params import ReconParams
 from planner.visibility import SampleSet, Visibility, VisibleSet
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
 
 # the pure formulas live in planner.heuristic; re-exported here, beside the state that uses them
 __all__ = ["ReconState", "ViewTerms", "h_prime_of", "point_contributions", "reference_h",
@@ -61,11 +59,11 @@ class _ViewRecord:
     yaw_rad: float
     pitch_rad: float
     points: IntArray  # (p,) sample indices the view sees
-    slots: NDArray[np.int32]  # (p,) slot of the view in each point's list, -1 if not stored
-    n_paired: NDArray[np.int32]  # (p,) stored observations it was paired with
-    u: NDArray[np.float32]  # (p, 3) unit s -> v
-    d: NDArray[np.float32]  # (p,) |v - s|
-    cos_t: NDArray[np.float32]  # (p,) cos incidence
+    slots: Int32Array  # (p,) slot of the view in each point's list, -1 if not stored
+    n_paired: Int32Array  # (p,) stored observations it was paired with
+    u: Float32Array  # (p, 3) unit s -> v
+    d: Float32Array  # (p,) |v - s|
+    cos_t: Float32Array  # (p,) cos incidence
     h_before: FloatArray  # (p,) h before the commit
     dh: FloatArray  # (p,) h increase (= the view's h0 at commit time)
     n_new: int  # U of eq. 15: points no view had seen before
@@ -84,8 +82,8 @@ class ViewTerms:
     indices: IntArray
     delta_h: FloatArray
     h: FloatArray
-    is_new: NDArray[np.bool_]
-    fov: NDArray[np.bool_]
+    is_new: BoolArray
+    fov: BoolArray
 
 
 class ReconState:
@@ -140,7 +138,7 @@ class ReconState:
         return h_prime_of(self._h, self.params)
 
     @property
-    def n_observations(self) -> NDArray[np.int32]:
+    def n_observations(self) -> Int32Array:
         """(n,) number of committed views that see each sample."""
         return self._seen.copy()
 
@@ -179,11 +177,11 @@ class ReconState:
     def _pair_w(
         self,
         idx: IntArray,
-        u: NDArray[np.float32],
-        d: NDArray[np.float32],
-        cos_t: NDArray[np.float32],
-        n_slots: NDArray[np.int32],
-    ) -> tuple[IntArray, IntArray, NDArray[np.float32]]:
+        u: Float32Array,
+        d: Float32Array,
+        cos_t: Float32Array,
+        n_slots: Int32Array,
+    ) -> tuple[IntArray, IntArray, Float32Array]:
         """w(s, v, v_j) of a view (per-point u, d, cos theta) against each point's first
         n_slots stored observations, on the valid (point, slot) pairs only.
 
@@ -222,7 +220,7 @@ class ReconState:
     @staticmethod
     def _geometry(
         vs: VisibleSet, sel: IntArray | None = None
-    ) -> tuple[IntArray, NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
+    ) -> tuple[IntArray, Float32Array, Float32Array, Float32Array]:
         if sel is None:
             idx, off, d, c = vs.indices, vs.offsets, vs.dist_m, vs.cos_incidence
         else:
@@ -233,10 +231,10 @@ class ReconState:
     def _delta_h(
         self,
         idx: IntArray,
-        u: NDArray[np.float32],
-        d: NDArray[np.float32],
-        cos_t: NDArray[np.float32],
-    ) -> tuple[FloatArray, NDArray[np.int32], IntArray, NDArray[np.float32]]:
+        u: Float32Array,
+        d: Float32Array,
+        cos_t: Float32Array,
+    ) -> tuple[FloatArray, Int32Array, IntArray, Float32Array]:
         """h increase at idx if a view with these per-point geometries were added.
 
         Returns (dh (p,), stored counts (p,), flat pair indices (T,), their w terms (T,))."""
@@ -254,7 +252,7 @@ class ReconState:
         a = point_contributions(dh, self._h[idx] + dh, self.params)
         return a + self.params.k7 * (self._seen[idx] == 0)
 
-    def _fov(self, vs: VisibleSet, yaw_rad: float, pitch_rad: float) -> NDArray[np.bool_]:
+    def _fov(self, vs: VisibleSet, yaw_rad: float, pitch_rad: float) -> BoolArray:
         return self.camera.in_fov(
             vs.pos_enu, yaw_rad, pitch_rad, vs.offsets.astype(np.float64) + vs.pos_enu
         )

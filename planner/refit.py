@@ -49,15 +49,14 @@ import math
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from planner.arrays import FloatArray
 from planner.params import PlannerParams, VehicleLimits
 from planner.search import Step
 from planner.search_support import Keepout, Timeline, jerk_energy, stop_segments
 from planner.trajectory import PiecewiseQuintic, reference_jerk_energy
 
 log = logging.getLogger(__name__)
-FloatArray = NDArray[np.float64]
 
 
 def refit_limits(params: PlannerParams, v0: FloatArray | None = None,

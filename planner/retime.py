@@ -32,14 +32,13 @@ import logging
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
+from planner.arrays import BoolArray, FloatArray
 from planner.params import VehicleLimits
 from planner.trajectory import PiecewiseQuintic, concatenate, reference_jerk_energy
 
 log = logging.getLogger(__name__)
-FloatArray = NDArray[np.float64]
 
 
 class RetimeParams(BaseModel):
@@ -56,7 +55,7 @@ class RetimeParams(BaseModel):
 
 
 def geometric_path(traj: PiecewiseQuintic, rp: RetimeParams) -> tuple[FloatArray, FloatArray,
-                                                                      NDArray[np.bool_]]:
+                                                                      BoolArray]:
     """Knots (k, 3) ENU m, headings (k,) rad and stop flags (k,) of a trajectory."""
     tk = np.concatenate([np.asarray(traj.t0_s), [traj.duration_s]])
     pos = np.asarray(traj.position(tk))

@@ -29,12 +29,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy.signal import fftconvolve
 
+from planner.arrays import FloatArray
 from planner.params import ReconParams, RlmParams
-
-FloatArray = NDArray[np.float64]
 
 _FINE = 11  # fine bins per RLM cell side (odd: cell centres are fine-bin centres)
 

@@ -21,16 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 import trimesh
-from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from planner.arrays import BoolArray, FloatArray, IntArray
 from planner.params import SamplingParams
 from planner.scene import Scene
 from planner.space import solid_inside, surface_lattice
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
-BoolArray = NDArray[np.bool_]
 
 _BATCH_MIN = 4096
 _MAX_ROUNDS = 64  # count mode: sampling rounds before giving up (surface nearly all hidden)
@@ -49,7 +45,7 @@ class SurfaceSamples:
     def __len__(self) -> int:
         return len(self.points)
 
-    def subset(self, idx: NDArray[np.int64] | BoolArray) -> SurfaceSamples:
+    def subset(self, idx: IntArray | BoolArray) -> SurfaceSamples:
         return SurfaceSamples(self.points[idx], self.normals[idx], self.face_index[idx],
                               self.is_ground[idx])
 

@@ -19,12 +19,9 @@ from functools import cached_property
 
 import numpy as np
 import trimesh
-from numpy.typing import NDArray
 
+from planner.arrays import BoolArray, FloatArray
 from planner.params import GeoOrigin, PlannerParams, RlmParams, SceneLimits
-
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 
 
 def mesh_sha256(mesh: trimesh.Trimesh) -> str:

@@ -26,16 +26,14 @@ from dataclasses import dataclass
 
 import numpy as np
 import trimesh
-from numpy.typing import NDArray
 from shapely import affinity
 from shapely.geometry import Polygon, box
 
+from planner.arrays import FloatArray
 from planner.errors import SceneError
 from planner.mesh_io import load_scene
 from planner.params import GeoOrigin, SceneLimits
 from planner.scene import Scene
-
-FloatArray = NDArray[np.float64]
 
 SCENE_NAMES = ("demo", "school", "town", "castle")
 MAX_LAUNCH_POINTS = 9

@@ -71,9 +71,9 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from planner.arrays import FloatArray, IntArray
 from planner.params import PlannerParams
 from planner.search_support import (
     Keepout,
@@ -88,7 +88,6 @@ from planner.search_support import (
 
 log = logging.getLogger(__name__)
 
-FloatArray = NDArray[np.float64]
 ClearanceFn = Callable[[FloatArray], FloatArray]
 
 
@@ -267,7 +266,7 @@ class PathSearch:
         return SearchResult([], False, expansions, why)
 
     def _neighbours(self, tree: cKDTree, centre: FloatArray, closed: set[int],
-                    current: int) -> NDArray[np.int64]:
+                    current: int) -> IntArray:
         """At most neighbours_k usable, not closed candidates within r_neib of centre (in the
         tree's metric); none: the radius grows x1.5, up to 3 times."""
         radius = self.r_neib
@@ -284,7 +283,7 @@ class PathSearch:
 
     def _safe_moves(self, pos: FloatArray, vel: FloatArray, targets: FloatArray, t0_s: float,
                     others: list[Timeline], keepouts: list[Keepout]
-                    ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.int64]]:
+                    ) -> tuple[FloatArray, FloatArray, FloatArray, IntArray]:
         """Segments from (pos, vel) to each target at cruise velocity, and the indices of those
         within the limits, safe, and from whose end the vehicle can brake safely."""
         k = len(targets)

@@ -28,11 +28,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
+from planner.arrays import BoolArray, FloatArray
 from planner.params import PlannerParams, VehicleLimits
-
-FloatArray = NDArray[np.float64]
 
 # 6x6 boundary-value solve of a quintic: unknowns c3, c4, c5 from end position, velocity and
 # acceleration given c0 = p0, c1 = v0, c2 = a0 / 2. Closed form (standard).
@@ -114,7 +112,7 @@ def nominal_time(p0: FloatArray, p1: FloatArray, limits: VehicleLimits, fraction
 
 
 def within_limits(coeffs: FloatArray, T_s: FloatArray, limits: VehicleLimits, n_samples: int = 24,
-                  margin: float = 0.97) -> NDArray[np.bool_]:
+                  margin: float = 0.97) -> BoolArray:
     """(k,) bool: sampled speed (horizontal, up, down) and acceleration norm stay below
     ``margin`` times the limits. The planner re-checks the final plan with planner.trajectory."""
     tau = np.linspace(0.0, 1.0, n_samples)[None, :] * np.asarray(T_s)[:, None]
@@ -130,7 +128,7 @@ def within_limits(coeffs: FloatArray, T_s: FloatArray, limits: VehicleLimits, n_
 def fit_segments(
     p0: FloatArray, v0: FloatArray, a0: FloatArray, p1: FloatArray, v1: FloatArray,
     limits: VehicleLimits, fraction: float, grow: float = 1.25, tries: int = 10,
-) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+) -> tuple[FloatArray, FloatArray, BoolArray]:
     """Quintic legs from (p0, v0, a0) to (p1, v1, 0) with the shortest nominal time (stretched
     by ``grow`` until within limits). All (k, 3). -> coeffs (k, 3, 6), T_s (k,), ok (k,)."""
     T = nominal_time(p0, p1, limits, fraction)
@@ -271,7 +269,7 @@ class SafetyChecker:
 
     def check(self, coeffs: FloatArray, T_s: FloatArray, t0_s: float | FloatArray,
               others: list[Timeline], keepouts: list[Keepout]
-              ) -> tuple[NDArray[np.bool_], FloatArray, FloatArray]:
+              ) -> tuple[BoolArray, FloatArray, FloatArray]:
         """coeffs (k, 3, 6), T (k,) starting at mission time(s) t0 (scalar or (k,)) ->
         (ok, clearance, separation) per segment."""
         T = np.asarray(T_s, dtype=np.float64)

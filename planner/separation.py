@@ -29,12 +29,11 @@ from collections.abc import Callable, Sequence
 from typing import Literal, NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
 
+from planner.arrays import FloatArray
 from planner.polynomials import poly_max_unit, poly_sq_sum, scale_to_unit, shift_coeffs
 from planner.trajectory import N_COEFF, PiecewiseQuintic
 
-FloatArray = NDArray[np.float64]
 AfterEnd = Literal["hold", "ignore"]
 ClearanceFn = Callable[[FloatArray], FloatArray]
 

@@ -49,16 +49,15 @@ from collections.abc import Iterator
 
 import numpy as np
 import trimesh
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy import ndimage
 
+from planner.arrays import BoolArray, Float32Array, FloatArray
 from planner.params import PlannerParams
 from planner.scene import Scene
 
 log = logging.getLogger(__name__)
 
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 
 TILT_RAD = math.radians(30.0)  # tilt of the non-vertical inside rays
 _INSIDE_CHUNK = 100_000  # points per ray-casting batch (bounds memory)
@@ -181,7 +180,7 @@ class SafeSpace:
         n = np.ceil(ext / h).astype(int) + 1
         return int(n[0]), int(n[1]), int(n[2])
 
-    def _build(self, spacing: float) -> NDArray[np.float32]:
+    def _build(self, spacing: float) -> Float32Array:
         h, o, shape = self.voxel_m, self.origin_m, self.shape
         marked = np.zeros(shape, dtype=bool)
         dims = np.array(shape)

@@ -55,8 +55,9 @@ from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from planner.arrays import FloatArray
 from planner.errors import PlanningError
 from planner.params import VehicleLimits
 from planner.polynomials import (
@@ -67,8 +68,6 @@ from planner.polynomials import (
     polyval,
     scale_to_unit,
 )
-
-FloatArray = NDArray[np.float64]
 
 N_COEFF = 6
 ROWS = ("x", "y", "z", "yaw")

@@ -8,14 +8,13 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from planner.arrays import BoolArray, FloatArray
 from planner.frames import wrap_angle_rad
 from planner.params import VehicleLimits
 from planner.polynomials import deriv_coeffs, hermite_matrix, knot_energy_matrix
 from planner.trajectory import PiecewiseQuintic, TrajectoryLimitError
-
-FloatArray = NDArray[np.float64]
 
 N_COEFF = 6
 _SAMPLES_PER_SEGMENT = 16
@@ -58,7 +57,7 @@ def unwrap_yaw(yaw_rad: ArrayLike) -> FloatArray:
     return y
 
 
-def _solve_knots(vals: FloatArray, fixed: NDArray[np.bool_], H: FloatArray) -> FloatArray:
+def _solve_knots(vals: FloatArray, fixed: BoolArray, H: FloatArray) -> FloatArray:
     """Minimise sum z_i^T H_i z_i over the free knot states.
 
     vals (3n, R) knot states (p, v, a per knot; free entries ignored), fixed (3n,) bool mask

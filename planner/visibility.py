@@ -34,14 +34,13 @@ from typing import Protocol
 
 import numpy as np
 import trimesh
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from planner.arrays import BoolArray, Float32Array, FloatArray, Int32Array, IntArray
 from planner.camera import Camera, _points, _position
 
 log = logging.getLogger(__name__)
 
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
 
 try:  # pragma: no cover - the import itself is environment dependent
     from embreex import rtcore_scene as _rtcore_scene
@@ -56,10 +55,10 @@ class SampleSet(Protocol):
     """What visibility needs of ``planner.sampling.SurfaceSamples``."""
 
     @property
-    def points(self) -> NDArray[np.float64]: ...
+    def points(self) -> FloatArray: ...
 
     @property
-    def normals(self) -> NDArray[np.float64]: ...
+    def normals(self) -> FloatArray: ...
 
 
 @dataclass(frozen=True)
@@ -72,9 +71,9 @@ class VisibleSet:
 
     pos_enu: FloatArray
     indices: IntArray
-    offsets: NDArray[np.float32]
-    dist_m: NDArray[np.float32]
-    cos_incidence: NDArray[np.float32]
+    offsets: Float32Array
+    dist_m: Float32Array
+    cos_incidence: Float32Array
 
     @property
     def size(self) -> int:
@@ -99,7 +98,7 @@ class _Occlusion:
         else:  # pragma: no cover - embreex is a dependency on x86_64
             log.warning("embreex is not installed: visibility uses trimesh's slow ray engine")
 
-    def blocked(self, origins: FloatArray, targets: FloatArray) -> NDArray[np.bool_]:
+    def blocked(self, origins: FloatArray, targets: FloatArray) -> BoolArray:
         """(n,) bool: is the open segment origins[i] -> targets[i] hit by a triangle?"""
         vec = targets - origins
         length = np.linalg.norm(vec, axis=1)
@@ -180,7 +179,7 @@ class Visibility:
         self._order = order
         self._cell_start = np.concatenate([[0], np.cumsum(counts)])
 
-    def _near_samples(self, cell_ijk: NDArray[np.int64]) -> IntArray:
+    def _near_samples(self, cell_ijk: IntArray) -> IntArray:
         """Sample indices in the 3x3x3 block of cells around ``cell_ijk`` (may be outside)."""
         dims = self._grid_dims
         parts = []
@@ -207,7 +206,7 @@ class Visibility:
 
     def _visible_pairs(
         self, positions: FloatArray
-    ) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
+    ) -> tuple[Int32Array, Int32Array]:
         """All (position, sample) pairs passing the distance, incidence and occlusion tests.
 
         Positions are grouped by grid cell; the in-range pairs of a few groups are buffered and
@@ -226,8 +225,8 @@ class Visibility:
         buf_c: list[IntArray] = []
         buf_s: list[IntArray] = []
         n_buf = 0
-        out_c: list[NDArray[np.int32]] = []
-        out_s: list[NDArray[np.int32]] = []
+        out_c: list[Int32Array] = []
+        out_s: list[Int32Array] = []
 
         def flush() -> None:
             nonlocal n_buf

@@ -80,7 +80,8 @@ def run_one(kind: str, scene_name: str, n_uavs: int, update: dict[str, Any]) -> 
 
         plan = plan_mission(scene, params, n_uavs, None, params.seed, None)
     else:
-        from planner.baselines import oblique_plan, tsp_plan
+        from planner.baselines import tsp_plan
+        from planner.oblique import oblique_plan
 
         plan = (oblique_plan if kind == "oblique" else tsp_plan)(scene, params, n_uavs, None)
     wall = time.monotonic() - t0

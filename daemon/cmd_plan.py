@@ -190,7 +190,8 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 def cmd_baseline(args: argparse.Namespace) -> int:
-    from planner.baselines import oblique_plan, tsp_plan
+    from planner.baselines import tsp_plan
+    from planner.oblique import oblique_plan
     from planner.planfile import write_plan
 
     cfg, scene, n, launch, _ = _setup(args.scene, args.config, args.uavs)

@@ -3,8 +3,6 @@ the scene's top view (like Figure 4 of the paper). matplotlib with the Agg backe
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -18,6 +16,7 @@ from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.patches import Circle
 
 from daemon.errors import DaemonError
+from planner import atomic
 from planner.arrays import FloatArray
 from planner.rlm import LossMap
 
@@ -79,14 +78,8 @@ def write_inspect_png(
                     f"{d_max_m / 2:.1f} m", transform=ax.transAxes, color="white", fontsize=7)
         if not out.parent.is_dir():
             raise DaemonError(f"{out}: cannot write the picture (no directory {out.parent})")
-        fd, tmp = tempfile.mkstemp(prefix=".inspect-", suffix=".png", dir=str(out.parent) or ".")
-        os.close(fd)
-        try:
+        with atomic.atomic_path(out, suffix=".png") as tmp:
             fig.savefig(tmp, format="png", bbox_inches="tight")
-            os.replace(tmp, out)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
     except OSError as err:
         raise DaemonError(f"{out}: cannot write the picture ({err.strerror or err})") from err
     finally:

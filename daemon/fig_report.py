@@ -12,10 +12,7 @@ import base64
 import html
 import io
 import math
-import os
-import tempfile
 import textwrap
-from pathlib import Path
 from typing import Any
 
 import matplotlib
@@ -28,46 +25,19 @@ from matplotlib.axes import Axes
 from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
 
-from daemon.report import (
+from daemon.report_data import (
     PLAN_SAMPLE_S,
-    FloatArray,
     MissionData,
-    _f,
+    as_float,
     capture_points,
     flown_separation,
     planned_separation,
 )
+from planner.arrays import FloatArray
 
 DPI = 80
 COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
            "tab:pink", "tab:olive", "tab:cyan")
-
-
-def _umask() -> int:
-    """The process umask without changing it (os.umask would, racing other threads)."""
-    try:
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("Umask:"):
-                return int(line.split()[1], 8)
-    except (OSError, ValueError):
-        pass
-    return 0o022
-
-
-def write_atomic_bytes(path: Path, data: bytes) -> None:
-    """Temp file in the same directory, fsync, rename. Mode 0666 minus the umask (mkstemp's
-    0600 would hide the report from other users)."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=str(path.parent))
-    try:
-        os.fchmod(fd, 0o666 & ~_umask())
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _colour(i: int) -> str:
@@ -308,11 +278,11 @@ def summary_figures(data: MissionData, rlm: dict[str, Any] | None = None
         rows.append(("tracking RMS/p95/max",
                      f"{math.sqrt(float(np.mean(errs ** 2))):.2f} / {_pct(errs, 95):.2f} / "
                      f"{float(np.max(errs)):.2f} m"))
-    cerr = np.array([_f(c.get("position_error_m")) for c in data.captures])
+    cerr = np.array([as_float(c.get("position_error_m")) for c in data.captures])
     if np.isfinite(cerr).any():
         rows.append(("capture pos. error p95", f"{_pct(cerr, 95):.2f} m"))
     if s.get("jerk_energy") is not None:
-        rows.append(("jerk energy (telemetry)", f"{_f(s['jerk_energy']):.1f} m^2/s^5"))
+        rows.append(("jerk energy (telemetry)", f"{as_float(s['jerk_energy']):.1f} m^2/s^5"))
     used = [float(t.battery_pct[np.isfinite(t.battery_pct)][0] -
                   t.battery_pct[np.isfinite(t.battery_pct)][-1])
             for t in data.tracks.values() if np.isfinite(t.battery_pct).sum() > 1]

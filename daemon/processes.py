@@ -19,6 +19,7 @@ from typing import Any
 import yaml
 
 from daemon.errors import DaemonError
+from planner import atomic
 
 log = logging.getLogger(__name__)
 
@@ -118,9 +119,7 @@ class DaemonProcess:
 
 
 def write_yaml(path: Path, data: dict[str, Any]) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
-    os.replace(tmp, path)
+    atomic.write_text(path, yaml.safe_dump(data, sort_keys=False))
 
 
 def wait_until(cond: Any, timeout_s: float, step_s: float = 0.1) -> bool:

@@ -27,10 +27,8 @@ import io
 import json
 import logging
 import math
-import os
 import re
 import shutil
-import tempfile
 import threading
 import time
 from datetime import UTC, datetime
@@ -40,6 +38,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from fleet.errors import FleetError
+from planner import atomic
 
 log = logging.getLogger(__name__)
 
@@ -77,18 +76,8 @@ def dumps(obj: Any) -> str:
 
 
 def write_atomic(path: Path, text: str) -> None:
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with _suppress():
-            os.unlink(tmp)
-        raise
+    """``planner.atomic.write_text``: temp file, fsync, rename; OSError names ``path``."""
+    atomic.write_text(path, text)
 
 
 class _suppress:
@@ -170,9 +159,7 @@ class MissionRecorder:
         if isinstance(plan, dict):
             write_atomic(dst, json.dumps(_jsonable(plan), indent=1))
             return
-        tmp = self.dir / ".plan.json.tmp"
-        shutil.copyfile(plan, tmp)
-        os.replace(tmp, dst)
+        atomic.copy_file(plan, dst)
 
     def write_config_snapshot(self, config: dict[str, Any]) -> None:
         write_atomic(self.dir / "config.json", json.dumps(_jsonable(config), indent=1))

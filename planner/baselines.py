@@ -1,8 +1,9 @@
 """The paper's comparison plans (section 4.4), in the plan-file format: ``reconfleet baseline``.
 
-- ``oblique_plan``: oblique photography as users fly it: a double grid at the altitude of the
-  target GSD over the roofs, nadir plus a tilted camera in four directions, 80/70 % overlap
-  (planner.oblique, where the rules are written).
+- ``oblique_plan`` (in ``planner.oblique``, where the rules are written; it uses this module's
+  ``Leg``/``split_legs``/``finish_plan``): oblique photography as users fly it: a double grid at
+  the altitude of the target GSD over the roofs, nadir plus a tilted camera in four directions,
+  80/70 % overlap.
 - ``tsp_plan``: a Smith-style plan (Smith et al. 2018): greedy view selection over the candidate
   viewpoints and the camera's direction set on the ADDITIVE heuristic h (eq. 5): a view's gain is
   the sum over the points it sees of min(dh, h_goal - h)+ (h_goal: the h at which h' reaches
@@ -138,14 +139,6 @@ def finish_plan(scene: Scene, params: PlannerParams, launch: FloatArray, pieces:
     plan.metrics["planning_time_s"] = round(time.monotonic() - t0, 3)
     plan.metrics["baseline"] = kind
     return plan
-
-
-def oblique_plan(scene: Scene, params: PlannerParams, n_uavs: int = 3,
-                 launch_enu: FloatArray | None = None) -> Plan:
-    """Oblique photography as users fly it (planner.oblique), split into n_uavs pieces."""
-    from planner.oblique import oblique_survey
-
-    return oblique_survey(scene, params, n_uavs, launch_enu)
 
 
 def _gains(recon: Any, pos: FloatArray, h_goal: float) -> FloatArray:

@@ -39,7 +39,6 @@ import hashlib
 import logging
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -48,6 +47,7 @@ from pydantic import ValidationError
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order
 
+from planner import atomic
 from planner.arrays import BoolArray, FloatArray, IntArray
 from planner.errors import MeshError
 from planner.frames import enu_to_geodetic
@@ -358,13 +358,9 @@ def write_scene_mesh(scene: Scene, path: str | os.PathLike[str]) -> Path:
         mesh.apply_transform(np.linalg.inv(_Y_UP_TO_Z_UP))
     data = mesh.export(file_type=WRITE_FORMATS[ext])
     blob = data.encode() if isinstance(data, str) else bytes(data)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", dir=p.parent)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(blob)
-        os.replace(tmp, p)
+        atomic.write_bytes(p, blob)
     except OSError as err:
-        Path(tmp).unlink(missing_ok=True)
         raise MeshError(str(p), f"cannot write: {err.strerror or err}") from None
     log.debug("wrote %s (%d faces)", p, len(mesh.faces))
     return p

@@ -44,6 +44,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from planner.arrays import FloatArray
+from planner.baselines import Leg, finish_plan, split_legs
 from planner.params import PlannerParams
 from planner.planfile import Plan
 from planner.scene import Scene
@@ -109,7 +110,6 @@ def clear_line_z(p0: FloatArray, p1: FloatArray, z: float, clearance: Any, error
 def oblique_survey(scene: Scene, params: PlannerParams, n_uavs: int = 3,
                    launch_enu: FloatArray | None = None, op: ObliqueParams | None = None) -> Plan:
     """The survey (see the module docstring) as a Plan, split into n_uavs pieces."""
-    from planner.baselines import Leg, finish_plan, split_legs
     from planner.mission import launch_points
     from planner.mission_prep import safe_space
 
@@ -189,3 +189,10 @@ def oblique_survey(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     plan.metrics["survey_altitude_max_m"] = max(float(lg.pts[0, 2]) for lg in legs)
     plan.metrics["roof_level_m"] = roof_level_m(scene, op)
     return plan
+
+
+def oblique_plan(scene: Scene, params: PlannerParams, n_uavs: int = 3,
+                 launch_enu: FloatArray | None = None) -> Plan:
+    """Oblique photography as users fly it, split into n_uavs pieces (the baseline of
+    ``reconfleet plan --baseline oblique``; ``planner.baselines`` holds the TSP one)."""
+    return oblique_survey(scene, params, n_uavs, launch_enu)

@@ -14,9 +14,8 @@ from planner.arrays import BoolArray, FloatArray
 from planner.frames import wrap_angle_rad
 from planner.params import VehicleLimits
 from planner.polynomials import deriv_coeffs, hermite_matrix, knot_energy_matrix
-from planner.trajectory import PiecewiseQuintic, TrajectoryLimitError
+from planner.quintic import N_COEFF, PiecewiseQuintic, TrajectoryLimitError, _as_points
 
-N_COEFF = 6
 _SAMPLES_PER_SEGMENT = 16
 _MAX_ALLOC_ITERS = 40
 _LOCAL_ITERS = 6
@@ -24,15 +23,6 @@ _NEIGHBOUR_RATIO = 3.0
 _HARD_RATIO = 0.99
 _MAX_TOTAL_S = 3600.0  # a single built trajectory never needs longer than an hour
 
-
-
-def _as_points(p: ArrayLike, name: str) -> FloatArray:
-    a = np.asarray(p, dtype=np.float64)
-    if a.ndim == 1 and a.size == 3:
-        a = a[None, :]
-    if a.ndim != 2 or a.shape[1] != 3 or not np.all(np.isfinite(a)):
-        raise ValueError(f"{name}: expected finite (n, 3) array, got shape {a.shape}")
-    return a
 
 
 def _vec3(v: ArrayLike | None, name: str) -> FloatArray | None:
@@ -361,3 +351,38 @@ def with_yaw(traj: PiecewiseQuintic, yaw_coeffs: ArrayLike) -> PiecewiseQuintic:
     c = np.array(traj.coeffs)
     c[:, 3, :] = np.asarray(yaw_coeffs, dtype=float)
     return PiecewiseQuintic(traj.t0_s, traj.T_s, c)
+
+
+def extend(traj: PiecewiseQuintic, waypoints_enu: ArrayLike, *, yaw_rad: ArrayLike | None = None,
+           v_end: ArrayLike | None = None, a_end: ArrayLike | None = (0.0, 0.0, 0.0),
+           yaw_rate_end: float | None = 0.0, yaw_acc_end: float | None = 0.0,
+           limits: VehicleLimits | None = None, resolve_last: int = 0) -> PiecewiseQuintic:
+    """``traj`` followed by new segments through waypoints_enu (k, 3), C2 at the
+    junction (the new part starts from the end state p, v, a, yaw, yaw rate, yaw accel).
+
+    yaw_rad (k,) heading at each new waypoint (NaN or None = free). The end defaults to a free
+    velocity with zero acceleration (the vehicle cruises on; pass v_end=(0,0,0) to stop) and
+    a steady heading (yaw rate and yaw acceleration 0: the camera is not turning when the
+    photo is taken, and the next extension does not inherit a turn near the rate limit).
+    resolve_last=r re-solves the last r existing segments together with the new ones (their
+    knots stay as waypoints, their times are re-allocated), for a smoother junction.
+    """
+    wp = _as_points(waypoints_enu, "waypoints_enu")
+    ya = np.full(len(wp), np.nan) if yaw_rad is None else np.asarray(yaw_rad, float)
+    if ya.shape != (len(wp),):
+        raise ValueError(f"yaw_rad: expected ({len(wp)},), got {ya.shape}")
+    r = int(np.clip(resolve_last, 0, traj.n_segments - 1))
+    base = traj.truncate_segments(traj.n_segments - r)
+    if r:
+        knots = traj.knot_times_s()[-r:]
+        wp = np.vstack([traj.position(knots), wp])
+        ya = np.concatenate([traj.yaw(knots), ya])
+    st = base.end_state()
+    new = min_jerk_through(
+        np.vstack([st.pos_enu, wp]), None, st.vel_enu, st.acc_enu, v_end, a_end, limits,
+        yaw_rad=np.concatenate([[st.yaw_rad], ya]), yaw_rate0=st.yaw_rate_rps,
+        yaw_acc0=st.yaw_acc_rps2, yaw_rate_end=yaw_rate_end, yaw_acc_end=yaw_acc_end,
+        t_start_s=base.duration_s)
+    return PiecewiseQuintic._trusted(np.concatenate([base.t0_s, new.t0_s]),
+                                     np.concatenate([base.T_s, new.T_s]),
+                                     np.concatenate([base.coeffs, new.coeffs]))

@@ -174,7 +174,7 @@ def test_cli_plan_show_and_refusal(tmp_path):
 
 
 def test_oblique_baseline_plan(tmp_path):
-    from planner.baselines import oblique_plan
+    from planner.oblique import oblique_plan
 
     plan = oblique_plan(demo_scene(), PlannerParams(), 3)
     path = write_plan(plan, tmp_path / "o.json")

@@ -17,6 +17,7 @@ from planner.trajectory import (
     PiecewiseQuintic,
     TrajectoryLimitError,
     concatenate,
+    extend,
     hold,
     min_jerk_through,
     normalised_energy,
@@ -160,7 +161,7 @@ def test_tighter_limits_are_respected() -> None:
 def test_extend_keeps_prefix_and_c2_at_junction() -> None:
     base = random_traj(7, n=5)
     new_wp = np.array([[30.0, 10.0, 18.0], [40.0, 25.0, 22.0]])
-    ext = base.extend(new_wp, yaw_rad=[0.5, 2.8], limits=LIM)
+    ext = extend(base, new_wp, yaw_rad=[0.5, 2.8], limits=LIM)
     m = base.n_segments
     assert ext.n_segments == m + 2
     assert np.array_equal(ext.coeffs[:m], base.coeffs) and np.array_equal(ext.T_s[:m], base.T_s)
@@ -171,14 +172,14 @@ def test_extend_keeps_prefix_and_c2_at_junction() -> None:
     assert np.allclose(wrap_angle_rad(ext.yaw(kt[-2:]) - [0.5, 2.8]), 0, atol=1e-9)
     assert ext.check_limits(LIM) == []
     assert np.allclose(ext.derivative(ext.duration_s - 1e-12, 2), 0.0, atol=1e-6)  # a_end = 0
-    stop = ext.extend([[45.0, 30.0, 22.0]], v_end=(0, 0, 0), limits=LIM)
+    stop = extend(ext, [[45.0, 30.0, 22.0]], v_end=(0, 0, 0), limits=LIM)
     assert np.allclose(stop.end_state().vel_enu, 0.0, atol=1e-9)
 
 
 def test_extend_resolve_last_keeps_old_waypoints() -> None:
     base = random_traj(8, n=6)
     kt = base.knot_times_s()
-    ext = base.extend([[10.0, 10.0, 20.0]], resolve_last=2, limits=LIM)
+    ext = extend(base, [[10.0, 10.0, 20.0]], resolve_last=2, limits=LIM)
     assert ext.n_segments == base.n_segments + 1
     assert np.array_equal(ext.coeffs[:-3], base.coeffs[:-2])
     old = base.position(kt[-2:])
@@ -297,7 +298,7 @@ def test_property_extension_invariants(wps: list[tuple[float, float, float]],
     nw = np.array(new)
     y = np.array(yaws[: len(nw)])
     try:
-        ext = base.extend(nw, yaw_rad=y, limits=LIM, resolve_last=resolve)
+        ext = extend(base, nw, yaw_rad=y, limits=LIM, resolve_last=resolve)
     except TrajectoryLimitError:
         # only a moving junction can be impossible (e.g. climbing at 1.5 m/s, then a target below:
         # a quintic reversal from that state descends faster than 1 m/s however long it takes);

@@ -13,23 +13,47 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from typing import Protocol
 
 from fleet.sim import px4
+from fleet.sim.battery import Battery
+from fleet.sim.params import ParamStore
 from fleet.sim.px4 import Px4Mode
 
 OFFBOARD_LOSS_LATENCY_S = 0.06  # commander's check period: 1.06 s with COM_OF_LOSS_T = 1
 OFFBOARD_LOSS_FALLBACK = {0: Px4Mode.POSCTL, 1: Px4Mode.ALTCTL, 2: Px4Mode.STABILIZED}
 OFFBOARD_LOSS_LATCHED = {3: Px4Mode.RTL, 4: Px4Mode.LAND, 5: Px4Mode.LOITER}
 
-if TYPE_CHECKING:
-    from fleet.sim.autopilot import Autopilot
-
 POSITION_MODES = {Px4Mode.POSCTL, Px4Mode.LOITER, Px4Mode.TAKEOFF, Px4Mode.RTL,
                   Px4Mode.OFFBOARD, Px4Mode.MISSION, Px4Mode.AUTO_READY, Px4Mode.LAND}
 
 
-def check(ap: Autopilot) -> None:
+class FailsafeHost(Protocol):
+    """What the failsafes read and drive on their vehicle (``fleet.sim.autopilot.Autopilot``
+    is one): the failsafes module does not import the autopilot, the autopilot imports it."""
+
+    store: ParamStore
+    battery: Battery
+    say: Callable[[int, str], None]
+    mode: Px4Mode
+    intended_mode: Px4Mode
+    failsafe: str | None
+    gps_ok: bool
+    gcs_last_t: float | None
+    dll_active: bool
+    battery_level: int
+    t: float
+
+    @property
+    def in_air(self) -> bool: ...
+
+    def setpoints_fresh(self, grace_s: float = 0.0) -> bool: ...
+
+    def trigger(self, reason: str, mode: Px4Mode, clears: bool) -> None: ...
+
+
+def check(ap: FailsafeHost) -> None:
     """Run every armed step: GPS, offboard, data link and battery failsafes."""
     st = ap.store
     if (not ap.gps_ok and ap.in_air and ap.failsafe != "gps loss"
@@ -54,7 +78,7 @@ def check(ap: Autopilot) -> None:
     _battery(ap)
 
 
-def battery_level(ap: Autopilot) -> int:
+def battery_level(ap: FailsafeHost) -> int:
     """0 ok, 1 low, 2 critical, 3 emergency (BAT_LOW_THR / BAT_CRIT_THR / BAT_EMERGEN_THR)."""
     st = ap.store
     frac = ap.battery.remaining_pct / 100.0
@@ -62,7 +86,7 @@ def battery_level(ap: Autopilot) -> int:
             else 1 if frac <= st.get("BAT_LOW_THR") else 0)
 
 
-def _battery(ap: Autopilot) -> None:
+def _battery(ap: FailsafeHost) -> None:
     level = battery_level(ap)
     if level <= ap.battery_level:
         return

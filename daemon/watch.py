@@ -10,7 +10,9 @@ Shown per vehicle: state, flight mode, armed / in air, battery, position (plan E
 tracking error, link and a capture progress bar; for the mission: state and reason, mission
 clock and rate, planning progress, the total capture bar; the current minimum separation between
 airborne vehicles (computed from the latest telemetry positions, not older than ``stale_s``)
-against d_safe, and the mission's minimum so far; the latest events.
+against d_safe and the monitor's pause threshold (d_safe + separation_margin_m, both from the
+status payload's ``safety`` block: ``SeparationLimits``; no local default), and the mission's
+minimum so far; the latest events.
 
 The daemon's disappearance is seen through its liveliness token (``alive/daemon``): when it goes
 the view says DAEMON GONE with the time since and keeps the last known state greyed; when it
@@ -31,7 +33,7 @@ from rich.progress_bar import ProgressBar
 from rich.table import Table
 from rich.text import Text
 
-from daemon.watch_model import ACTIVE_STATES, TERMINAL_STATES, WatchModel
+from daemon.watch_model import ACTIVE_STATES, TERMINAL_STATES, SeparationLimits, WatchModel
 
 __all__ = ["ACTIVE_STATES", "TERMINAL_STATES", "PlainPrinter", "WatchModel", "attach", "render",
            "run_watch", "summary_line"]
@@ -169,19 +171,24 @@ def _vehicles(v: dict[str, Any]) -> RenderableType:
 
 def _separation(v: dict[str, Any]) -> RenderableType:
     st = v["status"] or {}
-    ds = st.get("d_safe_m")
-    d_safe = float(ds) if isinstance(ds, int | float) else 5.0
+    lim = SeparationLimits.from_status(st)
     t = Text("min separation now: ")
     sep = v["sep_now"]
     if sep is None:
         t.append("- (fewer than two vehicles in the air)", style="dim")
     else:
-        style = "bold red" if sep < d_safe else ("yellow" if sep < d_safe + 2.0 else "green")
         pair = v["sep_pair"]
-        t.append(f"{sep:.1f} m", style=style)
+        t.append(f"{sep:.1f} m", style=lim.style(sep))
         if pair:
             t.append(f" ({pair[0]}-{pair[1]})")
-    t.append(f"   d_safe {d_safe:g} m")
+    if lim.d_safe_m is None:
+        t.append("   d_safe unknown (not in the status)", style="yellow")
+    else:
+        t.append(f"   d_safe {lim.d_safe_m:g} m")
+        if lim.pause_below_m is not None:
+            t.append(f", pause below {lim.pause_below_m:g} m")
+        if lim.plan_d_safe_m is not None and lim.plan_d_safe_m != lim.d_safe_m:
+            t.append(f" (plan: d_safe {lim.plan_d_safe_m:g} m)")
     ms = st.get("min_separation_m")
     if isinstance(ms, int | float):
         t.append(f"   mission minimum {ms:.1f} m")

@@ -16,6 +16,54 @@ TERMINAL_STATES = ("LANDED", "ABORTED", "FAILED")
 ACTIVE_STATES = ("PREFLIGHT", "TAKEOFF", "EXECUTING", "PAUSED", "RETURNING", "RECOVERING")
 
 
+def _finite(x: Any) -> float | None:
+    ok = isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+    return float(x) if ok else None
+
+
+@dataclass(frozen=True)
+class SeparationLimits:
+    """The separation numbers the daemon says are in force (the status payload's ``safety``
+    block, as ``daemon.flight_gate.safety_in_force`` publishes it), never a local default.
+
+    d_safe_m: minimum distance between vehicles; pause_below_m: the monitor pauses below
+    d_safe + separation_margin_m; plan_d_safe_m: what the loaded plan was planned with (when
+    the status says); source: where the numbers come from. None where the status does not say.
+    """
+
+    d_safe_m: float | None
+    pause_below_m: float | None
+    plan_d_safe_m: float | None
+    source: str
+
+    @classmethod
+    def from_status(cls, status: dict[str, Any] | None) -> SeparationLimits:
+        st = status or {}
+        safety = st.get("safety") if isinstance(st.get("safety"), dict) else {}
+        d_safe = _finite(safety.get("d_safe_m"))
+        source = str(safety.get("source") or "status safety")
+        if d_safe is None:  # a daemon without the safety block: its top-level d_safe_m
+            d_safe = _finite(st.get("d_safe_m"))
+            source = "status d_safe_m" if d_safe is not None else "not in the status"
+        margin = _finite(safety.get("separation_margin_m"))
+        pause = None if d_safe is None or margin is None else d_safe + margin
+        plan = st.get("plan") if isinstance(st.get("plan"), dict) else {}
+        planned = plan.get("planned_safety") if isinstance(plan.get("planned_safety"), dict) \
+            else {}
+        return cls(d_safe, pause, _finite(planned.get("d_safe_m")), source)
+
+    def style(self, sep_m: float) -> str:
+        """red below d_safe, yellow below the monitor's pause threshold, else green; no colour
+        when the status gives no d_safe."""
+        if self.d_safe_m is None:
+            return ""
+        if sep_m < self.d_safe_m:
+            return "bold red"
+        if self.pause_below_m is not None and sep_m < self.pause_below_m:
+            return "yellow"
+        return "green"
+
+
 @dataclass
 class WatchModel:
     """What the view knows; every ``on_*`` may be called from any thread."""

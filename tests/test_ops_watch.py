@@ -19,8 +19,13 @@ from ops_helpers import (
     write_config,
 )
 from rich.console import Console
+from rich.text import Text
 
+from daemon.config import ReconfleetConfig
+from daemon.flight_gate import safety_in_force
+from daemon.payloads import status_payload
 from daemon.watch import WatchModel, render
+from daemon.watch_model import SeparationLimits
 
 
 class FakeClock:
@@ -97,6 +102,43 @@ def test_view_says_when_the_daemon_is_gone_and_back() -> None:
     text = _screen(m)
     assert "daemon alive" in text and "back after a loss, 1x" in text
     assert math.isinf(m.min_sep_seen_m)
+
+
+def _sep_style(m: WatchModel, needle: str) -> str:
+    """The style the view gives ``needle`` in its separation line."""
+    line = render(m.copy()).renderables[2]
+    assert isinstance(line, Text), line
+    start = line.plain.index(needle)
+    styles = [str(sp.style) for sp in line.spans if sp.start <= start < sp.end]
+    return styles[-1] if styles else ""
+
+
+def test_the_view_reads_d_safe_and_the_pause_margin_from_the_status() -> None:
+    cfg = ReconfleetConfig.model_validate(
+        {"planner": {"safety": {"d_safe_m": 8.0, "separation_margin_m": 3.0}}})
+    st = status_payload(fleet_id="f1", zid="z1", seq=1, state="EXECUTING", since_unix=0.0,
+                        reason="", aborting=False, snapshot=None, vehicle_ids=["uav1", "uav2"],
+                        mission_id=None, plan={"planned_safety": {"d_safe_m": 9.0}},
+                        planning=None, unfinished=[], last_error=None,
+                        d_safe_m=cfg.planner.safety.d_safe_m, safety=safety_in_force(cfg))
+    m = WatchModel("f1", clock=FakeClock())
+    m.on_status(st)
+    m.on_telemetry("uav1", _tm(0.0))
+    m.on_telemetry("uav2", _tm(10.5))  # above d_safe + 2 (the old fixed band), below 8 + 3
+    text = _screen(m)
+    assert "d_safe 8 m, pause below 11 m (plan: d_safe 9 m)" in text, text
+    assert _sep_style(m, "10.5 m") == "yellow"
+    m.on_telemetry("uav2", _tm(7.5))
+    assert _sep_style(m, "7.5 m") == "bold red"
+    m.on_telemetry("uav2", _tm(11.5))
+    assert _sep_style(m, "11.5 m") == "green"
+    lim = SeparationLimits.from_status(st)
+    assert (lim.d_safe_m, lim.pause_below_m, lim.source) == (8.0, 11.0, "config planner.safety")
+    # a status that says nothing about d_safe: no invented 5 m, the view says it does not know
+    bare = {k: v for k, v in st.items() if k not in ("safety", "d_safe_m")}
+    m.on_status({**bare, "seq": 2})
+    assert "d_safe unknown" in _screen(m) and _sep_style(m, "11.5 m") == ""
+    assert SeparationLimits.from_status({"d_safe_m": 6.0}).pause_below_m is None
 
 
 @pytest.mark.slow

@@ -21,6 +21,10 @@ def _finite(x: Any) -> float | None:
     return float(x) if ok else None
 
 
+def _dict(x: Any) -> dict[str, Any]:
+    return x if isinstance(x, dict) else {}
+
+
 @dataclass(frozen=True)
 class SeparationLimits:
     """The separation numbers the daemon says are in force (the status payload's ``safety``
@@ -39,7 +43,7 @@ class SeparationLimits:
     @classmethod
     def from_status(cls, status: dict[str, Any] | None) -> SeparationLimits:
         st = status or {}
-        safety = st.get("safety") if isinstance(st.get("safety"), dict) else {}
+        safety = _dict(st.get("safety"))
         d_safe = _finite(safety.get("d_safe_m"))
         source = str(safety.get("source") or "status safety")
         if d_safe is None:  # a daemon without the safety block: its top-level d_safe_m
@@ -47,9 +51,7 @@ class SeparationLimits:
             source = "status d_safe_m" if d_safe is not None else "not in the status"
         margin = _finite(safety.get("separation_margin_m"))
         pause = None if d_safe is None or margin is None else d_safe + margin
-        plan = st.get("plan") if isinstance(st.get("plan"), dict) else {}
-        planned = plan.get("planned_safety") if isinstance(plan.get("planned_safety"), dict) \
-            else {}
+        planned = _dict(_dict(st.get("plan")).get("planned_safety"))
         return cls(d_safe, pause, _finite(planned.get("d_safe_m")), source)
 
     def style(self, sep_m: float) -> str:

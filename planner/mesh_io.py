@@ -42,16 +42,16 @@ import hashlib
 import logging
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import trimesh
-from numpy.typing import NDArray
 from pydantic import ValidationError
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order
 
+from planner import atomic
+from planner.arrays import BoolArray, FloatArray, IntArray
 from planner.errors import MeshError
 from planner.frames import enu_to_geodetic
 from planner.mesh_header import header_face_count
@@ -60,7 +60,6 @@ from planner.scene import Scene, ground_face_mask
 
 log = logging.getLogger(__name__)
 
-FloatArray = NDArray[np.float64]
 
 FORMATS = {".obj": "obj", ".ply": "ply", ".stl": "stl", ".off": "off", ".glb": "glb",
            ".gltf": "gltf"}
@@ -162,8 +161,8 @@ def _repair(mesh: trimesh.Trimesh, path: str, warnings: list[str]) -> trimesh.Tr
     return mesh
 
 
-def _has_directed_edge(faces: NDArray[np.int64], u: NDArray[np.int64],
-                       v: NDArray[np.int64]) -> NDArray[np.bool_]:
+def _has_directed_edge(faces: IntArray, u: IntArray,
+                       v: IntArray) -> BoolArray:
     """(n,) bool: faces[i] contains the directed edge u[i] -> v[i]."""
     a, b, c = faces[:, 0], faces[:, 1], faces[:, 2]
     return ((a == u) & (b == v)) | ((b == u) & (c == v)) | ((c == u) & (a == v))
@@ -373,13 +372,9 @@ def write_scene_mesh(scene: Scene, path: str | os.PathLike[str]) -> Path:
         mesh.apply_transform(np.linalg.inv(_Y_UP_TO_Z_UP))
     data = mesh.export(file_type=WRITE_FORMATS[ext])
     blob = data.encode() if isinstance(data, str) else bytes(data)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", dir=p.parent)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(blob)
-        os.replace(tmp, p)
+        atomic.write_bytes(p, blob)
     except OSError as err:
-        Path(tmp).unlink(missing_ok=True)
         raise MeshError(str(p), f"cannot write: {err.strerror or err}") from None
     log.debug("wrote %s (%d faces)", p, len(mesh.faces))
     return p

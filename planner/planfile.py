@@ -53,14 +53,11 @@ leaves the old file untouched. Output is deterministic (no timestamps): same pla
 
 from __future__ import annotations
 
-import contextlib
 import errno
 import json
 import math
 import os
 import re
-import stat
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -68,6 +65,7 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
+from planner import atomic
 from planner.arrays import FloatArray
 from planner.completion import Completion, completion_from_dict
 from planner.errors import PlanFileError
@@ -348,22 +346,6 @@ def plan_to_json(plan: Plan, where: str | None = None, plan_file: str | None = N
     return text + "\n"
 
 
-def _file_mode(p: Path) -> int:
-    """The replaced file's mode, else 0666 minus the process umask (as open() would give)."""
-    try:
-        return stat.S_IMODE(p.stat().st_mode)
-    except OSError:
-        pass
-    umask = 0o022
-    try:
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("Umask:"):
-                umask = int(line.split()[1], 8)
-    except (OSError, ValueError):
-        pass
-    return 0o666 & ~umask
-
-
 def os_reason(e: OSError) -> str:
     """An OSError as a reason naming it: ENOSPC (disk full) and EDQUOT (quota) by name."""
     if e.errno in (errno.ENOSPC, errno.EDQUOT):
@@ -380,32 +362,10 @@ def write_plan(plan: Plan, path: str | os.PathLike[str]) -> Path:
     if not parent.is_dir():
         raise PlanFileError(str(p), f"directory {parent} does not exist")
     try:
-        fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{p.name}.", suffix=".tmp")
+        atomic.write_text(p, text)  # a replaced plan keeps its mode; a new one 0666 - umask
     except OSError as e:
         raise PlanFileError(str(p), f"cannot write: {os_reason(e)}; nothing was written"
                             ) from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fchmod(f.fileno(), _file_mode(p))  # mkstemp makes 0600; a plan is shared
-            os.fsync(f.fileno())
-        os.replace(tmp, p)
-    except OSError as e:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise PlanFileError(str(p), f"cannot write: {os_reason(e)}; nothing was written"
-                            ) from None
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    with contextlib.suppress(OSError):
-        dfd = os.open(parent, os.O_RDONLY)
-        try:
-            os.fsync(dfd)
-        finally:
-            os.close(dfd)
     return p
 
 

@@ -170,13 +170,16 @@ class _FullDisk:
 
 def test_enospc_writing_a_plan_is_named_and_nothing_is_half_written(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    import planner.planfile as planfile
+    import planner.atomic as atomic
 
     path = tmp_path / "p.json"
     write_plan(squares_plan(LAUNCH), path)
     before = path.read_bytes()
-    real_fdopen = os.fdopen
-    monkeypatch.setattr(planfile.os, "fdopen", lambda *a, **k: _FullDisk(real_fdopen(*a, **k)))
+
+    def full_disk(_fd: int, _data: Any) -> int:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(atomic.os, "write", full_disk)  # every write of the plan's bytes fails
     with pytest.raises(PlanFileError, match=r"disk full \(ENOSPC: No space left on device\)"):
         write_plan(squares_plan(LAUNCH[:1]), path)
     assert path.read_bytes() == before  # the old plan is untouched

@@ -108,7 +108,9 @@ def test_sim_and_px4_sih_fly_the_same_takeoff_and_landing(tmp_path: Path) -> Non
     assert check_px4_like(rec_sim) == []
     bad = _compare(rec_px4.takeoff_events, rec_sim.takeoff_events, TAKEOFF_CMP_TOL_S,
                    rec_px4, rec_sim)
-    bad += _compare(rec_px4.land_events, rec_sim.land_events, LAND_TOL_S, rec_px4, rec_sim)
+    # one PX4 landing vs the sim's: PX4's own landings differ by up to 2 x LAND_TOL_S between
+    # runs (both were checked against the measured range just above)
+    bad += _compare(rec_px4.land_events, rec_sim.land_events, 2 * LAND_TOL_S, rec_px4, rec_sim)
     assert bad == []
     assert rec_px4.landed_states == rec_sim.landed_states == [1, 3, 2, 4, 1]
     assert rec_px4.mode_after_disarm == rec_sim.mode_after_disarm

@@ -41,7 +41,13 @@ from fleet.clock import Clock
 from fleet.config import FleetConfig, VehicleConfig
 from fleet.deadman import DeadMan
 from fleet.errors import CommandFailed, FleetError
-from fleet.flight_phases import MANUAL_MODES, build_return_legs, connect_fleet
+from fleet.flight_phases import (
+    MANUAL_MODES,
+    build_return_legs,
+    connect_fleet,
+    send_hover_now,
+    start_offboard_streaming,
+)
 from fleet.flight_types import FlightEvent, FlightResult, TrackingStats, match_vehicles
 from fleet.monitor import SafetyMonitor, VehicleSample
 from fleet.preflight import preflight as run_preflight
@@ -422,8 +428,9 @@ class FleetMission:
                 raise CommandFailed("no position to resume from", vid)
             self.hover_enu[vid] = pv[0]
             self.stream[vid] = "hover"
+            send_hover_now(self, vid)  # re-sent by MAVSDK even when the loop runs late
         await asyncio.sleep(self.tol.offboard_stream_first_s)
-        await asyncio.gather(*(self.vehicles[vid].start_offboard() for vid in vids))
+        await start_offboard_streaming(self, vids)
         for vid in vids:
             self.stream[vid] = "return" if self.phase == "returning" else "plan"
             self.held_by_us.discard(vid)

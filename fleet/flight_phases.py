@@ -145,12 +145,46 @@ async def enter_offboard(m: FleetMission, vids: list[str] | None = None) -> None
     vids = list(m.ids) if vids is None else vids
     for vid in vids:
         m.stream[vid] = "hover"
+        send_hover_now(m, vid)  # MAVSDK re-sends it at 20 Hz even when the loop runs late
     await asyncio.sleep(m.tol.offboard_stream_first_s)
-    await asyncio.gather(*(m.vehicles[vid].start_offboard() for vid in vids))
+    await start_offboard_streaming(m, vids)
     m.offboard_ok.update(vids)
     m.deadman.arm()
     m.emit("offboard", f"OFFBOARD on {', '.join(vids)}")
     _fault(m, "offboard")
+
+
+def send_hover_now(m: FleetMission, vid: str) -> None:
+    """One hover setpoint (at ``hover_enu``) sent now, from the caller, not the setpoint loop."""
+    gen = m.generators[vid]
+    m.vehicles[vid].send_setpoint(gen.hold_at(m.hover_enu[vid], float(gen.trajectory.yaw(0.0, 0))))
+
+
+async def start_offboard_streaming(m: FleetMission, vids: list[str]) -> None:
+    """``start_offboard`` on every vehicle of ``vids`` (streaming ``hover`` for more than a
+    second already), each right after a setpoint sent synchronously: MAVSDK's ``offboard.start``
+    fails locally (NO_SETPOINT_SET) when no ``set_*`` call came within its re-send window
+    (~3 s), which happens when the setpoint loop ran late or not at all (a loaded machine, a
+    dead-man trip). A failed start is retried once after streaming again for
+    ``offboard_stream_first_s`` (PX4 denies OFFBOARD without a recent setpoint stream); a second
+    failure raises (the caller's safe end lands the vehicle in place)."""
+
+    async def one(vid: str) -> None:
+        v = m.vehicles[vid]
+        for attempt in (1, 2):
+            send_hover_now(m, vid)
+            try:
+                await v.start_offboard()
+                return
+            except CommandFailed as err:
+                if attempt == 2:
+                    raise
+                m.emit("offboard_retry", f"offboard start failed ({err}): streaming "
+                       "setpoints again, then trying once more", vid, logging.WARNING)
+                send_hover_now(m, vid)
+                await asyncio.sleep(m.tol.offboard_stream_first_s)
+
+    await asyncio.gather(*(one(vid) for vid in vids))
 
 
 async def wait_hover(m: FleetMission) -> None:

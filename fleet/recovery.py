@@ -42,6 +42,8 @@ from fleet.flight_phases import (
     Interrupted,
     fly_return,
     plan_limits,
+    send_hover_now,
+    start_offboard_streaming,
     wait_until,
 )
 from fleet.flight_sequence import land_all
@@ -256,8 +258,9 @@ async def rejoin_vehicles(m: FleetMission, vids: list[str]) -> bool:
         for vid in vids:
             m.hover_enu[vid] = paths[vid].position(0.0)
             m.stream[vid] = "hover"
+            send_hover_now(m, vid)  # re-sent by MAVSDK even when the loop runs late
         await asyncio.sleep(m.tol.offboard_stream_first_s)
-        await asyncio.gather(*(m.vehicles[vid].start_offboard() for vid in vids))
+        await start_offboard_streaming(m, vids)
         for vid in vids:
             m.failsafe_held.pop(vid, None)
             m.held_by_us.discard(vid)

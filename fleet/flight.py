@@ -133,6 +133,8 @@ class FleetMission:
         self.safe_end_done = False
         self.fault_hook: Callable[[str], None] | None = None
         self._stall_handled = False
+        # a dead-man trip during the return legs: fly_return continues them (no operator wait)
+        self.return_stalled = False
         self._wake = asyncio.Event()
         self._tg: asyncio.TaskGroup | None = None
         self._loop: asyncio.AbstractEventLoop | None = None

@@ -261,10 +261,33 @@ async def fly_return(m: FleetMission, interruptible_by_land: bool = False) -> No
             req, m._request = m._request, None
             if req == "land":
                 raise Interrupted(req)
+        if m.return_stalled and not m.deadman.tripped:
+            return True  # the dead-man's Hold commands ran: continue the legs (below)
         return m.return_clock is not None and m.return_clock.mission_time_s >= duration + 0.5
 
-    await wait_until(m, at_end, duration * 4 + m.tol.hover_timeout_s, "the end of the return legs",
-                interruptible=not interruptible_by_land)
+    while True:
+        await wait_until(m, at_end, duration * 4 + m.tol.hover_timeout_s,
+                         "the end of the return legs", interruptible=not interruptible_by_land)
+        if not m.return_stalled:
+            return
+        await continue_return_after_stall(m, vids)
+
+
+async def continue_return_after_stall(m: FleetMission, vids: list[str]) -> None:
+    """A dead-man trip held the fleet during the return legs: the safe end never waits for an
+    operator, so the held vehicles re-enter OFFBOARD (streaming first) and the return clock
+    ramps on from where the stall froze it. A failure raises (the safe end lands in place)."""
+    m.return_stalled = False
+    held = sorted(vid for vid in vids if vid in m.held_by_us and m.ctl_ok[vid]
+                  and m.vehicles[vid].link_ok and m.vehicles[vid].in_air)
+    m.emit("return_continued", "ground process stall during the return legs: continuing them"
+           f" ({', '.join(held) or 'no vehicle to re-enter'})", level=logging.WARNING,
+           vehicles=held)
+    if held:
+        await m._reenter_offboard(held)
+        m.deadman.arm()
+    if m.return_clock is not None:
+        m.return_clock.resume()
 
 
 def build_return_legs(m: FleetMission, vids: list[str]) -> None:

@@ -139,7 +139,9 @@ async def telemetry_loop(m: FleetMission) -> None:
 def on_stall(m: FleetMission) -> None:
     """The dead-man tripped (this loop or its thread saw the stall): stop mission time at
     the stall's start, stream nothing more, and stay paused until an operator resumes
-    (the vehicles count as held by us, so ``resume()`` re-enters offboard)."""
+    (the vehicles count as held by us, so ``resume()`` re-enters offboard). During the return
+    legs (a safe end) no operator is waited for: ``return_stalled`` makes ``fly_return``
+    continue them once the dead-man's Hold commands ran."""
     if m._stall_handled:
         return
     m._stall_handled = True
@@ -154,6 +156,12 @@ def on_stall(m: FleetMission) -> None:
     if m.phase == "executing":
         m.set_phase("paused")
     gap = m.clock.now_s() - start if start is not None else float("nan")
+    if m.phase == "returning":  # the safe end goes on by itself (fleet.flight_phases.fly_return)
+        m.return_stalled = True
+        m.emit("deadman_stall", f"ground process stalled for {gap:.2f} s during the return "
+               "legs: every vehicle commanded to Hold; the return legs continue",
+               level=logging.WARNING, stall_s=gap)
+        return
     m.emit("deadman_stall", f"ground process stalled for {gap:.2f} s: mission paused, "
            "every vehicle commanded to Hold; resume to continue", level=logging.WARNING,
            stall_s=gap)

@@ -159,7 +159,9 @@ class DaemonClient:
 
         A dict payload gets ``expires_unix`` = now + min(``ttl_s``, ``timeout_s``) unless it has
         one: the daemon drops the command unexecuted after that, so a command this client gave
-        up waiting for never runs later. ``bytes`` are sent as they are.
+        up waiting for never runs later. ``bytes`` are sent as they are. Only the daemon's reply
+        counts (its session, learned from its ``status`` answer): a reply from any other session
+        is dropped (``_daemon_replies``).
         """
         body: bytes
         if isinstance(payload, bytes):
@@ -169,10 +171,14 @@ class DaemonClient:
             obj.setdefault("expires_unix", round(time.time() + min(ttl_s, timeout_s), 3))
             body = json.dumps(obj).encode()
         t0 = time.monotonic()
+        if self.daemon_zid is None:  # learn the daemon's session from its status reply
+            self.status(min(2.0, timeout_s))
         replies = list(self.session.get(self.keys.cmd(verb), payload=body, timeout=timeout_s,
                                         encoding=zenoh.Encoding.APPLICATION_JSON,
-                                        attachment=self.client_id.encode()))
+                                        attachment=self.client_id.encode(),
+                                        consolidation=zenoh.ConsolidationMode.NONE))
         rtt = time.monotonic() - t0
+        replies = self._daemon_replies(verb, replies)
         for r in replies:
             ok_sample, err = r.ok, r.err
             raw = _decode(ok_sample.payload) if ok_sample is not None else (
@@ -185,6 +191,28 @@ class DaemonClient:
                                 raw.get("error"), raw.get("state"), raw.get("state_before"),
                                 raw.get("data") or {}, True, rtt, raw)
         return CommandReply(verb, False, NO_REPLY, None, replied=False, rtt_s=rtt)
+
+    def _daemon_replies(self, verb: str, replies: list[zenoh.Reply]) -> list[zenoh.Reply]:
+        """The replies the daemon's session sent (``replier_id`` is ``daemon_zid``; zenoh's own
+        errors, which name no replier, are kept). Others are foreign: dropped, counted in
+        ``foreign_samples`` and logged. When only foreign ones came, the daemon's session is
+        asked again (a restarted daemon is a new session) before they are judged."""
+        def zid_of(r: zenoh.Reply) -> str | None:
+            rid = r.replier_id
+            return str(rid.zid) if rid is not None else None
+
+        def mine(r: zenoh.Reply) -> bool:
+            return (r.ok is None and zid_of(r) is None) or zid_of(r) == self.daemon_zid
+
+        if replies and not any(mine(r) for r in replies):
+            self.status(2.0)
+        out = [r for r in replies if mine(r)]
+        for r in replies:
+            if not mine(r):
+                self._source.foreign += 1
+                log.warning("reply to cmd/%s from session %s, not the daemon (%s): dropped",
+                            verb, zid_of(r), self.daemon_zid)
+        return out
 
     def resume(self, pause_id: int | None = None, reason: str | None = None,
                timeout_s: float = 5.0) -> CommandReply:

@@ -358,3 +358,42 @@ def test_client_admits_only_the_daemon_and_follows_its_restart(tmp_path: Path) -
         other.close()
         op.close()
         d.stop()
+
+
+def test_command_reply_from_another_session_is_not_the_daemons(tmp_path: Path) -> None:
+    """Without the ACL a second session can declare a ``cmd/**`` queryable that answers every
+    command "ok" at once. ``DaemonClient.command`` must take only the daemon's reply (its
+    session, learned from its status answer): with the daemon there its answer counts, and once
+    the daemon is gone (crashed) the fake, reached directly, is not an answer."""
+    zport, fport = free_tcp_port(), free_tcp_port()
+    cfg = daemon_config(tmp_path, zport, free_udp_base(3))
+    d = DaemonProcess(cfg, tmp_path / "daemon.log").start()
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{fport}"]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    other = zenoh.open(conf)
+    fake = other.declare_queryable(f"{ROOT}/cmd/**", lambda q: (q.reply(
+        q.key_expr, json.dumps({"schema": "reconfleet.reply/1", "ok": True, "fake": True,
+                                "state": "EXECUTING"}).encode()), q.drop()))
+    op = wait_open(DaemonClient("test", [f"tcp/127.0.0.1:{zport}", f"tcp/127.0.0.1:{fport}"]))
+    try:
+        end = time.monotonic() + 20.0
+        while op.status(1.0) is None and time.monotonic() < end:
+            time.sleep(0.2)
+        assert op.daemon_zid is not None and op.daemon_zid != str(other.zid())
+        rep = op.command("land", {})
+        assert rep.replied and not rep.raw.get("fake"), rep.raw
+        assert not rep.ok and rep.state == "IDLE", rep  # the daemon: nothing to land
+        d.stop()  # the daemon goes away: the fake is the only answer, and it is not one
+        end = time.monotonic() + 10.0
+        while op.daemon_alive(0.5) and time.monotonic() < end:
+            time.sleep(0.1)
+        rep = op.command("land", {}, timeout_s=2.0)
+        assert not rep.raw.get("fake") and not rep.ok and not rep.replied, rep
+        assert rep.error == NO_REPLY and op.foreign_samples >= 1
+    finally:
+        fake.undeclare()
+        op.close()
+        other.close()
+        d.stop()

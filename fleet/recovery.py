@@ -200,7 +200,8 @@ def resume_blocking(m: FleetMission, rejoin: list[str]) -> list[str]:
 async def airborne_checks(v: Vehicle, tol: FlightTolerances) -> list[str]:
     """The preflight of a vehicle that is in the air: every failing reason (empty: may fly)."""
     if not v.link_ok:
-        return [f"not connected (no heartbeat for {tol.heartbeat_timeout_s:.1f} s)"]
+        return [f"not connected (no MAVLink message for {v.link_age_s:.1f} s, link timeout "
+                f"{tol.link_timeout_s:.1f} s)"]
     reasons: list[str] = []
     if not v.armed or not v.in_air:
         reasons.append("not armed in the air")

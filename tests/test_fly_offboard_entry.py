@@ -17,6 +17,7 @@ from pathlib import Path
 from fleet.flight import FleetMission
 from fleet.flight_phases import enter_offboard, takeoff_all
 from fleet.flight_sequence import land_all
+from fleet.recovery import airborne_checks
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import fleet_for, safety, sim_for, synthetic_plan, tolerances
@@ -51,3 +52,17 @@ def test_offboard_entry_without_a_streaming_loop_sends_a_setpoint_first() -> Non
         assert mode == "OFFBOARD", mode
         st = sim.vehicle("uav1").true_state()
         assert not st.armed and not st.in_air, st
+
+
+class _SilentVehicle:
+    """What ``airborne_checks`` reads first of a vehicle whose link is gone."""
+
+    link_ok = False
+    link_age_s = 3.2
+
+
+def test_rejoin_check_names_the_link_age_not_a_heartbeat() -> None:
+    tol = tolerances(link_timeout_s=1.5, heartbeat_timeout_s=0.7)
+    reasons = asyncio.run(airborne_checks(_SilentVehicle(), tol))  # type: ignore[arg-type]
+    assert reasons == ["not connected (no MAVLink message for 3.2 s, link timeout 1.5 s)"], \
+        reasons

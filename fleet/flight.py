@@ -235,7 +235,14 @@ class FleetMission:
                 return  # stays paused; the event says why
         if self.held_by_us:
             try:
-                await self._reenter_offboard(sorted(self.held_by_us))
+                held = sorted(self.held_by_us)
+                await self._reenter_offboard(held)
+                if self.phase == "paused":  # a vehicle carried off its path: a leg back first
+                    from fleet.recovery import fly_rejoin_leg, off_plan, rejoin_legs
+
+                    far = off_plan(self, held)
+                    if far:
+                        await fly_rejoin_leg(self, rejoin_legs(self, far))
             except FleetError as err:  # the vehicles stay in Hold; the mission stays paused
                 for vid in self.ids:
                     if self.stream[vid] == "hover":

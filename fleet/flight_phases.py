@@ -278,8 +278,9 @@ async def continue_return_after_stall(m: FleetMission, vids: list[str]) -> None:
     operator, so the held vehicles re-enter OFFBOARD (streaming first) and the return clock
     ramps on from where the stall froze it. A failure raises (the safe end lands in place)."""
     m.return_stalled = False
-    held = sorted(vid for vid in vids if vid in m.held_by_us and m.ctl_ok[vid]
-                  and m.vehicles[vid].link_ok and m.vehicles[vid].in_air)
+    held = sorted(vid for vid in vids if m.ctl_ok[vid] and m.vehicles[vid].link_ok
+                  and m.vehicles[vid].in_air and (vid in m.held_by_us or m.stream[vid] is None
+                                                  or m.vehicles[vid].flight_mode != "OFFBOARD"))
     m.emit("return_continued", "ground process stall during the return legs: continuing them"
            f" ({', '.join(held) or 'no vehicle to re-enter'})", level=logging.WARNING,
            vehicles=held)

@@ -223,7 +223,9 @@ async def airborne_checks(v: Vehicle, tol: FlightTolerances) -> list[str]:
     return reasons
 
 
-def _rejoin_paths(m: FleetMission, vids: list[str]) -> dict[str, LegPath]:
+def rejoin_legs(m: FleetMission, vids: list[str]) -> dict[str, LegPath]:
+    """Per vehicle, a straight rest-to-rest leg (plan ENU) from where it is to its planned
+    position at the current (stopped) mission time, at the return speed."""
     lim = plan_limits(m)
     tau = m.clock.state().tau_s
     out: dict[str, LegPath] = {}
@@ -238,6 +240,50 @@ def _rejoin_paths(m: FleetMission, vids: list[str]) -> dict[str, LegPath]:
         dur = leg_duration_s(length, min(lim.v_xy_mps, m.tol.return_speed_mps), lim.a_max_mps2)
         out[vid] = LegPath(np.array([pv[0], target]), [dur], float(traj.yaw(t, 0)))
     return out
+
+
+def off_plan(m: FleetMission, vids: list[str]) -> list[str]:
+    """Of ``vids``, the vehicles farther than ``rejoin_tolerance_m`` from their planned
+    position at the (stopped) mission time: a resume flies them a rejoin leg first."""
+    tau = m.clock.state().tau_s
+    out = []
+    for vid in vids:
+        pv = m.vehicles[vid].pos_vel_enu()
+        traj = m.vplans[vid].trajectory
+        target = np.asarray(traj.position(min(max(tau, 0.0), float(traj.duration_s))))
+        off_m = float(np.linalg.norm(target - pv[0])) if pv is not None else 0.0
+        log.debug("%s: %.2f m from its planned position at tau %.2f s", vid, off_m, tau)
+        if off_m > m.tol.rejoin_tolerance_m:
+            out.append(vid)
+    return out
+
+
+async def fly_rejoin_leg(m: FleetMission, paths: dict[str, LegPath]) -> None:
+    """The vehicles of ``paths`` (in OFFBOARD, streaming, the mission clock stopped) fly their
+    rest-to-rest leg back onto the planned position at the stopped mission time (setpoint loop
+    stream mode ``rejoin``), then follow the plan again. Raises ``FleetError`` on a timeout."""
+    vids = sorted(paths)
+    for vid in vids:
+        frame = m.vehicles[vid].frame
+        assert frame is not None
+        m.rejoin_paths[vid] = paths[vid]
+        m.rejoin_gens[vid] = SetpointGenerator(vid, paths[vid], frame)
+    m.rejoin_clock = Clock(m.clock.time_source, m.tol.pause_decel_s, m.tol.resume_accel_s)
+    m.rejoin_clock.start()
+    for vid in vids:
+        m.stream[vid] = "rejoin"
+    m.deadman.arm()
+    duration = max(p.duration_s for p in paths.values())
+    leg_m = {vid: round(float(np.linalg.norm(p.position(p.duration_s) - p.position(0.0))), 2)
+             for vid, p in paths.items()}
+    m.emit("rejoin", f"{', '.join(vids)} in OFFBOARD, flying {duration:.0f} s back to the "
+           "planned path", duration_s=duration, vehicles=vids, leg_m=leg_m)
+    rc = m.rejoin_clock
+    await wait_until(m, lambda: rc.mission_time_s >= duration + 0.5,
+                     duration * 4 + m.tol.hover_timeout_s, "the planned path", interruptible=False)
+    for vid in vids:
+        if m.stream[vid] == "rejoin":
+            m.stream[vid] = "plan"
 
 
 async def rejoin_vehicles(m: FleetMission, vids: list[str]) -> bool:
@@ -255,7 +301,7 @@ async def rejoin_vehicles(m: FleetMission, vids: list[str]) -> bool:
     m.emit("rejoin_preflight_ok", f"fresh preflight passed on {', '.join(vids)}")
     try:
         await asyncio.sleep(max(0.0, m.clock.ramp_end_s() - m.clock.now_s()))  # tau stopped
-        paths = _rejoin_paths(m, vids)
+        paths = rejoin_legs(m, vids)
         for vid in vids:
             m.hover_enu[vid] = paths[vid].position(0.0)
             m.stream[vid] = "hover"
@@ -266,23 +312,8 @@ async def rejoin_vehicles(m: FleetMission, vids: list[str]) -> bool:
             m.failsafe_held.pop(vid, None)
             m.held_by_us.discard(vid)
             m.offboard_ok.add(vid)
-            frame = m.vehicles[vid].frame
-            assert frame is not None
-            m.rejoin_paths[vid] = paths[vid]
-            m.rejoin_gens[vid] = SetpointGenerator(vid, paths[vid], frame)
-        m.rejoin_clock = Clock(m.clock.time_source, m.tol.pause_decel_s, m.tol.resume_accel_s)
-        m.rejoin_clock.start()
+        await fly_rejoin_leg(m, paths)
         for vid in vids:
-            m.stream[vid] = "rejoin"
-        m.deadman.arm()
-        duration = max(p.duration_s for p in paths.values())
-        m.emit("rejoin", f"{', '.join(vids)} back in OFFBOARD, flying {duration:.0f} s back to "
-               "the planned path", duration_s=duration)
-        rc = m.rejoin_clock
-        await wait_until(m, lambda: rc.mission_time_s >= duration + 0.5,
-                    duration * 4 + m.tol.hover_timeout_s, "the planned path", interruptible=False)
-        for vid in vids:
-            m.stream[vid] = "plan"
             m.ctl_ok[vid] = True
     except FleetError as err:
         m.emit("resume_failed", f"cannot take {', '.join(vids)} back: {err}", err.vehicle_id,

@@ -334,6 +334,10 @@ class FlightTolerances(_Model):
     home_tolerance_m: float = Field(3.0, gt=0, description="home vs plan launch point")
     takeoff_timeout_s: float = Field(60.0, gt=0)
     hover_tolerance_m: float = Field(1.0, gt=0, description="at start point before the clock")
+    rejoin_tolerance_m: float = Field(
+        1.0, gt=0, description="on resume, a vehicle farther than this from its planned position "
+        "(at the stopped mission time: e.g. carried on by its last setpoint before a freeze's "
+        "Hold) first flies a smooth rejoin leg back to it, then the clock resumes")
     land_timeout_s: float = Field(120.0, gt=0)
     land_retry_s: float = Field(3.0, gt=0, description="land commanded again this often to a "
                                 "vehicle still holding in the air while the fleet lands")

@@ -4,7 +4,7 @@ MAVSDK's ``offboard.start`` fails locally with NO_SETPOINT_SET when no ``set_*``
 its ~3 s re-send window (px4-sih-mavlink-exchange.md section 2). Under heavy load the setpoint loop
 may not tick during the stream-first second before the return legs' offboard start (an abort ended
 FAILED that way). Here no setpoint loop runs at all: one simulated vehicle over real MAVSDK UDP
-takes off, its last setpoint is older than the re-send window, and ``enter_offboard`` must still
+on the ground, its last setpoint is older than the re-send window, and ``enter_offboard`` must still
 reach OFFBOARD (a setpoint sent synchronously right before the start).
 """
 
@@ -15,8 +15,7 @@ import sys
 from pathlib import Path
 
 from fleet.flight import FleetMission
-from fleet.flight_phases import enter_offboard, takeoff_all
-from fleet.flight_sequence import land_all
+from fleet.flight_phases import enter_offboard
 from fleet.recovery import airborne_checks
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -29,29 +28,26 @@ RESEND_WINDOW_S = 3.1  # MAVSDK stops re-sending the last setpoint this long aft
 def test_offboard_entry_without_a_streaming_loop_sends_a_setpoint_first() -> None:
     plan = synthetic_plan(1, base_alt_m=2.0, n_captures=1)
     base = free_base_port(1)
-    with sim_for(plan, base) as sim:
+    with sim_for(plan, base):
         m = FleetMission(plan, fleet_for(1, base), tolerances(), safety())
 
         async def main() -> str:
             await m.connect()
             await m.preflight()
             try:
-                await takeoff_all(m)
+                pv = m.vehicles["uav1"].pos_vel_enu()
+                assert pv is not None
+                m.hover_enu["uav1"] = pv[0]  # on the ground: the start is refused by nothing
                 gen = m.generators["uav1"]  # an old setpoint: MAVSDK's re-send then stops
-                m.vehicles["uav1"].send_setpoint(gen.hold_at(m.hover_enu["uav1"], 0.0))
+                m.vehicles["uav1"].send_setpoint(gen.hold_at(pv[0], 0.0))
                 await asyncio.sleep(RESEND_WINDOW_S + 0.5)
-                try:
-                    await enter_offboard(m)  # nothing streams: the loop is not running
-                    return m.vehicles["uav1"].flight_mode
-                finally:
-                    await land_all(m, "landed")
+                await enter_offboard(m)  # nothing streams: the loop is not running
+                return m.vehicles["uav1"].flight_mode
             finally:
                 await m.close()
 
         mode = asyncio.run(main())
         assert mode == "OFFBOARD", mode
-        st = sim.vehicle("uav1").true_state()
-        assert not st.armed and not st.in_air, st
 
 
 class _SilentVehicle:

@@ -1,10 +1,12 @@
-"""A ground-process stall during the planned return legs does not strand the fleet (issue 10).
+"""A ground-process stall does not strand the fleet (issue 10).
 
-One simulated vehicle over real MAVSDK UDP on 127.0.0.1 flies its plan; the operator asks for
-the planned return, and during the return legs the event loop stalls (a blocking call on it)
-longer than ``deadman_stall_s``: the dead-man holds the vehicle. The safe end must not wait for
-an operator resume: the return legs continue after the stall and the vehicle lands at its
-launch point, disarmed, the mission ``landed``.
+One simulated vehicle over real MAVSDK UDP on 127.0.0.1 flies its plan. The event loop stalls
+while executing: the mission pauses, and the operator's resume first flies a leg back onto the
+planned position (the vehicle was carried past it by its last setpoint), not a step back. Then
+the operator asks for the planned return, and during the return legs the event loop stalls
+(a blocking call on it) longer than ``deadman_stall_s``: the dead-man holds the vehicle. The
+safe end must not wait for an operator resume: the return legs continue after the stall and
+the vehicle lands at its launch point, disarmed, the mission ``landed``.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ def test_stall_during_return_legs_continues_them_and_lands() -> None:
     plan = synthetic_plan(1, base_alt_m=2.0, stagger_m=1.0, side_m=8.0, n_captures=1)
     base = free_base_port(1)
     with sim_for(plan, base) as sim:
-        m = FleetMission(plan, fleet_for(1, base), tolerances(), safety(
+        m = FleetMission(plan, fleet_for(1, base), tolerances(rejoin_tolerance_m=0.3), safety(
             d_safe_m=2.0, separation_margin_m=0.4))
 
         async def main() -> None:
@@ -38,6 +40,17 @@ def test_stall_during_return_legs_continues_them_and_lands() -> None:
             try:
                 assert await wait_for(lambda: task.done() or (
                     m.phase == "executing" and m.mission_time_s > 0.5), 60.0), m.phase
+                # a stall while executing: paused; the resume flies a leg back onto the plan
+                assert await wait_for(lambda: task.done() or m.mission_time_s > 3.0, 30.0)
+                time.sleep(m.tol.deadman_stall_s + 0.7)  # the event loop stalls
+                assert await wait_for(lambda: task.done() or (m.phase == "paused" and any(
+                    e.kind == "deadman" for e in m.events)), 10.0), m.phase
+                m.resume()
+                assert await wait_for(lambda: task.done() or m.phase == "executing", 20.0)
+                rejoin = [e for e in m.events if e.kind == "rejoin"]
+                assert rejoin and rejoin[0].data["vehicles"] == ["uav1"], "; ".join(
+                    [e.message for e in m.events if e.kind != "status_text"][-12:])
+                assert rejoin[0].data["leg_m"]["uav1"] > m.tol.rejoin_tolerance_m
                 await m.return_home()
                 assert await wait_for(lambda: task.done() or (
                     m.return_clock is not None and m.return_clock.mission_time_s > 1.0), 30.0)

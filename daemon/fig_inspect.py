@@ -3,8 +3,6 @@ the scene's top view (like Figure 4 of the paper). matplotlib with the Agg backe
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -16,13 +14,14 @@ import numpy as np
 import trimesh
 from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.patches import Circle
-from numpy.typing import NDArray
 
 from daemon.errors import DaemonError
+from planner import atomic
+from planner.arrays import FloatArray
 from planner.rlm import LossMap
 
 
-def _outlines(buildings: trimesh.Trimesh) -> tuple[list[NDArray[np.float64]], NDArray[np.float64]]:
+def _outlines(buildings: trimesh.Trimesh) -> tuple[list[FloatArray], FloatArray]:
     """Roof triangles (xy) and wall footprints (xy segments) of the buildings' top view."""
     if len(buildings.faces) == 0:
         return [], np.zeros((0, 2, 2))
@@ -44,8 +43,8 @@ def write_inspect_png(
     path: str | Path,
     lmap: LossMap,
     buildings: trimesh.Trimesh,
-    tasks_xy: NDArray[np.float64],
-    task_losses: NDArray[np.float64],
+    tasks_xy: FloatArray,
+    task_losses: FloatArray,
     title: str,
     d_max_m: float,
 ) -> None:
@@ -79,14 +78,8 @@ def write_inspect_png(
                     f"{d_max_m / 2:.1f} m", transform=ax.transAxes, color="white", fontsize=7)
         if not out.parent.is_dir():
             raise DaemonError(f"{out}: cannot write the picture (no directory {out.parent})")
-        fd, tmp = tempfile.mkstemp(prefix=".inspect-", suffix=".png", dir=str(out.parent) or ".")
-        os.close(fd)
-        try:
+        with atomic.atomic_path(out, suffix=".png") as tmp:
             fig.savefig(tmp, format="png", bbox_inches="tight")
-            os.replace(tmp, out)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
     except OSError as err:
         raise DaemonError(f"{out}: cannot write the picture ({err.strerror or err})") from err
     finally:

@@ -31,15 +31,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from planner.arrays import FloatArray
 from planner.errors import PlannerError
 from planner.params import PlannerParams, SafetyParams, VehicleLimits
 from planner.planfile import Completion, Plan
 
 log = logging.getLogger(__name__)
 
-FloatArray = NDArray[np.float64]
 
 
 class PlanNotFlyable(PlannerError):
@@ -99,7 +98,7 @@ def _scene_at_hand(plan: Plan) -> str | None:
 
     if plan.scene_path:
         return None if Path(plan.scene_path).is_file() else \
-            f"mesh file {plan.scene_path} not found here"
+            f"mesh file not found (looked at {', '.join(plan.scene_looked or (plan.scene_path,))})"
     if plan.scene_name in SCENE_NAMES:
         return None
     return f"scene {plan.scene_name or '(unnamed)'!r} is neither a built-in scene nor a mesh file"

@@ -18,6 +18,7 @@ import contextlib
 import errno
 import json
 import os
+import re
 import subprocess
 from pathlib import Path
 from types import SimpleNamespace
@@ -97,7 +98,7 @@ def test_plan_exits_3_and_says_so_when_short_of_the_coverage_target(
     assert plan.completion is not None and plan.completion.coverage == raw["coverage"] < 0.92
     assert main(["evaluate", str(out)]) == 0  # valid, but says it is incomplete
     text = capsys.readouterr().out
-    assert "complete           False" in text and "plan file: INCOMPLETE" in text
+    assert re.search(r"^complete\s+False", text, re.M) and "plan file: INCOMPLETE" in text
     assert main(["evaluate", str(out), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["completion"]["complete"] is False
 
@@ -169,13 +170,16 @@ class _FullDisk:
 
 def test_enospc_writing_a_plan_is_named_and_nothing_is_half_written(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    import planner.planfile as planfile
+    import planner.atomic as atomic
 
     path = tmp_path / "p.json"
     write_plan(squares_plan(LAUNCH), path)
     before = path.read_bytes()
-    real_fdopen = os.fdopen
-    monkeypatch.setattr(planfile.os, "fdopen", lambda *a, **k: _FullDisk(real_fdopen(*a, **k)))
+
+    def full_disk(_fd: int, _data: Any) -> int:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(atomic.os, "write", full_disk)  # every write of the plan's bytes fails
     with pytest.raises(PlanFileError, match=r"disk full \(ENOSPC: No space left on device\)"):
         write_plan(squares_plan(LAUNCH[:1]), path)
     assert path.read_bytes() == before  # the old plan is untouched

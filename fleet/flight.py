@@ -41,7 +41,13 @@ from fleet.clock import Clock
 from fleet.config import FleetConfig, VehicleConfig
 from fleet.deadman import DeadMan
 from fleet.errors import CommandFailed, FleetError
-from fleet.flight_phases import MANUAL_MODES, build_return_legs, connect_fleet
+from fleet.flight_phases import (
+    MANUAL_MODES,
+    build_return_legs,
+    connect_fleet,
+    send_hover_now,
+    start_offboard_streaming,
+)
 from fleet.flight_types import FlightEvent, FlightResult, TrackingStats, match_vehicles
 from fleet.monitor import SafetyMonitor, VehicleSample
 from fleet.preflight import preflight as run_preflight
@@ -127,6 +133,8 @@ class FleetMission:
         self.safe_end_done = False
         self.fault_hook: Callable[[str], None] | None = None
         self._stall_handled = False
+        # a dead-man trip during the return legs: fly_return continues them (no operator wait)
+        self.return_stalled = False
         self._wake = asyncio.Event()
         self._tg: asyncio.TaskGroup | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -227,7 +235,14 @@ class FleetMission:
                 return  # stays paused; the event says why
         if self.held_by_us:
             try:
-                await self._reenter_offboard(sorted(self.held_by_us))
+                held = sorted(self.held_by_us)
+                await self._reenter_offboard(held)
+                if self.phase == "paused":  # a vehicle carried off its path: a leg back first
+                    from fleet.recovery import fly_rejoin_leg, off_plan, rejoin_legs
+
+                    far = off_plan(self, held)
+                    if far:
+                        await fly_rejoin_leg(self, rejoin_legs(self, far))
             except FleetError as err:  # the vehicles stay in Hold; the mission stays paused
                 for vid in self.ids:
                     if self.stream[vid] == "hover":
@@ -422,8 +437,9 @@ class FleetMission:
                 raise CommandFailed("no position to resume from", vid)
             self.hover_enu[vid] = pv[0]
             self.stream[vid] = "hover"
+            send_hover_now(self, vid)  # re-sent by MAVSDK even when the loop runs late
         await asyncio.sleep(self.tol.offboard_stream_first_s)
-        await asyncio.gather(*(self.vehicles[vid].start_offboard() for vid in vids))
+        await start_offboard_streaming(self, vids)
         for vid in vids:
             self.stream[vid] = "return" if self.phase == "returning" else "plan"
             self.held_by_us.discard(vid)

@@ -7,12 +7,11 @@ from __future__ import annotations
 
 import contextlib
 import errno
-import subprocess
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 from daemon_helpers import daemon_config, free_tcp_port, free_udp_base, running_daemon, wait_until
+from fs_helpers import small_tmpfs
 
 from daemon.client import DaemonClient, StatusTracker
 from daemon.persistence import MissionLog, unfinished_missions
@@ -52,19 +51,6 @@ def test_enospc_while_writing_the_mission_directory_is_named_and_cleaned_up(
     ml = MissionLog.create(root, "fleet", {"config": {}}, plan)  # with space: all there
     assert (ml.directory / "plan.json").exists() and (ml.directory / "config.json").exists()
     ml.close()
-
-
-@contextlib.contextmanager
-def small_tmpfs(path: Path, size: str) -> Iterator[Path]:
-    path.mkdir(parents=True)
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)],
-                       capture_output=True, text=True, check=False)
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
-    try:
-        yield path
-    finally:
-        subprocess.run(["umount", "-l", str(path)], check=False)
 
 
 def test_daemon_start_on_a_full_disk(tmp_path: Path) -> None:

@@ -19,7 +19,6 @@ import errno
 import json
 import os
 import re
-import subprocess
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -27,6 +26,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
+from fs_helpers import small_tmpfs
 from gate_helpers import squares_plan
 from scene_helpers import box_scene
 
@@ -192,26 +192,10 @@ def enospc_worker(req: dict[str, Any]) -> dict[str, Any]:
     return {"path": req["out_path"], "metrics": {}}
 
 
-@contextlib.contextmanager
-def _tiny_tmpfs(where: Path) -> Any:
-    where.mkdir()
-    try:
-        proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=4k", "tmpfs", str(where)],
-                              capture_output=True, timeout=10)
-    except (OSError, subprocess.TimeoutExpired):
-        proc = None
-    if proc is None or proc.returncode != 0:
-        pytest.skip("cannot mount a tmpfs here (needs root)")
-    try:
-        yield where
-    finally:
-        subprocess.run(["umount", str(where)], capture_output=True, timeout=10)
-
-
 def test_enospc_in_the_daemons_planning_worker_is_named(tmp_path: Path) -> None:
     from daemon.planning import PlanningFailed, PlanningWorker, PlanRequest
 
-    with _tiny_tmpfs(tmp_path / "full") as full:
+    with small_tmpfs(tmp_path / "full", "4k") as full:
         with contextlib.suppress(OSError), (full / "filler").open("wb") as f:
             f.write(b"x" * 8192)  # fill the 4 kB tmpfs
         worker = PlanningWorker("test_plan_budget:enospc_worker")

@@ -22,7 +22,7 @@ import queue as queue_mod
 import signal
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
@@ -181,15 +181,8 @@ class PlanningWorker:
                 if time.monotonic() - t0 > timeout_s:
                     self.kill()
                     raise PlanningFailed(f"planning took longer than {timeout_s:.0f} s")
-            try:
+            with self._worker_errors():
                 return fut.result()
-            except BrokenProcessPool as err:
-                self._executor = None
-                raise PlanningFailed("the planning worker process died") from err
-            except DaemonError:
-                raise
-            except Exception as err:
-                raise PlanningFailed(f"{type(err).__name__}: {err}") from err
         finally:
             self.running = None
 
@@ -199,14 +192,26 @@ class PlanningWorker:
         ex = self._ensure()
         fut = asyncio.get_running_loop().run_in_executor(ex, run_job, spec, payload)
         try:
-            return await asyncio.wait_for(fut, timeout_s)
+            with self._worker_errors(passthrough=(TimeoutError,)):  # wait_for's own timeout
+                return await asyncio.wait_for(fut, timeout_s)
         except TimeoutError:
             self.kill()
             raise PlanningFailed(f"{spec} took longer than {timeout_s:.0f} s") from None
+
+    @contextlib.contextmanager
+    def _worker_errors(self, passthrough: tuple[type[BaseException], ...] = ()
+                       ) -> Iterator[None]:
+        """A worker's failure as PlanningFailed (a dead worker process named as such; the
+        daemon's own errors, which pickle with their fields, and ``passthrough`` pass as they
+        are)."""
+        try:
+            yield
         except BrokenProcessPool as err:
             self._executor = None
             raise PlanningFailed("the planning worker process died") from err
         except DaemonError:
+            raise
+        except passthrough:
             raise
         except Exception as err:
             raise PlanningFailed(f"{type(err).__name__}: {err}") from err

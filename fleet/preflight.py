@@ -141,11 +141,15 @@ async def _leave_offboard(v: Vehicle, tol: FlightTolerances) -> list[str]:
 
 async def _wait_armable(v: Vehicle, tol: FlightTolerances) -> None:
     """PX4 reports healthy position and home a few seconds before it is armable (SIH: armable
-    ~10 s after boot, later under load): wait up to ``armable_timeout_s`` for it."""
+    ~10 s after boot, later under load), and a mode change on the ground (OFFBOARD -> Hold
+    after an offboard landing) can clear its health bits for a moment (seen in CI: "no GPS
+    global position" right after the switch): wait up to ``armable_timeout_s`` until armable,
+    global position and home are all OK; the checks that follow report what is still not."""
     deadline = v._now() + tol.armable_timeout_s
     while v._now() < deadline:
         h = v.latest("health")
-        if h is not None and h.is_armable:
+        if h is not None and h.is_armable and h.is_global_position_ok and \
+                h.is_home_position_ok:
             return
         await asyncio.sleep(0.1)
 

@@ -8,9 +8,10 @@ can stop forwarding), never on a developer's fleet at 14540+. Scenarios run in t
 leaving the vehicles landed and disarmed near their launch points for the next:
 nominal mission with every (virtual) capture; a second mission on the same PX4 (PX4 is left in
 OFFBOARD on the ground after an offboard landing) with pause / resume and abort -> planned
-return -> land; the ground process SIGKILLed (PX4's own offboard-loss failsafe holds), then a
-restarted ground station recovers the fleet and flies it home; link loss
-on one vehicle and an operator's mode switch, then land.
+return -> land; link loss on one vehicle and an operator's mode switch, then land; last, the
+ground process SIGKILLed (PX4's own offboard-loss failsafe holds), then a restarted ground
+station recovers the fleet and flies it home (last because the long armed hold leaves SIH's
+simulated battery "unhealthy" for arming: a following scenario failed its preflight on it).
 """
 
 from __future__ import annotations
@@ -219,6 +220,60 @@ def test_px4_second_mission_pause_resume_abort_returns_and_lands(rig: Rig) -> No
     assert "link_lost" not in kinds
 
 
+def test_px4_link_loss_and_operator_mode_switch_pause_then_land(rig: Rig) -> None:
+    """uav3's link is cut both ways for ~2.5 s: the fleet pauses (link_lost), resumes after the
+    link is back. PX4's own offboard-loss failsafe would act after COM_OF_LOSS_T (1 s) and,
+    racing our 1 Hz view of its mode, return to OFFBOARD by itself when setpoints come back;
+    COM_OF_LOSS_T is raised to 5 s here so that this test sees our link watch alone (the kill
+    test above covers PX4's failsafe)."""
+    m = FleetMission(rig.plan, rig.fleet, _tol(pause_decel_s=1.0, resume_accel_s=1.0),
+                     safety())
+    seen: dict[str, Any] = {}
+
+    async def main() -> Any:
+        try:
+            await m.connect()
+            await m.preflight()  # sets COM_OF_LOSS_T to 1 s: raised after it, for this test
+            await asyncio.gather(*(v.set_param("COM_OF_LOSS_T", 5.0, "float")
+                                   for v in m.vehicles.values()))
+            task = asyncio.create_task(m.run())
+            assert await wait_for(lambda: m.phase == "executing" or task.done(), 60.0)
+            await asyncio.sleep(1.0)
+            rig.relay.blocked = True
+            assert await wait_for(lambda: "link_lost" in _kinds(m), 5.0)
+            seen["paused"] = m.phase == "paused"
+            await asyncio.sleep(1.0)
+            rig.relay.blocked = False
+            assert await wait_for(lambda: "link_regained" in _kinds(m), 5.0)
+            m.resume()
+            assert await wait_for(lambda: m.phase == "executing", 5.0)
+            # an operator switches uav2 to Hold (PX4's own commander, as from a GCS)
+            k = INSTANCE_BASE + 1
+            client = rig.px4.run_dir / "px4-build" / "bin" / "px4-commander"
+            exe = client if client.exists() else rig.px4.build / "bin" / "px4-commander"
+            subprocess.run([str(exe), "--instance", str(k), "mode", "auto:loiter"],
+                           capture_output=True, timeout=10, check=False)
+            assert await wait_for(lambda: any(e.kind == "left_offboard" and
+                                              e.vehicle_id == "uav2" for e in m.events), 5.0)
+            await asyncio.sleep(1.0)
+            seen["uav2_mode"] = m.vehicles["uav2"].flight_mode
+            with pytest.raises(Exception, match="cannot resume"):
+                m.resume()
+            await m.land()
+            return await asyncio.wait_for(task, 90.0)
+        finally:
+            rig.relay.blocked = False
+            await _ground(list(m.vehicles.values()))
+            await m.close()
+
+    res = asyncio.run(main())
+    assert seen == {"paused": True, "uav2_mode": "HOLD"}
+    ev = next(e for e in m.events if e.kind == "link_lost")
+    assert ev.vehicle_id == "uav3"
+    assert [e.vehicle_id for e in m.events if e.kind == "link_lost"] == ["uav3"]
+    assert res.phase == "landed" and all(res.landed.values())
+
+
 def _wait_event(missions: Path, kind: str, timeout_s: float) -> bool:
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
@@ -282,57 +337,3 @@ def test_px4_ground_process_killed_px4_failsafe_holds_then_recovered(rig: Rig,
     kinds = _kinds(m)
     assert "recovered" in kinds and "return" in kinds, kinds
     assert res.phase == "landed" and all(res.landed.values()), (res, kinds)
-
-
-def test_px4_link_loss_and_operator_mode_switch_pause_then_land(rig: Rig) -> None:
-    """uav3's link is cut both ways for ~2.5 s: the fleet pauses (link_lost), resumes after the
-    link is back. PX4's own offboard-loss failsafe would act after COM_OF_LOSS_T (1 s) and,
-    racing our 1 Hz view of its mode, return to OFFBOARD by itself when setpoints come back;
-    COM_OF_LOSS_T is raised to 5 s here so that this test sees our link watch alone (the kill
-    test above covers PX4's failsafe)."""
-    m = FleetMission(rig.plan, rig.fleet, _tol(pause_decel_s=1.0, resume_accel_s=1.0),
-                     safety())
-    seen: dict[str, Any] = {}
-
-    async def main() -> Any:
-        try:
-            await m.connect()
-            await asyncio.gather(*(v.set_param("COM_OF_LOSS_T", 5.0, "float")
-                                   for v in m.vehicles.values()))
-            await m.preflight()
-            task = asyncio.create_task(m.run())
-            assert await wait_for(lambda: m.phase == "executing" or task.done(), 60.0)
-            await asyncio.sleep(1.0)
-            rig.relay.blocked = True
-            assert await wait_for(lambda: "link_lost" in _kinds(m), 5.0)
-            seen["paused"] = m.phase == "paused"
-            await asyncio.sleep(1.0)
-            rig.relay.blocked = False
-            assert await wait_for(lambda: "link_regained" in _kinds(m), 5.0)
-            m.resume()
-            assert await wait_for(lambda: m.phase == "executing", 5.0)
-            # an operator switches uav2 to Hold (PX4's own commander, as from a GCS)
-            k = INSTANCE_BASE + 1
-            client = rig.px4.run_dir / "px4-build" / "bin" / "px4-commander"
-            exe = client if client.exists() else rig.px4.build / "bin" / "px4-commander"
-            subprocess.run([str(exe), "--instance", str(k), "mode", "auto:loiter"],
-                           capture_output=True, timeout=10, check=False)
-            assert await wait_for(lambda: any(e.kind == "left_offboard" and
-                                              e.vehicle_id == "uav2" for e in m.events), 5.0)
-            await asyncio.sleep(1.0)
-            seen["uav2_mode"] = m.vehicles["uav2"].flight_mode
-            with pytest.raises(Exception, match="cannot resume"):
-                m.resume()
-            await m.land()
-            return await asyncio.wait_for(task, 90.0)
-        finally:
-            rig.relay.blocked = False
-            await _ground(list(m.vehicles.values()))
-            await m.close()
-
-    res = asyncio.run(main())
-    assert seen == {"paused": True, "uav2_mode": "HOLD"}
-    ev = next(e for e in m.events if e.kind == "link_lost")
-    assert ev.vehicle_id == "uav3"
-    assert [e.vehicle_id for e in m.events if e.kind == "link_lost"] == ["uav3"]
-    assert res.phase == "landed" and all(res.landed.values())

@@ -294,8 +294,10 @@ def test_px4_ground_process_killed_px4_failsafe_holds_then_recovered(rig: Rig,
     plan_path = tmp_path / "p.plan.json"
     write_plan(rig.plan, plan_path)
     cfg = {"fleet": {"vehicles": [v.model_dump() for v in rig.fleet.vehicles]},
+           # home_tolerance_m: the scenario before this one lands uav2 where an operator held
+           # it, and PX4 moves its home to the landing spot (3 m off the launch point)
            "flight": {"connect_timeout_s": 30.0, "health_timeout_s": 60.0,
-                      "setpoint_lead_s": 0.06},
+                      "setpoint_lead_s": 0.06, "home_tolerance_m": 8.0},
            "missions_dir": str(tmp_path / "missions")}
     (tmp_path / "c.yaml").write_text(yaml.safe_dump(cfg))
     proc = subprocess.Popen([sys.executable, "-m", "daemon.cli", "fly", str(plan_path), "-c",

@@ -154,6 +154,16 @@ async def _wait_armable(v: Vehicle, tol: FlightTolerances) -> None:
         await asyncio.sleep(0.1)
 
 
+def battery_reasons(v: Vehicle, tol: FlightTolerances) -> list[str]:
+    """Why the vehicle's battery forbids flying (no telemetry, below ``battery_min_pct``)."""
+    batt = v.battery_pct
+    if not math.isfinite(batt):
+        return ["no battery telemetry"]
+    if batt < tol.battery_min_pct:
+        return [f"battery {batt:.0f} % below {tol.battery_min_pct:.0f} %"]
+    return []
+
+
 async def check_vehicle(v: Vehicle, launch_enu: np.ndarray, plan_origin: GeoOrigin,
                         tol: FlightTolerances) -> list[str]:
     """All failing reasons for one vehicle (empty when it may fly)."""
@@ -174,11 +184,7 @@ async def check_vehicle(v: Vehicle, launch_enu: np.ndarray, plan_origin: GeoOrig
             reasons.append("home position not OK")
     if v.armed:
         reasons.append("already armed")
-    batt = v.battery_pct
-    if not math.isfinite(batt):
-        reasons.append("no battery telemetry")
-    elif batt < tol.battery_min_pct:
-        reasons.append(f"battery {batt:.0f} % below {tol.battery_min_pct:.0f} %")
+    reasons += battery_reasons(v, tol)
     home = v.home_lla()
     if home is None:
         reasons.append("home position unknown")

@@ -49,7 +49,7 @@ from fleet.flight_phases import (
 from fleet.flight_sequence import land_all
 from fleet.flight_types import FlightResult
 from fleet.mavsdk_runtime import ensure_thread_pool
-from fleet.preflight import _failsafe_params
+from fleet.preflight import _failsafe_params, battery_reasons
 from fleet.setpoints import LegPath, SetpointGenerator, leg_duration_s
 from fleet.vehicle import Vehicle
 from planner.params import FlightTolerances
@@ -212,11 +212,7 @@ async def airborne_checks(v: Vehicle, tol: FlightTolerances) -> list[str]:
         reasons.append("no GPS global position")
     if v.age_s("position_velocity_ned") > tol.heartbeat_timeout_s or v.pos_vel_enu() is None:
         reasons.append("no fresh position")
-    batt = v.battery_pct
-    if not np.isfinite(batt):
-        reasons.append("no battery telemetry")
-    elif batt < tol.battery_min_pct:
-        reasons.append(f"battery {batt:.0f} % below {tol.battery_min_pct:.0f} %")
+    reasons += battery_reasons(v, tol)
     if v.flight_mode in MANUAL_MODES and not v.failsafe_active:
         reasons.append(f"an RC pilot flies it ({v.flight_mode})")
     reasons += await _failsafe_params(v, tol)

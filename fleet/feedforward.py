@@ -12,13 +12,10 @@ from __future__ import annotations
 
 import asyncio
 import math
-from typing import TYPE_CHECKING
 
 from fleet.errors import FleetError
+from fleet.mission_core import MissionCore
 from fleet.vehicle import Vehicle
-
-if TYPE_CHECKING:
-    from fleet.flight import FleetMission
 
 
 async def sih_drag_per_s(v: Vehicle) -> float | None:
@@ -42,11 +39,11 @@ async def velocity_d_gain(v: Vehicle) -> float | None:
     return d if math.isfinite(d) and 0.0 <= d < 2.0 else None
 
 
-async def read_feed_forward(m: FleetMission) -> None:
+async def read_feed_forward(m: MissionCore) -> None:
     """Set every generator's feed-forward model: linear drag (the configured
     ``drag_ff_per_s``, else the autopilot's SIH model, else 0), the horizontal acceleration gain
     ``1 + MPC_XY_VEL_D_ACC`` (1 when absent) and the configured ``setpoint_lead_s``."""
-    vids = list(m.generators)
+    vids = [vid for vid, r in m.runs.items() if r.generator is not None]
 
     async def one(vid: str) -> tuple[float, float]:
         v = m.vehicles[vid]
@@ -59,9 +56,10 @@ async def read_feed_forward(m: FleetMission) -> None:
 
     got = await asyncio.gather(*(one(vid) for vid in vids))
     for vid, (drag, gain) in zip(vids, got, strict=True):
-        m.generators[vid].drag_per_s = drag
-        m.generators[vid].acc_xy_gain = gain
-        m.generators[vid].lead_s = m.tol.setpoint_lead_s
+        gen = m.runs[vid].gen
+        gen.drag_per_s = drag
+        gen.acc_xy_gain = gain
+        gen.lead_s = m.tol.setpoint_lead_s
     if any(d or g != 1.0 for d, g in got):
         m.emit("feed_forward", "acceleration feed-forward: " + ", ".join(
             f"{vid} drag {d:.2f}/s, xy gain {g:.2f}" for vid, (d, g) in zip(vids, got,

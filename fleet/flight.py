@@ -9,9 +9,14 @@ disarmed on the ground.
 
 Concurrency: one TaskGroup for the lifetime of ``run()`` holds the setpoint loop, the safety
 monitor, the telemetry logger and every camera action; cancelling ``run()`` cancels them all (and
-holds every airborne vehicle). The dead-man thread watches the setpoint loop. What it watches
-while flying (monitor and telemetry loops) is in ``fleet.flight_watch``; the phases (connection
-included) in ``fleet.flight_phases``.
+holds every airborne vehicle). The dead-man thread watches the setpoint loop. The mission's
+state (phase, one ``VehicleRun`` per vehicle, clocks, monitor, captures) and the primitives the
+phases use are in ``fleet.mission_core.MissionCore``, which this class extends; what it watches
+while flying (monitor and telemetry loops) is in ``fleet.flight_watch``; the phases in
+``fleet.flight_phases`` (connection: ``fleet.flight_connect``); the sequence and the safe end in
+``fleet.flight_sequence``. The phase is a ``fleet.flight_state.FleetPhase`` moved only along
+its transition table. The daemon drives it through ``fleet.handle.MissionHandle`` and reads
+``fleet_snapshot()``.
 
 Commands (same loop, while ``run()`` runs): ``pause()`` / ``resume()`` (clock ramps), ``await
 hold()`` (pause, then PX4 Hold), ``await abort()`` (Hold now, then planned return and land),
@@ -30,35 +35,37 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-
-from fleet import flight_watch
-from fleet.captures import CameraControl, CaptureScheduler
-from fleet.clock import Clock
-from fleet.config import FleetConfig, VehicleConfig
-from fleet.deadman import DeadMan
 from fleet.errors import CommandFailed, FleetError
-from fleet.flight_phases import (
-    MANUAL_MODES,
-    build_return_legs,
-    connect_fleet,
-    send_hover_now,
-    start_offboard_streaming,
-)
-from fleet.flight_types import FlightEvent, FlightResult, TrackingStats, match_vehicles
-from fleet.monitor import SafetyMonitor, VehicleSample
+from fleet.flight_connect import connect_fleet
+from fleet.flight_phases import build_return_legs, reenter_offboard
+from fleet.flight_report import build_result, build_snapshot
+from fleet.flight_sequence import fly_sequence, safe_end
+from fleet.flight_state import ENDED_PHASES, FleetPhase
+from fleet.flight_types import FlightResult
+from fleet.flight_watch import monitor_loop, telemetry_loop
+from fleet.handle import FleetSnapshot
+from fleet.mission_core import MissionCore
 from fleet.preflight import preflight as run_preflight
-from fleet.records import MissionRecorder
-from fleet.setpoints import SetpointGenerator, Trajectory
-from fleet.vehicle import Vehicle
-from planner.params import FlightTolerances, SafetyParams
+from fleet.rejoin import (
+    fly_rejoin_leg,
+    off_plan,
+    rejoin_candidates,
+    rejoin_legs,
+    rejoin_vehicles,
+    resume_blocking,
+)
+from fleet.vehicle_run import StreamMode
 
 log = logging.getLogger(__name__)
-PHASES = ("idle", "connecting", "preflight", "takeoff", "executing", "paused", "returning",
-          "landing", "landed", "aborted", "failed", "recovering")
+P = FleetPhase
+#: the phase names (``FleetPhase`` values)
+PHASES = tuple(p.value for p in FleetPhase)
+_NO_HOLD = frozenset({P.LANDING, P.LANDED, P.ABORTED, P.FAILED})
+# the phases an abort / return / land request has been taken up in
+_ASKED = frozenset({P.RETURNING, P.LANDING, P.LANDED, P.ABORTED, P.FAILED})
+ASK_WAIT_S = 10.0  # how long abort / return / land wait for the fleet to switch phase
 
 
 def _unwrap(group: BaseExceptionGroup) -> BaseException:
@@ -79,96 +86,8 @@ def _unwrap(group: BaseExceptionGroup) -> BaseException:
     return flat[0] if flat else group
 
 
-class FleetMission:
-    def __init__(self, plan: Any, fleet: FleetConfig, tol: FlightTolerances,
-                 safety: SafetyParams, recorder: MissionRecorder | None = None,
-                 clock: Clock | None = None) -> None:
-        self.plan = plan
-        self.fleet = fleet
-        self.tol = tol
-        self.safety = safety
-        self.recorder = recorder
-        self.clock = clock or Clock(pause_decel_s=tol.pause_decel_s,
-                                    resume_accel_s=tol.resume_accel_s)
-        self.pairs: list[tuple[Any, VehicleConfig]] = match_vehicles(plan, fleet)
-        self.ids = [vc.id for _, vc in self.pairs]
-        self.vplans = {vc.id: vp for vp, vc in self.pairs}
-        self.launch_enu = {vc.id: np.asarray(vc.launch_enu_m if vc.launch_enu_m is not None
-                                             else vp.launch_enu, dtype=np.float64)
-                           for vp, vc in self.pairs}
-        self.vehicles: dict[str, Vehicle] = {vc.id: Vehicle(vc, tol) for _, vc in self.pairs}
-        self.on_event: list[Callable[[FlightEvent], None]] = []
-        self.phase = "idle"
-        self.monitor = SafetyMonitor(self.ids, safety, tol)
-        self.cameras: dict[str, CameraControl] = {}
-        self.captures = CaptureScheduler(plan.origin, self.cameras, tol.capture_timeout_s,
-                                         record=recorder.capture if recorder else None)
-        for vid, vp in self.vplans.items():
-            self.captures.add_vehicle(vid, list(vp.captures))
-        self.deadman = DeadMan(list(self.vehicles.values()), tol.deadman_stall_s,
-                               on_trip=self._deadman_tripped_threadsafe)
-        self.generators: dict[str, SetpointGenerator] = {}
-        self.tracking = {vid: TrackingStats() for vid in self.ids}
-        self.events: list[FlightEvent] = []
-        # what the setpoint loop does per vehicle: None (not streaming), "hover", "plan", "return"
-        self.stream: dict[str, str | None] = dict.fromkeys(self.ids)
-        self.hover_enu: dict[str, np.ndarray] = {}
-        self.ctl_ok: dict[str, bool] = dict.fromkeys(self.ids, True)  # not taken by an operator
-        self.held_by_us: set[str] = set()
-        # left offboard because an autopilot failsafe put it in Hold (not an RC pilot): an
-        # operator's resume may take it back (fleet.recovery.rejoin); value: its mode then
-        self.failsafe_held: dict[str, str] = {}
-        self.rejoin_clock: Clock | None = None
-        self.rejoin_gens: dict[str, SetpointGenerator] = {}
-        self.rejoin_paths: dict[str, Trajectory] = {}
-        self.offboard_ok: set[str] = set()  # confirmed OFFBOARD by us, still streaming
-        self.return_clock: Clock | None = None
-        self.return_paths: dict[str, Trajectory] = {}
-        self.return_gens: dict[str, SetpointGenerator] = {}
-        self._request: str | None = None
-        # failure handling: set once arming was asked for; safe_end ran; injected failures
-        # (tests: called with a point name "arm", "takeoff", "offboard", "hover", "execute",
-        # "return", "monitor"; raising there is a failure in that phase)
-        self.armed_once = False
-        self.safe_end_done = False
-        self.fault_hook: Callable[[str], None] | None = None
-        self._stall_handled = False
-        # a dead-man trip during the return legs: fly_return continues them (no operator wait)
-        self.return_stalled = False
-        self._wake = asyncio.Event()
-        self._tg: asyncio.TaskGroup | None = None
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self.duration_s = max(float(vp.trajectory.duration_s) for vp in self.vplans.values())
-
-    # --- events and phase ----------------------------------------------------------------
-    @property
-    def mission_time_s(self) -> float:
-        return self.clock.mission_time_s
-
-    def emit(self, kind: str, message: str, vehicle_id: str | None = None,
-             level: int = logging.INFO, **data: Any) -> FlightEvent:
-        data.setdefault("mono_s", self.clock.now_s())
-        ev = FlightEvent(kind, message, vehicle_id, data, self.mission_time_s)
-        self.events.append(ev)
-        log.log(level, "%s%s", f"{vehicle_id}: " if vehicle_id else "", message)
-        if self.recorder is not None:
-            self.recorder.event(ev.as_dict())
-        for fn in list(self.on_event):
-            try:
-                fn(ev)
-            except Exception:
-                log.exception("on_event callback failed")
-        return ev
-
-    def set_phase(self, phase: str) -> None:
-        if phase not in PHASES:
-            raise ValueError(phase)
-        if phase == self.phase:
-            return
-        old, self.phase = self.phase, phase
-        self.emit("phase", f"phase {old} -> {phase}", phase=phase, previous=old)
-        if self.recorder is not None:
-            self.recorder.state(phase, self.mission_time_s)
+class FleetMission(MissionCore):
+    """A plan flown on the fleet (see the module docstring); a ``fleet.handle.MissionHandle``."""
 
     # --- connect / preflight -------------------------------------------------------------
     async def connect(self) -> None:
@@ -176,103 +95,77 @@ class FleetMission:
         await connect_fleet(self)
 
     async def preflight(self) -> None:
-        self.set_phase("preflight")
+        self.set_phase(P.PREFLIGHT)
         try:
             await run_preflight(self.vehicles, self.launch_enu, self.plan.origin, self.tol)
         except FleetError as err:
             self.emit("preflight_failed", str(err), level=logging.ERROR,
                       failures=getattr(err, "failures", {}))
-            self.set_phase("failed")
+            self.set_phase(P.FAILED)
             raise
         self.emit("preflight_ok", "preflight passed on every vehicle", failsafe_params={
             vid: v.failsafe_report for vid, v in self.vehicles.items()})
 
-    def _on_telemetry_change(self, vid: str, stream: str, value: Any) -> None:
-        if stream == "status_text":
-            self.emit("status_text", f"{getattr(value, 'type', '')}: "
-                      f"{getattr(value, 'text', value)}", vid, logging.DEBUG)
-        elif stream == "flight_mode":
-            mode = self.vehicles[vid].flight_mode
-            self.emit("flight_mode", f"flight mode {mode}", vid, logging.DEBUG,
-                      flight_mode=mode)
-            if vid in self.failsafe_held and mode != self.failsafe_held[vid]:
-                # a mode change after the failsafe (an RC pilot, or the autopilot): final
-                del self.failsafe_held[vid]
-
     # --- commands ------------------------------------------------------------------------
-    def pause(self, reason: str = "operator") -> None:
-        active = self.return_clock if self.phase == "returning" else self.clock
-        if active is None or not active.started or active.paused:
-            return
-        active.pause()
-        if self.phase == "executing":
-            self.set_phase("paused")
-        self.emit("paused", f"pausing ({reason})", reason=reason)
-
     def resume(self) -> None:
         """Resume after a pause; re-enters offboard for vehicles we held. Raises
         ``CommandFailed`` when a vehicle is not controllable or a safety condition holds."""
-        if self.phase not in ("paused", "returning"):
+        if self.phase not in (P.PAUSED, P.RETURNING):
             raise CommandFailed(f"cannot resume in phase {self.phase}")
-        from fleet.recovery import rejoin_candidates, resume_blocking
-
         rejoin = rejoin_candidates(self)
         blocking = resume_blocking(self, rejoin)
-        lost = [vid for vid in self.ids if (not self.ctl_ok[vid] and vid not in rejoin) or
-                not self.vehicles[vid].link_ok]
+        lost = [vid for vid in self.ids
+                if (not self.runs[vid].controllable and vid not in rejoin)
+                or not self.vehicles[vid].link_ok]
         if blocking or lost:
             why = blocking + [f"{v} not under mission control" for v in lost]
             raise CommandFailed("cannot resume: " + "; ".join(why))
-        if self._tg is None:
+        if not self.running:
             raise CommandFailed("cannot resume: the mission is not running")
-        self._tg.create_task(self._resume_task(rejoin))
+        self.spawn(self._resume_task(rejoin))
 
     async def _resume_task(self, rejoin: list[str] | None = None) -> None:
-        if rejoin:
-            from fleet.recovery import rejoin_vehicles
-
-            if not await rejoin_vehicles(self, rejoin):
-                return  # stays paused; the event says why
-        if self.held_by_us:
+        if rejoin and not await rejoin_vehicles(self, rejoin):
+            return  # stays paused; the event says why
+        held = sorted(vid for vid, r in self.runs.items() if r.held_by_us)
+        if held:
             try:
-                held = sorted(self.held_by_us)
-                await self._reenter_offboard(held)
-                if self.phase == "paused":  # a vehicle carried off its path: a leg back first
-                    from fleet.recovery import fly_rejoin_leg, off_plan, rejoin_legs
-
+                await reenter_offboard(self, held)
+                if self.phase is P.PAUSED:  # a vehicle carried off its path: a leg back first
                     far = off_plan(self, held)
                     if far:
                         await fly_rejoin_leg(self, rejoin_legs(self, far))
             except FleetError as err:  # the vehicles stay in Hold; the mission stays paused
-                for vid in self.ids:
-                    if self.stream[vid] == "hover":
-                        self.stop_stream(vid)
+                for r in self.runs.values():
+                    if r.stream == StreamMode.HOVER:
+                        r.stop_stream()
                 self.emit("resume_failed", f"cannot resume: {err}", err.vehicle_id,
                           logging.ERROR)
-                await self._hold_all("resume failed")
+                await self.hold_all("resume failed")
                 return
-        active = self.return_clock if self.phase == "returning" else self.clock
+        active = self.return_clock if self.phase is P.RETURNING else self.clock
         if active is not None:
             active.resume()
-        if self.phase == "paused":
-            self.set_phase("executing")
+        if self.phase is P.PAUSED:
+            self.set_phase(P.EXECUTING)
         self.emit("resumed", "resuming")
 
     async def hold(self, reason: str = "operator") -> None:
         """Pause the clock, and once mission time stopped, PX4 Hold on every vehicle (refused
         once landing: a Hold would stop the vehicles' descent)."""
-        if self.phase in ("landing", "landed", "aborted", "failed"):
+        if self.phase in _NO_HOLD:
             raise CommandFailed(f"cannot hold in phase {self.phase}")
         self.pause(reason)
         await asyncio.sleep(max(0.0, self.clock.ramp_end_s() - self.clock.now_s()))
-        if self.phase in ("landing", "landed", "aborted", "failed"):
+        if self.phase in _NO_HOLD:
             return  # a land (or the end) came meanwhile: never hold a landing vehicle
-        await self._hold_all(f"hold ({reason})")
+        await self.hold_all(f"hold ({reason})")
 
     async def abort(self) -> None:
-        if self.phase in ("landed", "aborted", "failed", "idle"):
+        """Hold now, then the planned return legs, then land (ends ABORTED)."""
+        if self.phase in ENDED_PHASES:
             raise CommandFailed(f"cannot abort in phase {self.phase}")
-        await self._hold_all("abort")
+        await self.hold_all("abort")
         await self._ask("abort")
 
     async def return_home(self) -> None:
@@ -282,72 +175,25 @@ class FleetMission:
         await self._ask("land")
 
     async def _ask(self, what: str) -> None:
-        if self.phase in ("landed", "aborted", "failed", "idle"):
+        """Request ``what`` and wait (``ASK_WAIT_S`` at most) until the fleet switched phase."""
+        if self.phase in ENDED_PHASES:
             raise CommandFailed(f"cannot {what} in phase {self.phase}")
-        self._request = what
-        self._wake.set()
-        for _ in range(200):
-            if self.phase in ("returning", "landing", "landed", "aborted", "failed"):
-                return
-            await asyncio.sleep(0.05)
-
-    async def _hold_all(self, why: str) -> None:
-        """PX4 Hold on every reachable vehicle at once; streaming stops first."""
-        self.clock.freeze()
-        for c in (self.return_clock, self.rejoin_clock):
-            if c is not None:
-                c.freeze()
-        targets = [vid for vid in self.ids if self.stream[vid] is not None]
-        for vid in targets:
-            self.stop_stream(vid)
-        self.held_by_us.update(targets)
-        piloted = [vid for vid in self.ids if not self.ctl_ok[vid]
-                   and self.vehicles[vid].flight_mode in MANUAL_MODES]
-        res = await asyncio.gather(*(self.vehicles[vid].hold() for vid in self.ids
-                                     if self.vehicles[vid].link_ok and vid not in piloted),
-                                   return_exceptions=True)
-        bad = [str(r) for r in res if isinstance(r, BaseException)]
-        if self.phase == "executing":
-            self.set_phase("paused")
-        self.emit("hold", f"Hold commanded on every vehicle: {why}", level=logging.WARNING,
-                  failures=bad)
-
-    def stop_stream(self, vid: str) -> None:
-        """No more setpoints to ``vid`` (before Hold / Land, or when it left offboard)."""
-        self.stream[vid] = None
-        self.offboard_ok.discard(vid)
-
-    def _deadman_tripped_threadsafe(self, stall_start_s: float, results: dict[str, str]) -> None:
-        loop = self._loop
-        if loop is not None:
-            with contextlib.suppress(RuntimeError):
-                loop.call_soon_threadsafe(self._deadman_tripped, stall_start_s, results)
-
-    def _stalled(self) -> None:
-        """The dead-man tripped: see ``fleet.flight_watch.on_stall``."""
-        flight_watch.on_stall(self)
-
-    def _deadman_tripped(self, stall_start_s: float, results: dict[str, str]) -> None:
-        flight_watch.on_stall(self)
-        self.emit("deadman", "event loop stalled: the dead-man commanded Hold on every "
-                  "vehicle", level=logging.WARNING, results=results,
-                  commanded_after_s=(self.deadman.trip_commanded_s or 0.0) - stall_start_s)
-        self.deadman.reset()
-        self._stall_handled = False
+        self.request(what)
+        await self.wait_phase(_ASKED, ASK_WAIT_S)
 
     # --- the run ----------------------------------------------------------------------------
     async def run(self) -> FlightResult:
-        if not self.generators:
+        if not any(r.generator is not None for r in self.runs.values()):
             raise FleetError("connect() first")
-        self._loop = asyncio.get_running_loop()
+        self.bind_loop()
         self.deadman.start()
         try:
             try:
                 async with asyncio.TaskGroup() as tg:
                     self._tg = tg
-                    loops = [tg.create_task(self._setpoint_loop(tg)),
-                             tg.create_task(self._monitor_loop()),
-                             tg.create_task(self._telemetry_loop())]
+                    loops = [tg.create_task(self._setpoint_loop()),
+                             tg.create_task(monitor_loop(self)),
+                             tg.create_task(telemetry_loop(self))]
                     try:
                         await self._sequence()
                     finally:
@@ -356,12 +202,12 @@ class FleetMission:
             except BaseExceptionGroup as group:
                 raise _unwrap(group) from group
         except BaseException as err:
-            if isinstance(err, Exception) and self.armed_once and not self.safe_end_done:
+            if isinstance(err, Exception) and self.armed_once and not self.safe_end_done \
+                    and not self.phase.terminal:
                 # a loop of the TaskGroup failed: no setpoints any more, land in place
-                from fleet.flight_sequence import safe_end
                 await asyncio.shield(safe_end(self, err, setpoints=False))
-            if self.phase not in ("landed", "aborted"):
-                self.set_phase("failed")
+            if self.phase not in (P.LANDED, P.ABORTED):
+                self.set_phase(P.FAILED)
                 self.emit("failed", f"mission failed: {err!r}", level=logging.ERROR)
                 if not self.safe_end_done:  # cancelled: whoever cancelled owns the vehicles
                     await asyncio.shield(self._safe_stop())
@@ -377,36 +223,38 @@ class FleetMission:
             await asyncio.gather(*(v.hold() for v in airborne), return_exceptions=True)
 
     async def _sequence(self) -> None:
-        from fleet.flight_sequence import fly_sequence
         await fly_sequence(self)
 
-    async def _setpoint_loop(self, tg: asyncio.TaskGroup) -> None:
+    async def _setpoint_loop(self) -> None:
         async for tick in self.clock.ticks(self.tol.setpoint_rate_hz, self.tol.late_tick_s):
             if not self.deadman.beat():
-                self._stalled()
+                self.stalled()
                 continue
             st = tick.state
             rst = self.return_clock.state_at(tick.now_s) if self.return_clock else None
-            for vid, mode in self.stream.items():
+            for vid, r in self.runs.items():
+                mode = r.stream
                 if mode is None:
                     continue
-                gen = self.generators[vid]
-                if mode == "hover":
-                    sp = gen.hold_at(self.hover_enu[vid], float(gen.trajectory.yaw(0.0, 0)))
-                elif mode == "return" and rst is not None:
-                    sp = self.return_gens[vid].at(rst)
-                elif mode == "rejoin" and self.rejoin_clock is not None:
-                    sp = self.rejoin_gens[vid].at(self.rejoin_clock.state_at(tick.now_s))
+                gen = r.gen
+                if mode == StreamMode.HOVER:
+                    assert r.hover_enu is not None
+                    sp = gen.hold_at(r.hover_enu, float(gen.trajectory.yaw(0.0, 0)))
+                elif mode == StreamMode.RETURN and rst is not None and r.return_gen:
+                    sp = r.return_gen.at(rst)
+                elif mode == StreamMode.REJOIN and self.rejoin_clock is not None \
+                        and r.rejoin_gen is not None:
+                    sp = r.rejoin_gen.at(self.rejoin_clock.state_at(tick.now_s))
                 else:
                     sp = gen.at(st)
                 try:
                     self.vehicles[vid].send_setpoint(sp)
                 except Exception as err:
                     log.debug("%s: setpoint not sent: %s", vid, err)
-            if self.phase in ("executing", "paused") and self.clock.started:
+            if self.phase in (P.EXECUTING, P.PAUSED) and self.clock.started:
                 for vid, kind, k in self.captures.due(st.tau_s):
-                    if self.stream.get(vid) == "plan" or kind == "trigger":
-                        tg.create_task(self._capture_action(vid, kind, k, st.tau_s))
+                    if self.runs[vid].stream == StreamMode.PLAN or kind == "trigger":
+                        self.spawn(self._capture_action(vid, kind, k, st.tau_s))
 
     async def _capture_action(self, vid: str, kind: str, k: int, tau_s: float) -> None:
         try:
@@ -414,36 +262,9 @@ class FleetMission:
         except Exception as err:  # a camera problem must not end the flight
             self.emit("capture_failed", f"capture {k}: {err!r}", vid, logging.WARNING)
 
-    def samples(self) -> dict[str, VehicleSample]:
-        return flight_watch.samples(self)
-
-    def planned_now(self) -> dict[str, np.ndarray]:
-        return flight_watch.planned_now(self)
-
-    def planned_separation(self, n: int = 9) -> dict[tuple[str, str], float]:
-        return flight_watch.planned_separation(self, n)
-
-    async def _monitor_loop(self) -> None:
-        await flight_watch.monitor_loop(self)
-
-    async def _telemetry_loop(self) -> None:
-        await flight_watch.telemetry_loop(self)
-
     async def _reenter_offboard(self, vids: list[str]) -> None:
         """Stream the current position first, then OFFBOARD (vehicles we put in Hold)."""
-        for vid in vids:
-            pv = self.vehicles[vid].pos_vel_enu()
-            if pv is None:
-                raise CommandFailed("no position to resume from", vid)
-            self.hover_enu[vid] = pv[0]
-            self.stream[vid] = "hover"
-            send_hover_now(self, vid)  # re-sent by MAVSDK even when the loop runs late
-        await asyncio.sleep(self.tol.offboard_stream_first_s)
-        await start_offboard_streaming(self, vids)
-        for vid in vids:
-            self.stream[vid] = "return" if self.phase == "returning" else "plan"
-            self.held_by_us.discard(vid)
-            self.offboard_ok.add(vid)
+        await reenter_offboard(self, vids)
 
     # --- planned return --------------------------------------------------------------------
     def build_return(self, vids: list[str]) -> None:
@@ -466,9 +287,12 @@ class FleetMission:
 
     # --- results ---------------------------------------------------------------------------
     def result(self) -> FlightResult:
-        from fleet.flight_types import build_result
         return build_result(self)
 
-    def snapshot(self) -> dict[str, Any]:
-        from fleet.flight_types import build_snapshot
+    def fleet_snapshot(self) -> FleetSnapshot:
+        """The mission now, typed (``fleet.handle.FleetSnapshot``)."""
         return build_snapshot(self)
+
+    def snapshot(self) -> dict[str, Any]:
+        """``fleet_snapshot().as_dict()``: the JSON-ready form the daemon's payloads read."""
+        return build_snapshot(self).as_dict()

@@ -1,67 +1,49 @@
-"""FleetMission phases: connection, takeoff, offboard entry, hover, execute, return legs (the
-sequence, landing and the safe end after a failure are in ``fleet.flight_sequence``)."""
+"""FleetMission phases: takeoff, offboard entry, hover, execute, return legs (connection is in
+``fleet.flight_connect``; the sequence, landing and the safe end after a failure are in
+``fleet.flight_sequence``). Functions of the mission's state (``m``, a
+``fleet.mission_core.MissionCore``), through its public methods only."""
 
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import math
-from typing import TYPE_CHECKING
+from collections.abc import Callable
 
 import numpy as np
 
-from fleet.captures import CameraControl
 from fleet.clock import Clock
-from fleet.errors import CommandFailed, ConnectionFailed, FleetError
+from fleet.errors import CommandFailed, FleetError
 from fleet.feedforward import read_feed_forward
-from fleet.mavsdk_runtime import ensure_thread_pool
-from fleet.px4_rules import announced_takeoff_alt_m, leave_offboard_on_ground
+from fleet.flight_state import FleetPhase
+from fleet.mission_core import Interrupted, MissionCore
+from fleet.px4_rules import MANUAL_MODES, announced_takeoff_alt_m, leave_offboard_on_ground
 from fleet.setpoints import LegPath, SetpointGenerator, leg_duration_s
+from fleet.vehicle_run import StreamMode
 from planner.frames import geodetic_to_enu
 from planner.params import VehicleLimits
 
-if TYPE_CHECKING:
-    from fleet.flight import FleetMission
-
 log = logging.getLogger(__name__)
+__all__ = ["MANUAL_MODES", "Interrupted", "build_return_legs", "continue_return_after_stall",
+           "enter_offboard", "execute", "fly_return", "plan_limits", "reenter_offboard",
+           "send_hover_now", "start_offboard_streaming", "takeoff_all", "wait_hover",
+           "wait_until"]
 
 
-# modes an RC pilot flies in: a vehicle switched into one of them is left to the pilot
-MANUAL_MODES = frozenset({"MANUAL", "ALTCTL", "POSCTL", "ACRO", "STABILIZED", "RATTITUDE"})
-
-
-
-class Interrupted(Exception):
-    def __init__(self, request: str) -> None:
-        super().__init__(request)
-        self.request = request
-
-
-def _check_request(m: FleetMission) -> None:
-    if m._request is not None:
-        req, m._request = m._request, None
-        raise Interrupted(req)
-
-
-async def wait_until(m: FleetMission, cond: object, timeout_s: float, what: str,
-                interruptible: bool = True) -> None:
+async def wait_until(m: MissionCore, cond: Callable[[], bool], timeout_s: float, what: str,
+                     interruptible: bool = True) -> None:
+    """Until ``cond()``; ``FleetError`` after ``timeout_s``; with ``interruptible`` an operator
+    request raises ``Interrupted``."""
     deadline = m.clock.now_s() + timeout_s
-    while not cond():  # type: ignore[operator]
+    while not cond():
         if interruptible:
-            _check_request(m)
+            m.check_request()
         if m.clock.now_s() > deadline:
             raise FleetError(f"{what} not reached within {timeout_s:.0f} s")
         await asyncio.sleep(0.05)
 
 
-def _fault(m: FleetMission, point: str) -> None:
-    hook = m.fault_hook
-    if hook is not None:
-        hook(point)
-
-
-async def takeoff_all(m: FleetMission) -> None:
+async def takeoff_all(m: MissionCore) -> None:
     """Arm and take off every vehicle to its start altitude (PX4 takeoff, then offboard).
 
     Real-PX4 rules (measured on PX4 SIH v1.16): a vehicle left in OFFBOARD on the ground by the
@@ -72,7 +54,7 @@ async def takeoff_all(m: FleetMission) -> None:
     and when it differs the climb is awaited to PX4's altitude (offboard then brings the vehicle
     to its start point) with a ``takeoff_altitude_mismatch`` warning.
     """
-    m.set_phase("takeoff")
+    m.set_phase(FleetPhase.TAKEOFF)
     targets: dict[str, float] = {}
     home_z: dict[str, float] = {}
     for vid, v in m.vehicles.items():
@@ -86,7 +68,7 @@ async def takeoff_all(m: FleetMission) -> None:
             raise FleetError(f"start point only {rel:.1f} m above home", vid)
         targets[vid] = rel
         home_z[vid] = float(home_enu[2])
-        m.hover_enu[vid] = start
+        m.runs[vid].hover_enu = start
     vs = [m.vehicles[vid] for vid in targets]
     switched = await asyncio.gather(*(leave_offboard_on_ground(v) for v in vs))
     if any(switched):
@@ -103,7 +85,7 @@ async def takeoff_all(m: FleetMission) -> None:
                              return_exceptions=True)
         raise bad[0]
     m.emit("armed", "every vehicle armed")
-    _fault(m, "arm")
+    m.fault("arm")
     t_cmd = {v.id: v._now() for v in vs}
     res = await asyncio.gather(*(v.takeoff() for v in vs), return_exceptions=True)
     bad = [r for r in res if isinstance(r, BaseException)]
@@ -114,7 +96,7 @@ async def takeoff_all(m: FleetMission) -> None:
     checked: set[str] = set()
 
     def up() -> bool:
-        _fault(m, "takeoff")
+        m.fault("takeoff")
         done = True
         for vid in targets:
             v = m.vehicles[vid]
@@ -140,27 +122,50 @@ async def takeoff_all(m: FleetMission) -> None:
                          read_feed_forward(m))
 
 
-async def enter_offboard(m: FleetMission, vids: list[str] | None = None) -> None:
+async def enter_offboard(m: MissionCore, vids: list[str] | None = None) -> None:
     """Stream first (more than a second), then OFFBOARD, confirmed from telemetry."""
     vids = list(m.ids) if vids is None else vids
     for vid in vids:
-        m.stream[vid] = "hover"
+        m.runs[vid].stream = StreamMode.HOVER
         send_hover_now(m, vid)  # MAVSDK re-sends it at 20 Hz even when the loop runs late
     await asyncio.sleep(m.tol.offboard_stream_first_s)
     await start_offboard_streaming(m, vids)
-    m.offboard_ok.update(vids)
+    for vid in vids:
+        m.runs[vid].offboard_ok = True
     m.deadman.arm()
     m.emit("offboard", f"OFFBOARD on {', '.join(vids)}")
-    _fault(m, "offboard")
+    m.fault("offboard")
 
 
-def send_hover_now(m: FleetMission, vid: str) -> None:
+def send_hover_now(m: MissionCore, vid: str) -> None:
     """One hover setpoint (at ``hover_enu``) sent now, from the caller, not the setpoint loop."""
-    gen = m.generators[vid]
-    m.vehicles[vid].send_setpoint(gen.hold_at(m.hover_enu[vid], float(gen.trajectory.yaw(0.0, 0))))
+    run = m.runs[vid]
+    gen = run.gen
+    if run.hover_enu is None:
+        raise FleetError("no hover position to stream", vid)
+    m.vehicles[vid].send_setpoint(gen.hold_at(run.hover_enu, float(gen.trajectory.yaw(0.0, 0))))
 
 
-async def start_offboard_streaming(m: FleetMission, vids: list[str]) -> None:
+async def reenter_offboard(m: MissionCore, vids: list[str]) -> None:
+    """Stream the current position first, then OFFBOARD (vehicles we put in Hold); then they
+    follow the return legs (phase RETURNING) or the plan."""
+    for vid in vids:
+        pv = m.vehicles[vid].pos_vel_enu()
+        if pv is None:
+            raise CommandFailed("no position to resume from", vid)
+        m.runs[vid].hover_enu = pv[0]
+        m.runs[vid].stream = StreamMode.HOVER
+        send_hover_now(m, vid)  # re-sent by MAVSDK even when the loop runs late
+    await asyncio.sleep(m.tol.offboard_stream_first_s)
+    await start_offboard_streaming(m, vids)
+    for vid in vids:
+        run = m.runs[vid]
+        run.stream = StreamMode.RETURN if m.phase is FleetPhase.RETURNING else StreamMode.PLAN
+        run.held_by_us = False
+        run.offboard_ok = True
+
+
+async def start_offboard_streaming(m: MissionCore, vids: list[str]) -> None:
     """``start_offboard`` on every vehicle of ``vids`` (streaming ``hover`` for more than a
     second already), each right after a setpoint sent synchronously: MAVSDK's ``offboard.start``
     fails locally (NO_SETPOINT_SET) when no ``set_*`` call came within its re-send window
@@ -187,15 +192,16 @@ async def start_offboard_streaming(m: FleetMission, vids: list[str]) -> None:
     await asyncio.gather(*(one(vid) for vid in vids))
 
 
-async def wait_hover(m: FleetMission) -> None:
+async def wait_hover(m: MissionCore) -> None:
     stable_since: list[float | None] = [None]
 
     def hovering() -> bool:
-        _fault(m, "hover")
+        m.fault("hover")
         ok = True
         for vid in m.ids:
             pv = m.vehicles[vid].pos_vel_enu()
-            if pv is None or float(np.linalg.norm(pv[0] - m.hover_enu[vid])) > \
+            hover = m.runs[vid].hover_enu
+            if pv is None or hover is None or float(np.linalg.norm(pv[0] - hover)) > \
                     m.tol.hover_tolerance_m or float(np.linalg.norm(pv[1])) > \
                     m.tol.hover_speed_max_mps:
                 ok = False
@@ -210,29 +216,28 @@ async def wait_hover(m: FleetMission) -> None:
 
     await wait_until(m, hovering, m.tol.hover_timeout_s, "hover at the start points")
     m.emit("hovering", "every vehicle hovers at its start point")
-    for vid in m.ids:
-        m.stream[vid] = "plan"
+    for run in m.runs.values():
+        run.stream = StreamMode.PLAN
 
 
-async def execute(m: FleetMission) -> None:
+async def execute(m: MissionCore) -> None:
+    """Until the end of the plan with every capture triggered and done (or a request)."""
     while True:
-        _check_request(m)
-        _fault(m, "execute")
+        m.check_request()
+        m.fault("execute")
         st = m.clock.state()
         done = st.tau_s >= m.duration_s and m.captures.all_triggered() and \
             m.captures.inflight == 0
         if done:
             return
-        m._wake.clear()
-        with contextlib.suppress(TimeoutError):
-            await asyncio.wait_for(m._wake.wait(), 0.1)
+        await m.wait_for_request(0.1)
 
 
-async def fly_return(m: FleetMission, interruptible_by_land: bool = False) -> None:
+async def fly_return(m: MissionCore, interruptible_by_land: bool = False) -> None:
     """The planned return legs of every controllable vehicle in the air (see fleet.flight).
     ``interruptible_by_land``: only a ``land`` request interrupts (the safe end)."""
-    m.set_phase("returning")
-    vids = [vid for vid in m.ids if m.ctl_ok[vid] and m.vehicles[vid].link_ok
+    m.set_phase(FleetPhase.RETURNING)
+    vids = [vid for vid in m.ids if m.runs[vid].controllable and m.vehicles[vid].link_ok
             and m.vehicles[vid].in_air]
     skipped = [vid for vid in m.ids if vid not in vids and m.vehicles[vid].in_air]
     if skipped:
@@ -240,27 +245,26 @@ async def fly_return(m: FleetMission, interruptible_by_land: bool = False) -> No
                "control: its autopilot failsafe or operator has it)", level=logging.WARNING)
     if not vids:
         return
-    m.build_return(vids)
-    need = [vid for vid in vids if m.stream[vid] is None or
+    paths = build_return_legs(m, vids)
+    need = [vid for vid in vids if m.runs[vid].stream is None or
             m.vehicles[vid].flight_mode != "OFFBOARD"]
     for vid in vids:
-        m.hover_enu[vid] = m.return_paths[vid].position(0.0)
+        m.runs[vid].hover_enu = paths[vid].position(0.0)
     if need:
         await enter_offboard(m, need)
-    m.held_by_us.difference_update(vids)
+    for vid in vids:
+        m.runs[vid].held_by_us = False
     assert m.return_clock is not None
     m.return_clock.start()
     for vid in vids:
-        m.stream[vid] = "return"
-    duration = max(p.duration_s for p in m.return_paths.values())
+        m.runs[vid].stream = StreamMode.RETURN
+    duration = max(p.duration_s for p in paths.values())
     m.emit("return", f"flying the return legs ({duration:.0f} s)", duration_s=duration)
 
     def at_end() -> bool:
-        _fault(m, "return")
-        if interruptible_by_land and m._request is not None:
-            req, m._request = m._request, None
-            if req == "land":
-                raise Interrupted(req)
+        m.fault("return")
+        if interruptible_by_land and m.take_request() == "land":
+            raise Interrupted("land")
         if m.return_stalled and not m.deadman.tripped:
             return True  # the dead-man's Hold commands ran: continue the legs (below)
         return m.return_clock is not None and m.return_clock.mission_time_s >= duration + 0.5
@@ -273,26 +277,28 @@ async def fly_return(m: FleetMission, interruptible_by_land: bool = False) -> No
         await continue_return_after_stall(m, vids)
 
 
-async def continue_return_after_stall(m: FleetMission, vids: list[str]) -> None:
+async def continue_return_after_stall(m: MissionCore, vids: list[str]) -> None:
     """A dead-man trip held the fleet during the return legs: the safe end never waits for an
     operator, so the held vehicles re-enter OFFBOARD (streaming first) and the return clock
     ramps on from where the stall froze it. A failure raises (the safe end lands in place)."""
     m.return_stalled = False
-    held = sorted(vid for vid in vids if m.ctl_ok[vid] and m.vehicles[vid].link_ok
-                  and m.vehicles[vid].in_air and (vid in m.held_by_us or m.stream[vid] is None
+    held = sorted(vid for vid in vids if m.runs[vid].controllable and m.vehicles[vid].link_ok
+                  and m.vehicles[vid].in_air and (m.runs[vid].held_by_us
+                                                  or m.runs[vid].stream is None
                                                   or m.vehicles[vid].flight_mode != "OFFBOARD"))
     m.emit("return_continued", "ground process stall during the return legs: continuing them"
            f" ({', '.join(held) or 'no vehicle to re-enter'})", level=logging.WARNING,
            vehicles=held)
     if held:
-        await m._reenter_offboard(held)
+        await reenter_offboard(m, held)
         m.deadman.arm()
     if m.return_clock is not None:
         m.return_clock.resume()
 
 
-def build_return_legs(m: FleetMission, vids: list[str]) -> None:
-    """Synchronised climb / level / descend legs to above each launch point (plan ENU)."""
+def build_return_legs(m: MissionCore, vids: list[str]) -> dict[str, LegPath]:
+    """Synchronised climb / level / descend legs to above each launch point (plan ENU), set on
+    each vehicle's run (``return_path``, ``return_gen``) with a new ``return_clock``."""
     lim = plan_limits(m)
     now = {vid: m.vehicles[vid].pos_vel_enu() for vid in vids}
     pos: dict[str, np.ndarray] = {}
@@ -321,63 +327,25 @@ def build_return_legs(m: FleetMission, vids: list[str]) -> None:
             v_max = lim.v_xy_mps if leg == 1 else (lim.v_up_mps if dz > 0 else lim.v_down_mps)
             d = max(d, leg_duration_s(L, min(v_max, m.tol.return_speed_mps), lim.a_max_mps2))
         durs.append(d)
+    paths: dict[str, LegPath] = {}
     for vid in vids:
         yaw = m.vehicles[vid].yaw_rad
         path = LegPath(wps[vid], durs, yaw if math.isfinite(yaw) else 0.0)
-        m.return_paths[vid] = path
         frame = m.vehicles[vid].frame
         assert frame is not None
-        g = m.generators[vid]
-        m.return_gens[vid] = SetpointGenerator(vid, path, frame, g.drag_per_s)
-        m.return_gens[vid].acc_xy_gain = g.acc_xy_gain
+        run = m.runs[vid]
+        g = run.gen
+        run.return_path = paths[vid] = path
+        run.return_gen = SetpointGenerator(vid, path, frame, g.drag_per_s)
+        run.return_gen.acc_xy_gain = g.acc_xy_gain
     m.return_clock = Clock(m.clock.time_source, m.tol.pause_decel_s, m.tol.resume_accel_s)
+    return paths
 
 
-def plan_limits(m: FleetMission) -> VehicleLimits:
+def plan_limits(m: MissionCore) -> VehicleLimits:
     """The plan's vehicle limits (``params.limits``), or the defaults."""
     params = getattr(m.plan, "params", None) or {}
     try:
         return VehicleLimits.model_validate(params.get("limits") or {})
     except Exception:
         return VehicleLimits()
-
-
-async def connect_fleet(m: FleetMission) -> None:
-    """Connect every vehicle (in parallel); ``ConnectionFailed`` names the ones missing."""
-    m._loop = asyncio.get_running_loop()
-    ensure_thread_pool(m.tol.thread_pool_size)
-    m.set_phase("connecting")
-    vs = list(m.vehicles.values())
-    res = await asyncio.gather(*(v.connect() for v in vs), return_exceptions=True)
-    errs = [(v, r) for v, r in zip(vs, res, strict=True) if isinstance(r, BaseException)]
-    if errs:
-        m.set_phase("failed")
-        for v, r in errs:
-            m.emit("connection_failed", str(r), v.id, logging.ERROR)
-        first = errs[0][1]
-        if len(errs) == 1 and isinstance(first, FleetError):
-            raise first
-        names = ", ".join(v.id for v, _ in errs)
-        raise ConnectionFailed(f"vehicles {names} did not connect: "
-                               + "; ".join(str(r) for _, r in errs))
-    for v in vs:
-        v.add_listener(m._on_telemetry_change)
-    try:
-        await asyncio.gather(*(v.wait_healthy() for v in vs))
-        await asyncio.gather(*(v.read_origin(m.plan.origin) for v in vs))
-    except FleetError as err:
-        m.set_phase("failed")
-        m.emit("connection_failed", str(err), err.vehicle_id, logging.ERROR)
-        raise
-    for v in vs:
-        assert v.frame is not None
-        m.generators[v.id] = SetpointGenerator(v.id, m.vplans[v.id].trajectory,
-                                                  v.frame)
-        m.cameras[v.id] = CameraControl(v)
-    await asyncio.gather(*(c.setup() for c in m.cameras.values()))
-    for vid, cam in m.cameras.items():
-        if cam.virtual and m.captures.per_vehicle[vid].captures:
-            m.emit("virtual_camera", f"no camera ({cam.reason}): captures will be "
-                      "recorded as virtual", vid, logging.WARNING)
-    m.emit("connected", f"connected {len(vs)} vehicles", origins={
-        v.id: v.origin.model_dump() if v.origin else None for v in vs})

@@ -12,12 +12,9 @@ from __future__ import annotations
 
 import asyncio
 import logging
-from typing import TYPE_CHECKING
 
 from fleet.errors import CommandFailed, FleetError
 from fleet.flight_phases import (
-    MANUAL_MODES,
-    Interrupted,
     enter_offboard,
     execute,
     fly_return,
@@ -25,9 +22,10 @@ from fleet.flight_phases import (
     wait_hover,
     wait_until,
 )
-
-if TYPE_CHECKING:
-    from fleet.flight import FleetMission
+from fleet.flight_report import vehicle_state as _vehicle_state
+from fleet.flight_state import FleetPhase
+from fleet.mission_core import Interrupted, MissionCore
+from fleet.px4_rules import MANUAL_MODES
 
 log = logging.getLogger(__name__)
 
@@ -35,7 +33,7 @@ log = logging.getLogger(__name__)
 RELAND_MODES = frozenset({"HOLD", "TAKEOFF", "OFFBOARD", "READY"})
 
 
-async def fly_sequence(m: FleetMission) -> None:
+async def fly_sequence(m: MissionCore) -> None:
     """The phases, then land. Any exception after the first arm ends in ``safe_end``: the
     vehicles in the air return on their planned separated legs when the mission clock ran (else
     they land in place), and every vehicle is waited for on the ground (bounded by
@@ -47,7 +45,7 @@ async def fly_sequence(m: FleetMission) -> None:
             await enter_offboard(m)
             await wait_hover(m)
             m.clock.start()
-            m.set_phase("executing")
+            m.set_phase(FleetPhase.EXECUTING)
             m.emit("clock_started", "mission clock started", duration_s=m.duration_s)
             await execute(m)
             m.emit("plan_complete", "end of the planned trajectories reached",
@@ -72,7 +70,7 @@ async def fly_sequence(m: FleetMission) -> None:
         m.deadman.disarm()
 
 
-async def safe_end(m: FleetMission, err: BaseException, setpoints: bool = True) -> None:
+async def safe_end(m: MissionCore, err: BaseException, setpoints: bool = True) -> None:
     """End the flight on every vehicle after a failure (see ``fly_sequence``); never raises
     (but for cancellation). ``setpoints`` False: the setpoint loop is gone, land in place."""
     was = m.phase
@@ -80,9 +78,10 @@ async def safe_end(m: FleetMission, err: BaseException, setpoints: bool = True) 
     m.emit("safe_end", f"failure in phase {was} after arming ({err}): ending the flight "
            "on every vehicle", level=logging.ERROR, error=str(err), failed_phase=was)
     airborne = [vid for vid in m.ids if m.vehicles[vid].in_air]
-    if setpoints and airborne and m.clock.started and was not in ("returning", "landing"):
+    if setpoints and airborne and m.clock.started and \
+            was not in (FleetPhase.RETURNING, FleetPhase.LANDING):
         try:
-            await m._hold_all(f"failure: {err}")
+            await m.hold_all(f"failure: {err}")
             await fly_return(m, interruptible_by_land=True)
         except Interrupted:
             pass  # an operator asked to land now
@@ -93,20 +92,19 @@ async def safe_end(m: FleetMission, err: BaseException, setpoints: bool = True) 
         await land_all(m, "failed")
     except Exception as again:  # land_all handles vehicles one by one; this is a bug
         log.exception("landing after a failure: %s", again)
-        m.set_phase("failed")
-    m.set_phase("failed")
+    m.set_phase(FleetPhase.FAILED)
 
 
-async def land_all(m: FleetMission, final: str) -> None:
+async def land_all(m: MissionCore, final: str) -> None:
     """Land every vehicle we may command; wait (``land_timeout_s``) until all are disarmed on
     the ground. On timeout the phase is ``failed`` and a ``land_timeout`` event names each
     vehicle not down with its state (``vehicle_state``)."""
-    m.set_phase("landing")
+    m.set_phase(FleetPhase.LANDING)
     m.deadman.disarm()
     for vid in m.ids:
         m.stop_stream(vid)
     targets = [vid for vid in m.ids if m.vehicles[vid].link_ok and not (
-        not m.ctl_ok[vid] and m.vehicles[vid].flight_mode in MANUAL_MODES)]
+        not m.runs[vid].controllable and m.vehicles[vid].flight_mode in MANUAL_MODES)]
     others = [vid for vid in m.ids if vid not in targets]
     if others:
         m.emit("land_skipped", f"not commanding {', '.join(others)} to land (an RC pilot "
@@ -155,7 +153,7 @@ async def land_all(m: FleetMission, final: str) -> None:
         stuck = {vid: s for vid, s in states.items() if s != "landed"}
         m.emit("land_timeout", f"{err}: " + "; ".join(f"{k} {s}" for k, s in stuck.items()),
                level=logging.ERROR, vehicles=states)
-        m.set_phase("failed")
+        m.set_phase(FleetPhase.FAILED)
         return
     finally:
         if disarms:
@@ -167,17 +165,12 @@ async def land_all(m: FleetMission, final: str) -> None:
     m.set_phase(final)
 
 
-def vehicle_state(m: FleetMission, vid: str) -> str:
+def vehicle_state(m: MissionCore, vid: str) -> str:
     """``landed`` (disarmed on the ground), else what the vehicle is doing, for reports."""
-    v = m.vehicles[vid]
-    if not v.armed and not v.in_air:
-        return "landed"
-    where = "in the air" if v.in_air else "armed on the ground"
-    link = "" if v.link_ok else ", no link"
-    return f"{where} (mode {v.flight_mode}{link})"
+    return _vehicle_state(m.vehicles[vid])
 
 
-async def _reland(m: FleetMission, vid: str) -> None:
+async def _reland(m: MissionCore, vid: str) -> None:
     m.emit("land_again", f"still in the air in {m.vehicles[vid].flight_mode}: land again", vid,
            logging.WARNING)
     try:
@@ -186,7 +179,7 @@ async def _reland(m: FleetMission, vid: str) -> None:
         m.emit("land_failed", str(err), vid, logging.ERROR)
 
 
-async def _disarm(m: FleetMission, vid: str) -> None:
+async def _disarm(m: MissionCore, vid: str) -> None:
     try:
         await m.vehicles[vid].disarm()
     except CommandFailed as err:

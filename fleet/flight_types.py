@@ -1,18 +1,15 @@
-"""Value types of a fleet flight: events, results, tracking statistics, snapshots."""
+"""Value types of a fleet flight: events, results, tracking statistics; plan-fleet matching."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from fleet.config import FleetConfig, VehicleConfig
 from fleet.errors import FleetError
-
-if TYPE_CHECKING:
-    from fleet.flight import FleetMission
 
 
 @dataclass(frozen=True)
@@ -94,57 +91,3 @@ def match_vehicles(plan: Any, fleet: FleetConfig) -> list[tuple[Any, VehicleConf
     raise FleetError(f"the plan has {len(pvs)} vehicles ({', '.join(str(v.id) for v in pvs)}) "
                      f"but the fleet config has {len(fleet.vehicles)} "
                      f"({', '.join(by_id)}) and the ids do not match")
-
-
-def build_result(m: FleetMission) -> FlightResult:
-    from fleet.flight_sequence import vehicle_state
-    landed = {vid: (not v.armed and not v.in_air) for vid, v in m.vehicles.items()}
-    return FlightResult(
-        phase=m.phase, landed=landed, captures_taken=m.captures.taken,
-        captures_planned=m.captures.planned,
-        min_separation_m=m.monitor.min_separation_m,
-        tracking_rms_m={vid: t.rms_m for vid, t in m.tracking.items()},
-        tracking_max_m={vid: t.max_m for vid, t in m.tracking.items()},
-        capture_error_p95_m=m.captures.error_p95_m(),
-        ticks=m.clock.stats.as_dict(), events=len(m.events),
-        per_vehicle_captures={vid: (m.captures.done(vid),
-                                    len(m.captures.per_vehicle[vid].captures))
-                              for vid in m.ids},
-        vehicle_state={vid: vehicle_state(m, vid) for vid in m.ids},
-        error=next((str(e.data.get("error")) for e in m.events if e.kind == "safe_end"), None))
-
-
-def _f(x: Any) -> Any:
-    if isinstance(x, np.ndarray):
-        return [round(float(v), 3) for v in x]
-    return x
-
-
-def build_snapshot(m: FleetMission) -> dict[str, Any]:
-    st = m.clock.state()
-    planned = m.planned_now()
-    vehicles: dict[str, Any] = {}
-    for vid, v in m.vehicles.items():
-        pv = v.pos_vel_enu()
-        lla = v.lla()
-        err = None
-        if pv is not None and vid in planned:
-            err = float(np.linalg.norm(pv[0] - planned[vid]))
-        vehicles[vid] = {
-            "pos_enu": _f(pv[0]) if pv else None, "vel_enu": _f(pv[1]) if pv else None,
-            "lat": lla[0] if lla else None, "lon": lla[1] if lla else None,
-            "alt": lla[2] if lla else None,
-            "yaw_rad": v.yaw_rad if math.isfinite(v.yaw_rad) else None,
-            "battery_pct": v.battery_pct if math.isfinite(v.battery_pct) else None,
-            "flight_mode": v.flight_mode, "armed": v.armed, "in_air": v.in_air,
-            "link_ok": v.link_ok, "tracking_error_m": err,
-            "captures_done": m.captures.done(vid) if vid in m.captures.per_vehicle else 0,
-            "captures_planned": len(m.captures.per_vehicle[vid].captures)
-            if vid in m.captures.per_vehicle else 0,
-            "stream": m.stream.get(vid),
-        }
-    ms = m.monitor.min_separation_m
-    tau = st.tau_s if m.phase in ("executing", "paused") else min(st.tau_s, m.duration_s)
-    return {"mission_time_s": tau, "duration_s": m.duration_s, "clock_rate": st.rate,
-            "phase": m.phase, "min_separation_m": ms if math.isfinite(ms) else None,
-            "vehicles": vehicles}

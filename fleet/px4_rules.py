@@ -19,6 +19,8 @@ from fleet.errors import CommandFailed
 from fleet.vehicle import Vehicle
 
 log = logging.getLogger(__name__)
+# modes an RC pilot flies in: a vehicle switched into one of them is left to the pilot
+MANUAL_MODES = frozenset({"MANUAL", "ALTCTL", "POSCTL", "ACRO", "STABILIZED", "RATTITUDE"})
 TAKEOFF_ALT_TEXT = re.compile(r"takeoff altitude: (-?[0-9]+(?:\.[0-9]+)?) m")
 
 

@@ -3,8 +3,6 @@ and imports only downwards (planner <- fleet <- daemon).
 
 Every import counts: module level, inside functions (a lazy import is a circle deferred, not
 removed) and under ``if TYPE_CHECKING:`` (a circle for the reader and the type checker).
-KNOWN_CIRCLE is the one circle left, ``FleetMission`` spread over fleet/flight*.py (issue 12's
-FleetMission redesign removes it): a circle that reaches outside it fails, and so does any new one.
 """
 
 from __future__ import annotations
@@ -17,10 +15,6 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("planner", "fleet", "daemon")  # in layer order: each may import only earlier ones
-KNOWN_CIRCLE = frozenset({
-    "fleet.feedforward", "fleet.flight", "fleet.flight_phases", "fleet.flight_sequence",
-    "fleet.flight_types", "fleet.flight_watch", "fleet.recovery",
-})
 
 Edge = tuple[str, str, int]  # importer, imported module, line
 
@@ -130,8 +124,6 @@ def test_no_import_circles(graph: tuple[dict[str, Path], list[Edge]]) -> None:
     known, edges = graph
     bad = []
     for comp in circles(list(known), edges):
-        if comp <= KNOWN_CIRCLE:
-            continue
         lines = [f"  {a} -> {b} (line {n})" for a, b, n in edges if a in comp and b in comp]
         bad.append(f"circle {sorted(comp)}:\n" + "\n".join(lines))
     assert not bad, "\n".join(bad)

@@ -28,8 +28,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from fleet.errors import FleetError
-from fleet.flight import FleetMission
+from fleet import FleetError, MissionHandle
 
 log = logging.getLogger(__name__)
 
@@ -50,20 +49,21 @@ def parse(text: str) -> str | None:
     return KEYS.get(w, w if w in VERBS else None)
 
 
-def status(m: FleetMission) -> dict[str, Any]:
-    snap = m.snapshot()
-    return {"phase": m.phase, "mission_time_s": round(float(snap["mission_time_s"]), 2),
-            "duration_s": round(m.duration_s, 2),
-            "captures": [m.captures.taken, m.captures.planned],
-            "blocking": m.monitor.blocking_reasons(),  # what a resume would be refused for
-            "vehicles": {vid: {k: v[k] for k in ("flight_mode", "armed", "in_air", "link_ok")}
-                         for vid, v in snap["vehicles"].items()}}
+def status(m: MissionHandle) -> dict[str, Any]:
+    snap = m.fleet_snapshot()
+    return {"phase": snap.phase.value, "mission_time_s": round(snap.mission_time_s, 2),
+            "duration_s": round(snap.duration_s, 2),
+            "captures": [snap.captures_taken, snap.captures_planned],
+            "blocking": list(snap.blocking),  # what a resume would be refused for
+            "vehicles": {vid: {"flight_mode": v.flight_mode, "armed": v.armed,
+                               "in_air": v.in_air, "link_ok": v.link_ok}
+                         for vid, v in snap.vehicles.items()}}
 
 
 class FlyControl:
     """Runs operator commands on ``mission``; ``stop_before_takeoff`` ends an unarmed run."""
 
-    def __init__(self, mission: FleetMission, stop_before_takeoff: Callable[[], None]) -> None:
+    def __init__(self, mission: MissionHandle, stop_before_takeoff: Callable[[], None]) -> None:
         self.m = mission
         self.stop_before_takeoff = stop_before_takeoff
         self._server: asyncio.AbstractServer | None = None

@@ -57,11 +57,10 @@ class CameraControl:
         if not v.config.has_camera:
             self.reason = "configured without a camera"
             return
-        system = v._system
-        if system is None:
+        raw = v.system_handle
+        if raw is None:
             self.reason = "not connected"
             return
-        raw = system._system
         self.camera = Camera(raw)
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout_s

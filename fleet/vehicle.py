@@ -33,63 +33,49 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import json
 import logging
 import math
 import time
-from collections import deque
 from collections.abc import Callable
 from typing import Any, TypeVar
 
-import numpy as np
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk, System
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.mavlink_direct import MavlinkDirect
 from mavsdk.plugins.offboard import AccelerationNed, Offboard, PositionNedYaw, VelocityNedYaw
 from mavsdk.plugins.param import Param
-from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
+from mavsdk.plugins.telemetry import Telemetry
 
 from fleet.config import VehicleConfig
 from fleet.errors import CommandFailed, ConnectionFailed, FleetError
 from fleet.mavsdk_runtime import forget_mavsdk, new_mavsdk, route_mavsdk_logs
 from fleet.setpoints import Setpoint
+from fleet.vehicle_telemetry import (
+    STREAMS,
+    VehicleTelemetry,
+)
 from planner.frames import VehicleFrame
 from planner.params import FlightTolerances, GeoOrigin
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
-MAV_STATE_CRITICAL = 5  # HEARTBEAT.system_status while a PX4 failsafe is active (6: emergency)
-
-STREAMS = ("position", "position_velocity_ned", "heading", "battery", "flight_mode",
-           "health", "armed", "in_air", "landed_state", "status_text", "home")
-DISCRETE = frozenset({"flight_mode", "armed", "landed_state", "status_text", "in_air"})
-Listener = Callable[[str, str, Any], None]  # (vehicle_id, stream, value), on the event loop
-STATUS_TEXT_KEEP = 64
 
 
-class Vehicle:
-    """A vehicle: ``await connect()``, then telemetry properties and async commands."""
+
+class Vehicle(VehicleTelemetry):
+    """A vehicle: ``await connect()``, then telemetry properties (``VehicleTelemetry``) and
+    async commands."""
 
     def __init__(self, config: VehicleConfig, tol: FlightTolerances,
                  time_fn: Callable[[], float] = time.monotonic) -> None:
+        super().__init__(config.id, config.system_id, tol, time_fn)
         self.config = config
-        self.id = config.id
-        self.tol = tol
-        self._now = time_fn
         self._mavsdk: Mavsdk | None = None
         self._system: System | None = None
-        self._latest: dict[str, tuple[Any, float]] = {}
         self._subs: list[tuple[Any, Callable[[Any], None], Any]] = []
-        self._listeners: list[Listener] = []
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self.last_heartbeat_s = -math.inf
-        self.last_message_s = -math.inf
         self.last_param_write_s = -math.inf
-        self._texts: deque[tuple[float, str]] = deque(maxlen=STATUS_TEXT_KEEP)
         self.failsafe_report: dict[str, Any] = {}
-        self.system_status: int | None = None  # HEARTBEAT.system_status (MAV_STATE), if seen
         self.origin: GeoOrigin | None = None
-        self.frame: VehicleFrame | None = None
         self.telemetry: Telemetry | None = None
         self.action: Action | None = None
         self.offboard: Offboard | None = None
@@ -143,7 +129,7 @@ class Vehicle:
         self._subscribe_all()
         try:
             self._direct = MavlinkDirect(raw)
-            h = self._direct.subscribe_message("HEARTBEAT", self._on_heartbeat)
+            h = self._direct.subscribe_message("HEARTBEAT", self.on_heartbeat)
             self._subs.append((self._direct, self._direct.unsubscribe_message, h))
         except Exception as err:  # pragma: no cover - depends on the library build
             log.warning("%s: no MAVLink-direct heartbeat watch (%s); using telemetry age",
@@ -152,54 +138,20 @@ class Vehicle:
         log.info("%s: connected on %s (system id %d)", self.id, self.config.url,
                  self.config.system_id)
 
-    def _on_heartbeat(self, msg: Any, _ud: Any) -> None:
-        if msg.system_id == self.config.system_id and msg.component_id == 1:
-            self.last_heartbeat_s = self.last_message_s = self._now()
-            with contextlib.suppress(AttributeError, KeyError, TypeError, ValueError):
-                self.system_status = int(json.loads(msg.fields_json)["system_status"])
-
-    @property
-    def failsafe_active(self) -> bool | None:
-        """True while the autopilot reports an active failsafe (MAV_STATE_CRITICAL or worse in
-        its heartbeat), None when no heartbeat status was seen."""
-        if self.system_status is None:
-            return None
-        return self.system_status >= MAV_STATE_CRITICAL
-
     def _subscribe_all(self) -> None:
         tel = self.telemetry
         assert tel is not None
         for name in STREAMS:
             sub = getattr(tel, f"subscribe_{name}")
             unsub = getattr(tel, f"unsubscribe_{name}")
-            handle = sub(self._make_cb(name))
+            handle = sub(self.make_callback(name))
             self._subs.append((tel, unsub, handle))
 
-    def _make_cb(self, name: str) -> Callable[[Any, Any], None]:
-        discrete = name in DISCRETE
-
-        def cb(value: Any, _ud: Any) -> None:
-            prev = self._latest.get(name)
-            now = self._now()
-            self._latest[name] = (value, now)
-            self.last_message_s = now
-            if name == "status_text":
-                self._texts.append((now, str(getattr(value, "text", value)).strip()))
-            if discrete and self._listeners and self._loop is not None and (
-                    name == "status_text" or prev is None or prev[0] != value):
-                with contextlib.suppress(RuntimeError):  # loop closed
-                    self._loop.call_soon_threadsafe(self._fan_out, name, value)
-        return cb
-
-    def _fan_out(self, name: str, value: Any) -> None:
-        for fn in list(self._listeners):
-            try:
-                fn(self.id, name, value)
-            except Exception:
-                log.exception("%s: telemetry listener failed", self.id)
-
-    def add_listener(self, fn: Listener) -> None:
-        self._listeners.append(fn)
+    @property
+    def system_handle(self) -> Any:
+        """The connected MAVSDK system's raw handle (for more plugins: camera, gimbal), or
+        None before ``connect()``."""
+        return None if self._system is None else self._system._system
 
     async def close(self) -> None:
         """Release every subscription and the MAVSDK instance (idempotent)."""
@@ -213,88 +165,6 @@ class Vehicle:
             with contextlib.suppress(Exception):
                 await asyncio.get_running_loop().run_in_executor(None, m.destroy)
             forget_mavsdk(m)
-
-    # --- latest values -------------------------------------------------------------------
-    def latest(self, name: str) -> Any:
-        v = self._latest.get(name)
-        return None if v is None else v[0]
-
-    def age_s(self, name: str) -> float:
-        v = self._latest.get(name)
-        return math.inf if v is None else self._now() - v[1]
-
-    @property
-    def link_age_s(self) -> float:
-        """Seconds since the last MAVLink message of any kind from the vehicle."""
-        return self._now() - self.last_message_s
-
-    @property
-    def link_ok(self) -> bool:
-        return self.link_age_s < self.tol.link_timeout_s
-
-    def status_texts_since(self, t_s: float) -> list[str]:
-        """Status texts received at or after ``t_s`` (this vehicle's clock), oldest first."""
-        return [txt for t, txt in list(self._texts) if t >= t_s]
-
-    @property
-    def flight_mode(self) -> str:
-        m = self.latest("flight_mode")
-        return "UNKNOWN" if m is None else FlightMode(int(m)).name
-
-    @property
-    def armed(self) -> bool:
-        return bool(self.latest("armed"))
-
-    @property
-    def in_air(self) -> bool:
-        return bool(self.latest("in_air"))
-
-    @property
-    def landed_state(self) -> str:
-        s = self.latest("landed_state")
-        return "UNKNOWN" if s is None else LandedState(int(s)).name
-
-    @property
-    def battery_pct(self) -> float:
-        b = self.latest("battery")
-        return math.nan if b is None else float(b.remaining_percent)
-
-    @property
-    def gps_ok(self) -> bool:
-        h = self.latest("health")
-        return bool(h is not None and h.is_global_position_ok)
-
-    @property
-    def yaw_rad(self) -> float:
-        h = self.latest("heading")  # GLOBAL_POSITION_INT hdg: same rate as the position
-        return math.nan if h is None else math.radians(h.heading_deg)
-
-    def pos_vel_ned(self) -> tuple[np.ndarray, np.ndarray] | None:
-        pv = self.latest("position_velocity_ned")
-        if pv is None:
-            return None
-        p, v = pv.position, pv.velocity
-        return (np.array([p.north_m, p.east_m, p.down_m]),
-                np.array([v.north_m_s, v.east_m_s, v.down_m_s]))
-
-    def pos_vel_enu(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """Position and velocity in the plan frame (needs ``frame``)."""
-        pv = self.pos_vel_ned()
-        if pv is None or self.frame is None:
-            return None
-        return self.frame.ned_to_plan_enu(pv[0]), self.frame.vector_ned_to_enu(pv[1])
-
-    def lla(self) -> tuple[float, float, float] | None:
-        p = self.latest("position")
-        if p is None:
-            return None
-        return (float(p.latitude_deg), float(p.longitude_deg), float(p.absolute_altitude_m))
-
-    def home_lla(self) -> tuple[float, float, float] | None:
-        h = self.latest("home")
-        if h is None or not math.isfinite(h.latitude_deg):
-            return None
-        return (float(h.latitude_deg), float(h.longitude_deg), float(h.absolute_altitude_m))
 
     # --- blocking calls in the executor --------------------------------------------------
     async def _call(self, what: str, fn: Callable[[], T]) -> T:

@@ -1,0 +1,125 @@
+"""The fleet mission's phase table (fleet.flight_state) and the one place that applies it
+(``MissionCore.set_phase``), on a real FleetMission object built from a planned mission (no
+vehicle is connected: setting the phase needs none)."""
+
+from __future__ import annotations
+
+from collections import deque
+from itertools import product
+
+import pytest
+
+from fleet.errors import FleetError
+from fleet.flight import FleetMission
+from fleet.flight_state import (
+    PHASE_TRANSITIONS,
+    TERMINAL_PHASES,
+    FleetPhase,
+    IllegalPhaseTransition,
+    check_transition,
+)
+from fleet.handle import FleetSnapshot, MissionHandle
+from tests.fly_helpers import fleet_for, safety, synthetic_plan, tolerances
+
+P = FleetPhase
+
+
+def _reachable(start: FleetPhase) -> set[FleetPhase]:
+    seen, todo = {start}, deque([start])
+    while todo:
+        for nxt in PHASE_TRANSITIONS[todo.popleft()]:
+            if nxt not in seen:
+                seen.add(nxt)
+                todo.append(nxt)
+    return seen
+
+
+def test_every_phase_is_reachable_from_idle_and_every_run_can_end() -> None:
+    assert _reachable(P.IDLE) == set(FleetPhase)
+    for p in FleetPhase:  # from every phase some terminal phase is reachable
+        assert _reachable(p) & TERMINAL_PHASES, p
+
+
+def test_terminal_phases_are_terminal_and_every_other_phase_may_fail() -> None:
+    assert {P.LANDED, P.ABORTED, P.FAILED} == TERMINAL_PHASES
+    for p in FleetPhase:
+        assert p.terminal == (p in TERMINAL_PHASES)
+        if p.terminal:
+            assert PHASE_TRANSITIONS[p] == frozenset()
+        else:
+            assert P.FAILED in PHASE_TRANSITIONS[p]
+    # the flown sequence, the recovery sequence and the interruptions
+    for a, b in [(P.IDLE, P.CONNECTING), (P.CONNECTING, P.PREFLIGHT), (P.PREFLIGHT, P.TAKEOFF),
+                 (P.TAKEOFF, P.EXECUTING), (P.EXECUTING, P.PAUSED), (P.PAUSED, P.EXECUTING),
+                 (P.EXECUTING, P.RETURNING), (P.TAKEOFF, P.LANDING), (P.RETURNING, P.LANDING),
+                 (P.LANDING, P.LANDED), (P.LANDING, P.ABORTED), (P.IDLE, P.RECOVERING),
+                 (P.RECOVERING, P.RETURNING), (P.RECOVERING, P.LANDING)]:
+        assert b in PHASE_TRANSITIONS[a], (a, b)
+    # no landing vehicle is sent back up, nothing skips the preflight, nothing leaves an end
+    for a, b in [(P.LANDING, P.RETURNING), (P.LANDING, P.EXECUTING), (P.RETURNING, P.EXECUTING),
+                 (P.CONNECTING, P.TAKEOFF), (P.IDLE, P.EXECUTING), (P.LANDED, P.LANDING),
+                 (P.FAILED, P.LANDING), (P.ABORTED, P.IDLE)]:
+        assert b not in PHASE_TRANSITIONS[a], (a, b)
+
+
+def test_set_phase_applies_the_table_and_refuses_every_illegal_move() -> None:
+    m = _mission()
+    events: list[str] = []
+    m.on_event.append(lambda ev: events.append(ev.kind))
+    for before, after in product(FleetPhase, FleetPhase):
+        m._phase = before  # the test places the mission in each phase
+        if after is before or after in PHASE_TRANSITIONS[before]:
+            m.set_phase(after.value)  # names work as well as members
+            assert m.phase is after
+            assert check_transition(before, after) is after
+        else:
+            with pytest.raises(IllegalPhaseTransition) as err:
+                m.set_phase(after)
+            assert m.phase is before, "a refused move changes nothing"
+            assert isinstance(err.value, FleetError)
+            assert (err.value.before, err.value.after) == (before, after)
+            assert f"{before} -> {after}" in str(err.value)
+    n = events.count("phase")
+    m._phase = P.EXECUTING
+    m.set_phase(P.EXECUTING)  # the phase it has: no event
+    assert events.count("phase") == n
+    with pytest.raises(ValueError):
+        m.set_phase("hovering")
+
+
+def test_the_mission_is_a_mission_handle_with_a_typed_snapshot() -> None:
+    m = _mission()
+    assert isinstance(m, MissionHandle)
+    snap = m.fleet_snapshot()
+    assert isinstance(snap, FleetSnapshot) and snap.phase is P.IDLE
+    assert set(snap.vehicles) == set(m.ids) and snap.all_on_ground
+    assert snap.captures_planned == m.captures.planned and snap.captures_taken == 0
+    wire = m.snapshot()
+    assert wire == snap.as_dict() and wire["phase"] == "idle"
+    assert set(wire["vehicles"]["uav1"]) == {
+        "pos_enu", "vel_enu", "lat", "lon", "alt", "yaw_rad", "battery_pct", "flight_mode",
+        "armed", "in_air", "link_ok", "tracking_error_m", "captures_done",
+        "captures_planned", "stream"}
+    with pytest.raises(AttributeError):
+        snap.phase = P.FAILED  # type: ignore[misc]
+
+
+def test_per_vehicle_views_write_the_vehicle_run() -> None:
+    m = _mission()
+    m.stream["uav1"] = "plan"
+    m.offboard_ok.add("uav1")
+    m.held_by_us.update(["uav2"])
+    assert m.runs["uav1"].stream == "plan" and m.runs["uav1"].offboard_ok
+    assert m.runs["uav2"].held_by_us and set(m.held_by_us) == {"uav2"}
+    assert dict(m.stream) == {"uav1": "plan", "uav2": None}
+    assert "uav1" not in m.hover_enu and dict(m.failsafe_held) == {}
+    m.failsafe_held["uav2"] = "HOLD"
+    assert m.runs["uav2"].failsafe_mode == "HOLD"
+    del m.failsafe_held["uav2"]
+    assert m.runs["uav2"].failsafe_mode is None
+    m.stop_stream("uav1")
+    assert m.runs["uav1"].stream is None and "uav1" not in m.offboard_ok
+
+
+def _mission() -> FleetMission:
+    return FleetMission(synthetic_plan(2), fleet_for(2, 14540), tolerances(), safety())

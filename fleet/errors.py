@@ -27,5 +27,10 @@ class CommandFailed(FleetError):
     """A vehicle refused or did not acknowledge a command."""
 
 
+class CommandTimeout(CommandFailed):
+    """A blocking MAVSDK call did not return within ``command_timeout_s`` (its thread is left
+    to finish on its own; the pool is sized for that)."""
+
+
 class SafetyStop(FleetError):
     """The flight was stopped for a safety reason (separation, fence, lost vehicle...)."""

@@ -50,7 +50,7 @@ from mavsdk.plugins.param import Param
 from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
 
 from fleet.config import VehicleConfig
-from fleet.errors import CommandFailed, ConnectionFailed, FleetError
+from fleet.errors import CommandFailed, CommandTimeout, ConnectionFailed, FleetError
 from fleet.mavsdk_runtime import forget_mavsdk, new_mavsdk, route_mavsdk_logs
 from fleet.setpoints import Setpoint
 from planner.frames import VehicleFrame
@@ -210,8 +210,9 @@ class Vehicle:
         self._listeners.clear()
         m, self._mavsdk = self._mavsdk, None
         if m is not None:
-            with contextlib.suppress(Exception):
-                await asyncio.get_running_loop().run_in_executor(None, m.destroy)
+            with contextlib.suppress(Exception):  # a hung destroy must not keep fly alive
+                await asyncio.wait_for(asyncio.get_running_loop().run_in_executor(
+                    None, m.destroy), self.tol.command_timeout_s)
             forget_mavsdk(m)
 
     # --- latest values -------------------------------------------------------------------
@@ -298,10 +299,19 @@ class Vehicle:
 
     # --- blocking calls in the executor --------------------------------------------------
     async def _call(self, what: str, fn: Callable[[], T]) -> T:
+        """``fn()`` (a blocking MAVSDK call) in the executor, given up after
+        ``command_timeout_s`` with ``CommandTimeout``: a native call that never returns must
+        not freeze the mission with the vehicles in the air."""
+        limit_s = self.tol.command_timeout_s
         try:
-            return await asyncio.get_running_loop().run_in_executor(None, fn)
+            return await asyncio.wait_for(
+                asyncio.get_running_loop().run_in_executor(None, fn), limit_s)
         except FleetError:
             raise
+        except TimeoutError as err:
+            log.warning("%s: %s did not return within %.0f s: given up", self.id, what, limit_s)
+            raise CommandTimeout(f"{what} did not return within {limit_s:.0f} s",
+                                 self.id) from err
         except Exception as err:
             raise CommandFailed(f"{what} failed: {err}", self.id) from err
 

@@ -345,6 +345,11 @@ class FlightTolerances(_Model):
     resume_accel_s: float = Field(3.0, gt=0, description="clock rate ramp 0 -> 1 on resume")
     late_tick_s: float = Field(0.005, gt=0, description="a setpoint tick later than this is late")
     capture_timeout_s: float = Field(2.0, gt=0)
+    command_timeout_s: float = Field(
+        20.0, gt=0, description="deadline of one blocking MAVSDK call (command, parameter "
+        "read or write): MAVSDK's own retries end in ~3-6 s; past this the call is given up "
+        "as hung (CommandTimeout) so a native call that never returns cannot freeze a phase "
+        "with the vehicles in the air")
     thread_pool_size: int = Field(32, ge=4, description="asyncio default executor for MAVSDK")
     # fleet-fly (helper E) additions
     monitor_rate_hz: float = Field(20.0, gt=0, le=100.0,

@@ -43,10 +43,15 @@ def test_fly_cli_three_vehicles_all_land_all_captures(tmp_path: Path) -> None:
     with sim_for(plan, 15240) as sim:
         homes = [sim.vehicle(i + 1).spec.home for i in range(3)]
         assert len({(h.lat, h.lon) for h in homes}) == 3  # different homes and NED origins
-        proc = subprocess.run(
-            [sys.executable, "-m", "daemon.cli", "fly", str(plan_path), "-c", str(cfg)],
-            cwd=tmp_path, capture_output=True, text=True, timeout=150,
-            env={**os.environ, "PYTHONPATH": str(ROOT)})
+        try:
+            proc = subprocess.run(
+                [sys.executable, "-m", "daemon.cli", "fly", str(plan_path), "-c", str(cfg)],
+                cwd=tmp_path, capture_output=True, text=True, timeout=150,
+                env={**os.environ, "PYTHONPATH": str(ROOT)})
+        except subprocess.TimeoutExpired as err:  # say where fly stood, not only that it hung
+            tail = (err.stderr or b"")
+            text = tail.decode(errors="replace") if isinstance(tail, bytes) else tail
+            pytest.fail(f"fly did not end within 150 s; its stderr ends:\n{text[-6000:]}")
         images = {f"uav{i + 1}": sim.vehicle(i + 1).true_state().images_captured
                   for i in range(3)}
         on_ground = [not sim.vehicle(i + 1).true_state().armed for i in range(3)]

@@ -193,3 +193,39 @@ def test_monitor_hysteresis_and_plan_aware_threshold() -> None:
     ev = mon2.check(0, at(5.4), None, 0, plan)
     assert [e.kind for e in ev] == ["separation_warning"]
     assert ev[0].data["threshold_m"] == pytest.approx(5.5)
+
+
+def test_hung_mavsdk_call_is_given_up_with_command_timeout() -> None:
+    """A blocking MAVSDK call that never returns (seen once in CI: the fleet hovered after
+    takeoff until the test killed ``fly``) raises CommandTimeout naming the call and the
+    vehicle after ``command_timeout_s``; the mission can then go on or land."""
+    import asyncio
+    import threading
+
+    from fleet.config import VehicleConfig
+    from fleet.errors import CommandFailed, CommandTimeout
+    from fleet.vehicle import Vehicle
+
+    release = threading.Event()
+
+    class HungParam:
+        def get_param_float(self, name: str) -> float:
+            release.wait(30.0)
+            return 0.0
+
+    v = Vehicle(VehicleConfig(id="uav1", url="udpin://127.0.0.1:1", system_id=1),
+                FlightTolerances(command_timeout_s=0.2))
+    v.param = HungParam()  # type: ignore[assignment]
+
+    async def run() -> BaseException:
+        try:
+            await v.get_param("SIH_KDV", "float")
+        except CommandFailed as err:
+            return err
+        finally:
+            release.set()  # lets the executor thread end (asyncio.run waits for it)
+        raise AssertionError("a hung call returned")
+
+    err = asyncio.run(run())
+    assert isinstance(err, CommandTimeout)
+    assert err.vehicle_id == "uav1" and "reading SIH_KDV did not return" in err.reason

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 from fleet.errors import (
     CommandFailed,
+    CommandTimeout,
     ConnectionFailed,
     FleetError,
     PreflightFailed,
@@ -39,7 +40,8 @@ if TYPE_CHECKING:
     from fleet.flight import FleetMission
     from fleet.recovery import RecoveryMission
 
-__all__ = ["PHASE_TRANSITIONS", "TERMINAL_PHASES", "CommandFailed", "ConnectionFailed",
+__all__ = ["PHASE_TRANSITIONS", "TERMINAL_PHASES", "CommandFailed", "CommandTimeout",
+           "ConnectionFailed",
            "FleetError", "FleetMission", "FleetPhase", "FleetSnapshot", "FlightEvent",
            "FlightResult", "IllegalPhaseTransition", "MissionHandle", "PreflightFailed",
            "RecoveryMission", "SafetyStop", "VehicleSnapshot"]

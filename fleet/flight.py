@@ -240,7 +240,7 @@ class FleetMission(MissionCore):
                 if mode == StreamMode.HOVER:
                     assert r.hover_enu is not None
                     sp = gen.hold_at(r.hover_enu, float(gen.trajectory.yaw(0.0, 0)))
-                elif mode == StreamMode.RETURN and rst is not None and r.return_gen:
+                elif mode == StreamMode.RETURN and rst is not None and r.return_gen is not None:
                     sp = r.return_gen.at(rst)
                 elif mode == StreamMode.REJOIN and self.rejoin_clock is not None \
                         and r.rejoin_gen is not None:

@@ -123,3 +123,21 @@ def test_per_vehicle_views_write_the_vehicle_run() -> None:
 
 def _mission() -> FleetMission:
     return FleetMission(synthetic_plan(2), fleet_for(2, 14540), tolerances(), safety())
+
+
+def test_phase_functions_touch_only_the_missions_public_state() -> None:
+    """The functions of the mission (their parameter ``m``) read and write no ``m._private``."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "fleet"
+    files = ["flight_phases.py", "flight_connect.py", "flight_sequence.py", "flight_watch.py",
+             "flight_report.py", "feedforward.py", "rejoin.py", "recovery.py"]
+    bad = []
+    for name in files:
+        tree = ast.parse((root / name).read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) \
+                    and node.value.id == "m" and node.attr.startswith("_"):
+                bad.append(f"fleet/{name}:{node.lineno} m.{node.attr}")
+    assert not bad, bad

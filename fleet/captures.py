@@ -26,6 +26,7 @@ import numpy as np
 from mavsdk.plugins.camera import Camera
 from mavsdk.plugins.gimbal import Gimbal, GimbalMode, SendMode
 
+from fleet.mavsdk_runtime import call_blocking
 from fleet.vehicle import Vehicle
 from planner.frames import enu_to_geodetic
 from planner.params import GeoOrigin
@@ -95,8 +96,7 @@ class CameraControl:
         fn = lambda: gim.set_angles(self.gimbal_id, 0.0, deg, 0.0,  # noqa: E731
                                     GimbalMode.YAW_FOLLOW, SendMode.ONCE)
         try:
-            await asyncio.wait_for(asyncio.get_running_loop().run_in_executor(None, fn),
-                                   timeout_s)
+            await call_blocking(fn, timeout_s, "mavsdk-gimbal")
             return "ok"
         except Exception as err:
             return f"gimbal: {err or type(err).__name__}"
@@ -106,8 +106,8 @@ class CameraControl:
             return True, "virtual"
         cam = self.camera
         try:
-            await asyncio.wait_for(asyncio.get_running_loop().run_in_executor(
-                None, lambda: cam.take_photo(self.camera_id)), timeout_s)
+            await call_blocking(lambda: cam.take_photo(self.camera_id), timeout_s,
+                                "mavsdk-camera")
             return True, "ok"
         except Exception as err:
             return False, f"camera: {err or type(err).__name__}"

@@ -4,7 +4,11 @@
   is destroyed explicitly at interpreter exit (never by the garbage collector, whose ``__del__``
   can run in the middle of another thread's work and abort the process).
 - MAVSDK's own log lines (stdout by default) go to the ``mavsdk`` Python logger.
-- Blocking MAVSDK calls run in the loop's default executor, sized by ``ensure_thread_pool``.
+- Blocking MAVSDK calls run through ``call_blocking``: each on its own daemon thread, awaited
+  with a deadline. Not in the loop's executor: a native call that never returns would hold a pool
+  thread, and pool threads are joined when the loop closes and again at interpreter exit, so one
+  hung call would keep ``fly`` alive after the vehicles landed; a daemon thread is abandoned at
+  exit instead. (``ensure_thread_pool`` still sizes the default executor for other users.)
 """
 
 from __future__ import annotations
@@ -14,10 +18,13 @@ import atexit
 import concurrent.futures
 import contextlib
 import logging
-from typing import Any
+import threading
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 from mavsdk.asyncio import Mavsdk
 
+T = TypeVar("T")
 _mavsdk_log = logging.getLogger("mavsdk")
 _log_routed = False
 
@@ -76,3 +83,31 @@ def ensure_thread_pool(size: int) -> None:
         return
     loop.set_default_executor(concurrent.futures.ThreadPoolExecutor(
         max_workers=size, thread_name_prefix="mavsdk"))
+
+
+async def call_blocking(fn: Callable[[], T], timeout_s: float, name: str = "mavsdk-call") -> T:
+    """``fn()`` on a daemon thread of its own, its result (or exception) awaited for at most
+    ``timeout_s``: ``TimeoutError`` after that, the thread left to finish (or hang) alone.
+    Cancelling the awaiting task does not stop ``fn``; it only stops waiting for it."""
+    loop = asyncio.get_running_loop()
+    fut: asyncio.Future[T] = loop.create_future()
+
+    def settle(ok: bool, value: Any) -> None:
+        if fut.done():  # timed out or cancelled meanwhile
+            return
+        if ok:
+            fut.set_result(value)
+        else:
+            fut.set_exception(value)
+
+    def run() -> None:
+        try:
+            result: Any = fn()
+            ok = True
+        except BaseException as err:  # handed to the awaiting task, not lost on this thread
+            result, ok = err, False
+        with contextlib.suppress(RuntimeError):  # the loop closed: nobody waits any more
+            loop.call_soon_threadsafe(settle, ok, result)
+
+    threading.Thread(target=run, name=name, daemon=True).start()
+    return await asyncio.wait_for(fut, timeout_s)

@@ -23,9 +23,9 @@ Design (see /work/shared/reference/px4-mavsdk.md):
 - The heartbeat's ``system_status`` is kept: PX4 reports MAV_STATE_CRITICAL (5) while a failsafe
   is active (it stays set in a failsafe Hold until the next mode change), so ``failsafe_active``
   tells a failsafe's Hold from an RC pilot's mode switch (which clears it).
-- Blocking MAVSDK calls (commands, parameters) run in the loop's default executor (sized by
-  ``fleet.mavsdk_runtime.ensure_thread_pool``); offboard setpoints are sent directly (the call
-  only queues a message). Instances are created and released through ``fleet.mavsdk_runtime``.
+- Blocking MAVSDK calls (commands, parameters) run through ``fleet.mavsdk_runtime.call_blocking``
+  with the deadline ``command_timeout_s`` (``CommandTimeout`` past it); offboard setpoints are
+  sent directly (the call only queues a message). Instances are created and released through ``fleet.mavsdk_runtime``.
 - Every subscription is released in ``close()`` (called from ``finally`` by the owner).
 """
 
@@ -51,7 +51,7 @@ from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
 
 from fleet.config import VehicleConfig
 from fleet.errors import CommandFailed, CommandTimeout, ConnectionFailed, FleetError
-from fleet.mavsdk_runtime import forget_mavsdk, new_mavsdk, route_mavsdk_logs
+from fleet.mavsdk_runtime import call_blocking, forget_mavsdk, new_mavsdk, route_mavsdk_logs
 from fleet.setpoints import Setpoint
 from planner.frames import VehicleFrame
 from planner.params import FlightTolerances, GeoOrigin
@@ -211,8 +211,7 @@ class Vehicle:
         m, self._mavsdk = self._mavsdk, None
         if m is not None:
             with contextlib.suppress(Exception):  # a hung destroy must not keep fly alive
-                await asyncio.wait_for(asyncio.get_running_loop().run_in_executor(
-                    None, m.destroy), self.tol.command_timeout_s)
+                await call_blocking(m.destroy, self.tol.command_timeout_s, f"mavsdk-{self.id}")
             forget_mavsdk(m)
 
     # --- latest values -------------------------------------------------------------------
@@ -304,8 +303,7 @@ class Vehicle:
         not freeze the mission with the vehicles in the air."""
         limit_s = self.tol.command_timeout_s
         try:
-            return await asyncio.wait_for(
-                asyncio.get_running_loop().run_in_executor(None, fn), limit_s)
+            return await call_blocking(fn, limit_s, f"mavsdk-{self.id}")
         except FleetError:
             raise
         except TimeoutError as err:

@@ -229,3 +229,25 @@ def test_hung_mavsdk_call_is_given_up_with_command_timeout() -> None:
     err = asyncio.run(run())
     assert isinstance(err, CommandTimeout)
     assert err.vehicle_id == "uav1" and "reading SIH_KDV did not return" in err.reason
+
+
+def test_a_hung_blocking_call_does_not_keep_the_process_alive(tmp_path: Path) -> None:
+    """A MAVSDK call that never returns must not keep ``fly`` from exiting after the landing:
+    call_blocking's thread is a daemon thread, not a pool thread joined at loop close and exit."""
+    import subprocess
+
+    script = tmp_path / "hang.py"
+    script.write_text(
+        "import asyncio, threading\n"
+        "from fleet.mavsdk_runtime import call_blocking\n"
+        "async def main():\n"
+        "    try:\n"
+        "        await call_blocking(threading.Event().wait, 0.1)\n"
+        "    except TimeoutError:\n"
+        "        print('timed out')\n"
+        "asyncio.run(main())\n")
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=60, env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"})
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "timed out"

@@ -25,7 +25,8 @@ Design (see /work/shared/reference/px4-mavsdk.md):
   tells a failsafe's Hold from an RC pilot's mode switch (which clears it).
 - Blocking MAVSDK calls (commands, parameters) run through ``fleet.mavsdk_runtime.call_blocking``
   with the deadline ``command_timeout_s`` (``CommandTimeout`` past it); offboard setpoints are
-  sent directly (the call only queues a message). Instances are created and released through ``fleet.mavsdk_runtime``.
+  sent directly (the call only queues a message). Instances are created and released through
+  ``fleet.mavsdk_runtime``.
 - Every subscription is released in ``close()`` (called from ``finally`` by the owner).
 """
 

@@ -17,7 +17,11 @@ checked against them, never used instead). It refuses, with every reason:
    rest above the launch point, captures on the trajectory (segment continuity was checked when
    the file was read: planner.planfile);
 4. launch points farther than ``launch_tolerance_m`` from the configured ones (when given);
-5. where the scene is at hand (a built-in scene, or the plan's mesh file exists): the scene's
+5. a plan with sorties (planner.sortie_file): items 3 and 4 for every sortie as a flight of its
+   own; with a battery configured (``battery``: the config's ``planner.battery``), every
+   sortie's (or the unsplit plan's) model energy within the usable capacity
+   (planner.sorties.sortie_energy_check);
+6. where the scene is at hand (a built-in scene, or the plan's mesh file exists): the scene's
    sha256 against the plan's, and the clearance from the mesh >= d_clear. A scene not at hand
    (a synthetic plan, a mesh file not on this machine) is reported in ``notes``: its clearance
    and hash are not checked.
@@ -34,7 +38,7 @@ import numpy as np
 
 from planner.arrays import FloatArray
 from planner.errors import PlannerError
-from planner.params import PlannerParams, SafetyParams, VehicleLimits
+from planner.params import BatteryParams, PlannerParams, SafetyParams, VehicleLimits
 from planner.planfile import Completion, Plan
 
 log = logging.getLogger(__name__)
@@ -108,7 +112,8 @@ def check_flyable(plan: Plan, safety: SafetyParams, limits: VehicleLimits, *,
                   accept_incomplete: bool = False,
                   launch_enu_m: dict[str, FloatArray | None] | None = None,
                   launch_tolerance_m: float | None = None,
-                  use_scene: bool = True) -> FlyCheck:
+                  use_scene: bool = True,
+                  battery: BatteryParams | None = None) -> FlyCheck:
     """The verdict on ``plan`` under ``safety`` and ``limits`` (see the module docstring).
 
     launch_enu_m: plan vehicle id -> the configured launch point (3,) ENU m or None (not
@@ -144,8 +149,18 @@ def check_flyable(plan: Plan, safety: SafetyParams, limits: VehicleLimits, *,
         out.notes.append("scene not checked (clearance, sha256)")
     from planner.evaluate import check_plan
 
-    out.reasons += check_plan(plan, params, clearance_fn, error_bound)
-    out.checked.append("separation, launch columns, limits, rest at start and end, captures")
+    flights = plan.sortie_plans()
+    for k, flight in enumerate(flights, 1):
+        where = f"sortie {k} of {len(flights)}: " if plan.sorties else ""
+        out.reasons += [where + r for r in check_plan(flight, params, clearance_fn,
+                                                      error_bound)]
+    out.checked.append("separation, launch columns, limits, rest at start and end, captures"
+                       + (f" (each of {len(flights)} sorties)" if plan.sorties else ""))
+    if battery is not None and battery.capacity_wh is not None:
+        from planner.sorties import sortie_energy_check
+
+        out.reasons += sortie_energy_check(plan, battery)
+        out.checked.append(f"energy within the usable battery ({battery.usable_wh:.1f} Wh)")
     if launch_enu_m:
         tol = 0.0 if launch_tolerance_m is None else float(launch_tolerance_m)
         for v in plan.vehicles:

@@ -25,7 +25,8 @@
 3. the return legs (planner.mission_legs.return_home), in vehicle order; a vehicle whose return
    is blocked is retried after the others have returned. Each vehicle starts at rest at
    ``start_alt_m + i * launch_stagger_m`` above its launch point and ends at rest there;
-4. the yaw row (planner.mission_track: the heading equals each capture's yaw at its capture
+4. with a battery (``params.battery``), the split into sorties (planner.sorties);
+5. the yaw row (planner.mission_track: the heading equals each capture's yaw at its capture
    time, C2, within the yaw-rate limit), the Plan, and its validation
    (planner.evaluate.check_plan): a plan that breaks d_safe, d_clear or a limit raises
    PlanningError, it is never returned. A plan whose coverage stops short of the target
@@ -284,6 +285,12 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     else:
         log.warning("plan %s", plan.completion.describe())
         report(rnd, f"plan incomplete: {plan.completion.describe()}")
+    if params.battery.capacity_wh is not None:  # missions longer than a battery
+        from planner.sorties import split_prepared
+
+        plan = split_prepared(plan, params, prep)
+        report(rnd, f"{plan.metrics['sorties']['n']} sortie(s) for a "
+               f"{params.battery.capacity_wh:g} Wh battery")
     return plan
 
 

@@ -285,6 +285,30 @@ class SceneLimits(_Model):
         0.5, ge=0, description="warn when a loaded mesh's ground is farther than this from z=0")
 
 
+class BatteryParams(_Model):
+    """Missions longer than a battery (planner.sorties, fleet.sorties): off (capacity_wh None)
+    the plan is one flight per vehicle, as before. Energy: planner.energy's power model."""
+
+    capacity_wh: float | None = Field(
+        None, gt=0, description="battery capacity per vehicle; None: no sorties (one flight)")
+    reserve_pct: float = Field(
+        20.0, ge=0, lt=100, description="never planned: landing and contingency reserve")
+    swap_s: float = Field(
+        300.0, ge=0, description="ground time between sorties (batteries, SD cards): estimate")
+    takeoff_mps: float = Field(
+        1.5, gt=0, description="climb to the start point (PX4 MPC_TKO_SPEED)")
+    land_mps: float = Field(0.7, gt=0, description="final descent (PX4 MPC_LAND_SPEED)")
+    cut_step_s: float = Field(5.0, gt=0, description="resolution of the sortie end times")
+    live_margin_pct: float = Field(
+        10.0, gt=0, le=50, description="in flight: a battery this many % of capacity below "
+        "its planned state returns that vehicle early (fleet.sorties)")
+
+    @property
+    def usable_wh(self) -> float:
+        """What one sortie may use: capacity minus the reserve (0 when off)."""
+        return 0.0 if self.capacity_wh is None else self.capacity_wh * (1 - self.reserve_pct / 100)
+
+
 class PlannerParams(_Model):
     """Everything the planner uses. Written into every plan file (``params``)."""
 
@@ -297,6 +321,7 @@ class PlannerParams(_Model):
     limits: VehicleLimits = VehicleLimits()
     safety: SafetyParams = SafetyParams()
     scene_limits: SceneLimits = SceneLimits()
+    battery: BatteryParams = BatteryParams()
     seed: int = 0
 
 

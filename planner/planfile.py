@@ -11,7 +11,13 @@ Format (JSON, schema "reconfleet.plan/1", issue 3)::
                    "trajectory": {"segments": [{"t0", "T", "x": [c0..c5], "y", "z", "yaw"}]},
                    "captures": [{"t", "position": [x, y, z], "yaw", "gimbal_pitch"}]}],
      "metrics": {...},
-     "completion": {"complete": bool, "coverage": 0..1, "target": 0..1, "reason": str}}
+     "completion": {"complete": bool, "coverage": 0..1, "target": 0..1, "reason": str},
+     "sorties": [{"index": 1, "plan_span_s": [..], "energy_wh": {..}, "wait_s": ..,
+                  "vehicles": [{"id", "trajectory", "captures"}]}]}
+
+``sorties`` (optional, planner.sortie_file): a mission longer than a battery, split into flights
+that each start and end at rest at the start points; the fleet flies them in order, ``vehicles``
+stays the mission as planned. A file without it reads as one sortie (``Plan.sortie_plans()``).
 
 ``scene``: ``path`` null for a built-in scene (named by ``name``), else the mesh file relative to
 the plan file's directory (``path_base`` "plan_file"; ``path_at_writing`` is tried next; older
@@ -71,6 +77,7 @@ from planner.completion import Completion, completion_from_dict
 from planner.errors import PlanFileError
 from planner.params import GeoOrigin, PlannerParams
 from planner.polynomials import deriv_coeffs, polyval
+from planner.sortie_file import Sortie, sorties_from_dict
 from planner.trajectory import PiecewiseQuintic
 
 SCHEMA = "reconfleet.plan/1"
@@ -128,6 +135,16 @@ class Plan:
     path: str | None = None
     completion: Completion | None = None
     scene_looked: tuple[str, ...] = ()
+    sorties: list[Sortie] | None = None
+
+    def sortie_plans(self) -> list[Plan]:
+        """What the fleet flies, in order: one Plan per sortie (its vehicles' sortie
+        trajectories, ``sorties`` None), or ``[self]`` for a plan without sorties."""
+        if not self.sorties:
+            return [self]
+        from dataclasses import replace
+
+        return [replace(self, vehicles=list(s.vehicles), sorties=None) for s in self.sorties]
 
     @property
     def max_time_s(self) -> float:
@@ -186,6 +203,8 @@ class Plan:
         }
         if self.completion is not None:
             out["completion"] = self.completion.to_dict()
+        if self.sorties:
+            out["sorties"] = [s.to_dict() for s in self.sorties]
         return out
 
 
@@ -312,6 +331,10 @@ def plan_from_dict(d: Any, path: str = "<plan>") -> Plan:
         if dup:
             raise ValueError(f"vehicles: duplicate id {dup}")
         completion = completion_from_dict(d["completion"]) if "completion" in d else None
+        sorties = None
+        if "sorties" in d:
+            sorties = sorties_from_dict(d["sorties"], {v.id: [float(x) for x in v.launch_enu]
+                                                       for v in vehicles}, _vehicle_from)
     except ValueError as e:
         raise PlanFileError(path, str(e)) from None
     plan_file = path if path != "<plan>" else None
@@ -319,7 +342,7 @@ def plan_from_dict(d: Any, path: str = "<plan>") -> Plan:
 
     scene_path, looked = locate(sc, plan_file)
     return Plan(origin, scene_path, sc["sha256"], d["params"], vehicles, d["metrics"], name,
-                plan_file, completion, looked)
+                plan_file, completion, looked, sorties)
 
 
 # ----------------------------------------------------------------------------- files

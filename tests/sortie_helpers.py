@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-
 from fly_helpers import ORIGIN
+
 from planner.energy import EnergyParams
 from planner.params import BatteryParams, PlannerParams, VehicleLimits
 from planner.planfile import Capture, Plan, VehiclePlan

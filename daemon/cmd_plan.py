@@ -41,6 +41,12 @@ def register(sub: Any) -> None:
     p.add_argument("--seed", type=int, default=None, help="random seed (default: config's)")
     p.add_argument("-o", "--output", required=True, help="plan file to write")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--battery", type=float, default=None, metavar="WH",
+                   help="split into sorties for this battery capacity (Wh; planner.battery)")
+    p.add_argument("--reserve", type=float, default=None, metavar="PCT",
+                   help="battery reserve never planned (%%, default: config's)")
+    p.add_argument("--swap", type=float, default=None, metavar="S",
+                   help="ground time between sorties (s, default: config's)")
     p.add_argument("--preset", choices=tuple(PRESETS), default="default",
                    help="parameter preset over the config's (paper: the paper's values)")
     p.set_defaults(func=cmd_plan)
@@ -100,6 +106,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     cfg, scene, n, launch, ids = _setup(args.scene, args.config, args.uavs)
     params = with_preset(cfg.planner, args.preset)
+    bat = {k: v for k, v in (("capacity_wh", args.battery), ("reserve_pct", args.reserve),
+                             ("swap_s", args.swap)) if v is not None}
+    if bat:
+        from planner.params import BatteryParams
+
+        params = params.model_copy(update={"battery": BatteryParams.model_validate(
+            {**params.battery.model_dump(), **bat})})
     target = params.recon.target_fraction
     console = Console(file=sys.stderr)
     with Progress(TextColumn("[bold]planning[/] {task.description}"), BarColumn(),
@@ -118,6 +131,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
     print(f"wrote {args.output}: {n} vehicles, {m['n_views']} views, coverage "
           f"{m['coverage']:.1%}, max mission time {m['max_time_s']:.0f} s, planned in "
           f"{m['planning_time_s']:.1f} s ({m['stop_reason']})")
+    if "sorties" in m:
+        sm = m["sorties"]
+        print(f"  {sm['n']} sortie(s) for {sm['capacity_wh']:g} Wh ({sm['usable_wh']:.1f} Wh "
+              f"usable): longest {max(sm['duration_s']):.0f} s, at most "
+              f"{max(sm['energy_wh_max']):.1f} Wh, mission {sm['total_time_s']:.0f} s with "
+              "swaps")
     done = plan.completion
     if done is not None and not done.complete:
         console.print(f"[bold red]plan {done.describe()}[/]: `fly` and `start` refuse it "

@@ -184,6 +184,8 @@ class Daemon(RecoveryOps):
         elif st is S.RECOVERING:  # a recovered mission: its vehicles hold; bring them down
             verb = "return" if how == "return" and self._signals < 2 else "land"
             await self._do_flight_command(verb, "daemon stopping")
+        elif st is S.SWAP:  # between sorties, every vehicle on the ground: end the mission
+            await self._do_flight_command("land", "daemon stopping")
         elif st in (S.TAKEOFF, S.EXECUTING, S.PAUSED):
             with contextlib.suppress(Exception):
                 m.pause()
@@ -286,7 +288,7 @@ class Daemon(RecoveryOps):
         super()._flight_event(ev)
         data = getattr(ev, "data", None) or {}
         kind = str(getattr(ev, "kind", ""))
-        if kind in ("paused", "resume_failed") or data.get("action") in ("pause", "hold"):
+        if kind in ("paused", "resume_failed", "swap") or data.get("action") in ("pause", "hold"):
             self._pause = {"pause_id": self._pause["pause_id"] + 1,
                            "pause_reason": str(data.get("reason") or kind)}
             log.info("pause %d: %s", self._pause["pause_id"], self._pause["pause_reason"])

@@ -6,6 +6,11 @@ States (shown in every status)::
          -> LANDED,  and ABORTED / FAILED
     IDLE -> RECOVERING -> RETURNING -> LANDED / ABORTED / FAILED   (after a ground-station crash)
 
+SWAP (a plan with sorties, fleet.sorties): a sortie has landed, every vehicle is disarmed on the
+ground and the fleet waits for the operator to swap batteries and SD cards; ``resume`` flies the
+next sortie (PREFLIGHT, TAKEOFF, ...; a failed preflight comes back to SWAP), ``land`` or
+``abort`` end the mission there (RETURNING until the fleet confirms: no vehicle is in the air).
+
 RETURNING covers both the return legs and landing (the per-vehicle states and the fleet phase say
 which). ABORTED is where an aborted mission ends once the fleet is down (abort = hold, then return
 and land; while that happens the state is RETURNING with ``aborting`` set). ``abort`` while
@@ -55,6 +60,7 @@ class MissionState(StrEnum):
     PAUSED = "PAUSED"
     RETURNING = "RETURNING"
     RECOVERING = "RECOVERING"
+    SWAP = "SWAP"
     LANDED = "LANDED"
     ABORTED = "ABORTED"
     FAILED = "FAILED"
@@ -65,7 +71,7 @@ VERBS = ("plan", "start", "pause", "resume", "abort", "return", "land")
 TERMINAL = frozenset({S.LANDED, S.ABORTED, S.FAILED})
 #: States in which vehicles may be armed or flying (a signal must bring them down).
 FLYING = frozenset({S.PREFLIGHT, S.TAKEOFF, S.EXECUTING, S.PAUSED, S.RETURNING,
-                    S.RECOVERING})
+                    S.RECOVERING, S.SWAP})
 _IDLE_LIKE = frozenset({S.IDLE, S.PLANNED, *TERMINAL})
 
 # (state, verb) -> next state. Absent pairs are refused with REFUSAL_REASONS[verb].
@@ -74,6 +80,9 @@ COMMAND_TABLE: dict[tuple[MissionState, str], MissionState] = {
     (S.PLANNED, "start"): S.PREFLIGHT,
     (S.EXECUTING, "pause"): S.PAUSED,
     (S.PAUSED, "resume"): S.EXECUTING,
+    (S.SWAP, "resume"): S.PREFLIGHT,  # the next sortie (fleet.sorties)
+    (S.SWAP, "abort"): S.RETURNING,
+    (S.SWAP, "land"): S.RETURNING,
     (S.PLANNING, "abort"): S.IDLE,  # cancels the planning run (the worker process is stopped)
     **{(st, "abort"): S.RETURNING for st in (S.PREFLIGHT, S.TAKEOFF, S.EXECUTING, S.PAUSED,
                                              S.RECOVERING)},
@@ -86,14 +95,14 @@ REFUSAL_REASONS: dict[str, str] = {
     "plan": "can only plan while no mission is planning or flying",
     "start": "needs a finished plan and no mission in progress (state PLANNED)",
     "pause": "can only pause an executing mission",
-    "resume": "can only resume a paused mission",
+    "resume": "can only resume a paused mission (or one in SWAP between sorties)",
     "abort": "nothing to abort: no mission is planning, preparing or flying (or it is already "
              "returning)",
     "return": "can only return home while the fleet is flying the mission",
     "land": "can only land while the fleet is in the air",
 }
 
-_ACTIVE = (S.PREFLIGHT, S.TAKEOFF, S.EXECUTING, S.PAUSED, S.RETURNING, S.RECOVERING)
+_ACTIVE = (S.PREFLIGHT, S.TAKEOFF, S.EXECUTING, S.PAUSED, S.RETURNING, S.RECOVERING, S.SWAP)
 
 # (state, event) -> next state.
 EVENT_TABLE: dict[tuple[MissionState, str], MissionState] = {
@@ -107,6 +116,9 @@ EVENT_TABLE: dict[tuple[MissionState, str], MissionState] = {
     (S.EXECUTING, "paused"): S.PAUSED,  # the fleet paused itself (separation, fence, lost link)
     (S.TAKEOFF, "paused"): S.PAUSED,
     **{(st, "returning"): S.RETURNING for st in (S.TAKEOFF, S.EXECUTING, S.PAUSED)},
+    # a sortie landed (the fleet's landing shows as RETURNING), or a preflight failed in SWAP
+    **{(st, "swap"): S.SWAP for st in (S.RETURNING, S.EXECUTING, S.PREFLIGHT, S.TAKEOFF)},
+    (S.SWAP, "takeoff"): S.TAKEOFF,
     **{(st, "failed"): S.FAILED for st in _ACTIVE},
     **{(st, "landed"): S.LANDED for st in _ACTIVE},
     **{(st, "aborted"): S.ABORTED for st in _ACTIVE},
@@ -200,6 +212,7 @@ PHASE_EVENTS: dict[str, str | None] = {
     "returning": "returning",
     "landing": "returning",
     "landed": "landed",
+    "swap": "swap",
     "aborted": "aborted",
     "failed": "failed",
 }

@@ -143,6 +143,9 @@ class CaptureScheduler:
     errors_m: list[float] = field(default_factory=list)
     inflight: int = 0
     _index: int = 0
+    #: mission time before the current sortie (fleet.sorties): manifest times count from the
+    #: start of the mission, capture times in the plan from the start of their sortie
+    time_offset_s: float = 0.0
 
     def add_vehicle(self, vehicle_id: str, captures: list[CaptureLike]) -> None:
         self.per_vehicle[vehicle_id] = _VehicleCaptures(sorted(captures, key=lambda c: c.t_s))
@@ -209,8 +212,9 @@ class CaptureScheduler:
         if math.isfinite(err):
             self.errors_m.append(err)
         row = {
-            "index": self._index, "vehicle": vehicle.id, "mission_time_s": round(tau_s, 3),
-            "planned_time_s": cap.t_s, "utc_time": utc,
+            "index": self._index, "vehicle": vehicle.id,
+            "mission_time_s": round(tau_s + self.time_offset_s, 3),
+            "planned_time_s": cap.t_s + self.time_offset_s, "utc_time": utc,
             "planned_lat": float(planned_lla[0]), "planned_lon": float(planned_lla[1]),
             "planned_alt_m": float(planned_lla[2]),
             "planned_e_m": float(planned[0]), "planned_n_m": float(planned[1]),

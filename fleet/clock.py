@@ -229,6 +229,12 @@ class Clock:
         self.target_rate = 1.0
         log.info("mission clock started at tau=%.3f s", tau0_s)
 
+    def reset(self) -> None:
+        """Not started again (a new sortie, fleet.sorties): ``start()`` begins at tau0 again."""
+        self._ramp = None
+        self.start_s = None
+        self.target_rate = 0.0
+
     def _ramp_to(self, r1: float, full_s: float) -> None:
         if self._ramp is None:
             raise RuntimeError("the mission clock has not been started")

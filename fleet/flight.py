@@ -58,7 +58,7 @@ from planner.params import FlightTolerances, SafetyParams
 
 log = logging.getLogger(__name__)
 PHASES = ("idle", "connecting", "preflight", "takeoff", "executing", "paused", "returning",
-          "landing", "landed", "aborted", "failed", "recovering")
+          "landing", "landed", "aborted", "failed", "recovering", "swap")
 
 
 def _unwrap(group: BaseExceptionGroup) -> BaseException:
@@ -92,7 +92,12 @@ class FleetMission:
                                     resume_accel_s=tol.resume_accel_s)
         self.pairs: list[tuple[Any, VehicleConfig]] = match_vehicles(plan, fleet)
         self.ids = [vc.id for _, vc in self.pairs]
-        self.vplans = {vc.id: vp for vp, vc in self.pairs}
+        from fleet.sorties import SortieRun  # a plan with sorties: fleet.sorties
+
+        self.sorties = SortieRun(plan)
+        split = bool(getattr(plan, "sorties", None))
+        self.vplans = {vc.id: self.sorties.current.vehicle(vc.id) if split else vp
+                       for vp, vc in self.pairs}
         self.launch_enu = {vc.id: np.asarray(vc.launch_enu_m if vc.launch_enu_m is not None
                                              else vp.launch_enu, dtype=np.float64)
                            for vp, vc in self.pairs}
@@ -148,7 +153,8 @@ class FleetMission:
     def emit(self, kind: str, message: str, vehicle_id: str | None = None,
              level: int = logging.INFO, **data: Any) -> FlightEvent:
         data.setdefault("mono_s", self.clock.now_s())
-        ev = FlightEvent(kind, message, vehicle_id, data, self.mission_time_s)
+        ev = FlightEvent(kind, message, vehicle_id, data, self.sorties.offset_s
+                         + self.mission_time_s)
         self.events.append(ev)
         log.log(level, "%s%s", f"{vehicle_id}: " if vehicle_id else "", message)
         if self.recorder is not None:
@@ -168,7 +174,7 @@ class FleetMission:
         old, self.phase = self.phase, phase
         self.emit("phase", f"phase {old} -> {phase}", phase=phase, previous=old)
         if self.recorder is not None:
-            self.recorder.state(phase, self.mission_time_s)
+            self.recorder.state(phase, self.sorties.offset_s + self.mission_time_s)
 
     # --- connect / preflight -------------------------------------------------------------
     async def connect(self) -> None:
@@ -212,6 +218,11 @@ class FleetMission:
     def resume(self) -> None:
         """Resume after a pause; re-enters offboard for vehicles we held. Raises
         ``CommandFailed`` when a vehicle is not controllable or a safety condition holds."""
+        if self.phase == "swap":  # between sorties: fly the next one (fleet.sorties)
+            from fleet.sorties import request_next
+
+            request_next(self)
+            return
         if self.phase not in ("paused", "returning"):
             raise CommandFailed(f"cannot resume in phase {self.phase}")
         from fleet.recovery import rejoin_candidates, resume_blocking
@@ -261,7 +272,7 @@ class FleetMission:
     async def hold(self, reason: str = "operator") -> None:
         """Pause the clock, and once mission time stopped, PX4 Hold on every vehicle (refused
         once landing: a Hold would stop the vehicles' descent)."""
-        if self.phase in ("landing", "landed", "aborted", "failed"):
+        if self.phase in ("landing", "landed", "aborted", "failed", "swap"):
             raise CommandFailed(f"cannot hold in phase {self.phase}")
         self.pause(reason)
         await asyncio.sleep(max(0.0, self.clock.ramp_end_s() - self.clock.now_s()))
@@ -272,7 +283,8 @@ class FleetMission:
     async def abort(self) -> None:
         if self.phase in ("landed", "aborted", "failed", "idle"):
             raise CommandFailed(f"cannot abort in phase {self.phase}")
-        await self._hold_all("abort")
+        if self.phase != "swap":  # in SWAP every vehicle is on the ground, disarmed
+            await self._hold_all("abort")
         await self._ask("abort")
 
     async def return_home(self) -> None:

@@ -1,6 +1,7 @@
 """How a flight runs and ends: the phase sequence, landing every vehicle, and the safe end.
 
-``fly_sequence`` runs the phases of ``fleet.flight_phases`` in order, then ``land_all``. Any
+``fly_sequence`` runs the phases of ``fleet.flight_phases`` in order, then ``land_all``; a plan
+with sorties repeats them per sortie with a SWAP on the ground in between (``fleet.sorties``). Any
 exception after the first arm goes through ``safe_end``: the vehicles in the air return on their
 planned separated legs when the mission clock ran (else, or when that fails, they land where they
 are), and every vehicle is waited for on the ground, bounded by ``land_timeout_s``; a vehicle
@@ -25,6 +26,7 @@ from fleet.flight_phases import (
     wait_hover,
     wait_until,
 )
+from fleet.sorties import end_sortie, swap
 
 if TYPE_CHECKING:
     from fleet.flight import FleetMission
@@ -40,29 +42,36 @@ async def fly_sequence(m: FleetMission) -> None:
     vehicles in the air return on their planned separated legs when the mission clock ran (else
     they land in place), and every vehicle is waited for on the ground (bounded by
     ``land_timeout_s``, reported per vehicle); then the exception propagates."""
-    final = "landed"
     try:
-        try:
-            await takeoff_all(m)
-            await enter_offboard(m)
-            await wait_hover(m)
-            m.clock.start()
-            m.set_phase("executing")
-            m.emit("clock_started", "mission clock started", duration_s=m.duration_s)
-            await execute(m)
-            m.emit("plan_complete", "end of the planned trajectories reached",
-                   captures_taken=m.captures.taken, captures_planned=m.captures.planned)
-        except Interrupted as intr:
-            if intr.request in ("abort", "return"):
-                final = "aborted" if intr.request == "abort" else "landed"
-                try:
-                    await fly_return(m)
-                except Interrupted as again:
-                    if again.request != "land":
-                        raise FleetError(f"unexpected request {again.request}") from None
-            elif intr.request != "land":
-                raise FleetError(f"unknown request {intr.request}") from None
-        await land_all(m, final)
+        while True:  # one pass per sortie (fleet.sorties; a plan without sorties: one pass)
+            final, flown = "landed", False
+            try:
+                await takeoff_all(m)
+                await enter_offboard(m)
+                await wait_hover(m)
+                m.clock.start()
+                m.set_phase("executing")
+                m.emit("clock_started", "mission clock started", duration_s=m.duration_s)
+                await execute(m)
+                m.emit("plan_complete", "end of the planned trajectories reached",
+                       captures_taken=m.captures.taken, captures_planned=m.captures.planned)
+                flown = True
+            except Interrupted as intr:
+                if intr.request in ("abort", "return"):
+                    final = "aborted" if intr.request == "abort" else "landed"
+                    try:
+                        await fly_return(m)
+                    except Interrupted as again:
+                        if again.request != "land":
+                            raise FleetError(f"unexpected request {again.request}") from None
+                elif intr.request != "land":
+                    raise FleetError(f"unknown request {intr.request}") from None
+            more = flown and m.sorties.has_next()
+            await land_all(m, "swap" if more else final)
+            if m.sorties.n > 1:
+                end_sortie(m)
+            if not (more and m.phase == "swap" and await swap(m)):
+                break
     except Exception as err:
         if not m.armed_once or m.safe_end_done:
             raise

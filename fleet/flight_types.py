@@ -65,6 +65,9 @@ class FlightResult:
     # vehicle_state), and the error that ended the flight after arming (None: no failure)
     vehicle_state: dict[str, str] = field(default_factory=dict)
     error: str | None = None
+    # a plan with sorties (fleet.sorties): one row per sortie flown, and how many there were
+    sorties: list[dict[str, Any]] = field(default_factory=list)
+    sorties_planned: int = 1
 
     @property
     def success(self) -> bool:
@@ -101,7 +104,7 @@ def build_result(m: FleetMission) -> FlightResult:
     landed = {vid: (not v.armed and not v.in_air) for vid, v in m.vehicles.items()}
     return FlightResult(
         phase=m.phase, landed=landed, captures_taken=m.captures.taken,
-        captures_planned=m.captures.planned,
+        captures_planned=m.captures.planned + m.sorties.captures_not_loaded(),
         min_separation_m=m.monitor.min_separation_m,
         tracking_rms_m={vid: t.rms_m for vid, t in m.tracking.items()},
         tracking_max_m={vid: t.max_m for vid, t in m.tracking.items()},
@@ -111,7 +114,8 @@ def build_result(m: FleetMission) -> FlightResult:
                                     len(m.captures.per_vehicle[vid].captures))
                               for vid in m.ids},
         vehicle_state={vid: vehicle_state(m, vid) for vid in m.ids},
-        error=next((str(e.data.get("error")) for e in m.events if e.kind == "safe_end"), None))
+        error=next((str(e.data.get("error")) for e in m.events if e.kind == "safe_end"), None),
+        sorties=list(m.sorties.figures), sorties_planned=m.sorties.n)
 
 
 def _f(x: Any) -> Any:

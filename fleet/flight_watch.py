@@ -98,6 +98,9 @@ async def monitor_loop(m: FleetMission) -> None:
                 m.tracking[vid].add(float(np.linalg.norm(s.pos_enu - p)))
         for ev in events:
             await act(m, ev)
+        from fleet.sorties import check_battery
+
+        check_battery(m)  # the live battery against the energy model (fleet.sorties)
 
 
 async def act(m: FleetMission, ev: MonitorEvent) -> None:

@@ -33,7 +33,7 @@ import asyncio
 import contextlib
 import logging
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -41,8 +41,9 @@ from fleet.errors import FleetError
 from planner.energy import EnergyParams, power_w
 from planner.params import BatteryParams
 
-if TYPE_CHECKING:
-    from fleet.flight import FleetMission
+#: a fleet.flight.FleetMission (not imported: fleet.flight imports this module, and the import
+#: graph has no circles, tests/test_import_graph.py)
+FleetMission = Any
 
 log = logging.getLogger(__name__)
 

@@ -29,10 +29,10 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-if TYPE_CHECKING:
-    from planner.planfile import VehiclePlan
+#: a planner.planfile.VehiclePlan (not imported: planner.planfile imports this module)
+VehiclePlan = Any
 
 
 @dataclass

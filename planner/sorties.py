@@ -399,7 +399,9 @@ def split_plan(plan: Plan, params: PlannerParams, ctx: SortieContext) -> Plan:
         # the latest grid time (<= last_cut, or the end) whose estimate fits: the return
         # estimate is not monotone in t (the mission passes near the start point again)
         grid = [t for t in np.arange(c + bp.cut_step_s, end, bp.cut_step_s) if t <= last_cut]
-        c2 = next((float(t) for t in [end, *grid[::-1]] if fits(float(t))), c)
+        # (none: the planned legs decide, from the first grid time on)
+        c2 = next((float(t) for t in [end, *grid[::-1]] if fits(float(t))),
+                  min(c + bp.cut_step_s, end))
         def attempt(t: float, app: Any = app, c: float = c, k: int = k
                     ) -> tuple[list[_Build], float, dict[str, float]] | None:
             got = _sortie(vs, c, t, ctx, app)

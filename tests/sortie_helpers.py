@@ -13,14 +13,15 @@ from planner.sorties import SortieContext, split_plan
 from planner.trajectory import min_jerk_through
 
 LIMITS = VehicleLimits(v_xy_mps=3.0, a_max_mps2=1.5)
-#: usable 1.8 Wh (about 42 s of hover): the looped mission below needs 2.1 Wh per vehicle
-BATTERY = BatteryParams(capacity_wh=2.25, reserve_pct=20.0, cut_step_s=2.0, swap_s=60.0)
+#: usable 1.28 Wh (about 30 s of hover): the looped mission below needs about 1.45 Wh per
+#: vehicle (its 27 s flight, the climb and the landing): two sorties of about 17 s
+BATTERY = BatteryParams(capacity_wh=1.6, reserve_pct=20.0, cut_step_s=2.0, swap_s=60.0)
 
 
-def looped_plan(n: int = 2, spacing_m: float = 20.0, base_alt_m: float = 4.0,
-                stagger_m: float = 2.0, leg_m: float = 15.0, n_captures: int = 6) -> Plan:
+def looped_plan(n: int = 2, spacing_m: float = 20.0, base_alt_m: float = 3.0,
+                stagger_m: float = 2.0, leg_m: float = 10.0, n_captures: int = 6) -> Plan:
     """n vehicles, launch points ``spacing_m`` apart along east, each flying out ``leg_m``
-    north, back past its start point and out again, then home (about 37 s), with captures."""
+    north, back past its start point and out again, then home (about 27 s), with captures."""
     vehicles = []
     for i in range(n):
         launch = np.array([i * spacing_m, -5.0, 0.0])

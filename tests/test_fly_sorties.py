@@ -29,6 +29,7 @@ def _kinds(m: FleetMission) -> list[str]:
     return [e.kind for e in m.events]
 
 
+@pytest.mark.slow
 def test_two_sorties_with_swap_and_resume() -> None:
     _, plan = split_looped()
     assert plan.sorties is not None and len(plan.sorties) == 2
@@ -81,6 +82,7 @@ def test_two_sorties_with_swap_and_resume() -> None:
     assert kinds.count("swap") == 1 and kinds.count("takeoff") == 2
 
 
+@pytest.mark.slow
 def test_battery_below_the_model_returns_early() -> None:
     plan, _ = split_looped()  # one flight, planned for a 10 Wh battery (fits)
     params = dict(plan.params)

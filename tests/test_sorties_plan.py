@@ -1,7 +1,7 @@
 """Missions longer than a battery (issue 14, part 1): the planner's split into sorties, the plan
 file's ``sorties`` and the gate over every sortie.
 
-A tiny two-vehicle mission that needs 2.1 Wh per vehicle is split for a battery with 1.8 Wh
+A tiny two-vehicle mission that needs 1.45 Wh per vehicle is split for a battery with 1.28 Wh
 usable: every sortie's model energy (recomputed here, climb and landing included) fits, every
 sortie starts and ends at rest at the start point above the launch point, the vehicles keep
 d_safe in every sortie, the sorties together fly every capture of the mission; the file round

@@ -110,6 +110,8 @@ async def _fly(mission: FleetMission, recorder: MissionRecorder, control_path: P
             print(f"\nreconfleet fly: {signame}: landing in progress, waiting for every "
                   "vehicle on the ground", file=sys.stderr)
             return
+        if mission.phase == "swap":  # between sorties, every vehicle down: end the mission
+            presses = 2
         coro = mission.hold(signame) if presses == 1 else mission.land()
         print(f"\nreconfleet fly: {signame}: " + ("pausing and holding (again lands)"
                                                  if presses == 1 else "landing every vehicle"),

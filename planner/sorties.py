@@ -266,7 +266,8 @@ def _approaches(vs: list[_Vehicle], c: float, ctx: SortieContext
             raise PlanningError(f"no feasible approach leg to t = {c:.0f} s", vehicle_id=v.vp.id)
         cands.append(opts)
     w = math.ceil(max(sum(x[0] for x in o[0]) for o in cands) * 10) / 10
-    for _ in range(6):
+    bad = 0
+    for _ in range(12):
         builds: list[_Build | None] = [None] * len(vs)
 
         def timeline(j: int, w: float = w, builds: list[_Build | None] = builds) -> Timeline:
@@ -296,11 +297,17 @@ def _approaches(vs: list[_Vehicle], c: float, ctx: SortieContext
                     builds[i] = b
                     break
             if builds[i] is None:
+                bad = i
                 break
         if all(b is not None for b in builds):
             return [b for b in builds if b is not None], w
-        w += _WAIT_STEP_S
-    raise PlanningError(f"no separated approach legs to the mission at t = {c:.0f} s")
+        # the blocked vehicle's next longer option (a route over the scene), else wait longer
+        longer = [sum(x[0] for x in o) for o in cands[bad]]
+        longer = [d for d in longer if d > w + 1e-9]
+        log.debug("%s: no safe approach to t = %.0f s within %.1f s", vs[bad].vp.id, c, w)
+        w = math.ceil(min(longer) * 10) / 10 if longer else w + _WAIT_STEP_S
+    raise PlanningError(f"no separated approach legs to the mission at t = {c:.0f} s",
+                        vehicle_id=vs[bad].vp.id)
 
 
 def _returns(vs: list[_Vehicle], builds: list[_Build], ctx: SortieContext) -> bool:

@@ -172,6 +172,11 @@ async def _fly(mission: FleetMission, recorder: MissionRecorder, control_path: P
           f"{result.min_separation_m:.2f} m, tracking RMS "
           + ", ".join(f"{k} {v:.2f} m" for k, v in result.tracking_rms_m.items())
           + f"; summary in {recorder.dir / 'summary.json'}", file=sys.stderr)
+    for row in result.sorties:  # a plan with sorties (fleet.sorties)
+        print(f"reconfleet fly: sortie {row['sortie']}/{result.sorties_planned}: "
+              f"{row['duration_s']:.0f} s, captures {row['captures_taken']}/"
+              f"{row['captures_planned']}, battery at the end " + ", ".join(
+                  f"{k} {v} %" for k, v in row["battery_pct_end"].items()), file=sys.stderr)
     stuck = {vid: s for vid, s in result.vehicle_state.items() if s != "landed"}
     for vid, s in stuck.items():
         print(f"reconfleet fly: {vid} NOT CONFIRMED ON THE GROUND: {s}", file=sys.stderr)

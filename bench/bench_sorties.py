@@ -36,7 +36,7 @@ def _row(name: str, plan: Any, unsplit: Any, params: Any, t_s: float,
             "unsplit_wh_max": round(sm["unsplit_energy_wh_max"], 1),
             "unsplit_flyable": not sortie_energy_check(unsplit, params.battery),
             "split_flyable": not sortie_energy_check(plan, params.battery),
-            "sortie_problems": len(problems), "first_problem": problems[0] if problems else "",
+            "sortie_problems": len(problems), "problems": problems,
             "time_s": round(t_s, 1)}
 
 
@@ -82,6 +82,9 @@ def main() -> int:
             z_safe = float(scene.top_z_m) + params.safety.d_clear_m + 3.0
             split = split_plan(unsplit, params, SortieContext(prep.search.safety, z_safe,
                                                               params, ep))
+            inherited = check_plan(unsplit, params, prep.space.clearance_m,
+                                   prep.space.error_bound_m)
+            print(json.dumps({"unsplit_problems": inherited}), file=sys.stderr, flush=True)
             problems = [f"sortie {k}: {r}" for k, sp in enumerate(
                 split.sortie_plans() if split.sorties else [], 1)
                 for r in check_plan(sp, params, prep.space.clearance_m,

@@ -26,7 +26,7 @@ import numpy as np
 from mavsdk.plugins.camera import Camera
 from mavsdk.plugins.gimbal import Gimbal, GimbalMode, SendMode
 
-from fleet.mavsdk_runtime import call_blocking
+from fleet.mavsdk_runtime import call_blocking, destroy_plugin, keep_plugin
 from fleet.vehicle import Vehicle
 from planner.frames import enu_to_geodetic
 from planner.params import GeoOrigin
@@ -63,7 +63,7 @@ class CameraControl:
             self.reason = "not connected"
             return
         raw = system._system
-        self.camera = Camera(raw)
+        self.camera = keep_plugin(Camera(raw))
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout_s
         while loop.time() < deadline:
@@ -79,7 +79,7 @@ class CameraControl:
             self.close()
             return
         self.reason = f"camera component {self.camera_id}"
-        self.gimbal = Gimbal(raw)
+        self.gimbal = keep_plugin(Gimbal(raw))
         while loop.time() < deadline + 2.0:
             with contextlib.suppress(Exception):
                 gl = self.gimbal.gimbal_list().gimbals
@@ -116,7 +116,7 @@ class CameraControl:
         for p in (self.camera, self.gimbal):
             if p is not None:
                 with contextlib.suppress(Exception):
-                    p.destroy()
+                    destroy_plugin(p)  # explicitly, never by the collector (mavsdk_runtime)
         self.camera = self.gimbal = None
 
 

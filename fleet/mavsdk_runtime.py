@@ -3,7 +3,15 @@
 - Every ``Mavsdk`` instance is tracked from creation until its owner destroyed it; one left over
   is destroyed explicitly at interpreter exit (never by the garbage collector, whose ``__del__``
   can run in the middle of another thread's work and abort the process).
-- MAVSDK's own log lines (stdout by default) go to the ``mavsdk`` Python logger.
+- Plugin objects (Telemetry, Action, ...) are kept the same way (``keep_plugin`` /
+  ``destroy_plugin``): their ``__del__`` destroys the native plugin, which waits for MAVSDK's IO
+  thread; run by the garbage collector inside MAVSDK's log callback (which holds MAVSDK's log
+  mutex, which the IO thread needs) it deadlocks the process. Seen in the test suite: a
+  collected Telemetry's destroy under the log callback, the IO thread waiting for the log
+  mutex, every Python thread then waiting for the logging handler's lock.
+- MAVSDK's own log lines (stdout by default) go to the ``mavsdk`` Python logger, through a queue
+  and a thread of their own: the callback, called with MAVSDK's log mutex held (the IO thread
+  logs too), only enqueues; formatting and the terminal's handlers run outside that mutex.
 - Blocking MAVSDK calls run through ``call_blocking``: each on its own daemon thread, awaited
   with a deadline. Not in the loop's executor: a native call that never returns would hold a pool
   thread, and pool threads are joined when the loop closes and again at interpreter exit, so one
@@ -18,6 +26,7 @@ import atexit
 import concurrent.futures
 import contextlib
 import logging
+import queue
 import threading
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -48,8 +57,30 @@ def forget_mavsdk(m: Any) -> None:
     _LIVE_MAVSDK.discard(m)
 
 
+_LIVE_PLUGINS: set[Any] = set()
+
+
+def keep_plugin(plugin: T) -> T:
+    """Keep a MAVSDK plugin object alive until ``destroy_plugin`` (never collected alive)."""
+    _LIVE_PLUGINS.add(plugin)
+    return plugin
+
+
+def destroy_plugin(plugin: Any) -> None:
+    """Destroy a plugin object explicitly (blocking: waits for MAVSDK's IO thread), then stop
+    tracking it. Idempotent."""
+    try:
+        plugin.destroy()
+    finally:
+        _LIVE_PLUGINS.discard(plugin)
+
+
 @atexit.register
 def _destroy_leftover_mavsdk() -> None:
+    for p in list(_LIVE_PLUGINS):
+        with contextlib.suppress(Exception):
+            p.destroy()
+    _LIVE_PLUGINS.clear()
     for m in list(_LIVE_MAVSDK):
         with contextlib.suppress(Exception):
             m.destroy()
@@ -65,11 +96,19 @@ def route_mavsdk_logs() -> None:
 
     levels = {LogLevel.DEBUG: logging.DEBUG, LogLevel.INFO: logging.DEBUG,
               LogLevel.WARN: logging.WARNING, LogLevel.ERROR: logging.ERROR}
+    lines: queue.SimpleQueue[tuple[int, str]] = queue.SimpleQueue()
 
     def cb(level: Any, message: str, file: str | None, line: int) -> bool:
-        _mavsdk_log.log(levels.get(level, logging.INFO), "%s", message)
+        lines.put_nowait((levels.get(level, logging.INFO), message))  # nothing else here
         return True
 
+    def drain() -> None:
+        while True:
+            lvl, msg = lines.get()
+            with contextlib.suppress(Exception):  # a broken handler must not end the routing
+                _mavsdk_log.log(lvl, "%s", msg)
+
+    threading.Thread(target=drain, name="mavsdk-log", daemon=True).start()
     log_subscribe(cb)
     _log_routed = True
 

@@ -25,7 +25,8 @@ Design (see /work/shared/reference/px4-mavsdk.md):
   tells a failsafe's Hold from an RC pilot's mode switch (which clears it).
 - Blocking MAVSDK calls (commands, parameters) run through ``fleet.mavsdk_runtime.call_blocking``
   with the deadline ``command_timeout_s`` (``CommandTimeout`` past it); offboard setpoints are
-  sent directly (the call only queues a message). Instances are created and released through ``fleet.mavsdk_runtime``.
+  sent directly (the call only queues a message). Instances and plugin objects are created and
+  released through ``fleet.mavsdk_runtime`` (explicitly, never by the garbage collector).
 - Every subscription is released in ``close()`` (called from ``finally`` by the owner).
 """
 
@@ -51,7 +52,14 @@ from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
 
 from fleet.config import VehicleConfig
 from fleet.errors import CommandFailed, CommandTimeout, ConnectionFailed, FleetError
-from fleet.mavsdk_runtime import call_blocking, forget_mavsdk, new_mavsdk, route_mavsdk_logs
+from fleet.mavsdk_runtime import (
+    call_blocking,
+    destroy_plugin,
+    forget_mavsdk,
+    keep_plugin,
+    new_mavsdk,
+    route_mavsdk_logs,
+)
 from fleet.setpoints import Setpoint
 from planner.frames import VehicleFrame
 from planner.params import FlightTolerances, GeoOrigin
@@ -136,13 +144,13 @@ class Vehicle:
                     f"{self.config.system_id}) within {timeout:.0f} s", self.id)
             await asyncio.sleep(0.1)
         raw = self._system._system
-        self.telemetry = Telemetry(raw)
-        self.action = Action(raw)
-        self.offboard = Offboard(raw)
-        self.param = Param(raw)
+        self.telemetry = keep_plugin(Telemetry(raw))
+        self.action = keep_plugin(Action(raw))
+        self.offboard = keep_plugin(Offboard(raw))
+        self.param = keep_plugin(Param(raw))
         self._subscribe_all()
         try:
-            self._direct = MavlinkDirect(raw)
+            self._direct = keep_plugin(MavlinkDirect(raw))
             h = self._direct.subscribe_message("HEARTBEAT", self._on_heartbeat)
             self._subs.append((self._direct, self._direct.unsubscribe_message, h))
         except Exception as err:  # pragma: no cover - depends on the library build
@@ -208,6 +216,14 @@ class Vehicle:
             with contextlib.suppress(Exception):
                 unsub(handle)
         self._listeners.clear()
+        plugins = [p for p in (self.telemetry, self.action, self.offboard, self.param,
+                               self._direct) if p is not None]
+        self.telemetry = self.action = self.offboard = self.param = None
+        self._direct = None
+        for plugin in plugins:  # explicitly, never by the garbage collector (mavsdk_runtime)
+            with contextlib.suppress(Exception):
+                await call_blocking(lambda p=plugin: destroy_plugin(p),  # type: ignore[misc]
+                                    self.tol.command_timeout_s, f"mavsdk-{self.id}")
         m, self._mavsdk = self._mavsdk, None
         if m is not None:
             with contextlib.suppress(Exception):  # a hung destroy must not keep fly alive

@@ -196,3 +196,35 @@ def test_daemon_releases_the_vehicle_ports_after_a_failed_grounded_mission() -> 
     assert bound and released
     assert _bindable(15430) and _bindable(15431)
     assert any("released" in e for e in events)
+
+
+def test_closed_vehicles_destroy_their_plugins_explicitly() -> None:
+    """A MAVSDK plugin object collected by the garbage collector destroys itself in ``__del__``,
+    waiting for MAVSDK's IO thread; run inside MAVSDK's log callback that deadlocked a test
+    worker. Every plugin a vehicle creates is kept alive by fleet.mavsdk_runtime until the
+    vehicle's close() destroys it explicitly. Real MAVSDK connections to the simulated fleet."""
+    import sys
+    from pathlib import Path
+
+    from fleet import mavsdk_runtime
+    from fleet.flight import FleetMission
+    sys.path.insert(0, str(Path(__file__).parent))
+    from fly_helpers import fleet_for, safety, sim_for, synthetic_plan, tolerances
+
+    plan = synthetic_plan(2)
+    with sim_for(plan, 15470):
+        m = FleetMission(plan, fleet_for(2, 15470), tolerances(), safety())
+
+        async def main() -> tuple[int, int, list[Any]]:
+            await m.connect()
+            mine = [p for v in m.vehicles.values() for p in (
+                v.telemetry, v.action, v.offboard, v.param)]
+            mine += [c for cam in m.cameras.values() for c in (cam.camera, cam.gimbal) if c]
+            kept = sum(p in mavsdk_runtime._LIVE_PLUGINS for p in mine)
+            await m.close()
+            left = sum(p in mavsdk_runtime._LIVE_PLUGINS for p in mine)
+            return kept, left, [v.telemetry for v in m.vehicles.values()]
+
+        kept, left, tel = asyncio.run(main())
+    assert kept >= 8 and left == 0
+    assert tel == [None, None]

@@ -56,13 +56,14 @@ from fleet.rejoin import (
     rejoin_vehicles,
     resume_blocking,
 )
+from fleet.sorties import request_next
 from fleet.vehicle_run import StreamMode
 
 log = logging.getLogger(__name__)
 P = FleetPhase
 #: the phase names (``FleetPhase`` values)
 PHASES = tuple(p.value for p in FleetPhase)
-_NO_HOLD = frozenset({P.LANDING, P.LANDED, P.ABORTED, P.FAILED})
+_NO_HOLD = frozenset({P.LANDING, P.LANDED, P.ABORTED, P.FAILED, P.SWAP})
 # the phases an abort / return / land request has been taken up in
 _ASKED = frozenset({P.RETURNING, P.LANDING, P.LANDED, P.ABORTED, P.FAILED})
 ASK_WAIT_S = 10.0  # how long abort / return / land wait for the fleet to switch phase
@@ -110,6 +111,9 @@ class FleetMission(MissionCore):
     def resume(self) -> None:
         """Resume after a pause; re-enters offboard for vehicles we held. Raises
         ``CommandFailed`` when a vehicle is not controllable or a safety condition holds."""
+        if self.phase is P.SWAP:  # between sorties: fly the next one (fleet.sorties)
+            request_next(self)
+            return
         if self.phase not in (P.PAUSED, P.RETURNING):
             raise CommandFailed(f"cannot resume in phase {self.phase}")
         rejoin = rejoin_candidates(self)
@@ -165,7 +169,8 @@ class FleetMission(MissionCore):
         """Hold now, then the planned return legs, then land (ends ABORTED)."""
         if self.phase in ENDED_PHASES:
             raise CommandFailed(f"cannot abort in phase {self.phase}")
-        await self.hold_all("abort")
+        if self.phase is not P.SWAP:  # in SWAP every vehicle is on the ground, disarmed
+            await self.hold_all("abort")
         await self._ask("abort")
 
     async def return_home(self) -> None:

@@ -64,7 +64,7 @@ def build_result(m: MissionCore) -> FlightResult:
     landed = {vid: (not v.armed and not v.in_air) for vid, v in m.vehicles.items()}
     return FlightResult(
         phase=m.phase.value, landed=landed, captures_taken=m.captures.taken,
-        captures_planned=m.captures.planned,
+        captures_planned=m.captures.planned + m.sorties.captures_not_loaded(),
         min_separation_m=m.monitor.min_separation_m,
         tracking_rms_m={vid: r.tracking.rms_m for vid, r in m.runs.items()},
         tracking_max_m={vid: r.tracking.max_m for vid, r in m.runs.items()},
@@ -74,4 +74,5 @@ def build_result(m: MissionCore) -> FlightResult:
                                     len(m.captures.per_vehicle[vid].captures))
                               for vid in m.ids},
         vehicle_state={vid: vehicle_state(m.vehicles[vid]) for vid in m.ids},
-        error=next((str(e.data.get("error")) for e in m.events if e.kind == "safe_end"), None))
+        error=next((str(e.data.get("error")) for e in m.events if e.kind == "safe_end"), None),
+        sorties=list(m.sorties.figures), sorties_planned=m.sorties.n)

@@ -5,6 +5,8 @@ Phases of ``fleet.flight.FleetMission`` (``phase``)::
     IDLE -> CONNECTING -> PREFLIGHT -> TAKEOFF -> EXECUTING <-> PAUSED -> RETURNING -> LANDING
          -> LANDED / ABORTED,   and FAILED from every phase that is not terminal
     IDLE -> RECOVERING -> RETURNING / LANDING          (fleet.recovery, after a ground crash)
+    LANDING -> SWAP -> PREFLIGHT -> TAKEOFF ...   (the next sortie, fleet.sorties; a failed
+               SWAP <- PREFLIGHT                   preflight goes back), SWAP -> LANDED / ABORTED
 
 TAKEOFF, EXECUTING and PAUSED may go to RETURNING (abort / return home / the safe end's planned
 return) or straight to LANDING (land now). LANDED, ABORTED and FAILED are terminal: nothing
@@ -33,6 +35,7 @@ class FleetPhase(StrEnum):
     ABORTED = "aborted"
     FAILED = "failed"
     RECOVERING = "recovering"
+    SWAP = "swap"  # between two sorties: every vehicle disarmed on the ground (fleet.sorties)
 
     @property
     def terminal(self) -> bool:
@@ -50,12 +53,13 @@ ENDED_PHASES = frozenset({P.IDLE, *TERMINAL_PHASES})
 _NEXT: dict[FleetPhase, frozenset[FleetPhase]] = {
     P.IDLE: frozenset({P.CONNECTING, P.RECOVERING}),
     P.CONNECTING: frozenset({P.PREFLIGHT}),
-    P.PREFLIGHT: frozenset({P.TAKEOFF}),
+    P.PREFLIGHT: frozenset({P.TAKEOFF, P.SWAP}),
     P.TAKEOFF: frozenset({P.EXECUTING, P.RETURNING, P.LANDING}),
     P.EXECUTING: frozenset({P.PAUSED, P.RETURNING, P.LANDING}),
     P.PAUSED: frozenset({P.EXECUTING, P.RETURNING, P.LANDING}),
     P.RETURNING: frozenset({P.LANDING}),
-    P.LANDING: frozenset({P.LANDED, P.ABORTED}),
+    P.LANDING: frozenset({P.LANDED, P.ABORTED, P.SWAP}),
+    P.SWAP: frozenset({P.PREFLIGHT, P.LANDED, P.ABORTED}),
     P.RECOVERING: frozenset({P.RETURNING, P.LANDING}),
 }
 #: phase -> the phases it may move to (FAILED from every non-terminal phase; none from terminal)

@@ -62,6 +62,9 @@ class FlightResult:
     # vehicle_state), and the error that ended the flight after arming (None: no failure)
     vehicle_state: dict[str, str] = field(default_factory=dict)
     error: str | None = None
+    # a plan with sorties (fleet.sorties): one row per sortie flown, and how many there were
+    sorties: list[dict[str, Any]] = field(default_factory=list)
+    sorties_planned: int = 1
 
     @property
     def success(self) -> bool:

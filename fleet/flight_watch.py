@@ -15,6 +15,7 @@ from fleet.flight_report import build_snapshot
 from fleet.flight_state import FleetPhase
 from fleet.mission_core import MissionCore
 from fleet.monitor import MonitorEvent
+from fleet.sorties import check_battery
 from fleet.vehicle_run import StreamMode
 
 #: phases in which a monitor event's hold / pause is acted on
@@ -44,6 +45,7 @@ async def monitor_loop(m: MissionCore) -> None:
                 m.runs[vid].tracking.add(float(np.linalg.norm(s.pos_enu - p)))
         for ev in events:
             await act(m, ev)
+        check_battery(m)  # the live battery against the energy model (fleet.sorties)
 
 
 async def act(m: MissionCore, ev: MonitorEvent) -> None:

@@ -32,6 +32,7 @@ from fleet.monitor import SafetyMonitor, VehicleSample
 from fleet.px4_rules import MANUAL_MODES
 from fleet.records import MissionRecorder
 from fleet.setpoints import Trajectory
+from fleet.sorties import SortieRun
 from fleet.vehicle import Vehicle
 from fleet.vehicle_run import FieldView, FlagView, StreamMode, VehicleRun
 from planner.arrays import FloatArray
@@ -75,7 +76,10 @@ class MissionCore:
                                     resume_accel_s=tol.resume_accel_s)
         self.pairs: list[tuple[Any, VehicleConfig]] = match_vehicles(plan, fleet)
         self.ids = [vc.id for _, vc in self.pairs]
-        self.vplans = {vc.id: vp for vp, vc in self.pairs}
+        self.sorties = SortieRun(plan)  # a plan with sorties: fleet.sorties
+        split = bool(getattr(plan, "sorties", None))
+        self.vplans = {vc.id: self.sorties.current.vehicle(vc.id) if split else vp
+                       for vp, vc in self.pairs}
         self.launch_enu = {vc.id: np.asarray(vc.launch_enu_m if vc.launch_enu_m is not None
                                              else vp.launch_enu, dtype=np.float64)
                            for vp, vc in self.pairs}
@@ -136,7 +140,8 @@ class MissionCore:
     def emit(self, kind: str, message: str, vehicle_id: str | None = None,
              level: int = logging.INFO, **data: Any) -> FlightEvent:
         data.setdefault("mono_s", self.clock.now_s())
-        ev = FlightEvent(kind, message, vehicle_id, data, self.mission_time_s)
+        ev = FlightEvent(kind, message, vehicle_id, data, self.sorties.offset_s
+                         + self.mission_time_s)
         self.events.append(ev)
         log.log(level, "%s%s", f"{vehicle_id}: " if vehicle_id else "", message)
         if self.recorder is not None:
@@ -158,7 +163,7 @@ class MissionCore:
         self._phase_changed.set()
         self.emit("phase", f"phase {old} -> {nxt}", phase=nxt.value, previous=old.value)
         if self.recorder is not None:
-            self.recorder.state(nxt.value, self.mission_time_s)
+            self.recorder.state(nxt.value, self.sorties.offset_s + self.mission_time_s)
 
     async def wait_phase(self, phases: frozenset[FleetPhase], timeout_s: float) -> bool:
         """Until the phase is one of ``phases`` (True) or ``timeout_s`` passed (False)."""

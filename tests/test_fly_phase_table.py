@@ -53,12 +53,14 @@ def test_terminal_phases_are_terminal_and_every_other_phase_may_fail() -> None:
                  (P.TAKEOFF, P.EXECUTING), (P.EXECUTING, P.PAUSED), (P.PAUSED, P.EXECUTING),
                  (P.EXECUTING, P.RETURNING), (P.TAKEOFF, P.LANDING), (P.RETURNING, P.LANDING),
                  (P.LANDING, P.LANDED), (P.LANDING, P.ABORTED), (P.IDLE, P.RECOVERING),
-                 (P.RECOVERING, P.RETURNING), (P.RECOVERING, P.LANDING)]:
+                 (P.RECOVERING, P.RETURNING), (P.RECOVERING, P.LANDING),
+                 (P.LANDING, P.SWAP), (P.SWAP, P.PREFLIGHT), (P.PREFLIGHT, P.SWAP),
+                 (P.SWAP, P.LANDED), (P.SWAP, P.ABORTED)]:
         assert b in PHASE_TRANSITIONS[a], (a, b)
     # no landing vehicle is sent back up, nothing skips the preflight, nothing leaves an end
     for a, b in [(P.LANDING, P.RETURNING), (P.LANDING, P.EXECUTING), (P.RETURNING, P.EXECUTING),
                  (P.CONNECTING, P.TAKEOFF), (P.IDLE, P.EXECUTING), (P.LANDED, P.LANDING),
-                 (P.FAILED, P.LANDING), (P.ABORTED, P.IDLE)]:
+                 (P.FAILED, P.LANDING), (P.ABORTED, P.IDLE), (P.SWAP, P.TAKEOFF)]:
         assert b not in PHASE_TRANSITIONS[a], (a, b)
 
 

@@ -40,6 +40,7 @@ from fleet.captures import CameraControl, CaptureScheduler
 from fleet.clock import Clock
 from fleet.config import FleetConfig, VehicleConfig
 from fleet.deadman import DeadMan
+from fleet.dropout import Replanner
 from fleet.errors import CommandFailed, FleetError
 from fleet.flight_phases import (
     MANUAL_MODES,
@@ -55,6 +56,7 @@ from fleet.records import MissionRecorder
 from fleet.setpoints import SetpointGenerator, Trajectory
 from fleet.vehicle import Vehicle
 from planner.params import FlightTolerances, SafetyParams
+from planner.search_support import Keepout
 
 log = logging.getLogger(__name__)
 PHASES = ("idle", "connecting", "preflight", "takeoff", "executing", "paused", "returning",
@@ -135,6 +137,13 @@ class FleetMission:
         self._stall_handled = False
         # a dead-man trip during the return legs: fly_return continues them (no operator wait)
         self.return_stalled = False
+        # re-planning when a vehicle drops out (fleet.dropout): the re-planner (None: a drop
+        # pauses the fleet, today's behaviour), dropped vehicles, their keep-outs, the re-plans
+        self.replanner: Replanner | None = None
+        self.dropped: dict[str, dict[str, Any]] = {}
+        self.link_lost_since: dict[str, float] = {}
+        self.keepouts: list[Keepout] = []
+        self.replans: list[dict[str, Any]] = []
         self._wake = asyncio.Event()
         self._tg: asyncio.TaskGroup | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -218,8 +227,8 @@ class FleetMission:
 
         rejoin = rejoin_candidates(self)
         blocking = resume_blocking(self, rejoin)
-        lost = [vid for vid in self.ids if (not self.ctl_ok[vid] and vid not in rejoin) or
-                not self.vehicles[vid].link_ok]
+        lost = [vid for vid in self.ids if vid not in self.dropped and (
+                (not self.ctl_ok[vid] and vid not in rejoin) or not self.vehicles[vid].link_ok)]
         if blocking or lost:
             why = blocking + [f"{v} not under mission control" for v in lost]
             raise CommandFailed("cannot resume: " + "; ".join(why))
@@ -277,6 +286,13 @@ class FleetMission:
 
     async def return_home(self) -> None:
         await self._ask("return")
+
+    def drop(self, vehicle_id: str, reason: str = "operator") -> None:
+        """``vehicle_id`` leaves the mission for good; the others are re-planned and fly on
+        (fleet.dropout). Raises ``CommandFailed`` when refused."""
+        from fleet.dropout import start
+
+        start(self, vehicle_id, reason)
 
     async def land(self) -> None:
         await self._ask("land")

@@ -121,6 +121,8 @@ def _f(x: Any) -> Any:
 
 
 def build_snapshot(m: FleetMission) -> dict[str, Any]:
+    from fleet.dropout import status as dropout_status
+
     st = m.clock.state()
     planned = m.planned_now()
     vehicles: dict[str, Any] = {}
@@ -147,4 +149,5 @@ def build_snapshot(m: FleetMission) -> dict[str, Any]:
     tau = st.tau_s if m.phase in ("executing", "paused") else min(st.tau_s, m.duration_s)
     return {"mission_time_s": tau, "duration_s": m.duration_s, "clock_rate": st.rate,
             "phase": m.phase, "min_separation_m": ms if math.isfinite(ms) else None,
+            **({"dropout": dropout_status(m)} if m.dropped else {}),
             "vehicles": vehicles}

@@ -98,10 +98,20 @@ async def monitor_loop(m: FleetMission) -> None:
                 m.tracking[vid].add(float(np.linalg.norm(s.pos_enu - p)))
         for ev in events:
             await act(m, ev)
+        if m.link_lost_since:
+            from fleet.dropout import tick
+
+            tick(m)
 
 
 async def act(m: FleetMission, ev: MonitorEvent) -> None:
+    from fleet import dropout
+
     vid = ev.vehicles[0] if len(ev.vehicles) == 1 else None
+    if dropout.on_monitor_event(m, ev):  # a dropped vehicle, or a dropout starts: no pause
+        m.emit(ev.kind, ev.message, vid, logging.WARNING, vehicles=list(ev.vehicles),
+               action="dropout", **ev.data)
+        return
     lvl = logging.INFO if ev.action == "info" else logging.WARNING
     m.emit(ev.kind, ev.message, vid, lvl, vehicles=list(ev.vehicles),
               action=ev.action, **ev.data)

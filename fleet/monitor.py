@@ -143,6 +143,9 @@ class SafetyMonitor:
         self.min_separation_pair: tuple[str, str] | None = None
         self._dev = {vid: _Deviation() for vid in self.ids}
         self.expect_offboard: dict[str, bool] = dict.fromkeys(self.ids, False)
+        # vehicles that left the mission (fleet.dropout): no vehicle conditions, no fence;
+        # their fresh telemetry still counts for separation
+        self.ignored: set[str] = set()
 
     # --- helpers -------------------------------------------------------------------------
     def _edge(self, key: tuple[str, tuple[str, ...]], on: bool, make_on: MonitorEvent,
@@ -197,6 +200,8 @@ class SafetyMonitor:
     def _check_vehicles(self, tau: float, samples: dict[str, VehicleSample],
                         out: list[MonitorEvent]) -> None:
         for vid, s in samples.items():
+            if vid in self.ignored:
+                continue
             v = (vid,)
             self._edge(("link_lost", v), not s.link_ok,
                        MonitorEvent("link_lost", "pause", f"{vid}: no MAVLink message for "
@@ -267,7 +272,7 @@ class SafetyMonitor:
                      planned: dict[str, FloatArray], now_s: float,
                      out: list[MonitorEvent]) -> None:
         for vid, s in samples.items():
-            if vid not in planned or not s.fresh:
+            if vid not in planned or not s.fresh or vid in self.ignored:
                 continue
             dev = float(np.linalg.norm(np.asarray(s.pos_enu) - np.asarray(planned[vid])))
             st = self._dev[vid]

@@ -366,6 +366,46 @@ class FlightTolerances(_Model):
                                            "this far above its threshold (no flapping)")
     plan_aware_separation: bool = Field(True, description="pause threshold follows a planned "
                                         "close pass (see fleet.monitor.pause_threshold_m)")
+    # re-planning when a vehicle drops out (fleet.dropout, planner.replan); None keeps today's
+    # behaviour: a lost link pauses the fleet and an operator decides
+    dropout_link_timeout_s: float | None = Field(
+        None, gt=0, description="a vehicle without link this long (after link_timeout_s) leaves "
+        "the mission for good and the others are re-planned; None: never (the fleet pauses)")
+    dropout_on_takeover: bool = Field(
+        False, description="a vehicle that leaves offboard (autopilot failsafe, RC pilot) or "
+        "reports a low battery also leaves the mission for good and the others are re-planned")
+    replan_splice_lead_s: float = Field(
+        4.0, gt=0.5, le=30.0, description="the new trajectories start this far ahead of the drop "
+        "(mission time): the re-plan must be ready by then, else the fleet pauses")
+    replan_timeout_s: float = Field(60.0, gt=0, description="a re-plan taking longer fails")
+
+
+class ReplanParams(_Model):
+    """Re-planning the remaining vehicles when one drops out (planner.replan).
+
+    Each remaining vehicle keeps its own planned path from the splice time up to its last own
+    capture (cut ``keep_brake_margin_s`` before it would come within the planned separation of
+    the dropped vehicle's keep-out column), then a C2 bridge and new searches (RLM tasks from
+    the coverage still missing, PSO allocation among the remaining vehicles) until the full
+    plan's coverage is reached again or a budget ends, then the return legs.
+    """
+
+    max_rounds: int = Field(4, ge=1, description="RLM / allocation rounds of the re-plan")
+    max_expansions_total: int = Field(
+        1500, ge=1, description="search expansions over the whole re-plan (its work budget)")
+    max_added_time_s: float = Field(
+        600.0, gt=0, description="a vehicle planned this far past the old mission end gets no "
+        "more searches")
+    keep_brake_margin_s: float = Field(
+        3.0, ge=0, description="own path kept until this long before a keep-out conflict")
+    keepout_top_margin_m: float = Field(
+        2.0, ge=0, description="the dropped vehicle's column reaches this far above its last "
+        "known altitude (Hold altitude error)")
+    search_max_expansions: int | None = Field(
+        200, ge=1, description="expansions per search of the re-plan (None: the plan's "
+        "search.max_expansions); around a keep-out a search needs more room than in the plan")
+    bridge_times_s: tuple[float, ...] = Field(
+        (1.0, 1.6, 2.5), description="durations tried for the C2 bridge out of the kept path")
 
 
 class SimParams(_Model):

@@ -1,0 +1,61 @@
+"""Shared fixtures of the re-plan tests: a short 3-vehicle plan around one box (about 30 s per
+vehicle, so a flight on the simulated fleet stays short), its prepared scene, and the inputs of
+``planner.replan.replan`` for a vehicle dropping out at a given mission time."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+from scene_helpers import box_scene
+
+from planner.params import PlannerParams, ReplanParams
+from planner.replan import drop_keepout
+
+LAUNCH = np.array([[-18.0, -18.0, 0.0], [0.0, -18.0, 0.0], [18.0, -18.0, 0.0]])
+#: the re-plan's searches kept short (test time); the default is 200 expansions per search
+REPLAN = ReplanParams(search_max_expansions=12)
+
+
+@lru_cache(maxsize=1)
+def scene() -> Any:
+    return box_scene(30.0, (((0.0, 0.0), (8.0, 8.0, 8.0)),))
+
+
+def params() -> PlannerParams:
+    p = PlannerParams()
+    return p.model_copy(update={
+        "search": p.search.model_copy(update={"max_rounds": 3, "mission_time_budget_s": 20.0,
+                                              "balance_slack_s": 5.0, "max_expansions": 8}),
+        "allocation": p.allocation.model_copy(update={"iterations": 30})})
+
+
+@lru_cache(maxsize=1)
+def box_plan() -> Any:
+    """uav1..uav3, 29-34 s each, captures until ~13.7 s, coverage ~0.24 (seed 5)."""
+    from planner.mission import plan_mission
+
+    return plan_mission(scene(), params(), 3, LAUNCH, 5, None)
+
+
+@lru_cache(maxsize=1)
+def box_prep() -> Any:
+    from planner.mission_prep import prepare
+
+    return prepare(scene(), params())
+
+
+def drop_inputs(plan: Any, dropped: str, t_drop_s: float, t_splice_s: float
+                ) -> tuple[dict[str, list[Any]], dict[str, tuple[Any, Any, Any]], list[Any]]:
+    """(done, states, keepouts) as the fleet builds them: the dropped vehicle's captures until
+    the drop, the others' until the splice; the others' planned states at the splice; the
+    dropped vehicle's column at its planned position at the drop."""
+    vps = {v.id: v for v in plan.vehicles}
+    done = {vid: [c for c in v.captures if c.t_s <= (t_drop_s if vid == dropped else t_splice_s)]
+            for vid, v in vps.items()}
+    states = {vid: (v.trajectory.position(t_splice_s), v.trajectory.derivative(t_splice_s, 1),
+                    v.trajectory.derivative(t_splice_s, 2))
+              for vid, v in vps.items() if vid != dropped}
+    ko = drop_keepout(vps[dropped].trajectory.position(t_drop_s), 0.0, REPLAN)
+    return done, states, [ko]

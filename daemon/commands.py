@@ -81,6 +81,13 @@ class ResumeCommand(ReasonCommand):
     pause_id: int | None = Field(None, ge=0, description="the status pause_id being answered")
 
 
+class DropCommand(ReasonCommand):
+    """``drop``: the vehicle leaves the mission for good; the others are re-planned."""
+
+    vehicle: str = Field(min_length=1, max_length=32, pattern=r"^[A-Za-z0-9_.-]+$",
+                         description="the vehicle id")
+
+
 COMMAND_MODELS: dict[str, type[_Command]] = {
     "plan": PlanCommand,
     "start": StartCommand,
@@ -89,6 +96,7 @@ COMMAND_MODELS: dict[str, type[_Command]] = {
     "abort": ReasonCommand,
     "return": ReasonCommand,
     "land": ReasonCommand,
+    "drop": DropCommand,
 }
 assert set(COMMAND_MODELS) == set(VERBS)
 

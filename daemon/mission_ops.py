@@ -249,6 +249,10 @@ class MissionOps:
         self.last_error = None
         if hasattr(mission, "on_event"):
             mission.on_event.append(self._on_flight_event)
+        from daemon.replan_ops import attach_replanner
+
+        if attach_replanner(mission, self.planner, self.plan_meta["path"], self.cfg):
+            self._spawn(mission.replanner.warm(), "re-planner warm-up")
         self._on_transition(self.sm.command("start", "mission started"))
         self._flight_task = self._spawn(self._fly(mission, mlog), "flight")
         return {"mission_id": mlog.directory.name, "mission_dir": str(mlog.directory)}

@@ -324,6 +324,11 @@ class Daemon(RecoveryOps):
             return await self._cmd_start(cmd)
         if verb == "abort" and self.sm.state is S.PLANNING:
             return self._cancel_planning()
+        if verb == "drop":
+            from daemon.replan_ops import drop_command
+
+            return drop_command(self.mission, cmd.vehicle, f"operator: {cmd.reason or 'drop'}",
+                                self.sm.state.value)
         if verb == "resume":
             self._check_resume(cmd)
         reason = cmd.reason if isinstance(cmd, ReasonCommand) and cmd.reason else verb

@@ -61,7 +61,7 @@ class MissionState(StrEnum):
 
 
 S = MissionState
-VERBS = ("plan", "start", "pause", "resume", "abort", "return", "land")
+VERBS = ("plan", "start", "pause", "resume", "abort", "return", "land", "drop")
 TERMINAL = frozenset({S.LANDED, S.ABORTED, S.FAILED})
 #: States in which vehicles may be armed or flying (a signal must bring them down).
 FLYING = frozenset({S.PREFLIGHT, S.TAKEOFF, S.EXECUTING, S.PAUSED, S.RETURNING,
@@ -74,6 +74,8 @@ COMMAND_TABLE: dict[tuple[MissionState, str], MissionState] = {
     (S.PLANNED, "start"): S.PREFLIGHT,
     (S.EXECUTING, "pause"): S.PAUSED,
     (S.PAUSED, "resume"): S.EXECUTING,
+    (S.EXECUTING, "drop"): S.EXECUTING,  # a vehicle leaves; the others fly on (fleet.dropout)
+    (S.PAUSED, "drop"): S.PAUSED,
     (S.PLANNING, "abort"): S.IDLE,  # cancels the planning run (the worker process is stopped)
     **{(st, "abort"): S.RETURNING for st in (S.PREFLIGHT, S.TAKEOFF, S.EXECUTING, S.PAUSED,
                                              S.RECOVERING)},
@@ -91,6 +93,7 @@ REFUSAL_REASONS: dict[str, str] = {
              "returning)",
     "return": "can only return home while the fleet is flying the mission",
     "land": "can only land while the fleet is in the air",
+    "drop": "can only drop a vehicle while the mission is executing or paused",
 }
 
 _ACTIVE = (S.PREFLIGHT, S.TAKEOFF, S.EXECUTING, S.PAUSED, S.RETURNING, S.RECOVERING)

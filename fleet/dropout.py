@@ -274,34 +274,59 @@ def status(m: FleetMission) -> dict[str, Any]:
             "replans": list(m.replans)}
 
 
-class LocalReplanner:
-    """A re-planner in this process (``fly``, tests): the plan's scene is prepared once, in a
-    thread (``warm``), and every re-plan runs in a thread off the event loop."""
+_worker_state: dict[str, Any] = {}
 
-    def __init__(self, plan: Any, rp: ReplanParams | None = None) -> None:
+
+def worker_prepare(plan: Any, scene: Any = None) -> bool:
+    """In a planning process: prepare the plan's scene once (kept for every re-plan)."""
+    from planner.evaluate import plan_params, scene_of_plan
+    from planner.mission_prep import prepare
+
+    params = plan_params(plan)
+    _worker_state["prep"] = prepare(scene if scene is not None else scene_of_plan(plan, params),
+                                    params)
+    return True
+
+
+def worker_replan(req: dict[str, Any], rp: ReplanParams) -> ReplanResult:
+    """In a planning process (after ``worker_prepare``): one re-plan."""
+    from planner.replan import replan
+
+    prep = _worker_state.get("prep")
+    if prep is None:
+        raise CommandFailed("the re-planner has no prepared scene")
+    return replan(req["plan"], prep, req["done"], req["states"], req["t_splice_s"],
+                  req["dropped"], req["keepouts"], rp)
+
+
+class LocalReplanner:
+    """A re-planner of its own (``fly``, tests): one spawned process (the planner never shares
+    the GIL with the setpoint loop) that prepares the plan's scene once (``warm``) and runs each
+    re-plan. ``scene``: the plan's scene when it is not reloadable from the plan file (tests'
+    scenes). ``close()`` stops the process."""
+
+    def __init__(self, plan: Any, rp: ReplanParams | None = None, scene: Any = None) -> None:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
         self.plan = plan
         self.rp = rp or ReplanParams()
-        self._prep: Any = None
-        self._lock = asyncio.Lock()
+        self.scene = scene
+        self._pool = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
+        self._warm: asyncio.Future[bool] | None = None
 
-    def _prepare(self) -> Any:
-        if self._prep is None:
-            from planner.evaluate import plan_params, scene_of_plan
-            from planner.mission_prep import prepare
-
-            params = plan_params(self.plan)
-            self._prep = prepare(scene_of_plan(self.plan, params), params)
-        return self._prep
+    def _prepared(self) -> asyncio.Future[bool]:
+        if self._warm is None:
+            self._warm = asyncio.wrap_future(self._pool.submit(worker_prepare, self.plan,
+                                                               self.scene))
+        return self._warm
 
     async def warm(self) -> None:
-        async with self._lock:
-            await asyncio.to_thread(self._prepare)
+        await self._prepared()
 
     async def __call__(self, req: dict[str, Any]) -> ReplanResult:
-        from planner.replan import replan
+        await self._prepared()
+        return await asyncio.wrap_future(self._pool.submit(worker_replan, req, self.rp))
 
-        async with self._lock:
-            prep = await asyncio.to_thread(self._prepare)
-            return await asyncio.to_thread(
-                replan, req["plan"], prep, req["done"], req["states"], req["t_splice_s"],
-                req["dropped"], req["keepouts"], self.rp)
+    def close(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)

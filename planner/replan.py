@@ -397,6 +397,7 @@ def _round_loop(tracks: dict[str, Track], prep: Any, others_of: Any, kos_of: Any
 
     params = prep.params
     expansions = 0
+    idle = 0  # consecutive rounds without a new view (planner.mission's rule)
     for rnd in range(1, rp.max_rounds + 1):
         if prep.recon.coverage_fraction() >= goal:
             return expansions, "coverage of the full plan reached"
@@ -427,7 +428,8 @@ def _round_loop(tracks: dict[str, Track], prep: Any, others_of: Any, kos_of: Any
                 hold(tr, params.search.stuck_wait_s, prep, others, kos)
             if prep.recon.coverage_fraction() >= goal:
                 return expansions, "coverage of the full plan reached"
-        if prep.recon.n_views == views0:
+        idle = idle + 1 if prep.recon.n_views == views0 else 0
+        if idle >= params.search.no_progress_rounds:
             return expansions, "no progress"
     return expansions, f"max_rounds ({rp.max_rounds})"
 

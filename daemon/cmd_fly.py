@@ -82,6 +82,10 @@ def run(args: argparse.Namespace) -> int:
                                     "config_path": args.config, "plan_path": args.plan,
                                     "plan_check": check.to_dict()})
     mission = FleetMission(plan, fleet, cfg.flight, cfg.planner.safety, recorder)
+    if cfg.flight.dropout_link_timeout_s is not None or cfg.flight.dropout_on_takeover:
+        from fleet.dropout import LocalReplanner  # re-planning when a vehicle drops out
+
+        mission.replanner = LocalReplanner(plan)
     print(f"reconfleet fly: {len(plan.vehicles)} vehicles, mission directory {recorder.dir}",
           file=sys.stderr)
     control = Path(args.control) if args.control else recorder.dir / "control.sock"
@@ -131,6 +135,11 @@ async def _fly(mission: FleetMission, recorder: MissionRecorder, control_path: P
             log.warning("no control socket at %s: %s", control_path, err)
         if keys:
             ctl.start_terminal()
+        warm = getattr(mission.replanner, "warm", None)
+        if warm is not None:  # the plan's scene prepared in the re-planner's process meanwhile
+            t = loop.create_task(_guard(warm()))
+            pending.add(t)
+            t.add_done_callback(pending.discard)
         await mission.connect()
         await mission.preflight()
         result = await mission.run()
@@ -152,6 +161,9 @@ async def _fly(mission: FleetMission, recorder: MissionRecorder, control_path: P
         summary["vehicles"] = mission.ids
         recorder.finish(summary)
         await mission.close()
+        close = getattr(mission.replanner, "close", None)
+        if close is not None:
+            close()
     if isinstance(error, FleetError) and not mission.armed_once:
         raise error  # nothing armed: a user error (exit 2)
     if isinstance(error, asyncio.CancelledError) and not mission.armed_once:

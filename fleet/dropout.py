@@ -74,6 +74,7 @@ def on_monitor_event(m: FleetMission, ev: MonitorEvent) -> bool:
         return False
     if ev.kind == "link_lost" and m.tol.dropout_link_timeout_s is not None:
         m.link_lost_since[vid] = m.clock.now_s()
+        m.link_lost_tau[vid] = m.mission_time_s
         ko = _keepout_of(m, vid)
         if ko is not None and _conflict_ahead(m, ko, m.tol.dropout_link_timeout_s):
             return False  # the others could meet it before it is dropped: pause (today)
@@ -208,12 +209,7 @@ async def _replan(m: FleetMission, vid: str, rest: list[str], ko: Keepout) -> No
         traj = m.generators[r].trajectory
         states[r] = (np.asarray(traj.position(t_s)), np.asarray(traj.derivative(t_s, 1)),
                      np.asarray(traj.derivative(t_s, 2)))
-    done: dict[str, list[Any]] = {}
-    for r, vc in m.captures.per_vehicle.items():
-        caps = vc.captures[:vc.next_trigger]
-        if r in rest:
-            caps = caps + [c for c in vc.captures[vc.next_trigger:] if c.t_s <= t_s]
-        done[r] = caps
+    done = captures_done(m, rest, t_s)
     m.emit("replan_started", f"re-planning {', '.join(rest)} without {', '.join(m.dropped)} "
            f"from mission time {t_s:.1f} s", vehicles=rest, t_splice_s=t_s)
     plan = dataclasses.replace(m.plan, vehicles=[m.vplans[v] for v in m.ids])
@@ -245,6 +241,23 @@ async def _replan(m: FleetMission, vid: str, rest: list[str], ko: Keepout) -> No
         m.clock.resume()
         m.set_phase("executing")
         m.emit("resumed", "resuming on the re-planned trajectories")
+
+
+def captures_done(m: FleetMission, rest: list[str], t_s: float) -> dict[str, list[Any]]:
+    """Per vehicle, the captures the coverage bookkeeping counts: triggered and not failed
+    (manifest), for a dropped vehicle none after its link was lost, for the re-planned ones also
+    those still due before the splice time ``t_s`` (they fly the old plan until then)."""
+    failed = {(r["vehicle"], r["planned_time_s"]) for r in m.captures.manifest
+              if r["camera_result"] not in ("ok", "virtual")}
+    done: dict[str, list[Any]] = {}
+    for r, vc in m.captures.per_vehicle.items():
+        lost = m.link_lost_tau.get(r, math.inf)
+        caps = [c for c in vc.captures[:vc.next_trigger]
+                if (r, c.t_s) not in failed and c.t_s < lost]
+        if r in rest:
+            caps += [c for c in vc.captures[vc.next_trigger:] if c.t_s <= t_s]
+        done[r] = caps
+    return done
 
 
 def apply(m: FleetMission, res: ReplanResult) -> None:

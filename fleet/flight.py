@@ -142,6 +142,7 @@ class FleetMission:
         self.replanner: Replanner | None = None
         self.dropped: dict[str, dict[str, Any]] = {}
         self.link_lost_since: dict[str, float] = {}
+        self.link_lost_tau: dict[str, float] = {}  # mission time of the link loss
         self.keepouts: list[Keepout] = []
         self.replans: list[dict[str, Any]] = []
         self._wake = asyncio.Event()

@@ -303,6 +303,8 @@ def build_return_legs(m: FleetMission, vids: list[str]) -> None:
     order = sorted(vids, key=lambda v: float(pos[v][2]))
     step = m.safety.d_safe_m + m.safety.separation_margin_m
     base = max(float(pos[v][2]) for v in vids)
+    # above every dropped vehicle's keep-out column (fleet.dropout): the level legs pass over it
+    base = max([base, *[k.z_high_m + step for k in m.keepouts]])
     wps: dict[str, np.ndarray] = {}
     for rank, vid in enumerate(order):
         p0 = np.asarray(pos[vid], dtype=np.float64)

@@ -52,6 +52,9 @@ def test_bad_and_out_of_state_commands_change_nothing(tmp_path: Path) -> None:
             ("abort", {}, "nothing to abort"),
             ("return", {}, "can only return"),
             ("land", {}, "can only land"),
+            ("drop", {"vehicle": "uav2"}, "can only drop a vehicle"),
+            ("drop", {}, "vehicle"),
+            ("drop", {"vehicle": "uav 2"}, "vehicle"),
             ("start", {"force": True}, "force"),
         ]
         for verb, payload, needle in bad:

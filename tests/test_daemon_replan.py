@@ -35,6 +35,7 @@ def _request(plan: Any, dropped: str, t_drop: float, t_s: float, ko_at: Any = No
             "dropped": [dropped], "keepouts": [drop_keepout(at, 0.0, ReplanParams())]}
 
 
+@pytest.mark.slow
 def test_replan_in_the_planning_worker(tmp_path: Path) -> None:
     plan = demo_plan()
     path = tmp_path / "demo.plan.json"

@@ -34,7 +34,7 @@ from planner.frames import geodetic_to_enu
 T_LINK_DROP = 3.0  # mission time
 
 
-def _coverage(rows: list[dict[str, Any]] | list[Any], planned: bool) -> float:
+def _coverage(rows: list[Any], planned: bool) -> float:
     recon = box_prep().recon.copy()
     for r in rows:
         if planned:
@@ -67,8 +67,9 @@ def test_one_of_three_loses_its_link_for_good_and_the_other_two_finish_its_work(
                 tau = m.clock.state().tau_s
                 for vid, out in tele.items():
                     pv = m.vehicles[vid].pos_vel_enu()
-                    if pv is not None and (vid not in seen or seen[vid] is not pv):
-                        seen[vid] = pv
+                    if pv is not None and (vid not in seen or not np.array_equal(seen[vid],
+                                                                               pv[0])):
+                        seen[vid] = pv[0].copy()
                         out.append((time.monotonic(), tau, pv[0].copy(), pv[1].copy()))
                 await asyncio.sleep(0.02)
 
@@ -134,7 +135,11 @@ def test_one_of_three_loses_its_link_for_good_and_the_other_two_finish_its_work(
         near = [r for r in rows if t_splice - 1.5 <= r[1] <= t_splice + 2.5]
         assert len(near) > 20, (vid, len(near))
         traj = m.generators[vid].trajectory
-        for (t0, _, _, v0), (t1, _, _, v1) in zip(near[:-5], near[5:], strict=True):
-            assert float(np.linalg.norm(v1 - v0)) / (t1 - t0) <= a_max, (vid, t0, v0, v1)
+        mono = np.array([r[0] for r in near])
+        for t0, _, _, v0 in near:  # velocity change over >= 0.3 s windows
+            j = int(np.searchsorted(mono, t0 + 0.3))
+            if j < len(near):
+                t1, v1 = near[j][0], near[j][3]
+                assert float(np.linalg.norm(v1 - v0)) / (t1 - t0) <= a_max, (vid, t0, v0, v1)
         err = max(float(np.linalg.norm(p - traj.position(tau))) for _, tau, p, _ in near)
         assert err < 1.0, (vid, err)

@@ -76,8 +76,11 @@ def on_monitor_event(m: FleetMission, ev: MonitorEvent) -> bool:
         m.link_lost_since[vid] = m.clock.now_s()
         m.link_lost_tau[vid] = m.mission_time_s
         ko = _keepout_of(m, vid)
-        if ko is not None and _conflict_ahead(m, ko, m.tol.dropout_link_timeout_s):
-            return False  # the others could meet it before it is dropped: pause (today)
+        if ko is None or _conflict_ahead(m, ko, m.tol.dropout_link_timeout_s):
+            # unknown position, or the others could meet it: the fleet pauses now; the
+            # dropout still comes after the timeout and its re-plan resumes the fleet
+            m.dropout_paused.add(vid)
+            return False
         m.emit("dropout_pending", f"{vid}: link lost; the others fly on, it leaves the mission "
                f"if the link stays lost {m.tol.dropout_link_timeout_s:.0f} s", vid,
                logging.WARNING, timeout_s=m.tol.dropout_link_timeout_s)
@@ -195,7 +198,7 @@ def _fail(m: FleetMission, vid: str, why: str) -> None:
 
 async def _replan(m: FleetMission, vid: str, rest: list[str], ko: Keepout) -> None:
     t_drop = m.clock.now_s()
-    paused_by_us = False
+    paused_by_us = vid in m.dropout_paused
     if not m.clock.paused and _conflict_ahead(m, ko, 0.0):
         m.pause("dropout: the others' plans come near its position")
         paused_by_us = True

@@ -143,6 +143,7 @@ class FleetMission:
         self.dropped: dict[str, dict[str, Any]] = {}
         self.link_lost_since: dict[str, float] = {}
         self.link_lost_tau: dict[str, float] = {}  # mission time of the link loss
+        self.dropout_paused: set[str] = set()  # the fleet paused for its pending dropout
         self.keepouts: list[Keepout] = []
         self.replans: list[dict[str, Any]] = []
         self._wake = asyncio.Event()

@@ -41,6 +41,9 @@ def _prep_for(plan_path: str) -> Any:
 
 def prepare_in_worker(payload: dict[str, Any]) -> dict[str, Any]:
     """In the planning worker: prepare the flown plan's scene (``plan_path``) once."""
+    from planner.replan import warm_imports
+
+    warm_imports()
     _prep_for(str(payload["plan_path"]))
     return {"prepared": str(payload["plan_path"])}
 

@@ -297,7 +297,9 @@ def worker_prepare(plan: Any, scene: Any = None) -> bool:
     """In a planning process: prepare the plan's scene once (kept for every re-plan)."""
     from planner.evaluate import plan_params, scene_of_plan
     from planner.mission_prep import prepare
+    from planner.replan import warm_imports
 
+    warm_imports()
     params = plan_params(plan)
     _worker_state["prep"] = prepare(scene if scene is not None else scene_of_plan(plan, params),
                                     params)

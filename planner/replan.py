@@ -110,6 +110,14 @@ class ReplanResult:
                 "vehicles": sorted(self.trajectories)}
 
 
+def warm_imports() -> None:
+    """Import what a re-plan uses (scipy.signal and pyswarms take seconds the first time):
+    call it where the scene is prepared, before a vehicle drops out."""
+    import planner.allocation
+    import planner.mission_legs
+    import planner.rlm  # noqa: F401
+
+
 def drop_keepout(last_pos_enu: FloatArray, ground_z_m: float, rp: ReplanParams) -> Keepout:
     """The column a dropped vehicle may be anywhere in from now on (Hold at its last position,
     or Land below it): from below the ground to ``keepout_top_margin_m`` above it."""
@@ -496,4 +504,4 @@ def _validate(res: ReplanResult, parts: dict[str, PiecewiseQuintic],
         raise ReplanError("the re-plan is not safe: " + "; ".join(problems))
 
 
-__all__ = ["ReplanError", "ReplanResult", "drop_keepout", "replan", "splice"]
+__all__ = ["ReplanError", "ReplanResult", "drop_keepout", "replan", "splice", "warm_imports"]

@@ -202,6 +202,33 @@ async def _replan(m: FleetMission, vid: str, rest: list[str], ko: Keepout) -> No
     if not m.clock.paused and _conflict_ahead(m, ko, 0.0):
         m.pause("dropout: the others' plans come near its position")
         paused_by_us = True
+    try:
+        for attempt in (1, 2):  # a splice missed (the clock resumed meanwhile): once more
+            res = await _replan_once(m, vid, rest, ko, attempt)
+            if res is not None:
+                break
+        else:
+            return
+    finally:
+        m.keepouts.append(ko)
+        m.dropout_paused.discard(vid)
+    m.emit("replanned", f"re-planned {', '.join(sorted(res.trajectories))}: "
+           f"{res.added_time_s:+.0f} s, coverage {res.coverage_reachable:.1%} reachable "
+           f"(full plan {res.coverage_full:.1%}, without re-plan {res.coverage_without:.1%}); "
+           "'return' refuses it", level=logging.WARNING, **res.summary(),
+           drop_to_applied_s=round(m.clock.now_s() - t_drop, 3),
+           splice_in_s=round(res.t_splice_s - m.clock.state().tau_s, 3))
+    m.replans.append(res.summary())
+    if paused_by_us and m.phase == "paused" and not m.monitor.blocking_reasons():
+        m.clock.resume()
+        m.set_phase("executing")
+        m.emit("resumed", "resuming on the re-planned trajectories")
+
+
+async def _replan_once(m: FleetMission, vid: str, rest: list[str], ko: Keepout,
+                       attempt: int) -> ReplanResult | None:
+    """One re-plan, applied when it arrives before its splice time; None (an event says why,
+    and after the last attempt the fleet pauses) otherwise."""
     if m.clock.paused:  # re-planned from where the fleet stops
         await asyncio.sleep(max(0.0, m.clock.ramp_end_s() - m.clock.now_s()))
         t_s = m.clock.state().tau_s
@@ -214,7 +241,7 @@ async def _replan(m: FleetMission, vid: str, rest: list[str], ko: Keepout) -> No
                      np.asarray(traj.derivative(t_s, 2)))
     done = captures_done(m, rest, t_s)
     m.emit("replan_started", f"re-planning {', '.join(rest)} without {', '.join(m.dropped)} "
-           f"from mission time {t_s:.1f} s", vehicles=rest, t_splice_s=t_s)
+           f"from mission time {t_s:.1f} s", vehicles=rest, t_splice_s=t_s, attempt=attempt)
     plan = dataclasses.replace(m.plan, vehicles=[m.vplans[v] for v in m.ids])
     request = {"plan": plan, "done": done, "states": states, "t_splice_s": t_s,
                "dropped": sorted(m.dropped), "keepouts": [ko, *m.keepouts]}
@@ -223,27 +250,21 @@ async def _replan(m: FleetMission, vid: str, rest: list[str], ko: Keepout) -> No
     try:
         res = await asyncio.wait_for(m.replanner(request), m.tol.replan_timeout_s)
     except Exception as err:  # the fleet pauses (today's behaviour)
-        m.keepouts.append(ko)
         _fail(m, vid, f"{type(err).__name__}: {err}")
-        return
-    m.keepouts.append(ko)
+        return None
     tau = m.clock.state().tau_s
-    if not m.clock.paused and tau >= t_s - 1.0 / m.tol.setpoint_rate_hz:
-        _fail(m, vid, f"the re-plan took {time.monotonic() - t0:.1f} s and missed its splice "
-              f"time {t_s:.1f} s")
-        return
+    if m.clock.paused and m.clock.stopped and abs(tau - t_s) < 1e-9:
+        pass  # stopped where it was planned from: applied, the resume continues on it
+    elif tau >= t_s - 1.0 / m.tol.setpoint_rate_hz:
+        why = (f"the re-plan took {time.monotonic() - t0:.1f} s and missed its splice time "
+               f"{t_s:.1f} s (mission time {tau:.1f} s)")
+        if attempt == 1:
+            m.emit("replan_retry", f"{why}: re-planning from now", vid, logging.WARNING)
+        else:
+            _fail(m, vid, why)
+        return None
     apply(m, res)
-    m.emit("replanned", f"re-planned {', '.join(sorted(res.trajectories))}: "
-           f"{res.added_time_s:+.0f} s, coverage {res.coverage_reachable:.1%} reachable "
-           f"(full plan {res.coverage_full:.1%}, without re-plan {res.coverage_without:.1%}); "
-           "'return' refuses it", level=logging.WARNING, **res.summary(),
-           drop_to_applied_s=round(m.clock.now_s() - t_drop, 3),
-           splice_in_s=round(t_s - tau, 3))
-    m.replans.append(res.summary())
-    if paused_by_us and m.phase == "paused" and not m.monitor.blocking_reasons():
-        m.clock.resume()
-        m.set_phase("executing")
-        m.emit("resumed", "resuming on the re-planned trajectories")
+    return res
 
 
 def captures_done(m: FleetMission, rest: list[str], t_s: float) -> dict[str, list[Any]]:

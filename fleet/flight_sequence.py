@@ -129,6 +129,8 @@ async def land_all(m: FleetMission, final: str) -> None:
         all_down = True
         for vid in m.ids:
             v = m.vehicles[vid]
+            if vid in m.dropped and not v.link_ok:
+                continue  # left the mission without a link: its failsafe has it (not landed)
             if max(v.age_s("armed"), v.age_s("in_air")) >= now - t_start and v.link_ok:
                 all_down = False  # wait for telemetry newer than the land command
                 continue

@@ -86,10 +86,20 @@ def on_monitor_event(m: FleetMission, ev: MonitorEvent) -> bool:
                logging.WARNING, timeout_s=m.tol.dropout_link_timeout_s)
         return True
     if m.tol.dropout_on_takeover and ev.kind in ("left_offboard", "battery_low"):
-        start(m, vid, "low battery" if ev.kind == "battery_low" else
-              f"left offboard ({m.vehicles[vid].flight_mode})")
-        return True
+        return _start_safely(m, vid, "low battery" if ev.kind == "battery_low" else
+                             f"left offboard ({m.vehicles[vid].flight_mode})")
     return False
+
+
+def _start_safely(m: FleetMission, vid: str, reason: str) -> bool:
+    """``start`` from the monitor loop: a refusal (the phase moved on) is logged, never raised
+    into the loop (the fleet then acts as today)."""
+    try:
+        start(m, vid, reason)
+        return True
+    except CommandFailed as err:
+        log.warning("%s: no dropout (%s): %s", vid, reason, err)
+        return False
 
 
 def tick(m: FleetMission) -> None:
@@ -104,7 +114,8 @@ def tick(m: FleetMission) -> None:
             m.emit("dropout_cancelled", f"{vid}: link back before the dropout timeout", vid)
         elif timeout is not None and m.clock.now_s() - since >= timeout:
             m.link_lost_since.pop(vid, None)
-            start(m, vid, f"link lost for more than {timeout:.0f} s")
+            if not _start_safely(m, vid, f"link lost for more than {timeout:.0f} s"):
+                m.pause("link lost")
 
 
 def start(m: FleetMission, vid: str, reason: str) -> None:

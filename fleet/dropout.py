@@ -76,7 +76,7 @@ def on_monitor_event(m: FleetMission, ev: MonitorEvent) -> bool:
         m.link_lost_since[vid] = m.clock.now_s()
         m.link_lost_tau[vid] = m.mission_time_s
         ko = _keepout_of(m, vid)
-        if ko is None or _conflict_ahead(m, ko, m.tol.dropout_link_timeout_s):
+        if ko is None or _conflict_ahead(m, ko, m.tol.dropout_link_timeout_s, vid):
             # unknown position, or the others could meet it: the fleet pauses now; the
             # dropout still comes after the timeout and its re-plan resumes the fleet
             m.dropout_paused.add(vid)
@@ -140,14 +140,15 @@ def _keepout_of(m: FleetMission, vid: str) -> Keepout | None:
     return drop_keepout(pv[0], ground, ReplanParams())
 
 
-def _conflict_ahead(m: FleetMission, ko: Keepout, ahead_s: float) -> bool:
-    """Do the remaining vehicles' plans come within the planned separation of ``ko`` over the
-    next ``ahead_s`` + splice lead + prediction horizon of mission time?"""
+def _conflict_ahead(m: FleetMission, ko: Keepout, ahead_s: float, lost: str | None = None
+                    ) -> bool:
+    """Do the remaining vehicles' plans (but ``lost``'s own) come within the planned separation
+    of ``ko`` over the next ``ahead_s`` + splice lead + prediction horizon of mission time?"""
     tau = m.clock.state().tau_s
     horizon = ahead_s + m.tol.replan_splice_lead_s + m.safety.prediction_horizon_s
     sep = m.safety.planned_separation_m
     for vid in remaining(m):
-        if m.stream.get(vid) != "plan":
+        if vid == lost or m.stream.get(vid) != "plan":
             continue
         traj = m.generators[vid].trajectory
         ts = np.linspace(tau, min(tau + horizon, traj.duration_s), 100)

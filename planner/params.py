@@ -404,6 +404,9 @@ class ReplanParams(_Model):
     search_max_expansions: int | None = Field(
         200, ge=1, description="expansions per search of the re-plan (None: the plan's "
         "search.max_expansions); around a keep-out a search needs more room than in the plan")
+    leave_tries: int = Field(
+        12, ge=1, description="knots of the kept path tried (latest first) for the bridge off "
+        "it; the splice itself last")
     bridge_times_s: tuple[float, ...] = Field(
         (1.0, 1.6, 2.5), description="durations tried for the C2 bridge out of the kept path")
 

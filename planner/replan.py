@@ -303,7 +303,6 @@ def replan(plan: Plan, prep: Any, done: Mapping[str, Sequence[Any]],
                       for vid, v in vps.items()}
         drop_kos = list(keepouts)
         tracks: dict[str, Track] = {}
-        accs: dict[str, FloatArray] = {}
         kept: dict[str, float] = {}
         for vid in ids:
             vp = vps[vid]
@@ -318,12 +317,8 @@ def replan(plan: Plan, prep: Any, done: Mapping[str, Sequence[Any]],
                 limit = min(_own_end_s(vp), _conflict_s(traj, ts, _own_end_s(vp), drop_kos, sep)
                             - rp.keep_brake_margin_s)
                 t_keep = _keep_until(traj, ts, limit)
-            tr = _kept_track(vp, (p, v, a), ts, t_keep)
-            accs[vid] = traj.derivative(t_keep, 2) if t_keep > ts else a
-            tracks[vid] = tr
+            tracks[vid] = _kept_track(vp, (p, v, a), ts, t_keep)
             kept[vid] = t_keep
-        _commit(prep, [c for tr in tracks.values() for c in _track_caps(tr)])
-        prep.search.invalidate()
 
         def others_of(vid: str) -> list[Any]:
             return [o.timeline(params.limits) for k, o in tracks.items() if k != vid]
@@ -331,11 +326,24 @@ def replan(plan: Plan, prep: Any, done: Mapping[str, Sequence[Any]],
         def kos_of(vid: str) -> list[Keepout]:
             return [k for j, k in launch_kos.items() if j != vid] + drop_kos
 
-        for vid, tr in tracks.items():
-            if not _bridge(tr, accs[vid], prep, others_of(vid), kos_of(vid), rp) and \
-                    not _brake_from(tr, accs[vid], prep, others_of(vid), kos_of(vid), rp):
-                raise ReplanError(f"{vid}: no safe way off its path at t = {tr.t_end:.1f} s",
-                                  vehicle_id=vid)
+        for vid in ids:  # off the kept path: at its end, else at an earlier knot of it
+            vp, st = vps[vid], tuple(np.asarray(x, dtype=np.float64) for x in states[vid])
+            knots = vp.trajectory.knot_times_s()
+            tries = [kept[vid], *sorted((float(k) for k in knots
+                                         if ts < k < kept[vid]), reverse=True)]
+            tries = tries[:rp.leave_tries] + ([ts] if ts not in tries[:rp.leave_tries] else [])
+            for t_keep in tries:
+                tr = _kept_track(vp, st, ts, t_keep)  # type: ignore[arg-type]
+                acc = vp.trajectory.derivative(t_keep, 2) if t_keep > ts else st[2]
+                if _bridge(tr, acc, prep, others_of(vid), kos_of(vid), rp) or \
+                        _brake_from(tr, acc, prep, others_of(vid), kos_of(vid), rp):
+                    tracks[vid], kept[vid] = tr, t_keep
+                    break
+            else:
+                raise ReplanError(f"{vid}: no safe way off its path between t = {ts:.1f} and "
+                                  f"{kept[vid]:.1f} s", vehicle_id=vid)
+        _commit(prep, [c for tr in tracks.values() for c in _track_caps(tr)])
+        prep.search.invalidate()
         expansions, stop = _rounds(tracks, prep, others_of, kos_of, cov_full, end_before, rp)
         for vid in _return_order(tracks, prep, others_of, kos_of):
             log.debug("%s: return planned, ends %.0f s", vid, tracks[vid].t_end)

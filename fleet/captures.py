@@ -26,6 +26,7 @@ import numpy as np
 from mavsdk.plugins.camera import Camera
 from mavsdk.plugins.gimbal import Gimbal, GimbalMode, SendMode
 
+from fleet.mavsdk_runtime import call_blocking, destroy_plugin, keep_plugin
 from fleet.vehicle import Vehicle
 from planner.frames import enu_to_geodetic
 from planner.params import GeoOrigin
@@ -62,7 +63,7 @@ class CameraControl:
             self.reason = "not connected"
             return
         raw = system._system
-        self.camera = Camera(raw)
+        self.camera = keep_plugin(Camera(raw))
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout_s
         while loop.time() < deadline:
@@ -78,7 +79,7 @@ class CameraControl:
             self.close()
             return
         self.reason = f"camera component {self.camera_id}"
-        self.gimbal = Gimbal(raw)
+        self.gimbal = keep_plugin(Gimbal(raw))
         while loop.time() < deadline + 2.0:
             with contextlib.suppress(Exception):
                 gl = self.gimbal.gimbal_list().gimbals
@@ -95,8 +96,7 @@ class CameraControl:
         fn = lambda: gim.set_angles(self.gimbal_id, 0.0, deg, 0.0,  # noqa: E731
                                     GimbalMode.YAW_FOLLOW, SendMode.ONCE)
         try:
-            await asyncio.wait_for(asyncio.get_running_loop().run_in_executor(None, fn),
-                                   timeout_s)
+            await call_blocking(fn, timeout_s, "mavsdk-gimbal")
             return "ok"
         except Exception as err:
             return f"gimbal: {err or type(err).__name__}"
@@ -106,8 +106,8 @@ class CameraControl:
             return True, "virtual"
         cam = self.camera
         try:
-            await asyncio.wait_for(asyncio.get_running_loop().run_in_executor(
-                None, lambda: cam.take_photo(self.camera_id)), timeout_s)
+            await call_blocking(lambda: cam.take_photo(self.camera_id), timeout_s,
+                                "mavsdk-camera")
             return True, "ok"
         except Exception as err:
             return False, f"camera: {err or type(err).__name__}"
@@ -116,7 +116,7 @@ class CameraControl:
         for p in (self.camera, self.gimbal):
             if p is not None:
                 with contextlib.suppress(Exception):
-                    p.destroy()
+                    destroy_plugin(p)  # explicitly, never by the collector (mavsdk_runtime)
         self.camera = self.gimbal = None
 
 

@@ -3,8 +3,20 @@
 - Every ``Mavsdk`` instance is tracked from creation until its owner destroyed it; one left over
   is destroyed explicitly at interpreter exit (never by the garbage collector, whose ``__del__``
   can run in the middle of another thread's work and abort the process).
-- MAVSDK's own log lines (stdout by default) go to the ``mavsdk`` Python logger.
-- Blocking MAVSDK calls run in the loop's default executor, sized by ``ensure_thread_pool``.
+- Plugin objects (Telemetry, Action, ...) are kept the same way (``keep_plugin`` /
+  ``destroy_plugin``): their ``__del__`` destroys the native plugin, which waits for MAVSDK's IO
+  thread; run by the garbage collector inside MAVSDK's log callback (which holds MAVSDK's log
+  mutex, which the IO thread needs) it deadlocks the process. Seen in the test suite: a
+  collected Telemetry's destroy under the log callback, the IO thread waiting for the log
+  mutex, every Python thread then waiting for the logging handler's lock.
+- MAVSDK's own log lines (stdout by default) go to the ``mavsdk`` Python logger, through a queue
+  and a thread of their own: the callback, called with MAVSDK's log mutex held (the IO thread
+  logs too), only enqueues; formatting and the terminal's handlers run outside that mutex.
+- Blocking MAVSDK calls run through ``call_blocking``: each on its own daemon thread, awaited
+  with a deadline. Not in the loop's executor: a native call that never returns would hold a pool
+  thread, and pool threads are joined when the loop closes and again at interpreter exit, so one
+  hung call would keep ``fly`` alive after the vehicles landed; a daemon thread is abandoned at
+  exit instead. (``ensure_thread_pool`` still sizes the default executor for other users.)
 """
 
 from __future__ import annotations
@@ -14,10 +26,14 @@ import atexit
 import concurrent.futures
 import contextlib
 import logging
-from typing import Any
+import queue
+import threading
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 from mavsdk.asyncio import Mavsdk
 
+T = TypeVar("T")
 _mavsdk_log = logging.getLogger("mavsdk")
 _log_routed = False
 
@@ -41,8 +57,30 @@ def forget_mavsdk(m: Any) -> None:
     _LIVE_MAVSDK.discard(m)
 
 
+_LIVE_PLUGINS: set[Any] = set()
+
+
+def keep_plugin(plugin: T) -> T:
+    """Keep a MAVSDK plugin object alive until ``destroy_plugin`` (never collected alive)."""
+    _LIVE_PLUGINS.add(plugin)
+    return plugin
+
+
+def destroy_plugin(plugin: Any) -> None:
+    """Destroy a plugin object explicitly (blocking: waits for MAVSDK's IO thread), then stop
+    tracking it. Idempotent."""
+    try:
+        plugin.destroy()
+    finally:
+        _LIVE_PLUGINS.discard(plugin)
+
+
 @atexit.register
 def _destroy_leftover_mavsdk() -> None:
+    for p in list(_LIVE_PLUGINS):
+        with contextlib.suppress(Exception):
+            p.destroy()
+    _LIVE_PLUGINS.clear()
     for m in list(_LIVE_MAVSDK):
         with contextlib.suppress(Exception):
             m.destroy()
@@ -58,11 +96,19 @@ def route_mavsdk_logs() -> None:
 
     levels = {LogLevel.DEBUG: logging.DEBUG, LogLevel.INFO: logging.DEBUG,
               LogLevel.WARN: logging.WARNING, LogLevel.ERROR: logging.ERROR}
+    lines: queue.SimpleQueue[tuple[int, str]] = queue.SimpleQueue()
 
     def cb(level: Any, message: str, file: str | None, line: int) -> bool:
-        _mavsdk_log.log(levels.get(level, logging.INFO), "%s", message)
+        lines.put_nowait((levels.get(level, logging.INFO), message))  # nothing else here
         return True
 
+    def drain() -> None:
+        while True:
+            lvl, msg = lines.get()
+            with contextlib.suppress(Exception):  # a broken handler must not end the routing
+                _mavsdk_log.log(lvl, "%s", msg)
+
+    threading.Thread(target=drain, name="mavsdk-log", daemon=True).start()
     log_subscribe(cb)
     _log_routed = True
 
@@ -76,3 +122,31 @@ def ensure_thread_pool(size: int) -> None:
         return
     loop.set_default_executor(concurrent.futures.ThreadPoolExecutor(
         max_workers=size, thread_name_prefix="mavsdk"))
+
+
+async def call_blocking(fn: Callable[[], T], timeout_s: float, name: str = "mavsdk-call") -> T:
+    """``fn()`` on a daemon thread of its own, its result (or exception) awaited for at most
+    ``timeout_s``: ``TimeoutError`` after that, the thread left to finish (or hang) alone.
+    Cancelling the awaiting task does not stop ``fn``; it only stops waiting for it."""
+    loop = asyncio.get_running_loop()
+    fut: asyncio.Future[T] = loop.create_future()
+
+    def settle(ok: bool, value: Any) -> None:
+        if fut.done():  # timed out or cancelled meanwhile
+            return
+        if ok:
+            fut.set_result(value)
+        else:
+            fut.set_exception(value)
+
+    def run() -> None:
+        try:
+            result: Any = fn()
+            ok = True
+        except BaseException as err:  # handed to the awaiting task, not lost on this thread
+            result, ok = err, False
+        with contextlib.suppress(RuntimeError):  # the loop closed: nobody waits any more
+            loop.call_soon_threadsafe(settle, ok, result)
+
+    threading.Thread(target=run, name=name, daemon=True).start()
+    return await asyncio.wait_for(fut, timeout_s)

@@ -23,9 +23,10 @@ Design (see /work/shared/reference/px4-mavsdk.md):
 - The heartbeat's ``system_status`` is kept: PX4 reports MAV_STATE_CRITICAL (5) while a failsafe
   is active (it stays set in a failsafe Hold until the next mode change), so ``failsafe_active``
   tells a failsafe's Hold from an RC pilot's mode switch (which clears it).
-- Blocking MAVSDK calls (commands, parameters) run in the loop's default executor (sized by
-  ``fleet.mavsdk_runtime.ensure_thread_pool``); offboard setpoints are sent directly (the call
-  only queues a message). Instances are created and released through ``fleet.mavsdk_runtime``.
+- Blocking MAVSDK calls (commands, parameters) run through ``fleet.mavsdk_runtime.call_blocking``
+  with the deadline ``command_timeout_s`` (``CommandTimeout`` past it); offboard setpoints are
+  sent directly (the call only queues a message). Instances and plugin objects are created and
+  released through ``fleet.mavsdk_runtime`` (explicitly, never by the garbage collector).
 - Every subscription is released in ``close()`` (called from ``finally`` by the owner).
 """
 
@@ -50,8 +51,15 @@ from mavsdk.plugins.param import Param
 from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
 
 from fleet.config import VehicleConfig
-from fleet.errors import CommandFailed, ConnectionFailed, FleetError
-from fleet.mavsdk_runtime import forget_mavsdk, new_mavsdk, route_mavsdk_logs
+from fleet.errors import CommandFailed, CommandTimeout, ConnectionFailed, FleetError
+from fleet.mavsdk_runtime import (
+    call_blocking,
+    destroy_plugin,
+    forget_mavsdk,
+    keep_plugin,
+    new_mavsdk,
+    route_mavsdk_logs,
+)
 from fleet.setpoints import Setpoint
 from planner.frames import VehicleFrame
 from planner.params import FlightTolerances, GeoOrigin
@@ -136,13 +144,13 @@ class Vehicle:
                     f"{self.config.system_id}) within {timeout:.0f} s", self.id)
             await asyncio.sleep(0.1)
         raw = self._system._system
-        self.telemetry = Telemetry(raw)
-        self.action = Action(raw)
-        self.offboard = Offboard(raw)
-        self.param = Param(raw)
+        self.telemetry = keep_plugin(Telemetry(raw))
+        self.action = keep_plugin(Action(raw))
+        self.offboard = keep_plugin(Offboard(raw))
+        self.param = keep_plugin(Param(raw))
         self._subscribe_all()
         try:
-            self._direct = MavlinkDirect(raw)
+            self._direct = keep_plugin(MavlinkDirect(raw))
             h = self._direct.subscribe_message("HEARTBEAT", self._on_heartbeat)
             self._subs.append((self._direct, self._direct.unsubscribe_message, h))
         except Exception as err:  # pragma: no cover - depends on the library build
@@ -208,10 +216,18 @@ class Vehicle:
             with contextlib.suppress(Exception):
                 unsub(handle)
         self._listeners.clear()
+        plugins = [p for p in (self.telemetry, self.action, self.offboard, self.param,
+                               self._direct) if p is not None]
+        self.telemetry = self.action = self.offboard = self.param = None
+        self._direct = None
+        for plugin in plugins:  # explicitly, never by the garbage collector (mavsdk_runtime)
+            with contextlib.suppress(Exception):
+                await call_blocking(lambda p=plugin: destroy_plugin(p),  # type: ignore[misc]
+                                    self.tol.command_timeout_s, f"mavsdk-{self.id}")
         m, self._mavsdk = self._mavsdk, None
         if m is not None:
-            with contextlib.suppress(Exception):
-                await asyncio.get_running_loop().run_in_executor(None, m.destroy)
+            with contextlib.suppress(Exception):  # a hung destroy must not keep fly alive
+                await call_blocking(m.destroy, self.tol.command_timeout_s, f"mavsdk-{self.id}")
             forget_mavsdk(m)
 
     # --- latest values -------------------------------------------------------------------
@@ -298,10 +314,18 @@ class Vehicle:
 
     # --- blocking calls in the executor --------------------------------------------------
     async def _call(self, what: str, fn: Callable[[], T]) -> T:
+        """``fn()`` (a blocking MAVSDK call) in the executor, given up after
+        ``command_timeout_s`` with ``CommandTimeout``: a native call that never returns must
+        not freeze the mission with the vehicles in the air."""
+        limit_s = self.tol.command_timeout_s
         try:
-            return await asyncio.get_running_loop().run_in_executor(None, fn)
+            return await call_blocking(fn, limit_s, f"mavsdk-{self.id}")
         except FleetError:
             raise
+        except TimeoutError as err:
+            log.warning("%s: %s did not return within %.0f s: given up", self.id, what, limit_s)
+            raise CommandTimeout(f"{what} did not return within {limit_s:.0f} s",
+                                 self.id) from err
         except Exception as err:
             raise CommandFailed(f"{what} failed: {err}", self.id) from err
 

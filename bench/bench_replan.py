@@ -81,7 +81,6 @@ async def run(plan_path: str, dropped: str, n_drops: int, lead_s: float) -> list
             row = {"t_drop_s": t_drop, "compute_s": res.compute_s, "round_trip_s": rtt,
                    "flying_after_s": max(rtt, lead_s) if rtt < lead_s else None,
                    **{k2: res.summary()[k2] for k2 in ("added_time_s", "coverage_full",
-                                                       "coverage_without",
                                                        "coverage_reachable", "expansions")}}
             out.append(row)
             print(row)
@@ -119,7 +118,7 @@ def main() -> int:
     drops = ", ".join(f"{r['t_drop_s']:.0f}" for r in rows)
     print(f"\nplan {path}, drops of {args.dropped} at {drops} s, splice lead {args.lead_s:g} s")
     print("| re-plan compute (worker) median / max | round trip median / max | drop -> new "
-          "trajectories flying | added time | coverage full / without / re-planned | "
+          "trajectories flying | added time | coverage full plan / re-planned | "
           "bare-timer floor p99 / max |")
     print("|---|---|---|---|---|---|")
     if ok:
@@ -130,8 +129,8 @@ def main() -> int:
         added = ", ".join(f"{r['added_time_s']:+.0f} s" for r in ok)
         print(f"| {statistics.median(c):.1f} / {max(c):.1f} s | {statistics.median(rt):.1f} / "
               f"{max(rt):.1f} s | {flying} | {added} | "
-              + ", ".join(f"{r['coverage_full']:.1%} / {r['coverage_without']:.1%} / "
-                          f"{r['coverage_reachable']:.1%}" for r in ok)
+              + ", ".join(f"{r['coverage_full']:.1%} / {r['coverage_reachable']:.1%}"
+                          for r in ok)
               + f" | {fl['p99_ms']:.0f} / {fl['max_ms']:.0f} ms |")
     print(f"load average {np.round(os.getloadavg(), 1).tolist()}")
     return 0 if ok and len(ok) == len(rows) else 1

@@ -22,21 +22,24 @@ from fleet.errors import FleetError
 from planner.params import ReplanParams
 
 log = logging.getLogger(__name__)
-_cache: dict[str, Any] = {}  # in the worker process: plan path -> prepared scene
+_cache: dict[str, Any] = {}  # in the worker process: plan path -> (prepared scene, coverage)
 
 
-def _prep_for(plan_path: str) -> Any:
-    prep = _cache.get(plan_path)
-    if prep is None:
+def _prep_for(plan_path: str) -> tuple[Any, float]:
+    """(prepared scene, full plan's coverage) of a plan file, made once per worker."""
+    got = _cache.get(plan_path)
+    if got is None:
         from planner.evaluate import plan_params, scene_of_plan
         from planner.mission_prep import prepare
         from planner.planfile import read_plan
+        from planner.replan import full_coverage
 
         plan = read_plan(plan_path)
         params = plan_params(plan)
         _cache.clear()  # one flown plan at a time
-        prep = _cache[plan_path] = prepare(scene_of_plan(plan, params), params)
-    return prep
+        prep = prepare(scene_of_plan(plan, params), params)
+        got = _cache[plan_path] = (prep, full_coverage(plan, prep))
+    return got
 
 
 def prepare_in_worker(payload: dict[str, Any]) -> dict[str, Any]:
@@ -53,9 +56,9 @@ def replan_in_worker(payload: dict[str, Any]) -> dict[str, Any]:
     from planner.replan import replan
 
     req = payload["request"]
-    prep = _prep_for(str(payload["plan_path"]))
+    prep, cov_full = _prep_for(str(payload["plan_path"]))
     res = replan(req["plan"], prep, req["done"], req["states"], req["t_splice_s"],
-                 req["dropped"], req["keepouts"], payload["params"])
+                 req["dropped"], req["keepouts"], payload["params"], cov_full)
     return {"result": res}
 
 

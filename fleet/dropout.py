@@ -226,8 +226,8 @@ async def _replan(m: FleetMission, vid: str, rest: list[str], ko: Keepout) -> No
         m.dropout_paused.discard(vid)
     m.emit("replanned", f"re-planned {', '.join(sorted(res.trajectories))}: "
            f"{res.added_time_s:+.0f} s, coverage {res.coverage_reachable:.1%} reachable "
-           f"(full plan {res.coverage_full:.1%}, without re-plan {res.coverage_without:.1%}); "
-           "'return' refuses it", level=logging.WARNING, **res.summary(),
+           f"(full plan {res.coverage_full:.1%}); 'return' refuses it", level=logging.WARNING,
+           **res.summary(),
            drop_to_applied_s=round(m.clock.now_s() - t_drop, 3),
            splice_in_s=round(res.t_splice_s - m.clock.state().tau_s, 3))
     m.replans.append(res.summary())
@@ -333,9 +333,12 @@ def worker_prepare(plan: Any, scene: Any = None) -> bool:
     from planner.replan import warm_imports
 
     warm_imports()
+    from planner.replan import full_coverage
+
     params = plan_params(plan)
-    _worker_state["prep"] = prepare(scene if scene is not None else scene_of_plan(plan, params),
-                                    params)
+    prep = prepare(scene if scene is not None else scene_of_plan(plan, params), params)
+    _worker_state["prep"] = prep
+    _worker_state["coverage_full"] = full_coverage(plan, prep)
     return True
 
 
@@ -347,7 +350,7 @@ def worker_replan(req: dict[str, Any], rp: ReplanParams) -> ReplanResult:
     if prep is None:
         raise CommandFailed("the re-planner has no prepared scene")
     return replan(req["plan"], prep, req["done"], req["states"], req["t_splice_s"],
-                  req["dropped"], req["keepouts"], rp)
+                  req["dropped"], req["keepouts"], rp, _worker_state.get("coverage_full"))
 
 
 class LocalReplanner:

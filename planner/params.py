@@ -409,6 +409,10 @@ class ReplanParams(_Model):
     search_max_expansions: int | None = Field(
         200, ge=1, description="expansions per search of the re-plan (None: the plan's "
         "search.max_expansions); around a keep-out a search needs more room than in the plan")
+    coverage_without: bool = Field(
+        False, description="also report the coverage without the re-plan (captures taken plus "
+        "the remaining vehicles' own plans): one more commit of their captures, seconds on a "
+        "large plan")
     leave_tries: int = Field(
         12, ge=1, description="knots of the kept path tried (latest first) for the bridge off "
         "it; the splice itself last")

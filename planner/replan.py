@@ -72,7 +72,7 @@ class ReplanResult:
     end_before_s: float  # mission end of the plan (all vehicles)
     end_after_s: float
     coverage_full: float  # the full fleet's plan
-    coverage_without: float  # captures taken + the remaining vehicles' own plans
+    coverage_without: float | None  # taken + the remaining vehicles' own plans (if asked)
     coverage_reachable: float  # with the re-plan
     coverage_done: float  # captures taken (or due before the splice) only
     new_captures: dict[str, int]
@@ -97,7 +97,8 @@ class ReplanResult:
                 "end_before_s": round(self.end_before_s, 1),
                 "end_after_s": round(self.end_after_s, 1),
                 "coverage_full": round(self.coverage_full, 4),
-                "coverage_without": round(self.coverage_without, 4),
+                "coverage_without": None if self.coverage_without is None
+                else round(self.coverage_without, 4),
                 "coverage_reachable": round(self.coverage_reachable, 4),
                 "coverage_done": round(self.coverage_done, 4),
                 "new_captures": dict(self.new_captures),
@@ -260,6 +261,16 @@ def _commit(prep: Any, caps: Sequence[Any]) -> None:
                           float(c.gimbal_pitch_rad))
 
 
+def full_coverage(plan: Plan, prep: Any) -> float:
+    """The full plan's coverage (every capture of every vehicle; ``prep`` left as it was)."""
+    recon = prep.recon.copy()
+    for v in plan.vehicles:
+        for c in v.captures:
+            recon.commit(np.asarray(c.pos_enu, dtype=np.float64), float(c.yaw_rad),
+                         float(c.gimbal_pitch_rad))
+    return float(recon.coverage_fraction())
+
+
 def _coverage_with(prep: Any, caps: Sequence[Any]) -> float:
     n0 = prep.recon.n_views
     try:
@@ -271,12 +282,14 @@ def _coverage_with(prep: Any, caps: Sequence[Any]) -> float:
 
 def replan(plan: Plan, prep: Any, done: Mapping[str, Sequence[Any]],
            states: Mapping[str, tuple[FloatArray, FloatArray, FloatArray]], t_splice_s: float,
-           dropped: Sequence[str], keepouts: Sequence[Keepout], rp: ReplanParams | None = None
-           ) -> ReplanResult:
+           dropped: Sequence[str], keepouts: Sequence[Keepout], rp: ReplanParams | None = None,
+           coverage_full: float | None = None) -> ReplanResult:
     """Re-plan the vehicles of ``states`` (see the module docstring). done: per vehicle, the
     captures (objects with pos_enu, yaw_rad, gimbal_pitch_rad) taken or due before the splice;
     states: per remaining vehicle (pos, vel, acc) (3,) each at ``t_splice_s``, trajectory time.
-    Raises ReplanError. ``prep``'s ReconState is left as it was."""
+    coverage_full: the full plan's coverage (``full_coverage``; computed when None: a commit of
+    every capture, seconds on a large plan). Raises ReplanError. ``prep``'s ReconState is left
+    as it was (the re-plan works on a copy)."""
     rp = rp or ReplanParams()
     t_wall = time.monotonic()
     ts = float(t_splice_s)
@@ -290,13 +303,14 @@ def replan(plan: Plan, prep: Any, done: Mapping[str, Sequence[Any]],
     if unknown:
         raise ReplanError(f"vehicles not in the plan: {', '.join(unknown)}")
     end_before = max(float(v.trajectory.duration_s) for v in plan.vehicles)
-    n0 = prep.recon.n_views
+    cov_full = full_coverage(plan, prep) if coverage_full is None else float(coverage_full)
+    pristine = prep.recon
+    prep.recon = prep.search.recon = pristine.copy()  # no rollback of thousands of views
     try:
-        cov_full = _coverage_with(prep, [c for v in plan.vehicles for c in v.captures])
         _commit(prep, [c for caps in done.values() for c in caps])
         cov_done = float(prep.recon.coverage_fraction())
         own_after = [c for vid in ids for c in vps[vid].captures if float(c.t_s) > ts]
-        cov_without = _coverage_with(prep, own_after)
+        cov_without = _coverage_with(prep, own_after) if rp.coverage_without else None
         launch_kos = {vid: Keepout(np.asarray(v.launch_enu, float)[:2].copy(),
                                    float(v.launch_enu[2]) - 1.0,
                                    float(v.trajectory.position(0.0)[2]))
@@ -355,7 +369,7 @@ def replan(plan: Plan, prep: Any, done: Mapping[str, Sequence[Any]],
                     [float(tr.yaw_cont or 0.0), 0, 0, 0, 0, 0]))
         cov_reach = float(prep.recon.coverage_fraction())
     finally:
-        prep.recon.rollback(n0)
+        prep.recon = prep.search.recon = pristine
         prep.search.invalidate()
     new_parts = {vid: tr.trajectory() for vid, tr in tracks.items()}
     res = ReplanResult(
@@ -373,7 +387,7 @@ def replan(plan: Plan, prep: Any, done: Mapping[str, Sequence[Any]],
         dropped=list(dropped))
     _validate(res, new_parts, states, prep, drop_kos, launch_kos)
     res.compute_s = time.monotonic() - t_wall
-    log.info("re-plan of %s at t = %.1f s: coverage %.3f (without %.3f, full %.3f), "
+    log.info("re-plan of %s at t = %.1f s: coverage %.3f (without %s, full %.3f), "
              "%+.0f s, %s", ", ".join(ids), ts, cov_reach, cov_without, cov_full,
              res.added_time_s, stop)
     return res
@@ -512,4 +526,5 @@ def _validate(res: ReplanResult, parts: dict[str, PiecewiseQuintic],
         raise ReplanError("the re-plan is not safe: " + "; ".join(problems))
 
 
-__all__ = ["ReplanError", "ReplanResult", "drop_keepout", "replan", "splice", "warm_imports"]
+__all__ = ["ReplanError", "ReplanResult", "drop_keepout", "full_coverage", "replan", "splice",
+           "warm_imports"]

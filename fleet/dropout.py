@@ -18,8 +18,9 @@ is re-planned from where it stopped. The re-planner gets the captures taken, the
 at the splice time ``t_s`` (running: ``tau + replan_splice_lead_s``; paused: the stopped mission
 time) and the keep-out; its trajectories equal the old ones before ``t_s``, so they are swapped
 in at once and the vehicles change course exactly at ``t_s`` (position, velocity and acceleration
-continuous). A re-plan that fails, or arrives after ``t_s``, pauses the fleet (today's
-behaviour), and an event says why. Events: ``dropout``, ``replan_started``, ``replanned``
+continuous). A re-plan that arrives after ``t_s`` is made once more with the fleet paused first
+(from where it stops, so it cannot miss; the fleet resumes on it); one that fails pauses the
+fleet (today's behaviour), and an event says why. Events: ``dropout``, ``replan_started``, ``replanned``
 (added time, coverage of the full plan / without / with the re-plan), ``replan_failed``.
 The operator can refuse the re-plan with ``return`` (every vehicle flies home).
 """
@@ -215,7 +216,10 @@ async def _replan(m: FleetMission, vid: str, rest: list[str], ko: Keepout) -> No
         m.pause("dropout: the others' plans come near its position")
         paused_by_us = True
     try:
-        for attempt in (1, 2):  # a splice missed (the clock resumed meanwhile): once more
+        for attempt in (1, 2):  # a splice missed: once more, from the fleet paused (cannot miss)
+            if attempt == 2 and not m.clock.paused and m.phase == "executing":
+                m.pause("re-planning: the first re-plan missed its splice")
+                paused_by_us = True
             res = await _replan_once(m, vid, rest, ko, attempt)
             if res is not None:
                 break
@@ -271,7 +275,8 @@ async def _replan_once(m: FleetMission, vid: str, rest: list[str], ko: Keepout,
         why = (f"the re-plan took {time.monotonic() - t0:.1f} s and missed its splice time "
                f"{t_s:.1f} s (mission time {tau:.1f} s)")
         if attempt == 1:
-            m.emit("replan_retry", f"{why}: re-planning from now", vid, logging.WARNING)
+            m.emit("replan_retry", f"{why}: pausing and re-planning from where the fleet "
+                   "stops", vid, logging.WARNING)
         else:
             _fail(m, vid, why)
         return None

@@ -6,9 +6,9 @@ loss map of the scene before any view and the task locations with their loss val
 coverage statistics of that (empty) state. ``--png`` draws the RLM heat map with the tasks over
 the scene's top view (paper Figure 4); ``--json`` prints the same figures as JSON.
 
-SCENE is a built-in name (demo, school, town, castle) or a mesh file; without it, the config's
-``scene.source``. The config (``-c``) gives the geodetic origin, the ground height of a mesh file
-and every planner parameter.
+SCENE is a built-in name (demo, school, town, castle, tower, statue) or a mesh file; without
+it, the config's ``scene.source``. The config (``-c``) gives the geodetic origin, the ground
+height of a mesh file and every planner parameter.
 """
 
 from __future__ import annotations

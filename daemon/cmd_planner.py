@@ -1,8 +1,8 @@
 """``reconfleet scene NAME -o FILE``: write a built-in procedural scene as a mesh file.
 
-NAME is one of demo, school, town, castle (seeded, deterministic; ground plane included; metres,
-z up, local ENU). The format follows FILE's extension: .ply .obj .stl .off .glb (no extension:
-PLY). ``--list`` prints the built-in names with their size.
+NAME is one of demo, school, town, castle, tower, statue (seeded, deterministic; ground plane
+included; metres, z up, local ENU). The format follows FILE's extension: .ply .obj .stl .off
+.glb (no extension: PLY). ``--list`` prints the built-in names with their size.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Any
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "scene",
-        help="write a built-in scene (demo, school, town, castle) as a mesh file",
+        help="write a built-in scene (demo, school, town, castle, tower, statue) as a mesh file",
         description=__doc__.split("\n\n")[1] if __doc__ else None,
     )
     p.add_argument("name", nargs="?", default=None, help="built-in scene name")

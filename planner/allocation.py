@@ -31,6 +31,9 @@ directory) unless the environment variable LOG_CFG names a YAML file. We write a
 ``version: 1`` and ``incremental: true`` (a no-op configuration) to a private temporary
 directory and point LOG_CFG at it before pyswarms is imported and before every optimiser is
 constructed; pyswarms' own INFO chatter is set to WARNING.
+
+Idle vehicles (``every_vehicle_busy``, our rule): with at least as many tasks as vehicles, no
+vehicle is left without a task; see the function.
 """
 
 from __future__ import annotations
@@ -217,6 +220,28 @@ def allocate(tasks_xyz: ArrayLike, starts_xyz: ArrayLike, start_dirs: ArrayLike,
         best_cost, best_pos = opt.optimize(cost, iters=p.iterations, verbose=False)
     finally:
         np.random.set_state(state)
-    seqs = decode(np.clip(best_pos, lo, hi), n_uav)
+    seqs = every_vehicle_busy(decode(np.clip(best_pos, lo, hi), n_uav), tasks, starts)
     log.debug("allocation cost %.4f: %s", best_cost, seqs)
     return seqs
+
+
+def every_vehicle_busy(seqs: list[list[int]], tasks_xyz: FloatArray, starts_xyz: FloatArray
+                       ) -> list[list[int]]:
+    """Give every vehicle work when there are at least as many tasks as vehicles (our rule;
+    the paper's fitness only discourages an idle vehicle through d_delta, weight k6 = 0.1,
+    and with few tasks, as on a small tall scene, PSO left one vehicle idle for the whole
+    mission). While a vehicle has no task and another has two or more, the task nearest to
+    the idle vehicle's start, among those of vehicles with two or more, moves to it; the other
+    sequences keep their order. A no-op when every vehicle already has a task."""
+    out = [list(s) for s in seqs]
+    while True:
+        idle = [u for u, s in enumerate(out) if not s]
+        donors = [u for u, s in enumerate(out) if len(s) >= 2]
+        if not idle or not donors:
+            return out
+        u = idle[0]
+        pool = [(float(np.linalg.norm(tasks_xyz[t] - starts_xyz[u])), d, t)
+                for d in donors for t in out[d]]
+        _, d, t = min(pool)
+        out[d].remove(t)
+        out[u].append(t)

@@ -4,7 +4,8 @@
 
 1. preparation (``prepare``): surface samples, the safe space (clearance field), candidate
    viewpoints, visibility, the ReconState, d_ext / r_neib (small/large scene rule), c_ref;
-2. rounds, until 92 % of the surface points reach h' >= 12 (ReconParams), or the total normalised
+2. rounds, until 92 % of the surface points reach h' >= 12 (ReconParams; on a tall scene also 92 %
+   of the structure's own points, planner.tasks3d.stop_coverage), or the total normalised
    energy (sum over vehicles of J / J_ref, planner.trajectory.normalised_energy) passes
    ``SearchParams.energy_budget`` (both tested after every search), or ``no_progress_rounds``
    consecutive rounds add no viewpoint / no coverage (no progress), or ``max_rounds``,
@@ -12,11 +13,14 @@
    the work budget ``max_expansions_total`` (search expansions over the run, checked before each
    search, so a seed gives the same plan on any machine) or, only when set, 85 % of the optional
    wall-time cap ``max_wall_s`` is reached. A round: the
-   RLM from the current h', the task locations, the allocation (PSO, planner.allocation) from every
+   RLM from the current h', the task locations (on a tall scene with heights, one loss map per
+   height layer: planner.tasks3d), the allocation (PSO, planner.allocation) from every
    vehicle's current end position and velocity direction, then the searches (planner.search), one
    per task of each vehicle's sequence, interleaved: the vehicle whose plan ends earliest goes
    next, and one more than ``balance_slack_s`` ahead of the earliest other drops the rest of its
-   round (the next round's RLM re-localises those tasks), so the mission times stay level (the
+   round (the next round's RLM re-localises those tasks), and one whose tasks are used up takes
+   a queued task of a vehicle whose plan ends later (planner.balance, ``work_stealing``), so
+   the mission times stay level (the
    target is the *maximum* mission time). Each search's path is appended by
    planner.mission_legs.apply_search (refit, mid-segment captures, commits to the ReconState
    straight away, so the next search sees them); every later trajectory is checked against the
@@ -104,9 +108,12 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     PlanningError (no valid plan).
     """
     from planner.allocation import allocate
+    from planner.balance import steal_task
+    from planner.candidates import lattice_spacing_m
     from planner.evaluate import check_plan, plan_metrics
     from planner.mission_prep import prepare, safe_start
     from planner.rlm import loss_map, n_tasks_for, select_tasks
+    from planner.tasks3d import layered_tasks, stop_coverage, tall_layers
 
     if not 1 <= n_uavs <= 9:
         raise PlanningError(f"the fleet must have 1 to 9 vehicles, got {n_uavs}")
@@ -141,21 +148,29 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     d_max = prep.camera.d_max_m
     n_t = n_tasks_for(scene, params.rlm)
     task_z = float(np.median(prep.candidates[:, 2]))
+    # a tall scene gets tasks with heights (planner.tasks3d); None: the paper's horizontal ones
+    layers = tall_layers(scene, params, d_max, n_uavs, prep.candidates,
+                         lattice_spacing_m(scene, params))
     stop = ""
     rnd = 0
     idle = 0  # consecutive rounds without progress
     for rnd in range(1, sp.max_rounds + 1):
-        cov0, views0 = prep.recon.coverage_fraction(), prep.recon.n_views
+        cov0, views0 = stop_coverage(prep.recon, prep.samples, layers), prep.recon.n_views
         h0 = prep.recon.mean_h_prime()
         if sp.task_mode == "uniform":
             tasks_xy = _uniform_tasks(scene, n_t, np.random.default_rng([seed, rnd]))
+        elif layers is not None:
+            tasks, _ = layered_tasks(prep.samples, prep.recon.h_prime, params, d_max, n_t,
+                                     layers)
+            tasks_xy = tasks[:, :2]
         else:
             lm = loss_map(prep.samples, prep.recon.h_prime, params.rlm, params.recon, d_max)
             tasks_xy, _ = select_tasks(lm, n_t, d_max)
         if len(tasks_xy) == 0:
             stop = "no task left on the loss map"
             break
-        tasks = np.column_stack([tasks_xy, np.full(len(tasks_xy), task_z)])
+        if layers is None or sp.task_mode == "uniform":
+            tasks = np.column_stack([tasks_xy, np.full(len(tasks_xy), task_z)])
         starts = np.array([t.pos for t in tracks])
         dirs = np.array([t.vel if np.linalg.norm(t.vel) > 1e-6 else np.zeros(3) for t in tracks])
         if sp.allocation_mode == "random":
@@ -173,6 +188,10 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
         searched = 0  # a round always makes at least one search (no stall on the rule)
         stuck: set[int] = set()  # vehicles whose last search failed: not the balance reference
         while any(queues) and not stop:
+            if sp.work_stealing:  # the earliest vehicle with no task left takes one (balance)
+                steal_task(queues, [t.t_end for t in tracks], [t.pos for t in tracks], tasks,
+                           stuck | {j for j, t in enumerate(tracks) if sp.mission_time_budget_s
+                                    is not None and t.t_end >= sp.mission_time_budget_s})
             vi = min((j for j in range(n_uavs) if queues[j]), key=lambda j: tracks[j].t_end)
             tr, ti = tracks[vi], queues[vi].pop(0)
             if sp.max_expansions_total is not None and expansions >= sp.max_expansions_total:
@@ -191,7 +210,9 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
                 continue
             others = [o.timeline(params.limits) for o in tracks if o is not tr]
             kos = [k for j, k in enumerate(keepouts) if j != vi]
-            res = search.search(tr.state(), tasks_xy[ti], others, kos, deadline=deadline)
+            tz = None if layers is None or sp.task_mode == "uniform" else float(tasks[ti, 2])
+            res = search.search(tr.state(), tasks_xy[ti], others, kos, deadline=deadline,
+                                task_z_m=tz, task_z_tol_m=layers.z_tolerance_m if layers else 0.0)
             expansions += res.expansions
             apply_search(tr, res, prep, others, kos)
             if res.steps:
@@ -207,11 +228,12 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
                    f"{'reached' if res.reached else res.reason} ({len(res.steps)} steps, "
                    f"{res.expansions} expansions)")
             # the paper's termination tests, after every search (not only per round)
-            if prep.recon.coverage_fraction() >= params.recon.target_fraction:
+            if stop_coverage(prep.recon, prep.samples, layers) >= params.recon.target_fraction:
                 stop = f"coverage target {params.recon.target_fraction:.0%} reached"
             elif sum(t.energy(params) for t in tracks) >= sp.energy_budget:
                 stop = f"energy budget {sp.energy_budget:g} reached"
-        cov, energy = prep.recon.coverage_fraction(), sum(t.energy(params) for t in tracks)
+        cov = stop_coverage(prep.recon, prep.samples, layers)  # tall: the structure's too
+        energy = sum(t.energy(params) for t in tracks)
         report(rnd, f"round {rnd} done: coverage {cov:.3f}, energy {energy:.1f}")
         if stop:
             break
@@ -277,6 +299,8 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     plan.metrics["stop_reason"] = stop
     plan.metrics["rounds"] = rnd
     plan.metrics["expansions"] = expansions
+    if layers is not None:
+        plan.metrics["stop_coverage"] = stop_coverage(prep.recon, prep.samples, layers)
     plan.completion = Completion.of(float(plan.metrics["coverage"]),
                                     params.recon.target_fraction, stop)
     if plan.completion.complete:

@@ -126,6 +126,20 @@ class RlmParams(_Model):
     n_tasks_large: int = Field(12, ge=1)
     # A scene whose footprint exceeds this area is "large" (paper: 12 tasks, d_ext 10, r_neib 7).
     large_scene_area_m2: float = Field(30000.0, gt=0)
+    # Tall scenes (issue 13 part 3; not in the paper, whose loss map is horizontal): tasks get
+    # heights from a loss map per height layer (planner.tasks3d). The four older built-in scenes
+    # are not tall by this rule, so they plan as before.
+    tall_aspect: float | None = Field(
+        2.0, gt=0, description="a scene is tall when its buildings' height exceeds this x the "
+        "smaller side of their footprint box (None: never, the paper's horizontal tasks only)")
+    tall_height_factor: float = Field(
+        1.5, gt=0, description="... or exceeds this x d_max (a tower among other buildings)")
+    task_layer_m: float = Field(
+        16.0, gt=0, description="height of a task layer on a tall scene (layers are made "
+        "thinner so there are at least as many as vehicles)")
+    task_height_offset_m: float = Field(
+        4.0, ge=0, description="a layered task is this far above the loss-weighted mean height "
+        "of its layer's unseen surface (the camera looks down: 20 deg at the flattest)")
 
 
 class AllocationParams(_Model):
@@ -191,6 +205,9 @@ class SearchParams(_Model):
     balance_slack_s: float | None = Field(
         60.0, gt=0, description="a vehicle this far ahead of the earliest other skips the rest "
         "of its round's tasks (planner.mission; None: never)")
+    work_stealing: bool = Field(
+        True, description="a vehicle whose round's tasks are used up takes a queued task of "
+        "one whose plan ends later (planner.balance; False: waits for the next round)")
     mission_time_budget_s: float | None = Field(
         None, gt=0, description="stop adding rounds once a vehicle's mission passes this")
     c_ref_samples: int = Field(120, ge=1, description="candidates sampled for c normalisation")
@@ -424,7 +441,8 @@ PRESETS: dict[str, dict[str, dict[str, object]]] = {
     "default": {},
     "paper": {"search": {"d_ext_small_m": 7.0, "d_ext_large_m": 10.0, "level_tangent": False,
                          "neighbour_z_scale": 1.0, "mid_captures": False,
-                         "time_price_jref_per_s": 0.0, "balance_slack_s": None}},
+                         "time_price_jref_per_s": 0.0, "balance_slack_s": None,
+                         "work_stealing": False}},
 }
 
 

@@ -7,7 +7,10 @@
   6 to 10 m wide streets;
 - ``castle`` 200 x 200 m, mostly open: a 35 m keep with a flag pole, a curtain wall with round
   corner towers (conical roofs), wall towers and a gatehouse, a cluster of thin poles (the
-  paper's "bamboo structure") and a thin garden wall.
+  paper's "bamboo structure") and a thin garden wall;
+- ``tower``  120 x 120 m open ground, an 18 x 18 x 96 m clock tower with a roof spire;
+- ``statue`` 100 x 60 m open ground, a slender 8 x 5 x 20 m figure on a plinth
+  (both in planner.scenes_tall).
 
 Each building is a closed extruded prism (shapely polygon, ``trimesh.creation.extrude_polygon``);
 pitched roofs are part of the house prism (a pentagonal profile extruded along the ridge), tower
@@ -35,7 +38,7 @@ from planner.mesh_io import load_scene
 from planner.params import GeoOrigin, SceneLimits
 from planner.scene import Scene
 
-SCENE_NAMES = ("demo", "school", "town", "castle")
+SCENE_NAMES = ("demo", "school", "town", "castle", "tower", "statue")
 MAX_LAUNCH_POINTS = 9
 
 GROUND_CELL_M = 5.0  # ground grid cell: fine enough for sampling and for the ground-margin rule
@@ -57,6 +60,8 @@ _LAYOUTS: dict[str, _Layout] = {
     "school": _Layout(150.0, 125.0, -117.0, 0.0, 15.0, 22),
     "town": _Layout(80.0, 80.0, -73.0, 0.0, 15.0, 33),
     "castle": _Layout(100.0, 100.0, -92.0, 0.0, 15.0, 44),
+    "tower": _Layout(60.0, 60.0, -52.0, 0.0, 15.0, 55),
+    "statue": _Layout(50.0, 30.0, -24.0, 0.0, 12.0, 66),
 }
 
 
@@ -245,8 +250,19 @@ def _castle(rng: np.random.Generator) -> list[trimesh.Trimesh]:
     return parts
 
 
+def _tall(name: str) -> Callable[[np.random.Generator], list[trimesh.Trimesh]]:
+    def build(rng: np.random.Generator) -> list[trimesh.Trimesh]:
+        from planner import scenes_tall  # it imports this module's primitives
+
+        parts: list[trimesh.Trimesh] = getattr(scenes_tall, name)(rng)
+        return parts
+
+    return build
+
+
 _BUILDERS: dict[str, Callable[[np.random.Generator], list[trimesh.Trimesh]]] = {
     "demo": _demo, "school": _school, "town": _town, "castle": _castle,
+    "tower": _tall("tower"), "statue": _tall("statue"),
 }
 
 
@@ -259,8 +275,8 @@ def _check_name(name: str) -> _Layout:
 def default_launch_points(name: str, n: int) -> FloatArray:
     """(n, 3) metres ENU on the ground (z = 0) in the scene's free south strip, for n = 1..9.
 
-    Ordered centre, +s, -s, +2s, ... along x (s = launch spacing, 12 m for ``demo``, 15 m for the
-    others), so the points for n vehicles are the first n of the nine.
+    Ordered centre, +s, -s, +2s, ... along x (s = launch spacing, 12 m for ``demo`` and
+    ``statue``, 15 m for the others), so the points for n vehicles are the first n of the nine.
     """
     lay = _check_name(name)
     if not 1 <= n <= MAX_LAUNCH_POINTS:

@@ -55,7 +55,16 @@ Score, lower is better (eq. 18 without rho2):  W = W1 - b2 W2 - b3 W3 with
   fresh scene's candidates, computed once per mission) so that b2 and b3 weigh numbers near 1.
 
 Stop (Algorithm 1): a popped node with at least ``min_views_per_task`` viewpoints within d_end
-horizontally of the task. Budget (``max_expansions`` or the wall-clock deadline) exhausted: the
+horizontally of the task.
+
+Layered tasks (a tall scene, planner.tasks3d; not in the paper, whose tasks are horizontal):
+a task with a height z_T moves v_ext vertically by (z_T - z) clipped to +-d_ext (neighbours
+that climb while the unseen surface is above, descend while it is below), puts P_pre's last
+point at z_T instead of v_neib's height (so W1 prices the climb), aims the transit leg at the
+task in 3D, and counts the task reached only within ``task_z_tol_m`` of z_T vertically; the
+partial-path rule measures 3D distances to the task.
+
+Budget (``max_expansions`` or the wall-clock deadline) exhausted: the
 explored path that ends nearest the task is kept if it got at least d_ext nearer than the start
 (``reached`` False); otherwise the search fails and the caller skips the task.
 """
@@ -222,11 +231,20 @@ class PathSearch:
 
     def search(self, start: StartState, task_xy: FloatArray, others: list[Timeline],
                keepouts: list[Keepout], d_end_m: float | None = None,
-               deadline: float | None = None) -> SearchResult:
-        """Extend from ``start`` towards ``task_xy`` (2,). See the module docstring."""
+               deadline: float | None = None, task_z_m: float | None = None,
+               task_z_tol_m: float = math.inf) -> SearchResult:
+        """Extend from ``start`` towards ``task_xy`` (2,). See the module docstring.
+        task_z_m: the task's height (a layered task of a tall scene, planner.tasks3d): v_ext
+        climbs towards it, W1's goal is at it, and the task counts reached only within
+        task_z_tol_m of it vertically; None: the paper's horizontal task."""
         sp = self.sp
         d_end = sp.d_end_m if d_end_m is None else d_end_m
         task_xy = np.asarray(task_xy, dtype=np.float64)[:2]
+        tz = None if task_z_m is None else float(task_z_m)
+
+        def task_dist(p: FloatArray) -> float:
+            dh = float(np.linalg.norm(p[:2] - task_xy))
+            return dh if tz is None else math.hypot(dh, float(p[2]) - tz)
         nodes = _Nodes()
         root = nodes.add(pos=np.asarray(start.pos, float), vel=np.asarray(start.vel, float),
                          t_end=float(start.t_s), parent=-1, cand=-1, views=0, sum_c=0.0,
@@ -234,7 +252,7 @@ class PathSearch:
         p0 = nodes.pos[root][None, :]
         j_norm = 720.0 * (sp.w1_norm_factor * d_end) ** 2
         j_hop = 720.0 * self.d_ext**2
-        d_start = float(np.linalg.norm(p0[0, :2] - task_xy))
+        d_start = task_dist(p0[0])
         best_score: dict[int, float] = {}
         closed: set[int] = set()
         heap: list[tuple[float, int]] = [(0.0, root)]
@@ -251,13 +269,14 @@ class PathSearch:
                 closed.add(cand)
             pos = nodes.pos[nid]
             if (nodes.views[nid] >= sp.min_views_per_task
-                    and float(np.linalg.norm(pos[:2] - task_xy)) <= d_end):
+                    and float(np.linalg.norm(pos[:2] - task_xy)) <= d_end
+                    and (tz is None or abs(float(pos[2]) - tz) <= task_z_tol_m)):
                 return SearchResult(self._backtrack(nodes, nid), True, expansions, "reached")
             expansions += 1
             self._expand(nodes, nid, task_xy, others, keepouts, closed, best_score, heap, j_norm,
-                         j_hop)
+                         j_hop, tz)
         # Budget exhausted or open set empty: keep the best partial path, if it made progress.
-        dist = [float(np.linalg.norm(p[:2] - task_xy)) for p in nodes.pos]
+        dist = [task_dist(p) for p in nodes.pos]
         best = int(np.argmin(dist))
         why = "budget exhausted" if heap else "no safe extension"
         if best != root and dist[best] <= d_start - self.d_ext:
@@ -306,7 +325,8 @@ class PathSearch:
 
     def _expand(self, nodes: _Nodes, nid: int, task_xy: FloatArray, others: list[Timeline],
                 keepouts: list[Keepout], closed: set[int], best_score: dict[int, float],
-                heap: list[tuple[float, int]], j_norm: float, j_hop: float) -> None:
+                heap: list[tuple[float, int]], j_norm: float, j_hop: float,
+                task_z: float | None = None) -> None:
         sp = self.sp
         pos, vel = nodes.pos[nid], nodes.vel[nid]
         # v_ext at the node's height with level_tangent (see SearchParams.level_tangent)
@@ -314,6 +334,11 @@ class PathSearch:
         speed = float(np.linalg.norm(heading))
         to_task = np.array([task_xy[0] - pos[0], task_xy[1] - pos[1], 0.0])
         d_task = float(np.linalg.norm(to_task))
+        # a layered task (tall scene): v_ext climbs (or descends) towards the task's height,
+        # at most as much as it goes ahead; the transit leg aims at the task in 3D
+        dz_task = 0.0 if task_z is None else task_z - float(pos[2])
+        to_task3 = np.array([to_task[0], to_task[1], dz_task])
+        d_task3 = float(np.linalg.norm(to_task3))
         if speed > 0.2:
             tangent = heading / speed
         else:
@@ -326,15 +351,16 @@ class PathSearch:
         transit_tried = False
         for tree, zs, ahead in tries:
             v_ext = pos + ahead * tangent
+            v_ext[2] += float(np.clip(dz_task, -ahead, ahead))
             idx = self._neighbours(tree, v_ext * zs, closed, nodes.cand[nid])
             transit = len(idx) == 0
             if transit:
-                if d_task < 1e-6:
+                if d_task3 < 1e-6:
                     return
                 if transit_tried:  # the direct leg does not depend on the try: unsafe again
                     continue
                 transit_tried = True
-                targets = (pos + to_task / d_task * min(d_task, 2 * self.d_ext))[None, :]
+                targets = (pos + to_task3 / d_task3 * min(d_task3, 2 * self.d_ext))[None, :]
             else:
                 targets = self.cands[idx]
             coeffs, T, v1, sel = self._safe_moves(pos, vel, targets, nodes.t_end[nid], others,
@@ -347,7 +373,8 @@ class PathSearch:
             return
         e_seg = geometric_energy(coeffs[sel], T[sel])
         e_neib = nodes.energy[nid] + e_seg
-        goal = np.column_stack([np.repeat(task_xy[None, :], len(sel), axis=0), targets[sel, 2]])
+        goal_z = targets[sel, 2] if task_z is None else np.full(len(sel), task_z)
+        goal = np.column_stack([np.repeat(task_xy[None, :], len(sel), axis=0), goal_z])
         e_pre = e_neib + self._rest_energy(targets[sel], v1[sel], goal)
         w1 = np.exp(np.clip(sp.b1 * e_pre / j_norm, -600.0, 600.0))
         for r, s in enumerate(sel):

@@ -4,12 +4,14 @@ rule, the paper balances only through the allocation's d_delta term).
 In a round the searches are interleaved: the vehicle whose plan ends earliest searches next
 (planner.mission). Without stealing, a vehicle whose task sequence is used up waits for the next
 round while the others still work through theirs, and the round ends with it far behind: on a
-small tall scene, where a round has few tasks and climbing costs time, one vehicle flew 387 s and
-the others 68 and 104 s. With stealing (``SearchParams.work_stealing``), when the vehicle whose
-plan ends earliest has no task left (and is not stuck or past the mission time budget), it takes
-the queued task nearest to its current end position from another vehicle's queue, if that vehicle's
-plan ends later; the donor keeps the order of the rest. Every search still pops one task, so a
-round still ends after as many searches as it has tasks.
+small tall scene, where a round has few tasks and climbing costs time, one vehicle flew 387 s
+and the others 68 and 104 s. With stealing (``SearchParams.work_stealing``; by default on tall
+scenes only, planner.tasks3d: on castle it cost 0.8 points of held-out coverage, 5 % more photos
+and 11 % more time), when the vehicle whose plan ends earliest has no task left (and is not
+stuck or past the mission time budget), it takes the queued task nearest to its current end
+position from another vehicle's queue, if that vehicle's plan ends later; the donor keeps the
+order of the rest. Every search still pops one task, so a round still ends after as many
+searches as it has tasks.
 """
 
 from __future__ import annotations

@@ -18,10 +18,10 @@
    vehicle's current end position and velocity direction, then the searches (planner.search), one
    per task of each vehicle's sequence, interleaved: the vehicle whose plan ends earliest goes
    next, and one more than ``balance_slack_s`` ahead of the earliest other drops the rest of its
-   round (the next round's RLM re-localises those tasks), and one whose tasks are used up takes
-   a queued task of a vehicle whose plan ends later (planner.balance, ``work_stealing``), so
-   the mission times stay level (the
-   target is the *maximum* mission time). Each search's path is appended by
+   round (the next round's RLM re-localises those tasks), and on tall scenes one whose tasks
+   are used up takes a queued task of a vehicle whose plan ends later (planner.balance,
+   ``work_stealing``), so the mission times stay level (the target is the *maximum* mission
+   time). Each search's path is appended by
    planner.mission_legs.apply_search (refit, mid-segment captures, commits to the ReconState
    straight away, so the next search sees them); every later trajectory is checked against the
    earlier ones at the same times. A failed search leaves the vehicle braking to rest and
@@ -151,6 +151,7 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     # a tall scene gets tasks with heights (planner.tasks3d); None: the paper's horizontal ones
     layers = tall_layers(scene, params, d_max, n_uavs, prep.candidates,
                          lattice_spacing_m(scene, params))
+    steal = layers is not None if sp.work_stealing is None else sp.work_stealing
     stop = ""
     rnd = 0
     idle = 0  # consecutive rounds without progress
@@ -188,7 +189,7 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
         searched = 0  # a round always makes at least one search (no stall on the rule)
         stuck: set[int] = set()  # vehicles whose last search failed: not the balance reference
         while any(queues) and not stop:
-            if sp.work_stealing:  # the earliest vehicle with no task left takes one (balance)
+            if steal:  # the earliest vehicle with no task left takes one (balance)
                 steal_task(queues, [t.t_end for t in tracks], [t.pos for t in tracks], tasks,
                            stuck | {j for j, t in enumerate(tracks) if sp.mission_time_budget_s
                                     is not None and t.t_end >= sp.mission_time_budget_s})

@@ -205,9 +205,11 @@ class SearchParams(_Model):
     balance_slack_s: float | None = Field(
         60.0, gt=0, description="a vehicle this far ahead of the earliest other skips the rest "
         "of its round's tasks (planner.mission; None: never)")
-    work_stealing: bool = Field(
-        True, description="a vehicle whose round's tasks are used up takes a queued task of "
-        "one whose plan ends later (planner.balance; False: waits for the next round)")
+    # None: on tall scenes only (planner.tasks3d): measured on the flat ones it cost held-out
+    # coverage and photos (castle 92.9 -> 92.1 %, 1943 -> 2036 photos, 1699 -> 1880 s)
+    work_stealing: bool | None = Field(
+        None, description="a vehicle whose round's tasks are used up takes a queued task of "
+        "one whose plan ends later (planner.balance; None: on tall scenes only, False: never)")
     mission_time_budget_s: float | None = Field(
         None, gt=0, description="stop adding rounds once a vehicle's mission passes this")
     c_ref_samples: int = Field(120, ge=1, description="candidates sampled for c normalisation")

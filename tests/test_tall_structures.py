@@ -121,3 +121,20 @@ def test_plan_on_a_tall_box_climbs_and_keeps_every_vehicle_busy() -> None:
     times = [v.trajectory.duration_s - v.trajectory.start_s for v in plan.vehicles]
     assert min(times) >= 0.5 * max(times), times
     assert "stop_coverage" in plan.metrics
+
+
+def test_the_earliest_idle_vehicle_steals_the_nearest_queued_task() -> None:
+    from planner.balance import steal_task
+
+    tasks = np.array([[0.0, 0.0, 10.0], [0.0, 0.0, 50.0], [40.0, 0.0, 10.0]])
+    pos = np.array([[0.0, 0.0, 45.0], [40.0, 0.0, 12.0], [0.0, 0.0, 12.0]])
+    queues: list[list[int]] = [[], [0, 1], [2]]
+    assert steal_task(queues, [50.0, 120.0, 130.0], pos, tasks) == 0
+    assert queues == [[1], [0], [2]]  # nearest to uav1's end (45 m up): the 50 m task
+    q2: list[list[int]] = [[], [0, 1], [2]]
+    assert steal_task(q2, [150.0, 120.0, 130.0], pos, tasks) is None  # a busy one is earlier
+    assert steal_task(q2, [50.0, 120.0, 130.0], pos, tasks, exclude={0}) is None  # stuck
+    assert q2 == [[], [0, 1], [2]]
+    off = PlannerParams().model_copy(update={"search": PlannerParams().search.model_copy(
+        update={"work_stealing": False})})
+    assert off.search.work_stealing is False and PlannerParams().search.work_stealing is None

@@ -32,7 +32,8 @@ directory) unless the environment variable LOG_CFG names a YAML file. We write a
 directory and point LOG_CFG at it before pyswarms is imported and before every optimiser is
 constructed; pyswarms' own INFO chatter is set to WARNING.
 
-Idle vehicles (``every_vehicle_busy``, our rule): with at least as many tasks as vehicles, no
+Idle vehicles (``every_vehicle_busy``, our rule, applied by planner.mission on tall scenes by
+default, ``AllocationParams.every_vehicle_busy``): with at least as many tasks as vehicles, no
 vehicle is left without a task; see the function.
 """
 
@@ -220,7 +221,7 @@ def allocate(tasks_xyz: ArrayLike, starts_xyz: ArrayLike, start_dirs: ArrayLike,
         best_cost, best_pos = opt.optimize(cost, iters=p.iterations, verbose=False)
     finally:
         np.random.set_state(state)
-    seqs = every_vehicle_busy(decode(np.clip(best_pos, lo, hi), n_uav), tasks, starts)
+    seqs = decode(np.clip(best_pos, lo, hi), n_uav)
     log.debug("allocation cost %.4f: %s", best_cost, seqs)
     return seqs
 
@@ -232,7 +233,9 @@ def every_vehicle_busy(seqs: list[list[int]], tasks_xyz: FloatArray, starts_xyz:
     and with few tasks, as on a small tall scene, PSO left one vehicle idle for the whole
     mission). While a vehicle has no task and another has two or more, the task nearest to
     the idle vehicle's start, among those of vehicles with two or more, moves to it; the other
-    sequences keep their order. A no-op when every vehicle already has a task."""
+    sequences keep their order. A no-op when every vehicle already has a task. Measured on demo
+    (not tall) it made the plan stop on "no progress" at 85 % held-out coverage (92.9 % without),
+    hence tall scenes only by default."""
     out = [list(s) for s in seqs]
     while True:
         idle = [u for u, s in enumerate(out) if not s]

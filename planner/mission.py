@@ -107,7 +107,7 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     mean_h, elapsed_s, n_views, message. Raises SceneError (bad scene / launch points),
     PlanningError (no valid plan).
     """
-    from planner.allocation import allocate
+    from planner.allocation import allocate, every_vehicle_busy
     from planner.balance import steal_task
     from planner.candidates import lattice_spacing_m
     from planner.evaluate import check_plan, plan_metrics
@@ -152,6 +152,7 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     layers = tall_layers(scene, params, d_max, n_uavs, prep.candidates,
                          lattice_spacing_m(scene, params))
     steal = layers is not None if sp.work_stealing is None else sp.work_stealing
+    busy = params.allocation.every_vehicle_busy
     stop = ""
     rnd = 0
     idle = 0  # consecutive rounds without progress
@@ -181,6 +182,8 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
             seqs = [[int(i) for i in order if owner[i] == v] for v in range(n_uavs)]
         else:
             seqs = allocate(tasks, starts, dirs, params.allocation, seed + rnd)
+            if layers is not None if busy is None else busy:  # no vehicle idle (tall scenes)
+                seqs = every_vehicle_busy(seqs, tasks, starts)
         # interleaved: the vehicle whose plan ends earliest searches next; one that is more
         # than balance_slack_s ahead of the earliest other vehicle drops the rest of this
         # round's tasks

@@ -153,6 +153,9 @@ class AllocationParams(_Model):
     c1: float = 0.5
     c2: float = 0.3
     w: float = 0.9
+    every_vehicle_busy: bool | None = Field(
+        None, description="no vehicle left without a task after the PSO when there are enough "
+        "(planner.allocation.every_vehicle_busy; None: on tall scenes only, False: never)")
 
 
 class SearchParams(_Model):

@@ -87,9 +87,11 @@ def test_every_vehicle_gets_work_when_there_are_enough_tasks() -> None:
     assert sorted(t for s in seqs for t in s) == [0, 1, 2]
     assert every_vehicle_busy([[0], [1, 2]], tasks, starts[:2]) == [[0], [1, 2]]  # no-op
     assert every_vehicle_busy([[0], []], tasks[:1], starts[:2]) == [[0], []]  # too few tasks
-    # the PSO itself: tasks stacked in one column in front of uav1 (it left uav2 or uav3 idle)
+    # the PSO itself: tasks stacked in one column in front of uav1 leave a vehicle idle
     col = np.array([[0.0, -50.0, z] for z in (10.0, 25.0, 40.0, 55.0)])
-    got = allocate(col, starts, np.zeros((3, 3)), seed=1)
+    pso = allocate(col, starts, np.zeros((3, 3)), seed=1)
+    assert not all(pso)
+    got = every_vehicle_busy(pso, col, starts)
     assert all(got) and sorted(t for s in got for t in s) == [0, 1, 2, 3]
 
 

@@ -11,6 +11,7 @@ markdown table the README can include.
                                                              #   (ours-paper: --preset paper)
     .venv/bin/python bench/bench_plan.py --sweep-uavs         # 1..9 vehicles on school (Table 5)
     .venv/bin/python bench/bench_plan.py --ablations          # Table 3/4, Figure 10 on school
+    .venv/bin/python bench/bench_plan.py --growth             # school vs school4 (2 x 2 tiles)
     .venv/bin/python bench/bench_plan.py --json-out FILE      # also write the rows as JSON
     .venv/bin/python bench/bench_plan.py --set search.energy_budget=1000   # override a param
 
@@ -75,6 +76,7 @@ def run_one(kind: str, scene_name: str, n_uavs: int, update: dict[str, Any]) -> 
         params = with_preset(params, "paper")
     scene = build_scene(scene_name)
     t0 = time.monotonic()
+    c0 = time.process_time()
     if kind in ("ours", "ours-paper"):
         from planner.mission import plan_mission
 
@@ -85,11 +87,13 @@ def run_one(kind: str, scene_name: str, n_uavs: int, update: dict[str, Any]) -> 
 
         plan = (oblique_plan if kind == "oblique" else tsp_plan)(scene, params, n_uavs, None)
     wall = time.monotonic() - t0
+    cpu = time.process_time() - c0  # the planner is single-threaded: ~ its idle wall time
     from planner.evaluate import evaluate_plan
 
     # every figure recomputed from the plan's trajectories and captures (``reconfleet evaluate``)
     m = {**plan.metrics, **evaluate_plan(plan, yardstick=True)}
     return {"kind": kind, "scene": scene_name, "n_uavs": n_uavs, "wall_s": round(wall, 1),
+            "cpu_s": round(cpu, 1),
             "peak_mem_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 0),
             **{k: m.get(k) for k in ("n_views", "coverage", "mean_h", "total_energy",
                                      "total_length_m", "max_time_s", "min_separation_m",
@@ -108,7 +112,8 @@ def spawn(kind: str, scene: str, n: int, update: dict[str, Any], label: str = ""
         return {"kind": kind, "scene": scene, "n_uavs": n, "label": label, "error": err}
     row: dict[str, Any] = json.loads(lines[-1])
     row["label"] = label or kind
-    print(f"  {row['label']:38s} {scene:7s} n={n}: {row['wall_s']} s, coverage "
+    print(f"  {row['label']:38s} {scene:7s} n={n}: {row['wall_s']} s ({row['cpu_s']} s CPU), "
+          f"coverage "
           f"{row['coverage']:.3f}, energy {row['total_energy']:.1f}", file=sys.stderr)
     return row
 
@@ -124,7 +129,8 @@ def _fmt(v: Any, pct: bool = False, nd: int = 1) -> str:
 
 
 def table(rows: list[dict[str, Any]], first: str) -> str:
-    head = (f"| {first} | scene | UAVs | plan time (s) | peak mem (MB) | views | coverage | "
+    head = (f"| {first} | scene | UAVs | plan time wall / CPU (s) | peak mem (MB) | views | "
+            "coverage | "
             "mean h' | total energy (J/J_ref) | total length (m) | max time (s) | "
             "min sep (m) | valid | stop |")
     out = [head, "|" + "---|" * 14]
@@ -134,7 +140,8 @@ def table(rows: list[dict[str, Any]], first: str) -> str:
                        f"error: {r['error']} |" + " |" * 10)
             continue
         out.append(
-            f"| {r.get('label', r['kind'])} | {r['scene']} | {r['n_uavs']} | {r['wall_s']} | "
+            f"| {r.get('label', r['kind'])} | {r['scene']} | {r['n_uavs']} | {r['wall_s']} / "
+            f"{r.get('cpu_s', '-')} | "
             f"{_fmt(r['peak_mem_mb'], nd=0)} | {r['n_views']} | {_fmt(r['coverage'], True)} | "
             f"{_fmt(r['mean_h'], nd=2)} | {_fmt(r['total_energy'])} | "
             f"{_fmt(r['total_length_m'], nd=0)} | {_fmt(r['max_time_s'], nd=0)} | "
@@ -160,8 +167,8 @@ def equal_time(rows: list[dict[str, Any]]) -> None:
 
 def yardstick_table(rows: list[dict[str, Any]]) -> str:
     """The issue-13 yardstick: held-out coverage, photos, times, J re-timed, Wh (per method)."""
-    head = ("| method | scene | plan time (s) | photos | held-out h'>=8 | h'>=12 | h'>=16 | "
-            "mean h' | planner's own coverage | length (km) | max / mean time (s) | "
+    head = ("| method | scene | plan time wall / CPU (s) | photos | held-out h'>=8 | h'>=12 | "
+            "h'>=16 | mean h' | planner's own coverage | length (km) | max / mean time (s) | "
             "J as planned | J re-timed | J at equal max time | energy (Wh) | max battery | "
             "valid |")
     out = [head, "|" + "---|" * 17]
@@ -171,7 +178,8 @@ def yardstick_table(rows: list[dict[str, Any]]) -> str:
                        + " |" * 14)
             continue
         out.append(
-            f"| {r.get('label', r['kind'])} | {r['scene']} | {r['wall_s']} | {r['n_views']} | "
+            f"| {r.get('label', r['kind'])} | {r['scene']} | {r['wall_s']} / "
+            f"{r.get('cpu_s', '-')} | {r['n_views']} | "
             f"{_fmt(r['coverage_h8'], True)} | {_fmt(r['coverage_h12'], True)} | "
             f"{_fmt(r['coverage_h16'], True)} | {_fmt(r['mean_h_holdout'], nd=2)} | "
             f"{_fmt(r['coverage'], True)} | {r['total_length_m'] / 1000:.1f} | "
@@ -190,6 +198,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-baselines", action="store_true")
     ap.add_argument("--sweep-uavs", action="store_true", help="1..9 vehicles on school")
     ap.add_argument("--ablations", action="store_true", help="ablations on school")
+    ap.add_argument("--growth", action="store_true",
+                    help="cost growth: ours on school and school4 (school tiled 2 x 2)")
     ap.add_argument("--json-out", default=None)
     ap.add_argument("--methods", nargs="+", default=None,
                     choices=("ours", "oblique", "tsp", "ours-paper"),
@@ -213,6 +223,16 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(spawn("ours", "school", n, base, f"ours, {n} UAVs"))
         print("### Vehicle count on school (paper Table 5)\n")
         print(table(rows, "run"))
+    elif a.growth:
+        for sc in ("school", "school4"):
+            rows.append(spawn("ours", sc, a.uavs, base))
+        print("### Cost growth: school and school tiled 2 x 2\n")
+        print(table(rows, "method"))
+        ok = [r for r in rows if "error" not in r]
+        if len(ok) == 2:
+            print(f"\nplanning time ratio school4 / school: wall "
+                  f"{ok[1]['wall_s'] / ok[0]['wall_s']:.2f}x, CPU "
+                  f"{ok[1]['cpu_s'] / ok[0]['cpu_s']:.2f}x (target <= 5x)")
     elif a.ablations:
         for label, upd in ABLATIONS.items():
             merged = {k: {**base.get(k, {}), **upd.get(k, {})} for k in {*base, *upd}}

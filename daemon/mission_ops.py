@@ -38,7 +38,7 @@ from fleet.errors import FleetError
 log = logging.getLogger(__name__)
 S = MissionState
 # planner.scenes.SCENE_NAMES, without importing the planner (trimesh) into the daemon process
-BUILTIN_SCENES = ("demo", "school", "town", "castle")
+BUILTIN_SCENES = ("demo", "school", "town", "castle", "school4")
 
 MissionFactory = Callable[[Any, ReconfleetConfig, Any], Any]
 PlanLoader = Callable[[str], Any]

@@ -5,7 +5,8 @@ commits), braking, hovering, and the return legs home.
 from and then hover at while the others fly what they have planned (the search itself only
 checks braking; ``search_support.hover_safe``), as its refit (planner.refit) when that is safe
 and otherwise as the search's own segments, then the mid-segment captures, and commits every
-capture to the ReconState at its actual position. ``return_home`` plans the return to rest at
+capture to the ReconState at its actual position; a viewpoint whose photo would add too little
+(planner.capture_gain) is flown through without a photo. ``return_home`` plans the return to rest at
 the start point: a search towards it (d_end = 1.5 d_ext; it may capture on the way), then
 braking and straight rest-to-rest legs (direct; else over the start point, then down; else up
 above the scene, across, down; else up above everything the others fly), each checked; if
@@ -22,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from planner.arrays import FloatArray
+from planner.capture_gain import capture_gain, gain_rule_on
 from planner.errors import PlanningError
 from planner.mission_track import Track
 from planner.refit import mid_captures, prefix_lengths, refit
@@ -65,18 +67,39 @@ def apply_search(tr: Track, res: SearchResult, prep: Any, others: list[Timeline]
         return
     committed = False
     first = tr.n_segments()
+    skipped: list[tuple[float, float, FloatArray, float, float]] = []  # gain, t, pos, yaw, pitch
     for k, st in enumerate(steps):
-        view = st.cand >= 0 and st.yaw_rad is not None and st.pitch_rad is not None
-        cap = (float(st.yaw_rad), float(st.pitch_rad)) if view else None  # type: ignore[arg-type]
-        if fit is None or k >= len(fit):  # the search's own segment (no refit, or past it)
-            tr.add(st.coeffs, st.T_s, st.end_pos, st.end_vel, cap, turn=True)
+        cap = None
+        if st.cand >= 0 and st.yaw_rad is not None and st.pitch_rad is not None:
+            cap = (float(st.yaw_rad), float(st.pitch_rad))
+        seg = None if fit is None or k >= len(fit) else fit[k]  # None: the search's own
+        # a viewpoint whose photo adds too little (planner.capture_gain) is flown through, its
+        # heading kept (so the next viewpoint's turn stays within the yaw-rate limit), no photo
+        view = cap is not None
+        if cap is not None and gain_rule_on(prep):
+            end = st.end_pos if seg is None else seg[2]
+            g = capture_gain(prep, end, cap[0], cap[1])
+            view = g >= prep.params.search.capture_min_gain
+            if not view:
+                skipped.append((g, tr.t_end + (st.T_s if seg is None else float(seg[1])),
+                                np.asarray(end, dtype=np.float64), cap[0], cap[1]))
+        if seg is None:
+            tr.add(st.coeffs, st.T_s, st.end_pos, st.end_vel, cap, turn=True, photo=view)
         else:
-            co, T, pe, ve, yrow = fit[k]
-            tr.add(co, T, pe, ve, cap, yaw_row=yrow)
+            co, T, pe, ve, yrow = seg
+            tr.add(co, T, pe, ve, cap, yaw_row=yrow, photo=view)
         if view:
             assert st.yaw_rad is not None and st.pitch_rad is not None
             # the capture's actual position (a smoothed refit moves it off the lattice point)
             prep.recon.commit(tr.pos.copy(), st.yaw_rad, st.pitch_rad)
+            committed = True
+    if not committed and skipped:
+        # every viewpoint was below the rule: the best of them is still taken when it gains
+        # anything, so a search towards a hard spot always makes progress
+        g, t, pos, yaw, pitch = max(skipped, key=lambda x: x[0])
+        if g > 0:
+            tr.insert_capture(t, pos, yaw, pitch)
+            prep.recon.commit(pos, yaw, pitch)
             committed = True
     if fit is not None:
         committed = mid_captures(tr, first, prep) > 0 or committed

@@ -85,10 +85,12 @@ class Track:
 
     def add(self, coeffs: FloatArray, T_s: float, end_pos: FloatArray, end_vel: FloatArray,
             capture: tuple[float, float] | None = None, yaw_row: FloatArray | None = None,
-            turn: bool = False) -> None:
-        """Append one xyz segment (3, 6). capture: (yaw, pitch) of a photo at its end. yaw_row:
-        the segment's own heading polynomial (6,) (a refit's); else ``turn`` makes a rest-to-rest
-        turn to the capture's heading, and otherwise the heading is held."""
+            turn: bool = False, photo: bool = True) -> None:
+        """Append one xyz segment (3, 6). capture: (yaw, pitch) of a viewpoint at its end, a
+        photo unless ``photo`` is False (planner.capture_gain: the heading still turns to it, so
+        the next viewpoint's turn stays within the yaw-rate limit). yaw_row: the segment's own
+        heading polynomial (6,) (a refit's); else ``turn`` makes a rest-to-rest turn to the
+        capture's heading, and otherwise the heading is held."""
         if capture is not None and self.yaw_cont is None:
             self.yaw_cont = float(capture[0])
         if yaw_row is None and turn and capture is not None and self.yaw_cont is not None:
@@ -104,7 +106,8 @@ class Track:
             self.yaw_cont = float(np.polynomial.polynomial.polyval(float(T_s), yaw_row))
         if capture is not None:
             y = float(wrap_angle_rad(self.yaw_cont if self.yaw_cont is not None else capture[0]))
-            self.captures.append((self.t_end, self.pos.copy(), y, float(capture[1])))
+            if photo:
+                self.captures.append((self.t_end, self.pos.copy(), y, float(capture[1])))
             self.yaw = float(capture[0])
 
     def insert_capture(self, t_s: float, pos: FloatArray, yaw_rad: float,

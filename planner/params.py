@@ -213,6 +213,15 @@ class SearchParams(_Model):
         2.0, gt=0, description="shortest time between two captures of one vehicle (camera)")
     mid_capture_min_c: float = Field(
         0.25, ge=0, description="a mid-segment capture needs c >= this * c_ref")
+    capture_gain_cap_h: float | None = Field(
+        14.0, gt=0, description="capture-gain rule (planner.capture_gain): h' above which a "
+        "point gains nothing from another photo; None: every offered capture is taken")
+    capture_min_gain: float = Field(
+        0.25, ge=0, description="a capture (viewpoint or mid-segment) needs a marginal gain "
+        ">= this * c_ref (planner.capture_gain)")
+    search_by_gain: bool = Field(
+        False, description="the search scores viewpoints by their marginal gain "
+        "(planner.capture_gain, with capture_gain_cap_h) instead of eq. 15's c")
     refit_speed_fraction: float = Field(
         0.8, gt=0.1, le=1.0, description="speed limits of the refit's time allocation / limits")
     # ablations of the paper's Figure 10 (bench/bench_plan.py); the defaults are the method

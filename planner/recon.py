@@ -258,8 +258,9 @@ class ReconState:
         )
 
     # ---------------------------------------------------------------- queries
-    def query(self, pos: ArrayLike) -> tuple[FloatArray, int]:
-        """c (eq. 15) of a view at pos (3,) for every direction of ``camera.directions()``.
+    def query(self, pos: ArrayLike, cap_h: float | None = None) -> tuple[FloatArray, int]:
+        """c (eq. 15) of a view at pos (3,) for every direction of ``camera.directions()``;
+        with ``cap_h``, the marginal gain instead (as ``marginal_gain``, per direction).
 
         Returns (c (k,), index of the best direction). Nothing is committed.
         """
@@ -268,7 +269,13 @@ class ReconState:
             return np.zeros(self.camera.n_directions), 0
         idx, u, d, c = self._geometry(vs)
         dh = self._delta_h(idx, u, d, c)[0]
-        score = self._terms(idx, dh).astype(np.float32)
+        if cap_h is None:
+            score = self._terms(idx, dh).astype(np.float32)
+        else:
+            h = self._h[idx]
+            score = (np.minimum(h_prime_of(h + dh, self.params), cap_h)
+                     - np.minimum(h_prime_of(h, self.params), cap_h)
+                     + self.params.k7 * (self._seen[idx] == 0)).astype(np.float32)
         fov = self.camera.in_fov_offsets_all(vs.offsets)
         out = (fov.astype(np.float32) @ score).astype(np.float64)
         return out, int(np.argmax(out))
@@ -296,6 +303,31 @@ class ReconState:
         idx, u, d, c = self._geometry(vs, sel)
         dh = self._delta_h(idx, u, d, c)[0]
         return float(self._terms(idx, dh).sum())
+
+    def marginal_gain(self, pos: ArrayLike, yaw_rad: float, pitch_rad: float,
+                      cap_h: float) -> float:
+        """The submodular gain of one view (pos (3,), yaw, pitch), not committed: the rise of
+        sum over its points of min(h', cap_h) if it were committed, plus k7 per point no view has
+        seen yet (eq. 15's U: a first view adds no pair yet). A view over points already at
+        cap_h gains nothing (planner.capture_gain)."""
+        vs = self.visibility.view_set(pos)
+        if vs.size == 0:
+            return 0.0
+        sel = np.flatnonzero(self._fov(vs, yaw_rad, pitch_rad))
+        if sel.size == 0:
+            return 0.0
+        idx, u, d, c = self._geometry(vs, sel)
+        h = self._h[idx]
+        below = h_prime_of(h, self.params) < cap_h
+        n_new = int(np.count_nonzero(self._seen[idx] == 0))
+        if not below.any():
+            return float(self.params.k7 * n_new)
+        b = np.flatnonzero(below)
+        dh = self._delta_h(idx[b], u[b], d[b], c[b])[0]
+        hb = h[b]
+        gain = (np.minimum(h_prime_of(hb + dh, self.params), cap_h)
+                - h_prime_of(hb, self.params)).sum()
+        return float(gain + self.params.k7 * n_new)
 
     def view_contribution(self, view_id: int) -> float:
         """c (eq. 15) of a committed view on the current state: eq. 7 with h0 over all the

@@ -30,8 +30,10 @@ vehicle flies through a viewpoint every 2-5 s, while the camera can take a photo
 refit segment long enough, photos are added at evenly spaced times at least that interval from
 every other capture, with the heading the yaw row has there and the gimbal pitch of the camera's
 set that contributes most (c, eq. 15, on the state with the segment's viewpoints committed),
-when c >= ``mid_capture_min_c`` * c_ref. They cost no energy or time and were the largest single
-gain in coverage per metre flown (castle: 92 % coverage at 13 km instead of 21 km).
+when c >= ``mid_capture_min_c`` * c_ref; with the capture-gain rule on (default,
+planner.capture_gain) the pitch of the largest marginal gain, when that gain is worth a photo.
+They cost no energy or time and were the largest single gain in coverage per metre flown
+(castle: 92 % coverage at 13 km instead of 21 km).
 
 Smoothing (``smooth_iterations``, default 0 = off): Laplacian smoothing of the interior knots,
 each kept within ``smooth_max_shift_m`` of its lattice point, the unsmoothed knots tried next.
@@ -51,6 +53,7 @@ from typing import Any
 import numpy as np
 
 from planner.arrays import FloatArray
+from planner.capture_gain import capture_gain, gain_rule_on
 from planner.params import PlannerParams, VehicleLimits
 from planner.search import Step
 from planner.search_support import Keepout, Timeline, jerk_energy, stop_segments
@@ -235,10 +238,16 @@ def mid_captures(tr: Any, first_segment: int, prep: Any) -> int:
                 continue
             pos = np.polynomial.polynomial.polyval(tau, np.asarray(tr.coeffs[k]).T)
             yaw = float(np.polynomial.polynomial.polyval(tau, row))
-            c = [prep.recon.contribution(pos, yaw, float(p)) for p in pitches]
-            b = int(np.argmax(c))
-            if c[b] < sp.mid_capture_min_c * prep.c_ref:
-                continue
+            if gain_rule_on(prep):  # the submodular gain decides (planner.capture_gain)
+                c = [capture_gain(prep, pos, yaw, float(p)) for p in pitches]
+                b = int(np.argmax(c))
+                if c[b] < sp.capture_min_gain:
+                    continue
+            else:
+                c = [prep.recon.contribution(pos, yaw, float(p)) for p in pitches]
+                b = int(np.argmax(c))
+                if c[b] < sp.mid_capture_min_c * prep.c_ref:
+                    continue
             prep.recon.commit(pos, yaw, float(pitches[b]))
             tr.insert_capture(t, pos, yaw, float(pitches[b]))
             times = np.sort(np.append(times, t))

@@ -5,6 +5,8 @@
   hall, a round library, a T block, a courtyard ring, a rotated slab, ...;
 - ``town``   160 x 160 m, 30 gabled houses (ridges 6 to 20 m) in a 6 x 5 grid of lots with
   6 to 10 m wide streets;
+- ``school4`` 600 x 500 m: ``school`` tiled 2 x 2 (48 buildings; the planner's cost-growth
+  bench: a scene 4 times larger);
 - ``castle`` 200 x 200 m, mostly open: a 35 m keep with a flag pole, a curtain wall with round
   corner towers (conical roofs), wall towers and a gatehouse, a cluster of thin poles (the
   paper's "bamboo structure") and a thin garden wall.
@@ -35,7 +37,7 @@ from planner.mesh_io import load_scene
 from planner.params import GeoOrigin, SceneLimits
 from planner.scene import Scene
 
-SCENE_NAMES = ("demo", "school", "town", "castle")
+SCENE_NAMES = ("demo", "school", "town", "castle", "school4")
 MAX_LAUNCH_POINTS = 9
 
 GROUND_CELL_M = 5.0  # ground grid cell: fine enough for sampling and for the ground-margin rule
@@ -57,6 +59,9 @@ _LAYOUTS: dict[str, _Layout] = {
     "school": _Layout(150.0, 125.0, -117.0, 0.0, 15.0, 22),
     "town": _Layout(80.0, 80.0, -73.0, 0.0, 15.0, 33),
     "castle": _Layout(100.0, 100.0, -92.0, 0.0, 15.0, 44),
+    # school tiled 2 x 2 (the cost-growth bench, issue 13): the school layout's seed, so every
+    # tile is the school; launch strip 8 m inside the south edge, as school's
+    "school4": _Layout(300.0, 250.0, -242.0, 0.0, 15.0, 22),
 }
 
 
@@ -245,8 +250,23 @@ def _castle(rng: np.random.Generator) -> list[trimesh.Trimesh]:
     return parts
 
 
+def _school4(rng: np.random.Generator) -> list[trimesh.Trimesh]:
+    """``school`` tiled 2 x 2: four identical copies centred at (+-150, +-125)."""
+    lay = _LAYOUTS["school"]
+    tile = _school(rng)
+    parts = []
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            shift = np.array([sx * lay.half_x_m, sy * lay.half_y_m, 0.0])
+            for m in tile:
+                c = m.copy()
+                c.apply_translation(shift)
+                parts.append(c)
+    return parts
+
+
 _BUILDERS: dict[str, Callable[[np.random.Generator], list[trimesh.Trimesh]]] = {
-    "demo": _demo, "school": _school, "town": _town, "castle": _castle,
+    "demo": _demo, "school": _school, "town": _town, "castle": _castle, "school4": _school4,
 }
 
 

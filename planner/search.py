@@ -94,7 +94,8 @@ ClearanceFn = Callable[[FloatArray], FloatArray]
 class ContributionSource(Protocol):
     """What the search needs of planner.recon.ReconState."""
 
-    def query(self, pos: FloatArray) -> tuple[FloatArray, int]: ...
+    def query(self, pos: FloatArray, cap_h: float | None = None
+              ) -> tuple[FloatArray, int]: ...
 
 
 @dataclass
@@ -184,19 +185,49 @@ class PathSearch:
         # could not leave by any segment whose guaranteed clearance bound holds
         cc = np.asarray(clearance_fn(self.cands)) - float(clearance_error_m)
         self.usable = cc >= params.safety.d_clear_m + 0.5
-        self._c_cache: dict[int, FloatArray] = {}
+        # contributions per candidate, with the samples the candidate sees: a commit changes
+        # the c of a candidate only if it touched one of them (``invalidate``)
+        self._c_cache: dict[int, tuple[FloatArray, IntArray | None]] = {}
+        self._views_seen = int(getattr(recon, "n_views", 0))
         self.n_queries = 0
 
     def invalidate(self) -> None:
-        """Forget cached contributions (call after committing viewpoints to the ReconState)."""
-        self._c_cache.clear()
+        """Forget the cached contributions the views committed since the last call changed
+        (call after committing viewpoints to the ReconState): those of candidates that see a
+        sample one of the new views sees. Exact: every other candidate's c is unchanged. A
+        source without ``n_views`` / ``view_points`` / ``visibility`` forgets everything."""
+        rs = self.recon
+        n = getattr(rs, "n_views", None)
+        if n is None or not hasattr(rs, "view_points") or n < self._views_seen:
+            self._c_cache.clear()
+            self._views_seen = 0 if n is None else int(n)
+            return
+        if n == self._views_seen:
+            return
+        new = [rs.view_points(v) for v in range(self._views_seen, n)]
+        self._views_seen = int(n)
+        if not any(len(p) for p in new):
+            return
+        touched = np.zeros(int(rs.n_points), dtype=np.bool_)  # type: ignore[attr-defined]
+        for pts in new:
+            touched[pts] = True
+        stale = [k for k, (_, idx) in self._c_cache.items()
+                 if idx is None or bool(touched[idx].any())]
+        for k in stale:
+            del self._c_cache[k]
 
     def contributions(self, cand: int) -> FloatArray:
-        c = self._c_cache.get(cand)
-        if c is None:
-            c = np.asarray(self.recon.query(self.cands[cand])[0], dtype=np.float64)
-            self._c_cache[cand] = c
-            self.n_queries += 1
+        hit = self._c_cache.get(cand)
+        if hit is not None:
+            return hit[0]
+        cap = self.sp.capture_gain_cap_h if self.sp.search_by_gain else None
+        q = self.recon.query(self.cands[cand]) if cap is None else self.recon.query(
+            self.cands[cand], cap)
+        c = np.asarray(q[0], dtype=np.float64)
+        vis = getattr(self.recon, "visibility", None)
+        idx = None if vis is None else vis.view_set(self.cands[cand]).indices
+        self._c_cache[cand] = (c, idx)
+        self.n_queries += 1
         return c
 
     def _best_direction(self, cand: int, prev_yaw: float | None, T_s: float) -> tuple[int, float]:

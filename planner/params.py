@@ -220,8 +220,8 @@ class SearchParams(_Model):
         0.25, ge=0, description="a capture (viewpoint or mid-segment) needs a marginal gain "
         ">= this * c_ref (planner.capture_gain)")
     search_by_gain: bool = Field(
-        False, description="the search scores viewpoints by their marginal gain "
-        "(planner.capture_gain, with capture_gain_cap_h) instead of eq. 15's c")
+        True, description="the search scores viewpoints by their marginal gain "
+        "(planner.capture_gain, with capture_gain_cap_h) instead of eq. 15's c (False)")
     refit_speed_fraction: float = Field(
         0.8, gt=0.1, le=1.0, description="speed limits of the refit's time allocation / limits")
     # ablations of the paper's Figure 10 (bench/bench_plan.py); the defaults are the method
@@ -428,12 +428,14 @@ class SimParams(_Model):
 # additions the paper does not have turned off: d_ext 7 / 10 m (r_neib 5 / 7, d_end 30, b1-b3,
 # k4-k7, h_max, k3, r0, N_t 7 / 12, the 92 % / 65 termination are already the paper's), the
 # neighbour ball around v_ext on the 3D end tangent with Euclidean distances, captures at the
-# viewpoints only, no re-timing for J + rho T, no balancing between vehicles.
+# viewpoints only, no re-timing for J + rho T, no balancing between vehicles, eq. 15's c in the
+# search and a photo at every viewpoint (no capture-gain rule, planner.capture_gain).
 PRESETS: dict[str, dict[str, dict[str, object]]] = {
     "default": {},
     "paper": {"search": {"d_ext_small_m": 7.0, "d_ext_large_m": 10.0, "level_tangent": False,
                          "neighbour_z_scale": 1.0, "mid_captures": False,
-                         "time_price_jref_per_s": 0.0, "balance_slack_s": None}},
+                         "time_price_jref_per_s": 0.0, "balance_slack_s": None,
+                         "capture_gain_cap_h": None, "search_by_gain": False}},
 }
 
 

@@ -53,6 +53,12 @@ Score, lower is better (eq. 18 without rho2):  W = W1 - b2 W2 - b3 W3 with
   direction of the discrete set whose yaw the vehicle can reach since the previous capture at
   ``yaw_rate_fraction`` of its yaw-rate limit; c is divided by ``c_ref`` (the median best c of a
   fresh scene's candidates, computed once per mission) so that b2 and b3 weigh numbers near 1.
+  With ``search_by_gain`` (default; our reading of "viewpoints chosen by the submodular gain")
+  c is the candidate's *marginal* gain instead (planner.capture_gain: the rise of
+  sum min(h', capture_gain_cap_h) + k7 per new point): eq. 15's share h0 / h h'(h) still rewards
+  points that are long covered, so the search kept flying over them (castle, before: a third of
+  the photos gained < 0.1 c_ref). Contributions are cached per candidate and dropped only for
+  candidates that see a sample a newly committed view sees (exact).
 
 Stop (Algorithm 1): a popped node with at least ``min_views_per_task`` viewpoints within d_end
 horizontally of the task. Budget (``max_expansions`` or the wall-clock deadline) exhausted: the

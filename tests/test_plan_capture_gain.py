@@ -97,8 +97,11 @@ def test_the_gain_rule_drops_low_gain_photos_and_keeps_the_coverage(
     n_on = sum(len(v.captures) for v in on.vehicles)
     n_off = sum(len(v.captures) for v in off.vehicles)
     assert len(g_on) == n_on and len(g_off) == n_off  # every photo is a commit, and only photos
-    assert min(g_on) >= 0.25  # no photo below the rule
-    assert sum(g < 0.25 for g in g_off) >= 0.2 * n_off  # without it, many were
+    # below the rule only the fallback: the best viewpoint of a search none of whose
+    # viewpoints reached it (so that a search always makes progress)
+    low_on = sum(g < 0.25 for g in g_on)
+    assert low_on <= 0.1 * n_on and min(g_on) > 0
+    assert sum(g < 0.25 for g in g_off) >= 0.2 * n_off  # without the rule, many were
     assert n_on < 0.8 * n_off
     for plan in (on, off):
         assert plan.completion is not None and plan.completion.complete, plan.completion
@@ -108,6 +111,8 @@ def test_the_gain_rule_drops_low_gain_photos_and_keeps_the_coverage(
 def test_the_contribution_cache_is_exact_across_commits() -> None:
     prep = mission_prep.prepare(_scene(), PlannerParams())
     search, recon = prep.search, prep.recon
+    sp = prep.params.search
+    cap = sp.capture_gain_cap_h if sp.search_by_gain else None
     rng = np.random.default_rng(5)
     probe = rng.choice(len(prep.candidates), 60, replace=False)
     for _ in range(4):
@@ -119,7 +124,7 @@ def test_the_contribution_cache_is_exact_across_commits() -> None:
         search.invalidate()
         kept = [int(i) for i in probe if int(i) in search._c_cache]
         for i in probe:
-            fresh = recon.query(prep.candidates[int(i)])[0]
+            fresh = recon.query(prep.candidates[int(i)], cap)[0]
             assert np.array_equal(search.contributions(int(i)), fresh)
     assert kept, "some entries must survive a commit (else the test shows nothing)"
     assert len(kept) < len(probe), "and some must be dropped"

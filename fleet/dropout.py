@@ -20,8 +20,8 @@ time) and the keep-out; its trajectories equal the old ones before ``t_s``, so t
 in at once and the vehicles change course exactly at ``t_s`` (position, velocity and acceleration
 continuous). A re-plan that arrives after ``t_s`` is made once more with the fleet paused first
 (from where it stops, so it cannot miss; the fleet resumes on it); one that fails pauses the
-fleet (today's behaviour), and an event says why. Events: ``dropout``, ``replan_started``, ``replanned``
-(added time, coverage of the full plan / without / with the re-plan), ``replan_failed``.
+fleet (today's behaviour), and an event says why. Events: ``dropout``, ``replan_started``,
+``replanned`` (added time, coverage of the full plan and with the re-plan), ``replan_failed``.
 The operator can refuse the re-plan with ``return`` (every vehicle flies home).
 """
 

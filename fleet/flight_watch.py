@@ -102,6 +102,9 @@ async def monitor_loop(m: FleetMission) -> None:
             from fleet.dropout import tick
 
             tick(m)
+        from fleet.sorties import check_battery
+
+        check_battery(m)  # the live battery against the energy model (fleet.sorties)
 
 
 async def act(m: FleetMission, ev: MonitorEvent) -> None:

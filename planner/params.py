@@ -126,6 +126,20 @@ class RlmParams(_Model):
     n_tasks_large: int = Field(12, ge=1)
     # A scene whose footprint exceeds this area is "large" (paper: 12 tasks, d_ext 10, r_neib 7).
     large_scene_area_m2: float = Field(30000.0, gt=0)
+    # Tall scenes (issue 13 part 3; not in the paper, whose loss map is horizontal): tasks get
+    # heights from a loss map per height layer (planner.tasks3d). The four older built-in scenes
+    # are not tall by this rule, so they plan as before.
+    tall_aspect: float | None = Field(
+        2.0, gt=0, description="a scene is tall when its buildings' height exceeds this x the "
+        "smaller side of their footprint box (None: never, the paper's horizontal tasks only)")
+    tall_height_factor: float = Field(
+        1.5, gt=0, description="... or exceeds this x d_max (a tower among other buildings)")
+    task_layer_m: float = Field(
+        16.0, gt=0, description="height of a task layer on a tall scene (layers are made "
+        "thinner so there are at least as many as vehicles)")
+    task_height_offset_m: float = Field(
+        4.0, ge=0, description="a layered task is this far above the loss-weighted mean height "
+        "of its layer's unseen surface (the camera looks down: 20 deg at the flattest)")
 
 
 class AllocationParams(_Model):
@@ -139,6 +153,9 @@ class AllocationParams(_Model):
     c1: float = 0.5
     c2: float = 0.3
     w: float = 0.9
+    every_vehicle_busy: bool | None = Field(
+        None, description="no vehicle left without a task after the PSO when there are enough "
+        "(planner.allocation.every_vehicle_busy; None: on tall scenes only, False: never)")
 
 
 class SearchParams(_Model):
@@ -191,6 +208,11 @@ class SearchParams(_Model):
     balance_slack_s: float | None = Field(
         60.0, gt=0, description="a vehicle this far ahead of the earliest other skips the rest "
         "of its round's tasks (planner.mission; None: never)")
+    # None: on tall scenes only (planner.tasks3d): measured on the flat ones it cost held-out
+    # coverage and photos (castle 92.9 -> 92.1 %, 1943 -> 2036 photos, 1699 -> 1880 s)
+    work_stealing: bool | None = Field(
+        None, description="a vehicle whose round's tasks are used up takes a queued task of "
+        "one whose plan ends later (planner.balance; None: on tall scenes only, False: never)")
     mission_time_budget_s: float | None = Field(
         None, gt=0, description="stop adding rounds once a vehicle's mission passes this")
     c_ref_samples: int = Field(120, ge=1, description="candidates sampled for c normalisation")
@@ -213,6 +235,15 @@ class SearchParams(_Model):
         2.0, gt=0, description="shortest time between two captures of one vehicle (camera)")
     mid_capture_min_c: float = Field(
         0.25, ge=0, description="a mid-segment capture needs c >= this * c_ref")
+    capture_gain_cap_h: float | None = Field(
+        14.0, gt=0, description="capture-gain rule (planner.capture_gain): h' above which a "
+        "point gains nothing from another photo; None: every offered capture is taken")
+    capture_min_gain: float = Field(
+        0.25, ge=0, description="a capture (viewpoint or mid-segment) needs a marginal gain "
+        ">= this * c_ref (planner.capture_gain)")
+    search_by_gain: bool = Field(
+        True, description="the search scores viewpoints by their marginal gain "
+        "(planner.capture_gain, with capture_gain_cap_h) instead of eq. 15's c (False)")
     refit_speed_fraction: float = Field(
         0.8, gt=0.1, le=1.0, description="speed limits of the refit's time allocation / limits")
     # ablations of the paper's Figure 10 (bench/bench_plan.py); the defaults are the method
@@ -285,6 +316,30 @@ class SceneLimits(_Model):
         0.5, ge=0, description="warn when a loaded mesh's ground is farther than this from z=0")
 
 
+class BatteryParams(_Model):
+    """Missions longer than a battery (planner.sorties, fleet.sorties): off (capacity_wh None)
+    the plan is one flight per vehicle, as before. Energy: planner.energy's power model."""
+
+    capacity_wh: float | None = Field(
+        None, gt=0, description="battery capacity per vehicle; None: no sorties (one flight)")
+    reserve_pct: float = Field(
+        20.0, ge=0, lt=100, description="never planned: landing and contingency reserve")
+    swap_s: float = Field(
+        300.0, ge=0, description="ground time between sorties (batteries, SD cards): estimate")
+    takeoff_mps: float = Field(
+        1.5, gt=0, description="climb to the start point (PX4 MPC_TKO_SPEED)")
+    land_mps: float = Field(0.7, gt=0, description="final descent (PX4 MPC_LAND_SPEED)")
+    cut_step_s: float = Field(5.0, gt=0, description="resolution of the sortie end times")
+    live_margin_pct: float = Field(
+        10.0, gt=0, le=50, description="in flight: a battery this many % of capacity below "
+        "its planned state returns that vehicle early (fleet.sorties)")
+
+    @property
+    def usable_wh(self) -> float:
+        """What one sortie may use: capacity minus the reserve (0 when off)."""
+        return 0.0 if self.capacity_wh is None else self.capacity_wh * (1 - self.reserve_pct / 100)
+
+
 class PlannerParams(_Model):
     """Everything the planner uses. Written into every plan file (``params``)."""
 
@@ -297,6 +352,7 @@ class PlannerParams(_Model):
     limits: VehicleLimits = VehicleLimits()
     safety: SafetyParams = SafetyParams()
     scene_limits: SceneLimits = SceneLimits()
+    battery: BatteryParams = BatteryParams()
     seed: int = 0
 
 
@@ -471,12 +527,15 @@ class SimParams(_Model):
 # additions the paper does not have turned off: d_ext 7 / 10 m (r_neib 5 / 7, d_end 30, b1-b3,
 # k4-k7, h_max, k3, r0, N_t 7 / 12, the 92 % / 65 termination are already the paper's), the
 # neighbour ball around v_ext on the 3D end tangent with Euclidean distances, captures at the
-# viewpoints only, no re-timing for J + rho T, no balancing between vehicles.
+# viewpoints only, no re-timing for J + rho T, no balancing between vehicles, eq. 15's c in the
+# search and a photo at every viewpoint (no capture-gain rule, planner.capture_gain).
 PRESETS: dict[str, dict[str, dict[str, object]]] = {
     "default": {},
     "paper": {"search": {"d_ext_small_m": 7.0, "d_ext_large_m": 10.0, "level_tangent": False,
                          "neighbour_z_scale": 1.0, "mid_captures": False,
-                         "time_price_jref_per_s": 0.0, "balance_slack_s": None}},
+                         "time_price_jref_per_s": 0.0, "balance_slack_s": None,
+                         "work_stealing": False, "capture_gain_cap_h": None,
+                         "search_by_gain": False}},
 }
 
 

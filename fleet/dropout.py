@@ -195,6 +195,8 @@ async def drop_vehicle(m: FleetMission, vid: str, reason: str) -> None:
         why = "no re-planner"
     elif ko is None:
         why = f"no known position of {vid}"
+    elif getattr(m.plan, "sorties", None):
+        why = "a mission split into sorties is not re-planned (fleet.sorties)"
     elif m.tol.datalink_loss_action == RETURN_FAILSAFE and "link" in reason:
         why = "its link-loss failsafe is Return, a path the re-plan does not model"
     if why is not None or ko is None:

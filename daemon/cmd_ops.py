@@ -33,6 +33,7 @@ from daemon.errors import DaemonError
 
 EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_NO_REPLY = 0, 1, 2, 3
 CONFIRM = {"abort": "abort the mission (hold, then return and land every vehicle)",
+           "drop": "drop the vehicle from the mission for good (the others are re-planned)",
            "land": "land every vehicle where it is now"}
 
 
@@ -120,7 +121,11 @@ def _payload(args: argparse.Namespace) -> dict[str, Any]:
     elif args.verb == "start":
         if args.accept_incomplete:
             body["accept_incomplete"] = True
-    elif args.reason:
+    elif args.verb == "drop":
+        if not args.vehicle:
+            raise DaemonError("drop needs --vehicle ID (the vehicle that leaves the mission)")
+        body["vehicle"] = args.vehicle
+    if args.reason and args.verb not in ("plan", "start"):
         body["reason"] = args.reason
     return body
 
@@ -225,12 +230,13 @@ def register(sub: Any) -> None:
 
     c = sub.add_parser("cmd", help="send a command to the daemon and print the reply")
     c.add_argument("verb", choices=("plan", "start", "pause", "resume", "abort", "return",
-                                    "land"))
+                                    "land", "drop"))
     add_connection_args(c)
     c.add_argument("--yes", action="store_true", help="no confirmation for abort and land")
     c.add_argument("--reason", help="operator note (pause, resume, abort, return, land)")
     c.add_argument("--scene", help="plan: built-in scene or the configured scene")
     c.add_argument("--uavs", type=int, help="plan: number of vehicles")
+    c.add_argument("--vehicle", help="drop: the vehicle that leaves the mission for good")
     c.add_argument("--seed", type=int, help="plan: random seed")
     c.add_argument("--params", help="plan: planner parameter overrides as JSON, e.g. "
                    "'{\"search\": {\"max_rounds\": 2}}'")

@@ -81,6 +81,16 @@ def test_abort_and_land_need_confirmation(daemon: tuple[Path, int]) -> None:
     assert "land: refused" in r.stderr
 
 
+def test_drop_names_its_vehicle_and_needs_confirmation(daemon: tuple[Path, int]) -> None:
+    cfg, _ = daemon
+    r = _cmd("drop", "-c", str(cfg), "--yes")
+    assert r.returncode == 2 and "drop needs --vehicle" in r.stderr
+    r = _cmd("drop", "-c", str(cfg), "--vehicle", "uav2", stdin="")
+    assert r.returncode == 2 and "needs confirmation" in r.stderr
+    r = _cmd("drop", "-c", str(cfg), "--vehicle", "uav2", "--yes")
+    assert r.returncode == 1 and "drop: refused" in r.stderr  # sent; nothing is flying
+
+
 def test_no_daemon_is_no_reply_exit_3(tmp_path: Path) -> None:
     port = free_tcp_port()
     r = _cmd("pause", "--connect", f"tcp/127.0.0.1:{port}", "--timeout", "2")

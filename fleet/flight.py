@@ -37,6 +37,7 @@ import contextlib
 import logging
 from typing import Any
 
+from fleet.dropout import start as start_dropout
 from fleet.errors import CommandFailed, FleetError
 from fleet.flight_connect import connect_fleet
 from fleet.flight_phases import build_return_legs, reenter_offboard
@@ -118,9 +119,9 @@ class FleetMission(MissionCore):
             raise CommandFailed(f"cannot resume in phase {self.phase}")
         rejoin = rejoin_candidates(self)
         blocking = resume_blocking(self, rejoin)
-        lost = [vid for vid in self.ids
-                if (not self.runs[vid].controllable and vid not in rejoin)
-                or not self.vehicles[vid].link_ok]
+        lost = [vid for vid in self.ids if vid not in self.dropped and (
+                (not self.runs[vid].controllable and vid not in rejoin)
+                or not self.vehicles[vid].link_ok)]
         if blocking or lost:
             why = blocking + [f"{v} not under mission control" for v in lost]
             raise CommandFailed("cannot resume: " + "; ".join(why))
@@ -175,6 +176,11 @@ class FleetMission(MissionCore):
 
     async def return_home(self) -> None:
         await self._ask("return")
+
+    def drop(self, vehicle_id: str, reason: str = "operator") -> None:
+        """``vehicle_id`` leaves the mission for good; the others are re-planned and fly on
+        (fleet.dropout). Raises ``CommandFailed`` when refused."""
+        start_dropout(self, vehicle_id, reason)
 
     async def land(self) -> None:
         await self._ask("land")

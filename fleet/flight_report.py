@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fleet.dropout import status as dropout_status
 from fleet.flight_state import FleetPhase
 from fleet.flight_types import FlightResult
 from fleet.handle import FleetSnapshot, VehicleSnapshot, finite_or_none
@@ -56,7 +57,8 @@ def build_snapshot(m: MissionCore) -> FleetSnapshot:
         phase=m.phase, mission_time_s=tau, duration_s=m.duration_s, clock_rate=st.rate,
         min_separation_m=finite_or_none(m.monitor.min_separation_m), vehicles=vehicles,
         captures_taken=m.captures.taken, captures_planned=m.captures.planned,
-        blocking=tuple(m.monitor.blocking_reasons()))
+        blocking=tuple(m.monitor.blocking_reasons()),
+        dropout=dropout_status(m) if m.dropped else None)
 
 
 def build_result(m: MissionCore) -> FlightResult:

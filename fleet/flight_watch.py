@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 
+from fleet import dropout
 from fleet.flight_report import build_snapshot
 from fleet.flight_state import FleetPhase
 from fleet.mission_core import MissionCore
@@ -45,12 +46,18 @@ async def monitor_loop(m: MissionCore) -> None:
                 m.runs[vid].tracking.add(float(np.linalg.norm(s.pos_enu - p)))
         for ev in events:
             await act(m, ev)
+        if m.link_lost_since:
+            dropout.tick(m)
         check_battery(m)  # the live battery against the energy model (fleet.sorties)
 
 
 async def act(m: MissionCore, ev: MonitorEvent) -> None:
     """Record a monitor event; act on it (Hold every vehicle, or pause) while flying."""
     vid = ev.vehicles[0] if len(ev.vehicles) == 1 else None
+    if dropout.on_monitor_event(m, ev):  # a dropped vehicle, or a dropout starts: no pause
+        m.emit(ev.kind, ev.message, vid, logging.WARNING, vehicles=list(ev.vehicles),
+               action="dropout", **ev.data)
+        return
     lvl = logging.INFO if ev.action == "info" else logging.WARNING
     m.emit(ev.kind, ev.message, vid, lvl, vehicles=list(ev.vehicles),
            action=ev.action, **ev.data)

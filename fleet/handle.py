@@ -83,12 +83,15 @@ class FleetSnapshot:
     captures_taken: int
     captures_planned: int
     blocking: tuple[str, ...] = field(default=())
+    dropout: Mapping[str, Any] | None = None  # fleet.dropout.status while a vehicle left
+
 
     def as_dict(self) -> dict[str, Any]:
         """The wire form returned by ``FleetMission.snapshot()`` (see the module docstring)."""
         return {"mission_time_s": self.mission_time_s, "duration_s": self.duration_s,
                 "clock_rate": self.clock_rate, "phase": self.phase.value,
                 "min_separation_m": self.min_separation_m,
+                **({"dropout": dict(self.dropout)} if self.dropout is not None else {}),
                 "vehicles": {vid: v.as_dict() for vid, v in self.vehicles.items()}}
 
     @property

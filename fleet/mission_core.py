@@ -107,6 +107,16 @@ class MissionCore:
         self._stall_handled = False
         # a dead-man trip during the return legs: fly_return continues them (no operator wait)
         self.return_stalled = False
+        # re-planning when a vehicle drops out (fleet.dropout): the re-planner (a
+        # fleet.dropout.Replanner; None: a drop pauses the fleet), dropped vehicles, their
+        # keep-outs (planner.search_support.Keepout), the re-plans
+        self.replanner: Any = None
+        self.dropped: dict[str, dict[str, Any]] = {}
+        self.link_lost_since: dict[str, float] = {}
+        self.link_lost_tau: dict[str, float] = {}  # mission time of the link loss
+        self.dropout_paused: set[str] = set()  # the fleet paused for its pending dropout
+        self.keepouts: list[Any] = []
+        self.replans: list[dict[str, Any]] = []
         self._request: str | None = None
         self._wake = asyncio.Event()
         self._phase_changed = asyncio.Event()

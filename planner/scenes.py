@@ -5,9 +5,14 @@
   hall, a round library, a T block, a courtyard ring, a rotated slab, ...;
 - ``town``   160 x 160 m, 30 gabled houses (ridges 6 to 20 m) in a 6 x 5 grid of lots with
   6 to 10 m wide streets;
+- ``school4`` 600 x 500 m: ``school`` tiled 2 x 2 (48 buildings; the planner's cost-growth
+  bench: a scene 4 times larger);
 - ``castle`` 200 x 200 m, mostly open: a 35 m keep with a flag pole, a curtain wall with round
   corner towers (conical roofs), wall towers and a gatehouse, a cluster of thin poles (the
-  paper's "bamboo structure") and a thin garden wall.
+  paper's "bamboo structure") and a thin garden wall;
+- ``tower``  120 x 120 m open ground, an 18 x 18 x 96 m clock tower with a roof spire;
+- ``statue`` 100 x 60 m open ground, a slender 8 x 5 x 20 m figure on a plinth
+  (both in planner.scenes_tall).
 
 Each building is a closed extruded prism (shapely polygon, ``trimesh.creation.extrude_polygon``);
 pitched roofs are part of the house prism (a pentagonal profile extruded along the ridge), tower
@@ -35,7 +40,7 @@ from planner.mesh_io import load_scene
 from planner.params import GeoOrigin, SceneLimits
 from planner.scene import Scene
 
-SCENE_NAMES = ("demo", "school", "town", "castle")
+SCENE_NAMES = ("demo", "school", "town", "castle", "tower", "statue", "school4")
 MAX_LAUNCH_POINTS = 9
 
 GROUND_CELL_M = 5.0  # ground grid cell: fine enough for sampling and for the ground-margin rule
@@ -57,6 +62,11 @@ _LAYOUTS: dict[str, _Layout] = {
     "school": _Layout(150.0, 125.0, -117.0, 0.0, 15.0, 22),
     "town": _Layout(80.0, 80.0, -73.0, 0.0, 15.0, 33),
     "castle": _Layout(100.0, 100.0, -92.0, 0.0, 15.0, 44),
+    "tower": _Layout(60.0, 60.0, -52.0, 0.0, 15.0, 55),
+    "statue": _Layout(50.0, 30.0, -24.0, 0.0, 12.0, 66),
+    # school tiled 2 x 2 (the cost-growth bench, issue 13): the school layout's seed, so every
+    # tile is the school; launch strip 8 m inside the south edge, as school's
+    "school4": _Layout(300.0, 250.0, -242.0, 0.0, 15.0, 22),
 }
 
 
@@ -245,8 +255,34 @@ def _castle(rng: np.random.Generator) -> list[trimesh.Trimesh]:
     return parts
 
 
+def _tall(name: str) -> Callable[[np.random.Generator], list[trimesh.Trimesh]]:
+    def build(rng: np.random.Generator) -> list[trimesh.Trimesh]:
+        from planner import scenes_tall  # it imports this module's primitives
+
+        parts: list[trimesh.Trimesh] = getattr(scenes_tall, name)(rng)
+        return parts
+
+    return build
+
+
+def _school4(rng: np.random.Generator) -> list[trimesh.Trimesh]:
+    """``school`` tiled 2 x 2: four identical copies centred at (+-150, +-125)."""
+    lay = _LAYOUTS["school"]
+    tile = _school(rng)
+    parts = []
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            shift = np.array([sx * lay.half_x_m, sy * lay.half_y_m, 0.0])
+            for m in tile:
+                c = m.copy()
+                c.apply_translation(shift)
+                parts.append(c)
+    return parts
+
+
 _BUILDERS: dict[str, Callable[[np.random.Generator], list[trimesh.Trimesh]]] = {
     "demo": _demo, "school": _school, "town": _town, "castle": _castle,
+    "tower": _tall("tower"), "statue": _tall("statue"), "school4": _school4,
 }
 
 
@@ -259,8 +295,8 @@ def _check_name(name: str) -> _Layout:
 def default_launch_points(name: str, n: int) -> FloatArray:
     """(n, 3) metres ENU on the ground (z = 0) in the scene's free south strip, for n = 1..9.
 
-    Ordered centre, +s, -s, +2s, ... along x (s = launch spacing, 12 m for ``demo``, 15 m for the
-    others), so the points for n vehicles are the first n of the nine.
+    Ordered centre, +s, -s, +2s, ... along x (s = launch spacing, 12 m for ``demo`` and
+    ``statue``, 15 m for the others), so the points for n vehicles are the first n of the nine.
     """
     lay = _check_name(name)
     if not 1 <= n <= MAX_LAUNCH_POINTS:

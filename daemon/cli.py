@@ -27,6 +27,7 @@ COMMAND_MODULES = (
     "daemon.cmd_fly",  # fly
     "daemon.cmd_daemon",  # daemon
     "daemon.cmd_ops",  # demo, watch, cmd, report
+    "daemon.cmd_reconstruct",  # reconstruct
 )
 
 log = logging.getLogger(__name__)

@@ -1,0 +1,76 @@
+"""Settings of the reconstruction loop (render, sparse, dense, score), one documented model.
+
+The defaults are what the bench uses; every method scored is scored with the same settings.
+"""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class RenderParams(_Model):
+    """Photos: the planner's camera at ``scale`` of its resolution, solid-noise texture, Lambert
+    shading under one sun."""
+
+    scale: float = Field(0.25, gt=0, le=1, description="image size factor (1 = 5472 x 3648)")
+    texture_wavelength_m: float = Field(4.0, gt=0, description="coarsest noise octave")
+    texture_octaves: int = Field(8, ge=1, le=12, description="octaves, each half the last")
+    texture_seed: int = 15
+    sun_azimuth_deg: float = Field(135.0, description="clockwise from north")
+    sun_elevation_deg: float = Field(50.0, gt=0, le=90)
+    ambient: float = Field(0.45, ge=0, le=1, description="share of light on faces in shade")
+    sky_grey: int = Field(235, ge=0, le=255, description="background (no hit) grey level")
+
+
+class SparseParams(_Model):
+    """pycolmap: SIFT, matching on pairs chosen from the known poses, triangulation from the
+    known poses, bundle adjustment, then a similarity back onto the geotags."""
+
+    max_features: int = Field(4096, ge=100, description="SIFT features per image")
+    pair_min_overlap: float = Field(0.15, gt=0, le=1,
+                                    description="share of a photo's surface seen by the other")
+    pair_max_per_image: int = Field(12, ge=1, description="best-overlap partners per photo")
+    overlap_grid: int = Field(24, ge=4, description="probe pixels per image side for overlap")
+    bundle_adjust: bool = True
+    min_track_length: int = Field(2, ge=2, description="observations a kept 3D point needs")
+    max_reprojection_px: float = Field(2.0, gt=0, description="filter after BA")
+
+
+class DenseParams(_Model):
+    """OpenCV semi-global matching on rectified pairs, triangulated and fused on a voxel grid."""
+
+    enabled: bool = True
+    pairs_per_image: int = Field(1, ge=1, le=4, description="stereo partners per photo")
+    min_base_depth_ratio: float = Field(0.04, gt=0, description="baseline / depth, lower bound")
+    max_base_depth_ratio: float = Field(0.35, gt=0, description="baseline / depth, upper bound")
+    max_view_angle_deg: float = Field(30.0, gt=0, le=90, description="between optical axes")
+    block_size_px: int = Field(5, ge=3, le=15)
+    uniqueness_ratio: int = Field(12, ge=0, le=100)
+    min_texture_std: float = Field(2.0, ge=0, description="grey std in the block, at least")
+    fuse_voxel_gsd: float = Field(1.0, gt=0, description="fusion voxel edge, in GSD at d_ref")
+    min_pairs_per_voxel: int = Field(2, ge=1, description="stereo pairs that must agree")
+    max_points: int = Field(3_000_000, ge=1000, description="cap on the fused cloud")
+
+
+class ScoreParams(_Model):
+    """Paper's metrics. Thresholds are multiples of the photos' GSD at ``d_ref_m`` (the paper:
+    0.02 / 0.05 / 0.075 m at its scale; here 1 / 2.5 / 3.75 x 2 GSD at the planner's d_max)."""
+
+    thresholds_gsd: tuple[float, ...] = (2.0, 5.0, 7.5)
+    samples_per_m2: float = Field(4.0, gt=0, description="true-surface samples for completeness")
+    sample_seed: int = 1015
+    max_error_points: int = Field(50_000, ge=1000,
+                                  description="cloud subsample (seeded) for the error percentiles")
+    ground_margin_m: float = Field(5.0, ge=0,
+                                   description="ground scored within this of a building")
+
+
+class ReconstructParams(_Model):
+    render: RenderParams = RenderParams()
+    sparse: SparseParams = SparseParams()
+    dense: DenseParams = DenseParams()
+    score: ScoreParams = ScoreParams()

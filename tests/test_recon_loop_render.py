@@ -74,7 +74,7 @@ def test_texture_is_a_function_of_position_only() -> None:
     a = tex.albedo(pts, np.full(1000, 0.01))
     b = tex.albedo(pts[::-1].copy(), np.full(1000, 0.01))[::-1]
     assert np.array_equal(a, b)
-    assert 0.0 <= a.min() and a.max() <= 1.0 and a.std() > 0.05
+    assert a.min() >= 0.0 and a.max() <= 1.0 and a.std() > 0.05
     # far views (large footprint) lose the fine octaves: smoother, never noisier
     far = tex.albedo(pts, np.full(1000, 1.0))
     assert not np.array_equal(a, far)

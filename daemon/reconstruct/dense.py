@@ -98,7 +98,7 @@ def stereo_pairs(views: list[View], poses: dict[str, FloatArray], overlap: Float
         ri, _ = _split(poses[names[i]])
         ci = _center(poses[names[i]])
         cands = []
-        for j in np.flatnonzero(sym[i] > 0):
+        for j in (int(x) for x in np.flatnonzero(sym[i] > 0)):
             if j == i or not have[j]:
                 continue
             rj, _ = _split(poses[names[j]])
@@ -107,7 +107,7 @@ def stereo_pairs(views: list[View], poses: dict[str, FloatArray], overlap: Float
                 continue
             if float(ri[2] @ rj[2]) < cos_max:
                 continue
-            cands.append((abs(math.log(ratio / _PREFERRED_RATIO)) - sym[i, j], int(j)))
+            cands.append((abs(math.log(ratio / _PREFERRED_RATIO)) - float(sym[i, j]), j))
         for _, j in sorted(cands)[: params.pairs_per_image]:
             key = (min(i, j), max(i, j))
             if key not in chosen:
@@ -145,8 +145,8 @@ def _pair_points(img1: np.ndarray, img2: np.ndarray, m1: FloatArray, m2: FloatAr
         return np.zeros((0, 3))
     disp = u1[inside, axis] - u2[inside, axis]
     lo, hi = np.percentile(disp, [2, 98])
-    dmin = int(math.floor(lo)) - _DISP_MARGIN_PX
-    ndisp = int(math.ceil((hi - lo + 2 * _DISP_MARGIN_PX) / 16.0)) * 16
+    dmin = math.floor(lo) - _DISP_MARGIN_PX
+    ndisp = math.ceil((hi - lo + 2 * _DISP_MARGIN_PX) / 16.0) * 16
     if ndisp > _MAX_DISP_RANGE_PX:
         return np.zeros((0, 3))
     map1 = cv2.initUndistortRectifyMap(k, no_dist, rr1, p1, size, cv2.CV_32FC1)
@@ -158,7 +158,7 @@ def _pair_points(img1: np.ndarray, img2: np.ndarray, m1: FloatArray, m2: FloatAr
     if vertical:
         a, b, valid_a = a.T.copy(), b.T.copy(), valid_a.T.copy()
     bs = params.block_size_px
-    sgm = cv2.StereoSGBM_create(minDisparity=dmin, numDisparities=ndisp, blockSize=bs,
+    sgm = cv2.StereoSGBM.create(minDisparity=dmin, numDisparities=ndisp, blockSize=bs,
                                 P1=8 * bs * bs, P2=32 * bs * bs, disp12MaxDiff=1,
                                 uniquenessRatio=params.uniqueness_ratio,
                                 speckleWindowSize=100, speckleRange=2,
@@ -222,10 +222,10 @@ def run_dense(views: list[View], intr: Intrinsics, image_dir: Path,
     uk, inv, support = np.unique(keys, return_inverse=True, return_counts=True)
     sums = np.zeros((uk.size, 3))
     np.add.at(sums, inv, np.concatenate(sums_all))
-    cnt = np.zeros(uk.size)
-    np.add.at(cnt, inv, np.concatenate(cnt_all).astype(np.float64))
+    n_in = np.zeros(uk.size)
+    np.add.at(n_in, inv, np.concatenate(cnt_all).astype(np.float64))
     keep = support >= params.min_pairs_per_voxel
-    pts = sums[keep] / cnt[keep, None]
+    pts = sums[keep] / n_in[keep, None]
     sup = support[keep]
     if len(pts) > params.max_points:
         order = np.argsort(-sup, kind="stable")[: params.max_points]

@@ -18,12 +18,12 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.colors import BoundaryNorm, ListedColormap  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.colors import BoundaryNorm, Colormap, ListedColormap, Normalize
 
-from daemon.reconstruct.score import Evaluation  # noqa: E402
-from planner.arrays import FloatArray  # noqa: E402
+from daemon.reconstruct.score import Evaluation
+from planner.arrays import FloatArray
 
 _MAX_DRAWN = 60_000
 _BAND_COLOURS = ("#1a9850", "#a6d96a", "#fdae61", "#d73027")
@@ -35,7 +35,8 @@ def _subsample(n: int, seed: int = 0) -> np.ndarray:
     return np.sort(np.random.default_rng(seed).choice(n, _MAX_DRAWN, replace=False))
 
 
-def _two_views(pts: FloatArray, values: FloatArray, cmap: object, norm: object, title: str,
+def _two_views(pts: FloatArray, values: FloatArray, cmap: str | Colormap, norm: Normalize,
+               title: str,
                path: Path, label: str) -> Path:
     fig = plt.figure(figsize=(13, 5.5))
     ax1 = fig.add_subplot(1, 2, 1)

@@ -166,8 +166,9 @@ def thresholds_m(params: ScoreParams, gsd_m: float) -> tuple[float, ...]:
 def _metrics(err: FloatArray, comp_dist: FloatArray, thr: tuple[float, ...]) -> dict[str, float]:
     out: dict[str, float] = {"n_points": float(err.size), "n_truth": float(comp_dist.size)}
     if err.size:
-        out.update(error_90_m=float(np.percentile(err, 90)), error_95_m=float(np.percentile(err, 95)),
-                   error_mean_m=float(err.mean()), error_median_m=float(np.median(err)))
+        out.update(error_90_m=float(np.percentile(err, 90)),
+                   error_95_m=float(np.percentile(err, 95)), error_mean_m=float(err.mean()),
+                   error_median_m=float(np.median(err)))
     else:
         out.update(error_90_m=math.nan, error_95_m=math.nan, error_mean_m=math.nan,
                    error_median_m=math.nan)
@@ -179,8 +180,9 @@ def _metrics(err: FloatArray, comp_dist: FloatArray, thr: tuple[float, ...]) -> 
 @dataclass
 class Evaluation:
     """Scores with the per-point figures the pictures need: ``point_error_m`` (k,) for the
-    reconstructed points ``scored_points`` (k, 3) (the subsample the errors were taken on), ``truth`` and ``truth_dist_m`` (m,) distance from each true sample
-    to the nearest reconstructed point (inf when there is none)."""
+    reconstructed points ``scored_points`` (k, 3) (the subsample the errors were taken on),
+    ``truth`` and ``truth_dist_m`` (m,) distance from each true sample to the nearest
+    reconstructed point (inf when there is none or it is beyond 4x the largest threshold)."""
 
     scores: Scores
     scored_points: FloatArray

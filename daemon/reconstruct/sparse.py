@@ -79,7 +79,8 @@ def overlap_matrix(views: list[View], intr: Intrinsics, depths: list[np.ndarray]
     return out
 
 
-def select_pairs(overlap: FloatArray, min_overlap: float, max_per_image: int) -> list[tuple[int, int]]:
+def select_pairs(overlap: FloatArray, min_overlap: float,
+                 max_per_image: int) -> list[tuple[int, int]]:
     """Unordered pairs (i < j): each photo's ``max_per_image`` best partners by the symmetric
     overlap min(o_ij, o_ji), those at least ``min_overlap``."""
     sym = np.minimum(overlap, overlap.T)

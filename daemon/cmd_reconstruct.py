@@ -23,24 +23,51 @@ def register(sub: Any) -> None:
     p.add_argument("--scale", type=float, default=None,
                    help="image size factor of the 5472 x 3648 camera (default 0.25)")
     p.add_argument("--no-dense", action="store_true", help="score the sparse cloud only")
+    p.add_argument("--buildings", default=None,
+                   help="comma-separated building ids: score those only, with the photos that "
+                   "see them (daemon.reconstruct.subset)")
+    p.add_argument("--min-share", type=float, default=0.05,
+                   help="with --buildings: share of their surface a photo must see (0.05)")
+    p.add_argument("--max-features", type=int, default=None, help="SIFT features per photo")
     p.add_argument("--json", action="store_true", help="print scores.json")
     p.add_argument("-o", "--output", required=True, help="directory to write")
     p.set_defaults(func=cmd_reconstruct)
 
 
 def cmd_reconstruct(args: argparse.Namespace) -> int:
-    from daemon.reconstruct import ReconstructParams, load_source, reconstruct
+    from daemon.reconstruct import (
+        ReconstructError,
+        ReconstructParams,
+        intrinsics_for,
+        load_source,
+        reconstruct,
+    )
     from daemon.reconstruct.figures import completeness_figure, error_figure
-    from daemon.reconstruct.params import DenseParams, RenderParams
+    from daemon.reconstruct.params import DenseParams, RenderParams, SparseParams
+    from daemon.reconstruct.subset import views_seeing
 
     scene, views, camera, kind = load_source(args.source, args.scene)
     base = ReconstructParams()
     render = base.render if args.scale is None else RenderParams(
         **{**base.render.model_dump(), "scale": args.scale})
     dense = DenseParams(**{**base.dense.model_dump(), "enabled": not args.no_dense})
-    params = ReconstructParams(render=render, sparse=base.sparse, dense=dense, score=base.score)
+    sparse = base.sparse if args.max_features is None else SparseParams(
+        **{**base.sparse.model_dump(), "max_features": args.max_features})
+    params = ReconstructParams(render=render, sparse=sparse, dense=dense, score=base.score)
     out = Path(args.output)
-    res = reconstruct(scene, views, out, params, camera)
+    only: set[int] | None = None
+    if args.buildings:
+        try:
+            only = {int(b) for b in args.buildings.split(",") if b.strip()}
+        except ValueError as e:
+            raise ReconstructError(f"--buildings: expected ids like 0,2: {e}") from e
+        n_all = len(views)
+        views = views_seeing(scene, views, only, intrinsics_for(camera, render.scale),
+                             args.min_share, base.score)
+        if not views:
+            raise ReconstructError(f"no photo sees buildings {sorted(only)}")
+        print(f"{len(views)} of {n_all} photos see buildings {sorted(only)}")
+    res = reconstruct(scene, views, out, params, camera, only)
     title = f"{scene.name}: {Path(args.source).name} ({kind}, {len(views)} photos)"
     error_figure(res.evaluation, out / "error.png", title)
     completeness_figure(res.evaluation, out / "completeness.png", title)

@@ -100,8 +100,10 @@ def render_views(scene: Scene, views: list[View], intr: Intrinsics, image_dir: P
 
 def reconstruct(scene: Scene, views: list[View], out_dir: Path,
                 params: ReconstructParams | None = None,
-                camera: CameraParams | None = None) -> Outcome:
-    """Render, reconstruct and score ``views`` of ``scene`` into ``out_dir``."""
+                camera: CameraParams | None = None,
+                only_buildings: set[int] | None = None) -> Outcome:
+    """Render, reconstruct and score ``views`` of ``scene`` into ``out_dir`` (scores over
+    ``only_buildings`` when given, see ``score.evaluate``)."""
     params = params if params is not None else ReconstructParams()
     camera = camera if camera is not None else CameraParams()
     names = [v.name for v in views]
@@ -136,9 +138,10 @@ def reconstruct(scene: Scene, views: list[View], out_dir: Path,
         n_stereo = dres.n_pairs
         write_ply(out_dir / "dense.ply", dense_pts)
     with log_.stage("score"):
-        sparse_ev = evaluate(scene, sparse.points, gsd_m, params.score)
+        sparse_ev = evaluate(scene, sparse.points, gsd_m, params.score, only_buildings)
         if dense_pts is not None and len(dense_pts):
-            ev, scored = evaluate(scene, dense_pts, gsd_m, params.score), "dense"
+            ev = evaluate(scene, dense_pts, gsd_m, params.score, only_buildings)
+            scored = "dense"
         else:
             ev, scored = sparse_ev, "sparse"
     summary = {
@@ -149,6 +152,7 @@ def reconstruct(scene: Scene, views: list[View], out_dir: Path,
         "registration_rms_m": sparse.registration_rms_m,
         "n_sparse_points": len(sparse.points),
         "n_dense_points": 0 if dense_pts is None else len(dense_pts),
+        "only_buildings": None if only_buildings is None else sorted(only_buildings),
         "scored": scored, "scores": ev.scores.as_dict(),
         "sparse_scores": sparse_ev.scores.as_dict(), "stages": log_.stages,
         "params": params.model_dump(mode="json"),

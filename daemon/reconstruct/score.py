@@ -192,8 +192,10 @@ class Evaluation:
 
 
 def evaluate(scene: Scene, points: FloatArray, gsd_m: float,
-             params: ScoreParams | None = None) -> Evaluation:
-    """Score a reconstructed cloud ``points`` (n, 3) against ``scene``'s mesh."""
+             params: ScoreParams | None = None,
+             only_buildings: set[int] | None = None) -> Evaluation:
+    """Score a reconstructed cloud ``points`` (n, 3) against ``scene``'s mesh; with
+    ``only_buildings``, over those buildings (their points, their truth samples) only."""
     params = params if params is not None else ScoreParams()
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     thr = thresholds_m(params, gsd_m)
@@ -211,7 +213,14 @@ def evaluate(scene: Scene, points: FloatArray, gsd_m: float,
     else:
         tdist = np.full(len(truth.points), np.inf)
     p_build = _ground_to_building(pts[sel], fb[face], fb, scene, params.ground_margin_m)
+    if only_buildings is not None:
+        keep_b = sorted(only_buildings)
+        pm = np.isin(p_build, keep_b)
+        tm = np.isin(truth.building, keep_b)
+        err, p_build, sel = err[pm], p_build[pm], sel[pm]
+        truth = TruthSamples(truth.points[tm], truth.building[tm])
+        tdist = tdist[tm]
     scores = Scores(thr, _metrics(err, tdist, thr))
-    for b in np.unique(fb[fb != GROUND]):
+    for b in np.unique(truth.building[truth.building != GROUND]):
         scores.buildings[int(b)] = _metrics(err[p_build == b], tdist[truth.building == b], thr)
     return Evaluation(scores, pts[sel], err, truth, tdist)

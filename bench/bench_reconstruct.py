@@ -112,7 +112,8 @@ def main(argv: list[str] | None = None) -> int:
         row = run_one(args.scene, method, plan, args.out / f"{args.scene}_{method}", params,
                       only, args.min_share)
         rows.append(row)
-        (args.out / "rows.json").write_text(json.dumps(rows, indent=1, default=float))
+        rows_file = args.out / f"rows_{args.scene}_{args.methods.replace(',', '_')}.json"
+        rows_file.write_text(json.dumps(rows, indent=1, default=float))
         print(table(rows[-1:]), flush=True)
     print(table(rows))
     return 0

@@ -38,6 +38,8 @@ class SparseParams(_Model):
     bundle_adjust: bool = True
     min_track_length: int = Field(2, ge=2, description="observations a kept 3D point needs")
     max_reprojection_px: float = Field(2.0, gt=0, description="filter after BA")
+    min_triangulation_angle_deg: float = Field(
+        2.0, ge=0, description="largest angle between a point's rays, at least (filter)")
 
 
 class DenseParams(_Model):

@@ -15,8 +15,8 @@ geotags runs it:
 4. ``pycolmap.bundle_adjustment`` (poses and points refined, intrinsics fixed), then the
    similarity that maps the refined camera centres back onto the geotags
    (``pycolmap.estimate_sim3d``), as geo-registration does; points whose mean reprojection error
-   exceeds ``max_reprojection_px`` or with fewer than ``min_track_length`` observations are
-   dropped.
+   exceeds ``max_reprojection_px``, with fewer than ``min_track_length`` observations, or whose
+   rays meet at less than ``min_triangulation_angle_deg`` (poorly conditioned depth) are dropped.
 
 Array contracts: ``depth_probes`` (n_views,) of (h, w) float32 optical-axis depths (NaN none) at
 ``probe_step`` pixel stride; points (n, 3) metres ENU.
@@ -25,6 +25,7 @@ Array contracts: ``depth_probes`` (n_views,) of (h, w) float32 optical-axis dept
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -200,15 +201,24 @@ def _collect(rec: object, params: SparseParams, n_pairs: int, n_verified: int,
     import pycolmap
 
     assert isinstance(rec, pycolmap.Reconstruction)
-    pts, err, tl = [], [], []
+    centers = {int(i): np.asarray(img.projection_center()) for i, img in rec.images.items()
+               if img.has_pose}
+    pts, err, tl, ang = [], [], [], []
     for p in rec.points3D.values():
-        pts.append(np.asarray(p.xyz))
+        xyz_p = np.asarray(p.xyz)
+        pts.append(xyz_p)
         err.append(float(p.error))
         tl.append(int(p.track.length()))
+        rays = np.array([centers[int(el.image_id)] - xyz_p for el in p.track.elements
+                         if int(el.image_id) in centers]).reshape(-1, 3)
+        rays /= np.maximum(np.linalg.norm(rays, axis=1, keepdims=True), 1e-12)
+        cos_min = float(np.min(rays @ rays.T)) if len(rays) > 1 else 1.0
+        ang.append(math.degrees(math.acos(max(-1.0, min(1.0, cos_min)))))
     xyz = np.array(pts).reshape(-1, 3)
     e = np.array(err)
     t = np.array(tl, dtype=np.int64)
-    keep = (e <= params.max_reprojection_px) & (t >= params.min_track_length)
+    keep = (e <= params.max_reprojection_px) & (t >= params.min_track_length) & \
+        (np.array(ang) >= params.min_triangulation_angle_deg)
     poses = {}
     for img in rec.images.values():
         if img.has_pose:

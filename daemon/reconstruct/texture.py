@@ -3,8 +3,9 @@
 No UVs are needed: the albedo of a surface point is a function of its world position only
 (solid texture), so every photo of a point sees the same albedo, whatever the mesh's
 triangulation. The noise is a sum of octaves of trilinearly interpolated (smoothstep-weighted)
-lattice values; the lattice value at an integer cell is a hash of the cell's coordinates and the
-octave (a fixed integer hash, so the texture is identical on every machine and run).
+lattice values; the lattice value at an integer cell comes from a seeded permutation table of
+the cell's coordinates (Perlin's hash; numpy's PCG64 with a fixed seed, so the texture is
+identical on every machine and run).
 
 Band limit (the renderer's mip-mapping): an octave of wavelength ``w`` is faded out where the
 pixel footprint ``fp`` (metres per pixel at that hit, from the distance) makes it alias: full
@@ -18,14 +19,11 @@ Array contracts: ``points`` (n, 3) metres ENU; ``footprint_m`` (n,) metres per p
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from planner.arrays import FloatArray
-
-_HASH_MUL = (np.uint64(0x9E3779B97F4A7C15), np.uint64(0xC2B2AE3D27D4EB4F),
-             np.uint64(0x165667B19E3779F9))
-_MIX_MUL = np.uint64(0xFF51AFD7ED558CCD)
 
 
 @dataclass(frozen=True)
@@ -66,30 +64,37 @@ class NoiseTexture:
         return np.asarray(np.clip(out, 0.0, 1.0))
 
 
-def _hash01(ix: np.ndarray, iy: np.ndarray, iz: np.ndarray, salt: int) -> FloatArray:
-    """A fixed integer hash of lattice cells -> [0, 1)."""
-    h = (ix.astype(np.uint64) * _HASH_MUL[0]) ^ (iy.astype(np.uint64) * _HASH_MUL[1])
-    h ^= iz.astype(np.uint64) * _HASH_MUL[2]
-    h ^= np.uint64(salt) * _MIX_MUL
-    h ^= h >> np.uint64(33)
-    h *= _MIX_MUL
-    h ^= h >> np.uint64(29)
-    return np.asarray((h >> np.uint64(11)).astype(np.float64) / float(1 << 53))
+_PERIOD = 256  # lattice period per octave (wavelength x 256: 1 km for the coarsest)
+
+
+@lru_cache(maxsize=64)
+def _tables(salt: int) -> tuple[np.ndarray, np.ndarray]:
+    """Ken Perlin's permutation table (doubled) and lattice values of one octave."""
+    rng = np.random.default_rng([15, salt])
+    perm = rng.permutation(_PERIOD).astype(np.int32)
+    return np.concatenate([perm, perm]), rng.random(_PERIOD).astype(np.float32)
 
 
 def _value_noise(p: FloatArray, salt: int) -> FloatArray:
-    """Trilinear value noise in [0, 1] with smoothstep weights; p (n, 3) lattice units."""
+    """Trilinear value noise in [0, 1] with smoothstep weights; p (n, 3) lattice units. The
+    lattice value of a cell is ``values[perm[perm[perm[x] + y] + z]]`` (indices mod 256)."""
+    perm, values = _tables(salt)
     base = np.floor(p)
-    f = p - base
-    w = f * f * (3.0 - 2.0 * f)
-    i = base.astype(np.int64)
-    out = np.zeros(p.shape[0])
-    with np.errstate(over="ignore"):
-        for dx in (0, 1):
-            wx = w[:, 0] if dx else 1.0 - w[:, 0]
-            for dy in (0, 1):
-                wy = w[:, 1] if dy else 1.0 - w[:, 1]
-                for dz in (0, 1):
-                    wz = w[:, 2] if dz else 1.0 - w[:, 2]
-                    out += wx * wy * wz * _hash01(i[:, 0] + dx, i[:, 1] + dy, i[:, 2] + dz, salt)
-    return out
+    f = (p - base).astype(np.float32)
+    w = f * f * (np.float32(3.0) - np.float32(2.0) * f)
+    i = (base.astype(np.int64) % _PERIOD).astype(np.int32)
+    x0 = i[:, 0]
+    y0 = i[:, 1]
+    z0 = i[:, 2]
+    px = (perm[x0], perm[x0 + 1])
+    out = np.zeros(p.shape[0], dtype=np.float32)
+    for dx in (0, 1):
+        wx = w[:, 0] if dx else np.float32(1.0) - w[:, 0]
+        for dy in (0, 1):
+            wy = w[:, 1] if dy else np.float32(1.0) - w[:, 1]
+            pxy = perm[px[dx] + y0 + dy]
+            wxy = wx * wy
+            for dz in (0, 1):
+                wz = w[:, 2] if dz else np.float32(1.0) - w[:, 2]
+                out += wxy * wz * values[perm[pxy + z0 + dz]]
+    return out.astype(np.float64)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import trimesh
@@ -78,3 +79,25 @@ def test_texture_is_a_function_of_position_only() -> None:
     # far views (large footprint) lose the fine octaves: smoother, never noisier
     far = tex.albedo(pts, np.full(1000, 1.0))
     assert not np.array_equal(a, far)
+
+
+def test_render_views_reuses_photos_of_the_same_pose_and_settings(tmp_path: Path) -> None:
+    from daemon.reconstruct.params import ReconstructParams, RenderParams
+    from daemon.reconstruct.pipeline import render_views
+
+    scene = box_scene()
+    intr = intrinsics_for(CameraParams(), SCALE)
+    views = [look_at("a", (0.0, -25.0, 18.0), (0.0, 0.0, 5.0)),
+             look_at("b", (5.0, -25.0, 18.0), (0.0, 0.0, 5.0))]
+    params = ReconstructParams(render=RenderParams(scale=SCALE))
+    first = render_views(scene, views, intr, tmp_path, params)
+    png = tmp_path / "a.png"
+    png.write_bytes(png.read_bytes())  # untouched content, new mtime
+    stamp = png.stat().st_mtime_ns
+    again = render_views(scene, views, intr, tmp_path, params)
+    assert png.stat().st_mtime_ns == stamp  # kept, not rewritten
+    for d1, d2 in zip(first, again, strict=True):
+        np.testing.assert_array_equal(d1, d2)
+    moved = [look_at("a", (1.0, -25.0, 18.0), (0.0, 0.0, 5.0)), views[1]]
+    render_views(scene, moved, intr, tmp_path, params)
+    assert png.stat().st_mtime_ns != stamp  # a new pose renders anew

@@ -158,6 +158,8 @@ def _pair_points(img1: np.ndarray, img2: np.ndarray, m1: FloatArray, m2: FloatAr
     if vertical:
         a, b, valid_a = a.T.copy(), b.T.copy(), valid_a.T.copy()
     bs = params.block_size_px
+    if a.shape[1] - (dmin + ndisp) <= bs // 2 or dmin <= -a.shape[1]:
+        return np.zeros((0, 3))  # the search range leaves no column to match (SGM's rule)
     sgm = cv2.StereoSGBM.create(minDisparity=dmin, numDisparities=ndisp, blockSize=bs,
                                 P1=8 * bs * bs, P2=32 * bs * bs, disp12MaxDiff=1,
                                 uniquenessRatio=params.uniqueness_ratio,

@@ -14,6 +14,7 @@ ru_maxrss: monotone, so a stage's figure is the peak so far).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import resource
@@ -84,17 +85,46 @@ def write_ply(path: Path, points: FloatArray) -> None:
     tmp.replace(path)
 
 
+def _fingerprint(scene: Scene, v: View, intr: Intrinsics, params: ReconstructParams) -> str:
+    key = json.dumps([scene.sha256, params.render.model_dump(mode="json"), intr.width_px,
+                      intr.height_px, intr.focal_px, [float(x) for x in v.pos_enu], v.yaw_rad,
+                      v.pitch_rad])
+    return hashlib.sha256(key.encode()).hexdigest()
+
+
 def render_views(scene: Scene, views: list[View], intr: Intrinsics, image_dir: Path,
                  params: ReconstructParams) -> list[np.ndarray]:
-    """Render and write every photo; return the depth maps (for the pose-based pairing)."""
+    """Render and write every photo; return the depth maps (for the pose-based pairing).
+
+    A photo already in ``image_dir`` from the same scene, pose and render settings (its
+    fingerprint in ``images/index.json``) is kept (rendering is deterministic): only its depth
+    map is recomputed."""
     image_dir.mkdir(parents=True, exist_ok=True)
+    index_path = image_dir / "index.json"
+    try:
+        index: dict[str, str] = json.loads(index_path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        index = {}
     renderer = Renderer(scene.mesh, params.render)
     depths = []
+    reused = 0
     for v in views:
+        fp = _fingerprint(scene, v, intr, params)
+        png = image_dir / f"{v.name}.png"
+        if index.get(v.name) == fp and png.is_file():
+            depths.append(renderer.depth(v, intr))
+            reused += 1
+            continue
         r = renderer.render(v, intr)
-        if not cv2.imwrite(str(image_dir / f"{v.name}.png"), r.image):
-            raise ReconstructError(f"cannot write {image_dir / v.name}.png", "render")
+        if not cv2.imwrite(str(png), r.image):
+            raise ReconstructError(f"cannot write {png}", "render")
+        index[v.name] = fp
         depths.append(r.depth_m)
+        if len(index) % 20 == 0:
+            index_path.write_text(json.dumps(index), encoding="utf-8")
+    index_path.write_text(json.dumps(index), encoding="utf-8")
+    if reused:
+        log.info("render: %d of %d photos were already rendered", reused, len(views))
     return depths
 
 

@@ -106,6 +106,14 @@ class Renderer:
         t[bad] = np.nan
         return face, t
 
+    def depth(self, view: View, intr: Intrinsics) -> np.ndarray:
+        """The depth map alone ((H, W) float32, as ``Rendered.depth_m``; no shading)."""
+        dirs = pixel_rays(view, intr)
+        origins = np.ascontiguousarray(np.broadcast_to(view.pos_enu, dirs.shape))
+        _, t = self.first_hits(origins, dirs)
+        z = (t * (dirs @ view.rotation_cam_from_world()[2])).astype(np.float32)
+        return z.reshape(intr.height_px, intr.width_px)
+
     def render(self, view: View, intr: Intrinsics) -> Rendered:
         dirs = pixel_rays(view, intr)
         origins = np.broadcast_to(view.pos_enu, dirs.shape)

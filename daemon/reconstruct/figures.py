@@ -77,8 +77,9 @@ def completeness_figure(ev: Evaluation, path: Path, title: str = "") -> Path:
     """True-surface samples coloured by the distance band to the reconstruction."""
     thr = ev.scores.thresholds_m
     idx = _subsample(len(ev.truth.points), 1)
-    d = np.nan_to_num(ev.truth_dist_m[idx], posinf=1e9)
-    bounds = [0.0, *thr, 1e9 + 1]
+    top = 2.0 * max(thr)  # the last band (missing) drawn up to here
+    d = np.minimum(np.nan_to_num(ev.truth_dist_m[idx], posinf=top), top)
+    bounds = [0.0, *thr, top]
     cmap = ListedColormap(list(_BAND_COLOURS[: len(bounds) - 1]))
     norm = BoundaryNorm(bounds, cmap.N)
     o = ev.scores.overall

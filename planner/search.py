@@ -53,9 +53,24 @@ Score, lower is better (eq. 18 without rho2):  W = W1 - b2 W2 - b3 W3 with
   direction of the discrete set whose yaw the vehicle can reach since the previous capture at
   ``yaw_rate_fraction`` of its yaw-rate limit; c is divided by ``c_ref`` (the median best c of a
   fresh scene's candidates, computed once per mission) so that b2 and b3 weigh numbers near 1.
+  With ``search_by_gain`` (default; our reading of "viewpoints chosen by the submodular gain")
+  c is the candidate's *marginal* gain instead (planner.capture_gain: the rise of
+  sum min(h', capture_gain_cap_h) + k7 per new point): eq. 15's share h0 / h h'(h) still rewards
+  points that are long covered, so the search kept flying over them (castle, before: a third of
+  the photos gained < 0.1 c_ref). Contributions are cached per candidate and dropped only for
+  candidates that see a sample a newly committed view sees (exact).
 
 Stop (Algorithm 1): a popped node with at least ``min_views_per_task`` viewpoints within d_end
-horizontally of the task. Budget (``max_expansions`` or the wall-clock deadline) exhausted: the
+horizontally of the task.
+
+Layered tasks (a tall scene, planner.tasks3d; not in the paper, whose tasks are horizontal):
+a task with a height z_T moves v_ext vertically by (z_T - z) clipped to +-d_ext (neighbours
+that climb while the unseen surface is above, descend while it is below), puts P_pre's last
+point at z_T instead of v_neib's height (so W1 prices the climb), aims the transit leg at the
+task in 3D, and counts the task reached only within ``task_z_tol_m`` of z_T vertically; the
+partial-path rule measures 3D distances to the task.
+
+Budget (``max_expansions`` or the wall-clock deadline) exhausted: the
 explored path that ends nearest the task is kept if it got at least d_ext nearer than the start
 (``reached`` False); otherwise the search fails and the caller skips the task.
 """
@@ -94,7 +109,8 @@ ClearanceFn = Callable[[FloatArray], FloatArray]
 class ContributionSource(Protocol):
     """What the search needs of planner.recon.ReconState."""
 
-    def query(self, pos: FloatArray) -> tuple[FloatArray, int]: ...
+    def query(self, pos: FloatArray, cap_h: float | None = None
+              ) -> tuple[FloatArray, int]: ...
 
 
 @dataclass
@@ -184,19 +200,49 @@ class PathSearch:
         # could not leave by any segment whose guaranteed clearance bound holds
         cc = np.asarray(clearance_fn(self.cands)) - float(clearance_error_m)
         self.usable = cc >= params.safety.d_clear_m + 0.5
-        self._c_cache: dict[int, FloatArray] = {}
+        # contributions per candidate, with the samples the candidate sees: a commit changes
+        # the c of a candidate only if it touched one of them (``invalidate``)
+        self._c_cache: dict[int, tuple[FloatArray, IntArray | None]] = {}
+        self._views_seen = int(getattr(recon, "n_views", 0))
         self.n_queries = 0
 
     def invalidate(self) -> None:
-        """Forget cached contributions (call after committing viewpoints to the ReconState)."""
-        self._c_cache.clear()
+        """Forget the cached contributions the views committed since the last call changed
+        (call after committing viewpoints to the ReconState): those of candidates that see a
+        sample one of the new views sees. Exact: every other candidate's c is unchanged. A
+        source without ``n_views`` / ``view_points`` / ``visibility`` forgets everything."""
+        rs = self.recon
+        n = getattr(rs, "n_views", None)
+        if n is None or not hasattr(rs, "view_points") or n < self._views_seen:
+            self._c_cache.clear()
+            self._views_seen = 0 if n is None else int(n)
+            return
+        if n == self._views_seen:
+            return
+        new = [rs.view_points(v) for v in range(self._views_seen, n)]
+        self._views_seen = int(n)
+        if not any(len(p) for p in new):
+            return
+        touched = np.zeros(int(rs.n_points), dtype=np.bool_)  # type: ignore[attr-defined]
+        for pts in new:
+            touched[pts] = True
+        stale = [k for k, (_, idx) in self._c_cache.items()
+                 if idx is None or bool(touched[idx].any())]
+        for k in stale:
+            del self._c_cache[k]
 
     def contributions(self, cand: int) -> FloatArray:
-        c = self._c_cache.get(cand)
-        if c is None:
-            c = np.asarray(self.recon.query(self.cands[cand])[0], dtype=np.float64)
-            self._c_cache[cand] = c
-            self.n_queries += 1
+        hit = self._c_cache.get(cand)
+        if hit is not None:
+            return hit[0]
+        cap = self.sp.capture_gain_cap_h if self.sp.search_by_gain else None
+        q = self.recon.query(self.cands[cand]) if cap is None else self.recon.query(
+            self.cands[cand], cap)
+        c = np.asarray(q[0], dtype=np.float64)
+        vis = getattr(self.recon, "visibility", None)
+        idx = None if vis is None else vis.view_set(self.cands[cand]).indices
+        self._c_cache[cand] = (c, idx)
+        self.n_queries += 1
         return c
 
     def _best_direction(self, cand: int, prev_yaw: float | None, T_s: float) -> tuple[int, float]:
@@ -222,11 +268,20 @@ class PathSearch:
 
     def search(self, start: StartState, task_xy: FloatArray, others: list[Timeline],
                keepouts: list[Keepout], d_end_m: float | None = None,
-               deadline: float | None = None) -> SearchResult:
-        """Extend from ``start`` towards ``task_xy`` (2,). See the module docstring."""
+               deadline: float | None = None, task_z_m: float | None = None,
+               task_z_tol_m: float = math.inf) -> SearchResult:
+        """Extend from ``start`` towards ``task_xy`` (2,). See the module docstring.
+        task_z_m: the task's height (a layered task of a tall scene, planner.tasks3d): v_ext
+        climbs towards it, W1's goal is at it, and the task counts reached only within
+        task_z_tol_m of it vertically; None: the paper's horizontal task."""
         sp = self.sp
         d_end = sp.d_end_m if d_end_m is None else d_end_m
         task_xy = np.asarray(task_xy, dtype=np.float64)[:2]
+        tz = None if task_z_m is None else float(task_z_m)
+
+        def task_dist(p: FloatArray) -> float:
+            dh = float(np.linalg.norm(p[:2] - task_xy))
+            return dh if tz is None else math.hypot(dh, float(p[2]) - tz)
         nodes = _Nodes()
         root = nodes.add(pos=np.asarray(start.pos, float), vel=np.asarray(start.vel, float),
                          t_end=float(start.t_s), parent=-1, cand=-1, views=0, sum_c=0.0,
@@ -234,7 +289,7 @@ class PathSearch:
         p0 = nodes.pos[root][None, :]
         j_norm = 720.0 * (sp.w1_norm_factor * d_end) ** 2
         j_hop = 720.0 * self.d_ext**2
-        d_start = float(np.linalg.norm(p0[0, :2] - task_xy))
+        d_start = task_dist(p0[0])
         best_score: dict[int, float] = {}
         closed: set[int] = set()
         heap: list[tuple[float, int]] = [(0.0, root)]
@@ -251,13 +306,14 @@ class PathSearch:
                 closed.add(cand)
             pos = nodes.pos[nid]
             if (nodes.views[nid] >= sp.min_views_per_task
-                    and float(np.linalg.norm(pos[:2] - task_xy)) <= d_end):
+                    and float(np.linalg.norm(pos[:2] - task_xy)) <= d_end
+                    and (tz is None or abs(float(pos[2]) - tz) <= task_z_tol_m)):
                 return SearchResult(self._backtrack(nodes, nid), True, expansions, "reached")
             expansions += 1
             self._expand(nodes, nid, task_xy, others, keepouts, closed, best_score, heap, j_norm,
-                         j_hop)
+                         j_hop, tz)
         # Budget exhausted or open set empty: keep the best partial path, if it made progress.
-        dist = [float(np.linalg.norm(p[:2] - task_xy)) for p in nodes.pos]
+        dist = [task_dist(p) for p in nodes.pos]
         best = int(np.argmin(dist))
         why = "budget exhausted" if heap else "no safe extension"
         if best != root and dist[best] <= d_start - self.d_ext:
@@ -306,7 +362,8 @@ class PathSearch:
 
     def _expand(self, nodes: _Nodes, nid: int, task_xy: FloatArray, others: list[Timeline],
                 keepouts: list[Keepout], closed: set[int], best_score: dict[int, float],
-                heap: list[tuple[float, int]], j_norm: float, j_hop: float) -> None:
+                heap: list[tuple[float, int]], j_norm: float, j_hop: float,
+                task_z: float | None = None) -> None:
         sp = self.sp
         pos, vel = nodes.pos[nid], nodes.vel[nid]
         # v_ext at the node's height with level_tangent (see SearchParams.level_tangent)
@@ -314,6 +371,11 @@ class PathSearch:
         speed = float(np.linalg.norm(heading))
         to_task = np.array([task_xy[0] - pos[0], task_xy[1] - pos[1], 0.0])
         d_task = float(np.linalg.norm(to_task))
+        # a layered task (tall scene): v_ext climbs (or descends) towards the task's height,
+        # at most as much as it goes ahead; the transit leg aims at the task in 3D
+        dz_task = 0.0 if task_z is None else task_z - float(pos[2])
+        to_task3 = np.array([to_task[0], to_task[1], dz_task])
+        d_task3 = float(np.linalg.norm(to_task3))
         if speed > 0.2:
             tangent = heading / speed
         else:
@@ -326,15 +388,16 @@ class PathSearch:
         transit_tried = False
         for tree, zs, ahead in tries:
             v_ext = pos + ahead * tangent
+            v_ext[2] += float(np.clip(dz_task, -ahead, ahead))
             idx = self._neighbours(tree, v_ext * zs, closed, nodes.cand[nid])
             transit = len(idx) == 0
             if transit:
-                if d_task < 1e-6:
+                if d_task3 < 1e-6:
                     return
                 if transit_tried:  # the direct leg does not depend on the try: unsafe again
                     continue
                 transit_tried = True
-                targets = (pos + to_task / d_task * min(d_task, 2 * self.d_ext))[None, :]
+                targets = (pos + to_task3 / d_task3 * min(d_task3, 2 * self.d_ext))[None, :]
             else:
                 targets = self.cands[idx]
             coeffs, T, v1, sel = self._safe_moves(pos, vel, targets, nodes.t_end[nid], others,
@@ -347,7 +410,8 @@ class PathSearch:
             return
         e_seg = geometric_energy(coeffs[sel], T[sel])
         e_neib = nodes.energy[nid] + e_seg
-        goal = np.column_stack([np.repeat(task_xy[None, :], len(sel), axis=0), targets[sel, 2]])
+        goal_z = targets[sel, 2] if task_z is None else np.full(len(sel), task_z)
+        goal = np.column_stack([np.repeat(task_xy[None, :], len(sel), axis=0), goal_z])
         e_pre = e_neib + self._rest_energy(targets[sel], v1[sel], goal)
         w1 = np.exp(np.clip(sp.b1 * e_pre / j_norm, -600.0, 600.0))
         for r, s in enumerate(sel):

@@ -31,20 +31,23 @@ from dataclasses import dataclass
 
 import numpy as np
 import trimesh
-from shapely import affinity
-from shapely.geometry import Polygon, box
+from shapely.geometry import Polygon
 
+from planner import scenes_tall
 from planner.arrays import FloatArray
 from planner.errors import SceneError
 from planner.mesh_io import load_scene
 from planner.params import GeoOrigin, SceneLimits
 from planner.scene import Scene
+from planner.scene_parts import ROOF_EMBED_M
+from planner.scene_parts import oriented as _oriented
+from planner.scene_parts import prism as _prism
+from planner.scene_parts import rect as _rect
 
 SCENE_NAMES = ("demo", "school", "town", "castle", "tower", "statue", "school4")
 MAX_LAUNCH_POINTS = 9
 
 GROUND_CELL_M = 5.0  # ground grid cell: fine enough for sampling and for the ground-margin rule
-ROOF_EMBED_M = 0.2  # tower cones sink this far into the tower top (no coplanar faces)
 
 
 @dataclass(frozen=True)
@@ -71,11 +74,6 @@ _LAYOUTS: dict[str, _Layout] = {
 
 
 # ----------------------------------------------------------------------------- primitives
-
-
-def _rect(cx: float, cy: float, w: float, d: float, angle_deg: float = 0.0) -> Polygon:
-    poly = box(cx - w / 2, cy - d / 2, cx + w / 2, cy + d / 2)
-    return affinity.rotate(poly, angle_deg, origin=(cx, cy)) if angle_deg else poly
 
 
 def _l_shape(x0: float, y0: float, w: float, d: float, arm: float) -> Polygon:
@@ -108,19 +106,6 @@ def _ring(cx: float, cy: float, outer: float, inner: float) -> Polygon:
 def _circle(cx: float, cy: float, r: float, sections: int = 24) -> Polygon:
     a = np.linspace(0.0, 2 * math.pi, sections, endpoint=False)
     return Polygon(np.column_stack([cx + r * np.cos(a), cy + r * np.sin(a)]))
-
-
-def _oriented(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
-    """Closed part with outward normals (positive volume)."""
-    if mesh.volume < 0:
-        mesh.invert()
-    return mesh
-
-
-def _prism(poly: Polygon, z0: float, z1: float) -> trimesh.Trimesh:
-    mesh = trimesh.creation.extrude_polygon(poly, z1 - z0)
-    mesh.apply_translation((0.0, 0.0, z0))
-    return _oriented(mesh)
 
 
 def _house(cx: float, cy: float, w: float, d: float, angle_deg: float,
@@ -257,8 +242,6 @@ def _castle(rng: np.random.Generator) -> list[trimesh.Trimesh]:
 
 def _tall(name: str) -> Callable[[np.random.Generator], list[trimesh.Trimesh]]:
     def build(rng: np.random.Generator) -> list[trimesh.Trimesh]:
-        from planner import scenes_tall  # it imports this module's primitives
-
         parts: list[trimesh.Trimesh] = getattr(scenes_tall, name)(rng)
         return parts
 

@@ -14,7 +14,8 @@ a failed preflight); 3 when a vehicle was not confirmed disarmed on the ground w
 ``land_timeout_s`` (each one is named with its state); 130 interrupted before take-off. A
 mission directory is written under the config's ``missions_dir`` (default ``missions`` in the
 current directory): the plan, config, events, telemetry per vehicle, the capture manifest and a
-summary (``vehicle_state`` per vehicle, ``error``).
+summary (the daemon's format, daemon.fly_runner: ``outcome``, ``vehicle_state`` per vehicle,
+``error``).
 
 Before anything is written or any vehicle is connected, the plan goes through the gate
 (``fleet.plan_gate``): the full validity check under the config in force (its d_safe, d_clear
@@ -35,10 +36,10 @@ from typing import Any
 
 from daemon.config import load_config
 from daemon.fly_control import HELP, FlyControl
+from daemon.fly_runner import FlyOutcome, flight_summary, fly_mission
 from fleet.config import default_fleet
 from fleet.errors import FleetError
 from fleet.flight import FleetMission
-from fleet.flight_types import FlightResult
 from fleet.plan_gate import gate_plan
 from fleet.records import MissionRecorder
 from planner.planfile import read_plan
@@ -121,8 +122,19 @@ async def _fly(mission: FleetMission, recorder: MissionRecorder, control_path: P
     ctl = FlyControl(mission, stop_before_takeoff)
     for sig in SIGNALS:
         loop.add_signal_handler(sig, on_signal, sig.name)
-    result: FlightResult | None = None
-    error: BaseException | None = None
+
+    ended: list[FlyOutcome] = []
+
+    async def finish(outcome: FlyOutcome) -> None:
+        ended.append(outcome)
+        for sig in SIGNALS:
+            loop.remove_signal_handler(sig)
+        await ctl.close()
+        for t in list(pending):
+            t.cancel()
+        recorder.finish(flight_summary(mission, outcome, mission_id=recorder.dir.name))
+        await mission.close()
+
     try:
         try:
             path = await ctl.start_socket(control_path)
@@ -131,34 +143,20 @@ async def _fly(mission: FleetMission, recorder: MissionRecorder, control_path: P
             log.warning("no control socket at %s: %s", control_path, err)
         if keys:
             ctl.start_terminal()
-        await mission.connect()
-        await mission.preflight()
-        result = await mission.run()
-    except (FleetError, asyncio.CancelledError) as err:
-        error = err
-    finally:
-        for sig in SIGNALS:
-            loop.remove_signal_handler(sig)
-        await ctl.close()
-        for t in list(pending):
-            t.cancel()
-        summary: dict[str, Any] = {"phase": mission.phase, "error": str(error) if error
-                                   else None}
-        res = result or mission.result()
-        summary.update(res.as_dict())
-        summary["error"] = str(error) if error else None
-        summary["events"] = len(mission.events)
-        summary["plan_duration_s"] = mission.duration_s
-        summary["vehicles"] = mission.ids
-        recorder.finish(summary)
-        await mission.close()
+        await fly_mission(mission, finish)
+    except asyncio.CancelledError:
+        if not ended:  # stopped while the control socket opened
+            await finish(FlyOutcome(mission.result(), None, True, mission.armed_once))
+        if not mission.armed_once:
+            print("reconfleet fly: interrupted before takeoff", file=sys.stderr)
+            return 130
+    outcome = ended[0]
+    error = outcome.error
+    if error is not None and not isinstance(error, FleetError | asyncio.CancelledError):
+        raise error  # a bug: the summary is written, the traceback shown
     if isinstance(error, FleetError) and not mission.armed_once:
         raise error  # nothing armed: a user error (exit 2)
-    if isinstance(error, asyncio.CancelledError) and not mission.armed_once:
-        print("reconfleet fly: interrupted before takeoff", file=sys.stderr)
-        return 130
-    if result is None:
-        result = mission.result()
+    result = outcome.result
     if error is not None:
         print(f"reconfleet fly: flight failed after arming: {error}", file=sys.stderr)
     if report:

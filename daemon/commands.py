@@ -24,13 +24,13 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from daemon.errors import CommandRejected
 from daemon.state import VERBS
+from daemon.wire import REPLY_SCHEMA, ReplyPayload  # noqa: F401  (REPLY_SCHEMA re-exported)
 from planner.params import PlannerParams
 
 MAX_PAYLOAD_BYTES = 65536
 MAX_JSON_DEPTH = 16
 MAX_JSON_CONTAINERS = 256  # "[" and "{" in a payload (strings included): a cheap bound
 _TOO_DEEP = object()
-REPLY_SCHEMA = "reconfleet.reply/1"
 
 
 class _Command(BaseModel):
@@ -175,15 +175,7 @@ def merged_planner_params(base: PlannerParams, overrides: dict[str, Any],
 
 def reply_body(verb: str, ok: bool, state: str, state_before: str, error: str | None = None,
                request_id: str | None = None, data: dict[str, Any] | None = None) -> bytes:
-    """The JSON reply to a command."""
-    return json.dumps({
-        "schema": REPLY_SCHEMA,
-        "verb": verb,
-        "ok": ok,
-        "error": error,
-        "state": state,
-        "state_before": state_before,
-        "request_id": request_id,
-        "t_unix": time.time(),
-        "data": data or {},
-    }, separators=(",", ":")).encode()
+    """The JSON reply to a command (``daemon.wire.ReplyPayload``)."""
+    reply = ReplyPayload(verb=verb, ok=ok, error=error, state=state, state_before=state_before,
+                         request_id=request_id, t_unix=time.time(), data=data or {})
+    return json.dumps(reply.wire(), separators=(",", ":")).encode()

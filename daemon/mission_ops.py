@@ -1,17 +1,19 @@
-"""Mission operations of the daemon: planning, starting, flight commands, the flight task.
+"""The daemon's flight operations: ``MissionController`` starts, commands, follows and ends
+missions (and recovers an interrupted one at start-up). It writes the ``MissionContext`` and
+tells the outside world through a ``MissionOutput`` (daemon.publishing.Publisher).
 
-``MissionOps`` is mixed into ``daemon.service.Daemon`` (split out to keep modules small); it
-uses the daemon's state machine, zenoh interface and event helpers declared below.
-
-- ``plan``: validated request -> ``PlanRequest`` -> the planning worker process
-  (daemon.planning); progress into ``planning``; the plan file is read back with
-  planner.planfile.read_plan and served by the ``plan`` queryable.
 - ``start``: the plan check (daemon.flight_gate: refused with every reason, nothing written or
   connected), then the mission directory (daemon.persistence.MissionLog over fleet.records), a
-  ``fleet.flight.FleetMission`` (connect, preflight, run) in the flight task.
+  ``fleet.flight.FleetMission`` flown by ``daemon.fly_runner.fly_mission`` (connect, preflight,
+  run) in the flight task.
 - ``pause``/``resume`` are synchronous on the FleetMission; ``abort``/``return``/``land`` are
-  awaited in their own tasks (they return once the fleet switched phase).
-- At the end of a flight: summary.json first, then the final state.
+  awaited in their own tasks (they return once the fleet switched phase). A resume lifts only
+  the pause it names (``pause_id``).
+- The state machine follows the fleet's phase changes (``follow_phase``) and flight events.
+- At the end of a flight: summary.json first (daemon.fly_runner.flight_summary), then the final
+  state, then the report.
+- Recovery (daemon.recovery): an interrupted mission whose vehicles may fly is attached again
+  (state RECOVERING) and flown down the same way.
 """
 
 from __future__ import annotations
@@ -19,274 +21,183 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import time
-import uuid
-from collections.abc import Awaitable, Callable, Coroutine
+from collections.abc import Awaitable, Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from daemon.commands import PlanCommand, merged_planner_params
+from daemon.commands import ResumeCommand, StartCommand
 from daemon.config import ReconfleetConfig
 from daemon.errors import CommandRejected, DaemonError
-from daemon.flight_gate import gate_for_start, plan_safety_info, weaker_than_config
+from daemon.flight_gate import gate_for_start
+from daemon.fly_runner import FlyOutcome, flight_summary, fly_mission
+from daemon.mission_context import MissionContext, MissionOutput, Spawn
 from daemon.persistence import MissionLog
-from daemon.planning import PlanningWorker, PlanRequest
-from daemon.state import MissionState, StateMachine, Transition
-from daemon.zenoh_iface import DaemonZenoh
+from daemon.planning import PlanningWorker
+from daemon.planning_ops import BUILTIN_SCENES, PlanLoader, plan_info
+from daemon.recovery import (
+    RecoveryFactory,
+    RecoveryFailed,
+    default_recovery_factory,
+    prepare_recovery,
+    recoverable,
+)
+from daemon.state import PHASE_EVENTS, MissionState
 from fleet.errors import FleetError
+from fleet.flight import FleetMission
+from fleet.flight_types import FlightEvent
+from fleet.records import MissionRecorder
+
+if TYPE_CHECKING:
+    from planner.planfile import Plan
+
+__all__ = ["BUILTIN_SCENES", "MissionController", "MissionFactory", "default_mission_factory"]
 
 log = logging.getLogger(__name__)
 S = MissionState
-# planner.scenes.SCENE_NAMES, without importing the planner (trimesh) into the daemon process
-BUILTIN_SCENES = ("demo", "school", "town", "castle")
 
-MissionFactory = Callable[[Any, ReconfleetConfig, Any], Any]
-PlanLoader = Callable[[str], Any]
+MissionFactory = Callable[["Plan", ReconfleetConfig, MissionRecorder], FleetMission]
+WARNING_KINDS = ("warning", "separation", "failsafe", "fence")
 
 
-def default_mission_factory(plan: Any, cfg: ReconfleetConfig, recorder: Any) -> Any:
-    from fleet.flight import FleetMission
-
+def default_mission_factory(plan: Plan, cfg: ReconfleetConfig,
+                            recorder: MissionRecorder) -> FleetMission:
     return FleetMission(plan, cfg.fleet, cfg.flight, cfg.planner.safety, recorder)
 
 
-def default_plan_loader(path: str) -> Any:
-    from planner.planfile import read_plan
+class MissionController:
+    """Flight operations of the daemon (see the module docstring)."""
 
-    return read_plan(path)
+    def __init__(self, cfg: ReconfleetConfig, ctx: MissionContext, out: MissionOutput,
+                 worker: PlanningWorker, spawn: Spawn, missions_dir: Path, *,
+                 mission_factory: MissionFactory = default_mission_factory,
+                 recovery_factory: RecoveryFactory = default_recovery_factory,
+                 plan_loader: PlanLoader) -> None:
+        self.cfg = cfg
+        self.ctx = ctx
+        self.out = out
+        self._worker = worker  # the plan check runs in the planning worker
+        self._spawn = spawn
+        self._missions_dir = missions_dir
+        self._mission_factory = mission_factory
+        self._recovery_factory = recovery_factory
+        self._plan_loader = plan_loader
+        self.flight_task: asyncio.Task[None] | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._last_phase: str | None = None
 
+    def flight_running(self) -> bool:
+        return self.flight_task is not None and not self.flight_task.done()
 
-def plan_info(plan: Any, path: str) -> dict[str, Any]:
-    """What the status says about a plan (from a ``planner.planfile.Plan``)."""
-    vehicles = list(getattr(plan, "vehicles", []))
-    return {
-        "path": path,
-        "scene": getattr(plan, "scene_name", None),
-        "scene_sha256": getattr(plan, "scene_sha256", None),
-        "n_vehicles": len(vehicles),
-        "vehicle_ids": [str(v.id) for v in vehicles],
-        "captures_planned": {str(v.id): len(v.captures) for v in vehicles},
-        "duration_s": max((float(v.trajectory.duration_s) for v in vehicles), default=0.0),
-        "metrics": dict(getattr(plan, "metrics", {}) or {}),
-        **plan_safety_info(plan),
-    }
+    def _begin(self, mission: FleetMission, mlog: MissionLog) -> None:
+        self._loop = asyncio.get_running_loop()
+        self.ctx.mission_log, self.ctx.mission = mlog, mission
+        self._last_phase = None
+        mission.on_event.append(self._on_flight_event)
 
-
-class MissionOps:
-    """Planning and flight operations (see the module docstring)."""
-
-    cfg: ReconfleetConfig
-    sm: StateMachine
-    iface: DaemonZenoh | None
-    planner: PlanningWorker
-    vehicle_ids: list[str]
-    missions_dir: Path
-    mission: Any
-    mission_log: MissionLog | None
-    plan: Any
-    plan_meta: dict[str, Any] | None
-    planning: dict[str, Any] | None
-    last_error: str | None
-    _mission_factory: MissionFactory
-    _plan_loader: PlanLoader
-    _loop: asyncio.AbstractEventLoop | None
-    _plan_task: asyncio.Task[None] | None
-    _flight_task: asyncio.Task[None] | None
-    _alive: set[str]
-    _last_phase: str | None
-
-    # provided by daemon.service.Daemon
-    def _event(self, kind: str, message: str, *, vehicle_id: str | None = None,
-               data: dict[str, Any] | None = None, level: str = "info",
-               record: bool = True) -> None:
-        raise NotImplementedError
-
-    def _on_transition(self, tr: Transition) -> None:
-        raise NotImplementedError
-
-    def _sm_event(self, name: str, reason: str = "") -> None:
-        raise NotImplementedError
-
-    def _spawn(self, coro: Coroutine[Any, Any, None], name: str) -> asyncio.Task[None]:
-        raise NotImplementedError
-
-    def _publish_progress(self) -> None:
-        raise NotImplementedError
-
-    def _snapshot(self) -> dict[str, Any] | None:
-        raise NotImplementedError
-
-    def _sync_phase(self, phase: Any) -> None:
-        raise NotImplementedError
-
-    def _flight_running(self) -> bool:
-        return self._flight_task is not None and not self._flight_task.done()
-
-    def _cmd_plan(self, cmd: PlanCommand) -> dict[str, Any]:
-        state = self.sm.state.value
-        scene = cmd.scene or self.cfg.scene.source
-        if scene not in BUILTIN_SCENES and scene != self.cfg.scene.source:
-            raise CommandRejected("plan", f"unknown scene {scene!r}: use one of "
-                                  f"{', '.join(BUILTIN_SCENES)} or the configured scene", state)
-        params = merged_planner_params(self.cfg.planner, cmd.params, state)
-        weaker = weaker_than_config(params, self.cfg.planner)  # one source of truth: the config
-        if weaker:
-            raise CommandRejected("plan", "; ".join(weaker), state)
-        n_fleet = len(self.vehicle_ids)
-        n = cmd.n_uavs or self.cfg.daemon.n_uavs or n_fleet
-        if n > n_fleet:
-            raise CommandRejected("plan", f"n_uavs {n} is more than the fleet's {n_fleet} "
-                                  "vehicles", state)
-        vehicles = self.cfg.fleet.vehicles[:n]
-        launch = [list(v.launch_enu_m) for v in vehicles if v.launch_enu_m is not None]
-        rid = uuid.uuid4().hex[:8]
-        plans_dir = self.missions_dir / "plans"
-        try:
-            plans_dir.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            raise CommandRejected("plan", f"cannot create {plans_dir}: {err}", state) from err
-        stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-        origin = self.cfg.scene.origin
-        req = PlanRequest(
-            request_id=rid, scene=scene, origin=origin.model_dump() if origin else None,
-            ground_z_m=self.cfg.scene.ground_z_m, params=params.model_dump(mode="json"),
-            n_uavs=n, launch_enu_m=launch if len(launch) == n else None,
-            seed=cmd.seed if cmd.seed is not None else params.seed,
-            out_path=str(plans_dir / f"{stamp}-{scene.replace('/', '_')[-24:]}-{rid}.json"))
-        self._on_transition(self.sm.command("plan", f"planning {scene} for {n} vehicles"))
-        self.plan, self.plan_meta = None, None
-        if self.iface is not None:
-            self.iface.set_plan(None)
-        self.planning = {"running": True, "request_id": rid, "scene": scene, "n_uavs": n,
-                         "round": 0, "coverage": 0.0, "elapsed_s": 0.0,
-                         "message": "starting", "started_unix": time.time()}
-        self._plan_task = self._spawn(self._run_planning(req), "planning")
-        return {"request_id": rid, "scene": scene, "n_uavs": n}
-
-    def _cancel_planning(self) -> dict[str, Any]:
-        self.planner.kill()  # stops the worker process; the next plan starts a new one
-        if self._plan_task is not None:
-            self._plan_task.cancel()
-        if self.planning is not None:
-            self.planning.update(running=False, message="cancelled by the operator")
-        self._on_transition(self.sm.command("abort", "planning cancelled by the operator"))
-        self._publish_progress()
-        return {}
-
-    async def _run_planning(self, req: PlanRequest) -> None:
-        def on_progress(p: dict[str, Any]) -> None:
-            if self.planning is not None:
-                self.planning.update({k: p[k] for k in ("round", "coverage", "elapsed_s",
-                                                        "message") if k in p})
-                self._publish_progress()
-
-        try:
-            result = await self.planner.plan(req, on_progress, self.cfg.daemon.plan_timeout_s)
-            path = str(result["path"])
-            plan = await asyncio.to_thread(self._plan_loader, path)
-            data = await asyncio.to_thread(Path(path).read_bytes)
-        except asyncio.CancelledError:
-            raise
-        except Exception as err:
-            reason = getattr(err, "reason", None) or f"{type(err).__name__}: {err}"
-            self.last_error = f"planning failed: {reason}"
-            if self.planning is not None:
-                self.planning.update(running=False, message=self.last_error)
-            self._event("planning", self.last_error, level="error")
-            self._sm_event("plan_failed", self.last_error)
-            return
-        self.plan = plan
-        self.plan_meta = plan_info(plan, path)
-        self.plan_meta["metrics"] = dict(result.get("metrics") or {})
-        assert self.iface is not None
-        self.iface.set_plan(data)
-        if self.planning is not None:
-            self.planning.update(running=False, message="done", path=path)
-        done: dict[str, Any] = self.plan_meta.get("completion") or {"complete": True}
-        short = not done["complete"]
-        self._event("planning", f"plan ready: {path}" + (
-            f" (INCOMPLETE: coverage {done['coverage']:.1%} of {done['target']:.0%}, "
-            f"{done['reason']}; start needs accept_incomplete)" if short else ""),
-            data={"path": path, "duration_s": self.plan_meta["duration_s"],
-                  "captures_planned": self.plan_meta["captures_planned"],
-                  "completion": self.plan_meta.get("completion")},
-            level="warning" if short else "info")
-        self._sm_event("planned", "plan ready")
-        self._publish_progress()
-
-    async def _cmd_start(self, cmd: Any = None) -> dict[str, Any]:
-        state = self.sm.state.value
-        if self.plan is None or self.plan_meta is None:
+    # ---- start ----------------------------------------------------------------------------
+    async def start(self, cmd: StartCommand | None = None) -> dict[str, Any]:
+        ctx, cfg = self.ctx, self.cfg
+        state = ctx.sm.state.value
+        plan, meta = ctx.plan, ctx.plan_meta
+        if plan is None or meta is None:
             raise CommandRejected("start", "no plan loaded", state)
-        if self.plan_meta["n_vehicles"] > len(self.vehicle_ids):
+        if meta["n_vehicles"] > len(ctx.vehicle_ids):
             raise CommandRejected("start", "the plan has more vehicles than the fleet", state)
-        check = await gate_for_start(self.planner, self.plan, self.plan_meta["path"], self.cfg,
-                                     bool(getattr(cmd, "accept_incomplete", False)),
-                                     self.cfg.daemon.plan_timeout_s)
-        self.plan_meta["check"] = check.to_dict()
+        check = await gate_for_start(self._worker, plan, meta["path"], cfg,
+                                     bool(cmd is not None and cmd.accept_incomplete),
+                                     cfg.daemon.plan_timeout_s)
+        meta["check"] = check.to_dict()
         if not check.ok:
             raise CommandRejected("start", "plan refused: " + "; ".join(check.reasons), state)
         for note in check.notes:
-            self._event("plan_check", note, level="warning", record=False)
+            self.out.event("plan_check", note, level="warning", record=False)
         try:
             mlog = await asyncio.to_thread(
-                MissionLog.create, self.missions_dir, self.cfg.fleet_id,
-                {"config": self.cfg.redacted(), "plan_path": self.plan_meta["path"],
-                 "plan_check": check.to_dict()},
-                self.plan_meta["path"])
+                MissionLog.create, self._missions_dir, cfg.fleet_id,
+                {"config": cfg.redacted(), "plan_path": meta["path"],
+                 "plan_check": check.to_dict()}, meta["path"])
         except (OSError, FleetError) as err:
             raise CommandRejected("start", f"cannot create the mission directory: {err}",
                                   state) from err
-        await self._close_mission()
+        await self.close_mission()
         try:
-            mission = self._mission_factory(self.plan, self.cfg, mlog.recorder)
+            mission = self._mission_factory(plan, cfg, mlog.recorder)
         except Exception as err:
             mlog.close()
             raise CommandRejected("start", f"cannot set up the flight: {err}", state) from err
         mlog.write_telemetry = False  # FleetMission writes the 10 Hz telemetry log itself
-        self.mission_log, self.mission = mlog, mission
-        self._last_phase = None
-        self.last_error = None
-        if hasattr(mission, "on_event"):
-            mission.on_event.append(self._on_flight_event)
-        self._on_transition(self.sm.command("start", "mission started"))
-        self._flight_task = self._spawn(self._fly(mission, mlog), "flight")
+        ctx.last_error = None
+        self._begin(mission, mlog)
+        self.out.transition(ctx.sm.command("start", "mission started"))
+        self.flight_task = self._spawn(self._fly(mission, mlog), "flight")
         return {"mission_id": mlog.directory.name, "mission_dir": str(mlog.directory)}
 
-    async def _do_flight_command(self, verb: str, reason: str) -> None:
+    # ---- flight commands ------------------------------------------------------------------
+    def check_resume(self, cmd: ResumeCommand) -> None:
+        """A resume lifts only the pause it names: one sent before a newer pause (a safety
+        pause, another operator's) cannot lift that one."""
+        cur, why, state = self.ctx.pause_id, self.ctx.pause_reason, self.ctx.sm.state.value
+        if cmd.pause_id is None:
+            raise CommandRejected("resume", f"name the pause this answers: pause_id {cur} "
+                                  f"({why}) from the status", state)
+        if cmd.pause_id != cur:
+            raise CommandRejected("resume", f"answers pause {cmd.pause_id}, but the fleet is "
+                                  f"held by pause {cur} ({why}): check the status and resume "
+                                  "that one", state)
+
+    async def command(self, verb: str, reason: str) -> None:
         """pause/resume (sync) or abort/return/land (awaited in their own task)."""
-        m = self.mission
-        st = self.sm.state.value
-        if m is None or not self._flight_running():
+        m, sm = self.ctx.mission, self.ctx.sm
+        st = sm.state.value
+        if m is None or not self.flight_running():
             raise CommandRejected(verb, "no flight in progress", st)
-        if verb == "abort" and self.sm.state is S.PREFLIGHT:
-            self._on_transition(self.sm.command("abort", reason))
-            assert self._flight_task is not None
-            self._flight_task.cancel()
+        if verb == "abort" and sm.state is S.PREFLIGHT:
+            self.out.transition(sm.command("abort", reason))
+            assert self.flight_task is not None
+            self.flight_task.cancel()
             return
         if verb in ("pause", "resume"):
-            target = self.sm.check(verb)
+            target = sm.check(verb)
             try:
                 (m.pause if verb == "pause" else m.resume)()
             except (FleetError, DaemonError, ValueError, RuntimeError) as err:
                 raise CommandRejected(verb, f"fleet refused: {err}", st) from err
             # The fleet's phase event may already have moved the state machine there.
-            if self.sm.state is not target:
-                self._on_transition(self.sm.command(verb, reason))
+            if sm.state is not target:
+                self.out.transition(sm.command(verb, reason))
             return
-        fn: Callable[[], Awaitable[Any]] = {"abort": m.abort, "return": m.return_home,
-                                            "land": m.land}[verb]
-        self._on_transition(self.sm.command(verb, reason))
+        fn: Callable[[], Awaitable[None]] = {"abort": m.abort, "return": m.return_home,
+                                             "land": m.land}[verb]
+        self.out.transition(sm.command(verb, reason))
 
         async def act() -> None:
             try:
                 await fn()
             except (FleetError, DaemonError) as err:
-                self._event("flight", f"{verb} failed: {err}", level="error")
+                self.out.event("flight", f"{verb} failed: {err}", level="error")
 
         self._spawn(act(), f"{verb} action")
 
-    def _on_flight_event(self, ev: Any) -> None:
+    def pause_for_shutdown(self) -> None:
+        m = self.ctx.mission
+        if m is not None:
+            with contextlib.suppress(Exception):
+                m.pause()
+
+    # ---- following the fleet --------------------------------------------------------------
+    def follow_phase(self, phase: str | None) -> None:
+        """Follow the fleet's phase CHANGES (edge-triggered: after an operator's resume the
+        fleet still says "paused" until its clock ramp ends; that is not a new pause)."""
+        if not phase or phase == self._last_phase:
+            return
+        self._last_phase = str(phase)
+        ev = PHASE_EVENTS.get(str(phase))
+        if ev is None or (ev in ("landed", "aborted", "failed") and self.flight_running()):
+            return  # terminal phases are taken from run()'s result, not from a snapshot
+        self.out.transition(self.ctx.sm.event(ev, f"fleet phase {phase}"))
+
+    def _on_flight_event(self, ev: FlightEvent) -> None:
+        """FleetMission's event callback (on the loop, or a thread: handed to the loop)."""
         loop = self._loop
         if loop is None:
             return
@@ -299,75 +210,52 @@ class MissionOps:
         elif not loop.is_closed():
             loop.call_soon_threadsafe(self._flight_event, ev)
 
-    def _flight_event(self, ev: Any) -> None:
-        kind = str(getattr(ev, "kind", "flight"))
-        data = dict(getattr(ev, "data", {}) or {})
-        level = "warning" if kind in ("warning", "separation", "failsafe", "fence") else "info"
-        self._event(kind, str(getattr(ev, "message", "")),
-                    vehicle_id=getattr(ev, "vehicle_id", None), data=data, level=level,
-                    record=False)  # FleetMission records its own events
+    def _flight_event(self, ev: FlightEvent) -> None:
+        kind, data = ev.kind, dict(ev.data or {})
+        self.out.event(kind, ev.message, vehicle_id=ev.vehicle_id, data=data,
+                       level="warning" if kind in WARNING_KINDS else "info",
+                       record=False)  # FleetMission records its own events
         if kind == "phase":
-            self._sync_phase(data.get("phase") or data.get("to"))
+            self.follow_phase(data.get("phase") or data.get("to"))
+        if kind == "resume_failed":
+            self.out.transition(self.ctx.sm.event("paused", ev.message or "resume failed"))
+        if kind in ("paused", "resume_failed") or data.get("action") in ("pause", "hold"):
+            self.ctx.new_pause(str(data.get("reason") or kind))
+            self.out.publish_status()
 
-    async def _fly(self, m: Any, mlog: MissionLog) -> None:
-        """connect, preflight, run; then the summary (atomic), then the final state."""
-        result: Any = None
-        final: tuple[str, str] = ("failed", "flight ended without a result")
-        try:
-            await m.connect()
-            await m.preflight()
-            result = await m.run()
-            landed = getattr(result, "landed", None)
-            all_down = all(landed.values()) if isinstance(landed, dict) else bool(landed)
-            if all_down:
-                final = ("landed", "fleet landed")
-            else:
-                down = [k for k, v in (landed or {}).items() if not v]
-                self.last_error = f"not every vehicle landed: {down}"
-                final = ("failed", self.last_error)
-        except asyncio.CancelledError:
-            final = ("aborted", "flight cancelled before take-off")
-            raise
-        except (FleetError, DaemonError) as err:
-            self.last_error = str(err)
-            self._event("flight", f"flight failed: {err}", level="error")
-            final = ("failed", str(err))
-        except Exception as err:
-            log.exception("flight failed")
-            self.last_error = f"{type(err).__name__}: {err}"
-            final = ("failed", self.last_error)
-        finally:
-            ev, reason = final
-            outcome = "aborted" if ev == "aborted" or (ev == "landed" and self.sm.aborting) \
-                else ev
-            snap = self._snapshot() or {}
-            summary = {
-                "mission_id": mlog.directory.name,
-                "outcome": outcome,
-                "final_state": {"landed": "LANDED", "aborted": "ABORTED"}.get(outcome, "FAILED"),
-                "mission_time_s": snap.get("mission_time_s"),
-                "error": self.last_error,
-                "captures_taken": len(mlog.recorder.captures),
-                "captures_planned": sum((self.plan_meta or {}).get("captures_planned",
-                                                                   {}).values()),
-                "flight_result": _result_dict(result),
-            }
-            try:
-                full = mlog.finish(summary)
-                self._event("summary", f"mission {mlog.directory.name} {outcome}",
-                            data={k: full.get(k) for k in ("flown_length_m", "jerk_energy",
-                                                           "min_separation_m", "outcome")})
-            except OSError as err:
-                log.error("cannot write the mission summary: %s", err)
-            # summary first, then the final state: a client that sees LANDED/ABORTED/FAILED
-            # finds the summary on disk. The vehicles stay connected (telemetry and liveliness
-            # go on) until the next mission or the daemon's exit closes them.
-            self._sm_event(ev, reason)
-            if ev == "failed":
-                await self._release_if_grounded(m)
+    # ---- the flight -----------------------------------------------------------------------
+    async def _fly(self, m: FleetMission, mlog: MissionLog) -> None:
+        """``fly_mission``; then the summary (atomic), the final state, the report."""
+        await fly_mission(m, lambda outcome: self._finish(m, mlog, outcome))
         # Reached only when the flight was not cancelled: the report (report.png/html) comes
         # after the final state, so LANDED is shown as soon as it is true.
         await self._write_report(mlog.directory)
+
+    async def _finish(self, m: FleetMission, mlog: MissionLog, outcome: FlyOutcome) -> None:
+        ctx = self.ctx
+        if outcome.error is not None and not outcome.cancelled:
+            self.out.event("flight", f"flight failed: {outcome.error_text}", level="error")
+        ev = outcome.outcome()  # the state machine's event; the summary's outcome says aborting
+        reason = {"landed": "fleet landed"}.get(ev) or outcome.error_text or ev
+        if ev == "failed":
+            ctx.last_error = outcome.error_text
+        summary = flight_summary(m, outcome, mission_id=mlog.directory.name,
+                                 aborting=ctx.sm.aborting)
+        try:
+            full = mlog.finish(summary)
+            self.out.event("summary", f"mission {mlog.directory.name} {summary['outcome']}",
+                           data={k: full.get(k) for k in ("flown_length_m", "jerk_energy",
+                                                          "min_separation_m", "outcome")})
+        except OSError as err:
+            log.error("cannot write the mission summary: %s", err)
+        if mlog.finished:
+            self._recovery_finished()
+        # summary first, then the final state: a client that sees LANDED/ABORTED/FAILED
+        # finds the summary on disk. The vehicles stay connected (telemetry and liveliness
+        # go on) until the next mission or the daemon's exit closes them.
+        self.out.transition(ctx.sm.event(ev, reason))
+        if ev == "failed":
+            await self._release_if_grounded(m)
 
     async def _write_report(self, directory: Path) -> None:
         from daemon.report import build_report
@@ -376,47 +264,72 @@ class MissionOps:
             png = await asyncio.to_thread(build_report, directory)
         except Exception as err:  # a report never fails a landed mission
             log.warning("mission report failed: %s", err)
-            self._event("report", f"mission report failed: {err}", level="warning")
+            self.out.event("report", f"mission report failed: {err}", level="warning")
             return
-        self._event("report", f"report {png}", data={"path": str(png)})
+        self.out.event("report", f"report {png}", data={"path": str(png)})
 
-    async def _release_if_grounded(self, m: Any) -> None:
+    async def _release_if_grounded(self, m: FleetMission) -> None:
         """After a failed mission with no vehicle armed or in the air, release the vehicle
         connections now (their UDP ports, e.g. 14540-14542, stayed bound until the next
         mission otherwise, so no other ground tool could reach the vehicles). A vehicle still
         armed or airborne keeps its connection: its telemetry is still needed."""
-        vehicles = list(getattr(m, "vehicles", {}).values())
-        if any(getattr(v, "armed", False) or getattr(v, "in_air", False) for v in vehicles):
+        if any(v.armed or v.in_air for v in m.vehicles.values()):
             return
-        if self.mission is m:
-            await self._close_mission()
-            self._event("flight", "vehicle connections released after the failed mission")
+        if self.ctx.mission is m:
+            await self.close_mission()
+            self.out.event("flight", "vehicle connections released after the failed mission")
 
-    async def _close_mission(self) -> None:
+    async def close_mission(self) -> None:
         """Release the last mission's vehicle connections (MAVSDK) and liveliness tokens."""
-        m, self.mission = self.mission, None
+        m, self.ctx.mission = self.ctx.mission, None
         if m is None:
             return
-        for vid in list(self._alive):
-            self._alive.discard(vid)
-            if self.iface is not None:
-                await self.iface.set_vehicle_alive(vid, False)
-        close = getattr(m, "close", None)
-        vehicles = [] if close is not None else list(getattr(m, "vehicles", {}).values())
+        await self.out.release_vehicles()
         with contextlib.suppress(Exception):
-            if close is not None:
-                await close()
-            for v in vehicles:
-                await v.close()
+            await m.close()
 
+    # ---- recovery -------------------------------------------------------------------------
+    async def start_recovery(self) -> None:
+        """Called once at start-up, inside the daemon's TaskGroup (daemon.recovery)."""
+        ctx = self.ctx
+        u = recoverable(ctx.unfinished) if self.cfg.daemon.recover_on_start else None
+        if u is None:
+            return
+        try:
+            rec = await prepare_recovery(u, self.cfg, self._plan_loader, self._recovery_factory)
+        except RecoveryFailed as err:
+            log.error("%s", err.reason)
+            ctx.recovery = {"mission_id": err.mission_id, "active": False, "error": err.reason}
+            ctx.last_error = err.reason
+            self.out.event("recovery", err.reason, level="error",
+                           data={"mission_id": err.mission_id})
+            return
+        mid, mlog = rec.mission_id, rec.mission_log
+        ctx.plan, ctx.plan_meta = rec.plan, plan_info(rec.plan, str(rec.plan_path))
+        self._begin(rec.mission, mlog)
+        u["recovering"] = True
+        ctx.recovery = {"mission_id": mid, "active": True, "run": mlog.recorder.run,
+                        "interrupted_state": u.get("state"),
+                        "interrupted_mission_time_s": u.get("mission_time_s")}
+        self.out.transition(ctx.sm.event(
+            "recovering", f"recovering mission {mid} (interrupted in {u.get('state')}): "
+            "reconnecting its vehicles; return or land"))
+        self.out.event("recovery", f"recovering mission {mid} as run {mlog.recorder.run}",
+                       level="warning", data=dict(ctx.recovery))
+        self.flight_task = self._spawn(self._recovered_flight(rec.mission, mlog),
+                                       "recovery flight")
 
-def _result_dict(result: Any) -> dict[str, Any] | None:
-    if result is None:
-        return None
-    if isinstance(result, dict):
-        return result
-    if hasattr(result, "__dataclass_fields__"):
-        import dataclasses
+    async def _recovered_flight(self, m: FleetMission, mlog: MissionLog) -> None:
+        try:
+            await self._fly(m, mlog)
+        finally:
+            if self.ctx.recovery is not None:
+                self.ctx.recovery = {**self.ctx.recovery, "active": False,
+                                     "finished": mlog.finished}
 
-        return dataclasses.asdict(result)
-    return {"repr": repr(result)}
+    def _recovery_finished(self) -> None:
+        """The recovered mission's summary is written: it is no longer unfinished."""
+        ctx = self.ctx
+        if ctx.recovery is not None and ctx.recovery.get("active"):
+            ctx.unfinished = [u for u in ctx.unfinished if not u.get("recovering")]
+            ctx.recovery = {**ctx.recovery, "active": False, "finished": True}

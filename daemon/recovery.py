@@ -15,9 +15,10 @@ Other unfinished missions (none in the air when they stopped) are only listed, a
 A mission that cannot be recovered (plan or config missing or unreadable) is reported with the
 reason (event ``recovery``, status ``recovery.error``) and the daemon stays IDLE.
 
-Also here: a resume that the fleet could not carry out after the command was accepted
-(``resume_failed`` from fleet.recovery.rejoin_vehicles) puts the state back to PAUSED, so the
-state never claims EXECUTING while the fleet holds.
+This module reads and prepares (``prepare_recovery``); daemon.mission_ops.MissionController
+flies it. A resume that the fleet could not carry out after the command was accepted
+(``resume_failed`` from fleet.recovery.rejoin_vehicles) puts the state back to PAUSED there, so
+the state never claims EXECUTING while the fleet holds.
 """
 
 from __future__ import annotations
@@ -26,27 +27,55 @@ import asyncio
 import json
 import logging
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from daemon.config import ReconfleetConfig
-from daemon.mission_ops import plan_info
+from daemon.errors import DaemonError
 from daemon.persistence import MissionLog
-from daemon.publishing import Publishing
 from fleet.config import FleetConfig
+from fleet.records import MissionRecorder
+
+if TYPE_CHECKING:
+    from fleet.recovery import RecoveryMission
+    from planner.planfile import Plan
 
 log = logging.getLogger(__name__)
 #: last recorded states (daemon state or fleet phase, lower case) in which vehicles may fly
 RECOVERABLE = frozenset({"takeoff", "executing", "paused", "returning", "landing",
                          "recovering"})
 
-RecoveryFactory = Callable[[Any, ReconfleetConfig, Any], Any]
+RecoveryFactory = Callable[["Plan", ReconfleetConfig, MissionRecorder], "RecoveryMission"]
+PlanLoader = Callable[[str], "Plan"]
 
 
-def default_recovery_factory(plan: Any, cfg: ReconfleetConfig, recorder: Any) -> Any:
+def default_recovery_factory(plan: Plan, cfg: ReconfleetConfig,
+                             recorder: MissionRecorder) -> RecoveryMission:
     from fleet.recovery import RecoveryMission
 
     return RecoveryMission(plan, cfg.fleet, cfg.flight, cfg.planner.safety, recorder)
+
+
+class RecoveryFailed(DaemonError):
+    """An unfinished mission that cannot be recovered; ``mission_id`` and ``reason``."""
+
+    def __init__(self, mission_id: str, reason: str) -> None:
+        super().__init__(reason)
+        self.mission_id = mission_id
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class Recovered:
+    """An interrupted mission made ready to fly again: its plan (read from ``plan_path``), the
+    reopened mission directory and the RecoveryMission attached to nothing yet."""
+
+    mission_id: str
+    plan: Plan
+    plan_path: Path
+    mission_log: MissionLog
+    mission: RecoveryMission
 
 
 def recoverable(unfinished: list[dict[str, Any]]) -> dict[str, Any] | None:
@@ -63,88 +92,24 @@ def mission_fleet(mdir: Path, current: ReconfleetConfig) -> ReconfleetConfig:
     return current.model_copy(update={"fleet": fleet})
 
 
-class RecoveryOps(Publishing):
-    """Start-up recovery of an unfinished mission (see the module docstring)."""
-
-    recovery: dict[str, Any] | None = None
-    _recovery_factory: RecoveryFactory = staticmethod(default_recovery_factory)
-
-    def status(self) -> dict[str, Any]:
-        ml = self.mission_log
-        if self.recovery is not None and self.recovery.get("active") and ml is not None \
-                and ml.finished:  # summary written: no longer unfinished (report may follow)
-            self.unfinished = [u for u in self.unfinished if not u.get("recovering")]
-            self.recovery = {**self.recovery, "active": False, "finished": True}
-        st = super().status()
-        if self.recovery is not None:
-            rec = dict(self.recovery)
-            m = self.mission
-            if rec.get("active") and m is not None and hasattr(m, "vehicles"):
-                from fleet.recovery import vehicle_report
-
-                rec["vehicles"] = {vid: vehicle_report(v) for vid, v in m.vehicles.items()}
-            st["recovery"] = rec
-        return st
-
-    def _flight_event(self, ev: Any) -> None:
-        super()._flight_event(ev)
-        kind = str(getattr(ev, "kind", ""))
-        if kind == "resume_failed":
-            self._sm_event("paused", str(getattr(ev, "message", "resume failed")))
-
-    async def _start_recovery(self) -> None:
-        """Called once at start-up, inside the daemon's TaskGroup."""
-        if not self.cfg.daemon.recover_on_start:
-            return
-        u = recoverable(self.unfinished)
-        if u is None:
-            return
-        mdir = Path(u["path"])
-        mid = mdir.name
-        try:
-            cfg = await asyncio.to_thread(mission_fleet, mdir, self.cfg)
-            plan_path = mdir / "plan.json"
-            plan = await asyncio.to_thread(self._plan_loader, str(plan_path))
-            mlog = await asyncio.to_thread(MissionLog.reopen, mdir)
-        except Exception as err:
-            reason = f"cannot recover mission {mid}: {type(err).__name__}: {err}"
-            log.error("%s", reason)
-            self.recovery = {"mission_id": mid, "active": False, "error": reason}
-            self.last_error = reason
-            self._event("recovery", reason, level="error", data={"mission_id": mid})
-            return
-        try:
-            mission = self._recovery_factory(plan, cfg, mlog.recorder)
-        except Exception as err:
-            mlog.close()
-            reason = f"cannot recover mission {mid}: {err}"
-            self.recovery = {"mission_id": mid, "active": False, "error": reason}
-            self.last_error = reason
-            self._event("recovery", reason, level="error", data={"mission_id": mid})
-            return
-        mlog.write_telemetry = False  # the FleetMission writes the telemetry records itself
-        self.plan, self.plan_meta = plan, plan_info(plan, str(plan_path))
-        self.mission_log, self.mission = mlog, mission
-        self._last_phase = None
-        u["recovering"] = True
-        self.recovery = {"mission_id": mid, "active": True, "run": mlog.recorder.run,
-                         "interrupted_state": u.get("state"),
-                         "interrupted_mission_time_s": u.get("mission_time_s")}
-        if hasattr(mission, "on_event"):
-            mission.on_event.append(self._on_flight_event)
-        self._sm_event("recovering", f"recovering mission {mid} (interrupted in "
-                       f"{u.get('state')}): reconnecting its vehicles; return or land")
-        self._event("recovery", f"recovering mission {mid} as run {mlog.recorder.run}",
-                    level="warning", data=dict(self.recovery))
-        self._flight_task = self._spawn(self._recovered_flight(mission, mlog, u),
-                                        "recovery flight")
-
-    async def _recovered_flight(self, m: Any, mlog: MissionLog, u: dict[str, Any]) -> None:
-        try:
-            await self._fly(m, mlog)
-        finally:
-            if mlog.finished:
-                self.unfinished = [x for x in self.unfinished if x is not u]
-            if self.recovery is not None:
-                self.recovery = {**self.recovery, "active": False,
-                                 "finished": mlog.finished}
+async def prepare_recovery(u: dict[str, Any], cfg: ReconfleetConfig, plan_loader: PlanLoader,
+                           factory: RecoveryFactory) -> Recovered:
+    """Read the unfinished mission ``u`` (from daemon.persistence.unfinished_missions) and set
+    up its RecoveryMission; raises ``RecoveryFailed`` with the reason, nothing left open."""
+    mdir = Path(u["path"])
+    mid = mdir.name
+    try:
+        mcfg = await asyncio.to_thread(mission_fleet, mdir, cfg)
+        plan_path = mdir / "plan.json"
+        plan = await asyncio.to_thread(plan_loader, str(plan_path))
+        mlog = await asyncio.to_thread(MissionLog.reopen, mdir)
+    except Exception as err:
+        raise RecoveryFailed(mid, f"cannot recover mission {mid}: {type(err).__name__}: "
+                             f"{err}") from err
+    try:
+        mission = factory(plan, mcfg, mlog.recorder)
+    except Exception as err:
+        mlog.close()
+        raise RecoveryFailed(mid, f"cannot recover mission {mid}: {err}") from err
+    mlog.write_telemetry = False  # the FleetMission writes the telemetry records itself
+    return Recovered(mid, plan, plan_path, mlog, mission)

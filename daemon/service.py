@@ -4,8 +4,13 @@ One ``Daemon`` owns, for its lifetime (one ``asyncio.TaskGroup``): the zenoh int
 planning worker process, the state machine, and while a mission flies the ``FleetMission`` and its
 mission directory. Tasks: event pump, command loop, status loop (>= 2 Hz), telemetry loop
 (>= 10 Hz, also syncs the state machine with the fleet phase and writes the records), and per
-request a planning task or a flight task. What is published and recorded is in
-``daemon.publishing``, the planning and flight operations in ``daemon.mission_ops``.
+request a planning task or a flight task.
+
+Composition (daemon.mission_context): the daemon wires the zenoh interface
+(``daemon.zenoh_iface.DaemonZenoh``), the publisher (``daemon.publishing.Publisher``: what is
+published and recorded) and the controllers (``daemon.planning_ops.PlanningController``,
+``daemon.mission_ops.MissionController``) around one ``MissionContext``; each part is injected
+into the next, and the daemon itself only runs the lifetime, the command loop and the shutdown.
 
 A daemon that starts and finds an unfinished mission that was flying recovers it (state
 RECOVERING, ``daemon.recovery``).
@@ -29,21 +34,18 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from daemon import payloads
-from daemon.commands import ReasonCommand, ResumeCommand, reply_body
+from daemon.commands import PlanCommand, ReasonCommand, ResumeCommand, StartCommand, reply_body
 from daemon.config import ReconfleetConfig
 from daemon.errors import CommandRejected
-from daemon.mission_ops import (
-    MissionFactory,
-    PlanLoader,
-    default_mission_factory,
-    default_plan_loader,
-)
-from daemon.persistence import MissionLog, unfinished_missions
+from daemon.mission_context import MissionContext
+from daemon.mission_ops import MissionController, MissionFactory, default_mission_factory
+from daemon.persistence import unfinished_missions
 from daemon.planning import PlanningWorker
-from daemon.recovery import RecoveryOps
+from daemon.planning_ops import PlanLoader, PlanningController, default_plan_loader
+from daemon.publishing import Publisher
+from daemon.recovery import RecoveryFactory, default_recovery_factory
 from daemon.security import daemon_security_entries
-from daemon.state import MissionState, StateMachine, Transition
+from daemon.state import MissionState, StateMachine
 from daemon.zenoh_iface import DaemonZenoh, PendingCommand
 
 log = logging.getLogger(__name__)
@@ -51,47 +53,45 @@ S = MissionState
 # The event loop waits at most this long for the GIL while a zenoh or MAVSDK thread runs Python
 # (CPython's default is 5 ms): a burst of commands handled on zenoh threads stays off the loop.
 GIL_SWITCH_INTERVAL_S = 0.001
-REFUSALS_REPORT_S = 1.0  # at most one commands_refused event this often
+SHUTDOWN_POLL_S = 0.5  # how often the shutdown looks at a second stop request
 
 
-class Daemon(RecoveryOps):
+def daemon_zenoh(config: ReconfleetConfig) -> DaemonZenoh:
+    """The daemon's zenoh interface for ``config`` (its ACL entries when secured)."""
+    sec = config.zenoh.security
+    extra = daemon_security_entries(config.fleet_id, sec) if sec else {}
+    return DaemonZenoh(config.zenoh, config.fleet_id, [v.id for v in config.fleet.vehicles],
+                       extra, config.daemon.commands)
+
+
+class Daemon:
+    """The composition root and lifetime of the service (see the module docstring)."""
+
     def __init__(self, config: ReconfleetConfig, *, planning_worker: str | None = None,
                  mission_factory: MissionFactory = default_mission_factory,
+                 recovery_factory: RecoveryFactory = default_recovery_factory,
                  plan_loader: PlanLoader = default_plan_loader,
+                 iface: DaemonZenoh | None = None,
                  notify: Callable[[str], None] | None = None) -> None:
         self.cfg = config
-        self.sm = StateMachine()
-        self.vehicle_ids = [v.id for v in config.fleet.vehicles]
-        self.missions_dir = Path(config.missions_dir)
-        self.planner = PlanningWorker(planning_worker or config.daemon.planning_worker)
-        self._mission_factory = mission_factory
-        self._plan_loader = plan_loader
+        missions_dir = Path(config.missions_dir)
+        self.missions_dir = missions_dir
+        self.ctx = MissionContext(StateMachine(), [v.id for v in config.fleet.vehicles])
+        self.iface = iface or daemon_zenoh(config)
+        self.worker = PlanningWorker(planning_worker or config.daemon.planning_worker)
         self._notify = notify or (lambda _msg: None)
-        self.iface: DaemonZenoh | None = None
-        self.mission: Any = None
-        self.mission_log: MissionLog | None = None
-        self.plan: Any = None
-        self.plan_meta: dict[str, Any] | None = None
-        self.planning: dict[str, Any] | None = None
-        self.unfinished: list[dict[str, Any]] = []
-        self.last_error: str | None = None
-        self._tg: asyncio.TaskGroup | None = None
-        self._flight_task: asyncio.Task[None] | None = None
-        self._plan_task: asyncio.Task[None] | None = None
-        self._action_tasks: set[asyncio.Task[None]] = set()
-        self._stop = asyncio.Event()
-        self._signals = 0
-        self._seq = {"event": 0, "status": 0, "tm": 0}
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self._alive: set[str] = set()
-        self._last_state_write = 0.0
-        self._recovery_pending = False
-        self._last_phase: str | None = None
-        self._loop_lag_s = 0.0
-        # the pause a resume must name: bumped by every new pause (operator or safety)
-        self._pause: dict[str, Any] = {"pause_id": 0, "pause_reason": None}
-        self._refusals_reported_s = 0.0
         self._io = ThreadPoolExecutor(max_workers=1, thread_name_prefix="daemon-io")
+        self.publisher = Publisher(config, self.ctx, self.iface, self._io, self._notify)
+        self.planning = PlanningController(config, self.ctx, self.publisher, self.worker,
+                                           self.spawn, plan_loader, missions_dir)
+        self.missions = MissionController(
+            config, self.ctx, self.publisher, self.worker, self.spawn, missions_dir,
+            mission_factory=mission_factory, recovery_factory=recovery_factory,
+            plan_loader=plan_loader)
+        self._tg: asyncio.TaskGroup | None = None
+        self._stop = asyncio.Event()
+        self._more_signals = asyncio.Event()
+        self._signals = 0
 
     # ---- lifetime -------------------------------------------------------------------------
     def request_stop(self, signum: int | None = None) -> None:
@@ -100,37 +100,35 @@ class Daemon(RecoveryOps):
             log.warning("stop requested (%s)", signal.Signals(signum).name if signum else "api")
         else:
             log.warning("second stop request: landing now")
+            self._more_signals.set()
         self._stop.set()
 
     async def run(self) -> int:
         """Serve until stopped; returns the exit status (0 clean, 1 if vehicles not down)."""
-        self._loop = asyncio.get_running_loop()
+        loop = asyncio.get_running_loop()
         sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
-        self.unfinished = unfinished_missions(self.missions_dir)
-        sec = self.cfg.zenoh.security
-        extra = daemon_security_entries(self.cfg.fleet_id, sec) if sec else {}
-        self.iface = DaemonZenoh(self.cfg.zenoh, self.cfg.fleet_id, self.vehicle_ids, extra,
-                                 self.cfg.daemon.commands)
+        self.ctx.unfinished = unfinished_missions(self.missions_dir)
         await self.iface.open()
         for sig in (signal.SIGINT, signal.SIGTERM):
             with contextlib.suppress(NotImplementedError, RuntimeError):
-                self._loop.add_signal_handler(sig, self.request_stop, sig)
-        self.planner.start()
+                loop.add_signal_handler(sig, self.request_stop, sig)
+        self.worker.start()
         status = 0
+        pub = self.publisher
         try:
             async with asyncio.TaskGroup() as tg:
                 self._tg = tg
                 forever = [tg.create_task(self._guard(c, n)) for c, n in (
                     (self.iface.pump_events(), "event pump"),
                     (self._command_loop(), "command loop"),
-                    (self._status_loop(), "status loop"),
-                    (self._telemetry_loop(), "telemetry loop"))]
-                self._report_unfinished()
-                await self._start_recovery()
-                self._publish_status()
+                    (pub.status_loop(), "status loop"),
+                    (pub.telemetry_loop(self.missions.follow_phase), "telemetry loop"))]
+                pub.report_unfinished()
+                await self.missions.start_recovery()
+                pub.publish_status()
                 self._notify("READY=1")
                 log.info("daemon ready: fleet %s, %d vehicles, state %s", self.cfg.fleet_id,
-                         len(self.vehicle_ids), self.sm.state.value)
+                         len(self.ctx.vehicle_ids), self.ctx.sm.state.value)
                 await self._stop.wait()
                 self._notify("STOPPING=1")
                 status = await self._safe_shutdown()
@@ -139,12 +137,13 @@ class Daemon(RecoveryOps):
         finally:
             for sig in (signal.SIGINT, signal.SIGTERM):
                 with contextlib.suppress(Exception):
-                    self._loop.remove_signal_handler(sig)
-            self.planner.kill()
-            await self._close_mission()
+                    loop.remove_signal_handler(sig)
+            self.worker.kill()
+            await self.missions.close_mission()
             await asyncio.to_thread(self._io.shutdown, True)  # pending state.json writes
-            if self.mission_log is not None and not self.mission_log.finished:
-                self.mission_log.close()
+            ml = self.ctx.mission_log
+            if ml is not None and not ml.finished:
+                ml.close()
             await self.iface.flush_events()
             await self.iface.close()
         return status
@@ -157,102 +156,63 @@ class Daemon(RecoveryOps):
             raise
         except Exception:
             log.exception("%s failed; stopping the daemon safely", name)
-            self.last_error = f"internal error in {name}"
+            self.ctx.last_error = f"internal error in {name}"
             self._stop.set()
 
-    def _spawn(self, coro: Coroutine[Any, Any, None], name: str) -> asyncio.Task[None]:
-        assert self._tg is not None
-        task = self._tg.create_task(self._guard(coro, name), name=name)
-        self._action_tasks.add(task)
-        task.add_done_callback(self._action_tasks.discard)
-        return task
+    def spawn(self, coro: Coroutine[Any, Any, None], name: str) -> asyncio.Task[None]:
+        """A task in the daemon's TaskGroup (``daemon.mission_context.Spawn``)."""
+        assert self._tg is not None, "the daemon is not running"
+        return self._tg.create_task(self._guard(coro, name), name=name)
 
     # ---- shutdown -------------------------------------------------------------------------
     async def _safe_shutdown(self) -> int:
-        m, ft = self.mission, self._flight_task
-        if self._plan_task is not None and not self._plan_task.done():
-            self.planner.kill()
-            self._plan_task.cancel()
-        if m is None or ft is None or ft.done():
+        ft = self.missions.flight_task
+        self.planning.stop()
+        if self.ctx.mission is None or ft is None or ft.done():
             return 0
-        st = self.sm.state
+        st = self.ctx.sm.state
         how = self.cfg.daemon.on_signal
-        self._event("shutdown", f"stop requested in {st.value}: pause, hold, then {how}",
-                    level="warning")
+        self.publisher.event("shutdown", f"stop requested in {st.value}: pause, hold, then "
+                             f"{how}", level="warning")
         if st is S.PREFLIGHT:
             ft.cancel()  # not armed yet: stop connecting/preflight
         elif st is S.RECOVERING:  # a recovered mission: its vehicles hold; bring them down
             verb = "return" if how == "return" and self._signals < 2 else "land"
-            await self._do_flight_command(verb, "daemon stopping")
+            await self.missions.command(verb, "daemon stopping")
         elif st in (S.TAKEOFF, S.EXECUTING, S.PAUSED):
-            with contextlib.suppress(Exception):
-                m.pause()
+            self.missions.pause_for_shutdown()
             with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(self._wait_more_signals(1),
-                                       self.cfg.daemon.signal_hold_s)
+                await asyncio.wait_for(self._more_signals.wait(), self.cfg.daemon.signal_hold_s)
             verb = "return" if how == "return" and self._signals < 2 and \
                 st is not S.TAKEOFF else "land"
-            await self._do_flight_command(verb, "daemon stopping")
+            await self.missions.command(verb, "daemon stopping")
         limit = self.cfg.flight.land_timeout_s + 60.0
         t0 = time.monotonic()
         landed_now = False
         while not ft.done() and time.monotonic() - t0 < limit:
-            if self._signals >= 2 and not landed_now and self.sm.state is S.RETURNING:
+            if self._signals >= 2 and not landed_now and self.ctx.sm.state is S.RETURNING:
                 landed_now = True
-                await self._do_flight_command("land", "second stop request")
+                await self.missions.command("land", "second stop request")
             with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(asyncio.shield(ft), 0.5)
+                await asyncio.wait_for(asyncio.shield(ft), SHUTDOWN_POLL_S)
         if not ft.done():
             log.error("fleet not down %.0f s after the stop request; exiting anyway", limit)
-            self._event("shutdown", "fleet not down in time; vehicles left to their failsafe",
-                        level="error")
+            self.publisher.event("shutdown", "fleet not down in time; vehicles left to their "
+                                 "failsafe", level="error")
             ft.cancel()
             return 1
         return 0
 
-    async def _wait_more_signals(self, n: int) -> None:
-        while self._signals <= n:
-            await asyncio.sleep(0.05)
-
-    # ---- events and status ----------------------------------------------------------------
-    def _event(self, kind: str, message: str, *, vehicle_id: str | None = None,
-               data: dict[str, Any] | None = None, level: str = "info",
-               record: bool = True) -> None:
-        self._seq["event"] += 1
-        snap = self._snapshot()
-        ev = payloads.event_payload(self._seq["event"], kind, message, state=self.sm.state.value,
-                                    vehicle_id=vehicle_id, data=data, level=level,
-                                    mission_time_s=(snap or {}).get("mission_time_s"))
-        if self.iface is not None:
-            self.iface.publish_event(ev)
-        if record and self.mission_log is not None:
-            self.mission_log.event(ev)
-        logf = log.warning if level in ("warning", "error") else log.debug
-        logf("event %s: %s", kind, message)
-
-    def _on_transition(self, tr: Transition) -> None:
-        if not tr.applied or tr.before is tr.after:
-            return
-        self._event("state", f"{tr.before.value} -> {tr.after.value}: {tr.reason}",
-                    data={"from": tr.before.value, "to": tr.after.value, "trigger": tr.trigger,
-                          "aborting": self.sm.aborting})
-        self._write_state(force=True)
-        self._publish_status()
-
-    def _sm_event(self, name: str, reason: str = "") -> None:
-        self._on_transition(self.sm.event(name, reason))
-
     # ---- commands -------------------------------------------------------------------------
     async def _command_loop(self) -> None:
-        assert self.iface is not None
         while True:
             pc = await self.iface.next_command()
             await self._handle(pc)
 
     async def _handle(self, pc: PendingCommand) -> None:
         """Run one admitted command (validated by daemon.command_gate on arrival)."""
-        assert self.iface is not None
-        before = self.sm.state.value
+        sm = self.ctx.sm
+        before = sm.state.value
         try:
             data = await self.apply(pc.verb, pc.command)
             ok, err = True, None
@@ -261,71 +221,30 @@ class Daemon(RecoveryOps):
         except Exception as e:  # a bug must not kill the command loop
             log.exception("command %s failed", pc.verb)
             ok, err, data = False, f"internal error: {type(e).__name__}", {}
-        after = self.sm.state.value
+        after = sm.state.value
         body = reply_body(pc.verb, ok, after, before, err, pc.request_id, data)
         await self.iface.reply(pc, ok, body)
-        self._event("command", f"{pc.verb}: {'ok' if ok else err}",
-                    data={"verb": pc.verb, "ok": ok, "error": err, "state_before": before,
-                          "state": after, "client_id": pc.client_id},
-                    level="info" if ok else "warning")
-
-    # ---- pauses and refusals --------------------------------------------------------------
-    def _check_resume(self, cmd: ResumeCommand) -> None:
-        """A resume lifts only the pause it names: one sent before a newer pause (a safety
-        pause, another operator's) cannot lift that one."""
-        cur, why = self._pause["pause_id"], self._pause["pause_reason"]
-        if cmd.pause_id is None:
-            raise CommandRejected("resume", f"name the pause this answers: pause_id {cur} "
-                                  f"({why}) from the status", self.sm.state.value)
-        if cmd.pause_id != cur:
-            raise CommandRejected("resume", f"answers pause {cmd.pause_id}, but the fleet is "
-                                  f"held by pause {cur} ({why}): check the status and resume "
-                                  "that one", self.sm.state.value)
-
-    def _flight_event(self, ev: Any) -> None:
-        super()._flight_event(ev)
-        data = getattr(ev, "data", None) or {}
-        kind = str(getattr(ev, "kind", ""))
-        if kind in ("paused", "resume_failed") or data.get("action") in ("pause", "hold"):
-            self._pause = {"pause_id": self._pause["pause_id"] + 1,
-                           "pause_reason": str(data.get("reason") or kind)}
-            log.info("pause %d: %s", self._pause["pause_id"], self._pause["pause_reason"])
-            self._publish_status()
-
-    def status(self) -> dict[str, Any]:
-        st = super().status()
-        st.update(self._pause)
-        if self.iface is not None:
-            st["commands"] = {"queued": self.iface.gate.queued(),
-                              "refused": self.iface.gate.refused_totals()}
-        return st
-
-    def _publish_status(self) -> None:
-        super()._publish_status()
-        now = time.monotonic()
-        if self.iface is None or now - self._refusals_reported_s < REFUSALS_REPORT_S:
-            return
-        self._refusals_reported_s = now
-        counts = self.iface.gate.take_unreported()
-        if counts:  # one summary event per second at most, not one per refused command
-            self._event("commands_refused", f"{sum(counts.values())} commands refused: " +
-                        ", ".join(f"{k} {n}" for k, n in sorted(counts.items())),
-                        data={"refused": counts}, level="warning")
+        self.publisher.event("command", f"{pc.verb}: {'ok' if ok else err}",
+                             data={"verb": pc.verb, "ok": ok, "error": err,
+                                   "state_before": before, "state": after,
+                                   "client_id": pc.client_id},
+                             level="info" if ok else "warning")
 
     async def apply(self, verb: str, cmd: Any) -> dict[str, Any]:
         """Carry out a validated command; raises ``CommandRejected`` with nothing changed."""
-        self.sm.check(verb)
+        sm = self.ctx.sm
+        sm.check(verb)
         if self._stop.is_set() and verb not in ("land", "abort"):
             raise CommandRejected(verb, "the daemon is shutting down (only land and abort are "
-                                  "accepted)", self.sm.state.value)
-        if verb == "plan":
-            return self._cmd_plan(cmd)
+                                  "accepted)", sm.state.value)
+        if verb == "plan" and isinstance(cmd, PlanCommand):
+            return self.planning.plan(cmd)
         if verb == "start":
-            return await self._cmd_start(cmd)
-        if verb == "abort" and self.sm.state is S.PLANNING:
-            return self._cancel_planning()
-        if verb == "resume":
-            self._check_resume(cmd)
+            return await self.missions.start(cmd if isinstance(cmd, StartCommand) else None)
+        if verb == "abort" and sm.state is S.PLANNING:
+            return self.planning.cancel()
+        if verb == "resume" and isinstance(cmd, ResumeCommand):
+            self.missions.check_resume(cmd)
         reason = cmd.reason if isinstance(cmd, ReasonCommand) and cmd.reason else verb
-        await self._do_flight_command(verb, f"operator: {reason}")
+        await self.missions.command(verb, f"operator: {reason}")
         return {}

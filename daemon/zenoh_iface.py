@@ -39,13 +39,19 @@ from daemon.command_gate import CommandGate, Refusal, Ticket, client_id_of
 from daemon.commands import reply_body
 from daemon.config import CommandLimits, ZenohConfig
 from daemon.errors import DaemonError
+from daemon.wire import (  # noqa: F401  (the schema names, re-exported)
+    EVENT_SCHEMA,
+    PROGRESS_SCHEMA,
+    STATUS_SCHEMA,
+    TELEMETRY_SCHEMA,
+    EventPayload,
+    ProgressPayload,
+    StatusPayload,
+    TelemetryPayload,
+    WirePayload,
+)
 
 log = logging.getLogger(__name__)
-
-STATUS_SCHEMA = "reconfleet.status/1"
-TELEMETRY_SCHEMA = "reconfleet.telemetry/1"
-PROGRESS_SCHEMA = "reconfleet.progress/1"
-EVENT_SCHEMA = "reconfleet.event/1"
 
 
 @dataclass(frozen=True)
@@ -346,31 +352,32 @@ class DaemonZenoh:
         finally:
             q.drop()
 
-    def set_status(self, status: dict[str, Any], publish: bool = True) -> None:
+    def set_status(self, status: StatusPayload, publish: bool = True) -> None:
         """Remember the latest status (for the queryable) and publish it (DROP: never blocks)."""
-        data = dumps(status)
+        data = dumps(self._named(status))
         self._status_bytes = data
-        self._state = str(status.get("state", self._state))
+        self._state = status.state
         if publish:
             self._put("status", data)
 
     def set_plan(self, plan_bytes: bytes | None) -> None:
         self._plan_bytes = plan_bytes
 
-    def publish_telemetry(self, vehicle_id: str, payload: dict[str, Any]) -> None:
+    def publish_telemetry(self, vehicle_id: str, payload: TelemetryPayload) -> None:
         self._put(f"tm/{vehicle_id}", dumps(self._named(payload)))
 
-    def publish_progress(self, payload: dict[str, Any]) -> None:
+    def publish_progress(self, payload: ProgressPayload) -> None:
         self._put("progress", dumps(self._named(payload)))
 
-    def publish_event(self, payload: dict[str, Any]) -> None:
+    def publish_event(self, payload: EventPayload) -> None:
         """Queue an event; ``pump_events`` sends it reliably, in order, off the loop."""
         self._events.put_nowait(dumps(self._named(payload)))
 
-    def _named(self, payload: dict[str, Any]) -> dict[str, Any]:
-        """A copy naming this session (``daemon_zid``): clients admit only the daemon's samples
-        (daemon.daemon_source). Not a signature: the ACL is what stops others publishing."""
-        return {**payload, "daemon_zid": self.zid}
+    def _named(self, payload: WirePayload) -> dict[str, Any]:
+        """Its JSON object naming this session (``daemon_zid``): clients admit only the
+        daemon's samples (daemon.daemon_source). Not a signature: the ACL is what stops others
+        publishing."""
+        return {**payload.wire(), "daemon_zid": self.zid}
 
     def _put(self, name: str, data: bytes) -> None:
         pub = self._pubs.get(name)

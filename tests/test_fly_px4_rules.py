@@ -159,7 +159,11 @@ def test_daemon_releases_the_vehicle_ports_after_a_failed_grounded_mission() -> 
     import sys
     from pathlib import Path
 
-    from daemon.mission_ops import MissionOps
+    from daemon.config import ReconfleetConfig
+    from daemon.mission_context import MissionContext
+    from daemon.mission_ops import MissionController
+    from daemon.planning import PlanningWorker
+    from daemon.state import StateMachine
     from fleet.flight import FleetMission
     sys.path.insert(0, str(Path(__file__).parent))
     from fly_helpers import fleet_for, safety, sim_for, synthetic_plan, tolerances
@@ -167,30 +171,37 @@ def test_daemon_releases_the_vehicle_ports_after_a_failed_grounded_mission() -> 
     plan = synthetic_plan(2)
     events: list[str] = []
 
-    class Ops:
-        """Just what MissionOps' release path uses of the daemon."""
+    class Output:
+        """Records what the controller tells the outside world (MissionOutput)."""
 
-        iface = None
-        _close_mission = MissionOps._close_mission
-        _release_if_grounded = MissionOps._release_if_grounded
-
-        def __init__(self) -> None:
-            self._alive: set[str] = set()
-            self.mission: Any = None
-
-        def _event(self, kind: str, message: str, **_kw: Any) -> None:
+        def event(self, kind: str, message: str, **_kw: Any) -> None:
             events.append(message)
+
+        def transition(self, tr: Any) -> None: ...
+
+        def publish_status(self) -> None: ...
+
+        def publish_progress(self) -> None: ...
+
+        def serve_plan(self, plan_bytes: bytes | None) -> None: ...
+
+        async def release_vehicles(self) -> None: ...
+
+    def no_spawn(coro: Any, name: str) -> Any:
+        raise AssertionError(f"nothing to spawn here ({name})")
 
     with sim_for(plan, 15430):
         m = FleetMission(plan, fleet_for(2, 15430), tolerances(), safety())
-        ops = Ops()
+        ctx = MissionContext(StateMachine(), ["uav1", "uav2"])
+        ops = MissionController(ReconfleetConfig(), ctx, Output(), PlanningWorker(),
+                                no_spawn, Path("unused"), plan_loader=lambda p: plan)
 
         async def main() -> tuple[bool, bool]:
             await m.connect()
             bound = not _bindable(15430) and not _bindable(15431)
-            ops.mission = m
+            ctx.mission = m
             await ops._release_if_grounded(m)
-            return bound, ops.mission is None
+            return bound, ctx.mission is None
 
         bound, released = asyncio.run(main())
     assert bound and released

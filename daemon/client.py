@@ -21,6 +21,13 @@ its answer, anything else is foreign: dropped, counted in ``foreign_samples``, l
 daemon's ACL (``zenoh.security``) only the daemon can publish or answer on the fleet's keys;
 without it this catches a second daemon or a careless fake, not a forger
 (docs/zenoh-keyspace.md says what is guaranteed where).
+
+Payloads: every status, telemetry, progress, event and reply is parsed with its typed model
+(daemon.wire) before anyone sees it. A malformed one (wrong schema, a missing or wrongly typed
+field) is dropped with a warning naming the problem and counted in ``malformed_samples``; a
+malformed command reply becomes a ``CommandReply`` with ``ok=False`` and that error. The
+callbacks get the validated JSON object; ``CommandReply.reply`` and ``status_model()`` give
+the typed models.
 """
 
 from __future__ import annotations
@@ -39,6 +46,18 @@ from daemon.config import DEFAULT_ZENOH_ENDPOINT, ZenohConfig
 from daemon.daemon_source import DaemonSource
 from daemon.errors import DaemonError
 from daemon.security import client_auth_entries
+from daemon.wire import (
+    EventPayload,
+    PayloadError,
+    ProgressPayload,
+    ReplyPayload,
+    StatusPayload,
+    TelemetryPayload,
+    WirePayload,
+    parse,
+    parse_reply,
+    parse_status,
+)
 from daemon.zenoh_iface import KeySpace, session_config
 
 log = logging.getLogger(__name__)
@@ -62,6 +81,7 @@ class CommandReply:
     replied: bool = True
     rtt_s: float = 0.0
     raw: dict[str, Any] = field(default_factory=dict)
+    reply: ReplyPayload | None = None  # the daemon's reply, typed (None: no reply)
 
 
 def _decode(payload: zenoh.ZBytes) -> dict[str, Any]:
@@ -101,6 +121,7 @@ class DaemonClient:
         self._decls: list[Any] = []
         self._lock = threading.Lock()
         self._source = DaemonSource(self._status_query)
+        self.malformed_samples = 0  # payloads dropped because they were not what they claim
 
     @classmethod
     def from_config(cls, zc: ZenohConfig, fleet_id: str, **kw: Any) -> DaemonClient:
@@ -187,9 +208,14 @@ class DaemonClient:
                 # An error from zenoh itself (e.g. a timeout) rather than the daemon's reply.
                 return CommandReply(verb, False, str(raw.get("error") or NO_REPLY), None,
                                     replied=False, rtt_s=rtt, raw=raw)
-            return CommandReply(verb, bool(raw.get("ok")) and ok_sample is not None,
-                                raw.get("error"), raw.get("state"), raw.get("state_before"),
-                                raw.get("data") or {}, True, rtt, raw)
+            try:
+                rep = parse_reply(raw)
+            except PayloadError as perr:
+                self._malformed(f"cmd/{verb}", perr)
+                return CommandReply(verb, False, str(perr), None, replied=True, rtt_s=rtt,
+                                    raw=raw)
+            return CommandReply(verb, rep.ok and ok_sample is not None, rep.error, rep.state,
+                                rep.state_before, dict(rep.data), True, rtt, raw, rep)
         return CommandReply(verb, False, NO_REPLY, None, replied=False, rtt_s=rtt)
 
     def _daemon_replies(self, verb: str, replies: list[zenoh.Reply]) -> list[zenoh.Reply]:
@@ -218,9 +244,8 @@ class DaemonClient:
                timeout_s: float = 5.0) -> CommandReply:
         """``resume`` the pause ``pause_id`` (default: the one the current status shows)."""
         if pause_id is None:
-            st = self.status(min(2.0, timeout_s)) or {}
-            pid = st.get("pause_id")
-            pause_id = pid if isinstance(pid, int) else None
+            st = self.status_model(min(2.0, timeout_s))
+            pause_id = None if st is None else st.pause_id
         body: dict[str, Any] = {} if pause_id is None else {"pause_id": pause_id}
         if reason:
             body["reason"] = reason
@@ -233,14 +258,32 @@ class DaemonClient:
         return None
 
     def status(self, timeout_s: float = 2.0) -> dict[str, Any] | None:
-        """The daemon's current status, at once (None: no daemon answered).
+        """The daemon's current status, at once (None: no daemon answered, or its status was
+        malformed: logged and counted in ``malformed_samples``).
 
         Only a reply whose ``daemon_zid`` is the session that sent it counts; that session
         becomes the daemon this client trusts (``daemon_zid``). If several sessions answer (two
         daemons on one fleet id, possible only without the ACL), the one already trusted wins.
         """
-        return self._source.learn_from(list(self.session.get(self.keys.status,
-                                                             timeout=timeout_s)))
+        st = self._source.learn_from(list(self.session.get(self.keys.status,
+                                                           timeout=timeout_s)))
+        if st is None:
+            return None
+        try:
+            parse_status(st)
+        except PayloadError as err:
+            self._malformed(self.keys.status, err)
+            return None
+        return st
+
+    def status_model(self, timeout_s: float = 2.0) -> StatusPayload | None:
+        """``status()`` as the typed ``StatusPayload``."""
+        st = self.status(timeout_s)
+        return None if st is None else parse_status(st)
+
+    def _malformed(self, key: str, err: PayloadError) -> None:
+        self.malformed_samples += 1
+        log.warning("%s: %s: dropped", key, err)
 
     @property
     def daemon_zid(self) -> str | None:
@@ -280,13 +323,23 @@ class DaemonClient:
         return sorted(out)
 
     # ---- subscriptions --------------------------------------------------------------------
-    def _subscribe(self, key: str, cb: Callable[[str, dict[str, Any]], None]) -> None:
-        """Subscribe to a key the daemon publishes: only samples it sent are handed to ``cb``."""
+    def _subscribe(self, key: str, model: type[WirePayload],
+                   cb: Callable[[str, dict[str, Any]], None]) -> None:
+        """Subscribe to a key the daemon publishes: only samples it sent (foreign ones are
+        counted in ``foreign_samples``) that are well-formed (``model``) are handed to ``cb``."""
         safe = _safe(cb, key)
+
+        def deliver(k: str, d: dict[str, Any]) -> None:
+            try:
+                parse(model, d)
+            except PayloadError as err:
+                self._malformed(k, err)
+                return
+            safe(k, d)
 
         def on_sample(sample: zenoh.Sample) -> None:
             k = str(sample.key_expr)
-            self._source.admit(_decode(sample.payload), lambda d: safe(k, d))
+            self._source.admit(_decode(sample.payload), lambda d: deliver(k, d))
 
         sub = self.session.declare_subscriber(key, on_sample)
         with self._lock:
@@ -294,7 +347,7 @@ class DaemonClient:
 
     def subscribe_status(self, cb: Callable[[dict[str, Any]], None]) -> None:
         """``cb(status)`` for every status the daemon publishes (foreign ones are dropped)."""
-        self._subscribe(self.keys.status, lambda _k, d: cb(d))
+        self._subscribe(self.keys.status, StatusPayload, lambda _k, d: cb(d))
 
     def watch_status(self, cb: Callable[[dict[str, Any]], None],
                      timeout_s: float = 2.0) -> dict[str, Any] | None:
@@ -313,13 +366,13 @@ class DaemonClient:
         def on_tm(key: str, d: dict[str, Any]) -> None:
             cb(key[len(prefix):].split("/", 1)[0], d)
 
-        self._subscribe(self.keys.telemetry(vehicle_id), on_tm)
+        self._subscribe(self.keys.telemetry(vehicle_id), TelemetryPayload, on_tm)
 
     def subscribe_events(self, cb: Callable[[dict[str, Any]], None]) -> None:
-        self._subscribe(self.keys.events, lambda _k, d: cb(d))
+        self._subscribe(self.keys.events, EventPayload, lambda _k, d: cb(d))
 
     def subscribe_progress(self, cb: Callable[[dict[str, Any]], None]) -> None:
-        self._subscribe(self.keys.progress, lambda _k, d: cb(d))
+        self._subscribe(self.keys.progress, ProgressPayload, lambda _k, d: cb(d))
 
     def watch_liveliness(self, cb: Callable[[str, bool], None]) -> None:
         """``cb(key, alive)`` for the daemon's and the vehicles' tokens (present ones first)."""

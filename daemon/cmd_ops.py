@@ -127,13 +127,12 @@ def _payload(args: argparse.Namespace) -> dict[str, Any]:
 
 def _current_pause(client: Any) -> int | None:
     """The pause the daemon's status shows now (what ``resume`` answers), said on stderr."""
-    st = client.status() or {}
-    pid = st.get("pause_id")
-    if not isinstance(pid, int):
+    st = client.status_model()  # daemon.wire.StatusPayload (None: no well-formed answer)
+    if st is None or st.pause_id is None:
         return None
-    print(f"resume: answering pause {pid} ({st.get('pause_reason')}), state {st.get('state')}",
+    print(f"resume: answering pause {st.pause_id} ({st.pause_reason}), state {st.state}",
           file=sys.stderr)
-    return pid
+    return st.pause_id
 
 
 def confirm(verb: str, fleet_id: str) -> bool:

@@ -16,7 +16,7 @@ config's safety numbers or beyond its vehicle limits (``start`` would refuse tha
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from daemon.config import ReconfleetConfig
 from daemon.planning import PlanningFailed, PlanningWorker
@@ -24,10 +24,13 @@ from planner.errors import PlannerError
 from planner.flyable import FlyCheck, planned_safety
 from planner.params import PlannerParams, SafetyParams
 
+if TYPE_CHECKING:
+    from planner.planfile import Plan
+
 GATE_WORKER = "fleet.plan_gate:gate_in_worker"
 
 
-async def gate_for_start(worker: PlanningWorker, plan: Any, where: str, cfg: ReconfleetConfig,
+async def gate_for_start(worker: PlanningWorker, plan: Plan, where: str, cfg: ReconfleetConfig,
                          accept_incomplete: bool, timeout_s: float) -> FlyCheck:
     """The verdict on ``plan`` for this daemon's fleet and config (never raises for a bad
     plan: a plan that cannot be checked is refused with the reason)."""
@@ -55,11 +58,10 @@ def safety_in_force(cfg: ReconfleetConfig) -> dict[str, Any]:
             "source": "built-in defaults" if sf == SafetyParams() else "config planner.safety"}
 
 
-def plan_safety_info(plan: Any) -> dict[str, Any]:
+def plan_safety_info(plan: Plan) -> dict[str, Any]:
     """What the status says about a plan's own safety numbers and completion."""
-    status = getattr(plan, "completion_status", None)
-    completion = status() if callable(status) else None
-    return {"planned_safety": planned_safety(plan) if hasattr(plan, "params") else {},
+    completion = plan.completion_status()
+    return {"planned_safety": planned_safety(plan),
             "completion": None if completion is None else completion.to_dict()}
 
 

@@ -1,6 +1,8 @@
 """What a ground station knows of a running daemon: ``WatchModel``, filled from zenoh's threads
 (status, telemetry, progress, events, liveliness) under a lock, read as one consistent copy by
-the terminal view (daemon/watch.py) and by the demo."""
+the terminal view (daemon/watch.py) and by the demo. Every status is parsed with its typed
+model (daemon.wire.StatusPayload) first: a malformed one is not shown (its error is kept in
+``malformed_last`` and counted in ``malformed``)."""
 
 from __future__ import annotations
 
@@ -11,6 +13,8 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
+
+from daemon.wire import PayloadError, parse_status
 
 TERMINAL_STATES = ("LANDED", "ABORTED", "FAILED")
 ACTIVE_STATES = ("PREFLIGHT", "TAKEOFF", "EXECUTING", "PAUSED", "RETURNING", "RECOVERING")
@@ -89,6 +93,8 @@ class WatchModel:
     need_status: bool = False
     foreign_samples: int = 0  # dropped by the client: sent by another session than the daemon
     foreign_last: dict[str, Any] | None = None
+    malformed: int = 0  # statuses not shown: not a well-formed reconfleet.status/1
+    malformed_last: str | None = None
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
     _cv: threading.Condition = field(init=False, repr=False)
 
@@ -98,7 +104,12 @@ class WatchModel:
 
     # ---- inputs (zenoh threads) -----------------------------------------------------------
     def on_status(self, st: dict[str, Any]) -> None:
-        if not isinstance(st, dict) or not st.get("schema", "").startswith("reconfleet.status"):
+        try:
+            parse_status(st)
+        except PayloadError as err:
+            with self._cv:
+                self.malformed += 1
+                self.malformed_last = str(err)
             return
         with self._cv:
             old = self.status

@@ -85,10 +85,11 @@ class StatusPayload(WirePayload):
 
     SCHEMA: ClassVar[str] = STATUS_SCHEMA
 
-    fleet_id: str
-    seq: int
-    t_unix: float
+    # a client needs state and seq (ordering); the daemon always sends fleet_id and t_unix
     state: str
+    seq: int
+    fleet_id: str | None = None
+    t_unix: float | None = None
     state_since_unix: float | None = None
     reason: str = ""
     aborting: bool = False

@@ -176,3 +176,9 @@ def test_sigterm_mid_flight_lands_the_fleet(tmp_path: Path, how: str) -> None:
             assert len(mdirs) == 1
             summary = json.loads((mdirs[0] / "summary.json").read_text())
             assert summary["outcome"] == "landed"
+            # one summary format with `reconfleet fly` (daemon.fly_runner.flight_summary)
+            assert summary["phase"] == "landed" and summary["error"] is None
+            assert summary["captures_taken"] <= summary["captures_planned"] > 0
+            assert set(summary["vehicle_state"].values()) == {"landed"}
+            assert summary["success"] is (summary["captures_taken"] ==
+                                          summary["captures_planned"])

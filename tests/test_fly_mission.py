@@ -59,6 +59,9 @@ def test_fly_cli_three_vehicles_all_land_all_captures(tmp_path: Path) -> None:
         assert (mdir / name).exists(), name
     summary = json.loads((mdir / "summary.json").read_text())
     assert summary["success"] is True and summary["phase"] == "landed"
+    # one summary format with the daemon's (daemon.fly_runner.flight_summary)
+    assert (summary["outcome"], summary["final_state"]) == ("landed", "LANDED")
+    assert summary["mission_id"] == mdir.name and summary["error"] is None
     assert summary["captures_taken"] == summary["captures_planned"] == 9
     assert summary["min_separation_m"] > 15.0
     assert summary["tracking_rms_m_overall"] <= 1.0

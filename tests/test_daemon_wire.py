@@ -109,8 +109,8 @@ def test_a_client_drops_malformed_samples_of_the_daemon_with_the_reason() -> Non
     decls = [
         fake.declare_queryable(keys.status, lambda q: (q.reply(keys.status, dumps(status)),
                                                         q.drop())),
-        fake.declare_queryable(keys.cmd_all, lambda q: (q.reply(q.key_expr, json.dumps(
-            {"schema": "reconfleet.reply/1", "verb": "pause", "ok": [1], "daemon_zid": zid}).encode()),
+        fake.declare_queryable(keys.cmd_all, lambda q: (q.reply(q.key_expr, dumps(
+            {"schema": "reconfleet.reply/1", "verb": "pause", "ok": [1], "daemon_zid": zid})),
             q.drop())),
     ]
     got: list[dict[str, Any]] = []

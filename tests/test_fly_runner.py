@@ -6,19 +6,15 @@ the runner's failure paths before arming)."""
 from __future__ import annotations
 
 import asyncio
-import sys
-from pathlib import Path
 
 import pytest
+from daemon_helpers import free_udp_base
+from fly_helpers import fleet_for, safety, synthetic_plan, tolerances
 
-sys.path.insert(0, str(Path(__file__).parent))
-from daemon_helpers import free_udp_base  # noqa: E402
-from fly_helpers import fleet_for, safety, synthetic_plan, tolerances  # noqa: E402
-
-from daemon.fly_runner import FlyOutcome, flight_summary, fly_mission  # noqa: E402
-from fleet.errors import FleetError  # noqa: E402
-from fleet.flight import FleetMission  # noqa: E402
-from fleet.flight_types import FlightResult  # noqa: E402
+from daemon.fly_runner import FlyOutcome, flight_summary, fly_mission
+from fleet.errors import FleetError
+from fleet.flight import FleetMission
+from fleet.flight_types import FlightResult
 
 pytestmark = pytest.mark.timeout(120)
 

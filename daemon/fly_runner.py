@@ -31,11 +31,13 @@ import logging
 import math
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from fleet.errors import FleetError
-from fleet.flight import FleetMission
-from fleet.flight_types import FlightResult
+
+if TYPE_CHECKING:
+    from fleet.flight import FleetMission
+    from fleet.flight_types import FlightResult
 
 log = logging.getLogger(__name__)
 

@@ -43,11 +43,11 @@ from daemon.recovery import (
 )
 from daemon.state import PHASE_EVENTS, MissionState
 from fleet.errors import FleetError
-from fleet.flight import FleetMission
-from fleet.flight_types import FlightEvent
-from fleet.records import MissionRecorder
 
 if TYPE_CHECKING:
+    from fleet.flight import FleetMission
+    from fleet.flight_types import FlightEvent
+    from fleet.records import MissionRecorder
     from planner.planfile import Plan
 
 __all__ = ["BUILTIN_SCENES", "MissionController", "MissionFactory", "default_mission_factory"]
@@ -55,12 +55,14 @@ __all__ = ["BUILTIN_SCENES", "MissionController", "MissionFactory", "default_mis
 log = logging.getLogger(__name__)
 S = MissionState
 
-MissionFactory = Callable[["Plan", ReconfleetConfig, MissionRecorder], FleetMission]
+MissionFactory = Callable[["Plan", ReconfleetConfig, "MissionRecorder"], "FleetMission"]
 WARNING_KINDS = ("warning", "separation", "failsafe", "fence")
 
 
 def default_mission_factory(plan: Plan, cfg: ReconfleetConfig,
                             recorder: MissionRecorder) -> FleetMission:
+    from fleet.flight import FleetMission
+
     return FleetMission(plan, cfg.fleet, cfg.flight, cfg.planner.safety, recorder)
 
 

@@ -11,7 +11,7 @@ import logging
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from daemon import payloads
 from daemon.config import ReconfleetConfig
@@ -20,7 +20,9 @@ from daemon.mission_context import MissionContext
 from daemon.state import Transition
 from daemon.wire import Level, StatusPayload
 from daemon.zenoh_iface import DaemonZenoh
-from fleet.flight import FleetMission
+
+if TYPE_CHECKING:
+    from fleet.flight import FleetMission
 
 log = logging.getLogger(__name__)
 TELEMETRY_POLL_S = 0.01

@@ -35,9 +35,9 @@ from daemon.config import ReconfleetConfig
 from daemon.errors import DaemonError
 from daemon.persistence import MissionLog
 from fleet.config import FleetConfig
-from fleet.records import MissionRecorder
 
 if TYPE_CHECKING:
+    from fleet.records import MissionRecorder
     from fleet.recovery import RecoveryMission
     from planner.planfile import Plan
 
@@ -46,7 +46,7 @@ log = logging.getLogger(__name__)
 RECOVERABLE = frozenset({"takeoff", "executing", "paused", "returning", "landing",
                          "recovering"})
 
-RecoveryFactory = Callable[["Plan", ReconfleetConfig, MissionRecorder], "RecoveryMission"]
+RecoveryFactory = Callable[["Plan", ReconfleetConfig, "MissionRecorder"], "RecoveryMission"]
 PlanLoader = Callable[[str], "Plan"]
 
 

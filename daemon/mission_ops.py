@@ -221,7 +221,8 @@ class MissionController:
             self.follow_phase(data.get("phase") or data.get("to"))
         if kind == "resume_failed":
             self.out.transition(self.ctx.sm.event("paused", ev.message or "resume failed"))
-        if kind in ("paused", "resume_failed") or data.get("action") in ("pause", "hold"):
+        if kind in ("paused", "resume_failed", "swap") or data.get("action") in ("pause",
+                                                                                 "hold"):
             self.ctx.new_pause(str(data.get("reason") or kind))
             self.out.publish_status()
 

@@ -179,6 +179,8 @@ class Daemon:
         elif st is S.RECOVERING:  # a recovered mission: its vehicles hold; bring them down
             verb = "return" if how == "return" and self._signals < 2 else "land"
             await self.missions.command(verb, "daemon stopping")
+        elif st is S.SWAP:  # between sorties, every vehicle on the ground: end the mission
+            await self.missions.command("land", "daemon stopping")
         elif st in (S.TAKEOFF, S.EXECUTING, S.PAUSED):
             self.missions.pause_for_shutdown()
             with contextlib.suppress(TimeoutError):

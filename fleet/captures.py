@@ -26,7 +26,7 @@ import numpy as np
 from mavsdk.plugins.camera import Camera
 from mavsdk.plugins.gimbal import Gimbal, GimbalMode, SendMode
 
-from fleet.mavsdk_runtime import call_blocking
+from fleet.mavsdk_runtime import call_blocking, destroy_plugin, keep_plugin
 from fleet.vehicle import Vehicle
 from planner.frames import enu_to_geodetic
 from planner.params import GeoOrigin
@@ -63,7 +63,7 @@ class CameraControl:
             self.reason = "not connected"
             return
         raw = system._system
-        self.camera = Camera(raw)
+        self.camera = keep_plugin(Camera(raw))
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout_s
         while loop.time() < deadline:
@@ -79,7 +79,7 @@ class CameraControl:
             self.close()
             return
         self.reason = f"camera component {self.camera_id}"
-        self.gimbal = Gimbal(raw)
+        self.gimbal = keep_plugin(Gimbal(raw))
         while loop.time() < deadline + 2.0:
             with contextlib.suppress(Exception):
                 gl = self.gimbal.gimbal_list().gimbals
@@ -116,7 +116,7 @@ class CameraControl:
         for p in (self.camera, self.gimbal):
             if p is not None:
                 with contextlib.suppress(Exception):
-                    p.destroy()
+                    destroy_plugin(p)  # explicitly, never by the collector (mavsdk_runtime)
         self.camera = self.gimbal = None
 
 
@@ -143,6 +143,9 @@ class CaptureScheduler:
     errors_m: list[float] = field(default_factory=list)
     inflight: int = 0
     _index: int = 0
+    #: mission time before the current sortie (fleet.sorties): manifest times count from the
+    #: start of the mission, capture times in the plan from the start of their sortie
+    time_offset_s: float = 0.0
 
     def add_vehicle(self, vehicle_id: str, captures: list[CaptureLike]) -> None:
         self.per_vehicle[vehicle_id] = _VehicleCaptures(sorted(captures, key=lambda c: c.t_s))
@@ -209,8 +212,9 @@ class CaptureScheduler:
         if math.isfinite(err):
             self.errors_m.append(err)
         row = {
-            "index": self._index, "vehicle": vehicle.id, "mission_time_s": round(tau_s, 3),
-            "planned_time_s": cap.t_s, "utc_time": utc,
+            "index": self._index, "vehicle": vehicle.id,
+            "mission_time_s": round(tau_s + self.time_offset_s, 3),
+            "planned_time_s": cap.t_s + self.time_offset_s, "utc_time": utc,
             "planned_lat": float(planned_lla[0]), "planned_lon": float(planned_lla[1]),
             "planned_alt_m": float(planned_lla[2]),
             "planned_e_m": float(planned[0]), "planned_n_m": float(planned[1]),

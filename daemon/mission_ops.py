@@ -130,6 +130,12 @@ class MissionController:
         mlog.write_telemetry = False  # FleetMission writes the 10 Hz telemetry log itself
         ctx.last_error = None
         self._begin(mission, mlog)
+        from daemon.replan_ops import attach_replanner
+
+        if attach_replanner(mission, self._worker, meta["path"], cfg):
+            warm = getattr(mission.replanner, "warm", None)  # daemon.replan_ops.WorkerReplanner
+            if warm is not None:
+                self._spawn(warm(), "re-planner warm-up")
         self.out.transition(ctx.sm.command("start", "mission started"))
         self.flight_task = self._spawn(self._fly(mission, mlog), "flight")
         return {"mission_id": mlog.directory.name, "mission_dir": str(mlog.directory)}

@@ -34,7 +34,14 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from daemon.commands import PlanCommand, ReasonCommand, ResumeCommand, StartCommand, reply_body
+from daemon.commands import (
+    DropCommand,
+    PlanCommand,
+    ReasonCommand,
+    ResumeCommand,
+    StartCommand,
+    reply_body,
+)
 from daemon.config import ReconfleetConfig
 from daemon.errors import CommandRejected
 from daemon.mission_context import MissionContext
@@ -245,6 +252,11 @@ class Daemon:
             return await self.missions.start(cmd if isinstance(cmd, StartCommand) else None)
         if verb == "abort" and sm.state is S.PLANNING:
             return self.planning.cancel()
+        if verb == "drop" and isinstance(cmd, DropCommand):
+            from daemon.replan_ops import drop_command
+
+            return drop_command(self.ctx.mission, cmd.vehicle,
+                                f"operator: {cmd.reason or 'drop'}", sm.state.value)
         if verb == "resume" and isinstance(cmd, ResumeCommand):
             self.missions.check_resume(cmd)
         reason = cmd.reason if isinstance(cmd, ReasonCommand) and cmd.reason else verb

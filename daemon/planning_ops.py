@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 # planner.scenes.SCENE_NAMES, without importing the planner (trimesh) into the daemon process
-BUILTIN_SCENES = ("demo", "school", "town", "castle", "tower", "statue")
+BUILTIN_SCENES = ("demo", "school", "town", "castle", "tower", "statue", "school4")
 
 PlanLoader = Callable[[str], "Plan"]
 

@@ -58,11 +58,10 @@ class CameraControl:
         if not v.config.has_camera:
             self.reason = "configured without a camera"
             return
-        system = v._system
-        if system is None:
+        raw = v.system_handle
+        if raw is None:
             self.reason = "not connected"
             return
-        raw = system._system
         self.camera = keep_plugin(Camera(raw))
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout_s

@@ -44,7 +44,7 @@ from planner.replan import ReplanResult, drop_keepout
 from planner.search_support import Keepout
 
 if TYPE_CHECKING:
-    from fleet.flight import FleetMission
+    from fleet.mission_core import MissionCore as FleetMission
 
 log = logging.getLogger(__name__)
 
@@ -127,10 +127,10 @@ def start(m: FleetMission, vid: str, reason: str) -> None:
         raise CommandFailed(f"{vid} has left the mission already", vid)
     if m.phase not in ("executing", "paused") or not m.clock.started:
         raise CommandFailed(f"cannot drop a vehicle in phase {m.phase}", vid)
-    if m._tg is None:
+    if not m.running:
         raise CommandFailed("the mission is not running", vid)
     m.dropped[vid] = {"reason": reason, "t_s": m.mission_time_s, "mono_s": m.clock.now_s()}
-    m._tg.create_task(drop_vehicle(m, vid, reason))
+    m.spawn(drop_vehicle(m, vid, reason))
 
 
 def _keepout_of(m: FleetMission, vid: str) -> Keepout | None:

@@ -29,8 +29,6 @@ landed (the sorties are synchronised; what was not flown is reported by the capt
 
 from __future__ import annotations
 
-import asyncio
-import contextlib
 import logging
 import math
 from typing import Any
@@ -128,8 +126,7 @@ def mission_clock_s(m: FleetMission) -> float:
 
 def request_next(m: FleetMission) -> None:
     """The operator's ``resume`` in SWAP: fly the next sortie (after the preflight)."""
-    m._request = "next_sortie"
-    m._wake.set()
+    m.request("next_sortie")
 
 
 def _figures(m: FleetMission) -> dict[str, Any]:
@@ -165,8 +162,7 @@ async def swap(m: FleetMission) -> bool:
            f"cards, then resume to fly sortie {nxt + 1}", sortie=nxt, sorties=s.n,
            next_sortie=nxt + 1, battery_need_pct=need)
     while True:
-        m._wake.clear()
-        req, m._request = m._request, None
+        req = m.take_request()
         if req in ("land", "return", "abort"):
             final = "aborted" if req == "abort" else "landed"
             m.emit("mission_ended", f"the operator ended the mission in SWAP ({req}) after "
@@ -176,8 +172,7 @@ async def swap(m: FleetMission) -> bool:
         if req == "next_sortie" and await _ready(m, nxt, need):
             _load(m, nxt)
             return True
-        with contextlib.suppress(TimeoutError):
-            await asyncio.wait_for(m._wake.wait(), 0.5)
+        await m.wait_for_request(0.5)
 
 
 async def _ready(m: FleetMission, nxt: int, need: dict[str, float | None]) -> bool:
@@ -214,16 +209,17 @@ def _load(m: FleetMission, nxt: int) -> None:
     plan = s.current
     m.vplans = {vid: plan.vehicle(vid) for vid in m.ids}
     for vid in m.ids:
-        m.generators[vid].trajectory = m.vplans[vid].trajectory
+        run = m.runs[vid]
+        run.gen.trajectory = m.vplans[vid].trajectory
         m.captures.per_vehicle[vid].captures.extend(
             sorted(m.vplans[vid].captures, key=lambda c: c.t_s))
-        m.stream[vid] = None
+        run.stream = None
+        run.return_path = run.return_gen = None
+        run.held_by_us = False
     m.captures.time_offset_s = s.offset_s
     m.duration_s = max(float(vp.trajectory.duration_s) for vp in m.vplans.values())
     m.clock.reset()
     m.return_clock = None
-    m.return_paths, m.return_gens = {}, {}
-    m.held_by_us.clear()
     m.emit("sortie_start", f"sortie {nxt + 1} of {s.n} loaded ({m.duration_s:.0f} s)",
            sortie=nxt + 1, mission_clock_s=s.offset_s)
 
@@ -247,8 +243,7 @@ def check_battery(m: FleetMission) -> None:
                    f"t = {tau:.0f} s: planned return now (before the reserve)", vid,
                    logging.WARNING, battery_pct=have, planned_pct=round(want, 1),
                    sortie=s.index + 1)
-            m._request = "return"
-            m._wake.set()
+            m.request("return")
             return
 
 

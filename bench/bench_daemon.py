@@ -60,7 +60,8 @@ from daemon_helpers import (  # noqa: E402
     wait_until,
 )
 
-from daemon.client import DaemonClient, StatusTracker  # noqa: E402
+from daemon.client import DaemonClient  # noqa: E402
+from daemon.status_tracker import StatusTracker  # noqa: E402
 
 FLOOD_S = 2.0
 BASELINE_S = 2.5  # flight without the flood just before it, for the load's own loop lag

@@ -60,7 +60,7 @@ from daemon.wire import (
 )
 from daemon.zenoh_iface import KeySpace, session_config
 
-__all__ = ["NO_REPLY", "CommandReply", "DaemonClient", "DaemonUnreachable", "StatusTracker"]
+__all__ = ["NO_REPLY", "CommandReply", "DaemonClient", "DaemonUnreachable"]
 
 log = logging.getLogger(__name__)
 
@@ -388,5 +388,3 @@ class DaemonClient:
         with self._lock:
             self._decls.append(sub)
 
-
-from daemon.status_tracker import StatusTracker  # noqa: E402  (re-exported; it uses the client)

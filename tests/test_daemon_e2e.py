@@ -24,7 +24,8 @@ from daemon_helpers import (
     wait_until,
 )
 
-from daemon.client import DaemonClient, StatusTracker
+from daemon.client import DaemonClient
+from daemon.status_tracker import StatusTracker
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 

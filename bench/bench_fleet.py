@@ -129,12 +129,17 @@ class DriftingGenerator(SetpointGenerator):
                          sp.yaw_rad, sp.yaw_rate_rad_s)
 
 
+BRIDGE_AFTER_TICKS: float | None = None  # --bridge-after-ticks (None: the default)
+
+
 async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
               stalls: int = 0) -> dict[str, Any]:
     """``conn``: the simulated fleet's pipe (drift injected in its physics); None: PX4."""
     # PX4: the setpoint lead of deploy/px4-sitl.yaml (PX4's own response lag)
     tol = FlightTolerances(setpoint_rate_hz=rate_hz, health_timeout_s=60.0,
                            setpoint_lead_s=0.0 if conn is not None else PX4_LEAD_S)
+    if BRIDGE_AFTER_TICKS is not None:
+        tol = tol.model_copy(update={"stall_bridge_after_ticks": BRIDGE_AFTER_TICKS})
     safety = SafetyParams()
     m = FleetMission(plan, fleet, tol, safety)
     await m.connect()
@@ -149,8 +154,10 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
     drift_at = m.duration_s - 25.0
     last_print = time.monotonic()
     errs: list[tuple[float, float]] = []  # (monotonic, max tracking error over the vehicles)
+    errs_tau: list[tuple[float, dict[str, float]]] = []  # (mission time, error per vehicle)
     stall_at = [drift_at * (k + 1) / (stalls + 1) for k in range(stalls)]
     stall_t: list[float] = []
+    stall_tau: list[float] = []
 
     async def sample_errors() -> None:
         while True:
@@ -159,6 +166,8 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
             e = [float(np.linalg.norm(s[v].pos_enu - pl[v])) for v in pl if v in s]
             if e and m.phase == "executing":
                 errs.append((time.monotonic(), max(e)))
+                errs_tau.append((m.mission_time_s, {
+                    v: float(np.linalg.norm(s[v].pos_enu - pl[v])) for v in pl if v in s}))
 
     sampler = asyncio.create_task(sample_errors())
     while m.mission_time_s < drift_at and not task.done():
@@ -166,6 +175,7 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
         if stall_at and m.mission_time_s >= stall_at[0]:
             stall_at.pop(0)
             stall_t.append(time.monotonic())
+            stall_tau.append(m.mission_time_s)
             time.sleep(0.2)  # the injected 200 ms ground stall (blocks the loop)
         if time.monotonic() - last_print > 15.0:
             last_print = time.monotonic()
@@ -181,6 +191,7 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
         return max((e for t, e in errs if t0 <= t < t1), default=math.nan)
 
     stall_growth = [window_max(t, t + 2.0) - window_max(t - 2.0, t) for t in stall_t]
+    stall_growth_phase = phase_growth(errs_tau, stall_tau, loop_period_s(plan))
     sent = sum(v.setpoints_sent for v in m.vehicles.values()) - sent0
     st = m.clock.state()
     assert m.clock.start_s is not None
@@ -241,8 +252,55 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
         "pause_latency_ms": latency * 1e3, "cpu_pct": 100.0 * cpu / wall,
         "landed": all(res.landed.values()),
         "stall_growth_m": stall_growth,
+        "stall_growth_phase_m": stall_growth_phase,
         "link_lost_events": sum(1 for e in m.events if e.kind == "link_lost"),
+        "bridged_rounds": m.deadman.bridged,
     }
+
+
+STALL_WINDOW_S = 2.0  # the tracking error is compared over this long after a stall
+
+
+def loop_period_s(plan: Plan) -> float:
+    """Path time of one 4-leg loop of ``long_plan`` once it is periodic (the first loop's
+    timing differs; after it, the loops repeat within ~1 cm)."""
+    t0 = plan.vehicles[0].trajectory._t0  # PiecewiseQuintic's segment start times
+    return float(t0[9] - t0[5])
+
+
+def phase_growth(errs_tau: list[tuple[float, dict[str, float]]], stall_tau: list[float],
+                 period_s: float) -> list[float]:
+    """Per stall: the largest, over the vehicles, of (max tracking error in the
+    ``STALL_WINDOW_S`` of path time after the stall) - (the median of the same max on the other
+    loops at the same path phase, windows near a stall left out). The loops are flown alike, so
+    this removes what the path itself does to the error (corners), which the "2 s before"
+    comparison does not."""
+    if not errs_tau:
+        return []
+    tau = np.array([t for t, _ in errs_tau])
+    vids = sorted(errs_tau[0][1])
+    err = {v: np.array([e.get(v, np.nan) for _, e in errs_tau]) for v in vids}
+
+    def wmax(v: str, t0: float) -> float:
+        sel = (tau >= t0) & (tau < t0 + STALL_WINDOW_S)
+        return float(np.nanmax(err[v][sel])) if sel.any() else math.nan
+
+    def near_stall(t0: float) -> bool:
+        return any(s - STALL_WINDOW_S <= t0 <= s + 2.0 * STALL_WINDOW_S for s in stall_tau)
+
+    out = []
+    for ts in stall_tau:
+        growth = []
+        for v in vids:
+            base = [wmax(v, ts + j * period_s) for j in range(-200, 201)
+                    if j and tau[0] <= ts + j * period_s <= tau[-1] - STALL_WINDOW_S
+                    and not near_stall(ts + j * period_s)]
+            base = [b for b in base if math.isfinite(b)]
+            if base:
+                growth.append(wmax(v, ts) - float(np.median(base)))
+        if growth:
+            out.append(max(growth))
+    return out
 
 
 def _fleet(plan: Plan, base_port: int) -> FleetConfig:
@@ -328,6 +386,13 @@ def report(name: str, r: dict[str, Any], f: dict[str, float]) -> None:
         print(f"200 ms ground stalls: tracking error growth (2 s after - 2 s before) "
               f"max {max(g):+.2f} m, mean {float(np.mean(g)):+.2f} m over {len(g)} stalls "
               "(goal < 0.3)")
+        gp = r["stall_growth_phase_m"]
+        if gp:
+            print(f"  the same against the other loops at the same path phase (median): max "
+                  f"{max(gp):+.2f} m, mean {float(np.mean(gp)):+.2f} m "
+                  f"({', '.join(f'{x:+.2f}' for x in gp)})")
+    print(f"dead-man bridge: {r['bridged_rounds']} setpoint rounds sent from its thread while "
+          "the loop was late")
     print(f"link_lost events: {r['link_lost_events']}; all landed: {r['landed']}")
 
 
@@ -341,7 +406,12 @@ def main() -> int:
     ap.add_argument("--px4", action="store_true", help="also fly each rate on PX4 SITL (SIH)")
     ap.add_argument("--stalls", type=int, default=0, help="200 ms ground stalls to inject")
     ap.add_argument("--no-sim", action="store_true", help="with --px4: PX4 only")
+    ap.add_argument("--bridge-after-ticks", type=float, default=None,
+                    help="FlightTolerances.stall_bridge_after_ticks (0: the dead-man's "
+                    "short-stall setpoint bridge off, to compare)")
     args = ap.parse_args()
+    global BRIDGE_AFTER_TICKS
+    BRIDGE_AFTER_TICKS = args.bridge_after_ticks
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     logging.getLogger("fleet").setLevel(logging.ERROR)
     plan = long_plan(args.minutes)

@@ -13,6 +13,16 @@ see bench/ and the report of issue 10.4):
   through MAVSDK's synchronous plugins (``Offboard.stop`` ends the re-sent stream and switches to
   Hold, ``Action.hold`` confirms it). Worst case from stall start to the Hold commands:
   ``stall_s + poll_s``.
+- short stalls (the loop blocked for less than ``stall_s``, the GIL free): MAVSDK's re-send of
+  the last setpoint is a setpoint frozen in time: PX4 flies on with its velocity feed-forward
+  while its position loop pulls back towards the frozen position (P ~1/s), so the vehicle
+  brakes and falls behind the plan once the loop sends again (measured on PX4 SIH: up to
+  +0.31 m of tracking error after a 200 ms stall, more when the machine's own scheduling adds to
+  the gap). With a ``bridge`` callback this thread sends fresh setpoints itself (computed for
+  the time it runs, from the mission clock's closed form) once the loop missed ``bridge_after_s``
+  and until the loop beats again or the stall reaches ``stall_s`` (then the Hold above). The
+  bridge runs under the same lock as ``beat()`` and never after a trip, so it cannot restart a
+  stream that the Hold ended.
 - either way, once the loop runs again its first ``beat()`` (or ``check()`` from another loop)
   sees the gap and trips before anything else is sent, so a loop that wakes up after a freeze
   never streams a setpoint computed from the time it missed.
@@ -24,6 +34,7 @@ while ``tripped`` (it would restart MAVSDK's stream).
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -41,7 +52,9 @@ class Holdable(Protocol):
 class DeadMan:
     def __init__(self, vehicles: Sequence[Holdable], stall_s: float = 0.5, poll_s: float = 0.05,
                  on_trip: Callable[[float, dict[str, str]], None] | None = None,
-                 time_fn: Callable[[], float] = time.monotonic) -> None:
+                 time_fn: Callable[[], float] = time.monotonic,
+                 bridge: Callable[[], None] | None = None, bridge_after_s: float = 0.0,
+                 bridge_period_s: float = 0.05) -> None:
         self.vehicles = list(vehicles)
         self.stall_s = stall_s
         self.poll_s = poll_s
@@ -58,6 +71,13 @@ class DeadMan:
         self.trip_commanded_s: float | None = None
         self.results: dict[str, str] = {}
         self._lock = threading.Lock()
+        # short-stall bridge: ``bridge()`` sends every streaming vehicle a fresh setpoint
+        self.bridge = bridge if bridge_after_s > 0 else None
+        self.bridge_after_s = bridge_after_s
+        self.bridge_period_s = bridge_period_s
+        self.bridged = 0  # bridge calls in all (figures: bench/bench_fleet.py)
+        self._bridged_gap = 0  # bridge calls since the last beat
+        self._last_bridge_s = -math.inf
 
     @property
     def armed(self) -> bool:
@@ -76,6 +96,10 @@ class DeadMan:
             now = self._now()
             if self._armed and not self.tripped and now - self._last_beat > self.stall_s:
                 self._trip_locked(self._last_beat)
+            if self._bridged_gap:
+                log.info("event loop late by %.2f s: the dead-man thread sent %d setpoint "
+                         "rounds meanwhile", now - self._last_beat, self._bridged_gap)
+                self._bridged_gap = 0
             self._last_beat = now
             return not self.tripped
 
@@ -122,13 +146,45 @@ class DeadMan:
                     self._now() - last_beat_s)
         self._wake.set()
 
+    def bridge_if_late(self) -> bool:
+        """Send a round of fresh setpoints through ``bridge`` when armed, not tripped and the
+        loop is more than ``bridge_after_s`` late (at most one round per ``bridge_period_s``).
+        True when a round was sent."""
+        with self._lock:
+            now = self._now()
+            if (self.bridge is None or not self._armed or self.tripped
+                    or now - self._last_beat <= self.bridge_after_s
+                    or now - self._last_bridge_s < 0.5 * self.bridge_period_s):
+                return False
+            if now - self._last_beat > self.stall_s:
+                return False  # a stall: check() trips, the Hold follows
+            self._last_bridge_s = now
+            try:
+                self.bridge()
+            except Exception:  # the thread must survive anything
+                log.exception("dead-man setpoint bridge failed")
+                return False
+            self.bridged += 1
+            self._bridged_gap += 1
+            return True
+
+    def _wait_s(self) -> float:
+        """Until the next bridge round could be due (or ``poll_s``)."""
+        with self._lock:
+            if self.bridge is None or not self._armed or self.tripped:
+                return self.poll_s
+            due = max(self._last_beat + self.bridge_after_s,
+                      self._last_bridge_s + self.bridge_period_s)
+            return min(self.poll_s, max(0.001, due - self._now() + 0.001))
+
     def _run(self) -> None:
         while not self._stop.is_set():
-            self._wake.wait(self.poll_s)
+            self._wake.wait(self._wait_s())
             self._wake.clear()
             if self._stop.is_set():
                 return
-            self.check()
+            if not self.check():
+                self.bridge_if_late()
             with self._lock:
                 pending, self._holds_pending = self._holds_pending, False
                 stall_start = self.trip_stall_start_s

@@ -37,7 +37,7 @@ import numpy as np
 
 from fleet import flight_watch
 from fleet.captures import CameraControl, CaptureScheduler
-from fleet.clock import Clock
+from fleet.clock import Clock, ClockState
 from fleet.config import FleetConfig, VehicleConfig
 from fleet.deadman import DeadMan
 from fleet.errors import CommandFailed, FleetError
@@ -105,8 +105,12 @@ class FleetMission:
                                          record=recorder.capture if recorder else None)
         for vid, vp in self.vplans.items():
             self.captures.add_vehicle(vid, list(vp.captures))
+        period_s = 1.0 / tol.setpoint_rate_hz
         self.deadman = DeadMan(list(self.vehicles.values()), tol.deadman_stall_s,
-                               on_trip=self._deadman_tripped_threadsafe)
+                               on_trip=self._deadman_tripped_threadsafe,
+                               bridge=self._bridge_setpoints,
+                               bridge_after_s=tol.stall_bridge_after_ticks * period_s,
+                               bridge_period_s=period_s)
         self.generators: dict[str, SetpointGenerator] = {}
         self.tracking = {vid: TrackingStats() for vid in self.ids}
         self.events: list[FlightEvent] = []
@@ -386,27 +390,37 @@ class FleetMission:
                 self._stalled()
                 continue
             st = tick.state
-            rst = self.return_clock.state_at(tick.now_s) if self.return_clock else None
-            for vid, mode in self.stream.items():
-                if mode is None:
-                    continue
-                gen = self.generators[vid]
-                if mode == "hover":
-                    sp = gen.hold_at(self.hover_enu[vid], float(gen.trajectory.yaw(0.0, 0)))
-                elif mode == "return" and rst is not None:
-                    sp = self.return_gens[vid].at(rst)
-                elif mode == "rejoin" and self.rejoin_clock is not None:
-                    sp = self.rejoin_gens[vid].at(self.rejoin_clock.state_at(tick.now_s))
-                else:
-                    sp = gen.at(st)
-                try:
-                    self.vehicles[vid].send_setpoint(sp)
-                except Exception as err:
-                    log.debug("%s: setpoint not sent: %s", vid, err)
+            self._send_setpoints(tick.now_s, st)
             if self.phase in ("executing", "paused") and self.clock.started:
                 for vid, kind, k in self.captures.due(st.tau_s):
                     if self.stream.get(vid) == "plan" or kind == "trigger":
                         tg.create_task(self._capture_action(vid, kind, k, st.tau_s))
+
+    def _send_setpoints(self, now_s: float, st: ClockState) -> None:
+        """Every streaming vehicle's setpoint for ``now_s`` (``st``: the mission clock then)."""
+        rst = self.return_clock.state_at(now_s) if self.return_clock else None
+        for vid, mode in list(self.stream.items()):
+            if mode is None:
+                continue
+            gen = self.generators[vid]
+            if mode == "hover":
+                sp = gen.hold_at(self.hover_enu[vid], float(gen.trajectory.yaw(0.0, 0)))
+            elif mode == "return" and rst is not None:
+                sp = self.return_gens[vid].at(rst)
+            elif mode == "rejoin" and self.rejoin_clock is not None:
+                sp = self.rejoin_gens[vid].at(self.rejoin_clock.state_at(now_s))
+            else:
+                sp = gen.at(st)
+            try:
+                self.vehicles[vid].send_setpoint(sp)
+            except Exception as err:
+                log.debug("%s: setpoint not sent: %s", vid, err)
+
+    def _bridge_setpoints(self) -> None:
+        """The dead-man thread's round during a short loop stall (fleet.deadman): the same
+        setpoints the loop would send now."""
+        now_s = self.clock.now_s()
+        self._send_setpoints(now_s, self.clock.state_at(now_s))
 
     async def _capture_action(self, vid: str, kind: str, k: int, tau_s: float) -> None:
         try:

@@ -328,6 +328,11 @@ class FlightTolerances(_Model):
     takeoff_alt_tolerance_m: float = Field(
         0.3, gt=0, description="PX4's announced takeoff altitude vs the one set")
     deadman_stall_s: float = Field(0.5, gt=0, description="event-loop stall before Hold")
+    stall_bridge_after_ticks: float = Field(
+        1.5, ge=0, description="the setpoint loop this many tick periods late (and less than "
+        "deadman_stall_s): the dead-man thread sends fresh setpoints itself until the loop runs "
+        "again (fleet.deadman; MAVSDK's re-send of the last one, frozen in time, made PX4 brake "
+        "and fall behind: +0.31 m after a 200 ms stall); 0: off")
     connect_timeout_s: float = Field(20.0, gt=0)
     health_timeout_s: float = Field(40.0, gt=0)
     battery_min_pct: float = Field(30.0, ge=0, le=100, description="preflight and in flight")

@@ -6,7 +6,9 @@ planned position (the vehicle was carried past it by its last setpoint), not a s
 the operator asks for the planned return, and during the return legs the event loop stalls
 (a blocking call on it) longer than ``deadman_stall_s``: the dead-man holds the vehicle. The
 safe end must not wait for an operator resume: the return legs continue after the stall and
-the vehicle lands at its launch point, disarmed, the mission ``landed``.
+the vehicle lands at its launch point, disarmed, the mission ``landed``. Before the first
+stall a short one (less than ``deadman_stall_s``) must not pause anything: the dead-man
+thread streams fresh setpoints meanwhile (tests/test_fly_stall_bridge.py).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from planner.frames import geodetic_to_enu
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import fleet_for, safety, sim_for, synthetic_plan, tolerances, wait_for
 from sim_helpers import free_base_port
+from test_fly_stall_bridge import SetpointSpy, short_stall_moves_setpoints
 
 
 def test_stall_during_return_legs_continues_them_and_lands() -> None:
@@ -34,12 +37,20 @@ def test_stall_during_return_legs_continues_them_and_lands() -> None:
             d_safe_m=2.0, separation_margin_m=0.4))
 
         async def main() -> None:
+            spy = SetpointSpy(sim.vehicle("uav1").ap)
             await m.connect()
             await m.preflight()
             task = asyncio.create_task(m.run())
             try:
                 assert await wait_for(lambda: task.done() or (
                     m.phase == "executing" and m.mission_time_s > 0.5), 60.0), m.phase
+                # a short stall (< deadman_stall_s): the dead-man thread streams fresh
+                # setpoints meanwhile (issue 11), the mission goes on
+                assert await wait_for(lambda: task.done() or m.mission_time_s > 1.0, 10.0)
+                short_stall_moves_setpoints(m, spy)
+                assert await wait_for(lambda: task.done() or m.mission_time_s > 2.0, 10.0)
+                assert m.phase == "executing" and not any(
+                    e.kind in ("deadman", "deadman_stall") for e in m.events), m.phase
                 # a stall while executing: paused; the resume flies a leg back onto the plan
                 assert await wait_for(lambda: task.done() or m.mission_time_s > 3.0, 30.0)
                 time.sleep(m.tol.deadman_stall_s + 0.7)  # the event loop stalls

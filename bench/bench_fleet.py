@@ -136,8 +136,11 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
               stalls: int = 0) -> dict[str, Any]:
     """``conn``: the simulated fleet's pipe (drift injected in its physics); None: PX4."""
     # PX4: the setpoint lead of deploy/px4-sitl.yaml (PX4's own response lag)
+    # PX4: the dead-man at 1 s (COM_OF_LOSS_T) as in tests/test_fly_px4.py: on this shared
+    # machine (load 15-25) loop stalls over 0.5 s happen, and a Hold would end the run
     tol = FlightTolerances(setpoint_rate_hz=rate_hz, health_timeout_s=60.0,
-                           setpoint_lead_s=0.0 if conn is not None else PX4_LEAD_S)
+                           setpoint_lead_s=0.0 if conn is not None else PX4_LEAD_S,
+                           deadman_stall_s=0.5 if conn is not None else 1.0)
     if BRIDGE_AFTER_TICKS is not None:
         tol = tol.model_copy(update={"stall_bridge_after_ticks": BRIDGE_AFTER_TICKS})
     safety = SafetyParams()
@@ -183,7 +186,9 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
             print(f"  [{rate_hz:.0f} Hz] phase {m.phase} t={m.mission_time_s:.0f}/"
                   f"{m.duration_s:.0f} s; last events: {kinds[-3:]}", flush=True)
         if m.phase == "paused":
-            raise SystemExit(f"the mission paused: {m.monitor.blocking_reasons()}")
+            last = [f"{e.kind}: {e.message}" for e in m.events
+                    if e.kind not in ("status_text", "flight_mode")][-4:]
+            raise SystemExit(f"the mission paused: {m.monitor.blocking_reasons()}; {last}")
     cpu, wall = _cpu_s() - cpu0, time.monotonic() - wall0
     sampler.cancel()
 
@@ -255,6 +260,8 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
         "stall_growth_phase_m": stall_growth_phase,
         "link_lost_events": sum(1 for e in m.events if e.kind == "link_lost"),
         "bridged_rounds": m.deadman.bridged,
+        "errors_by_mission_time": errs_tau, "stall_mission_times_s": stall_tau,
+        "loop_period_s": loop_period_s(plan),
     }
 
 
@@ -409,6 +416,8 @@ def main() -> int:
     ap.add_argument("--bridge-after-ticks", type=float, default=None,
                     help="FlightTolerances.stall_bridge_after_ticks (0: the dead-man's "
                     "short-stall setpoint bridge off, to compare)")
+    ap.add_argument("--dump", help="with --px4: write the PX4 run's figures and its tracking "
+                    "error series (per vehicle, by mission time) to this JSON file")
     args = ap.parse_args()
     global BRIDGE_AFTER_TICKS
     BRIDGE_AFTER_TICKS = args.bridge_after_ticks
@@ -426,6 +435,9 @@ def main() -> int:
         if args.px4:
             r, f = run_px4(plan, rate, args.minutes, args.stalls)
             report("PX4 SITL (SIH)", r, f)
+            if args.dump:
+                import json
+                Path(args.dump).write_text(json.dumps(r, default=float))
             rows.append((f"PX4 {rate:.0f} Hz", r))
     if args.px4:
         print("\n| run | tracking RMS m | max m | capture p95 m | pause latency ms | CPU % |")

@@ -9,8 +9,8 @@ leaving the vehicles landed and disarmed near their launch points for the next:
 nominal mission with every (virtual) capture; a second mission on the same PX4 (PX4 is left in
 OFFBOARD on the ground after an offboard landing) with pause / resume and abort -> planned
 return -> land; link loss on one vehicle and an operator's mode switch, then land; last, the
-ground process SIGKILLed (PX4's own offboard-loss failsafe holds), then a restarted ground
-station recovers the fleet and flies it home (last because the long armed hold leaves SIH's
+daemon process SIGKILLed mid-mission (PX4's own offboard-loss failsafe holds), then a restarted
+daemon recovers the fleet and flies it home (last because the long armed hold leaves SIH's
 simulated battery "unhealthy" for arming: a following scenario failed its preflight on it).
 """
 
@@ -18,13 +18,11 @@ from __future__ import annotations
 
 import asyncio
 import json
-import os
 import signal
 import socket
 import subprocess
 import sys
 import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -34,13 +32,16 @@ import yaml
 
 from fleet.config import FleetConfig
 from fleet.flight import FleetMission
-from fleet.recovery import RecoveryMission
 from fleet.vehicle import Vehicle
-from planner.planfile import Plan, write_plan
+from planner.planfile import Plan
 
 sys.path.insert(0, str(Path(__file__).parent))
+from daemon_helpers import daemon_config, free_tcp_port, running_daemon, wait_until
 from fly_helpers import safety, synthetic_plan, tolerances, wait_for
 from px4_helpers import Px4Fleet, homes_for, px4_build_dir
+from test_daemon_e2e import client_for, start_flying
+
+from daemon.client import StatusTracker
 
 ROOT = Path(__file__).resolve().parents[1]
 INSTANCE_BASE = 20
@@ -274,68 +275,82 @@ def test_px4_link_loss_and_operator_mode_switch_pause_then_land(rig: Rig) -> Non
     assert res.phase == "landed" and all(res.landed.values())
 
 
-def _wait_event(missions: Path, kind: str, timeout_s: float) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        for f in missions.glob("*/events.jsonl"):
-            for line in f.read_text().splitlines():
-                if json.loads(line).get("kind") == kind:
-                    return True
-        time.sleep(0.1)
-    return False
+def _daemon_config(rig: Rig, tmp: Path, zport: int) -> Path:
+    """The daemon on the rig's PX4 (uav3 behind the relay), launch points = PX4's homes; the
+    quick planning worker of tests/daemon_helpers.py (squares over the launch points)."""
+    vehicles = [{**v.model_dump(), "launch_enu_m": [float(x) for x in vp.launch_enu]}
+                for v, vp in zip(rig.fleet.vehicles, rig.plan.vehicles, strict=True)]
+    flight = _tol().model_dump()
+    flight = {k: flight[k] for k in ("connect_timeout_s", "health_timeout_s",
+                                     "takeoff_timeout_s", "land_timeout_s", "setpoint_lead_s",
+                                     "deadman_stall_s")}
+    # the scenario before this one lands uav2 where an operator held it, and PX4 moves its
+    # home to the landing spot (3 m off the launch point)
+    flight["home_tolerance_m"] = 8.0
+    return daemon_config(tmp, zport, 0, n=3, fleet={"vehicles": vehicles}, flight=flight)
 
 
-def test_px4_ground_process_killed_px4_failsafe_holds_then_recovered(rig: Rig,
-                                                                    tmp_path: Path) -> None:
-    """`reconfleet fly` SIGKILLed once the clock started: no setpoints, no Hold from us;
-    PX4's own offboard-loss failsafe (COM_OBL_RC_ACT = 5, set by the preflight) holds. A
-    restarted ground station then recovers the fleet (fleet.recovery.RecoveryMission, what the
-    daemon runs in RECOVERING) and flies the planned return legs to the ground."""
-    plan_path = tmp_path / "p.plan.json"
-    write_plan(rig.plan, plan_path)
-    cfg = {"fleet": {"vehicles": [v.model_dump() for v in rig.fleet.vehicles]},
-           # home_tolerance_m: the scenario before this one lands uav2 where an operator held
-           # it, and PX4 moves its home to the landing spot (3 m off the launch point)
-           "flight": {"connect_timeout_s": 30.0, "health_timeout_s": 60.0,
-                      "setpoint_lead_s": 0.06, "home_tolerance_m": 8.0},
-           "missions_dir": str(tmp_path / "missions")}
-    (tmp_path / "c.yaml").write_text(yaml.safe_dump(cfg))
-    proc = subprocess.Popen([sys.executable, "-m", "daemon.cli", "fly", str(plan_path), "-c",
-                             str(tmp_path / "c.yaml")], cwd=tmp_path, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONPATH": str(ROOT)})
+async def _land_what_flies(rig: Rig) -> None:
+    """After a failed scenario (no daemon running): land every vehicle still in the air."""
+    vs = [Vehicle(vc, _tol()) for vc in rig.fleet.vehicles]
     try:
-        assert _wait_event(tmp_path / "missions", "clock_started", 90.0), proc.stderr
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(10)
-        t_kill = time.monotonic()
+        await asyncio.gather(*(v.connect() for v in vs), return_exceptions=True)
+        await wait_for(lambda: all(v.flight_mode != "UNKNOWN" for v in vs), 5.0)
+        await _ground(vs)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-    # the ground station restarts and recovers the mission (what a restarted daemon runs):
-    # attach without preflight or arming, then the planned separated return legs and land
-    m = RecoveryMission(rig.plan, rig.fleet, _tol(), safety())
+        await asyncio.gather(*(v.close() for v in vs), return_exceptions=True)
 
-    async def main() -> tuple[float, list[str], Any]:
-        try:
-            await m.connect()
-            vehicles = list(m.vehicles.values())
-            held = await wait_for(lambda: all(v.flight_mode == "HOLD" and v.in_air
-                                              for v in vehicles), 10.0)
-            t_hold = time.monotonic() - t_kill
-            modes = [v.flight_mode for v in vehicles]
-            await m.preflight()
-            task = asyncio.create_task(m.run())
-            assert await wait_for(lambda: m.phase == "recovering" or task.done(), 10.0)
-            await m.return_home()
-            res = await asyncio.wait_for(task, 150.0)
-            return (t_hold if held else float("nan")), modes, res
-        finally:
-            await _ground(list(m.vehicles.values()))
-            await m.close()
 
-    t_hold, modes, res = asyncio.run(main())
-    assert modes == ["HOLD"] * 3 and t_hold < 10.0, modes
-    kinds = _kinds(m)
-    assert "recovered" in kinds and "return" in kinds, kinds
-    assert res.phase == "landed" and all(res.landed.values()), (res, kinds)
+def test_px4_daemon_killed_px4_failsafe_holds_restarted_daemon_recovers(rig: Rig,
+                                                                       tmp_path: Path) -> None:
+    """The daemon process (zenoh, mission state) SIGKILLed once the mission executes: no
+    setpoints, no Hold from us; PX4's own offboard-loss failsafe (COM_OBL_RC_ACT = 5, set by
+    the preflight) holds every vehicle. A restarted daemon goes RECOVERING, reconnects to the
+    mission's vehicles and reports each one holding in the air, refuses to start, and on
+    ``return`` flies the planned return legs and lands; the mission's summary is the recovered
+    run's."""
+    zport = free_tcp_port()
+    cfg = _daemon_config(rig, tmp_path, zport)
+    ok = False
+    try:
+        with client_for(zport) as c:
+            tr = StatusTracker(c).start()
+            with running_daemon(cfg, tmp_path / "daemon1.log") as d:
+                start_flying(c, tr, timeout_s=120.0)
+                assert wait_until(lambda: (c.status() or {}).get("mission_time_s", 0) > 1.0,
+                                  30), d.output()[-2000:]
+                mid = c.status()["mission_id"]
+                d.signal(signal.SIGKILL)
+                d.wait(10)
+            mdir = tmp_path / "missions" / mid
+            assert not (mdir / "summary.json").exists()
+            assert json.loads((mdir / "state.json").read_text())["state"] == "executing"
+            with running_daemon(cfg, tmp_path / "daemon2.log") as d2:
+                assert wait_until(lambda: c.daemon_alive(0.5), 30), d2.output()[-2000:]
+
+                def recovered(s: dict | None) -> bool:
+                    return bool(s) and s["state"] == "RECOVERING" and all(
+                        v["connected"] and v["in_air"] and v["state"] == "hold"
+                        for v in s["vehicles"].values())
+
+                assert wait_until(lambda: recovered(c.status()), 60), (c.status(),
+                                                                      d2.output()[-3000:])
+                st = c.status()
+                assert st["mission_id"] == mid and st["recovery"]["run"] == 2
+                assert set(st["recovery"]["vehicles"]) == {"uav1", "uav2", "uav3"}
+                r = c.command("start")
+                assert not r.ok and r.state == "RECOVERING", r
+                r = c.command("return", {"reason": "recover the fleet"})
+                assert r.ok and r.state == "RETURNING", r
+                assert tr.wait_state("LANDED", 150), (tr.states, d2.output()[-3000:])
+                assert wait_until(lambda: (c.status() or {}).get("unfinished") == [], 5)
+        summary = json.loads((mdir / "summary.json").read_text())
+        assert summary["outcome"] == "landed" and summary["recovered"] is True, summary
+        kinds = [json.loads(line)["kind"] for line in
+                 (mdir / "events.jsonl").read_text().splitlines()
+                 if json.loads(line).get("run") == 2]
+        assert "recovered" in kinds and "return" in kinds and "landed" in kinds, kinds
+        ok = True
+    finally:
+        if not ok:
+            asyncio.run(_land_what_flies(rig))

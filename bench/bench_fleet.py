@@ -130,17 +130,18 @@ class DriftingGenerator(SetpointGenerator):
 
 
 BRIDGE_AFTER_TICKS: float | None = None  # --bridge-after-ticks (None: the default)
+DEADMAN_PX4_S = 2.0  # --deadman-s: FlightTolerances.deadman_stall_s on PX4
 
 
 async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
               stalls: int = 0) -> dict[str, Any]:
     """``conn``: the simulated fleet's pipe (drift injected in its physics); None: PX4."""
     # PX4: the setpoint lead of deploy/px4-sitl.yaml (PX4's own response lag)
-    # PX4: the dead-man at 1 s (COM_OF_LOSS_T) as in tests/test_fly_px4.py: on this shared
-    # machine (load 15-25) loop stalls over 0.5 s happen, and a Hold would end the run
+    # PX4: the dead-man at DEADMAN_PX4_S: on this shared 2-core machine (load 20-33) loop
+    # stalls of 1.3 s happened, and the dead-man's Hold ends the run (it is not measured here)
     tol = FlightTolerances(setpoint_rate_hz=rate_hz, health_timeout_s=60.0,
                            setpoint_lead_s=0.0 if conn is not None else PX4_LEAD_S,
-                           deadman_stall_s=0.5 if conn is not None else 1.0)
+                           deadman_stall_s=0.5 if conn is not None else DEADMAN_PX4_S)
     if BRIDGE_AFTER_TICKS is not None:
         tol = tol.model_copy(update={"stall_bridge_after_ticks": BRIDGE_AFTER_TICKS})
     safety = SafetyParams()
@@ -404,6 +405,7 @@ def report(name: str, r: dict[str, Any], f: dict[str, float]) -> None:
 
 
 def main() -> int:
+    global BRIDGE_AFTER_TICKS, DEADMAN_PX4_S
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -416,11 +418,13 @@ def main() -> int:
     ap.add_argument("--bridge-after-ticks", type=float, default=None,
                     help="FlightTolerances.stall_bridge_after_ticks (0: the dead-man's "
                     "short-stall setpoint bridge off, to compare)")
+    ap.add_argument("--deadman-s", type=float, default=DEADMAN_PX4_S,
+                    help="deadman_stall_s on PX4 (the simulated fleet keeps 0.5)")
     ap.add_argument("--dump", help="with --px4: write the PX4 run's figures and its tracking "
                     "error series (per vehicle, by mission time) to this JSON file")
     args = ap.parse_args()
-    global BRIDGE_AFTER_TICKS
     BRIDGE_AFTER_TICKS = args.bridge_after_ticks
+    DEADMAN_PX4_S = args.deadman_s
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     logging.getLogger("fleet").setLevel(logging.ERROR)
     plan = long_plan(args.minutes)

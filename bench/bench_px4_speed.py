@@ -40,13 +40,20 @@ INSTANCE_BASE = 30
 API_PORT_BASE = 14790
 
 
-def px4_time_us(px4: Px4Fleet, instance: int) -> int | None:
-    """PX4's hrt clock (us) of ``instance``, read through its module client."""
+def px4_time_us(px4: Px4Fleet, instance: int, wait_s: float = 20.0) -> float | None:
+    """PX4's hrt clock (us) of ``instance`` now, read through its module client (a message's
+    timestamp plus its age, which the listener prints); retried until PX4 answers."""
     exe = usable_build(px4.build, px4.run_dir) / "bin" / "px4-listener"
-    out = subprocess.run([str(exe), "--instance", str(instance), "vehicle_status", "-n", "1"],
-                         capture_output=True, text=True, timeout=10, check=False).stdout
-    m = re.search(r"timestamp: (\d+)", out)
-    return int(m.group(1)) if m else None
+    end = time.monotonic() + wait_s
+    while time.monotonic() < end:
+        out = subprocess.run([str(exe), "--instance", str(instance), "vehicle_status", "-n",
+                              "1"], capture_output=True, text=True, timeout=10,
+                             check=False).stdout
+        m = re.search(r"timestamp: (\d+) \(([0-9.]+) seconds ago\)", out)
+        if m:
+            return int(m.group(1)) + float(m.group(2)) * 1e6
+        time.sleep(0.5)
+    return None
 
 
 def clock_rate(px4: Px4Fleet, gap_s: float = 5.0) -> float:

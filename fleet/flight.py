@@ -37,6 +37,7 @@ import contextlib
 import logging
 from typing import Any
 
+from fleet.clock import ClockState
 from fleet.dropout import start as start_dropout
 from fleet.errors import CommandFailed, FleetError
 from fleet.flight_connect import connect_fleet
@@ -242,30 +243,40 @@ class FleetMission(MissionCore):
                 self.stalled()
                 continue
             st = tick.state
-            rst = self.return_clock.state_at(tick.now_s) if self.return_clock else None
-            for vid, r in self.runs.items():
-                mode = r.stream
-                if mode is None:
-                    continue
-                gen = r.gen
-                if mode == StreamMode.HOVER:
-                    assert r.hover_enu is not None
-                    sp = gen.hold_at(r.hover_enu, float(gen.trajectory.yaw(0.0, 0)))
-                elif mode == StreamMode.RETURN and rst is not None and r.return_gen is not None:
-                    sp = r.return_gen.at(rst)
-                elif mode == StreamMode.REJOIN and self.rejoin_clock is not None \
-                        and r.rejoin_gen is not None:
-                    sp = r.rejoin_gen.at(self.rejoin_clock.state_at(tick.now_s))
-                else:
-                    sp = gen.at(st)
-                try:
-                    self.vehicles[vid].send_setpoint(sp)
-                except Exception as err:
-                    log.debug("%s: setpoint not sent: %s", vid, err)
+            self._send_setpoints(tick.now_s, st)
             if self.phase in (P.EXECUTING, P.PAUSED) and self.clock.started:
                 for vid, kind, k in self.captures.due(st.tau_s):
                     if self.runs[vid].stream == StreamMode.PLAN or kind == "trigger":
                         self.spawn(self._capture_action(vid, kind, k, st.tau_s))
+
+    def _send_setpoints(self, now_s: float, st: ClockState) -> None:
+        """Every streaming vehicle's setpoint for ``now_s`` (``st``: the mission clock then)."""
+        rst = self.return_clock.state_at(now_s) if self.return_clock else None
+        for vid, r in list(self.runs.items()):
+            mode = r.stream
+            if mode is None:
+                continue
+            gen = r.gen
+            if mode == StreamMode.HOVER:
+                assert r.hover_enu is not None
+                sp = gen.hold_at(r.hover_enu, float(gen.trajectory.yaw(0.0, 0)))
+            elif mode == StreamMode.RETURN and rst is not None and r.return_gen is not None:
+                sp = r.return_gen.at(rst)
+            elif mode == StreamMode.REJOIN and self.rejoin_clock is not None \
+                    and r.rejoin_gen is not None:
+                sp = r.rejoin_gen.at(self.rejoin_clock.state_at(now_s))
+            else:
+                sp = gen.at(st)
+            try:
+                self.vehicles[vid].send_setpoint(sp)
+            except Exception as err:
+                log.debug("%s: setpoint not sent: %s", vid, err)
+
+    def _bridge_setpoints(self) -> None:
+        """The dead-man thread's round during a short loop stall (fleet.deadman): the same
+        setpoints the loop would send now."""
+        now_s = self.clock.now_s()
+        self._send_setpoints(now_s, self.clock.state_at(now_s))
 
     async def _capture_action(self, vid: str, kind: str, k: int, tau_s: float) -> None:
         try:

@@ -93,8 +93,12 @@ class MissionCore:
                                          record=recorder.capture if recorder else None)
         for vid, vp in self.vplans.items():
             self.captures.add_vehicle(vid, list(vp.captures))
+        period_s = 1.0 / tol.setpoint_rate_hz
         self.deadman = DeadMan(list(self.vehicles.values()), tol.deadman_stall_s,
-                               on_trip=self._deadman_tripped_threadsafe)
+                               on_trip=self._deadman_tripped_threadsafe,
+                               bridge=self._bridge_setpoints,
+                               bridge_after_s=tol.stall_bridge_after_ticks * period_s,
+                               bridge_period_s=period_s)
         self.events: list[FlightEvent] = []
         self.rejoin_clock: Clock | None = None
         self.return_clock: Clock | None = None
@@ -378,6 +382,10 @@ class MissionCore:
         self.emit("deadman_stall", f"ground process stalled for {gap:.2f} s: mission paused, "
                   "every vehicle commanded to Hold; resume to continue", level=logging.WARNING,
                   stall_s=gap)
+
+    def _bridge_setpoints(self) -> None:
+        """The dead-man thread's round during a short loop stall (fleet.deadman): the setpoints
+        the loop would send now. FleetMission sends them; the core has no streams."""
 
     def _deadman_tripped_threadsafe(self, stall_start_s: float, results: dict[str, str]) -> None:
         loop = self._loop

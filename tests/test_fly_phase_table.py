@@ -8,6 +8,7 @@ from collections import deque
 from itertools import product
 
 import pytest
+from fly_helpers import fleet_for, safety, synthetic_plan, tolerances
 
 from fleet.errors import FleetError
 from fleet.flight import FleetMission
@@ -19,7 +20,6 @@ from fleet.flight_state import (
     check_transition,
 )
 from fleet.handle import FleetSnapshot, MissionHandle
-from tests.fly_helpers import fleet_for, safety, synthetic_plan, tolerances
 
 P = FleetPhase
 

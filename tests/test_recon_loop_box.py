@@ -7,11 +7,11 @@ import json
 from pathlib import Path
 
 import pytest
+from recon_loop_helpers import arc_views
+from scene_helpers import box_scene
 
 from daemon.reconstruct import ReconstructParams, RenderParams, reconstruct
 from daemon.reconstruct.figures import completeness_figure, error_figure
-from tests.recon_loop_helpers import arc_views
-from tests.scene_helpers import box_scene
 
 pytest.importorskip("pycolmap")
 

@@ -7,13 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+from recon_loop_helpers import look_at
+from scene_helpers import box_scene
 
 from daemon.reconstruct.render import Renderer, pixel_rays
 from daemon.reconstruct.texture import NoiseTexture
 from daemon.reconstruct.views import View, intrinsics_for
 from planner.params import CameraParams
-from tests.recon_loop_helpers import look_at
-from tests.scene_helpers import box_scene
 
 SCALE = 0.03  # 164 x 109 px
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
+from scene_helpers import box_scene
 
 from daemon.reconstruct.params import ScoreParams
 from daemon.reconstruct.score import (
@@ -16,7 +17,6 @@ from daemon.reconstruct.score import (
 )
 from planner.params import SamplingParams
 from planner.sampling import sample_surface
-from tests.scene_helpers import box_scene
 
 TWO_BOXES = (((-15.0, 0.0), (8.0, 8.0, 10.0)), ((15.0, 0.0), (8.0, 8.0, 6.0)))
 

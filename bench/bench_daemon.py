@@ -7,7 +7,8 @@ Measures and prints:
   from the sample's arrival at the daemon (``t_sample_unix``: MAVSDK position callback) and from
   the daemon's publish (``t_daemon_unix``); same machine, same clock. Target: arrival p99 <= 50 ms;
 - command round trip (client get -> daemon validates, checks the state, replies): p50/p99/max for
-  rejected commands (out of state: refused on arrival by daemon.command_gate, nothing changes)
+  rejected commands (out of state: refused on arrival by daemon.service.command_gate, nothing
+  changes)
   and real pause/resume (through the event loop). Target: p99 < 100 ms;
 - liveliness: time from SIGKILL of the daemon to the DELETE of its token at the client (the
   kernel closes the dead process's TCP socket, so this is immediate), and for a frozen daemon
@@ -60,8 +61,8 @@ from daemon_helpers import (  # noqa: E402
     wait_until,
 )
 
-from daemon.client import DaemonClient  # noqa: E402
-from daemon.status_tracker import StatusTracker  # noqa: E402
+from daemon.ground.client import DaemonClient  # noqa: E402
+from daemon.ground.status_tracker import StatusTracker  # noqa: E402
 
 FLOOD_S = 2.0
 BASELINE_S = 2.5  # flight without the flood just before it, for the load's own loop lag

@@ -24,15 +24,15 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from planner.camera import Camera
-from planner.candidates import candidate_viewpoints
 from planner.params import PlannerParams
-from planner.recon import ReconState
-from planner.rlm import loss_map, n_tasks_for, select_tasks
-from planner.sampling import sample_surface
-from planner.scenes import build_scene
-from planner.space import SafeSpace
-from planner.visibility import Visibility
+from planner.recon.camera import Camera
+from planner.recon.candidates import candidate_viewpoints
+from planner.recon.reconstructability import ReconState
+from planner.recon.rlm import loss_map, n_tasks_for, select_tasks
+from planner.recon.visibility import Visibility
+from planner.scene.builtin import build_scene
+from planner.scene.sampling import sample_surface
+from planner.scene.space import SafeSpace
 
 
 def _line(name: str, value: float, unit: str, target: float | None, ok: bool | None,

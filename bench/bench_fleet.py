@@ -55,13 +55,13 @@ from bench_timer import summary, timer_child  # bench/ is on sys.path: the scrip
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from fleet.config import FleetConfig, VehicleConfig
-from fleet.flight import FleetMission
-from fleet.monitor import pairwise_separation
-from fleet.setpoints import Setpoint, SetpointGenerator
+from fleet.link.config import FleetConfig, VehicleConfig
+from fleet.mission.fleet_mission import FleetMission
+from fleet.safety.monitor import pairwise_separation
+from fleet.stream.setpoints import Setpoint, SetpointGenerator
+from planner.io.planfile import Capture, Plan, VehiclePlan
 from planner.params import FlightTolerances, GeoOrigin, SafetyParams, VehicleLimits
-from planner.planfile import Capture, Plan, VehiclePlan
-from planner.trajectory import min_jerk_through
+from planner.traj.trajectory import min_jerk_through
 
 ORIGIN = GeoOrigin()
 PX4_LEAD_S = 0.06

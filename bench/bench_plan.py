@@ -15,7 +15,8 @@ markdown table the README can include.
     .venv/bin/python bench/bench_plan.py --json-out FILE      # also write the rows as JSON
     .venv/bin/python bench/bench_plan.py --set search.energy_budget=1000   # override a param
 
-Every method is measured by the same yardstick (planner.yardstick, issue 13): held-out coverage
+Every method is measured by the same yardstick (planner.yardstick.figures, issue 13): held-out
+coverage
 at h' >= 8 / 12 / 16, photos, length, max / mean mission time, J re-timed by one rule and at
 equal max mission time, energy in Wh and battery fraction; the issue-3 table follows it.
 """
@@ -33,7 +34,8 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 YARDSTICK_KEYS = ("coverage_h8", "coverage_h12", "coverage_h16", "mean_h_holdout",
                   "n_holdout_samples", "mean_time_s", "energy_retimed", "max_time_retimed_s",
-                  "energy_wh", "max_battery_fraction", "energy_wh_retimed")  # planner.yardstick
+                  "energy_wh", "max_battery_fraction",
+                  "energy_wh_retimed")  # planner.yardstick.figures
 
 ABLATIONS: dict[str, dict[str, Any]] = {
     "full": {},
@@ -67,7 +69,7 @@ def run_one(kind: str, scene_name: str, n_uavs: int, update: dict[str, Any]) -> 
     """One plan in this process; returns its metrics plus time and peak memory."""
     import resource
 
-    from planner.scenes import build_scene
+    from planner.scene.builtin import build_scene
 
     params = _params(update)
     if kind == "ours-paper":
@@ -78,17 +80,17 @@ def run_one(kind: str, scene_name: str, n_uavs: int, update: dict[str, Any]) -> 
     t0 = time.monotonic()
     c0 = time.process_time()
     if kind in ("ours", "ours-paper"):
-        from planner.mission import plan_mission
+        from planner.mission.outer_loop import plan_mission
 
         plan = plan_mission(scene, params, n_uavs, None, params.seed, None)
     else:
-        from planner.baselines import tsp_plan
-        from planner.oblique import oblique_plan
+        from planner.baselines.oblique import oblique_plan
+        from planner.baselines.paper import tsp_plan
 
         plan = (oblique_plan if kind == "oblique" else tsp_plan)(scene, params, n_uavs, None)
     wall = time.monotonic() - t0
     cpu = time.process_time() - c0  # the planner is single-threaded: ~ its idle wall time
-    from planner.evaluate import evaluate_plan
+    from planner.yardstick.evaluate import evaluate_plan
 
     # every figure recomputed from the plan's trajectories and captures (``reconfleet evaluate``)
     m = {**plan.metrics, **evaluate_plan(plan, yardstick=True)}
@@ -152,8 +154,8 @@ def table(rows: list[dict[str, Any]], first: str) -> str:
 
 def equal_time(rows: list[dict[str, Any]]) -> None:
     """Add ``energy_equal_time``: each method's re-timed J scaled (uniformly in time) to the
-    longest re-timed maximum mission time among the rows of its scene (planner.retime)."""
-    from planner.retime import energy_at_time
+    longest re-timed maximum mission time among the rows of its scene (planner.traj.retime)."""
+    from planner.traj.retime import energy_at_time
 
     ok = [r for r in rows if "error" not in r]
     for sc in {r["scene"] for r in ok}:

@@ -32,8 +32,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from fly_helpers import synthetic_plan
 from px4_helpers import Px4Fleet, homes_for, px4_build_dir, usable_build
 
-from fleet.flight import FleetMission
-from fleet.flight_types import FlightEvent
+from fleet.mission.fleet_mission import FleetMission
+from fleet.mission.types import FlightEvent
 from planner.params import FlightTolerances, SafetyParams
 
 INSTANCE_BASE = 30

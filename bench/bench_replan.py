@@ -3,8 +3,9 @@
     .venv/bin/python bench/bench_replan.py --plan school.plan.json [--drops 3] [--dropped uav2]
 
 The daemon's path, without the vehicles: the plan's scene is prepared in the daemon's planning
-worker process (``daemon.replan_ops.prepare_in_worker``, once, as at flight start); then for
-drops at evenly spread mission times the event loop builds the request as ``fleet.dropout`` does
+worker process (``daemon.service.replan_ops.prepare_in_worker``, once, as at flight start); then for
+drops at evenly spread mission times the event loop builds the request as ``fleet.mission.dropout``
+does
 (captures taken up to the drop, the others' planned states at the splice time
 ``drop + replan_splice_lead_s``, the dropped vehicle's column), sends it to the worker
 (``replan_in_worker``) and gets the re-plan back. Per drop it prints the worker's compute time,
@@ -35,10 +36,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench_timer import summary, timer_child  # bench/ is on sys.path: the script directory
 
-from daemon.planning import PlanningWorker
+from daemon.service.planning import PlanningWorker
+from planner.io.planfile import read_plan, write_plan
+from planner.mission.replan import drop_keepout
 from planner.params import FlightTolerances, ReplanParams
-from planner.planfile import read_plan, write_plan
-from planner.replan import drop_keepout
 
 
 def _request(plan: Any, dropped: str, t_drop: float, lead_s: float) -> dict[str, Any]:
@@ -60,7 +61,8 @@ async def run(plan_path: str, dropped: str, n_drops: int, lead_s: float) -> list
     worker.start()
     try:
         t0 = time.monotonic()
-        await worker.call("daemon.replan_ops:prepare_in_worker", {"plan_path": plan_path}, 900)
+        await worker.call("daemon.service.replan_ops:prepare_in_worker",
+                          {"plan_path": plan_path}, 900)
         print(f"worker start + scene preparation: {time.monotonic() - t0:.1f} s")
         vp = next(v for v in plan.vehicles if v.id == dropped)
         own_end = max(c.t_s for c in vp.captures)
@@ -70,7 +72,7 @@ async def run(plan_path: str, dropped: str, n_drops: int, lead_s: float) -> list
             req = _request(plan, dropped, t_drop, lead_s)
             t1 = time.monotonic()
             try:
-                res = (await worker.call("daemon.replan_ops:replan_in_worker", {
+                res = (await worker.call("daemon.service.replan_ops:replan_in_worker", {
                     "plan_path": plan_path, "request": req, "params": ReplanParams()}, 900)
                 )["result"]
             except Exception as err:
@@ -100,9 +102,9 @@ def main() -> int:
     args = ap.parse_args()
     path = args.plan
     if path is None:
-        from planner.mission import plan_mission
+        from planner.mission.outer_loop import plan_mission
         from planner.params import PlannerParams
-        from planner.scenes import build_scene
+        from planner.scene.builtin import build_scene
 
         path = f"/tmp/bench_replan_{args.scene}.plan.json"
         write_plan(plan_mission(build_scene(args.scene), PlannerParams(), 3, None, 0), path)

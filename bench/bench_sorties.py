@@ -2,11 +2,13 @@
 
 School, 3 vehicles, a "25-minute battery": capacity = 25 min of hover at the energy model's hover
 power (planner.energy, Phantom 4 RTK class: about 155 W, so about 65 Wh), ``reserve_pct`` 20 %,
-a 5-minute swap. For our planner (planner.mission with ``planner.battery``) and for the oblique
-baseline (planner.oblique, split by the same planner.sorties): the number of sorties, each
+a 5-minute swap. For our planner (planner.mission.outer_loop with ``planner.battery``) and for the
+oblique
+baseline (planner.baselines.oblique, split by the same planner.mission.sorties): the number of
+sorties, each
 sortie's duration and largest energy, the total mission time including take-offs, landings and
 swaps; and the unsplit plan against the same battery (the gate's energy check:
-planner.sorties.sortie_energy_check) with its energy per vehicle.
+planner.mission.sorties.sortie_energy_check) with its energy per vehicle.
 
     nice -n 10 .venv/bin/python bench/bench_sorties.py [--minutes 25] [--json-out FILE]
 """
@@ -26,7 +28,7 @@ sys.path.insert(0, str(ROOT))
 
 def _row(name: str, plan: Any, unsplit: Any, params: Any, t_s: float,
          problems: list[str]) -> dict[str, Any]:
-    from planner.sorties import sortie_energy_check
+    from planner.mission.sorties import sortie_energy_check
 
     sm = plan.metrics["sorties"]
     return {"method": name, "sorties": sm["n"], "sortie_s": [round(d) for d in sm["duration_s"]],
@@ -53,14 +55,14 @@ def main() -> int:
 
     from dataclasses import replace
 
+    from planner.baselines.oblique import oblique_plan
     from planner.energy import EnergyParams
-    from planner.evaluate import check_plan
-    from planner.mission import plan_mission
-    from planner.mission_prep import prepare
-    from planner.oblique import oblique_plan
+    from planner.mission.outer_loop import plan_mission
+    from planner.mission.prep import prepare
+    from planner.mission.sorties import SortieContext, split_plan
     from planner.params import BatteryParams, PlannerParams
-    from planner.scenes import build_scene
-    from planner.sorties import SortieContext, split_plan
+    from planner.scene.builtin import build_scene
+    from planner.yardstick.evaluate import check_plan
 
     ep = EnergyParams()
     cap = ep.hover_power_w() * args.minutes * 60 / 3600

@@ -16,7 +16,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, SecretStr, ValidationError, model_validator
 
 from daemon.errors import ConfigError
-from fleet.config import FleetConfig, default_fleet
+from fleet.link.config import FleetConfig, default_fleet
 from planner.params import FlightTolerances, GeoOrigin, PlannerParams
 
 
@@ -69,7 +69,7 @@ class SecurityConfig(BaseModel):
     query ``cmd/**``; both they and ``viewers`` may subscribe, query ``status`` and ``plan`` and
     watch liveliness, and nothing else: no put, delete, liveliness token, queryable or reply on
     the fleet's keys (only the daemon speaks for the fleet). Everything else is denied (zenoh
-    denials are silent: the client gets no reply). Rules: ``daemon.security.acl_rules``.
+    denials are silent: the client gets no reply). Rules: ``daemon.service.security.acl_rules``.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -132,7 +132,7 @@ class ZenohConfig(BaseModel):
 
 
 class CommandLimits(BaseModel):
-    """How the daemon admits commands (daemon.command_gate): bounded queue, per-client rate,
+    """How the daemon admits commands (daemon.service.command_gate): bounded queue, per-client rate,
     expiry, cheap validation. Safety verbs (abort, land, return, pause) skip the rate limit and
     go ahead of every other command."""
 
@@ -178,7 +178,7 @@ class DaemonConfig(BaseModel):
         True, description="at start-up, reconnect to the vehicles of an unfinished mission that "
         "was flying (state RECOVERING: return / land / abort accepted); off: only list it")
     planning_worker: str = Field(
-        "daemon.planning:plan_in_worker", pattern=r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$",
+        "daemon.service.planning:plan_in_worker", pattern=r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$",
         description="module:function run in the planning process (advanced; tests use a quick "
         "synthetic planner)",
     )

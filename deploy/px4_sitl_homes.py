@@ -17,7 +17,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 # the same launch points as `reconfleet sim`
-from daemon.cmd_sim import _specs_from_args
+from daemon.cli.sim_cmd import _specs_from_args
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -2,12 +2,13 @@
 
 The public face for the daemon and the CLI:
 
-- ``FleetMission`` (fleet.flight) flies a plan; ``RecoveryMission`` (fleet.recovery) takes back
-  the vehicles of an interrupted one. Both are ``MissionHandle`` s (fleet.handle): connect,
+- ``FleetMission`` (fleet.mission.fleet_mission) flies a plan; ``RecoveryMission``
+(fleet.mission.recovery) takes back
+  the vehicles of an interrupted one. Both are ``MissionHandle`` s (fleet.mission.handle): connect,
   preflight, run; pause / resume / hold / abort / return_home / land while it runs;
   ``fleet_snapshot()`` (a frozen ``FleetSnapshot`` of ``VehicleSnapshot`` s) and ``snapshot()``
   (its JSON-ready dict); ``result()`` (``FlightResult``); close.
-- ``FleetPhase`` (fleet.flight_state): the mission's phase, moved only along
+- ``FleetPhase`` (fleet.mission.state): the mission's phase, moved only along
   ``PHASE_TRANSITIONS``; ``FlightEvent`` what ``on_event`` callbacks receive.
 - ``FleetError`` and its subclasses (fleet.errors), each with ``vehicle_id`` and ``reason``.
 
@@ -27,18 +28,18 @@ from fleet.errors import (
     PreflightFailed,
     SafetyStop,
 )
-from fleet.flight_state import (
+from fleet.mission.handle import FleetSnapshot, MissionHandle, VehicleSnapshot
+from fleet.mission.state import (
     PHASE_TRANSITIONS,
     TERMINAL_PHASES,
     FleetPhase,
     IllegalPhaseTransition,
 )
-from fleet.flight_types import FlightEvent, FlightResult
-from fleet.handle import FleetSnapshot, MissionHandle, VehicleSnapshot
+from fleet.mission.types import FlightEvent, FlightResult
 
 if TYPE_CHECKING:
-    from fleet.flight import FleetMission
-    from fleet.recovery import RecoveryMission
+    from fleet.mission.fleet_mission import FleetMission
+    from fleet.mission.recovery import RecoveryMission
 
 __all__ = ["PHASE_TRANSITIONS", "TERMINAL_PHASES", "CommandFailed", "CommandTimeout",
            "ConnectionFailed",
@@ -46,7 +47,7 @@ __all__ = ["PHASE_TRANSITIONS", "TERMINAL_PHASES", "CommandFailed", "CommandTime
            "FlightResult", "IllegalPhaseTransition", "MissionHandle", "PreflightFailed",
            "RecoveryMission", "SafetyStop", "VehicleSnapshot"]
 
-_LAZY = {"FleetMission": "fleet.flight", "RecoveryMission": "fleet.recovery"}
+_LAZY = {"FleetMission": "fleet.mission.fleet_mission", "RecoveryMission": "fleet.mission.recovery"}
 
 
 def __getattr__(name: str) -> Any:

@@ -1,6 +1,7 @@
 """Physical energy of a multirotor flight: electrical power as a function of velocity, climb and
 acceleration, integrated along a trajectory in Wh (issue 13; shared with the sortie / battery
-planning of later issues). J (eq. 13, planner.trajectory) stays the paper's measure; this is the
+planning of later issues). J (eq. 13, planner.traj.trajectory) stays the paper's measure; this is
+the
 battery's.
 
 Model (momentum theory for the induced power, blade-element theory for the profile power, a flat
@@ -155,7 +156,8 @@ def power_w(vel_mps: ArrayLike, acc_mps2: ArrayLike, p: EnergyParams | None = No
 
 
 def trajectory_energy_wh(traj: Any, p: EnergyParams | None = None, dt_s: float = 0.1) -> float:
-    """Electrical energy (Wh) of flying ``traj`` (a planner.trajectory.PiecewiseQuintic) from its
+    """Electrical energy (Wh) of flying ``traj`` (a planner.traj.trajectory.PiecewiseQuintic) from
+    its
     start to its end: the power sampled every <= dt_s and integrated by the trapezoidal rule
     (take-off to the start point and landing are not part of a plan's trajectory)."""
     t0, t1 = float(traj.start_s), float(traj.duration_s)

@@ -102,7 +102,7 @@ class SamplingParams(_Model):
     )
     clearance_voxel_m: float = Field(1.0, gt=0.05, description="distance-field resolution")
     seed: int = 0
-    # planner-scene (helper A1) additions; see planner.sampling, planner.space.
+    # planner-scene (helper A1) additions; see planner.scene.sampling, planner.scene.space.
     hidden_probe_m: float = Field(
         0.05, gt=0, description="a sample is hidden (dropped) when the point this far off its "
         "surface along the normal is inside solid (bottom caps, faces inside other bodies)")
@@ -114,7 +114,7 @@ class SamplingParams(_Model):
     field_pad_m: float = Field(
         5.0, ge=0, description="field extends this far beyond the candidate flight volume")
     inside_rays: int = Field(
-        5, ge=1, le=9, description="rays voting on 'inside solid' (planner.space)")
+        5, ge=1, le=9, description="rays voting on 'inside solid' (planner.scene.space)")
 
 
 class RlmParams(_Model):
@@ -127,7 +127,8 @@ class RlmParams(_Model):
     # A scene whose footprint exceeds this area is "large" (paper: 12 tasks, d_ext 10, r_neib 7).
     large_scene_area_m2: float = Field(30000.0, gt=0)
     # Tall scenes (issue 13 part 3; not in the paper, whose loss map is horizontal): tasks get
-    # heights from a loss map per height layer (planner.tasks3d). The four older built-in scenes
+    # heights from a loss map per height layer (planner.recon.tasks3d). The four older built-in
+    # scenes
     # are not tall by this rule, so they plan as before.
     tall_aspect: float | None = Field(
         2.0, gt=0, description="a scene is tall when its buildings' height exceeds this x the "
@@ -155,7 +156,7 @@ class AllocationParams(_Model):
     w: float = 0.9
     every_vehicle_busy: bool | None = Field(
         None, description="no vehicle left without a task after the PSO when there are enough "
-        "(planner.allocation.every_vehicle_busy; None: on tall scenes only, False: never)")
+        "(planner.alloc.allocation.every_vehicle_busy; None: on tall scenes only, False: never)")
 
 
 class SearchParams(_Model):
@@ -186,19 +187,21 @@ class SearchParams(_Model):
         None, gt=0, description="optional planning wall-time cap (None: off). A cap makes the "
         "result depend on machine load; a plan it cuts short is marked incomplete")
     # The paper's budget "65" has unknown units; ours is the sum over vehicles of the normalised
-    # jerk energy J / J_ref (see planner.trajectory), a dimensionless figure.
+    # jerk energy J / J_ref (see planner.traj.trajectory), a dimensionless figure.
     energy_budget: float = Field(65.0, gt=0)
-    # planner-search (helper C) additions; see planner.search and planner.mission.
+    # planner-search (helper C) additions; see planner.search.hybrid_astar and
+    # planner.mission.outer_loop.
     cruise_fraction: float = Field(
         0.8, gt=0.1, le=1.0, description="pass-through speed at viewpoints / speed limits")
     yaw_rate_fraction: float = Field(
         0.5, gt=0.05, le=1.0, description="yaw change allowed between captures / (rate * dt)")
     neighbours_k: int = Field(10, ge=1, le=64, description="k of the k-NN around v_ext")
     level_tangent: bool = Field(
-        True, description="v_ext along the horizontal part of the end tangent (planner.search)")
+        True, description="v_ext along the horizontal part of the end tangent "
+        "(planner.search.hybrid_astar)")
     neighbour_z_scale: float = Field(
         1.2, ge=1.0, le=10.0, description="vertical distances count this many times in the "
-        "k-NN around v_ext (1: the paper's Euclidean ball; see planner.search)")
+        "k-NN around v_ext (1: the paper's Euclidean ball; see planner.search.hybrid_astar)")
     min_views_per_task: int = Field(3, ge=1, description="viewpoints before a task counts reached")
     no_progress_rounds: int = Field(
         2, ge=1, description="consecutive rounds without progress that end the planning")
@@ -207,43 +210,45 @@ class SearchParams(_Model):
         "before its next search, so that others can move away")
     balance_slack_s: float | None = Field(
         60.0, gt=0, description="a vehicle this far ahead of the earliest other skips the rest "
-        "of its round's tasks (planner.mission; None: never)")
-    # None: on tall scenes only (planner.tasks3d): measured on the flat ones it cost held-out
+        "of its round's tasks (planner.mission.outer_loop; None: never)")
+    # None: on tall scenes only (planner.recon.tasks3d): measured on the flat ones it cost held-out
     # coverage and photos (castle 92.9 -> 92.1 %, 1943 -> 2036 photos, 1699 -> 1880 s)
     work_stealing: bool | None = Field(
         None, description="a vehicle whose round's tasks are used up takes a queued task of "
-        "one whose plan ends later (planner.balance; None: on tall scenes only, False: never)")
+        "one whose plan ends later (planner.mission.balance; None: on tall scenes only, "
+        "False: never)")
     mission_time_budget_s: float | None = Field(
         None, gt=0, description="stop adding rounds once a vehicle's mission passes this")
     c_ref_samples: int = Field(120, ge=1, description="candidates sampled for c normalisation")
     w1_norm_factor: float = Field(
-        3.0, gt=0, description="W1 energy scale: J_norm = 720 (factor * d_end)^2 (planner.search)")
+        3.0, gt=0, description="W1 energy scale: J_norm = 720 (factor * d_end)^2 "
+        "(planner.search.hybrid_astar)")
     refit: bool = Field(
         True, description="replace each search's path by the minimum-jerk spline through it")
     smooth_iterations: int = Field(
-        0, ge=0, le=50, description="smoothing passes over a refit's knots (planner.refit)")
+        0, ge=0, le=50, description="smoothing passes over a refit's knots (planner.traj.refit)")
     smooth_max_shift_m: float = Field(
         3.0, ge=0, description="a smoothed knot (capture) stays this close to its lattice point")
     time_price_jref_per_s: float = Field(
         0.02, ge=0, description="refit re-timing: energy (J_ref) one second of flight is worth "
-        "(planner.refit.price_time; 0: as fast as the limits allow)")
+        "(planner.traj.refit.price_time; 0: as fast as the limits allow)")
     time_price_max_stretch: float = Field(
         3.0, ge=1.0, description="re-timing stretches a segment to at most this x its time")
     mid_captures: bool = Field(
-        True, description="also capture inside refit segments (planner.refit.mid_captures)")
+        True, description="also capture inside refit segments (planner.traj.refit.mid_captures)")
     min_capture_interval_s: float = Field(
         2.0, gt=0, description="shortest time between two captures of one vehicle (camera)")
     mid_capture_min_c: float = Field(
         0.25, ge=0, description="a mid-segment capture needs c >= this * c_ref")
     capture_gain_cap_h: float | None = Field(
-        14.0, gt=0, description="capture-gain rule (planner.capture_gain): h' above which a "
+        14.0, gt=0, description="capture-gain rule (planner.recon.capture_gain): h' above which a "
         "point gains nothing from another photo; None: every offered capture is taken")
     capture_min_gain: float = Field(
         0.25, ge=0, description="a capture (viewpoint or mid-segment) needs a marginal gain "
-        ">= this * c_ref (planner.capture_gain)")
+        ">= this * c_ref (planner.recon.capture_gain)")
     search_by_gain: bool = Field(
         True, description="the search scores viewpoints by their marginal gain "
-        "(planner.capture_gain, with capture_gain_cap_h) instead of eq. 15's c (False)")
+        "(planner.recon.capture_gain, with capture_gain_cap_h) instead of eq. 15's c (False)")
     refit_speed_fraction: float = Field(
         0.8, gt=0.1, le=1.0, description="speed limits of the refit's time allocation / limits")
     # ablations of the paper's Figure 10 (bench/bench_plan.py); the defaults are the method
@@ -286,7 +291,8 @@ class SafetyParams(_Model):
     # planned_separation_m) so that a nominal flight never trips the monitor's pause: the extra
     # 1 m over the monitor's margin covers tracking error (RMS 0.25 m in bench_fleet) and the
     # monitor's 2 s straight-line closest-approach prediction on curving paths. A plan is still
-    # *valid* down to d_safe (planner.evaluate); the search and the return legs keep the margin.
+    # *valid* down to d_safe (planner.yardstick.evaluate); the search and the return legs keep the
+    # margin.
     plan_separation_margin_m: float = Field(
         3.0, ge=0, description="planned separation >= d_safe + this (never below the monitor's "
         "separation_margin_m)")
@@ -307,7 +313,7 @@ class SceneLimits(_Model):
     max_extent_m: float = Field(3000.0, gt=0, description="largest accepted scene side")
     max_faces: int = Field(2_000_000, gt=0)
     recentre_threshold_m: float = Field(10000.0, gt=0, description="recentre larger coordinates")
-    # planner-scene (helper A1) additions; see planner.scene, planner.mesh_io.
+    # planner-scene (helper A1) additions; see planner.scene.scene, planner.scene.mesh_io.
     ground_tolerance_m: float = Field(
         0.5, ge=0, description="a flat face within this of the ground height is ground")
     ground_max_tilt_deg: float = Field(
@@ -317,7 +323,8 @@ class SceneLimits(_Model):
 
 
 class BatteryParams(_Model):
-    """Missions longer than a battery (planner.sorties, fleet.sorties): off (capacity_wh None)
+    """Missions longer than a battery (planner.mission.sorties, fleet.mission.sorties): off
+    (capacity_wh None)
     the plan is one flight per vehicle, as before. Energy: planner.energy's power model."""
 
     capacity_wh: float | None = Field(
@@ -332,7 +339,7 @@ class BatteryParams(_Model):
     cut_step_s: float = Field(5.0, gt=0, description="resolution of the sortie end times")
     live_margin_pct: float = Field(
         10.0, gt=0, le=50, description="in flight: a battery this many % of capacity below "
-        "its planned state returns that vehicle early (fleet.sorties)")
+        "its planned state returns that vehicle early (fleet.mission.sorties)")
 
     @property
     def usable_wh(self) -> float:
@@ -375,8 +382,8 @@ class FlightTolerances(_Model):
         "it: PX4's navigator reads parameter updates at most once a second")
     drag_ff_per_s: float | None = Field(
         None, ge=0, le=5.0, description="linear drag / mass (1/s) for the acceleration "
-        "feed-forward (fleet.setpoints); None: the autopilot's SIH_KDV / SIH_MASS when it has "
-        "them (PX4 SIH: 1.0), else 0")
+        "feed-forward (fleet.stream.setpoints); None: the autopilot's SIH_KDV / SIH_MASS "
+        "when it has them (PX4 SIH: 1.0), else 0")
     setpoint_lead_s: float = Field(
         0.0, ge=0, le=0.5, description="setpoints are the trajectory this far ahead in path "
         "time: the autopilot's own response lag (PX4 SIH, with the feed-forward model: 0.14 s at "
@@ -387,8 +394,8 @@ class FlightTolerances(_Model):
     stall_bridge_after_ticks: float = Field(
         1.5, ge=0, description="the setpoint loop this many tick periods late (and less than "
         "deadman_stall_s): the dead-man thread sends fresh setpoints itself until the loop runs "
-        "again (fleet.deadman; MAVSDK's re-send of the last one, frozen in time, made PX4 brake "
-        "and fall behind: +0.31 m after a 200 ms stall); 0: off")
+        "again (fleet.safety.deadman; MAVSDK's re-send of the last one, frozen in time, made "
+        "PX4 brake and fall behind: +0.31 m after a 200 ms stall); 0: off")
     connect_timeout_s: float = Field(20.0, gt=0)
     health_timeout_s: float = Field(40.0, gt=0)
     battery_min_pct: float = Field(30.0, ge=0, le=100, description="preflight and in flight")
@@ -432,7 +439,8 @@ class FlightTolerances(_Model):
                                            "this far above its threshold (no flapping)")
     plan_aware_separation: bool = Field(True, description="pause threshold follows a planned "
                                         "close pass (see fleet.monitor.pause_threshold_m)")
-    # re-planning when a vehicle drops out (fleet.dropout, planner.replan); None keeps today's
+    # re-planning when a vehicle drops out (fleet.mission.dropout, planner.mission.replan); None
+    # keeps today's
     # behaviour: a lost link pauses the fleet and an operator decides
     dropout_link_timeout_s: float | None = Field(
         None, gt=0, description="a vehicle without link this long (after link_timeout_s) leaves "
@@ -447,7 +455,7 @@ class FlightTolerances(_Model):
 
 
 class ReplanParams(_Model):
-    """Re-planning the remaining vehicles when one drops out (planner.replan).
+    """Re-planning the remaining vehicles when one drops out (planner.mission.replan).
 
     Each remaining vehicle keeps its own planned path from the splice time up to its last own
     capture (cut ``keep_brake_margin_s`` before it would come within the planned separation of
@@ -533,7 +541,7 @@ class SimParams(_Model):
 # k4-k7, h_max, k3, r0, N_t 7 / 12, the 92 % / 65 termination are already the paper's), the
 # neighbour ball around v_ext on the 3D end tangent with Euclidean distances, captures at the
 # viewpoints only, no re-timing for J + rho T, no balancing between vehicles, eq. 15's c in the
-# search and a photo at every viewpoint (no capture-gain rule, planner.capture_gain).
+# search and a photo at every viewpoint (no capture-gain rule, planner.recon.capture_gain).
 PRESETS: dict[str, dict[str, dict[str, object]]] = {
     "default": {},
     "paper": {"search": {"d_ext_small_m": 7.0, "d_ext_large_m": 10.0, "level_tangent": False,

@@ -6,7 +6,7 @@ real MAVSDK from the daemon over UDP on 127.0.0.1, and real zenoh sessions on lo
 
 ``quick_plan_worker`` is a planning worker for tests that need a plan fast: it runs in the
 daemon's planning process like the real one, reports progress, and writes a real plan file
-(planner.planfile) with one small square per vehicle (a few tens of seconds of flight). The real
+(planner.io.planfile) with one small square per vehicle (a few tens of seconds of flight). The real
 planner (plan_in_worker on the demo scene) is used by ``test_daemon_e2e_planner``.
 """
 
@@ -26,8 +26,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from daemon.processes import free_tcp_port, free_udp_base  # noqa: F401
-from daemon.processes import wait_until as _wait_until
+from daemon.cli.processes import free_tcp_port, free_udp_base  # noqa: F401
+from daemon.cli.processes import wait_until as _wait_until
 
 REPO = Path(__file__).resolve().parents[1]
 PY = sys.executable
@@ -42,7 +42,7 @@ def launch_points(n: int) -> np.ndarray:
 
 def demo_launch_points(n: int) -> np.ndarray:
     """The built-in demo scene's launch points (those the real planner uses by default)."""
-    from planner.scenes import default_launch_points
+    from planner.scene.builtin import default_launch_points
 
     return np.asarray(default_launch_points("demo", n))
 
@@ -87,11 +87,11 @@ def quick_plan_worker(req: dict[str, Any]) -> dict[str, Any]:
     ``params.search.max_rounds`` = number of progress rounds (0.3 s each: planning takes a
     while, so tests can watch status flowing meanwhile); seed 666 fails like a planner would.
     """
-    from daemon.planning import report_progress
+    from daemon.service.planning import report_progress
     from planner.errors import PlanningError
+    from planner.io.planfile import Capture, Plan, VehiclePlan, plan_params_dict, write_plan
     from planner.params import GeoOrigin, PlannerParams, VehicleLimits
-    from planner.planfile import Capture, Plan, VehiclePlan, plan_params_dict, write_plan
-    from planner.trajectory import min_jerk_through
+    from planner.traj.trajectory import min_jerk_through
 
     params = PlannerParams.model_validate(req["params"])
     rounds = params.search.max_rounds
@@ -229,5 +229,5 @@ def alive(pid: int) -> bool:
 
 
 def wait_until(cond: Any, timeout_s: float, step_s: float = 0.05) -> bool:
-    """daemon.processes.wait_until, polling every 50 ms by default."""
+    """daemon.cli.processes.wait_until, polling every 50 ms by default."""
     return _wait_until(cond, timeout_s, step_s)

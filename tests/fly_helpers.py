@@ -10,11 +10,11 @@ from typing import Any
 
 import numpy as np
 
-from fleet.config import FleetConfig, VehicleConfig
+from fleet.link.config import FleetConfig, VehicleConfig
 from fleet.sim.fleet import SimFleet, sim_specs_for
+from planner.io.planfile import Capture, Plan, VehiclePlan
 from planner.params import FlightTolerances, GeoOrigin, SafetyParams, SimParams, VehicleLimits
-from planner.planfile import Capture, Plan, VehiclePlan
-from planner.trajectory import min_jerk_through
+from planner.traj.trajectory import min_jerk_through
 
 ORIGIN = GeoOrigin(lat=47.397742, lon=8.545594, alt=489.4)
 #: the simulator's fast timing profile (3 s boot, quick takeoff and landing): flight tests whose

@@ -1,7 +1,8 @@
-"""Plans the gate before anything arms must refuse (tests of planner.flyable / fleet.plan_gate),
+"""Plans the gate before anything arms must refuse (tests of planner.mission.flyable /
+fleet.safety.plan_gate),
 and a planning worker that hands them to a real daemon.
 
-Every plan here is a real, readable plan file (planner.planfile validates it): one small square
+Every plan here is a real, readable plan file (planner.io.planfile validates it): one small square
 per vehicle north of its launch point, at rest at both ends. What makes one unflyable is a single
 edit: uav2 flown 1 m beside uav1 ("beside"), planned with d_safe 3 m ("weak"), or marked
 incomplete ("short").
@@ -14,9 +15,9 @@ from typing import Any
 
 import numpy as np
 
+from planner.io.planfile import Capture, Completion, Plan, VehiclePlan, plan_params_dict
 from planner.params import GeoOrigin, PlannerParams, SafetyParams, VehicleLimits
-from planner.planfile import Capture, Completion, Plan, VehiclePlan, plan_params_dict
-from planner.trajectory import PiecewiseQuintic, min_jerk_through
+from planner.traj.trajectory import PiecewiseQuintic, min_jerk_through
 
 #: worker seeds -> the edit (daemon test: ``cmd/plan {"seed": ...}``)
 SEED_EDITS = {1: "beside", 2: "short", 3: "weak"}
@@ -74,8 +75,8 @@ EDITS = {"beside": beside, "short": short, "weak": weak}
 
 def bad_plan_worker(req: dict[str, Any]) -> dict[str, Any]:
     """Planning worker for the daemon test: ``squares_plan`` with the edit of its seed."""
-    from daemon.planning import report_progress
-    from planner.planfile import write_plan
+    from daemon.service.planning import report_progress
+    from planner.io.planfile import write_plan
 
     report_progress({"round": 1, "coverage": 1.0, "elapsed_s": 0.1, "message": "squares"})
     plan = squares_plan(np.asarray(req["launch_enu_m"], dtype=float))

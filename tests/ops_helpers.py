@@ -1,7 +1,8 @@
 """Helpers of the operator tests (demo, watch, cmd, report): a pseudo-terminal runner, a tiny
 planning worker, daemon configs, and a tiny recorded flight.
 
-Everything real: the daemon in a subprocess (daemon.processes.DaemonProcess), the simulated fleet
+Everything real: the daemon in a subprocess (daemon.cli.processes.DaemonProcess), the simulated
+fleet
 (fleet.sim.SimFleet) in threads, real MAVSDK over UDP on 127.0.0.1, real zenoh on loopback.
 """
 
@@ -23,7 +24,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from daemon.processes import wait_until
+from daemon.cli.processes import wait_until
 
 REPO = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
@@ -35,9 +36,9 @@ def tiny_plan(n: int, launch: np.ndarray, side_m: float = 6.0, base_alt_m: float
               stagger_m: float = 2.0, n_captures: int = 2) -> Any:
     """A real Plan: each vehicle flies a small square north of its launch point at its own
     altitude and back, at rest at both ends, with n_captures captures along it."""
+    from planner.io.planfile import Capture, Plan, VehiclePlan, plan_params_dict
     from planner.params import GeoOrigin, PlannerParams, VehicleLimits
-    from planner.planfile import Capture, Plan, VehiclePlan, plan_params_dict
-    from planner.trajectory import min_jerk_through
+    from planner.traj.trajectory import min_jerk_through
 
     limits = VehicleLimits(v_xy_mps=3.0, a_max_mps2=1.5)
     vehicles = []
@@ -64,8 +65,8 @@ def launch_points(n: int, spacing_m: float = 20.0) -> np.ndarray:
 
 def tiny_plan_worker(req: dict[str, Any]) -> dict[str, Any]:
     """A planning worker (runs in the daemon's planning process): a tiny plan, fast."""
-    from daemon.planning import report_progress
-    from planner.planfile import write_plan
+    from daemon.service.planning import report_progress
+    from planner.io.planfile import write_plan
 
     report_progress({"round": 1, "coverage": 1.0, "elapsed_s": 0.1, "message": "tiny plan"})
     n = int(req["n_uavs"])
@@ -170,8 +171,8 @@ class PtyProcess:
 def fly_tiny_mission(root: Path, n: int = 2) -> Path:
     """Fly a tiny plan with ``reconfleet fly`` (fleet-fly's command: FleetMission and
     MissionRecorder) on a simulated fleet; returns the mission directory it wrote."""
-    from daemon.processes import free_udp_base
-    from planner.planfile import write_plan
+    from daemon.cli.processes import free_udp_base
+    from planner.io.planfile import write_plan
 
     base = free_udp_base(n)
     plan = tiny_plan(n, launch_points(n))

@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 @dataclass
 class Samples:
-    """Same fields as planner.sampling.SurfaceSamples."""
+    """Same fields as planner.scene.sampling.SurfaceSamples."""
 
     points: NDArray[np.float64]
     normals: NDArray[np.float64]

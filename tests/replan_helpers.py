@@ -1,6 +1,6 @@
 """Shared fixtures of the re-plan tests: a short 3-vehicle plan around one box (about 30 s per
 vehicle, so a flight on the simulated fleet stays short), its prepared scene, and the inputs of
-``planner.replan.replan`` for a vehicle dropping out at a given mission time."""
+``planner.mission.replan.replan`` for a vehicle dropping out at a given mission time."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from typing import Any
 import numpy as np
 from scene_helpers import box_scene
 
+from planner.mission.replan import drop_keepout
 from planner.params import PlannerParams, ReplanParams
-from planner.replan import drop_keepout
 
 LAUNCH = np.array([[-18.0, -18.0, 0.0], [0.0, -18.0, 0.0], [18.0, -18.0, 0.0]])
 #: the re-plan's searches kept short (test time); the default is 200 expansions per search
@@ -34,14 +34,14 @@ def params() -> PlannerParams:
 @lru_cache(maxsize=1)
 def box_plan() -> Any:
     """uav1..uav3, 29-34 s each, captures until ~13.7 s, coverage ~0.24 (seed 5)."""
-    from planner.mission import plan_mission
+    from planner.mission.outer_loop import plan_mission
 
     return plan_mission(scene(), params(), 3, LAUNCH, 5, None)
 
 
 @lru_cache(maxsize=1)
 def box_prep() -> Any:
-    from planner.mission_prep import prepare
+    from planner.mission.prep import prepare
 
     return prepare(scene(), params())
 

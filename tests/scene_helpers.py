@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from planner.scene import Scene
+from planner.scene.scene import Scene
 
 
 def ground(half: float, cell: float = 5.0) -> trimesh.Trimesh:
-    from planner.scenes import _ground
+    from planner.scene.builtin import _ground
 
     return _ground(half, half, cell)
 

@@ -6,11 +6,11 @@ import numpy as np
 from fly_helpers import ORIGIN
 
 from planner.energy import EnergyParams
+from planner.io.planfile import Capture, Plan, VehiclePlan
+from planner.mission.sorties import SortieContext, split_plan
 from planner.params import BatteryParams, PlannerParams, VehicleLimits
-from planner.planfile import Capture, Plan, VehiclePlan
-from planner.search_support import SafetyChecker
-from planner.sorties import SortieContext, split_plan
-from planner.trajectory import min_jerk_through
+from planner.search.kernels import SafetyChecker
+from planner.traj.trajectory import min_jerk_through
 
 LIMITS = VehicleLimits(v_xy_mps=3.0, a_max_mps2=1.5)
 #: usable 1.28 Wh (about 30 s of hover): the looped mission below needs about 1.45 Wh per

@@ -1,4 +1,5 @@
-"""The command admission gate (daemon.command_gate) on virtual clocks: bounded priority queue,
+"""The command admission gate (daemon.service.command_gate) on virtual clocks: bounded priority
+queue,
 busy replies, per-client and total rate limits, expiry on arrival and while queued, cheap strict
 validation. The same rules against the real daemon: tests/test_daemon_flood.py."""
 
@@ -8,7 +9,8 @@ import json
 
 import pytest
 
-from daemon.command_gate import (
+from daemon.config import CommandLimits
+from daemon.service.command_gate import (
     BUSY,
     EXPIRED,
     INVALID,
@@ -18,7 +20,6 @@ from daemon.command_gate import (
     Ticket,
     client_id_of,
 )
-from daemon.config import CommandLimits
 
 ANY = "ANY"  # a state the command table does not know: the gate's state pre-check lets all pass
 

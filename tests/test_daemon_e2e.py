@@ -24,8 +24,8 @@ from daemon_helpers import (
     wait_until,
 )
 
-from daemon.client import DaemonClient
-from daemon.status_tracker import StatusTracker
+from daemon.ground.client import DaemonClient
+from daemon.ground.status_tracker import StatusTracker
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 
@@ -50,7 +50,7 @@ def start_flying(c: DaemonClient, tr: StatusTracker, timeout_s: float = 90.0) ->
 def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
     """The real planner (demo scene, one round) in the daemon's worker process, then the flight."""
     zport, ubase = free_tcp_port(), free_udp_base(3)
-    cfg = daemon_config(tmp_path, zport, ubase, worker="daemon.planning:plan_in_worker",
+    cfg = daemon_config(tmp_path, zport, ubase, worker="daemon.service.planning:plan_in_worker",
                         launch=False)
     with sim_fleet(3, ubase, launch=demo_launch_points(3)) as sim, \
             running_daemon(cfg, tmp_path / "daemon.log") as d, client_for(zport) as c:
@@ -177,7 +177,7 @@ def test_sigterm_mid_flight_lands_the_fleet(tmp_path: Path, how: str) -> None:
             assert len(mdirs) == 1
             summary = json.loads((mdirs[0] / "summary.json").read_text())
             assert summary["outcome"] == "landed"
-            # one summary format with `reconfleet fly` (daemon.fly_runner.flight_summary)
+            # one summary format with `reconfleet fly` (daemon.service.fly_runner.flight_summary)
             assert summary["phase"] == "landed" and summary["error"] is None
             assert summary["captures_taken"] <= summary["captures_planned"] > 0
             assert set(summary["vehicle_state"].values()) == {"landed"}

@@ -29,8 +29,8 @@ from daemon_helpers import (
     wait_until,
 )
 
-from daemon.client import DaemonClient
-from daemon.status_tracker import StatusTracker
+from daemon.ground.client import DaemonClient
+from daemon.ground.status_tracker import StatusTracker
 
 pytestmark = pytest.mark.timeout(180)
 

@@ -33,7 +33,7 @@ from daemon_helpers import (
 )
 from test_daemon_e2e import client_for, start_flying
 
-from daemon.status_tracker import StatusTracker
+from daemon.ground.status_tracker import StatusTracker
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 RECORDS = ("events.jsonl", "telemetry-uav1.jsonl", "telemetry-uav2.jsonl")
@@ -128,7 +128,8 @@ def test_sigkill_mid_flight_restart_recovers_and_returns(tmp_path: Path) -> None
             assert st["recovery"]["interrupted_mission_time_s"] >= mt - 1.0
             assert set(st["recovery"]["vehicles"]) == {"uav1", "uav2"}
             assert [u["mission_id"] for u in st["unfinished"]] == [mid]
-            # the recovery event reaches clients once they are matched (see daemon.publishing)
+            # the recovery event reaches clients once they are matched (see
+            # daemon.service.publishing)
             assert tr.wait_for(lambda t: any(e["kind"] == "recovery" for e in t.events), 10)
             # nothing is streamed meanwhile: the vehicles stay in their failsafe Hold
             assert all(sim.vehicle(k + 1).true_state().mode.name in ("HOLD", "LOITER")

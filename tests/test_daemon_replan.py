@@ -1,5 +1,6 @@
-"""The daemon's re-planner (daemon.replan_ops) in a real planning worker process: the flown
-plan's scene is prepared once in the worker, a re-plan request built as fleet.dropout builds it
+"""The daemon's re-planner (daemon.service.replan_ops) in a real planning worker process: the flown
+plan's scene is prepared once in the worker, a re-plan request built as fleet.mission.dropout
+builds it
 comes back as a checked ReplanResult, and one that cannot be made comes back as PlanningFailed
 naming why (the fleet then pauses)."""
 
@@ -16,11 +17,11 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from search_helpers import demo_plan
 
-from daemon.planning import PlanningFailed, PlanningWorker
-from daemon.replan_ops import WorkerReplanner
+from daemon.service.planning import PlanningFailed, PlanningWorker
+from daemon.service.replan_ops import WorkerReplanner
+from planner.io.planfile import write_plan
+from planner.mission.replan import drop_keepout
 from planner.params import ReplanParams
-from planner.planfile import write_plan
-from planner.replan import drop_keepout
 
 
 def _request(plan: Any, dropped: str, t_drop: float, t_s: float, ko_at: Any = None

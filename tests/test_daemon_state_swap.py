@@ -1,4 +1,5 @@
-"""The daemon's SWAP state between two sorties (issue 14, part 1; fleet.sorties): reached when a
+"""The daemon's SWAP state between two sorties (issue 14, part 1; fleet.mission.sorties): reached
+when a
 sortie has landed, resume flies the next sortie (through PREFLIGHT, back to SWAP when that
 preflight fails), land / abort end the mission there; SWAP counts as a mission in progress."""
 
@@ -7,7 +8,7 @@ from __future__ import annotations
 import pytest
 
 from daemon.errors import CommandRejected
-from daemon.state import FLYING, PHASE_EVENTS, MissionState, StateMachine
+from daemon.service.state import FLYING, PHASE_EVENTS, MissionState, StateMachine
 
 S = MissionState
 

@@ -1,4 +1,5 @@
-"""Wire payloads typed on both sides (daemon.wire): what the daemon builds parses back into the
+"""Wire payloads typed on both sides (daemon.wire.models): what the daemon builds parses back into
+the
 same model, and a malformed payload gets a clear error naming the problem, in the parser and
 in a real client over real zenoh sessions on loopback."""
 
@@ -14,12 +15,13 @@ import pytest
 import zenoh
 from daemon_helpers import free_tcp_port
 
-from daemon import payloads
-from daemon.client import DaemonClient
-from daemon.commands import reply_body
 from daemon.config import ZenohConfig
-from daemon.watch_model import WatchModel
-from daemon.wire import (
+from daemon.ground.client import DaemonClient
+from daemon.ground.watch_model import WatchModel
+from daemon.service.zenoh_iface import KeySpace, dumps, session_config
+from daemon.wire import payloads
+from daemon.wire.commands import reply_body
+from daemon.wire.models import (
     PayloadError,
     StatusPayload,
     parse_event,
@@ -28,7 +30,6 @@ from daemon.wire import (
     parse_status,
     parse_telemetry,
 )
-from daemon.zenoh_iface import KeySpace, dumps, session_config
 
 SNAP: dict[str, Any] = {
     "mission_time_s": 12.5, "clock_rate": 1.0, "phase": "executing", "min_separation_m": 9.0,

@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 from fleet.errors import ConnectionFailed
-from fleet.flight import FleetMission
-from fleet.flight_types import FlightEvent
-from fleet.monitor import pairwise_separation
+from fleet.mission.fleet_mission import FleetMission
+from fleet.mission.types import FlightEvent
+from fleet.safety.monitor import pairwise_separation
 from fleet.sim.fleet import SimFleet, sim_specs_for
 from fleet.sim.px4 import Px4Mode
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import yaml
 
-from planner.planfile import write_plan
+from planner.io.planfile import write_plan
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import sim_for, synthetic_plan
@@ -64,7 +64,7 @@ def test_fly_cli_three_vehicles_all_land_all_captures(tmp_path: Path) -> None:
         assert (mdir / name).exists(), name
     summary = json.loads((mdir / "summary.json").read_text())
     assert summary["success"] is True and summary["phase"] == "landed"
-    # one summary format with the daemon's (daemon.fly_runner.flight_summary)
+    # one summary format with the daemon's (daemon.service.fly_runner.flight_summary)
     assert (summary["outcome"], summary["final_state"]) == ("landed", "LANDED")
     assert summary["mission_id"] == mdir.name and summary["error"] is None
     assert summary["captures_taken"] == summary["captures_planned"] == 9

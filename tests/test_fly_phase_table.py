@@ -1,4 +1,4 @@
-"""The fleet mission's phase table (fleet.flight_state) and the one place that applies it
+"""The fleet mission's phase table (fleet.mission.state) and the one place that applies it
 (``MissionCore.set_phase``), on a real FleetMission object built from a planned mission (no
 vehicle is connected: setting the phase needs none)."""
 
@@ -11,15 +11,15 @@ import pytest
 from fly_helpers import fleet_for, safety, synthetic_plan, tolerances
 
 from fleet.errors import FleetError
-from fleet.flight import FleetMission
-from fleet.flight_state import (
+from fleet.mission.fleet_mission import FleetMission
+from fleet.mission.handle import FleetSnapshot, MissionHandle
+from fleet.mission.state import (
     PHASE_TRANSITIONS,
     TERMINAL_PHASES,
     FleetPhase,
     IllegalPhaseTransition,
     check_transition,
 )
-from fleet.handle import FleetSnapshot, MissionHandle
 
 P = FleetPhase
 
@@ -133,8 +133,10 @@ def test_phase_functions_touch_only_the_missions_public_state() -> None:
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1] / "fleet"
-    files = ["flight_phases.py", "flight_connect.py", "flight_sequence.py", "flight_watch.py",
-             "flight_report.py", "feedforward.py", "rejoin.py", "recovery.py"]
+    files = ["mission/phases.py", "mission/connect.py", "mission/sequence.py",
+             "mission/watch.py", "mission/report.py", "stream/feedforward.py",
+             "mission/rejoin.py", "mission/recovery.py", "mission/sorties.py",
+             "mission/dropout.py"]
     bad = []
     for name in files:
         tree = ast.parse((root / name).read_text(encoding="utf-8"))

@@ -11,16 +11,16 @@ from typing import Any
 import numpy as np
 import pytest
 
-from fleet.clock import ClockState
-from fleet.config import VehicleConfig
 from fleet.errors import CommandFailed
-from fleet.preflight import _failsafe_params
-from fleet.px4_rules import announced_takeoff_alt_m
-from fleet.setpoints import SetpointGenerator
-from fleet.vehicle import Vehicle
+from fleet.link.config import VehicleConfig
+from fleet.link.px4_rules import announced_takeoff_alt_m
+from fleet.link.vehicle import Vehicle
+from fleet.safety.preflight import _failsafe_params
+from fleet.stream.clock import ClockState
+from fleet.stream.setpoints import SetpointGenerator
 from planner.frames import VehicleFrame
 from planner.params import FlightTolerances, GeoOrigin
-from planner.trajectory import min_jerk_through
+from planner.traj.trajectory import min_jerk_through
 
 
 class FakeTime:
@@ -160,11 +160,11 @@ def test_daemon_releases_the_vehicle_ports_after_a_failed_grounded_mission() -> 
     from pathlib import Path
 
     from daemon.config import ReconfleetConfig
-    from daemon.mission_context import MissionContext
-    from daemon.mission_ops import MissionController
-    from daemon.planning import PlanningWorker
-    from daemon.state import StateMachine
-    from fleet.flight import FleetMission
+    from daemon.service.mission_context import MissionContext
+    from daemon.service.mission_ops import MissionController
+    from daemon.service.planning import PlanningWorker
+    from daemon.service.state import StateMachine
+    from fleet.mission.fleet_mission import FleetMission
     sys.path.insert(0, str(Path(__file__).parent))
     from fly_helpers import fleet_for, safety, sim_for, synthetic_plan, tolerances
 
@@ -212,13 +212,13 @@ def test_daemon_releases_the_vehicle_ports_after_a_failed_grounded_mission() -> 
 def test_closed_vehicles_destroy_their_plugins_explicitly() -> None:
     """A MAVSDK plugin object collected by the garbage collector destroys itself in ``__del__``,
     waiting for MAVSDK's IO thread; run inside MAVSDK's log callback that deadlocked a test
-    worker. Every plugin a vehicle creates is kept alive by fleet.mavsdk_runtime until the
+    worker. Every plugin a vehicle creates is kept alive by fleet.link.mavsdk_runtime until the
     vehicle's close() destroys it explicitly. Real MAVSDK connections to the simulated fleet."""
     import sys
     from pathlib import Path
 
-    from fleet import mavsdk_runtime
-    from fleet.flight import FleetMission
+    from fleet.link import mavsdk_runtime
+    from fleet.mission.fleet_mission import FleetMission
     sys.path.insert(0, str(Path(__file__).parent))
     from fly_helpers import fleet_for, safety, sim_for, synthetic_plan, tolerances
 

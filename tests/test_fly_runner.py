@@ -1,4 +1,4 @@
-"""The one flight runner (daemon.fly_runner) shared by ``reconfleet fly`` and the daemon:
+"""The one flight runner (daemon.service.fly_runner) shared by ``reconfleet fly`` and the daemon:
 ``finish`` always runs with what happened, a cancellation propagates after it, and the summary
 has one format. Real FleetMissions over real MAVSDK on 127.0.0.1 (no vehicle answers here:
 the runner's failure paths before arming)."""
@@ -11,10 +11,10 @@ import pytest
 from daemon_helpers import free_udp_base
 from fly_helpers import fleet_for, safety, synthetic_plan, tolerances
 
-from daemon.fly_runner import FlyOutcome, flight_summary, fly_mission
+from daemon.service.fly_runner import FlyOutcome, flight_summary, fly_mission
 from fleet.errors import FleetError
-from fleet.flight import FleetMission
-from fleet.flight_types import FlightResult
+from fleet.mission.fleet_mission import FleetMission
+from fleet.mission.types import FlightResult
 
 pytestmark = pytest.mark.timeout(120)
 

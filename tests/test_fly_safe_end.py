@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from fleet.errors import FleetError
-from fleet.flight import FleetMission
+from fleet.mission.fleet_mission import FleetMission
 from fleet.sim.fleet import SimFleet, sim_specs_for
 from planner.frames import geodetic_to_enu
 

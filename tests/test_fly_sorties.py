@@ -20,8 +20,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import fleet_for, safety, sim_for, tolerances, wait_for
 from sortie_helpers import split_looped
 
-from daemon.processes import free_udp_base
-from fleet.flight import FleetMission
+from daemon.cli.processes import free_udp_base
+from fleet.mission.fleet_mission import FleetMission
 from planner.params import BatteryParams
 
 

@@ -15,9 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from fleet.clock import FakeTime
-from fleet.deadman import DeadMan
-from fleet.flight import FleetMission
+from fleet.mission.fleet_mission import FleetMission
+from fleet.safety.deadman import DeadMan
+from fleet.stream.clock import FakeTime
 
 
 class _Held:

@@ -13,15 +13,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from fleet.clock import Clock, ClockState, FakeTime
-from fleet.monitor import (
+from fleet.mission.records import MissionRecorder, find_unfinished
+from fleet.safety.monitor import (
     SafetyMonitor,
     VehicleSample,
     pairwise_separation,
     reference_pairwise_separation,
 )
-from fleet.records import MissionRecorder, find_unfinished
-from fleet.setpoints import LegPath, SetpointGenerator, kinematics_at, leg_duration_s
+from fleet.stream.clock import Clock, ClockState, FakeTime
+from fleet.stream.setpoints import LegPath, SetpointGenerator, kinematics_at, leg_duration_s
 from planner.frames import VehicleFrame, enu_to_geodetic
 from planner.params import FlightTolerances, GeoOrigin, SafetyParams
 
@@ -202,9 +202,9 @@ def test_hung_mavsdk_call_is_given_up_with_command_timeout() -> None:
     import asyncio
     import threading
 
-    from fleet.config import VehicleConfig
     from fleet.errors import CommandFailed, CommandTimeout
-    from fleet.vehicle import Vehicle
+    from fleet.link.config import VehicleConfig
+    from fleet.link.vehicle import Vehicle
 
     release = threading.Event()
 
@@ -239,7 +239,7 @@ def test_a_hung_blocking_call_does_not_keep_the_process_alive(tmp_path: Path) ->
     script = tmp_path / "hang.py"
     script.write_text(
         "import asyncio, threading\n"
-        "from fleet.mavsdk_runtime import call_blocking\n"
+        "from fleet.link.mavsdk_runtime import call_blocking\n"
         "async def main():\n"
         "    try:\n"
         "        await call_blocking(threading.Event().wait, 0.1)\n"

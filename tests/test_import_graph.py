@@ -114,9 +114,9 @@ def graph() -> tuple[dict[str, Path], list[Edge]]:
 
 def test_the_graph_is_read(graph: tuple[dict[str, Path], list[Edge]]) -> None:
     known, edges = graph
-    assert {"planner.trajectory", "fleet.sim.autopilot", "daemon.report"} <= set(known)
+    assert {"planner.traj.trajectory", "fleet.sim.autopilot", "daemon.reports.report"} <= set(known)
     pairs = {(a, b) for a, b, _ in edges}
-    assert ("planner.trajectory", "planner.trajectory_build") in pairs
+    assert ("planner.traj.trajectory", "planner.traj.build") in pairs
     assert ("fleet.sim.autopilot", "fleet.sim.failsafes") in pairs
 
 

@@ -11,12 +11,12 @@ from pathlib import Path
 import pytest
 from ops_helpers import PY, REPO, child_env, wait_until, write_config
 
-from daemon.processes import DaemonProcess, free_tcp_port, free_udp_base
+from daemon.cli.processes import DaemonProcess, free_tcp_port, free_udp_base
 
 
 @pytest.fixture(scope="module")
 def daemon(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Path, int]]:
-    from daemon.client import DaemonClient
+    from daemon.ground.client import DaemonClient
 
     tmp = tmp_path_factory.mktemp("cmd")
     zport = free_tcp_port()

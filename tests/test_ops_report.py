@@ -1,4 +1,4 @@
-"""The mission report (daemon.report, daemon.fig_report, ``reconfleet report``)."""
+"""The mission report (daemon.reports.report, daemon.reports.fig_report, ``reconfleet report``)."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from ops_helpers import PY, REPO, child_env, fly_tiny_mission
 
-from daemon.fig_report import summary_figures
-from daemon.report import (
+from daemon.reports.fig_report import summary_figures
+from daemon.reports.report import (
     REPORT_HTML,
     ReportError,
     build_report,
@@ -114,10 +114,10 @@ def test_partial_directory_gets_a_report_that_says_what_is_missing(tmp_path: Pat
 def test_rlm_before_and_after_from_a_real_plan(tmp_path: Path) -> None:
     """A plan of the demo scene (real planner, one round) and a manifest of its captures: the
     RLM after the captures has less loss, and the coverage figures appear in the report."""
-    from planner.mission import plan_mission
+    from planner.io.planfile import write_plan
+    from planner.mission.outer_loop import plan_mission
     from planner.params import PlannerParams
-    from planner.planfile import write_plan
-    from planner.scenes import build_scene, default_launch_points
+    from planner.scene.builtin import build_scene, default_launch_points
 
     params = PlannerParams.model_validate({"search": {"max_rounds": 1}})
     plan = plan_mission(build_scene("demo"), params, 2, default_launch_points("demo", 2), 0,
@@ -132,7 +132,7 @@ def test_rlm_before_and_after_from_a_real_plan(tmp_path: Path) -> None:
             for v in plan.vehicles for k, c in enumerate(v.captures)]
     (d / "captures.json").write_text(json.dumps({"schema": "reconfleet.captures/1",
                                                  "captures": caps}))
-    from daemon.report import rlm_before_after
+    from daemon.reports.report import rlm_before_after
 
     rl = rlm_before_after(load_mission(d))
     assert rl["ok"], rl

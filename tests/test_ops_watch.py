@@ -1,4 +1,4 @@
-"""``reconfleet watch``: the view (daemon.watch.render) and the command in a pseudo-terminal
+"""``reconfleet watch``: the view (daemon.ground.watch.render) and the command in a pseudo-terminal
 against a real daemon flying simulated vehicles; the daemon killed and restarted."""
 
 from __future__ import annotations
@@ -22,10 +22,10 @@ from rich.console import Console
 from rich.text import Text
 
 from daemon.config import ReconfleetConfig
-from daemon.flight_gate import safety_in_force
-from daemon.payloads import status_payload
-from daemon.watch import WatchModel, render
-from daemon.watch_model import SeparationLimits
+from daemon.ground.watch import WatchModel, render
+from daemon.ground.watch_model import SeparationLimits
+from daemon.service.flight_gate import safety_in_force
+from daemon.wire.payloads import status_payload
 
 
 class FakeClock:
@@ -143,8 +143,8 @@ def test_the_view_reads_d_safe_and_the_pause_margin_from_the_status() -> None:
 
 @pytest.mark.slow
 def test_watch_in_a_terminal_against_a_daemon_killed_and_restarted(tmp_path: Path) -> None:
-    from daemon.client import DaemonClient
-    from daemon.processes import DaemonProcess, free_tcp_port, free_udp_base
+    from daemon.cli.processes import DaemonProcess, free_tcp_port, free_udp_base
+    from daemon.ground.client import DaemonClient
 
     n = 3
     zport, udp = free_tcp_port(), free_udp_base(n)
@@ -191,7 +191,7 @@ def test_watch_in_a_terminal_against_a_daemon_killed_and_restarted(tmp_path: Pat
         mark = watch.raw_len
         assert watch.wait_text(r"daemon alive\s+\(back after a loss, 1x\)", 60, mark), \
             [ln for ln in watch.text(mark).splitlines() if "fleet ops" in ln][-3:]
-        # it recovers the interrupted mission (daemon.recovery): RECOVERING until told
+        # it recovers the interrupted mission (daemon.service.recovery): RECOVERING until told
         assert watch.wait_text(r"RECOVERING", 10, mark)
         assert watch.wait_text(r"did not finish", 10, mark)  # the daemon's recovery event
         watch.signal(signal.SIGINT)

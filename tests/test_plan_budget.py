@@ -30,12 +30,12 @@ from fs_helpers import small_tmpfs
 from gate_helpers import squares_plan
 from scene_helpers import box_scene
 
-import planner.mission as mission
+import planner.mission.outer_loop as mission
 from daemon.cli import main
 from planner.errors import MeshError, PlanFileError
-from planner.mesh_io import load_scene, write_scene_mesh
+from planner.io.planfile import plan_to_json, read_plan, write_plan
 from planner.params import GeoOrigin, PlannerParams, SceneLimits
-from planner.planfile import plan_to_json, read_plan, write_plan
+from planner.scene.mesh_io import load_scene, write_scene_mesh
 
 LAUNCH = np.array([[-15.0, -15.0, 0.0], [15.0, -15.0, 0.0]])
 BUDGET = 30
@@ -121,7 +121,7 @@ def test_older_plan_files_still_read(tmp_path: Path) -> None:
 
 def test_mesh_headers_over_the_face_limit_are_refused_unread(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    import planner.mesh_io as mesh_io
+    import planner.scene.mesh_io as mesh_io
 
     def no_body(*_: Any, **__: Any) -> Any:
         raise AssertionError("the body was read")
@@ -193,7 +193,7 @@ def enospc_worker(req: dict[str, Any]) -> dict[str, Any]:
 
 
 def test_enospc_in_the_daemons_planning_worker_is_named(tmp_path: Path) -> None:
-    from daemon.planning import PlanningFailed, PlanningWorker, PlanRequest
+    from daemon.service.planning import PlanningFailed, PlanningWorker, PlanRequest
 
     with small_tmpfs(tmp_path / "full", "4k") as full:
         with contextlib.suppress(OSError), (full / "filler").open("wb") as f:

@@ -1,5 +1,6 @@
 """The planner takes fewer photos for the same coverage (issue 13, part 2): the capture-gain rule
-(planner.capture_gain), the exact contribution cache of the search, and the tiled school4 scene.
+(planner.recon.capture_gain), the exact contribution cache of the search, and the tiled school4
+scene.
 
 - ``ReconState.marginal_gain`` is what a commit really adds to sum min(h', cap) (+ k7 per new
   point), and points already at the cap add nothing (a cap of ~0 leaves the new points only);
@@ -19,11 +20,11 @@ import numpy as np
 import pytest
 from scene_helpers import box_scene
 
-import planner.mission_prep as mission_prep
-from planner.heuristic import h_prime_of
-from planner.mission import plan_mission
+import planner.mission.prep as mission_prep
+from planner.mission.outer_loop import plan_mission
 from planner.params import PlannerParams
-from planner.recon import ReconState
+from planner.recon.heuristic import h_prime_of
+from planner.recon.reconstructability import ReconState
 
 LAUNCH = np.array([[-15.0, -18.0, 0.0], [15.0, -18.0, 0.0]])
 
@@ -131,7 +132,7 @@ def test_the_contribution_cache_is_exact_across_commits() -> None:
 
 
 def test_school4_is_school_tiled_two_by_two() -> None:
-    from planner.scenes import SCENE_NAMES, build_scene, default_launch_points
+    from planner.scene.builtin import SCENE_NAMES, build_scene, default_launch_points
 
     assert "school4" in SCENE_NAMES
     one, four = build_scene("school"), build_scene("school4")

@@ -21,11 +21,11 @@ import yaml
 from gate_helpers import beside, short, squares_plan, weak
 
 from daemon.cli import main
-from daemon.processes import free_udp_base
-from fleet.config import default_fleet
-from fleet.plan_gate import gate_plan
+from daemon.cli.processes import free_udp_base
+from fleet.link.config import default_fleet
+from fleet.safety.plan_gate import gate_plan
+from planner.io.planfile import Plan, read_plan, write_plan
 from planner.params import FlightTolerances, PlannerParams, SafetyParams
-from planner.planfile import Plan, read_plan, write_plan
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import sim_for
@@ -115,7 +115,7 @@ def test_gate_uses_the_config_in_force_and_the_configured_launch_points() -> Non
 
 
 def test_gate_checks_the_scene_where_it_is_at_hand() -> None:
-    from planner.scenes import build_scene
+    from planner.scene.builtin import build_scene
 
     scene = build_scene("demo")
     plan = squares_plan(np.asarray(scene.default_launch_enu_m)[:1])

@@ -11,16 +11,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from recon_helpers import Samples, grid_samples, ground, town_scene
 
-from planner.camera import Camera
 from planner.params import CameraParams, ReconParams
-from planner.recon import (
+from planner.recon.camera import Camera
+from planner.recon.reconstructability import (
     ReconState,
     h_prime_of,
     point_contributions,
     reference_h,
     w_pair,
 )
-from planner.visibility import Visibility
+from planner.recon.visibility import Visibility
 
 P = ReconParams()
 DMAX = 40.0

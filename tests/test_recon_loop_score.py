@@ -16,7 +16,7 @@ from daemon.reconstruct.score import (
     thresholds_m,
 )
 from planner.params import SamplingParams
-from planner.sampling import sample_surface
+from planner.scene.sampling import sample_surface
 
 TWO_BOXES = (((-15.0, 0.0), (8.0, 8.0, 10.0)), ((15.0, 0.0), (8.0, 8.0, 6.0)))
 

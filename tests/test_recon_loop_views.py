@@ -12,9 +12,9 @@ import pytest
 from daemon.cli import main
 from daemon.reconstruct.errors import ReconstructError
 from daemon.reconstruct.views import View, intrinsics_for, views_from_manifest
-from fleet.records import CAPTURE_FIELDS
-from planner.camera import Camera
+from fleet.mission.records import CAPTURE_FIELDS
 from planner.params import CameraParams
+from planner.recon.camera import Camera
 
 
 def _row(i: int, **kw: object) -> dict[str, object]:

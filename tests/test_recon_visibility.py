@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from recon_helpers import Samples, box, grid_samples, ground, scene, town_scene, wall_scene
 
-from planner.camera import Camera
 from planner.params import CameraParams
-from planner.visibility import Visibility, segment_hits_triangles
+from planner.recon.camera import Camera
+from planner.recon.visibility import Visibility, segment_hits_triangles
 
 
 def test_d_max_from_gsd_and_override() -> None:
@@ -147,8 +147,8 @@ def test_bad_shapes() -> None:
 
 def test_fast_equals_reference_on_demo_scene() -> None:
     from planner.params import PlannerParams
-    from planner.sampling import sample_surface
-    from planner.scenes import build_scene
+    from planner.scene.builtin import build_scene
+    from planner.scene.sampling import sample_surface
 
     params = PlannerParams()
     sc = build_scene("demo")

@@ -1,8 +1,8 @@
-"""The planner's re-plan when a vehicle drops out (issue 14, part 2): planner.replan.
+"""The planner's re-plan when a vehicle drops out (issue 14, part 2): planner.mission.replan.
 
 - the new trajectories start exactly at the predicted states at the splice time and are C2
   everywhere after it (every knot checked from both sides);
-- they keep d_safe + margin from each other (exact, planner.separation) and from the dropped
+- they keep d_safe + margin from each other (exact, planner.mission.separation) and from the dropped
   vehicle's keep-out column, and d_clear from the mesh;
 - a column on a remaining vehicle's own path cuts its kept path before it gets there;
 - the coverage bookkeeping counts the captures already taken: with every capture taken there is
@@ -22,11 +22,11 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from replan_helpers import REPLAN, box_plan, box_prep, drop_inputs
 
-from planner.polynomials import deriv_coeffs, polyval
-from planner.replan import ReplanError, drop_keepout, replan, splice
-from planner.search_support import Keepout
-from planner.separation import min_separation
-from planner.trajectory import PiecewiseQuintic, min_jerk_through
+from planner.mission.replan import ReplanError, drop_keepout, replan, splice
+from planner.mission.separation import min_separation
+from planner.search.kernels import Keepout
+from planner.traj.polynomials import deriv_coeffs, polyval
+from planner.traj.trajectory import PiecewiseQuintic, min_jerk_through
 
 T_DROP, T_SPLICE = 6.0, 10.0
 

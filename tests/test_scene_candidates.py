@@ -6,17 +6,17 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from planner.candidates import (
+from planner.errors import SceneError
+from planner.params import PlannerParams, SafetyParams
+from planner.recon.candidates import (
     candidate_viewpoints,
     in_geofence,
     lattice_points,
     lattice_spacing_m,
     search_radii,
 )
-from planner.errors import SceneError
-from planner.params import PlannerParams, SafetyParams
-from planner.scenes import build_scene
-from planner.space import SafeSpace, flight_volume_m
+from planner.scene.builtin import build_scene
+from planner.scene.space import SafeSpace, flight_volume_m
 
 PARAMS = PlannerParams()
 

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from daemon.cli import COMMAND_MODULES, main
-from planner.mesh_io import load_scene
 from planner.params import GeoOrigin, SceneLimits
-from planner.scenes import build_scene
+from planner.scene.builtin import build_scene
+from planner.scene.mesh_io import load_scene
 
 
 def test_writes_scene(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -49,7 +49,7 @@ def test_list(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_console_script(tmp_path: Path) -> None:
-    assert "daemon.cmd_inspect" in COMMAND_MODULES
+    assert "daemon.cli.inspect_cmd" in COMMAND_MODULES
     out = tmp_path / "castle.glb"
     r = subprocess.run([sys.executable, "-m", "daemon.cli", "scene", "castle", "-o", str(out)],
                        capture_output=True, text=True, timeout=120, cwd=tmp_path,

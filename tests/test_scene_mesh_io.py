@@ -13,9 +13,9 @@ import trimesh
 from scene_helpers import body_labels, box, check_outward, ground, write_messy
 
 from planner.errors import MeshError
-from planner.mesh_io import load_scene, write_scene_mesh
 from planner.params import GeoOrigin, SceneLimits
-from planner.scenes import build_scene, resolve_scene
+from planner.scene.builtin import build_scene, resolve_scene
+from planner.scene.mesh_io import load_scene, write_scene_mesh
 
 
 def expect_error(path: Path, match: str, **kw: object) -> MeshError:
@@ -92,7 +92,7 @@ def test_too_large(tmp_path: Path) -> None:
 
 def test_messy_mesh_large_coordinates(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     p = write_messy(tmp_path / "messy.obj", (5e6, 5e6, 50.0))
-    with caplog.at_level(logging.WARNING, logger="planner.mesh_io"):
+    with caplog.at_level(logging.WARNING, logger="planner.scene.mesh_io"):
         s = load_scene(p, GeoOrigin(), None, SceneLimits())
     text = " | ".join(s.warnings)
     for part in ("duplicate faces", "degenerate", "winding", "ground detected at z = 50.00",

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from scene_helpers import BOX_A, BOX_B, box_scene, write_messy
 
-from planner.mesh_io import load_scene
 from planner.params import GeoOrigin, SamplingParams, SceneLimits
-from planner.sampling import sample_surface
-from planner.scenes import build_scene
+from planner.scene.builtin import build_scene
+from planner.scene.mesh_io import load_scene
+from planner.scene.sampling import sample_surface
 
 BOX = (((0.0, 0.0), (10.0, 10.0, 10.0)),)
 

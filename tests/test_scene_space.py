@@ -10,9 +10,9 @@ from hypothesis import strategies as st
 from scene_helpers import box, box_scene, ground
 
 from planner.params import PlannerParams, SamplingParams
-from planner.scene import Scene
-from planner.scenes import build_scene
-from planner.space import SafeSpace, solid_inside
+from planner.scene.builtin import build_scene
+from planner.scene.scene import Scene
+from planner.scene.space import SafeSpace, solid_inside
 
 PARAMS = PlannerParams()
 

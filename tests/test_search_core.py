@@ -1,4 +1,5 @@
-"""planner.search and planner.search_support: kernels, safety checks and Algorithm 1."""
+"""planner.search.hybrid_astar and planner.search.kernels: kernels, safety checks and Algorithm
+1."""
 
 from __future__ import annotations
 
@@ -9,9 +10,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from search_helpers import demo_prep
 
+from planner.mission.separation import min_clearance, min_separation
 from planner.params import PlannerParams, VehicleLimits
-from planner.search import PathSearch, StartState
-from planner.search_support import (
+from planner.search.hybrid_astar import PathSearch, StartState
+from planner.search.kernels import (
     Keepout,
     Timeline,
     evaluate,
@@ -22,8 +24,7 @@ from planner.search_support import (
     quintic_coeffs,
     stop_segments,
 )
-from planner.separation import min_clearance, min_separation
-from planner.trajectory import PiecewiseQuintic, hold
+from planner.traj.trajectory import PiecewiseQuintic, hold
 
 vec = st.lists(st.floats(-20, 20), min_size=3, max_size=3)
 
@@ -161,7 +162,8 @@ def test_unreachable_task_is_reported_not_faked():
 
 def test_safety_check_is_never_more_optimistic_than_the_exact_checks():
     """Random segments around the demo buildings and a crossing vehicle: whatever the fast batch
-    check accepts, planner.separation's exact separation and guaranteed clearance accept too."""
+    check accepts, planner.mission.separation's exact separation and guaranteed clearance accept
+    too."""
     prep = demo_prep()
     sf = prep.params.safety
     rng = np.random.default_rng(5)
@@ -186,6 +188,6 @@ def test_safety_check_is_never_more_optimistic_than_the_exact_checks():
 
 
 def min_jerk_path(a, b) -> PiecewiseQuintic:
-    from planner.trajectory import min_jerk_through
+    from planner.traj.trajectory import min_jerk_through
 
     return min_jerk_through(np.array([a, b + np.array([0.0, 0.0, 1.0])]), None, None, None)

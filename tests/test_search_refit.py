@@ -1,4 +1,4 @@
-"""planner.refit (smoothing, re-timing, mid-segment captures, refit limits) and
+"""planner.traj.refit (smoothing, re-timing, mid-segment captures, refit limits) and
 search_support.hover_safe, on hand-made cases and the demo plan."""
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ import numpy as np
 from search_helpers import demo_plan
 
 from planner.params import PlannerParams, VehicleLimits
-from planner.refit import price_time, refit_limits, smooth_knots
-from planner.search_support import Timeline, hover_safe
-from planner.trajectory import hold, min_jerk_through, reference_jerk_energy
+from planner.search.kernels import Timeline, hover_safe
+from planner.traj.refit import price_time, refit_limits, smooth_knots
+from planner.traj.trajectory import hold, min_jerk_through, reference_jerk_energy
 
 
 def _zigzag(n: int = 9, step: float = 8.0, amp: float = 3.0) -> np.ndarray:

@@ -15,8 +15,7 @@ import numpy as np
 import pytest
 
 from planner.errors import PlanFileError
-from planner.params import GeoOrigin, PlannerParams
-from planner.planfile import (
+from planner.io.planfile import (
     SCHEMA,
     Plan,
     VehiclePlan,
@@ -25,7 +24,8 @@ from planner.planfile import (
     read_plan,
     write_plan,
 )
-from planner.trajectory import min_jerk_through
+from planner.params import GeoOrigin, PlannerParams
+from planner.traj.trajectory import min_jerk_through
 
 
 def make_plan() -> Plan:

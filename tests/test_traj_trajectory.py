@@ -12,8 +12,14 @@ from traj_helpers import random_traj, random_waypoints, waypoint_lists, yaw_valu
 
 from planner.frames import wrap_angle_rad
 from planner.params import VehicleLimits
-from planner.polynomials import deriv_coeffs, hermite_matrix, jerk_gram, knot_energy_matrix, polyval
-from planner.trajectory import (
+from planner.traj.polynomials import (
+    deriv_coeffs,
+    hermite_matrix,
+    jerk_gram,
+    knot_energy_matrix,
+    polyval,
+)
+from planner.traj.trajectory import (
     PiecewiseQuintic,
     TrajectoryLimitError,
     concatenate,

@@ -1,6 +1,7 @@
 """Photos of a capture plan: ray casting the scene mesh with embree, solid-noise albedo, Lambert.
 
-Choice: the project's own ray engine (embree through ``embreex``, as ``planner.visibility``) and
+Choice: the project's own ray engine (embree through ``embreex``, as ``planner.recon.visibility``)
+and
 not an OpenGL renderer: it needs no display or GPU, occlusion is exact (the first hit of the
 pixel's ray; no depth-buffer precision), and it is deterministic. One ray through each pixel
 centre; the hit point is ``origin + t dir`` with ``t`` from embree (float32, so the mesh is

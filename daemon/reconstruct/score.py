@@ -3,7 +3,8 @@
 - **Error p** (p = 90, 95): the p-th percentile of the distance from each reconstructed point to
   the true surface (the scene mesh, ground included). Also the mean and median.
 - **Completeness at d**: the share of true-surface samples that have a reconstructed point within
-  ``d``. The samples are the planner's rules (``planner.sampling``: area-weighted, seeded; hidden
+  ``d``. The samples are the planner's rules (``planner.scene.sampling``: area-weighted, seeded;
+  hidden
   faces dropped; ground kept within ``ground_margin_m`` of a building) at
   ``ScoreParams.samples_per_m2``.
 - **Thresholds** scaled to our GSD: the paper uses 0.02 / 0.05 / 0.075 m at its scale; we use
@@ -37,8 +38,8 @@ from scipy.spatial import cKDTree
 from daemon.reconstruct.params import ScoreParams
 from planner.arrays import FloatArray, IntArray
 from planner.params import SamplingParams
-from planner.sampling import sample_surface
-from planner.scene import Scene
+from planner.scene.sampling import sample_surface
+from planner.scene.scene import Scene
 
 GROUND = -1  # building id of ground faces
 _PAIR_BUDGET = 4_000_000  # point x face box tests per chunk

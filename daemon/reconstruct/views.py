@@ -1,9 +1,9 @@
 """Capture poses and the pinhole model of the photos: from a plan, or from a flown manifest.
 
-Frames. A view is the planner's (``planner.camera``): position ``pos_enu`` (metres, plan ENU),
+Frames. A view is the planner's (``planner.recon.camera``): position ``pos_enu`` (metres, plan ENU),
 heading ``yaw_rad`` (clockwise from north), gimbal pitch ``pitch_rad`` (negative down), no roll.
 The photo uses the computer-vision camera frame (COLMAP's and OpenCV's): x right, y down, z
-forward, so the rows of ``R_cam_from_world`` are (right, -up, forward) of ``planner.camera``'s
+forward, so the rows of ``R_cam_from_world`` are (right, -up, forward) of ``planner.recon.camera``'s
 basis, and ``x_cam = R (x_world - pos_enu)``.
 
 Intrinsics: the planner's camera (``CameraParams``: Phantom 4 RTK, 8.8 mm on 13.2 x 8.8 mm,
@@ -24,9 +24,9 @@ import numpy as np
 
 from daemon.reconstruct.errors import ReconstructError
 from planner.arrays import FloatArray
-from planner.camera import camera_basis
+from planner.io.planfile import Plan
 from planner.params import CameraParams
-from planner.planfile import Plan
+from planner.recon.camera import camera_basis
 
 log = logging.getLogger(__name__)
 
@@ -110,7 +110,7 @@ def _num(row: dict[str, str], key: str) -> float:
 
 
 def views_from_manifest(path: Path) -> list[View]:
-    """The photos a flight took (``fleet.records`` captures.csv), at the flown poses: actual
+    """The photos a flight took (``fleet.mission.records`` captures.csv), at the flown poses: actual
     position, actual heading, commanded gimbal pitch. Rows whose camera did not fire, or with
     no flown position or heading, are skipped (logged)."""
     try:

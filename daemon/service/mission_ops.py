@@ -1,0 +1,350 @@
+"""The daemon's flight operations: ``MissionController`` starts, commands, follows and ends
+missions (and recovers an interrupted one at start-up). It writes the ``MissionContext`` and
+tells the outside world through a ``MissionOutput`` (daemon.service.publishing.Publisher).
+
+- ``start``: the plan check (daemon.service.flight_gate: refused with every reason, nothing written
+or
+  connected), then the mission directory (daemon.service.persistence.MissionLog over
+  fleet.mission.records), a
+  ``fleet.mission.fleet_mission.FleetMission`` flown by ``daemon.service.fly_runner.fly_mission``
+  (connect, preflight,
+  run) in the flight task.
+- ``pause``/``resume`` are synchronous on the FleetMission; ``abort``/``return``/``land`` are
+  awaited in their own tasks (they return once the fleet switched phase). A resume lifts only
+  the pause it names (``pause_id``).
+- The state machine follows the fleet's phase changes (``follow_phase``) and flight events.
+- At the end of a flight: summary.json first (daemon.service.fly_runner.flight_summary), then the
+final
+  state, then the report.
+- Recovery (daemon.service.recovery): an interrupted mission whose vehicles may fly is attached
+again
+  (state RECOVERING) and flown down the same way.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import Awaitable, Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from daemon.config import ReconfleetConfig
+from daemon.errors import CommandRejected, DaemonError
+from daemon.service.flight_gate import gate_for_start
+from daemon.service.fly_runner import FlyOutcome, flight_summary, fly_mission
+from daemon.service.mission_context import MissionContext, MissionOutput, Spawn
+from daemon.service.persistence import MissionLog
+from daemon.service.planning import PlanningWorker
+from daemon.service.planning_ops import BUILTIN_SCENES, PlanLoader, plan_info
+from daemon.service.recovery import (
+    RecoveryFactory,
+    RecoveryFailed,
+    default_recovery_factory,
+    prepare_recovery,
+    recoverable,
+)
+from daemon.service.state import PHASE_EVENTS, MissionState
+from daemon.wire.commands import ResumeCommand, StartCommand
+from fleet.errors import FleetError
+
+if TYPE_CHECKING:
+    from fleet.mission.fleet_mission import FleetMission
+    from fleet.mission.records import MissionRecorder
+    from fleet.mission.types import FlightEvent
+    from planner.io.planfile import Plan
+
+__all__ = ["BUILTIN_SCENES", "MissionController", "MissionFactory", "default_mission_factory"]
+
+log = logging.getLogger(__name__)
+S = MissionState
+
+MissionFactory = Callable[["Plan", ReconfleetConfig, "MissionRecorder"], "FleetMission"]
+WARNING_KINDS = ("warning", "separation", "failsafe", "fence")
+
+
+def default_mission_factory(plan: Plan, cfg: ReconfleetConfig,
+                            recorder: MissionRecorder) -> FleetMission:
+    from fleet.mission.fleet_mission import FleetMission
+
+    return FleetMission(plan, cfg.fleet, cfg.flight, cfg.planner.safety, recorder)
+
+
+class MissionController:
+    """Flight operations of the daemon (see the module docstring)."""
+
+    def __init__(self, cfg: ReconfleetConfig, ctx: MissionContext, out: MissionOutput,
+                 worker: PlanningWorker, spawn: Spawn, missions_dir: Path, *,
+                 mission_factory: MissionFactory = default_mission_factory,
+                 recovery_factory: RecoveryFactory = default_recovery_factory,
+                 plan_loader: PlanLoader) -> None:
+        self.cfg = cfg
+        self.ctx = ctx
+        self.out = out
+        self._worker = worker  # the plan check runs in the planning worker
+        self._spawn = spawn
+        self._missions_dir = missions_dir
+        self._mission_factory = mission_factory
+        self._recovery_factory = recovery_factory
+        self._plan_loader = plan_loader
+        self.flight_task: asyncio.Task[None] | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._last_phase: str | None = None
+
+    def flight_running(self) -> bool:
+        return self.flight_task is not None and not self.flight_task.done()
+
+    def _begin(self, mission: FleetMission, mlog: MissionLog) -> None:
+        self._loop = asyncio.get_running_loop()
+        self.ctx.mission_log, self.ctx.mission = mlog, mission
+        self._last_phase = None
+        mission.on_event.append(self._on_flight_event)
+
+    # ---- start ----------------------------------------------------------------------------
+    async def start(self, cmd: StartCommand | None = None) -> dict[str, Any]:
+        ctx, cfg = self.ctx, self.cfg
+        state = ctx.sm.state.value
+        plan, meta = ctx.plan, ctx.plan_meta
+        if plan is None or meta is None:
+            raise CommandRejected("start", "no plan loaded", state)
+        if meta["n_vehicles"] > len(ctx.vehicle_ids):
+            raise CommandRejected("start", "the plan has more vehicles than the fleet", state)
+        check = await gate_for_start(self._worker, plan, meta["path"], cfg,
+                                     bool(cmd is not None and cmd.accept_incomplete),
+                                     cfg.daemon.plan_timeout_s)
+        meta["check"] = check.to_dict()
+        if not check.ok:
+            raise CommandRejected("start", "plan refused: " + "; ".join(check.reasons), state)
+        for note in check.notes:
+            self.out.event("plan_check", note, level="warning", record=False)
+        try:
+            mlog = await asyncio.to_thread(
+                MissionLog.create, self._missions_dir, cfg.fleet_id,
+                {"config": cfg.redacted(), "plan_path": meta["path"],
+                 "plan_check": check.to_dict()}, meta["path"])
+        except (OSError, FleetError) as err:
+            raise CommandRejected("start", f"cannot create the mission directory: {err}",
+                                  state) from err
+        await self.close_mission()
+        try:
+            mission = self._mission_factory(plan, cfg, mlog.recorder)
+        except Exception as err:
+            mlog.close()
+            raise CommandRejected("start", f"cannot set up the flight: {err}", state) from err
+        mlog.write_telemetry = False  # FleetMission writes the 10 Hz telemetry log itself
+        ctx.last_error = None
+        self._begin(mission, mlog)
+        from daemon.service.replan_ops import attach_replanner
+
+        if attach_replanner(mission, self._worker, meta["path"], cfg):
+            # daemon.service.replan_ops.WorkerReplanner
+            warm = getattr(mission.replanner, "warm", None)
+            if warm is not None:
+                self._spawn(warm(), "re-planner warm-up")
+        self.out.transition(ctx.sm.command("start", "mission started"))
+        self.flight_task = self._spawn(self._fly(mission, mlog), "flight")
+        return {"mission_id": mlog.directory.name, "mission_dir": str(mlog.directory)}
+
+    # ---- flight commands ------------------------------------------------------------------
+    def check_resume(self, cmd: ResumeCommand) -> None:
+        """A resume lifts only the pause it names: one sent before a newer pause (a safety
+        pause, another operator's) cannot lift that one."""
+        cur, why, state = self.ctx.pause_id, self.ctx.pause_reason, self.ctx.sm.state.value
+        if cmd.pause_id is None:
+            raise CommandRejected("resume", f"name the pause this answers: pause_id {cur} "
+                                  f"({why}) from the status", state)
+        if cmd.pause_id != cur:
+            raise CommandRejected("resume", f"answers pause {cmd.pause_id}, but the fleet is "
+                                  f"held by pause {cur} ({why}): check the status and resume "
+                                  "that one", state)
+
+    async def command(self, verb: str, reason: str) -> None:
+        """pause/resume (sync) or abort/return/land (awaited in their own task)."""
+        m, sm = self.ctx.mission, self.ctx.sm
+        st = sm.state.value
+        if m is None or not self.flight_running():
+            raise CommandRejected(verb, "no flight in progress", st)
+        if verb == "abort" and sm.state is S.PREFLIGHT:
+            self.out.transition(sm.command("abort", reason))
+            assert self.flight_task is not None
+            self.flight_task.cancel()
+            return
+        if verb in ("pause", "resume"):
+            target = sm.check(verb)
+            try:
+                (m.pause if verb == "pause" else m.resume)()
+            except (FleetError, DaemonError, ValueError, RuntimeError) as err:
+                raise CommandRejected(verb, f"fleet refused: {err}", st) from err
+            # The fleet's phase event may already have moved the state machine there.
+            if sm.state is not target:
+                self.out.transition(sm.command(verb, reason))
+            return
+        fn: Callable[[], Awaitable[None]] = {"abort": m.abort, "return": m.return_home,
+                                             "land": m.land}[verb]
+        self.out.transition(sm.command(verb, reason))
+
+        async def act() -> None:
+            try:
+                await fn()
+            except (FleetError, DaemonError) as err:
+                self.out.event("flight", f"{verb} failed: {err}", level="error")
+
+        self._spawn(act(), f"{verb} action")
+
+    def pause_for_shutdown(self) -> None:
+        m = self.ctx.mission
+        if m is not None:
+            with contextlib.suppress(Exception):
+                m.pause()
+
+    # ---- following the fleet --------------------------------------------------------------
+    def follow_phase(self, phase: str | None) -> None:
+        """Follow the fleet's phase CHANGES (edge-triggered: after an operator's resume the
+        fleet still says "paused" until its clock ramp ends; that is not a new pause)."""
+        if not phase or phase == self._last_phase:
+            return
+        self._last_phase = str(phase)
+        ev = PHASE_EVENTS.get(str(phase))
+        if ev is None or (ev in ("landed", "aborted", "failed") and self.flight_running()):
+            return  # terminal phases are taken from run()'s result, not from a snapshot
+        self.out.transition(self.ctx.sm.event(ev, f"fleet phase {phase}"))
+
+    def _on_flight_event(self, ev: FlightEvent) -> None:
+        """FleetMission's event callback (on the loop, or a thread: handed to the loop)."""
+        loop = self._loop
+        if loop is None:
+            return
+        try:
+            on_loop = asyncio.get_running_loop() is loop
+        except RuntimeError:
+            on_loop = False
+        if on_loop:
+            self._flight_event(ev)
+        elif not loop.is_closed():
+            loop.call_soon_threadsafe(self._flight_event, ev)
+
+    def _flight_event(self, ev: FlightEvent) -> None:
+        kind, data = ev.kind, dict(ev.data or {})
+        self.out.event(kind, ev.message, vehicle_id=ev.vehicle_id, data=data,
+                       level="warning" if kind in WARNING_KINDS else "info",
+                       record=False)  # FleetMission records its own events
+        if kind == "phase":
+            self.follow_phase(data.get("phase") or data.get("to"))
+        if kind == "resume_failed":
+            self.out.transition(self.ctx.sm.event("paused", ev.message or "resume failed"))
+        if kind in ("paused", "resume_failed", "swap") or data.get("action") in ("pause",
+                                                                                 "hold"):
+            self.ctx.new_pause(str(data.get("reason") or kind))
+            self.out.publish_status()
+
+    # ---- the flight -----------------------------------------------------------------------
+    async def _fly(self, m: FleetMission, mlog: MissionLog) -> None:
+        """``fly_mission``; then the summary (atomic), the final state, the report."""
+        await fly_mission(m, lambda outcome: self._finish(m, mlog, outcome))
+        # Reached only when the flight was not cancelled: the report (report.png/html) comes
+        # after the final state, so LANDED is shown as soon as it is true.
+        await self._write_report(mlog.directory)
+
+    async def _finish(self, m: FleetMission, mlog: MissionLog, outcome: FlyOutcome) -> None:
+        ctx = self.ctx
+        if outcome.error is not None and not outcome.cancelled:
+            self.out.event("flight", f"flight failed: {outcome.error_text}", level="error")
+        ev = outcome.outcome()  # the state machine's event; the summary's outcome says aborting
+        reason = {"landed": "fleet landed"}.get(ev) or outcome.error_text or ev
+        if ev == "failed":
+            ctx.last_error = outcome.error_text
+        summary = flight_summary(m, outcome, mission_id=mlog.directory.name,
+                                 aborting=ctx.sm.aborting)
+        try:
+            full = mlog.finish(summary)
+            self.out.event("summary", f"mission {mlog.directory.name} {summary['outcome']}",
+                           data={k: full.get(k) for k in ("flown_length_m", "jerk_energy",
+                                                          "min_separation_m", "outcome")})
+        except OSError as err:
+            log.error("cannot write the mission summary: %s", err)
+        if mlog.finished:
+            self._recovery_finished()
+        # summary first, then the final state: a client that sees LANDED/ABORTED/FAILED
+        # finds the summary on disk. The vehicles stay connected (telemetry and liveliness
+        # go on) until the next mission or the daemon's exit closes them.
+        self.out.transition(ctx.sm.event(ev, reason))
+        if ev == "failed":
+            await self._release_if_grounded(m)
+
+    async def _write_report(self, directory: Path) -> None:
+        from daemon.reports.report import build_report
+
+        try:
+            png = await asyncio.to_thread(build_report, directory)
+        except Exception as err:  # a report never fails a landed mission
+            log.warning("mission report failed: %s", err)
+            self.out.event("report", f"mission report failed: {err}", level="warning")
+            return
+        self.out.event("report", f"report {png}", data={"path": str(png)})
+
+    async def _release_if_grounded(self, m: FleetMission) -> None:
+        """After a failed mission with no vehicle armed or in the air, release the vehicle
+        connections now (their UDP ports, e.g. 14540-14542, stayed bound until the next
+        mission otherwise, so no other ground tool could reach the vehicles). A vehicle still
+        armed or airborne keeps its connection: its telemetry is still needed."""
+        if any(v.armed or v.in_air for v in m.vehicles.values()):
+            return
+        if self.ctx.mission is m:
+            await self.close_mission()
+            self.out.event("flight", "vehicle connections released after the failed mission")
+
+    async def close_mission(self) -> None:
+        """Release the last mission's vehicle connections (MAVSDK) and liveliness tokens."""
+        m, self.ctx.mission = self.ctx.mission, None
+        if m is None:
+            return
+        await self.out.release_vehicles()
+        with contextlib.suppress(Exception):
+            await m.close()
+
+    # ---- recovery -------------------------------------------------------------------------
+    async def start_recovery(self) -> None:
+        """Called once at start-up, inside the daemon's TaskGroup (daemon.service.recovery)."""
+        ctx = self.ctx
+        u = recoverable(ctx.unfinished) if self.cfg.daemon.recover_on_start else None
+        if u is None:
+            return
+        try:
+            rec = await prepare_recovery(u, self.cfg, self._plan_loader, self._recovery_factory)
+        except RecoveryFailed as err:
+            log.error("%s", err.reason)
+            ctx.recovery = {"mission_id": err.mission_id, "active": False, "error": err.reason}
+            ctx.last_error = err.reason
+            self.out.event("recovery", err.reason, level="error",
+                           data={"mission_id": err.mission_id})
+            return
+        mid, mlog = rec.mission_id, rec.mission_log
+        ctx.plan, ctx.plan_meta = rec.plan, plan_info(rec.plan, str(rec.plan_path))
+        self._begin(rec.mission, mlog)
+        u["recovering"] = True
+        ctx.recovery = {"mission_id": mid, "active": True, "run": mlog.recorder.run,
+                        "interrupted_state": u.get("state"),
+                        "interrupted_mission_time_s": u.get("mission_time_s")}
+        self.out.transition(ctx.sm.event(
+            "recovering", f"recovering mission {mid} (interrupted in {u.get('state')}): "
+            "reconnecting its vehicles; return or land"))
+        self.out.event("recovery", f"recovering mission {mid} as run {mlog.recorder.run}",
+                       level="warning", data=dict(ctx.recovery))
+        self.flight_task = self._spawn(self._recovered_flight(rec.mission, mlog),
+                                       "recovery flight")
+
+    async def _recovered_flight(self, m: FleetMission, mlog: MissionLog) -> None:
+        try:
+            await self._fly(m, mlog)
+        finally:
+            if self.ctx.recovery is not None:
+                self.ctx.recovery = {**self.ctx.recovery, "active": False,
+                                     "finished": mlog.finished}
+
+    def _recovery_finished(self) -> None:
+        """The recovered mission's summary is written: it is no longer unfinished."""
+        ctx = self.ctx
+        if ctx.recovery is not None and ctx.recovery.get("active"):
+            ctx.unfinished = [u for u in ctx.unfinished if not u.get("recovering")]
+            ctx.recovery = {**ctx.recovery, "active": False, "finished": True}

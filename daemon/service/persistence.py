@@ -1,0 +1,228 @@
+"""The daemon's mission directories, on top of ``fleet.mission.records.MissionRecorder``.
+
+Each mission the daemon flies gets ``<missions_dir>/<UTC yyyymmddTHHMMSSZ>-<id>/`` with the plan,
+a config snapshot with secrets removed, ``events.jsonl``, 10 Hz telemetry per vehicle, the capture
+manifest, ``state.json`` (rewritten atomically at every state change and every 0.5 s: the last
+state and mission time) and, at the end, ``summary.json`` (atomic). Streams are flushed at least
+once a second, so a crash loses at most about a second.
+
+Summary figures computed here from the telemetry the daemon saw (``TelemetryStats``):
+
+- ``flown_length_m``: per vehicle, the sum of the distances between consecutive positions (plan
+  ENU) while in the air;
+- ``jerk_energy``: per vehicle, the integral over time of the squared jerk norm (m^2/s^5): the
+  ENU velocities are resampled on a uniform 10 Hz grid, differentiated twice by a Savitzky-Golay
+  filter (window 7 samples, cubic, i.e. a local least-squares fit over 0.6 s that damps GPS-noise),
+  squared and summed times dt. This is the telemetry counterpart of the planner's eq. 13 energy;
+  it includes the take-off and landing legs and the noise of the measured velocity, so it is
+  larger than the planned figure;
+- ``min_separation_m``: the smallest distance between two airborne vehicles at any telemetry tick
+  (with the time it happened and the pair).
+
+A directory that cannot be made whole at ``start`` (disk full: ENOSPC, named in the error) is
+removed again, so no half-made mission is listed as unfinished. A daemon restarted after a crash
+continues an unfinished mission's directory as its next run (``MissionLog.reopen``, see
+fleet.mission.records: appended, every record tagged with ``run``); the summary then covers the
+recovered run (its telemetry figures) and says ``run`` and ``recovered``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from fleet.errors import FleetError
+from fleet.mission.records import MissionRecorder, find_unfinished, os_error_text
+
+log = logging.getLogger(__name__)
+
+JERK_GRID_HZ = 10.0
+JERK_WINDOW = 7
+
+
+@dataclass
+class _Track:
+    t_s: list[float] = field(default_factory=list)
+    pos_enu: list[tuple[float, float, float]] = field(default_factory=list)
+    vel_enu: list[tuple[float, float, float]] = field(default_factory=list)
+    length_m: float = 0.0
+    last_pos: tuple[float, float, float] | None = None
+
+
+def jerk_energy(t_s: np.ndarray, vel_enu: np.ndarray) -> float:
+    """Integral of |jerk|^2 dt from velocity samples. t_s: (n,) s increasing; vel_enu: (n, 3) m/s.
+
+    Returns 0 for fewer than JERK_WINDOW samples or a span under one grid step.
+    """
+    t = np.asarray(t_s, dtype=float)
+    v = np.asarray(vel_enu, dtype=float)
+    if t.ndim != 1 or v.shape != (t.size, 3):
+        raise ValueError(f"t_s (n,) and vel_enu (n, 3) expected, got {t.shape} and {v.shape}")
+    keep = np.concatenate([[True], np.diff(t) > 1e-6])
+    t, v = t[keep], v[keep]
+    dt = 1.0 / JERK_GRID_HZ
+    if t.size < JERK_WINDOW or t[-1] - t[0] < dt * JERK_WINDOW:
+        return 0.0
+    grid = np.arange(t[0], t[-1], dt)
+    vg = np.stack([np.interp(grid, t, v[:, k]) for k in range(3)], axis=1)
+    jerk = savgol_filter(vg, JERK_WINDOW, 3, deriv=2, delta=dt, axis=0)
+    return float(np.sum(jerk ** 2) * dt)
+
+
+class TelemetryStats:
+    """Accumulates the summary figures from telemetry snapshots (see the module docstring)."""
+
+    def __init__(self) -> None:
+        self._tracks: dict[str, _Track] = {}
+        self.min_separation_m = math.inf
+        self.min_separation_t_s: float | None = None
+        self.min_separation_pair: tuple[str, str] | None = None
+        self.first_t_s: float | None = None
+        self.last_t_s: float | None = None
+
+    def add(self, t_s: float, vehicles: dict[str, dict[str, Any]]) -> None:
+        """One tick at wall time ``t_s`` (monotonic s): ``vehicles[id]`` has ``pos_enu`` (3,),
+        ``vel_enu`` (3,), ``in_air``. Only ticks with an airborne vehicle count for the time."""
+        airborne: list[tuple[str, np.ndarray]] = []
+        for vid, v in vehicles.items():
+            pos, vel = v.get("pos_enu"), v.get("vel_enu")
+            if pos is None or vel is None:
+                continue
+            p = (float(pos[0]), float(pos[1]), float(pos[2]))
+            tr = self._tracks.setdefault(vid, _Track())
+            in_air = bool(v.get("in_air", True))
+            if in_air:
+                if tr.last_pos is not None:
+                    tr.length_m += math.dist(tr.last_pos, p)
+                tr.last_pos = p
+                airborne.append((vid, np.asarray(p)))
+            else:
+                tr.last_pos = None
+            tr.t_s.append(t_s)
+            tr.pos_enu.append(p)
+            tr.vel_enu.append((float(vel[0]), float(vel[1]), float(vel[2])))
+        if airborne:
+            if self.first_t_s is None:
+                self.first_t_s = t_s
+            self.last_t_s = t_s
+        for i in range(len(airborne)):
+            for j in range(i + 1, len(airborne)):
+                d = float(np.linalg.norm(airborne[i][1] - airborne[j][1]))
+                if d < self.min_separation_m:
+                    self.min_separation_m = d
+                    self.min_separation_t_s = t_s
+                    self.min_separation_pair = (airborne[i][0], airborne[j][0])
+
+    def summary(self) -> dict[str, Any]:
+        per: dict[str, dict[str, Any]] = {}
+        for vid, tr in sorted(self._tracks.items()):
+            per[vid] = {
+                "flown_length_m": round(tr.length_m, 3),
+                "jerk_energy": round(jerk_energy(np.array(tr.t_s), np.array(tr.vel_enu)), 4)
+                if tr.t_s else 0.0,
+                "samples": len(tr.t_s),
+            }
+        finite = math.isfinite(self.min_separation_m)
+        return {
+            "flown_length_m": round(sum(p["flown_length_m"] for p in per.values()), 3),
+            "jerk_energy": round(sum(p["jerk_energy"] for p in per.values()), 4),
+            "jerk_energy_units": "m^2/s^5 (integral of squared jerk, from telemetry velocity)",
+            "min_separation_m": round(self.min_separation_m, 3) if finite else None,
+            "min_separation_t_s": self.min_separation_t_s,
+            "min_separation_pair": list(self.min_separation_pair or []) or None,
+            "flight_time_s": (self.last_t_s - self.first_t_s)
+            if self.first_t_s is not None and self.last_t_s is not None else 0.0,
+            "vehicles": per,
+        }
+
+
+class MissionLog:
+    """One mission directory of the daemon: recorder + config snapshot + summary figures."""
+
+    def __init__(self, recorder: MissionRecorder, write_telemetry: bool = True) -> None:
+        self.recorder = recorder
+        self.stats = TelemetryStats()
+        self.write_telemetry = write_telemetry
+        self.finished = False
+        self.summary_extra: dict[str, Any] = {"run": recorder.run}
+
+    @classmethod
+    def create(cls, root_dir: str | Path, label: str, config_snapshot: dict[str, Any],
+               plan_path: str | Path | None) -> MissionLog:
+        """A new mission directory with its config snapshot and plan copy; on any failure the
+        directory is removed again and ``FleetError`` names the cause (ENOSPC spelled out)."""
+        rec = MissionRecorder.create(root_dir, label)
+        try:
+            rec.write_config_snapshot(config_snapshot)
+            if plan_path is not None:
+                rec.write_plan(plan_path)
+        except OSError as err:
+            rec.close()
+            shutil.rmtree(rec.dir, ignore_errors=True)
+            log.error("mission directory %s removed again: %s", rec.dir, err)
+            raise FleetError(f"cannot write the mission directory {rec.dir}: "
+                             f"{os_error_text(err)}; nothing was kept") from err
+        return cls(rec)
+
+    @classmethod
+    def reopen(cls, directory: str | Path) -> MissionLog:
+        """Continue an unfinished mission directory as its next run (see fleet.mission.records)."""
+        ml = cls(MissionRecorder.reopen(directory))
+        ml.summary_extra["recovered"] = True
+        return ml
+
+    @property
+    def directory(self) -> Path:
+        return self.recorder.dir
+
+    def event(self, event: dict[str, Any]) -> None:
+        if not self.finished:
+            self.recorder.event(event)
+
+    def state(self, state: str, mission_time_s: float, **extra: Any) -> None:
+        if not self.finished:
+            self.recorder.state(state.lower(), mission_time_s, **extra)
+
+    def telemetry(self, t_s: float, vehicles: dict[str, dict[str, Any]],
+                  records: list[dict[str, Any]]) -> None:
+        """One 10 Hz tick: statistics from ``vehicles``; ``records`` go to the telemetry log."""
+        if self.finished:
+            return
+        self.stats.add(t_s, vehicles)
+        if self.write_telemetry:
+            for r in records:
+                self.recorder.telemetry(r)
+
+    def finish(self, summary: dict[str, Any]) -> dict[str, Any]:
+        """Write summary.json (atomic): ``summary`` plus the telemetry figures."""
+        if self.finished:
+            return {}
+        full = {"schema": "reconfleet.summary/1", **self.stats.summary(), **self.summary_extra,
+                **summary}
+        self.recorder.finish(full)
+        self.finished = True
+        log.info("mission summary written to %s", self.directory / "summary.json")
+        return full
+
+    def close(self) -> None:
+        self.recorder.flush()
+        self.recorder.close()
+
+
+def unfinished_missions(root_dir: str | Path) -> list[dict[str, Any]]:
+    """Missions that did not finish (crash, SIGKILL): path, state, mission_time_s, id."""
+    out = []
+    for info in find_unfinished(root_dir):
+        info = dict(info)
+        info["mission_id"] = Path(info["path"]).name
+        if isinstance(info.get("state"), str):
+            info["state"] = info["state"].upper()
+        out.append(info)
+    return out

@@ -1,0 +1,266 @@
+"""The long-running mission service: ``reconfleet daemon -c CONFIG.yaml``.
+
+One ``Daemon`` owns, for its lifetime (one ``asyncio.TaskGroup``): the zenoh interface, the
+planning worker process, the state machine, and while a mission flies the ``FleetMission`` and its
+mission directory. Tasks: event pump, command loop, status loop (>= 2 Hz), telemetry loop
+(>= 10 Hz, also syncs the state machine with the fleet phase and writes the records), and per
+request a planning task or a flight task.
+
+Composition (daemon.service.mission_context): the daemon wires the zenoh interface
+(``daemon.service.zenoh_iface.DaemonZenoh``), the publisher
+(``daemon.service.publishing.Publisher``: what is
+published and recorded) and the controllers (``daemon.service.planning_ops.PlanningController``,
+``daemon.service.mission_ops.MissionController``) around one ``MissionContext``; each part is
+injected
+into the next, and the daemon itself only runs the lifetime, the command loop and the shutdown.
+
+A daemon that starts and finds an unfinished mission that was flying recovers it (state
+RECOVERING, ``daemon.service.recovery``).
+
+SIGINT/SIGTERM while vehicles may fly: never exit with vehicles in offboard and a stale stream.
+The daemon pauses the mission clock (vehicles hold on their trajectory), waits
+``daemon.signal_hold_s``, then lands (``on_signal: land``) or flies the return legs and lands
+(``return``), waits until the fleet is down, then exits. A second signal lands at once.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import signal
+import sys
+import time
+from collections.abc import Callable, Coroutine
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+from daemon.config import ReconfleetConfig
+from daemon.errors import CommandRejected
+from daemon.service.mission_context import MissionContext
+from daemon.service.mission_ops import MissionController, MissionFactory, default_mission_factory
+from daemon.service.persistence import unfinished_missions
+from daemon.service.planning import PlanningWorker
+from daemon.service.planning_ops import PlanLoader, PlanningController, default_plan_loader
+from daemon.service.publishing import Publisher
+from daemon.service.recovery import RecoveryFactory, default_recovery_factory
+from daemon.service.security import daemon_security_entries
+from daemon.service.state import MissionState, StateMachine
+from daemon.service.zenoh_iface import DaemonZenoh, PendingCommand
+from daemon.wire.commands import (
+    DropCommand,
+    PlanCommand,
+    ReasonCommand,
+    ResumeCommand,
+    StartCommand,
+    reply_body,
+)
+
+log = logging.getLogger(__name__)
+S = MissionState
+# The event loop waits at most this long for the GIL while a zenoh or MAVSDK thread runs Python
+# (CPython's default is 5 ms): a burst of commands handled on zenoh threads stays off the loop.
+GIL_SWITCH_INTERVAL_S = 0.001
+SHUTDOWN_POLL_S = 0.5  # how often the shutdown looks at a second stop request
+
+
+def daemon_zenoh(config: ReconfleetConfig) -> DaemonZenoh:
+    """The daemon's zenoh interface for ``config`` (its ACL entries when secured)."""
+    sec = config.zenoh.security
+    extra = daemon_security_entries(config.fleet_id, sec) if sec else {}
+    return DaemonZenoh(config.zenoh, config.fleet_id, [v.id for v in config.fleet.vehicles],
+                       extra, config.daemon.commands)
+
+
+class Daemon:
+    """The composition root and lifetime of the service (see the module docstring)."""
+
+    def __init__(self, config: ReconfleetConfig, *, planning_worker: str | None = None,
+                 mission_factory: MissionFactory = default_mission_factory,
+                 recovery_factory: RecoveryFactory = default_recovery_factory,
+                 plan_loader: PlanLoader = default_plan_loader,
+                 iface: DaemonZenoh | None = None,
+                 notify: Callable[[str], None] | None = None) -> None:
+        self.cfg = config
+        missions_dir = Path(config.missions_dir)
+        self.missions_dir = missions_dir
+        self.ctx = MissionContext(StateMachine(), [v.id for v in config.fleet.vehicles])
+        self.iface = iface or daemon_zenoh(config)
+        self.worker = PlanningWorker(planning_worker or config.daemon.planning_worker)
+        self._notify = notify or (lambda _msg: None)
+        self._io = ThreadPoolExecutor(max_workers=1, thread_name_prefix="daemon-io")
+        self.publisher = Publisher(config, self.ctx, self.iface, self._io, self._notify)
+        self.planning = PlanningController(config, self.ctx, self.publisher, self.worker,
+                                           self.spawn, plan_loader, missions_dir)
+        self.missions = MissionController(
+            config, self.ctx, self.publisher, self.worker, self.spawn, missions_dir,
+            mission_factory=mission_factory, recovery_factory=recovery_factory,
+            plan_loader=plan_loader)
+        self._tg: asyncio.TaskGroup | None = None
+        self._stop = asyncio.Event()
+        self._more_signals = asyncio.Event()
+        self._signals = 0
+
+    # ---- lifetime -------------------------------------------------------------------------
+    def request_stop(self, signum: int | None = None) -> None:
+        self._signals += 1
+        if self._signals == 1:
+            log.warning("stop requested (%s)", signal.Signals(signum).name if signum else "api")
+        else:
+            log.warning("second stop request: landing now")
+            self._more_signals.set()
+        self._stop.set()
+
+    async def run(self) -> int:
+        """Serve until stopped; returns the exit status (0 clean, 1 if vehicles not down)."""
+        loop = asyncio.get_running_loop()
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+        self.ctx.unfinished = unfinished_missions(self.missions_dir)
+        await self.iface.open()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            with contextlib.suppress(NotImplementedError, RuntimeError):
+                loop.add_signal_handler(sig, self.request_stop, sig)
+        self.worker.start()
+        status = 0
+        pub = self.publisher
+        try:
+            async with asyncio.TaskGroup() as tg:
+                self._tg = tg
+                forever = [tg.create_task(self._guard(c, n)) for c, n in (
+                    (self.iface.pump_events(), "event pump"),
+                    (self._command_loop(), "command loop"),
+                    (pub.status_loop(), "status loop"),
+                    (pub.telemetry_loop(self.missions.follow_phase), "telemetry loop"))]
+                pub.report_unfinished()
+                await self.missions.start_recovery()
+                pub.publish_status()
+                self._notify("READY=1")
+                log.info("daemon ready: fleet %s, %d vehicles, state %s", self.cfg.fleet_id,
+                         len(self.ctx.vehicle_ids), self.ctx.sm.state.value)
+                await self._stop.wait()
+                self._notify("STOPPING=1")
+                status = await self._safe_shutdown()
+                for t in forever:
+                    t.cancel()
+        finally:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                with contextlib.suppress(Exception):
+                    loop.remove_signal_handler(sig)
+            self.worker.kill()
+            await self.missions.close_mission()
+            await asyncio.to_thread(self._io.shutdown, True)  # pending state.json writes
+            ml = self.ctx.mission_log
+            if ml is not None and not ml.finished:
+                ml.close()
+            await self.iface.flush_events()
+            await self.iface.close()
+        return status
+
+    async def _guard(self, coro: Coroutine[Any, Any, None], name: str) -> None:
+        """A lifetime task must not die silently: log, and stop the daemon safely."""
+        try:
+            await coro
+        except asyncio.CancelledError:
+            raise
+        except Exception:
+            log.exception("%s failed; stopping the daemon safely", name)
+            self.ctx.last_error = f"internal error in {name}"
+            self._stop.set()
+
+    def spawn(self, coro: Coroutine[Any, Any, None], name: str) -> asyncio.Task[None]:
+        """A task in the daemon's TaskGroup (``daemon.service.mission_context.Spawn``)."""
+        assert self._tg is not None, "the daemon is not running"
+        return self._tg.create_task(self._guard(coro, name), name=name)
+
+    # ---- shutdown -------------------------------------------------------------------------
+    async def _safe_shutdown(self) -> int:
+        ft = self.missions.flight_task
+        self.planning.stop()
+        if self.ctx.mission is None or ft is None or ft.done():
+            return 0
+        st = self.ctx.sm.state
+        how = self.cfg.daemon.on_signal
+        self.publisher.event("shutdown", f"stop requested in {st.value}: pause, hold, then "
+                             f"{how}", level="warning")
+        if st is S.PREFLIGHT:
+            ft.cancel()  # not armed yet: stop connecting/preflight
+        elif st is S.RECOVERING:  # a recovered mission: its vehicles hold; bring them down
+            verb = "return" if how == "return" and self._signals < 2 else "land"
+            await self.missions.command(verb, "daemon stopping")
+        elif st is S.SWAP:  # between sorties, every vehicle on the ground: end the mission
+            await self.missions.command("land", "daemon stopping")
+        elif st in (S.TAKEOFF, S.EXECUTING, S.PAUSED):
+            self.missions.pause_for_shutdown()
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._more_signals.wait(), self.cfg.daemon.signal_hold_s)
+            verb = "return" if how == "return" and self._signals < 2 and \
+                st is not S.TAKEOFF else "land"
+            await self.missions.command(verb, "daemon stopping")
+        limit = self.cfg.flight.land_timeout_s + 60.0
+        t0 = time.monotonic()
+        landed_now = False
+        while not ft.done() and time.monotonic() - t0 < limit:
+            if self._signals >= 2 and not landed_now and self.ctx.sm.state is S.RETURNING:
+                landed_now = True
+                await self.missions.command("land", "second stop request")
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(asyncio.shield(ft), SHUTDOWN_POLL_S)
+        if not ft.done():
+            log.error("fleet not down %.0f s after the stop request; exiting anyway", limit)
+            self.publisher.event("shutdown", "fleet not down in time; vehicles left to their "
+                                 "failsafe", level="error")
+            ft.cancel()
+            return 1
+        return 0
+
+    # ---- commands -------------------------------------------------------------------------
+    async def _command_loop(self) -> None:
+        while True:
+            pc = await self.iface.next_command()
+            await self._handle(pc)
+
+    async def _handle(self, pc: PendingCommand) -> None:
+        """Run one admitted command (validated by daemon.service.command_gate on arrival)."""
+        sm = self.ctx.sm
+        before = sm.state.value
+        try:
+            data = await self.apply(pc.verb, pc.command)
+            ok, err = True, None
+        except CommandRejected as e:
+            ok, err, data = False, str(e), {}
+        except Exception as e:  # a bug must not kill the command loop
+            log.exception("command %s failed", pc.verb)
+            ok, err, data = False, f"internal error: {type(e).__name__}", {}
+        after = sm.state.value
+        body = reply_body(pc.verb, ok, after, before, err, pc.request_id, data)
+        await self.iface.reply(pc, ok, body)
+        self.publisher.event("command", f"{pc.verb}: {'ok' if ok else err}",
+                             data={"verb": pc.verb, "ok": ok, "error": err,
+                                   "state_before": before, "state": after,
+                                   "client_id": pc.client_id},
+                             level="info" if ok else "warning")
+
+    async def apply(self, verb: str, cmd: Any) -> dict[str, Any]:
+        """Carry out a validated command; raises ``CommandRejected`` with nothing changed."""
+        sm = self.ctx.sm
+        sm.check(verb)
+        if self._stop.is_set() and verb not in ("land", "abort"):
+            raise CommandRejected(verb, "the daemon is shutting down (only land and abort are "
+                                  "accepted)", sm.state.value)
+        if verb == "plan" and isinstance(cmd, PlanCommand):
+            return self.planning.plan(cmd)
+        if verb == "start":
+            return await self.missions.start(cmd if isinstance(cmd, StartCommand) else None)
+        if verb == "abort" and sm.state is S.PLANNING:
+            return self.planning.cancel()
+        if verb == "drop" and isinstance(cmd, DropCommand):
+            from daemon.service.replan_ops import drop_command
+
+            return drop_command(self.ctx.mission, cmd.vehicle,
+                                f"operator: {cmd.reason or 'drop'}", sm.state.value)
+        if verb == "resume" and isinstance(cmd, ResumeCommand):
+            self.missions.check_resume(cmd)
+        reason = cmd.reason if isinstance(cmd, ReasonCommand) and cmd.reason else verb
+        await self.missions.command(verb, f"operator: {reason}")
+        return {}

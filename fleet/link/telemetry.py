@@ -1,0 +1,178 @@
+"""A vehicle's telemetry as the ground side keeps it: the latest value of every stream with its
+arrival time, the link watch, status texts, the heartbeat's failsafe flag, and the quantities
+read from them (flight mode, armed, position in the plan frame, ...). ``fleet.link.vehicle.Vehicle``
+(the MAVSDK connection and commands) subscribes the streams with ``make_callback`` (MAVSDK's
+thread: only stores, nothing queues) and the HEARTBEAT with ``on_heartbeat``; discrete streams
+are fanned out to listeners on the event loop, on change only (see fleet.link.vehicle)."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from mavsdk.plugins.telemetry import FlightMode, LandedState
+
+from planner.frames import VehicleFrame
+from planner.params import FlightTolerances
+
+log = logging.getLogger(__name__)
+MAV_STATE_CRITICAL = 5  # HEARTBEAT.system_status while a PX4 failsafe is active (6: emergency)
+STREAMS = ("position", "position_velocity_ned", "heading", "battery", "flight_mode",
+           "health", "armed", "in_air", "landed_state", "status_text", "home")
+DISCRETE = frozenset({"flight_mode", "armed", "landed_state", "status_text", "in_air"})
+Listener = Callable[[str, str, Any], None]  # (vehicle_id, stream, value), on the event loop
+STATUS_TEXT_KEEP = 64
+
+
+class VehicleTelemetry:
+    """The latest telemetry of vehicle ``vehicle_id`` (MAVLink system ``system_id``); times from
+    ``time_fn`` (s). ``frame`` (the plan-to-vehicle frame) is set once the origin is known."""
+
+    def __init__(self, vehicle_id: str, system_id: int, tol: FlightTolerances,
+                 time_fn: Callable[[], float] = time.monotonic) -> None:
+        self.id = vehicle_id
+        self.system_id = system_id
+        self.tol = tol
+        self._now = time_fn
+        self._latest: dict[str, tuple[Any, float]] = {}
+        self._listeners: list[Listener] = []
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self.last_heartbeat_s = -math.inf
+        self.last_message_s = -math.inf
+        self._texts: deque[tuple[float, str]] = deque(maxlen=STATUS_TEXT_KEEP)
+        self.system_status: int | None = None  # HEARTBEAT.system_status (MAV_STATE), if seen
+        self.frame: VehicleFrame | None = None
+
+    def on_heartbeat(self, msg: Any, _ud: Any) -> None:
+        if msg.system_id == self.system_id and msg.component_id == 1:
+            self.last_heartbeat_s = self.last_message_s = self._now()
+            with contextlib.suppress(AttributeError, KeyError, TypeError, ValueError):
+                self.system_status = int(json.loads(msg.fields_json)["system_status"])
+
+    @property
+    def failsafe_active(self) -> bool | None:
+        """True while the autopilot reports an active failsafe (MAV_STATE_CRITICAL or worse in
+        its heartbeat), None when no heartbeat status was seen."""
+        if self.system_status is None:
+            return None
+        return self.system_status >= MAV_STATE_CRITICAL
+
+    def make_callback(self, name: str) -> Callable[[Any, Any], None]:
+        discrete = name in DISCRETE
+
+        def cb(value: Any, _ud: Any) -> None:
+            prev = self._latest.get(name)
+            now = self._now()
+            self._latest[name] = (value, now)
+            self.last_message_s = now
+            if name == "status_text":
+                self._texts.append((now, str(getattr(value, "text", value)).strip()))
+            if discrete and self._listeners and self._loop is not None and (
+                    name == "status_text" or prev is None or prev[0] != value):
+                with contextlib.suppress(RuntimeError):  # loop closed
+                    self._loop.call_soon_threadsafe(self._fan_out, name, value)
+        return cb
+
+    def _fan_out(self, name: str, value: Any) -> None:
+        for fn in list(self._listeners):
+            try:
+                fn(self.id, name, value)
+            except Exception:
+                log.exception("%s: telemetry listener failed", self.id)
+
+    def add_listener(self, fn: Listener) -> None:
+        self._listeners.append(fn)
+
+    # --- latest values -------------------------------------------------------------------
+    def latest(self, name: str) -> Any:
+        v = self._latest.get(name)
+        return None if v is None else v[0]
+
+    def age_s(self, name: str) -> float:
+        v = self._latest.get(name)
+        return math.inf if v is None else self._now() - v[1]
+
+    @property
+    def link_age_s(self) -> float:
+        """Seconds since the last MAVLink message of any kind from the vehicle."""
+        return self._now() - self.last_message_s
+
+    @property
+    def link_ok(self) -> bool:
+        return self.link_age_s < self.tol.link_timeout_s
+
+    def status_texts_since(self, t_s: float) -> list[str]:
+        """Status texts received at or after ``t_s`` (this vehicle's clock), oldest first."""
+        return [txt for t, txt in list(self._texts) if t >= t_s]
+
+    @property
+    def flight_mode(self) -> str:
+        m = self.latest("flight_mode")
+        return "UNKNOWN" if m is None else FlightMode(int(m)).name
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.latest("armed"))
+
+    @property
+    def in_air(self) -> bool:
+        return bool(self.latest("in_air"))
+
+    @property
+    def landed_state(self) -> str:
+        s = self.latest("landed_state")
+        return "UNKNOWN" if s is None else LandedState(int(s)).name
+
+    @property
+    def battery_pct(self) -> float:
+        b = self.latest("battery")
+        return math.nan if b is None else float(b.remaining_percent)
+
+    @property
+    def gps_ok(self) -> bool:
+        h = self.latest("health")
+        return bool(h is not None and h.is_global_position_ok)
+
+    @property
+    def yaw_rad(self) -> float:
+        h = self.latest("heading")  # GLOBAL_POSITION_INT hdg: same rate as the position
+        return math.nan if h is None else math.radians(h.heading_deg)
+
+    def pos_vel_ned(self) -> tuple[np.ndarray, np.ndarray] | None:
+        pv = self.latest("position_velocity_ned")
+        if pv is None:
+            return None
+        p, v = pv.position, pv.velocity
+        return (np.array([p.north_m, p.east_m, p.down_m]),
+                np.array([v.north_m_s, v.east_m_s, v.down_m_s]))
+
+    def pos_vel_enu(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Position and velocity in the plan frame (needs ``frame``)."""
+        pv = self.pos_vel_ned()
+        if pv is None or self.frame is None:
+            return None
+        return self.frame.ned_to_plan_enu(pv[0]), self.frame.vector_ned_to_enu(pv[1])
+
+    def lla(self) -> tuple[float, float, float] | None:
+        p = self.latest("position")
+        if p is None:
+            return None
+        return (float(p.latitude_deg), float(p.longitude_deg), float(p.absolute_altitude_m))
+
+    def home_lla(self) -> tuple[float, float, float] | None:
+        h = self.latest("home")
+        if h is None or not math.isfinite(h.latitude_deg):
+            return None
+        return (float(h.latitude_deg), float(h.longitude_deg), float(h.absolute_altitude_m))
+
+    # the names before the split (callers and tests written against them)
+    _make_cb = make_callback
+    _on_heartbeat = on_heartbeat

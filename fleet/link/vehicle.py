@@ -1,0 +1,335 @@
+"""One vehicle over MAVSDK 4 (the native ctypes binding): connection, telemetry, commands.
+
+Design (see /work/shared/reference/px4-mavsdk.md):
+- Each vehicle gets its own ``mavsdk.asyncio.Mavsdk`` (ground-station configuration) holding its
+  one connection, so the system that answers on a vehicle's URL is known to be that vehicle: a
+  wrong system id is reported with the URL it came from, and a vehicle that never answers is
+  named (``ConnectionFailed``) after ``connect_timeout_s``.
+- Telemetry: one subscription per stream on the synchronous plugin, whose callback (on MAVSDK's
+  thread) only stores the latest value and its arrival time. There is no queue at all, so nothing
+  accumulates when the event loop is slow or stalled, and the dead-man thread can read state.
+  Discrete streams (flight mode, armed, landed state, status text) are fanned out to listeners on
+  the event loop through ``call_soon_threadsafe``, on change only.
+- Link watch: the time of the last MAVLink message of any kind from the vehicle (every telemetry
+  stream callback and the HEARTBEAT, MAVLink-direct), "lost" after ``link_timeout_s``. PX4 sends
+  its HEARTBEAT at 1 Hz (every ~1.01 s, jittered by its scheduler) but position at 30-50 Hz: a
+  heartbeat-only watch with a 1.5 s timeout flagged false losses on real PX4.
+- Parameters: PX4's navigator reads parameter updates at most once a second, so a parameter
+  written less than a second after another write may not be used by the next command (observed:
+  ``MIS_TAKEOFF_ALT`` ignored). ``last_param_write_s`` is kept and ``wait_params_applied()``
+  waits ``param_apply_s`` past it. The read-back reads PX4's store, not the navigator's copy.
+- Status texts are kept (last ``STATUS_TEXT_KEEP``) with their arrival time, so a command can
+  be verified from what PX4 says (``status_texts_since``).
+- The heartbeat's ``system_status`` is kept: PX4 reports MAV_STATE_CRITICAL (5) while a failsafe
+  is active (it stays set in a failsafe Hold until the next mode change), so ``failsafe_active``
+  tells a failsafe's Hold from an RC pilot's mode switch (which clears it).
+- Blocking MAVSDK calls (commands, parameters) run through
+``fleet.link.mavsdk_runtime.call_blocking``
+  with the deadline ``command_timeout_s`` (``CommandTimeout`` past it); offboard setpoints are
+  sent directly (the call only queues a message). Instances and plugin objects are created and
+  released through ``fleet.link.mavsdk_runtime`` (explicitly, never by the garbage collector).
+- Every subscription is released in ``close()`` (called from ``finally`` by the owner).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+import time
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk, System
+from mavsdk.plugins.action import Action
+from mavsdk.plugins.mavlink_direct import MavlinkDirect
+from mavsdk.plugins.offboard import AccelerationNed, Offboard, PositionNedYaw, VelocityNedYaw
+from mavsdk.plugins.param import Param
+from mavsdk.plugins.telemetry import Telemetry
+
+from fleet.errors import CommandFailed, CommandTimeout, ConnectionFailed, FleetError
+from fleet.link.config import VehicleConfig
+from fleet.link.mavsdk_runtime import (
+    call_blocking,
+    destroy_plugin,
+    forget_mavsdk,
+    keep_plugin,
+    new_mavsdk,
+    route_mavsdk_logs,
+)
+from fleet.link.telemetry import (
+    STREAMS,
+    VehicleTelemetry,
+)
+from fleet.stream.setpoints import Setpoint
+from planner.frames import VehicleFrame
+from planner.params import FlightTolerances, GeoOrigin
+
+log = logging.getLogger(__name__)
+T = TypeVar("T")
+
+
+
+class Vehicle(VehicleTelemetry):
+    """A vehicle: ``await connect()``, then telemetry properties (``VehicleTelemetry``) and
+    async commands."""
+
+    def __init__(self, config: VehicleConfig, tol: FlightTolerances,
+                 time_fn: Callable[[], float] = time.monotonic) -> None:
+        super().__init__(config.id, config.system_id, tol, time_fn)
+        self.config = config
+        self._mavsdk: Mavsdk | None = None
+        self._system: System | None = None
+        self._subs: list[tuple[Any, Callable[[Any], None], Any]] = []
+        self.last_param_write_s = -math.inf
+        self.failsafe_report: dict[str, Any] = {}
+        self.origin: GeoOrigin | None = None
+        self.telemetry: Telemetry | None = None
+        self.action: Action | None = None
+        self.offboard: Offboard | None = None
+        self.param: Param | None = None
+        self._direct: MavlinkDirect | None = None
+        self.setpoints_sent = 0
+
+    # --- connection ----------------------------------------------------------------------
+    async def connect(self, timeout_s: float | None = None) -> None:
+        """Connect and subscribe; on any failure the MAVSDK instance is released again."""
+        try:
+            await self._connect(timeout_s)
+        except BaseException:
+            await self.close()
+            raise
+
+    async def _connect(self, timeout_s: float | None) -> None:
+        timeout = self.tol.connect_timeout_s if timeout_s is None else timeout_s
+        self._loop = asyncio.get_running_loop()
+        route_mavsdk_logs()
+        cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+        self._mavsdk = new_mavsdk(cfg)
+        try:
+            await self._mavsdk.add_any_connection(self.config.url)
+        except Exception as err:
+            raise ConnectionFailed(f"cannot open {self.config.url}: {err}", self.id) from err
+        deadline = self._now() + timeout
+        while True:
+            for s in await self._mavsdk.get_systems():
+                if not await s.has_autopilot():
+                    continue
+                sysid = await s.get_system_id()
+                if sysid != self.config.system_id:
+                    raise ConnectionFailed(
+                        f"{self.config.url} answered with system id {sysid}, expected "
+                        f"{self.config.system_id}", self.id)
+                self._system = s
+                break
+            if self._system is not None:
+                break
+            if self._now() > deadline:
+                raise ConnectionFailed(
+                    f"no autopilot answered on {self.config.url} (system id "
+                    f"{self.config.system_id}) within {timeout:.0f} s", self.id)
+            await asyncio.sleep(0.1)
+        raw = self._system._system
+        self.telemetry = keep_plugin(Telemetry(raw))
+        self.action = keep_plugin(Action(raw))
+        self.offboard = keep_plugin(Offboard(raw))
+        self.param = keep_plugin(Param(raw))
+        self._subscribe_all()
+        try:
+            self._direct = keep_plugin(MavlinkDirect(raw))
+            h = self._direct.subscribe_message("HEARTBEAT", self.on_heartbeat)
+            self._subs.append((self._direct, self._direct.unsubscribe_message, h))
+        except Exception as err:  # pragma: no cover - depends on the library build
+            log.warning("%s: no MAVLink-direct heartbeat watch (%s); using telemetry age",
+                        self.id, err)
+        self.last_heartbeat_s = self.last_message_s = self._now()
+        log.info("%s: connected on %s (system id %d)", self.id, self.config.url,
+                 self.config.system_id)
+
+    def _subscribe_all(self) -> None:
+        tel = self.telemetry
+        assert tel is not None
+        for name in STREAMS:
+            sub = getattr(tel, f"subscribe_{name}")
+            unsub = getattr(tel, f"unsubscribe_{name}")
+            handle = sub(self.make_callback(name))
+            self._subs.append((tel, unsub, handle))
+
+    @property
+    def system_handle(self) -> Any:
+        """The connected MAVSDK system's raw handle (for more plugins: camera, gimbal), or
+        None before ``connect()``."""
+        return None if self._system is None else self._system._system
+
+    async def close(self) -> None:
+        """Release every subscription and the MAVSDK instance (idempotent)."""
+        subs, self._subs = self._subs, []
+        for _plugin, unsub, handle in subs:
+            with contextlib.suppress(Exception):
+                unsub(handle)
+        self._listeners.clear()
+        plugins = [p for p in (self.telemetry, self.action, self.offboard, self.param,
+                               self._direct) if p is not None]
+        self.telemetry = self.action = self.offboard = self.param = None
+        self._direct = None
+        for plugin in plugins:  # explicitly, never by the garbage collector (mavsdk_runtime)
+            with contextlib.suppress(Exception):
+                await call_blocking(lambda p=plugin: destroy_plugin(p),  # type: ignore[misc]
+                                    self.tol.command_timeout_s, f"mavsdk-{self.id}")
+        m, self._mavsdk = self._mavsdk, None
+        if m is not None:
+            with contextlib.suppress(Exception):  # a hung destroy must not keep fly alive
+                await call_blocking(m.destroy, self.tol.command_timeout_s, f"mavsdk-{self.id}")
+            forget_mavsdk(m)
+
+    # --- blocking calls in the executor --------------------------------------------------
+    async def _call(self, what: str, fn: Callable[[], T]) -> T:
+        """``fn()`` (a blocking MAVSDK call) in the executor, given up after
+        ``command_timeout_s`` with ``CommandTimeout``: a native call that never returns must
+        not freeze the mission with the vehicles in the air."""
+        limit_s = self.tol.command_timeout_s
+        try:
+            return await call_blocking(fn, limit_s, f"mavsdk-{self.id}")
+        except FleetError:
+            raise
+        except TimeoutError as err:
+            log.warning("%s: %s did not return within %.0f s: given up", self.id, what, limit_s)
+            raise CommandTimeout(f"{what} did not return within {limit_s:.0f} s",
+                                 self.id) from err
+        except Exception as err:
+            raise CommandFailed(f"{what} failed: {err}", self.id) from err
+
+    def _need(self, plugin: T | None) -> T:
+        if plugin is None:
+            raise ConnectionFailed("not connected", self.id)
+        return plugin
+
+    async def wait_healthy(self, timeout_s: float | None = None) -> None:
+        """Until global position and home are OK, or ``FleetError`` naming what is missing."""
+        timeout = self.tol.health_timeout_s if timeout_s is None else timeout_s
+        deadline = self._now() + timeout
+        while True:
+            h = self.latest("health")
+            if h is not None and h.is_global_position_ok and h.is_home_position_ok \
+                    and self.home_lla() is not None:
+                return
+            if self._now() > deadline:
+                missing = ["telemetry"] if h is None else [
+                    n for n, ok in (("global position", h.is_global_position_ok),
+                                    ("home position", h.is_home_position_ok)) if not ok]
+                raise FleetError(f"not healthy within {timeout:.0f} s: no "
+                                 f"{', '.join(missing) or 'home'}", self.id)
+            await asyncio.sleep(0.1)
+
+    async def read_origin(self, plan_origin: GeoOrigin) -> GeoOrigin:
+        """Read the GPS global origin of the vehicle's local NED frame; sets ``frame``."""
+        tel = self._need(self.telemetry)
+        o = await self._call("reading the GPS global origin", tel.get_gps_global_origin)
+        if not all(math.isfinite(x) for x in (o.latitude_deg, o.longitude_deg, o.altitude_m)):
+            raise FleetError("the vehicle reports no GPS global origin", self.id)
+        self.origin = GeoOrigin(lat=o.latitude_deg, lon=o.longitude_deg, alt=o.altitude_m)
+        self.frame = VehicleFrame(plan_origin, self.origin)
+        return self.origin
+
+    async def arm(self) -> None:
+        await self._call("arm", self._need(self.action).arm)
+
+    async def disarm(self) -> None:
+        await self._call("disarm", self._need(self.action).disarm)
+
+    async def set_takeoff_altitude(self, rel_alt_m: float) -> None:
+        """Set and read back PX4's store; the navigator uses it only after its next parameter
+        update (``wait_params_applied``)."""
+        act = self._need(self.action)
+        await self._call("set takeoff altitude", lambda: act.set_takeoff_altitude(rel_alt_m))
+        self.last_param_write_s = self._now()
+        deadline = self._now() + 5.0
+        while True:
+            got = await self._call("get takeoff altitude", act.get_takeoff_altitude)
+            if abs(float(got) - rel_alt_m) < 0.05:
+                return
+            if self._now() > deadline:
+                raise CommandFailed(f"takeoff altitude reads {got:.2f} m, set "
+                                    f"{rel_alt_m:.2f} m", self.id)
+            await asyncio.sleep(0.3)
+
+    async def wait_params_applied(self) -> None:
+        """Until ``param_apply_s`` has passed since the last parameter write (no-op if none)."""
+        left = self.last_param_write_s + self.tol.param_apply_s - self._now()
+        if left > 0:
+            await asyncio.sleep(left)
+
+    async def takeoff(self) -> None:
+        """Take off to MIS_TAKEOFF_ALT, at least ``tol.param_apply_s`` after the last parameter
+        write (PX4's navigator would otherwise still use the old takeoff altitude)."""
+        await self.wait_params_applied()
+        await self._call("takeoff", self._need(self.action).takeoff)
+
+    async def land(self) -> None:
+        await self._call("land", self._need(self.action).land)
+
+    async def hold(self) -> None:
+        await self._call("hold", self._need(self.action).hold)
+
+    async def return_to_launch(self) -> None:
+        await self._call("return to launch", self._need(self.action).return_to_launch)
+
+    async def get_param(self, name: str, kind: str = "int") -> float:
+        p = self._need(self.param)
+        fn = p.get_param_int if kind == "int" else p.get_param_float
+        return float(await self._call(f"reading {name}", lambda: fn(name)))
+
+    async def set_param(self, name: str, value: float, kind: str = "int") -> None:
+        p = self._need(self.param)
+        try:
+            if kind == "int":
+                await self._call(f"setting {name}", lambda: p.set_param_int(name, int(value)))
+            else:
+                await self._call(f"setting {name}",
+                                 lambda: p.set_param_float(name, float(value)))
+        finally:
+            self.last_param_write_s = self._now()
+
+    # --- offboard ------------------------------------------------------------------------
+    def send_setpoint(self, sp: Setpoint) -> None:
+        """Position + velocity + acceleration feed-forward + yaw (degrees), vehicle NED."""
+        off = self._need(self.offboard)
+        p, v, a = sp.pos_ned, sp.vel_ned, sp.acc_ned
+        yaw = sp.yaw_deg
+        off.set_position_velocity_acceleration_ned(
+            PositionNedYaw(float(p[0]), float(p[1]), float(p[2]), yaw),
+            VelocityNedYaw(float(v[0]), float(v[1]), float(v[2]), yaw),
+            AccelerationNed(float(a[0]), float(a[1]), float(a[2])))
+        self.setpoints_sent += 1
+
+    async def start_offboard(self) -> None:
+        """Call only after streaming setpoints for > 1 s; confirms OFFBOARD in telemetry."""
+        if self.setpoints_sent == 0:
+            raise CommandFailed("offboard start without setpoints streaming", self.id)
+        await self._call("offboard start", self._need(self.offboard).start)
+        deadline = self._now() + self.tol.offboard_confirm_timeout_s
+        while self.flight_mode != "OFFBOARD":
+            if self._now() > deadline:
+                raise CommandFailed(f"not in OFFBOARD {self.tol.offboard_confirm_timeout_s:.0f}"
+                                    f" s after offboard start (mode {self.flight_mode})",
+                                    self.id)
+            await asyncio.sleep(0.05)
+
+    async def stop_offboard(self) -> None:
+        """Ends MAVSDK's setpoint stream; PX4 goes to Hold."""
+        await self._call("offboard stop", self._need(self.offboard).stop)
+
+    def emergency_hold_blocking(self) -> str:
+        """Thread-safe Hold for the dead-man: stop the setpoint stream and command Hold."""
+        results = []
+        for what, fn in (("offboard stop", self.offboard.stop if self.offboard else None),
+                         ("hold", self.action.hold if self.action else None)):
+            if fn is None:
+                continue
+            try:
+                fn()
+                results.append(f"{what} ok")
+            except Exception as err:
+                results.append(f"{what}: {err}")
+        return "; ".join(results)

@@ -1,0 +1,240 @@
+"""Camera triggering at planned capture times, and the capture manifest (photogrammetry geotags).
+
+For each vehicle, captures are sorted by planned mission time. The gimbal is pointed
+``gimbal_lead_s`` of mission time before a capture (MAVSDK Gimbal ``set_angles``: pitch, yaw
+following the vehicle); the camera is triggered when mission time reaches the capture time
+(MAVSDK Camera ``take_photo``). The actual pose (position, heading) is read from telemetry at the
+trigger. A vehicle without a camera (``has_camera: false`` or no camera discovered) gets recorded
+"virtual" captures and one warning.
+
+Manifest rows (``fleet.mission.records.CAPTURE_FIELDS``): index, vehicle, mission time, UTC time,
+planned
+and actual position (lat, lon, alt and plan ENU), heading, gimbal pitch, position error.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from typing import Any, Protocol
+
+import numpy as np
+from mavsdk.plugins.camera import Camera
+from mavsdk.plugins.gimbal import Gimbal, GimbalMode, SendMode
+
+from fleet.link.mavsdk_runtime import call_blocking, destroy_plugin, keep_plugin
+from fleet.link.vehicle import Vehicle
+from planner.frames import enu_to_geodetic
+from planner.params import GeoOrigin
+
+log = logging.getLogger(__name__)
+
+
+class CaptureLike(Protocol):
+    t_s: float
+    pos_enu: Any
+    yaw_rad: float
+    gimbal_pitch_rad: float
+
+
+class CameraControl:
+    """One vehicle's camera and gimbal, or a virtual camera."""
+
+    def __init__(self, vehicle: Vehicle) -> None:
+        self.vehicle = vehicle
+        self.camera: Camera | None = None
+        self.gimbal: Gimbal | None = None
+        self.camera_id = 0
+        self.gimbal_id = 0
+        self.virtual = True
+        self.reason = "not set up"
+
+    async def setup(self, timeout_s: float = 5.0) -> None:
+        v = self.vehicle
+        if not v.config.has_camera:
+            self.reason = "configured without a camera"
+            return
+        raw = v.system_handle
+        if raw is None:
+            self.reason = "not connected"
+            return
+        self.camera = keep_plugin(Camera(raw))
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        while loop.time() < deadline:
+            cams = self.camera.camera_list().cameras
+            if cams:
+                self.camera_id = int(cams[0].component_id)
+                self.virtual = False
+                break
+            await asyncio.sleep(0.2)
+        if self.virtual:
+            # MAVSDK's camera plugin polls a vehicle without a camera every 5 s: release it
+            self.reason = f"no camera discovered within {timeout_s:.0f} s"
+            self.close()
+            return
+        self.reason = f"camera component {self.camera_id}"
+        self.gimbal = keep_plugin(Gimbal(raw))
+        while loop.time() < deadline + 2.0:
+            with contextlib.suppress(Exception):
+                gl = self.gimbal.gimbal_list().gimbals
+                if gl:
+                    self.gimbal_id = int(gl[0].gimbal_id)
+                    break
+            await asyncio.sleep(0.2)
+
+    async def point(self, pitch_rad: float, timeout_s: float) -> str:
+        if self.virtual or self.gimbal is None:
+            return "virtual"
+        gim = self.gimbal
+        deg = math.degrees(pitch_rad)
+        fn = lambda: gim.set_angles(self.gimbal_id, 0.0, deg, 0.0,  # noqa: E731
+                                    GimbalMode.YAW_FOLLOW, SendMode.ONCE)
+        try:
+            await call_blocking(fn, timeout_s, "mavsdk-gimbal")
+            return "ok"
+        except Exception as err:
+            return f"gimbal: {err or type(err).__name__}"
+
+    async def trigger(self, timeout_s: float) -> tuple[bool, str]:
+        if self.virtual or self.camera is None:
+            return True, "virtual"
+        cam = self.camera
+        try:
+            await call_blocking(lambda: cam.take_photo(self.camera_id), timeout_s,
+                                "mavsdk-camera")
+            return True, "ok"
+        except Exception as err:
+            return False, f"camera: {err or type(err).__name__}"
+
+    def close(self) -> None:
+        for p in (self.camera, self.gimbal):
+            if p is not None:
+                with contextlib.suppress(Exception):
+                    destroy_plugin(p)  # explicitly, never by the collector (mavsdk_runtime)
+        self.camera = self.gimbal = None
+
+
+@dataclass
+class _VehicleCaptures:
+    captures: list[CaptureLike]
+    next_trigger: int = 0
+    next_point: int = 0
+    taken: int = 0
+    failed: int = 0
+
+
+@dataclass
+class CaptureScheduler:
+    """Decides when to point and trigger; ``fleet.mission.fleet_mission`` runs the returned
+    coroutines."""
+
+    plan_origin: GeoOrigin
+    cameras: dict[str, CameraControl]
+    capture_timeout_s: float = 2.0
+    gimbal_lead_s: float = 1.0
+    record: Callable[[dict[str, Any]], None] | None = None
+    per_vehicle: dict[str, _VehicleCaptures] = field(default_factory=dict)
+    manifest: list[dict[str, Any]] = field(default_factory=list)
+    errors_m: list[float] = field(default_factory=list)
+    inflight: int = 0
+    _index: int = 0
+    #: mission time before the current sortie (fleet.mission.sorties): manifest times count from the
+    #: start of the mission, capture times in the plan from the start of their sortie
+    time_offset_s: float = 0.0
+
+    def add_vehicle(self, vehicle_id: str, captures: list[CaptureLike]) -> None:
+        self.per_vehicle[vehicle_id] = _VehicleCaptures(sorted(captures, key=lambda c: c.t_s))
+
+    @property
+    def planned(self) -> int:
+        return sum(len(v.captures) for v in self.per_vehicle.values())
+
+    @property
+    def taken(self) -> int:
+        return sum(v.taken for v in self.per_vehicle.values())
+
+    def all_triggered(self) -> bool:
+        return all(v.next_trigger == len(v.captures) for v in self.per_vehicle.values())
+
+    def done(self, vehicle_id: str) -> int:
+        return self.per_vehicle[vehicle_id].taken
+
+    def due(self, tau_s: float) -> list[tuple[str, str, int]]:
+        """(vehicle, "point" | "trigger", capture number) actions due at mission time tau."""
+        out: list[tuple[str, str, int]] = []
+        for vid, vc in self.per_vehicle.items():
+            while vc.next_point < len(vc.captures) and \
+                    vc.captures[vc.next_point].t_s - self.gimbal_lead_s <= tau_s:
+                out.append((vid, "point", vc.next_point))
+                vc.next_point += 1
+            while vc.next_trigger < len(vc.captures) and \
+                    vc.captures[vc.next_trigger].t_s <= tau_s:
+                out.append((vid, "trigger", vc.next_trigger))
+                vc.next_trigger += 1
+        return out
+
+    async def run_action(self, vehicle: Vehicle, kind: str, k: int, tau_s: float) -> None:
+        vc = self.per_vehicle[vehicle.id]
+        cap = vc.captures[k]
+        cam = self.cameras[vehicle.id]
+        if kind == "point":
+            res = await cam.point(cap.gimbal_pitch_rad, self.capture_timeout_s)
+            if res not in ("ok", "virtual"):
+                log.warning("%s: pointing the gimbal for capture %d: %s", vehicle.id, k, res)
+            return
+        self.inflight += 1
+        try:
+            await self._trigger(vehicle, vc, cam, k, cap, tau_s)
+        finally:
+            self.inflight -= 1
+
+    async def _trigger(self, vehicle: Vehicle, vc: _VehicleCaptures, cam: CameraControl,
+                       k: int, cap: CaptureLike, tau_s: float) -> None:
+        utc = datetime.now(UTC).isoformat(timespec="milliseconds")
+        pv = vehicle.pos_vel_enu()
+        lla = vehicle.lla()
+        yaw = vehicle.yaw_rad
+        ok, res = await cam.trigger(self.capture_timeout_s)
+        if ok:
+            vc.taken += 1
+        else:
+            vc.failed += 1
+            log.warning("%s: capture %d at t=%.1f s failed: %s", vehicle.id, k, cap.t_s, res)
+        planned = np.asarray(cap.pos_enu, dtype=np.float64)
+        planned_lla = enu_to_geodetic(planned, self.plan_origin)
+        actual = pv[0] if pv is not None else np.full(3, np.nan)
+        err = float(np.linalg.norm(actual - planned))
+        if math.isfinite(err):
+            self.errors_m.append(err)
+        row = {
+            "index": self._index, "vehicle": vehicle.id,
+            "mission_time_s": round(tau_s + self.time_offset_s, 3),
+            "planned_time_s": cap.t_s + self.time_offset_s, "utc_time": utc,
+            "planned_lat": float(planned_lla[0]), "planned_lon": float(planned_lla[1]),
+            "planned_alt_m": float(planned_lla[2]),
+            "planned_e_m": float(planned[0]), "planned_n_m": float(planned[1]),
+            "planned_u_m": float(planned[2]),
+            "actual_lat": lla[0] if lla else None, "actual_lon": lla[1] if lla else None,
+            "actual_alt_m": lla[2] if lla else None,
+            "actual_e_m": float(actual[0]), "actual_n_m": float(actual[1]),
+            "actual_u_m": float(actual[2]),
+            "heading_deg": math.degrees(yaw) % 360.0 if math.isfinite(yaw) else None,
+            "planned_heading_deg": math.degrees(cap.yaw_rad) % 360.0,
+            "gimbal_pitch_deg": math.degrees(cap.gimbal_pitch_rad),
+            "position_error_m": err if math.isfinite(err) else None,
+            "virtual": cam.virtual, "camera_result": res,
+        }
+        self._index += 1
+        self.manifest.append(row)
+        if self.record is not None:
+            # the manifest is fsynced: off the event loop, so setpoint ticks stay on time
+            await asyncio.to_thread(self.record, row)
+
+    def error_p95_m(self) -> float:
+        return float(np.percentile(self.errors_m, 95)) if self.errors_m else math.nan

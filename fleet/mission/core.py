@@ -1,0 +1,414 @@
+"""The state of a fleet mission and the primitive operations every phase uses.
+
+``MissionCore`` holds what a flight knows: the plan and its vehicles, the phase (set only by
+``set_phase``, checked against ``fleet.mission.state.PHASE_TRANSITIONS``), one ``VehicleRun`` per
+vehicle (``runs``), the clocks, the safety monitor, the captures, the dead-man and the events.
+Its public methods are what the phase functions (fleet.mission.phases, flight_sequence,
+flight_watch, rejoin, recovery) may do to it: emit an event, set the phase, take an operator
+request, wait for one, run a task in the mission's TaskGroup, stop streaming to a vehicle, Hold
+every vehicle, react to a dead-man stall. ``fleet.mission.fleet_mission.FleetMission`` builds the
+run and the
+operator commands on it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+from collections.abc import Callable, Coroutine
+from typing import Any
+
+import numpy as np
+
+from fleet.errors import CommandFailed
+from fleet.link.config import FleetConfig, VehicleConfig
+from fleet.link.px4_rules import MANUAL_MODES
+from fleet.link.vehicle import Vehicle
+from fleet.mission.captures import CameraControl, CaptureScheduler
+from fleet.mission.records import MissionRecorder
+from fleet.mission.sorties import SortieRun
+from fleet.mission.state import FleetPhase, check_transition
+from fleet.mission.types import FlightEvent, match_vehicles
+from fleet.mission.vehicle_run import FieldView, FlagView, StreamMode, VehicleRun
+from fleet.safety.deadman import DeadMan
+from fleet.safety.monitor import SafetyMonitor, VehicleSample
+from fleet.stream.clock import Clock
+from fleet.stream.setpoints import Trajectory
+from planner.arrays import FloatArray
+from planner.params import FlightTolerances, SafetyParams
+
+log = logging.getLogger(__name__)
+
+
+class Interrupted(Exception):
+    """An operator request (``abort``, ``return``, ``land``) ends the current phase."""
+
+    def __init__(self, request: str) -> None:
+        super().__init__(request)
+        self.request = request
+
+
+def _view(name: str, sparse: bool = False) -> Any:
+    """A property: ``FieldView`` of the runs' field ``name`` (fleet.mission.vehicle_run)."""
+    return property(lambda self: FieldView(self.runs, name, none_is_absent=sparse),
+                    doc=f"{{vehicle_id: VehicleRun.{name}}} (a writable view of ``runs``)")
+
+
+def _flags(name: str) -> Any:
+    """A property: ``FlagView`` of the runs' boolean field ``name`` (fleet.mission.vehicle_run)."""
+    return property(lambda self: FlagView(self.runs, name),
+                    doc=f"{{vehicle_id whose VehicleRun.{name}}} (a writable view of ``runs``)")
+
+
+class MissionCore:
+    """A fleet mission's state and primitives (see the module docstring)."""
+
+    def __init__(self, plan: Any, fleet: FleetConfig, tol: FlightTolerances,
+                 safety: SafetyParams, recorder: MissionRecorder | None = None,
+                 clock: Clock | None = None) -> None:
+        self.plan = plan
+        self.fleet = fleet
+        self.tol = tol
+        self.safety = safety
+        self.recorder = recorder
+        self.clock = clock or Clock(pause_decel_s=tol.pause_decel_s,
+                                    resume_accel_s=tol.resume_accel_s)
+        self.pairs: list[tuple[Any, VehicleConfig]] = match_vehicles(plan, fleet)
+        self.ids = [vc.id for _, vc in self.pairs]
+        self.sorties = SortieRun(plan)  # a plan with sorties: fleet.mission.sorties
+        split = bool(getattr(plan, "sorties", None))
+        self.vplans = {vc.id: self.sorties.current.vehicle(vc.id) if split else vp
+                       for vp, vc in self.pairs}
+        self.launch_enu = {vc.id: np.asarray(vc.launch_enu_m if vc.launch_enu_m is not None
+                                             else vp.launch_enu, dtype=np.float64)
+                           for vp, vc in self.pairs}
+        self.vehicles: dict[str, Vehicle] = {vc.id: Vehicle(vc, tol) for _, vc in self.pairs}
+        self.runs: dict[str, VehicleRun] = {vid: VehicleRun(vid) for vid in self.ids}
+        self.on_event: list[Callable[[FlightEvent], None]] = []
+        self._phase = FleetPhase.IDLE
+        self.monitor = SafetyMonitor(self.ids, safety, tol)
+        self.cameras: dict[str, CameraControl] = {}
+        self.captures = CaptureScheduler(plan.origin, self.cameras, tol.capture_timeout_s,
+                                         record=recorder.capture if recorder else None)
+        for vid, vp in self.vplans.items():
+            self.captures.add_vehicle(vid, list(vp.captures))
+        period_s = 1.0 / tol.setpoint_rate_hz
+        self.deadman = DeadMan(list(self.vehicles.values()), tol.deadman_stall_s,
+                               on_trip=self._deadman_tripped_threadsafe,
+                               bridge=self._bridge_setpoints,
+                               bridge_after_s=tol.stall_bridge_after_ticks * period_s,
+                               bridge_period_s=period_s)
+        self.events: list[FlightEvent] = []
+        self.rejoin_clock: Clock | None = None
+        self.return_clock: Clock | None = None
+        # failure handling: set once arming was asked for; safe_end ran; injected failures
+        # (tests: called with a point name "arm", "takeoff", "offboard", "hover", "execute",
+        # "return", "monitor"; raising there is a failure in that phase)
+        self.armed_once = False
+        self.safe_end_done = False
+        self.fault_hook: Callable[[str], None] | None = None
+        self._stall_handled = False
+        # a dead-man trip during the return legs: fly_return continues them (no operator wait)
+        self.return_stalled = False
+        # re-planning when a vehicle drops out (fleet.mission.dropout): the re-planner (a
+        # fleet.mission.dropout.Replanner; None: a drop pauses the fleet), dropped vehicles, their
+        # keep-outs (planner.search.kernels.Keepout), the re-plans
+        self.replanner: Any = None
+        self.dropped: dict[str, dict[str, Any]] = {}
+        self.link_lost_since: dict[str, float] = {}
+        self.link_lost_tau: dict[str, float] = {}  # mission time of the link loss
+        self.dropout_paused: set[str] = set()  # the fleet paused for its pending dropout
+        self.keepouts: list[Any] = []
+        self.replans: list[dict[str, Any]] = []
+        self._request: str | None = None
+        self._wake = asyncio.Event()
+        self._phase_changed = asyncio.Event()
+        self._tg: asyncio.TaskGroup | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self.duration_s = max(float(vp.trajectory.duration_s) for vp in self.vplans.values())
+
+    # --- per-vehicle views: the names of the parallel dicts ``runs`` replaced (writable) ------
+    stream = _view("stream")  # {vid: StreamMode | None}
+    hover_enu = _view("hover_enu", sparse=True)
+    ctl_ok = _view("controllable")
+    failsafe_held = _view("failsafe_mode", sparse=True)
+    generators = _view("generator", sparse=True)
+    return_paths = _view("return_path", sparse=True)
+    return_gens = _view("return_gen", sparse=True)
+    rejoin_paths = _view("rejoin_path", sparse=True)
+    rejoin_gens = _view("rejoin_gen", sparse=True)
+    tracking = _view("tracking")
+    offboard_ok = _flags("offboard_ok")  # {vid with the flag set}
+    held_by_us = _flags("held_by_us")
+
+    # --- events and phase ----------------------------------------------------------------
+    @property
+    def phase(self) -> FleetPhase:
+        return self._phase
+
+    @property
+    def mission_time_s(self) -> float:
+        return self.clock.mission_time_s
+
+    def emit(self, kind: str, message: str, vehicle_id: str | None = None,
+             level: int = logging.INFO, **data: Any) -> FlightEvent:
+        data.setdefault("mono_s", self.clock.now_s())
+        ev = FlightEvent(kind, message, vehicle_id, data, self.sorties.offset_s
+                         + self.mission_time_s)
+        self.events.append(ev)
+        log.log(level, "%s%s", f"{vehicle_id}: " if vehicle_id else "", message)
+        if self.recorder is not None:
+            self.recorder.event(ev.as_dict())
+        for fn in list(self.on_event):
+            try:
+                fn(ev)
+            except Exception:
+                log.exception("on_event callback failed")
+        return ev
+
+    def set_phase(self, phase: str) -> None:
+        """The one place the phase changes: ``IllegalPhaseTransition`` for a move the table
+        (fleet.mission.state) does not allow, ``ValueError`` for an unknown name."""
+        nxt = check_transition(self._phase, phase)
+        if nxt is self._phase:
+            return
+        old, self._phase = self._phase, nxt
+        self._phase_changed.set()
+        self.emit("phase", f"phase {old} -> {nxt}", phase=nxt.value, previous=old.value)
+        if self.recorder is not None:
+            self.recorder.state(nxt.value, self.sorties.offset_s + self.mission_time_s)
+
+    async def wait_phase(self, phases: frozenset[FleetPhase], timeout_s: float) -> bool:
+        """Until the phase is one of ``phases`` (True) or ``timeout_s`` passed (False)."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        while self._phase not in phases:
+            left = deadline - loop.time()
+            if left <= 0:
+                return False
+            self._phase_changed.clear()
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._phase_changed.wait(), left)
+        return True
+
+    def fault(self, point: str) -> None:
+        """The injected-failure hook at ``point`` (tests); raising there fails that phase."""
+        if self.fault_hook is not None:
+            self.fault_hook(point)
+
+    # --- operator requests and the run's lifetime ------------------------------------------
+    def request(self, what: str) -> None:
+        """Ask the running phase to end: ``abort``, ``return`` or ``land`` (see ``Interrupted``)."""
+        self._request = what
+        self._wake.set()
+
+    @property
+    def pending_request(self) -> str | None:
+        return self._request
+
+    def take_request(self) -> str | None:
+        """The pending request, now consumed (None: there is none)."""
+        req, self._request = self._request, None
+        return req
+
+    def check_request(self) -> None:
+        """Raise ``Interrupted`` with the pending request, if there is one (consumed)."""
+        req = self.take_request()
+        if req is not None:
+            raise Interrupted(req)
+
+    async def wait_for_request(self, timeout_s: float) -> None:
+        """Until a request comes or ``timeout_s`` passed (the request stays pending)."""
+        if self._request is not None:
+            return
+        self._wake.clear()
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(self._wake.wait(), timeout_s)
+
+    def bind_loop(self) -> None:
+        """Remember the running event loop (the dead-man's thread calls back into it)."""
+        self._loop = asyncio.get_running_loop()
+
+    @property
+    def running(self) -> bool:
+        """True while ``run()``'s TaskGroup is open (``spawn`` works)."""
+        return self._tg is not None
+
+    def spawn(self, coro: Coroutine[Any, Any, None]) -> asyncio.Task[None]:
+        """Run ``coro`` in the mission's TaskGroup; ``CommandFailed`` when it is not running."""
+        if self._tg is None:
+            coro.close()
+            raise CommandFailed("the mission is not running")
+        return self._tg.create_task(coro)
+
+    # --- what is measured and planned now ----------------------------------------------------
+    def samples(self) -> dict[str, VehicleSample]:
+        """The monitor's input: one sample per vehicle with a position (plan ENU)."""
+        out: dict[str, VehicleSample] = {}
+        for vid, v in self.vehicles.items():
+            pv = v.pos_vel_enu()
+            if pv is None:
+                continue
+            fresh = v.age_s("position_velocity_ned") < self.tol.heartbeat_timeout_s
+            out[vid] = VehicleSample(vid, pv[0], pv[1], v.link_ok, v.gps_ok,
+                                     v.battery_pct if math.isfinite(v.battery_pct) else 100.0,
+                                     v.flight_mode, v.in_air, fresh)
+        return out
+
+    def planned_now(self) -> dict[str, FloatArray]:
+        """Per streaming vehicle, where its setpoints say it should be now ((3,) plan ENU)."""
+        out: dict[str, FloatArray] = {}
+        st = self.clock.state()
+        rst = self.return_clock.state() if self.return_clock else None
+        for vid, r in self.runs.items():
+            if r.stream == StreamMode.PLAN:
+                traj = r.gen.trajectory
+                out[vid] = traj.position(min(max(st.tau_s, 0.0), traj.duration_s))
+            elif r.stream == StreamMode.RETURN and rst is not None \
+                    and r.return_path is not None:
+                out[vid] = r.return_path.position(rst.tau_s)
+            elif r.stream == StreamMode.REJOIN and self.rejoin_clock is not None \
+                    and r.rejoin_path is not None:
+                out[vid] = r.rejoin_path.position(self.rejoin_clock.state().tau_s)
+            elif r.stream == StreamMode.HOVER and r.hover_enu is not None:
+                out[vid] = r.hover_enu
+        return out
+
+    def planned_separation(self, n: int = 9) -> dict[tuple[str, str], float]:
+        """Per pair (sorted ids) of vehicles both on a planned path (plan or return legs), the
+        plan's own minimum distance over the next ``prediction_horizon_s`` of path time."""
+        paths: dict[str, tuple[Trajectory, float]] = {}
+        st = self.clock.state()
+        rst = self.return_clock.state() if self.return_clock else None
+        for vid, r in self.runs.items():
+            if r.stream == StreamMode.PLAN and self.clock.started:
+                paths[vid] = (r.gen.trajectory, st.tau_s)
+            elif r.stream == StreamMode.RETURN and rst is not None \
+                    and r.return_path is not None:
+                paths[vid] = (r.return_path, rst.tau_s)
+        if len(paths) < 2:
+            return {}
+        ds = np.linspace(0.0, self.safety.prediction_horizon_s, n)
+        pts: dict[str, FloatArray] = {}
+        for vid, (traj, tau) in paths.items():
+            ts = np.clip(tau + ds, 0.0, traj.duration_s)
+            pts[vid] = np.array([traj.position(float(t)) for t in ts])
+        out: dict[tuple[str, str], float] = {}
+        ids = sorted(pts)
+        for i, a in enumerate(ids):
+            for b in ids[i + 1:]:
+                out[(a, b)] = float(np.min(np.linalg.norm(pts[a] - pts[b], axis=1)))
+        return out
+
+    # --- primitive commands ----------------------------------------------------------------
+    def stop_stream(self, vid: str) -> None:
+        """No more setpoints to ``vid`` (before Hold / Land, or when it left offboard)."""
+        self.runs[vid].stop_stream()
+
+    def pause(self, reason: str = "operator") -> None:
+        """Ramp the active clock (return legs' while returning) to a stop; EXECUTING -> PAUSED."""
+        active = self.return_clock if self._phase is FleetPhase.RETURNING else self.clock
+        if active is None or not active.started or active.paused:
+            return
+        active.pause()
+        if self._phase is FleetPhase.EXECUTING:
+            self.set_phase(FleetPhase.PAUSED)
+        self.emit("paused", f"pausing ({reason})", reason=reason)
+
+    async def hold_all(self, why: str) -> None:
+        """PX4 Hold on every reachable vehicle at once; streaming stops first (a vehicle an RC
+        pilot flies is left alone)."""
+        self.clock.freeze()
+        for c in (self.return_clock, self.rejoin_clock):
+            if c is not None:
+                c.freeze()
+        for r in self.runs.values():
+            if r.stream is not None:
+                r.stop_stream()
+                r.held_by_us = True
+        piloted = [vid for vid in self.ids if not self.runs[vid].controllable
+                   and self.vehicles[vid].flight_mode in MANUAL_MODES]
+        res = await asyncio.gather(*(self.vehicles[vid].hold() for vid in self.ids
+                                     if self.vehicles[vid].link_ok and vid not in piloted),
+                                   return_exceptions=True)
+        bad = [str(r) for r in res if isinstance(r, BaseException)]
+        if self._phase is FleetPhase.EXECUTING:
+            self.set_phase(FleetPhase.PAUSED)
+        self.emit("hold", f"Hold commanded on every vehicle: {why}", level=logging.WARNING,
+                  failures=bad)
+
+    # --- telemetry and the dead-man ----------------------------------------------------------
+    def on_telemetry_change(self, vid: str, stream: str, value: Any) -> None:
+        """The vehicles' listener (fleet.link.vehicle.Vehicle.add_listener), on the event loop."""
+        if stream == "status_text":
+            self.emit("status_text", f"{getattr(value, 'type', '')}: "
+                      f"{getattr(value, 'text', value)}", vid, logging.DEBUG)
+        elif stream == "flight_mode":
+            mode = self.vehicles[vid].flight_mode
+            self.emit("flight_mode", f"flight mode {mode}", vid, logging.DEBUG,
+                      flight_mode=mode)
+            run = self.runs[vid]
+            if run.failsafe_mode is not None and mode != run.failsafe_mode:
+                # a mode change after the failsafe (an RC pilot, or the autopilot): final
+                run.failsafe_mode = None
+
+    def stalled(self) -> None:
+        """The dead-man tripped (the loops or its thread saw the stall): stop mission time at
+        the stall's start, stream nothing more, and stay paused until an operator resumes
+        (the vehicles count as held by us, so ``resume()`` re-enters offboard). During the
+        return legs (a safe end) no operator is waited for: ``return_stalled`` makes
+        ``fly_return`` continue them once the dead-man's Hold commands ran."""
+        if self._stall_handled:
+            return
+        self._stall_handled = True
+        start = self.deadman.trip_stall_start_s
+        self.clock.freeze(start)
+        if self.return_clock is not None:
+            self.return_clock.freeze(start)
+        for r in self.runs.values():
+            if r.stream is not None:
+                r.held_by_us = True
+            r.stop_stream()
+        if self._phase is FleetPhase.EXECUTING:
+            self.set_phase(FleetPhase.PAUSED)
+        gap = self.clock.now_s() - start if start is not None else float("nan")
+        if self._phase is FleetPhase.RETURNING:  # the safe end goes on (fly_return)
+            self.return_stalled = True
+            self.emit("deadman_stall", f"ground process stalled for {gap:.2f} s during the "
+                      "return legs: every vehicle commanded to Hold; the return legs continue",
+                      level=logging.WARNING, stall_s=gap)
+            return
+        self.emit("deadman_stall", f"ground process stalled for {gap:.2f} s: mission paused, "
+                  "every vehicle commanded to Hold; resume to continue", level=logging.WARNING,
+                  stall_s=gap)
+
+    def _bridge_setpoints(self) -> None:
+        """The dead-man thread's round during a short loop stall (fleet.safety.deadman): the
+        setpoints
+        the loop would send now. FleetMission sends them; the core has no streams."""
+
+    def _deadman_tripped_threadsafe(self, stall_start_s: float, results: dict[str, str]) -> None:
+        loop = self._loop
+        if loop is not None:
+            with contextlib.suppress(RuntimeError):
+                loop.call_soon_threadsafe(self._deadman_tripped, stall_start_s, results)
+
+    def _deadman_tripped(self, stall_start_s: float, results: dict[str, str]) -> None:
+        self.stalled()
+        self.emit("deadman", "event loop stalled: the dead-man commanded Hold on every "
+                  "vehicle", level=logging.WARNING, results=results,
+                  commanded_after_s=(self.deadman.trip_commanded_s or 0.0) - stall_start_s)
+        self.deadman.reset()
+        self._stall_handled = False
+
+    # --- compatibility names of the primitives (callers written before MissionCore) ----------
+    async def _hold_all(self, why: str) -> None:
+        await self.hold_all(why)
+
+    def _on_telemetry_change(self, vid: str, stream: str, value: Any) -> None:
+        self.on_telemetry_change(vid, stream, value)
+
+    def _stalled(self) -> None:
+        self.stalled()

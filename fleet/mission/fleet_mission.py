@@ -1,0 +1,321 @@
+"""FleetMission: fly a plan on the fleet (the object ``reconfleet fly`` and the daemon drive).
+
+Sequence of ``run()``: take off (every vehicle to its start point: the trajectory's position at
+t = 0, at rest above its launch point at its staggered altitude), stream the start point for more
+than a second, switch every vehicle to OFFBOARD (confirmed from telemetry), wait until all hover
+within ``hover_tolerance_m``, start the mission clock, stream the plan (captures included; the
+planned return legs are part of the trajectory), land every vehicle and wait until all are
+disarmed on the ground.
+
+Concurrency: one TaskGroup for the lifetime of ``run()`` holds the setpoint loop, the safety
+monitor, the telemetry logger and every camera action; cancelling ``run()`` cancels them all (and
+holds every airborne vehicle). The dead-man thread watches the setpoint loop. The mission's
+state (phase, one ``VehicleRun`` per vehicle, clocks, monitor, captures) and the primitives the
+phases use are in ``fleet.mission.core.MissionCore``, which this class extends; what it watches
+while flying (monitor and telemetry loops) is in ``fleet.mission.watch``; the phases in
+``fleet.mission.phases`` (connection: ``fleet.mission.connect``); the sequence and the safe end in
+``fleet.mission.sequence``. The phase is a ``fleet.mission.state.FleetPhase`` moved only along
+its transition table. The daemon drives it through ``fleet.mission.handle.MissionHandle`` and reads
+``fleet_snapshot()``.
+
+Commands (same loop, while ``run()`` runs): ``pause()`` / ``resume()`` (clock ramps), ``await
+hold()`` (pause, then PX4 Hold), ``await abort()`` (Hold now, then planned return and land),
+``await return_home()``, ``await land()``. The awaitable commands return once the mission has
+switched to the requested phase, not when the vehicles have landed; ``run()`` returns then.
+
+Planned return (abort / return home): every controllable vehicle climbs vertically to its own
+transit altitude (ordered as the vehicles are now, ``d_safe + margin`` apart), all fly level to
+above their launch points, descend to their start altitude, then land. Legs are synchronised
+(each leg starts when every vehicle finished the previous one), so the level legs never share an
+altitude. PX4 RTL is not used: it sends every vehicle to the same return altitude.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from typing import Any
+
+from fleet.errors import CommandFailed, FleetError
+from fleet.mission.connect import connect_fleet
+from fleet.mission.core import MissionCore
+from fleet.mission.dropout import start as start_dropout
+from fleet.mission.handle import FleetSnapshot
+from fleet.mission.phases import build_return_legs, reenter_offboard
+from fleet.mission.rejoin import (
+    fly_rejoin_leg,
+    off_plan,
+    rejoin_candidates,
+    rejoin_legs,
+    rejoin_vehicles,
+    resume_blocking,
+)
+from fleet.mission.report import build_result, build_snapshot
+from fleet.mission.sequence import fly_sequence, safe_end
+from fleet.mission.sorties import request_next
+from fleet.mission.state import ENDED_PHASES, FleetPhase
+from fleet.mission.types import FlightResult
+from fleet.mission.vehicle_run import StreamMode
+from fleet.mission.watch import monitor_loop, telemetry_loop
+from fleet.safety.preflight import preflight as run_preflight
+from fleet.stream.clock import ClockState
+
+log = logging.getLogger(__name__)
+P = FleetPhase
+#: the phase names (``FleetPhase`` values)
+PHASES = tuple(p.value for p in FleetPhase)
+_NO_HOLD = frozenset({P.LANDING, P.LANDED, P.ABORTED, P.FAILED, P.SWAP})
+# the phases an abort / return / land request has been taken up in
+_ASKED = frozenset({P.RETURNING, P.LANDING, P.LANDED, P.ABORTED, P.FAILED})
+ASK_WAIT_S = 10.0  # how long abort / return / land wait for the fleet to switch phase
+
+
+def _unwrap(group: BaseExceptionGroup) -> BaseException:
+    """The error a TaskGroup wrapped: the first FleetError, else the first exception."""
+    flat: list[BaseException] = []
+
+    def walk(g: BaseExceptionGroup) -> None:
+        for e in g.exceptions:
+            if isinstance(e, BaseExceptionGroup):
+                walk(e)
+            else:
+                flat.append(e)
+
+    walk(group)
+    for e in flat:
+        if isinstance(e, FleetError):
+            return e
+    return flat[0] if flat else group
+
+
+class FleetMission(MissionCore):
+    """A plan flown on the fleet (see the module docstring); a
+    ``fleet.mission.handle.MissionHandle``."""
+
+    # --- connect / preflight -------------------------------------------------------------
+    async def connect(self) -> None:
+        """Connect every vehicle (in parallel); ``ConnectionFailed`` names the ones missing."""
+        await connect_fleet(self)
+
+    async def preflight(self) -> None:
+        self.set_phase(P.PREFLIGHT)
+        try:
+            await run_preflight(self.vehicles, self.launch_enu, self.plan.origin, self.tol)
+        except FleetError as err:
+            self.emit("preflight_failed", str(err), level=logging.ERROR,
+                      failures=getattr(err, "failures", {}))
+            self.set_phase(P.FAILED)
+            raise
+        self.emit("preflight_ok", "preflight passed on every vehicle", failsafe_params={
+            vid: v.failsafe_report for vid, v in self.vehicles.items()})
+
+    # --- commands ------------------------------------------------------------------------
+    def resume(self) -> None:
+        """Resume after a pause; re-enters offboard for vehicles we held. Raises
+        ``CommandFailed`` when a vehicle is not controllable or a safety condition holds."""
+        if self.phase is P.SWAP:  # between sorties: fly the next one (fleet.mission.sorties)
+            request_next(self)
+            return
+        if self.phase not in (P.PAUSED, P.RETURNING):
+            raise CommandFailed(f"cannot resume in phase {self.phase}")
+        rejoin = rejoin_candidates(self)
+        blocking = resume_blocking(self, rejoin)
+        lost = [vid for vid in self.ids if vid not in self.dropped and (
+                (not self.runs[vid].controllable and vid not in rejoin)
+                or not self.vehicles[vid].link_ok)]
+        if blocking or lost:
+            why = blocking + [f"{v} not under mission control" for v in lost]
+            raise CommandFailed("cannot resume: " + "; ".join(why))
+        if not self.running:
+            raise CommandFailed("cannot resume: the mission is not running")
+        self.spawn(self._resume_task(rejoin))
+
+    async def _resume_task(self, rejoin: list[str] | None = None) -> None:
+        if rejoin and not await rejoin_vehicles(self, rejoin):
+            return  # stays paused; the event says why
+        held = sorted(vid for vid, r in self.runs.items() if r.held_by_us)
+        if held:
+            try:
+                await reenter_offboard(self, held)
+                if self.phase is P.PAUSED:  # a vehicle carried off its path: a leg back first
+                    far = off_plan(self, held)
+                    if far:
+                        await fly_rejoin_leg(self, rejoin_legs(self, far))
+            except FleetError as err:  # the vehicles stay in Hold; the mission stays paused
+                for r in self.runs.values():
+                    if r.stream == StreamMode.HOVER:
+                        r.stop_stream()
+                self.emit("resume_failed", f"cannot resume: {err}", err.vehicle_id,
+                          logging.ERROR)
+                await self.hold_all("resume failed")
+                return
+        active = self.return_clock if self.phase is P.RETURNING else self.clock
+        if active is not None:
+            active.resume()
+        if self.phase is P.PAUSED:
+            self.set_phase(P.EXECUTING)
+        self.emit("resumed", "resuming")
+
+    async def hold(self, reason: str = "operator") -> None:
+        """Pause the clock, and once mission time stopped, PX4 Hold on every vehicle (refused
+        once landing: a Hold would stop the vehicles' descent)."""
+        if self.phase in _NO_HOLD:
+            raise CommandFailed(f"cannot hold in phase {self.phase}")
+        self.pause(reason)
+        await asyncio.sleep(max(0.0, self.clock.ramp_end_s() - self.clock.now_s()))
+        if self.phase in _NO_HOLD:
+            return  # a land (or the end) came meanwhile: never hold a landing vehicle
+        await self.hold_all(f"hold ({reason})")
+
+    async def abort(self) -> None:
+        """Hold now, then the planned return legs, then land (ends ABORTED)."""
+        if self.phase in ENDED_PHASES:
+            raise CommandFailed(f"cannot abort in phase {self.phase}")
+        if self.phase is not P.SWAP:  # in SWAP every vehicle is on the ground, disarmed
+            await self.hold_all("abort")
+        await self._ask("abort")
+
+    async def return_home(self) -> None:
+        await self._ask("return")
+
+    def drop(self, vehicle_id: str, reason: str = "operator") -> None:
+        """``vehicle_id`` leaves the mission for good; the others are re-planned and fly on
+        (fleet.mission.dropout). Raises ``CommandFailed`` when refused."""
+        start_dropout(self, vehicle_id, reason)
+
+    async def land(self) -> None:
+        await self._ask("land")
+
+    async def _ask(self, what: str) -> None:
+        """Request ``what`` and wait (``ASK_WAIT_S`` at most) until the fleet switched phase."""
+        if self.phase in ENDED_PHASES:
+            raise CommandFailed(f"cannot {what} in phase {self.phase}")
+        self.request(what)
+        await self.wait_phase(_ASKED, ASK_WAIT_S)
+
+    # --- the run ----------------------------------------------------------------------------
+    async def run(self) -> FlightResult:
+        if not any(r.generator is not None for r in self.runs.values()):
+            raise FleetError("connect() first")
+        self.bind_loop()
+        self.deadman.start()
+        try:
+            try:
+                async with asyncio.TaskGroup() as tg:
+                    self._tg = tg
+                    loops = [tg.create_task(self._setpoint_loop()),
+                             tg.create_task(monitor_loop(self)),
+                             tg.create_task(telemetry_loop(self))]
+                    try:
+                        await self._sequence()
+                    finally:
+                        for t in loops:
+                            t.cancel()
+            except BaseExceptionGroup as group:
+                raise _unwrap(group) from group
+        except BaseException as err:
+            if isinstance(err, Exception) and self.armed_once and not self.safe_end_done \
+                    and not self.phase.terminal:
+                # a loop of the TaskGroup failed: no setpoints any more, land in place
+                await asyncio.shield(safe_end(self, err, setpoints=False))
+            if self.phase not in (P.LANDED, P.ABORTED):
+                self.set_phase(P.FAILED)
+                self.emit("failed", f"mission failed: {err!r}", level=logging.ERROR)
+                if not self.safe_end_done:  # cancelled: whoever cancelled owns the vehicles
+                    await asyncio.shield(self._safe_stop())
+            raise
+        finally:
+            self._tg = None
+            self.deadman.stop()
+        return self.result()
+
+    async def _safe_stop(self) -> None:
+        with contextlib.suppress(Exception):
+            airborne = [v for v in self.vehicles.values() if v.in_air and v.link_ok]
+            await asyncio.gather(*(v.hold() for v in airborne), return_exceptions=True)
+
+    async def _sequence(self) -> None:
+        await fly_sequence(self)
+
+    async def _setpoint_loop(self) -> None:
+        async for tick in self.clock.ticks(self.tol.setpoint_rate_hz, self.tol.late_tick_s):
+            if not self.deadman.beat():
+                self.stalled()
+                continue
+            st = tick.state
+            self._send_setpoints(tick.now_s, st)
+            if self.phase in (P.EXECUTING, P.PAUSED) and self.clock.started:
+                for vid, kind, k in self.captures.due(st.tau_s):
+                    if self.runs[vid].stream == StreamMode.PLAN or kind == "trigger":
+                        self.spawn(self._capture_action(vid, kind, k, st.tau_s))
+
+    def _send_setpoints(self, now_s: float, st: ClockState) -> None:
+        """Every streaming vehicle's setpoint for ``now_s`` (``st``: the mission clock then)."""
+        rst = self.return_clock.state_at(now_s) if self.return_clock else None
+        for vid, r in list(self.runs.items()):
+            mode = r.stream
+            if mode is None:
+                continue
+            gen = r.gen
+            if mode == StreamMode.HOVER:
+                assert r.hover_enu is not None
+                sp = gen.hold_at(r.hover_enu, float(gen.trajectory.yaw(0.0, 0)))
+            elif mode == StreamMode.RETURN and rst is not None and r.return_gen is not None:
+                sp = r.return_gen.at(rst)
+            elif mode == StreamMode.REJOIN and self.rejoin_clock is not None \
+                    and r.rejoin_gen is not None:
+                sp = r.rejoin_gen.at(self.rejoin_clock.state_at(now_s))
+            else:
+                sp = gen.at(st)
+            try:
+                self.vehicles[vid].send_setpoint(sp)
+            except Exception as err:
+                log.debug("%s: setpoint not sent: %s", vid, err)
+
+    def _bridge_setpoints(self) -> None:
+        """The dead-man thread's round during a short loop stall (fleet.safety.deadman): the same
+        setpoints the loop would send now."""
+        now_s = self.clock.now_s()
+        self._send_setpoints(now_s, self.clock.state_at(now_s))
+
+    async def _capture_action(self, vid: str, kind: str, k: int, tau_s: float) -> None:
+        try:
+            await self.captures.run_action(self.vehicles[vid], kind, k, tau_s)
+        except Exception as err:  # a camera problem must not end the flight
+            self.emit("capture_failed", f"capture {k}: {err!r}", vid, logging.WARNING)
+
+    async def _reenter_offboard(self, vids: list[str]) -> None:
+        """Stream the current position first, then OFFBOARD (vehicles we put in Hold)."""
+        await reenter_offboard(self, vids)
+
+    # --- planned return --------------------------------------------------------------------
+    def build_return(self, vids: list[str]) -> None:
+        """Plan the synchronised return legs of ``vids`` (see the module docstring)."""
+        build_return_legs(self, vids)
+
+    async def close(self) -> None:
+        """Release cameras, subscriptions and MAVSDK instances (call from ``finally``)."""
+        self.deadman.stop()
+        for cam in self.cameras.values():
+            cam.close()
+        for v in self.vehicles.values():
+            await v.close()
+
+    async def __aenter__(self) -> FleetMission:
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.close()
+
+    # --- results ---------------------------------------------------------------------------
+    def result(self) -> FlightResult:
+        return build_result(self)
+
+    def fleet_snapshot(self) -> FleetSnapshot:
+        """The mission now, typed (``fleet.mission.handle.FleetSnapshot``)."""
+        return build_snapshot(self)
+
+    def snapshot(self) -> dict[str, Any]:
+        """``fleet_snapshot().as_dict()``: the JSON-ready form the daemon's payloads read."""
+        return build_snapshot(self).as_dict()

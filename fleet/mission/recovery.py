@@ -1,0 +1,173 @@
+"""Taking vehicles back under mission control.
+
+Two cases, both on a ``fleet.mission.fleet_mission.FleetMission``:
+
+- ``RecoveryMission``: a ground station restarted after a crash attaches to the vehicles of an
+  interrupted mission that may still be in the air. ``connect()`` connects every vehicle and
+  reads its GPS origin, without health wait, preflight, arming or camera set-up; a vehicle that
+  does not answer within ``connect_timeout_s`` is left out (``unreachable``: reported, never
+  counted as landed) so the others can be brought down (while none answers, it keeps trying).
+  ``preflight()`` only reads and reports each vehicle's state (event ``recovered``). PX4 held
+  the vehicles when the old setpoint stream stopped (offboard-loss failsafe, COM_OBL_RC_ACT = 5
+  Hold, set by the first run's preflight); the recovered mission streams nothing until told.
+  ``run()`` then waits in phase ``recovering`` for ``return_home()`` (planned separated return
+  legs from where the vehicles are, fleet.mission.phases.fly_return, then land), ``abort()``
+  (Hold, return, ends ``aborted``) or ``land()`` (land in place). Vehicles on the ground stay
+  there; a vehicle in a manual mode with no failsafe active is an RC pilot's and is left to the
+  pilot. When every vehicle is down already, it ends at once.
+- ``rejoin_vehicles`` (in ``fleet.mission.rejoin``, names re-exported here): an operator's
+``resume`` of
+  a paused mission may take back a vehicle that an autopilot failsafe (not an RC pilot) put in
+  Hold.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from typing import Any
+
+from fleet.errors import FleetError
+from fleet.link.mavsdk_runtime import ensure_thread_pool
+from fleet.link.px4_rules import MANUAL_MODES
+from fleet.link.vehicle import Vehicle
+from fleet.mission.core import Interrupted, MissionCore
+from fleet.mission.fleet_mission import FleetMission
+from fleet.mission.phases import fly_return, wait_until
+from fleet.mission.rejoin import (
+    REJOIN_CLEARS,
+    airborne_checks,
+    fly_rejoin_leg,
+    off_plan,
+    rejoin_candidates,
+    rejoin_legs,
+    rejoin_vehicles,
+    resume_blocking,
+)
+from fleet.mission.sequence import land_all
+from fleet.mission.state import FleetPhase
+from fleet.mission.types import FlightResult
+from fleet.stream.setpoints import SetpointGenerator
+
+log = logging.getLogger(__name__)
+__all__ = ["REJOIN_CLEARS", "RecoveryMission", "airborne_checks", "attach_fleet",
+           "fly_rejoin_leg", "off_plan", "recovery_sequence", "rejoin_candidates", "rejoin_legs",
+           "rejoin_vehicles", "resume_blocking", "vehicle_report"]
+
+
+def vehicle_report(v: Vehicle) -> dict[str, Any]:
+    """What a recovering ground station knows of one vehicle (JSON-ready)."""
+    pv = v.pos_vel_enu()
+    if not v.link_ok:
+        word = "not connected"
+    elif v.in_air:
+        word = "in_air"
+    elif v.armed:
+        word = "armed_on_ground"
+    else:
+        word = "on_ground"
+    return {"state": word, "connected": v.link_ok, "armed": v.armed, "in_air": v.in_air,
+            "flight_mode": v.flight_mode, "failsafe": v.failsafe_active,
+            "pos_enu": [round(float(x), 2) for x in pv[0]] if pv else None,
+            "battery_pct": v.battery_pct}
+
+
+class RecoveryMission(FleetMission):
+    """A FleetMission attached to an interrupted mission's vehicles (see the module docstring)."""
+
+    recovered: dict[str, dict[str, Any]]
+    unreachable: set[str]
+
+    async def connect(self) -> None:
+        self.unreachable = set()
+        await attach_fleet(self)
+
+    def result(self) -> FlightResult:
+        """As FleetMission's, but a vehicle that never answered is not reported landed."""
+        res = super().result()
+        for vid in getattr(self, "unreachable", set()):
+            res.landed[vid] = False
+        return res
+
+    async def preflight(self) -> None:
+        """No preflight and no arming: the vehicles may be flying. Reads and reports each one."""
+        self.recovered = {vid: vehicle_report(v) for vid, v in self.vehicles.items()}
+        for vid, v in self.vehicles.items():
+            if v.flight_mode in MANUAL_MODES and not v.failsafe_active:
+                self.runs[vid].controllable = False  # an RC pilot flies it
+        airborne = [vid for vid, r in self.recovered.items() if r["in_air"]]
+        self.emit("recovered", f"attached to {len(self.vehicles)} vehicles, "
+                  f"{len(airborne)} in the air ({', '.join(airborne) or 'none'}); waiting "
+                  "for return or land", level=logging.WARNING, vehicles=self.recovered)
+
+    async def _sequence(self) -> None:
+        await recovery_sequence(self)
+
+
+async def _attach_one(m: MissionCore, v: Vehicle) -> None:
+    try:
+        await v.connect()
+        await v.read_origin(m.plan.origin)
+
+        def seen() -> bool:
+            return v.latest("in_air") is not None and v.latest("armed") is not None \
+                and v.pos_vel_enu() is not None and v.latest("flight_mode") is not None
+
+        await wait_until(m, seen, m.tol.health_timeout_s, "first telemetry", interruptible=False)
+    except BaseException:
+        await v.close()
+        raise
+    v.add_listener(m.on_telemetry_change)
+    assert v.frame is not None
+    m.runs[v.id].generator = SetpointGenerator(v.id, m.vplans[v.id].trajectory, v.frame)
+
+
+async def attach_fleet(m: MissionCore) -> None:
+    """Connect every vehicle of ``m`` without touching it. Vehicles that do not answer within
+    ``connect_timeout_s`` are left out (``unreachable``, reported; their autopilot's failsafe has
+    them) so the others can be brought down; while none answers at all, it keeps trying."""
+    m.bind_loop()
+    ensure_thread_pool(m.tol.thread_pool_size)
+    m.set_phase(FleetPhase.RECOVERING)
+    unreachable: set[str] = getattr(m, "unreachable", set())
+    while True:
+        res = await asyncio.gather(*(_attach_one(m, m.vehicles[vid]) for vid in m.ids),
+                                   return_exceptions=True)
+        failed = []
+        for vid, r in zip(m.ids, res, strict=True):
+            if isinstance(r, FleetError):
+                m.emit("connection_failed", str(r), vid, logging.WARNING)
+                failed.append(vid)
+            elif isinstance(r, BaseException):
+                raise r
+        if len(failed) < len(m.ids):
+            break
+    unreachable.update(failed)
+    if failed:
+        m.emit("not_connected", f"{', '.join(failed)} did not answer: left to its own failsafe, "
+               "reported as not landed", level=logging.ERROR, vehicles=failed)
+    m.emit("connected", f"reconnected {len(m.ids) - len(failed)} of {len(m.ids)} vehicles",
+           origins={v.id: v.origin.model_dump() if v.origin else None
+                    for v in m.vehicles.values()})
+
+
+async def recovery_sequence(m: MissionCore) -> None:
+    """Wait for return / abort / land (or every vehicle down by itself), then do it."""
+    final = "landed"
+    try:
+        while m.pending_request is None:
+            if not any(v.in_air or v.armed for v in m.vehicles.values()):
+                m.emit("recovery_down", "every vehicle is on the ground and disarmed")
+                break
+            await m.wait_for_request(0.1)
+        req = m.take_request()
+        if req in ("abort", "return"):
+            final = "aborted" if req == "abort" else "landed"
+            try:
+                await fly_return(m)
+            except Interrupted as again:
+                if again.request != "land":
+                    raise FleetError(f"unexpected request {again.request}") from None
+        await land_all(m, final)
+    finally:
+        m.deadman.disarm()

@@ -1,0 +1,138 @@
+"""One vehicle's run state in a fleet mission: what the setpoint loop streams to it, whether it is
+under mission control, its setpoint generators and planned paths, its tracking statistics.
+
+``FleetMission.runs[vehicle_id]`` is a ``VehicleRun``. The vehicle's telemetry is on the
+``fleet.link.vehicle.Vehicle``; this holds only what the mission decided about it.
+
+The mapping views (``FieldView``, ``FlagView``) show one field of every vehicle's run as a dict
+or a set keyed by vehicle id: ``FleetMission.stream``, ``hover_enu``, ``ctl_ok``,
+``generators``, ``offboard_ok``, ``held_by_us``, ... (the names of the parallel dicts these
+objects replaced, kept for callers written against them). Writing through a view writes the run.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator, MutableMapping, MutableSet
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Any, Generic, TypeVar
+
+from fleet.errors import FleetError
+from fleet.mission.types import TrackingStats
+from fleet.stream.setpoints import SetpointGenerator, Trajectory
+from planner.arrays import FloatArray
+
+V = TypeVar("V")
+
+
+class StreamMode(StrEnum):
+    """What the setpoint loop sends a vehicle (``VehicleRun.stream``; None: nothing)."""
+
+    HOVER = "hover"  # hold at ``hover_enu``
+    PLAN = "plan"  # the planned trajectory at mission time
+    RETURN = "return"  # the planned return legs at return-clock time
+    REJOIN = "rejoin"  # the leg back onto the plan after a failsafe (fleet.mission.rejoin)
+
+
+@dataclass(eq=False)
+class VehicleRun:
+    """The run state of one vehicle of a mission (see the module docstring)."""
+
+    vehicle_id: str
+    stream: StreamMode | str | None = None
+    hover_enu: FloatArray | None = None  # (3,) plan ENU, m: where HOVER holds it
+    # not taken by an RC pilot or an autopilot failsafe (False: never forced back)
+    controllable: bool = True
+    offboard_ok: bool = False  # confirmed OFFBOARD by us, still streaming
+    held_by_us: bool = False  # we commanded its Hold: a resume re-enters OFFBOARD
+    # left offboard by an autopilot failsafe (not a pilot) in this mode: a resume may rejoin it
+    failsafe_mode: str | None = None
+    generator: SetpointGenerator | None = None  # the plan's setpoints (set on connect)
+    return_path: Trajectory | None = None
+    return_gen: SetpointGenerator | None = None
+    rejoin_path: Trajectory | None = None
+    rejoin_gen: SetpointGenerator | None = None
+    tracking: TrackingStats = field(default_factory=TrackingStats)
+
+    @property
+    def gen(self) -> SetpointGenerator:
+        """The plan's setpoint generator; ``FleetError`` before the vehicle connected."""
+        if self.generator is None:
+            raise FleetError("no setpoint generator (not connected)", self.vehicle_id)
+        return self.generator
+
+    def stop_stream(self) -> None:
+        """No more setpoints (before Hold / Land, or when it left offboard)."""
+        self.stream = None
+        self.offboard_ok = False
+
+
+class FieldView(MutableMapping[str, V], Generic[V]):
+    """``{vehicle_id: getattr(run, name)}`` over ``runs``, writable. With ``none_is_absent`` a
+    vehicle whose field is None is not in the mapping (and deleting sets it to None)."""
+
+    def __init__(self, runs: dict[str, VehicleRun], name: str,
+                 none_is_absent: bool = False) -> None:
+        self._runs = runs
+        self._name = name
+        self._sparse = none_is_absent
+
+    def __getitem__(self, vid: str) -> V:
+        val: Any = getattr(self._runs[vid], self._name)
+        if self._sparse and val is None:
+            raise KeyError(vid)
+        return val
+
+    def __setitem__(self, vid: str, value: V) -> None:
+        setattr(self._runs[vid], self._name, value)
+
+    def __delitem__(self, vid: str) -> None:
+        if not self._sparse or getattr(self._runs[vid], self._name) is None:
+            raise KeyError(vid)
+        setattr(self._runs[vid], self._name, None)
+
+    def __iter__(self) -> Iterator[str]:
+        return (vid for vid, r in self._runs.items()
+                if not self._sparse or getattr(r, self._name) is not None)
+
+    def __len__(self) -> int:
+        return sum(1 for _ in self)
+
+    def __repr__(self) -> str:
+        return f"FieldView({self._name}: {dict(self.items())!r})"
+
+
+class FlagView(MutableSet[str]):
+    """``{vehicle_id for runs whose boolean field name is True}``, writable."""
+
+    def __init__(self, runs: dict[str, VehicleRun], name: str) -> None:
+        self._runs = runs
+        self._name = name
+
+    def __contains__(self, vid: object) -> bool:
+        r = self._runs.get(vid) if isinstance(vid, str) else None
+        return bool(r is not None and getattr(r, self._name))
+
+    def __iter__(self) -> Iterator[str]:
+        return (vid for vid, r in self._runs.items() if getattr(r, self._name))
+
+    def __len__(self) -> int:
+        return sum(1 for _ in self)
+
+    def add(self, vid: str) -> None:
+        setattr(self._runs[vid], self._name, True)
+
+    def discard(self, vid: str) -> None:
+        if vid in self._runs:
+            setattr(self._runs[vid], self._name, False)
+
+    def update(self, vids: Iterable[str]) -> None:
+        for vid in vids:
+            self.add(vid)
+
+    def difference_update(self, vids: Iterable[str]) -> None:
+        for vid in vids:
+            self.discard(vid)
+
+    def __repr__(self) -> str:
+        return f"FlagView({self._name}: {sorted(self)!r})"

@@ -1,0 +1,93 @@
+"""What FleetMission watches while it flies: the safety-monitor loop (samples from telemetry, the
+plan's position now and its own separation ahead: ``MissionCore.samples`` / ``planned_now`` /
+``planned_separation``), what it does with a monitor event, and the 10 Hz telemetry recorder
+loop. Functions of the mission's state (``m``), run inside its TaskGroup."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+
+import numpy as np
+
+from fleet.mission import dropout
+from fleet.mission.core import MissionCore
+from fleet.mission.report import build_snapshot
+from fleet.mission.sorties import check_battery
+from fleet.mission.state import FleetPhase
+from fleet.mission.vehicle_run import StreamMode
+from fleet.safety.monitor import MonitorEvent
+
+#: phases in which a monitor event's hold / pause is acted on
+_ACTING = frozenset({FleetPhase.EXECUTING, FleetPhase.PAUSED, FleetPhase.RETURNING,
+                     FleetPhase.TAKEOFF})
+
+
+async def monitor_loop(m: MissionCore) -> None:
+    period = 1.0 / m.tol.monitor_rate_hz
+    while True:
+        await asyncio.sleep(period)
+        if m.deadman.check():
+            m.stalled()
+        m.fault("monitor")
+        now = m.clock.now_s()
+        for vid, r in m.runs.items():
+            m.monitor.expect_offboard[vid] = r.stream is not None and r.offboard_ok
+        now_samples = m.samples()
+        planned = m.planned_now()
+        fence = {k: p for k, p in planned.items()
+                 if m.runs[k].stream in (StreamMode.PLAN, StreamMode.RETURN)}
+        events = m.monitor.check(m.mission_time_s, now_samples, fence, now,
+                                 m.planned_separation())
+        for vid, p in planned.items():
+            s = now_samples.get(vid)
+            if s is not None and m.runs[vid].stream == StreamMode.PLAN and m.clock.started:
+                m.runs[vid].tracking.add(float(np.linalg.norm(s.pos_enu - p)))
+        for ev in events:
+            await act(m, ev)
+        if m.link_lost_since:
+            dropout.tick(m)
+        check_battery(m)  # the live battery against the energy model (fleet.mission.sorties)
+
+
+async def act(m: MissionCore, ev: MonitorEvent) -> None:
+    """Record a monitor event; act on it (Hold every vehicle, or pause) while flying."""
+    vid = ev.vehicles[0] if len(ev.vehicles) == 1 else None
+    if dropout.on_monitor_event(m, ev):  # a dropped vehicle, or a dropout starts: no pause
+        m.emit(ev.kind, ev.message, vid, logging.WARNING, vehicles=list(ev.vehicles),
+               action="dropout", **ev.data)
+        return
+    lvl = logging.INFO if ev.action == "info" else logging.WARNING
+    m.emit(ev.kind, ev.message, vid, lvl, vehicles=list(ev.vehicles),
+           action=ev.action, **ev.data)
+    if ev.kind == "left_offboard" and vid is not None:
+        run = m.runs[vid]
+        run.controllable = False  # never forced back to offboard
+        run.stop_stream()
+        v = m.vehicles[vid]
+        if v.failsafe_active:  # the autopilot's failsafe, not an RC pilot: resumable
+            run.failsafe_mode = v.flight_mode
+            m.emit("failsafe_hold", f"{vid}: an autopilot failsafe took it out of offboard "
+                   f"({v.flight_mode}); an operator resume may take it back after a fresh "
+                   "preflight", vid, logging.WARNING, flight_mode=v.flight_mode)
+    if m.phase not in _ACTING:
+        return
+    if ev.action == "hold":
+        await m.hold_all(ev.message)
+    elif ev.action == "pause":
+        m.pause(ev.kind)
+
+
+async def telemetry_loop(m: MissionCore) -> None:
+    """The 10 Hz telemetry records (one per vehicle) while a recorder is set."""
+    period = 1.0 / m.tol.telemetry_rate_hz
+    while True:
+        await asyncio.sleep(period)
+        if m.recorder is None:
+            continue
+        snap = build_snapshot(m).as_dict()
+        t_unix = time.time()  # wall-clock stamp of the record (reports plot against it)
+        for vid, vs in snap["vehicles"].items():
+            m.recorder.telemetry({"vehicle_id": vid, "t_s": snap["mission_time_s"],
+                                  "t_unix": round(t_unix, 3), "phase": snap["phase"], **vs})

@@ -1,0 +1,309 @@
+"""The mission clock: one mission time for every vehicle, with a smoothly variable rate.
+
+Mission time ``tau`` (seconds along the plan) advances at ``rate`` times wall time. Pausing ramps
+the rate from its current value to 0, resuming ramps it back to 1; each ramp uses the smoothstep
+``s(u) = 3u^2 - 2u^3`` over a duration proportional to the rate change (``pause_decel_s`` for a
+full 1 -> 0 ramp), so rate and its derivative are continuous at both ends of a ramp that starts
+from a constant rate and ``tau`` is C2 there (C1 always). The setpoint layer uses the chain rule:
+
+    velocity     = traj'(tau) * rate
+    acceleration = traj''(tau) * rate^2 + traj'(tau) * rate_dot
+
+and ``state_at(t)`` returns ``tau``, ``rate`` and ``rate_dot`` in closed form (the integral of the
+smoothstep is ``u^3 - u^4 / 2``), so nothing is integrated numerically and nothing drifts. Every
+vehicle decelerates along its own planned path with the same time scaling, so the relative timing
+of the plan (and with it the planned separation) is kept during a pause.
+
+Ticks: ``ticks(rate_hz)`` yields at absolute deadlines ``t0 + k / rate_hz`` (no accumulating
+drift); a tick more than ``late_tick_s`` after its deadline is counted late; deadlines already a
+whole period in the past are skipped (counted) rather than bursted.
+
+Why the ticks run on the event loop and not in a thread of their own: a tick's lateness is
+bounded below by the machine (on the development VM a bare C sleeper at real-time priority is
+p99 14-28 ms late, see bench/bench_timer.py), and a dedicated Python thread measured no better
+than the loop in the same flight (it needs the GIL like everything else). A late tick computes
+the setpoint for the time it actually runs, so lateness delays a setpoint, never distorts it.
+
+The time source is injectable (``TimeSource``): ``MonotonicTime`` for flight, ``FakeTime`` (virtual
+time that advances instantly when slept on) for tests.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from collections import deque
+from collections.abc import AsyncIterator, Iterable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+log = logging.getLogger(__name__)
+
+
+class TimeSource(Protocol):
+    def now(self) -> float:
+        """Monotonic seconds."""
+        ...
+
+    async def sleep_until(self, t_s: float) -> None:
+        """Return at or after monotonic time ``t_s``."""
+        ...
+
+
+class MonotonicTime:
+    """``time.monotonic`` and ``asyncio.sleep`` (asyncio's loop clock is ``time.monotonic``)."""
+
+    def now(self) -> float:
+        return time.monotonic()
+
+    async def sleep_until(self, t_s: float) -> None:
+        delay = t_s - time.monotonic()
+        if delay > 0:
+            await asyncio.sleep(delay)
+        else:
+            await asyncio.sleep(0)
+
+
+class FakeTime:
+    """Virtual time for tests: ``sleep_until`` jumps the time forward (plus optional lateness)."""
+
+    def __init__(self, start_s: float = 1000.0) -> None:
+        self.t_s = start_s
+        self.extra_delay_s = 0.0  # added to the next sleep only: simulates a late wake-up
+
+    def now(self) -> float:
+        return self.t_s
+
+    def advance(self, dt_s: float) -> None:
+        self.t_s += dt_s
+
+    async def sleep_until(self, t_s: float) -> None:
+        self.t_s = max(self.t_s, t_s) + self.extra_delay_s
+        self.extra_delay_s = 0.0
+        await asyncio.sleep(0)
+
+
+@dataclass(frozen=True)
+class ClockState:
+    """Mission time ``tau_s``, its rate d tau / dt and the rate's derivative (1/s)."""
+
+    t_s: float
+    tau_s: float
+    rate: float
+    rate_dot: float
+
+
+@dataclass(frozen=True)
+class Tick:
+    index: int
+    deadline_s: float
+    now_s: float
+    lateness_s: float
+    state: ClockState
+
+
+def percentile(samples: Iterable[float], q: float) -> float:
+    """The q-th percentile (nearest rank, 0 < q <= 100) of ``samples``; 0 for none."""
+    data = sorted(samples)
+    if not data:
+        return 0.0
+    return data[min(len(data) - 1, max(0, math.ceil(q / 100.0 * len(data)) - 1))]
+
+
+@dataclass
+class TickStats:
+    """Lateness of every tick (a bounded window of samples for percentiles)."""
+
+    ticks: int = 0
+    late: int = 0
+    skipped: int = 0
+    max_lateness_s: float = 0.0
+    max_work_s: float = 0.0  # CPU time (this thread) the consumer spent in one tick
+    samples_s: deque[float] = field(default_factory=lambda: deque(maxlen=200_000))
+    work_samples_s: deque[float] = field(default_factory=lambda: deque(maxlen=200_000))
+
+    def percentile_s(self, q: float, work: bool = False) -> float:
+        """Percentile of the lateness (or, with ``work``, of the per-tick work time)."""
+        return percentile(self.work_samples_s if work else self.samples_s, q)
+
+    def as_dict(self) -> dict[str, float]:
+        return {"ticks": self.ticks, "late": self.late, "skipped": self.skipped,
+                "max_lateness_s": self.max_lateness_s,
+                "p99_lateness_s": self.percentile_s(99.0),
+                "max_work_s": self.max_work_s, "p99_work_s": self.percentile_s(99.0, True)}
+
+
+def _smoothstep(u: float) -> float:
+    return u * u * (3.0 - 2.0 * u)
+
+
+def _smoothstep_integral(u: float) -> float:
+    """Integral of the smoothstep from 0 to u."""
+    return u ** 3 - 0.5 * u ** 4
+
+
+@dataclass(frozen=True)
+class _Ramp:
+    t0_s: float
+    dur_s: float
+    tau0_s: float
+    r0: float
+    r1: float
+
+    def state(self, t_s: float) -> ClockState:
+        dt = t_s - self.t0_s
+        if dt <= 0.0:
+            return ClockState(t_s, self.tau0_s + self.r0 * dt, self.r0, 0.0)
+        if dt >= self.dur_s:
+            tau_end = self.tau0_s + self.dur_s * (self.r0 + 0.5 * (self.r1 - self.r0))
+            return ClockState(t_s, tau_end + self.r1 * (dt - self.dur_s), self.r1, 0.0)
+        u = dt / self.dur_s
+        dr = self.r1 - self.r0
+        tau = self.tau0_s + self.dur_s * (self.r0 * u + dr * _smoothstep_integral(u))
+        rate = self.r0 + dr * _smoothstep(u)
+        rate_dot = dr * 6.0 * u * (1.0 - u) / self.dur_s
+        return ClockState(t_s, tau, rate, rate_dot)
+
+
+class Clock:
+    """The mission clock. Not started: tau = 0, rate 0. ``start()`` makes tau = 0 at rate 1.
+
+    ``pause_decel_s``: duration of a full 1 -> 0 ramp (peak |rate_dot| = 1.5 / pause_decel_s);
+    ``resume_accel_s``: of a full 0 -> 1 ramp. Partial ramps are proportionally shorter.
+    """
+
+    def __init__(self, time_source: TimeSource | None = None, pause_decel_s: float = 3.0,
+                 resume_accel_s: float = 3.0) -> None:
+        if pause_decel_s <= 0 or resume_accel_s <= 0:
+            raise ValueError("ramp durations must be positive")
+        self.time_source: TimeSource = time_source or MonotonicTime()
+        self.pause_decel_s = pause_decel_s
+        self.resume_accel_s = resume_accel_s
+        self._ramp: _Ramp | None = None
+        self.start_s: float | None = None
+        self.target_rate = 0.0
+        self.stats = TickStats()
+
+    # --- state ---------------------------------------------------------------------------
+    @property
+    def started(self) -> bool:
+        return self._ramp is not None
+
+    def now_s(self) -> float:
+        return self.time_source.now()
+
+    def state_at(self, t_s: float) -> ClockState:
+        if self._ramp is None:
+            return ClockState(t_s, 0.0, 0.0, 0.0)
+        return self._ramp.state(t_s)
+
+    def state(self) -> ClockState:
+        return self.state_at(self.time_source.now())
+
+    @property
+    def mission_time_s(self) -> float:
+        return self.state().tau_s
+
+    @property
+    def rate(self) -> float:
+        return self.state().rate
+
+    @property
+    def paused(self) -> bool:
+        """True once a pause was asked for (also while still decelerating)."""
+        return self.started and self.target_rate == 0.0
+
+    @property
+    def stopped(self) -> bool:
+        """True when mission time no longer moves."""
+        st = self.state()
+        return self.started and st.rate == 0.0 and st.rate_dot == 0.0
+
+    # --- control -------------------------------------------------------------------------
+    def start(self, at_s: float | None = None, tau0_s: float = 0.0) -> None:
+        t = self.time_source.now() if at_s is None else at_s
+        self.start_s = t
+        self._ramp = _Ramp(t, 0.0, tau0_s, 1.0, 1.0)
+        self.target_rate = 1.0
+        log.info("mission clock started at tau=%.3f s", tau0_s)
+
+    def reset(self) -> None:
+        """Not started again (a new sortie, fleet.mission.sorties): ``start()`` begins at tau0
+        again."""
+        self._ramp = None
+        self.start_s = None
+        self.target_rate = 0.0
+
+    def _ramp_to(self, r1: float, full_s: float) -> None:
+        if self._ramp is None:
+            raise RuntimeError("the mission clock has not been started")
+        now = self.time_source.now()
+        st = self._ramp.state(now)
+        self.target_rate = r1
+        dur = full_s * abs(r1 - st.rate)
+        if dur <= 1e-9:
+            self._ramp = _Ramp(now, 0.0, st.tau_s, r1, r1)
+        else:
+            self._ramp = _Ramp(now, dur, st.tau_s, st.rate, r1)
+
+    def pause(self) -> None:
+        """Ramp the rate to 0 over ``pause_decel_s`` (scaled by the current rate)."""
+        if self.target_rate != 0.0:
+            self._ramp_to(0.0, self.pause_decel_s)
+            log.info("mission clock pausing at tau=%.2f s", self.mission_time_s)
+
+    def resume(self) -> None:
+        """Ramp the rate back to 1 over ``resume_accel_s``."""
+        if self.target_rate != 1.0:
+            self._ramp_to(1.0, self.resume_accel_s)
+            log.info("mission clock resuming at tau=%.2f s", self.mission_time_s)
+
+    def freeze(self, at_s: float | None = None) -> None:
+        """Stop mission time at once (vehicles are being held by their autopilots); with
+        ``at_s`` (monotonic, <= now) at the mission time it had then (a stall's start)."""
+        if self._ramp is None:
+            return
+        now = self.time_source.now()
+        st = self._ramp.state(now if at_s is None else min(at_s, now))
+        self._ramp = _Ramp(now, 0.0, st.tau_s, 0.0, 0.0)
+        self.target_rate = 0.0
+
+    def ramp_end_s(self) -> float:
+        """Monotonic time at which the current ramp ends."""
+        if self._ramp is None:
+            return self.time_source.now()
+        return self._ramp.t0_s + self._ramp.dur_s
+
+    # --- ticks ---------------------------------------------------------------------------
+    async def ticks(self, rate_hz: float, late_tick_s: float = 0.005) -> AsyncIterator[Tick]:
+        """Yield forever at absolute deadlines ``t0 + k / rate_hz``."""
+        if not 0 < rate_hz <= 1000:
+            raise ValueError(f"tick rate must be in (0, 1000] Hz, got {rate_hz}")
+        period = 1.0 / rate_hz
+        src = self.time_source
+        t0 = src.now()
+        k = 0
+        while True:
+            deadline = t0 + k * period
+            await src.sleep_until(deadline)
+            now = src.now()
+            lateness = max(0.0, now - deadline)
+            s = self.stats
+            s.ticks += 1
+            s.samples_s.append(lateness)
+            s.max_lateness_s = max(s.max_lateness_s, lateness)
+            if lateness > late_tick_s:
+                s.late += 1
+                log.debug("setpoint tick %d late by %.1f ms", k, lateness * 1e3)
+            cpu0 = time.thread_time()
+            yield Tick(k, deadline, now, lateness, self.state_at(now))
+            work = time.thread_time() - cpu0
+            s.work_samples_s.append(work)
+            s.max_work_s = max(s.max_work_s, work)
+            k += 1
+            behind = int((src.now() - (t0 + k * period)) // period)
+            if behind > 0:
+                s.skipped += behind
+                k += behind

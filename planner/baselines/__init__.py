@@ -1,0 +1,4 @@
+"""The comparison plans: the paper's baselines and oblique photography as users fly it.
+
+Modules: oblique, paper.
+"""

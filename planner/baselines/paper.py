@@ -1,0 +1,290 @@
+"""The paper's comparison plans (section 4.4), in the plan-file format: ``reconfleet baseline``.
+
+- ``oblique_plan`` (in ``planner.baselines.oblique``, where the rules are written; it uses this
+module's
+  ``Leg``/``split_legs``/``finish_plan``): oblique photography as users fly it: a double grid at
+  the altitude of the target GSD over the roofs, nadir plus a tilted camera in four directions,
+  80/70 % overlap.
+- ``tsp_plan``: a Smith-style plan (Smith et al. 2018): greedy view selection over the candidate
+  viewpoints and the camera's direction set on the ADDITIVE heuristic h (eq. 5): a view's gain is
+  the sum over the points it sees of min(dh, h_goal - h)+ (h_goal: the h at which h' reaches
+  good_h) plus k7 per newly seen point (without it the first view has no pair and no gain);
+  stochastic greedy (each step evaluates ``tsp_sample`` random candidates), until the coverage
+  target, ``tsp_max_views`` or no gain; then a nearest-neighbour tour improved by 2-opt, flown
+  stopping at each view; legs whose straight line is not clear of the mesh follow the shortest
+  path on a roadmap of adjacent candidates.
+
+Both tours are cut into N consecutive pieces of about equal length (at leg boundaries), one per
+vehicle, as the paper did for fairness; each vehicle climbs from its start point, flies its piece,
+returns and descends to its start point. Separation between the pieces is NOT planned (the
+baselines have no notion of it): ``metrics.valid``/``reasons`` say whether the result keeps
+d_safe; ``reconfleet baseline`` writes the plan either way and prints the verdict.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
+
+from planner.arrays import FloatArray
+from planner.errors import PlanningError
+from planner.frames import wrap_angle_rad
+from planner.io.planfile import Capture, Plan, VehiclePlan, plan_params_dict
+from planner.params import PlannerParams
+from planner.scene.scene import Scene
+from planner.traj.trajectory import PiecewiseQuintic, concatenate, min_jerk_through
+from planner.yardstick.evaluate import scene_reload_args
+
+log = logging.getLogger(__name__)
+
+TSP_SAMPLE = 80
+# A bound on planning time only: the greedy selection stops at the coverage target first on every
+# built-in scene (school needs about 1500 views for 92 %). At 900 it stopped school at 56 %, which
+# made the baseline's mission time incomparable with a plan that reaches the target.
+TSP_MAX_VIEWS = 3000
+
+
+@dataclass
+class Leg:
+    """Waypoints (k >= 2, 3) flown rest to rest; captures at fractions of the leg's arc length
+    (``at``, 0..1) with one heading and pitch (``yaw`` is also the heading along the leg)."""
+
+    pts: FloatArray
+    yaw: float
+    pitch: float
+    at: list[float]
+    v_cap_mps: float | None = None  # horizontal speed limit of this leg (None: the vehicle's)
+
+    @property
+    def length(self) -> float:
+        return float(np.linalg.norm(np.diff(self.pts, axis=0), axis=1).sum())
+
+
+def _fly(legs: list[Leg], limits: Any) -> tuple[PiecewiseQuintic, list[Capture]]:
+    trajs, caps, t_off = [], [], 0.0
+    prev = legs[0].yaw if legs else 0.0
+    for leg in legs:
+        # the heading turns from the previous leg's end to this leg's heading (a line of
+        # photos starts with its heading already set: the transit before it turned)
+        yaw = np.full(len(leg.pts), math.nan)
+        yaw[0] = prev
+        yaw[-1] = prev + float(wrap_angle_rad(leg.yaw - prev))
+        if len(leg.pts) == 2 and len(leg.at) > 1:
+            yaw[0] = yaw[-1]
+        lim = limits if leg.v_cap_mps is None else limits.model_copy(
+            update={"v_xy_mps": min(limits.v_xy_mps, leg.v_cap_mps)})
+        tr = min_jerk_through(leg.pts, None, None, None, (0, 0, 0), (0, 0, 0), lim,
+                              yaw_rad=yaw, t_start_s=t_off)
+        prev = float(tr.yaw(tr.duration_s))
+        if leg.at:
+            t, pos = tr.sample(0.05)
+            s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pos, axis=0), axis=1))])
+            total = max(s[-1], 1e-9)
+            for f in leg.at:
+                ts = float(np.interp(f * total, s, t))
+                caps.append(Capture(ts, tr.position(ts), float(tr.yaw(ts)), leg.pitch))
+        trajs.append(tr)
+        t_off = tr.duration_s
+    out = concatenate(trajs)
+    return out, caps
+
+
+def split_legs(legs: list[Leg], n: int) -> list[list[Leg]]:
+    lengths = np.array([lg.length for lg in legs])
+    mid = np.cumsum(lengths) - lengths / 2
+    total = max(float(lengths.sum()), 1e-9)
+    k = np.minimum((mid / total * n).astype(int), n - 1)
+    return [[lg for lg, kk in zip(legs, k, strict=True) if kk == i] for i in range(n)]
+
+
+def _starts(scene: Scene, params: PlannerParams, n: int, launch: FloatArray | None) -> FloatArray:
+    from planner.mission.outer_loop import launch_points
+
+    lp = launch_points(scene, n, launch)
+    sf = params.safety
+    return np.asarray(lp + np.column_stack([np.zeros((n, 2)), sf.start_alt_m
+                                           + np.arange(n) * sf.launch_stagger_m]))
+
+
+def finish_plan(scene: Scene, params: PlannerParams, launch: FloatArray, pieces: list[list[Leg]],
+            kind: str, t0: float, connect: Any) -> Plan:
+    from planner.mission.prep import build_recon, safe_space
+    from planner.yardstick.evaluate import plan_metrics
+
+    n = len(pieces)
+    starts = _starts(scene, params, n, launch)
+    vehicles = []
+    for i, piece in enumerate(pieces):
+        legs = connect(starts[i], piece)
+        tr, caps = _fly(legs, params.limits)
+        vehicles.append(VehiclePlan(f"uav{i + 1}", launch[i].copy(), tr, caps))
+    plan = Plan(origin=scene.origin, scene_path=scene.source, scene_sha256=scene.sha256,
+                params=plan_params_dict(params, n_uavs=n, launch_enu=launch.tolist(),
+                                        baseline=kind, **scene_reload_args(scene)),
+                vehicles=vehicles, metrics={}, scene_name=scene.name)
+    _, _, _, recon = build_recon(scene, params)
+    for v in vehicles:
+        for c in v.captures:
+            recon.commit(c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad)
+    space = safe_space(scene, params)
+    plan.metrics.update(plan_metrics(plan, params, space.clearance_m, float(space.error_bound_m),
+                                     recon=recon))
+    plan.metrics["planning_time_s"] = round(time.monotonic() - t0, 3)
+    plan.metrics["baseline"] = kind
+    return plan
+
+
+def _gains(recon: Any, pos: FloatArray, h_goal: float) -> FloatArray:
+    """Additive-heuristic gain of a view at pos for every direction (k,). Uses the ReconState's
+    internal geometry (planner.recon.reconstructability) so that the increments are exactly eq.
+    5's."""
+    vs = recon.visibility.view_set(pos)
+    if vs.size == 0:
+        return np.zeros(recon.camera.n_directions)
+    idx, u, d, c = recon._geometry(vs)
+    dh = recon._delta_h(idx, u, d, c)[0]
+    room = np.maximum(h_goal - recon.h[idx], 0.0)
+    per = np.minimum(dh, room) + recon.params.k7 * (recon._seen[idx] == 0)
+    fov = recon.camera.in_fov_offsets_all(vs.offsets)
+    return np.asarray(fov.astype(np.float64) @ per)
+
+
+def _roadmap(cands: FloatArray, space: Any, params: PlannerParams, step: float) -> Any:
+    tree = cKDTree(cands)
+    pairs = tree.query_pairs(1.8 * step, output_type="ndarray")
+    mids = (cands[pairs[:, 0]] + cands[pairs[:, 1]]) / 2
+    ok = np.asarray(space.clearance_m(mids)) - float(space.error_bound_m) >= params.safety.d_clear_m
+    pairs = pairs[ok]
+    w = np.linalg.norm(cands[pairs[:, 0]] - cands[pairs[:, 1]], axis=1)
+    m = len(cands)
+    g = coo_matrix((np.concatenate([w, w]), (np.concatenate([pairs[:, 0], pairs[:, 1]]),
+                                             np.concatenate([pairs[:, 1], pairs[:, 0]]))),
+                   shape=(m, m)).tocsr()
+    return tree, g
+
+
+def tsp_plan(scene: Scene, params: PlannerParams, n_uavs: int = 3,
+             launch_enu: FloatArray | None = None) -> Plan:
+    """Smith-style greedy views + 2-opt tour, stop at each view, split into n_uavs pieces."""
+    from planner.mission.outer_loop import launch_points
+    from planner.mission.prep import build_recon, safe_space
+    from planner.recon.candidates import candidate_viewpoints, lattice_spacing_m
+
+    t0 = time.monotonic()
+    launch = launch_points(scene, n_uavs, launch_enu)
+    _, camera, _, recon = build_recon(scene, params)
+    space = safe_space(scene, params)
+    cands = np.asarray(candidate_viewpoints(scene, space, params), dtype=np.float64)
+    if len(cands) == 0:
+        raise PlanningError("no safe candidate viewpoint for the baseline")
+    rp = params.recon
+    h_goal = 2.0 / rp.k3 * math.atanh(min(rp.good_h / rp.h_max, 0.999))
+    rng = np.random.default_rng(params.seed)
+    yaw, pitch = camera.directions()
+    views: list[tuple[int, int]] = []
+    used: set[int] = set()
+    while len(views) < TSP_MAX_VIEWS and recon.coverage_fraction() < rp.target_fraction:
+        pick = rng.choice(len(cands), size=min(TSP_SAMPLE, len(cands)), replace=False)
+        best = (0.0, -1, -1)
+        for i in pick:
+            if int(i) in used:
+                continue
+            g = _gains(recon, cands[i], h_goal)
+            k = int(np.argmax(g))
+            if g[k] > best[0]:
+                best = (float(g[k]), int(i), k)
+        if best[1] < 0:
+            break
+        used.add(best[1])
+        recon.commit_direction(cands[best[1]], best[2])
+        views.append((best[1], best[2]))
+    pts = cands[[v[0] for v in views]]
+    order = _tour(pts, launch[0])
+    views = [views[i] for i in order]
+    step = float(lattice_spacing_m(scene, params))
+    tree, graph = _roadmap(cands, space, params, step)
+
+    def route(a: FloatArray, b: FloatArray) -> FloatArray:
+        s = np.linspace(0.0, 1.0, max(2, int(np.linalg.norm(b - a) / 0.5) + 1))[:, None]
+        line = a + s * (b - a)
+        if (np.asarray(space.clearance_m(line)) - float(space.error_bound_m)).min() \
+                >= params.safety.d_clear_m + 0.5:
+            return np.array([a, b])
+        ia, ib = int(tree.query(a)[1]), int(tree.query(b)[1])
+        _, pred = dijkstra(graph, indices=ia, return_predecessors=True)
+        path = [ib]
+        while path[-1] != ia and pred[path[-1]] >= 0:
+            path.append(int(pred[path[-1]]))
+        mid = cands[path[::-1]]
+        return np.vstack([a, mid[1:-1], b]) if len(mid) > 2 else np.array([a, b])
+
+    legs = [Leg(np.zeros((2, 3)), float(yaw[k]), float(pitch[k]), [1.0]) for _, k in views]
+    for lg, (i, _) in zip(legs, views, strict=True):
+        lg.pts = np.array([cands[i], cands[i]])
+    pieces = _split_views(legs, n_uavs)
+
+    def connect(start: FloatArray, piece: list[Leg]) -> list[Leg]:
+        out, cur, cur_yaw = [], start, piece[0].yaw if piece else 0.0
+        for lg in piece:
+            out.append(Leg(route(cur, lg.pts[-1]), lg.yaw, lg.pitch, [1.0]))
+            cur, cur_yaw = lg.pts[-1], lg.yaw
+        out.append(Leg(route(cur, start), cur_yaw, 0.0, []))
+        return out
+
+    log.info("tsp baseline: %d views, coverage %.3f", len(views), recon.coverage_fraction())
+    return finish_plan(scene, params, launch, pieces, "tsp", t0, connect)
+
+
+def _split_views(legs: list[Leg], n: int) -> list[list[Leg]]:
+    """n consecutive pieces of the tour of about equal length (tour length between views)."""
+    if not legs:
+        return [[] for _ in range(n)]
+    p = np.array([lg.pts[-1] for lg in legs])
+    step = np.concatenate([[0.0], np.linalg.norm(np.diff(p, axis=0), axis=1)])
+    cum = np.cumsum(step)
+    total = max(float(cum[-1]), 1e-9)
+    k = np.minimum((cum / total * n).astype(int), n - 1)
+    return [[lg for lg, kk in zip(legs, k, strict=True) if kk == i] for i in range(n)]
+
+
+def _tour(pts: FloatArray, start: FloatArray, max_s: float = 20.0) -> list[int]:
+    """Nearest-neighbour tour from ``start`` improved by 2-opt (open path), bounded in time."""
+    n = len(pts)
+    if n <= 2:
+        return list(range(n))
+    left = set(range(n))
+    cur = int(np.argmin(np.linalg.norm(pts - start, axis=1)))
+    order = [cur]
+    left.remove(cur)
+    while left:
+        rest = np.fromiter(left, dtype=np.int64)
+        nxt = int(rest[np.argmin(np.linalg.norm(pts[rest] - pts[cur], axis=1))])
+        order.append(nxt)
+        left.remove(nxt)
+        cur = nxt
+    o = np.array(order)
+    t_end = time.monotonic() + max_s
+    improved = True
+    while improved and time.monotonic() < t_end:
+        improved = False
+        for i in range(1, n - 1):
+            a, b = pts[o[i - 1]], pts[o[i]]
+            cs = pts[o[i + 1:]]  # candidate ends j = i+1 .. n-1 of the reversed run o[i..j]
+            ds = pts[o[i + 2:]]  # their successors (none for j = n-1: open path)
+            cd = np.append(np.linalg.norm(cs[:-1] - ds, axis=1), 0.0)
+            bd = np.append(np.linalg.norm(b - ds, axis=1), 0.0)
+            gain = np.linalg.norm(a - b) + cd - np.linalg.norm(a - cs, axis=1) - bd
+            j = int(np.argmax(gain))
+            if gain[j] > 1e-6:
+                jj = i + 1 + j
+                o[i:jj + 1] = o[i:jj + 1][::-1].copy()
+                improved = True
+    return [int(x) for x in o]

@@ -1,0 +1,48 @@
+"""Work stealing inside a planning round (issue 13 part 3: "balance the vehicles' work"; our
+rule, the paper balances only through the allocation's d_delta term).
+
+In a round the searches are interleaved: the vehicle whose plan ends earliest searches next
+(planner.mission.outer_loop). Without stealing, a vehicle whose task sequence is used up waits for
+the next
+round while the others still work through theirs, and the round ends with it far behind: on a
+small tall scene, where a round has few tasks and climbing costs time, one vehicle flew 387 s
+and the others 68 and 104 s. With stealing (``SearchParams.work_stealing``; by default on tall
+scenes only, planner.recon.tasks3d: on castle it cost 0.8 points of held-out coverage, 5 % more
+photos
+and 11 % more time), when the vehicle whose plan ends earliest has no task left (and is not
+stuck or past the mission time budget), it takes the queued task nearest to its current end
+position from another vehicle's queue, if that vehicle's plan ends later; the donor keeps the
+order of the rest. Every search still pops one task, so a round still ends after as many
+searches as it has tasks.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Collection, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+
+def steal_task(queues: list[list[int]], t_end_s: Sequence[float], pos_enu: ArrayLike,
+               tasks_xyz: ArrayLike, exclude: Collection[int] = ()) -> int | None:
+    """Move one queued task to the earliest idle vehicle, in place (see the module docstring).
+
+    queues: per vehicle its remaining task indices; t_end_s: (n,) each vehicle's plan end;
+    pos_enu: (n, 3) each vehicle's end position; tasks_xyz: (k, 3); exclude: vehicles that may
+    not steal. Returns the vehicle that took a task, or None."""
+    n = len(queues)
+    free = [j for j in range(n) if not queues[j] and j not in exclude]
+    busy = [j for j in range(n) if queues[j]]
+    if not free or not busy:
+        return None
+    thief = min(free, key=lambda j: t_end_s[j])
+    if t_end_s[thief] >= min(t_end_s[j] for j in busy):
+        return None  # a vehicle with work left is earlier: it goes first anyway
+    pos = np.asarray(pos_enu, dtype=np.float64)[thief]
+    tasks = np.asarray(tasks_xyz, dtype=np.float64)
+    _, donor, task = min((float(np.linalg.norm(tasks[t] - pos)), j, t)
+                         for j in busy if t_end_s[j] > t_end_s[thief] for t in queues[j])
+    queues[donor].remove(task)
+    queues[thief].append(task)
+    return thief

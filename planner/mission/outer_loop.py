@@ -1,0 +1,341 @@
+"""The planner's outer loop (paper section 3, Figure 2): from a scene to a validated Plan.
+
+``plan_mission`` runs:
+
+1. preparation (``prepare``): surface samples, the safe space (clearance field), candidate
+   viewpoints, visibility, the ReconState, d_ext / r_neib (small/large scene rule), c_ref;
+2. rounds, until 92 % of the surface points reach h' >= 12 (ReconParams; on a tall scene also 92 %
+   of the structure's own points, planner.recon.tasks3d.stop_coverage), or the total normalised
+   energy (sum over vehicles of J / J_ref, planner.traj.trajectory.normalised_energy) passes
+   ``SearchParams.energy_budget`` (both tested after every search), or ``no_progress_rounds``
+   consecutive rounds add no viewpoint / no coverage (no progress), or ``max_rounds``,
+   ``mission_time_budget_s`` (every vehicle past it; a vehicle past it gets no more searches),
+   the work budget ``max_expansions_total`` (search expansions over the run, checked before each
+   search, so a seed gives the same plan on any machine) or, only when set, 85 % of the optional
+   wall-time cap ``max_wall_s`` is reached. A round: the
+   RLM from the current h', the task locations (on a tall scene with heights, one loss map per
+   height layer: planner.recon.tasks3d), the allocation (PSO, planner.alloc.allocation) from every
+   vehicle's current end position and velocity direction, then the searches
+   (planner.search.hybrid_astar), one
+   per task of each vehicle's sequence, interleaved: the vehicle whose plan ends earliest goes
+   next, and one more than ``balance_slack_s`` ahead of the earliest other drops the rest of its
+   round (the next round's RLM re-localises those tasks), and on tall scenes one whose tasks
+   are used up takes a queued task of a vehicle whose plan ends later (planner.mission.balance,
+   ``work_stealing``), so the mission times stay level (the target is the *maximum* mission
+   time). Each search's path is appended by
+   planner.mission.legs.apply_search (refit, mid-segment captures, commits to the ReconState
+   straight away, so the next search sees them); every later trajectory is checked against the
+   earlier ones at the same times. A failed search leaves the vehicle braking to rest and
+   hovering ``stuck_wait_s`` (if safe) before its next try;
+3. the return legs (planner.mission.legs.return_home), in vehicle order; a vehicle whose return
+   is blocked is retried after the others have returned. Each vehicle starts at rest at
+   ``start_alt_m + i * launch_stagger_m`` above its launch point and ends at rest there;
+4. with a battery (``params.battery``), the split into sorties (planner.mission.sorties);
+5. the yaw row (planner.mission.track: the heading equals each capture's yaw at its capture
+   time, C2, within the yaw-rate limit), the Plan, and its validation
+   (planner.yardstick.evaluate.check_plan): a plan that breaks d_safe, d_clear or a limit raises
+   PlanningError, it is never returned. A plan whose coverage stops short of the target
+   (whatever stopped it: a budget, no progress, ``max_rounds``) is returned marked incomplete
+   (``Plan.completion``, written in the plan file), with the stop reason.
+
+Separation: every check in the loop and the return legs keeps the planned separation
+(``SafetyParams.planned_separation_m`` = d_safe + the monitor's pause margin, 8 m by default);
+the final validation still only requires d_safe. Launch columns: every vehicle's column (from the
+ground to its start altitude) is a keep-out cylinder of that radius for the other vehicles
+during the whole mission, so take-offs, hovers after a vehicle's end, and landings cannot meet
+another vehicle.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from planner.arrays import FloatArray
+from planner.errors import PlanningError, SceneError
+from planner.io.planfile import Capture, Completion, Plan, VehiclePlan, plan_params_dict
+from planner.mission.legs import apply_search, brake, hold, return_home
+from planner.mission.track import Track
+from planner.params import PlannerParams
+from planner.scene.scene import Scene
+from planner.search.hybrid_astar import Step
+from planner.search.kernels import Keepout
+from planner.traj.trajectory import (
+    reference_jerk_energy,
+)
+from planner.yardstick.evaluate import scene_reload_args
+
+log = logging.getLogger(__name__)
+
+Progress = Callable[[dict[str, Any]], None]
+
+
+def launch_points(scene: Scene, n_uavs: int, launch_enu: FloatArray | None) -> FloatArray:
+    """(n, 3) launch points: given, the scene's defaults, or the built-in scene's rule."""
+    if launch_enu is not None:
+        pts = np.asarray(launch_enu, dtype=np.float64)
+    elif scene.default_launch_enu_m is not None and len(scene.default_launch_enu_m) >= n_uavs:
+        pts = np.asarray(scene.default_launch_enu_m)[:n_uavs]
+    else:
+        from planner.scene.builtin import SCENE_NAMES, default_launch_points
+
+        if scene.source is not None or scene.name not in SCENE_NAMES:
+            raise SceneError(f"scene {scene.name!r} has no default launch points: give "
+                             f"{n_uavs} launch points in the config (fleet vehicles' launch_enu_m)")
+        pts = default_launch_points(scene.name, n_uavs)
+    if pts.shape != (n_uavs, 3) or not np.all(np.isfinite(pts)):
+        raise SceneError(f"launch points: expected ({n_uavs}, 3) finite values, got {pts.shape}")
+    return pts
+
+
+def _elapsed_msg(t0: float) -> float:
+    return round(time.monotonic() - t0, 3)
+
+
+def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
+                 launch_enu: FloatArray | None = None, seed: int | None = None,
+                 progress: Progress | None = None, *,
+                 vehicle_ids: list[str] | None = None) -> Plan:
+    """Plan a validated multi-vehicle capture mission. See the module docstring.
+
+    launch_enu: (n_uavs, 3) metres ENU on the ground, or None for the scene's defaults.
+    seed: None uses ``params.seed``. vehicle_ids: the plan's vehicle ids (default uav1..uavN;
+    the fleet matches plan vehicles to its config by id). progress(dict) gets round, coverage,
+    mean_h, elapsed_s, n_views, message. Raises SceneError (bad scene / launch points),
+    PlanningError (no valid plan).
+    """
+    from planner.alloc.allocation import allocate, every_vehicle_busy
+    from planner.mission.balance import steal_task
+    from planner.mission.prep import prepare, safe_start
+    from planner.recon.candidates import lattice_spacing_m
+    from planner.recon.rlm import loss_map, n_tasks_for, select_tasks
+    from planner.recon.tasks3d import layered_tasks, stop_coverage, tall_layers
+    from planner.yardstick.evaluate import check_plan, plan_metrics
+
+    if not 1 <= n_uavs <= 9:
+        raise PlanningError(f"the fleet must have 1 to 9 vehicles, got {n_uavs}")
+    ids = [f"uav{i + 1}" for i in range(n_uavs)] if vehicle_ids is None else list(vehicle_ids)
+    if len(ids) != n_uavs or len(set(ids)) != n_uavs:
+        raise PlanningError(f"vehicle_ids: expected {n_uavs} distinct ids, got {ids}")
+    seed = params.seed if seed is None else int(seed)
+    params = params.model_copy(update={"seed": seed})
+    sp = params.search
+    t_start = time.monotonic()
+    deadline = None if sp.max_wall_s is None else t_start + 0.85 * sp.max_wall_s
+    expansions = 0  # the work budget: search expansions over the whole run
+
+    def report(rnd: int, msg: str) -> None:
+        log.debug(msg)
+        if progress is not None:
+            progress({"round": rnd, "coverage": prep.recon.coverage_fraction(),
+                      "mean_h": prep.recon.mean_h_prime(), "elapsed_s": _elapsed_msg(t_start),
+                      "n_views": prep.recon.n_views, "message": msg})
+
+    prep = prepare(scene, params)
+    report(0, f"prepared: {len(prep.candidates)} candidates, {prep.n_samples} surface points")
+    launch = launch_points(scene, n_uavs, launch_enu)
+    tracks: list[Track] = []
+    for i in range(n_uavs):
+        start = safe_start(prep, launch, i, ids)
+        tracks.append(Track(vid=ids[i], launch=launch[i].copy(), start=start,
+                            pos=start.copy()))
+    keepouts = [Keepout(t.launch[:2].copy(), float(t.launch[2]) - 1.0,
+                        float(t.start[2])) for t in tracks]
+    search = prep.search
+    d_max = prep.camera.d_max_m
+    n_t = n_tasks_for(scene, params.rlm)
+    task_z = float(np.median(prep.candidates[:, 2]))
+    # a tall scene gets tasks with heights (planner.recon.tasks3d); None: the paper's horizontal
+    # ones
+    layers = tall_layers(scene, params, d_max, n_uavs, prep.candidates,
+                         lattice_spacing_m(scene, params))
+    steal = layers is not None if sp.work_stealing is None else sp.work_stealing
+    busy = params.allocation.every_vehicle_busy
+    stop = ""
+    rnd = 0
+    idle = 0  # consecutive rounds without progress
+    for rnd in range(1, sp.max_rounds + 1):
+        cov0, views0 = stop_coverage(prep.recon, prep.samples, layers), prep.recon.n_views
+        h0 = prep.recon.mean_h_prime()
+        if sp.task_mode == "uniform":
+            tasks_xy = _uniform_tasks(scene, n_t, np.random.default_rng([seed, rnd]))
+        elif layers is not None:
+            tasks, _ = layered_tasks(prep.samples, prep.recon.h_prime, params, d_max, n_t,
+                                     layers)
+            tasks_xy = tasks[:, :2]
+        else:
+            lm = loss_map(prep.samples, prep.recon.h_prime, params.rlm, params.recon, d_max)
+            tasks_xy, _ = select_tasks(lm, n_t, d_max)
+        if len(tasks_xy) == 0:
+            stop = "no task left on the loss map"
+            break
+        if layers is None or sp.task_mode == "uniform":
+            tasks = np.column_stack([tasks_xy, np.full(len(tasks_xy), task_z)])
+        starts = np.array([t.pos for t in tracks])
+        dirs = np.array([t.vel if np.linalg.norm(t.vel) > 1e-6 else np.zeros(3) for t in tracks])
+        if sp.allocation_mode == "random":
+            rng = np.random.default_rng([seed, rnd, 1])
+            owner = rng.integers(0, n_uavs, size=len(tasks))
+            order = rng.permutation(len(tasks))
+            seqs = [[int(i) for i in order if owner[i] == v] for v in range(n_uavs)]
+        else:
+            seqs = allocate(tasks, starts, dirs, params.allocation, seed + rnd)
+            if layers is not None if busy is None else busy:  # no vehicle idle (tall scenes)
+                seqs = every_vehicle_busy(seqs, tasks, starts)
+        # interleaved: the vehicle whose plan ends earliest searches next; one that is more
+        # than balance_slack_s ahead of the earliest other vehicle drops the rest of this
+        # round's tasks
+        # (the next round's RLM re-localises them), so the vehicles' mission times stay level
+        queues = [list(q) for q in seqs]
+        searched = 0  # a round always makes at least one search (no stall on the rule)
+        stuck: set[int] = set()  # vehicles whose last search failed: not the balance reference
+        while any(queues) and not stop:
+            if steal:  # the earliest vehicle with no task left takes one (balance)
+                steal_task(queues, [t.t_end for t in tracks], [t.pos for t in tracks], tasks,
+                           stuck | {j for j, t in enumerate(tracks) if sp.mission_time_budget_s
+                                    is not None and t.t_end >= sp.mission_time_budget_s})
+            vi = min((j for j in range(n_uavs) if queues[j]), key=lambda j: tracks[j].t_end)
+            tr, ti = tracks[vi], queues[vi].pop(0)
+            if sp.max_expansions_total is not None and expansions >= sp.max_expansions_total:
+                stop = f"planning work budget ({sp.max_expansions_total} expansions)"
+                break
+            if deadline is not None and time.monotonic() > deadline:
+                stop = f"planning wall-time cap ({sp.max_wall_s:g} s)"
+                break
+            if sp.mission_time_budget_s is not None and tr.t_end >= sp.mission_time_budget_s:
+                queues[vi] = []
+                continue
+            lead = tr.t_end - min((o.t_end for j, o in enumerate(tracks)
+                                   if j != vi and j not in stuck), default=tr.t_end)
+            if sp.balance_slack_s is not None and lead > sp.balance_slack_s and searched:
+                queues[vi] = []
+                continue
+            others = [o.timeline(params.limits) for o in tracks if o is not tr]
+            kos = [k for j, k in enumerate(keepouts) if j != vi]
+            tz = None if layers is None or sp.task_mode == "uniform" else float(tasks[ti, 2])
+            res = search.search(tr.state(), tasks_xy[ti], others, kos, deadline=deadline,
+                                task_z_m=tz, task_z_tol_m=layers.z_tolerance_m if layers else 0.0)
+            expansions += res.expansions
+            apply_search(tr, res, prep, others, kos)
+            if res.steps:
+                searched += 1
+                stuck.discard(vi)
+            else:
+                stuck.add(vi)
+                if not brake(tr, prep, others, kos):
+                    log.warning("%s cannot brake safely after a failed search", tr.vid)
+                elif hold(tr, sp.stuck_wait_s, prep, others, kos):
+                    log.debug("%s: no safe extension; hovers %.0f s", tr.vid, sp.stuck_wait_s)
+            report(rnd, f"round {rnd}: {tr.vid} task {ti} "
+                   f"{'reached' if res.reached else res.reason} ({len(res.steps)} steps, "
+                   f"{res.expansions} expansions)")
+            # the paper's termination tests, after every search (not only per round)
+            if stop_coverage(prep.recon, prep.samples, layers) >= params.recon.target_fraction:
+                stop = f"coverage target {params.recon.target_fraction:.0%} reached"
+            elif sum(t.energy(params) for t in tracks) >= sp.energy_budget:
+                stop = f"energy budget {sp.energy_budget:g} reached"
+        cov = stop_coverage(prep.recon, prep.samples, layers)  # tall: the structure's too
+        energy = sum(t.energy(params) for t in tracks)
+        report(rnd, f"round {rnd} done: coverage {cov:.3f}, energy {energy:.1f}")
+        if stop:
+            break
+        if cov >= params.recon.target_fraction:
+            stop = f"coverage target {params.recon.target_fraction:.0%} reached"
+        elif energy >= sp.energy_budget:
+            stop = f"energy budget {sp.energy_budget:g} reached"
+        elif prep.recon.n_views == views0 or (cov - cov0 < 1e-4
+                                               and prep.recon.mean_h_prime() - h0 < 1e-3):
+            idle += 1  # a round of failed searches (vehicles blocked, hovering) may be followed
+            if idle >= sp.no_progress_rounds:  # by a good one: only consecutive ones stop
+                stop = "no progress"
+        elif (sp.mission_time_budget_s is not None
+              and min(t.t_end for t in tracks) >= sp.mission_time_budget_s):
+            stop = "mission time budget"
+        else:
+            idle = 0
+        if stop:
+            break
+    else:
+        stop = f"max_rounds ({sp.max_rounds})"
+    log.info("planning stopped after round %d: %s", rnd, stop)
+    if prep.recon.n_views == 0:
+        raise PlanningError("no viewpoint could be planned: every search failed (no safe, "
+                            "reachable candidates within the limits)")
+    # return legs in vehicle order; one that is blocked (typically by another vehicle hovering
+    # at the end of its plan, which waiting cannot clear) is retried after the others returned
+    pending = list(range(n_uavs))
+    while pending:
+        failed: list[int] = []
+        error: PlanningError | None = None
+        for vi in pending:
+            tr = tracks[vi]
+            try:
+                return_home(tr, [o.timeline(params.limits) for o in tracks if o is not tr],
+                             [k for j, k in enumerate(keepouts) if j != vi], prep)
+            except PlanningError as e:
+                log.info("%s: return blocked, retried after the others (%s)", tr.vid, e)
+                failed.append(vi)
+                error = e
+                continue
+            report(rnd, f"{tr.vid}: return leg planned, mission {tr.t_end:.0f} s")
+        if len(failed) == len(pending):
+            assert error is not None
+            raise error
+        pending = failed
+    vehicles = []
+    for tr in tracks:
+        caps = [Capture(t, p, y, g) for t, p, y, g in tr.captures]
+        vehicles.append(VehiclePlan(tr.vid, tr.launch.copy(), tr.trajectory(), caps))
+    plan = Plan(origin=scene.origin, scene_path=scene.source, scene_sha256=scene.sha256,
+                params=plan_params_dict(
+                    params, n_uavs=n_uavs, launch_enu=launch.tolist(), d_ext_m=search.d_ext,
+                    r_neib_m=search.r_neib, c_ref=prep.c_ref, j_ref=reference_jerk_energy(
+                        params.limits), **scene_reload_args(scene)),
+                vehicles=vehicles, metrics={}, scene_name=scene.name)
+    problems = check_plan(plan, params, prep.space.clearance_m, prep.space.error_bound_m)
+    if problems:
+        raise PlanningError("the planned mission is invalid: " + "; ".join(problems))
+    plan.metrics.update(plan_metrics(plan, params, prep.space.clearance_m,
+                                     prep.space.error_bound_m, recon=prep.recon))
+    plan.metrics["planning_time_s"] = _elapsed_msg(t_start)
+    plan.metrics["stop_reason"] = stop
+    plan.metrics["rounds"] = rnd
+    plan.metrics["expansions"] = expansions
+    if layers is not None:
+        plan.metrics["stop_coverage"] = stop_coverage(prep.recon, prep.samples, layers)
+    plan.completion = Completion.of(float(plan.metrics["coverage"]),
+                                    params.recon.target_fraction, stop)
+    if plan.completion.complete:
+        report(rnd, f"plan complete: {stop}")
+    else:
+        log.warning("plan %s", plan.completion.describe())
+        report(rnd, f"plan incomplete: {plan.completion.describe()}")
+    if params.battery.capacity_wh is not None:  # missions longer than a battery
+        from planner.mission.sorties import split_prepared
+
+        plan = split_prepared(plan, params, prep)
+        report(rnd, f"{plan.metrics['sorties']['n']} sortie(s) for a "
+               f"{params.battery.capacity_wh:g} Wh battery")
+    return plan
+
+
+def _uniform_tasks(scene: Scene, n: int, rng: np.random.Generator) -> FloatArray:
+    """Ablation "uniform tasks": n points on a regular grid over the buildings' footprint,
+    shifted by a random fraction of a cell each round. (n, 2)."""
+    b = np.asarray(scene.buildings_mesh.bounds if len(scene.buildings_mesh.faces)
+                   else scene.bounds_m)
+    span = b[1, :2] - b[0, :2]
+    nx = max(1, round(math.sqrt(n * span[0] / max(span[1], 1e-9))))
+    ny = max(1, math.ceil(n / nx))
+    gx, gy = np.meshgrid((np.arange(nx) + rng.uniform()) / nx, (np.arange(ny) + rng.uniform())
+                         / ny, indexing="ij")
+    pts = b[0, :2] + np.column_stack([gx.ravel(), gy.ravel()]) * span
+    return np.asarray(pts[rng.permutation(len(pts))[:n]])
+
+
+__all__ = ["Progress", "Step", "Track", "launch_points", "plan_mission"]

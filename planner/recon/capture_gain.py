@@ -1,0 +1,49 @@
+"""Which photos are worth taking: the submodular-gain rule of the captures (issue 13, part 2).
+
+The paper chooses its viewpoints by the submodular heuristic h' (eq. 6): a view's value is what
+it adds to h', and h' saturates at h_max, so a view over points that are already well covered
+adds almost nothing. The planner's captures (the search's viewpoints and the photos between
+them, planner.traj.refit.mid_captures) are each taken only when their *marginal gain* is worth a
+photo: ``ReconState.marginal_gain``, the rise of sum over the view's points of
+min(h', ``capture_gain_cap_h``) plus k7 per point no view has seen yet, must reach
+``capture_min_gain`` * c_ref (c_ref: the median best c of a fresh candidate, about k7 times the
+points a typical view sees, planner.mission.prep). Measured on castle before the rule
+(cap 14): a third of the 1943 photos gained < 0.1 c_ref, 44 % < 0.25 c_ref.
+
+The cap sits above the coverage threshold good_h (12) so that the held-out samples between the
+planner's samples, which the same views see from slightly other angles, are covered too.
+``capture_gain_cap_h`` None turns the rule off (every capture the search or the mid-segment rule
+offers is taken, the behaviour before issue 13's part 2).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from planner.arrays import FloatArray
+
+
+def gain_rule_on(prep: Any) -> bool:
+    """True when the capture-gain rule is active (``SearchParams.capture_gain_cap_h`` set)."""
+    return prep.params.search.capture_gain_cap_h is not None
+
+
+def capture_gain(prep: Any, pos: FloatArray, yaw_rad: float, pitch_rad: float) -> float:
+    """Marginal gain of a photo at pos (3,) ENU, heading yaw_rad, gimbal pitch_rad, in units
+    of c_ref (see the module docstring); nothing is committed."""
+    cap = prep.params.search.capture_gain_cap_h
+    g = prep.recon.marginal_gain(np.asarray(pos, dtype=np.float64), yaw_rad, pitch_rad,
+                                 float(cap))
+    return float(g) / (prep.c_ref if prep.c_ref > 0 else 1.0)
+
+
+def worth_capturing(prep: Any, pos: FloatArray, yaw_rad: float, pitch_rad: float) -> bool:
+    """True when the rule is off or the photo's gain reaches ``capture_min_gain`` c_ref."""
+    if not gain_rule_on(prep):
+        return True
+    return capture_gain(prep, pos, yaw_rad, pitch_rad) >= prep.params.search.capture_min_gain
+
+
+__all__ = ["capture_gain", "gain_rule_on", "worth_capturing"]

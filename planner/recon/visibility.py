@@ -1,0 +1,399 @@
+"""delta(s, v): which surface samples a viewpoint sees (paper eq. 5, "visibility function").
+
+A sample ``s`` (with outward unit normal ``n``) is visible from a camera at ``v`` looking in
+direction (yaw, pitch) when all of these hold:
+
+1. ``|v - s| <= d_max`` (``Camera.d_max_m``);
+2. the incidence angle between ``n`` and ``v - s`` is under ``max_incidence_deg`` (85 deg):
+   ``n . (v - s) / |v - s| > cos(85 deg)``; this also rejects back faces;
+3. the segment from the camera to ``s`` is not blocked by the mesh;
+4. ``s`` projects inside the image rectangle (``Camera.in_fov``).
+
+1 to 3 do not depend on the view direction: ``candidates_visible(pos)`` computes them once per
+position and caches the result (a bounded LRU keyed by the position rounded to a millimetre, plus
+an unbounded compact CSR table for positions given to ``precompute``); ``visible`` adds 4.
+
+Occlusion (3) is tested by ray casting with embree (``embreex``, the engine trimesh uses when it is
+installed): one ray per (camera, sample) pair from the camera towards the sample's end point moved
+``normal_offset_m`` (5 cm) off the surface along its normal, with the ray's far limit at that end
+point, and embree's "occluded" query. The offset keeps the sample's own face (and a coplanar
+neighbour) from counting as a blocker; a blocker thinner than the offset in front of the sample is
+not seen (documented tolerance). Embree is float32, so the mesh is shifted to its own bounding-box
+minimum first. Without embreex the same test falls back to trimesh's (much slower) ray engine.
+
+``reference_visible`` is the obviously correct version: plain per-sample loops and a numpy
+Moller-Trumbore segment/triangle test against every triangle; the tests compare the two.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+import trimesh
+from numpy.typing import ArrayLike
+
+from planner.arrays import BoolArray, Float32Array, FloatArray, Int32Array, IntArray
+from planner.recon.camera import Camera, _points, _position
+
+log = logging.getLogger(__name__)
+
+
+try:  # pragma: no cover - the import itself is environment dependent
+    from embreex import rtcore_scene as _rtcore_scene
+    from embreex.mesh_construction import TriangleMesh as _EmbreeTriangleMesh
+
+    HAVE_EMBREE = True
+except ImportError:  # pragma: no cover
+    HAVE_EMBREE = False
+
+
+class SampleSet(Protocol):
+    """What visibility needs of ``planner.scene.sampling.SurfaceSamples``."""
+
+    @property
+    def points(self) -> FloatArray: ...
+
+    @property
+    def normals(self) -> FloatArray: ...
+
+
+@dataclass(frozen=True)
+class VisibleSet:
+    """Direction-independent visibility of one position.
+
+    indices: (n,) int64 sample indices, ascending; offsets: (n, 3) float32 ``s - v`` (metres);
+    dist_m: (n,) float32 ``|s - v|``; cos_incidence: (n,) float32 ``n . (v - s) / |v - s|``.
+    """
+
+    pos_enu: FloatArray
+    indices: IntArray
+    offsets: Float32Array
+    dist_m: Float32Array
+    cos_incidence: Float32Array
+
+    @property
+    def size(self) -> int:
+        return int(self.indices.size)
+
+
+class _Occlusion:
+    """Segment-blocked test against one mesh: embree when available, else trimesh's engine."""
+
+    def __init__(self, mesh: trimesh.Trimesh) -> None:
+        self.mesh = mesh
+        verts = np.asarray(mesh.vertices, dtype=np.float64)
+        self.shift = verts.min(axis=0) if len(verts) else np.zeros(3)
+        self.backend = "embree" if HAVE_EMBREE else "trimesh"
+        if HAVE_EMBREE:
+            self._scene = _rtcore_scene.EmbreeScene()
+            _EmbreeTriangleMesh(
+                scene=self._scene,
+                vertices=(verts - self.shift).astype(np.float32),
+                indices=np.asarray(mesh.faces, dtype=np.int32),
+            )
+        else:  # pragma: no cover - embreex is a dependency on x86_64
+            log.warning("embreex is not installed: visibility uses trimesh's slow ray engine")
+
+    def blocked(self, origins: FloatArray, targets: FloatArray) -> BoolArray:
+        """(n,) bool: is the open segment origins[i] -> targets[i] hit by a triangle?"""
+        vec = targets - origins
+        length = np.linalg.norm(vec, axis=1)
+        dirs = vec / np.maximum(length, 1e-12)[:, None]
+        if self.backend == "embree":
+            out = self._scene.run(
+                (origins - self.shift).astype(np.float32),
+                dirs.astype(np.float32),
+                dists=length.astype(np.float32),
+                query="OCCLUDED",
+            )
+            return np.asarray(out) != -1
+        _tri, ray, loc = self.mesh.ray.intersects_id(  # pragma: no cover
+            origins, dirs, multiple_hits=False, return_locations=True
+        )
+        res = np.zeros(len(origins), dtype=bool)  # pragma: no cover
+        hit_d = np.linalg.norm(loc - origins[ray], axis=1)  # pragma: no cover
+        res[ray[hit_d < length[ray]]] = True  # pragma: no cover
+        return res  # pragma: no cover
+
+
+class Visibility:
+    """delta(s, v) for one mesh and one sample set. See the module docstring.
+
+    mesh: the scene mesh (metres, plan ENU, local coordinates); samples: points (n, 3) and unit
+    outward normals (n, 3); camera: the camera model.
+    """
+
+    def __init__(
+        self,
+        mesh: trimesh.Trimesh,
+        samples: SampleSet,
+        camera: Camera,
+        cache_size: int = 2048,
+        normal_offset_m: float = 0.05,
+        ray_batch: int = 500_000,
+    ) -> None:
+        self.mesh = mesh
+        self.camera = camera
+        self.points = _points(samples.points, "samples.points")
+        self.normals = _points(samples.normals, "samples.normals")
+        if self.normals.shape != self.points.shape:
+            raise ValueError("samples.normals must have the shape of samples.points")
+        self.n_samples = int(self.points.shape[0])
+        self.normal_offset_m = float(normal_offset_m)
+        self.targets = self.points + self.normal_offset_m * self.normals
+        self.d_max_m = camera.d_max_m
+        self.cos_min = camera.cos_max_incidence
+        self._occ = _Occlusion(mesh)
+        self.backend = self._occ.backend
+        self.cache_size = int(cache_size)
+        self._lru: OrderedDict[tuple[int, int, int], VisibleSet] = OrderedDict()
+        self._pre_keys: dict[tuple[int, int, int], int] = {}
+        self._pre_indptr = np.zeros(1, dtype=np.int64)
+        self._pre_indices = np.zeros(0, dtype=np.int32)
+        self._pre_pos = np.zeros((0, 3))
+        self.ray_batch = int(ray_batch)
+        self._build_grid()
+
+    # ----------------------------------------------------------------- spatial binning
+    def _build_grid(self) -> None:
+        """Bin samples into cubes of side d_max so range queries touch 27 cells at most."""
+        self._cell = max(self.d_max_m, 1e-6)
+        if self.n_samples == 0:
+            self._grid_lo = np.zeros(3)
+            self._grid_dims = np.ones(3, dtype=np.int64)
+            self._order = np.zeros(0, dtype=np.int64)
+            self._cell_start = np.zeros(2, dtype=np.int64)
+            return
+        lo = self.points.min(axis=0)
+        ijk = np.floor((self.points - lo) / self._cell).astype(np.int64)
+        dims = ijk.max(axis=0) + 1
+        lin = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+        order = np.argsort(lin, kind="stable")
+        counts = np.bincount(lin, minlength=int(np.prod(dims)))
+        self._grid_lo = lo
+        self._grid_dims = dims
+        self._order = order
+        self._cell_start = np.concatenate([[0], np.cumsum(counts)])
+
+    def _near_samples(self, cell_ijk: IntArray) -> IntArray:
+        """Sample indices in the 3x3x3 block of cells around ``cell_ijk`` (may be outside)."""
+        dims = self._grid_dims
+        parts = []
+        for di in (-1, 0, 1):
+            i = cell_ijk[0] + di
+            if i < 0 or i >= dims[0]:
+                continue
+            for dj in (-1, 0, 1):
+                j = cell_ijk[1] + dj
+                if j < 0 or j >= dims[1]:
+                    continue
+                k0 = max(cell_ijk[2] - 1, 0)
+                k1 = min(cell_ijk[2] + 1, dims[2] - 1)
+                if k0 > k1:
+                    continue
+                base = (i * dims[1] + j) * dims[2]
+                a = self._cell_start[base + k0]
+                b = self._cell_start[base + k1 + 1]
+                if b > a:
+                    parts.append(self._order[a:b])
+        if not parts:
+            return np.zeros(0, dtype=np.int64)
+        return np.concatenate(parts)
+
+    def _visible_pairs(
+        self, positions: FloatArray
+    ) -> tuple[Int32Array, Int32Array]:
+        """All (position, sample) pairs passing the distance, incidence and occlusion tests.
+
+        Positions are grouped by grid cell; the in-range pairs of a few groups are buffered and
+        ray-cast in batches of about ``ray_batch``, keeping only the visible pairs (int32), so
+        memory stays bounded for any number of positions. Unordered.
+        """
+        empty = np.zeros(0, dtype=np.int32)
+        if self.n_samples == 0 or len(positions) == 0:
+            return empty, empty
+        ijk = np.floor((positions - self._grid_lo) / self._cell).astype(np.int64)
+        _, inverse = np.unique(ijk, axis=0, return_inverse=True)
+        inverse = inverse.ravel()
+        order = np.argsort(inverse, kind="stable")
+        cuts = np.flatnonzero(np.diff(inverse[order])) + 1
+        d2max = self.d_max_m**2
+        buf_c: list[IntArray] = []
+        buf_s: list[IntArray] = []
+        n_buf = 0
+        out_c: list[Int32Array] = []
+        out_s: list[Int32Array] = []
+
+        def flush() -> None:
+            nonlocal n_buf
+            if not buf_c:
+                return
+            cand, samp = np.concatenate(buf_c), np.concatenate(buf_s)
+            buf_c.clear()
+            buf_s.clear()
+            n_buf = 0
+            keep = ~self._occ.blocked(np.take(positions, cand, axis=0),
+                                      np.take(self.targets, samp, axis=0))
+            out_c.append(cand[keep].astype(np.int32))
+            out_s.append(samp[keep].astype(np.int32))
+
+        for g in np.split(order, cuts):
+            near = self._near_samples(ijk[g[0]])
+            if near.size == 0:
+                continue
+            pts = np.take(self.points, near, axis=0)
+            nrm = np.take(self.normals, near, axis=0)
+            step = max(1, 1_000_000 // near.size)  # (step, |near|, 3) temporaries
+            for c0 in range(0, len(g), step):
+                gc = g[c0 : c0 + step]
+                vec = positions[gc][:, None, :] - pts[None, :, :]  # s -> v
+                d2 = np.einsum("cnj,cnj->cn", vec, vec)
+                dots = np.einsum("cnj,nj->cn", vec, nrm)
+                ok = (d2 <= d2max) & (dots > self.cos_min * np.sqrt(d2))
+                ci, si = np.nonzero(ok)
+                buf_c.append(gc[ci])
+                buf_s.append(near[si])
+                n_buf += ci.size
+                if n_buf >= self.ray_batch:
+                    flush()
+        flush()
+        if not out_c:
+            return empty, empty
+        return np.concatenate(out_c), np.concatenate(out_s)
+
+    # ----------------------------------------------------------------- public API
+    @staticmethod
+    def _key(pos: FloatArray) -> tuple[int, int, int]:
+        r = np.round(pos * 1000.0).astype(np.int64)
+        return (int(r[0]), int(r[1]), int(r[2]))
+
+    def precompute(self, candidates: ArrayLike) -> None:
+        """Direction-independent visibility of many positions at once ((m, 3) metres ENU).
+
+        Stored compactly (CSR, int32 sample indices); later ``candidates_visible`` calls for these
+        positions are table look-ups. Replaces an earlier precomputation.
+        """
+        cands = _points(candidates, "candidates")
+        cand, samp = self._visible_pairs(cands)
+        key = cand.astype(np.int64) * max(self.n_samples, 1) + samp  # sort by (cand, samp)
+        del cand, samp
+        key.sort()
+        counts = np.bincount(key // max(self.n_samples, 1), minlength=len(cands))
+        self._pre_indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        self._pre_indices = (key % max(self.n_samples, 1)).astype(np.int32)
+        n_pairs = key.size
+        del key
+        self._pre_pos = cands.copy()
+        self._pre_keys = {self._key(p): i for i, p in enumerate(cands)}
+        log.debug("visibility precomputed for %d positions (%d pairs)", len(cands), n_pairs)
+
+    @property
+    def n_precomputed(self) -> int:
+        return int(self._pre_pos.shape[0])
+
+    def precomputed_counts(self) -> IntArray:
+        """(m,) number of direction-independent visible samples per precomputed position."""
+        return np.diff(self._pre_indptr)
+
+    def candidates_visible(self, pos: ArrayLike) -> IntArray:
+        """Sample indices (ascending) passing distance, incidence and occlusion tests from pos."""
+        return self.view_set(pos).indices
+
+    def _compute_indices(self, p: FloatArray) -> IntArray:
+        key = self._key(p)
+        i = self._pre_keys.get(key)
+        if i is not None:
+            a, b = self._pre_indptr[i], self._pre_indptr[i + 1]
+            return self._pre_indices[a:b].astype(np.int64)
+        pos1 = p[None, :]
+        return np.sort(self._visible_pairs(pos1)[1]).astype(np.int64)
+
+    def view_set(self, pos: ArrayLike) -> VisibleSet:
+        """The cached direction-independent ``VisibleSet`` of a position (3,) metres ENU."""
+        p = _position(pos)
+        key = self._key(p)
+        hit = self._lru.get(key)
+        if hit is not None:
+            self._lru.move_to_end(key)
+            return hit
+        idx = self._compute_indices(p)
+        off = np.take(self.points, idx, axis=0) - p  # np.take: faster than fancy indexing
+        nrm = np.take(self.normals, idx, axis=0)
+        dist = np.sqrt(off[:, 0] ** 2 + off[:, 1] ** 2 + off[:, 2] ** 2)
+        cos_inc = -(off[:, 0] * nrm[:, 0] + off[:, 1] * nrm[:, 1] + off[:, 2] * nrm[:, 2])
+        cos_inc /= np.maximum(dist, 1e-12)
+        vs = VisibleSet(
+            pos_enu=p.copy(),
+            indices=idx,
+            offsets=off.astype(np.float32),
+            dist_m=dist.astype(np.float32),
+            cos_incidence=cos_inc.astype(np.float32),
+        )
+        self._lru[key] = vs
+        if len(self._lru) > self.cache_size:
+            self._lru.popitem(last=False)
+        return vs
+
+    def visible(self, pos: ArrayLike, yaw_rad: float, pitch_rad: float) -> IntArray:
+        """Sample indices visible from pos looking at (yaw, pitch): adds the FOV test."""
+        vs = self.view_set(pos)
+        if vs.size == 0:
+            return vs.indices
+        fwd_ok = self.camera.in_fov(vs.pos_enu, yaw_rad, pitch_rad, self.points[vs.indices])
+        return vs.indices[fwd_ok]
+
+    def reference_visible(
+        self, pos: ArrayLike, yaw_rad: float | None = None, pitch_rad: float | None = None
+    ) -> IntArray:
+        """Obviously correct, slow delta(s, v): per-sample checks, Moller-Trumbore vs every face.
+
+        With yaw and pitch None, only the direction-independent tests (as candidates_visible).
+        """
+        v = _position(pos)
+        tris = np.asarray(self.mesh.triangles, dtype=np.float64)
+        out = []
+        for i in range(self.n_samples):
+            s = self.points[i]
+            to_cam = v - s
+            dist = float(np.linalg.norm(to_cam))
+            if dist > self.d_max_m or dist == 0.0:
+                continue
+            if float(np.dot(self.normals[i], to_cam)) / dist <= self.cos_min:
+                continue
+            if (
+                yaw_rad is not None
+                and pitch_rad is not None
+                and not bool(self.camera.in_fov(v, yaw_rad, pitch_rad, s[None, :])[0])
+            ):
+                continue
+            if segment_hits_triangles(v, self.targets[i], tris):
+                continue
+            out.append(i)
+        return np.asarray(out, dtype=np.int64)
+
+
+def segment_hits_triangles(a: FloatArray, b: FloatArray, triangles: FloatArray) -> bool:
+    """Moller-Trumbore: does the open segment a -> b cross any triangle of (t, 3, 3)?"""
+    d = b - a
+    length = float(np.linalg.norm(d))
+    if length == 0.0 or len(triangles) == 0:
+        return False
+    d = d / length
+    v0, v1, v2 = triangles[:, 0], triangles[:, 1], triangles[:, 2]
+    e1 = v1 - v0
+    e2 = v2 - v0
+    pvec = np.cross(d, e2)
+    det = np.einsum("tj,tj->t", e1, pvec)
+    ok = np.abs(det) > 1e-12
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    tvec = a - v0
+    u = np.einsum("tj,tj->t", tvec, pvec) * inv
+    qvec = np.cross(tvec, e1)
+    w = (qvec @ d) * inv
+    t = np.einsum("tj,tj->t", e2, qvec) * inv
+    hit = ok & (u >= 0) & (w >= 0) & (u + w <= 1) & (t > 1e-9) & (t < length)
+    return bool(hit.any())

@@ -1,0 +1,4 @@
+"""The hybrid-A* search that grows each vehicle's quintic trajectory.
+
+Modules: hybrid_astar, kernels.
+"""

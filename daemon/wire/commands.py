@@ -25,7 +25,11 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from daemon.errors import CommandRejected
 from daemon.service.state import VERBS
-from daemon.wire.models import REPLY_SCHEMA, ReplyPayload  # noqa: F401  (REPLY_SCHEMA re-exported)
+from daemon.wire.models import (  # noqa: F401  (REPLY_SCHEMA re-exported)
+    REPLY_SCHEMA,
+    ReplyPayload,
+    describe_validation_error,
+)
 from planner.params import PlannerParams
 
 MAX_PAYLOAD_BYTES = 65536
@@ -102,14 +106,6 @@ COMMAND_MODELS: dict[str, type[_Command]] = {
 assert set(COMMAND_MODELS) == set(VERBS)
 
 
-def _describe(err: ValidationError) -> str:
-    parts = []
-    for e in err.errors()[:3]:
-        loc = ".".join(str(p) for p in e["loc"]) or "payload"
-        parts.append(f"{loc}: {e['msg']}")
-    return "; ".join(parts)
-
-
 def json_depth_over(obj: Any, max_depth: int) -> bool:
     """Is ``obj`` (parsed JSON) nested deeper than ``max_depth`` containers? Iterative."""
     stack: list[tuple[Any, int]] = [(obj, 1)]
@@ -157,7 +153,8 @@ def parse_command(verb: str, payload: bytes | None, state: str,
     try:
         return model.model_validate(data)
     except ValidationError as err:
-        raise CommandRejected(verb, f"invalid payload: {_describe(err)}", state) from err
+        why = describe_validation_error(err)
+        raise CommandRejected(verb, f"invalid payload: {why}", state) from err
 
 
 def _deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
@@ -179,7 +176,8 @@ def merged_planner_params(base: PlannerParams, overrides: dict[str, Any],
         merged = _deep_merge(base.model_dump(mode="json"), overrides)
         return PlannerParams.model_validate_json(json.dumps(merged), strict=True)
     except ValidationError as err:
-        raise CommandRejected("plan", f"invalid params: {_describe(err)}", state) from err
+        why = describe_validation_error(err)
+        raise CommandRejected("plan", f"invalid params: {why}", state) from err
 
 
 def reply_body(verb: str, ok: bool, state: str, state_before: str, error: str | None = None,

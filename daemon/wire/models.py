@@ -208,7 +208,8 @@ class ReplyPayload(WirePayload):
 P = TypeVar("P", bound=WirePayload)
 
 
-def _describe(err: ValidationError) -> str:
+def describe_validation_error(err: ValidationError) -> str:
+    """The first three problems of a pydantic error, each as ``field.path: message``."""
     parts = []
     for e in err.errors()[:3]:
         loc = ".".join(str(p) for p in e["loc"]) or "payload"
@@ -227,7 +228,7 @@ def parse(model: type[P], obj: Any) -> P:
     try:
         return model.model_validate(obj)
     except ValidationError as err:
-        raise PayloadError(schema, _describe(err)) from err
+        raise PayloadError(schema, describe_validation_error(err)) from err
 
 
 def parse_status(obj: Any) -> StatusPayload:

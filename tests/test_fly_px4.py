@@ -41,7 +41,7 @@ from fly_helpers import safety, synthetic_plan, tolerances, wait_for
 from px4_helpers import Px4Fleet, homes_for, px4_build_dir
 from test_daemon_e2e import client_for, start_flying
 
-from daemon.ground.client import StatusTracker
+from daemon.ground.status_tracker import StatusTracker
 
 ROOT = Path(__file__).resolve().parents[1]
 INSTANCE_BASE = 20

@@ -73,5 +73,5 @@ def test_interrupted_demo_lands_the_fleet_and_leaves_nothing_running(tmp_path: P
     assert processes_in_group(pids[0]) == []
     md = _mission_dir(out)
     summary = json.loads((md / "summary.json").read_text())
-    landed = (summary.get("flight_result") or {}).get("landed") or {}
+    landed = summary.get("landed") or {}  # one summary format (daemon.service.fly_runner)
     assert landed and all(landed.values()), summary

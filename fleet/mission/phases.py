@@ -20,6 +20,7 @@ from fleet.mission.vehicle_run import StreamMode
 from fleet.stream.clock import Clock
 from fleet.stream.feedforward import read_feed_forward
 from fleet.stream.setpoints import LegPath, SetpointGenerator, leg_duration_s
+from planner.arrays import FloatArray
 from planner.frames import geodetic_to_enu
 from planner.params import VehicleLimits
 
@@ -146,18 +147,27 @@ def send_hover_now(m: MissionCore, vid: str) -> None:
     m.vehicles[vid].send_setpoint(gen.hold_at(run.hover_enu, float(gen.trajectory.yaw(0.0, 0))))
 
 
+async def hover_then_offboard(m: MissionCore, hover_enu: dict[str, FloatArray]) -> None:
+    """Stream a hover setpoint at each vehicle's point (``hover_enu``: vehicle id -> (3,) ENU,
+    metres) for ``offboard_stream_first_s``, then OFFBOARD on those vehicles."""
+    for vid, p in hover_enu.items():
+        m.runs[vid].hover_enu = p
+        m.runs[vid].stream = StreamMode.HOVER
+        send_hover_now(m, vid)  # re-sent by MAVSDK even when the loop runs late
+    await asyncio.sleep(m.tol.offboard_stream_first_s)
+    await start_offboard_streaming(m, list(hover_enu))
+
+
 async def reenter_offboard(m: MissionCore, vids: list[str]) -> None:
     """Stream the current position first, then OFFBOARD (vehicles we put in Hold); then they
     follow the return legs (phase RETURNING) or the plan."""
+    here = {}
     for vid in vids:
         pv = m.vehicles[vid].pos_vel_enu()
         if pv is None:
             raise CommandFailed("no position to resume from", vid)
-        m.runs[vid].hover_enu = pv[0]
-        m.runs[vid].stream = StreamMode.HOVER
-        send_hover_now(m, vid)  # re-sent by MAVSDK even when the loop runs late
-    await asyncio.sleep(m.tol.offboard_stream_first_s)
-    await start_offboard_streaming(m, vids)
+        here[vid] = pv[0]
+    await hover_then_offboard(m, here)
     for vid in vids:
         run = m.runs[vid]
         run.stream = StreamMode.RETURN if m.phase is FleetPhase.RETURNING else StreamMode.PLAN

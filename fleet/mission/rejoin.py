@@ -18,7 +18,7 @@ from fleet.errors import CommandFailed, FleetError, PreflightFailed
 from fleet.link.px4_rules import MANUAL_MODES
 from fleet.link.vehicle import Vehicle
 from fleet.mission.core import MissionCore
-from fleet.mission.phases import plan_limits, send_hover_now, start_offboard_streaming, wait_until
+from fleet.mission.phases import hover_then_offboard, plan_limits, wait_until
 from fleet.mission.state import FleetPhase
 from fleet.mission.vehicle_run import StreamMode
 from fleet.safety.preflight import _failsafe_params, battery_reasons
@@ -150,12 +150,7 @@ async def rejoin_vehicles(m: MissionCore, vids: list[str]) -> bool:
     try:
         await asyncio.sleep(max(0.0, m.clock.ramp_end_s() - m.clock.now_s()))  # tau stopped
         paths = rejoin_legs(m, vids)
-        for vid in vids:
-            m.runs[vid].hover_enu = paths[vid].position(0.0)
-            m.runs[vid].stream = StreamMode.HOVER
-            send_hover_now(m, vid)  # re-sent by MAVSDK even when the loop runs late
-        await asyncio.sleep(m.tol.offboard_stream_first_s)
-        await start_offboard_streaming(m, vids)
+        await hover_then_offboard(m, {vid: paths[vid].position(0.0) for vid in vids})
         for vid in vids:
             run = m.runs[vid]
             run.failsafe_mode = None

@@ -131,6 +131,8 @@ class DriftingGenerator(SetpointGenerator):
 
 BRIDGE_AFTER_TICKS: float | None = None  # --bridge-after-ticks (None: the default)
 DEADMAN_PX4_S = 2.0  # --deadman-s: FlightTolerances.deadman_stall_s on PX4
+DEADMAN_SIM_S = 0.5  # --sim-deadman-s: the same on the simulated fleet
+TICK_OPTIONS: dict[str, Any] = {}  # --loop-ticks / --switch-interval (FlightTolerances keys)
 
 
 async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
@@ -141,9 +143,10 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
     # stalls of 1.3 s happened, and the dead-man's Hold ends the run (it is not measured here)
     tol = FlightTolerances(setpoint_rate_hz=rate_hz, health_timeout_s=60.0,
                            setpoint_lead_s=0.0 if conn is not None else PX4_LEAD_S,
-                           deadman_stall_s=0.5 if conn is not None else DEADMAN_PX4_S)
+                           deadman_stall_s=DEADMAN_SIM_S if conn is not None else DEADMAN_PX4_S)
     if BRIDGE_AFTER_TICKS is not None:
         tol = tol.model_copy(update={"stall_bridge_after_ticks": BRIDGE_AFTER_TICKS})
+    tol = tol.model_copy(update=TICK_OPTIONS)
     safety = SafetyParams()
     m = FleetMission(plan, fleet, tol, safety)
     await m.connect()
@@ -243,7 +246,12 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
     res = await task
     await m.close()
     stats = m.clock.stats
+    loop_stats = m.loop_clock.stats  # the event loop's own ticks (with the setpoint thread)
     return {
+        "setpoint_thread": m.tol.setpoint_thread,
+        "switch_interval_s": m.tol.gil_switch_interval_s,
+        "loop_tick_p99_ms": loop_stats.percentile_s(99) * 1e3,
+        "loop_tick_max_ms": loop_stats.max_lateness_s * 1e3, "loop_ticks": loop_stats.ticks,
         "rate_hz": rate_hz, "mission_s": wall,
         "tick_p99_ms": stats.percentile_s(99) * 1e3, "tick_max_ms": stats.max_lateness_s * 1e3,
         "late_ticks": stats.late, "skipped_ticks": stats.skipped, "ticks": stats.ticks,
@@ -273,7 +281,7 @@ def loop_period_s(plan: Plan) -> float:
     """Path time of one 4-leg loop of ``long_plan`` once it is periodic (the first loop's
     timing differs; after it, the loops repeat within ~1 cm)."""
     t0 = plan.vehicles[0].trajectory._t0  # PiecewiseQuintic's segment start times
-    return float(t0[9] - t0[5])
+    return float(t0[9] - t0[5]) if len(t0) > 9 else math.nan  # a plan too short to repeat
 
 
 def phase_growth(errs_tau: list[tuple[float, dict[str, float]]], stall_tau: list[float],
@@ -380,6 +388,13 @@ def report(name: str, r: dict[str, Any], f: dict[str, float]) -> None:
           f"wake-ups later than 5 ms (ours: {100.0 * r['late_ticks'] / r['ticks']:.1f} %)")
     ratio = r["tick_p99_ms"] / f["p99_ms"] if f.get("p99_ms") else math.nan
     print(f"tick lateness p99 ours / floor = {ratio:.2f} (goal <= 1.1)")
+    where = (f"setpoint thread, switch interval {r['switch_interval_s']} s"
+             if r["setpoint_thread"] else "event-loop ticks")
+    print(f"setpoints from: {where}")
+    if r["setpoint_thread"] and r["loop_ticks"]:
+        print(f"the event loop's own ticks at the same rate, same run: p99 "
+              f"{r['loop_tick_p99_ms']:.2f} ms, max {r['loop_tick_max_ms']:.1f} ms "
+              f"(ours / floor {r['loop_tick_p99_ms'] / f['p99_ms']:.2f})")
     print(f"CPU work per tick p99 {r['work_p99_ms']:.2f} ms, max {r['work_max_ms']:.1f} ms "
           f"(load average {r['load_avg']:.1f} on {os.cpu_count()} cores)")
     print(f"clock drift {r['clock_drift_s'] * 1e6:.3f} us; setpoints sent / nominal "
@@ -405,7 +420,7 @@ def report(name: str, r: dict[str, Any], f: dict[str, float]) -> None:
 
 
 def main() -> int:
-    global BRIDGE_AFTER_TICKS, DEADMAN_PX4_S
+    global BRIDGE_AFTER_TICKS, DEADMAN_PX4_S, DEADMAN_SIM_S
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -422,9 +437,21 @@ def main() -> int:
                     help="deadman_stall_s on PX4 (the simulated fleet keeps 0.5)")
     ap.add_argument("--dump", help="with --px4: write the PX4 run's figures and its tracking "
                     "error series (per vehicle, by mission time) to this JSON file")
+    ap.add_argument("--sim-deadman-s", type=float, default=DEADMAN_SIM_S,
+                    help="deadman_stall_s on the simulated fleet (raise it on a loaded machine)")
+    ap.add_argument("--loop-ticks", action="store_true",
+                    help="setpoints from event-loop ticks (FlightTolerances.setpoint_thread "
+                    "off), to compare with the setpoint thread")
+    ap.add_argument("--switch-interval", type=float, default=None,
+                    help="FlightTolerances.gil_switch_interval_s (s; 0: leave CPython's)")
     args = ap.parse_args()
     BRIDGE_AFTER_TICKS = args.bridge_after_ticks
+    if args.loop_ticks:
+        TICK_OPTIONS["setpoint_thread"] = False
+    if args.switch_interval is not None:
+        TICK_OPTIONS["gil_switch_interval_s"] = args.switch_interval or None
     DEADMAN_PX4_S = args.deadman_s
+    DEADMAN_SIM_S = args.sim_deadman_s
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     logging.getLogger("fleet").setLevel(logging.ERROR)
     plan = long_plan(args.minutes)

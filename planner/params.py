@@ -396,6 +396,16 @@ class FlightTolerances(_Model):
         "deadman_stall_s): the dead-man thread sends fresh setpoints itself until the loop runs "
         "again (fleet.safety.deadman; MAVSDK's re-send of the last one, frozen in time, made "
         "PX4 brake and fall behind: +0.31 m after a 200 ms stall); 0: off")
+    setpoint_thread: bool = Field(
+        True, description="stream setpoints from a thread of their own sleeping to absolute "
+        "deadlines (fleet.stream.ticker) instead of from an event-loop task: on the event loop "
+        "a tick waits for whatever callback runs there (measured p99 8.5 ms late against a "
+        "0.84 ms bare-timer floor, docs/benchmarks.md)")
+    gil_switch_interval_s: float | None = Field(
+        0.0002, gt=0, le=0.005, description="sys.setswitchinterval while the setpoint thread "
+        "runs (restored after): the longest the woken setpoint thread waits for the GIL "
+        "before CPython makes the holder (the event loop, a MAVSDK callback) drop it; None: "
+        "left as it is (CPython: 5 ms)")
     connect_timeout_s: float = Field(20.0, gt=0)
     health_timeout_s: float = Field(40.0, gt=0)
     battery_min_pct: float = Field(30.0, ge=0, le=100, description="preflight and in flight")

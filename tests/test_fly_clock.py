@@ -136,3 +136,67 @@ def test_real_time_ticks_are_roughly_on_time() -> None:
     last = _run(main())
     assert c.stats.ticks + c.stats.skipped == last + 1  # every deadline yielded or skipped
     assert c.stats.max_lateness_s < 0.5  # generous: shared, loaded machine (targets: bench)
+
+
+def test_thread_ticks_keep_the_same_deadlines_late_and_skip_rules() -> None:
+    """``run_ticks`` (the setpoint thread's loop, fleet.stream.ticker) in virtual time: the
+    deadlines, late counts and skips of the async ticks, and no tick once ``stop`` is set."""
+    import threading
+
+    ft = FakeTime(0.0)
+    c = Clock(ft)
+    c.start()
+    stop = threading.Event()
+    got: list[float] = []
+
+    def on_tick(tick) -> None:  # type: ignore[no-untyped-def]
+        got.append(tick.deadline_s)
+        assert tick.state.tau_s == pytest.approx(tick.now_s)
+        if tick.index == 5:
+            ft.extra_delay_s = 0.02
+        if tick.index == 10:
+            ft.advance(0.35)
+        if tick.index >= 20:
+            stop.set()
+
+    c.run_ticks(10.0, on_tick, stop, late_tick_s=0.005)
+    assert got[-1] == pytest.approx(2.0) and len(got) == 19  # 0..20 with 11, 12 skipped
+    assert (c.stats.late, c.stats.skipped) == (2, 2)
+    assert c.stats.max_lateness_s == pytest.approx(0.05)
+
+
+def test_tick_thread_sets_and_restores_the_switch_interval_and_stops_clean() -> None:
+    import sys
+    import threading
+
+    from fleet.stream.ticker import TickThread
+
+    c = Clock(MonotonicTime())
+    c.start()
+    ticked = threading.Event()
+    after_stop: list[int] = []
+    stopped = threading.Event()
+
+    def on_tick(tick) -> None:  # type: ignore[no-untyped-def]
+        if stopped.is_set():
+            after_stop.append(tick.index)
+        if tick.index >= 3:
+            ticked.set()
+
+    before = sys.getswitchinterval()
+    t = TickThread(c, 100.0, on_tick, switch_interval_s=0.0003)
+    t.start()
+    try:
+        assert sys.getswitchinterval() == pytest.approx(0.0003)
+        assert ticked.wait(30.0)
+    finally:
+        t.stop()
+        stopped.set()
+    assert sys.getswitchinterval() == pytest.approx(before) and not t.running
+    assert not after_stop and t.failed is None
+    boom = TickThread(c, 100.0, lambda tick: 1 / 0)
+    boom.start()
+    while boom.running:
+        ticked.wait(0.01)
+    assert isinstance(boom.failed, ZeroDivisionError)
+    boom.stop()

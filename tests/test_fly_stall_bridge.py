@@ -14,6 +14,7 @@ import time
 from typing import Any
 
 import numpy as np
+import pytest
 
 from fleet.mission.fleet_mission import FleetMission
 from fleet.safety.deadman import DeadMan
@@ -96,3 +97,31 @@ def short_stall_moves_setpoints(m: FleetMission, spy: SetpointSpy) -> None:
     assert moved > 1e-3, f"setpoints frozen during the stall ({moved:.4f} m)"
     assert m.deadman.bridged >= bridged0 + 2, m.deadman.bridged
     assert not m.deadman.tripped
+
+
+def test_stream_rounds_stop_at_a_trip_and_count_the_loops_late_ones() -> None:
+    """The setpoint thread's rounds (DeadMan.stream_round): sent while the loop beats or is
+    only late, counted as bridged past ``bridge_after_s``; the first round after a loop gap of
+    ``stall_s`` trips instead of sending, and none is sent until ``reset()``."""
+    ft = FakeTime(0.0)
+    sent: list[float] = []
+    held = _Held()
+    dm = DeadMan([held], stall_s=0.5, poll_s=3600.0, time_fn=ft.now, bridge_after_s=0.075)
+    assert dm.stream_round(lambda: sent.append(ft.now()))  # not armed: streams (takeoff)
+    dm.arm()
+    for _ in range(3):
+        ft.advance(0.05)
+        assert dm.beat() and dm.stream_round(lambda: sent.append(ft.now()))
+    assert dm.bridged == 0 and len(sent) == 4
+    for _ in range(8):  # the loop stalls; the thread goes on for 0.4 s
+        ft.advance(0.05)
+        assert dm.stream_round(lambda: sent.append(ft.now()))
+    assert dm.bridged == 7 and len(sent) == 12 and not dm.tripped  # 0.05 s: not yet late
+    ft.advance(0.15)
+    assert not dm.stream_round(lambda: sent.append(ft.now()))  # 0.55 s: trips, sends nothing
+    assert dm.tripped and dm.trip_stall_start_s == pytest.approx(0.15) and len(sent) == 12
+    ft.advance(0.05)
+    assert not dm.beat()
+    assert not dm.stream_round(lambda: sent.append(ft.now())) and len(sent) == 12
+    dm.reset()
+    assert dm.stream_round(lambda: sent.append(ft.now())) and len(sent) == 13

@@ -75,6 +75,9 @@ class MissionCore:
         self.recorder = recorder
         self.clock = clock or Clock(pause_decel_s=tol.pause_decel_s,
                                     resume_accel_s=tol.resume_accel_s)
+        # the event loop's own ticks beside the setpoint thread (fleet.mission.fleet_mission):
+        # only their timing statistics are read (the loop's lateness, bench/bench_fleet.py)
+        self.loop_clock = Clock(self.clock.time_source)
         self.pairs: list[tuple[Any, VehicleConfig]] = match_vehicles(plan, fleet)
         self.ids = [vc.id for _, vc in self.pairs]
         self.sorties = SortieRun(plan)  # a plan with sorties: fleet.mission.sorties
@@ -97,7 +100,8 @@ class MissionCore:
         period_s = 1.0 / tol.setpoint_rate_hz
         self.deadman = DeadMan(list(self.vehicles.values()), tol.deadman_stall_s,
                                on_trip=self._deadman_tripped_threadsafe,
-                               bridge=self._bridge_setpoints,
+                               # with the setpoint thread the stream bridges a stall itself
+                               bridge=None if tol.setpoint_thread else self._bridge_setpoints,
                                bridge_after_s=tol.stall_bridge_after_ticks * period_s,
                                bridge_period_s=period_s)
         self.events: list[FlightEvent] = []

@@ -9,7 +9,11 @@ disarmed on the ground.
 
 Concurrency: one TaskGroup for the lifetime of ``run()`` holds the setpoint loop, the safety
 monitor, the telemetry logger and every camera action; cancelling ``run()`` cancels them all (and
-holds every airborne vehicle). The dead-man thread watches the setpoint loop. The mission's
+holds every airborne vehicle). The setpoints go out from a thread of their own
+(``fleet.stream.ticker``, ``FlightTolerances.setpoint_thread``): each round runs through the
+dead-man (``DeadMan.stream_round``: nothing once it tripped) and each vehicle's under its
+``VehicleRun.send_lock``; the loop's side at the same rate beats the dead-man and starts the
+captures due. The dead-man thread watches the event loop. The mission's
 state (phase, one ``VehicleRun`` per vehicle, clocks, monitor, captures) and the primitives the
 phases use are in ``fleet.mission.core.MissionCore``, which this class extends; what it watches
 while flying (monitor and telemetry loops) is in ``fleet.mission.watch``; the phases in
@@ -59,7 +63,8 @@ from fleet.mission.types import FlightResult
 from fleet.mission.vehicle_run import StreamMode
 from fleet.mission.watch import monitor_loop, telemetry_loop
 from fleet.safety.preflight import preflight as run_preflight
-from fleet.stream.clock import ClockState
+from fleet.stream.clock import ClockState, Tick
+from fleet.stream.ticker import TickThread
 
 log = logging.getLogger(__name__)
 P = FleetPhase
@@ -200,16 +205,24 @@ class FleetMission(MissionCore):
             raise FleetError("connect() first")
         self.bind_loop()
         self.deadman.start()
+        stream = TickThread(self.clock, self.tol.setpoint_rate_hz, self._thread_round,
+                            self.tol.late_tick_s, self.tol.gil_switch_interval_s) \
+            if self.tol.setpoint_thread else None
         try:
             try:
                 async with asyncio.TaskGroup() as tg:
                     self._tg = tg
-                    loops = [tg.create_task(self._setpoint_loop()),
+                    loops = [tg.create_task(self._setpoint_loop() if stream is None
+                                            else self._loop_beat(stream)),
                              tg.create_task(monitor_loop(self)),
                              tg.create_task(telemetry_loop(self))]
+                    if stream is not None:
+                        stream.start()
                     try:
                         await self._sequence()
                     finally:
+                        if stream is not None:
+                            stream.stop()  # nothing is sent after this (fleet.stream.ticker)
                         for t in loops:
                             t.cancel()
             except BaseExceptionGroup as group:
@@ -226,6 +239,8 @@ class FleetMission(MissionCore):
                     await asyncio.shield(self._safe_stop())
             raise
         finally:
+            if stream is not None:
+                stream.stop()
             self._tg = None
             self.deadman.stop()
         return self.result()
@@ -239,39 +254,63 @@ class FleetMission(MissionCore):
         await fly_sequence(self)
 
     async def _setpoint_loop(self) -> None:
+        """The setpoints on the event loop (``FlightTolerances.setpoint_thread`` off)."""
         async for tick in self.clock.ticks(self.tol.setpoint_rate_hz, self.tol.late_tick_s):
             if not self.deadman.beat():
                 self.stalled()
                 continue
-            st = tick.state
-            self._send_setpoints(tick.now_s, st)
-            if self.phase in (P.EXECUTING, P.PAUSED) and self.clock.started:
-                for vid, kind, k in self.captures.due(st.tau_s):
-                    if self.runs[vid].stream == StreamMode.PLAN or kind == "trigger":
-                        self.spawn(self._capture_action(vid, kind, k, st.tau_s))
+            self._send_setpoints(tick.now_s, tick.state)
+            self._captures_due(tick.state.tau_s)
+
+    async def _loop_beat(self, stream: TickThread) -> None:
+        """With the setpoint thread: the event loop's side at the same rate (the dead-man's
+        beat, a dead-man trip, the captures due); raises what ended the thread."""
+        async for tick in self.loop_clock.ticks(self.tol.setpoint_rate_hz, self.tol.late_tick_s):
+            if stream.failed is not None:
+                raise FleetError(f"the setpoint thread failed: {stream.failed!r}") \
+                    from stream.failed
+            if not self.deadman.beat():
+                self.stalled()
+                continue
+            self._captures_due(self.clock.state_at(tick.now_s).tau_s)
+
+    def _thread_round(self, tick: Tick) -> None:
+        """The setpoint thread's tick: one round through the dead-man (nothing once tripped)."""
+        self.deadman.stream_round(lambda: self._send_setpoints(tick.now_s, tick.state))
+
+    def _captures_due(self, tau_s: float) -> None:
+        if self.phase in (P.EXECUTING, P.PAUSED) and self.clock.started:
+            for vid, kind, k in self.captures.due(tau_s):
+                if self.runs[vid].stream == StreamMode.PLAN or kind == "trigger":
+                    self.spawn(self._capture_action(vid, kind, k, tau_s))
 
     def _send_setpoints(self, now_s: float, st: ClockState) -> None:
-        """Every streaming vehicle's setpoint for ``now_s`` (``st``: the mission clock then)."""
+        """Every streaming vehicle's setpoint for ``now_s`` (``st``: the mission clock then).
+        Called from the setpoint thread (or the loop, or the dead-man's bridge): each vehicle's
+        under its ``send_lock``, its stream mode read once under it."""
         rst = self.return_clock.state_at(now_s) if self.return_clock else None
         for vid, r in list(self.runs.items()):
-            mode = r.stream
-            if mode is None:
-                continue
-            gen = r.gen
-            if mode == StreamMode.HOVER:
-                assert r.hover_enu is not None
-                sp = gen.hold_at(r.hover_enu, float(gen.trajectory.yaw(0.0, 0)))
-            elif mode == StreamMode.RETURN and rst is not None and r.return_gen is not None:
-                sp = r.return_gen.at(rst)
-            elif mode == StreamMode.REJOIN and self.rejoin_clock is not None \
-                    and r.rejoin_gen is not None:
-                sp = r.rejoin_gen.at(self.rejoin_clock.state_at(now_s))
-            else:
-                sp = gen.at(st)
-            try:
-                self.vehicles[vid].send_setpoint(sp)
-            except Exception as err:
-                log.debug("%s: setpoint not sent: %s", vid, err)
+            with r.send_lock:
+                mode = r.stream
+                if mode is None:
+                    continue
+                gen = r.gen
+                rejoin = self.rejoin_clock
+                if mode == StreamMode.HOVER:
+                    hover = r.hover_enu
+                    assert hover is not None
+                    sp = gen.hold_at(hover, float(gen.trajectory.yaw(0.0, 0)))
+                elif mode == StreamMode.RETURN and rst is not None and r.return_gen is not None:
+                    sp = r.return_gen.at(rst)
+                elif mode == StreamMode.REJOIN and rejoin is not None \
+                        and r.rejoin_gen is not None:
+                    sp = r.rejoin_gen.at(rejoin.state_at(now_s))
+                else:
+                    sp = gen.at(st)
+                try:
+                    self.vehicles[vid].send_setpoint(sp)
+                except Exception as err:
+                    log.debug("%s: setpoint not sent: %s", vid, err)
 
     def _bridge_setpoints(self) -> None:
         """The dead-man thread's round during a short loop stall (fleet.safety.deadman): the same

@@ -12,6 +12,7 @@ objects replaced, kept for callers written against them). Writing through a view
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Iterable, Iterator, MutableMapping, MutableSet
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -53,6 +54,11 @@ class VehicleRun:
     rejoin_path: Trajectory | None = None
     rejoin_gen: SetpointGenerator | None = None
     tracking: TrackingStats = field(default_factory=TrackingStats)
+    # held by the setpoint thread while it computes and sends this vehicle's setpoint
+    # (fleet.mission.fleet_mission), and by ``stop_stream``: once that returns, nothing more
+    # is sent to the vehicle, not even a setpoint computed just before
+    send_lock: threading.Lock = field(default_factory=threading.Lock, repr=False,
+                                      compare=False)
 
     @property
     def gen(self) -> SetpointGenerator:
@@ -62,9 +68,11 @@ class VehicleRun:
         return self.generator
 
     def stop_stream(self) -> None:
-        """No more setpoints (before Hold / Land, or when it left offboard)."""
-        self.stream = None
-        self.offboard_ok = False
+        """No more setpoints (before Hold / Land, or when it left offboard); waits for a
+        setpoint being sent to the vehicle right now."""
+        with self.send_lock:
+            self.stream = None
+            self.offboard_ok = False
 
 
 class FieldView(MutableMapping[str, V], Generic[V]):

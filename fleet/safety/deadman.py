@@ -23,6 +23,12 @@ see bench/ and the report of issue 10.4):
   and until the loop beats again or the stall reaches ``stall_s`` (then the Hold above). The
   bridge runs under the same lock as ``beat()`` and never after a trip, so it cannot restart a
   stream that the Hold ended.
+- with the setpoints on a thread of their own (fleet.stream.ticker, the default), that thread
+  keeps sending fresh setpoints through a short loop stall by itself: each of its rounds runs
+  through ``stream_round``, which trips first if the event loop has not beaten for ``stall_s``
+  and sends nothing once tripped (same lock as ``beat()``); rounds sent while the loop is more
+  than ``bridge_after_s`` late are counted as bridged rounds, and the thread's own bridge is
+  then not used.
 - either way, once the loop runs again its first ``beat()`` (or ``check()`` from another loop)
   sees the gap and trips before anything else is sent, so a loop that wakes up after a freeze
   never streams a setpoint computed from the time it missed.
@@ -166,6 +172,24 @@ class DeadMan:
                 return False
             self.bridged += 1
             self._bridged_gap += 1
+            return True
+
+    def stream_round(self, send: Callable[[], None]) -> bool:
+        """The setpoint thread's round (fleet.stream.ticker): trip if armed and the event loop
+        has not beaten for ``stall_s``; then, unless tripped, ``send()`` under the lock (so no
+        round runs after a trip, before the Hold). A round while the loop is more than
+        ``bridge_after_s`` late counts as bridged. True when sent."""
+        with self._lock:
+            now = self._now()
+            gap = now - self._last_beat
+            if self._armed and not self.tripped and gap > self.stall_s:
+                self._trip_locked(self._last_beat)
+            if self.tripped:
+                return False
+            send()
+            if self._armed and self.bridge_after_s > 0 and gap > self.bridge_after_s:
+                self.bridged += 1
+                self._bridged_gap += 1
             return True
 
     def _wait_s(self) -> float:

@@ -14,18 +14,27 @@ smoothstep is ``u^3 - u^4 / 2``), so nothing is integrated numerically and nothi
 vehicle decelerates along its own planned path with the same time scaling, so the relative timing
 of the plan (and with it the planned separation) is kept during a pause.
 
-Ticks: ``ticks(rate_hz)`` yields at absolute deadlines ``t0 + k / rate_hz`` (no accumulating
-drift); a tick more than ``late_tick_s`` after its deadline is counted late; deadlines already a
-whole period in the past are skipped (counted) rather than bursted.
+Ticks: ``ticks(rate_hz)`` (async, on the event loop) and ``run_ticks(rate_hz, on_tick, stop)``
+(blocking, in a thread of its own) tick at absolute deadlines ``t0 + k / rate_hz`` (no
+accumulating drift); a tick more than ``late_tick_s`` after its deadline is counted late;
+deadlines already a whole period in the past are skipped (counted) rather than bursted. Both
+keep the same ``TickStats``.
 
-Why the ticks run on the event loop and not in a thread of their own: a tick's lateness is
-bounded below by the machine (on the development VM a bare C sleeper at real-time priority is
-p99 14-28 ms late, see bench/bench_timer.py), and a dedicated Python thread measured no better
-than the loop in the same flight (it needs the GIL like everything else). A late tick computes
-the setpoint for the time it actually runs, so lateness delays a setpoint, never distorts it.
+Why the flight setpoints tick in a thread of their own (fleet.stream.ticker, used by
+fleet.mission.fleet_mission) and not on the event loop: measured on the development VM (issue
+11, docs/benchmarks.md), an event-loop tick waits for whatever callback runs on the loop when
+its deadline passes (the safety monitor, the telemetry recorder, capture tasks, the other
+vehicles' setpoint work: p99 8.5 ms late against a bare timer's 0.84 ms on an idle machine). A
+thread sleeping in ``time.sleep`` (the bare timer's own call) only waits for the GIL when it
+wakes, and that wait is bounded by ``sys.getswitchinterval()`` (CPython forces the holder to
+drop it after that long), which the mission lowers while it flies
+(``FlightTolerances.gil_switch_interval_s``). A late tick still computes the setpoint for the
+time it actually runs, so lateness delays a setpoint, never distorts it. The tick's state
+comes from the closed form above, so the thread reads the clock without a lock: a ramp is one
+immutable object replaced by one reference assignment.
 
 The time source is injectable (``TimeSource``): ``MonotonicTime`` for flight, ``FakeTime`` (virtual
-time that advances instantly when slept on) for tests.
+time that advances instantly when slept on, from a coroutine or a thread) for tests.
 """
 
 from __future__ import annotations
@@ -33,9 +42,10 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+import threading
 import time
 from collections import deque
-from collections.abc import AsyncIterator, Iterable
+from collections.abc import AsyncIterator, Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -49,6 +59,10 @@ class TimeSource(Protocol):
 
     async def sleep_until(self, t_s: float) -> None:
         """Return at or after monotonic time ``t_s``."""
+        ...
+
+    def sleep_until_blocking(self, t_s: float) -> None:
+        """The same, blocking the calling thread (not the event loop's)."""
         ...
 
 
@@ -65,6 +79,11 @@ class MonotonicTime:
         else:
             await asyncio.sleep(0)
 
+    def sleep_until_blocking(self, t_s: float) -> None:
+        delay = t_s - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)  # clock_nanosleep, as bench/bench_timer.py's bare timer
+
 
 class FakeTime:
     """Virtual time for tests: ``sleep_until`` jumps the time forward (plus optional lateness)."""
@@ -80,9 +99,15 @@ class FakeTime:
         self.t_s += dt_s
 
     async def sleep_until(self, t_s: float) -> None:
+        self._jump(t_s)
+        await asyncio.sleep(0)
+
+    def sleep_until_blocking(self, t_s: float) -> None:
+        self._jump(t_s)
+
+    def _jump(self, t_s: float) -> None:
         self.t_s = max(self.t_s, t_s) + self.extra_delay_s
         self.extra_delay_s = 0.0
-        await asyncio.sleep(0)
 
 
 @dataclass(frozen=True)
@@ -195,9 +220,10 @@ class Clock:
         return self.time_source.now()
 
     def state_at(self, t_s: float) -> ClockState:
-        if self._ramp is None:
+        ramp = self._ramp  # one read: a thread (fleet.stream.ticker) may call this
+        if ramp is None:
             return ClockState(t_s, 0.0, 0.0, 0.0)
-        return self._ramp.state(t_s)
+        return ramp.state(t_s)
 
     def state(self) -> ClockState:
         return self.state_at(self.time_source.now())
@@ -277,33 +303,67 @@ class Clock:
         return self._ramp.t0_s + self._ramp.dur_s
 
     # --- ticks ---------------------------------------------------------------------------
-    async def ticks(self, rate_hz: float, late_tick_s: float = 0.005) -> AsyncIterator[Tick]:
-        """Yield forever at absolute deadlines ``t0 + k / rate_hz``."""
+    def _record(self, k: int, deadline_s: float, late_tick_s: float) -> Tick:
+        """Count the tick woken now for ``deadline_s``; the tick to hand to the consumer."""
+        now = self.time_source.now()
+        lateness = max(0.0, now - deadline_s)
+        s = self.stats
+        s.ticks += 1
+        s.samples_s.append(lateness)
+        s.max_lateness_s = max(s.max_lateness_s, lateness)
+        if lateness > late_tick_s:
+            s.late += 1
+            log.debug("setpoint tick %d late by %.1f ms", k, lateness * 1e3)
+        return Tick(k, deadline_s, now, lateness, self.state_at(now))
+
+    def _next(self, k: int, t0_s: float, period_s: float, work_s: float) -> int:
+        """After tick ``k`` (its consumer's CPU time ``work_s``): the next tick's index, whole
+        periods already past skipped (and counted)."""
+        s = self.stats
+        s.work_samples_s.append(work_s)
+        s.max_work_s = max(s.max_work_s, work_s)
+        k += 1
+        behind = int((self.time_source.now() - (t0_s + k * period_s)) // period_s)
+        if behind > 0:
+            s.skipped += behind
+            k += behind
+        return k
+
+    @staticmethod
+    def _period_s(rate_hz: float) -> float:
         if not 0 < rate_hz <= 1000:
             raise ValueError(f"tick rate must be in (0, 1000] Hz, got {rate_hz}")
-        period = 1.0 / rate_hz
+        return 1.0 / rate_hz
+
+    async def ticks(self, rate_hz: float, late_tick_s: float = 0.005) -> AsyncIterator[Tick]:
+        """Yield forever at absolute deadlines ``t0 + k / rate_hz`` (on the event loop)."""
+        period = self._period_s(rate_hz)
         src = self.time_source
         t0 = src.now()
         k = 0
         while True:
             deadline = t0 + k * period
             await src.sleep_until(deadline)
-            now = src.now()
-            lateness = max(0.0, now - deadline)
-            s = self.stats
-            s.ticks += 1
-            s.samples_s.append(lateness)
-            s.max_lateness_s = max(s.max_lateness_s, lateness)
-            if lateness > late_tick_s:
-                s.late += 1
-                log.debug("setpoint tick %d late by %.1f ms", k, lateness * 1e3)
+            tick = self._record(k, deadline, late_tick_s)
             cpu0 = time.thread_time()
-            yield Tick(k, deadline, now, lateness, self.state_at(now))
-            work = time.thread_time() - cpu0
-            s.work_samples_s.append(work)
-            s.max_work_s = max(s.max_work_s, work)
-            k += 1
-            behind = int((src.now() - (t0 + k * period)) // period)
-            if behind > 0:
-                s.skipped += behind
-                k += behind
+            yield tick
+            k = self._next(k, t0, period, time.thread_time() - cpu0)
+
+    def run_ticks(self, rate_hz: float, on_tick: Callable[[Tick], None],
+                  stop: threading.Event, late_tick_s: float = 0.005) -> None:
+        """Call ``on_tick`` at absolute deadlines ``t0 + k / rate_hz`` until ``stop`` is set,
+        blocking the calling thread (``TimeSource.sleep_until_blocking``); ``stop`` is looked
+        at after every sleep, so no tick starts once it is set."""
+        period = self._period_s(rate_hz)
+        src = self.time_source
+        t0 = src.now()
+        k = 0
+        while not stop.is_set():
+            deadline = t0 + k * period
+            src.sleep_until_blocking(deadline)
+            if stop.is_set():
+                return
+            tick = self._record(k, deadline, late_tick_s)
+            cpu0 = time.thread_time()
+            on_tick(tick)
+            k = self._next(k, t0, period, time.thread_time() - cpu0)

@@ -56,6 +56,9 @@ def ned_vector_to_enu(vec_ned: ArrayLike) -> FloatArray:
     return np.stack([v[..., 1], v[..., 0], -v[..., 2]], axis=-1)
 
 
+_AFFINE_PROBE_M = 1000.0  # length of the probe vectors that measure VehicleFrame's affine map
+
+
 class VehicleFrame:
     """Plan ENU <-> one vehicle's local NED, through that vehicle's GPS global origin.
 
@@ -67,15 +70,37 @@ class VehicleFrame:
     def __init__(self, plan_origin: GeoOrigin, vehicle_origin: GeoOrigin) -> None:
         self.plan_origin = plan_origin
         self.vehicle_origin = vehicle_origin
+        # Plan ENU -> ECEF -> vehicle NED is a rotation and a translation (geodetic
+        # coordinates are only a way between them), so the map is exactly affine:
+        # ned = A @ enu + b. A and b are taken once from the geodetic path itself
+        # (``plan_enu_to_ned_geodetic``, the reference twin; 1 km probes, so its ~nm rounding
+        # is ~1e-12 of A). The setpoint stream converts every vehicle's setpoint at every tick.
+        b = self.plan_enu_to_ned_geodetic(np.zeros(3))
+        probes = self.plan_enu_to_ned_geodetic(np.eye(3) * _AFFINE_PROBE_M)
+        self._enu_to_ned_a = ((probes - b) / _AFFINE_PROBE_M).T  # (3, 3): columns = images
+        self._enu_to_ned_b = b
+        self._ned_to_enu_a = np.linalg.inv(self._enu_to_ned_a)
 
     def plan_enu_to_ned(self, pos_enu: ArrayLike) -> FloatArray:
+        """(..., 3) metres plan ENU -> (..., 3) metres vehicle NED (the exact affine map)."""
+        p = _as_points(pos_enu, "pos_enu")
+        return p @ self._enu_to_ned_a.T + self._enu_to_ned_b
+
+    def ned_to_plan_enu(self, pos_ned: ArrayLike) -> FloatArray:
+        """(..., 3) metres vehicle NED -> (..., 3) metres plan ENU (the exact affine map)."""
+        p = _as_points(pos_ned, "pos_ned")
+        return (p - self._enu_to_ned_b) @ self._ned_to_enu_a.T
+
+    def plan_enu_to_ned_geodetic(self, pos_enu: ArrayLike) -> FloatArray:
+        """The reference twin of ``plan_enu_to_ned``, through geodetic coordinates."""
         lla = enu_to_geodetic(pos_enu, self.plan_origin)
         n, e, d = pymap3d.geodetic2ned(lla[..., 0], lla[..., 1], lla[..., 2],
                                        self.vehicle_origin.lat, self.vehicle_origin.lon,
                                        self.vehicle_origin.alt)
         return np.stack([np.asarray(n), np.asarray(e), np.asarray(d)], axis=-1)
 
-    def ned_to_plan_enu(self, pos_ned: ArrayLike) -> FloatArray:
+    def ned_to_plan_enu_geodetic(self, pos_ned: ArrayLike) -> FloatArray:
+        """The reference twin of ``ned_to_plan_enu``, through geodetic coordinates."""
         p = _as_points(pos_ned, "pos_ned")
         lat, lon, alt = pymap3d.ned2geodetic(p[..., 0], p[..., 1], p[..., 2],
                                              self.vehicle_origin.lat, self.vehicle_origin.lon,

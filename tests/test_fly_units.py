@@ -251,3 +251,20 @@ def test_a_hung_blocking_call_does_not_keep_the_process_alive(tmp_path: Path) ->
                           timeout=60, env={"PYTHONPATH": str(root), "PATH": "/usr/bin:/bin"})
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "timed out"
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-5.0, 200.0), st.floats(0.0, 1.0), st.floats(-0.6, 0.6))
+def test_precomputed_kinematics_match_the_reference(tau_s: float, rate: float,
+                                                    rate_dot: float) -> None:
+    """fleet.stream.fast_eval (the setpoint thread's per-tick path) against kinematics_at
+    through the Trajectory interface, before, inside and after the plan."""
+    from fleet.stream.fast_eval import QuinticKinematics
+
+    traj = synthetic_plan(1).vehicles[0].trajectory
+    fast = QuinticKinematics(traj)
+    for tau in (tau_s, traj.duration_s * min(1.0, tau_s / 200.0), traj.duration_s + 1.0):
+        st_ = ClockState(0.0, tau, rate, rate_dot)
+        got, ref = fast.at(st_), kinematics_at(traj, st_)
+        for a, b in zip(got, ref, strict=True):
+            assert np.allclose(a, b, atol=1e-9, rtol=1e-9)

@@ -65,3 +65,21 @@ def test_vectors_and_headings() -> None:
 def test_shape_is_checked() -> None:
     with pytest.raises(ValueError, match="pos_enu"):
         enu_to_geodetic([1.0, 2.0], ORIGIN)
+
+
+@settings(max_examples=60, deadline=None)
+@given(coord, coord, st.floats(-50.0, 300.0), coord, coord, st.floats(-20.0, 20.0))
+def test_affine_vehicle_frame_matches_its_geodetic_twin(e: float, n: float, u: float,
+                                                        oe: float, on: float,
+                                                        ou: float) -> None:
+    """VehicleFrame's precomputed affine map is the geodetic path (its reference twin) to
+    well under a millimetre, both ways, over a few km between plan and vehicle origins."""
+    lla = enu_to_geodetic([oe, on, ou], ORIGIN)
+    f = VehicleFrame(ORIGIN, GeoOrigin(lat=lla[0], lon=lla[1], alt=lla[2]))
+    p = np.array([[e, n, u], [n, u, e]])
+    ned = f.plan_enu_to_ned(p)
+    assert ned.shape == (2, 3)
+    assert np.allclose(ned, f.plan_enu_to_ned_geodetic(p), atol=1e-6)
+    assert np.allclose(f.ned_to_plan_enu(ned[0]), f.ned_to_plan_enu_geodetic(ned[0]),
+                       atol=1e-6)
+    assert np.allclose(f.ned_to_plan_enu(ned), p, atol=1e-6)

@@ -30,6 +30,7 @@ from typing import Protocol
 import numpy as np
 
 from fleet.stream.clock import ClockState
+from fleet.stream.fast_eval import QuinticKinematics
 from planner.arrays import FloatArray
 from planner.frames import VehicleFrame
 
@@ -105,11 +106,29 @@ class SetpointGenerator:
         self.lead_s = lead_s  # the setpoint is the trajectory this far ahead (s of path time)
         self.acc_xy_gain = 1.0  # horizontal acceleration feed-forward scale (see the docstring)
 
+    @property
+    def trajectory(self) -> Trajectory:
+        return self._trajectory
+
+    @trajectory.setter
+    def trajectory(self, traj: Trajectory) -> None:
+        """A new trajectory (a re-plan, the next sortie): its precomputed twin with it."""
+        # the reference ``kinematics_at`` with precomputed coefficients (fleet.stream.fast_eval);
+        # one tuple assigned at once, as the setpoint thread may read it meanwhile
+        self._traj_fast = (traj, QuinticKinematics(traj) if QuinticKinematics.supports(traj)
+                           else None)
+
+    @property
+    def _trajectory(self) -> Trajectory:
+        return self._traj_fast[0]
+
     def at(self, state: ClockState) -> Setpoint:
         if self.lead_s > 0.0:  # the trajectory taken ``lead_s`` ahead (the autopilot's lag)
             state = ClockState(state.t_s, state.tau_s + state.rate * self.lead_s, state.rate,
                                state.rate_dot)
-        pos, vel, acc, yaw, yaw_rate = kinematics_at(self.trajectory, state)
+        traj, fast = self._traj_fast
+        pos, vel, acc, yaw, yaw_rate = (kinematics_at(traj, state) if fast is None
+                                        else fast.at(state))
         return self.make(state.tau_s, pos, vel, acc, yaw, yaw_rate)
 
     def make(self, tau_s: float, pos_enu: FloatArray, vel_enu: FloatArray, acc_enu: FloatArray,

@@ -414,8 +414,9 @@ def report(name: str, r: dict[str, Any], f: dict[str, float]) -> None:
             print(f"  the same against the other loops at the same path phase (median): max "
                   f"{max(gp):+.2f} m, mean {float(np.mean(gp)):+.2f} m "
                   f"({', '.join(f'{x:+.2f}' for x in gp)})")
-    print(f"dead-man bridge: {r['bridged_rounds']} setpoint rounds sent from its thread while "
-          "the loop was late")
+    who = "the setpoint thread" if r["setpoint_thread"] else "the dead-man's thread"
+    print(f"stall bridge: {r['bridged_rounds']} setpoint rounds sent by {who} while the event "
+          "loop was late")
     print(f"link_lost events: {r['link_lost_events']}; all landed: {r['landed']}")
 
 

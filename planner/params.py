@@ -405,7 +405,9 @@ class FlightTolerances(_Model):
         0.0002, gt=0, le=0.005, description="sys.setswitchinterval while the setpoint thread "
         "runs (restored after): the longest the woken setpoint thread waits for the GIL "
         "before CPython makes the holder (the event loop, a MAVSDK callback) drop it; None: "
-        "left as it is (CPython: 5 ms)")
+        "left as it is (CPython: 5 ms). At load 18 on PX4 SIH 0.2 ms and 5 ms measured alike "
+        "(tick p99 / floor 1.69 vs 1.56: a holder preempted by the OS dominates); the bound "
+        "matters where the holder is running, i.e. on an idle machine")
     connect_timeout_s: float = Field(20.0, gt=0)
     health_timeout_s: float = Field(40.0, gt=0)
     battery_min_pct: float = Field(30.0, ge=0, le=100, description="preflight and in flight")

@@ -21,17 +21,21 @@ deadlines already a whole period in the past are skipped (counted) rather than b
 keep the same ``TickStats``.
 
 Why the flight setpoints tick in a thread of their own (fleet.stream.ticker, used by
-fleet.mission.fleet_mission) and not on the event loop: measured on the development VM (issue
-11, docs/benchmarks.md), an event-loop tick waits for whatever callback runs on the loop when
-its deadline passes (the safety monitor, the telemetry recorder, capture tasks, the other
-vehicles' setpoint work: p99 8.5 ms late against a bare timer's 0.84 ms on an idle machine). A
-thread sleeping in ``time.sleep`` (the bare timer's own call) only waits for the GIL when it
-wakes, and that wait is bounded by ``sys.getswitchinterval()`` (CPython forces the holder to
-drop it after that long), which the mission lowers while it flies
-(``FlightTolerances.gil_switch_interval_s``). A late tick still computes the setpoint for the
-time it actually runs, so lateness delays a setpoint, never distorts it. The tick's state
-comes from the closed form above, so the thread reads the clock without a lock: a ramp is one
-immutable object replaced by one reference assignment.
+fleet.mission.fleet_mission) and not on the event loop: an event-loop tick waits for whatever
+callback runs on the loop when its deadline passes (the safety monitor, the telemetry recorder,
+capture tasks, every other loop task). Measured on PX4 SIH (bench/bench_fleet.py --px4, both
+kinds of ticks in the same flight, docs/benchmarks.md): event-loop ticks p99 3.5-5.6x the
+bare-timer floor measured at the same time, the setpoint thread's 1.6-1.7x (load 16-20 on 2
+cores); with the ticks on the loop an idle machine gave 10.1x. A thread sleeping in
+``time.sleep`` (the bare timer's own call) only waits, once woken, for the GIL: at most
+``sys.getswitchinterval()`` while the holder runs (CPython then makes it drop the GIL; the
+mission lowers the interval while it flies, ``FlightTolerances.gil_switch_interval_s``), but as
+long as the OS keeps a preempted holder off the CPU, which on a loaded machine is what is left
+of the difference to the floor. The per-tick work is kept small for the same reason (the GIL is
+held through it): ~0.04 ms per vehicle (fleet.stream.fast_eval, planner.frames' affine map). A
+late tick still computes the setpoint for the time it actually runs, so lateness delays a
+setpoint, never distorts it. The thread reads the clock without a lock: a ramp is one immutable
+object replaced by one reference assignment, and ``state_at`` reads it once.
 
 The time source is injectable (``TimeSource``): ``MonotonicTime`` for flight, ``FakeTime`` (virtual
 time that advances instantly when slept on, from a coroutine or a thread) for tests.

@@ -103,8 +103,10 @@ class DeadMan:
             if self._armed and not self.tripped and now - self._last_beat > self.stall_s:
                 self._trip_locked(self._last_beat)
             if self._bridged_gap:
-                log.info("event loop late by %.2f s: the dead-man thread sent %d setpoint "
-                         "rounds meanwhile", now - self._last_beat, self._bridged_gap)
+                log.info("event loop late by %.2f s: %d fresh setpoint rounds went out "
+                         "meanwhile (%s)", now - self._last_beat, self._bridged_gap,
+                         "the dead-man's bridge" if self.bridge is not None
+                         else "the setpoint thread")
                 self._bridged_gap = 0
             self._last_beat = now
             return not self.tripped

@@ -24,9 +24,9 @@ Why the flight setpoints tick in a thread of their own (fleet.stream.ticker, use
 fleet.mission.fleet_mission) and not on the event loop: an event-loop tick waits for whatever
 callback runs on the loop when its deadline passes (the safety monitor, the telemetry recorder,
 capture tasks, every other loop task). Measured on PX4 SIH (bench/bench_fleet.py --px4, both
-kinds of ticks in the same flight, docs/benchmarks.md): event-loop ticks p99 3.5-5.6x the
-bare-timer floor measured at the same time, the setpoint thread's 1.6-1.7x (load 16-20 on 2
-cores); with the ticks on the loop an idle machine gave 10.1x. A thread sleeping in
+kinds of ticks in the same flight, docs/benchmarks.md): event-loop ticks p99 3.5-8.2x the
+bare-timer floor measured at the same time, the setpoint thread's 1.6-2.2x (load 18-25 on 2
+cores); the setpoints on the loop gave 10.1x both idle and at load 21. A thread sleeping in
 ``time.sleep`` (the bare timer's own call) only waits, once woken, for the GIL: at most
 ``sys.getswitchinterval()`` while the holder runs (CPython then makes it drop the GIL; the
 mission lowers the interval while it flies, ``FlightTolerances.gil_switch_interval_s``), but as

@@ -57,10 +57,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from fleet.link.config import FleetConfig, VehicleConfig
 from fleet.mission.fleet_mission import FleetMission
+from fleet.params import FlightTolerances
 from fleet.safety.monitor import pairwise_separation
 from fleet.stream.setpoints import Setpoint, SetpointGenerator
 from planner.io.planfile import Capture, Plan, VehiclePlan
-from planner.params import FlightTolerances, GeoOrigin, SafetyParams, VehicleLimits
+from planner.params import GeoOrigin, SafetyParams, VehicleLimits
 from planner.traj.trajectory import min_jerk_through
 
 ORIGIN = GeoOrigin()

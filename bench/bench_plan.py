@@ -73,7 +73,7 @@ def run_one(kind: str, scene_name: str, n_uavs: int, update: dict[str, Any]) -> 
 
     params = _params(update)
     if kind == "ours-paper":
-        from planner.params import with_preset
+        from planner.presets import with_preset
 
         params = with_preset(params, "paper")
     scene = build_scene(scene_name)

@@ -34,7 +34,8 @@ from px4_helpers import Px4Fleet, homes_for, px4_build_dir, usable_build
 
 from fleet.mission.fleet_mission import FleetMission
 from fleet.mission.types import FlightEvent
-from planner.params import FlightTolerances, SafetyParams
+from fleet.params import FlightTolerances
+from planner.params import SafetyParams
 
 INSTANCE_BASE = 30
 API_PORT_BASE = 14790

@@ -37,9 +37,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench_timer import summary, timer_child  # bench/ is on sys.path: the script directory
 
 from daemon.service.planning import PlanningWorker
-from planner.io.planfile import read_plan, write_plan
-from planner.mission.replan import drop_keepout
-from planner.params import FlightTolerances, ReplanParams
+from fleet.params import FlightTolerances
+from planner.io.plan_json import read_plan, write_plan
+from planner.mission.replan_legs import drop_keepout
+from planner.params import ReplanParams
 
 
 def _request(plan: Any, dropped: str, t_drop: float, lead_s: float) -> dict[str, Any]:

@@ -59,7 +59,8 @@ def main() -> int:
     from planner.energy import EnergyParams
     from planner.mission.outer_loop import plan_mission
     from planner.mission.prep import prepare
-    from planner.mission.sorties import SortieContext, split_plan
+    from planner.mission.sortie_legs import SortieContext
+    from planner.mission.sorties import split_plan
     from planner.params import BatteryParams, PlannerParams
     from planner.scene.builtin import build_scene
     from planner.yardstick.evaluate import check_plan

@@ -17,7 +17,8 @@ from pydantic import BaseModel, ConfigDict, Field, SecretStr, ValidationError, m
 
 from daemon.errors import ConfigError
 from fleet.link.config import FleetConfig, default_fleet
-from planner.params import FlightTolerances, GeoOrigin, PlannerParams
+from fleet.params import FlightTolerances
+from planner.params import GeoOrigin, PlannerParams
 
 
 class SceneConfig(BaseModel):

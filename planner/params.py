@@ -1,8 +1,11 @@
-"""Every parameter, tolerance and limit of reconfleet, in one documented place.
+"""The planner's parameters, tolerances and limits, and those every layer shares, documented.
 
 The models are pydantic (validated, immutable) so that a wrong value in a config file gives an
 error that names the field. Defaults follow Sui et al., Drones 2023, section 4.2.3, where the paper
 gives a value; where it does not, the choice is written next to the field.
+
+Fleet-only models (flight execution, the simulated vehicles) are in fleet.params, named presets
+in planner.presets.
 
 Units are in the field names: ``_m`` metres, ``_s`` seconds, ``_deg`` degrees, ``_mps`` m/s,
 ``_mps2`` m/s^2, ``_dps`` degrees per second.
@@ -11,7 +14,6 @@ Units are in the field names: ``_m`` metres, ``_s`` seconds, ``_deg`` degrees, `
 from __future__ import annotations
 
 import math
-from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -363,97 +365,6 @@ class PlannerParams(_Model):
     seed: int = 0
 
 
-class FlightTolerances(_Model):
-    """Tolerances of flight execution (fleet layer). Separation limits are in SafetyParams."""
-
-    setpoint_rate_hz: float = Field(20.0, ge=1.0, le=50.0)
-    telemetry_rate_hz: float = Field(10.0, gt=0, le=50.0, description="logging and publishing")
-    heartbeat_timeout_s: float = Field(1.5, gt=0, description="a position sample older than "
-                                       "this is stale (separation and fence skip it)")
-    link_timeout_s: float = Field(
-        1.5, gt=0, description="no MAVLink message of any kind (telemetry or HEARTBEAT) for this "
-        "long: link lost. PX4 streams position at 30-50 Hz and HEARTBEAT at 1 Hz (~1.01 s "
-        "apart), so 1.5 s is dozens of missed messages, never one late heartbeat")
-    armable_timeout_s: float = Field(
-        15.0, ge=0, description="the preflight waits this long for a vehicle to be armable "
-        "(PX4 SIH: armable ~10 s after boot, a few seconds after its position is healthy)")
-    param_apply_s: float = Field(
-        1.2, ge=0, description="wait after the last parameter write before a command that uses "
-        "it: PX4's navigator reads parameter updates at most once a second")
-    drag_ff_per_s: float | None = Field(
-        None, ge=0, le=5.0, description="linear drag / mass (1/s) for the acceleration "
-        "feed-forward (fleet.stream.setpoints); None: the autopilot's SIH_KDV / SIH_MASS "
-        "when it has them (PX4 SIH: 1.0), else 0")
-    setpoint_lead_s: float = Field(
-        0.0, ge=0, le=0.5, description="setpoints are the trajectory this far ahead in path "
-        "time: the autopilot's own response lag (PX4 SIH, with the feed-forward model: 0.14 s at "
-        "2.5 m/s, ~0 at 4 m/s; 0.06 in deploy/px4-sitl.yaml)")
-    takeoff_alt_tolerance_m: float = Field(
-        0.3, gt=0, description="PX4's announced takeoff altitude vs the one set")
-    deadman_stall_s: float = Field(0.5, gt=0, description="event-loop stall before Hold")
-    stall_bridge_after_ticks: float = Field(
-        1.5, ge=0, description="the setpoint loop this many tick periods late (and less than "
-        "deadman_stall_s): the dead-man thread sends fresh setpoints itself until the loop runs "
-        "again (fleet.safety.deadman; MAVSDK's re-send of the last one, frozen in time, made "
-        "PX4 brake and fall behind: +0.31 m after a 200 ms stall); 0: off")
-    connect_timeout_s: float = Field(20.0, gt=0)
-    health_timeout_s: float = Field(40.0, gt=0)
-    battery_min_pct: float = Field(30.0, ge=0, le=100, description="preflight and in flight")
-    home_tolerance_m: float = Field(3.0, gt=0, description="home vs plan launch point")
-    takeoff_timeout_s: float = Field(60.0, gt=0)
-    hover_tolerance_m: float = Field(1.0, gt=0, description="at start point before the clock")
-    rejoin_tolerance_m: float = Field(
-        1.0, gt=0, description="on resume, a vehicle farther than this from its planned position "
-        "(at the stopped mission time: e.g. carried on by its last setpoint before a freeze's "
-        "Hold) first flies a smooth rejoin leg back to it, then the clock resumes")
-    land_timeout_s: float = Field(120.0, gt=0)
-    land_retry_s: float = Field(3.0, gt=0, description="land commanded again this often to a "
-                                "vehicle still holding in the air while the fleet lands")
-    pause_decel_s: float = Field(3.0, gt=0, description="clock rate ramp 1 -> 0 on pause")
-    resume_accel_s: float = Field(3.0, gt=0, description="clock rate ramp 0 -> 1 on resume")
-    late_tick_s: float = Field(0.005, gt=0, description="a setpoint tick later than this is late")
-    capture_timeout_s: float = Field(2.0, gt=0)
-    command_timeout_s: float = Field(
-        20.0, gt=0, description="deadline of one blocking MAVSDK call (command, parameter "
-        "read or write): MAVSDK's own retries end in ~3-6 s; past this the call is given up "
-        "as hung (CommandTimeout) so a native call that never returns cannot freeze a phase "
-        "with the vehicles in the air")
-    thread_pool_size: int = Field(32, ge=4, description="asyncio default executor for MAVSDK")
-    # fleet-fly (helper E) additions
-    monitor_rate_hz: float = Field(20.0, gt=0, le=100.0,
-                                   description="separation/fence/failsafe checks per second")
-    offboard_stream_first_s: float = Field(1.2, gt=1.0,
-                                           description="setpoints streamed before offboard start")
-    offboard_confirm_timeout_s: float = Field(3.0, gt=0,
-                                              description="OFFBOARD must show in telemetry by")
-    hover_timeout_s: float = Field(30.0, gt=0, description="all at start points within")
-    hover_speed_max_mps: float = Field(0.5, gt=0, description="'hovering' speed bound")
-    offboard_loss_timeout_s: float = Field(
-        1.0, gt=0, le=1.3, description="COM_OF_LOSS_T the preflight sets: PX4 holds this long "
-        "after the last setpoint (+~0.1 s); <= 1.3 keeps a frozen ground within 1.5 s of Hold")
-    datalink_loss_action: int = Field(1, ge=1, le=3,
-                                      description="NAV_DLL_ACT set: 1 Hold, 2 Return, 3 Land")
-    return_speed_mps: float = Field(3.0, gt=0, le=12, description="commanded return legs")
-    tracking_error_max_m: float = Field(1.0, gt=0, description="RMS target (report only)")
-    separation_hysteresis_m: float = Field(0.5, ge=0, description="a separation event clears "
-                                           "this far above its threshold (no flapping)")
-    plan_aware_separation: bool = Field(True, description="pause threshold follows a planned "
-                                        "close pass (see fleet.monitor.pause_threshold_m)")
-    # re-planning when a vehicle drops out (fleet.mission.dropout, planner.mission.replan); None
-    # keeps today's
-    # behaviour: a lost link pauses the fleet and an operator decides
-    dropout_link_timeout_s: float | None = Field(
-        None, gt=0, description="a vehicle without link this long (after link_timeout_s) leaves "
-        "the mission for good and the others are re-planned; None: never (the fleet pauses)")
-    dropout_on_takeover: bool = Field(
-        False, description="a vehicle that leaves offboard (autopilot failsafe, RC pilot) or "
-        "reports a low battery also leaves the mission for good and the others are re-planned")
-    replan_splice_lead_s: float = Field(
-        4.0, gt=0.5, le=30.0, description="the new trajectories start this far ahead of the drop "
-        "(mission time): the re-plan must be ready by then, else the fleet pauses")
-    replan_timeout_s: float = Field(60.0, gt=0, description="a re-plan taking longer fails")
-
-
 class ReplanParams(_Model):
     """Re-planning the remaining vehicles when one drops out (planner.mission.replan).
 
@@ -489,73 +400,3 @@ class ReplanParams(_Model):
         (1.0, 1.6, 2.5), description="durations tried for the C2 bridge out of the kept path")
 
 
-class SimParams(_Model):
-    """The simulated PX4-compatible vehicles (fleet.sim): physics, sensors, battery, boot.
-
-    PX4 parameters the simulated autopilot exposes over MAVLink (MPC_XY_P, COM_OF_LOSS_T, ...)
-    keep PX4's names and defaults in fleet.sim.params; these are the simulator's own constants.
-
-    ``timing_profile`` picks how long boot, takeoff and landing take (fleet.sim.profiles):
-    "px4_sih" (default) as measured on PX4 v1.16 SIH (healthy after 10 s, "Takeoff detected"
-    1.9 s after the command, 10 m in ~12 s, landing from 5 m ~13.5 s to detection, home
-    altitude jitter ~0.5 m); "fast" the simulator's quick profile for tests whose subject is not
-    takeoff/landing timing (healthy after 3 s, 1 s spool-up then MPC_TKO_SPEED, 1 s land
-    detection). ``boot_s`` / ``land_detect_s`` / ``spool_up_s`` override the profile's value.
-    ``battery_profile``: "realistic" (default: drains with flight over ~28 min, so the battery
-    failsafes fire at their thresholds) or "sih" (PX4 SIH: 100 -> 50 % in 30 s armed, holds at
-    50 %, refills within 8 s of disarm).
-    """
-
-    timing_profile: Literal["px4_sih", "fast"] = Field(
-        "px4_sih", description="boot / takeoff / landing timing: measured PX4 SIH, or fast")
-    battery_profile: Literal["realistic", "sih"] = Field(
-        "realistic", description="battery model: realistic drain, or PX4 SIH's")
-    physics_rate_hz: float = Field(100.0, ge=50.0, le=1000.0, description="fixed integration step")
-    boot_s: float | None = Field(None, ge=0, description="not healthy until this after start; "
-                                 "None: the timing profile's (px4_sih 10 s, fast 3 s)")
-    vel_p_xy: float = Field(1.8, gt=0, description="velocity loop P (PX4 MPC_XY_VEL_P_ACC)")
-    vel_i_xy: float = Field(0.4, ge=0, description="velocity loop I (PX4 MPC_XY_VEL_I_ACC)")
-    vel_p_z: float = Field(4.0, gt=0, description="velocity loop P (PX4 MPC_Z_VEL_P_ACC)")
-    vel_i_z: float = Field(2.0, ge=0, description="velocity loop I (PX4 MPC_Z_VEL_I_ACC)")
-    accel_tau_s: float = Field(0.05, gt=0, description="attitude/thrust response time constant")
-    yaw_p: float = Field(2.8, gt=0, description="heading P gain (PX4 MC_YAW_P), 1/s")
-    yaw_rate_max_dps: float = Field(200.0, gt=0, description="PX4 MC_YAWRATE_MAX")
-    gps_noise_m: float = Field(0.15, ge=0, description="std of the GPS position random walk")
-    gps_noise_tau_s: float = Field(5.0, gt=0, description="correlation time of the GPS walk")
-    wind_mean_ned_mps2: tuple[float, float, float] = Field(
-        (0.0, 0.0, 0.0), description="steady disturbance acceleration (wind drag), NED")
-    gust_std_mps2: float = Field(0.25, ge=0, description="std of the gust acceleration")
-    gust_tau_s: float = Field(2.0, gt=0, description="correlation time of gusts")
-    battery_drain_pct_s: float = Field(
-        0.06, ge=0, description="realistic battery: drain while armed at hover (100% in ~28 min)")
-    battery_drain_speed_pct_s: float = Field(
-        0.004, ge=0, description="realistic battery: extra drain per m/s of speed while armed")
-    land_detect_s: float | None = Field(
-        None, gt=0, description="on the ground this long -> landed; None: the profile's")
-    spool_up_s: float | None = Field(
-        None, ge=0, description="fast profile: takeoff command to lift-off; None: the profile's")
-
-
-# The paper's values (Sui et al. 2023, section 4.2.3) where our defaults differ, and our
-# additions the paper does not have turned off: d_ext 7 / 10 m (r_neib 5 / 7, d_end 30, b1-b3,
-# k4-k7, h_max, k3, r0, N_t 7 / 12, the 92 % / 65 termination are already the paper's), the
-# neighbour ball around v_ext on the 3D end tangent with Euclidean distances, captures at the
-# viewpoints only, no re-timing for J + rho T, no balancing between vehicles, eq. 15's c in the
-# search and a photo at every viewpoint (no capture-gain rule, planner.recon.capture_gain).
-PRESETS: dict[str, dict[str, dict[str, object]]] = {
-    "default": {},
-    "paper": {"search": {"d_ext_small_m": 7.0, "d_ext_large_m": 10.0, "level_tangent": False,
-                         "neighbour_z_scale": 1.0, "mid_captures": False,
-                         "time_price_jref_per_s": 0.0, "balance_slack_s": None,
-                         "work_stealing": False, "capture_gain_cap_h": None,
-                         "search_by_gain": False}},
-}
-
-
-def with_preset(params: PlannerParams, name: str) -> PlannerParams:
-    """``params`` with the preset ``name`` (``PRESETS``) applied; ValueError for an unknown one."""
-    if name not in PRESETS:
-        raise ValueError(f"unknown preset {name!r} (known: {', '.join(PRESETS)})")
-    upd = PRESETS[name]
-    return params.model_copy(update={k: getattr(params, k).model_copy(update=v)
-                                     for k, v in upd.items()})

@@ -89,7 +89,8 @@ def quick_plan_worker(req: dict[str, Any]) -> dict[str, Any]:
     """
     from daemon.service.planning import report_progress
     from planner.errors import PlanningError
-    from planner.io.planfile import Capture, Plan, VehiclePlan, plan_params_dict, write_plan
+    from planner.io.plan_json import write_plan
+    from planner.io.planfile import Capture, Plan, VehiclePlan, plan_params_dict
     from planner.params import GeoOrigin, PlannerParams, VehicleLimits
     from planner.traj.trajectory import min_jerk_through
 
@@ -127,8 +128,9 @@ def quick_plan_worker(req: dict[str, Any]) -> dict[str, Any]:
 
 def sim_fleet(n: int, udp_base: int, launch: np.ndarray | None = None, **kw: Any) -> Any:
     """n simulated vehicles standing at ``launch`` (default: ``launch_points(n)``)."""
+    from fleet.params import SimParams
     from fleet.sim.fleet import SimFleet, sim_specs_for
-    from planner.params import GeoOrigin, SimParams
+    from planner.params import GeoOrigin
 
     pts = launch_points(n) if launch is None else launch
     kw.setdefault("params", SimParams(timing_profile="fast"))  # the fast timing profile

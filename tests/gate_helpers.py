@@ -76,7 +76,7 @@ EDITS = {"beside": beside, "short": short, "weak": weak}
 def bad_plan_worker(req: dict[str, Any]) -> dict[str, Any]:
     """Planning worker for the daemon test: ``squares_plan`` with the edit of its seed."""
     from daemon.service.planning import report_progress
-    from planner.io.planfile import write_plan
+    from planner.io.plan_json import write_plan
 
     report_progress({"round": 1, "coverage": 1.0, "elapsed_s": 0.1, "message": "squares"})
     plan = squares_plan(np.asarray(req["launch_enu_m"], dtype=float))

@@ -66,7 +66,7 @@ def launch_points(n: int, spacing_m: float = 20.0) -> np.ndarray:
 def tiny_plan_worker(req: dict[str, Any]) -> dict[str, Any]:
     """A planning worker (runs in the daemon's planning process): a tiny plan, fast."""
     from daemon.service.planning import report_progress
-    from planner.io.planfile import write_plan
+    from planner.io.plan_json import write_plan
 
     report_progress({"round": 1, "coverage": 1.0, "elapsed_s": 0.1, "message": "tiny plan"})
     n = int(req["n_uavs"])
@@ -101,8 +101,9 @@ def child_env() -> dict[str, str]:
 
 
 def sim_fleet(n: int, udp_base: int) -> Any:
+    from fleet.params import SimParams
     from fleet.sim.fleet import SimFleet, sim_specs_for
-    from planner.params import GeoOrigin, SimParams
+    from planner.params import GeoOrigin
 
     return SimFleet(sim_specs_for(launch_points(n), GeoOrigin()), base_port=udp_base,
                     params=SimParams(timing_profile="fast"))  # the fast timing profile
@@ -172,7 +173,7 @@ def fly_tiny_mission(root: Path, n: int = 2) -> Path:
     """Fly a tiny plan with ``reconfleet fly`` (fleet-fly's command: FleetMission and
     MissionRecorder) on a simulated fleet; returns the mission directory it wrote."""
     from daemon.cli.processes import free_udp_base
-    from planner.io.planfile import write_plan
+    from planner.io.plan_json import write_plan
 
     base = free_udp_base(n)
     plan = tiny_plan(n, launch_points(n))

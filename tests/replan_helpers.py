@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 from scene_helpers import box_scene
 
-from planner.mission.replan import drop_keepout
+from planner.mission.replan_legs import drop_keepout
 from planner.params import PlannerParams, ReplanParams
 
 LAUNCH = np.array([[-18.0, -18.0, 0.0], [0.0, -18.0, 0.0], [18.0, -18.0, 0.0]])

@@ -7,7 +7,8 @@ from fly_helpers import ORIGIN
 
 from planner.energy import EnergyParams
 from planner.io.planfile import Capture, Plan, VehiclePlan
-from planner.mission.sorties import SortieContext, split_plan
+from planner.mission.sortie_legs import SortieContext
+from planner.mission.sorties import split_plan
 from planner.params import BatteryParams, PlannerParams, VehicleLimits
 from planner.search.kernels import SafetyChecker
 from planner.traj.trajectory import min_jerk_through

@@ -105,8 +105,8 @@ def test_payloads_are_json_with_nulls_for_missing_or_non_finite() -> None:
 
     import numpy as np
 
-    from daemon.service.zenoh_iface import dumps
     from daemon.wire.payloads import status_payload, telemetry_payload
+    from daemon.wire.zenoh_keys import dumps
 
     raw = dumps({"a": float("nan"), "b": np.array([1.5, np.inf]), "c": np.float64(2.0)})
     assert json.loads(raw) == {"a": None, "b": [1.5, None], "c": 2.0}

@@ -19,8 +19,8 @@ from search_helpers import demo_plan
 
 from daemon.service.planning import PlanningFailed, PlanningWorker
 from daemon.service.replan_ops import WorkerReplanner
-from planner.io.planfile import write_plan
-from planner.mission.replan import drop_keepout
+from planner.io.plan_json import write_plan
+from planner.mission.replan_legs import drop_keepout
 from planner.params import ReplanParams
 
 

@@ -180,7 +180,7 @@ def test_acl_and_users_file(tmp_path: Path) -> None:
 
 def test_session_config_file_then_overrides(tmp_path: Path) -> None:
     from daemon.config import ZenohConfig
-    from daemon.service.zenoh_iface import session_config
+    from daemon.wire.zenoh_keys import session_config
 
     f = tmp_path / "z.json5"
     f.write_text('{ mode: "client", timestamping: { enabled: true },\n'

@@ -18,7 +18,6 @@ from daemon_helpers import free_tcp_port
 from daemon.config import ZenohConfig
 from daemon.ground.client import DaemonClient
 from daemon.ground.watch_model import WatchModel
-from daemon.service.zenoh_iface import KeySpace, dumps, session_config
 from daemon.wire import payloads
 from daemon.wire.commands import reply_body
 from daemon.wire.models import (
@@ -30,6 +29,7 @@ from daemon.wire.models import (
     parse_status,
     parse_telemetry,
 )
+from daemon.wire.zenoh_keys import KeySpace, dumps, session_config
 
 SNAP: dict[str, Any] = {
     "mission_time_s": 12.5, "clock_rate": 1.0, "phase": "executing", "min_separation_m": 9.0,

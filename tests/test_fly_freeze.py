@@ -25,7 +25,7 @@ import yaml
 
 from fleet.sim.fleet import SimFleet
 from fleet.sim.px4 import Px4Mode
-from planner.io.planfile import write_plan
+from planner.io.plan_json import write_plan
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import sim_for, synthetic_plan

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import yaml
 
-from planner.io.planfile import write_plan
+from planner.io.plan_json import write_plan
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import sim_for, synthetic_plan

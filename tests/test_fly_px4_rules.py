@@ -15,11 +15,12 @@ from fleet.errors import CommandFailed
 from fleet.link.config import VehicleConfig
 from fleet.link.px4_rules import announced_takeoff_alt_m
 from fleet.link.vehicle import Vehicle
+from fleet.params import FlightTolerances
 from fleet.safety.preflight import _failsafe_params
 from fleet.stream.clock import ClockState
 from fleet.stream.setpoints import SetpointGenerator
 from planner.frames import VehicleFrame
-from planner.params import FlightTolerances, GeoOrigin
+from planner.params import GeoOrigin
 from planner.traj.trajectory import min_jerk_through
 
 

@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from fleet.mission.records import MissionRecorder, find_unfinished
+from fleet.params import FlightTolerances
 from fleet.safety.monitor import (
     SafetyMonitor,
     VehicleSample,
@@ -23,7 +24,7 @@ from fleet.safety.monitor import (
 from fleet.stream.clock import Clock, ClockState, FakeTime
 from fleet.stream.setpoints import LegPath, SetpointGenerator, kinematics_at, leg_duration_s
 from planner.frames import VehicleFrame, enu_to_geodetic
-from planner.params import FlightTolerances, GeoOrigin, SafetyParams
+from planner.params import GeoOrigin, SafetyParams
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import ORIGIN, synthetic_plan

@@ -114,7 +114,7 @@ def test_partial_directory_gets_a_report_that_says_what_is_missing(tmp_path: Pat
 def test_rlm_before_and_after_from_a_real_plan(tmp_path: Path) -> None:
     """A plan of the demo scene (real planner, one round) and a manifest of its captures: the
     RLM after the captures has less loss, and the coverage figures appear in the report."""
-    from planner.io.planfile import write_plan
+    from planner.io.plan_json import write_plan
     from planner.mission.outer_loop import plan_mission
     from planner.params import PlannerParams
     from planner.scene.builtin import build_scene, default_launch_points

@@ -33,7 +33,7 @@ from scene_helpers import box_scene
 import planner.mission.outer_loop as mission
 from daemon.cli import main
 from planner.errors import MeshError, PlanFileError
-from planner.io.planfile import plan_to_json, read_plan, write_plan
+from planner.io.plan_json import plan_to_json, read_plan, write_plan
 from planner.params import GeoOrigin, PlannerParams, SceneLimits
 from planner.scene.mesh_io import load_scene, write_scene_mesh
 

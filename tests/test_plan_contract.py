@@ -18,7 +18,8 @@ from scipy.spatial import cKDTree
 from daemon.cli import main
 from daemon.reports.fig_plan import plan_figure
 from planner.errors import MeshError, PlanFileError
-from planner.io.planfile import Plan, VehiclePlan, plan_params_dict, read_plan, write_plan
+from planner.io.plan_json import read_plan, write_plan
+from planner.io.planfile import Plan, VehiclePlan, plan_params_dict
 from planner.params import GeoOrigin, PlannerParams, SceneLimits
 from planner.scene.mesh_io import load_scene
 from planner.scene.scene import Scene

@@ -23,9 +23,11 @@ from gate_helpers import beside, short, squares_plan, weak
 from daemon.cli import main
 from daemon.cli.processes import free_udp_base
 from fleet.link.config import default_fleet
+from fleet.params import FlightTolerances
 from fleet.safety.plan_gate import gate_plan
-from planner.io.planfile import Plan, read_plan, write_plan
-from planner.params import FlightTolerances, PlannerParams, SafetyParams
+from planner.io.plan_json import read_plan, write_plan
+from planner.io.planfile import Plan
+from planner.params import PlannerParams, SafetyParams
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import sim_for

@@ -22,7 +22,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from replan_helpers import REPLAN, box_plan, box_prep, drop_inputs
 
-from planner.mission.replan import ReplanError, drop_keepout, replan, splice
+from planner.mission.replan import ReplanError, replan
+from planner.mission.replan_legs import drop_keepout, splice
 from planner.mission.separation import min_separation
 from planner.search.kernels import Keepout
 from planner.traj.polynomials import deriv_coeffs, polyval

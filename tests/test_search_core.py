@@ -12,7 +12,7 @@ from search_helpers import demo_prep
 
 from planner.mission.separation import min_clearance, min_separation
 from planner.params import PlannerParams, VehicleLimits
-from planner.search.hybrid_astar import PathSearch, StartState
+from planner.search.hybrid_astar import PathSearch
 from planner.search.kernels import (
     Keepout,
     Timeline,
@@ -24,6 +24,7 @@ from planner.search.kernels import (
     quintic_coeffs,
     stop_segments,
 )
+from planner.search.search_types import StartState
 from planner.traj.trajectory import PiecewiseQuintic, hold
 
 vec = st.lists(st.floats(-20, 20), min_size=3, max_size=3)

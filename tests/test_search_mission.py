@@ -13,7 +13,7 @@ from search_helpers import demo_plan, demo_scene, small_params
 from daemon.cli import main
 from planner.errors import PlanningError, SceneError
 from planner.io.export import export_plan
-from planner.io.planfile import plan_to_json, read_plan, write_plan
+from planner.io.plan_json import plan_to_json, read_plan, write_plan
 from planner.mission.outer_loop import plan_mission
 from planner.mission.prep import safe_space
 from planner.mission.separation import min_clearance, min_separation_fleet

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from sim_helpers import QUIET, airborne, make_autopilot, pos_sp, run
 
+from fleet.params import SimParams
 from fleet.sim import px4
 from fleet.sim.dynamics import Setpoint
 from fleet.sim.px4 import Px4Mode
-from planner.params import SimParams
 
 
 def test_boot_then_armable_and_disarmed_in_loiter() -> None:

@@ -13,8 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
+from fleet.params import SimParams
 from fleet.sim import SimFleet, sim_specs_for
-from planner.params import GeoOrigin, SimParams
+from planner.params import GeoOrigin
 
 sys.path.insert(0, str(Path(__file__).parent))
 from sim_helpers import free_base_port

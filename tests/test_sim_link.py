@@ -16,10 +16,11 @@ from sim_helpers import free_base_port
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink2
 
+from fleet.params import SimParams
 from fleet.sim import SimFleet, parse_fault, sim_specs_for
 from fleet.sim.faults import FaultSpecError
 from fleet.sim.params import int_to_wire_float, wire_float_to_int
-from planner.params import GeoOrigin, SimParams
+from planner.params import GeoOrigin
 
 
 class RawGcs:

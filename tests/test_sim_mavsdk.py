@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 from sim_helpers import connect, free_base_port, wait_for
 
+from fleet.params import SimParams
 from fleet.sim import Px4Mode, SimFleet, sim_specs_for
-from planner.params import GeoOrigin, SimParams
+from planner.params import GeoOrigin
 
 mavsdk = pytest.importorskip("mavsdk")
 

@@ -24,10 +24,11 @@ from sortie_helpers import BATTERY, looped_plan, open_sky_context, sortie_params
 
 from planner.energy import EnergyParams, trajectory_energy_wh
 from planner.errors import PlanFileError, PlanningError
-from planner.io.planfile import read_plan, write_plan
+from planner.io.plan_json import read_plan, write_plan
 from planner.mission.flyable import check_flyable
 from planner.mission.separation import min_separation
-from planner.mission.sorties import ground_wh, split_plan
+from planner.mission.sortie_legs import ground_wh
+from planner.mission.sorties import split_plan
 from planner.params import BatteryParams
 from planner.yardstick.evaluate import check_plan
 

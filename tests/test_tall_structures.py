@@ -97,7 +97,7 @@ def test_every_vehicle_gets_work_when_there_are_enough_tasks() -> None:
 
 def test_search_climbs_to_a_layered_task() -> None:
     from planner.mission.prep import prepare
-    from planner.search.hybrid_astar import StartState
+    from planner.search.search_types import StartState
 
     p = _fast()
     prep = prepare(tall_box(), p)

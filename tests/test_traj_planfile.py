@@ -15,15 +15,8 @@ import numpy as np
 import pytest
 
 from planner.errors import PlanFileError
-from planner.io.planfile import (
-    SCHEMA,
-    Plan,
-    VehiclePlan,
-    capture_at,
-    plan_params_dict,
-    read_plan,
-    write_plan,
-)
+from planner.io.plan_json import read_plan, write_plan
+from planner.io.planfile import SCHEMA, Plan, VehiclePlan, capture_at, plan_params_dict
 from planner.params import GeoOrigin, PlannerParams
 from planner.traj.trajectory import min_jerk_through
 

@@ -11,7 +11,8 @@ from scene_helpers import box_scene
 
 from planner.baselines.oblique import ObliqueParams, clear_line_z, roof_level_m, survey_altitude_m
 from planner.energy import G_MPS2, EnergyParams, power_terms, power_w, trajectory_energy_wh
-from planner.params import PRESETS, PlannerParams, SamplingParams, VehicleLimits, with_preset
+from planner.params import PlannerParams, SamplingParams, VehicleLimits
+from planner.presets import PRESETS, with_preset
 from planner.scene.sampling import sample_surface
 from planner.traj.retime import RetimeParams, energy_at_time, retime_trajectory
 from planner.traj.trajectory import PiecewiseQuintic, hold, min_jerk_through

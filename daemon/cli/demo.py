@@ -212,7 +212,7 @@ class DemoRun:
         self.say(f"scene 'demo' ({len(scene.mesh.faces)} faces) -> {mesh_path}; config "
                  f"-> {cfg_path}")
         self.daemon = DaemonProcess(cfg_path, self.out / "daemon.log").start()
-        from planner.params import SimParams
+        from fleet.params import SimParams
 
         timing = "fast" if self.opts.quick else "px4_sih"  # --quick: the fast sim profile
         self.sim = SimFleet(sim_specs_for(launch, scene.origin), base_port=udp_base,

@@ -42,7 +42,7 @@ from fleet.link.config import default_fleet
 from fleet.mission.fleet_mission import FleetMission
 from fleet.mission.records import MissionRecorder
 from fleet.safety.plan_gate import gate_plan
-from planner.io.planfile import read_plan
+from planner.io.plan_json import read_plan
 
 log = logging.getLogger(__name__)
 SIGNALS = (signal.SIGINT, signal.SIGTERM)

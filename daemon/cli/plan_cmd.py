@@ -3,7 +3,7 @@
 - ``plan SCENE [-c CONFIG] [--uavs N] [--seed S] [--preset paper] -o PLAN.json`` (presets:
   planner.params.PRESETS): plans the mission with a rich
   progress bar on stderr (coverage against the target), refuses to write an invalid plan (the
-  planner raises PlanningError), writes atomically (planner.io.planfile.write_plan). Exit 0: a
+  planner raises PlanningError), writes atomically (planner.io.plan_json.write_plan). Exit 0: a
   complete plan; ``EXIT_INCOMPLETE`` (3): a valid plan was written but it stops short of its
   coverage target (a budget, no progress, max_rounds), marked incomplete in the file; 2: an
   error, nothing written.
@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from planner.params import PRESETS, with_preset
+from planner.presets import PRESETS, with_preset
 from planner.yardstick.evaluate import METRIC_KEYS
 from planner.yardstick.figures import YARDSTICK_KEYS
 
@@ -103,7 +103,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from planner.io.planfile import write_plan
+    from planner.io.plan_json import write_plan
     from planner.mission.outer_loop import plan_mission
 
     cfg, scene, n, launch, ids = _setup(args.scene, args.config, args.uavs)
@@ -160,7 +160,7 @@ _PER_VEHICLE = ("time_per_vehicle_s", "photos_per_vehicle", "energy_wh_per_vehic
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from planner.io.planfile import read_plan
+    from planner.io.plan_json import read_plan
     from planner.yardstick.evaluate import evaluate_plan
 
     plan = read_plan(args.plan)
@@ -190,7 +190,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def cmd_show(args: argparse.Namespace) -> int:
     from daemon.reports.fig_plan import render_plan
-    from planner.io.planfile import read_plan
+    from planner.io.plan_json import read_plan
     from planner.yardstick.evaluate import scene_of_plan
 
     plan = read_plan(args.plan)
@@ -202,7 +202,7 @@ def cmd_show(args: argparse.Namespace) -> int:
 
 def cmd_export(args: argparse.Namespace) -> int:
     from planner.io.export import export_plan
-    from planner.io.planfile import read_plan
+    from planner.io.plan_json import read_plan
 
     plan = read_plan(args.plan)
     for p in export_plan(plan, args.format, args.output):
@@ -213,7 +213,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 def cmd_baseline(args: argparse.Namespace) -> int:
     from planner.baselines.oblique import oblique_plan
     from planner.baselines.paper import tsp_plan
-    from planner.io.planfile import write_plan
+    from planner.io.plan_json import write_plan
 
     cfg, scene, n, launch, _ = _setup(args.scene, args.config, args.uavs)
     fn = oblique_plan if args.kind == "oblique" else tsp_plan

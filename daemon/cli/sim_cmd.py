@@ -39,8 +39,9 @@ from urllib.parse import urlparse
 import numpy as np
 
 from fleet.errors import FleetError
+from fleet.params import SimParams
 from fleet.sim import SimFleet, SimVehicleSpec, parse_fault, sim_specs_for
-from planner.params import GeoOrigin, SimParams
+from planner.params import GeoOrigin
 
 log = logging.getLogger(__name__)
 
@@ -78,7 +79,7 @@ def _specs_from_args(args: argparse.Namespace) -> list[SimVehicleSpec]:
     ids: list[str] | None = None
     cfg = None
     if args.plan:
-        from planner.io.planfile import read_plan
+        from planner.io.plan_json import read_plan
 
         plan = read_plan(args.plan)
         origin = plan.origin

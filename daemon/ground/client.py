@@ -48,7 +48,6 @@ from daemon.config import DEFAULT_ZENOH_ENDPOINT, ZenohConfig
 from daemon.errors import DaemonError
 from daemon.ground.daemon_source import DaemonSource
 from daemon.service.security import client_auth_entries
-from daemon.service.zenoh_iface import KeySpace, session_config
 from daemon.wire.models import (
     EventPayload,
     PayloadError,
@@ -61,6 +60,7 @@ from daemon.wire.models import (
     parse_reply,
     parse_status,
 )
+from daemon.wire.zenoh_keys import KeySpace, session_config
 
 __all__ = ["NO_REPLY", "CommandReply", "DaemonClient", "DaemonUnreachable"]
 

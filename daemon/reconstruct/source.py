@@ -8,7 +8,8 @@ from pathlib import Path
 from daemon.reconstruct.errors import ReconstructError
 from daemon.reconstruct.views import View, views_from_manifest, views_from_plan
 from planner.errors import PlannerError
-from planner.io.planfile import Plan, read_plan
+from planner.io.plan_json import read_plan
+from planner.io.planfile import Plan
 from planner.params import CameraParams
 from planner.scene.scene import Scene
 

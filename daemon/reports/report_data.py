@@ -191,7 +191,7 @@ def load_mission(mission_dir: str | Path) -> MissionData:
     plan, plan_error = None, None
     if (d / "plan.json").exists():
         from planner.errors import PlannerError
-        from planner.io.planfile import read_plan
+        from planner.io.plan_json import read_plan
 
         try:
             plan = read_plan(d / "plan.json")

@@ -36,7 +36,7 @@ async def gate_for_start(worker: PlanningWorker, plan: Plan, where: str, cfg: Re
     """The verdict on ``plan`` for this daemon's fleet and config (never raises for a bad
     plan: a plan that cannot be checked is refused with the reason)."""
     from fleet.safety.plan_gate import gate_request
-    from planner.io.planfile import plan_to_json
+    from planner.io.plan_json import plan_to_json
 
     try:
         text = plan_to_json(plan, where)

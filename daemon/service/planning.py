@@ -3,7 +3,7 @@
 The daemon submits a ``PlanRequest`` (plain data) to a ``ProcessPoolExecutor`` with one spawned
 worker; the worker builds or loads the scene, calls ``planner.mission.outer_loop.plan_mission`` and
 writes
-the plan file with ``planner.io.planfile.write_plan`` (atomic), returning the path and metrics. The
+the plan file with ``planner.io.plan_json.write_plan`` (atomic), returning the path and metrics. The
 worker pushes progress dicts (``round``, ``coverage``, ``elapsed_s``, ``message``) into a
 ``multiprocessing`` queue handed over at worker start (``initializer``); the loop side polls it
 at 10 Hz without blocking. The event loop, telemetry, status and commands keep running
@@ -110,7 +110,7 @@ def plan_in_worker(req_dict: dict[str, Any]) -> dict[str, Any]:
     """The worker's job: scene -> plan_mission -> plan file. Returns path and metrics."""
     import numpy as np
 
-    from planner.io.planfile import write_plan
+    from planner.io.plan_json import write_plan
     from planner.mission.outer_loop import plan_mission
     from planner.params import GeoOrigin, PlannerParams
 

@@ -1,7 +1,7 @@
 """The daemon's planning: ``cmd/plan`` -> ``PlanRequest`` -> the planning worker process
 (daemon.service.planning); progress into ``MissionContext.planning``; the plan file is read back
 with
-planner.io.planfile.read_plan (``PlanLoader``) and served by the ``plan`` queryable. ``abort``
+planner.io.plan_json.read_plan (``PlanLoader``) and served by the ``plan`` queryable. ``abort``
 while PLANNING cancels it.
 """
 
@@ -33,7 +33,7 @@ PlanLoader = Callable[[str], "Plan"]
 
 
 def default_plan_loader(path: str) -> Plan:
-    from planner.io.planfile import read_plan
+    from planner.io.plan_json import read_plan
 
     return read_plan(path)
 

@@ -31,7 +31,7 @@ def _prep_for(plan_path: str) -> tuple[Any, float]:
     """(prepared scene, full plan's coverage) of a plan file, made once per worker."""
     got = _cache.get(plan_path)
     if got is None:
-        from planner.io.planfile import read_plan
+        from planner.io.plan_json import read_plan
         from planner.mission.prep import prepare
         from planner.mission.replan import full_coverage
         from planner.yardstick.evaluate import plan_params, scene_of_plan

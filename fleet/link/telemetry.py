@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 from mavsdk.plugins.telemetry import FlightMode, LandedState
 
+from fleet.params import FlightTolerances
 from planner.frames import VehicleFrame
-from planner.params import FlightTolerances
 
 log = logging.getLogger(__name__)
 MAV_STATE_CRITICAL = 5  # HEARTBEAT.system_status while a PX4 failsafe is active (6: emergency)

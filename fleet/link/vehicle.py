@@ -62,9 +62,10 @@ from fleet.link.telemetry import (
     STREAMS,
     VehicleTelemetry,
 )
+from fleet.params import FlightTolerances
 from fleet.stream.setpoints import Setpoint
 from planner.frames import VehicleFrame
-from planner.params import FlightTolerances, GeoOrigin
+from planner.params import GeoOrigin
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")

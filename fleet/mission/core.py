@@ -31,13 +31,14 @@ from fleet.mission.records import MissionRecorder
 from fleet.mission.sorties import SortieRun
 from fleet.mission.state import FleetPhase, check_transition
 from fleet.mission.types import FlightEvent, match_vehicles
-from fleet.mission.vehicle_run import FieldView, FlagView, StreamMode, VehicleRun
+from fleet.mission.vehicle_run import StreamMode, VehicleRun, _flags, _view
+from fleet.params import FlightTolerances
 from fleet.safety.deadman import DeadMan
 from fleet.safety.monitor import SafetyMonitor, VehicleSample
 from fleet.stream.clock import Clock
 from fleet.stream.setpoints import Trajectory
 from planner.arrays import FloatArray
-from planner.params import FlightTolerances, SafetyParams
+from planner.params import SafetyParams
 
 log = logging.getLogger(__name__)
 
@@ -48,18 +49,6 @@ class Interrupted(Exception):
     def __init__(self, request: str) -> None:
         super().__init__(request)
         self.request = request
-
-
-def _view(name: str, sparse: bool = False) -> Any:
-    """A property: ``FieldView`` of the runs' field ``name`` (fleet.mission.vehicle_run)."""
-    return property(lambda self: FieldView(self.runs, name, none_is_absent=sparse),
-                    doc=f"{{vehicle_id: VehicleRun.{name}}} (a writable view of ``runs``)")
-
-
-def _flags(name: str) -> Any:
-    """A property: ``FlagView`` of the runs' boolean field ``name`` (fleet.mission.vehicle_run)."""
-    return property(lambda self: FlagView(self.runs, name),
-                    doc=f"{{vehicle_id whose VehicleRun.{name}}} (a writable view of ``runs``)")
 
 
 class MissionCore:
@@ -402,13 +391,3 @@ class MissionCore:
                   commanded_after_s=(self.deadman.trip_commanded_s or 0.0) - stall_start_s)
         self.deadman.reset()
         self._stall_handled = False
-
-    # --- compatibility names of the primitives (callers written before MissionCore) ----------
-    async def _hold_all(self, why: str) -> None:
-        await self.hold_all(why)
-
-    def _on_telemetry_change(self, vid: str, stream: str, value: Any) -> None:
-        self.on_telemetry_change(vid, stream, value)
-
-    def _stalled(self) -> None:
-        self.stalled()

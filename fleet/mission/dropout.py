@@ -40,7 +40,8 @@ import numpy as np
 
 from fleet.errors import CommandFailed
 from fleet.safety.monitor import MonitorEvent
-from planner.mission.replan import ReplanResult, drop_keepout
+from planner.mission.replan import ReplanResult
+from planner.mission.replan_legs import drop_keepout
 from planner.params import ReplanParams
 from planner.search.kernels import Keepout
 

@@ -21,10 +21,10 @@ from fleet.mission.core import MissionCore
 from fleet.mission.phases import hover_then_offboard, plan_limits, wait_until
 from fleet.mission.state import FleetPhase
 from fleet.mission.vehicle_run import StreamMode
+from fleet.params import FlightTolerances
 from fleet.safety.preflight import _failsafe_params, battery_reasons
 from fleet.stream.clock import Clock
 from fleet.stream.setpoints import LegPath, SetpointGenerator, leg_duration_s
-from planner.params import FlightTolerances
 
 log = logging.getLogger(__name__)
 # monitor conditions of a vehicle to be rejoined that the rejoin itself ends (it is off its

@@ -136,3 +136,15 @@ class FlagView(MutableSet[str]):
 
     def __repr__(self) -> str:
         return f"FlagView({self._name}: {sorted(self)!r})"
+
+
+def _view(name: str, sparse: bool = False) -> Any:
+    """A property: ``FieldView`` of the runs' field ``name`` (fleet.mission.vehicle_run)."""
+    return property(lambda self: FieldView(self.runs, name, none_is_absent=sparse),
+                    doc=f"{{vehicle_id: VehicleRun.{name}}} (a writable view of ``runs``)")
+
+
+def _flags(name: str) -> Any:
+    """A property: ``FlagView`` of the runs' boolean field ``name`` (fleet.mission.vehicle_run)."""
+    return property(lambda self: FlagView(self.runs, name),
+                    doc=f"{{vehicle_id whose VehicleRun.{name}}} (a writable view of ``runs``)")

@@ -29,8 +29,9 @@ from typing import Literal
 
 import numpy as np
 
+from fleet.params import FlightTolerances
 from planner.arrays import FloatArray
-from planner.params import FlightTolerances, SafetyParams
+from planner.params import SafetyParams
 
 Action = Literal["info", "pause", "hold"]
 log = logging.getLogger(__name__)

@@ -20,9 +20,11 @@ import numpy as np
 
 from fleet.link.config import FleetConfig
 from fleet.mission.types import match_vehicles
-from planner.io.planfile import Plan, plan_from_dict
+from fleet.params import FlightTolerances
+from planner.io.plan_json import plan_from_dict
+from planner.io.planfile import Plan
 from planner.mission.flyable import FlyCheck, check_flyable
-from planner.params import FlightTolerances, PlannerParams
+from planner.params import PlannerParams
 
 
 def gate_plan(plan: Plan, fleet: FleetConfig, planner: PlannerParams, flight: FlightTolerances,

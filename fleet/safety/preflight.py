@@ -42,8 +42,9 @@ import numpy as np
 from fleet.errors import FleetError, PreflightFailed
 from fleet.link.px4_rules import leave_offboard_on_ground
 from fleet.link.vehicle import Vehicle
+from fleet.params import FlightTolerances
 from planner.frames import geodetic_to_enu
-from planner.params import FlightTolerances, GeoOrigin
+from planner.params import GeoOrigin
 
 log = logging.getLogger(__name__)
 

@@ -35,6 +35,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from fleet.params import SimParams
 from fleet.sim import failsafes, px4
 from fleet.sim import navigator as nav
 from fleet.sim.battery import Battery
@@ -43,7 +44,6 @@ from fleet.sim.environment import Environment
 from fleet.sim.params import ParamStore
 from fleet.sim.profiles import timing_for
 from fleet.sim.px4 import Px4Mode
-from planner.params import SimParams
 
 ACCEPTED = px4.RESULT_ACCEPTED
 REJECTED = px4.RESULT_TEMPORARILY_REJECTED  # what PX4 answers for a denied arm/mode change

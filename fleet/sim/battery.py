@@ -13,7 +13,7 @@
 
 from __future__ import annotations
 
-from planner.params import SimParams
+from fleet.params import SimParams
 
 CELLS = 4
 SIH_DRAIN_PCT_S = 50.0 / 30.0

@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fleet.params import SimParams
 from fleet.sim.px4 import GRAVITY_MPS2
-from planner.params import SimParams
 
 Vec = np.ndarray
 

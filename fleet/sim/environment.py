@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from planner.params import SimParams
+from fleet.params import SimParams
 
 
 class GaussMarkov3:

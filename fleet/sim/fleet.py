@@ -22,10 +22,11 @@ from collections.abc import Callable, Iterable, Sequence
 import numpy as np
 
 from fleet.errors import FleetError
+from fleet.params import SimParams
 from fleet.sim.faults import FaultSpec
 from fleet.sim.vehicle import SimVehicle, SimVehicleSpec
 from planner.frames import enu_to_geodetic
-from planner.params import GeoOrigin, SimParams
+from planner.params import GeoOrigin
 
 log = logging.getLogger(__name__)
 

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from planner.params import SimParams
+from fleet.params import SimParams
 
 UNINIT_S = 3.0  # PX4 SIH: heartbeats with system_status 0 for ~3 s before it is healthy
 

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from fleet.params import SimParams
 from fleet.sim import offboard, px4
 from fleet.sim.autopilot import Autopilot
 from fleet.sim.camera import CAMERA_COMPONENT_ID, GIMBAL_COMPONENT_ID, SimCamera
@@ -27,7 +28,7 @@ from fleet.sim.link import UdpLink, mavlink2
 from fleet.sim.params import ParamStore
 from fleet.sim.px4 import RESULT_ACCEPTED, RESULT_DENIED, RESULT_UNSUPPORTED, Px4Mode
 from fleet.sim.telemetry import Geo, Telemetry
-from planner.params import GeoOrigin, SimParams
+from planner.params import GeoOrigin
 
 log = logging.getLogger(__name__)
 

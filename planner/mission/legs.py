@@ -28,8 +28,8 @@ from planner.arrays import FloatArray
 from planner.errors import PlanningError
 from planner.mission.track import Track
 from planner.recon.capture_gain import capture_gain, gain_rule_on
-from planner.search.hybrid_astar import SearchResult, Step
 from planner.search.kernels import Keepout, Timeline, hover_safe, quintic_coeffs, stop_segments
+from planner.search.search_types import SearchResult, Step
 from planner.traj.refit import mid_captures, prefix_lengths, refit
 
 log = logging.getLogger(__name__)

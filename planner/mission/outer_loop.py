@@ -63,8 +63,8 @@ from planner.mission.legs import apply_search, brake, hold, return_home
 from planner.mission.track import Track
 from planner.params import PlannerParams
 from planner.scene.scene import Scene
-from planner.search.hybrid_astar import Step
 from planner.search.kernels import Keepout
+from planner.search.search_types import Step
 from planner.traj.trajectory import (
     reference_jerk_energy,
 )

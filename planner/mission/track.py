@@ -26,8 +26,8 @@ import numpy as np
 from planner.arrays import FloatArray
 from planner.frames import wrap_angle_rad
 from planner.params import PlannerParams, VehicleLimits
-from planner.search.hybrid_astar import StartState
 from planner.search.kernels import Timeline, stop_segments
+from planner.search.search_types import StartState
 from planner.traj.trajectory import PiecewiseQuintic, normalised_energy
 from planner.traj.trajectory import hold as hold_at
 

@@ -34,7 +34,6 @@ in ``planner.recon.heuristic``.
 from __future__ import annotations
 
 import copy as _copy
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -43,48 +42,13 @@ from planner.arrays import BoolArray, Float32Array, FloatArray, Int32Array, IntA
 from planner.params import ReconParams
 from planner.recon.camera import Camera, _position
 from planner.recon.heuristic import h_prime_of, point_contributions, reference_h, w_pair, w_terms
+from planner.recon.view_record import ViewTerms, _ViewRecord
 from planner.recon.visibility import SampleSet, Visibility, VisibleSet
 
 # the pure formulas live in planner.recon.heuristic; re-exported here, beside the state that uses
 # them
 __all__ = ["ReconState", "ViewTerms", "h_prime_of", "point_contributions", "reference_h",
            "w_pair", "w_terms"]
-
-
-# ----------------------------------------------------------------------------- state
-@dataclass
-class _ViewRecord:
-    """A committed view and what it did (for rollback and ``view_contribution``)."""
-
-    pos_enu: FloatArray
-    yaw_rad: float
-    pitch_rad: float
-    points: IntArray  # (p,) sample indices the view sees
-    slots: Int32Array  # (p,) slot of the view in each point's list, -1 if not stored
-    n_paired: Int32Array  # (p,) stored observations it was paired with
-    u: Float32Array  # (p, 3) unit s -> v
-    d: Float32Array  # (p,) |v - s|
-    cos_t: Float32Array  # (p,) cos incidence
-    h_before: FloatArray  # (p,) h before the commit
-    dh: FloatArray  # (p,) h increase (= the view's h0 at commit time)
-    n_new: int  # U of eq. 15: points no view had seen before
-
-
-@dataclass(frozen=True)
-class ViewTerms:
-    """Per-point terms of a (not committed) view at one position, for custom scores.
-
-    indices: (p,) samples passing the direction-independent tests; delta_h: (p,) increase of h
-    if the view were committed (it does not depend on the direction); h: (p,) current h;
-    is_new: (p,) bool, no view has seen the point yet; fov: (k, p) bool, inside the image for
-    each direction of ``camera.directions()``.
-    """
-
-    indices: IntArray
-    delta_h: FloatArray
-    h: FloatArray
-    is_new: BoolArray
-    fov: BoolArray
 
 
 class ReconState:

@@ -56,8 +56,8 @@ import numpy as np
 from planner.arrays import FloatArray
 from planner.params import PlannerParams, VehicleLimits
 from planner.recon.capture_gain import capture_gain, gain_rule_on
-from planner.search.hybrid_astar import Step
 from planner.search.kernels import Keepout, Timeline, jerk_energy, stop_segments
+from planner.search.search_types import Step
 from planner.traj.trajectory import PiecewiseQuintic, reference_jerk_energy
 
 log = logging.getLogger(__name__)

@@ -1,0 +1,33 @@
+"""Named presets: sets of departures from planner.params' defaults (``reconfleet plan --preset``).
+"""
+
+from __future__ import annotations
+
+from planner.params import PlannerParams
+
+# The paper's values (Sui et al. 2023, section 4.2.3) where our defaults differ, and our
+# additions the paper does not have turned off: d_ext 7 / 10 m (r_neib 5 / 7, d_end 30, b1-b3,
+# k4-k7, h_max, k3, r0, N_t 7 / 12, the 92 % / 65 termination are already the paper's), the
+# neighbour ball around v_ext on the 3D end tangent with Euclidean distances, captures at the
+# viewpoints only, no re-timing for J + rho T, no balancing between vehicles, eq. 15's c in the
+# search and a photo at every viewpoint (no capture-gain rule, planner.recon.capture_gain).
+PRESETS: dict[str, dict[str, dict[str, object]]] = {
+    "default": {},
+    "paper": {"search": {"d_ext_small_m": 7.0, "d_ext_large_m": 10.0, "level_tangent": False,
+                         "neighbour_z_scale": 1.0, "mid_captures": False,
+                         "time_price_jref_per_s": 0.0, "balance_slack_s": None,
+                         "work_stealing": False, "capture_gain_cap_h": None,
+                         "search_by_gain": False}},
+}
+
+
+def with_preset(params: PlannerParams, name: str) -> PlannerParams:
+    """``params`` with the preset ``name`` (``PRESETS``) applied; ValueError for an unknown one."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r} (known: {', '.join(PRESETS)})")
+    upd = PRESETS[name]
+    return params.model_copy(update={k: getattr(params, k).model_copy(update=v)
+                                     for k, v in upd.items()})
+
+
+__all__ = ["PRESETS", "with_preset"]

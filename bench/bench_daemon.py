@@ -61,8 +61,7 @@ from daemon_helpers import (  # noqa: E402
     wait_until,
 )
 
-from daemon.ground.client import DaemonClient  # noqa: E402
-from daemon.ground.status_tracker import StatusTracker  # noqa: E402
+from daemon.ground import DaemonClient, StatusTracker  # noqa: E402
 
 FLOOD_S = 2.0
 BASELINE_S = 2.5  # flight without the flood just before it, for the load's own loop lag

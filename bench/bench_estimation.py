@@ -25,14 +25,16 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planner.params import PlannerParams
-from planner.recon.camera import Camera
-from planner.recon.candidates import candidate_viewpoints
-from planner.recon.reconstructability import ReconState
-from planner.recon.rlm import loss_map, n_tasks_for, select_tasks
-from planner.recon.visibility import Visibility
-from planner.scene.builtin import build_scene
-from planner.scene.sampling import sample_surface
-from planner.scene.space import SafeSpace
+from planner.recon import (
+    Camera,
+    ReconState,
+    Visibility,
+    candidate_viewpoints,
+    loss_map,
+    n_tasks_for,
+    select_tasks,
+)
+from planner.scene import SafeSpace, build_scene, sample_surface
 
 
 def _line(name: str, value: float, unit: str, target: float | None, ok: bool | None,

@@ -55,14 +55,14 @@ from bench_timer import summary, timer_child  # bench/ is on sys.path: the scrip
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from fleet.link.config import FleetConfig, VehicleConfig
-from fleet.mission.fleet_mission import FleetMission
+from fleet.link import FleetConfig, VehicleConfig
+from fleet.mission import FleetMission
 from fleet.params import FlightTolerances
-from fleet.safety.monitor import pairwise_separation
-from fleet.stream.setpoints import Setpoint, SetpointGenerator
-from planner.io.planfile import Capture, Plan, VehiclePlan
+from fleet.safety import pairwise_separation
+from fleet.stream import Setpoint, SetpointGenerator
+from planner.io import Capture, Plan, VehiclePlan
 from planner.params import GeoOrigin, SafetyParams, VehicleLimits
-from planner.traj.trajectory import min_jerk_through
+from planner.traj import min_jerk_through
 
 ORIGIN = GeoOrigin()
 PX4_LEAD_S = 0.06
@@ -94,7 +94,7 @@ def long_plan(minutes: float, n: int = 3) -> Plan:
 
 def _sim_child(launch: list[list[float]], base_port: int, conn: Any) -> None:
     logging.basicConfig(level=logging.ERROR)
-    from fleet.sim.fleet import SimFleet, sim_specs_for
+    from fleet.sim import SimFleet, sim_specs_for
     with SimFleet(sim_specs_for(np.array(launch), ORIGIN), base_port=base_port) as sim:
         conn.send("ready")
         while True:

@@ -69,7 +69,7 @@ def run_one(kind: str, scene_name: str, n_uavs: int, update: dict[str, Any]) -> 
     """One plan in this process; returns its metrics plus time and peak memory."""
     import resource
 
-    from planner.scene.builtin import build_scene
+    from planner.scene import build_scene
 
     params = _params(update)
     if kind == "ours-paper":
@@ -80,17 +80,16 @@ def run_one(kind: str, scene_name: str, n_uavs: int, update: dict[str, Any]) -> 
     t0 = time.monotonic()
     c0 = time.process_time()
     if kind in ("ours", "ours-paper"):
-        from planner.mission.outer_loop import plan_mission
+        from planner.mission import plan_mission
 
         plan = plan_mission(scene, params, n_uavs, None, params.seed, None)
     else:
-        from planner.baselines.oblique import oblique_plan
-        from planner.baselines.paper import tsp_plan
+        from planner.baselines import oblique_plan, tsp_plan
 
         plan = (oblique_plan if kind == "oblique" else tsp_plan)(scene, params, n_uavs, None)
     wall = time.monotonic() - t0
     cpu = time.process_time() - c0  # the planner is single-threaded: ~ its idle wall time
-    from planner.yardstick.evaluate import evaluate_plan
+    from planner.yardstick import evaluate_plan
 
     # every figure recomputed from the plan's trajectories and captures (``reconfleet evaluate``)
     m = {**plan.metrics, **evaluate_plan(plan, yardstick=True)}
@@ -155,7 +154,7 @@ def table(rows: list[dict[str, Any]], first: str) -> str:
 def equal_time(rows: list[dict[str, Any]]) -> None:
     """Add ``energy_equal_time``: each method's re-timed J scaled (uniformly in time) to the
     longest re-timed maximum mission time among the rows of its scene (planner.traj.retime)."""
-    from planner.traj.retime import energy_at_time
+    from planner.traj import energy_at_time
 
     ok = [r for r in rows if "error" not in r]
     for sc in {r["scene"] for r in ok}:

@@ -32,8 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from fly_helpers import synthetic_plan
 from px4_helpers import Px4Fleet, homes_for, px4_build_dir, usable_build
 
-from fleet.mission.fleet_mission import FleetMission
-from fleet.mission.types import FlightEvent
+from fleet.mission import FleetMission, FlightEvent
 from fleet.params import FlightTolerances
 from planner.params import SafetyParams
 

@@ -24,10 +24,17 @@ import time
 from pathlib import Path
 from typing import Any
 
-from daemon.reconstruct import ReconstructParams, intrinsics_for, load_source, reconstruct
-from daemon.reconstruct.figures import completeness_figure, error_figure
-from daemon.reconstruct.params import RenderParams, SparseParams
-from daemon.reconstruct.subset import views_seeing
+from daemon.reconstruct import (
+    ReconstructParams,
+    RenderParams,
+    SparseParams,
+    completeness_figure,
+    error_figure,
+    intrinsics_for,
+    load_source,
+    reconstruct,
+    views_seeing,
+)
 
 METHODS = ("ours", "oblique", "tsp")
 

@@ -36,10 +36,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench_timer import summary, timer_child  # bench/ is on sys.path: the script directory
 
-from daemon.service.planning import PlanningWorker
+from daemon.service import PlanningWorker
 from fleet.params import FlightTolerances
-from planner.io.plan_json import read_plan, write_plan
-from planner.mission.replan_legs import drop_keepout
+from planner.io import read_plan, write_plan
+from planner.mission import drop_keepout
 from planner.params import ReplanParams
 
 
@@ -103,9 +103,9 @@ def main() -> int:
     args = ap.parse_args()
     path = args.plan
     if path is None:
-        from planner.mission.outer_loop import plan_mission
+        from planner.mission import plan_mission
         from planner.params import PlannerParams
-        from planner.scene.builtin import build_scene
+        from planner.scene import build_scene
 
         path = f"/tmp/bench_replan_{args.scene}.plan.json"
         write_plan(plan_mission(build_scene(args.scene), PlannerParams(), 3, None, 0), path)

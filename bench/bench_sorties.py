@@ -28,7 +28,7 @@ sys.path.insert(0, str(ROOT))
 
 def _row(name: str, plan: Any, unsplit: Any, params: Any, t_s: float,
          problems: list[str]) -> dict[str, Any]:
-    from planner.mission.sorties import sortie_energy_check
+    from planner.mission import sortie_energy_check
 
     sm = plan.metrics["sorties"]
     return {"method": name, "sorties": sm["n"], "sortie_s": [round(d) for d in sm["duration_s"]],
@@ -55,15 +55,12 @@ def main() -> int:
 
     from dataclasses import replace
 
-    from planner.baselines.oblique import oblique_plan
+    from planner.baselines import oblique_plan
     from planner.energy import EnergyParams
-    from planner.mission.outer_loop import plan_mission
-    from planner.mission.prep import prepare
-    from planner.mission.sortie_legs import SortieContext
-    from planner.mission.sorties import split_plan
+    from planner.mission import SortieContext, plan_mission, prepare, split_plan
     from planner.params import BatteryParams, PlannerParams
-    from planner.scene.builtin import build_scene
-    from planner.yardstick.evaluate import check_plan
+    from planner.scene import build_scene
+    from planner.yardstick import check_plan
 
     ep = EnergyParams()
     cap = ep.hover_power_w() * args.minutes * 60 / 3600

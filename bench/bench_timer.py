@@ -26,7 +26,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from fleet.stream.clock import percentile  # the mission clock's own tick percentile
+from fleet.stream import percentile  # the mission clock's own tick percentile
 
 
 def timer_lateness(rate_hz: float, seconds: float, stop: Any = None) -> list[float]:

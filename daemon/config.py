@@ -16,7 +16,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, SecretStr, ValidationError, model_validator
 
 from daemon.errors import ConfigError
-from fleet.link.config import FleetConfig, default_fleet
+from fleet.link import FleetConfig, default_fleet
 from fleet.params import FlightTolerances
 from planner.params import GeoOrigin, PlannerParams
 

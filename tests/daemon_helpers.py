@@ -42,7 +42,7 @@ def launch_points(n: int) -> np.ndarray:
 
 def demo_launch_points(n: int) -> np.ndarray:
     """The built-in demo scene's launch points (those the real planner uses by default)."""
-    from planner.scene.builtin import default_launch_points
+    from planner.scene import default_launch_points
 
     return np.asarray(default_launch_points("demo", n))
 
@@ -87,12 +87,11 @@ def quick_plan_worker(req: dict[str, Any]) -> dict[str, Any]:
     ``params.search.max_rounds`` = number of progress rounds (0.3 s each: planning takes a
     while, so tests can watch status flowing meanwhile); seed 666 fails like a planner would.
     """
-    from daemon.service.planning import report_progress
+    from daemon.service import report_progress
     from planner.errors import PlanningError
-    from planner.io.plan_json import write_plan
-    from planner.io.planfile import Capture, Plan, VehiclePlan, plan_params_dict
+    from planner.io import Capture, Plan, VehiclePlan, plan_params_dict, write_plan
     from planner.params import GeoOrigin, PlannerParams, VehicleLimits
-    from planner.traj.trajectory import min_jerk_through
+    from planner.traj import min_jerk_through
 
     params = PlannerParams.model_validate(req["params"])
     rounds = params.search.max_rounds
@@ -129,7 +128,7 @@ def quick_plan_worker(req: dict[str, Any]) -> dict[str, Any]:
 def sim_fleet(n: int, udp_base: int, launch: np.ndarray | None = None, **kw: Any) -> Any:
     """n simulated vehicles standing at ``launch`` (default: ``launch_points(n)``)."""
     from fleet.params import SimParams
-    from fleet.sim.fleet import SimFleet, sim_specs_for
+    from fleet.sim import SimFleet, sim_specs_for
     from planner.params import GeoOrigin
 
     pts = launch_points(n) if launch is None else launch

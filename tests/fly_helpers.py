@@ -10,12 +10,12 @@ from typing import Any
 
 import numpy as np
 
-from fleet.link.config import FleetConfig, VehicleConfig
+from fleet.link import FleetConfig, VehicleConfig
 from fleet.params import FlightTolerances, SimParams
-from fleet.sim.fleet import SimFleet, sim_specs_for
-from planner.io.planfile import Capture, Plan, VehiclePlan
+from fleet.sim import SimFleet, sim_specs_for
+from planner.io import Capture, Plan, VehiclePlan
 from planner.params import GeoOrigin, SafetyParams, VehicleLimits
-from planner.traj.trajectory import min_jerk_through
+from planner.traj import min_jerk_through
 
 ORIGIN = GeoOrigin(lat=47.397742, lon=8.545594, alt=489.4)
 #: the simulator's fast timing profile (3 s boot, quick takeoff and landing): flight tests whose

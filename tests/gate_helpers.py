@@ -15,9 +15,10 @@ from typing import Any
 
 import numpy as np
 
-from planner.io.planfile import Capture, Completion, Plan, VehiclePlan, plan_params_dict
+from planner.io import Capture, Plan, VehiclePlan, plan_params_dict
+from planner.io.planfile import Completion
 from planner.params import GeoOrigin, PlannerParams, SafetyParams, VehicleLimits
-from planner.traj.trajectory import PiecewiseQuintic, min_jerk_through
+from planner.traj import PiecewiseQuintic, min_jerk_through
 
 #: worker seeds -> the edit (daemon test: ``cmd/plan {"seed": ...}``)
 SEED_EDITS = {1: "beside", 2: "short", 3: "weak"}
@@ -75,8 +76,8 @@ EDITS = {"beside": beside, "short": short, "weak": weak}
 
 def bad_plan_worker(req: dict[str, Any]) -> dict[str, Any]:
     """Planning worker for the daemon test: ``squares_plan`` with the edit of its seed."""
-    from daemon.service.planning import report_progress
-    from planner.io.plan_json import write_plan
+    from daemon.service import report_progress
+    from planner.io import write_plan
 
     report_progress({"round": 1, "coverage": 1.0, "elapsed_s": 0.1, "message": "squares"})
     plan = squares_plan(np.asarray(req["launch_enu_m"], dtype=float))

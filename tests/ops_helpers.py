@@ -36,9 +36,9 @@ def tiny_plan(n: int, launch: np.ndarray, side_m: float = 6.0, base_alt_m: float
               stagger_m: float = 2.0, n_captures: int = 2) -> Any:
     """A real Plan: each vehicle flies a small square north of its launch point at its own
     altitude and back, at rest at both ends, with n_captures captures along it."""
-    from planner.io.planfile import Capture, Plan, VehiclePlan, plan_params_dict
+    from planner.io import Capture, Plan, VehiclePlan, plan_params_dict
     from planner.params import GeoOrigin, PlannerParams, VehicleLimits
-    from planner.traj.trajectory import min_jerk_through
+    from planner.traj import min_jerk_through
 
     limits = VehicleLimits(v_xy_mps=3.0, a_max_mps2=1.5)
     vehicles = []
@@ -65,8 +65,8 @@ def launch_points(n: int, spacing_m: float = 20.0) -> np.ndarray:
 
 def tiny_plan_worker(req: dict[str, Any]) -> dict[str, Any]:
     """A planning worker (runs in the daemon's planning process): a tiny plan, fast."""
-    from daemon.service.planning import report_progress
-    from planner.io.plan_json import write_plan
+    from daemon.service import report_progress
+    from planner.io import write_plan
 
     report_progress({"round": 1, "coverage": 1.0, "elapsed_s": 0.1, "message": "tiny plan"})
     n = int(req["n_uavs"])
@@ -102,7 +102,7 @@ def child_env() -> dict[str, str]:
 
 def sim_fleet(n: int, udp_base: int) -> Any:
     from fleet.params import SimParams
-    from fleet.sim.fleet import SimFleet, sim_specs_for
+    from fleet.sim import SimFleet, sim_specs_for
     from planner.params import GeoOrigin
 
     return SimFleet(sim_specs_for(launch_points(n), GeoOrigin()), base_port=udp_base,
@@ -173,7 +173,7 @@ def fly_tiny_mission(root: Path, n: int = 2) -> Path:
     """Fly a tiny plan with ``reconfleet fly`` (fleet-fly's command: FleetMission and
     MissionRecorder) on a simulated fleet; returns the mission directory it wrote."""
     from daemon.cli.processes import free_udp_base
-    from planner.io.plan_json import write_plan
+    from planner.io import write_plan
 
     base = free_udp_base(n)
     plan = tiny_plan(n, launch_points(n))

@@ -15,9 +15,9 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from fleet.link.config import FleetConfig, VehicleConfig
-from fleet.sim.fleet import sim_specs_for
-from planner.io.planfile import Plan
+from fleet.link import FleetConfig, VehicleConfig
+from fleet.sim import sim_specs_for
+from planner.io import Plan
 
 ROOT = Path(__file__).resolve().parents[1]
 

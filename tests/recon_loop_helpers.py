@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from daemon.reconstruct.views import View
+from daemon.reconstruct import View
 
 
 def look_at(name: str, pos: tuple[float, float, float], target: tuple[float, float, float]) -> View:

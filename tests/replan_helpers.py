@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 from scene_helpers import box_scene
 
-from planner.mission.replan_legs import drop_keepout
+from planner.mission import drop_keepout
 from planner.params import PlannerParams, ReplanParams
 
 LAUNCH = np.array([[-18.0, -18.0, 0.0], [0.0, -18.0, 0.0], [18.0, -18.0, 0.0]])
@@ -34,14 +34,14 @@ def params() -> PlannerParams:
 @lru_cache(maxsize=1)
 def box_plan() -> Any:
     """uav1..uav3, 29-34 s each, captures until ~13.7 s, coverage ~0.24 (seed 5)."""
-    from planner.mission.outer_loop import plan_mission
+    from planner.mission import plan_mission
 
     return plan_mission(scene(), params(), 3, LAUNCH, 5, None)
 
 
 @lru_cache(maxsize=1)
 def box_prep() -> Any:
-    from planner.mission.prep import prepare
+    from planner.mission import prepare
 
     return prepare(scene(), params())
 

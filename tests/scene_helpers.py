@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from planner.scene.scene import Scene
+from planner.scene import Scene
 
 
 def ground(half: float, cell: float = 5.0) -> trimesh.Trimesh:

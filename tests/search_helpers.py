@@ -17,7 +17,7 @@ def small_params(**search: Any) -> PlannerParams:
 
 @lru_cache(maxsize=2)
 def demo_scene() -> Any:
-    from planner.scene.builtin import build_scene
+    from planner.scene import build_scene
 
     return build_scene("demo")
 
@@ -25,7 +25,7 @@ def demo_scene() -> Any:
 @lru_cache(maxsize=2)
 def demo_prep() -> Any:
     """A prepared demo scene (fresh ReconState: tests must not commit to it)."""
-    from planner.mission.prep import prepare
+    from planner.mission import prepare
 
     return prepare(demo_scene(), PlannerParams())
 
@@ -33,6 +33,6 @@ def demo_prep() -> Any:
 @lru_cache(maxsize=1)
 def demo_plan() -> Any:
     """A 3-vehicle demo plan with reduced parameters (seed 7)."""
-    from planner.mission.outer_loop import plan_mission
+    from planner.mission import plan_mission
 
     return plan_mission(demo_scene(), small_params(), 3, None, 7, None)

@@ -12,9 +12,7 @@ from typing import Any
 import numpy as np
 
 from fleet.params import SimParams
-from fleet.sim.autopilot import Autopilot
-from fleet.sim.dynamics import Setpoint
-from fleet.sim.params import ParamStore
+from fleet.sim import Autopilot, ParamStore, Setpoint
 
 _ports = itertools.count(15540 + (os.getpid() % 400) * 20, 10)
 

@@ -22,7 +22,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil
 
-from fleet.sim.params import int_to_wire_float
+from fleet.sim import int_to_wire_float
 
 PREARM_BIT = 0x10000000
 TAKEOFF_MAIN_SUB = (4, 2)

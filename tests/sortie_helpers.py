@@ -6,12 +6,11 @@ import numpy as np
 from fly_helpers import ORIGIN
 
 from planner.energy import EnergyParams
-from planner.io.planfile import Capture, Plan, VehiclePlan
-from planner.mission.sortie_legs import SortieContext
-from planner.mission.sorties import split_plan
+from planner.io import Capture, Plan, VehiclePlan
+from planner.mission import SortieContext, split_plan
 from planner.params import BatteryParams, PlannerParams, VehicleLimits
-from planner.search.kernels import SafetyChecker
-from planner.traj.trajectory import min_jerk_through
+from planner.search import SafetyChecker
+from planner.traj import min_jerk_through
 
 LIMITS = VehicleLimits(v_xy_mps=3.0, a_max_mps2=1.5)
 #: usable 1.28 Wh (about 30 s of hover): the looped mission below needs about 1.45 Wh per

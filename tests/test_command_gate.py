@@ -10,16 +10,7 @@ import json
 import pytest
 
 from daemon.config import CommandLimits
-from daemon.service.command_gate import (
-    BUSY,
-    EXPIRED,
-    INVALID,
-    RATE,
-    STATE,
-    CommandGate,
-    Ticket,
-    client_id_of,
-)
+from daemon.service import BUSY, EXPIRED, INVALID, RATE, STATE, CommandGate, Ticket, client_id_of
 
 ANY = "ANY"  # a state the command table does not know: the gate's state pre-check lets all pass
 

@@ -8,7 +8,7 @@ import pytest
 
 from daemon.config import load_config
 from daemon.errors import ConfigError
-from fleet.link.config import FleetConfig, VehicleConfig, default_fleet
+from fleet.link import FleetConfig, VehicleConfig, default_fleet
 from planner.params import PlannerParams
 
 

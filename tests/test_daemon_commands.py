@@ -9,7 +9,7 @@ import pytest
 
 from daemon.config import load_config
 from daemon.errors import CommandRejected, ConfigError
-from daemon.wire.commands import (
+from daemon.wire import (
     MAX_PAYLOAD_BYTES,
     PlanCommand,
     ReasonCommand,
@@ -105,8 +105,7 @@ def test_payloads_are_json_with_nulls_for_missing_or_non_finite() -> None:
 
     import numpy as np
 
-    from daemon.wire.payloads import status_payload, telemetry_payload
-    from daemon.wire.zenoh_keys import dumps
+    from daemon.wire import dumps, status_payload, telemetry_payload
 
     raw = dumps({"a": float("nan"), "b": np.array([1.5, np.inf]), "c": np.float64(2.0)})
     assert json.loads(raw) == {"a": None, "b": [1.5, None], "c": 2.0}
@@ -124,7 +123,7 @@ def test_payloads_are_json_with_nulls_for_missing_or_non_finite() -> None:
     assert st["vehicles"] == {"uav1": {"state": "not_connected", "connected": False},
                               "uav2": {"state": "not_connected", "connected": False}}
     assert st["mission_time_s"] is None and st["min_separation_m"] is None
-    from daemon.wire.payloads import separation_now_m
+    from daemon.wire import separation_now_m
 
     vs = {"a": {"pos_enu": [0, 0, 10], "in_air": True}, "b": {"pos_enu": [3, 4, 10]},
           "c": {"pos_enu": [0, 1, 0], "in_air": False}, "d": {"pos_enu": None}}
@@ -133,7 +132,7 @@ def test_payloads_are_json_with_nulls_for_missing_or_non_finite() -> None:
 
 
 def test_builtin_scene_names_match_the_planner() -> None:
-    from daemon.service.mission_ops import BUILTIN_SCENES
-    from planner.scene.builtin import SCENE_NAMES
+    from daemon.service import BUILTIN_SCENES
+    from planner.scene import SCENE_NAMES
 
     assert tuple(BUILTIN_SCENES) == tuple(SCENE_NAMES)

@@ -24,8 +24,7 @@ from daemon_helpers import (
     wait_until,
 )
 
-from daemon.ground.client import DaemonClient
-from daemon.ground.status_tracker import StatusTracker
+from daemon.ground import DaemonClient, StatusTracker
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 

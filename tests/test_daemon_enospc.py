@@ -13,11 +13,10 @@ import pytest
 from daemon_helpers import daemon_config, free_tcp_port, free_udp_base, running_daemon, wait_until
 from fs_helpers import small_tmpfs
 
-from daemon.ground.client import DaemonClient
-from daemon.ground.status_tracker import StatusTracker
-from daemon.service.persistence import MissionLog, unfinished_missions
+from daemon.ground import DaemonClient, StatusTracker
+from daemon.service import MissionLog, unfinished_missions
 from fleet.errors import FleetError
-from fleet.mission.records import MissionRecorder
+from fleet.mission import MissionRecorder
 
 pytestmark = pytest.mark.timeout(120)
 

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from daemon.config import ReconfleetConfig
-from daemon.service.persistence import MissionLog, TelemetryStats, jerk_energy, unfinished_missions
+from daemon.service import MissionLog, TelemetryStats, jerk_energy, unfinished_missions
 
 
 def test_jerk_energy_of_known_motion() -> None:

@@ -33,7 +33,7 @@ from daemon_helpers import (
 )
 from test_daemon_e2e import client_for, start_flying
 
-from daemon.ground.status_tracker import StatusTracker
+from daemon.ground import StatusTracker
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 RECORDS = ("events.jsonl", "telemetry-uav1.jsonl", "telemetry-uav2.jsonl")

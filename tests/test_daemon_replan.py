@@ -17,10 +17,9 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from search_helpers import demo_plan
 
-from daemon.service.planning import PlanningFailed, PlanningWorker
-from daemon.service.replan_ops import WorkerReplanner
-from planner.io.plan_json import write_plan
-from planner.mission.replan_legs import drop_keepout
+from daemon.service import PlanningFailed, PlanningWorker, WorkerReplanner
+from planner.io import write_plan
+from planner.mission import drop_keepout
 from planner.params import ReplanParams
 
 

@@ -26,10 +26,8 @@ from daemon_helpers import (
 from rich.console import Console
 
 from daemon.config import ReconfleetConfig
-from daemon.ground.client import NO_REPLY, DaemonClient, DaemonUnreachable
-from daemon.ground.watch import attach, render
-from daemon.ground.watch_model import WatchModel
-from daemon.service.security import acl_rules, read_usernames
+from daemon.ground import NO_REPLY, DaemonClient, DaemonUnreachable, WatchModel, attach, render
+from daemon.service import acl_rules, read_usernames
 
 pytestmark = [pytest.mark.timeout(120),
               pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl")]
@@ -180,7 +178,7 @@ def test_acl_and_users_file(tmp_path: Path) -> None:
 
 def test_session_config_file_then_overrides(tmp_path: Path) -> None:
     from daemon.config import ZenohConfig
-    from daemon.wire.zenoh_keys import session_config
+    from daemon.wire import session_config
 
     f = tmp_path / "z.json5"
     f.write_text('{ mode: "client", timestamping: { enabled: true },\n'

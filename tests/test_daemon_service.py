@@ -12,8 +12,7 @@ from pathlib import Path
 import pytest
 from daemon_helpers import daemon_config, free_tcp_port, free_udp_base, running_daemon, wait_until
 
-from daemon.ground.client import NO_REPLY, DaemonClient
-from daemon.ground.status_tracker import StatusTracker
+from daemon.ground import NO_REPLY, DaemonClient, StatusTracker
 
 pytestmark = pytest.mark.timeout(120)
 

@@ -7,7 +7,7 @@ import itertools
 import pytest
 
 from daemon.errors import CommandRejected
-from daemon.service.state import (
+from daemon.service import (
     COMMAND_TABLE,
     EVENT_TABLE,
     EVENTS,

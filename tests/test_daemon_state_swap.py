@@ -8,7 +8,7 @@ from __future__ import annotations
 import pytest
 
 from daemon.errors import CommandRejected
-from daemon.service.state import FLYING, PHASE_EVENTS, MissionState, StateMachine
+from daemon.service import FLYING, PHASE_EVENTS, MissionState, StateMachine
 
 S = MissionState
 

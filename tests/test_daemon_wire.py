@@ -16,20 +16,21 @@ import zenoh
 from daemon_helpers import free_tcp_port
 
 from daemon.config import ZenohConfig
-from daemon.ground.client import DaemonClient
-from daemon.ground.watch_model import WatchModel
-from daemon.wire import payloads
-from daemon.wire.commands import reply_body
-from daemon.wire.models import (
+from daemon.ground import DaemonClient, WatchModel
+from daemon.wire import (
+    KeySpace,
     PayloadError,
     StatusPayload,
+    dumps,
     parse_event,
     parse_progress,
     parse_reply,
     parse_status,
     parse_telemetry,
+    payloads,
+    reply_body,
+    session_config,
 )
-from daemon.wire.zenoh_keys import KeySpace, dumps, session_config
 
 SNAP: dict[str, Any] = {
     "mission_time_s": 12.5, "clock_rate": 1.0, "phase": "executing", "min_separation_m": 9.0,

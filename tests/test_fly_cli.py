@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from daemon.cli import main
-from planner.io.plan_json import write_plan
+from planner.io import write_plan
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import synthetic_plan

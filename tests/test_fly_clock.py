@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fleet.stream.clock import Clock, FakeTime, MonotonicTime
+from fleet.stream import Clock, FakeTime, MonotonicTime
 
 
 def _run(coro):

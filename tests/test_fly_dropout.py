@@ -27,8 +27,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import fleet_for, safety, sim_for, tolerances, wait_for
 from replan_helpers import REPLAN, box_plan, box_prep, scene
 
-from fleet.mission.dropout import LocalReplanner
-from fleet.mission.fleet_mission import FleetMission
+from fleet.mission import FleetMission, LocalReplanner
 from planner.frames import geodetic_to_enu
 
 T_LINK_DROP = 3.0  # mission time

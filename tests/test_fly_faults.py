@@ -16,11 +16,9 @@ import numpy as np
 import pytest
 
 from fleet.errors import ConnectionFailed
-from fleet.mission.fleet_mission import FleetMission
-from fleet.mission.types import FlightEvent
-from fleet.safety.monitor import pairwise_separation
-from fleet.sim.fleet import SimFleet, sim_specs_for
-from fleet.sim.px4 import Px4Mode
+from fleet.mission import FleetMission, FlightEvent
+from fleet.safety import pairwise_separation
+from fleet.sim import Px4Mode, SimFleet, sim_specs_for
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import (

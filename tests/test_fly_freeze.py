@@ -23,9 +23,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from fleet.sim.fleet import SimFleet
-from fleet.sim.px4 import Px4Mode
-from planner.io.plan_json import write_plan
+from fleet.sim import Px4Mode, SimFleet
+from planner.io import write_plan
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import sim_for, synthetic_plan
@@ -174,8 +173,8 @@ def test_deadman_trips_on_the_loops_own_gap_before_anything_is_sent() -> None:
     go out from the dead-man thread, mission time freezes at the stall's start."""
     import threading
 
-    from fleet.safety.deadman import DeadMan
-    from fleet.stream.clock import Clock, FakeTime
+    from fleet.safety import DeadMan
+    from fleet.stream import Clock, FakeTime
 
     ft = FakeTime()
     vs = [_Vehicle("uav1"), _Vehicle("uav2")]

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import yaml
 
-from planner.io.plan_json import write_plan
+from planner.io import write_plan
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import sim_for, synthetic_plan
@@ -126,7 +126,7 @@ def test_fly_cli_ctrl_c_holds_then_lands(tmp_path: Path) -> None:
             assert _wait_event(tmp_path / "missions", "clock_started", 60.0)
             proc.send_signal(signal.SIGINT)
             assert _wait_event(tmp_path / "missions", "hold", 10.0)
-            from fleet.sim.px4 import Px4Mode
+            from fleet.sim import Px4Mode
             assert sim.vehicle(1).true_state().mode is Px4Mode.LOITER
             proc.send_signal(signal.SIGINT)
             _, err = proc.communicate(timeout=60)

@@ -14,9 +14,7 @@ import asyncio
 import sys
 from pathlib import Path
 
-from fleet.mission.fleet_mission import FleetMission
-from fleet.mission.phases import enter_offboard
-from fleet.mission.recovery import airborne_checks
+from fleet.mission import FleetMission, airborne_checks, enter_offboard
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import fleet_for, safety, sim_for, synthetic_plan, tolerances

@@ -11,13 +11,14 @@ import pytest
 from fly_helpers import fleet_for, safety, synthetic_plan, tolerances
 
 from fleet.errors import FleetError
-from fleet.mission.fleet_mission import FleetMission
-from fleet.mission.handle import FleetSnapshot, MissionHandle
-from fleet.mission.state import (
+from fleet.mission import (
     PHASE_TRANSITIONS,
     TERMINAL_PHASES,
+    FleetMission,
     FleetPhase,
+    FleetSnapshot,
     IllegalPhaseTransition,
+    MissionHandle,
     check_transition,
 )
 

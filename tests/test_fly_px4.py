@@ -30,10 +30,9 @@ from typing import Any
 import pytest
 import yaml
 
-from fleet.link.config import FleetConfig
-from fleet.link.vehicle import Vehicle
-from fleet.mission.fleet_mission import FleetMission
-from planner.io.planfile import Plan
+from fleet.link import FleetConfig, Vehicle
+from fleet.mission import FleetMission
+from planner.io import Plan
 
 sys.path.insert(0, str(Path(__file__).parent))
 from daemon_helpers import daemon_config, free_tcp_port, running_daemon, wait_until
@@ -41,7 +40,7 @@ from fly_helpers import safety, synthetic_plan, tolerances, wait_for
 from px4_helpers import Px4Fleet, homes_for, px4_build_dir
 from test_daemon_e2e import client_for, start_flying
 
-from daemon.ground.status_tracker import StatusTracker
+from daemon.ground import StatusTracker
 
 ROOT = Path(__file__).resolve().parents[1]
 INSTANCE_BASE = 20

@@ -12,16 +12,13 @@ import numpy as np
 import pytest
 
 from fleet.errors import CommandFailed
-from fleet.link.config import VehicleConfig
-from fleet.link.px4_rules import announced_takeoff_alt_m
-from fleet.link.vehicle import Vehicle
+from fleet.link import Vehicle, VehicleConfig, announced_takeoff_alt_m
 from fleet.params import FlightTolerances
 from fleet.safety.preflight import _failsafe_params
-from fleet.stream.clock import ClockState
-from fleet.stream.setpoints import SetpointGenerator
+from fleet.stream import ClockState, SetpointGenerator
 from planner.frames import VehicleFrame
 from planner.params import GeoOrigin
-from planner.traj.trajectory import min_jerk_through
+from planner.traj import min_jerk_through
 
 
 class FakeTime:
@@ -161,11 +158,8 @@ def test_daemon_releases_the_vehicle_ports_after_a_failed_grounded_mission() -> 
     from pathlib import Path
 
     from daemon.config import ReconfleetConfig
-    from daemon.service.mission_context import MissionContext
-    from daemon.service.mission_ops import MissionController
-    from daemon.service.planning import PlanningWorker
-    from daemon.service.state import StateMachine
-    from fleet.mission.fleet_mission import FleetMission
+    from daemon.service import MissionContext, MissionController, PlanningWorker, StateMachine
+    from fleet.mission import FleetMission
     sys.path.insert(0, str(Path(__file__).parent))
     from fly_helpers import fleet_for, safety, sim_for, synthetic_plan, tolerances
 
@@ -219,7 +213,7 @@ def test_closed_vehicles_destroy_their_plugins_explicitly() -> None:
     from pathlib import Path
 
     from fleet.link import mavsdk_runtime
-    from fleet.mission.fleet_mission import FleetMission
+    from fleet.mission import FleetMission
     sys.path.insert(0, str(Path(__file__).parent))
     from fly_helpers import fleet_for, safety, sim_for, synthetic_plan, tolerances
 

@@ -14,7 +14,7 @@ from typing import Any
 import pytest
 
 from daemon.cli.processes import free_udp_base
-from fleet.mission.recovery import RecoveryMission
+from fleet.mission import RecoveryMission
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import fleet_for, safety, sim_for, synthetic_plan, tolerances
@@ -75,7 +75,7 @@ def test_a_vehicle_that_never_answers_is_left_out_and_not_reported_landed() -> N
 
 def test_reopened_mission_directory_appends_a_tagged_run(tmp_path: Path) -> None:
     from fleet.errors import FleetError
-    from fleet.mission.records import MissionRecorder, find_unfinished
+    from fleet.mission import MissionRecorder, find_unfinished
 
     rec = MissionRecorder.create(tmp_path, "m")
     rec.event({"kind": "phase", "message": "run 1"})

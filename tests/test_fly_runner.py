@@ -11,10 +11,9 @@ import pytest
 from daemon_helpers import free_udp_base
 from fly_helpers import fleet_for, safety, synthetic_plan, tolerances
 
-from daemon.service.fly_runner import FlyOutcome, flight_summary, fly_mission
+from daemon.service import FlyOutcome, flight_summary, fly_mission
 from fleet.errors import FleetError
-from fleet.mission.fleet_mission import FleetMission
-from fleet.mission.types import FlightResult
+from fleet.mission import FleetMission, FlightResult
 
 pytestmark = pytest.mark.timeout(120)
 

@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 
 from fleet.errors import FleetError
-from fleet.mission.fleet_mission import FleetMission
-from fleet.sim.fleet import SimFleet, sim_specs_for
+from fleet.mission import FleetMission
+from fleet.sim import SimFleet, sim_specs_for
 from planner.frames import geodetic_to_enu
 
 sys.path.insert(0, str(Path(__file__).parent))

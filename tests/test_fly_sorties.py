@@ -21,7 +21,7 @@ from fly_helpers import fleet_for, safety, sim_for, tolerances, wait_for
 from sortie_helpers import split_looped
 
 from daemon.cli.processes import free_udp_base
-from fleet.mission.fleet_mission import FleetMission
+from fleet.mission import FleetMission
 from planner.params import BatteryParams
 
 

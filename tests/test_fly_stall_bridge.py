@@ -15,9 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from fleet.mission.fleet_mission import FleetMission
-from fleet.safety.deadman import DeadMan
-from fleet.stream.clock import FakeTime
+from fleet.mission import FleetMission
+from fleet.safety import DeadMan
+from fleet.stream import FakeTime
 
 
 class _Held:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fleet.mission.fleet_mission import FleetMission
+from fleet.mission import FleetMission
 from planner.frames import geodetic_to_enu
 
 sys.path.insert(0, str(Path(__file__).parent))

@@ -13,16 +13,23 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from fleet.mission.records import MissionRecorder, find_unfinished
+from fleet.mission import MissionRecorder, find_unfinished
 from fleet.params import FlightTolerances
-from fleet.safety.monitor import (
+from fleet.safety import (
     SafetyMonitor,
     VehicleSample,
     pairwise_separation,
     reference_pairwise_separation,
 )
-from fleet.stream.clock import Clock, ClockState, FakeTime
-from fleet.stream.setpoints import LegPath, SetpointGenerator, kinematics_at, leg_duration_s
+from fleet.stream import (
+    Clock,
+    ClockState,
+    FakeTime,
+    LegPath,
+    SetpointGenerator,
+    kinematics_at,
+    leg_duration_s,
+)
 from planner.frames import VehicleFrame, enu_to_geodetic
 from planner.params import GeoOrigin, SafetyParams
 
@@ -204,8 +211,7 @@ def test_hung_mavsdk_call_is_given_up_with_command_timeout() -> None:
     import threading
 
     from fleet.errors import CommandFailed, CommandTimeout
-    from fleet.link.config import VehicleConfig
-    from fleet.link.vehicle import Vehicle
+    from fleet.link import Vehicle, VehicleConfig
 
     release = threading.Event()
 

@@ -1,5 +1,7 @@
-"""The import graph of planner/fleet/daemon, read with ``ast`` (nothing is imported): no circles
-and imports only downwards (planner <- fleet <- daemon).
+"""The import graph of planner/fleet/daemon, read with ``ast`` (nothing is imported): no circles,
+imports only downwards (planner <- fleet <- daemon), and another top-level package only through
+its faces: a package's ``__init__`` (``from fleet.mission import FleetMission``) or a module
+directly in the top-level package (``planner.params``, ``fleet.errors``: the shared models).
 
 Every import counts: module level, inside functions (a lazy import is a circle deferred, not
 removed) and under ``if TYPE_CHECKING:`` (a circle for the reader and the type checker).
@@ -17,6 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("planner", "fleet", "daemon")  # in layer order: each may import only earlier ones
 
 Edge = tuple[str, str, int]  # importer, imported module, line
+Use = tuple[str, str, str | None, int]  # importer, imported module, name (None: the module), line
 
 
 def module_files(root: Path = ROOT) -> dict[str, Path]:
@@ -106,6 +109,51 @@ def circles(nodes: list[str], edges: list[Edge]) -> list[set[str]]:
     return out
 
 
+def name_uses(known: dict[str, Path]) -> list[Use]:
+    """Every absolute import of a module of the three packages, with the name taken from it."""
+    uses: list[Use] = []
+    for name, path in known.items():
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+            if isinstance(node, ast.Import):
+                for a in node.names:
+                    target = a.name
+                    while target and target not in known:
+                        target = target.rpartition(".")[0]
+                    if target:
+                        uses.append((name, target, None, node.lineno))
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                for a in node.names:
+                    sub = f"{node.module}.{a.name}"
+                    if sub in known:
+                        uses.append((name, sub, None, node.lineno))
+                        continue
+                    target = node.module
+                    while target and target not in known:
+                        target = target.rpartition(".")[0]
+                    if target:
+                        uses.append((name, target, a.name, node.lineno))
+    return uses
+
+
+def is_face(module: str, known: dict[str, Path]) -> bool:
+    """A package's ``__init__``, or a module directly in a top-level package."""
+    return known[module].name == "__init__.py" or module.count(".") == 1
+
+
+def internals_used(known: dict[str, Path]) -> list[str]:
+    """Imports of another top-level package's non-face modules. Allowed: a module's namesake
+    (``from planner.mission.replan import replan``): a face cannot carry it, its package
+    attribute of that name being the submodule."""
+    bad = []
+    for a, b, what, line in sorted(name_uses(known), key=lambda u: (u[0], u[3])):
+        if a.split(".")[0] == b.split(".")[0] or is_face(b, known):
+            continue
+        if what is not None and what == b.rpartition(".")[2]:
+            continue
+        bad.append(f"{a} (line {line}): {b}" + (f" import {what}" if what else " (the module)"))
+    return bad
+
+
 @pytest.fixture(scope="module")
 def graph() -> tuple[dict[str, Path], list[Edge]]:
     known = module_files()
@@ -150,3 +198,32 @@ def test_the_checker_finds_a_circle_and_an_upward_import(tmp_path: Path) -> None
     edges = import_edges(known)
     assert circles(list(known), edges) == [{"planner.a", "planner.b"}]
     assert ("fleet.c", "daemon.d", 2) in edges
+
+
+def test_other_packages_are_imported_through_their_faces(
+        graph: tuple[dict[str, Path], list[Edge]]) -> None:
+    known, _ = graph
+    bad = internals_used(known)
+    assert not bad, ("imports of another package's internals (use its face, the subpackage's "
+                     "__init__; /work/wt/faces.py rewrites them):\n" + "\n".join(bad))
+
+
+def test_the_checker_finds_an_import_of_internals(tmp_path: Path) -> None:
+    for pkg in PACKAGES:
+        (tmp_path / pkg).mkdir()
+        (tmp_path / pkg / "__init__.py").write_text("")
+    (tmp_path / "planner" / "sub").mkdir()
+    (tmp_path / "planner" / "sub" / "__init__.py").write_text("from planner.sub.mod import f\n")
+    (tmp_path / "planner" / "sub" / "mod.py").write_text("def f(): ...\ndef mod(): ...\n")
+    (tmp_path / "planner" / "params.py").write_text("")
+    (tmp_path / "planner" / "user.py").write_text("from planner.sub.mod import f\n")
+    (tmp_path / "fleet" / "ok.py").write_text(
+        "from planner.sub import f\nfrom planner import params\nfrom planner.params import x\n"
+        "from planner.sub.mod import mod\n")
+    (tmp_path / "fleet" / "bad.py").write_text(
+        "from planner.sub.mod import f\ndef g():\n    import planner.sub.mod\n"
+        "from planner.sub import mod\n")
+    bad = internals_used(module_files(tmp_path))
+    assert bad == ["fleet.bad (line 1): planner.sub.mod import f",
+                   "fleet.bad (line 3): planner.sub.mod (the module)",
+                   "fleet.bad (line 4): planner.sub.mod (the module)"]

@@ -16,7 +16,7 @@ from daemon.cli.processes import DaemonProcess, free_tcp_port, free_udp_base
 
 @pytest.fixture(scope="module")
 def daemon(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Path, int]]:
-    from daemon.ground.client import DaemonClient
+    from daemon.ground import DaemonClient
 
     tmp = tmp_path_factory.mktemp("cmd")
     zport = free_tcp_port()

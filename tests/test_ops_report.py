@@ -14,8 +14,7 @@ import numpy as np
 import pytest
 from ops_helpers import PY, REPO, child_env, fly_tiny_mission
 
-from daemon.reports.fig_report import summary_figures
-from daemon.reports.report import (
+from daemon.reports import (
     REPORT_HTML,
     ReportError,
     build_report,
@@ -23,6 +22,7 @@ from daemon.reports.report import (
     load_mission,
     parse_track,
     planned_separation,
+    summary_figures,
 )
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -114,10 +114,10 @@ def test_partial_directory_gets_a_report_that_says_what_is_missing(tmp_path: Pat
 def test_rlm_before_and_after_from_a_real_plan(tmp_path: Path) -> None:
     """A plan of the demo scene (real planner, one round) and a manifest of its captures: the
     RLM after the captures has less loss, and the coverage figures appear in the report."""
-    from planner.io.plan_json import write_plan
-    from planner.mission.outer_loop import plan_mission
+    from planner.io import write_plan
+    from planner.mission import plan_mission
     from planner.params import PlannerParams
-    from planner.scene.builtin import build_scene, default_launch_points
+    from planner.scene import build_scene, default_launch_points
 
     params = PlannerParams.model_validate({"search": {"max_rounds": 1}})
     plan = plan_mission(build_scene("demo"), params, 2, default_launch_points("demo", 2), 0,
@@ -132,7 +132,7 @@ def test_rlm_before_and_after_from_a_real_plan(tmp_path: Path) -> None:
             for v in plan.vehicles for k, c in enumerate(v.captures)]
     (d / "captures.json").write_text(json.dumps({"schema": "reconfleet.captures/1",
                                                  "captures": caps}))
-    from daemon.reports.report import rlm_before_after
+    from daemon.reports import rlm_before_after
 
     rl = rlm_before_after(load_mission(d))
     assert rl["ok"], rl

@@ -22,10 +22,9 @@ from rich.console import Console
 from rich.text import Text
 
 from daemon.config import ReconfleetConfig
-from daemon.ground.watch import WatchModel, render
-from daemon.ground.watch_model import SeparationLimits
-from daemon.service.flight_gate import safety_in_force
-from daemon.wire.payloads import status_payload
+from daemon.ground import SeparationLimits, WatchModel, render
+from daemon.service import safety_in_force
+from daemon.wire import status_payload
 
 
 class FakeClock:
@@ -144,7 +143,7 @@ def test_the_view_reads_d_safe_and_the_pause_margin_from_the_status() -> None:
 @pytest.mark.slow
 def test_watch_in_a_terminal_against_a_daemon_killed_and_restarted(tmp_path: Path) -> None:
     from daemon.cli.processes import DaemonProcess, free_tcp_port, free_udp_base
-    from daemon.ground.client import DaemonClient
+    from daemon.ground import DaemonClient
 
     n = 3
     zport, udp = free_tcp_port(), free_udp_base(n)

@@ -33,9 +33,9 @@ from scene_helpers import box_scene
 import planner.mission.outer_loop as mission
 from daemon.cli import main
 from planner.errors import MeshError, PlanFileError
-from planner.io.plan_json import plan_to_json, read_plan, write_plan
+from planner.io import plan_to_json, read_plan, write_plan
 from planner.params import GeoOrigin, PlannerParams, SceneLimits
-from planner.scene.mesh_io import load_scene, write_scene_mesh
+from planner.scene import load_scene, write_scene_mesh
 
 LAUNCH = np.array([[-15.0, -15.0, 0.0], [15.0, -15.0, 0.0]])
 BUDGET = 30
@@ -193,7 +193,7 @@ def enospc_worker(req: dict[str, Any]) -> dict[str, Any]:
 
 
 def test_enospc_in_the_daemons_planning_worker_is_named(tmp_path: Path) -> None:
-    from daemon.service.planning import PlanningFailed, PlanningWorker, PlanRequest
+    from daemon.service import PlanningFailed, PlanningWorker, PlanRequest
 
     with small_tmpfs(tmp_path / "full", "4k") as full:
         with contextlib.suppress(OSError), (full / "filler").open("wb") as f:

@@ -21,10 +21,9 @@ import pytest
 from scene_helpers import box_scene
 
 import planner.mission.prep as mission_prep
-from planner.mission.outer_loop import plan_mission
+from planner.mission import plan_mission
 from planner.params import PlannerParams
-from planner.recon.heuristic import h_prime_of
-from planner.recon.reconstructability import ReconState
+from planner.recon import ReconState, h_prime_of
 
 LAUNCH = np.array([[-15.0, -18.0, 0.0], [15.0, -18.0, 0.0]])
 
@@ -132,7 +131,7 @@ def test_the_contribution_cache_is_exact_across_commits() -> None:
 
 
 def test_school4_is_school_tiled_two_by_two() -> None:
-    from planner.scene.builtin import SCENE_NAMES, build_scene, default_launch_points
+    from planner.scene import SCENE_NAMES, build_scene, default_launch_points
 
     assert "school4" in SCENE_NAMES
     one, four = build_scene("school"), build_scene("school4")

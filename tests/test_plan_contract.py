@@ -16,15 +16,13 @@ from mpl_toolkits.mplot3d import proj3d
 from scipy.spatial import cKDTree
 
 from daemon.cli import main
-from daemon.reports.fig_plan import plan_figure
+from daemon.reports import plan_figure
 from planner.errors import MeshError, PlanFileError
-from planner.io.plan_json import read_plan, write_plan
-from planner.io.planfile import Plan, VehiclePlan, plan_params_dict
+from planner.io import Plan, VehiclePlan, plan_params_dict, read_plan, write_plan
 from planner.params import GeoOrigin, PlannerParams, SceneLimits
-from planner.scene.mesh_io import load_scene
-from planner.scene.scene import Scene
-from planner.traj.trajectory import PiecewiseQuintic, hold
-from planner.yardstick.evaluate import scene_of_plan, scene_reload_args
+from planner.scene import Scene, load_scene
+from planner.traj import PiecewiseQuintic, hold
+from planner.yardstick import scene_of_plan, scene_reload_args
 
 
 def _raw_mesh(e0: float, n0: float, ground: float, y_up: bool = False, side_m: float = 60.0,

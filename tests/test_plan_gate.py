@@ -22,11 +22,10 @@ from gate_helpers import beside, short, squares_plan, weak
 
 from daemon.cli import main
 from daemon.cli.processes import free_udp_base
-from fleet.link.config import default_fleet
+from fleet.link import default_fleet
 from fleet.params import FlightTolerances
-from fleet.safety.plan_gate import gate_plan
-from planner.io.plan_json import read_plan, write_plan
-from planner.io.planfile import Plan
+from fleet.safety import gate_plan
+from planner.io import Plan, read_plan, write_plan
 from planner.params import PlannerParams, SafetyParams
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -117,7 +116,7 @@ def test_gate_uses_the_config_in_force_and_the_configured_launch_points() -> Non
 
 
 def test_gate_checks_the_scene_where_it_is_at_hand() -> None:
-    from planner.scene.builtin import build_scene
+    from planner.scene import build_scene
 
     scene = build_scene("demo")
     plan = squares_plan(np.asarray(scene.default_launch_enu_m)[:1])

@@ -12,15 +12,15 @@ from hypothesis import strategies as st
 from recon_helpers import Samples, grid_samples, ground, town_scene
 
 from planner.params import CameraParams, ReconParams
-from planner.recon.camera import Camera
-from planner.recon.reconstructability import (
+from planner.recon import (
+    Camera,
     ReconState,
+    Visibility,
     h_prime_of,
     point_contributions,
     reference_h,
     w_pair,
 )
-from planner.recon.visibility import Visibility
 
 P = ReconParams()
 DMAX = 40.0

@@ -10,8 +10,13 @@ import pytest
 from recon_loop_helpers import arc_views
 from scene_helpers import box_scene
 
-from daemon.reconstruct import ReconstructParams, RenderParams, reconstruct
-from daemon.reconstruct.figures import completeness_figure, error_figure
+from daemon.reconstruct import (
+    ReconstructParams,
+    RenderParams,
+    completeness_figure,
+    error_figure,
+    reconstruct,
+)
 
 pytest.importorskip("pycolmap")
 

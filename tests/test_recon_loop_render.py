@@ -10,9 +10,7 @@ import trimesh
 from recon_loop_helpers import look_at
 from scene_helpers import box_scene
 
-from daemon.reconstruct.render import Renderer, pixel_rays
-from daemon.reconstruct.texture import NoiseTexture
-from daemon.reconstruct.views import View, intrinsics_for
+from daemon.reconstruct import NoiseTexture, Renderer, View, intrinsics_for, pixel_rays
 from planner.params import CameraParams
 
 SCALE = 0.03  # 164 x 109 px
@@ -82,8 +80,7 @@ def test_texture_is_a_function_of_position_only() -> None:
 
 
 def test_render_views_reuses_photos_of_the_same_pose_and_settings(tmp_path: Path) -> None:
-    from daemon.reconstruct.params import ReconstructParams, RenderParams
-    from daemon.reconstruct.pipeline import render_views
+    from daemon.reconstruct import ReconstructParams, RenderParams, render_views
 
     scene = box_scene()
     intr = intrinsics_for(CameraParams(), SCALE)

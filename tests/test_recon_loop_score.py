@@ -7,16 +7,16 @@ import pytest
 import trimesh
 from scene_helpers import box_scene
 
-from daemon.reconstruct.params import ScoreParams
-from daemon.reconstruct.score import (
+from daemon.reconstruct import (
     GROUND,
+    ScoreParams,
     SurfaceDistance,
     building_ids,
     evaluate,
     thresholds_m,
 )
 from planner.params import SamplingParams
-from planner.scene.sampling import sample_surface
+from planner.scene import sample_surface
 
 TWO_BOXES = (((-15.0, 0.0), (8.0, 8.0, 10.0)), ((15.0, 0.0), (8.0, 8.0, 6.0)))
 

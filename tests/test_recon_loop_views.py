@@ -10,11 +10,10 @@ import numpy as np
 import pytest
 
 from daemon.cli import main
-from daemon.reconstruct.errors import ReconstructError
-from daemon.reconstruct.views import View, intrinsics_for, views_from_manifest
-from fleet.mission.records import CAPTURE_FIELDS
+from daemon.reconstruct import ReconstructError, View, intrinsics_for, views_from_manifest
+from fleet.mission import CAPTURE_FIELDS
 from planner.params import CameraParams
-from planner.recon.camera import Camera
+from planner.recon import Camera
 
 
 def _row(i: int, **kw: object) -> dict[str, object]:

@@ -9,7 +9,7 @@ import pytest
 from recon_helpers import Samples
 
 from planner.params import ReconParams, RlmParams
-from planner.recon.rlm import loss_map, n_tasks_for, reference_loss_map, select_tasks
+from planner.recon import loss_map, n_tasks_for, reference_loss_map, select_tasks
 
 RP = ReconParams()
 LP = RlmParams()

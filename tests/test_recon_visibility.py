@@ -9,8 +9,7 @@ import pytest
 from recon_helpers import Samples, box, grid_samples, ground, scene, town_scene, wall_scene
 
 from planner.params import CameraParams
-from planner.recon.camera import Camera
-from planner.recon.visibility import Visibility, segment_hits_triangles
+from planner.recon import Camera, Visibility, segment_hits_triangles
 
 
 def test_d_max_from_gsd_and_override() -> None:
@@ -147,8 +146,7 @@ def test_bad_shapes() -> None:
 
 def test_fast_equals_reference_on_demo_scene() -> None:
     from planner.params import PlannerParams
-    from planner.scene.builtin import build_scene
-    from planner.scene.sampling import sample_surface
+    from planner.scene import build_scene, sample_surface
 
     params = PlannerParams()
     sc = build_scene("demo")

@@ -22,12 +22,10 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from replan_helpers import REPLAN, box_plan, box_prep, drop_inputs
 
-from planner.mission.replan import ReplanError, replan
-from planner.mission.replan_legs import drop_keepout, splice
-from planner.mission.separation import min_separation
-from planner.search.kernels import Keepout
-from planner.traj.polynomials import deriv_coeffs, polyval
-from planner.traj.trajectory import PiecewiseQuintic, min_jerk_through
+from planner.mission import ReplanError, drop_keepout, min_separation, splice
+from planner.mission.replan import replan
+from planner.search import Keepout
+from planner.traj import PiecewiseQuintic, deriv_coeffs, min_jerk_through, polyval
 
 T_DROP, T_SPLICE = 6.0, 10.0
 

@@ -12,8 +12,13 @@ from shapely.geometry import MultiPoint
 
 from planner.errors import SceneError
 from planner.params import GeoOrigin, PlannerParams
-from planner.scene.builtin import MAX_LAUNCH_POINTS, SCENE_NAMES, build_scene, default_launch_points
-from planner.scene.space import SafeSpace
+from planner.scene import (
+    MAX_LAUNCH_POINTS,
+    SCENE_NAMES,
+    SafeSpace,
+    build_scene,
+    default_launch_points,
+)
 
 SPEC = {  # name: (x size, y size, building count range, top range)
     "demo": (100.0, 80.0, (3, 5), (8.0, 25.0)),

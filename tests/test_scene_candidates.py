@@ -8,15 +8,14 @@ from scipy.spatial import cKDTree
 
 from planner.errors import SceneError
 from planner.params import PlannerParams, SafetyParams
-from planner.recon.candidates import (
+from planner.recon import (
     candidate_viewpoints,
     in_geofence,
     lattice_points,
     lattice_spacing_m,
     search_radii,
 )
-from planner.scene.builtin import build_scene
-from planner.scene.space import SafeSpace, flight_volume_m
+from planner.scene import SafeSpace, build_scene, flight_volume_m
 
 PARAMS = PlannerParams()
 

@@ -11,8 +11,7 @@ import pytest
 
 from daemon.cli import COMMAND_MODULES, main
 from planner.params import GeoOrigin, SceneLimits
-from planner.scene.builtin import build_scene
-from planner.scene.mesh_io import load_scene
+from planner.scene import build_scene, load_scene
 
 
 def test_writes_scene(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

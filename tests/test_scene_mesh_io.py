@@ -14,8 +14,7 @@ from scene_helpers import body_labels, box, check_outward, ground, write_messy
 
 from planner.errors import MeshError
 from planner.params import GeoOrigin, SceneLimits
-from planner.scene.builtin import build_scene, resolve_scene
-from planner.scene.mesh_io import load_scene, write_scene_mesh
+from planner.scene import build_scene, load_scene, resolve_scene, write_scene_mesh
 
 
 def expect_error(path: Path, match: str, **kw: object) -> MeshError:

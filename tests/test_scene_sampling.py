@@ -9,9 +9,7 @@ import pytest
 from scene_helpers import BOX_A, BOX_B, box_scene, write_messy
 
 from planner.params import GeoOrigin, SamplingParams, SceneLimits
-from planner.scene.builtin import build_scene
-from planner.scene.mesh_io import load_scene
-from planner.scene.sampling import sample_surface
+from planner.scene import build_scene, load_scene, sample_surface
 
 BOX = (((0.0, 0.0), (10.0, 10.0, 10.0)),)
 

@@ -10,9 +10,7 @@ from hypothesis import strategies as st
 from scene_helpers import box, box_scene, ground
 
 from planner.params import PlannerParams, SamplingParams
-from planner.scene.builtin import build_scene
-from planner.scene.scene import Scene
-from planner.scene.space import SafeSpace, solid_inside
+from planner.scene import SafeSpace, Scene, build_scene, solid_inside
 
 PARAMS = PlannerParams()
 

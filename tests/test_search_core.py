@@ -10,11 +10,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from search_helpers import demo_prep
 
-from planner.mission.separation import min_clearance, min_separation
+from planner.mission import min_clearance, min_separation
 from planner.params import PlannerParams, VehicleLimits
-from planner.search.hybrid_astar import PathSearch
-from planner.search.kernels import (
+from planner.search import (
     Keepout,
+    PathSearch,
+    StartState,
     Timeline,
     evaluate,
     fit_segments,
@@ -24,8 +25,7 @@ from planner.search.kernels import (
     quintic_coeffs,
     stop_segments,
 )
-from planner.search.search_types import StartState
-from planner.traj.trajectory import PiecewiseQuintic, hold
+from planner.traj import PiecewiseQuintic, hold
 
 vec = st.lists(st.floats(-20, 20), min_size=3, max_size=3)
 
@@ -189,6 +189,6 @@ def test_safety_check_is_never_more_optimistic_than_the_exact_checks():
 
 
 def min_jerk_path(a, b) -> PiecewiseQuintic:
-    from planner.traj.trajectory import min_jerk_through
+    from planner.traj import min_jerk_through
 
     return min_jerk_through(np.array([a, b + np.array([0.0, 0.0, 1.0])]), None, None, None)

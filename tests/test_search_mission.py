@@ -12,13 +12,10 @@ from search_helpers import demo_plan, demo_scene, small_params
 
 from daemon.cli import main
 from planner.errors import PlanningError, SceneError
-from planner.io.export import export_plan
-from planner.io.plan_json import plan_to_json, read_plan, write_plan
-from planner.mission.outer_loop import plan_mission
-from planner.mission.prep import safe_space
-from planner.mission.separation import min_clearance, min_separation_fleet
+from planner.io import export_plan, plan_to_json, read_plan, write_plan
+from planner.mission import min_clearance, min_separation_fleet, plan_mission, safe_space
 from planner.params import PlannerParams
-from planner.yardstick.evaluate import METRIC_KEYS, evaluate_plan
+from planner.yardstick import METRIC_KEYS, evaluate_plan
 
 
 def test_demo_plan_for_three_vehicles_is_valid():
@@ -92,11 +89,11 @@ def test_evaluate_recomputes_the_metrics(tmp_path, capsys):
     assert not out["valid"] and any("d_safe" in r for r in out["reasons"])
     # the yardstick (issue 13): held-out coverage and energy in Wh, per vehicle
     from planner.energy import EnergyParams
-    from planner.yardstick.figures import YARDSTICK_KEYS
+    from planner.yardstick import YARDSTICK_KEYS
 
     assert set(YARDSTICK_KEYS) <= set(out)
     assert 0.0 < out["coverage_h16"] <= out["coverage_h12"] <= out["coverage_h8"] <= 1.0
-    from planner.scene.sampling import sample_surface
+    from planner.scene import sample_surface
 
     planner_n = len(sample_surface(demo_scene(), PlannerParams().sampling))
     assert out["n_holdout_samples"] > 2.5 * planner_n  # 1 per m^2 against 0.35
@@ -175,7 +172,7 @@ def test_cli_plan_show_and_refusal(tmp_path):
 
 
 def test_oblique_baseline_plan(tmp_path):
-    from planner.baselines.oblique import oblique_plan
+    from planner.baselines import oblique_plan
 
     plan = oblique_plan(demo_scene(), PlannerParams(), 3)
     path = write_plan(plan, tmp_path / "o.json")

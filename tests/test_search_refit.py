@@ -9,9 +9,15 @@ import numpy as np
 from search_helpers import demo_plan
 
 from planner.params import PlannerParams, VehicleLimits
-from planner.search.kernels import Timeline, hover_safe
-from planner.traj.refit import price_time, refit_limits, smooth_knots
-from planner.traj.trajectory import hold, min_jerk_through, reference_jerk_energy
+from planner.search import Timeline, hover_safe
+from planner.traj import (
+    hold,
+    min_jerk_through,
+    price_time,
+    reference_jerk_energy,
+    refit_limits,
+    smooth_knots,
+)
 
 
 def _zigzag(n: int = 9, step: float = 8.0, amp: float = 3.0) -> np.ndarray:

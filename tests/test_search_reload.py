@@ -6,11 +6,10 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.io.planfile import Plan, plan_params_dict
+from planner.io import Plan, plan_params_dict
 from planner.params import GeoOrigin, PlannerParams
-from planner.scene.builtin import build_scene
-from planner.scene.mesh_io import load_scene
-from planner.yardstick.evaluate import scene_of_plan, scene_reload_args
+from planner.scene import build_scene, load_scene
+from planner.yardstick import scene_of_plan, scene_reload_args
 
 
 def test_reload_of_shifted_mesh_matches(tmp_path: Path) -> None:

@@ -9,9 +9,7 @@ import pytest
 from sim_helpers import QUIET, airborne, make_autopilot, pos_sp, run
 
 from fleet.params import SimParams
-from fleet.sim import px4
-from fleet.sim.dynamics import Setpoint
-from fleet.sim.px4 import Px4Mode
+from fleet.sim import Px4Mode, Setpoint, px4
 
 
 def test_boot_then_armable_and_disarmed_in_loiter() -> None:

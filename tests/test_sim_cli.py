@@ -62,7 +62,7 @@ def test_default_demo_launch_points_and_heartbeats(capsys: pytest.CaptureFixture
     assert len(lines) == 2
     assert f"sysid 1 -> udp 127.0.0.1:{base} " in lines[0]
     assert f"sysid 2 -> udp 127.0.0.1:{base + 1} " in lines[1]
-    from planner.scene.builtin import default_launch_points
+    from planner.scene import default_launch_points
 
     want = enu_to_geodetic(default_launch_points("demo", 2), GeoOrigin())
     for ln, w in zip(lines, want, strict=True):

@@ -15,12 +15,7 @@ import numpy as np
 import pytest
 
 from fleet.params import SimParams
-from fleet.sim import px4
-from fleet.sim.autopilot import Autopilot
-from fleet.sim.battery import Battery
-from fleet.sim.dynamics import Setpoint
-from fleet.sim.params import ParamStore
-from fleet.sim.px4 import Px4Mode
+from fleet.sim import Autopilot, Battery, ParamStore, Px4Mode, Setpoint, px4
 
 sys.path.insert(0, str(Path(__file__).parent))
 from sim_helpers import airborne, make_autopilot, pos_sp, run

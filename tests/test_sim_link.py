@@ -17,9 +17,14 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink2
 
 from fleet.params import SimParams
-from fleet.sim import SimFleet, parse_fault, sim_specs_for
-from fleet.sim.faults import FaultSpecError
-from fleet.sim.params import int_to_wire_float, wire_float_to_int
+from fleet.sim import (
+    FaultSpecError,
+    SimFleet,
+    int_to_wire_float,
+    parse_fault,
+    sim_specs_for,
+    wire_float_to_int,
+)
 from planner.params import GeoOrigin
 
 
@@ -179,7 +184,7 @@ def test_int_params_travel_bytewise() -> None:
 
 
 def test_setpoint_decoding_local_body_and_global() -> None:
-    from fleet.sim.offboard import global_setpoint, local_setpoint
+    from fleet.sim import global_setpoint, local_setpoint
     from planner.frames import VehicleFrame, enu_to_geodetic
 
     mav = mavlink2.MAVLink(None, 245, 190)

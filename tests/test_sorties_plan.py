@@ -24,13 +24,10 @@ from sortie_helpers import BATTERY, looped_plan, open_sky_context, sortie_params
 
 from planner.energy import EnergyParams, trajectory_energy_wh
 from planner.errors import PlanFileError, PlanningError
-from planner.io.plan_json import read_plan, write_plan
-from planner.mission.flyable import check_flyable
-from planner.mission.separation import min_separation
-from planner.mission.sortie_legs import ground_wh
-from planner.mission.sorties import split_plan
+from planner.io import read_plan, write_plan
+from planner.mission import check_flyable, ground_wh, min_separation, split_plan
 from planner.params import BatteryParams
-from planner.yardstick.evaluate import check_plan
+from planner.yardstick import check_plan
 
 
 @pytest.fixture(scope="module")
@@ -129,7 +126,7 @@ def test_gate_checks_every_sortie_and_the_energy(split) -> None:
     v2 = out.sorties[1].vehicles[1]
     shifted = v2.trajectory.coeffs.copy()
     shifted[:, 0, 0] -= 19.0
-    from planner.traj.trajectory import PiecewiseQuintic
+    from planner.traj import PiecewiseQuintic
 
     v2.trajectory = PiecewiseQuintic(v2.trajectory.t0_s, v2.trajectory.T_s, shifted)
     v2.captures = []

@@ -10,12 +10,10 @@ import numpy as np
 import pytest
 from scene_helpers import box_scene
 
-from planner.alloc.allocation import allocate, every_vehicle_busy
+from planner.alloc import allocate, every_vehicle_busy
 from planner.params import PlannerParams
-from planner.recon.rlm import loss_map, n_tasks_for, select_tasks
-from planner.recon.tasks3d import is_tall, layered_tasks, tall_layers
-from planner.scene.builtin import build_scene
-from planner.scene.sampling import sample_surface
+from planner.recon import is_tall, layered_tasks, loss_map, n_tasks_for, select_tasks, tall_layers
+from planner.scene import build_scene, sample_surface
 
 # a reduced tower: 8 x 8 x 48 m on a 70 x 70 m ground (tall: 48 > 2 x 8)
 TALL_BOX = ((0.0, 0.0), (8.0, 8.0, 48.0))
@@ -96,8 +94,8 @@ def test_every_vehicle_gets_work_when_there_are_enough_tasks() -> None:
 
 
 def test_search_climbs_to_a_layered_task() -> None:
-    from planner.mission.prep import prepare
-    from planner.search.search_types import StartState
+    from planner.mission import prepare
+    from planner.search import StartState
 
     p = _fast()
     prep = prepare(tall_box(), p)
@@ -111,7 +109,7 @@ def test_search_climbs_to_a_layered_task() -> None:
 
 
 def test_plan_on_a_tall_box_climbs_and_keeps_every_vehicle_busy() -> None:
-    from planner.mission.outer_loop import plan_mission
+    from planner.mission import plan_mission
 
     p = _fast()
     p = p.model_copy(update={"search": p.search.model_copy(update={"max_rounds": 2})})
@@ -126,7 +124,7 @@ def test_plan_on_a_tall_box_climbs_and_keeps_every_vehicle_busy() -> None:
 
 
 def test_the_earliest_idle_vehicle_steals_the_nearest_queued_task() -> None:
-    from planner.mission.balance import steal_task
+    from planner.mission import steal_task
 
     tasks = np.array([[0.0, 0.0, 10.0], [0.0, 0.0, 50.0], [40.0, 0.0, 10.0]])
     pos = np.array([[0.0, 0.0, 45.0], [40.0, 0.0, 12.0], [0.0, 0.0, 12.0]])

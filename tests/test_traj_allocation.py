@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.alloc.allocation import allocate, decode, encode, fitness, fitness_terms
+from planner.alloc import allocate, decode, encode, fitness, fitness_terms
 from planner.params import AllocationParams
 
 PAPER_X = [1.56, 2.80, 1.23, 2.02, 1.79, 3.20, 2.91, 3.11]

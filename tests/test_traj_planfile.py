@@ -15,10 +15,17 @@ import numpy as np
 import pytest
 
 from planner.errors import PlanFileError
-from planner.io.plan_json import read_plan, write_plan
-from planner.io.planfile import SCHEMA, Plan, VehiclePlan, capture_at, plan_params_dict
+from planner.io import (
+    SCHEMA,
+    Plan,
+    VehiclePlan,
+    capture_at,
+    plan_params_dict,
+    read_plan,
+    write_plan,
+)
 from planner.params import GeoOrigin, PlannerParams
-from planner.traj.trajectory import min_jerk_through
+from planner.traj import min_jerk_through
 
 
 def make_plan() -> Plan:

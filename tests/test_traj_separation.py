@@ -10,14 +10,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from traj_helpers import random_traj
 
-from planner.mission.separation import (
+from planner.mission import (
     min_clearance,
     min_separation,
     min_separation_fleet,
     reference_min_clearance,
     reference_min_separation,
 )
-from planner.traj.trajectory import hold, min_jerk_through
+from planner.traj import hold, min_jerk_through
 
 
 def test_head_on_crossing_exact_minimum() -> None:
@@ -114,7 +114,7 @@ def test_clearance_checks_its_function() -> None:
 
 def test_bernstein_bound_never_exceeds_the_polynomial_minimum() -> None:
     from planner.mission.separation import _MONO_TO_BERN
-    from planner.traj.polynomials import poly_max_unit
+    from planner.traj import poly_max_unit
 
     rng = np.random.default_rng(9)
     c = rng.normal(size=(200, 11)) * rng.uniform(0.1, 100, (200, 1))

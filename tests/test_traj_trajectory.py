@@ -12,21 +12,19 @@ from traj_helpers import random_traj, random_waypoints, waypoint_lists, yaw_valu
 
 from planner.frames import wrap_angle_rad
 from planner.params import VehicleLimits
-from planner.traj.polynomials import (
-    deriv_coeffs,
-    hermite_matrix,
-    jerk_gram,
-    knot_energy_matrix,
-    polyval,
-)
-from planner.traj.trajectory import (
+from planner.traj import (
     PiecewiseQuintic,
     TrajectoryLimitError,
     concatenate,
+    deriv_coeffs,
     extend,
+    hermite_matrix,
     hold,
+    jerk_gram,
+    knot_energy_matrix,
     min_jerk_through,
     normalised_energy,
+    polyval,
     reference_jerk_energy,
     unwrap_yaw,
     with_yaw,

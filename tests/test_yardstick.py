@@ -9,14 +9,20 @@ import numpy as np
 import pytest
 from scene_helpers import box_scene
 
-from planner.baselines.oblique import ObliqueParams, clear_line_z, roof_level_m, survey_altitude_m
+from planner.baselines import ObliqueParams, clear_line_z, roof_level_m, survey_altitude_m
 from planner.energy import G_MPS2, EnergyParams, power_terms, power_w, trajectory_energy_wh
 from planner.params import PlannerParams, SamplingParams, VehicleLimits
 from planner.presets import PRESETS, with_preset
-from planner.scene.sampling import sample_surface
-from planner.traj.retime import RetimeParams, energy_at_time, retime_trajectory
-from planner.traj.trajectory import PiecewiseQuintic, hold, min_jerk_through
-from planner.yardstick.holdout import HoldoutParams, holdout_samples
+from planner.scene import sample_surface
+from planner.traj import (
+    PiecewiseQuintic,
+    RetimeParams,
+    energy_at_time,
+    hold,
+    min_jerk_through,
+    retime_trajectory,
+)
+from planner.yardstick import HoldoutParams, holdout_samples
 
 # ----------------------------------------------------------------------------- energy
 
@@ -149,7 +155,7 @@ def test_j_at_equal_time_is_exact_for_a_uniform_time_scaling():
 
 
 def test_oblique_altitude_gives_the_survey_gsd_over_the_roofs_and_clears_a_pole():
-    from planner.mission.prep import safe_space
+    from planner.mission import safe_space
 
     params = PlannerParams()
     cam = params.camera

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import strategies as st
 
-from planner.traj.trajectory import PiecewiseQuintic, min_jerk_through
+from planner.traj import PiecewiseQuintic, min_jerk_through
 
 
 def random_waypoints(rng: np.random.Generator, n: int, step_m: float = 8.0) -> np.ndarray:

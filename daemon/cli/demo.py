@@ -194,9 +194,8 @@ class DemoRun:
     def _main(self) -> int:
         from daemon.ground.client import DaemonClient
         from daemon.ground.watch import WatchModel, attach
-        from fleet.sim.fleet import SimFleet, sim_specs_for
-        from planner.scene.builtin import build_scene, default_launch_points
-        from planner.scene.mesh_io import write_scene_mesh
+        from fleet.sim import SimFleet, sim_specs_for
+        from planner.scene import build_scene, default_launch_points, write_scene_mesh
 
         n = self.opts.n_uavs
         if not 1 <= n <= 9:

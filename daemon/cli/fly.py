@@ -38,11 +38,10 @@ from daemon.cli.fly_control import HELP, FlyControl
 from daemon.config import load_config
 from daemon.service.fly_runner import FlyOutcome, flight_summary, fly_mission
 from fleet.errors import FleetError
-from fleet.link.config import default_fleet
-from fleet.mission.fleet_mission import FleetMission
-from fleet.mission.records import MissionRecorder
-from fleet.safety.plan_gate import gate_plan
-from planner.io.plan_json import read_plan
+from fleet.link import default_fleet
+from fleet.mission import FleetMission, MissionRecorder
+from fleet.safety import gate_plan
+from planner.io import read_plan
 
 log = logging.getLogger(__name__)
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -84,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
                                     "plan_check": check.to_dict()})
     mission = FleetMission(plan, fleet, cfg.flight, cfg.planner.safety, recorder)
     if cfg.flight.dropout_link_timeout_s is not None or cfg.flight.dropout_on_takeover:
-        from fleet.mission.dropout import LocalReplanner  # re-planning when a vehicle drops out
+        from fleet.mission import LocalReplanner  # re-planning when a vehicle drops out
 
         mission.replanner = LocalReplanner(plan)
     print(f"reconfleet fly: {len(plan.vehicles)} vehicles, mission directory {recorder.dir}",

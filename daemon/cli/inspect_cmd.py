@@ -48,14 +48,18 @@ def register(subparsers: Any) -> None:
 
 def inspect_scene(spec: str | None, config_path: str | None) -> tuple[dict[str, Any], Any]:
     """The inspect figures (a JSON-able dict) and what the picture needs."""
-    from planner.recon.camera import Camera
-    from planner.recon.candidates import candidate_viewpoints, lattice_spacing_m, search_radii
-    from planner.recon.reconstructability import ReconState
-    from planner.recon.rlm import loss_map, n_tasks_for, select_tasks
-    from planner.recon.visibility import Visibility
-    from planner.scene.builtin import resolve_scene
-    from planner.scene.sampling import sample_surface
-    from planner.scene.space import SafeSpace
+    from planner.recon import (
+        Camera,
+        ReconState,
+        Visibility,
+        candidate_viewpoints,
+        lattice_spacing_m,
+        loss_map,
+        n_tasks_for,
+        search_radii,
+        select_tasks,
+    )
+    from planner.scene import SafeSpace, resolve_scene, sample_surface
 
     cfg = load_config(config_path)
     params = cfg.planner

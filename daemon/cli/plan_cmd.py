@@ -28,8 +28,7 @@ from typing import Any
 import numpy as np
 
 from planner.presets import PRESETS, with_preset
-from planner.yardstick.evaluate import METRIC_KEYS
-from planner.yardstick.figures import YARDSTICK_KEYS
+from planner.yardstick import METRIC_KEYS, YARDSTICK_KEYS
 
 EXIT_INCOMPLETE = 3  # plan: a valid plan written, short of its coverage target
 
@@ -82,7 +81,7 @@ def register(sub: Any) -> None:
 def _setup(scene_arg: str | None, config: str | None, uavs: int | None) -> tuple[Any, ...]:
     from daemon.config import load_config
     from planner.errors import PlanningError
-    from planner.scene.builtin import resolve_scene
+    from planner.scene import resolve_scene
 
     cfg = load_config(config)
     source = scene_arg if scene_arg is not None else cfg.scene.source
@@ -103,8 +102,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from planner.io.plan_json import write_plan
-    from planner.mission.outer_loop import plan_mission
+    from planner.io import write_plan
+    from planner.mission import plan_mission
 
     cfg, scene, n, launch, ids = _setup(args.scene, args.config, args.uavs)
     params = with_preset(cfg.planner, args.preset)
@@ -160,8 +159,8 @@ _PER_VEHICLE = ("time_per_vehicle_s", "photos_per_vehicle", "energy_wh_per_vehic
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from planner.io.plan_json import read_plan
-    from planner.yardstick.evaluate import evaluate_plan
+    from planner.io import read_plan
+    from planner.yardstick import evaluate_plan
 
     plan = read_plan(args.plan)
     m = evaluate_plan(plan, yardstick=True)
@@ -190,8 +189,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def cmd_show(args: argparse.Namespace) -> int:
     from daemon.reports.fig_plan import render_plan
-    from planner.io.plan_json import read_plan
-    from planner.yardstick.evaluate import scene_of_plan
+    from planner.io import read_plan
+    from planner.yardstick import scene_of_plan
 
     plan = read_plan(args.plan)
     scene = scene_of_plan(plan, plan.planner_params())
@@ -201,8 +200,7 @@ def cmd_show(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from planner.io.export import export_plan
-    from planner.io.plan_json import read_plan
+    from planner.io import export_plan, read_plan
 
     plan = read_plan(args.plan)
     for p in export_plan(plan, args.format, args.output):
@@ -211,9 +209,8 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 
 def cmd_baseline(args: argparse.Namespace) -> int:
-    from planner.baselines.oblique import oblique_plan
-    from planner.baselines.paper import tsp_plan
-    from planner.io.plan_json import write_plan
+    from planner.baselines import oblique_plan, tsp_plan
+    from planner.io import write_plan
 
     cfg, scene, n, launch, _ = _setup(args.scene, args.config, args.uavs)
     fn = oblique_plan if args.kind == "oblique" else tsp_plan

@@ -26,8 +26,7 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from planner.errors import SceneError
-    from planner.scene.builtin import SCENE_NAMES, build_scene
-    from planner.scene.mesh_io import write_scene_mesh
+    from planner.scene import SCENE_NAMES, build_scene, write_scene_mesh
 
     if args.list:
         for name in SCENE_NAMES:

@@ -79,7 +79,7 @@ def _specs_from_args(args: argparse.Namespace) -> list[SimVehicleSpec]:
     ids: list[str] | None = None
     cfg = None
     if args.plan:
-        from planner.io.plan_json import read_plan
+        from planner.io import read_plan
 
         plan = read_plan(args.plan)
         origin = plan.origin
@@ -124,7 +124,7 @@ def _specs_from_args(args: argparse.Namespace) -> list[SimVehicleSpec]:
 
 
 def _scene_launch_points(scene: str, n: int) -> np.ndarray:
-    from planner.scene.builtin import SCENE_NAMES, default_launch_points
+    from planner.scene import SCENE_NAMES, default_launch_points
 
     if scene not in SCENE_NAMES:
         raise FleetError(f"scene {scene!r} is not built in: give every vehicle a launch_enu_m "

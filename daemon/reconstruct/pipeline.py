@@ -37,7 +37,7 @@ from daemon.reconstruct.sparse import overlap_matrix, run_sparse, select_pairs
 from daemon.reconstruct.views import Intrinsics, View, intrinsics_for
 from planner.arrays import FloatArray
 from planner.params import CameraParams
-from planner.scene.scene import Scene
+from planner.scene import Scene
 
 log = logging.getLogger(__name__)
 

@@ -38,8 +38,7 @@ from scipy.spatial import cKDTree
 from daemon.reconstruct.params import ScoreParams
 from planner.arrays import FloatArray, IntArray
 from planner.params import SamplingParams
-from planner.scene.sampling import sample_surface
-from planner.scene.scene import Scene
+from planner.scene import Scene, sample_surface
 
 GROUND = -1  # building id of ground faces
 _PAIR_BUDGET = 4_000_000  # point x face box tests per chunk

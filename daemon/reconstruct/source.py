@@ -8,18 +8,17 @@ from pathlib import Path
 from daemon.reconstruct.errors import ReconstructError
 from daemon.reconstruct.views import View, views_from_manifest, views_from_plan
 from planner.errors import PlannerError
-from planner.io.plan_json import read_plan
-from planner.io.planfile import Plan
+from planner.io import Plan, read_plan
 from planner.params import CameraParams
-from planner.scene.scene import Scene
+from planner.scene import Scene
 
 
 def load_source(path: str | Path, scene_spec: str | None = None) -> tuple[Scene, list[View],
                                                                           CameraParams, str]:
     """(scene, views, camera, kind) of a plan file or mission directory; ``kind`` is "plan" or
     "mission". ``scene_spec`` (a built-in name or a mesh path) replaces the plan's scene."""
-    from planner.scene.builtin import resolve_scene
-    from planner.yardstick.evaluate import scene_of_plan
+    from planner.scene import resolve_scene
+    from planner.yardstick import scene_of_plan
 
     p = Path(path)
     plan: Plan | None = None

@@ -18,7 +18,7 @@ from daemon.reconstruct.params import ScoreParams
 from daemon.reconstruct.render import Renderer
 from daemon.reconstruct.score import building_ids, truth_samples
 from daemon.reconstruct.views import Intrinsics, View
-from planner.scene.scene import Scene
+from planner.scene import Scene
 
 _OCCLUSION_SLACK_M = 0.05
 

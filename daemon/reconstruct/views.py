@@ -24,9 +24,9 @@ import numpy as np
 
 from daemon.reconstruct.errors import ReconstructError
 from planner.arrays import FloatArray
-from planner.io.planfile import Plan
+from planner.io import Plan
 from planner.params import CameraParams
-from planner.recon.camera import camera_basis
+from planner.recon import camera_basis
 
 log = logging.getLogger(__name__)
 

@@ -18,7 +18,7 @@ from matplotlib.patches import Circle
 from daemon.errors import DaemonError
 from planner import atomic
 from planner.arrays import FloatArray
-from planner.recon.rlm import LossMap
+from planner.recon import LossMap
 
 
 def _outlines(buildings: trimesh.Trimesh) -> tuple[list[FloatArray], FloatArray]:

@@ -191,7 +191,7 @@ def load_mission(mission_dir: str | Path) -> MissionData:
     plan, plan_error = None, None
     if (d / "plan.json").exists():
         from planner.errors import PlannerError
-        from planner.io.plan_json import read_plan
+        from planner.io import read_plan
 
         try:
             plan = read_plan(d / "plan.json")
@@ -302,9 +302,9 @@ def rlm_before_after(data: MissionData) -> dict[str, Any]:
     if plan is None:
         return {"ok": False, "reason": data.plan_error or "no plan"}
     from planner.errors import PlannerError
-    from planner.mission.prep import build_recon
-    from planner.recon.rlm import loss_map
-    from planner.yardstick.evaluate import plan_params, scene_of_plan
+    from planner.mission import build_recon
+    from planner.recon import loss_map
+    from planner.yardstick import plan_params, scene_of_plan
 
     try:
         params = plan_params(plan)
@@ -354,7 +354,7 @@ def scene_buildings(data: MissionData) -> Any | None:
     if data.plan is None:
         return None
     from planner.errors import PlannerError
-    from planner.yardstick.evaluate import plan_params, scene_of_plan
+    from planner.yardstick import plan_params, scene_of_plan
 
     try:
         return _buildings_of(scene_of_plan(data.plan, plan_params(data.plan)))

@@ -22,11 +22,11 @@ from typing import TYPE_CHECKING, Any
 from daemon.config import ReconfleetConfig
 from daemon.service.planning import PlanningFailed, PlanningWorker
 from planner.errors import PlannerError
-from planner.mission.flyable import FlyCheck, planned_safety
+from planner.mission import FlyCheck, planned_safety
 from planner.params import PlannerParams, SafetyParams
 
 if TYPE_CHECKING:
-    from planner.io.planfile import Plan
+    from planner.io import Plan
 
 GATE_WORKER = "fleet.safety.plan_gate:gate_in_worker"
 
@@ -35,8 +35,8 @@ async def gate_for_start(worker: PlanningWorker, plan: Plan, where: str, cfg: Re
                          accept_incomplete: bool, timeout_s: float) -> FlyCheck:
     """The verdict on ``plan`` for this daemon's fleet and config (never raises for a bad
     plan: a plan that cannot be checked is refused with the reason)."""
-    from fleet.safety.plan_gate import gate_request
-    from planner.io.plan_json import plan_to_json
+    from fleet.safety import gate_request
+    from planner.io import plan_to_json
 
     try:
         text = plan_to_json(plan, where)

@@ -37,8 +37,7 @@ from typing import TYPE_CHECKING, Any, Literal
 from fleet.errors import FleetError
 
 if TYPE_CHECKING:
-    from fleet.mission.fleet_mission import FleetMission
-    from fleet.mission.types import FlightResult
+    from fleet.mission import FleetMission, FlightResult
 
 log = logging.getLogger(__name__)
 

@@ -24,8 +24,8 @@ from daemon.service.state import StateMachine, Transition
 from daemon.wire.models import Level
 
 if TYPE_CHECKING:
-    from fleet.mission.fleet_mission import FleetMission
-    from planner.io.planfile import Plan
+    from fleet.mission import FleetMission
+    from planner.io import Plan
 
 log = logging.getLogger(__name__)
 

@@ -50,10 +50,8 @@ from daemon.wire.commands import ResumeCommand, StartCommand
 from fleet.errors import FleetError
 
 if TYPE_CHECKING:
-    from fleet.mission.fleet_mission import FleetMission
-    from fleet.mission.records import MissionRecorder
-    from fleet.mission.types import FlightEvent
-    from planner.io.planfile import Plan
+    from fleet.mission import FleetMission, FlightEvent, MissionRecorder
+    from planner.io import Plan
 
 __all__ = ["BUILTIN_SCENES", "MissionController", "MissionFactory", "default_mission_factory"]
 
@@ -66,7 +64,7 @@ WARNING_KINDS = ("warning", "separation", "failsafe", "fence")
 
 def default_mission_factory(plan: Plan, cfg: ReconfleetConfig,
                             recorder: MissionRecorder) -> FleetMission:
-    from fleet.mission.fleet_mission import FleetMission
+    from fleet.mission import FleetMission
 
     return FleetMission(plan, cfg.fleet, cfg.flight, cfg.planner.safety, recorder)
 

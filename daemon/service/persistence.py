@@ -39,7 +39,7 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from fleet.errors import FleetError
-from fleet.mission.records import MissionRecorder, find_unfinished, os_error_text
+from fleet.mission import MissionRecorder, find_unfinished, os_error_text
 
 log = logging.getLogger(__name__)
 

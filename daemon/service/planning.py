@@ -110,19 +110,19 @@ def plan_in_worker(req_dict: dict[str, Any]) -> dict[str, Any]:
     """The worker's job: scene -> plan_mission -> plan file. Returns path and metrics."""
     import numpy as np
 
-    from planner.io.plan_json import write_plan
-    from planner.mission.outer_loop import plan_mission
+    from planner.io import write_plan
+    from planner.mission import plan_mission
     from planner.params import GeoOrigin, PlannerParams
 
     req = PlanRequest(**req_dict)
     origin = GeoOrigin(**req.origin) if req.origin else None
     report_progress({"round": 0, "coverage": 0.0, "elapsed_s": 0.0,
                      "message": f"building scene {req.scene}"})
-    from planner.scene.builtin import SCENE_NAMES, build_scene
+    from planner.scene import SCENE_NAMES, build_scene
     if req.scene in SCENE_NAMES:
         scene = build_scene(req.scene, origin)
     else:
-        from planner.scene.mesh_io import load_scene
+        from planner.scene import load_scene
 
         params0 = PlannerParams.model_validate(req.params)
         scene = load_scene(req.scene, origin or GeoOrigin(), req.ground_z_m,

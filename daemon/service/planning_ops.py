@@ -23,7 +23,7 @@ from daemon.service.planning import PlanningWorker, PlanRequest
 from daemon.wire.commands import PlanCommand, merged_planner_params
 
 if TYPE_CHECKING:
-    from planner.io.planfile import Plan
+    from planner.io import Plan
 
 log = logging.getLogger(__name__)
 # planner.scene.builtin.SCENE_NAMES, without importing the planner (trimesh) into the daemon process
@@ -33,7 +33,7 @@ PlanLoader = Callable[[str], "Plan"]
 
 
 def default_plan_loader(path: str) -> Plan:
-    from planner.io.plan_json import read_plan
+    from planner.io import read_plan
 
     return read_plan(path)
 

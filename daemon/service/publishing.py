@@ -24,7 +24,7 @@ from daemon.wire import payloads
 from daemon.wire.models import Level, StatusPayload
 
 if TYPE_CHECKING:
-    from fleet.mission.fleet_mission import FleetMission
+    from fleet.mission import FleetMission
 
 log = logging.getLogger(__name__)
 TELEMETRY_POLL_S = 0.01
@@ -96,7 +96,7 @@ class Publisher:
             recovery = dict(ctx.recovery)
             m = ctx.mission
             if recovery.get("active") and m is not None:
-                from fleet.mission.recovery import vehicle_report
+                from fleet.mission import vehicle_report
 
                 recovery["vehicles"] = {vid: vehicle_report(v) for vid, v in m.vehicles.items()}
         gate = self.iface.gate

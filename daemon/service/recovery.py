@@ -35,12 +35,11 @@ from typing import TYPE_CHECKING, Any
 from daemon.config import ReconfleetConfig
 from daemon.errors import DaemonError
 from daemon.service.persistence import MissionLog
-from fleet.link.config import FleetConfig
+from fleet.link import FleetConfig
 
 if TYPE_CHECKING:
-    from fleet.mission.records import MissionRecorder
-    from fleet.mission.recovery import RecoveryMission
-    from planner.io.planfile import Plan
+    from fleet.mission import MissionRecorder, RecoveryMission
+    from planner.io import Plan
 
 log = logging.getLogger(__name__)
 #: last recorded states (daemon state or fleet phase, lower case) in which vehicles may fly
@@ -53,7 +52,7 @@ PlanLoader = Callable[[str], "Plan"]
 
 def default_recovery_factory(plan: Plan, cfg: ReconfleetConfig,
                              recorder: MissionRecorder) -> RecoveryMission:
-    from fleet.mission.recovery import RecoveryMission
+    from fleet.mission import RecoveryMission
 
     return RecoveryMission(plan, cfg.fleet, cfg.flight, cfg.planner.safety, recorder)
 

@@ -31,10 +31,9 @@ def _prep_for(plan_path: str) -> tuple[Any, float]:
     """(prepared scene, full plan's coverage) of a plan file, made once per worker."""
     got = _cache.get(plan_path)
     if got is None:
-        from planner.io.plan_json import read_plan
-        from planner.mission.prep import prepare
-        from planner.mission.replan import full_coverage
-        from planner.yardstick.evaluate import plan_params, scene_of_plan
+        from planner.io import read_plan
+        from planner.mission import full_coverage, prepare
+        from planner.yardstick import plan_params, scene_of_plan
 
         plan = read_plan(plan_path)
         params = plan_params(plan)
@@ -46,7 +45,7 @@ def _prep_for(plan_path: str) -> tuple[Any, float]:
 
 def prepare_in_worker(payload: dict[str, Any]) -> dict[str, Any]:
     """In the planning worker: prepare the flown plan's scene (``plan_path``) once."""
-    from planner.mission.replan import warm_imports
+    from planner.mission import warm_imports
 
     warm_imports()
     _prep_for(str(payload["plan_path"]))

@@ -2,3 +2,117 @@
 
 Modules: config, mavsdk_runtime, px4_rules, telemetry, vehicle.
 """
+
+# The public face of fleet.link: written by faces.py (kept outside the repository); re-run
+# it instead of editing what follows the docstring.
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from fleet.link.config import (
+        DEFAULT_BASE_PORT,
+        LISTEN_SCHEMES,
+        WILDCARD_HOST,
+        FleetConfig,
+        VehicleConfig,
+        default_fleet,
+        endpoint_key,
+        same_endpoint,
+    )
+    from fleet.link.mavsdk_runtime import (
+        call_blocking,
+        destroy_plugin,
+        ensure_thread_pool,
+        forget_mavsdk,
+        keep_plugin,
+        new_mavsdk,
+        route_mavsdk_logs,
+    )
+    from fleet.link.px4_rules import (
+        MANUAL_MODES,
+        TAKEOFF_ALT_TEXT,
+        announced_takeoff_alt_m,
+        leave_offboard_on_ground,
+    )
+    from fleet.link.telemetry import (
+        DISCRETE,
+        MAV_STATE_CRITICAL,
+        STATUS_TEXT_KEEP,
+        STREAMS,
+        Listener,
+        VehicleTelemetry,
+    )
+    from fleet.link.vehicle import Vehicle
+
+__all__ = [
+    "DEFAULT_BASE_PORT",
+    "DISCRETE",
+    "LISTEN_SCHEMES",
+    "MANUAL_MODES",
+    "MAV_STATE_CRITICAL",
+    "STATUS_TEXT_KEEP",
+    "STREAMS",
+    "TAKEOFF_ALT_TEXT",
+    "WILDCARD_HOST",
+    "FleetConfig",
+    "Listener",
+    "Vehicle",
+    "VehicleConfig",
+    "VehicleTelemetry",
+    "announced_takeoff_alt_m",
+    "call_blocking",
+    "default_fleet",
+    "destroy_plugin",
+    "endpoint_key",
+    "ensure_thread_pool",
+    "forget_mavsdk",
+    "keep_plugin",
+    "leave_offboard_on_ground",
+    "new_mavsdk",
+    "route_mavsdk_logs",
+    "same_endpoint",
+]
+
+_LAZY = {
+    "DEFAULT_BASE_PORT": "fleet.link.config",
+    "DISCRETE": "fleet.link.telemetry",
+    "LISTEN_SCHEMES": "fleet.link.config",
+    "MANUAL_MODES": "fleet.link.px4_rules",
+    "MAV_STATE_CRITICAL": "fleet.link.telemetry",
+    "STATUS_TEXT_KEEP": "fleet.link.telemetry",
+    "STREAMS": "fleet.link.telemetry",
+    "TAKEOFF_ALT_TEXT": "fleet.link.px4_rules",
+    "WILDCARD_HOST": "fleet.link.config",
+    "FleetConfig": "fleet.link.config",
+    "Listener": "fleet.link.telemetry",
+    "Vehicle": "fleet.link.vehicle",
+    "VehicleConfig": "fleet.link.config",
+    "VehicleTelemetry": "fleet.link.telemetry",
+    "announced_takeoff_alt_m": "fleet.link.px4_rules",
+    "call_blocking": "fleet.link.mavsdk_runtime",
+    "default_fleet": "fleet.link.config",
+    "destroy_plugin": "fleet.link.mavsdk_runtime",
+    "endpoint_key": "fleet.link.config",
+    "ensure_thread_pool": "fleet.link.mavsdk_runtime",
+    "forget_mavsdk": "fleet.link.mavsdk_runtime",
+    "keep_plugin": "fleet.link.mavsdk_runtime",
+    "leave_offboard_on_ground": "fleet.link.px4_rules",
+    "new_mavsdk": "fleet.link.mavsdk_runtime",
+    "route_mavsdk_logs": "fleet.link.mavsdk_runtime",
+    "same_endpoint": "fleet.link.config",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

@@ -40,10 +40,9 @@ import numpy as np
 
 from fleet.errors import CommandFailed
 from fleet.safety.monitor import MonitorEvent
-from planner.mission.replan import ReplanResult
-from planner.mission.replan_legs import drop_keepout
+from planner.mission import ReplanResult, drop_keepout
 from planner.params import ReplanParams
-from planner.search.kernels import Keepout
+from planner.search import Keepout
 
 if TYPE_CHECKING:
     from fleet.mission.core import MissionCore as FleetMission
@@ -337,12 +336,11 @@ _worker_state: dict[str, Any] = {}
 
 def worker_prepare(plan: Any, scene: Any = None) -> bool:
     """In a planning process: prepare the plan's scene once (kept for every re-plan)."""
-    from planner.mission.prep import prepare
-    from planner.mission.replan import warm_imports
-    from planner.yardstick.evaluate import plan_params, scene_of_plan
+    from planner.mission import prepare, warm_imports
+    from planner.yardstick import plan_params, scene_of_plan
 
     warm_imports()
-    from planner.mission.replan import full_coverage
+    from planner.mission import full_coverage
 
     params = plan_params(plan)
     prep = prepare(scene if scene is not None else scene_of_plan(plan, params), params)

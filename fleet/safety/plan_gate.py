@@ -21,9 +21,8 @@ import numpy as np
 from fleet.link.config import FleetConfig
 from fleet.mission.types import match_vehicles
 from fleet.params import FlightTolerances
-from planner.io.plan_json import plan_from_dict
-from planner.io.planfile import Plan
-from planner.mission.flyable import FlyCheck, check_flyable
+from planner.io import Plan, plan_from_dict
+from planner.mission import FlyCheck, check_flyable
 from planner.params import PlannerParams
 
 

@@ -2,3 +2,71 @@
 
 Modules: oblique, paper.
 """
+
+# The public face of planner.baselines: written by faces.py (kept outside the repository); re-run
+# it instead of editing what follows the docstring.
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from planner.baselines.oblique import (
+        ObliqueParams,
+        clear_line_z,
+        oblique_plan,
+        oblique_survey,
+        roof_level_m,
+        survey_altitude_m,
+    )
+    from planner.baselines.paper import (
+        TSP_MAX_VIEWS,
+        TSP_SAMPLE,
+        Leg,
+        finish_plan,
+        split_legs,
+        tsp_plan,
+    )
+
+__all__ = [
+    "TSP_MAX_VIEWS",
+    "TSP_SAMPLE",
+    "Leg",
+    "ObliqueParams",
+    "clear_line_z",
+    "finish_plan",
+    "oblique_plan",
+    "oblique_survey",
+    "roof_level_m",
+    "split_legs",
+    "survey_altitude_m",
+    "tsp_plan",
+]
+
+_LAZY = {
+    "TSP_MAX_VIEWS": "planner.baselines.paper",
+    "TSP_SAMPLE": "planner.baselines.paper",
+    "Leg": "planner.baselines.paper",
+    "ObliqueParams": "planner.baselines.oblique",
+    "clear_line_z": "planner.baselines.oblique",
+    "finish_plan": "planner.baselines.paper",
+    "oblique_plan": "planner.baselines.oblique",
+    "oblique_survey": "planner.baselines.oblique",
+    "roof_level_m": "planner.baselines.oblique",
+    "split_legs": "planner.baselines.paper",
+    "survey_altitude_m": "planner.baselines.oblique",
+    "tsp_plan": "planner.baselines.paper",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

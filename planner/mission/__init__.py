@@ -4,3 +4,147 @@ completion record.
 Modules: balance, completion, flyable, legs, outer_loop, prep, replan, separation, sorties,
 track.
 """
+
+# The public face of planner.mission: written by faces.py (kept outside the repository); re-run
+# it instead of editing what follows the docstring.
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from planner.mission.balance import steal_task
+    from planner.mission.completion import Completion, completion_from_dict
+    from planner.mission.flyable import FlyCheck, PlanNotFlyable, check_flyable, planned_safety
+    from planner.mission.legs import apply_search, brake, hold, return_home
+    from planner.mission.outer_loop import Progress, launch_points, plan_mission
+    from planner.mission.prep import Prepared, build_recon, prepare, safe_space, safe_start
+    from planner.mission.replan import (
+        CONTINUITY_TOL,
+        ReplanError,
+        ReplanResult,
+        full_coverage,
+        warm_imports,
+    )
+    from planner.mission.replan_legs import drop_keepout, splice
+    from planner.mission.separation import (
+        AfterEnd,
+        ClearanceFn,
+        MinResult,
+        min_clearance,
+        min_separation,
+        min_separation_fleet,
+        piece_coeffs,
+        reference_min_clearance,
+        reference_min_separation,
+    )
+    from planner.mission.sortie_legs import SortieContext, ground_wh, shift_coeffs, slice_segments
+    from planner.mission.sorties import sortie_energy_check, split_plan, split_prepared
+    from planner.mission.track import Track, turn_coeffs
+
+__all__ = [
+    "CONTINUITY_TOL",
+    "AfterEnd",
+    "ClearanceFn",
+    "Completion",
+    "FlyCheck",
+    "MinResult",
+    "PlanNotFlyable",
+    "Prepared",
+    "Progress",
+    "ReplanError",
+    "ReplanResult",
+    "SortieContext",
+    "Track",
+    "apply_search",
+    "brake",
+    "build_recon",
+    "check_flyable",
+    "completion_from_dict",
+    "drop_keepout",
+    "full_coverage",
+    "ground_wh",
+    "hold",
+    "launch_points",
+    "min_clearance",
+    "min_separation",
+    "min_separation_fleet",
+    "piece_coeffs",
+    "plan_mission",
+    "planned_safety",
+    "prepare",
+    "reference_min_clearance",
+    "reference_min_separation",
+    "return_home",
+    "safe_space",
+    "safe_start",
+    "shift_coeffs",
+    "slice_segments",
+    "sortie_energy_check",
+    "splice",
+    "split_plan",
+    "split_prepared",
+    "steal_task",
+    "turn_coeffs",
+    "warm_imports",
+]
+
+_LAZY = {
+    "CONTINUITY_TOL": "planner.mission.replan",
+    "AfterEnd": "planner.mission.separation",
+    "ClearanceFn": "planner.mission.separation",
+    "Completion": "planner.mission.completion",
+    "FlyCheck": "planner.mission.flyable",
+    "MinResult": "planner.mission.separation",
+    "PlanNotFlyable": "planner.mission.flyable",
+    "Prepared": "planner.mission.prep",
+    "Progress": "planner.mission.outer_loop",
+    "ReplanError": "planner.mission.replan",
+    "ReplanResult": "planner.mission.replan",
+    "SortieContext": "planner.mission.sortie_legs",
+    "Track": "planner.mission.track",
+    "apply_search": "planner.mission.legs",
+    "brake": "planner.mission.legs",
+    "build_recon": "planner.mission.prep",
+    "check_flyable": "planner.mission.flyable",
+    "completion_from_dict": "planner.mission.completion",
+    "drop_keepout": "planner.mission.replan_legs",
+    "full_coverage": "planner.mission.replan",
+    "ground_wh": "planner.mission.sortie_legs",
+    "hold": "planner.mission.legs",
+    "launch_points": "planner.mission.outer_loop",
+    "min_clearance": "planner.mission.separation",
+    "min_separation": "planner.mission.separation",
+    "min_separation_fleet": "planner.mission.separation",
+    "piece_coeffs": "planner.mission.separation",
+    "plan_mission": "planner.mission.outer_loop",
+    "planned_safety": "planner.mission.flyable",
+    "prepare": "planner.mission.prep",
+    "reference_min_clearance": "planner.mission.separation",
+    "reference_min_separation": "planner.mission.separation",
+    "return_home": "planner.mission.legs",
+    "safe_space": "planner.mission.prep",
+    "safe_start": "planner.mission.prep",
+    "shift_coeffs": "planner.mission.sortie_legs",
+    "slice_segments": "planner.mission.sortie_legs",
+    "sortie_energy_check": "planner.mission.sorties",
+    "splice": "planner.mission.replan_legs",
+    "split_plan": "planner.mission.sorties",
+    "split_prepared": "planner.mission.sorties",
+    "steal_task": "planner.mission.balance",
+    "turn_coeffs": "planner.mission.track",
+    "warm_imports": "planner.mission.replan",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

@@ -4,3 +4,114 @@
 Modules: camera, candidates, capture_gain, heuristic, reconstructability, rlm, tasks3d,
 visibility.
 """
+
+# The public face of planner.recon: written by faces.py (kept outside the repository); re-run
+# it instead of editing what follows the docstring.
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from planner.recon.camera import Camera, bool_fov, camera_basis
+    from planner.recon.candidates import (
+        candidate_viewpoints,
+        in_geofence,
+        lattice_points,
+        lattice_spacing_m,
+        search_radii,
+    )
+    from planner.recon.capture_gain import gain_rule_on, worth_capturing
+    from planner.recon.heuristic import (
+        h_prime_of,
+        point_contributions,
+        reference_h,
+        w_pair,
+        w_terms,
+    )
+    from planner.recon.reconstructability import ReconState
+    from planner.recon.rlm import LossMap, loss_map, n_tasks_for, reference_loss_map, select_tasks
+    from planner.recon.tasks3d import TaskLayers, is_tall, layered_tasks, stop_coverage, tall_layers
+    from planner.recon.view_record import ViewTerms
+    from planner.recon.visibility import SampleSet, Visibility, VisibleSet, segment_hits_triangles
+
+__all__ = [
+    "Camera",
+    "LossMap",
+    "ReconState",
+    "SampleSet",
+    "TaskLayers",
+    "ViewTerms",
+    "Visibility",
+    "VisibleSet",
+    "bool_fov",
+    "camera_basis",
+    "candidate_viewpoints",
+    "gain_rule_on",
+    "h_prime_of",
+    "in_geofence",
+    "is_tall",
+    "lattice_points",
+    "lattice_spacing_m",
+    "layered_tasks",
+    "loss_map",
+    "n_tasks_for",
+    "point_contributions",
+    "reference_h",
+    "reference_loss_map",
+    "search_radii",
+    "segment_hits_triangles",
+    "select_tasks",
+    "stop_coverage",
+    "tall_layers",
+    "w_pair",
+    "w_terms",
+    "worth_capturing",
+]
+
+_LAZY = {
+    "Camera": "planner.recon.camera",
+    "LossMap": "planner.recon.rlm",
+    "ReconState": "planner.recon.reconstructability",
+    "SampleSet": "planner.recon.visibility",
+    "TaskLayers": "planner.recon.tasks3d",
+    "ViewTerms": "planner.recon.view_record",
+    "Visibility": "planner.recon.visibility",
+    "VisibleSet": "planner.recon.visibility",
+    "bool_fov": "planner.recon.camera",
+    "camera_basis": "planner.recon.camera",
+    "candidate_viewpoints": "planner.recon.candidates",
+    "gain_rule_on": "planner.recon.capture_gain",
+    "h_prime_of": "planner.recon.heuristic",
+    "in_geofence": "planner.recon.candidates",
+    "is_tall": "planner.recon.tasks3d",
+    "lattice_points": "planner.recon.candidates",
+    "lattice_spacing_m": "planner.recon.candidates",
+    "layered_tasks": "planner.recon.tasks3d",
+    "loss_map": "planner.recon.rlm",
+    "n_tasks_for": "planner.recon.rlm",
+    "point_contributions": "planner.recon.heuristic",
+    "reference_h": "planner.recon.heuristic",
+    "reference_loss_map": "planner.recon.rlm",
+    "search_radii": "planner.recon.candidates",
+    "segment_hits_triangles": "planner.recon.visibility",
+    "select_tasks": "planner.recon.rlm",
+    "stop_coverage": "planner.recon.tasks3d",
+    "tall_layers": "planner.recon.tasks3d",
+    "w_pair": "planner.recon.heuristic",
+    "w_terms": "planner.recon.heuristic",
+    "worth_capturing": "planner.recon.capture_gain",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

@@ -2,3 +2,95 @@
 
 Modules: hybrid_astar, kernels.
 """
+
+# The public face of planner.search: written by faces.py (kept outside the repository); re-run
+# it instead of editing what follows the docstring.
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from planner.search.hybrid_astar import PathSearch
+    from planner.search.kernels import (
+        Keepout,
+        SafetyChecker,
+        Timeline,
+        cruise_velocity,
+        evaluate,
+        fit_segments,
+        geometric_energy,
+        hover_safe,
+        jerk_energy,
+        min_distance_to_others,
+        nominal_time,
+        quintic_coeffs,
+        stop_segments,
+        within_limits,
+    )
+    from planner.search.search_types import (
+        ClearanceFn,
+        ContributionSource,
+        SearchResult,
+        StartState,
+        Step,
+    )
+
+__all__ = [
+    "ClearanceFn",
+    "ContributionSource",
+    "Keepout",
+    "PathSearch",
+    "SafetyChecker",
+    "SearchResult",
+    "StartState",
+    "Step",
+    "Timeline",
+    "cruise_velocity",
+    "evaluate",
+    "fit_segments",
+    "geometric_energy",
+    "hover_safe",
+    "jerk_energy",
+    "min_distance_to_others",
+    "nominal_time",
+    "quintic_coeffs",
+    "stop_segments",
+    "within_limits",
+]
+
+_LAZY = {
+    "ClearanceFn": "planner.search.search_types",
+    "ContributionSource": "planner.search.search_types",
+    "Keepout": "planner.search.kernels",
+    "PathSearch": "planner.search.hybrid_astar",
+    "SafetyChecker": "planner.search.kernels",
+    "SearchResult": "planner.search.search_types",
+    "StartState": "planner.search.search_types",
+    "Step": "planner.search.search_types",
+    "Timeline": "planner.search.kernels",
+    "cruise_velocity": "planner.search.kernels",
+    "evaluate": "planner.search.kernels",
+    "fit_segments": "planner.search.kernels",
+    "geometric_energy": "planner.search.kernels",
+    "hover_safe": "planner.search.kernels",
+    "jerk_energy": "planner.search.kernels",
+    "min_distance_to_others": "planner.search.kernels",
+    "nominal_time": "planner.search.kernels",
+    "quintic_coeffs": "planner.search.kernels",
+    "stop_segments": "planner.search.kernels",
+    "within_limits": "planner.search.kernels",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

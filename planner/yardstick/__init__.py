@@ -3,3 +3,76 @@ compared on.
 
 Modules: evaluate, figures, holdout.
 """
+
+# The public face of planner.yardstick: written by faces.py (kept outside the repository); re-run
+# it instead of editing what follows the docstring.
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from planner.yardstick.evaluate import (
+        METRIC_KEYS,
+        ClearanceFn,
+        check_plan,
+        evaluate_plan,
+        plan_metrics,
+        plan_params,
+        scene_of_plan,
+        scene_reload_args,
+    )
+    from planner.yardstick.figures import YARDSTICK_KEYS, yardstick_figures
+    from planner.yardstick.holdout import (
+        HoldoutParams,
+        holdout_coverage,
+        holdout_samples,
+        plan_holdout,
+    )
+
+__all__ = [
+    "METRIC_KEYS",
+    "YARDSTICK_KEYS",
+    "ClearanceFn",
+    "HoldoutParams",
+    "check_plan",
+    "evaluate_plan",
+    "holdout_coverage",
+    "holdout_samples",
+    "plan_holdout",
+    "plan_metrics",
+    "plan_params",
+    "scene_of_plan",
+    "scene_reload_args",
+    "yardstick_figures",
+]
+
+_LAZY = {
+    "METRIC_KEYS": "planner.yardstick.evaluate",
+    "YARDSTICK_KEYS": "planner.yardstick.figures",
+    "ClearanceFn": "planner.yardstick.evaluate",
+    "HoldoutParams": "planner.yardstick.holdout",
+    "check_plan": "planner.yardstick.evaluate",
+    "evaluate_plan": "planner.yardstick.evaluate",
+    "holdout_coverage": "planner.yardstick.holdout",
+    "holdout_samples": "planner.yardstick.holdout",
+    "plan_holdout": "planner.yardstick.holdout",
+    "plan_metrics": "planner.yardstick.evaluate",
+    "plan_params": "planner.yardstick.evaluate",
+    "scene_of_plan": "planner.yardstick.evaluate",
+    "scene_reload_args": "planner.yardstick.evaluate",
+    "yardstick_figures": "planner.yardstick.figures",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

@@ -4,6 +4,7 @@ vehicle is connected: setting the phase needs none)."""
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from itertools import product
 
@@ -106,6 +107,23 @@ def test_the_mission_is_a_mission_handle_with_a_typed_snapshot() -> None:
     with pytest.raises(AttributeError):
         snap.phase = P.FAILED  # type: ignore[misc]
 
+
+
+def test_the_handle_gives_the_daemon_what_it_reads_of_the_vehicles() -> None:
+    """What the daemon reads of the vehicles comes through the handle: the recovery report
+    from the snapshot (the form of fleet.mission.recovery.vehicle_report, which reads the
+    vehicle), the position ages, the re-planner slot."""
+    from fleet.mission import vehicle_report
+
+    m = _mission()
+    snap = m.fleet_snapshot()
+    for vid in m.ids:
+        read = vehicle_report(m.vehicles[vid])  # NaN where no value yet: null on the wire
+        assert snap.vehicles[vid].recovery_report() == {
+            k: None if isinstance(v, float) and math.isnan(v) else v for k, v in read.items()}
+        assert snap.vehicles[vid].recovery_report()["state"] == "not connected"
+    assert m.position_ages_s() == {vid: float("inf") for vid in m.ids}
+    assert m.replanner is None
 
 def test_per_vehicle_views_write_the_vehicle_run() -> None:
     m = _mission()

@@ -39,7 +39,7 @@ from daemon.config import load_config
 from daemon.service.fly_runner import FlyOutcome, flight_summary, fly_mission
 from fleet.errors import FleetError
 from fleet.link import default_fleet
-from fleet.mission import FleetMission, MissionRecorder
+from fleet.mission import FleetMission, LocalReplanner, MissionRecorder
 from fleet.safety import gate_plan
 from planner.io import read_plan
 
@@ -82,19 +82,19 @@ def run(args: argparse.Namespace) -> int:
                                     "config_path": args.config, "plan_path": args.plan,
                                     "plan_check": check.to_dict()})
     mission = FleetMission(plan, fleet, cfg.flight, cfg.planner.safety, recorder)
+    replanner = None  # re-planning when a vehicle drops out
     if cfg.flight.dropout_link_timeout_s is not None or cfg.flight.dropout_on_takeover:
-        from fleet.mission import LocalReplanner  # re-planning when a vehicle drops out
-
-        mission.replanner = LocalReplanner(plan)
+        replanner = mission.replanner = LocalReplanner(plan)
     print(f"reconfleet fly: {len(plan.vehicles)} vehicles, mission directory {recorder.dir}",
           file=sys.stderr)
     control = Path(args.control) if args.control else recorder.dir / "control.sock"
     return asyncio.run(_fly(mission, recorder, control, keys=not args.no_keys,
-                            report=not args.no_report))
+                            report=not args.no_report, replanner=replanner))
 
 
 async def _fly(mission: FleetMission, recorder: MissionRecorder, control_path: Path,
-               keys: bool = True, report: bool = True) -> int:
+               keys: bool = True, report: bool = True,
+               replanner: LocalReplanner | None = None) -> int:
     loop = asyncio.get_running_loop()
     presses = 0
     pending: set[asyncio.Task[None]] = set()
@@ -139,9 +139,8 @@ async def _fly(mission: FleetMission, recorder: MissionRecorder, control_path: P
             t.cancel()
         recorder.finish(flight_summary(mission, outcome, mission_id=recorder.dir.name))
         await mission.close()
-        close = getattr(mission.replanner, "close", None)
-        if close is not None:
-            close()
+        if replanner is not None:
+            replanner.close()
 
     try:
         try:
@@ -151,9 +150,8 @@ async def _fly(mission: FleetMission, recorder: MissionRecorder, control_path: P
             log.warning("no control socket at %s: %s", control_path, err)
         if keys:
             ctl.start_terminal()
-        warm = getattr(mission.replanner, "warm", None)
-        if warm is not None:  # the plan's scene prepared in the re-planner's process meanwhile
-            t = loop.create_task(_guard(warm()))
+        if replanner is not None:  # the plan's scene prepared in the re-planner's process meanwhile
+            t = loop.create_task(_guard(replanner.warm()))
             pending.add(t)
             t.add_done_callback(pending.discard)
         await fly_mission(mission, finish)

@@ -77,7 +77,6 @@ if TYPE_CHECKING:
     )
     from daemon.service.publishing import (
         FRESH_FRACTION,
-        POSITION_STREAM,
         REFUSALS_REPORT_S,
         STATE_WRITE_S,
         TELEMETRY_POLL_S,
@@ -145,7 +144,6 @@ __all__ = [
     "MAX_CLIENT_ID_BYTES",
     "NORMAL_PRIORITY",
     "PHASE_EVENTS",
-    "POSITION_STREAM",
     "PRIORITY",
     "RATE",
     "RECOVERABLE",
@@ -241,7 +239,6 @@ _LAZY = {
     "MAX_CLIENT_ID_BYTES": "daemon.service.command_gate",
     "NORMAL_PRIORITY": "daemon.service.command_gate",
     "PHASE_EVENTS": "daemon.service.state",
-    "POSITION_STREAM": "daemon.service.publishing",
     "PRIORITY": "daemon.service.command_gate",
     "RATE": "daemon.service.command_gate",
     "RECOVERABLE": "daemon.service.recovery",

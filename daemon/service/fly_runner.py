@@ -37,7 +37,8 @@ from typing import TYPE_CHECKING, Any, Literal
 from fleet.errors import FleetError
 
 if TYPE_CHECKING:
-    from fleet.mission import FleetMission, FlightResult
+    from fleet import MissionHandle
+    from fleet.mission import FlightResult
 
 log = logging.getLogger(__name__)
 
@@ -91,7 +92,7 @@ class FlyOutcome:
 Finish = Callable[[FlyOutcome], Awaitable[None]]
 
 
-async def fly_mission(m: FleetMission, finish: Finish) -> FlyOutcome:
+async def fly_mission(m: MissionHandle, finish: Finish) -> FlyOutcome:
     """connect, preflight, run ``m``; then ``finish(outcome)`` (see the module docstring)."""
     result: FlightResult | None = None
     error: BaseException | None = None
@@ -114,7 +115,7 @@ async def fly_mission(m: FleetMission, finish: Finish) -> FlyOutcome:
     return outcome
 
 
-def flight_summary(m: FleetMission, outcome: FlyOutcome, *, mission_id: str,
+def flight_summary(m: MissionHandle, outcome: FlyOutcome, *, mission_id: str,
                    aborting: bool = False) -> dict[str, Any]:
     """The one summary format (see the module docstring)."""
     oc = outcome.outcome(aborting)

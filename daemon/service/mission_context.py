@@ -24,7 +24,7 @@ from daemon.service.state import StateMachine, Transition
 from daemon.wire.models import Level
 
 if TYPE_CHECKING:
-    from fleet.mission import FleetMission
+    from fleet import MissionHandle
     from planner.io import Plan
 
 log = logging.getLogger(__name__)
@@ -45,7 +45,7 @@ class MissionContext:
 
     sm: StateMachine
     vehicle_ids: list[str]
-    mission: FleetMission | None = None
+    mission: MissionHandle | None = None
     mission_log: MissionLog | None = None
     plan: Plan | None = None
     plan_meta: dict[str, Any] | None = None

@@ -50,6 +50,7 @@ from daemon.wire.commands import ResumeCommand, StartCommand
 from fleet.errors import FleetError
 
 if TYPE_CHECKING:
+    from fleet import MissionHandle
     from fleet.mission import FleetMission, FlightEvent, MissionRecorder
     from planner.io import Plan
 
@@ -93,7 +94,7 @@ class MissionController:
     def flight_running(self) -> bool:
         return self.flight_task is not None and not self.flight_task.done()
 
-    def _begin(self, mission: FleetMission, mlog: MissionLog) -> None:
+    def _begin(self, mission: MissionHandle, mlog: MissionLog) -> None:
         self._loop = asyncio.get_running_loop()
         self.ctx.mission_log, self.ctx.mission = mlog, mission
         self._last_phase = None
@@ -135,11 +136,9 @@ class MissionController:
         self._begin(mission, mlog)
         from daemon.service.replan_ops import attach_replanner
 
-        if attach_replanner(mission, self._worker, meta["path"], cfg):
-            # daemon.service.replan_ops.WorkerReplanner
-            warm = getattr(mission.replanner, "warm", None)
-            if warm is not None:
-                self._spawn(warm(), "re-planner warm-up")
+        replanner = attach_replanner(mission, self._worker, meta["path"], cfg)
+        if replanner is not None:
+            self._spawn(replanner.warm(), "re-planner warm-up")
         self.out.transition(ctx.sm.command("start", "mission started"))
         self.flight_task = self._spawn(self._fly(mission, mlog), "flight")
         return {"mission_id": mlog.directory.name, "mission_dir": str(mlog.directory)}
@@ -237,14 +236,14 @@ class MissionController:
             self.out.publish_status()
 
     # ---- the flight -----------------------------------------------------------------------
-    async def _fly(self, m: FleetMission, mlog: MissionLog) -> None:
+    async def _fly(self, m: MissionHandle, mlog: MissionLog) -> None:
         """``fly_mission``; then the summary (atomic), the final state, the report."""
         await fly_mission(m, lambda outcome: self._finish(m, mlog, outcome))
         # Reached only when the flight was not cancelled: the report (report.png/html) comes
         # after the final state, so LANDED is shown as soon as it is true.
         await self._write_report(mlog.directory)
 
-    async def _finish(self, m: FleetMission, mlog: MissionLog, outcome: FlyOutcome) -> None:
+    async def _finish(self, m: MissionHandle, mlog: MissionLog, outcome: FlyOutcome) -> None:
         ctx = self.ctx
         if outcome.error is not None and not outcome.cancelled:
             self.out.event("flight", f"flight failed: {outcome.error_text}", level="error")
@@ -281,12 +280,12 @@ class MissionController:
             return
         self.out.event("report", f"report {png}", data={"path": str(png)})
 
-    async def _release_if_grounded(self, m: FleetMission) -> None:
+    async def _release_if_grounded(self, m: MissionHandle) -> None:
         """After a failed mission with no vehicle armed or in the air, release the vehicle
         connections now (their UDP ports, e.g. 14540-14542, stayed bound until the next
         mission otherwise, so no other ground tool could reach the vehicles). A vehicle still
         armed or airborne keeps its connection: its telemetry is still needed."""
-        if any(v.armed or v.in_air for v in m.vehicles.values()):
+        if not m.fleet_snapshot().all_on_ground:
             return
         if self.ctx.mission is m:
             await self.close_mission()
@@ -332,7 +331,7 @@ class MissionController:
         self.flight_task = self._spawn(self._recovered_flight(rec.mission, mlog),
                                        "recovery flight")
 
-    async def _recovered_flight(self, m: FleetMission, mlog: MissionLog) -> None:
+    async def _recovered_flight(self, m: MissionHandle, mlog: MissionLog) -> None:
         try:
             await self._fly(m, mlog)
         finally:

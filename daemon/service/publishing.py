@@ -13,7 +13,7 @@ import logging
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from daemon.config import ReconfleetConfig
 from daemon.service.flight_gate import safety_in_force
@@ -23,14 +23,10 @@ from daemon.service.zenoh_iface import DaemonZenoh
 from daemon.wire import payloads
 from daemon.wire.models import Level, StatusPayload
 
-if TYPE_CHECKING:
-    from fleet.mission import FleetMission
-
 log = logging.getLogger(__name__)
 TELEMETRY_POLL_S = 0.01
 FRESH_FRACTION = 0.7
 STATE_WRITE_S = 0.5  # state.json (last state, mission time): a crash loses at most this
-POSITION_STREAM = "position_velocity_ned"
 REFUSALS_REPORT_S = 1.0  # at most one commands_refused event this often
 FollowPhase = Callable[[str | None], None]
 
@@ -96,9 +92,8 @@ class Publisher:
             recovery = dict(ctx.recovery)
             m = ctx.mission
             if recovery.get("active") and m is not None:
-                from fleet.mission import vehicle_report
-
-                recovery["vehicles"] = {vid: vehicle_report(v) for vid, v in m.vehicles.items()}
+                recovery["vehicles"] = {vid: v.recovery_report()
+                                        for vid, v in m.fleet_snapshot().vehicles.items()}
         gate = self.iface.gate
         return payloads.build_status(
             fleet_id=self.cfg.fleet_id, zid=self.iface.zid, seq=self._seq["status"],
@@ -219,7 +214,7 @@ class Publisher:
             m = self.ctx.mission
             if m is None:
                 continue
-            ages = _position_ages(m)
+            ages = m.position_ages_s()
             due = []
             for vid, age in ages.items():
                 since = now - last_pub.get(vid, 0.0)
@@ -264,14 +259,3 @@ class Publisher:
             ml.telemetry(time.monotonic(), vs, records)
         self.write_state()
 
-
-def _position_ages(m: FleetMission) -> dict[str, float]:
-    """Seconds since each vehicle's last position sample arrived
-    (fleet.link.vehicle.Vehicle.age_s)."""
-    out = {}
-    for vid, v in m.vehicles.items():
-        try:
-            out[vid] = float(v.age_s(POSITION_STREAM))
-        except Exception:
-            out[vid] = float("inf")
-    return out

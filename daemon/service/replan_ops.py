@@ -20,6 +20,7 @@ from typing import Any
 
 from daemon.errors import CommandRejected
 from daemon.service.planning import PlanningWorker
+from fleet import MissionHandle
 from fleet.errors import FleetError
 from planner.params import ReplanParams
 
@@ -89,22 +90,24 @@ class WorkerReplanner:
         return out["result"]
 
 
-def attach_replanner(mission: Any, worker: PlanningWorker, plan_path: str, cfg: Any) -> bool:
-    """Give a flown mission the worker's re-planner when the config enables dropouts."""
+def attach_replanner(mission: MissionHandle, worker: PlanningWorker, plan_path: str,
+                     cfg: Any) -> WorkerReplanner | None:
+    """Give a flown mission the worker's re-planner when the config enables dropouts (returned;
+    None: dropouts off)."""
     fl = cfg.flight
-    if not hasattr(mission, "replanner") or (fl.dropout_link_timeout_s is None
-                                             and not fl.dropout_on_takeover):
-        return False
+    if fl.dropout_link_timeout_s is None and not fl.dropout_on_takeover:
+        return None
     mission.replanner = WorkerReplanner(worker, plan_path, fl.replan_timeout_s)
-    return True
+    return mission.replanner
 
 
-def drop_command(mission: Any, vehicle: str, reason: str, state: str) -> dict[str, Any]:
+def drop_command(mission: MissionHandle | None, vehicle: str, reason: str,
+                 state: str) -> dict[str, Any]:
     """``cmd/drop``: raises CommandRejected naming why the fleet refused."""
-    if mission is None or not hasattr(mission, "drop"):
+    if mission is None:
         raise CommandRejected("drop", "no flight in progress", state)
     try:
         mission.drop(vehicle, reason)
     except FleetError as err:
         raise CommandRejected("drop", f"fleet refused: {err}", state) from err
-    return {"vehicle": vehicle, "replanner": getattr(mission, "replanner", None) is not None}
+    return {"vehicle": vehicle, "replanner": mission.replanner is not None}

@@ -291,6 +291,10 @@ class MissionCore:
                 out[(a, b)] = float(np.min(np.linalg.norm(pts[a] - pts[b], axis=1)))
         return out
 
+    def position_ages_s(self) -> dict[str, float]:
+        """Seconds since each vehicle's last position sample arrived (inf: none yet)."""
+        return {vid: v.age_s("position_velocity_ned") for vid, v in self.vehicles.items()}
+
     # --- primitive commands ----------------------------------------------------------------
     def stop_stream(self, vid: str) -> None:
         """No more setpoints to ``vid`` (before Hold / Land, or when it left offboard)."""

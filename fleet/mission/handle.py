@@ -47,6 +47,24 @@ class VehicleSnapshot:
     stream: str | None
     position_age_s: float  # since the last position sample (inf: none yet)
     under_control: bool  # not taken by an RC pilot or an autopilot failsafe
+    failsafe_active: bool | None = None  # the autopilot reports a failsafe (None: unknown)
+
+    def recovery_report(self) -> dict[str, Any]:
+        """What a recovering ground station knows of the vehicle (JSON-ready; the form of
+        ``fleet.mission.recovery.vehicle_report``, None where that has NaN)."""
+        if not self.link_ok:
+            word = "not connected"
+        elif self.in_air:
+            word = "in_air"
+        elif self.armed:
+            word = "armed_on_ground"
+        else:
+            word = "on_ground"
+        return {"state": word, "connected": self.link_ok, "armed": self.armed,
+                "in_air": self.in_air, "flight_mode": self.flight_mode,
+                "failsafe": self.failsafe_active,
+                "pos_enu": [round(float(x), 2) for x in self.pos_enu] if self.pos_enu else None,
+                "battery_pct": self.battery_pct}
 
     def as_dict(self) -> dict[str, Any]:
         """The wire form (``FleetMission.snapshot()["vehicles"][id]``)."""
@@ -127,6 +145,17 @@ class MissionHandle(Protocol):
 
     @property
     def events(self) -> list[FlightEvent]: ...
+
+    # re-planning when a vehicle drops out (fleet.mission.dropout.Replanner; None: a drop
+    # pauses the fleet): the driver sets it before ``run``
+    replanner: Any
+
+    def position_ages_s(self) -> dict[str, float]:
+        """Seconds since each vehicle's last position sample arrived (inf: none yet); cheap,
+        for a driver polling faster than ``fleet_snapshot`` is worth building."""
+        ...
+
+    def drop(self, vehicle_id: str, reason: str = "operator") -> None: ...
 
     async def connect(self) -> None: ...
 

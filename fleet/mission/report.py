@@ -50,7 +50,7 @@ def build_snapshot(m: MissionCore) -> FleetSnapshot:
             captures_planned=len(caps.captures) if caps is not None else 0,
             stream=None if m.runs[vid].stream is None else str(m.runs[vid].stream),
             position_age_s=v.age_s("position_velocity_ned"),
-            under_control=m.runs[vid].controllable)
+            under_control=m.runs[vid].controllable, failsafe_active=v.failsafe_active)
     flying = m.phase in (FleetPhase.EXECUTING, FleetPhase.PAUSED)
     tau = st.tau_s if flying else min(st.tau_s, m.duration_s)
     return FleetSnapshot(

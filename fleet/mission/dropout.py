@@ -10,7 +10,7 @@ On a drop (``drop_vehicle``): the vehicle gets no setpoints and no camera trigge
 conditions no longer pause the fleet (``SafetyMonitor.ignored``; its fresh telemetry still counts
 for separation), a linked one is commanded to Hold (low battery: Land) and never taken back. Its
 keep-out is the column from the ground to above its last known position
-(``planner.mission.replan.drop_keepout``: Hold keeps it there, Land brings it down; a Return
+(``planner.mission.replan_legs.drop_keepout``: Hold keeps it there, Land brings it down; a Return
 failsafe,
 ``datalink_loss_action`` 2, is not modelled: the fleet pauses instead). When the remaining
 vehicles' plans come within the planned separation of that column before the splice could move

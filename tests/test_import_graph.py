@@ -10,6 +10,7 @@ removed) and under ``if TYPE_CHECKING:`` (a circle for the reader and the type c
 from __future__ import annotations
 
 import ast
+import functools
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -32,6 +33,12 @@ def module_files(root: Path = ROOT) -> dict[str, Path]:
                 parts.pop()
             out[".".join(parts)] = path
     return out
+
+
+@functools.cache
+def _tree(path: Path) -> ast.Module:
+    """The module's syntax tree, parsed once for every check."""
+    return ast.parse(path.read_text(encoding="utf-8"), str(path))
 
 
 def _targets(node: ast.Import | ast.ImportFrom, name: str, is_pkg: bool,
@@ -58,7 +65,7 @@ def import_edges(known: dict[str, Path]) -> list[Edge]:
     """Every (importer, imported, line) between modules of the three packages."""
     edges: list[Edge] = []
     for name, path in known.items():
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+        for node in ast.walk(_tree(path)):
             if isinstance(node, ast.Import | ast.ImportFrom):
                 edges += [(name, t, node.lineno)
                           for t in _targets(node, name, path.name == "__init__.py", known)]
@@ -113,7 +120,7 @@ def name_uses(known: dict[str, Path]) -> list[Use]:
     """Every absolute import of a module of the three packages, with the name taken from it."""
     uses: list[Use] = []
     for name, path in known.items():
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+        for node in ast.walk(_tree(path)):
             if isinstance(node, ast.Import):
                 for a in node.names:
                     target = a.name

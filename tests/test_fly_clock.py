@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fleet.stream.clock import Clock, FakeTime, MonotonicTime
+from fleet.stream import Clock, FakeTime, MonotonicTime
 
 
 def _run(coro):
@@ -169,7 +169,7 @@ def test_tick_thread_sets_and_restores_the_switch_interval_and_stops_clean() -> 
     import sys
     import threading
 
-    from fleet.stream.ticker import TickThread
+    from fleet.stream import TickThread
 
     c = Clock(MonotonicTime())
     c.start()

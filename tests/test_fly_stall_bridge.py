@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from fleet.mission.fleet_mission import FleetMission
-from fleet.safety.deadman import DeadMan
-from fleet.stream.clock import FakeTime
+from fleet.mission import FleetMission
+from fleet.safety import DeadMan
+from fleet.stream import FakeTime
 
 
 class _Held:

@@ -249,6 +249,27 @@ class SearchParams(_Model):
     search_by_gain: bool = Field(
         True, description="the search scores viewpoints by their marginal gain "
         "(planner.recon.capture_gain, with capture_gain_cap_h) instead of eq. 15's c (False)")
+    # post-planning pruning of redundant photos (planner.mission.prune_captures)
+    prune_captures: bool = Field(
+        True, description="after planning, remove the photos whose removal keeps every "
+        "planner sample's h' at min(h' before, prune_keep_h) (planner.mission.prune_captures)")
+    prune_keep_h: float | None = Field(
+        None, gt=0, description="h' level the pruning keeps (None: capture_gain_cap_h, or "
+        "recon.good_h when that is None)")
+    # 1.0: measured on castle / town / school (docs/benchmarks.md, Part 2): 0 removes only 3-5 %
+    # of the photos (nearly every photo pairs with some point just above good_h), 1.5-2 cost
+    # more held-out coverage at h' >= 12 than the photos saved
+    prune_slack_h: float = Field(
+        1.0, ge=0, description="h' a point may lose below min(h' before, prune_keep_h)")
+    prune_protect_h: float | None = Field(
+        None, gt=0, description="points whose h' is below this before pruning are not "
+        "protected (None: every point is)")
+    prune_min_overlap: float = Field(
+        0.3, gt=0, le=1.0, description="two photos are match partners when each shares this "
+        "fraction of its visible samples with the other")
+    prune_min_partners: int = Field(
+        2, ge=0, description="every remaining photo keeps min(this, its partners before) "
+        "match partners")
     refit_speed_fraction: float = Field(
         0.8, gt=0.1, le=1.0, description="speed limits of the refit's time allocation / limits")
     # ablations of the paper's Figure 10 (bench/bench_plan.py); the defaults are the method
@@ -541,14 +562,15 @@ class SimParams(_Model):
 # k4-k7, h_max, k3, r0, N_t 7 / 12, the 92 % / 65 termination are already the paper's), the
 # neighbour ball around v_ext on the 3D end tangent with Euclidean distances, captures at the
 # viewpoints only, no re-timing for J + rho T, no balancing between vehicles, eq. 15's c in the
-# search and a photo at every viewpoint (no capture-gain rule, planner.recon.capture_gain).
+# search and a photo at every viewpoint (no capture-gain rule, planner.recon.capture_gain, no
+# pruning, planner.mission.prune_captures).
 PRESETS: dict[str, dict[str, dict[str, object]]] = {
     "default": {},
     "paper": {"search": {"d_ext_small_m": 7.0, "d_ext_large_m": 10.0, "level_tangent": False,
                          "neighbour_z_scale": 1.0, "mid_captures": False,
                          "time_price_jref_per_s": 0.0, "balance_slack_s": None,
                          "work_stealing": False, "capture_gain_cap_h": None,
-                         "search_by_gain": False}},
+                         "search_by_gain": False, "prune_captures": False}},
 }
 
 

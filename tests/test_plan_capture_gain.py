@@ -34,7 +34,10 @@ def _scene() -> Any:
 
 
 def _params(**search: Any) -> PlannerParams:
+    """The rule alone: without the post-planning pruning (tests/test_plan_prune_captures.py),
+    which would re-commit the kept photos and remove some."""
     p = PlannerParams()
+    search = {"prune_captures": False, **search}
     return p.model_copy(update={"search": p.search.model_copy(update=search),
                                 "allocation": p.allocation.model_copy(update={"iterations": 30})})
 

@@ -30,6 +30,8 @@
 3. the return legs (planner.mission.legs.return_home), in vehicle order; a vehicle whose return
    is blocked is retried after the others have returned. Each vehicle starts at rest at
    ``start_alt_m + i * launch_stagger_m`` above its launch point and ends at rest there;
+   then, with ``SearchParams.prune_captures``, the redundant photos are removed
+   (planner.mission.prune_captures; the trajectories stay, the plan's coverage is recomputed);
 4. with a battery (``params.battery``), the split into sorties (planner.mission.sorties);
 5. the yaw row (planner.mission.track: the heading equals each capture's yaw at its capture
    time, C2, within the yaw-rate limit), the Plan, and its validation
@@ -287,10 +289,16 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
             assert error is not None
             raise error
         pending = failed
-    vehicles = []
-    for tr in tracks:
-        caps = [Capture(t, p, y, g) for t, p, y, g in tr.captures]
-        vehicles.append(VehiclePlan(tr.vid, tr.launch.copy(), tr.trajectory(), caps))
+    photos = [[Capture(t, p, y, g) for t, p, y, g in tr.captures] for tr in tracks]
+    pruned = None
+    if sp.prune_captures:  # redundant photos out, trajectories unchanged
+        from planner.mission.prune_captures import prune_captures, recon_of
+
+        photos, pruned = prune_captures(photos, prep.camera, prep.visibility, params.recon, sp)
+        prep.recon = recon_of(photos, prep)  # the kept photos: coverage, progress, metrics
+        report(rnd, f"capture pruning: {pruned.n_before} -> {pruned.n_after} photos")
+    vehicles = [VehiclePlan(tr.vid, tr.launch.copy(), tr.trajectory(), caps)
+                for tr, caps in zip(tracks, photos, strict=True)]
     plan = Plan(origin=scene.origin, scene_path=scene.source, scene_sha256=scene.sha256,
                 params=plan_params_dict(
                     params, n_uavs=n_uavs, launch_enu=launch.tolist(), d_ext_m=search.d_ext,
@@ -302,6 +310,8 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
         raise PlanningError("the planned mission is invalid: " + "; ".join(problems))
     plan.metrics.update(plan_metrics(plan, params, prep.space.clearance_m,
                                      prep.space.error_bound_m, recon=prep.recon))
+    if pruned is not None:
+        plan.metrics["capture_pruning"] = pruned.to_dict()
     plan.metrics["planning_time_s"] = _elapsed_msg(t_start)
     plan.metrics["stop_reason"] = stop
     plan.metrics["rounds"] = rnd

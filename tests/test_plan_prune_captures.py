@@ -1,0 +1,129 @@
+"""Post-planning pruning of redundant photos (issue 13, part 2; planner.mission.prune_captures).
+
+- On a box scene photographed from many random viewpoints, the pass removes photos and every
+  point keeps h' >= min(h' before, keep_h) - slack, recomputed from scratch pair by pair
+  (planner.recon.heuristic.reference_h, with no storage cap), the share of covered points stays
+  at the target, and every remaining photo keeps its match partners;
+- with slack 0 a point below the keep level loses nothing, and the pass is deterministic;
+- in a planned mission the pass only removes photos (the trajectories are the same, every kept
+  photo is one the planner took), and the plan stays complete.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+from scene_helpers import box_scene
+
+import planner.mission.prep as mission_prep
+from planner.io.planfile import Capture
+from planner.mission.outer_loop import plan_mission
+from planner.mission.prune_captures import keep_level_h, prune_captures
+from planner.params import PlannerParams
+from planner.recon.heuristic import h_prime_of, reference_h
+
+LAUNCH = np.array([[-15.0, -18.0, 0.0], [15.0, -18.0, 0.0]])
+N_VIEWS = 36
+
+
+def _scene() -> Any:
+    return box_scene(22.0, (((0.0, 0.0), (10.0, 10.0, 12.0)),))
+
+
+def _photos(prep: Any, seed: int) -> list[list[Capture]]:
+    """N_VIEWS random candidates, each at its best direction, split between two vehicles."""
+    rng = np.random.default_rng(seed)
+    pos = prep.candidates[rng.choice(len(prep.candidates), N_VIEWS, replace=False)]
+    caps = []
+    for i, p in enumerate(pos):
+        _, yaw, pitch = prep.recon.best_direction(p)
+        caps.append(Capture(float(i), p.copy(), yaw, pitch))
+    return [caps[: N_VIEWS // 2], caps[N_VIEWS // 2:]]
+
+
+def _h_prime(prep: Any, caps: list[Capture]) -> np.ndarray:
+    """h' of every sample from scratch (eq. 5 over every pair: no storage cap)."""
+    rp = prep.params.recon.model_copy(update={"max_obs_per_point": 10**6})
+    views = [(c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad) for c in caps]
+    vis = [prep.visibility.visible(*v) for v in views]
+    h = reference_h(views, prep.samples.points, prep.samples.normals, vis, rp,
+                    prep.camera.d_max_m)
+    return h_prime_of(h, rp)
+
+
+def _partners(prep: Any, caps: list[Capture], min_overlap: float) -> np.ndarray:
+    seen = [set(prep.visibility.visible(c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad).tolist())
+            for c in caps]
+    n = np.zeros(len(caps), dtype=int)
+    for i, a in enumerate(seen):
+        for j, b in enumerate(seen):
+            if i != j and a and b and len(a & b) >= min_overlap * max(len(a), len(b)):
+                n[i] += 1
+    return n
+
+
+def test_pruning_keeps_every_point_and_every_photo_matchable() -> None:
+    prep = mission_prep.prepare(_scene(), PlannerParams())
+    slack = 1.0
+    sp = prep.params.search.model_copy(update={"prune_slack_h": slack})
+    photos = _photos(prep, 7)
+    flat = [c for v in photos for c in v]
+    out, rep = prune_captures(photos, prep.camera, prep.visibility, prep.params.recon, sp)
+    kept = [c for v in out for c in v]
+    assert rep.n_before == N_VIEWS and rep.n_after == len(kept) < N_VIEWS
+    assert rep.per_vehicle_after == [len(v) for v in out]
+    ids = {id(c) for c in flat}
+    assert all(id(c) in ids for c in kept)  # only removes, never changes a photo
+    for v_in, v_out in zip(photos, out, strict=True):  # order kept within each vehicle
+        assert [c.t_s for c in v_out] == sorted(c.t_s for c in v_out)
+        assert {id(c) for c in v_out} <= {id(c) for c in v_in}
+    before, after = _h_prime(prep, flat), _h_prime(prep, kept)
+    keep = keep_level_h(sp, prep.params.recon)
+    assert np.all(after >= np.minimum(before, keep) - slack - 1e-6)
+    good, target = prep.params.recon.good_h, prep.params.recon.target_fraction
+    assert np.mean(after >= good) >= min(np.mean(before >= good), target) - 1e-9
+    assert rep.coverage_after == pytest.approx(np.mean(after >= good), abs=1e-9)
+    p0 = _partners(prep, flat, sp.prune_min_overlap)
+    p1 = _partners(prep, kept, sp.prune_min_overlap)
+    kept_idx = [i for i, c in enumerate(flat) if id(c) in {id(k) for k in kept}]
+    assert np.all(p1 >= np.minimum(p0[kept_idx], sp.prune_min_partners))
+    again, rep2 = prune_captures(photos, prep.camera, prep.visibility, prep.params.recon, sp)
+    assert [[id(c) for c in v] for v in again] == [[id(c) for c in v] for v in out]
+    assert rep2 == rep
+
+
+def test_a_larger_slack_removes_more_and_the_strict_pass_loses_nothing_below_the_keep_level(
+        ) -> None:
+    prep = mission_prep.prepare(_scene(), PlannerParams())
+    photos = _photos(prep, 11)
+    flat = [c for v in photos for c in v]
+    n_after = []
+    for slack in (0.0, 3.0):
+        sp = prep.params.search.model_copy(update={"prune_slack_h": slack})
+        out, rep = prune_captures(photos, prep.camera, prep.visibility, prep.params.recon, sp)
+        n_after.append(rep.n_after)
+        if slack == 0.0:
+            before, after = _h_prime(prep, flat), _h_prime(prep, [c for v in out for c in v])
+            low = before < keep_level_h(sp, prep.params.recon)
+            assert np.all(after[low] >= before[low] - 1e-6)
+    assert n_after[1] < n_after[0]
+
+
+def test_a_planned_mission_only_loses_photos_and_stays_complete() -> None:
+    p = PlannerParams()
+    p = p.model_copy(update={"allocation": p.allocation.model_copy(update={"iterations": 30})})
+    off = p.model_copy(update={"search": p.search.model_copy(update={"prune_captures": False})})
+    pruned, full = (plan_mission(_scene(), q, 2, LAUNCH, 4) for q in (p, off))
+    n_p = sum(len(v.captures) for v in pruned.vehicles)
+    n_f = sum(len(v.captures) for v in full.vehicles)
+    assert pruned.metrics["capture_pruning"]["n_before"] == n_f
+    assert pruned.metrics["capture_pruning"]["n_after"] == n_p < n_f
+    assert "capture_pruning" not in full.metrics
+    for a, b in zip(pruned.vehicles, full.vehicles, strict=True):
+        assert a.trajectory.duration_s == b.trajectory.duration_s
+        times = {round(c.t_s, 9) for c in b.captures}
+        assert all(round(c.t_s, 9) in times for c in a.captures)
+    assert pruned.completion is not None and pruned.completion.complete, pruned.completion
+    assert pruned.metrics["coverage"] >= p.recon.target_fraction

@@ -28,7 +28,7 @@ class RenderParams(_Model):
 
 class SparseParams(_Model):
     """pycolmap: SIFT, matching on pairs chosen from the known poses, triangulation from the
-    known poses, bundle adjustment, then a similarity back onto the geotags."""
+    known poses, bundle adjustment held to the geotags (``daemon.reconstruct.adjust``)."""
 
     max_features: int = Field(4096, ge=100, description="SIFT features per image")
     pair_min_overlap: float = Field(0.15, gt=0, le=1,
@@ -36,6 +36,10 @@ class SparseParams(_Model):
     pair_max_per_image: int = Field(12, ge=1, description="best-overlap partners per photo")
     overlap_grid: int = Field(24, ge=4, description="probe pixels per image side for overlap")
     bundle_adjust: bool = True
+    geotag_sigma_m: float = Field(
+        0.03, gt=0, description="position prior per axis in BA: the RTK aircraft's GNSS accuracy")
+    min_image_points: int = Field(
+        30, ge=0, description="a photo with fewer triangulated points keeps its geotag pose in BA")
     min_track_length: int = Field(2, ge=2, description="observations a kept 3D point needs")
     max_reprojection_px: float = Field(2.0, gt=0, description="filter after BA")
     min_triangulation_angle_deg: float = Field(

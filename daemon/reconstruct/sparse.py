@@ -12,9 +12,10 @@ geotags runs it:
    ``pair_max_per_image`` best partners. ``pycolmap.match_image_pairs`` matches exactly these
    pairs and verifies them geometrically (two-view geometry, RANSAC);
 3. ``pycolmap.triangulate_points`` on a reconstruction whose frames carry the geotag poses;
-4. ``pycolmap.bundle_adjustment`` (poses and points refined, intrinsics fixed), then the
-   similarity that maps the refined camera centres back onto the geotags
-   (``pycolmap.estimate_sim3d``), as geo-registration does; points whose mean reprojection error
+4. bundle adjustment held to the geotags (``daemon.reconstruct.adjust``: position priors of the
+   RTK's accuracy on every camera, poses of photos with too few points held; intrinsics fixed;
+   it replaced free BA + one similarity onto the geotags, under which weakly tied photos
+   drifted and dragged the rest, 0.50 m RMS on the demo); points whose mean reprojection error
    exceeds ``max_reprojection_px``, with fewer than ``min_track_length`` observations, or whose
    rays meet at less than ``min_triangulation_angle_deg`` (poorly conditioned depth) are dropped.
 
@@ -31,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from daemon.reconstruct.adjust import adjust_to_geotags
 from daemon.reconstruct.errors import ReconstructError
 from daemon.reconstruct.params import SparseParams
 from daemon.reconstruct.views import Intrinsics, View
@@ -99,7 +101,7 @@ def select_pairs(overlap: FloatArray, min_overlap: float,
 class SparseResult:
     """points (n, 3) ENU; point_error_px (n,) mean reprojection error; track_length (n,);
     cam_from_world: name -> (3, 4) refined pose (after geo-registration); n_pairs matched,
-    n_verified pairs; registration_rms_m: camera centres vs geotags after the similarity."""
+    n_verified pairs; registration_rms_m: RMS of the adjusted camera centres from the geotags."""
 
     points: FloatArray
     point_error_px: FloatArray
@@ -160,40 +162,10 @@ def run_sparse(views: list[View], intr: Intrinsics, image_dir: Path, work_dir: P
              rec.num_points3D(), rec.num_reg_images(), n_verified)
     if rec.num_points3D() == 0:
         raise ReconstructError("triangulation gave no 3D point (no verified matches?)", "sparse")
-    rms = 0.0
+    rms = float("nan")
     if params.bundle_adjust:
-        ba = pycolmap.BundleAdjustmentOptions()
-        ba.refine_focal_length = False
-        ba.refine_principal_point = False
-        ba.refine_extra_params = False
-        ba.print_summary = False
-        pycolmap.bundle_adjustment(rec, ba)
-        rms = _register_to_geotags(rec, by_name)
+        rms = adjust_to_geotags(rec, by_name, params)
     return _collect(rec, params, len(pairs), n_verified, rms)
-
-
-def _register_to_geotags(rec: object, by_name: dict[str, View]) -> float:
-    """Apply the similarity taking the refined camera centres onto the geotags; RMS residual."""
-    import pycolmap
-
-    assert isinstance(rec, pycolmap.Reconstruction)
-    names, src = [], []
-    for img in rec.images.values():
-        if img.has_pose:
-            names.append(img.name)
-            src.append(np.asarray(img.projection_center()))
-    tgt = np.array([by_name[n].pos_enu for n in names])
-    src_a = np.array(src)
-    if len(names) < 3:
-        return float("nan")
-    sim = pycolmap.estimate_sim3d(src_a, tgt)
-    if sim is None:
-        raise ReconstructError("cannot register the bundle-adjusted cameras to the geotags",
-                               "sparse")
-    rec.transform(sim)
-    after = np.array([np.asarray(rec.find_image_with_name(n).projection_center())
-                      for n in names])
-    return float(np.sqrt(np.mean(np.sum((after - tgt) ** 2, axis=1))))
 
 
 def _collect(rec: object, params: SparseParams, n_pairs: int, n_verified: int,

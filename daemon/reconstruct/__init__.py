@@ -3,8 +3,9 @@
 paper does (Error 90 / 95, Completeness at GSD-scaled thresholds), per building and overall.
 
 Modules: ``views`` (poses, intrinsics), ``texture`` + ``render`` (photos), ``sparse`` (COLMAP),
-``dense`` (OpenCV stereo + fusion), ``score`` (metrics), ``figures`` (pictures), ``pipeline``
-(the stages in order, with wall time and memory), ``source`` (plan file or mission directory).
+``adjust`` (bundle adjustment held to the geotags), ``dense`` (OpenCV stereo + fusion),
+``score`` (metrics), ``figures`` (pictures), ``pipeline`` (the stages in order, with wall
+time and memory), ``source`` (plan file or mission directory).
 """
 
 # The public face of daemon.reconstruct: written by faces.py (kept outside the repository); re-run
@@ -14,6 +15,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from daemon.reconstruct.adjust import adjust_to_geotags
     from daemon.reconstruct.dense import DenseResult, run_dense, stereo_pairs
     from daemon.reconstruct.errors import ReconstructError
     from daemon.reconstruct.figures import completeness_figure, error_figure
@@ -70,6 +72,7 @@ __all__ = [
     "SurfaceDistance",
     "TruthSamples",
     "View",
+    "adjust_to_geotags",
     "building_ids",
     "completeness_figure",
     "error_figure",
@@ -113,6 +116,7 @@ _LAZY = {
     "SurfaceDistance": "daemon.reconstruct.score",
     "TruthSamples": "daemon.reconstruct.score",
     "View": "daemon.reconstruct.views",
+    "adjust_to_geotags": "daemon.reconstruct.adjust",
     "building_ids": "daemon.reconstruct.score",
     "completeness_figure": "daemon.reconstruct.figures",
     "error_figure": "daemon.reconstruct.figures",

@@ -33,6 +33,7 @@ from daemon.reports.report_data import (
     flown_separation,
     planned_separation,
 )
+from daemon.reports.sortie_rows import sortie_rows
 from planner.arrays import FloatArray
 
 DPI = 80
@@ -337,6 +338,17 @@ def _html_table(rows: list[list[str]], head: bool) -> str:
     return "\n".join(out)
 
 
+def _sorties_html(data: MissionData) -> str:
+    """The sortie table (daemon.reports.sortie_rows), or nothing for a mission without them."""
+    rows = sortie_rows(data.events)
+    if not rows:
+        return ""
+    return (f"<h2>Sorties ({len(rows) - 1})</h2>\n<p>Mission clock across sorties (swaps "
+            "excluded); capture manifest numbered across sorties; battery used from the "
+            "sortie's clock start to its end, planned from the energy model.</p>\n"
+            + _html_table(rows, head=True))
+
+
 def render_html(data: MissionData, rows: list[tuple[str, str]], vehicle_rows: list[list[str]],
                 png: bytes, rl: dict[str, Any]) -> str:
     b64 = base64.b64encode(png).decode("ascii")
@@ -357,6 +369,7 @@ img{{max-width:100%}}</style></head><body>
 {_html_table([[a, b] for a, b in rows], head=False)}
 <h2>Vehicles</h2>
 {_html_table(vehicle_rows, head=True)}
+{_sorties_html(data)}
 <h2>Figures</h2>
 <p>Trajectories (planned dashed, flown solid; o planned and x actual captures), the
 reconstructability loss map before and after ({html.escape(str(rl.get('reason', 'computed')) if

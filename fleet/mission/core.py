@@ -122,6 +122,12 @@ class MissionCore:
         self.dropout_paused: set[str] = set()  # the fleet paused for its pending dropout
         self.keepouts: list[Any] = []
         self.replans: list[dict[str, Any]] = []
+        # vehicles on their own battery return, until landed and re-planned around
+        # (fleet.mission.battery_return): the mission does not end before they are done
+        self.battery_returns: set[str] = set()
+        # captures of the plan no vehicle will fly (a battery return without a re-plan):
+        # still counted as planned in the result
+        self.captures_not_flown = 0
         self._request: str | None = None
         self._wake = asyncio.Event()
         self._phase_changed = asyncio.Event()
@@ -274,7 +280,15 @@ class MissionCore:
                 out[vid] = r.rejoin_path.position(self.rejoin_clock.state().tau_s)
             elif r.stream == StreamMode.HOVER and r.hover_enu is not None:
                 out[vid] = r.hover_enu
+            elif r.stream == StreamMode.HOME and r.home_path is not None \
+                    and r.home_clock is not None:
+                out[vid] = r.home_path.position(r.home_clock.state().tau_s)
         return out
+
+    def home_clocks(self) -> list[Clock]:
+        """The clocks of the vehicles flying their own return (fleet.mission.battery_return)."""
+        return [r.home_clock for r in self.runs.values()
+                if r.home_clock is not None and r.home_path is not None]
 
     def planned_separation(self, n: int = 9) -> dict[tuple[str, str], float]:
         """Per pair (sorted ids) of vehicles both on a planned path (plan or return legs), the
@@ -288,6 +302,9 @@ class MissionCore:
             elif r.stream == StreamMode.RETURN and rst is not None \
                     and r.return_path is not None:
                 paths[vid] = (r.return_path, rst.tau_s)
+            elif r.stream == StreamMode.HOME and r.home_path is not None \
+                    and r.home_clock is not None:
+                paths[vid] = (r.home_path, r.home_clock.state().tau_s)
         if len(paths) < 2:
             return {}
         ds = np.linspace(0.0, self.safety.prediction_horizon_s, n)
@@ -313,6 +330,8 @@ class MissionCore:
         if active is None or not active.started or active.paused:
             return
         active.pause()
+        for c in self.home_clocks():  # a vehicle's own return stops with the fleet
+            c.pause()
         if self._phase is FleetPhase.EXECUTING:
             self.set_phase(FleetPhase.PAUSED)
         self.emit("paused", f"pausing ({reason})", reason=reason)
@@ -321,7 +340,7 @@ class MissionCore:
         """PX4 Hold on every reachable vehicle at once; streaming stops first (a vehicle an RC
         pilot flies is left alone)."""
         self.clock.freeze()
-        for c in (self.return_clock, self.rejoin_clock):
+        for c in (self.return_clock, self.rejoin_clock, *self.home_clocks()):
             if c is not None:
                 c.freeze()
         for r in self.runs.values():
@@ -367,6 +386,8 @@ class MissionCore:
         self.clock.freeze(start)
         if self.return_clock is not None:
             self.return_clock.freeze(start)
+        for c in self.home_clocks():
+            c.freeze(start)
         for r in self.runs.values():
             if r.stream is not None:
                 r.held_by_us = True

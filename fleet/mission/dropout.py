@@ -206,6 +206,21 @@ async def drop_vehicle(m: FleetMission, vid: str, reason: str) -> None:
     await _replan(m, vid, rest, ko)
 
 
+async def replan_around(m: FleetMission, vid: str, keepouts: list[Keepout]) -> bool:
+    """Re-plan the remaining vehicles without ``vid`` (already in ``dropped``, off the
+    mission, e.g. on its own return: fleet.mission.battery_return) around ``keepouts`` (the
+    first is its column); True when a re-plan was applied (else ``replan_failed``, the fleet
+    pauses)."""
+    rest = [r for r in remaining(m) if m.vehicles[r].link_ok and m.ctl_ok[r]]
+    if not rest or m.replanner is None or not keepouts:
+        _fail(m, vid, "no vehicle left to re-plan" if not rest else "no re-planner")
+        return False
+    m.keepouts.extend(keepouts[1:])
+    n = len(m.replans)
+    await _replan(m, vid, rest, keepouts[0])
+    return len(m.replans) > n
+
+
 def _fail(m: FleetMission, vid: str, why: str) -> None:
     m.emit("replan_failed", f"no re-plan after {vid} left: {why}; the fleet pauses",
            vid, logging.ERROR, reason=why)
@@ -239,7 +254,8 @@ async def _replan(m: FleetMission, vid: str, rest: list[str], ko: Keepout) -> No
            splice_in_s=round(res.t_splice_s - m.clock.state().tau_s, 3))
     m.replans.append(res.summary())
     if paused_by_us and m.phase == "paused" and not m.monitor.blocking_reasons():
-        m.clock.resume()
+        for c in (m.clock, *m.home_clocks()):  # with a vehicle's own return (battery_return)
+            c.resume()
         m.set_phase("executing")
         m.emit("resumed", "resuming on the re-planned trajectories")
 

@@ -153,6 +153,8 @@ class FleetMission(MissionCore):
         active = self.return_clock if self.phase is P.RETURNING else self.clock
         if active is not None:
             active.resume()
+        for c in self.home_clocks():  # fleet.mission.battery_return
+            c.resume()
         if self.phase is P.PAUSED:
             self.set_phase(P.EXECUTING)
         self.emit("resumed", "resuming")
@@ -266,6 +268,9 @@ class FleetMission(MissionCore):
             elif mode == StreamMode.REJOIN and self.rejoin_clock is not None \
                     and r.rejoin_gen is not None:
                 sp = r.rejoin_gen.at(self.rejoin_clock.state_at(now_s))
+            elif mode == StreamMode.HOME and r.home_clock is not None \
+                    and r.home_gen is not None:
+                sp = r.home_gen.at(r.home_clock.state_at(now_s))
             else:
                 sp = gen.at(st)
             try:

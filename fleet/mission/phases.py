@@ -170,7 +170,11 @@ async def reenter_offboard(m: MissionCore, vids: list[str]) -> None:
     await hover_then_offboard(m, here)
     for vid in vids:
         run = m.runs[vid]
-        run.stream = StreamMode.RETURN if m.phase is FleetPhase.RETURNING else StreamMode.PLAN
+        if run.home_path is not None:  # its own return (fleet.mission.battery_return)
+            run.stream = StreamMode.HOME
+        else:
+            run.stream = StreamMode.RETURN if m.phase is FleetPhase.RETURNING \
+                else StreamMode.PLAN
         run.held_by_us = False
         run.offboard_ok = True
 
@@ -236,8 +240,9 @@ async def execute(m: MissionCore) -> None:
         m.check_request()
         m.fault("execute")
         st = m.clock.state()
+        # (and no vehicle still on its own return, fleet.mission.battery_return)
         done = st.tau_s >= m.duration_s and m.captures.all_triggered() and \
-            m.captures.inflight == 0
+            m.captures.inflight == 0 and not m.battery_returns
         if done:
             return
         await m.wait_for_request(0.1)

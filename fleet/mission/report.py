@@ -66,7 +66,8 @@ def build_result(m: MissionCore) -> FlightResult:
     landed = {vid: (not v.armed and not v.in_air) for vid, v in m.vehicles.items()}
     return FlightResult(
         phase=m.phase.value, landed=landed, captures_taken=m.captures.taken,
-        captures_planned=m.captures.planned + m.sorties.captures_not_loaded(),
+        captures_planned=m.captures.planned + m.sorties.captures_not_loaded()
+        + m.captures_not_flown,
         min_separation_m=m.monitor.min_separation_m,
         tracking_rms_m={vid: r.tracking.rms_m for vid, r in m.runs.items()},
         tracking_max_m={vid: r.tracking.max_m for vid, r in m.runs.items()},

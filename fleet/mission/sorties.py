@@ -19,13 +19,14 @@ numbering; captures of every sortie accumulate in the scheduler) and the trackin
 ``SortieRun.figures`` has one row per sortie flown (duration, captures planned/taken, battery
 at the end) for the summary.
 
-Live battery (``check_battery``, from the safety monitor loop): the planned battery at sortie
-time tau is ``100 - 100 (E_climb + E(0..tau)) / capacity`` (planner.energy's model, the
-plan's ``planner.battery``); a vehicle whose reported battery is more than ``live_margin_pct``
-below it (its reserve is then still untouched: the margin is smaller than the reserve) makes the
-fleet fly its planned separated return now (a ``battery_below_plan`` event naming the vehicle,
-then the ``return`` request), once per sortie: the sortie ends early and the mission ends
-landed (the sorties are synchronised; what was not flown is reported by the captures).
+Live battery (``fleet.mission.battery_return.check_battery``, from the safety monitor loop):
+the planned battery at sortie time tau is ``100 - 100 (E_climb + E(0..tau)) / capacity``
+(planner.energy's model, the plan's ``planner.battery``); a vehicle whose reported battery is
+more than ``live_margin_pct`` below it (its reserve is then still untouched: the margin is
+smaller than the reserve) flies its own planned, separated return now while the others fly on
+(fleet.mission.battery_return), once per sortie per vehicle. In a mission with sorties its
+captures of that sortie are not flown; with the next sortie (``_load``: a new battery) it is
+part of the mission again.
 """
 
 from __future__ import annotations
@@ -46,6 +47,8 @@ from planner.params import BatteryParams
 FleetMission = Any
 
 log = logging.getLogger(__name__)
+#: ``MissionCore.dropped`` reason of a vehicle's own battery return (fleet.mission.battery_return)
+BATTERY_RETURN_REASON = "battery below plan"
 
 
 class SortieRun:
@@ -64,7 +67,9 @@ class SortieRun:
         self.index = 0  # 0-based
         self.offset_s = 0.0
         self.figures: list[dict[str, Any]] = []
-        self.battery_return_done = False
+        self.battery_returned: set[str] = set()  # fleet.mission.battery_return
+        #: sortie index -> vehicle -> reported battery % when its mission clock started
+        self.battery_start_pct: dict[int, dict[str, float]] = {}
         self._curves: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     @property
@@ -131,13 +136,29 @@ def request_next(m: FleetMission) -> None:
     m.request("next_sortie")
 
 
+def _pct(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else round(x, 1)
+
+
 def _figures(m: FleetMission) -> dict[str, Any]:
+    """The row of the sortie just landed: mission clock span, vehicles, captures, battery
+    (reported % at its mission clock start and at the end, planned use: the model's energy as
+    a share of the capacity, climb and landing included)."""
     s = m.sorties
     k = s.index
     before = s.figures[-1]["captures_taken_total"] if s.figures else 0
     planned_before = sum(f["captures_planned"] for f in s.figures)
-    return {"sortie": k + 1, "duration_s": round(m.clock.mission_time_s, 3),
-            "captures_planned": m.captures.planned - planned_before,
+    need = {vid: s.need_pct(k, vid) for vid in m.ids}
+    start = s.battery_start_pct.get(k, {})
+    return {"sortie": k + 1, "sorties": s.n, "duration_s": round(m.clock.mission_time_s, 3),
+            "mission_clock_start_s": round(s.offset_s, 3),
+            "mission_clock_end_s": round(s.offset_s + m.clock.mission_time_s, 3),
+            "vehicles": [v.id for v in s.current.vehicles if v.id in m.vehicles],
+            "battery_pct_start": {vid: _pct(p) for vid, p in start.items()},
+            "battery_planned_pct": {vid: _pct(None if p is None else
+                                              p - s.battery.reserve_pct)
+                                    for vid, p in need.items()},
+            "captures_planned": m.captures.planned + m.captures_not_flown - planned_before,
             "captures_taken": m.captures.taken - before,
             "captures_taken_total": m.captures.taken,
             "battery_pct_end": {vid: (None if not math.isfinite(v.battery_pct)
@@ -207,7 +228,11 @@ def _load(m: FleetMission, nxt: int) -> None:
     s = m.sorties
     s.offset_s += m.clock.mission_time_s
     s.index = nxt
-    s.battery_return_done = False
+    s.battery_returned.clear()
+    for vid, d in list(m.dropped.items()):  # back from a battery return: a new battery
+        if d.get("reason") == BATTERY_RETURN_REASON:
+            m.dropped.pop(vid)
+            m.monitor.ignored.discard(vid)
     plan = s.current
     m.vplans = {vid: plan.vehicle(vid) for vid in m.ids}
     for vid in m.ids:
@@ -226,27 +251,4 @@ def _load(m: FleetMission, nxt: int) -> None:
            sortie=nxt + 1, mission_clock_s=s.offset_s)
 
 
-def check_battery(m: FleetMission) -> None:
-    """The live battery against the model (see the module docstring); from the monitor loop."""
-    s = m.sorties
-    if s.battery.capacity_wh is None or s.battery_return_done or m.phase != "executing" \
-            or not m.clock.started:
-        return
-    tau = m.clock.mission_time_s
-    for vid in m.ids:
-        want = s.planned_pct(vid, tau)
-        have = m.vehicles[vid].battery_pct
-        if want is None or not math.isfinite(have):
-            continue
-        if have < want - s.battery.live_margin_pct:
-            s.battery_return_done = True
-            m.emit("battery_below_plan", f"battery {have:.0f} % is more than "
-                   f"{s.battery.live_margin_pct:g} % below the planned {want:.0f} % at "
-                   f"t = {tau:.0f} s: planned return now (before the reserve)", vid,
-                   logging.WARNING, battery_pct=have, planned_pct=round(want, 1),
-                   sortie=s.index + 1)
-            m.request("return")
-            return
-
-
-__all__ = ["SortieRun", "check_battery", "end_sortie", "mission_clock_s", "request_next", "swap"]
+__all__ = ["SortieRun", "end_sortie", "mission_clock_s", "request_next", "swap"]

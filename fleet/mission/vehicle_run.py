@@ -19,6 +19,7 @@ from typing import Any, Generic, TypeVar
 
 from fleet.errors import FleetError
 from fleet.mission.types import TrackingStats
+from fleet.stream.clock import Clock
 from fleet.stream.setpoints import SetpointGenerator, Trajectory
 from planner.arrays import FloatArray
 
@@ -32,6 +33,8 @@ class StreamMode(StrEnum):
     PLAN = "plan"  # the planned trajectory at mission time
     RETURN = "return"  # the planned return legs at return-clock time
     REJOIN = "rejoin"  # the leg back onto the plan after a failsafe (fleet.mission.rejoin)
+    # one vehicle's own planned return at its own clock (fleet.mission.battery_return)
+    HOME = "home"
 
 
 @dataclass(eq=False)
@@ -52,6 +55,11 @@ class VehicleRun:
     return_gen: SetpointGenerator | None = None
     rejoin_path: Trajectory | None = None
     rejoin_gen: SetpointGenerator | None = None
+    # its own return while the others fly on (fleet.mission.battery_return): path, setpoints,
+    # and the clock they are timed by
+    home_path: Trajectory | None = None
+    home_gen: SetpointGenerator | None = None
+    home_clock: Clock | None = None
     tracking: TrackingStats = field(default_factory=TrackingStats)
 
     @property

@@ -12,9 +12,9 @@ import time
 import numpy as np
 
 from fleet.mission import dropout
+from fleet.mission.battery_return import check_battery
 from fleet.mission.core import MissionCore
 from fleet.mission.report import build_snapshot
-from fleet.mission.sorties import check_battery
 from fleet.mission.state import FleetPhase
 from fleet.mission.vehicle_run import StreamMode
 from fleet.safety.monitor import MonitorEvent
@@ -48,7 +48,7 @@ async def monitor_loop(m: MissionCore) -> None:
             await act(m, ev)
         if m.link_lost_since:
             dropout.tick(m)
-        check_battery(m)  # the live battery against the energy model (fleet.mission.sorties)
+        check_battery(m)  # the live battery against the model (fleet.mission.battery_return)
 
 
 async def act(m: MissionCore, ev: MonitorEvent) -> None:

@@ -1,0 +1,381 @@
+"""One vehicle's early, planned return when its battery falls below the plan (issue 14).
+
+``check_battery`` compares every vehicle's live battery with the energy model
+(fleet.mission.sorties.SortieRun.planned_pct); a vehicle more than ``live_margin_pct`` below
+its planned state calls ``begin``: that vehicle alone flies home, the others keep flying
+their plans, and once it has landed its unvisited tasks go to the dropout re-plan
+(fleet.mission.dropout: the vehicle has left the mission, issue 14 part 2 names low battery
+as a dropout cause).
+
+- **Leaving**: from the decision on the vehicle is one of ``MissionCore.dropped`` (reason
+  ``battery below plan``): its captures still to come are not triggered, its monitor
+  conditions no longer pause the fleet (``SafetyMonitor.ignored``; its telemetry still counts
+  for separation), and ``MissionCore.battery_returns`` holds it until it has landed and the
+  re-plan is done, so the mission does not end (and land it in place) before.
+- **The return path** (a ``LegPath``, rest to rest): climb (or descend) vertically to a transit
+  altitude ``z_t``, fly level to above its launch point, descend to its start altitude, then
+  PX4 Land. ``z_t`` is ``d_safe + separation_margin`` above the highest point of the other
+  vehicles' remaining plans and of the dropped vehicles' keep-out columns, so the level leg
+  passes over everyone. The whole path is checked in time against the others' plans (their
+  positions at ``tau + s`` for path time ``s``, the mission clock running at rate 1) and the
+  other vehicles' own returns: every sample at least ``planned_separation_m`` away, else
+  ``z_t`` one step higher (``HOME_TRIES`` times). When no altitude is clear the fleet pauses
+  first and the path is checked against where the others stop (the fleet resumes after the
+  re-plan).
+- **Its clock**: the path is streamed at the vehicle's own clock (``VehicleRun.home_clock``,
+  StreamMode HOME); a fleet pause, Hold or dead-man stall stops it with the mission clock, a
+  resume ramps it on. A fleet-wide return or land taken up meanwhile (operator, safe end) takes
+  the vehicle over: it joins the fleet's return legs.
+- **Then**: Land at the end of the path; once it is on the ground (``land_timeout_s``) the
+  re-plan of the remaining vehicles (``fleet.mission.dropout.drop_vehicle``: its keep-out is
+  now the column at its landing point). No re-plan when there is no re-planner, in a mission
+  split into sorties (fleet.mission.sorties: its tasks of this sortie are not flown, it flies
+  the next sortie after the swap) or when the others' plans end before a splice: the others fly
+  their own plans and an event says why.
+
+Events: ``battery_return`` (path, transit altitude, captures it leaves), ``battery_return_landed``,
+``battery_return_no_replan``, then the dropout's own (``dropout``, ``replanned``, ...).
+Status (``status``): per vehicle on its way home, its state and path time left.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from fleet.errors import CommandFailed, FleetError
+from fleet.mission import dropout
+from fleet.mission.phases import plan_limits, send_hover_now, start_offboard_streaming
+from fleet.mission.sorties import BATTERY_RETURN_REASON
+from fleet.mission.vehicle_run import StreamMode
+from fleet.stream.clock import Clock
+from fleet.stream.setpoints import LegPath, SetpointGenerator, leg_duration_s
+from planner.arrays import FloatArray
+from planner.params import ReplanParams
+from planner.search.kernels import Keepout
+
+if TYPE_CHECKING:
+    from fleet.mission.core import MissionCore
+
+log = logging.getLogger(__name__)
+
+REASON = BATTERY_RETURN_REASON
+HOME_TRIES = 4  # transit altitudes tried, one separation step apart
+_CHECK_DT_S = 0.25  # path time between the separation samples
+_END_SETTLE_S = 0.5  # streamed at the path's end before Land
+OFFBOARD_LEAD_S = 1.0  # the path's first hover: offboard entry after its stream starts
+
+
+def begin(m: MissionCore, vid: str, detail: dict[str, Any]) -> bool:
+    """Start vehicle ``vid``'s own return (see the module docstring); False when it is not on
+    its plan under mission control (the caller falls back to the fleet's behaviour)."""
+    run = m.runs[vid]
+    v = m.vehicles[vid]
+    if vid in m.dropped or run.stream != StreamMode.PLAN or not run.offboard_ok \
+            or not v.link_ok or v.pos_vel_enu() is None or v.frame is None or not m.running:
+        return False
+    tau = m.clock.state().tau_s
+    m.dropped[vid] = {"reason": REASON, "t_s": tau, "mono_s": m.clock.now_s()}
+    m.battery_returns.add(vid)
+    left = _stop_captures(m, vid)
+    run.stop_stream()  # PX4 Hold brakes it (_fly_home); its path starts where it stops
+    m.monitor.ignored.add(vid)
+    m.monitor.active = {(k, vs) for k, vs in m.monitor.active if vid not in vs or len(vs) > 1}
+    m.spawn(_fly_home(m, vid, {**detail, "captures_left": left}))
+    return True
+
+
+def _stop_captures(m: MissionCore, vid: str) -> int:
+    """No more camera triggers for ``vid``; the number of its captures left untaken."""
+    vc = m.captures.per_vehicle.get(vid)
+    if vc is None:
+        return 0
+    left = len(vc.captures) - vc.next_trigger
+    vc.captures = vc.captures[:vc.next_trigger]
+    vc.next_point = min(vc.next_point, vc.next_trigger)
+    return left
+
+
+def _others(m: MissionCore, vid: str, tau: float, ts: FloatArray, paused: bool
+            ) -> list[FloatArray]:
+    """Where the other vehicles are planned to be at path times ``ts`` (k,) -> (k, 3) each:
+    their plans at ``tau + s`` (held at the stop point when ``paused``), the other own returns
+    on their paths, any other vehicle in the air at its measured position."""
+    out = []
+    for r, run in m.runs.items():
+        if r == vid:
+            continue
+        if run.stream == StreamMode.PLAN and r not in m.dropped:
+            traj = run.gen.trajectory
+            t = np.full_like(ts, tau) if paused else tau + ts
+            t = np.clip(t, 0.0, float(traj.duration_s))
+            out.append(np.array([traj.position(float(x)) for x in t]))
+        elif run.stream == StreamMode.HOME and run.home_path is not None \
+                and run.home_clock is not None:
+            s0 = run.home_clock.state().tau_s
+            t = np.clip(s0 + (0 * ts if paused else ts), 0.0, run.home_path.duration_s)
+            out.append(np.array([run.home_path.position(float(x)) for x in t]))
+        else:
+            pv = m.vehicles[r].pos_vel_enu()
+            if pv is not None and m.vehicles[r].in_air:
+                out.append(np.repeat(np.asarray(pv[0])[None, :], len(ts), axis=0))
+    return out
+
+
+def _plan_path(m: MissionCore, vid: str, pos: FloatArray, tau: float, lead_s: float,
+               paused: bool) -> tuple[LegPath, float, bool]:
+    """The return path from ``pos`` (3,) plan ENU (a hover there for ``lead_s`` first: the
+    offboard entry), its transit altitude and whether it keeps the planned separation from the
+    others (``_others``) and the keep-outs."""
+    lim = plan_limits(m)
+    step = m.safety.d_safe_m + m.safety.separation_margin_m
+    sep = m.safety.planned_separation_m
+    tops = [float(pos[2])] + [k.z_high_m for k in m.keepouts]
+    for r, run in m.runs.items():
+        if r != vid and run.stream == StreamMode.PLAN and r not in m.dropped:
+            traj = run.gen.trajectory
+            ts = np.linspace(min(tau, traj.duration_s), traj.duration_s, 200)
+            tops.append(float(max(traj.position(float(t))[2] for t in ts)))
+    home = m.launch_enu[vid]
+    start_z = float(m.vplans[vid].trajectory.position(0.0)[2])
+    yaw = m.vehicles[vid].yaw_rad
+    path: LegPath | None = None
+    z_t = max(tops) + step
+    for k in range(HOME_TRIES):
+        z_t = max(tops) + step * (k + 1)
+        wps = np.array([pos, pos, [pos[0], pos[1], z_t], [home[0], home[1], z_t],
+                        [home[0], home[1], start_z]], dtype=np.float64)
+        durs = [lead_s]
+        for leg in range(1, 4):
+            a, b = wps[leg], wps[leg + 1]
+            v_max = lim.v_xy_mps if leg == 2 else (lim.v_up_mps if b[2] > a[2]
+                                                   else lim.v_down_mps)
+            durs.append(leg_duration_s(float(np.linalg.norm(b - a)),
+                                       min(v_max, m.tol.return_speed_mps), lim.a_max_mps2))
+        path = LegPath(wps, durs, yaw if math.isfinite(yaw) else 0.0)
+        d_min = _clearance_m(m, vid, path, 0.0, tau, paused)
+        if d_min >= sep:
+            return path, z_t, True
+        log.debug("%s: return via %.1f m comes %.1f m near the others", vid, z_t, d_min)
+    assert path is not None
+    return path, z_t, False
+
+
+def _clearance_m(m: MissionCore, vid: str, path: LegPath, s0: float, tau: float,
+                 paused: bool) -> float:
+    """The smallest distance (m) from ``path`` after its time ``s0`` to the others
+    (``_others`` from mission time ``tau``) and to the keep-out columns (``MissionCore.keepouts``;
+    this vehicle's own excluded)."""
+    ts = np.arange(0.0, max(path.duration_s - s0, 0.0) + _CHECK_DT_S, _CHECK_DT_S)
+    pts = np.array([path.position(float(s0 + t)) for t in ts])
+    d = [np.linalg.norm(pts - q, axis=1) for q in _others(m, vid, tau, ts, paused)]
+    own = m.dropped.get(vid, {}).get("keepouts", [])
+    d += [ko.distance(pts) for ko in m.keepouts if not any(ko is k for k in own)]
+    return float(min((float(np.min(x)) for x in d), default=math.inf))
+
+
+async def _stopped(m: MissionCore, vid: str) -> FloatArray:
+    """Where ``vid`` has stopped in Hold ((3,) plan ENU), bounded by ``hover_timeout_s``."""
+    v = m.vehicles[vid]
+    deadline = m.clock.now_s() + m.tol.hover_timeout_s
+    while True:
+        pv = v.pos_vel_enu()
+        if pv is not None and (float(np.linalg.norm(pv[1])) <= m.tol.hover_speed_max_mps
+                               or m.clock.now_s() > deadline):
+            return np.asarray(pv[0], dtype=np.float64)
+        await asyncio.sleep(0.1)
+
+
+async def _fly_home(m: MissionCore, vid: str, detail: dict[str, Any]) -> None:
+    """Hold, plan the path from where it stopped, stream it, land, then hand the vehicle's
+    tasks to the re-plan; never raises but for cancellation."""
+    run = m.runs[vid]
+    v = m.vehicles[vid]
+    paused_by_us = False
+    try:
+        try:
+            await v.hold()
+            pos = await _stopped(m, vid)
+            lead = m.tol.offboard_stream_first_s + OFFBOARD_LEAD_S
+            path, z_t, clear = _plan_path(m, vid, pos, m.clock.state().tau_s, lead, False)
+            if not clear:  # the others stop first; the path is checked against where they stop
+                m.pause(f"battery return of {vid}: no transit altitude clear of the others")
+                paused_by_us = True
+                await asyncio.sleep(max(0.0, m.clock.ramp_end_s() - m.clock.now_s()))
+                path, z_t, clear = _plan_path(m, vid, pos, m.clock.state().tau_s, lead, True)
+            if m.phase not in ("executing", "paused"):
+                return  # a fleet-wide return / land / safe end has taken it over
+            if v.frame is None:
+                raise FleetError("no local frame to stream the return in", vid)
+            gen = SetpointGenerator(vid, path, v.frame, run.gen.drag_per_s)
+            gen.acc_xy_gain = run.gen.acc_xy_gain
+            run.home_path, run.home_gen, run.hover_enu = path, gen, pos
+            run.home_clock = Clock(m.clock.time_source, m.tol.pause_decel_s,
+                                   m.tol.resume_accel_s)
+            m.emit("battery_return", f"{vid} returns home alone ({REASON}), via {z_t:.1f} m "
+                   f"in {path.duration_s:.0f} s; the others fly on; its "
+                   f"{detail['captures_left']} captures still to come go to the re-plan once "
+                   "it has landed", vid, logging.WARNING, transit_alt_m=round(z_t, 2),
+                   duration_s=round(path.duration_s, 2), fleet_paused=paused_by_us,
+                   separated=clear, **detail)
+            run.home_clock.start()
+            run.stream = StreamMode.HOME
+            if m.phase == "paused" and not paused_by_us:
+                run.home_clock.pause()  # the fleet is held by another cause: wait with it
+            send_hover_now(m, vid)
+            await asyncio.sleep(m.tol.offboard_stream_first_s)
+            await start_offboard_streaming(m, [vid])
+            run.offboard_ok = True
+        except FleetError as err:  # no path home under offboard: land where it is
+            m.emit("battery_return_failed", f"{vid}: its planned return failed ({err}): "
+                   "landing where it is; its tasks are not re-planned", vid, logging.ERROR)
+            _clear_path(m, vid)
+            m.captures_not_flown += int(detail["captures_left"])
+        else:
+            replanned = await _replan(m, vid, pos, z_t)
+            if replanned and m.phase == "executing":  # the new plans against its path
+                s0 = run.home_clock.state().tau_s
+                d_min = _clearance_m(m, vid, path, s0, m.clock.state().tau_s, False)
+                if d_min < m.safety.planned_separation_m:
+                    m.pause(f"the re-planned vehicles come {d_min:.1f} m near {vid}'s return")
+                    paused_by_us = True
+            end = path.position(path.duration_s)
+            deadline = None
+            while True:  # the path's end, then over its end point (bounded) before Land
+                if m.phase not in ("executing", "paused") or run.home_path is None:
+                    return  # a fleet-wide return / land / safe end has taken it over
+                if run.home_clock.state().tau_s >= path.duration_s + _END_SETTLE_S:
+                    deadline = deadline or m.clock.now_s() + m.tol.hover_timeout_s
+                    pv = v.pos_vel_enu()
+                    if m.clock.now_s() > deadline or (pv is not None and float(
+                            np.linalg.norm(pv[0] - end)) <= m.tol.hover_tolerance_m and float(
+                            np.linalg.norm(pv[1])) <= m.tol.hover_speed_max_mps):
+                        break
+                await asyncio.sleep(1.0 / m.tol.monitor_rate_hz)
+            _clear_path(m, vid)
+            if not replanned:
+                m.captures_not_flown += int(detail["captures_left"])
+        await _land(m, vid)
+        if paused_by_us and m.phase == "paused" and not m.monitor.blocking_reasons():
+            for c in (m.clock, *m.home_clocks()):
+                c.resume()
+            m.set_phase("executing")
+            m.emit("resumed", f"resuming: {vid} is home")
+    finally:
+        _clear_path(m, vid)
+        m.battery_returns.discard(vid)
+
+
+def _clear_path(m: MissionCore, vid: str) -> None:
+    run = m.runs[vid]
+    if run.stream == StreamMode.HOME:
+        run.stop_stream()
+    run.home_path = run.home_gen = None
+    run.home_clock = None
+
+
+async def _land(m: MissionCore, vid: str) -> None:
+    v = m.vehicles[vid]
+    try:
+        await v.land()
+    except CommandFailed as err:
+        m.emit("land_failed", str(err), vid, logging.ERROR)
+    deadline = m.clock.now_s() + m.tol.land_timeout_s
+    t0 = m.clock.now_s()
+    while v.in_air or max(v.age_s("in_air"), 0.0) >= m.clock.now_s() - t0:
+        if m.clock.now_s() > deadline:
+            m.emit("land_timeout", f"{vid} not on the ground {m.tol.land_timeout_s:.0f} s "
+                   "after its battery return", vid, logging.ERROR)
+            return
+        await asyncio.sleep(0.1)
+    pv = v.pos_vel_enu()
+    off = None if pv is None else float(np.linalg.norm(pv[0][:2] - m.launch_enu[vid][:2]))
+    m.emit("battery_return_landed", f"{vid} landed after its battery return"
+           + ("" if off is None else f", {off:.1f} m from its launch point"), vid,
+           launch_offset_m=None if off is None else round(off, 2))
+
+
+async def _replan(m: MissionCore, vid: str, pos: FloatArray, z_t: float) -> bool:
+    """Its unvisited tasks to the remaining vehicles (fleet.mission.dropout.replan_around),
+    around the columns its return climbs and descends in (from the ground to above the transit
+    altitude ``z_t``, at ``pos`` and over its launch point); or an event why not. True when
+    they were re-planned."""
+    why = None
+    lead = m.tol.replan_splice_lead_s
+    rest = [r for r in dropout.remaining(m) if m.vehicles[r].link_ok and m.runs[r].controllable]
+    if m.phase not in ("executing", "paused"):
+        why = f"the mission is {m.phase}"
+    elif m.replanner is None:
+        why = "no re-planner"
+    elif getattr(m.plan, "sorties", None):
+        why = ("a mission split into sorties is not re-planned: its captures of this sortie "
+               "are not flown, it flies the next sortie after the swap")
+    elif not rest:
+        why = "no vehicle left to re-plan"
+    elif m.clock.state().tau_s + lead >= m.duration_s:
+        why = "the others' plans end before a re-plan could be spliced in"
+    if why is not None:
+        m.emit("battery_return_no_replan", f"{vid}: no re-plan ({why}); the others fly their "
+               "own plans", vid, logging.WARNING, reason=why)
+        return False
+    ground = float(min(m.launch_enu[r][2] for r in m.ids)) - 1.0
+    top = z_t + ReplanParams().keepout_top_margin_m
+    home = m.launch_enu[vid]
+    kos = [Keepout(np.asarray(pos[:2], dtype=np.float64).copy(), ground, top),
+           Keepout(np.asarray(home[:2], dtype=np.float64).copy(), ground, top)]
+    m.dropped[vid]["keepouts"] = kos
+    return await dropout.replan_around(m, vid, kos)
+
+
+def check_battery(m: MissionCore) -> None:
+    """The live battery against the model (fleet.mission.sorties.SortieRun.planned_pct), from
+    the monitor loop: a vehicle more than ``live_margin_pct`` below its plan returns alone
+    (``begin``), once per sortie; one not on its plan under mission control makes the fleet
+    fly its planned return (every vehicle)."""
+    s = m.sorties
+    if m.phase != "executing" or not m.clock.started:
+        return
+    if s.index not in s.battery_start_pct:  # for the sortie figures (report)
+        s.battery_start_pct[s.index] = {vid: v.battery_pct for vid, v in m.vehicles.items()}
+    if s.battery.capacity_wh is None:
+        return
+    tau = m.clock.mission_time_s
+    for vid in m.ids:
+        if vid in s.battery_returned or vid in m.dropped:
+            continue
+        want = s.planned_pct(vid, tau)
+        have = m.vehicles[vid].battery_pct
+        if want is None or not math.isfinite(have) or have >= want - s.battery.live_margin_pct:
+            continue
+        s.battery_returned.add(vid)
+        detail = {"battery_pct": have, "planned_pct": round(want, 1), "sortie": s.index + 1}
+        alone = begin(m, vid, detail)
+        m.emit("battery_below_plan", f"battery {have:.0f} % is more than "
+               f"{s.battery.live_margin_pct:g} % below the planned {want:.0f} % at "
+               f"t = {tau:.0f} s: " + ("it returns alone now (before the reserve)" if alone
+                                       else "not on its plan: the fleet returns now"),
+               vid, logging.WARNING, alone=alone, **detail)
+        if not alone:
+            m.request("return")
+            return
+
+
+def status(m: MissionCore) -> dict[str, Any]:
+    """Per vehicle on its own return: path time done and left (JSON-ready)."""
+    out: dict[str, Any] = {}
+    for vid in sorted(m.battery_returns):
+        run = m.runs[vid]
+        if run.home_path is not None and run.home_clock is not None:
+            s = run.home_clock.state().tau_s
+            out[vid] = {"state": "returning", "path_s": round(s, 2),
+                        "left_s": round(max(0.0, run.home_path.duration_s - s), 2)}
+        else:
+            out[vid] = {"state": "landing or re-planning"}
+    return out
+
+
+__all__ = ["REASON", "begin", "check_battery", "status"]

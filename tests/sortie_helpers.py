@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from fly_helpers import ORIGIN
 
 from planner.energy import EnergyParams
 from planner.io.planfile import Capture, Plan, VehiclePlan
 from planner.mission.sorties import SortieContext, split_plan
-from planner.params import BatteryParams, PlannerParams, VehicleLimits
+from planner.params import BatteryParams, GeoOrigin, PlannerParams, VehicleLimits
 from planner.search.kernels import SafetyChecker
 from planner.traj.trajectory import min_jerk_through
 
@@ -19,12 +21,15 @@ BATTERY = BatteryParams(capacity_wh=1.6, reserve_pct=20.0, cut_step_s=2.0, swap_
 
 
 def looped_plan(n: int = 2, spacing_m: float = 20.0, base_alt_m: float = 3.0,
-                stagger_m: float = 2.0, leg_m: float = 10.0, n_captures: int = 6) -> Plan:
-    """n vehicles, launch points ``spacing_m`` apart along east, each flying out ``leg_m``
-    north, back past its start point and out again, then home (about 27 s), with captures."""
+                stagger_m: float = 2.0, leg_m: float = 10.0, n_captures: int = 6,
+                launch_enu: np.ndarray | None = None, origin: GeoOrigin = ORIGIN) -> Plan:
+    """n vehicles, launch points ``spacing_m`` apart along east (or ``launch_enu`` (n, 3)),
+    each flying out ``leg_m`` north, back past its start point and out again, then home (about
+    27 s), with captures."""
     vehicles = []
     for i in range(n):
-        launch = np.array([i * spacing_m, -5.0, 0.0])
+        launch = np.array([i * spacing_m, -5.0, 0.0]) if launch_enu is None else \
+            np.asarray(launch_enu[i], dtype=np.float64)
         start = launch + np.array([0.0, 0.0, base_alt_m + i * stagger_m])
         wps = start + np.array([[0, 0, 0], [0, leg_m, 0], [3, 0, 0], [0, leg_m, 0], [0, 0, 0]],
                                dtype=float)
@@ -34,7 +39,7 @@ def looped_plan(n: int = 2, spacing_m: float = 20.0, base_alt_m: float = 3.0,
             t = traj.duration_s * (k + 1) / (n_captures + 1)
             caps.append(Capture(float(t), traj.position(t), float(traj.yaw(t)), -0.5))
         vehicles.append(VehiclePlan(f"uav{i + 1}", launch, traj, caps))
-    return Plan(origin=ORIGIN, scene_path=None, scene_sha256="0" * 64, params={},
+    return Plan(origin=origin, scene_path=None, scene_sha256="0" * 64, params={},
                 vehicles=vehicles, metrics={}, scene_name="synthetic")
 
 
@@ -54,3 +59,21 @@ def split_looped(n: int = 2, battery: BatteryParams = BATTERY) -> tuple[Plan, Pl
     params = sortie_params(battery)
     plan.params = params.model_dump(mode="json")
     return plan, split_plan(plan, params, open_sky_context(params))
+
+
+def sortie_plan_worker(req: dict[str, Any]) -> dict[str, Any]:
+    """A daemon planning worker for tests (``daemon.planning_worker``): the looped mission at
+    the request's launch points, split for ``BATTERY`` into two sorties (a real plan file)."""
+    from daemon_helpers import launch_points
+
+    from planner.io.planfile import write_plan
+
+    n = int(req["n_uavs"])
+    launch = np.asarray(req["launch_enu_m"]) if req["launch_enu_m"] else launch_points(n)
+    origin = GeoOrigin(**req["origin"]) if req["origin"] else GeoOrigin()
+    plan = looped_plan(n, launch_enu=launch, origin=origin)
+    params = sortie_params()
+    plan.params = params.model_dump(mode="json")
+    split = split_plan(plan, params, open_sky_context(params))
+    write_plan(split, req["out_path"])
+    return {"path": req["out_path"], "metrics": {"sorties": len(split.sorties or [])}}

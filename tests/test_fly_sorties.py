@@ -24,8 +24,13 @@ from fly_helpers import fleet_for, safety, sim_for, tolerances, wait_for
 from sortie_helpers import split_looped
 
 from daemon.cli.processes import free_udp_base
+from daemon.errors import CommandRejected
 from daemon.reports.report import build_report
 from daemon.reports.sortie_rows import sortie_rows
+from daemon.service.replan_ops import drop_command
+from fleet.errors import CommandFailed
+from fleet.mission import dropout
+from fleet.mission.dropout import LocalReplanner
 from fleet.mission.fleet_mission import FleetMission
 from fleet.mission.records import MissionRecorder
 from planner.frames import geodetic_to_enu
@@ -136,6 +141,15 @@ def test_battery_below_the_model_returns_that_vehicle_alone() -> None:
                 assert await wait_for(lambda: m.phase == "executing" or task.done(), 60.0)
                 assert await wait_for(lambda: m.clock.mission_time_s > 3.0, 10.0)
                 sim.vehicle("uav2").low_battery(60.0)  # far below the model's ~95 %
+
+                def homing() -> bool:  # the status says so while it flies home
+                    d = m.snapshot().get("dropout") or {}
+                    return (d.get("battery_returns") or {}).get("uav2", {}).get(
+                        "state") == "returning" and d["dropped"]["uav2"]["reason"] == \
+                        "battery below plan"
+
+                assert await wait_for(lambda: homing() or task.done(), 30.0)
+                assert homing(), m.snapshot().get("dropout")
                 return await asyncio.wait_for(task, 120.0)
             finally:
                 sampler.cancel()
@@ -163,6 +177,33 @@ def test_battery_below_the_model_returns_that_vehicle_alone() -> None:
     assert t_home < ev["plan_complete"].t_s
     d_min = min(float(np.linalg.norm(p[0] - p[1])) for p in true_pos)
     assert d_min >= m.safety.d_safe_m, d_min
+
+
+def test_a_sortie_mission_refuses_a_dropout_and_says_why() -> None:
+    """Re-planning the remaining sorties after a dropout is not built: ``drop`` is refused
+    with the reason (fleet and daemon), and automatic dropouts stay off (the fleet pauses as
+    without a re-planner); the same plan without sorties takes the drop request."""
+    unsplit, plan = split_looped()
+    tol = tolerances(dropout_link_timeout_s=2.0)
+    m = FleetMission(plan, fleet_for(2, free_udp_base(2)), tol, safety())
+    one = FleetMission(unsplit, fleet_for(2, free_udp_base(2)), tol, safety())
+    m.replanner = LocalReplanner(plan)  # its worker process starts on the first re-plan only
+    one.replanner = LocalReplanner(unsplit)
+    try:
+        with pytest.raises(CommandFailed) as err:
+            m.drop("uav1")
+        assert "split into sorties" in str(err.value) and "not supported" in str(err.value)
+        assert not dropout.enabled(m) and not m.dropped
+        with pytest.raises(CommandRejected) as rej:
+            drop_command(m, "uav1", "operator", "EXECUTING")
+        assert "split into sorties" in str(rej.value)
+        assert dropout.enabled(one)
+        with pytest.raises(CommandFailed) as err:  # refused for its phase only (not flying)
+            one.drop("uav1")
+        assert "phase" in str(err.value)
+    finally:
+        m.replanner.close()
+        one.replanner.close()
 
 
 if __name__ == "__main__":

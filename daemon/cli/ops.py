@@ -229,7 +229,7 @@ def register(sub: Any) -> None:
 
     c = sub.add_parser("cmd", help="send a command to the daemon and print the reply")
     c.add_argument("verb", choices=("plan", "start", "pause", "resume", "abort", "return",
-                                    "land", "drop"))
+                                    "land", "drop", "next_sortie"))
     add_connection_args(c)
     c.add_argument("--yes", action="store_true", help="no confirmation for abort and land")
     c.add_argument("--reason", help="operator note (pause, resume, abort, return, land)")

@@ -46,6 +46,7 @@ from daemon.service.recovery import (
     recoverable,
 )
 from daemon.service.state import PHASE_EVENTS, MissionState
+from daemon.service.swap_recovery import in_swap, prepare_swap_recovery
 from daemon.wire.commands import ResumeCommand, StartCommand
 from fleet.errors import FleetError
 
@@ -310,6 +311,9 @@ class MissionController:
         u = recoverable(ctx.unfinished) if self.cfg.daemon.recover_on_start else None
         if u is None:
             return
+        if in_swap(u):  # between two sorties: continue it (daemon.service.swap_recovery)
+            await self._continue_in_swap(u)
+            return
         try:
             rec = await prepare_recovery(u, self.cfg, self._plan_loader, self._recovery_factory)
         except RecoveryFailed as err:
@@ -333,6 +337,35 @@ class MissionController:
                        level="warning", data=dict(ctx.recovery))
         self.flight_task = self._spawn(self._recovered_flight(rec.mission, mlog),
                                        "recovery flight")
+
+    async def _continue_in_swap(self, u: dict[str, Any]) -> None:
+        ctx = self.ctx
+        try:
+            rec = await prepare_swap_recovery(u, self.cfg, self._plan_loader,
+                                              self._mission_factory)
+        except RecoveryFailed as err:
+            log.error("%s", err.reason)
+            ctx.recovery = {"mission_id": err.mission_id, "active": False, "error": err.reason}
+            ctx.last_error = err.reason
+            self.out.event("recovery", err.reason, level="error",
+                           data={"mission_id": err.mission_id})
+            return
+        mid, mlog = rec.mission_id, rec.mission_log
+        ctx.plan, ctx.plan_meta = rec.plan, plan_info(rec.plan, str(rec.plan_path))
+        self._begin(rec.mission, mlog)
+        u["recovering"] = True
+        ctx.recovery = {"mission_id": mid, "active": True, "run": mlog.recorder.run,
+                        "interrupted_state": u.get("state"),
+                        "interrupted_mission_time_s": u.get("mission_time_s"),
+                        "next_sortie": rec.record["next_sortie"],
+                        "mission_clock_s": rec.record["mission_clock_s"]}
+        self.out.transition(ctx.sm.event(
+            "recovering", f"continuing mission {mid} in SWAP before sortie "
+            f"{rec.record['next_sortie']}: reconnecting its vehicles"))
+        self.out.event("recovery", f"continuing mission {mid} in SWAP as run "
+                       f"{mlog.recorder.run}", level="warning", data=dict(ctx.recovery))
+        self.flight_task = self._spawn(self._recovered_flight(rec.mission, mlog),
+                                       "swap recovery flight")
 
     async def _recovered_flight(self, m: FleetMission, mlog: MissionLog) -> None:
         try:

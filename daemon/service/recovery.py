@@ -45,7 +45,7 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 #: last recorded states (daemon state or fleet phase, lower case) in which vehicles may fly
 RECOVERABLE = frozenset({"takeoff", "executing", "paused", "returning", "landing",
-                         "recovering"})
+                         "recovering", "swap"})  # swap: daemon.service.swap_recovery
 
 RecoveryFactory = Callable[["Plan", ReconfleetConfig, "MissionRecorder"], "RecoveryMission"]
 PlanLoader = Callable[[str], "Plan"]

@@ -261,6 +261,8 @@ class Daemon:
                                 f"operator: {cmd.reason or 'drop'}", sm.state.value)
         if verb == "resume" and isinstance(cmd, ResumeCommand):
             self.missions.check_resume(cmd)
+        if verb == "next_sortie":  # only in SWAP (checked above): the resume that flies it
+            verb = "resume"
         reason = cmd.reason if isinstance(cmd, ReasonCommand) and cmd.reason else verb
         await self.missions.command(verb, f"operator: {reason}")
         return {}

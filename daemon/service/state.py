@@ -7,10 +7,10 @@ States (shown in every status)::
     IDLE -> RECOVERING -> RETURNING -> LANDED / ABORTED / FAILED   (after a ground-station crash)
 
 SWAP (a plan with sorties, fleet.mission.sorties): a sortie has landed, every vehicle is disarmed
-on the
-ground and the fleet waits for the operator to swap batteries and SD cards; ``resume`` flies the
-next sortie (PREFLIGHT, TAKEOFF, ...; a failed preflight comes back to SWAP), ``land`` or
-``abort`` end the mission there (RETURNING until the fleet confirms: no vehicle is in the air).
+on the ground and the fleet waits for the operator to swap batteries and SD cards; ``resume`` (or
+``next_sortie``, which needs no ``pause_id``) flies the next sortie (PREFLIGHT, TAKEOFF, ...;
+a failed preflight comes back to SWAP), ``land`` or ``abort`` end the mission there (RETURNING
+until the fleet confirms: no vehicle is in the air).
 
 RETURNING covers both the return legs and landing (the per-vehicle states and the fleet phase say
 which). ABORTED is where an aborted mission ends once the fleet is down (abort = hold, then return
@@ -26,7 +26,9 @@ hold on their own meanwhile (PX4 offboard-loss failsafe); nothing is streamed to
 where they are) and ``abort`` (as return, ends ABORTED); vehicles on the ground stay there, a
 vehicle an RC pilot flies is left to the pilot. ``plan`` and ``start`` are refused until the
 recovered mission has ended. The recovered run records into the same mission directory, appended,
-every record tagged with its ``run`` number (daemon.service.recovery).
+every record tagged with its ``run`` number (daemon.service.recovery). A mission that stopped in
+SWAP is continued there instead (RECOVERING while its vehicles connect, then SWAP; mission clock
+and capture manifest carried on: daemon.service.swap_recovery).
 
 Two kinds of input drive it:
 
@@ -68,7 +70,7 @@ class MissionState(StrEnum):
 
 
 S = MissionState
-VERBS = ("plan", "start", "pause", "resume", "abort", "return", "land", "drop")
+VERBS = ("plan", "start", "pause", "resume", "abort", "return", "land", "drop", "next_sortie")
 TERMINAL = frozenset({S.LANDED, S.ABORTED, S.FAILED})
 #: States in which vehicles may be armed or flying (a signal must bring them down).
 FLYING = frozenset({S.PREFLIGHT, S.TAKEOFF, S.EXECUTING, S.PAUSED, S.RETURNING,
@@ -85,6 +87,7 @@ COMMAND_TABLE: dict[tuple[MissionState, str], MissionState] = {
     (S.EXECUTING, "drop"): S.EXECUTING,
     (S.PAUSED, "drop"): S.PAUSED,
     (S.SWAP, "resume"): S.PREFLIGHT,  # the next sortie (fleet.mission.sorties)
+    (S.SWAP, "next_sortie"): S.PREFLIGHT,  # the same, by its own name (no pause_id)
     (S.SWAP, "abort"): S.RETURNING,
     (S.SWAP, "land"): S.RETURNING,
     (S.PLANNING, "abort"): S.IDLE,  # cancels the planning run (the worker process is stopped)
@@ -105,6 +108,7 @@ REFUSAL_REASONS: dict[str, str] = {
     "return": "can only return home while the fleet is flying the mission",
     "land": "can only land while the fleet is in the air",
     "drop": "can only drop a vehicle while the mission is executing or paused",
+    "next_sortie": "only between two sorties (state SWAP)",
 }
 
 _ACTIVE = (S.PREFLIGHT, S.TAKEOFF, S.EXECUTING, S.PAUSED, S.RETURNING, S.RECOVERING, S.SWAP)
@@ -114,6 +118,7 @@ EVENT_TABLE: dict[tuple[MissionState, str], MissionState] = {
     (S.PLANNING, "planned"): S.PLANNED,
     (S.IDLE, "recovering"): S.RECOVERING,  # an unfinished mission found at start-up
     (S.RECOVERING, "returning"): S.RETURNING,
+    (S.RECOVERING, "swap"): S.SWAP,  # continued between sorties (daemon.service.swap_recovery)
     (S.PLANNING, "plan_failed"): S.FAILED,
     (S.PREFLIGHT, "takeoff"): S.TAKEOFF,
     (S.TAKEOFF, "executing"): S.EXECUTING,

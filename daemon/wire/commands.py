@@ -74,7 +74,8 @@ class StartCommand(_Command):
 
 
 class ReasonCommand(_Command):
-    """``pause``, ``resume``, ``abort``, ``return``, ``land``: an optional operator note."""
+    """``pause``, ``resume``, ``abort``, ``return``, ``land``, ``next_sortie``: an optional
+    operator note."""
 
     reason: str | None = Field(None, max_length=200)
 
@@ -102,6 +103,7 @@ COMMAND_MODELS: dict[str, type[_Command]] = {
     "return": ReasonCommand,
     "land": ReasonCommand,
     "drop": DropCommand,
+    "next_sortie": ReasonCommand,  # SWAP: fly the next sortie (as resume there)
 }
 assert set(COMMAND_MODELS) == set(VERBS)
 

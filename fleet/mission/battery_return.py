@@ -173,7 +173,7 @@ def _clearance_m(m: MissionCore, vid: str, path: LegPath, s0: float, tau: float,
     ts = np.arange(0.0, max(path.duration_s - s0, 0.0) + _CHECK_DT_S, _CHECK_DT_S)
     pts = np.array([path.position(float(s0 + t)) for t in ts])
     d = [np.linalg.norm(pts - q, axis=1) for q in _others(m, vid, tau, ts, paused)]
-    own = m.dropped.get(vid, {}).get("keepouts", [])
+    own = m.runs[vid].home_keepouts
     d += [ko.distance(pts) for ko in m.keepouts if not any(ko is k for k in own)]
     return float(min((float(np.min(x)) for x in d), default=math.inf))
 
@@ -327,7 +327,8 @@ async def _replan(m: MissionCore, vid: str, pos: FloatArray, z_t: float) -> bool
     home = m.launch_enu[vid]
     kos = [Keepout(np.asarray(pos[:2], dtype=np.float64).copy(), ground, top),
            Keepout(np.asarray(home[:2], dtype=np.float64).copy(), ground, top)]
-    m.dropped[vid]["keepouts"] = kos
+    m.runs[vid].home_keepouts = kos
+    m.dropped[vid]["transit_alt_m"] = round(z_t, 2)
     return await dropout.replan_around(m, vid, kos)
 
 

@@ -148,6 +148,11 @@ class CaptureScheduler:
     #: start of the mission, capture times in the plan from the start of their sortie
     time_offset_s: float = 0.0
 
+    def set_next_index(self, index: int) -> None:
+        """The manifest index of the next capture (a mission continued after a ground-station
+        restart numbers on from the rows recorded: fleet.mission.sortie_resume)."""
+        self._index = int(index)
+
     def add_vehicle(self, vehicle_id: str, captures: list[CaptureLike]) -> None:
         self.per_vehicle[vehicle_id] = _VehicleCaptures(sorted(captures, key=lambda c: c.t_s))
 

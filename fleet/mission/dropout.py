@@ -6,7 +6,9 @@ autopilot failsafe or an RC pilot) or reports a low battery; or when an operator
 ``drop(vehicle)`` (``cmd/drop``). Without a re-planner (``FleetMission.replanner``) or with these
 keys at their defaults, today's behaviour stays: the fleet pauses and an operator decides.
 
-On a drop (``drop_vehicle``): the vehicle gets no setpoints and no camera triggers any more, its
+A mission split into sorties takes no dropout (``SORTIES_REFUSED``: ``drop`` is refused, an
+automatic dropout is not started and the fleet pauses as without a re-planner). On a drop
+(``drop_vehicle``): the vehicle gets no setpoints and no camera triggers any more, its
 conditions no longer pause the fleet (``SafetyMonitor.ignored``; its fresh telemetry still counts
 for separation), a linked one is commanded to Hold (low battery: Land) and never taken back. Its
 keep-out is the column from the ground to above its last known position
@@ -55,9 +57,17 @@ DROP_KINDS = ("link_lost", "gps_lost", "battery_low", "left_offboard", "fence_br
 RETURN_FAILSAFE = 2  # NAV_DLL_ACT Return: its path is not a column
 
 
+#: why a mission split into sorties (fleet.mission.sorties) takes no dropout: re-planning the
+#: remaining sorties (the dropped vehicle's tasks of this and every later sortie, each sortie
+#: still within the battery) is not built; the fleet acts as without a re-planner (pauses)
+SORTIES_REFUSED = ("a mission split into sorties cannot drop a vehicle: re-planning its tasks "
+                   "of the remaining sorties is not supported; return or land the fleet, or "
+                   "fly this sortie on and swap the vehicle out in SWAP")
+
+
 def enabled(m: FleetMission) -> bool:
-    return m.replanner is not None and (m.tol.dropout_link_timeout_s is not None
-                                        or m.tol.dropout_on_takeover)
+    return m.replanner is not None and not getattr(m.plan, "sorties", None) and (
+        m.tol.dropout_link_timeout_s is not None or m.tol.dropout_on_takeover)
 
 
 def remaining(m: FleetMission) -> list[str]:
@@ -126,6 +136,8 @@ def start(m: FleetMission, vid: str, reason: str) -> None:
         raise CommandFailed(f"unknown vehicle {vid!r}")
     if vid in m.dropped:
         raise CommandFailed(f"{vid} has left the mission already", vid)
+    if getattr(m.plan, "sorties", None):
+        raise CommandFailed(SORTIES_REFUSED, vid)
     if m.phase not in ("executing", "paused") or not m.clock.started:
         raise CommandFailed(f"cannot drop a vehicle in phase {m.phase}", vid)
     if not m.running:
@@ -197,7 +209,7 @@ async def drop_vehicle(m: FleetMission, vid: str, reason: str) -> None:
     elif ko is None:
         why = f"no known position of {vid}"
     elif getattr(m.plan, "sorties", None):
-        why = "a mission split into sorties is not re-planned (fleet.mission.sorties)"
+        why = SORTIES_REFUSED
     elif m.tol.datalink_loss_action == RETURN_FAILSAFE and "link" in reason:
         why = "its link-loss failsafe is Return, a path the re-plan does not model"
     if why is not None or ko is None:

@@ -99,6 +99,14 @@ class FleetMission(MissionCore):
         await connect_fleet(self)
 
     async def preflight(self) -> None:
+        if self.sorties.resumed_in_swap:  # fleet.mission.sortie_resume: checked on resume
+            self.set_phase(P.PREFLIGHT)
+            self.emit("swap_resumed", f"continuing in SWAP before sortie {self.sorties.index + 2}"
+                      f" of {self.sorties.n} at mission clock {self.sorties.offset_s:.1f} s; "
+                      "the preflight runs on resume", level=logging.WARNING,
+                      next_sortie=self.sorties.index + 2, mission_clock_s=self.sorties.offset_s)
+            self.set_phase(P.SWAP)
+            return
         self.set_phase(P.PREFLIGHT)
         try:
             await run_preflight(self.vehicles, self.launch_enu, self.plan.origin, self.tol)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from fleet.link.vehicle import Vehicle
+from fleet.mission.battery_return import status as battery_status
 from fleet.mission.core import MissionCore
 from fleet.mission.dropout import status as dropout_status
 from fleet.mission.handle import FleetSnapshot, VehicleSnapshot, finite_or_none
@@ -58,7 +59,8 @@ def build_snapshot(m: MissionCore) -> FleetSnapshot:
         min_separation_m=finite_or_none(m.monitor.min_separation_m), vehicles=vehicles,
         captures_taken=m.captures.taken, captures_planned=m.captures.planned,
         blocking=tuple(m.monitor.blocking_reasons()),
-        dropout=dropout_status(m) if m.dropped else None)
+        dropout={**dropout_status(m), "battery_returns": battery_status(m)}
+        if m.dropped else None)
 
 
 def build_result(m: MissionCore) -> FlightResult:

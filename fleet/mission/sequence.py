@@ -42,6 +42,9 @@ async def fly_sequence(m: MissionCore) -> None:
     they land in place), and every vehicle is waited for on the ground (bounded by
     ``land_timeout_s``, reported per vehicle); then the exception propagates."""
     try:
+        # continued between two sorties after a restart (fleet.mission.sortie_resume)
+        if m.phase is FleetPhase.SWAP and not await swap(m):
+            return
         while True:  # one pass per sortie (fleet.mission.sorties; a plan without sorties: one pass)
             final, flown = "landed", False
             try:

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from fleet.errors import FleetError
+from fleet.mission.sortie_resume import save_swap
 from planner.energy import EnergyParams, power_w
 from planner.params import BatteryParams
 
@@ -70,6 +71,8 @@ class SortieRun:
         self.battery_returned: set[str] = set()  # fleet.mission.battery_return
         #: sortie index -> vehicle -> reported battery % when its mission clock started
         self.battery_start_pct: dict[int, dict[str, float]] = {}
+        #: continued in SWAP after a ground-station restart (fleet.mission.sortie_resume)
+        self.resumed_in_swap = False
         self._curves: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     @property
@@ -167,7 +170,9 @@ def _figures(m: FleetMission) -> dict[str, Any]:
 
 
 def end_sortie(m: FleetMission) -> None:
-    """Record the figures of the sortie just landed."""
+    """Record the figures of the sortie just landed; its mission clock stops there (the
+    clock runs across sorties, the time on the ground is not mission time)."""
+    m.clock.freeze()
     row = _figures(m)
     m.sorties.figures.append(row)
     m.emit("sortie_done", f"sortie {row['sortie']} of {m.sorties.n} done: "
@@ -184,6 +189,7 @@ async def swap(m: FleetMission) -> bool:
     m.emit("swap", f"sortie {nxt} of {s.n} flown, every vehicle landed: swap batteries and SD "
            f"cards, then resume to fly sortie {nxt + 1}", sortie=nxt, sorties=s.n,
            next_sortie=nxt + 1, battery_need_pct=need)
+    await save_swap(m)  # a ground station restarted now flies the next sortie
     while True:
         req = m.take_request()
         if req in ("land", "return", "abort"):
@@ -226,7 +232,8 @@ async def _ready(m: FleetMission, nxt: int, need: dict[str, float | None]) -> bo
 def _load(m: FleetMission, nxt: int) -> None:
     """Make sortie ``nxt`` (0-based) the one flown: trajectories, captures, clock, duration."""
     s = m.sorties
-    s.offset_s += m.clock.mission_time_s
+    s.offset_s = float(s.figures[-1]["mission_clock_end_s"]) if s.figures else \
+        s.offset_s + m.clock.mission_time_s
     s.index = nxt
     s.battery_returned.clear()
     for vid, d in list(m.dropped.items()):  # back from a battery return: a new battery

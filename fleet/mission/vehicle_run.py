@@ -60,6 +60,8 @@ class VehicleRun:
     home_path: Trajectory | None = None
     home_gen: SetpointGenerator | None = None
     home_clock: Clock | None = None
+    # the keep-out columns (planner.search.kernels.Keepout) the others are re-planned around
+    home_keepouts: list[Any] = field(default_factory=list)
     tracking: TrackingStats = field(default_factory=TrackingStats)
 
     @property

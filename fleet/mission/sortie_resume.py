@@ -24,13 +24,14 @@ import asyncio
 import json
 import logging
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from fleet.errors import FleetError
 from fleet.mission.records import dumps, write_atomic
 
-if TYPE_CHECKING:
-    from fleet.mission.core import MissionCore
+#: a fleet.mission.core.MissionCore (not imported: it imports fleet.mission.sorties, which
+#: imports this module, and the import graph has no circles, tests/test_import_graph.py)
+MissionCore = Any
 
 log = logging.getLogger(__name__)
 SORTIES_FILE = "sorties.json"

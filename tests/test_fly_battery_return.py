@@ -40,7 +40,9 @@ def test_low_battery_vehicle_returns_alone_and_the_others_take_its_tasks() -> No
     plan = dataclasses.replace(plan, params={**plan.params, "battery": BatteryParams(
         capacity_wh=20.0, live_margin_pct=10.0).model_dump()})
     base = free_udp_base(3)
-    tol = tolerances(replan_splice_lead_s=4.0)
+    # the dead-man is not under test here: on this shared 2-core machine a 0.5 s stall of the
+    # loop happens, and its Hold of every vehicle is another test's subject
+    tol = tolerances(replan_splice_lead_s=4.0, deadman_stall_s=2.0)
     true_pos: list[np.ndarray] = []
     with sim_for(plan, base) as sim:
         m = FleetMission(plan, fleet_for(3, base), tol, safety())

@@ -48,6 +48,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from fleet.errors import CommandFailed, FleetError
+from fleet.link.px4_rules import MANUAL_MODES
 from fleet.mission import dropout
 from fleet.mission.phases import plan_limits, send_hover_now, start_offboard_streaming
 from fleet.mission.sorties import BATTERY_RETURN_REASON
@@ -248,6 +249,13 @@ async def _fly_home(m: MissionCore, vid: str, detail: dict[str, Any]) -> None:
             while True:  # the path's end, then over its end point (bounded) before Land
                 if m.phase not in ("executing", "paused") or run.home_path is None:
                     return  # a fleet-wide return / land / safe end has taken it over
+                if v.flight_mode in MANUAL_MODES or v.failsafe_active:
+                    m.emit("battery_return_taken", f"{vid}: an RC pilot or its autopilot's "
+                           f"failsafe took it ({v.flight_mode}) on its way home: left to it",
+                           vid, logging.WARNING, flight_mode=v.flight_mode)
+                    m.runs[vid].controllable = False
+                    _clear_path(m, vid)
+                    return
                 if run.home_clock.state().tau_s >= path.duration_s + _END_SETTLE_S:
                     deadline = deadline or m.clock.now_s() + m.tol.hover_timeout_s
                     pv = v.pos_vel_enu()
@@ -266,7 +274,8 @@ async def _fly_home(m: MissionCore, vid: str, detail: dict[str, Any]) -> None:
             m.set_phase("executing")
             m.emit("resumed", f"resuming: {vid} is home")
     finally:
-        _clear_path(m, vid)
+        if m.phase in ("executing", "paused") or run.stream != StreamMode.HOME:
+            _clear_path(m, vid)  # (else the fleet's return or landing takes its stream over)
         m.battery_returns.discard(vid)
 
 

@@ -276,8 +276,9 @@ class FleetMission(MissionCore):
             elif mode == StreamMode.REJOIN and self.rejoin_clock is not None \
                     and r.rejoin_gen is not None:
                 sp = r.rejoin_gen.at(self.rejoin_clock.state_at(now_s))
-            elif mode == StreamMode.HOME and r.home_clock is not None \
-                    and r.home_gen is not None:
+            elif mode == StreamMode.HOME:  # its own return (fleet.mission.battery_return)
+                if r.home_clock is None or r.home_gen is None:
+                    continue
                 sp = r.home_gen.at(r.home_clock.state_at(now_s))
             else:
                 sp = gen.at(st)

@@ -3,39 +3,49 @@
 ``check_battery`` compares every vehicle's live battery with the energy model
 (fleet.mission.sorties.SortieRun.planned_pct); a vehicle more than ``live_margin_pct`` below
 its planned state calls ``begin``: that vehicle alone flies home, the others keep flying
-their plans, and once it has landed its unvisited tasks go to the dropout re-plan
-(fleet.mission.dropout: the vehicle has left the mission, issue 14 part 2 names low battery
-as a dropout cause).
+their plans, and its unvisited tasks go to the dropout re-plan (fleet.mission.dropout: the
+vehicle has left the mission, issue 14 part 2 names low battery as a dropout cause).
 
 - **Leaving**: from the decision on the vehicle is one of ``MissionCore.dropped`` (reason
   ``battery below plan``): its captures still to come are not triggered, its monitor
   conditions no longer pause the fleet (``SafetyMonitor.ignored``; its telemetry still counts
-  for separation), and ``MissionCore.battery_returns`` holds it until it has landed and the
-  re-plan is done, so the mission does not end (and land it in place) before.
-- **The return path** (a ``LegPath``, rest to rest): climb (or descend) vertically to a transit
-  altitude ``z_t``, fly level to above its launch point, descend to its start altitude, then
-  PX4 Land. ``z_t`` is ``d_safe + separation_margin`` above the highest point of the other
-  vehicles' remaining plans and of the dropped vehicles' keep-out columns, so the level leg
-  passes over everyone. The whole path is checked in time against the others' plans (their
-  positions at ``tau + s`` for path time ``s``, the mission clock running at rate 1) and the
-  other vehicles' own returns: every sample at least ``planned_separation_m`` away, else
-  ``z_t`` one step higher (``HOME_TRIES`` times). When no altitude is clear the fleet pauses
-  first and the path is checked against where the others stop (the fleet resumes after the
-  re-plan).
+  for separation), and ``MissionCore.battery_returns`` holds it (and its re-plan) until it has
+  landed and the re-plan is done, so the mission does not end (and land it in place) before.
+  PX4 Hold brakes it first; its path starts where it stopped.
+- **The return path** (a ``LegPath``, rest to rest): hover while offboard is entered, climb (or
+  descend) vertically to a transit altitude ``z_t``, fly level to above its launch point,
+  descend to its start altitude, then PX4 Land. ``z_t`` is ``d_safe + separation_margin``
+  above the highest point of the other vehicles' remaining plans and of the dropped vehicles'
+  keep-out columns, so the level leg passes over everyone. The whole path is checked in time
+  against the others' plans (their positions at ``tau + s`` for path time ``s``, the mission
+  clock running at rate 1), the other own returns and any other vehicle in the air: every
+  sample at least ``planned_separation_m`` away, else ``z_t`` one step higher (``HOME_TRIES``
+  times). When no altitude is clear the fleet pauses first and the path is checked against
+  where the others stop (the fleet resumes once it is home).
 - **Its clock**: the path is streamed at the vehicle's own clock (``VehicleRun.home_clock``,
-  StreamMode HOME); a fleet pause, Hold or dead-man stall stops it with the mission clock, a
-  resume ramps it on. A fleet-wide return or land taken up meanwhile (operator, safe end) takes
-  the vehicle over: it joins the fleet's return legs.
-- **Then**: Land at the end of the path; once it is on the ground (``land_timeout_s``) the
-  re-plan of the remaining vehicles (``fleet.mission.dropout.drop_vehicle``: its keep-out is
-  now the column at its landing point). No re-plan when there is no re-planner, in a mission
+  StreamMode HOME). A fleet pause (the mission clock ramping to a stop) stops it only when the
+  rest of the path comes within the planned separation of where the others stop; a Hold or a
+  dead-man stall stops it with the fleet, a resume ramps it on. A fleet-wide return or land
+  taken up meanwhile (operator, safe end) takes the vehicle over: it joins the fleet's return
+  legs. An RC pilot or an autopilot failsafe taking it ends our return (left to them).
+- **The re-plan**, as soon as the path is planned and while the vehicle flies it: the remaining
+  vehicles get its unvisited tasks (``fleet.mission.dropout.replan_around``) around the columns
+  its return climbs and descends in (from the ground to above ``z_t``, at its stop point and
+  over its launch point); the new plans are then checked against the rest of its path (the
+  fleet pauses when they come too near). No re-plan when there is no re-planner, in a mission
   split into sorties (fleet.mission.sorties: its tasks of this sortie are not flown, it flies
   the next sortie after the swap) or when the others' plans end before a splice: the others fly
-  their own plans and an event says why.
+  their own plans, an event says why, and its captures count as planned and not taken.
+- **Landing**: at the end of the path, once over its end point (``hover_tolerance_m``, bounded
+  by ``hover_timeout_s``), PX4 Land; ``battery_return_landed`` says how far from its launch
+  point it came down.
 
-Events: ``battery_return`` (path, transit altitude, captures it leaves), ``battery_return_landed``,
-``battery_return_no_replan``, then the dropout's own (``dropout``, ``replanned``, ...).
-Status (``status``): per vehicle on its way home, its state and path time left.
+Events: ``battery_below_plan``, ``battery_return`` (path, transit altitude, captures it
+leaves), ``battery_return_held``, ``battery_return_landed``, ``battery_return_no_replan``,
+``battery_return_taken``, ``battery_return_failed`` (landed where it is), and the dropout's
+(``replan_started``, ``replanned``, ``replan_failed``). Status (``status``, in the snapshot's
+``dropout.battery_returns``): per vehicle on its way home, its state, path time left and
+whether its re-plan is still running.
 """
 
 from __future__ import annotations
@@ -50,11 +60,12 @@ import numpy as np
 from fleet.errors import CommandFailed, FleetError
 from fleet.link.px4_rules import MANUAL_MODES
 from fleet.mission import dropout
-from fleet.mission.phases import plan_limits, send_hover_now, start_offboard_streaming
+from fleet.mission.home_path import clearance_m, plan_home_path
+from fleet.mission.phases import send_hover_now, start_offboard_streaming
 from fleet.mission.sorties import BATTERY_RETURN_REASON
 from fleet.mission.vehicle_run import StreamMode
 from fleet.stream.clock import Clock
-from fleet.stream.setpoints import LegPath, SetpointGenerator, leg_duration_s
+from fleet.stream.setpoints import LegPath, SetpointGenerator
 from planner.arrays import FloatArray
 from planner.params import ReplanParams
 from planner.search.kernels import Keepout
@@ -65,8 +76,6 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 REASON = BATTERY_RETURN_REASON
-HOME_TRIES = 4  # transit altitudes tried, one separation step apart
-_CHECK_DT_S = 0.25  # path time between the separation samples
 _END_SETTLE_S = 0.5  # streamed at the path's end before Land
 OFFBOARD_LEAD_S = 1.0  # the path's first hover: offboard entry after its stream starts
 
@@ -101,84 +110,6 @@ def _stop_captures(m: MissionCore, vid: str) -> int:
     return left
 
 
-def _others(m: MissionCore, vid: str, tau: float, ts: FloatArray, paused: bool
-            ) -> list[FloatArray]:
-    """Where the other vehicles are planned to be at path times ``ts`` (k,) -> (k, 3) each:
-    their plans at ``tau + s`` (held at the stop point when ``paused``), the other own returns
-    on their paths, any other vehicle in the air at its measured position."""
-    out = []
-    for r, run in m.runs.items():
-        if r == vid:
-            continue
-        if run.stream == StreamMode.PLAN and r not in m.dropped:
-            traj = run.gen.trajectory
-            t = np.full_like(ts, tau) if paused else tau + ts
-            t = np.clip(t, 0.0, float(traj.duration_s))
-            out.append(np.array([traj.position(float(x)) for x in t]))
-        elif run.stream == StreamMode.HOME and run.home_path is not None \
-                and run.home_clock is not None:
-            s0 = run.home_clock.state().tau_s
-            t = np.clip(s0 + (0 * ts if paused else ts), 0.0, run.home_path.duration_s)
-            out.append(np.array([run.home_path.position(float(x)) for x in t]))
-        else:
-            pv = m.vehicles[r].pos_vel_enu()
-            if pv is not None and m.vehicles[r].in_air:
-                out.append(np.repeat(np.asarray(pv[0])[None, :], len(ts), axis=0))
-    return out
-
-
-def _plan_path(m: MissionCore, vid: str, pos: FloatArray, tau: float, lead_s: float,
-               paused: bool) -> tuple[LegPath, float, bool]:
-    """The return path from ``pos`` (3,) plan ENU (a hover there for ``lead_s`` first: the
-    offboard entry), its transit altitude and whether it keeps the planned separation from the
-    others (``_others``) and the keep-outs."""
-    lim = plan_limits(m)
-    step = m.safety.d_safe_m + m.safety.separation_margin_m
-    sep = m.safety.planned_separation_m
-    tops = [float(pos[2])] + [k.z_high_m for k in m.keepouts]
-    for r, run in m.runs.items():
-        if r != vid and run.stream == StreamMode.PLAN and r not in m.dropped:
-            traj = run.gen.trajectory
-            ts = np.linspace(min(tau, traj.duration_s), traj.duration_s, 200)
-            tops.append(float(max(traj.position(float(t))[2] for t in ts)))
-    home = m.launch_enu[vid]
-    start_z = float(m.vplans[vid].trajectory.position(0.0)[2])
-    yaw = m.vehicles[vid].yaw_rad
-    path: LegPath | None = None
-    z_t = max(tops) + step
-    for k in range(HOME_TRIES):
-        z_t = max(tops) + step * (k + 1)
-        wps = np.array([pos, pos, [pos[0], pos[1], z_t], [home[0], home[1], z_t],
-                        [home[0], home[1], start_z]], dtype=np.float64)
-        durs = [lead_s]
-        for leg in range(1, 4):
-            a, b = wps[leg], wps[leg + 1]
-            v_max = lim.v_xy_mps if leg == 2 else (lim.v_up_mps if b[2] > a[2]
-                                                   else lim.v_down_mps)
-            durs.append(leg_duration_s(float(np.linalg.norm(b - a)),
-                                       min(v_max, m.tol.return_speed_mps), lim.a_max_mps2))
-        path = LegPath(wps, durs, yaw if math.isfinite(yaw) else 0.0)
-        d_min = _clearance_m(m, vid, path, 0.0, tau, paused)
-        if d_min >= sep:
-            return path, z_t, True
-        log.debug("%s: return via %.1f m comes %.1f m near the others", vid, z_t, d_min)
-    assert path is not None
-    return path, z_t, False
-
-
-def _clearance_m(m: MissionCore, vid: str, path: LegPath, s0: float, tau: float,
-                 paused: bool) -> float:
-    """The smallest distance (m) from ``path`` after its time ``s0`` to the others
-    (``_others`` from mission time ``tau``) and to the keep-out columns (``MissionCore.keepouts``;
-    this vehicle's own excluded)."""
-    ts = np.arange(0.0, max(path.duration_s - s0, 0.0) + _CHECK_DT_S, _CHECK_DT_S)
-    pts = np.array([path.position(float(s0 + t)) for t in ts])
-    d = [np.linalg.norm(pts - q, axis=1) for q in _others(m, vid, tau, ts, paused)]
-    own = m.runs[vid].home_keepouts
-    d += [ko.distance(pts) for ko in m.keepouts if not any(ko is k for k in own)]
-    return float(min((float(np.min(x)) for x in d), default=math.inf))
-
-
 async def _stopped(m: MissionCore, vid: str) -> FloatArray:
     """Where ``vid`` has stopped in Hold ((3,) plan ENU), bounded by ``hover_timeout_s``."""
     v = m.vehicles[vid]
@@ -202,12 +133,12 @@ async def _fly_home(m: MissionCore, vid: str, detail: dict[str, Any]) -> None:
             await v.hold()
             pos = await _stopped(m, vid)
             lead = m.tol.offboard_stream_first_s + OFFBOARD_LEAD_S
-            path, z_t, clear = _plan_path(m, vid, pos, m.clock.state().tau_s, lead, False)
+            path, z_t, clear = plan_home_path(m, vid, pos, m.clock.state().tau_s, lead, False)
             if not clear:  # the others stop first; the path is checked against where they stop
                 m.pause(f"battery return of {vid}: no transit altitude clear of the others")
                 paused_by_us = True
                 await asyncio.sleep(max(0.0, m.clock.ramp_end_s() - m.clock.now_s()))
-                path, z_t, clear = _plan_path(m, vid, pos, m.clock.state().tau_s, lead, True)
+                path, z_t, clear = plan_home_path(m, vid, pos, m.clock.state().tau_s, lead, True)
             if m.phase not in ("executing", "paused"):
                 return  # a fleet-wide return / land / safe end has taken it over
             if v.frame is None:
@@ -223,10 +154,10 @@ async def _fly_home(m: MissionCore, vid: str, detail: dict[str, Any]) -> None:
                    "it has landed", vid, logging.WARNING, transit_alt_m=round(z_t, 2),
                    duration_s=round(path.duration_s, 2), fleet_paused=paused_by_us,
                    separated=clear, **detail)
+            m.battery_returns.add(_replan_token(vid))  # the re-plan runs meanwhile
+            m.spawn(_replan_task(m, vid, pos, z_t, path, int(detail["captures_left"])))
             run.home_clock.start()
             run.stream = StreamMode.HOME
-            if m.phase == "paused" and not paused_by_us:
-                run.home_clock.pause()  # the fleet is held by another cause: wait with it
             send_hover_now(m, vid)
             await asyncio.sleep(m.tol.offboard_stream_first_s)
             await start_offboard_streaming(m, [vid])
@@ -237,15 +168,9 @@ async def _fly_home(m: MissionCore, vid: str, detail: dict[str, Any]) -> None:
             _clear_path(m, vid)
             m.captures_not_flown += int(detail["captures_left"])
         else:
-            replanned = await _replan(m, vid, pos, z_t)
-            if replanned and m.phase == "executing":  # the new plans against its path
-                s0 = run.home_clock.state().tau_s
-                d_min = _clearance_m(m, vid, path, s0, m.clock.state().tau_s, False)
-                if d_min < m.safety.planned_separation_m:
-                    m.pause(f"the re-planned vehicles come {d_min:.1f} m near {vid}'s return")
-                    paused_by_us = True
             end = path.position(path.duration_s)
             deadline = None
+            held: list[bool] = [False, False]  # fleet pause seen, our path held for it
             while True:  # the path's end, then over its end point (bounded) before Land
                 if m.phase not in ("executing", "paused") or run.home_path is None:
                     return  # a fleet-wide return / land / safe end has taken it over
@@ -256,6 +181,7 @@ async def _fly_home(m: MissionCore, vid: str, detail: dict[str, Any]) -> None:
                     m.runs[vid].controllable = False
                     _clear_path(m, vid)
                     return
+                _follow_pause(m, vid, path, held)
                 if run.home_clock.state().tau_s >= path.duration_s + _END_SETTLE_S:
                     deadline = deadline or m.clock.now_s() + m.tol.hover_timeout_s
                     pv = v.pos_vel_enu()
@@ -265,8 +191,6 @@ async def _fly_home(m: MissionCore, vid: str, detail: dict[str, Any]) -> None:
                         break
                 await asyncio.sleep(1.0 / m.tol.monitor_rate_hz)
             _clear_path(m, vid)
-            if not replanned:
-                m.captures_not_flown += int(detail["captures_left"])
         await _land(m, vid)
         if paused_by_us and m.phase == "paused" and not m.monitor.blocking_reasons():
             for c in (m.clock, *m.home_clocks()):
@@ -277,6 +201,55 @@ async def _fly_home(m: MissionCore, vid: str, detail: dict[str, Any]) -> None:
         if m.phase in ("executing", "paused") or run.stream != StreamMode.HOME:
             _clear_path(m, vid)  # (else the fleet's return or landing takes its stream over)
         m.battery_returns.discard(vid)
+
+
+def _follow_pause(m: MissionCore, vid: str, path: LegPath, held: list[bool]) -> None:
+    """A fleet pause (the mission clock ramping to a stop): the path flies on when it stays
+    clear of where the others stop, else its clock pauses with them (``held``: [pause seen,
+    path held]); once the fleet runs again, so does the path (the live monitor watches the
+    rest)."""
+    run = m.runs[vid]
+    c = run.home_clock
+    if c is None:
+        return
+    if m.clock.paused and not held[0]:
+        held[0] = True
+        tau_stop = m.clock.state_at(m.clock.ramp_end_s()).tau_s
+        d = clearance_m(m, vid, path, c.state().tau_s, tau_stop, True)
+        if d < m.safety.planned_separation_m:
+            held[1] = True
+            c.pause()
+            m.emit("battery_return_held", f"{vid}: the fleet pauses and its way home comes "
+                   f"{d:.1f} m near where the others stop: it waits with them", vid,
+                   logging.WARNING, clearance_m=round(d, 2))
+    elif not m.clock.paused and held[0]:
+        held[0] = False
+        if held[1]:
+            held[1] = False
+            c.resume()
+
+
+def _replan_token(vid: str) -> str:
+    return f"{vid}/replan"
+
+
+async def _replan_task(m: MissionCore, vid: str, pos: FloatArray, z_t: float, path: LegPath,
+                       captures_left: int) -> None:
+    """The re-plan of the others while ``vid`` flies home (``_replan``), then the new plans
+    checked against its path (the fleet pauses when they come too near); its captures count as
+    not flown when there was no re-plan."""
+    try:
+        replanned = await _replan(m, vid, pos, z_t)
+        run = m.runs[vid]
+        if replanned and m.phase == "executing" and run.home_clock is not None:
+            d = clearance_m(m, vid, path, run.home_clock.state().tau_s,
+                             m.clock.state().tau_s, False)
+            if d < m.safety.planned_separation_m:
+                m.pause(f"the re-planned vehicles come {d:.1f} m near {vid}'s way home")
+        if not replanned:
+            m.captures_not_flown += captures_left
+    finally:
+        m.battery_returns.discard(_replan_token(vid))
 
 
 def _clear_path(m: MissionCore, vid: str) -> None:

@@ -329,9 +329,7 @@ class MissionCore:
         active = self.return_clock if self._phase is FleetPhase.RETURNING else self.clock
         if active is None or not active.started or active.paused:
             return
-        active.pause()
-        for c in self.home_clocks():  # a vehicle's own return stops with the fleet
-            c.pause()
+        active.pause()  # (a vehicle's own return decides for itself: battery_return)
         if self._phase is FleetPhase.EXECUTING:
             self.set_phase(FleetPhase.PAUSED)
         self.emit("paused", f"pausing ({reason})", reason=reason)

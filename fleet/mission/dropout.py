@@ -266,8 +266,7 @@ async def _replan(m: FleetMission, vid: str, rest: list[str], ko: Keepout) -> No
            splice_in_s=round(res.t_splice_s - m.clock.state().tau_s, 3))
     m.replans.append(res.summary())
     if paused_by_us and m.phase == "paused" and not m.monitor.blocking_reasons():
-        for c in (m.clock, *m.home_clocks()):  # with a vehicle's own return (battery_return)
-            c.resume()
+        m.clock.resume()
         m.set_phase("executing")
         m.emit("resumed", "resuming on the re-planned trajectories")
 

@@ -124,7 +124,9 @@ def test_battery_below_the_model_returns_that_vehicle_alone() -> None:
     base = free_udp_base(2)
     true_pos: list[np.ndarray] = []
     with sim_for(plan, base) as sim:
-        m = FleetMission(plan, fleet_for(2, base), tolerances(), safety())
+        # the dead-man is not under test here (a 0.5 s loop stall on this shared machine
+        # holds the fleet until an operator resumes)
+        m = FleetMission(plan, fleet_for(2, base), tolerances(deadman_stall_s=2.0), safety())
 
         async def sample() -> None:
             while True:

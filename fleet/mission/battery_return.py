@@ -150,8 +150,8 @@ async def _fly_home(m: MissionCore, vid: str, detail: dict[str, Any]) -> None:
                                    m.tol.resume_accel_s)
             m.emit("battery_return", f"{vid} returns home alone ({REASON}), via {z_t:.1f} m "
                    f"in {path.duration_s:.0f} s; the others fly on; its "
-                   f"{detail['captures_left']} captures still to come go to the re-plan once "
-                   "it has landed", vid, logging.WARNING, transit_alt_m=round(z_t, 2),
+                   f"{detail['captures_left']} captures still to come go to the re-plan now",
+                   vid, logging.WARNING, transit_alt_m=round(z_t, 2),
                    duration_s=round(path.duration_s, 2), fleet_paused=paused_by_us,
                    separated=clear, **detail)
             m.battery_returns.add(_replan_token(vid))  # the re-plan runs meanwhile

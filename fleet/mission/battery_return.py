@@ -127,7 +127,7 @@ async def _fly_home(m: MissionCore, vid: str, detail: dict[str, Any]) -> None:
     tasks to the re-plan; never raises but for cancellation."""
     run = m.runs[vid]
     v = m.vehicles[vid]
-    paused_by_us = False
+    paused_by_us = replanning = False
     try:
         try:
             await v.hold()
@@ -156,6 +156,7 @@ async def _fly_home(m: MissionCore, vid: str, detail: dict[str, Any]) -> None:
                    separated=clear, **detail)
             m.battery_returns.add(_replan_token(vid))  # the re-plan runs meanwhile
             m.spawn(_replan_task(m, vid, pos, z_t, path, int(detail["captures_left"])))
+            replanning = True
             run.home_clock.start()
             run.stream = StreamMode.HOME
             send_hover_now(m, vid)
@@ -164,9 +165,10 @@ async def _fly_home(m: MissionCore, vid: str, detail: dict[str, Any]) -> None:
             run.offboard_ok = True
         except FleetError as err:  # no path home under offboard: land where it is
             m.emit("battery_return_failed", f"{vid}: its planned return failed ({err}): "
-                   "landing where it is; its tasks are not re-planned", vid, logging.ERROR)
+                   "landing where it is", vid, logging.ERROR)
             _clear_path(m, vid)
-            m.captures_not_flown += int(detail["captures_left"])
+            if not replanning:  # (else the re-plan task counts them)
+                m.captures_not_flown += int(detail["captures_left"])
         else:
             end = path.position(path.duration_s)
             deadline = None

@@ -8,11 +8,11 @@ import numpy as np
 from fly_helpers import ORIGIN
 
 from planner.energy import EnergyParams
-from planner.io.planfile import Capture, Plan, VehiclePlan
-from planner.mission.sorties import SortieContext, split_plan
+from planner.io import Capture, Plan, VehiclePlan
+from planner.mission import SortieContext, split_plan
 from planner.params import BatteryParams, GeoOrigin, PlannerParams, VehicleLimits
-from planner.search.kernels import SafetyChecker
-from planner.traj.trajectory import min_jerk_through
+from planner.search import SafetyChecker
+from planner.traj import min_jerk_through
 
 LIMITS = VehicleLimits(v_xy_mps=3.0, a_max_mps2=1.5)
 #: usable 1.28 Wh (about 30 s of hover): the looped mission below needs about 1.45 Wh per
@@ -66,7 +66,7 @@ def sortie_plan_worker(req: dict[str, Any]) -> dict[str, Any]:
     the request's launch points, split for ``BATTERY`` into two sorties (a real plan file)."""
     from daemon_helpers import launch_points
 
-    from planner.io.planfile import write_plan
+    from planner.io import write_plan
 
     n = int(req["n_uavs"])
     launch = np.asarray(req["launch_enu_m"]) if req["launch_enu_m"] else launch_points(n)

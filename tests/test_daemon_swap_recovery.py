@@ -27,7 +27,7 @@ from daemon_helpers import (
 )
 from test_daemon_e2e import client_for
 
-from daemon.ground.status_tracker import StatusTracker
+from daemon.ground import StatusTracker
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
 

@@ -26,8 +26,7 @@ from fly_helpers import fleet_for, safety, sim_for, tolerances, wait_for
 from replan_helpers import REPLAN, box_plan, scene
 
 from daemon.cli.processes import free_udp_base
-from fleet.mission.dropout import LocalReplanner
-from fleet.mission.fleet_mission import FleetMission
+from fleet.mission import FleetMission, LocalReplanner
 from planner.frames import geodetic_to_enu
 from planner.params import BatteryParams
 

@@ -25,16 +25,13 @@ from sortie_helpers import split_looped
 
 from daemon.cli.processes import free_udp_base
 from daemon.errors import CommandRejected
-from daemon.reports.report import build_report
+from daemon.reports import build_report
 from daemon.reports.sortie_rows import sortie_rows
-from daemon.service.replan_ops import drop_command
+from daemon.service import drop_command
 from fleet.errors import CommandFailed
-from fleet.mission import dropout
-from fleet.mission.dropout import LocalReplanner
-from fleet.mission.fleet_mission import FleetMission
-from fleet.mission.records import MissionRecorder
+from fleet.mission import FleetMission, LocalReplanner, MissionRecorder, dropout
 from planner.frames import geodetic_to_enu
-from planner.io.planfile import write_plan
+from planner.io import write_plan
 from planner.params import BatteryParams
 
 

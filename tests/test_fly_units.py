@@ -13,17 +13,25 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from fleet.mission.records import MissionRecorder, find_unfinished
-from fleet.safety.monitor import (
+from fleet.mission import MissionRecorder, find_unfinished
+from fleet.params import FlightTolerances
+from fleet.safety import (
     SafetyMonitor,
     VehicleSample,
     pairwise_separation,
     reference_pairwise_separation,
 )
-from fleet.stream.clock import Clock, ClockState, FakeTime
-from fleet.stream.setpoints import LegPath, SetpointGenerator, kinematics_at, leg_duration_s
+from fleet.stream import (
+    Clock,
+    ClockState,
+    FakeTime,
+    LegPath,
+    SetpointGenerator,
+    kinematics_at,
+    leg_duration_s,
+)
 from planner.frames import VehicleFrame, enu_to_geodetic
-from planner.params import FlightTolerances, GeoOrigin, SafetyParams
+from planner.params import GeoOrigin, SafetyParams
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import ORIGIN, synthetic_plan
@@ -203,8 +211,7 @@ def test_hung_mavsdk_call_is_given_up_with_command_timeout() -> None:
     import threading
 
     from fleet.errors import CommandFailed, CommandTimeout
-    from fleet.link.config import VehicleConfig
-    from fleet.link.vehicle import Vehicle
+    from fleet.link import Vehicle, VehicleConfig
 
     release = threading.Event()
 
@@ -259,7 +266,7 @@ def test_precomputed_kinematics_match_the_reference(tau_s: float, rate: float,
                                                     rate_dot: float) -> None:
     """fleet.stream.fast_eval (the setpoint thread's per-tick path) against kinematics_at
     through the Trajectory interface, before, inside and after the plan."""
-    from fleet.stream.fast_eval import QuinticKinematics
+    from fleet.stream import QuinticKinematics
 
     traj = synthetic_plan(1).vehicles[0].trajectory
     fast = QuinticKinematics(traj)

@@ -16,7 +16,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
-HEAD = ["sortie", "vehicles", "mission clock start s", "end s", "captures taken / planned",
+SORTIE_HEAD = ["sortie", "vehicles", "mission clock start s", "end s", "captures taken / planned",
         "battery used % (planned %)", "swap s"]
 
 
@@ -49,7 +49,7 @@ def sortie_rows(events: list[dict[str, Any]]) -> list[list[str]]:
     starts = {int((e.get("data") or {}).get("sortie", 0)): e for e in events
               if e.get("kind") == "sortie_start"}
     ended = any(e.get("kind") == "mission_ended" for e in events)
-    rows = [HEAD]
+    rows = [SORTIE_HEAD]
     for e in done:
         row = e["data"]["sortie"]
         k = int(row.get("sortie", 0))
@@ -72,4 +72,4 @@ def sortie_rows(events: list[dict[str, Any]]) -> list[list[str]]:
     return rows
 
 
-__all__ = ["HEAD", "sortie_rows"]
+__all__ = ["SORTIE_HEAD", "sortie_rows"]

@@ -1,7 +1,7 @@
 """The daemon's planning: ``cmd/plan`` -> ``PlanRequest`` -> the planning worker process
 (daemon.service.planning); progress into ``MissionContext.planning``; the plan file is read back
 with
-planner.io.planfile.read_plan (``PlanLoader``) and served by the ``plan`` queryable. ``abort``
+planner.io.plan_json.read_plan (``PlanLoader``) and served by the ``plan`` queryable. ``abort``
 while PLANNING cancels it.
 """
 
@@ -23,7 +23,7 @@ from daemon.service.planning import PlanningWorker, PlanRequest
 from daemon.wire.commands import PlanCommand, merged_planner_params
 
 if TYPE_CHECKING:
-    from planner.io.planfile import Plan
+    from planner.io import Plan
 
 log = logging.getLogger(__name__)
 # planner.scene.builtin.SCENE_NAMES, without importing the planner (trimesh) into the daemon process
@@ -33,7 +33,7 @@ PlanLoader = Callable[[str], "Plan"]
 
 
 def default_plan_loader(path: str) -> Plan:
-    from planner.io.planfile import read_plan
+    from planner.io import read_plan
 
     return read_plan(path)
 

@@ -30,9 +30,8 @@ from daemon.service.recovery import PlanLoader, RecoveryFailed, mission_fleet
 if TYPE_CHECKING:
     from collections.abc import Callable
 
-    from fleet.mission.fleet_mission import FleetMission
-    from fleet.mission.records import MissionRecorder
-    from planner.io.planfile import Plan
+    from fleet.mission import FleetMission, MissionRecorder
+    from planner.io import Plan
 
     MissionFactory = Callable[[Plan, ReconfleetConfig, MissionRecorder], FleetMission]
 
@@ -63,7 +62,7 @@ async def prepare_swap_recovery(u: dict[str, Any], cfg: ReconfleetConfig,
                                 ) -> SwapRecovered:
     """Read the mission ``u`` and set up its FleetMission in SWAP; ``RecoveryFailed`` with the
     reason (nothing left open)."""
-    from fleet.mission.sortie_resume import read_swap, resume_in_swap
+    from fleet.mission import read_swap, resume_in_swap
 
     mdir = Path(u["path"])
     mid = mdir.name

@@ -43,9 +43,9 @@ vehicle has left the mission, issue 14 part 2 names low battery as a dropout cau
 Events: ``battery_below_plan``, ``battery_return`` (path, transit altitude, captures it
 leaves), ``battery_return_held``, ``battery_return_landed``, ``battery_return_no_replan``,
 ``battery_return_taken``, ``battery_return_failed`` (landed where it is), and the dropout's
-(``replan_started``, ``replanned``, ``replan_failed``). Status (``status``, in the snapshot's
-``dropout.battery_returns``): per vehicle on its way home, its state, path time left and
-whether its re-plan is still running.
+(``replan_started``, ``replanned``, ``replan_failed``). Status (``battery_status``, in the
+snapshot's ``dropout.battery_returns``): per vehicle on its way home, its state, path time left
+and whether its re-plan is still running.
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ from fleet.stream.clock import Clock
 from fleet.stream.setpoints import LegPath, SetpointGenerator
 from planner.arrays import FloatArray
 from planner.params import ReplanParams
-from planner.search.kernels import Keepout
+from planner.search import Keepout
 
 if TYPE_CHECKING:
     from fleet.mission.core import MissionCore
@@ -349,7 +349,7 @@ def check_battery(m: MissionCore) -> None:
             return
 
 
-def status(m: MissionCore) -> dict[str, Any]:
+def battery_status(m: MissionCore) -> dict[str, Any]:
     """Per vehicle on its own return: path time done and left (JSON-ready)."""
     out: dict[str, Any] = {}
     for vid in sorted(m.battery_returns):
@@ -363,4 +363,4 @@ def status(m: MissionCore) -> dict[str, Any]:
     return out
 
 
-__all__ = ["REASON", "begin", "check_battery", "status"]
+__all__ = ["REASON", "battery_status", "begin", "check_battery"]

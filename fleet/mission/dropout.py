@@ -12,7 +12,7 @@ automatic dropout is not started and the fleet pauses as without a re-planner). 
 conditions no longer pause the fleet (``SafetyMonitor.ignored``; its fresh telemetry still counts
 for separation), a linked one is commanded to Hold (low battery: Land) and never taken back. Its
 keep-out is the column from the ground to above its last known position
-(``planner.mission.replan.drop_keepout``: Hold keeps it there, Land brings it down; a Return
+(``planner.mission.replan_legs.drop_keepout``: Hold keeps it there, Land brings it down; a Return
 failsafe,
 ``datalink_loss_action`` 2, is not modelled: the fleet pauses instead). When the remaining
 vehicles' plans come within the planned separation of that column before the splice could move
@@ -42,9 +42,9 @@ import numpy as np
 
 from fleet.errors import CommandFailed
 from fleet.safety.monitor import MonitorEvent
-from planner.mission.replan import ReplanResult, drop_keepout
+from planner.mission import ReplanResult, drop_keepout
 from planner.params import ReplanParams
-from planner.search.kernels import Keepout
+from planner.search import Keepout
 
 if TYPE_CHECKING:
     from fleet.mission.core import MissionCore as FleetMission
@@ -363,12 +363,11 @@ _worker_state: dict[str, Any] = {}
 
 def worker_prepare(plan: Any, scene: Any = None) -> bool:
     """In a planning process: prepare the plan's scene once (kept for every re-plan)."""
-    from planner.mission.prep import prepare
-    from planner.mission.replan import warm_imports
-    from planner.yardstick.evaluate import plan_params, scene_of_plan
+    from planner.mission import prepare, warm_imports
+    from planner.yardstick import plan_params, scene_of_plan
 
     warm_imports()
-    from planner.mission.replan import full_coverage
+    from planner.mission import full_coverage
 
     params = plan_params(plan)
     prep = prepare(scene if scene is not None else scene_of_plan(plan, params), params)

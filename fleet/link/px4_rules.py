@@ -16,7 +16,7 @@ import logging
 import re
 
 from fleet.errors import CommandFailed
-from fleet.link.vehicle import Vehicle
+from fleet.link.protocol import VehicleLink
 
 log = logging.getLogger(__name__)
 # modes an RC pilot flies in: a vehicle switched into one of them is left to the pilot
@@ -24,15 +24,15 @@ MANUAL_MODES = frozenset({"MANUAL", "ALTCTL", "POSCTL", "ACRO", "STABILIZED", "R
 TAKEOFF_ALT_TEXT = re.compile(r"takeoff altitude: (-?[0-9]+(?:\.[0-9]+)?) m")
 
 
-async def leave_offboard_on_ground(v: Vehicle) -> bool:
+async def leave_offboard_on_ground(v: VehicleLink) -> bool:
     """Command Hold when ``v`` is disarmed on the ground in OFFBOARD and wait until the mode
     left OFFBOARD. Returns True when it had to (a no-op in the air or in any other mode)."""
     if v.armed or v.in_air or v.flight_mode != "OFFBOARD":
         return False
     await v.hold()
-    deadline = v._now() + v.tol.offboard_confirm_timeout_s
+    deadline = v.now_s() + v.tol.offboard_confirm_timeout_s
     while v.flight_mode == "OFFBOARD":
-        if v._now() > deadline:
+        if v.now_s() > deadline:
             raise CommandFailed("still in OFFBOARD on the ground "
                                 f"{v.tol.offboard_confirm_timeout_s:.0f} s after Hold", v.id)
         await asyncio.sleep(0.05)
@@ -41,7 +41,7 @@ async def leave_offboard_on_ground(v: Vehicle) -> bool:
     return True
 
 
-def announced_takeoff_alt_m(v: Vehicle, since_s: float) -> float | None:
+def announced_takeoff_alt_m(v: VehicleLink, since_s: float) -> float | None:
     """The takeoff altitude the autopilot announced at or after ``since_s`` (``v``'s clock),
     or None when it said nothing (yet)."""
     for txt in v.status_texts_since(since_s):

@@ -51,6 +51,10 @@ class VehicleTelemetry:
         self.system_status: int | None = None  # HEARTBEAT.system_status (MAV_STATE), if seen
         self.frame: VehicleFrame | None = None
 
+    def now_s(self) -> float:
+        """The link's clock (``time_fn``), seconds."""
+        return self._now()
+
     def on_heartbeat(self, msg: Any, _ud: Any) -> None:
         if msg.system_id == self.system_id and msg.component_id == 1:
             self.last_heartbeat_s = self.last_message_s = self._now()

@@ -49,6 +49,7 @@ from mavsdk.plugins.param import Param
 from mavsdk.plugins.telemetry import Telemetry
 
 from fleet.errors import CommandFailed, CommandTimeout, ConnectionFailed, FleetError
+from fleet.link.camera import CameraControl
 from fleet.link.config import VehicleConfig
 from fleet.link.mavsdk_runtime import (
     call_blocking,
@@ -58,10 +59,12 @@ from fleet.link.mavsdk_runtime import (
     new_mavsdk,
     route_mavsdk_logs,
 )
+from fleet.link.protocol import CameraLink
 from fleet.link.telemetry import (
     STREAMS,
     VehicleTelemetry,
 )
+from fleet.stream.clock import TimeSource
 from fleet.stream.setpoints import Setpoint
 from planner.frames import VehicleFrame
 from planner.params import FlightTolerances, GeoOrigin
@@ -77,6 +80,7 @@ class Vehicle(VehicleTelemetry):
 
     def __init__(self, config: VehicleConfig, tol: FlightTolerances,
                  time_fn: Callable[[], float] = time.monotonic) -> None:
+        """``time_fn``: the link's clock (the mission's ``TimeSource.now``)."""
         super().__init__(config.id, config.system_id, tol, time_fn)
         self.config = config
         self._mavsdk: Mavsdk | None = None
@@ -155,6 +159,10 @@ class Vehicle(VehicleTelemetry):
             unsub = getattr(tel, f"unsubscribe_{name}")
             handle = sub(self.make_callback(name))
             self._subs.append((tel, unsub, handle))
+
+    def make_camera(self) -> CameraLink:
+        """The vehicle's MAVSDK camera and gimbal (``setup()`` discovers them)."""
+        return CameraControl(self)
 
     @property
     def system_handle(self) -> Any:
@@ -333,3 +341,8 @@ class Vehicle(VehicleTelemetry):
             except Exception as err:
                 results.append(f"{what}: {err}")
         return "; ".join(results)
+
+
+def mavsdk_link(config: VehicleConfig, tol: FlightTolerances, time_source: TimeSource) -> Vehicle:
+    """The ``fleet.link.protocol.LinkFactory`` of MAVSDK vehicles (the default of a mission)."""
+    return Vehicle(config, tol, time_fn=time_source.now)

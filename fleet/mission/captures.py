@@ -15,7 +15,6 @@ and actual position (lat, lon, alt and plan ENU), heading, gimbal pitch, positio
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import math
 from collections.abc import Callable
@@ -24,15 +23,15 @@ from datetime import UTC, datetime
 from typing import Any, Protocol
 
 import numpy as np
-from mavsdk.plugins.camera import Camera
-from mavsdk.plugins.gimbal import Gimbal, GimbalMode, SendMode
 
-from fleet.link.mavsdk_runtime import call_blocking, destroy_plugin, keep_plugin
-from fleet.link.vehicle import Vehicle
+from fleet.link.camera import CameraControl
+from fleet.link.protocol import CameraLink, VehicleLink
 from planner.frames import enu_to_geodetic
 from planner.params import GeoOrigin
 
 log = logging.getLogger(__name__)
+#: ``CameraControl`` (the MAVSDK camera) lives in fleet.link.camera; the name is kept here
+__all__ = ["CameraControl", "CaptureLike", "CaptureScheduler"]
 
 
 class CaptureLike(Protocol):
@@ -40,84 +39,6 @@ class CaptureLike(Protocol):
     pos_enu: Any
     yaw_rad: float
     gimbal_pitch_rad: float
-
-
-class CameraControl:
-    """One vehicle's camera and gimbal, or a virtual camera."""
-
-    def __init__(self, vehicle: Vehicle) -> None:
-        self.vehicle = vehicle
-        self.camera: Camera | None = None
-        self.gimbal: Gimbal | None = None
-        self.camera_id = 0
-        self.gimbal_id = 0
-        self.virtual = True
-        self.reason = "not set up"
-
-    async def setup(self, timeout_s: float = 5.0) -> None:
-        v = self.vehicle
-        if not v.config.has_camera:
-            self.reason = "configured without a camera"
-            return
-        raw = v.system_handle
-        if raw is None:
-            self.reason = "not connected"
-            return
-        self.camera = keep_plugin(Camera(raw))
-        loop = asyncio.get_running_loop()
-        deadline = loop.time() + timeout_s
-        while loop.time() < deadline:
-            cams = self.camera.camera_list().cameras
-            if cams:
-                self.camera_id = int(cams[0].component_id)
-                self.virtual = False
-                break
-            await asyncio.sleep(0.2)
-        if self.virtual:
-            # MAVSDK's camera plugin polls a vehicle without a camera every 5 s: release it
-            self.reason = f"no camera discovered within {timeout_s:.0f} s"
-            self.close()
-            return
-        self.reason = f"camera component {self.camera_id}"
-        self.gimbal = keep_plugin(Gimbal(raw))
-        while loop.time() < deadline + 2.0:
-            with contextlib.suppress(Exception):
-                gl = self.gimbal.gimbal_list().gimbals
-                if gl:
-                    self.gimbal_id = int(gl[0].gimbal_id)
-                    break
-            await asyncio.sleep(0.2)
-
-    async def point(self, pitch_rad: float, timeout_s: float) -> str:
-        if self.virtual or self.gimbal is None:
-            return "virtual"
-        gim = self.gimbal
-        deg = math.degrees(pitch_rad)
-        fn = lambda: gim.set_angles(self.gimbal_id, 0.0, deg, 0.0,  # noqa: E731
-                                    GimbalMode.YAW_FOLLOW, SendMode.ONCE)
-        try:
-            await call_blocking(fn, timeout_s, "mavsdk-gimbal")
-            return "ok"
-        except Exception as err:
-            return f"gimbal: {err or type(err).__name__}"
-
-    async def trigger(self, timeout_s: float) -> tuple[bool, str]:
-        if self.virtual or self.camera is None:
-            return True, "virtual"
-        cam = self.camera
-        try:
-            await call_blocking(lambda: cam.take_photo(self.camera_id), timeout_s,
-                                "mavsdk-camera")
-            return True, "ok"
-        except Exception as err:
-            return False, f"camera: {err or type(err).__name__}"
-
-    def close(self) -> None:
-        for p in (self.camera, self.gimbal):
-            if p is not None:
-                with contextlib.suppress(Exception):
-                    destroy_plugin(p)  # explicitly, never by the collector (mavsdk_runtime)
-        self.camera = self.gimbal = None
 
 
 @dataclass
@@ -135,7 +56,7 @@ class CaptureScheduler:
     coroutines."""
 
     plan_origin: GeoOrigin
-    cameras: dict[str, CameraControl]
+    cameras: dict[str, CameraLink]
     capture_timeout_s: float = 2.0
     gimbal_lead_s: float = 1.0
     record: Callable[[dict[str, Any]], None] | None = None
@@ -179,7 +100,7 @@ class CaptureScheduler:
                 vc.next_trigger += 1
         return out
 
-    async def run_action(self, vehicle: Vehicle, kind: str, k: int, tau_s: float) -> None:
+    async def run_action(self, vehicle: VehicleLink, kind: str, k: int, tau_s: float) -> None:
         vc = self.per_vehicle[vehicle.id]
         cap = vc.captures[k]
         cam = self.cameras[vehicle.id]
@@ -194,7 +115,7 @@ class CaptureScheduler:
         finally:
             self.inflight -= 1
 
-    async def _trigger(self, vehicle: Vehicle, vc: _VehicleCaptures, cam: CameraControl,
+    async def _trigger(self, vehicle: VehicleLink, vc: _VehicleCaptures, cam: CameraLink,
                        k: int, cap: CaptureLike, tau_s: float) -> None:
         utc = datetime.now(UTC).isoformat(timespec="milliseconds")
         pv = vehicle.pos_vel_enu()

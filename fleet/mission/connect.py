@@ -8,7 +8,6 @@ import logging
 
 from fleet.errors import ConnectionFailed, FleetError
 from fleet.link.mavsdk_runtime import ensure_thread_pool
-from fleet.mission.captures import CameraControl
 from fleet.mission.core import MissionCore
 from fleet.mission.state import FleetPhase
 from fleet.stream.setpoints import SetpointGenerator
@@ -44,7 +43,7 @@ async def connect_fleet(m: MissionCore) -> None:
     for v in vs:
         assert v.frame is not None
         m.runs[v.id].generator = SetpointGenerator(v.id, m.vplans[v.id].trajectory, v.frame)
-        m.cameras[v.id] = CameraControl(v)
+        m.cameras[v.id] = v.make_camera()
     await asyncio.gather(*(c.setup() for c in m.cameras.values()))
     for vid, cam in m.cameras.items():
         if cam.virtual and m.captures.per_vehicle[vid].captures:

@@ -24,9 +24,10 @@ import numpy as np
 
 from fleet.errors import CommandFailed
 from fleet.link.config import FleetConfig, VehicleConfig
+from fleet.link.protocol import CameraLink, LinkFactory, VehicleLink
 from fleet.link.px4_rules import MANUAL_MODES
-from fleet.link.vehicle import Vehicle
-from fleet.mission.captures import CameraControl, CaptureScheduler
+from fleet.link.vehicle import mavsdk_link
+from fleet.mission.captures import CaptureScheduler
 from fleet.mission.records import MissionRecorder
 from fleet.mission.sorties import SortieRun
 from fleet.mission.state import FleetPhase, check_transition
@@ -34,7 +35,7 @@ from fleet.mission.types import FlightEvent, match_vehicles
 from fleet.mission.vehicle_run import FieldView, FlagView, StreamMode, VehicleRun
 from fleet.safety.deadman import DeadMan
 from fleet.safety.monitor import SafetyMonitor, VehicleSample
-from fleet.stream.clock import Clock
+from fleet.stream.clock import Clock, MonotonicTime, TimeSource
 from fleet.stream.setpoints import Trajectory
 from planner.arrays import FloatArray
 from planner.params import FlightTolerances, SafetyParams
@@ -67,13 +68,21 @@ class MissionCore:
 
     def __init__(self, plan: Any, fleet: FleetConfig, tol: FlightTolerances,
                  safety: SafetyParams, recorder: MissionRecorder | None = None,
-                 clock: Clock | None = None) -> None:
+                 clock: Clock | None = None, time_source: TimeSource | None = None,
+                 links: LinkFactory = mavsdk_link) -> None:
+        """``time_source``: the one clock of the mission (its clocks, the vehicles' telemetry
+        times, the dead-man); it must be the event loop's clock (``MonotonicTime`` with
+        asyncio's loop, ``fleet.stream.virtual_time.VirtualTime`` with its loop). ``links``
+        makes each vehicle's ``VehicleLink`` (default: MAVSDK)."""
         self.plan = plan
         self.fleet = fleet
         self.tol = tol
         self.safety = safety
         self.recorder = recorder
-        self.clock = clock or Clock(pause_decel_s=tol.pause_decel_s,
+        if time_source is None:
+            time_source = clock.time_source if clock is not None else MonotonicTime()
+        self.time_source: TimeSource = time_source
+        self.clock = clock or Clock(time_source, pause_decel_s=tol.pause_decel_s,
                                     resume_accel_s=tol.resume_accel_s)
         self.pairs: list[tuple[Any, VehicleConfig]] = match_vehicles(plan, fleet)
         self.ids = [vc.id for _, vc in self.pairs]
@@ -84,12 +93,13 @@ class MissionCore:
         self.launch_enu = {vc.id: np.asarray(vc.launch_enu_m if vc.launch_enu_m is not None
                                              else vp.launch_enu, dtype=np.float64)
                            for vp, vc in self.pairs}
-        self.vehicles: dict[str, Vehicle] = {vc.id: Vehicle(vc, tol) for _, vc in self.pairs}
+        self.vehicles: dict[str, VehicleLink] = {vc.id: links(vc, tol, time_source)
+                                                 for _, vc in self.pairs}
         self.runs: dict[str, VehicleRun] = {vid: VehicleRun(vid) for vid in self.ids}
         self.on_event: list[Callable[[FlightEvent], None]] = []
         self._phase = FleetPhase.IDLE
         self.monitor = SafetyMonitor(self.ids, safety, tol)
-        self.cameras: dict[str, CameraControl] = {}
+        self.cameras: dict[str, CameraLink] = {}
         self.captures = CaptureScheduler(plan.origin, self.cameras, tol.capture_timeout_s,
                                          record=recorder.capture if recorder else None)
         for vid, vp in self.vplans.items():
@@ -99,7 +109,8 @@ class MissionCore:
                                on_trip=self._deadman_tripped_threadsafe,
                                bridge=self._bridge_setpoints,
                                bridge_after_s=tol.stall_bridge_after_ticks * period_s,
-                               bridge_period_s=period_s)
+                               bridge_period_s=period_s, time_fn=time_source.now,
+                               thread=not getattr(time_source, "virtual", False))
         self.events: list[FlightEvent] = []
         self.rejoin_clock: Clock | None = None
         self.return_clock: Clock | None = None

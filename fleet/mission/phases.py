@@ -87,7 +87,7 @@ async def takeoff_all(m: MissionCore) -> None:
         raise bad[0]
     m.emit("armed", "every vehicle armed")
     m.fault("arm")
-    t_cmd = {v.id: v._now() for v in vs}
+    t_cmd = {v.id: v.now_s() for v in vs}
     res = await asyncio.gather(*(v.takeoff() for v in vs), return_exceptions=True)
     bad = [r for r in res if isinstance(r, BaseException)]
     if bad:

@@ -29,8 +29,8 @@ from typing import Any
 
 from fleet.errors import FleetError
 from fleet.link.mavsdk_runtime import ensure_thread_pool
+from fleet.link.protocol import VehicleLink
 from fleet.link.px4_rules import MANUAL_MODES
-from fleet.link.vehicle import Vehicle
 from fleet.mission.core import Interrupted, MissionCore
 from fleet.mission.fleet_mission import FleetMission
 from fleet.mission.phases import fly_return, wait_until
@@ -55,7 +55,7 @@ __all__ = ["REJOIN_CLEARS", "RecoveryMission", "airborne_checks", "attach_fleet"
            "rejoin_vehicles", "resume_blocking", "vehicle_report"]
 
 
-def vehicle_report(v: Vehicle) -> dict[str, Any]:
+def vehicle_report(v: VehicleLink) -> dict[str, Any]:
     """What a recovering ground station knows of one vehicle (JSON-ready)."""
     pv = v.pos_vel_enu()
     if not v.link_ok:
@@ -104,7 +104,7 @@ class RecoveryMission(FleetMission):
         await recovery_sequence(self)
 
 
-async def _attach_one(m: MissionCore, v: Vehicle) -> None:
+async def _attach_one(m: MissionCore, v: VehicleLink) -> None:
     try:
         await v.connect()
         await v.read_origin(m.plan.origin)

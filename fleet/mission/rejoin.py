@@ -15,8 +15,8 @@ import logging
 import numpy as np
 
 from fleet.errors import CommandFailed, FleetError, PreflightFailed
+from fleet.link.protocol import VehicleLink
 from fleet.link.px4_rules import MANUAL_MODES
-from fleet.link.vehicle import Vehicle
 from fleet.mission.core import MissionCore
 from fleet.mission.phases import hover_then_offboard, plan_limits, wait_until
 from fleet.mission.state import FleetPhase
@@ -49,7 +49,7 @@ def resume_blocking(m: MissionCore, rejoin: list[str]) -> list[str]:
     return [f"{k} ({', '.join(v)})" for k, v in sorted(keep)]
 
 
-async def airborne_checks(v: Vehicle, tol: FlightTolerances) -> list[str]:
+async def airborne_checks(v: VehicleLink, tol: FlightTolerances) -> list[str]:
     """The preflight of a vehicle that is in the air: every failing reason (empty: may fly)."""
     if not v.link_ok:
         return [f"not connected (no MAVLink message for {v.link_age_s:.1f} s, link timeout "

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fleet.link.vehicle import Vehicle
+from fleet.link.protocol import VehicleLink
 from fleet.mission.core import MissionCore
 from fleet.mission.dropout import status as dropout_status
 from fleet.mission.handle import FleetSnapshot, VehicleSnapshot, finite_or_none
@@ -14,7 +14,7 @@ from fleet.mission.types import FlightResult
 from planner.arrays import FloatArray
 
 
-def vehicle_state(v: Vehicle) -> str:
+def vehicle_state(v: VehicleLink) -> str:
     """``landed`` (disarmed on the ground), else what the vehicle is doing, for reports."""
     if not v.armed and not v.in_air:
         return "landed"

@@ -29,6 +29,12 @@ see bench/ and the report of issue 10.4):
 
 After tripping the watchdog stays tripped until ``reset()``; the loop must not send setpoints
 while ``tripped`` (it would restart MAVSDK's stream).
+
+Time comes from ``time_fn`` (the mission's ``TimeSource``). In virtual time
+(fleet.stream.virtual_time) there is no thread (``thread=False``): virtual time does not move
+while the loop works, so only an injected stall (``VirtualTime.stall``) is a stall, and it is seen
+by the loop's next ``beat()`` / ``check()``, which then commands the Holds itself, in line
+(the in-process links' ``emergency_hold_blocking`` does not block).
 """
 
 from __future__ import annotations
@@ -41,6 +47,7 @@ from collections.abc import Callable, Sequence
 from typing import Protocol
 
 log = logging.getLogger(__name__)
+HOLD_JOIN_S = 3.0  # how long the watchdog waits for each vehicle's Hold commands
 
 
 class Holdable(Protocol):
@@ -54,8 +61,9 @@ class DeadMan:
                  on_trip: Callable[[float, dict[str, str]], None] | None = None,
                  time_fn: Callable[[], float] = time.monotonic,
                  bridge: Callable[[], None] | None = None, bridge_after_s: float = 0.0,
-                 bridge_period_s: float = 0.05) -> None:
+                 bridge_period_s: float = 0.05, thread: bool = True) -> None:
         self.vehicles = list(vehicles)
+        self.threaded = thread  # False: no watchdog thread, trips are served in line
         self.stall_s = stall_s
         self.poll_s = poll_s
         self.on_trip = on_trip  # called from the watchdog thread once the Hold commands ran
@@ -88,7 +96,10 @@ class DeadMan:
         with self._lock:
             if self._armed and not self.tripped and self._now() - self._last_beat > self.stall_s:
                 self._trip_locked(self._last_beat)
-            return self.tripped
+            tripped = self.tripped
+        if not self.threaded:
+            self._serve_pending()
+        return tripped
 
     def beat(self) -> bool:
         """The setpoint loop's tick: False when tripped (now, after a gap, or before)."""
@@ -101,7 +112,10 @@ class DeadMan:
                          "rounds meanwhile", now - self._last_beat, self._bridged_gap)
                 self._bridged_gap = 0
             self._last_beat = now
-            return not self.tripped
+            ok = not self.tripped
+        if not self.threaded:
+            self._serve_pending()
+        return ok
 
     def arm(self) -> None:
         """Start watching (the vehicles are flying on setpoints)."""
@@ -119,7 +133,7 @@ class DeadMan:
             self._last_beat = self._now()
 
     def start(self) -> None:
-        if self._thread is None:
+        if self._thread is None and self.threaded:
             self._stop.clear()
             self._thread = threading.Thread(target=self._run, name="deadman", daemon=True)
             self._thread.start()
@@ -185,11 +199,15 @@ class DeadMan:
                 return
             if not self.check():
                 self.bridge_if_late()
-            with self._lock:
-                pending, self._holds_pending = self._holds_pending, False
-                stall_start = self.trip_stall_start_s
-            if pending and stall_start is not None:
-                self._hold_all(stall_start)
+            self._serve_pending()
+
+    def _serve_pending(self) -> None:
+        """The Hold commands of a trip not yet served (the thread's round, or in line)."""
+        with self._lock:
+            pending, self._holds_pending = self._holds_pending, False
+            stall_start = self.trip_stall_start_s
+        if pending and stall_start is not None:
+            self._hold_all(stall_start)
 
     def _hold_all(self, last_beat_s: float) -> None:
         results: dict[str, str] = {}
@@ -200,13 +218,17 @@ class DeadMan:
             except Exception as err:  # the thread must survive anything
                 results[v.id] = f"failed: {err}"
 
-        threads = [threading.Thread(target=hold, args=(v,), name=f"deadman-{v.id}", daemon=True)
-                   for v in self.vehicles]
         self.trip_commanded_s = self._now()
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join(timeout=3.0)
+        if self.threaded:
+            threads = [threading.Thread(target=hold, args=(v,), name=f"deadman-{v.id}",
+                                        daemon=True) for v in self.vehicles]
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join(timeout=HOLD_JOIN_S)
+        else:
+            for v in self.vehicles:
+                hold(v)
         self.results = results
         log.warning("dead-man hold results: %s", results)
         if self.on_trip is not None:

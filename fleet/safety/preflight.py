@@ -40,8 +40,8 @@ from typing import Any
 import numpy as np
 
 from fleet.errors import FleetError, PreflightFailed
+from fleet.link.protocol import VehicleLink
 from fleet.link.px4_rules import leave_offboard_on_ground
-from fleet.link.vehicle import Vehicle
 from planner.frames import geodetic_to_enu
 from planner.params import FlightTolerances, GeoOrigin
 
@@ -82,7 +82,7 @@ FAILSAFE_PARAMS = (
 )
 
 
-async def _failsafe_params(v: Vehicle, tol: FlightTolerances) -> list[str]:
+async def _failsafe_params(v: VehicleLink, tol: FlightTolerances) -> list[str]:
     """Set and read back every failsafe parameter. A build may lack a parameter: an optional
     one that cannot be read is reported as absent (warning), a required one fails the check.
     What was set, already safe, or absent goes to ``v.failsafe_report`` and the log."""
@@ -121,7 +121,7 @@ async def _failsafe_params(v: Vehicle, tol: FlightTolerances) -> list[str]:
     return reasons
 
 
-async def _leave_offboard(v: Vehicle, tol: FlightTolerances) -> list[str]:
+async def _leave_offboard(v: VehicleLink, tol: FlightTolerances) -> list[str]:
     """PX4 stays in OFFBOARD on the ground after an offboard landing and reports not armable
     until the mode changes: switch to Hold and wait for the health to follow."""
     try:
@@ -129,24 +129,24 @@ async def _leave_offboard(v: Vehicle, tol: FlightTolerances) -> list[str]:
             return []
     except FleetError as err:
         return [f"in OFFBOARD on the ground and Hold failed: {err.reason}"]
-    deadline = v._now() + tol.offboard_confirm_timeout_s
+    deadline = v.now_s() + tol.offboard_confirm_timeout_s
     while True:
         h = v.latest("health")
         if h is not None and h.is_armable:
             return []
-        if v._now() > deadline:
+        if v.now_s() > deadline:
             return []  # the armable check reports it
         await asyncio.sleep(0.1)
 
 
-async def _wait_armable(v: Vehicle, tol: FlightTolerances) -> None:
+async def _wait_armable(v: VehicleLink, tol: FlightTolerances) -> None:
     """PX4 reports healthy position and home a few seconds before it is armable (SIH: armable
     ~10 s after boot, later under load), and a mode change on the ground (OFFBOARD -> Hold
     after an offboard landing) can clear its health bits for a moment (seen in CI: "no GPS
     global position" right after the switch): wait up to ``armable_timeout_s`` until armable,
     global position and home are all OK; the checks that follow report what is still not."""
-    deadline = v._now() + tol.armable_timeout_s
-    while v._now() < deadline:
+    deadline = v.now_s() + tol.armable_timeout_s
+    while v.now_s() < deadline:
         h = v.latest("health")
         if h is not None and h.is_armable and h.is_global_position_ok and \
                 h.is_home_position_ok:
@@ -154,7 +154,7 @@ async def _wait_armable(v: Vehicle, tol: FlightTolerances) -> None:
         await asyncio.sleep(0.1)
 
 
-def battery_reasons(v: Vehicle, tol: FlightTolerances) -> list[str]:
+def battery_reasons(v: VehicleLink, tol: FlightTolerances) -> list[str]:
     """Why the vehicle's battery forbids flying (no telemetry, below ``battery_min_pct``)."""
     batt = v.battery_pct
     if not math.isfinite(batt):
@@ -164,7 +164,7 @@ def battery_reasons(v: Vehicle, tol: FlightTolerances) -> list[str]:
     return []
 
 
-async def check_vehicle(v: Vehicle, launch_enu: np.ndarray, plan_origin: GeoOrigin,
+async def check_vehicle(v: VehicleLink, launch_enu: np.ndarray, plan_origin: GeoOrigin,
                         tol: FlightTolerances) -> list[str]:
     """All failing reasons for one vehicle (empty when it may fly)."""
     if not v.link_ok:
@@ -198,7 +198,7 @@ async def check_vehicle(v: Vehicle, launch_enu: np.ndarray, plan_origin: GeoOrig
     return reasons
 
 
-async def _offboard_loss_timeout(v: Vehicle, tol: FlightTolerances) -> list[str]:
+async def _offboard_loss_timeout(v: VehicleLink, tol: FlightTolerances) -> list[str]:
     """``COM_OF_LOSS_T`` set to ``offboard_loss_timeout_s`` and read back (module docstring)."""
     want = tol.offboard_loss_timeout_s
     try:
@@ -214,7 +214,7 @@ async def _offboard_loss_timeout(v: Vehicle, tol: FlightTolerances) -> list[str]
     return []
 
 
-async def preflight(vehicles: dict[str, Vehicle], launch_enu: dict[str, np.ndarray],
+async def preflight(vehicles: dict[str, VehicleLink], launch_enu: dict[str, np.ndarray],
                     plan_origin: GeoOrigin, tol: FlightTolerances) -> None:
     """Run every check on every vehicle at once; raise ``PreflightFailed`` with all reasons."""
     ids = list(vehicles)

@@ -35,7 +35,7 @@ import logging
 import math
 import time
 from collections import deque
-from collections.abc import AsyncIterator, Iterable
+from collections.abc import AsyncIterator, Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -283,6 +283,10 @@ class Clock:
             raise ValueError(f"tick rate must be in (0, 1000] Hz, got {rate_hz}")
         period = 1.0 / rate_hz
         src = self.time_source
+        # per-tick work (CPU) figures are for real time; in virtual time they cost a syscall
+        # a tick for nothing (fleet.stream.virtual_time)
+        cpu: Callable[[], float] = (
+            (lambda: 0.0) if getattr(src, "virtual", False) else time.thread_time)
         t0 = src.now()
         k = 0
         while True:
@@ -297,9 +301,9 @@ class Clock:
             if lateness > late_tick_s:
                 s.late += 1
                 log.debug("setpoint tick %d late by %.1f ms", k, lateness * 1e3)
-            cpu0 = time.thread_time()
+            cpu0 = cpu()
             yield Tick(k, deadline, now, lateness, self.state_at(now))
-            work = time.thread_time() - cpu0
+            work = cpu() - cpu0
             s.work_samples_s.append(work)
             s.max_work_s = max(s.max_work_s, work)
             k += 1

@@ -15,11 +15,11 @@ import asyncio
 import math
 
 from fleet.errors import FleetError
-from fleet.link.vehicle import Vehicle
+from fleet.link.protocol import VehicleLink
 from fleet.mission.core import MissionCore
 
 
-async def sih_drag_per_s(v: Vehicle) -> float | None:
+async def sih_drag_per_s(v: VehicleLink) -> float | None:
     """``SIH_KDV / SIH_MASS`` (1/s), or None when the autopilot has no such parameters."""
     try:
         kdv = await v.get_param("SIH_KDV", "float")
@@ -31,7 +31,7 @@ async def sih_drag_per_s(v: Vehicle) -> float | None:
     return kdv / mass
 
 
-async def velocity_d_gain(v: Vehicle) -> float | None:
+async def velocity_d_gain(v: VehicleLink) -> float | None:
     """PX4's horizontal velocity-loop D gain ``MPC_XY_VEL_D_ACC`` (None if absent)."""
     try:
         d = await v.get_param("MPC_XY_VEL_D_ACC", "float")

@@ -1,0 +1,173 @@
+"""What a fleet mission needs from one vehicle: the ``VehicleLink`` protocol.
+
+The mission (fleet.mission), the preflight (fleet.safety.preflight) and the PX4 rules
+(fleet.link.px4_rules) talk to a vehicle only through this protocol, like skybrush-server's
+drivers behind one interface. Two implementations:
+
+- ``fleet.link.vehicle.Vehicle``: a real or simulated autopilot over MAVSDK (MAVLink over UDP);
+- ``fleet.sim.inprocess.InProcessLink``: the simulated autopilot of fleet.sim in the same
+  process and on the same event loop (no UDP, no MAVSDK), stepped from the mission's one
+  ``TimeSource``, so whole missions and fault scenarios run in virtual time.
+
+Both keep their telemetry in ``fleet.link.telemetry.VehicleTelemetry`` (the latest value of every
+stream with its arrival time on the link's clock, the link watch, status texts, listeners on
+change), so the snapshot half of the protocol has one implementation.
+
+Semantics every implementation keeps (the mission relies on them):
+- commands (``arm`` ... ``return_to_launch``, parameters) raise ``fleet.errors.CommandFailed``
+  when the autopilot refuses or does not answer, ``CommandTimeout`` when the call hangs;
+- ``send_setpoint`` only queues: the last setpoint is re-sent by the link (MAVSDK: 20 Hz) until
+  ``stop_offboard``, also while the event loop is late;
+- ``emergency_hold_blocking`` may be called from another thread (the dead-man's);
+- times (``now_s``, ``status_texts_since``, ``age_s``) are on the link's clock, the mission's
+  ``TimeSource``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, Protocol
+
+import numpy as np
+
+from fleet.link.config import VehicleConfig
+from fleet.link.telemetry import Listener
+from fleet.stream.clock import TimeSource
+from fleet.stream.setpoints import Setpoint
+from planner.frames import VehicleFrame
+from planner.params import FlightTolerances, GeoOrigin
+
+
+class CameraLink(Protocol):
+    """One vehicle's camera and gimbal (``virtual``: none, captures are only recorded)."""
+
+    virtual: bool
+    reason: str  # what was found (or why there is none), for the event log
+
+    async def setup(self, timeout_s: float = 5.0) -> None: ...
+
+    async def point(self, pitch_rad: float, timeout_s: float) -> str:
+        """Point the gimbal; "ok", "virtual", or what failed."""
+        ...
+
+    async def trigger(self, timeout_s: float) -> tuple[bool, str]:
+        """Take one photo: (taken, "ok" | "virtual" | what failed)."""
+        ...
+
+    def close(self) -> None: ...
+
+
+class VehicleLink(Protocol):
+    """One vehicle as a fleet mission drives it (see the module docstring)."""
+
+    id: str
+    config: VehicleConfig
+    tol: FlightTolerances
+    frame: VehicleFrame | None  # plan ENU <-> vehicle NED, set by ``read_origin``
+    origin: GeoOrigin | None
+    failsafe_report: dict[str, Any]  # what the preflight set (fleet.safety.preflight)
+    last_param_write_s: float
+    setpoints_sent: int
+
+    # --- connection ------------------------------------------------------------------------
+    async def connect(self, timeout_s: float | None = None) -> None: ...
+
+    async def close(self) -> None:
+        """Release everything (idempotent; called from ``finally``)."""
+        ...
+
+    async def wait_healthy(self, timeout_s: float | None = None) -> None: ...
+
+    async def read_origin(self, plan_origin: GeoOrigin) -> GeoOrigin:
+        """The vehicle's local-frame origin; sets ``origin`` and ``frame``."""
+        ...
+
+    def make_camera(self) -> CameraLink: ...
+
+    # --- telemetry snapshot ----------------------------------------------------------------
+    def now_s(self) -> float:
+        """The link's clock (the mission's ``TimeSource``), seconds."""
+        ...
+
+    def latest(self, name: str) -> Any: ...
+
+    def age_s(self, name: str) -> float: ...
+
+    def add_listener(self, fn: Listener) -> None: ...
+
+    def status_texts_since(self, t_s: float) -> list[str]: ...
+
+    def pos_vel_ned(self) -> tuple[np.ndarray, np.ndarray] | None: ...
+
+    def pos_vel_enu(self) -> tuple[np.ndarray, np.ndarray] | None: ...
+
+    def lla(self) -> tuple[float, float, float] | None: ...
+
+    def home_lla(self) -> tuple[float, float, float] | None: ...
+
+    @property
+    def flight_mode(self) -> str: ...
+
+    @property
+    def armed(self) -> bool: ...
+
+    @property
+    def in_air(self) -> bool: ...
+
+    @property
+    def landed_state(self) -> str: ...
+
+    @property
+    def battery_pct(self) -> float: ...
+
+    @property
+    def gps_ok(self) -> bool: ...
+
+    @property
+    def yaw_rad(self) -> float: ...
+
+    @property
+    def link_ok(self) -> bool: ...
+
+    @property
+    def link_age_s(self) -> float: ...
+
+    @property
+    def failsafe_active(self) -> bool | None: ...
+
+    # --- parameters ------------------------------------------------------------------------
+    async def get_param(self, name: str, kind: str = "int") -> float: ...
+
+    async def set_param(self, name: str, value: float, kind: str = "int") -> None: ...
+
+    async def set_takeoff_altitude(self, rel_alt_m: float) -> None: ...
+
+    async def wait_params_applied(self) -> None: ...
+
+    # --- commands --------------------------------------------------------------------------
+    async def arm(self) -> None: ...
+
+    async def disarm(self) -> None: ...
+
+    async def takeoff(self) -> None: ...
+
+    async def land(self) -> None: ...
+
+    async def hold(self) -> None: ...
+
+    async def return_to_launch(self) -> None: ...
+
+    # --- offboard --------------------------------------------------------------------------
+    def send_setpoint(self, sp: Setpoint) -> None: ...
+
+    async def start_offboard(self) -> None: ...
+
+    async def stop_offboard(self) -> None: ...
+
+    def emergency_hold_blocking(self) -> str:
+        """Stop the setpoint stream and command Hold, from any thread (the dead-man)."""
+        ...
+
+
+#: makes the link of one configured vehicle, on the mission's clock
+LinkFactory = Callable[[VehicleConfig, FlightTolerances, TimeSource], VehicleLink]

@@ -1,0 +1,421 @@
+"""``InProcessLink``: a ``fleet.link.protocol.VehicleLink`` to an ``InProcessVehicle`` (the
+simulated autopilot in the ground process), with no UDP and no MAVSDK.
+
+What MAVSDK does between a ground station and PX4, kept here so the mission cannot tell the
+difference where it matters:
+- telemetry: MAVSDK's streams, each delivered at the rate of the MAVLink message it comes from
+  in the simulator (fleet.sim.telemetry.DEFAULT_RATES_HZ: position and heading from
+  GLOBAL_POSITION_INT 50 Hz, NED position/velocity from LOCAL_POSITION_NED 30 Hz, flight mode
+  and armed from the 1 Hz HEARTBEAT, health 5 Hz, landed state 5 Hz, battery 0.5 Hz, home
+  0.5 Hz and on change, status texts as they come), with MAVSDK's value types, into the same
+  ``VehicleTelemetry`` the MAVSDK ``Vehicle`` fills (link watch, listeners on change);
+- nothing in either direction while the vehicle's link is dropped: commands and parameter
+  reads get no answer and fail after ``NO_ANSWER_S`` (MAVSDK: 3 tries of 0.5 s);
+- offboard: ``send_setpoint`` hands the setpoint to the autopilot and re-sends the last one at
+  ``RESEND_HZ`` (MAVSDK's 20 Hz) until ``stop_offboard``, which also commands Hold;
+- the ground station's HEARTBEAT at 1 Hz (the autopilot's data-link-loss failsafe);
+- PX4's answers: a refused command is ``CommandFailed`` with the autopilot's reason, an
+  unknown parameter gets no answer (``PARAM_NO_ANSWER_S``).
+
+Waits (connection, health, OFFBOARD confirmation) wait on an ``asyncio.Event`` set by each
+delivery, not on a polling sleep. ``links_for(fleet)`` is the ``LinkFactory`` a mission takes.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+from collections.abc import Callable
+
+import numpy as np
+from mavsdk.plugins.telemetry import (
+    Battery,
+    FlightMode,
+    Heading,
+    Health,
+    PositionNed,
+    PositionVelocityNed,
+    StatusText,
+    StatusTextType,
+    VelocityNed,
+)
+from mavsdk.plugins.telemetry import Position as GeoPosition
+
+from fleet.errors import CommandFailed, ConnectionFailed, FleetError
+from fleet.link.config import VehicleConfig
+from fleet.link.protocol import CameraLink, LinkFactory
+from fleet.link.telemetry import VehicleTelemetry
+from fleet.sim import dynamics, px4
+from fleet.sim.autopilot import ACCEPTED
+from fleet.sim.inprocess_vehicle import InProcessCapture, InProcessFleet, InProcessVehicle
+from fleet.sim.px4 import Px4Mode
+from fleet.sim.telemetry import DEFAULT_RATES_HZ, Geo
+from fleet.stream.clock import TimeSource
+from fleet.stream.setpoints import Setpoint
+from planner.frames import VehicleFrame
+from planner.params import FlightTolerances, GeoOrigin
+
+log = logging.getLogger(__name__)
+
+NO_ANSWER_S = 1.5  # MAVSDK gives a command up after 3 tries of 0.5 s
+PARAM_NO_ANSWER_S = 3.0  # MAVSDK's parameter timeout (PX4 does not answer an unknown name)
+RESEND_HZ = 20.0  # MAVSDK re-sends the last offboard setpoint at this rate
+GCS_HEARTBEAT_HZ = 1.0
+MAVSDK_MODE = {Px4Mode.MANUAL: FlightMode.MANUAL, Px4Mode.ALTCTL: FlightMode.ALTCTL,
+               Px4Mode.POSCTL: FlightMode.POSCTL, Px4Mode.AUTO_READY: FlightMode.READY,
+               Px4Mode.TAKEOFF: FlightMode.TAKEOFF, Px4Mode.LOITER: FlightMode.HOLD,
+               Px4Mode.MISSION: FlightMode.MISSION, Px4Mode.RTL: FlightMode.RETURN_TO_LAUNCH,
+               Px4Mode.LAND: FlightMode.LAND, Px4Mode.OFFBOARD: FlightMode.OFFBOARD,
+               Px4Mode.STABILIZED: FlightMode.STABILIZED}
+RESULT_NAMES = {px4.RESULT_TEMPORARILY_REJECTED: "temporarily rejected",
+                px4.RESULT_DENIED: "denied", px4.RESULT_UNSUPPORTED: "unsupported",
+                px4.RESULT_FAILED: "failed"}  # MAV_RESULT, as MAVSDK reports them
+MAV_SEVERITY_MAX = 7  # MAV_SEVERITY 0 emergency .. 7 debug; MAVSDK's StatusTextType reversed
+# MAVSDK stream -> the simulator's MAVLink message it is read from
+_STREAM_SOURCE = {"position": "GLOBAL_POSITION_INT", "heading": "GLOBAL_POSITION_INT",
+                  "position_velocity_ned": "LOCAL_POSITION_NED", "flight_mode": "HEARTBEAT",
+                  "armed": "HEARTBEAT", "health": "SYS_STATUS",
+                  "in_air": "EXTENDED_SYS_STATE", "landed_state": "EXTENDED_SYS_STATE",
+                  "battery": "BATTERY_STATUS", "home": "HOME_POSITION"}
+
+
+class LazyGeoPosition(GeoPosition):
+    """MAVSDK's ``Position``, its geodetic fields computed on first read: the conversion
+    (pymap3d) is most of the cost of a delivery and most positions are never read as lat/lon
+    (the mission reads the NED stream)."""
+
+    def __init__(self, geo: Geo, pos_ned: np.ndarray, home_alt_m: float) -> None:
+        self._geo = geo
+        self._pos_ned = pos_ned.copy()
+        self._home_alt_m = home_alt_m
+        self._lla: np.ndarray | None = None
+
+    def _get(self) -> np.ndarray:
+        if self._lla is None:
+            self._lla = self._geo.lla_uncached(self._pos_ned)
+        return self._lla
+
+    @property
+    def latitude_deg(self) -> float:
+        return float(self._get()[0])
+
+    @property
+    def longitude_deg(self) -> float:
+        return float(self._get()[1])
+
+    @property
+    def absolute_altitude_m(self) -> float:
+        return float(self._get()[2])
+
+    @property
+    def relative_altitude_m(self) -> float:
+        return float(self._get()[2]) - self._home_alt_m
+
+
+class InProcessCamera:
+    """The simulated vehicle's camera and gimbal as a ``CameraLink``."""
+
+    def __init__(self, link: InProcessLink) -> None:
+        self.link = link
+        self.virtual = True
+        self.reason = "not set up"
+
+    async def setup(self, timeout_s: float = 5.0) -> None:
+        v = self.link.sim
+        if not self.link.config.has_camera:
+            self.reason = "configured without a camera"
+        elif not v.has_camera:
+            await asyncio.sleep(timeout_s)  # MAVSDK discovers none until its timeout
+            self.reason = f"no camera discovered within {timeout_s:.0f} s"
+        else:
+            self.virtual = False
+            self.reason = "camera component 100 (in process)"
+
+    async def point(self, pitch_rad: float, timeout_s: float) -> str:
+        if self.virtual:
+            return "virtual"
+        if not self.link.sim.talking:
+            await asyncio.sleep(min(timeout_s, NO_ANSWER_S))
+            return "gimbal: no answer"
+        self.link.sim.gimbal_pitch_rad = pitch_rad
+        return "ok"
+
+    async def trigger(self, timeout_s: float) -> tuple[bool, str]:
+        if self.virtual:
+            return True, "virtual"
+        v = self.link.sim
+        if not v.talking:
+            await asyncio.sleep(min(timeout_s, NO_ANSWER_S))
+            return False, "camera: no answer"
+        with v.lock:
+            v.captures.append(InProcessCapture(v.t, v.ap.pos_est_ned().copy(),
+                                               v.ap.body.state.yaw_rad, v.gimbal_pitch_rad))
+        return True, "ok"
+
+    def close(self) -> None:
+        self.virtual = True
+
+
+class InProcessLink(VehicleTelemetry):
+    """The ground side of one ``InProcessVehicle`` (see the module docstring)."""
+
+    def __init__(self, config: VehicleConfig, tol: FlightTolerances, fleet: InProcessFleet,
+                 time_fn: Callable[[], float]) -> None:
+        super().__init__(config.id, config.system_id, tol, time_fn)
+        self.config = config
+        self.fleet = fleet
+        self._sim: InProcessVehicle | None = None  # found on connect (by vehicle id)
+        self.origin: GeoOrigin | None = None
+        self.failsafe_report: dict[str, object] = {}
+        self.last_param_write_s = -math.inf
+        self.setpoints_sent = 0
+        self._connected = False
+        self._streaming = False
+        self._setpoint: dynamics.Setpoint | None = None
+        self._next: dict[str, float] = {}
+        self._next_resend_s = -math.inf
+        self._next_gcs_s = -math.inf
+        self._home_sent: np.ndarray | None = None
+        self._delivered = asyncio.Event()
+        self._callbacks = {name: self.make_callback(name)
+                           for name in (*_STREAM_SOURCE, "status_text")}
+
+    @property
+    def sim(self) -> InProcessVehicle:
+        """The simulated vehicle this link talks to (``ConnectionFailed`` before connect)."""
+        if self._sim is None:
+            raise ConnectionFailed("not connected", self.id)
+        return self._sim
+
+    # --- the fleet's service round (after each physics step) -------------------------------
+    def service(self, now_s: float) -> None:
+        v = self.sim
+        if not v.talking:
+            return
+        with v.lock:
+            if now_s >= self._next_gcs_s:
+                self._next_gcs_s = now_s + 1.0 / GCS_HEARTBEAT_HZ
+                v.ap.on_gcs_heartbeat()
+            if self._streaming and self._setpoint is not None and now_s >= self._next_resend_s:
+                self._next_resend_s = now_s + 1.0 / RESEND_HZ
+                v.ap.on_setpoint(self._setpoint)
+            self._deliver(now_s)
+        self._delivered.set()
+
+    def _due(self, msg: str, now_s: float) -> bool:
+        nxt = self._next.get(msg, -math.inf)
+        if now_s + 1e-9 < nxt:
+            return False
+        self._next[msg] = max(nxt + 1.0 / DEFAULT_RATES_HZ[msg], now_s)
+        return True
+
+    def _deliver(self, now_s: float) -> None:
+        v, ap = self.sim, self.sim.ap
+        due = {m for m in set(_STREAM_SOURCE.values()) if self._due(m, now_s)}
+        if self._home_sent is None or not np.array_equal(self._home_sent, v.home_lla):
+            due.add("HOME_POSITION")  # PX4 sends HOME_POSITION at once when home changes
+        cb = self._callbacks
+        st = ap.body.state
+        pos = ap.pos_est_ned()
+        if "HEARTBEAT" in due:
+            self.last_heartbeat_s = now_s
+            self.system_status = ap.system_status()
+            cb["flight_mode"](MAVSDK_MODE[ap.mode], None)
+            cb["armed"](ap.armed, None)
+        if "GLOBAL_POSITION_INT" in due and ap.gps_ok and ap.booted:
+            cb["position"](LazyGeoPosition(v.geo, pos, float(v.home_lla[2])), None)
+            cb["heading"](Heading(math.degrees(st.yaw_rad) % 360.0), None)
+        if "LOCAL_POSITION_NED" in due and ap.gps_ok and ap.booted:
+            vel = st.vel_ned
+            cb["position_velocity_ned"](PositionVelocityNed(
+                PositionNed(float(pos[0]), float(pos[1]), float(pos[2])),
+                VelocityNed(float(vel[0]), float(vel[1]), float(vel[2]))), None)
+        if "SYS_STATUS" in due:
+            ok = ap.booted and ap.gps_ok
+            cb["health"](Health(True, True, True, ok, ok, ap.booted, ap.prearm_ok()), None)
+        if "EXTENDED_SYS_STATE" in due:
+            cb["in_air"](ap.in_air, None)
+            cb["landed_state"](int(ap.landed_state), None)
+        if "BATTERY_STATUS" in due:
+            cb["battery"](Battery(remaining_percent=float(round(ap.battery.remaining_pct))),
+                          None)
+        if "HOME_POSITION" in due and ap.booted:
+            h = self._home_sent = v.home_lla.copy()
+            cb["home"](GeoPosition(float(h[0]), float(h[1]), float(h[2]), 0.0), None)
+        while v.texts:
+            sev, text = v.texts.pop(0)
+            cb["status_text"](StatusText(StatusTextType(MAV_SEVERITY_MAX - sev), text), None)
+
+    async def _until(self, cond: Callable[[], bool], timeout_s: float) -> bool:
+        """Until ``cond()`` after a delivery (True) or ``timeout_s`` passed (False)."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        while not cond():
+            left = deadline - loop.time()
+            if left <= 0:
+                return False
+            self._delivered.clear()
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._delivered.wait(), left)
+        return True
+
+    # --- connection ------------------------------------------------------------------------
+    async def connect(self, timeout_s: float | None = None) -> None:
+        timeout = self.tol.connect_timeout_s if timeout_s is None else timeout_s
+        self._loop = asyncio.get_running_loop()
+        found = next((v for v in self.fleet.vehicles if v.id == self.config.id), None)
+        if found is None:  # nothing answers for this id: like a UDP port nobody sends to
+            await asyncio.sleep(timeout)
+        elif not self._connected:
+            self._sim = found
+            self._connected = True
+            self.fleet.served.append(self)
+        if found is None or not await self._until(lambda: self.last_heartbeat_s > -math.inf,
+                                                  timeout):
+            raise ConnectionFailed(f"no autopilot answered on {self.config.url} (system id "
+                                   f"{self.config.system_id}) within {timeout:.0f} s", self.id)
+        if self.sim.system_id != self.config.system_id:
+            raise ConnectionFailed(f"{self.config.url} answered with system id "
+                                   f"{self.sim.system_id}, expected {self.config.system_id}",
+                                   self.id)
+        log.info("%s: connected in process (system id %d)", self.id, self.sim.system_id)
+
+    async def close(self) -> None:
+        self._streaming = False
+        self._listeners.clear()
+        if self._connected:
+            self._connected = False
+            with contextlib.suppress(ValueError):
+                self.fleet.served.remove(self)
+
+    async def wait_healthy(self, timeout_s: float | None = None) -> None:
+        timeout = self.tol.health_timeout_s if timeout_s is None else timeout_s
+
+        def healthy() -> bool:
+            h = self.latest("health")
+            return bool(h is not None and h.is_global_position_ok and h.is_home_position_ok
+                        and self.home_lla() is not None)
+        if not await self._until(healthy, timeout):
+            raise FleetError(f"not healthy within {timeout:.0f} s", self.id)
+
+    async def read_origin(self, plan_origin: GeoOrigin) -> GeoOrigin:
+        await self._answer("reading the GPS global origin")
+        if not self.sim.ap.booted:
+            raise FleetError("the vehicle reports no GPS global origin", self.id)
+        self.origin = self.sim.spec.home  # the EKF origin is the home at boot
+        self.frame = VehicleFrame(plan_origin, self.origin)
+        return self.origin
+
+    def make_camera(self) -> CameraLink:
+        return InProcessCamera(self)
+
+    # --- commands --------------------------------------------------------------------------
+    async def _answer(self, what: str, no_answer_s: float = NO_ANSWER_S) -> None:
+        """A command round trip: nothing while the link is dropped (``CommandFailed``)."""
+        await asyncio.sleep(0)
+        if not self.sim.talking:
+            await asyncio.sleep(no_answer_s)
+            raise CommandFailed(f"{what} failed: no answer (timeout)", self.id)
+
+    async def _command(self, what: str, fn: Callable[[], int]) -> None:
+        await self._answer(what)
+        with self.sim.lock:
+            result = fn()
+        if result != ACCEPTED:
+            raise CommandFailed(f"{what} failed: {RESULT_NAMES.get(result, str(result))}", self.id)
+
+    async def arm(self) -> None:
+        await self._command("arm", lambda: self.sim.ap.arm(True))
+
+    async def disarm(self) -> None:
+        await self._command("disarm", lambda: self.sim.ap.arm(False))
+
+    async def takeoff(self) -> None:
+        await self.wait_params_applied()
+        await self._command("takeoff", lambda: self.sim.ap.takeoff(
+            math.nan, float(self.sim.home_lla[2])))
+
+    async def land(self) -> None:
+        def land() -> int:
+            result = self.sim.ap.set_mode(Px4Mode.LAND)
+            if result == ACCEPTED:
+                self.sim.say(px4.SEVERITY_INFO, "Landing at current position")
+            return result
+        await self._command("land", land)
+
+    async def hold(self) -> None:
+        await self._command("hold", lambda: self.sim.ap.set_mode(Px4Mode.LOITER))
+
+    async def return_to_launch(self) -> None:
+        await self._command("return to launch", lambda: self.sim.ap.set_mode(Px4Mode.RTL))
+
+    # --- parameters ------------------------------------------------------------------------
+    async def get_param(self, name: str, kind: str = "int") -> float:
+        await self._answer(f"reading {name}", PARAM_NO_ANSWER_S)
+        if name not in self.sim.store:
+            await asyncio.sleep(PARAM_NO_ANSWER_S)
+            raise CommandFailed(f"reading {name} failed: no answer (timeout)", self.id)
+        value = self.sim.store.get(name)
+        return float(int(value)) if kind == "int" else float(value)
+
+    async def set_param(self, name: str, value: float, kind: str = "int") -> None:
+        try:
+            await self._answer(f"setting {name}", PARAM_NO_ANSWER_S)
+            if name not in self.sim.store:
+                raise CommandFailed(f"setting {name} failed: no such parameter", self.id)
+            self.sim.set_param(name, int(value) if kind == "int" else float(value))
+        finally:
+            self.last_param_write_s = self.now_s()
+
+    async def set_takeoff_altitude(self, rel_alt_m: float) -> None:
+        await self.set_param("MIS_TAKEOFF_ALT", rel_alt_m, "float")
+
+    async def wait_params_applied(self) -> None:
+        left = self.last_param_write_s + self.tol.param_apply_s - self.now_s()
+        if left > 0:
+            await asyncio.sleep(left)
+
+    # --- offboard --------------------------------------------------------------------------
+    def send_setpoint(self, sp: Setpoint) -> None:
+        self._setpoint = dynamics.Setpoint(
+            np.array(sp.pos_ned, dtype=float), np.array(sp.vel_ned, dtype=float),
+            np.array(sp.acc_ned, dtype=float), math.radians(float(np.float32(sp.yaw_deg))))
+        self._streaming = True
+        self.setpoints_sent += 1
+        if self.sim.talking:
+            with self.sim.lock:
+                self.sim.ap.on_setpoint(self._setpoint)
+            self._next_resend_s = self.now_s() + 1.0 / RESEND_HZ
+
+    async def start_offboard(self) -> None:
+        if self.setpoints_sent == 0:
+            raise CommandFailed("offboard start without setpoints streaming", self.id)
+        await self._command("offboard start", lambda: self.sim.ap.set_mode(Px4Mode.OFFBOARD))
+        limit_s = self.tol.offboard_confirm_timeout_s
+        if not await self._until(lambda: self.flight_mode == "OFFBOARD", limit_s):
+            raise CommandFailed(f"not in OFFBOARD {limit_s:.0f} s after offboard start "
+                                f"(mode {self.flight_mode})", self.id)
+
+    async def stop_offboard(self) -> None:
+        self._streaming = False
+        await self._command("offboard stop", lambda: self.sim.ap.set_mode(Px4Mode.LOITER))
+
+    def emergency_hold_blocking(self) -> str:
+        self._streaming = False
+        if not self.sim.talking:
+            return "offboard stop: no answer; hold: no answer"
+        with self.sim.lock:
+            result = self.sim.ap.set_mode(Px4Mode.LOITER)
+        return "offboard stop ok; hold ok" if result == ACCEPTED else \
+            f"hold: {RESULT_NAMES.get(result, str(result))}"
+
+
+def links_for(fleet: InProcessFleet) -> LinkFactory:
+    """The ``LinkFactory`` of a mission flying ``fleet`` (each config id names a vehicle)."""
+
+    def make(config: VehicleConfig, tol: FlightTolerances,
+             time_source: TimeSource) -> InProcessLink:
+        return InProcessLink(config, tol, fleet, time_source.now)
+    return make

@@ -1,0 +1,238 @@
+"""The simulated autopilot of fleet.sim inside the ground process: ``InProcessVehicle`` (one
+vehicle: the same ``Autopilot``, parameters, battery, environment and fault injection as a
+``SimVehicle``, without its UDP link) and ``InProcessFleet`` (the vehicles, stepped from one
+``TimeSource``).
+
+``InProcessFleet.run()`` is a coroutine on the ground's own event loop: every physics step
+(``SimParams.physics_rate_hz``) it sleeps until the step's time on the injected ``TimeSource``,
+steps every vehicle, applies the faults that are due (``FaultSpec``, vehicle time since boot as
+with ``SimFleet``) and lets each connected link (fleet.sim.inprocess) deliver what is due. With a
+``fleet.stream.virtual_time.VirtualTime`` a mission of minutes takes the CPU time of its work.
+
+The fault methods have ``SimVehicle``'s names and meaning (``FaultSpec.apply`` works on both);
+times are seconds of simulated time.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+import threading
+from collections.abc import AsyncIterator, Callable, Iterable, Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from fleet.errors import FleetError
+from fleet.sim import px4
+from fleet.sim.autopilot import Autopilot
+from fleet.sim.faults import FaultSpec
+from fleet.sim.params import ParamStore
+from fleet.sim.px4 import Px4Mode
+from fleet.sim.telemetry import Geo
+from fleet.sim.vehicle import SimVehicleSpec, TrueState
+from fleet.stream.clock import TimeSource
+from planner.params import SimParams
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class InProcessCapture:
+    """One photo the simulated camera took: simulator time, estimated pose, gimbal pitch."""
+
+    t_s: float
+    pos_ned: np.ndarray  # (3,) metres, the vehicle's local NED (its estimate)
+    yaw_rad: float
+    gimbal_pitch_rad: float
+
+
+class InProcessVehicle:
+    """One simulated vehicle without a socket (see the module docstring)."""
+
+    def __init__(self, spec: SimVehicleSpec, seed: int, params: SimParams) -> None:
+        self.spec = spec
+        self.id = spec.id
+        self.system_id = spec.system_id
+        self.lock = threading.RLock()  # the dead-man may command Hold from its thread
+        self.store = ParamStore({"MAV_SYS_ID": spec.system_id, **spec.params})
+        self.texts: list[tuple[int, str]] = []  # (MAV_SEVERITY, text) not yet delivered
+        self.ap = Autopilot(params, self.store, seed, self._queue_text)
+        self.ap.body.state.yaw_rad = spec.yaw_rad
+        self.ap.battery.set_pct(spec.battery_pct)
+        self.geo = Geo(spec.home)
+        self.home_lla = np.array([spec.home.lat, spec.home.lon, spec.home.alt])
+        self.link_up = True
+        self.has_camera = spec.has_camera
+        self.gimbal_pitch_rad = 0.0
+        self.captures: list[InProcessCapture] = []
+        self._link_restore_t: float | None = None
+        self._gps_restore_t: float | None = None
+
+    @property
+    def t(self) -> float:
+        """Simulated seconds since boot."""
+        return self.ap.t
+
+    @property
+    def talking(self) -> bool:
+        """True when its MAVLink module is up and the link is not dropped."""
+        return self.link_up and self.ap.t >= self.ap.timing.link_silent_s
+
+    def step(self, dt: float) -> None:
+        with self.lock:
+            self.ap.step(dt)
+            if self.ap.home_changed:
+                self.ap.home_changed = False
+                self.home_lla = self.geo.lla_uncached(self.ap.home_ned)
+            if self._link_restore_t is not None and self.ap.t >= self._link_restore_t:
+                self._link_restore_t = None
+                self.link_up = True
+                log.info("%s: link restored", self.id)
+            if self._gps_restore_t is not None and self.ap.t >= self._gps_restore_t:
+                self._gps_restore_t = None
+                self.ap.set_gps(True)
+
+    def _queue_text(self, severity: int, text: str) -> None:
+        lvl = logging.WARNING if severity <= px4.SEVERITY_CRITICAL else logging.INFO
+        log.log(lvl, "%s: %s", self.id, text)
+        self.texts.append((severity, text))
+
+    def say(self, severity: int, text: str) -> None:
+        self._queue_text(severity, text)
+
+    # ------------------------------------------------------------------ faults
+    def link_drop(self, duration_s: float) -> None:
+        """No MAVLink in either direction for ``duration_s`` seconds of simulated time."""
+        with self.lock:
+            self.link_up = False
+            self._link_restore_t = self.ap.t + duration_s
+            log.warning("%s: link dropped for %.1f s", self.id, duration_s)
+
+    def gps_loss(self, on: bool = True, duration_s: float | None = None) -> None:
+        with self.lock:
+            self.ap.set_gps(not on)
+            self._gps_restore_t = self.ap.t + duration_s if on and duration_s else None
+
+    def low_battery(self, pct: float) -> None:
+        with self.lock:
+            self.ap.battery.set_pct(pct)
+            log.warning("%s: battery set to %.0f %%", self.id, pct)
+
+    def drift(self, vel_ned: tuple[float, float, float] | np.ndarray) -> None:
+        with self.lock:
+            self.ap.drift_vel_ned = np.asarray(vel_ned, dtype=float).reshape(3)
+            log.warning("%s: drifting at %s m/s NED", self.id, self.ap.drift_vel_ned.tolist())
+
+    def slow(self, factor: float) -> None:
+        if not 0.0 < factor <= 1.0:
+            raise ValueError(f"slow factor must be in (0, 1], got {factor}")
+        with self.lock:
+            self.ap.speed_factor = factor
+
+    def operator_mode(self, mode: Px4Mode | str) -> None:
+        """Switch mode as an RC operator would: the user intent changes, offboard is left."""
+        m = Px4Mode.parse(mode) if isinstance(mode, str) else mode
+        with self.lock:
+            self.ap.set_mode(m, by_operator=True)
+            self._queue_text(px4.SEVERITY_WARNING, f"Mode switched by RC operator: {m.name}")
+
+    def set_param(self, name: str, value: float) -> None:
+        with self.lock:
+            self.store.set(name, value)
+
+    def true_state(self) -> TrueState:
+        with self.lock:
+            st = self.ap.body.state
+            return TrueState(
+                t_s=self.ap.t, pos_ned=st.pos_ned.copy(), vel_ned=st.vel_ned.copy(),
+                lla=self.geo.lla_uncached(st.pos_ned), yaw_rad=st.yaw_rad, mode=self.ap.mode,
+                armed=self.ap.armed, in_air=self.ap.in_air,
+                battery_pct=self.ap.battery.remaining_pct, link_up=self.link_up,
+                gps_ok=self.ap.gps_ok, failsafe=self.ap.failsafe,
+                gimbal_pitch_rad=self.gimbal_pitch_rad, images_captured=len(self.captures))
+
+
+class Serviced(Protocol):
+    """What the fleet serves after every physics step (a link, fleet.sim.inprocess)."""
+
+    def service(self, now_s: float) -> None: ...
+
+
+class InProcessFleet:
+    """Simulated vehicles in the ground process, stepped from ``time_source``.
+
+    ``specs``, ``seed``, ``params`` and ``faults`` as for ``fleet.sim.fleet.SimFleet``; noise
+    seeded per vehicle from ``SeedSequence([seed, system_id])`` (the same trajectories as
+    ``SimFleet`` for the same inputs per step). ``links`` (fleet.sim.inprocess.links_for) makes
+    the ground side. Use ``async with fleet.running():`` around the mission (it runs ``run()``
+    in a task of its own TaskGroup, cancelled on exit).
+    """
+
+    def __init__(self, specs: Sequence[SimVehicleSpec], time_source: TimeSource, seed: int = 0,
+                 params: SimParams | None = None, faults: Iterable[FaultSpec] = ()) -> None:
+        if not specs:
+            raise FleetError("a simulated fleet needs at least one vehicle")
+        if len({s.id for s in specs}) != len(specs) or \
+                len({s.system_id for s in specs}) != len(specs):
+            raise FleetError("duplicate vehicle or system ids in the simulated fleet")
+        self.params = params or SimParams()
+        self.time_source = time_source
+        self.vehicles = [InProcessVehicle(
+            s, int(np.random.SeedSequence([seed, s.system_id]).generate_state(1)[0]),
+            self.params) for s in specs]
+        self._faults = sorted(faults, key=lambda f: f.at_s)
+        known = {s.id for s in specs} | {str(s.system_id) for s in specs}
+        for f in self._faults:
+            if f.vehicle not in known:
+                raise FleetError(f"fault {f.kind} names unknown vehicle {f.vehicle!r}")
+        self.served: list[Serviced] = []
+        self.steps = 0
+        self.started = False
+        self.on_step: list[Callable[[], None]] = []  # after every step (tests: observers)
+
+    def vehicle(self, key: int | str) -> InProcessVehicle:
+        """A vehicle by system id (int) or vehicle id (``"uav2"``)."""
+        for v in self.vehicles:
+            if v.system_id == key or v.id == key:
+                return v
+        raise FleetError(f"no simulated vehicle {key!r}")
+
+    async def run(self) -> None:
+        """Step the physics forever at ``physics_rate_hz`` on the time source."""
+        dt = 1.0 / self.params.physics_rate_hz
+        src = self.time_source
+        t0 = src.now()
+        pending = {v.id: [f for f in self._faults if f.matches(v.id, v.system_id)]
+                   for v in self.vehicles}
+        self.started = True
+        while True:
+            await src.sleep_until(t0 + (self.steps + 1) * dt)
+            behind = math.floor((src.now() - t0) / dt + 1e-9) - self.steps
+            for _ in range(max(1, behind)):
+                for v in self.vehicles:
+                    v.step(dt)
+                    due = pending[v.id]
+                    while due and v.t >= due[0].at_s:
+                        f = due.pop(0)
+                        log.warning("%s: fault %s %s at t=%.1f s", v.id, f.kind, f.arg, v.t)
+                        f.apply(v)  # type: ignore[arg-type]  # SimVehicle's fault methods
+                self.steps += 1
+            now = src.now()
+            for s in list(self.served):
+                s.service(now)
+            for fn in list(self.on_step):
+                fn()
+
+    @contextlib.asynccontextmanager
+    async def running(self) -> AsyncIterator[InProcessFleet]:
+        """The fleet stepping in a task while the body runs (structured: one TaskGroup)."""
+        async with asyncio.TaskGroup() as tg:
+            task = tg.create_task(self.run(), name="inprocess-fleet")
+            try:
+                yield self
+            finally:
+                task.cancel()

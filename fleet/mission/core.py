@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from fleet.errors import CommandFailed
+from fleet.errors import CommandFailed, FleetError
 from fleet.link.config import FleetConfig, VehicleConfig
 from fleet.link.protocol import CameraLink, LinkFactory, VehicleLink
 from fleet.link.px4_rules import MANUAL_MODES
@@ -41,6 +41,8 @@ from planner.arrays import FloatArray
 from planner.params import FlightTolerances, SafetyParams
 
 log = logging.getLogger(__name__)
+#: how far the mission's time source may be off the event loop's clock (s)
+TIME_SOURCE_SKEW_S = 0.5
 
 
 class Interrupted(Exception):
@@ -239,8 +241,15 @@ class MissionCore:
             await asyncio.wait_for(self._wake.wait(), timeout_s)
 
     def bind_loop(self) -> None:
-        """Remember the running event loop (the dead-man's thread calls back into it)."""
+        """Remember the running event loop (the dead-man's thread calls back into it); a
+        ``FleetError`` when the mission's time source is not the loop's clock (asyncio's waits
+        and the mission clock would disagree)."""
         self._loop = asyncio.get_running_loop()
+        skew_s = abs(self._loop.time() - self.time_source.now())
+        if skew_s > TIME_SOURCE_SKEW_S:
+            raise FleetError(f"the mission's time source is {skew_s:.1f} s off the event "
+                             "loop's clock: use MonotonicTime with asyncio's loop, VirtualTime "
+                             "with fleet.stream.virtual_time's")
 
     @property
     def running(self) -> bool:

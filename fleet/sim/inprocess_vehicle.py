@@ -8,6 +8,8 @@ vehicle: the same ``Autopilot``, parameters, battery, environment and fault inje
 steps every vehicle, applies the faults that are due (``FaultSpec``, vehicle time since boot as
 with ``SimFleet``) and lets each connected link (fleet.sim.inprocess) deliver what is due. With a
 ``fleet.stream.virtual_time.VirtualTime`` a mission of minutes takes the CPU time of its work.
+After an injected loop stall (``VirtualTime.stall``) the steps missed are caught up, each served
+as MAVSDK's thread would have served it meanwhile (setpoint re-send, telemetry).
 
 The fault methods have ``SimVehicle``'s names and meaning (``FaultSpec.apply`` works on both);
 times are seconds of simulated time.
@@ -212,7 +214,7 @@ class InProcessFleet:
         while True:
             await src.sleep_until(t0 + (self.steps + 1) * dt)
             behind = math.floor((src.now() - t0) / dt + 1e-9) - self.steps
-            for _ in range(max(1, behind)):
+            for _ in range(max(1, behind)):  # more than one: catching up after a stall
                 for v in self.vehicles:
                     v.step(dt)
                     due = pending[v.id]
@@ -221,18 +223,25 @@ class InProcessFleet:
                         log.warning("%s: fault %s %s at t=%.1f s", v.id, f.kind, f.arg, v.t)
                         f.apply(v)  # type: ignore[arg-type]  # SimVehicle's fault methods
                 self.steps += 1
-            now = src.now()
-            for s in list(self.served):
-                s.service(now)
-            for fn in list(self.on_step):
-                fn()
+                # served every step, also while catching up: a stalled event loop does not
+                # stop MAVSDK's own thread (its setpoint re-send, its telemetry)
+                step_s = t0 + self.steps * dt
+                for s in list(self.served):
+                    s.service(step_s)
+                for fn in list(self.on_step):
+                    fn()
 
     @contextlib.asynccontextmanager
     async def running(self) -> AsyncIterator[InProcessFleet]:
         """The fleet stepping in a task while the body runs (structured: one TaskGroup)."""
-        async with asyncio.TaskGroup() as tg:
-            task = tg.create_task(self.run(), name="inprocess-fleet")
-            try:
-                yield self
-            finally:
-                task.cancel()
+        try:
+            async with asyncio.TaskGroup() as tg:
+                task = tg.create_task(self.run(), name="inprocess-fleet")
+                try:
+                    yield self
+                finally:
+                    task.cancel()
+        except BaseExceptionGroup as group:  # the body's (or the stepping's) one error as is
+            if len(group.exceptions) == 1:
+                raise group.exceptions[0] from group
+            raise

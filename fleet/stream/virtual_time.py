@@ -24,6 +24,7 @@ Rules that follow from it:
 from __future__ import annotations
 
 import asyncio
+import math
 import selectors
 from collections.abc import Coroutine
 from typing import Any, TypeVar
@@ -63,11 +64,19 @@ class VirtualTime:
 
 
 class _IdleAdvancingSelector(selectors.BaseSelector):
-    """The real selector, asked without blocking; an idle wait moves virtual time instead."""
+    """The real selector, asked without blocking; an idle loop moves virtual time instead.
+
+    Reads the loop's ready queue and timer heap (``_ready``, ``_scheduled``: CPython's
+    ``BaseEventLoop`` since 3.4): virtual time stands still while callbacks are ready, and
+    jumps to just past the earliest timer when none are. The loop's clock resolution is 0, so
+    a timer is due only once virtual time has passed it (with asyncio's 1 ns resolution a wait
+    shorter than that would be "due" forever without the clock reaching it).
+    """
 
     def __init__(self, vt: VirtualTime) -> None:
         self._real = selectors.DefaultSelector()
         self._vt = vt
+        self.loop: Any = None  # set by VirtualTimeLoop
 
     def register(self, fileobj: Any, events: int, data: Any = None) -> selectors.SelectorKey:
         return self._real.register(fileobj, events, data)
@@ -81,11 +90,14 @@ class _IdleAdvancingSelector(selectors.BaseSelector):
     def select(self, timeout: float | None = None
                ) -> list[tuple[selectors.SelectorKey, int]]:
         ready = self._real.select(0)
-        if ready or timeout == 0:
-            return ready
-        if timeout is None:  # no timer: only another thread can wake the loop
-            return self._real.select(None)
-        self._vt.t_s += timeout  # idle until the next timer: it is due now
+        loop = self.loop
+        if ready or loop is None or loop._ready:
+            return ready  # I/O or callbacks to run: time stands still
+        timers = [h for h in loop._scheduled if not h.cancelled()]
+        if not timers:  # no timer: only another thread can wake the loop
+            return self._real.select(timeout)
+        when = min(h.when() for h in timers)
+        self._vt.advance_to(math.nextafter(when, math.inf))
         return []
 
     def close(self) -> None:
@@ -100,7 +112,10 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
 
     def __init__(self, vt: VirtualTime) -> None:
         self.virtual_time = vt
-        super().__init__(_IdleAdvancingSelector(vt))
+        selector = _IdleAdvancingSelector(vt)
+        super().__init__(selector)
+        selector.loop = self
+        self._clock_resolution = 0.0
 
     def time(self) -> float:
         return self.virtual_time.t_s

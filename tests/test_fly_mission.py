@@ -1,5 +1,8 @@
-"""Integration: `reconfleet fly` flies a short synthetic plan on three simulated vehicles with
-different homes, over real MAVSDK UDP on 127.0.0.1 (ports 15240-15242)."""
+"""Integration: `reconfleet fly` (a real process) flies a short synthetic plan on three simulated
+vehicles with different homes, over real MAVSDK UDP on 127.0.0.1 (ports 15240-15242): the
+cameras and gimbals over MAVSDK's camera and gimbal plugins, the mission directory's files. The
+mission logic runs in virtual time in tests/test_vt_mission.py; a real process's signals in
+tests/test_fly_freeze.py."""
 
 from __future__ import annotations
 
@@ -96,47 +99,3 @@ def test_fly_cli_three_vehicles_all_land_all_captures(tmp_path: Path) -> None:
               "plan_complete", "landed"):
         assert k in kinds, k
     assert json.loads((mdir / "state.json").read_text())["state"] == "landed"
-
-
-def _wait_event(mdir_root: Path, kind: str, timeout_s: float) -> bool:
-    import time
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        for f in mdir_root.glob("*/events.jsonl"):
-            if any(json.loads(line).get("kind") == kind
-                   for line in f.read_text().splitlines() if line.strip()):
-                return True
-        time.sleep(0.1)
-    return False
-
-
-@pytest.mark.slow
-def test_fly_cli_ctrl_c_holds_then_lands(tmp_path: Path) -> None:
-    import signal
-    plan = synthetic_plan(1, side_m=30.0, n_captures=4)
-    plan_path = tmp_path / "one.plan.json"
-    write_plan(plan, plan_path)
-    cfg = _config(tmp_path, 15250, 1)
-    with sim_for(plan, 15250) as sim:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "daemon.cli", "fly", str(plan_path), "-c", str(cfg)],
-            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-            env={**os.environ, "PYTHONPATH": str(ROOT)})
-        try:
-            assert _wait_event(tmp_path / "missions", "clock_started", 60.0)
-            proc.send_signal(signal.SIGINT)
-            assert _wait_event(tmp_path / "missions", "hold", 10.0)
-            from fleet.sim.px4 import Px4Mode
-            assert sim.vehicle(1).true_state().mode is Px4Mode.LOITER
-            proc.send_signal(signal.SIGINT)
-            _, err = proc.communicate(timeout=60)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-        assert not sim.vehicle(1).true_state().armed
-    assert proc.returncode == 1, err[-2000:]
-    (mdir,) = list((tmp_path / "missions").iterdir())
-    summary = json.loads((mdir / "summary.json").read_text())
-    assert summary["phase"] == "landed" and summary["landed"] == {"uav1": True}
-    assert summary["captures_taken"] < summary["captures_planned"] == 4
-    assert summary["success"] is False

@@ -84,7 +84,7 @@ def short_stall_moves_setpoints(m: FleetMission, spy: SetpointSpy) -> None:
     """Block the event loop (GIL free) for less than ``deadman_stall_s``; the vehicle must
     receive setpoints that move on along the plan meanwhile (MAVSDK alone re-sends one frozen
     setpoint) and the mission must go on (no dead-man trip). Called from the loop while the
-    vehicle flies its plan (tests/test_fly_stall_return.py)."""
+    vehicle flies its plan (tests/test_fly_faults.py)."""
     bridged0 = m.deadman.bridged
     t0 = time.monotonic()
     time.sleep(0.6 * m.tol.deadman_stall_s)  # the event loop blocks

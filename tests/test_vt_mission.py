@@ -5,6 +5,7 @@ tests/test_fly_mission.py."""
 
 from __future__ import annotations
 
+import re
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -108,7 +109,9 @@ def test_preflight_reports_every_failing_reason_and_sets_failsafes() -> None:
         fail = exc.value.failures
         assert set(fail) == {"uav1", "uav2"}
         assert any("battery 20 %" in r for r in fail["uav1"])
-        assert any("10.0 m from the plan's launch point" in r for r in fail["uav2"])
+        off = [float(m.group(1)) for r in fail["uav2"]
+               if (m := re.search(r"home is ([0-9.]+) m from the plan's launch point", r))]
+        assert off and abs(off[0] - 10.0) < 0.5, fail["uav2"]  # 10 m, plus its GPS error
         assert all("battery" not in r for r in fail["uav2"])
 
     f.run_async(main)

@@ -37,6 +37,10 @@ sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import FAST_SIM, fleet_for, launch_points, safety, tolerances
 
 Scenario = Callable[["VtFlight", "asyncio.Task[FlightResult]"], Awaitable[None]]
+#: the simulator of the virtual-time flights: the fast timing profile, physics at 50 Hz (the
+#: least SimParams allows; the UDP flights step at 100 Hz): half the CPU of a flight, the
+#: scenarios' subject being the mission's logic (the physics' fidelity: tests/test_sim_*.py)
+VT_SIM = FAST_SIM.model_copy(update={"physics_rate_hz": 50.0})
 #: virtual seconds a scenario's wait may take by default (a bound on the simulated flight,
 #: not on the machine: virtual time does not pass while the loop works)
 WAIT_S = 120.0
@@ -48,7 +52,7 @@ class VtFlight:
     def __init__(self, plan: Plan, tol: FlightTolerances | None = None,
                  safety_params: SafetyParams | None = None,
                  specs: list[SimVehicleSpec] | None = None, fleet: FleetConfig | None = None,
-                 faults: Iterable[FaultSpec] = (), sim_params: SimParams = FAST_SIM) -> None:
+                 faults: Iterable[FaultSpec] = (), sim_params: SimParams = VT_SIM) -> None:
         self.plan = plan
         self.vt = VirtualTime()
         self.sim = InProcessFleet(specs or sim_specs_for(launch_points(plan), plan.origin),

@@ -11,7 +11,6 @@
 
 from __future__ import annotations
 
-import asyncio
 import logging
 import re
 
@@ -30,12 +29,9 @@ async def leave_offboard_on_ground(v: VehicleLink) -> bool:
     if v.armed or v.in_air or v.flight_mode != "OFFBOARD":
         return False
     await v.hold()
-    deadline = v.now_s() + v.tol.offboard_confirm_timeout_s
-    while v.flight_mode == "OFFBOARD":
-        if v.now_s() > deadline:
-            raise CommandFailed("still in OFFBOARD on the ground "
-                                f"{v.tol.offboard_confirm_timeout_s:.0f} s after Hold", v.id)
-        await asyncio.sleep(0.05)
+    limit_s = v.tol.offboard_confirm_timeout_s
+    if not await v.wait_until(lambda: v.flight_mode != "OFFBOARD", limit_s):
+        raise CommandFailed(f"still in OFFBOARD on the ground {limit_s:.0f} s after Hold", v.id)
     log.info("%s: was in OFFBOARD on the ground (after an offboard landing): now %s", v.id,
              v.flight_mode)
     return True

@@ -44,6 +44,7 @@ class VehicleTelemetry:
         self._now = time_fn
         self._latest: dict[str, tuple[Any, float]] = {}
         self._listeners: list[Listener] = []
+        self._discrete_changed = asyncio.Event()  # set on the loop by every discrete change
         self._loop: asyncio.AbstractEventLoop | None = None
         self.last_heartbeat_s = -math.inf
         self.last_message_s = -math.inf
@@ -79,13 +80,14 @@ class VehicleTelemetry:
             self.last_message_s = now
             if name == "status_text":
                 self._texts.append((now, str(getattr(value, "text", value)).strip()))
-            if discrete and self._listeners and self._loop is not None and (
+            if discrete and self._loop is not None and (
                     name == "status_text" or prev is None or prev[0] != value):
                 with contextlib.suppress(RuntimeError):  # loop closed
                     self._loop.call_soon_threadsafe(self._fan_out, name, value)
         return cb
 
     def _fan_out(self, name: str, value: Any) -> None:
+        self._discrete_changed.set()
         for fn in list(self._listeners):
             try:
                 fn(self.id, name, value)
@@ -94,6 +96,21 @@ class VehicleTelemetry:
 
     def add_listener(self, fn: Listener) -> None:
         self._listeners.append(fn)
+
+    async def wait_until(self, cond: Callable[[], bool], timeout_s: float) -> bool:
+        """Until ``cond()`` (True) or ``timeout_s`` passed (False); ``cond`` is checked again
+        at every change of a discrete stream (flight mode, armed, landed state, in air, status
+        text), so it must depend on those only. An event, not a polling sleep."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        while not cond():
+            left = deadline - loop.time()
+            if left <= 0:
+                return False
+            self._discrete_changed.clear()
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._discrete_changed.wait(), left)
+        return True
 
     # --- latest values -------------------------------------------------------------------
     def latest(self, name: str) -> Any:

@@ -316,13 +316,10 @@ class Vehicle(VehicleTelemetry):
         if self.setpoints_sent == 0:
             raise CommandFailed("offboard start without setpoints streaming", self.id)
         await self._call("offboard start", self._need(self.offboard).start)
-        deadline = self._now() + self.tol.offboard_confirm_timeout_s
-        while self.flight_mode != "OFFBOARD":
-            if self._now() > deadline:
-                raise CommandFailed(f"not in OFFBOARD {self.tol.offboard_confirm_timeout_s:.0f}"
-                                    f" s after offboard start (mode {self.flight_mode})",
-                                    self.id)
-            await asyncio.sleep(0.05)
+        limit_s = self.tol.offboard_confirm_timeout_s
+        if not await self.wait_until(lambda: self.flight_mode == "OFFBOARD", limit_s):
+            raise CommandFailed(f"not in OFFBOARD {limit_s:.0f} s after offboard start "
+                                f"(mode {self.flight_mode})", self.id)
 
     async def stop_offboard(self) -> None:
         """Ends MAVSDK's setpoint stream; PX4 goes to Hold."""

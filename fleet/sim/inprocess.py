@@ -30,18 +30,6 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-from mavsdk.plugins.telemetry import (
-    Battery,
-    FlightMode,
-    Heading,
-    Health,
-    PositionNed,
-    PositionVelocityNed,
-    StatusText,
-    StatusTextType,
-    VelocityNed,
-)
-from mavsdk.plugins.telemetry import Position as GeoPosition
 
 from fleet.errors import CommandFailed, ConnectionFailed, FleetError
 from fleet.link.config import VehicleConfig
@@ -49,9 +37,9 @@ from fleet.link.protocol import CameraLink, LinkFactory
 from fleet.link.telemetry import VehicleTelemetry
 from fleet.sim import dynamics, px4
 from fleet.sim.autopilot import ACCEPTED
+from fleet.sim.inprocess_telemetry import TelemetryFeed
 from fleet.sim.inprocess_vehicle import InProcessCapture, InProcessFleet, InProcessVehicle
 from fleet.sim.px4 import Px4Mode
-from fleet.sim.telemetry import DEFAULT_RATES_HZ, Geo
 from fleet.stream.clock import TimeSource
 from fleet.stream.setpoints import Setpoint
 from planner.frames import VehicleFrame
@@ -63,57 +51,9 @@ NO_ANSWER_S = 1.5  # MAVSDK gives a command up after 3 tries of 0.5 s
 PARAM_NO_ANSWER_S = 3.0  # MAVSDK's parameter timeout (PX4 does not answer an unknown name)
 RESEND_HZ = 20.0  # MAVSDK re-sends the last offboard setpoint at this rate
 GCS_HEARTBEAT_HZ = 1.0
-MAVSDK_MODE = {Px4Mode.MANUAL: FlightMode.MANUAL, Px4Mode.ALTCTL: FlightMode.ALTCTL,
-               Px4Mode.POSCTL: FlightMode.POSCTL, Px4Mode.AUTO_READY: FlightMode.READY,
-               Px4Mode.TAKEOFF: FlightMode.TAKEOFF, Px4Mode.LOITER: FlightMode.HOLD,
-               Px4Mode.MISSION: FlightMode.MISSION, Px4Mode.RTL: FlightMode.RETURN_TO_LAUNCH,
-               Px4Mode.LAND: FlightMode.LAND, Px4Mode.OFFBOARD: FlightMode.OFFBOARD,
-               Px4Mode.STABILIZED: FlightMode.STABILIZED}
 RESULT_NAMES = {px4.RESULT_TEMPORARILY_REJECTED: "temporarily rejected",
                 px4.RESULT_DENIED: "denied", px4.RESULT_UNSUPPORTED: "unsupported",
                 px4.RESULT_FAILED: "failed"}  # MAV_RESULT, as MAVSDK reports them
-MAV_SEVERITY_MAX = 7  # MAV_SEVERITY 0 emergency .. 7 debug; MAVSDK's StatusTextType reversed
-# MAVSDK stream -> the simulator's MAVLink message it is read from
-_STREAM_SOURCE = {"position": "GLOBAL_POSITION_INT", "heading": "GLOBAL_POSITION_INT",
-                  "position_velocity_ned": "LOCAL_POSITION_NED", "flight_mode": "HEARTBEAT",
-                  "armed": "HEARTBEAT", "health": "SYS_STATUS",
-                  "in_air": "EXTENDED_SYS_STATE", "landed_state": "EXTENDED_SYS_STATE",
-                  "battery": "BATTERY_STATUS", "home": "HOME_POSITION"}
-
-
-class LazyGeoPosition(GeoPosition):
-    """MAVSDK's ``Position``, its geodetic fields computed on first read: the conversion
-    (pymap3d) is most of the cost of a delivery and most positions are never read as lat/lon
-    (the mission reads the NED stream)."""
-
-    def __init__(self, geo: Geo, pos_ned: np.ndarray, home_alt_m: float) -> None:
-        self._geo = geo
-        self._pos_ned = pos_ned.copy()
-        self._home_alt_m = home_alt_m
-        self._lla: np.ndarray | None = None
-
-    def _get(self) -> np.ndarray:
-        if self._lla is None:
-            self._lla = self._geo.lla_uncached(self._pos_ned)
-        return self._lla
-
-    @property
-    def latitude_deg(self) -> float:
-        return float(self._get()[0])
-
-    @property
-    def longitude_deg(self) -> float:
-        return float(self._get()[1])
-
-    @property
-    def absolute_altitude_m(self) -> float:
-        return float(self._get()[2])
-
-    @property
-    def relative_altitude_m(self) -> float:
-        return float(self._get()[2]) - self._home_alt_m
-
-
 class InProcessCamera:
     """The simulated vehicle's camera and gimbal as a ``CameraLink``."""
 
@@ -174,13 +114,10 @@ class InProcessLink(VehicleTelemetry):
         self._connected = False
         self._streaming = False
         self._setpoint: dynamics.Setpoint | None = None
-        self._next: dict[str, float] = {}
         self._next_resend_s = -math.inf
         self._next_gcs_s = -math.inf
-        self._home_sent: np.ndarray | None = None
         self._delivered = asyncio.Event()
-        self._callbacks = {name: self.make_callback(name)
-                           for name in (*_STREAM_SOURCE, "status_text")}
+        self._feed: TelemetryFeed | None = None  # on connect
 
     @property
     def sim(self) -> InProcessVehicle:
@@ -201,54 +138,11 @@ class InProcessLink(VehicleTelemetry):
             if self._streaming and self._setpoint is not None and now_s >= self._next_resend_s:
                 self._next_resend_s = now_s + 1.0 / RESEND_HZ
                 v.ap.on_setpoint(self._setpoint)
-            self._deliver(now_s)
+            if self._feed is not None:
+                self._feed.deliver(now_s)
         self._delivered.set()
 
-    def _due(self, msg: str, now_s: float) -> bool:
-        nxt = self._next.get(msg, -math.inf)
-        if now_s + 1e-9 < nxt:
-            return False
-        self._next[msg] = max(nxt + 1.0 / DEFAULT_RATES_HZ[msg], now_s)
-        return True
-
-    def _deliver(self, now_s: float) -> None:
-        v, ap = self.sim, self.sim.ap
-        due = {m for m in set(_STREAM_SOURCE.values()) if self._due(m, now_s)}
-        if self._home_sent is None or not np.array_equal(self._home_sent, v.home_lla):
-            due.add("HOME_POSITION")  # PX4 sends HOME_POSITION at once when home changes
-        cb = self._callbacks
-        st = ap.body.state
-        pos = ap.pos_est_ned()
-        if "HEARTBEAT" in due:
-            self.last_heartbeat_s = now_s
-            self.system_status = ap.system_status()
-            cb["flight_mode"](MAVSDK_MODE[ap.mode], None)
-            cb["armed"](ap.armed, None)
-        if "GLOBAL_POSITION_INT" in due and ap.gps_ok and ap.booted:
-            cb["position"](LazyGeoPosition(v.geo, pos, float(v.home_lla[2])), None)
-            cb["heading"](Heading(math.degrees(st.yaw_rad) % 360.0), None)
-        if "LOCAL_POSITION_NED" in due and ap.gps_ok and ap.booted:
-            vel = st.vel_ned
-            cb["position_velocity_ned"](PositionVelocityNed(
-                PositionNed(float(pos[0]), float(pos[1]), float(pos[2])),
-                VelocityNed(float(vel[0]), float(vel[1]), float(vel[2]))), None)
-        if "SYS_STATUS" in due:
-            ok = ap.booted and ap.gps_ok
-            cb["health"](Health(True, True, True, ok, ok, ap.booted, ap.prearm_ok()), None)
-        if "EXTENDED_SYS_STATE" in due:
-            cb["in_air"](ap.in_air, None)
-            cb["landed_state"](int(ap.landed_state), None)
-        if "BATTERY_STATUS" in due:
-            cb["battery"](Battery(remaining_percent=float(round(ap.battery.remaining_pct))),
-                          None)
-        if "HOME_POSITION" in due and ap.booted:
-            h = self._home_sent = v.home_lla.copy()
-            cb["home"](GeoPosition(float(h[0]), float(h[1]), float(h[2]), 0.0), None)
-        while v.texts:
-            sev, text = v.texts.pop(0)
-            cb["status_text"](StatusText(StatusTextType(MAV_SEVERITY_MAX - sev), text), None)
-
-    async def _until(self, cond: Callable[[], bool], timeout_s: float) -> bool:
+    async def wait_until(self, cond: Callable[[], bool], timeout_s: float) -> bool:
         """Until ``cond()`` after a delivery (True) or ``timeout_s`` passed (False)."""
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout_s
@@ -270,9 +164,10 @@ class InProcessLink(VehicleTelemetry):
             await asyncio.sleep(timeout)
         elif not self._connected:
             self._sim = found
+            self._feed = TelemetryFeed(found, self)
             self._connected = True
             self.fleet.served.append(self)
-        if found is None or not await self._until(lambda: self.last_heartbeat_s > -math.inf,
+        if found is None or not await self.wait_until(lambda: self.last_heartbeat_s > -math.inf,
                                                   timeout):
             raise ConnectionFailed(f"no autopilot answered on {self.config.url} (system id "
                                    f"{self.config.system_id}) within {timeout:.0f} s", self.id)
@@ -297,7 +192,7 @@ class InProcessLink(VehicleTelemetry):
             h = self.latest("health")
             return bool(h is not None and h.is_global_position_ok and h.is_home_position_ok
                         and self.home_lla() is not None)
-        if not await self._until(healthy, timeout):
+        if not await self.wait_until(healthy, timeout):
             raise FleetError(f"not healthy within {timeout:.0f} s", self.id)
 
     async def read_origin(self, plan_origin: GeoOrigin) -> GeoOrigin:
@@ -394,7 +289,7 @@ class InProcessLink(VehicleTelemetry):
             raise CommandFailed("offboard start without setpoints streaming", self.id)
         await self._command("offboard start", lambda: self.sim.ap.set_mode(Px4Mode.OFFBOARD))
         limit_s = self.tol.offboard_confirm_timeout_s
-        if not await self._until(lambda: self.flight_mode == "OFFBOARD", limit_s):
+        if not await self.wait_until(lambda: self.flight_mode == "OFFBOARD", limit_s):
             raise CommandFailed(f"not in OFFBOARD {limit_s:.0f} s after offboard start "
                                 f"(mode {self.flight_mode})", self.id)
 

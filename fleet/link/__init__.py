@@ -1,4 +1,7 @@
 """One vehicle over MAVSDK: connection, telemetry, commands, PX4's rules.
 
-Modules: config, mavsdk_runtime, px4_rules, telemetry, vehicle.
+Modules: protocol (``VehicleLink``, ``CameraLink``: what a mission needs from one vehicle),
+vehicle (the MAVSDK implementation; ``mavsdk_link`` its factory), camera (its camera and
+gimbal), telemetry (the ground side's telemetry store, shared with the in-process link of
+fleet.sim.inprocess), config, mavsdk_runtime, px4_rules.
 """

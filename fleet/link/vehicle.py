@@ -54,6 +54,7 @@ from fleet.link.config import VehicleConfig
 from fleet.link.mavsdk_runtime import (
     call_blocking,
     destroy_plugin,
+    ensure_thread_pool,
     forget_mavsdk,
     keep_plugin,
     new_mavsdk,
@@ -108,6 +109,7 @@ class Vehicle(VehicleTelemetry):
     async def _connect(self, timeout_s: float | None) -> None:
         timeout = self.tol.connect_timeout_s if timeout_s is None else timeout_s
         self._loop = asyncio.get_running_loop()
+        ensure_thread_pool(self.tol.thread_pool_size)  # MAVSDK's blocking calls need threads
         route_mavsdk_logs()
         cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
         self._mavsdk = new_mavsdk(cfg)

@@ -7,7 +7,6 @@ import asyncio
 import logging
 
 from fleet.errors import ConnectionFailed, FleetError
-from fleet.link.mavsdk_runtime import ensure_thread_pool
 from fleet.mission.core import MissionCore
 from fleet.mission.state import FleetPhase
 from fleet.stream.setpoints import SetpointGenerator
@@ -16,7 +15,6 @@ from fleet.stream.setpoints import SetpointGenerator
 async def connect_fleet(m: MissionCore) -> None:
     """Connect every vehicle (in parallel); ``ConnectionFailed`` names the ones missing."""
     m.bind_loop()
-    ensure_thread_pool(m.tol.thread_pool_size)
     m.set_phase(FleetPhase.CONNECTING)
     vs = list(m.vehicles.values())
     res = await asyncio.gather(*(v.connect() for v in vs), return_exceptions=True)

@@ -28,7 +28,6 @@ import logging
 from typing import Any
 
 from fleet.errors import FleetError
-from fleet.link.mavsdk_runtime import ensure_thread_pool
 from fleet.link.protocol import VehicleLink
 from fleet.link.px4_rules import MANUAL_MODES
 from fleet.mission.core import Interrupted, MissionCore
@@ -127,7 +126,6 @@ async def attach_fleet(m: MissionCore) -> None:
     ``connect_timeout_s`` are left out (``unreachable``, reported; their autopilot's failsafe has
     them) so the others can be brought down; while none answers at all, it keeps trying."""
     m.bind_loop()
-    ensure_thread_pool(m.tol.thread_pool_size)
     m.set_phase(FleetPhase.RECOVERING)
     unreachable: set[str] = getattr(m, "unreachable", set())
     while True:

@@ -1,5 +1,5 @@
 """A vehicle drops out for good and the others are re-planned (issue 14, part 2), flown on the
-simulated fleet over real MAVSDK/UDP on 127.0.0.1 (base port 15700).
+simulated fleet over real MAVSDK/UDP on 127.0.0.1 (free ports: tests/sim_helpers.free_base_port).
 
 uav2 of three loses its link for good early in a short plan (box scene, ~30 s per vehicle); after
 ``dropout_link_timeout_s`` it leaves the mission, the planner re-allocates its coverage to uav1 and
@@ -26,6 +26,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import fleet_for, safety, sim_for, tolerances, wait_for
 from replan_helpers import REPLAN, box_plan, box_prep, scene
+from sim_helpers import free_base_port
 
 from fleet.mission.dropout import LocalReplanner
 from fleet.mission.fleet_mission import FleetMission
@@ -50,8 +51,9 @@ def _coverage(rows: list[Any], planned: bool) -> float:
 def test_one_of_three_loses_its_link_for_good_and_the_other_two_finish_its_work() -> None:
     plan = box_plan()
     tol = tolerances(dropout_link_timeout_s=2.0, replan_splice_lead_s=4.0)
-    with sim_for(plan, 15700) as sim:
-        m = FleetMission(plan, fleet_for(3, 15700), tol, safety())
+    base = free_base_port(3)
+    with sim_for(plan, base) as sim:
+        m = FleetMission(plan, fleet_for(3, base), tol, safety())
         rep = LocalReplanner(plan, REPLAN, scene=scene())
         m.replanner = rep
         true_pos: list[np.ndarray] = []  # (3, 3) per sample: every vehicle, simulator truth

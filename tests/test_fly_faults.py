@@ -6,7 +6,7 @@ the loop is blocked). The mission logic of these faults (and GPS loss, low batte
 switches, separation breaches, pause / resume, abort) runs in virtual time in
 tests/test_vt_faults.py and tests/test_vt_mission.py.
 
-Each test uses its own port range (base ports 15200, 15210, ...).
+Each test uses its own free port range (tests/sim_helpers.free_base_port).
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ from fly_helpers import (
     tolerances,
     wait_for,
 )
+from sim_helpers import free_base_port
 from test_fly_stall_bridge import SetpointSpy, short_stall_moves_setpoints
 
 
@@ -67,15 +68,16 @@ async def _land_and_finish(m: FleetMission, task: asyncio.Task[Any]) -> Any:
 def test_vehicle_that_never_answers_is_named_and_nobody_takes_off() -> None:
     plan = synthetic_plan(3)
     specs = sim_specs_for(launch_points(plan), plan.origin)[:2]  # uav3 is missing
-    with SimFleet(specs, base_port=15200, params=FAST_SIM) as sim:
-        m = FleetMission(plan, fleet_for(3, 15200), tolerances(connect_timeout_s=3.0),
+    base = free_base_port(3)
+    with SimFleet(specs, base_port=base, params=FAST_SIM) as sim:
+        m = FleetMission(plan, fleet_for(3, base), tolerances(connect_timeout_s=3.0),
                          safety())
 
         async def main() -> None:
             with pytest.raises(ConnectionFailed) as exc:
                 await m.connect()
             assert exc.value.vehicle_id == "uav3"
-            assert "uav3" in str(exc.value) and "127.0.0.1:15202" in str(exc.value)
+            assert "uav3" in str(exc.value) and f"127.0.0.1:{base + 2}" in str(exc.value)
             await m.close()
 
         asyncio.run(main())
@@ -88,8 +90,9 @@ def test_wrong_system_id_is_an_error() -> None:
     plan = synthetic_plan(1)
     specs = sim_specs_for(launch_points(plan), plan.origin)
     from dataclasses import replace
-    with SimFleet([replace(specs[0], system_id=7)], base_port=15205, params=FAST_SIM):
-        m = FleetMission(plan, fleet_for(1, 15205), tolerances(connect_timeout_s=5.0),
+    base = free_base_port(1)
+    with SimFleet([replace(specs[0], system_id=7)], base_port=base, params=FAST_SIM):
+        m = FleetMission(plan, fleet_for(1, base), tolerances(connect_timeout_s=5.0),
                          safety())
 
         async def main() -> None:
@@ -103,8 +106,9 @@ def test_wrong_system_id_is_an_error() -> None:
 @pytest.mark.slow
 def test_link_drop_pauses_the_fleet_and_the_link_comes_back() -> None:
     plan = synthetic_plan(3)
-    with sim_for(plan, 15210) as sim:
-        m = FleetMission(plan, fleet_for(3, 15210), tolerances(), safety())
+    base = free_base_port(3)
+    with sim_for(plan, base) as sim:
+        m = FleetMission(plan, fleet_for(3, base), tolerances(), safety())
 
         async def main() -> Any:
             task = await _start(m)
@@ -129,8 +133,9 @@ def test_event_loop_stalls_bridge_then_hold_through_the_deadman_thread() -> None
     mission goes on; a long one: the thread holds both vehicles while the loop is still blocked
     (ground truth, watched outside the loop); resume re-enters offboard and the fleet lands."""
     plan = synthetic_plan(2)
-    with sim_for(plan, 15230) as sim:
-        m = FleetMission(plan, fleet_for(2, 15230), tolerances(), safety())
+    base = free_base_port(2)
+    with sim_for(plan, base) as sim:
+        m = FleetMission(plan, fleet_for(2, base), tolerances(), safety())
         held_in_stall: set[str] = set()
         stalled = threading.Event()
         stop = threading.Event()

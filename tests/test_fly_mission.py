@@ -1,5 +1,5 @@
 """Integration: `reconfleet fly` (a real process) flies a short synthetic plan on three simulated
-vehicles with different homes, over real MAVSDK UDP on 127.0.0.1 (ports 15240-15242): the
+vehicles with different homes, over real MAVSDK UDP on 127.0.0.1 (free ports, sim_helpers): the
 cameras and gimbals over MAVSDK's camera and gimbal plugins, the mission directory's files. The
 mission logic runs in virtual time in tests/test_vt_mission.py; a real process's signals in
 tests/test_fly_freeze.py."""
@@ -21,6 +21,7 @@ from planner.io.planfile import write_plan
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import sim_for, synthetic_plan
+from sim_helpers import free_base_port
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -42,8 +43,9 @@ def test_fly_cli_three_vehicles_all_land_all_captures(tmp_path: Path) -> None:
     plan = synthetic_plan(3, n_captures=3)
     plan_path = tmp_path / "synthetic.plan.json"
     write_plan(plan, plan_path)
-    cfg = _config(tmp_path, 15240, 3)
-    with sim_for(plan, 15240) as sim:
+    base = free_base_port(3)
+    cfg = _config(tmp_path, base, 3)
+    with sim_for(plan, base) as sim:
         homes = [sim.vehicle(i + 1).spec.home for i in range(3)]
         assert len({(h.lat, h.lon) for h in homes}) == 3  # different homes and NED origins
         try:

@@ -32,9 +32,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from fly_helpers import synthetic_plan
 from px4_helpers import Px4Fleet, homes_for, px4_build_dir, usable_build
 
-from fleet.mission.fleet_mission import FleetMission
-from fleet.mission.types import FlightEvent
-from planner.params import FlightTolerances, SafetyParams
+from fleet.mission import FleetMission, FlightEvent
+from fleet.params import FlightTolerances
+from planner.params import SafetyParams
 
 INSTANCE_BASE = 30
 API_PORT_BASE = 14790

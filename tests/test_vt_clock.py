@@ -7,9 +7,8 @@ import asyncio
 
 import pytest
 
-from fleet.safety.deadman import DeadMan
-from fleet.stream.clock import Clock
-from fleet.stream.virtual_time import VirtualTime, run_virtual
+from fleet.safety import DeadMan
+from fleet.stream import Clock, VirtualTime, run_virtual
 
 
 def test_sleeps_and_timeouts_move_virtual_time_exactly_and_only_when_idle() -> None:

@@ -12,8 +12,7 @@ import numpy as np
 import pytest
 
 from fleet.errors import CommandFailed
-from fleet.sim.px4 import Px4Mode
-from fleet.sim.telemetry import DEFAULT_RATES_HZ
+from fleet.sim import DEFAULT_RATES_HZ, Px4Mode
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import fleet_for, safety, synthetic_plan, tolerances

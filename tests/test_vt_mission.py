@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from fleet.errors import ConnectionFailed, PreflightFailed
-from fleet.sim.fleet import sim_specs_for
+from fleet.sim import sim_specs_for
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import launch_points, synthetic_plan

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from fleet.errors import FleetError
-from fleet.mission.fleet_mission import FleetMission
+from fleet.mission import FleetMission
 from planner.frames import geodetic_to_enu
 
 sys.path.insert(0, str(Path(__file__).parent))

@@ -20,18 +20,21 @@ from typing import Any
 
 import numpy as np
 
-from fleet.link.config import FleetConfig
-from fleet.mission.fleet_mission import FleetMission
-from fleet.mission.types import FlightEvent, FlightResult
-from fleet.sim.faults import FaultSpec
-from fleet.sim.fleet import sim_specs_for
-from fleet.sim.inprocess import links_for
-from fleet.sim.inprocess_vehicle import InProcessFleet, InProcessVehicle
-from fleet.sim.vehicle import SimVehicleSpec
-from fleet.stream.virtual_time import VirtualTime, run_virtual
+from fleet.link import FleetConfig
+from fleet.mission import FleetMission, FlightEvent, FlightResult
+from fleet.params import FlightTolerances, SimParams
+from fleet.sim import (
+    FaultSpec,
+    InProcessFleet,
+    InProcessVehicle,
+    SimVehicleSpec,
+    links_for,
+    sim_specs_for,
+)
+from fleet.stream import VirtualTime, run_virtual
 from planner.frames import geodetic_to_enu
-from planner.io.planfile import Plan
-from planner.params import FlightTolerances, SafetyParams, SimParams
+from planner.io import Plan
+from planner.params import SafetyParams
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import FAST_SIM, fleet_for, launch_points, safety, tolerances

@@ -32,10 +32,11 @@ import numpy as np
 
 from fleet.link.config import VehicleConfig
 from fleet.link.telemetry import Listener
+from fleet.params import FlightTolerances
 from fleet.stream.clock import TimeSource
 from fleet.stream.setpoints import Setpoint
 from planner.frames import VehicleFrame
-from planner.params import FlightTolerances, GeoOrigin
+from planner.params import GeoOrigin
 
 
 class CameraLink(Protocol):

@@ -35,6 +35,7 @@ from fleet.errors import CommandFailed, ConnectionFailed, FleetError
 from fleet.link.config import VehicleConfig
 from fleet.link.protocol import CameraLink, LinkFactory
 from fleet.link.telemetry import VehicleTelemetry
+from fleet.params import FlightTolerances
 from fleet.sim import dynamics, px4
 from fleet.sim.autopilot import ACCEPTED
 from fleet.sim.inprocess_telemetry import TelemetryFeed
@@ -43,7 +44,7 @@ from fleet.sim.px4 import Px4Mode
 from fleet.stream.clock import TimeSource
 from fleet.stream.setpoints import Setpoint
 from planner.frames import VehicleFrame
-from planner.params import FlightTolerances, GeoOrigin
+from planner.params import GeoOrigin
 
 log = logging.getLogger(__name__)
 

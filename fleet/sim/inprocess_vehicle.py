@@ -29,6 +29,7 @@ from typing import Protocol
 import numpy as np
 
 from fleet.errors import FleetError
+from fleet.params import SimParams
 from fleet.sim import px4
 from fleet.sim.autopilot import Autopilot
 from fleet.sim.faults import FaultSpec
@@ -37,7 +38,6 @@ from fleet.sim.px4 import Px4Mode
 from fleet.sim.telemetry import Geo
 from fleet.sim.vehicle import SimVehicleSpec, TrueState
 from fleet.stream.clock import TimeSource
-from planner.params import SimParams
 
 log = logging.getLogger(__name__)
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 import asyncio
 import math
 import selectors
+import threading
 from collections.abc import Coroutine
 from typing import Any, TypeVar
 
@@ -43,6 +44,7 @@ class VirtualTime:
     def __init__(self, start_s: float = VIRTUAL_EPOCH_S) -> None:
         self.t_s = start_s
         self.stalled_s = 0.0  # virtual seconds injected by ``stall`` in all
+        self._moved = threading.Condition()
 
     def now(self) -> float:
         return self.t_s
@@ -51,16 +53,25 @@ class VirtualTime:
         """On a ``VirtualTimeLoop`` over this time: returns at virtual time ``t_s``."""
         await asyncio.sleep(max(0.0, t_s - self.t_s))
 
+    def sleep_until_blocking(self, t_s: float) -> None:
+        """Blocks the calling thread until the loop has moved virtual time to ``t_s``. The
+        loop does not wait for the thread (module docstring): missions in virtual time stream
+        their setpoints from the loop (``FleetMission`` picks that itself)."""
+        with self._moved:
+            self._moved.wait_for(lambda: self.t_s >= t_s)
+
     def advance_to(self, t_s: float) -> None:
         if t_s > self.t_s:
-            self.t_s = t_s
+            with self._moved:
+                self.t_s = t_s
+                self._moved.notify_all()
 
     def stall(self, dt_s: float) -> None:
         """The event loop is blocked for ``dt_s`` virtual seconds (call it from the loop)."""
         if dt_s < 0:
             raise ValueError(f"a stall lasts >= 0 s, got {dt_s}")
-        self.t_s += dt_s
         self.stalled_s += dt_s
+        self.advance_to(self.t_s + dt_s)
 
 
 class _IdleAdvancingSelector(selectors.BaseSelector):

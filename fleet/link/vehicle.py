@@ -49,20 +49,24 @@ from mavsdk.plugins.param import Param
 from mavsdk.plugins.telemetry import Telemetry
 
 from fleet.errors import CommandFailed, CommandTimeout, ConnectionFailed, FleetError
+from fleet.link.camera import CameraControl
 from fleet.link.config import VehicleConfig
 from fleet.link.mavsdk_runtime import (
     call_blocking,
     destroy_plugin,
+    ensure_thread_pool,
     forget_mavsdk,
     keep_plugin,
     new_mavsdk,
     route_mavsdk_logs,
 )
+from fleet.link.protocol import CameraLink
 from fleet.link.telemetry import (
     STREAMS,
     VehicleTelemetry,
 )
 from fleet.params import FlightTolerances
+from fleet.stream.clock import TimeSource
 from fleet.stream.setpoints import Setpoint
 from planner.frames import VehicleFrame
 from planner.params import GeoOrigin
@@ -78,6 +82,7 @@ class Vehicle(VehicleTelemetry):
 
     def __init__(self, config: VehicleConfig, tol: FlightTolerances,
                  time_fn: Callable[[], float] = time.monotonic) -> None:
+        """``time_fn``: the link's clock (the mission's ``TimeSource.now``)."""
         super().__init__(config.id, config.system_id, tol, time_fn)
         self.config = config
         self._mavsdk: Mavsdk | None = None
@@ -105,6 +110,7 @@ class Vehicle(VehicleTelemetry):
     async def _connect(self, timeout_s: float | None) -> None:
         timeout = self.tol.connect_timeout_s if timeout_s is None else timeout_s
         self._loop = asyncio.get_running_loop()
+        ensure_thread_pool(self.tol.thread_pool_size)  # MAVSDK's blocking calls need threads
         route_mavsdk_logs()
         cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
         self._mavsdk = new_mavsdk(cfg)
@@ -156,6 +162,10 @@ class Vehicle(VehicleTelemetry):
             unsub = getattr(tel, f"unsubscribe_{name}")
             handle = sub(self.make_callback(name))
             self._subs.append((tel, unsub, handle))
+
+    def make_camera(self) -> CameraLink:
+        """The vehicle's MAVSDK camera and gimbal (``setup()`` discovers them)."""
+        return CameraControl(self)
 
     @property
     def system_handle(self) -> Any:
@@ -309,13 +319,10 @@ class Vehicle(VehicleTelemetry):
         if self.setpoints_sent == 0:
             raise CommandFailed("offboard start without setpoints streaming", self.id)
         await self._call("offboard start", self._need(self.offboard).start)
-        deadline = self._now() + self.tol.offboard_confirm_timeout_s
-        while self.flight_mode != "OFFBOARD":
-            if self._now() > deadline:
-                raise CommandFailed(f"not in OFFBOARD {self.tol.offboard_confirm_timeout_s:.0f}"
-                                    f" s after offboard start (mode {self.flight_mode})",
-                                    self.id)
-            await asyncio.sleep(0.05)
+        limit_s = self.tol.offboard_confirm_timeout_s
+        if not await self.wait_until(lambda: self.flight_mode == "OFFBOARD", limit_s):
+            raise CommandFailed(f"not in OFFBOARD {limit_s:.0f} s after offboard start "
+                                f"(mode {self.flight_mode})", self.id)
 
     async def stop_offboard(self) -> None:
         """Ends MAVSDK's setpoint stream; PX4 goes to Hold."""
@@ -334,3 +341,8 @@ class Vehicle(VehicleTelemetry):
             except Exception as err:
                 results.append(f"{what}: {err}")
         return "; ".join(results)
+
+
+def mavsdk_link(config: VehicleConfig, tol: FlightTolerances, time_source: TimeSource) -> Vehicle:
+    """The ``fleet.link.protocol.LinkFactory`` of MAVSDK vehicles (the default of a mission)."""
+    return Vehicle(config, tol, time_fn=time_source.now)

@@ -18,9 +18,9 @@ if TYPE_CHECKING:
         begin,
         check_battery,
     )
-    from fleet.mission.captures import CameraControl, CaptureLike, CaptureScheduler
+    from fleet.mission.captures import CaptureLike, CaptureScheduler
     from fleet.mission.connect import connect_fleet
-    from fleet.mission.core import Interrupted, MissionCore
+    from fleet.mission.core import TIME_SOURCE_SKEW_S, Interrupted, MissionCore
     from fleet.mission.dropout import (
         DROP_KINDS,
         RETURN_FAILSAFE,
@@ -134,7 +134,7 @@ __all__ = [
     "SORTIES_REFUSED",
     "TERMINAL_PHASES",
     "TERMINAL_STATES",
-    "CameraControl",
+    "TIME_SOURCE_SKEW_S",
     "CaptureLike",
     "CaptureScheduler",
     "FieldView",
@@ -244,7 +244,7 @@ _LAZY = {
     "SORTIES_REFUSED": "fleet.mission.dropout",
     "TERMINAL_PHASES": "fleet.mission.state",
     "TERMINAL_STATES": "fleet.mission.records",
-    "CameraControl": "fleet.mission.captures",
+    "TIME_SOURCE_SKEW_S": "fleet.mission.core",
     "CaptureLike": "fleet.mission.captures",
     "CaptureScheduler": "fleet.mission.captures",
     "FieldView": "fleet.mission.vehicle_run",

@@ -10,7 +10,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from fleet.safety.deadman import DeadMan, Holdable
+    from fleet.safety.deadman import HOLD_JOIN_S, DeadMan, Holdable
     from fleet.safety.monitor import (
         Action,
         MonitorEvent,
@@ -33,6 +33,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "FAILSAFE_PARAMS",
+    "HOLD_JOIN_S",
     "OFFBOARD_LOSS_HOLD",
     "OFFBOARD_LOSS_T_TOLERANCE_S",
     "RC_LOSS_EXCEPT_OFFBOARD_BIT",
@@ -55,6 +56,7 @@ __all__ = [
 
 _LAZY = {
     "FAILSAFE_PARAMS": "fleet.safety.preflight",
+    "HOLD_JOIN_S": "fleet.safety.deadman",
     "OFFBOARD_LOSS_HOLD": "fleet.safety.preflight",
     "OFFBOARD_LOSS_T_TOLERANCE_S": "fleet.safety.preflight",
     "RC_LOSS_EXCEPT_OFFBOARD_BIT": "fleet.safety.preflight",

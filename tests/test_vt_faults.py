@@ -80,6 +80,26 @@ def test_gps_loss_pauses_then_abort_flies_the_return_legs_and_lands() -> None:
     assert [e.vehicle_id for e in f.m.events if e.kind == "virtual_camera"] == ["uav2"]
 
 
+def test_abort_right_after_a_gps_loss_ends_with_everyone_on_the_ground() -> None:
+    """Abort before the GPS failsafe has visibly taken uav2 out of Offboard: the simulated
+    autopilot, like PX4, refuses Offboard without a position, so uav2 is not sent back to
+    Offboard for a return leg: the refused Offboard start fails the return phase, and the
+    safe end lands every vehicle (uav2 by its own failsafe)."""
+    f = VtFlight(synthetic_plan(2))
+
+    async def scenario(f: VtFlight, task: object) -> None:
+        await f.executing(1.5)
+        f.vehicle("uav2").gps_loss(True, duration_s=60.0)
+        await f.event("gps_lost", "uav2")
+        await f.m.abort()
+
+    with pytest.raises(CommandFailed) as err:
+        f.fly(scenario)
+    assert err.value.vehicle_id == "uav2"
+    assert all(f.on_ground().values())
+    assert f.vehicle("uav2").ap.mode is not Px4Mode.OFFBOARD
+
+
 def test_low_battery_pauses_and_the_planned_return_lands_at_launch() -> None:
     f = VtFlight(synthetic_plan(2))
 

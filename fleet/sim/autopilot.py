@@ -223,7 +223,9 @@ class Autopilot:
 
     def set_mode(self, mode: Px4Mode, by_operator: bool = False) -> int:
         """A mode request (DO_SET_MODE, a NAV command, or an RC operator)."""
-        if mode is Px4Mode.OFFBOARD and self.armed and not self.offboard_available():
+        if mode is Px4Mode.OFFBOARD and self.armed and not (self.gps_ok
+                                                            and self.offboard_available()):
+            # PX4 refuses position-controlled Offboard without a valid position estimate
             self.say(px4.SEVERITY_CRITICAL, "Switching to Offboard is currently not available")
             return REJECTED
         if mode is Px4Mode.TAKEOFF and not self.armed:

@@ -268,14 +268,24 @@ class ReconState:
         vs = self.visibility.view_set(pos)
         if vs.size == 0:
             return np.zeros(self.camera.n_directions), 0
-        idx, u, d, c = self._geometry(vs)
-        dh = self._delta_h(idx, u, d, c)[0]
         if cap_h is None:
+            idx, u, d, c = self._geometry(vs)
+            dh = self._delta_h(idx, u, d, c)[0]
             score = self._terms(idx, dh).astype(np.float32)
         else:
+            # a point already at cap_h gains exactly 0 whatever dh is (h' rises with h), so
+            # the pair terms of eq. 1-4 are summed only for the points below it: late in a
+            # plan most points a candidate sees are there (``reference_query`` sums them all)
+            idx = vs.indices
             h = self._h[idx]
+            hp = h_prime_of(h, self.params)
+            below = np.flatnonzero(hp < cap_h)
+            dh = np.zeros(idx.size, dtype=np.float64)
+            if below.size:
+                bi, u, d, c = self._geometry(vs, below)
+                dh[below] = self._delta_h(bi, u, d, c)[0]
             score = (np.minimum(h_prime_of(h + dh, self.params), cap_h)
-                     - np.minimum(h_prime_of(h, self.params), cap_h)
+                     - np.minimum(hp, cap_h)
                      + self.params.k7 * (self._seen[idx] == 0)).astype(np.float32)
         fov = self.camera.in_fov_offsets_all(vs.offsets)
         out = (fov.astype(np.float32) @ score).astype(np.float64)

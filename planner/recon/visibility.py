@@ -320,7 +320,32 @@ class Visibility:
         if hit is not None:
             self._lru.move_to_end(key)
             return hit
-        idx = self._compute_indices(p)
+        return self._store(p, key, self._compute_indices(p))
+
+    def prefetch(self, positions: ArrayLike) -> int:
+        """Cache the ``view_set`` of many positions ((m, 3) metres ENU) at once: those neither
+        cached nor precomputed are ray-cast in one batch (``_visible_pairs``), the same sets as
+        one ``view_set`` call each (tested), for a fraction of the per-call overhead. Returns
+        how many were computed. At most ``cache_size`` positions are kept."""
+        pts = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+        todo: dict[tuple[int, int, int], int] = {}
+        for i, p in enumerate(pts):
+            key = self._key(p)
+            if key not in self._lru and key not in self._pre_keys and key not in todo:
+                todo[key] = i
+        if not todo:
+            return 0
+        rows = np.fromiter(todo.values(), dtype=np.int64, count=len(todo))
+        cand, samp = self._visible_pairs(pts[rows])
+        order = np.lexsort((samp, cand))  # by position, then sample (ascending as view_set)
+        cand, samp = cand[order], samp[order].astype(np.int64)
+        cuts = np.searchsorted(cand, np.arange(len(rows) + 1))
+        for j, (key, i) in enumerate(todo.items()):
+            self._store(pts[i].copy(), key, samp[cuts[j]:cuts[j + 1]])
+        return len(rows)
+
+    def _store(self, p: FloatArray, key: tuple[int, int, int], idx: IntArray) -> VisibleSet:
+        """Build the ``VisibleSet`` of position p (3,) from its sample indices and cache it."""
         off = np.take(self.points, idx, axis=0) - p  # np.take: faster than fancy indexing
         nrm = np.take(self.normals, idx, axis=0)
         dist = np.sqrt(off[:, 0] ** 2 + off[:, 1] ** 2 + off[:, 2] ** 2)

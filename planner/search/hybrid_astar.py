@@ -245,6 +245,17 @@ class PathSearch:
         self.n_queries += 1
         return c
 
+    def _prefetch(self, cands: IntArray) -> None:
+        """Ray-cast the visibility of the candidates whose contribution is not cached in one
+        batch (planner.recon.visibility.Visibility.prefetch) before they are queried one by
+        one: the same sets, less overhead per position."""
+        vis = getattr(self.recon, "visibility", None)
+        if vis is None or not hasattr(vis, "prefetch"):
+            return
+        todo = [int(c) for c in cands if int(c) not in self._c_cache]
+        if len(todo) > 1:
+            vis.prefetch(self.cands[todo])
+
     def _best_direction(self, cand: int, prev_yaw: float | None, T_s: float) -> tuple[int, float]:
         c = self.contributions(cand)
         if prev_yaw is None:
@@ -414,6 +425,8 @@ class PathSearch:
         goal = np.column_stack([np.repeat(task_xy[None, :], len(sel), axis=0), goal_z])
         e_pre = e_neib + self._rest_energy(targets[sel], v1[sel], goal)
         w1 = np.exp(np.clip(sp.b1 * e_pre / j_norm, -600.0, 600.0))
+        if not transit:
+            self._prefetch(idx[sel])
         for r, s in enumerate(sel):
             cand = -1 if transit else int(idx[s])
             if transit:

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -161,6 +161,31 @@ def stop_segments(pos: FloatArray, vel: FloatArray, limits: VehicleLimits
     return quintic_coeffs(pos, vel, z, end, z, z, T), T
 
 
+# power basis (tau^j on [0, T], scaled to s = tau / T) -> Bernstein basis of degree 5:
+# b_i = sum_{j <= i} C(i, j) / C(5, j) a_j
+_TO_BERNSTEIN = np.array([[math.comb(i, j) / math.comb(5, j) if j <= i else 0.0
+                           for j in range(6)] for i in range(6)])
+
+
+def segment_boxes(coeffs: FloatArray, T_s: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Per-segment bounding boxes from the Bernstein control points (convex hull property):
+    coeffs (n, 3, 6), T (n,) -> lo (n, 3), hi (n, 3), metres. ``reference_segment_boxes``
+    samples the curves instead (tests: the sampled box lies inside this one)."""
+    T = np.asarray(T_s, dtype=np.float64)
+    scaled = np.asarray(coeffs, dtype=np.float64) * (T[:, None, None] ** np.arange(6))
+    ctrl = scaled @ _TO_BERNSTEIN.T  # (n, 3, 6) control points per axis
+    return ctrl.min(axis=-1), ctrl.max(axis=-1)
+
+
+def reference_segment_boxes(coeffs: FloatArray, T_s: FloatArray, n_samples: int = 2001
+                            ) -> tuple[FloatArray, FloatArray]:
+    """Boxes of densely sampled segments (the obvious version of ``segment_boxes``)."""
+    T = np.asarray(T_s, dtype=np.float64)
+    tau = np.linspace(0.0, 1.0, n_samples)[None, :] * T[:, None]
+    pts = evaluate(np.asarray(coeffs, dtype=np.float64), tau, 0)
+    return pts.min(axis=1), pts.max(axis=1)
+
+
 @dataclass
 class Timeline:
     """One vehicle's planned xyz trajectory as flat arrays (for fast batch evaluation).
@@ -174,6 +199,24 @@ class Timeline:
     t0_s: FloatArray
     T_s: FloatArray
     coeffs: FloatArray
+    _boxes: tuple[FloatArray, FloatArray] | None = field(default=None, init=False, repr=False,
+                                                           compare=False)
+
+    def box_between(self, t_lo_s: float, t_hi_s: float) -> tuple[FloatArray, FloatArray] | None:
+        """(lo (3,), hi (3,)) metres ENU: a box holding every position the vehicle has at a
+        mission time in [max(t_lo, 0), t_hi] (after its end it holds its last point); None when
+        t_hi < 0 or the timeline is empty. From each segment's Bernstein control points (the
+        curve lies in their convex hull), so it is a guaranteed bound, not a sampled one."""
+        if len(self.T_s) == 0 or t_hi_s < 0.0:
+            return None
+        if self._boxes is None:
+            self._boxes = segment_boxes(self.coeffs, self.T_s)
+        n = len(self.t0_s)
+        i0 = min(max(int(np.searchsorted(self.t0_s, max(t_lo_s, 0.0), side="right")) - 1, 0),
+                 n - 1)
+        i1 = min(max(int(np.searchsorted(self.t0_s, t_hi_s, side="right")) - 1, i0), n - 1)
+        lo, hi = self._boxes
+        return lo[i0:i1 + 1].min(axis=0), hi[i0:i1 + 1].max(axis=0)
 
     @property
     def end_s(self) -> float:
@@ -270,6 +313,33 @@ class SafetyChecker:
         self.d_safe = params.safety.planned_separation_m
         self.v_max = params.limits.v_max_mps
         self.spacing = sample_spacing_m
+        # extra distance beyond the test's own bound before a vehicle counts as far (float
+        # rounding of the box and of the samples)
+        self.box_margin_m = 0.5
+
+    def _near_others(self, pts: FloatArray, t0_s: FloatArray, T_s: FloatArray, step_m: float,
+                     others: list[Timeline]) -> tuple[list[Timeline], float]:
+        """The timelines that may come within the test's reach of the sampled points pts
+        (k, m, 3) during [min t0, max t0 + T], and the smallest box distance (metres) of the
+        others (inf if none): their sampled separation would pass the test for every row."""
+        if not others:
+            return others, math.inf
+        plo, phi = pts.reshape(-1, 3).min(axis=0), pts.reshape(-1, 3).max(axis=0)
+        t_lo, t_hi = float(t0_s.min()), float((t0_s + T_s).max())
+        need = self.d_safe + 0.05 + step_m + self.box_margin_m
+        near: list[Timeline] = []
+        far = math.inf
+        for tl in others:
+            box = tl.box_between(t_lo, t_hi)
+            if box is None:
+                continue
+            gap = np.maximum(0.0, np.maximum(box[0] - phi, plo - box[1]))
+            g = float(np.sqrt(gap @ gap))
+            if g >= need:
+                far = min(far, g)
+            else:
+                near.append(tl)
+        return near, far
 
     def check(self, coeffs: FloatArray, T_s: FloatArray, t0_s: float | FloatArray,
               others: list[Timeline], keepouts: list[Keepout]
@@ -287,8 +357,13 @@ class SafetyChecker:
         c = self.clearance_fn(pts.reshape(-1, 3)).reshape(len(T), n) - self.err
         clr = ((c[:, :-1] + c[:, 1:] - step) / 2).min(axis=1)
         t0 = np.broadcast_to(np.asarray(t0_s, dtype=np.float64), T.shape)
-        d = min_distance_to_others(pts, t0[:, None] + tau, others, keepouts, per_sample=True)
+        # another vehicle provably farther than the test needs over the segments' time window
+        # (bounding boxes, ``Timeline.box_between``) is not sampled: ``ok`` is the same, and its
+        # box distance stands in for its sampled one in ``separation`` (a lower bound still)
+        near, far_m = self._near_others(pts, t0, T, float(step.max()), others)
+        d = min_distance_to_others(pts, t0[:, None] + tau, near, keepouts, per_sample=True)
         sep = ((d[:, :-1] + d[:, 1:] - 2 * step) / 2).min(axis=1)
+        sep = np.minimum(sep, far_m - step[:, 0])
         # slack: the final check (planner.mission.separation) bounds clearance within 0.1 m
         ok = (clr >= self.d_clear + 0.15) & (sep >= self.d_safe + 0.05)
         return ok, clr, sep

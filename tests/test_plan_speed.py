@@ -1,0 +1,130 @@
+"""The planner's fast paths against their reference twins (issue 13, part 2: planning time).
+
+- ``ReconState.query`` with a cap sums the pair terms only for points below the cap: it gives
+  exactly what the full sum (``reference_query``) gives, on a state where many points are
+  at the cap;
+- ``Visibility.prefetch`` caches exactly the sets one ``view_set`` call each computes;
+- ``segment_boxes`` (Bernstein control points) holds every sampled point of its segment;
+- ``SafetyChecker.check`` skips the other vehicles its boxes prove far, with the same verdict as
+  sampling all of them, and its separation stays a lower bound of the sampled one;
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from scene_helpers import box_scene
+
+import planner.mission.prep as mission_prep
+from planner.params import PlannerParams
+from planner.recon.heuristic import h_prime_of
+from planner.recon.query_reference import reference_query
+from planner.recon.visibility import Visibility
+from planner.search.kernels import (
+    SafetyChecker,
+    Timeline,
+    min_distance_to_others,
+    quintic_coeffs,
+    reference_segment_boxes,
+    segment_boxes,
+)
+
+
+def _scene() -> Any:
+    return box_scene(22.0, (((0.0, 0.0), (10.0, 10.0, 12.0)),))
+
+
+def test_capped_query_equals_the_full_sum() -> None:
+    prep = mission_prep.prepare(_scene(), PlannerParams())
+    recon, cap = prep.recon, 14.0
+    rng = np.random.default_rng(11)
+    probe = prep.candidates[rng.choice(len(prep.candidates), 40, replace=False)]
+    at_cap = 0
+    for rnd in range(3):
+        for pos in prep.candidates[rng.choice(len(prep.candidates), 30, replace=False)]:
+            _, yaw, pitch = recon.best_direction(pos)
+            recon.commit(pos, yaw, pitch)
+        for pos in probe:
+            fast, b = recon.query(pos, cap)
+            ref, rb = reference_query(recon, pos, cap)
+            assert np.array_equal(fast, ref), (rnd, fast - ref)
+            assert b == rb
+            idx = recon.visibility.view_set(pos).indices
+            at_cap += int(np.count_nonzero(h_prime_of(recon.h[idx], recon.params) >= cap))
+        # the uncapped query (eq. 15) is the reference's too
+        assert np.array_equal(recon.query(probe[0])[0], reference_query(recon, probe[0])[0])
+    assert at_cap > 0, "no point reached the cap: the test shows nothing"
+
+
+def test_prefetch_caches_the_sets_view_set_computes() -> None:
+    prep = mission_prep.prepare(_scene(), PlannerParams())
+    vis = prep.visibility
+    fresh = Visibility(prep.scene.mesh, prep.samples, prep.camera)
+    rng = np.random.default_rng(2)
+    pos = prep.candidates[rng.choice(len(prep.candidates), 50, replace=False)]
+    far = np.array([[500.0, 500.0, 30.0]])  # sees nothing
+    batch = np.vstack([pos, pos[:5], far])  # duplicates are computed once
+    assert fresh.prefetch(batch) == 51
+    assert fresh.prefetch(batch) == 0  # all cached now
+    for p in batch:
+        a, b = fresh.view_set(p), vis.view_set(p)
+        assert np.array_equal(a.indices, b.indices)
+        assert np.array_equal(a.offsets, b.offsets)
+        assert np.array_equal(a.cos_incidence, b.cos_incidence)
+    assert fresh.view_set(far[0]).size == 0
+    assert sum(fresh.view_set(p).size for p in pos) > 0
+
+
+def _random_segments(rng: np.random.Generator, k: int, spread_m: float
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    p0, p1 = rng.uniform(-spread_m, spread_m, (2, k, 3))
+    v0, v1, a0 = rng.uniform(-3, 3, (3, k, 3))
+    T = rng.uniform(1.0, 8.0, k)
+    return quintic_coeffs(p0, v0, a0, p1, v1, np.zeros((k, 3)), T), T
+
+
+def test_segment_boxes_hold_the_sampled_curves() -> None:
+    rng = np.random.default_rng(4)
+    co, T = _random_segments(rng, 200, 30.0)
+    lo, hi = segment_boxes(co, T)
+    rlo, rhi = reference_segment_boxes(co, T)
+    assert (lo <= rlo + 1e-9).all() and (hi >= rhi - 1e-9).all()
+    # and not uselessly loose: a straight constant-speed leg's box is the leg's own box
+    line = quintic_coeffs(np.zeros((1, 3)), np.ones((1, 3)), np.zeros((1, 3)),
+                          np.full((1, 3), 4.0), np.ones((1, 3)), np.zeros((1, 3)),
+                          np.array([4.0]))
+    llo, lhi = segment_boxes(line, np.array([4.0]))
+    assert np.allclose(llo, 0.0) and np.allclose(lhi, 4.0)
+
+
+def _timeline(rng: np.random.Generator, centre: np.ndarray, n: int) -> Timeline:
+    co, T = _random_segments(rng, n, 6.0)
+    co[:, :, 0] += centre
+    return Timeline(np.concatenate([[0.0], np.cumsum(T)[:-1]]), T, co)
+
+
+def test_the_box_screen_keeps_the_safety_verdict() -> None:
+    params = PlannerParams()
+    fast = SafetyChecker(lambda p: np.full(len(p), 50.0), 0.1, params)
+    ref = SafetyChecker(lambda p: np.full(len(p), 50.0), 0.1, params)
+    ref.box_margin_m = math.inf  # nothing counts as far: every vehicle is sampled
+    rng = np.random.default_rng(9)
+    n_far = n_ok = n_bad = 0
+    for trial in range(60):
+        others = [_timeline(rng, rng.uniform(-60, 60, 3), 12) for _ in range(3)]
+        co, T = _random_segments(rng, 16, 8.0)
+        t0 = float(rng.uniform(-5.0, 40.0))
+        ok_f, _, sep_f = fast.check(co, T, t0, others, [])
+        ok_r, _, sep_r = ref.check(co, T, t0, others, [])
+        assert np.array_equal(ok_f, ok_r), trial
+        assert (sep_f <= sep_r + 1e-9).all()
+        pts = co[:, :, 0]  # segment start points: the separation bounds them from below
+        d0 = min_distance_to_others(pts[:, None, :], np.full((len(T), 1), t0), others, [])
+        assert (sep_f <= d0 + 1e-9).all()
+        near, _ = fast._near_others(pts[:, None, :], np.full(len(T), t0), T, 0.0, others)
+        n_far += len(others) - len(near)
+        n_ok += int(ok_f.sum())
+        n_bad += int((~ok_f).sum())
+    assert n_far > 0 and n_ok > 0 and n_bad > 0, (n_far, n_ok, n_bad)

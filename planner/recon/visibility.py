@@ -338,10 +338,10 @@ class Visibility:
         rows = np.fromiter(todo.values(), dtype=np.int64, count=len(todo))
         cand, samp = self._visible_pairs(pts[rows])
         order = np.lexsort((samp, cand))  # by position, then sample (ascending as view_set)
-        cand, samp = cand[order], samp[order].astype(np.int64)
-        cuts = np.searchsorted(cand, np.arange(len(rows) + 1))
+        by_pos, sample = cand[order], samp[order].astype(np.int64)
+        cuts = np.searchsorted(by_pos, np.arange(len(rows) + 1))
         for j, (key, i) in enumerate(todo.items()):
-            self._store(pts[i].copy(), key, samp[cuts[j]:cuts[j + 1]])
+            self._store(pts[i].copy(), key, sample[cuts[j]:cuts[j + 1]])
         return len(rows)
 
     def _store(self, p: FloatArray, key: tuple[int, int, int], idx: IntArray) -> VisibleSet:

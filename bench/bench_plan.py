@@ -11,7 +11,8 @@ markdown table the README can include.
                                                              #   (ours-paper: --preset paper)
     .venv/bin/python bench/bench_plan.py --sweep-uavs         # 1..9 vehicles on school (Table 5)
     .venv/bin/python bench/bench_plan.py --ablations          # Table 3/4, Figure 10 on school
-    .venv/bin/python bench/bench_plan.py --growth             # school vs school4 (2 x 2 tiles)
+    .venv/bin/python bench/bench_plan.py --growth             # school vs school4 (2 x 2 tiles),
+                                                             #   budgets scaled by area
     .venv/bin/python bench/bench_plan.py --json-out FILE      # also write the rows as JSON
     .venv/bin/python bench/bench_plan.py --set search.energy_budget=1000   # override a param
 
@@ -192,6 +193,34 @@ def yardstick_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(out)
 
 
+# the planner's absolute budgets (SearchParams): a like-for-like growth figure scales each by
+# the footprint area, so a larger scene stops on the same rule (the coverage target), not on a
+# budget sized for a smaller one
+AREA_BUDGETS = ("energy_budget", "max_expansions_total", "max_rounds")
+
+
+def _area_ratio(scene: str, ref: str = "school") -> float:
+    from planner.scene.builtin import build_scene
+
+    return round(build_scene(scene).footprint_area_m2 / build_scene(ref).footprint_area_m2, 3)
+
+
+def per_area_budgets(base: dict[str, dict[str, Any]], scene: str, ref: str
+                     ) -> dict[str, dict[str, Any]]:
+    """``base`` with the search's absolute budgets (AREA_BUDGETS, from base or the defaults)
+    times scene's footprint area / ref's (school4 / school: 4)."""
+    from planner.params import SearchParams
+
+    ratio = _area_ratio(scene, ref)
+    sp = {**SearchParams().model_dump(), **base.get("search", {})}
+    search = dict(base.get("search", {}))
+    for k in AREA_BUDGETS:
+        if sp[k] is not None:
+            v = sp[k] * ratio
+            search[k] = round(v) if isinstance(sp[k], int) else v
+    return {**base, "search": search}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--single", help=argparse.SUPPRESS)
@@ -227,14 +256,16 @@ def main(argv: list[str] | None = None) -> int:
         print(table(rows, "run"))
     elif a.growth:
         for sc in ("school", "school4"):
-            rows.append(spawn("ours", sc, a.uavs, base))
-        print("### Cost growth: school and school tiled 2 x 2\n")
+            upd = per_area_budgets(base, sc, "school")
+            rows.append(spawn("ours", sc, a.uavs, upd, f"ours, budgets x{_area_ratio(sc):g}"))
+        print("### Cost growth: school and school tiled 2 x 2 (budgets per area)\n")
         print(table(rows, "method"))
         ok = [r for r in rows if "error" not in r]
         if len(ok) == 2:
             print(f"\nplanning time ratio school4 / school: wall "
                   f"{ok[1]['wall_s'] / ok[0]['wall_s']:.2f}x, CPU "
-                  f"{ok[1]['cpu_s'] / ok[0]['cpu_s']:.2f}x (target <= 5x)")
+                  f"{ok[1]['cpu_s'] / ok[0]['cpu_s']:.2f}x (target <= 5x); held-out h' >= 12 "
+                  f"{_fmt(ok[0]['coverage_h12'], True)} / {_fmt(ok[1]['coverage_h12'], True)}")
     elif a.ablations:
         for label, upd in ABLATIONS.items():
             merged = {k: {**base.get(k, {}), **upd.get(k, {})} for k in {*base, *upd}}

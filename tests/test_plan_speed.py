@@ -1,8 +1,10 @@
 """The planner's fast paths against their reference twins (issue 13, part 2: planning time).
 
-- ``ReconState.query`` with a cap sums the pair terms only for points below the cap: it gives
-  exactly what the full sum (``reference_query``) gives, on a state where many points are
-  at the cap;
+- ``ReconState.query`` with a cap sums the pair terms only for points below the cap and tests
+  the field of view only for points that gain: it gives what the full sum
+  (``reference_query``) gives (up to float32 rounding of the sum), on a state where many points
+  are at the cap;
+- ``within_limits`` (einsum over a fixed basis) gives the Horner reference's verdicts;
 - ``Visibility.prefetch`` caches exactly the sets one ``view_set`` call each computes;
 - ``segment_boxes`` (Bernstein control points) holds every sampled point of its segment;
 - ``SafetyChecker.check`` skips the other vehicles its boxes prove far, with the same verdict as
@@ -28,7 +30,9 @@ from planner.search.kernels import (
     min_distance_to_others,
     quintic_coeffs,
     reference_segment_boxes,
+    reference_within_limits,
     segment_boxes,
+    within_limits,
 )
 
 
@@ -49,8 +53,10 @@ def test_capped_query_equals_the_full_sum() -> None:
         for pos in probe:
             fast, b = recon.query(pos, cap)
             ref, rb = reference_query(recon, pos, cap)
-            assert np.array_equal(fast, ref), (rnd, fast - ref)
-            assert b == rb
+            # the same per-point terms; only the float32 sum over fewer (non-zero) terms rounds
+            # differently
+            np.testing.assert_allclose(fast, ref, rtol=1e-5, atol=1e-4 * max(1.0, ref.max()))
+            assert fast[rb] >= fast[b] - 1e-4 * max(1.0, ref.max())
             idx = recon.visibility.view_set(pos).indices
             at_cap += int(np.count_nonzero(h_prime_of(recon.h[idx], recon.params) >= cap))
         # the uncapped query (eq. 15) is the reference's too
@@ -128,3 +134,14 @@ def test_the_box_screen_keeps_the_safety_verdict() -> None:
         n_ok += int(ok_f.sum())
         n_bad += int((~ok_f).sum())
     assert n_far > 0 and n_ok > 0 and n_bad > 0, (n_far, n_ok, n_bad)
+
+
+def test_within_limits_gives_the_reference_verdicts() -> None:
+    limits = PlannerParams().limits
+    rng = np.random.default_rng(6)
+    co, T = _random_segments(rng, 3000, 10.0)
+    fast = within_limits(co, T, limits)
+    ref = reference_within_limits(co, T, limits)
+    assert np.array_equal(fast, ref)
+    assert 0 < int(fast.sum()) < len(T)  # both verdicts occur
+    assert within_limits(co[:0], T[:0], limits).shape == (0,)

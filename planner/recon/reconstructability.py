@@ -287,6 +287,13 @@ class ReconState:
             score = (np.minimum(h_prime_of(h + dh, self.params), cap_h)
                      - np.minimum(hp, cap_h)
                      + self.params.k7 * (self._seen[idx] == 0)).astype(np.float32)
+            # only points that gain anything need the field-of-view test (rounding of the sum
+            # aside, the same c: ``reference_query``)
+            nz = np.flatnonzero(score)
+            if nz.size < idx.size:
+                fov_nz = self.camera.in_fov_offsets_all(np.take(vs.offsets, nz, axis=0))
+                out = (fov_nz.astype(np.float32) @ score[nz]).astype(np.float64)
+                return out, int(np.argmax(out))
         fov = self.camera.in_fov_offsets_all(vs.offsets)
         out = (fov.astype(np.float32) @ score).astype(np.float64)
         return out, int(np.argmax(out))

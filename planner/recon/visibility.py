@@ -135,6 +135,7 @@ class Visibility:
         cache_size: int = 2048,
         normal_offset_m: float = 0.05,
         ray_batch: int = 500_000,
+        grid_subdivision: int = 3,
     ) -> None:
         self.mesh = mesh
         self.camera = camera
@@ -156,12 +157,31 @@ class Visibility:
         self._pre_indices = np.zeros(0, dtype=np.int32)
         self._pre_pos = np.zeros((0, 3))
         self.ray_batch = int(ray_batch)
+        if grid_subdivision < 1:
+            raise ValueError("grid_subdivision must be >= 1")
+        self.grid_subdivision = int(grid_subdivision)
         self._build_grid()
 
     # ----------------------------------------------------------------- spatial binning
     def _build_grid(self) -> None:
-        """Bin samples into cubes of side d_max so range queries touch 27 cells at most."""
-        self._cell = max(self.d_max_m, 1e-6)
+        """Bin samples into cubes of side d_max / grid_subdivision; a range query reads the
+        block of cells around the position's cell that can hold a point within d_max
+        (``_block``: with subdivision 3, 335 of the 7 x 7 x 7 cells, 12.4 (d_max / 3)^3 against
+        27 d_max^3 for 3 x 3 x 3 d_max cubes: under half the distance tests)."""
+        self._cell = max(self.d_max_m, 1e-6) / self.grid_subdivision
+        r = self.grid_subdivision
+        # per (di, dj): the largest |dk| whose cell can still be within d_max of the centre cell
+        # (nearest points: (|d| - 1) cells apart along each axis)
+        self._block: list[tuple[int, int, int]] = []
+        for di in range(-r, r + 1):
+            for dj in range(-r, r + 1):
+                g2 = max(abs(di) - 1, 0) ** 2 + max(abs(dj) - 1, 0) ** 2
+                if g2 > r * r:
+                    continue
+                kmax = 0
+                while kmax < r and g2 + kmax**2 <= r * r:
+                    kmax += 1
+                self._block.append((di, dj, kmax))
         if self.n_samples == 0:
             self._grid_lo = np.zeros(3)
             self._grid_dims = np.ones(3, dtype=np.int64)
@@ -180,26 +200,24 @@ class Visibility:
         self._cell_start = np.concatenate([[0], np.cumsum(counts)])
 
     def _near_samples(self, cell_ijk: IntArray) -> IntArray:
-        """Sample indices in the 3x3x3 block of cells around ``cell_ijk`` (may be outside)."""
+        """Sample indices in the block of cells around ``cell_ijk`` (may be outside) that can
+        hold a point within d_max of a position in that cell (``_build_grid``)."""
         dims = self._grid_dims
         parts = []
-        for di in (-1, 0, 1):
-            i = cell_ijk[0] + di
-            if i < 0 or i >= dims[0]:
+        ci, cj, ck = (int(v) for v in cell_ijk)
+        for di, dj, kmax in self._block:
+            i, j = ci + di, cj + dj
+            if i < 0 or i >= dims[0] or j < 0 or j >= dims[1]:
                 continue
-            for dj in (-1, 0, 1):
-                j = cell_ijk[1] + dj
-                if j < 0 or j >= dims[1]:
-                    continue
-                k0 = max(cell_ijk[2] - 1, 0)
-                k1 = min(cell_ijk[2] + 1, dims[2] - 1)
-                if k0 > k1:
-                    continue
-                base = (i * dims[1] + j) * dims[2]
-                a = self._cell_start[base + k0]
-                b = self._cell_start[base + k1 + 1]
-                if b > a:
-                    parts.append(self._order[a:b])
+            k0 = max(ck - kmax, 0)
+            k1 = min(ck + kmax, dims[2] - 1)
+            if k0 > k1:
+                continue
+            base = (i * dims[1] + j) * dims[2]
+            a = self._cell_start[base + k0]
+            b = self._cell_start[base + k1 + 1]
+            if b > a:
+                parts.append(self._order[a:b])
         if not parts:
             return np.zeros(0, dtype=np.int64)
         return np.concatenate(parts)

@@ -114,11 +114,49 @@ def nominal_time(p0: FloatArray, p1: FloatArray, limits: VehicleLimits, fraction
     return np.maximum(np.maximum(t_xy, t_z), min_s)
 
 
+_LIMIT_BASES: dict[int, tuple[FloatArray, FloatArray]] = {}
+
+
+def _limit_bases(n_samples: int) -> tuple[FloatArray, FloatArray]:
+    """(6, n) bases of the first and second derivative at n evenly spaced normalised times
+    u in [0, 1]: d/dtau of tau^j at tau = u T is j u^(j-1) T^(j-1) (and likewise twice)."""
+    hit = _LIMIT_BASES.get(n_samples)
+    if hit is None:
+        u = np.linspace(0.0, 1.0, n_samples)
+        j = np.arange(6)[:, None]
+        b1 = np.where(j >= 1, j * u[None, :] ** np.maximum(j - 1, 0), 0.0)
+        b2 = np.where(j >= 2, j * (j - 1) * u[None, :] ** np.maximum(j - 2, 0), 0.0)
+        hit = _LIMIT_BASES[n_samples] = (b1, b2)
+    return hit
+
+
 def within_limits(coeffs: FloatArray, T_s: FloatArray, limits: VehicleLimits, n_samples: int = 24,
                   margin: float = 0.97) -> BoolArray:
     """(k,) bool: sampled speed (horizontal, up, down) and acceleration norm stay below
     ``margin`` times the limits. The planner re-checks the final plan with
-    planner.traj.trajectory."""
+    planner.traj.trajectory. Fast form: each derivative at the n normalised sample times is
+    one contraction with a fixed basis (``_limit_bases``; einsum, no BLAS); the same samples
+    as ``reference_within_limits`` (Horner), equal up to rounding (tested)."""
+    T = np.asarray(T_s, dtype=np.float64)
+    k = len(T)
+    if k == 0:
+        return np.zeros(0, dtype=np.bool_)
+    b1, b2 = _limit_bases(n_samples)
+    powers = T[:, None] ** np.arange(-2, 5)[None, :]  # T^-2 .. T^4
+    v = np.einsum("kdj,kj,js->kds", coeffs, powers[:, 1:], b1)  # T^(j-1)
+    a = np.einsum("kdj,kj,js->kds", coeffs, powers[:, :6], b2)  # T^(j-2)
+    vmax = margin * limits.v_xy_mps
+    ok = (v[:, 0] ** 2 + v[:, 1] ** 2).max(axis=1) <= vmax * vmax
+    ok &= v[:, 2].max(axis=1) <= margin * limits.v_up_mps
+    ok &= (-v[:, 2]).max(axis=1) <= margin * limits.v_down_mps
+    amax = margin * limits.a_max_mps2
+    ok &= (a[:, 0] ** 2 + a[:, 1] ** 2 + a[:, 2] ** 2).max(axis=1) <= amax * amax
+    return np.asarray(ok)
+
+
+def reference_within_limits(coeffs: FloatArray, T_s: FloatArray, limits: VehicleLimits,
+                            n_samples: int = 24, margin: float = 0.97) -> BoolArray:
+    """``within_limits`` the obvious way: Horner evaluation (``evaluate``) and norms."""
     tau = np.linspace(0.0, 1.0, n_samples)[None, :] * np.asarray(T_s)[:, None]
     v = evaluate(coeffs, tau, 1)
     a = evaluate(coeffs, tau, 2)

@@ -145,3 +145,30 @@ def test_within_limits_gives_the_reference_verdicts() -> None:
     assert np.array_equal(fast, ref)
     assert 0 < int(fast.sum()) < len(T)  # both verdicts occur
     assert within_limits(co[:0], T[:0], limits).shape == (0,)
+
+
+def test_marginal_gain_memo_equals_a_fresh_state() -> None:
+    prep = mission_prep.prepare(_scene(), PlannerParams())
+    recon, cap = prep.recon, 14.0
+    rng = np.random.default_rng(8)
+    pitches = np.radians(np.asarray(prep.params.camera.pitch_set_deg, dtype=np.float64))
+    for rnd in range(4):
+        pos = prep.candidates[rng.choice(len(prep.candidates), 12, replace=False)]
+        for p in pos:
+            yaw = float(rng.uniform(-math.pi, math.pi))
+            memo = [recon.marginal_gain(p, yaw, float(g), cap) for g in pitches]
+            twin = recon.copy()  # a copy has no memo: every gain computed afresh
+            fresh = []
+            for g in pitches:
+                twin._gain_memo = None
+                fresh.append(twin.marginal_gain(p, yaw, float(g), cap))
+            assert memo == fresh, (rnd, memo, fresh)
+        for p in pos[:4]:  # commits (and a rollback) change the state: the memo must follow
+            _, yaw, pitch = recon.best_direction(p)
+            recon.commit(p, yaw, pitch)
+        if rnd == 2:
+            recon.rollback(recon.n_views - 2)
+        # the last position again, after the state changed: not the memo's stale values
+        again = [recon.marginal_gain(pos[-1], yaw, float(g), cap) for g in pitches]
+        twin = recon.copy()
+        assert again == [twin.marginal_gain(pos[-1], yaw, float(g), cap) for g in pitches]

@@ -139,8 +139,11 @@ def fitness_terms(X: ArrayLike, tasks_xyz: ArrayLike, starts_xyz: ArrayLike,
                     np.arccos(cosb), 0.0)
     beta_max = np.max(beta, axis=1) / math.pi
     d_ave = np.mean(length, axis=1) / d_ref
-    seq_len = np.zeros((P, n_uav))
-    np.add.at(seq_len, (np.repeat(np.arange(P), n_t), vs.reshape(-1)), length.reshape(-1))
+    # per (particle, vehicle) sums in one bincount (np.add.at is several times slower; both
+    # add in index order)
+    flat = (np.arange(P)[:, None] * n_uav + vs).reshape(-1)
+    seq_len = np.bincount(flat, weights=length.reshape(-1), minlength=P * n_uav).reshape(
+        P, n_uav)
     d_delta = (np.max(seq_len, axis=1) - np.min(seq_len, axis=1)) / d_ref
     return beta_max, d_ave, d_delta
 

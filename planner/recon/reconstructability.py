@@ -34,6 +34,7 @@ in ``planner.recon.heuristic``.
 from __future__ import annotations
 
 import copy as _copy
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,6 +50,11 @@ from planner.recon.visibility import SampleSet, Visibility, VisibleSet
 # them
 __all__ = ["ReconState", "ViewTerms", "h_prime_of", "point_contributions", "reference_h",
            "w_pair", "w_terms"]
+
+
+# every change of any ReconState (commit, rollback, copy) takes a new number: a memo keyed by
+# it can never be read for another state
+_VERSIONS = itertools.count(1)
 
 
 # ----------------------------------------------------------------------------- state
@@ -120,6 +126,10 @@ class ReconState:
         self._acc = np.zeros((n, m), dtype=np.float64)  # h0 of the view stored in each slot
         self._views: list[_ViewRecord] = []
         self._dir_yaw, self._dir_pitch = camera.directions()
+        self._version = next(_VERSIONS)
+        # marginal_gain's memo of one position: (state version, VisibleSet, dh per point of
+        # the set, NaN where not computed yet)
+        self._gain_memo: tuple[int, VisibleSet, FloatArray] | None = None
 
     # ---------------------------------------------------------------- statistics
     @property
@@ -334,18 +344,35 @@ class ReconState:
         sel = np.flatnonzero(self._fov(vs, yaw_rad, pitch_rad))
         if sel.size == 0:
             return 0.0
-        idx, u, d, c = self._geometry(vs, sel)
+        idx = vs.indices[sel]
         h = self._h[idx]
         below = h_prime_of(h, self.params) < cap_h
         n_new = int(np.count_nonzero(self._seen[idx] == 0))
         if not below.any():
             return float(self.params.k7 * n_new)
         b = np.flatnonzero(below)
-        dh = self._delta_h(idx[b], u[b], d[b], c[b])[0]
+        dh = self._memo_delta_h(vs, sel[b])
         hb = h[b]
         gain = (np.minimum(h_prime_of(hb + dh, self.params), cap_h)
                 - h_prime_of(hb, self.params)).sum()
         return float(gain + self.params.k7 * n_new)
+
+    def _memo_delta_h(self, vs: VisibleSet, rows: IntArray) -> FloatArray:
+        """The h increase (``_delta_h``) of the points ``vs.indices[rows]`` if a view at
+        vs.pos_enu were committed, remembered per point for the last position until the state
+        changes: the photos tried at one position (one per gimbal pitch,
+        planner.traj.refit.mid_captures) share most of their points. Each point's value is
+        computed from its own pairs only, so it is what one ``_delta_h`` call gives."""
+        memo = self._gain_memo
+        if memo is None or memo[0] != self._version or memo[1] is not vs:
+            memo = (self._version, vs, np.full(vs.size, np.nan))
+            self._gain_memo = memo
+        store = memo[2]
+        miss = rows[np.isnan(store[rows])]
+        if miss.size:
+            i, u, d, c = self._geometry(vs, miss)
+            store[miss] = self._delta_h(i, u, d, c)[0]
+        return store[rows]
 
     def view_contribution(self, view_id: int) -> float:
         """c (eq. 15) of a committed view on the current state: eq. 7 with h0 over all the
@@ -366,6 +393,7 @@ class ReconState:
         """Add a view; update only the samples it sees. Returns the view id (0, 1, ...)."""
         p = _position(pos)
         vs = self.visibility.view_set(p)
+        self._version = next(_VERSIONS)
         view_id = len(self._views)
         sel = np.flatnonzero(self._fov(vs, yaw_rad, pitch_rad)) if vs.size else None
         if sel is None:
@@ -403,6 +431,7 @@ class ReconState:
         """Undo the most recent commits until ``n_views`` remain (cheaper than ``copy``)."""
         if not 0 <= n_views <= len(self._views):
             raise ValueError(f"cannot roll back to {n_views} views (have {len(self._views)})")
+        self._version = next(_VERSIONS)
         while len(self._views) > n_views:
             r = self._views.pop()
             idx = r.points
@@ -425,4 +454,6 @@ class ReconState:
         for name in ("_h", "_m", "_seen", "_obs_u", "_obs_d", "_obs_cos", "_obs_view", "_acc"):
             setattr(new, name, getattr(self, name).copy())
         new._views = list(self._views)
+        new._version = next(_VERSIONS)
+        new._gain_memo = None
         return new

@@ -46,7 +46,7 @@ def test_capped_query_equals_the_full_sum() -> None:
     rng = np.random.default_rng(11)
     probe = prep.candidates[rng.choice(len(prep.candidates), 40, replace=False)]
     at_cap = 0
-    for rnd in range(3):
+    for _round in range(3):
         for pos in prep.candidates[rng.choice(len(prep.candidates), 30, replace=False)]:
             _, yaw, pitch = recon.best_direction(pos)
             recon.commit(pos, yaw, pitch)

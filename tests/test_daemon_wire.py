@@ -16,19 +16,20 @@ import zenoh
 from daemon_helpers import free_tcp_port
 
 from daemon.config import ZenohConfig
-from daemon.ground.client import DaemonClient
-from daemon.ground.watch_model import WatchModel
-from daemon.service.zenoh_iface import KeySpace, dumps, session_config
-from daemon.wire import payloads
-from daemon.wire.commands import reply_body
-from daemon.wire.models import (
+from daemon.ground import DaemonClient, WatchModel
+from daemon.wire import (
+    KeySpace,
     PayloadError,
     StatusPayload,
+    dumps,
     parse_event,
     parse_progress,
     parse_reply,
     parse_status,
     parse_telemetry,
+    payloads,
+    reply_body,
+    session_config,
 )
 
 SNAP: dict[str, Any] = {

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from planner.errors import PlanFileError
-from planner.io.planfile import (
+from planner.io import (
     SCHEMA,
     Plan,
     VehiclePlan,
@@ -25,7 +25,7 @@ from planner.io.planfile import (
     write_plan,
 )
 from planner.params import GeoOrigin, PlannerParams
-from planner.traj.trajectory import min_jerk_through
+from planner.traj import min_jerk_through
 
 
 def make_plan() -> Plan:

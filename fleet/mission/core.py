@@ -31,13 +31,14 @@ from fleet.mission.records import MissionRecorder
 from fleet.mission.sorties import SortieRun
 from fleet.mission.state import FleetPhase, check_transition
 from fleet.mission.types import FlightEvent, match_vehicles
-from fleet.mission.vehicle_run import FieldView, FlagView, StreamMode, VehicleRun
+from fleet.mission.vehicle_run import StreamMode, VehicleRun, _flags, _view
+from fleet.params import FlightTolerances
 from fleet.safety.deadman import DeadMan
 from fleet.safety.monitor import SafetyMonitor, VehicleSample
 from fleet.stream.clock import Clock
 from fleet.stream.setpoints import Trajectory
 from planner.arrays import FloatArray
-from planner.params import FlightTolerances, SafetyParams
+from planner.params import SafetyParams
 
 log = logging.getLogger(__name__)
 
@@ -48,18 +49,6 @@ class Interrupted(Exception):
     def __init__(self, request: str) -> None:
         super().__init__(request)
         self.request = request
-
-
-def _view(name: str, sparse: bool = False) -> Any:
-    """A property: ``FieldView`` of the runs' field ``name`` (fleet.mission.vehicle_run)."""
-    return property(lambda self: FieldView(self.runs, name, none_is_absent=sparse),
-                    doc=f"{{vehicle_id: VehicleRun.{name}}} (a writable view of ``runs``)")
-
-
-def _flags(name: str) -> Any:
-    """A property: ``FlagView`` of the runs' boolean field ``name`` (fleet.mission.vehicle_run)."""
-    return property(lambda self: FlagView(self.runs, name),
-                    doc=f"{{vehicle_id whose VehicleRun.{name}}} (a writable view of ``runs``)")
 
 
 class MissionCore:
@@ -75,6 +64,9 @@ class MissionCore:
         self.recorder = recorder
         self.clock = clock or Clock(pause_decel_s=tol.pause_decel_s,
                                     resume_accel_s=tol.resume_accel_s)
+        # the event loop's own ticks beside the setpoint thread (fleet.mission.fleet_mission):
+        # only their timing statistics are read (the loop's lateness, bench/bench_fleet.py)
+        self.loop_clock = Clock(self.clock.time_source)
         self.pairs: list[tuple[Any, VehicleConfig]] = match_vehicles(plan, fleet)
         self.ids = [vc.id for _, vc in self.pairs]
         self.sorties = SortieRun(plan)  # a plan with sorties: fleet.mission.sorties
@@ -97,7 +89,8 @@ class MissionCore:
         period_s = 1.0 / tol.setpoint_rate_hz
         self.deadman = DeadMan(list(self.vehicles.values()), tol.deadman_stall_s,
                                on_trip=self._deadman_tripped_threadsafe,
-                               bridge=self._bridge_setpoints,
+                               # with the setpoint thread the stream bridges a stall itself
+                               bridge=None if tol.setpoint_thread else self._bridge_setpoints,
                                bridge_after_s=tol.stall_bridge_after_ticks * period_s,
                                bridge_period_s=period_s)
         self.events: list[FlightEvent] = []
@@ -302,6 +295,10 @@ class MissionCore:
                 out[(a, b)] = float(np.min(np.linalg.norm(pts[a] - pts[b], axis=1)))
         return out
 
+    def position_ages_s(self) -> dict[str, float]:
+        """Seconds since each vehicle's last position sample arrived (inf: none yet)."""
+        return {vid: v.age_s("position_velocity_ned") for vid, v in self.vehicles.items()}
+
     # --- primitive commands ----------------------------------------------------------------
     def stop_stream(self, vid: str) -> None:
         """No more setpoints to ``vid`` (before Hold / Land, or when it left offboard)."""
@@ -402,13 +399,3 @@ class MissionCore:
                   commanded_after_s=(self.deadman.trip_commanded_s or 0.0) - stall_start_s)
         self.deadman.reset()
         self._stall_handled = False
-
-    # --- compatibility names of the primitives (callers written before MissionCore) ----------
-    async def _hold_all(self, why: str) -> None:
-        await self.hold_all(why)
-
-    def _on_telemetry_change(self, vid: str, stream: str, value: Any) -> None:
-        self.on_telemetry_change(vid, stream, value)
-
-    def _stalled(self) -> None:
-        self.stalled()

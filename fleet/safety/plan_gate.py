@@ -20,9 +20,10 @@ import numpy as np
 
 from fleet.link.config import FleetConfig
 from fleet.mission.types import match_vehicles
-from planner.io.planfile import Plan, plan_from_dict
-from planner.mission.flyable import FlyCheck, check_flyable
-from planner.params import FlightTolerances, PlannerParams
+from fleet.params import FlightTolerances
+from planner.io import Plan, plan_from_dict
+from planner.mission import FlyCheck, check_flyable
+from planner.params import PlannerParams
 
 
 def gate_plan(plan: Plan, fleet: FleetConfig, planner: PlannerParams, flight: FlightTolerances,

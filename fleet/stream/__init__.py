@@ -2,3 +2,101 @@
 
 Modules: clock, feedforward, setpoints.
 """
+
+# The public face of fleet.stream: written by faces.py (kept outside the repository); re-run
+# it instead of editing what follows the docstring.
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from fleet.stream.clock import (
+        Clock,
+        ClockState,
+        FakeTime,
+        MonotonicTime,
+        Tick,
+        TickStats,
+        TimeSource,
+        percentile,
+    )
+    from fleet.stream.fast_eval import ORDERS, ROWS, Kinematics, QuinticKinematics
+    from fleet.stream.feedforward import read_feed_forward, sih_drag_per_s, velocity_d_gain
+    from fleet.stream.setpoints import (
+        FleetSetpoints,
+        LegPath,
+        Setpoint,
+        SetpointGenerator,
+        Trajectory,
+        kinematics_at,
+        leg_duration_s,
+    )
+    from fleet.stream.ticker import JOIN_PERIODS, TickThread
+
+__all__ = [
+    "JOIN_PERIODS",
+    "ORDERS",
+    "ROWS",
+    "Clock",
+    "ClockState",
+    "FakeTime",
+    "FleetSetpoints",
+    "Kinematics",
+    "LegPath",
+    "MonotonicTime",
+    "QuinticKinematics",
+    "Setpoint",
+    "SetpointGenerator",
+    "Tick",
+    "TickStats",
+    "TickThread",
+    "TimeSource",
+    "Trajectory",
+    "kinematics_at",
+    "leg_duration_s",
+    "percentile",
+    "read_feed_forward",
+    "sih_drag_per_s",
+    "velocity_d_gain",
+]
+
+_LAZY = {
+    "JOIN_PERIODS": "fleet.stream.ticker",
+    "ORDERS": "fleet.stream.fast_eval",
+    "ROWS": "fleet.stream.fast_eval",
+    "Clock": "fleet.stream.clock",
+    "ClockState": "fleet.stream.clock",
+    "FakeTime": "fleet.stream.clock",
+    "FleetSetpoints": "fleet.stream.setpoints",
+    "Kinematics": "fleet.stream.fast_eval",
+    "LegPath": "fleet.stream.setpoints",
+    "MonotonicTime": "fleet.stream.clock",
+    "QuinticKinematics": "fleet.stream.fast_eval",
+    "Setpoint": "fleet.stream.setpoints",
+    "SetpointGenerator": "fleet.stream.setpoints",
+    "Tick": "fleet.stream.clock",
+    "TickStats": "fleet.stream.clock",
+    "TickThread": "fleet.stream.ticker",
+    "TimeSource": "fleet.stream.clock",
+    "Trajectory": "fleet.stream.setpoints",
+    "kinematics_at": "fleet.stream.setpoints",
+    "leg_duration_s": "fleet.stream.setpoints",
+    "percentile": "fleet.stream.clock",
+    "read_feed_forward": "fleet.stream.feedforward",
+    "sih_drag_per_s": "fleet.stream.feedforward",
+    "velocity_d_gain": "fleet.stream.feedforward",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})

@@ -36,19 +36,11 @@ import numpy as np
 import trimesh
 from numpy.typing import ArrayLike
 
-from planner.arrays import BoolArray, Float32Array, FloatArray, Int32Array, IntArray
+from planner.arrays import Float32Array, FloatArray, Int32Array, IntArray
 from planner.recon.camera import Camera, _points, _position
+from planner.recon.occlusion import Occlusion
 
 log = logging.getLogger(__name__)
-
-
-try:  # pragma: no cover - the import itself is environment dependent
-    from embreex import rtcore_scene as _rtcore_scene
-    from embreex.mesh_construction import TriangleMesh as _EmbreeTriangleMesh
-
-    HAVE_EMBREE = True
-except ImportError:  # pragma: no cover
-    HAVE_EMBREE = False
 
 
 class SampleSet(Protocol):
@@ -80,46 +72,6 @@ class VisibleSet:
         return int(self.indices.size)
 
 
-class _Occlusion:
-    """Segment-blocked test against one mesh: embree when available, else trimesh's engine."""
-
-    def __init__(self, mesh: trimesh.Trimesh) -> None:
-        self.mesh = mesh
-        verts = np.asarray(mesh.vertices, dtype=np.float64)
-        self.shift = verts.min(axis=0) if len(verts) else np.zeros(3)
-        self.backend = "embree" if HAVE_EMBREE else "trimesh"
-        if HAVE_EMBREE:
-            self._scene = _rtcore_scene.EmbreeScene()
-            _EmbreeTriangleMesh(
-                scene=self._scene,
-                vertices=(verts - self.shift).astype(np.float32),
-                indices=np.asarray(mesh.faces, dtype=np.int32),
-            )
-        else:  # pragma: no cover - embreex is a dependency on x86_64
-            log.warning("embreex is not installed: visibility uses trimesh's slow ray engine")
-
-    def blocked(self, origins: FloatArray, targets: FloatArray) -> BoolArray:
-        """(n,) bool: is the open segment origins[i] -> targets[i] hit by a triangle?"""
-        vec = targets - origins
-        length = np.linalg.norm(vec, axis=1)
-        dirs = vec / np.maximum(length, 1e-12)[:, None]
-        if self.backend == "embree":
-            out = self._scene.run(
-                (origins - self.shift).astype(np.float32),
-                dirs.astype(np.float32),
-                dists=length.astype(np.float32),
-                query="OCCLUDED",
-            )
-            return np.asarray(out) != -1
-        _tri, ray, loc = self.mesh.ray.intersects_id(  # pragma: no cover
-            origins, dirs, multiple_hits=False, return_locations=True
-        )
-        res = np.zeros(len(origins), dtype=bool)  # pragma: no cover
-        hit_d = np.linalg.norm(loc - origins[ray], axis=1)  # pragma: no cover
-        res[ray[hit_d < length[ray]]] = True  # pragma: no cover
-        return res  # pragma: no cover
-
-
 class Visibility:
     """delta(s, v) for one mesh and one sample set. See the module docstring.
 
@@ -148,7 +100,7 @@ class Visibility:
         self.targets = self.points + self.normal_offset_m * self.normals
         self.d_max_m = camera.d_max_m
         self.cos_min = camera.cos_max_incidence
-        self._occ = _Occlusion(mesh)
+        self._occ = Occlusion(mesh)
         self.backend = self._occ.backend
         self.cache_size = int(cache_size)
         self._lru: OrderedDict[tuple[int, int, int], VisibleSet] = OrderedDict()

@@ -34,6 +34,7 @@ import numpy as np
 
 from planner.arrays import BoolArray, FloatArray
 from planner.params import PlannerParams, VehicleLimits
+from planner.search.boxes import segment_boxes
 
 # 6x6 boundary-value solve of a quintic: unknowns c3, c4, c5 from end position, velocity and
 # acceleration given c0 = p0, c1 = v0, c2 = a0 / 2. Closed form (standard).
@@ -197,31 +198,6 @@ def stop_segments(pos: FloatArray, vel: FloatArray, limits: VehicleLimits
     end = pos + vel * (T / 2)[:, None]
     z = np.zeros_like(pos)
     return quintic_coeffs(pos, vel, z, end, z, z, T), T
-
-
-# power basis (tau^j on [0, T], scaled to s = tau / T) -> Bernstein basis of degree 5:
-# b_i = sum_{j <= i} C(i, j) / C(5, j) a_j
-_TO_BERNSTEIN = np.array([[math.comb(i, j) / math.comb(5, j) if j <= i else 0.0
-                           for j in range(6)] for i in range(6)])
-
-
-def segment_boxes(coeffs: FloatArray, T_s: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Per-segment bounding boxes from the Bernstein control points (convex hull property):
-    coeffs (n, 3, 6), T (n,) -> lo (n, 3), hi (n, 3), metres. ``reference_segment_boxes``
-    samples the curves instead (tests: the sampled box lies inside this one)."""
-    T = np.asarray(T_s, dtype=np.float64)
-    scaled = np.asarray(coeffs, dtype=np.float64) * (T[:, None, None] ** np.arange(6))
-    ctrl = scaled @ _TO_BERNSTEIN.T  # (n, 3, 6) control points per axis
-    return ctrl.min(axis=-1), ctrl.max(axis=-1)
-
-
-def reference_segment_boxes(coeffs: FloatArray, T_s: FloatArray, n_samples: int = 2001
-                            ) -> tuple[FloatArray, FloatArray]:
-    """Boxes of densely sampled segments (the obvious version of ``segment_boxes``)."""
-    T = np.asarray(T_s, dtype=np.float64)
-    tau = np.linspace(0.0, 1.0, n_samples)[None, :] * T[:, None]
-    pts = evaluate(np.asarray(coeffs, dtype=np.float64), tau, 0)
-    return pts.min(axis=1), pts.max(axis=1)
 
 
 @dataclass

@@ -1,6 +1,9 @@
 """One vehicle over MAVSDK: connection, telemetry, commands, PX4's rules.
 
-Modules: config, mavsdk_runtime, px4_rules, telemetry, vehicle.
+Modules: protocol (``VehicleLink``, ``CameraLink``: what a mission needs from one vehicle),
+vehicle (the MAVSDK implementation; ``mavsdk_link`` its factory), camera (its camera and
+gimbal), telemetry (the ground side's telemetry store, shared with the in-process link of
+fleet.sim.inprocess), config, mavsdk_runtime, px4_rules.
 """
 
 # The public face of fleet.link: written by faces.py (kept outside the repository); re-run
@@ -10,6 +13,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from fleet.link.camera import DISCOVERY_POLL_S, GIMBAL_EXTRA_S, CameraControl
     from fleet.link.config import (
         DEFAULT_BASE_PORT,
         LISTEN_SCHEMES,
@@ -29,6 +33,7 @@ if TYPE_CHECKING:
         new_mavsdk,
         route_mavsdk_logs,
     )
+    from fleet.link.protocol import CameraLink, LinkFactory, VehicleLink
     from fleet.link.px4_rules import (
         MANUAL_MODES,
         TAKEOFF_ALT_TEXT,
@@ -43,11 +48,13 @@ if TYPE_CHECKING:
         Listener,
         VehicleTelemetry,
     )
-    from fleet.link.vehicle import Vehicle
+    from fleet.link.vehicle import Vehicle, mavsdk_link
 
 __all__ = [
     "DEFAULT_BASE_PORT",
+    "DISCOVERY_POLL_S",
     "DISCRETE",
+    "GIMBAL_EXTRA_S",
     "LISTEN_SCHEMES",
     "MANUAL_MODES",
     "MAV_STATE_CRITICAL",
@@ -55,10 +62,14 @@ __all__ = [
     "STREAMS",
     "TAKEOFF_ALT_TEXT",
     "WILDCARD_HOST",
+    "CameraControl",
+    "CameraLink",
     "FleetConfig",
+    "LinkFactory",
     "Listener",
     "Vehicle",
     "VehicleConfig",
+    "VehicleLink",
     "VehicleTelemetry",
     "announced_takeoff_alt_m",
     "call_blocking",
@@ -69,6 +80,7 @@ __all__ = [
     "forget_mavsdk",
     "keep_plugin",
     "leave_offboard_on_ground",
+    "mavsdk_link",
     "new_mavsdk",
     "route_mavsdk_logs",
     "same_endpoint",
@@ -76,7 +88,9 @@ __all__ = [
 
 _LAZY = {
     "DEFAULT_BASE_PORT": "fleet.link.config",
+    "DISCOVERY_POLL_S": "fleet.link.camera",
     "DISCRETE": "fleet.link.telemetry",
+    "GIMBAL_EXTRA_S": "fleet.link.camera",
     "LISTEN_SCHEMES": "fleet.link.config",
     "MANUAL_MODES": "fleet.link.px4_rules",
     "MAV_STATE_CRITICAL": "fleet.link.telemetry",
@@ -84,10 +98,14 @@ _LAZY = {
     "STREAMS": "fleet.link.telemetry",
     "TAKEOFF_ALT_TEXT": "fleet.link.px4_rules",
     "WILDCARD_HOST": "fleet.link.config",
+    "CameraControl": "fleet.link.camera",
+    "CameraLink": "fleet.link.protocol",
     "FleetConfig": "fleet.link.config",
+    "LinkFactory": "fleet.link.protocol",
     "Listener": "fleet.link.telemetry",
     "Vehicle": "fleet.link.vehicle",
     "VehicleConfig": "fleet.link.config",
+    "VehicleLink": "fleet.link.protocol",
     "VehicleTelemetry": "fleet.link.telemetry",
     "announced_takeoff_alt_m": "fleet.link.px4_rules",
     "call_blocking": "fleet.link.mavsdk_runtime",
@@ -98,6 +116,7 @@ _LAZY = {
     "forget_mavsdk": "fleet.link.mavsdk_runtime",
     "keep_plugin": "fleet.link.mavsdk_runtime",
     "leave_offboard_on_ground": "fleet.link.px4_rules",
+    "mavsdk_link": "fleet.link.vehicle",
     "new_mavsdk": "fleet.link.mavsdk_runtime",
     "route_mavsdk_logs": "fleet.link.mavsdk_runtime",
     "same_endpoint": "fleet.link.config",

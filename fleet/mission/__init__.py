@@ -11,9 +11,9 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from fleet.mission.captures import CameraControl, CaptureLike, CaptureScheduler
+    from fleet.mission.captures import CaptureLike, CaptureScheduler
     from fleet.mission.connect import connect_fleet
-    from fleet.mission.core import Interrupted, MissionCore
+    from fleet.mission.core import TIME_SOURCE_SKEW_S, Interrupted, MissionCore
     from fleet.mission.dropout import (
         DROP_KINDS,
         RETURN_FAILSAFE,
@@ -109,7 +109,7 @@ __all__ = [
     "RETURN_FAILSAFE",
     "TERMINAL_PHASES",
     "TERMINAL_STATES",
-    "CameraControl",
+    "TIME_SOURCE_SKEW_S",
     "CaptureLike",
     "CaptureScheduler",
     "FieldView",
@@ -202,7 +202,7 @@ _LAZY = {
     "RETURN_FAILSAFE": "fleet.mission.dropout",
     "TERMINAL_PHASES": "fleet.mission.state",
     "TERMINAL_STATES": "fleet.mission.records",
-    "CameraControl": "fleet.mission.captures",
+    "TIME_SOURCE_SKEW_S": "fleet.mission.core",
     "CaptureLike": "fleet.mission.captures",
     "CaptureScheduler": "fleet.mission.captures",
     "FieldView": "fleet.mission.vehicle_run",

@@ -7,8 +7,6 @@ import asyncio
 import logging
 
 from fleet.errors import ConnectionFailed, FleetError
-from fleet.link.mavsdk_runtime import ensure_thread_pool
-from fleet.mission.captures import CameraControl
 from fleet.mission.core import MissionCore
 from fleet.mission.state import FleetPhase
 from fleet.stream.setpoints import SetpointGenerator
@@ -17,7 +15,6 @@ from fleet.stream.setpoints import SetpointGenerator
 async def connect_fleet(m: MissionCore) -> None:
     """Connect every vehicle (in parallel); ``ConnectionFailed`` names the ones missing."""
     m.bind_loop()
-    ensure_thread_pool(m.tol.thread_pool_size)
     m.set_phase(FleetPhase.CONNECTING)
     vs = list(m.vehicles.values())
     res = await asyncio.gather(*(v.connect() for v in vs), return_exceptions=True)
@@ -44,7 +41,7 @@ async def connect_fleet(m: MissionCore) -> None:
     for v in vs:
         assert v.frame is not None
         m.runs[v.id].generator = SetpointGenerator(v.id, m.vplans[v.id].trajectory, v.frame)
-        m.cameras[v.id] = CameraControl(v)
+        m.cameras[v.id] = v.make_camera()
     await asyncio.gather(*(c.setup() for c in m.cameras.values()))
     for vid, cam in m.cameras.items():
         if cam.virtual and m.captures.per_vehicle[vid].captures:

@@ -36,19 +36,11 @@ import numpy as np
 import trimesh
 from numpy.typing import ArrayLike
 
-from planner.arrays import BoolArray, Float32Array, FloatArray, Int32Array, IntArray
+from planner.arrays import Float32Array, FloatArray, Int32Array, IntArray
 from planner.recon.camera import Camera, _points, _position
+from planner.recon.occlusion import Occlusion
 
 log = logging.getLogger(__name__)
-
-
-try:  # pragma: no cover - the import itself is environment dependent
-    from embreex import rtcore_scene as _rtcore_scene
-    from embreex.mesh_construction import TriangleMesh as _EmbreeTriangleMesh
-
-    HAVE_EMBREE = True
-except ImportError:  # pragma: no cover
-    HAVE_EMBREE = False
 
 
 class SampleSet(Protocol):
@@ -80,46 +72,6 @@ class VisibleSet:
         return int(self.indices.size)
 
 
-class _Occlusion:
-    """Segment-blocked test against one mesh: embree when available, else trimesh's engine."""
-
-    def __init__(self, mesh: trimesh.Trimesh) -> None:
-        self.mesh = mesh
-        verts = np.asarray(mesh.vertices, dtype=np.float64)
-        self.shift = verts.min(axis=0) if len(verts) else np.zeros(3)
-        self.backend = "embree" if HAVE_EMBREE else "trimesh"
-        if HAVE_EMBREE:
-            self._scene = _rtcore_scene.EmbreeScene()
-            _EmbreeTriangleMesh(
-                scene=self._scene,
-                vertices=(verts - self.shift).astype(np.float32),
-                indices=np.asarray(mesh.faces, dtype=np.int32),
-            )
-        else:  # pragma: no cover - embreex is a dependency on x86_64
-            log.warning("embreex is not installed: visibility uses trimesh's slow ray engine")
-
-    def blocked(self, origins: FloatArray, targets: FloatArray) -> BoolArray:
-        """(n,) bool: is the open segment origins[i] -> targets[i] hit by a triangle?"""
-        vec = targets - origins
-        length = np.linalg.norm(vec, axis=1)
-        dirs = vec / np.maximum(length, 1e-12)[:, None]
-        if self.backend == "embree":
-            out = self._scene.run(
-                (origins - self.shift).astype(np.float32),
-                dirs.astype(np.float32),
-                dists=length.astype(np.float32),
-                query="OCCLUDED",
-            )
-            return np.asarray(out) != -1
-        _tri, ray, loc = self.mesh.ray.intersects_id(  # pragma: no cover
-            origins, dirs, multiple_hits=False, return_locations=True
-        )
-        res = np.zeros(len(origins), dtype=bool)  # pragma: no cover
-        hit_d = np.linalg.norm(loc - origins[ray], axis=1)  # pragma: no cover
-        res[ray[hit_d < length[ray]]] = True  # pragma: no cover
-        return res  # pragma: no cover
-
-
 class Visibility:
     """delta(s, v) for one mesh and one sample set. See the module docstring.
 
@@ -135,6 +87,7 @@ class Visibility:
         cache_size: int = 2048,
         normal_offset_m: float = 0.05,
         ray_batch: int = 500_000,
+        grid_subdivision: int = 3,
     ) -> None:
         self.mesh = mesh
         self.camera = camera
@@ -147,7 +100,7 @@ class Visibility:
         self.targets = self.points + self.normal_offset_m * self.normals
         self.d_max_m = camera.d_max_m
         self.cos_min = camera.cos_max_incidence
-        self._occ = _Occlusion(mesh)
+        self._occ = Occlusion(mesh)
         self.backend = self._occ.backend
         self.cache_size = int(cache_size)
         self._lru: OrderedDict[tuple[int, int, int], VisibleSet] = OrderedDict()
@@ -156,12 +109,31 @@ class Visibility:
         self._pre_indices = np.zeros(0, dtype=np.int32)
         self._pre_pos = np.zeros((0, 3))
         self.ray_batch = int(ray_batch)
+        if grid_subdivision < 1:
+            raise ValueError("grid_subdivision must be >= 1")
+        self.grid_subdivision = int(grid_subdivision)
         self._build_grid()
 
     # ----------------------------------------------------------------- spatial binning
     def _build_grid(self) -> None:
-        """Bin samples into cubes of side d_max so range queries touch 27 cells at most."""
-        self._cell = max(self.d_max_m, 1e-6)
+        """Bin samples into cubes of side d_max / grid_subdivision; a range query reads the
+        block of cells around the position's cell that can hold a point within d_max
+        (``_block``: with subdivision 3, 335 of the 7 x 7 x 7 cells, 12.4 (d_max / 3)^3 against
+        27 d_max^3 for 3 x 3 x 3 d_max cubes: under half the distance tests)."""
+        self._cell = max(self.d_max_m, 1e-6) / self.grid_subdivision
+        r = self.grid_subdivision
+        # per (di, dj): the largest |dk| whose cell can still be within d_max of the centre cell
+        # (nearest points: (|d| - 1) cells apart along each axis)
+        self._block: list[tuple[int, int, int]] = []
+        for di in range(-r, r + 1):
+            for dj in range(-r, r + 1):
+                g2 = max(abs(di) - 1, 0) ** 2 + max(abs(dj) - 1, 0) ** 2
+                if g2 > r * r:
+                    continue
+                kmax = 0
+                while kmax < r and g2 + kmax**2 <= r * r:
+                    kmax += 1
+                self._block.append((di, dj, kmax))
         if self.n_samples == 0:
             self._grid_lo = np.zeros(3)
             self._grid_dims = np.ones(3, dtype=np.int64)
@@ -180,26 +152,24 @@ class Visibility:
         self._cell_start = np.concatenate([[0], np.cumsum(counts)])
 
     def _near_samples(self, cell_ijk: IntArray) -> IntArray:
-        """Sample indices in the 3x3x3 block of cells around ``cell_ijk`` (may be outside)."""
+        """Sample indices in the block of cells around ``cell_ijk`` (may be outside) that can
+        hold a point within d_max of a position in that cell (``_build_grid``)."""
         dims = self._grid_dims
         parts = []
-        for di in (-1, 0, 1):
-            i = cell_ijk[0] + di
-            if i < 0 or i >= dims[0]:
+        ci, cj, ck = (int(v) for v in cell_ijk)
+        for di, dj, kmax in self._block:
+            i, j = ci + di, cj + dj
+            if i < 0 or i >= dims[0] or j < 0 or j >= dims[1]:
                 continue
-            for dj in (-1, 0, 1):
-                j = cell_ijk[1] + dj
-                if j < 0 or j >= dims[1]:
-                    continue
-                k0 = max(cell_ijk[2] - 1, 0)
-                k1 = min(cell_ijk[2] + 1, dims[2] - 1)
-                if k0 > k1:
-                    continue
-                base = (i * dims[1] + j) * dims[2]
-                a = self._cell_start[base + k0]
-                b = self._cell_start[base + k1 + 1]
-                if b > a:
-                    parts.append(self._order[a:b])
+            k0 = max(ck - kmax, 0)
+            k1 = min(ck + kmax, dims[2] - 1)
+            if k0 > k1:
+                continue
+            base = (i * dims[1] + j) * dims[2]
+            a = self._cell_start[base + k0]
+            b = self._cell_start[base + k1 + 1]
+            if b > a:
+                parts.append(self._order[a:b])
         if not parts:
             return np.zeros(0, dtype=np.int64)
         return np.concatenate(parts)
@@ -320,7 +290,32 @@ class Visibility:
         if hit is not None:
             self._lru.move_to_end(key)
             return hit
-        idx = self._compute_indices(p)
+        return self._store(p, key, self._compute_indices(p))
+
+    def prefetch(self, positions: ArrayLike) -> int:
+        """Cache the ``view_set`` of many positions ((m, 3) metres ENU) at once: those neither
+        cached nor precomputed are ray-cast in one batch (``_visible_pairs``), the same sets as
+        one ``view_set`` call each (tested), for a fraction of the per-call overhead. Returns
+        how many were computed. At most ``cache_size`` positions are kept."""
+        pts = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+        todo: dict[tuple[int, int, int], int] = {}
+        for i, p in enumerate(pts):
+            key = self._key(p)
+            if key not in self._lru and key not in self._pre_keys and key not in todo:
+                todo[key] = i
+        if not todo:
+            return 0
+        rows = np.fromiter(todo.values(), dtype=np.int64, count=len(todo))
+        cand, samp = self._visible_pairs(pts[rows])
+        order = np.lexsort((samp, cand))  # by position, then sample (ascending as view_set)
+        by_pos, sample = cand[order], samp[order].astype(np.int64)
+        cuts = np.searchsorted(by_pos, np.arange(len(rows) + 1))
+        for j, (key, i) in enumerate(todo.items()):
+            self._store(pts[i].copy(), key, sample[cuts[j]:cuts[j + 1]])
+        return len(rows)
+
+    def _store(self, p: FloatArray, key: tuple[int, int, int], idx: IntArray) -> VisibleSet:
+        """Build the ``VisibleSet`` of position p (3,) from its sample indices and cache it."""
         off = np.take(self.points, idx, axis=0) - p  # np.take: faster than fancy indexing
         nrm = np.take(self.normals, idx, axis=0)
         dist = np.sqrt(off[:, 0] ** 2 + off[:, 1] ** 2 + off[:, 2] ** 2)

@@ -28,12 +28,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from planner.arrays import BoolArray, FloatArray
 from planner.params import PlannerParams, VehicleLimits
+from planner.search.boxes import segment_boxes
 
 # 6x6 boundary-value solve of a quintic: unknowns c3, c4, c5 from end position, velocity and
 # acceleration given c0 = p0, c1 = v0, c2 = a0 / 2. Closed form (standard).
@@ -114,11 +115,49 @@ def nominal_time(p0: FloatArray, p1: FloatArray, limits: VehicleLimits, fraction
     return np.maximum(np.maximum(t_xy, t_z), min_s)
 
 
+_LIMIT_BASES: dict[int, tuple[FloatArray, FloatArray]] = {}
+
+
+def _limit_bases(n_samples: int) -> tuple[FloatArray, FloatArray]:
+    """(6, n) bases of the first and second derivative at n evenly spaced normalised times
+    u in [0, 1]: d/dtau of tau^j at tau = u T is j u^(j-1) T^(j-1) (and likewise twice)."""
+    hit = _LIMIT_BASES.get(n_samples)
+    if hit is None:
+        u = np.linspace(0.0, 1.0, n_samples)
+        j = np.arange(6)[:, None]
+        b1 = np.where(j >= 1, j * u[None, :] ** np.maximum(j - 1, 0), 0.0)
+        b2 = np.where(j >= 2, j * (j - 1) * u[None, :] ** np.maximum(j - 2, 0), 0.0)
+        hit = _LIMIT_BASES[n_samples] = (b1, b2)
+    return hit
+
+
 def within_limits(coeffs: FloatArray, T_s: FloatArray, limits: VehicleLimits, n_samples: int = 24,
                   margin: float = 0.97) -> BoolArray:
     """(k,) bool: sampled speed (horizontal, up, down) and acceleration norm stay below
     ``margin`` times the limits. The planner re-checks the final plan with
-    planner.traj.trajectory."""
+    planner.traj.trajectory. Fast form: each derivative at the n normalised sample times is
+    one contraction with a fixed basis (``_limit_bases``; einsum, no BLAS); the same samples
+    as ``reference_within_limits`` (Horner), equal up to rounding (tested)."""
+    T = np.asarray(T_s, dtype=np.float64)
+    k = len(T)
+    if k == 0:
+        return np.zeros(0, dtype=np.bool_)
+    b1, b2 = _limit_bases(n_samples)
+    powers = T[:, None] ** np.arange(-2, 5)[None, :]  # T^-2 .. T^4
+    v = np.einsum("kdj,kj,js->kds", coeffs, powers[:, 1:], b1)  # T^(j-1)
+    a = np.einsum("kdj,kj,js->kds", coeffs, powers[:, :6], b2)  # T^(j-2)
+    vmax = margin * limits.v_xy_mps
+    ok = (v[:, 0] ** 2 + v[:, 1] ** 2).max(axis=1) <= vmax * vmax
+    ok &= v[:, 2].max(axis=1) <= margin * limits.v_up_mps
+    ok &= (-v[:, 2]).max(axis=1) <= margin * limits.v_down_mps
+    amax = margin * limits.a_max_mps2
+    ok &= (a[:, 0] ** 2 + a[:, 1] ** 2 + a[:, 2] ** 2).max(axis=1) <= amax * amax
+    return np.asarray(ok)
+
+
+def reference_within_limits(coeffs: FloatArray, T_s: FloatArray, limits: VehicleLimits,
+                            n_samples: int = 24, margin: float = 0.97) -> BoolArray:
+    """``within_limits`` the obvious way: Horner evaluation (``evaluate``) and norms."""
     tau = np.linspace(0.0, 1.0, n_samples)[None, :] * np.asarray(T_s)[:, None]
     v = evaluate(coeffs, tau, 1)
     a = evaluate(coeffs, tau, 2)
@@ -174,6 +213,24 @@ class Timeline:
     t0_s: FloatArray
     T_s: FloatArray
     coeffs: FloatArray
+    _boxes: tuple[FloatArray, FloatArray] | None = field(default=None, init=False, repr=False,
+                                                           compare=False)
+
+    def box_between(self, t_lo_s: float, t_hi_s: float) -> tuple[FloatArray, FloatArray] | None:
+        """(lo (3,), hi (3,)) metres ENU: a box holding every position the vehicle has at a
+        mission time in [max(t_lo, 0), t_hi] (after its end it holds its last point); None when
+        t_hi < 0 or the timeline is empty. From each segment's Bernstein control points (the
+        curve lies in their convex hull), so it is a guaranteed bound, not a sampled one."""
+        if len(self.T_s) == 0 or t_hi_s < 0.0:
+            return None
+        if self._boxes is None:
+            self._boxes = segment_boxes(self.coeffs, self.T_s)
+        n = len(self.t0_s)
+        i0 = min(max(int(np.searchsorted(self.t0_s, max(t_lo_s, 0.0), side="right")) - 1, 0),
+                 n - 1)
+        i1 = min(max(int(np.searchsorted(self.t0_s, t_hi_s, side="right")) - 1, i0), n - 1)
+        lo, hi = self._boxes
+        return lo[i0:i1 + 1].min(axis=0), hi[i0:i1 + 1].max(axis=0)
 
     @property
     def end_s(self) -> float:
@@ -270,6 +327,33 @@ class SafetyChecker:
         self.d_safe = params.safety.planned_separation_m
         self.v_max = params.limits.v_max_mps
         self.spacing = sample_spacing_m
+        # extra distance beyond the test's own bound before a vehicle counts as far (float
+        # rounding of the box and of the samples)
+        self.box_margin_m = 0.5
+
+    def _near_others(self, pts: FloatArray, t0_s: FloatArray, T_s: FloatArray, step_m: float,
+                     others: list[Timeline]) -> tuple[list[Timeline], float]:
+        """The timelines that may come within the test's reach of the sampled points pts
+        (k, m, 3) during [min t0, max t0 + T], and the smallest box distance (metres) of the
+        others (inf if none): their sampled separation would pass the test for every row."""
+        if not others:
+            return others, math.inf
+        plo, phi = pts.reshape(-1, 3).min(axis=0), pts.reshape(-1, 3).max(axis=0)
+        t_lo, t_hi = float(t0_s.min()), float((t0_s + T_s).max())
+        need = self.d_safe + 0.05 + step_m + self.box_margin_m
+        near: list[Timeline] = []
+        far = math.inf
+        for tl in others:
+            box = tl.box_between(t_lo, t_hi)
+            if box is None:
+                continue
+            gap = np.maximum(0.0, np.maximum(box[0] - phi, plo - box[1]))
+            g = float(np.sqrt(gap @ gap))
+            if g >= need:
+                far = min(far, g)
+            else:
+                near.append(tl)
+        return near, far
 
     def check(self, coeffs: FloatArray, T_s: FloatArray, t0_s: float | FloatArray,
               others: list[Timeline], keepouts: list[Keepout]
@@ -287,8 +371,13 @@ class SafetyChecker:
         c = self.clearance_fn(pts.reshape(-1, 3)).reshape(len(T), n) - self.err
         clr = ((c[:, :-1] + c[:, 1:] - step) / 2).min(axis=1)
         t0 = np.broadcast_to(np.asarray(t0_s, dtype=np.float64), T.shape)
-        d = min_distance_to_others(pts, t0[:, None] + tau, others, keepouts, per_sample=True)
+        # another vehicle provably farther than the test needs over the segments' time window
+        # (bounding boxes, ``Timeline.box_between``) is not sampled: ``ok`` is the same, and its
+        # box distance stands in for its sampled one in ``separation`` (a lower bound still)
+        near, far_m = self._near_others(pts, t0, T, float(step.max()), others)
+        d = min_distance_to_others(pts, t0[:, None] + tau, near, keepouts, per_sample=True)
         sep = ((d[:, :-1] + d[:, 1:] - 2 * step) / 2).min(axis=1)
+        sep = np.minimum(sep, far_m - step[:, 0])
         # slack: the final check (planner.mission.separation) bounds clearance within 0.1 m
         ok = (clr >= self.d_clear + 0.15) & (sep >= self.d_safe + 0.05)
         return ok, clr, sep

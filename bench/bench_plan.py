@@ -199,7 +199,7 @@ AREA_BUDGETS = ("energy_budget", "max_expansions_total", "max_rounds")
 
 
 def _area_ratio(scene: str, ref: str = "school") -> float:
-    from planner.scene.builtin import build_scene
+    from planner.scene import build_scene
 
     return round(build_scene(scene).footprint_area_m2 / build_scene(ref).footprint_area_m2, 3)
 

@@ -21,16 +21,15 @@ from scene_helpers import box_scene
 
 import planner.mission.prep as mission_prep
 from planner.params import PlannerParams
-from planner.recon.heuristic import h_prime_of
-from planner.recon.query_reference import reference_query
-from planner.recon.visibility import Visibility
-from planner.search.boxes import reference_segment_boxes, segment_boxes
-from planner.search.kernels import (
+from planner.recon import Visibility, h_prime_of, reference_query
+from planner.search import (
     SafetyChecker,
     Timeline,
     min_distance_to_others,
     quintic_coeffs,
+    reference_segment_boxes,
     reference_within_limits,
+    segment_boxes,
     within_limits,
 )
 

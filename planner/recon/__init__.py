@@ -28,6 +28,8 @@ if TYPE_CHECKING:
         w_pair,
         w_terms,
     )
+    from planner.recon.occlusion import Occlusion
+    from planner.recon.query_reference import reference_query
     from planner.recon.reconstructability import ReconState
     from planner.recon.rlm import LossMap, loss_map, n_tasks_for, reference_loss_map, select_tasks
     from planner.recon.tasks3d import TaskLayers, is_tall, layered_tasks, stop_coverage, tall_layers
@@ -37,6 +39,7 @@ if TYPE_CHECKING:
 __all__ = [
     "Camera",
     "LossMap",
+    "Occlusion",
     "ReconState",
     "SampleSet",
     "TaskLayers",
@@ -58,6 +61,7 @@ __all__ = [
     "point_contributions",
     "reference_h",
     "reference_loss_map",
+    "reference_query",
     "search_radii",
     "segment_hits_triangles",
     "select_tasks",
@@ -71,6 +75,7 @@ __all__ = [
 _LAZY = {
     "Camera": "planner.recon.camera",
     "LossMap": "planner.recon.rlm",
+    "Occlusion": "planner.recon.occlusion",
     "ReconState": "planner.recon.reconstructability",
     "SampleSet": "planner.recon.visibility",
     "TaskLayers": "planner.recon.tasks3d",
@@ -92,6 +97,7 @@ _LAZY = {
     "point_contributions": "planner.recon.heuristic",
     "reference_h": "planner.recon.heuristic",
     "reference_loss_map": "planner.recon.rlm",
+    "reference_query": "planner.recon.query_reference",
     "search_radii": "planner.recon.candidates",
     "segment_hits_triangles": "planner.recon.visibility",
     "select_tasks": "planner.recon.rlm",

@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from planner.search.boxes import reference_segment_boxes, segment_boxes
     from planner.search.hybrid_astar import PathSearch
     from planner.search.kernels import (
         Keepout,
@@ -24,6 +25,7 @@ if TYPE_CHECKING:
         min_distance_to_others,
         nominal_time,
         quintic_coeffs,
+        reference_within_limits,
         stop_segments,
         within_limits,
     )
@@ -54,6 +56,9 @@ __all__ = [
     "min_distance_to_others",
     "nominal_time",
     "quintic_coeffs",
+    "reference_segment_boxes",
+    "reference_within_limits",
+    "segment_boxes",
     "stop_segments",
     "within_limits",
 ]
@@ -77,6 +82,9 @@ _LAZY = {
     "min_distance_to_others": "planner.search.kernels",
     "nominal_time": "planner.search.kernels",
     "quintic_coeffs": "planner.search.kernels",
+    "reference_segment_boxes": "planner.search.boxes",
+    "reference_within_limits": "planner.search.kernels",
+    "segment_boxes": "planner.search.boxes",
     "stop_segments": "planner.search.kernels",
     "within_limits": "planner.search.kernels",
 }

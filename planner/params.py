@@ -482,6 +482,9 @@ class ReplanParams(_Model):
         False, description="also report the coverage without the re-plan (captures taken plus "
         "the remaining vehicles' own plans): one more commit of their captures, seconds on a "
         "large plan")
+    coverage_done: bool = Field(
+        False, description="also report the coverage of the captures taken alone: one more "
+        "commit of them (the start state of the re-plan holds them with the kept captures)")
     leave_tries: int = Field(
         12, ge=1, description="knots of the kept path tried (latest first) for the bridge off "
         "it; the splice itself last")

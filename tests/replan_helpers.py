@@ -14,8 +14,9 @@ from planner.mission.replan import drop_keepout
 from planner.params import PlannerParams, ReplanParams
 
 LAUNCH = np.array([[-18.0, -18.0, 0.0], [0.0, -18.0, 0.0], [18.0, -18.0, 0.0]])
-#: the re-plan's searches kept short (test time); the default is 200 expansions per search
-REPLAN = ReplanParams(search_max_expansions=12)
+#: the re-plan's searches kept short (test time; the default is 200 expansions per search),
+#: the coverage of the captures taken reported
+REPLAN = ReplanParams(search_max_expansions=12, coverage_done=True)
 
 
 @lru_cache(maxsize=1)

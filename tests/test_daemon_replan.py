@@ -42,7 +42,7 @@ def test_replan_in_the_planning_worker(tmp_path: Path) -> None:
     path = tmp_path / "demo.plan.json"
     write_plan(plan, path)
     worker = PlanningWorker()
-    rp = ReplanParams(search_max_expansions=20, max_rounds=2)
+    rp = ReplanParams(search_max_expansions=20, max_rounds=2, coverage_done=True)
     rep = WorkerReplanner(worker, str(path), 120.0, rp)
 
     async def main() -> None:

@@ -24,23 +24,24 @@ from fleet.errors import FleetError
 from planner.params import ReplanParams
 
 log = logging.getLogger(__name__)
-_cache: dict[str, Any] = {}  # in the worker process: plan path -> (prepared scene, coverage)
+_cache: dict[str, Any] = {}  # in the worker process: plan path -> (prepared scene, base)
 
 
-def _prep_for(plan_path: str) -> tuple[Any, float]:
-    """(prepared scene, full plan's coverage) of a plan file, made once per worker."""
+def _prep_for(plan_path: str) -> tuple[Any, Any]:
+    """(prepared scene, ``planner.mission.replan_base.ReplanBase``) of a plan file, made once
+    per worker."""
     got = _cache.get(plan_path)
     if got is None:
         from planner.io.planfile import read_plan
         from planner.mission.prep import prepare
-        from planner.mission.replan import full_coverage
+        from planner.mission.replan_base import ReplanBase
         from planner.yardstick.evaluate import plan_params, scene_of_plan
 
         plan = read_plan(plan_path)
         params = plan_params(plan)
         _cache.clear()  # one flown plan at a time
         prep = prepare(scene_of_plan(plan, params), params)
-        got = _cache[plan_path] = (prep, full_coverage(plan, prep))
+        got = _cache[plan_path] = (prep, ReplanBase.build(plan, prep))
     return got
 
 
@@ -58,9 +59,9 @@ def replan_in_worker(payload: dict[str, Any]) -> dict[str, Any]:
     from planner.mission.replan import replan
 
     req = payload["request"]
-    prep, cov_full = _prep_for(str(payload["plan_path"]))
+    prep, base = _prep_for(str(payload["plan_path"]))
     res = replan(req["plan"], prep, req["done"], req["states"], req["t_splice_s"],
-                 req["dropped"], req["keepouts"], payload["params"], cov_full)
+                 req["dropped"], req["keepouts"], payload["params"], base=base)
     return {"result": res}
 
 

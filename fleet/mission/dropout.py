@@ -341,12 +341,12 @@ def worker_prepare(plan: Any, scene: Any = None) -> bool:
     from planner.yardstick.evaluate import plan_params, scene_of_plan
 
     warm_imports()
-    from planner.mission.replan import full_coverage
+    from planner.mission.replan_base import ReplanBase
 
     params = plan_params(plan)
     prep = prepare(scene if scene is not None else scene_of_plan(plan, params), params)
     _worker_state["prep"] = prep
-    _worker_state["coverage_full"] = full_coverage(plan, prep)
+    _worker_state["base"] = ReplanBase.build(plan, prep)
     return True
 
 
@@ -358,7 +358,7 @@ def worker_replan(req: dict[str, Any], rp: ReplanParams) -> ReplanResult:
     if prep is None:
         raise CommandFailed("the re-planner has no prepared scene")
     return replan(req["plan"], prep, req["done"], req["states"], req["t_splice_s"],
-                  req["dropped"], req["keepouts"], rp, _worker_state.get("coverage_full"))
+                  req["dropped"], req["keepouts"], rp, base=_worker_state.get("base"))
 
 
 class LocalReplanner:

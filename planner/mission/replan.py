@@ -48,6 +48,7 @@ import numpy as np
 from planner.arrays import FloatArray
 from planner.errors import PlanningError
 from planner.io.planfile import Capture, Plan
+from planner.mission.replan_base import ReplanBase, View, chain_index, reference_start_state
 from planner.mission.separation import min_clearance, min_separation
 from planner.mission.track import Track
 from planner.params import ReplanParams
@@ -76,7 +77,7 @@ class ReplanResult:
     coverage_full: float  # the full fleet's plan
     coverage_without: float | None  # taken + the remaining vehicles' own plans (if asked)
     coverage_reachable: float  # with the re-plan
-    coverage_done: float  # captures taken (or due before the splice) only
+    coverage_done: float | None  # captures taken (or due before the splice) only (if asked)
     new_captures: dict[str, int]
     kept_until_s: dict[str, float]
     min_separation_m: float
@@ -102,7 +103,8 @@ class ReplanResult:
                 "coverage_without": None if self.coverage_without is None
                 else round(self.coverage_without, 4),
                 "coverage_reachable": round(self.coverage_reachable, 4),
-                "coverage_done": round(self.coverage_done, 4),
+                "coverage_done": None if self.coverage_done is None
+                else round(self.coverage_done, 4),
                 "new_captures": dict(self.new_captures),
                 "kept_until_s": {k: round(v, 2) for k, v in self.kept_until_s.items()},
                 "min_separation_m": round(self.min_separation_m, 2),
@@ -257,12 +259,6 @@ def _brake_from(tr: Track, acc: FloatArray, prep: Any, others: list[Any], kos: l
     return False
 
 
-def _commit(prep: Any, caps: Sequence[Any]) -> None:
-    for c in caps:
-        prep.recon.commit(np.asarray(c.pos_enu, dtype=np.float64), float(c.yaw_rad),
-                          float(c.gimbal_pitch_rad))
-
-
 def full_coverage(plan: Plan, prep: Any) -> float:
     """The full plan's coverage (every capture of every vehicle; ``prep`` left as it was)."""
     recon = prep.recon.copy()
@@ -273,25 +269,19 @@ def full_coverage(plan: Plan, prep: Any) -> float:
     return float(recon.coverage_fraction())
 
 
-def _coverage_with(prep: Any, caps: Sequence[Any]) -> float:
-    n0 = prep.recon.n_views
-    try:
-        _commit(prep, caps)
-        return float(prep.recon.coverage_fraction())
-    finally:
-        prep.recon.rollback(n0)
-
-
 def replan(plan: Plan, prep: Any, done: Mapping[str, Sequence[Any]],
            states: Mapping[str, tuple[FloatArray, FloatArray, FloatArray]], t_splice_s: float,
            dropped: Sequence[str], keepouts: Sequence[Keepout], rp: ReplanParams | None = None,
-           coverage_full: float | None = None) -> ReplanResult:
+           coverage_full: float | None = None, base: ReplanBase | None = None) -> ReplanResult:
     """Re-plan the vehicles of ``states`` (see the module docstring). done: per vehicle, the
     captures (objects with pos_enu, yaw_rad, gimbal_pitch_rad) taken or due before the splice;
     states: per remaining vehicle (pos, vel, acc) (3,) each at ``t_splice_s``, trajectory time.
     coverage_full: the full plan's coverage (``full_coverage``; computed when None: a commit of
-    every capture, seconds on a large plan). Raises ReplanError. ``prep``'s ReconState is left
-    as it was (the re-plan works on a copy)."""
+    every capture, seconds on a large plan). base: the plan's ``ReplanBase``
+    (planner.mission.replan_base, made from ``prep`` when the flight starts): its coverage_full
+    and its chains make the start state fast; without it the start state is committed one view
+    at a time (the same state). Raises ReplanError. ``prep``'s ReconState is left as it was (the
+    re-plan works on a copy)."""
     rp = rp or ReplanParams()
     t_wall = time.monotonic()
     ts = float(t_splice_s)
@@ -305,14 +295,25 @@ def replan(plan: Plan, prep: Any, done: Mapping[str, Sequence[Any]],
     if unknown:
         raise ReplanError(f"vehicles not in the plan: {', '.join(unknown)}")
     end_before = max(float(v.trajectory.duration_s) for v in plan.vehicles)
-    cov_full = full_coverage(plan, prep) if coverage_full is None else float(coverage_full)
+    if coverage_full is None:
+        coverage_full = base.coverage_full if base is not None else full_coverage(plan, prep)
+    cov_full = float(coverage_full)
     pristine = prep.recon
-    prep.recon = prep.search.recon = pristine.copy()  # no rollback of thousands of views
+    done_views = [(str(vid), c) for vid, caps in done.items() for c in caps]
+    order = {} if base is not None else chain_index(plan, dropped)
+
+    def start_state(views: list[View]) -> Any:  # a new ReconState holding exactly these views
+        if base is not None:
+            return base.start_state(dropped, views)
+        return reference_start_state(pristine, order, views)
+
+    cov_done = (float(start_state(done_views).coverage_fraction()) if rp.coverage_done
+                else None)
+    cov_without = None
+    if rp.coverage_without:
+        own_after = [(vid, c) for vid in ids for c in vps[vid].captures if float(c.t_s) > ts]
+        cov_without = float(start_state(done_views + own_after).coverage_fraction())
     try:
-        _commit(prep, [c for caps in done.values() for c in caps])
-        cov_done = float(prep.recon.coverage_fraction())
-        own_after = [c for vid in ids for c in vps[vid].captures if float(c.t_s) > ts]
-        cov_without = _coverage_with(prep, own_after) if rp.coverage_without else None
         launch_kos = {vid: Keepout(np.asarray(v.launch_enu, float)[:2].copy(),
                                    float(v.launch_enu[2]) - 1.0,
                                    float(v.trajectory.position(0.0)[2]))
@@ -358,7 +359,9 @@ def replan(plan: Plan, prep: Any, done: Mapping[str, Sequence[Any]],
             else:
                 raise ReplanError(f"{vid}: no safe way off its path between t = {ts:.1f} and "
                                   f"{kept[vid]:.1f} s", vehicle_id=vid)
-        _commit(prep, [c for tr in tracks.values() for c in _track_caps(tr)])
+        # the captures taken and those kept on the own paths (no search has run yet)
+        prep.recon = prep.search.recon = start_state(
+            done_views + [(vid, c) for vid, tr in tracks.items() for c in _track_caps(tr)])
         prep.search.invalidate()
         expansions, stop = _rounds(tracks, prep, others_of, kos_of, cov_full, end_before, rp)
         for vid in _return_order(tracks, prep, others_of, kos_of):

@@ -452,6 +452,10 @@ class FlightTolerances(_Model):
         4.0, gt=0.5, le=30.0, description="the new trajectories start this far ahead of the drop "
         "(mission time): the re-plan must be ready by then, else the fleet pauses")
     replan_timeout_s: float = Field(60.0, gt=0, description="a re-plan taking longer fails")
+    replan_refine_lead_s: float = Field(
+        60.0, gt=0.5, description="a re-plan stopped by its work budget is refined (a second "
+        "re-plan with ReplanParams.refine_max_expansions_total) from this far ahead of when the "
+        "first is applied; one not ready by then is dropped (the first one flies on)")
 
 
 class ReplanParams(_Model):
@@ -466,7 +470,13 @@ class ReplanParams(_Model):
 
     max_rounds: int = Field(4, ge=1, description="RLM / allocation rounds of the re-plan")
     max_expansions_total: int = Field(
-        1500, ge=1, description="search expansions over the whole re-plan (its work budget)")
+        100, ge=1, description="search expansions over the whole re-plan (its work budget, no "
+        "search beyond it): sized so that a school re-plan is ready within the 4 s splice lead "
+        "on an idle 2-core machine (about 3.5 s CPU; docs/benchmarks.md)")
+    refine_max_expansions_total: int | None = Field(
+        1500, ge=1, description="the work budget of the refinement that follows a re-plan "
+        "stopped by its budget (fleet.mission.refine; FlightTolerances.replan_refine_lead_s "
+        "ahead); None: no refinement")
     max_added_time_s: float = Field(
         600.0, gt=0, description="a vehicle planned this far past the old mission end gets no "
         "more searches")

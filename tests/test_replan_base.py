@@ -74,3 +74,33 @@ def test_a_replan_with_the_base_is_the_replan_without_it() -> None:
         np.testing.assert_array_equal(ta.t0_s, tb.t0_s)
         np.testing.assert_array_equal(ta.coeffs, tb.coeffs)
         assert [c.t_s for c in a.captures[vid]] == [c.t_s for c in b.captures[vid]]
+
+
+def test_a_refinement_flies_the_first_replan_until_its_splice_and_covers_at_least_as_much(
+) -> None:
+    """fleet.mission.refine's second re-plan, from the first one's trajectories and captures."""
+    import dataclasses
+
+    plan, prep = box_plan(), box_prep()
+    done, states, kos = drop_inputs(plan, "uav2", 6.0, 10.0)
+    first = replan(plan, prep, done, states, 10.0, ["uav2"], kos,
+                   REPLAN.model_copy(update={"max_expansions_total": 4}), base=_base())
+    assert first.stop_reason.startswith("re-plan work budget")
+    t2 = 14.0
+    flown = dataclasses.replace(plan, vehicles=[
+        dataclasses.replace(v, trajectory=first.trajectories[v.id], captures=[
+            c for c in v.captures if c.t_s <= 10.0] + first.captures[v.id])
+        if v.id in first.trajectories else v for v in plan.vehicles])
+    done2 = {v.id: [c for c in v.captures if c.t_s <= (6.0 if v.id == "uav2" else t2)]
+             for v in flown.vehicles}
+    st2 = {vid: (t.position(t2), t.derivative(t2, 1), t.derivative(t2, 2))
+           for vid, t in first.trajectories.items()}
+    second = replan(flown, prep, done2, st2, t2, ["uav2"], kos, REPLAN, base=_base())
+    for vid, t in second.trajectories.items():
+        ts = np.linspace(0.0, t2, 200)
+        np.testing.assert_allclose(t.position(ts), first.trajectories[vid].position(ts),
+                                   atol=1e-9)
+        for o in range(3):
+            np.testing.assert_allclose(t.derivative(t2 + 1e-9, o), st2[vid][o], atol=1e-5)
+    assert second.expansions > first.expansions
+    assert second.coverage_reachable >= first.coverage_reachable

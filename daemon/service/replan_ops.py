@@ -87,7 +87,8 @@ class WorkerReplanner:
     async def __call__(self, request: dict[str, Any]) -> Any:
         out = await self.worker.call("daemon.service.replan_ops:replan_in_worker",
                                      {"plan_path": self.plan_path, "request": request,
-                                      "params": self.rp}, self.timeout_s)
+                                      "params": request.get("params") or self.rp},
+                                     self.timeout_s)
         return out["result"]
 
 

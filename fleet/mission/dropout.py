@@ -49,7 +49,8 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-#: (plan, done, states, t_splice_s, dropped, keepouts) -> the result (off the event loop)
+#: (plan, done, states, t_splice_s, dropped, keepouts[, params]) -> the result (off the event
+#: loop); params: ReplanParams of this request (default: the re-planner's own)
 Replanner = Callable[[dict[str, Any]], Awaitable[ReplanResult]]
 DROP_KINDS = ("link_lost", "gps_lost", "battery_low", "left_offboard", "fence_breach")
 RETURN_FAILSAFE = 2  # NAV_DLL_ACT Return: its path is not a column
@@ -242,6 +243,9 @@ async def _replan(m: FleetMission, vid: str, rest: list[str], ko: Keepout) -> No
         m.clock.resume()
         m.set_phase("executing")
         m.emit("resumed", "resuming on the re-planned trajectories")
+    from fleet.mission.refine import refine, wanted
+    if wanted(m, res):  # stopped by its work budget: refined from further ahead
+        m.spawn(refine(m, vid))
 
 
 async def _replan_once(m: FleetMission, vid: str, rest: list[str], ko: Keepout,
@@ -388,7 +392,8 @@ class LocalReplanner:
 
     async def __call__(self, req: dict[str, Any]) -> ReplanResult:
         await self._prepared()
-        return await asyncio.wrap_future(self._pool.submit(worker_replan, req, self.rp))
+        return await asyncio.wrap_future(self._pool.submit(worker_replan, req,
+                                                           req.get("params") or self.rp))
 
     def close(self) -> None:
         self._pool.shutdown(wait=False, cancel_futures=True)

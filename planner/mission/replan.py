@@ -87,6 +87,7 @@ class ReplanResult:
     compute_s: float
     stop_reason: str
     dropped: list[str] = field(default_factory=list)
+    compute_cpu_s: float = 0.0  # CPU time of the process that made it (compute_s: wall)
 
     @property
     def added_time_s(self) -> float:
@@ -111,6 +112,7 @@ class ReplanResult:
                 "min_keepout_m": round(self.min_keepout_m, 2),
                 "min_clearance_m": round(self.min_clearance_m, 2),
                 "expansions": self.expansions, "compute_s": round(self.compute_s, 2),
+                "compute_cpu_s": round(self.compute_cpu_s, 2),
                 "stop_reason": self.stop_reason, "dropped": list(self.dropped),
                 "vehicles": sorted(self.trajectories)}
 
@@ -283,7 +285,7 @@ def replan(plan: Plan, prep: Any, done: Mapping[str, Sequence[Any]],
     at a time (the same state). Raises ReplanError. ``prep``'s ReconState is left as it was (the
     re-plan works on a copy)."""
     rp = rp or ReplanParams()
-    t_wall = time.monotonic()
+    t_wall, t_cpu = time.monotonic(), time.process_time()
     ts = float(t_splice_s)
     params = prep.params
     sep = params.safety.planned_separation_m
@@ -391,7 +393,7 @@ def replan(plan: Plan, prep: Any, done: Mapping[str, Sequence[Any]],
         min_clearance_m=math.inf, expansions=expansions, compute_s=0.0, stop_reason=stop,
         dropped=list(dropped))
     _validate(res, new_parts, states, prep, drop_kos, launch_kos)
-    res.compute_s = time.monotonic() - t_wall
+    res.compute_s, res.compute_cpu_s = time.monotonic() - t_wall, time.process_time() - t_cpu
     log.info("re-plan of %s at t = %.1f s: coverage %.3f (without %s, full %.3f), "
              "%+.0f s, %s", ", ".join(ids), ts, cov_reach, cov_without, cov_full,
              res.added_time_s, stop)
@@ -457,6 +459,9 @@ def _round_loop(tracks: dict[str, Track], prep: Any, others_of: Any, kos_of: Any
                 queues[vid] = []
                 continue
             others, kos = others_of(vid), kos_of(vid)
+            left = rp.max_expansions_total - expansions  # no search beyond the work budget
+            if left < prep.search.sp.max_expansions:
+                prep.search.sp = prep.search.sp.model_copy(update={"max_expansions": left})
             res = prep.search.search(tr.state(), tasks_xy[ti], others, kos)
             expansions += res.expansions
             apply_search(tr, res, prep, others, kos)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import dataclasses
 import multiprocessing as mp
 import os
 import statistics
@@ -55,7 +56,24 @@ def _request(plan: Any, dropped: str, t_drop: float, lead_s: float) -> dict[str,
             "dropped": [dropped], "keepouts": [ko]}
 
 
-async def run(plan_path: str, dropped: str, n_drops: int, lead_s: float) -> list[dict[str, Any]]:
+def _refine_request(plan: Any, res: Any, dropped: str, t_drop: float, t_s: float
+                    ) -> dict[str, Any]:
+    """The refinement as fleet.mission.refine builds it: from the re-planned trajectories and
+    captures (applied), spliced at t_s."""
+    vps = [dataclasses.replace(v, trajectory=res.trajectories[v.id], captures=[
+        c for c in v.captures if c.t_s <= res.t_splice_s] + list(res.captures[v.id]))
+        if v.id in res.trajectories else v for v in plan.vehicles]
+    flown = dataclasses.replace(plan, vehicles=vps)
+    req = _request(flown, dropped, t_drop, t_s - t_drop)
+    req["done"][dropped] = [c for c in next(v for v in plan.vehicles if v.id == dropped).captures
+                            if c.t_s <= t_drop]
+    rp = ReplanParams()
+    req["params"] = rp.model_copy(update={"max_expansions_total": rp.refine_max_expansions_total})
+    return req
+
+
+async def run(plan_path: str, dropped: str, n_drops: int, lead_s: float, refine_lead_s: float,
+              refine: bool) -> list[dict[str, Any]]:
     plan = read_plan(plan_path)
     worker = PlanningWorker()
     worker.start()
@@ -80,12 +98,29 @@ async def run(plan_path: str, dropped: str, n_drops: int, lead_s: float) -> list
                 print(f"drop at {t_drop:.0f} s: {err}")
                 continue
             rtt = time.monotonic() - t1
-            row = {"t_drop_s": t_drop, "compute_s": res.compute_s, "round_trip_s": rtt,
+            row = {"t_drop_s": t_drop, "compute_s": res.compute_s, "cpu_s": res.compute_cpu_s,
+                   "round_trip_s": rtt, "load_1min": os.getloadavg()[0],
                    "flying_after_s": max(rtt, lead_s) if rtt < lead_s else None,
                    **{k2: res.summary()[k2] for k2 in ("added_time_s", "coverage_full",
-                                                       "coverage_reachable", "expansions")}}
+                                                       "coverage_reachable", "expansions",
+                                                       "stop_reason")}}
+            if refine and res.stop_reason.startswith("re-plan work budget"):
+                t2 = t_drop + lead_s + refine_lead_s  # applied at once, refined from then on
+                req2 = _refine_request(plan, res, dropped, t_drop, t2)
+                t3 = time.monotonic()
+                try:
+                    r2 = (await worker.call("daemon.service.replan_ops:replan_in_worker", {
+                        "plan_path": plan_path, "request": req2, "params": req2["params"]},
+                        900))["result"]
+                    rt2 = time.monotonic() - t3
+                    row.update(refine_cpu_s=r2.compute_cpu_s, refine_round_trip_s=rt2,
+                               refine_in_time=rt2 < refine_lead_s,
+                               refine_added_time_s=r2.added_time_s,
+                               refine_coverage=r2.coverage_reachable)
+                except Exception as err:
+                    row["refine_error"] = str(err)
             out.append(row)
-            print(row)
+            print(row, flush=True)
         return out
     finally:
         worker.kill()
@@ -99,6 +134,9 @@ def main() -> int:
     ap.add_argument("--dropped", default="uav2")
     ap.add_argument("--drops", type=int, default=3)
     ap.add_argument("--lead-s", type=float, default=FlightTolerances().replan_splice_lead_s)
+    ap.add_argument("--refine-lead-s", type=float,
+                    default=FlightTolerances().replan_refine_lead_s)
+    ap.add_argument("--no-refine", action="store_true", help="no refinement re-plan")
     args = ap.parse_args()
     path = args.plan
     if path is None:
@@ -112,28 +150,37 @@ def main() -> int:
     parent, child = ctx.Pipe()
     floor = ctx.Process(target=timer_child, args=(20.0, 3600.0, child), daemon=True)
     floor.start()
-    rows = asyncio.run(run(path, args.dropped, args.drops, args.lead_s))
+    rows = asyncio.run(run(path, args.dropped, args.drops, args.lead_s, args.refine_lead_s,
+                           not args.no_refine))
     parent.send("stop")
     fl = summary(parent.recv())
     floor.join(5.0)
     ok = [r for r in rows if "error" not in r]
     drops = ", ".join(f"{r['t_drop_s']:.0f}" for r in rows)
     print(f"\nplan {path}, drops of {args.dropped} at {drops} s, splice lead {args.lead_s:g} s")
-    print("| re-plan compute (worker) median / max | round trip median / max | drop -> new "
-          "trajectories flying | added time | coverage full plan / re-planned | "
-          "bare-timer floor p99 / max |")
-    print("|---|---|---|---|---|---|")
+    print("| drop at (s) | re-plan CPU (worker) | round trip (wall) | load (1 min) | drop -> new "
+          "trajectories flying | added time | coverage full plan / re-planned | refinement: CPU "
+          "/ round trip / in time | refined: added time / coverage | bare-timer floor p99 / "
+          "max |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for r in ok:
+        fly = r["flying_after_s"]
+        ref = (f"{r['refine_cpu_s']:.1f} s / {r['refine_round_trip_s']:.1f} s / "
+               f"{'yes' if r['refine_in_time'] else 'NO'}" if "refine_cpu_s" in r else
+               r.get("refine_error", "-"))
+        refd = (f"{r['refine_added_time_s']:+.0f} s / {r['refine_coverage']:.1%}"
+                if "refine_cpu_s" in r else "-")
+        print(f"| {r['t_drop_s']:.0f} | {r['cpu_s']:.2f} s | {r['round_trip_s']:.1f} s | "
+              f"{r['load_1min']:.1f} | "
+              + (f"{fly:.1f} s" if fly is not None else "missed (pause, re-plan from the stop)")
+              + f" | {r['added_time_s']:+.0f} s | {r['coverage_full']:.1%} / "
+              f"{r['coverage_reachable']:.1%} | {ref} | {refd} | {fl['p99_ms']:.0f} / "
+              f"{fl['max_ms']:.0f} ms |")
     if ok:
-        c = [r["compute_s"] for r in ok]
+        c = [r["cpu_s"] for r in ok]
         rt = [r["round_trip_s"] for r in ok]
-        fly = [r["flying_after_s"] for r in ok]
-        flying = ", ".join(f"{f:.1f} s" if f is not None else "missed" for f in fly)
-        added = ", ".join(f"{r['added_time_s']:+.0f} s" for r in ok)
-        print(f"| {statistics.median(c):.1f} / {max(c):.1f} s | {statistics.median(rt):.1f} / "
-              f"{max(rt):.1f} s | {flying} | {added} | "
-              + ", ".join(f"{r['coverage_full']:.1%} / {r['coverage_reachable']:.1%}"
-                          for r in ok)
-              + f" | {fl['p99_ms']:.0f} / {fl['max_ms']:.0f} ms |")
+        print(f"CPU median / max {statistics.median(c):.2f} / {max(c):.2f} s; round trip "
+              f"median / max {statistics.median(rt):.1f} / {max(rt):.1f} s")
     print(f"load average {np.round(os.getloadavg(), 1).tolist()}")
     return 0 if ok and len(ok) == len(rows) else 1
 

@@ -470,9 +470,9 @@ class ReplanParams(_Model):
 
     max_rounds: int = Field(4, ge=1, description="RLM / allocation rounds of the re-plan")
     max_expansions_total: int = Field(
-        100, ge=1, description="search expansions over the whole re-plan (its work budget, no "
-        "search beyond it): sized so that a school re-plan is ready within the 4 s splice lead "
-        "on an idle 2-core machine (about 3.5 s CPU; docs/benchmarks.md)")
+        60, ge=1, description="search expansions over the whole re-plan (its work budget, no "
+        "search beyond it): sized so that a school re-plan takes about 3 s CPU, within the 4 s "
+        "splice lead on an idle machine (docs/benchmarks.md); the refinement does the rest")
     refine_max_expansions_total: int | None = Field(
         1500, ge=1, description="the work budget of the refinement that follows a re-plan "
         "stopped by its budget (fleet.mission.refine; FlightTolerances.replan_refine_lead_s "

@@ -120,9 +120,12 @@ class ReplanResult:
 def warm_imports() -> None:
     """Import what a re-plan uses (scipy.signal and pyswarms take seconds the first time):
     call it where the scene is prepared, before a vehicle drops out."""
-    import planner.alloc.allocation
+    import planner.alloc.allocation as alloc
     import planner.mission.legs
     import planner.recon.rlm  # noqa: F401
+
+    alloc._contain_pyswarms_logging()  # allocate imports pyswarms after this, on first use
+    import pyswarms  # noqa: F401
 
 
 def drop_keepout(last_pos_enu: FloatArray, ground_z_m: float, rp: ReplanParams) -> Keepout:

@@ -11,13 +11,17 @@ path up to its last capture and adds searches after it, with every guarantee of 
 
 It is applied only when it arrives before its splice time and nothing changed in between (the
 same vehicles, the trajectories it started from still flown, the fleet executing); otherwise the
-first re-plan flies on (no pause) and an event says why. Events: ``replan_refine_started``,
-``replan_refined`` (the figures of the refinement), ``replan_refine_dropped``.
+first re-plan flies on (no pause) and an event says why. It is given up (cancelled) when the
+fleet leaves EXECUTING (return, pause, landing) or after ``replan_refine_lead_s`` (at most 90 %
+of ``replan_timeout_s``, so the re-planner never stops its worker for it). Events:
+``replan_refine_started``, ``replan_refined`` (the figures of the refinement),
+``replan_refine_dropped``.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import dataclasses
 import logging
 from typing import TYPE_CHECKING
@@ -31,6 +35,8 @@ if TYPE_CHECKING:
     from planner.mission.replan import ReplanResult
 
 log = logging.getLogger(__name__)
+WATCH_S = 0.5  # how often the fleet's phase is looked at while the refinement is made
+CALL_SHARE = 0.9  # of the re-planner's own timeout (past it, it stops its worker)
 
 
 def wanted(m: FleetMission, res: ReplanResult) -> bool:
@@ -62,12 +68,28 @@ async def refine(m: FleetMission, vid: str) -> None:
                    "max_expansions_total": rp.refine_max_expansions_total})}
     m.emit("replan_refine_started", f"refining the re-plan of {', '.join(rest)} from mission "
            f"time {t_s:.1f} s", vehicles=rest, t_splice_s=t_s)
+    # cancelled (not timed out by the re-planner, which would stop its worker) once useless
+    task = asyncio.ensure_future(m.replanner(request))
+    limit_s = min(m.tol.replan_refine_lead_s, CALL_SHARE * m.tol.replan_timeout_s)
+    t_end = m.clock.now_s() + limit_s
     try:
-        res = await asyncio.wait_for(m.replanner(request), m.tol.replan_refine_lead_s)
+        while not task.done():
+            if m.phase != "executing" or m.clock.now_s() >= t_end:
+                task.cancel()
+                _dropped(m, vid, f"the fleet is {m.phase}" if m.phase != "executing" else
+                         f"not ready within {limit_s:.0f} s")
+                return
+            await asyncio.wait({task}, timeout=WATCH_S)
+        res = task.result()
     except Exception as err:  # the first re-plan flies on
         _dropped(m, vid, f"{type(err).__name__}: {err}")
         return
-    why = None
+    finally:
+        if not task.done():
+            task.cancel()
+        with contextlib.suppress(asyncio.CancelledError, Exception):
+            await task
+    why: str | None = None
     if m.clock.state().tau_s >= t_s - 1.0 / m.tol.setpoint_rate_hz:
         why = f"it missed its splice time {t_s:.1f} s"
     elif m.phase != "executing" or m.clock.paused:

@@ -465,7 +465,10 @@ class ReplanParams(_Model):
     capture (cut ``keep_brake_margin_s`` before it would come within the planned separation of
     the dropped vehicle's keep-out column), then a C2 bridge and new searches (RLM tasks from
     the coverage still missing, PSO allocation among the remaining vehicles) until the full
-    plan's coverage is reached again or a budget ends, then the return legs.
+    plan's coverage is reached again or a budget ends, then the return legs. The work budget
+    (``max_expansions_total``) is small so that the re-plan is ready within the splice lead; a
+    re-plan stopped by it is refined by a second one with ``refine_max_expansions_total``
+    (fleet.mission.refine).
     """
 
     max_rounds: int = Field(4, ge=1, description="RLM / allocation rounds of the re-plan")

@@ -1,8 +1,10 @@
 """The re-plan's start state from the plan's chains (planner.mission.replan_base) against its
 reference (the same views committed one by one on the pristine state, in the same canonical
 order): the same h, the same stored observations, for drops early and late, a capture that
-failed (a view missing in the middle of the chain) and a view the plan does not hold; and a
-re-plan with the base gives the re-plan without it."""
+failed (a view missing in the middle of the chain) and a view the plan does not hold; a
+re-plan with the base gives the re-plan without it; a re-plan stays within its work budget, and
+its refinement (fleet.mission.refine's second re-plan) flies it until its own splice and covers
+at least as much."""
 
 from __future__ import annotations
 
@@ -86,6 +88,7 @@ def test_a_refinement_flies_the_first_replan_until_its_splice_and_covers_at_leas
     first = replan(plan, prep, done, states, 10.0, ["uav2"], kos,
                    REPLAN.model_copy(update={"max_expansions_total": 4}), base=_base())
     assert first.stop_reason.startswith("re-plan work budget")
+    assert first.expansions <= 4  # no search beyond the work budget
     t2 = 14.0
     flown = dataclasses.replace(plan, vehicles=[
         dataclasses.replace(v, trajectory=first.trajectories[v.id], captures=[

@@ -10,7 +10,7 @@ On a drop (``drop_vehicle``): the vehicle gets no setpoints and no camera trigge
 conditions no longer pause the fleet (``SafetyMonitor.ignored``; its fresh telemetry still counts
 for separation), a linked one is commanded to Hold (low battery: Land) and never taken back. Its
 keep-out is the column from the ground to above its last known position
-(``planner.mission.replan.drop_keepout``: Hold keeps it there, Land brings it down; a Return
+(``planner.mission.replan_legs.drop_keepout``: Hold keeps it there, Land brings it down; a Return
 failsafe,
 ``datalink_loss_action`` 2, is not modelled: the fleet pauses instead). When the remaining
 vehicles' plans come within the planned separation of that column before the splice could move
@@ -39,10 +39,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from fleet.errors import CommandFailed
+from fleet.mission.replan_apply import apply as apply
+from fleet.mission.replan_apply import captures_done as captures_done
+from fleet.mission.replan_apply import remaining as remaining
 from fleet.safety.monitor import MonitorEvent
-from planner.mission.replan import ReplanResult, drop_keepout
+from planner.mission import ReplanResult, drop_keepout
 from planner.params import ReplanParams
-from planner.search.kernels import Keepout
+from planner.search import Keepout
 
 if TYPE_CHECKING:
     from fleet.mission.core import MissionCore as FleetMission
@@ -59,10 +62,6 @@ RETURN_FAILSAFE = 2  # NAV_DLL_ACT Return: its path is not a column
 def enabled(m: FleetMission) -> bool:
     return m.replanner is not None and (m.tol.dropout_link_timeout_s is not None
                                         or m.tol.dropout_on_takeover)
-
-
-def remaining(m: FleetMission) -> list[str]:
-    return [vid for vid in m.ids if vid not in m.dropped]
 
 
 def on_monitor_event(m: FleetMission, ev: MonitorEvent) -> bool:
@@ -291,42 +290,6 @@ async def _replan_once(m: FleetMission, vid: str, rest: list[str], ko: Keepout,
     return res
 
 
-def captures_done(m: FleetMission, rest: list[str], t_s: float) -> dict[str, list[Any]]:
-    """Per vehicle, the captures the coverage bookkeeping counts: triggered and not failed
-    (manifest), for a dropped vehicle none after its link was lost, for the re-planned ones also
-    those still due before the splice time ``t_s`` (they fly the old plan until then)."""
-    failed = {(r["vehicle"], r["planned_time_s"]) for r in m.captures.manifest
-              if r["camera_result"] not in ("ok", "virtual")}
-    done: dict[str, list[Any]] = {}
-    for r, vc in m.captures.per_vehicle.items():
-        lost = m.link_lost_tau.get(r, math.inf)
-        caps = [c for c in vc.captures[:vc.next_trigger]
-                if (r, c.t_s) not in failed and c.t_s < lost]
-        if r in rest:
-            caps += [c for c in vc.captures[vc.next_trigger:] if c.t_s <= t_s]
-        done[r] = caps
-    return done
-
-
-def apply(m: FleetMission, res: ReplanResult) -> None:
-    """Swap in the re-planned trajectories and captures (equal to the old ones before the
-    splice, so at once) and the new mission end."""
-    ts = res.t_splice_s
-    for r, traj in res.trajectories.items():
-        m.generators[r].trajectory = traj
-        vp = m.vplans[r]
-        m.vplans[r] = dataclasses.replace(vp, trajectory=traj, captures=[
-            c for c in vp.captures if c.t_s <= ts] + list(res.captures[r]))
-        vc = m.captures.per_vehicle[r]
-        keep = [c for c in vc.captures if c.t_s <= ts]
-        vc.captures = keep + sorted(res.captures[r], key=lambda c: c.t_s)
-        vc.next_trigger = min(vc.next_trigger, len(keep))
-        vc.next_point = min(vc.next_point, len(keep))
-    durations = [float(m.generators[r].trajectory.duration_s) for r in remaining(m)]
-    m.duration_s = max(durations) if durations else m.duration_s
-    log.info("re-plan applied at t_s %.2f: mission end %.1f s", ts, m.duration_s)
-
-
 def status(m: FleetMission) -> dict[str, Any]:
     """What status shows: dropped vehicles and the re-plans (JSON-ready)."""
     return {"dropped": {k: {kk: (round(vv, 3) if isinstance(vv, float) and math.isfinite(vv)
@@ -340,12 +303,10 @@ _worker_state: dict[str, Any] = {}
 
 def worker_prepare(plan: Any, scene: Any = None) -> bool:
     """In a planning process: prepare the plan's scene once (kept for every re-plan)."""
-    from planner.mission.prep import prepare
-    from planner.mission.replan import warm_imports
-    from planner.yardstick.evaluate import plan_params, scene_of_plan
+    from planner.mission import ReplanBase, prepare, warm_imports
+    from planner.yardstick import plan_params, scene_of_plan
 
     warm_imports()
-    from planner.mission.replan_base import ReplanBase
 
     params = plan_params(plan)
     prep = prepare(scene if scene is not None else scene_of_plan(plan, params), params)

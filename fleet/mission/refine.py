@@ -28,11 +28,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from fleet.mission.dropout import apply, captures_done, remaining
+from fleet.mission.replan_apply import apply, captures_done, remaining
 
 if TYPE_CHECKING:
     from fleet.mission.core import MissionCore as FleetMission
-    from planner.mission.replan import ReplanResult
+    from planner.mission import ReplanResult
 
 log = logging.getLogger(__name__)
 WATCH_S = 0.5  # how often the fleet's phase is looked at while the refinement is made

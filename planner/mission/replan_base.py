@@ -9,7 +9,7 @@ work where the flown plan's scene is prepared (the daemon's planning worker at f
 - the direction-independent visibility of every candidate viewpoint and every planned capture
   position is precomputed (``Visibility.precompute``): the re-plan's searches and commits look
   it up instead of ray casting;
-- the full plan's coverage (``planner.mission.replan.full_coverage``);
+- the full plan's coverage (``full_coverage``);
 - per vehicle v, its *chain*: a ReconState holding every planned capture, committed in the
   order [the other vehicles' captures, by time] then [v's own, by time].
 
@@ -47,6 +47,16 @@ View = tuple[str, Any]
 ViewKey = tuple[str, int, int, int, int, int, int]
 _MM = 1000.0  # key resolution: millimetres, milliseconds
 _URAD = 1e6  # key resolution of angles: microradians
+
+
+def full_coverage(plan: Plan, prep: Any) -> float:
+    """The full plan's coverage (every capture of every vehicle; ``prep`` left as it was)."""
+    recon = prep.recon.copy()
+    for v in plan.vehicles:
+        for c in v.captures:
+            recon.commit(np.asarray(c.pos_enu, dtype=np.float64), float(c.yaw_rad),
+                         float(c.gimbal_pitch_rad))
+    return float(recon.coverage_fraction())
 
 
 def view_key(vid: str, cap: Any) -> ViewKey:
@@ -134,8 +144,6 @@ class ReplanBase:
         """Precompute the visibility of the plan's candidates and captures, the full plan's
         coverage and (``chains``) every vehicle's chain. ``prep``: the plan's prepared scene
         (``planner.mission.prep.prepare``) with no view committed."""
-        from planner.mission.replan import full_coverage
-
         t0 = time.process_time()
         pristine = prep.recon
         if pristine.n_views:
@@ -188,4 +196,4 @@ class ReplanBase:
 
 
 __all__ = ["Chain", "ReplanBase", "View", "canonical_order", "chain_index", "chain_views",
-           "reference_start_state", "view_key"]
+           "full_coverage", "reference_start_state", "view_key"]

@@ -251,6 +251,27 @@ class SearchParams(_Model):
     search_by_gain: bool = Field(
         True, description="the search scores viewpoints by their marginal gain "
         "(planner.recon.capture_gain, with capture_gain_cap_h) instead of eq. 15's c (False)")
+    # post-planning pruning of redundant photos (planner.mission.prune_captures)
+    prune_captures: bool = Field(
+        True, description="after planning, remove the photos whose removal keeps every "
+        "planner sample's h' at min(h' before, prune_keep_h) (planner.mission.prune_captures)")
+    prune_keep_h: float | None = Field(
+        None, gt=0, description="h' level the pruning keeps (None: capture_gain_cap_h, or "
+        "recon.good_h when that is None)")
+    # 1.0: measured on castle / town / school (docs/benchmarks.md, Part 2): 0 removes only 3-5 %
+    # of the photos (nearly every photo pairs with some point just above good_h), 1.5-2 cost
+    # more held-out coverage at h' >= 12 than the photos saved
+    prune_slack_h: float = Field(
+        1.0, ge=0, description="h' a point may lose below min(h' before, prune_keep_h)")
+    prune_protect_h: float | None = Field(
+        None, gt=0, description="points whose h' is below this before pruning are not "
+        "protected (None: every point is)")
+    prune_min_overlap: float = Field(
+        0.3, gt=0, le=1.0, description="two photos are match partners when each shares this "
+        "fraction of its visible samples with the other")
+    prune_min_partners: int = Field(
+        2, ge=0, description="every remaining photo keeps min(this, its partners before) "
+        "match partners")
     refit_speed_fraction: float = Field(
         0.8, gt=0.1, le=1.0, description="speed limits of the refit's time allocation / limits")
     # ablations of the paper's Figure 10 (bench/bench_plan.py); the defaults are the method
@@ -410,5 +431,3 @@ class ReplanParams(_Model):
         "it; the splice itself last")
     bridge_times_s: tuple[float, ...] = Field(
         (1.0, 1.6, 2.5), description="durations tried for the C2 bridge out of the kept path")
-
-

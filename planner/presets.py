@@ -10,14 +10,15 @@ from planner.params import PlannerParams
 # k4-k7, h_max, k3, r0, N_t 7 / 12, the 92 % / 65 termination are already the paper's), the
 # neighbour ball around v_ext on the 3D end tangent with Euclidean distances, captures at the
 # viewpoints only, no re-timing for J + rho T, no balancing between vehicles, eq. 15's c in the
-# search and a photo at every viewpoint (no capture-gain rule, planner.recon.capture_gain).
+# search and a photo at every viewpoint (no capture-gain rule, planner.recon.capture_gain, no
+# pruning, planner.mission.prune_captures).
 PRESETS: dict[str, dict[str, dict[str, object]]] = {
     "default": {},
     "paper": {"search": {"d_ext_small_m": 7.0, "d_ext_large_m": 10.0, "level_tangent": False,
                          "neighbour_z_scale": 1.0, "mid_captures": False,
                          "time_price_jref_per_s": 0.0, "balance_slack_s": None,
                          "work_stealing": False, "capture_gain_cap_h": None,
-                         "search_by_gain": False}},
+                         "search_by_gain": False, "prune_captures": False}},
 }
 
 

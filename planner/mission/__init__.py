@@ -18,6 +18,7 @@ if TYPE_CHECKING:
     from planner.mission.legs import apply_search, brake, hold, return_home
     from planner.mission.outer_loop import Progress, launch_points, plan_mission
     from planner.mission.prep import Prepared, build_recon, prepare, safe_space, safe_start
+    from planner.mission.prune_captures import PruneReport, keep_level_h, recon_of
     from planner.mission.replan import (
         CONTINUITY_TOL,
         ReplanError,
@@ -52,6 +53,7 @@ __all__ = [
     "PlanNotFlyable",
     "Prepared",
     "Progress",
+    "PruneReport",
     "ReplanBase",
     "ReplanError",
     "ReplanResult",
@@ -66,6 +68,7 @@ __all__ = [
     "full_coverage",
     "ground_wh",
     "hold",
+    "keep_level_h",
     "launch_points",
     "min_clearance",
     "min_separation",
@@ -74,6 +77,7 @@ __all__ = [
     "plan_mission",
     "planned_safety",
     "prepare",
+    "recon_of",
     "reference_min_clearance",
     "reference_min_separation",
     "return_home",
@@ -100,6 +104,7 @@ _LAZY = {
     "PlanNotFlyable": "planner.mission.flyable",
     "Prepared": "planner.mission.prep",
     "Progress": "planner.mission.outer_loop",
+    "PruneReport": "planner.mission.prune_captures",
     "ReplanBase": "planner.mission.replan_base",
     "ReplanError": "planner.mission.replan",
     "ReplanResult": "planner.mission.replan",
@@ -114,6 +119,7 @@ _LAZY = {
     "full_coverage": "planner.mission.replan",
     "ground_wh": "planner.mission.sortie_legs",
     "hold": "planner.mission.legs",
+    "keep_level_h": "planner.mission.prune_captures",
     "launch_points": "planner.mission.outer_loop",
     "min_clearance": "planner.mission.separation",
     "min_separation": "planner.mission.separation",
@@ -122,6 +128,7 @@ _LAZY = {
     "plan_mission": "planner.mission.outer_loop",
     "planned_safety": "planner.mission.flyable",
     "prepare": "planner.mission.prep",
+    "recon_of": "planner.mission.prune_captures",
     "reference_min_clearance": "planner.mission.separation",
     "reference_min_separation": "planner.mission.separation",
     "return_home": "planner.mission.legs",

@@ -207,7 +207,7 @@ class FleetMission(MissionCore):
         self.deadman.start()
         stream = TickThread(self.clock, self.tol.setpoint_rate_hz, self._thread_round,
                             self.tol.late_tick_s, self.tol.gil_switch_interval_s) \
-            if self.tol.setpoint_thread else None
+            if self.tol.setpoint_thread and not self.virtual_time else None
         try:
             try:
                 async with asyncio.TaskGroup() as tg:

@@ -343,15 +343,19 @@ class Clock:
         """Yield forever at absolute deadlines ``t0 + k / rate_hz`` (on the event loop)."""
         period = self._period_s(rate_hz)
         src = self.time_source
+        # per-tick work (CPU) figures are for real time; in virtual time they cost a syscall
+        # a tick for nothing (fleet.stream.virtual_time)
+        cpu: Callable[[], float] = (
+            (lambda: 0.0) if getattr(src, "virtual", False) else time.thread_time)
         t0 = src.now()
         k = 0
         while True:
             deadline = t0 + k * period
             await src.sleep_until(deadline)
             tick = self._record(k, deadline, late_tick_s)
-            cpu0 = time.thread_time()
+            cpu0 = cpu()
             yield tick
-            k = self._next(k, t0, period, time.thread_time() - cpu0)
+            k = self._next(k, t0, period, cpu() - cpu0)
 
     def run_ticks(self, rate_hz: float, on_tick: Callable[[Tick], None],
                   stop: threading.Event, late_tick_s: float = 0.005) -> None:

@@ -115,6 +115,10 @@ class FlightTolerances(_Model):
         4.0, gt=0.5, le=30.0, description="the new trajectories start this far ahead of the drop "
         "(mission time): the re-plan must be ready by then, else the fleet pauses")
     replan_timeout_s: float = Field(60.0, gt=0, description="a re-plan taking longer fails")
+    replan_refine_lead_s: float = Field(
+        60.0, gt=0.5, description="a re-plan stopped by its work budget is refined (a second "
+        "re-plan with ReplanParams.refine_max_expansions_total) from this far ahead of when the "
+        "first is applied; one not ready by then is dropped (the first one flies on)")
 
 
 class SimParams(_Model):

@@ -26,6 +26,7 @@ if TYPE_CHECKING:
         full_coverage,
         warm_imports,
     )
+    from planner.mission.replan_base import ReplanBase
     from planner.mission.replan_legs import drop_keepout, splice
     from planner.mission.separation import (
         AfterEnd,
@@ -53,6 +54,7 @@ __all__ = [
     "Prepared",
     "Progress",
     "PruneReport",
+    "ReplanBase",
     "ReplanError",
     "ReplanResult",
     "SortieContext",
@@ -103,6 +105,7 @@ _LAZY = {
     "Prepared": "planner.mission.prep",
     "Progress": "planner.mission.outer_loop",
     "PruneReport": "planner.mission.prune_captures",
+    "ReplanBase": "planner.mission.replan_base",
     "ReplanError": "planner.mission.replan",
     "ReplanResult": "planner.mission.replan",
     "SortieContext": "planner.mission.sortie_legs",

@@ -20,8 +20,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from replan_helpers import REPLAN, box_plan, box_prep, drop_inputs
 
 from planner.io import Capture
+from planner.mission import ReplanBase, chain_index, reference_start_state
 from planner.mission.replan import replan
-from planner.mission.replan_base import ReplanBase, chain_index, reference_start_state
 
 
 @lru_cache(maxsize=1)

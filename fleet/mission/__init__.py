@@ -19,12 +19,9 @@ if TYPE_CHECKING:
         RETURN_FAILSAFE,
         LocalReplanner,
         Replanner,
-        apply,
-        captures_done,
         drop_vehicle,
         enabled,
         on_monitor_event,
-        remaining,
         start,
         status,
         tick,
@@ -63,6 +60,7 @@ if TYPE_CHECKING:
         recovery_sequence,
         vehicle_report,
     )
+    from fleet.mission.refine import CALL_SHARE, WATCH_S, wanted
     from fleet.mission.rejoin import (
         REJOIN_CLEARS,
         airborne_checks,
@@ -73,6 +71,7 @@ if TYPE_CHECKING:
         rejoin_vehicles,
         resume_blocking,
     )
+    from fleet.mission.replan_apply import apply, captures_done, remaining
     from fleet.mission.report import build_result, build_snapshot
     from fleet.mission.sequence import RELAND_MODES, fly_sequence, land_all, safe_end
     from fleet.mission.sorties import (
@@ -99,6 +98,7 @@ if TYPE_CHECKING:
 __all__ = [
     "AIRBORNE_PHASES",
     "ASK_WAIT_S",
+    "CALL_SHARE",
     "CAPTURE_FIELDS",
     "DROP_KINDS",
     "ENDED_PHASES",
@@ -110,6 +110,7 @@ __all__ = [
     "TERMINAL_PHASES",
     "TERMINAL_STATES",
     "TIME_SOURCE_SKEW_S",
+    "WATCH_S",
     "CaptureLike",
     "CaptureScheduler",
     "FieldView",
@@ -184,6 +185,7 @@ __all__ = [
     "vehicle_report",
     "wait_hover",
     "wait_until",
+    "wanted",
     "worker_prepare",
     "worker_replan",
     "write_atomic",
@@ -192,6 +194,7 @@ __all__ = [
 _LAZY = {
     "AIRBORNE_PHASES": "fleet.mission.state",
     "ASK_WAIT_S": "fleet.mission.fleet_mission",
+    "CALL_SHARE": "fleet.mission.refine",
     "CAPTURE_FIELDS": "fleet.mission.records",
     "DROP_KINDS": "fleet.mission.dropout",
     "ENDED_PHASES": "fleet.mission.state",
@@ -203,6 +206,7 @@ _LAZY = {
     "TERMINAL_PHASES": "fleet.mission.state",
     "TERMINAL_STATES": "fleet.mission.records",
     "TIME_SOURCE_SKEW_S": "fleet.mission.core",
+    "WATCH_S": "fleet.mission.refine",
     "CaptureLike": "fleet.mission.captures",
     "CaptureScheduler": "fleet.mission.captures",
     "FieldView": "fleet.mission.vehicle_run",
@@ -227,12 +231,12 @@ _LAZY = {
     "VehicleSnapshot": "fleet.mission.handle",
     "act": "fleet.mission.watch",
     "airborne_checks": "fleet.mission.rejoin",
-    "apply": "fleet.mission.dropout",
+    "apply": "fleet.mission.replan_apply",
     "attach_fleet": "fleet.mission.recovery",
     "build_result": "fleet.mission.report",
     "build_return_legs": "fleet.mission.phases",
     "build_snapshot": "fleet.mission.report",
-    "captures_done": "fleet.mission.dropout",
+    "captures_done": "fleet.mission.replan_apply",
     "check_battery": "fleet.mission.sorties",
     "check_transition": "fleet.mission.state",
     "connect_fleet": "fleet.mission.connect",
@@ -262,7 +266,7 @@ _LAZY = {
     "rejoin_candidates": "fleet.mission.rejoin",
     "rejoin_legs": "fleet.mission.rejoin",
     "rejoin_vehicles": "fleet.mission.rejoin",
-    "remaining": "fleet.mission.dropout",
+    "remaining": "fleet.mission.replan_apply",
     "request_next": "fleet.mission.sorties",
     "resume_blocking": "fleet.mission.rejoin",
     "safe_end": "fleet.mission.sequence",
@@ -277,6 +281,7 @@ _LAZY = {
     "vehicle_report": "fleet.mission.recovery",
     "wait_hover": "fleet.mission.phases",
     "wait_until": "fleet.mission.phases",
+    "wanted": "fleet.mission.refine",
     "worker_prepare": "fleet.mission.dropout",
     "worker_replan": "fleet.mission.dropout",
     "write_atomic": "fleet.mission.records",

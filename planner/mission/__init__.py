@@ -19,14 +19,19 @@ if TYPE_CHECKING:
     from planner.mission.outer_loop import Progress, launch_points, plan_mission
     from planner.mission.prep import Prepared, build_recon, prepare, safe_space, safe_start
     from planner.mission.prune_captures import PruneReport, keep_level_h, recon_of
-    from planner.mission.replan import (
-        CONTINUITY_TOL,
-        ReplanError,
-        ReplanResult,
+    from planner.mission.replan import CONTINUITY_TOL, ReplanError, ReplanResult, warm_imports
+    from planner.mission.replan_base import (
+        Chain,
+        ReplanBase,
+        View,
+        ViewKey,
+        canonical_order,
+        chain_index,
+        chain_views,
         full_coverage,
-        warm_imports,
+        reference_start_state,
+        view_key,
     )
-    from planner.mission.replan_base import ReplanBase
     from planner.mission.replan_legs import drop_keepout, splice
     from planner.mission.separation import (
         AfterEnd,
@@ -46,6 +51,7 @@ if TYPE_CHECKING:
 __all__ = [
     "CONTINUITY_TOL",
     "AfterEnd",
+    "Chain",
     "ClearanceFn",
     "Completion",
     "FlyCheck",
@@ -59,9 +65,14 @@ __all__ = [
     "ReplanResult",
     "SortieContext",
     "Track",
+    "View",
+    "ViewKey",
     "apply_search",
     "brake",
     "build_recon",
+    "canonical_order",
+    "chain_index",
+    "chain_views",
     "check_flyable",
     "completion_from_dict",
     "drop_keepout",
@@ -80,6 +91,7 @@ __all__ = [
     "recon_of",
     "reference_min_clearance",
     "reference_min_separation",
+    "reference_start_state",
     "return_home",
     "safe_space",
     "safe_start",
@@ -91,12 +103,14 @@ __all__ = [
     "split_prepared",
     "steal_task",
     "turn_coeffs",
+    "view_key",
     "warm_imports",
 ]
 
 _LAZY = {
     "CONTINUITY_TOL": "planner.mission.replan",
     "AfterEnd": "planner.mission.separation",
+    "Chain": "planner.mission.replan_base",
     "ClearanceFn": "planner.mission.separation",
     "Completion": "planner.mission.completion",
     "FlyCheck": "planner.mission.flyable",
@@ -110,13 +124,18 @@ _LAZY = {
     "ReplanResult": "planner.mission.replan",
     "SortieContext": "planner.mission.sortie_legs",
     "Track": "planner.mission.track",
+    "View": "planner.mission.replan_base",
+    "ViewKey": "planner.mission.replan_base",
     "apply_search": "planner.mission.legs",
     "brake": "planner.mission.legs",
     "build_recon": "planner.mission.prep",
+    "canonical_order": "planner.mission.replan_base",
+    "chain_index": "planner.mission.replan_base",
+    "chain_views": "planner.mission.replan_base",
     "check_flyable": "planner.mission.flyable",
     "completion_from_dict": "planner.mission.completion",
     "drop_keepout": "planner.mission.replan_legs",
-    "full_coverage": "planner.mission.replan",
+    "full_coverage": "planner.mission.replan_base",
     "ground_wh": "planner.mission.sortie_legs",
     "hold": "planner.mission.legs",
     "keep_level_h": "planner.mission.prune_captures",
@@ -131,6 +150,7 @@ _LAZY = {
     "recon_of": "planner.mission.prune_captures",
     "reference_min_clearance": "planner.mission.separation",
     "reference_min_separation": "planner.mission.separation",
+    "reference_start_state": "planner.mission.replan_base",
     "return_home": "planner.mission.legs",
     "safe_space": "planner.mission.prep",
     "safe_start": "planner.mission.prep",
@@ -142,6 +162,7 @@ _LAZY = {
     "split_prepared": "planner.mission.sorties",
     "steal_task": "planner.mission.balance",
     "turn_coeffs": "planner.mission.track",
+    "view_key": "planner.mission.replan_base",
     "warm_imports": "planner.mission.replan",
 }
 

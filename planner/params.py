@@ -393,12 +393,21 @@ class ReplanParams(_Model):
     capture (cut ``keep_brake_margin_s`` before it would come within the planned separation of
     the dropped vehicle's keep-out column), then a C2 bridge and new searches (RLM tasks from
     the coverage still missing, PSO allocation among the remaining vehicles) until the full
-    plan's coverage is reached again or a budget ends, then the return legs.
+    plan's coverage is reached again or a budget ends, then the return legs. The work budget
+    (``max_expansions_total``) is small so that the re-plan is ready within the splice lead; a
+    re-plan stopped by it is refined by a second one with ``refine_max_expansions_total``
+    (fleet.mission.refine).
     """
 
     max_rounds: int = Field(4, ge=1, description="RLM / allocation rounds of the re-plan")
     max_expansions_total: int = Field(
-        1500, ge=1, description="search expansions over the whole re-plan (its work budget)")
+        60, ge=1, description="search expansions over the whole re-plan (its work budget, no "
+        "search beyond it): sized so that a school re-plan takes about 3 s CPU, within the 4 s "
+        "splice lead on an idle machine (docs/benchmarks.md); the refinement does the rest")
+    refine_max_expansions_total: int | None = Field(
+        1500, ge=1, description="the work budget of the refinement that follows a re-plan "
+        "stopped by its budget (fleet.mission.refine; FlightTolerances.replan_refine_lead_s "
+        "ahead); None: no refinement")
     max_added_time_s: float = Field(
         600.0, gt=0, description="a vehicle planned this far past the old mission end gets no "
         "more searches")
@@ -414,6 +423,9 @@ class ReplanParams(_Model):
         False, description="also report the coverage without the re-plan (captures taken plus "
         "the remaining vehicles' own plans): one more commit of their captures, seconds on a "
         "large plan")
+    coverage_done: bool = Field(
+        False, description="also report the coverage of the captures taken alone: one more "
+        "commit of them (the start state of the re-plan holds them with the kept captures)")
     leave_tries: int = Field(
         12, ge=1, description="knots of the kept path tried (latest first) for the bridge off "
         "it; the splice itself last")

@@ -52,6 +52,7 @@ if TYPE_CHECKING:
         rlm_before_after,
         scene_buildings,
     )
+    from daemon.reports.sortie_rows import SORTIE_HEAD
 
 __all__ = [
     "COLOURS",
@@ -66,6 +67,7 @@ __all__ = [
     "REPORT_HTML",
     "REPORT_PNG",
     "SEPARATION_GRID_S",
+    "SORTIE_HEAD",
     "ZOOM_3D",
     "Z_TICKS",
     "MissionData",
@@ -105,6 +107,7 @@ _LAZY = {
     "REPORT_HTML": "daemon.reports.report_data",
     "REPORT_PNG": "daemon.reports.report_data",
     "SEPARATION_GRID_S": "daemon.reports.report_data",
+    "SORTIE_HEAD": "daemon.reports.sortie_rows",
     "ZOOM_3D": "daemon.reports.fig_plan",
     "Z_TICKS": "daemon.reports.fig_plan",
     "MissionData": "daemon.reports.report_data",

@@ -122,6 +122,12 @@ if TYPE_CHECKING:
         Transition,
         vehicle_state,
     )
+    from daemon.service.swap_recovery import (
+        SWAP_STATE,
+        SwapRecovered,
+        in_swap,
+        prepare_swap_recovery,
+    )
     from daemon.service.zenoh_iface import DaemonZenoh
 
 __all__ = [
@@ -153,6 +159,7 @@ __all__ = [
     "SHUTDOWN_POLL_S",
     "STATE",
     "STATE_WRITE_S",
+    "SWAP_STATE",
     "TELEMETRY_POLL_S",
     "TERMINAL",
     "VERBS",
@@ -181,6 +188,7 @@ __all__ = [
     "Refusal",
     "Spawn",
     "StateMachine",
+    "SwapRecovered",
     "TelemetryStats",
     "Ticket",
     "TokenBucket",
@@ -199,6 +207,7 @@ __all__ = [
     "flight_summary",
     "fly_mission",
     "gate_for_start",
+    "in_swap",
     "jerk_energy",
     "mission_fleet",
     "plan_in_worker",
@@ -206,6 +215,7 @@ __all__ = [
     "plan_safety_info",
     "prepare_in_worker",
     "prepare_recovery",
+    "prepare_swap_recovery",
     "read_usernames",
     "recoverable",
     "replan_in_worker",
@@ -248,6 +258,7 @@ _LAZY = {
     "SHUTDOWN_POLL_S": "daemon.service.service",
     "STATE": "daemon.service.command_gate",
     "STATE_WRITE_S": "daemon.service.publishing",
+    "SWAP_STATE": "daemon.service.swap_recovery",
     "TELEMETRY_POLL_S": "daemon.service.publishing",
     "TERMINAL": "daemon.service.state",
     "VERBS": "daemon.service.state",
@@ -276,6 +287,7 @@ _LAZY = {
     "Refusal": "daemon.service.command_gate",
     "Spawn": "daemon.service.mission_context",
     "StateMachine": "daemon.service.state",
+    "SwapRecovered": "daemon.service.swap_recovery",
     "TelemetryStats": "daemon.service.persistence",
     "Ticket": "daemon.service.command_gate",
     "TokenBucket": "daemon.service.command_gate",
@@ -294,6 +306,7 @@ _LAZY = {
     "flight_summary": "daemon.service.fly_runner",
     "fly_mission": "daemon.service.fly_runner",
     "gate_for_start": "daemon.service.flight_gate",
+    "in_swap": "daemon.service.swap_recovery",
     "jerk_energy": "daemon.service.persistence",
     "mission_fleet": "daemon.service.recovery",
     "plan_in_worker": "daemon.service.planning",
@@ -301,6 +314,7 @@ _LAZY = {
     "plan_safety_info": "daemon.service.flight_gate",
     "prepare_in_worker": "daemon.service.replan_ops",
     "prepare_recovery": "daemon.service.recovery",
+    "prepare_swap_recovery": "daemon.service.swap_recovery",
     "read_usernames": "daemon.service.security",
     "recoverable": "daemon.service.recovery",
     "replan_in_worker": "daemon.service.replan_ops",

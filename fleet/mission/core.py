@@ -22,11 +22,12 @@ from typing import Any
 
 import numpy as np
 
-from fleet.errors import CommandFailed
+from fleet.errors import CommandFailed, FleetError
 from fleet.link.config import FleetConfig, VehicleConfig
+from fleet.link.protocol import CameraLink, LinkFactory, VehicleLink
 from fleet.link.px4_rules import MANUAL_MODES
-from fleet.link.vehicle import Vehicle
-from fleet.mission.captures import CameraControl, CaptureScheduler
+from fleet.link.vehicle import mavsdk_link
+from fleet.mission.captures import CaptureScheduler
 from fleet.mission.records import MissionRecorder
 from fleet.mission.sorties import SortieRun
 from fleet.mission.state import FleetPhase, check_transition
@@ -35,12 +36,14 @@ from fleet.mission.vehicle_run import StreamMode, VehicleRun, _flags, _view
 from fleet.params import FlightTolerances
 from fleet.safety.deadman import DeadMan
 from fleet.safety.monitor import SafetyMonitor, VehicleSample
-from fleet.stream.clock import Clock
+from fleet.stream.clock import Clock, MonotonicTime, TimeSource
 from fleet.stream.setpoints import Trajectory
 from planner.arrays import FloatArray
 from planner.params import SafetyParams
 
 log = logging.getLogger(__name__)
+#: how far the mission's time source may be off the event loop's clock (s)
+TIME_SOURCE_SKEW_S = 0.5
 
 
 class Interrupted(Exception):
@@ -56,13 +59,24 @@ class MissionCore:
 
     def __init__(self, plan: Any, fleet: FleetConfig, tol: FlightTolerances,
                  safety: SafetyParams, recorder: MissionRecorder | None = None,
-                 clock: Clock | None = None) -> None:
+                 clock: Clock | None = None, time_source: TimeSource | None = None,
+                 links: LinkFactory = mavsdk_link) -> None:
+        """``time_source``: the one clock of the mission (its clocks, the vehicles' telemetry
+        times, the dead-man); it must be the event loop's clock (``MonotonicTime`` with
+        asyncio's loop, ``fleet.stream.virtual_time.VirtualTime`` with its loop). ``links``
+        makes each vehicle's ``VehicleLink`` (default: MAVSDK)."""
         self.plan = plan
         self.fleet = fleet
         self.tol = tol
         self.safety = safety
         self.recorder = recorder
-        self.clock = clock or Clock(pause_decel_s=tol.pause_decel_s,
+        if time_source is None:
+            time_source = clock.time_source if clock is not None else MonotonicTime()
+        self.time_source: TimeSource = time_source
+        # virtual time (fleet.stream.virtual_time): no thread takes part (no dead-man thread,
+        # setpoints from the loop), the loop's clock moves only when it is idle
+        self.virtual_time = bool(getattr(time_source, "virtual", False))
+        self.clock = clock or Clock(time_source, pause_decel_s=tol.pause_decel_s,
                                     resume_accel_s=tol.resume_accel_s)
         # the event loop's own ticks beside the setpoint thread (fleet.mission.fleet_mission):
         # only their timing statistics are read (the loop's lateness, bench/bench_fleet.py)
@@ -76,12 +90,13 @@ class MissionCore:
         self.launch_enu = {vc.id: np.asarray(vc.launch_enu_m if vc.launch_enu_m is not None
                                              else vp.launch_enu, dtype=np.float64)
                            for vp, vc in self.pairs}
-        self.vehicles: dict[str, Vehicle] = {vc.id: Vehicle(vc, tol) for _, vc in self.pairs}
+        self.vehicles: dict[str, VehicleLink] = {vc.id: links(vc, tol, time_source)
+                                                 for _, vc in self.pairs}
         self.runs: dict[str, VehicleRun] = {vid: VehicleRun(vid) for vid in self.ids}
         self.on_event: list[Callable[[FlightEvent], None]] = []
         self._phase = FleetPhase.IDLE
         self.monitor = SafetyMonitor(self.ids, safety, tol)
-        self.cameras: dict[str, CameraControl] = {}
+        self.cameras: dict[str, CameraLink] = {}
         self.captures = CaptureScheduler(plan.origin, self.cameras, tol.capture_timeout_s,
                                          record=recorder.capture if recorder else None)
         for vid, vp in self.vplans.items():
@@ -92,7 +107,8 @@ class MissionCore:
                                # with the setpoint thread the stream bridges a stall itself
                                bridge=None if tol.setpoint_thread else self._bridge_setpoints,
                                bridge_after_s=tol.stall_bridge_after_ticks * period_s,
-                               bridge_period_s=period_s)
+                               bridge_period_s=period_s, time_fn=time_source.now,
+                               thread=not self.virtual_time)
         self.events: list[FlightEvent] = []
         self.rejoin_clock: Clock | None = None
         self.return_clock: Clock | None = None
@@ -115,6 +131,12 @@ class MissionCore:
         self.dropout_paused: set[str] = set()  # the fleet paused for its pending dropout
         self.keepouts: list[Any] = []
         self.replans: list[dict[str, Any]] = []
+        # vehicles on their own battery return, until landed and re-planned around
+        # (fleet.mission.battery_return): the mission does not end before they are done
+        self.battery_returns: set[str] = set()
+        # captures of the plan no vehicle will fly (a battery return without a re-plan):
+        # still counted as planned in the result
+        self.captures_not_flown = 0
         self._request: str | None = None
         self._wake = asyncio.Event()
         self._phase_changed = asyncio.Event()
@@ -221,8 +243,15 @@ class MissionCore:
             await asyncio.wait_for(self._wake.wait(), timeout_s)
 
     def bind_loop(self) -> None:
-        """Remember the running event loop (the dead-man's thread calls back into it)."""
+        """Remember the running event loop (the dead-man's thread calls back into it); a
+        ``FleetError`` when the mission's time source is not the loop's clock (asyncio's waits
+        and the mission clock would disagree)."""
         self._loop = asyncio.get_running_loop()
+        skew_s = abs(self._loop.time() - self.time_source.now())
+        if skew_s > TIME_SOURCE_SKEW_S:
+            raise FleetError(f"the mission's time source is {skew_s:.1f} s off the event "
+                             "loop's clock: use MonotonicTime with asyncio's loop, VirtualTime "
+                             "with fleet.stream.virtual_time's")
 
     @property
     def running(self) -> bool:
@@ -267,7 +296,15 @@ class MissionCore:
                 out[vid] = r.rejoin_path.position(self.rejoin_clock.state().tau_s)
             elif r.stream == StreamMode.HOVER and r.hover_enu is not None:
                 out[vid] = r.hover_enu
+            elif r.stream == StreamMode.HOME and r.home_path is not None \
+                    and r.home_clock is not None:
+                out[vid] = r.home_path.position(r.home_clock.state().tau_s)
         return out
+
+    def home_clocks(self) -> list[Clock]:
+        """The clocks of the vehicles flying their own return (fleet.mission.battery_return)."""
+        return [r.home_clock for r in self.runs.values()
+                if r.home_clock is not None and r.home_path is not None]
 
     def planned_separation(self, n: int = 9) -> dict[tuple[str, str], float]:
         """Per pair (sorted ids) of vehicles both on a planned path (plan or return legs), the
@@ -281,6 +318,9 @@ class MissionCore:
             elif r.stream == StreamMode.RETURN and rst is not None \
                     and r.return_path is not None:
                 paths[vid] = (r.return_path, rst.tau_s)
+            elif r.stream == StreamMode.HOME and r.home_path is not None \
+                    and r.home_clock is not None:
+                paths[vid] = (r.home_path, r.home_clock.state().tau_s)
         if len(paths) < 2:
             return {}
         ds = np.linspace(0.0, self.safety.prediction_horizon_s, n)
@@ -309,7 +349,7 @@ class MissionCore:
         active = self.return_clock if self._phase is FleetPhase.RETURNING else self.clock
         if active is None or not active.started or active.paused:
             return
-        active.pause()
+        active.pause()  # (a vehicle's own return decides for itself: battery_return)
         if self._phase is FleetPhase.EXECUTING:
             self.set_phase(FleetPhase.PAUSED)
         self.emit("paused", f"pausing ({reason})", reason=reason)
@@ -318,7 +358,7 @@ class MissionCore:
         """PX4 Hold on every reachable vehicle at once; streaming stops first (a vehicle an RC
         pilot flies is left alone)."""
         self.clock.freeze()
-        for c in (self.return_clock, self.rejoin_clock):
+        for c in (self.return_clock, self.rejoin_clock, *self.home_clocks()):
             if c is not None:
                 c.freeze()
         for r in self.runs.values():
@@ -364,6 +404,8 @@ class MissionCore:
         self.clock.freeze(start)
         if self.return_clock is not None:
             self.return_clock.freeze(start)
+        for c in self.home_clocks():
+            c.freeze(start)
         for r in self.runs.values():
             if r.stream is not None:
                 r.held_by_us = True

@@ -6,7 +6,9 @@ autopilot failsafe or an RC pilot) or reports a low battery; or when an operator
 ``drop(vehicle)`` (``cmd/drop``). Without a re-planner (``FleetMission.replanner``) or with these
 keys at their defaults, today's behaviour stays: the fleet pauses and an operator decides.
 
-On a drop (``drop_vehicle``): the vehicle gets no setpoints and no camera triggers any more, its
+A mission split into sorties takes no dropout (``SORTIES_REFUSED``: ``drop`` is refused, an
+automatic dropout is not started and the fleet pauses as without a re-planner). On a drop
+(``drop_vehicle``): the vehicle gets no setpoints and no camera triggers any more, its
 conditions no longer pause the fleet (``SafetyMonitor.ignored``; its fresh telemetry still counts
 for separation), a linked one is commanded to Hold (low battery: Land) and never taken back. Its
 keep-out is the column from the ground to above its last known position
@@ -39,6 +41,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from fleet.errors import CommandFailed
+from fleet.mission.replan_apply import apply as apply
+from fleet.mission.replan_apply import captures_done as captures_done
+from fleet.mission.replan_apply import remaining as remaining
 from fleet.safety.monitor import MonitorEvent
 from planner.mission import ReplanResult, drop_keepout
 from planner.params import ReplanParams
@@ -49,19 +54,24 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-#: (plan, done, states, t_splice_s, dropped, keepouts) -> the result (off the event loop)
+#: (plan, done, states, t_splice_s, dropped, keepouts[, params]) -> the result (off the event
+#: loop); params: ReplanParams of this request (default: the re-planner's own)
 Replanner = Callable[[dict[str, Any]], Awaitable[ReplanResult]]
 DROP_KINDS = ("link_lost", "gps_lost", "battery_low", "left_offboard", "fence_breach")
 RETURN_FAILSAFE = 2  # NAV_DLL_ACT Return: its path is not a column
 
 
+#: why a mission split into sorties (fleet.mission.sorties) takes no dropout: re-planning the
+#: remaining sorties (the dropped vehicle's tasks of this and every later sortie, each sortie
+#: still within the battery) is not built; the fleet acts as without a re-planner (pauses)
+SORTIES_REFUSED = ("a mission split into sorties cannot drop a vehicle: re-planning its tasks "
+                   "of the remaining sorties is not supported; return or land the fleet, or "
+                   "fly this sortie on and swap the vehicle out in SWAP")
+
+
 def enabled(m: FleetMission) -> bool:
-    return m.replanner is not None and (m.tol.dropout_link_timeout_s is not None
-                                        or m.tol.dropout_on_takeover)
-
-
-def remaining(m: FleetMission) -> list[str]:
-    return [vid for vid in m.ids if vid not in m.dropped]
+    return m.replanner is not None and not getattr(m.plan, "sorties", None) and (
+        m.tol.dropout_link_timeout_s is not None or m.tol.dropout_on_takeover)
 
 
 def on_monitor_event(m: FleetMission, ev: MonitorEvent) -> bool:
@@ -126,6 +136,8 @@ def start(m: FleetMission, vid: str, reason: str) -> None:
         raise CommandFailed(f"unknown vehicle {vid!r}")
     if vid in m.dropped:
         raise CommandFailed(f"{vid} has left the mission already", vid)
+    if getattr(m.plan, "sorties", None):
+        raise CommandFailed(SORTIES_REFUSED, vid)
     if m.phase not in ("executing", "paused") or not m.clock.started:
         raise CommandFailed(f"cannot drop a vehicle in phase {m.phase}", vid)
     if not m.running:
@@ -197,13 +209,28 @@ async def drop_vehicle(m: FleetMission, vid: str, reason: str) -> None:
     elif ko is None:
         why = f"no known position of {vid}"
     elif getattr(m.plan, "sorties", None):
-        why = "a mission split into sorties is not re-planned (fleet.mission.sorties)"
+        why = SORTIES_REFUSED
     elif m.tol.datalink_loss_action == RETURN_FAILSAFE and "link" in reason:
         why = "its link-loss failsafe is Return, a path the re-plan does not model"
     if why is not None or ko is None:
         _fail(m, vid, why or "no keep-out")
         return
     await _replan(m, vid, rest, ko)
+
+
+async def replan_around(m: FleetMission, vid: str, keepouts: list[Keepout]) -> bool:
+    """Re-plan the remaining vehicles without ``vid`` (already in ``dropped``, off the
+    mission, e.g. on its own return: fleet.mission.battery_return) around ``keepouts`` (the
+    first is its column); True when a re-plan was applied (else ``replan_failed``, the fleet
+    pauses)."""
+    rest = [r for r in remaining(m) if m.vehicles[r].link_ok and m.ctl_ok[r]]
+    if not rest or m.replanner is None or not keepouts:
+        _fail(m, vid, "no vehicle left to re-plan" if not rest else "no re-planner")
+        return False
+    m.keepouts.extend(keepouts[1:])
+    n = len(m.replans)
+    await _replan(m, vid, rest, keepouts[0])
+    return len(m.replans) > n
 
 
 def _fail(m: FleetMission, vid: str, why: str) -> None:
@@ -242,6 +269,9 @@ async def _replan(m: FleetMission, vid: str, rest: list[str], ko: Keepout) -> No
         m.clock.resume()
         m.set_phase("executing")
         m.emit("resumed", "resuming on the re-planned trajectories")
+    from fleet.mission.refine import refine, wanted
+    if wanted(m, res):  # stopped by its work budget: refined from further ahead
+        m.spawn(refine(m, vid))
 
 
 async def _replan_once(m: FleetMission, vid: str, rest: list[str], ko: Keepout,
@@ -287,42 +317,6 @@ async def _replan_once(m: FleetMission, vid: str, rest: list[str], ko: Keepout,
     return res
 
 
-def captures_done(m: FleetMission, rest: list[str], t_s: float) -> dict[str, list[Any]]:
-    """Per vehicle, the captures the coverage bookkeeping counts: triggered and not failed
-    (manifest), for a dropped vehicle none after its link was lost, for the re-planned ones also
-    those still due before the splice time ``t_s`` (they fly the old plan until then)."""
-    failed = {(r["vehicle"], r["planned_time_s"]) for r in m.captures.manifest
-              if r["camera_result"] not in ("ok", "virtual")}
-    done: dict[str, list[Any]] = {}
-    for r, vc in m.captures.per_vehicle.items():
-        lost = m.link_lost_tau.get(r, math.inf)
-        caps = [c for c in vc.captures[:vc.next_trigger]
-                if (r, c.t_s) not in failed and c.t_s < lost]
-        if r in rest:
-            caps += [c for c in vc.captures[vc.next_trigger:] if c.t_s <= t_s]
-        done[r] = caps
-    return done
-
-
-def apply(m: FleetMission, res: ReplanResult) -> None:
-    """Swap in the re-planned trajectories and captures (equal to the old ones before the
-    splice, so at once) and the new mission end."""
-    ts = res.t_splice_s
-    for r, traj in res.trajectories.items():
-        m.generators[r].trajectory = traj
-        vp = m.vplans[r]
-        m.vplans[r] = dataclasses.replace(vp, trajectory=traj, captures=[
-            c for c in vp.captures if c.t_s <= ts] + list(res.captures[r]))
-        vc = m.captures.per_vehicle[r]
-        keep = [c for c in vc.captures if c.t_s <= ts]
-        vc.captures = keep + sorted(res.captures[r], key=lambda c: c.t_s)
-        vc.next_trigger = min(vc.next_trigger, len(keep))
-        vc.next_point = min(vc.next_point, len(keep))
-    durations = [float(m.generators[r].trajectory.duration_s) for r in remaining(m)]
-    m.duration_s = max(durations) if durations else m.duration_s
-    log.info("re-plan applied at t_s %.2f: mission end %.1f s", ts, m.duration_s)
-
-
 def status(m: FleetMission) -> dict[str, Any]:
     """What status shows: dropped vehicles and the re-plans (JSON-ready)."""
     return {"dropped": {k: {kk: (round(vv, 3) if isinstance(vv, float) and math.isfinite(vv)
@@ -336,16 +330,15 @@ _worker_state: dict[str, Any] = {}
 
 def worker_prepare(plan: Any, scene: Any = None) -> bool:
     """In a planning process: prepare the plan's scene once (kept for every re-plan)."""
-    from planner.mission import prepare, warm_imports
+    from planner.mission import ReplanBase, prepare, warm_imports
     from planner.yardstick import plan_params, scene_of_plan
 
     warm_imports()
-    from planner.mission import full_coverage
 
     params = plan_params(plan)
     prep = prepare(scene if scene is not None else scene_of_plan(plan, params), params)
     _worker_state["prep"] = prep
-    _worker_state["coverage_full"] = full_coverage(plan, prep)
+    _worker_state["base"] = ReplanBase.build(plan, prep)
     return True
 
 
@@ -357,7 +350,7 @@ def worker_replan(req: dict[str, Any], rp: ReplanParams) -> ReplanResult:
     if prep is None:
         raise CommandFailed("the re-planner has no prepared scene")
     return replan(req["plan"], prep, req["done"], req["states"], req["t_splice_s"],
-                  req["dropped"], req["keepouts"], rp, _worker_state.get("coverage_full"))
+                  req["dropped"], req["keepouts"], rp, base=_worker_state.get("base"))
 
 
 class LocalReplanner:
@@ -387,7 +380,8 @@ class LocalReplanner:
 
     async def __call__(self, req: dict[str, Any]) -> ReplanResult:
         await self._prepared()
-        return await asyncio.wrap_future(self._pool.submit(worker_replan, req, self.rp))
+        return await asyncio.wrap_future(self._pool.submit(worker_replan, req,
+                                                           req.get("params") or self.rp))
 
     def close(self) -> None:
         self._pool.shutdown(wait=False, cancel_futures=True)

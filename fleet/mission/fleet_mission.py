@@ -104,6 +104,14 @@ class FleetMission(MissionCore):
         await connect_fleet(self)
 
     async def preflight(self) -> None:
+        if self.sorties.resumed_in_swap:  # fleet.mission.sortie_resume: checked on resume
+            self.set_phase(P.PREFLIGHT)
+            self.emit("swap_resumed", f"continuing in SWAP before sortie {self.sorties.index + 2}"
+                      f" of {self.sorties.n} at mission clock {self.sorties.offset_s:.1f} s; "
+                      "the preflight runs on resume", level=logging.WARNING,
+                      next_sortie=self.sorties.index + 2, mission_clock_s=self.sorties.offset_s)
+            self.set_phase(P.SWAP)
+            return
         self.set_phase(P.PREFLIGHT)
         try:
             await run_preflight(self.vehicles, self.launch_enu, self.plan.origin, self.tol)
@@ -158,6 +166,8 @@ class FleetMission(MissionCore):
         active = self.return_clock if self.phase is P.RETURNING else self.clock
         if active is not None:
             active.resume()
+        for c in self.home_clocks():  # fleet.mission.battery_return
+            c.resume()
         if self.phase is P.PAUSED:
             self.set_phase(P.EXECUTING)
         self.emit("resumed", "resuming")
@@ -207,7 +217,7 @@ class FleetMission(MissionCore):
         self.deadman.start()
         stream = TickThread(self.clock, self.tol.setpoint_rate_hz, self._thread_round,
                             self.tol.late_tick_s, self.tol.gil_switch_interval_s) \
-            if self.tol.setpoint_thread else None
+            if self.tol.setpoint_thread and not self.virtual_time else None
         try:
             try:
                 async with asyncio.TaskGroup() as tg:
@@ -305,6 +315,11 @@ class FleetMission(MissionCore):
                 elif mode == StreamMode.REJOIN and rejoin is not None \
                         and r.rejoin_gen is not None:
                     sp = r.rejoin_gen.at(rejoin.state_at(now_s))
+                elif mode == StreamMode.HOME:  # its own return (fleet.mission.battery_return)
+                    home_clock, home_gen = r.home_clock, r.home_gen
+                    if home_clock is None or home_gen is None:
+                        continue
+                    sp = home_gen.at(home_clock.state_at(now_s))
                 else:
                     sp = gen.at(st)
                 try:

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from fleet.link.vehicle import Vehicle
+from fleet.link.protocol import VehicleLink
+from fleet.mission.battery_return import battery_status
 from fleet.mission.core import MissionCore
 from fleet.mission.dropout import status as dropout_status
 from fleet.mission.handle import FleetSnapshot, VehicleSnapshot, finite_or_none
@@ -14,7 +15,7 @@ from fleet.mission.types import FlightResult
 from planner.arrays import FloatArray
 
 
-def vehicle_state(v: Vehicle) -> str:
+def vehicle_state(v: VehicleLink) -> str:
     """``landed`` (disarmed on the ground), else what the vehicle is doing, for reports."""
     if not v.armed and not v.in_air:
         return "landed"
@@ -58,7 +59,8 @@ def build_snapshot(m: MissionCore) -> FleetSnapshot:
         min_separation_m=finite_or_none(m.monitor.min_separation_m), vehicles=vehicles,
         captures_taken=m.captures.taken, captures_planned=m.captures.planned,
         blocking=tuple(m.monitor.blocking_reasons()),
-        dropout=dropout_status(m) if m.dropped else None)
+        dropout={**dropout_status(m), "battery_returns": battery_status(m)}
+        if m.dropped else None)
 
 
 def build_result(m: MissionCore) -> FlightResult:
@@ -66,7 +68,8 @@ def build_result(m: MissionCore) -> FlightResult:
     landed = {vid: (not v.armed and not v.in_air) for vid, v in m.vehicles.items()}
     return FlightResult(
         phase=m.phase.value, landed=landed, captures_taken=m.captures.taken,
-        captures_planned=m.captures.planned + m.sorties.captures_not_loaded(),
+        captures_planned=m.captures.planned + m.sorties.captures_not_loaded()
+        + m.captures_not_flown,
         min_separation_m=m.monitor.min_separation_m,
         tracking_rms_m={vid: r.tracking.rms_m for vid, r in m.runs.items()},
         tracking_max_m={vid: r.tracking.max_m for vid, r in m.runs.items()},

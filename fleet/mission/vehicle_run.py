@@ -20,6 +20,7 @@ from typing import Any, Generic, TypeVar
 
 from fleet.errors import FleetError
 from fleet.mission.types import TrackingStats
+from fleet.stream.clock import Clock
 from fleet.stream.setpoints import SetpointGenerator, Trajectory
 from planner.arrays import FloatArray
 
@@ -33,6 +34,8 @@ class StreamMode(StrEnum):
     PLAN = "plan"  # the planned trajectory at mission time
     RETURN = "return"  # the planned return legs at return-clock time
     REJOIN = "rejoin"  # the leg back onto the plan after a failsafe (fleet.mission.rejoin)
+    # one vehicle's own planned return at its own clock (fleet.mission.battery_return)
+    HOME = "home"
 
 
 @dataclass(eq=False)
@@ -53,6 +56,13 @@ class VehicleRun:
     return_gen: SetpointGenerator | None = None
     rejoin_path: Trajectory | None = None
     rejoin_gen: SetpointGenerator | None = None
+    # its own return while the others fly on (fleet.mission.battery_return): path, setpoints,
+    # and the clock they are timed by
+    home_path: Trajectory | None = None
+    home_gen: SetpointGenerator | None = None
+    home_clock: Clock | None = None
+    # the keep-out columns (planner.search.kernels.Keepout) the others are re-planned around
+    home_keepouts: list[Any] = field(default_factory=list)
     tracking: TrackingStats = field(default_factory=TrackingStats)
     # held by the setpoint thread while it computes and sends this vehicle's setpoint
     # (fleet.mission.fleet_mission), and by ``stop_stream``: once that returns, nothing more

@@ -32,11 +32,13 @@ if TYPE_CHECKING:
         leg_duration_s,
     )
     from fleet.stream.ticker import JOIN_PERIODS, TickThread
+    from fleet.stream.virtual_time import VIRTUAL_EPOCH_S, VirtualTime, VirtualTimeLoop, run_virtual
 
 __all__ = [
     "JOIN_PERIODS",
     "ORDERS",
     "ROWS",
+    "VIRTUAL_EPOCH_S",
     "Clock",
     "ClockState",
     "FakeTime",
@@ -52,10 +54,13 @@ __all__ = [
     "TickThread",
     "TimeSource",
     "Trajectory",
+    "VirtualTime",
+    "VirtualTimeLoop",
     "kinematics_at",
     "leg_duration_s",
     "percentile",
     "read_feed_forward",
+    "run_virtual",
     "sih_drag_per_s",
     "velocity_d_gain",
 ]
@@ -64,6 +69,7 @@ _LAZY = {
     "JOIN_PERIODS": "fleet.stream.ticker",
     "ORDERS": "fleet.stream.fast_eval",
     "ROWS": "fleet.stream.fast_eval",
+    "VIRTUAL_EPOCH_S": "fleet.stream.virtual_time",
     "Clock": "fleet.stream.clock",
     "ClockState": "fleet.stream.clock",
     "FakeTime": "fleet.stream.clock",
@@ -79,10 +85,13 @@ _LAZY = {
     "TickThread": "fleet.stream.ticker",
     "TimeSource": "fleet.stream.clock",
     "Trajectory": "fleet.stream.setpoints",
+    "VirtualTime": "fleet.stream.virtual_time",
+    "VirtualTimeLoop": "fleet.stream.virtual_time",
     "kinematics_at": "fleet.stream.setpoints",
     "leg_duration_s": "fleet.stream.setpoints",
     "percentile": "fleet.stream.clock",
     "read_feed_forward": "fleet.stream.feedforward",
+    "run_virtual": "fleet.stream.virtual_time",
     "sih_drag_per_s": "fleet.stream.feedforward",
     "velocity_d_gain": "fleet.stream.feedforward",
 }

@@ -34,6 +34,7 @@ in ``planner.recon.heuristic``.
 from __future__ import annotations
 
 import copy as _copy
+import itertools
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -49,6 +50,11 @@ from planner.recon.visibility import SampleSet, Visibility, VisibleSet
 # them
 __all__ = ["ReconState", "ViewTerms", "h_prime_of", "point_contributions", "reference_h",
            "w_pair", "w_terms"]
+
+
+# every change of any ReconState (commit, rollback, copy) takes a new number: a memo keyed by
+# it can never be read for another state
+_VERSIONS = itertools.count(1)
 
 
 class ReconState:
@@ -84,6 +90,10 @@ class ReconState:
         self._acc = np.zeros((n, m), dtype=np.float64)  # h0 of the view stored in each slot
         self._views: list[_ViewRecord] = []
         self._dir_yaw, self._dir_pitch = camera.directions()
+        self._version = next(_VERSIONS)
+        # marginal_gain's memo of one position: (state version, VisibleSet, dh per point of
+        # the set, NaN where not computed yet)
+        self._gain_memo: tuple[int, VisibleSet, FloatArray] | None = None
 
     # ---------------------------------------------------------------- statistics
     @property
@@ -232,15 +242,32 @@ class ReconState:
         vs = self.visibility.view_set(pos)
         if vs.size == 0:
             return np.zeros(self.camera.n_directions), 0
-        idx, u, d, c = self._geometry(vs)
-        dh = self._delta_h(idx, u, d, c)[0]
         if cap_h is None:
+            idx, u, d, c = self._geometry(vs)
+            dh = self._delta_h(idx, u, d, c)[0]
             score = self._terms(idx, dh).astype(np.float32)
         else:
+            # a point already at cap_h gains exactly 0 whatever dh is (h' rises with h), so
+            # the pair terms of eq. 1-4 are summed only for the points below it: late in a
+            # plan most points a candidate sees are there (``reference_query`` sums them all)
+            idx = vs.indices
             h = self._h[idx]
+            hp = h_prime_of(h, self.params)
+            below = np.flatnonzero(hp < cap_h)
+            dh = np.zeros(idx.size, dtype=np.float64)
+            if below.size:
+                bi, u, d, c = self._geometry(vs, below)
+                dh[below] = self._delta_h(bi, u, d, c)[0]
             score = (np.minimum(h_prime_of(h + dh, self.params), cap_h)
-                     - np.minimum(h_prime_of(h, self.params), cap_h)
+                     - np.minimum(hp, cap_h)
                      + self.params.k7 * (self._seen[idx] == 0)).astype(np.float32)
+            # only points that gain anything need the field-of-view test (rounding of the sum
+            # aside, the same c: ``reference_query``)
+            nz = np.flatnonzero(score)
+            if nz.size < idx.size:
+                fov_nz = self.camera.in_fov_offsets_all(np.take(vs.offsets, nz, axis=0))
+                out = (fov_nz.astype(np.float32) @ score[nz]).astype(np.float64)
+                return out, int(np.argmax(out))
         fov = self.camera.in_fov_offsets_all(vs.offsets)
         out = (fov.astype(np.float32) @ score).astype(np.float64)
         return out, int(np.argmax(out))
@@ -281,18 +308,35 @@ class ReconState:
         sel = np.flatnonzero(self._fov(vs, yaw_rad, pitch_rad))
         if sel.size == 0:
             return 0.0
-        idx, u, d, c = self._geometry(vs, sel)
+        idx = vs.indices[sel]
         h = self._h[idx]
         below = h_prime_of(h, self.params) < cap_h
         n_new = int(np.count_nonzero(self._seen[idx] == 0))
         if not below.any():
             return float(self.params.k7 * n_new)
         b = np.flatnonzero(below)
-        dh = self._delta_h(idx[b], u[b], d[b], c[b])[0]
+        dh = self._memo_delta_h(vs, sel[b])
         hb = h[b]
         gain = (np.minimum(h_prime_of(hb + dh, self.params), cap_h)
                 - h_prime_of(hb, self.params)).sum()
         return float(gain + self.params.k7 * n_new)
+
+    def _memo_delta_h(self, vs: VisibleSet, rows: IntArray) -> FloatArray:
+        """The h increase (``_delta_h``) of the points ``vs.indices[rows]`` if a view at
+        vs.pos_enu were committed, remembered per point for the last position until the state
+        changes: the photos tried at one position (one per gimbal pitch,
+        planner.traj.refit.mid_captures) share most of their points. Each point's value is
+        computed from its own pairs only, so it is what one ``_delta_h`` call gives."""
+        memo = self._gain_memo
+        if memo is None or memo[0] != self._version or memo[1] is not vs:
+            memo = (self._version, vs, np.full(vs.size, np.nan))
+            self._gain_memo = memo
+        store = memo[2]
+        miss = rows[np.isnan(store[rows])]
+        if miss.size:
+            i, u, d, c = self._geometry(vs, miss)
+            store[miss] = self._delta_h(i, u, d, c)[0]
+        return store[rows]
 
     def view_contribution(self, view_id: int) -> float:
         """c (eq. 15) of a committed view on the current state: eq. 7 with h0 over all the
@@ -313,6 +357,7 @@ class ReconState:
         """Add a view; update only the samples it sees. Returns the view id (0, 1, ...)."""
         p = _position(pos)
         vs = self.visibility.view_set(p)
+        self._version = next(_VERSIONS)
         view_id = len(self._views)
         sel = np.flatnonzero(self._fov(vs, yaw_rad, pitch_rad)) if vs.size else None
         if sel is None:
@@ -350,6 +395,7 @@ class ReconState:
         """Undo the most recent commits until ``n_views`` remain (cheaper than ``copy``)."""
         if not 0 <= n_views <= len(self._views):
             raise ValueError(f"cannot roll back to {n_views} views (have {len(self._views)})")
+        self._version = next(_VERSIONS)
         while len(self._views) > n_views:
             r = self._views.pop()
             idx = r.points
@@ -372,4 +418,6 @@ class ReconState:
         for name in ("_h", "_m", "_seen", "_obs_u", "_obs_d", "_obs_cos", "_obs_view", "_acc"):
             setattr(new, name, getattr(self, name).copy())
         new._views = list(self._views)
+        new._version = next(_VERSIONS)
+        new._gain_memo = None
         return new

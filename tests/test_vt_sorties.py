@@ -1,0 +1,154 @@
+"""Sorties in virtual time (issue 14, part 1; tests/vt_helpers.py). A two-vehicle mission split
+for a small battery (tests/sortie_helpers.py) flies sortie 1, lands every vehicle and waits in
+SWAP; a resume with a battery below the next sortie's need is refused by the preflight (the
+mission stays in SWAP), a resume after the swap flies sortie 2; the capture manifest numbers
+both sorties' captures in one sequence on one mission clock, and the report's sortie rows show
+it (daemon.reports.sortie_rows). A vehicle whose live battery falls more than the margin below
+the model returns alone, early, on a planned path while the other flies on
+(fleet.mission.battery_return). A sortie mission refuses a dropout with the reason."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from fly_helpers import fleet_for, safety, tolerances
+from sortie_helpers import split_looped
+from vt_helpers import VtFlight
+
+from daemon.errors import CommandRejected
+from daemon.reports.sortie_rows import sortie_rows
+from daemon.service import drop_command
+from fleet.errors import CommandFailed
+from fleet.mission import FleetMission, LocalReplanner, MissionRecorder
+from fleet.mission import enabled as dropout_enabled
+from planner.params import BatteryParams
+
+
+def test_two_sorties_with_swap_and_resume(tmp_path: Path) -> None:
+    _, plan = split_looped()
+    assert plan.sorties is not None and len(plan.sorties) == 2
+    n_caps = sum(len(v.captures) for s in plan.sorties for v in s.vehicles)
+    f = VtFlight(plan)
+    m = f.m
+    m.recorder = rec = MissionRecorder.create(tmp_path, "sorties")  # its events: the report
+
+    async def scenario(f: VtFlight, task: object) -> None:
+        await f.until(lambda: m.phase == "swap", "SWAP after sortie 1")
+        assert not any(v.true_state().armed for v in f.sim.vehicles)
+        assert len(m.sorties.figures) == 1
+        # not swapped: uav1's battery is below what sortie 2 needs -> stays in SWAP
+        f.vehicle("uav1").low_battery(40.0)
+        await f.until(lambda: m.vehicles["uav1"].battery_pct < 50.0, "the low battery seen")
+        n_fail = f.kinds().count("preflight_failed")
+        m.resume()
+        await f.until(lambda: f.kinds().count("preflight_failed") > n_fail, "refused")
+        await f.until(lambda: m.phase == "swap", "back in SWAP")
+        ev = [e for e in m.events if e.kind == "preflight_failed"][-1]
+        assert "uav1" in ev.message and "needs more battery" in ev.message
+        f.vehicle("uav1").low_battery(100.0)  # the swap
+        await f.until(lambda: m.vehicles["uav1"].battery_pct > 90.0, "the fresh battery seen")
+        m.resume()
+
+    res = f.fly(scenario)
+    assert res.phase == "landed" and all(res.landed.values()), res
+    assert res.success and res.captures_taken == res.captures_planned == n_caps
+    assert [s["sortie"] for s in res.sorties] == [1, 2] and res.sorties_planned == 2
+    assert [s["captures_taken"] for s in res.sorties] == [
+        sum(len(v.captures) for v in s.vehicles) for s in plan.sorties]
+    rows = m.captures.manifest
+    assert [r["index"] for r in rows] == list(range(n_caps))
+    d1 = res.sorties[0]["duration_s"]
+    late = [r for r in rows if r["mission_time_s"] > d1]  # sortie 2's, on the same clock
+    assert len(late) == res.sorties[1]["captures_taken"]
+    assert all(abs(r["mission_time_s"] - r["planned_time_s"]) <= 1.0 / m.tol.setpoint_rate_hz
+               for r in rows)
+    kinds = f.kinds()
+    assert kinds.count("swap") == 1 and kinds.count("takeoff") == 2
+    assert all(f.on_ground().values())
+    # the report's sortie rows, from the recorded events; sorties.json written in SWAP
+    assert json.loads((rec.dir / "sorties.json").read_text())["next_sortie"] == 2
+    rows = sortie_rows([json.loads(line) for line in
+                        (rec.dir / "events.jsonl").read_text().splitlines()])
+    assert [r[0] for r in rows[1:]] == ["1", "2"] and rows[1][1] == "uav1, uav2"
+    f1, f2 = res.sorties
+    assert float(rows[1][3]) == pytest.approx(f1["mission_clock_end_s"], abs=0.05)
+    assert float(rows[2][2]) == pytest.approx(float(rows[1][3]), abs=0.05)  # one clock
+    assert rows[1][4] == f"{f1['captures_taken']} / {f1['captures_planned']}"
+    assert float(rows[1][6]) >= 0.0 and rows[2][6] == "-"  # the swap, then none
+    assert "uav1 " in rows[1][5] and "(" in rows[1][5]  # used (planned) per vehicle
+    assert f1["battery_planned_pct"]["uav1"] > 0 and f2["battery_pct_start"]["uav1"] > 90.0
+    rec.close()
+
+
+def test_battery_below_the_model_returns_that_vehicle_alone() -> None:
+    """uav2's battery falls far below the model: uav2 alone flies its planned return (climb,
+    level above the other's plan, descend over its launch point) and lands there while uav1
+    flies its whole plan; no re-planner here, so an event says its tasks are not re-planned."""
+    plan, _ = split_looped()  # one flight, planned for a 10 Wh battery (fits)
+    params = dict(plan.params)
+    params["battery"] = BatteryParams(capacity_wh=10.0, live_margin_pct=10.0).model_dump()
+    plan.params = params
+    f = VtFlight(plan)
+    m = f.m
+
+    def homing() -> bool:  # the status says so while it flies home
+        d = m.snapshot().get("dropout") or {}
+        return (d.get("battery_returns") or {}).get("uav2", {}).get("state") == "returning" \
+            and d["dropped"]["uav2"]["reason"] == "battery below plan"
+
+    async def scenario(f: VtFlight, task: object) -> None:
+        await f.executing(3.0)
+        f.vehicle("uav2").low_battery(60.0)  # far below the model's ~95 %
+        await f.until(homing, "uav2 on its own way home")
+
+    res = f.fly(scenario)
+    ev = {e.kind: e for e in reversed(m.events)}
+    below = ev["battery_below_plan"]
+    assert below.vehicle_id == "uav2" and below.data["planned_pct"] > 85.0 and below.data["alone"]
+    home = ev["battery_return"]
+    assert home.vehicle_id == "uav2" and home.data["separated"] and home.data["captures_left"] > 0
+    assert ev["battery_return_landed"].data["launch_offset_m"] < 1.5
+    assert f.landed_from_launch_m("uav2") < 1.5
+    assert "no re-planner" in ev["battery_return_no_replan"].data["reason"]
+    # the others kept flying: no fleet-wide return, no pause; uav1 took all its captures
+    phases = [e.data.get("phase") for e in m.events if e.kind == "phase"]
+    assert "returning" not in phases and "paused" not in phases, phases
+    assert m.captures.done("uav1") == len(plan.vehicle("uav1").captures)
+    assert m.captures.done("uav2") < len(plan.vehicle("uav2").captures)
+    assert res.phase == "landed" and all(res.landed.values()) and all(f.on_ground().values())
+    assert not res.success and res.captures_planned == sum(len(v.captures)
+                                                           for v in plan.vehicles)
+    assert ev["battery_return_landed"].t_s < ev["plan_complete"].t_s  # uav1 still flew
+    assert m.monitor.min_separation_m >= m.safety.d_safe_m
+
+
+def test_a_sortie_mission_refuses_a_dropout_and_says_why() -> None:
+    """Re-planning the remaining sorties after a dropout is not built: ``drop`` is refused
+    with the reason (fleet and daemon), and automatic dropouts stay off (the fleet pauses as
+    without a re-planner); the same plan without sorties takes the drop request."""
+    unsplit, plan = split_looped()
+    tol = tolerances(dropout_link_timeout_s=2.0)
+    m = FleetMission(plan, fleet_for(2, 0), tol, safety())
+    one = FleetMission(unsplit, fleet_for(2, 0), tol, safety())
+    m.replanner = LocalReplanner(plan)  # its worker process starts on the first re-plan only
+    one.replanner = LocalReplanner(unsplit)
+    try:
+        with pytest.raises(CommandFailed) as err:
+            m.drop("uav1")
+        assert "split into sorties" in str(err.value) and "not supported" in str(err.value)
+        assert not dropout_enabled(m) and not m.dropped
+        with pytest.raises(CommandRejected) as rej:
+            drop_command(m, "uav1", "operator", "EXECUTING")
+        assert "split into sorties" in str(rej.value)
+        assert dropout_enabled(one)
+        with pytest.raises(CommandFailed) as err:  # refused for its phase only (not flying)
+            one.drop("uav1")
+        assert "phase" in str(err.value)
+    finally:
+        m.replanner.close()
+        one.replanner.close()

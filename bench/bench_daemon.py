@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import multiprocessing as mp
 import os
 import shutil
@@ -91,6 +92,7 @@ def subscriber_process(port: int, seconds: float, out: Any) -> None:
     lat_arrival: list[float] = []
     lat_publish: list[float] = []
     seen: dict[str, float] = {}
+    stamps: dict[str, list[float]] = {}  # t_daemon_unix of every sample, per vehicle
     repeats = [0]
     lock = threading.Lock()
 
@@ -99,6 +101,7 @@ def subscriber_process(port: int, seconds: float, out: Any) -> None:
         if not tm.get("in_air"):
             return
         with lock:
+            stamps.setdefault(vid, []).append(float(tm["t_daemon_unix"]))
             lat_publish.append(now - float(tm["t_daemon_unix"]))
             ts = tm.get("t_sample_unix")
             if ts is None:
@@ -116,7 +119,9 @@ def subscriber_process(port: int, seconds: float, out: Any) -> None:
         out.put("ready")
         time.sleep(seconds)
     with lock:
-        out.put((lat_arrival, lat_publish, repeats[0]))
+        rates = {vid: (len(ts) - 1) / (ts[-1] - ts[0]) for vid, ts in stamps.items()
+                 if len(ts) > 1 and ts[-1] > ts[0]}
+        out.put((lat_arrival, lat_publish, repeats[0], rates))
 
 
 def flood_payloads() -> list[tuple[str, bytes]]:
@@ -279,7 +284,11 @@ def run_flight(c: DaemonClient, tr: StatusTracker, d: DaemonProcess, ctx: Any, p
         time.sleep(remaining)
     cpu = (cpu_s(d.proc.pid) - cpu0) / (time.monotonic() - t0)
     lag_window = list(lags)
-    lat_arrival, lat_publish, repeats = out.get(timeout=60)
+    t_late = time.monotonic()  # a late client's first status: a query the daemon answers
+    with DaemonClient("test", [f"tcp/127.0.0.1:{port}"]) as late:
+        late_status = late.status(5.0)
+    late_s = time.monotonic() - t_late if late_status is not None else math.inf
+    lat_arrival, lat_publish, repeats, rates = out.get(timeout=60)
     sub.join(10)
     state = (c.status() or {}).get("state")
     if state in ("EXECUTING", "PAUSED"):  # home on the return legs: the next preflight
@@ -288,7 +297,7 @@ def run_flight(c: DaemonClient, tr: StatusTracker, d: DaemonProcess, ctx: Any, p
         "LANDED", "ABORTED", "FAILED"), 180), tr.states
     return {"lat_arrival": lat_arrival, "lat_publish": lat_publish, "repeats": repeats,
             "rtt_reject": rtt_reject, "rtt_real": rtt_real, "lags": lag_window, "cpu": cpu,
-            "state": state}
+            "state": state, "telemetry_rate_hz": rates, "late_status_s": late_s}
 
 
 def run_kills(c: DaemonClient, tr: StatusTracker, d: DaemonProcess, cfg: Path, tmp: Path,
@@ -312,6 +321,11 @@ def print_flight(f: dict[str, Any], kills: list[float], frozen: float) -> bool:
           "50 ms)")
     print(f"  telemetry publish -> subscriber: {fmt_ms(f['lat_publish'])}   ({f['repeats']} "
           "re-sends of a stalled vehicle's last sample not counted above)")
+    rates = ", ".join(f"{vid} {hz:.1f} Hz" for vid, hz in sorted(f["telemetry_rate_hz"].items()))
+    print(f"  telemetry rate at the subscriber: {rates}   (10 Hz published; was asserted > 8 Hz "
+          "in tests/test_daemon_e2e.py)")
+    print(f"  a late client's first status (open, query, answer): {f['late_status_s']:.2f} s   "
+          "(was asserted < 3 s in tests/test_daemon_e2e.py)")
     print(f"  command round trip, rejected:   {fmt_ms(f['rtt_reject'])}   (target p99 < 100 ms)")
     print(f"  command round trip, pause/resume: {fmt_ms(f['rtt_real'])}")
     print("  liveliness loss after SIGKILL: " + ", ".join(f"{k:.2f} s" for k in kills)

@@ -143,6 +143,7 @@ class DaemonProcess:
         self.log_path = log_path
         self.extra_env = env or {}
         self.proc: subprocess.Popen[bytes] | None = None
+        self.started_s = math.inf  # time.monotonic() at start()
 
     def start(self) -> DaemonProcess:
         env = dict(os.environ)
@@ -151,6 +152,7 @@ class DaemonProcess:
         env.pop("NOTIFY_SOCKET", None)
         env.update(self.extra_env)
         self._log = open(self.log_path, "ab")  # noqa: SIM115
+        self.started_s = time.monotonic()
         self.proc = subprocess.Popen([PY, "-m", "daemon.cli", "-v", "daemon", "-c",
                                       str(self.config)], cwd=self.config.parent, env=env,
                                      stdout=self._log, stderr=subprocess.STDOUT)
@@ -187,6 +189,68 @@ def running_daemon(config: Path, log_path: Path,
         yield d
     finally:
         d.stop()
+
+
+#: hang guard of a daemon's start-up (interpreter, imports, zenoh, MAVSDK links): only a guard,
+#: ``wait_daemon_up`` returns on the daemon's liveliness token and first status. Start-up took
+#: over 30 s on the 2-core machine with two busy loops beside the suite.
+DAEMON_UP_GUARD_S = 180.0
+#: how often ``wait_daemon_up`` looks whether the daemon process has exited meanwhile
+_EXIT_CHECK_S = 1.0
+
+
+def wait_daemon_up(tr: Any, d: DaemonProcess, timeout_s: float = DAEMON_UP_GUARD_S) -> None:
+    """Wait until the client of ``tr`` (a started daemon.ground.status_tracker.StatusTracker)
+    sees the liveliness token (``.../alive/daemon``) that ``d`` declared (one put after ``d``
+    started: a restarted daemon's, not its predecessor's) and the daemon answers a status query.
+    Events, not a deadline: the wait ends when they arrive; ``timeout_s`` is a hang guard. Fails
+    at once, with the daemon's log, if the daemon process exits first."""
+
+    def token(t: Any) -> bool:
+        mine = [live for ts, k, live in t.liveliness
+                if k.endswith("/alive/daemon") and ts >= d.started_s]
+        return bool(mine) and mine[-1]
+
+    def check() -> None:
+        assert d.proc is not None
+        code = d.proc.poll()
+        assert code is None, f"the daemon exited ({code}) before it came up:\n" + \
+            d.output()[-3000:]
+        assert time.monotonic() < end, f"daemon did not come up in {timeout_s} s:\n" + \
+            d.output()[-3000:]
+
+    end = time.monotonic() + timeout_s
+    while not tr.wait_for(token, _EXIT_CHECK_S):
+        check()
+    while tr.client.status(_EXIT_CHECK_S) is None:
+        check()
+
+
+#: hang guards of the steps of a daemon flight (events end the waits: these only bound a hang)
+PLAN_GUARD_S = 180.0
+TAKEOFF_GUARD_S = 240.0
+
+
+def client_for(port: int) -> Any:
+    """An open daemon.ground.client.DaemonClient of fleet "test" on the daemon's zenoh port."""
+    from daemon.ground.client import DaemonClient
+
+    return DaemonClient("test", [f"tcp/127.0.0.1:{port}"]).open()
+
+
+def start_flying(c: Any, tr: Any, d: DaemonProcess, plan: dict[str, Any] | None = None,
+                 timeout_s: float = TAKEOFF_GUARD_S) -> None:
+    """Once daemon ``d`` is up (seen by client ``c`` and its started StatusTracker ``tr``): plan
+    (``plan``: the ``plan`` command's payload, default four quick rounds), start, and wait until
+    the mission executes."""
+    wait_daemon_up(tr, d)
+    r = c.command("plan", plan or {"params": {"search": {"max_rounds": 4}},
+                                   "request_id": "plan-1"})
+    assert r.ok, r
+    assert tr.wait_state("PLANNED", PLAN_GUARD_S), (tr.states, d.output()[-2000:])
+    r = c.command("start")
+    assert r.ok and r.state == "PREFLIGHT", r
+    assert tr.wait_state("EXECUTING", timeout_s), (tr.states, tr.latest, d.output()[-3000:])
 
 
 def live_processes() -> Iterator[tuple[int, list[str], str]]:

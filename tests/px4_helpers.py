@@ -22,6 +22,27 @@ from planner.io.planfile import Plan
 ROOT = Path(__file__).resolve().parents[1]
 
 
+#: env vars that move the suite's PX4 instances and API ports (so that a second run of the px4
+#: tests beside the suite, e.g. a developer's, does not collide with it); defaults per module
+INSTANCE_BASE_ENV = "RECONFLEET_PX4_INSTANCE_BASE"
+API_PORT_BASE_ENV = "RECONFLEET_PX4_API_PORT_BASE"
+
+
+def px4_instance_base(default: int, offset: int = 0) -> int:
+    """The first PX4 instance number of a test module: ``$RECONFLEET_PX4_INSTANCE_BASE`` +
+    ``offset`` when that is set (modules that may run at the same time take disjoint offsets),
+    else ``default``."""
+    env = os.environ.get(INSTANCE_BASE_ENV)
+    return int(env) + offset if env else default
+
+
+def px4_api_port_base(default: int, offset: int = 0) -> int:
+    """The first API (MAVLink) UDP port of a test module: ``$RECONFLEET_PX4_API_PORT_BASE`` +
+    ``offset`` when set, else ``default``."""
+    env = os.environ.get(API_PORT_BASE_ENV)
+    return int(env) + offset if env else default
+
+
 def px4_build_dir() -> Path | None:
     d = os.environ.get("PX4_BUILD_DIR")
     return Path(d).resolve() if d else None

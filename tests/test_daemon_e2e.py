@@ -15,36 +15,24 @@ from pathlib import Path
 
 import pytest
 from daemon_helpers import (
+    PLAN_GUARD_S,
+    TAKEOFF_GUARD_S,
+    client_for,
     daemon_config,
     demo_launch_points,
     free_tcp_port,
     free_udp_base,
     running_daemon,
     sim_fleet,
+    start_flying,
+    wait_daemon_up,
     wait_until,
 )
 
-from daemon.ground.client import DaemonClient
 from daemon.ground.status_tracker import StatusTracker
 
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
-
-QUICK_PLAN = {"params": {"search": {"max_rounds": 4}}, "request_id": "plan-1"}
-
-
-def client_for(port: int) -> DaemonClient:
-    return DaemonClient("test", [f"tcp/127.0.0.1:{port}"]).open()
-
-
-def start_flying(c: DaemonClient, tr: StatusTracker, timeout_s: float = 90.0) -> None:
-    assert wait_until(lambda: c.daemon_alive(0.5), 30), "daemon did not come up"
-    assert tr.wait_for(lambda t: t.latest is not None, 10)
-    r = c.command("plan", QUICK_PLAN)
-    assert r.ok, r
-    assert tr.wait_state("PLANNED", 60), tr.states
-    r = c.command("start")
-    assert r.ok and r.state == "PREFLIGHT", r
-    assert tr.wait_state("EXECUTING", timeout_s), (tr.states, tr.latest)
+# the timeout is a hang guard: ~2 min a test on an idle machine, more beside busy loops
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 
 
 def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
@@ -59,8 +47,7 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
         telemetry: dict[str, list[dict]] = {}
         c.subscribe_progress(progress.append)
         c.subscribe_telemetry(lambda vid, t: telemetry.setdefault(vid, []).append(t))
-        assert wait_until(lambda: c.daemon_alive(0.5), 30), d.output()[-2000:]
-        assert tr.wait_for(lambda t: t.latest is not None, 10)
+        wait_daemon_up(tr, d)
 
         # planning runs in a worker process: status keeps flowing and progress is published
         during: list[str] = []
@@ -68,7 +55,7 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
         r = c.command("plan", {"scene": "demo", "request_id": "plan-1", "params": {
             "search": {"max_rounds": 1}}})
         assert r.ok and r.state == "PLANNING" and r.raw["request_id"] == "plan-1", r
-        assert tr.wait_state("PLANNED", 150), (tr.states, c.status())
+        assert tr.wait_state("PLANNED", 2 * PLAN_GUARD_S), (tr.states, c.status())
         # the status (4 Hz) kept flowing meanwhile (see also test_daemon_service)
         assert during.count("PLANNING") >= 2, during
         rounds = [p["planning"]["round"] for p in progress if p.get("planning")]
@@ -83,8 +70,8 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
         assert not r.ok and "INCOMPLETE" in (r.error or "") and r.state == "PLANNED", r
         r = c.command("start", {"accept_incomplete": True}, timeout_s=60.0)
         assert r.ok, r
-        assert tr.wait_state("EXECUTING", 90), (tr.states, d.output()[-3000:])
-        assert wait_until(lambda: len(c.vehicles_alive(0.5)) == 3, 10)
+        assert tr.wait_state("EXECUTING", TAKEOFF_GUARD_S), (tr.states, d.output()[-3000:])
+        assert wait_until(lambda: len(c.vehicles_alive(0.5)) == 3, 30)
 
         # out-of-state commands in flight change nothing
         for verb in ("start", "resume", "plan"):
@@ -92,13 +79,12 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
             assert not r.ok and r.replied and r.state == "EXECUTING", r
         assert c.status()["state"] == "EXECUTING"
 
-        # a late client gets the current status at once
-        t0 = time.monotonic()
+        # a late client gets the current status at once: by a query, answered by the daemon
+        # (no wait for the next periodic status; its latency is a figure of bench/bench_daemon)
         with client_for(zport) as late:
             got: list[dict] = []
-            current = late.watch_status(got.append)
+            current = late.watch_status(got.append, timeout_s=30.0)
             assert current is not None and current["state"] == "EXECUTING"
-            assert time.monotonic() - t0 < 3.0
             assert set(current["vehicles"]) == {"uav1", "uav2", "uav3"}
             assert current["min_separation_m"] is not None
 
@@ -116,7 +102,7 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
         r = c.command("abort", {"reason": "test abort"})
         assert r.ok and r.state == "RETURNING", r
         assert c.command("abort").ok is False  # already aborting: refused
-        assert tr.wait_state("ABORTED", 150), (tr.states, d.output()[-3000:])
+        assert tr.wait_state("ABORTED", TAKEOFF_GUARD_S), (tr.states, d.output()[-3000:])
         for k in range(3):
             st = sim.vehicle(k + 1).true_state()
             assert not st.in_air and not st.armed
@@ -124,11 +110,12 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
         expected = ["IDLE", "PLANNING", "PLANNED", "PREFLIGHT", "TAKEOFF", "EXECUTING",
                     "PAUSED", "EXECUTING", "RETURNING", "ABORTED"]
         assert tr.states == expected, tr.states
-        # telemetry: every vehicle, about 10 Hz, with the documented fields
+        # telemetry: every vehicle, in order, with the documented fields (its rate against the
+        # wall clock is a figure of bench/bench_daemon.py, not asserted here)
         for vid in ("uav1", "uav2", "uav3"):
             tms = telemetry[vid]
-            span = tms[-1]["t_daemon_unix"] - tms[0]["t_daemon_unix"]
-            assert len(tms) / span > 8.0, (vid, len(tms), span)
+            stamps = [tm["t_daemon_unix"] for tm in tms]
+            assert len(tms) >= 20 and stamps == sorted(stamps), (vid, len(tms))
             last = tms[-1]
             for key in ("lat_deg", "lon_deg", "alt_m", "pos_enu_m", "vel_enu_mps",
                         "heading_deg", "battery_pct", "flight_mode", "armed", "link_quality",
@@ -160,11 +147,11 @@ def test_sigterm_mid_flight_lands_the_fleet(tmp_path: Path, how: str) -> None:
     with sim_fleet(2, ubase) as sim, client_for(zport) as c:
         tr = StatusTracker(c).start()
         with running_daemon(cfg, tmp_path / "daemon.log") as d:
-            start_flying(c, tr)
+            start_flying(c, tr, d)
             time.sleep(1.0)
             d.signal(signal.SIGTERM)
-            assert tr.wait_state("PAUSED", 5), tr.states
-            assert d.wait(120) == 0, d.output()[-3000:]
+            assert tr.wait_state("PAUSED", 30), tr.states
+            assert d.wait(TAKEOFF_GUARD_S) == 0, d.output()[-3000:]
             for k in range(2):
                 st = sim.vehicle(k + 1).true_state()
                 assert not st.in_air and not st.armed, st

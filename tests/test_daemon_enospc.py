@@ -10,7 +10,14 @@ import errno
 from pathlib import Path
 
 import pytest
-from daemon_helpers import daemon_config, free_tcp_port, free_udp_base, running_daemon, wait_until
+from daemon_helpers import (
+    PLAN_GUARD_S,
+    daemon_config,
+    free_tcp_port,
+    free_udp_base,
+    running_daemon,
+    wait_daemon_up,
+)
 from fs_helpers import small_tmpfs
 
 from daemon.ground.client import DaemonClient
@@ -19,7 +26,7 @@ from daemon.service.persistence import MissionLog, unfinished_missions
 from fleet.errors import FleetError
 from fleet.mission.records import MissionRecorder
 
-pytestmark = pytest.mark.timeout(120)
+pytestmark = pytest.mark.timeout(600)  # a hang guard (busy machines)
 
 
 def test_enospc_while_writing_the_mission_directory_is_named_and_cleaned_up(
@@ -61,11 +68,11 @@ def test_daemon_start_on_a_full_disk(tmp_path: Path) -> None:
         cfg = daemon_config(tmp_path, zport, free_udp_base(2), n=2, missions_dir=str(missions))
         with running_daemon(cfg, tmp_path / "daemon.log") as d, \
                 DaemonClient("test", [f"tcp/127.0.0.1:{zport}"]) as c:
-            assert wait_until(lambda: c.daemon_alive(0.5), 30), d.output()[-2000:]
             tr = StatusTracker(c).start()
+            wait_daemon_up(tr, d)
             r = c.command("plan", {"params": {"search": {"max_rounds": 1}}})
             assert r.ok, r
-            assert tr.wait_state("PLANNED", 60), (tr.states, d.output()[-2000:])
+            assert tr.wait_state("PLANNED", PLAN_GUARD_S), (tr.states, d.output()[-2000:])
             # the disk fills up (someone else's data): the plan is there, no room for more
             with contextlib.suppress(OSError), open(disk / "filler", "wb") as f:
                 while True:

@@ -26,13 +26,15 @@ from daemon_helpers import (
     free_udp_base,
     running_daemon,
     sim_fleet,
+    start_flying,
+    wait_daemon_up,
     wait_until,
 )
 
 from daemon.ground.client import DaemonClient
 from daemon.ground.status_tracker import StatusTracker
 
-pytestmark = pytest.mark.timeout(180)
+pytestmark = pytest.mark.timeout(600)  # a hang guard (busy machines)
 
 NESTED = b'{"params": ' + b"[" * 30000 + b"]" * 30000 + b"}"
 
@@ -77,7 +79,7 @@ def test_junk_expiry_and_bursts_without_flying(tmp_path: Path) -> None:
         "commands": {"queue_max": 1, "rate_hz": 1.0, "burst": 10, "total_rate_hz": 1000.0}})
     with running_daemon(cfg, tmp_path / "daemon.log") as d, \
             DaemonClient("test", [f"tcp/127.0.0.1:{zport}"]) as c:
-        assert wait_until(lambda: c.daemon_alive(0.5), 30)
+        wait_daemon_up(StatusTracker(c).start(), d)
         # malformed: deep nesting (under the size cap), wrong types, oversize
         for verb, body, needle in [("plan", NESTED, "more than 256 arrays"),
                                    ("plan", b'{"params": ' + b'{"a": ' * 19 + b"1" + b"}" * 20,
@@ -127,11 +129,7 @@ def test_resume_names_its_pause_and_safety_verbs_win_a_burst(tmp_path: Path) -> 
     with sim_fleet(3, ubase) as sim, running_daemon(cfg, tmp_path / "daemon.log") as d, \
             DaemonClient("test", [f"tcp/127.0.0.1:{zport}"]) as c:
         tr = StatusTracker(c).start()
-        assert wait_until(lambda: c.daemon_alive(0.5), 30)
-        assert c.command("plan", {"params": {"search": {"max_rounds": 1}}}).ok
-        assert tr.wait_state("PLANNED", 60)
-        assert c.command("start").ok
-        assert tr.wait_state("EXECUTING", 120), (tr.states, d.output()[-2000:])
+        start_flying(c, tr, d, plan={"params": {"search": {"max_rounds": 1}}})
         pid0 = c.status()["pause_id"]
 
         # a junk burst from many ids, an operator pause in the middle: the pause is honoured

@@ -10,12 +10,20 @@ import time
 from pathlib import Path
 
 import pytest
-from daemon_helpers import daemon_config, free_tcp_port, free_udp_base, running_daemon, wait_until
+from daemon_helpers import (
+    DAEMON_UP_GUARD_S,
+    daemon_config,
+    free_tcp_port,
+    free_udp_base,
+    running_daemon,
+    wait_daemon_up,
+    wait_until,
+)
 
 from daemon.ground.client import NO_REPLY, DaemonClient
 from daemon.ground.status_tracker import StatusTracker
 
-pytestmark = pytest.mark.timeout(120)
+pytestmark = pytest.mark.timeout(600)  # a hang guard (busy machines)
 
 
 def test_bad_and_out_of_state_commands_change_nothing(tmp_path: Path) -> None:
@@ -23,14 +31,14 @@ def test_bad_and_out_of_state_commands_change_nothing(tmp_path: Path) -> None:
     sock_path = tmp_path / "notify.sock"
     notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     notify.bind(str(sock_path))
-    notify.settimeout(30)
+    notify.settimeout(DAEMON_UP_GUARD_S)  # a hang guard: READY=1 ends the wait
     cfg = daemon_config(tmp_path, zport, free_udp_base(3))
     with running_daemon(cfg, tmp_path / "daemon.log", env={"NOTIFY_SOCKET": str(sock_path)}) \
             as d, DaemonClient("test", [f"tcp/127.0.0.1:{zport}"]) as c:
         # systemd readiness: READY=1 once the zenoh side is up
         assert notify.recv(256) == b"READY=1"
-        assert wait_until(lambda: c.daemon_alive(0.5), 5)
         tr = StatusTracker(c).start()
+        wait_daemon_up(tr, d)  # the token is there already: READY=1 comes after it
         st = c.status()  # a query of the status, answered by the daemon (no periodic wait)
         assert st is not None and st["state"] == "IDLE"
         assert st["schema"] == "reconfleet.status/1" and st["unfinished"] == []
@@ -82,10 +90,12 @@ def test_bad_and_out_of_state_commands_change_nothing(tmp_path: Path) -> None:
 
         # planning runs in the worker process: status (4 Hz) and progress keep coming (waited
         # for as events: on a loaded machine the worker's rounds come later, not never)
-        assert wait_until(lambda: max(rounds(), default=0) >= 2, 90), rounds()
-        statuses = [x for x in list(during) if x["schema"] == "reconfleet.status/1"
+        def statuses() -> list[dict]:
+            return [x for x in list(during) if x["schema"] == "reconfleet.status/1"
                     and x["state"] == "PLANNING"]
-        assert len(statuses) >= 4, len(statuses)
+
+        assert wait_until(lambda: max(rounds(), default=0) >= 2 and len(statuses()) >= 4, 90), \
+            (rounds(), len(statuses()))
         assert c.command("pause").state == "PLANNING"  # and commands are answered
         r = c.command("abort")
         assert r.ok and r.state == "IDLE", r
@@ -129,9 +139,9 @@ def test_status_rates(tmp_path: Path) -> None:
     cfg = daemon_config(tmp_path, zport, free_udp_base(1), n=1,
                         daemon={"status_rate_hz": 5.0, "planning_worker":
                                 "daemon_helpers:quick_plan_worker"})
-    with running_daemon(cfg, tmp_path / "daemon.log"), \
+    with running_daemon(cfg, tmp_path / "daemon.log") as d, \
             DaemonClient("test", [f"tcp/127.0.0.1:{zport}"]) as c:
-        assert wait_until(lambda: c.daemon_alive(0.5), 30)
+        wait_daemon_up(StatusTracker(c).start(), d)
         got: list[dict] = []
         c.subscribe_status(got.append)
         # the periodic status keeps coming, every tick published (consecutive seq numbers);

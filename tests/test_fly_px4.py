@@ -3,7 +3,8 @@ instances, when ``PX4_BUILD_DIR`` points at a PX4 SITL build (``.ci/run`` sets i
 ``../shared/px4-sih`` when that exists); skipped otherwise.
 
 PX4 boots once for the module (``CLEAN=1``: fresh parameters) on private instance numbers and
-ports (instances 20-22, API link to 14760-14762; uav3 through a UDP relay on 14765 that a test
+ports (instances 20-22, API link to 14760-14762, or from $RECONFLEET_PX4_INSTANCE_BASE and
+$RECONFLEET_PX4_API_PORT_BASE; uav3 through a UDP relay on 14765 that a test
 can stop forwarding), never on a developer's fleet at 14540+. Scenarios run in this order, each
 leaving the vehicles landed and disarmed near their launch points for the next:
 nominal mission with every (virtual) capture; a second mission on the same PX4 (PX4 is left in
@@ -36,16 +37,24 @@ from fleet.mission.fleet_mission import FleetMission
 from planner.io.planfile import Plan
 
 sys.path.insert(0, str(Path(__file__).parent))
-from daemon_helpers import daemon_config, free_tcp_port, running_daemon, wait_until
+from daemon_helpers import (
+    client_for,
+    daemon_config,
+    free_tcp_port,
+    running_daemon,
+    start_flying,
+    wait_daemon_up,
+    wait_until,
+)
 from fly_helpers import safety, synthetic_plan, tolerances, wait_for
-from px4_helpers import Px4Fleet, homes_for, px4_build_dir
-from test_daemon_e2e import client_for, start_flying
+from px4_helpers import Px4Fleet, homes_for, px4_api_port_base, px4_build_dir, px4_instance_base
 
 from daemon.ground.status_tracker import StatusTracker
 
 ROOT = Path(__file__).resolve().parents[1]
-INSTANCE_BASE = 20
-API_PORT_BASE = 14760
+# instances 20-22, API ports 14760+ unless RECONFLEET_PX4_INSTANCE_BASE / _API_PORT_BASE say
+INSTANCE_BASE = px4_instance_base(20)
+API_PORT_BASE = px4_api_port_base(14760)
 RELAY_PORT = API_PORT_BASE + 5  # uav3's ground side, behind the relay
 pytestmark = [pytest.mark.px4,
               pytest.mark.skipif(px4_build_dir() is None,
@@ -316,7 +325,7 @@ def test_px4_daemon_killed_px4_failsafe_holds_restarted_daemon_recovers(rig: Rig
         with client_for(zport) as c:
             tr = StatusTracker(c).start()
             with running_daemon(cfg, tmp_path / "daemon1.log") as d:
-                start_flying(c, tr, timeout_s=120.0)
+                start_flying(c, tr, d)
                 assert wait_until(lambda: (c.status() or {}).get("mission_time_s", 0) > 1.0,
                                   30), d.output()[-2000:]
                 mid = c.status()["mission_id"]
@@ -326,7 +335,7 @@ def test_px4_daemon_killed_px4_failsafe_holds_restarted_daemon_recovers(rig: Rig
             assert not (mdir / "summary.json").exists()
             assert json.loads((mdir / "state.json").read_text())["state"] == "executing"
             with running_daemon(cfg, tmp_path / "daemon2.log") as d2:
-                assert wait_until(lambda: c.daemon_alive(0.5), 30), d2.output()[-2000:]
+                wait_daemon_up(tr, d2)
 
                 def recovered(s: dict | None) -> bool:
                     return bool(s) and s["state"] == "RECOVERING" and all(

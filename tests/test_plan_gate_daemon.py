@@ -11,12 +11,18 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from daemon_helpers import daemon_config, free_tcp_port, free_udp_base, running_daemon, wait_until
+from daemon_helpers import (
+    daemon_config,
+    free_tcp_port,
+    free_udp_base,
+    running_daemon,
+    wait_daemon_up,
+)
 
 from daemon.ground.client import DaemonClient
 from daemon.ground.status_tracker import StatusTracker
 
-pytestmark = [pytest.mark.timeout(180)]
+pytestmark = [pytest.mark.timeout(600)]  # a hang guard (busy machines)
 
 
 def test_daemon_start_refuses_unflyable_plans(tmp_path: Path) -> None:
@@ -27,8 +33,7 @@ def test_daemon_start_refuses_unflyable_plans(tmp_path: Path) -> None:
     with running_daemon(cfg, tmp_path / "daemon.log") as d, \
             DaemonClient("test", [f"tcp/127.0.0.1:{zport}"]).open() as c:
         tr = StatusTracker(c).start()
-        assert wait_until(lambda: c.daemon_alive(0.5), 60), d.output()[-2000:]
-        assert tr.wait_for(lambda t: t.latest is not None, 10)
+        wait_daemon_up(tr, d)
         st = c.status()
         assert st is not None and st["safety"] == {
             "d_safe_m": 5.0, "d_clear_m": 3.0, "separation_margin_m": 2.0,

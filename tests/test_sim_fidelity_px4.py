@@ -5,8 +5,8 @@ disarm, heartbeat period, acks, status texts. Runs when PX4_BUILD_DIR points at 
 
 Tolerances (stated in tests/test_sim_fidelity_link.py): takeoff events within 0.75 s (+1.1 s
 for what only a 1 Hz heartbeat shows), landing within 3.0 s (+1.1 s), PX4's own run-to-run
-spread on landing being ~3.5 s. PX4 instance PX4_INSTANCE_BASE (default 5), its API link on a
-free port.
+spread on landing being ~3.5 s. PX4 instance PX4_INSTANCE_BASE (default 5; or
+RECONFLEET_PX4_INSTANCE_BASE + 3, beside test_fly_px4's three), its API link on a free port.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from typing import Any
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
+from px4_helpers import px4_instance_base
 from sim_helpers import free_base_port
 from sim_scenario import Record, fly_offboard_loss_land, fly_takeoff_land
 from test_sim_fidelity_link import (
@@ -38,6 +39,8 @@ pytestmark = [pytest.mark.px4, pytest.mark.slow,
               pytest.mark.skipif(not os.environ.get("PX4_BUILD_DIR"),
                                  reason="PX4_BUILD_DIR not set (no PX4 SITL build)")]
 TAKEOFF_CMP_TOL_S = 0.75
+# instance 5 ($PX4_INSTANCE_BASE), or RECONFLEET_PX4_INSTANCE_BASE + 3 (after test_fly_px4's 3)
+INSTANCE_BASE = px4_instance_base(int(os.environ.get("PX4_INSTANCE_BASE", "5")), offset=3)
 
 
 def _build(build: Path, scratch: Path) -> Path:
@@ -69,7 +72,7 @@ def fly_px4(tmp: Path, scenario: Any = None) -> tuple[Any, str]:
     port = free_base_port(41)  # PX4 sends to port and listens on port + 40
     run_dir = tmp / "sih"
     env = {**os.environ, "RUN_DIR": str(run_dir), "PX4_BUILD_DIR": str(_build(build, tmp)),
-           "INSTANCE_BASE": os.environ.get("PX4_INSTANCE_BASE", "5"),
+           "INSTANCE_BASE": str(INSTANCE_BASE),
            "API_PORT_BASE": str(port), "CLEAN": "1"}
     started = time.monotonic()
     subprocess.run(["bash", str(_script(build, "sih_start.sh")), "1"], env=env, check=True,

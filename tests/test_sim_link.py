@@ -240,10 +240,16 @@ def test_injected_clock_and_speed_drive_simulated_time() -> None:
         while fleet.vehicle(1).t < 1.49 and time.monotonic() < deadline:
             time.sleep(0.02)
         assert fleet.vehicle(1).t == pytest.approx(1.5, abs=0.011)
+    # speed 4 on the same injected clock: 0.5 s of it is 2 s of simulated time (whether the
+    # physics keeps up with the wall clock at x4 is a matter of CPU, not asserted here)
+    now[0] = 200.0
     fast = SimFleet(sim_specs_for(np.zeros((1, 3)), GeoOrigin()), base_port=free_base_port(1),
-                    speed=4.0)
+                    clock=lambda: now[0], speed=4.0)
     with fast:
-        t0 = time.monotonic()
-        time.sleep(0.5)
-        sim_t, wall = fast.vehicle(1).t, time.monotonic() - t0
-    assert 2.5 * wall < sim_t <= 4.0 * wall + 0.05  # x4, minus scheduling on a loaded machine
+        time.sleep(0.3)
+        assert fast.vehicle(1).t == 0.0
+        now[0] += 0.5
+        deadline = time.monotonic() + 30.0  # a hang guard
+        while fast.vehicle(1).t < 1.99 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert fast.vehicle(1).t == pytest.approx(2.0, abs=0.011)

@@ -225,14 +225,22 @@ async def _link_drop_scenario(fleet: SimFleet, s: object) -> None:
     await off.start()
     await wait_for(lambda: _mode_is(tel, FlightMode.OFFBOARD), 3.0, "offboard")
     v = fleet.vehicle(1)
-    sent0 = v.link.sent
     v.link_drop(2.0)
-    await asyncio.sleep(1.0)
-    assert v.link.sent == sent0  # nothing leaves the vehicle while the link is down
-    await asyncio.sleep(1.5)
-    assert v.link.sent > sent0  # back after the drop
+    with v.lock:  # the vehicle sends under its lock: nothing is half sent
+        sent0, t_drop = v.link.sent, v.t
+
+    async def sim_time_past(t_s: float) -> bool:
+        return v.t >= t_s
+
+    async def sent_more() -> bool:
+        return v.link.sent > sent0
+
+    await wait_for(lambda: sim_time_past(t_drop + 1.0), 30.0, "1 s of simulated time")
+    with v.lock:
+        assert v.link.sent == sent0 and v.link.dropped  # nothing leaves while the link is down
+    await wait_for(sent_more, 30.0, "link back after the drop")
     # setpoints stopped arriving for 2 s > COM_OF_LOSS_T: Hold, and it stays in Hold
-    await wait_for(lambda: _mode_is(tel, FlightMode.HOLD), 3.0, "hold after offboard loss")
+    await wait_for(lambda: _mode_is(tel, FlightMode.HOLD), 15.0, "hold after offboard loss")
     assert v.true_state().mode is Px4Mode.LOITER and v.true_state().failsafe == "offboard loss"
     await asyncio.sleep(0.5)
     assert await tel.flight_mode() == FlightMode.HOLD

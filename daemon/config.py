@@ -177,6 +177,10 @@ class DaemonConfig(BaseModel):
     recover_on_start: bool = Field(
         True, description="at start-up, reconnect to the vehicles of an unfinished mission that "
         "was flying (state RECOVERING: return / land / abort accepted); off: only list it")
+    mission_report: bool = Field(
+        True, description="after a flight, write report.png and report.html to the mission "
+        "directory (``reconfleet report DIR`` makes them later); tests that do not look at "
+        "the report turn it off")
     planning_worker: str = Field(
         "daemon.service.planning:plan_in_worker", pattern=r"^[A-Za-z_][\w.]*:[A-Za-z_]\w*$",
         description="module:function run in the planning process (advanced; tests use a quick "

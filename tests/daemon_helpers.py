@@ -64,11 +64,16 @@ def daemon_config(tmp: Path, zport: int, udp_base: int, n: int = 3, worker: str 
         "fleet_id": "test",
         "missions_dir": str(tmp / "missions"),
         "fleet": {"vehicles": vehicles},
+        # the dead-man is not under test through the daemon (tests/test_fly_stall_*.py): on a
+        # shared 2-core machine with busy loops beside it, 0.5 s stalls of the daemon's loop
+        # happen, and a dead-man Hold pauses the mission for the operator
         "flight": {"connect_timeout_s": 15.0, "health_timeout_s": 30.0,
                    "takeoff_timeout_s": 60.0, "land_timeout_s": 90.0,
-                   "pause_decel_s": 1.0, "resume_accel_s": 1.0},
+                   "pause_decel_s": 1.0, "resume_accel_s": 1.0, "deadman_stall_s": 2.0},
         "zenoh": {"listen": [f"tcp/127.0.0.1:{zport}"]},
-        "daemon": {"signal_hold_s": 1.0,
+        # the mission report (matplotlib, seconds of CPU) is tested through the demo
+        # (tests/test_ops_demo.py) and ``reconfleet report`` (tests/test_ops_report.py)
+        "daemon": {"signal_hold_s": 1.0, "mission_report": False,
                    "planning_worker": worker or "daemon_helpers:quick_plan_worker"},
     }
     for key, value in extra.items():

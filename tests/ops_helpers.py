@@ -86,7 +86,8 @@ def write_config(tmp: Path, zport: int, udp_base: int, n: int, fleet_id: str = "
             for i in range(n)]},
         "flight": {"connect_timeout_s": 15.0, "health_timeout_s": 30.0},
         "zenoh": {"listen": [f"tcp/127.0.0.1:{zport}"]},
-        "daemon": {"signal_hold_s": 0.5, "planning_worker": "ops_helpers:tiny_plan_worker"},
+        "daemon": {"signal_hold_s": 0.5, "mission_report": False,  # tested by test_ops_demo
+                   "planning_worker": "ops_helpers:tiny_plan_worker"},
     }
     path = tmp / "reconfleet.yaml"
     path.write_text(yaml.safe_dump(cfg))

@@ -90,7 +90,7 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
 
         time.sleep(2.0)
         r = c.command("pause", {"reason": "test pause"})
-        assert r.ok and r.state == "PAUSED", r
+        assert r.ok and r.state == "PAUSED", (r, [e["message"] for e in tr.events][-10:])
         assert tr.wait_state("PAUSED", 5)
         mt = c.status()["mission_time_s"]
         time.sleep(2.5)  # pause ramp 1 s: mission time has stopped
@@ -170,3 +170,4 @@ def test_sigterm_mid_flight_lands_the_fleet(tmp_path: Path, how: str) -> None:
             assert set(summary["vehicle_state"].values()) == {"landed"}
             assert summary["success"] is (summary["captures_taken"] ==
                                           summary["captures_planned"])
+            assert not (mdirs[0] / "report.png").exists()  # daemon.mission_report: false

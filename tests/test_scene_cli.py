@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import subprocess
 import sys
 from pathlib import Path
@@ -9,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from daemon.cli import COMMAND_MODULES, main
+from daemon.cli import COMMAND_MODULES, COMMANDS, build_parser, main
 from planner.params import GeoOrigin, SceneLimits
 from planner.scene.builtin import build_scene
 from planner.scene.mesh_io import load_scene
@@ -57,3 +58,28 @@ def test_console_script(tmp_path: Path) -> None:
                             "PATH": "/usr/bin:/bin"})
     assert r.returncode == 0, r.stderr
     assert out.stat().st_size > 1000
+
+
+def _subcommands(parser: argparse.ArgumentParser) -> set[str]:
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return set(sub.choices)
+
+
+def test_each_command_imports_only_its_module() -> None:
+    """``main`` registers only the named command's module: the map must name every
+    subcommand, and each module must register exactly the commands mapped to it."""
+    assert _subcommands(build_parser()) == set(COMMANDS)
+    for name in COMMAND_MODULES:
+        mine = {c for c, m in COMMANDS.items() if m == name}
+        assert _subcommands(build_parser(next(iter(mine)))) == mine, name
+    # ``reconfleet cmd`` (a ground-station tool) loads neither the planner's mesh and
+    # optimisation libraries nor matplotlib
+    code = ("import sys, contextlib\nfrom daemon.cli import main\n"
+            "with contextlib.suppress(SystemExit):\n    main(['cmd', '--help'])\n"
+            "print(sorted({m.split('.')[0] for m in sys.modules} & "
+            "{'trimesh', 'matplotlib', 'scipy'}))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=120, env={"PYTHONPATH": str(Path(__file__).resolve().parents[1]),
+                                         "PATH": "/usr/bin:/bin"})
+    assert "reconfleet cmd" in r.stdout and r.stdout.splitlines()[-1] == "[]", \
+        r.stdout[-500:] + r.stderr[-2000:]

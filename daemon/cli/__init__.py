@@ -19,32 +19,49 @@ from daemon.errors import DaemonError
 from fleet.errors import FleetError
 from planner.errors import PlannerError
 
-COMMAND_MODULES = (
-    "daemon.cli.scene_cmd",  # scene
-    "daemon.cli.inspect_cmd",  # inspect
-    "daemon.cli.plan_cmd",  # plan, evaluate, show, export, baseline
-    "daemon.cli.sim_cmd",  # sim
-    "daemon.cli.fly",  # fly
-    "daemon.cli.daemon_cmd",  # daemon
-    "daemon.cli.ops",  # demo, watch, cmd, report
-    "daemon.cli.reconstruct_cmd",  # reconstruct
-)
+#: each subcommand and the module that registers it: ``main`` imports only the module of the
+#: command it runs (``reconfleet cmd`` needs zenoh, not the planner, the simulator or matplotlib);
+#: ``reconfleet --help`` and unknown commands import every module
+COMMANDS: dict[str, str] = {
+    "scene": "daemon.cli.scene_cmd",
+    "inspect": "daemon.cli.inspect_cmd",
+    **dict.fromkeys(("plan", "evaluate", "show", "export", "baseline"), "daemon.cli.plan_cmd"),
+    "sim": "daemon.cli.sim_cmd",
+    "fly": "daemon.cli.fly",
+    "daemon": "daemon.cli.daemon_cmd",
+    **dict.fromkeys(("demo", "watch", "cmd", "report"), "daemon.cli.ops"),
+    "reconstruct": "daemon.cli.reconstruct_cmd",
+}
+COMMAND_MODULES = tuple(dict.fromkeys(COMMANDS.values()))
+
+#: third-party loggers kept at INFO under ``-v``: matplotlib's font manager logs every font it
+#: scores at DEBUG (~3000 lines for the mission report: seconds of CPU in the rich handler)
+CHATTY_LOGGERS = ("matplotlib", "PIL")
 
 log = logging.getLogger(__name__)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``reconfleet`` parser; with a known ``command``, only that command's module is
+    imported and registered (the others' subcommands are then absent)."""
     parser = argparse.ArgumentParser(
         prog="reconfleet",
         description="Plan and fly cooperative image-capture missions for 3D reconstruction.",
     )
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
+    modules = (COMMANDS[command],) if command in COMMANDS else COMMAND_MODULES
+    for name in modules:
         if importlib.util.find_spec(name) is None:
             continue
         importlib.import_module(name).register(sub)
     return parser
+
+
+def command_of(argv: Sequence[str]) -> str | None:
+    """The subcommand named in ``argv`` (the first word that is not an option: the only global
+    option, ``-v``, takes no value), or None."""
+    return next((a for a in argv if not a.startswith("-")), None)
 
 
 def setup_logging(verbosity: int) -> None:
@@ -64,14 +81,17 @@ def setup_logging(verbosity: int) -> None:
     root = logging.getLogger()
     root.handlers[:] = [handler]
     root.setLevel(level)
+    for name in CHATTY_LOGGERS:  # their DEBUG is thousands of lines per figure (font matching)
+        logging.getLogger(name).setLevel(max(level, logging.INFO))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     # pyswarms reconfigures the root logger on import unless LOG_CFG points at an
     # incremental config; planner.alloc.allocation sets it too, this covers every entry point.
     os.environ.setdefault("RECONFLEET_CLI", "1")
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(command_of(words))
+    args = parser.parse_args(words)
     setup_logging(args.verbose)
     func = getattr(args, "func", None)
     if func is None:

@@ -244,7 +244,8 @@ class MissionController:
         await fly_mission(m, lambda outcome: self._finish(m, mlog, outcome))
         # Reached only when the flight was not cancelled: the report (report.png/html) comes
         # after the final state, so LANDED is shown as soon as it is true.
-        await self._write_report(mlog.directory)
+        if self.cfg.daemon.mission_report:
+            await self._write_report(mlog.directory)
 
     async def _finish(self, m: FleetMission, mlog: MissionLog, outcome: FlyOutcome) -> None:
         ctx = self.ctx

@@ -25,8 +25,9 @@ case "$cmd" in
     "$venv/bin/ruff" check planner fleet daemon tests bench
     "$venv/bin/mypy"
     # flights and daemon runs mostly wait on real time: test files run in parallel workers
-    # (one file per worker at a time, so a file's fixtures and PX4 instances stay its own)
-    exec "$venv/bin/pytest" -n "${RECONFLEET_TEST_WORKERS:-3}" --dist loadfile "$@"
+    # (one file per worker at a time, so a file's fixtures and PX4 instances stay its own;
+    # tests/conftest.py: the files whose tests are independent flights are spread by test)
+    exec "$venv/bin/pytest" -n "${RECONFLEET_TEST_WORKERS:-3}" --dist loadgroup "$@"
     ;;
   *) exec "$venv/bin/reconfleet" "$cmd" "$@" ;;
 esac

@@ -55,9 +55,11 @@ def test_sitl_script_starts_homes_and_stops_its_processes(tmp_path: Path) -> Non
                              str(ROOT / "deploy" / "px4-sitl.yaml")], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        for _ in range(100):
-            if len(list(run.glob("instance_*/started.txt"))) == 3 and (run / "pids").exists():
-                break
+        deadline = time.monotonic() + 120.0  # a hang guard: the script runs python (imports)
+        while not (len(list(run.glob("instance_*/started.txt"))) == 3 and
+                   (run / "pids").exists()):
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "the script did not start 3 instances"
             time.sleep(0.1)
         pids = [int(p) for p in (run / "pids").read_text().split()]
         assert len(pids) == 3 and all(_alive(p) for p in pids)

@@ -189,7 +189,7 @@ def fly_tiny_mission(root: Path, n: int = 2) -> Path:
     try:
         proc = subprocess.run([PY, "-m", "daemon.cli", "fly", str(plan_path), "-c",
                                str(cfg_path)], cwd=root, capture_output=True, text=True,
-                              timeout=240, env=child_env())
+                              timeout=600, env=child_env())  # a hang guard
     finally:
         sim.stop()
     if proc.returncode != 0:

@@ -14,6 +14,11 @@ import pytest
 from daemon_helpers import processes_in_group, processes_mentioning
 from ops_helpers import PY, REPO, child_env, wait_until
 
+# hang guards only (the waits end on the demo's output or exit): a demo takes ~2-3 minutes on an
+# idle machine, much longer beside busy loops
+DEMO_GUARD_S = 600.0
+pytestmark = pytest.mark.timeout(2 * DEMO_GUARD_S)
+
 
 def _mission_dir(out: Path) -> Path:
     dirs = [d for d in (out / "missions").iterdir() if d.is_dir() and d.name != "plans"]
@@ -26,7 +31,7 @@ def test_readme_demo_command_flies_and_reports(tmp_path: Path) -> None:
     out = tmp_path / "demo"
     r = subprocess.run(["bash", str(REPO / "deploy" / "dev.sh"), "demo", "--quick", "--no-live",
                         "--out", str(out)], capture_output=True, text=True, cwd=tmp_path,
-                       env=child_env(), timeout=290)
+                       env=child_env(), timeout=DEMO_GUARD_S)
     text = r.stdout + r.stderr
     assert r.returncode == 0, text[-4000:]
     for s in ("cmd/plan: ok", "cmd/start: ok", "mission state EXECUTING", "mission state LANDED",
@@ -53,13 +58,13 @@ def test_interrupted_demo_lands_the_fleet_and_leaves_nothing_running(tmp_path: P
                               str(out)], stdout=f, stderr=subprocess.STDOUT, cwd=tmp_path,
                              env=child_env(), start_new_session=True)
     try:
-        assert wait_until(lambda: "mission state EXECUTING" in log.read_text(), 150), \
+        assert wait_until(lambda: "mission state EXECUTING" in log.read_text(), DEMO_GUARD_S), \
             log.read_text()[-3000:]
         pids = processes_mentioning(str(out / "demo-config.yaml"))
         assert len(pids) == 1  # the daemon; its planning worker is in its process group
         assert len(processes_in_group(pids[0])) >= 2
         p.send_signal(signal.SIGINT)
-        p.wait(180)
+        p.wait(DEMO_GUARD_S)
     finally:
         if p.poll() is None:
             p.kill()

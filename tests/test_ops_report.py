@@ -88,7 +88,7 @@ def test_not_a_mission_directory_is_a_clear_error(tmp_path: Path) -> None:
     with pytest.raises(ReportError, match="not a directory"):
         load_mission(tmp_path / "missing")
     r = subprocess.run([PY, "-m", "daemon.cli", "report", str(tmp_path / "missing")],
-                       capture_output=True, text=True, cwd=REPO, env=child_env(), timeout=60)
+                       capture_output=True, text=True, cwd=REPO, env=child_env(), timeout=300)
     assert r.returncode == 2
     assert "missing: not a directory" in r.stderr
 
@@ -155,7 +155,7 @@ def recorded_mission(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.mark.slow
 def test_report_of_a_recorded_flight(recorded_mission: Path) -> None:
     r = subprocess.run([PY, "-m", "daemon.cli", "report", str(recorded_mission)],
-                       capture_output=True, text=True, cwd=REPO, env=child_env(), timeout=120)
+                       capture_output=True, text=True, cwd=REPO, env=child_env(), timeout=300)
     assert r.returncode == 0, r.stderr
     png = recorded_mission / "report.png"
     assert f"wrote {png}" in r.stdout

@@ -36,6 +36,11 @@ class FakeClock:
         return self.t
 
 
+#: hang guards of the terminal test (events end its waits): a daemon's start-up, one step
+GUARD_S = 180.0
+STEP_GUARD_S = 30.0
+
+
 def _status(state: str, seq: int = 1, **kw: object) -> dict[str, object]:
     st: dict[str, object] = {
         "schema": "reconfleet.status/1", "daemon_zid": "z1", "seq": seq, "state": state,
@@ -162,38 +167,38 @@ def test_watch_in_a_terminal_against_a_daemon_killed_and_restarted(tmp_path: Pat
         watch = PtyProcess([PY, "-m", "daemon.cli", "watch", "--connect",
                             f"tcp/127.0.0.1:{zport}", "--fleet-id", "ops"], env=env,
                            cwd=str(REPO))
-        assert watch.wait_text(r"daemon alive", 60), watch.text()[-3000:]
-        assert watch.wait_text(r"IDLE", 10)
+        assert watch.wait_text(r"daemon alive", GUARD_S), watch.text()[-3000:]
+        assert watch.wait_text(r"IDLE", STEP_GUARD_S)
         for vid in ("uav1", "uav2", "uav3"):
             assert vid in watch.text()
         client = DaemonClient("ops", connect=[f"tcp/127.0.0.1:{zport}"]).open()
         assert client.command("plan", {}).ok
-        assert wait_until(lambda: (client.status() or {}).get("state") == "PLANNED", 60)
+        assert wait_until(lambda: (client.status() or {}).get("state") == "PLANNED", GUARD_S)
         r = client.command("start", {})
         assert r.ok, r.error
-        assert wait_until(lambda: (client.status() or {}).get("state") == "EXECUTING", 90), \
+        assert wait_until(lambda: (client.status() or {}).get("state") == "EXECUTING", GUARD_S), \
             (client.status() or {}).get("reason")
         mark = watch.raw_len
         # the view shows live telemetry: flight mode, a capture bar, the separation line
-        assert watch.wait_text(r"EXECUTING", 10, mark)
-        assert watch.wait_text(r"OFFBOARD", 10, mark)
-        assert watch.wait_text(r"\d/2", 10, mark)
-        assert watch.wait_text(r"min separation now: \d+\.\d m \(uav\d-uav\d\)", 10, mark)
+        assert watch.wait_text(r"EXECUTING", STEP_GUARD_S, mark)
+        assert watch.wait_text(r"OFFBOARD", STEP_GUARD_S, mark)
+        assert watch.wait_text(r"\d/2", STEP_GUARD_S, mark)
+        assert watch.wait_text(r"min separation now: \d+\.\d m \(uav\d-uav\d\)", STEP_GUARD_S, mark)
         # SIGKILL: the liveliness token goes, the view says so
         daemons[0].proc.send_signal(signal.SIGKILL)  # type: ignore[union-attr]
         daemons[0].proc.wait(10)  # type: ignore[union-attr]
         mark = watch.raw_len
-        assert watch.wait_text(r"DAEMON GONE", 10, mark), watch.text(mark)[-3000:]
+        assert watch.wait_text(r"DAEMON GONE", STEP_GUARD_S, mark), watch.text(mark)[-3000:]
         # a restarted daemon: the view shows it alive again, with its (recovered) status
         with pytest.MonkeyPatch.context() as mp:
             mp.setenv("PYTHONPATH", env["PYTHONPATH"])
             daemons.append(DaemonProcess(cfg, tmp_path / "daemon2.log").start())
         mark = watch.raw_len
-        assert watch.wait_text(r"daemon alive\s+\(back after a loss, 1x\)", 60, mark), \
+        assert watch.wait_text(r"daemon alive\s+\(back after a loss, 1x\)", GUARD_S, mark), \
             [ln for ln in watch.text(mark).splitlines() if "fleet ops" in ln][-3:]
         # it recovers the interrupted mission (daemon.service.recovery): RECOVERING until told
-        assert watch.wait_text(r"RECOVERING", 10, mark)
-        assert watch.wait_text(r"did not finish", 10, mark)  # the daemon's recovery event
+        assert watch.wait_text(r"RECOVERING", STEP_GUARD_S, mark)
+        assert watch.wait_text(r"did not finish", STEP_GUARD_S, mark)  # the daemon's recovery event
         watch.signal(signal.SIGINT)
         assert wait_until(lambda: watch.proc.poll() is not None, 15)  # type: ignore[union-attr]
         assert watch.proc.returncode == 0

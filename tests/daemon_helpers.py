@@ -234,6 +234,7 @@ def wait_daemon_up(tr: Any, d: DaemonProcess, timeout_s: float = DAEMON_UP_GUARD
 #: hang guards of the steps of a daemon flight (events end the waits: these only bound a hang)
 PLAN_GUARD_S = 180.0
 TAKEOFF_GUARD_S = 240.0
+COMMAND_GUARD_S = 60.0
 
 
 def client_for(port: int) -> Any:
@@ -253,7 +254,7 @@ def start_flying(c: Any, tr: Any, d: DaemonProcess, plan: dict[str, Any] | None 
                                    "request_id": "plan-1"})
     assert r.ok, r
     assert tr.wait_state("PLANNED", PLAN_GUARD_S), (tr.states, d.output()[-2000:])
-    r = c.command("start")
+    r = c.command("start", timeout_s=COMMAND_GUARD_S)  # replied after the plan check
     assert r.ok and r.state == "PREFLIGHT", r
     assert tr.wait_state("EXECUTING", timeout_s), (tr.states, tr.latest, d.output()[-3000:])
 

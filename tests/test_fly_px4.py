@@ -55,8 +55,10 @@ ROOT = Path(__file__).resolve().parents[1]
 # instances 20-22, API ports 14760+ unless RECONFLEET_PX4_INSTANCE_BASE / _API_PORT_BASE say
 INSTANCE_BASE = px4_instance_base(20)
 API_PORT_BASE = px4_api_port_base(14760)
+#: hang guard of one step's event wait (mode seen, phase changed): seconds on an idle machine
+STEP_GUARD_S = 30.0
 RELAY_PORT = API_PORT_BASE + 5  # uav3's ground side, behind the relay
-pytestmark = [pytest.mark.px4,
+pytestmark = [pytest.mark.px4, pytest.mark.timeout(900),  # a hang guard: waits end on events
               pytest.mark.skipif(px4_build_dir() is None,
                                  reason="PX4_BUILD_DIR not set (no PX4 SITL build)")]
 
@@ -199,19 +201,19 @@ def test_px4_second_mission_pause_resume_abort_returns_and_lands(rig: Rig) -> No
         try:
             await m.connect()
             await wait_for(lambda: all(v.flight_mode != "UNKNOWN"
-                                       for v in m.vehicles.values()), 5.0)
+                                       for v in m.vehicles.values()), STEP_GUARD_S)
             was_offboard = [v.id for v in m.vehicles.values() if v.flight_mode == "OFFBOARD"]
             await m.preflight()
             task = asyncio.create_task(m.run())
             assert await wait_for(lambda: m.phase == "executing" or task.done(), 60.0)
             await asyncio.sleep(2.0)
             m.pause("test")
-            assert await wait_for(lambda: m.clock.stopped, 5.0)
+            assert await wait_for(lambda: m.clock.stopped, STEP_GUARD_S)
             tau = m.clock.state().tau_s
             await asyncio.sleep(1.5)
             assert m.clock.state().tau_s == pytest.approx(tau)
             m.resume()
-            assert await wait_for(lambda: m.phase == "executing", 5.0)
+            assert await wait_for(lambda: m.phase == "executing", STEP_GUARD_S)
             await asyncio.sleep(1.5)
             await m.abort()
             res = await asyncio.wait_for(task, 120.0)
@@ -250,21 +252,21 @@ def test_px4_link_loss_and_operator_mode_switch_pause_then_land(rig: Rig) -> Non
             assert await wait_for(lambda: m.phase == "executing" or task.done(), 60.0)
             await asyncio.sleep(1.0)
             rig.relay.blocked = True
-            assert await wait_for(lambda: "link_lost" in _kinds(m), 5.0)
+            assert await wait_for(lambda: "link_lost" in _kinds(m), STEP_GUARD_S)
             seen["paused"] = m.phase == "paused"
             await asyncio.sleep(1.0)
             rig.relay.blocked = False
-            assert await wait_for(lambda: "link_regained" in _kinds(m), 5.0)
+            assert await wait_for(lambda: "link_regained" in _kinds(m), STEP_GUARD_S)
             m.resume()
-            assert await wait_for(lambda: m.phase == "executing", 5.0)
+            assert await wait_for(lambda: m.phase == "executing", STEP_GUARD_S)
             # an operator switches uav2 to Hold (PX4's own commander, as from a GCS)
             k = INSTANCE_BASE + 1
             client = rig.px4.run_dir / "px4-build" / "bin" / "px4-commander"
             exe = client if client.exists() else rig.px4.build / "bin" / "px4-commander"
             subprocess.run([str(exe), "--instance", str(k), "mode", "auto:loiter"],
                            capture_output=True, timeout=10, check=False)
-            assert await wait_for(lambda: any(e.kind == "left_offboard" and
-                                              e.vehicle_id == "uav2" for e in m.events), 5.0)
+            assert await wait_for(lambda: any(e.kind == "left_offboard" and e.vehicle_id == "uav2"
+                                              for e in m.events), STEP_GUARD_S)
             await asyncio.sleep(1.0)
             seen["uav2_mode"] = m.vehicles["uav2"].flight_mode
             with pytest.raises(Exception, match="cannot resume"):
@@ -304,7 +306,7 @@ async def _land_what_flies(rig: Rig) -> None:
     vs = [Vehicle(vc, _tol()) for vc in rig.fleet.vehicles]
     try:
         await asyncio.gather(*(v.connect() for v in vs), return_exceptions=True)
-        await wait_for(lambda: all(v.flight_mode != "UNKNOWN" for v in vs), 5.0)
+        await wait_for(lambda: all(v.flight_mode != "UNKNOWN" for v in vs), STEP_GUARD_S)
         await _ground(vs)
     finally:
         await asyncio.gather(*(v.close() for v in vs), return_exceptions=True)
@@ -352,7 +354,7 @@ def test_px4_daemon_killed_px4_failsafe_holds_restarted_daemon_recovers(rig: Rig
                 r = c.command("return", {"reason": "recover the fleet"})
                 assert r.ok and r.state == "RETURNING", r
                 assert tr.wait_state("LANDED", 150), (tr.states, d2.output()[-3000:])
-                assert wait_until(lambda: (c.status() or {}).get("unfinished") == [], 5)
+                assert wait_until(lambda: (c.status() or {}).get("unfinished") == [], STEP_GUARD_S)
         summary = json.loads((mdir / "summary.json").read_text())
         assert summary["outcome"] == "landed" and summary["recovered"] is True, summary
         kinds = [json.loads(line)["kind"] for line in

@@ -78,7 +78,7 @@ def test_daemon_start_on_a_full_disk(tmp_path: Path) -> None:
                 while True:
                     f.write(b"\0" * 65536)
                     f.flush()
-            r = c.command("start")
+            r = c.command("start", timeout_s=60.0)  # replied after the plan check
             assert not r.ok and r.state == "PLANNED", r
             assert "ENOSPC" in (r.error or ""), r.error
             left = [p.name for p in missions.iterdir() if p.name != "plans"]

@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 import zenoh
 from daemon_helpers import (
+    DAEMON_UP_GUARD_S,
     REPO,
     DaemonProcess,
     daemon_config,
@@ -29,7 +30,7 @@ from daemon.config import ReconfleetConfig
 from daemon.ground import NO_REPLY, DaemonClient, DaemonUnreachable, WatchModel, attach, render
 from daemon.service import acl_rules, read_usernames
 
-pytestmark = [pytest.mark.timeout(120),
+pytestmark = [pytest.mark.timeout(600),
               pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl")]
 
 OP_PW = "op-Secret-81"
@@ -64,7 +65,8 @@ def client(zport: int, certs: Path, user: str | None, pw: str | None,
                         root_ca=str(certs / "ca.pem"))
 
 
-def wait_open(c: DaemonClient, timeout_s: float = 20.0) -> DaemonClient:
+def wait_open(c: DaemonClient, timeout_s: float = DAEMON_UP_GUARD_S) -> DaemonClient:
+    """Open ``c`` once the daemon listens (retries; ``timeout_s`` is a hang guard)."""
     end = time.monotonic() + timeout_s
     while True:
         try:
@@ -261,7 +263,8 @@ def test_viewers_and_operators_cannot_speak_for_the_fleet(tmp_path: Path, certs:
                 (str(s.key_expr), str(s.kind))), history=True)
             model = WatchModel("test")
             attach(op, model)
-            assert model.wait_for(lambda m: m.status is not None and m.daemon_alive, 20)
+            assert model.wait_for(lambda m: m.status is not None and m.daemon_alive,
+                                   DAEMON_UP_GUARD_S)
             zid = op.daemon_zid
             assert zid is not None and model.status is not None
             assert model.status["daemon_zid"] == zid

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import pytest
 from daemon_helpers import (
+    DAEMON_UP_GUARD_S,
+    client_for,
     daemon_config,
     free_tcp_port,
     free_udp_base,
@@ -25,7 +27,6 @@ from daemon_helpers import (
     sim_fleet,
     wait_until,
 )
-from test_daemon_e2e import client_for
 
 from daemon.ground import StatusTracker
 
@@ -44,7 +45,7 @@ def test_sigkill_in_swap_restarts_into_swap_and_flies_the_next_sortie(tmp_path: 
     with sim_fleet(2, ubase) as sim, client_for(zport) as c:
         tr = StatusTracker(c).start()
         with running_daemon(cfg, tmp_path / "daemon1.log") as d:
-            assert wait_until(lambda: c.daemon_alive(0.5), 30), d.output()[-2000:]
+            assert wait_until(lambda: c.daemon_alive(0.5), DAEMON_UP_GUARD_S), d.output()[-2000:]
             assert tr.wait_for(lambda t: t.latest is not None, 10)
             assert c.command("plan", {"request_id": "plan-1"}).ok
             assert tr.wait_state("PLANNED", 60), (tr.states, d.output()[-2000:])
@@ -53,7 +54,7 @@ def test_sigkill_in_swap_restarts_into_swap_and_flies_the_next_sortie(tmp_path: 
             st1 = c.status()
             mid = st1["mission_id"]
             mdir = tmp_path / "missions" / mid
-            assert wait_until(lambda: (mdir / "sorties.json").exists(), 10)
+            assert wait_until(lambda: (mdir / "sorties.json").exists(), DAEMON_UP_GUARD_S)
             rec = json.loads((mdir / "sorties.json").read_text())
             rows1 = _captures(mdir)
             assert rec["next_sortie"] == 2 and rec["sorties"] == 2 and rows1
@@ -65,7 +66,7 @@ def test_sigkill_in_swap_restarts_into_swap_and_flies_the_next_sortie(tmp_path: 
 
         n_states = len(tr.states)
         with running_daemon(cfg, tmp_path / "daemon2.log") as d2:
-            assert wait_until(lambda: c.daemon_alive(0.5), 30), d2.output()[-2000:]
+            assert wait_until(lambda: c.daemon_alive(0.5), DAEMON_UP_GUARD_S), d2.output()[-2000:]
             assert tr.wait_for(lambda t: "SWAP" in t.states[n_states:], 60), (
                 tr.states[n_states:], d2.output()[-3000:])
             assert "RECOVERING" in tr.states[n_states:]

@@ -230,6 +230,9 @@ def wait_daemon_up(tr: Any, d: DaemonProcess, timeout_s: float = DAEMON_UP_GUARD
         check()
     while tr.client.status(_EXIT_CHECK_S) is None:
         check()
+    # and a published status sample: the tracker has seen the state the daemon is in (IDLE)
+    while not tr.wait_for(lambda t: t.latest is not None, _EXIT_CHECK_S):
+        check()
 
 
 #: hang guards of the steps of a daemon flight (events end the waits: these only bound a hang)

@@ -107,7 +107,8 @@ def test_sim_and_px4_sih_fly_the_same_takeoff_and_landing(tmp_path: Path) -> Non
         print(f"{name}: healthy {r.healthy_wall_s:.1f} s wall / {r.healthy_from_start_s:.1f} s "
               f"boot clock; takeoff {[(round(t, 2), n) for t, n in r.takeoff_events]}; land "
               f"{[(round(t, 2), n) for t, n in r.land_events]}")
-    assert check_px4_like(rec_px4) == [], logs[-3000:]  # the measured facts still hold
+    bad = check_px4_like(rec_px4)
+    assert bad == [], f"{bad}\n{logs[-3000:]}"  # the measured facts still hold
     assert check_px4_like(rec_sim) == []
     bad = _compare(rec_px4.takeoff_events, rec_sim.takeoff_events, TAKEOFF_CMP_TOL_S,
                    rec_px4, rec_sim)

@@ -6,6 +6,7 @@ a polling ``wait_until``."""
 from __future__ import annotations
 
 import contextlib
+import itertools
 import logging
 import os
 import signal
@@ -30,13 +31,23 @@ def free_tcp_port() -> int:
         return int(s.getsockname()[1])
 
 
+#: UDP ports handed out for simulated vehicles: below Linux's ephemeral range (32768-60999), so
+#: a port found free cannot be taken between the check and the vehicle's bind by some other
+#: socket's automatic port (MAVSDK, zenoh, PX4 all open such sockets), and above PX4's own
+#: fixed ports (14540-14560, 18570+) and the tests' own allocator (tests/sim_helpers.py, < 29000)
+UDP_RANGE = (29000, 32700)
+_calls = itertools.count()
+
+
 def free_udp_base(n: int) -> int:
-    """A base port with n consecutive free UDP ports on 127.0.0.1."""
-    for _ in range(200):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("127.0.0.1", 0))
-            base = int(s.getsockname()[1])
-        if base + n >= 65000:
+    """A base port with n consecutive free UDP ports on 127.0.0.1, in ``UDP_RANGE``; the scan
+    starts at an offset from this process id, so parallel processes start apart."""
+    lo, hi = UDP_RANGE
+    span = (hi - lo) // 16
+    start = (os.getpid() * 7919 + 5 * next(_calls)) % span  # successive calls differ
+    for k in range(span):
+        base = lo + ((start + k) % span) * 16
+        if base + n > hi:
             continue
         socks: list[socket.socket] = []
         try:

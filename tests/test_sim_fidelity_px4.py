@@ -38,7 +38,9 @@ ROOT = Path(__file__).resolve().parents[1]
 pytestmark = [pytest.mark.px4, pytest.mark.slow,
               pytest.mark.skipif(not os.environ.get("PX4_BUILD_DIR"),
                                  reason="PX4_BUILD_DIR not set (no PX4 SITL build)")]
-TAKEOFF_CMP_TOL_S = 0.75
+#: one PX4 takeoff vs the sim's: PX4's own landed_state 2 came at 10.8-11.9 s in its runs here
+#: (tests/test_sim_fidelity_link.py), the sim's at 11.8 s: the tolerance is that spread
+TAKEOFF_CMP_TOL_S = 1.1
 # instance 5 ($PX4_INSTANCE_BASE), or RECONFLEET_PX4_INSTANCE_BASE + 3 (after test_fly_px4's 3)
 INSTANCE_BASE = px4_instance_base(int(os.environ.get("PX4_INSTANCE_BASE", "5")), offset=3)
 

@@ -16,9 +16,16 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from daemon.reconstruct.adjust import adjust_to_geotags
+    from daemon.reconstruct.consistency import PairCloud, depth_map, keep_mask, vote_counts
     from daemon.reconstruct.dense import DenseResult, run_dense, stereo_pairs
     from daemon.reconstruct.errors import ReconstructError
     from daemon.reconstruct.figures import completeness_figure, error_figure
+    from daemon.reconstruct.pair_quality import (
+        best_precision_mask,
+        depth_error_per_px_m,
+        incidence_deg_image,
+        triangulation_angle_deg,
+    )
     from daemon.reconstruct.params import (
         DenseParams,
         ReconstructParams,
@@ -59,6 +66,7 @@ __all__ = [
     "Intrinsics",
     "NoiseTexture",
     "Outcome",
+    "PairCloud",
     "ReconstructError",
     "ReconstructParams",
     "RenderParams",
@@ -73,11 +81,16 @@ __all__ = [
     "TruthSamples",
     "View",
     "adjust_to_geotags",
+    "best_precision_mask",
     "building_ids",
     "completeness_figure",
+    "depth_error_per_px_m",
+    "depth_map",
     "error_figure",
     "evaluate",
+    "incidence_deg_image",
     "intrinsics_for",
+    "keep_mask",
     "load_source",
     "overlap_matrix",
     "pixel_rays",
@@ -88,10 +101,12 @@ __all__ = [
     "select_pairs",
     "stereo_pairs",
     "thresholds_m",
+    "triangulation_angle_deg",
     "truth_samples",
     "views_from_manifest",
     "views_from_plan",
     "views_seeing",
+    "vote_counts",
     "write_ply",
 ]
 
@@ -103,6 +118,7 @@ _LAZY = {
     "Intrinsics": "daemon.reconstruct.views",
     "NoiseTexture": "daemon.reconstruct.texture",
     "Outcome": "daemon.reconstruct.pipeline",
+    "PairCloud": "daemon.reconstruct.consistency",
     "ReconstructError": "daemon.reconstruct.errors",
     "ReconstructParams": "daemon.reconstruct.params",
     "RenderParams": "daemon.reconstruct.params",
@@ -117,11 +133,16 @@ _LAZY = {
     "TruthSamples": "daemon.reconstruct.score",
     "View": "daemon.reconstruct.views",
     "adjust_to_geotags": "daemon.reconstruct.adjust",
+    "best_precision_mask": "daemon.reconstruct.pair_quality",
     "building_ids": "daemon.reconstruct.score",
     "completeness_figure": "daemon.reconstruct.figures",
+    "depth_error_per_px_m": "daemon.reconstruct.pair_quality",
+    "depth_map": "daemon.reconstruct.consistency",
     "error_figure": "daemon.reconstruct.figures",
     "evaluate": "daemon.reconstruct.score",
+    "incidence_deg_image": "daemon.reconstruct.pair_quality",
     "intrinsics_for": "daemon.reconstruct.views",
+    "keep_mask": "daemon.reconstruct.consistency",
     "load_source": "daemon.reconstruct.source",
     "overlap_matrix": "daemon.reconstruct.sparse",
     "pixel_rays": "daemon.reconstruct.render",
@@ -132,10 +153,12 @@ _LAZY = {
     "select_pairs": "daemon.reconstruct.sparse",
     "stereo_pairs": "daemon.reconstruct.dense",
     "thresholds_m": "daemon.reconstruct.score",
+    "triangulation_angle_deg": "daemon.reconstruct.pair_quality",
     "truth_samples": "daemon.reconstruct.score",
     "views_from_manifest": "daemon.reconstruct.views",
     "views_from_plan": "daemon.reconstruct.views",
     "views_seeing": "daemon.reconstruct.subset",
+    "vote_counts": "daemon.reconstruct.consistency",
     "write_ply": "daemon.reconstruct.pipeline",
 }
 

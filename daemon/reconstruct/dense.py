@@ -17,8 +17,13 @@ poses the sparse stage refined:
 4. SGM with a left-right check (``disp12MaxDiff`` 1), a uniqueness ratio and speckle filtering;
    pixels whose block has almost no texture (grey standard deviation under
    ``min_texture_std``) are dropped, as StereoBM's texture threshold does;
-5. ``cv2.triangulatePoints`` with the rectified projections, back to ENU;
-6. fusion: points fall into voxels of ``fuse_voxel_gsd`` x GSD (at the planner's d_max); a voxel
+5. ``cv2.triangulatePoints`` with the rectified projections, back to ENU; per-point geometry
+   (``pair_quality``): points whose rays meet at less than ``min_point_triangulation_deg``,
+   whose surface is seen more grazing than ``max_incidence_deg``, or whose depth error per pixel
+   of disparity exceeds ``max_depth_error_per_px_gsd`` GSD are dropped (each off by default);
+6. multi-view depth check (``consistency``, when ``min_consistent_pairs`` > 0): a point is kept
+   when that many other pairs' depth maps agree with it and no more see through it than agree;
+7. fusion: points fall into voxels of ``fuse_voxel_gsd`` x GSD (at the planner's d_max); a voxel
    is kept when at least ``min_pairs_per_voxel`` different stereo pairs put a point in it (the
    multi-view agreement that keeps single-pair mismatches out); its point is the mean.
 
@@ -35,6 +40,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from daemon.reconstruct.consistency import PairCloud, keep_mask, vote_counts
+from daemon.reconstruct.pair_quality import (
+    best_precision_mask,
+    depth_error_per_px_m,
+    incidence_deg_image,
+    triangulation_angle_deg,
+)
 from daemon.reconstruct.params import DenseParams
 from daemon.reconstruct.views import Intrinsics, View
 from planner.arrays import FloatArray
@@ -45,6 +57,7 @@ _PREFERRED_RATIO = 0.15
 _MIN_SPARSE_IN_PAIR = 12  # sparse points a pair must see to set its disparity range
 _DISP_MARGIN_PX = 16
 _MAX_DISP_RANGE_PX = 256
+_NONE = (np.zeros((0, 3)), np.zeros(0))
 _BITS = 21
 _OFF = 1 << (_BITS - 1)
 
@@ -117,8 +130,11 @@ def stereo_pairs(views: list[View], poses: dict[str, FloatArray], overlap: Float
 
 
 def _pair_points(img1: np.ndarray, img2: np.ndarray, m1: FloatArray, m2: FloatArray,
-                 intr: Intrinsics, sparse_pts: FloatArray, params: DenseParams) -> FloatArray:
-    """Triangulated ENU points of one rectified pair ((n, 3), maybe empty)."""
+                 intr: Intrinsics, sparse_pts: FloatArray, params: DenseParams,
+                 gsd_m: float) -> tuple[FloatArray, FloatArray]:
+    """Triangulated ENU points of one rectified pair ((n, 3), maybe empty), those whose
+    geometry passes the per-point filters (``pair_quality``; ``gsd_m`` the GSD at d_max), and
+    their depth error per pixel of disparity (n,) metres."""
     k = intr.matrix()
     size = (intr.width_px, intr.height_px)
     r1, t1 = _split(m1)
@@ -142,13 +158,13 @@ def _pair_points(img1: np.ndarray, img2: np.ndarray, m1: FloatArray, m2: FloatAr
     u2 = h2[ok, :2] / h2[ok, 2:]
     inside = (u1[:, 0] >= 0) & (u1[:, 0] < size[0]) & (u1[:, 1] >= 0) & (u1[:, 1] < size[1])
     if inside.sum() < _MIN_SPARSE_IN_PAIR:
-        return np.zeros((0, 3))
+        return _NONE
     disp = u1[inside, axis] - u2[inside, axis]
     lo, hi = np.percentile(disp, [2, 98])
     dmin = math.floor(lo) - _DISP_MARGIN_PX
     ndisp = math.ceil((hi - lo + 2 * _DISP_MARGIN_PX) / 16.0) * 16
     if ndisp > _MAX_DISP_RANGE_PX:
-        return np.zeros((0, 3))
+        return _NONE
     map1 = cv2.initUndistortRectifyMap(k, no_dist, rr1, p1, size, cv2.CV_32FC1)
     map2 = cv2.initUndistortRectifyMap(k, no_dist, rr2, p2, size, cv2.CV_32FC1)
     a = cv2.remap(img1, map1[0], map1[1], cv2.INTER_LINEAR, borderValue=0)
@@ -159,7 +175,7 @@ def _pair_points(img1: np.ndarray, img2: np.ndarray, m1: FloatArray, m2: FloatAr
         a, b, valid_a = a.T.copy(), b.T.copy(), valid_a.T.copy()
     bs = params.block_size_px
     if a.shape[1] - (dmin + ndisp) <= bs // 2 or dmin <= -a.shape[1]:
-        return np.zeros((0, 3))  # the search range leaves no column to match (SGM's rule)
+        return _NONE  # the search range leaves no column to match (SGM's rule)
     sgm = cv2.StereoSGBM.create(minDisparity=dmin, numDisparities=ndisp, blockSize=bs,
                                 P1=8 * bs * bs, P2=32 * bs * bs, disp12MaxDiff=1,
                                 uniquenessRatio=params.uniqueness_ratio,
@@ -179,13 +195,23 @@ def _pair_points(img1: np.ndarray, img2: np.ndarray, m1: FloatArray, m2: FloatAr
         x1, y1 = cols.astype(np.float64), rows.astype(np.float64)
         x2, y2 = x1 - dd, y1
     if x1.size == 0:
-        return np.zeros((0, 3))
+        return _NONE
     hom = cv2.triangulatePoints(p1, p2, np.stack([x1, y1]), np.stack([x2, y2]))
     xr = (hom[:3] / hom[3]).T
     zr = xr[:, 2]
-    keep = np.isfinite(zr) & (zr > 0)
+    keep = np.isfinite(xr).all(axis=1) & (zr > 0)
+    if params.max_incidence_deg < 90.0:  # grazing surfaces: normals from the pair's own points
+        x_img = np.full((*d.shape, 3), np.nan)
+        x_img[rows[keep], cols[keep]] = xr[keep]
+        inc = incidence_deg_image(x_img, params.normal_step_px)[rows, cols]
+        keep &= inc <= params.max_incidence_deg  # NaN (no neighbours) is dropped too
     x_cam1 = xr[keep] @ rr1  # rr1^T applied to each row
-    return np.asarray((x_cam1 - t1) @ r1)  # r1^T (x - t1)
+    pts = np.asarray((x_cam1 - t1) @ r1)  # r1^T (x - t1)
+    c1, c2 = _center(m1), _center(m2)
+    keep_pt = triangulation_angle_deg(pts, c1, c2) >= params.min_point_triangulation_deg
+    err_px = depth_error_per_px_m(pts, c1, c2, intr.focal_px)
+    keep_pt &= err_px <= params.max_depth_error_per_px_gsd * gsd_m
+    return pts[keep_pt], err_px[keep_pt]
 
 
 def _voxel_keys(pts: FloatArray, voxel_m: float) -> np.ndarray:
@@ -196,30 +222,82 @@ def _voxel_keys(pts: FloatArray, voxel_m: float) -> np.ndarray:
 
 def run_dense(views: list[View], intr: Intrinsics, image_dir: Path,
               poses: dict[str, FloatArray], overlap: FloatArray, sparse_pts: FloatArray,
-              voxel_m: float, params: DenseParams) -> DenseResult:
-    """Dense cloud of the photos (see the module docstring)."""
+              gsd_m: float, params: DenseParams) -> DenseResult:
+    """Dense cloud of the photos (see the module docstring); ``gsd_m`` the GSD at d_max."""
     pairs = stereo_pairs(views, poses, overlap, sparse_pts, intr, params)
-    keys_all, sums_all, cnt_all = [], [], []
+    clouds: list[PairCloud] = []
     for i, j in pairs:
         vi, vj = views[i], views[j]
         a = cv2.imread(str(image_dir / f"{vi.name}.png"), cv2.IMREAD_GRAYSCALE)
         b = cv2.imread(str(image_dir / f"{vj.name}.png"), cv2.IMREAD_GRAYSCALE)
         if a is None or b is None:
             continue
-        pts = _pair_points(a, b, poses[vi.name], poses[vj.name], intr, sparse_pts, params)
-        if len(pts) == 0:
+        pts, err_px = _pair_points(a, b, poses[vi.name], poses[vj.name], intr, sparse_pts,
+                                   params, gsd_m)
+        if len(pts):
+            clouds.append(PairCloud(i, poses[vi.name], pts, err_px))
+    log.info("dense: %d stereo pairs, %d with points", len(pairs), len(clouds))
+    names = [(views[i].name, views[j].name) for i, j in pairs]
+    if math.isfinite(params.precision_ratio) and clouds:
+        clouds = _best_precision(clouds, params.precision_cell_gsd * gsd_m, params)
+    if params.min_consistent_pairs > 0 and clouds:
+        clouds = _consistent(clouds, overlap, intr, params)
+    pts, sup = _fuse(clouds, params.fuse_voxel_gsd * gsd_m, params)
+    return DenseResult(pts, sup, len(pairs), names)
+
+
+def _best_precision(clouds: list[PairCloud], cell_m: float,
+                    params: DenseParams) -> list[PairCloud]:
+    """The clouds cut to the points within ``precision_ratio`` of the best depth precision in
+    their cell, over all pairs together (``pair_quality.best_precision_mask``)."""
+    keep = best_precision_mask(np.concatenate([c.points for c in clouds]),
+                               np.concatenate([c.err_per_px_m for c in clouds]), cell_m,
+                               params.precision_ratio)
+    out, at = [], 0
+    for c in clouds:
+        k = keep[at:at + len(c.points)]
+        at += len(c.points)
+        out.append(PairCloud(c.ref, c.cam_from_world, c.points[k], c.err_per_px_m[k]))
+    log.info("dense: best-precision selection kept %d of %d points", int(keep.sum()), keep.size)
+    return out
+
+
+def _consistent(clouds: list[PairCloud], overlap: FloatArray, intr: Intrinsics,
+                params: DenseParams) -> list[PairCloud]:
+    """The clouds cut to the points that pass the multi-view depth check (``consistency``),
+    each checked against the pairs whose reference photos overlap its own."""
+    sym = np.maximum(overlap, overlap.T)
+    refs = [c.ref for c in clouds]
+    neighbours = [[p for p, rp in enumerate(refs) if p != q and (rp == rq or sym[rq, rp] > 0)]
+                  for q, rq in enumerate(refs)]
+    votes = vote_counts(clouds, intr, params.consistency_rel_tol, params.consistency_abs_tol_m,
+                        neighbours)
+    out, n_in, n_out = [], 0, 0
+    for c, (agree, through) in zip(clouds, votes, strict=True):
+        keep = keep_mask(agree, through, params.min_consistent_pairs)
+        n_in += len(c.points)
+        n_out += int(keep.sum())
+        out.append(PairCloud(c.ref, c.cam_from_world, c.points[keep], c.err_per_px_m[keep]))
+    log.info("dense: multi-view check kept %d of %d points", n_out, n_in)
+    return out
+
+
+def _fuse(clouds: list[PairCloud], voxel_m: float,
+          params: DenseParams) -> tuple[FloatArray, np.ndarray]:
+    """Voxel fusion (see the module docstring): points (n, 3) and their support (n,)."""
+    keys_all, sums_all, cnt_all = [], [], []
+    for c in clouds:
+        if len(c.points) == 0:
             continue
-        keys = _voxel_keys(pts, voxel_m)
+        keys = _voxel_keys(c.points, voxel_m)
         uk, inv, cnt = np.unique(keys, return_inverse=True, return_counts=True)
         sums = np.zeros((uk.size, 3))
-        np.add.at(sums, inv, pts)
+        np.add.at(sums, inv, c.points)
         keys_all.append(uk)
         sums_all.append(sums)
         cnt_all.append(cnt)
-    log.info("dense: %d stereo pairs", len(pairs))
     if not keys_all:
-        return DenseResult(np.zeros((0, 3)), np.zeros(0, dtype=np.int64), len(pairs),
-                           [(views[i].name, views[j].name) for i, j in pairs])
+        return np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
     keys = np.concatenate(keys_all)
     uk, inv, support = np.unique(keys, return_inverse=True, return_counts=True)
     sums = np.zeros((uk.size, 3))
@@ -232,4 +310,4 @@ def run_dense(views: list[View], intr: Intrinsics, image_dir: Path,
     if len(pts) > params.max_points:
         order = np.argsort(-sup, kind="stable")[: params.max_points]
         pts, sup = pts[order], sup[order]
-    return DenseResult(pts, sup, len(pairs), [(views[i].name, views[j].name) for i, j in pairs])
+    return pts, sup

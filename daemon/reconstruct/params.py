@@ -5,6 +5,8 @@ The defaults are what the bench uses; every method scored is scored with the sam
 
 from __future__ import annotations
 
+import math
+
 from pydantic import BaseModel, ConfigDict, Field
 
 
@@ -50,13 +52,35 @@ class DenseParams(_Model):
     """OpenCV semi-global matching on rectified pairs, triangulated and fused on a voxel grid."""
 
     enabled: bool = True
-    pairs_per_image: int = Field(1, ge=1, le=4, description="stereo partners per photo")
+    pairs_per_image: int = Field(2, ge=1, le=4, description="stereo partners per photo")
     min_base_depth_ratio: float = Field(0.04, gt=0, description="baseline / depth, lower bound")
     max_base_depth_ratio: float = Field(0.35, gt=0, description="baseline / depth, upper bound")
     max_view_angle_deg: float = Field(30.0, gt=0, le=90, description="between optical axes")
     block_size_px: int = Field(5, ge=3, le=15)
     uniqueness_ratio: int = Field(12, ge=0, le=100)
     min_texture_std: float = Field(2.0, ge=0, description="grey std in the block, at least")
+    max_incidence_deg: float = Field(
+        90.0, gt=0, le=90,
+        description="drop a point whose surface (normal from the pair's own points) is seen at a "
+                    "larger angle from its normal; 90 keeps all")
+    normal_step_px: int = Field(2, ge=1, le=8,
+                                description="neighbour distance for those normals, rectified px")
+    min_point_triangulation_deg: float = Field(
+        0.0, ge=0, lt=90, description="drop a point whose two rays meet at a smaller angle")
+    max_depth_error_per_px_gsd: float = Field(
+        math.inf, gt=0,
+        description="drop a point whose depth error per pixel of disparity (farther camera's "
+                    "GSD there / sin(triangulation angle)) exceeds this many GSD at d_max")
+    precision_ratio: float = Field(
+        2.0, ge=1,
+        description="in each cell keep the points within this factor of the best depth "
+                    "precision there (daemon.reconstruct.pair_quality); inf: off")
+    precision_cell_gsd: float = Field(6.5, gt=0, description="that cell's edge, GSD at d_max")
+    min_consistent_pairs: int = Field(
+        0, ge=0, description="other pairs whose depth maps must agree with a point "
+                             "(daemon.reconstruct.consistency); 0: no check")
+    consistency_rel_tol: float = Field(0.01, ge=0, description="depth agreement, share of z")
+    consistency_abs_tol_m: float = Field(0.05, ge=0, description="depth agreement, plus metres")
     fuse_voxel_gsd: float = Field(1.0, gt=0, description="fusion voxel edge, in GSD at d_ref")
     min_pairs_per_voxel: int = Field(2, ge=1, description="stereo pairs that must agree")
     max_points: int = Field(3_000_000, ge=1000, description="cap on the fused cloud")

@@ -161,9 +161,8 @@ def reconstruct(scene: Scene, views: list[View], out_dir: Path,
     n_stereo = 0
     if params.dense.enabled:
         with log_.stage("dense"):
-            voxel_m = params.dense.fuse_voxel_gsd * gsd_m
             dres = run_dense(views, intr, image_dir, sparse.cam_from_world, overlap,
-                             sparse.points, voxel_m, params.dense)
+                             sparse.points, gsd_m, params.dense)
         dense_pts = dres.points
         n_stereo = dres.n_pairs
         write_ply(out_dir / "dense.ply", dense_pts)

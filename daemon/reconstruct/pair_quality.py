@@ -1,0 +1,85 @@
+"""Per-point geometry of one stereo pair: triangulation angle and incidence on the surface.
+
+A photogrammetrist keeps a stereo point only where its geometry lets it be precise: the two rays
+must meet at a useful angle (depth error per pixel of disparity grows as 1 / angle), and the
+surface must not be seen at grazing incidence (SGM's fronto-parallel blocks smear a grazing
+surface along the ray). Both are measured here from the pair itself, no truth involved:
+
+- triangulation angle: between the rays from the two camera centres to the point;
+- incidence: between the ray from the reference camera and the surface normal, the normal
+  estimated from the pair's own points (central differences ``step_px`` apart in the rectified
+  image: the cross product of the horizontal and vertical neighbours' differences).
+
+Array contracts: ``x_img`` (h, w, 3) float64 metres in any frame whose origin is the reference
+camera's centre, NaN where the pair has no point; points (n, 3) metres, centres (3,) metres.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.arrays import FloatArray
+
+
+def incidence_deg_image(x_img: FloatArray, step_px: int) -> FloatArray:
+    """(h, w) angle in degrees between each pixel's ray and its estimated surface normal
+    (0: seen head-on, 90: grazing); NaN where a neighbour ``step_px`` away has no point."""
+    if x_img.ndim != 3 or x_img.shape[2] != 3:
+        raise ValueError(f"x_img must be (h, w, 3), got {x_img.shape}")
+    if step_px < 1:
+        raise ValueError(f"step_px must be >= 1, got {step_px}")
+    h, w, _ = x_img.shape
+    out = np.full((h, w), np.nan)
+    s = step_px
+    if h <= 2 * s or w <= 2 * s:
+        return out
+    dx = x_img[s:-s, 2 * s:] - x_img[s:-s, : -2 * s]
+    dy = x_img[2 * s:, s:-s] - x_img[: -2 * s, s:-s]
+    n = np.cross(dx, dy)
+    ray = x_img[s:-s, s:-s]
+    num = np.abs(np.einsum("ijk,ijk->ij", n, ray))
+    den = np.linalg.norm(n, axis=2) * np.linalg.norm(ray, axis=2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = num / den
+    out[s:-s, s:-s] = np.degrees(np.arccos(np.clip(cos, 0.0, 1.0)))
+    return out
+
+
+def triangulation_angle_deg(points: FloatArray, c1: FloatArray, c2: FloatArray) -> FloatArray:
+    """(n,) angle in degrees between the rays from ``c1`` and from ``c2`` to each point."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    r1 = pts - np.asarray(c1, dtype=np.float64).reshape(3)
+    r2 = pts - np.asarray(c2, dtype=np.float64).reshape(3)
+    den = np.linalg.norm(r1, axis=1) * np.linalg.norm(r2, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = np.einsum("ij,ij->i", r1, r2) / den
+    return np.asarray(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+
+
+def depth_error_per_px_m(points: FloatArray, c1: FloatArray, c2: FloatArray,
+                         focal_px: float) -> FloatArray:
+    """(n,) predicted depth error of each point per pixel of disparity error, metres: the
+    farther camera's GSD at the point divided by the sine of the triangulation angle."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    far = np.maximum(np.linalg.norm(pts - np.asarray(c1).reshape(3), axis=1),
+                     np.linalg.norm(pts - np.asarray(c2).reshape(3), axis=1))
+    sin = np.sin(np.radians(np.maximum(triangulation_angle_deg(pts, c1, c2), 1e-6)))
+    return np.asarray(far / focal_px / sin)
+
+
+def best_precision_mask(points: FloatArray, err_per_px_m: FloatArray, cell_m: float,
+                        ratio: float) -> np.ndarray:
+    """(n,) bool: the points whose ``err_per_px_m`` is within ``ratio`` of the best (smallest)
+    one in their cubic cell of edge ``cell_m`` (the cells a grid from the origin makes), so
+    that where precise points exist the imprecise ones over the same surface go, and where
+    only imprecise ones exist they stay."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(pts) == 0:
+        return np.zeros(0, dtype=bool)
+    if cell_m <= 0 or ratio < 1:
+        raise ValueError(f"need cell_m > 0 and ratio >= 1, got {cell_m}, {ratio}")
+    _, inv = np.unique(np.floor(pts / cell_m).astype(np.int64), axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    best = np.full(int(inv.max()) + 1, np.inf)
+    np.minimum.at(best, inv, err_per_px_m)
+    return np.asarray(err_per_px_m <= ratio * best[inv])

@@ -134,7 +134,8 @@ if TYPE_CHECKING:
         base_mode,
     )
     from fleet.sim.telemetry import DEFAULT_RATES_HZ, MSG_IDS, Geo, Telemetry
-    from fleet.sim.vehicle import FORCE_MAGIC, SimVehicle, SimVehicleSpec, TrueState
+    from fleet.sim.vehicle import FORCE_MAGIC, SimVehicle
+    from fleet.sim.vehicle_core import SimVehicleSpec, TrueState, VehicleCore
 
 __all__ = [
     "AUTOPILOT_CAPABILITIES",
@@ -248,6 +249,7 @@ __all__ = [
     "TimingProfile",
     "TrueState",
     "UdpLink",
+    "VehicleCore",
     "base_mode",
     "battery_level",
     "check",
@@ -371,13 +373,14 @@ _LAZY = {
     "SimCamera": "fleet.sim.camera",
     "SimFleet": "fleet.sim.fleet",
     "SimVehicle": "fleet.sim.vehicle",
-    "SimVehicleSpec": "fleet.sim.vehicle",
+    "SimVehicleSpec": "fleet.sim.vehicle_core",
     "TakeoffClimb": "fleet.sim.navigator",
     "Telemetry": "fleet.sim.telemetry",
     "TelemetryFeed": "fleet.sim.inprocess_telemetry",
     "TimingProfile": "fleet.sim.profiles",
-    "TrueState": "fleet.sim.vehicle",
+    "TrueState": "fleet.sim.vehicle_core",
     "UdpLink": "fleet.sim.link",
+    "VehicleCore": "fleet.sim.vehicle_core",
     "base_mode": "fleet.sim.px4",
     "battery_level": "fleet.sim.failsafes",
     "check": "fleet.sim.failsafes",

@@ -19,7 +19,7 @@ from fleet.errors import FleetError
 from fleet.sim.px4 import Px4Mode
 
 if TYPE_CHECKING:
-    from fleet.sim.vehicle import SimVehicle
+    from fleet.sim.vehicle_core import VehicleCore
 
 FAULT_KINDS = ("link_drop", "gps_loss", "low_battery", "slow", "drift", "operator_mode")
 
@@ -42,7 +42,7 @@ class FaultSpec:
     def matches(self, vehicle_id: str, system_id: int) -> bool:
         return self.vehicle in (vehicle_id, str(system_id))
 
-    def apply(self, vehicle: SimVehicle) -> None:
+    def apply(self, vehicle: VehicleCore) -> None:
         a = self.arg
         if self.kind == "link_drop":
             vehicle.link_drop(float(a))

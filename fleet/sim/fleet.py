@@ -24,7 +24,8 @@ import numpy as np
 from fleet.errors import FleetError
 from fleet.params import SimParams
 from fleet.sim.faults import FaultSpec
-from fleet.sim.vehicle import SimVehicle, SimVehicleSpec
+from fleet.sim.vehicle import SimVehicle
+from fleet.sim.vehicle_core import SimVehicleSpec
 from planner.frames import enu_to_geodetic
 from planner.params import GeoOrigin
 

@@ -21,7 +21,6 @@ import asyncio
 import contextlib
 import logging
 import math
-import threading
 from collections.abc import AsyncIterator, Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
@@ -30,13 +29,8 @@ import numpy as np
 
 from fleet.errors import FleetError
 from fleet.params import SimParams
-from fleet.sim import px4
-from fleet.sim.autopilot import Autopilot
 from fleet.sim.faults import FaultSpec
-from fleet.sim.params import ParamStore
-from fleet.sim.px4 import Px4Mode
-from fleet.sim.telemetry import Geo
-from fleet.sim.vehicle import SimVehicleSpec, TrueState
+from fleet.sim.vehicle_core import SimVehicleSpec, VehicleCore
 from fleet.stream.clock import TimeSource
 
 log = logging.getLogger(__name__)
@@ -52,110 +46,39 @@ class InProcessCapture:
     gimbal_pitch_rad: float
 
 
-class InProcessVehicle:
+class InProcessVehicle(VehicleCore):
     """One simulated vehicle without a socket (see the module docstring)."""
 
     def __init__(self, spec: SimVehicleSpec, seed: int, params: SimParams) -> None:
-        self.spec = spec
-        self.id = spec.id
-        self.system_id = spec.system_id
-        self.lock = threading.RLock()  # the dead-man may command Hold from its thread
-        self.store = ParamStore({"MAV_SYS_ID": spec.system_id, **spec.params})
-        self.texts: list[tuple[int, str]] = []  # (MAV_SEVERITY, text) not yet delivered
-        self.ap = Autopilot(params, self.store, seed, self._queue_text)
-        self.ap.body.state.yaw_rad = spec.yaw_rad
-        self.ap.battery.set_pct(spec.battery_pct)
-        self.geo = Geo(spec.home)
+        super().__init__(spec, seed, params)
         self.home_lla = np.array([spec.home.lat, spec.home.lon, spec.home.alt])
         self.link_up = True
         self.has_camera = spec.has_camera
         self.gimbal_pitch_rad = 0.0
         self.captures: list[InProcessCapture] = []
-        self._link_restore_t: float | None = None
-        self._gps_restore_t: float | None = None
 
-    @property
-    def t(self) -> float:
-        """Simulated seconds since boot."""
-        return self.ap.t
+    # ------------------------------------------------------------------ the link's part
+    def link_is_up(self) -> bool:
+        return self.link_up
+
+    def set_link_up(self, up: bool) -> None:
+        self.link_up = up
+
+    def camera_state(self) -> tuple[float, int]:
+        return self.gimbal_pitch_rad, len(self.captures)
 
     @property
     def talking(self) -> bool:
         """True when its MAVLink module is up and the link is not dropped."""
         return self.link_up and self.ap.t >= self.ap.timing.link_silent_s
 
-    def step(self, dt: float) -> None:
-        with self.lock:
-            self.ap.step(dt)
-            if self.ap.home_changed:
-                self.ap.home_changed = False
-                self.home_lla = self.geo.lla_uncached(self.ap.home_ned)
-            if self._link_restore_t is not None and self.ap.t >= self._link_restore_t:
-                self._link_restore_t = None
-                self.link_up = True
-                log.info("%s: link restored", self.id)
-            if self._gps_restore_t is not None and self.ap.t >= self._gps_restore_t:
-                self._gps_restore_t = None
-                self.ap.set_gps(True)
-
-    def _queue_text(self, severity: int, text: str) -> None:
-        lvl = logging.WARNING if severity <= px4.SEVERITY_CRITICAL else logging.INFO
-        log.log(lvl, "%s: %s", self.id, text)
-        self.texts.append((severity, text))
+    def on_stepped(self) -> None:
+        if self.ap.home_changed:
+            self.ap.home_changed = False
+            self.home_lla = self.geo.lla_uncached(self.ap.home_ned)
 
     def say(self, severity: int, text: str) -> None:
         self._queue_text(severity, text)
-
-    # ------------------------------------------------------------------ faults
-    def link_drop(self, duration_s: float) -> None:
-        """No MAVLink in either direction for ``duration_s`` seconds of simulated time."""
-        with self.lock:
-            self.link_up = False
-            self._link_restore_t = self.ap.t + duration_s
-            log.warning("%s: link dropped for %.1f s", self.id, duration_s)
-
-    def gps_loss(self, on: bool = True, duration_s: float | None = None) -> None:
-        with self.lock:
-            self.ap.set_gps(not on)
-            self._gps_restore_t = self.ap.t + duration_s if on and duration_s else None
-
-    def low_battery(self, pct: float) -> None:
-        with self.lock:
-            self.ap.battery.set_pct(pct)
-            log.warning("%s: battery set to %.0f %%", self.id, pct)
-
-    def drift(self, vel_ned: tuple[float, float, float] | np.ndarray) -> None:
-        with self.lock:
-            self.ap.drift_vel_ned = np.asarray(vel_ned, dtype=float).reshape(3)
-            log.warning("%s: drifting at %s m/s NED", self.id, self.ap.drift_vel_ned.tolist())
-
-    def slow(self, factor: float) -> None:
-        if not 0.0 < factor <= 1.0:
-            raise ValueError(f"slow factor must be in (0, 1], got {factor}")
-        with self.lock:
-            self.ap.speed_factor = factor
-
-    def operator_mode(self, mode: Px4Mode | str) -> None:
-        """Switch mode as an RC operator would: the user intent changes, offboard is left."""
-        m = Px4Mode.parse(mode) if isinstance(mode, str) else mode
-        with self.lock:
-            self.ap.set_mode(m, by_operator=True)
-            self._queue_text(px4.SEVERITY_WARNING, f"Mode switched by RC operator: {m.name}")
-
-    def set_param(self, name: str, value: float) -> None:
-        with self.lock:
-            self.store.set(name, value)
-
-    def true_state(self) -> TrueState:
-        with self.lock:
-            st = self.ap.body.state
-            return TrueState(
-                t_s=self.ap.t, pos_ned=st.pos_ned.copy(), vel_ned=st.vel_ned.copy(),
-                lla=self.geo.lla_uncached(st.pos_ned), yaw_rad=st.yaw_rad, mode=self.ap.mode,
-                armed=self.ap.armed, in_air=self.ap.in_air,
-                battery_pct=self.ap.battery.remaining_pct, link_up=self.link_up,
-                gps_ok=self.ap.gps_ok, failsafe=self.ap.failsafe,
-                gimbal_pitch_rad=self.gimbal_pitch_rad, images_captured=len(self.captures))
 
 
 class Serviced(Protocol):
@@ -221,7 +144,7 @@ class InProcessFleet:
                     while due and v.t >= due[0].at_s:
                         f = due.pop(0)
                         log.warning("%s: fault %s %s at t=%.1f s", v.id, f.kind, f.arg, v.t)
-                        f.apply(v)  # type: ignore[arg-type]  # SimVehicle's fault methods
+                        f.apply(v)
                 self.steps += 1
                 # served every step, also while catching up: a stalled event loop does not
                 # stop MAVSDK's own thread (its setpoint re-send, its telemetry)

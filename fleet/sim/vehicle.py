@@ -13,22 +13,16 @@ from __future__ import annotations
 
 import logging
 import math
-import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
-
-import numpy as np
 
 from fleet.params import SimParams
 from fleet.sim import offboard, px4
-from fleet.sim.autopilot import Autopilot
 from fleet.sim.camera import CAMERA_COMPONENT_ID, GIMBAL_COMPONENT_ID, SimCamera
 from fleet.sim.link import UdpLink, mavlink2
-from fleet.sim.params import ParamStore
 from fleet.sim.px4 import RESULT_ACCEPTED, RESULT_DENIED, RESULT_UNSUPPORTED, Px4Mode
-from fleet.sim.telemetry import Geo, Telemetry
-from planner.params import GeoOrigin
+from fleet.sim.telemetry import Telemetry
+from fleet.sim.vehicle_core import SimVehicleSpec, VehicleCore
 
 log = logging.getLogger(__name__)
 
@@ -40,65 +34,18 @@ def _int(x: float, default: int = 0) -> int:
     return int(x) if math.isfinite(x) else default
 
 
-@dataclass(frozen=True)
-class SimVehicleSpec:
-    """One simulated vehicle. ``home`` is its geodetic home and local NED origin (EKF origin)."""
+class SimVehicle(VehicleCore):
+    """One simulated vehicle on its UDP link (see the module docstring)."""
 
-    system_id: int
-    home: GeoOrigin
-    vehicle_id: str | None = None  # e.g. "uav1"; default f"uav{system_id}"
-    yaw_rad: float = 0.0
-    has_camera: bool = True
-    battery_pct: float = 100.0
-    params: dict[str, float] = field(default_factory=dict)  # PX4 parameter overrides
-    target_port: int | None = None  # where it sends; default SimFleet base_port + instance
-
-    @property
-    def id(self) -> str:
-        return self.vehicle_id or f"uav{self.system_id}"
-
-
-@dataclass(frozen=True)
-class TrueState:
-    """The simulator's ground truth (not what the vehicle reports: no GPS error)."""
-
-    t_s: float
-    pos_ned: np.ndarray
-    vel_ned: np.ndarray
-    lla: np.ndarray  # lat_deg, lon_deg, alt_m
-    yaw_rad: float
-    mode: Px4Mode
-    armed: bool
-    in_air: bool
-    battery_pct: float
-    link_up: bool
-    gps_ok: bool
-    failsafe: str | None
-    gimbal_pitch_rad: float
-    images_captured: int
-
-
-class SimVehicle:
     def __init__(self, spec: SimVehicleSpec, instance: int, base_port: int, seed: int,
                  params: SimParams, bind_port: int = 0) -> None:
-        self.spec = spec
-        self.id = spec.id
-        self.system_id = spec.system_id
-        self.lock = threading.RLock()
-        self.store = ParamStore({"MAV_SYS_ID": spec.system_id, **spec.params})
-        self._texts: list[tuple[int, str]] = []
-        self.ap = Autopilot(params, self.store, seed, self._queue_text)
-        self.ap.body.state.yaw_rad = spec.yaw_rad
-        self.ap.battery.set_pct(spec.battery_pct)
+        super().__init__(spec, seed, params)
         target = spec.target_port if spec.target_port is not None else base_port + instance
         self.link = UdpLink(spec.system_id, target, bind_port)
-        self.geo = Geo(spec.home)
         self._enc = self.link.encoder(1)
         self.telemetry = Telemetry(self.ap, self.geo, lambda m: self.link.send(m, 1), self._enc)
         self.camera = (SimCamera(self.ap, self.geo, self.telemetry, self.link)
                        if spec.has_camera else None)
-        self._link_restore_t: float | None = None
-        self._gps_restore_t: float | None = None
         self._sent_boot = False
         self.errors: list[BaseException] = []  # unexpected errors while handling messages
         self._handlers: dict[str, Callable[[Any], None]] = {
@@ -109,23 +56,21 @@ class SimVehicle:
             "SET_POSITION_TARGET_GLOBAL_INT": self._on_global_setpoint,
         }
 
+    # ------------------------------------------------------------------ the link's part
+    def link_is_up(self) -> bool:
+        return not self.link.dropped
+
+    def set_link_up(self, up: bool) -> None:
+        self.link.dropped = not up
+
+    def camera_state(self) -> tuple[float, int]:
+        cam = self.camera
+        return (cam.gimbal_pitch_rad, cam.image_index) if cam is not None else (0.0, 0)
+
+    def on_stepped(self) -> None:
+        """Nothing to do: the telemetry reads home from the autopilot when it sends it."""
+
     # ------------------------------------------------------------------ loop hooks
-    @property
-    def t(self) -> float:
-        return self.ap.t
-
-    def step(self, dt: float) -> None:
-        """One physics step; faults with durations end here."""
-        with self.lock:
-            self.ap.step(dt)
-            if self._link_restore_t is not None and self.ap.t >= self._link_restore_t:
-                self._link_restore_t = None
-                self.link.dropped = False
-                log.info("%s: link restored", self.id)
-            if self._gps_restore_t is not None and self.ap.t >= self._gps_restore_t:
-                self._gps_restore_t = None
-                self.ap.set_gps(True)
-
     def service(self) -> None:
         """Read and handle what arrived, then send what is due."""
         with self.lock:
@@ -140,17 +85,12 @@ class SimVehicle:
             self.telemetry.tick()
             if self.camera is not None:
                 self.camera.tick()
-            while self._texts:
-                sev, text = self._texts.pop(0)
+            while self.texts:
+                sev, text = self.texts.pop(0)
                 self.link.send(self._enc.statustext_encode(sev, text.encode()[:50]))
 
     def close(self) -> None:
         self.link.close()
-
-    def _queue_text(self, severity: int, text: str) -> None:
-        lvl = logging.WARNING if severity <= px4.SEVERITY_CRITICAL else logging.INFO
-        log.log(lvl, "%s: %s", self.id, text)
-        self._texts.append((severity, text))
 
     # ------------------------------------------------------------------ dispatch
     def handle(self, msg: Any) -> None:
@@ -298,62 +238,6 @@ class SimVehicle:
                                       self.ap.body.state.yaw_rad)
         if sp is not None:
             self.ap.on_setpoint(sp)
-
-    # ------------------------------------------------------------------ faults (thread-safe)
-    def link_drop(self, duration_s: float) -> None:
-        """Stop sending and receiving for ``duration_s`` seconds of simulated time."""
-        with self.lock:
-            self.link.dropped = True
-            self._link_restore_t = self.ap.t + duration_s
-            log.warning("%s: link dropped for %.1f s", self.id, duration_s)
-
-    def gps_loss(self, on: bool = True, duration_s: float | None = None) -> None:
-        """Lose (on=True) or regain GPS; with ``duration_s`` it comes back by itself."""
-        with self.lock:
-            self.ap.set_gps(not on)
-            self._gps_restore_t = self.ap.t + duration_s if on and duration_s else None
-
-    def low_battery(self, pct: float) -> None:
-        """Set the remaining charge; COM_LOW_BAT_ACT applies at the thresholds."""
-        with self.lock:
-            self.ap.battery.set_pct(pct)
-            log.warning("%s: battery set to %.0f %%", self.id, pct)
-
-    def drift(self, vel_ned: tuple[float, float, float] | np.ndarray) -> None:
-        """A velocity the vehicle moves with that its estimator does not see (NED, m/s)."""
-        with self.lock:
-            self.ap.drift_vel_ned = np.asarray(vel_ned, dtype=float).reshape(3)
-            log.warning("%s: drifting at %s m/s NED", self.id, self.ap.drift_vel_ned.tolist())
-
-    def slow(self, factor: float) -> None:
-        """Cap the velocity limits at ``factor`` (0 < factor <= 1) of PX4's."""
-        if not 0.0 < factor <= 1.0:
-            raise ValueError(f"slow factor must be in (0, 1], got {factor}")
-        with self.lock:
-            self.ap.speed_factor = factor
-
-    def operator_mode(self, mode: Px4Mode | str) -> None:
-        """Switch mode as an RC operator would: the user intent changes, offboard is left."""
-        m = Px4Mode.parse(mode) if isinstance(mode, str) else mode
-        with self.lock:
-            self.ap.set_mode(m, by_operator=True)
-            self._queue_text(px4.SEVERITY_WARNING, f"Mode switched by RC operator: {m.name}")
-
-    def set_param(self, name: str, value: float) -> None:
-        with self.lock:
-            self.store.set(name, value)
-
-    def true_state(self) -> TrueState:
-        with self.lock:
-            st = self.ap.body.state
-            return TrueState(
-                t_s=self.ap.t, pos_ned=st.pos_ned.copy(), vel_ned=st.vel_ned.copy(),
-                lla=self.geo.lla_uncached(st.pos_ned), yaw_rad=st.yaw_rad, mode=self.ap.mode,
-                armed=self.ap.armed, in_air=self.ap.in_air,
-                battery_pct=self.ap.battery.remaining_pct, link_up=not self.link.dropped,
-                gps_ok=self.ap.gps_ok, failsafe=self.ap.failsafe,
-                gimbal_pitch_rad=self.camera.gimbal_pitch_rad if self.camera else 0.0,
-                images_captured=self.camera.image_index if self.camera else 0)
 
     @property
     def port(self) -> int:

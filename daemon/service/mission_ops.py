@@ -39,6 +39,7 @@ from daemon.service.persistence import MissionLog
 from daemon.service.planning import PlanningWorker
 from daemon.service.planning_ops import BUILTIN_SCENES, PlanLoader, plan_info
 from daemon.service.recovery import (
+    Recovered,
     RecoveryFactory,
     RecoveryFailed,
     default_recovery_factory,
@@ -46,7 +47,7 @@ from daemon.service.recovery import (
     recoverable,
 )
 from daemon.service.state import PHASE_EVENTS, MissionState
-from daemon.service.swap_recovery import in_swap, prepare_swap_recovery
+from daemon.service.swap_recovery import SwapRecovered, in_swap, prepare_swap_recovery
 from daemon.wire.commands import ResumeCommand, StartCommand
 from fleet.errors import FleetError
 
@@ -305,8 +306,7 @@ class MissionController:
     # ---- recovery -------------------------------------------------------------------------
     async def start_recovery(self) -> None:
         """Called once at start-up, inside the daemon's TaskGroup (daemon.service.recovery)."""
-        ctx = self.ctx
-        u = recoverable(ctx.unfinished) if self.cfg.daemon.recover_on_start else None
+        u = recoverable(self.ctx.unfinished) if self.cfg.daemon.recover_on_start else None
         if u is None:
             return
         if in_swap(u):  # between two sorties: continue it (daemon.service.swap_recovery)
@@ -315,55 +315,50 @@ class MissionController:
         try:
             rec = await prepare_recovery(u, self.cfg, self._plan_loader, self._recovery_factory)
         except RecoveryFailed as err:
-            log.error("%s", err.reason)
-            ctx.recovery = {"mission_id": err.mission_id, "active": False, "error": err.reason}
-            ctx.last_error = err.reason
-            self.out.event("recovery", err.reason, level="error",
-                           data={"mission_id": err.mission_id})
+            self._recovery_failed(err)
             return
-        mid, mlog = rec.mission_id, rec.mission_log
-        ctx.plan, ctx.plan_meta = rec.plan, plan_info(rec.plan, str(rec.plan_path))
-        self._begin(rec.mission, mlog)
-        u["recovering"] = True
-        ctx.recovery = {"mission_id": mid, "active": True, "run": mlog.recorder.run,
-                        "interrupted_state": u.get("state"),
-                        "interrupted_mission_time_s": u.get("mission_time_s")}
-        self.out.transition(ctx.sm.event(
-            "recovering", f"recovering mission {mid} (interrupted in {u.get('state')}): "
-            "reconnecting its vehicles; return or land"))
-        self.out.event("recovery", f"recovering mission {mid} as run {mlog.recorder.run}",
-                       level="warning", data=dict(ctx.recovery))
-        self.flight_task = self._spawn(self._recovered_flight(rec.mission, mlog),
-                                       "recovery flight")
+        mid, run = rec.mission_id, rec.mission_log.recorder.run
+        self._fly_recovered(
+            rec, u, {}, f"recovering mission {mid} (interrupted in {u.get('state')}): "
+            "reconnecting its vehicles; return or land",
+            f"recovering mission {mid} as run {run}", "recovery flight")
 
     async def _continue_in_swap(self, u: dict[str, Any]) -> None:
-        ctx = self.ctx
         try:
             rec = await prepare_swap_recovery(u, self.cfg, self._plan_loader,
                                               self._mission_factory)
         except RecoveryFailed as err:
-            log.error("%s", err.reason)
-            ctx.recovery = {"mission_id": err.mission_id, "active": False, "error": err.reason}
-            ctx.last_error = err.reason
-            self.out.event("recovery", err.reason, level="error",
-                           data={"mission_id": err.mission_id})
+            self._recovery_failed(err)
             return
-        mid, mlog = rec.mission_id, rec.mission_log
+        mid, run, nxt = rec.mission_id, rec.mission_log.recorder.run, rec.record["next_sortie"]
+        self._fly_recovered(
+            rec, u, {"next_sortie": nxt, "mission_clock_s": rec.record["mission_clock_s"]},
+            f"continuing mission {mid} in SWAP before sortie {nxt}: reconnecting its vehicles",
+            f"continuing mission {mid} in SWAP as run {run}", "swap recovery flight")
+
+    def _recovery_failed(self, err: RecoveryFailed) -> None:
+        """An unfinished mission that cannot be recovered: said in the log, status and events."""
+        log.error("%s", err.reason)
+        self.ctx.recovery = {"mission_id": err.mission_id, "active": False, "error": err.reason}
+        self.ctx.last_error = err.reason
+        self.out.event("recovery", err.reason, level="error", data={"mission_id": err.mission_id})
+
+    def _fly_recovered(self, rec: Recovered | SwapRecovered, u: dict[str, Any],
+                       extra: dict[str, Any], transition: str, event: str,
+                       task_name: str) -> None:
+        """Make ``rec`` (of the unfinished mission ``u``) the daemon's mission, enter RECOVERING
+        with ``transition``, announce ``event`` and fly it in ``task_name``; ``extra`` goes
+        into the status's recovery record."""
+        ctx, mlog = self.ctx, rec.mission_log
         ctx.plan, ctx.plan_meta = rec.plan, plan_info(rec.plan, str(rec.plan_path))
         self._begin(rec.mission, mlog)
         u["recovering"] = True
-        ctx.recovery = {"mission_id": mid, "active": True, "run": mlog.recorder.run,
+        ctx.recovery = {"mission_id": rec.mission_id, "active": True, "run": mlog.recorder.run,
                         "interrupted_state": u.get("state"),
-                        "interrupted_mission_time_s": u.get("mission_time_s"),
-                        "next_sortie": rec.record["next_sortie"],
-                        "mission_clock_s": rec.record["mission_clock_s"]}
-        self.out.transition(ctx.sm.event(
-            "recovering", f"continuing mission {mid} in SWAP before sortie "
-            f"{rec.record['next_sortie']}: reconnecting its vehicles"))
-        self.out.event("recovery", f"continuing mission {mid} in SWAP as run "
-                       f"{mlog.recorder.run}", level="warning", data=dict(ctx.recovery))
-        self.flight_task = self._spawn(self._recovered_flight(rec.mission, mlog),
-                                       "swap recovery flight")
+                        "interrupted_mission_time_s": u.get("mission_time_s"), **extra}
+        self.out.transition(ctx.sm.event("recovering", transition))
+        self.out.event("recovery", event, level="warning", data=dict(ctx.recovery))
+        self.flight_task = self._spawn(self._recovered_flight(rec.mission, mlog), task_name)
 
     async def _recovered_flight(self, m: MissionHandle, mlog: MissionLog) -> None:
         try:

@@ -307,8 +307,13 @@ class DemoRun:
     def _finish(self, st: dict[str, Any], elapsed_s: float) -> int:
         from rich.table import Table
 
-        from daemon.reports.fig_report import summary_figures
-        from daemon.reports.report import REPORT_HTML, REPORT_PNG, build_report, load_mission
+        from daemon.reports import (
+            REPORT_HTML,
+            REPORT_PNG,
+            build_report,
+            load_mission,
+            summary_figures,
+        )
 
         mid = st.get("mission_id")
         self.mission_dir = self.out / "missions" / str(mid)

@@ -193,7 +193,7 @@ async def _fly(mission: FleetMission, recorder: MissionRecorder, control_path: P
 
 
 async def _write_report(mission_dir: Path) -> None:
-    from daemon.reports.report import build_report
+    from daemon.reports import build_report
 
     try:
         png = await asyncio.to_thread(build_report, mission_dir)

@@ -188,7 +188,7 @@ def cmd_cmd(args: argparse.Namespace) -> int:
 
 # ---- report ---------------------------------------------------------------------------------
 def cmd_report(args: argparse.Namespace) -> int:
-    from daemon.reports.report import REPORT_HTML, build_report
+    from daemon.reports import REPORT_HTML, build_report
 
     png = build_report(args.mission_dir, rlm=not args.no_rlm)
     print(f"wrote {png}")

@@ -41,19 +41,10 @@ from typing import Any
 
 from daemon.reports.fig_report import per_vehicle_rows, render_html, render_png, summary_figures
 from daemon.reports.report_data import (
-    PLAN_SAMPLE_S,
     REPORT_HTML,
     REPORT_PNG,
-    SEPARATION_GRID_S,
-    MissionData,
     ReportError,
-    Track,
-    capture_points,
-    flown_separation,
     load_mission,
-    parse_track,
-    planned_separation,
-    record_period_s,
     rlm_before_after,
     scene_buildings,
 )
@@ -61,11 +52,7 @@ from planner import atomic
 
 log = logging.getLogger(__name__)
 
-__all__ = [
-    "PLAN_SAMPLE_S", "REPORT_HTML", "REPORT_PNG", "SEPARATION_GRID_S", "MissionData",
-    "ReportError", "Track", "build_report", "capture_points", "flown_separation", "load_mission",
-    "parse_track", "planned_separation", "record_period_s", "rlm_before_after", "scene_buildings",
-]
+__all__ = ["build_report"]
 
 
 # ---- the report ---------------------------------------------------------------------------

@@ -273,7 +273,7 @@ class MissionController:
             await self._release_if_grounded(m)
 
     async def _write_report(self, directory: Path) -> None:
-        from daemon.reports.report import build_report
+        from daemon.reports import build_report
 
         try:
             png = await asyncio.to_thread(build_report, directory)

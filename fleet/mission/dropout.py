@@ -34,13 +34,17 @@ import asyncio
 import dataclasses
 import logging
 import math
-import time
+import uuid
 from collections.abc import Awaitable, Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from fleet.errors import CommandFailed
+from fleet.mission.planning_worker import (
+    PlanningExecutor,
+    ProcessPlanningExecutor,
+)
 from fleet.mission.replan_apply import apply as apply
 from fleet.mission.replan_apply import captures_done as captures_done
 from fleet.mission.replan_apply import remaining as remaining
@@ -295,7 +299,7 @@ async def _replan_once(m: FleetMission, vid: str, rest: list[str], ko: Keepout,
     request = {"plan": plan, "done": done, "states": states, "t_splice_s": t_s,
                "dropped": sorted(m.dropped), "keepouts": [ko, *m.keepouts]}
     assert m.replanner is not None
-    t0 = time.monotonic()
+    t0 = m.clock.now_s()  # the injected clock: virtual in virtual-time flights
     try:
         res = await asyncio.wait_for(m.replanner(request), m.tol.replan_timeout_s)
     except Exception as err:  # the fleet pauses (today's behaviour)
@@ -305,7 +309,7 @@ async def _replan_once(m: FleetMission, vid: str, rest: list[str], ko: Keepout,
     if m.clock.paused and m.clock.stopped and abs(tau - t_s) < 1e-9:
         pass  # stopped where it was planned from: applied, the resume continues on it
     elif tau >= t_s - 1.0 / m.tol.setpoint_rate_hz:
-        why = (f"the re-plan took {time.monotonic() - t0:.1f} s and missed its splice time "
+        why = (f"the re-plan took {m.clock.now_s() - t0:.1f} s and missed its splice time "
                f"{t_s:.1f} s (mission time {tau:.1f} s)")
         if attempt == 1:
             m.emit("replan_retry", f"{why}: pausing and re-planning from where the fleet "
@@ -325,11 +329,14 @@ def status(m: FleetMission) -> dict[str, Any]:
             "replans": list(m.replans)}
 
 
-_worker_state: dict[str, Any] = {}
+#: the worker side's prepared scenes, per re-planner token (in the process that runs the
+#: worker functions: its planning process, or this one inline)
+_worker_state: dict[str, dict[str, Any]] = {}
 
 
-def worker_prepare(plan: Any, scene: Any = None) -> bool:
-    """In a planning process: prepare the plan's scene once (kept for every re-plan)."""
+def worker_prepare(plan: Any, scene: Any = None, key: str = "") -> bool:
+    """In the planning worker (fleet.mission.planning_worker): prepare the plan's scene once
+    (kept under ``key`` for every re-plan)."""
     from planner.mission import ReplanBase, prepare, warm_imports
     from planner.yardstick import plan_params, scene_of_plan
 
@@ -337,42 +344,42 @@ def worker_prepare(plan: Any, scene: Any = None) -> bool:
 
     params = plan_params(plan)
     prep = prepare(scene if scene is not None else scene_of_plan(plan, params), params)
-    _worker_state["prep"] = prep
-    _worker_state["base"] = ReplanBase.build(plan, prep)
+    _worker_state[key] = {"prep": prep, "base": ReplanBase.build(plan, prep)}
     return True
 
 
-def worker_replan(req: dict[str, Any], rp: ReplanParams) -> ReplanResult:
-    """In a planning process (after ``worker_prepare``): one re-plan."""
+def worker_replan(req: dict[str, Any], rp: ReplanParams, key: str = "") -> ReplanResult:
+    """In the planning worker (after ``worker_prepare`` with the same ``key``): one re-plan."""
     from planner.mission.replan import replan
 
-    prep = _worker_state.get("prep")
-    if prep is None:
+    got = _worker_state.get(key)
+    if got is None:
         raise CommandFailed("the re-planner has no prepared scene")
-    return replan(req["plan"], prep, req["done"], req["states"], req["t_splice_s"],
-                  req["dropped"], req["keepouts"], rp, base=_worker_state.get("base"))
+    return replan(req["plan"], got["prep"], req["done"], req["states"], req["t_splice_s"],
+                  req["dropped"], req["keepouts"], rp, base=got["base"])
 
 
 class LocalReplanner:
-    """A re-planner of its own (``fly``, tests): one spawned process (the planner never shares
-    the GIL with the setpoint loop) that prepares the plan's scene once (``warm``) and runs each
-    re-plan. ``scene``: the plan's scene when it is not reloadable from the plan file (tests'
-    scenes). ``close()`` stops the process."""
+    """A re-planner of its own (``fly``, tests): the plan's scene prepared once (``warm``) in
+    its planning worker, each re-plan run there. ``executor``: where the planner work runs
+    (fleet.mission.planning_worker), chosen by the caller: by default one spawned process of
+    its own (the planner never shares the GIL with the setpoint loop); an
+    ``InlinePlanningExecutor`` in virtual-time flights. ``scene``: the plan's scene when it is
+    not reloadable from the plan file (tests' scenes). ``close()`` stops the worker."""
 
-    def __init__(self, plan: Any, rp: ReplanParams | None = None, scene: Any = None) -> None:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
+    def __init__(self, plan: Any, rp: ReplanParams | None = None, scene: Any = None,
+                 executor: PlanningExecutor | None = None) -> None:
         self.plan = plan
         self.rp = rp or ReplanParams()
         self.scene = scene
-        self._pool = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
+        self.executor: PlanningExecutor = executor or ProcessPlanningExecutor()
+        self._key = uuid.uuid4().hex  # its state in the worker (one per re-planner inline)
         self._warm: asyncio.Future[bool] | None = None
 
     def _prepared(self) -> asyncio.Future[bool]:
         if self._warm is None:
-            self._warm = asyncio.wrap_future(self._pool.submit(worker_prepare, self.plan,
-                                                               self.scene))
+            self._warm = asyncio.ensure_future(self.executor.run(
+                worker_prepare, self.plan, self.scene, self._key))
         return self._warm
 
     async def warm(self) -> None:
@@ -380,8 +387,9 @@ class LocalReplanner:
 
     async def __call__(self, req: dict[str, Any]) -> ReplanResult:
         await self._prepared()
-        return await asyncio.wrap_future(self._pool.submit(worker_replan, req,
-                                                           req.get("params") or self.rp))
+        return await self.executor.run(worker_replan, req, req.get("params") or self.rp,
+                                       self._key)
 
     def close(self) -> None:
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        self.executor.close()
+        _worker_state.pop(self._key, None)  # inline: held in this process

@@ -15,6 +15,9 @@ markdown table the README can include.
                                                              #   budgets scaled by area
     .venv/bin/python bench/bench_plan.py --json-out FILE      # also write the rows as JSON
     .venv/bin/python bench/bench_plan.py --set search.energy_budget=1000   # override a param
+    .venv/bin/python bench/bench_plan.py --equal-coverage tsp # also ours' photos pruned down
+                                                             #   to TSP's coverage on the
+                                                             #   planner's samples
 
 Every method is measured by the same yardstick (planner.yardstick.figures, issue 13): held-out
 coverage
@@ -66,8 +69,12 @@ def _params(update: dict[str, dict[str, Any]]) -> Any:
     return p.model_copy(update={k: getattr(p, k).model_copy(update=v) for k, v in update.items()})
 
 
-def run_one(kind: str, scene_name: str, n_uavs: int, update: dict[str, Any]) -> dict[str, Any]:
-    """One plan in this process; returns its metrics plus time and peak memory."""
+def run_one(kind: str, scene_name: str, n_uavs: int, update: dict[str, Any],
+            equal_coverage: float | None = None) -> dict[str, Any]:
+    """One plan in this process; returns its metrics plus time and peak memory. With
+    ``equal_coverage`` (another method's share of the planner's samples at h' >= good_h) also
+    the photos and held-out figures of the plan pruned down to it (``at_equal_coverage``,
+    planner.mission.equal_coverage)."""
     import resource
 
     from planner.scene import build_scene
@@ -94,6 +101,8 @@ def run_one(kind: str, scene_name: str, n_uavs: int, update: dict[str, Any]) -> 
 
     # every figure recomputed from the plan's trajectories and captures (``reconfleet evaluate``)
     m = {**plan.metrics, **evaluate_plan(plan, yardstick=True)}
+    if equal_coverage is not None:
+        m["at_equal_coverage"] = _at_equal_coverage(plan, scene, params, equal_coverage)
     return {"kind": kind, "scene": scene_name, "n_uavs": n_uavs, "wall_s": round(wall, 1),
             "cpu_s": round(cpu, 1),
             "peak_mem_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 0),
@@ -101,12 +110,29 @@ def run_one(kind: str, scene_name: str, n_uavs: int, update: dict[str, Any]) -> 
                                      "total_length_m", "max_time_s", "min_separation_m",
                                      "min_clearance_m", "valid", "stop_reason", "rounds",
                                      *YARDSTICK_KEYS, "time_per_vehicle_s",
-                                     "battery_fraction_per_vehicle", "survey_altitude_m")},
+                                     "battery_fraction_per_vehicle", "survey_altitude_m",
+                                     "at_equal_coverage")},
             "reasons": m.get("reasons", [])[:2]}
 
 
-def spawn(kind: str, scene: str, n: int, update: dict[str, Any], label: str = "") -> dict[str, Any]:
-    cmd = [sys.executable, __file__, "--single", json.dumps([kind, scene, n, update])]
+def _at_equal_coverage(plan: Any, scene: Any, params: Any, coverage: float) -> dict[str, Any]:
+    """Photos and held-out figures of the plan's photos pruned down to ``coverage`` on the
+    planner's samples (planner.mission.equal_coverage; the plan itself is not changed)."""
+    from planner.mission import photos_at_coverage
+    from planner.yardstick import holdout_coverage
+
+    kept, rep = photos_at_coverage([list(v.captures) for v in plan.vehicles], scene, params,
+                                   coverage)
+    held = holdout_coverage(scene, params.camera, [c for caps in kept for c in caps])
+    return {"to_coverage": coverage, "n_views": rep.n_after, "coverage": rep.coverage_after,
+            **{k: held[k] for k in ("coverage_h8", "coverage_h12", "coverage_h16",
+                                    "mean_h_holdout")}}
+
+
+def spawn(kind: str, scene: str, n: int, update: dict[str, Any], label: str = "",
+          equal_coverage: float | None = None) -> dict[str, Any]:
+    cmd = [sys.executable, __file__, "--single",
+           json.dumps([kind, scene, n, update, equal_coverage])]
     out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, check=False)
     lines = [ln for ln in out.stdout.splitlines() if ln.startswith("{")]
     if out.returncode != 0 or not lines:
@@ -192,6 +218,27 @@ def yardstick_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(out)
 
 
+def equal_coverage_table(rows: list[dict[str, Any]], ref: str) -> str:
+    """Ours' photos as planned and pruned down to ``ref``'s planner-sample coverage, beside
+    ``ref``'s photos, with the held-out figures of each (planner.mission.equal_coverage)."""
+    out = ["| scene | photos ours / pruned to ref's coverage / ref | own coverage ours / "
+           "pruned / ref | held-out h'>=12 ours / pruned / ref | pruned photos / ref's |",
+           "|" + "---|" * 5]
+    ok = [r for r in rows if "error" not in r]
+    for sc in dict.fromkeys(r["scene"] for r in ok):
+        o = next((r for r in ok if r["scene"] == sc and r["kind"] == "ours"), None)
+        b = next((r for r in ok if r["scene"] == sc and r["kind"] == ref), None)
+        if o is None or b is None or not o.get("at_equal_coverage"):
+            continue
+        e = o["at_equal_coverage"]
+        out.append(f"| {sc} | {o['n_views']} / {e['n_views']} / {b['n_views']} | "
+                   f"{_fmt(o['coverage'], True)} / {_fmt(e['coverage'], True)} / "
+                   f"{_fmt(b['coverage'], True)} | {_fmt(o['coverage_h12'], True)} / "
+                   f"{_fmt(e['coverage_h12'], True)} / {_fmt(b['coverage_h12'], True)} | "
+                   f"{e['n_views'] / max(b['n_views'], 1):.2f}x |")
+    return "\n".join(out)
+
+
 # the planner's absolute budgets (SearchParams): a like-for-like growth figure scales each by
 # the footprint area, so a larger scene stops on the same rule (the coverage target), not on a
 # budget sized for a smaller one
@@ -237,6 +284,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="MODEL.FIELD=VALUE",
                     help="override a planner parameter for every run, e.g. "
                     "search.energy_budget=1000 (JSON value)")
+    ap.add_argument("--equal-coverage", choices=("tsp", "oblique"), default=None,
+                    help="run this baseline first on each scene and report ours' photos "
+                    "pruned down to its coverage on the planner's samples")
     a = ap.parse_args(argv)
     base: dict[str, dict[str, Any]] = {}
     for item in a.set:
@@ -244,8 +294,8 @@ def main(argv: list[str] | None = None) -> int:
         model, _, fld = key.partition(".")
         base.setdefault(model, {})[fld] = json.loads(val)
     if a.single:
-        kind, scene, n, update = json.loads(a.single)
-        print(json.dumps(run_one(kind, scene, n, update)))
+        kind, scene, n, update, eq = json.loads(a.single)
+        print(json.dumps(run_one(kind, scene, n, update, eq)))
         return 0
     rows: list[dict[str, Any]] = []
     if a.sweep_uavs:
@@ -274,14 +324,23 @@ def main(argv: list[str] | None = None) -> int:
     else:
         kinds = a.methods or (["ours"] if a.no_baselines
                               else ["ours", "oblique", "tsp", "ours-paper"])
+        if a.equal_coverage and a.equal_coverage not in kinds:
+            kinds = [a.equal_coverage, *kinds]
         for sc in a.scenes:
-            for k in kinds:
-                rows.append(spawn(k, sc, a.uavs, base))
+            ref: float | None = None
+            for k in sorted(kinds, key=lambda k: k != a.equal_coverage):  # the reference first
+                row = spawn(k, sc, a.uavs, base, "", ref if k == "ours" else None)
+                if k == a.equal_coverage and "error" not in row:
+                    ref = row["coverage"]
+                rows.append(row)
                 if a.json_out:  # keep what is measured if a later run fails
                     Path(a.json_out).write_text(json.dumps(rows, indent=1))
         equal_time(rows)
         print(f"### Planner vs baselines, {a.uavs} vehicles\n")
         print(yardstick_table(rows))
+        if a.equal_coverage:
+            print(f"\n### Ours at {a.equal_coverage}'s coverage on the planner's samples\n")
+            print(equal_coverage_table(rows, a.equal_coverage))
         print()
         print(table(rows, "method"))
     if a.json_out:

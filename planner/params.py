@@ -266,6 +266,13 @@ class SearchParams(_Model):
     prune_protect_h: float | None = Field(
         None, gt=0, description="points whose h' is below this before pruning are not "
         "protected (None: every point is)")
+    # "coverage" (issue 13 part 2, candidate (a)): measured on castle it keeps no more held-out
+    # coverage per photo than "floor" (docs/benchmarks.md, Part 2), so "floor" stays the default
+    prune_objective: str = Field(
+        "floor", pattern="^(floor|coverage)$", description="what the pruning keeps: 'floor', "
+        "every planner sample's h' at min(h' before, prune_keep_h) - prune_slack_h; "
+        "'coverage', only the number of planner samples at h' >= good_h (the metric itself), "
+        "removing first the photos that uncover the fewest")
     prune_min_overlap: float = Field(
         0.3, gt=0, le=1.0, description="two photos are match partners when each shares this "
         "fraction of its visible samples with the other")

@@ -6,7 +6,12 @@
   at the target, and every remaining photo keeps its match partners;
 - with slack 0 a point below the keep level loses nothing, and the pass is deterministic;
 - in a planned mission the pass only removes photos (the trajectories are the same, every kept
-  photo is one the planner took), and the plan stays complete.
+  photo is one the planner took), and the plan stays complete;
+- the coverage objective (``prune_objective`` "coverage"): for any set of photos and any
+  coverage asked for (property test), the share of points at h' >= good_h, recomputed from
+  scratch, stays >= min(asked, before), every remaining photo keeps its match partners, and
+  on a random set it removes more photos than the per-sample floor; ``photos_at_coverage`` (the
+  equal-coverage comparison) is that pass on a scene's planner samples.
 """
 
 from __future__ import annotations
@@ -15,11 +20,13 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scene_helpers import box_scene
 
 import planner.mission.prep as mission_prep
 from planner.io import Capture
-from planner.mission import keep_level_h, plan_mission
+from planner.mission import keep_level_h, photos_at_coverage, plan_mission
 from planner.mission.prune_captures import prune_captures
 from planner.params import PlannerParams
 from planner.recon import h_prime_of, reference_h
@@ -127,3 +134,71 @@ def test_a_planned_mission_only_loses_photos_and_stays_complete() -> None:
         assert all(round(c.t_s, 9) in times for c in a.captures)
     assert pruned.completion is not None and pruned.completion.complete, pruned.completion
     assert pruned.metrics["coverage"] >= p.recon.target_fraction
+
+
+_PREP: dict[str, Any] = {}
+
+
+def _prep() -> Any:
+    """The box scene's preparation, built once (hypothesis runs the property many times)."""
+    if "prep" not in _PREP:
+        _PREP["prep"] = mission_prep.prepare(_scene(), PlannerParams())
+    return _PREP["prep"]
+
+
+def _covering_recon(prep: Any, h_before: np.ndarray) -> Any:
+    """The recon parameters with good_h at the 40th percentile of h' before (36 random photos
+    bring few points to 12): about 60 % of the points start covered, so the guard matters."""
+    return prep.params.recon.model_copy(update={"good_h": float(np.quantile(h_before, 0.4))})
+
+
+@settings(max_examples=5, deadline=None)
+@given(seed=st.integers(0, 2**16), asked=st.floats(0.3, 1.0))
+def test_the_coverage_objective_keeps_the_share_asked_for_and_every_photo_matchable(
+        seed: int, asked: float) -> None:
+    prep = _prep()
+    sp = prep.params.search.model_copy(update={"prune_objective": "coverage",
+                                               "prune_slack_h": 0.0})
+    photos = _photos(prep, seed)
+    flat = [c for v in photos for c in v]
+    before = _h_prime(prep, flat)
+    rp = _covering_recon(prep, before)
+    out, rep = prune_captures(photos, prep.camera, prep.visibility, rp, sp, min_coverage=asked)
+    kept = [c for v in out for c in v]
+    ids = {id(c) for c in flat}
+    assert all(id(c) in ids for c in kept) and rep.n_after == len(kept)
+    after = _h_prime(prep, kept)
+    share_before = float(np.mean(before >= rp.good_h))
+    assert share_before > 0.5
+    assert np.mean(after >= rp.good_h) >= min(share_before, asked) - 1e-9
+    assert rep.coverage_after == pytest.approx(np.mean(after >= rp.good_h), abs=1e-9)
+    p0 = _partners(prep, flat, sp.prune_min_overlap)
+    p1 = _partners(prep, kept, sp.prune_min_overlap)
+    kept_ids = {id(k) for k in kept}
+    kept_idx = [i for i, c in enumerate(flat) if id(c) in kept_ids]
+    assert np.all(p1 >= np.minimum(p0[kept_idx], sp.prune_min_partners))
+
+
+def test_the_coverage_objective_removes_more_than_the_floor_and_equal_coverage_uses_it() -> None:
+    prep = _prep()
+    photos = _photos(prep, 7)
+    flat = [c for v in photos for c in v]
+    before = _h_prime(prep, flat)
+    rp = _covering_recon(prep, before)
+    share = float(np.mean(before >= rp.good_h))
+    asked = 0.9 * share
+    n_after = {}
+    for objective in ("floor", "coverage"):
+        sp = prep.params.search.model_copy(update={"prune_objective": objective})
+        _, rep = prune_captures(photos, prep.camera, prep.visibility, rp, sp,
+                                min_coverage=asked)
+        n_after[objective] = rep.n_after
+    assert n_after["coverage"] < n_after["floor"] < N_VIEWS
+    params = PlannerParams().model_copy(update={"recon": rp})
+    out, rep = photos_at_coverage(photos, _scene(), params, asked)
+    assert rep.n_after == n_after["coverage"]
+    assert np.mean(_h_prime(prep, [c for v in out for c in v]) >= rp.good_h) >= asked - 1e-9
+    _, rep_all = photos_at_coverage(photos, _scene(), params, 1.0)
+    assert rep_all.coverage_after == pytest.approx(share, abs=1e-9)  # never below "before"
+    with pytest.raises(ValueError, match="coverage must be a share"):
+        photos_at_coverage(photos, _scene(), params, 1.5)

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from planner.mission.balance import steal_task
     from planner.mission.completion import Completion, completion_from_dict
+    from planner.mission.equal_coverage import photos_at_coverage
     from planner.mission.flyable import FlyCheck, PlanNotFlyable, check_flyable, planned_safety
     from planner.mission.legs import apply_search, brake, hold, return_home
     from planner.mission.outer_loop import Progress, launch_points, plan_mission
@@ -84,6 +85,7 @@ __all__ = [
     "min_clearance",
     "min_separation",
     "min_separation_fleet",
+    "photos_at_coverage",
     "piece_coeffs",
     "plan_mission",
     "planned_safety",
@@ -143,6 +145,7 @@ _LAZY = {
     "min_clearance": "planner.mission.separation",
     "min_separation": "planner.mission.separation",
     "min_separation_fleet": "planner.mission.separation",
+    "photos_at_coverage": "planner.mission.equal_coverage",
     "piece_coeffs": "planner.mission.separation",
     "plan_mission": "planner.mission.outer_loop",
     "planned_safety": "planner.mission.flyable",

@@ -26,6 +26,15 @@ pass when that is already short of it), so a complete plan stays complete. The p
 needs are inside h': a pair counts only with enough parallax (w1: alpha > alpha1 = 11.25 deg),
 not too much (w2: alpha2 = 45 deg), close enough (w3) and not too oblique (cos theta).
 
+Objectives (``SearchParams.prune_objective``): "floor" (default) is the per-sample rule above;
+"coverage" aims at the metric itself: no per-sample floor, only the coverage guard (the share
+at h' >= good_h, ``target_fraction`` or the caller's ``min_coverage``), and the photos that
+would uncover the fewest points (h' falling below good_h) go first, ties by the least h' lost.
+On castle it removes more photos for the same share of the planner's samples (793 against 870)
+but keeps less held-out coverage per photo (docs/benchmarks.md, Part 2): points left just at
+good_h on the planner's samples have fresh neighbours just below it. It serves the
+equal-coverage comparison (planner.mission.equal_coverage).
+
 Matching (the reconstruction needs overlapping images, not only good pairs per point): two
 photos are *match partners* when each shares at least ``prune_min_overlap`` of the samples it
 sees with the other; a removal is refused if it would leave a remaining photo with fewer than
@@ -226,10 +235,14 @@ def _partners(obs: _Observations, n_views: int, min_overlap: float) -> sparse.cs
 
 
 def prune_captures(vehicles: list[list[Capture]], camera: Camera, visibility: Visibility,
-                   recon: ReconParams, search: SearchParams) -> tuple[list[list[Capture]],
-                                                                      PruneReport]:
+                   recon: ReconParams, search: SearchParams,
+                   min_coverage: float | None = None) -> tuple[list[list[Capture]],
+                                                               PruneReport]:
     """The photos of every vehicle (in time order) after the pass (see the module docstring),
-    in the same order, and its report. visibility: the planner's samples (never held-out)."""
+    in the same order, and its report. visibility: the planner's samples (never held-out).
+    min_coverage: the share of the planner's samples at h' >= good_h the pass keeps (None:
+    ``recon.target_fraction``; an equal-coverage comparison passes another method's share on
+    the same samples, planner.mission.equal_coverage)."""
     flat = [c for caps in vehicles for c in caps]
     owner = np.repeat(np.arange(len(vehicles)), [len(c) for c in vehicles])
     n = len(flat)
@@ -239,9 +252,12 @@ def prune_captures(vehicles: list[list[Capture]], camera: Camera, visibility: Vi
     obs = _Observations(flat, camera, visibility, recon)
     keep_h = keep_level_h(search, recon)
     h_before = h_prime_of(obs.h, recon)
+    by_coverage = search.prune_objective == "coverage"
     floor = np.minimum(h_before, keep_h) - search.prune_slack_h - _EPS_H
     if search.prune_protect_h is not None:  # points below it may lose (module docstring)
         floor[h_before < search.prune_protect_h] = -np.inf
+    if by_coverage:  # only the coverage guard below holds (module docstring, "Objectives")
+        floor[:] = -np.inf
     part = _partners(obs, n, search.prune_min_overlap)
     n_part = np.asarray(part.sum(axis=1)).ravel().astype(np.int64)
     need = np.minimum(n_part, search.prune_min_partners)
@@ -250,11 +266,19 @@ def prune_captures(vehicles: list[list[Capture]], camera: Camera, visibility: Vi
     # planner's target (nor below its value before, when that is already short of it)
     covered = h_before >= recon.good_h
     n_cov = int(np.count_nonzero(covered))
-    min_cov = min(n_cov, math.ceil(recon.target_fraction * covered.size))
+    target = recon.target_fraction if min_coverage is None else min_coverage
+    min_cov = min(n_cov, math.ceil(target * covered.size))
+    # "coverage": the photos that uncover the fewest points first, then the least h' lost
+    weight_lost = recon.h_max * (covered.size + 1.0) if by_coverage else 0.0  # > any h' sum
 
     def score(k: int) -> float:
         _, hb, ha = obs.h_prime_loss(k)
-        return float((h_prime_of(hb, recon) - h_prime_of(ha, recon)).sum())
+        hpb, hpa = h_prime_of(hb, recon), h_prime_of(ha, recon)
+        loss = float((hpb - hpa).sum())
+        if by_coverage:
+            loss += weight_lost * int(np.count_nonzero((hpb >= recon.good_h)
+                                                       & (hpa < recon.good_h)))
+        return loss
 
     heap = [(score(k), k) for k in range(n)]
     heapq.heapify(heap)

@@ -25,6 +25,7 @@ Semantics every implementation keeps (the mission relies on them):
 
 from __future__ import annotations
 
+import asyncio
 from collections.abc import Callable
 from typing import Any, Protocol
 
@@ -77,7 +78,9 @@ class VehicleLink(Protocol):
         """Release everything (idempotent; called from ``finally``)."""
         ...
 
-    async def wait_healthy(self, timeout_s: float | None = None) -> None: ...
+    async def wait_healthy(self, timeout_s: float | None = None) -> None:
+        """Until global position and home are OK, or ``FleetError`` naming what is missing."""
+        ...
 
     async def read_origin(self, plan_origin: GeoOrigin) -> GeoOrigin:
         """The vehicle's local-frame origin; sets ``origin`` and ``frame``."""
@@ -97,9 +100,16 @@ class VehicleLink(Protocol):
     def add_listener(self, fn: Listener) -> None: ...
 
     async def wait_until(self, cond: Callable[[], bool], timeout_s: float) -> bool:
-        """Until ``cond()`` (True) or ``timeout_s`` (False), woken by telemetry changes (at
-        least by every change of the discrete streams: flight mode, armed, landed state)."""
+        """Until ``cond()`` (True) or ``timeout_s`` (False), checked again at every telemetry
+        arrival (an event, not a polling sleep)."""
         ...
+
+    def add_waker(self, event: asyncio.Event) -> None:
+        """Set ``event`` on the event loop at every telemetry arrival (until
+        ``remove_waker``): how a wait on several vehicles is woken."""
+        ...
+
+    def remove_waker(self, event: asyncio.Event) -> None: ...
 
     def status_texts_since(self, t_s: float) -> list[str]: ...
 

@@ -2,8 +2,14 @@
 arrival time, the link watch, status texts, the heartbeat's failsafe flag, and the quantities
 read from them (flight mode, armed, position in the plan frame, ...). ``fleet.link.vehicle.Vehicle``
 (the MAVSDK connection and commands) subscribes the streams with ``make_callback`` (MAVSDK's
-thread: only stores, nothing queues) and the HEARTBEAT with ``on_heartbeat``; discrete streams
-are fanned out to listeners on the event loop, on change only (see fleet.link.vehicle)."""
+thread: it stores; it queues onto the event loop only while someone waits) and the HEARTBEAT
+with ``on_heartbeat``; discrete streams are fanned out to listeners on the event loop, on change
+only (see fleet.link.vehicle).
+
+Waits on telemetry are events, not polling: a waiter registers an ``asyncio.Event`` with
+``add_waker``; every telemetry arrival sets the registered events (one loop callback per burst,
+however many messages arrive before the loop runs it). ``wait_until`` and ``wait_healthy`` are
+built on it; a fleet-wide wait registers one event with every vehicle (fleet.mission.phases)."""
 
 from __future__ import annotations
 
@@ -20,7 +26,9 @@ from typing import Any
 import numpy as np
 from mavsdk.plugins.telemetry import FlightMode, LandedState
 
+from fleet.errors import FleetError
 from fleet.params import FlightTolerances
+from fleet.stream.waits import wait_for_condition
 from planner.frames import VehicleFrame
 
 log = logging.getLogger(__name__)
@@ -44,7 +52,8 @@ class VehicleTelemetry:
         self._now = time_fn
         self._latest: dict[str, tuple[Any, float]] = {}
         self._listeners: list[Listener] = []
-        self._discrete_changed = asyncio.Event()  # set on the loop by every discrete change
+        self._wakers: list[asyncio.Event] = []  # set on every arrival (add_waker)
+        self._wake_queued = False  # a _wake is queued on the loop (coalesces bursts)
         self._loop: asyncio.AbstractEventLoop | None = None
         self.last_heartbeat_s = -math.inf
         self.last_message_s = -math.inf
@@ -61,6 +70,7 @@ class VehicleTelemetry:
             self.last_heartbeat_s = self.last_message_s = self._now()
             with contextlib.suppress(AttributeError, KeyError, TypeError, ValueError):
                 self.system_status = int(json.loads(msg.fields_json)["system_status"])
+            self.arrived()
 
     @property
     def failsafe_active(self) -> bool | None:
@@ -84,33 +94,75 @@ class VehicleTelemetry:
                     name == "status_text" or prev is None or prev[0] != value):
                 with contextlib.suppress(RuntimeError):  # loop closed
                     self._loop.call_soon_threadsafe(self._fan_out, name, value)
+            self.arrived()
         return cb
 
     def _fan_out(self, name: str, value: Any) -> None:
-        self._discrete_changed.set()
         for fn in list(self._listeners):
             try:
                 fn(self.id, name, value)
             except Exception:
                 log.exception("%s: telemetry listener failed", self.id)
+        self._wake()  # after the listeners: a waiter may read what they set
 
     def add_listener(self, fn: Listener) -> None:
         self._listeners.append(fn)
 
+    # --- waiting on telemetry --------------------------------------------------------------
+    def arrived(self) -> None:
+        """Telemetry arrived (any thread): the waiters' events are set on the event loop."""
+        loop = self._loop
+        if not self._wakers or self._wake_queued or loop is None:
+            return
+        self._wake_queued = True
+        try:
+            loop.call_soon_threadsafe(self._wake)
+        except RuntimeError:  # loop closed
+            self._wake_queued = False
+
+    def _wake(self) -> None:
+        self._wake_queued = False
+        for ev in list(self._wakers):
+            ev.set()
+
+    def add_waker(self, event: asyncio.Event) -> None:
+        """Set ``event`` on the event loop at every telemetry arrival until ``remove_waker``
+        (call on the loop)."""
+        if self._loop is None:
+            self._loop = asyncio.get_running_loop()
+        self._wakers.append(event)
+
+    def remove_waker(self, event: asyncio.Event) -> None:
+        with contextlib.suppress(ValueError):
+            self._wakers.remove(event)
+
     async def wait_until(self, cond: Callable[[], bool], timeout_s: float) -> bool:
         """Until ``cond()`` (True) or ``timeout_s`` passed (False); ``cond`` is checked again
-        at every change of a discrete stream (flight mode, armed, landed state, in air, status
-        text), so it must depend on those only. An event, not a polling sleep."""
-        loop = asyncio.get_running_loop()
-        deadline = loop.time() + timeout_s
-        while not cond():
-            left = deadline - loop.time()
-            if left <= 0:
-                return False
-            self._discrete_changed.clear()
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(self._discrete_changed.wait(), left)
-        return True
+        at every telemetry arrival (so it must depend on telemetry only). An event, not a
+        polling sleep."""
+        ev = asyncio.Event()
+        self.add_waker(ev)
+        try:
+            return await wait_for_condition(cond, ev, timeout_s)
+        finally:
+            self.remove_waker(ev)
+
+    async def wait_healthy(self, timeout_s: float | None = None) -> None:
+        """Until global position and home are OK, or ``FleetError`` naming what is missing."""
+        timeout = self.tol.health_timeout_s if timeout_s is None else timeout_s
+
+        def healthy() -> bool:
+            h = self.latest("health")
+            return bool(h is not None and h.is_global_position_ok and h.is_home_position_ok
+                        and self.home_lla() is not None)
+        if await self.wait_until(healthy, timeout):
+            return
+        h = self.latest("health")
+        missing = ["telemetry"] if h is None else [
+            n for n, ok in (("global position", h.is_global_position_ok),
+                            ("home position", h.is_home_position_ok)) if not ok]
+        raise FleetError(f"not healthy within {timeout:.0f} s: no "
+                         f"{', '.join(missing) or 'home'}", self.id)
 
     # --- latest values -------------------------------------------------------------------
     def latest(self, name: str) -> Any:

@@ -118,25 +118,7 @@ class Vehicle(VehicleTelemetry):
             await self._mavsdk.add_any_connection(self.config.url)
         except Exception as err:
             raise ConnectionFailed(f"cannot open {self.config.url}: {err}", self.id) from err
-        deadline = self._now() + timeout
-        while True:
-            for s in await self._mavsdk.get_systems():
-                if not await s.has_autopilot():
-                    continue
-                sysid = await s.get_system_id()
-                if sysid != self.config.system_id:
-                    raise ConnectionFailed(
-                        f"{self.config.url} answered with system id {sysid}, expected "
-                        f"{self.config.system_id}", self.id)
-                self._system = s
-                break
-            if self._system is not None:
-                break
-            if self._now() > deadline:
-                raise ConnectionFailed(
-                    f"no autopilot answered on {self.config.url} (system id "
-                    f"{self.config.system_id}) within {timeout:.0f} s", self.id)
-            await asyncio.sleep(0.1)
+        self._system = await self._discover(timeout)
         raw = self._system._system
         self.telemetry = keep_plugin(Telemetry(raw))
         self.action = keep_plugin(Action(raw))
@@ -172,6 +154,54 @@ class Vehicle(VehicleTelemetry):
         """The connected MAVSDK system's raw handle (for more plugins: camera, gimbal), or
         None before ``connect()``."""
         return None if self._system is None else self._system._system
+
+    async def _autopilot(self) -> Any:
+        """The system with an autopilot among those MAVSDK discovered (None: none yet);
+        ``ConnectionFailed`` when it has another system id than configured."""
+        assert self._mavsdk is not None
+        for s in await self._mavsdk.get_systems():
+            if not await s.has_autopilot():
+                continue
+            sysid = await s.get_system_id()
+            if sysid != self.config.system_id:
+                raise ConnectionFailed(f"{self.config.url} answered with system id {sysid}, "
+                                       f"expected {self.config.system_id}", self.id)
+            return s
+        return None
+
+    async def _discover(self, timeout_s: float) -> Any:
+        """Until MAVSDK discovers the autopilot: woken by MAVSDK's new-system notification
+        (``on_new_system``), looked at again every ``tol.wait_recheck_s`` for a system whose
+        autopilot component shows only after the system was discovered."""
+        mav = self._mavsdk
+        assert mav is not None
+        new_system = asyncio.Event()
+
+        async def notifications() -> None:
+            async for _ in mav.on_new_system():
+                new_system.set()
+
+        task = asyncio.get_running_loop().create_task(notifications(), name=f"{self.id}-discover")
+        try:
+            await asyncio.sleep(0)  # subscribed before the first look: nothing is missed
+            deadline = self._now() + timeout_s
+            while True:
+                new_system.clear()  # before the look: a discovery during it wakes the wait
+                s = await self._autopilot()
+                if s is not None:
+                    return s
+                left = deadline - self._now()
+                if left <= 0:
+                    raise ConnectionFailed(
+                        f"no autopilot answered on {self.config.url} (system id "
+                        f"{self.config.system_id}) within {timeout_s:.0f} s", self.id)
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(new_system.wait(),
+                                           min(left, self.tol.wait_recheck_s))
+        finally:
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
 
     async def close(self) -> None:
         """Release every subscription and the MAVSDK instance (idempotent)."""
@@ -215,23 +245,6 @@ class Vehicle(VehicleTelemetry):
         if plugin is None:
             raise ConnectionFailed("not connected", self.id)
         return plugin
-
-    async def wait_healthy(self, timeout_s: float | None = None) -> None:
-        """Until global position and home are OK, or ``FleetError`` naming what is missing."""
-        timeout = self.tol.health_timeout_s if timeout_s is None else timeout_s
-        deadline = self._now() + timeout
-        while True:
-            h = self.latest("health")
-            if h is not None and h.is_global_position_ok and h.is_home_position_ok \
-                    and self.home_lla() is not None:
-                return
-            if self._now() > deadline:
-                missing = ["telemetry"] if h is None else [
-                    n for n, ok in (("global position", h.is_global_position_ok),
-                                    ("home position", h.is_home_position_ok)) if not ok]
-                raise FleetError(f"not healthy within {timeout:.0f} s: no "
-                                 f"{', '.join(missing) or 'home'}", self.id)
-            await asyncio.sleep(0.1)
 
     async def read_origin(self, plan_origin: GeoOrigin) -> GeoOrigin:
         """Read the GPS global origin of the vehicle's local NED frame; sets ``frame``."""

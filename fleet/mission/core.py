@@ -38,6 +38,7 @@ from fleet.safety.deadman import DeadMan
 from fleet.safety.monitor import SafetyMonitor, VehicleSample
 from fleet.stream.clock import Clock, MonotonicTime, TimeSource
 from fleet.stream.setpoints import Trajectory
+from fleet.stream.waits import wait_for_condition
 from planner.arrays import FloatArray
 from planner.params import SafetyParams
 
@@ -139,6 +140,7 @@ class MissionCore:
         self.captures_not_flown = 0
         self._request: str | None = None
         self._wake = asyncio.Event()
+        self._request_wakers: list[asyncio.Event] = []  # MissionCore.wait_until's events
         self._phase_changed = asyncio.Event()
         self._tg: asyncio.TaskGroup | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -197,16 +199,24 @@ class MissionCore:
 
     async def wait_phase(self, phases: frozenset[FleetPhase], timeout_s: float) -> bool:
         """Until the phase is one of ``phases`` (True) or ``timeout_s`` passed (False)."""
-        loop = asyncio.get_running_loop()
-        deadline = loop.time() + timeout_s
-        while self._phase not in phases:
-            left = deadline - loop.time()
-            if left <= 0:
-                return False
-            self._phase_changed.clear()
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(self._phase_changed.wait(), left)
-        return True
+        return await wait_for_condition(lambda: self._phase in phases, self._phase_changed,
+                                        timeout_s)
+
+    async def wait_until(self, cond: Callable[[], bool], timeout_s: float) -> bool:
+        """Until ``cond()`` (True) or ``timeout_s`` passed (False). ``cond`` is checked again at
+        every telemetry arrival from any vehicle, at every operator request and, for what a
+        clock drives, at least every ``tol.wait_recheck_s``."""
+        ev = asyncio.Event()
+        links = list(self.vehicles.values())
+        for v in links:
+            v.add_waker(ev)
+        self._request_wakers.append(ev)
+        try:
+            return await wait_for_condition(cond, ev, timeout_s, self.tol.wait_recheck_s)
+        finally:
+            self._request_wakers.remove(ev)
+            for v in links:
+                v.remove_waker(ev)
 
     def fault(self, point: str) -> None:
         """The injected-failure hook at ``point`` (tests); raising there fails that phase."""
@@ -218,6 +228,8 @@ class MissionCore:
         """Ask the running phase to end: ``abort``, ``return`` or ``land`` (see ``Interrupted``)."""
         self._request = what
         self._wake.set()
+        for ev in self._request_wakers:
+            ev.set()
 
     @property
     def pending_request(self) -> str | None:

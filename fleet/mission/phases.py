@@ -34,14 +34,17 @@ __all__ = ["MANUAL_MODES", "Interrupted", "build_return_legs", "continue_return_
 async def wait_until(m: MissionCore, cond: Callable[[], bool], timeout_s: float, what: str,
                      interruptible: bool = True) -> None:
     """Until ``cond()``; ``FleetError`` after ``timeout_s``; with ``interruptible`` an operator
-    request raises ``Interrupted``."""
-    deadline = m.clock.now_s() + timeout_s
-    while not cond():
+    request raises ``Interrupted``. Woken by the vehicles' telemetry and operator requests
+    (``MissionCore.wait_until``), not a polling sleep."""
+    def done() -> bool:
+        if cond():
+            return True
         if interruptible:
             m.check_request()
-        if m.clock.now_s() > deadline:
-            raise FleetError(f"{what} not reached within {timeout_s:.0f} s")
-        await asyncio.sleep(0.05)
+        return False
+
+    if not await m.wait_until(done, timeout_s):
+        raise FleetError(f"{what} not reached within {timeout_s:.0f} s")
 
 
 async def takeoff_all(m: MissionCore) -> None:

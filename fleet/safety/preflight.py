@@ -130,14 +130,13 @@ async def _leave_offboard(v: VehicleLink, tol: FlightTolerances) -> list[str]:
             return []
     except FleetError as err:
         return [f"in OFFBOARD on the ground and Hold failed: {err.reason}"]
-    deadline = v.now_s() + tol.offboard_confirm_timeout_s
-    while True:
+
+    def armable() -> bool:
         h = v.latest("health")
-        if h is not None and h.is_armable:
-            return []
-        if v.now_s() > deadline:
-            return []  # the armable check reports it
-        await asyncio.sleep(0.1)
+        return bool(h is not None and h.is_armable)
+    # still not armable after the wait: the armable check that follows reports it
+    await v.wait_until(armable, tol.offboard_confirm_timeout_s)
+    return []
 
 
 async def _wait_armable(v: VehicleLink, tol: FlightTolerances) -> None:
@@ -146,13 +145,11 @@ async def _wait_armable(v: VehicleLink, tol: FlightTolerances) -> None:
     after an offboard landing) can clear its health bits for a moment (seen in CI: "no GPS
     global position" right after the switch): wait up to ``armable_timeout_s`` until armable,
     global position and home are all OK; the checks that follow report what is still not."""
-    deadline = v.now_s() + tol.armable_timeout_s
-    while v.now_s() < deadline:
+    def ready() -> bool:
         h = v.latest("health")
-        if h is not None and h.is_armable and h.is_global_position_ok and \
-                h.is_home_position_ok:
-            return
-        await asyncio.sleep(0.1)
+        return bool(h is not None and h.is_armable and h.is_global_position_ok
+                    and h.is_home_position_ok)
+    await v.wait_until(ready, tol.armable_timeout_s)  # not yet: the checks that follow say why
 
 
 def battery_reasons(v: VehicleLink, tol: FlightTolerances) -> list[str]:

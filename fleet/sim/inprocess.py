@@ -117,7 +117,6 @@ class InProcessLink(VehicleTelemetry):
         self._setpoint: dynamics.Setpoint | None = None
         self._next_resend_s = -math.inf
         self._next_gcs_s = -math.inf
-        self._delivered = asyncio.Event()
         self._feed: TelemetryFeed | None = None  # on connect
 
     @property
@@ -141,20 +140,7 @@ class InProcessLink(VehicleTelemetry):
                 v.ap.on_setpoint(self._setpoint)
             if self._feed is not None:
                 self._feed.deliver(now_s)
-        self._delivered.set()
-
-    async def wait_until(self, cond: Callable[[], bool], timeout_s: float) -> bool:
-        """Until ``cond()`` after a delivery (True) or ``timeout_s`` passed (False)."""
-        loop = asyncio.get_running_loop()
-        deadline = loop.time() + timeout_s
-        while not cond():
-            left = deadline - loop.time()
-            if left <= 0:
-                return False
-            self._delivered.clear()
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(self._delivered.wait(), left)
-        return True
+        self._wake()  # every delivery wakes the waiters (on the loop: at once)
 
     # --- connection ------------------------------------------------------------------------
     async def connect(self, timeout_s: float | None = None) -> None:
@@ -185,16 +171,6 @@ class InProcessLink(VehicleTelemetry):
             self._connected = False
             with contextlib.suppress(ValueError):
                 self.fleet.served.remove(self)
-
-    async def wait_healthy(self, timeout_s: float | None = None) -> None:
-        timeout = self.tol.health_timeout_s if timeout_s is None else timeout_s
-
-        def healthy() -> bool:
-            h = self.latest("health")
-            return bool(h is not None and h.is_global_position_ok and h.is_home_position_ok
-                        and self.home_lla() is not None)
-        if not await self.wait_until(healthy, timeout):
-            raise FleetError(f"not healthy within {timeout:.0f} s", self.id)
 
     async def read_origin(self, plan_origin: GeoOrigin) -> GeoOrigin:
         await self._answer("reading the GPS global origin")

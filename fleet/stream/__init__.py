@@ -33,6 +33,7 @@ if TYPE_CHECKING:
     )
     from fleet.stream.ticker import JOIN_PERIODS, TickThread
     from fleet.stream.virtual_time import VIRTUAL_EPOCH_S, VirtualTime, VirtualTimeLoop, run_virtual
+    from fleet.stream.waits import wait_for_condition
 
 __all__ = [
     "JOIN_PERIODS",
@@ -63,6 +64,7 @@ __all__ = [
     "run_virtual",
     "sih_drag_per_s",
     "velocity_d_gain",
+    "wait_for_condition",
 ]
 
 _LAZY = {
@@ -94,6 +96,7 @@ _LAZY = {
     "run_virtual": "fleet.stream.virtual_time",
     "sih_drag_per_s": "fleet.stream.feedforward",
     "velocity_d_gain": "fleet.stream.feedforward",
+    "wait_for_condition": "fleet.stream.waits",
 }
 
 

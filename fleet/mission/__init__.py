@@ -55,6 +55,7 @@ if TYPE_CHECKING:
         wait_hover,
         wait_until,
     )
+    from fleet.mission.planned import planned_pair_separation, planned_positions, vehicle_samples
     from fleet.mission.records import (
         CAPTURE_FIELDS,
         TERMINAL_STATES,
@@ -195,6 +196,8 @@ __all__ = [
     "others_at",
     "plan_home_path",
     "plan_limits",
+    "planned_pair_separation",
+    "planned_positions",
     "read_swap",
     "recovery_sequence",
     "reenter_offboard",
@@ -218,6 +221,7 @@ __all__ = [
     "telemetry_loop",
     "tick",
     "vehicle_report",
+    "vehicle_samples",
     "wait_hover",
     "wait_until",
     "wanted",
@@ -308,6 +312,8 @@ _LAZY = {
     "others_at": "fleet.mission.home_path",
     "plan_home_path": "fleet.mission.home_path",
     "plan_limits": "fleet.mission.phases",
+    "planned_pair_separation": "fleet.mission.planned",
+    "planned_positions": "fleet.mission.planned",
     "read_swap": "fleet.mission.sortie_resume",
     "recovery_sequence": "fleet.mission.recovery",
     "reenter_offboard": "fleet.mission.phases",
@@ -331,6 +337,7 @@ _LAZY = {
     "telemetry_loop": "fleet.mission.watch",
     "tick": "fleet.mission.dropout",
     "vehicle_report": "fleet.mission.recovery",
+    "vehicle_samples": "fleet.mission.planned",
     "wait_hover": "fleet.mission.phases",
     "wait_until": "fleet.mission.phases",
     "wanted": "fleet.mission.refine",

@@ -3,11 +3,11 @@
 ``MissionCore`` holds what a flight knows: the plan and its vehicles, the phase (set only by
 ``set_phase``, checked against ``fleet.mission.state.PHASE_TRANSITIONS``), one ``VehicleRun`` per
 vehicle (``runs``), the clocks, the safety monitor, the captures, the dead-man and the events.
-Its public methods are what the phase functions (fleet.mission.phases, flight_sequence,
-flight_watch, rejoin, recovery) may do to it: emit an event, set the phase, take an operator
-request, wait for one, run a task in the mission's TaskGroup, stop streaming to a vehicle, Hold
-every vehicle, react to a dead-man stall. ``fleet.mission.fleet_mission.FleetMission`` builds the
-run and the
+Its public methods are what the phase functions (fleet.mission.phases, sequence, watch, rejoin,
+recovery) may do to it: emit an event, set the phase, take an operator request, wait for one or
+for a condition, run a task in the mission's TaskGroup, stop streaming to a vehicle, Hold every
+vehicle, react to a dead-man stall; what is measured and planned now is computed in
+fleet.mission.planned. ``fleet.mission.fleet_mission.FleetMission`` builds the run and the
 operator commands on it.
 """
 
@@ -16,7 +16,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import math
 from collections.abc import Callable, Coroutine
 from typing import Any
 
@@ -28,16 +27,16 @@ from fleet.link.protocol import CameraLink, LinkFactory, VehicleLink
 from fleet.link.px4_rules import MANUAL_MODES
 from fleet.link.vehicle import mavsdk_link
 from fleet.mission.captures import CaptureScheduler
+from fleet.mission.planned import planned_pair_separation, planned_positions, vehicle_samples
 from fleet.mission.records import MissionRecorder
 from fleet.mission.sorties import SortieRun
 from fleet.mission.state import FleetPhase, check_transition
 from fleet.mission.types import FlightEvent, match_vehicles
-from fleet.mission.vehicle_run import StreamMode, VehicleRun, _flags, _view
+from fleet.mission.vehicle_run import VehicleRun, _flags, _view
 from fleet.params import FlightTolerances
 from fleet.safety.deadman import DeadMan
 from fleet.safety.monitor import SafetyMonitor, VehicleSample
 from fleet.stream.clock import Clock, MonotonicTime, TimeSource
-from fleet.stream.setpoints import Trajectory
 from fleet.stream.waits import wait_for_condition
 from planner.arrays import FloatArray
 from planner.params import SafetyParams
@@ -277,41 +276,14 @@ class MissionCore:
             raise CommandFailed("the mission is not running")
         return self._tg.create_task(coro)
 
-    # --- what is measured and planned now ----------------------------------------------------
+    # --- what is measured and planned now (fleet.mission.planned) -------------------------
     def samples(self) -> dict[str, VehicleSample]:
         """The monitor's input: one sample per vehicle with a position (plan ENU)."""
-        out: dict[str, VehicleSample] = {}
-        for vid, v in self.vehicles.items():
-            pv = v.pos_vel_enu()
-            if pv is None:
-                continue
-            fresh = v.age_s("position_velocity_ned") < self.tol.heartbeat_timeout_s
-            out[vid] = VehicleSample(vid, pv[0], pv[1], v.link_ok, v.gps_ok,
-                                     v.battery_pct if math.isfinite(v.battery_pct) else 100.0,
-                                     v.flight_mode, v.in_air, fresh)
-        return out
+        return vehicle_samples(self.vehicles, self.tol.heartbeat_timeout_s)
 
     def planned_now(self) -> dict[str, FloatArray]:
         """Per streaming vehicle, where its setpoints say it should be now ((3,) plan ENU)."""
-        out: dict[str, FloatArray] = {}
-        st = self.clock.state()
-        rst = self.return_clock.state() if self.return_clock else None
-        for vid, r in self.runs.items():
-            if r.stream == StreamMode.PLAN:
-                traj = r.gen.trajectory
-                out[vid] = traj.position(min(max(st.tau_s, 0.0), traj.duration_s))
-            elif r.stream == StreamMode.RETURN and rst is not None \
-                    and r.return_path is not None:
-                out[vid] = r.return_path.position(rst.tau_s)
-            elif r.stream == StreamMode.REJOIN and self.rejoin_clock is not None \
-                    and r.rejoin_path is not None:
-                out[vid] = r.rejoin_path.position(self.rejoin_clock.state().tau_s)
-            elif r.stream == StreamMode.HOVER and r.hover_enu is not None:
-                out[vid] = r.hover_enu
-            elif r.stream == StreamMode.HOME and r.home_path is not None \
-                    and r.home_clock is not None:
-                out[vid] = r.home_path.position(r.home_clock.state().tau_s)
-        return out
+        return planned_positions(self.runs, self.clock, self.return_clock, self.rejoin_clock)
 
     def home_clocks(self) -> list[Clock]:
         """The clocks of the vehicles flying their own return (fleet.mission.battery_return)."""
@@ -321,31 +293,8 @@ class MissionCore:
     def planned_separation(self, n: int = 9) -> dict[tuple[str, str], float]:
         """Per pair (sorted ids) of vehicles both on a planned path (plan or return legs), the
         plan's own minimum distance over the next ``prediction_horizon_s`` of path time."""
-        paths: dict[str, tuple[Trajectory, float]] = {}
-        st = self.clock.state()
-        rst = self.return_clock.state() if self.return_clock else None
-        for vid, r in self.runs.items():
-            if r.stream == StreamMode.PLAN and self.clock.started:
-                paths[vid] = (r.gen.trajectory, st.tau_s)
-            elif r.stream == StreamMode.RETURN and rst is not None \
-                    and r.return_path is not None:
-                paths[vid] = (r.return_path, rst.tau_s)
-            elif r.stream == StreamMode.HOME and r.home_path is not None \
-                    and r.home_clock is not None:
-                paths[vid] = (r.home_path, r.home_clock.state().tau_s)
-        if len(paths) < 2:
-            return {}
-        ds = np.linspace(0.0, self.safety.prediction_horizon_s, n)
-        pts: dict[str, FloatArray] = {}
-        for vid, (traj, tau) in paths.items():
-            ts = np.clip(tau + ds, 0.0, traj.duration_s)
-            pts[vid] = np.array([traj.position(float(t)) for t in ts])
-        out: dict[tuple[str, str], float] = {}
-        ids = sorted(pts)
-        for i, a in enumerate(ids):
-            for b in ids[i + 1:]:
-                out[(a, b)] = float(np.min(np.linalg.norm(pts[a] - pts[b], axis=1)))
-        return out
+        return planned_pair_separation(self.runs, self.clock, self.return_clock,
+                                       self.safety.prediction_horizon_s, n)
 
     def position_ages_s(self) -> dict[str, float]:
         """Seconds since each vehicle's last position sample arrived (inf: none yet)."""

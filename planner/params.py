@@ -4,7 +4,9 @@ The models are pydantic (validated, immutable) so that a wrong value in a config
 error that names the field. Defaults follow Sui et al., Drones 2023, section 4.2.3, where the paper
 gives a value; where it does not, the choice is written next to the field.
 
-Fleet-only models (flight execution, the simulated vehicles) are in fleet.params, named presets
+The limits a plan and a flight keep (vehicle kinematics, separation and clearance, scene size,
+battery) are in planner.limits (imported here, so ``planner.params`` still names them all);
+fleet-only models (flight execution, the simulated vehicles) are in fleet.params, named presets
 in planner.presets.
 
 Units are in the field names: ``_m`` metres, ``_s`` seconds, ``_deg`` degrees, ``_mps`` m/s,
@@ -16,6 +18,12 @@ from __future__ import annotations
 import math
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from planner.limits import BatteryParams, SafetyParams, SceneLimits, VehicleLimits
+
+__all__ = ["AllocationParams", "BatteryParams", "CameraParams", "GeoOrigin", "PlannerParams",
+           "ReconParams", "ReplanParams", "RlmParams", "SafetyParams", "SamplingParams",
+           "SceneLimits", "SearchParams", "VehicleLimits"]
 
 
 class _Model(BaseModel):
@@ -279,95 +287,6 @@ class SearchParams(_Model):
         "rlm", pattern="^(rlm|uniform)$", description="tasks from the loss map or a uniform grid")
     allocation_mode: str = Field(
         "pso", pattern="^(pso|random)$", description="PSO task sequences or random ones")
-
-
-class VehicleLimits(_Model):
-    """Kinematic limits the plan respects and PX4 offboard can follow."""
-
-    v_xy_mps: float = Field(5.0, gt=0, le=12)
-    v_up_mps: float = Field(2.0, gt=0, le=3)
-    v_down_mps: float = Field(1.0, gt=0, le=1.5)
-    a_max_mps2: float = Field(2.0, gt=0, le=6)
-    yaw_rate_dps: float = Field(45.0, gt=0, le=360)
-    # planner-traj (helper B) additions: time allocation of quintic trajectories
-    min_segment_s: float = Field(
-        0.2, gt=0, le=10, description="shortest quintic segment time allocation may give")
-    alloc_target: float = Field(
-        0.97, gt=0.5, le=1.0,
-        description="time allocation aims at this fraction of each limit (sampling margin)")
-
-    @property
-    def v_max_mps(self) -> float:
-        """Largest speed within the limits: horizontal and the faster vertical limit at once."""
-        return math.hypot(self.v_xy_mps, max(self.v_up_mps, self.v_down_mps))
-
-
-class SafetyParams(_Model):
-    """Separation and clearance, in planning and in flight."""
-
-    d_safe_m: float = Field(5.0, gt=0, description="minimum distance between vehicles")
-    d_clear_m: float = Field(3.0, gt=0, description="minimum distance from the mesh")
-    separation_margin_m: float = Field(
-        2.0, ge=0, description="monitor pauses below d_safe+this"
-    )
-    # The planner plans d_safe + max(plan_separation_margin_m, separation_margin_m) (property
-    # planned_separation_m) so that a nominal flight never trips the monitor's pause: the extra
-    # 1 m over the monitor's margin covers tracking error (RMS 0.25 m in bench_fleet) and the
-    # monitor's 2 s straight-line closest-approach prediction on curving paths. A plan is still
-    # *valid* down to d_safe (planner.yardstick.evaluate); the search and the return legs keep the
-    # margin.
-    plan_separation_margin_m: float = Field(
-        3.0, ge=0, description="planned separation >= d_safe + this (never below the monitor's "
-        "separation_margin_m)")
-    prediction_horizon_s: float = Field(2.0, ge=0)
-    fence_distance_m: float = Field(8.0, gt=0, description="path-deviation fence")
-    fence_time_s: float = Field(2.0, ge=0)
-    launch_stagger_m: float = Field(3.0, ge=0, description="start altitude step between vehicles")
-    start_alt_m: float = Field(10.0, gt=0, description="start altitude of the first vehicle")
-
-    @property
-    def planned_separation_m(self) -> float:
-        """Separation the planner keeps between vehicles (and from launch columns): d_safe plus
-        the larger of ``plan_separation_margin_m`` and the monitor's ``separation_margin_m``."""
-        return self.d_safe_m + max(self.plan_separation_margin_m, self.separation_margin_m)
-
-
-class SceneLimits(_Model):
-    max_extent_m: float = Field(3000.0, gt=0, description="largest accepted scene side")
-    max_faces: int = Field(2_000_000, gt=0)
-    recentre_threshold_m: float = Field(10000.0, gt=0, description="recentre larger coordinates")
-    # planner-scene (helper A1) additions; see planner.scene.scene, planner.scene.mesh_io.
-    ground_tolerance_m: float = Field(
-        0.5, ge=0, description="a flat face within this of the ground height is ground")
-    ground_max_tilt_deg: float = Field(
-        10.0, ge=0, le=45, description="ground faces are at most this far from horizontal")
-    ground_report_m: float = Field(
-        0.5, ge=0, description="warn when a loaded mesh's ground is farther than this from z=0")
-
-
-class BatteryParams(_Model):
-    """Missions longer than a battery (planner.mission.sorties, fleet.mission.sorties): off
-    (capacity_wh None)
-    the plan is one flight per vehicle, as before. Energy: planner.energy's power model."""
-
-    capacity_wh: float | None = Field(
-        None, gt=0, description="battery capacity per vehicle; None: no sorties (one flight)")
-    reserve_pct: float = Field(
-        20.0, ge=0, lt=100, description="never planned: landing and contingency reserve")
-    swap_s: float = Field(
-        300.0, ge=0, description="ground time between sorties (batteries, SD cards): estimate")
-    takeoff_mps: float = Field(
-        1.5, gt=0, description="climb to the start point (PX4 MPC_TKO_SPEED)")
-    land_mps: float = Field(0.7, gt=0, description="final descent (PX4 MPC_LAND_SPEED)")
-    cut_step_s: float = Field(5.0, gt=0, description="resolution of the sortie end times")
-    live_margin_pct: float = Field(
-        10.0, gt=0, le=50, description="in flight: a battery this many % of capacity below "
-        "its planned state returns that vehicle early (fleet.mission.sorties)")
-
-    @property
-    def usable_wh(self) -> float:
-        """What one sortie may use: capacity minus the reserve (0 when off)."""
-        return 0.0 if self.capacity_wh is None else self.capacity_wh * (1 - self.reserve_pct / 100)
 
 
 class PlannerParams(_Model):

@@ -39,6 +39,7 @@ from planner.errors import PlanningError
 from planner.frames import wrap_angle_rad
 from planner.io.planfile import Capture, Plan, VehiclePlan, plan_params_dict
 from planner.params import PlannerParams
+from planner.recon.pair_weights import view_geometry
 from planner.scene.scene import Scene
 from planner.traj.trajectory import PiecewiseQuintic, concatenate, min_jerk_through
 from planner.yardstick.evaluate import scene_reload_args
@@ -149,7 +150,7 @@ def _gains(recon: Any, pos: FloatArray, h_goal: float) -> FloatArray:
     vs = recon.visibility.view_set(pos)
     if vs.size == 0:
         return np.zeros(recon.camera.n_directions)
-    idx, u, d, c = recon._geometry(vs)
+    idx, u, d, c = view_geometry(vs)
     dh = recon._delta_h(idx, u, d, c)[0]
     room = np.maximum(h_goal - recon.h[idx], 0.0)
     per = np.minimum(dh, room) + recon.params.k7 * (recon._seen[idx] == 0)

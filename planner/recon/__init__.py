@@ -29,6 +29,7 @@ if TYPE_CHECKING:
         w_terms,
     )
     from planner.recon.occlusion import Occlusion
+    from planner.recon.pair_weights import view_geometry
     from planner.recon.query_reference import reference_query
     from planner.recon.reconstructability import ReconState
     from planner.recon.rlm import LossMap, loss_map, n_tasks_for, reference_loss_map, select_tasks
@@ -67,6 +68,7 @@ __all__ = [
     "select_tasks",
     "stop_coverage",
     "tall_layers",
+    "view_geometry",
     "w_pair",
     "w_terms",
     "worth_capturing",
@@ -103,6 +105,7 @@ _LAZY = {
     "select_tasks": "planner.recon.rlm",
     "stop_coverage": "planner.recon.tasks3d",
     "tall_layers": "planner.recon.tasks3d",
+    "view_geometry": "planner.recon.pair_weights",
     "w_pair": "planner.recon.heuristic",
     "w_terms": "planner.recon.heuristic",
     "worth_capturing": "planner.recon.capture_gain",

@@ -13,6 +13,7 @@ from numpy.typing import ArrayLike
 
 from planner.arrays import FloatArray
 from planner.recon.heuristic import h_prime_of
+from planner.recon.pair_weights import view_geometry
 from planner.recon.reconstructability import ReconState
 
 
@@ -23,7 +24,7 @@ def reference_query(state: ReconState, pos: ArrayLike, cap_h: float | None = Non
     vs = state.visibility.view_set(pos)
     if vs.size == 0:
         return np.zeros(state.camera.n_directions), 0
-    idx, u, d, c = state._geometry(vs)
+    idx, u, d, c = view_geometry(vs)
     dh = state._delta_h(idx, u, d, c)[0]
     if cap_h is None:
         score = state._terms(idx, dh).astype(np.float32)

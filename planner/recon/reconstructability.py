@@ -28,7 +28,8 @@ points v sees, so a commit touches only those points and a query computes the sa
 (64; uavmvs keeps 32) further views still add their pair terms with the stored ones to h, but are
 not stored, so later views do not pair with them (``reference_h`` implements the same rule from
 scratch, and the tests compare). The pure formulas (w, h', the eq. 7 terms, ``reference_h``) are
-in ``planner.recon.heuristic``.
+in ``planner.recon.heuristic``; the vectorised w of a new view against the stored observations
+in ``planner.recon.pair_weights``.
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ from planner.arrays import BoolArray, Float32Array, FloatArray, Int32Array, IntA
 from planner.params import ReconParams
 from planner.recon.camera import Camera, _position
 from planner.recon.heuristic import h_prime_of, point_contributions, reference_h, w_pair, w_terms
+from planner.recon.pair_weights import pair_weights, view_geometry
 from planner.recon.view_record import ViewTerms, _ViewRecord
 from planner.recon.visibility import SampleSet, Visibility, VisibleSet
 
@@ -149,60 +151,6 @@ class ReconState:
         return self._views[view_id].points.copy()
 
     # ---------------------------------------------------------------- core math
-    def _pair_w(
-        self,
-        idx: IntArray,
-        u: Float32Array,
-        d: Float32Array,
-        cos_t: Float32Array,
-        n_slots: Int32Array,
-    ) -> tuple[IntArray, IntArray, Float32Array]:
-        """w(s, v, v_j) of a view (per-point u, d, cos theta) against each point's first
-        n_slots stored observations, on the valid (point, slot) pairs only.
-
-        Returns (rows (T,) positions in idx, lin (T,) flat index into the (n, max_obs) arrays,
-        w (T,) float32). Flat rather than padded so that a few points with many observations
-        do not make every point pay for them; element-wise numpy only (no BLAS, whose threads
-        stall on a loaded machine)."""
-        total = int(n_slots.sum())
-        if total == 0:
-            z = np.zeros(0, dtype=np.int64)
-            return z, z, np.zeros(0, dtype=np.float32)
-        # np.take rather than fancy indexing: several times faster for row gathers
-        starts = np.cumsum(n_slots) - n_slots
-        rows = np.repeat(np.arange(idx.size), n_slots)
-        lin = np.repeat(idx * self.max_obs - starts, n_slots) + np.arange(total)
-        p = self.params
-        ou = np.take(self._obs_u.reshape(-1, 3), lin, axis=0)
-        ur = np.take(u, rows, axis=0)
-        cos_a = ou[:, 0] * ur[:, 0]
-        cos_a += ou[:, 1] * ur[:, 1]
-        cos_a += ou[:, 2] * ur[:, 2]
-        np.clip(cos_a, -1.0, 1.0, out=cos_a)
-        alpha = np.arccos(cos_a)
-        # sigmoid(x) = (1 + tanh(x / 2)) / 2, in float32 (scipy's expit is 7x slower here)
-        w = np.tanh(np.float32(0.5 * p.k1) * (alpha - np.float32(p.alpha1_rad)))
-        w += 1.0
-        w2 = np.tanh(np.float32(-0.5 * p.k2) * (alpha - np.float32(p.alpha2_rad)))
-        w2 += 1.0
-        w *= w2
-        w *= np.float32(0.25)
-        dm = np.maximum(np.take(self._obs_d.reshape(-1), lin), np.take(d, rows))
-        w *= np.float32(1.0) - np.minimum(dm * np.float32(1.0 / self.d_max_m), np.float32(1.0))
-        w *= np.minimum(np.take(self._obs_cos.reshape(-1), lin), np.take(cos_t, rows))
-        return rows, lin, w
-
-    @staticmethod
-    def _geometry(
-        vs: VisibleSet, sel: IntArray | None = None
-    ) -> tuple[IntArray, Float32Array, Float32Array, Float32Array]:
-        if sel is None:
-            idx, off, d, c = vs.indices, vs.offsets, vs.dist_m, vs.cos_incidence
-        else:
-            idx, off, d, c = vs.indices[sel], vs.offsets[sel], vs.dist_m[sel], vs.cos_incidence[sel]
-        u = (-off / np.maximum(d, np.float32(1e-9))[:, None]).astype(np.float32)
-        return idx, u, d, c
-
     def _delta_h(
         self,
         idx: IntArray,
@@ -221,6 +169,12 @@ class ReconState:
             starts = (np.cumsum(ms) - ms)[nz]
             dh[nz] = np.add.reduceat(w.astype(np.float64), starts)
         return dh, ms, lin, w
+
+    def _pair_w(self, idx: IntArray, u: Float32Array, d: Float32Array, cos_t: Float32Array,
+                n_slots: Int32Array) -> tuple[IntArray, IntArray, Float32Array]:
+        """``pair_weights`` against this state's stored observations."""
+        return pair_weights(self._obs_u, self._obs_d, self._obs_cos, idx, u, d, cos_t, n_slots,
+                            self.params, self.d_max_m)
 
     def _terms(self, idx: IntArray, dh: FloatArray) -> FloatArray:
         """Per-point c terms: eq. 7 share on the new state + k7 * (point new)."""
@@ -243,7 +197,7 @@ class ReconState:
         if vs.size == 0:
             return np.zeros(self.camera.n_directions), 0
         if cap_h is None:
-            idx, u, d, c = self._geometry(vs)
+            idx, u, d, c = view_geometry(vs)
             dh = self._delta_h(idx, u, d, c)[0]
             score = self._terms(idx, dh).astype(np.float32)
         else:
@@ -256,7 +210,7 @@ class ReconState:
             below = np.flatnonzero(hp < cap_h)
             dh = np.zeros(idx.size, dtype=np.float64)
             if below.size:
-                bi, u, d, c = self._geometry(vs, below)
+                bi, u, d, c = view_geometry(vs, below)
                 dh[below] = self._delta_h(bi, u, d, c)[0]
             score = (np.minimum(h_prime_of(h + dh, self.params), cap_h)
                      - np.minimum(hp, cap_h)
@@ -275,7 +229,7 @@ class ReconState:
     def view_terms(self, pos: ArrayLike) -> ViewTerms:
         """The per-point terms behind ``query`` (see ``ViewTerms``); nothing is committed."""
         vs = self.visibility.view_set(pos)
-        idx, u, d, c = self._geometry(vs)
+        idx, u, d, c = view_geometry(vs)
         dh = self._delta_h(idx, u, d, c)[0]
         fov = (self.camera.in_fov_offsets_all(vs.offsets) if vs.size
                else np.zeros((self.camera.n_directions, 0), dtype=bool))
@@ -292,7 +246,7 @@ class ReconState:
         if vs.size == 0:
             return 0.0
         sel = np.flatnonzero(self._fov(vs, yaw_rad, pitch_rad))
-        idx, u, d, c = self._geometry(vs, sel)
+        idx, u, d, c = view_geometry(vs, sel)
         dh = self._delta_h(idx, u, d, c)[0]
         return float(self._terms(idx, dh).sum())
 
@@ -334,7 +288,7 @@ class ReconState:
         store = memo[2]
         miss = rows[np.isnan(store[rows])]
         if miss.size:
-            i, u, d, c = self._geometry(vs, miss)
+            i, u, d, c = view_geometry(vs, miss)
             store[miss] = self._delta_h(i, u, d, c)[0]
         return store[rows]
 
@@ -362,7 +316,7 @@ class ReconState:
         sel = np.flatnonzero(self._fov(vs, yaw_rad, pitch_rad)) if vs.size else None
         if sel is None:
             sel = np.zeros(0, dtype=np.int64)
-        idx, u, d, c = self._geometry(vs, sel)
+        idx, u, d, c = view_geometry(vs, sel)
         dh, ms, lin, w = self._delta_h(idx, u, d, c)
         acc = self._acc.reshape(-1)
         acc[lin] += w  # each (point, slot) once: the earlier views' h0

@@ -76,6 +76,7 @@ if TYPE_CHECKING:
         land_descent_rate,
         land_setpoint,
         position_fallback_setpoint,
+        position_limits,
         rtl_setpoint,
     )
     from fleet.sim.offboard import (
@@ -261,6 +262,7 @@ __all__ = [
     "local_setpoint",
     "parse_fault",
     "position_fallback_setpoint",
+    "position_limits",
     "quaternion_from_euler",
     "rtl_setpoint",
     "sim_specs_for",
@@ -392,6 +394,7 @@ _LAZY = {
     "local_setpoint": "fleet.sim.offboard",
     "parse_fault": "fleet.sim.faults",
     "position_fallback_setpoint": "fleet.sim.navigator",
+    "position_limits": "fleet.sim.navigator",
     "quaternion_from_euler": "fleet.sim.dynamics",
     "rtl_setpoint": "fleet.sim.navigator",
     "sim_specs_for": "fleet.sim.fleet",

@@ -39,7 +39,7 @@ from fleet.params import SimParams
 from fleet.sim import failsafes, px4
 from fleet.sim import navigator as nav
 from fleet.sim.battery import Battery
-from fleet.sim.dynamics import Limits, Multicopter, Setpoint
+from fleet.sim.dynamics import Multicopter, Setpoint
 from fleet.sim.environment import Environment
 from fleet.sim.params import ParamStore
 from fleet.sim.profiles import timing_for
@@ -281,7 +281,7 @@ class Autopilot:
         if self.mode is Px4Mode.TAKEOFF and self._climb is not None:
             self._climb.step(dt)
         sp = self._mode_setpoint()
-        limits = self._limits()
+        limits = nav.position_limits(self.store, self.mode is Px4Mode.RTL, self.speed_factor)
         err = self.env.gps_error_ned() if self.gps_ok else None
         if self.in_air and np.any(self.drift_vel_ned):
             sp = self._dragged(sp, dt)
@@ -300,17 +300,6 @@ class Autopilot:
         pos = sp.pos_ned + self._drift_offset
         vel = np.where(np.isnan(sp.vel_ned), 0.0, sp.vel_ned) + self.drift_vel_ned
         return Setpoint(pos, vel, sp.acc_ned, sp.yaw_rad, sp.yaw_rate_rps)
-
-    def _limits(self) -> Limits:
-        st = self.store
-        lim = Limits(xy_p=st.get("MPC_XY_P"), z_p=st.get("MPC_Z_P"),
-                     vel_xy_max_mps=st.get("MPC_XY_VEL_MAX"),
-                     vel_up_max_mps=st.get("MPC_Z_VEL_MAX_UP"),
-                     vel_down_max_mps=st.get("MPC_Z_VEL_MAX_DN"),
-                     tilt_max_deg=st.get("MPC_TILTMAX_AIR"), speed_factor=self.speed_factor)
-        if self.mode is Px4Mode.RTL:
-            lim.vel_xy_max_mps = min(lim.vel_xy_max_mps, st.get("MPC_XY_CRUISE"))
-        return lim
 
     def trigger(self, reason: str, mode: Px4Mode, clears: bool) -> None:
         if self.failsafe == "gps loss" and reason != "gps loss":

@@ -1,5 +1,6 @@
 """Setpoints of PX4's automatic modes (navigator): takeoff, land, return, the no-RC position
-fallback; and the navigator's copy of its parameters, refreshed at most once a second.
+fallback; the navigator's copy of its parameters, refreshed at most once a second; and the
+position controller's limits from its MPC_* parameters.
 
 NED metres, the ground at z = 0. Timing comes from the profile (fleet.sim.profiles).
 """
@@ -10,7 +11,7 @@ import math
 
 import numpy as np
 
-from fleet.sim.dynamics import Setpoint
+from fleet.sim.dynamics import Limits, Setpoint
 from fleet.sim.params import ParamStore
 from fleet.sim.profiles import TimingProfile
 
@@ -135,3 +136,17 @@ def rtl_setpoint(pos_ned: np.ndarray, phase: str, hold_ned: np.ndarray, home_ned
 def position_fallback_setpoint(land_speed_mps: float, yaw_rad: float) -> Setpoint:
     """PX4's "Position" failsafe with no RC, as recorded on SIH: sink at MPC_LAND_SPEED."""
     return Setpoint(vel_ned=np.array([0.0, 0.0, land_speed_mps]), yaw_rad=yaw_rad)
+
+
+def position_limits(store: ParamStore, returning: bool, speed_factor: float) -> Limits:
+    """The position controller's gains and limits from PX4's MPC_* parameters; while
+    ``returning`` (RTL) the horizontal speed is capped at MPC_XY_CRUISE; ``speed_factor`` is
+    the ``slow`` fault's cap (1: none)."""
+    lim = Limits(xy_p=store.get("MPC_XY_P"), z_p=store.get("MPC_Z_P"),
+                 vel_xy_max_mps=store.get("MPC_XY_VEL_MAX"),
+                 vel_up_max_mps=store.get("MPC_Z_VEL_MAX_UP"),
+                 vel_down_max_mps=store.get("MPC_Z_VEL_MAX_DN"),
+                 tilt_max_deg=store.get("MPC_TILTMAX_AIR"), speed_factor=speed_factor)
+    if returning:
+        lim.vel_xy_max_mps = min(lim.vel_xy_max_mps, store.get("MPC_XY_CRUISE"))
+    return lim

@@ -100,12 +100,13 @@ class VehicleLink(Protocol):
     def add_listener(self, fn: Listener) -> None: ...
 
     async def wait_until(self, cond: Callable[[], bool], timeout_s: float) -> bool:
-        """Until ``cond()`` (True) or ``timeout_s`` (False), checked again at every telemetry
-        arrival (an event, not a polling sleep)."""
+        """Until ``cond()`` (True) or ``timeout_s`` (False), checked again at every arrival of
+        the streams a condition reads (fleet.link.telemetry.WAKES) and every heartbeat (an
+        event, not a polling sleep)."""
         ...
 
     def add_waker(self, event: asyncio.Event) -> None:
-        """Set ``event`` on the event loop at every telemetry arrival (until
+        """Set ``event`` on the event loop at every arrival of those streams (until
         ``remove_waker``): how a wait on several vehicles is woken."""
         ...
 

@@ -7,9 +7,10 @@ with ``on_heartbeat``; discrete streams are fanned out to listeners on the event
 only (see fleet.link.vehicle).
 
 Waits on telemetry are events, not polling: a waiter registers an ``asyncio.Event`` with
-``add_waker``; every telemetry arrival sets the registered events (one loop callback per burst,
-however many messages arrive before the loop runs it). ``wait_until`` and ``wait_healthy`` are
-built on it; a fleet-wide wait registers one event with every vehicle (fleet.mission.phases)."""
+``add_waker``; every arrival of a stream in ``WAKES`` and every heartbeat sets the registered
+events (one loop callback per burst, however many messages arrive before the loop runs it).
+``wait_until`` and ``wait_healthy`` are built on it; a fleet-wide wait registers one event
+with every vehicle (fleet.mission.phases)."""
 
 from __future__ import annotations
 
@@ -36,6 +37,11 @@ MAV_STATE_CRITICAL = 5  # HEARTBEAT.system_status while a PX4 failsafe is active
 STREAMS = ("position", "position_velocity_ned", "heading", "battery", "flight_mode",
            "health", "armed", "in_air", "landed_state", "status_text", "home")
 DISCRETE = frozenset({"flight_mode", "armed", "landed_state", "status_text", "in_air"})
+#: the streams whose arrival wakes a wait (``add_waker``): what a wait's condition reads (mode,
+#: armed, landed, in air, texts, NED position and velocity, health, home); the 50 Hz global
+#: position and heading and the battery do not, so a fleet-wide wait is not woken hundreds of
+#: times a second
+WAKES = DISCRETE | {"position_velocity_ned", "health", "home"}
 Listener = Callable[[str, str, Any], None]  # (vehicle_id, stream, value), on the event loop
 STATUS_TEXT_KEEP = 64
 
@@ -82,6 +88,7 @@ class VehicleTelemetry:
 
     def make_callback(self, name: str) -> Callable[[Any, Any], None]:
         discrete = name in DISCRETE
+        wakes = name in WAKES
 
         def cb(value: Any, _ud: Any) -> None:
             prev = self._latest.get(name)
@@ -94,7 +101,8 @@ class VehicleTelemetry:
                     name == "status_text" or prev is None or prev[0] != value):
                 with contextlib.suppress(RuntimeError):  # loop closed
                     self._loop.call_soon_threadsafe(self._fan_out, name, value)
-            self.arrived()
+            if wakes:
+                self.arrived()
         return cb
 
     def _fan_out(self, name: str, value: Any) -> None:
@@ -126,8 +134,8 @@ class VehicleTelemetry:
             ev.set()
 
     def add_waker(self, event: asyncio.Event) -> None:
-        """Set ``event`` on the event loop at every telemetry arrival until ``remove_waker``
-        (call on the loop)."""
+        """Set ``event`` on the event loop at every arrival of a ``WAKES`` stream or heartbeat
+        until ``remove_waker`` (call on the loop)."""
         if self._loop is None:
             self._loop = asyncio.get_running_loop()
         self._wakers.append(event)
@@ -138,8 +146,8 @@ class VehicleTelemetry:
 
     async def wait_until(self, cond: Callable[[], bool], timeout_s: float) -> bool:
         """Until ``cond()`` (True) or ``timeout_s`` passed (False); ``cond`` is checked again
-        at every telemetry arrival (so it must depend on telemetry only). An event, not a
-        polling sleep."""
+        at every arrival of a ``WAKES`` stream or heartbeat (so it must depend on those only).
+        An event, not a polling sleep."""
         ev = asyncio.Event()
         self.add_waker(ev)
         try:

@@ -203,8 +203,8 @@ class MissionCore:
 
     async def wait_until(self, cond: Callable[[], bool], timeout_s: float) -> bool:
         """Until ``cond()`` (True) or ``timeout_s`` passed (False). ``cond`` is checked again at
-        every telemetry arrival from any vehicle, at every operator request and, for what a
-        clock drives, at least every ``tol.wait_recheck_s``."""
+        every telemetry arrival from any vehicle (fleet.link.telemetry.WAKES), at every operator
+        request and, for what a clock drives, at least every ``tol.wait_recheck_s``."""
         ev = asyncio.Event()
         links = list(self.vehicles.values())
         for v in links:

@@ -17,8 +17,9 @@ difference where it matters:
 - PX4's answers: a refused command is ``CommandFailed`` with the autopilot's reason, an
   unknown parameter gets no answer (``PARAM_NO_ANSWER_S``).
 
-Waits (connection, health, OFFBOARD confirmation) wait on an ``asyncio.Event`` set by each
-delivery, not on a polling sleep. ``links_for(fleet)`` is the ``LinkFactory`` a mission takes.
+Waits (connection, health, OFFBOARD confirmation) wait on an ``asyncio.Event`` set by the
+delivered telemetry (``VehicleTelemetry.add_waker``), not on a polling sleep.
+``links_for(fleet)`` is the ``LinkFactory`` a mission takes.
 """
 
 from __future__ import annotations
@@ -140,7 +141,6 @@ class InProcessLink(VehicleTelemetry):
                 v.ap.on_setpoint(self._setpoint)
             if self._feed is not None:
                 self._feed.deliver(now_s)
-        self._wake()  # every delivery wakes the waiters (on the loop: at once)
 
     # --- connection ------------------------------------------------------------------------
     async def connect(self, timeout_s: float | None = None) -> None:

@@ -56,6 +56,11 @@ if TYPE_CHECKING:
         wait_until,
     )
     from fleet.mission.planned import planned_pair_separation, planned_positions, vehicle_samples
+    from fleet.mission.planning_worker import (
+        InlinePlanningExecutor,
+        PlanningExecutor,
+        ProcessPlanningExecutor,
+    )
     from fleet.mission.records import (
         CAPTURE_FIELDS,
         TERMINAL_STATES,
@@ -147,11 +152,14 @@ __all__ = [
     "FlightEvent",
     "FlightResult",
     "IllegalPhaseTransition",
+    "InlinePlanningExecutor",
     "Interrupted",
     "LocalReplanner",
     "MissionCore",
     "MissionHandle",
     "MissionRecorder",
+    "PlanningExecutor",
+    "ProcessPlanningExecutor",
     "RecoveryMission",
     "Replanner",
     "SortieRun",
@@ -263,11 +271,14 @@ _LAZY = {
     "FlightEvent": "fleet.mission.types",
     "FlightResult": "fleet.mission.types",
     "IllegalPhaseTransition": "fleet.mission.state",
+    "InlinePlanningExecutor": "fleet.mission.planning_worker",
     "Interrupted": "fleet.mission.core",
     "LocalReplanner": "fleet.mission.dropout",
     "MissionCore": "fleet.mission.core",
     "MissionHandle": "fleet.mission.handle",
     "MissionRecorder": "fleet.mission.records",
+    "PlanningExecutor": "fleet.mission.planning_worker",
+    "ProcessPlanningExecutor": "fleet.mission.planning_worker",
     "RecoveryMission": "fleet.mission.recovery",
     "Replanner": "fleet.mission.dropout",
     "SortieRun": "fleet.mission.sorties",

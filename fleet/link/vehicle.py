@@ -200,8 +200,9 @@ class Vehicle(VehicleTelemetry):
                                            min(left, self.tol.wait_recheck_s))
         finally:
             task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await task
+            await asyncio.wait([task])  # a cancellation of this call itself still propagates
+            if not task.cancelled() and task.exception() is not None:  # only wakes were lost
+                log.debug("%s: new-system notifications ended: %s", self.id, task.exception())
 
     async def close(self) -> None:
         """Release every subscription and the MAVSDK instance (idempotent)."""

@@ -56,7 +56,7 @@ from bench_timer import summary, timer_child  # bench/ is on sys.path: the scrip
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from fleet.link import FleetConfig, VehicleConfig
-from fleet.mission import FleetMission
+from fleet.mission import FleetMission, Pacer
 from fleet.params import FlightTolerances
 from fleet.safety import pairwise_separation
 from fleet.stream import Setpoint, SetpointGenerator
@@ -167,9 +167,11 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
     stall_t: list[float] = []
     stall_tau: list[float] = []
 
+    pacer = Pacer(m, 0.05)  # off the setpoint thread's deadlines, as the mission's own loops
+
     async def sample_errors() -> None:
         while True:
-            await asyncio.sleep(0.05)
+            await pacer.sleep()
             s, pl = m.samples(), m.planned_now()
             e = [float(np.linalg.norm(s[v].pos_enu - pl[v])) for v in pl if v in s]
             if e and m.phase == "executing":
@@ -261,6 +263,11 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
         "tracking_rms_m": math.sqrt(float(np.mean([r * r for r, _ in tracking.values()]))),
         "tracking_max_m": max(mx for _, mx in tracking.values()),
         "work_p99_ms": stats.percentile_s(99, work=True) * 1e3,
+        "work_p50_ms": stats.percentile_s(50, work=True) * 1e3,
+        "sent_p99_ms": stats.percentile_s(99, sent=True) * 1e3,
+        "sent_p50_ms": stats.percentile_s(50, sent=True) * 1e3,
+        "tick_p50_ms": stats.percentile_s(50) * 1e3,
+        "sent_max_ms": stats.max_sent_lateness_s * 1e3, "sent_ticks": len(stats.sent_samples_s),
         "work_max_ms": stats.max_work_s * 1e3,
         "load_avg": os.getloadavg()[0],
         "capture_p95_m": res.capture_error_p95_m, "captures": taken_before,
@@ -388,7 +395,15 @@ def report(name: str, r: dict[str, Any], f: dict[str, float]) -> None:
           f"p99 {f['p99_ms']:.2f} ms, max {f['max_ms']:.1f} ms, {f['late_pct']:.1f} % of "
           f"wake-ups later than 5 ms (ours: {100.0 * r['late_ticks'] / r['ticks']:.1f} %)")
     ratio = r["tick_p99_ms"] / f["p99_ms"] if f.get("p99_ms") else math.nan
-    print(f"tick lateness p99 ours / floor = {ratio:.2f} (goal <= 1.1)")
+    print(f"tick lateness p99 ours / floor = {ratio:.2f} (goal <= 1.1): wake-up lateness (the "
+          "tick's Python code runs: the GIL taken again after the sleep)")
+    if r["sent_ticks"]:
+        sratio = r["sent_p99_ms"] / f["p99_ms"] if f.get("p99_ms") else math.nan
+        print(f"send lateness (the tick's last setpoint handed to MAVSDK, which sends it at "
+              f"once): p50 {r['sent_p50_ms']:.2f} ms, p99 {r['sent_p99_ms']:.2f} ms, max "
+              f"{r['sent_max_ms']:.1f} ms over {r['sent_ticks']} rounds; p99 ours / floor = "
+              f"{sratio:.2f} (the floor sends nothing: its wake-up is its send)")
+        print(f"wake-up lateness p50 {r['tick_p50_ms']:.2f} ms; floor p50 {f['p50_ms']:.2f} ms")
     where = (f"setpoint thread, switch interval {r['switch_interval_s']} s"
              if r["setpoint_thread"] else "event-loop ticks")
     print(f"setpoints from: {where}")
@@ -396,7 +411,8 @@ def report(name: str, r: dict[str, Any], f: dict[str, float]) -> None:
         print(f"the event loop's own ticks at the same rate, same run: p99 "
               f"{r['loop_tick_p99_ms']:.2f} ms, max {r['loop_tick_max_ms']:.1f} ms "
               f"(ours / floor {r['loop_tick_p99_ms'] / f['p99_ms']:.2f})")
-    print(f"CPU work per tick p99 {r['work_p99_ms']:.2f} ms, max {r['work_max_ms']:.1f} ms "
+    print(f"CPU work per tick p50 {r['work_p50_ms']:.2f} ms, p99 {r['work_p99_ms']:.2f} ms, "
+          f"max {r['work_max_ms']:.1f} ms "
           f"(load average {r['load_avg']:.1f} on {os.cpu_count()} cores)")
     print(f"clock drift {r['clock_drift_s'] * 1e6:.3f} us; setpoints sent / nominal "
           f"{r['setpoints_per_vehicle_vs_nominal']:.4f}")

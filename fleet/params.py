@@ -59,6 +59,17 @@ class FlightTolerances(_Model):
         "left as it is (CPython: 5 ms). At load 18 on PX4 SIH 0.2 ms and 5 ms measured alike "
         "(tick p99 / floor 1.69 vs 1.56: a holder preempted by the OS dominates); the bound "
         "matters where the holder is running, i.e. on an idle machine")
+    setpoint_prepare: bool = Field(
+        True, description="the setpoint thread computes the plan's next setpoints before it "
+        "sleeps and only sends them at the wake-up (when on time and nothing they came from "
+        "changed; fleet.mission.setpoint_round), so the send follows the wake-up directly")
+    global_position_rate_hz: float | None = Field(
+        10.0, gt=0, le=50.0, description="GLOBAL_POSITION_INT rate asked of the autopilot at "
+        "connect (MAVSDK set_rate_position; None: the autopilot's, PX4: 50 Hz). It feeds the "
+        "latitude / longitude / altitude and heading (records, capture rows, hold yaw), none of "
+        "which the monitor or the tracking use (they read LOCAL_POSITION_NED, 30 Hz on PX4); "
+        "each message is two Python callbacks (position and heading) holding the GIL the "
+        "setpoint thread needs: 300 of the ~400 callbacks a second for three vehicles at 50 Hz")
     connect_timeout_s: float = Field(20.0, gt=0)
     health_timeout_s: float = Field(40.0, gt=0)
     battery_min_pct: float = Field(30.0, ge=0, le=100, description="preflight and in flight")

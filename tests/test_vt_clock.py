@@ -4,11 +4,19 @@ it: asyncio's own waits, the mission clock's ticks and the thread-less dead-man.
 from __future__ import annotations
 
 import asyncio
+import sys
+from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 
 from fleet.safety import DeadMan
 from fleet.stream import Clock, VirtualTime, run_virtual
+
+sys.path.insert(0, str(Path(__file__).parent))
+from fly_helpers import synthetic_plan
+from vt_helpers import VtFlight
 
 
 def test_sleeps_and_timeouts_move_virtual_time_exactly_and_only_when_idle() -> None:
@@ -86,3 +94,70 @@ def test_threadless_deadman_trips_at_the_beat_after_an_injected_stall_and_holds(
     assert dm.tripped and held.holds == 1 and trips == [t_beat]
     assert not dm.beat() and held.holds == 1  # one Hold round per trip
     dm.stop()
+
+
+def test_prepared_round_sends_what_was_prepared_only_when_nothing_changed() -> None:
+    """The setpoint thread's round prepared before its sleep (fleet.mission.setpoint_round):
+    on time and unchanged, the setpoint computed for the deadline goes out; after a clock
+    change (pause), on a late tick, or with the stream stopped, what the live round sends."""
+    from fleet.mission import PreparedRound, StreamMode
+    from fleet.stream import Tick
+
+    flight = VtFlight(synthetic_plan(2, n_captures=1))
+    sent: list[tuple[str, Any]] = []
+    checked: list[str] = []
+
+    async def scenario(f: VtFlight, task: Any) -> None:
+        m = f.m
+        await f.executing(1.0)
+        for vid, v in m.vehicles.items():  # a spy around the real links' send
+            real = v.send_setpoint
+            v.send_setpoint = (lambda sp, vid=vid, real=real:  # type: ignore[method-assign]
+                               (sent.append((vid, sp)), real(sp))[1])
+        pr = PreparedRound(m, late_tick_s=0.005)
+
+        def tick(deadline_s: float, late_s: float = 0.0) -> Tick:
+            now = deadline_s + late_s
+            return Tick(0, deadline_s, now, late_s, m.clock.state_at(now))
+
+        def live(vid: str, t_s: float) -> Any:
+            return m.runs[vid].gen.at(m.clock.state_at(t_s))
+
+        d = m.clock.now_s() + 0.05
+        pr.prepare(d)
+        sent.clear()
+        pr.send(tick(d))  # on time, nothing changed: the prepared ones
+        assert pr.sent_prepared == 2 and pr.sent_live == 0
+        for vid, sp in sent:
+            assert np.allclose(sp.pos_ned, live(vid, d).pos_ned)
+        d2 = d + 0.05
+        pr.prepare(d2)
+        before = {vid: live(vid, d2 + 0.004) for vid in m.ids}
+        m.clock.pause()  # a new rate schedule: what was prepared is not sent
+        sent.clear()
+        pr.send(tick(d2, 0.004))
+        assert pr.sent_prepared == 2 and pr.sent_live == 2
+        for vid, sp in sent:
+            assert np.allclose(sp.pos_ned, live(vid, d2 + 0.004).pos_ned)
+            assert not np.allclose(sp.vel_ned, before[vid].vel_ned)  # the pause ramp shows
+        m.clock.resume()
+        d3 = d2 + 0.05
+        pr.prepare(d3)
+        sent.clear()
+        pr.send(tick(d3, 0.2))  # late (a stall): computed for the time it runs
+        assert pr.sent_live == 4
+        for vid, sp in sent:
+            assert np.allclose(sp.pos_ned, live(vid, d3 + 0.2).pos_ned)
+        d4 = d3 + 0.05
+        pr.prepare(d4)
+        r = m.runs["uav1"]
+        r.stop_stream()
+        sent.clear()
+        pr.send(tick(d4))
+        r.stream, r.offboard_ok = StreamMode.PLAN, True  # (no time passed: the flight goes on)
+        assert [vid for vid, _ in sent] == ["uav2"]  # nothing to a stopped stream
+        checked.append("ok")
+        await m.land()  # the rest of the plan is not this test's subject
+
+    res = flight.fly(scenario)
+    assert checked == ["ok"] and all(res.landed.values())

@@ -151,8 +151,25 @@ class Vehicle(VehicleTelemetry):
             log.warning("%s: no MAVLink-direct heartbeat watch (%s); using telemetry age",
                         self.id, err)
         self.last_heartbeat_s = self.last_message_s = self._now()
+        await self._set_stream_rates()
         log.info("%s: connected on %s (system id %d)", self.id, self.config.url,
                  self.config.system_id)
+
+    async def _set_stream_rates(self) -> None:
+        """GLOBAL_POSITION_INT at ``tol.global_position_rate_hz`` (see its description): fewer
+        Python callbacks holding the GIL. A refusal is logged, never fatal (the autopilot's own
+        rate is then used, as before)."""
+        rate_hz = self.tol.global_position_rate_hz
+        tel = self.telemetry
+        if rate_hz is None or tel is None:
+            return
+        try:
+            await self._call("set position rate", lambda: tel.set_rate_position(rate_hz))
+        except FleetError as err:
+            log.warning("%s: GLOBAL_POSITION_INT rate %.0f Hz not set (%s): the autopilot's "
+                        "own rate stays", self.id, rate_hz, err)
+        else:
+            log.info("%s: GLOBAL_POSITION_INT asked at %.0f Hz", self.id, rate_hz)
 
     def _subscribe_all(self) -> None:
         tel = self.telemetry

@@ -84,6 +84,7 @@ if TYPE_CHECKING:
     from fleet.mission.replan_apply import apply, captures_done, remaining
     from fleet.mission.report import build_result, build_snapshot
     from fleet.mission.sequence import RELAND_MODES, fly_sequence, land_all, safe_end
+    from fleet.mission.setpoint_round import PreparedRound, send_round, setpoint_for
     from fleet.mission.sortie_resume import (
         SCHEMA,
         SORTIES_FILE,
@@ -111,7 +112,7 @@ if TYPE_CHECKING:
     )
     from fleet.mission.types import FlightEvent, FlightResult, TrackingStats, match_vehicles
     from fleet.mission.vehicle_run import FieldView, FlagView, StreamMode, VehicleRun
-    from fleet.mission.watch import act, monitor_loop, telemetry_loop
+    from fleet.mission.watch import Pacer, act, monitor_loop, telemetry_loop
 
 __all__ = [
     "AIRBORNE_PHASES",
@@ -151,6 +152,8 @@ __all__ = [
     "MissionCore",
     "MissionHandle",
     "MissionRecorder",
+    "Pacer",
+    "PreparedRound",
     "RecoveryMission",
     "Replanner",
     "SortieRun",
@@ -209,6 +212,8 @@ __all__ = [
     "safe_end",
     "save_swap",
     "send_hover_now",
+    "send_round",
+    "setpoint_for",
     "start",
     "start_offboard_streaming",
     "status",
@@ -264,6 +269,8 @@ _LAZY = {
     "MissionCore": "fleet.mission.core",
     "MissionHandle": "fleet.mission.handle",
     "MissionRecorder": "fleet.mission.records",
+    "Pacer": "fleet.mission.watch",
+    "PreparedRound": "fleet.mission.setpoint_round",
     "RecoveryMission": "fleet.mission.recovery",
     "Replanner": "fleet.mission.dropout",
     "SortieRun": "fleet.mission.sorties",
@@ -322,6 +329,8 @@ _LAZY = {
     "safe_end": "fleet.mission.sequence",
     "save_swap": "fleet.mission.sortie_resume",
     "send_hover_now": "fleet.mission.phases",
+    "send_round": "fleet.mission.setpoint_round",
+    "setpoint_for": "fleet.mission.setpoint_round",
     "start": "fleet.mission.dropout",
     "start_offboard_streaming": "fleet.mission.phases",
     "status": "fleet.mission.dropout",

@@ -57,6 +57,7 @@ from fleet.mission.rejoin import (
 )
 from fleet.mission.report import build_result, build_snapshot
 from fleet.mission.sequence import fly_sequence, safe_end
+from fleet.mission.setpoint_round import PreparedRound, send_round
 from fleet.mission.sorties import request_next
 from fleet.mission.state import ENDED_PHASES, FleetPhase
 from fleet.mission.types import FlightResult
@@ -97,6 +98,8 @@ def _unwrap(group: BaseExceptionGroup) -> BaseException:
 class FleetMission(MissionCore):
     """A plan flown on the fleet (see the module docstring); a
     ``fleet.mission.handle.MissionHandle``."""
+
+    prepared: PreparedRound | None = None  # the setpoint thread's round while run() runs
 
     # --- connect / preflight -------------------------------------------------------------
     async def connect(self) -> None:
@@ -215,9 +218,13 @@ class FleetMission(MissionCore):
             raise FleetError("connect() first")
         self.bind_loop()
         self.deadman.start()
+        self.prepared = PreparedRound(self, self.tol.late_tick_s) \
+            if self.tol.setpoint_prepare else None
         stream = TickThread(self.clock, self.tol.setpoint_rate_hz, self._thread_round,
-                            self.tol.late_tick_s, self.tol.gil_switch_interval_s) \
+                            self.tol.late_tick_s, self.tol.gil_switch_interval_s,
+                            prepare=self.prepared.prepare if self.prepared else None) \
             if self.tol.setpoint_thread and not self.virtual_time else None
+        self.ticker = stream
         try:
             try:
                 async with asyncio.TaskGroup() as tg:
@@ -251,6 +258,7 @@ class FleetMission(MissionCore):
         finally:
             if stream is not None:
                 stream.stop()
+            self.ticker = None
             self._tg = None
             self.deadman.stop()
         return self.result()
@@ -274,8 +282,10 @@ class FleetMission(MissionCore):
 
     async def _loop_beat(self, stream: TickThread) -> None:
         """With the setpoint thread: the event loop's side at the same rate (the dead-man's
-        beat, a dead-man trip, the captures due); raises what ended the thread."""
-        async for tick in self.loop_clock.ticks(self.tol.setpoint_rate_hz, self.tol.late_tick_s):
+        beat, a dead-man trip, the captures due), half a period after the thread's deadlines
+        (``TickThread.offset_slot_s``); raises what ended the thread."""
+        async for tick in self.loop_clock.ticks(self.tol.setpoint_rate_hz, self.tol.late_tick_s,
+                                                stream.offset_slot_s(self.clock.now_s())):
             if stream.failed is not None:
                 raise FleetError(f"the setpoint thread failed: {stream.failed!r}") \
                     from stream.failed
@@ -284,9 +294,15 @@ class FleetMission(MissionCore):
                 continue
             self._captures_due(self.clock.state_at(tick.now_s).tau_s)
 
-    def _thread_round(self, tick: Tick) -> None:
-        """The setpoint thread's tick: one round through the dead-man (nothing once tripped)."""
-        self.deadman.stream_round(lambda: self._send_setpoints(tick.now_s, tick.state))
+    def _thread_round(self, tick: Tick) -> float | None:
+        """The setpoint thread's tick: one round through the dead-man (nothing once tripped);
+        the time the round's setpoints left (None: none sent)."""
+        prepared = self.prepared
+        send = (lambda: prepared.send(tick)) if prepared is not None else (
+            lambda: self._send_setpoints(tick.now_s, tick.state))
+        if self.deadman.stream_round(send):
+            return self.clock.now_s()
+        return None
 
     def _captures_due(self, tau_s: float) -> None:
         if self.phase in (P.EXECUTING, P.PAUSED) and self.clock.started:
@@ -295,37 +311,9 @@ class FleetMission(MissionCore):
                     self.spawn(self._capture_action(vid, kind, k, tau_s))
 
     def _send_setpoints(self, now_s: float, st: ClockState) -> None:
-        """Every streaming vehicle's setpoint for ``now_s`` (``st``: the mission clock then).
-        Called from the setpoint thread (or the loop, or the dead-man's bridge): each vehicle's
-        under its ``send_lock``, its stream mode read once under it."""
-        rst = self.return_clock.state_at(now_s) if self.return_clock else None
-        for vid, r in list(self.runs.items()):
-            with r.send_lock:
-                mode = r.stream
-                if mode is None:
-                    continue
-                gen = r.gen
-                rejoin = self.rejoin_clock
-                if mode == StreamMode.HOVER:
-                    hover = r.hover_enu
-                    assert hover is not None
-                    sp = gen.hold_at(hover, float(gen.trajectory.yaw(0.0, 0)))
-                elif mode == StreamMode.RETURN and rst is not None and r.return_gen is not None:
-                    sp = r.return_gen.at(rst)
-                elif mode == StreamMode.REJOIN and rejoin is not None \
-                        and r.rejoin_gen is not None:
-                    sp = r.rejoin_gen.at(rejoin.state_at(now_s))
-                elif mode == StreamMode.HOME:  # its own return (fleet.mission.battery_return)
-                    home_clock, home_gen = r.home_clock, r.home_gen
-                    if home_clock is None or home_gen is None:
-                        continue
-                    sp = home_gen.at(home_clock.state_at(now_s))
-                else:
-                    sp = gen.at(st)
-                try:
-                    self.vehicles[vid].send_setpoint(sp)
-                except Exception as err:
-                    log.debug("%s: setpoint not sent: %s", vid, err)
+        """Every streaming vehicle's setpoint for ``now_s`` (``st``: the mission clock then),
+        from the loop or the dead-man's bridge (fleet.mission.setpoint_round.send_round)."""
+        send_round(self, now_s, st)
 
     def _bridge_setpoints(self) -> None:
         """The dead-man thread's round during a short loop stall (fleet.safety.deadman): the same

@@ -81,6 +81,10 @@ class Telemetry:
         self._streams = {n: _Stream(1.0 / hz, 0.0) for n, hz in DEFAULT_RATES_HZ.items()}
         self.home_lla = np.array([geo.origin.lat, geo.origin.lon, geo.origin.alt])
 
+    def interval_s(self, name: str) -> float:
+        """The stream ``name``'s interval now (s; inf: disabled)."""
+        return self._streams[name].interval_s
+
     def set_interval(self, msg_id: int, interval_us: float) -> bool:
         name = MSG_IDS.get(msg_id)
         if name is None:

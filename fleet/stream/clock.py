@@ -150,18 +150,25 @@ class TickStats:
     skipped: int = 0
     max_lateness_s: float = 0.0
     max_work_s: float = 0.0  # CPU time (this thread) the consumer spent in one tick
+    # send lateness: the tick's setpoints handed to the link (all of them), after the deadline
+    max_sent_lateness_s: float = 0.0
     samples_s: deque[float] = field(default_factory=lambda: deque(maxlen=200_000))
     work_samples_s: deque[float] = field(default_factory=lambda: deque(maxlen=200_000))
+    sent_samples_s: deque[float] = field(default_factory=lambda: deque(maxlen=200_000))
 
-    def percentile_s(self, q: float, work: bool = False) -> float:
-        """Percentile of the lateness (or, with ``work``, of the per-tick work time)."""
-        return percentile(self.work_samples_s if work else self.samples_s, q)
+    def percentile_s(self, q: float, work: bool = False, sent: bool = False) -> float:
+        """Percentile of the wake-up lateness (with ``work``: of the per-tick work time; with
+        ``sent``: of the send lateness, ticks whose consumer reported a send time only)."""
+        return percentile(self.work_samples_s if work else self.sent_samples_s if sent
+                          else self.samples_s, q)
 
     def as_dict(self) -> dict[str, float]:
         return {"ticks": self.ticks, "late": self.late, "skipped": self.skipped,
                 "max_lateness_s": self.max_lateness_s,
                 "p99_lateness_s": self.percentile_s(99.0),
-                "max_work_s": self.max_work_s, "p99_work_s": self.percentile_s(99.0, True)}
+                "max_work_s": self.max_work_s, "p99_work_s": self.percentile_s(99.0, True),
+                "max_sent_lateness_s": self.max_sent_lateness_s,
+                "p99_sent_lateness_s": self.percentile_s(99.0, sent=True)}
 
 
 def _smoothstep(u: float) -> float:
@@ -231,6 +238,12 @@ class Clock:
 
     def state(self) -> ClockState:
         return self.state_at(self.time_source.now())
+
+    @property
+    def schedule(self) -> object:
+        """The rate schedule now (an immutable object replaced by every start, pause, resume,
+        freeze and reset): ``state_at`` of the same schedule gives the same state."""
+        return self._ramp
 
     @property
     def mission_time_s(self) -> float:
@@ -320,18 +333,24 @@ class Clock:
             log.debug("setpoint tick %d late by %.1f ms", k, lateness * 1e3)
         return Tick(k, deadline_s, now, lateness, self.state_at(now))
 
-    def _next(self, k: int, t0_s: float, period_s: float, work_s: float) -> int:
-        """After tick ``k`` (its consumer's CPU time ``work_s``): the next tick's index, whole
-        periods already past skipped (and counted)."""
+    def _next_index(self, k: int, t0_s: float, period_s: float) -> int:
+        """The tick after ``k``: whole periods already past skipped."""
+        k += 1
+        return k + max(0, int((self.time_source.now() - (t0_s + k * period_s)) // period_s))
+
+    def _account(self, k: int, k_next: int, work_s: float) -> None:
+        """Tick ``k`` done (its consumer's CPU time ``work_s``), ``k_next`` the next one."""
         s = self.stats
         s.work_samples_s.append(work_s)
         s.max_work_s = max(s.max_work_s, work_s)
-        k += 1
-        behind = int((self.time_source.now() - (t0_s + k * period_s)) // period_s)
-        if behind > 0:
-            s.skipped += behind
-            k += behind
-        return k
+        s.skipped += max(0, k_next - k - 1)
+
+    def _next(self, k: int, t0_s: float, period_s: float, work_s: float) -> int:
+        """After tick ``k`` (its consumer's CPU time ``work_s``): the next tick's index, whole
+        periods already past skipped (and counted)."""
+        k_next = self._next_index(k, t0_s, period_s)
+        self._account(k, k_next, work_s)
+        return k_next
 
     @staticmethod
     def _period_s(rate_hz: float) -> float:
@@ -339,15 +358,17 @@ class Clock:
             raise ValueError(f"tick rate must be in (0, 1000] Hz, got {rate_hz}")
         return 1.0 / rate_hz
 
-    async def ticks(self, rate_hz: float, late_tick_s: float = 0.005) -> AsyncIterator[Tick]:
-        """Yield forever at absolute deadlines ``t0 + k / rate_hz`` (on the event loop)."""
+    async def ticks(self, rate_hz: float, late_tick_s: float = 0.005,
+                    t0_s: float | None = None) -> AsyncIterator[Tick]:
+        """Yield forever at absolute deadlines ``t0 + k / rate_hz`` (on the event loop; ``t0_s``,
+        default now)."""
         period = self._period_s(rate_hz)
         src = self.time_source
         # per-tick work (CPU) figures are for real time; in virtual time they cost a syscall
         # a tick for nothing (fleet.stream.virtual_time)
         cpu: Callable[[], float] = (
             (lambda: 0.0) if getattr(src, "virtual", False) else time.thread_time)
-        t0 = src.now()
+        t0 = src.now() if t0_s is None else t0_s
         k = 0
         while True:
             deadline = t0 + k * period
@@ -357,15 +378,25 @@ class Clock:
             yield tick
             k = self._next(k, t0, period, cpu() - cpu0)
 
-    def run_ticks(self, rate_hz: float, on_tick: Callable[[Tick], None],
-                  stop: threading.Event, late_tick_s: float = 0.005) -> None:
-        """Call ``on_tick`` at absolute deadlines ``t0 + k / rate_hz`` until ``stop`` is set,
-        blocking the calling thread (``TimeSource.sleep_until_blocking``); ``stop`` is looked
-        at after every sleep, so no tick starts once it is set."""
+    def run_ticks(self, rate_hz: float, on_tick: Callable[[Tick], float | None],
+                  stop: threading.Event, late_tick_s: float = 0.005,
+                  prepare: Callable[[float], None] | None = None,
+                  t0_s: float | None = None) -> None:
+        """Call ``on_tick`` at absolute deadlines ``t0 + k / rate_hz`` (``t0_s``, default now)
+        until ``stop`` is set, blocking the calling thread (``TimeSource.sleep_until_blocking``);
+        ``stop`` is looked at after every sleep, so no tick starts once it is set.
+
+        ``on_tick`` returns the time (``TimeSource.now``) its setpoints left, or None (nothing
+        sent): the send lateness (``TickStats.sent_samples_s``). ``prepare(deadline_s)``, when
+        given, runs after each tick (and before the first sleep) with the next deadline, so the
+        work that does not depend on the wake-up time is done before sleeping; its CPU time
+        counts in the tick's work."""
         period = self._period_s(rate_hz)
         src = self.time_source
-        t0 = src.now()
+        t0 = src.now() if t0_s is None else t0_s
         k = 0
+        if prepare is not None:
+            prepare(t0)
         while not stop.is_set():
             deadline = t0 + k * period
             src.sleep_until_blocking(deadline)
@@ -373,5 +404,13 @@ class Clock:
                 return
             tick = self._record(k, deadline, late_tick_s)
             cpu0 = time.thread_time()
-            on_tick(tick)
-            k = self._next(k, t0, period, time.thread_time() - cpu0)
+            sent_s = on_tick(tick)
+            if sent_s is not None:
+                late = max(0.0, sent_s - deadline)
+                self.stats.sent_samples_s.append(late)
+                self.stats.max_sent_lateness_s = max(self.stats.max_sent_lateness_s, late)
+            k_next = self._next_index(k, t0, period)
+            if prepare is not None:
+                prepare(t0 + k_next * period)
+            self._account(k, k_next, time.thread_time() - cpu0)
+            k = k_next

@@ -122,6 +122,14 @@ class SetpointGenerator:
     def _trajectory(self) -> Trajectory:
         return self._traj_fast[0]
 
+    @property
+    def inputs(self) -> tuple[object, ...]:
+        """What ``at`` computes from besides the clock state (the trajectory and its fast twin,
+        lead, feed-forward gains, frame): a new tuple whose items are replaced, never mutated,
+        when any of them changes, so a setpoint computed earlier is still valid while they are
+        the same objects (fleet.mission.setpoint_round)."""
+        return (self._traj_fast, self.lead_s, self.acc_xy_gain, self.drag_per_s, self.frame)
+
     def at(self, state: ClockState) -> Setpoint:
         if self.lead_s > 0.0:  # the trajectory taken ``lead_s`` ahead (the autopilot's lag)
             state = ClockState(state.t_s, state.tau_s + state.rate * self.lead_s, state.rate,

@@ -19,6 +19,7 @@ stream before commanding Hold or Land knows nothing is sent after it.
 from __future__ import annotations
 
 import logging
+import math
 import sys
 import threading
 from collections.abc import Callable
@@ -32,9 +33,10 @@ JOIN_PERIODS = 4.0  # stop() waits this many tick periods (+ the last tick's wor
 class TickThread:
     """``on_tick`` at ``rate_hz`` on a thread of its own (see the module docstring)."""
 
-    def __init__(self, clock: Clock, rate_hz: float, on_tick: Callable[[Tick], None],
+    def __init__(self, clock: Clock, rate_hz: float, on_tick: Callable[[Tick], float | None],
                  late_tick_s: float = 0.005, switch_interval_s: float | None = None,
-                 name: str = "setpoints") -> None:
+                 name: str = "setpoints",
+                 prepare: Callable[[float], None] | None = None) -> None:
         if switch_interval_s is not None and switch_interval_s <= 0:
             raise ValueError(f"switch interval must be positive, got {switch_interval_s}")
         self.clock = clock
@@ -43,10 +45,23 @@ class TickThread:
         self.late_tick_s = late_tick_s
         self.switch_interval_s = switch_interval_s
         self.name = name
+        self.prepare = prepare
+        self.t0_s: float | None = None  # the first deadline (the phase of all the others)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._saved_interval_s: float | None = None
         self.failed: BaseException | None = None  # what ended the thread, if not stop()
+
+    def offset_slot_s(self, after_s: float) -> float:
+        """The first time >= ``after_s`` half a tick period after one of the thread's deadlines
+        (``after_s`` itself before the thread started): when the event loop's own periodic work
+        (its beat, the monitor) is best due, so that it does not hold the GIL while the
+        setpoint thread wakes up and sends."""
+        if self.t0_s is None:
+            return after_s
+        period_s = 1.0 / self.rate_hz
+        base = self.t0_s + 0.5 * period_s
+        return base + math.ceil((after_s - base) / period_s) * period_s
 
     @property
     def running(self) -> bool:
@@ -59,6 +74,7 @@ class TickThread:
             self._saved_interval_s = sys.getswitchinterval()
             sys.setswitchinterval(self.switch_interval_s)
         self._stop.clear()
+        self.t0_s = self.clock.now_s()
         self._thread = threading.Thread(target=self._run, name=self.name, daemon=True)
         self._thread.start()
         log.debug("%s thread started at %.0f Hz (switch interval %s s)", self.name,
@@ -66,7 +82,8 @@ class TickThread:
 
     def _run(self) -> None:
         try:
-            self.clock.run_ticks(self.rate_hz, self.on_tick, self._stop, self.late_tick_s)
+            self.clock.run_ticks(self.rate_hz, self.on_tick, self._stop, self.late_tick_s,
+                                 self.prepare, self.t0_s)
         except BaseException as err:  # the owner sees it in ``failed`` (and the log)
             self.failed = err
             log.exception("%s thread failed", self.name)

@@ -268,6 +268,8 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
         "sent_p50_ms": stats.percentile_s(50, sent=True) * 1e3,
         "tick_p50_ms": stats.percentile_s(50) * 1e3,
         "sent_max_ms": stats.max_sent_lateness_s * 1e3, "sent_ticks": len(stats.sent_samples_s),
+        "sent_prepared": m.prepared.sent_prepared if m.prepared else 0,
+        "sent_live": m.prepared.sent_live if m.prepared else 0,
         "work_max_ms": stats.max_work_s * 1e3,
         "load_avg": os.getloadavg()[0],
         "capture_p95_m": res.capture_error_p95_m, "captures": taken_before,
@@ -403,7 +405,9 @@ def report(name: str, r: dict[str, Any], f: dict[str, float]) -> None:
               f"once): p50 {r['sent_p50_ms']:.2f} ms, p99 {r['sent_p99_ms']:.2f} ms, max "
               f"{r['sent_max_ms']:.1f} ms over {r['sent_ticks']} rounds; p99 ours / floor = "
               f"{sratio:.2f} (the floor sends nothing: its wake-up is its send)")
-        print(f"wake-up lateness p50 {r['tick_p50_ms']:.2f} ms; floor p50 {f['p50_ms']:.2f} ms")
+        print(f"wake-up lateness p50 {r['tick_p50_ms']:.2f} ms; floor p50 {f['p50_ms']:.2f} ms; "
+              f"setpoints sent as prepared before the sleep {r['sent_prepared']}, computed at "
+              f"the wake-up {r['sent_live']}")
     where = (f"setpoint thread, switch interval {r['switch_interval_s']} s"
              if r["setpoint_thread"] else "event-loop ticks")
     print(f"setpoints from: {where}")

@@ -63,6 +63,13 @@ class FlightTolerances(_Model):
         True, description="the setpoint thread computes the plan's next setpoints before it "
         "sleeps and only sends them at the wake-up (when on time and nothing they came from "
         "changed; fleet.mission.setpoint_round), so the send follows the wake-up directly")
+    setpoint_prepared_max_late_s: float = Field(
+        0.025, ge=0, le=0.1, description="a prepared setpoint is sent only by a tick at most "
+        "this late (it is then this much older than one computed at the wake-up: 0.1 m at 4 "
+        "m/s, and the path's own velocity / acceleration go with it); later ticks compute it "
+        "for the time they run. Computing it late costs more than the age it saves on a "
+        "loaded machine: measured there, 14-24 ms (p50) from wake-up to the last send when "
+        "computed live, docs/benchmarks.md")
     global_position_rate_hz: float | None = Field(
         10.0, gt=0, le=50.0, description="GLOBAL_POSITION_INT rate asked of the autopilot at "
         "connect (MAVSDK set_rate_position; None: the autopilot's, PX4: 50 Hz). It feeds the "

@@ -114,7 +114,7 @@ def test_prepared_round_sends_what_was_prepared_only_when_nothing_changed() -> N
             real = v.send_setpoint
             v.send_setpoint = (lambda sp, vid=vid, real=real:  # type: ignore[method-assign]
                                (sent.append((vid, sp)), real(sp))[1])
-        pr = PreparedRound(m, late_tick_s=0.005)
+        pr = PreparedRound(m, max_late_s=0.005)
 
         def tick(deadline_s: float, late_s: float = 0.0) -> Tick:
             now = deadline_s + late_s

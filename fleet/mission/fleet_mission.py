@@ -218,7 +218,7 @@ class FleetMission(MissionCore):
             raise FleetError("connect() first")
         self.bind_loop()
         self.deadman.start()
-        self.prepared = PreparedRound(self, self.tol.late_tick_s) \
+        self.prepared = PreparedRound(self, self.tol.setpoint_prepared_max_late_s) \
             if self.tol.setpoint_prepare else None
         stream = TickThread(self.clock, self.tol.setpoint_rate_hz, self._thread_round,
                             self.tol.late_tick_s, self.tol.gil_switch_interval_s,

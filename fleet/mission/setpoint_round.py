@@ -14,8 +14,8 @@ computes, for every vehicle streaming the plan, the setpoint at the clock state 
 deadline; at the wake-up, ``send(tick)`` only sends it, under the same lock and checks as
 ``send_round``, when
 
-- the tick is on time (``tick.lateness_s <= late_tick_s``: the setpoint is then at most that
-  old, 2 cm at 4 m/s for 5 ms), and
+- the tick is late by at most ``max_late_s`` (``FlightTolerances.
+  setpoint_prepared_max_late_s``: the setpoint is then at most that old), and
 - nothing it was computed from changed meanwhile: the stream mode, the generator object, its
   trajectory and parameters (``SetpointGenerator.inputs``), the mission clock's rate schedule
   (``Clock.schedule``: a pause, a resume or a freeze replaces it), compared by identity.
@@ -104,9 +104,9 @@ class PreparedRound:
     """The setpoint thread's round with the plan's setpoints computed before it sleeps (see the
     module docstring). ``prepare`` and ``send`` are called from that thread only."""
 
-    def __init__(self, m: MissionCore, late_tick_s: float) -> None:
+    def __init__(self, m: MissionCore, max_late_s: float) -> None:
         self.m = m
-        self.late_tick_s = late_tick_s
+        self.max_late_s = max_late_s
         self._prepared: dict[str, _Prepared] = {}
         self.sent_prepared = 0  # setpoints sent as prepared (figures: bench/bench_fleet.py)
         self.sent_live = 0  # computed at the wake-up (late tick, a change, another mode)
@@ -127,7 +127,7 @@ class PreparedRound:
         """Tick ``tick``'s round: the prepared setpoints where still valid, else computed now."""
         m = self.m
         prepared = self._prepared
-        on_time = tick.lateness_s <= self.late_tick_s
+        on_time = tick.lateness_s <= self.max_late_s
         rst = None
         rst_done = False
         for vid, r in list(m.runs.items()):

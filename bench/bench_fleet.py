@@ -56,7 +56,7 @@ from bench_timer import summary, timer_child  # bench/ is on sys.path: the scrip
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from fleet.link import FleetConfig, VehicleConfig
-from fleet.mission import FleetMission, Pacer
+from fleet.mission import FleetMission
 from fleet.params import FlightTolerances
 from fleet.safety import pairwise_separation
 from fleet.stream import Setpoint, SetpointGenerator
@@ -167,11 +167,9 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
     stall_t: list[float] = []
     stall_tau: list[float] = []
 
-    pacer = Pacer(m, 0.05)  # off the setpoint thread's deadlines, as the mission's own loops
-
     async def sample_errors() -> None:
         while True:
-            await pacer.sleep()
+            await asyncio.sleep(0.05)
             s, pl = m.samples(), m.planned_now()
             e = [float(np.linalg.norm(s[v].pos_enu - pl[v])) for v in pl if v in s]
             if e and m.phase == "executing":

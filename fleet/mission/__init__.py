@@ -117,7 +117,7 @@ if TYPE_CHECKING:
     )
     from fleet.mission.types import FlightEvent, FlightResult, TrackingStats, match_vehicles
     from fleet.mission.vehicle_run import FieldView, FlagView, StreamMode, VehicleRun
-    from fleet.mission.watch import Pacer, act, monitor_loop, telemetry_loop
+    from fleet.mission.watch import act, monitor_loop, telemetry_loop
 
 __all__ = [
     "AIRBORNE_PHASES",
@@ -158,7 +158,6 @@ __all__ = [
     "MissionCore",
     "MissionHandle",
     "MissionRecorder",
-    "Pacer",
     "PlanningExecutor",
     "PreparedRound",
     "ProcessPlanningExecutor",
@@ -278,7 +277,6 @@ _LAZY = {
     "MissionCore": "fleet.mission.core",
     "MissionHandle": "fleet.mission.handle",
     "MissionRecorder": "fleet.mission.records",
-    "Pacer": "fleet.mission.watch",
     "PlanningExecutor": "fleet.mission.planning_worker",
     "PreparedRound": "fleet.mission.setpoint_round",
     "ProcessPlanningExecutor": "fleet.mission.planning_worker",

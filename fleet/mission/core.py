@@ -38,7 +38,6 @@ from fleet.safety.deadman import DeadMan
 from fleet.safety.monitor import SafetyMonitor, VehicleSample
 from fleet.stream.clock import Clock, MonotonicTime, TimeSource
 from fleet.stream.setpoints import Trajectory
-from fleet.stream.ticker import TickThread
 from planner.arrays import FloatArray
 from planner.params import SafetyParams
 
@@ -143,7 +142,6 @@ class MissionCore:
         self._phase_changed = asyncio.Event()
         self._tg: asyncio.TaskGroup | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
-        self.ticker: TickThread | None = None  # the setpoint thread while run() runs
         self.duration_s = max(float(vp.trajectory.duration_s) for vp in self.vplans.values())
 
     # --- per-vehicle views: the names of the parallel dicts ``runs`` replaced (writable) ------

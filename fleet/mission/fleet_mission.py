@@ -224,7 +224,6 @@ class FleetMission(MissionCore):
                             self.tol.late_tick_s, self.tol.gil_switch_interval_s,
                             prepare=self.prepared.prepare if self.prepared else None) \
             if self.tol.setpoint_thread and not self.virtual_time else None
-        self.ticker = stream
         try:
             try:
                 async with asyncio.TaskGroup() as tg:
@@ -258,7 +257,6 @@ class FleetMission(MissionCore):
         finally:
             if stream is not None:
                 stream.stop()
-            self.ticker = None
             self._tg = None
             self.deadman.stop()
         return self.result()
@@ -282,10 +280,8 @@ class FleetMission(MissionCore):
 
     async def _loop_beat(self, stream: TickThread) -> None:
         """With the setpoint thread: the event loop's side at the same rate (the dead-man's
-        beat, a dead-man trip, the captures due), half a period after the thread's deadlines
-        (``TickThread.offset_slot_s``); raises what ended the thread."""
-        async for tick in self.loop_clock.ticks(self.tol.setpoint_rate_hz, self.tol.late_tick_s,
-                                                stream.offset_slot_s(self.clock.now_s())):
+        beat, a dead-man trip, the captures due); raises what ended the thread."""
+        async for tick in self.loop_clock.ticks(self.tol.setpoint_rate_hz, self.tol.late_tick_s):
             if stream.failed is not None:
                 raise FleetError(f"the setpoint thread failed: {stream.failed!r}") \
                     from stream.failed

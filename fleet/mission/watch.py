@@ -24,37 +24,10 @@ _ACTING = frozenset({FleetPhase.EXECUTING, FleetPhase.PAUSED, FleetPhase.RETURNI
                      FleetPhase.TAKEOFF})
 
 
-class Pacer:
-    """The sleeps of a periodic loop, ``period_s`` apart. While the setpoint thread runs
-    (``m.ticker``) each wake-up is on a grid ``period_s`` apart moved to the first point half a
-    tick period after one of the thread's deadlines (fleet.stream.ticker ``offset_slot_s``):
-    the loop's work then does not hold the GIL when the thread wakes (a free-running loop
-    drifts through the thread's deadlines). Late by a whole period: the missed ones are
-    dropped, never bursted. Without the thread: a plain ``asyncio.sleep(period_s)``."""
-
-    def __init__(self, m: MissionCore, period_s: float) -> None:
-        self.m = m
-        self.period_s = period_s
-        self.target_s: float | None = None
-
-    async def sleep(self) -> None:
-        t = self.m.ticker
-        if t is None or t.t0_s is None:
-            self.target_s = None
-            await asyncio.sleep(self.period_s)
-            return
-        now = self.m.clock.now_s()
-        target = (now if self.target_s is None else self.target_s) + self.period_s
-        if target < now:
-            target = now + self.period_s
-        self.target_s = target
-        await asyncio.sleep(max(0.0, t.offset_slot_s(target) - now))
-
-
 async def monitor_loop(m: MissionCore) -> None:
-    pacer = Pacer(m, 1.0 / m.tol.monitor_rate_hz)
+    period = 1.0 / m.tol.monitor_rate_hz
     while True:
-        await pacer.sleep()
+        await asyncio.sleep(period)
         if m.deadman.check():
             m.stalled()
         m.fault("monitor")
@@ -108,9 +81,9 @@ async def act(m: MissionCore, ev: MonitorEvent) -> None:
 
 async def telemetry_loop(m: MissionCore) -> None:
     """The 10 Hz telemetry records (one per vehicle) while a recorder is set."""
-    pacer = Pacer(m, 1.0 / m.tol.telemetry_rate_hz)
+    period = 1.0 / m.tol.telemetry_rate_hz
     while True:
-        await pacer.sleep()
+        await asyncio.sleep(period)
         if m.recorder is None:
             continue
         snap = build_snapshot(m).as_dict()

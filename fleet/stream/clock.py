@@ -358,17 +358,15 @@ class Clock:
             raise ValueError(f"tick rate must be in (0, 1000] Hz, got {rate_hz}")
         return 1.0 / rate_hz
 
-    async def ticks(self, rate_hz: float, late_tick_s: float = 0.005,
-                    t0_s: float | None = None) -> AsyncIterator[Tick]:
-        """Yield forever at absolute deadlines ``t0 + k / rate_hz`` (on the event loop; ``t0_s``,
-        default now)."""
+    async def ticks(self, rate_hz: float, late_tick_s: float = 0.005) -> AsyncIterator[Tick]:
+        """Yield forever at absolute deadlines ``t0 + k / rate_hz`` (on the event loop)."""
         period = self._period_s(rate_hz)
         src = self.time_source
         # per-tick work (CPU) figures are for real time; in virtual time they cost a syscall
         # a tick for nothing (fleet.stream.virtual_time)
         cpu: Callable[[], float] = (
             (lambda: 0.0) if getattr(src, "virtual", False) else time.thread_time)
-        t0 = src.now() if t0_s is None else t0_s
+        t0 = src.now()
         k = 0
         while True:
             deadline = t0 + k * period

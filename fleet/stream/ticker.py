@@ -19,7 +19,6 @@ stream before commanding Hold or Land knows nothing is sent after it.
 from __future__ import annotations
 
 import logging
-import math
 import sys
 import threading
 from collections.abc import Callable
@@ -51,17 +50,6 @@ class TickThread:
         self._thread: threading.Thread | None = None
         self._saved_interval_s: float | None = None
         self.failed: BaseException | None = None  # what ended the thread, if not stop()
-
-    def offset_slot_s(self, after_s: float) -> float:
-        """The first time >= ``after_s`` half a tick period after one of the thread's deadlines
-        (``after_s`` itself before the thread started): when the event loop's own periodic work
-        (its beat, the monitor) is best due, so that it does not hold the GIL while the
-        setpoint thread wakes up and sends."""
-        if self.t0_s is None:
-            return after_s
-        period_s = 1.0 / self.rate_hz
-        base = self.t0_s + 0.5 * period_s
-        return base + math.ceil((after_s - base) / period_s) * period_s
 
     @property
     def running(self) -> bool:

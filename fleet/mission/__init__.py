@@ -90,6 +90,7 @@ if TYPE_CHECKING:
     from fleet.mission.replan_apply import apply, captures_done, remaining
     from fleet.mission.report import build_result, build_snapshot
     from fleet.mission.sequence import RELAND_MODES, fly_sequence, land_all, safe_end
+    from fleet.mission.setpoint_round import PreparedRound, send_round, setpoint_for
     from fleet.mission.sortie_resume import (
         SCHEMA,
         SORTIES_FILE,
@@ -159,6 +160,7 @@ __all__ = [
     "MissionHandle",
     "MissionRecorder",
     "PlanningExecutor",
+    "PreparedRound",
     "ProcessPlanningExecutor",
     "RecoveryMission",
     "Replanner",
@@ -220,6 +222,8 @@ __all__ = [
     "safe_end",
     "save_swap",
     "send_hover_now",
+    "send_round",
+    "setpoint_for",
     "start",
     "start_offboard_streaming",
     "status",
@@ -278,6 +282,7 @@ _LAZY = {
     "MissionHandle": "fleet.mission.handle",
     "MissionRecorder": "fleet.mission.records",
     "PlanningExecutor": "fleet.mission.planning_worker",
+    "PreparedRound": "fleet.mission.setpoint_round",
     "ProcessPlanningExecutor": "fleet.mission.planning_worker",
     "RecoveryMission": "fleet.mission.recovery",
     "Replanner": "fleet.mission.dropout",
@@ -339,6 +344,8 @@ _LAZY = {
     "safe_end": "fleet.mission.sequence",
     "save_swap": "fleet.mission.sortie_resume",
     "send_hover_now": "fleet.mission.phases",
+    "send_round": "fleet.mission.setpoint_round",
+    "setpoint_for": "fleet.mission.setpoint_round",
     "start": "fleet.mission.dropout",
     "start_offboard_streaming": "fleet.mission.phases",
     "status": "fleet.mission.dropout",

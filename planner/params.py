@@ -363,6 +363,10 @@ class BatteryParams(_Model):
     live_margin_pct: float = Field(
         10.0, gt=0, le=50, description="in flight: a battery this many % of capacity below "
         "its planned state returns that vehicle early (fleet.mission.sorties)")
+    replan_task_s: float = Field(
+        30.0, gt=0, description="after a dropout: the dropped vehicle's remaining work is "
+        "re-allocated in pieces of its trajectory at most this long (planner.mission."
+        "sortie_replan)")
 
     @property
     def usable_wh(self) -> float:

@@ -19,7 +19,13 @@ every vehicle landed and its battery swapped in between::
 - ``energy_wh`` the model's energy of each vehicle's sortie (planner.energy; climb from the
   launch point and landing included); ``wait_s`` how long the vehicles hover at their start
   point before the first leg (the sortie's approach legs are timed to reach the unsplit
-  mission together).
+  mission together);
+- ``replan`` (optional, files without it read as before): the sortie was re-split after a
+  vehicle dropped out (planner.mission.sortie_replan): ``{"dropped": "uav2", "after_sortie": 1,
+  "tasks": {"uav1": [[u_from, u_to], ...]}}``, the pieces of the dropped vehicle's unsplit
+  trajectory (``vehicles``' time) each vehicle flies in it after its own part; the plan's
+  ``metrics.sortie_replans`` lists the re-plans' figures (added sorties and time, captures
+  re-allocated and unreachable).
 
 A file without ``sorties`` (all files before them, and plans made without a battery) reads as one
 sortie: ``Plan.sortie_plans()`` returns ``[plan]``.
@@ -46,18 +52,25 @@ class Sortie:
     vehicles: list[VehiclePlan]
     energy_wh: dict[str, float] = field(default_factory=dict)
     wait_s: float = 0.0
+    #: re-split after a dropout (planner.mission.sortie_replan): ``dropped``, ``after_sortie``,
+    #: ``tasks`` {vehicle: [[u_from, u_to], ...]} (the dropped vehicle's unsplit times); None
+    replan: dict[str, Any] | None = None
 
     @property
     def duration_s(self) -> float:
         return max((v.trajectory.duration_s for v in self.vehicles), default=0.0)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"index": int(self.index),
-                "plan_span_s": [float(self.plan_span_s[0]), float(self.plan_span_s[1])],
-                "energy_wh": {k: float(v) for k, v in self.energy_wh.items()},
-                "wait_s": float(self.wait_s),
-                "vehicles": [{k: v for k, v in vp.to_dict().items() if k != "launch"}
-                             for vp in self.vehicles]}
+        out: dict[str, Any] = {
+            "index": int(self.index),
+            "plan_span_s": [float(self.plan_span_s[0]), float(self.plan_span_s[1])],
+            "energy_wh": {k: float(v) for k, v in self.energy_wh.items()},
+            "wait_s": float(self.wait_s),
+            "vehicles": [{k: v for k, v in vp.to_dict().items() if k != "launch"}
+                         for vp in self.vehicles]}
+        if self.replan is not None:
+            out["replan"] = self.replan
+        return out
 
 
 def _finite(v: Any, where: str) -> float:
@@ -108,8 +121,11 @@ def sorties_from_dict(raw: Any, launch: dict[str, list[float]],
         if not isinstance(energy, dict):
             raise ValueError(f"{w}.energy_wh: expected an object")
         e = {str(k): _finite(x, f"{w}.energy_wh.{k}") for k, x in energy.items()}
+        rp = s.get("replan")
+        if rp is not None and not isinstance(rp, dict):
+            raise ValueError(f"{w}.replan: expected an object")
         out.append(Sortie(i + 1, (a, b), vehicles, e,
-                          _finite(s.get("wait_s", 0.0), f"{w}.wait_s")))
+                          _finite(s.get("wait_s", 0.0), f"{w}.wait_s"), rp))
     return out
 
 

@@ -45,6 +45,7 @@ if TYPE_CHECKING:
         reference_min_separation,
     )
     from planner.mission.sortie_legs import SortieContext, ground_wh, shift_coeffs, slice_segments
+    from planner.mission.sortie_replan import SortieReplan, SortieTask, make_tasks, replan_sorties
     from planner.mission.sorties import sortie_energy_check, split_plan, split_prepared
     from planner.mission.track import Track, turn_coeffs
 
@@ -64,6 +65,8 @@ __all__ = [
     "ReplanError",
     "ReplanResult",
     "SortieContext",
+    "SortieReplan",
+    "SortieTask",
     "Track",
     "View",
     "ViewKey",
@@ -81,6 +84,7 @@ __all__ = [
     "hold",
     "keep_level_h",
     "launch_points",
+    "make_tasks",
     "min_clearance",
     "min_separation",
     "min_separation_fleet",
@@ -92,6 +96,7 @@ __all__ = [
     "reference_min_clearance",
     "reference_min_separation",
     "reference_start_state",
+    "replan_sorties",
     "return_home",
     "safe_space",
     "safe_start",
@@ -123,6 +128,8 @@ _LAZY = {
     "ReplanError": "planner.mission.replan",
     "ReplanResult": "planner.mission.replan",
     "SortieContext": "planner.mission.sortie_legs",
+    "SortieReplan": "planner.mission.sortie_replan",
+    "SortieTask": "planner.mission.sortie_replan",
     "Track": "planner.mission.track",
     "View": "planner.mission.replan_base",
     "ViewKey": "planner.mission.replan_base",
@@ -140,6 +147,7 @@ _LAZY = {
     "hold": "planner.mission.legs",
     "keep_level_h": "planner.mission.prune_captures",
     "launch_points": "planner.mission.outer_loop",
+    "make_tasks": "planner.mission.sortie_replan",
     "min_clearance": "planner.mission.separation",
     "min_separation": "planner.mission.separation",
     "min_separation_fleet": "planner.mission.separation",
@@ -151,6 +159,7 @@ _LAZY = {
     "reference_min_clearance": "planner.mission.separation",
     "reference_min_separation": "planner.mission.separation",
     "reference_start_state": "planner.mission.replan_base",
+    "replan_sorties": "planner.mission.sortie_replan",
     "return_home": "planner.mission.legs",
     "safe_space": "planner.mission.prep",
     "safe_start": "planner.mission.prep",

@@ -61,6 +61,18 @@ def split_looped(n: int = 2, battery: BatteryParams = BATTERY) -> tuple[Plan, Pl
     return plan, split_plan(plan, params, open_sky_context(params))
 
 
+#: usable 1.92 Wh: the 49 s looped mission of three vehicles 12 m apart needs two sorties
+WIDE = BATTERY.model_copy(update={"capacity_wh": 2.4, "replan_task_s": 8.0})
+
+
+def split_wide() -> tuple[Plan, PlannerParams]:
+    """(split plan, params): three looped vehicles 12 m apart, two sorties of ``WIDE``."""
+    params = sortie_params(WIDE)
+    plan = looped_plan(3, spacing_m=12.0, leg_m=20.0)
+    plan.params = params.model_dump(mode="json")
+    return split_plan(plan, params, open_sky_context(params)), params
+
+
 def sortie_plan_worker(req: dict[str, Any]) -> dict[str, Any]:
     """A daemon planning worker for tests (``daemon.planning_worker``): the looped mission at
     the request's launch points, split for ``BATTERY`` into two sorties (a real plan file)."""

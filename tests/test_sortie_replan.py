@@ -22,24 +22,18 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 sys.path.insert(0, str(Path(__file__).parent))
-from sortie_helpers import BATTERY, looped_plan, open_sky_context, sortie_params
+from sortie_helpers import WIDE, open_sky_context, split_wide
 
 from planner.energy import EnergyParams, trajectory_energy_wh
 from planner.errors import PlanningError
 from planner.io import read_plan, write_plan
-from planner.mission import ground_wh, min_separation, replan_sorties, split_plan
+from planner.mission import ground_wh, min_separation, replan_sorties
 from planner.yardstick import check_plan
-
-#: usable 1.92 Wh: the 49 s mission of three vehicles 12 m apart needs two sorties
-WIDE = BATTERY.model_copy(update={"capacity_wh": 2.4, "replan_task_s": 8.0})
 
 
 @pytest.fixture(scope="module")
 def split3():
-    params = sortie_params(WIDE)
-    plan = looped_plan(3, spacing_m=12.0, leg_m=20.0)
-    plan.params = params.model_dump(mode="json")
-    out = split_plan(plan, params, open_sky_context(params))
+    out, params = split_wide()
     assert out.sorties is not None and len(out.sorties) == 2
     return out, params
 

@@ -5,7 +5,8 @@ mission stays in SWAP), a resume after the swap flies sortie 2; the capture mani
 both sorties' captures in one sequence on one mission clock, and the report's sortie rows show
 it (daemon.reports.sortie_rows). A vehicle whose live battery falls more than the margin below
 the model returns alone, early, on a planned path while the other flies on
-(fleet.mission.battery_return). A sortie mission refuses a dropout with the reason."""
+(fleet.mission.battery_return). A vehicle dropped during a sortie has its work re-split onto
+the others' later sorties in SWAP (fleet.mission.sortie_dropout)."""
 
 from __future__ import annotations
 
@@ -16,16 +17,14 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-from fly_helpers import fleet_for, safety, tolerances
-from sortie_helpers import split_looped
+from fly_helpers import tolerances
+from sortie_helpers import open_sky_context, split_looped, split_wide
 from vt_helpers import VtFlight
 
-from daemon.errors import CommandRejected
 from daemon.reports.sortie_rows import sortie_rows
-from daemon.service import drop_command
-from fleet.errors import CommandFailed
-from fleet.mission import FleetMission, LocalReplanner, MissionRecorder
+from fleet.mission import MissionRecorder
 from fleet.mission import enabled as dropout_enabled
+from planner.io import read_plan
 from planner.params import BatteryParams
 
 
@@ -127,28 +126,63 @@ def test_battery_below_the_model_returns_that_vehicle_alone() -> None:
     assert m.monitor.min_separation_m >= m.safety.d_safe_m
 
 
-def test_a_sortie_mission_refuses_a_dropout_and_says_why() -> None:
-    """Re-planning the remaining sorties after a dropout is not built: ``drop`` is refused
-    with the reason (fleet and daemon), and automatic dropouts stay off (the fleet pauses as
-    without a re-planner); the same plan without sorties takes the drop request."""
-    unsplit, plan = split_looped()
-    tol = tolerances(dropout_link_timeout_s=2.0)
-    m = FleetMission(plan, fleet_for(2, 0), tol, safety())
-    one = FleetMission(unsplit, fleet_for(2, 0), tol, safety())
-    m.replanner = LocalReplanner(plan)  # its worker process starts on the first re-plan only
-    one.replanner = LocalReplanner(unsplit)
-    try:
-        with pytest.raises(CommandFailed) as err:
-            m.drop("uav1")
-        assert "split into sorties" in str(err.value) and "not supported" in str(err.value)
-        assert not dropout_enabled(m) and not m.dropped
-        with pytest.raises(CommandRejected) as rej:
-            drop_command(m, "uav1", "operator", "EXECUTING")
-        assert "split into sorties" in str(rej.value)
-        assert dropout_enabled(one)
-        with pytest.raises(CommandFailed) as err:  # refused for its phase only (not flying)
-            one.drop("uav1")
-        assert "phase" in str(err.value)
-    finally:
-        m.replanner.close()
-        one.replanner.close()
+def test_a_vehicle_dropped_in_a_sortie_has_its_work_resplit_in_swap(tmp_path: Path) -> None:
+    """Three vehicles, two sorties: uav2 is dropped (``drop``, as ``cmd/drop``) during sortie 1.
+    uav1 and uav3 fly their own legs of sortie 1 on (no pause); in SWAP its captures from the
+    drop on are re-split onto their later sorties (planner.mission.sortie_replan, inline with
+    the mission's sortie context), an event and the status give the cost, the re-split plan is
+    written; every following sortie flies without arming uav2, and the others take every
+    re-allocated capture, never closer than d_safe (nor to uav2's column: the pieces of its
+    path near it are reported unreachable)."""
+    plan, params = split_wide()
+    f = VtFlight(plan, tolerances(dropout_link_timeout_s=2.0))
+    m = f.m
+    m.sortie_context = open_sky_context(params)
+    m.recorder = rec = MissionRecorder.create(tmp_path, "sortie-drop")
+    seen: dict[str, object] = {"uav2_armed": [], "swaps": 0}
+    rest = ("uav1", "uav3")
+
+    async def scenario(f: VtFlight, task: object) -> None:
+        await f.executing(2.0)
+        assert dropout_enabled(m)
+        m.drop("uav2")
+        await f.until(lambda: m.phase == "swap", "SWAP after sortie 1")
+        seen["status"] = m.snapshot().get("dropout")
+        while m.phase == "swap":
+            seen["swaps"] += 1  # type: ignore[operator]
+            for vid in rest:  # the battery swap
+                f.vehicle(vid).low_battery(100.0)
+            await f.until(lambda: all(m.vehicles[v].battery_pct >= 99.9 for v in rest),
+                          "fresh batteries seen")
+            m.resume()
+            await f.until(lambda: m.phase in ("executing", "landed", "failed"), "the next one")
+            seen["uav2_armed"].append(f.vehicle("uav2").true_state().armed)  # type: ignore
+            if not m.sorties.has_next():
+                return  # the last one: the flight ends with it
+            await f.until(lambda: m.phase in ("swap", "failed"), "the next SWAP")
+
+    res = f.fly(scenario)
+    ev = {e.kind: e for e in reversed(m.events)}
+    assert "sortie_dropout" in ev and ev["sortie_replanned"].vehicle_id == "uav2"
+    phases = [e.data.get("phase") for e in m.events if e.kind == "phase"]
+    assert "paused" not in phases and "returning" not in phases, phases
+    rp = ev["sortie_replanned"].data
+    lost = [c for c in plan.vehicle("uav2").captures if c.t_s >= m.sorties.drop_from_s["uav2"]]
+    # uav2 landed where it was dropped, beside its own path: the pieces of its path within
+    # d_safe of its column cannot be flown (reported), the others are re-allocated
+    assert rp["captures_reallocated"] + rp["captures_unreachable"] == len(lost)
+    assert rp["captures_reallocated"] > 0 and rp["captures_unreachable"] > 0
+    assert 0.0 < rp["coverage_reachable"] < 1.0 and rp["added_time_s"] > 0.0
+    assert seen["status"]["sortie_replans"][0]["dropped"] == "uav2"  # type: ignore[index]
+    assert res.phase == "landed" and all(f.on_ground().values()), res
+    n = len(m.sorties.plans)
+    assert n == rp["sorties"] and seen["swaps"] == n - 1 and res.sorties_planned == n
+    assert seen["uav2_armed"] == [False] * (n - 1)  # never armed again
+    own = sum(len(v.captures) for s in plan.sorties for v in s.vehicles if v.id in rest)
+    assert sum(m.captures.done(v) for v in rest) == own + rp["captures_reallocated"]
+    assert m.monitor.min_separation_m >= m.safety.d_safe_m
+    back = read_plan(rec.dir / "plan_resplit.json")
+    assert len(back.sorties) == n and back.sorties[1].replan["dropped"] == "uav2"
+    assert json.loads((rec.dir / "sorties.json").read_text())["replans"][0] == {
+        k: v for k, v in rp.items() if k in back.metrics["sortie_replans"][0]}
+    rec.close()

@@ -24,7 +24,7 @@ if TYPE_CHECKING:
     from fleet.mission.dropout import (
         DROP_KINDS,
         RETURN_FAILSAFE,
-        SORTIES_REFUSED,
+        SAFE_ALT_MARGIN_M,
         LocalReplanner,
         Replanner,
         drop_vehicle,
@@ -36,6 +36,7 @@ if TYPE_CHECKING:
         tick,
         worker_prepare,
         worker_replan,
+        worker_resplit,
     )
     from fleet.mission.fleet_mission import ASK_WAIT_S, PHASES, FleetMission
     from fleet.mission.handle import FleetSnapshot, MissionHandle, VehicleSnapshot, finite_or_none
@@ -84,6 +85,15 @@ if TYPE_CHECKING:
     from fleet.mission.replan_apply import apply, captures_done, remaining
     from fleet.mission.report import build_result, build_snapshot
     from fleet.mission.sequence import RELAND_MODES, fly_sequence, land_all, safe_end
+    from fleet.mission.sortie_dropout import (
+        BATTERY_RETURN_REASON,
+        PLAN_FILE,
+        flying,
+        from_s,
+        in_flight,
+        pending,
+        resplit,
+    )
     from fleet.mission.sortie_resume import (
         SCHEMA,
         SORTIES_FILE,
@@ -92,14 +102,7 @@ if TYPE_CHECKING:
         save_swap,
         swap_record,
     )
-    from fleet.mission.sorties import (
-        BATTERY_RETURN_REASON,
-        SortieRun,
-        end_sortie,
-        mission_clock_s,
-        request_next,
-        swap,
-    )
+    from fleet.mission.sorties import SortieRun, end_sortie, mission_clock_s, request_next, swap
     from fleet.mission.state import (
         AIRBORNE_PHASES,
         ENDED_PHASES,
@@ -125,13 +128,14 @@ __all__ = [
     "OFFBOARD_LEAD_S",
     "PHASES",
     "PHASE_TRANSITIONS",
+    "PLAN_FILE",
     "REASON",
     "REJOIN_CLEARS",
     "RELAND_MODES",
     "RETURN_FAILSAFE",
+    "SAFE_ALT_MARGIN_M",
     "SCHEMA",
     "SORTIES_FILE",
-    "SORTIES_REFUSED",
     "TERMINAL_PHASES",
     "TERMINAL_STATES",
     "TIME_SOURCE_SKEW_S",
@@ -184,7 +188,10 @@ __all__ = [
     "fly_rejoin_leg",
     "fly_return",
     "fly_sequence",
+    "flying",
+    "from_s",
     "hover_then_offboard",
+    "in_flight",
     "land_all",
     "match_vehicles",
     "mission_clock_s",
@@ -193,6 +200,7 @@ __all__ = [
     "on_monitor_event",
     "os_error_text",
     "others_at",
+    "pending",
     "plan_home_path",
     "plan_limits",
     "read_swap",
@@ -204,6 +212,7 @@ __all__ = [
     "remaining",
     "replan_around",
     "request_next",
+    "resplit",
     "resume_blocking",
     "resume_in_swap",
     "safe_end",
@@ -223,13 +232,14 @@ __all__ = [
     "wanted",
     "worker_prepare",
     "worker_replan",
+    "worker_resplit",
     "write_atomic",
 ]
 
 _LAZY = {
     "AIRBORNE_PHASES": "fleet.mission.state",
     "ASK_WAIT_S": "fleet.mission.fleet_mission",
-    "BATTERY_RETURN_REASON": "fleet.mission.sorties",
+    "BATTERY_RETURN_REASON": "fleet.mission.sortie_dropout",
     "CALL_SHARE": "fleet.mission.refine",
     "CAPTURE_FIELDS": "fleet.mission.records",
     "DROP_KINDS": "fleet.mission.dropout",
@@ -238,13 +248,14 @@ _LAZY = {
     "OFFBOARD_LEAD_S": "fleet.mission.battery_return",
     "PHASES": "fleet.mission.fleet_mission",
     "PHASE_TRANSITIONS": "fleet.mission.state",
+    "PLAN_FILE": "fleet.mission.sortie_dropout",
     "REASON": "fleet.mission.battery_return",
     "REJOIN_CLEARS": "fleet.mission.rejoin",
     "RELAND_MODES": "fleet.mission.sequence",
     "RETURN_FAILSAFE": "fleet.mission.dropout",
+    "SAFE_ALT_MARGIN_M": "fleet.mission.dropout",
     "SCHEMA": "fleet.mission.sortie_resume",
     "SORTIES_FILE": "fleet.mission.sortie_resume",
-    "SORTIES_REFUSED": "fleet.mission.dropout",
     "TERMINAL_PHASES": "fleet.mission.state",
     "TERMINAL_STATES": "fleet.mission.records",
     "TIME_SOURCE_SKEW_S": "fleet.mission.core",
@@ -297,7 +308,10 @@ _LAZY = {
     "fly_rejoin_leg": "fleet.mission.rejoin",
     "fly_return": "fleet.mission.phases",
     "fly_sequence": "fleet.mission.sequence",
+    "flying": "fleet.mission.sortie_dropout",
+    "from_s": "fleet.mission.sortie_dropout",
     "hover_then_offboard": "fleet.mission.phases",
+    "in_flight": "fleet.mission.sortie_dropout",
     "land_all": "fleet.mission.sequence",
     "match_vehicles": "fleet.mission.types",
     "mission_clock_s": "fleet.mission.sorties",
@@ -306,6 +320,7 @@ _LAZY = {
     "on_monitor_event": "fleet.mission.dropout",
     "os_error_text": "fleet.mission.records",
     "others_at": "fleet.mission.home_path",
+    "pending": "fleet.mission.sortie_dropout",
     "plan_home_path": "fleet.mission.home_path",
     "plan_limits": "fleet.mission.phases",
     "read_swap": "fleet.mission.sortie_resume",
@@ -317,6 +332,7 @@ _LAZY = {
     "remaining": "fleet.mission.replan_apply",
     "replan_around": "fleet.mission.dropout",
     "request_next": "fleet.mission.sorties",
+    "resplit": "fleet.mission.sortie_dropout",
     "resume_blocking": "fleet.mission.rejoin",
     "resume_in_swap": "fleet.mission.sortie_resume",
     "safe_end": "fleet.mission.sequence",
@@ -336,6 +352,7 @@ _LAZY = {
     "wanted": "fleet.mission.refine",
     "worker_prepare": "fleet.mission.dropout",
     "worker_replan": "fleet.mission.dropout",
+    "worker_resplit": "fleet.mission.dropout",
     "write_atomic": "fleet.mission.records",
 }
 

@@ -62,6 +62,7 @@ from fleet.link.px4_rules import MANUAL_MODES
 from fleet.mission import dropout
 from fleet.mission.home_path import clearance_m, plan_home_path
 from fleet.mission.phases import send_hover_now, start_offboard_streaming
+from fleet.mission.sortie_dropout import flying
 from fleet.mission.sorties import BATTERY_RETURN_REASON
 from fleet.mission.vehicle_run import StreamMode
 from fleet.stream.clock import Clock
@@ -329,8 +330,8 @@ def check_battery(m: MissionCore) -> None:
     if s.battery.capacity_wh is None:
         return
     tau = m.clock.mission_time_s
-    for vid in m.ids:
-        if vid in s.battery_returned or vid in m.dropped:
+    for vid in flying(m):  # (not those without a part in this sortie)
+        if vid in s.battery_returned:
             continue
         want = s.planned_pct(vid, tau)
         have = m.vehicles[vid].battery_pct

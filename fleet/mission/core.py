@@ -125,6 +125,9 @@ class MissionCore:
         # fleet.mission.dropout.Replanner; None: a drop pauses the fleet), dropped vehicles, their
         # keep-outs (planner.search.kernels.Keepout), the re-plans
         self.replanner: Any = None
+        # a mission with sorties re-split inline after a dropout when there is no planning
+        # worker: a planner.mission.SortieContext (fleet.mission.sortie_dropout), else None
+        self.sortie_context: Any = None
         self.dropped: dict[str, dict[str, Any]] = {}
         self.link_lost_since: dict[str, float] = {}
         self.link_lost_tau: dict[str, float] = {}  # mission time of the link loss

@@ -6,8 +6,8 @@ autopilot failsafe or an RC pilot) or reports a low battery; or when an operator
 ``drop(vehicle)`` (``cmd/drop``). Without a re-planner (``FleetMission.replanner``) or with these
 keys at their defaults, today's behaviour stays: the fleet pauses and an operator decides.
 
-A mission split into sorties takes no dropout (``SORTIES_REFUSED``: ``drop`` is refused, an
-automatic dropout is not started and the fleet pauses as without a re-planner). On a drop
+In a mission split into sorties the others fly their own legs of the sortie on and the dropped
+vehicle's work is re-split in SWAP (fleet.mission.sortie_dropout; no splice). On a drop
 (``drop_vehicle``): the vehicle gets no setpoints and no camera triggers any more, its
 conditions no longer pause the fleet (``SafetyMonitor.ignored``; its fresh telemetry still counts
 for separation), a linked one is commanded to Hold (low battery: Land) and never taken back. Its
@@ -44,6 +44,7 @@ from fleet.errors import CommandFailed
 from fleet.mission.replan_apply import apply as apply
 from fleet.mission.replan_apply import captures_done as captures_done
 from fleet.mission.replan_apply import remaining as remaining
+from fleet.mission.sortie_dropout import in_flight as sortie_in_flight
 from fleet.safety.monitor import MonitorEvent
 from planner.mission import ReplanResult, drop_keepout
 from planner.params import ReplanParams
@@ -59,18 +60,14 @@ log = logging.getLogger(__name__)
 Replanner = Callable[[dict[str, Any]], Awaitable[ReplanResult]]
 DROP_KINDS = ("link_lost", "gps_lost", "battery_low", "left_offboard", "fence_breach")
 RETURN_FAILSAFE = 2  # NAV_DLL_ACT Return: its path is not a column
+SAFE_ALT_MARGIN_M = 3.0  # the sortie legs' safe altitude above the scene (planner.mission.sorties)
 
-
-#: why a mission split into sorties (fleet.mission.sorties) takes no dropout: re-planning the
-#: remaining sorties (the dropped vehicle's tasks of this and every later sortie, each sortie
-#: still within the battery) is not built; the fleet acts as without a re-planner (pauses)
-SORTIES_REFUSED = ("a mission split into sorties cannot drop a vehicle: re-planning its tasks "
-                   "of the remaining sorties is not supported; return or land the fleet, or "
-                   "fly this sortie on and swap the vehicle out in SWAP")
 
 
 def enabled(m: FleetMission) -> bool:
-    return m.replanner is not None and not getattr(m.plan, "sorties", None) and (
+    """Automatic dropouts are on (a re-planner, or a mission with sorties: its dropped
+    vehicle's work is re-split in SWAP, fleet.mission.sortie_dropout)."""
+    return (m.replanner is not None or bool(getattr(m.plan, "sorties", None))) and (
         m.tol.dropout_link_timeout_s is not None or m.tol.dropout_on_takeover)
 
 
@@ -136,8 +133,6 @@ def start(m: FleetMission, vid: str, reason: str) -> None:
         raise CommandFailed(f"unknown vehicle {vid!r}")
     if vid in m.dropped:
         raise CommandFailed(f"{vid} has left the mission already", vid)
-    if getattr(m.plan, "sorties", None):
-        raise CommandFailed(SORTIES_REFUSED, vid)
     if m.phase not in ("executing", "paused") or not m.clock.started:
         raise CommandFailed(f"cannot drop a vehicle in phase {m.phase}", vid)
     if not m.running:
@@ -201,6 +196,10 @@ async def drop_vehicle(m: FleetMission, vid: str, reason: str) -> None:
            {"xy": [round(float(x), 2) for x in ko.xy], "z_low_m": round(ko.z_low_m, 2),
             "z_high_m": round(ko.z_high_m, 2)}, remaining=remaining(m))
     rest = [r for r in remaining(m) if m.vehicles[r].link_ok and m.ctl_ok[r]]
+    if getattr(m.plan, "sorties", None) and rest and ko is not None:
+        # the others fly their own legs; its work is re-split in SWAP
+        sortie_in_flight(m, vid, _conflict_ahead(m, ko, m.duration_s))
+        return
     why = None
     if not rest:
         why = "no vehicle left to re-plan"
@@ -208,8 +207,6 @@ async def drop_vehicle(m: FleetMission, vid: str, reason: str) -> None:
         why = "no re-planner"
     elif ko is None:
         why = f"no known position of {vid}"
-    elif getattr(m.plan, "sorties", None):
-        why = SORTIES_REFUSED
     elif m.tol.datalink_loss_action == RETURN_FAILSAFE and "link" in reason:
         why = "its link-loss failsafe is Return, a path the re-plan does not model"
     if why is not None or ko is None:
@@ -322,7 +319,7 @@ def status(m: FleetMission) -> dict[str, Any]:
     return {"dropped": {k: {kk: (round(vv, 3) if isinstance(vv, float) and math.isfinite(vv)
                                  else vv) for kk, vv in d.items()}
                         for k, d in m.dropped.items()},
-            "replans": list(m.replans)}
+            "replans": list(m.replans), "sortie_replans": list(m.sorties.replans)}
 
 
 _worker_state: dict[str, Any] = {}
@@ -351,6 +348,23 @@ def worker_replan(req: dict[str, Any], rp: ReplanParams) -> ReplanResult:
         raise CommandFailed("the re-planner has no prepared scene")
     return replan(req["plan"], prep, req["done"], req["states"], req["t_splice_s"],
                   req["dropped"], req["keepouts"], rp, base=_worker_state.get("base"))
+
+
+def worker_resplit(req: dict[str, Any]) -> Any:
+    """In a planning process (after ``worker_prepare``): the re-split of the remaining sorties
+    (planner.mission.sortie_replan, the prepared scene's checker; fleet.mission.sortie_dropout)."""
+    from planner.energy import EnergyParams
+    from planner.mission import SortieContext, replan_sorties
+    from planner.yardstick import plan_params
+
+    prep = _worker_state.get("prep")
+    if prep is None:
+        raise CommandFailed("the re-planner has no prepared scene")
+    params = plan_params(req["plan"])
+    z_safe = float(prep.scene.top_z_m) + params.safety.d_clear_m + SAFE_ALT_MARGIN_M
+    ctx = SortieContext(prep.search.safety, z_safe, params, EnergyParams())
+    return replan_sorties(req["plan"], req["dropped"], req["next_sortie"], req["from_s"], ctx,
+                          req["keepouts"])
 
 
 class LocalReplanner:
@@ -382,6 +396,11 @@ class LocalReplanner:
         await self._prepared()
         return await asyncio.wrap_future(self._pool.submit(worker_replan, req,
                                                            req.get("params") or self.rp))
+
+    async def resplit(self, req: dict[str, Any]) -> Any:
+        """The re-split of a sortie mission in SWAP (``worker_resplit``)."""
+        await self._prepared()
+        return await asyncio.wrap_future(self._pool.submit(worker_resplit, req))
 
     def close(self) -> None:
         self._pool.shutdown(wait=False, cancel_futures=True)

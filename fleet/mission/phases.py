@@ -15,6 +15,7 @@ import numpy as np
 from fleet.errors import CommandFailed, FleetError
 from fleet.link.px4_rules import MANUAL_MODES, announced_takeoff_alt_m, leave_offboard_on_ground
 from fleet.mission.core import Interrupted, MissionCore
+from fleet.mission.sortie_dropout import flying
 from fleet.mission.state import FleetPhase
 from fleet.mission.vehicle_run import StreamMode
 from fleet.stream.clock import Clock
@@ -58,7 +59,8 @@ async def takeoff_all(m: MissionCore) -> None:
     m.set_phase(FleetPhase.TAKEOFF)
     targets: dict[str, float] = {}
     home_z: dict[str, float] = {}
-    for vid, v in m.vehicles.items():
+    for vid in flying(m):  # a dropped vehicle is not armed again (fleet.mission.sortie_dropout)
+        v = m.vehicles[vid]
         home = v.home_lla()
         if home is None:
             raise FleetError("home position unknown", vid)
@@ -125,7 +127,7 @@ async def takeoff_all(m: MissionCore) -> None:
 
 async def enter_offboard(m: MissionCore, vids: list[str] | None = None) -> None:
     """Stream first (more than a second), then OFFBOARD, confirmed from telemetry."""
-    vids = list(m.ids) if vids is None else vids
+    vids = flying(m) if vids is None else vids
     for vid in vids:
         m.runs[vid].stream = StreamMode.HOVER
         send_hover_now(m, vid)  # MAVSDK re-sends it at 20 Hz even when the loop runs late
@@ -212,7 +214,7 @@ async def wait_hover(m: MissionCore) -> None:
     def hovering() -> bool:
         m.fault("hover")
         ok = True
-        for vid in m.ids:
+        for vid in flying(m):
             pv = m.vehicles[vid].pos_vel_enu()
             hover = m.runs[vid].hover_enu
             if pv is None or hover is None or float(np.linalg.norm(pv[0] - hover)) > \
@@ -230,8 +232,8 @@ async def wait_hover(m: MissionCore) -> None:
 
     await wait_until(m, hovering, m.tol.hover_timeout_s, "hover at the start points")
     m.emit("hovering", "every vehicle hovers at its start point")
-    for run in m.runs.values():
-        run.stream = StreamMode.PLAN
+    for vid in flying(m):
+        m.runs[vid].stream = StreamMode.PLAN
 
 
 async def execute(m: MissionCore) -> None:

@@ -27,6 +27,7 @@ from fleet.mission.phases import (
     wait_until,
 )
 from fleet.mission.report import vehicle_state as _vehicle_state
+from fleet.mission.sortie_dropout import pending
 from fleet.mission.sorties import end_sortie, swap
 from fleet.mission.state import FleetPhase
 
@@ -68,7 +69,9 @@ async def fly_sequence(m: MissionCore) -> None:
                             raise FleetError(f"unexpected request {again.request}") from None
                 elif intr.request != "land":
                     raise FleetError(f"unknown request {intr.request}") from None
-            more = flown and m.sorties.has_next()
+            # (a vehicle dropped out of this sortie: its work is re-split in SWAP, maybe into
+            # sorties appended after the last one, fleet.mission.sortie_dropout)
+            more = flown and (m.sorties.has_next() or bool(pending(m)))
             await land_all(m, "swap" if more else final)
             if m.sorties.n > 1:
                 end_sortie(m)

@@ -6,7 +6,11 @@ numbering goes on) and the sortie figures. ``save_swap`` writes it atomically to
 ``sorties.json`` in the mission directory when the fleet enters SWAP (fleet.mission.sorties.swap)::
 
     {"schema": "reconfleet.sorties/1", "next_sortie": 2, "sorties": 3,
-     "mission_clock_s": 812.4, "captures_recorded": 412, "figures": [{...sortie 1...}]}
+     "mission_clock_s": 812.4, "captures_recorded": 412, "figures": [{...sortie 1...}],
+     "replans": [], "plan_file": null}
+
+(``replans``: the re-splits after a dropout, fleet.mission.sortie_dropout, whose plan file
+``plan_file`` (``plan_resplit.json``) holds the sorties flown next; older records have neither.)
 
 A ground station restarted after a crash (the daemon: daemon.service.swap_recovery) makes a
 fresh FleetMission of the same plan, then ``resume_in_swap`` with that record and the manifest
@@ -44,7 +48,9 @@ def swap_record(m: MissionCore) -> dict[str, Any]:
     s = m.sorties
     return {"schema": SCHEMA, "next_sortie": s.index + 2, "sorties": s.n,
             "mission_clock_s": round(s.offset_s + m.clock.mission_time_s, 3),
-            "captures_recorded": len(m.captures.manifest), "figures": list(s.figures)}
+            "captures_recorded": len(m.captures.manifest), "figures": list(s.figures),
+            "replans": list(s.replans),
+            "plan_file": "plan_resplit.json" if s.replans else None}
 
 
 async def save_swap(m: MissionCore) -> None:
@@ -82,6 +88,9 @@ def resume_in_swap(m: MissionCore, rec: dict[str, Any], manifest: list[dict[str,
     the plan."""
     s = m.sorties
     nxt = int(rec["next_sortie"]) - 1  # 0-based
+    if rec.get("replans") and int(rec["sorties"]) != s.n:
+        raise FleetError(f"{SORTIES_FILE}: the sorties were re-split after a dropout: continue "
+                         f"with the plan file {rec.get('plan_file')} of the mission directory")
     if int(rec["sorties"]) != s.n or not 1 <= nxt < s.n:
         raise FleetError(f"{SORTIES_FILE}: sortie {nxt + 1} of {rec['sorties']} does not fit "
                          f"the plan's {s.n} sorties")

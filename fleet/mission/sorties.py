@@ -38,6 +38,8 @@ from typing import Any
 import numpy as np
 
 from fleet.errors import FleetError
+from fleet.mission.sortie_dropout import BATTERY_RETURN_REASON as BATTERY_RETURN_REASON
+from fleet.mission.sortie_dropout import flying, pending, resplit
 from fleet.mission.sortie_resume import save_swap
 from planner.energy import EnergyParams, power_w
 from planner.params import BatteryParams
@@ -48,8 +50,6 @@ from planner.params import BatteryParams
 FleetMission = Any
 
 log = logging.getLogger(__name__)
-#: ``MissionCore.dropped`` reason of a vehicle's own battery return (fleet.mission.battery_return)
-BATTERY_RETURN_REASON = "battery below plan"
 
 
 class SortieRun:
@@ -73,6 +73,13 @@ class SortieRun:
         self.battery_start_pct: dict[int, dict[str, float]] = {}
         #: continued in SWAP after a ground-station restart (fleet.mission.sortie_resume)
         self.resumed_in_swap = False
+        # after a dropout (fleet.mission.sortie_dropout): the plan the sorties come from (the
+        # re-split one once re-planned), where each dropped vehicle left the unsplit mission,
+        # the vehicles re-split for, the re-plans' figures
+        self.source_plan: Any = plan
+        self.drop_from_s: dict[str, float] = {}
+        self.resplit_done: set[str] = set()
+        self.replans: list[dict[str, Any]] = []
         self._curves: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     @property
@@ -151,7 +158,8 @@ def _figures(m: FleetMission) -> dict[str, Any]:
     k = s.index
     before = s.figures[-1]["captures_taken_total"] if s.figures else 0
     planned_before = sum(f["captures_planned"] for f in s.figures)
-    need = {vid: s.need_pct(k, vid) for vid in m.ids}
+    need = {vid: s.need_pct(k, vid) for vid in m.ids if vid in
+            {v.id for v in s.current.vehicles}}
     start = s.battery_start_pct.get(k, {})
     return {"sortie": k + 1, "sorties": s.n, "duration_s": round(m.clock.mission_time_s, 3),
             "mission_clock_start_s": round(s.offset_s, 3),
@@ -185,7 +193,14 @@ async def swap(m: FleetMission) -> bool:
     loaded), False when the operator ended the mission here (phase ``landed`` / ``aborted``)."""
     s = m.sorties
     nxt = s.index + 1
-    need = {vid: s.need_pct(nxt, vid) for vid in m.ids}
+    if pending(m):  # a vehicle dropped out of the sortie just flown: its work re-split
+        await resplit(m)
+        if not s.has_next():
+            m.emit("mission_ended", f"nothing left to fly after sortie {nxt}", action="none")
+            m.set_phase("landed")
+            return False
+    ids = [v.id for v in s.plans[nxt].vehicles if v.id not in m.dropped]
+    need = {vid: s.need_pct(nxt, vid) for vid in ids}
     m.emit("swap", f"sortie {nxt} of {s.n} flown, every vehicle landed: swap batteries and SD "
            f"cards, then resume to fly sortie {nxt + 1}", sortie=nxt, sorties=s.n,
            next_sortie=nxt + 1, battery_need_pct=need)
@@ -198,7 +213,7 @@ async def swap(m: FleetMission) -> bool:
                    f"{nxt} of {s.n} sorties", action=req)
             m.set_phase(final)
             return False
-        if req == "next_sortie" and await _ready(m, nxt, need):
+        if req == "next_sortie" and ids and await _ready(m, nxt, need):
             _load(m, nxt)
             return True
         await m.wait_for_request(0.5)
@@ -210,7 +225,8 @@ async def _ready(m: FleetMission, nxt: int, need: dict[str, float | None]) -> bo
 
     m.set_phase("preflight")
     try:
-        await run_preflight(m.vehicles, m.launch_enu, m.plan.origin, m.tol)
+        await run_preflight({vid: m.vehicles[vid] for vid in need}, m.launch_enu,
+                            m.plan.origin, m.tol)
     except FleetError as err:
         m.emit("preflight_failed", f"sortie {nxt + 1}: {err}", level=logging.ERROR,
                failures=getattr(err, "failures", {}))
@@ -241,8 +257,14 @@ def _load(m: FleetMission, nxt: int) -> None:
             m.dropped.pop(vid)
             m.monitor.ignored.discard(vid)
     plan = s.current
-    m.vplans = {vid: plan.vehicle(vid) for vid in m.ids}
-    for vid in m.ids:
+    ids = flying(m)
+    for vid in m.ids:  # no part of this sortie: its conditions do not hold the fleet
+        if vid in ids:
+            m.monitor.ignored.discard(vid)
+        else:
+            m.monitor.ignored.add(vid)
+    m.vplans = {**m.vplans, **{vid: plan.vehicle(vid) for vid in ids}}
+    for vid in ids:
         run = m.runs[vid]
         run.gen.trajectory = m.vplans[vid].trajectory
         m.captures.per_vehicle[vid].captures.extend(
@@ -251,7 +273,7 @@ def _load(m: FleetMission, nxt: int) -> None:
         run.return_path = run.return_gen = None
         run.held_by_us = False
     m.captures.time_offset_s = s.offset_s
-    m.duration_s = max(float(vp.trajectory.duration_s) for vp in m.vplans.values())
+    m.duration_s = max(float(m.vplans[vid].trajectory.duration_s) for vid in ids)
     m.clock.reset()
     m.return_clock = None
     m.emit("sortie_start", f"sortie {nxt + 1} of {s.n} loaded ({m.duration_s:.0f} s)",

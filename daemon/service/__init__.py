@@ -99,6 +99,7 @@ if TYPE_CHECKING:
         drop_command,
         prepare_in_worker,
         replan_in_worker,
+        resplit_in_worker,
     )
     from daemon.service.security import (
         acl_rules,
@@ -220,6 +221,7 @@ __all__ = [
     "recoverable",
     "replan_in_worker",
     "report_progress",
+    "resplit_in_worker",
     "run_job",
     "safety_in_force",
     "tls_entries",
@@ -319,6 +321,7 @@ _LAZY = {
     "recoverable": "daemon.service.recovery",
     "replan_in_worker": "daemon.service.replan_ops",
     "report_progress": "daemon.service.planning",
+    "resplit_in_worker": "daemon.service.replan_ops",
     "run_job": "daemon.service.planning",
     "safety_in_force": "daemon.service.flight_gate",
     "tls_entries": "daemon.service.security",

@@ -10,7 +10,9 @@
   daemon's planning worker process (``daemon.service.planning.PlanningWorker.call``; no planning
   run can
   be in progress while a mission flies): ``prepare_in_worker`` prepares the plan's scene once
-  when the flight starts (kept in the worker), ``replan_in_worker`` runs ``planner.mission.replan``.
+  when the flight starts (kept in the worker), ``replan_in_worker`` runs ``planner.mission.replan``
+  and, in a mission with sorties, ``resplit_in_worker`` the re-split of the remaining sorties in
+  SWAP (``planner.mission.replan_sorties``).
 """
 
 from __future__ import annotations
@@ -65,6 +67,19 @@ def replan_in_worker(payload: dict[str, Any]) -> dict[str, Any]:
     return {"result": res}
 
 
+def resplit_in_worker(payload: dict[str, Any]) -> dict[str, Any]:
+    """In the planning worker: the re-split of a sortie mission's remaining sorties after a
+    dropout (``request`` as fleet.mission.sortie_dropout builds it)."""
+    from planner.mission import prepared_context, replan_sorties
+    from planner.yardstick import plan_params
+
+    req = payload["request"]
+    prep, _ = _prep_for(str(payload["plan_path"]))
+    ctx = prepared_context(prep, plan_params(req["plan"]))
+    return {"result": replan_sorties(req["plan"], req["dropped"], req["next_sortie"],
+                                     req["from_s"], ctx, req["keepouts"])}
+
+
 class WorkerReplanner:
     """``fleet.mission.dropout.Replanner`` over the daemon's planning worker."""
 
@@ -88,6 +103,13 @@ class WorkerReplanner:
         out = await self.worker.call("daemon.service.replan_ops:replan_in_worker",
                                      {"plan_path": self.plan_path, "request": request,
                                       "params": request.get("params") or self.rp},
+                                     self.timeout_s)
+        return out["result"]
+
+    async def resplit(self, request: dict[str, Any]) -> Any:
+        """The re-split of the remaining sorties in SWAP (fleet.mission.sortie_dropout)."""
+        out = await self.worker.call("daemon.service.replan_ops:resplit_in_worker",
+                                     {"plan_path": self.plan_path, "request": request},
                                      self.timeout_s)
         return out["result"]
 

@@ -24,7 +24,6 @@ if TYPE_CHECKING:
     from fleet.mission.dropout import (
         DROP_KINDS,
         RETURN_FAILSAFE,
-        SAFE_ALT_MARGIN_M,
         LocalReplanner,
         Replanner,
         drop_vehicle,
@@ -133,7 +132,6 @@ __all__ = [
     "REJOIN_CLEARS",
     "RELAND_MODES",
     "RETURN_FAILSAFE",
-    "SAFE_ALT_MARGIN_M",
     "SCHEMA",
     "SORTIES_FILE",
     "TERMINAL_PHASES",
@@ -253,7 +251,6 @@ _LAZY = {
     "REJOIN_CLEARS": "fleet.mission.rejoin",
     "RELAND_MODES": "fleet.mission.sequence",
     "RETURN_FAILSAFE": "fleet.mission.dropout",
-    "SAFE_ALT_MARGIN_M": "fleet.mission.dropout",
     "SCHEMA": "fleet.mission.sortie_resume",
     "SORTIES_FILE": "fleet.mission.sortie_resume",
     "TERMINAL_PHASES": "fleet.mission.state",

@@ -60,7 +60,6 @@ log = logging.getLogger(__name__)
 Replanner = Callable[[dict[str, Any]], Awaitable[ReplanResult]]
 DROP_KINDS = ("link_lost", "gps_lost", "battery_low", "left_offboard", "fence_breach")
 RETURN_FAILSAFE = 2  # NAV_DLL_ACT Return: its path is not a column
-SAFE_ALT_MARGIN_M = 3.0  # the sortie legs' safe altitude above the scene (planner.mission.sorties)
 
 
 
@@ -353,16 +352,13 @@ def worker_replan(req: dict[str, Any], rp: ReplanParams) -> ReplanResult:
 def worker_resplit(req: dict[str, Any]) -> Any:
     """In a planning process (after ``worker_prepare``): the re-split of the remaining sorties
     (planner.mission.sortie_replan, the prepared scene's checker; fleet.mission.sortie_dropout)."""
-    from planner.energy import EnergyParams
-    from planner.mission import SortieContext, replan_sorties
+    from planner.mission import prepared_context, replan_sorties
     from planner.yardstick import plan_params
 
     prep = _worker_state.get("prep")
     if prep is None:
         raise CommandFailed("the re-planner has no prepared scene")
-    params = plan_params(req["plan"])
-    z_safe = float(prep.scene.top_z_m) + params.safety.d_clear_m + SAFE_ALT_MARGIN_M
-    ctx = SortieContext(prep.search.safety, z_safe, params, EnergyParams())
+    ctx = prepared_context(prep, plan_params(req["plan"]))
     return replan_sorties(req["plan"], req["dropped"], req["next_sortie"], req["from_s"], ctx,
                           req["keepouts"])
 

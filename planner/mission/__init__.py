@@ -46,7 +46,12 @@ if TYPE_CHECKING:
     )
     from planner.mission.sortie_legs import SortieContext, ground_wh, shift_coeffs, slice_segments
     from planner.mission.sortie_replan import SortieReplan, SortieTask, make_tasks, replan_sorties
-    from planner.mission.sorties import sortie_energy_check, split_plan, split_prepared
+    from planner.mission.sorties import (
+        prepared_context,
+        sortie_energy_check,
+        split_plan,
+        split_prepared,
+    )
     from planner.mission.track import Track, turn_coeffs
 
 __all__ = [
@@ -92,6 +97,7 @@ __all__ = [
     "plan_mission",
     "planned_safety",
     "prepare",
+    "prepared_context",
     "recon_of",
     "reference_min_clearance",
     "reference_min_separation",
@@ -155,6 +161,7 @@ _LAZY = {
     "plan_mission": "planner.mission.outer_loop",
     "planned_safety": "planner.mission.flyable",
     "prepare": "planner.mission.prep",
+    "prepared_context": "planner.mission.sorties",
     "recon_of": "planner.mission.prune_captures",
     "reference_min_clearance": "planner.mission.separation",
     "reference_min_separation": "planner.mission.separation",

@@ -328,6 +328,17 @@ def sortie_energy_check(plan: Plan, bp: BatteryParams, ep: EnergyParams | None =
     return out
 
 
+_SAFE_ALT_MARGIN_M = 3.0  # the legs' safe transit altitude above the scene's top and d_clear
+
+
+def prepared_context(prep: Any, params: PlannerParams, energy: EnergyParams | None = None
+                     ) -> SortieContext:
+    """The sortie legs' context from the planner's preparation (planner.mission.prep.Prepared):
+    its safety checker, the safe altitude above the scene."""
+    z_safe = float(prep.scene.top_z_m) + params.safety.d_clear_m + _SAFE_ALT_MARGIN_M
+    return SortieContext(prep.search.safety, z_safe, params, energy or EnergyParams())
+
+
 def split_prepared(plan: Plan, params: PlannerParams, prep: Any,
                    energy: EnergyParams | None = None) -> Plan:
     """``split_plan`` with the planner's preparation (planner.mission.prep.Prepared: its safety
@@ -337,9 +348,7 @@ def split_prepared(plan: Plan, params: PlannerParams, prep: Any,
 
     if params.battery.capacity_wh is None:
         return plan
-    z_safe = float(prep.scene.top_z_m) + params.safety.d_clear_m + 3.0
-    out = split_plan(plan, params, SortieContext(prep.search.safety, z_safe, params,
-                                                 energy or EnergyParams()))
+    out = split_plan(plan, params, prepared_context(prep, params, energy))
     problems = []
     for k, sp in enumerate(out.sortie_plans() if out.sorties else [], 1):
         problems += [f"sortie {k}: {r}" for r in check_plan(
@@ -348,4 +357,4 @@ def split_prepared(plan: Plan, params: PlannerParams, prep: Any,
         raise PlanningError("the planned sorties are invalid: " + "; ".join(problems))
     return out
 
-__all__ = ["sortie_energy_check", "split_plan", "split_prepared"]
+__all__ = ["prepared_context", "sortie_energy_check", "split_plan", "split_prepared"]

@@ -355,16 +355,17 @@ def worker_replan(req: dict[str, Any], rp: ReplanParams, key: str = "") -> Repla
                   req["dropped"], req["keepouts"], rp, base=got["base"])
 
 
-def worker_resplit(req: dict[str, Any]) -> Any:
-    """In a planning process (after ``worker_prepare``): the re-split of the remaining sorties
-    (planner.mission.sortie_replan, the prepared scene's checker; fleet.mission.sortie_dropout)."""
+def worker_resplit(req: dict[str, Any], key: str = "") -> Any:
+    """In the planning worker (after ``worker_prepare`` with the same ``key``): the re-split of
+    the remaining sorties (planner.mission.sortie_replan, the prepared scene's checker;
+    fleet.mission.sortie_dropout)."""
     from planner.mission import prepared_context, replan_sorties
     from planner.yardstick import plan_params
 
-    prep = _worker_state.get("prep")
-    if prep is None:
+    got = _worker_state.get(key)
+    if got is None:
         raise CommandFailed("the re-planner has no prepared scene")
-    ctx = prepared_context(prep, plan_params(req["plan"]))
+    ctx = prepared_context(got["prep"], plan_params(req["plan"]))
     return replan_sorties(req["plan"], req["dropped"], req["next_sortie"], req["from_s"], ctx,
                           req["keepouts"])
 
@@ -403,7 +404,7 @@ class LocalReplanner:
     async def resplit(self, req: dict[str, Any]) -> Any:
         """The re-split of a sortie mission in SWAP (``worker_resplit``)."""
         await self._prepared()
-        return await asyncio.wrap_future(self._pool.submit(worker_resplit, req))
+        return await self.executor.run(worker_resplit, req, self._key)
 
     def close(self) -> None:
         self.executor.close()

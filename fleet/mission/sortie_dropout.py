@@ -26,6 +26,8 @@ added sorties and mission time, captures re-allocated and unreachable, coverage 
 remaining captures) now reachable. The operator accepts it with ``resume`` and refuses it with
 ``return`` (or ``land``): the mission ends in SWAP.
 
+Limits: a vehicle that drops out of a re-split sortie has its own unflown work re-split again,
+not the pieces of another dropped vehicle's work it carried (those are not flown).
 A dropped vehicle is never armed again in this mission (``flying``: the dropped vehicles and those
 with nothing to fly in the sortie take no part in its take-off, offboard, hover, preflight and
 battery checks). Re-admitting it for a later sortie is not built.
@@ -69,6 +71,9 @@ def from_s(m: MissionCore, vid: str) -> float:
     if s.index >= len(s.meta):
         return 0.0
     meta = s.meta[s.index]
+    if meta.replan is not None and meta.replan.get("appended"):
+        # a sortie the re-split added: none of its own unsplit work is left
+        return float(s.source_plan.vehicle(vid).trajectory.duration_s)
     a, b = meta.plan_span_s
     return float(min(max(a + tau - meta.wait_s, a), b))
 

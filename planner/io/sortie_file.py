@@ -22,8 +22,10 @@ every vehicle landed and its battery swapped in between::
   mission together);
 - ``replan`` (optional, files without it read as before): the sortie was re-split after a
   vehicle dropped out (planner.mission.sortie_replan): ``{"dropped": "uav2", "after_sortie": 1,
-  "tasks": {"uav1": [[u_from, u_to], ...]}}``, the pieces of the dropped vehicle's unsplit
-  trajectory (``vehicles``' time) each vehicle flies in it after its own part; the plan's
+  "appended": false, "tasks": {"uav1": [[u_from, u_to], ...]}}`` (``appended``: a sortie added
+  by the re-split, its ``plan_span_s`` the span of the tasks it flies); ``tasks``: the pieces of
+  the dropped vehicle's unsplit trajectory (``vehicles``' time) each vehicle flies in it after
+  its own part; the plan's
   ``metrics.sortie_replans`` lists the re-plans' figures (added sorties and time, captures
   re-allocated and unreachable).
 

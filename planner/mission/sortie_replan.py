@@ -402,7 +402,7 @@ def replan_sorties(plan: Plan, dropped: str, next_sortie: int, from_s: float,
             wh[vid] = r.energy_wh(vid, b)
         if not vps:
             continue
-        rec = {"dropped": dropped, "after_sortie": next_sortie,
+        rec = {"dropped": dropped, "after_sortie": next_sortie, "appended": slot.new,
                "tasks": {vid: [list(tasks[i].span_s) for i in slot.tasks[vid]]
                          for vid in r.rest if slot.tasks[vid]}}
         new_sorties.append(Sortie(k, slot.span_s, vps, wh, slot.wait_s, replan=rec))

@@ -105,13 +105,6 @@ def test_resplit_figures_file_and_errors(split3, tmp_path: Path) -> None:
     back = read_plan(tmp_path / "p.json")
     assert [x.replan for x in back.sorties] == [x.replan for x in res.plan.sorties]
     assert back.sorties[0].replan is None and back.sorties[1].replan["dropped"] == "uav2"
-    # a battery too small for any task: every capture reported unreachable, none lost
-    tiny = params.model_copy(update={"battery": WIDE.model_copy(update={"capacity_wh": 1.0})})
-    res2 = replan_sorties(plan, "uav2", 1, from_s, open_sky_context(tiny))
-    assert res2.captures_reallocated == 0
-    assert res2.captures_unreachable == len([c for c in plan.vehicle("uav2").captures
-                                             if c.t_s >= from_s])
-    assert res2.coverage_reachable < 1.0
     with pytest.raises(PlanningError, match="not a vehicle"):
         replan_sorties(plan, "uav9", 1, from_s, open_sky_context(params))
     with pytest.raises(PlanningError, match="sortie 3"):

@@ -126,6 +126,7 @@ def test_battery_below_the_model_returns_that_vehicle_alone() -> None:
     assert m.monitor.min_separation_m >= m.safety.d_safe_m
 
 
+@pytest.mark.timeout(900)  # three sorties in virtual time: about 20-30 s of CPU
 def test_a_vehicle_dropped_in_a_sortie_has_its_work_resplit_in_swap(tmp_path: Path) -> None:
     """Three vehicles, two sorties: uav2 is dropped (``drop``, as ``cmd/drop``) during sortie 1.
     uav1 and uav3 fly their own legs of sortie 1 on (no pause); in SWAP its captures from the

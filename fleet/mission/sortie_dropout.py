@@ -43,8 +43,11 @@ from typing import Any
 import numpy as np
 
 from planner.errors import PlanningError
-from planner.mission import SortieReplan, drop_keepout, replan_sorties
 from planner.params import ReplanParams
+
+#: a planner.mission.SortieReplan (the planner's re-split is imported when first needed: the
+#: fleet's import stays as light as before, the daemon imports it on ``start``)
+SortieReplan = Any
 
 #: a fleet.mission.core.MissionCore (not imported: it imports fleet.mission.sorties, which
 #: imports this module, and the import graph has no circles, tests/test_import_graph.py)
@@ -97,6 +100,8 @@ def in_flight(m: MissionCore, vid: str, conflict: bool) -> None:
 
 
 def _keepouts(m: MissionCore, vids: list[str]) -> list[Any]:
+    from planner.mission import drop_keepout
+
     ground = float(min(m.launch_enu[v][2] for v in m.ids))
     out = []
     for vid in vids:
@@ -131,6 +136,8 @@ async def resplit(m: MissionCore) -> None:
 
 
 async def _run(m: MissionCore, request: dict[str, Any]) -> SortieReplan:
+    from planner.mission import replan_sorties
+
     worker = getattr(m.replanner, "resplit", None)
     if worker is not None:
         res: SortieReplan = await asyncio.wait_for(worker(request), m.tol.replan_timeout_s)

@@ -46,7 +46,13 @@ if TYPE_CHECKING:
         reference_min_separation,
     )
     from planner.mission.sortie_legs import SortieContext, ground_wh, shift_coeffs, slice_segments
-    from planner.mission.sorties import sortie_energy_check, split_plan, split_prepared
+    from planner.mission.sortie_replan import SortieReplan, SortieTask, make_tasks, replan_sorties
+    from planner.mission.sorties import (
+        prepared_context,
+        sortie_energy_check,
+        split_plan,
+        split_prepared,
+    )
     from planner.mission.track import Track, turn_coeffs
 
 __all__ = [
@@ -65,6 +71,8 @@ __all__ = [
     "ReplanError",
     "ReplanResult",
     "SortieContext",
+    "SortieReplan",
+    "SortieTask",
     "Track",
     "View",
     "ViewKey",
@@ -82,6 +90,7 @@ __all__ = [
     "hold",
     "keep_level_h",
     "launch_points",
+    "make_tasks",
     "min_clearance",
     "min_separation",
     "min_separation_fleet",
@@ -90,10 +99,12 @@ __all__ = [
     "plan_mission",
     "planned_safety",
     "prepare",
+    "prepared_context",
     "recon_of",
     "reference_min_clearance",
     "reference_min_separation",
     "reference_start_state",
+    "replan_sorties",
     "return_home",
     "safe_space",
     "safe_start",
@@ -125,6 +136,8 @@ _LAZY = {
     "ReplanError": "planner.mission.replan",
     "ReplanResult": "planner.mission.replan",
     "SortieContext": "planner.mission.sortie_legs",
+    "SortieReplan": "planner.mission.sortie_replan",
+    "SortieTask": "planner.mission.sortie_replan",
     "Track": "planner.mission.track",
     "View": "planner.mission.replan_base",
     "ViewKey": "planner.mission.replan_base",
@@ -142,6 +155,7 @@ _LAZY = {
     "hold": "planner.mission.legs",
     "keep_level_h": "planner.mission.prune_captures",
     "launch_points": "planner.mission.outer_loop",
+    "make_tasks": "planner.mission.sortie_replan",
     "min_clearance": "planner.mission.separation",
     "min_separation": "planner.mission.separation",
     "min_separation_fleet": "planner.mission.separation",
@@ -150,10 +164,12 @@ _LAZY = {
     "plan_mission": "planner.mission.outer_loop",
     "planned_safety": "planner.mission.flyable",
     "prepare": "planner.mission.prep",
+    "prepared_context": "planner.mission.sorties",
     "recon_of": "planner.mission.prune_captures",
     "reference_min_clearance": "planner.mission.separation",
     "reference_min_separation": "planner.mission.separation",
     "reference_start_state": "planner.mission.replan_base",
+    "replan_sorties": "planner.mission.sortie_replan",
     "return_home": "planner.mission.legs",
     "safe_space": "planner.mission.prep",
     "safe_start": "planner.mission.prep",

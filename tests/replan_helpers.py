@@ -4,6 +4,10 @@ vehicle, so a flight on the simulated fleet stays short), its prepared scene, an
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
+import math
+from collections.abc import Coroutine
 from functools import lru_cache
 from typing import Any
 
@@ -60,3 +64,53 @@ def drop_inputs(plan: Any, dropped: str, t_drop_s: float, t_splice_s: float
               for vid, v in vps.items() if vid != dropped}
     ko = drop_keepout(vps[dropped].trajectory.position(t_drop_s), 0.0, REPLAN)
     return done, states, [ko]
+
+
+def coverage_planned(captures: list[Any]) -> float:
+    """The planner's coverage (box scene) of plan captures (``Capture``: pos_enu, yaw_rad,
+    gimbal_pitch_rad)."""
+    recon = box_prep().recon.copy()
+    for c in captures:
+        recon.commit(np.asarray(c.pos_enu), float(c.yaw_rad), float(c.gimbal_pitch_rad))
+    return float(recon.coverage_fraction())
+
+
+def coverage_taken(manifest: list[dict[str, Any]]) -> float:
+    """The planner's coverage (box scene) of the captures a flight took (its capture manifest:
+    rows with camera_result ok or virtual, at their planned poses)."""
+    recon = box_prep().recon.copy()
+    for r in manifest:
+        if r["camera_result"] in ("ok", "virtual"):
+            recon.commit(np.array([r["planned_e_m"], r["planned_n_m"], r["planned_u_m"]]),
+                         math.radians(r["planned_heading_deg"]),
+                         math.radians(r["gimbal_pitch_deg"]))
+    return float(recon.coverage_fraction())
+
+
+def full_coverage(plan: Any) -> float:
+    """What the full fleet's plan reaches (every vehicle's captures)."""
+    return coverage_planned([c for v in plan.vehicles for c in v.captures])
+
+
+def min_pair_distance_m(true_pos: list[np.ndarray]) -> float:
+    """The least distance between any two vehicles over samples of (n, 3) true ENU positions."""
+    n = true_pos[0].shape[0]
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+    return min(float(min(np.linalg.norm(p[i] - p[j]) for i, j in pairs)) for p in true_pos)
+
+
+def keep_resuming(m: Any, resumes: list[float] | None = None) -> Coroutine[Any, Any, None]:
+    """The operator of the real-time re-plan flights: on a loaded machine the dead-man may hold
+    the fleet (a ground stall); the operator resumes, as the README says, and nothing else is
+    done for the fleet (the stall times are appended to ``resumes``). Cancel it to stop."""
+    async def run() -> None:
+        while True:
+            await asyncio.sleep(0.5)
+            last = next((e for e in reversed(m.events) if e.kind in (
+                "deadman_stall", "resumed", "resume_failed")), None)
+            if m.phase == "paused" and last is not None and last.kind != "resumed":
+                with contextlib.suppress(Exception):  # not yet resumable: try again
+                    m.resume()
+                    if resumes is not None:
+                        resumes.append(last.t_s)
+    return run()

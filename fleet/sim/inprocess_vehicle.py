@@ -146,6 +146,12 @@ class InProcessVehicle:
         with self.lock:
             self.store.set(name, value)
 
+    def true_pos_ned(self) -> np.ndarray:
+        """(3,) metres: the true position in local NED about ``spec.home`` (``true_state()``'s
+        ``pos_ned`` without its geodetic conversion: cheap enough to sample every step)."""
+        with self.lock:
+            return np.array(self.ap.body.state.pos_ned, dtype=float)
+
     def true_state(self) -> TrueState:
         with self.lock:
             st = self.ap.body.state

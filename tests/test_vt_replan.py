@@ -18,6 +18,7 @@ The same over real MAVSDK/UDP with the real planning process: tests/test_fly_dro
 
 from __future__ import annotations
 
+import asyncio
 import dataclasses
 import sys
 from pathlib import Path
@@ -40,6 +41,7 @@ from replan_helpers import (
 from vt_helpers import VtFlight
 
 from fleet.mission import FlightEvent, InlinePlanningExecutor, LocalReplanner
+from fleet.stream import VirtualTime, run_virtual
 from planner.frames import VehicleFrame
 from planner.params import BatteryParams
 
@@ -292,3 +294,24 @@ def test_a_replan_slower_than_its_splice_lead_is_made_again_from_the_fleet_pause
     assert res.phase == "landed" and res.landed["uav1"] and res.landed["uav3"], res
     assert min_pair_distance_m(rec.true_pos) >= m.safety.d_safe_m
     _assert_no_jump_commanded(rec.before, m.generators, ev.data["t_splice_s"])
+
+
+def test_the_inline_executor_yields_after_its_latency_on_the_loop_clock_and_raises_there() -> None:
+    vt = VirtualTime()
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        ex = InlinePlanningExecutor(2.5)
+        t0 = loop.time()
+        assert await ex.run(pow, 2, 3) == 8
+        assert loop.time() - t0 == pytest.approx(2.5)  # virtual seconds
+        with pytest.raises(ZeroDivisionError):
+            await ex.run(divmod, 1, 0)
+        assert ex.calls == 2
+        ex.close()
+        with pytest.raises(RuntimeError, match="closed"):
+            ex.run(pow, 2, 3)
+
+    run_virtual(main(), vt)
+    with pytest.raises(ValueError, match="latency_s"):
+        InlinePlanningExecutor(-1.0)

@@ -60,7 +60,11 @@ BATTERY_RETURN_REASON = "battery below plan"
 
 
 def pending(m: MissionCore) -> list[str]:
-    """Dropped vehicles (not on their own battery return) whose work is not re-split yet."""
+    """Dropped vehicles (not on their own battery return) whose work is not re-split yet; none
+    in a plan without sorties, where the in-flight re-plan (fleet.mission.dropout) takes a
+    dropped vehicle's work (the same test as ``drop_vehicle``'s)."""
+    if not m.sorties.meta:
+        return []
     return [vid for vid, d in m.dropped.items() if d.get("reason") != BATTERY_RETURN_REASON
             and vid not in m.sorties.resplit_done]
 

@@ -132,19 +132,23 @@ class SimParams(_Model):
     1.9 s after the command, 10 m in ~12 s, landing from 5 m ~13.5 s to detection, home
     altitude jitter ~0.5 m); "fast" the simulator's quick profile for tests whose subject is not
     takeoff/landing timing (healthy after 3 s, 1 s spool-up then MPC_TKO_SPEED, 1 s land
-    detection). ``boot_s`` / ``land_detect_s`` / ``spool_up_s`` override the profile's value.
+    detection); "quick" quicker still for end-to-end tests that are about neither (healthy after
+    1 s, 0.3 s spool-up, climb at 3 m/s and land at 1.5 m/s all the way, 0.3 s land detection:
+    ~9 s less per 10 m flight than "fast"). ``boot_s`` / ``land_detect_s`` / ``spool_up_s``
+    override the profile's value.
     ``battery_profile``: "realistic" (default: drains with flight over ~28 min, so the battery
     failsafes fire at their thresholds) or "sih" (PX4 SIH: 100 -> 50 % in 30 s armed, holds at
     50 %, refills within 8 s of disarm).
     """
 
-    timing_profile: Literal["px4_sih", "fast"] = Field(
-        "px4_sih", description="boot / takeoff / landing timing: measured PX4 SIH, or fast")
+    timing_profile: Literal["px4_sih", "fast", "quick"] = Field(
+        "px4_sih", description="boot / takeoff / landing timing: measured PX4 SIH, fast, or "
+        "quick (fleet.sim.profiles)")
     battery_profile: Literal["realistic", "sih"] = Field(
         "realistic", description="battery model: realistic drain, or PX4 SIH's")
     physics_rate_hz: float = Field(100.0, ge=50.0, le=1000.0, description="fixed integration step")
     boot_s: float | None = Field(None, ge=0, description="not healthy until this after start; "
-                                 "None: the timing profile's (px4_sih 10 s, fast 3 s)")
+                                 "None: the timing profile's (px4_sih 10 s, fast 3 s, quick 1 s)")
     vel_p_xy: float = Field(1.8, gt=0, description="velocity loop P (PX4 MPC_XY_VEL_P_ACC)")
     vel_i_xy: float = Field(0.4, ge=0, description="velocity loop I (PX4 MPC_XY_VEL_I_ACC)")
     vel_p_z: float = Field(4.0, gt=0, description="velocity loop P (PX4 MPC_Z_VEL_P_ACC)")

@@ -62,9 +62,10 @@ def register(sub: Any) -> None:
     p.add_argument("--fault", action="append", default=[], metavar="SPEC",
                    help="VEHICLE:KIND:AT_S[:ARG], see above (repeatable)")
     p.add_argument("--speed", type=float, default=1.0, help="simulation speed factor")
-    p.add_argument("--profile", choices=["px4_sih", "fast"], default="px4_sih",
+    p.add_argument("--profile", choices=["px4_sih", "fast", "quick"], default="px4_sih",
                    help="boot/takeoff/landing timing: px4_sih as measured on PX4 SIH "
-                   "(default), or fast (3 s boot, quick takeoff and landing)")
+                   "(default), fast (3 s boot, quick takeoff and landing) or quick (1 s boot, "
+                   "3 m/s climb, 1.5 m/s landing)")
     p.add_argument("--battery", choices=["realistic", "sih"], default="realistic",
                    help="battery: realistic drain (default), or PX4 SIH's (50 %% in 30 s, "
                    "holds, refills on disarm)")

@@ -2,7 +2,7 @@
 
 Public API: ``SimFleet``, ``SimVehicleSpec``, ``sim_specs_for``, ``SimVehicle`` (handles with
 fault injection and true state), ``FaultSpec`` / ``parse_fault``, ``Px4Mode``.
-Timing and battery profiles (``SimParams.timing_profile`` "px4_sih" | "fast",
+Timing and battery profiles (``SimParams.timing_profile`` "px4_sih" | "fast" | "quick",
 ``SimParams.battery_profile`` "realistic" | "sih") are described in fleet.sim.profiles and
 fleet.sim.battery.
 

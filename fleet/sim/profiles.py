@@ -25,6 +25,14 @@ of a 10 m takeoff and landing, tests/sim_scenario.py):
 timing: healthy after 3 s, 1 s spool-up, climb at MPC_TKO_SPEED, land at the MPC_LAND_ALT1/2
 interpolation of MPC_Z_VEL_MAX_DN and MPC_LAND_SPEED, landing detected 1 s after touch-down,
 no home jitter.
+
+``quick`` is quicker still, for the end-to-end tests (real processes, real MAVSDK, real time)
+whose subject is neither takeoff/landing timing nor PX4's speed profiles: healthy after 1 s,
+0.3 s spool-up, climb at QUICK_CLIMB_MPS (PX4's default MPC_Z_VEL_MAX_UP, the limit the
+dynamics clamp to anyway), land at QUICK_LAND_MPS all the way down (PX4's default
+MPC_Z_VEL_MAX_DN, no slow band, no crawl), landing detected 0.3 s after touch-down, no home
+jitter: a 10 m takeoff in ~3.7 s and landing in ~9 s to disarmed (COM_DISARM_LAND still
+applies) instead of ~8 / ~20 s with ``fast``.
 """
 
 from __future__ import annotations
@@ -34,6 +42,8 @@ from dataclasses import dataclass, replace
 from fleet.params import SimParams
 
 UNINIT_S = 3.0  # PX4 SIH: heartbeats with system_status 0 for ~3 s before it is healthy
+QUICK_CLIMB_MPS = 3.0  # quick profile: PX4's default MPC_Z_VEL_MAX_UP
+QUICK_LAND_MPS = 1.5  # quick profile: PX4's default MPC_Z_VEL_MAX_DN
 
 
 @dataclass(frozen=True)
@@ -70,6 +80,12 @@ PROFILES: dict[str, TimingProfile] = {
         climb_ramp_s=0.0, climb_mps=None, climb_brake_mps2=0.0, takeoff_done_m=0.3,
         land_slow_mps=None, land_band_top_mps=None, land_crawl_mps=None, land_crawl_alt_m=0.0,
         land_detect_s=1.0,
+        disarm_extra_s=0.0, home_alt_jitter_m=0.0),
+    "quick": TimingProfile(
+        name="quick", boot_s=1.0, link_silent_s=0.0, takeoff_detect_s=None, liftoff_s=0.3,
+        climb_ramp_s=0.0, climb_mps=QUICK_CLIMB_MPS, climb_brake_mps2=0.0, takeoff_done_m=0.3,
+        land_slow_mps=QUICK_LAND_MPS, land_band_top_mps=QUICK_LAND_MPS, land_crawl_mps=None,
+        land_crawl_alt_m=0.0, land_detect_s=0.3,
         disarm_extra_s=0.0, home_alt_jitter_m=0.0),
 }
 

@@ -137,7 +137,8 @@ def sim_fleet(n: int, udp_base: int, launch: np.ndarray | None = None, **kw: Any
     from planner.params import GeoOrigin
 
     pts = launch_points(n) if launch is None else launch
-    kw.setdefault("params", SimParams(timing_profile="fast"))  # the fast timing profile
+    # the quick timing profile (fleet.sim.profiles): no daemon test is about takeoff/landing timing
+    kw.setdefault("params", SimParams(timing_profile="quick"))
     return SimFleet(sim_specs_for(pts, GeoOrigin()), base_port=udp_base, **kw)
 
 

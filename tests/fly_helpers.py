@@ -21,6 +21,9 @@ ORIGIN = GeoOrigin(lat=47.397742, lon=8.545594, alt=489.4)
 #: the simulator's fast timing profile (3 s boot, quick takeoff and landing): flight tests whose
 #: subject is not takeoff/landing timing use it (fleet.sim.profiles; the default is PX4 SIH's)
 FAST_SIM = SimParams(timing_profile="fast")
+#: quicker still (1 s boot, 3 m/s climb, 1.5 m/s landing): the real-time flights over MAVSDK
+#: (``sim_for``), whose subject is neither takeoff/landing timing nor PX4's speed profiles
+QUICK_SIM = SimParams(timing_profile="quick")
 
 
 def synthetic_plan(n: int = 3, spacing_m: float = 20.0, base_alt_m: float = 4.0,
@@ -76,7 +79,7 @@ def launch_points(plan: Plan) -> np.ndarray:
 @contextlib.contextmanager
 def sim_for(plan: Plan, base_port: int, **kw: Any) -> Iterator[SimFleet]:
     specs = sim_specs_for(launch_points(plan), plan.origin)
-    kw.setdefault("params", FAST_SIM)
+    kw.setdefault("params", QUICK_SIM)
     fleet = SimFleet(specs, base_port=base_port, **kw)
     fleet.start()
     try:

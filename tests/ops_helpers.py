@@ -107,7 +107,7 @@ def sim_fleet(n: int, udp_base: int) -> Any:
     from planner.params import GeoOrigin
 
     return SimFleet(sim_specs_for(launch_points(n), GeoOrigin()), base_port=udp_base,
-                    params=SimParams(timing_profile="fast"))  # the fast timing profile
+                    params=SimParams(timing_profile="quick"))  # the quick timing profile
 
 
 class PtyProcess:

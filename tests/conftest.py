@@ -4,30 +4,50 @@ The suite runs in parallel workers (``deploy/dev.sh test``: pytest-xdist ``--dis
 Every test file is one work unit (the tests of a file run in one worker, one after the other, so
 a file's module fixtures, daemons and PX4 instances stay its own), except the files in
 ``SPLIT``: their tests are independent minutes-long flights on free ports, each its own unit, so
-that they run side by side instead of one after the other in one worker. xdist hands the units
-out in collection order: the files whose flights take minutes go first, so that they do not
-start last and leave the other workers idle at the end of the run; within a file the order is
-unchanged.
+that they run side by side instead of one after the other in one worker.
+
+xdist hands the units out in the order they are collected, one ahead per worker, once
+``loadscopereorder`` is off (by default xdist reorders the units by their number of tests, most
+first: the one-test units of the longest flights would start last and run alone at the end).
+The units of ``LONGEST_S`` go first, longest first (longest-processing-time scheduling), the
+other units after them in collection order; within a file the order is unchanged.
 """
 
 from __future__ import annotations
 
 import pytest
 
-#: test files of the long real-time flights, longest first (measured in CI runs: the README demo
-#: ~160 s, daemon end to end ~110 s per flight, PX4 SIH ~4 min for the module)
-LONG_FIRST = (
-    "test_ops_demo.py",
-    "test_fly_px4.py",
-    "test_daemon_e2e.py",
-    "test_sim_fidelity_px4.py",
-    "test_daemon_recovery.py",
-    "test_fly_faults.py",
-    "test_fly_mission.py",
-    "test_ops_report.py",
-    "test_daemon_flood.py",
-    "test_search_mission.py",
-)
+#: worker-seconds of the longest work units (file, or file::test for the ``SPLIT`` files) as
+#: measured on the idle 2-core machine (``--durations``; PX4 SIH for the px4-marked files):
+#: only their order matters, so keep the list roughly current when a long test is added or cut
+LONGEST_S: dict[str, float] = {
+    "test_fly_px4.py": 240.0,
+    "test_ops_demo.py::test_readme_demo_command_flies_and_reports": 165.0,
+    "test_sim_fidelity_px4.py": 120.0,
+    "test_daemon_e2e.py::test_plan_fly_pause_resume_abort": 95.0,
+    "test_daemon_swap_recovery.py": 80.0,
+    "test_daemon_recovery.py": 75.0,
+    "test_fly_faults.py": 65.0,
+    "test_daemon_e2e.py::test_sigterm_mid_flight_lands_the_fleet[return]": 50.0,
+    "test_ops_demo.py::test_interrupted_demo_lands_the_fleet_and_leaves_nothing_running": 50.0,
+    "test_fly_mission.py": 45.0,
+    "test_ops_report.py": 45.0,
+    "test_fly_dropout.py": 40.0,
+    "test_fly_battery_return.py": 40.0,
+    "test_daemon_flood.py": 35.0,
+    "test_sim_mavsdk.py": 35.0,
+    "test_ops_watch.py": 30.0,
+    "test_sim_fidelity_link.py": 30.0,
+    "test_search_mission.py": 30.0,
+    "test_daemon_e2e.py::test_sigterm_mid_flight_lands_the_fleet[land]": 28.0,
+    "test_fly_freeze.py": 25.0,
+    "test_daemon_security.py": 14.0,
+    "test_daemon_service.py": 14.0,
+    "test_fly_px4_rules.py": 12.0,
+    "test_plan_prune_captures.py": 11.0,
+    "test_fly_offboard_entry.py": 11.0,
+    "test_daemon_replan.py": 11.0,
+}
 
 #: files whose tests share nothing (no module fixture, each flight on its own free ports and
 #: processes): one work unit per test. The PX4 files are not among them: their tests share PX4
@@ -36,10 +56,20 @@ LONG_FIRST = (
 SPLIT = frozenset({"test_ops_demo.py", "test_daemon_e2e.py"})
 
 
+def unit_of(item: pytest.Item) -> str:
+    """The work unit of ``item``: its file name, or file::test for the ``SPLIT`` files."""
+    name = item.path.name
+    return f"{name}::{item.name}" if name in SPLIT else name
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    if hasattr(config.option, "loadscopereorder"):  # pytest-xdist: keep the order made below
+        config.option.loadscopereorder = False
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    rank = {name: i for i, name in enumerate(LONG_FIRST)}
     # sorted() is stable: tests keep their order within a file, other files theirs
-    items[:] = sorted(items, key=lambda it: rank.get(it.path.name, len(LONG_FIRST)))
+    items[:] = sorted(items, key=lambda it: -LONGEST_S.get(unit_of(it), 0.0))
     for it in items:
         if it.path.name not in SPLIT:
             it.add_marker(pytest.mark.xdist_group(it.path.name))

@@ -10,9 +10,7 @@ import math
 from sim_helpers import make_autopilot
 
 from fleet.params import SimParams
-from fleet.sim import Px4Mode
-from fleet.sim.autopilot import Autopilot
-from fleet.sim.profiles import QUICK_CLIMB_MPS, QUICK_LAND_MPS
+from fleet.sim import QUICK_CLIMB_MPS, QUICK_LAND_MPS, Autopilot, Px4Mode
 
 ALT_M = 10.0
 DT_S = 0.01

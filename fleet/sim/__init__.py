@@ -95,7 +95,14 @@ if TYPE_CHECKING:
         int_to_wire_float,
         wire_float_to_int,
     )
-    from fleet.sim.profiles import PROFILES, UNINIT_S, TimingProfile, timing_for
+    from fleet.sim.profiles import (
+        PROFILES,
+        QUICK_CLIMB_MPS,
+        QUICK_LAND_MPS,
+        UNINIT_S,
+        TimingProfile,
+        timing_for,
+    )
     from fleet.sim.px4 import (
         AUTOPILOT_CAPABILITIES,
         FLIGHT_SW_VERSION,
@@ -187,6 +194,8 @@ __all__ = [
     "POSITION_MODES",
     "PREVENTS_ARMING",
     "PROFILES",
+    "QUICK_CLIMB_MPS",
+    "QUICK_LAND_MPS",
     "RESEND_HZ",
     "RESULT_ACCEPTED",
     "RESULT_DENIED",
@@ -318,6 +327,8 @@ _LAZY = {
     "POSITION_MODES": "fleet.sim.failsafes",
     "PREVENTS_ARMING": "fleet.sim.autopilot",
     "PROFILES": "fleet.sim.profiles",
+    "QUICK_CLIMB_MPS": "fleet.sim.profiles",
+    "QUICK_LAND_MPS": "fleet.sim.profiles",
     "RESEND_HZ": "fleet.sim.inprocess",
     "RESULT_ACCEPTED": "fleet.sim.px4",
     "RESULT_DENIED": "fleet.sim.px4",

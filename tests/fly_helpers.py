@@ -22,7 +22,8 @@ ORIGIN = GeoOrigin(lat=47.397742, lon=8.545594, alt=489.4)
 #: subject is not takeoff/landing timing use it (fleet.sim.profiles; the default is PX4 SIH's)
 FAST_SIM = SimParams(timing_profile="fast")
 #: quicker still (1 s boot, 3 m/s climb, 1.5 m/s landing): the real-time flights over MAVSDK
-#: (``sim_for``), whose subject is neither takeoff/landing timing nor PX4's speed profiles
+#: whose subject is neither takeoff/landing timing nor PX4's speed profiles
+#: (``sim_for(..., params=QUICK_SIM)``)
 QUICK_SIM = SimParams(timing_profile="quick")
 
 
@@ -79,7 +80,7 @@ def launch_points(plan: Plan) -> np.ndarray:
 @contextlib.contextmanager
 def sim_for(plan: Plan, base_port: int, **kw: Any) -> Iterator[SimFleet]:
     specs = sim_specs_for(launch_points(plan), plan.origin)
-    kw.setdefault("params", QUICK_SIM)
+    kw.setdefault("params", FAST_SIM)
     fleet = SimFleet(specs, base_port=base_port, **kw)
     fleet.start()
     try:

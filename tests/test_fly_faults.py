@@ -27,6 +27,7 @@ from fleet.sim import Px4Mode, SimFleet, sim_specs_for
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import (
     FAST_SIM,
+    QUICK_SIM,
     fleet_for,
     launch_points,
     safety,
@@ -105,7 +106,7 @@ def test_wrong_system_id_is_an_error() -> None:
 def test_link_drop_pauses_the_fleet_and_the_link_comes_back() -> None:
     plan = synthetic_plan(3)
     base = free_base_port(3)
-    with sim_for(plan, base) as sim:
+    with sim_for(plan, base, params=QUICK_SIM) as sim:
         m = FleetMission(plan, fleet_for(3, base), tolerances(), safety())
 
         async def main() -> Any:
@@ -132,7 +133,7 @@ def test_event_loop_stalls_bridge_then_hold_through_the_deadman_thread() -> None
     (ground truth, watched outside the loop); resume re-enters offboard and the fleet lands."""
     plan = synthetic_plan(2)
     base = free_base_port(2)
-    with sim_for(plan, base) as sim:
+    with sim_for(plan, base, params=QUICK_SIM) as sim:
         m = FleetMission(plan, fleet_for(2, base), tolerances(), safety())
         held_in_stall: set[str] = set()
         stalled = threading.Event()

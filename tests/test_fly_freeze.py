@@ -27,7 +27,7 @@ from fleet.sim import Px4Mode, SimFleet
 from planner.io import write_plan
 
 sys.path.insert(0, str(Path(__file__).parent))
-from fly_helpers import sim_for, synthetic_plan
+from fly_helpers import QUICK_SIM, sim_for, synthetic_plan
 from sim_helpers import free_base_port
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -86,7 +86,7 @@ def test_frozen_fly_holds_then_resumes_from_socket_and_sigterm_lands(tmp_path: P
     missions = tmp_path / "missions"
     vids = ("uav1", "uav2")
     err_log = tmp_path / "fly.err"
-    with sim_for(plan, base) as sim:
+    with sim_for(plan, base, params=QUICK_SIM) as sim:
         proc = subprocess.Popen(
             [sys.executable, "-m", "daemon.cli", "fly", str(plan_path), "-c", "c.yaml",
              "--control", str(ctl), "--no-report"], cwd=tmp_path, stdin=subprocess.PIPE,

@@ -20,7 +20,7 @@ import yaml
 from planner.io import write_plan
 
 sys.path.insert(0, str(Path(__file__).parent))
-from fly_helpers import sim_for, synthetic_plan
+from fly_helpers import QUICK_SIM, sim_for, synthetic_plan
 from sim_helpers import free_base_port
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,7 +45,7 @@ def test_fly_cli_three_vehicles_all_land_all_captures(tmp_path: Path) -> None:
     write_plan(plan, plan_path)
     base = free_base_port(3)
     cfg = _config(tmp_path, base, 3)
-    with sim_for(plan, base) as sim:
+    with sim_for(plan, base, params=QUICK_SIM) as sim:
         homes = [sim.vehicle(i + 1).spec.home for i in range(3)]
         assert len({(h.lat, h.lon) for h in homes}) == 3  # different homes and NED origins
         try:

@@ -17,7 +17,7 @@ from pathlib import Path
 from fleet.mission import FleetMission, airborne_checks, enter_offboard
 
 sys.path.insert(0, str(Path(__file__).parent))
-from fly_helpers import fleet_for, safety, sim_for, synthetic_plan, tolerances
+from fly_helpers import QUICK_SIM, fleet_for, safety, sim_for, synthetic_plan, tolerances
 from sim_helpers import free_base_port
 
 RESEND_WINDOW_S = 3.1  # MAVSDK stops re-sending the last setpoint this long after it (recorded)
@@ -26,7 +26,7 @@ RESEND_WINDOW_S = 3.1  # MAVSDK stops re-sending the last setpoint this long aft
 def test_offboard_entry_without_a_streaming_loop_sends_a_setpoint_first() -> None:
     plan = synthetic_plan(1, base_alt_m=2.0, n_captures=1)
     base = free_base_port(1)
-    with sim_for(plan, base):
+    with sim_for(plan, base, params=QUICK_SIM):
         m = FleetMission(plan, fleet_for(1, base), tolerances(), safety())
 
         async def main() -> str:

@@ -161,7 +161,7 @@ def test_daemon_releases_the_vehicle_ports_after_a_failed_grounded_mission() -> 
     from daemon.service import MissionContext, MissionController, PlanningWorker, StateMachine
     from fleet.mission import FleetMission
     sys.path.insert(0, str(Path(__file__).parent))
-    from fly_helpers import fleet_for, safety, sim_for, synthetic_plan, tolerances
+    from fly_helpers import QUICK_SIM, fleet_for, safety, sim_for, synthetic_plan, tolerances
 
     plan = synthetic_plan(2)
     events: list[str] = []
@@ -185,7 +185,7 @@ def test_daemon_releases_the_vehicle_ports_after_a_failed_grounded_mission() -> 
     def no_spawn(coro: Any, name: str) -> Any:
         raise AssertionError(f"nothing to spawn here ({name})")
 
-    with sim_for(plan, 15430):
+    with sim_for(plan, 15430, params=QUICK_SIM):
         m = FleetMission(plan, fleet_for(2, 15430), tolerances(), safety())
         ctx = MissionContext(StateMachine(), ["uav1", "uav2"])
         ops = MissionController(ReconfleetConfig(), ctx, Output(), PlanningWorker(),
@@ -215,10 +215,10 @@ def test_closed_vehicles_destroy_their_plugins_explicitly() -> None:
     from fleet.link import mavsdk_runtime
     from fleet.mission import FleetMission
     sys.path.insert(0, str(Path(__file__).parent))
-    from fly_helpers import fleet_for, safety, sim_for, synthetic_plan, tolerances
+    from fly_helpers import QUICK_SIM, fleet_for, safety, sim_for, synthetic_plan, tolerances
 
     plan = synthetic_plan(2)
-    with sim_for(plan, 15470):
+    with sim_for(plan, 15470, params=QUICK_SIM):
         m = FleetMission(plan, fleet_for(2, 15470), tolerances(), safety())
 
         async def main() -> tuple[int, int, list[Any]]:

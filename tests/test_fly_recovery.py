@@ -17,14 +17,14 @@ from daemon.cli.processes import free_udp_base
 from fleet.mission import RecoveryMission
 
 sys.path.insert(0, str(Path(__file__).parent))
-from fly_helpers import fleet_for, safety, sim_for, synthetic_plan, tolerances
+from fly_helpers import QUICK_SIM, fleet_for, safety, sim_for, synthetic_plan, tolerances
 
 
 @pytest.mark.timeout(60)
 def test_recovery_of_a_fleet_on_the_ground_ends_at_once_without_arming() -> None:
     plan = synthetic_plan(2)
     base = free_udp_base(2)
-    with sim_for(plan, base) as sim:
+    with sim_for(plan, base, params=QUICK_SIM) as sim:
         m = RecoveryMission(plan, fleet_for(2, base), tolerances(), safety())
 
         async def main() -> Any:
@@ -54,7 +54,7 @@ def test_recovery_of_a_fleet_on_the_ground_ends_at_once_without_arming() -> None
 def test_a_vehicle_that_never_answers_is_left_out_and_not_reported_landed() -> None:
     plan = synthetic_plan(3)
     base = free_udp_base(3)
-    with sim_for(synthetic_plan(2), base):  # uav3's port: nobody there
+    with sim_for(synthetic_plan(2), base, params=QUICK_SIM):  # uav3's port: nobody there
         m = RecoveryMission(plan, fleet_for(3, base), tolerances(connect_timeout_s=2.0),
                             safety())
 

@@ -29,7 +29,7 @@ from planner.io import Plan, read_plan, write_plan
 from planner.params import PlannerParams, SafetyParams
 
 sys.path.insert(0, str(Path(__file__).parent))
-from fly_helpers import sim_for
+from fly_helpers import QUICK_SIM, sim_for
 
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH = np.array([[0.0, -5.0, 0.0], [20.0, -5.0, 0.0], [40.0, -5.0, 0.0]])
@@ -56,7 +56,7 @@ def test_fly_refuses_uav2_one_metre_beside_uav1_and_nothing_arms(tmp_path: Path)
     path = write_plan(plan, tmp_path / "beside.json")
     base = free_udp_base(3)
     cfg = _config(tmp_path, base, plan)
-    with sim_for(plan, base) as sim:
+    with sim_for(plan, base, params=QUICK_SIM) as sim:
         proc = _fly(tmp_path, str(path), "-c", str(cfg))
         heard = [sim.vehicle(i + 1).link.received for i in range(3)]
         armed = [sim.vehicle(i + 1).true_state().armed for i in range(3)]

@@ -10,7 +10,8 @@ import math
 from sim_helpers import make_autopilot
 
 from fleet.params import SimParams
-from fleet.sim import QUICK_CLIMB_MPS, QUICK_LAND_MPS, Autopilot, Px4Mode
+from fleet.sim import Autopilot, Px4Mode
+from fleet.sim.profiles import QUICK_CLIMB_MPS, QUICK_LAND_MPS
 
 ALT_M = 10.0
 DT_S = 0.01

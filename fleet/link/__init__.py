@@ -45,6 +45,7 @@ if TYPE_CHECKING:
         MAV_STATE_CRITICAL,
         STATUS_TEXT_KEEP,
         STREAMS,
+        WAKES,
         Listener,
         VehicleTelemetry,
     )
@@ -61,6 +62,7 @@ __all__ = [
     "STATUS_TEXT_KEEP",
     "STREAMS",
     "TAKEOFF_ALT_TEXT",
+    "WAKES",
     "WILDCARD_HOST",
     "CameraControl",
     "CameraLink",
@@ -97,6 +99,7 @@ _LAZY = {
     "STATUS_TEXT_KEEP": "fleet.link.telemetry",
     "STREAMS": "fleet.link.telemetry",
     "TAKEOFF_ALT_TEXT": "fleet.link.px4_rules",
+    "WAKES": "fleet.link.telemetry",
     "WILDCARD_HOST": "fleet.link.config",
     "CameraControl": "fleet.link.camera",
     "CameraLink": "fleet.link.protocol",

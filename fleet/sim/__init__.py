@@ -4,7 +4,7 @@
 ``VehicleLink`` s to it: the virtual-time tests); faults (``FaultSpec``, ``parse_fault``); the
 simulated autopilot's parts the tests drive directly (``Autopilot``, ``Battery``,
 ``ParamStore``, ``Setpoint``, ``Px4Mode``, the offboard and parameter wire helpers).
-Timing and battery profiles (``SimParams.timing_profile`` "px4_sih" | "fast",
+Timing and battery profiles (``SimParams.timing_profile`` "px4_sih" | "fast" | "quick",
 ``SimParams.battery_profile`` "realistic" | "sih") are described in fleet.sim.profiles and
 fleet.sim.battery.
 

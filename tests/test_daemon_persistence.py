@@ -78,6 +78,10 @@ def test_mission_log_files_and_unfinished(tmp_path: Path) -> None:
     for k in range(20):
         ml.telemetry(k * 0.1, {"a": {"pos_enu": [k, 0, 5], "vel_enu": [1, 0, 0]}},
                      [{"vehicle_id": "a", "t_s": k * 0.1}])
+    # the terminal state, then a periodic write that was still queued: the terminal one stays
+    ml.state("LANDED", 19.0, final=True)
+    ml.state("RETURNING", 18.0)
+    assert json.loads((d / "state.json").read_text())["state"] == "landed"
     summary = ml.finish({"outcome": "landed"})
     assert summary["outcome"] == "landed" and summary["flown_length_m"] == pytest.approx(19.0)
     on_disk = json.loads((d / "summary.json").read_text())

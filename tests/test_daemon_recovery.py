@@ -36,7 +36,6 @@ from daemon_helpers import (
 )
 
 from daemon.ground import StatusTracker
-from fleet.params import SimParams
 
 # the timeout is a hang guard: ~2 min on an idle machine, more beside busy loops
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
@@ -56,10 +55,10 @@ def test_sigkill_mid_flight_restart_recovers_and_returns(tmp_path: Path) -> None
     # the dead-man is not under test here: on this shared 2-core machine a 0.5 s stall of the
     # daemon's loop happens, and a dead-man Hold during the return legs waits for the operator
     cfg = daemon_config(tmp_path, zport, ubase, n=2, flight={"deadman_stall_s": 2.0})
-    # the fast profile, not daemon_helpers' quick one: with the quick landing, state.json ended
-    # "returning" after the recovered run landed (summary "landed") in 2 of 2 runs here, a
-    # race of the last state writes that the fast profile's timing does not show (open)
-    with sim_fleet(2, ubase, params=SimParams(timing_profile="fast")) as sim, \
+    # daemon_helpers' quick profile: with it, state.json once ended "returning" after the
+    # recovered run landed (the terminal state was skipped once the summary was written); the
+    # daemon now writes the terminal state before the summary (Publisher.write_final_state)
+    with sim_fleet(2, ubase) as sim, \
             client_for(zport) as c:
         tr = StatusTracker(c).start()
         with running_daemon(cfg, tmp_path / "daemon1.log") as d:

@@ -88,6 +88,9 @@ class MissionOutput(Protocol):
 
     def publish_status(self) -> None: ...
 
+    async def write_final_state(self, state: str) -> None:
+        """state.json with the mission's terminal state, before its summary."""
+
     def publish_progress(self) -> None: ...
 
     def serve_plan(self, plan_bytes: bytes | None) -> None:

@@ -256,6 +256,9 @@ class MissionController:
             ctx.last_error = outcome.error_text
         summary = flight_summary(m, outcome, mission_id=mlog.directory.name,
                                  aborting=ctx.sm.aborting)
+        final = ctx.sm.after(ev)
+        if final is not None:  # state.json ends on the terminal state, not a periodic write's
+            await self.out.write_final_state(final.value)
         try:
             full = mlog.finish(summary)
             self.out.event("summary", f"mission {mlog.directory.name} {summary['outcome']}",

@@ -151,6 +151,8 @@ class MissionLog:
         self.stats = TelemetryStats()
         self.write_telemetry = write_telemetry
         self.finished = False
+        #: the terminal state is in state.json: later (queued) state writes are dropped
+        self.state_final = False
         self.summary_extra: dict[str, Any] = {"run": recorder.run}
 
     @classmethod
@@ -186,9 +188,15 @@ class MissionLog:
         if not self.finished:
             self.recorder.event(event)
 
-    def state(self, state: str, mission_time_s: float, **extra: Any) -> None:
-        if not self.finished:
-            self.recorder.state(state.lower(), mission_time_s, **extra)
+    def state(self, state: str, mission_time_s: float, final: bool = False,
+              **extra: Any) -> None:
+        """state.json; ``final``: the mission's terminal state, written once, before its
+        summary: nothing written after it (a periodic write still queued) replaces it."""
+        if self.finished or self.state_final:
+            return
+        self.recorder.state(state.lower(), mission_time_s, **extra)
+        if final:
+            self.state_final = True
 
     def telemetry(self, t_s: float, vehicles: dict[str, dict[str, Any]],
                   records: list[dict[str, Any]]) -> None:

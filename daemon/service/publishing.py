@@ -154,6 +154,25 @@ class Publisher:
 
         self._io.submit(write)
 
+    async def write_final_state(self, state: str) -> None:
+        """state.json with the mission's terminal ``state`` (e.g. "LANDED"), in the one I/O
+        thread after every write queued before it, awaited: written before the summary, so a
+        finished mission's state.json never keeps a state from before its end."""
+        ml = self.ctx.mission_log
+        if ml is None or ml.finished:
+            return
+        snap = self.ctx.snapshot() or {}
+        mt, phase = float(snap.get("mission_time_s") or 0.0), snap.get("phase")
+        aborting = self.ctx.sm.aborting
+
+        def write() -> None:
+            try:
+                ml.state(state, mt, final=True, fleet_phase=phase, aborting=aborting)
+            except (OSError, ValueError) as err:
+                log.warning("cannot write state.json: %s", err)
+
+        await asyncio.get_running_loop().run_in_executor(self._io, write)
+
     # ---- unfinished missions --------------------------------------------------------------
     def report_unfinished(self) -> None:
         """Log the missions that did not finish; the events go out once someone listens."""

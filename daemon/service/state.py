@@ -178,11 +178,17 @@ class StateMachine:
             self.aborting and nxt is S.RETURNING)
         return self._move(nxt, verb, reason or f"command {verb}", aborting=aborting)
 
-    def event(self, name: str, reason: str = "") -> Transition:
-        """Apply an internal event; one that does not fit changes nothing (logged)."""
+    def after(self, name: str) -> MissionState | None:
+        """The state the internal event ``name`` would move to now (None: it does not fit);
+        changes nothing."""
         nxt = EVENT_TABLE.get((self.state, name))
         if name == "landed" and self.aborting and nxt is S.LANDED:
             nxt = S.ABORTED
+        return nxt
+
+    def event(self, name: str, reason: str = "") -> Transition:
+        """Apply an internal event; one that does not fit changes nothing (logged)."""
+        nxt = self.after(name)
         if nxt is None:
             if name not in EVENTS:
                 raise ValueError(f"unknown state-machine event {name!r}")

@@ -97,6 +97,22 @@ def _flight(plan: Any, rp: Any = REPLAN, latency_s: float = LATENCY_S,
     return f, rep, Recorder(f, ("uav1", "uav3"))
 
 
+def _fly_dropping_uav2(f: VtFlight, rep: Any, until: str) -> Any:
+    """Fly ``f``: uav2 dropped by the operator (cmd/drop) at ``T_LINK_DROP_S`` of execution,
+    the scenario ends at the event ``until``; the re-planner ``rep`` closed after."""
+
+    async def scenario(f: VtFlight, task: object) -> None:
+        await rep.warm()
+        await f.executing(T_LINK_DROP_S)
+        f.m.drop("uav2")
+        await f.event(until)
+
+    try:
+        return f.fly(scenario)
+    finally:
+        rep.close()
+
+
 def _assert_no_jump(f: VtFlight, rec: Recorder, t_splice_s: float) -> None:
     """The splice is continuous: commanded (the trajectory before and after, position, velocity
     and acceleration at ``t_splice_s``) and flown (telemetry around it: on the trajectory, the
@@ -184,17 +200,7 @@ def test_drop_command_then_the_refinement_of_a_replan_stopped_by_its_budget() ->
     f, rep, rec = _flight(box_plan(), REPLAN_REFINED, replan_splice_lead_s=4.0,
                           replan_refine_lead_s=8.0)
     m = f.m
-
-    async def scenario(f: VtFlight, task: object) -> None:
-        await rep.warm()
-        await f.executing(T_LINK_DROP_S)
-        m.drop("uav2")
-        await f.event("replan_refined")
-
-    try:
-        res = f.fly(scenario)
-    finally:
-        rep.close()
+    res = _fly_dropping_uav2(f, rep, until="replan_refined")
     drop = next(e for e in m.events if e.kind == "dropout")
     assert drop.vehicle_id == "uav2" and drop.data["reason"] == "operator"
     ev = _assert_finished_by_the_two(f, rec, res, lost=False)
@@ -271,17 +277,7 @@ def test_a_replan_slower_than_its_splice_lead_is_made_again_from_the_fleet_pause
     where it stopped (a splice that cannot be missed), resumes on it and finishes."""
     f, rep, rec = _flight(box_plan(), latency_s=6.0, replan_splice_lead_s=4.0)
     m = f.m
-
-    async def scenario(f: VtFlight, task: object) -> None:
-        await rep.warm()
-        await f.executing(T_LINK_DROP_S)
-        m.drop("uav2")
-        await f.event("replanned")
-
-    try:
-        res = f.fly(scenario)
-    finally:
-        rep.close()
+    res = _fly_dropping_uav2(f, rep, until="replanned")
     kinds = f.kinds()
     retry = next(e for e in m.events if e.kind == "replan_retry")
     assert "missed its splice time" in retry.message and "took 6.0 s" in retry.message

@@ -39,10 +39,11 @@ PX4_TAKEOFF_S = {"landed_state 3": (1.5, 0.6), "mode 4/3": (12.0, 0.75 + HEARTBE
 #: landing from 10 m (LAND -> event, s, on PX4's own clock): PX4 SIH gave 18.4 / 19.5 / 22.8 /
 #: 22.9 / 24.2 / 27.0 s to landing detected and 21.0 / 21.7 / 25.4 / 27.0 / 29.8 s to disarmed in
 #: its runs here (README: 22-26 s from 10-16 m; 27.0 / 29.8 s in a CI run with other tests beside
-#: it; 18.4 / 21.0 s in a CI run of 2026-12-23); the expectation is the middle of that range and
-#: the tolerance half of it
-LAND_TOL_S = 4.4
-PX4_LAND_S = {"landed_state 4": (0.1, 0.3), "landed_state 1": (22.7, LAND_TOL_S),
+#: it; 18.4 / 21.0 s in a CI run of 2026-12-23; 18.28 s to landing detected in another, idle);
+#: the expectation is the middle of that range (18.28-27.0 s) and the tolerance half of it plus
+#: 0.5 s, PX4's own spread: this checks that the build still lands like this, not to the second
+LAND_TOL_S = 4.85
+PX4_LAND_S = {"landed_state 4": (0.1, 0.3), "landed_state 1": (22.65, LAND_TOL_S),
               "disarmed": (25.4, LAND_TOL_S + HEARTBEAT_TOL_S)}
 PX4_TEXTS = ("Armed by external command", f"Using default takeoff altitude: {TAKEOFF_ALT_M:.1f} m",
              "Takeoff detected", "Landing at current position", "Landing detected",

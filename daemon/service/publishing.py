@@ -18,6 +18,7 @@ from typing import Any
 from daemon.config import ReconfleetConfig
 from daemon.service.flight_gate import safety_in_force
 from daemon.service.mission_context import MissionContext
+from daemon.service.persistence import MissionLog
 from daemon.service.state import Transition
 from daemon.service.zenoh_iface import DaemonZenoh
 from daemon.wire import payloads
@@ -141,18 +142,7 @@ class Publisher:
         if ml is None or ml.finished or not due:
             return
         self._last_state_write = now
-        snap = self.ctx.snapshot() or {}
-        sm = self.ctx.sm
-        state, mt = sm.state.value, float(snap.get("mission_time_s") or 0.0)
-        phase, aborting = snap.get("phase"), sm.aborting
-
-        def write() -> None:  # fsync: in the one I/O thread, in order, off the loop
-            try:
-                ml.state(state, mt, fleet_phase=phase, aborting=aborting)
-            except (OSError, ValueError) as err:
-                log.warning("cannot write state.json: %s", err)
-
-        self._io.submit(write)
+        self._io.submit(self._state_write(ml, self.ctx.sm.state.value, final=False))
 
     async def write_final_state(self, state: str) -> None:
         """state.json with the mission's terminal ``state`` (e.g. "LANDED"), in the one I/O
@@ -161,17 +151,23 @@ class Publisher:
         ml = self.ctx.mission_log
         if ml is None or ml.finished:
             return
+        await asyncio.get_running_loop().run_in_executor(
+            self._io, self._state_write(ml, state, final=True))
+
+    def _state_write(self, ml: MissionLog, state: str, final: bool) -> Callable[[], None]:
+        """One state.json write of ``state`` with the status's mission time and phase, taken
+        now, to run in the one I/O thread (fsync: in order, off the loop)."""
         snap = self.ctx.snapshot() or {}
         mt, phase = float(snap.get("mission_time_s") or 0.0), snap.get("phase")
         aborting = self.ctx.sm.aborting
 
         def write() -> None:
             try:
-                ml.state(state, mt, final=True, fleet_phase=phase, aborting=aborting)
+                ml.state(state, mt, final=final, fleet_phase=phase, aborting=aborting)
             except (OSError, ValueError) as err:
                 log.warning("cannot write state.json: %s", err)
 
-        await asyncio.get_running_loop().run_in_executor(self._io, write)
+        return write
 
     # ---- unfinished missions --------------------------------------------------------------
     def report_unfinished(self) -> None:

@@ -54,11 +54,11 @@ def run_one(scene_name: str, method: str, plan: Path, out: Path, params: Reconst
             only: set[int] | None, min_share: float) -> dict[str, Any]:
     scene, views, camera, _ = load_source(plan)
     n_plan = len(views)
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     if only is not None:
         views = views_seeing(scene, views, only, intrinsics_for(camera, params.render.scale),
                              min_share, params.score)
-    select_s = time.perf_counter() - t0
+    select_s, select_cpu_s = time.perf_counter() - t0, time.process_time() - cpu0
     res = reconstruct(scene, views, out, params, camera, only)
     title = f"{scene_name} {method}"
     error_figure(res.evaluation, out / "error.png", title)
@@ -66,6 +66,7 @@ def run_one(scene_name: str, method: str, plan: Path, out: Path, params: Reconst
     o = res.evaluation.scores.overall
     return {"scene": scene_name, "method": method, "photos_plan": n_plan,
             "photos_used": len(views), "select_s": round(select_s, 1),
+            "select_cpu_s": round(select_cpu_s, 1),
             "thresholds_m": list(res.evaluation.scores.thresholds_m), "overall": o,
             "sparse_overall": res.sparse_evaluation.scores.overall,
             "n_sparse": res.summary["n_sparse_points"], "n_dense": res.summary["n_dense_points"],
@@ -80,14 +81,15 @@ def table(rows: list[dict[str, Any]]) -> str:
     head = ("| scene | method | photos (used / plan) | sparse / dense points "
             "| error 90 / 95 (cm) | "
             + " | ".join(f"C @ {t * 100:.1f} cm" for t in thr)
-            + " | render / sparse / dense / score (s) | peak RSS (MiB) |")
+            + " | render / pairs / sparse / dense / score: wall (CPU) s | peak RSS (MiB) |")
     sep = "|" + "---|" * (head.count("|") - 1)
     lines = [head, sep]
     for r in rows:
         o, st = r["overall"], r["stages"]
         comp = " | ".join(f"{o[f'completeness_{t:.3f}']:.1%}" for t in thr)
-        times = " / ".join(f"{st.get(k, {}).get('wall_s', 0.0):.0f}"
-                           for k in ("render", "sparse", "dense", "score"))
+        times = " / ".join(f"{st.get(k, {}).get('wall_s', 0.0):.0f} "
+                           f"({st.get(k, {}).get('cpu_s', 0.0):.0f})"
+                           for k in ("render", "pairs", "sparse", "dense", "score"))
         peak = max(s["peak_rss_mib"] for s in st.values())
         lines.append(f"| {r['scene']} | {r['method']} | {r['photos_used']} / {r['photos_plan']} "
                      f"| {r['n_sparse']} / {r['n_dense']} | {o['error_90_m'] * 100:.1f} / "

@@ -43,6 +43,8 @@ def test_box_photos_reconstruct_close_to_the_truth(tmp_path: Path) -> None:
     saved = json.loads((tmp_path / "scores.json").read_text())
     assert saved["scores"]["overall"]["error_95_m"] == pytest.approx(dense["error_95_m"])
     assert set(saved["stages"]) == {"render", "pairs", "sparse", "dense", "score"}
+    for st in saved["stages"].values():
+        assert set(st) == {"wall_s", "cpu_s", "peak_rss_mib"} and st["cpu_s"] > 0
     assert len(list((tmp_path / "images").glob("*.png"))) == 8
     assert (tmp_path / "dense.ply").stat().st_size > 12 * 5000
     assert error_figure(out.evaluation, tmp_path / "error.png").stat().st_size > 0

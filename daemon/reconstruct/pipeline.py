@@ -9,7 +9,9 @@
   of the sparse cloud, and per stage wall time and peak memory (``stages``).
 
 Peak memory is the process's maximum resident set size after the stage (``resource``'s
-ru_maxrss: monotone, so a stage's figure is the peak so far).
+ru_maxrss: monotone, so a stage's figure is the peak so far). Beside each stage's wall time is
+its CPU time (``time.process_time``: every thread of the process, COLMAP's included), which
+depends far less on what else the machine runs.
 """
 
 from __future__ import annotations
@@ -44,18 +46,21 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class StageLog:
-    """Wall time (s) and peak RSS (MiB) per stage, in order."""
+    """Wall time (s), CPU time of the process's threads (s) and peak RSS (MiB) per stage, in
+    order."""
 
     stages: dict[str, dict[str, float]] = field(default_factory=dict)
 
     @contextmanager
     def stage(self, name: str) -> Iterator[None]:
         t0 = time.perf_counter()
+        cpu0 = time.process_time()
         try:
             yield
         finally:
             peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
             self.stages[name] = {"wall_s": round(time.perf_counter() - t0, 3),
+                                 "cpu_s": round(time.process_time() - cpu0, 3),
                                  "peak_rss_mib": round(peak_mib, 1)}
             log.info("stage %s: %.1f s", name, self.stages[name]["wall_s"])
 

@@ -259,6 +259,10 @@ class SearchParams(_Model):
     search_by_gain: bool = Field(
         True, description="the search scores viewpoints by their marginal gain "
         "(planner.recon.capture_gain, with capture_gain_cap_h) instead of eq. 15's c (False)")
+    capture_gain_gsd_factor: float | None = Field(
+        1.0, gt=0, description="GSD limit of the marginal gain (planner.recon.capture_gain): a "
+        "point counts only when d / cos(incidence) <= this * d_max (resolved at the target GSD); "
+        "None: every visible point counts")
     # post-planning pruning of redundant photos (planner.mission.prune_captures)
     prune_captures: bool = Field(
         True, description="after planning, remove the photos whose removal keeps every "

@@ -18,7 +18,8 @@ PRESETS: dict[str, dict[str, dict[str, object]]] = {
                          "neighbour_z_scale": 1.0, "mid_captures": False,
                          "time_price_jref_per_s": 0.0, "balance_slack_s": None,
                          "work_stealing": False, "capture_gain_cap_h": None,
-                         "search_by_gain": False, "prune_captures": False}},
+                         "search_by_gain": False, "prune_captures": False,
+                         "capture_gain_gsd_factor": None}},
 }
 
 

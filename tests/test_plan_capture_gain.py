@@ -46,7 +46,8 @@ def _capped(recon: ReconState, cap: float) -> float:
 
 
 def test_marginal_gain_is_the_rise_a_commit_gives_and_saturates() -> None:
-    prep = mission_prep.prepare(_scene(), PlannerParams())
+    # every point counts (no GSD limit: tests/test_plan_gain_gsd.py)
+    prep = mission_prep.prepare(_scene(), _params(capture_gain_gsd_factor=None))
     recon, cap, k7 = prep.recon, 14.0, prep.params.recon.k7
     rng = np.random.default_rng(3)
     views = prep.candidates[rng.choice(len(prep.candidates), 25, replace=False)]

@@ -102,6 +102,10 @@ def prepare(scene: Scene, params: PlannerParams) -> Prepared:
     best = np.array([float(np.max(recon.query(cands[i])[0])) for i in pick])
     best = best[best > 0]
     c_ref = float(np.median(best)) if len(best) else 1.0
+    gsd_factor = params.search.capture_gain_gsd_factor
+    if gsd_factor is not None and params.search.capture_gain_cap_h is not None:
+        # the gain counts what a photo resolves at the target GSD (planner.recon.capture_gain)
+        recon.set_gain_gsd_limit(gsd_factor * camera.d_max_m)
     yaw, pitch = camera.directions()
     search = PathSearch(cands, space.clearance_m, float(space.error_bound_m), recon, yaw, pitch,
                         params, d_ext, r_neib, c_ref)

@@ -28,6 +28,7 @@ if TYPE_CHECKING:
         w_pair,
         w_terms,
     )
+    from planner.recon.image_range import ImageRange, image_rays, reference_far_share
     from planner.recon.occlusion import Occlusion
     from planner.recon.pair_weights import view_geometry
     from planner.recon.query_reference import reference_query
@@ -39,6 +40,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "Camera",
+    "ImageRange",
     "LossMap",
     "Occlusion",
     "ReconState",
@@ -52,6 +54,7 @@ __all__ = [
     "candidate_viewpoints",
     "gain_rule_on",
     "h_prime_of",
+    "image_rays",
     "in_geofence",
     "is_tall",
     "lattice_points",
@@ -60,6 +63,7 @@ __all__ = [
     "loss_map",
     "n_tasks_for",
     "point_contributions",
+    "reference_far_share",
     "reference_h",
     "reference_loss_map",
     "reference_query",
@@ -76,6 +80,7 @@ __all__ = [
 
 _LAZY = {
     "Camera": "planner.recon.camera",
+    "ImageRange": "planner.recon.image_range",
     "LossMap": "planner.recon.rlm",
     "Occlusion": "planner.recon.occlusion",
     "ReconState": "planner.recon.reconstructability",
@@ -89,6 +94,7 @@ _LAZY = {
     "candidate_viewpoints": "planner.recon.candidates",
     "gain_rule_on": "planner.recon.capture_gain",
     "h_prime_of": "planner.recon.heuristic",
+    "image_rays": "planner.recon.image_range",
     "in_geofence": "planner.recon.candidates",
     "is_tall": "planner.recon.tasks3d",
     "lattice_points": "planner.recon.candidates",
@@ -97,6 +103,7 @@ _LAZY = {
     "loss_map": "planner.recon.rlm",
     "n_tasks_for": "planner.recon.rlm",
     "point_contributions": "planner.recon.heuristic",
+    "reference_far_share": "planner.recon.image_range",
     "reference_h": "planner.recon.heuristic",
     "reference_loss_map": "planner.recon.rlm",
     "reference_query": "planner.recon.query_reference",

@@ -14,6 +14,19 @@ The cap sits above the coverage threshold good_h (12) so that the held-out sampl
 planner's samples, which the same views see from slightly other angles, are covered too.
 ``capture_gain_cap_h`` None turns the rule off (every capture the search or the mid-segment rule
 offers is taken, the behaviour before issue 13's part 2).
+
+The GSD limit (``capture_gain_gsd_factor``, default 1; issues 13 and 15): the gain counts only
+the points a photo resolves at the target GSD, ``d / cos(incidence) <= factor * d_max``
+(``ReconState.set_gain_gsd_limit``, set by planner.mission.prep). d_max is the distance at
+which a surface facing the camera is imaged at the target GSD (planner.recon.camera); seen at
+incidence theta, its footprint per pixel is 1 / cos theta larger, so a roof seen at 70 deg from
+40 m is imaged at 2.9x the target GSD. The paper's visibility keeps such points (d <= d_max,
+incidence < 85 deg) and its h weighs them down (cos theta, 1 - d / d_max), but a view over
+many of them still gained much by their number: measured on demo (bench/bench_photo_range.py),
+56 % of ours' photos were taken at the -20 deg gimbal pitch and 45 % of what they saw was at
+60-85 deg incidence (TSP: 12 of its 186 photos at -20 deg, 26 %). The limit applies to the
+decision and to the search's score (``search_by_gain``), not to h: what a committed photo adds to
+the reconstructability is still the paper's eq. 5 over everything it sees.
 """
 
 from __future__ import annotations

@@ -64,5 +64,21 @@ class Occlusion:
         res[ray[hit_d < length[ray]]] = True  # pragma: no cover
         return res  # pragma: no cover
 
+    def first_hit_m(self, origins: FloatArray, dirs: FloatArray) -> FloatArray:
+        """(n,) distance in metres from origins[i] along the unit dirs[i] to the first triangle
+        hit; inf where the ray hits nothing (planner.recon.image_range)."""
+        if self.backend == "embree":
+            out = np.asarray(self._scene.run((origins - self.shift).astype(np.float32),
+                                             dirs.astype(np.float32), query="DISTANCE"),
+                             dtype=np.float64)
+            out[~np.isfinite(out) | (out >= 1e30)] = np.inf
+            return out
+        res = np.full(len(origins), np.inf)  # pragma: no cover
+        _tri, ray, loc = self.mesh.ray.intersects_id(  # pragma: no cover
+            origins, dirs, multiple_hits=False, return_locations=True
+        )
+        res[ray] = np.linalg.norm(loc - origins[ray], axis=1)  # pragma: no cover
+        return res  # pragma: no cover
+
 
 __all__ = ["HAVE_EMBREE", "Occlusion"]

@@ -30,6 +30,13 @@ not stored, so later views do not pair with them (``reference_h`` implements the
 scratch, and the tests compare). The pure formulas (w, h', the eq. 7 terms, ``reference_h``) are
 in ``planner.recon.heuristic``; the vectorised w of a new view against the stored observations
 in ``planner.recon.pair_weights``.
+
+The GSD limit of the gain (``set_gain_gsd_limit``, planner.recon.capture_gain): the marginal
+gain (``marginal_gain``, ``query`` with ``cap_h``) can count only the points a view resolves at
+the target GSD, ``d / cos theta <= limit`` (d_max is the distance of the target GSD on a surface
+facing the camera; seen at incidence theta the surface's footprint per pixel grows by
+1 / cos theta). h itself (``commit``, eq. 5) and eq. 15's c (``query`` without cap) are the
+paper's, unchanged: the limit decides which photos are worth taking, not what they add.
 """
 
 from __future__ import annotations
@@ -96,6 +103,24 @@ class ReconState:
         # marginal_gain's memo of one position: (state version, VisibleSet, dh per point of
         # the set, NaN where not computed yet)
         self._gain_memo: tuple[int, VisibleSet, FloatArray] | None = None
+        # the GSD limit of the marginal gain (metres; None: every visible point counts)
+        self.gain_gsd_limit_m: float | None = None
+
+    def set_gain_gsd_limit(self, limit_m: float | None) -> None:
+        """Count, in the marginal gain only, the points with d / cos(incidence) <= limit_m
+        (see the module docstring); None: every point the view sees (the default)."""
+        if limit_m is not None and not limit_m > 0:
+            raise ValueError(f"gain GSD limit must be > 0 m or None, got {limit_m!r}")
+        self.gain_gsd_limit_m = None if limit_m is None else float(limit_m)
+        self._version = next(_VERSIONS)
+
+    def gain_resolved(self, vs: VisibleSet) -> BoolArray | None:
+        """(n,) bool over ``vs``: the points within the gain's GSD limit; None: no limit."""
+        lim = self.gain_gsd_limit_m
+        if lim is None:
+            return None
+        return np.asarray(vs.dist_m.astype(np.float64)
+                          <= lim * vs.cos_incidence.astype(np.float64))
 
     # ---------------------------------------------------------------- statistics
     @property
@@ -207,14 +232,16 @@ class ReconState:
             idx = vs.indices
             h = self._h[idx]
             hp = h_prime_of(h, self.params)
-            below = np.flatnonzero(hp < cap_h)
+            res = self.gain_resolved(vs)  # the GSD limit: points beyond it gain nothing
+            below = np.flatnonzero(hp < cap_h if res is None else (hp < cap_h) & res)
             dh = np.zeros(idx.size, dtype=np.float64)
             if below.size:
                 bi, u, d, c = view_geometry(vs, below)
                 dh[below] = self._delta_h(bi, u, d, c)[0]
+            new = self._seen[idx] == 0
             score = (np.minimum(h_prime_of(h + dh, self.params), cap_h)
                      - np.minimum(hp, cap_h)
-                     + self.params.k7 * (self._seen[idx] == 0)).astype(np.float32)
+                     + self.params.k7 * (new if res is None else new & res)).astype(np.float32)
             # only points that gain anything need the field-of-view test (rounding of the sum
             # aside, the same c: ``reference_query``)
             nz = np.flatnonzero(score)
@@ -255,11 +282,14 @@ class ReconState:
         """The submodular gain of one view (pos (3,), yaw, pitch), not committed: the rise of
         sum over its points of min(h', cap_h) if it were committed, plus k7 per point no view has
         seen yet (eq. 15's U: a first view adds no pair yet). A view over points already at
-        cap_h gains nothing (planner.recon.capture_gain)."""
+        cap_h gains nothing (planner.recon.capture_gain). Only the points within the GSD limit
+        (``set_gain_gsd_limit``) count."""
         vs = self.visibility.view_set(pos)
         if vs.size == 0:
             return 0.0
-        sel = np.flatnonzero(self._fov(vs, yaw_rad, pitch_rad))
+        ok = self._fov(vs, yaw_rad, pitch_rad)
+        res = self.gain_resolved(vs)
+        sel = np.flatnonzero(ok if res is None else ok & res)
         if sel.size == 0:
             return 0.0
         idx = vs.indices[sel]

@@ -260,7 +260,7 @@ class SearchParams(_Model):
         True, description="the search scores viewpoints by their marginal gain "
         "(planner.recon.capture_gain, with capture_gain_cap_h) instead of eq. 15's c (False)")
     capture_gain_gsd_factor: float | None = Field(
-        1.0, gt=0, description="GSD limit of the marginal gain (planner.recon.capture_gain): a "
+        1.5, gt=0, description="GSD limit of the marginal gain (planner.recon.capture_gain): a "
         "point counts only when d / cos(incidence) <= this * d_max (resolved at the target GSD); "
         "None: every visible point counts")
     # post-planning pruning of redundant photos (planner.mission.prune_captures)

@@ -120,15 +120,15 @@ def test_the_contribution_cache_is_exact_across_commits() -> None:
     probe = rng.choice(len(prep.candidates), 60, replace=False)
     for _ in range(4):
         for i in probe:
-            search.contributions(int(i))
+            search.gains.contributions(int(i))
         for pos in prep.candidates[rng.choice(len(prep.candidates), 3, replace=False)]:
             _, yaw, pitch = recon.best_direction(pos)
             recon.commit(pos, yaw, pitch)
         search.invalidate()
-        kept = [int(i) for i in probe if int(i) in search._c_cache]
+        kept = [int(i) for i in probe if int(i) in search.gains._c_cache]
         for i in probe:
             fresh = recon.query(prep.candidates[int(i)], cap)[0]
-            assert np.array_equal(search.contributions(int(i)), fresh)
+            assert np.array_equal(search.gains.contributions(int(i)), fresh)
     assert kept, "some entries must survive a commit (else the test shows nothing)"
     assert len(kept) < len(probe), "and some must be dropped"
 

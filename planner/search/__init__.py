@@ -1,6 +1,6 @@
 """The hybrid-A* search that grows each vehicle's quintic trajectory.
 
-Modules: hybrid_astar, kernels.
+Modules: hybrid_astar, contributions (the cache of the candidates' c), kernels.
 """
 
 # The public face of planner.search: written by faces.py (kept outside the repository); re-run
@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from planner.search.boxes import reference_segment_boxes, segment_boxes
+    from planner.search.contributions import ContributionCache
     from planner.search.hybrid_astar import PathSearch
     from planner.search.kernels import (
         Keepout,
@@ -39,6 +40,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "ClearanceFn",
+    "ContributionCache",
     "ContributionSource",
     "Keepout",
     "PathSearch",
@@ -65,6 +67,7 @@ __all__ = [
 
 _LAZY = {
     "ClearanceFn": "planner.search.search_types",
+    "ContributionCache": "planner.search.contributions",
     "ContributionSource": "planner.search.search_types",
     "Keepout": "planner.search.kernels",
     "PathSearch": "planner.search.hybrid_astar",

@@ -58,7 +58,7 @@ Score, lower is better (eq. 18 without rho2):  W = W1 - b2 W2 - b3 W3 with
   sum min(h', capture_gain_cap_h) + k7 per new point): eq. 15's share h0 / h h'(h) still rewards
   points that are long covered, so the search kept flying over them (castle, before: a third of
   the photos gained < 0.1 c_ref). Contributions are cached per candidate and dropped only for
-  candidates that see a sample a newly committed view sees (exact).
+  candidates that see a sample a newly committed view sees (exact; planner.search.contributions).
 
 Stop (Algorithm 1): a popped node with at least ``min_views_per_task`` viewpoints within d_end
 horizontally of the task.
@@ -87,6 +87,7 @@ from scipy.spatial import cKDTree
 
 from planner.arrays import FloatArray, IntArray
 from planner.params import PlannerParams
+from planner.search.contributions import ContributionCache
 from planner.search.kernels import (
     Keepout,
     SafetyChecker,
@@ -140,72 +141,11 @@ class PathSearch:
         # could not leave by any segment whose guaranteed clearance bound holds
         cc = np.asarray(clearance_fn(self.cands)) - float(clearance_error_m)
         self.usable = cc >= params.safety.d_clear_m + 0.5
-        # contributions per candidate, with the samples the candidate sees: a commit changes
-        # the c of a candidate only if it touched one of them (``invalidate``)
-        self._c_cache: dict[int, tuple[FloatArray, IntArray | None]] = {}
-        self._views_seen = int(getattr(recon, "n_views", 0))
-        self.n_queries = 0
+        self.gains = ContributionCache(self.cands, recon, self.dir_yaw, params)
 
     def invalidate(self) -> None:
-        """Forget the cached contributions the views committed since the last call changed
-        (call after committing viewpoints to the ReconState): those of candidates that see a
-        sample one of the new views sees. Exact: every other candidate's c is unchanged. A
-        source without ``n_views`` / ``view_points`` / ``visibility`` forgets everything."""
-        rs = self.recon
-        n = getattr(rs, "n_views", None)
-        if n is None or not hasattr(rs, "view_points") or n < self._views_seen:
-            self._c_cache.clear()
-            self._views_seen = 0 if n is None else int(n)
-            return
-        if n == self._views_seen:
-            return
-        new = [rs.view_points(v) for v in range(self._views_seen, n)]
-        self._views_seen = int(n)
-        if not any(len(p) for p in new):
-            return
-        touched = np.zeros(int(rs.n_points), dtype=np.bool_)  # type: ignore[attr-defined]
-        for pts in new:
-            touched[pts] = True
-        stale = [k for k, (_, idx) in self._c_cache.items()
-                 if idx is None or bool(touched[idx].any())]
-        for k in stale:
-            del self._c_cache[k]
-
-    def contributions(self, cand: int) -> FloatArray:
-        hit = self._c_cache.get(cand)
-        if hit is not None:
-            return hit[0]
-        cap = self.sp.capture_gain_cap_h if self.sp.search_by_gain else None
-        q = self.recon.query(self.cands[cand]) if cap is None else self.recon.query(
-            self.cands[cand], cap)
-        c = np.asarray(q[0], dtype=np.float64)
-        vis = getattr(self.recon, "visibility", None)
-        idx = None if vis is None else vis.view_set(self.cands[cand]).indices
-        self._c_cache[cand] = (c, idx)
-        self.n_queries += 1
-        return c
-
-    def _prefetch(self, cands: IntArray) -> None:
-        """Ray-cast the visibility of the candidates whose contribution is not cached in one
-        batch (planner.recon.visibility.Visibility.prefetch) before they are queried one by
-        one: the same sets, less overhead per position."""
-        vis = getattr(self.recon, "visibility", None)
-        if vis is None or not hasattr(vis, "prefetch"):
-            return
-        todo = [int(c) for c in cands if int(c) not in self._c_cache]
-        if len(todo) > 1:
-            vis.prefetch(self.cands[todo])
-
-    def _best_direction(self, cand: int, prev_yaw: float | None, T_s: float) -> tuple[int, float]:
-        c = self.contributions(cand)
-        if prev_yaw is None:
-            i = int(np.argmax(c))
-            return i, float(c[i])
-        dyaw = np.abs((self.dir_yaw - prev_yaw + math.pi) % (2 * math.pi) - math.pi)
-        reach = math.radians(self.params.limits.yaw_rate_dps) * T_s * self.sp.yaw_rate_fraction
-        ok = dyaw <= max(reach, float(dyaw.min()) + 1e-9)
-        i = int(np.argmax(np.where(ok, c, -np.inf)))
-        return i, float(c[i])
+        """Call after committing viewpoints to the ReconState (ContributionCache.invalidate)."""
+        self.gains.invalidate()
 
     def _rest_energy(self, pos: FloatArray, vel: FloatArray, target: FloatArray) -> FloatArray:
         """Time-normalised energy of legs from (pos, vel, a=0) to target at rest: (k,)."""
@@ -366,13 +306,13 @@ class PathSearch:
         e_pre = e_neib + self._rest_energy(targets[sel], v1[sel], goal)
         w1 = np.exp(np.clip(sp.b1 * e_pre / j_norm, -600.0, 600.0))
         if not transit:
-            self._prefetch(idx[sel])
+            self.gains.prefetch(idx[sel])
         for r, s in enumerate(sel):
             cand = -1 if transit else int(idx[s])
             if transit:
                 di, cv, yaw, pitch = -1, 0.0, nodes.yaw[nid], None
             else:
-                di, raw = self._best_direction(cand, nodes.yaw[nid], float(T[s]))
+                di, raw = self.gains.best_direction(cand, nodes.yaw[nid], float(T[s]))
                 cv = raw / self.c_ref
                 yaw, pitch = float(self.dir_yaw[di]), float(self.dir_pitch[di])
             views = nodes.views[nid] + (0 if transit else 1)

@@ -259,10 +259,14 @@ class SearchParams(_Model):
     search_by_gain: bool = Field(
         True, description="the search scores viewpoints by their marginal gain "
         "(planner.recon.capture_gain, with capture_gain_cap_h) instead of eq. 15's c (False)")
+    # off by default: measured (docs/benchmarks.md, Part 2 and "Reconstruction quality") it
+    # saves photos at equal coverage (castle 1.18x -> 1.12x TSP's at 1.5) but costs mission time
+    # (castle +9 % at 1.5, +28 % at 1.0) and the reconstruction's completeness of demo
+    # building 1 (C @ 30 cm 75.1 -> 57.8 % at 1.5, 49.4 % at 1.0)
     capture_gain_gsd_factor: float | None = Field(
-        1.5, gt=0, description="GSD limit of the marginal gain (planner.recon.capture_gain): a "
+        None, gt=0, description="GSD limit of the marginal gain (planner.recon.capture_gain): a "
         "point counts only when d / cos(incidence) <= this * d_max (resolved at the target GSD); "
-        "None: every visible point counts")
+        "None: every visible point counts (the default)")
     # post-planning pruning of redundant photos (planner.mission.prune_captures)
     prune_captures: bool = Field(
         True, description="after planning, remove the photos whose removal keeps every "

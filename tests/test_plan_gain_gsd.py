@@ -87,7 +87,7 @@ def test_the_gain_counts_only_points_resolved_at_the_target_gsd() -> None:
 
 
 def test_the_capped_query_with_the_limit_is_its_reference_and_h_ignores_it() -> None:
-    prep = mission_prep.prepare(_scene(), _params())
+    prep = mission_prep.prepare(_scene(), _params(capture_gain_gsd_factor=1.0))
     recon = prep.recon
     assert recon.gain_gsd_limit_m == pytest.approx(prep.camera.d_max_m)
     free = ReconState(prep.samples, prep.camera, prep.visibility, prep.params.recon)
@@ -108,6 +108,7 @@ def test_prepare_sets_the_limit_from_the_params() -> None:
         .gain_gsd_limit_m == pytest.approx(1.5 * PlannerParams().camera.d_max_m)
     assert mission_prep.prepare(_scene(), _params(capture_gain_gsd_factor=None)).recon \
         .gain_gsd_limit_m is None
+    assert PlannerParams().search.capture_gain_gsd_factor is None  # off by default
     paper = with_preset(PlannerParams(), "paper")
     assert paper.search.capture_gain_gsd_factor is None
     assert mission_prep.prepare(_scene(), paper).recon.gain_gsd_limit_m is None

@@ -15,8 +15,8 @@ planner's samples, which the same views see from slightly other angles, are cove
 ``capture_gain_cap_h`` None turns the rule off (every capture the search or the mid-segment rule
 offers is taken, the behaviour before issue 13's part 2).
 
-The GSD limit (``capture_gain_gsd_factor``, default 1; issues 13 and 15): the gain counts only
-the points a photo resolves at the target GSD, ``d / cos(incidence) <= factor * d_max``
+The GSD limit (``capture_gain_gsd_factor``, off by default; issues 13 and 15): the gain counts
+only the points a photo resolves at the target GSD, ``d / cos(incidence) <= factor * d_max``
 (``ReconState.set_gain_gsd_limit``, set by planner.mission.prep). d_max is the distance at
 which a surface facing the camera is imaged at the target GSD (planner.recon.camera); seen at
 incidence theta, its footprint per pixel is 1 / cos theta larger, so a roof seen at 70 deg from
@@ -26,7 +26,11 @@ many of them still gained much by their number: measured on demo (bench/bench_ph
 56 % of ours' photos were taken at the -20 deg gimbal pitch and 45 % of what they saw was at
 60-85 deg incidence (TSP: 12 of its 186 photos at -20 deg, 26 %). The limit applies to the
 decision and to the search's score (``search_by_gain``), not to h: what a committed photo adds to
-the reconstructability is still the paper's eq. 5 over everything it sees.
+the reconstructability is still the paper's eq. 5 over everything it sees. Measured
+(docs/benchmarks.md): at factor 1.5 castle needs 1.12x TSP's photos at TSP's coverage instead
+of 1.18x, but flies 9 % longer, and demo building 1 reconstructs less completely (C @ 30 cm
+75.1 -> 57.8 %, Error 95 33.8 -> 34.6 cm); at 1.0 Error 95 falls to 26.4 cm, completeness to
+49.4 %, and castle flies 28 % longer. So it stays off by default.
 """
 
 from __future__ import annotations

@@ -3,14 +3,15 @@
 The client (this process) plans, starts, pauses, resumes and aborts a mission and sees every
 state; a late client gets the status at once; out-of-state commands during flight change nothing;
 SIGTERM mid-flight lands the fleet. SIGKILL mid-flight and the recovery by a restarted daemon:
-test_daemon_recovery.
+test_daemon_recovery. The same state machine scenarios, with every out-of-state command, the
+stopped mission clock and the stop sequence's variants, run in virtual time against the daemon's
+controllers: tests/test_vt_daemon_flight.py and tests/test_vt_daemon_recovery.py.
 """
 
 from __future__ import annotations
 
 import json
 import signal
-import time
 from pathlib import Path
 
 import pytest
@@ -73,10 +74,10 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
         assert tr.wait_state("EXECUTING", TAKEOFF_GUARD_S), (tr.states, d.output()[-3000:])
         assert wait_until(lambda: len(c.vehicles_alive(0.5)) == 3, 30)
 
-        # out-of-state commands in flight change nothing
-        for verb in ("start", "resume", "plan"):
-            r = c.command(verb)
-            assert not r.ok and r.replied and r.state == "EXECUTING", r
+        # an out-of-state command in flight is refused over zenoh and changes nothing (every
+        # verb and state: tests/test_vt_daemon_flight.py, in virtual time)
+        r = c.command("start")
+        assert not r.ok and r.replied and r.state == "EXECUTING", r
         assert c.status()["state"] == "EXECUTING"
 
         # a late client gets the current status at once: by a query, answered by the daemon
@@ -88,17 +89,13 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
             assert set(current["vehicles"]) == {"uav1", "uav2", "uav3"}
             assert current["min_separation_m"] is not None
 
-        time.sleep(2.0)
+        # pause, resume (naming the pause) and abort over zenoh; that the mission clock stops
+        # while paused, and the resume refusals: tests/test_vt_daemon_flight.py
         r = c.command("pause", {"reason": "test pause"})
         assert r.ok and r.state == "PAUSED", (r, [e["message"] for e in tr.events][-10:])
         assert tr.wait_state("PAUSED", 5)
-        mt = c.status()["mission_time_s"]
-        time.sleep(2.5)  # pause ramp 1 s: mission time has stopped
-        mt2 = c.status()["mission_time_s"]
-        assert mt2 - mt < 1.0, (mt, mt2)
         r = c.resume()
         assert r.ok and r.state == "EXECUTING", r
-        time.sleep(1.5)
         r = c.command("abort", {"reason": "test abort"})
         assert r.ok and r.state == "RETURNING", r
         assert c.command("abort").ok is False  # already aborting: refused
@@ -138,8 +135,10 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
             assert (mdir / name).exists(), name
 
 
-@pytest.mark.parametrize("how", ["land", "return"])
-def test_sigterm_mid_flight_lands_the_fleet(tmp_path: Path, how: str) -> None:
+def test_sigterm_mid_flight_lands_the_fleet(tmp_path: Path) -> None:
+    """SIGTERM to the daemon process, ``on_signal: return`` (``land``, and the commands refused
+    while stopping: tests/test_vt_daemon_flight.py, in virtual time)."""
+    how = "return"
     zport, ubase = free_tcp_port(), free_udp_base(2)
     cfg = daemon_config(tmp_path, zport, ubase, n=2, daemon={
         "on_signal": how, "signal_hold_s": 1.0,
@@ -148,15 +147,14 @@ def test_sigterm_mid_flight_lands_the_fleet(tmp_path: Path, how: str) -> None:
         tr = StatusTracker(c).start()
         with running_daemon(cfg, tmp_path / "daemon.log") as d:
             start_flying(c, tr, d)
-            time.sleep(1.0)
             d.signal(signal.SIGTERM)
             assert tr.wait_state("PAUSED", 30), tr.states
             assert d.wait(TAKEOFF_GUARD_S) == 0, d.output()[-3000:]
             for k in range(2):
                 st = sim.vehicle(k + 1).true_state()
                 assert not st.in_air and not st.armed, st
-                if how == "return":  # flew the return legs: down at its launch point
-                    assert float((st.pos_ned[:2] ** 2).sum() ** 0.5) < 1.5, st.pos_ned
+                # flew the return legs: down at its launch point
+                assert float((st.pos_ned[:2] ** 2).sum() ** 0.5) < 1.5, st.pos_ned
             assert tr.states[-3:] == ["PAUSED", "RETURNING", "LANDED"], tr.states
             assert any(e["kind"] == "shutdown" and how in e["message"] for e in tr.events)
             assert any(e["kind"] == "shutdown" for e in tr.events)

@@ -1,16 +1,15 @@
 """A crashed ground station is recovered, against real processes: the daemon in its own process,
 the simulated fleet, real MAVSDK over UDP and real zenoh sessions on loopback.
 
-First, in flight: a 4 s link drop of uav2 lets its autopilot's offboard-loss failsafe hold it and
-the fleet pauses; an operator ``resume`` takes it back (fresh in-air preflight, OFFBOARD, the leg
-back to its planned position) and the mission goes on. An RC pilot's switch of uav1 to the very
-same mode (Hold) stays final: resume is refused.
-
-Then SIGKILL mid-flight: the vehicles hold on their own (offboard-loss failsafe), clients see the
+SIGKILL mid-flight: the vehicles hold on their own (offboard-loss failsafe), clients see the
 liveliness loss; a restarted daemon goes RECOVERING, reconnects to the mission's vehicles and
 reports each one's state, refuses plan/start, accepts ``return``: every vehicle flies its return
 legs, lands and disarms, and the mission directory holds both runs' records intact (run 1 byte
 for byte, run 2 appended and tagged), with the summary of the recovered run.
+
+In virtual time, against the daemon's controllers (tests/test_vt_daemon_recovery.py): the link
+drop of a vehicle in flight (failsafe hold, pause, resume, rejoin), an RC pilot's Hold that
+resume cannot lift, the same recovery of the vehicles in the air, and a daemon killed in SWAP.
 """
 
 from __future__ import annotations
@@ -42,10 +41,6 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 RECORDS = ("events.jsonl", "telemetry-uav1.jsonl", "telemetry-uav2.jsonl")
 
 
-def _event(tr: StatusTracker, kind: str, vid: str | None = None) -> bool:
-    return any(e["kind"] == kind and (vid is None or e["vehicle_id"] == vid) for e in tr.events)
-
-
 def _runs(path: Path) -> set[int]:
     return {json.loads(line).get("run") for line in path.read_text().splitlines() if line}
 
@@ -64,30 +59,9 @@ def test_sigkill_mid_flight_restart_recovers_and_returns(tmp_path: Path) -> None
         with running_daemon(cfg, tmp_path / "daemon1.log") as d:
             start_flying(c, tr, d)
             assert wait_until(lambda: (c.status() or {}).get("mission_time_s", 0) > 1.0, 20)
-            # a 4 s link drop: uav2's failsafe holds it, the fleet pauses
-            sim.vehicle(2).link_drop(4.0)
-            assert tr.wait_state("PAUSED", 10), tr.states
-            assert tr.wait_for(lambda t: _event(t, "failsafe_hold", "uav2"), 20), \
-                [e["kind"] for e in tr.events]
-            assert sim.vehicle(2).true_state().mode.name == "LOITER"
-            assert tr.wait_for(lambda t: _event(t, "link_regained", "uav2"), 10)
-            # the operator resumes (refused while a monitor condition is still active)
-            assert wait_until(lambda: c.resume(reason="link back").ok, 15)
-            assert tr.wait_for(lambda t: _event(t, "rejoined") or _event(t, "resume_failed"),
-                               40), d.output()[-3000:]
-            assert _event(tr, "rejoin_preflight_ok") and _event(tr, "rejoined"), \
-                [e["message"] for e in tr.events if e["kind"] == "resume_failed"]
-            assert sim.vehicle(2).true_state().mode.name == "OFFBOARD"
-            assert wait_until(lambda: (c.status() or {}).get("clock_rate", 0) > 0.9, 10)
-            assert c.status()["state"] == "EXECUTING"
-            # an RC pilot switches uav1 to Hold: no failsafe, so it stays the pilot's
-            n_paused = tr.states.count("PAUSED")
-            sim.vehicle(1).operator_mode("HOLD")
-            assert tr.wait_for(lambda t: t.states.count("PAUSED") > n_paused, 10), tr.states
-            assert tr.wait_for(lambda t: _event(t, "left_offboard", "uav1"), 5)
-            assert not _event(tr, "failsafe_hold", "uav1")
-            r = c.resume()
-            assert not r.ok and "uav1 not under mission control" in (r.error or ""), r
+            # the link drop / failsafe hold / resume and RC-pilot hold scenario that ran here
+            # before the kill: tests/test_vt_daemon_recovery.py (the daemon's controllers, in
+            # virtual time)
             st1 = c.status()
             mt, mid = st1["mission_time_s"], st1["mission_id"]
             assert d.proc is not None

@@ -29,6 +29,8 @@ if TYPE_CHECKING:
         TokenBucket,
         client_id_of,
     )
+    from daemon.service.commands import WHILE_STOPPING, CommandHandler
+    from daemon.service.fleet_backend import FleetBackend
     from daemon.service.flight_gate import (
         GATE_WORKER,
         gate_for_start,
@@ -65,8 +67,10 @@ if TYPE_CHECKING:
         PlanningWorker,
         PlanRequest,
         plan_in_worker,
+        progress_queue,
         report_progress,
         run_job,
+        set_progress_queue,
         warm_up,
     )
     from daemon.service.planning_ops import (
@@ -108,7 +112,8 @@ if TYPE_CHECKING:
         read_usernames,
         tls_entries,
     )
-    from daemon.service.service import GIL_SWITCH_INTERVAL_S, SHUTDOWN_POLL_S, Daemon, daemon_zenoh
+    from daemon.service.service import GIL_SWITCH_INTERVAL_S, Daemon, daemon_zenoh
+    from daemon.service.shutdown import LAND_GRACE_S, SHUTDOWN_POLL_S, Shutdown
     from daemon.service.state import (
         COMMAND_TABLE,
         EVENT_TABLE,
@@ -129,6 +134,7 @@ if TYPE_CHECKING:
         in_swap,
         prepare_swap_recovery,
     )
+    from daemon.service.workers import InlineWorker, Worker
     from daemon.service.zenoh_iface import DaemonZenoh
 
 __all__ = [
@@ -148,6 +154,7 @@ __all__ = [
     "INVALID",
     "JERK_GRID_HZ",
     "JERK_WINDOW",
+    "LAND_GRACE_S",
     "MAX_CLIENT_ID_BYTES",
     "NORMAL_PRIORITY",
     "PHASE_EVENTS",
@@ -165,12 +172,16 @@ __all__ = [
     "TERMINAL",
     "VERBS",
     "WARNING_KINDS",
+    "WHILE_STOPPING",
     "CommandGate",
+    "CommandHandler",
     "Daemon",
     "DaemonZenoh",
     "Finish",
+    "FleetBackend",
     "FlyOutcome",
     "FollowPhase",
+    "InlineWorker",
     "MissionContext",
     "MissionController",
     "MissionFactory",
@@ -187,6 +198,7 @@ __all__ = [
     "RecoveryFactory",
     "RecoveryFailed",
     "Refusal",
+    "Shutdown",
     "Spawn",
     "StateMachine",
     "SwapRecovered",
@@ -194,6 +206,7 @@ __all__ = [
     "Ticket",
     "TokenBucket",
     "Transition",
+    "Worker",
     "WorkerReplanner",
     "acl_rules",
     "attach_replanner",
@@ -217,6 +230,7 @@ __all__ = [
     "prepare_in_worker",
     "prepare_recovery",
     "prepare_swap_recovery",
+    "progress_queue",
     "read_usernames",
     "recoverable",
     "replan_in_worker",
@@ -224,6 +238,7 @@ __all__ = [
     "resplit_in_worker",
     "run_job",
     "safety_in_force",
+    "set_progress_queue",
     "tls_entries",
     "unfinished_missions",
     "vehicle_state",
@@ -248,6 +263,7 @@ _LAZY = {
     "INVALID": "daemon.service.command_gate",
     "JERK_GRID_HZ": "daemon.service.persistence",
     "JERK_WINDOW": "daemon.service.persistence",
+    "LAND_GRACE_S": "daemon.service.shutdown",
     "MAX_CLIENT_ID_BYTES": "daemon.service.command_gate",
     "NORMAL_PRIORITY": "daemon.service.command_gate",
     "PHASE_EVENTS": "daemon.service.state",
@@ -257,7 +273,7 @@ _LAZY = {
     "REFUSALS_REPORT_S": "daemon.service.publishing",
     "REFUSAL_REASONS": "daemon.service.state",
     "SAFETY_VERBS": "daemon.service.command_gate",
-    "SHUTDOWN_POLL_S": "daemon.service.service",
+    "SHUTDOWN_POLL_S": "daemon.service.shutdown",
     "STATE": "daemon.service.command_gate",
     "STATE_WRITE_S": "daemon.service.publishing",
     "SWAP_STATE": "daemon.service.swap_recovery",
@@ -265,12 +281,16 @@ _LAZY = {
     "TERMINAL": "daemon.service.state",
     "VERBS": "daemon.service.state",
     "WARNING_KINDS": "daemon.service.mission_ops",
+    "WHILE_STOPPING": "daemon.service.commands",
     "CommandGate": "daemon.service.command_gate",
+    "CommandHandler": "daemon.service.commands",
     "Daemon": "daemon.service.service",
     "DaemonZenoh": "daemon.service.zenoh_iface",
     "Finish": "daemon.service.fly_runner",
+    "FleetBackend": "daemon.service.fleet_backend",
     "FlyOutcome": "daemon.service.fly_runner",
     "FollowPhase": "daemon.service.publishing",
+    "InlineWorker": "daemon.service.workers",
     "MissionContext": "daemon.service.mission_context",
     "MissionController": "daemon.service.mission_ops",
     "MissionFactory": "daemon.service.mission_ops",
@@ -287,6 +307,7 @@ _LAZY = {
     "RecoveryFactory": "daemon.service.recovery",
     "RecoveryFailed": "daemon.service.recovery",
     "Refusal": "daemon.service.command_gate",
+    "Shutdown": "daemon.service.shutdown",
     "Spawn": "daemon.service.mission_context",
     "StateMachine": "daemon.service.state",
     "SwapRecovered": "daemon.service.swap_recovery",
@@ -294,6 +315,7 @@ _LAZY = {
     "Ticket": "daemon.service.command_gate",
     "TokenBucket": "daemon.service.command_gate",
     "Transition": "daemon.service.state",
+    "Worker": "daemon.service.workers",
     "WorkerReplanner": "daemon.service.replan_ops",
     "acl_rules": "daemon.service.security",
     "attach_replanner": "daemon.service.replan_ops",
@@ -317,6 +339,7 @@ _LAZY = {
     "prepare_in_worker": "daemon.service.replan_ops",
     "prepare_recovery": "daemon.service.recovery",
     "prepare_swap_recovery": "daemon.service.swap_recovery",
+    "progress_queue": "daemon.service.planning",
     "read_usernames": "daemon.service.security",
     "recoverable": "daemon.service.recovery",
     "replan_in_worker": "daemon.service.replan_ops",
@@ -324,6 +347,7 @@ _LAZY = {
     "resplit_in_worker": "daemon.service.replan_ops",
     "run_job": "daemon.service.planning",
     "safety_in_force": "daemon.service.flight_gate",
+    "set_progress_queue": "daemon.service.planning",
     "tls_entries": "daemon.service.security",
     "unfinished_missions": "daemon.service.persistence",
     "vehicle_state": "daemon.service.state",

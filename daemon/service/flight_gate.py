@@ -20,7 +20,8 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from daemon.config import ReconfleetConfig
-from daemon.service.planning import PlanningFailed, PlanningWorker
+from daemon.service.planning import PlanningFailed
+from daemon.service.workers import Worker
 from planner.errors import PlannerError
 from planner.mission import FlyCheck, planned_safety
 from planner.params import PlannerParams, SafetyParams
@@ -31,7 +32,7 @@ if TYPE_CHECKING:
 GATE_WORKER = "fleet.safety.plan_gate:gate_in_worker"
 
 
-async def gate_for_start(worker: PlanningWorker, plan: Plan, where: str, cfg: ReconfleetConfig,
+async def gate_for_start(worker: Worker, plan: Plan, where: str, cfg: ReconfleetConfig,
                          accept_incomplete: bool, timeout_s: float) -> FlyCheck:
     """The verdict on ``plan`` for this daemon's fleet and config (never raises for a bad
     plan: a plan that cannot be checked is refused with the reason)."""

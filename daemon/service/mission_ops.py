@@ -36,7 +36,6 @@ from daemon.service.flight_gate import gate_for_start
 from daemon.service.fly_runner import FlyOutcome, flight_summary, fly_mission
 from daemon.service.mission_context import MissionContext, MissionOutput, Spawn
 from daemon.service.persistence import MissionLog
-from daemon.service.planning import PlanningWorker
 from daemon.service.planning_ops import BUILTIN_SCENES, PlanLoader, plan_info
 from daemon.service.recovery import (
     Recovered,
@@ -48,6 +47,7 @@ from daemon.service.recovery import (
 )
 from daemon.service.state import PHASE_EVENTS, MissionState
 from daemon.service.swap_recovery import SwapRecovered, in_swap, prepare_swap_recovery
+from daemon.service.workers import Worker
 from daemon.wire.commands import ResumeCommand, StartCommand
 from fleet.errors import FleetError
 
@@ -76,7 +76,7 @@ class MissionController:
     """Flight operations of the daemon (see the module docstring)."""
 
     def __init__(self, cfg: ReconfleetConfig, ctx: MissionContext, out: MissionOutput,
-                 worker: PlanningWorker, spawn: Spawn, missions_dir: Path, *,
+                 worker: Worker, spawn: Spawn, missions_dir: Path, *,
                  mission_factory: MissionFactory = default_mission_factory,
                  recovery_factory: RecoveryFactory = default_recovery_factory,
                  plan_loader: PlanLoader) -> None:

@@ -83,6 +83,18 @@ def _init_worker(q: Any, parent_pid: int) -> None:
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
+def progress_queue() -> Any:
+    """The queue ``report_progress`` puts on in this process (None: reports go nowhere)."""
+    return _progress_queue
+
+
+def set_progress_queue(q: Any) -> None:
+    """Where ``report_progress`` puts in this process: the worker process's queue
+    (``_init_worker``), or the collector of a job run in-process (daemon.service.workers)."""
+    global _progress_queue
+    _progress_queue = q
+
+
 def report_progress(info: dict[str, Any]) -> None:
     """Called in the worker: send one progress dict to the daemon (never blocks)."""
     if _progress_queue is None:

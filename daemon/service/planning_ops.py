@@ -19,7 +19,8 @@ from daemon.config import ReconfleetConfig
 from daemon.errors import CommandRejected
 from daemon.service.flight_gate import plan_safety_info, weaker_than_config
 from daemon.service.mission_context import MissionContext, MissionOutput, Spawn
-from daemon.service.planning import PlanningWorker, PlanRequest
+from daemon.service.planning import PlanRequest
+from daemon.service.workers import Worker
 from daemon.wire.commands import PlanCommand, merged_planner_params
 
 if TYPE_CHECKING:
@@ -58,7 +59,7 @@ class PlanningController:
     """Plans missions in the planning worker (see the module docstring)."""
 
     def __init__(self, cfg: ReconfleetConfig, ctx: MissionContext, out: MissionOutput,
-                 worker: PlanningWorker, spawn: Spawn, plan_loader: PlanLoader,
+                 worker: Worker, spawn: Spawn, plan_loader: PlanLoader,
                  missions_dir: Path) -> None:
         self.cfg = cfg
         self.ctx = ctx

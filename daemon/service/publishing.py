@@ -23,6 +23,7 @@ from daemon.service.state import Transition
 from daemon.service.zenoh_iface import DaemonZenoh
 from daemon.wire import payloads
 from daemon.wire.models import Level, StatusPayload
+from fleet.stream import MonotonicTime, TimeSource
 
 log = logging.getLogger(__name__)
 TELEMETRY_POLL_S = 0.01
@@ -36,8 +37,12 @@ class Publisher:
     """Status, progress, events, telemetry and state records (see the module docstring)."""
 
     def __init__(self, cfg: ReconfleetConfig, ctx: MissionContext, iface: DaemonZenoh,
-                 io: ThreadPoolExecutor, notify: Callable[[str], None]) -> None:
+                 io: ThreadPoolExecutor, notify: Callable[[str], None],
+                 time_source: TimeSource | None = None) -> None:
+        """``time_source``: the clock of the periodic work, the one of the loop the daemon
+        runs on (daemon.service.fleet_backend.FleetBackend.time_source; default monotonic)."""
         self.cfg = cfg
+        self._now = (time_source or MonotonicTime()).now
         self.ctx = ctx
         self.iface = iface
         self._io = io  # the one I/O thread: state.json writes, in order, off the loop
@@ -119,7 +124,7 @@ class Publisher:
         self._report_refusals()
 
     def _report_refusals(self) -> None:
-        now = time.monotonic()
+        now = self._now()
         if now - self._refusals_reported_s < REFUSALS_REPORT_S:
             return
         self._refusals_reported_s = now
@@ -137,7 +142,7 @@ class Publisher:
 
     def write_state(self, force: bool = False) -> None:
         ml = self.ctx.mission_log
-        now = time.monotonic()
+        now = self._now()
         due = force or now - self._last_state_write >= STATE_WRITE_S
         if ml is None or ml.finished or not due:
             return
@@ -193,18 +198,18 @@ class Publisher:
     async def status_loop(self) -> None:
         period = 1.0 / self.cfg.daemon.status_rate_hz
         prog_period = 1.0 / self.cfg.daemon.progress_rate_hz
-        nxt = time.monotonic()
+        nxt = self._now()
         last_prog = 0.0
         while True:
             self.publish_status()
             self._publish_recovery()
-            now = time.monotonic()
+            now = self._now()
             if now - last_prog >= prog_period:
                 last_prog = now
                 self.publish_progress()
             self._notify("WATCHDOG=1")
             nxt += period
-            await asyncio.sleep(max(0.0, nxt - time.monotonic()))
+            await asyncio.sleep(max(0.0, nxt - self._now()))
 
     async def telemetry_loop(self, follow_phase: FollowPhase) -> None:
         """Publish each vehicle's telemetry at about ``telemetry_rate_hz``, on fresh samples.
@@ -215,16 +220,18 @@ class Publisher:
         then at most one poll old, and the rate stays above telemetry_rate_hz), or after 1.5
         periods without one (a silent vehicle still shows up, with ``link_ok`` false).
         ``t_sample_unix`` is when that position sample arrived at the daemon (MAVSDK callback),
-        ``t_daemon_unix`` when the message was published. ``follow_phase`` is told the fleet's
-        phase at every publication (the state machine follows it, daemon.service.mission_ops).
+        ``t_daemon_unix`` when the message was published (wall clock stamps; the loop's own
+        periods and the telemetry statistics' times are on the injected ``time_source``).
+        ``follow_phase`` is told the fleet's phase at every publication (the state machine
+        follows it, daemon.service.mission_ops).
         """
         period = 1.0 / self.cfg.daemon.telemetry_rate_hz
         last_pub: dict[str, float] = {}
         last_stats = 0.0
         while True:
-            t_sleep = time.monotonic()
+            t_sleep = self._now()
             await asyncio.sleep(TELEMETRY_POLL_S)
-            now = time.monotonic()
+            now = self._now()
             self._loop_lag_s = max(self._loop_lag_s, now - t_sleep - TELEMETRY_POLL_S)
             m = self.ctx.mission
             if m is None:
@@ -271,6 +278,6 @@ class Publisher:
         ml = self.ctx.mission_log
         if stats and ml is not None:
             # wall (monotonic) time: mission time stands still while paused or returning
-            ml.telemetry(time.monotonic(), vs, records)
+            ml.telemetry(self._now(), vs, records)
         self.write_state()
 

@@ -21,7 +21,7 @@ import logging
 from typing import Any
 
 from daemon.errors import CommandRejected
-from daemon.service.planning import PlanningWorker
+from daemon.service.workers import Worker
 from fleet import MissionHandle
 from fleet.errors import FleetError
 from planner.params import ReplanParams
@@ -83,7 +83,7 @@ def resplit_in_worker(payload: dict[str, Any]) -> dict[str, Any]:
 class WorkerReplanner:
     """``fleet.mission.dropout.Replanner`` over the daemon's planning worker."""
 
-    def __init__(self, worker: PlanningWorker, plan_path: str, timeout_s: float,
+    def __init__(self, worker: Worker, plan_path: str, timeout_s: float,
                  rp: ReplanParams | None = None) -> None:
         self.worker = worker
         self.plan_path = plan_path
@@ -114,7 +114,7 @@ class WorkerReplanner:
         return out["result"]
 
 
-def attach_replanner(mission: MissionHandle, worker: PlanningWorker, plan_path: str,
+def attach_replanner(mission: MissionHandle, worker: Worker, plan_path: str,
                      cfg: Any) -> WorkerReplanner | None:
     """Give a flown mission the worker's re-planner when the config enables dropouts (returned;
     None: dropouts off)."""

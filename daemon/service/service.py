@@ -17,10 +17,14 @@ into the next, and the daemon itself only runs the lifetime, the command loop an
 A daemon that starts and finds an unfinished mission that was flying recovers it (state
 RECOVERING, ``daemon.service.recovery``).
 
-SIGINT/SIGTERM while vehicles may fly: never exit with vehicles in offboard and a stale stream.
-The daemon pauses the mission clock (vehicles hold on their trajectory), waits
-``daemon.signal_hold_s``, then lands (``on_signal: land``) or flies the return legs and lands
-(``return``), waits until the fleet is down, then exits. A second signal lands at once.
+Commands are carried out by ``daemon.service.commands.CommandHandler``. SIGINT/SIGTERM while
+vehicles may fly: never exit with vehicles in offboard and a stale stream
+(``daemon.service.shutdown.Shutdown``): the daemon pauses the mission clock (vehicles hold on
+their trajectory), waits ``daemon.signal_hold_s``, then lands (``on_signal: land``) or flies the
+return legs and lands (``return``), waits until the fleet is down, then exits. A second signal
+lands at once. The parts that reach the vehicles and read time come from a
+``daemon.service.fleet_backend.FleetBackend`` (MAVSDK by default), planning and plan checks run
+in a ``daemon.service.workers.Worker`` (the planning process by default).
 """
 
 from __future__ import annotations
@@ -30,7 +34,6 @@ import contextlib
 import logging
 import signal
 import sys
-import time
 from collections.abc import Callable, Coroutine
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -38,31 +41,26 @@ from typing import Any
 
 from daemon.config import ReconfleetConfig
 from daemon.errors import CommandRejected
+from daemon.service.commands import CommandHandler
+from daemon.service.fleet_backend import FleetBackend
 from daemon.service.mission_context import MissionContext
-from daemon.service.mission_ops import MissionController, MissionFactory, default_mission_factory
+from daemon.service.mission_ops import MissionController, MissionFactory
 from daemon.service.persistence import unfinished_missions
 from daemon.service.planning import PlanningWorker
 from daemon.service.planning_ops import PlanLoader, PlanningController, default_plan_loader
 from daemon.service.publishing import Publisher
-from daemon.service.recovery import RecoveryFactory, default_recovery_factory
+from daemon.service.recovery import RecoveryFactory
 from daemon.service.security import daemon_security_entries
-from daemon.service.state import MissionState, StateMachine
+from daemon.service.shutdown import Shutdown
+from daemon.service.state import StateMachine
+from daemon.service.workers import Worker
 from daemon.service.zenoh_iface import DaemonZenoh, PendingCommand
-from daemon.wire.commands import (
-    DropCommand,
-    PlanCommand,
-    ReasonCommand,
-    ResumeCommand,
-    StartCommand,
-    reply_body,
-)
+from daemon.wire.commands import reply_body
 
 log = logging.getLogger(__name__)
-S = MissionState
 # The event loop waits at most this long for the GIL while a zenoh or MAVSDK thread runs Python
 # (CPython's default is 5 ms): a burst of commands handled on zenoh threads stays off the loop.
 GIL_SWITCH_INTERVAL_S = 0.001
-SHUTDOWN_POLL_S = 0.5  # how often the shutdown looks at a second stop request
 
 
 def daemon_zenoh(config: ReconfleetConfig) -> DaemonZenoh:
@@ -74,43 +72,48 @@ def daemon_zenoh(config: ReconfleetConfig) -> DaemonZenoh:
 
 
 class Daemon:
-    """The composition root and lifetime of the service (see the module docstring)."""
+    """The composition root and lifetime of the service (see the module docstring).
+
+    ``backend``: how missions reach the vehicles and read time (default MAVSDK and the
+    monotonic clock; daemon.service.fleet_backend); ``mission_factory`` / ``recovery_factory``
+    default to the backend's. ``worker``: where planning and plan checks run (default the
+    planning process, ``planning_worker`` or the config's; daemon.service.workers)."""
 
     def __init__(self, config: ReconfleetConfig, *, planning_worker: str | None = None,
-                 mission_factory: MissionFactory = default_mission_factory,
-                 recovery_factory: RecoveryFactory = default_recovery_factory,
+                 mission_factory: MissionFactory | None = None,
+                 recovery_factory: RecoveryFactory | None = None,
                  plan_loader: PlanLoader = default_plan_loader,
                  iface: DaemonZenoh | None = None,
-                 notify: Callable[[str], None] | None = None) -> None:
+                 notify: Callable[[str], None] | None = None,
+                 backend: FleetBackend | None = None,
+                 worker: Worker | None = None) -> None:
         self.cfg = config
+        backend = backend or FleetBackend()
         missions_dir = Path(config.missions_dir)
         self.missions_dir = missions_dir
         self.ctx = MissionContext(StateMachine(), [v.id for v in config.fleet.vehicles])
         self.iface = iface or daemon_zenoh(config)
-        self.worker = PlanningWorker(planning_worker or config.daemon.planning_worker)
+        self.worker: Worker = worker or PlanningWorker(planning_worker or
+                                                       config.daemon.planning_worker)
         self._notify = notify or (lambda _msg: None)
         self._io = ThreadPoolExecutor(max_workers=1, thread_name_prefix="daemon-io")
-        self.publisher = Publisher(config, self.ctx, self.iface, self._io, self._notify)
+        self.publisher = Publisher(config, self.ctx, self.iface, self._io, self._notify,
+                                   backend.time_source)
         self.planning = PlanningController(config, self.ctx, self.publisher, self.worker,
                                            self.spawn, plan_loader, missions_dir)
         self.missions = MissionController(
             config, self.ctx, self.publisher, self.worker, self.spawn, missions_dir,
-            mission_factory=mission_factory, recovery_factory=recovery_factory,
-            plan_loader=plan_loader)
+            mission_factory=mission_factory or backend.mission,
+            recovery_factory=recovery_factory or backend.recovery, plan_loader=plan_loader)
+        self.shutdown = Shutdown(config, self.ctx, self.publisher, self.planning, self.missions,
+                                 backend.time_source.now)
+        self.commands = CommandHandler(self.ctx, self.planning, self.missions,
+                                       lambda: self.shutdown.stopping)
         self._tg: asyncio.TaskGroup | None = None
-        self._stop = asyncio.Event()
-        self._more_signals = asyncio.Event()
-        self._signals = 0
 
     # ---- lifetime -------------------------------------------------------------------------
     def request_stop(self, signum: int | None = None) -> None:
-        self._signals += 1
-        if self._signals == 1:
-            log.warning("stop requested (%s)", signal.Signals(signum).name if signum else "api")
-        else:
-            log.warning("second stop request: landing now")
-            self._more_signals.set()
-        self._stop.set()
+        self.shutdown.request(signum)
 
     async def run(self) -> int:
         """Serve until stopped; returns the exit status (0 clean, 1 if vehicles not down)."""
@@ -138,9 +141,9 @@ class Daemon:
                 self._notify("READY=1")
                 log.info("daemon ready: fleet %s, %d vehicles, state %s", self.cfg.fleet_id,
                          len(self.ctx.vehicle_ids), self.ctx.sm.state.value)
-                await self._stop.wait()
+                await self.shutdown.requested.wait()
                 self._notify("STOPPING=1")
-                status = await self._safe_shutdown()
+                status = await self.shutdown.run()
                 for t in forever:
                     t.cancel()
         finally:
@@ -166,53 +169,12 @@ class Daemon:
         except Exception:
             log.exception("%s failed; stopping the daemon safely", name)
             self.ctx.last_error = f"internal error in {name}"
-            self._stop.set()
+            self.shutdown.requested.set()
 
     def spawn(self, coro: Coroutine[Any, Any, None], name: str) -> asyncio.Task[None]:
         """A task in the daemon's TaskGroup (``daemon.service.mission_context.Spawn``)."""
         assert self._tg is not None, "the daemon is not running"
         return self._tg.create_task(self._guard(coro, name), name=name)
-
-    # ---- shutdown -------------------------------------------------------------------------
-    async def _safe_shutdown(self) -> int:
-        ft = self.missions.flight_task
-        self.planning.stop()
-        if self.ctx.mission is None or ft is None or ft.done():
-            return 0
-        st = self.ctx.sm.state
-        how = self.cfg.daemon.on_signal
-        self.publisher.event("shutdown", f"stop requested in {st.value}: pause, hold, then "
-                             f"{how}", level="warning")
-        if st is S.PREFLIGHT:
-            ft.cancel()  # not armed yet: stop connecting/preflight
-        elif st is S.RECOVERING:  # a recovered mission: its vehicles hold; bring them down
-            verb = "return" if how == "return" and self._signals < 2 else "land"
-            await self.missions.command(verb, "daemon stopping")
-        elif st is S.SWAP:  # between sorties, every vehicle on the ground: end the mission
-            await self.missions.command("land", "daemon stopping")
-        elif st in (S.TAKEOFF, S.EXECUTING, S.PAUSED):
-            self.missions.pause_for_shutdown()
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(self._more_signals.wait(), self.cfg.daemon.signal_hold_s)
-            verb = "return" if how == "return" and self._signals < 2 and \
-                st is not S.TAKEOFF else "land"
-            await self.missions.command(verb, "daemon stopping")
-        limit = self.cfg.flight.land_timeout_s + 60.0
-        t0 = time.monotonic()
-        landed_now = False
-        while not ft.done() and time.monotonic() - t0 < limit:
-            if self._signals >= 2 and not landed_now and self.ctx.sm.state is S.RETURNING:
-                landed_now = True
-                await self.missions.command("land", "second stop request")
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(asyncio.shield(ft), SHUTDOWN_POLL_S)
-        if not ft.done():
-            log.error("fleet not down %.0f s after the stop request; exiting anyway", limit)
-            self.publisher.event("shutdown", "fleet not down in time; vehicles left to their "
-                                 "failsafe", level="error")
-            ft.cancel()
-            return 1
-        return 0
 
     # ---- commands -------------------------------------------------------------------------
     async def _command_loop(self) -> None:
@@ -242,27 +204,5 @@ class Daemon:
                              level="info" if ok else "warning")
 
     async def apply(self, verb: str, cmd: Any) -> dict[str, Any]:
-        """Carry out a validated command; raises ``CommandRejected`` with nothing changed."""
-        sm = self.ctx.sm
-        sm.check(verb)
-        if self._stop.is_set() and verb not in ("land", "abort"):
-            raise CommandRejected(verb, "the daemon is shutting down (only land and abort are "
-                                  "accepted)", sm.state.value)
-        if verb == "plan" and isinstance(cmd, PlanCommand):
-            return self.planning.plan(cmd)
-        if verb == "start":
-            return await self.missions.start(cmd if isinstance(cmd, StartCommand) else None)
-        if verb == "abort" and sm.state is S.PLANNING:
-            return self.planning.cancel()
-        if verb == "drop" and isinstance(cmd, DropCommand):
-            from daemon.service.replan_ops import drop_command
-
-            return drop_command(self.ctx.mission, cmd.vehicle,
-                                f"operator: {cmd.reason or 'drop'}", sm.state.value)
-        if verb == "resume" and isinstance(cmd, ResumeCommand):
-            self.missions.check_resume(cmd)
-        if verb == "next_sortie":  # only in SWAP (checked above): the resume that flies it
-            verb = "resume"
-        reason = cmd.reason if isinstance(cmd, ReasonCommand) and cmd.reason else verb
-        await self.missions.command(verb, f"operator: {reason}")
-        return {}
+        """Carry out a validated command (daemon.service.commands.CommandHandler)."""
+        return await self.commands.apply(verb, cmd)

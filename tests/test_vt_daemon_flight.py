@@ -1,0 +1,126 @@
+"""The daemon's state machine through a whole mission, in virtual time (tests/vt_daemon_helpers.py:
+the daemon's controllers, publisher, command handler and shutdown sequence on an in-process
+simulated fleet).
+
+plan -> start -> EXECUTING; out-of-state commands in flight change nothing; pause stops the
+mission clock, a resume must name its pause, abort returns and lands the fleet (ABORTED) with the
+summary and the mission directory written. A stop request (SIGTERM) mid-flight pauses, holds,
+then lands where the vehicles are (``on_signal: land``) or flies the return legs (``return``),
+refusing all but land/abort meanwhile. The same over real processes, real MAVSDK and real zenoh:
+tests/test_daemon_e2e.py.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from vt_daemon_helpers import VtDaemon
+
+PLAN = {"params": {"search": {"max_rounds": 1}}, "request_id": "plan-1"}
+
+
+def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
+    vd = VtDaemon(tmp_path, n=3)
+
+    async def scenario(vd: VtDaemon) -> None:
+        r = await vd.command("plan", PLAN)
+        assert r.ok and r.state == "PLANNING" and r.data["n_uavs"] == 3, r
+        await vd.state_is("PLANNED")
+        meta = vd.status()["plan"]
+        assert meta["n_vehicles"] == 3 and sum(meta["captures_planned"].values()) > 0
+        r = await vd.command("start")
+        assert r.ok and r.state == "PREFLIGHT" and r.data["mission_id"], r
+        await vd.state_is("EXECUTING")
+        # out-of-state commands in flight change nothing
+        for verb in ("start", "resume", "plan", "next_sortie"):
+            r = await vd.command(verb)
+            assert not r.ok and r.state == "EXECUTING", (verb, r)
+        st = vd.status()
+        assert st["state"] == "EXECUTING" and set(st["vehicles"]) == {"uav1", "uav2", "uav3"}
+        assert st["min_separation_m"] is not None
+
+        m = vd.ctx.mission
+        assert m is not None
+        await vd.until(lambda: m.mission_time_s >= 2.0, "mission time 2 s")
+        r = await vd.command("pause", {"reason": "test pause"})
+        assert r.ok and r.state == "PAUSED", r
+        mt, t0 = m.mission_time_s, vd.vt.now()
+        await vd.until(lambda: vd.vt.now() >= t0 + 2.5, "2.5 s paused")  # ramp: 1 s
+        assert m.mission_time_s - mt < 1.0, (mt, m.mission_time_s)
+        # a resume names the pause it answers
+        r = await vd.command("resume")
+        assert not r.ok and "pause_id" in (r.error or "") and r.state == "PAUSED", r
+        r = await vd.command("resume", {"pause_id": vd.ctx.pause_id + 1})
+        assert not r.ok and r.state == "PAUSED", r
+        r = await vd.resume()
+        assert r.ok and r.state == "EXECUTING", r
+        t1 = vd.vt.now()
+        await vd.until(lambda: vd.vt.now() >= t1 + 1.5, "1.5 s executing")
+        assert m.mission_time_s > mt + 0.5
+        r = await vd.command("abort", {"reason": "test abort"})
+        assert r.ok and r.state == "RETURNING", r
+        r = await vd.command("abort")
+        assert not r.ok, r  # already aborting: refused
+        await vd.state_is("ABORTED")
+        await vd.flight_done()
+        assert vd.on_ground()
+
+    vd.run(scenario)
+    assert vd.states() == ["IDLE", "PLANNING", "PLANNED", "PREFLIGHT", "TAKEOFF", "EXECUTING",
+                           "PAUSED", "EXECUTING", "RETURNING", "ABORTED"], vd.states()
+    mdir = vd.mission_dir
+    summary = json.loads((mdir / "summary.json").read_text())
+    assert summary["outcome"] == "aborted" and summary["final_state"] == "ABORTED"
+    assert summary["flown_length_m"] > 10 and summary["min_separation_m"] > 5
+    assert summary["jerk_energy"] > 0 and summary["flight_time_s"] > 5
+    for name in ("plan.json", "config.json", "events.jsonl", "captures.json",
+                 "telemetry-uav1.jsonl", "state.json"):
+        assert (mdir / name).exists(), name
+    assert json.loads((mdir / "state.json").read_text())["state"].upper() == "ABORTED"
+    events = vd.recorded_events()
+    kinds = {e["kind"] for e in events}
+    assert {"state", "phase"} <= kinds, kinds
+    seq = [e["seq"] for e in events if "seq" in e]
+    assert seq == sorted(seq) and len(set(seq)) == len(seq)
+
+
+@pytest.mark.parametrize("how", ["land", "return"])
+def test_stop_request_mid_flight_lands_the_fleet(tmp_path: Path, how: str) -> None:
+    vd = VtDaemon(tmp_path, n=2, daemon={"on_signal": how, "signal_hold_s": 1.0})
+
+    async def scenario(vd: VtDaemon) -> int:
+        assert (await vd.command("plan", PLAN)).ok
+        await vd.state_is("PLANNED")
+        assert (await vd.command("start")).ok
+        await vd.state_is("EXECUTING")
+        m = vd.ctx.mission
+        assert m is not None
+        await vd.until(lambda: m.mission_time_s >= 1.0, "mission time 1 s")
+        vd.shutdown.request(signal.SIGTERM)
+        r = await vd.command("pause")
+        assert not r.ok and "shutting down" in (r.error or ""), r
+        return await vd.shutdown.run()
+
+    assert vd.run(scenario) == 0
+    assert vd.on_ground()
+    assert vd.states()[-3:] == ["PAUSED", "RETURNING", "LANDED"], vd.states()
+    if how == "return":  # flew the return legs: down at its launch point (its home)
+        for v in vd.sim.vehicles:
+            pos = v.true_state().pos_ned
+            assert float((pos[:2] ** 2).sum() ** 0.5) < 1.5, (v.id, pos)
+    events = vd.recorded_events()
+    assert any(e["kind"] == "shutdown" and how in e["message"] for e in events)
+    summary = json.loads((vd.mission_dir / "summary.json").read_text())
+    assert summary["outcome"] == "landed"
+    # one summary format with `reconfleet fly` (daemon.service.fly_runner.flight_summary)
+    assert summary["phase"] == "landed" and summary["error"] is None
+    assert summary["captures_taken"] <= summary["captures_planned"] > 0
+    assert set(summary["vehicle_state"].values()) == {"landed"}
+    assert summary["success"] is (summary["captures_taken"] == summary["captures_planned"])
+    assert not (vd.mission_dir / "report.png").exists()  # daemon.mission_report: false

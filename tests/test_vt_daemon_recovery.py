@@ -1,0 +1,147 @@
+"""The daemon's recoveries, in virtual time (tests/vt_daemon_helpers.py: the daemon's controllers
+on an in-process simulated fleet).
+
+In flight: a 4 s link drop of uav2 lets its autopilot's offboard-loss failsafe hold it and the
+daemon pauses; an operator ``resume`` takes it back (fresh in-air preflight, OFFBOARD, the leg
+back to its planned position) and the mission goes on. An RC pilot's switch of uav1 to the very
+same mode (Hold) stays final: resume is refused.
+
+Killed in SWAP (issue 14): two vehicles fly sortie 1 of a mission split for a small battery
+(tests/sortie_helpers.py), land and wait in SWAP; the daemon dies there (what it left on disk at
+that moment is what a restarted daemon finds). The restarted daemon goes RECOVERING -> SWAP with
+the mission, its next sortie and its mission clock in the status, refuses ``start``, and
+``next_sortie`` flies sortie 2: the capture manifest numbers on from sortie 1's rows, sortie 2's
+captures come later on the same mission clock, the mission lands and its summary covers both
+sorties (run 2, recovered).
+
+Over real processes (SIGKILL of the daemon mid-flight, a restarted daemon recovering the vehicles
+in the air): tests/test_daemon_recovery.py.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from vt_daemon_helpers import VtDaemon, copy_tree
+
+PLAN = {"params": {"search": {"max_rounds": 1}}, "request_id": "plan-1"}
+
+
+def test_link_drop_hold_then_resume_rejoins_and_an_rc_hold_stays(tmp_path: Path) -> None:
+    vd = VtDaemon(tmp_path, n=2, flight={"deadman_stall_s": 2.0})
+
+    def seen(kind: str, vid: str | None = None) -> bool:
+        m = vd.ctx.mission
+        return m is not None and any(e.kind == kind and (vid is None or e.vehicle_id == vid)
+                                     for e in m.events)
+
+    async def scenario(vd: VtDaemon) -> None:
+        assert (await vd.command("plan", PLAN)).ok
+        await vd.state_is("PLANNED")
+        assert (await vd.command("start")).ok
+        await vd.state_is("EXECUTING")
+        m = vd.ctx.mission
+        assert m is not None
+        await vd.until(lambda: m.mission_time_s > 1.0, "mission time 1 s")
+        uav1, uav2 = vd.sim.vehicle(1), vd.sim.vehicle(2)
+        uav2.link_drop(4.0)
+        await vd.state_is("PAUSED")
+        await vd.until(lambda: seen("failsafe_hold", "uav2"), "uav2's failsafe hold")
+        assert uav2.true_state().mode.name == "LOITER"
+        await vd.until(lambda: seen("link_regained", "uav2"), "uav2's link back")
+        # the operator resumes (refused while a monitor condition is still active)
+        tries = 0
+        while not (r := await vd.resume("link back")).ok:
+            tries += 1
+            assert tries < 40, r
+            t0 = vd.vt.now()
+            await vd.until(lambda t0=t0: vd.vt.now() >= t0 + 0.5, "0.5 s")
+        await vd.until(lambda: seen("rejoined") or seen("resume_failed"), "the rejoin")
+        assert seen("rejoin_preflight_ok") and seen("rejoined"), \
+            [e.message for e in m.events if e.kind == "resume_failed"]
+        assert uav2.true_state().mode.name == "OFFBOARD"
+        await vd.until(lambda: (vd.status().get("clock_rate") or 0) > 0.9, "clock rate 1")
+        assert vd.state == "EXECUTING"
+        # an RC pilot switches uav1 to Hold: no failsafe, so it stays the pilot's
+        n_paused = vd.states().count("PAUSED")
+        uav1.operator_mode("HOLD")
+        await vd.until(lambda: vd.states().count("PAUSED") > n_paused, "paused again")
+        await vd.until(lambda: seen("left_offboard", "uav1"), "uav1 left offboard")
+        assert not seen("failsafe_hold", "uav1")
+        r = await vd.resume()
+        assert not r.ok and "uav1 not under mission control" in (r.error or ""), r
+        assert vd.state == "PAUSED"
+
+    vd.run(scenario)
+
+
+def _captures(mdir: Path) -> list[dict]:
+    return json.loads((mdir / "captures.json").read_text())["captures"]
+
+
+def test_killed_in_swap_restarts_into_swap_and_flies_the_next_sortie(tmp_path: Path) -> None:
+    worker = {"planning_worker": "sortie_helpers:sortie_plan_worker"}
+    vd = VtDaemon(tmp_path, n=2, daemon=worker, flight={"deadman_stall_s": 2.0})
+    seen: dict[str, object] = {}
+
+    async def second(vd2: VtDaemon) -> None:
+        await vd2.state_is("SWAP")
+        assert "RECOVERING" in vd2.states()
+        st = vd2.status()
+        assert st["state"] == "SWAP" and st["mission_id"] == seen["mid"]
+        rec = seen["rec"]
+        assert isinstance(rec, dict)
+        assert st["recovery"]["next_sortie"] == 2
+        assert st["recovery"]["mission_clock_s"] == pytest.approx(rec["mission_clock_s"])
+        r = await vd2.command("start")
+        assert not r.ok and r.state == "SWAP", r
+        r = await vd2.command("next_sortie", {"reason": "batteries swapped"})
+        assert r.ok and r.state == "PREFLIGHT", r
+        await vd2.state_is("LANDED")
+        await vd2.flight_done()
+
+    async def first(vd: VtDaemon) -> None:
+        assert (await vd.command("plan", {"request_id": "plan-1"})).ok
+        await vd.state_is("PLANNED")
+        assert (await vd.command("start")).ok
+        await vd.state_is("SWAP")
+        mdir = vd.mission_dir
+        await vd.until(lambda: (mdir / "sorties.json").exists(), "sorties.json")
+        rec = json.loads((mdir / "sorties.json").read_text())
+        rows1 = _captures(mdir)
+        assert rec["next_sortie"] == 2 and rec["sorties"] == 2 and rows1
+        assert rec["captures_recorded"] == len(rows1)
+        assert all(not v.true_state().armed for v in vd.sim.vehicles)
+        seen.update(mid=mdir.name, mdir=mdir, rec=rec, rows1=rows1)
+        # the daemon dies here: what is on disk now is what the next one finds
+        left = tmp_path / "left-on-disk"
+        copy_tree(mdir, left)
+        await vd.stop_flight()
+        copy_tree(left, mdir)
+        assert not (mdir / "summary.json").exists()
+        vd2 = VtDaemon(tmp_path, n=2, sim=vd.sim, vt=vd.vt, daemon=worker,
+                       flight={"deadman_stall_s": 2.0})
+        await vd2.serve(second)
+
+    vd.run(first)
+    mdir, rows1, rec = seen["mdir"], seen["rows1"], seen["rec"]
+    assert isinstance(mdir, Path) and isinstance(rows1, list) and isinstance(rec, dict)
+    rows = _captures(mdir)
+    assert [r["index"] for r in rows] == list(range(len(rows)))  # one numbering
+    assert rows[:len(rows1)] == rows1 and len(rows) > len(rows1)
+    later = rows[len(rows1):]
+    assert min(r["mission_time_s"] for r in later) >= rec["mission_clock_s"]
+    assert all(abs(r["mission_time_s"] - r["planned_time_s"]) < 0.5 for r in later)
+    summary = json.loads((mdir / "summary.json").read_text())
+    assert summary["outcome"] == "landed" and summary["run"] == 2 and summary["recovered"]
+    assert [f["sortie"] for f in summary["sorties"]] == [1, 2]
+    assert summary["captures_taken"] == len(rows) == summary["captures_planned"]
+    kinds = [json.loads(line)["kind"] for line in
+             (mdir / "events.jsonl").read_text().splitlines()
+             if json.loads(line).get("run") == 2]
+    assert "swap_resumed" in kinds and "sortie_start" in kinds and "landed" in kinds

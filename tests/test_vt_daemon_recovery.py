@@ -29,6 +29,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from vt_daemon_helpers import VtDaemon, copy_tree
 
+from fleet.sim import InProcessVehicle
+
 PLAN = {"params": {"search": {"max_rounds": 1}}, "request_id": "plan-1"}
 
 
@@ -145,3 +147,106 @@ def test_killed_in_swap_restarts_into_swap_and_flies_the_next_sortie(tmp_path: P
              (mdir / "events.jsonl").read_text().splitlines()
              if json.loads(line).get("run") == 2]
     assert "swap_resumed" in kinds and "sortie_start" in kinds and "landed" in kinds
+
+
+RECORDS = ("events.jsonl", "telemetry-uav1.jsonl", "telemetry-uav2.jsonl")
+#: how long (virtual s) the "killed" daemon's links stay cut: longer than the cancelled
+#: flight's clean-up takes, so nothing it sends reaches the vehicles (asserted)
+KILLED_LINKS_S = 30.0
+
+
+def _runs(path: Path) -> set[int]:
+    return {json.loads(line).get("run") for line in path.read_text().splitlines() if line}
+
+
+def test_killed_mid_flight_restart_recovers_and_returns(tmp_path: Path) -> None:
+    """A daemon dies mid-flight: its links go silent (the vehicles' offboard-loss failsafe
+    holds them in the air), what it had written is what the next daemon finds. The restarted
+    daemon goes RECOVERING, reconnects and reports each vehicle, refuses plan/start/pause/
+    resume, and ``return`` flies every vehicle's return legs down to its launch point; both
+    runs' records are in the mission directory (run 1 a prefix, run 2 appended)."""
+    vd = VtDaemon(tmp_path, n=2, flight={"deadman_stall_s": 2.0})
+    seen: dict[str, object] = {}
+
+    def holding(v: InProcessVehicle) -> bool:
+        st = v.true_state()
+        return bool(st.in_air and st.mode.name in ("HOLD", "LOITER", "AUTO_LOITER"))
+
+    async def second(vd2: VtDaemon) -> None:
+        sim = vd2.sim
+
+        def recovered() -> bool:
+            s = vd2.status()
+            return s["state"] == "RECOVERING" and all(
+                v["connected"] and v["in_air"] and v["state"] == "hold"
+                for v in s["vehicles"].values())
+
+        await vd2.until(recovered, "RECOVERING with every vehicle reconnected, holding")
+        st = vd2.status()
+        assert st["mission_id"] == seen["mid"] and st["fleet_phase"] == "recovering"
+        assert st["recovery"]["active"] and st["recovery"]["run"] == 2
+        assert st["recovery"]["interrupted_state"] == "EXECUTING"
+        mt = seen["mt"]
+        assert isinstance(mt, float)
+        assert st["recovery"]["interrupted_mission_time_s"] >= mt - 1.0
+        assert set(st["recovery"]["vehicles"]) == {"uav1", "uav2"}
+        assert [u["mission_id"] for u in st["unfinished"]] == [seen["mid"]]
+        assert all(holding(v) for v in sim.vehicles)  # nothing is streamed meanwhile
+        for verb in ("plan", "start", "pause", "resume"):
+            r = await vd2.command(verb)
+            assert not r.ok and r.state == "RECOVERING", (verb, r)
+        r = await vd2.command("return", {"reason": "recover the fleet"})
+        assert r.ok and r.state == "RETURNING", r
+        await vd2.state_is("LANDED")
+        await vd2.flight_done()
+        assert vd2.states()[-3:] == ["RECOVERING", "RETURNING", "LANDED"], vd2.states()
+        for v in sim.vehicles:
+            ts = v.true_state()
+            assert not ts.in_air and not ts.armed, ts
+            # the planned return legs: down at its launch point (its home, NED origin)
+            assert float((ts.pos_ned[:2] ** 2).sum() ** 0.5) < 1.5, ts.pos_ned
+        assert vd2.status()["unfinished"] == []
+
+    async def first(vd: VtDaemon) -> None:
+        assert (await vd.command("plan", PLAN)).ok
+        await vd.state_is("PLANNED")
+        assert (await vd.command("start")).ok
+        await vd.state_is("EXECUTING")
+        m = vd.ctx.mission
+        assert m is not None
+        await vd.until(lambda: m.mission_time_s > 3.0, "mission time 3 s")
+        mdir = vd.mission_dir
+        seen.update(mid=mdir.name, mdir=mdir, mt=float(m.mission_time_s))
+        # the daemon dies here: its links go silent, its files stay as they are now
+        left = tmp_path / "left-on-disk"
+        copy_tree(mdir, left)
+        for v in vd.sim.vehicles:
+            v.link_drop(KILLED_LINKS_S)
+        await vd.stop_flight()
+        assert not any(v.link_up for v in vd.sim.vehicles), "clean-up outlived the cut"
+        copy_tree(left, mdir)
+        seen["run1"] = {name: (mdir / name).read_bytes() for name in RECORDS}
+        await vd.until(lambda: all(holding(v) for v in vd.sim.vehicles), "failsafe holds")
+        await vd.until(lambda: all(v.link_up for v in vd.sim.vehicles), "links back")
+        assert all(holding(v) for v in vd.sim.vehicles)
+        vd2 = VtDaemon(tmp_path, n=2, sim=vd.sim, vt=vd.vt, flight={"deadman_stall_s": 2.0})
+        await vd2.serve(second)
+
+    vd.run(first)
+    mdir, run1 = seen["mdir"], seen["run1"]
+    assert isinstance(mdir, Path) and isinstance(run1, dict)
+    assert all(run1.values()), {k: len(v) for k, v in run1.items()}
+    for name, before in run1.items():
+        after = (mdir / name).read_bytes()
+        assert after.startswith(before) and len(after) > len(before), name
+        assert _runs(mdir / name) == {1, 2}, name
+    summary = json.loads((mdir / "summary.json").read_text())
+    assert summary["outcome"] == "landed" and summary["final_state"] == "LANDED"
+    assert summary["run"] == 2 and summary["recovered"] is True
+    assert summary["flown_length_m"] > 1.0
+    state = json.loads((mdir / "state.json").read_text())
+    assert state["run"] == 2 and state["state"] == "landed"
+    kinds = [json.loads(line)["kind"] for line in
+             (mdir / "events.jsonl").read_text().splitlines()
+             if json.loads(line).get("run") == 2]
+    assert "recovered" in kinds and "return" in kinds and "landed" in kinds, kinds

@@ -96,6 +96,8 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
         assert tr.wait_state("PAUSED", 5)
         r = c.resume()
         assert r.ok and r.state == "EXECUTING", r
+        # the resume ramp over (an abort during it: tests/test_vt_daemon_flight.py)
+        assert wait_until(lambda: (c.status() or {}).get("clock_rate", 0) > 0.9, 30)
         r = c.command("abort", {"reason": "test abort"})
         assert r.ok and r.state == "RETURNING", r
         assert c.command("abort").ok is False  # already aborting: refused

@@ -26,14 +26,14 @@ PLAN = {"params": {"search": {"max_rounds": 1}}, "request_id": "plan-1"}
 
 
 def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
-    vd = VtDaemon(tmp_path, n=3)
+    vd = VtDaemon(tmp_path, n=2)  # three vehicles: the same flight over MAVSDK (e2e)
 
     async def scenario(vd: VtDaemon) -> None:
         r = await vd.command("plan", PLAN)
-        assert r.ok and r.state == "PLANNING" and r.data["n_uavs"] == 3, r
+        assert r.ok and r.state == "PLANNING" and r.data["n_uavs"] == 2, r
         await vd.state_is("PLANNED")
         meta = vd.status()["plan"]
-        assert meta["n_vehicles"] == 3 and sum(meta["captures_planned"].values()) > 0
+        assert meta["n_vehicles"] == 2 and sum(meta["captures_planned"].values()) > 0
         r = await vd.command("start")
         assert r.ok and r.state == "PREFLIGHT" and r.data["mission_id"], r
         await vd.state_is("EXECUTING")
@@ -42,7 +42,7 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
             r = await vd.command(verb)
             assert not r.ok and r.state == "EXECUTING", (verb, r)
         st = vd.status()
-        assert st["state"] == "EXECUTING" and set(st["vehicles"]) == {"uav1", "uav2", "uav3"}
+        assert st["state"] == "EXECUTING" and set(st["vehicles"]) == {"uav1", "uav2"}
         assert st["min_separation_m"] is not None
 
         m = vd.ctx.mission

@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any
 
 from daemon.config import ReconfleetConfig
 from daemon.errors import CommandRejected, DaemonError
+from daemon.service.fleet_backend import FleetBackend
 from daemon.service.flight_gate import gate_for_start
 from daemon.service.fly_runner import FlyOutcome, flight_summary, fly_mission
 from daemon.service.mission_context import MissionContext, MissionOutput, Spawn
@@ -67,9 +68,8 @@ WARNING_KINDS = ("warning", "separation", "failsafe", "fence")
 
 def default_mission_factory(plan: Plan, cfg: ReconfleetConfig,
                             recorder: MissionRecorder) -> FleetMission:
-    from fleet.mission import FleetMission
-
-    return FleetMission(plan, cfg.fleet, cfg.flight, cfg.planner.safety, recorder)
+    """The FleetMission over MAVSDK (daemon.service.fleet_backend.FleetBackend's default)."""
+    return FleetBackend().mission(plan, cfg, recorder)
 
 
 class MissionController:

@@ -52,9 +52,10 @@ PlanLoader = Callable[[str], "Plan"]
 
 def default_recovery_factory(plan: Plan, cfg: ReconfleetConfig,
                              recorder: MissionRecorder) -> RecoveryMission:
-    from fleet.mission import RecoveryMission
+    """The RecoveryMission over MAVSDK (daemon.service.fleet_backend.FleetBackend's default)."""
+    from daemon.service.fleet_backend import FleetBackend
 
-    return RecoveryMission(plan, cfg.fleet, cfg.flight, cfg.planner.safety, recorder)
+    return FleetBackend().recovery(plan, cfg, recorder)
 
 
 class RecoveryFailed(DaemonError):

@@ -109,7 +109,12 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
 
         expected = ["IDLE", "PLANNING", "PLANNED", "PREFLIGHT", "TAKEOFF", "EXECUTING",
                     "PAUSED", "EXECUTING", "RETURNING", "ABORTED"]
-        assert tr.states == expected, tr.states
+        # the state events, in their order (one reliable publisher); tr.states also merges the
+        # status samples, which a loaded machine can deliver out of order with the events
+        assert tr.wait_for(lambda t: any(e["kind"] == "state" and e["data"]["to"] == "ABORTED"
+                                         for e in t.events), 30), tr.states
+        states = ["IDLE"] + [e["data"]["to"] for e in tr.events if e["kind"] == "state"]
+        assert states == expected, (states, tr.states)
         # telemetry: every vehicle, in order, with the documented fields (its rate against the
         # wall clock is a figure of bench/bench_daemon.py, not asserted here)
         for vid in ("uav1", "uav2", "uav3"):

@@ -53,7 +53,7 @@ from daemon.service import (
     default_plan_loader,
     unfinished_missions,
 )
-from daemon.wire.commands import parse_command
+from daemon.wire import parse_command
 from fleet.params import SimParams
 from fleet.sim import FaultSpec, InProcessFleet, links_for, sim_specs_for
 from fleet.stream import VirtualTime, run_virtual

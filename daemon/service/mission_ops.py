@@ -32,11 +32,11 @@ from typing import TYPE_CHECKING, Any
 
 from daemon.config import ReconfleetConfig
 from daemon.errors import CommandRejected, DaemonError
+from daemon.service.fleet_backend import FleetBackend
 from daemon.service.flight_gate import gate_for_start
 from daemon.service.fly_runner import FlyOutcome, flight_summary, fly_mission
 from daemon.service.mission_context import MissionContext, MissionOutput, Spawn
 from daemon.service.persistence import MissionLog
-from daemon.service.planning import PlanningWorker
 from daemon.service.planning_ops import BUILTIN_SCENES, PlanLoader, plan_info
 from daemon.service.recovery import (
     Recovered,
@@ -48,6 +48,7 @@ from daemon.service.recovery import (
 )
 from daemon.service.state import PHASE_EVENTS, MissionState
 from daemon.service.swap_recovery import SwapRecovered, in_swap, prepare_swap_recovery
+from daemon.service.workers import Worker
 from daemon.wire.commands import ResumeCommand, StartCommand
 from fleet.errors import FleetError
 
@@ -67,16 +68,15 @@ WARNING_KINDS = ("warning", "separation", "failsafe", "fence")
 
 def default_mission_factory(plan: Plan, cfg: ReconfleetConfig,
                             recorder: MissionRecorder) -> FleetMission:
-    from fleet.mission import FleetMission
-
-    return FleetMission(plan, cfg.fleet, cfg.flight, cfg.planner.safety, recorder)
+    """The FleetMission over MAVSDK (daemon.service.fleet_backend.FleetBackend's default)."""
+    return FleetBackend().mission(plan, cfg, recorder)
 
 
 class MissionController:
     """Flight operations of the daemon (see the module docstring)."""
 
     def __init__(self, cfg: ReconfleetConfig, ctx: MissionContext, out: MissionOutput,
-                 worker: PlanningWorker, spawn: Spawn, missions_dir: Path, *,
+                 worker: Worker, spawn: Spawn, missions_dir: Path, *,
                  mission_factory: MissionFactory = default_mission_factory,
                  recovery_factory: RecoveryFactory = default_recovery_factory,
                  plan_loader: PlanLoader) -> None:

@@ -279,7 +279,20 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
         "bridged_rounds": m.deadman.bridged,
         "errors_by_mission_time": errs_tau, "stall_mission_times_s": stall_tau,
         "loop_period_s": loop_period_s(plan),
+        "priority": stream_priority(m),
+        "capture_rows": [{k: row.get(k) for k in CAPTURE_DIAG} for row in m.captures.manifest],
+        "clock_start_s": m.clock.start_s,
     }
+
+
+CAPTURE_DIAG = ("vehicle", "mission_time_s", "planned_time_s", "planned_e_m", "planned_n_m",
+                "planned_u_m", "actual_e_m", "actual_n_m", "actual_u_m", "position_error_m",
+                "sample_age_s", "read_s", "actual_vel_enu")
+
+
+def stream_priority(m: FleetMission) -> str | None:
+    """What the setpoint thread got (fleet.stream.thread_priority), if it ran."""
+    return m.stream_priority
 
 
 STALL_WINDOW_S = 2.0  # the tracking error is compared over this long after a stall
@@ -337,8 +350,11 @@ def _with_floor(rate: float, minutes: float, run: Any) -> tuple[dict[str, Any], 
     """Run ``run()`` with the bare-timer floor measured in another process at the same time."""
     ctx = mp.get_context("spawn")
     floor_parent, floor_child = ctx.Pipe()
+    sched = (TICK_OPTIONS.get("setpoint_sched_policy", "normal"),
+             TICK_OPTIONS.get("setpoint_sched_priority", 10),
+             TICK_OPTIONS.get("setpoint_sched_fallback_nice", -10))
     floor = ctx.Process(target=timer_child, args=(rate, 4.0 * minutes * 60.0 + 600.0,
-                                                  floor_child), daemon=True)
+                                                  floor_child, sched), daemon=True)
     floor.start()
     try:
         r = run()
@@ -408,7 +424,7 @@ def report(name: str, r: dict[str, Any], f: dict[str, float]) -> None:
               f"the wake-up {r['sent_live']}")
     where = (f"setpoint thread, switch interval {r['switch_interval_s']} s"
              if r["setpoint_thread"] else "event-loop ticks")
-    print(f"setpoints from: {where}")
+    print(f"setpoints from: {where}; thread priority: {r['priority']}")
     if r["setpoint_thread"] and r["loop_ticks"]:
         print(f"the event loop's own ticks at the same rate, same run: p99 "
               f"{r['loop_tick_p99_ms']:.2f} ms, max {r['loop_tick_max_ms']:.1f} ms "
@@ -462,12 +478,32 @@ def main() -> int:
     ap.add_argument("--loop-ticks", action="store_true",
                     help="setpoints from event-loop ticks (FlightTolerances.setpoint_thread "
                     "off), to compare with the setpoint thread")
+    ap.add_argument("--sched", choices=("normal", "fifo", "rr"), default=None,
+                    help="FlightTolerances.setpoint_sched_policy (the floor gets the same)")
+    ap.add_argument("--sched-others", choices=("on", "off"), default=None,
+                    help="FlightTolerances.setpoint_sched_others")
+    ap.add_argument("--capture-at-plan", choices=("on", "off"), default=None,
+                    help="FlightTolerances.virtual_capture_at_planned_time")
+    ap.add_argument("--gil-held", choices=("on", "off"), default=None,
+                    help="FlightTolerances.setpoint_send_gil_held")
+    ap.add_argument("--gc-freeze", choices=("on", "off"), default=None,
+                    help="FlightTolerances.setpoint_gc_freeze")
     ap.add_argument("--switch-interval", type=float, default=None,
                     help="FlightTolerances.gil_switch_interval_s (s; 0: leave CPython's)")
     args = ap.parse_args()
     BRIDGE_AFTER_TICKS = args.bridge_after_ticks
     if args.loop_ticks:
         TICK_OPTIONS["setpoint_thread"] = False
+    if args.sched is not None:
+        TICK_OPTIONS["setpoint_sched_policy"] = args.sched
+    if args.sched_others is not None:
+        TICK_OPTIONS["setpoint_sched_others"] = args.sched_others == "on"
+    if args.capture_at_plan is not None:
+        TICK_OPTIONS["virtual_capture_at_planned_time"] = args.capture_at_plan == "on"
+    if args.gil_held is not None:
+        TICK_OPTIONS["setpoint_send_gil_held"] = args.gil_held == "on"
+    if args.gc_freeze is not None:
+        TICK_OPTIONS["setpoint_gc_freeze"] = args.gc_freeze == "on"
     if args.switch_interval is not None:
         TICK_OPTIONS["gil_switch_interval_s"] = args.switch_interval or None
     DEADMAN_PX4_S = args.deadman_s

@@ -26,7 +26,10 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from fleet.stream import percentile  # the mission clock's own tick percentile
+from fleet.stream import (
+    percentile,  # the mission clock's own tick percentile
+    raise_thread_priority,
+)
 
 
 def timer_lateness(rate_hz: float, seconds: float, stop: Any = None) -> list[float]:
@@ -48,8 +51,12 @@ def timer_lateness(rate_hz: float, seconds: float, stop: Any = None) -> list[flo
     return out
 
 
-def timer_child(rate_hz: float, seconds: float, conn: Any) -> None:
-    """Child-process entry: run ``timer_lateness`` until told to stop, send the samples back."""
+def timer_child(rate_hz: float, seconds: float, conn: Any,
+                sched: tuple[Any, ...] = ("normal",)) -> None:
+    """Child-process entry: run ``timer_lateness`` until told to stop, send the samples back.
+    ``sched``: ``raise_thread_priority``'s arguments, the setpoint thread's own treatment, so
+    the floor gets the same (ours / floor stays like for like)."""
+    raise_thread_priority(*sched)
     conn.send(timer_lateness(rate_hz, seconds, conn))
 
 

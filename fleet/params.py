@@ -70,6 +70,37 @@ class FlightTolerances(_Model):
         "for the time they run. Computing it late costs more than the age it saves on a "
         "loaded machine: measured there, 14-24 ms (p50) from wake-up to the last send when "
         "computed live, docs/benchmarks.md")
+    setpoint_sched_policy: Literal["normal", "fifo", "rr"] = Field(
+        "fifo", description="scheduling class the setpoint thread asks for itself "
+        "(fleet.stream.thread_priority): 'fifo' / 'rr' real time at setpoint_sched_priority "
+        "(needs CAP_SYS_NICE or RLIMIT_RTPRIO; refused: setpoint_sched_fallback_nice, then "
+        "normal, logged once); 'normal': left alone")
+    setpoint_sched_priority: int = Field(
+        10, ge=1, le=99, description="the real-time priority with 'fifo' / 'rr' (PX4 SITL run as "
+        "root puts its own threads at 40-99: stay below them)")
+    setpoint_sched_fallback_nice: int | None = Field(
+        -10, ge=-20, le=19, description="the setpoint thread's nice value when real time is "
+        "refused (None: not tried)")
+    setpoint_sched_others: bool = Field(
+        True, description="with a real-time setpoint_sched_policy: the process's other "
+        "threads (event loop, MAVSDK's) at SCHED_RR one below it while the stream runs, so a "
+        "thread holding the GIL the setpoint thread waits for is not preempted by other "
+        "processes (fleet.stream.thread_priority.raise_other_threads)")
+    setpoint_send_gil_held: bool = Field(
+        True, description="prepared setpoints go to MAVSDK through a ctypes.PyDLL view of the "
+        "same C function (fleet.link.offboard_direct), packed into C structs before the sleep: "
+        "the round's sends keep the GIL instead of giving it up and taking it back once per "
+        "vehicle")
+    setpoint_gc_freeze: bool = Field(
+        False, description="with the setpoint thread: one full garbage collection, then "
+        "gc.freeze(), before the stream starts (gc.unfreeze() after): a collection the "
+        "thread's own allocations start then walks only the objects made since, not the "
+        "planner's and MAVSDK's")
+    virtual_capture_at_planned_time: bool = Field(
+        True, description="a virtual camera (none on the vehicle: PX4 SIH) fires at the "
+        "capture's planned time and records the pose interpolated there from the telemetry "
+        "samples around it (fleet.mission.captures); off: it fires when the event loop gets "
+        "to it (70-150 ms late at load 21 on 2 cores) with the pose read then")
     global_position_rate_hz: float | None = Field(
         10.0, gt=0, le=50.0, description="GLOBAL_POSITION_INT rate asked of the autopilot at "
         "connect (MAVSDK set_rate_position; None: the autopilot's, PX4: 50 Hz). It feeds the "

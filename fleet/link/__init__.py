@@ -33,6 +33,8 @@ if TYPE_CHECKING:
         new_mavsdk,
         route_mavsdk_logs,
     )
+    from fleet.link.offboard_direct import DirectOffboard, PackedSetpoint, pack
+    from fleet.link.pose_history import KEEP_SAMPLES, PoseHistory
     from fleet.link.protocol import CameraLink, LinkFactory, VehicleLink
     from fleet.link.px4_rules import (
         MANUAL_MODES,
@@ -56,6 +58,7 @@ __all__ = [
     "DISCOVERY_POLL_S",
     "DISCRETE",
     "GIMBAL_EXTRA_S",
+    "KEEP_SAMPLES",
     "LISTEN_SCHEMES",
     "MANUAL_MODES",
     "MAV_STATE_CRITICAL",
@@ -66,9 +69,12 @@ __all__ = [
     "WILDCARD_HOST",
     "CameraControl",
     "CameraLink",
+    "DirectOffboard",
     "FleetConfig",
     "LinkFactory",
     "Listener",
+    "PackedSetpoint",
+    "PoseHistory",
     "Vehicle",
     "VehicleConfig",
     "VehicleLink",
@@ -84,6 +90,7 @@ __all__ = [
     "leave_offboard_on_ground",
     "mavsdk_link",
     "new_mavsdk",
+    "pack",
     "route_mavsdk_logs",
     "same_endpoint",
 ]
@@ -93,6 +100,7 @@ _LAZY = {
     "DISCOVERY_POLL_S": "fleet.link.camera",
     "DISCRETE": "fleet.link.telemetry",
     "GIMBAL_EXTRA_S": "fleet.link.camera",
+    "KEEP_SAMPLES": "fleet.link.pose_history",
     "LISTEN_SCHEMES": "fleet.link.config",
     "MANUAL_MODES": "fleet.link.px4_rules",
     "MAV_STATE_CRITICAL": "fleet.link.telemetry",
@@ -103,9 +111,12 @@ _LAZY = {
     "WILDCARD_HOST": "fleet.link.config",
     "CameraControl": "fleet.link.camera",
     "CameraLink": "fleet.link.protocol",
+    "DirectOffboard": "fleet.link.offboard_direct",
     "FleetConfig": "fleet.link.config",
     "LinkFactory": "fleet.link.protocol",
     "Listener": "fleet.link.telemetry",
+    "PackedSetpoint": "fleet.link.offboard_direct",
+    "PoseHistory": "fleet.link.pose_history",
     "Vehicle": "fleet.link.vehicle",
     "VehicleConfig": "fleet.link.config",
     "VehicleLink": "fleet.link.protocol",
@@ -121,6 +132,7 @@ _LAZY = {
     "leave_offboard_on_ground": "fleet.link.px4_rules",
     "mavsdk_link": "fleet.link.vehicle",
     "new_mavsdk": "fleet.link.mavsdk_runtime",
+    "pack": "fleet.link.offboard_direct",
     "route_mavsdk_logs": "fleet.link.mavsdk_runtime",
     "same_endpoint": "fleet.link.config",
 }

@@ -28,6 +28,7 @@ import numpy as np
 from mavsdk.plugins.telemetry import FlightMode, LandedState
 
 from fleet.errors import FleetError
+from fleet.link.pose_history import PoseHistory
 from fleet.params import FlightTolerances
 from fleet.stream.waits import wait_for_condition
 from planner.frames import VehicleFrame
@@ -66,6 +67,7 @@ class VehicleTelemetry:
         self._texts: deque[tuple[float, str]] = deque(maxlen=STATUS_TEXT_KEEP)
         self.system_status: int | None = None  # HEARTBEAT.system_status (MAV_STATE), if seen
         self.frame: VehicleFrame | None = None
+        self.pose_history = PoseHistory()  # LOCAL_POSITION_NED samples (pos_vel_enu_at)
 
     def now_s(self) -> float:
         """The link's clock (``time_fn``), seconds."""
@@ -88,12 +90,15 @@ class VehicleTelemetry:
 
     def make_callback(self, name: str) -> Callable[[Any, Any], None]:
         discrete = name in DISCRETE
+        history = self.pose_history if name == "position_velocity_ned" else None
         wakes = name in WAKES
 
         def cb(value: Any, _ud: Any) -> None:
             prev = self._latest.get(name)
             now = self._now()
             self._latest[name] = (value, now)
+            if history is not None:
+                history.add(now, value)
             self.last_message_s = now
             if name == "status_text":
                 self._texts.append((now, str(getattr(value, "text", value)).strip()))
@@ -238,6 +243,14 @@ class VehicleTelemetry:
     def pos_vel_enu(self) -> tuple[np.ndarray, np.ndarray] | None:
         """Position and velocity in the plan frame (needs ``frame``)."""
         pv = self.pos_vel_ned()
+        if pv is None or self.frame is None:
+            return None
+        return self.frame.ned_to_plan_enu(pv[0]), self.frame.vector_ned_to_enu(pv[1])
+
+    def pos_vel_enu_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """Position and velocity in the plan frame at ``t_s`` (the link's clock), from the
+        samples around it (fleet.link.pose_history); None out of their reach."""
+        pv = self.pose_history.at(t_s)
         if pv is None or self.frame is None:
             return None
         return self.frame.ned_to_plan_enu(pv[0]), self.frame.vector_ned_to_enu(pv[1])

@@ -60,6 +60,7 @@ from fleet.link.mavsdk_runtime import (
     new_mavsdk,
     route_mavsdk_logs,
 )
+from fleet.link.offboard_direct import DirectOffboard, PackedSetpoint, pack
 from fleet.link.protocol import CameraLink
 from fleet.link.telemetry import (
     STREAMS,
@@ -97,6 +98,7 @@ class Vehicle(VehicleTelemetry):
         self.param: Param | None = None
         self._direct: MavlinkDirect | None = None
         self.setpoints_sent = 0
+        self._direct_offboard: DirectOffboard | None = None  # send_packed's view of offboard
 
     # --- connection ----------------------------------------------------------------------
     async def connect(self, timeout_s: float | None = None) -> None:
@@ -231,6 +233,7 @@ class Vehicle(VehicleTelemetry):
         plugins = [p for p in (self.telemetry, self.action, self.offboard, self.param,
                                self._direct) if p is not None]
         self.telemetry = self.action = self.offboard = self.param = None
+        self._direct_offboard = None
         self._direct = None
         for plugin in plugins:  # explicitly, never by the garbage collector (mavsdk_runtime)
             with contextlib.suppress(Exception):
@@ -343,6 +346,23 @@ class Vehicle(VehicleTelemetry):
             PositionNedYaw(float(p[0]), float(p[1]), float(p[2]), yaw),
             VelocityNedYaw(float(v[0]), float(v[1]), float(v[2]), yaw),
             AccelerationNed(float(a[0]), float(a[1]), float(a[2])))
+        self.setpoints_sent += 1
+
+    def pack_setpoint(self, sp: Setpoint) -> PackedSetpoint:
+        """``sp`` in the C structs of MAVSDK's setpoint call (fleet.link.offboard_direct)."""
+        return pack(sp)
+
+    def send_packed(self, packed: PackedSetpoint) -> None:
+        """``packed`` sent as ``send_setpoint`` sends it, with the GIL kept through the call when
+        ``tol.setpoint_send_gil_held`` (fleet.link.offboard_direct), else through the binding."""
+        if not self.tol.setpoint_send_gil_held:
+            self.send_setpoint(packed.setpoint)
+            return
+        off = self._need(self.offboard)
+        direct = self._direct_offboard
+        if direct is None or direct.plugin is not off:
+            direct = self._direct_offboard = DirectOffboard(off)
+        direct.send(packed)
         self.setpoints_sent += 1
 
     async def start_offboard(self) -> None:

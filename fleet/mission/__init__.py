@@ -18,7 +18,7 @@ if TYPE_CHECKING:
         begin,
         check_battery,
     )
-    from fleet.mission.captures import CaptureLike, CaptureScheduler
+    from fleet.mission.captures import BISECT_STEPS, CaptureLike, CaptureScheduler, wall_time_of
     from fleet.mission.connect import connect_fleet
     from fleet.mission.core import TIME_SOURCE_SKEW_S, Interrupted, MissionCore
     from fleet.mission.dropout import (
@@ -126,6 +126,7 @@ __all__ = [
     "AIRBORNE_PHASES",
     "ASK_WAIT_S",
     "BATTERY_RETURN_REASON",
+    "BISECT_STEPS",
     "CALL_SHARE",
     "CAPTURE_FIELDS",
     "DROP_KINDS",
@@ -243,6 +244,7 @@ __all__ = [
     "vehicle_samples",
     "wait_hover",
     "wait_until",
+    "wall_time_of",
     "wanted",
     "worker_prepare",
     "worker_replan",
@@ -254,6 +256,7 @@ _LAZY = {
     "AIRBORNE_PHASES": "fleet.mission.state",
     "ASK_WAIT_S": "fleet.mission.fleet_mission",
     "BATTERY_RETURN_REASON": "fleet.mission.sortie_dropout",
+    "BISECT_STEPS": "fleet.mission.captures",
     "CALL_SHARE": "fleet.mission.refine",
     "CAPTURE_FIELDS": "fleet.mission.records",
     "DROP_KINDS": "fleet.mission.dropout",
@@ -371,6 +374,7 @@ _LAZY = {
     "vehicle_samples": "fleet.mission.planned",
     "wait_hover": "fleet.mission.phases",
     "wait_until": "fleet.mission.phases",
+    "wall_time_of": "fleet.mission.captures",
     "wanted": "fleet.mission.refine",
     "worker_prepare": "fleet.mission.dropout",
     "worker_replan": "fleet.mission.dropout",

@@ -7,6 +7,16 @@ following the vehicle); the camera is triggered when mission time reaches the ca
 trigger. A vehicle without a camera (``has_camera: false`` or no camera discovered) gets recorded
 "virtual" captures and one warning.
 
+A virtual camera has no shutter to wait for: with ``time_of_tau`` (the mission time -> the link's
+clock, ``FlightTolerances.virtual_capture_at_planned_time``) it fires at the capture's planned
+time exactly, and the pose recorded is the vehicle's at that time, interpolated between the
+telemetry samples around it (``VehicleLink.pos_vel_enu_at``, fleet.link.pose_history); the
+position error is that pose against the planned viewpoint, i.e. what the vehicle's tracking
+left. Without it (or when the samples do not reach that time) the virtual capture fires when
+the event loop gets to it, as a real camera does, and records the pose read then: on a loaded
+machine the loop runs 70-150 ms after the planned time (p50 / p95 measured on PX4 SIH, load 21),
+0.3-0.6 m along the path at 4 m/s (docs/benchmarks.md).
+
 Manifest rows (``fleet.mission.records.CAPTURE_FIELDS``): index, vehicle, mission time, UTC time,
 planned
 and actual position (lat, lon, alt and plan ENU), heading, gimbal pitch, position error.
@@ -19,7 +29,7 @@ import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
+from datetime import UTC, datetime, timedelta
 from typing import Any, Protocol
 
 import numpy as np
@@ -30,6 +40,7 @@ from planner.frames import enu_to_geodetic
 from planner.params import GeoOrigin
 
 log = logging.getLogger(__name__)
+BISECT_STEPS = 40  # wall_time_of: a 10 s window to ~10 ns
 #: ``CameraControl`` (the MAVSDK camera) lives in fleet.link.camera; the name is kept here
 __all__ = ["CameraControl", "CaptureLike", "CaptureScheduler"]
 
@@ -68,6 +79,8 @@ class CaptureScheduler:
     #: mission time before the current sortie (fleet.mission.sorties): manifest times count from the
     #: start of the mission, capture times in the plan from the start of their sortie
     time_offset_s: float = 0.0
+    #: mission time -> the link's clock (virtual captures at their planned time; None: off)
+    time_of_tau: Callable[[float], float] | None = None
 
     def set_next_index(self, index: int) -> None:
         """The manifest index of the next capture (a mission continued after a ground-station
@@ -122,9 +135,23 @@ class CaptureScheduler:
 
     async def _trigger(self, vehicle: VehicleLink, vc: _VehicleCaptures, cam: CameraLink,
                        k: int, cap: CaptureLike, tau_s: float) -> None:
-        utc = datetime.now(UTC).isoformat(timespec="milliseconds")
-        pv = vehicle.pos_vel_enu()
+        now_utc = datetime.now(UTC)
+        read_s = vehicle.now_s()
+        pv_age_s = vehicle.age_s("position_velocity_ned")  # how old that sample is now
+        fired_tau_s, pv = tau_s, None
+        if cam.virtual and self.time_of_tau is not None:
+            fired_s = self.time_of_tau(cap.t_s)  # the planned time, on the link's clock
+            pv = vehicle.pos_vel_enu_at(fired_s)
+            if pv is not None:
+                fired_tau_s = cap.t_s
+                now_utc -= timedelta(seconds=max(0.0, read_s - fired_s))
+        utc = now_utc.isoformat(timespec="milliseconds")
         lla = vehicle.lla()
+        if pv is not None:  # the interpolated pose's own latitude / longitude / altitude
+            g = enu_to_geodetic(pv[0], self.plan_origin)
+            lla = (float(g[0]), float(g[1]), float(g[2]))
+        else:
+            pv = vehicle.pos_vel_enu()
         yaw = vehicle.yaw_rad
         ok, res = await cam.trigger(self.capture_timeout_s)
         if ok:
@@ -140,7 +167,7 @@ class CaptureScheduler:
             self.errors_m.append(err)
         row = {
             "index": self._index, "vehicle": vehicle.id,
-            "mission_time_s": round(tau_s + self.time_offset_s, 3),
+            "mission_time_s": round(fired_tau_s + self.time_offset_s, 3),
             "planned_time_s": cap.t_s + self.time_offset_s, "utc_time": utc,
             "planned_lat": float(planned_lla[0]), "planned_lon": float(planned_lla[1]),
             "planned_alt_m": float(planned_lla[2]),
@@ -155,6 +182,10 @@ class CaptureScheduler:
             "gimbal_pitch_deg": math.degrees(cap.gimbal_pitch_rad),
             "position_error_m": err if math.isfinite(err) else None,
             "virtual": cam.virtual, "camera_result": res,
+            # diagnostics (not in the manifest files, CAPTURE_FIELDS): the telemetry sample's
+            # age at the trigger and its velocity (bench/bench_fleet.py splits the error)
+            "sample_age_s": pv_age_s, "read_s": read_s,
+            "actual_vel_enu": pv[1].tolist() if pv is not None else None,
         }
         self._index += 1
         self.manifest.append(row)
@@ -164,3 +195,22 @@ class CaptureScheduler:
 
     def error_p95_m(self) -> float:
         return float(np.percentile(self.errors_m, 95)) if self.errors_m else math.nan
+
+
+def wall_time_of(state_at: Callable[[float], Any], tau_s: float, now_s: float,
+                 window_s: float = 10.0) -> float:
+    """The earliest time in the ``window_s`` before ``now_s`` at which the mission clock
+    (``state_at``: ``Clock.state_at``; its mission time never decreases) reached ``tau_s``
+    (bisection; ``now_s`` if not reached, the window's start if reached before it)."""
+    lo, hi = now_s - window_s, now_s
+    if state_at(hi).tau_s < tau_s:
+        return hi
+    if state_at(lo).tau_s >= tau_s:
+        return lo
+    for _ in range(BISECT_STEPS):
+        mid = 0.5 * (lo + hi)
+        if state_at(mid).tau_s >= tau_s:
+            hi = mid
+        else:
+            lo = mid
+    return hi

@@ -26,7 +26,7 @@ from fleet.link.config import FleetConfig, VehicleConfig
 from fleet.link.protocol import CameraLink, LinkFactory, VehicleLink
 from fleet.link.px4_rules import MANUAL_MODES
 from fleet.link.vehicle import mavsdk_link
-from fleet.mission.captures import CaptureScheduler
+from fleet.mission.captures import CaptureScheduler, wall_time_of
 from fleet.mission.planned import planned_pair_separation, planned_positions, vehicle_samples
 from fleet.mission.records import MissionRecorder
 from fleet.mission.sorties import SortieRun
@@ -99,6 +99,9 @@ class MissionCore:
         self.cameras: dict[str, CameraLink] = {}
         self.captures = CaptureScheduler(plan.origin, self.cameras, tol.capture_timeout_s,
                                          record=recorder.capture if recorder else None)
+        if tol.virtual_capture_at_planned_time:  # virtual cameras fire at the planned time
+            self.captures.time_of_tau = lambda tau_s: wall_time_of(
+                self.clock.state_at, tau_s, self.clock.now_s())
         for vid, vp in self.vplans.items():
             self.captures.add_vehicle(vid, list(vp.captures))
         period_s = 1.0 / tol.setpoint_rate_hz

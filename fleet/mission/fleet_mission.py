@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import logging
 from typing import Any
 
@@ -100,6 +101,7 @@ class FleetMission(MissionCore):
     ``fleet.mission.handle.MissionHandle``."""
 
     prepared: PreparedRound | None = None  # the setpoint thread's round while run() runs
+    stream_priority: str | None = None  # what the setpoint thread got (thread_priority)
 
     # --- connect / preflight -------------------------------------------------------------
     async def connect(self) -> None:
@@ -218,11 +220,16 @@ class FleetMission(MissionCore):
             raise FleetError("connect() first")
         self.bind_loop()
         self.deadman.start()
-        self.prepared = PreparedRound(self, self.tol.setpoint_prepared_max_late_s) \
+        self.prepared = PreparedRound(self, self.tol.setpoint_prepared_max_late_s,
+                                      self.tol.setpoint_send_gil_held) \
             if self.tol.setpoint_prepare else None
         stream = TickThread(self.clock, self.tol.setpoint_rate_hz, self._thread_round,
                             self.tol.late_tick_s, self.tol.gil_switch_interval_s,
-                            prepare=self.prepared.prepare if self.prepared else None) \
+                            prepare=self.prepared.prepare if self.prepared else None,
+                            sched_policy=self.tol.setpoint_sched_policy,
+                            sched_priority=self.tol.setpoint_sched_priority,
+                            sched_fallback_nice=self.tol.setpoint_sched_fallback_nice,
+                            sched_others=self.tol.setpoint_sched_others) \
             if self.tol.setpoint_thread and not self.virtual_time else None
         try:
             try:
@@ -233,6 +240,9 @@ class FleetMission(MissionCore):
                              tg.create_task(monitor_loop(self)),
                              tg.create_task(telemetry_loop(self))]
                     if stream is not None:
+                        if self.tol.setpoint_gc_freeze:
+                            gc.collect()  # before the stream: one full pass, then none of
+                            gc.freeze()  # today's objects is looked at by a later pass
                         stream.start()
                     try:
                         await self._sequence()
@@ -257,6 +267,10 @@ class FleetMission(MissionCore):
         finally:
             if stream is not None:
                 stream.stop()
+                self.stream_priority = f"{stream.priority_applied}; others raised: " \
+                    f"{stream.others_raised}"
+                if self.tol.setpoint_gc_freeze:
+                    gc.unfreeze()
             self._tg = None
             self.deadman.stop()
         return self.result()

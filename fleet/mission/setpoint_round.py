@@ -20,6 +20,11 @@ deadline; at the wake-up, ``send(tick)`` only sends it, under the same lock and 
   trajectory and parameters (``SetpointGenerator.inputs``), the mission clock's rate schedule
   (``Clock.schedule``: a pause, a resume or a freeze replaces it), compared by identity.
 
+With ``packed`` (``FlightTolerances.setpoint_send_gil_held``) ``prepare`` also packs each
+setpoint for the link (``VehicleLink.pack_setpoint``: MAVSDK's C structs) and ``send`` hands it
+over with ``send_packed``, which keeps the GIL through the C call (fleet.link.offboard_direct):
+the round then takes the GIL once at the wake-up instead of once more after every vehicle's send.
+
 Otherwise (late, another mode, anything changed, nothing prepared) the setpoint is computed
 for the time the tick runs, exactly as ``send_round`` does, so a late tick (a stall) never sends
 a setpoint computed for a deadline long past.
@@ -29,7 +34,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from fleet.mission.vehicle_run import StreamMode, VehicleRun
 from fleet.stream.clock import ClockState, Tick
@@ -71,6 +76,13 @@ def _send(m: MissionCore, vid: str, sp: Setpoint) -> None:
         log.debug("%s: setpoint not sent: %s", vid, err)
 
 
+def _send_packed(m: MissionCore, vid: str, packed: Any) -> None:
+    try:
+        m.vehicles[vid].send_packed(packed)
+    except Exception as err:
+        log.debug("%s: setpoint not sent: %s", vid, err)
+
+
 def send_round(m: MissionCore, now_s: float, st: ClockState) -> None:
     """Every streaming vehicle's setpoint for ``now_s`` (see the module docstring)."""
     rst = m.return_clock.state_at(now_s) if m.return_clock else None
@@ -89,6 +101,7 @@ class _Prepared:
     deadline_s: float
     inputs: tuple[object, ...]  # what the setpoint was computed from (compared by identity)
     setpoint: Setpoint
+    packed: Any  # VehicleLink.pack_setpoint's, or None (sent with send_setpoint)
 
 
 def _plan_inputs(m: MissionCore, r: VehicleRun) -> tuple[object, ...]:
@@ -104,9 +117,10 @@ class PreparedRound:
     """The setpoint thread's round with the plan's setpoints computed before it sleeps (see the
     module docstring). ``prepare`` and ``send`` are called from that thread only."""
 
-    def __init__(self, m: MissionCore, max_late_s: float) -> None:
+    def __init__(self, m: MissionCore, max_late_s: float, packed: bool = False) -> None:
         self.m = m
         self.max_late_s = max_late_s
+        self.packed = packed
         self._prepared: dict[str, _Prepared] = {}
         self.sent_prepared = 0  # setpoints sent as prepared (figures: bench/bench_fleet.py)
         self.sent_live = 0  # computed at the wake-up (late tick, a change, another mode)
@@ -120,7 +134,9 @@ class PreparedRound:
             if r.stream != StreamMode.PLAN or r.generator is None:
                 continue
             inputs = _plan_inputs(m, r)
-            out[vid] = _Prepared(deadline_s, inputs, r.gen.at(st))
+            sp = r.gen.at(st)
+            out[vid] = _Prepared(deadline_s, inputs, sp,
+                                 m.vehicles[vid].pack_setpoint(sp) if self.packed else None)
         self._prepared = out
 
     def send(self, tick: Tick) -> None:
@@ -139,7 +155,10 @@ class PreparedRound:
                 if (on_time and p is not None and mode == StreamMode.PLAN
                         and p.deadline_s == tick.deadline_s
                         and _same(p.inputs, _plan_inputs(m, r))):
-                    _send(m, vid, p.setpoint)
+                    if p.packed is not None:
+                        _send_packed(m, vid, p.packed)
+                    else:
+                        _send(m, vid, p.setpoint)
                     self.sent_prepared += 1
                     continue
                 if not rst_done:

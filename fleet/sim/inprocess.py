@@ -250,6 +250,12 @@ class InProcessLink(VehicleTelemetry):
             await asyncio.sleep(left)
 
     # --- offboard --------------------------------------------------------------------------
+    def pack_setpoint(self, sp: Setpoint) -> Setpoint:
+        return sp  # in-process: nothing to convert, no GIL to keep
+
+    def send_packed(self, packed: Setpoint) -> None:
+        self.send_setpoint(packed)
+
     def send_setpoint(self, sp: Setpoint) -> None:
         self._setpoint = dynamics.Setpoint(
             np.array(sp.pos_ned, dtype=float), np.array(sp.vel_ned, dtype=float),

@@ -11,6 +11,13 @@ the previous interval is restored by ``stop()``. The setting is process-wide, so
 own waits for the GIL get shorter too (the daemon sets 1 ms for that reason,
 daemon.service.service).
 
+``sched_policy`` ("normal", "fifo", "rr"; fleet.stream.thread_priority) is applied by the thread
+to itself before its first tick (``sched_priority``: the real-time priority, ``sched_fallback_nice``
+the nice value tried when real time is refused); ``priority_applied`` says what it got. With
+``sched_others`` (and a real-time policy) every other thread of the process runs at SCHED_RR one
+below it from ``start()`` to ``stop()`` (``raise_other_threads``): a GIL holder is then not
+preempted by other processes while the real-time setpoint thread waits for it.
+
 ``stop()`` sets the stop flag and joins the thread: once it returns no tick is running and none
 starts (``Clock.run_ticks`` looks at the flag after every sleep), so a caller that stops the
 stream before commanding Hold or Land knows nothing is sent after it.
@@ -24,6 +31,12 @@ import threading
 from collections.abc import Callable
 
 from fleet.stream.clock import Clock, Tick
+from fleet.stream.thread_priority import (
+    SchedPolicy,
+    raise_other_threads,
+    raise_thread_priority,
+    restore_other_threads,
+)
 
 log = logging.getLogger(__name__)
 JOIN_PERIODS = 4.0  # stop() waits this many tick periods (+ the last tick's work) for the thread
@@ -35,7 +48,9 @@ class TickThread:
     def __init__(self, clock: Clock, rate_hz: float, on_tick: Callable[[Tick], float | None],
                  late_tick_s: float = 0.005, switch_interval_s: float | None = None,
                  name: str = "setpoints",
-                 prepare: Callable[[float], None] | None = None) -> None:
+                 prepare: Callable[[float], None] | None = None,
+                 sched_policy: SchedPolicy = "normal", sched_priority: int = 10,
+                 sched_fallback_nice: int | None = None, sched_others: bool = False) -> None:
         if switch_interval_s is not None and switch_interval_s <= 0:
             raise ValueError(f"switch interval must be positive, got {switch_interval_s}")
         self.clock = clock
@@ -45,6 +60,12 @@ class TickThread:
         self.switch_interval_s = switch_interval_s
         self.name = name
         self.prepare = prepare
+        self.sched = (sched_policy, sched_priority, sched_fallback_nice)
+        self.priority_applied: str | None = None  # what the thread got (raise_thread_priority)
+        self.sched_others = sched_others and sched_policy != "normal"
+        if self.sched_others and sched_priority < 2:
+            raise ValueError("sched_others needs a real-time priority of at least 2")
+        self.others_raised = 0  # threads raise_other_threads changed at start()
         self.t0_s: float | None = None  # the first deadline (the phase of all the others)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -65,11 +86,15 @@ class TickThread:
         self.t0_s = self.clock.now_s()
         self._thread = threading.Thread(target=self._run, name=self.name, daemon=True)
         self._thread.start()
+        if self.sched_others and self._thread.native_id is not None:
+            self.others_raised = len(raise_other_threads(self.sched[1] - 1,
+                                                         {self._thread.native_id}))
         log.debug("%s thread started at %.0f Hz (switch interval %s s)", self.name,
                   self.rate_hz, self.switch_interval_s)
 
     def _run(self) -> None:
         try:
+            self.priority_applied = raise_thread_priority(*self.sched)
             self.clock.run_ticks(self.rate_hz, self.on_tick, self._stop, self.late_tick_s,
                                  self.prepare, self.t0_s)
         except BaseException as err:  # the owner sees it in ``failed`` (and the log)
@@ -84,6 +109,8 @@ class TickThread:
             t.join(timeout=JOIN_PERIODS / self.rate_hz + 1.0)
             if t.is_alive():
                 log.warning("%s thread still running after stop()", self.name)
+        if self.sched_others:
+            restore_other_threads(self.sched[1] - 1, set())
         if self._saved_interval_s is not None:
             sys.setswitchinterval(self._saved_interval_s)
             self._saved_interval_s = None

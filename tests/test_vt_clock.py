@@ -161,3 +161,55 @@ def test_prepared_round_sends_what_was_prepared_only_when_nothing_changed() -> N
 
     res = flight.fly(scenario)
     assert checked == ["ok"] and all(res.landed.values())
+
+
+def test_prepared_round_packed_hands_the_packed_setpoint_to_send_packed() -> None:
+    """With ``packed`` (FlightTolerances.setpoint_send_gil_held) the round packs each prepared
+    setpoint before the sleep and sends that with ``send_packed``; a live one (a late tick)
+    still goes through ``send_setpoint``."""
+    from fleet.mission import PreparedRound
+    from fleet.stream import Tick
+
+    flight = VtFlight(synthetic_plan(1, n_captures=1))
+    calls: list[tuple[str, Any]] = []
+    checked: list[str] = []
+
+    async def scenario(f: VtFlight, task: Any) -> None:
+        m = f.m
+        await f.executing(1.0)
+        v = m.vehicles["uav1"]
+        real_packed, real_sp = v.send_packed, v.send_setpoint
+        inside: list[bool] = []  # the in-process send_packed sends through send_setpoint
+
+        def spy_packed(p: Any) -> None:
+            calls.append(("packed", p))
+            inside.append(True)
+            try:
+                real_packed(p)
+            finally:
+                inside.pop()
+
+        def spy_live(sp: Any) -> None:
+            if not inside:
+                calls.append(("live", sp))
+            real_sp(sp)
+
+        v.send_packed = spy_packed  # type: ignore[method-assign]
+        v.send_setpoint = spy_live  # type: ignore[method-assign]
+        pr = PreparedRound(m, max_late_s=0.005, packed=True)
+        d = m.clock.now_s() + 0.05
+        pr.prepare(d)
+        pr.send(Tick(0, d, d, 0.0, m.clock.state_at(d)))
+        want = m.runs["uav1"].gen.at(m.clock.state_at(d))
+        assert [k for k, _ in calls] == ["packed"]
+        assert np.allclose(calls[0][1].pos_ned, want.pos_ned)  # in-process: packed = setpoint
+        calls.clear()
+        d2 = d + 0.05
+        pr.prepare(d2)
+        pr.send(Tick(1, d2, d2 + 0.2, 0.2, m.clock.state_at(d2 + 0.2)))  # late: live
+        assert [k for k, _ in calls] == ["live"] and pr.sent_live == 1
+        checked.append("ok")
+        await m.land()
+
+    res = flight.fly(scenario)
+    assert checked == ["ok"] and all(res.landed.values())

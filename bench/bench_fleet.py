@@ -350,9 +350,9 @@ def _with_floor(rate: float, minutes: float, run: Any) -> tuple[dict[str, Any], 
     """Run ``run()`` with the bare-timer floor measured in another process at the same time."""
     ctx = mp.get_context("spawn")
     floor_parent, floor_child = ctx.Pipe()
-    sched = (TICK_OPTIONS.get("setpoint_sched_policy", "normal"),
-             TICK_OPTIONS.get("setpoint_sched_priority", 10),
-             TICK_OPTIONS.get("setpoint_sched_fallback_nice", -10))
+    tol = FlightTolerances().model_copy(update=TICK_OPTIONS)  # what the flight's thread gets
+    sched = (tol.setpoint_sched_policy, tol.setpoint_sched_priority,
+             tol.setpoint_sched_fallback_nice)
     floor = ctx.Process(target=timer_child, args=(rate, 4.0 * minutes * 60.0 + 600.0,
                                                   floor_child, sched), daemon=True)
     floor.start()

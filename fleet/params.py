@@ -100,7 +100,7 @@ class FlightTolerances(_Model):
         True, description="a virtual camera (none on the vehicle: PX4 SIH) fires at the "
         "capture's planned time and records the pose interpolated there from the telemetry "
         "samples around it (fleet.mission.captures); off: it fires when the event loop gets "
-        "to it (70-150 ms late at load 21 on 2 cores) with the pose read then")
+        "to it (measured p95 150-190 ms late at load 16-22 on 2 cores) with the pose read then")
     global_position_rate_hz: float | None = Field(
         10.0, gt=0, le=50.0, description="GLOBAL_POSITION_INT rate asked of the autopilot at "
         "connect (MAVSDK set_rate_position; None: the autopilot's, PX4: 50 Hz). It feeds the "

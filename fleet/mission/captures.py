@@ -14,8 +14,8 @@ telemetry samples around it (``VehicleLink.pos_vel_enu_at``, fleet.link.pose_his
 position error is that pose against the planned viewpoint, i.e. what the vehicle's tracking
 left. Without it (or when the samples do not reach that time) the virtual capture fires when
 the event loop gets to it, as a real camera does, and records the pose read then: on a loaded
-machine the loop runs 70-150 ms after the planned time (p50 / p95 measured on PX4 SIH, load 21),
-0.3-0.6 m along the path at 4 m/s (docs/benchmarks.md).
+machine the loop ran 64-69 ms (p50) and 150-190 ms (p95) after the planned time (PX4 SIH, load
+16-22, normal scheduling class): 0.5-0.65 m along the path at 4 m/s (docs/benchmarks.md).
 
 Manifest rows (``fleet.mission.records.CAPTURE_FIELDS``): index, vehicle, mission time, UTC time,
 planned

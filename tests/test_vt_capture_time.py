@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from fleet.link.pose_history import PoseHistory
-from fleet.mission.captures import wall_time_of
+from fleet.link import PoseHistory
+from fleet.mission import wall_time_of
 from fleet.stream import Clock, FakeTime
 
 sys.path.insert(0, str(Path(__file__).parent))

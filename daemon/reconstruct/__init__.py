@@ -48,6 +48,7 @@ if TYPE_CHECKING:
     )
     from daemon.reconstruct.source import load_source
     from daemon.reconstruct.sparse import SparseResult, overlap_matrix, run_sparse, select_pairs
+    from daemon.reconstruct.stereo_match import PairRect, match_pair, rectify_pair
     from daemon.reconstruct.subset import views_seeing
     from daemon.reconstruct.texture import NoiseTexture
     from daemon.reconstruct.views import (
@@ -67,6 +68,7 @@ __all__ = [
     "NoiseTexture",
     "Outcome",
     "PairCloud",
+    "PairRect",
     "ReconstructError",
     "ReconstructParams",
     "RenderParams",
@@ -92,9 +94,11 @@ __all__ = [
     "intrinsics_for",
     "keep_mask",
     "load_source",
+    "match_pair",
     "overlap_matrix",
     "pixel_rays",
     "reconstruct",
+    "rectify_pair",
     "render_views",
     "run_dense",
     "run_sparse",
@@ -119,6 +123,7 @@ _LAZY = {
     "NoiseTexture": "daemon.reconstruct.texture",
     "Outcome": "daemon.reconstruct.pipeline",
     "PairCloud": "daemon.reconstruct.consistency",
+    "PairRect": "daemon.reconstruct.stereo_match",
     "ReconstructError": "daemon.reconstruct.errors",
     "ReconstructParams": "daemon.reconstruct.params",
     "RenderParams": "daemon.reconstruct.params",
@@ -144,9 +149,11 @@ _LAZY = {
     "intrinsics_for": "daemon.reconstruct.views",
     "keep_mask": "daemon.reconstruct.consistency",
     "load_source": "daemon.reconstruct.source",
+    "match_pair": "daemon.reconstruct.stereo_match",
     "overlap_matrix": "daemon.reconstruct.sparse",
     "pixel_rays": "daemon.reconstruct.render",
     "reconstruct": "daemon.reconstruct.pipeline",
+    "rectify_pair": "daemon.reconstruct.stereo_match",
     "render_views": "daemon.reconstruct.pipeline",
     "run_dense": "daemon.reconstruct.dense",
     "run_sparse": "daemon.reconstruct.sparse",

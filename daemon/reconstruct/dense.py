@@ -4,16 +4,19 @@ COLMAP's PatchMatch stereo needs CUDA (``pycolmap.has_cuda`` is false on our mac
 dense cloud comes from OpenCV (``cv2.StereoSGBM``, Hirschmuller's semi-global matching), on the
 poses the sparse stage refined:
 
-1. stereo partners: for each photo the ``pairs_per_image`` partners (by the pose-based overlap
-   of ``sparse.overlap_matrix``) whose baseline / depth ratio lies in
+1. stereo partners: for each photo the ``pairs_per_image`` best partners (by the pose-based
+   overlap of ``sparse.overlap_matrix``) whose baseline / depth ratio lies in
    [``min_base_depth_ratio``, ``max_base_depth_ratio``] and whose optical axes differ by at most
    ``max_view_angle_deg``, preferring a ratio near 0.15; depth is the median depth of the sparse
-   points the photo sees;
-2. ``cv2.stereoRectify`` (zero disparity at the principal points); a pair whose baseline is
-   mostly vertical in the image is transposed after rectification so that SGM always searches
-   along rows;
-3. the disparity search range is taken from the sparse points projected into both rectified
-   images (2nd-98th percentile, widened by 16 px), so no scene depth is assumed;
+   points the photo sees; a candidate SGM cannot match (``stereo_match.rectify_pair``: too few
+   shared sparse points, or a disparity range over ``max_disparity_range_px``) takes no slot,
+   the next candidate does;
+2. rectification and the disparity range from the sparse points (``stereo_match``); SGM
+   searches from the pair's own minimum disparity (the second image shifted by it), so a large
+   disparity offset costs no image columns;
+3. (part of ``stereo_match.match_pair``) a matched pixel must have a match inside the second
+   photo and the disparity sign of a point in front of both cameras, at least
+   ``min_disparity_px`` (near-infinite points are dropped);
 4. SGM with a left-right check (``disp12MaxDiff`` 1), a uniqueness ratio and speckle filtering;
    pixels whose block has almost no texture (grey standard deviation under
    ``min_texture_std``) are dropped, as StereoBM's texture threshold does;
@@ -48,15 +51,13 @@ from daemon.reconstruct.pair_quality import (
     triangulation_angle_deg,
 )
 from daemon.reconstruct.params import DenseParams
+from daemon.reconstruct.stereo_match import PairRect, match_pair, rectify_pair
 from daemon.reconstruct.views import Intrinsics, View
 from planner.arrays import FloatArray
 
 log = logging.getLogger(__name__)
 
 _PREFERRED_RATIO = 0.15
-_MIN_SPARSE_IN_PAIR = 12  # sparse points a pair must see to set its disparity range
-_DISP_MARGIN_PX = 16
-_MAX_DISP_RANGE_PX = 256
 _NONE = (np.zeros((0, 3)), np.zeros(0))
 _BITS = 21
 _OFF = 1 << (_BITS - 1)
@@ -99,10 +100,11 @@ def stereo_pairs(views: list[View], poses: dict[str, FloatArray], overlap: Float
         uv = uv[:, :2] / uv[:, 2:]
         inside = (uv[:, 0] >= 0) & (uv[:, 0] < intr.width_px) & (uv[:, 1] >= 0) & \
             (uv[:, 1] < intr.height_px)
-        if inside.sum() >= _MIN_SPARSE_IN_PAIR:
+        if inside.sum() >= params.min_shared_sparse_points:
             depth[i] = float(np.median(pc[front][inside, 2]))
     cos_max = math.cos(math.radians(params.max_view_angle_deg))
     chosen: set[tuple[int, int]] = set()
+    verdict: dict[tuple[int, int], str] = {}
     out = []
     sym = np.minimum(overlap, overlap.T)
     for i in range(len(views)):
@@ -121,74 +123,48 @@ def stereo_pairs(views: list[View], poses: dict[str, FloatArray], overlap: Float
             if float(ri[2] @ rj[2]) < cos_max:
                 continue
             cands.append((abs(math.log(ratio / _PREFERRED_RATIO)) - float(sym[i, j]), j))
-        for _, j in sorted(cands)[: params.pairs_per_image]:
+        filled = 0
+        for _, j in sorted(cands):  # best first; only pairs SGM can match take a slot
+            if filled >= params.pairs_per_image:
+                break
             key = (min(i, j), max(i, j))
-            if key not in chosen:
-                chosen.add(key)
-                out.append((i, j))
+            if key in chosen:
+                filled += 1
+                continue
+            if key not in verdict:
+                _rect, why = rectify_pair(poses[names[i]], poses[names[j]], intr, sparse_pts,
+                                          params)
+                verdict[key] = why
+            if verdict[key] != "ok":
+                continue
+            filled += 1
+            chosen.add(key)
+            out.append((i, j))
+    skipped = [w for w in verdict.values() if w != "ok"]
+    log.info("dense: %d stereo pairs chosen; partners skipped: %d with under %d shared sparse "
+             "points, %d with a disparity range over %d px", len(out),
+             skipped.count("few_sparse"), params.min_shared_sparse_points,
+             skipped.count("wide_range"), params.max_disparity_range_px)
     return out
 
 
 def _pair_points(img1: np.ndarray, img2: np.ndarray, m1: FloatArray, m2: FloatArray,
                  intr: Intrinsics, sparse_pts: FloatArray, params: DenseParams,
-                 gsd_m: float) -> tuple[FloatArray, FloatArray]:
+                 gsd_m: float, rect: PairRect | None = None) -> tuple[FloatArray, FloatArray]:
     """Triangulated ENU points of one rectified pair ((n, 3), maybe empty), those whose
     geometry passes the per-point filters (``pair_quality``; ``gsd_m`` the GSD at d_max), and
-    their depth error per pixel of disparity (n,) metres."""
-    k = intr.matrix()
-    size = (intr.width_px, intr.height_px)
+    their depth error per pixel of disparity (n,) metres. ``rect``: the pair's rectification
+    (``stereo_match.rectify_pair``), computed here when not given."""
     r1, t1 = _split(m1)
-    r2, t2 = _split(m2)
-    rel_r = r2 @ r1.T
-    rel_t = t2 - rel_r @ t1
-    no_dist = np.zeros(5)
-    rr1, rr2, p1, p2, _q, _, _ = cv2.stereoRectify(k, no_dist, k, no_dist, size, rel_r,
-                                                   rel_t.reshape(3, 1),
-                                                   flags=cv2.CALIB_ZERO_DISPARITY, alpha=0)
-    vertical = abs(p2[1, 3]) > abs(p2[0, 3])
-    axis = 1 if vertical else 0
-    # disparity range from the sparse points seen in both rectified images
-    pc1 = sparse_pts @ r1.T + t1
-    front = pc1[:, 2] > 0
-    xr = pc1[front] @ rr1.T  # rectified camera-1 frame
-    h1 = xr @ p1[:, :3].T + p1[:, 3]
-    h2 = xr @ p2[:, :3].T + p2[:, 3]
-    ok = (h1[:, 2] > 0) & (h2[:, 2] > 0)
-    u1 = h1[ok, :2] / h1[ok, 2:]
-    u2 = h2[ok, :2] / h2[ok, 2:]
-    inside = (u1[:, 0] >= 0) & (u1[:, 0] < size[0]) & (u1[:, 1] >= 0) & (u1[:, 1] < size[1])
-    if inside.sum() < _MIN_SPARSE_IN_PAIR:
-        return _NONE
-    disp = u1[inside, axis] - u2[inside, axis]
-    lo, hi = np.percentile(disp, [2, 98])
-    dmin = math.floor(lo) - _DISP_MARGIN_PX
-    ndisp = math.ceil((hi - lo + 2 * _DISP_MARGIN_PX) / 16.0) * 16
-    if ndisp > _MAX_DISP_RANGE_PX:
-        return _NONE
-    map1 = cv2.initUndistortRectifyMap(k, no_dist, rr1, p1, size, cv2.CV_32FC1)
-    map2 = cv2.initUndistortRectifyMap(k, no_dist, rr2, p2, size, cv2.CV_32FC1)
-    a = cv2.remap(img1, map1[0], map1[1], cv2.INTER_LINEAR, borderValue=0)
-    b = cv2.remap(img2, map2[0], map2[1], cv2.INTER_LINEAR, borderValue=0)
-    valid_a = cv2.remap(np.full_like(img1, 255), map1[0], map1[1], cv2.INTER_NEAREST,
-                        borderValue=0) > 0
-    if vertical:
-        a, b, valid_a = a.T.copy(), b.T.copy(), valid_a.T.copy()
-    bs = params.block_size_px
-    if a.shape[1] - (dmin + ndisp) <= bs // 2 or dmin <= -a.shape[1]:
-        return _NONE  # the search range leaves no column to match (SGM's rule)
-    sgm = cv2.StereoSGBM.create(minDisparity=dmin, numDisparities=ndisp, blockSize=bs,
-                                P1=8 * bs * bs, P2=32 * bs * bs, disp12MaxDiff=1,
-                                uniquenessRatio=params.uniqueness_ratio,
-                                speckleWindowSize=100, speckleRange=2,
-                                mode=cv2.STEREO_SGBM_MODE_SGBM)
-    d = sgm.compute(a, b).astype(np.float32) / 16.0
-    af = a.astype(np.float32)
-    mean = cv2.blur(af, (bs, bs))
-    std = np.sqrt(np.maximum(cv2.blur(af * af, (bs, bs)) - mean * mean, 0.0))
-    good = (d >= dmin) & valid_a & (std >= params.min_texture_std)
-    rows, cols = np.nonzero(good)
-    dd = d[rows, cols]
-    if vertical:  # transposed: row index is rectified x, column is rectified y
+    if rect is None:
+        rect, _why = rectify_pair(m1, m2, intr, sparse_pts, params)
+        if rect is None:
+            return _NONE
+    rows, cols, dd = match_pair(img1, img2, rect, intr, params)
+    p1, p2, rr1 = rect.p1, rect.p2, rect.rr1
+    shape = (intr.width_px, intr.height_px) if rect.vertical else \
+        (intr.height_px, intr.width_px)
+    if rect.vertical:  # transposed: row index is rectified x, column is rectified y
         x1, y1 = rows.astype(np.float64), cols.astype(np.float64)
         x2, y2 = x1, y1 - dd
     else:
@@ -201,7 +177,7 @@ def _pair_points(img1: np.ndarray, img2: np.ndarray, m1: FloatArray, m2: FloatAr
     zr = xr[:, 2]
     keep = np.isfinite(xr).all(axis=1) & (zr > 0)
     if params.max_incidence_deg < 90.0:  # grazing surfaces: normals from the pair's own points
-        x_img = np.full((*d.shape, 3), np.nan)
+        x_img = np.full((*shape, 3), np.nan)
         x_img[rows[keep], cols[keep]] = xr[keep]
         inc = incidence_deg_image(x_img, params.normal_step_px)[rows, cols]
         keep &= inc <= params.max_incidence_deg  # NaN (no neighbours) is dropped too
@@ -214,10 +190,15 @@ def _pair_points(img1: np.ndarray, img2: np.ndarray, m1: FloatArray, m2: FloatAr
     return pts[keep_pt], err_px[keep_pt]
 
 
-def _voxel_keys(pts: FloatArray, voxel_m: float) -> np.ndarray:
-    ijk = np.floor(pts / voxel_m).astype(np.int64) + _OFF
-    ijk = np.clip(ijk, 0, (1 << _BITS) - 1)
-    return (ijk[:, 0] << (2 * _BITS)) | (ijk[:, 1] << _BITS) | ijk[:, 2]
+def _voxel_keys(pts: FloatArray, voxel_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """(m,) int64 keys of the points' voxels and the (n,) bool mask of the points that have
+    one: finite and within the key grid (+-2^20 voxels of the origin); others have no voxel
+    (cast to int64 they would wrap or clip onto the grid's edge and fuse there)."""
+    ijk_f = np.floor(pts / voxel_m)
+    ok = np.isfinite(ijk_f).all(axis=1) & (np.abs(ijk_f) < _OFF).all(axis=1)
+    ijk = ijk_f[ok].astype(np.int64) + _OFF
+    keys = (ijk[:, 0] << (2 * _BITS)) | (ijk[:, 1] << _BITS) | ijk[:, 2]
+    return np.asarray(keys), np.asarray(ok, dtype=bool)
 
 
 def run_dense(views: list[View], intr: Intrinsics, image_dir: Path,
@@ -289,10 +270,12 @@ def _fuse(clouds: list[PairCloud], voxel_m: float,
     for c in clouds:
         if len(c.points) == 0:
             continue
-        keys = _voxel_keys(c.points, voxel_m)
+        keys, ok = _voxel_keys(c.points, voxel_m)
+        if not ok.all():
+            log.debug("dense: %d points off the voxel grid dropped", int((~ok).sum()))
         uk, inv, cnt = np.unique(keys, return_inverse=True, return_counts=True)
         sums = np.zeros((uk.size, 3))
-        np.add.at(sums, inv, c.points)
+        np.add.at(sums, inv, c.points[ok])
         keys_all.append(uk)
         sums_all.append(sums)
         cnt_all.append(cnt)

@@ -20,6 +20,8 @@ import numpy as np
 
 from planner.arrays import FloatArray
 
+_MAX_CELL = float(1 << 62)  # cell indices must fit int64
+
 
 def incidence_deg_image(x_img: FloatArray, step_px: int) -> FloatArray:
     """(h, w) angle in degrees between each pixel's ray and its estimated surface normal
@@ -78,7 +80,10 @@ def best_precision_mask(points: FloatArray, err_per_px_m: FloatArray, cell_m: fl
         return np.zeros(0, dtype=bool)
     if cell_m <= 0 or ratio < 1:
         raise ValueError(f"need cell_m > 0 and ratio >= 1, got {cell_m}, {ratio}")
-    _, inv = np.unique(np.floor(pts / cell_m).astype(np.int64), axis=0, return_inverse=True)
+    cells = np.floor(pts / cell_m)
+    if not np.isfinite(cells).all() or np.abs(cells).max() >= _MAX_CELL:
+        raise ValueError("points must be finite and within 2^62 cells of the origin")
+    _, inv = np.unique(cells.astype(np.int64), axis=0, return_inverse=True)
     inv = inv.reshape(-1)
     best = np.full(int(inv.max()) + 1, np.inf)
     np.minimum.at(best, inv, err_per_px_m)

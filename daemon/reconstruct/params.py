@@ -56,6 +56,17 @@ class DenseParams(_Model):
     min_base_depth_ratio: float = Field(0.04, gt=0, description="baseline / depth, lower bound")
     max_base_depth_ratio: float = Field(0.35, gt=0, description="baseline / depth, upper bound")
     max_view_angle_deg: float = Field(30.0, gt=0, le=90, description="between optical axes")
+    min_shared_sparse_points: int = Field(
+        12, ge=3, description="sparse points a stereo pair must see in both rectified images "
+                              "(they set its disparity range); partners with fewer are skipped")
+    max_disparity_range_px: int = Field(
+        256, ge=16, description="widest SGM disparity search (after the shift to the pair's "
+                                "own minimum disparity); partners needing more are skipped")
+    disparity_margin_px: int = Field(16, ge=0,
+                                     description="widening of the sparse points' range, each side")
+    min_disparity_px: float = Field(
+        0.5, gt=0, description="a matched pixel's disparity must have the sign of a point in "
+                               "front of both cameras and at least this size")
     block_size_px: int = Field(5, ge=3, le=15)
     uniqueness_ratio: int = Field(12, ge=0, le=100)
     min_texture_std: float = Field(2.0, ge=0, description="grey std in the block, at least")

@@ -9,6 +9,10 @@
 - ``segment_boxes`` (Bernstein control points) holds every sampled point of its segment;
 - ``SafetyChecker.check`` skips the other vehicles its boxes prove far, with the same verdict as
   sampling all of them, and its separation stays a lower bound of the sampled one;
+- ``pair_weights`` on the packed observation store gives the plain per-pair loop's w bit for
+  bit (``reference_pair_weights``); the cells' sample blocks ``Visibility`` remembers give the
+  sets a visibility without the memory gives; ``Camera.basis`` is ``camera_basis``; the
+  visibility cache key is ``np.round`` of the millimetres;
 """
 
 from __future__ import annotations
@@ -17,11 +21,15 @@ import math
 from typing import Any
 
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scene_helpers import box_scene
 
 import planner.mission.prep as mission_prep
 from planner.params import PlannerParams
 from planner.recon import Visibility, h_prime_of, reference_query
+from planner.recon.camera import camera_basis
+from planner.recon.pair_weights import pair_weights, reference_pair_weights
 from planner.search import (
     SafetyChecker,
     Timeline,
@@ -32,6 +40,12 @@ from planner.search import (
     segment_boxes,
     within_limits,
 )
+
+
+def _camera() -> Any:
+    from planner.recon.camera import Camera
+
+    return Camera(PlannerParams().camera)
 
 
 def _scene() -> Any:
@@ -170,3 +184,66 @@ def test_marginal_gain_memo_equals_a_fresh_state() -> None:
         again = [recon.marginal_gain(pos[-1], yaw, float(g), cap) for g in pitches]
         twin = recon.copy()
         assert again == [twin.marginal_gain(pos[-1], yaw, float(g), cap) for g in pitches]
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 8))
+def test_packed_pair_weights_equal_the_plain_loop(seed: int, max_obs: int) -> None:
+    rng = np.random.default_rng(seed)
+    params = PlannerParams().recon
+    n, p, d_max = 40, 15, 43.8
+    obs_u = rng.normal(size=(n, max_obs, 3)).astype(np.float32)
+    obs_u /= np.linalg.norm(obs_u, axis=-1, keepdims=True)
+    obs_d = rng.uniform(1.0, 70.0, (n, max_obs)).astype(np.float32)  # beyond d_max too
+    obs_cos = rng.uniform(0.0, 1.0, (n, max_obs)).astype(np.float32)
+    obs = np.concatenate([obs_u, obs_d[..., None], obs_cos[..., None]], axis=-1)
+    idx = np.sort(rng.choice(n, p, replace=False))
+    u = rng.normal(size=(p, 3)).astype(np.float32)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    u[0] = obs_u[idx[0], 0]  # the same direction as a stored view: alpha 0 (clipped cos)
+    d = rng.uniform(1.0, 70.0, p).astype(np.float32)
+    cos_t = rng.uniform(0.0, 1.0, p).astype(np.float32)
+    slots = rng.integers(0, max_obs + 1, p).astype(np.int32)
+    rows, lin, w = pair_weights(obs, idx, u, d, cos_t, slots, params, d_max)
+    ref = reference_pair_weights(obs_u, obs_d, obs_cos, idx, u, d, cos_t, slots, params, d_max)
+    assert np.array_equal(w, ref)
+    assert np.array_equal(rows, np.repeat(np.arange(p), slots))
+    assert np.array_equal(lin // max_obs, idx[rows])  # the pairs' own points
+
+
+def test_remembered_sample_blocks_give_the_same_sets() -> None:
+    prep = mission_prep.prepare(_scene(), PlannerParams())
+    keep = Visibility(prep.scene.mesh, prep.samples, prep.camera, block_cache_size=2)
+    forget = Visibility(prep.scene.mesh, prep.samples, prep.camera, block_cache_size=0)
+    rng = np.random.default_rng(12)
+    pos = prep.candidates[rng.choice(len(prep.candidates), 40, replace=False)]
+    # positions revisited in other orders and groups, so that blocks are reused and evicted
+    for batch in (pos[:10], pos[5:25], pos[::-1], pos[::3]):
+        a_c, a_s = keep._visible_pairs(batch)
+        b_c, b_s = forget._visible_pairs(batch)
+        oa, ob = np.lexsort((a_s, a_c)), np.lexsort((b_s, b_c))
+        assert np.array_equal(a_c[oa], b_c[ob]) and np.array_equal(a_s[oa], b_s[ob])
+    assert len(keep._blocks) == 2 and len(forget._blocks) == 0
+    assert a_c.size > 0
+    for p in pos[:3]:  # and both are delta(s, v) itself
+        assert np.array_equal(keep.view_set(p).indices, keep.reference_visible(p))
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(-math.pi, math.pi), st.floats(-math.pi / 2, 0.0))
+def test_remembered_camera_basis_is_camera_basis(yaw: float, pitch: float) -> None:
+    cam = _camera()
+    for _ in range(2):  # computed, then remembered
+        got = cam.basis(yaw, pitch)
+        for a, b in zip(got, camera_basis(yaw, pitch), strict=True):
+            assert np.array_equal(a, b)
+            assert not a.flags.writeable
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-5000.0, 5000.0), min_size=3, max_size=3),
+       st.sampled_from([0.0, 0.0005, -0.0005, 0.0015]))
+def test_visibility_key_is_the_rounded_millimetres(xyz: list[float], half: float) -> None:
+    pos = np.round(np.asarray(xyz), 3) + half  # near the half-millimetre ties too
+    ref = np.round(pos * 1000.0).astype(np.int64)
+    assert Visibility._key(pos) == (int(ref[0]), int(ref[1]), int(ref[2]))

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import copy as _copy
 import itertools
+import math
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -44,7 +45,14 @@ from planner.arrays import BoolArray, Float32Array, FloatArray, Int32Array, IntA
 from planner.params import ReconParams
 from planner.recon.camera import Camera, _position
 from planner.recon.heuristic import h_prime_of, point_contributions, reference_h, w_pair, w_terms
-from planner.recon.pair_weights import pair_weights, view_geometry
+from planner.recon.pair_weights import (
+    OBS_COS,
+    OBS_D,
+    OBS_FIELDS,
+    OBS_U,
+    pair_weights,
+    view_geometry,
+)
 from planner.recon.view_record import ViewTerms, _ViewRecord
 from planner.recon.visibility import SampleSet, Visibility, VisibleSet
 
@@ -85,9 +93,10 @@ class ReconState:
         self._h = np.zeros(n, dtype=np.float64)
         self._m = np.zeros(n, dtype=np.int32)  # stored observations
         self._seen = np.zeros(n, dtype=np.int32)  # all views that see the point
-        self._obs_u = np.zeros((n, m, 3), dtype=np.float32)
-        self._obs_d = np.zeros((n, m), dtype=np.float32)
-        self._obs_cos = np.zeros((n, m), dtype=np.float32)
+        # per slot (u (3), d, cos theta) packed (planner.recon.pair_weights); _obs_u, _obs_d
+        # and _obs_cos are views of it
+        self._obs = np.zeros((n, m, OBS_FIELDS), dtype=np.float32)
+        self._bind_obs()
         self._obs_view = np.full((n, m), -1, dtype=np.int32)
         self._acc = np.zeros((n, m), dtype=np.float64)  # h0 of the view stored in each slot
         self._views: list[_ViewRecord] = []
@@ -96,6 +105,12 @@ class ReconState:
         # marginal_gain's memo of one position: (state version, VisibleSet, dh per point of
         # the set, NaN where not computed yet)
         self._gain_memo: tuple[int, VisibleSet, FloatArray] | None = None
+
+    def _bind_obs(self) -> None:
+        """(Re)make _obs_u (n, m, 3), _obs_d (n, m) and _obs_cos (n, m) views of ``_obs``."""
+        self._obs_u = self._obs[..., OBS_U]
+        self._obs_d = self._obs[..., OBS_D]
+        self._obs_cos = self._obs[..., OBS_COS]
 
     # ---------------------------------------------------------------- statistics
     @property
@@ -173,8 +188,7 @@ class ReconState:
     def _pair_w(self, idx: IntArray, u: Float32Array, d: Float32Array, cos_t: Float32Array,
                 n_slots: Int32Array) -> tuple[IntArray, IntArray, Float32Array]:
         """``pair_weights`` against this state's stored observations."""
-        return pair_weights(self._obs_u, self._obs_d, self._obs_cos, idx, u, d, cos_t, n_slots,
-                            self.params, self.d_max_m)
+        return pair_weights(self._obs, idx, u, d, cos_t, n_slots, self.params, self.d_max_m)
 
     def _terms(self, idx: IntArray, dh: FloatArray) -> FloatArray:
         """Per-point c terms: eq. 7 share on the new state + k7 * (point new)."""
@@ -204,17 +218,21 @@ class ReconState:
             # a point already at cap_h gains exactly 0 whatever dh is (h' rises with h), so
             # the pair terms of eq. 1-4 are summed only for the points below it: late in a
             # plan most points a candidate sees are there (``reference_query`` sums them all)
+            # h' is evaluated only where it can be below the cap (``_maybe_below``), and a
+            # point at the cap scores exactly its k7 term (dh 0 there): the same score
             idx = vs.indices
             h = self._h[idx]
-            hp = h_prime_of(h, self.params)
-            below = np.flatnonzero(hp < cap_h)
-            dh = np.zeros(idx.size, dtype=np.float64)
+            maybe = self._maybe_below(h, cap_h)
+            hp_m = h_prime_of(h[maybe], self.params)
+            below = maybe[hp_m < cap_h]
+            hp_b = hp_m[hp_m < cap_h]
+            score64 = self.params.k7 * (self._seen[idx] == 0)
             if below.size:
                 bi, u, d, c = view_geometry(vs, below)
-                dh[below] = self._delta_h(bi, u, d, c)[0]
-            score = (np.minimum(h_prime_of(h + dh, self.params), cap_h)
-                     - np.minimum(hp, cap_h)
-                     + self.params.k7 * (self._seen[idx] == 0)).astype(np.float32)
+                dh_b = self._delta_h(bi, u, d, c)[0]
+                score64[below] = (np.minimum(h_prime_of(h[below] + dh_b, self.params), cap_h)
+                                  - hp_b) + score64[below]
+            score = score64.astype(np.float32)
             # only points that gain anything need the field-of-view test (rounding of the sum
             # aside, the same c: ``reference_query``)
             nz = np.flatnonzero(score)
@@ -225,6 +243,16 @@ class ReconState:
         fov = self.camera.in_fov_offsets_all(vs.offsets)
         out = (fov.astype(np.float32) @ score).astype(np.float64)
         return out, int(np.argmax(out))
+
+    def _maybe_below(self, h: FloatArray, cap_h: float) -> IntArray:
+        """Indices into h (p,) of the points whose h' may be below cap_h: all of them unless
+        h is clearly (1e-6 relative) above the h at which h' reaches the cap (h' = h_max
+        tanh(k3 h / 2) rises with h); the caller still compares h' itself."""
+        p = self.params
+        if not 0.0 < cap_h < p.h_max:
+            return np.arange(h.size)
+        h_cap = 2.0 * math.atanh(cap_h / p.h_max) / p.k3
+        return np.flatnonzero(h < h_cap * (1.0 + 1e-6) + 1e-12)
 
     def view_terms(self, pos: ArrayLike) -> ViewTerms:
         """The per-point terms behind ``query`` (see ``ViewTerms``); nothing is committed."""
@@ -369,8 +397,9 @@ class ReconState:
     def copy(self) -> ReconState:
         """An independent copy (arrays copied; camera and visibility shared)."""
         new = _copy.copy(self)
-        for name in ("_h", "_m", "_seen", "_obs_u", "_obs_d", "_obs_cos", "_obs_view", "_acc"):
+        for name in ("_h", "_m", "_seen", "_obs", "_obs_view", "_acc"):
             setattr(new, name, getattr(self, name).copy())
+        new._bind_obs()
         new._views = list(self._views)
         new._version = next(_VERSIONS)
         new._gain_memo = None

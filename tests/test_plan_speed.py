@@ -27,9 +27,14 @@ from scene_helpers import box_scene
 
 import planner.mission.prep as mission_prep
 from planner.params import PlannerParams
-from planner.recon import Visibility, h_prime_of, reference_query
-from planner.recon.camera import camera_basis
-from planner.recon.pair_weights import pair_weights, reference_pair_weights
+from planner.recon import (
+    Visibility,
+    camera_basis,
+    h_prime_of,
+    reference_pair_weights,
+    reference_query,
+)
+from planner.recon.pair_weights import pair_weights
 from planner.search import (
     SafetyChecker,
     Timeline,
@@ -43,7 +48,7 @@ from planner.search import (
 
 
 def _camera() -> Any:
-    from planner.recon.camera import Camera
+    from planner.recon import Camera
 
     return Camera(PlannerParams().camera)
 

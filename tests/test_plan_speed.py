@@ -252,3 +252,23 @@ def test_visibility_key_is_the_rounded_millimetres(xyz: list[float], half: float
     pos = np.round(np.asarray(xyz), 3) + half  # near the half-millimetre ties too
     ref = np.round(pos * 1000.0).astype(np.int64)
     assert Visibility._key(pos) == (int(ref[0]), int(ref[1]), int(ref[2]))
+
+
+def test_remembered_field_of_view_is_the_cameras() -> None:
+    prep = mission_prep.prepare(_scene(), PlannerParams())
+    recon, cam = prep.recon, prep.camera
+    rng = np.random.default_rng(13)
+    pos = prep.candidates[rng.choice(len(prep.candidates), 6, replace=False)]
+    dirs = [(float(rng.uniform(-math.pi, math.pi)), float(rng.uniform(-math.pi / 2, 0.0)))
+            for _ in range(5)]
+    seen = 0
+    for _ in range(2):  # the second pass reads (and evicts) remembered results
+        for p in pos:
+            vs = prep.visibility.view_set(p)
+            for yaw, pitch in dirs:
+                got = recon._fov(vs, yaw, pitch)
+                want = cam.in_fov(vs.pos_enu, yaw, pitch,
+                                  vs.offsets.astype(np.float64) + vs.pos_enu)
+                assert np.array_equal(got, want) and not got.flags.writeable
+                seen += int(got.sum())
+    assert seen > 0

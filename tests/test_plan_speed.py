@@ -9,10 +9,9 @@
 - ``segment_boxes`` (Bernstein control points) holds every sampled point of its segment;
 - ``SafetyChecker.check`` skips the other vehicles its boxes prove far, with the same verdict as
   sampling all of them, and its separation stays a lower bound of the sampled one;
-- ``pair_weights`` on the packed observation store gives the plain per-pair loop's w bit for
-  bit (``reference_pair_weights``); the cells' sample blocks ``Visibility`` remembers give the
-  sets a visibility without the memory gives; ``Camera.basis`` is ``camera_basis``; the
-  visibility cache key is ``np.round`` of the millimetres;
+- the cells' sample blocks ``Visibility`` remembers give the sets a visibility without the
+  memory gives; ``Camera.basis`` is ``camera_basis``; ``ReconState._fov``'s memo is the
+  camera's test; the visibility cache key is ``np.round`` of the millimetres;
 """
 
 from __future__ import annotations
@@ -31,10 +30,8 @@ from planner.recon import (
     Visibility,
     camera_basis,
     h_prime_of,
-    reference_pair_weights,
     reference_query,
 )
-from planner.recon.pair_weights import pair_weights
 from planner.search import (
     SafetyChecker,
     Timeline,
@@ -189,31 +186,6 @@ def test_marginal_gain_memo_equals_a_fresh_state() -> None:
         again = [recon.marginal_gain(pos[-1], yaw, float(g), cap) for g in pitches]
         twin = recon.copy()
         assert again == [twin.marginal_gain(pos[-1], yaw, float(g), cap) for g in pitches]
-
-
-@settings(max_examples=30, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.integers(1, 8))
-def test_packed_pair_weights_equal_the_plain_loop(seed: int, max_obs: int) -> None:
-    rng = np.random.default_rng(seed)
-    params = PlannerParams().recon
-    n, p, d_max = 40, 15, 43.8
-    obs_u = rng.normal(size=(n, max_obs, 3)).astype(np.float32)
-    obs_u /= np.linalg.norm(obs_u, axis=-1, keepdims=True)
-    obs_d = rng.uniform(1.0, 70.0, (n, max_obs)).astype(np.float32)  # beyond d_max too
-    obs_cos = rng.uniform(0.0, 1.0, (n, max_obs)).astype(np.float32)
-    obs = np.concatenate([obs_u, obs_d[..., None], obs_cos[..., None]], axis=-1)
-    idx = np.sort(rng.choice(n, p, replace=False))
-    u = rng.normal(size=(p, 3)).astype(np.float32)
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
-    u[0] = obs_u[idx[0], 0]  # the same direction as a stored view: alpha 0 (clipped cos)
-    d = rng.uniform(1.0, 70.0, p).astype(np.float32)
-    cos_t = rng.uniform(0.0, 1.0, p).astype(np.float32)
-    slots = rng.integers(0, max_obs + 1, p).astype(np.int32)
-    rows, lin, w = pair_weights(obs, idx, u, d, cos_t, slots, params, d_max)
-    ref = reference_pair_weights(obs_u, obs_d, obs_cos, idx, u, d, cos_t, slots, params, d_max)
-    assert np.array_equal(w, ref)
-    assert np.array_equal(rows, np.repeat(np.arange(p), slots))
-    assert np.array_equal(lin // max_obs, idx[rows])  # the pairs' own points
 
 
 def test_remembered_sample_blocks_give_the_same_sets() -> None:

@@ -29,14 +29,7 @@ if TYPE_CHECKING:
         w_terms,
     )
     from planner.recon.occlusion import Occlusion
-    from planner.recon.pair_weights import (
-        OBS_COS,
-        OBS_D,
-        OBS_FIELDS,
-        OBS_U,
-        reference_pair_weights,
-        view_geometry,
-    )
+    from planner.recon.pair_weights import view_geometry
     from planner.recon.query_reference import reference_query
     from planner.recon.reconstructability import ReconState
     from planner.recon.rlm import LossMap, loss_map, n_tasks_for, reference_loss_map, select_tasks
@@ -45,10 +38,6 @@ if TYPE_CHECKING:
     from planner.recon.visibility import SampleSet, Visibility, VisibleSet, segment_hits_triangles
 
 __all__ = [
-    "OBS_COS",
-    "OBS_D",
-    "OBS_FIELDS",
-    "OBS_U",
     "Camera",
     "LossMap",
     "Occlusion",
@@ -73,7 +62,6 @@ __all__ = [
     "point_contributions",
     "reference_h",
     "reference_loss_map",
-    "reference_pair_weights",
     "reference_query",
     "search_radii",
     "segment_hits_triangles",
@@ -87,10 +75,6 @@ __all__ = [
 ]
 
 _LAZY = {
-    "OBS_COS": "planner.recon.pair_weights",
-    "OBS_D": "planner.recon.pair_weights",
-    "OBS_FIELDS": "planner.recon.pair_weights",
-    "OBS_U": "planner.recon.pair_weights",
     "Camera": "planner.recon.camera",
     "LossMap": "planner.recon.rlm",
     "Occlusion": "planner.recon.occlusion",
@@ -115,7 +99,6 @@ _LAZY = {
     "point_contributions": "planner.recon.heuristic",
     "reference_h": "planner.recon.heuristic",
     "reference_loss_map": "planner.recon.rlm",
-    "reference_pair_weights": "planner.recon.pair_weights",
     "reference_query": "planner.recon.query_reference",
     "search_radii": "planner.recon.candidates",
     "segment_hits_triangles": "planner.recon.visibility",

@@ -45,14 +45,7 @@ from planner.arrays import BoolArray, Float32Array, FloatArray, Int32Array, IntA
 from planner.params import ReconParams
 from planner.recon.camera import Camera, _position
 from planner.recon.heuristic import h_prime_of, point_contributions, reference_h, w_pair, w_terms
-from planner.recon.pair_weights import (
-    OBS_COS,
-    OBS_D,
-    OBS_FIELDS,
-    OBS_U,
-    pair_weights,
-    view_geometry,
-)
+from planner.recon.pair_weights import pair_weights, view_geometry
 from planner.recon.view_record import ViewTerms, _ViewRecord
 from planner.recon.visibility import SampleSet, Visibility, VisibleSet
 
@@ -96,10 +89,9 @@ class ReconState:
         self._h = np.zeros(n, dtype=np.float64)
         self._m = np.zeros(n, dtype=np.int32)  # stored observations
         self._seen = np.zeros(n, dtype=np.int32)  # all views that see the point
-        # per slot (u (3), d, cos theta) packed (planner.recon.pair_weights); _obs_u, _obs_d
-        # and _obs_cos are views of it
-        self._obs = np.zeros((n, m, OBS_FIELDS), dtype=np.float32)
-        self._bind_obs()
+        self._obs_u = np.zeros((n, m, 3), dtype=np.float32)
+        self._obs_d = np.zeros((n, m), dtype=np.float32)
+        self._obs_cos = np.zeros((n, m), dtype=np.float32)
         self._obs_view = np.full((n, m), -1, dtype=np.int32)
         self._acc = np.zeros((n, m), dtype=np.float64)  # h0 of the view stored in each slot
         self._views: list[_ViewRecord] = []
@@ -110,12 +102,6 @@ class ReconState:
         self._gain_memo: tuple[int, VisibleSet, FloatArray] | None = None
         # _fov's memo (it depends on the geometry only, not on the state)
         self._fov_memo: list[tuple[VisibleSet, float, float, BoolArray]] = []
-
-    def _bind_obs(self) -> None:
-        """(Re)make _obs_u (n, m, 3), _obs_d (n, m) and _obs_cos (n, m) views of ``_obs``."""
-        self._obs_u = self._obs[..., OBS_U]
-        self._obs_d = self._obs[..., OBS_D]
-        self._obs_cos = self._obs[..., OBS_COS]
 
     # ---------------------------------------------------------------- statistics
     @property
@@ -193,7 +179,8 @@ class ReconState:
     def _pair_w(self, idx: IntArray, u: Float32Array, d: Float32Array, cos_t: Float32Array,
                 n_slots: Int32Array) -> tuple[IntArray, IntArray, Float32Array]:
         """``pair_weights`` against this state's stored observations."""
-        return pair_weights(self._obs, idx, u, d, cos_t, n_slots, self.params, self.d_max_m)
+        return pair_weights(self._obs_u, self._obs_d, self._obs_cos, idx, u, d, cos_t, n_slots,
+                            self.params, self.d_max_m)
 
     def _terms(self, idx: IntArray, dh: FloatArray) -> FloatArray:
         """Per-point c terms: eq. 7 share on the new state + k7 * (point new)."""
@@ -413,9 +400,8 @@ class ReconState:
     def copy(self) -> ReconState:
         """An independent copy (arrays copied; camera and visibility shared)."""
         new = _copy.copy(self)
-        for name in ("_h", "_m", "_seen", "_obs", "_obs_view", "_acc"):
+        for name in ("_h", "_m", "_seen", "_obs_u", "_obs_d", "_obs_cos", "_obs_view", "_acc"):
             setattr(new, name, getattr(self, name).copy())
-        new._bind_obs()
         new._views = list(self._views)
         new._version = next(_VERSIONS)
         new._gain_memo = None

@@ -30,13 +30,19 @@ not stored, so later views do not pair with them (``reference_h`` implements the
 scratch, and the tests compare). The pure formulas (w, h', the eq. 7 terms, ``reference_h``) are
 in ``planner.recon.heuristic``; the vectorised w of a new view against the stored observations
 in ``planner.recon.pair_weights``.
+
+The GSD limit of the gain (``set_gain_gsd_limit``, planner.recon.capture_gain): the marginal
+gain (``marginal_gain``, ``query`` with ``cap_h``) can count only the points a view resolves at
+the target GSD, ``d / cos theta <= limit`` (d_max is the distance of the target GSD on a surface
+facing the camera; seen at incidence theta the surface's footprint per pixel grows by
+1 / cos theta). h itself (``commit``, eq. 5) and eq. 15's c (``query`` without cap) are the
+paper's, unchanged: the limit decides which photos are worth taking, not what they add.
 """
 
 from __future__ import annotations
 
 import copy as _copy
 import itertools
-import math
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -102,6 +108,24 @@ class ReconState:
         self._gain_memo: tuple[int, VisibleSet, FloatArray] | None = None
         # _fov's memo (it depends on the geometry only, not on the state)
         self._fov_memo: list[tuple[VisibleSet, float, float, BoolArray]] = []
+        # the GSD limit of the marginal gain (metres; None: every visible point counts)
+        self.gain_gsd_limit_m: float | None = None
+
+    def set_gain_gsd_limit(self, limit_m: float | None) -> None:
+        """Count, in the marginal gain only, the points with d / cos(incidence) <= limit_m
+        (see the module docstring); None: every point the view sees (the default)."""
+        if limit_m is not None and not limit_m > 0:
+            raise ValueError(f"gain GSD limit must be > 0 m or None, got {limit_m!r}")
+        self.gain_gsd_limit_m = None if limit_m is None else float(limit_m)
+        self._version = next(_VERSIONS)
+
+    def gain_resolved(self, vs: VisibleSet) -> BoolArray | None:
+        """(n,) bool over ``vs``: the points within the gain's GSD limit; None: no limit."""
+        lim = self.gain_gsd_limit_m
+        if lim is None:
+            return None
+        return np.asarray(vs.dist_m.astype(np.float64)
+                          <= lim * vs.cos_incidence.astype(np.float64))
 
     # ---------------------------------------------------------------- statistics
     @property
@@ -221,21 +245,19 @@ class ReconState:
             # a point already at cap_h gains exactly 0 whatever dh is (h' rises with h), so
             # the pair terms of eq. 1-4 are summed only for the points below it: late in a
             # plan most points a candidate sees are there (``reference_query`` sums them all)
-            # h' is evaluated only where it can be below the cap (``_maybe_below``), and a
-            # point at the cap scores exactly its k7 term (dh 0 there): the same score
             idx = vs.indices
             h = self._h[idx]
-            maybe = self._maybe_below(h, cap_h)
-            hp_m = h_prime_of(h[maybe], self.params)
-            below = maybe[hp_m < cap_h]
-            hp_b = hp_m[hp_m < cap_h]
-            score64 = self.params.k7 * (self._seen[idx] == 0)
+            hp = h_prime_of(h, self.params)
+            res = self.gain_resolved(vs)  # the GSD limit: points beyond it gain nothing
+            below = np.flatnonzero(hp < cap_h if res is None else (hp < cap_h) & res)
+            dh = np.zeros(idx.size, dtype=np.float64)
             if below.size:
                 bi, u, d, c = view_geometry(vs, below)
-                dh_b = self._delta_h(bi, u, d, c)[0]
-                score64[below] = (np.minimum(h_prime_of(h[below] + dh_b, self.params), cap_h)
-                                  - hp_b) + score64[below]
-            score = score64.astype(np.float32)
+                dh[below] = self._delta_h(bi, u, d, c)[0]
+            new = self._seen[idx] == 0
+            score = (np.minimum(h_prime_of(h + dh, self.params), cap_h)
+                     - np.minimum(hp, cap_h)
+                     + self.params.k7 * (new if res is None else new & res)).astype(np.float32)
             # only points that gain anything need the field-of-view test (rounding of the sum
             # aside, the same c: ``reference_query``)
             nz = np.flatnonzero(score)
@@ -246,16 +268,6 @@ class ReconState:
         fov = self.camera.in_fov_offsets_all(vs.offsets)
         out = (fov.astype(np.float32) @ score).astype(np.float64)
         return out, int(np.argmax(out))
-
-    def _maybe_below(self, h: FloatArray, cap_h: float) -> IntArray:
-        """Indices into h (p,) of the points whose h' may be below cap_h: all of them unless
-        h is clearly (1e-6 relative) above the h at which h' reaches the cap (h' = h_max
-        tanh(k3 h / 2) rises with h); the caller still compares h' itself."""
-        p = self.params
-        if not 0.0 < cap_h < p.h_max:
-            return np.arange(h.size)
-        h_cap = 2.0 * math.atanh(cap_h / p.h_max) / p.k3
-        return np.flatnonzero(h < h_cap * (1.0 + 1e-6) + 1e-12)
 
     def view_terms(self, pos: ArrayLike) -> ViewTerms:
         """The per-point terms behind ``query`` (see ``ViewTerms``); nothing is committed."""
@@ -286,11 +298,14 @@ class ReconState:
         """The submodular gain of one view (pos (3,), yaw, pitch), not committed: the rise of
         sum over its points of min(h', cap_h) if it were committed, plus k7 per point no view has
         seen yet (eq. 15's U: a first view adds no pair yet). A view over points already at
-        cap_h gains nothing (planner.recon.capture_gain)."""
+        cap_h gains nothing (planner.recon.capture_gain). Only the points within the GSD limit
+        (``set_gain_gsd_limit``) count."""
         vs = self.visibility.view_set(pos)
         if vs.size == 0:
             return 0.0
-        sel = np.flatnonzero(self._fov(vs, yaw_rad, pitch_rad))
+        ok = self._fov(vs, yaw_rad, pitch_rad)
+        res = self.gain_resolved(vs)
+        sel = np.flatnonzero(ok if res is None else ok & res)
         if sel.size == 0:
             return 0.0
         idx = vs.indices[sel]

@@ -9,9 +9,6 @@
 - ``segment_boxes`` (Bernstein control points) holds every sampled point of its segment;
 - ``SafetyChecker.check`` skips the other vehicles its boxes prove far, with the same verdict as
   sampling all of them, and its separation stays a lower bound of the sampled one;
-- the cells' sample blocks ``Visibility`` remembers give the sets a visibility without the
-  memory gives; ``Camera.basis`` is ``camera_basis``; ``ReconState._fov``'s memo is the
-  camera's test; the visibility cache key is ``np.round`` of the millimetres;
 """
 
 from __future__ import annotations
@@ -20,18 +17,11 @@ import math
 from typing import Any
 
 import numpy as np
-from hypothesis import given, settings
-from hypothesis import strategies as st
 from scene_helpers import box_scene
 
 import planner.mission.prep as mission_prep
 from planner.params import PlannerParams
-from planner.recon import (
-    Visibility,
-    camera_basis,
-    h_prime_of,
-    reference_query,
-)
+from planner.recon import Visibility, h_prime_of, reference_query
 from planner.search import (
     SafetyChecker,
     Timeline,
@@ -42,12 +32,6 @@ from planner.search import (
     segment_boxes,
     within_limits,
 )
-
-
-def _camera() -> Any:
-    from planner.recon import Camera
-
-    return Camera(PlannerParams().camera)
 
 
 def _scene() -> Any:
@@ -186,61 +170,3 @@ def test_marginal_gain_memo_equals_a_fresh_state() -> None:
         again = [recon.marginal_gain(pos[-1], yaw, float(g), cap) for g in pitches]
         twin = recon.copy()
         assert again == [twin.marginal_gain(pos[-1], yaw, float(g), cap) for g in pitches]
-
-
-def test_remembered_sample_blocks_give_the_same_sets() -> None:
-    prep = mission_prep.prepare(_scene(), PlannerParams())
-    keep = Visibility(prep.scene.mesh, prep.samples, prep.camera, block_cache_size=2)
-    forget = Visibility(prep.scene.mesh, prep.samples, prep.camera, block_cache_size=0)
-    rng = np.random.default_rng(12)
-    pos = prep.candidates[rng.choice(len(prep.candidates), 40, replace=False)]
-    # positions revisited in other orders and groups, so that blocks are reused and evicted
-    for batch in (pos[:10], pos[5:25], pos[::-1], pos[::3]):
-        a_c, a_s = keep._visible_pairs(batch)
-        b_c, b_s = forget._visible_pairs(batch)
-        oa, ob = np.lexsort((a_s, a_c)), np.lexsort((b_s, b_c))
-        assert np.array_equal(a_c[oa], b_c[ob]) and np.array_equal(a_s[oa], b_s[ob])
-    assert len(keep._blocks) == 2 and len(forget._blocks) == 0
-    assert a_c.size > 0
-    for p in pos[:3]:  # and both are delta(s, v) itself
-        assert np.array_equal(keep.view_set(p).indices, keep.reference_visible(p))
-
-
-@settings(max_examples=50, deadline=None)
-@given(st.floats(-math.pi, math.pi), st.floats(-math.pi / 2, 0.0))
-def test_remembered_camera_basis_is_camera_basis(yaw: float, pitch: float) -> None:
-    cam = _camera()
-    for _ in range(2):  # computed, then remembered
-        got = cam.basis(yaw, pitch)
-        for a, b in zip(got, camera_basis(yaw, pitch), strict=True):
-            assert np.array_equal(a, b)
-            assert not a.flags.writeable
-
-
-@settings(max_examples=200, deadline=None)
-@given(st.lists(st.floats(-5000.0, 5000.0), min_size=3, max_size=3),
-       st.sampled_from([0.0, 0.0005, -0.0005, 0.0015]))
-def test_visibility_key_is_the_rounded_millimetres(xyz: list[float], half: float) -> None:
-    pos = np.round(np.asarray(xyz), 3) + half  # near the half-millimetre ties too
-    ref = np.round(pos * 1000.0).astype(np.int64)
-    assert Visibility._key(pos) == (int(ref[0]), int(ref[1]), int(ref[2]))
-
-
-def test_remembered_field_of_view_is_the_cameras() -> None:
-    prep = mission_prep.prepare(_scene(), PlannerParams())
-    recon, cam = prep.recon, prep.camera
-    rng = np.random.default_rng(13)
-    pos = prep.candidates[rng.choice(len(prep.candidates), 6, replace=False)]
-    dirs = [(float(rng.uniform(-math.pi, math.pi)), float(rng.uniform(-math.pi / 2, 0.0)))
-            for _ in range(5)]
-    seen = 0
-    for _ in range(2):  # the second pass reads (and evicts) remembered results
-        for p in pos:
-            vs = prep.visibility.view_set(p)
-            for yaw, pitch in dirs:
-                got = recon._fov(vs, yaw, pitch)
-                want = cam.in_fov(vs.pos_enu, yaw, pitch,
-                                  vs.offsets.astype(np.float64) + vs.pos_enu)
-                assert np.array_equal(got, want) and not got.flags.writeable
-                seen += int(got.sum())
-    assert seen > 0

@@ -82,8 +82,6 @@ class Camera:
         self._yaw.setflags(write=False)
         self._pitch.setflags(write=False)
         fwd, right, up = camera_basis(self._yaw, self._pitch)
-        self.basis_memo_size = 4096
-        self._basis_memo: dict[tuple[float, float], tuple[FloatArray, ...]] = {}
         # (k, 3, 3): rows forward, right, up of each direction of the set.
         self._basis = np.stack([fwd, right, up], axis=1)
 
@@ -99,22 +97,6 @@ class Camera:
         """Pitch limited to the gimbal range."""
         return float(min(max(pitch_rad, self.pitch_min_rad), self.pitch_max_rad))
 
-    def basis(self, yaw_rad: float, pitch_rad: float) -> tuple[FloatArray, ...]:
-        """``camera_basis`` of one direction, remembered per exact (yaw, pitch) (the last
-        ``basis_memo_size``): a photo's gain and its commit, and every viewpoint of the
-        discrete set, ask for the same direction again, and the small-array arithmetic cost
-        more than the field-of-view test of a view. The same arrays (read-only)."""
-        key = (yaw_rad, pitch_rad)
-        hit = self._basis_memo.get(key)
-        if hit is None:
-            hit = camera_basis(yaw_rad, pitch_rad)
-            for v in hit:
-                v.setflags(write=False)
-            if len(self._basis_memo) >= self.basis_memo_size:
-                self._basis_memo.clear()
-            self._basis_memo[key] = hit
-        return hit
-
     def in_fov(
         self, pos: ArrayLike, yaw_rad: float, pitch_rad: float, points: ArrayLike
     ) -> BoolArray:
@@ -125,7 +107,7 @@ class Camera:
         """
         p = _position(pos)
         pts = _points(points)
-        fwd, right, up = self.basis(float(yaw_rad), float(pitch_rad))
+        fwd, right, up = camera_basis(float(yaw_rad), float(pitch_rad))
         d = pts - p
 
         def dot(v: FloatArray) -> FloatArray:  # element-wise, no BLAS (see in_fov_offsets_all)

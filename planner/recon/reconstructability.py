@@ -61,9 +61,6 @@ __all__ = ["ReconState", "ViewTerms", "h_prime_of", "point_contributions", "refe
            "w_pair", "w_terms"]
 
 
-# how many field-of-view results ReconState._fov remembers (a photo's pitches, then its commit)
-_FOV_MEMO = 8
-
 # every change of any ReconState (commit, rollback, copy) takes a new number: a memo keyed by
 # it can never be read for another state
 _VERSIONS = itertools.count(1)
@@ -106,8 +103,6 @@ class ReconState:
         # marginal_gain's memo of one position: (state version, VisibleSet, dh per point of
         # the set, NaN where not computed yet)
         self._gain_memo: tuple[int, VisibleSet, FloatArray] | None = None
-        # _fov's memo (it depends on the geometry only, not on the state)
-        self._fov_memo: list[tuple[VisibleSet, float, float, BoolArray]] = []
         # the GSD limit of the marginal gain (metres; None: every visible point counts)
         self.gain_gsd_limit_m: float | None = None
 
@@ -212,20 +207,9 @@ class ReconState:
         return a + self.params.k7 * (self._seen[idx] == 0)
 
     def _fov(self, vs: VisibleSet, yaw_rad: float, pitch_rad: float) -> BoolArray:
-        """(vs.size,) bool: the points of vs inside the image of (yaw, pitch). The last
-        ``_FOV_MEMO`` results are remembered per (set, exact yaw, exact pitch): a photo's gain
-        is computed just before its commit, at the same position and direction. Read-only."""
-        yaw, pitch = float(yaw_rad), float(pitch_rad)
-        for m_vs, m_yaw, m_pitch, m_fov in self._fov_memo:
-            if m_vs is vs and m_yaw == yaw and m_pitch == pitch:
-                return m_fov
-        fov = self.camera.in_fov(vs.pos_enu, yaw, pitch,
-                                 vs.offsets.astype(np.float64) + vs.pos_enu)
-        fov.setflags(write=False)
-        self._fov_memo.append((vs, yaw, pitch, fov))
-        if len(self._fov_memo) > _FOV_MEMO:
-            del self._fov_memo[0]
-        return fov
+        return self.camera.in_fov(
+            vs.pos_enu, yaw_rad, pitch_rad, vs.offsets.astype(np.float64) + vs.pos_enu
+        )
 
     # ---------------------------------------------------------------- queries
     def query(self, pos: ArrayLike, cap_h: float | None = None) -> tuple[FloatArray, int]:
@@ -420,5 +404,4 @@ class ReconState:
         new._views = list(self._views)
         new._version = next(_VERSIONS)
         new._gain_memo = None
-        new._fov_memo = []
         return new

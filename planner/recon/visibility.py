@@ -88,7 +88,6 @@ class Visibility:
         normal_offset_m: float = 0.05,
         ray_batch: int = 500_000,
         grid_subdivision: int = 3,
-        block_cache_size: int = 24,
     ) -> None:
         self.mesh = mesh
         self.camera = camera
@@ -113,9 +112,6 @@ class Visibility:
         if grid_subdivision < 1:
             raise ValueError("grid_subdivision must be >= 1")
         self.grid_subdivision = int(grid_subdivision)
-        self.block_cache_size = int(block_cache_size)
-        self._blocks: OrderedDict[tuple[int, int, int],
-                                  tuple[IntArray, FloatArray, FloatArray]] = OrderedDict()
         self._build_grid()
 
     # ----------------------------------------------------------------- spatial binning
@@ -178,24 +174,6 @@ class Visibility:
             return np.zeros(0, dtype=np.int64)
         return np.concatenate(parts)
 
-    def _near_block(self, cell_ijk: IntArray) -> tuple[IntArray, FloatArray, FloatArray]:
-        """``_near_samples`` of a cell with their points and normals ((p,), (p, 3), (p, 3)),
-        remembered for the ``block_cache_size`` most recently used cells: a search asks about
-        positions a few cells apart again and again, and gathering the block (335 cells,
-        thousands of samples) cost as much as the distance tests on it. The same arrays as
-        computing them afresh (they depend on the cell only)."""
-        key = (int(cell_ijk[0]), int(cell_ijk[1]), int(cell_ijk[2]))
-        hit = self._blocks.get(key)
-        if hit is not None:
-            self._blocks.move_to_end(key)
-            return hit
-        near = self._near_samples(cell_ijk)
-        out = (near, np.take(self.points, near, axis=0), np.take(self.normals, near, axis=0))
-        self._blocks[key] = out
-        if len(self._blocks) > self.block_cache_size:
-            self._blocks.popitem(last=False)
-        return out
-
     def _visible_pairs(
         self, positions: FloatArray
     ) -> tuple[Int32Array, Int32Array]:
@@ -234,9 +212,11 @@ class Visibility:
             out_s.append(samp[keep].astype(np.int32))
 
         for g in np.split(order, cuts):
-            near, pts, nrm = self._near_block(ijk[g[0]])
+            near = self._near_samples(ijk[g[0]])
             if near.size == 0:
                 continue
+            pts = np.take(self.points, near, axis=0)
+            nrm = np.take(self.normals, near, axis=0)
             step = max(1, 1_000_000 // near.size)  # (step, |near|, 3) temporaries
             for c0 in range(0, len(g), step):
                 gc = g[c0 : c0 + step]
@@ -258,10 +238,8 @@ class Visibility:
     # ----------------------------------------------------------------- public API
     @staticmethod
     def _key(pos: FloatArray) -> tuple[int, int, int]:
-        """The position (3,) rounded to a millimetre: Python's round (half to even, as
-        np.round) on the same float64 products, without the small-array numpy calls."""
-        x, y, z = (float(v) * 1000.0 for v in pos)
-        return (round(x), round(y), round(z))
+        r = np.round(pos * 1000.0).astype(np.int64)
+        return (int(r[0]), int(r[1]), int(r[2]))
 
     def precompute(self, candidates: ArrayLike) -> None:
         """Direction-independent visibility of many positions at once ((m, 3) metres ENU).

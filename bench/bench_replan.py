@@ -3,15 +3,16 @@
     .venv/bin/python bench/bench_replan.py --plan school.plan.json [--drops 3] [--dropped uav2]
 
 The daemon's path, without the vehicles: the plan's scene is prepared in the daemon's planning
-worker process (``daemon.service.replan_ops.prepare_in_worker``, once, as at flight start); then for
-drops at evenly spread mission times the event loop builds the request as ``fleet.mission.dropout``
-does
-(captures taken up to the drop, the others' planned states at the splice time
-``drop + replan_splice_lead_s``, the dropped vehicle's column), sends it to the worker
-(``replan_in_worker``) and gets the re-plan back. Per drop it prints the worker's compute time,
-the round trip seen from the event loop (pickling both ways included) and the time from the drop
-to the new trajectories flying: ``max(round trip, splice lead)`` when the re-plan arrives before
-the splice time (the fleet swaps them in at once; they take over exactly at the splice time),
+worker process by the daemon's re-planner (``daemon.service.replan_ops.attach_replanner``: the
+fleet's ``LocalReplanner`` over ``WorkerPlanningExecutor``; ``warm``, once, as at flight start);
+then for drops at evenly spread mission times the event loop builds the request as
+``fleet.mission.dropout`` does (captures taken up to the drop, the others' planned states at
+the splice time ``drop + replan_splice_lead_s``, the dropped vehicle's column), sends it to the
+worker (``fleet.mission.replanner.worker_replan``) and gets the re-plan back. Per drop it prints
+the worker's compute time, the round trip seen from the event loop (pickling both ways
+included) and the time from the drop to the new trajectories flying: ``max(round trip, splice
+lead)`` when the re-plan arrives before the splice time (the fleet swaps them in at once; they
+take over exactly at the splice time),
 else the re-plan missed its splice and the fleet pauses (reported as such). Beside it, as the
 guide asks, the bare-timer floor (bench/bench_timer.py) measured in another process at the same
 time: the machine's own lateness, which every figure here includes.
@@ -37,7 +38,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench_timer import summary, timer_child  # bench/ is on sys.path: the script directory
 
-from daemon.service import PlanningWorker
+from daemon.service import PlanningWorker, WorkerPlanningExecutor
+from fleet.mission import LocalReplanner
 from fleet.params import FlightTolerances
 from planner.io import read_plan, write_plan
 from planner.mission import drop_keepout
@@ -78,10 +80,10 @@ async def run(plan_path: str, dropped: str, n_drops: int, lead_s: float, refine_
     plan = read_plan(plan_path)
     worker = PlanningWorker()
     worker.start()
+    rep = LocalReplanner(plan_path, ReplanParams(), executor=WorkerPlanningExecutor(worker, 900))
     try:
         t0 = time.monotonic()
-        await worker.call("daemon.service.replan_ops:prepare_in_worker",
-                          {"plan_path": plan_path}, 900)
+        await rep.warm()
         print(f"worker start + scene preparation: {time.monotonic() - t0:.1f} s")
         vp = next(v for v in plan.vehicles if v.id == dropped)
         own_end = max(c.t_s for c in vp.captures)
@@ -91,9 +93,7 @@ async def run(plan_path: str, dropped: str, n_drops: int, lead_s: float, refine_
             req = _request(plan, dropped, t_drop, lead_s)
             t1 = time.monotonic()
             try:
-                res = (await worker.call("daemon.service.replan_ops:replan_in_worker", {
-                    "plan_path": plan_path, "request": req, "params": ReplanParams()}, 900)
-                )["result"]
+                res = await rep(req)
             except Exception as err:
                 out.append({"t_drop_s": t_drop, "error": str(err)})
                 print(f"drop at {t_drop:.0f} s: {err}")
@@ -110,9 +110,7 @@ async def run(plan_path: str, dropped: str, n_drops: int, lead_s: float, refine_
                 req2 = _refine_request(plan, res, dropped, t_drop, t2)
                 t3 = time.monotonic()
                 try:
-                    r2 = (await worker.call("daemon.service.replan_ops:replan_in_worker", {
-                        "plan_path": plan_path, "request": req2, "params": req2["params"]},
-                        900))["result"]
+                    r2 = await rep(req2)
                     rt2 = time.monotonic() - t3
                     row.update(refine_cpu_s=r2.compute_cpu_s, refine_round_trip_s=rt2,
                                refine_in_time=rt2 < refine_lead_s,

@@ -1,8 +1,11 @@
-"""The daemon's re-planner (daemon.service.replan_ops) in a real planning worker process: the flown
-plan's scene is prepared once in the worker, a re-plan request built as fleet.mission.dropout
-builds it
-comes back as a checked ReplanResult, and one that cannot be made comes back as PlanningFailed
-naming why (the fleet then pauses)."""
+"""The daemon's re-planner (daemon.service.replan_ops.attach_replanner: the fleet's
+LocalReplanner over the daemon's planning worker, daemon.service.planning.WorkerPlanningExecutor)
+in a real planning worker process: the flown plan's scene is prepared once in the worker (read
+from the plan file there), a re-plan request built as fleet.mission.dropout builds it comes back
+as a checked ReplanResult, one that cannot be made comes back as PlanningFailed naming why (the
+fleet then pauses); a sortie mission's re-split request built as fleet.mission.sortie_dropout
+builds it comes back as a SortieReplan, also after the worker process was restarted (the scene
+is prepared again)."""
 
 from __future__ import annotations
 
@@ -15,12 +18,18 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-from search_helpers import demo_plan
+from search_helpers import demo_plan, demo_prep
 
-from daemon.service import PlanningFailed, PlanningWorker, WorkerReplanner
+from daemon.config import ReconfleetConfig
+from daemon.service import PlanningFailed, PlanningWorker, WorkerPlanningExecutor, attach_replanner
+from fleet.mission import LocalReplanner
 from planner.io import write_plan
-from planner.mission import drop_keepout
-from planner.params import ReplanParams
+from planner.mission import drop_keepout, split_prepared
+from planner.params import BatteryParams, ReplanParams
+from planner.yardstick import plan_params
+
+#: the demo plan's flights (108-150 s) need two sorties of this battery (the re-split's test)
+BATTERY = BatteryParams(capacity_wh=9.0, reserve_pct=20.0, cut_step_s=2.0, swap_s=60.0)
 
 
 def _request(plan: Any, dropped: str, t_drop: float, t_s: float, ko_at: Any = None
@@ -35,6 +44,26 @@ def _request(plan: Any, dropped: str, t_drop: float, t_s: float, ko_at: Any = No
             "dropped": [dropped], "keepouts": [drop_keepout(at, 0.0, ReplanParams())]}
 
 
+class _Flown:
+    """What attach_replanner needs of a MissionHandle (its ``replanner`` slot)."""
+
+    replanner: Any = None
+
+
+def test_attach_replanner_only_with_dropouts_on() -> None:
+    worker = PlanningWorker()  # never started: attaching runs nothing
+    cfg = ReconfleetConfig()
+    m = _Flown()
+    assert attach_replanner(m, worker, "p.json", cfg) is None and m.replanner is None  # type: ignore[arg-type]
+    on = cfg.model_copy(update={"flight": cfg.flight.model_copy(
+        update={"dropout_link_timeout_s": 5.0})})
+    rep = attach_replanner(m, worker, "p.json", on)  # type: ignore[arg-type]
+    assert isinstance(rep, LocalReplanner) and m.replanner is rep
+    assert isinstance(rep.executor, WorkerPlanningExecutor)
+    assert rep.executor.timeout_s == on.flight.replan_timeout_s
+    rep.close()  # leaves the daemon's worker alone
+
+
 @pytest.mark.slow
 def test_replan_in_the_planning_worker(tmp_path: Path) -> None:
     plan = demo_plan()
@@ -42,7 +71,7 @@ def test_replan_in_the_planning_worker(tmp_path: Path) -> None:
     write_plan(plan, path)
     worker = PlanningWorker()
     rp = ReplanParams(search_max_expansions=20, max_rounds=2, coverage_done=True)
-    rep = WorkerReplanner(worker, str(path), 120.0, rp)
+    rep = LocalReplanner(str(path), rp, executor=WorkerPlanningExecutor(worker, 120.0))
 
     async def main() -> None:
         await rep.warm()
@@ -57,4 +86,42 @@ def test_replan_in_the_planning_worker(tmp_path: Path) -> None:
     try:
         asyncio.run(main())
     finally:
+        rep.close()
+        worker.kill()
+
+
+@pytest.mark.slow
+def test_resplit_in_the_planning_worker(tmp_path: Path) -> None:
+    plan = demo_plan()
+    plan.params = {**plan.params, "battery": BATTERY.model_dump(mode="json")}
+    split = split_prepared(plan, plan_params(plan), demo_prep())
+    assert split.sorties is not None and len(split.sorties) == 2
+    path = tmp_path / "split.plan.json"
+    write_plan(split, path)
+    a, b = split.sorties[0].plan_span_s
+    from_s = 0.5 * (a + b)
+    at = split.vehicle("uav2").trajectory.position(from_s)
+    req = {"plan": split, "dropped": "uav2", "next_sortie": 1, "from_s": from_s,
+           "keepouts": [drop_keepout(at, 0.0, ReplanParams())]}
+    worker = PlanningWorker()
+    rep = LocalReplanner(str(path), executor=WorkerPlanningExecutor(worker, 120.0))
+
+    async def main() -> None:
+        await rep.warm()
+        res = await rep.resplit(req)
+        assert res.dropped == "uav2" and res.plan.sorties is not None
+        assert res.plan.sorties[0].plan_span_s == (a, b)  # flown: unchanged
+        assert len(res.plan.sorties) >= 2 and res.plan.sorties[1].replan is not None
+        assert res.captures_reallocated > 0
+        assert all(v != "uav2" for v, _ in res.assigned.values())
+        with pytest.raises(PlanningFailed, match="not a vehicle"):
+            await rep.resplit({**req, "dropped": "uav9"})
+        worker.kill()  # as a timed-out call does: the next call prepares the scene again
+        again = await rep.resplit(req)
+        assert again.summary() == res.summary()
+
+    try:
+        asyncio.run(main())
+    finally:
+        rep.close()
         worker.kill()

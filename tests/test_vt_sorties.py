@@ -22,7 +22,7 @@ from sortie_helpers import open_sky_context, split_looped, split_wide
 from vt_helpers import VtFlight
 
 from daemon.reports.sortie_rows import sortie_rows
-from fleet.mission import MissionRecorder
+from fleet.mission import InlinePlanningExecutor, LocalReplanner, MissionRecorder
 from fleet.mission import enabled as dropout_enabled
 from planner.io import read_plan
 from planner.params import BatteryParams
@@ -187,3 +187,31 @@ def test_a_vehicle_dropped_in_a_sortie_has_its_work_resplit_in_swap(tmp_path: Pa
     assert json.loads((rec.dir / "sorties.json").read_text())["replans"][0] == {
         k: v for k, v in rp.items() if k in back.metrics["sortie_replans"][0]}
     rec.close()
+
+
+def test_a_resplit_that_fails_is_an_event_and_the_mission_waits_in_swap() -> None:
+    """The re-split raises what its re-planner raises (here: the plan's scene cannot be
+    prepared, a synthetic plan is no reloadable scene; the daemon's worker raises
+    PlanningFailed): an event says why, the mission waits in SWAP for the operator (``land``
+    ends it there), nothing is flown for uav2 again."""
+    plan, _ = split_wide()
+    f = VtFlight(plan, tolerances(dropout_link_timeout_s=2.0))
+    m = f.m
+    ex = InlinePlanningExecutor()
+    m.replanner = rep = LocalReplanner(plan, executor=ex)  # no scene: it cannot prepare one
+
+    async def scenario(f: VtFlight, task: object) -> None:
+        await f.executing(2.0)
+        assert dropout_enabled(m) and m.sorties.has_sorties
+        m.drop("uav2")
+        await f.until(lambda: m.phase == "swap", "SWAP after sortie 1")
+        await m.land()
+
+    res = f.fly(scenario)
+    rep.close()
+    ev = {e.kind: e for e in reversed(m.events)}
+    assert "sortie_dropout" in ev and "sortie_replanned" not in ev
+    failed = ev["sortie_replan_failed"]
+    assert failed.vehicle_id == "uav2" and "synthetic" in failed.data["reason"]
+    assert ex.calls >= 1 and not m.sorties.replans
+    assert res.phase == "landed" and all(f.on_ground().values()), res

@@ -23,17 +23,18 @@ import queue as queue_mod
 import signal
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Awaitable, Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 from daemon.errors import DaemonError
 
 log = logging.getLogger(__name__)
 
 DEFAULT_WORKER = "daemon.service.planning:plan_in_worker"
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -190,14 +191,21 @@ class PlanningWorker:
     async def call(self, spec: str, payload: dict[str, Any], timeout_s: float) -> dict[str, Any]:
         """Run ``module:function(payload)`` in the worker process (a short job between planning
         runs, e.g. the plan check of ``start``); raises ``PlanningFailed``."""
+        return await self.run(run_job, (spec, payload), timeout_s, spec)
+
+    async def run(self, fn: Callable[..., T], args: tuple[Any, ...], timeout_s: float,
+                  name: str | None = None) -> T:
+        """``fn(*args)`` in the worker process (``fn`` module-level: pickled by name); raises
+        ``PlanningFailed`` (past ``timeout_s`` the worker is stopped)."""
         ex = self._ensure()
-        fut = asyncio.get_running_loop().run_in_executor(ex, run_job, spec, payload)
+        fut = asyncio.get_running_loop().run_in_executor(ex, fn, *args)
         try:
             with self._worker_errors(passthrough=(TimeoutError,)):  # wait_for's own timeout
                 return await asyncio.wait_for(fut, timeout_s)
         except TimeoutError:
             self.kill()
-            raise PlanningFailed(f"{spec} took longer than {timeout_s:.0f} s") from None
+            raise PlanningFailed(f"{name or fn.__qualname__} took longer than "
+                                 f"{timeout_s:.0f} s") from None
 
     @contextlib.contextmanager
     def _worker_errors(self, passthrough: tuple[type[BaseException], ...] = ()
@@ -247,3 +255,21 @@ class PlanningWorker:
                 self._queue.close()
                 self._queue.cancel_join_thread()
             self._queue = None
+
+
+class WorkerPlanningExecutor:
+    """A ``fleet.mission.planning_worker.PlanningExecutor`` over the daemon's ``PlanningWorker``
+    (the re-planner of a flown mission: fleet.mission.replanner.LocalReplanner; no planning run
+    is in progress while a mission flies). Each ``run`` may take ``timeout_s`` (past it the
+    worker is stopped and the run raises ``PlanningFailed``). ``close()`` leaves the worker
+    running: the daemon owns it."""
+
+    def __init__(self, worker: PlanningWorker, timeout_s: float) -> None:
+        self.worker = worker
+        self.timeout_s = timeout_s
+
+    def run(self, fn: Callable[..., T], *args: Any) -> Awaitable[T]:
+        return self.worker.run(fn, args, self.timeout_s)
+
+    def close(self) -> None:
+        """Nothing to release (the worker is the daemon's)."""

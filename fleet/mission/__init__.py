@@ -24,8 +24,6 @@ if TYPE_CHECKING:
     from fleet.mission.dropout import (
         DROP_KINDS,
         RETURN_FAILSAFE,
-        LocalReplanner,
-        Replanner,
         drop_vehicle,
         enabled,
         on_monitor_event,
@@ -33,9 +31,6 @@ if TYPE_CHECKING:
         start,
         status,
         tick,
-        worker_prepare,
-        worker_replan,
-        worker_resplit,
     )
     from fleet.mission.fleet_mission import ASK_WAIT_S, PHASES, FleetMission
     from fleet.mission.handle import FleetSnapshot, MissionHandle, VehicleSnapshot, finite_or_none
@@ -88,6 +83,13 @@ if TYPE_CHECKING:
         resume_blocking,
     )
     from fleet.mission.replan_apply import apply, captures_done, remaining
+    from fleet.mission.replanner import (
+        LocalReplanner,
+        Replanner,
+        worker_prepare,
+        worker_replan,
+        worker_resplit,
+    )
     from fleet.mission.report import build_result, build_snapshot
     from fleet.mission.sequence import RELAND_MODES, fly_sequence, land_all, safe_end
     from fleet.mission.setpoint_round import PreparedRound, send_round, setpoint_for
@@ -285,7 +287,7 @@ _LAZY = {
     "IllegalPhaseTransition": "fleet.mission.state",
     "InlinePlanningExecutor": "fleet.mission.planning_worker",
     "Interrupted": "fleet.mission.core",
-    "LocalReplanner": "fleet.mission.dropout",
+    "LocalReplanner": "fleet.mission.replanner",
     "MissionCore": "fleet.mission.core",
     "MissionHandle": "fleet.mission.handle",
     "MissionRecorder": "fleet.mission.records",
@@ -293,7 +295,7 @@ _LAZY = {
     "PreparedRound": "fleet.mission.setpoint_round",
     "ProcessPlanningExecutor": "fleet.mission.planning_worker",
     "RecoveryMission": "fleet.mission.recovery",
-    "Replanner": "fleet.mission.dropout",
+    "Replanner": "fleet.mission.replanner",
     "SortieRun": "fleet.mission.sorties",
     "StreamMode": "fleet.mission.vehicle_run",
     "TrackingStats": "fleet.mission.types",
@@ -372,9 +374,9 @@ _LAZY = {
     "wait_hover": "fleet.mission.phases",
     "wait_until": "fleet.mission.phases",
     "wanted": "fleet.mission.refine",
-    "worker_prepare": "fleet.mission.dropout",
-    "worker_replan": "fleet.mission.dropout",
-    "worker_resplit": "fleet.mission.dropout",
+    "worker_prepare": "fleet.mission.replanner",
+    "worker_replan": "fleet.mission.replanner",
+    "worker_resplit": "fleet.mission.replanner",
     "write_atomic": "fleet.mission.records",
 }
 

@@ -296,7 +296,7 @@ async def _replan(m: MissionCore, vid: str, pos: FloatArray, z_t: float) -> bool
         why = f"the mission is {m.phase}"
     elif m.replanner is None:
         why = "no re-planner"
-    elif getattr(m.plan, "sorties", None):
+    elif m.sorties.has_sorties:
         why = ("a mission split into sorties is not re-planned: its captures of this sortie "
                "are not flown, it flies the next sortie after the swap")
     elif not rest:

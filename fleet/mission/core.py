@@ -17,7 +17,7 @@ import asyncio
 import contextlib
 import logging
 from collections.abc import Callable, Coroutine
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -40,6 +40,10 @@ from fleet.stream.clock import Clock, MonotonicTime, TimeSource
 from fleet.stream.waits import wait_for_condition
 from planner.arrays import FloatArray
 from planner.params import SafetyParams
+
+if TYPE_CHECKING:
+    from fleet.mission.replanner import Replanner
+    from planner.mission import SortieContext
 
 log = logging.getLogger(__name__)
 #: how far the mission's time source may be off the event loop's clock (s)
@@ -84,7 +88,7 @@ class MissionCore:
         self.pairs: list[tuple[Any, VehicleConfig]] = match_vehicles(plan, fleet)
         self.ids = [vc.id for _, vc in self.pairs]
         self.sorties = SortieRun(plan)  # a plan with sorties: fleet.mission.sorties
-        split = bool(getattr(plan, "sorties", None))
+        split = self.sorties.has_sorties
         self.vplans = {vc.id: self.sorties.current.vehicle(vc.id) if split else vp
                        for vp, vc in self.pairs}
         self.launch_enu = {vc.id: np.asarray(vc.launch_enu_m if vc.launch_enu_m is not None
@@ -122,12 +126,12 @@ class MissionCore:
         # a dead-man trip during the return legs: fly_return continues them (no operator wait)
         self.return_stalled = False
         # re-planning when a vehicle drops out (fleet.mission.dropout): the re-planner (a
-        # fleet.mission.dropout.Replanner; None: a drop pauses the fleet), dropped vehicles, their
+        # fleet.mission.replanner.Replanner; None: a drop pauses the fleet), dropped vehicles, their
         # keep-outs (planner.search.kernels.Keepout), the re-plans
-        self.replanner: Any = None
+        self.replanner: Replanner | None = None
         # a mission with sorties re-split inline after a dropout when there is no planning
         # worker: a planner.mission.SortieContext (fleet.mission.sortie_dropout), else None
-        self.sortie_context: Any = None
+        self.sortie_context: SortieContext | None = None
         self.dropped: dict[str, dict[str, Any]] = {}
         self.link_lost_since: dict[str, float] = {}
         self.link_lost_tau: dict[str, float] = {}  # mission time of the link loss

@@ -34,17 +34,11 @@ import asyncio
 import dataclasses
 import logging
 import math
-import uuid
-from collections.abc import Awaitable, Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from fleet.errors import CommandFailed
-from fleet.mission.planning_worker import (
-    PlanningExecutor,
-    ProcessPlanningExecutor,
-)
 from fleet.mission.replan_apply import apply as apply
 from fleet.mission.replan_apply import captures_done as captures_done
 from fleet.mission.replan_apply import remaining as remaining
@@ -59,9 +53,6 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-#: (plan, done, states, t_splice_s, dropped, keepouts[, params]) -> the result (off the event
-#: loop); params: ReplanParams of this request (default: the re-planner's own)
-Replanner = Callable[[dict[str, Any]], Awaitable[ReplanResult]]
 DROP_KINDS = ("link_lost", "gps_lost", "battery_low", "left_offboard", "fence_breach")
 RETURN_FAILSAFE = 2  # NAV_DLL_ACT Return: its path is not a column
 
@@ -70,7 +61,7 @@ RETURN_FAILSAFE = 2  # NAV_DLL_ACT Return: its path is not a column
 def enabled(m: FleetMission) -> bool:
     """Automatic dropouts are on (a re-planner, or a mission with sorties: its dropped
     vehicle's work is re-split in SWAP, fleet.mission.sortie_dropout)."""
-    return (m.replanner is not None or bool(getattr(m.plan, "sorties", None))) and (
+    return (m.replanner is not None or m.sorties.has_sorties) and (
         m.tol.dropout_link_timeout_s is not None or m.tol.dropout_on_takeover)
 
 
@@ -199,7 +190,7 @@ async def drop_vehicle(m: FleetMission, vid: str, reason: str) -> None:
            {"xy": [round(float(x), 2) for x in ko.xy], "z_low_m": round(ko.z_low_m, 2),
             "z_high_m": round(ko.z_high_m, 2)}, remaining=remaining(m))
     rest = [r for r in remaining(m) if m.vehicles[r].link_ok and m.ctl_ok[r]]
-    if getattr(m.plan, "sorties", None) and rest and ko is not None:
+    if m.sorties.has_sorties and rest and ko is not None:
         # the others fly their own legs; its work is re-split in SWAP
         sortie_in_flight(m, vid, _conflict_ahead(m, ko, m.duration_s))
         return
@@ -323,89 +314,3 @@ def status(m: FleetMission) -> dict[str, Any]:
                                  else vv) for kk, vv in d.items()}
                         for k, d in m.dropped.items()},
             "replans": list(m.replans), "sortie_replans": list(m.sorties.replans)}
-
-
-#: the worker side's prepared scenes, per re-planner token (in the process that runs the
-#: worker functions: its planning process, or this one inline)
-_worker_state: dict[str, dict[str, Any]] = {}
-
-
-def worker_prepare(plan: Any, scene: Any = None, key: str = "") -> bool:
-    """In the planning worker (fleet.mission.planning_worker): prepare the plan's scene once
-    (kept under ``key`` for every re-plan)."""
-    from planner.mission import ReplanBase, prepare, warm_imports
-    from planner.yardstick import plan_params, scene_of_plan
-
-    warm_imports()
-
-    params = plan_params(plan)
-    prep = prepare(scene if scene is not None else scene_of_plan(plan, params), params)
-    _worker_state[key] = {"prep": prep, "base": ReplanBase.build(plan, prep)}
-    return True
-
-
-def worker_replan(req: dict[str, Any], rp: ReplanParams, key: str = "") -> ReplanResult:
-    """In the planning worker (after ``worker_prepare`` with the same ``key``): one re-plan."""
-    from planner.mission.replan import replan
-
-    got = _worker_state.get(key)
-    if got is None:
-        raise CommandFailed("the re-planner has no prepared scene")
-    return replan(req["plan"], got["prep"], req["done"], req["states"], req["t_splice_s"],
-                  req["dropped"], req["keepouts"], rp, base=got["base"])
-
-
-def worker_resplit(req: dict[str, Any], key: str = "") -> Any:
-    """In the planning worker (after ``worker_prepare`` with the same ``key``): the re-split of
-    the remaining sorties (planner.mission.sortie_replan, the prepared scene's checker;
-    fleet.mission.sortie_dropout)."""
-    from planner.mission import prepared_context, replan_sorties
-    from planner.yardstick import plan_params
-
-    got = _worker_state.get(key)
-    if got is None:
-        raise CommandFailed("the re-planner has no prepared scene")
-    ctx = prepared_context(got["prep"], plan_params(req["plan"]))
-    return replan_sorties(req["plan"], req["dropped"], req["next_sortie"], req["from_s"], ctx,
-                          req["keepouts"])
-
-
-class LocalReplanner:
-    """A re-planner of its own (``fly``, tests): the plan's scene prepared once (``warm``) in
-    its planning worker, each re-plan run there. ``executor``: where the planner work runs
-    (fleet.mission.planning_worker), chosen by the caller: by default one spawned process of
-    its own (the planner never shares the GIL with the setpoint loop); an
-    ``InlinePlanningExecutor`` in virtual-time flights. ``scene``: the plan's scene when it is
-    not reloadable from the plan file (tests' scenes). ``close()`` stops the worker."""
-
-    def __init__(self, plan: Any, rp: ReplanParams | None = None, scene: Any = None,
-                 executor: PlanningExecutor | None = None) -> None:
-        self.plan = plan
-        self.rp = rp or ReplanParams()
-        self.scene = scene
-        self.executor: PlanningExecutor = executor or ProcessPlanningExecutor()
-        self._key = uuid.uuid4().hex  # its state in the worker (one per re-planner inline)
-        self._warm: asyncio.Future[bool] | None = None
-
-    def _prepared(self) -> asyncio.Future[bool]:
-        if self._warm is None:
-            self._warm = asyncio.ensure_future(self.executor.run(
-                worker_prepare, self.plan, self.scene, self._key))
-        return self._warm
-
-    async def warm(self) -> None:
-        await self._prepared()
-
-    async def __call__(self, req: dict[str, Any]) -> ReplanResult:
-        await self._prepared()
-        return await self.executor.run(worker_replan, req, req.get("params") or self.rp,
-                                       self._key)
-
-    async def resplit(self, req: dict[str, Any]) -> Any:
-        """The re-split of a sortie mission in SWAP (``worker_resplit``)."""
-        await self._prepared()
-        return await self.executor.run(worker_resplit, req, self._key)
-
-    def close(self) -> None:
-        self.executor.close()
-        _worker_state.pop(self._key, None)  # inline: held in this process

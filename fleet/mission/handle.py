@@ -14,10 +14,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 from fleet.mission.state import FleetPhase
 from fleet.mission.types import FlightEvent, FlightResult
+
+if TYPE_CHECKING:
+    from fleet.mission.replanner import Replanner
 
 
 def _vec(x: tuple[float, float, float] | None) -> list[float] | None:
@@ -146,9 +149,9 @@ class MissionHandle(Protocol):
     @property
     def events(self) -> list[FlightEvent]: ...
 
-    # re-planning when a vehicle drops out (fleet.mission.dropout.Replanner; None: a drop
+    # re-planning when a vehicle drops out (fleet.mission.replanner.Replanner; None: a drop
     # pauses the fleet): the driver sets it before ``run``
-    replanner: Any
+    replanner: Replanner | None
 
     def position_ages_s(self) -> dict[str, float]:
         """Seconds since each vehicle's last position sample arrived (inf: none yet); cheap,

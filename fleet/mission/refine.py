@@ -41,7 +41,7 @@ CALL_SHARE = 0.9  # of the re-planner's own timeout (past it, it stops its worke
 
 def wanted(m: FleetMission, res: ReplanResult) -> bool:
     """Does a just applied re-plan get a refinement (stopped by its budget, one configured)?"""
-    rp = getattr(m.replanner, "rp", None)
+    rp = None if m.replanner is None else m.replanner.rp
     return (rp is not None and rp.refine_max_expansions_total is not None
             and rp.refine_max_expansions_total > rp.max_expansions_total
             and res.stop_reason.startswith("re-plan work budget"))
@@ -53,7 +53,10 @@ async def refine(m: FleetMission, vid: str) -> None:
     rest = [r for r in remaining(m) if m.vehicles[r].link_ok and m.ctl_ok[r]]
     if not rest or m.phase != "executing" or m.clock.paused:
         return
-    rp = m.replanner.rp
+    rep = m.replanner
+    if rep is None:
+        return
+    rp = rep.rp
     t_s = m.clock.state().tau_s + m.tol.replan_refine_lead_s
     flown = {r: m.generators[r].trajectory for r in rest}
     if any(t_s >= float(t.duration_s) for t in flown.values()):
@@ -69,7 +72,7 @@ async def refine(m: FleetMission, vid: str) -> None:
     m.emit("replan_refine_started", f"refining the re-plan of {', '.join(rest)} from mission "
            f"time {t_s:.1f} s", vehicles=rest, t_splice_s=t_s)
     # cancelled (not timed out by the re-planner, which would stop its worker) once useless
-    task = asyncio.ensure_future(m.replanner(request))
+    task = asyncio.ensure_future(rep(request))
     limit_s = min(m.tol.replan_refine_lead_s, CALL_SHARE * m.tol.replan_timeout_s)
     t_end = m.clock.now_s() + limit_s
     try:

@@ -14,8 +14,8 @@ the dropped vehicle's captures from its drop on (the unsplit mission time where 
 k) are re-allocated to the remaining vehicles' later sorties, re-split so that every sortie
 fits the usable battery with the reserve, sorties appended when needed
 (planner.mission.sortie_replan.replan_sorties). It runs in the planning worker when the mission
-has one (``FleetMission.replanner`` with a ``resplit`` method: fleet.mission.dropout's
-LocalReplanner, which prepared the plan's scene), else inline with ``FleetMission.sortie_context``
+has one (``FleetMission.replanner``, a fleet.mission.replanner.Replanner, which prepared the
+plan's scene), else inline with ``FleetMission.sortie_context``
 (a planner.mission.SortieContext: the caller's checker; tests, a synthetic scene); with neither,
 or when it fails, an event says so and the remaining sorties fly as planned without the dropped
 vehicle (its captures are then not flown). The result replaces the sorties not flown yet
@@ -42,7 +42,6 @@ from typing import Any
 
 import numpy as np
 
-from planner.errors import PlanningError
 from planner.params import ReplanParams
 
 #: a planner.mission.SortieReplan (the planner's re-split is imported when first needed: the
@@ -62,8 +61,8 @@ BATTERY_RETURN_REASON = "battery below plan"
 def pending(m: MissionCore) -> list[str]:
     """Dropped vehicles (not on their own battery return) whose work is not re-split yet; none
     in a plan without sorties, where the in-flight re-plan (fleet.mission.dropout) takes a
-    dropped vehicle's work (the same test as ``drop_vehicle``'s)."""
-    if not m.sorties.meta:
+    dropped vehicle's work (``SortieRun.has_sorties``, as ``drop_vehicle``)."""
+    if not m.sorties.has_sorties:
         return []
     return [vid for vid, d in m.dropped.items() if d.get("reason") != BATTERY_RETURN_REASON
             and vid not in m.sorties.resplit_done]
@@ -130,7 +129,7 @@ async def resplit(m: MissionCore) -> None:
                vid, from_s=round(request["from_s"], 3))
         try:
             res = await _run(m, request)
-        except (PlanningError, ValueError, RuntimeError, OSError) as err:
+        except Exception as err:  # any re-planner's (the daemon's worker: PlanningFailed)
             m.emit("sortie_replan_failed", f"no re-plan of {vid}'s sorties: {err}; the "
                    "others fly their own sorties (its captures are not flown)", vid,
                    logging.ERROR, reason=str(err))
@@ -142,11 +141,11 @@ async def resplit(m: MissionCore) -> None:
 async def _run(m: MissionCore, request: dict[str, Any]) -> SortieReplan:
     from planner.mission import replan_sorties
 
-    worker = getattr(m.replanner, "resplit", None)
-    if worker is not None:
-        res: SortieReplan = await asyncio.wait_for(worker(request), m.tol.replan_timeout_s)
+    if m.replanner is not None:
+        res: SortieReplan = await asyncio.wait_for(m.replanner.resplit(request),
+                                                   m.tol.replan_timeout_s)
         return res
-    ctx = getattr(m, "sortie_context", None)
+    ctx = m.sortie_context
     if ctx is None:
         raise RuntimeError("no planner (no planning worker, no sortie context)")
     return replan_sorties(request["plan"], request["dropped"], request["next_sortie"],

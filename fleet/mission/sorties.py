@@ -83,6 +83,13 @@ class SortieRun:
         self._curves: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     @property
+    def has_sorties(self) -> bool:
+        """The plan is split into sorties (its ``sorties`` metadata, the re-split one after a
+        dropout): a dropped vehicle's work is re-split in SWAP (fleet.mission.sortie_dropout),
+        not re-planned in flight (fleet.mission.dropout). The one test of it."""
+        return bool(self.meta)
+
+    @property
     def n(self) -> int:
         return len(self.plans)
 

@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     from planner.mission.outer_loop import Progress, launch_points, plan_mission
     from planner.mission.prep import Prepared, build_recon, prepare, safe_space, safe_start
     from planner.mission.prune_captures import PruneReport, keep_level_h, recon_of
-    from planner.mission.replan import CONTINUITY_TOL, ReplanError, ReplanResult, warm_imports
+    from planner.mission.replan import warm_imports
     from planner.mission.replan_base import (
         Chain,
         ReplanBase,
@@ -34,6 +34,8 @@ if TYPE_CHECKING:
         view_key,
     )
     from planner.mission.replan_legs import drop_keepout, splice
+    from planner.mission.replan_result import CONTINUITY_TOL, ReplanError, ReplanResult, validate
+    from planner.mission.replan_rounds import return_order, search_rounds
     from planner.mission.separation import (
         AfterEnd,
         ClearanceFn,
@@ -46,7 +48,8 @@ if TYPE_CHECKING:
         reference_min_separation,
     )
     from planner.mission.sortie_legs import SortieContext, ground_wh, shift_coeffs, slice_segments
-    from planner.mission.sortie_replan import SortieReplan, SortieTask, make_tasks, replan_sorties
+    from planner.mission.sortie_replan import SortieReplan, replan_sorties
+    from planner.mission.sortie_tasks import SortieTask, make_tasks
     from planner.mission.sorties import (
         prepared_context,
         sortie_energy_check,
@@ -106,8 +109,10 @@ __all__ = [
     "reference_start_state",
     "replan_sorties",
     "return_home",
+    "return_order",
     "safe_space",
     "safe_start",
+    "search_rounds",
     "shift_coeffs",
     "slice_segments",
     "sortie_energy_check",
@@ -116,12 +121,13 @@ __all__ = [
     "split_prepared",
     "steal_task",
     "turn_coeffs",
+    "validate",
     "view_key",
     "warm_imports",
 ]
 
 _LAZY = {
-    "CONTINUITY_TOL": "planner.mission.replan",
+    "CONTINUITY_TOL": "planner.mission.replan_result",
     "AfterEnd": "planner.mission.separation",
     "Chain": "planner.mission.replan_base",
     "ClearanceFn": "planner.mission.separation",
@@ -133,11 +139,11 @@ _LAZY = {
     "Progress": "planner.mission.outer_loop",
     "PruneReport": "planner.mission.prune_captures",
     "ReplanBase": "planner.mission.replan_base",
-    "ReplanError": "planner.mission.replan",
-    "ReplanResult": "planner.mission.replan",
+    "ReplanError": "planner.mission.replan_result",
+    "ReplanResult": "planner.mission.replan_result",
     "SortieContext": "planner.mission.sortie_legs",
     "SortieReplan": "planner.mission.sortie_replan",
-    "SortieTask": "planner.mission.sortie_replan",
+    "SortieTask": "planner.mission.sortie_tasks",
     "Track": "planner.mission.track",
     "View": "planner.mission.replan_base",
     "ViewKey": "planner.mission.replan_base",
@@ -155,7 +161,7 @@ _LAZY = {
     "hold": "planner.mission.legs",
     "keep_level_h": "planner.mission.prune_captures",
     "launch_points": "planner.mission.outer_loop",
-    "make_tasks": "planner.mission.sortie_replan",
+    "make_tasks": "planner.mission.sortie_tasks",
     "min_clearance": "planner.mission.separation",
     "min_separation": "planner.mission.separation",
     "min_separation_fleet": "planner.mission.separation",
@@ -171,8 +177,10 @@ _LAZY = {
     "reference_start_state": "planner.mission.replan_base",
     "replan_sorties": "planner.mission.sortie_replan",
     "return_home": "planner.mission.legs",
+    "return_order": "planner.mission.replan_rounds",
     "safe_space": "planner.mission.prep",
     "safe_start": "planner.mission.prep",
+    "search_rounds": "planner.mission.replan_rounds",
     "shift_coeffs": "planner.mission.sortie_legs",
     "slice_segments": "planner.mission.sortie_legs",
     "sortie_energy_check": "planner.mission.sorties",
@@ -181,6 +189,7 @@ _LAZY = {
     "split_prepared": "planner.mission.sorties",
     "steal_task": "planner.mission.balance",
     "turn_coeffs": "planner.mission.track",
+    "validate": "planner.mission.replan_result",
     "view_key": "planner.mission.replan_base",
     "warm_imports": "planner.mission.replan",
 }

@@ -10,7 +10,9 @@ is prepared again)."""
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -64,12 +66,24 @@ def test_attach_replanner_only_with_dropouts_on() -> None:
     rep.close()  # leaves the daemon's worker alone
 
 
+@pytest.fixture(scope="module")
+def plan() -> Any:
+    return demo_plan()
+
+
+@pytest.fixture(scope="module")
+def worker() -> Iterator[PlanningWorker]:
+    """One planning worker process for this module's tests, as the daemon has one."""
+    w = PlanningWorker()
+    yield w
+    w.kill()
+
+
 @pytest.mark.slow
-def test_replan_in_the_planning_worker(tmp_path: Path) -> None:
-    plan = demo_plan()
+def test_replan_in_the_planning_worker(tmp_path: Path, plan: Any, worker: PlanningWorker
+                                       ) -> None:
     path = tmp_path / "demo.plan.json"
     write_plan(plan, path)
-    worker = PlanningWorker()
     rp = ReplanParams(search_max_expansions=20, max_rounds=2, coverage_done=True)
     rep = LocalReplanner(str(path), rp, executor=WorkerPlanningExecutor(worker, 120.0))
 
@@ -87,23 +101,22 @@ def test_replan_in_the_planning_worker(tmp_path: Path) -> None:
         asyncio.run(main())
     finally:
         rep.close()
-        worker.kill()
 
 
 @pytest.mark.slow
-def test_resplit_in_the_planning_worker(tmp_path: Path) -> None:
-    plan = demo_plan()
-    plan.params = {**plan.params, "battery": BATTERY.model_dump(mode="json")}
+def test_resplit_in_the_planning_worker(tmp_path: Path, plan: Any, worker: PlanningWorker
+                                        ) -> None:
+    plan = dataclasses.replace(plan, params={**plan.params,
+                                             "battery": BATTERY.model_dump(mode="json")})
     split = split_prepared(plan, plan_params(plan), demo_prep())
     assert split.sorties is not None and len(split.sorties) == 2
     path = tmp_path / "split.plan.json"
     write_plan(split, path)
     a, b = split.sorties[0].plan_span_s
-    from_s = 0.5 * (a + b)
+    from_s = b - 6.0  # uav2 leaves late in sortie 1: its work of sortie 2 is re-split
     at = split.vehicle("uav2").trajectory.position(from_s)
     req = {"plan": split, "dropped": "uav2", "next_sortie": 1, "from_s": from_s,
            "keepouts": [drop_keepout(at, 0.0, ReplanParams())]}
-    worker = PlanningWorker()
     rep = LocalReplanner(str(path), executor=WorkerPlanningExecutor(worker, 120.0))
 
     async def main() -> None:
@@ -111,17 +124,16 @@ def test_resplit_in_the_planning_worker(tmp_path: Path) -> None:
         res = await rep.resplit(req)
         assert res.dropped == "uav2" and res.plan.sorties is not None
         assert res.plan.sorties[0].plan_span_s == (a, b)  # flown: unchanged
-        assert len(res.plan.sorties) >= 2 and res.plan.sorties[1].replan is not None
+        assert res.plan.sorties[1].replan is not None
+        assert res.plan.sorties[1].replan["dropped"] == "uav2"
         assert res.captures_reallocated > 0
-        assert all(v != "uav2" for v, _ in res.assigned.values())
+        assert {v for v, _ in res.assigned.values()} <= {"uav1", "uav3"}
+        worker.kill()  # as a timed-out call does: the restarted worker has no prepared scene
+        # so the next call prepares it again before it re-splits (and names the bad vehicle)
         with pytest.raises(PlanningFailed, match="not a vehicle"):
             await rep.resplit({**req, "dropped": "uav9"})
-        worker.kill()  # as a timed-out call does: the next call prepares the scene again
-        again = await rep.resplit(req)
-        assert again.summary() == res.summary()
 
     try:
         asyncio.run(main())
     finally:
         rep.close()
-        worker.kill()

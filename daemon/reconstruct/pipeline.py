@@ -35,6 +35,7 @@ from daemon.reconstruct.render import Renderer
 from daemon.reconstruct.score import Evaluation, evaluate
 from daemon.reconstruct.sparse import overlap_matrix, run_sparse, select_pairs
 from daemon.reconstruct.views import Intrinsics, View, intrinsics_for
+from planner import atomic
 from planner.arrays import FloatArray
 from planner.params import CameraParams
 from planner.scene import Scene
@@ -73,16 +74,12 @@ class Outcome:
 
 
 def write_ply(path: Path, points: FloatArray) -> None:
-    """Binary little-endian PLY of (n, 3) points (float32 x, y, z)."""
+    """Binary little-endian PLY of (n, 3) points (float32 x, y, z), written atomically."""
     pts = np.ascontiguousarray(np.asarray(points, dtype="<f4").reshape(-1, 3))
     head = ("ply\nformat binary_little_endian 1.0\n"
             f"element vertex {len(pts)}\nproperty float x\nproperty float y\nproperty float z\n"
             "end_header\n").encode("ascii")
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with tmp.open("wb") as fh:
-        fh.write(head)
-        fh.write(pts.tobytes())
-    tmp.replace(path)
+    atomic.write_bytes(path, head + pts.tobytes())
 
 
 def _fingerprint(scene: Scene, v: View, intr: Intrinsics, params: ReconstructParams) -> str:
@@ -121,8 +118,8 @@ def render_views(scene: Scene, views: list[View], intr: Intrinsics, image_dir: P
         index[v.name] = fp
         depths.append(r.depth_m)
         if len(index) % 20 == 0:
-            index_path.write_text(json.dumps(index), encoding="utf-8")
-    index_path.write_text(json.dumps(index), encoding="utf-8")
+            atomic.write_text(index_path, json.dumps(index))
+    atomic.write_text(index_path, json.dumps(index))
     if reused:
         log.info("render: %d of %d photos were already rendered", reused, len(views))
     return depths
@@ -144,9 +141,9 @@ def reconstruct(scene: Scene, views: list[View], out_dir: Path,
     gsd_m = intr.gsd_m(camera.d_max_m)
     log_ = StageLog()
     image_dir = out_dir / "images"
-    (out_dir / "poses.json").write_text(json.dumps(
+    atomic.write_text(out_dir / "poses.json", json.dumps(
         [{"name": v.name, "pos_enu": [float(x) for x in v.pos_enu], "yaw_rad": v.yaw_rad,
-          "pitch_rad": v.pitch_rad} for v in views], indent=1), encoding="utf-8")
+          "pitch_rad": v.pitch_rad} for v in views], indent=1))
     with log_.stage("render"):
         depths = render_views(scene, views, intr, image_dir, params)
     with log_.stage("pairs"):
@@ -186,6 +183,5 @@ def reconstruct(scene: Scene, views: list[View], out_dir: Path,
         "sparse_scores": sparse_ev.scores.as_dict(), "stages": log_.stages,
         "params": params.model_dump(mode="json"),
     }
-    (out_dir / "scores.json").write_text(json.dumps(summary, indent=1, default=float),
-                                         encoding="utf-8")
+    atomic.write_text(out_dir / "scores.json", json.dumps(summary, indent=1, default=float))
     return Outcome(ev, scored, sparse_ev, log_, summary)

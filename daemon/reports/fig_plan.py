@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from planner import atomic
+
 MAX_FACES_3D = 15000
 LIMIT_DT_S = 0.02  # sampling of the trajectories for the axis limits
 MAX_LIMIT_SAMPLES = 200_000  # per vehicle (a longer mission is sampled more coarsely)
@@ -47,7 +49,8 @@ def render_plan(plan: Any, scene: Any, out_path: str | Path, dt_s: float = 0.1) 
         fig.tight_layout()
         out = Path(out_path)
         out.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out, dpi=110)
+        with atomic.atomic_path(out, suffix=out.suffix) as tmp:
+            fig.savefig(tmp, dpi=110)  # the format from the suffix, as for out
     finally:
         plt.close(fig)
     return out

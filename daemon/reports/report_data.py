@@ -9,12 +9,15 @@ import logging
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from daemon.errors import DaemonError
 from planner.arrays import BoolArray, FloatArray
+
+if TYPE_CHECKING:
+    from planner.io import Plan
 
 log = logging.getLogger(__name__)
 
@@ -56,7 +59,7 @@ class Track:
 @dataclass
 class MissionData:
     directory: Path
-    plan: Any | None
+    plan: Plan | None
     plan_error: str | None
     tracks: dict[str, Track]
     captures: list[dict[str, Any]]
@@ -262,10 +265,11 @@ def flown_separation(tracks: dict[str, Track], dt_s: float = SEPARATION_GRID_S
     return grid, d
 
 
-def planned_separation(plan: Any, dt_s: float = PLAN_SAMPLE_S) -> tuple[FloatArray, FloatArray]:
+def planned_separation(plan: Plan, dt_s: float = PLAN_SAMPLE_S
+                       ) -> tuple[FloatArray, FloatArray]:
     """Minimum pairwise distance of the plan's trajectories against mission time (a vehicle
     whose trajectory has ended holds its end point)."""
-    vs = list(getattr(plan, "vehicles", []) or [])
+    vs = list(plan.vehicles)
     if len(vs) < 2:
         return np.zeros(0), np.zeros(0)
     t_end = max(float(v.trajectory.duration_s) for v in vs)

@@ -43,7 +43,7 @@ from typing import Any
 from daemon.config import CommandLimits
 from daemon.errors import CommandRejected
 from daemon.service.state import COMMAND_TABLE, REFUSAL_REASONS, VERBS, MissionState
-from daemon.wire.commands import parse_command
+from daemon.wire.commands import Command, parse_command
 
 PRIORITY = {"abort": 0, "land": 1, "return": 2, "pause": 3}
 NORMAL_PRIORITY = 5
@@ -67,7 +67,7 @@ class Ticket:
     valid_key: bool = True
     client_id: str = ANONYMOUS
     t_rx_mono: float = 0.0
-    command: Any = None  # the validated daemon.wire.commands model
+    command: Command | None = None  # the validated daemon.wire.commands model
     priority: int = NORMAL_PRIORITY
     deadline_mono: float = math.inf
     seq: int = 0
@@ -75,7 +75,7 @@ class Ticket:
 
     @property
     def request_id(self) -> str | None:
-        return getattr(self.command, "request_id", None)
+        return None if self.command is None else self.command.request_id
 
 
 @dataclass(frozen=True)
@@ -192,7 +192,7 @@ class CommandGate:
 
     def _expiry(self, t: Ticket, now_mono: float) -> str | None:
         lim = self.limits
-        exp = getattr(t.command, "expires_unix", None)
+        exp = None if t.command is None else t.command.expires_unix
         if exp is None:
             t.deadline_mono = now_mono + lim.ttl_s
             return None

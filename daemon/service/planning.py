@@ -34,6 +34,9 @@ from daemon.errors import DaemonError
 log = logging.getLogger(__name__)
 
 DEFAULT_WORKER = "daemon.service.planning:plan_in_worker"
+PARENT_WATCH_S = 0.5  # how often the worker looks whether the daemon is still its parent
+PROGRESS_POLL_S = 0.1  # the loop side reads the progress queue at 10 Hz
+KILL_JOIN_S = 2.0  # per worker process stopped by ``kill``
 T = TypeVar("T")
 
 
@@ -78,7 +81,7 @@ def _init_worker(q: Any, parent_pid: int) -> None:
 
     def watch() -> None:
         while os.getppid() == parent_pid:
-            time.sleep(0.5)
+            time.sleep(PARENT_WATCH_S)
         os._exit(0)
 
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
@@ -176,7 +179,7 @@ class PlanningWorker:
         fut = loop.run_in_executor(ex, run_job, self._worker_spec, asdict(req))
         try:
             while True:
-                done, _ = await asyncio.wait({fut}, timeout=0.1)
+                done, _ = await asyncio.wait({fut}, timeout=PROGRESS_POLL_S)
                 self._drain(req.request_id, on_progress)
                 if done:
                     break
@@ -249,7 +252,7 @@ class PlanningWorker:
                 p.terminate()
         for p in procs:
             with contextlib.suppress(Exception):
-                p.join(2.0)
+                p.join(KILL_JOIN_S)
         if self._queue is not None:
             with contextlib.suppress(Exception):
                 self._queue.close()

@@ -38,7 +38,9 @@ MAX_JSON_CONTAINERS = 256  # "[" and "{" in a payload (strings included): a chea
 _TOO_DEEP = object()
 
 
-class _Command(BaseModel):
+class Command(BaseModel):
+    """What every command carries (its verb's model adds the rest)."""
+
     model_config = ConfigDict(frozen=True, extra="forbid", strict=True)
 
     request_id: str | None = Field(None, max_length=64, pattern=r"^[A-Za-z0-9_.:-]*$")
@@ -48,7 +50,7 @@ class _Command(BaseModel):
         "None: arrival + daemon.commands.ttl_s")
 
 
-class PlanCommand(_Command):
+class PlanCommand(Command):
     """``cmd/plan``: plan a mission. Fields left out take the daemon's config."""
 
     scene: str | None = Field(
@@ -64,7 +66,7 @@ class PlanCommand(_Command):
     seed: int | None = Field(None, ge=0, le=2**31 - 1)
 
 
-class StartCommand(_Command):
+class StartCommand(Command):
     """``cmd/start``: check the current plan (daemon.service.flight_gate), then connect, preflight,
     take off and fly it."""
 
@@ -73,7 +75,7 @@ class StartCommand(_Command):
         "coverage target); only an explicit true")
 
 
-class ReasonCommand(_Command):
+class ReasonCommand(Command):
     """``pause``, ``resume``, ``abort``, ``return``, ``land``, ``next_sortie``: an optional
     operator note."""
 
@@ -94,7 +96,7 @@ class DropCommand(ReasonCommand):
                          description="the vehicle id")
 
 
-COMMAND_MODELS: dict[str, type[_Command]] = {
+COMMAND_MODELS: dict[str, type[Command]] = {
     "plan": PlanCommand,
     "start": StartCommand,
     "pause": ReasonCommand,
@@ -127,7 +129,7 @@ def json_depth_over(obj: Any, max_depth: int) -> bool:
 
 def parse_command(verb: str, payload: bytes | None, state: str,
                   max_bytes: int = MAX_PAYLOAD_BYTES,
-                  max_depth: int = MAX_JSON_DEPTH) -> _Command:
+                  max_depth: int = MAX_JSON_DEPTH) -> Command:
     """Validate one command; raises ``CommandRejected`` naming the problem."""
     model = COMMAND_MODELS.get(verb)
     if model is None:

@@ -79,6 +79,7 @@ log = logging.getLogger(__name__)
 REASON = BATTERY_RETURN_REASON
 _END_SETTLE_S = 0.5  # streamed at the path's end before Land
 OFFBOARD_LEAD_S = 1.0  # the path's first hover: offboard entry after its stream starts
+COLUMN_BELOW_GROUND_M = 1.0  # the return columns reach this far below the lowest launch point
 
 
 def begin(m: MissionCore, vid: str, detail: dict[str, Any]) -> bool:
@@ -114,13 +115,16 @@ def _stop_captures(m: MissionCore, vid: str) -> int:
 async def _stopped(m: MissionCore, vid: str) -> FloatArray:
     """Where ``vid`` has stopped in Hold ((3,) plan ENU), bounded by ``hover_timeout_s``."""
     v = m.vehicles[vid]
-    deadline = m.clock.now_s() + m.tol.hover_timeout_s
-    while True:
+
+    def stopped() -> bool:
         pv = v.pos_vel_enu()
-        if pv is not None and (float(np.linalg.norm(pv[1])) <= m.tol.hover_speed_max_mps
-                               or m.clock.now_s() > deadline):
-            return np.asarray(pv[0], dtype=np.float64)
-        await asyncio.sleep(0.1)
+        return pv is not None and float(np.linalg.norm(pv[1])) <= m.tol.hover_speed_max_mps
+
+    if not await m.wait_until(stopped, m.tol.hover_timeout_s):  # still moving: where it is
+        await m.wait_until(lambda: v.pos_vel_enu() is not None, math.inf)
+    pv = v.pos_vel_enu()
+    assert pv is not None
+    return np.asarray(pv[0], dtype=np.float64)
 
 
 async def _fly_home(m: MissionCore, vid: str, detail: dict[str, Any]) -> None:
@@ -269,14 +273,13 @@ async def _land(m: MissionCore, vid: str) -> None:
         await v.land()
     except CommandFailed as err:
         m.emit("land_failed", str(err), vid, logging.ERROR)
-    deadline = m.clock.now_s() + m.tol.land_timeout_s
     t0 = m.clock.now_s()
-    while v.in_air or max(v.age_s("in_air"), 0.0) >= m.clock.now_s() - t0:
-        if m.clock.now_s() > deadline:
-            m.emit("land_timeout", f"{vid} not on the ground {m.tol.land_timeout_s:.0f} s "
-                   "after its battery return", vid, logging.ERROR)
-            return
-        await asyncio.sleep(0.1)
+    # on the ground, as a sample newer than the land command says
+    if not await m.wait_until(lambda: not v.in_air and max(v.age_s("in_air"), 0.0)
+                              < m.clock.now_s() - t0, m.tol.land_timeout_s):
+        m.emit("land_timeout", f"{vid} not on the ground {m.tol.land_timeout_s:.0f} s "
+               "after its battery return", vid, logging.ERROR)
+        return
     pv = v.pos_vel_enu()
     off = None if pv is None else float(np.linalg.norm(pv[0][:2] - m.launch_enu[vid][:2]))
     m.emit("battery_return_landed", f"{vid} landed after its battery return"
@@ -307,7 +310,7 @@ async def _replan(m: MissionCore, vid: str, pos: FloatArray, z_t: float) -> bool
         m.emit("battery_return_no_replan", f"{vid}: no re-plan ({why}); the others fly their "
                "own plans", vid, logging.WARNING, reason=why)
         return False
-    ground = float(min(m.launch_enu[r][2] for r in m.ids)) - 1.0
+    ground = float(min(m.launch_enu[r][2] for r in m.ids)) - COLUMN_BELOW_GROUND_M
     top = z_t + ReplanParams().keepout_top_margin_m
     home = m.launch_enu[vid]
     kos = [Keepout(np.asarray(pos[:2], dtype=np.float64).copy(), ground, top),

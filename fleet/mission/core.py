@@ -43,6 +43,7 @@ from planner.params import SafetyParams
 
 if TYPE_CHECKING:
     from fleet.mission.replanner import Replanner
+    from planner.io import Plan
     from planner.mission import SortieContext
 
 log = logging.getLogger(__name__)
@@ -61,7 +62,7 @@ class Interrupted(Exception):
 class MissionCore:
     """A fleet mission's state and primitives (see the module docstring)."""
 
-    def __init__(self, plan: Any, fleet: FleetConfig, tol: FlightTolerances,
+    def __init__(self, plan: Plan, fleet: FleetConfig, tol: FlightTolerances,
                  safety: SafetyParams, recorder: MissionRecorder | None = None,
                  clock: Clock | None = None, time_source: TimeSource | None = None,
                  links: LinkFactory = mavsdk_link) -> None:

@@ -55,6 +55,7 @@ log = logging.getLogger(__name__)
 
 DROP_KINDS = ("link_lost", "gps_lost", "battery_low", "left_offboard", "fence_breach")
 RETURN_FAILSAFE = 2  # NAV_DLL_ACT Return: its path is not a column
+CONFLICT_SAMPLES = 100  # plan samples over the look-ahead of ``_conflict_ahead``
 
 
 
@@ -154,7 +155,7 @@ def _conflict_ahead(m: FleetMission, ko: Keepout, ahead_s: float, lost: str | No
         if vid == lost or m.stream.get(vid) != "plan":
             continue
         traj = m.generators[vid].trajectory
-        ts = np.linspace(tau, min(tau + horizon, traj.duration_s), 100)
+        ts = np.linspace(tau, min(tau + horizon, traj.duration_s), CONFLICT_SAMPLES)
         pts = np.array([traj.position(float(t)) for t in ts])
         if len(pts) and float(np.min(ko.distance(pts))) < sep:
             return True

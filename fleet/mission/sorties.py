@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -43,6 +43,9 @@ from fleet.mission.sortie_dropout import flying, pending, resplit
 from fleet.mission.sortie_resume import save_swap
 from planner.energy import EnergyParams, power_w
 from planner.params import BatteryParams
+
+if TYPE_CHECKING:
+    from planner.io import Plan
 
 #: a fleet.mission.fleet_mission.FleetMission (not imported: fleet.mission.fleet_mission imports
 # this module, and the import
@@ -55,11 +58,10 @@ log = logging.getLogger(__name__)
 class SortieRun:
     """The sorties of one FleetMission: plans in order, the current one, the figures."""
 
-    def __init__(self, plan: Any) -> None:
-        self.plans: list[Any] = plan.sortie_plans() if hasattr(plan, "sortie_plans") else [plan]
-        self.meta = getattr(plan, "sorties", None) or []
-        raw = plan.params.get("battery") if isinstance(getattr(plan, "params", None),
-                                                       dict) else None
+    def __init__(self, plan: Plan) -> None:
+        self.plans: list[Plan] = plan.sortie_plans()
+        self.meta = plan.sorties or []
+        raw = plan.params.get("battery")
         try:
             self.battery = BatteryParams.model_validate(raw or {})
         except ValueError:
@@ -76,7 +78,7 @@ class SortieRun:
         # after a dropout (fleet.mission.sortie_dropout): the plan the sorties come from (the
         # re-split one once re-planned), where each dropped vehicle left the unsplit mission,
         # the vehicles re-split for, the re-plans' figures
-        self.source_plan: Any = plan
+        self.source_plan: Plan = plan
         self.drop_from_s: dict[str, float] = {}
         self.resplit_done: set[str] = set()
         self.replans: list[dict[str, Any]] = []
@@ -94,7 +96,7 @@ class SortieRun:
         return len(self.plans)
 
     @property
-    def current(self) -> Any:
+    def current(self) -> Plan:
         return self.plans[self.index]
 
     def captures_not_loaded(self) -> int:

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from fleet.errors import FleetError
 from fleet.link.config import FleetConfig, VehicleConfig
+
+if TYPE_CHECKING:
+    from planner.io import Plan, VehiclePlan
 
 
 @dataclass(frozen=True)
@@ -80,7 +83,7 @@ class FlightResult:
         return d
 
 
-def match_vehicles(plan: Any, fleet: FleetConfig) -> list[tuple[Any, VehicleConfig]]:
+def match_vehicles(plan: Plan, fleet: FleetConfig) -> list[tuple[VehiclePlan, VehicleConfig]]:
     """Pair plan vehicles with configured vehicles: by id when every plan id is configured,
     otherwise by order when the counts agree; anything else is an error."""
     by_id = {v.id: v for v in fleet.vehicles}

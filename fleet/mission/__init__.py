@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from fleet.mission.battery_return import (
+        COLUMN_BELOW_GROUND_M,
         OFFBOARD_LEAD_S,
         REASON,
         battery_status,
@@ -22,6 +23,7 @@ if TYPE_CHECKING:
     from fleet.mission.connect import connect_fleet
     from fleet.mission.core import TIME_SOURCE_SKEW_S, Interrupted, MissionCore
     from fleet.mission.dropout import (
+        CONFLICT_SAMPLES,
         DROP_KINDS,
         RETURN_FAILSAFE,
         drop_vehicle,
@@ -130,6 +132,8 @@ __all__ = [
     "BATTERY_RETURN_REASON",
     "CALL_SHARE",
     "CAPTURE_FIELDS",
+    "COLUMN_BELOW_GROUND_M",
+    "CONFLICT_SAMPLES",
     "DROP_KINDS",
     "ENDED_PHASES",
     "HOME_TRIES",
@@ -258,6 +262,8 @@ _LAZY = {
     "BATTERY_RETURN_REASON": "fleet.mission.sortie_dropout",
     "CALL_SHARE": "fleet.mission.refine",
     "CAPTURE_FIELDS": "fleet.mission.records",
+    "COLUMN_BELOW_GROUND_M": "fleet.mission.battery_return",
+    "CONFLICT_SAMPLES": "fleet.mission.dropout",
     "DROP_KINDS": "fleet.mission.dropout",
     "ENDED_PHASES": "fleet.mission.state",
     "HOME_TRIES": "fleet.mission.home_path",

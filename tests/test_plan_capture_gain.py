@@ -131,6 +131,16 @@ def test_the_contribution_cache_is_exact_across_commits() -> None:
             assert np.array_equal(search.gains.contributions(int(i)), fresh)
     assert kept, "some entries must survive a commit (else the test shows nothing)"
     assert len(kept) < len(probe), "and some must be dropped"
+    # a ReconState swapped in (as the re-plan does: search.recon = its start state) is the
+    # one the contributions come from after ``invalidate``
+    fresh_state = ReconState(prep.samples, prep.camera, prep.visibility, prep.params.recon)
+    search.recon = fresh_state
+    search.invalidate()
+    for i in probe:
+        want = fresh_state.query(prep.candidates[int(i)], cap)[0]
+        assert np.array_equal(search.gains.contributions(int(i)), want)
+    assert any(not np.array_equal(search.gains.contributions(int(i)),
+                                  recon.query(prep.candidates[int(i)], cap)[0]) for i in probe)
 
 
 def test_school4_is_school_tiled_two_by_two() -> None:

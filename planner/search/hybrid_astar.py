@@ -86,7 +86,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from planner.arrays import FloatArray, IntArray
-from planner.params import PlannerParams
+from planner.params import PlannerParams, SearchParams
 from planner.search.contributions import ContributionCache
 from planner.search.kernels import (
     Keepout,
@@ -128,11 +128,12 @@ class PathSearch:
         self._trees = [(self.tree, np.ones(3))]
         if params.search.neighbour_z_scale != 1.0:
             self._trees.insert(0, (cKDTree(self.cands * self._zs), self._zs))
-        self.recon = recon
         self.dir_yaw = np.asarray(dir_yaw_rad, dtype=np.float64)
         self.dir_pitch = np.asarray(dir_pitch_rad, dtype=np.float64)
         self.params = params
-        self.sp = params.search
+        # the contribution cache holds the ReconState and the search parameters: ``recon`` and
+        # ``sp`` below are its (a caller that swaps either swaps them for the cache too)
+        self.gains = ContributionCache(self.cands, recon, self.dir_yaw, params)
         self.d_ext = float(d_ext_m)
         self.r_neib = float(r_neib_m)
         self.c_ref = float(c_ref) if c_ref > 0 else 1.0
@@ -141,7 +142,22 @@ class PathSearch:
         # could not leave by any segment whose guaranteed clearance bound holds
         cc = np.asarray(clearance_fn(self.cands)) - float(clearance_error_m)
         self.usable = cc >= params.safety.d_clear_m + 0.5
-        self.gains = ContributionCache(self.cands, recon, self.dir_yaw, params)
+
+    @property
+    def recon(self) -> ContributionSource:
+        return self.gains.recon
+
+    @recon.setter
+    def recon(self, recon: ContributionSource) -> None:
+        self.gains.recon = recon
+
+    @property
+    def sp(self) -> SearchParams:
+        return self.gains.sp
+
+    @sp.setter
+    def sp(self, sp: SearchParams) -> None:
+        self.gains.sp = sp
 
     def invalidate(self) -> None:
         """Call after committing viewpoints to the ReconState (ContributionCache.invalidate)."""

@@ -9,11 +9,15 @@ flat scene its ticks and label stay readable (few ticks, label set off from them
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from planner import atomic
+
+if TYPE_CHECKING:
+    from planner.io import Plan
+    from planner.scene import Scene
 
 MAX_FACES_3D = 15000
 LIMIT_DT_S = 0.02  # sampling of the trajectories for the axis limits
@@ -25,7 +29,7 @@ Z_TICKS = 4
 ZOOM_3D = 0.88  # leaves room for the axis labels inside the figure
 
 
-def plan_limits(plan: Any, scene_bounds_m: Any) -> np.ndarray:
+def plan_limits(plan: Plan, scene_bounds_m: Any) -> np.ndarray:
     """(2, 3) min and max corner enclosing the scene bounds (2, 3) and every vehicle's
     trajectory sampled every LIMIT_DT_S, padded (see the module docstring)."""
     b = np.array(scene_bounds_m, dtype=np.float64)
@@ -39,7 +43,7 @@ def plan_limits(plan: Any, scene_bounds_m: Any) -> np.ndarray:
     return np.array([b[0] - pad, b[1] + pad])
 
 
-def render_plan(plan: Any, scene: Any, out_path: str | Path, dt_s: float = 0.1) -> Path:
+def render_plan(plan: Plan, scene: Scene, out_path: str | Path, dt_s: float = 0.1) -> Path:
     """Draw the trajectories (one colour per vehicle, sampled every dt_s), captures, launch
     points and the scene's buildings in a top view and a 3D view; write a PNG to out_path."""
     import matplotlib.pyplot as plt
@@ -56,7 +60,7 @@ def render_plan(plan: Any, scene: Any, out_path: str | Path, dt_s: float = 0.1) 
     return out
 
 
-def plan_figure(plan: Any, scene: Any, dt_s: float = 0.1) -> Any:
+def plan_figure(plan: Plan, scene: Scene, dt_s: float = 0.1) -> Any:
     """The matplotlib Figure of ``render_plan`` (axes: the top view, then the 3D view)."""
     import matplotlib
 

@@ -1,13 +1,15 @@
 """Where a re-plan's planner work runs: the injected planning worker of the re-planners
-(fleet.mission.dropout.LocalReplanner; issue 12, one clock and virtual time in tests).
+(fleet.mission.replanner.LocalReplanner; issue 12, one clock and virtual time in tests).
 
 ``PlanningExecutor`` is the one interface: ``run(fn, *args)`` returns an awaitable of
 ``fn(*args)``, ``close()`` releases it. The caller chooses the implementation, product code never
 looks at which it got:
 
-- ``ProcessPlanningExecutor`` (production, the default of ``LocalReplanner``): one spawned
-  process, so the planner never shares the GIL with the setpoint loop; ``fn`` and its arguments
-  cross by pickle and run in that process on the real clock.
+- ``ProcessPlanningExecutor`` (``reconfleet fly``, the default of ``LocalReplanner``): one
+  spawned process, so the planner never shares the GIL with the setpoint loop; ``fn`` and its
+  arguments cross by pickle and run in that process on the real clock.
+- ``daemon.service.planning.WorkerPlanningExecutor`` (the daemon): the same over the daemon's
+  own planning worker process.
 - ``InlinePlanningExecutor`` (virtual-time flights, tests/test_vt_*.py): ``fn`` runs at once,
   synchronously, in the caller's thread; then the awaitable waits ``latency_s`` on the running
   loop's clock before it yields the result (0: at once). Under ``fleet.stream.VirtualTimeLoop``
@@ -17,8 +19,7 @@ looks at which it got:
 
 An exception of ``fn`` reaches the awaiting caller in both (the process pool's own errors too).
 Worker-side state (a prepared scene) lives in the module of ``fn`` in the process that runs it;
-keyed by a caller's token (fleet.mission.dropout), two re-planners inline in one process never
-share it.
+keyed by a caller's token (fleet.mission.replanner).
 """
 
 from __future__ import annotations

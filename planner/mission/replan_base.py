@@ -4,7 +4,7 @@ A re-plan needs the ReconState of the captures already taken plus the captures t
 vehicles keep on their own paths (``planner.mission.replan``): on school that is 1000 to 2000
 commits, each a visibility look-up and the pair terms of eq. 1-5. ``ReplanBase.build`` does that
 work where the flown plan's scene is prepared (the daemon's planning worker at flight start,
-``fleet.mission.dropout.LocalReplanner``), before any vehicle drops out:
+``fleet.mission.replanner.LocalReplanner``), before any vehicle drops out:
 
 - the direction-independent visibility of every candidate viewpoint and every planned capture
   position is precomputed (``Visibility.precompute``): the re-plan's searches and commits look

@@ -1,5 +1,5 @@
 """The daemon's re-planner (daemon.service.replan_ops.attach_replanner: the fleet's
-LocalReplanner over the daemon's planning worker, daemon.service.planning.WorkerPlanningExecutor)
+LocalReplanner over the daemon's planning worker, daemon.service.replan_ops.WorkerPlanningExecutor)
 in a real planning worker process: the flown plan's scene is prepared once in the worker (read
 from the plan file there), a re-plan request built as fleet.mission.dropout builds it comes back
 as a checked ReplanResult, one that cannot be made comes back as PlanningFailed naming why (the

@@ -29,6 +29,8 @@ if TYPE_CHECKING:
         TokenBucket,
         client_id_of,
     )
+    from daemon.service.commands import WHILE_STOPPING, CommandHandler
+    from daemon.service.fleet_backend import FleetBackend
     from daemon.service.flight_gate import (
         GATE_WORKER,
         gate_for_start,
@@ -67,10 +69,11 @@ if TYPE_CHECKING:
         PlanningFailed,
         PlanningWorker,
         PlanRequest,
-        WorkerPlanningExecutor,
         plan_in_worker,
+        progress_queue,
         report_progress,
         run_job,
+        set_progress_queue,
         warm_up,
     )
     from daemon.service.planning_ops import (
@@ -97,7 +100,13 @@ if TYPE_CHECKING:
         prepare_recovery,
         recoverable,
     )
-    from daemon.service.replan_ops import attach_replanner, drop_command
+    from daemon.service.replan_ops import (
+        APPLY_SPEC,
+        WorkerPlanningExecutor,
+        apply_in_worker,
+        attach_replanner,
+        drop_command,
+    )
     from daemon.service.security import (
         acl_rules,
         client_auth_entries,
@@ -105,7 +114,8 @@ if TYPE_CHECKING:
         read_usernames,
         tls_entries,
     )
-    from daemon.service.service import GIL_SWITCH_INTERVAL_S, SHUTDOWN_POLL_S, Daemon, daemon_zenoh
+    from daemon.service.service import GIL_SWITCH_INTERVAL_S, Daemon, daemon_zenoh
+    from daemon.service.shutdown import LAND_GRACE_S, SHUTDOWN_POLL_S, Shutdown
     from daemon.service.state import (
         COMMAND_TABLE,
         EVENT_TABLE,
@@ -126,10 +136,12 @@ if TYPE_CHECKING:
         in_swap,
         prepare_swap_recovery,
     )
+    from daemon.service.workers import InlineWorker, Worker
     from daemon.service.zenoh_iface import DaemonZenoh
 
 __all__ = [
     "ANONYMOUS",
+    "APPLY_SPEC",
     "BUILTIN_SCENES",
     "BUSY",
     "COMMAND_TABLE",
@@ -146,6 +158,7 @@ __all__ = [
     "JERK_GRID_HZ",
     "JERK_WINDOW",
     "KILL_JOIN_S",
+    "LAND_GRACE_S",
     "MAX_CLIENT_ID_BYTES",
     "NORMAL_PRIORITY",
     "PARENT_WATCH_S",
@@ -165,12 +178,16 @@ __all__ = [
     "TERMINAL",
     "VERBS",
     "WARNING_KINDS",
+    "WHILE_STOPPING",
     "CommandGate",
+    "CommandHandler",
     "Daemon",
     "DaemonZenoh",
     "Finish",
+    "FleetBackend",
     "FlyOutcome",
     "FollowPhase",
+    "InlineWorker",
     "MissionContext",
     "MissionController",
     "MissionFactory",
@@ -187,6 +204,7 @@ __all__ = [
     "RecoveryFactory",
     "RecoveryFailed",
     "Refusal",
+    "Shutdown",
     "Spawn",
     "StateMachine",
     "SwapRecovered",
@@ -194,8 +212,10 @@ __all__ = [
     "Ticket",
     "TokenBucket",
     "Transition",
+    "Worker",
     "WorkerPlanningExecutor",
     "acl_rules",
+    "apply_in_worker",
     "attach_replanner",
     "client_auth_entries",
     "client_id_of",
@@ -216,11 +236,13 @@ __all__ = [
     "plan_safety_info",
     "prepare_recovery",
     "prepare_swap_recovery",
+    "progress_queue",
     "read_usernames",
     "recoverable",
     "report_progress",
     "run_job",
     "safety_in_force",
+    "set_progress_queue",
     "tls_entries",
     "unfinished_missions",
     "vehicle_state",
@@ -230,6 +252,7 @@ __all__ = [
 
 _LAZY = {
     "ANONYMOUS": "daemon.service.command_gate",
+    "APPLY_SPEC": "daemon.service.replan_ops",
     "BUILTIN_SCENES": "daemon.service.planning_ops",
     "BUSY": "daemon.service.command_gate",
     "COMMAND_TABLE": "daemon.service.state",
@@ -246,6 +269,7 @@ _LAZY = {
     "JERK_GRID_HZ": "daemon.service.persistence",
     "JERK_WINDOW": "daemon.service.persistence",
     "KILL_JOIN_S": "daemon.service.planning",
+    "LAND_GRACE_S": "daemon.service.shutdown",
     "MAX_CLIENT_ID_BYTES": "daemon.service.command_gate",
     "NORMAL_PRIORITY": "daemon.service.command_gate",
     "PARENT_WATCH_S": "daemon.service.planning",
@@ -257,7 +281,7 @@ _LAZY = {
     "REFUSALS_REPORT_S": "daemon.service.publishing",
     "REFUSAL_REASONS": "daemon.service.state",
     "SAFETY_VERBS": "daemon.service.command_gate",
-    "SHUTDOWN_POLL_S": "daemon.service.service",
+    "SHUTDOWN_POLL_S": "daemon.service.shutdown",
     "STATE": "daemon.service.command_gate",
     "STATE_WRITE_S": "daemon.service.publishing",
     "SWAP_STATE": "daemon.service.swap_recovery",
@@ -265,12 +289,16 @@ _LAZY = {
     "TERMINAL": "daemon.service.state",
     "VERBS": "daemon.service.state",
     "WARNING_KINDS": "daemon.service.mission_ops",
+    "WHILE_STOPPING": "daemon.service.commands",
     "CommandGate": "daemon.service.command_gate",
+    "CommandHandler": "daemon.service.commands",
     "Daemon": "daemon.service.service",
     "DaemonZenoh": "daemon.service.zenoh_iface",
     "Finish": "daemon.service.fly_runner",
+    "FleetBackend": "daemon.service.fleet_backend",
     "FlyOutcome": "daemon.service.fly_runner",
     "FollowPhase": "daemon.service.publishing",
+    "InlineWorker": "daemon.service.workers",
     "MissionContext": "daemon.service.mission_context",
     "MissionController": "daemon.service.mission_ops",
     "MissionFactory": "daemon.service.mission_ops",
@@ -287,6 +315,7 @@ _LAZY = {
     "RecoveryFactory": "daemon.service.recovery",
     "RecoveryFailed": "daemon.service.recovery",
     "Refusal": "daemon.service.command_gate",
+    "Shutdown": "daemon.service.shutdown",
     "Spawn": "daemon.service.mission_context",
     "StateMachine": "daemon.service.state",
     "SwapRecovered": "daemon.service.swap_recovery",
@@ -294,8 +323,10 @@ _LAZY = {
     "Ticket": "daemon.service.command_gate",
     "TokenBucket": "daemon.service.command_gate",
     "Transition": "daemon.service.state",
-    "WorkerPlanningExecutor": "daemon.service.planning",
+    "Worker": "daemon.service.workers",
+    "WorkerPlanningExecutor": "daemon.service.replan_ops",
     "acl_rules": "daemon.service.security",
+    "apply_in_worker": "daemon.service.replan_ops",
     "attach_replanner": "daemon.service.replan_ops",
     "client_auth_entries": "daemon.service.security",
     "client_id_of": "daemon.service.command_gate",
@@ -316,11 +347,13 @@ _LAZY = {
     "plan_safety_info": "daemon.service.flight_gate",
     "prepare_recovery": "daemon.service.recovery",
     "prepare_swap_recovery": "daemon.service.swap_recovery",
+    "progress_queue": "daemon.service.planning",
     "read_usernames": "daemon.service.security",
     "recoverable": "daemon.service.recovery",
     "report_progress": "daemon.service.planning",
     "run_job": "daemon.service.planning",
     "safety_in_force": "daemon.service.flight_gate",
+    "set_progress_queue": "daemon.service.planning",
     "tls_entries": "daemon.service.security",
     "unfinished_missions": "daemon.service.persistence",
     "vehicle_state": "daemon.service.state",

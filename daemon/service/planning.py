@@ -23,11 +23,11 @@ import queue as queue_mod
 import signal
 import threading
 import time
-from collections.abc import Awaitable, Callable, Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
-from typing import Any, TypeVar
+from typing import Any
 
 from daemon.errors import DaemonError
 
@@ -37,7 +37,6 @@ DEFAULT_WORKER = "daemon.service.planning:plan_in_worker"
 PARENT_WATCH_S = 0.5  # how often the worker looks whether the daemon is still its parent
 PROGRESS_POLL_S = 0.1  # the loop side reads the progress queue at 10 Hz
 KILL_JOIN_S = 2.0  # per worker process stopped by ``kill``
-T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -85,6 +84,18 @@ def _init_worker(q: Any, parent_pid: int) -> None:
         os._exit(0)
 
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def progress_queue() -> Any:
+    """The queue ``report_progress`` puts on in this process (None: reports go nowhere)."""
+    return _progress_queue
+
+
+def set_progress_queue(q: Any) -> None:
+    """Where ``report_progress`` puts in this process: the worker process's queue
+    (``_init_worker``), or the collector of a job run in-process (daemon.service.workers)."""
+    global _progress_queue
+    _progress_queue = q
 
 
 def report_progress(info: dict[str, Any]) -> None:
@@ -194,21 +205,14 @@ class PlanningWorker:
     async def call(self, spec: str, payload: dict[str, Any], timeout_s: float) -> dict[str, Any]:
         """Run ``module:function(payload)`` in the worker process (a short job between planning
         runs, e.g. the plan check of ``start``); raises ``PlanningFailed``."""
-        return await self.run(run_job, (spec, payload), timeout_s, spec)
-
-    async def run(self, fn: Callable[..., T], args: tuple[Any, ...], timeout_s: float,
-                  name: str | None = None) -> T:
-        """``fn(*args)`` in the worker process (``fn`` module-level: pickled by name); raises
-        ``PlanningFailed`` (past ``timeout_s`` the worker is stopped)."""
         ex = self._ensure()
-        fut = asyncio.get_running_loop().run_in_executor(ex, fn, *args)
+        fut = asyncio.get_running_loop().run_in_executor(ex, run_job, spec, payload)
         try:
             with self._worker_errors(passthrough=(TimeoutError,)):  # wait_for's own timeout
                 return await asyncio.wait_for(fut, timeout_s)
         except TimeoutError:
             self.kill()
-            raise PlanningFailed(f"{name or fn.__qualname__} took longer than "
-                                 f"{timeout_s:.0f} s") from None
+            raise PlanningFailed(f"{spec} took longer than {timeout_s:.0f} s") from None
 
     @contextlib.contextmanager
     def _worker_errors(self, passthrough: tuple[type[BaseException], ...] = ()
@@ -258,21 +262,3 @@ class PlanningWorker:
                 self._queue.close()
                 self._queue.cancel_join_thread()
             self._queue = None
-
-
-class WorkerPlanningExecutor:
-    """A ``fleet.mission.planning_worker.PlanningExecutor`` over the daemon's ``PlanningWorker``
-    (the re-planner of a flown mission: fleet.mission.replanner.LocalReplanner; no planning run
-    is in progress while a mission flies). Each ``run`` may take ``timeout_s`` (past it the
-    worker is stopped and the run raises ``PlanningFailed``). ``close()`` leaves the worker
-    running: the daemon owns it."""
-
-    def __init__(self, worker: PlanningWorker, timeout_s: float) -> None:
-        self.worker = worker
-        self.timeout_s = timeout_s
-
-    def run(self, fn: Callable[..., T], *args: Any) -> Awaitable[T]:
-        return self.worker.run(fn, args, self.timeout_s)
-
-    def close(self) -> None:
-        """Nothing to release (the worker is the daemon's)."""

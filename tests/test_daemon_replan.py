@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import math
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -23,7 +24,13 @@ sys.path.insert(0, str(Path(__file__).parent))
 from search_helpers import demo_plan, demo_prep
 
 from daemon.config import ReconfleetConfig
-from daemon.service import PlanningFailed, PlanningWorker, WorkerPlanningExecutor, attach_replanner
+from daemon.service import (
+    InlineWorker,
+    PlanningFailed,
+    PlanningWorker,
+    WorkerPlanningExecutor,
+    attach_replanner,
+)
 from fleet.mission import LocalReplanner
 from planner.io import write_plan
 from planner.mission import drop_keepout, split_prepared
@@ -64,6 +71,20 @@ def test_attach_replanner_only_with_dropouts_on() -> None:
     assert isinstance(rep.executor, WorkerPlanningExecutor)
     assert rep.executor.timeout_s == on.flight.replan_timeout_s
     rep.close()  # leaves the daemon's worker alone
+
+
+def test_the_executor_over_the_inline_worker() -> None:
+    """The same executor over a VT daemon's InlineWorker: a job's result, a job's error as
+    PlanningFailed naming it."""
+    ex = WorkerPlanningExecutor(InlineWorker(), 1.0)
+
+    async def main() -> None:
+        assert await ex.run(math.hypot, 3.0, 4.0) == 5.0
+        with pytest.raises(PlanningFailed, match="math domain error"):
+            await ex.run(math.sqrt, -1.0)
+
+    asyncio.run(main())
+    ex.close()
 
 
 @pytest.fixture(scope="module")

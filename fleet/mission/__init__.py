@@ -19,7 +19,7 @@ if TYPE_CHECKING:
         begin,
         check_battery,
     )
-    from fleet.mission.captures import CaptureLike, CaptureScheduler
+    from fleet.mission.captures import BISECT_STEPS, CaptureLike, CaptureScheduler, wall_time_of
     from fleet.mission.connect import connect_fleet
     from fleet.mission.core import TIME_SOURCE_SKEW_S, Interrupted, MissionCore
     from fleet.mission.dropout import (
@@ -130,6 +130,7 @@ __all__ = [
     "AIRBORNE_PHASES",
     "ASK_WAIT_S",
     "BATTERY_RETURN_REASON",
+    "BISECT_STEPS",
     "CALL_SHARE",
     "CAPTURE_FIELDS",
     "COLUMN_BELOW_GROUND_M",
@@ -249,6 +250,7 @@ __all__ = [
     "vehicle_samples",
     "wait_hover",
     "wait_until",
+    "wall_time_of",
     "wanted",
     "worker_prepare",
     "worker_replan",
@@ -260,6 +262,7 @@ _LAZY = {
     "AIRBORNE_PHASES": "fleet.mission.state",
     "ASK_WAIT_S": "fleet.mission.fleet_mission",
     "BATTERY_RETURN_REASON": "fleet.mission.sortie_dropout",
+    "BISECT_STEPS": "fleet.mission.captures",
     "CALL_SHARE": "fleet.mission.refine",
     "CAPTURE_FIELDS": "fleet.mission.records",
     "COLUMN_BELOW_GROUND_M": "fleet.mission.battery_return",
@@ -379,6 +382,7 @@ _LAZY = {
     "vehicle_samples": "fleet.mission.planned",
     "wait_hover": "fleet.mission.phases",
     "wait_until": "fleet.mission.phases",
+    "wall_time_of": "fleet.mission.captures",
     "wanted": "fleet.mission.refine",
     "worker_prepare": "fleet.mission.replanner",
     "worker_replan": "fleet.mission.replanner",

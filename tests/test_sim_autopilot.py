@@ -128,6 +128,27 @@ def test_offboard_tracks_position_and_velocity_within_limits() -> None:
     assert math.degrees(tilt) <= 45.5
 
 
+def _north_speed_after(seconds: float, **over: float) -> float:
+    """North speed (m/s) ``seconds`` after a 3 m/s velocity-only setpoint (no feed-forward)."""
+    ap, _ = _offboard(5.0, **over)
+    run(ap, seconds, Setpoint(vel_ned=np.array([3.0, 0.0, 0.0]), pos_ned=np.array(
+        [math.nan, math.nan, -5.0])))
+    return float(ap.body.state.vel_ned[0])
+
+
+def test_feed_forward_parameters_describe_the_dynamics() -> None:
+    """SIH_KDV / SIH_MASS and MPC_XY_VEL_D_ACC (what the fleet's feed-forward reads) say "no
+    drag, no D term" by default, and a written value is what the dynamics then do."""
+    ap, _ = make_autopilot()
+    assert (ap.store.get("SIH_KDV"), ap.store.get("MPC_XY_VEL_D_ACC")) == (0.0, 0.0)
+    assert ap.store.get("SIH_MASS") > 0
+    free = _north_speed_after(0.6)
+    assert _north_speed_after(0.6, SIH_KDV=0.0, SIH_MASS=5.0) == pytest.approx(free)
+    dragged = _north_speed_after(0.6, SIH_KDV=2.0, SIH_MASS=1.0)
+    damped = _north_speed_after(0.6, MPC_XY_VEL_D_ACC=0.5)
+    assert dragged < free - 0.1 and damped < free - 0.1
+
+
 def test_slow_and_drift_faults() -> None:
     ap, _ = _offboard(5.0)
     ap.speed_factor = 0.25

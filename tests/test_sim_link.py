@@ -120,6 +120,11 @@ def test_commands_params_and_ping(gcs_fleet) -> None:  # type: ignore[no-untyped
     pv = [m for _, m in gcs.recv(0.3) if m.get_type() == "PARAM_VALUE"]
     assert pv and wire_float_to_int(pv[0].param_value) == 5
     assert fleet.vehicle(1).store.get_int("COM_OBL_RC_ACT") == 5
+    # the feed-forward's parameters are answered (no drag, no D term: the dynamics' own)
+    for name, want in (("SIH_KDV", 0.0), ("MPC_XY_VEL_D_ACC", 0.0), ("SIH_MASS", 1.0)):
+        gcs.send(gcs.mav.param_request_read_encode(1, 1, name.encode(), -1))
+        pv = [m for _, m in gcs.recv(0.3) if m.get_type() == "PARAM_VALUE"]
+        assert pv and pv[0].param_type == 9 and pv[0].param_value == want, name
     gcs.send(gcs.mav.param_request_read_encode(1, 1, b"NO_SUCH_PARAM", -1))
     assert not [m for _, m in gcs.recv(0.3) if m.get_type() == "PARAM_VALUE"]
     gcs.send(gcs.mav.param_request_list_encode(1, 1))

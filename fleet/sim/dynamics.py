@@ -8,8 +8,11 @@ Controller, as PX4's mc_pos_control:
   acc_sp = acc_ff + K_v * (vel_sp - vel) + K_i * integral(vel_sp - vel)
   horizontal |acc_sp| <= (g - acc_z) * tan(MPC_TILTMAX_AIR)  (the tilt limit)
 The achieved acceleration follows acc_sp through a first-order lag (attitude and thrust response,
-SimParams.accel_tau_s) plus a disturbance (wind). A NaN component of pos_sp / vel_sp means "not
-controlled" on that axis, as in PX4's trajectory setpoint.
+SimParams.accel_tau_s) plus a disturbance (wind). By default there is no drag and no D term; a
+written SIH_KDV / SIH_MASS adds linear drag ``-KDV/MASS * vel`` and MPC_XY_VEL_D_ACC subtracts
+``D * dv/dt`` from the horizontal acc_sp, as PX4 SIH and PX4's velocity loop do. A NaN
+component of pos_sp / vel_sp means "not controlled" on that axis, as in PX4's trajectory
+setpoint.
 """
 
 from __future__ import annotations
@@ -51,6 +54,8 @@ class Limits:
     vel_down_max_mps: float = 1.5
     tilt_max_deg: float = 45.0
     speed_factor: float = 1.0  # a "slow vehicle" fault caps the velocity limits with this
+    drag_per_s: float = 0.0  # SIH_KDV / SIH_MASS: linear drag per unit mass, 1/s
+    vel_d_xy_s: float = 0.0  # MPC_XY_VEL_D_ACC: horizontal velocity-loop D gain, s
 
 
 @dataclass
@@ -122,6 +127,7 @@ class Multicopter:
         ki = np.array([sp_.vel_i_xy, sp_.vel_i_xy, sp_.vel_i_z])
         acc_ff = np.where(np.isnan(sp.acc_ned), 0.0, sp.acc_ned)
         acc_sp = acc_ff + kp * verr + ki * self._vel_int
+        acc_sp[:2] -= limits.vel_d_xy_s * s.acc_ned[:2]  # D on dv/dt (0 unless written)
         # Vertical: thrust between 10 % and 90 %-ish of what the frame can give.
         acc_sp[2] = min(max(acc_sp[2], -0.8 * GRAVITY_MPS2), 0.7 * GRAVITY_MPS2)
         tilt = math.tan(math.radians(limits.tilt_max_deg))
@@ -138,6 +144,7 @@ class Multicopter:
         acc = s.acc_ned.copy()
         if disturbance_acc_ned is not None:
             acc += disturbance_acc_ned
+        acc -= limits.drag_per_s * s.vel_ned  # 0 unless SIH_KDV is written
         s.vel_ned += acc * dt
         s.pos_ned += s.vel_ned * dt
         # Ground contact: the ground holds the vehicle up and stops it.

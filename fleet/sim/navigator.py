@@ -20,6 +20,7 @@ LAND_ALT2_M = 5.0  # PX4 MPC_LAND_ALT2: below it, descend at MPC_LAND_SPEED
 RTL_ARRIVED_M = 1.0
 NAV_PARAM_INTERVAL_S = 1.0  # PX4 navigator: SubscriptionInterval _parameter_update_sub{..., 1_s}
 NAV_PARAMS = ("MIS_TAKEOFF_ALT", "RTL_RETURN_ALT", "RTL_DESCEND_ALT")
+MIN_MASS_KG = 1e-3  # a written SIH_MASS below this (0: a division by zero) counts as this
 
 
 class NavigatorParams:
@@ -146,7 +147,9 @@ def position_limits(store: ParamStore, returning: bool, speed_factor: float) -> 
                  vel_xy_max_mps=store.get("MPC_XY_VEL_MAX"),
                  vel_up_max_mps=store.get("MPC_Z_VEL_MAX_UP"),
                  vel_down_max_mps=store.get("MPC_Z_VEL_MAX_DN"),
-                 tilt_max_deg=store.get("MPC_TILTMAX_AIR"), speed_factor=speed_factor)
+                 tilt_max_deg=store.get("MPC_TILTMAX_AIR"), speed_factor=speed_factor,
+                 drag_per_s=store.get("SIH_KDV") / max(store.get("SIH_MASS"), MIN_MASS_KG),
+                 vel_d_xy_s=store.get("MPC_XY_VEL_D_ACC"))
     if returning:
         lim.vel_xy_max_mps = min(lim.vel_xy_max_mps, store.get("MPC_XY_CRUISE"))
     return lim

@@ -42,6 +42,17 @@ _DEFS: tuple[ParamDef, ...] = (
     ParamDef("MPC_Z_VEL_MAX_UP", 3.0, False, "climb rate limit, m/s"),
     ParamDef("MPC_Z_VEL_MAX_DN", 1.5, False, "descent rate limit, m/s"),
     ParamDef("MPC_XY_P", 0.95, False, "horizontal position gain, 1/s"),
+    # The three parameters the fleet's acceleration feed-forward reads (fleet.stream.feedforward)
+    # set to what describes THIS simulator's dynamics (fleet.sim.dynamics: a point mass, no drag,
+    # no D term in the velocity loop), so a read is answered (PX4 leaves an unknown name
+    # unanswered: MAVSDK's ~3 s timeout on every takeoff) and yields no correction. PX4 SIH's
+    # values differ (SIH_KDV 1.0, MPC_XY_VEL_D_ACC 0.2); the dynamics honour a written value.
+    ParamDef("MPC_XY_VEL_D_ACC", 0.0, False,
+             "horizontal velocity-loop D gain, s (0: this simulator's loop has no D term)"),
+    ParamDef("SIH_KDV", 0.0, False, "linear drag coefficient, N s/m (0: no drag here)"),
+    ParamDef("SIH_MASS", 1.0, False,
+             "vehicle mass, kg (PX4's default; the dynamics are per unit mass: only "
+             "SIH_KDV / SIH_MASS matters)"),
     ParamDef("MPC_Z_P", 1.0, False, "vertical position gain, 1/s"),
     ParamDef("MPC_TILTMAX_AIR", 45.0, False, "maximum tilt, deg"),
     ParamDef("MPC_XY_CRUISE", 5.0, False, "cruise speed of auto modes (RTL), m/s"),

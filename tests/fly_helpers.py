@@ -9,6 +9,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
+from sim_helpers import GUARD_SCALE
 
 from fleet.link import FleetConfig, VehicleConfig
 from fleet.params import FlightTolerances, SimParams
@@ -90,8 +91,10 @@ def sim_for(plan: Plan, base_port: int, **kw: Any) -> Iterator[SimFleet]:
 
 
 async def wait_for(cond: Any, timeout_s: float, step_s: float = 0.05) -> bool:
+    """Until ``cond()``; False after ``GUARD_SCALE * timeout_s`` (a hang guard: ``timeout_s``
+    is what an idle machine needs, generously; sim_helpers.GUARD_SCALE)."""
     loop = asyncio.get_running_loop()
-    end = loop.time() + timeout_s
+    end = loop.time() + GUARD_SCALE * timeout_s
     while loop.time() < end:
         if cond():
             return True

@@ -14,6 +14,12 @@ import numpy as np
 from fleet.params import SimParams
 from fleet.sim import Autopilot, ParamStore, Setpoint
 
+#: hang guards (the ``timeout_s`` of the waits below, of fly_helpers.wait_for and of the flight
+#: tests' process waits) are this many times what an idle machine needs: two busy loops beside
+#: the suite stretch every wall-clock step, and a wait that succeeds returns at once, so a
+#: generous guard costs a passing test nothing (timing figures live in bench/, not in tests)
+GUARD_SCALE = 5.0
+
 _ports = itertools.count(15540 + (os.getpid() % 400) * 20, 10)
 
 
@@ -95,8 +101,9 @@ async def connect(base_port: int, n: int, timeout_s: float = 10.0) -> tuple[Any,
 
 
 async def wait_for(predicate: Any, timeout_s: float, what: str, every_s: float = 0.1) -> Any:
-    """Await ``predicate()`` (async) until truthy; raise AssertionError naming ``what``."""
-    deadline = time.monotonic() + timeout_s
+    """Await ``predicate()`` (async) until truthy; raise AssertionError naming ``what`` after
+    ``GUARD_SCALE * timeout_s`` (``timeout_s``: what an idle machine needs, generously)."""
+    deadline = time.monotonic() + GUARD_SCALE * timeout_s
     last = None
     while time.monotonic() < deadline:
         last = await predicate()

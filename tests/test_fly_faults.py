@@ -36,7 +36,7 @@ from fly_helpers import (
     tolerances,
     wait_for,
 )
-from sim_helpers import free_base_port
+from sim_helpers import GUARD_SCALE, free_base_port
 from test_fly_stall_bridge import SetpointSpy, short_stall_moves_setpoints
 
 
@@ -52,14 +52,14 @@ async def _start(m: FleetMission) -> asyncio.Task[Any]:
     await m.connect()
     await m.preflight()
     task = asyncio.create_task(m.run())
-    assert await wait_for(lambda: m.phase == "executing" or task.done(), 60.0)
+    assert await wait_for(lambda: m.phase == "executing" or task.done(), 60.0)  # x GUARD_SCALE
     assert m.phase == "executing", m.phase
     return task
 
 
 async def _land_and_finish(m: FleetMission, task: asyncio.Task[Any]) -> Any:
     await m.land()
-    res = await asyncio.wait_for(task, 90.0)
+    res = await asyncio.wait_for(task, GUARD_SCALE * 90.0)
     await m.close()
     return res
 

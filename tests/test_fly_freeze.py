@@ -28,7 +28,7 @@ from planner.io import write_plan
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import QUICK_SIM, sim_for, synthetic_plan
-from sim_helpers import free_base_port
+from sim_helpers import GUARD_SCALE, free_base_port
 
 ROOT = Path(__file__).resolve().parents[1]
 HOLD_WITHIN_S = 1.5  # issue 10.4: a frozen ground process leaves every vehicle holding by then
@@ -42,7 +42,8 @@ def _events(root: Path) -> list[dict[str, object]]:
 
 
 def _wait(cond: object, timeout_s: float, step_s: float = 0.02) -> bool:
-    end = time.monotonic() + timeout_s
+    """Until ``cond()``; False after ``GUARD_SCALE * timeout_s`` (a hang guard)."""
+    end = time.monotonic() + GUARD_SCALE * timeout_s
     while time.monotonic() < end:
         if cond():  # type: ignore[operator]
             return True
@@ -143,7 +144,7 @@ def test_frozen_fly_holds_then_resumes_from_socket_and_sigterm_lands(tmp_path: P
             assert _wait(lambda: all(sim.vehicle(v).true_state().mode is Px4Mode.LOITER
                                      for v in vids), 5.0)
             proc.send_signal(signal.SIGTERM)  # again: land
-            proc.communicate(timeout=90)
+            proc.communicate(timeout=GUARD_SCALE * 90)
         finally:
             if proc.poll() is None:
                 proc.kill()

@@ -21,9 +21,11 @@ from planner.io import write_plan
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import QUICK_SIM, sim_for, synthetic_plan
-from sim_helpers import free_base_port
+from sim_helpers import GUARD_SCALE, free_base_port
 
 ROOT = Path(__file__).resolve().parents[1]
+#: a hang guard: ~45 s idle; the process's imports alone took over a minute beside busy loops
+FLY_GUARD_S = GUARD_SCALE * 120.0
 
 
 def _config(tmp: Path, base_port: int, n: int) -> Path:
@@ -39,6 +41,7 @@ def _config(tmp: Path, base_port: int, n: int) -> Path:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(FLY_GUARD_S + 60.0)
 def test_fly_cli_three_vehicles_all_land_all_captures(tmp_path: Path) -> None:
     plan = synthetic_plan(3, n_captures=3)
     plan_path = tmp_path / "synthetic.plan.json"
@@ -51,12 +54,13 @@ def test_fly_cli_three_vehicles_all_land_all_captures(tmp_path: Path) -> None:
         try:
             proc = subprocess.run(
                 [sys.executable, "-m", "daemon.cli", "fly", str(plan_path), "-c", str(cfg)],
-                cwd=tmp_path, capture_output=True, text=True, timeout=150,
+                cwd=tmp_path, capture_output=True, text=True, timeout=FLY_GUARD_S,
                 env={**os.environ, "PYTHONPATH": str(ROOT)})
         except subprocess.TimeoutExpired as err:  # say where fly stood, not only that it hung
             tail = (err.stderr or b"")
             text = tail.decode(errors="replace") if isinstance(tail, bytes) else tail
-            pytest.fail(f"fly did not end within 150 s; its stderr ends:\n{text[-6000:]}")
+            pytest.fail(f"fly did not end within {FLY_GUARD_S:.0f} s; its stderr ends:\n"
+                        f"{text[-6000:]}")
         images = {f"uav{i + 1}": sim.vehicle(i + 1).true_state().images_captured
                   for i in range(3)}
         on_ground = [not sim.vehicle(i + 1).true_state().armed for i in range(3)]

@@ -9,7 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from sim_helpers import connect, free_base_port, wait_for
+from sim_helpers import GUARD_SCALE, connect, free_base_port, wait_for
 
 from fleet.params import SimParams
 from fleet.sim import Px4Mode, SimFleet, sim_specs_for
@@ -38,7 +38,7 @@ def _specs(n: int) -> list:
     return [replace(s, params=QUICK_DISARM) for s in sim_specs_for(LAUNCH[:n], GeoOrigin())]
 
 
-@pytest.mark.timeout(90)
+@pytest.mark.timeout(GUARD_SCALE * 90)
 def test_three_vehicles_fly_offboard_capture_and_land() -> None:
     base = free_base_port(3)
     with SimFleet(_specs(3), base_port=base, seed=3, params=FAST) as fleet:
@@ -195,7 +195,7 @@ async def _disarmed(tel: TelemetryAsync) -> bool:
     return not await tel.armed()
 
 
-@pytest.mark.timeout(60)
+@pytest.mark.timeout(GUARD_SCALE * 60)
 def test_link_drop_offboard_loss_hold_and_operator_switch() -> None:
     """A link drop stops heartbeats for its duration; offboard loss -> the configured Hold."""
     base = free_base_port(1)

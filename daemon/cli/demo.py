@@ -213,7 +213,9 @@ class DemoRun:
         self.daemon = DaemonProcess(cfg_path, self.out / "daemon.log").start()
         from fleet.params import SimParams
 
-        timing = "fast" if self.opts.quick else "px4_sih"  # --quick: the fast sim profile
+        # --quick: the simulator's quick timing profile (1 s boot, 3 m/s climb, 1.5 m/s
+        # landing: fleet.sim.profiles), what the end-to-end tests fly
+        timing = "quick" if self.opts.quick else "px4_sih"
         self.sim = SimFleet(sim_specs_for(launch, scene.origin), base_port=udp_base,
                             params=SimParams(timing_profile=timing))
         self.sim.start()

@@ -171,8 +171,9 @@ class PtyProcess:
 
 
 def fly_tiny_mission(root: Path, n: int = 2) -> Path:
-    """Fly a tiny plan with ``reconfleet fly`` (fleet-fly's command: FleetMission and
-    MissionRecorder) on a simulated fleet; returns the mission directory it wrote."""
+    """Fly a tiny plan with ``reconfleet fly --no-report`` (fleet-fly's command: FleetMission
+    and MissionRecorder) on a simulated fleet; returns the mission directory it wrote (the
+    report is what the caller tests; fly's own report: tests/test_fly_mission.py)."""
     from daemon.cli.processes import free_udp_base
     from planner.io import write_plan
 
@@ -189,8 +190,8 @@ def fly_tiny_mission(root: Path, n: int = 2) -> Path:
     sim.start()
     try:
         proc = subprocess.run([PY, "-m", "daemon.cli", "fly", str(plan_path), "-c",
-                               str(cfg_path)], cwd=root, capture_output=True, text=True,
-                              timeout=600, env=child_env())  # a hang guard
+                               str(cfg_path), "--no-report"], cwd=root, capture_output=True,
+                              text=True, timeout=600, env=child_env())  # a hang guard
     finally:
         sim.stop()
     if proc.returncode != 0:

@@ -105,3 +105,6 @@ def test_fly_cli_three_vehicles_all_land_all_captures(tmp_path: Path) -> None:
               "plan_complete", "landed"):
         assert k in kinds, k
     assert json.loads((mdir / "state.json").read_text())["state"] == "landed"
+    # fly writes the mission report at the end unless --no-report (daemon.cli.fly)
+    assert f"reconfleet fly: report {mdir / 'report.png'}" in proc.stderr.replace("\n", "")
+    assert (mdir / "report.png").read_bytes().startswith(b"\x89PNG")

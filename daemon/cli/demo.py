@@ -8,7 +8,7 @@ What it does, in order (everything on loopback, free ports picked at start):
    default launch points (``udpin://127.0.0.1:<base+i>``), the daemon's zenoh session listening
    on ``tcp/127.0.0.1:<free port>``, missions under ``<out>/missions``, and planner settings that
    keep the mission short (``DEMO_PLANNER``: at most ``mission_time_budget_s`` of flight; with
-   ``--quick`` one round towards two tasks, about a minute of flight);
+   ``--quick`` one round, about 110 s of flight, with the simulator's quick timing profile);
 3. starts ``reconfleet daemon -c <out>/demo-config.yaml`` as a subprocess in its own process
    group (log in ``<out>/daemon.log``; on Linux it also gets SIGTERM if the demo itself dies);
 4. starts the simulated PX4-compatible vehicles (``fleet.sim.SimFleet``, threads of this

@@ -23,6 +23,7 @@ from mavsdk.asyncio.plugins.gimbal import GimbalAsync, GimbalMode, SendMode  # n
 from mavsdk.asyncio.plugins.offboard import (  # noqa: E402
     AccelerationNed,
     OffboardAsync,
+    OffboardError,
     PositionNedYaw,
     VelocityNedYaw,
 )
@@ -30,7 +31,10 @@ from mavsdk.asyncio.plugins.param import ParamAsync  # noqa: E402
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync  # noqa: E402
 
 LAUNCH = np.array([[0.0, 0.0, 0.0], [20.0, 0.0, 0.0], [0.0, 25.0, 0.0]])
-FAST = SimParams(timing_profile="fast", boot_s=1.0, land_detect_s=0.5)
+#: the quick timing profile (1 s boot, 3 m/s climb, 1.5 m/s landing): this file's subject is
+#: the MAVLink/MAVSDK surface, not PX4's takeoff and landing speeds (tests/test_sim_fidelity.py)
+QUICK = SimParams(timing_profile="quick")
+OFFBOARD_STREAM_FIRST_S = 1.3  # PX4 wants a setpoint stream for more than a second
 QUICK_DISARM = {"COM_DISARM_LAND": 0.5}
 
 
@@ -41,7 +45,7 @@ def _specs(n: int) -> list:
 @pytest.mark.timeout(GUARD_SCALE * 90)
 def test_three_vehicles_fly_offboard_capture_and_land() -> None:
     base = free_base_port(3)
-    with SimFleet(_specs(3), base_port=base, seed=3, params=FAST) as fleet:
+    with SimFleet(_specs(3), base_port=base, seed=3, params=QUICK) as fleet:
         asyncio.run(_fly_three(fleet, base))
         assert not fleet.errors
 
@@ -100,9 +104,7 @@ async def _fly_three_scenario(fleet: SimFleet, systems: dict) -> None:
 
     # offboard on vehicle 1: stream first, start, then fly a 2 m/s ramp north
     off = OffboardAsync(systems[1])
-    await off.set_position_ned(PositionNedYaw(0.0, 0.0, -3.0, 0.0))
-    await asyncio.sleep(1.3)
-    await off.start()
+    await _stream_then_start(off, PositionNedYaw(0.0, 0.0, -3.0, 0.0))
     await wait_for(lambda: _mode_is(tel[1], FlightMode.OFFBOARD), 3.0, "offboard")
     t0 = time.monotonic()
     errs = []
@@ -199,7 +201,7 @@ async def _disarmed(tel: TelemetryAsync) -> bool:
 def test_link_drop_offboard_loss_hold_and_operator_switch() -> None:
     """A link drop stops heartbeats for its duration; offboard loss -> the configured Hold."""
     base = free_base_port(1)
-    with SimFleet(_specs(1), base_port=base, seed=1, params=FAST) as fleet:
+    with SimFleet(_specs(1), base_port=base, seed=1, params=QUICK) as fleet:
         asyncio.run(_link_drop(fleet, base))
         assert not fleet.errors
 
@@ -221,9 +223,7 @@ async def _link_drop_scenario(fleet: SimFleet, s: object) -> None:
     await act.arm()
     await act.takeoff()
     await wait_for(lambda: _mode_is(tel, FlightMode.HOLD, min_alt=2.6), 15.0, "hover")
-    await off.set_position_ned(PositionNedYaw(0.0, 0.0, -3.0, 0.0))
-    await asyncio.sleep(1.3)
-    await off.start()
+    await _stream_then_start(off, PositionNedYaw(0.0, 0.0, -3.0, 0.0))
     await wait_for(lambda: _mode_is(tel, FlightMode.OFFBOARD), 3.0, "offboard")
     v = fleet.vehicle(1)
     v.link_drop(2.0)
@@ -247,9 +247,7 @@ async def _link_drop_scenario(fleet: SimFleet, s: object) -> None:
     assert await tel.flight_mode() == FlightMode.HOLD
     # back to offboard on request (MAVSDK stopped streaming when it saw Hold: stream again),
     # then an operator switch to Position is kept
-    await off.set_position_ned(PositionNedYaw(0.0, 0.0, -3.0, 0.0))
-    await asyncio.sleep(1.3)
-    await off.start()
+    await _stream_then_start(off, PositionNedYaw(0.0, 0.0, -3.0, 0.0))
     await wait_for(lambda: _mode_is(tel, FlightMode.OFFBOARD), 3.0, "offboard again")
     v.operator_mode("posctl")
     await wait_for(lambda: _mode_is(tel, FlightMode.POSCTL), 3.0, "operator position mode")
@@ -258,6 +256,23 @@ async def _link_drop_scenario(fleet: SimFleet, s: object) -> None:
     await off.stop()
     await act.land()
     await wait_for(lambda: _disarmed(tel), 20.0, "landed and disarmed")
+
+
+async def _stream_then_start(off: OffboardAsync, sp: PositionNedYaw) -> None:
+    """PX4's offboard entry as fleet.mission.phases.start_offboard_streaming does it: a setpoint
+    (MAVSDK re-sends it at 20 Hz) for more than a second, sent again right before ``start``; a
+    denied start (a busy machine delayed the re-sends past COM_OF_LOSS_T, or the simulator
+    skipped ahead) is retried once after streaming again."""
+    for attempt in (1, 2):
+        await off.set_position_ned(sp)
+        await asyncio.sleep(OFFBOARD_STREAM_FIRST_S)
+        await off.set_position_ned(sp)
+        try:
+            await off.start()
+            return
+        except OffboardError:
+            if attempt == 2:
+                raise
 
 
 async def _armable(tel: TelemetryAsync) -> bool:

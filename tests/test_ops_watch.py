@@ -181,6 +181,12 @@ def test_watch_in_a_terminal_against_a_daemon_killed_and_restarted(tmp_path: Pat
         # the view shows live telemetry: flight mode, a capture bar, the separation line
         assert watch.wait_text(r"EXECUTING", STEP_GUARD_S, mark)
         assert watch.wait_text(r"OFFBOARD", STEP_GUARD_S, mark)
+        # paused before the kill: a paused mission waits for an operator, so it is unfinished
+        # when the daemon dies however long the view's steps take on a busy machine (the tiny
+        # plan flies ~15 s; it could have landed before the kill)
+        r = client.command("pause", {})
+        assert r.ok, r.error
+        assert wait_until(lambda: (client.status() or {}).get("state") == "PAUSED", GUARD_S)
         assert watch.wait_text(r"\d/2", STEP_GUARD_S, mark)
         assert watch.wait_text(r"min separation now: \d+\.\d m \(uav\d-uav\d\)", STEP_GUARD_S, mark)
         # SIGKILL: the liveliness token goes, the view says so
@@ -199,7 +205,8 @@ def test_watch_in_a_terminal_against_a_daemon_killed_and_restarted(tmp_path: Pat
         assert watch.wait_text(r"RECOVERING", STEP_GUARD_S, mark)
         assert watch.wait_text(r"did not finish", STEP_GUARD_S, mark)  # the daemon's recovery event
         watch.signal(signal.SIGINT)
-        assert wait_until(lambda: watch.proc.poll() is not None, STEP_GUARD_S)  # type: ignore[union-attr]
+        # (over 30 s beside two busy loops at load ~20: the guard is the start-up one)
+        assert wait_until(lambda: watch.proc.poll() is not None, GUARD_S)  # type: ignore[union-attr]
         assert watch.proc.returncode == 0
     finally:
         if client is not None:

@@ -22,7 +22,7 @@ import pytest
 #: only their order matters, so keep the list roughly current when a long test is added or cut
 LONGEST_S: dict[str, float] = {
     "test_fly_px4.py": 240.0,
-    "test_ops_demo.py::test_readme_demo_command_flies_and_reports": 165.0,
+    "test_ops_demo.py::test_readme_demo_command_flies_and_reports": 150.0,
     "test_sim_fidelity_px4.py": 120.0,
     "test_daemon_e2e.py::test_plan_fly_pause_resume_abort": 95.0,
     "test_daemon_swap_recovery.py": 80.0,
@@ -31,12 +31,12 @@ LONGEST_S: dict[str, float] = {
     "test_daemon_e2e.py::test_sigterm_mid_flight_lands_the_fleet[return]": 50.0,
     "test_ops_demo.py::test_interrupted_demo_lands_the_fleet_and_leaves_nothing_running": 50.0,
     "test_fly_mission.py": 45.0,
-    "test_ops_report.py": 45.0,
+    "test_ops_report.py": 38.0,
     "test_fly_dropout.py": 50.0,
     "test_vt_replan.py": 50.0,
     "test_vt_sorties.py": 45.0,
     "test_daemon_flood.py": 35.0,
-    "test_sim_mavsdk.py": 35.0,
+    "test_sim_mavsdk.py": 28.0,
     "test_ops_watch.py": 30.0,
     "test_sim_fidelity_link.py": 30.0,
     "test_search_mission.py": 30.0,

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 import yaml
+from sim_helpers import BUSY_DEADMAN_STALL_S
 
 from daemon.cli.processes import wait_until
 
@@ -84,7 +85,8 @@ def write_config(tmp: Path, zport: int, udp_base: int, n: int, fleet_id: str = "
             {"id": f"uav{i + 1}", "url": f"udpin://127.0.0.1:{udp_base + i}",
              "system_id": i + 1, "launch_enu_m": [float(x) for x in launch_points(n)[i]]}
             for i in range(n)]},
-        "flight": {"connect_timeout_s": 15.0, "health_timeout_s": 30.0},
+        "flight": {"connect_timeout_s": 15.0, "health_timeout_s": 30.0,
+                   "deadman_stall_s": BUSY_DEADMAN_STALL_S},
         "zenoh": {"listen": [f"tcp/127.0.0.1:{zport}"]},
         "daemon": {"signal_hold_s": 0.5, "mission_report": False,  # tested by test_ops_demo
                    "planning_worker": "ops_helpers:tiny_plan_worker"},
@@ -182,7 +184,8 @@ def fly_tiny_mission(root: Path, n: int = 2) -> Path:
     plan_path = write_plan(plan, root / "tiny-plan.json")
     cfg = {"fleet": {"vehicles": [{"id": f"uav{i + 1}", "url": f"udpin://127.0.0.1:{base + i}",
                                    "system_id": i + 1} for i in range(n)]},
-           "flight": {"connect_timeout_s": 15.0, "health_timeout_s": 30.0},
+           "flight": {"connect_timeout_s": 15.0, "health_timeout_s": 30.0,
+                      "deadman_stall_s": BUSY_DEADMAN_STALL_S},
            "missions_dir": str(root / "missions")}
     cfg_path = root / "fly.yaml"
     cfg_path.write_text(yaml.safe_dump(cfg))

@@ -19,6 +19,11 @@ from fleet.sim import Autopilot, ParamStore, Setpoint
 #: the suite stretch every wall-clock step, and a wait that succeeds returns at once, so a
 #: generous guard costs a passing test nothing (timing figures live in bench/, not in tests)
 GUARD_SCALE = 5.0
+#: the dead-man's event-loop stall threshold of the real-time flights whose subject is not the
+#: dead-man (tests/test_fly_faults.py, test_fly_freeze.py test it): beside two busy loops the
+#: fly process's loop stalled 0.9 and 2.2 s, and a dead-man pause waits for an operator that
+#: these tests do not play (the dead-man thread streams fresh setpoints meanwhile)
+BUSY_DEADMAN_STALL_S = 5.0
 
 _ports = itertools.count(15540 + (os.getpid() % 400) * 20, 10)
 

@@ -21,7 +21,7 @@ from planner.io import write_plan
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import QUICK_SIM, sim_for, synthetic_plan
-from sim_helpers import GUARD_SCALE, free_base_port
+from sim_helpers import BUSY_DEADMAN_STALL_S, GUARD_SCALE, free_base_port
 
 ROOT = Path(__file__).resolve().parents[1]
 #: a hang guard: ~45 s idle; the process's imports alone took over a minute beside busy loops
@@ -32,7 +32,8 @@ def _config(tmp: Path, base_port: int, n: int) -> Path:
     cfg = {
         "fleet": {"vehicles": [{"id": f"uav{i + 1}", "url": f"udpin://127.0.0.1:{base_port + i}",
                                 "system_id": i + 1} for i in range(n)]},
-        "flight": {"connect_timeout_s": 15.0, "pause_decel_s": 1.5},
+        "flight": {"connect_timeout_s": 15.0, "pause_decel_s": 1.5,
+                   "deadman_stall_s": BUSY_DEADMAN_STALL_S},
         "missions_dir": str(tmp / "missions"),
     }
     path = tmp / "fleet.yaml"

@@ -134,7 +134,10 @@ def test_event_loop_stalls_bridge_then_hold_through_the_deadman_thread() -> None
     plan = synthetic_plan(2)
     base = free_base_port(2)
     with sim_for(plan, base, params=QUICK_SIM) as sim:
-        m = FleetMission(plan, fleet_for(2, base), tolerances(), safety())
+        # a 2 s threshold (not 0.5 s): the short stall (0.6 x) then spans ~20 setpoint rounds,
+        # so a busy machine's starved setpoint thread still gets its >= 2 out (1 of the ~4 of
+        # a 0.3 s stall did, beside two busy loops at load ~18)
+        m = FleetMission(plan, fleet_for(2, base), tolerances(deadman_stall_s=2.0), safety())
         held_in_stall: set[str] = set()
         stalled = threading.Event()
         stop = threading.Event()

@@ -3,7 +3,6 @@ against a real daemon flying simulated vehicles; the daemon killed and restarted
 
 from __future__ import annotations
 
-import contextlib
 import io
 import math
 import signal
@@ -147,30 +146,6 @@ def test_the_view_reads_d_safe_and_the_pause_margin_from_the_status() -> None:
 
 
 @pytest.mark.slow
-def test_a_ctrl_c_lost_in_a_status_query_still_ends_the_view() -> None:
-    """A SIGINT whose KeyboardInterrupt is swallowed inside the status query (zenoh's native
-    wait did this beside two busy loops: the view ran on for minutes) still ends the view."""
-    from daemon.ground import run_watch
-
-    class QueryThatSwallowsCtrlC:  # the query's native code: the interrupt is lost there
-        queries = 0
-
-        def status(self, timeout_s: float = 2.0) -> None:
-            self.queries += 1
-            with contextlib.suppress(KeyboardInterrupt):
-                signal.raise_signal(signal.SIGINT)
-            return None
-
-    client = QueryThatSwallowsCtrlC()
-    model = WatchModel("ops")
-    model.need_status = True
-    with pytest.raises(KeyboardInterrupt):
-        run_watch(client, model, live=False, console=Console(file=io.StringIO()),
-                  duration_s=30.0)
-    assert client.queries == 1
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
-
-
 def test_watch_in_a_terminal_against_a_daemon_killed_and_restarted(tmp_path: Path) -> None:
     from daemon.cli.processes import DaemonProcess, free_tcp_port, free_udp_base
     from daemon.ground import DaemonClient

@@ -21,13 +21,10 @@ returns, the current status is fetched at once.
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import math
-import signal
-import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import Any
 
 from rich.console import Console, Group, RenderableType
@@ -295,53 +292,19 @@ def attach(client: Any, model: WatchModel) -> None:
     client.watch_status(model.on_status)
 
 
-@contextlib.contextmanager
-def _sigint_noted() -> Iterator[threading.Event]:
-    """While inside: Ctrl-C (SIGINT) sets the returned event as well as raising
-    KeyboardInterrupt. A KeyboardInterrupt raised while the main thread waits in zenoh's native
-    code (a ``status`` query) can be lost there: seen beside two busy loops, the view ran on for
-    minutes after SIGINT; the loop checks the event and raises it again. Outside the main thread
-    (no signal handlers there) the event is never set."""
-    noted = threading.Event()
-    previous = signal.getsignal(signal.SIGINT)
-    if threading.current_thread() is not threading.main_thread() or not callable(previous):
-        yield noted  # not the main thread, or SIGINT ignored / not Python's: left alone
-        return
-
-    def on_sigint(signum: int, frame: Any) -> None:
-        noted.set()
-        previous(signum, frame)  # Python's default raises KeyboardInterrupt
-
-    signal.signal(signal.SIGINT, on_sigint)
-    try:
-        yield noted
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
 def run_watch(client: Any, model: WatchModel, *, live: bool = True,
               console: Console | None = None, stop: Callable[[WatchModel], bool] | None = None,
               refresh_hz: float = 4.0, duration_s: float | None = None,
               transient: bool = False, printer: PlainPrinter | None = None) -> None:
     """Show the view until ``stop(model)`` is true, ``duration_s`` passed, or Ctrl-C
     (KeyboardInterrupt propagates to the caller). ``client`` must be open and attached."""
-    with _sigint_noted() as interrupted:
-        _run_watch(client, model, live, console or Console(), stop, refresh_hz, duration_s,
-                   transient, printer, interrupted)
-
-
-def _run_watch(client: Any, model: WatchModel, live: bool, con: Console,
-               stop: Callable[[WatchModel], bool] | None, refresh_hz: float,
-               duration_s: float | None, transient: bool, printer: PlainPrinter | None,
-               interrupted: threading.Event) -> None:
     from rich.live import Live
 
+    con = console or Console()
     period = 1.0 / refresh_hz
     t_end = None if duration_s is None else time.monotonic() + duration_s
 
     def tick() -> bool:
-        if interrupted.is_set():  # a Ctrl-C whose KeyboardInterrupt got lost (_sigint_noted)
-            raise KeyboardInterrupt
         if model.take_need_status():
             try:
                 st = client.status(2.0)

@@ -96,6 +96,14 @@ def write_config(tmp: Path, zport: int, udp_base: int, n: int, fleet_id: str = "
     return path
 
 
+def sigint_default() -> None:
+    """``preexec_fn`` of the processes a test ends with SIGINT (Ctrl-C): SIGINT back to its
+    default, so Python installs its KeyboardInterrupt handler. A test run started in the
+    background by a non-interactive shell (``cmd &``, a CI script) inherits SIGINT *ignored*,
+    and so would every child: the watch and the demo then ran on after the test's SIGINT."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def child_env() -> dict[str, str]:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(REPO), str(TESTS), env.get("PYTHONPATH", "")])
@@ -124,7 +132,8 @@ class PtyProcess:
         e.update({"TERM": "xterm-256color", "COLUMNS": str(cols), "LINES": str(rows)})
         e.pop("NO_COLOR", None)
         self.proc = subprocess.Popen(argv, stdin=slave, stdout=slave, stderr=slave, env=e,
-                                     cwd=cwd, start_new_session=True, close_fds=True)
+                                     cwd=cwd, start_new_session=True, close_fds=True,
+                                     preexec_fn=sigint_default)
         os.close(slave)
         self.master = master
         self._buf = bytearray()

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 from daemon_helpers import processes_in_group, processes_mentioning
-from ops_helpers import PY, REPO, child_env, wait_until
+from ops_helpers import PY, REPO, child_env, sigint_default, wait_until
 
 # hang guards only (the waits end on the demo's output or exit): a demo takes ~2-3 minutes on an
 # idle machine, much longer beside busy loops
@@ -56,7 +56,8 @@ def test_interrupted_demo_lands_the_fleet_and_leaves_nothing_running(tmp_path: P
     with log.open("wb") as f:
         p = subprocess.Popen([PY, "-m", "daemon.cli", "demo", "--quick", "--no-live", "--out",
                               str(out)], stdout=f, stderr=subprocess.STDOUT, cwd=tmp_path,
-                             env=child_env(), start_new_session=True)
+                             env=child_env(), start_new_session=True,
+                             preexec_fn=sigint_default)
     try:
         assert wait_until(lambda: "mission state EXECUTING" in log.read_text(), DEMO_GUARD_S), \
             log.read_text()[-3000:]

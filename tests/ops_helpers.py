@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 import yaml
+from sim_helpers import BUSY_DEADMAN_STALL_S
 
 from daemon.cli.processes import wait_until
 
@@ -84,7 +85,8 @@ def write_config(tmp: Path, zport: int, udp_base: int, n: int, fleet_id: str = "
             {"id": f"uav{i + 1}", "url": f"udpin://127.0.0.1:{udp_base + i}",
              "system_id": i + 1, "launch_enu_m": [float(x) for x in launch_points(n)[i]]}
             for i in range(n)]},
-        "flight": {"connect_timeout_s": 15.0, "health_timeout_s": 30.0},
+        "flight": {"connect_timeout_s": 15.0, "health_timeout_s": 30.0,
+                   "deadman_stall_s": BUSY_DEADMAN_STALL_S},
         "zenoh": {"listen": [f"tcp/127.0.0.1:{zport}"]},
         "daemon": {"signal_hold_s": 0.5, "mission_report": False,  # tested by test_ops_demo
                    "planning_worker": "ops_helpers:tiny_plan_worker"},
@@ -92,6 +94,14 @@ def write_config(tmp: Path, zport: int, udp_base: int, n: int, fleet_id: str = "
     path = tmp / "reconfleet.yaml"
     path.write_text(yaml.safe_dump(cfg))
     return path
+
+
+def sigint_default() -> None:
+    """``preexec_fn`` of the processes a test ends with SIGINT (Ctrl-C): SIGINT back to its
+    default, so Python installs its KeyboardInterrupt handler. A test run started in the
+    background by a non-interactive shell (``cmd &``, a CI script) inherits SIGINT *ignored*,
+    and so would every child: the watch and the demo then ran on after the test's SIGINT."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def child_env() -> dict[str, str]:
@@ -122,7 +132,8 @@ class PtyProcess:
         e.update({"TERM": "xterm-256color", "COLUMNS": str(cols), "LINES": str(rows)})
         e.pop("NO_COLOR", None)
         self.proc = subprocess.Popen(argv, stdin=slave, stdout=slave, stderr=slave, env=e,
-                                     cwd=cwd, start_new_session=True, close_fds=True)
+                                     cwd=cwd, start_new_session=True, close_fds=True,
+                                     preexec_fn=sigint_default)
         os.close(slave)
         self.master = master
         self._buf = bytearray()
@@ -171,8 +182,9 @@ class PtyProcess:
 
 
 def fly_tiny_mission(root: Path, n: int = 2) -> Path:
-    """Fly a tiny plan with ``reconfleet fly`` (fleet-fly's command: FleetMission and
-    MissionRecorder) on a simulated fleet; returns the mission directory it wrote."""
+    """Fly a tiny plan with ``reconfleet fly --no-report`` (fleet-fly's command: FleetMission
+    and MissionRecorder) on a simulated fleet; returns the mission directory it wrote (the
+    report is what the caller tests; fly's own report: tests/test_fly_mission.py)."""
     from daemon.cli.processes import free_udp_base
     from planner.io import write_plan
 
@@ -181,7 +193,8 @@ def fly_tiny_mission(root: Path, n: int = 2) -> Path:
     plan_path = write_plan(plan, root / "tiny-plan.json")
     cfg = {"fleet": {"vehicles": [{"id": f"uav{i + 1}", "url": f"udpin://127.0.0.1:{base + i}",
                                    "system_id": i + 1} for i in range(n)]},
-           "flight": {"connect_timeout_s": 15.0, "health_timeout_s": 30.0},
+           "flight": {"connect_timeout_s": 15.0, "health_timeout_s": 30.0,
+                      "deadman_stall_s": BUSY_DEADMAN_STALL_S},
            "missions_dir": str(root / "missions")}
     cfg_path = root / "fly.yaml"
     cfg_path.write_text(yaml.safe_dump(cfg))
@@ -189,8 +202,8 @@ def fly_tiny_mission(root: Path, n: int = 2) -> Path:
     sim.start()
     try:
         proc = subprocess.run([PY, "-m", "daemon.cli", "fly", str(plan_path), "-c",
-                               str(cfg_path)], cwd=root, capture_output=True, text=True,
-                              timeout=600, env=child_env())  # a hang guard
+                               str(cfg_path), "--no-report"], cwd=root, capture_output=True,
+                              text=True, timeout=600, env=child_env())  # a hang guard
     finally:
         sim.stop()
     if proc.returncode != 0:

@@ -36,7 +36,7 @@ from fly_helpers import (
     tolerances,
     wait_for,
 )
-from sim_helpers import free_base_port
+from sim_helpers import GUARD_SCALE, free_base_port
 from test_fly_stall_bridge import SetpointSpy, short_stall_moves_setpoints
 
 
@@ -52,14 +52,14 @@ async def _start(m: FleetMission) -> asyncio.Task[Any]:
     await m.connect()
     await m.preflight()
     task = asyncio.create_task(m.run())
-    assert await wait_for(lambda: m.phase == "executing" or task.done(), 60.0)
+    assert await wait_for(lambda: m.phase == "executing" or task.done(), 60.0)  # x GUARD_SCALE
     assert m.phase == "executing", m.phase
     return task
 
 
 async def _land_and_finish(m: FleetMission, task: asyncio.Task[Any]) -> Any:
     await m.land()
-    res = await asyncio.wait_for(task, 90.0)
+    res = await asyncio.wait_for(task, GUARD_SCALE * 90.0)
     await m.close()
     return res
 
@@ -134,7 +134,10 @@ def test_event_loop_stalls_bridge_then_hold_through_the_deadman_thread() -> None
     plan = synthetic_plan(2)
     base = free_base_port(2)
     with sim_for(plan, base, params=QUICK_SIM) as sim:
-        m = FleetMission(plan, fleet_for(2, base), tolerances(), safety())
+        # a 2 s threshold (not 0.5 s): the short stall (0.6 x) then spans ~20 setpoint rounds,
+        # so a busy machine's starved setpoint thread still gets its >= 2 out (1 of the ~4 of
+        # a 0.3 s stall did, beside two busy loops at load ~18)
+        m = FleetMission(plan, fleet_for(2, base), tolerances(deadman_stall_s=2.0), safety())
         held_in_stall: set[str] = set()
         stalled = threading.Event()
         stop = threading.Event()

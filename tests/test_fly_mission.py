@@ -21,16 +21,19 @@ from planner.io import write_plan
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import QUICK_SIM, sim_for, synthetic_plan
-from sim_helpers import free_base_port
+from sim_helpers import BUSY_DEADMAN_STALL_S, GUARD_SCALE, free_base_port
 
 ROOT = Path(__file__).resolve().parents[1]
+#: a hang guard: ~45 s idle; the process's imports alone took over a minute beside busy loops
+FLY_GUARD_S = GUARD_SCALE * 120.0
 
 
 def _config(tmp: Path, base_port: int, n: int) -> Path:
     cfg = {
         "fleet": {"vehicles": [{"id": f"uav{i + 1}", "url": f"udpin://127.0.0.1:{base_port + i}",
                                 "system_id": i + 1} for i in range(n)]},
-        "flight": {"connect_timeout_s": 15.0, "pause_decel_s": 1.5},
+        "flight": {"connect_timeout_s": 15.0, "pause_decel_s": 1.5,
+                   "deadman_stall_s": BUSY_DEADMAN_STALL_S},
         "missions_dir": str(tmp / "missions"),
     }
     path = tmp / "fleet.yaml"
@@ -39,6 +42,7 @@ def _config(tmp: Path, base_port: int, n: int) -> Path:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(FLY_GUARD_S + 60.0)
 def test_fly_cli_three_vehicles_all_land_all_captures(tmp_path: Path) -> None:
     plan = synthetic_plan(3, n_captures=3)
     plan_path = tmp_path / "synthetic.plan.json"
@@ -51,12 +55,13 @@ def test_fly_cli_three_vehicles_all_land_all_captures(tmp_path: Path) -> None:
         try:
             proc = subprocess.run(
                 [sys.executable, "-m", "daemon.cli", "fly", str(plan_path), "-c", str(cfg)],
-                cwd=tmp_path, capture_output=True, text=True, timeout=150,
+                cwd=tmp_path, capture_output=True, text=True, timeout=FLY_GUARD_S,
                 env={**os.environ, "PYTHONPATH": str(ROOT)})
         except subprocess.TimeoutExpired as err:  # say where fly stood, not only that it hung
             tail = (err.stderr or b"")
             text = tail.decode(errors="replace") if isinstance(tail, bytes) else tail
-            pytest.fail(f"fly did not end within 150 s; its stderr ends:\n{text[-6000:]}")
+            pytest.fail(f"fly did not end within {FLY_GUARD_S:.0f} s; its stderr ends:\n"
+                        f"{text[-6000:]}")
         images = {f"uav{i + 1}": sim.vehicle(i + 1).true_state().images_captured
                   for i in range(3)}
         on_ground = [not sim.vehicle(i + 1).true_state().armed for i in range(3)]
@@ -101,3 +106,6 @@ def test_fly_cli_three_vehicles_all_land_all_captures(tmp_path: Path) -> None:
               "plan_complete", "landed"):
         assert k in kinds, k
     assert json.loads((mdir / "state.json").read_text())["state"] == "landed"
+    # fly writes the mission report at the end unless --no-report (daemon.cli.fly)
+    assert f"reconfleet fly: report {mdir / 'report.png'}" in proc.stderr.replace("\n", "")
+    assert (mdir / "report.png").read_bytes().startswith(b"\x89PNG")

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from fleet.mission.battery_return import (
+        COLUMN_BELOW_GROUND_M,
         OFFBOARD_LEAD_S,
         REASON,
         battery_status,
@@ -22,10 +23,9 @@ if TYPE_CHECKING:
     from fleet.mission.connect import connect_fleet
     from fleet.mission.core import TIME_SOURCE_SKEW_S, Interrupted, MissionCore
     from fleet.mission.dropout import (
+        CONFLICT_SAMPLES,
         DROP_KINDS,
         RETURN_FAILSAFE,
-        LocalReplanner,
-        Replanner,
         drop_vehicle,
         enabled,
         on_monitor_event,
@@ -33,9 +33,6 @@ if TYPE_CHECKING:
         start,
         status,
         tick,
-        worker_prepare,
-        worker_replan,
-        worker_resplit,
     )
     from fleet.mission.fleet_mission import ASK_WAIT_S, PHASES, FleetMission
     from fleet.mission.handle import FleetSnapshot, MissionHandle, VehicleSnapshot, finite_or_none
@@ -88,6 +85,13 @@ if TYPE_CHECKING:
         resume_blocking,
     )
     from fleet.mission.replan_apply import apply, captures_done, remaining
+    from fleet.mission.replanner import (
+        LocalReplanner,
+        Replanner,
+        worker_prepare,
+        worker_replan,
+        worker_resplit,
+    )
     from fleet.mission.report import build_result, build_snapshot
     from fleet.mission.sequence import RELAND_MODES, fly_sequence, land_all, safe_end
     from fleet.mission.setpoint_round import PreparedRound, send_round, setpoint_for
@@ -129,6 +133,8 @@ __all__ = [
     "BISECT_STEPS",
     "CALL_SHARE",
     "CAPTURE_FIELDS",
+    "COLUMN_BELOW_GROUND_M",
+    "CONFLICT_SAMPLES",
     "DROP_KINDS",
     "ENDED_PHASES",
     "HOME_TRIES",
@@ -259,6 +265,8 @@ _LAZY = {
     "BISECT_STEPS": "fleet.mission.captures",
     "CALL_SHARE": "fleet.mission.refine",
     "CAPTURE_FIELDS": "fleet.mission.records",
+    "COLUMN_BELOW_GROUND_M": "fleet.mission.battery_return",
+    "CONFLICT_SAMPLES": "fleet.mission.dropout",
     "DROP_KINDS": "fleet.mission.dropout",
     "ENDED_PHASES": "fleet.mission.state",
     "HOME_TRIES": "fleet.mission.home_path",
@@ -288,7 +296,7 @@ _LAZY = {
     "IllegalPhaseTransition": "fleet.mission.state",
     "InlinePlanningExecutor": "fleet.mission.planning_worker",
     "Interrupted": "fleet.mission.core",
-    "LocalReplanner": "fleet.mission.dropout",
+    "LocalReplanner": "fleet.mission.replanner",
     "MissionCore": "fleet.mission.core",
     "MissionHandle": "fleet.mission.handle",
     "MissionRecorder": "fleet.mission.records",
@@ -296,7 +304,7 @@ _LAZY = {
     "PreparedRound": "fleet.mission.setpoint_round",
     "ProcessPlanningExecutor": "fleet.mission.planning_worker",
     "RecoveryMission": "fleet.mission.recovery",
-    "Replanner": "fleet.mission.dropout",
+    "Replanner": "fleet.mission.replanner",
     "SortieRun": "fleet.mission.sorties",
     "StreamMode": "fleet.mission.vehicle_run",
     "TrackingStats": "fleet.mission.types",
@@ -376,9 +384,9 @@ _LAZY = {
     "wait_until": "fleet.mission.phases",
     "wall_time_of": "fleet.mission.captures",
     "wanted": "fleet.mission.refine",
-    "worker_prepare": "fleet.mission.dropout",
-    "worker_replan": "fleet.mission.dropout",
-    "worker_resplit": "fleet.mission.dropout",
+    "worker_prepare": "fleet.mission.replanner",
+    "worker_replan": "fleet.mission.replanner",
+    "worker_resplit": "fleet.mission.replanner",
     "write_atomic": "fleet.mission.records",
 }
 

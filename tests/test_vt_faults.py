@@ -172,7 +172,11 @@ def test_separation_breach_pauses_then_holds_every_vehicle() -> None:
 
 def test_loop_stalls_hold_then_resume_rejoins_and_a_stall_in_the_return_continues_it() -> None:
     plan = synthetic_plan(1, base_alt_m=2.0, stagger_m=1.0, side_m=8.0, n_captures=1)
-    f = VtFlight(plan, tol=tolerances(rejoin_tolerance_m=0.3),
+    # rejoin tolerance 0.1 m: Hold brakes uav1 0.13-0.45 m past its commanded point (mission
+    # time 1-5 s of this plan), so the resume needs a rejoin leg wherever the stall falls (0.3 m
+    # sat on that spread: with the simulator's parameter reads answered at once, the 3 s stall
+    # fell where the braking distance was 0.27 m)
+    f = VtFlight(plan, tol=tolerances(rejoin_tolerance_m=0.1),
                  safety_params=safety(d_safe_m=2.0, separation_margin_m=0.4))
     m = f.m
     stall_s = m.tol.deadman_stall_s + 0.7

@@ -339,11 +339,12 @@ def test_client_admits_only_the_daemon_and_follows_its_restart(tmp_path: Path) -
         assert model.states_seen == ["IDLE"] and v["status"]["daemon_zid"] == zid
         assert v["telemetry"] == {} and not any(ev.get("fake") for ev in v["events"])
         assert op.daemon_zid == zid
-        # the operator's watch says so
-        assert v["foreign_samples"] == op.foreign_samples
+        # the operator's watch says so (it counts what the client drops; more may come meanwhile)
+        assert 5 <= v["foreign_samples"] <= op.foreign_samples
         text = Console(width=200, record=True)
         text.print(render(v))
-        assert f"{op.foreign_samples} samples from another session" in text.export_text()
+        # the snapshot's count: the live counter may have moved on since the copy (CI: 7 vs 8)
+        assert f"{v['foreign_samples']} samples from another session" in text.export_text()
         # the daemon restarts: a new session, whose samples the client confirms and admits
         foreign = op.foreign_samples
         d.stop()

@@ -13,6 +13,7 @@ planner (plan_in_worker on the demo scene) is used by ``test_daemon_e2e_planner`
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import os
 import signal
@@ -306,3 +307,28 @@ def alive(pid: int) -> bool:
 def wait_until(cond: Any, timeout_s: float, step_s: float = 0.05) -> bool:
     """daemon.cli.processes.wait_until, polling every 50 ms by default."""
     return _wait_until(cond, timeout_s, step_s)
+
+
+def record_runs(path: Path) -> set[int]:
+    """The ``run`` numbers of the JSON lines in ``path``."""
+    return {json.loads(line).get("run") for line in path.read_text().splitlines() if line}
+
+
+def assert_recovered_records(mdir: Path, run1: dict[str, bytes]) -> None:
+    """A mission directory after a recovered, landed second run: run 1's records untouched (a
+    prefix of each file ``run1`` names), run 2 appended; summary, state and run-2 events say
+    recovered, returned and landed."""
+    for name, before in run1.items():
+        after = (mdir / name).read_bytes()
+        assert after.startswith(before) and len(after) > len(before), name
+        assert record_runs(mdir / name) == {1, 2}, name
+    summary = json.loads((mdir / "summary.json").read_text())
+    assert summary["outcome"] == "landed" and summary["final_state"] == "LANDED"
+    assert summary["run"] == 2 and summary["recovered"] is True
+    assert summary["flown_length_m"] > 1.0
+    state = json.loads((mdir / "state.json").read_text())
+    assert state["run"] == 2 and state["state"] == "landed"
+    kinds = [json.loads(line)["kind"] for line in
+             (mdir / "events.jsonl").read_text().splitlines()
+             if json.loads(line).get("run") == 2]
+    assert "recovered" in kinds and "return" in kinds and "landed" in kinds, kinds

@@ -14,7 +14,6 @@ resume cannot lift, the same recovery of the vehicles in the air, and a daemon k
 
 from __future__ import annotations
 
-import json
 import signal
 from pathlib import Path
 
@@ -22,6 +21,7 @@ import pytest
 from daemon_helpers import (
     TAKEOFF_GUARD_S,
     alive,
+    assert_recovered_records,
     children_of,
     client_for,
     daemon_config,
@@ -39,10 +39,6 @@ from daemon.ground import StatusTracker
 # the timeout is a hang guard: ~2 min on an idle machine, more beside busy loops
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 RECORDS = ("events.jsonl", "telemetry-uav1.jsonl", "telemetry-uav2.jsonl")
-
-
-def _runs(path: Path) -> set[int]:
-    return {json.loads(line).get("run") for line in path.read_text().splitlines() if line}
 
 
 def test_sigkill_mid_flight_restart_recovers_and_returns(tmp_path: Path) -> None:
@@ -129,17 +125,4 @@ def test_sigkill_mid_flight_restart_recovers_and_returns(tmp_path: Path) -> None
             assert wait_until(lambda: (c.status() or {}).get("unfinished") == [], 30)
 
         # both runs' records: run 1 untouched (a prefix of each file), run 2 appended
-        for name, before in run1.items():
-            after = (mdir / name).read_bytes()
-            assert after.startswith(before) and len(after) > len(before), name
-            assert _runs(mdir / name) == {1, 2}, name
-        summary = json.loads((mdir / "summary.json").read_text())
-        assert summary["outcome"] == "landed" and summary["final_state"] == "LANDED"
-        assert summary["run"] == 2 and summary["recovered"] is True
-        assert summary["flown_length_m"] > 1.0
-        state = json.loads((mdir / "state.json").read_text())
-        assert state["run"] == 2 and state["state"] == "landed"
-        kinds = [json.loads(line)["kind"] for line in
-                 (mdir / "events.jsonl").read_text().splitlines()
-                 if json.loads(line).get("run") == 2]
-        assert "recovered" in kinds and "return" in kinds and "landed" in kinds, kinds
+        assert_recovered_records(mdir, run1)

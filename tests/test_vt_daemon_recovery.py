@@ -27,6 +27,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
+from daemon_helpers import assert_recovered_records
 from vt_daemon_helpers import VtDaemon, copy_tree
 
 from fleet.sim import InProcessVehicle
@@ -155,10 +156,6 @@ RECORDS = ("events.jsonl", "telemetry-uav1.jsonl", "telemetry-uav2.jsonl")
 KILLED_LINKS_S = 30.0
 
 
-def _runs(path: Path) -> set[int]:
-    return {json.loads(line).get("run") for line in path.read_text().splitlines() if line}
-
-
 def test_killed_mid_flight_restart_recovers_and_returns(tmp_path: Path) -> None:
     """A daemon dies mid-flight: its links go silent (the vehicles' offboard-loss failsafe
     holds them in the air), what it had written is what the next daemon finds. The restarted
@@ -236,17 +233,4 @@ def test_killed_mid_flight_restart_recovers_and_returns(tmp_path: Path) -> None:
     mdir, run1 = seen["mdir"], seen["run1"]
     assert isinstance(mdir, Path) and isinstance(run1, dict)
     assert all(run1.values()), {k: len(v) for k, v in run1.items()}
-    for name, before in run1.items():
-        after = (mdir / name).read_bytes()
-        assert after.startswith(before) and len(after) > len(before), name
-        assert _runs(mdir / name) == {1, 2}, name
-    summary = json.loads((mdir / "summary.json").read_text())
-    assert summary["outcome"] == "landed" and summary["final_state"] == "LANDED"
-    assert summary["run"] == 2 and summary["recovered"] is True
-    assert summary["flown_length_m"] > 1.0
-    state = json.loads((mdir / "state.json").read_text())
-    assert state["run"] == 2 and state["state"] == "landed"
-    kinds = [json.loads(line)["kind"] for line in
-             (mdir / "events.jsonl").read_text().splitlines()
-             if json.loads(line).get("run") == 2]
-    assert "recovered" in kinds and "return" in kinds and "landed" in kinds, kinds
+    assert_recovered_records(mdir, run1)

@@ -95,13 +95,7 @@ def test_stop_request_mid_flight_lands_the_fleet(tmp_path: Path, how: str) -> No
     vd = VtDaemon(tmp_path, n=2, daemon={"on_signal": how, "signal_hold_s": 1.0})
 
     async def scenario(vd: VtDaemon) -> int:
-        assert (await vd.command("plan", PLAN)).ok
-        await vd.state_is("PLANNED")
-        assert (await vd.command("start")).ok
-        await vd.state_is("EXECUTING")
-        m = vd.ctx.mission
-        assert m is not None
-        await vd.until(lambda: m.mission_time_s >= 1.0, "mission time 1 s")
+        await vd.plan_and_fly(PLAN, 1.0)
         vd.shutdown.request(signal.SIGTERM)
         r = await vd.command("pause")
         assert not r.ok and "shutting down" in (r.error or ""), r

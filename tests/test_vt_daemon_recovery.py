@@ -44,13 +44,7 @@ def test_link_drop_hold_then_resume_rejoins_and_an_rc_hold_stays(tmp_path: Path)
                                      for e in m.events)
 
     async def scenario(vd: VtDaemon) -> None:
-        assert (await vd.command("plan", PLAN)).ok
-        await vd.state_is("PLANNED")
-        assert (await vd.command("start")).ok
-        await vd.state_is("EXECUTING")
-        m = vd.ctx.mission
-        assert m is not None
-        await vd.until(lambda: m.mission_time_s > 1.0, "mission time 1 s")
+        m = await vd.plan_and_fly(PLAN, 1.0)
         uav1, uav2 = vd.sim.vehicle(1), vd.sim.vehicle(2)
         uav2.link_drop(4.0)
         await vd.state_is("PAUSED")
@@ -205,13 +199,7 @@ def test_killed_mid_flight_restart_recovers_and_returns(tmp_path: Path) -> None:
         assert vd2.status()["unfinished"] == []
 
     async def first(vd: VtDaemon) -> None:
-        assert (await vd.command("plan", PLAN)).ok
-        await vd.state_is("PLANNED")
-        assert (await vd.command("start")).ok
-        await vd.state_is("EXECUTING")
-        m = vd.ctx.mission
-        assert m is not None
-        await vd.until(lambda: m.mission_time_s > 3.0, "mission time 3 s")
+        m = await vd.plan_and_fly(PLAN, 3.0)
         mdir = vd.mission_dir
         seen.update(mid=mdir.name, mdir=mdir, mt=float(m.mission_time_s))
         # the daemon dies here: its links go silent, its files stay as they are now

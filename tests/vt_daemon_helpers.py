@@ -191,6 +191,18 @@ class VtDaemon:
         finally:
             self.sim.on_step.remove(check)
 
+    async def plan_and_fly(self, plan_cmd: dict[str, Any], after_s: float) -> Any:
+        """``plan`` then ``start`` (both accepted), until the mission is EXECUTING past mission
+        time ``after_s``; the mission."""
+        assert (await self.command("plan", plan_cmd)).ok
+        await self.state_is("PLANNED")
+        assert (await self.command("start")).ok
+        await self.state_is("EXECUTING")
+        m = self.ctx.mission
+        assert m is not None
+        await self.until(lambda: m.mission_time_s > after_s, f"mission time {after_s:.0f} s")
+        return m
+
     async def state_is(self, state: str, timeout_s: float = WAIT_S) -> None:
         await self.until(lambda: self.state == state, f"state {state}", timeout_s)
 

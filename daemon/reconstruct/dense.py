@@ -11,7 +11,9 @@ poses the sparse stage refined:
    points the photo sees; a candidate SGM cannot match (``stereo_match.rectify_pair``: too few
    shared sparse points, or a disparity range over ``max_disparity_range_px``) takes no slot,
    the next candidate does;
-2. rectification and the disparity range from the sparse points (``stereo_match``); SGM
+2. rectification (``cv2.stereoRectify``'s rotations; each rectified photo framed on its whole
+   footprint at the photos' focal length, ``stereo_match._framing``) and the disparity range
+   from the sparse points (``stereo_match``); SGM
    searches from the pair's own minimum disparity (the second image shifted by it), so a large
    disparity offset costs no image columns;
 3. (part of ``stereo_match.match_pair``) a matched pixel must have a match inside the second
@@ -142,9 +144,10 @@ def stereo_pairs(views: list[View], poses: dict[str, FloatArray], overlap: Float
             out.append((i, j))
     skipped = [w for w in verdict.values() if w != "ok"]
     log.info("dense: %d stereo pairs chosen; partners skipped: %d with under %d shared sparse "
-             "points, %d with a disparity range over %d px", len(out),
-             skipped.count("few_sparse"), params.min_shared_sparse_points,
-             skipped.count("wide_range"), params.max_disparity_range_px)
+             "points, %d with a disparity range over %d px, %d whose photos cannot be framed",
+             len(out), skipped.count("few_sparse"), params.min_shared_sparse_points,
+             skipped.count("wide_range"), params.max_disparity_range_px,
+             skipped.count("unframeable"))
     return out
 
 
@@ -162,8 +165,7 @@ def _pair_points(img1: np.ndarray, img2: np.ndarray, m1: FloatArray, m2: FloatAr
             return _NONE
     rows, cols, dd = match_pair(img1, img2, rect, intr, params)
     p1, p2, rr1 = rect.p1, rect.p2, rect.rr1
-    shape = (intr.width_px, intr.height_px) if rect.vertical else \
-        (intr.height_px, intr.width_px)
+    shape = rect.size_px if rect.vertical else (rect.size_px[1], rect.size_px[0])
     if rect.vertical:  # transposed: row index is rectified x, column is rectified y
         x1, y1 = rows.astype(np.float64), cols.astype(np.float64)
         x2, y2 = x1, y1 - dd

@@ -62,6 +62,10 @@ class DenseParams(_Model):
     max_disparity_range_px: int = Field(
         256, ge=16, description="widest SGM disparity search (after the shift to the pair's "
                                 "own minimum disparity); partners needing more are skipped")
+    max_rect_area_ratio: float = Field(
+        2.0, ge=0.25, description="rectified image area, at most this many photos' areas: each "
+                                  "rectified photo is framed on its whole footprint at the "
+                                  "photos' focal length, reduced to fit (stereo_match)")
     disparity_margin_px: int = Field(16, ge=0,
                                      description="widening of the sparse points' range, each side")
     min_disparity_px: float = Field(

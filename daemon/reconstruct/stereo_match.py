@@ -1,12 +1,16 @@
 """One stereo pair: rectification, its disparity search range, and SGM over that range.
 
-- ``rectify_pair``: ``cv2.stereoRectify`` (zero disparity at the principal points, ``alpha``
-  0); a pair whose baseline is mostly vertical in the image is matched transposed, so that SGM
-  always searches along rows. The disparity search range comes from the sparse points
-  projected into both rectified images (2nd-98th percentile, widened by ``disparity_margin_px``
-  on each side, rounded up to SGM's multiple of 16), so no scene depth is assumed. A pair is
-  not matched (``None``) when fewer than ``min_shared_sparse_points`` sparse points fall in
-  both rectified images, or when the range is wider than ``max_disparity_range_px``.
+- ``rectify_pair``: ``cv2.stereoRectify``'s rotations, each rectified photo framed on its own
+  whole footprint (``_framing``: the photos' focal length, reduced to keep the area within
+  ``max_rect_area_ratio`` photos; rows shared, so epipolar lines line up; the framing's offset
+  is part of the disparity); a pair whose baseline is mostly vertical in the image is matched
+  transposed, so that SGM always searches along rows. The disparity search range comes from
+  the sparse points projected into both rectified images (2nd-98th percentile, widened by
+  ``disparity_margin_px`` on each side, rounded up to SGM's multiple of 16), so no scene depth
+  is assumed. A pair is not matched (``None``) when a photo's footprint cannot be framed (its
+  border over 80 deg off the rectified axis: the epipole in or near the photo), when fewer
+  than ``min_shared_sparse_points`` sparse points fall in both rectified images, or when the
+  range is wider than ``max_disparity_range_px``.
 - ``match_pair``: SGM searches *from the pair's own minimum disparity* ``dmin``: the second
   image is shifted by ``dmin`` columns (and both padded on the left by the range), so that
   OpenCV's search starts at 0. OpenCV leaves the first ``minDisparity + numDisparities``
@@ -34,13 +38,18 @@ from planner.arrays import FloatArray
 _SGM_STEP_PX = 16  # OpenCV: numDisparities must be a multiple of 16
 _SGM_SUBPIXEL = 16.0  # OpenCV: disparities come as fixed point, 4 fractional bits
 _RANGE_PERCENTILES = (2.0, 98.0)
+_BORDER_SAMPLES = 32  # points per side of a photo's border for its rectified footprint
+_MAX_RAY_DEG = 80.0  # border rays farther than this from the rectified axis are not framed
 
 
 @dataclass(frozen=True)
 class PairRect:
     """Rectification of one pair: ``rr1``/``rr2`` (3, 3) rotations, ``p1``/``p2`` (3, 4)
-    rectified projections, ``vertical`` (matched transposed), SGM range [``dmin_px``,
-    ``dmin_px + ndisp_px``), ``n_shared`` sparse points in both rectified images."""
+    rectified projections, ``size_px`` (width, height) of both rectified images, ``vertical``
+    (matched transposed), SGM range [``dmin_px``, ``dmin_px + ndisp_px``), ``offset_px`` the
+    part of every disparity that is the two images' framing (principal points 1 - 2 along the
+    search axis; the geometric disparity is ``d - offset_px``), ``n_shared`` sparse points in
+    both rectified images."""
 
     rr1: FloatArray
     rr2: FloatArray
@@ -50,12 +59,74 @@ class PairRect:
     dmin_px: int
     ndisp_px: int
     n_shared: int
+    size_px: tuple[int, int]
+    offset_px: float = 0.0
+
+
+def _footprint(k_inv: FloatArray, rr: FloatArray, size: tuple[int, int]
+               ) -> tuple[FloatArray, FloatArray] | None:
+    """(2,) lower and upper normalised rectified coordinates (x / z, y / z) of one photo's
+    border seen through the rectifying rotation ``rr``; ``None`` when under half of the border
+    lies within ``_MAX_RAY_DEG`` of the rectified axis (the epipole is in or near the photo:
+    planar rectification cannot hold it)."""
+    w, h = size
+    t = np.linspace(0.0, 1.0, _BORDER_SAMPLES)
+    u = np.concatenate([t * w, t * w, np.zeros_like(t), np.full_like(t, w)])
+    v = np.concatenate([np.zeros_like(t), np.full_like(t, h), t * h, t * h])
+    rays = rr @ (k_inv @ np.stack([u, v, np.ones_like(u)]))
+    ok = rays[2] > math.cos(math.radians(_MAX_RAY_DEG)) * np.linalg.norm(rays, axis=0)
+    if ok.mean() < 0.5:
+        return None
+    xy = rays[:2, ok] / rays[2, ok]
+    return np.asarray(xy.min(axis=1)), np.asarray(xy.max(axis=1))
+
+
+def _framing(intr: Intrinsics, rr1: FloatArray, rr2: FloatArray, axis: int,
+             max_area_ratio: float) -> tuple[FloatArray, FloatArray, tuple[int, int]] | None:
+    """Rectified intrinsics ``k1``, ``k2`` (3, 3) and the common image size (w, h) px that
+    frame each photo's whole footprint (``_footprint``): across the search axis both share the
+    rows both photos cover (epipolar lines must line up), along it each photo is framed on its
+    own footprint (the framing's offset is part of the disparity, found from the sparse points);
+    the focal length is the photos' own, reduced so that the area stays within
+    ``max_area_ratio`` of a photo's. ``None``: a footprint cannot be framed or the photos share
+    no rows."""
+    k_inv = np.asarray(np.linalg.inv(intr.matrix()), dtype=np.float64)
+    size = (intr.width_px, intr.height_px)
+    fp1, fp2 = _footprint(k_inv, rr1, size), _footprint(k_inv, rr2, size)
+    if fp1 is None or fp2 is None:
+        return None
+    other = 1 - axis
+    lo_o, hi_o = max(fp1[0][other], fp2[0][other]), min(fp1[1][other], fp2[1][other])
+    if hi_o <= lo_o:
+        return None
+    along = max(fp1[1][axis] - fp1[0][axis], fp2[1][axis] - fp2[0][axis])
+    f = intr.focal_px
+    area = (f * along) * (f * (hi_o - lo_o))
+    cap = max_area_ratio * size[0] * size[1]
+    if area > cap:
+        f *= math.sqrt(cap / area)
+    ext = [0, 0]
+    ext[axis] = math.ceil(f * along)
+    ext[other] = math.ceil(f * (hi_o - lo_o))
+    ks = []
+    for fp in (fp1, fp2):
+        k = np.array([[f, 0.0, 0.0], [0.0, f, 0.0], [0.0, 0.0, 1.0]])
+        k[axis, 2] = -f * fp[0][axis]
+        k[other, 2] = -f * lo_o
+        ks.append(k)
+    return ks[0], ks[1], (max(ext[0], 1), max(ext[1], 1))
 
 
 def rectify_pair(m1: FloatArray, m2: FloatArray, intr: Intrinsics, sparse_pts: FloatArray,
                  params: DenseParams) -> tuple[PairRect | None, str]:
     """The pair's rectification and disparity range, or ``None`` and why not
-    (``"few_sparse"``, ``"wide_range"``); the reason is ``"ok"`` otherwise."""
+    (``"unframeable"``, ``"few_sparse"``, ``"wide_range"``); the reason is ``"ok"`` otherwise.
+
+    The rotations are ``cv2.stereoRectify``'s; the rectified images' intrinsics and size are
+    not (``_framing``): OpenCV frames both on a common principal point, which for a baseline
+    with a component along the optical axis (between two strips of oblique photos, or photos
+    at two heights of an orbit) lies far outside the photo and, at ``alpha`` 0, zooms the
+    rectified images 3-4x onto a small part of the photos."""
     k = intr.matrix()
     size = (intr.width_px, intr.height_px)
     r1, t1 = m1[:, :3], m1[:, 3]
@@ -63,11 +134,22 @@ def rectify_pair(m1: FloatArray, m2: FloatArray, intr: Intrinsics, sparse_pts: F
     rel_r = r2 @ r1.T
     rel_t = t2 - rel_r @ t1
     no_dist = np.zeros(5)
-    rr1, rr2, p1, p2, _q, _, _ = cv2.stereoRectify(k, no_dist, k, no_dist, size, rel_r,
-                                                   rel_t.reshape(3, 1),
-                                                   flags=cv2.CALIB_ZERO_DISPARITY, alpha=0)
-    vertical = bool(abs(p2[1, 3]) > abs(p2[0, 3]))
+    rr1, rr2, _p1, _p2, _q, _, _ = cv2.stereoRectify(k, no_dist, k, no_dist, size, rel_r,
+                                                     rel_t.reshape(3, 1),
+                                                     flags=cv2.CALIB_ZERO_DISPARITY, alpha=0)
+    rr1 = np.asarray(rr1, dtype=np.float64)
+    rr2 = np.asarray(rr2, dtype=np.float64)
+    base_r = rr1 @ (-rel_r.T @ rel_t)  # camera 2's centre in the rectified camera-1 frame
+    vertical = bool(abs(base_r[1]) > abs(base_r[0]))
     axis = 1 if vertical else 0
+    framed = _framing(intr, rr1, rr2, axis, params.max_rect_area_ratio)
+    if framed is None:
+        return None, "unframeable"
+    k1, k2, rsize = framed
+    shift = np.zeros(3)
+    shift[axis] = -base_r[axis]
+    p1 = np.hstack([k1, np.zeros((3, 1))])
+    p2 = np.hstack([k2, (k2 @ shift).reshape(3, 1)])
     pc1 = sparse_pts @ r1.T + t1
     xr = pc1[pc1[:, 2] > 0] @ rr1.T  # rectified camera-1 frame
     h1 = xr @ p1[:, :3].T + p1[:, 3]
@@ -77,7 +159,7 @@ def rectify_pair(m1: FloatArray, m2: FloatArray, intr: Intrinsics, sparse_pts: F
     u2 = h2[ok, :2] / h2[ok, 2:]
     inside = np.ones(len(u1), dtype=bool)
     for u in (u1, u2):
-        inside &= (u[:, 0] >= 0) & (u[:, 0] < size[0]) & (u[:, 1] >= 0) & (u[:, 1] < size[1])
+        inside &= (u[:, 0] >= 0) & (u[:, 0] < rsize[0]) & (u[:, 1] >= 0) & (u[:, 1] < rsize[1])
     n_shared = int(inside.sum())
     if n_shared < params.min_shared_sparse_points:
         return None, "few_sparse"
@@ -88,9 +170,8 @@ def rectify_pair(m1: FloatArray, m2: FloatArray, intr: Intrinsics, sparse_pts: F
     ndisp = math.ceil((hi - lo + 2 * margin) / _SGM_STEP_PX) * _SGM_STEP_PX
     if ndisp > params.max_disparity_range_px:
         return None, "wide_range"
-    return PairRect(np.asarray(rr1, dtype=np.float64), np.asarray(rr2, dtype=np.float64),
-                    np.asarray(p1, dtype=np.float64), np.asarray(p2, dtype=np.float64),
-                    vertical, dmin, ndisp, n_shared), "ok"
+    return PairRect(rr1, rr2, p1, p2, vertical, dmin, ndisp, n_shared, rsize,
+                    float(k1[axis, 2] - k2[axis, 2])), "ok"
 
 
 def _shifted(b: np.ndarray, pad: int, shift: int) -> np.ndarray:
@@ -113,7 +194,7 @@ def match_pair(img1: np.ndarray, img2: np.ndarray, rect: PairRect, intr: Intrins
     image has texture (grey std >= ``min_texture_std``), and both it and its match lie in the
     part of the rectified images that the photos cover."""
     k = intr.matrix()
-    size = (intr.width_px, intr.height_px)
+    size = rect.size_px
     no_dist = np.zeros(5)
     map1 = cv2.initUndistortRectifyMap(k, no_dist, rect.rr1, rect.p1, size, cv2.CV_32FC1)
     map2 = cv2.initUndistortRectifyMap(k, no_dist, rect.rr2, rect.p2, size, cv2.CV_32FC1)
@@ -148,7 +229,7 @@ def match_pair(img1: np.ndarray, img2: np.ndarray, rect: PairRect, intr: Intrins
     # a point in front of both cameras has disparity -p2[axis, 3] / z: that sign, and at least
     # min_disparity_px (smaller is beyond any depth the pair can measure: near-infinite points)
     front_sign = -math.copysign(1.0, rect.p2[1 if rect.vertical else 0, 3])
-    keep = in_b & (d * front_sign >= params.min_disparity_px)
+    keep = in_b & ((d - rect.offset_px) * front_sign >= params.min_disparity_px)
     # a cost minimum on the range's first or last disparity is the clamp, not a match
     keep &= (d > rect.dmin_px + 1) & (d < rect.dmin_px + rect.ndisp_px - 2)
     return rows[keep], cols[keep], d[keep]

@@ -70,6 +70,8 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
         await vd.state_is("ABORTED")
         await vd.flight_done()
         assert vd.on_ground()
+        st = vd.status()  # the state's number: one per change since IDLE (0)
+        assert st["state"] == "ABORTED" and st["state_seq"] == len(vd.states()) - 1, st
 
     vd.run(scenario)
     assert vd.states() == ["IDLE", "PLANNING", "PLANNED", "PREFLIGHT", "TAKEOFF", "EXECUTING",
@@ -88,6 +90,17 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
     assert {"state", "phase"} <= kinds, kinds
     seq = [e["seq"] for e in events if "seq" in e]
     assert seq == sorted(seq) and len(set(seq)) == len(seq)
+    # every event names its state's number (state_seq), in the events' order; a state event
+    # the number of the state it announces, one more than the one before
+    daemon_events = [e for e in events if "state_seq" in e]
+    numbers = [e["state_seq"] for e in daemon_events]
+    assert numbers == sorted(numbers) and {"state"} <= {e["kind"] for e in daemon_events}
+    changes = [e for e in daemon_events if e["kind"] == "state"]
+    assert all(e["state"] == e["data"]["to"] for e in changes), changes
+    assert [e["state_seq"] for e in changes] == list(range(
+        changes[0]["state_seq"], changes[0]["state_seq"] + len(changes))), changes
+    states = vd.states()  # the number of a state: its place among the states since IDLE
+    assert all(states[e["state_seq"]] == e["state"] for e in changes), (states, changes)
 
 
 @pytest.mark.parametrize("how", ["land", "return"])

@@ -18,7 +18,7 @@ if TYPE_CHECKING:
         DaemonUnreachable,
     )
     from daemon.ground.daemon_source import DaemonSource, Deliver, StatusQuery, status_of_reply
-    from daemon.ground.status_tracker import StatusTracker
+    from daemon.ground.status_tracker import StateOrder, StatusTracker
     from daemon.ground.watch import (
         LEVEL_STYLE,
         PlainPrinter,
@@ -47,6 +47,7 @@ __all__ = [
     "Deliver",
     "PlainPrinter",
     "SeparationLimits",
+    "StateOrder",
     "StatusQuery",
     "StatusTracker",
     "WatchModel",
@@ -70,6 +71,7 @@ _LAZY = {
     "Deliver": "daemon.ground.daemon_source",
     "PlainPrinter": "daemon.ground.watch",
     "SeparationLimits": "daemon.ground.watch_model",
+    "StateOrder": "daemon.ground.status_tracker",
     "StatusQuery": "daemon.ground.daemon_source",
     "StatusTracker": "daemon.ground.status_tracker",
     "WatchModel": "daemon.ground.watch_model",

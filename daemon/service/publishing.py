@@ -58,12 +58,22 @@ class Publisher:
     def event(self, kind: str, message: str, *, vehicle_id: str | None = None,
               data: dict[str, Any] | None = None, level: Level = "info",
               record: bool = True) -> None:
+        self._event(kind, message, vehicle_id=vehicle_id, data=data, level=level,
+                    record=record)
+
+    def _event(self, kind: str, message: str, *, vehicle_id: str | None = None,
+               data: dict[str, Any] | None = None, level: Level = "info",
+               record: bool = True, tr: Transition | None = None) -> None:
+        """The event, naming the state it happened in (the state ``tr`` led to, if given)
+        and that state's number (``state_seq``, daemon.wire.models, Ordering)."""
         ctx = self.ctx
         self._seq["event"] += 1
         snap = ctx.snapshot()
-        ev = payloads.build_event(self._seq["event"], kind, message, state=ctx.sm.state.value,
-                                  vehicle_id=vehicle_id, data=data, level=level,
-                                  mission_time_s=(snap or {}).get("mission_time_s"))
+        state, state_seq = ((ctx.sm.state.value, ctx.sm.state_seq) if tr is None else
+                            (tr.after.value, tr.state_seq))
+        ev = payloads.build_event(self._seq["event"], kind, message, state=state,
+                                  state_seq=state_seq, vehicle_id=vehicle_id, data=data,
+                                  level=level, mission_time_s=(snap or {}).get("mission_time_s"))
         self.iface.publish_event(ev)
         if record and ctx.mission_log is not None:
             ctx.mission_log.event(ev.wire())
@@ -73,9 +83,9 @@ class Publisher:
     def transition(self, tr: Transition) -> None:
         if not tr.applied or tr.before is tr.after:
             return
-        self.event("state", f"{tr.before.value} -> {tr.after.value}: {tr.reason}",
-                   data={"from": tr.before.value, "to": tr.after.value, "trigger": tr.trigger,
-                         "aborting": self.ctx.sm.aborting})
+        self._event("state", f"{tr.before.value} -> {tr.after.value}: {tr.reason}",
+                    data={"from": tr.before.value, "to": tr.after.value,
+                          "trigger": tr.trigger, "aborting": self.ctx.sm.aborting}, tr=tr)
         self.write_state(force=True)
         self.publish_status()
 
@@ -103,7 +113,8 @@ class Publisher:
         gate = self.iface.gate
         return payloads.build_status(
             fleet_id=self.cfg.fleet_id, zid=self.iface.zid, seq=self._seq["status"],
-            state=ctx.sm.state.value, since_unix=ctx.sm.since_unix, reason=ctx.sm.reason,
+            state=ctx.sm.state.value, state_seq=ctx.sm.state_seq,
+            since_unix=ctx.sm.since_unix, reason=ctx.sm.reason,
             aborting=ctx.sm.aborting, snapshot=ctx.snapshot(), vehicle_ids=ctx.vehicle_ids,
             mission_id=ml.directory.name if ml else None,
             plan={k: v for k, v in ctx.plan_meta.items() if k != "metrics"}

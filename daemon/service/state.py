@@ -145,17 +145,24 @@ class Transition:
     trigger: str
     applied: bool
     reason: str = ""
+    state_seq: int = 0  # the ``StateMachine.state_seq`` of ``after``
 
 
 @dataclass
 class StateMachine:
-    """The mission state with its guards. ``clock`` gives wall time for ``since_unix``."""
+    """The mission state with its guards. ``clock`` gives wall time for ``since_unix``.
+
+    ``state_seq`` numbers the states: 0 for the initial one, +1 at every change of ``state``.
+    It goes on the wire with the state (``state_seq`` of the status and of every event), so a
+    client can order what the status and the events say about the state (they travel on
+    different keys and may arrive in either order)."""
 
     clock: Callable[[], float] = time.time
     state: MissionState = S.IDLE
     reason: str = ""
     aborting: bool = False
     since_unix: float = field(default=0.0)
+    state_seq: int = 0
     history: list[Transition] = field(default_factory=list)
 
     def __post_init__(self) -> None:
@@ -194,13 +201,16 @@ class StateMachine:
                 raise ValueError(f"unknown state-machine event {name!r}")
             log.debug("event %s ignored in state %s", name, self.state.value)
             return Transition(self.state, self.state, name, False,
-                              f"event {name} does not apply in state {self.state.value}")
+                              f"event {name} does not apply in state {self.state.value}",
+                              self.state_seq)
         return self._move(nxt, name, reason or name,
                           aborting=self.aborting and nxt in (S.RETURNING, S.PAUSED))
 
     def _move(self, nxt: MissionState, trigger: str, reason: str, aborting: bool) -> Transition:
         before = self.state
-        tr = Transition(before, nxt, trigger, True, reason)
+        if nxt is not before:
+            self.state_seq += 1
+        tr = Transition(before, nxt, trigger, True, reason, self.state_seq)
         self.state = nxt
         self.reason = reason
         self.aborting = aborting

@@ -12,6 +12,14 @@ Schemas: ``reconfleet.status/1``, ``reconfleet.telemetry/1``, ``reconfleet.progr
 newer daemon may add fields, an older client still reads the ones it knows. Nested blocks whose
 shape belongs to another module (``plan``, ``planning``, ``safety``, ``recovery``, event
 ``data``) stay JSON objects.
+
+Ordering: ``status.seq`` orders statuses, ``event.seq`` events; ``state_seq`` (status and every
+event, the number of the ``state`` they name: 0 at the daemon's start, +1 at every change, see
+daemon.service.state.StateMachine) orders what both say about the state, since the two keys
+may arrive in either order. All three restart from 0 with the daemon: they compare only
+between samples naming the same ``daemon_zid``. ``state_seq`` came after schema version 1
+(optional, absent from older daemons: a client then has no common order; see
+daemon.ground.status_tracker).
 """
 
 from __future__ import annotations
@@ -90,6 +98,8 @@ class StatusPayload(WirePayload):
     # a client needs state and seq (ordering); the daemon always sends fleet_id and t_unix
     state: str
     seq: int
+    state_seq: int | None = Field(None, description="the number of ``state`` (module "
+                                  "docstring, Ordering)")
     fleet_id: str | None = None
     t_unix: float | None = None
     state_since_unix: float | None = None
@@ -186,6 +196,9 @@ class EventPayload(WirePayload):
     message: str = ""
     vehicle_id: str | None = None
     state: str | None = None
+    state_seq: int | None = Field(None, description="the number of ``state`` (module "
+                                  "docstring, Ordering); of a ``state`` event: the number of "
+                                  "``data.to``")
     mission_time_s: float | None = None
     data: dict[str, Any] = Field(default_factory=dict)
 

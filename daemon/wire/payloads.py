@@ -138,7 +138,8 @@ def build_status(*, fleet_id: str, zid: str, seq: int, state: str, since_unix: f
                  vehicle_ids: list[str], mission_id: str | None, plan: dict[str, Any] | None,
                  planning: dict[str, Any] | None, unfinished: list[dict[str, Any]],
                  last_error: str | None, d_safe_m: float,
-                 safety: dict[str, Any] | None = None, **extra: Any) -> StatusPayload:
+                 safety: dict[str, Any] | None = None, state_seq: int | None = None,
+                 **extra: Any) -> StatusPayload:
     """The status; ``extra``: the optional fields of ``StatusPayload`` (pause_id, commands,
     recovery, loop_lag_max_ms, ...) given when known."""
     snap = snapshot or {}
@@ -153,6 +154,7 @@ def build_status(*, fleet_id: str, zid: str, seq: int, state: str, since_unix: f
         seq=seq,
         t_unix=time.time(),
         state=state,
+        state_seq=state_seq,
         state_since_unix=since_unix,
         reason=reason,
         aborting=aborting,
@@ -206,15 +208,18 @@ def progress_payload(state: str, snapshot: dict[str, Any] | None,
 
 def build_event(seq: int, kind: str, message: str, *, state: str,
                 vehicle_id: str | None = None, data: dict[str, Any] | None = None,
-                mission_time_s: float | None = None, level: Level = "info") -> EventPayload:
+                mission_time_s: float | None = None, level: Level = "info",
+                state_seq: int | None = None) -> EventPayload:
+    """``state_seq``: the number of ``state`` (daemon.wire.models, Ordering)."""
     return EventPayload(seq=seq, t_unix=time.time(), kind=kind, level=level, message=message,
-                        vehicle_id=vehicle_id, state=state,
+                        vehicle_id=vehicle_id, state=state, state_seq=state_seq,
                         mission_time_s=_num(mission_time_s), data=data or {})
 
 
 def event_payload(seq: int, kind: str, message: str, *, state: str,
                   vehicle_id: str | None = None, data: dict[str, Any] | None = None,
-                  mission_time_s: float | None = None, level: Level = "info") -> dict[str, Any]:
+                  mission_time_s: float | None = None, level: Level = "info",
+                  state_seq: int | None = None) -> dict[str, Any]:
     """``build_event`` as its JSON object."""
     return build_event(seq, kind, message, state=state, vehicle_id=vehicle_id, data=data,
-                       mission_time_s=mission_time_s, level=level).wire()
+                       mission_time_s=mission_time_s, level=level, state_seq=state_seq).wire()

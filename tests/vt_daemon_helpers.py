@@ -35,7 +35,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).parent))
 from daemon_helpers import daemon_config, free_tcp_port, free_udp_base, launch_points
-from vt_helpers import VT_SIM
+from vt_helpers import VT_SIM, until_stepped
 
 from daemon.config import ReconfleetConfig, load_config
 from daemon.errors import CommandRejected
@@ -174,22 +174,14 @@ class VtDaemon:
     # ---- waits (futures resolved after physics steps) ----------------------------------------
     async def until(self, cond: Callable[[], bool], what: str, timeout_s: float = WAIT_S) -> None:
         """Until ``cond()`` holds, checked now and after every physics step."""
-        if cond():
-            return
-        fut: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        await until_stepped(self.sim, cond, what, timeout_s, self.describe)
 
-        def check() -> None:
-            if not fut.done() and cond():
-                fut.set_result(None)
-        self.sim.on_step.append(check)
-        try:
-            await asyncio.wait_for(fut, timeout_s)
-        except TimeoutError:
-            raise AssertionError(f"waiting for {what}: not within {timeout_s:.0f} s "
-                                 f"(virtual); state {self.state}; states {self.states()}; "
-                                 f"recent events {self.event_kinds()[-12:]}") from None
-        finally:
-            self.sim.on_step.remove(check)
+    def describe(self) -> str:
+        """The last state seen: state, mission time, states, recent events (a failed wait)."""
+        m = self.ctx.mission
+        mt = f", mission time {m.mission_time_s:.1f} s" if m is not None else ""
+        return (f"state {self.state}{mt}; states {self.states()}; "
+                f"recent events {self.event_kinds()[-12:]}")
 
     async def plan_and_fly(self, plan_cmd: dict[str, Any], after_s: float) -> Any:
         """``plan`` then ``start`` (both accepted), until the mission is EXECUTING past mission

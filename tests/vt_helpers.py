@@ -49,6 +49,42 @@ VT_SIM = FAST_SIM.model_copy(update={"physics_rate_hz": 50.0})
 WAIT_S = 120.0
 
 
+async def settle(fut: asyncio.Future[Any], what: str, timeout_s: float,
+                 describe: Callable[[], str], ends: asyncio.Future[Any] | None = None) -> Any:
+    """``fut``'s result once it is done; an AssertionError naming ``what``, why it was not
+    (``timeout_s`` of virtual time passed, or ``ends``, the flight's task, ended first) and
+    ``describe()`` (the last state seen, recent events) otherwise."""
+    waits: set[asyncio.Future[Any]] = {fut}
+    if ends is not None:
+        waits.add(ends)
+    done, _ = await asyncio.wait(waits, timeout=timeout_s, return_when=asyncio.FIRST_COMPLETED)
+    if fut in done:
+        return fut.result()
+    fut.cancel()
+    why = "the flight ended" if ends is not None and ends.done() else \
+        f"not within {timeout_s:.0f} s (virtual)"
+    raise AssertionError(f"waiting for {what}: {why}; {describe()}")
+
+
+async def until_stepped(sim: InProcessFleet, cond: Callable[[], bool], what: str,
+                        timeout_s: float, describe: Callable[[], str],
+                        ends: asyncio.Future[Any] | None = None) -> None:
+    """Until ``cond()`` holds, checked now and after every physics step of ``sim`` (a future:
+    nothing polls); fails as ``settle`` does."""
+    if cond():
+        return
+    fut: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+
+    def check() -> None:
+        if not fut.done() and cond():
+            fut.set_result(None)
+    sim.on_step.append(check)
+    try:
+        await settle(fut, what, timeout_s, describe, ends)
+    finally:
+        sim.on_step.remove(check)
+
+
 class VtFlight:
     """One mission flown in virtual time (see the module docstring)."""
 
@@ -112,21 +148,12 @@ class VtFlight:
                 await self.m.close()
 
     # --- waits (futures, resolved by events or physics steps) -------------------------------
-    async def _wait(self, fut: asyncio.Future[Any], timeout_s: float, what: str) -> Any:
-        waits: set[asyncio.Future[Any]] = {fut}
-        if self._task is not None:
-            waits.add(self._task)
-        done, _ = await asyncio.wait(waits, timeout=timeout_s,
-                                     return_when=asyncio.FIRST_COMPLETED)
-        if fut in done:
-            return fut.result()
-        fut.cancel()
+    def describe(self) -> str:
+        """The last state seen: phase, mission time, recent events (for a failed wait)."""
         recent = [f"{e.kind}: {e.message}" for e in self.m.events
                   if e.kind not in ("status_text", "flight_mode")][-12:]
-        why = "run() ended" if self._task is not None and self._task.done() else \
-            f"not within {timeout_s:.0f} s (virtual)"
-        raise AssertionError(f"waiting for {what}: {why}; phase {self.m.phase}; recent "
-                             "events:\n  " + "\n  ".join(recent))
+        return (f"phase {self.m.phase}, mission time {self.m.mission_time_s:.1f} s; recent "
+                "events:\n  " + "\n  ".join(recent))
 
     async def event(self, kind: str, vehicle: str | None = None,
                     timeout_s: float = WAIT_S) -> FlightEvent:
@@ -143,7 +170,8 @@ class VtFlight:
                 fut.set_result(e)
         self.m.on_event.append(on)
         try:
-            ev: FlightEvent = await self._wait(fut, timeout_s, f"event {kind}")
+            ev: FlightEvent = await settle(fut, f"event {kind}", timeout_s, self.describe,
+                                           self._task)
             return ev
         finally:
             self.m.on_event.remove(on)
@@ -151,18 +179,7 @@ class VtFlight:
     async def until(self, cond: Callable[[], bool], what: str,
                     timeout_s: float = WAIT_S) -> None:
         """Until ``cond()`` holds, checked now and after every physics step."""
-        if cond():
-            return
-        fut: asyncio.Future[None] = asyncio.get_running_loop().create_future()
-
-        def check() -> None:
-            if not fut.done() and cond():
-                fut.set_result(None)
-        self.sim.on_step.append(check)
-        try:
-            await self._wait(fut, timeout_s, what)
-        finally:
-            self.sim.on_step.remove(check)
+        await until_stepped(self.sim, cond, what, timeout_s, self.describe, self._task)
 
     async def executing(self, tau_s: float) -> None:
         """Until the fleet executes its plan at mission time ``tau_s`` or later."""

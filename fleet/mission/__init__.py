@@ -113,6 +113,7 @@ if TYPE_CHECKING:
         swap_record,
     )
     from fleet.mission.sorties import SortieRun, end_sortie, mission_clock_s, request_next, swap
+    from fleet.mission.stall import StalledMission, StallResponse
     from fleet.mission.state import (
         AIRBORNE_PHASES,
         ENDED_PHASES,
@@ -174,6 +175,8 @@ __all__ = [
     "RecoveryMission",
     "Replanner",
     "SortieRun",
+    "StallResponse",
+    "StalledMission",
     "StreamMode",
     "TrackingStats",
     "VehicleRun",
@@ -306,6 +309,8 @@ _LAZY = {
     "RecoveryMission": "fleet.mission.recovery",
     "Replanner": "fleet.mission.replanner",
     "SortieRun": "fleet.mission.sorties",
+    "StallResponse": "fleet.mission.stall",
+    "StalledMission": "fleet.mission.stall",
     "StreamMode": "fleet.mission.vehicle_run",
     "TrackingStats": "fleet.mission.types",
     "VehicleRun": "fleet.mission.vehicle_run",

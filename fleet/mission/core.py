@@ -6,8 +6,9 @@ vehicle (``runs``), the clocks, the safety monitor, the captures, the dead-man a
 Its public methods are what the phase functions (fleet.mission.phases, sequence, watch, rejoin,
 recovery) may do to it: emit an event, set the phase, take an operator request, wait for one or
 for a condition, run a task in the mission's TaskGroup, stop streaming to a vehicle, Hold every
-vehicle, react to a dead-man stall; what is measured and planned now is computed in
-fleet.mission.planned. ``fleet.mission.fleet_mission.FleetMission`` builds the run and the
+vehicle. Its answer to a ground-process stall is ``stall`` (fleet.mission.stall); what is
+measured and planned now is computed in fleet.mission.planned.
+``fleet.mission.fleet_mission.FleetMission`` builds the run and the
 operator commands on it.
 """
 
@@ -30,6 +31,7 @@ from fleet.mission.captures import CaptureScheduler, wall_time_of
 from fleet.mission.planned import planned_pair_separation, planned_positions, vehicle_samples
 from fleet.mission.records import MissionRecorder
 from fleet.mission.sorties import SortieRun
+from fleet.mission.stall import StallResponse
 from fleet.mission.state import FleetPhase, check_transition
 from fleet.mission.types import FlightEvent, match_vehicles
 from fleet.mission.vehicle_run import VehicleRun, _flags, _view
@@ -110,8 +112,9 @@ class MissionCore:
         for vid, vp in self.vplans.items():
             self.captures.add_vehicle(vid, list(vp.captures))
         period_s = 1.0 / tol.setpoint_rate_hz
+        self.stall = StallResponse(self)  # a ground-process stall: fleet.mission.stall
         self.deadman = DeadMan(list(self.vehicles.values()), tol.deadman_stall_s,
-                               on_trip=self._deadman_tripped_threadsafe,
+                               on_trip=self.stall.tripped_threadsafe,
                                # with the setpoint thread the stream bridges a stall itself
                                bridge=None if tol.setpoint_thread else self._bridge_setpoints,
                                bridge_after_s=tol.stall_bridge_after_ticks * period_s,
@@ -126,7 +129,6 @@ class MissionCore:
         self.armed_once = False
         self.safe_end_done = False
         self.fault_hook: Callable[[str], None] | None = None
-        self._stall_handled = False
         # a dead-man trip during the return legs: fly_return continues them (no operator wait)
         self.return_stalled = False
         # re-planning when a vehicle drops out (fleet.mission.dropout): the re-planner (a
@@ -153,7 +155,6 @@ class MissionCore:
         self._request_wakers: list[asyncio.Event] = []  # MissionCore.wait_until's events
         self._phase_changed = asyncio.Event()
         self._tg: asyncio.TaskGroup | None = None
-        self._loop: asyncio.AbstractEventLoop | None = None
         self.duration_s = max(float(vp.trajectory.duration_s) for vp in self.vplans.values())
 
     # --- per-vehicle views: the names of the parallel dicts ``runs`` replaced (writable) ------
@@ -268,8 +269,9 @@ class MissionCore:
         """Remember the running event loop (the dead-man's thread calls back into it); a
         ``FleetError`` when the mission's time source is not the loop's clock (asyncio's waits
         and the mission clock would disagree)."""
-        self._loop = asyncio.get_running_loop()
-        skew_s = abs(self._loop.time() - self.time_source.now())
+        loop = asyncio.get_running_loop()
+        self.stall.bind(loop)
+        skew_s = abs(loop.time() - self.time_source.now())
         if skew_s > TIME_SOURCE_SKEW_S:
             raise FleetError(f"the mission's time source is {skew_s:.1f} s off the event "
                              "loop's clock: use MonotonicTime with asyncio's loop, VirtualTime "
@@ -348,7 +350,7 @@ class MissionCore:
         self.emit("hold", f"Hold commanded on every vehicle: {why}", level=logging.WARNING,
                   failures=bad)
 
-    # --- telemetry and the dead-man ----------------------------------------------------------
+    # --- telemetry and the dead-man's bridge (a stall: fleet.mission.stall) ------------------
     def on_telemetry_change(self, vid: str, stream: str, value: Any) -> None:
         """The vehicles' listener (fleet.link.vehicle.Vehicle.add_listener), on the event loop."""
         if stream == "status_text":
@@ -363,53 +365,7 @@ class MissionCore:
                 # a mode change after the failsafe (an RC pilot, or the autopilot): final
                 run.failsafe_mode = None
 
-    def stalled(self) -> None:
-        """The dead-man tripped (the loops or its thread saw the stall): stop mission time at
-        the stall's start, stream nothing more, and stay paused until an operator resumes
-        (the vehicles count as held by us, so ``resume()`` re-enters offboard). During the
-        return legs (a safe end) no operator is waited for: ``return_stalled`` makes
-        ``fly_return`` continue them once the dead-man's Hold commands ran."""
-        if self._stall_handled:
-            return
-        self._stall_handled = True
-        start = self.deadman.trip_stall_start_s
-        self.clock.freeze(start)
-        if self.return_clock is not None:
-            self.return_clock.freeze(start)
-        for c in self.home_clocks():
-            c.freeze(start)
-        for r in self.runs.values():
-            if r.stream is not None:
-                r.held_by_us = True
-            r.stop_stream()
-        if self._phase is FleetPhase.EXECUTING:
-            self.set_phase(FleetPhase.PAUSED)
-        gap = self.clock.now_s() - start if start is not None else float("nan")
-        if self._phase is FleetPhase.RETURNING:  # the safe end goes on (fly_return)
-            self.return_stalled = True
-            self.emit("deadman_stall", f"ground process stalled for {gap:.2f} s during the "
-                      "return legs: every vehicle commanded to Hold; the return legs continue",
-                      level=logging.WARNING, stall_s=gap)
-            return
-        self.emit("deadman_stall", f"ground process stalled for {gap:.2f} s: mission paused, "
-                  "every vehicle commanded to Hold; resume to continue", level=logging.WARNING,
-                  stall_s=gap)
-
     def _bridge_setpoints(self) -> None:
         """The dead-man thread's round during a short loop stall (fleet.safety.deadman): the
         setpoints
         the loop would send now. FleetMission sends them; the core has no streams."""
-
-    def _deadman_tripped_threadsafe(self, stall_start_s: float, results: dict[str, str]) -> None:
-        loop = self._loop
-        if loop is not None:
-            with contextlib.suppress(RuntimeError):
-                loop.call_soon_threadsafe(self._deadman_tripped, stall_start_s, results)
-
-    def _deadman_tripped(self, stall_start_s: float, results: dict[str, str]) -> None:
-        self.stalled()
-        self.emit("deadman", "event loop stalled: the dead-man commanded Hold on every "
-                  "vehicle", level=logging.WARNING, results=results,
-                  commanded_after_s=(self.deadman.trip_commanded_s or 0.0) - stall_start_s)
-        self.deadman.reset()
-        self._stall_handled = False

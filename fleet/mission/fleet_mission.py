@@ -287,7 +287,7 @@ class FleetMission(MissionCore):
         """The setpoints on the event loop (``FlightTolerances.setpoint_thread`` off)."""
         async for tick in self.clock.ticks(self.tol.setpoint_rate_hz, self.tol.late_tick_s):
             if not self.deadman.beat():
-                self.stalled()
+                self.stall.handle()
                 continue
             self._send_setpoints(tick.now_s, tick.state)
             self._captures_due(tick.state.tau_s)
@@ -300,7 +300,7 @@ class FleetMission(MissionCore):
                 raise FleetError(f"the setpoint thread failed: {stream.failed!r}") \
                     from stream.failed
             if not self.deadman.beat():
-                self.stalled()
+                self.stall.handle()
                 continue
             self._captures_due(self.clock.state_at(tick.now_s).tau_s)
 

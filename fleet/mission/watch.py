@@ -29,7 +29,7 @@ async def monitor_loop(m: MissionCore) -> None:
     while True:
         await asyncio.sleep(period)
         if m.deadman.check():
-            m.stalled()
+            m.stall.handle()
         m.fault("monitor")
         now = m.clock.now_s()
         for vid, r in m.runs.items():

@@ -7,6 +7,7 @@ import socket
 import struct
 import time
 from collections import Counter
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -52,6 +53,18 @@ class RawGcs:
                 out.append((time.monotonic(), m))
         return out
 
+    def recv_until(self, done: Callable[[list[tuple[float, Any]]], bool],
+                   guard_s: float) -> list[tuple[float, Any]]:
+        """Messages until ``done(the messages so far)``; ``guard_s`` of wall time is a hang
+        guard (an AssertionError), not a bound on anything measured."""
+        out: list[tuple[float, Any]] = []
+        end = time.monotonic() + guard_s
+        while not done(out):
+            if time.monotonic() > end:
+                raise AssertionError(f"not done within {guard_s:.0f} s: {len(out)} messages")
+            out.extend(self.recv(0.05))
+        return out
+
     def send(self, msg: Any) -> None:
         assert self.peer is not None
         self.sock.sendto(msg.pack(self.mav), self.peer)
@@ -83,13 +96,60 @@ def gcs_fleet():  # type: ignore[no-untyped-def]
         gcs.close()
 
 
+#: PX4 SIH's stream rates (Hz) the simulator keeps (fleet.sim.telemetry); ATTITUDE 50, not 100
+SIH_RATES_HZ = {"LOCAL_POSITION_NED": 30.0, "GLOBAL_POSITION_INT": 50.0, "ATTITUDE": 50.0,
+                "SYS_STATUS": 5.0, "HEARTBEAT": 1.0}
+#: the span of simulator time the rates are counted over (s)
+RATE_WINDOW_S = 1.5
+#: messages a count may be off rate * window: one at the window's ends (the schedule is
+#: absolute, each message leaves at the first physics step at or after its time)
+RATE_SLACK = 1.0
+#: the messages that carry the simulator's clock (``time_boot_ms``)
+STAMPED = ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT")
+#: a hang guard on the boot and the window (wall time), not a bound
+RATES_GUARD_S = 30.0
+
+
+def sim_times_s(msgs: list[Any]) -> list[float | None]:
+    """Each message's time on the simulator's clock (s since its boot): its own
+    ``time_boot_ms``, or for one without (HEARTBEAT, SYS_STATUS) that of the next stamped one
+    (one socket sends them in order, loopback delivers them in order); None after the last."""
+    out: list[float | None] = [None] * len(msgs)
+    nxt: float | None = None
+    for i in range(len(msgs) - 1, -1, -1):
+        if msgs[i].get_type() in STAMPED:
+            nxt = msgs[i].time_boot_ms / 1000.0
+        out[i] = nxt
+    return out
+
+
 def test_streams_rates_and_heartbeat(gcs_fleet) -> None:  # type: ignore[no-untyped-def]
+    """Stream rates counted on the simulator's own clock (the messages' ``time_boot_ms``), so a
+    loaded machine that delays the messages does not change the count; a wrong rate does."""
     gcs, _fleet = gcs_fleet
-    msgs = gcs.recv(1.5)
-    counts = Counter(m.get_type() for _, m in msgs if m.get_srcComponent() == 1)
-    assert 22 <= counts["LOCAL_POSITION_NED"] <= 45  # 30 Hz over ~1 s after boot
-    assert 35 <= counts["GLOBAL_POSITION_INT"] <= 75  # 50 Hz
-    assert counts["HEARTBEAT"] >= 1 and counts["SYS_STATUS"] >= 5
+
+    def autopilot(got: list[tuple[float, Any]]) -> list[Any]:
+        return [m for _, m in got if m.get_srcComponent() == 1]
+
+    def window_start_s(ap: list[Any]) -> float | None:  # the first position after boot
+        return next((m.time_boot_ms / 1000.0 for m in ap
+                     if m.get_type() == "LOCAL_POSITION_NED"), None)
+
+    def window_seen(got: list[tuple[float, Any]]) -> bool:
+        ap = autopilot(got)
+        t0 = window_start_s(ap)
+        last = next((m.time_boot_ms / 1000.0 for m in reversed(ap)
+                     if m.get_type() in STAMPED), None)
+        return t0 is not None and last is not None and last > t0 + RATE_WINDOW_S + 0.1
+
+    msgs = gcs.recv_until(window_seen, RATES_GUARD_S)
+    ap = autopilot(msgs)
+    t0 = window_start_s(ap)
+    assert t0 is not None
+    counts = Counter(m.get_type() for m, t in zip(ap, sim_times_s(ap), strict=True)
+                     if t is not None and t0 <= t < t0 + RATE_WINDOW_S)
+    for name, hz in SIH_RATES_HZ.items():
+        assert abs(counts[name] - hz * RATE_WINDOW_S) <= RATE_SLACK, (name, counts)
     hb = next(m for _, m in msgs if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1)
     assert (hb.type, hb.autopilot, hb.base_mode, hb.custom_mode) == (2, 12, 0x1D, 50593792)
     assert any(m.get_type() == "GPS_GLOBAL_ORIGIN" for _, m in msgs)  # once at boot

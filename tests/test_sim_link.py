@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 import socket
 import struct
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from typing import Any
 
@@ -28,42 +29,83 @@ from fleet.sim import (
 )
 from planner.params import GeoOrigin
 
+#: a hang guard on one exchange with the simulator over loopback (wall time), not a bound
+ANSWER_GUARD_S = 10.0
+#: the ground station's socket buffer (B; the kernel caps it at net.core.rmem_max)
+RECV_BUFFER_BYTES = 4 * 1024 * 1024
+
 
 class RawGcs:
-    """A minimal ground station: listens on the vehicle's target port, replies to its source."""
+    """A minimal ground station: listens on the vehicle's target port, replies to its source.
+
+    What arrives goes into a backlog in arrival order; ``first`` takes messages from it up to the
+    one it waits for, ``recv_until`` until a condition on them holds: waits on what the
+    simulator sends, with wall time only as a hang guard (``ANSWER_GUARD_S``)."""
 
     def __init__(self, port: int) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        # room for seconds of telemetry: a starved test process drops none (up to rmem_max)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECV_BUFFER_BYTES)
         self.sock.bind(("127.0.0.1", port))
         self.sock.settimeout(0.05)
         self.mav = mavlink2.MAVLink(None, srcSystem=245, srcComponent=190)
         self.mav.robust_parsing = True
         self.peer: tuple[str, int] | None = None
+        self._backlog: deque[tuple[float, Any]] = deque()
+
+    def _pull(self) -> None:
+        """One datagram (or a socket timeout) into the backlog."""
+        try:
+            data, addr = self.sock.recvfrom(65535)
+        except TimeoutError:
+            return
+        self.peer = addr
+        now = time.monotonic()
+        self._backlog.extend((now, m) for m in self.mav.parse_buffer(data) or [])
 
     def recv(self, seconds: float) -> list[tuple[float, Any]]:
-        out = []
+        """Everything for ``seconds`` of wall time (to let traffic pass, not to measure it)."""
         end = time.monotonic() + seconds
         while time.monotonic() < end:
-            try:
-                data, addr = self.sock.recvfrom(65535)
-            except TimeoutError:
-                continue
-            self.peer = addr
-            for m in self.mav.parse_buffer(data) or []:
-                out.append((time.monotonic(), m))
+            self._pull()
+        out = list(self._backlog)
+        self._backlog.clear()
         return out
 
     def recv_until(self, done: Callable[[list[tuple[float, Any]]], bool],
-                   guard_s: float) -> list[tuple[float, Any]]:
+                   guard_s: float = ANSWER_GUARD_S) -> list[tuple[float, Any]]:
         """Messages until ``done(the messages so far)``; ``guard_s`` of wall time is a hang
         guard (an AssertionError), not a bound on anything measured."""
         out: list[tuple[float, Any]] = []
         end = time.monotonic() + guard_s
-        while not done(out):
+        while True:
+            out.extend(self._backlog)
+            self._backlog.clear()
+            if done(out):
+                return out
             if time.monotonic() > end:
                 raise AssertionError(f"not done within {guard_s:.0f} s: {len(out)} messages")
-            out.extend(self.recv(0.05))
-        return out
+            self._pull()
+
+    def first(self, want: Callable[[Any], bool], what: str,
+              guard_s: float = ANSWER_GUARD_S) -> tuple[Any, list[Any]]:
+        """The first message ``want`` accepts and the ones before it (taken from the backlog;
+        the later ones stay there)."""
+        before: list[Any] = []
+        end = time.monotonic() + guard_s
+        while True:
+            while self._backlog:
+                _, m = self._backlog.popleft()
+                if want(m):
+                    return m, before
+                before.append(m)
+            if time.monotonic() > end:
+                raise AssertionError(f"no {what} within {guard_s:.0f} s")
+            self._pull()
+
+    def booted(self) -> None:
+        """Until the autopilot sends its position (booted, GPS ok; its address learnt)."""
+        self.first(lambda m: m.get_type() == "LOCAL_POSITION_NED", "position after boot")
 
     def send(self, msg: Any) -> None:
         assert self.peer is not None
@@ -72,12 +114,18 @@ class RawGcs:
     def command(self, cmd: int, *p: float, comp: int = 1) -> Any:
         params = [*p] + [0.0] * (7 - len(p))
         self.send(self.mav.command_long_encode(1, comp, cmd, 0, *params))
-        end = time.monotonic() + 1.0
-        while time.monotonic() < end:
-            for _, m in self.recv(0.05):
-                if m.get_type() == "COMMAND_ACK" and m.command == cmd:
-                    return m
-        raise AssertionError(f"no ACK for command {cmd}")
+        ack, _ = self.first(lambda m: m.get_type() == "COMMAND_ACK" and m.command == cmd,
+                            f"ACK for command {cmd}")
+        return ack
+
+    def ping(self, seq: int) -> list[Any]:
+        """PING ``seq`` and what arrived before its answer (the simulator answers in order:
+        what a request sent before it would answer has come by then)."""
+        self.send(self.mav.ping_encode(123456, seq, 0, 0))
+        reply, before = self.first(lambda m: m.get_type() == "PING" and m.seq == seq,
+                                   f"PING {seq} answer")
+        assert reply.target_system == 245 and reply.time_usec == 123456
+        return before
 
     def close(self) -> None:
         self.sock.close()
@@ -146,10 +194,15 @@ def test_streams_rates_and_heartbeat(gcs_fleet) -> None:  # type: ignore[no-unty
     ap = autopilot(msgs)
     t0 = window_start_s(ap)
     assert t0 is not None
-    counts = Counter(m.get_type() for m, t in zip(ap, sim_times_s(ap), strict=True)
-                     if t is not None and t0 <= t < t0 + RATE_WINDOW_S)
+    in_window = [m for m, t in zip(ap, sim_times_s(ap), strict=True)
+                 if t is not None and t0 <= t < t0 + RATE_WINDOW_S]
+    counts = Counter(m.get_type() for m in in_window)
+    # messages lost on the way (gaps in the autopilot's MAVLink sequence) may be missing
+    lost = sum((b.get_seq() - a.get_seq() - 1) % 256 for a, b in itertools.pairwise(in_window))
     for name, hz in SIH_RATES_HZ.items():
-        assert abs(counts[name] - hz * RATE_WINDOW_S) <= RATE_SLACK, (name, counts)
+        want = hz * RATE_WINDOW_S
+        assert want - RATE_SLACK - lost <= counts[name] <= want + RATE_SLACK, \
+            (name, lost, counts)
     hb = next(m for _, m in msgs if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1)
     assert (hb.type, hb.autopilot, hb.base_mode, hb.custom_mode) == (2, 12, 0x1D, 50593792)
     assert any(m.get_type() == "GPS_GLOBAL_ORIGIN" for _, m in msgs)  # once at boot
@@ -157,38 +210,49 @@ def test_streams_rates_and_heartbeat(gcs_fleet) -> None:  # type: ignore[no-unty
     assert cams and cams[0].type == mavlink2.MAV_TYPE_CAMERA
 
 
+def _param(gcs: RawGcs) -> Any:
+    pv, _ = gcs.first(lambda m: m.get_type() == "PARAM_VALUE", "PARAM_VALUE")
+    return pv
+
+
 def test_commands_params_and_ping(gcs_fleet) -> None:  # type: ignore[no-untyped-def]
     gcs, fleet = gcs_fleet
-    gcs.recv(0.7)
+    gcs.booted()
     ack = gcs.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 148)
     assert ack.result == 0
     assert gcs.command(31999).result == mavlink2.MAV_RESULT_UNSUPPORTED
     assert gcs.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 259).result == mavlink2.MAV_RESULT_DENIED
     gcs.send(gcs.mav.command_long_encode(1, 1, mavlink2.MAV_CMD_REQUEST_MESSAGE, 0, 148,
                                          0, 0, 0, 0, 0, 0))
-    av = [m for _, m in gcs.recv(0.5) if m.get_type() == "AUTOPILOT_VERSION"]
-    assert av and av[0].capabilities == 0xE8FF
-    # SET_MESSAGE_INTERVAL: LOCAL_POSITION_NED to 5 Hz
+    av, _ = gcs.first(lambda m: m.get_type() == "AUTOPILOT_VERSION", "AUTOPILOT_VERSION")
+    assert av.capabilities == 0xE8FF
+    # SET_MESSAGE_INTERVAL: LOCAL_POSITION_NED to 5 Hz, counted over 1 s of the simulator's
+    # clock (the messages' time_boot_ms; the interval takes effect at once)
     assert gcs.command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 200000).result == 0
-    n = sum(1 for _, m in gcs.recv(1.0) if m.get_type() == "LOCAL_POSITION_NED")
-    assert 3 <= n <= 8
+
+    def positions_s(got: list[tuple[float, Any]]) -> list[float]:
+        return [m.time_boot_ms / 1000.0 for _, m in got if m.get_type() == "LOCAL_POSITION_NED"]
+
+    lpn = positions_s(gcs.recv_until(lambda got: (t := positions_s(got)) != [] and
+                                     t[-1] >= t[0] + 1.0))
+    n = sum(1 for t in lpn if t < lpn[0] + 1.0)
+    assert abs(n - 5) <= RATE_SLACK, lpn
     # parameters: ints bytewise in the float, unknown names get no answer
     gcs.send(gcs.mav.param_request_read_encode(1, 1, b"COM_OBL_RC_ACT", -1))
-    pv = [m for _, m in gcs.recv(0.3) if m.get_type() == "PARAM_VALUE"]
-    assert pv and pv[0].param_type == 6 and wire_float_to_int(pv[0].param_value) == 0
+    pv = _param(gcs)
+    assert pv.param_type == 6 and wire_float_to_int(pv.param_value) == 0
     gcs.send(gcs.mav.param_set_encode(1, 1, b"COM_OBL_RC_ACT", int_to_wire_float(5), 6))
-    pv = [m for _, m in gcs.recv(0.3) if m.get_type() == "PARAM_VALUE"]
-    assert pv and wire_float_to_int(pv[0].param_value) == 5
+    assert wire_float_to_int(_param(gcs).param_value) == 5
     assert fleet.vehicle(1).store.get_int("COM_OBL_RC_ACT") == 5
     # the feed-forward's parameters are answered (no drag, no D term: the dynamics' own)
     for name, want in (("SIH_KDV", 0.0), ("MPC_XY_VEL_D_ACC", 0.0), ("SIH_MASS", 1.0)):
         gcs.send(gcs.mav.param_request_read_encode(1, 1, name.encode(), -1))
-        pv = [m for _, m in gcs.recv(0.3) if m.get_type() == "PARAM_VALUE"]
-        assert pv and pv[0].param_type == 9 and pv[0].param_value == want, name
+        pv = _param(gcs)
+        assert pv.param_type == 9 and pv.param_value == want, name
     gcs.send(gcs.mav.param_request_read_encode(1, 1, b"NO_SUCH_PARAM", -1))
-    assert not [m for _, m in gcs.recv(0.3) if m.get_type() == "PARAM_VALUE"]
+    assert not [m for m in gcs.ping(76) if m.get_type() == "PARAM_VALUE"]
     gcs.send(gcs.mav.param_request_list_encode(1, 1))
-    allp = [m for _, m in gcs.recv(0.5) if m.get_type() == "PARAM_VALUE"]
+    allp = [m for m in gcs.ping(77) if m.get_type() == "PARAM_VALUE"]  # all of them, once
     assert len(allp) == allp[0].param_count and len(allp) >= 16
     names = {m.param_id for m in allp}
     for required in ("MIS_TAKEOFF_ALT", "COM_OF_LOSS_T", "COM_RCL_EXCEPT", "NAV_DLL_ACT",
@@ -196,23 +260,34 @@ def test_commands_params_and_ping(gcs_fleet) -> None:  # type: ignore[no-untyped
                      "MPC_XY_VEL_MAX", "MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_MAX_DN", "MPC_XY_P",
                      "RTL_RETURN_ALT", "SYS_FAILURE_EN", "MAV_SYS_ID"):
         assert required in names
-    # PING request -> reply with the same seq to us
-    gcs.send(gcs.mav.ping_encode(123456, 77, 0, 0))
-    pings = [m for _, m in gcs.recv(0.3) if m.get_type() == "PING" and m.seq == 77]
-    assert pings and pings[0].target_system == 245 and pings[0].time_usec == 123456
+    # PING request -> reply with the same seq to us (checked in RawGcs.ping)
 
 
 def test_link_drop_stops_heartbeats_for_its_duration(gcs_fleet) -> None:  # type: ignore[no-untyped-def]
+    """Silent for the drop's 2 s of simulated time (the messages' own clock), then back."""
     gcs, fleet = gcs_fleet
-    gcs.recv(0.6)
-    fleet.vehicle(1).link_drop(2.0)
-    t_drop = time.monotonic()
-    msgs = gcs.recv(3.8)
-    hbs = [t for t, m in msgs if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1]
-    anything = [t for t, _ in msgs if t > t_drop + 0.05]  # (not what was already in flight)
-    assert anything and anything[0] - t_drop >= 1.9  # silent for the whole drop
-    assert anything[0] - t_drop <= 3.5  # (generous: a loaded machine)
-    assert hbs  # and heartbeats are back after it
+    gcs.booted()
+    v = fleet.vehicle(1)
+    before_s = v.t
+    v.link_drop(2.0)
+    after_s = v.t  # the drop began between the two (in simulated time)
+
+    def stamp_s(m: Any) -> float | None:
+        return m.time_boot_ms / 1000.0 if m.get_type() in STAMPED else None
+
+    def heartbeat_back(got: list[tuple[float, Any]]) -> bool:
+        back = [i for i, (_, m) in enumerate(got) if (t := stamp_s(m)) is not None
+                and t > after_s]
+        return bool(back) and any(m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1
+                                  for _, m in got[back[0]:])
+
+    got = [m for _, m in gcs.recv_until(heartbeat_back)]
+    stamps = [t for m in got if (t := stamp_s(m)) is not None]
+    resumed = [t for t in stamps if t > after_s]
+    assert resumed[0] >= before_s + 2.0 - 1e-3, (before_s, after_s, resumed[:3])
+    # back at the end of the drop (+ one physics step and one 50 Hz period)
+    assert resumed[0] <= after_s + 2.0 + 0.03, (before_s, after_s, resumed[:3])
+    assert all(t <= after_s or t >= before_s + 2.0 - 1e-3 for t in stamps)
 
 
 def test_scheduled_fault_from_spec() -> None:
@@ -222,7 +297,10 @@ def test_scheduled_fault_from_spec() -> None:
                      params=SimParams(boot_s=0.3), faults=[parse_fault("uav1:gps_loss:0.8")])
     try:
         fleet.start()
-        msgs = gcs.recv(1.6)
+        # 1.6 s of the simulator's clock (0.8 s after the loss: GPS_RAW_INT at 8 Hz, SYS_STATUS
+        # at 5 Hz have spoken since)
+        msgs = gcs.recv_until(lambda got: any(m.get_type() == "ATTITUDE" and
+                                              m.time_boot_ms >= 1600 for _, m in got))
     finally:
         fleet.stop()
         gcs.close()
@@ -279,7 +357,7 @@ def test_setpoint_decoding_local_body_and_global() -> None:
 
 def test_garbage_and_malformed_commands_do_not_hurt(gcs_fleet) -> None:  # type: ignore[no-untyped-def]
     gcs, fleet = gcs_fleet
-    gcs.recv(0.6)
+    gcs.booted()
     rng = np.random.default_rng(5)
     assert gcs.peer is not None
     for _ in range(50):
@@ -307,7 +385,7 @@ def test_injected_clock_and_speed_drive_simulated_time() -> None:
         time.sleep(0.3)
         assert fleet.vehicle(1).t == 0.0  # the clock stands still: so does the vehicle
         now[0] += 1.5
-        deadline = time.monotonic() + 3.0
+        deadline = time.monotonic() + 30.0  # a hang guard
         while fleet.vehicle(1).t < 1.49 and time.monotonic() < deadline:
             time.sleep(0.02)
         assert fleet.vehicle(1).t == pytest.approx(1.5, abs=0.011)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import shutil
 import subprocess
+import threading
 import time
 from pathlib import Path
 
@@ -17,6 +18,7 @@ import pytest
 import zenoh
 from daemon_helpers import (
     DAEMON_UP_GUARD_S,
+    PLAN_GUARD_S,
     REPO,
     DaemonProcess,
     daemon_config,
@@ -86,7 +88,13 @@ def test_viewer_watches_operator_commands_wrong_password_fails(tmp_path: Path,
         try:
             with client(zport, certs, "viewer", VIEW_PW) as viewer:
                 seen: list[dict] = []
-                viewer.subscribe_status(seen.append)
+                planned = threading.Event()
+
+                def on_status(st: dict) -> None:
+                    seen.append(st)
+                    if st.get("state") == "PLANNED":
+                        planned.set()
+                viewer.subscribe_status(on_status)
                 st = viewer.status()
                 assert st is not None and st["state"] == "IDLE"
                 assert viewer.daemon_alive()
@@ -99,9 +107,7 @@ def test_viewer_watches_operator_commands_wrong_password_fails(tmp_path: Path,
                 # the operator can
                 r = op.command("plan", {"params": {"search": {"max_rounds": 1}}})
                 assert r.ok and r.state == "PLANNING", r
-                deadline = time.monotonic() + 60
-                while viewer.status()["state"] != "PLANNED" and time.monotonic() < deadline:
-                    time.sleep(0.2)
+                assert planned.wait(PLAN_GUARD_S), seen[-1:]  # the viewer sees the plan end
                 assert viewer.status()["state"] == "PLANNED"
                 assert viewer.plan() is not None  # viewers may read the plan
                 r = viewer.command("start", timeout_s=1.5)
@@ -387,10 +393,11 @@ def test_command_reply_from_another_session_is_not_the_daemons(tmp_path: Path) -
         rep = op.command("land", {})
         assert rep.replied and not rep.raw.get("fake"), rep.raw
         assert not rep.ok and rep.state == "IDLE", rep  # the daemon: nothing to land
+        gone = threading.Event()
+        op.watch_liveliness(lambda key, alive: None if alive or not key.endswith(
+            "/alive/daemon") else gone.set())
         d.stop()  # the daemon goes away: the fake is the only answer, and it is not one
-        end = time.monotonic() + 10.0
-        while op.daemon_alive(0.5) and time.monotonic() < end:
-            time.sleep(0.1)
+        assert gone.wait(DAEMON_UP_GUARD_S), "the daemon's liveliness token stayed"
         rep = op.command("land", {}, timeout_s=2.0)
         assert not rep.raw.get("fake") and not rep.ok and not rep.replied, rep
         assert rep.error == NO_REPLY and op.foreign_samples >= 1

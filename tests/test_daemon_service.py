@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import signal
 import socket
-import time
 from pathlib import Path
 
 import pytest
@@ -98,7 +97,8 @@ def test_bad_and_out_of_state_commands_change_nothing(tmp_path: Path) -> None:
         assert c.command("pause").state == "PLANNING"  # and commands are answered
         r = c.command("abort")
         assert r.ok and r.state == "IDLE", r
-        time.sleep(0.5)
+        assert tr.wait_for(lambda t: (t.latest or {}).get("state") == "IDLE" and not (
+            (t.latest or {}).get("planning") or {}).get("running"), DAEMON_UP_GUARD_S), tr.latest
         st = c.status()
         assert st["state"] == "IDLE" and st["plan"] is None and not st["planning"]["running"]
 

@@ -7,7 +7,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -136,8 +135,7 @@ def test_sigterm_stops_cleanly() -> None:
         lines: list[str] = []
         while len(lines) < 20 and not any(ln.startswith("uav1: sysid 1") for ln in lines):
             lines.append(proc.stdout.readline())
-        assert lines[-1].startswith("uav1: sysid 1"), lines
-        time.sleep(0.3)
+        assert lines[-1].startswith("uav1: sysid 1"), lines  # (its SIGTERM handler is set)
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=10) == 0
     finally:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import asyncio
 import math
-import time
 from dataclasses import replace
 
 import numpy as np
@@ -106,9 +105,10 @@ async def _fly_three_scenario(fleet: SimFleet, systems: dict) -> None:
     off = OffboardAsync(systems[1])
     await _stream_then_start(off, PositionNedYaw(0.0, 0.0, -3.0, 0.0))
     await wait_for(lambda: _mode_is(tel[1], FlightMode.OFFBOARD), 3.0, "offboard")
-    t0 = time.monotonic()
+    # the ramp runs on the simulator's clock: a loaded machine delays it, not its shape
+    t0 = fleet.vehicle(1).t
     errs = []
-    while (t := time.monotonic() - t0) < 3.5:
+    while (t := fleet.vehicle(1).t - t0) < 3.5:
         await off.set_position_velocity_acceleration_ned(
             PositionNedYaw(2.0 * t, 0.0, -3.0, 90.0), VelocityNedYaw(2.0, 0.0, 0.0, 90.0),
             AccelerationNed(0.0, 0.0, 0.0))

@@ -83,14 +83,16 @@ def airborne(ap: Autopilot, alt_m: float = 3.0) -> None:
 
 
 async def connect(base_port: int, n: int, timeout_s: float = 10.0) -> tuple[Any, dict[int, Any]]:
-    """A GROUND_STATION Mavsdk listening on base..base+n-1; returns (mavsdk, {sysid: System})."""
+    """A GROUND_STATION Mavsdk listening on base..base+n-1; returns (mavsdk, {sysid: System}).
+    ``timeout_s``: what discovery takes on an idle machine, generously; the hang guard is
+    ``GUARD_SCALE`` times it (as in ``wait_for``)."""
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 
     m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     try:
         for i in range(n):
             await m.add_any_connection(f"udpin://127.0.0.1:{base_port + i}")
-        deadline = time.monotonic() + timeout_s
+        deadline = time.monotonic() + GUARD_SCALE * timeout_s
         by_id: dict[int, Any] = {}
         while time.monotonic() < deadline:
             by_id = {}

@@ -17,7 +17,7 @@ import zenoh
 from daemon_helpers import free_tcp_port
 
 from daemon.config import ZenohConfig
-from daemon.ground import DaemonClient, StatusTracker
+from daemon.ground import DaemonClient, StateOrder, StatusTracker
 from daemon.wire import KeySpace, dumps, payloads, session_config
 
 FLEET = "order"
@@ -89,3 +89,17 @@ def test_states_never_go_back_when_status_and_events_arrive_out_of_order() -> No
     finally:
         queryable.undeclare()
         fake.close()
+
+
+def test_a_restarted_daemon_starts_a_new_order_and_the_old_one_is_stale() -> None:
+    """``StateOrder`` on its own: numbers compare only within one daemon (``daemon_zid``); a
+    restart starts again from 0, after which the replaced daemon's samples are stale; samples
+    without a number (a daemon older than ``state_seq``) are taken in arrival order."""
+    o = StateOrder()
+    assert o.is_newer("z1", 0) and o.is_newer("z1", 4)
+    assert o.is_newer("z1", 4) is None and o.is_newer("z1", 3) is False
+    assert o.is_newer("z2", 0) is True  # the restarted daemon: its own order from 0
+    assert o.is_newer("z2", 1) and o.is_newer("z1", 9) is False  # the replaced one is stale
+    assert (o.zid, o.state_seq) == ("z2", 1)
+    old = StateOrder()
+    assert old.is_newer("z1", None) and old.is_newer("z1", None)  # arrival order

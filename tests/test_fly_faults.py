@@ -80,7 +80,7 @@ def test_vehicle_that_never_answers_is_named_and_nobody_takes_off() -> None:
             await m.close()
 
         asyncio.run(main())
-        time.sleep(0.5)
+        # (an arm command is answered after the simulator armed: none can still be on its way)
         assert not any(sim.vehicle(i).true_state().armed for i in (1, 2))
         assert m.phase == "failed"
 

@@ -289,6 +289,22 @@ class SearchParams(_Model):
         "every planner sample's h' at min(h' before, prune_keep_h) - prune_slack_h; "
         "'coverage', only the number of planner samples at h' >= good_h (the metric itself), "
         "removing first the photos that uncover the fewest")
+    # re-aiming after planning (planner.mission.reaim_captures): off by default, measured in
+    # docs/benchmarks.md (Part 2, "Re-aiming the camera")
+    reaim_captures: bool = Field(
+        False, description="after planning and before the pruning, choose the photos again "
+        "along the flown trajectories: greedy over (time x gimbal pitch) on the planner's "
+        "samples, trajectories unchanged (planner.mission.reaim_captures)")
+    reaim_dt_s: float = Field(
+        1.0, gt=0, description="re-aiming: time step of the candidate photos along each "
+        "trajectory (the planned photo times are candidates too)")
+    reaim_pitch_step_deg: float = Field(
+        10.0, gt=0, le=90, description="re-aiming: gimbal pitch step of the candidates over "
+        "the gimbal's range (CameraParams.gimbal_pitch_min_deg .. max), plus pitch_set_deg")
+    reaim_yaw_offsets_deg: tuple[float, ...] = Field(
+        (0.0,), description="re-aiming: headings of the candidates relative to the planned "
+        "yaw row at their time; any non-zero offset re-plans the yaw row (rest-to-rest turns "
+        "between the photos within the yaw-rate limit, positions unchanged)")
     prune_min_overlap: float = Field(
         0.3, gt=0, le=1.0, description="two photos are match partners when each shares this "
         "fraction of its visible samples with the other")

@@ -290,15 +290,23 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
             raise error
         pending = failed
     photos = [[Capture(t, p, y, g) for t, p, y, g in tr.captures] for tr in tracks]
-    pruned = None
+    pruned = reaimed = None
+    trajs = [tr.trajectory() for tr in tracks]
+    if sp.reaim_captures:  # the photos chosen again along the flown paths (time x pitch)
+        from planner.mission.reaim_captures import reaim_captures
+
+        photos, trajs, reaimed = reaim_captures(trajs, photos,
+                                         prep.samples, prep.camera, prep.visibility,
+                                         params.recon, sp, params.limits)
+        report(rnd, f"capture re-aiming: {reaimed.n_before} -> {reaimed.n_after} photos")
     if sp.prune_captures:  # redundant photos out, trajectories unchanged
         from planner.mission.prune_captures import prune_captures, recon_of
 
         photos, pruned = prune_captures(photos, prep.camera, prep.visibility, params.recon, sp)
         prep.recon = recon_of(photos, prep)  # the kept photos: coverage, progress, metrics
         report(rnd, f"capture pruning: {pruned.n_before} -> {pruned.n_after} photos")
-    vehicles = [VehiclePlan(tr.vid, tr.launch.copy(), tr.trajectory(), caps)
-                for tr, caps in zip(tracks, photos, strict=True)]
+    vehicles = [VehiclePlan(tr.vid, tr.launch.copy(), traj, caps)
+                for tr, traj, caps in zip(tracks, trajs, photos, strict=True)]
     plan = Plan(origin=scene.origin, scene_path=scene.source, scene_sha256=scene.sha256,
                 params=plan_params_dict(
                     params, n_uavs=n_uavs, launch_enu=launch.tolist(), d_ext_m=search.d_ext,
@@ -310,6 +318,8 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
         raise PlanningError("the planned mission is invalid: " + "; ".join(problems))
     plan.metrics.update(plan_metrics(plan, params, prep.space.clearance_m,
                                      prep.space.error_bound_m, recon=prep.recon))
+    if reaimed is not None:
+        plan.metrics["capture_reaiming"] = reaimed.to_dict()
     if pruned is not None:
         plan.metrics["capture_pruning"] = pruned.to_dict()
     plan.metrics["planning_time_s"] = _elapsed_msg(t_start)

@@ -1,0 +1,217 @@
+"""Re-aiming the camera after planning (issue 13, part 2: "no more photos than TSP").
+
+The search fixes where each vehicle flies; the photos are then a choice along those paths. This
+pass chooses them again, as a greedy set cover over (time on the flown trajectory x gimbal
+pitch), on the planner's own surface samples (never the held-out ones of
+planner.yardstick.holdout): the positions and the trajectories stay as planned, so mission
+time, length and energy do not change; only the trigger times and the gimbal pitch per photo do.
+
+Candidates, per vehicle: the planned photos, plus, at every planned photo time and every
+``reaim_dt_s`` along the trajectory (from ``reaim_dt_s`` after its start to ``reaim_dt_s``
+before its end), one photo per gimbal pitch of the grid: the camera's ``pitch_set_deg`` and
+every ``reaim_pitch_step_deg`` from ``gimbal_pitch_min_deg`` to ``gimbal_pitch_max_deg``
+(the gimbal's range, CameraParams). The heading of a candidate is the trajectory's yaw at its
+time: the plan check (planner.yardstick.evaluate) requires a photo at the trajectory's heading
+(1 deg), the setpoint stream flies that yaw row, and the gimbal is commanded in yaw-follow mode
+with a pitch only (fleet.link.camera ``point``), so the heading cannot be re-aimed without
+changing the trajectory's yaw row (not done here).
+
+Selection: lazy greedy by the marginal gain of the capture-gain rule
+(``ReconState.marginal_gain``, the rise of sum min(h', keep_h) plus k7 per point never seen;
+keep_h as planner.mission.prune_captures), each pick committed; a pick blocks every other
+candidate of its vehicle closer than ``min_capture_interval_s`` in time (the camera's shortest
+interval; the gimbal is pointed ``gimbal_lead_s`` = 1 s before a capture, within that
+interval). It stops once the selection holds at least the planned photos' share of samples at
+h' >= good_h *and* their sum of min(h', keep_h) (or when no candidate gains anything); the
+caller then runs the pruning pass (planner.mission.prune_captures) on the result, as on the
+planned photos.
+
+Array contracts: trajectories with ``position(t)`` (3,) metres ENU, ``yaw(t)`` radians
+clockwise from north, ``start_s`` / ``duration_s``; captures as planner.io.planfile.Capture.
+"""
+
+from __future__ import annotations
+
+import bisect
+import heapq
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from planner.arrays import FloatArray
+from planner.frames import wrap_angle_rad
+from planner.io.planfile import Capture
+from planner.limits import VehicleLimits
+from planner.params import CameraParams, ReconParams, SearchParams
+from planner.recon.camera import Camera
+from planner.recon.heuristic import h_prime_of
+from planner.recon.reconstructability import ReconState
+from planner.recon.visibility import SampleSet, Visibility
+
+log = logging.getLogger(__name__)
+
+_EPS_T_S = 1e-6  # float slack of the interval comparison
+_EPS_GAIN = 1e-9
+_EPS_YAW_RAD = 1e-9  # a photo at the planned heading
+_REST_TO_REST_PEAK = 1.875  # peak rate of a rest-to-rest quintic turn / (|d| / T)
+_RATE_MARGIN = 0.95  # the turns stay this far below the yaw-rate limit
+
+
+@dataclass(frozen=True)
+class ReaimReport:
+    """What the pass did: photos in / out, candidates offered, the planned photos' share of
+    samples at h' >= good_h and sum min(h', keep_h), and the selection's."""
+
+    n_before: int
+    n_after: int
+    n_candidates: int
+    coverage_before: float
+    coverage_after: float
+    quality_before: float
+    quality_after: float
+
+    def to_dict(self) -> dict[str, object]:
+        return {"n_before": self.n_before, "n_after": self.n_after,
+                "n_candidates": self.n_candidates, "coverage_before": self.coverage_before,
+                "coverage_after": self.coverage_after, "quality_before": self.quality_before,
+                "quality_after": self.quality_after}
+
+
+def pitch_grid_rad(camera: CameraParams, step_deg: float) -> FloatArray:
+    """(k,) gimbal pitches of the candidates, radians, ascending: ``pitch_set_deg`` and every
+    ``step_deg`` from the gimbal's lowest pitch up to its highest (both within the range)."""
+    if not step_deg > 0:
+        raise ValueError(f"pitch step must be > 0 deg, got {step_deg!r}")
+    lo, hi = camera.gimbal_pitch_min_deg, camera.gimbal_pitch_max_deg
+    grid = np.arange(lo, hi + 1e-9, step_deg)
+    deg = np.unique(np.round(np.concatenate([grid, np.asarray(camera.pitch_set_deg)]), 9))
+    return np.asarray(np.radians(deg[(deg >= lo) & (deg <= hi)]), dtype=np.float64)
+
+
+def candidate_times(traj: Any, captures: list[Capture], dt_s: float) -> FloatArray:
+    """(m,) candidate times of one vehicle, ascending, unique: its photo times and every dt_s
+    from start + dt_s to end - dt_s."""
+    if not dt_s > 0:
+        raise ValueError(f"reaim_dt_s must be > 0, got {dt_s!r}")
+    t0, t1 = float(traj.start_s), float(traj.duration_s)
+    grid = np.arange(t0 + dt_s, t1 - dt_s + _EPS_T_S, dt_s)
+    return np.unique(np.concatenate([grid, [c.t_s for c in captures]]))
+
+
+def quality(recon: ReconState, keep_h: float) -> float:
+    """sum over the samples of min(h', keep_h): what the capture-gain rule maximises."""
+    return float(np.minimum(h_prime_of(recon.h, recon.params), keep_h).sum())
+
+
+def _fresh(samples: SampleSet, camera: Camera, visibility: Visibility,
+           params: ReconParams, caps: list[Capture]) -> ReconState:
+    rs = ReconState(samples, camera, visibility, params)
+    for c in caps:
+        rs.commit(np.asarray(c.pos_enu, dtype=np.float64), c.yaw_rad, c.gimbal_pitch_rad)
+    return rs
+
+
+def reaim_captures(trajectories: list[Any], vehicles: list[list[Capture]], samples: SampleSet,
+                   camera: Camera, visibility: Visibility, recon: ReconParams,
+                   search: SearchParams, limits: VehicleLimits
+                   ) -> tuple[list[list[Capture]], list[Any], ReaimReport]:
+    """The photos of every vehicle (time order) chosen again along its trajectory (see the
+    module docstring), the trajectories (the same objects, or with a new yaw row where a photo
+    got another heading: planner.mission.reaim_headings) and the pass's report.
+    trajectories[i] is vehicle i's flown trajectory, vehicles[i] its planned photos;
+    visibility: the planner's samples (never held-out)."""
+    from planner.mission.prune_captures import keep_level_h
+    from planner.mission.reaim_headings import with_capture_headings
+
+    if len(trajectories) != len(vehicles):
+        raise ValueError("reaim_captures: one trajectory per vehicle's photo list")
+    keep_h = keep_level_h(search, recon)
+    flat = [c for caps in vehicles for c in caps]
+    ref = _fresh(samples, camera, visibility, recon, flat)
+    cov0, q0 = ref.coverage_fraction(), quality(ref, keep_h)
+    pitches = pitch_grid_rad(camera.params, search.reaim_pitch_step_deg)
+    offsets = np.radians(np.unique(np.concatenate([[0.0], search.reaim_yaw_offsets_deg])))
+    # the heading between two photos dt apart turns rest to rest (peak rate 1.875 |d| / dt)
+    turn_rad_per_s = math.radians(limits.yaw_rate_dps) / _REST_TO_REST_PEAK * _RATE_MARGIN
+    owner: list[int] = []
+    cands: list[Capture] = []
+    for vi, (tr, caps) in enumerate(zip(trajectories, vehicles, strict=True)):
+        for t in candidate_times(tr, caps, search.reaim_dt_s):
+            pos = np.asarray(tr.position(float(t)), dtype=np.float64)
+            yaw = float(tr.yaw(float(t)))
+            for dy in offsets:
+                y = float(wrap_angle_rad(yaw + dy))
+                for p in pitches:
+                    cands.append(Capture(float(t), pos, y, float(p)))
+                    owner.append(vi)
+    positions = np.unique(np.array([c.pos_enu for c in cands]), axis=0)
+    visibility.cache_size = max(visibility.cache_size, len(positions) + 1)
+    visibility.prefetch(positions)
+    state = ReconState(samples, camera, visibility, recon)
+
+    def gain(k: int) -> float:
+        c = cands[k]
+        return float(state.marginal_gain(c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad, keep_h))
+
+    heap = [(-gain(k), k) for k in range(len(cands))]
+    heapq.heapify(heap)
+    chosen: list[list[tuple[float, float]]] = [[] for _ in vehicles]  # (t, yaw), by time
+    out: list[list[Capture]] = [[] for _ in vehicles]
+    gap = search.min_capture_interval_s - _EPS_T_S
+    free_yaw = bool(np.any(offsets != 0.0))
+
+    def blocked(k: int) -> bool:
+        c = cands[k]
+        row = chosen[owner[k]]
+        i = bisect.bisect_left(row, (c.t_s, -math.inf))
+        for j in (i - 1, i):  # the chosen neighbours in time
+            if 0 <= j < len(row):
+                dt = abs(c.t_s - row[j][0])
+                if dt < gap:
+                    return True
+                if free_yaw and abs(float(wrap_angle_rad(c.yaw_rad - row[j][1]))) > \
+                        turn_rad_per_s * dt:
+                    return True
+        return False
+
+    done = False
+    while heap and not done:
+        _, k = heapq.heappop(heap)
+        if blocked(k):
+            continue
+        g = gain(k)
+        if heap and g < -heap[0][0] - _EPS_GAIN:
+            heapq.heappush(heap, (-g, k))  # lazy greedy: no longer the best, re-queue
+            continue
+        if g <= _EPS_GAIN:
+            break
+        c = cands[k]
+        state.commit(c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad)
+        bisect.insort(chosen[owner[k]], (c.t_s, c.yaw_rad))
+        out[owner[k]].append(c)
+        done = state.coverage_fraction() >= cov0 and quality(state, keep_h) >= q0
+    for caps in out:
+        caps.sort(key=lambda c: c.t_s)
+    new_trajs = []
+    for tr, caps in zip(trajectories, out, strict=True):
+        off = [abs(float(wrap_angle_rad(float(tr.yaw(c.t_s)) - c.yaw_rad))) for c in caps]
+        new_trajs.append(with_capture_headings(tr, caps) if off and max(off) > _EPS_YAW_RAD
+                         else tr)
+    rep = ReaimReport(len(flat), sum(len(c) for c in out), len(cands), cov0,
+                      state.coverage_fraction(), q0, quality(state, keep_h))
+    log.info("capture re-aiming: %d -> %d photos from %d candidates (coverage %.4f -> %.4f)",
+             rep.n_before, rep.n_after, rep.n_candidates, cov0, rep.coverage_after)
+    return out, new_trajs, rep
+
+
+def interval_ok(captures: list[Capture], min_interval_s: float) -> bool:
+    """True when no two photos of one vehicle (time order) are closer than min_interval_s."""
+    t = np.sort(np.array([c.t_s for c in captures], dtype=np.float64))
+    return bool(t.size < 2 or float(np.min(np.diff(t))) >= min_interval_s - _EPS_T_S)
+
+
+__all__ = ["ReaimReport", "candidate_times", "interval_ok", "pitch_grid_rad", "quality",
+           "reaim_captures"]

@@ -1,0 +1,127 @@
+"""Re-aiming the camera after planning (issue 13, part 2; planner.mission.reaim_captures).
+
+On a box scene planned with two vehicles (pruning off), the photos chosen again along the
+flown trajectories:
+
+- cover what the pass claims on the planner's samples: the selection's h' recomputed from
+  scratch pair by pair (planner.recon.heuristic.reference_h, no storage cap), its share at
+  h' >= good_h and its sum of min(h', keep_h) reach the planned photos' (the report's figures
+  agree);
+- respect every limit: each photo on its vehicle's trajectory at its time and heading (the plan
+  check), its gimbal pitch inside the gimbal's range, two photos of one vehicle at least
+  ``min_capture_interval_s`` apart;
+- in plan_mission (``reaim_captures`` on): the trajectories are the ones planned without it, the
+  plan is valid and complete, and its file reads back.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from scene_helpers import box_scene
+
+import planner.mission.prep as mission_prep
+from planner.frames import wrap_angle_rad
+from planner.io import read_plan, write_plan
+from planner.mission import keep_level_h, plan_mission
+from planner.mission.reaim_captures import interval_ok, pitch_grid_rad, reaim_captures
+from planner.params import PlannerParams
+from planner.recon import ReconState, h_prime_of, reference_h
+from planner.yardstick import check_plan
+
+LAUNCH = np.array([[-15.0, -18.0, 0.0], [15.0, -18.0, 0.0]])
+
+
+def _scene() -> Any:
+    return box_scene(22.0, (((0.0, 0.0), (10.0, 10.0, 12.0)),))
+
+
+def _params(reaim: bool) -> PlannerParams:
+    p = PlannerParams()
+    return p.model_copy(update={
+        "allocation": p.allocation.model_copy(update={"iterations": 30}),
+        "search": p.search.model_copy(update={"prune_captures": False, "reaim_captures": reaim,
+                                              "reaim_dt_s": 2.0})})
+
+
+def _h_prime(prep: Any, caps: list[Any]) -> np.ndarray:
+    rp = prep.params.recon.model_copy(update={"max_obs_per_point": 10**6})
+    views = [(c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad) for c in caps]
+    vis = [prep.visibility.visible(*v) for v in views]
+    return h_prime_of(reference_h(views, prep.samples.points, prep.samples.normals, vis, rp,
+                                  prep.camera.d_max_m), rp)
+
+
+def _h_prime_state(prep: Any, caps: list[Any]) -> np.ndarray:
+    """h' of every sample by a fresh ReconState without a storage cap (the pass's own
+    measure; reference_h checks the selection, this the planned photos it must match)."""
+    rp = prep.params.recon.model_copy(update={"max_obs_per_point": len(caps) + 1})
+    rs = ReconState(prep.samples, prep.camera, prep.visibility, rp)
+    for c in caps:
+        rs.commit(c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad)
+    return np.asarray(rs.h_prime)
+
+
+@pytest.fixture(scope="module")
+def planned() -> Any:
+    return plan_mission(_scene(), _params(False), 2, LAUNCH, 4)
+
+
+def test_the_reselected_photos_cover_what_they_claim_and_respect_every_limit(
+        planned: Any) -> None:
+    p = _params(True)
+    prep = mission_prep.prepare(_scene(), p)
+    trs = [v.trajectory for v in planned.vehicles]
+    photos = [list(v.captures) for v in planned.vehicles]
+    out, _, rep = reaim_captures(trs, photos, prep.samples, prep.camera, prep.visibility,
+                              p.recon, p.search, p.limits)
+    flat_in = [c for v in photos for c in v]
+    flat = [c for v in out for c in v]
+    assert rep.n_before == len(flat_in) and rep.n_after == len(flat) > 0
+    assert rep.n_candidates > len(flat_in)
+    keep = keep_level_h(p.search, p.recon)
+    before, after = _h_prime_state(prep, flat_in), _h_prime(prep, flat)
+    good = p.recon.good_h
+    assert np.mean(after >= good) >= np.mean(before >= good) - 1e-9
+    q_before = float(np.minimum(before, keep).sum())
+    q_after = float(np.minimum(after, keep).sum())
+    assert q_after >= q_before - 1e-6 * q_before
+    assert rep.coverage_after == pytest.approx(np.mean(after >= good), abs=1e-9)
+    assert rep.quality_after == pytest.approx(q_after, rel=1e-6)
+    lo = math.radians(p.camera.gimbal_pitch_min_deg) - 1e-9
+    hi = math.radians(p.camera.gimbal_pitch_max_deg) + 1e-9
+    grid = pitch_grid_rad(p.camera, p.search.reaim_pitch_step_deg)
+    assert grid.min() >= lo and grid.max() <= hi and len(grid) > len(p.camera.pitch_set_deg)
+    for tr, caps in zip(trs, out, strict=True):
+        assert [c.t_s for c in caps] == sorted(c.t_s for c in caps)
+        assert interval_ok(caps, p.search.min_capture_interval_s)
+        assert np.all(np.diff([c.t_s for c in caps]) >= p.search.min_capture_interval_s - 1e-6)
+        for c in caps:
+            assert tr.start_s <= c.t_s <= tr.duration_s
+            assert np.linalg.norm(tr.position(c.t_s) - c.pos_enu) < 1e-9
+            assert abs(wrap_angle_rad(float(tr.yaw(c.t_s)) - c.yaw_rad)) < 1e-9
+            assert lo <= c.gimbal_pitch_rad <= hi
+    # not only the planned photos back: some are new (re-aimed or moved)
+    keys = {(round(c.t_s, 6), round(c.gimbal_pitch_rad, 6)) for c in flat_in}
+    assert any((round(c.t_s, 6), round(c.gimbal_pitch_rad, 6)) not in keys for c in flat)
+
+
+def test_a_mission_planned_with_reaiming_keeps_its_trajectories_and_stays_valid(
+        planned: Any, tmp_path: Path) -> None:
+    p = _params(True)
+    plan = plan_mission(_scene(), p, 2, LAUNCH, 4)
+    rep = plan.metrics["capture_reaiming"]
+    assert rep["n_before"] == sum(len(v.captures) for v in planned.vehicles)
+    assert rep["n_after"] == sum(len(v.captures) for v in plan.vehicles)
+    for a, b in zip(plan.vehicles, planned.vehicles, strict=True):
+        assert np.array_equal(a.trajectory.coeffs, b.trajectory.coeffs)
+        assert np.array_equal(a.trajectory.T_s, b.trajectory.T_s)
+    assert plan.completion is not None and plan.completion.complete, plan.completion
+    prep = mission_prep.prepare(_scene(), p)
+    assert check_plan(plan, p, prep.space.clearance_m, prep.space.error_bound_m) == []
+    back = read_plan(write_plan(plan, tmp_path / "reaimed.plan.json"))
+    assert [len(v.captures) for v in back.vehicles] == [len(v.captures) for v in plan.vehicles]

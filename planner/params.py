@@ -301,10 +301,6 @@ class SearchParams(_Model):
     reaim_pitch_step_deg: float = Field(
         10.0, gt=0, le=90, description="re-aiming: gimbal pitch step of the candidates over "
         "the gimbal's range (CameraParams.gimbal_pitch_min_deg .. max), plus pitch_set_deg")
-    reaim_yaw_offsets_deg: tuple[float, ...] = Field(
-        (0.0,), description="re-aiming: headings of the candidates relative to the planned "
-        "yaw row at their time; any non-zero offset re-plans the yaw row (rest-to-rest turns "
-        "between the photos within the yaw-rate limit, positions unchanged)")
     prune_min_overlap: float = Field(
         0.3, gt=0, le=1.0, description="two photos are match partners when each shares this "
         "fraction of its visible samples with the other")

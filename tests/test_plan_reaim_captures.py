@@ -3,8 +3,9 @@
 On a box scene planned with two vehicles (pruning off), the photos chosen again along the
 flown trajectories:
 
-- cover what the pass claims on the planner's samples: the selection's h' recomputed from
-  scratch pair by pair (planner.recon.heuristic.reference_h, no storage cap), its share at
+- cover what the pass claims on the planner's samples: h' of the selection and of the planned
+  photos from fresh ReconStates without a storage cap (the selection's checked against
+  planner.recon.heuristic.reference_h, pair by pair, on a third of the samples): its share at
   h' >= good_h and its sum of min(h', keep_h) reach the planned photos' (the report's figures
   agree);
 - respect every limit: each photo on its vehicle's trajectory at its time and heading (the plan
@@ -48,17 +49,21 @@ def _params(reaim: bool) -> PlannerParams:
                                               "reaim_dt_s": 2.0})})
 
 
-def _h_prime(prep: Any, caps: list[Any]) -> np.ndarray:
+def _h_prime_reference(prep: Any, caps: list[Any], points: np.ndarray) -> np.ndarray:
+    """h' of the samples ``points`` (indices) from scratch, pair by pair (no storage cap)."""
     rp = prep.params.recon.model_copy(update={"max_obs_per_point": 10**6})
     views = [(c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad) for c in caps]
-    vis = [prep.visibility.visible(*v) for v in views]
-    return h_prime_of(reference_h(views, prep.samples.points, prep.samples.normals, vis, rp,
-                                  prep.camera.d_max_m), rp)
+    where = np.full(len(prep.samples.points), -1)
+    where[points] = np.arange(points.size)
+    vis = [where[i][where[i] >= 0] for i in (prep.visibility.visible(*v) for v in views)]
+    h = reference_h(views, np.asarray(prep.samples.points)[points],
+                    np.asarray(prep.samples.normals)[points], vis, rp, prep.camera.d_max_m)
+    return h_prime_of(h, rp)
 
 
 def _h_prime_state(prep: Any, caps: list[Any]) -> np.ndarray:
-    """h' of every sample by a fresh ReconState without a storage cap (the pass's own
-    measure; reference_h checks the selection, this the planned photos it must match)."""
+    """h' of every sample by a fresh ReconState without a storage cap (checked against
+    reference_h on a third of the samples)."""
     rp = prep.params.recon.model_copy(update={"max_obs_per_point": len(caps) + 1})
     rs = ReconState(prep.samples, prep.camera, prep.visibility, rp)
     for c in caps:
@@ -77,14 +82,16 @@ def test_the_reselected_photos_cover_what_they_claim_and_respect_every_limit(
     prep = mission_prep.prepare(_scene(), p)
     trs = [v.trajectory for v in planned.vehicles]
     photos = [list(v.captures) for v in planned.vehicles]
-    out, _, rep = reaim_captures(trs, photos, prep.samples, prep.camera, prep.visibility,
-                              p.recon, p.search, p.limits)
+    out, rep = reaim_captures(trs, photos, prep.samples, prep.camera, prep.visibility,
+                              p.recon, p.search)
     flat_in = [c for v in photos for c in v]
     flat = [c for v in out for c in v]
     assert rep.n_before == len(flat_in) and rep.n_after == len(flat) > 0
     assert rep.n_candidates > len(flat_in)
     keep = keep_level_h(p.search, p.recon)
-    before, after = _h_prime_state(prep, flat_in), _h_prime(prep, flat)
+    before, after = _h_prime_state(prep, flat_in), _h_prime_state(prep, flat)
+    some = np.arange(0, len(after), 3)  # the pure-python reference is slow: a third
+    assert np.allclose(_h_prime_reference(prep, flat, some), after[some], atol=1e-6)
     good = p.recon.good_h
     assert np.mean(after >= good) >= np.mean(before >= good) - 1e-9
     q_before = float(np.minimum(before, keep).sum())

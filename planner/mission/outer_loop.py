@@ -295,9 +295,9 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     if sp.reaim_captures:  # the photos chosen again along the flown paths (time x pitch)
         from planner.mission.reaim_captures import reaim_captures
 
-        photos, trajs, reaimed = reaim_captures(trajs, photos,
+        photos, reaimed = reaim_captures(trajs, photos,
                                          prep.samples, prep.camera, prep.visibility,
-                                         params.recon, sp, params.limits)
+                                         params.recon, sp)
         report(rnd, f"capture re-aiming: {reaimed.n_before} -> {reaimed.n_after} photos")
     if sp.prune_captures:  # redundant photos out, trajectories unchanged
         from planner.mission.prune_captures import prune_captures, recon_of

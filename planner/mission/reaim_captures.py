@@ -14,7 +14,13 @@ every ``reaim_pitch_step_deg`` from ``gimbal_pitch_min_deg`` to ``gimbal_pitch_m
 time: the plan check (planner.yardstick.evaluate) requires a photo at the trajectory's heading
 (1 deg), the setpoint stream flies that yaw row, and the gimbal is commanded in yaw-follow mode
 with a pitch only (fleet.link.camera ``point``), so the heading cannot be re-aimed without
-changing the trajectory's yaw row (not done here).
+changing the trajectory's yaw row. That was tried at commit 92fff8f (a new yaw row turning rest
+to rest between the chosen photos within the yaw-rate limit, positions unchanged; candidates at
+0 / +-30 / +-60 deg from the planned heading): on castle it chose no fewer photos (841 against
+842 after pruning, at 91.2 against 91.4 % held-out coverage) for 4x the CPU, and was removed.
+The gimbal: consecutive photos of a vehicle are >= 2 s apart and the gimbal is pointed 1 s
+before each, so any change within its range (90 deg) fits the 90 deg/s of the simulated gimbal
+(fleet.sim.camera) and of the Phantom 4 RTK's (its largest controllable tilt speed).
 
 Selection: lazy greedy by the marginal gain of the capture-gain rule
 (``ReconState.marginal_gain``, the rise of sum min(h', keep_h) plus k7 per point never seen;
@@ -35,16 +41,13 @@ from __future__ import annotations
 import bisect
 import heapq
 import logging
-import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from planner.arrays import FloatArray
-from planner.frames import wrap_angle_rad
 from planner.io.planfile import Capture
-from planner.limits import VehicleLimits
 from planner.params import CameraParams, ReconParams, SearchParams
 from planner.recon.camera import Camera
 from planner.recon.heuristic import h_prime_of
@@ -55,9 +58,6 @@ log = logging.getLogger(__name__)
 
 _EPS_T_S = 1e-6  # float slack of the interval comparison
 _EPS_GAIN = 1e-9
-_EPS_YAW_RAD = 1e-9  # a photo at the planned heading
-_REST_TO_REST_PEAK = 1.875  # peak rate of a rest-to-rest quintic turn / (|d| / T)
-_RATE_MARGIN = 0.95  # the turns stay this far below the yaw-rate limit
 
 
 @dataclass(frozen=True)
@@ -116,15 +116,12 @@ def _fresh(samples: SampleSet, camera: Camera, visibility: Visibility,
 
 def reaim_captures(trajectories: list[Any], vehicles: list[list[Capture]], samples: SampleSet,
                    camera: Camera, visibility: Visibility, recon: ReconParams,
-                   search: SearchParams, limits: VehicleLimits
-                   ) -> tuple[list[list[Capture]], list[Any], ReaimReport]:
+                   search: SearchParams) -> tuple[list[list[Capture]], ReaimReport]:
     """The photos of every vehicle (time order) chosen again along its trajectory (see the
-    module docstring), the trajectories (the same objects, or with a new yaw row where a photo
-    got another heading: planner.mission.reaim_headings) and the pass's report.
-    trajectories[i] is vehicle i's flown trajectory, vehicles[i] its planned photos;
-    visibility: the planner's samples (never held-out)."""
+    module docstring) and the pass's report. trajectories[i] is vehicle i's flown trajectory
+    (unchanged), vehicles[i] its planned photos; visibility: the planner's samples (never
+    held-out)."""
     from planner.mission.prune_captures import keep_level_h
-    from planner.mission.reaim_headings import with_capture_headings
 
     if len(trajectories) != len(vehicles):
         raise ValueError("reaim_captures: one trajectory per vehicle's photo list")
@@ -133,20 +130,15 @@ def reaim_captures(trajectories: list[Any], vehicles: list[list[Capture]], sampl
     ref = _fresh(samples, camera, visibility, recon, flat)
     cov0, q0 = ref.coverage_fraction(), quality(ref, keep_h)
     pitches = pitch_grid_rad(camera.params, search.reaim_pitch_step_deg)
-    offsets = np.radians(np.unique(np.concatenate([[0.0], search.reaim_yaw_offsets_deg])))
-    # the heading between two photos dt apart turns rest to rest (peak rate 1.875 |d| / dt)
-    turn_rad_per_s = math.radians(limits.yaw_rate_dps) / _REST_TO_REST_PEAK * _RATE_MARGIN
     owner: list[int] = []
     cands: list[Capture] = []
     for vi, (tr, caps) in enumerate(zip(trajectories, vehicles, strict=True)):
         for t in candidate_times(tr, caps, search.reaim_dt_s):
             pos = np.asarray(tr.position(float(t)), dtype=np.float64)
             yaw = float(tr.yaw(float(t)))
-            for dy in offsets:
-                y = float(wrap_angle_rad(yaw + dy))
-                for p in pitches:
-                    cands.append(Capture(float(t), pos, y, float(p)))
-                    owner.append(vi)
+            for p in pitches:
+                cands.append(Capture(float(t), pos, yaw, float(p)))
+                owner.append(vi)
     positions = np.unique(np.array([c.pos_enu for c in cands]), axis=0)
     visibility.cache_size = max(visibility.cache_size, len(positions) + 1)
     visibility.prefetch(positions)
@@ -158,24 +150,15 @@ def reaim_captures(trajectories: list[Any], vehicles: list[list[Capture]], sampl
 
     heap = [(-gain(k), k) for k in range(len(cands))]
     heapq.heapify(heap)
-    chosen: list[list[tuple[float, float]]] = [[] for _ in vehicles]  # (t, yaw), by time
+    chosen: list[list[float]] = [[] for _ in vehicles]  # photo times, ascending
     out: list[list[Capture]] = [[] for _ in vehicles]
     gap = search.min_capture_interval_s - _EPS_T_S
-    free_yaw = bool(np.any(offsets != 0.0))
 
     def blocked(k: int) -> bool:
-        c = cands[k]
+        t = cands[k].t_s
         row = chosen[owner[k]]
-        i = bisect.bisect_left(row, (c.t_s, -math.inf))
-        for j in (i - 1, i):  # the chosen neighbours in time
-            if 0 <= j < len(row):
-                dt = abs(c.t_s - row[j][0])
-                if dt < gap:
-                    return True
-                if free_yaw and abs(float(wrap_angle_rad(c.yaw_rad - row[j][1]))) > \
-                        turn_rad_per_s * dt:
-                    return True
-        return False
+        i = bisect.bisect_left(row, t)  # the chosen neighbours in time: row[i - 1], row[i]
+        return any(abs(t - row[j]) < gap for j in (i - 1, i) if 0 <= j < len(row))
 
     done = False
     while heap and not done:
@@ -190,21 +173,16 @@ def reaim_captures(trajectories: list[Any], vehicles: list[list[Capture]], sampl
             break
         c = cands[k]
         state.commit(c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad)
-        bisect.insort(chosen[owner[k]], (c.t_s, c.yaw_rad))
+        bisect.insort(chosen[owner[k]], c.t_s)
         out[owner[k]].append(c)
         done = state.coverage_fraction() >= cov0 and quality(state, keep_h) >= q0
     for caps in out:
         caps.sort(key=lambda c: c.t_s)
-    new_trajs = []
-    for tr, caps in zip(trajectories, out, strict=True):
-        off = [abs(float(wrap_angle_rad(float(tr.yaw(c.t_s)) - c.yaw_rad))) for c in caps]
-        new_trajs.append(with_capture_headings(tr, caps) if off and max(off) > _EPS_YAW_RAD
-                         else tr)
     rep = ReaimReport(len(flat), sum(len(c) for c in out), len(cands), cov0,
                       state.coverage_fraction(), q0, quality(state, keep_h))
     log.info("capture re-aiming: %d -> %d photos from %d candidates (coverage %.4f -> %.4f)",
              rep.n_before, rep.n_after, rep.n_candidates, cov0, rep.coverage_after)
-    return out, new_trajs, rep
+    return out, rep
 
 
 def interval_ok(captures: list[Capture], min_interval_s: float) -> bool:

@@ -28,8 +28,8 @@ from scene_helpers import box_scene
 import planner.mission.prep as mission_prep
 from planner.frames import wrap_angle_rad
 from planner.io import read_plan, write_plan
-from planner.mission import keep_level_h, plan_mission
-from planner.mission.reaim_captures import interval_ok, pitch_grid_rad, reaim_captures
+from planner.mission import interval_ok, keep_level_h, pitch_grid_rad, plan_mission
+from planner.mission.reaim_captures import reaim_captures
 from planner.params import PlannerParams
 from planner.recon import ReconState, h_prime_of, reference_h
 from planner.yardstick import check_plan

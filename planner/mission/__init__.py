@@ -20,6 +20,13 @@ if TYPE_CHECKING:
     from planner.mission.outer_loop import Progress, launch_points, plan_mission
     from planner.mission.prep import Prepared, build_recon, prepare, safe_space, safe_start
     from planner.mission.prune_captures import PruneReport, keep_level_h, recon_of
+    from planner.mission.reaim_captures import (
+        ReaimReport,
+        candidate_times,
+        capped_h_sum,
+        interval_ok,
+        pitch_grid_rad,
+    )
     from planner.mission.replan import warm_imports
     from planner.mission.replan_base import (
         Chain,
@@ -70,6 +77,7 @@ __all__ = [
     "Prepared",
     "Progress",
     "PruneReport",
+    "ReaimReport",
     "ReplanBase",
     "ReplanError",
     "ReplanResult",
@@ -82,7 +90,9 @@ __all__ = [
     "apply_search",
     "brake",
     "build_recon",
+    "candidate_times",
     "canonical_order",
+    "capped_h_sum",
     "chain_index",
     "chain_views",
     "check_flyable",
@@ -91,6 +101,7 @@ __all__ = [
     "full_coverage",
     "ground_wh",
     "hold",
+    "interval_ok",
     "keep_level_h",
     "launch_points",
     "make_tasks",
@@ -99,6 +110,7 @@ __all__ = [
     "min_separation_fleet",
     "photos_at_coverage",
     "piece_coeffs",
+    "pitch_grid_rad",
     "plan_mission",
     "planned_safety",
     "prepare",
@@ -138,6 +150,7 @@ _LAZY = {
     "Prepared": "planner.mission.prep",
     "Progress": "planner.mission.outer_loop",
     "PruneReport": "planner.mission.prune_captures",
+    "ReaimReport": "planner.mission.reaim_captures",
     "ReplanBase": "planner.mission.replan_base",
     "ReplanError": "planner.mission.replan_result",
     "ReplanResult": "planner.mission.replan_result",
@@ -150,7 +163,9 @@ _LAZY = {
     "apply_search": "planner.mission.legs",
     "brake": "planner.mission.legs",
     "build_recon": "planner.mission.prep",
+    "candidate_times": "planner.mission.reaim_captures",
     "canonical_order": "planner.mission.replan_base",
+    "capped_h_sum": "planner.mission.reaim_captures",
     "chain_index": "planner.mission.replan_base",
     "chain_views": "planner.mission.replan_base",
     "check_flyable": "planner.mission.flyable",
@@ -159,6 +174,7 @@ _LAZY = {
     "full_coverage": "planner.mission.replan_base",
     "ground_wh": "planner.mission.sortie_legs",
     "hold": "planner.mission.legs",
+    "interval_ok": "planner.mission.reaim_captures",
     "keep_level_h": "planner.mission.prune_captures",
     "launch_points": "planner.mission.outer_loop",
     "make_tasks": "planner.mission.sortie_tasks",
@@ -167,6 +183,7 @@ _LAZY = {
     "min_separation_fleet": "planner.mission.separation",
     "photos_at_coverage": "planner.mission.equal_coverage",
     "piece_coeffs": "planner.mission.separation",
+    "pitch_grid_rad": "planner.mission.reaim_captures",
     "plan_mission": "planner.mission.outer_loop",
     "planned_safety": "planner.mission.flyable",
     "prepare": "planner.mission.prep",

@@ -101,7 +101,7 @@ def candidate_times(traj: Any, captures: list[Capture], dt_s: float) -> FloatArr
     return np.unique(np.concatenate([grid, [c.t_s for c in captures]]))
 
 
-def quality(recon: ReconState, keep_h: float) -> float:
+def capped_h_sum(recon: ReconState, keep_h: float) -> float:
     """sum over the samples of min(h', keep_h): what the capture-gain rule maximises."""
     return float(np.minimum(h_prime_of(recon.h, recon.params), keep_h).sum())
 
@@ -128,7 +128,7 @@ def reaim_captures(trajectories: list[Any], vehicles: list[list[Capture]], sampl
     keep_h = keep_level_h(search, recon)
     flat = [c for caps in vehicles for c in caps]
     ref = _fresh(samples, camera, visibility, recon, flat)
-    cov0, q0 = ref.coverage_fraction(), quality(ref, keep_h)
+    cov0, q0 = ref.coverage_fraction(), capped_h_sum(ref, keep_h)
     pitches = pitch_grid_rad(camera.params, search.reaim_pitch_step_deg)
     owner: list[int] = []
     cands: list[Capture] = []
@@ -175,11 +175,11 @@ def reaim_captures(trajectories: list[Any], vehicles: list[list[Capture]], sampl
         state.commit(c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad)
         bisect.insort(chosen[owner[k]], c.t_s)
         out[owner[k]].append(c)
-        done = state.coverage_fraction() >= cov0 and quality(state, keep_h) >= q0
+        done = state.coverage_fraction() >= cov0 and capped_h_sum(state, keep_h) >= q0
     for caps in out:
         caps.sort(key=lambda c: c.t_s)
     rep = ReaimReport(len(flat), sum(len(c) for c in out), len(cands), cov0,
-                      state.coverage_fraction(), q0, quality(state, keep_h))
+                      state.coverage_fraction(), q0, capped_h_sum(state, keep_h))
     log.info("capture re-aiming: %d -> %d photos from %d candidates (coverage %.4f -> %.4f)",
              rep.n_before, rep.n_after, rep.n_candidates, cov0, rep.coverage_after)
     return out, rep
@@ -191,5 +191,11 @@ def interval_ok(captures: list[Capture], min_interval_s: float) -> bool:
     return bool(t.size < 2 or float(np.min(np.diff(t))) >= min_interval_s - _EPS_T_S)
 
 
-__all__ = ["ReaimReport", "candidate_times", "interval_ok", "pitch_grid_rad", "quality",
-           "reaim_captures"]
+__all__ = [
+    "ReaimReport",
+    "candidate_times",
+    "capped_h_sum",
+    "interval_ok",
+    "pitch_grid_rad",
+    "reaim_captures",
+]

@@ -42,6 +42,7 @@ LONGEST_S: dict[str, float] = {
     "test_vt_daemon_recovery.py": 22.0,
     "test_vt_daemon_flight.py": 20.0,
     "test_fly_freeze.py": 25.0,
+    "test_plan_reaim_captures.py": 16.0,
     "test_daemon_security.py": 14.0,
     "test_daemon_service.py": 14.0,
     "test_fly_px4_rules.py": 12.0,

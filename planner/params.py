@@ -289,8 +289,10 @@ class SearchParams(_Model):
         "every planner sample's h' at min(h' before, prune_keep_h) - prune_slack_h; "
         "'coverage', only the number of planner samples at h' >= good_h (the metric itself), "
         "removing first the photos that uncover the fewest")
-    # re-aiming after planning (planner.mission.reaim_captures): off by default, measured in
-    # docs/benchmarks.md (Part 2, "Re-aiming the camera")
+    # re-aiming after planning (planner.mission.reaim_captures): off by default. Measured
+    # (docs/benchmarks.md, Part 2, "Re-aiming the camera"): castle 1.29x -> 1.24x TSP's photos,
+    # town 1.27x -> 1.15x, school 1.23x -> 1.21x (0.3 point less held-out coverage), for 29-89 s
+    # more planning CPU (more than the planning itself); time and energy unchanged
     reaim_captures: bool = Field(
         False, description="after planning and before the pruning, choose the photos again "
         "along the flown trajectories: greedy over (time x gimbal pitch) on the planner's "

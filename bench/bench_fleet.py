@@ -28,7 +28,10 @@ Figures printed (targets from issue 4):
   predicted, seen by a 200 Hz observer -> the pause event);
 - ground-side CPU <= 25 % of one core at 20 Hz (process CPU time / wall time while executing,
   MAVSDK's threads included);
-- tick lateness p99 as ours / floor (the bare timer measured at the same time; goal <= 1.1).
+- tick lateness p99 as ours / floor (goal <= 1.1): the bare timer wakes at the setpoint thread's
+  own deadlines in its scheduling class during the flight (bench_timer.aligned_timer_child), the
+  ticks are paired by deadline and the ratio is given per window of ``--window-s`` (median and
+  spread over the windows), pooled, and as the per-tick excess (bench_timer.paired_ratios).
 """
 
 from __future__ import annotations
@@ -51,7 +54,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench_timer import summary, timer_child  # bench/ is on sys.path: the script directory
+from bench_timer import aligned_timer_child, paired_ratios, summary
+from gil_probe import GilProbe  # bench/ is on sys.path: the script directory
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
@@ -133,12 +137,16 @@ class DriftingGenerator(SetpointGenerator):
 BRIDGE_AFTER_TICKS: float | None = None  # --bridge-after-ticks (None: the default)
 DEADMAN_PX4_S = 2.0  # --deadman-s: FlightTolerances.deadman_stall_s on PX4
 DEADMAN_SIM_S = 0.5  # --sim-deadman-s: the same on the simulated fleet
+GIL_PROBE_LATE_S: float | None = None  # --gil-probe (ms -> s): bench/gil_probe.py
+WINDOW_S = 20.0  # --window-s: the windows of the per-window ours / floor ratio
 TICK_OPTIONS: dict[str, Any] = {}  # --loop-ticks / --switch-interval (FlightTolerances keys)
 
 
 async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
-              stalls: int = 0) -> dict[str, Any]:
-    """``conn``: the simulated fleet's pipe (drift injected in its physics); None: PX4."""
+              stalls: int = 0, floor_grid: Any = None) -> dict[str, Any]:
+    """``conn``: the simulated fleet's pipe (drift injected in its physics); None: PX4.
+    ``floor_grid(deadline_s)``: called once executing with a deadline of the setpoint thread
+    (the floor timer then ticks at the same deadlines, bench_timer.aligned_timer_child)."""
     # PX4: the setpoint lead of deploy/px4-sitl.yaml (PX4's own response lag)
     # PX4: the dead-man at DEADMAN_PX4_S: on this shared 2-core machine (load 20-33) loop
     # stalls of 1.3 s happened, and the dead-man's Hold ends the run (it is not measured here)
@@ -150,6 +158,9 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
     tol = tol.model_copy(update=TICK_OPTIONS)
     safety = SafetyParams()
     m = FleetMission(plan, fleet, tol, safety)
+    probe = GilProbe(GIL_PROBE_LATE_S) if GIL_PROBE_LATE_S is not None else None
+    if probe is not None:  # run() hands this bound attribute to the setpoint thread
+        m._thread_round = probe.wrap(m._thread_round)  # type: ignore[method-assign]
     await m.connect()
     await m.preflight()
     task = asyncio.create_task(m.run())
@@ -157,6 +168,10 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
         if task.done():
             await task
         await asyncio.sleep(0.05)
+    if floor_grid is not None:
+        while not m.clock.stats.deadline_samples_s:
+            await asyncio.sleep(0.01)
+        floor_grid(m.clock.stats.deadline_samples_s[-1])
     cpu0, wall0 = _cpu_s(), time.monotonic()
     sent0 = sum(v.setpoints_sent for v in m.vehicles.values())
     drift_at = m.duration_s - 25.0
@@ -168,8 +183,9 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
     stall_tau: list[float] = []
 
     async def sample_errors() -> None:
-        while True:
-            await asyncio.sleep(0.05)
+        last_s: float | None = None
+        while True:  # the bench's own sampler between the setpoint deadlines, as the monitor
+            last_s = await m.off_beat.sleep(0.05, last_s)
             s, pl = m.samples(), m.planned_now()
             e = [float(np.linalg.norm(s[v].pos_enu - pl[v])) for v in pl if v in s]
             if e and m.phase == "executing":
@@ -282,6 +298,9 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
         "priority": stream_priority(m),
         "capture_rows": [{k: row.get(k) for k in CAPTURE_DIAG} for row in m.captures.manifest],
         "clock_start_s": m.clock.start_s,
+        "gil_probe": probe.table() if probe is not None else [],
+        "wake_series_s": (list(stats.deadline_samples_s), list(stats.samples_s)),
+        "sent_series_s": (list(stats.sent_deadline_samples_s), list(stats.sent_samples_s)),
     }
 
 
@@ -346,23 +365,27 @@ def _fleet(plan: Plan, base_port: int) -> FleetConfig:
                                  for i, v in enumerate(plan.vehicles)])
 
 
-def _with_floor(rate: float, minutes: float, run: Any) -> tuple[dict[str, Any], dict[str, float]]:
-    """Run ``run()`` with the bare-timer floor measured in another process at the same time."""
+def _with_floor(rate: float, run: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Run ``run(floor_grid)`` with the bare-timer floor measured in another process at the
+    same moments: from ``floor_grid(deadline_s)`` on (the flight calls it once executing) it
+    wakes at the setpoint thread's own deadlines, in its scheduling class
+    (bench_timer.aligned_timer_child), until the flight has ended."""
     ctx = mp.get_context("spawn")
     floor_parent, floor_child = ctx.Pipe()
     tol = FlightTolerances().model_copy(update=TICK_OPTIONS)  # what the flight's thread gets
     sched = (tol.setpoint_sched_policy, tol.setpoint_sched_priority,
              tol.setpoint_sched_fallback_nice)
-    floor = ctx.Process(target=timer_child, args=(rate, 4.0 * minutes * 60.0 + 600.0,
-                                                  floor_child, sched), daemon=True)
+    floor = ctx.Process(target=aligned_timer_child, args=(rate, floor_child, sched), daemon=True)
     floor.start()
     try:
-        r = run()
+        r = run(lambda d: floor_parent.send(("grid", d)))
     finally:
         if floor.is_alive():
             floor_parent.send("stop")
-    f = summary(floor_parent.recv() if floor_parent.poll(10) else [])
+    deadlines, late = floor_parent.recv() if floor_parent.poll(10) else ([], [])
     floor.join(10)
+    f: dict[str, Any] = dict(summary(late))
+    f["series_s"] = (deadlines, late)
     return r, f
 
 
@@ -378,8 +401,8 @@ def run_sim(plan: Plan, rate: float, port: int, minutes: float, stalls: int
             raise SystemExit("the simulated fleet did not start")
         fleet = FleetConfig(vehicles=[vc.model_copy(update={"has_camera": True})
                                       for vc in _fleet(plan, port).vehicles])
-        return _with_floor(rate, minutes, lambda: asyncio.run(
-            fly(plan, rate, fleet, parent, stalls)))
+        return _with_floor(rate, lambda grid: asyncio.run(
+            fly(plan, rate, fleet, parent, stalls, grid)))
     finally:
         parent.send(("stop",))
         proc.join(10)
@@ -397,28 +420,38 @@ def run_px4(plan: Plan, rate: float, minutes: float, stalls: int
         px4 = Px4Fleet(build, Path(tmp), len(plan.vehicles), 30, 14860, homes_for(plan))
         try:
             px4.start()
-            return _with_floor(rate, minutes, lambda: asyncio.run(
-                fly(plan, rate, px4.fleet(), None, stalls)))
+            return _with_floor(rate, lambda grid: asyncio.run(
+                fly(plan, rate, px4.fleet(), None, stalls, grid)))
         finally:
             px4.stop()
 
 
-def report(name: str, r: dict[str, Any], f: dict[str, float]) -> None:
+def report(name: str, r: dict[str, Any], f: dict[str, Any]) -> None:
     print(f"\n== {name}: {r['rate_hz']:.0f} Hz, {r['mission_s']:.0f} s executing ==")
     print(f"tick lateness p99 {r['tick_p99_ms']:.2f} ms (<= 5), max {r['tick_max_ms']:.1f} ms "
           f"(<= 50); late {r['late_ticks']}/{r['ticks']}, skipped {r['skipped_ticks']}")
-    print(f"machine floor at the same time (bare timer in another process, no work): "
-          f"p99 {f['p99_ms']:.2f} ms, max {f['max_ms']:.1f} ms, {f['late_pct']:.1f} % of "
-          f"wake-ups later than 5 ms (ours: {100.0 * r['late_ticks'] / r['ticks']:.1f} %)")
-    ratio = r["tick_p99_ms"] / f["p99_ms"] if f.get("p99_ms") else math.nan
-    print(f"tick lateness p99 ours / floor = {ratio:.2f} (goal <= 1.1): wake-up lateness (the "
-          "tick's Python code runs: the GIL taken again after the sleep)")
+    print(f"machine floor at the same moments (bare timer in another process at the setpoint "
+          f"thread's deadlines and class, no work): p99 {f['p99_ms']:.2f} ms, max "
+          f"{f['max_ms']:.1f} ms, {f['late_pct']:.1f} % of wake-ups later than 5 ms (ours: "
+          f"{100.0 * r['late_ticks'] / r['ticks']:.1f} %)")
+    for what, key in (("wake-up", "wake_series_s"), ("send", "sent_series_s")):
+        pr = paired_ratios(*r[key], *f["series_s"], r["rate_hz"], WINDOW_S)
+        r[f"{key[:-9]}_paired"] = {k: v for k, v in pr.items() if k != "windows"}
+        if "median" not in pr:
+            print(f"{what} lateness vs floor: no paired ticks ({pr['pairs']} pairs)")
+            continue
+        print(f"{what} lateness p99 ours / floor, {len(pr['windows'])} windows of {WINDOW_S:.0f} s "
+              f"({pr['pairs']} ticks paired by deadline): median {pr['median']:.2f} (p25-p75 "
+              f"{pr['p25']:.2f}-{pr['p75']:.2f}, min-max {pr['min']:.2f}-{pr['max']:.2f}; "
+              f"{pr['within_1_1']}/{len(pr['windows'])} windows <= 1.1); pooled "
+              f"{pr['ours_p99_s'] * 1e3:.2f} / {pr['floor_p99_s'] * 1e3:.2f} ms = "
+              f"{pr['pooled']:.2f}; per tick ours - floor p50 {pr['excess_p50_s'] * 1e3:+.3f} ms, "
+              f"p99 {pr['excess_p99_s'] * 1e3:+.3f} ms")
     if r["sent_ticks"]:
-        sratio = r["sent_p99_ms"] / f["p99_ms"] if f.get("p99_ms") else math.nan
         print(f"send lateness (the tick's last setpoint handed to MAVSDK, which sends it at "
-              f"once): p50 {r['sent_p50_ms']:.2f} ms, p99 {r['sent_p99_ms']:.2f} ms, max "
-              f"{r['sent_max_ms']:.1f} ms over {r['sent_ticks']} rounds; p99 ours / floor = "
-              f"{sratio:.2f} (the floor sends nothing: its wake-up is its send)")
+              f"once; the floor's wake-up is its send): p50 {r['sent_p50_ms']:.2f} ms, p99 "
+              f"{r['sent_p99_ms']:.2f} ms, max {r['sent_max_ms']:.1f} ms over "
+              f"{r['sent_ticks']} rounds")
         print(f"wake-up lateness p50 {r['tick_p50_ms']:.2f} ms; floor p50 {f['p50_ms']:.2f} ms; "
               f"setpoints sent as prepared before the sleep {r['sent_prepared']}, computed at "
               f"the wake-up {r['sent_live']}")
@@ -453,10 +486,12 @@ def report(name: str, r: dict[str, Any], f: dict[str, float]) -> None:
     print(f"stall bridge: {r['bridged_rounds']} setpoint rounds sent by {who} while the event "
           "loop was late")
     print(f"link_lost events: {r['link_lost_events']}; all landed: {r['landed']}")
+    for line in r["gil_probe"]:
+        print(f"gil probe: {line}")
 
 
 def main() -> int:
-    global BRIDGE_AFTER_TICKS, DEADMAN_PX4_S, DEADMAN_SIM_S
+    global BRIDGE_AFTER_TICKS, DEADMAN_PX4_S, DEADMAN_SIM_S, WINDOW_S, GIL_PROBE_LATE_S
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -486,11 +521,22 @@ def main() -> int:
                     help="FlightTolerances.virtual_capture_at_planned_time")
     ap.add_argument("--gil-held", choices=("on", "off"), default=None,
                     help="FlightTolerances.setpoint_send_gil_held")
+    ap.add_argument("--off-beat", choices=("on", "off"), default=None,
+                    help="FlightTolerances.loop_off_beat")
     ap.add_argument("--gc-freeze", choices=("on", "off"), default=None,
                     help="FlightTolerances.setpoint_gc_freeze")
     ap.add_argument("--switch-interval", type=float, default=None,
                     help="FlightTolerances.gil_switch_interval_s (s; 0: leave CPython's)")
+    ap.add_argument("--window-s", type=float, default=WINDOW_S,
+                    help="window of the per-window ours / floor p99 ratio (s)")
+    ap.add_argument("--gil-probe", type=float, default=None, metavar="MS",
+                    help="diagnosis: which threads' frames go with wake-ups later than MS "
+                    "(bench/gil_probe.py; the probe delays the sends, keep no figures)")
     args = ap.parse_args()
+    WINDOW_S = args.window_s
+    if args.gil_probe is not None:
+        GIL_PROBE_LATE_S = args.gil_probe * 1e-3
+
     BRIDGE_AFTER_TICKS = args.bridge_after_ticks
     if args.loop_ticks:
         TICK_OPTIONS["setpoint_thread"] = False
@@ -502,6 +548,8 @@ def main() -> int:
         TICK_OPTIONS["virtual_capture_at_planned_time"] = args.capture_at_plan == "on"
     if args.gil_held is not None:
         TICK_OPTIONS["setpoint_send_gil_held"] = args.gil_held == "on"
+    if args.off_beat is not None:
+        TICK_OPTIONS["loop_off_beat"] = args.off_beat == "on"
     if args.gc_freeze is not None:
         TICK_OPTIONS["setpoint_gc_freeze"] = args.gc_freeze == "on"
     if args.switch_interval is not None:
@@ -524,7 +572,7 @@ def main() -> int:
             report("PX4 SITL (SIH)", r, f)
             if args.dump:
                 import json
-                Path(args.dump).write_text(json.dumps(r, default=float))
+                Path(args.dump).write_text(json.dumps(r | {"floor": f}, default=float))
             rows.append((f"PX4 {rate:.0f} Hz", r))
     if args.px4:
         print("\n| run | tracking RMS m | max m | capture p95 m | pause latency ms | CPU % |")

@@ -12,13 +12,25 @@ lets the process run. This measures that floor with no MAVSDK, no asyncio and no
   between two consecutive readings longer than 1 ms is time the process was not running at all
   (preempted by another process or, on a VM, by the host), whatever its priority.
 
-bench/bench_fleet.py runs ``timer`` in a child process beside every flight, so each tick-lateness
-figure is printed next to the floor measured at the same time.
+bench/bench_fleet.py runs ``timer`` beside every flight, at the same moments as the setpoint
+thread (``aligned_timer_child``, ``paired_ratios``): a child process whose only thread sleeps to
+the same absolute deadlines as the setpoint thread (the flight sends it the grid, ``t0 + k /
+rate``, once executing), in the same scheduling class (``raise_thread_priority`` with the
+setpoint thread's arguments), so every host steal or preemption that makes one wake late is
+there for the other too. The kernel schedules threads, not processes: a thread of another
+process at the same class and deadline wakes as a native thread of ours would; what it does not
+have is our GIL, which is what the ratio is meant to show. Ticks are paired by deadline and the
+run is cut into windows (``--window-s`` of bench_fleet, 20 s): per window p99 ours / p99 floor,
+reported as the median and spread (p25-p75, min-max) over the windows, beside the pooled p99
+ratio of all paired ticks and the per-tick excess (ours - floor at the same deadline). A floor
+measured in another stretch of time (or over a whole run, as before) varies between runs as much
+as the margin: on this VM its p99 is a handful of host steals.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -58,6 +70,80 @@ def timer_child(rate_hz: float, seconds: float, conn: Any,
     the floor gets the same (ours / floor stays like for like)."""
     raise_thread_priority(*sched)
     conn.send(timer_lateness(rate_hz, seconds, conn))
+
+
+def aligned_timer_child(rate_hz: float, conn: Any, sched: tuple[Any, ...] = ("normal",)
+                        ) -> None:
+    """Child-process entry: wait for ``("grid", t0_s)`` (a deadline of the setpoint thread,
+    CLOCK_MONOTONIC), then wake at ``t0_s + k / rate_hz`` (the setpoint thread's own deadlines,
+    from the next one on) until any further message; send back ``(deadlines_s, lateness_s)``.
+    A first message that is not a grid ends it with nothing measured. ``sched``: as
+    ``timer_child``."""
+    raise_thread_priority(*sched)
+    msg = conn.recv()
+    if not (isinstance(msg, tuple) and msg and msg[0] == "grid"):
+        conn.send(([], []))
+        return
+    period = 1.0 / rate_hz
+    t0 = float(msg[1])
+    k = max(1, int((time.monotonic() - t0) // period) + 1)
+    deadlines: list[float] = []
+    late: list[float] = []
+    while not conn.poll():
+        deadline = t0 + k * period
+        delay = deadline - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)  # what MonotonicTime.sleep_until_blocking does
+        late.append(max(0.0, time.monotonic() - deadline))
+        deadlines.append(deadline)
+        k += 1 + max(0, int((time.monotonic() - (t0 + (k + 1) * period)) // period))
+    conn.send((deadlines, late))
+
+
+def paired_ratios(ours_deadlines_s: Any, ours_s: Any, floor_deadlines_s: Any, floor_s: Any,
+                  rate_hz: float, window_s: float = 20.0) -> dict[str, Any]:
+    """Ours against the floor tick by tick (same deadline) and per window of ``window_s``.
+
+    Returns ``pairs`` (ticks with both), ``pooled`` (p99 ours / p99 floor over the pairs),
+    ``windows`` (per window: p99 ours, p99 floor (s), ratio), the ratios' ``median``, ``p25``,
+    ``p75``, ``min``, ``max``, ``within_1_1`` (windows with ratio <= 1.1), and the per-tick
+    ``excess_p50_s`` / ``excess_p99_s`` (ours - floor at the same deadline)."""
+    period = 1.0 / rate_hz
+    floor_by_k: dict[int, float] = {}
+    t0 = 0.0
+    if len(floor_deadlines_s):
+        t0 = float(floor_deadlines_s[0])
+        for d, x in zip(floor_deadlines_s, floor_s, strict=True):
+            floor_by_k[round((d - t0) / period)] = float(x)
+    pairs: list[tuple[int, float, float]] = []
+    for d, x in zip(ours_deadlines_s, ours_s, strict=True):
+        k = round((d - t0) / period)
+        if k in floor_by_k:
+            pairs.append((k, float(x), floor_by_k[k]))
+    out: dict[str, Any] = {"pairs": len(pairs), "windows": []}
+    if not pairs:
+        return out
+    per_window = max(1, round(window_s * rate_hz))
+    groups: dict[int, list[tuple[float, float]]] = {}
+    for k, o, f in pairs:
+        groups.setdefault(k // per_window, []).append((o, f))
+    for g in sorted(groups):
+        rows = groups[g]
+        if len(rows) < per_window // 2:  # a partial last window: too few for its p99
+            continue
+        po, pf = percentile([o for o, _ in rows], 99), percentile([f for _, f in rows], 99)
+        out["windows"].append((po, pf, po / pf if pf > 0 else math.inf))
+    ratios = sorted(r for _, _, r in out["windows"])
+    po = percentile([o for _, o, _ in pairs], 99)
+    pf = percentile([f for _, _, f in pairs], 99)
+    excess = [o - f for _, o, f in pairs]
+    out.update(pooled=po / pf if pf > 0 else math.inf, ours_p99_s=po, floor_p99_s=pf,
+               excess_p50_s=percentile(excess, 50), excess_p99_s=percentile(excess, 99))
+    if ratios:
+        out.update(median=percentile(ratios, 50), p25=percentile(ratios, 25),
+                   p75=percentile(ratios, 75), min=ratios[0], max=ratios[-1],
+                   within_1_1=sum(r <= 1.1 for r in ratios))
+    return out
 
 
 def summary(samples: list[float], late_s: float = 0.005) -> dict[str, float]:

@@ -91,6 +91,11 @@ class FlightTolerances(_Model):
         "same C function (fleet.link.offboard_direct), packed into C structs before the sleep: "
         "the round's sends keep the GIL instead of giving it up and taking it back once per "
         "vehicle")
+    loop_off_beat: bool = Field(
+        True, description="with the setpoint thread: the event loop's periodic tasks (safety "
+        "monitor, telemetry records, the loop's beat) wake half way between two setpoint "
+        "deadlines instead of drifting across them (fleet.stream.off_beat): a tick then rarely "
+        "wakes while the loop runs Python and waits for its GIL")
     setpoint_gc_freeze: bool = Field(
         False, description="with the setpoint thread: one full garbage collection, then "
         "gc.freeze(), before the stream starts (gc.unfreeze() after): a collection the "

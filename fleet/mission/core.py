@@ -37,6 +37,7 @@ from fleet.params import FlightTolerances
 from fleet.safety.deadman import DeadMan
 from fleet.safety.monitor import SafetyMonitor, VehicleSample
 from fleet.stream.clock import Clock, MonotonicTime, TimeSource
+from fleet.stream.off_beat import OffBeat
 from fleet.stream.waits import wait_for_condition
 from planner.arrays import FloatArray
 from planner.params import SafetyParams
@@ -86,6 +87,8 @@ class MissionCore:
         # the event loop's own ticks beside the setpoint thread (fleet.mission.fleet_mission):
         # only their timing statistics are read (the loop's lateness, bench/bench_fleet.py)
         self.loop_clock = Clock(self.clock.time_source)
+        # the loop's periodic tasks between the setpoint thread's deadlines (fleet.stream.off_beat)
+        self.off_beat = OffBeat(self.clock.time_source)
         self.pairs: list[tuple[Any, VehicleConfig]] = match_vehicles(plan, fleet)
         self.ids = [vc.id for _, vc in self.pairs]
         self.sorties = SortieRun(plan)  # a plan with sorties: fleet.mission.sorties

@@ -244,6 +244,8 @@ class FleetMission(MissionCore):
                             gc.collect()  # before the stream: one full pass, then none of
                             gc.freeze()  # today's objects is looked at by a later pass
                         stream.start()
+                        if self.tol.loop_off_beat and stream.t0_s is not None:
+                            self.off_beat.start(stream.t0_s, 1.0 / stream.rate_hz)
                     try:
                         await self._sequence()
                     finally:
@@ -267,6 +269,7 @@ class FleetMission(MissionCore):
         finally:
             if stream is not None:
                 stream.stop()
+                self.off_beat.stop()
                 self.stream_priority = f"{stream.priority_applied}; others raised: " \
                     f"{stream.others_raised}"
                 if self.tol.setpoint_gc_freeze:
@@ -295,7 +298,11 @@ class FleetMission(MissionCore):
     async def _loop_beat(self, stream: TickThread) -> None:
         """With the setpoint thread: the event loop's side at the same rate (the dead-man's
         beat, a dead-man trip, the captures due); raises what ended the thread."""
-        async for tick in self.loop_clock.ticks(self.tol.setpoint_rate_hz, self.tol.late_tick_s):
+        # half a period after the setpoint thread's deadlines (fleet.stream.off_beat)
+        t0_s = self.off_beat.next_after(stream.t0_s) \
+            if stream.t0_s is not None and self.off_beat.grid is not None else None
+        async for tick in self.loop_clock.ticks(self.tol.setpoint_rate_hz, self.tol.late_tick_s,
+                                                t0_s):
             if stream.failed is not None:
                 raise FleetError(f"the setpoint thread failed: {stream.failed!r}") \
                     from stream.failed

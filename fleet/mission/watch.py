@@ -5,7 +5,6 @@ loop. Functions of the mission's state (``m``), run inside its TaskGroup."""
 
 from __future__ import annotations
 
-import asyncio
 import logging
 import time
 
@@ -26,8 +25,9 @@ _ACTING = frozenset({FleetPhase.EXECUTING, FleetPhase.PAUSED, FleetPhase.RETURNI
 
 async def monitor_loop(m: MissionCore) -> None:
     period = 1.0 / m.tol.monitor_rate_hz
+    last_s: float | None = None
     while True:
-        await asyncio.sleep(period)
+        last_s = await m.off_beat.sleep(period, last_s)  # between the setpoint deadlines
         if m.deadman.check():
             m.stalled()
         m.fault("monitor")
@@ -82,8 +82,9 @@ async def act(m: MissionCore, ev: MonitorEvent) -> None:
 async def telemetry_loop(m: MissionCore) -> None:
     """The 10 Hz telemetry records (one per vehicle) while a recorder is set."""
     period = 1.0 / m.tol.telemetry_rate_hz
+    last_s: float | None = None
     while True:
-        await asyncio.sleep(period)
+        last_s = await m.off_beat.sleep(period, last_s)
         if m.recorder is None:
             continue
         snap = build_snapshot(m).as_dict()

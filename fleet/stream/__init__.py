@@ -22,6 +22,7 @@ if TYPE_CHECKING:
     )
     from fleet.stream.fast_eval import ORDERS, ROWS, Kinematics, QuinticKinematics
     from fleet.stream.feedforward import read_feed_forward, sih_drag_per_s, velocity_d_gain
+    from fleet.stream.off_beat import OffBeat
     from fleet.stream.setpoints import (
         FleetSetpoints,
         LegPath,
@@ -57,6 +58,7 @@ __all__ = [
     "Kinematics",
     "LegPath",
     "MonotonicTime",
+    "OffBeat",
     "QuinticKinematics",
     "SchedPolicy",
     "Setpoint",
@@ -95,6 +97,7 @@ _LAZY = {
     "Kinematics": "fleet.stream.fast_eval",
     "LegPath": "fleet.stream.setpoints",
     "MonotonicTime": "fleet.stream.clock",
+    "OffBeat": "fleet.stream.off_beat",
     "QuinticKinematics": "fleet.stream.fast_eval",
     "SchedPolicy": "fleet.stream.thread_priority",
     "Setpoint": "fleet.stream.setpoints",

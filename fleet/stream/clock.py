@@ -155,6 +155,10 @@ class TickStats:
     samples_s: deque[float] = field(default_factory=lambda: deque(maxlen=200_000))
     work_samples_s: deque[float] = field(default_factory=lambda: deque(maxlen=200_000))
     sent_samples_s: deque[float] = field(default_factory=lambda: deque(maxlen=200_000))
+    # the deadline (TimeSource seconds) of each wake-up / send sample, same order: the bench
+    # pairs them with a floor timer ticking at the same deadlines (bench/bench_timer.py)
+    deadline_samples_s: deque[float] = field(default_factory=lambda: deque(maxlen=200_000))
+    sent_deadline_samples_s: deque[float] = field(default_factory=lambda: deque(maxlen=200_000))
 
     def percentile_s(self, q: float, work: bool = False, sent: bool = False) -> float:
         """Percentile of the wake-up lateness (with ``work``: of the per-tick work time; with
@@ -327,6 +331,7 @@ class Clock:
         s = self.stats
         s.ticks += 1
         s.samples_s.append(lateness)
+        s.deadline_samples_s.append(deadline_s)
         s.max_lateness_s = max(s.max_lateness_s, lateness)
         if lateness > late_tick_s:
             s.late += 1
@@ -358,15 +363,17 @@ class Clock:
             raise ValueError(f"tick rate must be in (0, 1000] Hz, got {rate_hz}")
         return 1.0 / rate_hz
 
-    async def ticks(self, rate_hz: float, late_tick_s: float = 0.005) -> AsyncIterator[Tick]:
-        """Yield forever at absolute deadlines ``t0 + k / rate_hz`` (on the event loop)."""
+    async def ticks(self, rate_hz: float, late_tick_s: float = 0.005,
+                    t0_s: float | None = None) -> AsyncIterator[Tick]:
+        """Yield forever at absolute deadlines ``t0 + k / rate_hz`` (on the event loop;
+        ``t0_s``, default now)."""
         period = self._period_s(rate_hz)
         src = self.time_source
         # per-tick work (CPU) figures are for real time; in virtual time they cost a syscall
         # a tick for nothing (fleet.stream.virtual_time)
         cpu: Callable[[], float] = (
             (lambda: 0.0) if getattr(src, "virtual", False) else time.thread_time)
-        t0 = src.now()
+        t0 = src.now() if t0_s is None else t0_s
         k = 0
         while True:
             deadline = t0 + k * period
@@ -406,6 +413,7 @@ class Clock:
             if sent_s is not None:
                 late = max(0.0, sent_s - deadline)
                 self.stats.sent_samples_s.append(late)
+                self.stats.sent_deadline_samples_s.append(deadline)
                 self.stats.max_sent_lateness_s = max(self.stats.max_sent_lateness_s, late)
             k_next = self._next_index(k, t0, period)
             if prepare is not None:

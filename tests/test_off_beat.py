@@ -4,6 +4,7 @@ and the tick deadlines recorded beside each lateness sample (what bench/bench_ti
 from __future__ import annotations
 
 import asyncio
+import itertools
 import threading
 
 import pytest
@@ -56,7 +57,7 @@ def test_slower_task_lands_mid_period_and_a_stall_restarts_from_now() -> None:
     wakes = _wakes(ob, ft, 0.1, 30, stall_at=10, stall_s=0.53)  # 10 Hz, one 530 ms stall
     phase = [((t - T0_S) / PERIOD_S) % 1.0 for t in wakes]
     assert all(p == pytest.approx(0.5, abs=1e-6) for p in phase)
-    gaps = [b - a for a, b in zip(wakes, wakes[1:], strict=False)]
+    gaps = [b - a for a, b in itertools.pairwise(wakes)]
     assert all(g == pytest.approx(0.1, abs=1e-6) for i, g in enumerate(gaps) if i != 10)
     assert gaps[10] == pytest.approx(0.55, abs=1e-6)  # no burst of missed wakes after it
 

@@ -66,6 +66,7 @@ from fleet.mission.vehicle_run import StreamMode
 from fleet.mission.watch import monitor_loop, telemetry_loop
 from fleet.safety.preflight import preflight as run_preflight
 from fleet.stream.clock import ClockState, Tick
+from fleet.stream.off_beat import BEAT_PHASE
 from fleet.stream.ticker import TickThread
 
 log = logging.getLogger(__name__)
@@ -229,7 +230,9 @@ class FleetMission(MissionCore):
                             sched_policy=self.tol.setpoint_sched_policy,
                             sched_priority=self.tol.setpoint_sched_priority,
                             sched_fallback_nice=self.tol.setpoint_sched_fallback_nice,
-                            sched_others=self.tol.setpoint_sched_others) \
+                            sched_others=self.tol.setpoint_sched_others,
+                            round_switch_interval_s=self.tol.setpoint_round_switch_interval_s
+                            if self.tol.gil_switch_interval_s is not None else None) \
             if self.tol.setpoint_thread and not self.virtual_time else None
         try:
             try:
@@ -298,8 +301,8 @@ class FleetMission(MissionCore):
     async def _loop_beat(self, stream: TickThread) -> None:
         """With the setpoint thread: the event loop's side at the same rate (the dead-man's
         beat, a dead-man trip, the captures due); raises what ended the thread."""
-        # half a period after the setpoint thread's deadlines (fleet.stream.off_beat)
-        t0_s = self.off_beat.next_after(stream.t0_s) \
+        # a quarter period after the setpoint thread's deadlines (fleet.stream.off_beat)
+        t0_s = self.off_beat.next_after(stream.t0_s, BEAT_PHASE) \
             if stream.t0_s is not None and self.off_beat.grid is not None else None
         async for tick in self.loop_clock.ticks(self.tol.setpoint_rate_hz, self.tol.late_tick_s,
                                                 t0_s):

@@ -521,8 +521,6 @@ def main() -> int:
                     help="FlightTolerances.virtual_capture_at_planned_time")
     ap.add_argument("--gil-held", choices=("on", "off"), default=None,
                     help="FlightTolerances.setpoint_send_gil_held")
-    ap.add_argument("--round-switch-interval", type=float, default=None,
-                    help="FlightTolerances.setpoint_round_switch_interval_s (s; 0: none)")
     ap.add_argument("--off-beat", choices=("on", "off"), default=None,
                     help="FlightTolerances.loop_off_beat")
     ap.add_argument("--gc-freeze", choices=("on", "off"), default=None,
@@ -550,8 +548,6 @@ def main() -> int:
         TICK_OPTIONS["virtual_capture_at_planned_time"] = args.capture_at_plan == "on"
     if args.gil_held is not None:
         TICK_OPTIONS["setpoint_send_gil_held"] = args.gil_held == "on"
-    if args.round_switch_interval is not None:
-        TICK_OPTIONS["setpoint_round_switch_interval_s"] = args.round_switch_interval or None
     if args.off_beat is not None:
         TICK_OPTIONS["loop_off_beat"] = args.off_beat == "on"
     if args.gc_freeze is not None:

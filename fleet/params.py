@@ -91,12 +91,6 @@ class FlightTolerances(_Model):
         "same C function (fleet.link.offboard_direct), packed into C structs before the sleep: "
         "the round's sends keep the GIL instead of giving it up and taking it back once per "
         "vehicle")
-    setpoint_round_switch_interval_s: float | None = Field(
-        0.005, gt=0, le=0.02, description="sys.setswitchinterval while the setpoint thread "
-        "sends a round (gil_switch_interval_s again after it, fleet.stream.ticker): a thread "
-        "that starts waiting for the GIL during the round waits this long instead of cutting "
-        "the round short; the woken thread itself still waits gil_switch_interval_s at most; "
-        "None: one interval throughout")
     loop_off_beat: bool = Field(
         True, description="with the setpoint thread: the event loop's periodic tasks (safety "
         "monitor, telemetry records, the loop's beat) wake half way between two setpoint "

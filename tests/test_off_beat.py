@@ -97,35 +97,3 @@ def test_thread_ticks_record_the_deadline_of_each_sample() -> None:
         assert round((d - T0_S) / PERIOD_S) % 2 == 1
         assert late >= 0.001 - 1e-9
 
-
-def test_the_round_has_its_own_switch_interval_and_prepare_the_short_one() -> None:
-    import sys
-
-    from fleet.stream import MonotonicTime, TickThread
-
-    c = Clock(MonotonicTime())
-    c.start()
-    in_round: list[float] = []
-    in_prepare: list[float] = []
-    done = threading.Event()
-
-    def on_tick(tick):  # type: ignore[no-untyped-def]
-        in_round.append(sys.getswitchinterval())
-        if len(in_round) >= 5:
-            done.set()
-        return None
-
-    before = sys.getswitchinterval()
-    t = TickThread(c, 100.0, on_tick, switch_interval_s=0.0003,
-                   prepare=lambda d: in_prepare.append(sys.getswitchinterval()),
-                   round_switch_interval_s=0.004)
-    t.start()
-    try:
-        assert done.wait(30.0)
-    finally:
-        t.stop()
-    assert in_round and all(x == pytest.approx(0.004) for x in in_round)
-    assert in_prepare and all(x == pytest.approx(0.0003) for x in in_prepare)
-    assert sys.getswitchinterval() == pytest.approx(before) and t.failed is None
-    with pytest.raises(ValueError, match="round switch interval"):
-        TickThread(c, 100.0, on_tick, round_switch_interval_s=0.004)  # nothing to go back to

@@ -230,9 +230,7 @@ class FleetMission(MissionCore):
                             sched_policy=self.tol.setpoint_sched_policy,
                             sched_priority=self.tol.setpoint_sched_priority,
                             sched_fallback_nice=self.tol.setpoint_sched_fallback_nice,
-                            sched_others=self.tol.setpoint_sched_others,
-                            round_switch_interval_s=self.tol.setpoint_round_switch_interval_s
-                            if self.tol.gil_switch_interval_s is not None else None) \
+                            sched_others=self.tol.setpoint_sched_others) \
             if self.tol.setpoint_thread and not self.virtual_time else None
         try:
             try:

@@ -11,14 +11,6 @@ the previous interval is restored by ``stop()``. The setting is process-wide, so
 own waits for the GIL get shorter too (the daemon sets 1 ms for that reason,
 daemon.service.service).
 
-``round_switch_interval_s`` (with ``switch_interval_s``): the switch interval while ``on_tick``
-runs, ``switch_interval_s`` again once it returned (before ``prepare`` and the sleep). CPython's
-waiter reads the interval when it starts waiting for the GIL, so the thread woken at a deadline
-still makes a holder drop the GIL after the short one, while a thread that starts waiting during
-the round (a MAVSDK callback, the event loop) waits the long one instead of cutting the round's
-sends short after ``switch_interval_s`` (measured: the round's ~0.2 ms of Python is longer than
-0.2 ms at p99 on a loaded machine, and each cut costs the other thread's whole turn).
-
 ``sched_policy`` ("normal", "fifo", "rr"; fleet.stream.thread_priority) is applied by the thread
 to itself before its first tick (``sched_priority``: the real-time priority, ``sched_fallback_nice``
 the nice value tried when real time is refused); ``priority_applied`` says what it got. With
@@ -58,8 +50,7 @@ class TickThread:
                  name: str = "setpoints",
                  prepare: Callable[[float], None] | None = None,
                  sched_policy: SchedPolicy = "normal", sched_priority: int = 10,
-                 sched_fallback_nice: int | None = None, sched_others: bool = False,
-                 round_switch_interval_s: float | None = None) -> None:
+                 sched_fallback_nice: int | None = None, sched_others: bool = False) -> None:
         if switch_interval_s is not None and switch_interval_s <= 0:
             raise ValueError(f"switch interval must be positive, got {switch_interval_s}")
         self.clock = clock
@@ -69,11 +60,6 @@ class TickThread:
         self.switch_interval_s = switch_interval_s
         self.name = name
         self.prepare = prepare
-        if round_switch_interval_s is not None and (
-                switch_interval_s is None or round_switch_interval_s <= 0):
-            raise ValueError("a round switch interval needs a (positive) switch interval, got "
-                             f"{round_switch_interval_s} with {switch_interval_s}")
-        self.round_switch_interval_s = round_switch_interval_s
         self.sched = (sched_policy, sched_priority, sched_fallback_nice)
         self.priority_applied: str | None = None  # what the thread got (raise_thread_priority)
         self.sched_others = sched_others and sched_policy != "normal"
@@ -109,21 +95,11 @@ class TickThread:
     def _run(self) -> None:
         try:
             self.priority_applied = raise_thread_priority(*self.sched)
-            on_tick = self.on_tick if self.round_switch_interval_s is None else self._round
-            self.clock.run_ticks(self.rate_hz, on_tick, self._stop, self.late_tick_s,
+            self.clock.run_ticks(self.rate_hz, self.on_tick, self._stop, self.late_tick_s,
                                  self.prepare, self.t0_s)
         except BaseException as err:  # the owner sees it in ``failed`` (and the log)
             self.failed = err
             log.exception("%s thread failed", self.name)
-
-    def _round(self, tick: Tick) -> float | None:
-        """``on_tick`` with the round's switch interval (module docstring)."""
-        assert self.round_switch_interval_s is not None and self.switch_interval_s is not None
-        sys.setswitchinterval(self.round_switch_interval_s)
-        try:
-            return self.on_tick(tick)
-        finally:
-            sys.setswitchinterval(self.switch_interval_s)
 
     def stop(self) -> None:
         """No tick runs or starts once this returns (idempotent)."""

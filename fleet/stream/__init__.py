@@ -22,7 +22,7 @@ if TYPE_CHECKING:
     )
     from fleet.stream.fast_eval import ORDERS, ROWS, Kinematics, QuinticKinematics
     from fleet.stream.feedforward import read_feed_forward, sih_drag_per_s, velocity_d_gain
-    from fleet.stream.off_beat import OffBeat
+    from fleet.stream.off_beat import BEAT_PHASE, MID_PERIOD, OffBeat
     from fleet.stream.setpoints import (
         FleetSetpoints,
         LegPath,
@@ -45,7 +45,9 @@ if TYPE_CHECKING:
     from fleet.stream.waits import wait_for_condition
 
 __all__ = [
+    "BEAT_PHASE",
     "JOIN_PERIODS",
+    "MID_PERIOD",
     "ORDERS",
     "ROWS",
     "RT_PRIORITY_MAX",
@@ -84,7 +86,9 @@ __all__ = [
 ]
 
 _LAZY = {
+    "BEAT_PHASE": "fleet.stream.off_beat",
     "JOIN_PERIODS": "fleet.stream.ticker",
+    "MID_PERIOD": "fleet.stream.off_beat",
     "ORDERS": "fleet.stream.fast_eval",
     "ROWS": "fleet.stream.fast_eval",
     "RT_PRIORITY_MAX": "fleet.stream.thread_priority",

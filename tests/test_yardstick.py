@@ -203,3 +203,12 @@ def test_paper_preset_has_the_papers_values():
     assert "paper" in PRESETS
     with pytest.raises(ValueError, match="unknown preset"):
         with_preset(PlannerParams(), "fast")
+
+
+def test_coarse_samples_preset_changes_only_the_planning_samples():
+    base = PlannerParams()
+    p = with_preset(base, "coarse-samples")
+    assert p.sampling.density_per_m2 < base.sampling.density_per_m2
+    assert p.sampling.model_copy(update={"density_per_m2": base.sampling.density_per_m2}) \
+        == base.sampling
+    assert p.model_copy(update={"sampling": base.sampling}) == base

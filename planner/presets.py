@@ -22,9 +22,10 @@ PRESETS: dict[str, dict[str, dict[str, object]]] = {
                          "capture_gain_gsd_factor": None}},
     # Coarser planning samples (0.18 instead of 0.35 per m^2; the held-out yardstick keeps its
     # own 1 per m^2, planner.yardstick.holdout), measured in docs/benchmarks.md ("Planning time",
-    # branch h-speed4): less planning CPU on school and castle at the same or better held-out
-    # coverage, mission time and photos, but on town more photos (1194 vs 1166) and held-out
-    # h' >= 12 only at TSP's level, so it is not the default.
+    # branch h-speed4): planning CPU 0.93x (castle), 0.76x (town), 0.74x (school) of the
+    # default's at the same load; fewer photos, mission time and Wh on castle and school at
+    # held-out h' >= 12 within 0.1 point, but on town more photos (1194 vs 1166) and held-out
+    # h' >= 12 only at TSP's level (90.8 %), so it is not the default.
     "coarse-samples": {"sampling": {"density_per_m2": 0.18}},
 }
 

@@ -328,7 +328,10 @@ def assert_recovered_records(mdir: Path, run1: dict[str, bytes]) -> None:
     assert summary["flown_length_m"] > 1.0
     state = json.loads((mdir / "state.json").read_text())
     assert state["run"] == 2 and state["state"] == "landed"
-    kinds = [json.loads(line)["kind"] for line in
-             (mdir / "events.jsonl").read_text().splitlines()
-             if json.loads(line).get("run") == 2]
+    run2 = [e for e in map(json.loads, (mdir / "events.jsonl").read_text().splitlines())
+            if e.get("run") == 2]
+    kinds = [e["kind"] for e in run2]
     assert "recovered" in kinds and "return" in kinds and "landed" in kinds, kinds
+    # the daemon's state changes, the final one included (recorded before the log closed)
+    states = [e["data"]["to"] for e in run2 if e["kind"] == "state" and "state_seq" in e]
+    assert states == ["RECOVERING", "RETURNING", "LANDED"], states

@@ -88,4 +88,10 @@ def test_mission_log_files_and_unfinished(tmp_path: Path) -> None:
     assert on_disk["schema"] == "reconfleet.summary/1" and on_disk["flown_length_m"] == 19.0
     assert (d / "telemetry-a.jsonl").read_text().count("\n") == 20
     assert unfinished_missions(tmp_path / "missions") == []
+    # after the summary the mission's last state change is still recorded, until close
+    ml.event({"kind": "state", "message": "RETURNING -> LANDED"})
+    ml.close()
+    ml.event({"kind": "command", "message": "after the close"})
+    lines = (d / "events.jsonl").read_text().splitlines()
+    assert [json.loads(x)["message"] for x in lines] == ["x", "RETURNING -> LANDED"]
     assert not list(d.glob(".*tmp*"))  # no temporary files left behind

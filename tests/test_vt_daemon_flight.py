@@ -86,6 +86,11 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
         assert (mdir / name).exists(), name
     assert json.loads((mdir / "state.json").read_text())["state"].upper() == "ABORTED"
     events = vd.recorded_events()
+    # the whole way down is on disk, the final RETURNING -> ABORTED included (recorded after
+    # the summary, before the mission log closed)
+    assert vd.recorded_states() == vd.states()[3:], (vd.recorded_states(), vd.states())
+    last = [e["kind"] for e in events if "state_seq" in e][-2:]
+    assert last == ["summary", "state"], last
     kinds = {e["kind"] for e in events}
     assert {"state", "phase"} <= kinds, kinds
     seq = [e["seq"] for e in events if "seq" in e]
@@ -123,6 +128,7 @@ def test_stop_request_mid_flight_lands_the_fleet(tmp_path: Path, how: str) -> No
             assert float((pos[:2] ** 2).sum() ** 0.5) < 1.5, (v.id, pos)
     events = vd.recorded_events()
     assert any(e["kind"] == "shutdown" and how in e["message"] for e in events)
+    assert vd.recorded_states() == vd.states()[3:], (vd.recorded_states(), vd.states())
     summary = json.loads((vd.mission_dir / "summary.json").read_text())
     assert summary["outcome"] == "landed"
     # one summary format with `reconfleet fly` (daemon.service.fly_runner.flight_summary)
@@ -131,3 +137,26 @@ def test_stop_request_mid_flight_lands_the_fleet(tmp_path: Path, how: str) -> No
     assert set(summary["vehicle_state"].values()) == {"landed"}
     assert summary["success"] is (summary["captures_taken"] == summary["captures_planned"])
     assert not (vd.mission_dir / "report.png").exists()  # daemon.mission_report: false
+
+
+def test_failed_preflight_ends_failed_and_events_jsonl_says_so(tmp_path: Path) -> None:
+    """A vehicle below the battery minimum: the preflight refuses, the mission ends FAILED
+    (nobody armed), and the mission directory's events.jsonl ends on PREFLIGHT -> FAILED."""
+    vd = VtDaemon(tmp_path, n=2)
+
+    async def scenario(vd: VtDaemon) -> None:
+        assert (await vd.command("plan", PLAN)).ok
+        await vd.state_is("PLANNED")
+        vd.sim.vehicle("uav2").low_battery(vd.cfg.flight.battery_min_pct - 5.0)
+        assert (await vd.command("start")).ok
+        await vd.state_is("FAILED")
+        await vd.flight_done()
+        assert vd.on_ground()
+
+    vd.run(scenario)
+    assert vd.states()[-2:] == ["PREFLIGHT", "FAILED"], vd.states()
+    summary = json.loads((vd.mission_dir / "summary.json").read_text())
+    assert summary["outcome"] == "failed" and "battery" in summary["error"], summary
+    assert vd.recorded_states() == ["PREFLIGHT", "FAILED"], vd.recorded_states()
+    kinds = [e["kind"] for e in vd.recorded_events()]
+    assert "preflight_failed" in kinds and kinds.index("summary") < len(kinds) - 1, kinds

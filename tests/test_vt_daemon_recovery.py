@@ -190,7 +190,9 @@ def test_killed_mid_flight_restart_recovers_and_returns(tmp_path: Path) -> None:
         assert r.ok and r.state == "RETURNING", r
         await vd2.state_is("LANDED")
         await vd2.flight_done()
+        assert vd2.recorded_states(run=2) == vd2.states()[1:], vd2.recorded_states(run=2)
         assert vd2.states()[-3:] == ["RECOVERING", "RETURNING", "LANDED"], vd2.states()
+        assert vd2.recorded_states(run=2) == vd2.states()[1:], vd2.recorded_states(run=2)
         for v in sim.vehicles:
             ts = v.true_state()
             assert not ts.in_air and not ts.armed, ts

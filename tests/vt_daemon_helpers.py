@@ -231,6 +231,13 @@ class VtDaemon:
         path = self.mission_dir / "events.jsonl"
         return [json.loads(line) for line in path.read_text().splitlines() if line]
 
+    def recorded_states(self, run: int | None = None) -> list[str]:
+        """The states the daemon's ``state`` events in events.jsonl moved to, in order
+        (``run``: that run's only): every change from PREFLIGHT (or RECOVERING) to the end."""
+        return [e["data"]["to"] for e in self.recorded_events()
+                if e["kind"] == "state" and "state_seq" in e
+                and (run is None or e.get("run") == run)]
+
     def event_kinds(self) -> list[str]:
         m = self.ctx.mission
         return [e.kind for e in m.events] if m is not None else []

@@ -14,8 +14,9 @@ or
   the pause it names (``pause_id``).
 - The state machine follows the fleet's phase changes (``follow_phase``) and flight events.
 - At the end of a flight: summary.json first (daemon.service.fly_runner.flight_summary), then the
-final
-  state, then the report.
+  final state, then the report; the mission log is closed when the flight task ends, after
+  all of them, so events.jsonl holds the ``summary`` event, the final state change and the
+  report's event (daemon.service.persistence).
 - Recovery (daemon.service.recovery): an interrupted mission whose vehicles may fly is attached
 again
   (state RECOVERING) and flown down the same way.
@@ -239,12 +240,16 @@ class MissionController:
 
     # ---- the flight -----------------------------------------------------------------------
     async def _fly(self, m: MissionHandle, mlog: MissionLog) -> None:
-        """``fly_mission``; then the summary (atomic), the final state, the report."""
-        await fly_mission(m, lambda outcome: self._finish(m, mlog, outcome))
-        # Reached only when the flight was not cancelled: the report (report.png/html) comes
-        # after the final state, so LANDED is shown as soon as it is true.
-        if self.cfg.daemon.mission_report:
-            await self._write_report(mlog.directory)
+        """``fly_mission``; then the summary (atomic), the final state, the report; the
+        mission log is closed last (also when cancelled), so all of them are recorded."""
+        try:
+            await fly_mission(m, lambda outcome: self._finish(m, mlog, outcome))
+            # Reached only when the flight was not cancelled: the report (report.png/html)
+            # comes after the final state, so LANDED is shown as soon as it is true.
+            if self.cfg.daemon.mission_report:
+                await self._write_report(mlog.directory)
+        finally:
+            mlog.close()
 
     async def _finish(self, m: MissionHandle, mlog: MissionLog, outcome: FlyOutcome) -> None:
         ctx = self.ctx

@@ -6,6 +6,12 @@ manifest, ``state.json`` (rewritten atomically at every state change and every 0
 state and mission time) and, at the end, ``summary.json`` (atomic). Streams are flushed at least
 once a second, so a crash loses at most about a second.
 
+The end, in this order (daemon.service.mission_ops): the terminal state in state.json, then
+``finish`` (summary.json; telemetry and state writes stop), then the ``summary`` event and the
+final state change (e.g. ``RETURNING -> ABORTED``) appended to events.jsonl, then the report's
+event, and only then ``close``: every event of the mission, its last state included, is on disk
+(events after ``close`` are not recorded there).
+
 Summary figures computed here from the telemetry the daemon saw (``TelemetryStats``):
 
 - ``flown_length_m``: per vehicle, the sum of the distances between consecutive positions (plan
@@ -150,7 +156,10 @@ class MissionLog:
         self.recorder = recorder
         self.stats = TelemetryStats()
         self.write_telemetry = write_telemetry
+        #: summary.json is written (telemetry and state.json writes stop; events go on)
         self.finished = False
+        #: the streams are closed (nothing more is recorded)
+        self.closed = False
         #: the terminal state is in state.json: later (queued) state writes are dropped
         self.state_final = False
         self.summary_extra: dict[str, Any] = {"run": recorder.run}
@@ -185,8 +194,15 @@ class MissionLog:
         return self.recorder.dir
 
     def event(self, event: dict[str, Any]) -> None:
-        if not self.finished:
+        """Appended to events.jsonl until ``close`` (also after the summary: the mission's
+        last state change comes after it)."""
+        if self.closed:
+            return
+        try:
             self.recorder.event(event)
+        except OSError as err:  # disk full: the flight goes on, the event is on zenoh
+            log.error("cannot record event %s in %s: %s", event.get("kind"), self.directory,
+                      os_error_text(err))
 
     def state(self, state: str, mission_time_s: float, final: bool = False,
               **extra: Any) -> None:
@@ -209,18 +225,20 @@ class MissionLog:
                 self.recorder.telemetry(r)
 
     def finish(self, summary: dict[str, Any]) -> dict[str, Any]:
-        """Write summary.json (atomic): ``summary`` plus the telemetry figures."""
-        if self.finished:
+        """Write summary.json (atomic): ``summary`` plus the telemetry figures. events.jsonl
+        stays open until ``close``."""
+        if self.finished or self.closed:
             return {}
         full = {"schema": "reconfleet.summary/1", **self.stats.summary(), **self.summary_extra,
                 **summary}
-        self.recorder.finish(full)
+        self.recorder.write_summary(full)
         self.finished = True
         log.info("mission summary written to %s", self.directory / "summary.json")
         return full
 
     def close(self) -> None:
-        self.recorder.flush()
+        """Flush and close every stream (idempotent)."""
+        self.closed = True
         self.recorder.close()
 
 

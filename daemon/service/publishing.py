@@ -74,9 +74,9 @@ class Publisher:
         ev = payloads.build_event(self._seq["event"], kind, message, state=state,
                                   state_seq=state_seq, vehicle_id=vehicle_id, data=data,
                                   level=level, mission_time_s=(snap or {}).get("mission_time_s"))
-        self.iface.publish_event(ev)
-        if record and ctx.mission_log is not None:
+        if record and ctx.mission_log is not None:  # on disk before it is announced
             ctx.mission_log.event(ev.wire())
+        self.iface.publish_event(ev)
         logf = log.warning if level in ("warning", "error") else log.debug
         logf("event %s: %s", kind, message)
 

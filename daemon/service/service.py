@@ -154,8 +154,8 @@ class Daemon:
             await self.missions.close_mission()
             await asyncio.to_thread(self._io.shutdown, True)  # pending state.json writes
             ml = self.ctx.mission_log
-            if ml is not None and not ml.finished:
-                ml.close()
+            if ml is not None:
+                ml.close()  # idempotent (the flight task closes its own log when it ends)
             await self.iface.flush_events()
             await self.iface.close()
         return status

@@ -10,6 +10,10 @@ Layout of ``<root>/<UTC yyyymmddTHHMMSSZ>-<label>/``:
   at each capture, JSON rewritten atomically;
 - ``state.json`` (atomic): the last phase and mission time, for crash recovery;
 - ``summary.json`` (atomic): written once at the end; its presence marks a finished mission.
+  ``finish`` writes it and closes the streams; ``write_summary`` writes it and leaves
+  ``events.jsonl`` open, so what ends the mission (its last state change) is appended after
+  the summary and before ``close``. An event or telemetry record after ``close`` is dropped
+  (logged at DEBUG), never raised into the flight code.
 
 Runs: a mission directory may hold more than one run. Run 1 is the flight the directory was made
 for; a ground station restarted after a crash continues an unfinished directory with
@@ -105,6 +109,7 @@ class MissionRecorder:
         self._captures: list[dict[str, Any]] = []
         self._capture_lock = threading.Lock()  # capture() may be called from worker threads
         self.finished = False
+        self.closed = False
 
     @classmethod
     def create(cls, root_dir: str | Path, label: str = "mission") -> MissionRecorder:
@@ -166,6 +171,10 @@ class MissionRecorder:
 
     # --- streams -------------------------------------------------------------------------
     def event(self, event: dict[str, Any]) -> None:
+        if self.closed:
+            log.debug("mission %s closed: event %s not recorded", self.dir.name,
+                      event.get("kind"))
+            return
         rec = {"utc": datetime.now(UTC).isoformat(timespec="milliseconds"), "run": self.run,
                **event}
         self._events.write(dumps(rec) + "\n")
@@ -173,6 +182,8 @@ class MissionRecorder:
 
     def telemetry(self, record: dict[str, Any]) -> None:
         """One telemetry record; ``record["vehicle_id"]`` chooses the per-vehicle file."""
+        if self.closed:
+            return
         vid = _label(str(record.get("vehicle_id", "fleet")))
         f = self._telemetry.get(vid)
         if f is None:
@@ -187,6 +198,10 @@ class MissionRecorder:
     def capture(self, record: dict[str, Any]) -> None:
         """One capture manifest row (fields: ``CAPTURE_FIELDS``). Thread-safe."""
         with self._capture_lock:
+            if self.closed:
+                log.warning("mission %s closed: capture %s not recorded", self.dir.name,
+                            record.get("index"))
+                return
             self._capture(record)
 
     def _capture(self, record: dict[str, Any]) -> None:
@@ -216,21 +231,36 @@ class MissionRecorder:
             "updated_utc": datetime.now(UTC).isoformat(timespec="milliseconds"), **extra})))
 
     def flush(self) -> None:
+        if self.closed:
+            return
         for f in self._telemetry.values():
             f.flush()
         self._events.flush()
 
-    def finish(self, summary: dict[str, Any]) -> None:
+    def write_summary(self, summary: dict[str, Any]) -> None:
+        """summary.json (atomic; captures.json too if no capture made one): the mission is
+        finished. The streams are flushed and stay open until ``close``."""
+        self.flush()
         if not self.captures and not (self.dir / "captures.json").exists():
             write_atomic(self.dir / "captures.json",
                          json.dumps({"schema": "reconfleet.captures/1", "captures": []}))
         write_atomic(self.dir / "summary.json", json.dumps(_jsonable(summary), indent=1))
-        self.close()
         self.finished = True
 
+    def finish(self, summary: dict[str, Any]) -> None:
+        """``write_summary``, then ``close``."""
+        self.write_summary(summary)
+        self.close()
+
     def close(self) -> None:
+        """Flush and close the streams (idempotent); later records are dropped."""
+        if self.closed:
+            return
+        self.closed = True
         for f in [self._events, *self._telemetry.values(),
                   *([self._captures_csv] if self._captures_csv else [])]:
+            with _suppress():
+                f.flush()
             with _suppress():
                 f.close()
 

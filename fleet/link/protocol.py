@@ -34,8 +34,8 @@ import numpy as np
 from fleet.link.config import VehicleConfig
 from fleet.link.telemetry import Listener
 from fleet.params import FlightTolerances
-from fleet.stream.clock import TimeSource
 from fleet.stream.setpoints import Setpoint
+from fleet.stream.time_source import TimeSource
 from planner.frames import VehicleFrame
 from planner.params import GeoOrigin
 

@@ -67,8 +67,8 @@ from fleet.link.telemetry import (
     VehicleTelemetry,
 )
 from fleet.params import FlightTolerances
-from fleet.stream.clock import TimeSource
 from fleet.stream.setpoints import Setpoint
+from fleet.stream.time_source import TimeSource
 from planner.frames import VehicleFrame
 from planner.params import GeoOrigin
 

@@ -38,7 +38,8 @@ from fleet.mission.vehicle_run import VehicleRun, _flags, _view
 from fleet.params import FlightTolerances
 from fleet.safety.deadman import DeadMan
 from fleet.safety.monitor import SafetyMonitor, VehicleSample
-from fleet.stream.clock import Clock, MonotonicTime, TimeSource
+from fleet.stream.clock import Clock
+from fleet.stream.time_source import MonotonicTime, TimeSource
 from fleet.stream.waits import wait_for_condition
 from planner.arrays import FloatArray
 from planner.params import SafetyParams

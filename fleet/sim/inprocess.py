@@ -42,8 +42,8 @@ from fleet.sim.autopilot import ACCEPTED
 from fleet.sim.inprocess_telemetry import TelemetryFeed
 from fleet.sim.inprocess_vehicle import InProcessCapture, InProcessFleet, InProcessVehicle
 from fleet.sim.px4 import Px4Mode
-from fleet.stream.clock import TimeSource
 from fleet.stream.setpoints import Setpoint
+from fleet.stream.time_source import TimeSource
 from planner.frames import VehicleFrame
 from planner.params import GeoOrigin
 

@@ -31,7 +31,7 @@ from fleet.errors import FleetError
 from fleet.params import SimParams
 from fleet.sim.faults import FaultSpec
 from fleet.sim.vehicle_core import SimVehicleSpec, VehicleCore
-from fleet.stream.clock import TimeSource
+from fleet.stream.time_source import TimeSource
 
 log = logging.getLogger(__name__)
 

@@ -10,16 +10,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from fleet.stream.clock import (
-        Clock,
-        ClockState,
-        FakeTime,
-        MonotonicTime,
-        Tick,
-        TickStats,
-        TimeSource,
-        percentile,
-    )
+    from fleet.stream.clock import Clock, ClockState, Tick
     from fleet.stream.fast_eval import ORDERS, ROWS, Kinematics, QuinticKinematics
     from fleet.stream.feedforward import read_feed_forward, sih_drag_per_s, velocity_d_gain
     from fleet.stream.setpoints import (
@@ -39,7 +30,9 @@ if TYPE_CHECKING:
         raise_thread_priority,
         restore_other_threads,
     )
+    from fleet.stream.tick_stats import TickStats, percentile
     from fleet.stream.ticker import JOIN_PERIODS, TickThread
+    from fleet.stream.time_source import FakeTime, MonotonicTime, TimeSource
     from fleet.stream.virtual_time import VIRTUAL_EPOCH_S, VirtualTime, VirtualTimeLoop, run_virtual
     from fleet.stream.waits import wait_for_condition
 
@@ -90,25 +83,25 @@ _LAZY = {
     "VIRTUAL_EPOCH_S": "fleet.stream.virtual_time",
     "Clock": "fleet.stream.clock",
     "ClockState": "fleet.stream.clock",
-    "FakeTime": "fleet.stream.clock",
+    "FakeTime": "fleet.stream.time_source",
     "FleetSetpoints": "fleet.stream.setpoints",
     "Kinematics": "fleet.stream.fast_eval",
     "LegPath": "fleet.stream.setpoints",
-    "MonotonicTime": "fleet.stream.clock",
+    "MonotonicTime": "fleet.stream.time_source",
     "QuinticKinematics": "fleet.stream.fast_eval",
     "SchedPolicy": "fleet.stream.thread_priority",
     "Setpoint": "fleet.stream.setpoints",
     "SetpointGenerator": "fleet.stream.setpoints",
     "Tick": "fleet.stream.clock",
-    "TickStats": "fleet.stream.clock",
+    "TickStats": "fleet.stream.tick_stats",
     "TickThread": "fleet.stream.ticker",
-    "TimeSource": "fleet.stream.clock",
+    "TimeSource": "fleet.stream.time_source",
     "Trajectory": "fleet.stream.setpoints",
     "VirtualTime": "fleet.stream.virtual_time",
     "VirtualTimeLoop": "fleet.stream.virtual_time",
     "kinematics_at": "fleet.stream.setpoints",
     "leg_duration_s": "fleet.stream.setpoints",
-    "percentile": "fleet.stream.clock",
+    "percentile": "fleet.stream.tick_stats",
     "raise_other_threads": "fleet.stream.thread_priority",
     "raise_thread_priority": "fleet.stream.thread_priority",
     "read_feed_forward": "fleet.stream.feedforward",

@@ -37,81 +37,23 @@ late tick still computes the setpoint for the time it actually runs, so lateness
 setpoint, never distorts it. The thread reads the clock without a lock: a ramp is one immutable
 object replaced by one reference assignment, and ``state_at`` reads it once.
 
-The time source is injectable (``TimeSource``): ``MonotonicTime`` for flight, ``FakeTime`` (virtual
-time that advances instantly when slept on, from a coroutine or a thread) for tests.
+The time source is injectable (``TimeSource``, fleet.stream.time_source): ``MonotonicTime`` for
+flight, ``FakeTime`` or ``VirtualTime`` (fleet.stream.virtual_time) for tests. The tick lateness
+and work figures: ``TickStats`` (fleet.stream.tick_stats).
 """
 
 from __future__ import annotations
 
-import asyncio
 import logging
-import math
 import threading
 import time
-from collections import deque
-from collections.abc import AsyncIterator, Callable, Iterable
-from dataclasses import dataclass, field
-from typing import Protocol
+from collections.abc import AsyncIterator, Callable
+from dataclasses import dataclass
+
+from fleet.stream.tick_stats import TickStats
+from fleet.stream.time_source import MonotonicTime, TimeSource
 
 log = logging.getLogger(__name__)
-
-
-class TimeSource(Protocol):
-    def now(self) -> float:
-        """Monotonic seconds."""
-        ...
-
-    async def sleep_until(self, t_s: float) -> None:
-        """Return at or after monotonic time ``t_s``."""
-        ...
-
-    def sleep_until_blocking(self, t_s: float) -> None:
-        """The same, blocking the calling thread (not the event loop's)."""
-        ...
-
-
-class MonotonicTime:
-    """``time.monotonic`` and ``asyncio.sleep`` (asyncio's loop clock is ``time.monotonic``)."""
-
-    def now(self) -> float:
-        return time.monotonic()
-
-    async def sleep_until(self, t_s: float) -> None:
-        delay = t_s - time.monotonic()
-        if delay > 0:
-            await asyncio.sleep(delay)
-        else:
-            await asyncio.sleep(0)
-
-    def sleep_until_blocking(self, t_s: float) -> None:
-        delay = t_s - time.monotonic()
-        if delay > 0:
-            time.sleep(delay)  # clock_nanosleep, as bench/bench_timer.py's bare timer
-
-
-class FakeTime:
-    """Virtual time for tests: ``sleep_until`` jumps the time forward (plus optional lateness)."""
-
-    def __init__(self, start_s: float = 1000.0) -> None:
-        self.t_s = start_s
-        self.extra_delay_s = 0.0  # added to the next sleep only: simulates a late wake-up
-
-    def now(self) -> float:
-        return self.t_s
-
-    def advance(self, dt_s: float) -> None:
-        self.t_s += dt_s
-
-    async def sleep_until(self, t_s: float) -> None:
-        self._jump(t_s)
-        await asyncio.sleep(0)
-
-    def sleep_until_blocking(self, t_s: float) -> None:
-        self._jump(t_s)
-
-    def _jump(self, t_s: float) -> None:
-        self.t_s = max(self.t_s, t_s) + self.extra_delay_s
-        self.extra_delay_s = 0.0
 
 
 @dataclass(frozen=True)
@@ -131,44 +73,6 @@ class Tick:
     now_s: float
     lateness_s: float
     state: ClockState
-
-
-def percentile(samples: Iterable[float], q: float) -> float:
-    """The q-th percentile (nearest rank, 0 < q <= 100) of ``samples``; 0 for none."""
-    data = sorted(samples)
-    if not data:
-        return 0.0
-    return data[min(len(data) - 1, max(0, math.ceil(q / 100.0 * len(data)) - 1))]
-
-
-@dataclass
-class TickStats:
-    """Lateness of every tick (a bounded window of samples for percentiles)."""
-
-    ticks: int = 0
-    late: int = 0
-    skipped: int = 0
-    max_lateness_s: float = 0.0
-    max_work_s: float = 0.0  # CPU time (this thread) the consumer spent in one tick
-    # send lateness: the tick's setpoints handed to the link (all of them), after the deadline
-    max_sent_lateness_s: float = 0.0
-    samples_s: deque[float] = field(default_factory=lambda: deque(maxlen=200_000))
-    work_samples_s: deque[float] = field(default_factory=lambda: deque(maxlen=200_000))
-    sent_samples_s: deque[float] = field(default_factory=lambda: deque(maxlen=200_000))
-
-    def percentile_s(self, q: float, work: bool = False, sent: bool = False) -> float:
-        """Percentile of the wake-up lateness (with ``work``: of the per-tick work time; with
-        ``sent``: of the send lateness, ticks whose consumer reported a send time only)."""
-        return percentile(self.work_samples_s if work else self.sent_samples_s if sent
-                          else self.samples_s, q)
-
-    def as_dict(self) -> dict[str, float]:
-        return {"ticks": self.ticks, "late": self.late, "skipped": self.skipped,
-                "max_lateness_s": self.max_lateness_s,
-                "p99_lateness_s": self.percentile_s(99.0),
-                "max_work_s": self.max_work_s, "p99_work_s": self.percentile_s(99.0, True),
-                "max_sent_lateness_s": self.max_sent_lateness_s,
-                "p99_sent_lateness_s": self.percentile_s(99.0, sent=True)}
 
 
 def _smoothstep(u: float) -> float:

@@ -158,7 +158,7 @@ def test_marginal_gain_memo_equals_a_fresh_state() -> None:
             twin = recon.copy()  # a copy has no memo: every gain computed afresh
             fresh = []
             for g in pitches:
-                twin._gain_memo = None
+                twin._gain_memo.clear()
                 fresh.append(twin.marginal_gain(p, yaw, float(g), cap))
             assert memo == fresh, (rnd, memo, fresh)
         for p in pos[:4]:  # commits (and a rollback) change the state: the memo must follow

@@ -21,6 +21,7 @@ if TYPE_CHECKING:
         search_radii,
     )
     from planner.recon.capture_gain import gain_rule_on, worth_capturing
+    from planner.recon.gain_memo import GainMemo
     from planner.recon.heuristic import (
         h_prime_of,
         point_contributions,
@@ -40,6 +41,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "Camera",
+    "GainMemo",
     "ImageRange",
     "LossMap",
     "Occlusion",
@@ -80,6 +82,7 @@ __all__ = [
 
 _LAZY = {
     "Camera": "planner.recon.camera",
+    "GainMemo": "planner.recon.gain_memo",
     "ImageRange": "planner.recon.image_range",
     "LossMap": "planner.recon.rlm",
     "Occlusion": "planner.recon.occlusion",

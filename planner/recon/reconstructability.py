@@ -50,6 +50,7 @@ from numpy.typing import ArrayLike
 from planner.arrays import BoolArray, Float32Array, FloatArray, Int32Array, IntArray
 from planner.params import ReconParams
 from planner.recon.camera import Camera, _position
+from planner.recon.gain_memo import GainMemo
 from planner.recon.heuristic import h_prime_of, point_contributions, reference_h, w_pair, w_terms
 from planner.recon.pair_weights import pair_weights, view_geometry
 from planner.recon.view_record import ViewTerms, _ViewRecord
@@ -100,9 +101,7 @@ class ReconState:
         self._views: list[_ViewRecord] = []
         self._dir_yaw, self._dir_pitch = camera.directions()
         self._version = next(_VERSIONS)
-        # marginal_gain's memo of one position: (state version, VisibleSet, dh per point of
-        # the set, NaN where not computed yet)
-        self._gain_memo: tuple[int, VisibleSet, FloatArray] | None = None
+        self._gain_memo = GainMemo()  # marginal_gain's, of one position (gain_memo)
         # the GSD limit of the marginal gain (metres; None: every visible point counts)
         self.gain_gsd_limit_m: float | None = None
 
@@ -306,21 +305,14 @@ class ReconState:
         return float(gain + self.params.k7 * n_new)
 
     def _memo_delta_h(self, vs: VisibleSet, rows: IntArray) -> FloatArray:
-        """The h increase (``_delta_h``) of the points ``vs.indices[rows]`` if a view at
-        vs.pos_enu were committed, remembered per point for the last position until the state
-        changes: the photos tried at one position (one per gimbal pitch,
-        planner.traj.refit.mid_captures) share most of their points. Each point's value is
-        computed from its own pairs only, so it is what one ``_delta_h`` call gives."""
-        memo = self._gain_memo
-        if memo is None or memo[0] != self._version or memo[1] is not vs:
-            memo = (self._version, vs, np.full(vs.size, np.nan))
-            self._gain_memo = memo
-        store = memo[2]
-        miss = rows[np.isnan(store[rows])]
-        if miss.size:
+        """``_delta_h`` of the points ``vs.indices[rows]`` for a view at vs.pos_enu, remembered
+        for the last position until the state changes (planner.recon.gain_memo)."""
+
+        def compute(miss: IntArray) -> FloatArray:
             i, u, d, c = view_geometry(vs, miss)
-            store[miss] = self._delta_h(i, u, d, c)[0]
-        return store[rows]
+            return self._delta_h(i, u, d, c)[0]
+
+        return self._gain_memo.delta_h(self._version, vs, rows, compute)
 
     def view_contribution(self, view_id: int) -> float:
         """c (eq. 15) of a committed view on the current state: eq. 7 with h0 over all the
@@ -403,5 +395,5 @@ class ReconState:
             setattr(new, name, getattr(self, name).copy())
         new._views = list(self._views)
         new._version = next(_VERSIONS)
-        new._gain_memo = None
+        new._gain_memo = GainMemo()
         return new

@@ -23,7 +23,7 @@ from __future__ import annotations
 import asyncio
 import math
 
-from fleet.stream.clock import TimeSource
+from fleet.stream.time_source import TimeSource
 
 _ROUNDING = 1e-6  # periods
 MID_PERIOD = 0.5  # the monitor, the telemetry records, the bench's sampler: half way

@@ -10,18 +10,10 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from fleet.stream.clock import (
-        Clock,
-        ClockState,
-        FakeTime,
-        MonotonicTime,
-        Tick,
-        TickStats,
-        TimeSource,
-        percentile,
-    )
+    from fleet.stream.clock import Clock, ClockState, Tick
     from fleet.stream.fast_eval import ORDERS, ROWS, Kinematics, QuinticKinematics
     from fleet.stream.feedforward import read_feed_forward, sih_drag_per_s, velocity_d_gain
+    from fleet.stream.off_beat import BEAT_PHASE, MID_PERIOD, OffBeat
     from fleet.stream.setpoints import (
         FleetSetpoints,
         LegPath,
@@ -39,12 +31,16 @@ if TYPE_CHECKING:
         raise_thread_priority,
         restore_other_threads,
     )
+    from fleet.stream.tick_stats import TickStats, percentile
     from fleet.stream.ticker import JOIN_PERIODS, TickThread
+    from fleet.stream.time_source import FakeTime, MonotonicTime, TimeSource
     from fleet.stream.virtual_time import VIRTUAL_EPOCH_S, VirtualTime, VirtualTimeLoop, run_virtual
     from fleet.stream.waits import wait_for_condition
 
 __all__ = [
+    "BEAT_PHASE",
     "JOIN_PERIODS",
+    "MID_PERIOD",
     "ORDERS",
     "ROWS",
     "RT_PRIORITY_MAX",
@@ -57,6 +53,7 @@ __all__ = [
     "Kinematics",
     "LegPath",
     "MonotonicTime",
+    "OffBeat",
     "QuinticKinematics",
     "SchedPolicy",
     "Setpoint",
@@ -82,7 +79,9 @@ __all__ = [
 ]
 
 _LAZY = {
+    "BEAT_PHASE": "fleet.stream.off_beat",
     "JOIN_PERIODS": "fleet.stream.ticker",
+    "MID_PERIOD": "fleet.stream.off_beat",
     "ORDERS": "fleet.stream.fast_eval",
     "ROWS": "fleet.stream.fast_eval",
     "RT_PRIORITY_MAX": "fleet.stream.thread_priority",
@@ -90,25 +89,26 @@ _LAZY = {
     "VIRTUAL_EPOCH_S": "fleet.stream.virtual_time",
     "Clock": "fleet.stream.clock",
     "ClockState": "fleet.stream.clock",
-    "FakeTime": "fleet.stream.clock",
+    "FakeTime": "fleet.stream.time_source",
     "FleetSetpoints": "fleet.stream.setpoints",
     "Kinematics": "fleet.stream.fast_eval",
     "LegPath": "fleet.stream.setpoints",
-    "MonotonicTime": "fleet.stream.clock",
+    "MonotonicTime": "fleet.stream.time_source",
+    "OffBeat": "fleet.stream.off_beat",
     "QuinticKinematics": "fleet.stream.fast_eval",
     "SchedPolicy": "fleet.stream.thread_priority",
     "Setpoint": "fleet.stream.setpoints",
     "SetpointGenerator": "fleet.stream.setpoints",
     "Tick": "fleet.stream.clock",
-    "TickStats": "fleet.stream.clock",
+    "TickStats": "fleet.stream.tick_stats",
     "TickThread": "fleet.stream.ticker",
-    "TimeSource": "fleet.stream.clock",
+    "TimeSource": "fleet.stream.time_source",
     "Trajectory": "fleet.stream.setpoints",
     "VirtualTime": "fleet.stream.virtual_time",
     "VirtualTimeLoop": "fleet.stream.virtual_time",
     "kinematics_at": "fleet.stream.setpoints",
     "leg_duration_s": "fleet.stream.setpoints",
-    "percentile": "fleet.stream.clock",
+    "percentile": "fleet.stream.tick_stats",
     "raise_other_threads": "fleet.stream.thread_priority",
     "raise_thread_priority": "fleet.stream.thread_priority",
     "read_feed_forward": "fleet.stream.feedforward",

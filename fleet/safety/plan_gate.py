@@ -37,7 +37,8 @@ def gate_plan(plan: Plan, fleet: FleetConfig, planner: PlannerParams, flight: Fl
     return check_flyable(plan, planner.safety, planner.limits,
                          accept_incomplete=accept_incomplete, launch_enu_m=launch,
                          launch_tolerance_m=flight.home_tolerance_m, use_scene=use_scene,
-                         battery=planner.battery)
+                         battery=planner.battery,
+                         min_capture_interval_s=planner.search.min_capture_interval_s)
 
 
 def gate_request(plan_json: str, where: str, fleet: FleetConfig, planner: PlannerParams,

@@ -18,7 +18,9 @@ and
    planner.mission.separation),
    no vehicle within d_safe of another's launch column, the vehicle limits, start and end at
    rest above the launch point, captures on the trajectory (segment continuity was checked when
-   the file was read: planner.io.planfile);
+   the file was read: planner.io.planfile), no two captures of one vehicle closer in time than
+   the camera's interval (the larger of the plan's recorded ``search.min_capture_interval_s`` and
+   ``min_capture_interval_s``, the config's, when given: a plan cannot lower it for itself);
 4. launch points farther than ``launch_tolerance_m`` from the configured ones (when given);
 5. a plan with sorties (planner.io.sortie_file): items 3 and 4 for every sortie as a flight of its
    own; with a battery configured (``battery``: the config's ``planner.battery``), every
@@ -116,7 +118,8 @@ def check_flyable(plan: Plan, safety: SafetyParams, limits: VehicleLimits, *,
                   launch_enu_m: dict[str, FloatArray | None] | None = None,
                   launch_tolerance_m: float | None = None,
                   use_scene: bool = True,
-                  battery: BatteryParams | None = None) -> FlyCheck:
+                  battery: BatteryParams | None = None,
+                  min_capture_interval_s: float | None = None) -> FlyCheck:
     """The verdict on ``plan`` under ``safety`` and ``limits`` (see the module docstring).
 
     launch_enu_m: plan vehicle id -> the configured launch point (3,) ENU m or None (not
@@ -146,7 +149,12 @@ def check_flyable(plan: Plan, safety: SafetyParams, limits: VehicleLimits, *,
     except PlannerError as err:
         out.reasons.append(str(err))
         return out
-    params = base.model_copy(update={"safety": safety, "limits": limits})
+    interval_s = base.search.min_capture_interval_s
+    if min_capture_interval_s is not None:
+        interval_s = max(interval_s, float(min_capture_interval_s))
+    params = base.model_copy(update={
+        "safety": safety, "limits": limits,
+        "search": base.search.model_copy(update={"min_capture_interval_s": interval_s})})
     clearance_fn, error_bound = _clearance(plan, base, out) if use_scene else (None, 0.0)
     if not use_scene:
         out.notes.append("scene not checked (clearance, sha256)")
@@ -157,7 +165,8 @@ def check_flyable(plan: Plan, safety: SafetyParams, limits: VehicleLimits, *,
         where = f"sortie {k} of {len(flights)}: " if plan.sorties else ""
         out.reasons += [where + r for r in check_plan(flight, params, clearance_fn,
                                                       error_bound)]
-    out.checked.append("separation, launch columns, limits, rest at start and end, captures"
+    out.checked.append("separation, launch columns, limits, rest at start and end, captures, "
+                       "capture interval"
                        + (f" (each of {len(flights)} sorties)" if plan.sorties else ""))
     if battery is not None and battery.capacity_wh is not None:
         from planner.mission.sorties import sortie_energy_check

@@ -1,6 +1,8 @@
 """How a vehicle's track grows inside planner.mission.outer_loop: a search's path appended (refit,
 captures,
-commits), braking, hovering, and the return legs home.
+commits), braking, hovering, and the return legs home. A viewpoint less than the camera's
+``min_capture_interval_s`` after the track's last photo (where the refit could not space it,
+planner.traj.capture_spacing) is flown through without a photo and its coverage not counted.
 
 ``apply_search`` appends the longest prefix of a search's steps whose end the vehicle can brake
 from and then hover at while the others fly what they have planned (the search itself only
@@ -78,13 +80,18 @@ def apply_search(tr: Track, res: SearchResult, prep: Any, others: list[Timeline]
         # a viewpoint whose photo adds too little (planner.recon.capture_gain) is flown through, its
         # heading kept (so the next viewpoint's turn stays within the yaw-rate limit), no photo
         view = cap is not None
-        if cap is not None and gain_rule_on(prep):
+        t_cap = tr.t_end + (st.T_s if seg is None else float(seg[1]))
+        if view and not _interval_free(tr, t_cap, prep):
+            # the camera cannot take it yet (planner.traj.capture_spacing): flown through
+            log.debug("%s: viewpoint at t %.2f s within the capture interval, no photo", tr.vid,
+                      t_cap)
+            view = False
+        if view and cap is not None and gain_rule_on(prep):
             end = st.end_pos if seg is None else seg[2]
             g = capture_gain(prep, end, cap[0], cap[1])
             view = g >= prep.params.search.capture_min_gain
             if not view:
-                skipped.append((g, tr.t_end + (st.T_s if seg is None else float(seg[1])),
-                                np.asarray(end, dtype=np.float64), cap[0], cap[1]))
+                skipped.append((g, t_cap, np.asarray(end, dtype=np.float64), cap[0], cap[1]))
         if seg is None:
             tr.add(st.coeffs, st.T_s, st.end_pos, st.end_vel, cap, turn=True, photo=view)
         else:
@@ -99,7 +106,7 @@ def apply_search(tr: Track, res: SearchResult, prep: Any, others: list[Timeline]
         # every viewpoint was below the rule: the best of them is still taken when it gains
         # anything, so a search towards a hard spot always makes progress
         g, t, pos, yaw, pitch = max(skipped, key=lambda x: x[0])
-        if g > 0:
+        if g > 0 and _interval_free(tr, t, prep):
             tr.insert_capture(t, pos, yaw, pitch)
             prep.recon.commit(pos, yaw, pitch)
             committed = True
@@ -107,6 +114,13 @@ def apply_search(tr: Track, res: SearchResult, prep: Any, others: list[Timeline]
         committed = mid_captures(tr, first, prep) > 0 or committed
     if committed:
         prep.search.invalidate()
+
+
+def _interval_free(tr: Track, t_s: float, prep: Any) -> bool:
+    """A photo at t_s is at least the camera's ``min_capture_interval_s`` from every capture
+    the track has (the camera could take it)."""
+    gap = prep.params.search.min_capture_interval_s
+    return all(abs(float(c[0]) - t_s) >= gap for c in tr.captures)
 
 
 def _leg(tr: Track, target: FloatArray, prep: Any, others: list[Timeline],

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from planner.traj.build import extend, min_jerk_through, unwrap_yaw, with_yaw, yaw_profile
+    from planner.traj.capture_spacing import space_capture_knots, stretched_times
     from planner.traj.polynomials import (
         deriv_coeffs,
         hermite_matrix,
@@ -84,6 +85,8 @@ __all__ = [
     "scale_to_unit",
     "shift_coeffs",
     "smooth_knots",
+    "space_capture_knots",
+    "stretched_times",
     "unwrap_yaw",
     "with_yaw",
     "yaw_profile",
@@ -122,6 +125,8 @@ _LAZY = {
     "scale_to_unit": "planner.traj.polynomials",
     "shift_coeffs": "planner.traj.polynomials",
     "smooth_knots": "planner.traj.refit",
+    "space_capture_knots": "planner.traj.capture_spacing",
+    "stretched_times": "planner.traj.capture_spacing",
     "unwrap_yaw": "planner.traj.build",
     "with_yaw": "planner.traj.build",
     "yaw_profile": "planner.traj.build",

@@ -25,6 +25,15 @@ every segment by ``(5 J_k / (rho T_k))^(1/6)`` (clipped to [1, 1.6], at most
 checked exactly) while the total cost falls. Straight segments are left at the speed limit;
 sharp turns are flown slower (effect: the ablations in docs/benchmarks.md).
 
+Capture interval (planner.traj.capture_spacing; our choice). After the re-timing, the time
+between two photographed knots (and from the track's last photo to the first) is stretched to
+at least ``min_capture_interval_s``, the camera's shortest interval, so every viewpoint photo is
+one the camera can take (this keeps the photo and its coverage, for a little flight time). Where
+that cannot be done (the stretched spline breaks a limit, or the search's own segments are
+flown), planner.mission.legs flies through a viewpoint that comes too early without a photo and
+does not count its coverage; planner.yardstick.evaluate.check_plan refuses any plan that still
+has two photos of one vehicle closer than the interval.
+
 Mid-segment captures (``mid_captures``; our choice, the paper captures at viewpoints only). The
 vehicle flies through a viewpoint every 2-5 s, while the camera can take a photo every
 ``min_capture_interval_s`` (2 s: the Phantom 4 RTK's shortest timed-shot interval). Inside every
@@ -58,6 +67,7 @@ from planner.params import PlannerParams, VehicleLimits
 from planner.recon.capture_gain import capture_gain, gain_rule_on
 from planner.search.kernels import Keepout, Timeline, jerk_energy, stop_segments
 from planner.search.search_types import Step
+from planner.traj.capture_spacing import space_capture_knots
 from planner.traj.trajectory import PiecewiseQuintic, reference_jerk_energy
 
 log = logging.getLogger(__name__)
@@ -144,7 +154,10 @@ def _fit(tr: Any, knots: FloatArray, yaws: FloatArray, v_end: FloatArray | None,
         log.debug("refit: time allocation failed (%s)", err)
         return None
     rho = sp.time_price_jref_per_s * reference_jerk_energy(prep.params.limits)
-    return price_time(fit, knots, yaws, tr.vel, rho, sp.time_price_max_stretch, lim, v_end)
+    fit = price_time(fit, knots, yaws, tr.vel, rho, sp.time_price_max_stretch, lim, v_end)
+    t_prev = float(tr.captures[-1][0]) if tr.captures else None
+    return space_capture_knots(fit, knots, yaws, tr.vel, v_end, t_prev,
+                               sp.min_capture_interval_s, lim)
 
 
 def prefix_lengths(n: int, shortest: int) -> list[int]:

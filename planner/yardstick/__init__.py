@@ -14,6 +14,7 @@ if TYPE_CHECKING:
     from planner.yardstick.evaluate import (
         METRIC_KEYS,
         ClearanceFn,
+        capture_interval_problems,
         check_plan,
         evaluate_plan,
         plan_metrics,
@@ -34,6 +35,7 @@ __all__ = [
     "YARDSTICK_KEYS",
     "ClearanceFn",
     "HoldoutParams",
+    "capture_interval_problems",
     "check_plan",
     "evaluate_plan",
     "holdout_coverage",
@@ -51,6 +53,7 @@ _LAZY = {
     "YARDSTICK_KEYS": "planner.yardstick.figures",
     "ClearanceFn": "planner.yardstick.evaluate",
     "HoldoutParams": "planner.yardstick.holdout",
+    "capture_interval_problems": "planner.yardstick.evaluate",
     "check_plan": "planner.yardstick.evaluate",
     "evaluate_plan": "planner.yardstick.evaluate",
     "holdout_coverage": "planner.yardstick.holdout",

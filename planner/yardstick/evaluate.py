@@ -9,11 +9,14 @@ its end point), min_clearance_m (fast clearance minus its error bound, planner.m
 max_speed_mps, max_accel_mps2, max_yaw_rate_dps; planning_time_s is the figure the planner
 recorded. ``valid`` is False, with ``reasons``, when the plan breaks d_safe, d_clear, a vehicle
 limit, passes within d_safe of another vehicle's launch column, does not start and end at rest
-above its launch point, or has a capture off its trajectory.
+above its launch point, has a capture off its trajectory, or has two captures of one vehicle
+closer in time than the camera's shortest interval (``search.min_capture_interval_s``: a real
+camera would miss the second photo, so the plan would claim coverage it cannot deliver).
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -143,8 +146,22 @@ def _measure(plan: Plan, params: PlannerParams, clearance_fn: ClearanceFn | None
         for p in v.trajectory.check_limits(params.limits):
             reasons.append(f"{v.id}: {p}")
         reasons += _rest_checks(v)
+        reasons += capture_interval_problems(v, params.search.min_capture_interval_s)
     m["min_clearance_m"] = clr if math.isfinite(clr) else None
     return m, reasons
+
+
+# capture times within this of the interval pass (float round-off of re-timed splines)
+_INTERVAL_TOL_S = 1e-6
+
+
+def capture_interval_problems(v: Any, interval_s: float) -> list[str]:
+    """One reason per pair of time-consecutive captures of vehicle ``v`` (a VehiclePlan) that are
+    closer than ``interval_s`` (the camera's shortest interval), naming both times."""
+    t_s = sorted(float(c.t_s) for c in v.captures)
+    return [f"{v.id}: captures at t = {a:.3f} s and t = {b:.3f} s are {b - a:.3f} s apart, less "
+            f"than the camera's interval {interval_s:g} s (search.min_capture_interval_s)"
+            for a, b in itertools.pairwise(t_s) if b - a < interval_s - _INTERVAL_TOL_S]
 
 
 def _rest_checks(v: Any) -> list[str]:

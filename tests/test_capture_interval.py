@@ -6,8 +6,9 @@
   vehicle, both times and the interval, also when the plan's own recorded interval was lowered;
 - planner.traj.capture_spacing stretches the knot times so that capture knots are an interval
   apart (property test against a direct check);
-- a plan of the demo scene (ours, the oblique and TSP baselines) has every vehicle's capture gaps
-  >= the interval (and, ours, is valid).
+- a plan of the demo scene (ours, and the oblique baseline) has every vehicle's capture gaps
+  >= the interval (and, ours, is valid); the TSP baseline's rest-to-rest legs wait for the
+  camera.
 """
 
 from __future__ import annotations
@@ -94,7 +95,7 @@ def test_stretched_times_space_capture_knots_and_never_shorten(T: list[float], m
 
 
 def test_demo_plans_keep_the_interval_for_every_method() -> None:
-    from planner.baselines import oblique_plan, tsp_plan
+    from planner.baselines import oblique_plan
     from planner.mission import plan_mission
 
     # 3.5 s: a slow camera, so that most of the search's viewpoints come within it (before the
@@ -106,7 +107,24 @@ def test_demo_plans_keep_the_interval_for_every_method() -> None:
         assert sum(len(v.captures) for v in plan.vehicles) > 30
         assert min(_gaps(plan)) >= interval_s - 1e-6
     params = PlannerParams()
-    for make in (oblique_plan, tsp_plan):
-        base = make(demo_scene(), params, 3)  # (the baselines do not plan separation)
-        assert not [r for r in base.metrics["reasons"] if "camera's interval" in r]
-        assert min(_gaps(base)) >= params.search.min_capture_interval_s - 1e-6
+    base = oblique_plan(demo_scene(), params, 3)  # (the baselines do not plan separation)
+    assert not [r for r in base.metrics["reasons"] if "camera's interval" in r]
+    assert min(_gaps(base)) >= params.search.min_capture_interval_s - 1e-6
+
+
+def test_tsp_legs_wait_for_the_camera() -> None:
+    # views 1 m apart, flown rest to rest (the TSP baseline's legs): about 1.4 s per leg, so
+    # the camera (4 s here) is waited for by a hover at each leg's start
+    from planner.baselines.paper import Leg, _fly
+
+    limits = PlannerParams().limits
+    legs = [Leg(np.array([[k, 0.0, 10.0], [k + 1.0, 0.0, 10.0]]), 0.0, -0.5, [1.0])
+            for k in range(4)]
+    _, fast = _fly(legs, limits)
+    assert min(np.diff([c.t_s for c in fast])) < 2.0  # without the camera's interval
+    tr, caps = _fly(legs, limits, 4.0)
+    t = np.array([c.t_s for c in caps])
+    assert len(t) == 4 and np.all(np.diff(t) >= 4.0)
+    for c in caps:  # on the trajectory, at rest at the view
+        assert np.linalg.norm(tr.position(c.t_s) - c.pos_enu) < 1e-6
+        assert np.linalg.norm(tr.derivative(c.t_s, 1)) < 1e-6

@@ -12,7 +12,8 @@ module's
   stochastic greedy (each step evaluates ``tsp_sample`` random candidates), until the coverage
   target, ``tsp_max_views`` or no gain; then a nearest-neighbour tour improved by 2-opt, flown
   stopping at each view; legs whose straight line is not clear of the mesh follow the shortest
-  path on a roadmap of adjacent candidates.
+  path on a roadmap of adjacent candidates. A view reached sooner than the camera's
+  ``min_capture_interval_s`` after the previous photo is waited for (a hover at the leg's start).
 
 Both tours are cut into N consecutive pieces of about equal length (at leg boundaries), one per
 vehicle, as the paper did for fairness; each vehicle climbs from its start point, flies its piece,
@@ -41,12 +42,14 @@ from planner.io.planfile import Capture, Plan, VehiclePlan, plan_params_dict
 from planner.params import PlannerParams
 from planner.recon.pair_weights import view_geometry
 from planner.scene.scene import Scene
-from planner.traj.trajectory import PiecewiseQuintic, concatenate, min_jerk_through
+from planner.traj.trajectory import PiecewiseQuintic, concatenate, hold, min_jerk_through
 from planner.yardstick.evaluate import scene_reload_args
 
 log = logging.getLogger(__name__)
 
 TSP_SAMPLE = 80
+# a leg delayed for the camera starts this much after the interval (float round-off)
+_INTERVAL_SLACK_S = 1e-4
 # A bound on planning time only: the greedy selection stops at the coverage target first on every
 # built-in scene (school needs about 1500 views for 92 %). At 900 it stopped school at 56 %, which
 # made the baseline's mission time incomparable with a plan that reaches the target.
@@ -69,8 +72,13 @@ class Leg:
         return float(np.linalg.norm(np.diff(self.pts, axis=0), axis=1).sum())
 
 
-def _fly(legs: list[Leg], limits: Any) -> tuple[PiecewiseQuintic, list[Capture]]:
+def _fly(legs: list[Leg], limits: Any, interval_s: float = 0.0
+         ) -> tuple[PiecewiseQuintic, list[Capture]]:
+    """The legs flown one after the other, with their captures. A leg whose first photo would
+    come less than the camera's interval_s after the previous photo starts with a hover at its
+    start point (every leg starts at rest) until the camera is ready."""
     trajs, caps, t_off = [], [], 0.0
+    t_last = -math.inf
     prev = legs[0].yaw if legs else 0.0
     for leg in legs:
         # the heading turns from the previous leg's end to this leg's heading (a line of
@@ -85,17 +93,31 @@ def _fly(legs: list[Leg], limits: Any) -> tuple[PiecewiseQuintic, list[Capture]]
         tr = min_jerk_through(leg.pts, None, None, None, (0, 0, 0), (0, 0, 0), lim,
                               yaw_rad=yaw, t_start_s=t_off)
         prev = float(tr.yaw(tr.duration_s))
-        if leg.at:
-            t, pos = tr.sample(0.05)
-            s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pos, axis=0), axis=1))])
-            total = max(s[-1], 1e-9)
-            for f in leg.at:
-                ts = float(np.interp(f * total, s, t))
-                caps.append(Capture(ts, tr.position(ts), float(tr.yaw(ts)), leg.pitch))
+        times = _capture_times(tr, leg.at)
+        wait_s = interval_s + _INTERVAL_SLACK_S - (times[0] - t_last) if times else 0.0
+        if wait_s > _INTERVAL_SLACK_S:
+            trajs.append(hold(leg.pts[0], float(tr.yaw(t_off)), wait_s, t_off))
+            t_off += wait_s
+            tr = min_jerk_through(leg.pts, None, None, None, (0, 0, 0), (0, 0, 0), lim,
+                                  yaw_rad=yaw, t_start_s=t_off)
+            times = _capture_times(tr, leg.at)
+        for ts in times:
+            caps.append(Capture(ts, tr.position(ts), float(tr.yaw(ts)), leg.pitch))
+        t_last = times[-1] if times else t_last
         trajs.append(tr)
         t_off = tr.duration_s
     out = concatenate(trajs)
     return out, caps
+
+
+def _capture_times(tr: PiecewiseQuintic, at: list[float]) -> list[float]:
+    """Times of the captures at fractions ``at`` of the arc length of ``tr``."""
+    if not at:
+        return []
+    t, pos = tr.sample(0.05)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pos, axis=0), axis=1))])
+    total = max(s[-1], 1e-9)
+    return [float(np.interp(f * total, s, t)) for f in at]
 
 
 def split_legs(legs: list[Leg], n: int) -> list[list[Leg]]:
@@ -125,7 +147,7 @@ def finish_plan(scene: Scene, params: PlannerParams, launch: FloatArray, pieces:
     vehicles = []
     for i, piece in enumerate(pieces):
         legs = connect(starts[i], piece)
-        tr, caps = _fly(legs, params.limits)
+        tr, caps = _fly(legs, params.limits, params.search.min_capture_interval_s)
         vehicles.append(VehiclePlan(f"uav{i + 1}", launch[i].copy(), tr, caps))
     plan = Plan(origin=scene.origin, scene_path=scene.source, scene_sha256=scene.sha256,
                 params=plan_params_dict(params, n_uavs=n, launch_enu=launch.tolist(),

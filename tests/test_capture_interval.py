@@ -26,7 +26,7 @@ from fleet.params import FlightTolerances
 from fleet.safety import gate_plan
 from planner.io import Capture, Plan
 from planner.params import PlannerParams
-from planner.traj.capture_spacing import stretched_times
+from planner.traj import stretched_times
 from planner.yardstick import check_plan
 
 LAUNCH = np.array([[0.0, -5.0, 0.0], [20.0, -5.0, 0.0], [40.0, -5.0, 0.0]])
@@ -115,7 +115,8 @@ def test_demo_plans_keep_the_interval_for_every_method() -> None:
 def test_tsp_legs_wait_for_the_camera() -> None:
     # views 1 m apart, flown rest to rest (the TSP baseline's legs): about 1.4 s per leg, so
     # the camera (4 s here) is waited for by a hover at each leg's start
-    from planner.baselines.paper import Leg, _fly
+    from planner.baselines import Leg
+    from planner.baselines.paper import _fly
 
     limits = PlannerParams().limits
     legs = [Leg(np.array([[k, 0.0, 10.0], [k + 1.0, 0.0, 10.0]]), 0.0, -0.5, [1.0])

@@ -40,7 +40,7 @@ if TYPE_CHECKING:
         reference_start_state,
         view_key,
     )
-    from planner.mission.replan_legs import drop_keepout, splice
+    from planner.mission.replan_legs import drop_keepout, last_photo_before_s, splice
     from planner.mission.replan_result import CONTINUITY_TOL, ReplanError, ReplanResult, validate
     from planner.mission.replan_rounds import return_order, search_rounds
     from planner.mission.separation import (
@@ -103,6 +103,7 @@ __all__ = [
     "hold",
     "interval_ok",
     "keep_level_h",
+    "last_photo_before_s",
     "launch_points",
     "make_tasks",
     "min_clearance",
@@ -176,6 +177,7 @@ _LAZY = {
     "hold": "planner.mission.legs",
     "interval_ok": "planner.mission.reaim_captures",
     "keep_level_h": "planner.mission.prune_captures",
+    "last_photo_before_s": "planner.mission.replan_legs",
     "launch_points": "planner.mission.outer_loop",
     "make_tasks": "planner.mission.sortie_tasks",
     "min_clearance": "planner.mission.separation",

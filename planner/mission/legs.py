@@ -118,9 +118,10 @@ def apply_search(tr: Track, res: SearchResult, prep: Any, others: list[Timeline]
 
 def _interval_free(tr: Track, t_s: float, prep: Any) -> bool:
     """A photo at t_s is at least the camera's ``min_capture_interval_s`` from every capture
-    the track has (the camera could take it)."""
+    the track has, and from the photo before it (``Track.t_prior_capture_s``: a re-plan's kept
+    part), so the camera could take it."""
     gap = prep.params.search.min_capture_interval_s
-    return all(abs(float(c[0]) - t_s) >= gap for c in tr.captures)
+    return all(abs(t - t_s) >= gap for t in tr.photo_times_s())
 
 
 def _leg(tr: Track, target: FloatArray, prep: Any, others: list[Timeline],

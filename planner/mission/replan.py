@@ -24,6 +24,12 @@ Per remaining vehicle the new trajectory starts exactly at its predicted state a
    ``max_expansions_total``, ``max_added_time_s``), or a round makes no progress;
 4. flies the return legs (``planner.mission.legs.return_home``).
 
+The camera's interval (``search.min_capture_interval_s``) counts across the cut: every track
+starts with the time of the vehicle's last photo at or before the splice
+(``replan_legs.last_photo_before_s``: its plan's captures there, which the spliced plan keeps,
+and ``done``) as ``Track.t_prior_capture_s``, so the searches' first new photo is spaced from it
+(refit, planner.traj.capture_spacing) or flown through (planner.mission.legs).
+
 Every search, bridge and leg keeps the planned separation from the other remaining vehicles and
 from every keep-out (launch columns and the dropped vehicles' columns). The result is then
 checked on its own (planner.mission.replan_result.validate: exact pairwise separation from the
@@ -60,6 +66,7 @@ from planner.mission.replan_legs import (
     _keep_until,
     _kept_track,
     _own_end_s,
+    last_photo_before_s,
     splice,
 )
 from planner.mission.replan_result import ReplanError, ReplanResult, validate
@@ -136,6 +143,8 @@ def replan(plan: Plan, prep: Any, done: Mapping[str, Sequence[Any]],
         drop_kos = list(keepouts)
         tracks: dict[str, Track] = {}
         kept: dict[str, float] = {}
+        # the last photo each keeps before the cut: its new photos are spaced from it
+        prior = {vid: last_photo_before_s(vps[vid], done.get(vid, ()), ts) for vid in ids}
         for vid in ids:
             vp = vps[vid]
             traj = vp.trajectory
@@ -149,7 +158,7 @@ def replan(plan: Plan, prep: Any, done: Mapping[str, Sequence[Any]],
                 limit = min(_own_end_s(vp), _conflict_s(traj, ts, _own_end_s(vp), drop_kos, sep)
                             - rp.keep_brake_margin_s)
                 t_keep = _keep_until(traj, ts, limit)
-            tracks[vid] = _kept_track(vp, (p, v, a), ts, t_keep)
+            tracks[vid] = _kept_track(vp, (p, v, a), ts, t_keep, prior[vid])
             kept[vid] = t_keep
 
         def others_of(vid: str) -> list[Any]:
@@ -165,7 +174,7 @@ def replan(plan: Plan, prep: Any, done: Mapping[str, Sequence[Any]],
                                          if ts < k < kept[vid]), reverse=True)]
             tries = tries[:rp.leave_tries] + ([ts] if ts not in tries[:rp.leave_tries] else [])
             for t_keep in tries:
-                tr = _kept_track(vp, st, ts, t_keep)  # type: ignore[arg-type]
+                tr = _kept_track(vp, st, ts, t_keep, prior[vid])  # type: ignore[arg-type]
                 acc = vp.trajectory.derivative(t_keep, 2) if t_keep > ts else st[2]
                 if _bridge(tr, acc, prep, others_of(vid), kos_of(vid), rp) or \
                         _brake_from(tr, acc, prep, others_of(vid), kos_of(vid), rp):

@@ -80,15 +80,27 @@ def _keep_until(traj: PiecewiseQuintic, t_s: float, limit_s: float) -> float:
     return float(ok[-1]) if len(ok) else t_s
 
 
+def last_photo_before_s(vp: Any, done: Sequence[Any], t_s: float) -> float | None:
+    """The time of the vehicle's last photo at or before the cut ``t_s``: of its plan's
+    captures (those a spliced plan keeps) and of ``done`` (taken or due before the splice;
+    objects with t_s); None when there is none. The re-plan's new photos are spaced from it."""
+    times = [float(c.t_s) for c in [*vp.captures, *done]
+             if getattr(c, "t_s", None) is not None and float(c.t_s) <= t_s]
+    return max(times, default=None)
+
+
 def _kept_track(vp: Any, state: tuple[FloatArray, FloatArray, FloatArray], t_s: float,
-                t_keep: float) -> Track:
-    """A Track starting at t_s holding the old trajectory's segments on [t_s, t_keep]."""
+                t_keep: float, t_prior_capture_s: float | None = None) -> Track:
+    """A Track starting at t_s holding the old trajectory's segments on [t_s, t_keep];
+    ``t_prior_capture_s``: the last photo before t_s (``last_photo_before_s``), which the
+    camera's interval counts from."""
     traj: PiecewiseQuintic = vp.trajectory
     start = np.asarray(traj.position(0.0), dtype=np.float64)
     tr = Track(vid=str(vp.id), launch=np.asarray(vp.launch_enu, dtype=np.float64).copy(),
                start=start, pos=np.asarray(state[0], dtype=np.float64).copy(),
                vel=np.asarray(state[1], dtype=np.float64).copy(), t_end=t_s)
     tr.yaw_cont = float(traj.yaw(t_s))
+    tr.t_prior_capture_s = t_prior_capture_s
     if t_keep > t_s:
         k0 = min(int(np.searchsorted(traj.t0_s, t_s, side="right")) - 1, traj.n_segments - 1)
         k = k0
@@ -155,4 +167,4 @@ def _brake_from(tr: Track, acc: FloatArray, prep: Any, others: list[Any], kos: l
     return False
 
 
-__all__ = ["drop_keepout", "splice"]
+__all__ = ["drop_keepout", "last_photo_before_s", "splice"]

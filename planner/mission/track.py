@@ -57,6 +57,9 @@ class Track:
     t_end: float = 0.0
     yaw: float | None = None  # heading of the last capture (wrapped), None before the first
     yaw_cont: float | None = None  # the yaw row's value at the end (unwrapped)
+    # the last photo before the track's first segment (a re-plan's flown or kept part, which
+    # is not in ``captures``): the camera's interval counts from it too (None: no such photo)
+    t_prior_capture_s: float | None = None
 
     def timeline(self, limits: VehicleLimits | None = None) -> Timeline:
         """The xyz trajectory for other vehicles' separation checks; with ``limits``, a moving
@@ -71,6 +74,12 @@ class Track:
             T.append(float(sT[0]))
             co.append(sc[0])
         return Timeline(np.asarray(t0), np.asarray(T), np.asarray(co))
+
+    def photo_times_s(self) -> list[float]:
+        """Every photo time the camera's interval is counted from, in time order: the photo
+        before the track (``t_prior_capture_s``) and the track's captures."""
+        prior = [] if self.t_prior_capture_s is None else [float(self.t_prior_capture_s)]
+        return prior + [float(c[0]) for c in self.captures]
 
     def state(self) -> StartState:
         return StartState(self.pos.copy(), self.vel.copy(), np.zeros(3), self.t_end, self.yaw)

@@ -155,7 +155,8 @@ def _fit(tr: Any, knots: FloatArray, yaws: FloatArray, v_end: FloatArray | None,
         return None
     rho = sp.time_price_jref_per_s * reference_jerk_energy(prep.params.limits)
     fit = price_time(fit, knots, yaws, tr.vel, rho, sp.time_price_max_stretch, lim, v_end)
-    t_prev = float(tr.captures[-1][0]) if tr.captures else None
+    photos = tr.photo_times_s()  # the photo before a re-plan's track included
+    t_prev = photos[-1] if photos else None
     return space_capture_knots(fit, knots, yaws, tr.vel, v_end, t_prev,
                                sp.min_capture_interval_s, lim)
 
@@ -237,7 +238,7 @@ def mid_captures(tr: Any, first_segment: int, prep: Any) -> int:
         return 0
     gap = sp.min_capture_interval_s
     pitches = np.radians(np.asarray(prep.params.camera.pitch_set_deg, dtype=np.float64))
-    times = np.array(sorted(c[0] for c in tr.captures))
+    times = np.array(sorted(tr.photo_times_s()))
     added = 0
     for k in range(first_segment, tr.n_segments()):
         row = tr.yaw_rows[k]

@@ -1,6 +1,6 @@
 """``reconfleet demo`` end to end: the README command ``bash deploy/dev.sh demo`` (with
-``--quick``: a one-round plan), and an interrupted demo (SIGINT mid-flight: the daemon lands the
-fleet, everything stops, nothing is left running)."""
+``--quick``: one search per vehicle, about 30 s of flight), and an interrupted demo (SIGINT
+mid-flight: the daemon lands the fleet, everything stops, nothing is left running)."""
 
 from __future__ import annotations
 

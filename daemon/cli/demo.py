@@ -8,7 +8,8 @@ What it does, in order (everything on loopback, free ports picked at start):
    default launch points (``udpin://127.0.0.1:<base+i>``), the daemon's zenoh session listening
    on ``tcp/127.0.0.1:<free port>``, missions under ``<out>/missions``, and planner settings that
    keep the mission short (``DEMO_PLANNER``: at most ``mission_time_budget_s`` of flight; with
-   ``--quick`` one round, about 110 s of flight, with the simulator's quick timing profile);
+   ``--quick`` one search per vehicle and its return, about 30 s of flight (``QUICK_PLANNER``),
+   with the simulator's quick timing profile);
 3. starts ``reconfleet daemon -c <out>/demo-config.yaml`` as a subprocess in its own process
    group (log in ``<out>/daemon.log``; on Linux it also gets SIGTERM if the demo itself dies);
 4. starts the simulated PX4-compatible vehicles (``fleet.sim.SimFleet``, threads of this
@@ -46,11 +47,19 @@ log = logging.getLogger(__name__)
 
 FLEET_ID = "demo"
 #: Planner settings of the demo config (merged over PlannerParams defaults): planning takes
-#: seconds and the flight two to three minutes; --quick: one round, about 100 s of flight.
-#: Both are short on purpose (work budgets: the same plan on any machine), so the plan is
-#: marked incomplete and the demo starts it with an explicit accept_incomplete.
+#: seconds and the flight two to three minutes. Short on purpose (work budgets: the same plan on
+#: any machine), so the plan is marked incomplete and the demo starts it with an explicit
+#: accept_incomplete.
 DEMO_PLANNER: dict[str, Any] = {"search": {"mission_time_budget_s": 100.0, "max_rounds": 4}}
-QUICK_PLANNER: dict[str, Any] = {"search": {"max_rounds": 1}}
+#: --quick: one search per vehicle and its return, about 30 s of flight (10 photos) instead of
+#: the one-round plan's 114 s. One round alone is not short: its allocation gives uav1 two
+#: tasks, and every search (the return leg's too: planner.mission.legs.return_home) flies on
+#: until it has ``min_views_per_task`` (3) viewpoints within d_end of its goal, so the return
+#: legs toured the scene (50-80 s each) and a mission-time budget of 30-45 s, which is checked
+#: only before each outbound search, cut nothing. Here the budget (5 s) stops each vehicle
+#: after its first search, and one viewpoint ends a search, the return's included.
+QUICK_PLANNER: dict[str, Any] = {"search": {"max_rounds": 1, "mission_time_budget_s": 5.0,
+                                            "min_views_per_task": 1}}
 DAEMON_START_TIMEOUT_S = 60.0
 PLAN_TIMEOUT_S = 180.0
 FLIGHT_TIMEOUT_S = 600.0

@@ -216,7 +216,8 @@ def register(sub: Any) -> None:
     d.add_argument("--no-live", action="store_true", help="plain log lines instead of the view")
     d.add_argument("--uavs", type=int, default=3, help="number of vehicles (1-9, default 3)")
     d.add_argument("--quick", action="store_true",
-                   help="a shorter plan (one planning round, about 110 s of flight) and the "
+                   help="a short plan (one search per vehicle and its return, each ended by "
+                   "its first viewpoint: about 30 s of flight, 10 photos) and the "
                    "simulator's quick takeoff/landing timing, for tests")
     d.add_argument("--keep", action="store_true",
                    help="keep the daemon and vehicles running after the mission (Ctrl-C stops)")

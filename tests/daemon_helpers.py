@@ -29,12 +29,18 @@ import yaml
 
 from daemon.cli.processes import free_tcp_port, free_udp_base  # noqa: F401
 from daemon.cli.processes import wait_until as _wait_until
+from fleet.sim.profiles import QUICK_CLIMB_MPS, QUICK_LAND_MPS
 
 REPO = Path(__file__).resolve().parents[1]
 PY = sys.executable
 
 
 LAUNCH_SPACING_M = 25.0
+#: the vertical speed limits of every daemon test's config (``planner.limits``): the simulated
+#: vehicles' quick timing profile climbs and lands at PX4's defaults (MPC_Z_VEL_MAX_UP/DN), and
+#: the return legs' climbs and descents (fleet.mission.phases.build_return_legs) fly at the
+#: plan's limits, 1.0 m/s down by default: with these, a three-vehicle return takes ~20 s less
+QUICK_LIMITS: dict[str, float] = {"v_up_mps": QUICK_CLIMB_MPS, "v_down_mps": QUICK_LAND_MPS}
 
 
 def launch_points(n: int) -> np.ndarray:
@@ -72,6 +78,7 @@ def daemon_config(tmp: Path, zport: int, udp_base: int, n: int = 3, worker: str 
                    "takeoff_timeout_s": 60.0, "land_timeout_s": 90.0,
                    "pause_decel_s": 1.0, "resume_accel_s": 1.0, "deadman_stall_s": 2.0},
         "zenoh": {"listen": [f"tcp/127.0.0.1:{zport}"]},
+        "planner": {"limits": dict(QUICK_LIMITS)},
         # the mission report (matplotlib, seconds of CPU) is tested through the demo
         # (tests/test_ops_demo.py) and ``reconfleet report`` (tests/test_ops_report.py)
         "daemon": {"signal_hold_s": 1.0, "mission_report": False,

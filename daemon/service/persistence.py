@@ -36,7 +36,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.signal import savgol_filter
 
 from fleet.errors import FleetError
 from fleet.mission import MissionRecorder, find_unfinished, os_error_text
@@ -61,6 +60,10 @@ def jerk_energy(t_s: np.ndarray, vel_enu: np.ndarray) -> float:
 
     Returns 0 for fewer than JERK_WINDOW samples or a span under one grid step.
     """
+    # imported here, at a mission's summary: scipy.signal is half of the daemon's start-up
+    # imports (~1 s of CPU idle, several seconds on a loaded machine)
+    from scipy.signal import savgol_filter
+
     t = np.asarray(t_s, dtype=float)
     v = np.asarray(vel_enu, dtype=float)
     if t.ndim != 1 or v.shape != (t.size, 3):

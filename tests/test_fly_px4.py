@@ -297,7 +297,10 @@ def _daemon_config(rig: Rig, tmp: Path, zport: int) -> Path:
     # the scenario before this one lands uav2 where an operator held it, and PX4 moves its
     # home to the landing spot (3 m off the launch point)
     flight["home_tolerance_m"] = 8.0
-    return daemon_config(tmp, zport, 0, n=3, fleet={"vehicles": vehicles}, flight=flight)
+    # PX4 SIH flies the planner's default limits (daemon_helpers.QUICK_LIMITS are the quick
+    # simulator profile's)
+    return daemon_config(tmp, zport, 0, n=3, fleet={"vehicles": vehicles}, flight=flight,
+                         planner={"limits": {}})
 
 
 async def _land_what_flies(rig: Rig) -> None:

@@ -22,12 +22,12 @@ import pytest
 #: only their order matters, so keep the list roughly current when a long test is added or cut
 LONGEST_S: dict[str, float] = {
     "test_fly_px4.py": 240.0,
-    "test_ops_demo.py::test_readme_demo_command_flies_and_reports": 150.0,
+    "test_ops_demo.py::test_readme_demo_command_flies_and_reports": 70.0,
     "test_sim_fidelity_px4.py": 120.0,
-    "test_daemon_e2e.py::test_plan_fly_pause_resume_abort": 80.0,
-    "test_daemon_recovery.py": 40.0,
+    "test_daemon_e2e.py::test_plan_fly_pause_resume_abort": 75.0,
+    "test_daemon_recovery.py": 45.0,
     "test_fly_faults.py": 65.0,
-    "test_daemon_e2e.py::test_sigterm_mid_flight_lands_the_fleet": 50.0,
+    "test_daemon_e2e.py::test_sigterm_mid_flight_lands_the_fleet": 40.0,
     "test_ops_demo.py::test_interrupted_demo_lands_the_fleet_and_leaves_nothing_running": 50.0,
     "test_fly_mission.py": 45.0,
     "test_ops_report.py": 38.0,

@@ -14,8 +14,8 @@ import pytest
 from daemon_helpers import processes_in_group, processes_mentioning
 from ops_helpers import PY, REPO, child_env, sigint_default, wait_until
 
-# hang guards only (the waits end on the demo's output or exit): a demo takes ~2-3 minutes on an
-# idle machine, much longer beside busy loops
+# hang guards only (the waits end on the demo's output or exit): a --quick demo takes about a
+# minute on an idle machine, much longer beside busy loops
 DEMO_GUARD_S = 600.0
 pytestmark = pytest.mark.timeout(2 * DEMO_GUARD_S)
 

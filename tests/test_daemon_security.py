@@ -88,13 +88,17 @@ def test_viewer_watches_operator_commands_wrong_password_fails(tmp_path: Path,
         try:
             with client(zport, certs, "viewer", VIEW_PW) as viewer:
                 seen: list[dict] = []
-                planned = threading.Event()
+                planned, idle = threading.Event(), threading.Event()
 
                 def on_status(st: dict) -> None:
                     seen.append(st)
                     if st.get("state") == "PLANNED":
                         planned.set()
+                    if st.get("state") == "IDLE":
+                        idle.set()
                 viewer.subscribe_status(on_status)
+                # the daemon listens before its first status (STARTING): wait for IDLE
+                assert idle.wait(DAEMON_UP_GUARD_S), seen[-1:]
                 st = viewer.status()
                 assert st is not None and st["state"] == "IDLE"
                 assert viewer.daemon_alive()

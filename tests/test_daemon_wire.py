@@ -151,3 +151,34 @@ def test_a_client_drops_malformed_samples_of_the_daemon_with_the_reason() -> Non
             d.undeclare()
         fake.close()
 
+
+
+def test_a_status_query_before_the_first_status_names_the_daemon_as_starting() -> None:
+    """The daemon's session answers status queries as soon as it is open, before the first
+    status is set: that reply names the daemon (``daemon_zid``) and parses, so a client that
+    comes early sees STARTING and learns the daemon instead of dropping the reply as foreign."""
+    import asyncio
+
+    from daemon.service import DaemonZenoh
+
+    port = free_tcp_port()
+    zc = ZenohConfig(listen=[f"tcp/127.0.0.1:{port}"], connect=[])
+
+    async def run() -> None:
+        dz = DaemonZenoh(zc, "early", ["uav1"])
+        await dz.open()
+        try:
+            def ask() -> tuple[dict[str, Any] | None, str | None]:
+                with DaemonClient("early", connect=[f"tcp/127.0.0.1:{port}"]) as c:
+                    deadline = time.monotonic() + 10.0  # hang guard: the session may be slow
+                    st = c.status(1.0)
+                    while st is None and time.monotonic() < deadline:
+                        st = c.status(1.0)
+                    return st, c.daemon_zid
+            st, learnt = await asyncio.to_thread(ask)
+            assert st is not None and st["state"] == "STARTING", st
+            assert learnt == dz.zid
+        finally:
+            await dz.close()
+
+    asyncio.run(run())

@@ -1,6 +1,6 @@
 """``reconfleet demo`` end to end: the README command ``bash deploy/dev.sh demo`` (with
-``--quick``: a one-round plan), and an interrupted demo (SIGINT mid-flight: the daemon lands the
-fleet, everything stops, nothing is left running)."""
+``--quick``: one search per vehicle, about 30 s of flight), and an interrupted demo (SIGINT
+mid-flight: the daemon lands the fleet, everything stops, nothing is left running)."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ import pytest
 from daemon_helpers import processes_in_group, processes_mentioning
 from ops_helpers import PY, REPO, child_env, sigint_default, wait_until
 
-# hang guards only (the waits end on the demo's output or exit): a demo takes ~2-3 minutes on an
-# idle machine, much longer beside busy loops
+# hang guards only (the waits end on the demo's output or exit): a --quick demo takes about a
+# minute on an idle machine, much longer beside busy loops
 DEMO_GUARD_S = 600.0
 pytestmark = pytest.mark.timeout(2 * DEMO_GUARD_S)
 

@@ -261,8 +261,10 @@ class SearchParams(_Model):
         "(planner.recon.capture_gain, with capture_gain_cap_h) instead of eq. 15's c (False)")
     # off by default: measured (docs/benchmarks.md, Part 2 and "Reconstruction quality") it
     # saves photos at equal coverage (castle 1.18x -> 1.12x TSP's at 1.5) but costs mission time
-    # (castle +9 % at 1.5, +28 % at 1.0) and the reconstruction's completeness of demo
-    # building 1 (C @ 30 cm 75.1 -> 57.8 % at 1.5, 49.4 % at 1.0)
+    # (castle +9 % at 1.5, +28 % at 1.0) and held-out coverage (demo h' >= 12: 92.8 -> 91.9 %
+    # at 1.5). Since the dense stage's framing fix it makes demo building 1's reconstruction
+    # more complete (C @ 30 cm 78.8 -> 85.1 %) with a lower Error 95 (43.4 -> 36.6 cm); the
+    # older figures (75.1 -> 57.8 %) predate that fix (docs/benchmarks.md, reconstruction)
     capture_gain_gsd_factor: float | None = Field(
         None, gt=0, description="GSD limit of the marginal gain (planner.recon.capture_gain): a "
         "point counts only when d / cos(incidence) <= this * d_max (resolved at the target GSD); "

@@ -54,7 +54,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench_timer import aligned_timer_child, paired_ratios, summary
+from bench_timer import aligned_timer_child, summary
+from fleet_figures import loop_period_s, phase_growth, report
+from fleet_scenario import ORIGIN, DriftingGenerator, long_plan
 from gil_probe import GilProbe  # bench/ is on sys.path: the script directory
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
@@ -63,37 +65,10 @@ from fleet.link import FleetConfig, VehicleConfig
 from fleet.mission import FleetMission
 from fleet.params import FlightTolerances
 from fleet.safety import pairwise_separation
-from fleet.stream import Setpoint, SetpointGenerator
-from planner.io import Capture, Plan, VehiclePlan
-from planner.params import GeoOrigin, SafetyParams, VehicleLimits
-from planner.traj import min_jerk_through
+from planner.io import Plan
+from planner.params import SafetyParams
 
-ORIGIN = GeoOrigin()
 PX4_LEAD_S = 0.06
-LANE_M = 25.0
-
-
-def long_plan(minutes: float, n: int = 3) -> Plan:
-    """n vehicles flying lanes (10 m x 40 m loops) for about ``minutes`` of mission time."""
-    lim = VehicleLimits(v_xy_mps=4.0, a_max_mps2=1.5)
-    target = minutes * 60.0
-    vehicles = []
-    for i in range(n):
-        launch = np.array([i * LANE_M, -5.0, 0.0])
-        start = launch + np.array([0.0, 0.0, 5.0 + 2.0 * i])
-        loop = np.array([[0, 40, 0], [10, 40, 0], [10, 0, 0], [0, 0, 0]], dtype=float)
-        k = 1
-        while True:  # interior knots are flown through: add loops until long enough
-            wps = np.vstack([start] + [start + loop] * k)
-            traj = min_jerk_through(wps, None, limits=lim)
-            if traj.duration_s >= target:
-                break
-            k = max(k + 1, math.ceil(k * target / traj.duration_s))
-        caps = [Capture(float(t), traj.position(t), float(traj.yaw(t)), -0.6)
-                for t in np.arange(4.0, traj.duration_s - 4.0, 8.0)]
-        vehicles.append(VehiclePlan(f"uav{i + 1}", launch, traj, caps))
-    return Plan(origin=ORIGIN, scene_path=None, scene_sha256="0" * 64, params={},
-                vehicles=vehicles, metrics={}, scene_name="bench")
 
 
 def _sim_child(launch: list[list[float]], base_port: int, conn: Any) -> None:
@@ -113,25 +88,6 @@ def _sim_child(launch: list[list[float]], base_port: int, conn: Any) -> None:
 def _cpu_s() -> float:
     r = resource.getrusage(resource.RUSAGE_SELF)
     return r.ru_utime + r.ru_stime
-
-
-class DriftingGenerator(SetpointGenerator):
-    """uav1's setpoints with an offset growing at ``vel_enu`` (m/s) once ``start()``ed: a
-    commanded drift for PX4, which has no drift injection."""
-
-    def __init__(self, base: SetpointGenerator) -> None:
-        super().__init__(base.vehicle_id, base.trajectory, base.frame, base.drag_per_s)
-        self.acc_xy_gain = base.acc_xy_gain
-        self.vel_enu = np.zeros(3)
-        self.t0: float | None = None
-
-    def at(self, state: Any) -> Setpoint:
-        sp = super().at(state)
-        if self.t0 is None:
-            return sp
-        off = self.vel_enu * (state.t_s - self.t0)
-        return self.make(sp.tau_s, sp.pos_enu + off, sp.vel_enu + self.vel_enu, sp.acc_enu,
-                         sp.yaw_rad, sp.yaw_rate_rad_s)
 
 
 BRIDGE_AFTER_TICKS: float | None = None  # --bridge-after-ticks (None: the default)
@@ -314,51 +270,6 @@ def stream_priority(m: FleetMission) -> str | None:
     return m.stream_priority
 
 
-STALL_WINDOW_S = 2.0  # the tracking error is compared over this long after a stall
-
-
-def loop_period_s(plan: Plan) -> float:
-    """Path time of one 4-leg loop of ``long_plan`` once it is periodic (the first loop's
-    timing differs; after it, the loops repeat within ~1 cm)."""
-    t0 = plan.vehicles[0].trajectory._t0  # PiecewiseQuintic's segment start times
-    return float(t0[9] - t0[5]) if len(t0) > 9 else math.nan  # a plan too short to repeat
-
-
-def phase_growth(errs_tau: list[tuple[float, dict[str, float]]], stall_tau: list[float],
-                 period_s: float) -> list[float]:
-    """Per stall: the largest, over the vehicles, of (max tracking error in the
-    ``STALL_WINDOW_S`` of path time after the stall) - (the median of the same max on the other
-    loops at the same path phase, windows near a stall left out). The loops are flown alike, so
-    this removes what the path itself does to the error (corners), which the "2 s before"
-    comparison does not."""
-    if not errs_tau:
-        return []
-    tau = np.array([t for t, _ in errs_tau])
-    vids = sorted(errs_tau[0][1])
-    err = {v: np.array([e.get(v, np.nan) for _, e in errs_tau]) for v in vids}
-
-    def wmax(v: str, t0: float) -> float:
-        sel = (tau >= t0) & (tau < t0 + STALL_WINDOW_S)
-        return float(np.nanmax(err[v][sel])) if sel.any() else math.nan
-
-    def near_stall(t0: float) -> bool:
-        return any(s - STALL_WINDOW_S <= t0 <= s + 2.0 * STALL_WINDOW_S for s in stall_tau)
-
-    out = []
-    for ts in stall_tau:
-        growth = []
-        for v in vids:
-            base = [wmax(v, ts + j * period_s) for j in range(-200, 201)
-                    if j and tau[0] <= ts + j * period_s <= tau[-1] - STALL_WINDOW_S
-                    and not near_stall(ts + j * period_s)]
-            base = [b for b in base if math.isfinite(b)]
-            if base:
-                growth.append(wmax(v, ts) - float(np.median(base)))
-        if growth:
-            out.append(max(growth))
-    return out
-
-
 def _fleet(plan: Plan, base_port: int) -> FleetConfig:
     return FleetConfig(vehicles=[VehicleConfig(id=v.id, url=f"udpin://127.0.0.1:{base_port + i}",
                                                system_id=i + 1, has_camera=False)
@@ -424,70 +335,6 @@ def run_px4(plan: Plan, rate: float, minutes: float, stalls: int
                 fly(plan, rate, px4.fleet(), None, stalls, grid)))
         finally:
             px4.stop()
-
-
-def report(name: str, r: dict[str, Any], f: dict[str, Any]) -> None:
-    print(f"\n== {name}: {r['rate_hz']:.0f} Hz, {r['mission_s']:.0f} s executing ==")
-    print(f"tick lateness p99 {r['tick_p99_ms']:.2f} ms (<= 5), max {r['tick_max_ms']:.1f} ms "
-          f"(<= 50); late {r['late_ticks']}/{r['ticks']}, skipped {r['skipped_ticks']}")
-    print(f"machine floor at the same moments (bare timer in another process at the setpoint "
-          f"thread's deadlines and class, no work): p99 {f['p99_ms']:.2f} ms, max "
-          f"{f['max_ms']:.1f} ms, {f['late_pct']:.1f} % of wake-ups later than 5 ms (ours: "
-          f"{100.0 * r['late_ticks'] / r['ticks']:.1f} %)")
-    for what, key in (("wake-up", "wake_series_s"), ("send", "sent_series_s")):
-        pr = paired_ratios(*r[key], *f["series_s"], r["rate_hz"], WINDOW_S)
-        r[f"{key[:-9]}_paired"] = {k: v for k, v in pr.items() if k != "windows"}
-        if "median" not in pr:
-            print(f"{what} lateness vs floor: no paired ticks ({pr['pairs']} pairs)")
-            continue
-        print(f"{what} lateness p99 ours / floor, {len(pr['windows'])} windows of {WINDOW_S:.0f} s "
-              f"({pr['pairs']} ticks paired by deadline): median {pr['median']:.2f} (p25-p75 "
-              f"{pr['p25']:.2f}-{pr['p75']:.2f}, min-max {pr['min']:.2f}-{pr['max']:.2f}; "
-              f"{pr['within_1_1']}/{len(pr['windows'])} windows <= 1.1); pooled "
-              f"{pr['ours_p99_s'] * 1e3:.2f} / {pr['floor_p99_s'] * 1e3:.2f} ms = "
-              f"{pr['pooled']:.2f}; per tick ours - floor p50 {pr['excess_p50_s'] * 1e3:+.3f} ms, "
-              f"p99 {pr['excess_p99_s'] * 1e3:+.3f} ms")
-    if r["sent_ticks"]:
-        print(f"send lateness (the tick's last setpoint handed to MAVSDK, which sends it at "
-              f"once; the floor's wake-up is its send): p50 {r['sent_p50_ms']:.2f} ms, p99 "
-              f"{r['sent_p99_ms']:.2f} ms, max {r['sent_max_ms']:.1f} ms over "
-              f"{r['sent_ticks']} rounds")
-        print(f"wake-up lateness p50 {r['tick_p50_ms']:.2f} ms; floor p50 {f['p50_ms']:.2f} ms; "
-              f"setpoints sent as prepared before the sleep {r['sent_prepared']}, computed at "
-              f"the wake-up {r['sent_live']}")
-    where = (f"setpoint thread, switch interval {r['switch_interval_s']} s"
-             if r["setpoint_thread"] else "event-loop ticks")
-    print(f"setpoints from: {where}; thread priority: {r['priority']}")
-    if r["setpoint_thread"] and r["loop_ticks"]:
-        print(f"the event loop's own ticks at the same rate, same run: p99 "
-              f"{r['loop_tick_p99_ms']:.2f} ms, max {r['loop_tick_max_ms']:.1f} ms "
-              f"(ours / floor {r['loop_tick_p99_ms'] / f['p99_ms']:.2f})")
-    print(f"CPU work per tick p50 {r['work_p50_ms']:.2f} ms, p99 {r['work_p99_ms']:.2f} ms, "
-          f"max {r['work_max_ms']:.1f} ms "
-          f"(load average {r['load_avg']:.1f} on {os.cpu_count()} cores)")
-    print(f"clock drift {r['clock_drift_s'] * 1e6:.3f} us; setpoints sent / nominal "
-          f"{r['setpoints_per_vehicle_vs_nominal']:.4f}")
-    print(f"tracking RMS {r['tracking_rms_m']:.3f} m, max {r['tracking_max_m']:.2f} m")
-    print(f"capture position error p95 {r['capture_p95_m']:.3f} m, {r['captures']} captures")
-    print(f"separation pause latency {r['pause_latency_ms']:.0f} ms (<= 200; negative: the "
-          "monitor acted before the 200 Hz observer saw it)")
-    print(f"ground-side CPU {r['cpu_pct']:.1f} % of one core (<= 25 at 20 Hz)")
-    if r["stall_growth_m"]:
-        g = r["stall_growth_m"]
-        print(f"200 ms ground stalls: tracking error growth (2 s after - 2 s before) "
-              f"max {max(g):+.2f} m, mean {float(np.mean(g)):+.2f} m over {len(g)} stalls "
-              "(goal < 0.3)")
-        gp = r["stall_growth_phase_m"]
-        if gp:
-            print(f"  the same against the other loops at the same path phase (median): max "
-                  f"{max(gp):+.2f} m, mean {float(np.mean(gp)):+.2f} m "
-                  f"({', '.join(f'{x:+.2f}' for x in gp)})")
-    who = "the setpoint thread" if r["setpoint_thread"] else "the dead-man's thread"
-    print(f"stall bridge: {r['bridged_rounds']} setpoint rounds sent by {who} while the event "
-          "loop was late")
-    print(f"link_lost events: {r['link_lost_events']}; all landed: {r['landed']}")
-    for line in r["gil_probe"]:
-        print(f"gil probe: {line}")
 
 
 def main() -> int:
@@ -565,11 +412,11 @@ def main() -> int:
     for k, rate in enumerate(float(r) for r in args.rates.split(",")):
         if not (args.px4 and args.no_sim):
             r, f = run_sim(plan, rate, args.base_port + 10 * k, args.minutes, args.stalls)
-            report("simulated fleet", r, f)
+            report("simulated fleet", r, f, WINDOW_S)
             rows.append((f"sim {rate:.0f} Hz", r))
         if args.px4:
             r, f = run_px4(plan, rate, args.minutes, args.stalls)
-            report("PX4 SITL (SIH)", r, f)
+            report("PX4 SITL (SIH)", r, f, WINDOW_S)
             if args.dump:
                 import json
                 Path(args.dump).write_text(json.dumps(r | {"floor": f}, default=float))

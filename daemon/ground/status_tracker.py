@@ -20,6 +20,8 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
+from daemon.wire.models import status_overtaken
+
 if TYPE_CHECKING:
     from daemon.ground.client import DaemonClient
 
@@ -84,11 +86,7 @@ class StatusTracker:
     def on_status(self, st: dict[str, Any]) -> None:
         """A status sample (the client's callback; public for replaying recorded ones)."""
         with self._cv:
-            old = self.latest
-            older = (old is not None and old.get("daemon_zid") == st.get("daemon_zid")
-                     and isinstance(old.get("seq"), int) and isinstance(st.get("seq"), int)
-                     and st["seq"] < old["seq"])
-            if older:  # overtaken (a query reply vs the subscription): its state is older too
+            if status_overtaken(self.latest, st):  # its state is older too
                 self.stale += 1
             elif self._take_state(st, st.get("state")):
                 self.latest = st

@@ -14,7 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from daemon.wire.models import PayloadError, parse_status
+from daemon.wire.models import PayloadError, parse_status, status_overtaken
 
 TERMINAL_STATES = ("LANDED", "ABORTED", "FAILED")
 ACTIVE_STATES = ("PREFLIGHT", "TAKEOFF", "EXECUTING", "PAUSED", "RETURNING", "RECOVERING")
@@ -112,10 +112,7 @@ class WatchModel:
                 self.malformed_last = str(err)
             return
         with self._cv:
-            old = self.status
-            if old is not None and old.get("daemon_zid") == st.get("daemon_zid") and \
-                    isinstance(old.get("seq"), int) and isinstance(st.get("seq"), int) and \
-                    st["seq"] < old["seq"]:
+            if status_overtaken(self.status, st):
                 return  # an older one overtaken (query reply vs subscription)
             self.status = st
             self.status_rx_s = self.clock()

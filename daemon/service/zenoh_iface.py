@@ -91,8 +91,7 @@ class DaemonZenoh:
                               f"{self._zc.listen}, connect {self._zc.connect}): {err}") from err
         self._zid = str(self._session.zid())
         if self._state == "STARTING":  # a query before the first status names this daemon too
-            self._status_bytes = dumps({"schema": STATUS_SCHEMA, "state": "STARTING",
-                                        "seq": 0, "daemon_zid": self._zid})
+            self._status_bytes = dumps(self._named(StatusPayload(state="STARTING", seq=0)))
         await asyncio.to_thread(self._declare)
         log.info("zenoh session %s open (%s, listen %s, connect %s), keys under %s/",
                  self.zid, self._zc.mode, self._zc.listen, self._zc.connect, self.keys.root)

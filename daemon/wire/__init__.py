@@ -53,6 +53,7 @@ if TYPE_CHECKING:
         parse_reply,
         parse_status,
         parse_telemetry,
+        status_overtaken,
     )
     from daemon.wire.payloads import (
         build_event,
@@ -121,6 +122,7 @@ __all__ = [
     "reply_body",
     "separation_now_m",
     "session_config",
+    "status_overtaken",
     "status_payload",
     "telemetry_payload",
     "vehicle_summary",
@@ -178,6 +180,7 @@ _LAZY = {
     "reply_body": "daemon.wire.commands",
     "separation_now_m": "daemon.wire.payloads",
     "session_config": "daemon.wire.zenoh_keys",
+    "status_overtaken": "daemon.wire.models",
     "status_payload": "daemon.wire.payloads",
     "telemetry_payload": "daemon.wire.payloads",
     "vehicle_summary": "daemon.wire.payloads",

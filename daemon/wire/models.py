@@ -244,6 +244,14 @@ def parse(model: type[P], obj: Any) -> P:
         raise PayloadError(schema, describe_validation_error(err)) from err
 
 
+def status_overtaken(old: dict[str, Any] | None, new: dict[str, Any]) -> bool:
+    """Is status ``new`` older than ``old`` of the same daemon (a lower ``seq``: a query reply
+    overtaken by the subscription, or the reverse)? Clients keep ``old`` then."""
+    return (old is not None and old.get("daemon_zid") == new.get("daemon_zid")
+            and isinstance(old.get("seq"), int) and isinstance(new.get("seq"), int)
+            and new["seq"] < old["seq"])
+
+
 def parse_status(obj: Any) -> StatusPayload:
     return parse(StatusPayload, obj)
 

@@ -54,7 +54,7 @@ from __future__ import annotations
 import heapq
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -90,11 +90,7 @@ class PruneReport:
     coverage_after: float
 
     def to_dict(self) -> dict[str, object]:
-        return {"n_before": self.n_before, "n_after": self.n_after,
-                "per_vehicle_before": self.per_vehicle_before,
-                "per_vehicle_after": self.per_vehicle_after,
-                "refused_h": self.refused_h, "refused_matching": self.refused_matching,
-                "coverage_before": self.coverage_before, "coverage_after": self.coverage_after}
+        return asdict(self)
 
 
 def keep_level_h(search: SearchParams, recon: ReconParams) -> float:

@@ -41,7 +41,7 @@ from __future__ import annotations
 import bisect
 import heapq
 import logging
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -74,10 +74,7 @@ class ReaimReport:
     quality_after: float
 
     def to_dict(self) -> dict[str, object]:
-        return {"n_before": self.n_before, "n_after": self.n_after,
-                "n_candidates": self.n_candidates, "coverage_before": self.coverage_before,
-                "coverage_after": self.coverage_after, "quality_before": self.quality_before,
-                "quality_after": self.quality_after}
+        return asdict(self)
 
 
 def pitch_grid_rad(camera: CameraParams, step_deg: float) -> FloatArray:

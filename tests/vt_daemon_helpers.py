@@ -251,4 +251,6 @@ def copy_tree(src: Path, dst: Path) -> None:
     """``src`` copied to ``dst`` (replacing it): what a daemon killed at that moment leaves."""
     if dst.exists():
         shutil.rmtree(dst)
-    shutil.copytree(src, dst)
+    # an atomic write's temporary (".NAME.XXXX.tmp") can vanish mid-copy (renamed into place):
+    # a killed daemon's left-over temporaries are ignored by the next one anyway
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns(".*.tmp"))

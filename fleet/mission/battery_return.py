@@ -60,9 +60,9 @@ import numpy as np
 from fleet.errors import CommandFailed, FleetError
 from fleet.link.px4_rules import MANUAL_MODES
 from fleet.mission import dropout
-from fleet.mission.home_path import clearance_m, plan_home_path
-from fleet.mission.phases import send_hover_now, start_offboard_streaming
-from fleet.mission.sortie_dropout import flying
+from fleet.mission.home_path import _clearance_m, _plan_home_path
+from fleet.mission.phases import _send_hover_now, _start_offboard_streaming
+from fleet.mission.sortie_dropout import _flying
 from fleet.mission.sorties import BATTERY_RETURN_REASON
 from fleet.mission.vehicle_run import StreamMode
 from fleet.stream.clock import Clock
@@ -76,13 +76,13 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-REASON = BATTERY_RETURN_REASON
+_REASON = BATTERY_RETURN_REASON
 _END_SETTLE_S = 0.5  # streamed at the path's end before Land
-OFFBOARD_LEAD_S = 1.0  # the path's first hover: offboard entry after its stream starts
-COLUMN_BELOW_GROUND_M = 1.0  # the return columns reach this far below the lowest launch point
+_OFFBOARD_LEAD_S = 1.0  # the path's first hover: offboard entry after its stream starts
+_COLUMN_BELOW_GROUND_M = 1.0  # the return columns reach this far below the lowest launch point
 
 
-def begin(m: MissionCore, vid: str, detail: dict[str, Any]) -> bool:
+def _begin(m: MissionCore, vid: str, detail: dict[str, Any]) -> bool:
     """Start vehicle ``vid``'s own return (see the module docstring); False when it is not on
     its plan under mission control (the caller falls back to the fleet's behaviour)."""
     run = m.runs[vid]
@@ -91,7 +91,7 @@ def begin(m: MissionCore, vid: str, detail: dict[str, Any]) -> bool:
             or not v.link_ok or v.pos_vel_enu() is None or v.frame is None or not m.running:
         return False
     tau = m.clock.state().tau_s
-    m.dropped[vid] = {"reason": REASON, "t_s": tau, "mono_s": m.clock.now_s()}
+    m.dropped[vid] = {"reason": _REASON, "t_s": tau, "mono_s": m.clock.now_s()}
     m.battery_returns.add(vid)
     left = _stop_captures(m, vid)
     run.stop_stream()  # PX4 Hold brakes it (_fly_home); its path starts where it stops
@@ -137,13 +137,13 @@ async def _fly_home(m: MissionCore, vid: str, detail: dict[str, Any]) -> None:
         try:
             await v.hold()
             pos = await _stopped(m, vid)
-            lead = m.tol.offboard_stream_first_s + OFFBOARD_LEAD_S
-            path, z_t, clear = plan_home_path(m, vid, pos, m.clock.state().tau_s, lead, False)
+            lead = m.tol.offboard_stream_first_s + _OFFBOARD_LEAD_S
+            path, z_t, clear = _plan_home_path(m, vid, pos, m.clock.state().tau_s, lead, False)
             if not clear:  # the others stop first; the path is checked against where they stop
                 m.pause(f"battery return of {vid}: no transit altitude clear of the others")
                 paused_by_us = True
                 await asyncio.sleep(max(0.0, m.clock.ramp_end_s() - m.clock.now_s()))
-                path, z_t, clear = plan_home_path(m, vid, pos, m.clock.state().tau_s, lead, True)
+                path, z_t, clear = _plan_home_path(m, vid, pos, m.clock.state().tau_s, lead, True)
             if m.phase not in ("executing", "paused"):
                 return  # a fleet-wide return / land / safe end has taken it over
             if v.frame is None:
@@ -153,7 +153,7 @@ async def _fly_home(m: MissionCore, vid: str, detail: dict[str, Any]) -> None:
             run.home_path, run.home_gen, run.hover_enu = path, gen, pos
             run.home_clock = Clock(m.clock.time_source, m.tol.pause_decel_s,
                                    m.tol.resume_accel_s)
-            m.emit("battery_return", f"{vid} returns home alone ({REASON}), via {z_t:.1f} m "
+            m.emit("battery_return", f"{vid} returns home alone ({_REASON}), via {z_t:.1f} m "
                    f"in {path.duration_s:.0f} s; the others fly on; its "
                    f"{detail['captures_left']} captures still to come go to the re-plan now",
                    vid, logging.WARNING, transit_alt_m=round(z_t, 2),
@@ -164,9 +164,9 @@ async def _fly_home(m: MissionCore, vid: str, detail: dict[str, Any]) -> None:
             replanning = True
             run.home_clock.start()
             run.stream = StreamMode.HOME
-            send_hover_now(m, vid)
+            _send_hover_now(m, vid)
             await asyncio.sleep(m.tol.offboard_stream_first_s)
-            await start_offboard_streaming(m, [vid])
+            await _start_offboard_streaming(m, [vid])
             run.offboard_ok = True
         except FleetError as err:  # no path home under offboard: land where it is
             m.emit("battery_return_failed", f"{vid}: its planned return failed ({err}): "
@@ -222,7 +222,7 @@ def _follow_pause(m: MissionCore, vid: str, path: LegPath, held: list[bool]) -> 
     if m.clock.paused and not held[0]:
         held[0] = True
         tau_stop = m.clock.state_at(m.clock.ramp_end_s()).tau_s
-        d = clearance_m(m, vid, path, c.state().tau_s, tau_stop, True)
+        d = _clearance_m(m, vid, path, c.state().tau_s, tau_stop, True)
         if d < m.safety.planned_separation_m:
             held[1] = True
             c.pause()
@@ -249,7 +249,7 @@ async def _replan_task(m: MissionCore, vid: str, pos: FloatArray, z_t: float, pa
         replanned = await _replan(m, vid, pos, z_t)
         run = m.runs[vid]
         if replanned and m.phase == "executing" and run.home_clock is not None:
-            d = clearance_m(m, vid, path, run.home_clock.state().tau_s,
+            d = _clearance_m(m, vid, path, run.home_clock.state().tau_s,
                              m.clock.state().tau_s, False)
             if d < m.safety.planned_separation_m:
                 m.pause(f"the re-planned vehicles come {d:.1f} m near {vid}'s way home")
@@ -310,17 +310,17 @@ async def _replan(m: MissionCore, vid: str, pos: FloatArray, z_t: float) -> bool
         m.emit("battery_return_no_replan", f"{vid}: no re-plan ({why}); the others fly their "
                "own plans", vid, logging.WARNING, reason=why)
         return False
-    ground = float(min(m.launch_enu[r][2] for r in m.ids)) - COLUMN_BELOW_GROUND_M
+    ground = float(min(m.launch_enu[r][2] for r in m.ids)) - _COLUMN_BELOW_GROUND_M
     top = z_t + ReplanParams().keepout_top_margin_m
     home = m.launch_enu[vid]
     kos = [Keepout(np.asarray(pos[:2], dtype=np.float64).copy(), ground, top),
            Keepout(np.asarray(home[:2], dtype=np.float64).copy(), ground, top)]
     m.runs[vid].home_keepouts = kos
     m.dropped[vid]["transit_alt_m"] = round(z_t, 2)
-    return await dropout.replan_around(m, vid, kos)
+    return await dropout._replan_around(m, vid, kos)
 
 
-def check_battery(m: MissionCore) -> None:
+def _check_battery(m: MissionCore) -> None:
     """The live battery against the model (fleet.mission.sorties.SortieRun.planned_pct), from
     the monitor loop: a vehicle more than ``live_margin_pct`` below its plan returns alone
     (``begin``), once per sortie; one not on its plan under mission control makes the fleet
@@ -333,7 +333,7 @@ def check_battery(m: MissionCore) -> None:
     if s.battery.capacity_wh is None:
         return
     tau = m.clock.mission_time_s
-    for vid in flying(m):  # (not those without a part in this sortie)
+    for vid in _flying(m):  # (not those without a part in this sortie)
         if vid in s.battery_returned:
             continue
         want = s.planned_pct(vid, tau)
@@ -342,7 +342,7 @@ def check_battery(m: MissionCore) -> None:
             continue
         s.battery_returned.add(vid)
         detail = {"battery_pct": have, "planned_pct": round(want, 1), "sortie": s.index + 1}
-        alone = begin(m, vid, detail)
+        alone = _begin(m, vid, detail)
         m.emit("battery_below_plan", f"battery {have:.0f} % is more than "
                f"{s.battery.live_margin_pct:g} % below the planned {want:.0f} % at "
                f"t = {tau:.0f} s: " + ("it returns alone now (before the reserve)" if alone
@@ -353,7 +353,7 @@ def check_battery(m: MissionCore) -> None:
             return
 
 
-def battery_status(m: MissionCore) -> dict[str, Any]:
+def _battery_status(m: MissionCore) -> dict[str, Any]:
     """Per vehicle on its own return: path time done and left (JSON-ready)."""
     out: dict[str, Any] = {}
     for vid in sorted(m.battery_returns):
@@ -367,4 +367,3 @@ def battery_status(m: MissionCore) -> dict[str, Any]:
     return out
 
 
-__all__ = ["REASON", "battery_status", "begin", "check_battery"]

@@ -34,18 +34,17 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from fleet.link.camera import CameraControl
 from fleet.link.protocol import CameraLink, VehicleLink
 from planner.frames import enu_to_geodetic
 from planner.params import GeoOrigin
 
 log = logging.getLogger(__name__)
-BISECT_STEPS = 40  # wall_time_of: a 10 s window to ~10 ns
+_BISECT_STEPS = 40  # wall_time_of: a 10 s window to ~10 ns
 #: ``CameraControl`` (the MAVSDK camera) lives in fleet.link.camera; the name is kept here
-__all__ = ["CameraControl", "CaptureLike", "CaptureScheduler"]
 
 
-class CaptureLike(Protocol):
+
+class _CaptureLike(Protocol):
     t_s: float
     pos_enu: Any
     yaw_rad: float
@@ -54,7 +53,7 @@ class CaptureLike(Protocol):
 
 @dataclass
 class _VehicleCaptures:
-    captures: list[CaptureLike]
+    captures: list[_CaptureLike]
     next_trigger: int = 0
     next_point: int = 0
     taken: int = 0
@@ -62,7 +61,7 @@ class _VehicleCaptures:
 
 
 @dataclass
-class CaptureScheduler:
+class _CaptureScheduler:
     """Decides when to point and trigger; ``fleet.mission.fleet_mission`` runs the returned
     coroutines."""
 
@@ -87,7 +86,7 @@ class CaptureScheduler:
         restart numbers on from the rows recorded: fleet.mission.sortie_resume)."""
         self._index = int(index)
 
-    def add_vehicle(self, vehicle_id: str, captures: list[CaptureLike]) -> None:
+    def add_vehicle(self, vehicle_id: str, captures: list[_CaptureLike]) -> None:
         self.per_vehicle[vehicle_id] = _VehicleCaptures(sorted(captures, key=lambda c: c.t_s))
 
     @property
@@ -134,7 +133,7 @@ class CaptureScheduler:
             self.inflight -= 1
 
     async def _trigger(self, vehicle: VehicleLink, vc: _VehicleCaptures, cam: CameraLink,
-                       k: int, cap: CaptureLike, tau_s: float) -> None:
+                       k: int, cap: _CaptureLike, tau_s: float) -> None:
         now_utc = datetime.now(UTC)
         read_s = vehicle.now_s()
         pv_age_s = vehicle.age_s("position_velocity_ned")  # how old that sample is now
@@ -207,7 +206,7 @@ def wall_time_of(state_at: Callable[[float], Any], tau_s: float, now_s: float,
         return hi
     if state_at(lo).tau_s >= tau_s:
         return lo
-    for _ in range(BISECT_STEPS):
+    for _ in range(_BISECT_STEPS):
         mid = 0.5 * (lo + hi)
         if state_at(mid).tau_s >= tau_s:
             hi = mid

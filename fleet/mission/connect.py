@@ -12,7 +12,7 @@ from fleet.mission.state import FleetPhase
 from fleet.stream.setpoints import SetpointGenerator
 
 
-async def connect_fleet(m: MissionCore) -> None:
+async def _connect_fleet(m: MissionCore) -> None:
     """Connect every vehicle (in parallel); ``ConnectionFailed`` names the ones missing."""
     m.bind_loop()
     m.set_phase(FleetPhase.CONNECTING)

@@ -27,14 +27,14 @@ from fleet.link.config import FleetConfig, VehicleConfig
 from fleet.link.protocol import CameraLink, LinkFactory, VehicleLink
 from fleet.link.px4_rules import MANUAL_MODES
 from fleet.link.vehicle import mavsdk_link
-from fleet.mission.captures import CaptureScheduler, wall_time_of
-from fleet.mission.planned import planned_pair_separation, planned_positions, vehicle_samples
+from fleet.mission.captures import _CaptureScheduler, wall_time_of
+from fleet.mission.planned import _planned_pair_separation, _planned_positions, _vehicle_samples
 from fleet.mission.records import MissionRecorder
-from fleet.mission.sorties import SortieRun
-from fleet.mission.stall import StallResponse
+from fleet.mission.sorties import _SortieRun
+from fleet.mission.stall import _StallResponse
 from fleet.mission.state import FleetPhase, check_transition
 from fleet.mission.types import FlightEvent, match_vehicles
-from fleet.mission.vehicle_run import VehicleRun, _flags, _view
+from fleet.mission.vehicle_run import _flags, _VehicleRun, _view
 from fleet.params import FlightTolerances
 from fleet.safety.deadman import DeadMan
 from fleet.safety.monitor import SafetyMonitor, VehicleSample
@@ -46,16 +46,16 @@ from planner.arrays import FloatArray
 from planner.params import SafetyParams
 
 if TYPE_CHECKING:
-    from fleet.mission.replanner import Replanner
+    from fleet.mission.replanner import _Replanner
     from planner.io import Plan
     from planner.mission import SortieContext
 
 log = logging.getLogger(__name__)
 #: how far the mission's time source may be off the event loop's clock (s)
-TIME_SOURCE_SKEW_S = 0.5
+_TIME_SOURCE_SKEW_S = 0.5
 
 
-class Interrupted(Exception):
+class _Interrupted(Exception):
     """An operator request (``abort``, ``return``, ``land``) ends the current phase."""
 
     def __init__(self, request: str) -> None:
@@ -94,7 +94,7 @@ class MissionCore:
         self.off_beat = OffBeat(self.clock.time_source)
         self.pairs: list[tuple[Any, VehicleConfig]] = match_vehicles(plan, fleet)
         self.ids = [vc.id for _, vc in self.pairs]
-        self.sorties = SortieRun(plan)  # a plan with sorties: fleet.mission.sorties
+        self.sorties = _SortieRun(plan)  # a plan with sorties: fleet.mission.sorties
         split = self.sorties.has_sorties
         self.vplans = {vc.id: self.sorties.current.vehicle(vc.id) if split else vp
                        for vp, vc in self.pairs}
@@ -103,12 +103,12 @@ class MissionCore:
                            for vp, vc in self.pairs}
         self.vehicles: dict[str, VehicleLink] = {vc.id: links(vc, tol, time_source)
                                                  for _, vc in self.pairs}
-        self.runs: dict[str, VehicleRun] = {vid: VehicleRun(vid) for vid in self.ids}
+        self.runs: dict[str, _VehicleRun] = {vid: _VehicleRun(vid) for vid in self.ids}
         self.on_event: list[Callable[[FlightEvent], None]] = []
         self._phase = FleetPhase.IDLE
         self.monitor = SafetyMonitor(self.ids, safety, tol)
         self.cameras: dict[str, CameraLink] = {}
-        self.captures = CaptureScheduler(plan.origin, self.cameras, tol.capture_timeout_s,
+        self.captures = _CaptureScheduler(plan.origin, self.cameras, tol.capture_timeout_s,
                                          record=recorder.capture if recorder else None)
         if tol.virtual_capture_at_planned_time:  # virtual cameras fire at the planned time
             self.captures.time_of_tau = lambda tau_s: wall_time_of(
@@ -116,7 +116,7 @@ class MissionCore:
         for vid, vp in self.vplans.items():
             self.captures.add_vehicle(vid, list(vp.captures))
         period_s = 1.0 / tol.setpoint_rate_hz
-        self.stall = StallResponse(self)  # a ground-process stall: fleet.mission.stall
+        self.stall = _StallResponse(self)  # a ground-process stall: fleet.mission.stall
         self.deadman = DeadMan(list(self.vehicles.values()), tol.deadman_stall_s,
                                on_trip=self.stall.tripped_threadsafe,
                                # with the setpoint thread the stream bridges a stall itself
@@ -138,7 +138,7 @@ class MissionCore:
         # re-planning when a vehicle drops out (fleet.mission.dropout): the re-planner (a
         # fleet.mission.replanner.Replanner; None: a drop pauses the fleet), dropped vehicles, their
         # keep-outs (planner.search.kernels.Keepout), the re-plans
-        self.replanner: Replanner | None = None
+        self.replanner: _Replanner | None = None
         # a mission with sorties re-split inline after a dropout when there is no planning
         # worker: a planner.mission.SortieContext (fleet.mission.sortie_dropout), else None
         self.sortie_context: SortieContext | None = None
@@ -259,7 +259,7 @@ class MissionCore:
         """Raise ``Interrupted`` with the pending request, if there is one (consumed)."""
         req = self.take_request()
         if req is not None:
-            raise Interrupted(req)
+            raise _Interrupted(req)
 
     async def wait_for_request(self, timeout_s: float) -> None:
         """Until a request comes or ``timeout_s`` passed (the request stays pending)."""
@@ -276,7 +276,7 @@ class MissionCore:
         loop = asyncio.get_running_loop()
         self.stall.bind(loop)
         skew_s = abs(loop.time() - self.time_source.now())
-        if skew_s > TIME_SOURCE_SKEW_S:
+        if skew_s > _TIME_SOURCE_SKEW_S:
             raise FleetError(f"the mission's time source is {skew_s:.1f} s off the event "
                              "loop's clock: use MonotonicTime with asyncio's loop, VirtualTime "
                              "with fleet.stream.virtual_time's")
@@ -296,11 +296,11 @@ class MissionCore:
     # --- what is measured and planned now (fleet.mission.planned) -------------------------
     def samples(self) -> dict[str, VehicleSample]:
         """The monitor's input: one sample per vehicle with a position (plan ENU)."""
-        return vehicle_samples(self.vehicles, self.tol.heartbeat_timeout_s)
+        return _vehicle_samples(self.vehicles, self.tol.heartbeat_timeout_s)
 
     def planned_now(self) -> dict[str, FloatArray]:
         """Per streaming vehicle, where its setpoints say it should be now ((3,) plan ENU)."""
-        return planned_positions(self.runs, self.clock, self.return_clock, self.rejoin_clock)
+        return _planned_positions(self.runs, self.clock, self.return_clock, self.rejoin_clock)
 
     def home_clocks(self) -> list[Clock]:
         """The clocks of the vehicles flying their own return (fleet.mission.battery_return)."""
@@ -310,7 +310,7 @@ class MissionCore:
     def planned_separation(self, n: int = 9) -> dict[tuple[str, str], float]:
         """Per pair (sorted ids) of vehicles both on a planned path (plan or return legs), the
         plan's own minimum distance over the next ``prediction_horizon_s`` of path time."""
-        return planned_pair_separation(self.runs, self.clock, self.return_clock,
+        return _planned_pair_separation(self.runs, self.clock, self.return_clock,
                                        self.safety.prediction_horizon_s, n)
 
     def position_ages_s(self) -> dict[str, float]:

@@ -39,10 +39,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from fleet.errors import CommandFailed
-from fleet.mission.replan_apply import apply as apply
-from fleet.mission.replan_apply import captures_done as captures_done
-from fleet.mission.replan_apply import remaining as remaining
-from fleet.mission.sortie_dropout import in_flight as sortie_in_flight
+from fleet.mission.replan_apply import _apply as apply
+from fleet.mission.replan_apply import _captures_done as captures_done
+from fleet.mission.replan_apply import _remaining as remaining
+from fleet.mission.sortie_dropout import _in_flight as sortie_in_flight
 from fleet.safety.monitor import MonitorEvent
 from planner.mission import ReplanResult, drop_keepout
 from planner.params import ReplanParams
@@ -53,9 +53,9 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-DROP_KINDS = ("link_lost", "gps_lost", "battery_low", "left_offboard", "fence_breach")
-RETURN_FAILSAFE = 2  # NAV_DLL_ACT Return: its path is not a column
-CONFLICT_SAMPLES = 100  # plan samples over the look-ahead of ``_conflict_ahead``
+_DROP_KINDS = ("link_lost", "gps_lost", "battery_low", "left_offboard", "fence_breach")
+_RETURN_FAILSAFE = 2  # NAV_DLL_ACT Return: its path is not a column
+_CONFLICT_SAMPLES = 100  # plan samples over the look-ahead of ``_conflict_ahead``
 
 
 
@@ -66,11 +66,11 @@ def enabled(m: FleetMission) -> bool:
         m.tol.dropout_link_timeout_s is not None or m.tol.dropout_on_takeover)
 
 
-def on_monitor_event(m: FleetMission, ev: MonitorEvent) -> bool:
+def _on_monitor_event(m: FleetMission, ev: MonitorEvent) -> bool:
     """Called before the fleet acts on a monitor event: True when the event is handled here
     (it concerns a dropped vehicle, or it starts a dropout), so the fleet does not pause."""
     vid = ev.vehicles[0] if len(ev.vehicles) == 1 else None
-    if vid is None or ev.kind not in DROP_KINDS:
+    if vid is None or ev.kind not in _DROP_KINDS:
         return False
     if vid in m.dropped:
         return True
@@ -99,14 +99,14 @@ def _start_safely(m: FleetMission, vid: str, reason: str) -> bool:
     """``start`` from the monitor loop: a refusal (the phase moved on) is logged, never raised
     into the loop (the fleet then acts as today)."""
     try:
-        start(m, vid, reason)
+        _start(m, vid, reason)
         return True
     except CommandFailed as err:
         log.warning("%s: no dropout (%s): %s", vid, reason, err)
         return False
 
 
-def tick(m: FleetMission) -> None:
+def _tick(m: FleetMission) -> None:
     """Monitor-rate check: a link lost longer than ``dropout_link_timeout_s`` drops its vehicle;
     a link back before that cancels the pending dropout."""
     timeout = m.tol.dropout_link_timeout_s
@@ -122,7 +122,7 @@ def tick(m: FleetMission) -> None:
                 m.pause("link lost")
 
 
-def start(m: FleetMission, vid: str, reason: str) -> None:
+def _start(m: FleetMission, vid: str, reason: str) -> None:
     """Drop ``vid`` (a task in the mission's TaskGroup). Raises CommandFailed when refused."""
     if vid not in m.vehicles:
         raise CommandFailed(f"unknown vehicle {vid!r}")
@@ -133,7 +133,7 @@ def start(m: FleetMission, vid: str, reason: str) -> None:
     if not m.running:
         raise CommandFailed("the mission is not running", vid)
     m.dropped[vid] = {"reason": reason, "t_s": m.mission_time_s, "mono_s": m.clock.now_s()}
-    m.spawn(drop_vehicle(m, vid, reason))
+    m.spawn(_drop_vehicle(m, vid, reason))
 
 
 def _keepout_of(m: FleetMission, vid: str) -> Keepout | None:
@@ -155,7 +155,7 @@ def _conflict_ahead(m: FleetMission, ko: Keepout, ahead_s: float, lost: str | No
         if vid == lost or m.stream.get(vid) != "plan":
             continue
         traj = m.generators[vid].trajectory
-        ts = np.linspace(tau, min(tau + horizon, traj.duration_s), CONFLICT_SAMPLES)
+        ts = np.linspace(tau, min(tau + horizon, traj.duration_s), _CONFLICT_SAMPLES)
         pts = np.array([traj.position(float(t)) for t in ts])
         if len(pts) and float(np.min(ko.distance(pts))) < sep:
             return True
@@ -176,7 +176,7 @@ def _leave(m: FleetMission, vid: str) -> None:
         vc.next_point = min(vc.next_point, vc.next_trigger)
 
 
-async def drop_vehicle(m: FleetMission, vid: str, reason: str) -> None:
+async def _drop_vehicle(m: FleetMission, vid: str, reason: str) -> None:
     """The dropout of ``vid`` (see the module docstring); never raises but for cancellation."""
     v = m.vehicles[vid]
     ko = _keepout_of(m, vid)
@@ -202,7 +202,7 @@ async def drop_vehicle(m: FleetMission, vid: str, reason: str) -> None:
         why = "no re-planner"
     elif ko is None:
         why = f"no known position of {vid}"
-    elif m.tol.datalink_loss_action == RETURN_FAILSAFE and "link" in reason:
+    elif m.tol.datalink_loss_action == _RETURN_FAILSAFE and "link" in reason:
         why = "its link-loss failsafe is Return, a path the re-plan does not model"
     if why is not None or ko is None:
         _fail(m, vid, why or "no keep-out")
@@ -210,7 +210,7 @@ async def drop_vehicle(m: FleetMission, vid: str, reason: str) -> None:
     await _replan(m, vid, rest, ko)
 
 
-async def replan_around(m: FleetMission, vid: str, keepouts: list[Keepout]) -> bool:
+async def _replan_around(m: FleetMission, vid: str, keepouts: list[Keepout]) -> bool:
     """Re-plan the remaining vehicles without ``vid`` (already in ``dropped``, off the
     mission, e.g. on its own return: fleet.mission.battery_return) around ``keepouts`` (the
     first is its column); True when a re-plan was applied (else ``replan_failed``, the fleet
@@ -261,8 +261,8 @@ async def _replan(m: FleetMission, vid: str, rest: list[str], ko: Keepout) -> No
         m.clock.resume()
         m.set_phase("executing")
         m.emit("resumed", "resuming on the re-planned trajectories")
-    from fleet.mission.refine import refine, wanted
-    if wanted(m, res):  # stopped by its work budget: refined from further ahead
+    from fleet.mission.refine import _wanted, refine
+    if _wanted(m, res):  # stopped by its work budget: refined from further ahead
         m.spawn(refine(m, vid))
 
 
@@ -309,7 +309,7 @@ async def _replan_once(m: FleetMission, vid: str, rest: list[str], ko: Keepout,
     return res
 
 
-def status(m: FleetMission) -> dict[str, Any]:
+def _status(m: FleetMission) -> dict[str, Any]:
     """What status shows: dropped vehicles and the re-plans (JSON-ready)."""
     return {"dropped": {k: {kk: (round(vv, 3) if isinstance(vv, float) and math.isfinite(vv)
                                  else vv) for kk, vv in d.items()}

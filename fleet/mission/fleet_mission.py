@@ -43,27 +43,27 @@ import logging
 from typing import Any
 
 from fleet.errors import CommandFailed, FleetError
-from fleet.mission.connect import connect_fleet
+from fleet.mission.connect import _connect_fleet
 from fleet.mission.core import MissionCore
-from fleet.mission.dropout import start as start_dropout
+from fleet.mission.dropout import _start as start_dropout
 from fleet.mission.handle import FleetSnapshot
-from fleet.mission.phases import build_return_legs, reenter_offboard
+from fleet.mission.phases import _build_return_legs, _reenter_offboard
 from fleet.mission.rejoin import (
-    fly_rejoin_leg,
-    off_plan,
-    rejoin_candidates,
-    rejoin_legs,
-    rejoin_vehicles,
-    resume_blocking,
+    _fly_rejoin_leg,
+    _off_plan,
+    _rejoin_candidates,
+    _rejoin_legs,
+    _rejoin_vehicles,
+    _resume_blocking,
 )
-from fleet.mission.report import build_result, build_snapshot
-from fleet.mission.sequence import fly_sequence, safe_end
-from fleet.mission.setpoint_round import PreparedRound, send_round
-from fleet.mission.sorties import request_next
-from fleet.mission.state import ENDED_PHASES, FleetPhase
+from fleet.mission.report import _build_result, _build_snapshot
+from fleet.mission.sequence import _fly_sequence, _safe_end
+from fleet.mission.setpoint_round import PreparedRound, _send_round
+from fleet.mission.sorties import _request_next
+from fleet.mission.state import _ENDED_PHASES, FleetPhase
 from fleet.mission.types import FlightResult
 from fleet.mission.vehicle_run import StreamMode
-from fleet.mission.watch import monitor_loop, telemetry_loop
+from fleet.mission.watch import _monitor_loop, _telemetry_loop
 from fleet.safety.preflight import preflight as run_preflight
 from fleet.stream.clock import ClockState, Tick
 from fleet.stream.off_beat import BEAT_PHASE
@@ -72,11 +72,11 @@ from fleet.stream.ticker import TickThread
 log = logging.getLogger(__name__)
 P = FleetPhase
 #: the phase names (``FleetPhase`` values)
-PHASES = tuple(p.value for p in FleetPhase)
+_PHASES = tuple(p.value for p in FleetPhase)
 _NO_HOLD = frozenset({P.LANDING, P.LANDED, P.ABORTED, P.FAILED, P.SWAP})
 # the phases an abort / return / land request has been taken up in
 _ASKED = frozenset({P.RETURNING, P.LANDING, P.LANDED, P.ABORTED, P.FAILED})
-ASK_WAIT_S = 10.0  # how long abort / return / land wait for the fleet to switch phase
+_ASK_WAIT_S = 10.0  # how long abort / return / land wait for the fleet to switch phase
 
 
 def _unwrap(group: BaseExceptionGroup) -> BaseException:
@@ -107,7 +107,7 @@ class FleetMission(MissionCore):
     # --- connect / preflight -------------------------------------------------------------
     async def connect(self) -> None:
         """Connect every vehicle (in parallel); ``ConnectionFailed`` names the ones missing."""
-        await connect_fleet(self)
+        await _connect_fleet(self)
 
     async def preflight(self) -> None:
         if self.sorties.resumed_in_swap:  # fleet.mission.sortie_resume: checked on resume
@@ -134,12 +134,12 @@ class FleetMission(MissionCore):
         """Resume after a pause; re-enters offboard for vehicles we held. Raises
         ``CommandFailed`` when a vehicle is not controllable or a safety condition holds."""
         if self.phase is P.SWAP:  # between sorties: fly the next one (fleet.mission.sorties)
-            request_next(self)
+            _request_next(self)
             return
         if self.phase not in (P.PAUSED, P.RETURNING):
             raise CommandFailed(f"cannot resume in phase {self.phase}")
-        rejoin = rejoin_candidates(self)
-        blocking = resume_blocking(self, rejoin)
+        rejoin = _rejoin_candidates(self)
+        blocking = _resume_blocking(self, rejoin)
         lost = [vid for vid in self.ids if vid not in self.dropped and (
                 (not self.runs[vid].controllable and vid not in rejoin)
                 or not self.vehicles[vid].link_ok)]
@@ -151,16 +151,16 @@ class FleetMission(MissionCore):
         self.spawn(self._resume_task(rejoin))
 
     async def _resume_task(self, rejoin: list[str] | None = None) -> None:
-        if rejoin and not await rejoin_vehicles(self, rejoin):
+        if rejoin and not await _rejoin_vehicles(self, rejoin):
             return  # stays paused; the event says why
         held = sorted(vid for vid, r in self.runs.items() if r.held_by_us)
         if held:
             try:
-                await reenter_offboard(self, held)
+                await _reenter_offboard(self, held)
                 if self.phase is P.PAUSED:  # a vehicle carried off its path: a leg back first
-                    far = off_plan(self, held)
+                    far = _off_plan(self, held)
                     if far:
-                        await fly_rejoin_leg(self, rejoin_legs(self, far))
+                        await _fly_rejoin_leg(self, _rejoin_legs(self, far))
             except FleetError as err:  # the vehicles stay in Hold; the mission stays paused
                 for r in self.runs.values():
                     if r.stream == StreamMode.HOVER:
@@ -191,7 +191,7 @@ class FleetMission(MissionCore):
 
     async def abort(self) -> None:
         """Hold now, then the planned return legs, then land (ends ABORTED)."""
-        if self.phase in ENDED_PHASES:
+        if self.phase in _ENDED_PHASES:
             raise CommandFailed(f"cannot abort in phase {self.phase}")
         if self.phase is not P.SWAP:  # in SWAP every vehicle is on the ground, disarmed
             await self.hold_all("abort")
@@ -210,10 +210,10 @@ class FleetMission(MissionCore):
 
     async def _ask(self, what: str) -> None:
         """Request ``what`` and wait (``ASK_WAIT_S`` at most) until the fleet switched phase."""
-        if self.phase in ENDED_PHASES:
+        if self.phase in _ENDED_PHASES:
             raise CommandFailed(f"cannot {what} in phase {self.phase}")
         self.request(what)
-        await self.wait_phase(_ASKED, ASK_WAIT_S)
+        await self.wait_phase(_ASKED, _ASK_WAIT_S)
 
     # --- the run ----------------------------------------------------------------------------
     async def run(self) -> FlightResult:
@@ -238,8 +238,8 @@ class FleetMission(MissionCore):
                     self._tg = tg
                     loops = [tg.create_task(self._setpoint_loop() if stream is None
                                             else self._loop_beat(stream)),
-                             tg.create_task(monitor_loop(self)),
-                             tg.create_task(telemetry_loop(self))]
+                             tg.create_task(_monitor_loop(self)),
+                             tg.create_task(_telemetry_loop(self))]
                     if stream is not None:
                         if self.tol.setpoint_gc_freeze:
                             gc.collect()  # before the stream: one full pass, then none of
@@ -260,7 +260,7 @@ class FleetMission(MissionCore):
             if isinstance(err, Exception) and self.armed_once and not self.safe_end_done \
                     and not self.phase.terminal:
                 # a loop of the TaskGroup failed: no setpoints any more, land in place
-                await asyncio.shield(safe_end(self, err, setpoints=False))
+                await asyncio.shield(_safe_end(self, err, setpoints=False))
             if self.phase not in (P.LANDED, P.ABORTED):
                 self.set_phase(P.FAILED)
                 self.emit("failed", f"mission failed: {err!r}", level=logging.ERROR)
@@ -285,7 +285,7 @@ class FleetMission(MissionCore):
             await asyncio.gather(*(v.hold() for v in airborne), return_exceptions=True)
 
     async def _sequence(self) -> None:
-        await fly_sequence(self)
+        await _fly_sequence(self)
 
     async def _setpoint_loop(self) -> None:
         """The setpoints on the event loop (``FlightTolerances.setpoint_thread`` off)."""
@@ -331,7 +331,7 @@ class FleetMission(MissionCore):
     def _send_setpoints(self, now_s: float, st: ClockState) -> None:
         """Every streaming vehicle's setpoint for ``now_s`` (``st``: the mission clock then),
         from the loop or the dead-man's bridge (fleet.mission.setpoint_round.send_round)."""
-        send_round(self, now_s, st)
+        _send_round(self, now_s, st)
 
     def _bridge_setpoints(self) -> None:
         """The dead-man thread's round during a short loop stall (fleet.safety.deadman): the same
@@ -347,12 +347,12 @@ class FleetMission(MissionCore):
 
     async def _reenter_offboard(self, vids: list[str]) -> None:
         """Stream the current position first, then OFFBOARD (vehicles we put in Hold)."""
-        await reenter_offboard(self, vids)
+        await _reenter_offboard(self, vids)
 
     # --- planned return --------------------------------------------------------------------
     def build_return(self, vids: list[str]) -> None:
         """Plan the synchronised return legs of ``vids`` (see the module docstring)."""
-        build_return_legs(self, vids)
+        _build_return_legs(self, vids)
 
     async def close(self) -> None:
         """Release cameras, subscriptions and MAVSDK instances (call from ``finally``)."""
@@ -370,12 +370,12 @@ class FleetMission(MissionCore):
 
     # --- results ---------------------------------------------------------------------------
     def result(self) -> FlightResult:
-        return build_result(self)
+        return _build_result(self)
 
     def fleet_snapshot(self) -> FleetSnapshot:
         """The mission now, typed (``fleet.mission.handle.FleetSnapshot``)."""
-        return build_snapshot(self)
+        return _build_snapshot(self)
 
     def snapshot(self) -> dict[str, Any]:
         """``fleet_snapshot().as_dict()``: the JSON-ready form the daemon's payloads read."""
-        return build_snapshot(self).as_dict()
+        return _build_snapshot(self).as_dict()

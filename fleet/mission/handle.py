@@ -20,7 +20,7 @@ from fleet.mission.state import FleetPhase
 from fleet.mission.types import FlightEvent, FlightResult
 
 if TYPE_CHECKING:
-    from fleet.mission.replanner import Replanner
+    from fleet.mission.replanner import _Replanner
 
 
 def _vec(x: tuple[float, float, float] | None) -> list[float] | None:
@@ -121,7 +121,7 @@ class FleetSnapshot:
         return all(v.on_ground for v in self.vehicles.values())
 
 
-def finite_or_none(x: float) -> float | None:
+def _finite_or_none(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
 
@@ -151,7 +151,7 @@ class MissionHandle(Protocol):
 
     # re-planning when a vehicle drops out (fleet.mission.replanner.Replanner; None: a drop
     # pauses the fleet): the driver sets it before ``run``
-    replanner: Replanner | None
+    replanner: _Replanner | None
 
     def position_ages_s(self) -> dict[str, float]:
         """Seconds since each vehicle's last position sample arrived (inf: none yet); cheap,

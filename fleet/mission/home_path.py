@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from fleet.mission.phases import plan_limits
+from fleet.mission.phases import _plan_limits
 from fleet.mission.vehicle_run import StreamMode
 from fleet.stream.setpoints import LegPath, leg_duration_s
 from planner.arrays import FloatArray
@@ -24,11 +24,11 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-HOME_TRIES = 4  # transit altitudes tried, one separation step apart
+_HOME_TRIES = 4  # transit altitudes tried, one separation step apart
 _CHECK_DT_S = 0.25  # path time between the separation samples
 
 
-def others_at(m: MissionCore, vid: str, tau: float, ts: FloatArray, paused: bool
+def _others_at(m: MissionCore, vid: str, tau: float, ts: FloatArray, paused: bool
             ) -> list[FloatArray]:
     """Where the other vehicles are planned to be at path times ``ts`` (k,) -> (k, 3) each:
     their plans at ``tau + s`` (held at the stop point when ``paused``), the other own returns
@@ -54,12 +54,12 @@ def others_at(m: MissionCore, vid: str, tau: float, ts: FloatArray, paused: bool
     return out
 
 
-def plan_home_path(m: MissionCore, vid: str, pos: FloatArray, tau: float, lead_s: float,
+def _plan_home_path(m: MissionCore, vid: str, pos: FloatArray, tau: float, lead_s: float,
                paused: bool) -> tuple[LegPath, float, bool]:
     """The return path from ``pos`` (3,) plan ENU (a hover there for ``lead_s`` first: the
     offboard entry), its transit altitude and whether it keeps the planned separation from the
     others (``others_at``) and the keep-outs."""
-    lim = plan_limits(m)
+    lim = _plan_limits(m)
     step = m.safety.d_safe_m + m.safety.separation_margin_m
     sep = m.safety.planned_separation_m
     tops = [float(pos[2])] + [k.z_high_m for k in m.keepouts]
@@ -73,7 +73,7 @@ def plan_home_path(m: MissionCore, vid: str, pos: FloatArray, tau: float, lead_s
     yaw = m.vehicles[vid].yaw_rad
     path: LegPath | None = None
     z_t = max(tops) + step
-    for k in range(HOME_TRIES):
+    for k in range(_HOME_TRIES):
         z_t = max(tops) + step * (k + 1)
         wps = np.array([pos, pos, [pos[0], pos[1], z_t], [home[0], home[1], z_t],
                         [home[0], home[1], start_z]], dtype=np.float64)
@@ -85,7 +85,7 @@ def plan_home_path(m: MissionCore, vid: str, pos: FloatArray, tau: float, lead_s
             durs.append(leg_duration_s(float(np.linalg.norm(b - a)),
                                        min(v_max, m.tol.return_speed_mps), lim.a_max_mps2))
         path = LegPath(wps, durs, yaw if math.isfinite(yaw) else 0.0)
-        d_min = clearance_m(m, vid, path, 0.0, tau, paused)
+        d_min = _clearance_m(m, vid, path, 0.0, tau, paused)
         if d_min >= sep:
             return path, z_t, True
         log.debug("%s: return via %.1f m comes %.1f m near the others", vid, z_t, d_min)
@@ -93,17 +93,16 @@ def plan_home_path(m: MissionCore, vid: str, pos: FloatArray, tau: float, lead_s
     return path, z_t, False
 
 
-def clearance_m(m: MissionCore, vid: str, path: LegPath, s0: float, tau: float,
+def _clearance_m(m: MissionCore, vid: str, path: LegPath, s0: float, tau: float,
                  paused: bool) -> float:
     """The smallest distance (m) from ``path`` after its time ``s0`` to the others
     (``others_at`` from mission time ``tau``) and to the keep-out columns (``MissionCore.keepouts``;
     this vehicle's own excluded)."""
     ts = np.arange(0.0, max(path.duration_s - s0, 0.0) + _CHECK_DT_S, _CHECK_DT_S)
     pts = np.array([path.position(float(s0 + t)) for t in ts])
-    d = [np.linalg.norm(pts - q, axis=1) for q in others_at(m, vid, tau, ts, paused)]
+    d = [np.linalg.norm(pts - q, axis=1) for q in _others_at(m, vid, tau, ts, paused)]
     own = m.runs[vid].home_keepouts
     d += [ko.distance(pts) for ko in m.keepouts if not any(ko is k for k in own)]
     return float(min((float(np.min(x)) for x in d), default=math.inf))
 
 
-__all__ = ["HOME_TRIES", "clearance_m", "others_at", "plan_home_path"]

@@ -13,9 +13,9 @@ from collections.abc import Callable
 import numpy as np
 
 from fleet.errors import CommandFailed, FleetError
-from fleet.link.px4_rules import MANUAL_MODES, announced_takeoff_alt_m, leave_offboard_on_ground
-from fleet.mission.core import Interrupted, MissionCore
-from fleet.mission.sortie_dropout import flying
+from fleet.link.px4_rules import announced_takeoff_alt_m, leave_offboard_on_ground
+from fleet.mission.core import MissionCore, _Interrupted
+from fleet.mission.sortie_dropout import _flying
 from fleet.mission.state import FleetPhase
 from fleet.mission.vehicle_run import StreamMode
 from fleet.stream.clock import Clock
@@ -26,13 +26,10 @@ from planner.frames import geodetic_to_enu
 from planner.params import VehicleLimits
 
 log = logging.getLogger(__name__)
-__all__ = ["MANUAL_MODES", "Interrupted", "build_return_legs", "continue_return_after_stall",
-           "enter_offboard", "execute", "fly_return", "plan_limits", "reenter_offboard",
-           "send_hover_now", "start_offboard_streaming", "takeoff_all", "wait_hover",
-           "wait_until"]
+__all__ = ["enter_offboard"]
 
 
-async def wait_until(m: MissionCore, cond: Callable[[], bool], timeout_s: float, what: str,
+async def _wait_until(m: MissionCore, cond: Callable[[], bool], timeout_s: float, what: str,
                      interruptible: bool = True) -> None:
     """Until ``cond()``; ``FleetError`` after ``timeout_s``; with ``interruptible`` an operator
     request raises ``Interrupted``. Woken by the vehicles' telemetry and operator requests
@@ -48,7 +45,7 @@ async def wait_until(m: MissionCore, cond: Callable[[], bool], timeout_s: float,
         raise FleetError(f"{what} not reached within {timeout_s:.0f} s")
 
 
-async def takeoff_all(m: MissionCore) -> None:
+async def _takeoff_all(m: MissionCore) -> None:
     """Arm and take off every vehicle to its start altitude (PX4 takeoff, then offboard).
 
     Real-PX4 rules (measured on PX4 SIH v1.16): a vehicle left in OFFBOARD on the ground by the
@@ -62,7 +59,7 @@ async def takeoff_all(m: MissionCore) -> None:
     m.set_phase(FleetPhase.TAKEOFF)
     targets: dict[str, float] = {}
     home_z: dict[str, float] = {}
-    for vid in flying(m):  # a dropped vehicle is not armed again (fleet.mission.sortie_dropout)
+    for vid in _flying(m):  # a dropped vehicle is not armed again (fleet.mission.sortie_dropout)
         v = m.vehicles[vid]
         home = v.home_lla()
         if home is None:
@@ -124,18 +121,18 @@ async def takeoff_all(m: MissionCore) -> None:
                 done = False
         return done
 
-    await asyncio.gather(wait_until(m, up, m.tol.takeoff_timeout_s, "takeoff altitude"),
+    await asyncio.gather(_wait_until(m, up, m.tol.takeoff_timeout_s, "takeoff altitude"),
                          read_feed_forward(m))
 
 
 async def enter_offboard(m: MissionCore, vids: list[str] | None = None) -> None:
     """Stream first (more than a second), then OFFBOARD, confirmed from telemetry."""
-    vids = flying(m) if vids is None else vids
+    vids = _flying(m) if vids is None else vids
     for vid in vids:
         m.runs[vid].stream = StreamMode.HOVER
-        send_hover_now(m, vid)  # MAVSDK re-sends it at 20 Hz even when the loop runs late
+        _send_hover_now(m, vid)  # MAVSDK re-sends it at 20 Hz even when the loop runs late
     await asyncio.sleep(m.tol.offboard_stream_first_s)
-    await start_offboard_streaming(m, vids)
+    await _start_offboard_streaming(m, vids)
     for vid in vids:
         m.runs[vid].offboard_ok = True
     m.deadman.arm()
@@ -143,7 +140,7 @@ async def enter_offboard(m: MissionCore, vids: list[str] | None = None) -> None:
     m.fault("offboard")
 
 
-def send_hover_now(m: MissionCore, vid: str) -> None:
+def _send_hover_now(m: MissionCore, vid: str) -> None:
     """One hover setpoint (at ``hover_enu``) sent now, from the caller, not the setpoint loop."""
     run = m.runs[vid]
     gen = run.gen
@@ -152,18 +149,18 @@ def send_hover_now(m: MissionCore, vid: str) -> None:
     m.vehicles[vid].send_setpoint(gen.hold_at(run.hover_enu, float(gen.trajectory.yaw(0.0, 0))))
 
 
-async def hover_then_offboard(m: MissionCore, hover_enu: dict[str, FloatArray]) -> None:
+async def _hover_then_offboard(m: MissionCore, hover_enu: dict[str, FloatArray]) -> None:
     """Stream a hover setpoint at each vehicle's point (``hover_enu``: vehicle id -> (3,) ENU,
     metres) for ``offboard_stream_first_s``, then OFFBOARD on those vehicles."""
     for vid, p in hover_enu.items():
         m.runs[vid].hover_enu = p
         m.runs[vid].stream = StreamMode.HOVER
-        send_hover_now(m, vid)  # re-sent by MAVSDK even when the loop runs late
+        _send_hover_now(m, vid)  # re-sent by MAVSDK even when the loop runs late
     await asyncio.sleep(m.tol.offboard_stream_first_s)
-    await start_offboard_streaming(m, list(hover_enu))
+    await _start_offboard_streaming(m, list(hover_enu))
 
 
-async def reenter_offboard(m: MissionCore, vids: list[str]) -> None:
+async def _reenter_offboard(m: MissionCore, vids: list[str]) -> None:
     """Stream the current position first, then OFFBOARD (vehicles we put in Hold); then they
     follow the return legs (phase RETURNING) or the plan."""
     here = {}
@@ -172,7 +169,7 @@ async def reenter_offboard(m: MissionCore, vids: list[str]) -> None:
         if pv is None:
             raise CommandFailed("no position to resume from", vid)
         here[vid] = pv[0]
-    await hover_then_offboard(m, here)
+    await _hover_then_offboard(m, here)
     for vid in vids:
         run = m.runs[vid]
         if run.home_path is not None:  # its own return (fleet.mission.battery_return)
@@ -184,7 +181,7 @@ async def reenter_offboard(m: MissionCore, vids: list[str]) -> None:
         run.offboard_ok = True
 
 
-async def start_offboard_streaming(m: MissionCore, vids: list[str]) -> None:
+async def _start_offboard_streaming(m: MissionCore, vids: list[str]) -> None:
     """``start_offboard`` on every vehicle of ``vids`` (streaming ``hover`` for more than a
     second already), each right after a setpoint sent synchronously: MAVSDK's ``offboard.start``
     fails locally (NO_SETPOINT_SET) when no ``set_*`` call came within its re-send window
@@ -196,7 +193,7 @@ async def start_offboard_streaming(m: MissionCore, vids: list[str]) -> None:
     async def one(vid: str) -> None:
         v = m.vehicles[vid]
         for attempt in (1, 2):
-            send_hover_now(m, vid)
+            _send_hover_now(m, vid)
             try:
                 await v.start_offboard()
                 return
@@ -205,19 +202,19 @@ async def start_offboard_streaming(m: MissionCore, vids: list[str]) -> None:
                     raise
                 m.emit("offboard_retry", f"offboard start failed ({err}): streaming "
                        "setpoints again, then trying once more", vid, logging.WARNING)
-                send_hover_now(m, vid)
+                _send_hover_now(m, vid)
                 await asyncio.sleep(m.tol.offboard_stream_first_s)
 
     await asyncio.gather(*(one(vid) for vid in vids))
 
 
-async def wait_hover(m: MissionCore) -> None:
+async def _wait_hover(m: MissionCore) -> None:
     stable_since: list[float | None] = [None]
 
     def hovering() -> bool:
         m.fault("hover")
         ok = True
-        for vid in flying(m):
+        for vid in _flying(m):
             pv = m.vehicles[vid].pos_vel_enu()
             hover = m.runs[vid].hover_enu
             if pv is None or hover is None or float(np.linalg.norm(pv[0] - hover)) > \
@@ -233,13 +230,13 @@ async def wait_hover(m: MissionCore) -> None:
             stable_since[0] = t0 = now
         return now - t0 >= 1.0
 
-    await wait_until(m, hovering, m.tol.hover_timeout_s, "hover at the start points")
+    await _wait_until(m, hovering, m.tol.hover_timeout_s, "hover at the start points")
     m.emit("hovering", "every vehicle hovers at its start point")
-    for vid in flying(m):
+    for vid in _flying(m):
         m.runs[vid].stream = StreamMode.PLAN
 
 
-async def execute(m: MissionCore) -> None:
+async def _execute(m: MissionCore) -> None:
     """Until the end of the plan with every capture triggered and done (or a request)."""
     while True:
         m.check_request()
@@ -253,7 +250,7 @@ async def execute(m: MissionCore) -> None:
         await m.wait_for_request(0.1)
 
 
-async def fly_return(m: MissionCore, interruptible_by_land: bool = False) -> None:
+async def _fly_return(m: MissionCore, interruptible_by_land: bool = False) -> None:
     """The planned return legs of every controllable vehicle in the air (see
     fleet.mission.fleet_mission).
     ``interruptible_by_land``: only a ``land`` request interrupts (the safe end)."""
@@ -266,7 +263,7 @@ async def fly_return(m: MissionCore, interruptible_by_land: bool = False) -> Non
                "control: its autopilot failsafe or operator has it)", level=logging.WARNING)
     if not vids:
         return
-    paths = build_return_legs(m, vids)
+    paths = _build_return_legs(m, vids)
     need = [vid for vid in vids if m.runs[vid].stream is None or
             m.vehicles[vid].flight_mode != "OFFBOARD"]
     for vid in vids:
@@ -285,20 +282,20 @@ async def fly_return(m: MissionCore, interruptible_by_land: bool = False) -> Non
     def at_end() -> bool:
         m.fault("return")
         if interruptible_by_land and m.take_request() == "land":
-            raise Interrupted("land")
+            raise _Interrupted("land")
         if m.return_stalled and not m.deadman.tripped:
             return True  # the dead-man's Hold commands ran: continue the legs (below)
         return m.return_clock is not None and m.return_clock.mission_time_s >= duration + 0.5
 
     while True:
-        await wait_until(m, at_end, duration * 4 + m.tol.hover_timeout_s,
+        await _wait_until(m, at_end, duration * 4 + m.tol.hover_timeout_s,
                          "the end of the return legs", interruptible=not interruptible_by_land)
         if not m.return_stalled:
             return
-        await continue_return_after_stall(m, vids)
+        await _continue_return_after_stall(m, vids)
 
 
-async def continue_return_after_stall(m: MissionCore, vids: list[str]) -> None:
+async def _continue_return_after_stall(m: MissionCore, vids: list[str]) -> None:
     """A dead-man trip held the fleet during the return legs: the safe end never waits for an
     operator, so the held vehicles re-enter OFFBOARD (streaming first) and the return clock
     ramps on from where the stall froze it. A failure raises (the safe end lands in place)."""
@@ -311,16 +308,16 @@ async def continue_return_after_stall(m: MissionCore, vids: list[str]) -> None:
            f" ({', '.join(held) or 'no vehicle to re-enter'})", level=logging.WARNING,
            vehicles=held)
     if held:
-        await reenter_offboard(m, held)
+        await _reenter_offboard(m, held)
         m.deadman.arm()
     if m.return_clock is not None:
         m.return_clock.resume()
 
 
-def build_return_legs(m: MissionCore, vids: list[str]) -> dict[str, LegPath]:
+def _build_return_legs(m: MissionCore, vids: list[str]) -> dict[str, LegPath]:
     """Synchronised climb / level / descend legs to above each launch point (plan ENU), set on
     each vehicle's run (``return_path``, ``return_gen``) with a new ``return_clock``."""
-    lim = plan_limits(m)
+    lim = _plan_limits(m)
     now = {vid: m.vehicles[vid].pos_vel_enu() for vid in vids}
     pos: dict[str, np.ndarray] = {}
     for vid, p in now.items():
@@ -366,7 +363,7 @@ def build_return_legs(m: MissionCore, vids: list[str]) -> dict[str, LegPath]:
     return paths
 
 
-def plan_limits(m: MissionCore) -> VehicleLimits:
+def _plan_limits(m: MissionCore) -> VehicleLimits:
     """The plan's vehicle limits (``params.limits``), or the defaults."""
     params = getattr(m.plan, "params", None) or {}
     try:

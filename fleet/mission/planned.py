@@ -16,14 +16,14 @@ from collections.abc import Mapping
 import numpy as np
 
 from fleet.link.protocol import VehicleLink
-from fleet.mission.vehicle_run import StreamMode, VehicleRun
+from fleet.mission.vehicle_run import StreamMode, _VehicleRun
 from fleet.safety.monitor import VehicleSample
 from fleet.stream.clock import Clock
 from fleet.stream.setpoints import Trajectory
 from planner.arrays import FloatArray
 
 
-def vehicle_samples(vehicles: Mapping[str, VehicleLink],
+def _vehicle_samples(vehicles: Mapping[str, VehicleLink],
                     heartbeat_timeout_s: float) -> dict[str, VehicleSample]:
     """The monitor's input: one sample per vehicle with a position (plan ENU); a position
     older than ``heartbeat_timeout_s`` is marked not fresh."""
@@ -39,7 +39,7 @@ def vehicle_samples(vehicles: Mapping[str, VehicleLink],
     return out
 
 
-def planned_positions(runs: Mapping[str, VehicleRun], clock: Clock, return_clock: Clock | None,
+def _planned_positions(runs: Mapping[str, _VehicleRun], clock: Clock, return_clock: Clock | None,
                       rejoin_clock: Clock | None) -> dict[str, FloatArray]:
     """Per streaming vehicle, where its setpoints say it should be now ((3,) plan ENU)."""
     out: dict[str, FloatArray] = {}
@@ -62,7 +62,7 @@ def planned_positions(runs: Mapping[str, VehicleRun], clock: Clock, return_clock
     return out
 
 
-def planned_pair_separation(runs: Mapping[str, VehicleRun], clock: Clock,
+def _planned_pair_separation(runs: Mapping[str, _VehicleRun], clock: Clock,
                             return_clock: Clock | None, horizon_s: float,
                             n: int = 9) -> dict[tuple[str, str], float]:
     """Per pair (sorted ids) of vehicles both on a planned path (plan, return legs or their own

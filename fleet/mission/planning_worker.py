@@ -32,7 +32,7 @@ T = TypeVar("T")
 
 
 @runtime_checkable
-class PlanningExecutor(Protocol):
+class _PlanningExecutor(Protocol):
     """Runs planner work for a re-planner (see the module docstring)."""
 
     def run(self, fn: Callable[..., T], *args: Any) -> Awaitable[T]:
@@ -44,7 +44,7 @@ class PlanningExecutor(Protocol):
         ...
 
 
-class ProcessPlanningExecutor:
+class _ProcessPlanningExecutor:
     """One spawned planning process (``concurrent.futures.ProcessPoolExecutor``, one worker),
     started on the first ``run``; ``fn`` must be a module-level function (pickled by name)."""
 
@@ -94,4 +94,4 @@ class InlinePlanningExecutor:
         self._closed = True
 
 
-__all__ = ["InlinePlanningExecutor", "PlanningExecutor", "ProcessPlanningExecutor"]
+__all__ = ["InlinePlanningExecutor"]

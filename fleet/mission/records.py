@@ -46,7 +46,7 @@ from planner import atomic
 
 log = logging.getLogger(__name__)
 
-TERMINAL_STATES = frozenset({"landed", "aborted", "failed", "finished"})
+_TERMINAL_STATES = frozenset({"landed", "aborted", "failed", "finished"})
 CAPTURE_FIELDS = (
     "index", "vehicle", "mission_time_s", "planned_time_s", "utc_time",
     "planned_lat", "planned_lon", "planned_alt_m",
@@ -74,12 +74,12 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
-def dumps(obj: Any) -> str:
+def _dumps(obj: Any) -> str:
     """JSON with numpy values converted and non-finite floats as null."""
     return json.dumps(_jsonable(obj), separators=(",", ":"))
 
 
-def write_atomic(path: Path, text: str) -> None:
+def _write_atomic(path: Path, text: str) -> None:
     """``planner.atomic.write_text``: temp file, fsync, rename; OSError names ``path``."""
     atomic.write_text(path, text)
 
@@ -162,12 +162,12 @@ class MissionRecorder:
     def write_plan(self, plan: str | Path | dict[str, Any]) -> None:
         dst = self.dir / "plan.json"
         if isinstance(plan, dict):
-            write_atomic(dst, json.dumps(_jsonable(plan), indent=1))
+            _write_atomic(dst, json.dumps(_jsonable(plan), indent=1))
             return
         atomic.copy_file(plan, dst)
 
     def write_config_snapshot(self, config: dict[str, Any]) -> None:
-        write_atomic(self.dir / "config.json", json.dumps(_jsonable(config), indent=1))
+        _write_atomic(self.dir / "config.json", json.dumps(_jsonable(config), indent=1))
 
     # --- streams -------------------------------------------------------------------------
     def event(self, event: dict[str, Any]) -> None:
@@ -177,7 +177,7 @@ class MissionRecorder:
             return
         rec = {"utc": datetime.now(UTC).isoformat(timespec="milliseconds"), "run": self.run,
                **event}
-        self._events.write(dumps(rec) + "\n")
+        self._events.write(_dumps(rec) + "\n")
         self._events.flush()
 
     def telemetry(self, record: dict[str, Any]) -> None:
@@ -189,7 +189,7 @@ class MissionRecorder:
         if f is None:
             f = open(self.dir / f"telemetry-{vid}.jsonl", "a", encoding="utf-8")  # noqa: SIM115
             self._telemetry[vid] = f
-        f.write(dumps({**record, "run": self.run}) + "\n")
+        f.write(_dumps({**record, "run": self.run}) + "\n")
         now = time.monotonic()
         if now - self._telemetry_flushed_s >= 1.0:
             self.flush()
@@ -217,7 +217,7 @@ class MissionRecorder:
         csv.writer(buf).writerow(["" if row[k] is None else row[k] for k in CAPTURE_FIELDS])
         self._captures_csv.write(buf.getvalue())
         self._captures_csv.flush()
-        write_atomic(self.dir / "captures.json",
+        _write_atomic(self.dir / "captures.json",
                      json.dumps({"schema": "reconfleet.captures/1", "captures": self._captures},
                                 indent=1))
 
@@ -226,7 +226,7 @@ class MissionRecorder:
         return list(self._captures)
 
     def state(self, state: str, mission_time_s: float, **extra: Any) -> None:
-        write_atomic(self.dir / "state.json", json.dumps(_jsonable({
+        _write_atomic(self.dir / "state.json", json.dumps(_jsonable({
             "state": state, "mission_time_s": mission_time_s, "run": self.run,
             "updated_utc": datetime.now(UTC).isoformat(timespec="milliseconds"), **extra})))
 
@@ -242,9 +242,9 @@ class MissionRecorder:
         finished. The streams are flushed and stay open until ``close``."""
         self.flush()
         if not self.captures and not (self.dir / "captures.json").exists():
-            write_atomic(self.dir / "captures.json",
+            _write_atomic(self.dir / "captures.json",
                          json.dumps({"schema": "reconfleet.captures/1", "captures": []}))
-        write_atomic(self.dir / "summary.json", json.dumps(_jsonable(summary), indent=1))
+        _write_atomic(self.dir / "summary.json", json.dumps(_jsonable(summary), indent=1))
         self.finished = True
 
     def finish(self, summary: dict[str, Any]) -> None:
@@ -289,7 +289,7 @@ def find_unfinished(root_dir: str | Path) -> list[dict[str, Any]]:
         except (OSError, ValueError):
             if not (d / "events.jsonl").exists():
                 continue
-        if info.get("state") in TERMINAL_STATES:
+        if info.get("state") in _TERMINAL_STATES:
             continue
         info["path"] = str(d)
         out.append(info)

@@ -30,28 +30,16 @@ from typing import Any
 from fleet.errors import FleetError
 from fleet.link.protocol import VehicleLink
 from fleet.link.px4_rules import MANUAL_MODES
-from fleet.mission.core import Interrupted, MissionCore
+from fleet.mission.core import MissionCore, _Interrupted
 from fleet.mission.fleet_mission import FleetMission
-from fleet.mission.phases import fly_return, wait_until
-from fleet.mission.rejoin import (
-    REJOIN_CLEARS,
-    airborne_checks,
-    fly_rejoin_leg,
-    off_plan,
-    rejoin_candidates,
-    rejoin_legs,
-    rejoin_vehicles,
-    resume_blocking,
-)
-from fleet.mission.sequence import land_all
+from fleet.mission.phases import _fly_return, _wait_until
+from fleet.mission.sequence import _land_all
 from fleet.mission.state import FleetPhase
 from fleet.mission.types import FlightResult
 from fleet.stream.setpoints import SetpointGenerator
 
 log = logging.getLogger(__name__)
-__all__ = ["REJOIN_CLEARS", "RecoveryMission", "airborne_checks", "attach_fleet",
-           "fly_rejoin_leg", "off_plan", "recovery_sequence", "rejoin_candidates", "rejoin_legs",
-           "rejoin_vehicles", "resume_blocking", "vehicle_report"]
+__all__ = ["RecoveryMission", "vehicle_report"]
 
 
 def vehicle_report(v: VehicleLink) -> dict[str, Any]:
@@ -79,7 +67,7 @@ class RecoveryMission(FleetMission):
 
     async def connect(self) -> None:
         self.unreachable = set()
-        await attach_fleet(self)
+        await _attach_fleet(self)
 
     def result(self) -> FlightResult:
         """As FleetMission's, but a vehicle that never answered is not reported landed."""
@@ -100,7 +88,7 @@ class RecoveryMission(FleetMission):
                   "for return or land", level=logging.WARNING, vehicles=self.recovered)
 
     async def _sequence(self) -> None:
-        await recovery_sequence(self)
+        await _recovery_sequence(self)
 
 
 async def _attach_one(m: MissionCore, v: VehicleLink) -> None:
@@ -112,7 +100,7 @@ async def _attach_one(m: MissionCore, v: VehicleLink) -> None:
             return v.latest("in_air") is not None and v.latest("armed") is not None \
                 and v.pos_vel_enu() is not None and v.latest("flight_mode") is not None
 
-        await wait_until(m, seen, m.tol.health_timeout_s, "first telemetry", interruptible=False)
+        await _wait_until(m, seen, m.tol.health_timeout_s, "first telemetry", interruptible=False)
     except BaseException:
         await v.close()
         raise
@@ -121,7 +109,7 @@ async def _attach_one(m: MissionCore, v: VehicleLink) -> None:
     m.runs[v.id].generator = SetpointGenerator(v.id, m.vplans[v.id].trajectory, v.frame)
 
 
-async def attach_fleet(m: MissionCore) -> None:
+async def _attach_fleet(m: MissionCore) -> None:
     """Connect every vehicle of ``m`` without touching it. Vehicles that do not answer within
     ``connect_timeout_s`` are left out (``unreachable``, reported; their autopilot's failsafe has
     them) so the others can be brought down; while none answers at all, it keeps trying."""
@@ -149,7 +137,7 @@ async def attach_fleet(m: MissionCore) -> None:
                     for v in m.vehicles.values()})
 
 
-async def recovery_sequence(m: MissionCore) -> None:
+async def _recovery_sequence(m: MissionCore) -> None:
     """Wait for return / abort / land (or every vehicle down by itself), then do it."""
     final = "landed"
     try:
@@ -162,10 +150,10 @@ async def recovery_sequence(m: MissionCore) -> None:
         if req in ("abort", "return"):
             final = "aborted" if req == "abort" else "landed"
             try:
-                await fly_return(m)
-            except Interrupted as again:
+                await _fly_return(m)
+            except _Interrupted as again:
                 if again.request != "land":
                     raise FleetError(f"unexpected request {again.request}") from None
-        await land_all(m, final)
+        await _land_all(m, final)
     finally:
         m.deadman.disarm()

@@ -28,18 +28,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from fleet.mission.replan_apply import apply, captures_done, remaining
+from fleet.mission.replan_apply import _apply, _captures_done, _remaining
 
 if TYPE_CHECKING:
     from fleet.mission.core import MissionCore as FleetMission
     from planner.mission import ReplanResult
 
 log = logging.getLogger(__name__)
-WATCH_S = 0.5  # how often the fleet's phase is looked at while the refinement is made
-CALL_SHARE = 0.9  # of the re-planner's own timeout (past it, it stops its worker)
+_WATCH_S = 0.5  # how often the fleet's phase is looked at while the refinement is made
+_CALL_SHARE = 0.9  # of the re-planner's own timeout (past it, it stops its worker)
 
 
-def wanted(m: FleetMission, res: ReplanResult) -> bool:
+def _wanted(m: FleetMission, res: ReplanResult) -> bool:
     """Does a just applied re-plan get a refinement (stopped by its budget, one configured)?"""
     rp = None if m.replanner is None else m.replanner.rp
     return (rp is not None and rp.refine_max_expansions_total is not None
@@ -50,7 +50,7 @@ def wanted(m: FleetMission, res: ReplanResult) -> bool:
 async def refine(m: FleetMission, vid: str) -> None:
     """One refinement after ``vid``'s re-plan (see the module docstring); never raises but for
     cancellation."""
-    rest = [r for r in remaining(m) if m.vehicles[r].link_ok and m.ctl_ok[r]]
+    rest = [r for r in _remaining(m) if m.vehicles[r].link_ok and m.ctl_ok[r]]
     if not rest or m.phase != "executing" or m.clock.paused:
         return
     rep = m.replanner
@@ -65,7 +65,7 @@ async def refine(m: FleetMission, vid: str) -> None:
                   np.asarray(t.derivative(t_s, 2))) for r, t in flown.items()}
     dropped = dict(m.dropped)
     plan = dataclasses.replace(m.plan, vehicles=[m.vplans[v] for v in m.ids])
-    request = {"plan": plan, "done": captures_done(m, rest, t_s), "states": states,
+    request = {"plan": plan, "done": _captures_done(m, rest, t_s), "states": states,
                "t_splice_s": t_s, "dropped": sorted(m.dropped), "keepouts": list(m.keepouts),
                "params": rp.model_copy(update={
                    "max_expansions_total": rp.refine_max_expansions_total})}
@@ -73,7 +73,7 @@ async def refine(m: FleetMission, vid: str) -> None:
            f"time {t_s:.1f} s", vehicles=rest, t_splice_s=t_s)
     # cancelled (not timed out by the re-planner, which would stop its worker) once useless
     task = asyncio.ensure_future(rep(request))
-    limit_s = min(m.tol.replan_refine_lead_s, CALL_SHARE * m.tol.replan_timeout_s)
+    limit_s = min(m.tol.replan_refine_lead_s, _CALL_SHARE * m.tol.replan_timeout_s)
     t_end = m.clock.now_s() + limit_s
     try:
         while not task.done():
@@ -82,7 +82,7 @@ async def refine(m: FleetMission, vid: str) -> None:
                 _dropped(m, vid, f"the fleet is {m.phase}" if m.phase != "executing" else
                          f"not ready within {limit_s:.0f} s")
                 return
-            await asyncio.wait({task}, timeout=WATCH_S)
+            await asyncio.wait({task}, timeout=_WATCH_S)
         res = task.result()
     except Exception as err:  # the first re-plan flies on
         _dropped(m, vid, f"{type(err).__name__}: {err}")
@@ -103,7 +103,7 @@ async def refine(m: FleetMission, vid: str) -> None:
     if why is not None:
         _dropped(m, vid, why)
         return
-    apply(m, res)
+    _apply(m, res)
     m.replans.append(res.summary())
     m.emit("replan_refined", f"refined the re-plan of {', '.join(sorted(res.trajectories))}: "
            f"{res.added_time_s:+.0f} s, coverage {res.coverage_reachable:.1%} reachable "
@@ -116,4 +116,4 @@ def _dropped(m: FleetMission, vid: str, why: str) -> None:
            "the re-plan flies on", vid, logging.WARNING, reason=why)
 
 
-__all__ = ["refine", "wanted"]
+__all__ = ["refine"]

@@ -18,7 +18,7 @@ from fleet.errors import CommandFailed, FleetError, PreflightFailed
 from fleet.link.protocol import VehicleLink
 from fleet.link.px4_rules import MANUAL_MODES
 from fleet.mission.core import MissionCore
-from fleet.mission.phases import hover_then_offboard, plan_limits, wait_until
+from fleet.mission.phases import _hover_then_offboard, _plan_limits, _wait_until
 from fleet.mission.state import FleetPhase
 from fleet.mission.vehicle_run import StreamMode
 from fleet.params import FlightTolerances
@@ -29,10 +29,10 @@ from fleet.stream.setpoints import LegPath, SetpointGenerator, leg_duration_s
 log = logging.getLogger(__name__)
 # monitor conditions of a vehicle to be rejoined that the rejoin itself ends (it is off its
 # path and out of offboard until then); every other active condition still forbids the resume
-REJOIN_CLEARS = frozenset({"fence_breach", "left_offboard"})
+_REJOIN_CLEARS = frozenset({"fence_breach", "left_offboard"})
 
 
-def rejoin_candidates(m: MissionCore) -> list[str]:
+def _rejoin_candidates(m: MissionCore) -> list[str]:
     """Vehicles a resume would take back: held by a failsafe, in the air, linked (phase
     ``paused`` only; during the return legs a failsafe-held vehicle stays held)."""
     if m.phase is not FleetPhase.PAUSED or not m.clock.started:
@@ -42,10 +42,10 @@ def rejoin_candidates(m: MissionCore) -> list[str]:
                   and m.vehicles[vid].in_air)
 
 
-def resume_blocking(m: MissionCore, rejoin: list[str]) -> list[str]:
+def _resume_blocking(m: MissionCore, rejoin: list[str]) -> list[str]:
     """The monitor's active conditions that forbid a resume which rejoins ``rejoin``."""
     keep = [(k, v) for k, v in m.monitor.active
-            if not (k in REJOIN_CLEARS and set(v) <= set(rejoin))]
+            if not (k in _REJOIN_CLEARS and set(v) <= set(rejoin))]
     return [f"{k} ({', '.join(v)})" for k, v in sorted(keep)]
 
 
@@ -71,10 +71,10 @@ async def airborne_checks(v: VehicleLink, tol: FlightTolerances) -> list[str]:
     return reasons
 
 
-def rejoin_legs(m: MissionCore, vids: list[str]) -> dict[str, LegPath]:
+def _rejoin_legs(m: MissionCore, vids: list[str]) -> dict[str, LegPath]:
     """Per vehicle, a straight rest-to-rest leg (plan ENU) from where it is to its planned
     position at the current (stopped) mission time, at the return speed."""
-    lim = plan_limits(m)
+    lim = _plan_limits(m)
     tau = m.clock.state().tau_s
     out: dict[str, LegPath] = {}
     for vid in vids:
@@ -90,7 +90,7 @@ def rejoin_legs(m: MissionCore, vids: list[str]) -> dict[str, LegPath]:
     return out
 
 
-def off_plan(m: MissionCore, vids: list[str]) -> list[str]:
+def _off_plan(m: MissionCore, vids: list[str]) -> list[str]:
     """Of ``vids``, the vehicles farther than ``rejoin_tolerance_m`` from their planned
     position at the (stopped) mission time: a resume flies them a rejoin leg first."""
     tau = m.clock.state().tau_s
@@ -106,7 +106,7 @@ def off_plan(m: MissionCore, vids: list[str]) -> list[str]:
     return out
 
 
-async def fly_rejoin_leg(m: MissionCore, paths: dict[str, LegPath]) -> None:
+async def _fly_rejoin_leg(m: MissionCore, paths: dict[str, LegPath]) -> None:
     """The vehicles of ``paths`` (in OFFBOARD, streaming, the mission clock stopped) fly their
     rest-to-rest leg back onto the planned position at the stopped mission time (setpoint loop
     stream mode ``rejoin``), then follow the plan again. Raises ``FleetError`` on a timeout."""
@@ -127,14 +127,14 @@ async def fly_rejoin_leg(m: MissionCore, paths: dict[str, LegPath]) -> None:
     m.emit("rejoin", f"{', '.join(vids)} in OFFBOARD, flying {duration:.0f} s back to the "
            "planned path", duration_s=duration, vehicles=vids, leg_m=leg_m)
     rc = m.rejoin_clock
-    await wait_until(m, lambda: rc.mission_time_s >= duration + 0.5,
+    await _wait_until(m, lambda: rc.mission_time_s >= duration + 0.5,
                      duration * 4 + m.tol.hover_timeout_s, "the planned path", interruptible=False)
     for vid in vids:
         if m.runs[vid].stream == StreamMode.REJOIN:
             m.runs[vid].stream = StreamMode.PLAN
 
 
-async def rejoin_vehicles(m: MissionCore, vids: list[str]) -> bool:
+async def _rejoin_vehicles(m: MissionCore, vids: list[str]) -> bool:
     """Fresh preflight, OFFBOARD at the current position, the leg back to the planned position
     at the paused mission time, then the plan. True when every one rejoined and nothing else
     forbids resuming; otherwise the mission stays paused and an event says why (a vehicle that
@@ -149,14 +149,14 @@ async def rejoin_vehicles(m: MissionCore, vids: list[str]) -> bool:
     m.emit("rejoin_preflight_ok", f"fresh preflight passed on {', '.join(vids)}")
     try:
         await asyncio.sleep(max(0.0, m.clock.ramp_end_s() - m.clock.now_s()))  # tau stopped
-        paths = rejoin_legs(m, vids)
-        await hover_then_offboard(m, {vid: paths[vid].position(0.0) for vid in vids})
+        paths = _rejoin_legs(m, vids)
+        await _hover_then_offboard(m, {vid: paths[vid].position(0.0) for vid in vids})
         for vid in vids:
             run = m.runs[vid]
             run.failsafe_mode = None
             run.held_by_us = False
             run.offboard_ok = True
-        await fly_rejoin_leg(m, paths)
+        await _fly_rejoin_leg(m, paths)
         for vid in vids:
             m.runs[vid].controllable = True
     except FleetError as err:

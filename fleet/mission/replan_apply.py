@@ -16,12 +16,12 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 
-def remaining(m: FleetMission) -> list[str]:
+def _remaining(m: FleetMission) -> list[str]:
     """The vehicles not dropped, in the mission's order."""
     return [vid for vid in m.ids if vid not in m.dropped]
 
 
-def captures_done(m: FleetMission, rest: list[str], t_s: float) -> dict[str, list[Any]]:
+def _captures_done(m: FleetMission, rest: list[str], t_s: float) -> dict[str, list[Any]]:
     """Per vehicle, the captures the coverage bookkeeping counts: triggered and not failed
     (manifest), for a dropped vehicle none after its link was lost, for the re-planned ones also
     those still due before the splice time ``t_s`` (they fly the old plan until then)."""
@@ -38,7 +38,7 @@ def captures_done(m: FleetMission, rest: list[str], t_s: float) -> dict[str, lis
     return done
 
 
-def apply(m: FleetMission, res: ReplanResult) -> None:
+def _apply(m: FleetMission, res: ReplanResult) -> None:
     """Swap in the re-planned trajectories and captures (equal to the old ones before the
     splice, so at once) and the new mission end."""
     ts = res.t_splice_s
@@ -52,9 +52,8 @@ def apply(m: FleetMission, res: ReplanResult) -> None:
         vc.captures = keep + sorted(res.captures[r], key=lambda c: c.t_s)
         vc.next_trigger = min(vc.next_trigger, len(keep))
         vc.next_point = min(vc.next_point, len(keep))
-    durations = [float(m.generators[r].trajectory.duration_s) for r in remaining(m)]
+    durations = [float(m.generators[r].trajectory.duration_s) for r in _remaining(m)]
     m.duration_s = max(durations) if durations else m.duration_s
     log.info("re-plan applied at t_s %.2f: mission end %.1f s", ts, m.duration_s)
 
 
-__all__ = ["apply", "captures_done", "remaining"]

@@ -29,7 +29,7 @@ import os
 import uuid
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
-from fleet.mission.planning_worker import PlanningExecutor, ProcessPlanningExecutor
+from fleet.mission.planning_worker import _PlanningExecutor, _ProcessPlanningExecutor
 from planner.params import ReplanParams
 
 if TYPE_CHECKING:
@@ -40,7 +40,7 @@ log = logging.getLogger(__name__)
 
 
 @runtime_checkable
-class Replanner(Protocol):
+class _Replanner(Protocol):
     """What a fleet mission asks of its re-planner (``MissionCore.replanner``; None: a drop
     pauses the fleet). Requests are plain dicts built by fleet.mission.dropout (``plan``,
     ``done``, ``states``, ``t_splice_s``, ``dropped``, ``keepouts``[, ``params``]) and
@@ -70,7 +70,7 @@ class Replanner(Protocol):
 _worker_state: dict[str, dict[str, Any]] = {}
 
 
-def worker_prepare(plan: Plan | str | os.PathLike[str], scene: Any = None, key: str = ""
+def _worker_prepare(plan: Plan | str | os.PathLike[str], scene: Any = None, key: str = ""
                    ) -> bool:
     """In the planning worker: prepare the plan's scene (``scene``: the plan's scene when it is
     not reloadable from the plan) and keep it under ``key``, replacing any other. ``plan``: the
@@ -94,12 +94,12 @@ def _prepared(key: str, plan: Plan | str | os.PathLike[str]) -> dict[str, Any]:
     got = _worker_state.get(key)
     if got is None:
         log.info("the re-planner's scene is not prepared in this worker: preparing it again")
-        worker_prepare(plan, None, key)
+        _worker_prepare(plan, None, key)
         got = _worker_state[key]
     return got
 
 
-def worker_replan(req: dict[str, Any], rp: ReplanParams, key: str,
+def _worker_replan(req: dict[str, Any], rp: ReplanParams, key: str,
                   plan: Plan | str | os.PathLike[str]) -> ReplanResult:
     """In the planning worker: one re-plan (the scene prepared under ``key``, else from
     ``plan``, the re-planner's own)."""
@@ -110,7 +110,7 @@ def worker_replan(req: dict[str, Any], rp: ReplanParams, key: str,
                   req["dropped"], req["keepouts"], rp, base=got["base"])
 
 
-def worker_resplit(req: dict[str, Any], key: str, plan: Plan | str | os.PathLike[str]
+def _worker_resplit(req: dict[str, Any], key: str, plan: Plan | str | os.PathLike[str]
                    ) -> SortieReplan:
     """In the planning worker: the re-split of the remaining sorties
     (planner.mission.sortie_replan, the prepared scene's checker; fleet.mission.sortie_dropout)."""
@@ -130,11 +130,11 @@ class LocalReplanner:
 the worker). ``close()`` releases the executor."""
 
     def __init__(self, plan: Plan | str | os.PathLike[str], rp: ReplanParams | None = None,
-                 scene: Any = None, executor: PlanningExecutor | None = None) -> None:
+                 scene: Any = None, executor: _PlanningExecutor | None = None) -> None:
         self.plan = plan
         self.rp = rp or ReplanParams()
         self.scene = scene
-        self.executor: PlanningExecutor = executor or ProcessPlanningExecutor()
+        self.executor: _PlanningExecutor = executor or _ProcessPlanningExecutor()
         self._key = uuid.uuid4().hex  # its state in the worker
         self._warm: asyncio.Future[bool] | None = None
 
@@ -143,7 +143,7 @@ the worker). ``close()`` releases the executor."""
         w = self._warm
         if w is None or (w.done() and (w.cancelled() or w.exception() is not None)):
             w = self._warm = asyncio.ensure_future(self.executor.run(
-                worker_prepare, self.plan, self.scene, self._key))
+                _worker_prepare, self.plan, self.scene, self._key))
         return w
 
     async def warm(self) -> None:
@@ -154,16 +154,16 @@ the worker). ``close()`` releases the executor."""
 
     async def __call__(self, req: dict[str, Any]) -> ReplanResult:
         await self._prepared()
-        return await self.executor.run(worker_replan, req, req.get("params") or self.rp,
+        return await self.executor.run(_worker_replan, req, req.get("params") or self.rp,
                                        self._key, self.plan)
 
     async def resplit(self, req: dict[str, Any]) -> SortieReplan:
         await self._prepared()
-        return await self.executor.run(worker_resplit, req, self._key, self.plan)
+        return await self.executor.run(_worker_resplit, req, self._key, self.plan)
 
     def close(self) -> None:
         self.executor.close()
         _worker_state.pop(self._key, None)  # inline: held in this process
 
 
-__all__ = ["LocalReplanner", "Replanner", "worker_prepare", "worker_replan", "worker_resplit"]
+__all__ = ["LocalReplanner"]

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 
 from fleet.link.protocol import VehicleLink
-from fleet.mission.battery_return import battery_status
+from fleet.mission.battery_return import _battery_status
 from fleet.mission.core import MissionCore
-from fleet.mission.dropout import status as dropout_status
-from fleet.mission.handle import FleetSnapshot, VehicleSnapshot, finite_or_none
+from fleet.mission.dropout import _status as dropout_status
+from fleet.mission.handle import FleetSnapshot, VehicleSnapshot, _finite_or_none
 from fleet.mission.state import FleetPhase
 from fleet.mission.types import FlightResult
 from planner.arrays import FloatArray
@@ -28,7 +28,7 @@ def _xyz(x: FloatArray | None) -> tuple[float, float, float] | None:
     return None if x is None else (float(x[0]), float(x[1]), float(x[2]))
 
 
-def build_snapshot(m: MissionCore) -> FleetSnapshot:
+def _build_snapshot(m: MissionCore) -> FleetSnapshot:
     """The mission now (telemetry, plan, monitor, captures)."""
     st = m.clock.state()
     planned = m.planned_now()
@@ -44,8 +44,8 @@ def build_snapshot(m: MissionCore) -> FleetSnapshot:
             vehicle_id=vid, pos_enu=_xyz(pv[0]) if pv else None,
             vel_enu=_xyz(pv[1]) if pv else None,
             lat_deg=lla[0] if lla else None, lon_deg=lla[1] if lla else None,
-            alt_m=lla[2] if lla else None, yaw_rad=finite_or_none(v.yaw_rad),
-            battery_pct=finite_or_none(v.battery_pct), flight_mode=v.flight_mode,
+            alt_m=lla[2] if lla else None, yaw_rad=_finite_or_none(v.yaw_rad),
+            battery_pct=_finite_or_none(v.battery_pct), flight_mode=v.flight_mode,
             armed=v.armed, in_air=v.in_air, link_ok=v.link_ok, tracking_error_m=err,
             captures_done=m.captures.done(vid) if caps is not None else 0,
             captures_planned=len(caps.captures) if caps is not None else 0,
@@ -56,14 +56,14 @@ def build_snapshot(m: MissionCore) -> FleetSnapshot:
     tau = st.tau_s if flying else min(st.tau_s, m.duration_s)
     return FleetSnapshot(
         phase=m.phase, mission_time_s=tau, duration_s=m.duration_s, clock_rate=st.rate,
-        min_separation_m=finite_or_none(m.monitor.min_separation_m), vehicles=vehicles,
+        min_separation_m=_finite_or_none(m.monitor.min_separation_m), vehicles=vehicles,
         captures_taken=m.captures.taken, captures_planned=m.captures.planned,
         blocking=tuple(m.monitor.blocking_reasons()),
-        dropout={**dropout_status(m), "battery_returns": battery_status(m)}
+        dropout={**dropout_status(m), "battery_returns": _battery_status(m)}
         if m.dropped else None)
 
 
-def build_result(m: MissionCore) -> FlightResult:
+def _build_result(m: MissionCore) -> FlightResult:
     """The flight's result (landed per vehicle, captures, separation, tracking, ticks)."""
     landed = {vid: (not v.armed and not v.in_air) for vid, v in m.vehicles.items()}
     return FlightResult(

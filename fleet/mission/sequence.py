@@ -17,76 +17,76 @@ import logging
 
 from fleet.errors import CommandFailed, FleetError
 from fleet.link.px4_rules import MANUAL_MODES
-from fleet.mission.core import Interrupted, MissionCore
+from fleet.mission.core import MissionCore, _Interrupted
 from fleet.mission.phases import (
+    _execute,
+    _fly_return,
+    _takeoff_all,
+    _wait_hover,
+    _wait_until,
     enter_offboard,
-    execute,
-    fly_return,
-    takeoff_all,
-    wait_hover,
-    wait_until,
 )
 from fleet.mission.report import vehicle_state as _vehicle_state
-from fleet.mission.sortie_dropout import pending
-from fleet.mission.sorties import end_sortie, swap
+from fleet.mission.sortie_dropout import _pending
+from fleet.mission.sorties import _end_sortie, _swap
 from fleet.mission.state import FleetPhase
 
 log = logging.getLogger(__name__)
 
 # modes land_all commands a vehicle still in the air out of again (its own or PX4's holding)
-RELAND_MODES = frozenset({"HOLD", "TAKEOFF", "OFFBOARD", "READY"})
+_RELAND_MODES = frozenset({"HOLD", "TAKEOFF", "OFFBOARD", "READY"})
 
 
-async def fly_sequence(m: MissionCore) -> None:
+async def _fly_sequence(m: MissionCore) -> None:
     """The phases, then land. Any exception after the first arm ends in ``safe_end``: the
     vehicles in the air return on their planned separated legs when the mission clock ran (else
     they land in place), and every vehicle is waited for on the ground (bounded by
     ``land_timeout_s``, reported per vehicle); then the exception propagates."""
     try:
         # continued between two sorties after a restart (fleet.mission.sortie_resume)
-        if m.phase is FleetPhase.SWAP and not await swap(m):
+        if m.phase is FleetPhase.SWAP and not await _swap(m):
             return
         while True:  # one pass per sortie (fleet.mission.sorties; a plan without sorties: one pass)
             final, flown = "landed", False
             try:
-                await takeoff_all(m)
+                await _takeoff_all(m)
                 await enter_offboard(m)
-                await wait_hover(m)
+                await _wait_hover(m)
                 m.clock.start()
                 m.set_phase(FleetPhase.EXECUTING)
                 m.emit("clock_started", "mission clock started", duration_s=m.duration_s)
-                await execute(m)
+                await _execute(m)
                 m.emit("plan_complete", "end of the planned trajectories reached",
                        captures_taken=m.captures.taken, captures_planned=m.captures.planned)
                 flown = True
-            except Interrupted as intr:
+            except _Interrupted as intr:
                 if intr.request in ("abort", "return"):
                     final = "aborted" if intr.request == "abort" else "landed"
                     try:
-                        await fly_return(m)
-                    except Interrupted as again:
+                        await _fly_return(m)
+                    except _Interrupted as again:
                         if again.request != "land":
                             raise FleetError(f"unexpected request {again.request}") from None
                 elif intr.request != "land":
                     raise FleetError(f"unknown request {intr.request}") from None
             # (a vehicle dropped out of this sortie: its work is re-split in SWAP, maybe into
             # sorties appended after the last one, fleet.mission.sortie_dropout)
-            more = flown and (m.sorties.has_next() or bool(pending(m)))
-            await land_all(m, "swap" if more else final)
+            more = flown and (m.sorties.has_next() or bool(_pending(m)))
+            await _land_all(m, "swap" if more else final)
             if m.sorties.n > 1:
-                end_sortie(m)
-            if not (more and m.phase is FleetPhase.SWAP and await swap(m)):
+                _end_sortie(m)
+            if not (more and m.phase is FleetPhase.SWAP and await _swap(m)):
                 break
     except Exception as err:
         if not m.armed_once or m.safe_end_done:
             raise
-        await safe_end(m, err)
+        await _safe_end(m, err)
         raise
     finally:
         m.deadman.disarm()
 
 
-async def safe_end(m: MissionCore, err: BaseException, setpoints: bool = True) -> None:
+async def _safe_end(m: MissionCore, err: BaseException, setpoints: bool = True) -> None:
     """End the flight on every vehicle after a failure (see ``fly_sequence``); never raises
     (but for cancellation). ``setpoints`` False: the setpoint loop is gone, land in place."""
     was = m.phase
@@ -98,20 +98,20 @@ async def safe_end(m: MissionCore, err: BaseException, setpoints: bool = True) -
             was not in (FleetPhase.RETURNING, FleetPhase.LANDING):
         try:
             await m.hold_all(f"failure: {err}")
-            await fly_return(m, interruptible_by_land=True)
-        except Interrupted:
+            await _fly_return(m, interruptible_by_land=True)
+        except _Interrupted:
             pass  # an operator asked to land now
         except Exception as again:
             m.emit("return_failed", f"planned return failed ({again}): landing in place",
                    level=logging.ERROR)
     try:
-        await land_all(m, "failed")
+        await _land_all(m, "failed")
     except Exception as again:  # land_all handles vehicles one by one; this is a bug
         log.exception("landing after a failure: %s", again)
     m.set_phase(FleetPhase.FAILED)
 
 
-async def land_all(m: MissionCore, final: str) -> None:
+async def _land_all(m: MissionCore, final: str) -> None:
     """Land every vehicle we may command; wait (``land_timeout_s``) until all are disarmed on
     the ground. On timeout the phase is ``failed`` and a ``land_timeout`` event names each
     vehicle not down with its state (``vehicle_state``)."""
@@ -151,7 +151,7 @@ async def land_all(m: MissionCore, final: str) -> None:
             if v.in_air:
                 all_down = False
                 # still hovering in a mode of ours (Hold, take-off, offboard): ask again
-                if vid in landing_asked and v.link_ok and v.flight_mode in RELAND_MODES and \
+                if vid in landing_asked and v.link_ok and v.flight_mode in _RELAND_MODES and \
                         now - landing_asked[vid] >= m.tol.land_retry_s:
                     landing_asked[vid] = now
                     disarms.add(asyncio.get_running_loop().create_task(_reland(m, vid)))
@@ -165,7 +165,7 @@ async def land_all(m: MissionCore, final: str) -> None:
         return all_down
 
     try:
-        await wait_until(m, down, m.tol.land_timeout_s, "landing", interruptible=False)
+        await _wait_until(m, down, m.tol.land_timeout_s, "landing", interruptible=False)
     except FleetError as err:
         states = {vid: vehicle_state(m, vid) for vid in m.ids}
         stuck = {vid: s for vid, s in states.items() if s != "landed"}

@@ -36,7 +36,7 @@ import logging
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from fleet.mission.vehicle_run import StreamMode, VehicleRun
+from fleet.mission.vehicle_run import StreamMode, _VehicleRun
 from fleet.stream.clock import ClockState, Tick
 from fleet.stream.setpoints import Setpoint
 
@@ -46,7 +46,7 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 
-def setpoint_for(m: MissionCore, r: VehicleRun, mode: StreamMode | str, now_s: float,
+def _setpoint_for(m: MissionCore, r: _VehicleRun, mode: StreamMode | str, now_s: float,
                  st: ClockState, rst: ClockState | None) -> Setpoint | None:
     """The setpoint of ``r``'s vehicle streaming ``mode`` at ``now_s`` (``st``: the mission
     clock then, ``rst``: the return clock's); None when the mode has nothing to send. Call with
@@ -83,7 +83,7 @@ def _send_packed(m: MissionCore, vid: str, packed: Any) -> None:
         log.debug("%s: setpoint not sent: %s", vid, err)
 
 
-def send_round(m: MissionCore, now_s: float, st: ClockState) -> None:
+def _send_round(m: MissionCore, now_s: float, st: ClockState) -> None:
     """Every streaming vehicle's setpoint for ``now_s`` (see the module docstring)."""
     rst = m.return_clock.state_at(now_s) if m.return_clock else None
     for vid, r in list(m.runs.items()):
@@ -91,7 +91,7 @@ def send_round(m: MissionCore, now_s: float, st: ClockState) -> None:
             mode = r.stream
             if mode is None:
                 continue
-            sp = setpoint_for(m, r, mode, now_s, st, rst)
+            sp = _setpoint_for(m, r, mode, now_s, st, rst)
             if sp is not None:
                 _send(m, vid, sp)
 
@@ -104,7 +104,7 @@ class _Prepared:
     packed: Any  # VehicleLink.pack_setpoint's, or None (sent with send_setpoint)
 
 
-def _plan_inputs(m: MissionCore, r: VehicleRun) -> tuple[object, ...]:
+def _plan_inputs(m: MissionCore, r: _VehicleRun) -> tuple[object, ...]:
     gen = r.gen
     return (gen, m.clock.schedule, *gen.inputs)
 
@@ -164,7 +164,7 @@ class PreparedRound:
                 if not rst_done:
                     rst = m.return_clock.state_at(tick.now_s) if m.return_clock else None
                     rst_done = True
-                sp = setpoint_for(m, r, mode, tick.now_s, tick.state, rst)
+                sp = _setpoint_for(m, r, mode, tick.now_s, tick.state, rst)
                 if sp is not None:
                     _send(m, vid, sp)
                     self.sent_live += 1

@@ -53,22 +53,22 @@ SortieReplan = Any
 MissionCore = Any
 
 log = logging.getLogger(__name__)
-PLAN_FILE = "plan_resplit.json"
+_PLAN_FILE = "plan_resplit.json"
 #: ``MissionCore.dropped`` reason of a vehicle's own battery return (fleet.mission.battery_return)
-BATTERY_RETURN_REASON = "battery below plan"
+_BATTERY_RETURN_REASON = "battery below plan"
 
 
-def pending(m: MissionCore) -> list[str]:
+def _pending(m: MissionCore) -> list[str]:
     """Dropped vehicles (not on their own battery return) whose work is not re-split yet; none
     in a plan without sorties, where the in-flight re-plan (fleet.mission.dropout) takes a
     dropped vehicle's work (``SortieRun.has_sorties``, as ``drop_vehicle``)."""
     if not m.sorties.has_sorties:
         return []
-    return [vid for vid, d in m.dropped.items() if d.get("reason") != BATTERY_RETURN_REASON
+    return [vid for vid, d in m.dropped.items() if d.get("reason") != _BATTERY_RETURN_REASON
             and vid not in m.sorties.resplit_done]
 
 
-def from_s(m: MissionCore, vid: str) -> float:
+def _from_s(m: MissionCore, vid: str) -> float:
     """The unsplit mission time where ``vid`` left the current sortie (its link loss or its
     drop, mapped through the sortie's span and the hover before it)."""
     s = m.sorties
@@ -84,10 +84,10 @@ def from_s(m: MissionCore, vid: str) -> float:
     return float(min(max(a + tau - meta.wait_s, a), b))
 
 
-def in_flight(m: MissionCore, vid: str, conflict: bool) -> None:
+def _in_flight(m: MissionCore, vid: str, conflict: bool) -> None:
     """After ``vid`` left during a sortie (see the module docstring): the others fly on, or the
     fleet pauses when ``conflict`` (their legs come near its column)."""
-    m.sorties.drop_from_s[vid] = from_s(m, vid)
+    m.sorties.drop_from_s[vid] = _from_s(m, vid)
     rest = [r for r in m.ids if r not in m.dropped]
     if rest:
         m.duration_s = max(float(m.generators[r].trajectory.duration_s) for r in rest)
@@ -114,11 +114,11 @@ def _keepouts(m: MissionCore, vids: list[str]) -> list[Any]:
     return out
 
 
-async def resplit(m: MissionCore) -> None:
+async def _resplit(m: MissionCore) -> None:
     """Re-split the sorties after the current one for every pending dropped vehicle (see the
     module docstring); never raises but for cancellation."""
     s = m.sorties
-    for vid in pending(m):
+    for vid in _pending(m):
         s.resplit_done.add(vid)
         plan = s.source_plan
         request = {"plan": plan, "dropped": vid, "next_sortie": s.index + 1,
@@ -174,18 +174,16 @@ async def _save(m: MissionCore, res: SortieReplan) -> None:
         return
     from planner.io import write_plan
 
-    path = Path(m.recorder.dir) / PLAN_FILE
+    path = Path(m.recorder.dir) / _PLAN_FILE
     try:
         await asyncio.to_thread(write_plan, res.plan, path)
     except OSError as err:
         m.emit("swap_not_saved", f"cannot write {path.name}: {err}", level=logging.ERROR)
 
 
-def flying(m: MissionCore) -> list[str]:
+def _flying(m: MissionCore) -> list[str]:
     """The vehicles that fly the current sortie (not dropped, in its plan)."""
     present = {v.id for v in m.sorties.current.vehicles}
     return [vid for vid in m.ids if vid not in m.dropped and vid in present]
 
 
-__all__ = ["BATTERY_RETURN_REASON", "PLAN_FILE", "flying", "from_s", "in_flight", "pending",
-           "resplit"]

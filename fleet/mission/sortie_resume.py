@@ -31,36 +31,36 @@ from pathlib import Path
 from typing import Any
 
 from fleet.errors import FleetError
-from fleet.mission.records import dumps, write_atomic
+from fleet.mission.records import _dumps, _write_atomic
 
 #: a fleet.mission.core.MissionCore (not imported: it imports fleet.mission.sorties, which
 #: imports this module, and the import graph has no circles, tests/test_import_graph.py)
 MissionCore = Any
 
 log = logging.getLogger(__name__)
-SORTIES_FILE = "sorties.json"
-SCHEMA = "reconfleet.sorties/1"
+_SORTIES_FILE = "sorties.json"
+_SCHEMA = "reconfleet.sorties/1"
 _TAKEN = ("ok", "virtual")
 
 
-def swap_record(m: MissionCore) -> dict[str, Any]:
+def _swap_record(m: MissionCore) -> dict[str, Any]:
     """What ``sorties.json`` holds in SWAP (see the module docstring)."""
     s = m.sorties
-    return {"schema": SCHEMA, "next_sortie": s.index + 2, "sorties": s.n,
+    return {"schema": _SCHEMA, "next_sortie": s.index + 2, "sorties": s.n,
             "mission_clock_s": round(s.offset_s + m.clock.mission_time_s, 3),
             "captures_recorded": len(m.captures.manifest), "figures": list(s.figures),
             "replans": list(s.replans),
             "plan_file": "plan_resplit.json" if s.replans else None}
 
 
-async def save_swap(m: MissionCore) -> None:
+async def _save_swap(m: MissionCore) -> None:
     """Write ``sorties.json`` (atomic, off the event loop) when the mission records; a write
     failure is an event, never a failed mission (the vehicles are on the ground)."""
     if m.recorder is None:
         return
-    path = Path(m.recorder.dir) / SORTIES_FILE
+    path = Path(m.recorder.dir) / _SORTIES_FILE
     try:
-        await asyncio.to_thread(write_atomic, path, dumps(swap_record(m)))
+        await asyncio.to_thread(_write_atomic, path, _dumps(_swap_record(m)))
     except OSError as err:
         m.emit("swap_not_saved", f"cannot write {path.name}: {err}; a ground station "
                "restarted now cannot fly the next sortie", level=logging.ERROR)
@@ -68,13 +68,13 @@ async def save_swap(m: MissionCore) -> None:
 
 def read_swap(mission_dir: str | Path) -> dict[str, Any]:
     """``sorties.json`` of a mission directory; FleetError naming the problem."""
-    path = Path(mission_dir) / SORTIES_FILE
+    path = Path(mission_dir) / _SORTIES_FILE
     try:
         rec = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as err:
         raise FleetError(f"{path.name}: {err}") from err
-    if not isinstance(rec, dict) or rec.get("schema") != SCHEMA:
-        raise FleetError(f"{path.name}: not a {SCHEMA} record")
+    if not isinstance(rec, dict) or rec.get("schema") != _SCHEMA:
+        raise FleetError(f"{path.name}: not a {_SCHEMA} record")
     for key in ("next_sortie", "sorties", "mission_clock_s"):
         if isinstance(rec.get(key), bool) or not isinstance(rec.get(key), int | float):
             raise FleetError(f"{path.name}: {key} missing or not a number")
@@ -89,10 +89,10 @@ def resume_in_swap(m: MissionCore, rec: dict[str, Any], manifest: list[dict[str,
     s = m.sorties
     nxt = int(rec["next_sortie"]) - 1  # 0-based
     if rec.get("replans") and int(rec["sorties"]) != s.n:
-        raise FleetError(f"{SORTIES_FILE}: the sorties were re-split after a dropout: continue "
+        raise FleetError(f"{_SORTIES_FILE}: the sorties were re-split after a dropout: continue "
                          f"with the plan file {rec.get('plan_file')} of the mission directory")
     if int(rec["sorties"]) != s.n or not 1 <= nxt < s.n:
-        raise FleetError(f"{SORTIES_FILE}: sortie {nxt + 1} of {rec['sorties']} does not fit "
+        raise FleetError(f"{_SORTIES_FILE}: sortie {nxt + 1} of {rec['sorties']} does not fit "
                          f"the plan's {s.n} sorties")
     s.index = nxt - 1  # the sortie flown last
     s.offset_s = float(rec["mission_clock_s"])
@@ -113,4 +113,4 @@ def resume_in_swap(m: MissionCore, rec: dict[str, Any], manifest: list[dict[str,
              "recorded)", nxt + 1, s.n, s.offset_s, len(manifest))
 
 
-__all__ = ["SORTIES_FILE", "read_swap", "resume_in_swap", "save_swap", "swap_record"]
+__all__ = ["read_swap", "resume_in_swap"]

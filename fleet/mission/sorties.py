@@ -38,9 +38,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from fleet.errors import FleetError
-from fleet.mission.sortie_dropout import BATTERY_RETURN_REASON as BATTERY_RETURN_REASON
-from fleet.mission.sortie_dropout import flying, pending, resplit
-from fleet.mission.sortie_resume import save_swap
+from fleet.mission.sortie_dropout import _BATTERY_RETURN_REASON as BATTERY_RETURN_REASON
+from fleet.mission.sortie_dropout import _flying, _pending, _resplit
+from fleet.mission.sortie_resume import _save_swap
 from planner.energy import EnergyParams, power_w
 from planner.params import BatteryParams
 
@@ -55,7 +55,7 @@ FleetMission = Any
 log = logging.getLogger(__name__)
 
 
-class SortieRun:
+class _SortieRun:
     """The sorties of one FleetMission: plans in order, the current one, the figures."""
 
     def __init__(self, plan: Plan) -> None:
@@ -145,12 +145,12 @@ class SortieRun:
         return 100.0 - 100.0 * float(np.interp(tau_s, t, wh)) / cap
 
 
-def mission_clock_s(m: FleetMission) -> float:
+def _mission_clock_s(m: FleetMission) -> float:
     """Mission time across sorties: the sorties flown before plus the current clock."""
     return m.sorties.offset_s + m.clock.mission_time_s
 
 
-def request_next(m: FleetMission) -> None:
+def _request_next(m: FleetMission) -> None:
     """The operator's ``resume`` in SWAP: fly the next sortie (after the preflight)."""
     m.request("next_sortie")
 
@@ -186,7 +186,7 @@ def _figures(m: FleetMission) -> dict[str, Any]:
                                 for vid, v in m.vehicles.items()}}
 
 
-def end_sortie(m: FleetMission) -> None:
+def _end_sortie(m: FleetMission) -> None:
     """Record the figures of the sortie just landed; its mission clock stops there (the
     clock runs across sorties, the time on the ground is not mission time)."""
     m.clock.freeze()
@@ -197,13 +197,13 @@ def end_sortie(m: FleetMission) -> None:
            f"{row['duration_s']:.0f} s", sortie=row)
 
 
-async def swap(m: FleetMission) -> bool:
+async def _swap(m: FleetMission) -> bool:
     """SWAP between two sorties (see the module docstring): True to fly the next sortie (it is
     loaded), False when the operator ended the mission here (phase ``landed`` / ``aborted``)."""
     s = m.sorties
     nxt = s.index + 1
-    if pending(m):  # a vehicle dropped out of the sortie just flown: its work re-split
-        await resplit(m)
+    if _pending(m):  # a vehicle dropped out of the sortie just flown: its work re-split
+        await _resplit(m)
         if not s.has_next():
             m.emit("mission_ended", f"nothing left to fly after sortie {nxt}", action="none")
             m.set_phase("landed")
@@ -213,7 +213,7 @@ async def swap(m: FleetMission) -> bool:
     m.emit("swap", f"sortie {nxt} of {s.n} flown, every vehicle landed: swap batteries and SD "
            f"cards, then resume to fly sortie {nxt + 1}", sortie=nxt, sorties=s.n,
            next_sortie=nxt + 1, battery_need_pct=need)
-    await save_swap(m)  # a ground station restarted now flies the next sortie
+    await _save_swap(m)  # a ground station restarted now flies the next sortie
     while True:
         req = m.take_request()
         if req in ("land", "return", "abort"):
@@ -266,7 +266,7 @@ def _load(m: FleetMission, nxt: int) -> None:
             m.dropped.pop(vid)
             m.monitor.ignored.discard(vid)
     plan = s.current
-    ids = flying(m)
+    ids = _flying(m)
     for vid in m.ids:  # no part of this sortie: its conditions do not hold the fleet
         if vid in ids:
             m.monitor.ignored.discard(vid)
@@ -289,4 +289,3 @@ def _load(m: FleetMission, nxt: int) -> None:
            sortie=nxt + 1, mission_clock_s=s.offset_s)
 
 
-__all__ = ["SortieRun", "end_sortie", "mission_clock_s", "request_next", "swap"]

@@ -18,18 +18,18 @@ from typing import Any, Protocol
 
 from fleet.mission.state import FleetPhase
 from fleet.mission.types import FlightEvent
-from fleet.mission.vehicle_run import VehicleRun
+from fleet.mission.vehicle_run import _VehicleRun
 from fleet.safety.deadman import DeadMan
 from fleet.stream.clock import Clock
 
 
-class StalledMission(Protocol):
+class _StalledMission(Protocol):
     """What the answer touches of the mission (fleet.mission.core.MissionCore)."""
 
     deadman: DeadMan
     clock: Clock
     return_clock: Clock | None
-    runs: dict[str, VehicleRun]
+    runs: dict[str, _VehicleRun]
     return_stalled: bool
 
     @property
@@ -43,10 +43,10 @@ class StalledMission(Protocol):
              level: int = logging.INFO, **data: Any) -> FlightEvent: ...
 
 
-class StallResponse:
+class _StallResponse:
     """A mission's answer to a ground-process stall (see the module docstring)."""
 
-    def __init__(self, m: StalledMission) -> None:
+    def __init__(self, m: _StalledMission) -> None:
         self._m = m
         self._handled = False  # this stall was answered (until the dead-man is reset)
         self._loop: asyncio.AbstractEventLoop | None = None

@@ -47,10 +47,10 @@ class FleetPhase(StrEnum):
 P = FleetPhase
 TERMINAL_PHASES = frozenset({P.LANDED, P.ABORTED, P.FAILED})
 #: phases in which the vehicles may be armed or flying under this mission
-AIRBORNE_PHASES = frozenset({P.TAKEOFF, P.EXECUTING, P.PAUSED, P.RETURNING, P.LANDING,
+_AIRBORNE_PHASES = frozenset({P.TAKEOFF, P.EXECUTING, P.PAUSED, P.RETURNING, P.LANDING,
                              P.RECOVERING})
 #: phases after which ``abort`` / ``return`` / ``land`` have nothing to do
-ENDED_PHASES = frozenset({P.IDLE, *TERMINAL_PHASES})
+_ENDED_PHASES = frozenset({P.IDLE, *TERMINAL_PHASES})
 
 _NEXT: dict[FleetPhase, frozenset[FleetPhase]] = {
     P.IDLE: frozenset({P.CONNECTING, P.RECOVERING}),

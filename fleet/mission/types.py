@@ -30,7 +30,7 @@ class FlightEvent:
 
 
 @dataclass
-class TrackingStats:
+class _TrackingStats:
     """Distance between telemetry and the planned position, sampled at the monitor rate."""
 
     n: int = 0

@@ -19,7 +19,7 @@ from enum import StrEnum
 from typing import Any, Generic, TypeVar
 
 from fleet.errors import FleetError
-from fleet.mission.types import TrackingStats
+from fleet.mission.types import _TrackingStats
 from fleet.stream.clock import Clock
 from fleet.stream.setpoints import SetpointGenerator, Trajectory
 from planner.arrays import FloatArray
@@ -39,7 +39,7 @@ class StreamMode(StrEnum):
 
 
 @dataclass(eq=False)
-class VehicleRun:
+class _VehicleRun:
     """The run state of one vehicle of a mission (see the module docstring)."""
 
     vehicle_id: str
@@ -63,7 +63,7 @@ class VehicleRun:
     home_clock: Clock | None = None
     # the keep-out columns (planner.search.kernels.Keepout) the others are re-planned around
     home_keepouts: list[Any] = field(default_factory=list)
-    tracking: TrackingStats = field(default_factory=TrackingStats)
+    tracking: _TrackingStats = field(default_factory=_TrackingStats)
     # held by the setpoint thread while it computes and sends this vehicle's setpoint
     # (fleet.mission.fleet_mission), and by ``stop_stream``: once that returns, nothing more
     # is sent to the vehicle, not even a setpoint computed just before
@@ -85,11 +85,11 @@ class VehicleRun:
             self.offboard_ok = False
 
 
-class FieldView(MutableMapping[str, V], Generic[V]):
+class _FieldView(MutableMapping[str, V], Generic[V]):
     """``{vehicle_id: getattr(run, name)}`` over ``runs``, writable. With ``none_is_absent`` a
     vehicle whose field is None is not in the mapping (and deleting sets it to None)."""
 
-    def __init__(self, runs: dict[str, VehicleRun], name: str,
+    def __init__(self, runs: dict[str, _VehicleRun], name: str,
                  none_is_absent: bool = False) -> None:
         self._runs = runs
         self._name = name
@@ -120,10 +120,10 @@ class FieldView(MutableMapping[str, V], Generic[V]):
         return f"FieldView({self._name}: {dict(self.items())!r})"
 
 
-class FlagView(MutableSet[str]):
+class _FlagView(MutableSet[str]):
     """``{vehicle_id for runs whose boolean field name is True}``, writable."""
 
-    def __init__(self, runs: dict[str, VehicleRun], name: str) -> None:
+    def __init__(self, runs: dict[str, _VehicleRun], name: str) -> None:
         self._runs = runs
         self._name = name
 
@@ -158,11 +158,11 @@ class FlagView(MutableSet[str]):
 
 def _view(name: str, sparse: bool = False) -> Any:
     """A property: ``FieldView`` of the runs' field ``name`` (fleet.mission.vehicle_run)."""
-    return property(lambda self: FieldView(self.runs, name, none_is_absent=sparse),
+    return property(lambda self: _FieldView(self.runs, name, none_is_absent=sparse),
                     doc=f"{{vehicle_id: VehicleRun.{name}}} (a writable view of ``runs``)")
 
 
 def _flags(name: str) -> Any:
     """A property: ``FlagView`` of the runs' boolean field ``name`` (fleet.mission.vehicle_run)."""
-    return property(lambda self: FlagView(self.runs, name),
+    return property(lambda self: _FlagView(self.runs, name),
                     doc=f"{{vehicle_id whose VehicleRun.{name}}} (a writable view of ``runs``)")

@@ -11,9 +11,9 @@ import time
 import numpy as np
 
 from fleet.mission import dropout
-from fleet.mission.battery_return import check_battery
+from fleet.mission.battery_return import _check_battery
 from fleet.mission.core import MissionCore
-from fleet.mission.report import build_snapshot
+from fleet.mission.report import _build_snapshot
 from fleet.mission.state import FleetPhase
 from fleet.mission.vehicle_run import StreamMode
 from fleet.safety.monitor import MonitorEvent
@@ -23,7 +23,7 @@ _ACTING = frozenset({FleetPhase.EXECUTING, FleetPhase.PAUSED, FleetPhase.RETURNI
                      FleetPhase.TAKEOFF})
 
 
-async def monitor_loop(m: MissionCore) -> None:
+async def _monitor_loop(m: MissionCore) -> None:
     period = 1.0 / m.tol.monitor_rate_hz
     last_s: float | None = None
     while True:
@@ -45,16 +45,16 @@ async def monitor_loop(m: MissionCore) -> None:
             if s is not None and m.runs[vid].stream == StreamMode.PLAN and m.clock.started:
                 m.runs[vid].tracking.add(float(np.linalg.norm(s.pos_enu - p)))
         for ev in events:
-            await act(m, ev)
+            await _act(m, ev)
         if m.link_lost_since:
-            dropout.tick(m)
-        check_battery(m)  # the live battery against the model (fleet.mission.battery_return)
+            dropout._tick(m)
+        _check_battery(m)  # the live battery against the model (fleet.mission.battery_return)
 
 
-async def act(m: MissionCore, ev: MonitorEvent) -> None:
+async def _act(m: MissionCore, ev: MonitorEvent) -> None:
     """Record a monitor event; act on it (Hold every vehicle, or pause) while flying."""
     vid = ev.vehicles[0] if len(ev.vehicles) == 1 else None
-    if dropout.on_monitor_event(m, ev):  # a dropped vehicle, or a dropout starts: no pause
+    if dropout._on_monitor_event(m, ev):  # a dropped vehicle, or a dropout starts: no pause
         m.emit(ev.kind, ev.message, vid, logging.WARNING, vehicles=list(ev.vehicles),
                action="dropout", **ev.data)
         return
@@ -79,7 +79,7 @@ async def act(m: MissionCore, ev: MonitorEvent) -> None:
         m.pause(ev.kind)
 
 
-async def telemetry_loop(m: MissionCore) -> None:
+async def _telemetry_loop(m: MissionCore) -> None:
     """The 10 Hz telemetry records (one per vehicle) while a recorder is set."""
     period = 1.0 / m.tol.telemetry_rate_hz
     last_s: float | None = None
@@ -87,7 +87,7 @@ async def telemetry_loop(m: MissionCore) -> None:
         last_s = await m.off_beat.sleep(period, last_s)
         if m.recorder is None:
             continue
-        snap = build_snapshot(m).as_dict()
+        snap = _build_snapshot(m).as_dict()
         t_unix = time.time()  # wall-clock stamp of the record (reports plot against it)
         for vid, vs in snap["vehicles"].items():
             m.recorder.telemetry({"vehicle_id": vid, "t_s": snap["mission_time_s"],

@@ -59,7 +59,7 @@ def phase_growth(errs_tau: list[tuple[float, dict[str, float]]], stall_tau: list
 
 
 def report(name: str, r: dict[str, Any], f: dict[str, Any], window_s: float) -> None:
-    """Print the figures of one run ``r`` (bench_fleet.fly) beside its floor ``f``, the
+    """Print the figures of one run ``r`` (fleet_flight.fly) beside its floor ``f``, the
     per-window ratios over windows of ``window_s``."""
     print(f"\n== {name}: {r['rate_hz']:.0f} Hz, {r['mission_s']:.0f} s executing ==")
     print(f"tick lateness p99 {r['tick_p99_ms']:.2f} ms (<= 5), max {r['tick_max_ms']:.1f} ms "

@@ -19,6 +19,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -214,6 +215,25 @@ DAEMON_UP_GUARD_S = 180.0
 _EXIT_CHECK_S = 1.0
 
 
+@contextlib.contextmanager
+def queryable_matched(session: Any, key: str) -> Iterator[threading.Event]:
+    """An Event set once a queryable on ``key`` is reachable from ``session`` (zenoh's
+    matching status of a querier: an event of the routing, not a retried query)."""
+    matched = threading.Event()
+    querier = session.declare_querier(key)
+    try:
+        listener = querier.declare_matching_listener(
+            lambda status: matched.set() if status.matching else None)
+        try:
+            if querier.matching_status.matching:
+                matched.set()
+            yield matched
+        finally:
+            listener.undeclare()
+    finally:
+        querier.undeclare()
+
+
 def wait_daemon_up(tr: Any, d: DaemonProcess, timeout_s: float = DAEMON_UP_GUARD_S) -> None:
     """Wait until the client of ``tr`` (a started daemon.ground.status_tracker.StatusTracker)
     sees the liveliness token (``.../alive/daemon``) that ``d`` declared (one put after ``d``
@@ -237,8 +257,13 @@ def wait_daemon_up(tr: Any, d: DaemonProcess, timeout_s: float = DAEMON_UP_GUARD
     end = time.monotonic() + timeout_s
     while not tr.wait_for(token, _EXIT_CHECK_S):
         check()
-    while tr.client.status(_EXIT_CHECK_S) is None:
-        check()
+    # the route to the daemon's status queryable: zenoh's matching event, then one query
+    with queryable_matched(tr.client.session, tr.client.keys.status) as matched:
+        while not matched.wait(_EXIT_CHECK_S):
+            check()
+    st = tr.client.status(max(_EXIT_CHECK_S, end - time.monotonic()))
+    assert st is not None, "the daemon's status queryable matched but did not answer:\n" + \
+        d.output()[-3000:]
     # and a published status sample: the tracker has seen the state the daemon is in (IDLE)
     while not tr.wait_for(lambda t: t.latest is not None, _EXIT_CHECK_S):
         check()

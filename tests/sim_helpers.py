@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import itertools
 import os
 import socket
 import time
-from typing import Any
+from collections.abc import AsyncGenerator, Awaitable, Callable
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -48,6 +50,8 @@ def free_base_port(n: int = 3) -> int:
     raise RuntimeError("no free UDP ports")
 
 
+T = TypeVar("T")
+
 QUIET = SimParams(timing_profile="fast", boot_s=0.5, gps_noise_m=0.0, gust_std_mps2=0.0)
 
 
@@ -84,32 +88,85 @@ def airborne(ap: Autopilot, alt_m: float = 3.0) -> None:
 
 async def connect(base_port: int, n: int, timeout_s: float = 10.0) -> tuple[Any, dict[int, Any]]:
     """A GROUND_STATION Mavsdk listening on base..base+n-1; returns (mavsdk, {sysid: System}).
-    ``timeout_s``: what discovery takes on an idle machine, generously; the hang guard is
-    ``GUARD_SCALE`` times it (as in ``wait_for``)."""
+    Waits on MAVSDK's new-system events (``Mavsdk.on_new_system``, subscribed before the links
+    are added, so no discovery is missed); ``timeout_s``: what discovery takes on an idle
+    machine, generously; the hang guard is ``GUARD_SCALE`` times it (as in ``wait_for``)."""
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 
     m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    by_id: dict[int, Any] = {}
     try:
-        for i in range(n):
-            await m.add_any_connection(f"udpin://127.0.0.1:{base_port + i}")
-        deadline = time.monotonic() + GUARD_SCALE * timeout_s
-        by_id: dict[int, Any] = {}
-        while time.monotonic() < deadline:
-            by_id = {}
-            for s in await m.get_systems():
-                by_id[await s.get_system_id()] = s
-            if len(by_id) >= n:
-                return m, by_id
-            await asyncio.sleep(0.1)
-        raise TimeoutError(f"only {len(by_id)} of {n} systems discovered")
+        async with asyncio.timeout(GUARD_SCALE * timeout_s):
+            await _discover(m, base_port, n, by_id)
+        return m, by_id
+    except TimeoutError:
+        m.destroy()
+        raise TimeoutError(f"only {len(by_id)} of {n} systems discovered") from None
     except BaseException:
         m.destroy()  # never leave a Mavsdk to the garbage collector (it can abort the process)
         raise
 
 
+async def _discover(m: Any, base_port: int, n: int, by_id: dict[int, Any]) -> None:
+    """Add the n links and fill ``by_id`` on each new-system event until it has n systems."""
+    discoveries = m.on_new_system()
+    # the generator's first step subscribes, then waits for a discovery (later ones queue up)
+    next_discovery = asyncio.ensure_future(anext(discoveries))
+    try:
+        await asyncio.sleep(0)
+        for i in range(n):
+            await m.add_any_connection(f"udpin://127.0.0.1:{base_port + i}")
+        while True:
+            by_id.clear()
+            by_id.update({await s.get_system_id(): s for s in await m.get_systems()})
+            if len(by_id) >= n:
+                return
+            await next_discovery
+            next_discovery = asyncio.ensure_future(anext(discoveries))
+    finally:
+        next_discovery.cancel()  # ends the generator, which unsubscribes
+        with contextlib.suppress(asyncio.CancelledError, StopAsyncIteration):
+            await next_discovery
+        await discoveries.aclose()
+
+
+async def until(stream: AsyncGenerator[T, None], pred: Callable[[T], bool], timeout_s: float,
+                what: str, current: Callable[[], Awaitable[T]] | None = None) -> T:
+    """The first update of the subscription ``stream`` (a MAVSDK ``subscribe_*`` generator:
+    what the vehicle sends) for which ``pred`` holds, or the present value ``await current()``
+    when it already does (read after subscribing, so no update is missed). The subscription is
+    released on return. AssertionError naming ``what`` after ``GUARD_SCALE * timeout_s``
+    (``timeout_s``: what an idle machine needs, generously)."""
+    last: object = None
+    nxt = asyncio.ensure_future(anext(stream))
+    try:
+        async with asyncio.timeout(GUARD_SCALE * timeout_s):
+            await asyncio.sleep(0)  # the generator's first step subscribes
+            if current is not None:
+                value = await current()
+                last = value
+                if pred(value):
+                    return value
+            while True:
+                item = await nxt
+                last = item
+                if pred(item):
+                    return item
+                nxt = asyncio.ensure_future(anext(stream))
+    except TimeoutError:
+        raise AssertionError(f"timed out waiting for {what} (last: {last!r})") from None
+    finally:
+        nxt.cancel()  # ends the generator, which unsubscribes
+        with contextlib.suppress(asyncio.CancelledError, StopAsyncIteration):
+            await nxt
+        await stream.aclose()
+
+
 async def wait_for(predicate: Any, timeout_s: float, what: str, every_s: float = 0.1) -> Any:
     """Await ``predicate()`` (async) until truthy; raise AssertionError naming ``what`` after
-    ``GUARD_SCALE * timeout_s`` (``timeout_s``: what an idle machine needs, generously)."""
+    ``GUARD_SCALE * timeout_s`` (``timeout_s``: what an idle machine needs, generously). Only
+    for the simulator's own state (its clock, its link counters), which sends no event: what
+    the vehicle reports over MAVLink is awaited with ``until``."""
     deadline = time.monotonic() + GUARD_SCALE * timeout_s
     last = None
     while time.monotonic() < deadline:

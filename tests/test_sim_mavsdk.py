@@ -5,10 +5,11 @@ from __future__ import annotations
 import asyncio
 import math
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 import pytest
-from sim_helpers import GUARD_SCALE, connect, free_base_port, wait_for
+from sim_helpers import GUARD_SCALE, connect, free_base_port, until, wait_for
 
 from fleet.params import SimParams
 from fleet.sim import Px4Mode, SimFleet, sim_specs_for
@@ -70,12 +71,12 @@ async def _fly_three_scenario(fleet: SimFleet, systems: dict) -> None:
     assert origins[1].longitude_deg != origins[2].longitude_deg
     assert origins[1].latitude_deg != origins[3].latitude_deg
 
-    async def healthy(i: int) -> bool:
-        h = await tel[i].health()
+    def healthy(h: Any) -> bool:
         return bool(h.is_armable and h.is_global_position_ok and h.is_home_position_ok
                     and h.is_local_position_ok)
     for i in systems:
-        await wait_for(lambda i=i: healthy(i), 10.0, f"vehicle {i} health")
+        await until(tel[i].subscribe_health(), healthy, 10.0, f"vehicle {i} health",
+                    tel[i].health)
 
     # parameters: read the PX4 defaults, set the failsafe ones, read them back
     par = ParamAsync(systems[1])
@@ -97,14 +98,15 @@ async def _fly_three_scenario(fleet: SimFleet, systems: dict) -> None:
         await act[i].arm()
         await act[i].takeoff()
     for i in systems:
-        await wait_for(lambda i=i: _mode_is(tel[i], FlightMode.HOLD, min_alt=2.6), 15.0,
-                       f"vehicle {i} hovering after takeoff")
-        await wait_for(lambda i=i: tel[i].in_air(), 2.0, f"vehicle {i} in the air")
+        await _mode_is(tel[i], FlightMode.HOLD, 15.0, f"vehicle {i} hovering after takeoff",
+                       min_alt=2.6)
+        await until(tel[i].subscribe_in_air(), bool, 2.0, f"vehicle {i} in the air",
+                    tel[i].in_air)
 
     # offboard on vehicle 1: stream first, start, then fly a 2 m/s ramp north
     off = OffboardAsync(systems[1])
     await _stream_then_start(off, PositionNedYaw(0.0, 0.0, -3.0, 0.0))
-    await wait_for(lambda: _mode_is(tel[1], FlightMode.OFFBOARD), 3.0, "offboard")
+    await _mode_is(tel[1], FlightMode.OFFBOARD, 3.0, "offboard")
     # the ramp runs on the simulator's clock: a loaded machine delays it, not its shape
     t0 = fleet.vehicle(1).t
     errs = []
@@ -128,27 +130,33 @@ async def _fly_three_scenario(fleet: SimFleet, systems: dict) -> None:
 
     # hold, then land everything and wait for auto-disarm
     await off.stop()
-    await wait_for(lambda: _mode_is(tel[1], FlightMode.HOLD), 3.0, "hold after offboard stop")
+    await _mode_is(tel[1], FlightMode.HOLD, 3.0, "hold after offboard stop")
     with pytest.raises(ActionError):
         await act[1].disarm()  # in the air: denied
     for i in systems:
         await act[i].land()
     for i in systems:
-        await wait_for(lambda i=i: _disarmed(tel[i]), 20.0, f"vehicle {i} landed and disarmed")
+        await _disarmed(tel[i], 20.0, f"vehicle {i} landed and disarmed")
         # (EXTENDED_SYS_STATE runs at 1 Hz once MAVSDK sets its interval, as on PX4)
-        await wait_for(lambda i=i: _on_ground(tel[i]), 2.0, f"vehicle {i} on the ground")
+        await until(tel[i].subscribe_in_air(), _not, 2.0, f"vehicle {i} on the ground",
+                    tel[i].in_air)
 
 
 async def _camera_and_gimbal(fleet: SimFleet, system: object, tel: TelemetryAsync) -> None:
     cam = CameraAsync(system)
     gim = GimbalAsync(system)
-    cams = await wait_for(lambda: _cameras(cam), 8.0, "camera discovered")
+    cams = (await until(cam.subscribe_camera_list(), lambda c: bool(c.cameras), 8.0,
+                        "camera discovered", cam.camera_list)).cameras
     assert cams[0].component_id == 100
-    gimbals = await wait_for(lambda: _gimbals(gim), 8.0, "gimbal discovered")
+    gimbals = (await until(gim.subscribe_gimbal_list(), lambda g: bool(g.gimbals), 8.0,
+                           "gimbal discovered", gim.gimbal_list)).gimbals
+    attitudes = gim.subscribe_attitude()  # subscribed before the command: no update missed
     await gim.set_angles(gimbals[0].gimbal_id, 0.0, -45.0, 0.0, GimbalMode.YAW_FOLLOW,
                          SendMode.ONCE)
-    await wait_for(lambda: _async(abs(fleet.vehicle(2).true_state().gimbal_pitch_rad
-                                      - math.radians(-45.0)) < 1e-3), 3.0, "gimbal at -45")
+    await until(attitudes, lambda a: abs(a.euler_angle_forward.pitch_deg + 45.0) < 0.1, 3.0,
+                "gimbal reported at -45")
+    assert fleet.vehicle(2).true_state().gimbal_pitch_rad == pytest.approx(
+        math.radians(-45.0), abs=1e-3)
     got: asyncio.Queue = asyncio.Queue()
 
     async def listen() -> None:
@@ -171,30 +179,22 @@ async def _camera_and_gimbal(fleet: SimFleet, system: object, tel: TelemetryAsyn
     assert fleet.vehicle(2).true_state().images_captured == 1
 
 
-async def _async(value: object) -> object:
-    return value
+def _not(value: object) -> bool:
+    return not value
 
 
-async def _cameras(cam: CameraAsync) -> list:
-    return (await cam.camera_list()).cameras
+async def _mode_is(tel: TelemetryAsync, mode: FlightMode, timeout_s: float, what: str,
+                   min_alt: float | None = None) -> None:
+    """Until the vehicle reports ``mode`` (and then a relative altitude >= ``min_alt``)."""
+    await until(tel.subscribe_flight_mode(), lambda m: m == mode, timeout_s, what,
+                tel.flight_mode)
+    if min_alt is not None:
+        await until(tel.subscribe_position(), lambda p: p.relative_altitude_m >= min_alt,
+                    timeout_s, what, tel.position)
 
 
-async def _gimbals(gim: GimbalAsync) -> list:
-    return (await gim.gimbal_list()).gimbals
-
-
-async def _mode_is(tel: TelemetryAsync, mode: FlightMode, min_alt: float | None = None) -> bool:
-    if await tel.flight_mode() != mode:
-        return False
-    return min_alt is None or (await tel.position()).relative_altitude_m >= min_alt
-
-
-async def _on_ground(tel: TelemetryAsync) -> bool:
-    return not await tel.in_air()
-
-
-async def _disarmed(tel: TelemetryAsync) -> bool:
-    return not await tel.armed()
+async def _disarmed(tel: TelemetryAsync, timeout_s: float, what: str) -> None:
+    await until(tel.subscribe_armed(), _not, timeout_s, what, tel.armed)
 
 
 @pytest.mark.timeout(GUARD_SCALE * 60)
@@ -216,15 +216,15 @@ async def _link_drop(fleet: SimFleet, base: int) -> None:
 
 async def _link_drop_scenario(fleet: SimFleet, s: object) -> None:
     tel, act, off, par = TelemetryAsync(s), ActionAsync(s), OffboardAsync(s), ParamAsync(s)
-    await wait_for(lambda: _armable(tel), 10.0, "health")
+    await until(tel.subscribe_health(), lambda h: bool(h.is_armable), 10.0, "health", tel.health)
     await par.set_param_int("COM_OBL_RC_ACT", 5)
     await act.set_takeoff_altitude(3.0)
     await asyncio.sleep(0.3)
     await act.arm()
     await act.takeoff()
-    await wait_for(lambda: _mode_is(tel, FlightMode.HOLD, min_alt=2.6), 15.0, "hover")
+    await _mode_is(tel, FlightMode.HOLD, 15.0, "hover", min_alt=2.6)
     await _stream_then_start(off, PositionNedYaw(0.0, 0.0, -3.0, 0.0))
-    await wait_for(lambda: _mode_is(tel, FlightMode.OFFBOARD), 3.0, "offboard")
+    await _mode_is(tel, FlightMode.OFFBOARD, 3.0, "offboard")
     v = fleet.vehicle(1)
     v.link_drop(2.0)
     with v.lock:  # the vehicle sends under its lock: nothing is half sent
@@ -241,21 +241,21 @@ async def _link_drop_scenario(fleet: SimFleet, s: object) -> None:
         assert v.link.sent == sent0 and v.link.dropped  # nothing leaves while the link is down
     await wait_for(sent_more, 30.0, "link back after the drop")
     # setpoints stopped arriving for 2 s > COM_OF_LOSS_T: Hold, and it stays in Hold
-    await wait_for(lambda: _mode_is(tel, FlightMode.HOLD), 15.0, "hold after offboard loss")
+    await _mode_is(tel, FlightMode.HOLD, 15.0, "hold after offboard loss")
     assert v.true_state().mode is Px4Mode.LOITER and v.true_state().failsafe == "offboard loss"
     await asyncio.sleep(0.5)
     assert await tel.flight_mode() == FlightMode.HOLD
     # back to offboard on request (MAVSDK stopped streaming when it saw Hold: stream again),
     # then an operator switch to Position is kept
     await _stream_then_start(off, PositionNedYaw(0.0, 0.0, -3.0, 0.0))
-    await wait_for(lambda: _mode_is(tel, FlightMode.OFFBOARD), 3.0, "offboard again")
+    await _mode_is(tel, FlightMode.OFFBOARD, 3.0, "offboard again")
     v.operator_mode("posctl")
-    await wait_for(lambda: _mode_is(tel, FlightMode.POSCTL), 3.0, "operator position mode")
+    await _mode_is(tel, FlightMode.POSCTL, 3.0, "operator position mode")
     await asyncio.sleep(1.2)
     assert await tel.flight_mode() == FlightMode.POSCTL  # MAVSDK still streams; no return
     await off.stop()
     await act.land()
-    await wait_for(lambda: _disarmed(tel), 20.0, "landed and disarmed")
+    await _disarmed(tel, 20.0, "landed and disarmed")
 
 
 async def _stream_then_start(off: OffboardAsync, sp: PositionNedYaw) -> None:
@@ -273,7 +273,3 @@ async def _stream_then_start(off: OffboardAsync, sp: PositionNedYaw) -> None:
         except OffboardError:
             if attempt == 2:
                 raise
-
-
-async def _armable(tel: TelemetryAsync) -> bool:
-    return bool((await tel.health()).is_armable)

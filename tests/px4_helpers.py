@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import os
 import subprocess
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -149,11 +148,3 @@ class Px4Fleet:
         p = self.run_dir / f"instance_{self.instance_base + i}" / "out.log"
         return p.read_text(errors="replace") if p.exists() else ""
 
-
-def wait_until(cond: object, timeout_s: float, step_s: float = 0.1) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if cond():  # type: ignore[operator]
-            return True
-        time.sleep(step_s)
-    return bool(cond())  # type: ignore[operator]

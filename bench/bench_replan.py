@@ -8,7 +8,7 @@ fleet's ``LocalReplanner`` over ``WorkerPlanningExecutor``; ``warm``, once, as a
 then for drops at evenly spread mission times the event loop builds the request as
 ``fleet.mission.dropout`` does (captures taken up to the drop, the others' planned states at
 the splice time ``drop + replan_splice_lead_s``, the dropped vehicle's column), sends it to the
-worker (``fleet.mission.replanner.worker_replan``) and gets the re-plan back. Per drop it prints
+worker (``fleet.mission.replanner._worker_replan``) and gets the re-plan back. Per drop it prints
 the worker's compute time, the round trip seen from the event loop (pickling both ways
 included) and the time from the drop to the new trajectories flying: ``max(round trip, splice
 lead)`` when the re-plan arrives before the splice time (the fleet swaps them in at once; they

@@ -140,7 +140,7 @@ class FlightTolerances(_Model):
     monitor_rate_hz: float = Field(20.0, gt=0, le=100.0,
                                    description="separation/fence/failsafe checks per second")
     wait_recheck_s: float = Field(
-        0.5, gt=0, le=5.0, description="a fleet-wide wait (fleet.mission.phases.wait_until) is "
+        0.5, gt=0, le=5.0, description="a fleet-wide wait (fleet.mission.phases._wait_until) is "
         "woken by every vehicle's telemetry and by operator requests; it also looks again "
         "after this long without either, for the parts of its condition a clock drives (the "
         "return legs' end, a hover held 1 s) while no telemetry comes in")

@@ -39,7 +39,7 @@ PY = sys.executable
 LAUNCH_SPACING_M = 25.0
 #: the vertical speed limits of every daemon test's config (``planner.limits``): the simulated
 #: vehicles' quick timing profile climbs and lands at PX4's defaults (MPC_Z_VEL_MAX_UP/DN), and
-#: the return legs' climbs and descents (fleet.mission.phases.build_return_legs) fly at the
+#: the return legs' climbs and descents (fleet.mission.phases._build_return_legs) fly at the
 #: plan's limits, 1.0 m/s down by default: with these, a three-vehicle return takes ~20 s less
 QUICK_LIMITS: dict[str, float] = {"v_up_mps": QUICK_CLIMB_MPS, "v_down_mps": QUICK_LAND_MPS}
 

@@ -259,7 +259,7 @@ async def _link_drop_scenario(fleet: SimFleet, s: object) -> None:
 
 
 async def _stream_then_start(off: OffboardAsync, sp: PositionNedYaw) -> None:
-    """PX4's offboard entry as fleet.mission.phases.start_offboard_streaming does it: a setpoint
+    """PX4's offboard entry as fleet.mission.phases._start_offboard_streaming does it: a setpoint
     (MAVSDK re-sends it at 20 Hz) for more than a second, sent again right before ``start``; a
     denied start (a busy machine delayed the re-sends past COM_OF_LOSS_T, or the simulator
     skipped ahead) is retried once after streaming again."""

@@ -1,7 +1,7 @@
 """One vehicle's early, planned return when its battery falls below the plan (issue 14).
 
 ``check_battery`` compares every vehicle's live battery with the energy model
-(fleet.mission.sorties.SortieRun.planned_pct); a vehicle more than ``live_margin_pct`` below
+(fleet.mission.sorties._SortieRun.planned_pct); a vehicle more than ``live_margin_pct`` below
 its planned state calls ``begin``: that vehicle alone flies home, the others keep flying
 their plans, and its unvisited tasks go to the dropout re-plan (fleet.mission.dropout: the
 vehicle has left the mission, issue 14 part 2 names low battery as a dropout cause).
@@ -29,7 +29,7 @@ vehicle has left the mission, issue 14 part 2 names low battery as a dropout cau
   taken up meanwhile (operator, safe end) takes the vehicle over: it joins the fleet's return
   legs. An RC pilot or an autopilot failsafe taking it ends our return (left to them).
 - **The re-plan**, as soon as the path is planned and while the vehicle flies it: the remaining
-  vehicles get its unvisited tasks (``fleet.mission.dropout.replan_around``) around the columns
+  vehicles get its unvisited tasks (``fleet.mission.dropout._replan_around``) around the columns
   its return climbs and descends in (from the ground to above ``z_t``, at its stop point and
   over its launch point); the new plans are then checked against the rest of its path (the
   fleet pauses when they come too near). No re-plan when there is no re-planner, in a mission
@@ -288,7 +288,7 @@ async def _land(m: MissionCore, vid: str) -> None:
 
 
 async def _replan(m: MissionCore, vid: str, pos: FloatArray, z_t: float) -> bool:
-    """Its unvisited tasks to the remaining vehicles (fleet.mission.dropout.replan_around),
+    """Its unvisited tasks to the remaining vehicles (fleet.mission.dropout._replan_around),
     around the columns its return climbs and descends in (from the ground to above the transit
     altitude ``z_t``, at ``pos`` and over its launch point); or an event why not. True when
     they were re-planned."""
@@ -321,7 +321,7 @@ async def _replan(m: MissionCore, vid: str, pos: FloatArray, z_t: float) -> bool
 
 
 def _check_battery(m: MissionCore) -> None:
-    """The live battery against the model (fleet.mission.sorties.SortieRun.planned_pct), from
+    """The live battery against the model (fleet.mission.sorties._SortieRun.planned_pct), from
     the monitor loop: a vehicle more than ``live_margin_pct`` below its plan returns alone
     (``begin``), once per sortie; one not on its plan under mission control makes the fleet
     fly its planned return (every vehicle)."""

@@ -136,8 +136,8 @@ class MissionCore:
         # a dead-man trip during the return legs: fly_return continues them (no operator wait)
         self.return_stalled = False
         # re-planning when a vehicle drops out (fleet.mission.dropout): the re-planner (a
-        # fleet.mission.replanner.Replanner; None: a drop pauses the fleet), dropped vehicles, their
-        # keep-outs (planner.search.kernels.Keepout), the re-plans
+        # fleet.mission.replanner._Replanner; None: a drop pauses the fleet), dropped vehicles,
+        # their keep-outs (planner.search.kernels.Keepout), the re-plans
         self.replanner: _Replanner | None = None
         # a mission with sorties re-split inline after a dropout when there is no planning
         # worker: a planner.mission.SortieContext (fleet.mission.sortie_dropout), else None

@@ -47,7 +47,8 @@ from fleet.mission.connect import _connect_fleet
 from fleet.mission.core import MissionCore
 from fleet.mission.dropout import _start as start_dropout
 from fleet.mission.handle import FleetSnapshot
-from fleet.mission.phases import _build_return_legs, _reenter_offboard
+from fleet.mission.phases import _build_return_legs
+from fleet.mission.phases import _reenter_offboard as _reenter_offboard_all
 from fleet.mission.rejoin import (
     _fly_rejoin_leg,
     _off_plan,
@@ -156,7 +157,7 @@ class FleetMission(MissionCore):
         held = sorted(vid for vid, r in self.runs.items() if r.held_by_us)
         if held:
             try:
-                await _reenter_offboard(self, held)
+                await _reenter_offboard_all(self, held)
                 if self.phase is P.PAUSED:  # a vehicle carried off its path: a leg back first
                     far = _off_plan(self, held)
                     if far:
@@ -330,7 +331,7 @@ class FleetMission(MissionCore):
 
     def _send_setpoints(self, now_s: float, st: ClockState) -> None:
         """Every streaming vehicle's setpoint for ``now_s`` (``st``: the mission clock then),
-        from the loop or the dead-man's bridge (fleet.mission.setpoint_round.send_round)."""
+        from the loop or the dead-man's bridge (fleet.mission.setpoint_round._send_round)."""
         _send_round(self, now_s, st)
 
     def _bridge_setpoints(self) -> None:
@@ -347,7 +348,7 @@ class FleetMission(MissionCore):
 
     async def _reenter_offboard(self, vids: list[str]) -> None:
         """Stream the current position first, then OFFBOARD (vehicles we put in Hold)."""
-        await _reenter_offboard(self, vids)
+        await _reenter_offboard_all(self, vids)
 
     # --- planned return --------------------------------------------------------------------
     def build_return(self, vids: list[str]) -> None:

@@ -105,7 +105,7 @@ class FleetSnapshot:
     captures_taken: int
     captures_planned: int
     blocking: tuple[str, ...] = field(default=())
-    dropout: Mapping[str, Any] | None = None  # fleet.mission.dropout.status while a vehicle left
+    dropout: Mapping[str, Any] | None = None  # fleet.mission.dropout._status while a vehicle left
 
 
     def as_dict(self) -> dict[str, Any]:
@@ -149,7 +149,7 @@ class MissionHandle(Protocol):
     @property
     def events(self) -> list[FlightEvent]: ...
 
-    # re-planning when a vehicle drops out (fleet.mission.replanner.Replanner; None: a drop
+    # re-planning when a vehicle drops out (fleet.mission.replanner._Replanner; None: a drop
     # pauses the fleet): the driver sets it before ``run``
     replanner: _Replanner | None
 

@@ -11,7 +11,7 @@ Two cases, both on a ``fleet.mission.fleet_mission.FleetMission``:
   the vehicles when the old setpoint stream stopped (offboard-loss failsafe, COM_OBL_RC_ACT = 5
   Hold, set by the first run's preflight); the recovered mission streams nothing until told.
   ``run()`` then waits in phase ``recovering`` for ``return_home()`` (planned separated return
-  legs from where the vehicles are, fleet.mission.phases.fly_return, then land), ``abort()``
+  legs from where the vehicles are, fleet.mission.phases._fly_return, then land), ``abort()``
   (Hold, return, ends ``aborted``) or ``land()`` (land in place). Vehicles on the ground stay
   there; a vehicle in a manual mode with no failsafe active is an RC pilot's and is left to the
   pilot. When every vehicle is down already, it ends at once.

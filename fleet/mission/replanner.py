@@ -1,5 +1,5 @@
 """The re-planner a fleet mission gets for its dropouts (issue 14, part 2), over one planning
-executor interface (issue 12; fleet.mission.planning_worker.PlanningExecutor).
+executor interface (issue 12; fleet.mission.planning_worker._PlanningExecutor).
 
 ``Replanner`` is what the fleet asks of it (fleet.mission.dropout's in-flight re-plan,
 fleet.mission.refine, fleet.mission.sortie_dropout's re-split in SWAP). ``LocalReplanner`` is

@@ -1,6 +1,6 @@
 """A vehicle drops out of a mission split into sorties (issue 14, parts 1 and 2).
 
-In flight (``in_flight``, from fleet.mission.dropout.drop_vehicle): the dropped vehicle leaves
+In flight (``in_flight``, from fleet.mission.dropout._drop_vehicle): the dropped vehicle leaves
 as in any mission (no setpoints, Hold or Land, its keep-out column); the remaining vehicles keep
 flying their own legs of the current sortie k (they were planned separated from each other and
 return to their start points at the planned times). When their legs come within the planned
@@ -9,12 +9,12 @@ instead (the operator decides: ``return`` brings every vehicle home, ending the 
 The in-flight re-plan of sortie k's unvisited tasks (fleet.mission.dropout's splice) is not
 made in a sortie mission: all of the dropped vehicle's unflown work waits for SWAP.
 
-In SWAP (``resplit``, from fleet.mission.sorties.swap, every vehicle on the ground: no splice):
+In SWAP (``resplit``, from fleet.mission.sorties._swap, every vehicle on the ground: no splice):
 the dropped vehicle's captures from its drop on (the unsplit mission time where it left sortie
 k) are re-allocated to the remaining vehicles' later sorties, re-split so that every sortie
 fits the usable battery with the reserve, sorties appended when needed
 (planner.mission.sortie_replan.replan_sorties). It runs in the planning worker when the mission
-has one (``FleetMission.replanner``, a fleet.mission.replanner.Replanner, which prepared the
+has one (``FleetMission.replanner``, a fleet.mission.replanner._Replanner, which prepared the
 plan's scene), else inline with ``FleetMission.sortie_context``
 (a planner.mission.SortieContext: the caller's checker; tests, a synthetic scene); with neither,
 or when it fails, an event says so and the remaining sorties fly as planned without the dropped

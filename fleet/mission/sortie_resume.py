@@ -3,7 +3,7 @@
 In SWAP every vehicle is disarmed on the ground; what the next sortie needs from the sorties
 flown is small: which sortie comes next, the mission clock so far, the capture manifest (its
 numbering goes on) and the sortie figures. ``save_swap`` writes it atomically to
-``sorties.json`` in the mission directory when the fleet enters SWAP (fleet.mission.sorties.swap)::
+``sorties.json`` in the mission directory when the fleet enters SWAP (fleet.mission.sorties._swap)::
 
     {"schema": "reconfleet.sorties/1", "next_sortie": 2, "sorties": 3,
      "mission_clock_s": 812.4, "captures_recorded": 412, "figures": [{...sortie 1...}],
@@ -19,7 +19,7 @@ marked done (their captures counted as triggered, taken as the manifest says), t
 and the manifest numbering continue, and the mission starts in phase SWAP: ``connect()`` as
 always, ``preflight()`` only moves to SWAP (the preflight runs on ``resume``, as after any
 swap), ``run()`` waits there for ``resume`` (``land`` / ``abort`` end it) and flies the next
-sortie (fleet.mission.sequence.fly_sequence).
+sortie (fleet.mission.sequence._fly_sequence).
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ numbering; captures of every sortie accumulate in the scheduler) and the trackin
 ``SortieRun.figures`` has one row per sortie flown (duration, captures planned/taken, battery
 at the end) for the summary.
 
-Live battery (``fleet.mission.battery_return.check_battery``, from the safety monitor loop):
+Live battery (``fleet.mission.battery_return._check_battery``, from the safety monitor loop):
 the planned battery at sortie time tau is ``100 - 100 (E_climb + E(0..tau)) / capacity``
 (planner.energy's model, the plan's ``planner.battery``); a vehicle whose reported battery is
 more than ``live_margin_pct`` below it (its reserve is then still untouched: the margin is

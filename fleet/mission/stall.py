@@ -6,7 +6,7 @@ mission's loops) and answered here, once per stall: mission time stops at the st
 another setpoint, the vehicles that were streaming count as held by the mission (so
 ``resume()`` re-enters offboard) and the fleet is PAUSED until an operator resumes. During the
 return legs (a safe end) no operator is waited for: ``MissionCore.return_stalled`` makes
-``fleet.mission.phases.fly_return`` continue them once the dead-man's Hold commands ran.
+``fleet.mission.phases._fly_return`` continue them once the dead-man's Hold commands ran.
 """
 
 from __future__ import annotations

@@ -7,16 +7,17 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
+from file_events import FileEvents
 
 from daemon.config import load_config
 from planner.frames import geodetic_to_enu
 from planner.params import GeoOrigin
 
 ROOT = Path(__file__).resolve().parents[1]
+START_GUARD_S = 120.0  # a hang guard: the script runs python (imports)
 
 FAKE_PX4 = """#!/bin/sh
 # stand-in for PX4: records its arguments and home, then runs until killed
@@ -51,16 +52,19 @@ def test_sitl_script_starts_homes_and_stops_its_processes(tmp_path: Path) -> Non
     run = tmp_path / "run"
     env = {**os.environ, "PX4_BUILD_DIR": str(build), "PX4_SITL_RUN_DIR": str(run),
            "PYTHON": sys.executable}
+    files = FileEvents(tmp_path)
     proc = subprocess.Popen(["bash", str(ROOT / "deploy" / "px4-sitl-fleet.sh"), "3", "-c",
                              str(ROOT / "deploy" / "px4-sitl.yaml")], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 120.0  # a hang guard: the script runs python (imports)
-        while not (len(list(run.glob("instance_*/started.txt"))) == 3 and
-                   (run / "pids").exists()):
-            assert proc.poll() is None, proc.communicate()
-            assert time.monotonic() < deadline, "the script did not start 3 instances"
-            time.sleep(0.1)
+        # on the files the script and its instances write (inotify), re-checking whether the
+        # script exited (a script that fails before writing anything fails at the guard)
+        def started() -> bool:
+            return proc.poll() is not None or (
+                len(list(run.glob("instance_*/started.txt"))) == 3 and (run / "pids").exists())
+
+        assert files.wait(started, START_GUARD_S), "the script did not start 3 instances"
+        assert proc.poll() is None, proc.communicate()
         pids = [int(p) for p in (run / "pids").read_text().split()]
         assert len(pids) == 3 and all(_alive(p) for p in pids)
         cfg = load_config(ROOT / "deploy" / "px4-sitl.yaml")
@@ -83,6 +87,7 @@ def test_sitl_script_starts_homes_and_stops_its_processes(tmp_path: Path) -> Non
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+        files.close()
 
 
 def test_sitl_script_refuses_without_build_dir() -> None:

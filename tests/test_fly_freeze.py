@@ -27,6 +27,7 @@ from fleet.sim import Px4Mode, SimFleet
 from planner.io import write_plan
 
 sys.path.insert(0, str(Path(__file__).parent))
+from file_events import FileEvents
 from fly_helpers import QUICK_SIM, sim_for, synthetic_plan
 from sim_helpers import GUARD_SCALE, free_base_port
 
@@ -42,7 +43,10 @@ def _events(root: Path) -> list[dict[str, object]]:
 
 
 def _wait(cond: object, timeout_s: float, step_s: float = 0.02) -> bool:
-    """Until ``cond()``; False after ``GUARD_SCALE * timeout_s`` (a hang guard)."""
+    """Until ``cond()``; False after ``GUARD_SCALE * timeout_s`` (a hang guard). Only for the
+    simulated vehicles' own state while ``fly`` is frozen (the simulator, in this process, sends
+    the test no event, and a frozen ``fly`` writes nothing): what ``fly`` does is awaited on
+    its writes (``FileEvents``)."""
     end = time.monotonic() + GUARD_SCALE * timeout_s
     while time.monotonic() < end:
         if cond():  # type: ignore[operator]
@@ -87,7 +91,8 @@ def test_frozen_fly_holds_then_resumes_from_socket_and_sigterm_lands(tmp_path: P
     missions = tmp_path / "missions"
     vids = ("uav1", "uav2")
     err_log = tmp_path / "fly.err"
-    with sim_for(plan, base, params=QUICK_SIM) as sim:
+    # fly's writes (its events, telemetry and stderr) end the waits on what it does
+    with sim_for(plan, base, params=QUICK_SIM) as sim, FileEvents(tmp_path) as fly_wrote:
         proc = subprocess.Popen(
             [sys.executable, "-m", "daemon.cli", "fly", str(plan_path), "-c", "c.yaml",
              "--control", str(ctl), "--no-report"], cwd=tmp_path, stdin=subprocess.PIPE,
@@ -100,11 +105,11 @@ def test_frozen_fly_holds_then_resumes_from_socket_and_sigterm_lands(tmp_path: P
             return "\n".join(kinds[-15:]) + "\n" + err_log.read_text()[-1500:]
 
         try:
-            assert _wait(lambda: proc.poll() is not None or any(
-                e["kind"] == "clock_started" for e in _events(missions)), 60.0)
+            assert fly_wrote.wait(lambda: proc.poll() is not None or any(
+                e["kind"] == "clock_started" for e in _events(missions)), GUARD_SCALE * 60.0)
             assert proc.poll() is None, why()
-            assert _wait(lambda: json.loads(_ask(ctl, "status")[3:])["mission_time_s"] > 0.5,
-                         10.0)
+            assert fly_wrote.wait(lambda: json.loads(_ask(ctl, "status")[3:])[
+                "mission_time_s"] > 0.5, GUARD_SCALE * 10.0)
             proc.send_signal(signal.SIGSTOP)
             held: dict[str, float] = {}
             try:
@@ -125,22 +130,25 @@ def test_frozen_fly_holds_then_resumes_from_socket_and_sigterm_lands(tmp_path: P
             print(f"frozen ground: Hold {held} s after the last setpoint (simulated time)")
             assert all(0.0 < dt <= HOLD_WITHIN_S for dt in held.values()), held
             # after SIGCONT: the mission is paused, the vehicles stay in Hold until resumed
-            assert _wait(lambda: any(e["kind"] == "deadman_stall" for e in _events(missions)),
-                         10.0)
+            assert fly_wrote.wait(lambda: any(e["kind"] == "deadman_stall"
+                                              for e in _events(missions)), GUARD_SCALE * 10.0)
             st = json.loads(_ask(ctl, "status")[3:])
             assert st["phase"] == "paused", st
             assert all(sim.vehicle(v).true_state().mode is Px4Mode.LOITER for v in vids)
-            assert _wait(lambda: not json.loads(_ask(ctl, "status")[3:])["blocking"], 10.0), \
-                why()  # links back (heartbeats were not read while frozen), nothing in the way
+            # links back (heartbeats were not read while frozen), nothing in the way
+            assert fly_wrote.wait(lambda: not json.loads(_ask(ctl, "status")[3:])["blocking"],
+                                  GUARD_SCALE * 10.0), why()
             assert proc.stdin is not None
             proc.stdin.write("r\n")  # the resume key, from a pipe: one per line
             proc.stdin.flush()
-            assert _wait(lambda: json.loads(_ask(ctl, "status")[3:])["phase"] == "executing"
-                         and all(sim.vehicle(v).true_state().mode is Px4Mode.OFFBOARD
-                                 for v in vids), 15.0), why()
+            assert fly_wrote.wait(lambda: json.loads(_ask(ctl, "status")[3:])["phase"] ==
+                                  "executing" and all(sim.vehicle(v).true_state().mode is
+                                                      Px4Mode.OFFBOARD for v in vids),
+                                  GUARD_SCALE * 15.0), why()
             assert _ask(ctl, "jump").startswith("error unknown command")
             proc.send_signal(signal.SIGTERM)  # like Ctrl-C: pause and Hold
-            assert _wait(lambda: any(e["kind"] == "hold" for e in _events(missions)), 10.0)
+            assert fly_wrote.wait(lambda: any(e["kind"] == "hold" for e in _events(missions)),
+                                  GUARD_SCALE * 10.0)
             assert _wait(lambda: all(sim.vehicle(v).true_state().mode is Px4Mode.LOITER
                                      for v in vids), 5.0)
             proc.send_signal(signal.SIGTERM)  # again: land

@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import json
 import signal
-import time
 from pathlib import Path
 
 import pytest
 from daemon_helpers import (
+    COMMAND_GUARD_S,
     PLAN_GUARD_S,
     TAKEOFF_GUARD_S,
     client_for,
@@ -32,6 +32,17 @@ from daemon_helpers import (
 )
 
 from daemon.ground import StatusTracker
+
+#: mission time flown before the pause, and after the resume before the abort (the mission
+#: clock moving again shows the resume took effect)
+FLY_BEFORE_PAUSE_S = 2.0
+FLY_BEFORE_ABORT_S = 0.5
+
+
+def _mission_time_s(tr: StatusTracker) -> float:
+    """The mission time of the latest status sample the tracker holds (0 before any)."""
+    return float((tr.latest or {}).get("mission_time_s") or 0.0)
+
 
 # the timeout is a hang guard: ~2 min a test on an idle machine, more beside busy loops
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
@@ -92,13 +103,18 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
 
         # pause, resume (naming the pause) and abort over zenoh; that the mission clock stops
         # while paused, and the resume refusals: tests/test_vt_daemon_flight.py
-        time.sleep(2.0)
+        # (after FLY_BEFORE_PAUSE_S of mission time, then FLY_BEFORE_ABORT_S more: the daemon's
+        # published mission clock, not the wall clock, which the steps above already used)
+        assert tr.wait_for(lambda t: _mission_time_s(t) >= FLY_BEFORE_PAUSE_S,
+                           COMMAND_GUARD_S), tr.latest
         r = c.command("pause", {"reason": "test pause"})
         assert r.ok and r.state == "PAUSED", (r, [e["message"] for e in tr.events][-10:])
         assert tr.wait_state("PAUSED", 5)
+        paused_at_s = _mission_time_s(tr)
         r = c.resume()
         assert r.ok and r.state == "EXECUTING", r
-        time.sleep(1.5)
+        assert tr.wait_for(lambda t: _mission_time_s(t) >= paused_at_s + FLY_BEFORE_ABORT_S,
+                           COMMAND_GUARD_S), tr.latest
         r = c.command("abort", {"reason": "test abort"})
         assert r.ok and r.state == "RETURNING", r
         assert c.command("abort").ok is False  # already aborting: refused

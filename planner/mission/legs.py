@@ -32,6 +32,7 @@ from planner.mission.track import Track
 from planner.recon.capture_gain import capture_gain, gain_rule_on
 from planner.search.kernels import Keepout, Timeline, hover_safe, quintic_coeffs, stop_segments
 from planner.search.search_types import SearchResult, Step
+from planner.traj.capture_spacing import interval_clear
 from planner.traj.refit import mid_captures, prefix_lengths, refit
 
 log = logging.getLogger(__name__)
@@ -119,9 +120,8 @@ def apply_search(tr: Track, res: SearchResult, prep: Any, others: list[Timeline]
 def _interval_free(tr: Track, t_s: float, prep: Any) -> bool:
     """A photo at t_s is at least the camera's ``min_capture_interval_s`` from every capture
     the track has, and from the photo before it (``Track.t_prior_capture_s``: a re-plan's kept
-    part), so the camera could take it."""
-    gap = prep.params.search.min_capture_interval_s
-    return all(abs(t - t_s) >= gap for t in tr.photo_times_s())
+    part), so the camera could take it (planner.traj.capture_spacing.interval_clear)."""
+    return interval_clear(tr.photo_times_s(), t_s, prep.params.search.min_capture_interval_s)
 
 
 def _leg(tr: Track, target: FloatArray, prep: Any, others: list[Timeline],

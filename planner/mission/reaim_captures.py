@@ -53,6 +53,7 @@ from planner.recon.camera import Camera
 from planner.recon.heuristic import h_prime_of
 from planner.recon.reconstructability import ReconState
 from planner.recon.visibility import SampleSet, Visibility
+from planner.traj.capture_spacing import interval_clear
 
 log = logging.getLogger(__name__)
 
@@ -149,13 +150,9 @@ def reaim_captures(trajectories: list[Any], vehicles: list[list[Capture]], sampl
     heapq.heapify(heap)
     chosen: list[list[float]] = [[] for _ in vehicles]  # photo times, ascending
     out: list[list[Capture]] = [[] for _ in vehicles]
-    gap = search.min_capture_interval_s - _EPS_T_S
 
     def blocked(k: int) -> bool:
-        t = cands[k].t_s
-        row = chosen[owner[k]]
-        i = bisect.bisect_left(row, t)  # the chosen neighbours in time: row[i - 1], row[i]
-        return any(abs(t - row[j]) < gap for j in (i - 1, i) if 0 <= j < len(row))
+        return not interval_clear(chosen[owner[k]], cands[k].t_s, search.min_capture_interval_s)
 
     done = False
     while heap and not done:

@@ -12,7 +12,12 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from planner.traj.build import extend, min_jerk_through, unwrap_yaw, with_yaw, yaw_profile
-    from planner.traj.capture_spacing import space_capture_knots, stretched_times
+    from planner.traj.capture_spacing import (
+        INTERVAL_SLACK_S,
+        interval_clear,
+        space_capture_knots,
+        stretched_times,
+    )
     from planner.traj.polynomials import (
         deriv_coeffs,
         hermite_matrix,
@@ -53,6 +58,7 @@ if TYPE_CHECKING:
     )
 
 __all__ = [
+    "INTERVAL_SLACK_S",
     "N_COEFF",
     "ROWS",
     "PiecewiseQuintic",
@@ -67,6 +73,7 @@ __all__ = [
     "geometric_path",
     "hermite_matrix",
     "hold",
+    "interval_clear",
     "jerk_gram",
     "knot_energy_matrix",
     "mid_captures",
@@ -93,6 +100,7 @@ __all__ = [
 ]
 
 _LAZY = {
+    "INTERVAL_SLACK_S": "planner.traj.capture_spacing",
     "N_COEFF": "planner.traj.quintic",
     "ROWS": "planner.traj.quintic",
     "PiecewiseQuintic": "planner.traj.quintic",
@@ -107,6 +115,7 @@ _LAZY = {
     "geometric_path": "planner.traj.retime",
     "hermite_matrix": "planner.traj.polynomials",
     "hold": "planner.traj.quintic",
+    "interval_clear": "planner.traj.capture_spacing",
     "jerk_gram": "planner.traj.polynomials",
     "knot_energy_matrix": "planner.traj.polynomials",
     "mid_captures": "planner.traj.refit",

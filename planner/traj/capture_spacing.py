@@ -10,12 +10,21 @@ accelerations mostly fall; the result is checked against the limits exactly). Ou
 keeps every viewpoint photo (coverage) at the price of a little flight time; the alternative,
 dropping a photo that comes too early, is only the fallback (planner.mission.legs) for when the
 stretched spline breaks a limit or the search's own segments are flown.
+
+``interval_clear`` is the one test "may the camera take a photo at t?" used by every capture
+rule of the planner (a search's viewpoints, planner.mission.legs; the mid-segment photos,
+planner.traj.refit.mid_captures; the re-aiming pass, planner.mission.reaim_captures): t is at
+least the interval (less ``INTERVAL_SLACK_S`` of float round-off, finer than the plan check's
+tolerance in planner.yardstick.evaluate, so what it accepts the check accepts) from every photo
+time the vehicle already has.
 """
 
 from __future__ import annotations
 
+import bisect
 import logging
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -27,6 +36,20 @@ log = logging.getLogger(__name__)
 
 # a gap this close to the interval counts as meeting it (the check's tolerance is finer)
 _SLACK_S = 1e-4
+# interval_clear: float round-off of a gap that meets the interval (stricter than the plan
+# check's 1e-6 s, planner.yardstick.evaluate)
+INTERVAL_SLACK_S = 1e-9
+
+
+def interval_clear(photo_times_s: Sequence[float] | FloatArray, t_s: float,
+                   interval_s: float) -> bool:
+    """True when a photo at t_s is at least interval_s (less ``INTERVAL_SLACK_S``) from every
+    photo time in photo_times_s (m,), ascending (one vehicle's photos; only the two neighbours
+    of t_s in time are compared). False when t_s is closer to one of them."""
+    i = bisect.bisect_left(photo_times_s, t_s)
+    gap = interval_s - INTERVAL_SLACK_S
+    return not any(abs(float(photo_times_s[j]) - t_s) < gap
+                   for j in (i - 1, i) if 0 <= j < len(photo_times_s))
 
 
 def stretched_times(T_s: FloatArray, capture_knots: list[int], t_start_s: float,
@@ -80,4 +103,4 @@ def space_capture_knots(fit: PiecewiseQuintic, knots: FloatArray, yaws: FloatArr
     return cand
 
 
-__all__ = ["space_capture_knots", "stretched_times"]
+__all__ = ["INTERVAL_SLACK_S", "interval_clear", "space_capture_knots", "stretched_times"]

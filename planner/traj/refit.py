@@ -56,6 +56,7 @@ coverage the planner counts is the coverage of the captures it writes.
 
 from __future__ import annotations
 
+import bisect
 import logging
 import math
 from typing import Any
@@ -67,7 +68,7 @@ from planner.params import PlannerParams, VehicleLimits
 from planner.recon.capture_gain import capture_gain, gain_rule_on
 from planner.search.kernels import Keepout, Timeline, jerk_energy, stop_segments
 from planner.search.search_types import Step
-from planner.traj.capture_spacing import space_capture_knots
+from planner.traj.capture_spacing import interval_clear, space_capture_knots
 from planner.traj.trajectory import PiecewiseQuintic, reference_jerk_energy
 
 log = logging.getLogger(__name__)
@@ -238,7 +239,7 @@ def mid_captures(tr: Any, first_segment: int, prep: Any) -> int:
         return 0
     gap = sp.min_capture_interval_s
     pitches = np.radians(np.asarray(prep.params.camera.pitch_set_deg, dtype=np.float64))
-    times = np.array(sorted(tr.photo_times_s()))
+    times = sorted(tr.photo_times_s())
     added = 0
     for k in range(first_segment, tr.n_segments()):
         row = tr.yaw_rows[k]
@@ -249,7 +250,7 @@ def mid_captures(tr: Any, first_segment: int, prep: Any) -> int:
         for j in range(1, m + 1):
             tau = T * j / (m + 1)
             t = t0 + tau
-            if len(times) and float(np.min(np.abs(times - t))) < gap - 1e-9:
+            if not interval_clear(times, t, gap):
                 continue
             pos = np.polynomial.polynomial.polyval(tau, np.asarray(tr.coeffs[k]).T)
             yaw = float(np.polynomial.polynomial.polyval(tau, row))
@@ -265,7 +266,7 @@ def mid_captures(tr: Any, first_segment: int, prep: Any) -> int:
                     continue
             prep.recon.commit(pos, yaw, float(pitches[b]))
             tr.insert_capture(t, pos, yaw, float(pitches[b]))
-            times = np.sort(np.append(times, t))
+            bisect.insort(times, t)
             added += 1
     return added
 

@@ -8,7 +8,9 @@
 - ``prepare`` sets the limit from ``SearchParams.capture_gain_gsd_factor`` (x d_max), and not
   with the factor None nor in the paper preset (no gain rule);
 - planned with the limit, the photos see a smaller share of their points beyond it than
-  planned without, and the plan still reaches its coverage target;
+  planned without, and the plan still reaches its coverage target (a task whose search gives
+  its vehicle nothing goes to the nearest other vehicle in the same round,
+  planner.mission.balance.hand_over, instead of being offered to it again and again);
 - ``ImageRange.far_share`` (a photo's image beyond d_max) is its from-scratch twin's.
 """
 
@@ -141,15 +143,36 @@ def test_planned_with_the_limit_the_photos_see_less_beyond_it() -> None:
     assert off.completion is not None and off.completion.complete, off.completion
 
 
-@pytest.mark.xfail(strict=True, reason="known since the camera-interval rule (photos >= "
-                   "min_capture_interval_s apart, planner.traj.capture_spacing): with the GSD "
-                   "limit this small scene stops on 'no progress' at 91.6 % of the 92 % target "
-                   "(the default plan completes); strict: fixing it makes this test fail")
 def test_planned_with_the_limit_the_plan_still_completes() -> None:
+    # before planner.mission.balance.hand_over this plan stopped on "no progress" at 91.6 %:
+    # in its last two rounds the allocation gave the round's one task to uav2, and no prefix of
+    # uav2's path ended where it could hover while uav1 flies its plan; nothing was appended,
+    # the task was not offered to uav1, and the next round repeated the same search exactly
     on = plan_mission(_scene(), _params(capture_gain_gsd_factor=1.0), 2, LAUNCH, 4)
     prep = mission_prep.prepare(_scene(), _params(capture_gain_gsd_factor=1.0))
     assert on.completion is not None and on.completion.complete, on.completion
     assert on.metrics["coverage"] >= prep.params.recon.target_fraction
+
+
+def test_a_failed_task_goes_to_the_nearest_vehicle_that_has_not_tried_it() -> None:
+    from planner.mission import hand_over
+
+    tasks = np.array([[0.0, 0.0, 10.0], [30.0, 0.0, 10.0]])
+    pos = np.array([[0.0, 1.0, 10.0], [28.0, 0.0, 10.0], [5.0, 0.0, 10.0]])
+    queues: list[list[int]] = [[], [1], []]
+    assert hand_over(queues, 0, pos, tasks, exclude={0}) == 2  # uav1 failed: uav3 is nearest
+    assert queues == [[], [1], [0]]
+    assert hand_over(queues, 0, pos, tasks, exclude={0, 1}) == 2  # not queued twice
+    assert queues == [[], [1], [0]]
+    queues = [[], [], [1]]
+    assert hand_over(queues, 0, pos, tasks, exclude={0, 1}) == 2  # first in the queue
+    assert queues == [[], [], [0, 1]]
+    assert hand_over(queues, 1, pos, tasks, exclude={1}) == 2  # 25 m against uav1's 30 m
+    assert queues == [[], [], [1, 0]]
+    assert hand_over(queues, 0, pos, tasks, exclude={0, 1, 2}) is None
+    assert queues == [[], [], [1, 0]]
+    with pytest.raises(ValueError, match="pos_enu"):
+        hand_over(queues, 0, pos[:2], tasks)
 
 
 def test_far_share_is_its_reference() -> None:

@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from planner.mission.balance import steal_task
+    from planner.mission.balance import hand_over, steal_task
     from planner.mission.completion import Completion, completion_from_dict
     from planner.mission.equal_coverage import photos_at_coverage
     from planner.mission.flyable import FlyCheck, PlanNotFlyable, check_flyable, planned_safety
@@ -100,6 +100,7 @@ __all__ = [
     "drop_keepout",
     "full_coverage",
     "ground_wh",
+    "hand_over",
     "hold",
     "interval_ok",
     "keep_level_h",
@@ -174,6 +175,7 @@ _LAZY = {
     "drop_keepout": "planner.mission.replan_legs",
     "full_coverage": "planner.mission.replan_base",
     "ground_wh": "planner.mission.sortie_legs",
+    "hand_over": "planner.mission.balance",
     "hold": "planner.mission.legs",
     "interval_ok": "planner.mission.reaim_captures",
     "keep_level_h": "planner.mission.prune_captures",

@@ -14,6 +14,15 @@ stuck or past the mission time budget), it takes the queued task nearest to its 
 position from another vehicle's queue, if that vehicle's plan ends later; the donor keeps the
 order of the rest. Every search still pops one task, so a round still ends after as many
 searches as it has tasks.
+
+Hand-over (``hand_over``, on every scene; our rule). A task whose search gives its vehicle
+nothing (no path, or no prefix of it ends where the vehicle can hover safely while the others
+fly their plans, planner.mission.legs) is offered in the same round to the nearest other vehicle
+that has not tried it and is not stuck itself. Without it, the allocation (which does not know
+that the vehicle cannot serve the task) gave the same task to the same vehicle again in the
+next round, the same search failed the same way, and the planning stopped on "no progress"
+while another vehicle could still have served the task (tests/test_plan_gain_gsd.py: a small
+scene stopped at 91.6 % of its 92 % target).
 """
 
 from __future__ import annotations
@@ -46,3 +55,23 @@ def steal_task(queues: list[list[int]], t_end_s: Sequence[float], pos_enu: Array
     queues[donor].remove(task)
     queues[thief].append(task)
     return thief
+
+
+def hand_over(queues: list[list[int]], task: int, pos_enu: ArrayLike, tasks_xyz: ArrayLike,
+              exclude: Collection[int] = ()) -> int | None:
+    """Put ``task`` (whose search failed) first in the queue of the vehicle nearest to it, in
+    place (see the module docstring). pos_enu: (n, 3) each vehicle's end position; tasks_xyz:
+    (k, 3); exclude: vehicles that may not take it (the one that failed, those that tried it or
+    are stuck or past the mission time budget). Returns the vehicle that took it, or None."""
+    pos = np.asarray(pos_enu, dtype=np.float64)
+    if pos.shape != (len(queues), 3):
+        raise ValueError(f"hand_over: pos_enu must be ({len(queues)}, 3), got {pos.shape}")
+    free = [j for j in range(len(queues)) if j not in exclude]
+    if not free:
+        return None
+    target = np.asarray(tasks_xyz, dtype=np.float64)[task]
+    taker = min(free, key=lambda j: (float(np.linalg.norm(pos[j] - target)), j))
+    if task in queues[taker]:
+        queues[taker].remove(task)
+    queues[taker].insert(0, task)
+    return taker

@@ -64,12 +64,15 @@ def _hover_safe_prefix(tr: Track, steps: list[Step], prep: Any, others: list[Tim
 
 
 def apply_search(tr: Track, res: SearchResult, prep: Any, others: list[Timeline] | None = None,
-           kos: list[Keepout] | None = None) -> None:
+                 kos: list[Keepout] | None = None) -> int:
     """Append a search's path to the track (its minimum-jerk refit when that is safe, else the
-    search's own segments) and commit its viewpoints to the ReconState."""
+    search's own segments) and commit its viewpoints to the ReconState. Returns the number of
+    the search's steps appended: 0 when it found none, or when no prefix of its path ends where
+    the vehicle can hover safely (the track is then unchanged; the caller treats it as a failed
+    search, planner.mission.outer_loop)."""
     steps, fit = _hover_safe_prefix(tr, res.steps, prep, others, kos)
     if not steps:
-        return
+        return 0
     committed = False
     first = tr.n_segments()
     skipped: list[tuple[float, float, FloatArray, float, float]] = []  # gain, t, pos, yaw, pitch
@@ -115,6 +118,7 @@ def apply_search(tr: Track, res: SearchResult, prep: Any, others: list[Timeline]
         committed = mid_captures(tr, first, prep) > 0 or committed
     if committed:
         prep.search.invalidate()
+    return len(steps)
 
 
 def _interval_free(tr: Track, t_s: float, prep: Any) -> bool:

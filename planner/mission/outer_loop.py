@@ -19,14 +19,18 @@
    (planner.search.hybrid_astar), one
    per task of each vehicle's sequence, interleaved: the vehicle whose plan ends earliest goes
    next, and one more than ``balance_slack_s`` ahead of the earliest other drops the rest of its
-   round (the next round's RLM re-localises those tasks), and on tall scenes one whose tasks
+   round (the next round's RLM re-localises those tasks), a task whose search gives its vehicle
+   nothing goes to the nearest other vehicle (planner.mission.balance.hand_over), and on tall
+   scenes one whose tasks
    are used up takes a queued task of a vehicle whose plan ends later (planner.mission.balance,
    ``work_stealing``), so the mission times stay level (the target is the *maximum* mission
    time). Each search's path is appended by
    planner.mission.legs.apply_search (refit, mid-segment captures, commits to the ReconState
    straight away, so the next search sees them); every later trajectory is checked against the
-   earlier ones at the same times. A failed search leaves the vehicle braking to rest and
-   hovering ``stuck_wait_s`` (if safe) before its next try;
+   earlier ones at the same times. A failed search (no path) leaves the vehicle braking to
+   rest and hovering ``stuck_wait_s`` (if safe) before its next try; a path of which no prefix
+   ends where the vehicle can hover safely leaves the vehicle as it was, and neither counts as
+   a search made (``no_progress_rounds``);
 3. the return legs (planner.mission.legs.return_home), in vehicle order; a vehicle whose return
    is blocked is retried after the others have returned. Each vehicle starts at rest at
    ``start_alt_m + i * launch_stagger_m`` above its launch point and ends at rest there;
@@ -112,7 +116,7 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     PlanningError (no valid plan).
     """
     from planner.alloc.allocation import allocate, every_vehicle_busy
-    from planner.mission.balance import steal_task
+    from planner.mission.balance import hand_over, steal_task
     from planner.mission.prep import prepare, safe_start
     from planner.recon.candidates import lattice_spacing_m
     from planner.recon.rlm import loss_map, n_tasks_for, select_tasks
@@ -196,6 +200,7 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
         queues = [list(q) for q in seqs]
         searched = 0  # a round always makes at least one search (no stall on the rule)
         stuck: set[int] = set()  # vehicles whose last search failed: not the balance reference
+        tried: dict[int, set[int]] = {}  # task -> vehicles whose search for it failed this round
         while any(queues) and not stop:
             if steal:  # the earliest vehicle with no task left takes one (balance)
                 steal_task(queues, [t.t_end for t in tracks], [t.pos for t in tracks], tasks,
@@ -223,19 +228,31 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
             res = search.search(tr.state(), tasks_xy[ti], others, kos, deadline=deadline,
                                 task_z_m=tz, task_z_tol_m=layers.z_tolerance_m if layers else 0.0)
             expansions += res.expansions
-            apply_search(tr, res, prep, others, kos)
-            if res.steps:
+            applied = apply_search(tr, res, prep, others, kos)
+            if applied:
                 searched += 1
                 stuck.discard(vi)
-            else:
-                stuck.add(vi)
-                if not brake(tr, prep, others, kos):
-                    log.warning("%s cannot brake safely after a failed search", tr.vid)
-                elif hold(tr, sp.stuck_wait_s, prep, others, kos):
-                    log.debug("%s: no safe extension; hovers %.0f s", tr.vid, sp.stuck_wait_s)
-            report(rnd, f"round {rnd}: {tr.vid} task {ti} "
-                   f"{'reached' if res.reached else res.reason} ({len(res.steps)} steps, "
-                   f"{res.expansions} expansions)")
+            else:  # no path, or no prefix of it ends where the vehicle can hover safely:
+                # another vehicle may serve the task (else the next round offers it to this
+                # one again, planner.mission.balance.hand_over)
+                tried.setdefault(ti, set()).add(vi)
+                late = {j for j, t in enumerate(tracks) if sp.mission_time_budget_s is not None
+                        and t.t_end >= sp.mission_time_budget_s}
+                taker = hand_over(queues, ti, [t.pos for t in tracks], tasks,
+                                  stuck | tried[ti] | late)
+                if taker is not None:
+                    log.debug("%s: task %d handed over to %s", tr.vid, ti, tracks[taker].vid)
+                if not res.steps:  # no path at all: brake, hover, then try again
+                    stuck.add(vi)
+                    if not brake(tr, prep, others, kos):
+                        log.warning("%s cannot brake safely after a failed search", tr.vid)
+                    elif hold(tr, sp.stuck_wait_s, prep, others, kos):
+                        log.debug("%s: no safe extension; hovers %.0f s", tr.vid,
+                                  sp.stuck_wait_s)
+            what = (res.reason if not res.reached else "reached" if applied
+                    else "reached, but no safe hover at any prefix's end")
+            report(rnd, f"round {rnd}: {tr.vid} task {ti} {what} ({applied}/{len(res.steps)} "
+                   f"steps applied, {res.expansions} expansions)")
             # the paper's termination tests, after every search (not only per round)
             if stop_coverage(prep.recon, prep.samples, layers) >= params.recon.target_fraction:
                 stop = f"coverage target {params.recon.target_fraction:.0%} reached"

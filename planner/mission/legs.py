@@ -68,8 +68,8 @@ def apply_search(tr: Track, res: SearchResult, prep: Any, others: list[Timeline]
     """Append a search's path to the track (its minimum-jerk refit when that is safe, else the
     search's own segments) and commit its viewpoints to the ReconState. Returns the number of
     the search's steps appended: 0 when it found none, or when no prefix of its path ends where
-    the vehicle can hover safely (the track is then unchanged; the caller treats it as a failed
-    search, planner.mission.outer_loop)."""
+    the vehicle can hover safely (the track is then unchanged; planner.mission.outer_loop
+    offers the task to another vehicle, planner.mission.balance.hand_over)."""
     steps, fit = _hover_safe_prefix(tr, res.steps, prep, others, kos)
     if not steps:
         return 0

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from fleet.link import FleetConfig
-from fleet.mission import FleetMission, FlightEvent, FlightResult
+from fleet.mission import FleetMission, FlightEvent, FlightResult, MissionRecorder
 from fleet.params import FlightTolerances, SimParams
 from fleet.sim import (
     FaultSpec,
@@ -91,13 +91,14 @@ class VtFlight:
     def __init__(self, plan: Plan, tol: FlightTolerances | None = None,
                  safety_params: SafetyParams | None = None,
                  specs: list[SimVehicleSpec] | None = None, fleet: FleetConfig | None = None,
-                 faults: Iterable[FaultSpec] = (), sim_params: SimParams = VT_SIM) -> None:
+                 faults: Iterable[FaultSpec] = (), sim_params: SimParams = VT_SIM,
+                 recorder: MissionRecorder | None = None) -> None:
         self.plan = plan
         self.vt = VirtualTime()
         self.sim = InProcessFleet(specs or sim_specs_for(launch_points(plan), plan.origin),
                                   self.vt, params=sim_params, faults=faults)
         self.m = FleetMission(plan, fleet or fleet_for(len(plan.vehicles), 0),
-                              tol or tolerances(), safety_params or safety(),
+                              tol or tolerances(), safety_params or safety(), recorder,
                               time_source=self.vt, links=links_for(self.sim))
         self.cpu_s = 0.0
         self.virtual_s = 0.0

@@ -79,6 +79,9 @@ class MissionCore:
         self.tol = tol
         self.safety = safety
         self.recorder = recorder
+        if recorder is not None:  # a failed record write is named, never raised (records)
+            recorder.on_write_error = self._record_failed
+        self._loop: asyncio.AbstractEventLoop | None = None
         if time_source is None:
             time_source = clock.time_source if clock is not None else MonotonicTime()
         self.time_source: TimeSource = time_source
@@ -200,6 +203,19 @@ class MissionCore:
                 log.exception("on_event callback failed")
         return ev
 
+    def _record_failed(self, name: str, error: str) -> None:
+        """The recorder could not write ``name`` (fleet.mission.records): a ``record_failed``
+        event, on the event loop (the capture manifest is written from a worker thread)."""
+        args = ("record_failed", f"cannot write {name} in the mission directory: {error}; the "
+                "flight goes on, these records are lost", None, logging.ERROR)
+        try:
+            asyncio.get_running_loop()
+        except RuntimeError:
+            if self._loop is not None and not self._loop.is_closed():
+                self._loop.call_soon_threadsafe(lambda: self.emit(*args, file=name))
+            return
+        self.emit(*args, file=name)
+
     def set_phase(self, phase: str) -> None:
         """The one place the phase changes: ``IllegalPhaseTransition`` for a move the table
         (fleet.mission.state) does not allow, ``ValueError`` for an unknown name."""
@@ -274,6 +290,7 @@ class MissionCore:
         ``FleetError`` when the mission's time source is not the loop's clock (asyncio's waits
         and the mission clock would disagree)."""
         loop = asyncio.get_running_loop()
+        self._loop = loop
         self.stall.bind(loop)
         skew_s = abs(loop.time() - self.time_source.now())
         if skew_s > TIME_SOURCE_SKEW_S:

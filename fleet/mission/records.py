@@ -15,6 +15,12 @@ Layout of ``<root>/<UTC yyyymmddTHHMMSSZ>-<label>/``:
   the summary and before ``close``. An event or telemetry record after ``close`` is dropped
   (logged at DEBUG), never raised into the flight code.
 
+A failed write of a stream, ``state.json`` or the capture manifest (disk full: ENOSPC) is never
+raised into the flight code either (recording is not flying: a ``set_phase`` that raised would stop
+the landing): the file goes into ``write_errors`` with its first error, logged at ERROR once
+(DEBUG after), and ``on_write_error`` is called once per file (FleetMission emits a
+``record_failed`` event from it). ``write_summary`` still raises: its caller says it.
+
 Runs: a mission directory may hold more than one run. Run 1 is the flight the directory was made
 for; a ground station restarted after a crash continues an unfinished directory with
 ``MissionRecorder.reopen`` (run 2, 3, ...): the streams are appended to, never rewritten, and every
@@ -35,6 +41,7 @@ import re
 import shutil
 import threading
 import time
+from collections.abc import Callable
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, TextIO
@@ -110,6 +117,26 @@ class MissionRecorder:
         self._capture_lock = threading.Lock()  # capture() may be called from worker threads
         self.finished = False
         self.closed = False
+        #: files whose writes failed: name -> the first error (ENOSPC spelled out)
+        self.write_errors: dict[str, str] = {}
+        #: called once per file, ``(file name, error)``, at its first failed write (maybe from
+        #: the capture manifest's worker thread)
+        self.on_write_error: Callable[[str, str], None] | None = None
+
+    def _write_failed(self, name: str, err: OSError) -> None:
+        """A write of ``name`` failed: named once (see the module docstring), never raised."""
+        if name in self.write_errors:
+            log.debug("mission %s: %s not written: %s", self.dir.name, name, err)
+            return
+        text = os_error_text(err)
+        self.write_errors[name] = text
+        log.error("mission %s: cannot write %s: %s; the flight goes on, these records are lost",
+                  self.dir.name, name, text)
+        if self.on_write_error is not None:
+            try:
+                self.on_write_error(name, text)
+            except Exception:
+                log.exception("on_write_error callback failed")
 
     @classmethod
     def create(cls, root_dir: str | Path, label: str = "mission") -> MissionRecorder:
@@ -177,19 +204,26 @@ class MissionRecorder:
             return
         rec = {"utc": datetime.now(UTC).isoformat(timespec="milliseconds"), "run": self.run,
                **event}
-        self._events.write(dumps(rec) + "\n")
-        self._events.flush()
+        try:
+            self._events.write(dumps(rec) + "\n")
+            self._events.flush()
+        except OSError as err:
+            self._write_failed("events.jsonl", err)
 
     def telemetry(self, record: dict[str, Any]) -> None:
         """One telemetry record; ``record["vehicle_id"]`` chooses the per-vehicle file."""
         if self.closed:
             return
         vid = _label(str(record.get("vehicle_id", "fleet")))
-        f = self._telemetry.get(vid)
-        if f is None:
-            f = open(self.dir / f"telemetry-{vid}.jsonl", "a", encoding="utf-8")  # noqa: SIM115
-            self._telemetry[vid] = f
-        f.write(dumps({**record, "run": self.run}) + "\n")
+        name = f"telemetry-{vid}.jsonl"
+        try:
+            f = self._telemetry.get(vid)
+            if f is None:
+                f = open(self.dir / name, "a", encoding="utf-8")  # noqa: SIM115
+                self._telemetry[vid] = f
+            f.write(dumps({**record, "run": self.run}) + "\n")
+        except OSError as err:
+            self._write_failed(name, err)
         now = time.monotonic()
         if now - self._telemetry_flushed_s >= 1.0:
             self.flush()
@@ -202,7 +236,10 @@ class MissionRecorder:
                 log.warning("mission %s closed: capture %s not recorded", self.dir.name,
                             record.get("index"))
                 return
-            self._capture(record)
+            try:
+                self._capture(record)
+            except OSError as err:
+                self._write_failed("captures.csv, captures.json", err)
 
     def _capture(self, record: dict[str, Any]) -> None:
         row = {k: record.get(k) for k in CAPTURE_FIELDS}
@@ -226,16 +263,25 @@ class MissionRecorder:
         return list(self._captures)
 
     def state(self, state: str, mission_time_s: float, **extra: Any) -> None:
-        write_atomic(self.dir / "state.json", json.dumps(_jsonable({
-            "state": state, "mission_time_s": mission_time_s, "run": self.run,
-            "updated_utc": datetime.now(UTC).isoformat(timespec="milliseconds"), **extra})))
+        try:
+            write_atomic(self.dir / "state.json", json.dumps(_jsonable({
+                "state": state, "mission_time_s": mission_time_s, "run": self.run,
+                "updated_utc": datetime.now(UTC).isoformat(timespec="milliseconds"), **extra})))
+        except OSError as err:
+            self._write_failed("state.json", err)
 
     def flush(self) -> None:
         if self.closed:
             return
-        for f in self._telemetry.values():
-            f.flush()
-        self._events.flush()
+        for vid, f in self._telemetry.items():
+            try:
+                f.flush()
+            except OSError as err:
+                self._write_failed(f"telemetry-{vid}.jsonl", err)
+        try:
+            self._events.flush()
+        except OSError as err:
+            self._write_failed("events.jsonl", err)
 
     def write_summary(self, summary: dict[str, Any]) -> None:
         """summary.json (atomic; captures.json too if no capture made one): the mission is

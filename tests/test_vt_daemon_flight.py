@@ -12,6 +12,7 @@ tests/test_daemon_e2e.py.
 
 from __future__ import annotations
 
+import asyncio
 import json
 import signal
 import sys
@@ -160,3 +161,29 @@ def test_failed_preflight_ends_failed_and_events_jsonl_says_so(tmp_path: Path) -
     assert vd.recorded_states() == ["PREFLIGHT", "FAILED"], vd.recorded_states()
     kinds = [e["kind"] for e in vd.recorded_events()]
     assert "preflight_failed" in kinds and kinds.index("summary") < len(kinds) - 1, kinds
+
+
+def test_an_operator_abort_during_the_stop_hold_still_brings_the_fleet_down(
+        tmp_path: Path) -> None:
+    """``on_signal: return``: an operator's abort (or land) during the stop request's hold
+    (both accepted while stopping) moves the state to RETURNING first; the shutdown's own
+    ``return`` then does not fit. The stop sequence must not fail on it (a failure there
+    cancelled the flight task: the vehicles were left in Hold in the air): it waits until the
+    fleet is down, and the operator's command is what it flew."""
+    vd = VtDaemon(tmp_path, n=2, daemon={"on_signal": "return", "signal_hold_s": 3.0})
+
+    async def scenario(vd: VtDaemon) -> int:
+        await vd.plan_and_fly(PLAN, 1.0)
+        vd.shutdown.request(signal.SIGTERM)
+        stop = asyncio.ensure_future(vd.shutdown.run())
+        await vd.state_is("PAUSED")
+        r = await vd.command("abort", {"reason": "operator during the stop hold"})
+        assert r.ok and r.state == "RETURNING", r
+        return await stop
+
+    assert vd.run(scenario) == 0
+    assert vd.on_ground()
+    assert vd.states()[-3:] == ["PAUSED", "RETURNING", "ABORTED"], vd.states()
+    summary = json.loads((vd.mission_dir / "summary.json").read_text())
+    assert summary["final_state"] == "ABORTED" and set(summary["vehicle_state"].values()) == {
+        "landed"}, summary

@@ -7,7 +7,9 @@ mission clock (vehicles hold on their trajectory), wait ``daemon.signal_hold_s``
 request), then land (``on_signal: land``) or fly the return legs and land (``return``; TAKEOFF
 always lands). It then waits until the flight task has ended (the fleet is down), at most
 ``flight.land_timeout_s`` + ``LAND_GRACE_S`` on the injected clock; a second request during the
-return legs lands at once. The exit status: 0, or 1 when the fleet was not down in time.
+return legs lands at once. The return / land is chosen as the state is after the hold (an
+operator's abort or land meanwhile is what is flown); a command that no longer fits is logged,
+never raised out of the sequence (``Shutdown._bring_down``). The exit status: 0, or 1 when the fleet was not down in time.
 
 The clock is the daemon's (daemon.service.fleet_backend.FleetBackend.time_source): a daemon
 driven in virtual time runs this same sequence in virtual time (tests/test_vt_daemon_*.py).
@@ -22,6 +24,7 @@ import signal
 from collections.abc import Callable
 
 from daemon.config import ReconfleetConfig
+from daemon.errors import CommandRejected
 from daemon.service.mission_context import MissionContext, MissionOutput
 from daemon.service.mission_ops import MissionController
 from daemon.service.planning_ops import PlanningController
@@ -78,17 +81,36 @@ class Shutdown:
             ft.cancel()  # not armed yet: stop connecting/preflight
         elif st is S.RECOVERING:  # a recovered mission: its vehicles hold; bring them down
             verb = "return" if how == "return" and self.requests < 2 else "land"
-            await missions.command(verb, "daemon stopping")
+            await self._bring_down(verb)
         elif st is S.SWAP:  # between sorties, every vehicle on the ground: end the mission
-            await missions.command("land", "daemon stopping")
+            await self._bring_down("land")
         elif st in (S.TAKEOFF, S.EXECUTING, S.PAUSED):
             missions.pause_for_shutdown()
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(self._more.wait(), self.cfg.daemon.signal_hold_s)
             verb = "return" if how == "return" and self.requests < 2 and \
                 st is not S.TAKEOFF else "land"
-            await missions.command(verb, "daemon stopping")
+            await self._bring_down(verb)
         return await self._wait_down(ft)
+
+    async def _bring_down(self, verb: str) -> None:
+        """``verb`` (return / land) to the flight, as things are NOW: during the hold an
+        operator's abort / land (accepted while stopping) or the fleet itself may have moved
+        the state on, so a command that no longer fits is never raised out of the stop
+        sequence (that cancelled the flight task: vehicles left in Hold in the air). Already
+        RETURNING: a ``return`` is what is flown; in SWAP (every vehicle down) it is ``land``;
+        a refused ``return`` falls back to ``land``; a flight that ended needs nothing."""
+        st = self.ctx.sm.state
+        if not self.missions.flight_running() or (st is S.RETURNING and verb == "return"):
+            return
+        for v in dict.fromkeys((verb if st is not S.SWAP else "land", "land")):
+            try:
+                await self.missions.command(v, "daemon stopping")
+                return
+            except CommandRejected as err:
+                log.warning("stop sequence: %s refused in %s: %s", v, st.value, err)
+        self.out.event("shutdown", f"{verb} refused in {st.value}: waiting for the fleet",
+                       level="warning")
 
     async def _wait_down(self, ft: asyncio.Task[None]) -> int:
         limit = self.cfg.flight.land_timeout_s + LAND_GRACE_S

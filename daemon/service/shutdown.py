@@ -9,7 +9,8 @@ always lands). It then waits until the flight task has ended (the fleet is down)
 ``flight.land_timeout_s`` + ``LAND_GRACE_S`` on the injected clock; a second request during the
 return legs lands at once. The return / land is chosen as the state is after the hold (an
 operator's abort or land meanwhile is what is flown); a command that no longer fits is logged,
-never raised out of the sequence (``Shutdown._bring_down``). The exit status: 0, or 1 when the fleet was not down in time.
+never raised out of the sequence (``Shutdown._bring_down``). The exit status: 0, or 1 when the
+fleet was not down in time.
 
 The clock is the daemon's (daemon.service.fleet_backend.FleetBackend.time_source): a daemon
 driven in virtual time runs this same sequence in virtual time (tests/test_vt_daemon_*.py).

@@ -1,11 +1,13 @@
 """``reconfleet fly PLAN.json [-c CONFIG]``: connect, preflight and fly a plan.
 
 Ctrl-C or SIGTERM once: the mission clock pauses (smooth deceleration) and every vehicle is put
-in Hold; a second one: every vehicle lands where it is. While it flies, ``fly`` takes commands
-from its terminal (keys: p pause, r resume, h hold, a abort, t return, l land, s status) and on
-a control socket (``--control``, default ``control.sock`` in the mission directory; see
-``daemon.cli.fly_control``). Any failure after arming ends with every vehicle landed (planned return
-legs first when the mission clock ran) or the land timeout reported per vehicle.
+in Hold; a second one: every vehicle lands where it is. During the take-off (before the mission
+clock starts) the first one lands at once, as the daemon's stop does. While it flies, ``fly``
+takes commands from its terminal (keys: p pause, r resume, h hold, a abort, t return, l land, s
+status) and on a control socket (``--control``, default ``control.sock`` in the mission
+directory; see ``daemon.cli.fly_control``). Any failure after arming ends with every vehicle
+landed (planned return legs first when the mission clock ran) or the land timeout reported per
+vehicle.
 
 Exit status: 0 when every vehicle landed and every planned capture was taken; 1 when every
 vehicle landed but the mission did not complete (paused and landed, aborted, a failure after
@@ -115,6 +117,8 @@ async def _fly(mission: FleetMission, recorder: MissionRecorder, control_path: P
                   "vehicle on the ground", file=sys.stderr)
             return
         if mission.phase == "swap":  # between sorties, every vehicle down: end the mission
+            presses = 2
+        if mission.phase == "takeoff":  # no Hold in the take-off (FleetMission.hold): land
             presses = 2
         coro = mission.hold(signame) if presses == 1 else mission.land()
         print(f"\nreconfleet fly: {signame}: " + ("pausing and holding (again lands)"

@@ -5,7 +5,7 @@ their path), ``r`` resume (after a pause, a Hold, a dead-man stall or a link-los
 cause cleared), ``h`` hold (pause, then PX4 Hold), ``a`` abort (Hold, then the planned return
 legs, then land), ``t`` return (the planned return legs, then land), ``l`` land (every vehicle
 where it is), ``s`` status (one JSON line), ``?`` help. Before take-off ``a`` / ``l`` stop the
-run (nothing is armed).
+run (nothing is armed); during the take-off ``p`` / ``h`` are refused (land or abort).
 
 - Terminal: when stdin is the controlling terminal and ``fly`` runs in the foreground, single
   keys act at once (cbreak mode, restored on exit); from a pipe, one command per line; stdin
@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from fleet import FleetError, MissionHandle
+from fleet.mission import TAKEOFF_REFUSAL
 
 log = logging.getLogger(__name__)
 
@@ -88,6 +89,8 @@ class FlyControl:
                     return "ok stopping before take-off"
                 return f"error nothing to {verb} in phase {m.phase}"
             if verb == "pause":
+                if m.phase == "takeoff":  # no mission clock to stop yet (m.pause: nothing)
+                    return "error " + TAKEOFF_REFUSAL.format(what="pause")
                 m.pause("operator")
             elif verb == "resume":
                 m.resume()

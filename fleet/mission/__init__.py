@@ -34,7 +34,7 @@ if TYPE_CHECKING:
         status,
         tick,
     )
-    from fleet.mission.fleet_mission import ASK_WAIT_S, PHASES, FleetMission
+    from fleet.mission.fleet_mission import ASK_WAIT_S, PHASES, TAKEOFF_REFUSAL, FleetMission
     from fleet.mission.handle import FleetSnapshot, MissionHandle, VehicleSnapshot, finite_or_none
     from fleet.mission.home_path import HOME_TRIES, clearance_m, others_at, plan_home_path
     from fleet.mission.phases import (
@@ -149,6 +149,7 @@ __all__ = [
     "RETURN_FAILSAFE",
     "SCHEMA",
     "SORTIES_FILE",
+    "TAKEOFF_REFUSAL",
     "TERMINAL_PHASES",
     "TERMINAL_STATES",
     "TIME_SOURCE_SKEW_S",
@@ -283,6 +284,7 @@ _LAZY = {
     "RETURN_FAILSAFE": "fleet.mission.dropout",
     "SCHEMA": "fleet.mission.sortie_resume",
     "SORTIES_FILE": "fleet.mission.sortie_resume",
+    "TAKEOFF_REFUSAL": "fleet.mission.fleet_mission",
     "TERMINAL_PHASES": "fleet.mission.state",
     "TERMINAL_STATES": "fleet.mission.records",
     "TIME_SOURCE_SKEW_S": "fleet.mission.core",

@@ -77,6 +77,9 @@ _NO_HOLD = frozenset({P.LANDING, P.LANDED, P.ABORTED, P.FAILED, P.SWAP})
 # the phases an abort / return / land request has been taken up in
 _ASKED = frozenset({P.RETURNING, P.LANDING, P.LANDED, P.ABORTED, P.FAILED})
 ASK_WAIT_S = 10.0  # how long abort / return / land wait for the fleet to switch phase
+#: why a hold (or a pause: no mission clock runs yet) is refused in phase TAKEOFF
+TAKEOFF_REFUSAL = "cannot {what} during the take-off (the vehicles climb to their start points " \
+    "and the mission clock has not started): land or abort"
 
 
 def _unwrap(group: BaseExceptionGroup) -> BaseException:
@@ -180,7 +183,11 @@ class FleetMission(MissionCore):
 
     async def hold(self, reason: str = "operator") -> None:
         """Pause the clock, and once mission time stopped, PX4 Hold on every vehicle (refused
-        once landing: a Hold would stop the vehicles' descent)."""
+        once landing: a Hold would stop the vehicles' descent; refused during the take-off: on
+        the ground the arm and take-off followed it anyway, in the climb the take-off timed out
+        in Hold and the flight failed)."""
+        if self.phase is P.TAKEOFF:
+            raise CommandFailed(TAKEOFF_REFUSAL.format(what="hold"))
         if self.phase in _NO_HOLD:
             raise CommandFailed(f"cannot hold in phase {self.phase}")
         self.pause(reason)

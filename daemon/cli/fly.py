@@ -41,7 +41,7 @@ from daemon.config import load_config
 from daemon.service.fly_runner import FlyOutcome, flight_summary, fly_mission
 from fleet.errors import FleetError
 from fleet.link import default_fleet
-from fleet.mission import FleetMission, LocalReplanner, MissionRecorder
+from fleet.mission import FleetMission, LocalReplanner, MissionRecorder, os_error_text
 from fleet.safety import gate_plan
 from planner.io import read_plan
 
@@ -141,7 +141,12 @@ async def _fly(mission: FleetMission, recorder: MissionRecorder, control_path: P
         await ctl.close()
         for t in list(pending):
             t.cancel()
-        recorder.finish(flight_summary(mission, outcome, mission_id=recorder.dir.name))
+        try:  # a summary that cannot be written (disk full) must not hide the flight's end
+            recorder.finish(flight_summary(mission, outcome, mission_id=recorder.dir.name))
+        except OSError as err:
+            recorder.close()
+            print(f"reconfleet fly: cannot write summary.json in {recorder.dir}: "
+                  f"{os_error_text(err)}", file=sys.stderr)
         await mission.close()
         if replanner is not None:
             replanner.close()

@@ -11,6 +11,8 @@ import contextlib
 import sys
 from pathlib import Path
 
+import pytest
+
 from daemon.cli.fly import _fly
 from fleet.mission import MissionRecorder
 from fleet.stream import run_virtual

@@ -40,7 +40,7 @@ def test_hold_and_pause_during_takeoff_are_refused_with_a_reason(where: str) -> 
         else:
             await f.event("takeoff")
             await f.until(lambda: all(v.in_air for v in m.vehicles.values()), "in the air")
-        with pytest.raises(CommandFailed, match="take-off.*land or abort"):
+        with pytest.raises(CommandFailed, match=r"take-off.*land or abort"):
             await m.hold("operator")
         ctl = FlyControl(m, lambda: None)
         replies.extend([await ctl.run("hold"), await ctl.run("pause")])

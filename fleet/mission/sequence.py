@@ -112,8 +112,9 @@ async def safe_end(m: MissionCore, err: BaseException, setpoints: bool = True) -
 
 
 async def land_all(m: MissionCore, final: str) -> None:
-    """Land every vehicle we may command; wait (``land_timeout_s``) until all are disarmed on
-    the ground. On timeout the phase is ``failed`` and a ``land_timeout`` event names each
+    """Land every vehicle we may command (one without a link when asked: once its link is
+    back, still in the air in a mode of ours); wait (``land_timeout_s``) until all are disarmed
+    on the ground. On timeout the phase is ``failed`` and a ``land_timeout`` event names each
     vehicle not down with its state (``vehicle_state``)."""
     m.set_phase(FleetPhase.LANDING)
     m.deadman.disarm()
@@ -133,7 +134,10 @@ async def land_all(m: MissionCore, final: str) -> None:
         if isinstance(r, BaseException):
             m.emit("land_failed", str(r), level=logging.ERROR)
     ground_since: dict[str, float] = {}
-    landing_asked = dict.fromkeys(targets, m.clock.now_s())
+    landing_asked: dict[str, float | None] = dict.fromkeys(targets, m.clock.now_s())
+    # skipped for want of a link: told to land once the link is back (an RC pilot's is not)
+    landing_asked.update(dict.fromkeys((vid for vid in others
+                                        if not m.vehicles[vid].link_ok), None))
     disarms: set[asyncio.Task[None]] = set()
 
     t_start = m.clock.now_s()
@@ -150,9 +154,11 @@ async def land_all(m: MissionCore, final: str) -> None:
                 continue
             if v.in_air:
                 all_down = False
-                # still hovering in a mode of ours (Hold, take-off, offboard): ask again
-                if vid in landing_asked and v.link_ok and v.flight_mode in RELAND_MODES and \
-                        now - landing_asked[vid] >= m.tol.land_retry_s:
+                # still hovering in a mode of ours (Hold, take-off, offboard): ask again (the
+                # first time for one whose link came back)
+                asked = landing_asked.get(vid, -1.0)
+                if vid in landing_asked and v.link_ok and v.flight_mode in RELAND_MODES and (
+                        asked is None or now - asked >= m.tol.land_retry_s):
                     landing_asked[vid] = now
                     disarms.add(asyncio.get_running_loop().create_task(_reland(m, vid)))
                 continue

@@ -86,3 +86,20 @@ def test_the_outcome_rule(result: FlightResult, error: BaseException | None, abo
                           outcome: str, error_text: str | None) -> None:
     o = FlyOutcome(result, error, False, True)
     assert o.outcome(aborting) == outcome and o.error_text == error_text
+
+
+def test_a_flight_cancelled_with_vehicles_in_the_air_is_not_called_aborted() -> None:
+    """A cancellation after the arm (the daemon's stop gave up on the fleet: ``Shutdown``'s
+    ``_wait_down``, a cancelled TaskGroup) leaves the vehicles holding where they are: the
+    summary and the final state say FAILED and name them, not ABORTED (an abort ends with the
+    fleet down). Cancelled with every vehicle down, or before the take-off: ABORTED."""
+    up = FlyOutcome(_result("failed", {"a": True, "b": False}), asyncio.CancelledError(), True,
+                    True)
+    assert up.outcome() == "failed" and up.outcome(aborting=True) == "failed"
+    assert up.error_text == "flight cancelled with vehicles not landed: ['b']", up.error_text
+    down = FlyOutcome(_result("landed", {"a": True, "b": True}), asyncio.CancelledError(), True,
+                      True)
+    assert down.outcome() == "aborted" and down.error_text == "flight cancelled"
+    before = FlyOutcome(_result("preflight", {"a": True}), asyncio.CancelledError(), True, False)
+    assert before.outcome() == "aborted"
+    assert before.error_text == "flight cancelled before take-off"

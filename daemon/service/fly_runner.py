@@ -12,7 +12,8 @@ whether to raise it.
 The summary (``flight_summary``, written as summary.json, schema ``reconfleet.summary/1``):
 
 - ``mission_id``, ``outcome`` (``landed``: every vehicle disarmed on the ground and not aborted;
-  ``aborted``: cancelled, or landed after an abort; ``failed``: anything else),
+  ``aborted``: cancelled before the take-off or with every vehicle down, or landed after an
+  abort; ``failed``: anything else, a cancellation that left a vehicle in the air included),
   ``final_state`` (``LANDED`` / ``ABORTED`` / ``FAILED``), ``error`` (what ended the flight, or
   the vehicles not landed; None when it landed);
 - ``phase``, ``landed``, ``vehicle_state``, ``captures_taken``, ``captures_planned``,
@@ -68,8 +69,8 @@ class FlyOutcome:
 
     def outcome(self, aborting: bool = False) -> Outcome:
         """``aborting``: the operator (or the daemon) aborted the mission."""
-        if self.cancelled:
-            return "aborted"
+        if self.cancelled:  # after the arm with a vehicle not down: it holds in the air
+            return "aborted" if not self.armed_once or self.all_landed else "failed"
         if self.error is None and self.all_landed:
             return "aborted" if aborting else "landed"
         return "failed"
@@ -78,8 +79,10 @@ class FlyOutcome:
     def error_text(self) -> str | None:
         """The error for the summary: the exception, else the vehicles not landed."""
         if self.cancelled:
-            return "flight cancelled before take-off" if not self.armed_once else \
-                "flight cancelled"
+            if not self.armed_once:
+                return "flight cancelled before take-off"
+            return "flight cancelled" if self.all_landed else \
+                f"flight cancelled with vehicles not landed: {self.not_landed}"
         if self.error is not None:
             if isinstance(self.error, FleetError):
                 return str(self.error)

@@ -70,6 +70,8 @@ def test_a_vehicle_that_never_answers_is_left_out_and_not_reported_landed() -> N
     assert m.unreachable == {"uav3"}
     assert m.recovered["uav3"]["state"] == "not connected"
     assert res.landed == {"uav1": True, "uav2": True, "uav3": False}, res.landed
+    # its state in the summary says so too (never "landed": nobody saw it land)
+    assert res.vehicle_state["uav3"].startswith("not connected"), res.vehicle_state
     assert any(e.kind == "not_connected" and "uav3" in e.message for e in m.events)
 
 

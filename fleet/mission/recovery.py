@@ -82,10 +82,12 @@ class RecoveryMission(FleetMission):
         await attach_fleet(self)
 
     def result(self) -> FlightResult:
-        """As FleetMission's, but a vehicle that never answered is not reported landed."""
+        """As FleetMission's, but a vehicle that never answered is not reported landed (in
+        ``landed`` nor in ``vehicle_state``: its telemetry defaults read as disarmed)."""
         res = super().result()
         for vid in getattr(self, "unreachable", set()):
             res.landed[vid] = False
+            res.vehicle_state[vid] = "not connected (never answered: left to its own failsafe)"
         return res
 
     async def preflight(self) -> None:

@@ -5,7 +5,8 @@ A Hold there cannot be honoured (on the ground it was followed by the arm and ta
 the whole mission flown as if nothing was asked; in the climb the take-off timed out in Hold and
 the flight "failed" with "takeoff altitude not reached"), and a pause has no clock to stop:
 both are refused with a reason naming land / abort. ``reconfleet fly``'s Ctrl-C / SIGTERM during
-the take-off therefore lands at once, as the daemon's stop sequence does in TAKEOFF."""
+the take-off therefore lands at once, as the daemon's stop sequence does in TAKEOFF. A land or
+abort asked before the arm arms nothing."""
 
 from __future__ import annotations
 
@@ -78,3 +79,27 @@ def test_fly_ctrl_c_during_takeoff_lands_at_once(tmp_path: Path) -> None:
     assert "clock_started" not in kinds  # never went on to fly the plan
     summary = (rec.dir / "summary.json").read_text()
     assert '"outcome": "landed"' in summary and '"error": null' in summary, summary
+
+
+@pytest.mark.parametrize("verb", ["land", "abort"])
+def test_land_or_abort_before_the_arm_arms_nothing(verb: str) -> None:
+    """Asked in phase ``takeoff`` before the arm (the take-off parameters settle for a second):
+    nothing is armed. The request used to wait until after the arm and take-off command, so
+    the fleet left the ground only to come down again."""
+    plan = synthetic_plan(2, n_captures=1)
+    f = VtFlight(plan)
+    m = f.m
+    ever_armed: list[str] = []
+
+    async def scenario(f: VtFlight, task: object) -> None:
+        await f.until(lambda: m.phase == "takeoff", "phase takeoff")
+        assert not m.armed_once
+        f.sim.on_step.append(lambda: ever_armed.extend(
+            v.id for v in f.sim.vehicles if v.true_state().armed))
+        await (m.land() if verb == "land" else m.abort())
+
+    res = f.fly(scenario)
+    assert not ever_armed, sorted(set(ever_armed))
+    assert "armed" not in f.kinds() and "takeoff" not in f.kinds(), f.kinds()
+    assert res.phase == ("landed" if verb == "land" else "aborted"), res.phase
+    assert all(f.on_ground().values())

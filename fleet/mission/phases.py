@@ -83,6 +83,7 @@ async def takeoff_all(m: MissionCore) -> None:
                + ", ".join(v.id for v, s in zip(vs, switched, strict=True) if s))
     await asyncio.gather(*(m.vehicles[vid].set_takeoff_altitude(h) for vid, h in targets.items()))
     await asyncio.gather(*(v.wait_params_applied() for v in vs))
+    m.check_request()  # a land / abort asked meanwhile: nothing is armed
     m.armed_once = True  # from here on every failure ends in safe_end
     res = await asyncio.gather(*(v.arm() for v in vs), return_exceptions=True)
     bad = [r for r in res if isinstance(r, BaseException)]

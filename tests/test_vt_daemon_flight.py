@@ -187,3 +187,29 @@ def test_an_operator_abort_during_the_stop_hold_still_brings_the_fleet_down(
     summary = json.loads((vd.mission_dir / "summary.json").read_text())
     assert summary["final_state"] == "ABORTED" and set(summary["vehicle_state"].values()) == {
         "landed"}, summary
+
+
+def test_the_mission_directory_records_the_plan_flown_not_the_file_as_it_is_now(
+        tmp_path: Path) -> None:
+    """The plan file changes on disk between ``plan`` and ``start`` (tampered, or rewritten):
+    the daemon flies the plan it loaded and checked, so that is the plan.json its mission
+    directory keeps (a crash recovery flies its return legs from it). It copied the file."""
+    vd = VtDaemon(tmp_path, n=2)
+
+    async def scenario(vd: VtDaemon) -> None:
+        assert (await vd.command("plan", PLAN)).ok
+        await vd.state_is("PLANNED")
+        assert vd.ctx.plan_meta is not None
+        path = Path(vd.ctx.plan_meta["path"])
+        doc = json.loads(path.read_text())
+        doc["vehicles"][0]["launch"][0] += 50.0  # someone else's edit
+        path.write_text(json.dumps(doc))
+        assert (await vd.command("start")).ok
+        assert (await vd.command("abort")).ok  # in PREFLIGHT: nothing armed
+        await vd.flight_done()
+
+    vd.run(scenario)
+    assert vd.ctx.plan is not None
+    kept = json.loads((vd.mission_dir / "plan.json").read_text())
+    flown = [float(x) for x in vd.ctx.plan.vehicles[0].launch_enu]
+    assert kept["vehicles"][0]["launch"] == flown, (kept["vehicles"][0]["launch"], flown)

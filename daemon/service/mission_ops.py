@@ -124,7 +124,7 @@ class MissionController:
             mlog = await asyncio.to_thread(
                 MissionLog.create, self._missions_dir, cfg.fleet_id,
                 {"config": cfg.redacted(), "plan_path": meta["path"],
-                 "plan_check": check.to_dict()}, meta["path"])
+                 "plan_check": check.to_dict()}, meta["path"], plan)
         except (OSError, FleetError) as err:
             raise CommandRejected("start", f"cannot create the mission directory: {err}",
                                   state) from err

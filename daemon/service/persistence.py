@@ -34,17 +34,23 @@ recovered run (its telemetry figures) and says ``run`` and ``recovered``.
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from fleet.errors import FleetError
 from fleet.mission import MissionRecorder, find_unfinished, os_error_text
+from planner.errors import PlannerError
+from planner.io import plan_to_json
+
+if TYPE_CHECKING:
+    from planner.io import Plan
 
 log = logging.getLogger(__name__)
 
@@ -169,20 +175,26 @@ class MissionLog:
 
     @classmethod
     def create(cls, root_dir: str | Path, label: str, config_snapshot: dict[str, Any],
-               plan_path: str | Path | None) -> MissionLog:
-        """A new mission directory with its config snapshot and plan copy; on any failure the
+               plan_path: str | Path | None, plan: Plan | None = None) -> MissionLog:
+        """A new mission directory with its config snapshot and plan: ``plan`` (the one in
+        memory, the one flown) serialised, else a copy of ``plan_path``; on any failure the
         directory is removed again and ``FleetError`` names the cause (ENOSPC spelled out)."""
         rec = MissionRecorder.create(root_dir, label)
         try:
             rec.write_config_snapshot(config_snapshot)
-            if plan_path is not None:
+            if plan is not None:  # not re-read from disk: the file may have changed since
+                dst = rec.dir / "plan.json"
+                rec.write_plan(json.loads(plan_to_json(plan, str(plan_path or dst),
+                                                       plan_file=str(dst))))
+            elif plan_path is not None:
                 rec.write_plan(plan_path)
-        except OSError as err:
+        except (OSError, PlannerError) as err:
             rec.close()
             shutil.rmtree(rec.dir, ignore_errors=True)
             log.error("mission directory %s removed again: %s", rec.dir, err)
+            why = os_error_text(err) if isinstance(err, OSError) else str(err)
             raise FleetError(f"cannot write the mission directory {rec.dir}: "
-                             f"{os_error_text(err)}; nothing was kept") from err
+                             f"{why}; nothing was kept") from err
         return cls(rec)
 
     @classmethod

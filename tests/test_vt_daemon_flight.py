@@ -213,3 +213,28 @@ def test_the_mission_directory_records_the_plan_flown_not_the_file_as_it_is_now(
     kept = json.loads((vd.mission_dir / "plan.json").read_text())
     flown = [float(x) for x in vd.ctx.plan.vehicles[0].launch_enu]
     assert kept["vehicles"][0]["launch"] == flown, (kept["vehicles"][0]["launch"], flown)
+
+
+def test_a_phase_read_before_a_pause_does_not_undo_it(tmp_path: Path) -> None:
+    """The telemetry loop reads the fleet's phase in its snapshot, then awaits (the vehicles'
+    liveliness tokens: zenoh calls on a thread) before it hands that phase to ``follow_phase``;
+    the fleet may have paused meanwhile. A phase read before the pause ("executing") moved the
+    state machine from PAUSED back to EXECUTING: a status saying executing for a paused fleet.
+    The state follows the fleet's phase as it is when it is followed."""
+    vd = VtDaemon(tmp_path, n=2)
+
+    async def scenario(vd: VtDaemon) -> None:
+        m = await vd.plan_and_fly(PLAN, 1.0)
+        stale = str(m.phase)  # what a telemetry tick read before its await
+        assert stale == "executing"
+        r = await vd.command("pause", {"reason": "operator"})
+        assert r.ok and vd.state == "PAUSED", r
+        vd.missions.follow_phase(stale)  # the tick, after its await
+        assert vd.state == "PAUSED", vd.states()
+        assert (await vd.command("land")).ok
+        await vd.flight_done()
+
+    vd.run(scenario)
+    assert vd.on_ground()
+    states = vd.states()
+    assert states[states.index("PAUSED") + 1] == "RETURNING", states

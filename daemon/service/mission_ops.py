@@ -201,7 +201,12 @@ class MissionController:
     # ---- following the fleet --------------------------------------------------------------
     def follow_phase(self, phase: str | None) -> None:
         """Follow the fleet's phase CHANGES (edge-triggered: after an operator's resume the
-        fleet still says "paused" until its clock ramp ends; that is not a new pause)."""
+        fleet still says "paused" until its clock ramp ends; that is not a new pause). The
+        phase followed is the fleet's now: ``phase`` may have been read before an await (the
+        telemetry loop's snapshot) and be older than a pause that came meanwhile."""
+        m = self.ctx.mission
+        if m is not None:
+            phase = str(m.phase)
         if not phase or phase == self._last_phase:
             return
         self._last_phase = str(phase)

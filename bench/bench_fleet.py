@@ -4,7 +4,8 @@
     PX4_BUILD_DIR=../shared/px4-sih .venv/bin/python bench/bench_fleet.py --px4 [--minutes 10]
 
 With ``--px4`` every rate is flown twice, on the simulated fleet and on three real PX4 SITL (SIH)
-instances (private instance numbers 30-32, API ports 14860+; booted fresh for the run), and the
+instances (private instance numbers 30-32, API ports 14860+ unless ``--px4-instance-base`` /
+``--px4-port-base`` say otherwise; booted fresh for the run), and the
 figures are printed side by side. On PX4 the separation drift is commanded (uav1's setpoints
 are offset towards uav2 at 3 m/s: PX4 has no drift injection) instead of injected in the
 physics. ``--stalls N`` blocks the ground event loop for 200 ms N times while executing (a real
@@ -58,6 +59,7 @@ from bench_timer import aligned_timer_child, summary
 from fleet_figures import loop_period_s, phase_growth, report
 from fleet_scenario import ORIGIN, DriftingGenerator, long_plan
 from gil_probe import GilProbe  # bench/ is on sys.path: the script directory
+from send_probe import SendProbe
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
@@ -94,6 +96,7 @@ BRIDGE_AFTER_TICKS: float | None = None  # --bridge-after-ticks (None: the defau
 DEADMAN_PX4_S = 2.0  # --deadman-s: FlightTolerances.deadman_stall_s on PX4
 DEADMAN_SIM_S = 0.5  # --sim-deadman-s: the same on the simulated fleet
 GIL_PROBE_LATE_S: float | None = None  # --gil-probe (ms -> s): bench/gil_probe.py
+SEND_PROBE = False  # --send-probe: bench/send_probe.py
 WINDOW_S = 20.0  # --window-s: the windows of the per-window ours / floor ratio
 TICK_OPTIONS: dict[str, Any] = {}  # --loop-ticks / --switch-interval (FlightTolerances keys)
 
@@ -117,6 +120,9 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
     probe = GilProbe(GIL_PROBE_LATE_S) if GIL_PROBE_LATE_S is not None else None
     if probe is not None:  # run() hands this bound attribute to the setpoint thread
         m._thread_round = probe.wrap(m._thread_round)  # type: ignore[method-assign]
+    send_probe = SendProbe() if SEND_PROBE else None
+    if send_probe is not None:
+        send_probe.install(m)
     await m.connect()
     await m.preflight()
     task = asyncio.create_task(m.run())
@@ -254,7 +260,8 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
         "priority": stream_priority(m),
         "capture_rows": [{k: row.get(k) for k in CAPTURE_DIAG} for row in m.captures.manifest],
         "clock_start_s": m.clock.start_s,
-        "gil_probe": probe.table() if probe is not None else [],
+        "gil_probe": (probe.table() if probe is not None else [])
+        + (send_probe.table(wall0) if send_probe is not None else []),
         "wake_series_s": (list(stats.deadline_samples_s), list(stats.samples_s)),
         "sent_series_s": (list(stats.sent_deadline_samples_s), list(stats.sent_samples_s)),
     }
@@ -276,27 +283,33 @@ def _fleet(plan: Plan, base_port: int) -> FleetConfig:
                                  for i, v in enumerate(plan.vehicles)])
 
 
-def _with_floor(rate: float, run: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+def _with_floor(rate: float, run: Any, sends: int) -> tuple[dict[str, Any], dict[str, Any]]:
     """Run ``run(floor_grid)`` with the bare-timer floor measured in another process at the
     same moments: from ``floor_grid(deadline_s)`` on (the flight calls it once executing) it
-    wakes at the setpoint thread's own deadlines, in its scheduling class
+    wakes at the setpoint thread's own deadlines, in its scheduling class, and after each
+    wake-up sends ``sends`` (the vehicles) pre-built datagrams to a loopback sink
     (bench_timer.aligned_timer_child), until the flight has ended."""
     ctx = mp.get_context("spawn")
     floor_parent, floor_child = ctx.Pipe()
     tol = FlightTolerances().model_copy(update=TICK_OPTIONS)  # what the flight's thread gets
     sched = (tol.setpoint_sched_policy, tol.setpoint_sched_priority,
              tol.setpoint_sched_fallback_nice)
-    floor = ctx.Process(target=aligned_timer_child, args=(rate, floor_child, sched), daemon=True)
+    floor = ctx.Process(target=aligned_timer_child, args=(rate, floor_child, sched, sends),
+                        daemon=True)
     floor.start()
     try:
         r = run(lambda d: floor_parent.send(("grid", d)))
     finally:
         if floor.is_alive():
             floor_parent.send("stop")
-    deadlines, late = floor_parent.recv() if floor_parent.poll(10) else ([], [])
+    deadlines, late, sent_late = floor_parent.recv() if floor_parent.poll(10) else ([], [], [])
     floor.join(10)
     f: dict[str, Any] = dict(summary(late))
     f["series_s"] = (deadlines, late)
+    f["sent_series_s"] = (deadlines, sent_late)  # after ``sends`` loopback datagrams
+    f["sends"] = sends
+    f["sent_p50_ms"] = summary(sent_late)["p50_ms"]
+    f["sent_p99_ms"] = summary(sent_late)["p99_ms"]
     return r, f
 
 
@@ -313,10 +326,14 @@ def run_sim(plan: Plan, rate: float, port: int, minutes: float, stalls: int
         fleet = FleetConfig(vehicles=[vc.model_copy(update={"has_camera": True})
                                       for vc in _fleet(plan, port).vehicles])
         return _with_floor(rate, lambda grid: asyncio.run(
-            fly(plan, rate, fleet, parent, stalls, grid)))
+            fly(plan, rate, fleet, parent, stalls, grid)), len(plan.vehicles))
     finally:
         parent.send(("stop",))
         proc.join(10)
+
+
+PX4_INSTANCE_BASE = 30  # --px4-instance-base: PX4's instance numbers (lock files per number)
+PX4_PORT_BASE = 14860  # --px4-port-base: the API ports (instance i: PX4_PORT_BASE + i)
 
 
 def run_px4(plan: Plan, rate: float, minutes: float, stalls: int
@@ -328,17 +345,20 @@ def run_px4(plan: Plan, rate: float, minutes: float, stalls: int
     if build is None:
         raise SystemExit("--px4 needs PX4_BUILD_DIR (a PX4 SITL build, or ../shared/px4-sih)")
     with tempfile.TemporaryDirectory(prefix="bench-px4-") as tmp:
-        px4 = Px4Fleet(build, Path(tmp), len(plan.vehicles), 30, 14860, homes_for(plan))
+        px4 = Px4Fleet(build, Path(tmp), len(plan.vehicles), PX4_INSTANCE_BASE, PX4_PORT_BASE,
+                       homes_for(plan))
         try:
             px4.start()
             return _with_floor(rate, lambda grid: asyncio.run(
-                fly(plan, rate, px4.fleet(), None, stalls, grid)))
+                fly(plan, rate, px4.fleet(), None, stalls, grid)), len(plan.vehicles))
         finally:
             px4.stop()
 
 
 def main() -> int:
     global BRIDGE_AFTER_TICKS, DEADMAN_PX4_S, DEADMAN_SIM_S, WINDOW_S, GIL_PROBE_LATE_S
+    global SEND_PROBE
+    global PX4_INSTANCE_BASE, PX4_PORT_BASE
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -346,6 +366,11 @@ def main() -> int:
     ap.add_argument("--rates", default="20,50")
     ap.add_argument("--base-port", type=int, default=15300)
     ap.add_argument("--px4", action="store_true", help="also fly each rate on PX4 SITL (SIH)")
+    ap.add_argument("--px4-instance-base", type=int, default=PX4_INSTANCE_BASE,
+                    help="with --px4: the first PX4 instance number (sih_start.sh INSTANCE_BASE; "
+                    "two runs at once need different ones)")
+    ap.add_argument("--px4-port-base", type=int, default=PX4_PORT_BASE,
+                    help="with --px4: the first API port (sih_start.sh API_PORT_BASE)")
     ap.add_argument("--stalls", type=int, default=0, help="200 ms ground stalls to inject")
     ap.add_argument("--no-sim", action="store_true", help="with --px4: PX4 only")
     ap.add_argument("--bridge-after-ticks", type=float, default=None,
@@ -362,6 +387,10 @@ def main() -> int:
                     "off), to compare with the setpoint thread")
     ap.add_argument("--sched", choices=("normal", "fifo", "rr"), default=None,
                     help="FlightTolerances.setpoint_sched_policy (the floor gets the same)")
+    ap.add_argument("--sched-priority", type=int, default=None,
+                    help="FlightTolerances.setpoint_sched_priority (the floor gets the same)")
+    ap.add_argument("--sched-others-priority", type=int, default=None,
+                    help="FlightTolerances.setpoint_sched_others_priority")
     ap.add_argument("--sched-others", choices=("on", "off"), default=None,
                     help="FlightTolerances.setpoint_sched_others")
     ap.add_argument("--capture-at-plan", choices=("on", "off"), default=None,
@@ -379,8 +408,13 @@ def main() -> int:
     ap.add_argument("--gil-probe", type=float, default=None, metavar="MS",
                     help="diagnosis: which threads' frames go with wake-ups later than MS "
                     "(bench/gil_probe.py; the probe delays the sends, keep no figures)")
+    ap.add_argument("--send-probe", action="store_true",
+                    help="diagnosis: the setpoint round after the wake-up split into its "
+                    "parts (bench/send_probe.py; delays the sends a little, keep no figures)")
     args = ap.parse_args()
+    SEND_PROBE = args.send_probe
     WINDOW_S = args.window_s
+    PX4_INSTANCE_BASE, PX4_PORT_BASE = args.px4_instance_base, args.px4_port_base
     if args.gil_probe is not None:
         GIL_PROBE_LATE_S = args.gil_probe * 1e-3
 
@@ -389,6 +423,10 @@ def main() -> int:
         TICK_OPTIONS["setpoint_thread"] = False
     if args.sched is not None:
         TICK_OPTIONS["setpoint_sched_policy"] = args.sched
+    if args.sched_priority is not None:
+        TICK_OPTIONS["setpoint_sched_priority"] = args.sched_priority
+    if args.sched_others_priority is not None:
+        TICK_OPTIONS["setpoint_sched_others_priority"] = args.sched_others_priority
     if args.sched_others is not None:
         TICK_OPTIONS["setpoint_sched_others"] = args.sched_others == "on"
     if args.capture_at_plan is not None:

@@ -72,32 +72,79 @@ def timer_child(rate_hz: float, seconds: float, conn: Any,
     conn.send(timer_lateness(rate_hz, seconds, conn))
 
 
-def aligned_timer_child(rate_hz: float, conn: Any, sched: tuple[Any, ...] = ("normal",)
-                        ) -> None:
+#: the floor's stand-in for one setpoint: MAVSDK sends SET_POSITION_TARGET_LOCAL_NED as one
+#: MAVLink 2 datagram (10 header + 53 payload + 2 checksum bytes) with one sendto per vehicle
+SETPOINT_DATAGRAM_BYTES = 65
+_DRAIN_BYTES = 4096  # the sink's receive buffer per read (a datagram is far smaller)
+
+
+def _loopback_sink() -> tuple[Any, Any]:
+    """A UDP socket on 127.0.0.1 drained by a daemon thread (as PX4's receiver drains its
+    port), started before the caller raises its own class, so the drain runs at the normal
+    class; returns (socket, its address)."""
+    import socket
+    import threading
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind(("127.0.0.1", 0))
+
+    def drain() -> None:
+        while True:
+            try:
+                sink.recv(_DRAIN_BYTES)
+            except OSError:
+                return
+
+    threading.Thread(target=drain, name="floor-sink", daemon=True).start()
+    return sink, sink.getsockname()
+
+
+def aligned_timer_child(rate_hz: float, conn: Any, sched: tuple[Any, ...] = ("normal",),
+                        sends: int = 0) -> None:
     """Child-process entry: wait for ``("grid", t0_s)`` (a deadline of the setpoint thread,
     CLOCK_MONOTONIC), then wake at ``t0_s + k / rate_hz`` (the setpoint thread's own deadlines,
-    from the next one on) until any further message; send back ``(deadlines_s, lateness_s)``.
-    A first message that is not a grid ends it with nothing measured. ``sched``: as
-    ``timer_child``."""
+    from the next one on) until any further message; send back ``(deadlines_s, lateness_s,
+    sent_lateness_s)``. A first message that is not a grid ends it with nothing measured.
+    ``sched``: as ``timer_child``.
+
+    ``sends``: after each wake-up the floor does what the setpoint thread's round must do at
+    least, ``sends`` datagrams of ``SETPOINT_DATAGRAM_BYTES`` built before the sleep, one
+    ``sendto`` each from a socket of its own (MAVSDK's one connection per vehicle), to a
+    drained loopback sink; ``sent_lateness_s`` is the deadline until the last one left (the
+    like-for-like yardstick of the send lateness, ``TickStats.sent_samples_s``). 0: no send,
+    ``sent_lateness_s`` is the wake-up lateness (the floor's wake-up is its send)."""
+    import socket
+    sink, addr = _loopback_sink() if sends > 0 else (None, None)
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(sends)]
+    payload = bytes(SETPOINT_DATAGRAM_BYTES)
     raise_thread_priority(*sched)
     msg = conn.recv()
     if not (isinstance(msg, tuple) and msg and msg[0] == "grid"):
-        conn.send(([], []))
+        conn.send(([], [], []))
         return
     period = 1.0 / rate_hz
     t0 = float(msg[1])
     k = max(1, int((time.monotonic() - t0) // period) + 1)
     deadlines: list[float] = []
     late: list[float] = []
+    sent_late: list[float] = []
     while not conn.poll():
         deadline = t0 + k * period
         delay = deadline - time.monotonic()
         if delay > 0:
             time.sleep(delay)  # what MonotonicTime.sleep_until_blocking does
-        late.append(max(0.0, time.monotonic() - deadline))
+        woke = time.monotonic()
+        for s in socks:
+            s.sendto(payload, addr)
+        sent = time.monotonic() if socks else woke
+        late.append(max(0.0, woke - deadline))
+        sent_late.append(max(0.0, sent - deadline))
         deadlines.append(deadline)
         k += 1 + max(0, int((time.monotonic() - (t0 + (k + 1) * period)) // period))
-    conn.send((deadlines, late))
+    conn.send((deadlines, late, sent_late))
+    for s in socks:
+        s.close()
+    if sink is not None:
+        sink.close()
 
 
 def paired_ratios(ours_deadlines_s: Any, ours_s: Any, floor_deadlines_s: Any, floor_s: Any,

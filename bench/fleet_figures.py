@@ -68,9 +68,19 @@ def report(name: str, r: dict[str, Any], f: dict[str, Any], window_s: float) -> 
           f"thread's deadlines and class, no work): p99 {f['p99_ms']:.2f} ms, max "
           f"{f['max_ms']:.1f} ms, {f['late_pct']:.1f} % of wake-ups later than 5 ms (ours: "
           f"{100.0 * r['late_ticks'] / r['ticks']:.1f} %)")
-    for what, key in (("wake-up", "wake_series_s"), ("send", "sent_series_s")):
-        pr = paired_ratios(*r[key], *f["series_s"], r["rate_hz"], window_s)
-        r[f"{key[:-9]}_paired"] = {k: v for k, v in pr.items() if k != "windows"}
+    # the send against the floor's own send (``sends`` loopback datagrams after its wake-up:
+    # like for like), and, as before that floor existed, against the floor's bare wake-up
+    sends = f.get("sends", 0)
+    rows = [("wake-up", "wake_series_s", "series_s", "wake"),
+            (f"send (floor: wake-up + {sends} loopback sends)", "sent_series_s",
+             "sent_series_s", "sent"),
+            ("send against the floor's bare wake-up (as before)", "sent_series_s", "series_s",
+             "sent_vs_wake")] if sends else [
+        ("wake-up", "wake_series_s", "series_s", "wake"),
+        ("send", "sent_series_s", "series_s", "sent")]
+    for what, key, fkey, name in rows:
+        pr = paired_ratios(*r[key], *f[fkey], r["rate_hz"], window_s)
+        r[f"{name}_paired"] = {k: v for k, v in pr.items() if k != "windows"}
         if "median" not in pr:
             print(f"{what} lateness vs floor: no paired ticks ({pr['pairs']} pairs)")
             continue
@@ -83,9 +93,11 @@ def report(name: str, r: dict[str, Any], f: dict[str, Any], window_s: float) -> 
               f"p99 {pr['excess_p99_s'] * 1e3:+.3f} ms")
     if r["sent_ticks"]:
         print(f"send lateness (the tick's last setpoint handed to MAVSDK, which sends it at "
-              f"once; the floor's wake-up is its send): p50 {r['sent_p50_ms']:.2f} ms, p99 "
+              f"once): p50 {r['sent_p50_ms']:.2f} ms, p99 "
               f"{r['sent_p99_ms']:.2f} ms, max {r['sent_max_ms']:.1f} ms over "
-              f"{r['sent_ticks']} rounds")
+              f"{r['sent_ticks']} rounds; the floor's (after {sends} sends) p50 "
+              f"{f.get('sent_p50_ms', f['p50_ms']):.2f} ms, p99 "
+              f"{f.get('sent_p99_ms', f['p99_ms']):.2f} ms")
         print(f"wake-up lateness p50 {r['tick_p50_ms']:.2f} ms; floor p50 {f['p50_ms']:.2f} ms; "
               f"setpoints sent as prepared before the sleep {r['sent_prepared']}, computed at "
               f"the wake-up {r['sent_live']}")

@@ -1,0 +1,71 @@
+"""Where the setpoint round's time goes after the wake-up (bench/bench_fleet.py --send-probe).
+
+``SendProbe.install(m)`` wraps the mission's setpoint-thread round (``_thread_round``) and
+``fleet.link.offboard_direct.DirectOffboard.send`` (the C call of every prepared setpoint) with
+``time.monotonic`` reads, and splits each round into: the wake-up (``Tick.now_s``, the clock's
+first read after the sleep) to the round's entry, the entry to the first C call, every C call,
+the gaps between them, and the last call's end to the round's return. ``table()`` gives each
+segment's p50 / p90 / p99. Diagnosis only: the reads (~1 us each) delay the sends a little, so
+figures of a probed run are not kept.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from fleet.link.offboard_direct import DirectOffboard
+
+
+class SendProbe:
+    def __init__(self) -> None:
+        self.rounds: list[tuple[float, float, list[tuple[float, float]], float]] = []
+        self._calls: list[tuple[float, float]] = []
+
+    def install(self, m: Any) -> None:
+        """Wrap ``m._thread_round`` and ``DirectOffboard.send`` (class-wide)."""
+        real_send = DirectOffboard.send
+        calls = self._calls
+
+        def send(self_: DirectOffboard, packed: Any) -> None:
+            t0 = time.monotonic()
+            real_send(self_, packed)
+            calls.append((t0, time.monotonic()))
+
+        DirectOffboard.send = send  # type: ignore[method-assign]
+        real_round: Callable[[Any], float | None] = m._thread_round
+
+        def round_(tick: Any) -> float | None:
+            calls.clear()
+            enter = time.monotonic()
+            out = real_round(tick)
+            self.rounds.append((tick.now_s, enter, list(calls), time.monotonic()))
+            return out
+
+        m._thread_round = round_
+
+    def table(self, since_s: float = 0.0) -> list[str]:
+        """Per segment p50 / p90 / p99 (ms) over the rounds with 3 C calls after ``since_s``."""
+        seg: dict[str, list[float]] = {"wake->enter": [], "enter->call1": [], "call": [],
+                                       "between calls": [], "last call->return": [],
+                                       "wake->last call end": []}
+        for woke, enter, calls, ret in self.rounds:
+            if woke < since_s or len(calls) < 2:
+                continue
+            seg["wake->enter"].append(enter - woke)
+            seg["enter->call1"].append(calls[0][0] - enter)
+            seg["call"].extend(b - a for a, b in calls)
+            seg["between calls"].extend(calls[i + 1][0] - calls[i][1]
+                                        for i in range(len(calls) - 1))
+            seg["last call->return"].append(ret - calls[-1][1])
+            seg["wake->last call end"].append(calls[-1][1] - woke)
+        out = []
+        for name, xs in seg.items():
+            if xs:
+                p = np.percentile(np.array(xs) * 1e3, [50, 90, 99])
+                out.append(f"{name}: p50 {p[0]:.3f} ms, p90 {p[1]:.3f} ms, p99 {p[2]:.3f} ms "
+                           f"({len(xs)})")
+        return out

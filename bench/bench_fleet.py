@@ -389,8 +389,6 @@ def main() -> int:
                     help="FlightTolerances.setpoint_sched_policy (the floor gets the same)")
     ap.add_argument("--sched-priority", type=int, default=None,
                     help="FlightTolerances.setpoint_sched_priority (the floor gets the same)")
-    ap.add_argument("--sched-others-priority", type=int, default=None,
-                    help="FlightTolerances.setpoint_sched_others_priority")
     ap.add_argument("--sched-others", choices=("on", "off"), default=None,
                     help="FlightTolerances.setpoint_sched_others")
     ap.add_argument("--capture-at-plan", choices=("on", "off"), default=None,
@@ -425,8 +423,6 @@ def main() -> int:
         TICK_OPTIONS["setpoint_sched_policy"] = args.sched
     if args.sched_priority is not None:
         TICK_OPTIONS["setpoint_sched_priority"] = args.sched_priority
-    if args.sched_others_priority is not None:
-        TICK_OPTIONS["setpoint_sched_others_priority"] = args.sched_others_priority
     if args.sched_others is not None:
         TICK_OPTIONS["setpoint_sched_others"] = args.sched_others == "on"
     if args.capture_at_plan is not None:

@@ -1,9 +1,10 @@
 """Where the setpoint round's time goes after the wake-up (bench/bench_fleet.py --send-probe).
 
-``SendProbe.install(m)`` wraps the mission's setpoint-thread round (``_thread_round``) and
+``SendProbe.install(m)`` wraps the setpoint thread's first act after a wake-up
+(``FleetMission._thread_send_first``: the prepared setpoints) and
 ``fleet.link.offboard_direct.DirectOffboard.send`` (the C call of every prepared setpoint) with
-``time.monotonic`` reads, and splits each round into: the wake-up (``Tick.now_s``, the clock's
-first read after the sleep) to the round's entry, the entry to the first C call, every C call,
+``time.monotonic`` reads, and splits each round into: the wake-up (the clock's first read after
+the sleep) to the round's entry, the entry to the first C call, every C call,
 the gaps between them, and the last call's end to the round's return. ``table()`` gives each
 segment's p50 / p90 / p99. Diagnosis only: the reads (~1 us each) delay the sends a little, so
 figures of a probed run are not kept.
@@ -26,7 +27,7 @@ class SendProbe:
         self._calls: list[tuple[float, float]] = []
 
     def install(self, m: Any) -> None:
-        """Wrap ``m._thread_round`` and ``DirectOffboard.send`` (class-wide)."""
+        """Wrap ``m._thread_send_first`` and ``DirectOffboard.send`` (class-wide)."""
         real_send = DirectOffboard.send
         calls = self._calls
 
@@ -36,16 +37,16 @@ class SendProbe:
             calls.append((t0, time.monotonic()))
 
         DirectOffboard.send = send  # type: ignore[method-assign]
-        real_round: Callable[[Any], float | None] = m._thread_round
+        real_first: Callable[[float, float], float | None] = m._thread_send_first
 
-        def round_(tick: Any) -> float | None:
+        def first(deadline_s: float, woke_s: float) -> float | None:
             calls.clear()
             enter = time.monotonic()
-            out = real_round(tick)
-            self.rounds.append((tick.now_s, enter, list(calls), time.monotonic()))
+            out = real_first(deadline_s, woke_s)
+            self.rounds.append((woke_s, enter, list(calls), time.monotonic()))
             return out
 
-        m._thread_round = round_
+        m._thread_send_first = first
 
     def table(self, since_s: float = 0.0) -> list[str]:
         """Per segment p50 / p90 / p99 (ms) over the rounds with 3 C calls after ``since_s``."""

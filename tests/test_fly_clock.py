@@ -165,6 +165,40 @@ def test_thread_ticks_keep_the_same_deadlines_late_and_skip_rules() -> None:
     assert c.stats.max_lateness_s == pytest.approx(0.05)
 
 
+def test_thread_ticks_call_send_first_at_the_wake_up_before_the_tick() -> None:
+    """``run_ticks``' ``send_first(deadline_s, woke_s)`` runs after each wake-up before the
+    tick is built and ``on_tick`` runs; its time is the tick's send time when ``on_tick``
+    sends nothing, ``on_tick``'s otherwise."""
+    import threading
+
+    ft = FakeTime(0.0)
+    c = Clock(ft)
+    c.start()
+    stop = threading.Event()
+    calls: list[tuple[str, float, float]] = []
+
+    def send_first(deadline_s: float, woke_s: float) -> float | None:
+        calls.append(("first", deadline_s, woke_s))
+        ft.advance(0.001)  # its sends take 1 ms
+        return ft.now()
+
+    def on_tick(tick) -> float | None:  # type: ignore[no-untyped-def]
+        calls.append(("tick", tick.deadline_s, tick.now_s))
+        if tick.index == 2:
+            ft.advance(0.002)
+            return ft.now()  # it sent something too: its time counts
+        if tick.index >= 3:
+            stop.set()
+        return None
+
+    c.run_ticks(10.0, on_tick, stop, send_first=send_first)
+    assert [k for k, _, _ in calls] == ["first", "tick"] * 4
+    for (_, d1, w1), (_, d2, w2) in zip(calls[::2], calls[1::2], strict=True):
+        assert d1 == d2 and w1 == w2 == pytest.approx(d1)  # the same wake-up, on time
+    assert list(c.stats.sent_samples_s) == pytest.approx([0.001, 0.001, 0.003, 0.001])
+    assert list(c.stats.samples_s) == pytest.approx([0.0] * 4)  # the wake-up, not the send
+
+
 def test_tick_thread_sets_and_restores_the_switch_interval_and_stops_clean() -> None:
     import sys
     import threading

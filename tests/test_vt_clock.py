@@ -4,6 +4,7 @@ it: asyncio's own waits, the mission clock's ticks and the thread-less dead-man.
 from __future__ import annotations
 
 import asyncio
+import copy
 import sys
 from pathlib import Path
 from typing import Any
@@ -156,6 +157,15 @@ def test_prepared_round_sends_what_was_prepared_only_when_nothing_changed() -> N
         pr.send(tick(d4))
         r.stream, r.offboard_ok = StreamMode.PLAN, True  # (no time passed: the flight goes on)
         assert [vid for vid, _ in sent] == ["uav2"]  # nothing to a stopped stream
+        d5 = d4 + 0.05
+        pr.prepare(d5)
+        m.generators["uav1"] = copy.copy(m.runs["uav1"].gen)  # replaced (the bench's drift)
+        sent.clear()
+        n_live = pr.sent_live
+        pr.send(tick(d5))
+        # the prepared one first, the replaced generator's computed after it
+        assert [vid for vid, _ in sent] == ["uav2", "uav1"] and pr.sent_live == n_live + 1
+        assert np.allclose(sent[1][1].pos_ned, live("uav1", d5).pos_ned)
         checked.append("ok")
         await m.land()  # the rest of the plan is not this test's subject
 
@@ -208,6 +218,66 @@ def test_prepared_round_packed_hands_the_packed_setpoint_to_send_packed() -> Non
         pr.prepare(d2)
         pr.send(Tick(1, d2, d2 + 0.2, 0.2, m.clock.state_at(d2 + 0.2)))  # late: live
         assert [k for k, _ in calls] == ["live"] and pr.sent_live == 1
+        checked.append("ok")
+        await m.land()
+
+    res = flight.fly(scenario)
+    assert checked == ["ok"] and all(res.landed.values())
+
+
+def test_prepared_round_send_first_sends_the_prepared_ones_and_send_only_the_rest() -> None:
+    """The setpoint thread's first act after a wake-up (``send_first`` after ``arm``): the
+    setpoints prepared for that deadline that are still valid and nothing else; ``send`` of the
+    same tick then sends only what it left (here: nothing, or a stopped stream restarted in
+    another mode); a wake-up later than ``max_late_s`` sends none first, all of them live."""
+    from fleet.mission import PreparedRound, StreamMode
+    from fleet.stream import Tick
+
+    flight = VtFlight(synthetic_plan(2, n_captures=1))
+    sent: list[str] = []
+    checked: list[str] = []
+
+    async def scenario(f: VtFlight, task: Any) -> None:
+        m = f.m
+        await f.executing(1.0)
+        for vid, v in m.vehicles.items():
+            real = v.send_setpoint
+            v.send_setpoint = (lambda sp, vid=vid, real=real:  # type: ignore[method-assign]
+                               (sent.append(vid), real(sp))[1])
+        pr = PreparedRound(m, max_late_s=0.005)
+
+        def tick(deadline_s: float, late_s: float = 0.0) -> Tick:
+            now = deadline_s + late_s
+            return Tick(0, deadline_s, now, late_s, m.clock.state_at(now))
+
+        d = m.clock.now_s() + 0.05
+        pr.prepare(d)
+        sent.clear()
+        pr.arm(d, d + 0.001)
+        pr.send_first()
+        assert sorted(sent) == ["uav1", "uav2"] and pr.first_sent == 2
+        assert not pr.rest(tick(d, 0.001))
+        pr.send(tick(d, 0.001))
+        assert len(sent) == 2 and pr.last_sent == 0 and pr.sent_live == 0
+        d2 = d + 0.05
+        pr.prepare(d2)
+        m.runs["uav2"].stream = StreamMode.HOVER  # another mode: not the prepared plan
+        m.runs["uav2"].hover_enu = m.samples()["uav2"].pos_enu
+        sent.clear()
+        pr.arm(d2, d2)
+        pr.send_first()
+        assert sent == ["uav1"] and pr.rest(tick(d2))
+        pr.send(tick(d2))
+        assert sent == ["uav1", "uav2"] and pr.last_sent == 1 and pr.sent_live == 1
+        m.runs["uav2"].stream = StreamMode.PLAN
+        d3 = d2 + 0.05
+        pr.prepare(d3)
+        sent.clear()
+        pr.arm(d3, d3 + 0.2)  # late (a stall): nothing prepared goes out
+        pr.send_first()
+        assert sent == [] and pr.first_sent == 0 and pr.rest(tick(d3, 0.2))
+        pr.send(tick(d3, 0.2))
+        assert sorted(sent) == ["uav1", "uav2"] and pr.sent_live == 3
         checked.append("ok")
         await m.land()
 

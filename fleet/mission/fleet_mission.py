@@ -227,6 +227,7 @@ class FleetMission(MissionCore):
         stream = TickThread(self.clock, self.tol.setpoint_rate_hz, self._thread_round,
                             self.tol.late_tick_s, self.tol.gil_switch_interval_s,
                             prepare=self.prepared.prepare if self.prepared else None,
+                            send_first=self._thread_send_first if self.prepared else None,
                             sched_policy=self.tol.setpoint_sched_policy,
                             sched_priority=self.tol.setpoint_sched_priority,
                             sched_fallback_nice=self.tol.setpoint_sched_fallback_nice,
@@ -312,13 +313,29 @@ class FleetMission(MissionCore):
                 continue
             self._captures_due(self.clock.state_at(tick.now_s).tau_s)
 
-    def _thread_round(self, tick: Tick) -> float | None:
-        """The setpoint thread's tick: one round through the dead-man (nothing once tripped);
-        the time the round's setpoints left (None: none sent)."""
+    def _thread_send_first(self, deadline_s: float, woke_s: float) -> float | None:
+        """The setpoint thread's first act after a wake-up: the setpoints prepared for
+        ``deadline_s`` that are still valid, through the dead-man (nothing once tripped); the
+        time they left (None: none sent). ``_thread_round`` sends the rest."""
         prepared = self.prepared
-        send = (lambda: prepared.send(tick)) if prepared is not None else (
-            lambda: self._send_setpoints(tick.now_s, tick.state))
-        if self.deadman.stream_round(send):
+        assert prepared is not None
+        prepared.arm(deadline_s, woke_s)
+        if self.deadman.stream_round(prepared.send_first) and prepared.first_sent:
+            return self.clock.now_s()
+        return None
+
+    def _thread_round(self, tick: Tick) -> float | None:
+        """The setpoint thread's tick: one round through the dead-man (nothing once tripped) of
+        what ``_thread_send_first`` did not send; the time the round's setpoints left (None:
+        none sent by this round)."""
+        prepared = self.prepared
+        if prepared is None:
+            if self.deadman.stream_round(lambda: self._send_setpoints(tick.now_s, tick.state)):
+                return self.clock.now_s()
+            return None
+        if not prepared.rest(tick):  # send_first sent every streaming vehicle's
+            return None
+        if self.deadman.stream_round(lambda: prepared.send(tick)) and prepared.last_sent:
             return self.clock.now_s()
         return None
 

@@ -24,6 +24,15 @@ With ``packed`` (``FlightTolerances.setpoint_send_gil_held``) ``prepare`` also p
 setpoint for the link (``VehicleLink.pack_setpoint``: MAVSDK's C structs) and ``send`` hands it
 over with ``send_packed``, which keeps the GIL through the C call (fleet.link.offboard_direct):
 the round then takes the GIL once at the wake-up instead of once more after every vehicle's send.
+``prepare`` binds each setpoint to its link's send (one ``functools.partial``) and keeps what the
+checks compare. The setpoint thread sends them with ``send_first`` (after ``arm(deadline_s,
+woke_s)``), the first thing it does after the wake-up, before the tick is even counted
+(``Clock.run_ticks``' ``send_first``): after the wake-up the thread can be preempted, so every
+line there is send lateness (measured, bench/send_probe.py: before this the tick's bookkeeping
+and the round's set-up took as long as the three C calls). A prepared vehicle then costs a lock,
+a few identity checks and that one call. ``send(tick)`` sends the rest: every streaming vehicle
+``send_first`` did not send for that deadline (called alone, e.g. by a test, it sends the
+prepared ones too, first).
 
 Otherwise (late, another mode, anything changed, nothing prepared) the setpoint is computed
 for the time the tick runs, exactly as ``send_round`` does, so a late tick (a stall) never sends
@@ -33,12 +42,16 @@ a setpoint computed for a deadline long past.
 from __future__ import annotations
 
 import logging
+import math
+import operator
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from functools import partial
+from typing import TYPE_CHECKING
 
 from fleet.mission.vehicle_run import StreamMode, VehicleRun
 from fleet.stream.clock import ClockState, Tick
-from fleet.stream.setpoints import Setpoint
+from fleet.stream.setpoints import Setpoint, SetpointGenerator
 
 if TYPE_CHECKING:
     from fleet.mission.core import MissionCore
@@ -76,13 +89,6 @@ def _send(m: MissionCore, vid: str, sp: Setpoint) -> None:
         log.debug("%s: setpoint not sent: %s", vid, err)
 
 
-def _send_packed(m: MissionCore, vid: str, packed: Any) -> None:
-    try:
-        m.vehicles[vid].send_packed(packed)
-    except Exception as err:
-        log.debug("%s: setpoint not sent: %s", vid, err)
-
-
 def send_round(m: MissionCore, now_s: float, st: ClockState) -> None:
     """Every streaming vehicle's setpoint for ``now_s`` (see the module docstring)."""
     rst = m.return_clock.state_at(now_s) if m.return_clock else None
@@ -96,75 +102,148 @@ def send_round(m: MissionCore, now_s: float, st: ClockState) -> None:
                 _send(m, vid, sp)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class _Prepared:
-    deadline_s: float
-    inputs: tuple[object, ...]  # what the setpoint was computed from (compared by identity)
+    vehicle_id: str
+    run: VehicleRun  # the run it was prepared for (a run replaced meanwhile is not this one)
+    gen: SetpointGenerator  # the generator and its inputs it was computed from (identity)
+    gen_inputs: tuple[object, ...]
+    schedule: object  # the mission clock's rate schedule it was computed with (identity)
     setpoint: Setpoint
-    packed: Any  # VehicleLink.pack_setpoint's, or None (sent with send_setpoint)
-
-
-def _plan_inputs(m: MissionCore, r: VehicleRun) -> tuple[object, ...]:
-    gen = r.gen
-    return (gen, m.clock.schedule, *gen.inputs)
+    send: Callable[[], None]  # the link's send with the (packed) setpoint bound: one call
 
 
 def _same(a: tuple[object, ...], b: tuple[object, ...]) -> bool:
-    return len(a) == len(b) and all(x is y for x, y in zip(a, b, strict=True))
+    return len(a) == len(b) and all(map(operator.is_, a, b))
 
 
 class PreparedRound:
     """The setpoint thread's round with the plan's setpoints computed before it sleeps (see the
-    module docstring). ``prepare`` and ``send`` are called from that thread only."""
+    module docstring). ``prepare``, ``arm``, ``send_first``, ``rest`` and ``send`` are called
+    from that thread only."""
 
     def __init__(self, m: MissionCore, max_late_s: float, packed: bool = False) -> None:
         self.m = m
         self.max_late_s = max_late_s
         self.packed = packed
+        self._deadline_s = math.nan  # what the prepared setpoints are for
         self._prepared: dict[str, _Prepared] = {}
+        self._entries: tuple[_Prepared, ...] = ()
+        self._armed = (math.nan, math.nan)  # arm(): the wake-up send_first is for
+        self._first_deadline_s = math.nan  # the deadline send_first last sent for
+        self._first_sent: list[str] = []  # and the vehicles it sent
         self.sent_prepared = 0  # setpoints sent as prepared (figures: bench/bench_fleet.py)
         self.sent_live = 0  # computed at the wake-up (late tick, a change, another mode)
+        self.last_sent = 0  # what the last send() sent
 
     def prepare(self, deadline_s: float) -> None:
-        """The plan's setpoint at ``deadline_s`` of every vehicle streaming it now."""
+        """The plan's setpoint at ``deadline_s`` of every vehicle streaming it now, packed and
+        bound to its link's send call, so that the wake-up only checks and calls."""
         m = self.m
+        schedule = m.clock.schedule
         st = m.clock.state_at(deadline_s)
         out: dict[str, _Prepared] = {}
         for vid, r in list(m.runs.items()):
             if r.stream != StreamMode.PLAN or r.generator is None:
                 continue
-            inputs = _plan_inputs(m, r)
-            sp = r.gen.at(st)
-            out[vid] = _Prepared(deadline_s, inputs, sp,
-                                 m.vehicles[vid].pack_setpoint(sp) if self.packed else None)
+            gen = r.gen
+            inputs = gen.inputs
+            sp = gen.at(st)
+            link = m.vehicles[vid]
+            send = partial(link.send_packed, link.pack_setpoint(sp)) if self.packed \
+                else partial(link.send_setpoint, sp)
+            out[vid] = _Prepared(vid, r, gen, inputs, schedule, sp, send)
         self._prepared = out
+        self._entries = tuple(out.values())
+        self._deadline_s = deadline_s
+
+    def _valid(self, p: _Prepared, deadline_s: float, schedule: object) -> bool:
+        """``p`` may go out for ``deadline_s`` (call with ``p.run.send_lock`` held)."""
+        r = p.run
+        return (self._deadline_s == deadline_s and r.stream == StreamMode.PLAN
+                and p.schedule is schedule and r.generator is p.gen
+                and self.m.runs.get(p.vehicle_id) is r and _same(p.gen_inputs, p.gen.inputs))
+
+    def arm(self, deadline_s: float, woke_s: float) -> None:
+        """The wake-up the next ``send_first`` is for."""
+        self._armed = (deadline_s, woke_s)
+
+    def send_first(self) -> None:
+        """The prepared setpoints still valid for the armed wake-up, nothing else: what the
+        setpoint thread does first after it woke (``Clock.run_ticks``' ``send_first``, through
+        the dead-man). A wake-up later than ``max_late_s`` sends none (``send`` computes them
+        for the time it runs). ``first_sent`` is what it sent."""
+        deadline_s, woke_s = self._armed
+        sent: list[str] = []
+        self._first_deadline_s, self._first_sent = deadline_s, sent
+        if woke_s - deadline_s > self.max_late_s:
+            return
+        schedule = self.m.clock.schedule  # read once: a pause replaces it
+        for p in self._entries:
+            with p.run.send_lock:
+                if self._valid(p, deadline_s, schedule):
+                    try:
+                        p.send()
+                    except Exception as err:
+                        log.debug("%s: setpoint not sent: %s", p.vehicle_id, err)
+                    sent.append(p.vehicle_id)
+        self.sent_prepared += len(sent)
+
+    @property
+    def first_sent(self) -> int:
+        """How many setpoints the last ``send_first`` sent."""
+        return len(self._first_sent)
+
+    def _skip(self, tick: Tick) -> list[str]:
+        return self._first_sent if self._first_deadline_s == tick.deadline_s else []
+
+    def rest(self, tick: Tick) -> bool:
+        """Whether a vehicle streams that ``send_first`` did not send for ``tick``."""
+        skip = self._skip(tick)
+        return any(r.stream is not None and vid not in skip for vid, r in list(
+            self.m.runs.items()))
 
     def send(self, tick: Tick) -> None:
-        """Tick ``tick``'s round: the prepared setpoints where still valid, else computed now."""
+        """Tick ``tick``'s round but what ``send_first`` sent for it: the prepared setpoints
+        where still valid, else computed now (the prepared ones first). ``last_sent``: how
+        many it sent."""
         m = self.m
-        prepared = self._prepared
         on_time = tick.lateness_s <= self.max_late_s
-        rst = None
-        rst_done = False
+        schedule = m.clock.schedule
+        skip = self._skip(tick)
+        live: list[tuple[str, VehicleRun]] = []
+        n = 0
         for vid, r in list(m.runs.items()):
+            if vid in skip:
+                continue
+            p = self._prepared.get(vid) if on_time else None
+            with r.send_lock:
+                if r.stream is None:
+                    continue
+                if p is not None and p.run is r and self._valid(p, tick.deadline_s, schedule):
+                    try:
+                        p.send()
+                    except Exception as err:
+                        log.debug("%s: setpoint not sent: %s", vid, err)
+                    self.sent_prepared += 1
+                    n += 1
+                    continue
+            live.append((vid, r))
+        self.last_sent = n + (self._send_live(tick, live) if live else 0)
+
+    def _send_live(self, tick: Tick, runs: list[tuple[str, VehicleRun]]) -> int:
+        """``runs``' setpoints computed for the time ``tick`` runs, as ``send_round`` does."""
+        m = self.m
+        rst = m.return_clock.state_at(tick.now_s) if m.return_clock else None
+        n = 0
+        for vid, r in runs:
             with r.send_lock:
                 mode = r.stream
                 if mode is None:
                     continue
-                p = prepared.get(vid)
-                if (on_time and p is not None and mode == StreamMode.PLAN
-                        and p.deadline_s == tick.deadline_s
-                        and _same(p.inputs, _plan_inputs(m, r))):
-                    if p.packed is not None:
-                        _send_packed(m, vid, p.packed)
-                    else:
-                        _send(m, vid, p.setpoint)
-                    self.sent_prepared += 1
-                    continue
-                if not rst_done:
-                    rst = m.return_clock.state_at(tick.now_s) if m.return_clock else None
-                    rst_done = True
                 sp = setpoint_for(m, r, mode, tick.now_s, tick.state, rst)
                 if sp is not None:
                     _send(m, vid, sp)
                     self.sent_live += 1
+                    n += 1
+        return n

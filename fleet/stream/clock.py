@@ -224,9 +224,11 @@ class Clock:
         return self._ramp.t0_s + self._ramp.dur_s
 
     # --- ticks ---------------------------------------------------------------------------
-    def _record(self, k: int, deadline_s: float, late_tick_s: float) -> Tick:
-        """Count the tick woken now for ``deadline_s``; the tick to hand to the consumer."""
-        now = self.time_source.now()
+    def _record(self, k: int, deadline_s: float, late_tick_s: float,
+                woke_s: float | None = None) -> Tick:
+        """Count the tick woken at ``woke_s`` (default now) for ``deadline_s``; the tick to
+        hand to the consumer."""
+        now = self.time_source.now() if woke_s is None else woke_s
         lateness = max(0.0, now - deadline_s)
         s = self.stats
         s.ticks += 1
@@ -286,7 +288,8 @@ class Clock:
     def run_ticks(self, rate_hz: float, on_tick: Callable[[Tick], float | None],
                   stop: threading.Event, late_tick_s: float = 0.005,
                   prepare: Callable[[float], None] | None = None,
-                  t0_s: float | None = None) -> None:
+                  t0_s: float | None = None,
+                  send_first: Callable[[float, float], float | None] | None = None) -> None:
         """Call ``on_tick`` at absolute deadlines ``t0 + k / rate_hz`` (``t0_s``, default now)
         until ``stop`` is set, blocking the calling thread (``TimeSource.sleep_until_blocking``);
         ``stop`` is looked at after every sleep, so no tick starts once it is set.
@@ -294,8 +297,13 @@ class Clock:
         ``on_tick`` returns the time (``TimeSource.now``) its setpoints left, or None (nothing
         sent): the send lateness (``TickStats.sent_samples_s``). ``prepare(deadline_s)``, when
         given, runs after each tick (and before the first sleep) with the next deadline, so the
-        work that does not depend on the wake-up time is done before sleeping; its CPU time
-        counts in the tick's work."""
+        work that does not depend on the wake-up time is done before sleeping.
+        ``send_first(deadline_s, woke_s)``, when given, runs right after the wake-up's clock
+        read, before the tick is counted or built (what was prepared goes out with nothing in
+        front of it: after the wake-up the thread can be preempted, and every line there is
+        send lateness); it returns the time its sends left, or None, and is the tick's send
+        time when ``on_tick`` then sends nothing. The CPU time of all of them counts in the
+        tick's work."""
         period = self._period_s(rate_hz)
         src = self.time_source
         t0 = src.now() if t0_s is None else t0_s
@@ -304,12 +312,16 @@ class Clock:
             prepare(t0)
         while not stop.is_set():
             deadline = t0 + k * period
+            cpu0 = time.thread_time()
             src.sleep_until_blocking(deadline)
             if stop.is_set():
                 return
-            tick = self._record(k, deadline, late_tick_s)
-            cpu0 = time.thread_time()
+            woke = src.now()
+            first_s = send_first(deadline, woke) if send_first is not None else None
+            tick = self._record(k, deadline, late_tick_s, woke)
             sent_s = on_tick(tick)
+            if sent_s is None:
+                sent_s = first_s
             if sent_s is not None:
                 late = max(0.0, sent_s - deadline)
                 self.stats.sent_samples_s.append(late)

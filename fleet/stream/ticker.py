@@ -49,6 +49,7 @@ class TickThread:
                  late_tick_s: float = 0.005, switch_interval_s: float | None = None,
                  name: str = "setpoints",
                  prepare: Callable[[float], None] | None = None,
+                 send_first: Callable[[float, float], float | None] | None = None,
                  sched_policy: SchedPolicy = "normal", sched_priority: int = 10,
                  sched_fallback_nice: int | None = None, sched_others: bool = False) -> None:
         if switch_interval_s is not None and switch_interval_s <= 0:
@@ -60,6 +61,7 @@ class TickThread:
         self.switch_interval_s = switch_interval_s
         self.name = name
         self.prepare = prepare
+        self.send_first = send_first  # Clock.run_ticks: right after each wake-up
         self.sched = (sched_policy, sched_priority, sched_fallback_nice)
         self.priority_applied: str | None = None  # what the thread got (raise_thread_priority)
         self.sched_others = sched_others and sched_policy != "normal"
@@ -96,7 +98,7 @@ class TickThread:
         try:
             self.priority_applied = raise_thread_priority(*self.sched)
             self.clock.run_ticks(self.rate_hz, self.on_tick, self._stop, self.late_tick_s,
-                                 self.prepare, self.t0_s)
+                                 self.prepare, self.t0_s, self.send_first)
         except BaseException as err:  # the owner sees it in ``failed`` (and the log)
             self.failed = err
             log.exception("%s thread failed", self.name)

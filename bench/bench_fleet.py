@@ -97,6 +97,7 @@ DEADMAN_PX4_S = 2.0  # --deadman-s: FlightTolerances.deadman_stall_s on PX4
 DEADMAN_SIM_S = 0.5  # --sim-deadman-s: the same on the simulated fleet
 GIL_PROBE_LATE_S: float | None = None  # --gil-probe (ms -> s): bench/gil_probe.py
 SEND_PROBE = False  # --send-probe: bench/send_probe.py
+AB_SEND_FIRST = False  # --ab-send-first: every other tick without send_first (A/B in one run)
 WINDOW_S = 20.0  # --window-s: the windows of the per-window ours / floor ratio
 TICK_OPTIONS: dict[str, Any] = {}  # --loop-ticks / --switch-interval (FlightTolerances keys)
 
@@ -120,6 +121,16 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
     probe = GilProbe(GIL_PROBE_LATE_S) if GIL_PROBE_LATE_S is not None else None
     if probe is not None:  # run() hands this bound attribute to the setpoint thread
         m._thread_round = probe.wrap(m._thread_round)  # type: ignore[method-assign]
+    if AB_SEND_FIRST:  # odd ticks: nothing first, the round (_thread_round) sends them all
+        real_first = m._thread_send_first
+        period_s = 1.0 / rate_hz
+
+        def ab_first(deadline_s: float, woke_s: float) -> float | None:
+            if round(deadline_s / period_s) % 2:
+                return None
+            return real_first(deadline_s, woke_s)
+
+        m._thread_send_first = ab_first  # type: ignore[method-assign]
     send_probe = SendProbe() if SEND_PROBE else None
     if send_probe is not None:
         send_probe.install(m)
@@ -357,7 +368,7 @@ def run_px4(plan: Plan, rate: float, minutes: float, stalls: int
 
 def main() -> int:
     global BRIDGE_AFTER_TICKS, DEADMAN_PX4_S, DEADMAN_SIM_S, WINDOW_S, GIL_PROBE_LATE_S
-    global SEND_PROBE
+    global SEND_PROBE, AB_SEND_FIRST
     global PX4_INSTANCE_BASE, PX4_PORT_BASE
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     ap = argparse.ArgumentParser(description=__doc__,
@@ -409,8 +420,13 @@ def main() -> int:
     ap.add_argument("--send-probe", action="store_true",
                     help="diagnosis: the setpoint round after the wake-up split into its "
                     "parts (bench/send_probe.py; delays the sends a little, keep no figures)")
+    ap.add_argument("--ab-send-first", action="store_true",
+                    help="A/B in one run: the ticks whose deadline index is odd skip the "
+                    "setpoint thread's send_first (the round sends the prepared setpoints "
+                    "after the tick's bookkeeping, as before it); split the dump by parity")
     args = ap.parse_args()
     SEND_PROBE = args.send_probe
+    AB_SEND_FIRST = args.ab_send_first
     WINDOW_S = args.window_s
     PX4_INSTANCE_BASE, PX4_PORT_BASE = args.px4_instance_base, args.px4_port_base
     if args.gil_probe is not None:

@@ -59,7 +59,7 @@ from bench_timer import aligned_timer_child, summary
 from fleet_figures import loop_period_s, phase_growth, report
 from fleet_scenario import ORIGIN, DriftingGenerator, long_plan
 from gil_probe import GilProbe  # bench/ is on sys.path: the script directory
-from send_probe import SendProbe
+from send_probe import SendProbe, ab_send_first
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
@@ -121,16 +121,8 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
     probe = GilProbe(GIL_PROBE_LATE_S) if GIL_PROBE_LATE_S is not None else None
     if probe is not None:  # run() hands this bound attribute to the setpoint thread
         m._thread_round = probe.wrap(m._thread_round)  # type: ignore[method-assign]
-    if AB_SEND_FIRST:  # odd ticks: nothing first, the round (_thread_round) sends them all
-        real_first = m._thread_send_first
-        period_s = 1.0 / rate_hz
-
-        def ab_first(deadline_s: float, woke_s: float) -> float | None:
-            if round(deadline_s / period_s) % 2:
-                return None
-            return real_first(deadline_s, woke_s)
-
-        m._thread_send_first = ab_first  # type: ignore[method-assign]
+    if AB_SEND_FIRST:
+        ab_send_first(m, rate_hz)
     send_probe = SendProbe() if SEND_PROBE else None
     if send_probe is not None:
         send_probe.install(m)

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from fleet.link.offboard_direct import DirectOffboard
+from fleet.link import DirectOffboard
 
 
 class SendProbe:
@@ -70,3 +70,19 @@ class SendProbe:
                 out.append(f"{name}: p50 {p[0]:.3f} ms, p90 {p[1]:.3f} ms, p99 {p[2]:.3f} ms "
                            f"({len(xs)})")
         return out
+
+
+def ab_send_first(m: Any, rate_hz: float) -> None:
+    """An A/B in one run (bench_fleet.py --ab-send-first): the ticks whose deadline index is
+    odd skip ``m._thread_send_first`` (the round, ``_thread_round``, then sends the prepared
+    setpoints after the tick's bookkeeping, as before send_first existed); the dump's series
+    are split by the parity of the deadline index."""
+    real_first: Callable[[float, float], float | None] = m._thread_send_first
+    period_s = 1.0 / rate_hz
+
+    def first(deadline_s: float, woke_s: float) -> float | None:
+        if round(deadline_s / period_s) % 2:
+            return None
+        return real_first(deadline_s, woke_s)
+
+    m._thread_send_first = first

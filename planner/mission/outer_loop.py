@@ -117,7 +117,7 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     from planner.recon.candidates import lattice_spacing_m
     from planner.recon.rlm import loss_map, n_tasks_for, select_tasks
     from planner.recon.tasks3d import layered_tasks, stop_coverage, tall_layers
-    from planner.yardstick.evaluate import check_plan, plan_metrics
+    from planner.yardstick.evaluate import measure_plan, plan_metrics
 
     if not 1 <= n_uavs <= 9:
         raise PlanningError(f"the fleet must have 1 to 9 vehicles, got {n_uavs}")
@@ -313,11 +313,13 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
                     r_neib_m=search.r_neib, c_ref=prep.c_ref, j_ref=reference_jerk_energy(
                         params.limits), **scene_reload_args(scene)),
                 vehicles=vehicles, metrics={}, scene_name=scene.name)
-    problems = check_plan(plan, params, prep.space.clearance_m, prep.space.error_bound_m)
+    measured = measure_plan(plan, params, prep.space.clearance_m, prep.space.error_bound_m)
+    problems = measured[1]  # check_plan's reasons, with plan_metrics' figures (computed once)
     if problems:
         raise PlanningError("the planned mission is invalid: " + "; ".join(problems))
     plan.metrics.update(plan_metrics(plan, params, prep.space.clearance_m,
-                                     prep.space.error_bound_m, recon=prep.recon))
+                                     prep.space.error_bound_m, recon=prep.recon,
+                                     measured=measured))
     if reaimed is not None:
         plan.metrics["capture_reaiming"] = reaimed.to_dict()
     if pruned is not None:

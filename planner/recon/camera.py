@@ -24,6 +24,7 @@ The discrete direction set used by the contribution query is every yaw of
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -56,6 +57,16 @@ def camera_basis(yaw_rad: ArrayLike, pitch_rad: ArrayLike) -> tuple[FloatArray, 
     right = enu_direction_from_yaw_pitch(yaw + math.pi / 2, np.zeros_like(pitch))
     up = np.cross(right, fwd)
     return fwd, right, up
+
+
+@functools.lru_cache(maxsize=4096)
+def scalar_camera_basis(yaw_rad: float, pitch_rad: float) -> tuple[FloatArray, ...]:
+    """``camera_basis`` of one (yaw, pitch), remembered (the same arrays, read-only): a plan asks
+    for the few headings of its yaw rows and pitch set thousands of times."""
+    out = camera_basis(yaw_rad, pitch_rad)
+    for v in out:
+        v.setflags(write=False)
+    return out
 
 
 class Camera:
@@ -107,7 +118,7 @@ class Camera:
         """
         p = _position(pos)
         pts = _points(points)
-        fwd, right, up = camera_basis(float(yaw_rad), float(pitch_rad))
+        fwd, right, up = scalar_camera_basis(float(yaw_rad), float(pitch_rad))
         d = pts - p
 
         def dot(v: FloatArray) -> FloatArray:  # element-wise, no BLAS (see in_fov_offsets_all)

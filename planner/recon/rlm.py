@@ -30,10 +30,10 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.signal import fftconvolve
 
 from planner.arrays import FloatArray
 from planner.params import ReconParams, RlmParams
+from planner.recon.fft_same import fft_convolve_same
 
 _FINE = 11  # fine bins per RLM cell side (odd: cell centres are fine-bin centres)
 
@@ -140,7 +140,7 @@ def loss_map(
     rk = math.ceil(r1 / fine)
     off = np.arange(-rk, rk + 1) * fine
     kernel = ((off[:, None] ** 2 + off[None, :] ** 2) <= r1 * r1).astype(np.float64)
-    conv = fftconvolve(hist, kernel, mode="same")
+    conv = fft_convolve_same(hist, kernel)  # scipy.signal.fftconvolve "same", exactly
     # _FINE is odd: the centre of cell i, (i + 0.5) r0, is the centre of fine bin
     # _FINE i + _FINE // 2, so the map is read exactly at the cell centres
     ci = pad + np.arange(nx) * _FINE + _FINE // 2

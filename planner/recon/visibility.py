@@ -42,6 +42,8 @@ from planner.recon.occlusion import Occlusion
 
 log = logging.getLogger(__name__)
 
+_NEAR_CELLS = 256  # grid cells whose candidate samples ``_near_samples`` keeps
+
 
 class SampleSet(Protocol):
     """What visibility needs of ``planner.scene.sampling.SurfaceSamples``."""
@@ -88,6 +90,7 @@ class Visibility:
         normal_offset_m: float = 0.05,
         ray_batch: int = 500_000,
         grid_subdivision: int = 3,
+        store_max_indices: int = 40_000_000,
     ) -> None:
         self.mesh = mesh
         self.camera = camera
@@ -108,10 +111,15 @@ class Visibility:
         self._pre_indptr = np.zeros(1, dtype=np.int64)
         self._pre_indices = np.zeros(0, dtype=np.int32)
         self._pre_pos = np.zeros((0, 3))
+        # every set ray-cast so far, by the exact bytes of its position (``_remembered``)
+        self._exact: dict[bytes, Int32Array] = {}
+        self._exact_indices = 0
+        self.store_max_indices = int(store_max_indices)
         self.ray_batch = int(ray_batch)
         if grid_subdivision < 1:
             raise ValueError("grid_subdivision must be >= 1")
         self.grid_subdivision = int(grid_subdivision)
+        self._near: OrderedDict[tuple[int, int, int], IntArray] = OrderedDict()
         self._build_grid()
 
     # ----------------------------------------------------------------- spatial binning
@@ -153,7 +161,23 @@ class Visibility:
 
     def _near_samples(self, cell_ijk: IntArray) -> IntArray:
         """Sample indices in the block of cells around ``cell_ijk`` (may be outside) that can
-        hold a point within d_max of a position in that cell (``_build_grid``)."""
+        hold a point within d_max of a position in that cell (``_build_grid``); the arrays of
+        the last ``_NEAR_CELLS`` cells are remembered (a search asks for the same few cells
+        again and again)."""
+        key = (int(cell_ijk[0]), int(cell_ijk[1]), int(cell_ijk[2]))
+        hit = self._near.get(key)
+        if hit is not None:
+            self._near.move_to_end(key)
+            return hit
+        near = self._near_samples_of(cell_ijk)
+        near.setflags(write=False)
+        self._near[key] = near
+        if len(self._near) > _NEAR_CELLS:
+            self._near.popitem(last=False)
+        return near
+
+    def _near_samples_of(self, cell_ijk: IntArray) -> IntArray:
+        """``_near_samples`` computed."""
         dims = self._grid_dims
         parts = []
         ci, cj, ck = (int(v) for v in cell_ijk)
@@ -279,8 +303,22 @@ class Visibility:
         if i is not None:
             a, b = self._pre_indptr[i], self._pre_indptr[i + 1]
             return self._pre_indices[a:b].astype(np.int64)
+        hit = self._exact.get(p.tobytes())
+        if hit is not None:
+            return hit.astype(np.int64)
         pos1 = p[None, :]
-        return np.sort(self._visible_pairs(pos1)[1]).astype(np.int64)
+        return self._remember(p, np.sort(self._visible_pairs(pos1)[1]).astype(np.int64))
+
+    def _remember(self, p: FloatArray, idx: IntArray) -> IntArray:
+        """Keep the ray-cast set ``idx`` (ascending) of position p (3,) as int32 under p's
+        exact bytes, so a position the LRU has evicted is not ray-cast again (the same
+        position gives the same set: the result is identical, only its cost goes). Bounded by
+        ``store_max_indices`` in total (about 4 bytes each); beyond it sets are not kept.
+        Returns idx."""
+        if self._exact_indices + idx.size <= self.store_max_indices:
+            self._exact[p.tobytes()] = idx.astype(np.int32)
+            self._exact_indices += int(idx.size)
+        return idx
 
     def view_set(self, pos: ArrayLike) -> VisibleSet:
         """The cached direction-independent ``VisibleSet`` of a position (3,) metres ENU."""
@@ -298,20 +336,31 @@ class Visibility:
         one ``view_set`` call each (tested), for a fraction of the per-call overhead. Returns
         how many were computed. At most ``cache_size`` positions are kept."""
         pts = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+        keys = np.round(pts * 1000.0).astype(np.int64).tolist()  # as ``_key``, at once
         todo: dict[tuple[int, int, int], int] = {}
-        for i, p in enumerate(pts):
-            key = self._key(p)
+        for i, k in enumerate(keys):
+            key = (k[0], k[1], k[2])
             if key not in self._lru and key not in self._pre_keys and key not in todo:
                 todo[key] = i
         if not todo:
             return 0
-        rows = np.fromiter(todo.values(), dtype=np.int64, count=len(todo))
+        # ray-cast only those not remembered from before (evicted since): the same sets
+        known = {i: self._exact.get(pts[i].tobytes()) for i in todo.values()}
+        rows = np.fromiter((i for i, h in known.items() if h is None), dtype=np.int64)
         cand, samp = self._visible_pairs(pts[rows])
         order = np.lexsort((samp, cand))  # by position, then sample (ascending as view_set)
         by_pos, sample = cand[order], samp[order].astype(np.int64)
         cuts = np.searchsorted(by_pos, np.arange(len(rows) + 1))
-        for j, (key, i) in enumerate(todo.items()):
-            self._store(pts[i].copy(), key, sample[cuts[j]:cuts[j + 1]])
+        j = 0
+        for key, i in todo.items():  # stored in the order of the positions, as always
+            p = pts[i].copy()
+            hit = known[i]
+            if hit is None:
+                idx = self._remember(p, sample[cuts[j]:cuts[j + 1]])
+                j += 1
+            else:
+                idx = hit.astype(np.int64)
+            self._store(p, key, idx)
         return len(rows)
 
     def _store(self, p: FloatArray, key: tuple[int, int, int], idx: IntArray) -> VisibleSet:

@@ -115,6 +115,13 @@ def check_plan(plan: Plan, params: PlannerParams, clearance_fn: ClearanceFn | No
     return _measure(plan, params, clearance_fn, error_bound_m)[1]
 
 
+def measure_plan(plan: Plan, params: PlannerParams, clearance_fn: ClearanceFn | None,
+                 error_bound_m: float) -> tuple[dict[str, float | None], list[str]]:
+    """(the validity figures, the reasons the plan is invalid): ``check_plan``'s reasons with
+    the figures ``plan_metrics`` reports, computed once for both (pass it as ``measured``)."""
+    return _measure(plan, params, clearance_fn, error_bound_m)
+
+
 def _measure(plan: Plan, params: PlannerParams, clearance_fn: ClearanceFn | None,
              error_bound_m: float) -> tuple[dict[str, float | None], list[str]]:
     from planner.mission.separation import min_clearance, min_separation
@@ -187,12 +194,16 @@ def _rest_checks(v: Any) -> list[str]:
 
 
 def plan_metrics(plan: Plan, params: PlannerParams, clearance_fn: ClearanceFn,
-                 error_bound_m: float, recon: Any | None = None) -> dict[str, Any]:
+                 error_bound_m: float, recon: Any | None = None,
+                 measured: tuple[dict[str, float | None], list[str]] | None = None
+                 ) -> dict[str, Any]:
     """The evaluate figures (METRIC_KEYS plus valid/reasons). recon: a ReconState holding
-    exactly the plan's captures, or None to rebuild one from the plan's scene."""
+    exactly the plan's captures, or None to rebuild one from the plan's scene. measured:
+    ``measure_plan`` of this very plan when the caller has it (it is not computed again)."""
     from planner.traj.trajectory import normalised_energy
 
-    m, reasons = _measure(plan, params, clearance_fn, error_bound_m)
+    m, reasons = (measured if measured is not None
+                  else _measure(plan, params, clearance_fn, error_bound_m))
     trs = [v.trajectory for v in plan.vehicles]
     out: dict[str, Any] = {
         "n_views": sum(len(v.captures) for v in plan.vehicles),

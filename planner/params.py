@@ -193,6 +193,12 @@ class SearchParams(_Model):
     max_expansions_total: int | None = Field(
         6000, ge=1, description="planning work budget: search expansions over the whole "
         "planning run (checked before each search; None: no limit but max_rounds)")
+    workers: int = Field(
+        1, ge=1, le=64, description="threads for the visibility ray casts of large batches "
+        "(planner.recon.visibility; at least 16 positions per thread): the plan is the same "
+        "for any number (tested); 1 (default) computes in the calling thread. Measured on the "
+        "2-core machine under load: batches of a search (about 8 positions) were slower in "
+        "threads, so only large batches (the c_ref sample) are split")
     max_wall_s: float | None = Field(
         None, gt=0, description="optional planning wall-time cap (None: off). A cap makes the "
         "result depend on machine load; a plan it cuts short is marked incomplete")

@@ -56,7 +56,7 @@ def build_recon(scene: Scene, params: PlannerParams) -> tuple[Any, Any, Any, Any
     if np.asarray(samples.points).shape[0] == 0:
         raise SceneError(f"scene {scene.name!r} has no surface to capture")
     camera = Camera(params.camera)
-    vis = Visibility(scene.mesh, samples, camera)
+    vis = Visibility(scene.mesh, samples, camera, workers=params.search.workers)
     recon = ReconState(samples, camera, vis, params.recon)
     return samples, camera, vis, recon
 
@@ -99,6 +99,7 @@ def prepare(scene: Scene, params: PlannerParams) -> Prepared:
     rng = np.random.default_rng(params.seed)
     pick = rng.choice(len(cands), size=min(len(cands), params.search.c_ref_samples),
                       replace=False)
+    vis.prefetch(cands[pick])  # one batch (the sets one view_set call each gives)
     best = np.array([float(np.max(recon.query(cands[i])[0])) for i in pick])
     best = best[best > 0]
     c_ref = float(np.median(best)) if len(best) else 1.0

@@ -27,8 +27,11 @@ Moller-Trumbore segment/triangle test against every triangle; the tests compare 
 
 from __future__ import annotations
 
+import itertools
 import logging
+import threading
 from collections import OrderedDict
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -43,6 +46,9 @@ from planner.recon.occlusion import Occlusion
 log = logging.getLogger(__name__)
 
 _NEAR_CELLS = 256  # grid cells whose candidate samples ``_near_samples`` keeps
+# below this many positions per thread a batch is computed in the calling thread (the thread
+# hand-off costs more than it saves)
+_MIN_POSITIONS_PER_THREAD = 16
 
 
 class SampleSet(Protocol):
@@ -91,6 +97,7 @@ class Visibility:
         ray_batch: int = 500_000,
         grid_subdivision: int = 3,
         store_max_indices: int = 40_000_000,
+        workers: int = 1,
     ) -> None:
         self.mesh = mesh
         self.camera = camera
@@ -120,6 +127,11 @@ class Visibility:
             raise ValueError("grid_subdivision must be >= 1")
         self.grid_subdivision = int(grid_subdivision)
         self._near: OrderedDict[tuple[int, int, int], IntArray] = OrderedDict()
+        self._near_lock = threading.Lock()
+        if workers < 1:
+            raise ValueError("workers must be >= 1")
+        self.workers = int(workers)
+        self._pool: ThreadPoolExecutor | None = None
         self._build_grid()
 
     # ----------------------------------------------------------------- spatial binning
@@ -165,15 +177,17 @@ class Visibility:
         the last ``_NEAR_CELLS`` cells are remembered (a search asks for the same few cells
         again and again)."""
         key = (int(cell_ijk[0]), int(cell_ijk[1]), int(cell_ijk[2]))
-        hit = self._near.get(key)
-        if hit is not None:
-            self._near.move_to_end(key)
-            return hit
+        with self._near_lock:  # ``_visible_pairs`` may run in threads
+            hit = self._near.get(key)
+            if hit is not None:
+                self._near.move_to_end(key)
+                return hit
         near = self._near_samples_of(cell_ijk)
         near.setflags(write=False)
-        self._near[key] = near
-        if len(self._near) > _NEAR_CELLS:
-            self._near.popitem(last=False)
+        with self._near_lock:
+            self._near[key] = near
+            if len(self._near) > _NEAR_CELLS:
+                self._near.popitem(last=False)
         return near
 
     def _near_samples_of(self, cell_ijk: IntArray) -> IntArray:
@@ -205,10 +219,28 @@ class Visibility:
 
         Positions are grouped by grid cell; the in-range pairs of a few groups are buffered and
         ray-cast in batches of about ``ray_batch``, keeping only the visible pairs (int32), so
-        memory stays bounded for any number of positions. Unordered.
+        memory stays bounded for any number of positions. Unordered. With ``workers`` > 1 the
+        positions are split in that many parts computed in threads (numpy's loops and embree's
+        ray casts release the GIL; every pair's test is the same, so the same pairs).
         """
         empty = np.zeros(0, dtype=np.int32)
         if self.n_samples == 0 or len(positions) == 0:
+            return empty, empty
+        n_parts = min(self.workers, len(positions) // _MIN_POSITIONS_PER_THREAD)
+        if n_parts < 2:
+            return self._visible_pairs_serial(positions)
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix="visibility")
+        cuts = np.linspace(0, len(positions), n_parts + 1).round().astype(np.int64)
+        parts = list(self._pool.map(self._visible_pairs_serial,
+                                    [positions[a:b] for a, b in itertools.pairwise(cuts)]))
+        cand = np.concatenate([c + np.int32(a) for (c, _), a in zip(parts, cuts, strict=False)])
+        return cand.astype(np.int32), np.concatenate([s for _, s in parts])
+
+    def _visible_pairs_serial(self, positions: FloatArray) -> tuple[Int32Array, Int32Array]:
+        """``_visible_pairs`` in this thread."""
+        empty = np.zeros(0, dtype=np.int32)
+        if len(positions) == 0:
             return empty, empty
         ijk = np.floor((positions - self._grid_lo) / self._cell).astype(np.int64)
         _, inverse = np.unique(ijk, axis=0, return_inverse=True)

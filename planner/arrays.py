@@ -24,4 +24,14 @@ Int32Array: TypeAlias = NDArray[np.int32]
 BoolArray: TypeAlias = NDArray[np.bool_]
 """boolean mask."""
 
-__all__ = ["BoolArray", "Float32Array", "FloatArray", "FloatingArray", "Int32Array", "IntArray"]
+
+
+def row_norms(x: NDArray[np.floating], axis: int = -1) -> NDArray[np.floating]:
+    """Euclidean norms along ``axis`` of a real float array: what ``np.linalg.norm(x, axis=axis)``
+    computes (``sqrt(add.reduce(x * x, axis))``, the same values bit for bit), without its
+    argument handling, which costs more than the sum on the planner's small arrays."""
+    return np.sqrt(np.add.reduce(x * x, axis=axis))
+
+
+__all__ = ["BoolArray", "Float32Array", "FloatArray", "FloatingArray", "Int32Array", "IntArray",
+           "row_norms"]

@@ -4,6 +4,10 @@ its simple twin:
 - ``Visibility`` remembers every set it ray-cast by the exact position: a position its LRU has
   evicted is not ray-cast again, and gets the set a store-less ``Visibility`` computes;
 - ``scalar_camera_basis`` (remembered) is ``camera_basis``;
+- ``row_norms`` and the search's ``_norm`` are ``np.linalg.norm``, ``Visibility._key`` is the
+  millimetre rounding with numpy, bit for bit;
+- ``Visibility`` with 2 worker threads gives the pairs of 1 (``SearchParams.workers``), and a
+  plan is the same for workers 1 and 2;
 - the loss map's ``fft_convolve_same`` is ``scipy.signal.fftconvolve(mode="same")``, bit for bit;
 """
 
@@ -69,3 +73,56 @@ def test_the_loss_map_convolution_is_scipys_bit_for_bit() -> None:
         a = rng.exponential(1.0, shape_a) * (rng.random(shape_a) < 0.3)
         b = (rng.random(shape_b) < 0.7).astype(np.float64)
         assert np.array_equal(fft_convolve_same(a, b), fftconvolve(a, b, mode="same"))
+
+
+def test_the_norms_and_the_rounding_are_numpys_bit_for_bit() -> None:
+    from planner.arrays import row_norms
+    from planner.search.hybrid_astar import _norm
+
+    rng = np.random.default_rng(4)
+    for dtype in (np.float64, np.float32):
+        x = (rng.normal(0.0, 30.0, (50, 7, 3)) * rng.exponential(1.0, (50, 7, 1))).astype(dtype)
+        for axis in (-1, 1, 0):
+            assert np.array_equal(row_norms(x, axis), np.linalg.norm(x, axis=axis))
+    for v in rng.normal(0.0, 40.0, (200, 3)):
+        assert _norm(v) == float(np.linalg.norm(v))
+        assert _norm(v[:2]) == float(np.linalg.norm(v[:2]))
+    ties = np.array([[0.0125, -0.0125, 2.0005], [-0.0005, 0.0015, 1e5 + 0.0025]])
+    for p in [*rng.uniform(-300.0, 300.0, (500, 3)), *ties]:
+        r = np.round(p * 1000.0).astype(np.int64)
+        assert Visibility._key(p) == (int(r[0]), int(r[1]), int(r[2]))
+
+
+def test_two_worker_threads_give_the_pairs_of_one() -> None:
+    prep = mission_prep.prepare(_scene(), PlannerParams())
+    rng = np.random.default_rng(9)
+    pos = prep.candidates[rng.choice(len(prep.candidates), 40, replace=False)]
+    one = Visibility(prep.scene.mesh, prep.samples, prep.camera, workers=1)
+    two = Visibility(prep.scene.mesh, prep.samples, prep.camera, workers=2)
+    c1, s1 = one._visible_pairs(pos)
+    c2, s2 = two._visible_pairs(pos)
+    assert two._pool is not None  # the batch was split
+    n = prep.samples.points.shape[0]
+    assert c1.size > 0
+    assert np.array_equal(np.sort(c1.astype(np.int64) * n + s1),
+                          np.sort(c2.astype(np.int64) * n + s2))
+
+
+def test_a_plan_is_the_same_for_one_and_two_workers() -> None:
+    import json
+
+    from planner.io import plan_to_json
+    from planner.mission import plan_mission
+
+    p = PlannerParams()
+    launch = np.array([[-15.0, -15.0, 0.0], [15.0, -15.0, 0.0]])
+    plans = []
+    for workers in (1, 2):
+        q = p.model_copy(update={
+            "search": p.search.model_copy(update={"max_expansions_total": 40,
+                                                  "workers": workers}),
+            "allocation": p.allocation.model_copy(update={"iterations": 30})})
+        scene = box_scene(18.0, (((0.0, 0.0), (8.0, 8.0, 8.0)),))
+        plans.append(json.loads(plan_to_json(plan_mission(scene, q, 2, launch, 5))))
+    assert sum(len(v["captures"]) for v in plans[0]["vehicles"]) > 0
+    assert plans[0]["vehicles"] == plans[1]["vehicles"]

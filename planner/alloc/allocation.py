@@ -52,7 +52,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from planner.arrays import FloatArray
+from planner.arrays import FloatArray, row_norms
 from planner.errors import PlanningError
 from planner.params import AllocationParams
 
@@ -108,7 +108,7 @@ def encode(sequences: Sequence[Sequence[int]], n_tasks: int | None = None) -> Fl
 # ----------------------------------------------------------------------------- fitness
 
 def _unit_rows(v: FloatArray) -> FloatArray:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    n = row_norms(v)[..., None]  # np.linalg.norm(v, axis=-1, keepdims=True), bit for bit
     return np.divide(v, n, out=np.zeros_like(v), where=n > 1e-9)
 
 
@@ -131,11 +131,11 @@ def fitness_terms(X: ArrayLike, tasks_xyz: ArrayLike, starts_xyz: ArrayLike,
     first[:, 1:] = vs[:, 1:] != vs[:, :-1]
     prev = np.where(first[..., None], starts[vs], np.roll(pos, 1, axis=1))
     leg = pos - prev
-    length = np.linalg.norm(leg, axis=-1)
+    length = row_norms(leg)
     u = _unit_rows(leg)
     u_prev = np.where(first[..., None], dirs[vs], np.roll(u, 1, axis=1))
     cosb = np.clip(np.sum(u * u_prev, axis=-1), -1.0, 1.0)
-    beta = np.where((length > 1e-9) & (np.linalg.norm(u_prev, axis=-1) > 0.5),
+    beta = np.where((length > 1e-9) & (row_norms(u_prev) > 0.5),
                     np.arccos(cosb), 0.0)
     beta_max = np.max(beta, axis=1) / math.pi
     d_ave = np.mean(length, axis=1) / d_ref

@@ -18,7 +18,6 @@
 from __future__ import annotations
 
 import numpy as np
-from matplotlib.path import Path as MplPath
 from numpy.typing import ArrayLike
 
 from planner.arrays import BoolArray, FloatArray
@@ -64,6 +63,9 @@ def in_geofence(points_xy: ArrayLike, geofence_enu: ArrayLike) -> BoolArray:
     if not np.isfinite(fence).all():
         raise SceneError("geofence: NaN or infinite vertex")
     pts = np.asarray(points_xy, dtype=np.float64)[:, :2]
+    # imported here: 0.1 s of CPU that a plan without a geofence need not pay
+    from matplotlib.path import Path as MplPath
+
     path = MplPath(fence, closed=False)
     # the sign of radius matters with the orientation of the polygon: test both, keep either
     inside = path.contains_points(pts, radius=1e-9) | path.contains_points(pts, radius=-1e-9)

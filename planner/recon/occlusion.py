@@ -11,7 +11,7 @@ import logging
 import numpy as np
 import trimesh
 
-from planner.arrays import BoolArray, FloatArray
+from planner.arrays import BoolArray, FloatArray, row_norms
 
 log = logging.getLogger(__name__)
 
@@ -46,7 +46,7 @@ class Occlusion:
     def blocked(self, origins: FloatArray, targets: FloatArray) -> BoolArray:
         """(n,) bool: is the open segment origins[i] -> targets[i] hit by a triangle?"""
         vec = targets - origins
-        length = np.linalg.norm(vec, axis=1)
+        length = row_norms(vec)  # np.linalg.norm(vec, axis=1), bit for bit
         dirs = vec / np.maximum(length, 1e-12)[:, None]
         if self.backend == "embree":
             out = self._scene.run(

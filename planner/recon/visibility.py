@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import itertools
 import logging
-import threading
 from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -42,10 +41,10 @@ from numpy.typing import ArrayLike
 from planner.arrays import Float32Array, FloatArray, Int32Array, IntArray
 from planner.recon.camera import Camera, _points, _position
 from planner.recon.occlusion import Occlusion
+from planner.recon.sample_grid import SampleGrid
 
 log = logging.getLogger(__name__)
 
-_NEAR_CELLS = 256  # grid cells whose candidate samples ``_near_samples`` keeps
 # below this many positions per thread a batch is computed in the calling thread (the thread
 # hand-off costs more than it saves)
 _MIN_POSITIONS_PER_THREAD = 16
@@ -126,91 +125,12 @@ class Visibility:
         if grid_subdivision < 1:
             raise ValueError("grid_subdivision must be >= 1")
         self.grid_subdivision = int(grid_subdivision)
-        self._near: OrderedDict[tuple[int, int, int], IntArray] = OrderedDict()
-        self._near_lock = threading.Lock()
         if workers < 1:
             raise ValueError("workers must be >= 1")
         self.workers = int(workers)
         self._pool: ThreadPoolExecutor | None = None
-        self._build_grid()
+        self._grid = SampleGrid(self.points, self.d_max_m, self.grid_subdivision)
 
-    # ----------------------------------------------------------------- spatial binning
-    def _build_grid(self) -> None:
-        """Bin samples into cubes of side d_max / grid_subdivision; a range query reads the
-        block of cells around the position's cell that can hold a point within d_max
-        (``_block``: with subdivision 3, 335 of the 7 x 7 x 7 cells, 12.4 (d_max / 3)^3 against
-        27 d_max^3 for 3 x 3 x 3 d_max cubes: under half the distance tests)."""
-        self._cell = max(self.d_max_m, 1e-6) / self.grid_subdivision
-        r = self.grid_subdivision
-        # per (di, dj): the largest |dk| whose cell can still be within d_max of the centre cell
-        # (nearest points: (|d| - 1) cells apart along each axis)
-        self._block: list[tuple[int, int, int]] = []
-        for di in range(-r, r + 1):
-            for dj in range(-r, r + 1):
-                g2 = max(abs(di) - 1, 0) ** 2 + max(abs(dj) - 1, 0) ** 2
-                if g2 > r * r:
-                    continue
-                kmax = 0
-                while kmax < r and g2 + kmax**2 <= r * r:
-                    kmax += 1
-                self._block.append((di, dj, kmax))
-        if self.n_samples == 0:
-            self._grid_lo = np.zeros(3)
-            self._grid_dims = np.ones(3, dtype=np.int64)
-            self._order = np.zeros(0, dtype=np.int64)
-            self._cell_start = np.zeros(2, dtype=np.int64)
-            return
-        lo = self.points.min(axis=0)
-        ijk = np.floor((self.points - lo) / self._cell).astype(np.int64)
-        dims = ijk.max(axis=0) + 1
-        lin = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
-        order = np.argsort(lin, kind="stable")
-        counts = np.bincount(lin, minlength=int(np.prod(dims)))
-        self._grid_lo = lo
-        self._grid_dims = dims
-        self._order = order
-        self._cell_start = np.concatenate([[0], np.cumsum(counts)])
-
-    def _near_samples(self, cell_ijk: IntArray) -> IntArray:
-        """Sample indices in the block of cells around ``cell_ijk`` (may be outside) that can
-        hold a point within d_max of a position in that cell (``_build_grid``); the arrays of
-        the last ``_NEAR_CELLS`` cells are remembered (a search asks for the same few cells
-        again and again)."""
-        key = (int(cell_ijk[0]), int(cell_ijk[1]), int(cell_ijk[2]))
-        with self._near_lock:  # ``_visible_pairs`` may run in threads
-            hit = self._near.get(key)
-            if hit is not None:
-                self._near.move_to_end(key)
-                return hit
-        near = self._near_samples_of(cell_ijk)
-        near.setflags(write=False)
-        with self._near_lock:
-            self._near[key] = near
-            if len(self._near) > _NEAR_CELLS:
-                self._near.popitem(last=False)
-        return near
-
-    def _near_samples_of(self, cell_ijk: IntArray) -> IntArray:
-        """``_near_samples`` computed."""
-        dims = self._grid_dims
-        parts = []
-        ci, cj, ck = (int(v) for v in cell_ijk)
-        for di, dj, kmax in self._block:
-            i, j = ci + di, cj + dj
-            if i < 0 or i >= dims[0] or j < 0 or j >= dims[1]:
-                continue
-            k0 = max(ck - kmax, 0)
-            k1 = min(ck + kmax, dims[2] - 1)
-            if k0 > k1:
-                continue
-            base = (i * dims[1] + j) * dims[2]
-            a = self._cell_start[base + k0]
-            b = self._cell_start[base + k1 + 1]
-            if b > a:
-                parts.append(self._order[a:b])
-        if not parts:
-            return np.zeros(0, dtype=np.int64)
-        return np.concatenate(parts)
 
     def _visible_pairs(
         self, positions: FloatArray
@@ -242,9 +162,13 @@ class Visibility:
         empty = np.zeros(0, dtype=np.int32)
         if len(positions) == 0:
             return empty, empty
-        ijk = np.floor((positions - self._grid_lo) / self._cell).astype(np.int64)
-        _, inverse = np.unique(ijk, axis=0, return_inverse=True)
-        inverse = inverse.ravel()
+        ijk = self._grid.cells_of(positions)
+        # group by cell: one int64 key per cell (np.unique over rows is slow on small batches;
+        # the order of the groups does not matter, the pairs are unordered)
+        span = ijk.max(axis=0) - ijk.min(axis=0) + 1
+        rel = ijk - ijk.min(axis=0)
+        lin = (rel[:, 0] * span[1] + rel[:, 1]) * span[2] + rel[:, 2]
+        _, inverse = np.unique(lin, return_inverse=True)
         order = np.argsort(inverse, kind="stable")
         cuts = np.flatnonzero(np.diff(inverse[order])) + 1
         d2max = self.d_max_m**2
@@ -268,7 +192,7 @@ class Visibility:
             out_s.append(samp[keep].astype(np.int32))
 
         for g in np.split(order, cuts):
-            near = self._near_samples(ijk[g[0]])
+            near = self._grid.near_samples(ijk[g[0]])
             if near.size == 0:
                 continue
             pts = np.take(self.points, near, axis=0)
@@ -294,8 +218,10 @@ class Visibility:
     # ----------------------------------------------------------------- public API
     @staticmethod
     def _key(pos: FloatArray) -> tuple[int, int, int]:
-        r = np.round(pos * 1000.0).astype(np.int64)
-        return (int(r[0]), int(r[1]), int(r[2]))
+        """The position (3,) rounded to a millimetre: ``np.round(pos * 1000).astype(int64)``
+        (Python's round of the same products: also to nearest, ties to even)."""
+        x, y, z = pos.tolist()
+        return (round(x * 1000.0), round(y * 1000.0), round(z * 1000.0))
 
     def precompute(self, candidates: ArrayLike) -> None:
         """Direction-independent visibility of many positions at once ((m, 3) metres ENU).

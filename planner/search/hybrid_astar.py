@@ -85,7 +85,7 @@ import time
 import numpy as np
 from scipy.spatial import cKDTree
 
-from planner.arrays import FloatArray, IntArray
+from planner.arrays import FloatArray, IntArray, row_norms
 from planner.params import PlannerParams, SearchParams
 from planner.search.contributions import ContributionCache
 from planner.search.kernels import (
@@ -108,6 +108,12 @@ from planner.search.search_types import (
 )
 
 log = logging.getLogger(__name__)
+
+
+def _norm(v: FloatArray) -> float:
+    """``float(np.linalg.norm(v))`` of a 1-D float64 vector, the same value (numpy computes
+    ``sqrt(v.dot(v))`` there too) without its argument handling."""
+    return math.sqrt(float(v.dot(v)))
 
 
 class PathSearch:
@@ -166,7 +172,7 @@ class PathSearch:
     def _rest_energy(self, pos: FloatArray, vel: FloatArray, target: FloatArray) -> FloatArray:
         """Time-normalised energy of legs from (pos, vel, a=0) to target at rest: (k,)."""
         lim = self.params.limits
-        d = np.linalg.norm(target - pos, axis=1)
+        d = row_norms(target - pos)
         speed = self.sp.cruise_fraction * lim.v_xy_mps
         T = np.maximum(1.5 * d / speed, 1.0)
         z = np.zeros_like(pos)
@@ -187,7 +193,7 @@ class PathSearch:
         tz = None if task_z_m is None else float(task_z_m)
 
         def task_dist(p: FloatArray) -> float:
-            dh = float(np.linalg.norm(p[:2] - task_xy))
+            dh = _norm(p[:2] - task_xy)
             return dh if tz is None else math.hypot(dh, float(p[2]) - tz)
         nodes = _Nodes()
         root = nodes.add(pos=np.asarray(start.pos, float), vel=np.asarray(start.vel, float),
@@ -213,7 +219,7 @@ class PathSearch:
                 closed.add(cand)
             pos = nodes.pos[nid]
             if (nodes.views[nid] >= sp.min_views_per_task
-                    and float(np.linalg.norm(pos[:2] - task_xy)) <= d_end
+                    and _norm(pos[:2] - task_xy) <= d_end
                     and (tz is None or abs(float(pos[2]) - tz) <= task_z_tol_m)):
                 return SearchResult(self._backtrack(nodes, nid), True, expansions, "reached")
             expansions += 1
@@ -275,14 +281,14 @@ class PathSearch:
         pos, vel = nodes.pos[nid], nodes.vel[nid]
         # v_ext at the node's height with level_tangent (see SearchParams.level_tangent)
         heading = np.array([vel[0], vel[1], 0.0]) if sp.level_tangent else vel
-        speed = float(np.linalg.norm(heading))
+        speed = _norm(heading)
         to_task = np.array([task_xy[0] - pos[0], task_xy[1] - pos[1], 0.0])
-        d_task = float(np.linalg.norm(to_task))
+        d_task = _norm(to_task)
         # a layered task (tall scene): v_ext climbs (or descends) towards the task's height,
         # at most as much as it goes ahead; the transit leg aims at the task in 3D
         dz_task = 0.0 if task_z is None else task_z - float(pos[2])
         to_task3 = np.array([to_task[0], to_task[1], dz_task])
-        d_task3 = float(np.linalg.norm(to_task3))
+        d_task3 = _norm(to_task3)
         if speed > 0.2:
             tangent = heading / speed
         else:

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planner.arrays import BoolArray, FloatArray
+from planner.arrays import BoolArray, FloatArray, row_norms
 from planner.params import PlannerParams, VehicleLimits
 from planner.search.boxes import segment_boxes
 
@@ -94,7 +94,7 @@ def cruise_velocity(direction: FloatArray, limits: VehicleLimits, fraction: floa
     """Pass-through velocity along each direction (k, 3): ``fraction`` of the horizontal speed
     limit, scaled down so the vertical part stays within ``fraction`` of climb/descent limits."""
     d = np.asarray(direction, dtype=np.float64)
-    n = np.linalg.norm(d, axis=-1, keepdims=True)
+    n = row_norms(d)[..., None]
     u = d / np.maximum(n, 1e-9)
     v = u * (fraction * limits.v_xy_mps)
     vz = v[..., 2]
@@ -109,7 +109,7 @@ def nominal_time(p0: FloatArray, p1: FloatArray, limits: VehicleLimits, fraction
     """Time allocation of legs p0 -> p1 ((k, 3) each): the slowest of horizontal, climb and
     descent at ``fraction`` of the limits, at least ``min_s``. -> (k,) seconds."""
     d = p1 - p0
-    t_xy = np.linalg.norm(d[:, :2], axis=1) / (fraction * limits.v_xy_mps)
+    t_xy = row_norms(d[:, :2]) / (fraction * limits.v_xy_mps)
     t_z = np.where(d[:, 2] >= 0, d[:, 2] / (fraction * limits.v_up_mps),
                    -d[:, 2] / (fraction * limits.v_down_mps))
     return np.maximum(np.maximum(t_xy, t_z), min_s)
@@ -193,7 +193,7 @@ def stop_segments(pos: FloatArray, vel: FloatArray, limits: VehicleLimits
                   ) -> tuple[FloatArray, FloatArray]:
     """Braking legs from (pos, vel, a = 0) to rest straight ahead: T = max(2.5 |v| / a_max,
     0.5 s), end point pos + vel T / 2 (peak deceleration 0.75 a_max). (k, 3) -> coeffs, T."""
-    speed = np.linalg.norm(vel, axis=1)
+    speed = row_norms(vel)
     T = np.maximum(2.5 * speed / limits.a_max_mps2, 0.5)
     end = pos + vel * (T / 2)[:, None]
     z = np.zeros_like(pos)
@@ -260,7 +260,7 @@ class Keepout:
 
     def distance(self, points: FloatArray) -> FloatArray:
         """Distance from points (..., 3) to the column's axis segment -> (...)."""
-        dxy = np.linalg.norm(points[..., :2] - self.xy, axis=-1)
+        dxy = row_norms(points[..., :2] - self.xy)
         z = points[..., 2]
         dz = np.maximum(0.0, np.maximum(self.z_low_m - z, z - self.z_high_m))
         return np.asarray(np.hypot(dxy, dz))
@@ -281,7 +281,7 @@ def min_distance_to_others(
         if not inside.any():
             continue
         q = tl.positions(t_s)
-        d = np.linalg.norm(points - q, axis=-1)
+        d = row_norms(points - q)
         best = np.minimum(best, np.where(inside, d, np.inf))
     for ko in keepouts:
         best = np.minimum(best, ko.distance(points))

@@ -20,8 +20,7 @@ from scene_helpers import box_scene
 
 import planner.mission.prep as mission_prep
 from planner.params import PlannerParams
-from planner.recon import Visibility
-from planner.recon.camera import camera_basis, scalar_camera_basis
+from planner.recon import Visibility, camera_basis, scalar_camera_basis
 
 
 def _scene() -> Any:
@@ -65,7 +64,7 @@ def test_the_remembered_camera_basis_is_the_computed_one() -> None:
 def test_the_loss_map_convolution_is_scipys_bit_for_bit() -> None:
     from scipy.signal import fftconvolve
 
-    from planner.recon.fft_same import fft_convolve_same
+    from planner.recon import fft_convolve_same
 
     rng = np.random.default_rng(8)
     for shape_a, shape_b in (((97, 131), (41, 41)), ((50, 23), (7, 9)), ((8, 300), (31, 31)),

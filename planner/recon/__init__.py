@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from planner.recon.camera import Camera, bool_fov, camera_basis
+    from planner.recon.camera import Camera, bool_fov, camera_basis, scalar_camera_basis
     from planner.recon.candidates import (
         candidate_viewpoints,
         in_geofence,
@@ -21,6 +21,7 @@ if TYPE_CHECKING:
         search_radii,
     )
     from planner.recon.capture_gain import gain_rule_on, worth_capturing
+    from planner.recon.fft_same import fft_convolve_same
     from planner.recon.gain_memo import GainMemo
     from planner.recon.heuristic import (
         h_prime_of,
@@ -35,17 +36,20 @@ if TYPE_CHECKING:
     from planner.recon.query_reference import reference_query
     from planner.recon.reconstructability import ReconState
     from planner.recon.rlm import LossMap, loss_map, n_tasks_for, reference_loss_map, select_tasks
+    from planner.recon.sample_grid import NEAR_CELLS, SampleGrid
     from planner.recon.tasks3d import TaskLayers, is_tall, layered_tasks, stop_coverage, tall_layers
     from planner.recon.view_record import ViewTerms
     from planner.recon.visibility import SampleSet, Visibility, VisibleSet, segment_hits_triangles
 
 __all__ = [
+    "NEAR_CELLS",
     "Camera",
     "GainMemo",
     "ImageRange",
     "LossMap",
     "Occlusion",
     "ReconState",
+    "SampleGrid",
     "SampleSet",
     "TaskLayers",
     "ViewTerms",
@@ -54,6 +58,7 @@ __all__ = [
     "bool_fov",
     "camera_basis",
     "candidate_viewpoints",
+    "fft_convolve_same",
     "gain_rule_on",
     "h_prime_of",
     "image_rays",
@@ -69,6 +74,7 @@ __all__ = [
     "reference_h",
     "reference_loss_map",
     "reference_query",
+    "scalar_camera_basis",
     "search_radii",
     "segment_hits_triangles",
     "select_tasks",
@@ -81,12 +87,14 @@ __all__ = [
 ]
 
 _LAZY = {
+    "NEAR_CELLS": "planner.recon.sample_grid",
     "Camera": "planner.recon.camera",
     "GainMemo": "planner.recon.gain_memo",
     "ImageRange": "planner.recon.image_range",
     "LossMap": "planner.recon.rlm",
     "Occlusion": "planner.recon.occlusion",
     "ReconState": "planner.recon.reconstructability",
+    "SampleGrid": "planner.recon.sample_grid",
     "SampleSet": "planner.recon.visibility",
     "TaskLayers": "planner.recon.tasks3d",
     "ViewTerms": "planner.recon.view_record",
@@ -95,6 +103,7 @@ _LAZY = {
     "bool_fov": "planner.recon.camera",
     "camera_basis": "planner.recon.camera",
     "candidate_viewpoints": "planner.recon.candidates",
+    "fft_convolve_same": "planner.recon.fft_same",
     "gain_rule_on": "planner.recon.capture_gain",
     "h_prime_of": "planner.recon.heuristic",
     "image_rays": "planner.recon.image_range",
@@ -110,6 +119,7 @@ _LAZY = {
     "reference_h": "planner.recon.heuristic",
     "reference_loss_map": "planner.recon.rlm",
     "reference_query": "planner.recon.query_reference",
+    "scalar_camera_basis": "planner.recon.camera",
     "search_radii": "planner.recon.candidates",
     "segment_hits_triangles": "planner.recon.visibility",
     "select_tasks": "planner.recon.rlm",

@@ -11,7 +11,9 @@ direction (yaw, pitch) when all of these hold:
 
 1 to 3 do not depend on the view direction: ``candidates_visible(pos)`` computes them once per
 position and caches the result (a bounded LRU keyed by the position rounded to a millimetre, plus
-an unbounded compact CSR table for positions given to ``precompute``); ``visible`` adds 4.
+an unbounded compact CSR table for positions given to ``precompute``, plus every set ray-cast so
+far as int32 under its position's exact bytes, up to ``store_max_indices``, so an evicted
+position is never ray-cast twice); ``visible`` adds 4.
 
 Occlusion (3) is tested by ray casting with embree (``embreex``, the engine trimesh uses when it is
 installed): one ray per (camera, sample) pair from the camera towards the sample's end point moved

@@ -55,7 +55,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench_timer import aligned_timer_child, summary
-from fleet_figures import loop_period_s, phase_growth, report
+from fleet_figures import loop_period_s, phase_growth, placebo_growth, report
 from fleet_scenario import ORIGIN, DriftingGenerator, long_plan
 from gil_probe import GilProbe  # bench/ is on sys.path: the script directory
 
@@ -88,6 +88,11 @@ def _sim_child(launch: list[list[float]], base_port: int, conn: Any) -> None:
 def _cpu_s() -> float:
     r = resource.getrusage(resource.RUSAGE_SELF)
     return r.ru_utime + r.ru_stime
+
+
+def _p95(xs: list[Any]) -> float:
+    v = [float(x) for x in xs if x is not None]
+    return float(np.percentile(v, 95)) if v else math.nan
 
 
 BRIDGE_AFTER_TICKS: float | None = None  # --bridge-after-ticks (None: the default)
@@ -138,10 +143,14 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
     stall_t: list[float] = []
     stall_tau: list[float] = []
 
+    corr_seen: list[Any] = []  # the tracking corrections' offsets (m), sampled
+
     async def sample_errors() -> None:
         last_s: float | None = None
         while True:  # the bench's own sampler between the setpoint deadlines, as the monitor
             last_s = await m.off_beat.sleep(0.05, last_s)
+            corr_seen.extend(g.correction.offset_enu for g in m.generators.values()
+                             if g.correction is not None and m.phase == "executing")
             s, pl = m.samples(), m.planned_now()
             e = [float(np.linalg.norm(s[v].pos_enu - pl[v])) for v in pl if v in s]
             if e and m.phase == "executing":
@@ -174,6 +183,7 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
 
     stall_growth = [window_max(t, t + 2.0) - window_max(t - 2.0, t) for t in stall_t]
     stall_growth_phase = phase_growth(errs_tau, stall_tau, loop_period_s(plan))
+    stall_placebo = placebo_growth(errs_tau, stall_tau, loop_period_s(plan)) if stalls else []
     sent = sum(v.setpoints_sent for v in m.vehicles.values()) - sent0
     st = m.clock.state()
     assert m.clock.start_s is not None
@@ -243,10 +253,15 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
         "work_max_ms": stats.max_work_s * 1e3,
         "load_avg": os.getloadavg()[0],
         "capture_p95_m": res.capture_error_p95_m, "captures": taken_before,
+        "capture_p95_at_plan_m": _p95([row.get("planned_time_error_m")
+                                       for row in m.captures.manifest]),
+        "correction_max_m": max((float(np.linalg.norm(c)) for c in corr_seen), default=0.0),
+        "correction_rms_m": math.sqrt(float(np.mean([float(c @ c) for c in corr_seen])))
+        if corr_seen else 0.0,
         "pause_latency_ms": latency * 1e3, "cpu_pct": 100.0 * cpu / wall,
         "landed": all(res.landed.values()),
         "stall_growth_m": stall_growth,
-        "stall_growth_phase_m": stall_growth_phase,
+        "stall_growth_phase_m": stall_growth_phase, "stall_placebo_m": stall_placebo,
         "link_lost_events": sum(1 for e in m.events if e.kind == "link_lost"),
         "bridged_rounds": m.deadman.bridged,
         "errors_by_mission_time": errs_tau, "stall_mission_times_s": stall_tau,
@@ -262,7 +277,7 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
 
 CAPTURE_DIAG = ("vehicle", "mission_time_s", "planned_time_s", "planned_e_m", "planned_n_m",
                 "planned_u_m", "actual_e_m", "actual_n_m", "actual_u_m", "position_error_m",
-                "sample_age_s", "read_s", "actual_vel_enu")
+                "sample_age_s", "read_s", "actual_vel_enu", "planned_time_error_m")
 
 
 def stream_priority(m: FleetMission) -> str | None:
@@ -374,6 +389,14 @@ def main() -> int:
                     help="FlightTolerances.setpoint_gc_freeze")
     ap.add_argument("--switch-interval", type=float, default=None,
                     help="FlightTolerances.gil_switch_interval_s (s; 0: leave CPython's)")
+    ap.add_argument("--correction", choices=("on", "off"), default=None,
+                    help="FlightTolerances.tracking_correction (the setpoints' slow outer loop)")
+    ap.add_argument("--corr-gain", type=float, default=None,
+                    help="FlightTolerances.tracking_correction_gain_per_s (1/s)")
+    ap.add_argument("--corr-max", type=float, default=None,
+                    help="FlightTolerances.tracking_correction_max_m (m)")
+    ap.add_argument("--capture-window", type=float, default=None,
+                    help="FlightTolerances.virtual_capture_window_s (s; closest approach)")
     ap.add_argument("--window-s", type=float, default=WINDOW_S,
                     help="window of the per-window ours / floor p99 ratio (s)")
     ap.add_argument("--gil-probe", type=float, default=None, metavar="MS",
@@ -401,6 +424,14 @@ def main() -> int:
         TICK_OPTIONS["setpoint_gc_freeze"] = args.gc_freeze == "on"
     if args.switch_interval is not None:
         TICK_OPTIONS["gil_switch_interval_s"] = args.switch_interval or None
+    if args.correction is not None:
+        TICK_OPTIONS["tracking_correction"] = args.correction == "on"
+    if args.corr_gain is not None:
+        TICK_OPTIONS["tracking_correction_gain_per_s"] = args.corr_gain
+    if args.corr_max is not None:
+        TICK_OPTIONS["tracking_correction_max_m"] = args.corr_max
+    if args.capture_window is not None:
+        TICK_OPTIONS["virtual_capture_window_s"] = args.capture_window
     DEADMAN_PX4_S = args.deadman_s
     DEADMAN_SIM_S = args.sim_deadman_s
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")

@@ -14,6 +14,8 @@ from bench_timer import paired_ratios  # bench/ is on sys.path: the script direc
 from planner.io import Plan
 
 STALL_WINDOW_S = 2.0  # the tracking error is compared over this long after a stall
+PLACEBO_STEP_S = 1.37  # placebo instants this far apart (path time, s; off the loop period)
+PLACEBO_CLEAR_S = 6.0  # and at least this far from a stall and from the run's ends (s)
 
 
 def loop_period_s(plan: Plan) -> float:
@@ -55,6 +57,25 @@ def phase_growth(errs_tau: list[tuple[float, dict[str, float]]], stall_tau: list
                 growth.append(wmax(v, ts) - float(np.median(base)))
         if growth:
             out.append(max(growth))
+    return out
+
+
+def placebo_growth(errs_tau: list[tuple[float, dict[str, float]]], stall_tau: list[float],
+                   period_s: float, step_s: float = PLACEBO_STEP_S) -> list[float]:
+    """``phase_growth`` at instants with no stall (every ``step_s`` of path time, at least
+    ``PLACEBO_CLEAR_S`` from any stall): the statistic's own spread without a stall. It is a
+    max over the vehicles of a max over a window, less a median: positive on average, and the
+    tracking error's slow wander alone moves it by tenths of a metre; a stall's growth is read
+    against this."""
+    if not errs_tau:
+        return []
+    t0, t1 = errs_tau[0][0] + PLACEBO_CLEAR_S, errs_tau[-1][0] - PLACEBO_CLEAR_S
+    out = []
+    for c in np.arange(t0, t1, step_s):
+        if all(abs(c - s) > PLACEBO_CLEAR_S for s in stall_tau):
+            g = phase_growth(errs_tau, [*stall_tau, float(c)], period_s)
+            if len(g) == len(stall_tau) + 1:
+                out.append(g[-1])
     return out
 
 
@@ -102,7 +123,10 @@ def report(name: str, r: dict[str, Any], f: dict[str, Any], window_s: float) -> 
     print(f"clock drift {r['clock_drift_s'] * 1e6:.3f} us; setpoints sent / nominal "
           f"{r['setpoints_per_vehicle_vs_nominal']:.4f}")
     print(f"tracking RMS {r['tracking_rms_m']:.3f} m, max {r['tracking_max_m']:.2f} m")
-    print(f"capture position error p95 {r['capture_p95_m']:.3f} m, {r['captures']} captures")
+    print(f"capture position error p95 {r['capture_p95_m']:.3f} m, {r['captures']} captures "
+          f"(at the planned times: {r.get('capture_p95_at_plan_m', math.nan):.3f} m)")
+    print(f"tracking correction: max {r.get('correction_max_m', 0.0):.3f} m, rms "
+          f"{r.get('correction_rms_m', 0.0):.3f} m")
     print(f"separation pause latency {r['pause_latency_ms']:.0f} ms (<= 200; negative: the "
           "monitor acted before the 200 Hz observer saw it)")
     print(f"ground-side CPU {r['cpu_pct']:.1f} % of one core (<= 25 at 20 Hz)")
@@ -116,6 +140,12 @@ def report(name: str, r: dict[str, Any], f: dict[str, Any], window_s: float) -> 
             print(f"  the same against the other loops at the same path phase (median): max "
                   f"{max(gp):+.2f} m, mean {float(np.mean(gp)):+.2f} m "
                   f"({', '.join(f'{x:+.2f}' for x in gp)})")
+        pl = r.get("stall_placebo_m") or []
+        if pl and gp:
+            print(f"  the same statistic at {len(pl)} instants without a stall (placebo): mean "
+                  f"{float(np.mean(pl)):+.2f} m, p90 {float(np.percentile(pl, 90)):+.2f} m, max "
+                  f"{max(pl):+.2f} m; stalls' mean - placebo mean "
+                  f"{float(np.mean(gp)) - float(np.mean(pl)):+.2f} m")
     who = "the setpoint thread" if r["setpoint_thread"] else "the dead-man's thread"
     print(f"stall bridge: {r['bridged_rounds']} setpoint rounds sent by {who} while the event "
           "loop was late")

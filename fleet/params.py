@@ -39,6 +39,25 @@ class FlightTolerances(_Model):
         0.0, ge=0, le=0.5, description="setpoints are the trajectory this far ahead in path "
         "time: the autopilot's own response lag (PX4 SIH, with the feed-forward model: 0.14 s at "
         "2.5 m/s, ~0 at 4 m/s; 0.06 in deploy/px4-sitl.yaml)")
+    tracking_correction: bool = Field(
+        False, description="a slow, bounded integral of the observed tracking error added to "
+        "the plan's position setpoints (fleet.stream.setpoint_correction; velocity and "
+        "acceleration feed-forward unchanged), while the plan streams at full clock rate; "
+        "faded on a pause, reset on Hold / mode change / landing / link loss")
+    tracking_correction_gain_per_s: float = Field(
+        0.3, ge=0, le=2.0, description="its integral gain (1/s): an error of 1 m moves the "
+        "setpoint by this much per second")
+    tracking_correction_max_m: float = Field(
+        0.5, ge=0, le=2.0, description="bound of the correction's length (m)")
+    tracking_correction_leak_s: float = Field(
+        20.0, gt=0, description="its leak time constant (s): a correction no error sustains "
+        "fades with it")
+    tracking_correction_release_s: float = Field(
+        1.0, gt=0, description="fade time constant (s) while the clock is below full rate "
+        "(pause, resume)")
+    tracking_correction_max_age_s: float = Field(
+        0.2, gt=0, description="a position sample older than this is not integrated (the "
+        "correction only leaks)")
     takeoff_alt_tolerance_m: float = Field(
         0.3, gt=0, description="PX4's announced takeoff altitude vs the one set")
     deadman_stall_s: float = Field(0.5, gt=0, description="event-loop stall before Hold")
@@ -106,6 +125,14 @@ class FlightTolerances(_Model):
         "capture's planned time and records the pose interpolated there from the telemetry "
         "samples around it (fleet.mission.captures); off: it fires when the event loop gets "
         "to it (measured p95 150-190 ms late at load 16-22 on 2 cores) with the pose read then")
+    virtual_capture_window_s: float = Field(
+        0.0, ge=0, le=1.0, description="with virtual_capture_at_planned_time: a virtual camera "
+        "fires at the vehicle's closest approach to the viewpoint within this much mission time "
+        "either side of the planned time (the recorded poses, fleet.mission.capture_closest), "
+        "camera_min_interval_s kept to both neighbours; 0: at the planned time")
+    camera_min_interval_s: float = Field(
+        2.0, gt=0, description="the camera's shortest interval between two photos (as the "
+        "planner's SearchParams.min_capture_interval_s): a closest-approach capture keeps it")
     global_position_rate_hz: float | None = Field(
         10.0, gt=0, le=50.0, description="GLOBAL_POSITION_INT rate asked of the autopilot at "
         "connect (MAVSDK set_rate_position; None: the autopilot's, PX4: 50 Hz). It feeds the "

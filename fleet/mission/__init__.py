@@ -19,6 +19,12 @@ if TYPE_CHECKING:
         begin,
         check_battery,
     )
+    from fleet.mission.capture_closest import (
+        GRID_STEP_S,
+        capture_window_tau,
+        closest_capture_time,
+        closest_time,
+    )
     from fleet.mission.captures import BISECT_STEPS, CaptureLike, CaptureScheduler, wall_time_of
     from fleet.mission.connect import connect_fleet
     from fleet.mission.core import TIME_SOURCE_SKEW_S, Interrupted, MissionCore
@@ -123,6 +129,7 @@ if TYPE_CHECKING:
         IllegalPhaseTransition,
         check_transition,
     )
+    from fleet.mission.tracking_correction import FULL_RATE, make_correction, update_corrections
     from fleet.mission.types import FlightEvent, FlightResult, TrackingStats, match_vehicles
     from fleet.mission.vehicle_run import FieldView, FlagView, StreamMode, VehicleRun
     from fleet.mission.watch import act, monitor_loop, telemetry_loop
@@ -138,6 +145,8 @@ __all__ = [
     "CONFLICT_SAMPLES",
     "DROP_KINDS",
     "ENDED_PHASES",
+    "FULL_RATE",
+    "GRID_STEP_S",
     "HOME_TRIES",
     "OFFBOARD_LEAD_S",
     "PHASES",
@@ -190,10 +199,13 @@ __all__ = [
     "build_result",
     "build_return_legs",
     "build_snapshot",
+    "capture_window_tau",
     "captures_done",
     "check_battery",
     "check_transition",
     "clearance_m",
+    "closest_capture_time",
+    "closest_time",
     "connect_fleet",
     "continue_return_after_stall",
     "drop_vehicle",
@@ -212,6 +224,7 @@ __all__ = [
     "hover_then_offboard",
     "in_flight",
     "land_all",
+    "make_correction",
     "match_vehicles",
     "mission_clock_s",
     "monitor_loop",
@@ -249,6 +262,7 @@ __all__ = [
     "takeoff_all",
     "telemetry_loop",
     "tick",
+    "update_corrections",
     "vehicle_report",
     "vehicle_samples",
     "wait_hover",
@@ -272,6 +286,8 @@ _LAZY = {
     "CONFLICT_SAMPLES": "fleet.mission.dropout",
     "DROP_KINDS": "fleet.mission.dropout",
     "ENDED_PHASES": "fleet.mission.state",
+    "FULL_RATE": "fleet.mission.tracking_correction",
+    "GRID_STEP_S": "fleet.mission.capture_closest",
     "HOME_TRIES": "fleet.mission.home_path",
     "OFFBOARD_LEAD_S": "fleet.mission.battery_return",
     "PHASES": "fleet.mission.fleet_mission",
@@ -324,10 +340,13 @@ _LAZY = {
     "build_result": "fleet.mission.report",
     "build_return_legs": "fleet.mission.phases",
     "build_snapshot": "fleet.mission.report",
+    "capture_window_tau": "fleet.mission.capture_closest",
     "captures_done": "fleet.mission.replan_apply",
     "check_battery": "fleet.mission.battery_return",
     "check_transition": "fleet.mission.state",
     "clearance_m": "fleet.mission.home_path",
+    "closest_capture_time": "fleet.mission.capture_closest",
+    "closest_time": "fleet.mission.capture_closest",
     "connect_fleet": "fleet.mission.connect",
     "continue_return_after_stall": "fleet.mission.phases",
     "drop_vehicle": "fleet.mission.dropout",
@@ -346,6 +365,7 @@ _LAZY = {
     "hover_then_offboard": "fleet.mission.phases",
     "in_flight": "fleet.mission.sortie_dropout",
     "land_all": "fleet.mission.sequence",
+    "make_correction": "fleet.mission.tracking_correction",
     "match_vehicles": "fleet.mission.types",
     "mission_clock_s": "fleet.mission.sorties",
     "monitor_loop": "fleet.mission.watch",
@@ -383,6 +403,7 @@ _LAZY = {
     "takeoff_all": "fleet.mission.phases",
     "telemetry_loop": "fleet.mission.watch",
     "tick": "fleet.mission.dropout",
+    "update_corrections": "fleet.mission.tracking_correction",
     "vehicle_report": "fleet.mission.recovery",
     "vehicle_samples": "fleet.mission.planned",
     "wait_hover": "fleet.mission.phases",

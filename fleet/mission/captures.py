@@ -17,6 +17,10 @@ the event loop gets to it, as a real camera does, and records the pose read then
 machine the loop ran 64-69 ms (p50) and 150-190 ms (p95) after the planned time (PX4 SIH, load
 16-22, normal scheduling class): 0.5-0.65 m along the path at 4 m/s (docs/benchmarks.md).
 
+With ``closest_window_s`` (``FlightTolerances.virtual_capture_window_s``) a virtual capture
+fires instead at the vehicle's closest approach to the viewpoint within that window around the
+planned time, the camera's shortest interval kept (fleet.mission.capture_closest).
+
 Manifest rows (``fleet.mission.records.CAPTURE_FIELDS``): index, vehicle, mission time, UTC time,
 planned
 and actual position (lat, lon, alt and plan ENU), heading, gimbal pitch, position error.
@@ -36,6 +40,7 @@ import numpy as np
 
 from fleet.link.camera import CameraControl
 from fleet.link.protocol import CameraLink, VehicleLink
+from fleet.mission.capture_closest import capture_window_tau, closest_capture_time
 from planner.frames import enu_to_geodetic
 from planner.params import GeoOrigin
 
@@ -59,6 +64,7 @@ class _VehicleCaptures:
     next_point: int = 0
     taken: int = 0
     failed: int = 0
+    last_tau_s: float | None = None  # mission time of its last capture fired
 
 
 @dataclass
@@ -81,6 +87,13 @@ class CaptureScheduler:
     time_offset_s: float = 0.0
     #: mission time -> the link's clock (virtual captures at their planned time; None: off)
     time_of_tau: Callable[[float], float] | None = None
+    #: with ``time_of_tau``: a virtual capture at the closest approach within this window of
+    #: mission time around its planned time (fleet.mission.capture_closest; 0: off), keeping
+    #: ``min_interval_s`` (the camera's shortest interval) to its neighbours
+    closest_window_s: float = 0.0
+    min_interval_s: float = 2.0
+    #: waited past the window's end before the search, so a sample brackets its end (s)
+    closest_settle_s: float = 0.05
 
     def set_next_index(self, index: int) -> None:
         """The manifest index of the next capture (a mission continued after a ground-station
@@ -139,12 +152,20 @@ class CaptureScheduler:
         read_s = vehicle.now_s()
         pv_age_s = vehicle.age_s("position_velocity_ned")  # how old that sample is now
         fired_tau_s, pv = tau_s, None
+        at_plan_pv: tuple[Any, Any] | None = None  # the pose at the planned time (virtual)
         if cam.virtual and self.time_of_tau is not None:
             fired_s = self.time_of_tau(cap.t_s)  # the planned time, on the link's clock
             pv = vehicle.pos_vel_enu_at(fired_s)
-            if pv is not None:
+            at_plan_pv = pv
+            closest = await self._closest(vehicle, vc, k, cap, tau_s)
+            if closest is not None:
+                fired_tau_s, fired_s, pv = closest
+                now_utc, read_s = datetime.now(UTC), vehicle.now_s()
+                now_utc -= timedelta(seconds=max(0.0, read_s - fired_s))
+            elif pv is not None:
                 fired_tau_s = cap.t_s
                 now_utc -= timedelta(seconds=max(0.0, read_s - fired_s))
+        vc.last_tau_s = fired_tau_s
         utc = now_utc.isoformat(timespec="milliseconds")
         lla = vehicle.lla()
         if pv is not None:  # the interpolated pose's own latitude / longitude / altitude
@@ -186,12 +207,31 @@ class CaptureScheduler:
             # age at the trigger and its velocity (bench/bench_fleet.py splits the error)
             "sample_age_s": pv_age_s, "read_s": read_s,
             "actual_vel_enu": pv[1].tolist() if pv is not None else None,
+            # a virtual capture's error at its planned time (= position_error_m unless it
+            # fired at the closest approach: closest_window_s)
+            "planned_time_error_m": float(np.linalg.norm(at_plan_pv[0] - planned))
+            if at_plan_pv is not None else None,
         }
         self._index += 1
         self.manifest.append(row)
         if self.record is not None:
             # the manifest is fsynced: off the event loop, so setpoint ticks stay on time
             await asyncio.to_thread(self.record, row)
+
+    async def _closest(self, vehicle: VehicleLink, vc: _VehicleCaptures, k: int,
+                       cap: CaptureLike, tau_s: float
+                       ) -> tuple[float, float, tuple[Any, Any]] | None:
+        """(mission time, link time, pose) of the closest approach (``closest_window_s``),
+        once the window has passed; None when off, empty or no pose recorded in it."""
+        nxt = vc.captures[k + 1].t_s if k + 1 < len(vc.captures) else None
+        window = capture_window_tau(cap.t_s, self.closest_window_s, vc.last_tau_s, nxt,
+                                    self.min_interval_s)
+        if window is None or self.time_of_tau is None:
+            return None
+        # mission time runs at most at rate 1: this long after ``tau_s`` the window has passed
+        await asyncio.sleep(max(0.0, window[1] - tau_s) + self.closest_settle_s)
+        target = np.asarray(cap.pos_enu, dtype=np.float64)
+        return closest_capture_time(vehicle, target, window, self.time_of_tau)
 
     def error_p95_m(self) -> float:
         return float(np.percentile(self.errors_m, 95)) if self.errors_m else math.nan

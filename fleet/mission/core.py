@@ -113,6 +113,8 @@ class MissionCore:
         if tol.virtual_capture_at_planned_time:  # virtual cameras fire at the planned time
             self.captures.time_of_tau = lambda tau_s: wall_time_of(
                 self.clock.state_at, tau_s, self.clock.now_s())
+            self.captures.closest_window_s = tol.virtual_capture_window_s
+            self.captures.min_interval_s = tol.camera_min_interval_s
         for vid, vp in self.vplans.items():
             self.captures.add_vehicle(vid, list(vp.captures))
         period_s = 1.0 / tol.setpoint_rate_hz

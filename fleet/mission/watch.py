@@ -15,6 +15,7 @@ from fleet.mission.battery_return import check_battery
 from fleet.mission.core import MissionCore
 from fleet.mission.report import build_snapshot
 from fleet.mission.state import FleetPhase
+from fleet.mission.tracking_correction import update_corrections
 from fleet.mission.vehicle_run import StreamMode
 from fleet.safety.monitor import MonitorEvent
 
@@ -44,6 +45,7 @@ async def monitor_loop(m: MissionCore) -> None:
             s = now_samples.get(vid)
             if s is not None and m.runs[vid].stream == StreamMode.PLAN and m.clock.started:
                 m.runs[vid].tracking.add(float(np.linalg.norm(s.pos_enu - p)))
+        update_corrections(m)  # the setpoints' slow outer loop (fleet.mission.tracking_correction)
         for ev in events:
             await act(m, ev)
         if m.link_lost_since:

@@ -14,6 +14,7 @@ if TYPE_CHECKING:
     from fleet.stream.fast_eval import ORDERS, ROWS, Kinematics, QuinticKinematics
     from fleet.stream.feedforward import read_feed_forward, sih_drag_per_s, velocity_d_gain
     from fleet.stream.off_beat import BEAT_PHASE, MID_PERIOD, OffBeat
+    from fleet.stream.setpoint_correction import MAX_STEP_S, TrackingCorrection
     from fleet.stream.setpoints import (
         FleetSetpoints,
         LegPath,
@@ -40,6 +41,7 @@ if TYPE_CHECKING:
 __all__ = [
     "BEAT_PHASE",
     "JOIN_PERIODS",
+    "MAX_STEP_S",
     "MID_PERIOD",
     "ORDERS",
     "ROWS",
@@ -62,6 +64,7 @@ __all__ = [
     "TickStats",
     "TickThread",
     "TimeSource",
+    "TrackingCorrection",
     "Trajectory",
     "VirtualTime",
     "VirtualTimeLoop",
@@ -81,6 +84,7 @@ __all__ = [
 _LAZY = {
     "BEAT_PHASE": "fleet.stream.off_beat",
     "JOIN_PERIODS": "fleet.stream.ticker",
+    "MAX_STEP_S": "fleet.stream.setpoint_correction",
     "MID_PERIOD": "fleet.stream.off_beat",
     "ORDERS": "fleet.stream.fast_eval",
     "ROWS": "fleet.stream.fast_eval",
@@ -103,6 +107,7 @@ _LAZY = {
     "TickStats": "fleet.stream.tick_stats",
     "TickThread": "fleet.stream.ticker",
     "TimeSource": "fleet.stream.time_source",
+    "TrackingCorrection": "fleet.stream.setpoint_correction",
     "Trajectory": "fleet.stream.setpoints",
     "VirtualTime": "fleet.stream.virtual_time",
     "VirtualTimeLoop": "fleet.stream.virtual_time",

@@ -31,6 +31,7 @@ import numpy as np
 
 from fleet.stream.clock import ClockState
 from fleet.stream.fast_eval import QuinticKinematics
+from fleet.stream.setpoint_correction import TrackingCorrection
 from planner.arrays import FloatArray
 from planner.frames import VehicleFrame
 
@@ -105,6 +106,9 @@ class SetpointGenerator:
         self.drag_per_s = drag_per_s  # linear drag / mass (1/s), see the module docstring
         self.lead_s = lead_s  # the setpoint is the trajectory this far ahead (s of path time)
         self.acc_xy_gain = 1.0  # horizontal acceleration feed-forward scale (see the docstring)
+        # the plan's slow outer loop (fleet.stream.setpoint_correction): added to ``at``'s
+        # position only; set and updated by fleet.mission.tracking_correction
+        self.correction: TrackingCorrection | None = None
 
     @property
     def trajectory(self) -> Trajectory:
@@ -137,6 +141,9 @@ class SetpointGenerator:
         traj, fast = self._traj_fast
         pos, vel, acc, yaw, yaw_rate = (kinematics_at(traj, state) if fast is None
                                         else fast.at(state))
+        corr = self.correction
+        if corr is not None:
+            pos = pos + corr.offset_enu  # one whole (3,) array, replaced and never mutated
         return self.make(state.tau_s, pos, vel, acc, yaw, yaw_rate)
 
     def make(self, tau_s: float, pos_enu: FloatArray, vel_enu: FloatArray, acc_enu: FloatArray,

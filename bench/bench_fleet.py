@@ -69,6 +69,19 @@ from planner.io import Plan
 from planner.params import SafetyParams
 
 PX4_LEAD_S = 0.06
+DRIFT_WAIT_S = 60.0  # the commanded drift must bring the separation warning within this
+#: PX4: the tracking correction and closest-approach captures of deploy/px4-sitl.yaml (the
+#: --correction / --corr-* / --capture-window flags override them)
+PX4_OUTER_KEYS = ("tracking_correction", "tracking_correction_gain_per_s",
+                  "tracking_correction_p", "tracking_correction_max_m",
+                  "virtual_capture_window_s")
+
+
+def _px4_outer() -> dict[str, Any]:
+    import yaml
+    flight = yaml.safe_load((Path(__file__).resolve().parents[1] / "deploy" /
+                             "px4-sitl.yaml").read_text())["flight"]
+    return {k: flight[k] for k in PX4_OUTER_KEYS if k in flight}
 
 
 def _sim_child(launch: list[list[float]], base_port: int, conn: Any) -> None:
@@ -116,6 +129,8 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
                            deadman_stall_s=DEADMAN_SIM_S if conn is not None else DEADMAN_PX4_S)
     if BRIDGE_AFTER_TICKS is not None:
         tol = tol.model_copy(update={"stall_bridge_after_ticks": BRIDGE_AFTER_TICKS})
+    if conn is None:
+        tol = tol.model_copy(update=_px4_outer())
     tol = tol.model_copy(update=TICK_OPTIONS)
     safety = SafetyParams()
     m = FleetMission(plan, fleet, tol, safety)
@@ -144,13 +159,19 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
     stall_tau: list[float] = []
 
     corr_seen: list[Any] = []  # the tracking corrections' offsets (m), sampled
+    corr_series: list[Any] = []  # (mission time, vehicle, offset ENU, planned velocity ENU)
 
     async def sample_errors() -> None:
         last_s: float | None = None
         while True:  # the bench's own sampler between the setpoint deadlines, as the monitor
             last_s = await m.off_beat.sleep(0.05, last_s)
-            corr_seen.extend(g.correction.offset_enu for g in m.generators.values()
-                             if g.correction is not None and m.phase == "executing")
+            if m.phase == "executing":
+                tau = m.mission_time_s
+                for vid, g in m.generators.items():
+                    if g.correction is not None:
+                        corr_seen.append(g.correction.offset_enu)
+                        corr_series.append((tau, vid, g.correction.offset_enu.tolist(),
+                                            g.trajectory.derivative(tau, 1).tolist()))
             s, pl = m.samples(), m.planned_now()
             e = [float(np.linalg.norm(s[v].pos_enu - pl[v])) for v in pl if v in s]
             if e and m.phase == "executing":
@@ -217,8 +238,14 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
         drifter.vel_enu = 3.0 * d / float(np.linalg.norm(d))
         drifter.t0 = m.clock.now_s()
         m.generators["uav1"] = drifter
+    drift_t0 = time.monotonic()
     while not any(e.kind == "separation_warning" for e in m.events):
         await asyncio.sleep(0.01)
+        if time.monotonic() - drift_t0 > DRIFT_WAIT_S or task.done():
+            last = [f"{e.kind}: {e.message}" for e in m.events
+                    if e.kind not in ("status_text", "flight_mode")][-6:]
+            raise SystemExit(f"no separation warning {DRIFT_WAIT_S:.0f} s into the drift "
+                             f"(phase {m.phase}); last events: {last}")
     await asyncio.wait_for(obs, 2.0)
     ev = next(e for e in m.events if e.kind == "separation_warning")
     latency = ev.data["mono_s"] - seen[0]
@@ -256,6 +283,7 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
         "capture_p95_at_plan_m": _p95([row.get("planned_time_error_m")
                                        for row in m.captures.manifest]),
         "correction_max_m": max((float(np.linalg.norm(c)) for c in corr_seen), default=0.0),
+        "correction_series": corr_series,
         "correction_rms_m": math.sqrt(float(np.mean([float(c @ c) for c in corr_seen])))
         if corr_seen else 0.0,
         "pause_latency_ms": latency * 1e3, "cpu_pct": 100.0 * cpu / wall,
@@ -393,6 +421,8 @@ def main() -> int:
                     help="FlightTolerances.tracking_correction (the setpoints' slow outer loop)")
     ap.add_argument("--corr-gain", type=float, default=None,
                     help="FlightTolerances.tracking_correction_gain_per_s (1/s)")
+    ap.add_argument("--corr-p", type=float, default=None,
+                    help="FlightTolerances.tracking_correction_p")
     ap.add_argument("--corr-max", type=float, default=None,
                     help="FlightTolerances.tracking_correction_max_m (m)")
     ap.add_argument("--capture-window", type=float, default=None,
@@ -428,6 +458,8 @@ def main() -> int:
         TICK_OPTIONS["tracking_correction"] = args.correction == "on"
     if args.corr_gain is not None:
         TICK_OPTIONS["tracking_correction_gain_per_s"] = args.corr_gain
+    if args.corr_p is not None:
+        TICK_OPTIONS["tracking_correction_p"] = args.corr_p
     if args.corr_max is not None:
         TICK_OPTIONS["tracking_correction_max_m"] = args.corr_max
     if args.capture_window is not None:

@@ -17,4 +17,11 @@ flight:
   battery_min_pct: 30.0      # SIH drains to 50 % in ~30 s armed, then holds at 50 %
   datalink_loss_action: 1
   setpoint_lead_s: 0.06      # PX4 SIH lag after the drag/D feed-forward: 0.14 s at 2.5 m/s, ~0 at 4 m/s
+  # the setpoints' outer loop on PX4's slow tracking wander, and virtual captures at the closest
+  # approach (docs/benchmarks.md, h-capture5: tracking RMS 0.40 -> 0.27 m, capture p95 0.71 -> 0.42 m)
+  tracking_correction: true
+  tracking_correction_gain_per_s: 0.6
+  tracking_correction_p: 0.4
+  tracking_correction_max_m: 0.8
+  virtual_capture_window_s: 0.5
 missions_dir: missions

@@ -47,6 +47,9 @@ class FlightTolerances(_Model):
     tracking_correction_gain_per_s: float = Field(
         0.3, ge=0, le=2.0, description="its integral gain (1/s): an error of 1 m moves the "
         "setpoint by this much per second")
+    tracking_correction_p: float = Field(
+        0.0, ge=0, le=1.0, description="a proportional part on top of the integral (the "
+        "setpoint moved by this times the error; 0: integral only)")
     tracking_correction_max_m: float = Field(
         0.5, ge=0, le=2.0, description="bound of the correction's length (m)")
     tracking_correction_leak_s: float = Field(

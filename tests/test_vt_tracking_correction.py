@@ -30,10 +30,10 @@ BIASED = VT_SIM.model_copy(update={"wind_mean_ned_mps2": (0.6, -0.4, 0.0), "vel_
 @settings(max_examples=50, deadline=None)
 @given(st.lists(st.tuples(st.floats(-50, 50), st.floats(-50, 50), st.floats(-50, 50),
                           st.floats(0.0, 1.0)), min_size=1, max_size=40),
-       st.floats(0.0, 2.0), st.floats(0.0, 2.0))
+       st.floats(0.0, 2.0), st.floats(0.0, 2.0), st.floats(0.0, 1.0))
 def test_the_correction_never_exceeds_its_bound(steps: list[tuple[float, float, float, float]],
-                                                gain: float, max_m: float) -> None:
-    c = TrackingCorrection(gain, max_m, leak_s=20.0, release_s=1.0)
+                                                gain: float, max_m: float, p: float) -> None:
+    c = TrackingCorrection(gain, max_m, leak_s=20.0, release_s=1.0, p_gain=p)
     t = 0.0
     for x, y, z, dt in steps:
         t += dt
@@ -87,6 +87,7 @@ def test_the_correction_removes_a_constant_bias_bounded_and_is_reset_after_landi
     captures do not change the flight; their own check: ``_check_closest``)."""
     off, none = _fly_biased()
     on, norms = _fly_biased(tracking_correction=True, tracking_correction_max_m=0.5,
+                            tracking_correction_gain_per_s=0.6, tracking_correction_p=0.4,
                             virtual_capture_window_s=0.5)
     rms_off = off.m.runs["uav1"].tracking.rms_m
     rms_on = on.m.runs["uav1"].tracking.rms_m
@@ -102,7 +103,7 @@ def test_the_correction_removes_a_constant_bias_bounded_and_is_reset_after_landi
 
 def _check_closest(f: VtFlight) -> None:
     """Closest-approach captures: within their window, the camera interval kept, never
-    farther from the viewpoint than the pose at the planned time, and mostly moved."""
+    farther from the viewpoint than the pose at the planned time, nearer on the whole."""
     rows = f.m.captures.manifest
     moved = 0
     prev: float | None = None
@@ -114,7 +115,8 @@ def _check_closest(f: VtFlight) -> None:
         prev = r["mission_time_s"]
         assert r["position_error_m"] <= r["planned_time_error_m"] + 1e-9
         moved += abs(dt) > 0.02
-    assert moved >= len(rows) // 2  # it did choose other times
+    assert moved >= 1  # it did choose other times, and nearer ones
+    assert sum(r["position_error_m"] for r in rows) < sum(r["planned_time_error_m"] for r in rows)
 
 
 def test_a_pause_fades_the_correction() -> None:

@@ -34,7 +34,7 @@ FULL_RATE = 0.999
 def make_correction(tol: FlightTolerances) -> TrackingCorrection:
     return TrackingCorrection(tol.tracking_correction_gain_per_s, tol.tracking_correction_max_m,
                               tol.tracking_correction_leak_s,
-                              tol.tracking_correction_release_s)
+                              tol.tracking_correction_release_s, tol.tracking_correction_p)
 
 
 def update_corrections(m: MissionCore) -> None:

@@ -43,13 +43,15 @@ class TrackingCorrection:
     """
 
     def __init__(self, gain_per_s: float, max_m: float, leak_s: float,
-                 release_s: float) -> None:
+                 release_s: float, p_gain: float = 0.0) -> None:
         if gain_per_s < 0 or max_m < 0 or leak_s <= 0 or release_s <= 0:
             raise ValueError("tracking correction: gain and bound >= 0, time constants > 0")
         self.gain_per_s = gain_per_s
         self.max_m = max_m
         self.leak_s = leak_s
         self.release_s = release_s
+        self.p_gain = p_gain  # a proportional part on top (dimensionless; 0: integral only)
+        self._integral: FloatArray = np.zeros(3)  # the integral part (m), bounded as the sum
         self.offset_enu: FloatArray = np.zeros(3)  # (3,) m plan ENU, added to the setpoint
         self._last_s: float | None = None
         self.resets = 0  # times reset from a non-zero correction (figures)
@@ -60,35 +62,40 @@ class TrackingCorrection:
             return 0.0
         return min(max(t_s - last, 0.0), MAX_STEP_S)
 
-    def _set(self, c: FloatArray) -> None:
+    def _bound(self, c: FloatArray) -> FloatArray:
         n = float(np.linalg.norm(c))
         if not math.isfinite(n):
-            c, n = np.zeros(3), 0.0
-        if n > self.max_m:
-            c = c * (self.max_m / n)
-        self.offset_enu = c
+            return np.zeros(3)
+        return c * (self.max_m / n) if n > self.max_m else c
+
+    def _set(self, c: FloatArray, p_part: FloatArray | None = None) -> None:
+        self._integral = self._bound(c)
+        self.offset_enu = self._integral if p_part is None else self._bound(
+            self._integral + p_part)
 
     def update(self, t_s: float, error_enu: FloatArray | None) -> FloatArray:
         """One step at ``t_s`` (s) with the tracking error ``p_plan - p_est`` ((3,) m plan ENU),
         or None (no fresh sample: leak only). Returns the new correction."""
         dt = self._step(t_s)
-        c = self.offset_enu * (1.0 - min(dt / self.leak_s, 1.0))
+        c = self._integral * (1.0 - min(dt / self.leak_s, 1.0))
+        p_part = None
         if error_enu is not None:
             e = np.asarray(error_enu, dtype=np.float64).reshape(3)
             if np.all(np.isfinite(e)):
                 c = c + self.gain_per_s * dt * e
-        self._set(c)
+                p_part = self.p_gain * e if self.p_gain else None
+        self._set(c, p_part)
         return self.offset_enu
 
     def release(self, t_s: float) -> FloatArray:
         """Fade towards zero (time constant ``release_s``), nothing integrated."""
         dt = self._step(t_s)
-        self._set(self.offset_enu * math.exp(-dt / self.release_s))
+        self._set(self._integral * math.exp(-dt / self.release_s))
         return self.offset_enu
 
     def reset(self) -> None:
         """Zero, and the next update starts a new integration."""
         if np.any(self.offset_enu):
             self.resets += 1
-        self.offset_enu = np.zeros(3)
+        self.offset_enu = self._integral = np.zeros(3)
         self._last_s = None

@@ -203,8 +203,6 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
         return max((e for t, e in errs if t0 <= t < t1), default=math.nan)
 
     stall_growth = [window_max(t, t + 2.0) - window_max(t - 2.0, t) for t in stall_t]
-    stall_growth_phase = phase_growth(errs_tau, stall_tau, loop_period_s(plan))
-    stall_placebo = placebo_growth(errs_tau, stall_tau, loop_period_s(plan)) if stalls else []
     sent = sum(v.setpoints_sent for v in m.vehicles.values()) - sent0
     st = m.clock.state()
     assert m.clock.start_s is not None
@@ -255,6 +253,9 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
     await m.land()
     res = await task
     await m.close()
+    # after the flight: the placebo is seconds of CPU on the event loop (a dead-man stall)
+    stall_growth_phase = phase_growth(errs_tau, stall_tau, loop_period_s(plan))
+    stall_placebo = placebo_growth(errs_tau, stall_tau, loop_period_s(plan)) if stalls else []
     stats = m.clock.stats
     loop_stats = m.loop_clock.stats  # the event loop's own ticks (with the setpoint thread)
     return {

@@ -45,7 +45,7 @@ async def monitor_loop(m: MissionCore) -> None:
             s = now_samples.get(vid)
             if s is not None and m.runs[vid].stream == StreamMode.PLAN and m.clock.started:
                 m.runs[vid].tracking.add(float(np.linalg.norm(s.pos_enu - p)))
-        update_corrections(m)  # the setpoints' slow outer loop (fleet.mission.tracking_correction)
+        update_corrections(m)  # the setpoints' outer loop (fleet.mission.tracking_correction)
         for ev in events:
             await act(m, ev)
         if m.link_lost_since:

@@ -1,18 +1,23 @@
-"""A slow, bounded outer loop on the plan's position setpoints: the integral of the observed
-tracking error (``FlightTolerances.tracking_correction*``).
+"""A bounded outer loop on the plan's position setpoints: the integral of the observed
+tracking error, with an optional proportional part (``FlightTolerances.tracking_correction*``).
 
 PX4's position controller leaves a slowly wandering tracking error on the plan (PX4 SIH:
 autocorrelation 0.8 at 1 s, 0.5 at 2 s, docs/benchmarks.md). A slow integral of that error
 added to the position setpoint removes its slow part, the way an integrator in the vehicle's
 own loop would:
 
-    c(t + dt) = clamp( c(t) * (1 - dt / leak_s) + gain_per_s * dt * (p_plan - p_est), max_m )
+    e = p_plan - p_est
+    I(t + dt) = clamp( I(t) * (1 - dt / leak_s) + gain_per_s * dt * e, max_m )
+    c = clamp( I + p_gain * e, max_m )
     pos_setpoint = p_plan(tau + lead) + c
 
 ``p_plan`` is the plan's position at the time of the telemetry sample ``p_est`` (plan ENU);
 the velocity and acceleration feed-forward are left as they are. ``clamp`` bounds the
 correction's length (the whole vector is scaled), so it cannot move a setpoint by more than
-``max_m``; the leak makes an error that is not there any more fade away.
+``max_m``; the leak makes an error that is not there any more fade away. The optional
+proportional part ``p_gain`` (0: integral only) raises the position loop's gain through the
+ground loop (PX4 SIH, measured: most of the wander left by the integral goes with P 0.4;
+docs/benchmarks.md).
 
 ``update`` is called by the event loop (fleet.mission.tracking_correction) once per monitor
 period with the error, or ``None`` when there is no fresh sample (the correction is then held,

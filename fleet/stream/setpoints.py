@@ -106,7 +106,7 @@ class SetpointGenerator:
         self.drag_per_s = drag_per_s  # linear drag / mass (1/s), see the module docstring
         self.lead_s = lead_s  # the setpoint is the trajectory this far ahead (s of path time)
         self.acc_xy_gain = 1.0  # horizontal acceleration feed-forward scale (see the docstring)
-        # the plan's slow outer loop (fleet.stream.setpoint_correction): added to ``at``'s
+        # the plan's outer loop (fleet.stream.setpoint_correction): added to ``at``'s
         # position only; set and updated by fleet.mission.tracking_correction
         self.correction: TrackingCorrection | None = None
 

@@ -9,12 +9,14 @@ import math
 import os
 import resource
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
-from fleet_figures import loop_period_s, phase_growth  # bench/ is on sys.path
+from fleet_figures import loop_period_s, phase_growth, placebo_growth  # bench/ is on sys.path
 from fleet_scenario import DriftingGenerator
 from gil_probe import GilProbe
+from send_probe import SendProbe, ab_send_first
 
 from fleet.link import FleetConfig
 from fleet.mission import FleetMission
@@ -24,6 +26,19 @@ from planner.io import Plan
 from planner.params import SafetyParams
 
 PX4_LEAD_S = 0.06
+DRIFT_WAIT_S = 60.0  # the commanded drift must bring the separation warning within this
+#: PX4: the tracking correction and closest-approach captures of deploy/px4-sitl.yaml (the
+#: --correction / --corr-* / --capture-window flags override them)
+PX4_OUTER_KEYS = ("tracking_correction", "tracking_correction_gain_per_s",
+                  "tracking_correction_p", "tracking_correction_max_m",
+                  "virtual_capture_window_s")
+
+
+def _px4_outer() -> dict[str, Any]:
+    import yaml
+    flight = yaml.safe_load((Path(__file__).resolve().parents[1] / "deploy" /
+                             "px4-sitl.yaml").read_text())["flight"]
+    return {k: flight[k] for k in PX4_OUTER_KEYS if k in flight}
 
 
 def _cpu_s() -> float:
@@ -31,10 +46,17 @@ def _cpu_s() -> float:
     return r.ru_utime + r.ru_stime
 
 
+def _p95(xs: list[Any]) -> float:
+    v = [float(x) for x in xs if x is not None]
+    return float(np.percentile(v, 95)) if v else math.nan
+
+
 BRIDGE_AFTER_TICKS: float | None = None  # --bridge-after-ticks (None: the default)
 DEADMAN_PX4_S = 2.0  # --deadman-s: FlightTolerances.deadman_stall_s on PX4
 DEADMAN_SIM_S = 0.5  # --sim-deadman-s: the same on the simulated fleet
 GIL_PROBE_LATE_S: float | None = None  # --gil-probe (ms -> s): bench/gil_probe.py
+SEND_PROBE = False  # --send-probe: bench/send_probe.py
+AB_SEND_FIRST = False  # --ab-send-first: every other tick without send_first (A/B in one run)
 TICK_OPTIONS: dict[str, Any] = {}  # --loop-ticks / --switch-interval (FlightTolerances keys)
 
 
@@ -51,12 +73,19 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
                            deadman_stall_s=DEADMAN_SIM_S if conn is not None else DEADMAN_PX4_S)
     if BRIDGE_AFTER_TICKS is not None:
         tol = tol.model_copy(update={"stall_bridge_after_ticks": BRIDGE_AFTER_TICKS})
+    if conn is None:
+        tol = tol.model_copy(update=_px4_outer())
     tol = tol.model_copy(update=TICK_OPTIONS)
     safety = SafetyParams()
     m = FleetMission(plan, fleet, tol, safety)
     probe = GilProbe(GIL_PROBE_LATE_S) if GIL_PROBE_LATE_S is not None else None
     if probe is not None:  # run() hands this bound attribute to the setpoint thread
         m._thread_round = probe.wrap(m._thread_round)  # type: ignore[method-assign]
+    if AB_SEND_FIRST:
+        ab_send_first(m, rate_hz)
+    send_probe = SendProbe() if SEND_PROBE else None
+    if send_probe is not None:
+        send_probe.install(m)
     await m.connect()
     await m.preflight()
     task = asyncio.create_task(m.run())
@@ -78,10 +107,20 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
     stall_t: list[float] = []
     stall_tau: list[float] = []
 
+    corr_seen: list[Any] = []  # the tracking corrections' offsets (m), sampled
+    corr_series: list[Any] = []  # (mission time, vehicle, offset ENU, planned velocity ENU)
+
     async def sample_errors() -> None:
         last_s: float | None = None
         while True:  # the bench's own sampler between the setpoint deadlines, as the monitor
             last_s = await m.off_beat.sleep(0.05, last_s)
+            if m.phase == "executing":
+                tau = m.mission_time_s
+                for vid, g in m.generators.items():
+                    if g.correction is not None:
+                        corr_seen.append(g.correction.offset_enu)
+                        corr_series.append((tau, vid, g.correction.offset_enu.tolist(),
+                                            g.trajectory.derivative(tau, 1).tolist()))
             s, pl = m.samples(), m.planned_now()
             e = [float(np.linalg.norm(s[v].pos_enu - pl[v])) for v in pl if v in s]
             if e and m.phase == "executing":
@@ -113,7 +152,6 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
         return max((e for t, e in errs if t0 <= t < t1), default=math.nan)
 
     stall_growth = [window_max(t, t + 2.0) - window_max(t - 2.0, t) for t in stall_t]
-    stall_growth_phase = phase_growth(errs_tau, stall_tau, loop_period_s(plan))
     sent = sum(v.setpoints_sent for v in m.vehicles.values()) - sent0
     st = m.clock.state()
     assert m.clock.start_s is not None
@@ -147,8 +185,14 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
         drifter.vel_enu = 3.0 * d / float(np.linalg.norm(d))
         drifter.t0 = m.clock.now_s()
         m.generators["uav1"] = drifter
+    drift_t0 = time.monotonic()
     while not any(e.kind == "separation_warning" for e in m.events):
         await asyncio.sleep(0.01)
+        if time.monotonic() - drift_t0 > DRIFT_WAIT_S or task.done():
+            last = [f"{e.kind}: {e.message}" for e in m.events
+                    if e.kind not in ("status_text", "flight_mode")][-6:]
+            raise SystemExit(f"no separation warning {DRIFT_WAIT_S:.0f} s into the drift "
+                             f"(phase {m.phase}); last events: {last}")
     await asyncio.wait_for(obs, 2.0)
     ev = next(e for e in m.events if e.kind == "separation_warning")
     latency = ev.data["mono_s"] - seen[0]
@@ -158,6 +202,9 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
     await m.land()
     res = await task
     await m.close()
+    # after the flight: the placebo is seconds of CPU on the event loop (a dead-man stall)
+    stall_growth_phase = phase_growth(errs_tau, stall_tau, loop_period_s(plan))
+    stall_placebo = placebo_growth(errs_tau, stall_tau, loop_period_s(plan)) if stalls else []
     stats = m.clock.stats
     loop_stats = m.loop_clock.stats  # the event loop's own ticks (with the setpoint thread)
     return {
@@ -183,10 +230,16 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
         "work_max_ms": stats.max_work_s * 1e3,
         "load_avg": os.getloadavg()[0],
         "capture_p95_m": res.capture_error_p95_m, "captures": taken_before,
+        "capture_p95_at_plan_m": _p95([row.get("planned_time_error_m")
+                                       for row in m.captures.manifest]),
+        "correction_max_m": max((float(np.linalg.norm(c)) for c in corr_seen), default=0.0),
+        "correction_series": corr_series,
+        "correction_rms_m": math.sqrt(float(np.mean([float(c @ c) for c in corr_seen])))
+        if corr_seen else 0.0,
         "pause_latency_ms": latency * 1e3, "cpu_pct": 100.0 * cpu / wall,
         "landed": all(res.landed.values()),
         "stall_growth_m": stall_growth,
-        "stall_growth_phase_m": stall_growth_phase,
+        "stall_growth_phase_m": stall_growth_phase, "stall_placebo_m": stall_placebo,
         "link_lost_events": sum(1 for e in m.events if e.kind == "link_lost"),
         "bridged_rounds": m.deadman.bridged,
         "errors_by_mission_time": errs_tau, "stall_mission_times_s": stall_tau,
@@ -194,7 +247,8 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
         "priority": stream_priority(m),
         "capture_rows": [{k: row.get(k) for k in CAPTURE_DIAG} for row in m.captures.manifest],
         "clock_start_s": m.clock.start_s,
-        "gil_probe": probe.table() if probe is not None else [],
+        "gil_probe": (probe.table() if probe is not None else [])
+        + (send_probe.table(wall0) if send_probe is not None else []),
         "wake_series_s": (list(stats.deadline_samples_s), list(stats.samples_s)),
         "sent_series_s": (list(stats.sent_deadline_samples_s), list(stats.sent_samples_s)),
     }
@@ -202,7 +256,7 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
 
 CAPTURE_DIAG = ("vehicle", "mission_time_s", "planned_time_s", "planned_e_m", "planned_n_m",
                 "planned_u_m", "actual_e_m", "actual_n_m", "actual_u_m", "position_error_m",
-                "sample_age_s", "read_s", "actual_vel_enu")
+                "sample_age_s", "read_s", "actual_vel_enu", "planned_time_error_m")
 
 
 def stream_priority(m: FleetMission) -> str | None:

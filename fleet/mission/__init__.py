@@ -11,10 +11,16 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from fleet.mission.capture_closest import (
+        GRID_STEP_S,
+        capture_window_tau,
+        closest_capture_time,
+        closest_time,
+    )
     from fleet.mission.captures import wall_time_of
     from fleet.mission.core import MissionCore
     from fleet.mission.dropout import enabled
-    from fleet.mission.fleet_mission import FleetMission
+    from fleet.mission.fleet_mission import TAKEOFF_REFUSAL, FleetMission
     from fleet.mission.handle import FleetSnapshot, MissionHandle, VehicleSnapshot
     from fleet.mission.phases import enter_offboard
     from fleet.mission.planning_worker import InlinePlanningExecutor
@@ -36,12 +42,16 @@ if TYPE_CHECKING:
         IllegalPhaseTransition,
         check_transition,
     )
+    from fleet.mission.tracking_correction import FULL_RATE, make_correction, update_corrections
     from fleet.mission.types import FlightEvent, FlightResult, match_vehicles
     from fleet.mission.vehicle_run import StreamMode
 
 __all__ = [
     "CAPTURE_FIELDS",
+    "FULL_RATE",
+    "GRID_STEP_S",
     "PHASE_TRANSITIONS",
+    "TAKEOFF_REFUSAL",
     "TERMINAL_PHASES",
     "FleetMission",
     "FleetPhase",
@@ -59,21 +69,29 @@ __all__ = [
     "StreamMode",
     "VehicleSnapshot",
     "airborne_checks",
+    "capture_window_tau",
     "check_transition",
+    "closest_capture_time",
+    "closest_time",
     "enabled",
     "enter_offboard",
     "find_unfinished",
+    "make_correction",
     "match_vehicles",
     "os_error_text",
     "read_swap",
     "resume_in_swap",
+    "update_corrections",
     "vehicle_report",
     "wall_time_of",
 ]
 
 _LAZY = {
     "CAPTURE_FIELDS": "fleet.mission.records",
+    "FULL_RATE": "fleet.mission.tracking_correction",
+    "GRID_STEP_S": "fleet.mission.capture_closest",
     "PHASE_TRANSITIONS": "fleet.mission.state",
+    "TAKEOFF_REFUSAL": "fleet.mission.fleet_mission",
     "TERMINAL_PHASES": "fleet.mission.state",
     "FleetMission": "fleet.mission.fleet_mission",
     "FleetPhase": "fleet.mission.state",
@@ -91,14 +109,19 @@ _LAZY = {
     "StreamMode": "fleet.mission.vehicle_run",
     "VehicleSnapshot": "fleet.mission.handle",
     "airborne_checks": "fleet.mission.rejoin",
+    "capture_window_tau": "fleet.mission.capture_closest",
     "check_transition": "fleet.mission.state",
+    "closest_capture_time": "fleet.mission.capture_closest",
+    "closest_time": "fleet.mission.capture_closest",
     "enabled": "fleet.mission.dropout",
     "enter_offboard": "fleet.mission.phases",
     "find_unfinished": "fleet.mission.records",
+    "make_correction": "fleet.mission.tracking_correction",
     "match_vehicles": "fleet.mission.types",
     "os_error_text": "fleet.mission.records",
     "read_swap": "fleet.mission.sortie_resume",
     "resume_in_swap": "fleet.mission.sortie_resume",
+    "update_corrections": "fleet.mission.tracking_correction",
     "vehicle_report": "fleet.mission.recovery",
     "wall_time_of": "fleet.mission.captures",
 }

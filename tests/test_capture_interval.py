@@ -107,7 +107,7 @@ def test_demo_plans_keep_the_interval_for_every_method() -> None:
         assert sum(len(v.captures) for v in plan.vehicles) > 30
         assert min(_gaps(plan)) >= interval_s - 1e-6
     params = PlannerParams()
-    base = oblique_plan(demo_scene(), params, 3)  # (the baselines do not plan separation)
+    base = oblique_plan(demo_scene(), params, 3)
     assert not [r for r in base.metrics["reasons"] if "camera's interval" in r]
     assert min(_gaps(base)) >= params.search.min_capture_interval_s - 1e-6
 

@@ -179,6 +179,16 @@ def test_oblique_baseline_plan(tmp_path):
     back = read_plan(path)
     assert len(back.vehicles) == 3
     assert back.metrics["n_views"] > 100 and back.metrics["coverage"] > 0.2
+    # the pieces overlap in space (five passes over one area): without the waits at the start
+    # points two vehicles came 0.66 m apart; now the plan is valid, recomputed from the file
+    m = evaluate_plan(back)
+    assert m["valid"], m["reasons"]
+    assert m["min_separation_m"] >= PlannerParams().safety.planned_separation_m - 1e-6
+    from planner.baselines.paper import START_DELAY_STEP_S
+
+    waited = [np.allclose(v.trajectory.position(START_DELAY_STEP_S), v.trajectory.position(0.0))
+              for v in back.vehicles]
+    assert not waited[0] and any(waited[1:])  # a later piece waited at its start point
     pitches = {round(math.degrees(c.gimbal_pitch_rad)) for v in back.vehicles
                for c in v.captures}
     assert pitches == {-90, -45}
@@ -197,12 +207,14 @@ def test_tsp_baseline_stops_at_each_view_and_splits_the_tour(tmp_path, capsys):
     # piece per vehicle, flown stopping at every view; recomputed metrics agree with the plan's
     params = PlannerParams()
     out = tmp_path / "t.json"
-    assert main(["baseline", "tsp", "demo", "-o", str(out), "--uavs", "2"]) == 0
-    assert "tsp baseline, 2 vehicles" in capsys.readouterr().out
+    assert main(["baseline", "tsp", "demo", "-o", str(out), "--uavs", "3"]) == 0
+    assert "tsp baseline, 3 vehicles" in capsys.readouterr().out
     back = read_plan(out)
-    assert len(back.vehicles) == 2
+    assert len(back.vehicles) == 3
     assert all(v.captures for v in back.vehicles)
     m = evaluate_plan(back)
+    # valid: the smooth curve of a roadmap leg once cut a corner to 2.93 m from the mesh
+    assert m["valid"], m["reasons"]
     assert m["coverage"] >= params.recon.target_fraction
     assert m["n_views"] == sum(len(v.captures) for v in back.vehicles)
     for v in back.vehicles:

@@ -17,9 +17,19 @@ module's
 
 Both tours are cut into N consecutive pieces of about equal length (at leg boundaries), one per
 vehicle, as the paper did for fairness; each vehicle climbs from its start point, flies its piece,
-returns and descends to its start point. Separation between the pieces is NOT planned (the
-baselines have no notion of it): ``metrics.valid``/``reasons`` say whether the result keeps
-d_safe; ``reconfleet baseline`` writes the plan either way and prints the verdict.
+returns and descends to its start point. The pieces are not planned around each other; what a
+crew flying them would do is done instead (``finish_plan``): a vehicle whose piece would come
+closer than d_safe + ``separation_margin_m`` (where the monitor would pause it) to an
+earlier vehicle's waits at its start point, in ``START_DELAY_STEP_S`` steps, until it does not
+(at most until every earlier vehicle is back: then waiting cannot help). Measured on demo
+(2026-12-24, 3 vehicles): the oblique survey's pieces 2 and 3 wait 65 s and 290 s (they came
+0.66 m and 2.80 m apart; max mission time 1011 -> 1152 s), TSP's piece 2 10 s (2.35 m). TSP's views and roadmap nodes keep
+d_clear with a margin (``VIEW_CLEARANCE_MARGIN_M``: a view just at d_clear failed the validity
+check at 2.93 m from the mesh on demo), the roadmap's edges are checked along their whole
+length (``_roadmap``, ``EDGE_PROBES``; before, at their midpoint only), and a roadmap leg is
+flown through its waypoints without stopping only where that smooth curve keeps d_clear, else
+rest to rest along the checked edges. ``metrics.valid``/``reasons`` still say whether the
+result is valid; ``reconfleet baseline`` writes the plan either way and prints the verdict.
 """
 
 from __future__ import annotations
@@ -54,6 +64,16 @@ _INTERVAL_SLACK_S = 1e-4
 # built-in scene (school needs about 1500 views for 92 %). At 900 it stopped school at 56 %, which
 # made the baseline's mission time incomparable with a plan that reaches the target.
 TSP_MAX_VIEWS = 3000
+# a piece that would break the separation waits at its start point in steps of this (s)
+START_DELAY_STEP_S = 5.0
+# points checked along each roadmap edge (evenly spaced, ends included): an edge is at most 1.8
+# lattice spacings long, so the probes are under 0.5 spacing apart
+EDGE_PROBES = 5
+# the views and roadmap nodes keep d_clear by this much more (the search's rule for its targets,
+# planner.search.hybrid_astar): the validity check's clearance bound (min_clearance) lies up to
+# half its 0.2 m resolution below the field, so a vehicle stopped at a view just at d_clear
+# failed it (2.93 m on demo)
+VIEW_CLEARANCE_MARGIN_M = 0.5
 
 
 @dataclass
@@ -144,10 +164,12 @@ def finish_plan(scene: Scene, params: PlannerParams, launch: FloatArray, pieces:
 
     n = len(pieces)
     starts = _starts(scene, params, n, launch)
-    vehicles = []
+    vehicles: list[VehiclePlan] = []
     for i, piece in enumerate(pieces):
         legs = connect(starts[i], piece)
         tr, caps = _fly(legs, params.limits, params.search.min_capture_interval_s)
+        tr, caps = _wait_for_separation(tr, caps, [v.trajectory for v in vehicles],
+                                        params.safety.d_safe_m + params.safety.separation_margin_m)
         vehicles.append(VehiclePlan(f"uav{i + 1}", launch[i].copy(), tr, caps))
     plan = Plan(origin=scene.origin, scene_path=scene.source, scene_sha256=scene.sha256,
                 params=plan_params_dict(params, n_uavs=n, launch_enu=launch.tolist(),
@@ -163,6 +185,36 @@ def finish_plan(scene: Scene, params: PlannerParams, launch: FloatArray, pieces:
     plan.metrics["planning_time_s"] = round(time.monotonic() - t0, 3)
     plan.metrics["baseline"] = kind
     return plan
+
+
+def _wait_for_separation(tr: PiecewiseQuintic, caps: list[Capture],
+                         earlier: list[PiecewiseQuintic], sep_m: float
+                         ) -> tuple[PiecewiseQuintic, list[Capture]]:
+    """``tr`` (and its captures) started after the shortest wait at its start point, a multiple
+    of ``START_DELAY_STEP_S``, that keeps ``sep_m`` from every ``earlier`` trajectory (each held
+    at its end after it ends); unchanged when none is needed. When no wait up to the earlier
+    vehicles' last end time does (a conflict with a vehicle that is back), the plan is left as
+    it is, with a warning: its validity check reports the conflict."""
+    from planner.mission.separation import min_separation
+
+    def ok(cand: PiecewiseQuintic) -> bool:
+        return all(min_separation(cand, o)[0] >= sep_m for o in earlier)
+
+    if not earlier or ok(tr):
+        return tr, caps
+    last_end = max(o.duration_s for o in earlier)
+    p0, yaw0 = tr.position(0.0), float(tr.yaw(0.0))
+    k = 1
+    while (k - 1) * START_DELAY_STEP_S <= last_end:
+        wait_s = k * START_DELAY_STEP_S
+        cand = hold(p0, yaw0, wait_s).then(tr)
+        if ok(cand):
+            log.info("baseline: a piece waits %.0f s at its start point for separation", wait_s)
+            return cand, [Capture(c.t_s + wait_s, c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad)
+                          for c in caps]
+        k += 1
+    log.warning("baseline: no wait at the start point keeps %.1f m from the earlier pieces", sep_m)
+    return tr, caps
 
 
 def _gains(recon: Any, pos: FloatArray, h_goal: float) -> FloatArray:
@@ -183,8 +235,11 @@ def _gains(recon: Any, pos: FloatArray, h_goal: float) -> FloatArray:
 def _roadmap(cands: FloatArray, space: Any, params: PlannerParams, step: float) -> Any:
     tree = cKDTree(cands)
     pairs = tree.query_pairs(1.8 * step, output_type="ndarray")
-    mids = (cands[pairs[:, 0]] + cands[pairs[:, 1]]) / 2
-    ok = np.asarray(space.clearance_m(mids)) - float(space.error_bound_m) >= params.safety.d_clear_m
+    # every edge checked along its length (flown rest to rest it is a straight line)
+    f = np.linspace(0.0, 1.0, EDGE_PROBES)[:, None, None]
+    probes = cands[pairs[:, 0]][None] * (1.0 - f) + cands[pairs[:, 1]][None] * f
+    clr = np.asarray(space.clearance_m(probes.reshape(-1, 3))).reshape(EDGE_PROBES, -1)
+    ok = clr.min(axis=0) - float(space.error_bound_m) >= params.safety.d_clear_m
     pairs = pairs[ok]
     w = np.linalg.norm(cands[pairs[:, 0]] - cands[pairs[:, 1]], axis=1)
     m = len(cands)
@@ -206,6 +261,8 @@ def tsp_plan(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     _, camera, _, recon = build_recon(scene, params)
     space = safe_space(scene, params)
     cands = np.asarray(candidate_viewpoints(scene, space, params), dtype=np.float64)
+    clr = np.asarray(space.clearance_m(cands)) - float(space.error_bound_m) if len(cands) else []
+    cands = cands[np.asarray(clr) >= params.safety.d_clear_m + VIEW_CLEARANCE_MARGIN_M]
     if len(cands) == 0:
         raise PlanningError("no safe candidate viewpoint for the baseline")
     rp = params.recon
@@ -247,7 +304,28 @@ def tsp_plan(scene: Scene, params: PlannerParams, n_uavs: int = 3,
         while path[-1] != ia and pred[path[-1]] >= 0:
             path.append(int(pred[path[-1]]))
         mid = cands[path[::-1]]
-        return np.vstack([a, mid[1:-1], b]) if len(mid) > 2 else np.array([a, b])
+        # the nearest nodes are kept unless they are a and b themselves (the start point is no
+        # candidate: a line from it to the second node was never checked)
+        inner = [q for q in mid if np.linalg.norm(q - a) > 1e-9 and np.linalg.norm(q - b) > 1e-9]
+        return np.vstack([a, *inner, b]) if inner else np.array([a, b])
+
+    def flown_clear(pts: FloatArray) -> bool:
+        """The smooth curve through pts (as ``_fly`` flies a leg) keeps d_clear."""
+        from planner.mission.separation import min_clearance
+
+        tr = min_jerk_through(pts, None, None, None, (0, 0, 0), (0, 0, 0), params.limits)
+        d, _ = min_clearance(tr, space.clearance_m, float(space.error_bound_m))
+        return bool(d >= params.safety.d_clear_m)
+
+    def legs_along(pts: FloatArray, yaw_rad: float, pitch_rad: float, at: list[float]
+                   ) -> list[Leg]:
+        """One leg through pts, or rest to rest along the checked edges where its curve would
+        not keep d_clear (the last one carries the photo)."""
+        if len(pts) <= 2 or flown_clear(pts):
+            return [Leg(pts, yaw_rad, pitch_rad, at)]
+        n = len(pts) - 1
+        return [Leg(pts[k:k + 2], yaw_rad, pitch_rad, at if k == n - 1 else [])
+                for k in range(n)]
 
     legs = [Leg(np.zeros((2, 3)), float(yaw[k]), float(pitch[k]), [1.0]) for _, k in views]
     for lg, (i, _) in zip(legs, views, strict=True):
@@ -257,9 +335,9 @@ def tsp_plan(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     def connect(start: FloatArray, piece: list[Leg]) -> list[Leg]:
         out, cur, cur_yaw = [], start, piece[0].yaw if piece else 0.0
         for lg in piece:
-            out.append(Leg(route(cur, lg.pts[-1]), lg.yaw, lg.pitch, [1.0]))
+            out += legs_along(route(cur, lg.pts[-1]), lg.yaw, lg.pitch, [1.0])
             cur, cur_yaw = lg.pts[-1], lg.yaw
-        out.append(Leg(route(cur, start), cur_yaw, 0.0, []))
+        out += legs_along(route(cur, start), cur_yaw, 0.0, [])
         return out
 
     log.info("tsp baseline: %d views, coverage %.3f", len(views), recon.coverage_fraction())

@@ -183,8 +183,9 @@ def test_oblique_baseline_plan(tmp_path):
     # points two vehicles came 0.66 m apart; now the plan is valid, recomputed from the file
     m = evaluate_plan(back)
     assert m["valid"], m["reasons"]
-    assert m["min_separation_m"] >= PlannerParams().safety.planned_separation_m - 1e-6
-    from planner.baselines.paper import START_DELAY_STEP_S
+    sf = PlannerParams().safety
+    assert m["min_separation_m"] >= sf.d_safe_m + sf.separation_margin_m - 1e-6
+    from planner.baselines import START_DELAY_STEP_S
 
     waited = [np.allclose(v.trajectory.position(START_DELAY_STEP_S), v.trajectory.position(0.0))
               for v in back.vehicles]

@@ -19,8 +19,11 @@ if TYPE_CHECKING:
         survey_altitude_m,
     )
     from planner.baselines.paper import (
+        EDGE_PROBES,
+        START_DELAY_STEP_S,
         TSP_MAX_VIEWS,
         TSP_SAMPLE,
+        VIEW_CLEARANCE_MARGIN_M,
         Leg,
         finish_plan,
         split_legs,
@@ -28,8 +31,11 @@ if TYPE_CHECKING:
     )
 
 __all__ = [
+    "EDGE_PROBES",
+    "START_DELAY_STEP_S",
     "TSP_MAX_VIEWS",
     "TSP_SAMPLE",
+    "VIEW_CLEARANCE_MARGIN_M",
     "Leg",
     "ObliqueParams",
     "clear_line_z",
@@ -43,8 +49,11 @@ __all__ = [
 ]
 
 _LAZY = {
+    "EDGE_PROBES": "planner.baselines.paper",
+    "START_DELAY_STEP_S": "planner.baselines.paper",
     "TSP_MAX_VIEWS": "planner.baselines.paper",
     "TSP_SAMPLE": "planner.baselines.paper",
+    "VIEW_CLEARANCE_MARGIN_M": "planner.baselines.paper",
     "Leg": "planner.baselines.paper",
     "ObliqueParams": "planner.baselines.oblique",
     "clear_line_z": "planner.baselines.oblique",

@@ -27,8 +27,8 @@ earlier vehicle's waits at its start point, in ``START_DELAY_STEP_S`` steps, unt
 TSP's views and roadmap nodes keep d_clear with a margin (``VIEW_CLEARANCE_MARGIN_M``: a view
 just at d_clear failed the validity check at 2.93 m from the mesh on demo), the roadmap's
 edges are checked along their whole length (``_roadmap``, ``EDGE_PROBES``; before, at their
-midpoint only), and a roadmap leg is flown through its waypoints without stopping only where that smooth curve keeps d_clear, else
-rest to rest along the checked edges. ``metrics.valid``/``reasons`` still say whether the
+midpoint only), and a roadmap leg is flown through its waypoints without stopping only where
+that smooth curve keeps d_clear, else rest to rest along the checked edges. ``metrics.valid``/``reasons`` still say whether the
 result is valid; ``reconfleet baseline`` writes the plan either way and prints the verdict.
 """
 

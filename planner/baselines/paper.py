@@ -16,20 +16,21 @@ module's
   ``min_capture_interval_s`` after the previous photo is waited for (a hover at the leg's start).
 
 Both tours are cut into N consecutive pieces of about equal length (at leg boundaries), one per
-vehicle, as the paper did for fairness; each vehicle climbs from its start point, flies its piece,
-returns and descends to its start point. The pieces are not planned around each other; what a
-crew flying them would do is done instead (``finish_plan``): a vehicle whose piece would come
-closer than d_safe + ``separation_margin_m`` (where the monitor would pause it) to an
+vehicle, as the paper did for fairness; each vehicle climbs from its start point, flies its
+piece, returns and descends to its start point. The pieces are not planned around each other;
+what a crew flying them would do is done instead (``finish_plan``): a vehicle whose piece would
+come closer than d_safe + ``separation_margin_m`` (where the monitor would pause it) to an
 earlier vehicle's waits at its start point, in ``START_DELAY_STEP_S`` steps, until it does not
 (at most until every earlier vehicle is back: then waiting cannot help). Measured on demo
 (2026-12-24, 3 vehicles): the oblique survey's pieces 2 and 3 wait 65 s and 290 s (they came
-0.66 m and 2.80 m apart; max mission time 1011 -> 1152 s), TSP's piece 2 10 s (2.35 m).
-TSP's views and roadmap nodes keep d_clear with a margin (``VIEW_CLEARANCE_MARGIN_M``: a view
-just at d_clear failed the validity check at 2.93 m from the mesh on demo), the roadmap's
-edges are checked along their whole length (``_roadmap``, ``EDGE_PROBES``; before, at their
-midpoint only), and a roadmap leg is flown through its waypoints without stopping only where
-that smooth curve keeps d_clear, else rest to rest along the checked edges. ``metrics.valid``/``reasons`` still say whether the
-result is valid; ``reconfleet baseline`` writes the plan either way and prints the verdict.
+0.66 m and 2.80 m apart; max mission time 1011 -> 1152 s), TSP's piece 2 10 s (2.35 m). TSP's
+views and roadmap nodes keep d_clear with a margin (``VIEW_CLEARANCE_MARGIN_M``: a view just at
+d_clear failed the validity check at 2.93 m from the mesh on demo), the roadmap's edges are
+checked along their whole length (``_roadmap``, ``EDGE_PROBES``; before, at their midpoint
+only), and a roadmap leg is flown through its waypoints without stopping only where that smooth
+curve keeps d_clear, else rest to rest along the checked edges. ``metrics.valid``/``reasons``
+still say whether the result is valid; ``reconfleet baseline`` writes the plan either way and
+prints the verdict.
 """
 
 from __future__ import annotations

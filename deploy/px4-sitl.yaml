@@ -17,11 +17,14 @@ flight:
   battery_min_pct: 30.0      # SIH drains to 50 % in ~30 s armed, then holds at 50 %
   datalink_loss_action: 1
   setpoint_lead_s: 0.06      # PX4 SIH lag after the drag/D feed-forward: 0.14 s at 2.5 m/s, ~0 at 4 m/s
-  # the setpoints' outer loop on PX4's slow tracking wander, and virtual captures at the closest
-  # approach (docs/benchmarks.md, h-capture5: tracking RMS 0.40 -> 0.27 m, capture p95 0.71 -> 0.42 m)
+  # the setpoints' outer loop on PX4's slow tracking wander (docs/benchmarks.md, h-capture5:
+  # tracking RMS 0.40 -> 0.24 m, capture p95 at the planned time 0.71-0.79 -> 0.40 m). Virtual
+  # captures fire at the planned time: the closest approach within a window
+  # (virtual_capture_window_s) is chosen from poses recorded after it, in hindsight, which
+  # a real camera cannot do, so it would flatter the capture error; off here.
   tracking_correction: true
   tracking_correction_gain_per_s: 0.6
   tracking_correction_p: 0.4
   tracking_correction_max_m: 0.8
-  virtual_capture_window_s: 0.5
+  virtual_capture_window_s: 0.0
 missions_dir: missions

@@ -26,6 +26,8 @@ from sim_helpers import BUSY_DEADMAN_STALL_S, GUARD_SCALE, free_base_port
 ROOT = Path(__file__).resolve().parents[1]
 #: a hang guard: ~45 s idle; the process's imports alone took over a minute beside busy loops
 FLY_GUARD_S = GUARD_SCALE * 120.0
+#: the oldest a heading sample at a trigger may be (telemetry at 10 Hz or more, plus slack)
+HEADING_SAMPLE_AGE_S = 0.2
 
 
 def _config(tmp: Path, base_port: int, n: int) -> Path:
@@ -83,6 +85,7 @@ def test_fly_cli_three_vehicles_all_land_all_captures(tmp_path: Path) -> None:
     assert all(v <= 1.0 for v in summary["tracking_rms_m"].values())
     assert summary["capture_error_p95_m"] <= 1.5
     rows = list(csv.DictReader((mdir / "captures.csv").open()))
+    by_id = {v.id: v for v in plan.vehicles}
     assert len(rows) == 9
     assert {r["vehicle"] for r in rows} == {"uav1", "uav2", "uav3"}
     assert all(r["virtual"] == "False" and r["camera_result"] == "ok" for r in rows)
@@ -94,8 +97,18 @@ def test_fly_cli_three_vehicles_all_land_all_captures(tmp_path: Path) -> None:
         assert np.linalg.norm(planned - actual) == pytest.approx(float(r["position_error_m"]))
         assert abs(float(r["mission_time_s"]) - float(r["planned_time_s"])) < 0.2
         assert abs(float(r["actual_lat"]) - float(r["planned_lat"])) < 3e-5
-        dh = (float(r["heading_deg"]) - float(r["planned_heading_deg"]) + 180.0) % 360.0 - 180.0
-        assert abs(dh) < 20.0
+        # the heading read at the trigger against the plan's yaw over the instants it may
+        # stand for (the planned and the fired time, and the telemetry sample's age): a
+        # trigger late on a loaded machine in a fast turn reads a heading the plan has
+        # moved on to, which is tracking, not an error of the heading (load-proof bound)
+        traj = by_id[r["vehicle"]].trajectory
+        t_pl, t_fired = float(r["planned_time_s"]), float(r["mission_time_s"])
+        ts = np.linspace(min(t_pl, t_fired) - HEADING_SAMPLE_AGE_S,
+                         max(t_pl, t_fired) + HEADING_SAMPLE_AGE_S, 41)
+        ts = np.clip(ts, 0.0, traj.duration_s)
+        yaw_plan_deg = np.degrees(np.asarray(traj.yaw(ts), dtype=np.float64))
+        dh = (float(r["heading_deg"]) - yaw_plan_deg + 180.0) % 360.0 - 180.0
+        assert float(np.abs(dh).min()) < 20.0, (r, yaw_plan_deg[[0, -1]])
     flown = plan.vehicles[0].trajectory.duration_s
     tel = (mdir / "telemetry-uav1.jsonl").read_text().splitlines()
     assert len(tel) >= 8 * flown  # 10 Hz over the whole flight

@@ -137,14 +137,20 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Rig]:
     assert px4.alive_pids() == [], "PX4 still runs after sih_stop.sh"
 
 
+#: deploy/px4-sitl.yaml's flight keys the PX4 scenarios fly as deployed (the setpoints' outer
+#: loop on PX4's tracking wander, fleet.stream.setpoint_correction, and the virtual camera)
+DEPLOYED_PREFIXES = ("tracking_correction", "virtual_capture")
+
+
 def _tol(**kw: Any) -> Any:
     """deploy/px4-sitl.yaml's lead; the dead-man at 1 s (COM_OF_LOSS_T): on this shared 2-core
     machine (load ~15) event-loop stalls of 0.6-0.8 s were seen, and a dead-man Hold is not
     what these scenarios test (tests/test_fly_faults.py does)."""
     flight = yaml.safe_load((ROOT / "deploy" / "px4-sitl.yaml").read_text())["flight"]
+    deployed = {k: v for k, v in flight.items() if k.startswith(DEPLOYED_PREFIXES)}
     return tolerances(connect_timeout_s=30.0, health_timeout_s=60.0, takeoff_timeout_s=45.0,
                       land_timeout_s=60.0, setpoint_lead_s=flight["setpoint_lead_s"],
-                      deadman_stall_s=1.0, **kw)
+                      deadman_stall_s=1.0, **{**deployed, **kw})
 
 
 async def _ground(vehicles: list[Vehicle]) -> None:
@@ -291,9 +297,9 @@ def _daemon_config(rig: Rig, tmp: Path, zport: int) -> Path:
     vehicles = [{**v.model_dump(), "launch_enu_m": [float(x) for x in vp.launch_enu]}
                 for v, vp in zip(rig.fleet.vehicles, rig.plan.vehicles, strict=True)]
     flight = _tol().model_dump()
-    flight = {k: flight[k] for k in ("connect_timeout_s", "health_timeout_s",
-                                     "takeoff_timeout_s", "land_timeout_s", "setpoint_lead_s",
-                                     "deadman_stall_s")}
+    flight = {k: v for k, v in flight.items() if k.startswith(DEPLOYED_PREFIXES) or k in (
+        "connect_timeout_s", "health_timeout_s", "takeoff_timeout_s", "land_timeout_s",
+        "setpoint_lead_s", "deadman_stall_s")}
     # the scenario before this one lands uav2 where an operator held it, and PX4 moves its
     # home to the landing spot (3 m off the launch point)
     flight["home_tolerance_m"] = 8.0

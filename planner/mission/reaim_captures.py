@@ -39,7 +39,6 @@ clockwise from north, ``start_s`` / ``duration_s``; captures as planner.io.planf
 from __future__ import annotations
 
 import bisect
-import heapq
 import logging
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -48,6 +47,8 @@ import numpy as np
 
 from planner.arrays import FloatArray
 from planner.io.planfile import Capture
+from planner.mission.lazy_greedy import lazy_greedy
+from planner.mission.reaim_gains import GroupGains, fov_masks, group_bases
 from planner.params import CameraParams, ReconParams, SearchParams
 from planner.recon.camera import Camera
 from planner.recon.heuristic import h_prime_of
@@ -124,58 +125,59 @@ def reaim_captures(trajectories: list[Any], vehicles: list[list[Capture]], sampl
         raise ValueError("reaim_captures: one trajectory per vehicle's photo list")
     keep_h = keep_level_h(search, recon)
     flat = [c for caps in vehicles for c in caps]
+    pitches = pitch_grid_rad(camera.params, search.reaim_pitch_step_deg)
+    groups = [(vi, float(t), np.asarray(tr.position(float(t)), dtype=np.float64),
+               float(tr.yaw(float(t))))
+              for vi, (tr, caps) in enumerate(zip(trajectories, vehicles, strict=True))
+              for t in candidate_times(tr, caps, search.reaim_dt_s)]
+    n_k = pitches.size
+    positions = np.unique(np.array([g[2] for g in groups]), axis=0)
+    visibility.cache_size = max(visibility.cache_size, len(positions) + 1)
+    visibility.prefetch(positions)  # the planned photos' positions are among them
     ref = _fresh(samples, camera, visibility, recon, flat)
     cov0, q0 = ref.coverage_fraction(), capped_h_sum(ref, keep_h)
-    pitches = pitch_grid_rad(camera.params, search.reaim_pitch_step_deg)
-    owner: list[int] = []
-    cands: list[Capture] = []
-    for vi, (tr, caps) in enumerate(zip(trajectories, vehicles, strict=True)):
-        for t in candidate_times(tr, caps, search.reaim_dt_s):
-            pos = np.asarray(tr.position(float(t)), dtype=np.float64)
-            yaw = float(tr.yaw(float(t)))
-            for p in pitches:
-                cands.append(Capture(float(t), pos, yaw, float(p)))
-                owner.append(vi)
-    positions = np.unique(np.array([c.pos_enu for c in cands]), axis=0)
-    visibility.cache_size = max(visibility.cache_size, len(positions) + 1)
-    visibility.prefetch(positions)
+    del ref
+    fwd, right, up = group_bases(np.array([g[3] for g in groups]), pitches)
+    # each group's rows and pitch masks; the empty state: a candidate gains k7 per point it
+    # sees (no pair yet)
+    cache = [GroupGains(visibility.view_set(pos), fov_masks(
+        camera, visibility.view_set(pos), (fwd[gi], right[gi], up[gi])), keep_h)
+        for gi, (_, _, pos, _) in enumerate(groups)]
+    first = [float(recon.k7 * s) for gg in cache for s in gg.n_seen()]
     state = ReconState(samples, camera, visibility, recon)
+    fresh: dict[int, tuple[int, FloatArray]] = {}  # group -> (commits when scored, gains)
 
-    def gain(k: int) -> float:
-        c = cands[k]
-        return float(state.marginal_gain(c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad, keep_h))
+    def gains(gi: int) -> FloatArray:
+        hit = fresh.get(gi)
+        if hit is not None and hit[0] == state.n_views:
+            return hit[1]
+        g = cache[gi].gains(state)
+        fresh[gi] = (state.n_views, g)
+        return g
 
-    heap = [(-gain(k), k) for k in range(len(cands))]
-    heapq.heapify(heap)
     chosen: list[list[float]] = [[] for _ in vehicles]  # photo times, ascending
     out: list[list[Capture]] = [[] for _ in vehicles]
     gap = search.min_capture_interval_s - _EPS_T_S
 
     def blocked(k: int) -> bool:
-        t = cands[k].t_s
-        row = chosen[owner[k]]
+        vi, t = groups[k // n_k][:2]
+        row = chosen[vi]
         i = bisect.bisect_left(row, t)  # the chosen neighbours in time: row[i - 1], row[i]
         return any(abs(t - row[j]) < gap for j in (i - 1, i) if 0 <= j < len(row))
 
-    done = False
-    while heap and not done:
-        _, k = heapq.heappop(heap)
-        if blocked(k):
-            continue
-        g = gain(k)
-        if heap and g < -heap[0][0] - _EPS_GAIN:
-            heapq.heappush(heap, (-g, k))  # lazy greedy: no longer the best, re-queue
-            continue
-        if g <= _EPS_GAIN:
-            break
-        c = cands[k]
+    def take(k: int) -> bool:
+        gi, j = divmod(k, n_k)
+        vi, t, pos, yaw = groups[gi]
+        c = Capture(t, pos.copy(), yaw, float(pitches[j]))
         state.commit(c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad)
-        bisect.insort(chosen[owner[k]], c.t_s)
-        out[owner[k]].append(c)
-        done = state.coverage_fraction() >= cov0 and capped_h_sum(state, keep_h) >= q0
+        bisect.insort(chosen[vi], t)
+        out[vi].append(c)
+        return state.coverage_fraction() >= cov0 and capped_h_sum(state, keep_h) >= q0
+
+    lazy_greedy(first, lambda k: float(gains(k // n_k)[k % n_k]), take, blocked, _EPS_GAIN)
     for caps in out:
         caps.sort(key=lambda c: c.t_s)
-    rep = ReaimReport(len(flat), sum(len(c) for c in out), len(cands), cov0,
+    rep = ReaimReport(len(flat), sum(len(c) for c in out), len(groups) * n_k, cov0,
                       state.coverage_fraction(), q0, capped_h_sum(state, keep_h))
     log.info("capture re-aiming: %d -> %d photos from %d candidates (coverage %.4f -> %.4f)",
              rep.n_before, rep.n_after, rep.n_candidates, cov0, rep.coverage_after)

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.arrays import BoolArray, FloatArray, IntArray
+from planner.arrays import BoolArray, FloatArray, Int32Array, IntArray
 from planner.recon.camera import Camera, bool_fov, camera_basis
 from planner.recon.heuristic import h_prime_of
 from planner.recon.pair_weights import pair_weights, view_geometry
@@ -102,7 +102,7 @@ class GroupGains:
         return np.asarray(np.where(self._fov, term[None, :], 0.0).sum(axis=1),
                           dtype=np.float64)
 
-    def _add_pairs(self, state: ReconState, live: IntArray, m: IntArray) -> None:
+    def _add_pairs(self, state: ReconState, live: IntArray, m: Int32Array) -> None:
         """Add to dh the pair terms of the slots stored since the last evaluation (live: the
         positions in the live rows; m: their stored counts now)."""
         first = self._done[live]

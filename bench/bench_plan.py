@@ -111,6 +111,7 @@ def run_one(kind: str, scene_name: str, n_uavs: int, update: dict[str, Any],
                                      "min_clearance_m", "valid", "stop_reason", "rounds",
                                      *YARDSTICK_KEYS, "time_per_vehicle_s",
                                      "battery_fraction_per_vehicle", "survey_altitude_m",
+                                     "capture_reaiming", "capture_pruning",
                                      "at_equal_coverage")},
             "reasons": m.get("reasons", [])[:2]}
 

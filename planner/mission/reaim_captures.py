@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import bisect
 import logging
+import time
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -64,7 +65,8 @@ _EPS_GAIN = 1e-9
 @dataclass(frozen=True)
 class ReaimReport:
     """What the pass did: photos in / out, candidates offered, the planned photos' share of
-    samples at h' >= good_h and sum min(h', keep_h), and the selection's."""
+    samples at h' >= good_h and sum min(h', keep_h), the selection's, and the pass's CPU time
+    (``time.process_time``, seconds)."""
 
     n_before: int
     n_after: int
@@ -73,6 +75,7 @@ class ReaimReport:
     coverage_after: float
     quality_before: float
     quality_after: float
+    cpu_s: float
 
     def to_dict(self) -> dict[str, object]:
         return asdict(self)
@@ -123,6 +126,7 @@ def reaim_captures(trajectories: list[Any], vehicles: list[list[Capture]], sampl
 
     if len(trajectories) != len(vehicles):
         raise ValueError("reaim_captures: one trajectory per vehicle's photo list")
+    cpu0_s = time.process_time()
     keep_h = keep_level_h(search, recon)
     flat = [c for caps in vehicles for c in caps]
     pitches = pitch_grid_rad(camera.params, search.reaim_pitch_step_deg)
@@ -178,9 +182,11 @@ def reaim_captures(trajectories: list[Any], vehicles: list[list[Capture]], sampl
     for caps in out:
         caps.sort(key=lambda c: c.t_s)
     rep = ReaimReport(len(flat), sum(len(c) for c in out), len(groups) * n_k, cov0,
-                      state.coverage_fraction(), q0, capped_h_sum(state, keep_h))
-    log.info("capture re-aiming: %d -> %d photos from %d candidates (coverage %.4f -> %.4f)",
-             rep.n_before, rep.n_after, rep.n_candidates, cov0, rep.coverage_after)
+                      state.coverage_fraction(), q0, capped_h_sum(state, keep_h),
+                      time.process_time() - cpu0_s)
+    log.info("capture re-aiming: %d -> %d photos from %d candidates (coverage %.4f -> %.4f), "
+             "%.1f s CPU", rep.n_before, rep.n_after, rep.n_candidates, cov0,
+             rep.coverage_after, rep.cpu_s)
     return out, rep
 
 

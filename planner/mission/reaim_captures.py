@@ -22,9 +22,14 @@ The gimbal: consecutive photos of a vehicle are >= 2 s apart and the gimbal is p
 before each, so any change within its range (90 deg) fits the 90 deg/s of the simulated gimbal
 (fleet.sim.camera) and of the Phantom 4 RTK's (its largest controllable tilt speed).
 
-Selection: lazy greedy by the marginal gain of the capture-gain rule
-(``ReconState.marginal_gain``, the rise of sum min(h', keep_h) plus k7 per point never seen;
-keep_h as planner.mission.prune_captures), each pick committed; a pick blocks every other
+Selection: lazy greedy (planner.mission.lazy_greedy) by the marginal gain of the capture-gain
+rule (``ReconState.marginal_gain``, the rise of sum min(h', keep_h) plus k7 per point never
+seen; keep_h as planner.mission.prune_captures), each pick committed. The gains are computed
+per position for all its pitches at once and kept between evaluations, each brought up to date
+with the pair terms of the observations stored since (planner.mission.reaim_gains, tested
+equal to ``marginal_gain``): the same picks as one ``marginal_gain`` call per candidate, for
+about a third of the CPU (castle 2026-12-24: 883 photos from 47,333 candidates either way,
+~17 s instead of ~50 s at load ~12). A pick blocks every other
 candidate of its vehicle closer than ``min_capture_interval_s`` in time (the camera's shortest
 interval; the gimbal is pointed ``gimbal_lead_s`` = 1 s before a capture, within that
 interval). It stops once the selection holds at least the planned photos' share of samples at

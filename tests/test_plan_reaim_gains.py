@@ -21,9 +21,8 @@ from hypothesis import strategies as st
 from scene_helpers import box_scene
 
 import planner.mission.prep as mission_prep
-from planner.mission.lazy_greedy import lazy_greedy, plain_greedy
-from planner.mission.reaim_captures import pitch_grid_rad
-from planner.mission.reaim_gains import GroupGains, fov_masks, group_bases
+from planner.mission import GroupGains, fov_masks, group_bases, pitch_grid_rad, plain_greedy
+from planner.mission.lazy_greedy import lazy_greedy
 from planner.params import PlannerParams
 from planner.recon import ReconState
 

@@ -16,6 +16,7 @@ if TYPE_CHECKING:
     from planner.mission.completion import Completion, completion_from_dict
     from planner.mission.equal_coverage import photos_at_coverage
     from planner.mission.flyable import FlyCheck, PlanNotFlyable, check_flyable, planned_safety
+    from planner.mission.lazy_greedy import plain_greedy
     from planner.mission.legs import apply_search, brake, hold, return_home
     from planner.mission.outer_loop import Progress, launch_points, plan_mission
     from planner.mission.prep import Prepared, build_recon, prepare, safe_space, safe_start
@@ -27,6 +28,7 @@ if TYPE_CHECKING:
         interval_ok,
         pitch_grid_rad,
     )
+    from planner.mission.reaim_gains import GroupGains, fov_masks, group_bases
     from planner.mission.replan import warm_imports
     from planner.mission.replan_base import (
         Chain,
@@ -72,6 +74,7 @@ __all__ = [
     "ClearanceFn",
     "Completion",
     "FlyCheck",
+    "GroupGains",
     "MinResult",
     "PlanNotFlyable",
     "Prepared",
@@ -98,8 +101,10 @@ __all__ = [
     "check_flyable",
     "completion_from_dict",
     "drop_keepout",
+    "fov_masks",
     "full_coverage",
     "ground_wh",
+    "group_bases",
     "hold",
     "interval_ok",
     "keep_level_h",
@@ -112,6 +117,7 @@ __all__ = [
     "photos_at_coverage",
     "piece_coeffs",
     "pitch_grid_rad",
+    "plain_greedy",
     "plan_mission",
     "planned_safety",
     "prepare",
@@ -146,6 +152,7 @@ _LAZY = {
     "ClearanceFn": "planner.mission.separation",
     "Completion": "planner.mission.completion",
     "FlyCheck": "planner.mission.flyable",
+    "GroupGains": "planner.mission.reaim_gains",
     "MinResult": "planner.mission.separation",
     "PlanNotFlyable": "planner.mission.flyable",
     "Prepared": "planner.mission.prep",
@@ -172,8 +179,10 @@ _LAZY = {
     "check_flyable": "planner.mission.flyable",
     "completion_from_dict": "planner.mission.completion",
     "drop_keepout": "planner.mission.replan_legs",
+    "fov_masks": "planner.mission.reaim_gains",
     "full_coverage": "planner.mission.replan_base",
     "ground_wh": "planner.mission.sortie_legs",
+    "group_bases": "planner.mission.reaim_gains",
     "hold": "planner.mission.legs",
     "interval_ok": "planner.mission.reaim_captures",
     "keep_level_h": "planner.mission.prune_captures",
@@ -186,6 +195,7 @@ _LAZY = {
     "photos_at_coverage": "planner.mission.equal_coverage",
     "piece_coeffs": "planner.mission.separation",
     "pitch_grid_rad": "planner.mission.reaim_captures",
+    "plain_greedy": "planner.mission.lazy_greedy",
     "plan_mission": "planner.mission.outer_loop",
     "planned_safety": "planner.mission.flyable",
     "prepare": "planner.mission.prep",

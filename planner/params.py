@@ -292,9 +292,9 @@ class SearchParams(_Model):
         "'coverage', only the number of planner samples at h' >= good_h (the metric itself), "
         "removing first the photos that uncover the fewest")
     # re-aiming after planning (planner.mission.reaim_captures): off by default. Measured
-    # (docs/benchmarks.md, Part 2, "Re-aiming the camera"): castle 1.29x -> 1.24x TSP's photos,
-    # town 1.27x -> 1.15x, school 1.23x -> 1.21x (0.3 point less held-out coverage), for 29-89 s
-    # more planning CPU (more than the planning itself); time and energy unchanged
+    # (docs/benchmarks.md, Part 2, "Re-aiming the camera" and "Re-aiming made cheaper"): castle
+    # 1.29x -> 1.23x TSP's photos, town 1.28x -> 1.14x, school 1.23x -> 1.21x, for 16-48 s more
+    # planning CPU (60-80 % of the planning's own); time and energy unchanged
     reaim_captures: bool = Field(
         False, description="after planning and before the pruning, choose the photos again "
         "along the flown trajectories: greedy over (time x gimbal pitch) on the planner's "

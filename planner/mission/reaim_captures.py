@@ -60,6 +60,7 @@ from planner.recon.camera import Camera
 from planner.recon.heuristic import h_prime_of
 from planner.recon.reconstructability import ReconState
 from planner.recon.visibility import SampleSet, Visibility
+from planner.traj.capture_spacing import interval_clear
 
 log = logging.getLogger(__name__)
 
@@ -166,13 +167,10 @@ def reaim_captures(trajectories: list[Any], vehicles: list[list[Capture]], sampl
 
     chosen: list[list[float]] = [[] for _ in vehicles]  # photo times, ascending
     out: list[list[Capture]] = [[] for _ in vehicles]
-    gap = search.min_capture_interval_s - _EPS_T_S
 
     def blocked(k: int) -> bool:
         vi, t = groups[k // n_k][:2]
-        row = chosen[vi]
-        i = bisect.bisect_left(row, t)  # the chosen neighbours in time: row[i - 1], row[i]
-        return any(abs(t - row[j]) < gap for j in (i - 1, i) if 0 <= j < len(row))
+        return not interval_clear(chosen[vi], t, search.min_capture_interval_s)
 
     def take(k: int) -> bool:
         gi, j = divmod(k, n_k)

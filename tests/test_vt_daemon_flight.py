@@ -12,6 +12,7 @@ tests/test_daemon_e2e.py.
 
 from __future__ import annotations
 
+import asyncio
 import json
 import signal
 import sys
@@ -160,3 +161,80 @@ def test_failed_preflight_ends_failed_and_events_jsonl_says_so(tmp_path: Path) -
     assert vd.recorded_states() == ["PREFLIGHT", "FAILED"], vd.recorded_states()
     kinds = [e["kind"] for e in vd.recorded_events()]
     assert "preflight_failed" in kinds and kinds.index("summary") < len(kinds) - 1, kinds
+
+
+def test_an_operator_abort_during_the_stop_hold_still_brings_the_fleet_down(
+        tmp_path: Path) -> None:
+    """``on_signal: return``: an operator's abort (or land) during the stop request's hold
+    (both accepted while stopping) moves the state to RETURNING first; the shutdown's own
+    ``return`` then does not fit. The stop sequence must not fail on it (a failure there
+    cancelled the flight task: the vehicles were left in Hold in the air): it waits until the
+    fleet is down, and the operator's command is what it flew."""
+    vd = VtDaemon(tmp_path, n=2, daemon={"on_signal": "return", "signal_hold_s": 3.0})
+
+    async def scenario(vd: VtDaemon) -> int:
+        await vd.plan_and_fly(PLAN, 1.0)
+        vd.shutdown.request(signal.SIGTERM)
+        stop = asyncio.ensure_future(vd.shutdown.run())
+        await vd.state_is("PAUSED")
+        r = await vd.command("abort", {"reason": "operator during the stop hold"})
+        assert r.ok and r.state == "RETURNING", r
+        return await stop
+
+    assert vd.run(scenario) == 0
+    assert vd.on_ground()
+    assert vd.states()[-3:] == ["PAUSED", "RETURNING", "ABORTED"], vd.states()
+    summary = json.loads((vd.mission_dir / "summary.json").read_text())
+    assert summary["final_state"] == "ABORTED" and set(summary["vehicle_state"].values()) == {
+        "landed"}, summary
+
+
+def test_the_mission_directory_records_the_plan_flown_not_the_file_as_it_is_now(
+        tmp_path: Path) -> None:
+    """The plan file changes on disk between ``plan`` and ``start`` (tampered, or rewritten):
+    the daemon flies the plan it loaded and checked, so that is the plan.json its mission
+    directory keeps (a crash recovery flies its return legs from it). It copied the file."""
+    vd = VtDaemon(tmp_path, n=2)
+
+    async def scenario(vd: VtDaemon) -> None:
+        assert (await vd.command("plan", PLAN)).ok
+        await vd.state_is("PLANNED")
+        assert vd.ctx.plan_meta is not None
+        path = Path(vd.ctx.plan_meta["path"])
+        doc = json.loads(path.read_text())
+        doc["vehicles"][0]["launch"][0] += 50.0  # someone else's edit
+        path.write_text(json.dumps(doc))
+        assert (await vd.command("start")).ok
+        assert (await vd.command("abort")).ok  # in PREFLIGHT: nothing armed
+        await vd.flight_done()
+
+    vd.run(scenario)
+    assert vd.ctx.plan is not None
+    kept = json.loads((vd.mission_dir / "plan.json").read_text())
+    flown = [float(x) for x in vd.ctx.plan.vehicles[0].launch_enu]
+    assert kept["vehicles"][0]["launch"] == flown, (kept["vehicles"][0]["launch"], flown)
+
+
+def test_a_phase_read_before_a_pause_does_not_undo_it(tmp_path: Path) -> None:
+    """The telemetry loop reads the fleet's phase in its snapshot, then awaits (the vehicles'
+    liveliness tokens: zenoh calls on a thread) before it hands that phase to ``follow_phase``;
+    the fleet may have paused meanwhile. A phase read before the pause ("executing") moved the
+    state machine from PAUSED back to EXECUTING: a status saying executing for a paused fleet.
+    The state follows the fleet's phase as it is when it is followed."""
+    vd = VtDaemon(tmp_path, n=2)
+
+    async def scenario(vd: VtDaemon) -> None:
+        m = await vd.plan_and_fly(PLAN, 1.0)
+        stale = str(m.phase)  # what a telemetry tick read before its await
+        assert stale == "executing"
+        r = await vd.command("pause", {"reason": "operator"})
+        assert r.ok and vd.state == "PAUSED", r
+        vd.missions.follow_phase(stale)  # the tick, after its await
+        assert vd.state == "PAUSED", vd.states()
+        assert (await vd.command("land")).ok
+        await vd.flight_done()
+
+    vd.run(scenario)
+    assert vd.on_ground()
+    states = vd.states()
+    assert states[states.index("PAUSED") + 1] == "RETURNING", states

@@ -32,6 +32,7 @@ from planner.mission.track import Track
 from planner.recon.capture_gain import capture_gain, gain_rule_on
 from planner.search.kernels import Keepout, Timeline, hover_safe, quintic_coeffs, stop_segments
 from planner.search.search_types import SearchResult, Step
+from planner.traj.capture_spacing import interval_clear
 from planner.traj.refit import mid_captures, prefix_lengths, refit
 
 log = logging.getLogger(__name__)
@@ -63,12 +64,15 @@ def _hover_safe_prefix(tr: Track, steps: list[Step], prep: Any, others: list[Tim
 
 
 def apply_search(tr: Track, res: SearchResult, prep: Any, others: list[Timeline] | None = None,
-           kos: list[Keepout] | None = None) -> None:
+                 kos: list[Keepout] | None = None) -> int:
     """Append a search's path to the track (its minimum-jerk refit when that is safe, else the
-    search's own segments) and commit its viewpoints to the ReconState."""
+    search's own segments) and commit its viewpoints to the ReconState. Returns the number of
+    the search's steps appended: 0 when it found none, or when no prefix of its path ends where
+    the vehicle can hover safely (the track is then unchanged; planner.mission.outer_loop
+    offers the task to another vehicle, planner.mission.balance.hand_over)."""
     steps, fit = _hover_safe_prefix(tr, res.steps, prep, others, kos)
     if not steps:
-        return
+        return 0
     committed = False
     first = tr.n_segments()
     skipped: list[tuple[float, float, FloatArray, float, float]] = []  # gain, t, pos, yaw, pitch
@@ -114,14 +118,14 @@ def apply_search(tr: Track, res: SearchResult, prep: Any, others: list[Timeline]
         committed = mid_captures(tr, first, prep) > 0 or committed
     if committed:
         prep.search.invalidate()
+    return len(steps)
 
 
 def _interval_free(tr: Track, t_s: float, prep: Any) -> bool:
     """A photo at t_s is at least the camera's ``min_capture_interval_s`` from every capture
     the track has, and from the photo before it (``Track.t_prior_capture_s``: a re-plan's kept
-    part), so the camera could take it."""
-    gap = prep.params.search.min_capture_interval_s
-    return all(abs(t - t_s) >= gap for t in tr.photo_times_s())
+    part), so the camera could take it (planner.traj.capture_spacing.interval_clear)."""
+    return interval_clear(tr.photo_times_s(), t_s, prep.params.search.min_capture_interval_s)
 
 
 def _leg(tr: Track, target: FloatArray, prep: Any, others: list[Timeline],

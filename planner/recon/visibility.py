@@ -11,7 +11,9 @@ direction (yaw, pitch) when all of these hold:
 
 1 to 3 do not depend on the view direction: ``candidates_visible(pos)`` computes them once per
 position and caches the result (a bounded LRU keyed by the position rounded to a millimetre, plus
-an unbounded compact CSR table for positions given to ``precompute``); ``visible`` adds 4.
+an unbounded compact CSR table for positions given to ``precompute``, plus every set ray-cast so
+far as int32 under its position's exact bytes, up to ``store_max_indices``, so an evicted
+position is never ray-cast twice); ``visible`` adds 4.
 
 Occlusion (3) is tested by ray casting with embree (``embreex``, the engine trimesh uses when it is
 installed): one ray per (camera, sample) pair from the camera towards the sample's end point moved
@@ -27,8 +29,10 @@ Moller-Trumbore segment/triangle test against every triangle; the tests compare 
 
 from __future__ import annotations
 
+import itertools
 import logging
 from collections import OrderedDict
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -39,8 +43,13 @@ from numpy.typing import ArrayLike
 from planner.arrays import Float32Array, FloatArray, Int32Array, IntArray
 from planner.recon.camera import Camera, _points, _position
 from planner.recon.occlusion import Occlusion
+from planner.recon.sample_grid import SampleGrid
 
 log = logging.getLogger(__name__)
+
+# below this many positions per thread a batch is computed in the calling thread (the thread
+# hand-off costs more than it saves)
+_MIN_POSITIONS_PER_THREAD = 16
 
 
 class SampleSet(Protocol):
@@ -88,6 +97,8 @@ class Visibility:
         normal_offset_m: float = 0.05,
         ray_batch: int = 500_000,
         grid_subdivision: int = 3,
+        store_max_indices: int = 40_000_000,
+        workers: int = 1,
     ) -> None:
         self.mesh = mesh
         self.camera = camera
@@ -108,71 +119,20 @@ class Visibility:
         self._pre_indptr = np.zeros(1, dtype=np.int64)
         self._pre_indices = np.zeros(0, dtype=np.int32)
         self._pre_pos = np.zeros((0, 3))
+        # every set ray-cast so far, by the exact bytes of its position (``_remembered``)
+        self._exact: dict[bytes, Int32Array] = {}
+        self._exact_indices = 0
+        self.store_max_indices = int(store_max_indices)
         self.ray_batch = int(ray_batch)
         if grid_subdivision < 1:
             raise ValueError("grid_subdivision must be >= 1")
         self.grid_subdivision = int(grid_subdivision)
-        self._build_grid()
+        if workers < 1:
+            raise ValueError("workers must be >= 1")
+        self.workers = int(workers)
+        self._pool: ThreadPoolExecutor | None = None
+        self._grid = SampleGrid(self.points, self.d_max_m, self.grid_subdivision)
 
-    # ----------------------------------------------------------------- spatial binning
-    def _build_grid(self) -> None:
-        """Bin samples into cubes of side d_max / grid_subdivision; a range query reads the
-        block of cells around the position's cell that can hold a point within d_max
-        (``_block``: with subdivision 3, 335 of the 7 x 7 x 7 cells, 12.4 (d_max / 3)^3 against
-        27 d_max^3 for 3 x 3 x 3 d_max cubes: under half the distance tests)."""
-        self._cell = max(self.d_max_m, 1e-6) / self.grid_subdivision
-        r = self.grid_subdivision
-        # per (di, dj): the largest |dk| whose cell can still be within d_max of the centre cell
-        # (nearest points: (|d| - 1) cells apart along each axis)
-        self._block: list[tuple[int, int, int]] = []
-        for di in range(-r, r + 1):
-            for dj in range(-r, r + 1):
-                g2 = max(abs(di) - 1, 0) ** 2 + max(abs(dj) - 1, 0) ** 2
-                if g2 > r * r:
-                    continue
-                kmax = 0
-                while kmax < r and g2 + kmax**2 <= r * r:
-                    kmax += 1
-                self._block.append((di, dj, kmax))
-        if self.n_samples == 0:
-            self._grid_lo = np.zeros(3)
-            self._grid_dims = np.ones(3, dtype=np.int64)
-            self._order = np.zeros(0, dtype=np.int64)
-            self._cell_start = np.zeros(2, dtype=np.int64)
-            return
-        lo = self.points.min(axis=0)
-        ijk = np.floor((self.points - lo) / self._cell).astype(np.int64)
-        dims = ijk.max(axis=0) + 1
-        lin = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
-        order = np.argsort(lin, kind="stable")
-        counts = np.bincount(lin, minlength=int(np.prod(dims)))
-        self._grid_lo = lo
-        self._grid_dims = dims
-        self._order = order
-        self._cell_start = np.concatenate([[0], np.cumsum(counts)])
-
-    def _near_samples(self, cell_ijk: IntArray) -> IntArray:
-        """Sample indices in the block of cells around ``cell_ijk`` (may be outside) that can
-        hold a point within d_max of a position in that cell (``_build_grid``)."""
-        dims = self._grid_dims
-        parts = []
-        ci, cj, ck = (int(v) for v in cell_ijk)
-        for di, dj, kmax in self._block:
-            i, j = ci + di, cj + dj
-            if i < 0 or i >= dims[0] or j < 0 or j >= dims[1]:
-                continue
-            k0 = max(ck - kmax, 0)
-            k1 = min(ck + kmax, dims[2] - 1)
-            if k0 > k1:
-                continue
-            base = (i * dims[1] + j) * dims[2]
-            a = self._cell_start[base + k0]
-            b = self._cell_start[base + k1 + 1]
-            if b > a:
-                parts.append(self._order[a:b])
-        if not parts:
-            return np.zeros(0, dtype=np.int64)
-        return np.concatenate(parts)
 
     def _visible_pairs(
         self, positions: FloatArray
@@ -181,14 +141,36 @@ class Visibility:
 
         Positions are grouped by grid cell; the in-range pairs of a few groups are buffered and
         ray-cast in batches of about ``ray_batch``, keeping only the visible pairs (int32), so
-        memory stays bounded for any number of positions. Unordered.
+        memory stays bounded for any number of positions. Unordered. With ``workers`` > 1 the
+        positions are split in that many parts computed in threads (numpy's loops and embree's
+        ray casts release the GIL; every pair's test is the same, so the same pairs).
         """
         empty = np.zeros(0, dtype=np.int32)
         if self.n_samples == 0 or len(positions) == 0:
             return empty, empty
-        ijk = np.floor((positions - self._grid_lo) / self._cell).astype(np.int64)
-        _, inverse = np.unique(ijk, axis=0, return_inverse=True)
-        inverse = inverse.ravel()
+        n_parts = min(self.workers, len(positions) // _MIN_POSITIONS_PER_THREAD)
+        if n_parts < 2:
+            return self._visible_pairs_serial(positions)
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix="visibility")
+        cuts = np.linspace(0, len(positions), n_parts + 1).round().astype(np.int64)
+        parts = list(self._pool.map(self._visible_pairs_serial,
+                                    [positions[a:b] for a, b in itertools.pairwise(cuts)]))
+        cand = np.concatenate([c + np.int32(a) for (c, _), a in zip(parts, cuts, strict=False)])
+        return cand.astype(np.int32), np.concatenate([s for _, s in parts])
+
+    def _visible_pairs_serial(self, positions: FloatArray) -> tuple[Int32Array, Int32Array]:
+        """``_visible_pairs`` in this thread."""
+        empty = np.zeros(0, dtype=np.int32)
+        if len(positions) == 0:
+            return empty, empty
+        ijk = self._grid.cells_of(positions)
+        # group by cell: one int64 key per cell (np.unique over rows is slow on small batches;
+        # the order of the groups does not matter, the pairs are unordered)
+        span = ijk.max(axis=0) - ijk.min(axis=0) + 1
+        rel = ijk - ijk.min(axis=0)
+        lin = (rel[:, 0] * span[1] + rel[:, 1]) * span[2] + rel[:, 2]
+        _, inverse = np.unique(lin, return_inverse=True)
         order = np.argsort(inverse, kind="stable")
         cuts = np.flatnonzero(np.diff(inverse[order])) + 1
         d2max = self.d_max_m**2
@@ -212,7 +194,7 @@ class Visibility:
             out_s.append(samp[keep].astype(np.int32))
 
         for g in np.split(order, cuts):
-            near = self._near_samples(ijk[g[0]])
+            near = self._grid.near_samples(ijk[g[0]])
             if near.size == 0:
                 continue
             pts = np.take(self.points, near, axis=0)
@@ -238,8 +220,10 @@ class Visibility:
     # ----------------------------------------------------------------- public API
     @staticmethod
     def _key(pos: FloatArray) -> tuple[int, int, int]:
-        r = np.round(pos * 1000.0).astype(np.int64)
-        return (int(r[0]), int(r[1]), int(r[2]))
+        """The position (3,) rounded to a millimetre: ``np.round(pos * 1000).astype(int64)``
+        (Python's round of the same products: also to nearest, ties to even)."""
+        x, y, z = pos.tolist()
+        return (round(x * 1000.0), round(y * 1000.0), round(z * 1000.0))
 
     def precompute(self, candidates: ArrayLike) -> None:
         """Direction-independent visibility of many positions at once ((m, 3) metres ENU).
@@ -279,8 +263,22 @@ class Visibility:
         if i is not None:
             a, b = self._pre_indptr[i], self._pre_indptr[i + 1]
             return self._pre_indices[a:b].astype(np.int64)
+        hit = self._exact.get(p.tobytes())
+        if hit is not None:
+            return hit.astype(np.int64)
         pos1 = p[None, :]
-        return np.sort(self._visible_pairs(pos1)[1]).astype(np.int64)
+        return self._remember(p, np.sort(self._visible_pairs(pos1)[1]).astype(np.int64))
+
+    def _remember(self, p: FloatArray, idx: IntArray) -> IntArray:
+        """Keep the ray-cast set ``idx`` (ascending) of position p (3,) as int32 under p's
+        exact bytes, so a position the LRU has evicted is not ray-cast again (the same
+        position gives the same set: the result is identical, only its cost goes). Bounded by
+        ``store_max_indices`` in total (about 4 bytes each); beyond it sets are not kept.
+        Returns idx."""
+        if self._exact_indices + idx.size <= self.store_max_indices:
+            self._exact[p.tobytes()] = idx.astype(np.int32)
+            self._exact_indices += int(idx.size)
+        return idx
 
     def view_set(self, pos: ArrayLike) -> VisibleSet:
         """The cached direction-independent ``VisibleSet`` of a position (3,) metres ENU."""
@@ -298,20 +296,31 @@ class Visibility:
         one ``view_set`` call each (tested), for a fraction of the per-call overhead. Returns
         how many were computed. At most ``cache_size`` positions are kept."""
         pts = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+        keys = np.round(pts * 1000.0).astype(np.int64).tolist()  # as ``_key``, at once
         todo: dict[tuple[int, int, int], int] = {}
-        for i, p in enumerate(pts):
-            key = self._key(p)
+        for i, k in enumerate(keys):
+            key = (k[0], k[1], k[2])
             if key not in self._lru and key not in self._pre_keys and key not in todo:
                 todo[key] = i
         if not todo:
             return 0
-        rows = np.fromiter(todo.values(), dtype=np.int64, count=len(todo))
+        # ray-cast only those not remembered from before (evicted since): the same sets
+        known = {i: self._exact.get(pts[i].tobytes()) for i in todo.values()}
+        rows = np.fromiter((i for i, h in known.items() if h is None), dtype=np.int64)
         cand, samp = self._visible_pairs(pts[rows])
         order = np.lexsort((samp, cand))  # by position, then sample (ascending as view_set)
         by_pos, sample = cand[order], samp[order].astype(np.int64)
         cuts = np.searchsorted(by_pos, np.arange(len(rows) + 1))
-        for j, (key, i) in enumerate(todo.items()):
-            self._store(pts[i].copy(), key, sample[cuts[j]:cuts[j + 1]])
+        j = 0
+        for key, i in todo.items():  # stored in the order of the positions, as always
+            p = pts[i].copy()
+            hit = known[i]
+            if hit is None:
+                idx = self._remember(p, sample[cuts[j]:cuts[j + 1]])
+                j += 1
+            else:
+                idx = hit.astype(np.int64)
+            self._store(p, key, idx)
         return len(rows)
 
     def _store(self, p: FloatArray, key: tuple[int, int, int], idx: IntArray) -> VisibleSet:

@@ -357,8 +357,14 @@ def _split_views(legs: list[Leg], n: int) -> list[list[Leg]]:
     return [[lg for lg, kk in zip(legs, k, strict=True) if kk == i] for i in range(n)]
 
 
-def _tour(pts: FloatArray, start: FloatArray, max_s: float = 20.0) -> list[int]:
-    """Nearest-neighbour tour from ``start`` improved by 2-opt (open path), bounded in time."""
+#: 2-opt passes at most (a work budget, not a time one: the same tour at any machine load; each
+#: pass tries every start i once, and the passes end earlier when one improves nothing)
+TWO_OPT_MAX_PASSES = 400
+
+
+def _tour(pts: FloatArray, start: FloatArray,
+          max_passes: int = TWO_OPT_MAX_PASSES) -> list[int]:
+    """Nearest-neighbour tour from ``start`` improved by 2-opt (open path), bounded in passes."""
     n = len(pts)
     if n <= 2:
         return list(range(n))
@@ -373,10 +379,9 @@ def _tour(pts: FloatArray, start: FloatArray, max_s: float = 20.0) -> list[int]:
         left.remove(nxt)
         cur = nxt
     o = np.array(order)
-    t_end = time.monotonic() + max_s
-    improved = True
-    while improved and time.monotonic() < t_end:
-        improved = False
+    improved, passes = True, 0
+    while improved and passes < max_passes:
+        improved, passes = False, passes + 1
         for i in range(1, n - 1):
             a, b = pts[o[i - 1]], pts[o[i]]
             cs = pts[o[i + 1:]]  # candidate ends j = i+1 .. n-1 of the reversed run o[i..j]

@@ -22,10 +22,13 @@ docs/benchmarks.md).
 ``update`` is called by the event loop (fleet.mission.tracking_correction) once per monitor
 period with the error, or ``None`` when there is no fresh sample (the correction is then held,
 leaking only); ``release`` fades it towards zero with the time constant ``release_s`` (a pause
-ramping the clock down); ``reset`` sets it to zero (the vehicle not streaming the plan: Hold, a
-mode change, landing, a stall). The setpoint thread reads ``offset_enu`` (``SetpointGenerator.
-at``): a new array is assigned at every update, never mutated, so a reader sees one whole
-vector.
+ramping the clock down). Without a fresh error (``None``, ``release``) the proportional part of
+the last update is kept and decays with the integral by the same factor, so the correction's
+length never grows then (dropping it at once would leave the integral alone, longer than
+``I + p_gain * e`` where the two point opposite ways). ``reset`` sets it to zero (the
+vehicle not streaming the plan: Hold, a mode change, landing, a stall). The setpoint thread
+reads ``offset_enu`` (``SetpointGenerator.at``): a new array is assigned at every update,
+never mutated, so a reader sees one whole vector.
 """
 
 from __future__ import annotations
@@ -57,6 +60,7 @@ class TrackingCorrection:
         self.release_s = release_s
         self.p_gain = p_gain  # a proportional part on top (dimensionless; 0: integral only)
         self._integral: FloatArray = np.zeros(3)  # the integral part (m), bounded as the sum
+        self._p_part: FloatArray = np.zeros(3)  # the last update's proportional part, as sent (m)
         self.offset_enu: FloatArray = np.zeros(3)  # (3,) m plan ENU, added to the setpoint
         self._last_s: float | None = None
         self.resets = 0  # times reset from a non-zero correction (figures)
@@ -73,34 +77,37 @@ class TrackingCorrection:
             return np.zeros(3)
         return c * (self.max_m / n) if n > self.max_m else c
 
-    def _set(self, c: FloatArray, p_part: FloatArray | None = None) -> None:
+    def _set(self, c: FloatArray, p_part: FloatArray) -> None:
         self._integral = self._bound(c)
-        self.offset_enu = self._integral if p_part is None else self._bound(
-            self._integral + p_part)
+        self.offset_enu = self._bound(self._integral + p_part) if np.any(p_part) \
+            else self._integral
+        # the proportional part as sent (after the bound): the two add up to the offset
+        self._p_part = self.offset_enu - self._integral
+
+    def _decay(self, factor: float) -> None:
+        """No fresh error: both parts scaled by ``factor`` (in [0, 1]), the length never grows."""
+        self._set(self._integral * factor, self._p_part * factor)
 
     def update(self, t_s: float, error_enu: FloatArray | None) -> FloatArray:
         """One step at ``t_s`` (s) with the tracking error ``p_plan - p_est`` ((3,) m plan ENU),
         or None (no fresh sample: leak only). Returns the new correction."""
         dt = self._step(t_s)
-        c = self._integral * (1.0 - min(dt / self.leak_s, 1.0))
-        p_part = None
-        if error_enu is not None:
-            e = np.asarray(error_enu, dtype=np.float64).reshape(3)
-            if np.all(np.isfinite(e)):
-                c = c + self.gain_per_s * dt * e
-                p_part = self.p_gain * e if self.p_gain else None
-        self._set(c, p_part)
+        leak = 1.0 - min(dt / self.leak_s, 1.0)
+        e = None if error_enu is None else np.asarray(error_enu, dtype=np.float64).reshape(3)
+        if e is None or not np.all(np.isfinite(e)):
+            self._decay(leak)
+        else:
+            self._set(self._integral * leak + self.gain_per_s * dt * e, self.p_gain * e)
         return self.offset_enu
 
     def release(self, t_s: float) -> FloatArray:
         """Fade towards zero (time constant ``release_s``), nothing integrated."""
-        dt = self._step(t_s)
-        self._set(self._integral * math.exp(-dt / self.release_s))
+        self._decay(math.exp(-self._step(t_s) / self.release_s))
         return self.offset_enu
 
     def reset(self) -> None:
         """Zero, and the next update starts a new integration."""
         if np.any(self.offset_enu):
             self.resets += 1
-        self.offset_enu = self._integral = np.zeros(3)
+        self.offset_enu = self._integral = self._p_part = np.zeros(3)
         self._last_s = None

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import itertools
 import sys
 from pathlib import Path
 from typing import Any
@@ -41,7 +42,7 @@ from replan_helpers import (
 from vt_helpers import VtFlight
 
 from fleet.mission import FlightEvent, InlinePlanningExecutor, LocalReplanner
-from fleet.stream import VirtualTime, run_virtual
+from fleet.stream import ClockState, Setpoint, TrackingCorrection, VirtualTime, run_virtual
 from planner.frames import VehicleFrame
 from planner.params import BatteryParams
 
@@ -172,11 +173,58 @@ def _assert_finished_by_the_two(f: VtFlight, rec: Recorder, res: Any,
     return ev
 
 
+#: the tracking correction as deployed (deploy/px4-sitl.yaml), on in the link-loss re-plan
+CORRECTION = {"tracking_correction": True, "tracking_correction_gain_per_s": 0.6,
+              "tracking_correction_p": 0.4, "tracking_correction_max_m": 0.8}
+#: per plan setpoint: mission time tau, the correction in it, (its object, its resets)
+CorrRows = list[tuple[float, np.ndarray, tuple[TrackingCorrection, int]]]
+#: the largest change of the correction from one setpoint to the next near the splice (m): a
+#: few monitor updates' worth (integral and proportional part), far below the bound
+CORRECTION_STEP_M = 0.1
+
+
+def _spy_corrections(f: VtFlight, vids: tuple[str, ...]
+                     ) -> dict[str, CorrRows]:
+    """Per vehicle, every plan setpoint's row (``CorrRows``)."""
+    out: dict[str, CorrRows] = {v: [] for v in vids}
+    for vid in vids:
+        gen = f.m.generators[vid]
+        real = gen.at
+
+        def spy(state: ClockState, gen: Any = gen, real: Any = real,
+                rows: CorrRows = out[vid]) -> Setpoint:
+            sp = real(state)
+            c = gen.correction
+            if c is not None:
+                rows.append((state.tau_s, c.offset_enu, (c, c.resets)))
+            return sp
+        gen.at = spy  # type: ignore[method-assign]
+    return out
+
+
+def _assert_correction_kept(rows: CorrRows, t_from_s: float, t_splice_s: float,
+                            max_m: float) -> None:
+    """From the re-plan's swap (mission time ``t_from_s``) across its splice the correction
+    goes on (the same, not reset, no step), always within its bound."""
+    assert max(float(np.linalg.norm(o)) for _, o, _ in rows) <= max_m + 1e-9
+    near = [(o, c) for tau, o, c in rows if t_from_s - 1.0 <= tau <= t_splice_s + 1.0]
+    assert len(near) > 20, len(near)
+    assert near[0][1][0] is near[-1][1][0] and near[0][1][1] == near[-1][1][1]  # not reset
+    assert float(np.linalg.norm(near[0][0])) > 0.0  # there was a correction to keep
+    steps = [float(np.linalg.norm(b[0] - a[0])) for a, b in itertools.pairwise(near)]
+    assert max(steps) <= CORRECTION_STEP_M, max(steps)
+
+
 def test_one_of_three_loses_its_link_for_good_and_the_other_two_finish_its_work() -> None:
-    f, rep, rec = _flight(box_plan(), dropout_link_timeout_s=2.0, replan_splice_lead_s=4.0)
+    """With the tracking correction on (as deployed): kept across the splice, no step in it,
+    within its bound."""
+    f, rep, rec = _flight(box_plan(), dropout_link_timeout_s=2.0, replan_splice_lead_s=4.0,
+                          **CORRECTION)
+    corr: dict[str, CorrRows] = {}
 
     async def scenario(f: VtFlight, task: object) -> None:
         await rep.warm()  # the scene prepared at flight start (LATENCY_S of virtual time)
+        corr.update(_spy_corrections(f, ("uav1", "uav3")))
         await f.executing(T_LINK_DROP_S)
         f.vehicle("uav2").link_drop(100_000.0)  # for good
         await f.event("replanned")
@@ -191,6 +239,9 @@ def test_one_of_three_loses_its_link_for_good_and_the_other_two_finish_its_work(
     # the re-plan's result came LATENCY_S after its request, on the mission's clock
     assert ev.data["drop_to_applied_s"] == pytest.approx(LATENCY_S, abs=0.05)
     _assert_no_jump(f, rec, ev.data["t_splice_s"])
+    for rows in corr.values():
+        _assert_correction_kept(rows, ev.data["t_splice_s"] - ev.data["splice_in_s"],
+                                ev.data["t_splice_s"], CORRECTION["tracking_correction_max_m"])
 
 
 def test_drop_command_then_the_refinement_of_a_replan_stopped_by_its_budget() -> None:

@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fleet.sim import Px4Mode
 from fleet.stream import ClockState, Setpoint, TrackingCorrection
@@ -114,6 +116,31 @@ def test_without_a_fresh_error_the_correction_never_grows() -> None:
             assert now <= before + EPS_M, (stale, now, before)
             before = now
         assert 0.0 < before < first, (stale, before, first)  # it did decay
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(-5, 5), st.floats(-5, 5), st.floats(-5, 5)), min_size=1,
+                max_size=30),
+       st.lists(st.sampled_from(("none", "nan", "release")), min_size=1, max_size=30),
+       st.floats(0.0, 2.0), st.floats(0.1, 2.0), st.floats(0.0, 1.0))
+def test_no_fresh_error_never_lengthens_the_correction(
+        errors: list[tuple[float, float, float]], stale: list[str], gain: float, max_m: float,
+        p: float) -> None:
+    """Any history of errors, then any run of stale samples, non-finite errors and releases:
+    the length never grows (and stays within the bound)."""
+    c = TrackingCorrection(gain, max_m, leak_s=20.0, release_s=1.0, p_gain=p)
+    t = 0.0
+    for e in errors:
+        t += 0.05
+        c.update(t, np.array(e))
+    before = float(np.linalg.norm(c.offset_enu))
+    for kind in stale:
+        t += 0.05
+        out = (c.release(t) if kind == "release" else
+               c.update(t, None if kind == "none" else np.array([np.nan, 0.0, 0.0])))
+        now = float(np.linalg.norm(out))
+        assert now <= before + EPS_M and now <= max_m + EPS_M, (kind, now, before)
+        before = now
 
 
 def test_a_stale_sample_and_a_lost_link_decay_the_correction_then_zero_it() -> None:

@@ -214,3 +214,23 @@ def test_view_terms_reproduce_query() -> None:
     per = point_contributions(vt.delta_h, vt.h + vt.delta_h, st_.params) + 0.4 * vt.is_new
     assert vt.fov.astype(float) @ per == pytest.approx(st_.query(cands[7])[0], rel=1e-4,
                                                        abs=1e-4)
+
+
+def test_stored_observations_are_read_only_views_that_follow_the_state() -> None:
+    smp, cam, vis, cands = _town()
+    st_ = ReconState(smp, cam, vis, ReconParams(max_obs_per_point=2))
+    obs = st_.stored_observations()
+    for i in range(6):
+        st_.commit_direction(cands[i], int(st_.query(cands[i])[1]))
+    # views of the state's arrays: they follow the commits made after they were taken
+    assert np.array_equal(obs.h, st_.h) and np.array_equal(obs.n_seen, st_.n_observations)
+    assert obs.n_seen.max() > st_.max_obs  # some point has unstored views
+    assert np.array_equal(np.minimum(obs.n_seen, st_.max_obs), obs.n_stored)
+    filled = np.arange(st_.max_obs)[None, :] < obs.n_stored[:, None]
+    assert np.allclose(np.linalg.norm(obs.obs_u[filled], axis=1), 1.0, atol=1e-5)
+    assert np.all(obs.obs_d[filled] > 0) and not np.any(obs.obs_d[~filled])
+    for a in (obs.h, obs.n_seen, obs.n_stored, obs.obs_u, obs.obs_d, obs.obs_cos):
+        with pytest.raises(ValueError, match="read-only"):
+            a[0] = 0
+    st_.rollback(2)
+    assert np.array_equal(obs.h, st_.h) and np.array_equal(obs.n_seen, st_.n_observations)

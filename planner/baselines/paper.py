@@ -51,7 +51,6 @@ from planner.errors import PlanningError
 from planner.frames import wrap_angle_rad
 from planner.io.planfile import Capture, Plan, VehiclePlan, plan_params_dict
 from planner.params import PlannerParams
-from planner.recon.pair_weights import view_geometry
 from planner.scene.scene import Scene
 from planner.traj.trajectory import PiecewiseQuintic, concatenate, hold, min_jerk_through
 from planner.yardstick.evaluate import scene_reload_args
@@ -220,17 +219,11 @@ def _wait_for_separation(tr: PiecewiseQuintic, caps: list[Capture],
 
 def _gains(recon: Any, pos: FloatArray, h_goal: float) -> FloatArray:
     """Additive-heuristic gain of a view at pos for every direction (k,). Uses the ReconState's
-    internal geometry (planner.recon.reconstructability) so that the increments are exactly eq.
-    5's."""
-    vs = recon.visibility.view_set(pos)
-    if vs.size == 0:
-        return np.zeros(recon.camera.n_directions)
-    idx, u, d, c = view_geometry(vs)
-    dh = recon._delta_h(idx, u, d, c)[0]
-    room = np.maximum(h_goal - recon.h[idx], 0.0)
-    per = np.minimum(dh, room) + recon.params.k7 * (recon._seen[idx] == 0)
-    fov = recon.camera.in_fov_offsets_all(vs.offsets)
-    return np.asarray(fov.astype(np.float64) @ per)
+    per-point terms (``ReconState.view_terms``) so that the increments are exactly eq. 5's."""
+    vt = recon.view_terms(pos)
+    room = np.maximum(h_goal - vt.h, 0.0)
+    per = np.minimum(vt.delta_h, room) + recon.params.k7 * vt.is_new
+    return np.asarray(vt.fov.astype(np.float64) @ per)
 
 
 def _roadmap(cands: FloatArray, space: Any, params: PlannerParams, step: float) -> Any:

@@ -13,9 +13,11 @@ and it is *kept* between evaluations: the selection only commits (no rollback), 
 stored observations only grow, slot by slot (``ReconState`` appends them), and a later
 evaluation adds the pair terms of the slots stored since the last one (``_done``) instead of
 all of them. A point at h' >= cap that some view has seen gains nothing from any further view
-(h only rises), so it leaves the group's live rows for good. The field-of-view mask of every
-pitch is computed once, on the first evaluation, with the test of ``Camera.in_fov`` on the
-same offsets. No GSD limit (``ReconState.set_gain_gsd_limit``): the re-aiming's state has none.
+(h only rises), so it leaves the group's live rows for good. The state is read through its
+public, read-only ``ReconState.stored_observations`` (planner.recon.stored_obs). The
+field-of-view mask of every pitch is computed once, on the first evaluation, with the test of
+``Camera.in_fov`` on the same offsets. No GSD limit (``ReconState.set_gain_gsd_limit``): the
+re-aiming's state has none.
 
 Array contracts: a group's position (3,) metres ENU, heading radians clockwise from north,
 pitches (K,) radians (negative down); gains (K,) float64.
@@ -30,6 +32,7 @@ from planner.recon.camera import Camera, bool_fov, camera_basis
 from planner.recon.heuristic import h_prime_of
 from planner.recon.pair_weights import pair_weights, view_geometry
 from planner.recon.reconstructability import ReconState
+from planner.recon.stored_obs import StoredObservations
 from planner.recon.visibility import VisibleSet
 
 
@@ -82,10 +85,11 @@ class GroupGains:
     def gains(self, state: ReconState) -> FloatArray:
         """(K,) the gain of each pitch on ``state`` now (nothing is committed)."""
         params = state.params
+        obs = state.stored_observations()
         idx = self.vs.indices[self._rows]
-        h = state._h[idx]
+        h = obs.h[idx]
         hp = h_prime_of(h, params)
-        new = state._seen[idx] == 0
+        new = obs.n_seen[idx] == 0
         keep = (hp < self.cap_h) | new
         if not keep.all():  # at the cap and seen: nothing to gain from now on
             self._rows, self._fov = self._rows[keep], np.ascontiguousarray(self._fov[:, keep])
@@ -93,18 +97,20 @@ class GroupGains:
             idx, h, hp, new = idx[keep], h[keep], hp[keep], new[keep]
         if idx.size == 0:
             return np.zeros(self.n_pitches)
-        m = np.minimum(state._m[idx], state.max_obs).astype(np.int32)
+        m = np.minimum(obs.n_stored[idx], state.max_obs).astype(np.int32)
         stale = np.flatnonzero(m > self._done)
         if stale.size:
-            self._add_pairs(state, stale, m[stale])
+            self._add_pairs(state, obs, stale, m[stale])
         term = (np.minimum(h_prime_of(h + self._dh, params), self.cap_h)
                 - np.minimum(hp, self.cap_h) + params.k7 * new)
         return np.asarray(np.where(self._fov, term[None, :], 0.0).sum(axis=1),
                           dtype=np.float64)
 
-    def _add_pairs(self, state: ReconState, live: IntArray, m: Int32Array) -> None:
-        """Add to dh the pair terms of the slots stored since the last evaluation (live: the
-        positions in the live rows; m: their stored counts now)."""
+    def _add_pairs(self, state: ReconState, obs: StoredObservations, live: IntArray,
+                   m: Int32Array) -> None:
+        """Add to dh the pair terms of the slots stored since the last evaluation (obs: the
+        state's ``stored_observations``; live: the positions in the live rows; m: their stored
+        counts now)."""
         first = self._done[live]
         count = (m - first).astype(np.int32)
         idx, u, d, c = view_geometry(self.vs, self._rows[live])
@@ -112,10 +118,9 @@ class GroupGains:
         # pair_weights reads slots 0 .. count-1 of its rows: on the store seen as one slot per
         # row (n * max_obs, 1), row idx * max_obs + first is slot ``first`` of point idx
         flat_row = idx.astype(np.int64) * mo + first
-        n_flat = state._obs_d.size
-        pr, _, w = pair_weights(state._obs_u.reshape(n_flat, 1, 3),
-                                state._obs_d.reshape(n_flat, 1),
-                                state._obs_cos.reshape(n_flat, 1), flat_row, u, d, c, count,
+        n_flat = obs.obs_d.size
+        pr, _, w = pair_weights(obs.obs_u.reshape(n_flat, 1, 3), obs.obs_d.reshape(n_flat, 1),
+                                obs.obs_cos.reshape(n_flat, 1), flat_row, u, d, c, count,
                                 state.params, state.d_max_m)
         self._dh[live] += np.bincount(pr, weights=w.astype(np.float64), minlength=live.size)
         self._done[live] = m

@@ -37,6 +37,7 @@ if TYPE_CHECKING:
     from planner.recon.reconstructability import ReconState
     from planner.recon.rlm import LossMap, loss_map, n_tasks_for, reference_loss_map, select_tasks
     from planner.recon.sample_grid import NEAR_CELLS, SampleGrid
+    from planner.recon.stored_obs import StoredObservations
     from planner.recon.tasks3d import TaskLayers, is_tall, layered_tasks, stop_coverage, tall_layers
     from planner.recon.view_record import ViewTerms
     from planner.recon.visibility import SampleSet, Visibility, VisibleSet, segment_hits_triangles
@@ -51,6 +52,7 @@ __all__ = [
     "ReconState",
     "SampleGrid",
     "SampleSet",
+    "StoredObservations",
     "TaskLayers",
     "ViewTerms",
     "Visibility",
@@ -96,6 +98,7 @@ _LAZY = {
     "ReconState": "planner.recon.reconstructability",
     "SampleGrid": "planner.recon.sample_grid",
     "SampleSet": "planner.recon.visibility",
+    "StoredObservations": "planner.recon.stored_obs",
     "TaskLayers": "planner.recon.tasks3d",
     "ViewTerms": "planner.recon.view_record",
     "Visibility": "planner.recon.visibility",

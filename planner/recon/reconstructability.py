@@ -51,15 +51,13 @@ from planner.arrays import BoolArray, Float32Array, FloatArray, Int32Array, IntA
 from planner.params import ReconParams
 from planner.recon.camera import Camera, _position
 from planner.recon.gain_memo import GainMemo
-from planner.recon.heuristic import h_prime_of, point_contributions, reference_h, w_pair, w_terms
+from planner.recon.heuristic import h_prime_of, point_contributions
 from planner.recon.pair_weights import pair_weights, view_geometry
+from planner.recon.stored_obs import StoredObservations, _read_only
 from planner.recon.view_record import ViewTerms, _ViewRecord
 from planner.recon.visibility import SampleSet, Visibility, VisibleSet
 
-# the pure formulas live in planner.recon.heuristic; re-exported here, beside the state that uses
-# them
-__all__ = ["ReconState", "ViewTerms", "h_prime_of", "point_contributions", "reference_h",
-           "w_pair", "w_terms"]
+__all__ = ["ReconState", "StoredObservations", "ViewTerms"]
 
 
 # every change of any ReconState (commit, rollback, copy) takes a new number: a memo keyed by
@@ -129,9 +127,7 @@ class ReconState:
     @property
     def h(self) -> FloatArray:
         """(n,) additive heuristic h (eq. 5) per sample (a read-only view)."""
-        v = self._h.view()
-        v.setflags(write=False)
-        return v
+        return _read_only(self._h)
 
     @property
     def h_prime(self) -> FloatArray:
@@ -164,6 +160,11 @@ class ReconState:
             "coverage_fraction": self.coverage_fraction(),
             "seen_fraction": self.seen_fraction(),
         }
+
+    def stored_observations(self) -> StoredObservations:
+        """Read-only views of h, the view counts and the stored observations (stored_obs)."""
+        return StoredObservations.of(self._h, self._seen, self._m, self._obs_u, self._obs_d,
+                                     self._obs_cos)
 
     def view(self, view_id: int) -> tuple[FloatArray, float, float]:
         """(pos_enu (3,), yaw_rad, pitch_rad) of a committed view."""

@@ -24,6 +24,7 @@ from daemon_helpers import (
     daemon_config,
     free_tcp_port,
     free_udp_base,
+    queryable_matched,
     running_daemon,
 )
 from rich.console import Console
@@ -37,6 +38,8 @@ pytestmark = [pytest.mark.timeout(600),
 
 OP_PW = "op-Secret-81"
 VIEW_PW = "view-Secret-27"
+#: how often a wait for the daemon looks whether its process has exited meanwhile
+EXIT_CHECK_S = 1.0
 
 
 @pytest.fixture
@@ -67,24 +70,50 @@ def client(zport: int, certs: Path, user: str | None, pw: str | None,
                         root_ca=str(certs / "ca.pem"))
 
 
-def wait_open(c: DaemonClient, timeout_s: float = DAEMON_UP_GUARD_S) -> DaemonClient:
-    """Open ``c`` once the daemon listens (retries; ``timeout_s`` is a hang guard)."""
+def wait_event(ev: threading.Event, d: DaemonProcess, what: str,
+               timeout_s: float = DAEMON_UP_GUARD_S) -> None:
+    """Wait for ``ev`` (set by a zenoh event); fail at once, with the daemon's log, if ``d``
+    exits first. ``timeout_s`` is a hang guard: the event ends the wait."""
     end = time.monotonic() + timeout_s
-    while True:
-        try:
-            return c.open()
-        except DaemonUnreachable:
-            if time.monotonic() > end:
-                raise
-            time.sleep(0.3)
+    while not ev.wait(EXIT_CHECK_S):
+        assert d.proc is not None
+        code = d.proc.poll()
+        assert code is None, f"the daemon exited ({code}) before {what}:\n" + d.output()[-3000:]
+        assert time.monotonic() < end, f"no {what} in {timeout_s} s:\n" + d.output()[-3000:]
+
+
+def wait_matched(c: DaemonClient, d: DaemonProcess) -> DaemonClient:
+    """``c`` (open in peer mode, which opens without the daemon) once its session reaches the
+    daemon's status queryable: zenoh's matching status (``queryable_matched``)."""
+    with queryable_matched(c.session, c.keys.status) as matched:
+        wait_event(matched, d, "match of the daemon's status queryable")
+    return c
+
+
+def wait_secure_daemon(zport: int, certs: Path, d: DaemonProcess) -> None:
+    """Return once the daemon with the ACL (``secure_config``) listens, so that client-mode
+    sessions open at once. Client mode cannot open before, and the ACL declares no queryable
+    outwards (egress ``declare_queryable`` is not allowed), so no querier of ours ever matches
+    the daemon's: a peer-mode operator session (it opens without the daemon) waits for the
+    daemon's liveliness token instead, which the ACL lets out."""
+    probe = DaemonClient("test", [f"tls/127.0.0.1:{zport}"], user="operator", password=OP_PW,
+                         root_ca=str(certs / "ca.pem")).open()
+    try:
+        up = threading.Event()
+        probe.watch_liveliness(lambda key, alive: up.set() if alive and key.endswith(
+            "/alive/daemon") else None)
+        wait_event(up, d, "liveliness token of the daemon")
+    finally:
+        probe.close()
 
 
 def test_viewer_watches_operator_commands_wrong_password_fails(tmp_path: Path,
                                                                certs: Path) -> None:
     zport = free_tcp_port()
     cfg = secure_config(tmp_path, certs, zport)
-    with running_daemon(cfg, tmp_path / "daemon.log"):
-        op = wait_open(client(zport, certs, "operator", OP_PW))
+    with running_daemon(cfg, tmp_path / "daemon.log") as d:
+        wait_secure_daemon(zport, certs, d)
+        op = client(zport, certs, "operator", OP_PW).open()
         try:
             with client(zport, certs, "viewer", VIEW_PW) as viewer:
                 seen: list[dict] = []
@@ -259,10 +288,11 @@ def test_viewers_and_operators_cannot_speak_for_the_fleet(tmp_path: Path, certs:
     raw subscribers see only the daemon, whose status keeps flowing."""
     zport = free_tcp_port()
     cfg = secure_config(tmp_path, certs, zport)
-    with running_daemon(cfg, tmp_path / "daemon.log"):
-        op = wait_open(client(zport, certs, "operator", OP_PW))
-        viewer = wait_open(client(zport, certs, "viewer", VIEW_PW))
-        mallory = wait_open(client(zport, certs, "operator", OP_PW))  # an operator, too
+    with running_daemon(cfg, tmp_path / "daemon.log") as d:
+        wait_secure_daemon(zport, certs, d)
+        op = client(zport, certs, "operator", OP_PW).open()
+        viewer = client(zport, certs, "viewer", VIEW_PW).open()
+        mallory = client(zport, certs, "operator", OP_PW).open()  # an operator, too
         decls: list[object] = []
         try:
             raw: list[tuple[str, str, bytes]] = []
@@ -321,9 +351,11 @@ def test_client_admits_only_the_daemon_and_follows_its_restart(tmp_path: Path) -
     zport = free_tcp_port()
     cfg = daemon_config(tmp_path, zport, free_udp_base(3))
     d = DaemonProcess(cfg, tmp_path / "daemon.log").start()
-    op = wait_open(DaemonClient("test", [f"tcp/127.0.0.1:{zport}"]))
-    other = wait_open(DaemonClient("test", [f"tcp/127.0.0.1:{zport}"], mode="client"))
+    op = DaemonClient("test", [f"tcp/127.0.0.1:{zport}"]).open()
+    other = DaemonClient("test", [f"tcp/127.0.0.1:{zport}"], mode="client")
     try:
+        wait_matched(op, d)
+        other.open()  # client mode: opens only once the daemon listens
         model = WatchModel("test")
         attach(op, model)
         assert model.wait_for(lambda m: m.status is not None, 20)
@@ -388,11 +420,10 @@ def test_command_reply_from_another_session_is_not_the_daemons(tmp_path: Path) -
     fake = other.declare_queryable(f"{ROOT}/cmd/**", lambda q: (q.reply(
         q.key_expr, json.dumps({"schema": "reconfleet.reply/1", "ok": True, "fake": True,
                                 "state": "EXECUTING"}).encode()), q.drop()))
-    op = wait_open(DaemonClient("test", [f"tcp/127.0.0.1:{zport}", f"tcp/127.0.0.1:{fport}"]))
+    op = DaemonClient("test", [f"tcp/127.0.0.1:{zport}", f"tcp/127.0.0.1:{fport}"]).open()
     try:
-        end = time.monotonic() + 20.0
-        while op.status(1.0) is None and time.monotonic() < end:
-            time.sleep(0.2)
+        wait_matched(op, d)
+        assert op.status() is not None
         assert op.daemon_zid is not None and op.daemon_zid != str(other.zid())
         rep = op.command("land", {})
         assert rep.replied and not rep.raw.get("fake"), rep.raw

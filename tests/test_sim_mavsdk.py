@@ -13,6 +13,7 @@ from sim_helpers import GUARD_SCALE, connect, free_base_port, until, wait_for
 
 from fleet.params import SimParams
 from fleet.sim import Px4Mode, SimFleet, sim_specs_for
+from fleet.sim.navigator import NAV_PARAM_INTERVAL_S
 from planner.params import GeoOrigin
 
 mavsdk = pytest.importorskip("mavsdk")
@@ -93,7 +94,16 @@ async def _fly_three_scenario(fleet: SimFleet, systems: dict) -> None:
     # arm and take off all three
     for i in systems:
         await act[i].set_takeoff_altitude(3.0)
-    await asyncio.sleep(0.3)
+    # PX4's navigator takes parameter changes at most once a second (the simulator models it:
+    # fleet.sim NAV_PARAM_INTERVAL_S): vehicle 1's failsafe writes above used that update, so
+    # its MIS_TAKEOFF_ALT counts only a second of the vehicle's time later, as the preflight
+    # waits (a fixed 0.3 s wall sleep was too short on a loaded machine: it climbed to 2.5 m)
+    t_written = max(fleet.vehicle(i).t for i in systems)
+
+    async def navigator_updated() -> bool:
+        return all(fleet.vehicle(i).t > t_written + NAV_PARAM_INTERVAL_S for i in systems)
+
+    await wait_for(navigator_updated, 10.0, "a navigator parameter update on every vehicle")
     for i in systems:
         await act[i].arm()
         await act[i].takeoff()

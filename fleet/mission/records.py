@@ -86,11 +86,6 @@ def _dumps(obj: Any) -> str:
     return json.dumps(_jsonable(obj), separators=(",", ":"))
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    """``planner.atomic.write_text``: temp file, fsync, rename; OSError names ``path``."""
-    atomic.write_text(path, text)
-
-
 class _suppress:
     def __enter__(self) -> None:
         return None
@@ -189,12 +184,12 @@ class MissionRecorder:
     def write_plan(self, plan: str | Path | dict[str, Any]) -> None:
         dst = self.dir / "plan.json"
         if isinstance(plan, dict):
-            _write_atomic(dst, json.dumps(_jsonable(plan), indent=1))
+            atomic.write_text(dst, json.dumps(_jsonable(plan), indent=1))
             return
         atomic.copy_file(plan, dst)
 
     def write_config_snapshot(self, config: dict[str, Any]) -> None:
-        _write_atomic(self.dir / "config.json", json.dumps(_jsonable(config), indent=1))
+        atomic.write_text(self.dir / "config.json", json.dumps(_jsonable(config), indent=1))
 
     # --- streams -------------------------------------------------------------------------
     def event(self, event: dict[str, Any]) -> None:
@@ -254,7 +249,7 @@ class MissionRecorder:
         csv.writer(buf).writerow(["" if row[k] is None else row[k] for k in CAPTURE_FIELDS])
         self._captures_csv.write(buf.getvalue())
         self._captures_csv.flush()
-        _write_atomic(self.dir / "captures.json",
+        atomic.write_text(self.dir / "captures.json",
                      json.dumps({"schema": "reconfleet.captures/1", "captures": self._captures},
                                 indent=1))
 
@@ -264,7 +259,7 @@ class MissionRecorder:
 
     def state(self, state: str, mission_time_s: float, **extra: Any) -> None:
         try:
-            _write_atomic(self.dir / "state.json", json.dumps(_jsonable({
+            atomic.write_text(self.dir / "state.json", json.dumps(_jsonable({
                 "state": state, "mission_time_s": mission_time_s, "run": self.run,
                 "updated_utc": datetime.now(UTC).isoformat(timespec="milliseconds"), **extra})))
         except OSError as err:
@@ -288,9 +283,9 @@ class MissionRecorder:
         finished. The streams are flushed and stay open until ``close``."""
         self.flush()
         if not self.captures and not (self.dir / "captures.json").exists():
-            _write_atomic(self.dir / "captures.json",
+            atomic.write_text(self.dir / "captures.json",
                          json.dumps({"schema": "reconfleet.captures/1", "captures": []}))
-        _write_atomic(self.dir / "summary.json", json.dumps(_jsonable(summary), indent=1))
+        atomic.write_text(self.dir / "summary.json", json.dumps(_jsonable(summary), indent=1))
         self.finished = True
 
     def finish(self, summary: dict[str, Any]) -> None:

@@ -31,7 +31,8 @@ from pathlib import Path
 from typing import Any
 
 from fleet.errors import FleetError
-from fleet.mission.records import _dumps, _write_atomic
+from fleet.mission.records import _dumps
+from planner import atomic
 
 #: a fleet.mission.core.MissionCore (not imported: it imports fleet.mission.sorties, which
 #: imports this module, and the import graph has no circles, tests/test_import_graph.py)
@@ -60,7 +61,7 @@ async def _save_swap(m: MissionCore) -> None:
         return
     path = Path(m.recorder.dir) / _SORTIES_FILE
     try:
-        await asyncio.to_thread(_write_atomic, path, _dumps(_swap_record(m)))
+        await asyncio.to_thread(atomic.write_text, path, _dumps(_swap_record(m)))
     except OSError as err:
         m.emit("swap_not_saved", f"cannot write {path.name}: {err}; a ground station "
                "restarted now cannot fly the next sortie", level=logging.ERROR)

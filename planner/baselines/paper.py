@@ -24,8 +24,9 @@ earlier vehicle's waits at its start point, in ``START_DELAY_STEP_S`` steps, unt
 (at most until every earlier vehicle is back: then waiting cannot help). Measured on demo
 (2026-12-24, 3 vehicles): the oblique survey's pieces 2 and 3 wait 65 s and 290 s (they came
 0.66 m and 2.80 m apart; max mission time 1011 -> 1152 s), TSP's piece 2 10 s (2.35 m). TSP's
-views and roadmap nodes keep d_clear with a margin (``VIEW_CLEARANCE_MARGIN_M``: a view just at
-d_clear failed the validity check at 2.93 m from the mesh on demo), the roadmap's edges are
+views and roadmap nodes keep d_clear with the search's margin for its targets
+(``TARGET_CLEARANCE_MARGIN_M``: a view just at d_clear failed the validity check at 2.93 m from the
+mesh on demo), the roadmap's edges are
 checked along their whole length (``_roadmap``, ``EDGE_PROBES``; before, at their midpoint
 only), and a roadmap leg is flown through its waypoints without stopping only where that smooth
 curve keeps d_clear, else rest to rest along the checked edges. ``metrics.valid``/``reasons``
@@ -52,6 +53,7 @@ from planner.frames import wrap_angle_rad
 from planner.io.planfile import Capture, Plan, VehiclePlan, plan_params_dict
 from planner.params import PlannerParams
 from planner.scene.scene import Scene
+from planner.search.hybrid_astar import TARGET_CLEARANCE_MARGIN_M
 from planner.traj.trajectory import PiecewiseQuintic, concatenate, hold, min_jerk_through
 from planner.yardstick.evaluate import scene_reload_args
 
@@ -69,11 +71,6 @@ START_DELAY_STEP_S = 5.0
 # points checked along each roadmap edge (evenly spaced, ends included): an edge is at most 1.8
 # lattice spacings long, so the probes are under 0.5 spacing apart
 EDGE_PROBES = 5
-# the views and roadmap nodes keep d_clear by this much more (the search's rule for its targets,
-# planner.search.hybrid_astar): the validity check's clearance bound (min_clearance) lies up to
-# half its 0.2 m resolution below the field, so a vehicle stopped at a view just at d_clear
-# failed it (2.93 m on demo)
-VIEW_CLEARANCE_MARGIN_M = 0.5
 
 
 @dataclass
@@ -255,8 +252,9 @@ def tsp_plan(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     _, camera, _, recon = build_recon(scene, params)
     space = safe_space(scene, params)
     cands = np.asarray(candidate_viewpoints(scene, space, params), dtype=np.float64)
-    clr = np.asarray(space.clearance_m(cands)) - float(space.error_bound_m) if len(cands) else []
-    cands = cands[np.asarray(clr) >= params.safety.d_clear_m + VIEW_CLEARANCE_MARGIN_M]
+    if len(cands):
+        clr = np.asarray(space.clearance_m(cands)) - float(space.error_bound_m)
+        cands = cands[clr >= params.safety.d_clear_m + TARGET_CLEARANCE_MARGIN_M]
     if len(cands) == 0:
         raise PlanningError("no safe candidate viewpoint for the baseline")
     rp = params.recon

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from planner.search.boxes import reference_segment_boxes, segment_boxes
     from planner.search.contributions import ContributionCache
-    from planner.search.hybrid_astar import PathSearch
+    from planner.search.hybrid_astar import TARGET_CLEARANCE_MARGIN_M, PathSearch
     from planner.search.kernels import (
         Keepout,
         SafetyChecker,
@@ -39,6 +39,7 @@ if TYPE_CHECKING:
     )
 
 __all__ = [
+    "TARGET_CLEARANCE_MARGIN_M",
     "ClearanceFn",
     "ContributionCache",
     "ContributionSource",
@@ -66,6 +67,7 @@ __all__ = [
 ]
 
 _LAZY = {
+    "TARGET_CLEARANCE_MARGIN_M": "planner.search.hybrid_astar",
     "ClearanceFn": "planner.search.search_types",
     "ContributionCache": "planner.search.contributions",
     "ContributionSource": "planner.search.search_types",

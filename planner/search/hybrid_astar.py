@@ -109,6 +109,12 @@ from planner.search.search_types import (
 
 log = logging.getLogger(__name__)
 
+#: a target (a view the search may stop at) keeps d_clear by this much more than the limit: a
+#: vehicle stopped just at d_clear could not leave by any segment whose guaranteed clearance
+#: bound holds, and the validity check's bound lies up to half its resolution below the field.
+#: The TSP baseline's views and roadmap nodes keep the same (planner.baselines.paper).
+TARGET_CLEARANCE_MARGIN_M = 0.5
+
 
 def _norm(v: FloatArray) -> float:
     """``float(np.linalg.norm(v))`` of a 1-D float64 vector, the same value (numpy computes
@@ -147,7 +153,7 @@ class PathSearch:
         # candidates too close to the d_clear limit are never targets: a vehicle stopped there
         # could not leave by any segment whose guaranteed clearance bound holds
         cc = np.asarray(clearance_fn(self.cands)) - float(clearance_error_m)
-        self.usable = cc >= params.safety.d_clear_m + 0.5
+        self.usable = cc >= params.safety.d_clear_m + TARGET_CLEARANCE_MARGIN_M
 
     @property
     def recon(self) -> ContributionSource:

@@ -91,6 +91,39 @@ class ReconParams(_Model):
     good_h: float = Field(12.0, gt=0, description="h' at which a surface point counts as covered")
     target_fraction: float = Field(0.92, gt=0, le=1.0)
     max_obs_per_point: int = Field(64, ge=2, description="views kept per surface point")
+    # surface groups (planner.recon.surface_groups, planner.mission.group_rule; not in the
+    # paper): the stop test also asks every group of one building's surface facing one way to
+    # be covered, so a small surface (demo's tower roof: 27 of 3189 samples) is not left unseen
+    group_stop: bool = Field(
+        False, description="the stop test also requires every surface group (building x "
+        "orientation) of at least group_min_samples samples to reach target_fraction - "
+        "group_coverage_slack, or be proven unreachable, or stall (planner.mission.group_rule)")
+    group_min_samples: int = Field(
+        20, ge=1, description="groups with fewer planner samples are reported, not required "
+        "(20 samples: about 57 m^2 at the default 0.35 samples/m^2)")
+    group_coverage_slack: float = Field(
+        0.32, ge=0, lt=1.0, description="a group's target is target_fraction minus this "
+        "(0.92 - 0.32 = 60 % of its samples at h' >= good_h: the rule is against holes, the "
+        "global target does the rest; measured on demo, 80 % chased walls at 70-80 % for 49 % "
+        "more mission time)")
+    group_up_min_nz: float = Field(
+        0.5, gt=0, lt=1.0, description="a sample whose normal's up component is above this "
+        "(slope under 60 deg) is 'up' (roofs), below minus this 'down' (eaves), else a wall")
+    group_wall_sectors: int = Field(
+        4, ge=1, le=36, description="walls are split by the azimuth of their normal into this "
+        "many equal sectors, the first centred on east (4: E, N, W, S)")
+    group_reach_min_views: int = Field(
+        2, ge=1, description="a sample is reachable when this many usable candidate viewpoints "
+        "see it (distance, incidence, occlusion, image rectangle of some direction of the set); "
+        "a group whose reachable share is below its target is reported unreachable")
+    group_capture_min_gain: float = Field(
+        0.05, ge=0, description="in a round of group tasks, a capture needs a marginal gain of "
+        "this x c_ref instead of search.capture_min_gain: the first photo of an unseen 27-sample "
+        "roof gains only k7 x 27 = 0.08 c_ref (no pair yet), under the usual 0.25, so it was "
+        "never taken (pruning removes what turns out redundant)")
+    group_stall_rounds: int = Field(
+        2, ge=1, description="a group given tasks in this many consecutive rounds without its "
+        "coverage rising is reported stalled and no longer required")
 
 
 class SamplingParams(_Model):
@@ -151,6 +184,17 @@ class RlmParams(_Model):
     task_height_offset_m: float = Field(
         4.0, ge=0, description="a layered task is this far above the loss-weighted mean height "
         "of its layer's unseen surface (the camera looks down: 20 deg at the flattest)")
+    group_task_standoff_m: float = Field(
+        12.0, gt=0, description="a surface group's task (planner.mission.group_rule) is this far "
+        "from the centroid of its uncovered samples along their mean normal (a roof's: above "
+        "it; a wall's: in front of it, task_height_offset_m higher)")
+    group_task_points: int = Field(
+        3, ge=1, le=12, description="a short group gets this many tasks, on a ring across its "
+        "mean normal, all for one vehicle in a row: each search sees the previous one's "
+        "photos, so it chooses the pairs' second photos (h' needs pairs with parallax)")
+    group_task_ring_factor: float = Field(
+        0.5, ge=0, le=2.0, description="radius of that ring / group_task_standoff_m (0.5: 6 m "
+        "at 12 m, 28 deg of parallax between opposite points)")
 
 
 class AllocationParams(_Model):

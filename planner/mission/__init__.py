@@ -1,8 +1,8 @@
 """The planner's outer loop: preparation, tracks and legs, separation, the flyable check and the
 completion record.
 
-Modules: balance, completion, flyable, legs, outer_loop, prep, replan, separation, sorties,
-track.
+Modules: balance, completion, flyable, group_rule, legs, outer_loop, prep, replan, separation,
+sorties, track.
 """
 
 # The public face of planner.mission: written by faces.py (kept outside the repository); re-run
@@ -16,6 +16,15 @@ if TYPE_CHECKING:
     from planner.mission.completion import Completion, completion_from_dict
     from planner.mission.equal_coverage import photos_at_coverage
     from planner.mission.flyable import FlyCheck, PlanNotFlyable, check_flyable, planned_safety
+    from planner.mission.group_rule import (
+        REQUIRED,
+        SMALL,
+        STALLED,
+        UNREACHABLE,
+        GroupRule,
+        assign_earliest,
+        build_rule,
+    )
     from planner.mission.lazy_greedy import plain_greedy
     from planner.mission.legs import apply_search, brake, hold, return_home
     from planner.mission.outer_loop import Progress, launch_points, plan_mission
@@ -69,12 +78,17 @@ if TYPE_CHECKING:
 
 __all__ = [
     "CONTINUITY_TOL",
+    "REQUIRED",
+    "SMALL",
+    "STALLED",
+    "UNREACHABLE",
     "AfterEnd",
     "Chain",
     "ClearanceFn",
     "Completion",
     "FlyCheck",
     "GroupGains",
+    "GroupRule",
     "MinResult",
     "PlanNotFlyable",
     "Prepared",
@@ -91,8 +105,10 @@ __all__ = [
     "View",
     "ViewKey",
     "apply_search",
+    "assign_earliest",
     "brake",
     "build_recon",
+    "build_rule",
     "candidate_times",
     "canonical_order",
     "capped_h_sum",
@@ -148,12 +164,17 @@ __all__ = [
 
 _LAZY = {
     "CONTINUITY_TOL": "planner.mission.replan_result",
+    "REQUIRED": "planner.mission.group_rule",
+    "SMALL": "planner.mission.group_rule",
+    "STALLED": "planner.mission.group_rule",
+    "UNREACHABLE": "planner.mission.group_rule",
     "AfterEnd": "planner.mission.separation",
     "Chain": "planner.mission.replan_base",
     "ClearanceFn": "planner.mission.separation",
     "Completion": "planner.mission.completion",
     "FlyCheck": "planner.mission.flyable",
     "GroupGains": "planner.mission.reaim_gains",
+    "GroupRule": "planner.mission.group_rule",
     "MinResult": "planner.mission.separation",
     "PlanNotFlyable": "planner.mission.flyable",
     "Prepared": "planner.mission.prep",
@@ -170,8 +191,10 @@ _LAZY = {
     "View": "planner.mission.replan_base",
     "ViewKey": "planner.mission.replan_base",
     "apply_search": "planner.mission.legs",
+    "assign_earliest": "planner.mission.group_rule",
     "brake": "planner.mission.legs",
     "build_recon": "planner.mission.prep",
+    "build_rule": "planner.mission.group_rule",
     "candidate_times": "planner.mission.reaim_captures",
     "canonical_order": "planner.mission.replan_base",
     "capped_h_sum": "planner.mission.reaim_captures",

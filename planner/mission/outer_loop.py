@@ -5,9 +5,10 @@
 1. preparation (``prepare``): surface samples, the safe space (clearance field), candidate
    viewpoints, visibility, the ReconState, d_ext / r_neib (small/large scene rule), c_ref;
 2. rounds, until 92 % of the surface points reach h' >= 12 (ReconParams; on a tall scene also 92 %
-   of the structure's own points, planner.recon.tasks3d.stop_coverage), or the total normalised
-   energy (sum over vehicles of J / J_ref, planner.traj.trajectory.normalised_energy) passes
-   ``SearchParams.energy_budget`` (both tested after every search), or ``no_progress_rounds``
+   of the structure's own points, planner.recon.tasks3d.stop_coverage; with ``recon.group_stop``
+   also every surface group, planner.mission.group_rule, whose tasks then replace the RLM's), or
+   the total normalised energy (sum over vehicles of J / J_ref,
+   planner.traj.trajectory.normalised_energy) passes ``SearchParams.energy_budget`` (both tested after every search), or ``no_progress_rounds``
    consecutive rounds add no viewpoint / no coverage (no progress), or ``max_rounds``,
    ``mission_time_budget_s`` (every vehicle past it; a vehicle past it gets no more searches),
    the work budget ``max_expansions_total`` (search expansions over the run, checked before each
@@ -117,6 +118,7 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     """
     from planner.alloc.allocation import allocate, every_vehicle_busy
     from planner.mission.balance import hand_over, steal_task
+    from planner.mission.group_rule import assign_earliest, group_rule
     from planner.mission.prep import prepare, safe_start
     from planner.recon.candidates import lattice_spacing_m
     from planner.recon.rlm import loss_map, n_tasks_for, select_tasks
@@ -161,6 +163,14 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     layers = tall_layers(scene, params, d_max, n_uavs, prep.candidates,
                          lattice_spacing_m(scene, params))
     steal = layers is not None if sp.work_stealing is None else sp.work_stealing
+    # no surface group left unseen (planner.mission.group_rule; None: recon.group_stop off)
+    groups = group_rule(prep, params, lattice_spacing_m(scene, params))
+
+    def covered(groups_too: bool = True) -> bool:  # the stop test on coverage
+        return stop_coverage(prep.recon, prep.samples, layers) >= params.recon.target_fraction \
+            and (not groups_too or groups is None or groups.satisfied(prep.recon.h_prime))
+    reached = f"coverage target {params.recon.target_fraction:.0%} reached" + (
+        "" if groups is None else ", every surface group covered or reported")
     busy = params.allocation.every_vehicle_busy
     stop = ""
     rnd = 0
@@ -168,7 +178,13 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     for rnd in range(1, sp.max_rounds + 1):
         cov0, views0 = stop_coverage(prep.recon, prep.samples, layers), prep.recon.n_views
         h0 = prep.recon.mean_h_prime()
-        if sp.task_mode == "uniform":
+        group_round = groups is not None and covered(False) and not covered()
+        if group_round:  # the global target holds, a surface group does not: its tasks
+            assert groups is not None
+            tasks, task_group = groups.tasks(prep.recon.h_prime, n_t)
+            prep.params = groups.round_params()  # its captures' gain rule, for this round
+            tasks_xy = tasks[:, :2]
+        elif sp.task_mode == "uniform":
             tasks_xy = _uniform_tasks(scene, n_t, np.random.default_rng([seed, rnd]))
         elif layers is not None:
             tasks, _ = layered_tasks(prep.samples, prep.recon.h_prime, params, d_max, n_t,
@@ -180,11 +196,14 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
         if len(tasks_xy) == 0:
             stop = "no task left on the loss map"
             break
-        if layers is None or sp.task_mode == "uniform":
+        if not group_round and (layers is None or sp.task_mode == "uniform"):
             tasks = np.column_stack([tasks_xy, np.full(len(tasks_xy), task_z)])
         starts = np.array([t.pos for t in tracks])
         dirs = np.array([t.vel if np.linalg.norm(t.vel) > 1e-6 else np.zeros(3) for t in tracks])
-        if sp.allocation_mode == "random":
+        if group_round:  # to the vehicle that arrives first (planner.mission.group_rule)
+            seqs = assign_earliest(tasks, task_group, starts, [t.t_end for t in tracks],
+                                   sp.cruise_fraction * params.limits.v_xy_mps)
+        elif sp.allocation_mode == "random":
             rng = np.random.default_rng([seed, rnd, 1])
             owner = rng.integers(0, n_uavs, size=len(tasks))
             order = rng.permutation(len(tasks))
@@ -225,8 +244,13 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
             others = [o.timeline(params.limits) for o in tracks if o is not tr]
             kos = [k for j, k in enumerate(keepouts) if j != vi]
             tz = None if layers is None or sp.task_mode == "uniform" else float(tasks[ti, 2])
-            res = search.search(tr.state(), tasks_xy[ti], others, kos, deadline=deadline,
-                                task_z_m=tz, task_z_tol_m=layers.z_tolerance_m if layers else 0.0)
+            z_tol, d_end = layers.z_tolerance_m if layers else 0.0, None
+            if group_round:  # reached only near the task (planner.mission.group_rule)
+                assert groups is not None
+                tz, z_tol, d_end = float(tasks[ti, 2]), groups.z_tol_m, groups.d_end_m
+                groups.searched(ti, prep.recon.h_prime)
+            res = search.search(tr.state(), tasks_xy[ti], others, kos, d_end, deadline=deadline,
+                                task_z_m=tz, task_z_tol_m=z_tol)
             expansions += res.expansions
             applied = apply_search(tr, res, prep, others, kos)
             if applied:
@@ -254,17 +278,21 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
             report(rnd, f"round {rnd}: {tr.vid} task {ti} {what} ({applied}/{len(res.steps)} "
                    f"steps applied, {res.expansions} expansions)")
             # the paper's termination tests, after every search (not only per round)
-            if stop_coverage(prep.recon, prep.samples, layers) >= params.recon.target_fraction:
-                stop = f"coverage target {params.recon.target_fraction:.0%} reached"
+            if covered():
+                stop = reached
             elif sum(t.energy(params) for t in tracks) >= sp.energy_budget:
                 stop = f"energy budget {sp.energy_budget:g} reached"
+        prep.params = params
         cov = stop_coverage(prep.recon, prep.samples, layers)  # tall: the structure's too
         energy = sum(t.energy(params) for t in tracks)
         report(rnd, f"round {rnd} done: coverage {cov:.3f}, energy {energy:.1f}")
+        if group_round:
+            assert groups is not None
+            groups.end_round(prep.recon.h_prime)
         if stop:
             break
-        if cov >= params.recon.target_fraction:
-            stop = f"coverage target {params.recon.target_fraction:.0%} reached"
+        if covered():
+            stop = reached
         elif energy >= sp.energy_budget:
             stop = f"energy budget {sp.energy_budget:g} reached"
         elif prep.recon.n_views == views0 or (cov - cov0 < 1e-4
@@ -343,6 +371,8 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
         plan.metrics["capture_pruning"] = pruned.to_dict()
     plan.metrics["planning_time_s"] = _elapsed_msg(t_start)
     plan.metrics["stop_reason"] = stop
+    if groups is not None:
+        plan.metrics["surface_groups"] = groups.report(prep.recon.h_prime)
     plan.metrics["rounds"] = rnd
     plan.metrics["expansions"] = expansions
     if layers is not None:

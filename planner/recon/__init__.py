@@ -1,8 +1,8 @@
 """Reconstructability: camera model, candidate viewpoints, visibility, the heuristic (paper eq.
 1-8) and the loss map with its task locations.
 
-Modules: camera, candidates, capture_gain, heuristic, reconstructability, rlm, tasks3d,
-visibility.
+Modules: camera, candidates, capture_gain, heuristic, reconstructability, rlm, surface_groups,
+tasks3d, visibility.
 """
 
 # The public face of planner.recon: written by faces.py (kept outside the repository); re-run
@@ -38,12 +38,25 @@ if TYPE_CHECKING:
     from planner.recon.rlm import LossMap, loss_map, n_tasks_for, reference_loss_map, select_tasks
     from planner.recon.sample_grid import NEAR_CELLS, SampleGrid
     from planner.recon.stored_obs import StoredObservations
+    from planner.recon.surface_groups import (
+        DOWN,
+        NO_GROUP,
+        UP,
+        SurfaceGroups,
+        face_buildings,
+        orientation_names,
+        orientation_of,
+        reachable_share,
+    )
     from planner.recon.tasks3d import TaskLayers, is_tall, layered_tasks, stop_coverage, tall_layers
     from planner.recon.view_record import ViewTerms
     from planner.recon.visibility import SampleSet, Visibility, VisibleSet, segment_hits_triangles
 
 __all__ = [
+    "DOWN",
     "NEAR_CELLS",
+    "NO_GROUP",
+    "UP",
     "Camera",
     "GainMemo",
     "ImageRange",
@@ -53,6 +66,7 @@ __all__ = [
     "SampleGrid",
     "SampleSet",
     "StoredObservations",
+    "SurfaceGroups",
     "TaskLayers",
     "ViewTerms",
     "Visibility",
@@ -60,6 +74,7 @@ __all__ = [
     "bool_fov",
     "camera_basis",
     "candidate_viewpoints",
+    "face_buildings",
     "fft_convolve_same",
     "gain_rule_on",
     "h_prime_of",
@@ -71,7 +86,10 @@ __all__ = [
     "layered_tasks",
     "loss_map",
     "n_tasks_for",
+    "orientation_names",
+    "orientation_of",
     "point_contributions",
+    "reachable_share",
     "reference_far_share",
     "reference_h",
     "reference_loss_map",
@@ -89,7 +107,10 @@ __all__ = [
 ]
 
 _LAZY = {
+    "DOWN": "planner.recon.surface_groups",
     "NEAR_CELLS": "planner.recon.sample_grid",
+    "NO_GROUP": "planner.recon.surface_groups",
+    "UP": "planner.recon.surface_groups",
     "Camera": "planner.recon.camera",
     "GainMemo": "planner.recon.gain_memo",
     "ImageRange": "planner.recon.image_range",
@@ -99,6 +120,7 @@ _LAZY = {
     "SampleGrid": "planner.recon.sample_grid",
     "SampleSet": "planner.recon.visibility",
     "StoredObservations": "planner.recon.stored_obs",
+    "SurfaceGroups": "planner.recon.surface_groups",
     "TaskLayers": "planner.recon.tasks3d",
     "ViewTerms": "planner.recon.view_record",
     "Visibility": "planner.recon.visibility",
@@ -106,6 +128,7 @@ _LAZY = {
     "bool_fov": "planner.recon.camera",
     "camera_basis": "planner.recon.camera",
     "candidate_viewpoints": "planner.recon.candidates",
+    "face_buildings": "planner.recon.surface_groups",
     "fft_convolve_same": "planner.recon.fft_same",
     "gain_rule_on": "planner.recon.capture_gain",
     "h_prime_of": "planner.recon.heuristic",
@@ -117,7 +140,10 @@ _LAZY = {
     "layered_tasks": "planner.recon.tasks3d",
     "loss_map": "planner.recon.rlm",
     "n_tasks_for": "planner.recon.rlm",
+    "orientation_names": "planner.recon.surface_groups",
+    "orientation_of": "planner.recon.surface_groups",
     "point_contributions": "planner.recon.heuristic",
+    "reachable_share": "planner.recon.surface_groups",
     "reference_far_share": "planner.recon.image_range",
     "reference_h": "planner.recon.heuristic",
     "reference_loss_map": "planner.recon.rlm",

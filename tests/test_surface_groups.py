@@ -1,0 +1,148 @@
+"""Surface groups and the no-group-left-unseen stop rule (planner.recon.surface_groups,
+planner.mission.group_rule)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scene_helpers import box_scene
+from search_helpers import demo_prep, demo_scene
+
+from daemon.reconstruct import building_ids
+from planner.mission import (
+    REQUIRED,
+    UNREACHABLE,
+    GroupRule,
+    assign_earliest,
+    build_rule,
+    plan_mission,
+)
+from planner.mission.group_rule import group_rule
+from planner.params import PlannerParams, ReconParams
+from planner.recon import Camera, Occlusion, face_buildings, orientation_of, reachable_share
+from planner.recon.surface_groups import surface_groups
+from planner.scene import sample_surface
+
+TOWER_ROOF = "building 1 up"  # demo's 10 x 10 x 24 m tower at (4, 18)
+
+
+def _on(params: PlannerParams, **recon: object) -> PlannerParams:
+    return params.model_copy(update={"recon": params.recon.model_copy(update=recon)})
+
+
+def test_orientation_classes() -> None:
+    n = np.array([[0, 0, 1], [0, 0, -1], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0],
+                  [0.6, 0, 0.8], [0.87, 0, 0.49], [0.7, 0.72, 0]], dtype=float)
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    # up, down, E, N, W, S; 37 deg slope: up; 61 deg: wall E; azimuth 46 deg: N sector
+    assert orientation_of(n, 0.5, 4).tolist() == [0, 1, 2, 3, 4, 5, 0, 2, 3]
+
+
+def test_groups_of_a_box_and_building_ids_match_the_reconstruction_bench() -> None:
+    scene = box_scene(20.0, (((0.0, 0.0), (10.0, 10.0, 10.0)), ((12.0, 0.0), (4.0, 4.0, 6.0))))
+    samples = sample_surface(scene, PlannerParams().sampling)
+    g = surface_groups(scene, samples, ReconParams())
+    assert np.array_equal(face_buildings(scene), building_ids(scene))
+    assert sorted(g.name) == sorted(f"building {b} {o}" for b in (0, 1)
+                                    for o in ("up", "wall E", "wall N", "wall W", "wall S"))
+    assert (g.label[samples.is_ground] == -1).all()
+    assert (g.label[~samples.is_ground] >= 0).all()
+    roof = g.members(g.name.index("building 0 up"))
+    assert np.allclose(samples.points[roof, 2], 10.0)
+    hp = np.zeros(len(samples.points))
+    hp[roof] = 20.0
+    cov = g.coverage(hp, 12.0)
+    assert cov[g.name.index("building 0 up")] == 1.0 and cov.sum() == 1.0
+
+
+def test_reachable_share_sees_a_roof_from_above_and_never_an_underside() -> None:
+    scene = box_scene(20.0, (((0.0, 0.0), (10.0, 10.0, 10.0)),))
+    cam = Camera()
+    occ = Occlusion(scene.mesh)
+    xs = np.linspace(-10.0, 10.0, 5)
+    above = np.array([(x, y, 25.0) for x in xs for y in xs])
+    roof = np.array([(x, y, 10.0) for x in (-3.0, 0.0, 3.0) for y in (-3.0, 0.0, 3.0)])
+    up = np.tile([0.0, 0.0, 1.0], (len(roof), 1))
+    share, reach = reachable_share(roof, up, above, cam, occ, 2)
+    assert share == 1.0 and reach.all()
+    # the same points facing down (an eave's underside) from cameras above: none
+    share, reach = reachable_share(roof - 0.1 * up, -up, above, cam, occ, 2)
+    assert share == 0.0 and not reach.any()
+    # a roof under the box's own roof (inside the solid): occluded from everywhere above
+    share, _ = reachable_share(roof - 5.0 * up, up, above, cam, occ, 1)
+    assert share == 0.0
+
+
+def test_rule_blocks_the_old_stop_on_an_unseen_roof_and_tasks_it_from_above() -> None:
+    prep = demo_prep()
+    params = _on(PlannerParams(), group_stop=True)
+    rule = group_rule(prep, params, 4.0)
+    assert isinstance(rule, GroupRule)
+    roof = rule.groups.name.index(TOWER_ROOF)
+    assert rule.status[roof] == REQUIRED and rule.reach[roof] >= rule.target
+    idx = rule.groups.members(roof)
+    # everything covered but the tower's roof: the paper's test stops, the group rule does not
+    hp = np.full(prep.n_samples, 20.0)
+    hp[idx] = 0.0
+    # the paper's test (ReconState.coverage_fraction: the share at h' >= good_h) is met
+    assert np.mean(hp >= params.recon.good_h) >= params.recon.target_fraction
+    assert not rule.satisfied(hp)
+    assert rule.short(hp).tolist() == [roof]
+    tasks, groups = rule.tasks(hp, 7)
+    pts = prep.samples.points[idx]
+    k = params.rlm.group_task_points
+    assert groups.tolist() == [roof] * k
+    ring = params.rlm.group_task_ring_factor * params.rlm.group_task_standoff_m
+    assert np.allclose(tasks[:, 2], pts[:, 2].mean() + params.rlm.group_task_standoff_m)
+    centre = pts[:, :2].mean(axis=0)
+    assert np.allclose(np.linalg.norm(tasks[:, :2] - centre, axis=1), ring, atol=0.5)
+    hp[idx] = 20.0
+    assert rule.satisfied(hp)
+
+
+def test_a_group_that_no_candidate_sees_is_reported_unreachable() -> None:
+    prep = demo_prep()
+    far = np.array([[500.0, 500.0, 30.0]])  # no candidate within d_max of any building
+    rule = build_rule(prep.scene, prep.samples, prep.camera, far,
+                      _on(PlannerParams(), group_stop=True), 4.0)
+    assert rule is not None
+    big = rule.groups.size >= PlannerParams().recon.group_min_samples
+    assert all(rule.status[g] == UNREACHABLE for g in np.flatnonzero(big))
+    assert rule.satisfied(np.zeros(prep.n_samples))  # nothing required: the rule never blocks
+
+
+def test_group_tasks_go_to_the_vehicle_that_arrives_first_one_group_per_vehicle() -> None:
+    tasks = np.array([[0.0, 0, 30], [6, 0, 30], [100, 0, 10]])
+    starts = np.array([[0.0, 50, 10], [0, 10, 10], [100, 20, 10]])
+    seqs = assign_earliest(tasks, [4, 4, 9], starts, [100.0, 300.0, 110.0], 4.0)
+    assert seqs == [[0, 1], [], [2]]
+
+
+def test_demo_tower_roof_unseen_when_the_old_rule_stops_covered_with_the_new(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """One demo plan with the rule: at the first round of group tasks (the moment the paper's
+    test alone stops, as on main) the tower's roof is unseen; at the end it is covered."""
+    seen: list[float] = []
+    real = GroupRule.tasks
+
+    def spy(self: GroupRule, h_prime: np.ndarray, n_tasks: int) -> object:
+        if not seen:
+            seen.append(float(self.coverage(h_prime)[self.groups.name.index(TOWER_ROOF)]))
+        return real(self, h_prime, n_tasks)
+
+    monkeypatch.setattr(GroupRule, "tasks", spy)
+    params = _on(PlannerParams(), group_stop=True)
+    plan = plan_mission(demo_scene(), params, 3, None, 0, None)
+    rows = {r["name"]: r for r in plan.metrics["surface_groups"]}
+    assert seen and seen[0] < 0.05  # what the old stop rule left: the roof unseen
+    assert rows[TOWER_ROOF]["coverage"] >= params.recon.target_fraction - \
+        params.recon.group_coverage_slack
+    assert plan.completion is not None and plan.completion.complete
+    assert all(r["coverage"] >= 0.6 or r["status"] != REQUIRED for r in rows.values())
+
+
+def test_rule_off_by_default_and_on_a_scene_without_buildings() -> None:
+    assert group_rule(demo_prep(), PlannerParams(), 4.0) is None
+    flat = box_scene(20.0, ())
+    assert surface_groups(flat, sample_surface(flat, PlannerParams().sampling),
+                          ReconParams()).n_groups == 0

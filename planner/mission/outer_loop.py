@@ -8,8 +8,9 @@
    of the structure's own points, planner.recon.tasks3d.stop_coverage; with ``recon.group_stop``
    also every surface group, planner.mission.group_rule, whose tasks then replace the RLM's), or
    the total normalised energy (sum over vehicles of J / J_ref,
-   planner.traj.trajectory.normalised_energy) passes ``SearchParams.energy_budget`` (both tested after every search), or ``no_progress_rounds``
-   consecutive rounds add no viewpoint / no coverage (no progress), or ``max_rounds``,
+   planner.traj.trajectory.normalised_energy) passes ``SearchParams.energy_budget`` (both
+   tested after every search), or ``no_progress_rounds`` consecutive rounds add no viewpoint /
+   no coverage (no progress), or ``max_rounds``,
    ``mission_time_budget_s`` (every vehicle past it; a vehicle past it gets no more searches),
    the work budget ``max_expansions_total`` (search expansions over the run, checked before each
    search, so a seed gives the same plan on any machine) or, only when set, 85 % of the optional

@@ -64,6 +64,7 @@ from fleet.params import FlightTolerances
 from planner.io import Plan
 
 WINDOW_S = 20.0  # --window-s: the windows of the per-window ours / floor ratio
+AB_SPLIT = [False]  # an --ab-* run: the report splits the send figures by deadline parity
 
 
 def _sim_child(launch: list[list[float]], base_port: int, conn: Any) -> None:
@@ -225,9 +226,16 @@ def main() -> int:
                     help="A/B in one run: the ticks whose deadline index is odd skip the "
                     "setpoint thread's send_first (the round sends the prepared setpoints "
                     "after the tick's bookkeeping, as before it); split the dump by parity")
+    ap.add_argument("--ab-send-whole", action="store_true",
+                    help="A/B in one run: the ticks whose deadline index is odd skip "
+                    "PreparedRound.send_whole (one epoch check under the send gate) and go "
+                    "through the dead-man's round and each vehicle's checks; the report splits "
+                    "the send figures by parity")
     args = ap.parse_args()
     flight.SEND_PROBE = args.send_probe
     flight.AB_SEND_FIRST = args.ab_send_first
+    flight.AB_SEND_WHOLE = args.ab_send_whole
+    AB_SPLIT[0] = args.ab_send_first or args.ab_send_whole
     WINDOW_S = args.window_s
     PX4_INSTANCE_BASE, PX4_PORT_BASE = args.px4_instance_base, args.px4_port_base
     if args.gil_probe is not None:
@@ -273,11 +281,11 @@ def main() -> int:
     for k, rate in enumerate(float(r) for r in args.rates.split(",")):
         if not (args.px4 and args.no_sim):
             r, f = run_sim(plan, rate, args.base_port + 10 * k, args.minutes, args.stalls)
-            report("simulated fleet", r, f, WINDOW_S)
+            report("simulated fleet", r, f, WINDOW_S, AB_SPLIT[0])
             rows.append((f"sim {rate:.0f} Hz", r))
         if args.px4:
             r, f = run_px4(plan, rate, args.minutes, args.stalls)
-            report("PX4 SITL (SIH)", r, f, WINDOW_S)
+            report("PX4 SITL (SIH)", r, f, WINDOW_S, AB_SPLIT[0])
             if args.dump:
                 import json
                 Path(args.dump).write_text(json.dumps(r | {"floor": f}, default=float))

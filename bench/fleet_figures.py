@@ -1,6 +1,7 @@
 """The figures bench_fleet.py prints and derives from a run: the tracking-error growth after a
 ground stall against the same path phase (``phase_growth``), the loop period of its long plan
-(``loop_period_s``), and the report of one run beside its bare-timer floor (``report``)."""
+(``loop_period_s``), the wake-up-to-send gap (``send_gap``), and the report of one run beside
+its bare-timer floor (``report``)."""
 
 from __future__ import annotations
 
@@ -79,9 +80,56 @@ def placebo_growth(errs_tau: list[tuple[float, dict[str, float]]], stall_tau: li
     return out
 
 
-def report(name: str, r: dict[str, Any], f: dict[str, Any], window_s: float) -> None:
+def _parity_keep(deadlines_s: Any, rate_hz: float, parity: int | None) -> list[bool]:
+    period = 1.0 / rate_hz
+    return [parity is None or round(float(d) / period) % 2 == parity for d in deadlines_s]
+
+
+def send_gap(wake: tuple[Any, Any], sent: tuple[Any, Any], rate_hz: float,
+             parity: int | None = None) -> dict[str, float]:
+    """Per tick with a send: send lateness - wake-up lateness at the same deadline (the time
+    from the wake-up's clock read to the clock read after the last send), p50 / p90 / p99 in
+    ms and the count; ``parity``: only the ticks whose deadline index has it (an A/B run)."""
+    woke = dict(zip(map(float, wake[0]), map(float, wake[1]), strict=True))
+    gaps = [(float(x) - woke[float(d)]) * 1e3 for d, x, keep in zip(
+        sent[0], sent[1], _parity_keep(sent[0], rate_hz, parity), strict=True)
+        if keep and float(d) in woke]
+    if not gaps:
+        return {"n": 0}
+    p = np.percentile(gaps, [50, 90, 99])
+    return {"p50_ms": float(p[0]), "p90_ms": float(p[1]), "p99_ms": float(p[2]), "n": len(gaps)}
+
+
+def _subset(series: tuple[Any, Any], rate_hz: float, parity: int) -> tuple[list[Any], list[Any]]:
+    keep = _parity_keep(series[0], rate_hz, parity)
+    return ([d for d, k in zip(series[0], keep, strict=True) if k],
+            [x for x, k in zip(series[1], keep, strict=True) if k])
+
+
+def report_ab(r: dict[str, Any], f: dict[str, Any], window_s: float) -> None:
+    """An A/B run (``--ab-*``): the send figures of the even deadlines (the change on) and of
+    the odd ones (off), windows twice as long (each parity has half the ticks)."""
+    rate = r["rate_hz"]
+    for parity, what in ((0, "A (even ticks: the change)"), (1, "B (odd ticks: without it)")):
+        g = send_gap(r["wake_series_s"], r["sent_series_s"], rate, parity)
+        pr = paired_ratios(*_subset(r["sent_series_s"], rate, parity), *f["sent_series_s"],
+                           rate, 2.0 * window_s)
+        r[f"ab_{parity}"] = {"gap": g} | {k: v for k, v in pr.items() if k != "windows"}
+        if "median" not in pr or not g["n"]:
+            print(f"A/B {what}: no paired ticks")
+            continue
+        print(f"A/B {what}: send p99 / floor (sends too), {len(pr['windows'])} windows of "
+              f"{2.0 * window_s:.0f} s: median {pr['median']:.2f} (p25-p75 {pr['p25']:.2f}-"
+              f"{pr['p75']:.2f}, min-max {pr['min']:.2f}-{pr['max']:.2f}); pooled "
+              f"{pr['pooled']:.2f}; excess p99 {pr['excess_p99_s'] * 1e3:+.3f} ms; gap p50 / p90 "
+              f"/ p99 {g['p50_ms']:.3f} / {g['p90_ms']:.3f} / {g['p99_ms']:.3f} ms ({g['n']})")
+
+
+def report(name: str, r: dict[str, Any], f: dict[str, Any], window_s: float,
+           ab: bool = False) -> None:
     """Print the figures of one run ``r`` (fleet_flight.fly) beside its floor ``f``, the
-    per-window ratios over windows of ``window_s``."""
+    per-window ratios over windows of ``window_s`` (``ab``: and split by deadline parity,
+    ``report_ab``)."""
     print(f"\n== {name}: {r['rate_hz']:.0f} Hz, {r['mission_s']:.0f} s executing ==")
     print(f"tick lateness p99 {r['tick_p99_ms']:.2f} ms (<= 5), max {r['tick_max_ms']:.1f} ms "
           f"(<= 50); late {r['late_ticks']}/{r['ticks']}, skipped {r['skipped_ticks']}")
@@ -113,6 +161,16 @@ def report(name: str, r: dict[str, Any], f: dict[str, Any], window_s: float) -> 
               f"{pr['pooled']:.2f}; per tick ours - floor p50 {pr['excess_p50_s'] * 1e3:+.3f} ms, "
               f"p99 {pr['excess_p99_s'] * 1e3:+.3f} ms")
     if r["sent_ticks"]:
+        g = send_gap(r["wake_series_s"], r["sent_series_s"], r["rate_hz"])
+        r["gap"] = g
+        fg = send_gap(f["series_s"], f["sent_series_s"], r["rate_hz"]) if sends else {"n": 0}
+        if g["n"]:
+            print(f"wake-up to last send (gap) p50 / p90 / p99 {g['p50_ms']:.3f} / "
+                  f"{g['p90_ms']:.3f} / {g['p99_ms']:.3f} ms over {g['n']} rounds"
+                  + (f"; the floor's {fg['p50_ms']:.3f} / {fg['p90_ms']:.3f} / "
+                     f"{fg['p99_ms']:.3f} ms" if fg["n"] else ""))
+        if ab:
+            report_ab(r, f, window_s)
         print(f"send lateness (the tick's last setpoint handed to MAVSDK, which sends it at "
               f"once): p50 {r['sent_p50_ms']:.2f} ms, p99 "
               f"{r['sent_p99_ms']:.2f} ms, max {r['sent_max_ms']:.1f} ms over "

@@ -16,7 +16,7 @@ import numpy as np
 from fleet_figures import loop_period_s, phase_growth, placebo_growth  # bench/ is on sys.path
 from fleet_scenario import DriftingGenerator
 from gil_probe import GilProbe
-from send_probe import SendProbe, ab_send_first
+from send_probe import SendProbe, ab_send_first, ab_send_whole
 
 from fleet.link import FleetConfig
 from fleet.mission import FleetMission
@@ -57,6 +57,7 @@ DEADMAN_SIM_S = 0.5  # --sim-deadman-s: the same on the simulated fleet
 GIL_PROBE_LATE_S: float | None = None  # --gil-probe (ms -> s): bench/gil_probe.py
 SEND_PROBE = False  # --send-probe: bench/send_probe.py
 AB_SEND_FIRST = False  # --ab-send-first: every other tick without send_first (A/B in one run)
+AB_SEND_WHOLE = False  # --ab-send-whole: every other tick without send_whole (A/B in one run)
 TICK_OPTIONS: dict[str, Any] = {}  # --loop-ticks / --switch-interval (FlightTolerances keys)
 
 
@@ -83,6 +84,8 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
         m._thread_round = probe.wrap(m._thread_round)  # type: ignore[method-assign]
     if AB_SEND_FIRST:
         ab_send_first(m, rate_hz)
+    if AB_SEND_WHOLE:
+        ab_send_whole(rate_hz)
     send_probe = SendProbe() if SEND_PROBE else None
     if send_probe is not None:
         send_probe.install(m)

@@ -1,4 +1,5 @@
-"""Where the setpoint round's time goes after the wake-up (bench/bench_fleet.py --send-probe).
+"""Where the setpoint round's time goes after the wake-up (bench/bench_fleet.py --send-probe), and
+the A/B switches of bench_fleet.py (``--ab-send-first``, ``--ab-send-whole``).
 
 ``SendProbe.install(m)`` wraps the setpoint thread's first act after a wake-up
 (``FleetMission._thread_send_first``: the prepared setpoints) and
@@ -86,3 +87,20 @@ def ab_send_first(m: Any, rate_hz: float) -> None:
         return real_first(deadline_s, woke_s)
 
     m._thread_send_first = first
+
+
+def ab_send_whole(rate_hz: float) -> None:
+    """An A/B in one run (bench_fleet.py --ab-send-whole): the ticks whose deadline index is
+    odd skip ``PreparedRound.send_whole`` (class-wide: the one epoch check under the send gate),
+    so their prepared setpoints go out through the dead-man's ``stream_round`` and each
+    vehicle's checks (``send_first``), as before it; the dump's series are split by parity."""
+    from fleet.mission import PreparedRound
+    real: Callable[[PreparedRound], bool] = PreparedRound.send_whole
+    period_s = 1.0 / rate_hz
+
+    def send_whole(self: PreparedRound) -> bool:
+        if round(self._armed[0] / period_s) % 2:
+            return False
+        return real(self)
+
+    PreparedRound.send_whole = send_whole  # type: ignore[method-assign]

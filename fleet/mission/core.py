@@ -40,6 +40,7 @@ from fleet.safety.deadman import DeadMan
 from fleet.safety.monitor import SafetyMonitor, VehicleSample
 from fleet.stream.clock import Clock
 from fleet.stream.off_beat import OffBeat
+from fleet.stream.send_gate import SendGate
 from fleet.stream.time_source import MonotonicTime, TimeSource
 from fleet.stream.waits import wait_for_condition
 from planner.arrays import FloatArray
@@ -90,6 +91,11 @@ class MissionCore:
         self.virtual_time = bool(getattr(time_source, "virtual", False))
         self.clock = clock or Clock(time_source, pause_decel_s=tol.pause_decel_s,
                                     resume_accel_s=tol.resume_accel_s)
+        # what the setpoint thread's prepared round depends on bumps this one epoch
+        # (fleet.stream.send_gate): the clock's schedule, the runs' stream modes and plan
+        # generators (and their inputs), the dead-man's trips; its lock is every run's send lock
+        self.gate = SendGate()
+        self.clock.gate = self.gate
         # the event loop's own ticks beside the setpoint thread (fleet.mission.fleet_mission):
         # only their timing statistics are read (the loop's lateness, bench/bench_fleet.py)
         self.loop_clock = Clock(self.clock.time_source)
@@ -106,7 +112,8 @@ class MissionCore:
                            for vp, vc in self.pairs}
         self.vehicles: dict[str, VehicleLink] = {vc.id: links(vc, tol, time_source)
                                                  for _, vc in self.pairs}
-        self.runs: dict[str, _VehicleRun] = {vid: _VehicleRun(vid) for vid in self.ids}
+        self.runs: dict[str, _VehicleRun] = {
+            vid: _VehicleRun(vid, self.gate) for vid in self.ids}
         self.on_event: list[Callable[[FlightEvent], None]] = []
         self._phase = FleetPhase.IDLE
         self.monitor = SafetyMonitor(self.ids, safety, tol)
@@ -128,7 +135,7 @@ class MissionCore:
                                bridge=None if tol.setpoint_thread else self._bridge_setpoints,
                                bridge_after_s=tol.stall_bridge_after_ticks * period_s,
                                bridge_period_s=period_s, time_fn=time_source.now,
-                               thread=not self.virtual_time)
+                               thread=not self.virtual_time, gate=self.gate)
         self.events: list[FlightEvent] = []
         self.rejoin_clock: Clock | None = None
         self.return_clock: Clock | None = None

@@ -323,12 +323,16 @@ class FleetMission(MissionCore):
 
     def _thread_send_first(self, deadline_s: float, woke_s: float) -> float | None:
         """The setpoint thread's first act after a wake-up: the setpoints prepared for
-        ``deadline_s`` that are still valid, through the dead-man (nothing once tripped); the
+        ``deadline_s`` that are still valid, kept from a trip by the gate or the dead-man's round
+        (nothing once tripped: fleet.safety.deadman); the
         time they left (None: none sent). ``_thread_round`` sends the rest."""
         prepared = self.prepared
         assert prepared is not None
         prepared.arm(deadline_s, woke_s)
-        if self.deadman.stream_round(prepared.send_first) and prepared.first_sent:
+        # one check for the whole round when nothing changed (PreparedRound.send_whole), else
+        # each vehicle's checks through the dead-man's round
+        if prepared.send_whole() or (self.deadman.stream_round(prepared.send_first)
+                                     and prepared.first_sent):
             return self.clock.now_s()
         return None
 

@@ -34,6 +34,18 @@ a few identity checks and that one call. ``send(tick)`` sends the rest: every st
 ``send_first`` did not send for that deadline (called alone, e.g. by a test, it sends the
 prepared ones too, first).
 
+``send_whole`` is ``send_first`` with one check for the whole round instead of several per
+vehicle: every writer of what a prepared setpoint depends on (the stream modes, the plan
+generators and their inputs, the mission clock's schedule, the dead-man's trip) bumps the
+mission's ``SendGate`` epoch (fleet.stream.send_gate), ``prepare`` reads the epoch before it
+reads anything, and ``send_whole`` holds the gate's lock (every run's ``send_lock``) from
+comparing that one int (and the dead-man's ``tripped``) to the last send. An unchanged epoch
+means every ``_valid`` check would pass. It does not replace the dead-man's round: it runs only
+when ``DeadMan.quiet_at`` the wake-up (``stream_round`` would neither trip nor count a bridged
+round), and a trip sets ``tripped`` under the gate's lock (fleet.safety.deadman states the
+guarantee). When it cannot (epoch changed, late, not quiet) it sends nothing and the caller
+goes through ``send_first`` and the dead-man as before.
+
 Otherwise (late, another mode, anything changed, nothing prepared) the setpoint is computed
 for the time the tick runs, exactly as ``send_round`` does, so a late tick (a stall) never sends
 a setpoint computed for a deadline long past.
@@ -127,6 +139,9 @@ class PreparedRound:
         self.max_late_s = max_late_s
         self.packed = packed
         self._deadline_s = math.nan  # what the prepared setpoints are for
+        self._epoch = -1  # the gate's epoch read before they were computed
+        self._whole: tuple[tuple[str, Callable[[], None]], ...] = ()  # their sends, in order
+        self._whole_ids: list[str] = []
         self._prepared: dict[str, _Prepared] = {}
         self._entries: tuple[_Prepared, ...] = ()
         self._armed = (math.nan, math.nan)  # arm(): the wake-up send_first is for
@@ -140,6 +155,7 @@ class PreparedRound:
         """The plan's setpoint at ``deadline_s`` of every vehicle streaming it now, packed and
         bound to its link's send call, so that the wake-up only checks and calls."""
         m = self.m
+        epoch = m.gate.epoch  # first: a change after this read bumps it again
         schedule = m.clock.schedule
         st = m.clock.state_at(deadline_s)
         out: dict[str, _Prepared] = {}
@@ -155,7 +171,10 @@ class PreparedRound:
             out[vid] = _Prepared(vid, r, gen, inputs, schedule, sp, send)
         self._prepared = out
         self._entries = tuple(out.values())
+        self._whole = tuple((p.vehicle_id, p.send) for p in self._entries)
+        self._whole_ids = list(out)
         self._deadline_s = deadline_s
+        self._epoch = epoch
 
     def _valid(self, p: _Prepared, deadline_s: float, schedule: object) -> bool:
         """``p`` may go out for ``deadline_s`` (call with ``p.run.send_lock`` held)."""
@@ -188,6 +207,33 @@ class PreparedRound:
                         log.debug("%s: setpoint not sent: %s", p.vehicle_id, err)
                     sent.append(p.vehicle_id)
         self.sent_prepared += len(sent)
+
+    def send_whole(self) -> bool:
+        """``send_first`` with one check (module docstring): for the armed wake-up, if it is
+        on time, the dead-man is ``quiet_at`` it and, under the gate's lock, the epoch is the
+        one the round was prepared with and the dead-man not tripped, every prepared setpoint
+        goes out (still under that lock) and it returns True; otherwise nothing is sent and it
+        returns False (then ``send_first`` through the dead-man's ``stream_round``)."""
+        deadline_s, woke_s = self._armed
+        if (woke_s - deadline_s > self.max_late_s or self._deadline_s != deadline_s
+                or not self._whole):
+            return False
+        m = self.m
+        dm = m.deadman
+        if not dm.quiet_at(woke_s):
+            return False
+        gate = m.gate
+        with gate.lock:
+            if gate.epoch != self._epoch or dm.tripped:
+                return False
+            for vid, send in self._whole:
+                try:
+                    send()
+                except Exception as err:
+                    log.debug("%s: setpoint not sent: %s", vid, err)
+        self._first_deadline_s, self._first_sent = deadline_s, self._whole_ids
+        self.sent_prepared += len(self._whole_ids)
+        return True
 
     @property
     def first_sent(self) -> int:

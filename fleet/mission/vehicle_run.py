@@ -21,6 +21,7 @@ from typing import Any, Generic, TypeVar
 from fleet.errors import FleetError
 from fleet.mission.types import _TrackingStats
 from fleet.stream.clock import Clock
+from fleet.stream.send_gate import SendGate
 from fleet.stream.setpoints import SetpointGenerator, Trajectory
 from planner.arrays import FloatArray
 
@@ -38,11 +39,23 @@ class StreamMode(StrEnum):
     HOME = "home"
 
 
+#: the fields whose change bumps the run's ``gate`` (under its lock): what the setpoint thread's
+#: prepared round depends on besides the generator's own inputs and the clock
+_GATED_FIELDS = frozenset({"stream", "generator"})
+
+
 @dataclass(eq=False)
 class _VehicleRun:
-    """The run state of one vehicle of a mission (see the module docstring)."""
+    """The run state of one vehicle of a mission (see the module docstring).
+
+    ``gate`` (fleet.stream.send_gate: the mission's one ``SendGate``, shared by its runs): setting
+    ``stream`` or ``generator`` takes its lock, sets the field and bumps its epoch (a new plan
+    generator gets the gate too, so its own input changes bump it). ``send_lock`` is the gate's
+    lock."""
 
     vehicle_id: str
+    # the mission's gate (a run made alone gets one of its own)
+    gate: SendGate = field(default_factory=SendGate, repr=False, compare=False)
     stream: StreamMode | str | None = None
     hover_enu: FloatArray | None = None  # (3,) plan ENU, m: where HOVER holds it
     # not taken by an RC pilot or an autopilot failsafe (False: never forced back)
@@ -64,11 +77,25 @@ class _VehicleRun:
     # the keep-out columns (planner.search.kernels.Keepout) the others are re-planned around
     home_keepouts: list[Any] = field(default_factory=list)
     tracking: _TrackingStats = field(default_factory=_TrackingStats)
-    # held by the setpoint thread while it computes and sends this vehicle's setpoint
-    # (fleet.mission.fleet_mission), and by ``stop_stream``: once that returns, nothing more
-    # is sent to the vehicle, not even a setpoint computed just before
-    send_lock: threading.Lock = field(default_factory=threading.Lock, repr=False,
-                                      compare=False)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        gate: SendGate | None = self.__dict__.get("gate")
+        if name not in _GATED_FIELDS or gate is None:
+            object.__setattr__(self, name, value)
+            return
+        with gate.lock:
+            if name == "generator" and value is not None:
+                value.gate = gate
+            object.__setattr__(self, name, value)
+            gate.bump()
+
+    @property
+    def send_lock(self) -> threading.RLock:
+        """Held by the setpoint thread while it computes and sends this vehicle's setpoint
+        (fleet.mission.fleet_mission, fleet.mission.setpoint_round), and by ``stop_stream``:
+        once that returns, nothing more is sent to the vehicle, not even a setpoint computed
+        just before. The gate's lock: one for all the runs of a mission."""
+        return self.gate.lock
 
     @property
     def gen(self) -> SetpointGenerator:

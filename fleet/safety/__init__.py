@@ -10,7 +10,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from fleet.safety.deadman import HOLD_JOIN_S, DeadMan, Holdable
+    from fleet.safety.deadman import HOLD_JOIN_S, DeadMan, Gate, Holdable
     from fleet.safety.monitor import (
         Action,
         MonitorEvent,
@@ -40,6 +40,7 @@ __all__ = [
     "Action",
     "DeadMan",
     "FailsafeParam",
+    "Gate",
     "Holdable",
     "MonitorEvent",
     "SafetyMonitor",
@@ -63,6 +64,7 @@ _LAZY = {
     "Action": "fleet.safety.monitor",
     "DeadMan": "fleet.safety.deadman",
     "FailsafeParam": "fleet.safety.preflight",
+    "Gate": "fleet.safety.deadman",
     "Holdable": "fleet.safety.deadman",
     "MonitorEvent": "fleet.safety.monitor",
     "SafetyMonitor": "fleet.safety.monitor",

@@ -36,6 +36,22 @@ see bench/ and the report of issue 10.4):
 After tripping the watchdog stays tripped until ``reset()``; the loop must not send setpoints
 while ``tripped`` (it would restart MAVSDK's stream).
 
+The guarantee, stated once: **no setpoint round sends anything once ``tripped`` is set, until
+``reset()``; and a round whose gap since the loop's last beat exceeds ``stall_s`` trips
+instead of sending** (then the Hold follows). ``stream_round`` keeps it by running the round
+under the dead-man's lock. The setpoint thread's prepared round may skip that lock
+(fleet.mission.setpoint_round.PreparedRound.send_whole) and keeps it otherwise: with a
+``gate`` (fleet.stream.send_gate, the mission's), a trip and a reset set ``tripped`` and bump
+the gate's epoch while holding the gate's lock (inside the dead-man's own lock: the order is
+always dead-man lock, then gate lock), and that round holds the gate's lock from its check
+(epoch unchanged since it was prepared, ``tripped`` false) to its last send, so it either
+sends entirely before the trip or not at all. It takes that path only when ``quiet_at`` its
+wake-up time (not armed, or the loop beat within ``stall_s`` and within ``bridge_after_s``
+when bridging is on), i.e. when ``stream_round`` would neither trip nor count a bridged round;
+otherwise it goes through ``stream_round``. The gap is taken at the wake-up's clock read, a
+few microseconds before the send; a stall the round misses that way is caught by the next
+round or by this thread's own check ``poll_s`` later, as before.
+
 Time comes from ``time_fn`` (the mission's ``TimeSource``). In virtual time
 (fleet.stream.virtual_time) there is no thread (``thread=False``): virtual time does not move
 while the loop works, so only an injected stall (``VirtualTime.stall``) is a stall, and it is seen
@@ -56,6 +72,15 @@ log = logging.getLogger(__name__)
 HOLD_JOIN_S = 3.0  # how long the watchdog waits for each vehicle's Hold commands
 
 
+class Gate(Protocol):
+    """The setpoint thread's send gate (fleet.stream.send_gate.SendGate)."""
+
+    @property
+    def lock(self) -> threading.RLock: ...
+
+    def bump(self) -> None: ...
+
+
 class Holdable(Protocol):
     id: str
 
@@ -67,8 +92,10 @@ class DeadMan:
                  on_trip: Callable[[float, dict[str, str]], None] | None = None,
                  time_fn: Callable[[], float] = time.monotonic,
                  bridge: Callable[[], None] | None = None, bridge_after_s: float = 0.0,
-                 bridge_period_s: float = 0.05, thread: bool = True) -> None:
+                 bridge_period_s: float = 0.05, thread: bool = True,
+                 gate: Gate | None = None) -> None:
         self.vehicles = list(vehicles)
+        self.gate = gate  # a trip and a reset change ``tripped`` under its lock, and bump it
         self.threaded = thread  # False: no watchdog thread, trips are served in line
         self.stall_s = stall_s
         self.poll_s = poll_s
@@ -92,6 +119,8 @@ class DeadMan:
         self.bridged = 0  # bridge calls in all (figures: bench/bench_fleet.py)
         self._bridged_gap = 0  # bridge calls since the last beat
         self._last_bridge_s = -math.inf
+        # ``quiet_at``: the largest gap after which a round needs ``stream_round``
+        self._quiet_gap_s = min(stall_s, bridge_after_s) if bridge_after_s > 0 else stall_s
 
     @property
     def armed(self) -> bool:
@@ -136,7 +165,7 @@ class DeadMan:
 
     def reset(self) -> None:
         with self._lock:
-            self.tripped = False
+            self._set_tripped(False)
             self.trip_stall_start_s = self.trip_commanded_s = None
             self._last_beat = self._now()
 
@@ -160,8 +189,25 @@ class DeadMan:
     def __exit__(self, *exc: object) -> None:
         self.stop()
 
+    def _set_tripped(self, tripped: bool) -> None:
+        """``tripped`` changed (call with the lock held), under the gate's lock and bumped."""
+        gate = self.gate
+        if gate is None:
+            self.tripped = tripped
+            return
+        with gate.lock:
+            self.tripped = tripped
+            gate.bump()
+
+    def quiet_at(self, now_s: float) -> bool:
+        """Whether a round at ``now_s`` may skip ``stream_round``'s lock: not armed, or the
+        loop's last beat within ``stall_s`` (and ``bridge_after_s`` when bridging), so that
+        round would neither trip nor count as bridged. A lock-free read: ``tripped`` itself is
+        the gate's to exclude (module docstring)."""
+        return not self._armed or now_s - self._last_beat <= self._quiet_gap_s
+
     def _trip_locked(self, last_beat_s: float) -> None:
-        self.tripped = True
+        self._set_tripped(True)
         self._holds_pending = True
         self.trip_stall_start_s = last_beat_s
         log.warning("event loop stalled for %.2f s: commanding Hold on every vehicle",

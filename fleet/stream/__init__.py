@@ -14,6 +14,7 @@ if TYPE_CHECKING:
     from fleet.stream.fast_eval import ORDERS, ROWS, Kinematics, QuinticKinematics
     from fleet.stream.feedforward import read_feed_forward, sih_drag_per_s, velocity_d_gain
     from fleet.stream.off_beat import BEAT_PHASE, MID_PERIOD, OffBeat
+    from fleet.stream.send_gate import SendGate
     from fleet.stream.setpoint_correction import MAX_STEP_S, TrackingCorrection
     from fleet.stream.setpoints import (
         FleetSetpoints,
@@ -58,6 +59,7 @@ __all__ = [
     "OffBeat",
     "QuinticKinematics",
     "SchedPolicy",
+    "SendGate",
     "Setpoint",
     "SetpointGenerator",
     "Tick",
@@ -101,6 +103,7 @@ _LAZY = {
     "OffBeat": "fleet.stream.off_beat",
     "QuinticKinematics": "fleet.stream.fast_eval",
     "SchedPolicy": "fleet.stream.thread_priority",
+    "SendGate": "fleet.stream.send_gate",
     "Setpoint": "fleet.stream.setpoints",
     "SetpointGenerator": "fleet.stream.setpoints",
     "Tick": "fleet.stream.clock",

@@ -50,6 +50,7 @@ import time
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
 
+from fleet.stream.send_gate import SendGate
 from fleet.stream.tick_stats import TickStats
 from fleet.stream.time_source import MonotonicTime, TimeSource
 
@@ -125,6 +126,14 @@ class Clock:
         self.start_s: float | None = None
         self.target_rate = 0.0
         self.stats = TickStats()
+        # bumped after every change of the rate schedule (fleet.stream.send_gate); None: none
+        self.gate: SendGate | None = None
+
+    def _set_ramp(self, ramp: _Ramp | None) -> None:
+        """The new rate schedule (one reference assignment), then the gate's bump."""
+        self._ramp = ramp
+        if self.gate is not None:
+            self.gate.bump()
 
     # --- state ---------------------------------------------------------------------------
     @property
@@ -172,14 +181,14 @@ class Clock:
     def start(self, at_s: float | None = None, tau0_s: float = 0.0) -> None:
         t = self.time_source.now() if at_s is None else at_s
         self.start_s = t
-        self._ramp = _Ramp(t, 0.0, tau0_s, 1.0, 1.0)
+        self._set_ramp(_Ramp(t, 0.0, tau0_s, 1.0, 1.0))
         self.target_rate = 1.0
         log.info("mission clock started at tau=%.3f s", tau0_s)
 
     def reset(self) -> None:
         """Not started again (a new sortie, fleet.mission.sorties): ``start()`` begins at tau0
         again."""
-        self._ramp = None
+        self._set_ramp(None)
         self.start_s = None
         self.target_rate = 0.0
 
@@ -191,9 +200,9 @@ class Clock:
         self.target_rate = r1
         dur = full_s * abs(r1 - st.rate)
         if dur <= 1e-9:
-            self._ramp = _Ramp(now, 0.0, st.tau_s, r1, r1)
+            self._set_ramp(_Ramp(now, 0.0, st.tau_s, r1, r1))
         else:
-            self._ramp = _Ramp(now, dur, st.tau_s, st.rate, r1)
+            self._set_ramp(_Ramp(now, dur, st.tau_s, st.rate, r1))
 
     def pause(self) -> None:
         """Ramp the rate to 0 over ``pause_decel_s`` (scaled by the current rate)."""
@@ -214,7 +223,7 @@ class Clock:
             return
         now = self.time_source.now()
         st = self._ramp.state(now if at_s is None else min(at_s, now))
-        self._ramp = _Ramp(now, 0.0, st.tau_s, 0.0, 0.0)
+        self._set_ramp(_Ramp(now, 0.0, st.tau_s, 0.0, 0.0))
         self.target_rate = 0.0
 
     def ramp_end_s(self) -> float:

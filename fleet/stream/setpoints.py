@@ -31,6 +31,7 @@ import numpy as np
 
 from fleet.stream.clock import ClockState
 from fleet.stream.fast_eval import QuinticKinematics
+from fleet.stream.send_gate import SendGate
 from fleet.stream.setpoint_correction import TrackingCorrection
 from planner.arrays import FloatArray
 from planner.frames import VehicleFrame
@@ -95,8 +96,23 @@ def kinematics_at(traj: Trajectory, state: ClockState
     return pos, vel, acc, yaw, yaw_rate
 
 
+#: the attributes ``SetpointGenerator.inputs`` is made of: setting one bumps the generator's gate
+_INPUT_ATTRS = frozenset({"_traj_fast", "lead_s", "acc_xy_gain", "drag_per_s", "frame"})
+
+
 class SetpointGenerator:
-    """Setpoints for one vehicle: its trajectory and its frame."""
+    """Setpoints for one vehicle: its trajectory and its frame. ``gate``
+    (fleet.stream.send_gate; set by the run streaming it, None otherwise) is bumped after every
+    change of ``inputs``."""
+
+    gate: SendGate | None = None
+
+    def __setattr__(self, name: str, value: object) -> None:
+        object.__setattr__(self, name, value)
+        if name in _INPUT_ATTRS:
+            gate = self.gate
+            if gate is not None:
+                gate.bump()
 
     def __init__(self, vehicle_id: str, trajectory: Trajectory, frame: VehicleFrame,
                  drag_per_s: float = 0.0, lead_s: float = 0.0) -> None:

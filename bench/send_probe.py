@@ -3,7 +3,8 @@ the A/B switches of bench_fleet.py (``--ab-send-first``, ``--ab-send-whole``).
 
 ``SendProbe.install(m)`` wraps the setpoint thread's first act after a wake-up
 (``FleetMission._thread_send_first``: the prepared setpoints) and
-``fleet.link.offboard_direct.DirectOffboard.send`` (the C call of every prepared setpoint) with
+``fleet.link.offboard_direct.DirectOffboard.send`` and what ``DirectOffboard.bind`` returns (the C
+call of every prepared setpoint) with
 ``time.monotonic`` reads, and splits each round into: the wake-up (the clock's first read after
 the sleep) to the round's entry, the entry to the first C call, every C call,
 the gaps between them, and the last call's end to the round's return. ``table()`` gives each
@@ -28,7 +29,7 @@ class SendProbe:
         self._calls: list[tuple[float, float]] = []
 
     def install(self, m: Any) -> None:
-        """Wrap ``m._thread_send_first`` and ``DirectOffboard.send`` (class-wide)."""
+        """Wrap ``m._thread_send_first``, ``DirectOffboard.send`` and ``bind`` (class-wide)."""
         real_send = DirectOffboard.send
         calls = self._calls
 
@@ -38,6 +39,19 @@ class SendProbe:
             calls.append((t0, time.monotonic()))
 
         DirectOffboard.send = send  # type: ignore[method-assign]
+        real_bind = DirectOffboard.bind
+
+        def bind(self_: DirectOffboard, packed: Any) -> Callable[[], None]:
+            c_send = real_bind(self_, packed)
+
+            def timed() -> None:
+                t0 = time.monotonic()
+                c_send()
+                calls.append((t0, time.monotonic()))
+
+            return timed
+
+        DirectOffboard.bind = bind  # type: ignore[method-assign]
         real_first: Callable[[float, float], float | None] = m._thread_send_first
 
         def first(deadline_s: float, woke_s: float) -> float | None:
@@ -95,12 +109,12 @@ def ab_send_whole(rate_hz: float) -> None:
     so their prepared setpoints go out through the dead-man's ``stream_round`` and each
     vehicle's checks (``send_first``), as before it; the dump's series are split by parity."""
     from fleet.mission import PreparedRound
-    real: Callable[[PreparedRound], bool] = PreparedRound.send_whole
+    real: Callable[[PreparedRound, float, float], bool] = PreparedRound.send_whole
     period_s = 1.0 / rate_hz
 
-    def send_whole(self: PreparedRound) -> bool:
-        if round(self._armed[0] / period_s) % 2:
+    def send_whole(self: PreparedRound, deadline_s: float, woke_s: float) -> bool:
+        if round(deadline_s / period_s) % 2:
             return False
-        return real(self)
+        return real(self, deadline_s, woke_s)
 
     PreparedRound.send_whole = send_whole  # type: ignore[method-assign]

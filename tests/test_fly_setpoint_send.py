@@ -2,7 +2,8 @@
 thread's scheduling class (fleet.stream.thread_priority).
 
 One simulated vehicle over real MAVSDK UDP: a setpoint packed before and sent with the GIL held
-reaches the autopilot exactly as the binding's own call sends it (same float32 values). The
+reaches the autopilot exactly as the binding's own call sends it (same float32 values), bound
+before the call too (``bind_packed``: refused once the link closed). The
 priority tests ask the kernel what the thread got, so they hold with and without the privilege
 to raise it (refused: the thread must be left at its normal class)."""
 
@@ -17,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fleet.errors import ConnectionFailed
 from fleet.link import pack
 from fleet.mission import FleetMission
 from fleet.stream import raise_other_threads, raise_thread_priority, restore_other_threads
@@ -44,6 +46,8 @@ def test_packed_setpoint_sent_with_the_gil_held_arrives_like_the_bindings_call()
                 gen = m.generators["uav1"]
                 for k, (pos_enu, send) in enumerate((
                         (np.array([1.25, -2.5, 3.0]), lambda sp: v.send_packed(pack(sp))),
+                        # bound before (the prepared round's send_whole): the same datagram
+                        (np.array([2.5, 1.5, 4.0]), lambda sp: v.bind_packed(pack(sp))()),
                         (np.array([-4.0, 0.5, 6.0]), v.send_setpoint))):
                     sp = gen.hold_at(pos_enu, 0.3 * (k + 1))
                     send(sp)
@@ -55,11 +59,15 @@ def test_packed_setpoint_sent_with_the_gil_held_arrives_like_the_bindings_call()
                         await asyncio.sleep(0.02)
                     got.append(np.r_[ap.offboard_sp.pos_ned, ap.offboard_sp.yaw_rad,
                                      np.float32(sp.yaw_deg)])
+                stale = v.bind_packed(pack(gen.hold_at(np.zeros(3), 0.0)))
             finally:
                 await m.close()
+            with pytest.raises(ConnectionFailed):  # bound, then the link closed: refused
+                stale()
             return got
 
         got = asyncio.run(main())
+    assert len(got) == 3
     for row in got:  # the yaw as the binding's float32 degrees, in radians
         assert row[3] == pytest.approx(np.radians(row[4]), abs=1e-6)
 

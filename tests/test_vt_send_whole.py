@@ -142,8 +142,7 @@ def test_send_whole_sends_the_prepared_round_only_when_nothing_changed() -> None
             pr.prepare(deadline_s) if deadline_s != pr._deadline_s else None
             sent.clear()
             locked.clear()
-            pr.arm(deadline_s, deadline_s + late_s)
-            return pr.send_whole()
+            return pr.send_whole(deadline_s, deadline_s + late_s)
 
         assert round_at(d) and sorted(v for v, _ in sent) == ["uav1", "uav2"]
         assert all(locked) and pr.first_sent == 2  # under the gate's lock: no writer between

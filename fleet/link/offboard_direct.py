@@ -22,13 +22,16 @@ setter never waits for a callback.
 the same types and the same ``argtypes`` as the binding's call); ``send`` checks the result
 code as the binding does (``OffboardError`` on anything but SUCCESS). The plugin's handle is
 read at each ``send`` (``_require_handle``: an error once the plugin was destroyed), never
-cached.
+cached. ``bind(packed)`` is ``send`` with the lookups done before the sleep: one closure that,
+at the call, reads the handle, makes the C call and checks its result (the setpoint thread's
+prepared round calls it right after the wake-up, when every Python frame is send lateness).
 """
 
 from __future__ import annotations
 
 import ctypes
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -82,3 +85,15 @@ class DirectOffboard:
         rc = self._fn(self.plugin._require_handle(), packed.pos, packed.vel, packed.acc)
         if rc != _SUCCESS:
             raise OffboardError(OffboardResult(rc), "set_position_velocity_acceleration_ned()")
+
+    def bind(self, packed: PackedSetpoint) -> Callable[[], None]:
+        """``send(packed)`` as one call, everything but the handle looked up now."""
+        fn, handle_of = self._fn, self.plugin._require_handle
+        pos, vel, acc = packed.pos, packed.vel, packed.acc
+
+        def send() -> None:
+            rc = fn(handle_of(), pos, vel, acc)
+            if rc != _SUCCESS:
+                raise OffboardError(OffboardResult(rc), "set_position_velocity_acceleration_ned()")
+
+        return send

@@ -39,6 +39,7 @@ import logging
 import math
 import time
 from collections.abc import Callable
+from functools import partial
 from typing import Any, TypeVar
 
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk, System
@@ -358,12 +359,33 @@ class Vehicle(VehicleTelemetry):
         if not self.tol.setpoint_send_gil_held:
             self.send_setpoint(packed.setpoint)
             return
-        off = self._need(self.offboard)
+        self._direct_for(self._need(self.offboard)).send(packed)
+        self.setpoints_sent += 1
+
+    def _direct_for(self, off: Offboard) -> DirectOffboard:
         direct = self._direct_offboard
         if direct is None or direct.plugin is not off:
             direct = self._direct_offboard = DirectOffboard(off)
-        direct.send(packed)
-        self.setpoints_sent += 1
+        return direct
+
+    def bind_packed(self, packed: PackedSetpoint) -> Callable[[], None]:
+        """``send_packed(packed)`` as one call with the lookups done now (the setpoint thread's
+        prepared round binds it before its sleep: fleet.mission.setpoint_round). At the call:
+        if the offboard plugin is still the one bound, its handle, the C call and the count;
+        otherwise ``send_packed`` as it is then."""
+        if not self.tol.setpoint_send_gil_held:
+            return partial(self.send_setpoint, packed.setpoint)
+        off = self._need(self.offboard)
+        c_send = self._direct_for(off).bind(packed)
+
+        def send() -> None:
+            if self.offboard is not off:
+                self.send_packed(packed)
+                return
+            c_send()
+            self.setpoints_sent += 1
+
+        return send
 
     async def start_offboard(self) -> None:
         """Call only after streaming setpoints for > 1 s; confirms OFFBOARD in telemetry."""

@@ -328,11 +328,12 @@ class FleetMission(MissionCore):
         time they left (None: none sent). ``_thread_round`` sends the rest."""
         prepared = self.prepared
         assert prepared is not None
-        prepared.arm(deadline_s, woke_s)
         # one check for the whole round when nothing changed (PreparedRound.send_whole), else
         # each vehicle's checks through the dead-man's round
-        if prepared.send_whole() or (self.deadman.stream_round(prepared.send_first)
-                                     and prepared.first_sent):
+        if prepared.send_whole(deadline_s, woke_s):
+            return self.clock.now_s()
+        prepared.arm(deadline_s, woke_s)
+        if self.deadman.stream_round(prepared.send_first) and prepared.first_sent:
             return self.clock.now_s()
         return None
 

@@ -24,9 +24,10 @@ With ``packed`` (``FlightTolerances.setpoint_send_gil_held``) ``prepare`` also p
 setpoint for the link (``VehicleLink.pack_setpoint``: MAVSDK's C structs) and ``send`` hands it
 over with ``send_packed``, which keeps the GIL through the C call (fleet.link.offboard_direct):
 the round then takes the GIL once at the wake-up instead of once more after every vehicle's send.
-``prepare`` binds each setpoint to its link's send (one ``functools.partial``) and keeps what the
-checks compare. The setpoint thread sends them with ``send_first`` (after ``arm(deadline_s,
-woke_s)``), the first thing it does after the wake-up, before the tick is even counted
+``prepare`` binds each setpoint to its link's send (one ``functools.partial``; for ``send_whole``
+the link's ``bind_packed``, with the link's lookups done too) and keeps what the checks compare.
+The setpoint thread sends them with ``send_first`` (after ``arm(deadline_s, woke_s)``), the first
+thing it does after the wake-up, before the tick is even counted
 (``Clock.run_ticks``' ``send_first``): after the wake-up the thread can be preempted, so every
 line there is send lateness (measured, bench/send_probe.py: before this the tick's bookkeeping
 and the round's set-up took as long as the three C calls). A prepared vehicle then costs a lock,
@@ -159,6 +160,7 @@ class PreparedRound:
         schedule = m.clock.schedule
         st = m.clock.state_at(deadline_s)
         out: dict[str, _Prepared] = {}
+        whole: list[tuple[str, Callable[[], None]]] = []  # send_whole's: the lookups done
         for vid, r in list(m.runs.items()):
             if r.stream != StreamMode.PLAN or r.generator is None:
                 continue
@@ -166,12 +168,17 @@ class PreparedRound:
             inputs = gen.inputs
             sp = gen.at(st)
             link = m.vehicles[vid]
-            send = partial(link.send_packed, link.pack_setpoint(sp)) if self.packed \
-                else partial(link.send_setpoint, sp)
+            if self.packed:
+                packed = link.pack_setpoint(sp)
+                send = partial(link.send_packed, packed)
+                whole.append((vid, link.bind_packed(packed)))
+            else:
+                send = partial(link.send_setpoint, sp)
+                whole.append((vid, send))
             out[vid] = _Prepared(vid, r, gen, inputs, schedule, sp, send)
         self._prepared = out
         self._entries = tuple(out.values())
-        self._whole = tuple((p.vehicle_id, p.send) for p in self._entries)
+        self._whole = tuple(whole)
         self._whole_ids = list(out)
         self._deadline_s = deadline_s
         self._epoch = epoch
@@ -208,13 +215,13 @@ class PreparedRound:
                     sent.append(p.vehicle_id)
         self.sent_prepared += len(sent)
 
-    def send_whole(self) -> bool:
-        """``send_first`` with one check (module docstring): for the armed wake-up, if it is
-        on time, the dead-man is ``quiet_at`` it and, under the gate's lock, the epoch is the
-        one the round was prepared with and the dead-man not tripped, every prepared setpoint
-        goes out (still under that lock) and it returns True; otherwise nothing is sent and it
-        returns False (then ``send_first`` through the dead-man's ``stream_round``)."""
-        deadline_s, woke_s = self._armed
+    def send_whole(self, deadline_s: float, woke_s: float) -> bool:
+        """``send_first`` with one check (module docstring), for the wake-up at ``woke_s`` for
+        ``deadline_s``: if it is on time, the dead-man is ``quiet_at`` it and, under the gate's
+        lock, the epoch is the one the round was prepared with and the dead-man not tripped,
+        every prepared setpoint goes out (still under that lock) and it returns True; otherwise
+        nothing is sent and it returns False (then ``arm`` and ``send_first`` through the
+        dead-man's ``stream_round``)."""
         if (woke_s - deadline_s > self.max_late_s or self._deadline_s != deadline_s
                 or not self._whole):
             return False

@@ -29,6 +29,7 @@ import contextlib
 import logging
 import math
 from collections.abc import Callable
+from functools import partial
 
 import numpy as np
 
@@ -255,6 +256,9 @@ class InProcessLink(VehicleTelemetry):
 
     def send_packed(self, packed: Setpoint) -> None:
         self.send_setpoint(packed)
+
+    def bind_packed(self, packed: Setpoint) -> Callable[[], None]:
+        return partial(self.send_setpoint, packed)
 
     def send_setpoint(self, sp: Setpoint) -> None:
         self._setpoint = dynamics.Setpoint(

@@ -53,7 +53,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import fleet_flight as flight  # bench/ is on sys.path: the script directory
 from bench_timer import aligned_timer_child, summary
-from fleet_figures import report
+from fleet_figures import Arm, golden_arm, parity_arm, report
 from fleet_flight import TICK_OPTIONS, fly
 from fleet_scenario import ORIGIN, long_plan
 
@@ -64,7 +64,8 @@ from fleet.params import FlightTolerances
 from planner.io import Plan
 
 WINDOW_S = 20.0  # --window-s: the windows of the per-window ours / floor ratio
-AB_SPLIT = [False]  # an --ab-* run: the report splits the send figures by deadline parity
+#: an --ab-* run: the A/B arm of a tick index, by which the report splits the send figures
+AB_SPLIT: list[Arm | None] = [None]
 
 
 def _sim_child(launch: list[list[float]], base_port: int, conn: Any) -> None:
@@ -227,15 +228,15 @@ def main() -> int:
                     "setpoint thread's send_first (the round sends the prepared setpoints "
                     "after the tick's bookkeeping, as before it); split the dump by parity")
     ap.add_argument("--ab-send-whole", action="store_true",
-                    help="A/B in one run: the ticks whose deadline index is odd skip "
+                    help="A/B in one run: half the ticks (fleet_figures.golden_arm) skip "
                     "PreparedRound.send_whole (one epoch check under the send gate) and go "
                     "through the dead-man's round and each vehicle's checks; the report splits "
-                    "the send figures by parity")
+                    "the send figures by arm (fleet_figures.golden_arm)")
     args = ap.parse_args()
     flight.SEND_PROBE = args.send_probe
     flight.AB_SEND_FIRST = args.ab_send_first
     flight.AB_SEND_WHOLE = args.ab_send_whole
-    AB_SPLIT[0] = args.ab_send_first or args.ab_send_whole
+    AB_SPLIT[0] = golden_arm if args.ab_send_whole else parity_arm if args.ab_send_first else None
     WINDOW_S = args.window_s
     PX4_INSTANCE_BASE, PX4_PORT_BASE = args.px4_instance_base, args.px4_port_base
     if args.gil_probe is not None:

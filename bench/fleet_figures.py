@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -80,19 +81,41 @@ def placebo_growth(errs_tau: list[tuple[float, dict[str, float]]], stall_tau: li
     return out
 
 
-def _parity_keep(deadlines_s: Any, rate_hz: float, parity: int | None) -> list[bool]:
+#: the golden ratio's fractional part: ``ab_arm``'s sequence
+_GOLDEN_FRAC = 0.6180339887498949
+
+
+def parity_arm(k: int) -> int:
+    """Tick ``k``'s A/B arm by its parity (--ab-send-first: 1 = the odd ticks, without)."""
+    return k % 2
+
+
+def golden_arm(k: int) -> int:
+    """Tick ``k``'s A/B arm (--ab-send-whole; 1: without the change): 1 when the fractional
+    part of ``k`` times the golden ratio is >= 0.5. Half the ticks, spread evenly over every
+    residue of ``k`` (the multiples of an irrational number are equidistributed in each one),
+    unlike the parity: in two A/B runs by parity the odd deadlines' floor woke p99 2.9 / 7.2 ms
+    late against 0.7 ms for the even ones (a disturbance every other deadline, the floor's too),
+    so the two arms did not see the same machine."""
+    return 1 if (k * _GOLDEN_FRAC) % 1.0 >= 0.5 else 0
+
+
+Arm = Callable[[int], int]
+
+
+def _arm_keep(deadlines_s: Any, rate_hz: float, arm: Arm | None, side: int) -> list[bool]:
     period = 1.0 / rate_hz
-    return [parity is None or round(float(d) / period) % 2 == parity for d in deadlines_s]
+    return [arm is None or arm(round(float(d) / period)) == side for d in deadlines_s]
 
 
 def send_gap(wake: tuple[Any, Any], sent: tuple[Any, Any], rate_hz: float,
-             parity: int | None = None) -> dict[str, float]:
+             arm: Arm | None = None, side: int = 0) -> dict[str, float]:
     """Per tick with a send: send lateness - wake-up lateness at the same deadline (the time
     from the wake-up's clock read to the clock read after the last send), p50 / p90 / p99 in
-    ms and the count; ``parity``: only the ticks whose deadline index has it (an A/B run)."""
+    ms and the count; ``arm``: only the ticks of the A/B arm ``side`` (an A/B run)."""
     woke = dict(zip(map(float, wake[0]), map(float, wake[1]), strict=True))
     gaps = [(float(x) - woke[float(d)]) * 1e3 for d, x, keep in zip(
-        sent[0], sent[1], _parity_keep(sent[0], rate_hz, parity), strict=True)
+        sent[0], sent[1], _arm_keep(sent[0], rate_hz, arm, side), strict=True)
         if keep and float(d) in woke]
     if not gaps:
         return {"n": 0}
@@ -100,35 +123,37 @@ def send_gap(wake: tuple[Any, Any], sent: tuple[Any, Any], rate_hz: float,
     return {"p50_ms": float(p[0]), "p90_ms": float(p[1]), "p99_ms": float(p[2]), "n": len(gaps)}
 
 
-def _subset(series: tuple[Any, Any], rate_hz: float, parity: int) -> tuple[list[Any], list[Any]]:
-    keep = _parity_keep(series[0], rate_hz, parity)
+def _subset(series: tuple[Any, Any], rate_hz: float, arm: Arm, side: int
+            ) -> tuple[list[Any], list[Any]]:
+    keep = _arm_keep(series[0], rate_hz, arm, side)
     return ([d for d, k in zip(series[0], keep, strict=True) if k],
             [x for x, k in zip(series[1], keep, strict=True) if k])
 
 
-def report_ab(r: dict[str, Any], f: dict[str, Any], window_s: float) -> None:
-    """An A/B run (``--ab-*``): the send figures of the even deadlines (the change on) and of
-    the odd ones (off), windows twice as long (each parity has half the ticks)."""
+def report_ab(r: dict[str, Any], f: dict[str, Any], window_s: float, arm: Arm) -> None:
+    """An A/B run (``--ab-*``): the send figures of arm 0 (the change on) and arm 1 (off),
+    windows twice as long (each arm has half the ticks); the floor paired by deadline."""
     rate = r["rate_hz"]
-    for parity, what in ((0, "A (even ticks: the change)"), (1, "B (odd ticks: without it)")):
-        g = send_gap(r["wake_series_s"], r["sent_series_s"], rate, parity)
-        pr = paired_ratios(*_subset(r["sent_series_s"], rate, parity), *f["sent_series_s"],
+    for side, what in ((0, "A (the change)"), (1, "B (without it)")):
+        g = send_gap(r["wake_series_s"], r["sent_series_s"], rate, arm, side)
+        pr = paired_ratios(*_subset(r["sent_series_s"], rate, arm, side), *f["sent_series_s"],
                            rate, 2.0 * window_s)
-        r[f"ab_{parity}"] = {"gap": g} | {k: v for k, v in pr.items() if k != "windows"}
+        r[f"ab_{side}"] = {"gap": g} | {k: v for k, v in pr.items() if k != "windows"}
         if "median" not in pr or not g["n"]:
             print(f"A/B {what}: no paired ticks")
             continue
         print(f"A/B {what}: send p99 / floor (sends too), {len(pr['windows'])} windows of "
               f"{2.0 * window_s:.0f} s: median {pr['median']:.2f} (p25-p75 {pr['p25']:.2f}-"
               f"{pr['p75']:.2f}, min-max {pr['min']:.2f}-{pr['max']:.2f}); pooled "
-              f"{pr['pooled']:.2f}; excess p99 {pr['excess_p99_s'] * 1e3:+.3f} ms; gap p50 / p90 "
-              f"/ p99 {g['p50_ms']:.3f} / {g['p90_ms']:.3f} / {g['p99_ms']:.3f} ms ({g['n']})")
+              f"{pr['pooled']:.2f} ({pr['ours_p99_s'] * 1e3:.2f} / {pr['floor_p99_s'] * 1e3:.2f}"
+              f" ms); excess p99 {pr['excess_p99_s'] * 1e3:+.3f} ms; gap p50 / p90 / p99 "
+              f"{g['p50_ms']:.3f} / {g['p90_ms']:.3f} / {g['p99_ms']:.3f} ms ({g['n']})")
 
 
 def report(name: str, r: dict[str, Any], f: dict[str, Any], window_s: float,
-           ab: bool = False) -> None:
+           ab: Arm | None = None) -> None:
     """Print the figures of one run ``r`` (fleet_flight.fly) beside its floor ``f``, the
-    per-window ratios over windows of ``window_s`` (``ab``: and split by deadline parity,
+    per-window ratios over windows of ``window_s`` (``ab``: and split by that A/B arm,
     ``report_ab``)."""
     print(f"\n== {name}: {r['rate_hz']:.0f} Hz, {r['mission_s']:.0f} s executing ==")
     print(f"tick lateness p99 {r['tick_p99_ms']:.2f} ms (<= 5), max {r['tick_max_ms']:.1f} ms "
@@ -169,8 +194,8 @@ def report(name: str, r: dict[str, Any], f: dict[str, Any], window_s: float,
                   f"{g['p90_ms']:.3f} / {g['p99_ms']:.3f} ms over {g['n']} rounds"
                   + (f"; the floor's {fg['p50_ms']:.3f} / {fg['p90_ms']:.3f} / "
                      f"{fg['p99_ms']:.3f} ms" if fg["n"] else ""))
-        if ab:
-            report_ab(r, f, window_s)
+        if ab is not None:
+            report_ab(r, f, window_s, ab)
         print(f"send lateness (the tick's last setpoint handed to MAVSDK, which sends it at "
               f"once): p50 {r['sent_p50_ms']:.2f} ms, p99 "
               f"{r['sent_p99_ms']:.2f} ms, max {r['sent_max_ms']:.1f} ms over "

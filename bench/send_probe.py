@@ -19,6 +19,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from fleet_figures import golden_arm  # bench/ is on sys.path: the script directory
 
 from fleet.link import DirectOffboard
 
@@ -104,16 +105,18 @@ def ab_send_first(m: Any, rate_hz: float) -> None:
 
 
 def ab_send_whole(rate_hz: float) -> None:
-    """An A/B in one run (bench_fleet.py --ab-send-whole): the ticks whose deadline index is
-    odd skip ``PreparedRound.send_whole`` (class-wide: the one epoch check under the send gate),
-    so their prepared setpoints go out through the dead-man's ``stream_round`` and each
-    vehicle's checks (``send_first``), as before it; the dump's series are split by parity."""
+    """An A/B in one run (bench_fleet.py --ab-send-whole): the ticks of arm 1
+    (``fleet_figures.golden_arm`` of the deadline index: half of them, spread over every tick
+    phase) skip ``PreparedRound.send_whole`` (class-wide: the one epoch check under the send
+    gate, the bound sends), so their prepared setpoints go out through the dead-man's
+    ``stream_round`` and each vehicle's checks (``send_first``), as before it; the report
+    splits the series by the same arm."""
     from fleet.mission import PreparedRound
     real: Callable[[PreparedRound, float, float], bool] = PreparedRound.send_whole
     period_s = 1.0 / rate_hz
 
     def send_whole(self: PreparedRound, deadline_s: float, woke_s: float) -> bool:
-        if round(deadline_s / period_s) % 2:
+        if golden_arm(round(deadline_s / period_s)):
             return False
         return real(self, deadline_s, woke_s)
 

@@ -100,7 +100,7 @@ def test_two_worker_threads_give_the_pairs_of_one() -> None:
     two = Visibility(prep.scene.mesh, prep.samples, prep.camera, workers=2)
     c1, s1 = one._visible_pairs(pos)
     c2, s2 = two._visible_pairs(pos)
-    assert two._pool is not None  # the batch was split
+    assert two._pairs.pool is not None  # the batch was split
     n = prep.samples.points.shape[0]
     assert c1.size > 0
     assert np.array_equal(np.sort(c1.astype(np.int64) * n + s1),

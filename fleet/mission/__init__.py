@@ -1,7 +1,7 @@
 """FleetMission: flying a plan on the fleet, its phases, captures, records, recovery.
 
-Modules: captures, connect, core, dropout, fleet_mission, handle, phases, records, recovery,
-rejoin, report, sequence, sorties, state, types, vehicle_run, watch.
+Modules: captures, commands, connect, core, dropout, fleet_mission, handle, phases, records,
+recovery, rejoin, report, sequence, sorties, state, types, vehicle_run, watch.
 """
 
 # The public face of fleet.mission: written by faces.py (kept outside the repository); re-run
@@ -18,9 +18,10 @@ if TYPE_CHECKING:
         closest_time,
     )
     from fleet.mission.captures import wall_time_of
+    from fleet.mission.commands import TAKEOFF_REFUSAL
     from fleet.mission.core import MissionCore
     from fleet.mission.dropout import enabled
-    from fleet.mission.fleet_mission import TAKEOFF_REFUSAL, FleetMission
+    from fleet.mission.fleet_mission import FleetMission
     from fleet.mission.handle import FleetSnapshot, MissionHandle, VehicleSnapshot
     from fleet.mission.phases import enter_offboard
     from fleet.mission.planning_worker import InlinePlanningExecutor
@@ -91,7 +92,7 @@ _LAZY = {
     "FULL_RATE": "fleet.mission.tracking_correction",
     "GRID_STEP_S": "fleet.mission.capture_closest",
     "PHASE_TRANSITIONS": "fleet.mission.state",
-    "TAKEOFF_REFUSAL": "fleet.mission.fleet_mission",
+    "TAKEOFF_REFUSAL": "fleet.mission.commands",
     "TERMINAL_PHASES": "fleet.mission.state",
     "FleetMission": "fleet.mission.fleet_mission",
     "FleetPhase": "fleet.mission.state",

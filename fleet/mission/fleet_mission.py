@@ -22,10 +22,11 @@ while flying (monitor and telemetry loops) is in ``fleet.mission.watch``; the ph
 its transition table. The daemon drives it through ``fleet.mission.handle.MissionHandle`` and reads
 ``fleet_snapshot()``.
 
-Commands (same loop, while ``run()`` runs): ``pause()`` / ``resume()`` (clock ramps), ``await
-hold()`` (pause, then PX4 Hold), ``await abort()`` (Hold now, then planned return and land),
-``await return_home()``, ``await land()``. The awaitable commands return once the mission has
-switched to the requested phase, not when the vehicles have landed; ``run()`` returns then.
+Commands (same loop, while ``run()`` runs; fleet.mission.commands): ``pause()`` / ``resume()``
+(clock ramps), ``await hold()`` (pause, then PX4 Hold), ``await abort()`` (Hold now, then planned
+return and land), ``await return_home()``, ``await land()``. The awaitable commands return once
+the mission has switched to the requested phase, not when the vehicles have landed; ``run()``
+returns then.
 
 Planned return (abort / return home): every controllable vehicle climbs vertically to its own
 transit altitude (ordered as the vehicles are now, ``d_safe + margin`` apart), all fly level to
@@ -42,26 +43,17 @@ import gc
 import logging
 from typing import Any
 
-from fleet.errors import CommandFailed, FleetError
+from fleet.errors import FleetError
+from fleet.mission.commands import _abort, _ask, _hold, _resume
 from fleet.mission.connect import _connect_fleet
 from fleet.mission.core import MissionCore
 from fleet.mission.dropout import _start as start_dropout
 from fleet.mission.handle import FleetSnapshot
 from fleet.mission.phases import _build_return_legs
-from fleet.mission.phases import _reenter_offboard as _reenter_offboard_all
-from fleet.mission.rejoin import (
-    _fly_rejoin_leg,
-    _off_plan,
-    _rejoin_candidates,
-    _rejoin_legs,
-    _rejoin_vehicles,
-    _resume_blocking,
-)
 from fleet.mission.report import _build_result, _build_snapshot
 from fleet.mission.sequence import _fly_sequence, _safe_end
 from fleet.mission.setpoint_round import PreparedRound, _send_round
-from fleet.mission.sorties import _request_next
-from fleet.mission.state import _ENDED_PHASES, FleetPhase
+from fleet.mission.state import FleetPhase
 from fleet.mission.types import FlightResult
 from fleet.mission.vehicle_run import StreamMode
 from fleet.mission.watch import _monitor_loop, _telemetry_loop
@@ -72,15 +64,6 @@ from fleet.stream.ticker import TickThread
 
 log = logging.getLogger(__name__)
 P = FleetPhase
-#: the phase names (``FleetPhase`` values)
-_PHASES = tuple(p.value for p in FleetPhase)
-_NO_HOLD = frozenset({P.LANDING, P.LANDED, P.ABORTED, P.FAILED, P.SWAP})
-# the phases an abort / return / land request has been taken up in
-_ASKED = frozenset({P.RETURNING, P.LANDING, P.LANDED, P.ABORTED, P.FAILED})
-_ASK_WAIT_S = 10.0  # how long abort / return / land wait for the fleet to switch phase
-#: why a hold (or a pause: no mission clock runs yet) is refused in phase TAKEOFF
-TAKEOFF_REFUSAL = "cannot {what} during the take-off (the vehicles climb to their start points " \
-    "and the mission clock has not started): land or abort"
 
 
 def _unwrap(group: BaseExceptionGroup) -> BaseException:
@@ -133,80 +116,25 @@ class FleetMission(MissionCore):
         self.emit("preflight_ok", "preflight passed on every vehicle", failsafe_params={
             vid: v.failsafe_report for vid, v in self.vehicles.items()})
 
-    # --- commands ------------------------------------------------------------------------
+    # --- commands (fleet.mission.commands) ------------------------------------------------
     def resume(self) -> None:
         """Resume after a pause; re-enters offboard for vehicles we held. Raises
         ``CommandFailed`` when a vehicle is not controllable or a safety condition holds."""
-        if self.phase is P.SWAP:  # between sorties: fly the next one (fleet.mission.sorties)
-            _request_next(self)
-            return
-        if self.phase not in (P.PAUSED, P.RETURNING):
-            raise CommandFailed(f"cannot resume in phase {self.phase}")
-        rejoin = _rejoin_candidates(self)
-        blocking = _resume_blocking(self, rejoin)
-        lost = [vid for vid in self.ids if vid not in self.dropped and (
-                (not self.runs[vid].controllable and vid not in rejoin)
-                or not self.vehicles[vid].link_ok)]
-        if blocking or lost:
-            why = blocking + [f"{v} not under mission control" for v in lost]
-            raise CommandFailed("cannot resume: " + "; ".join(why))
-        if not self.running:
-            raise CommandFailed("cannot resume: the mission is not running")
-        self.spawn(self._resume_task(rejoin))
-
-    async def _resume_task(self, rejoin: list[str] | None = None) -> None:
-        if rejoin and not await _rejoin_vehicles(self, rejoin):
-            return  # stays paused; the event says why
-        held = sorted(vid for vid, r in self.runs.items() if r.held_by_us)
-        if held:
-            try:
-                await _reenter_offboard_all(self, held)
-                if self.phase is P.PAUSED:  # a vehicle carried off its path: a leg back first
-                    far = _off_plan(self, held)
-                    if far:
-                        await _fly_rejoin_leg(self, _rejoin_legs(self, far))
-            except FleetError as err:  # the vehicles stay in Hold; the mission stays paused
-                for r in self.runs.values():
-                    if r.stream == StreamMode.HOVER:
-                        r.stop_stream()
-                self.emit("resume_failed", f"cannot resume: {err}", err.vehicle_id,
-                          logging.ERROR)
-                await self.hold_all("resume failed")
-                return
-        active = self.return_clock if self.phase is P.RETURNING else self.clock
-        if active is not None:
-            active.resume()
-        for c in self.home_clocks():  # fleet.mission.battery_return
-            c.resume()
-        if self.phase is P.PAUSED:
-            self.set_phase(P.EXECUTING)
-        self.emit("resumed", "resuming")
+        _resume(self)
 
     async def hold(self, reason: str = "operator") -> None:
         """Pause the clock, and once mission time stopped, PX4 Hold on every vehicle (refused
         once landing: a Hold would stop the vehicles' descent; refused during the take-off: on
         the ground the arm and take-off followed it anyway, in the climb the take-off timed out
         in Hold and the flight failed)."""
-        if self.phase is P.TAKEOFF:
-            raise CommandFailed(TAKEOFF_REFUSAL.format(what="hold"))
-        if self.phase in _NO_HOLD:
-            raise CommandFailed(f"cannot hold in phase {self.phase}")
-        self.pause(reason)
-        await asyncio.sleep(max(0.0, self.clock.ramp_end_s() - self.clock.now_s()))
-        if self.phase in _NO_HOLD:
-            return  # a land (or the end) came meanwhile: never hold a landing vehicle
-        await self.hold_all(f"hold ({reason})")
+        await _hold(self, reason)
 
     async def abort(self) -> None:
         """Hold now, then the planned return legs, then land (ends ABORTED)."""
-        if self.phase in _ENDED_PHASES:
-            raise CommandFailed(f"cannot abort in phase {self.phase}")
-        if self.phase is not P.SWAP:  # in SWAP every vehicle is on the ground, disarmed
-            await self.hold_all("abort")
-        await self._ask("abort")
+        await _abort(self)
 
     async def return_home(self) -> None:
-        await self._ask("return")
+        await _ask(self, "return")
 
     def drop(self, vehicle_id: str, reason: str = "operator") -> None:
         """``vehicle_id`` leaves the mission for good; the others are re-planned and fly on
@@ -214,14 +142,7 @@ class FleetMission(MissionCore):
         start_dropout(self, vehicle_id, reason)
 
     async def land(self) -> None:
-        await self._ask("land")
-
-    async def _ask(self, what: str) -> None:
-        """Request ``what`` and wait (``ASK_WAIT_S`` at most) until the fleet switched phase."""
-        if self.phase in _ENDED_PHASES:
-            raise CommandFailed(f"cannot {what} in phase {self.phase}")
-        self.request(what)
-        await self.wait_phase(_ASKED, _ASK_WAIT_S)
+        await _ask(self, "land")
 
     # --- the run ----------------------------------------------------------------------------
     async def run(self) -> FlightResult:
@@ -369,10 +290,6 @@ class FleetMission(MissionCore):
             await self.captures.run_action(self.vehicles[vid], kind, k, tau_s)
         except Exception as err:  # a camera problem must not end the flight
             self.emit("capture_failed", f"capture {k}: {err!r}", vid, logging.WARNING)
-
-    async def _reenter_offboard(self, vids: list[str]) -> None:
-        """Stream the current position first, then OFFBOARD (vehicles we put in Hold)."""
-        await _reenter_offboard_all(self, vids)
 
     # --- planned return --------------------------------------------------------------------
     def build_return(self, vids: list[str]) -> None:

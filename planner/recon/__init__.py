@@ -2,7 +2,8 @@
 1-8) and the loss map with its task locations.
 
 Modules: camera, candidates, capture_gain, heuristic, reconstructability, rlm, tasks3d,
-visibility.
+visibility (delta's caches and queries; its batch pass visible_pairs over sample_grid and
+occlusion; its reference twin visibility_reference).
 """
 
 # The public face of planner.recon: written by faces.py (kept outside the repository); re-run
@@ -40,7 +41,9 @@ if TYPE_CHECKING:
     from planner.recon.stored_obs import StoredObservations
     from planner.recon.tasks3d import TaskLayers, is_tall, layered_tasks, stop_coverage, tall_layers
     from planner.recon.view_record import ViewTerms
-    from planner.recon.visibility import SampleSet, Visibility, VisibleSet, segment_hits_triangles
+    from planner.recon.visibility import SampleSet, Visibility, VisibleSet
+    from planner.recon.visibility_reference import reference_visible, segment_hits_triangles
+    from planner.recon.visible_pairs import VisiblePairs
 
 __all__ = [
     "NEAR_CELLS",
@@ -56,6 +59,7 @@ __all__ = [
     "TaskLayers",
     "ViewTerms",
     "Visibility",
+    "VisiblePairs",
     "VisibleSet",
     "bool_fov",
     "camera_basis",
@@ -76,6 +80,7 @@ __all__ = [
     "reference_h",
     "reference_loss_map",
     "reference_query",
+    "reference_visible",
     "scalar_camera_basis",
     "search_radii",
     "segment_hits_triangles",
@@ -102,6 +107,7 @@ _LAZY = {
     "TaskLayers": "planner.recon.tasks3d",
     "ViewTerms": "planner.recon.view_record",
     "Visibility": "planner.recon.visibility",
+    "VisiblePairs": "planner.recon.visible_pairs",
     "VisibleSet": "planner.recon.visibility",
     "bool_fov": "planner.recon.camera",
     "camera_basis": "planner.recon.camera",
@@ -122,9 +128,10 @@ _LAZY = {
     "reference_h": "planner.recon.heuristic",
     "reference_loss_map": "planner.recon.rlm",
     "reference_query": "planner.recon.query_reference",
+    "reference_visible": "planner.recon.visibility_reference",
     "scalar_camera_basis": "planner.recon.camera",
     "search_radii": "planner.recon.candidates",
-    "segment_hits_triangles": "planner.recon.visibility",
+    "segment_hits_triangles": "planner.recon.visibility_reference",
     "select_tasks": "planner.recon.rlm",
     "stop_coverage": "planner.recon.tasks3d",
     "tall_layers": "planner.recon.tasks3d",

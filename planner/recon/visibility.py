@@ -23,16 +23,16 @@ neighbour) from counting as a blocker; a blocker thinner than the offset in fron
 not seen (documented tolerance). Embree is float32, so the mesh is shifted to its own bounding-box
 minimum first. Without embreex the same test falls back to trimesh's (much slower) ray engine.
 
-``reference_visible`` is the obviously correct version: plain per-sample loops and a numpy
-Moller-Trumbore segment/triangle test against every triangle; the tests compare the two.
+Modules: this one keeps the caches and answers the queries; the batch pass of tests 1 to 3 is
+``planner.recon.visible_pairs``; ``reference_visible`` is the obviously correct version
+(``planner.recon.visibility_reference``: plain per-sample loops and a numpy Moller-Trumbore
+segment/triangle test against every triangle); the tests compare the two.
 """
 
 from __future__ import annotations
 
-import itertools
 import logging
 from collections import OrderedDict
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -43,13 +43,10 @@ from numpy.typing import ArrayLike
 from planner.arrays import Float32Array, FloatArray, Int32Array, IntArray
 from planner.recon.camera import Camera, _points, _position
 from planner.recon.occlusion import Occlusion
-from planner.recon.sample_grid import SampleGrid
+from planner.recon.visibility_reference import reference_visible
+from planner.recon.visible_pairs import VisiblePairs
 
 log = logging.getLogger(__name__)
-
-# below this many positions per thread a batch is computed in the calling thread (the thread
-# hand-off costs more than it saves)
-_MIN_POSITIONS_PER_THREAD = 16
 
 
 class SampleSet(Protocol):
@@ -111,8 +108,8 @@ class Visibility:
         self.targets = self.points + self.normal_offset_m * self.normals
         self.d_max_m = camera.d_max_m
         self.cos_min = camera.cos_max_incidence
-        self._occ = Occlusion(mesh)
-        self.backend = self._occ.backend
+        occ = Occlusion(mesh)
+        self.backend = occ.backend
         self.cache_size = int(cache_size)
         self._lru: OrderedDict[tuple[int, int, int], VisibleSet] = OrderedDict()
         self._pre_keys: dict[tuple[int, int, int], int] = {}
@@ -123,99 +120,16 @@ class Visibility:
         self._exact: dict[bytes, Int32Array] = {}
         self._exact_indices = 0
         self.store_max_indices = int(store_max_indices)
-        self.ray_batch = int(ray_batch)
-        if grid_subdivision < 1:
-            raise ValueError("grid_subdivision must be >= 1")
+        self._pairs = VisiblePairs(self.points, self.normals, self.targets, self.d_max_m,
+                                   self.cos_min, occ, grid_subdivision, ray_batch, workers)
+        self.ray_batch = self._pairs.ray_batch
         self.grid_subdivision = int(grid_subdivision)
-        if workers < 1:
-            raise ValueError("workers must be >= 1")
-        self.workers = int(workers)
-        self._pool: ThreadPoolExecutor | None = None
-        self._grid = SampleGrid(self.points, self.d_max_m, self.grid_subdivision)
+        self.workers = self._pairs.workers
 
-
-    def _visible_pairs(
-        self, positions: FloatArray
-    ) -> tuple[Int32Array, Int32Array]:
-        """All (position, sample) pairs passing the distance, incidence and occlusion tests.
-
-        Positions are grouped by grid cell; the in-range pairs of a few groups are buffered and
-        ray-cast in batches of about ``ray_batch``, keeping only the visible pairs (int32), so
-        memory stays bounded for any number of positions. Unordered. With ``workers`` > 1 the
-        positions are split in that many parts computed in threads (numpy's loops and embree's
-        ray casts release the GIL; every pair's test is the same, so the same pairs).
-        """
-        empty = np.zeros(0, dtype=np.int32)
-        if self.n_samples == 0 or len(positions) == 0:
-            return empty, empty
-        n_parts = min(self.workers, len(positions) // _MIN_POSITIONS_PER_THREAD)
-        if n_parts < 2:
-            return self._visible_pairs_serial(positions)
-        if self._pool is None:
-            self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix="visibility")
-        cuts = np.linspace(0, len(positions), n_parts + 1).round().astype(np.int64)
-        parts = list(self._pool.map(self._visible_pairs_serial,
-                                    [positions[a:b] for a, b in itertools.pairwise(cuts)]))
-        cand = np.concatenate([c + np.int32(a) for (c, _), a in zip(parts, cuts, strict=False)])
-        return cand.astype(np.int32), np.concatenate([s for _, s in parts])
-
-    def _visible_pairs_serial(self, positions: FloatArray) -> tuple[Int32Array, Int32Array]:
-        """``_visible_pairs`` in this thread."""
-        empty = np.zeros(0, dtype=np.int32)
-        if len(positions) == 0:
-            return empty, empty
-        ijk = self._grid.cells_of(positions)
-        # group by cell: one int64 key per cell (np.unique over rows is slow on small batches;
-        # the order of the groups does not matter, the pairs are unordered)
-        span = ijk.max(axis=0) - ijk.min(axis=0) + 1
-        rel = ijk - ijk.min(axis=0)
-        lin = (rel[:, 0] * span[1] + rel[:, 1]) * span[2] + rel[:, 2]
-        _, inverse = np.unique(lin, return_inverse=True)
-        order = np.argsort(inverse, kind="stable")
-        cuts = np.flatnonzero(np.diff(inverse[order])) + 1
-        d2max = self.d_max_m**2
-        buf_c: list[IntArray] = []
-        buf_s: list[IntArray] = []
-        n_buf = 0
-        out_c: list[Int32Array] = []
-        out_s: list[Int32Array] = []
-
-        def flush() -> None:
-            nonlocal n_buf
-            if not buf_c:
-                return
-            cand, samp = np.concatenate(buf_c), np.concatenate(buf_s)
-            buf_c.clear()
-            buf_s.clear()
-            n_buf = 0
-            keep = ~self._occ.blocked(np.take(positions, cand, axis=0),
-                                      np.take(self.targets, samp, axis=0))
-            out_c.append(cand[keep].astype(np.int32))
-            out_s.append(samp[keep].astype(np.int32))
-
-        for g in np.split(order, cuts):
-            near = self._grid.near_samples(ijk[g[0]])
-            if near.size == 0:
-                continue
-            pts = np.take(self.points, near, axis=0)
-            nrm = np.take(self.normals, near, axis=0)
-            step = max(1, 1_000_000 // near.size)  # (step, |near|, 3) temporaries
-            for c0 in range(0, len(g), step):
-                gc = g[c0 : c0 + step]
-                vec = positions[gc][:, None, :] - pts[None, :, :]  # s -> v
-                d2 = np.einsum("cnj,cnj->cn", vec, vec)
-                dots = np.einsum("cnj,nj->cn", vec, nrm)
-                ok = (d2 <= d2max) & (dots > self.cos_min * np.sqrt(d2))
-                ci, si = np.nonzero(ok)
-                buf_c.append(gc[ci])
-                buf_s.append(near[si])
-                n_buf += ci.size
-                if n_buf >= self.ray_batch:
-                    flush()
-        flush()
-        if not out_c:
-            return empty, empty
-        return np.concatenate(out_c), np.concatenate(out_s)
+    def _visible_pairs(self, positions: FloatArray) -> tuple[Int32Array, Int32Array]:
+        """All (position, sample) pairs of positions (m, 3) passing tests 1 to 3
+        (``planner.recon.visible_pairs.VisiblePairs.find``)."""
+        return self._pairs.find(positions)
 
     # ----------------------------------------------------------------- public API
     @staticmethod
@@ -353,51 +267,10 @@ class Visibility:
     def reference_visible(
         self, pos: ArrayLike, yaw_rad: float | None = None, pitch_rad: float | None = None
     ) -> IntArray:
-        """Obviously correct, slow delta(s, v): per-sample checks, Moller-Trumbore vs every face.
+        """Obviously correct, slow delta(s, v) (``planner.recon.visibility_reference``).
 
         With yaw and pitch None, only the direction-independent tests (as candidates_visible).
         """
-        v = _position(pos)
         tris = np.asarray(self.mesh.triangles, dtype=np.float64)
-        out = []
-        for i in range(self.n_samples):
-            s = self.points[i]
-            to_cam = v - s
-            dist = float(np.linalg.norm(to_cam))
-            if dist > self.d_max_m or dist == 0.0:
-                continue
-            if float(np.dot(self.normals[i], to_cam)) / dist <= self.cos_min:
-                continue
-            if (
-                yaw_rad is not None
-                and pitch_rad is not None
-                and not bool(self.camera.in_fov(v, yaw_rad, pitch_rad, s[None, :])[0])
-            ):
-                continue
-            if segment_hits_triangles(v, self.targets[i], tris):
-                continue
-            out.append(i)
-        return np.asarray(out, dtype=np.int64)
-
-
-def segment_hits_triangles(a: FloatArray, b: FloatArray, triangles: FloatArray) -> bool:
-    """Moller-Trumbore: does the open segment a -> b cross any triangle of (t, 3, 3)?"""
-    d = b - a
-    length = float(np.linalg.norm(d))
-    if length == 0.0 or len(triangles) == 0:
-        return False
-    d = d / length
-    v0, v1, v2 = triangles[:, 0], triangles[:, 1], triangles[:, 2]
-    e1 = v1 - v0
-    e2 = v2 - v0
-    pvec = np.cross(d, e2)
-    det = np.einsum("tj,tj->t", e1, pvec)
-    ok = np.abs(det) > 1e-12
-    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-    tvec = a - v0
-    u = np.einsum("tj,tj->t", tvec, pvec) * inv
-    qvec = np.cross(tvec, e1)
-    w = (qvec @ d) * inv
-    t = np.einsum("tj,tj->t", e2, qvec) * inv
-    hit = ok & (u >= 0) & (w >= 0) & (u + w <= 1) & (t > 1e-9) & (t < length)
-    return bool(hit.any())
+        return reference_visible(self.points, self.normals, self.targets, tris, self.camera,
+                                 _position(pos), yaw_rad, pitch_rad)

@@ -5,15 +5,17 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 import numpy as np
 from sim_helpers import GUARD_SCALE
 
-from fleet.link import FleetConfig, VehicleConfig
+from fleet.link import FleetConfig, VehicleConfig, VehicleLink
+from fleet.mission import MissionCore
 from fleet.params import FlightTolerances, SimParams
 from fleet.sim import SimFleet, sim_specs_for
+from fleet.stream import wait_for_condition
 from planner.io import Capture, Plan, VehiclePlan
 from planner.params import GeoOrigin, SafetyParams, VehicleLimits
 from planner.traj import min_jerk_through
@@ -90,13 +92,41 @@ def sim_for(plan: Plan, base_port: int, **kw: Any) -> Iterator[SimFleet]:
         fleet.stop()
 
 
-async def wait_for(cond: Any, timeout_s: float, step_s: float = 0.05) -> bool:
+async def wait_for(on: MissionCore | Iterable[VehicleLink], cond: Callable[[], bool],
+                   timeout_s: float) -> bool:
     """Until ``cond()``; False after ``GUARD_SCALE * timeout_s`` (a hang guard: ``timeout_s``
-    is what an idle machine needs, generously; sim_helpers.GUARD_SCALE)."""
-    loop = asyncio.get_running_loop()
-    end = loop.time() + GUARD_SCALE * timeout_s
-    while loop.time() < end:
-        if cond():
-            return True
-        await asyncio.sleep(step_s)
-    return bool(cond())
+    is what an idle machine needs, generously; sim_helpers.GUARD_SCALE).
+
+    ``on``: what ``cond`` reads. A mission: ``cond`` is checked again at every telemetry
+    arrival from its vehicles (``VehicleLink.add_waker``), at every event it emits
+    (``on_event``) and, for what its clocks drive (mission time, a ramp), at least every
+    ``tol.wait_recheck_s`` (as ``MissionCore.wait_until``). Vehicle links: at every telemetry
+    arrival from them. Nothing sleeps in a loop to look again."""
+    changed = asyncio.Event()
+    if isinstance(on, MissionCore):
+        links, recheck_s = list(on.vehicles.values()), on.tol.wait_recheck_s
+    else:
+        links, recheck_s = list(on), None
+
+    def wake(_event: object = None) -> None:
+        changed.set()
+
+    for v in links:
+        v.add_waker(changed)
+    if isinstance(on, MissionCore):
+        on.on_event.append(wake)
+    try:
+        return await wait_for_condition(cond, changed, GUARD_SCALE * timeout_s, recheck_s)
+    finally:
+        if isinstance(on, MissionCore):
+            on.on_event.remove(wake)
+        for v in links:
+            v.remove_waker(changed)
+
+
+async def fly_for(m: MissionCore, seconds: float) -> None:
+    """Until the mission clock ran ``seconds`` further (an observation window in mission time:
+    a loaded machine stretches it in wall time, not in what the fleet flew)."""
+    t_end_s = m.mission_time_s + seconds
+    assert await wait_for(m, lambda: m.mission_time_s >= t_end_s, 10.0 + 2.0 * seconds), \
+        f"the mission clock did not reach {t_end_s:.1f} s (at {m.mission_time_s:.1f} s)"

@@ -5,13 +5,13 @@ vehicle, so a flight on the simulated fleet stays short), its prepared scene, an
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import math
 from collections.abc import Coroutine
 from functools import lru_cache
 from typing import Any
 
 import numpy as np
+from fly_helpers import wait_for
 from scene_helpers import box_scene
 
 from planner.mission import drop_keepout
@@ -20,6 +20,10 @@ from planner.params import PlannerParams, ReplanParams
 LAUNCH = np.array([[-18.0, -18.0, 0.0], [0.0, -18.0, 0.0], [18.0, -18.0, 0.0]])
 #: the re-plan's searches kept short (test time; the default is 200 expansions per search),
 #: the coverage of the captures taken reported
+#: the operator of ``keep_resuming``: a refused resume is tried again this much later (its pace)
+OPERATOR_RETRY_S = 0.5
+#: how long one of its waits lasts before it looks again (it runs until cancelled)
+OPERATOR_WATCH_S = 600.0
 REPLAN = ReplanParams(search_max_expansions=12, coverage_done=True)
 
 
@@ -103,14 +107,29 @@ def keep_resuming(m: Any, resumes: list[float] | None = None) -> Coroutine[Any, 
     """The operator of the real-time re-plan flights: on a loaded machine the dead-man may hold
     the fleet (a ground stall); the operator resumes, as the README says, and nothing else is
     done for the fleet (the stall times are appended to ``resumes``). Cancel it to stop."""
+    def last() -> Any:
+        return next((e for e in reversed(m.events) if e.kind in (
+            "deadman_stall", "resumed", "resume_failed")), None)
+
+    def held() -> bool:
+        ev = last()
+        return m.phase == "paused" and ev is not None and ev.kind != "resumed"
+
     async def run() -> None:
         while True:
-            await asyncio.sleep(0.5)
-            last = next((e for e in reversed(m.events) if e.kind in (
-                "deadman_stall", "resumed", "resume_failed")), None)
-            if m.phase == "paused" and last is not None and last.kind != "resumed":
-                with contextlib.suppress(Exception):  # not yet resumable: try again
-                    m.resume()
-                    if resumes is not None:
-                        resumes.append(last.t_s)
+            # woken by the mission's events and telemetry (fly_helpers.wait_for); the guard
+            # only bounds one wait: the operator stays until cancelled
+            if not await wait_for(m, held, OPERATOR_WATCH_S):
+                continue
+            ev = last()
+            try:
+                m.resume()
+            except Exception:  # not yet resumable: the operator tries again at its own pace
+                await asyncio.sleep(OPERATOR_RETRY_S)
+                continue
+            if resumes is not None and ev is not None:
+                resumes.append(ev.t_s)
+            # until the resume ended (resumed, or failed: the loop looks again)
+            await wait_for(m, lambda ev=ev: last() is not ev or m.phase != "paused",
+                           OPERATOR_WATCH_S)
     return run()

@@ -7,14 +7,13 @@ import contextlib
 import itertools
 import os
 import socket
-import time
 from collections.abc import AsyncGenerator, Awaitable, Callable
 from typing import Any, TypeVar
 
 import numpy as np
 
 from fleet.params import SimParams
-from fleet.sim import Autopilot, ParamStore, Setpoint
+from fleet.sim import Autopilot, ParamStore, Setpoint, SimFleet
 
 #: hang guards (the ``timeout_s`` of the waits below, of fly_helpers.wait_for and of the flight
 #: tests' process waits) are this many times what an idle machine needs: two busy loops beside
@@ -162,16 +161,21 @@ async def until(stream: AsyncGenerator[T, None], pred: Callable[[T], bool], time
         await stream.aclose()
 
 
-async def wait_for(predicate: Any, timeout_s: float, what: str, every_s: float = 0.1) -> Any:
-    """Await ``predicate()`` (async) until truthy; raise AssertionError naming ``what`` after
-    ``GUARD_SCALE * timeout_s`` (``timeout_s``: what an idle machine needs, generously). Only
-    for the simulator's own state (its clock, its link counters), which sends no event: what
-    the vehicle reports over MAVLink is awaited with ``until``."""
-    deadline = time.monotonic() + GUARD_SCALE * timeout_s
-    last = None
-    while time.monotonic() < deadline:
-        last = await predicate()
-        if last:
-            return last
-        await asyncio.sleep(every_s)
-    raise AssertionError(f"timed out waiting for {what} (last: {last!r})")
+async def wait_for(fleet: SimFleet, pred: Callable[[], bool], timeout_s: float,
+                   what: str) -> None:
+    """Until ``pred()`` holds for the simulator's own state (its clock, its link counters: what
+    MAVLink does not report; what the vehicle reports is awaited with ``until``): re-checked
+    after every pass of a vehicle thread (``SimFleet.wait_until``, in a worker thread, so the
+    event loop and MAVSDK run meanwhile). AssertionError naming ``what`` after
+    ``GUARD_SCALE * timeout_s`` (``timeout_s``: what an idle machine needs, generously)."""
+    if not await asyncio.to_thread(fleet.wait_until, pred, GUARD_SCALE * timeout_s):
+        raise AssertionError(f"timed out waiting for {what}")
+
+
+async def sim_seconds(fleet: SimFleet, vehicle: int | str, seconds: float) -> None:
+    """Until ``seconds`` of the simulated vehicle's own time passed (an observation window on
+    the simulator's clock: a loaded machine stretches it in wall time, not in vehicle time)."""
+    v = fleet.vehicle(vehicle)
+    t_end_s = v.t + seconds
+    await wait_for(fleet, lambda: v.t >= t_end_s, 10.0 + 2.0 * seconds,
+                   f"{seconds} s of {v.id}'s simulated time")

@@ -81,15 +81,15 @@ def test_a_replan_from_the_planning_process_is_spliced_in_without_a_jump() -> No
             sampler = asyncio.create_task(sample())
             op = asyncio.create_task(keep_resuming(m))
             try:
-                assert await wait_for(lambda: m.mission_time_s >= T_LINK_DROP_S or task.done(),
-                                      60.0)
+                assert await wait_for(m, lambda: m.mission_time_s >= T_LINK_DROP_S
+                                      or task.done(), 60.0)
                 sim.vehicle("uav2").link_drop(100_000.0)  # for good
-                assert await wait_for(lambda: replanned() is not None or task.done(), 60.0)
+                assert await wait_for(m, lambda: replanned() is not None or task.done(), 60.0)
                 ev = replanned()
                 if ev is not None and ev.kind == "replanned":
                     t_end = ev.data["t_splice_s"] + AFTER_SPLICE_S
-                    assert await wait_for(lambda: m.mission_time_s >= t_end or task.done(),
-                                          60.0)
+                    assert await wait_for(m, lambda: m.mission_time_s >= t_end
+                                          or task.done(), 60.0)
                     if not task.done():
                         await m.land()  # the splice is what this flight shows
                 return await asyncio.wait_for(task, 180.0)

@@ -29,6 +29,7 @@ from fly_helpers import (
     FAST_SIM,
     QUICK_SIM,
     fleet_for,
+    fly_for,
     launch_points,
     safety,
     sim_for,
@@ -52,7 +53,8 @@ async def _start(m: FleetMission) -> asyncio.Task[Any]:
     await m.connect()
     await m.preflight()
     task = asyncio.create_task(m.run())
-    assert await wait_for(lambda: m.phase == "executing" or task.done(), 60.0)  # x GUARD_SCALE
+    # (x GUARD_SCALE)
+    assert await wait_for(m, lambda: m.phase == "executing" or task.done(), 60.0)
     assert m.phase == "executing", m.phase
     return task
 
@@ -111,14 +113,15 @@ def test_link_drop_pauses_the_fleet_and_the_link_comes_back() -> None:
 
         async def main() -> Any:
             task = await _start(m)
-            await asyncio.sleep(2.0)
+            await fly_for(m, 2.0)
             sim.vehicle("uav1").link_drop(3.0)  # no UDP in either direction
-            assert await wait_for(lambda: _first(m, "link_lost") is not None, 10.0)
+            assert await wait_for(m, lambda: _first(m, "link_lost") is not None, 10.0)
             ev = _first(m, "link_lost")
             assert ev is not None and ev.vehicle_id == "uav1"
             assert m.phase == "paused" and m.clock.paused
-            assert await wait_for(lambda: m.clock.stopped, 10.0)
-            assert await wait_for(lambda: _first(m, "link_regained") is not None, 15.0)
+            assert await wait_for(m, lambda: m.clock.stopped, 10.0)
+            assert await wait_for(m, lambda: _first(m, "link_regained") is not None,
+                                  15.0)
             return await _land_and_finish(m, task)
 
         res = asyncio.run(main())
@@ -142,19 +145,21 @@ def test_event_loop_stalls_bridge_then_hold_through_the_deadman_thread() -> None
         stalled = threading.Event()
         stop = threading.Event()
 
-        def watch() -> None:  # ground truth, outside the event loop
-            while not stop.is_set():
+        def watch() -> None:  # ground truth, outside the event loop, after every sim pass
+            def look() -> bool:
                 if stalled.is_set():
                     held_in_stall.update(vid for vid in ("uav1", "uav2") if sim.vehicle(
                         vid).true_state().mode is Px4Mode.LOITER)
-                stop.wait(0.01)
+                return stop.is_set()
+
+            sim.wait_until(look, GUARD_SCALE * 120.0)
 
         async def main() -> Any:
             spy = SetpointSpy(sim.vehicle("uav1").ap)
             task = await _start(m)
-            await asyncio.sleep(1.0)
+            await fly_for(m, 1.0)
             short_stall_moves_setpoints(m, spy)
-            await asyncio.sleep(1.0)
+            await fly_for(m, 1.0)
             assert m.phase == "executing" and _first(m, "deadman") is None
             th = threading.Thread(target=watch, daemon=True)
             th.start()
@@ -164,10 +169,11 @@ def test_event_loop_stalls_bridge_then_hold_through_the_deadman_thread() -> None
             stop.set()
             th.join()
             assert held_in_stall == {"uav1", "uav2"}, held_in_stall  # held during the stall
-            assert await wait_for(lambda: _first(m, "deadman") is not None, 10.0)
+            assert await wait_for(m, lambda: _first(m, "deadman") is not None, 10.0)
             assert m.phase == "paused"
             m.resume()
-            assert await wait_for(lambda: m.phase == "executing" and m.clock.rate > 0.5, 20.0)
+            assert await wait_for(m, lambda: m.phase == "executing" and m.clock.rate > 0.5,
+                                  20.0)
             return await _land_and_finish(m, task)
 
         res = asyncio.run(main())

@@ -17,7 +17,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -40,19 +39,6 @@ def _events(root: Path) -> list[dict[str, object]]:
     for f in root.glob("*/events.jsonl"):
         out += [json.loads(x) for x in f.read_text().splitlines() if x.strip()]
     return out
-
-
-def _wait(cond: object, timeout_s: float, step_s: float = 0.02) -> bool:
-    """Until ``cond()``; False after ``GUARD_SCALE * timeout_s`` (a hang guard). Only for the
-    simulated vehicles' own state while ``fly`` is frozen (the simulator, in this process, sends
-    the test no event, and a frozen ``fly`` writes nothing): what ``fly`` does is awaited on
-    its writes (``FileEvents``)."""
-    end = time.monotonic() + GUARD_SCALE * timeout_s
-    while time.monotonic() < end:
-        if cond():  # type: ignore[operator]
-            return True
-        time.sleep(step_s)
-    return bool(cond())  # type: ignore[operator]
 
 
 def _ask(path: Path, line: str) -> str:
@@ -121,10 +107,10 @@ def test_frozen_fly_holds_then_resumes_from_socket_and_sigterm_lands(tmp_path: P
                             assert st.failsafe == "offboard loss", st.failsafe
                     return len(held) == len(vids)
 
-                assert _wait(all_held, 10.0, 0.005), held
+                assert sim.wait_until(all_held, GUARD_SCALE * 10.0), held
                 # frozen for 3 s of simulated time past the last setpoint
-                assert _wait(lambda: sim.vehicle("uav1").true_state().t_s -
-                             _sp_last_t(sim, "uav1") > 3.0, 10.0)
+                assert sim.wait_until(lambda: sim.vehicle("uav1").true_state().t_s -
+                                      _sp_last_t(sim, "uav1") > 3.0, GUARD_SCALE * 10.0)
             finally:
                 proc.send_signal(signal.SIGCONT)
             print(f"frozen ground: Hold {held} s after the last setpoint (simulated time)")
@@ -149,8 +135,8 @@ def test_frozen_fly_holds_then_resumes_from_socket_and_sigterm_lands(tmp_path: P
             proc.send_signal(signal.SIGTERM)  # like Ctrl-C: pause and Hold
             assert fly_wrote.wait(lambda: any(e["kind"] == "hold" for e in _events(missions)),
                                   GUARD_SCALE * 10.0)
-            assert _wait(lambda: all(sim.vehicle(v).true_state().mode is Px4Mode.LOITER
-                                     for v in vids), 5.0)
+            assert sim.wait_until(lambda: all(sim.vehicle(v).true_state().mode is
+                                              Px4Mode.LOITER for v in vids), GUARD_SCALE * 5.0)
             proc.send_signal(signal.SIGTERM)  # again: land
             proc.communicate(timeout=GUARD_SCALE * 90)
         finally:

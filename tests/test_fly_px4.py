@@ -158,7 +158,7 @@ async def _ground(vehicles: list[Vehicle]) -> None:
     starts from the ground (PX4 keeps running for the module)."""
     air = [v for v in vehicles if v.in_air and v.link_ok]
     await asyncio.gather(*(v.land() for v in air), return_exceptions=True)
-    await wait_for(lambda: all(not v.armed for v in vehicles if v.link_ok), 60.0, 0.2)
+    await wait_for(vehicles, lambda: all(not v.armed for v in vehicles if v.link_ok), 60.0)
 
 
 def _kinds(m: FleetMission) -> list[str]:
@@ -166,8 +166,8 @@ def _kinds(m: FleetMission) -> list[str]:
 
 
 async def _wait_disarmed(m: FleetMission, timeout_s: float = 60.0) -> bool:
-    return await wait_for(lambda: all(not v.armed and not v.in_air
-                                      for v in m.vehicles.values()), timeout_s, 0.2)
+    return await wait_for(m, lambda: all(not v.armed and not v.in_air
+                                         for v in m.vehicles.values()), timeout_s)
 
 
 def test_px4_nominal_mission_all_virtual_captures(rig: Rig) -> None:
@@ -205,20 +205,20 @@ def test_px4_second_mission_pause_resume_abort_returns_and_lands(rig: Rig) -> No
     async def main() -> Any:
         try:
             await m.connect()
-            await wait_for(lambda: all(v.flight_mode != "UNKNOWN"
-                                       for v in m.vehicles.values()), STEP_GUARD_S)
+            await wait_for(m, lambda: all(v.flight_mode != "UNKNOWN"
+                                          for v in m.vehicles.values()), STEP_GUARD_S)
             was_offboard = [v.id for v in m.vehicles.values() if v.flight_mode == "OFFBOARD"]
             await m.preflight()
             task = asyncio.create_task(m.run())
-            assert await wait_for(lambda: m.phase == "executing" or task.done(), 60.0)
+            assert await wait_for(m, lambda: m.phase == "executing" or task.done(), 60.0)
             await asyncio.sleep(2.0)
             m.pause("test")
-            assert await wait_for(lambda: m.clock.stopped, STEP_GUARD_S)
+            assert await wait_for(m, lambda: m.clock.stopped, STEP_GUARD_S)
             tau = m.clock.state().tau_s
             await asyncio.sleep(1.5)
             assert m.clock.state().tau_s == pytest.approx(tau)
             m.resume()
-            assert await wait_for(lambda: m.phase == "executing", STEP_GUARD_S)
+            assert await wait_for(m, lambda: m.phase == "executing", STEP_GUARD_S)
             await asyncio.sleep(1.5)
             await m.abort()
             res = await asyncio.wait_for(task, 120.0)
@@ -254,24 +254,25 @@ def test_px4_link_loss_and_operator_mode_switch_pause_then_land(rig: Rig) -> Non
             await asyncio.gather(*(v.set_param("COM_OF_LOSS_T", 5.0, "float")
                                    for v in m.vehicles.values()))
             task = asyncio.create_task(m.run())
-            assert await wait_for(lambda: m.phase == "executing" or task.done(), 60.0)
+            assert await wait_for(m, lambda: m.phase == "executing" or task.done(), 60.0)
             await asyncio.sleep(1.0)
             rig.relay.blocked = True
-            assert await wait_for(lambda: "link_lost" in _kinds(m), STEP_GUARD_S)
+            assert await wait_for(m, lambda: "link_lost" in _kinds(m), STEP_GUARD_S)
             seen["paused"] = m.phase == "paused"
             await asyncio.sleep(1.0)
             rig.relay.blocked = False
-            assert await wait_for(lambda: "link_regained" in _kinds(m), STEP_GUARD_S)
+            assert await wait_for(m, lambda: "link_regained" in _kinds(m), STEP_GUARD_S)
             m.resume()
-            assert await wait_for(lambda: m.phase == "executing", STEP_GUARD_S)
+            assert await wait_for(m, lambda: m.phase == "executing", STEP_GUARD_S)
             # an operator switches uav2 to Hold (PX4's own commander, as from a GCS)
             k = INSTANCE_BASE + 1
             client = rig.px4.run_dir / "px4-build" / "bin" / "px4-commander"
             exe = client if client.exists() else rig.px4.build / "bin" / "px4-commander"
             subprocess.run([str(exe), "--instance", str(k), "mode", "auto:loiter"],
                            capture_output=True, timeout=10, check=False)
-            assert await wait_for(lambda: any(e.kind == "left_offboard" and e.vehicle_id == "uav2"
-                                              for e in m.events), STEP_GUARD_S)
+            assert await wait_for(m, lambda: any(e.kind == "left_offboard" and
+                                                 e.vehicle_id == "uav2" for e in m.events),
+                                  STEP_GUARD_S)
             await asyncio.sleep(1.0)
             seen["uav2_mode"] = m.vehicles["uav2"].flight_mode
             with pytest.raises(Exception, match="cannot resume"):
@@ -314,7 +315,7 @@ async def _land_what_flies(rig: Rig) -> None:
     vs = [Vehicle(vc, _tol()) for vc in rig.fleet.vehicles]
     try:
         await asyncio.gather(*(v.connect() for v in vs), return_exceptions=True)
-        await wait_for(lambda: all(v.flight_mode != "UNKNOWN" for v in vs), STEP_GUARD_S)
+        await wait_for(vs, lambda: all(v.flight_mode != "UNKNOWN" for v in vs), STEP_GUARD_S)
         await _ground(vs)
     finally:
         await asyncio.gather(*(v.close() for v in vs), return_exceptions=True)

@@ -23,7 +23,7 @@ from fleet.stream import raise_other_threads, raise_thread_priority, restore_oth
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import QUICK_SIM, fleet_for, safety, sim_for, synthetic_plan, tolerances
-from sim_helpers import free_base_port
+from sim_helpers import free_base_port, wait_for
 
 pytestmark = pytest.mark.skipif(not hasattr(os, "sched_getscheduler"), reason="Linux only")
 
@@ -48,11 +48,10 @@ def test_packed_setpoint_sent_with_the_gil_held_arrives_like_the_bindings_call()
                     sp = gen.hold_at(pos_enu, 0.3 * (k + 1))
                     send(sp)
                     assert v.setpoints_sent == k + 1
-                    deadline = asyncio.get_running_loop().time() + 10.0
-                    while ap.offboard_sp is None or not np.allclose(
-                            ap.offboard_sp.pos_ned, sp.pos_ned.astype(np.float32), atol=1e-5):
-                        assert asyncio.get_running_loop().time() < deadline, "not received"
-                        await asyncio.sleep(0.02)
+                    want_ned = sp.pos_ned.astype(np.float32)
+                    await wait_for(sim, lambda want_ned=want_ned: ap.offboard_sp is not None
+                                   and np.allclose(ap.offboard_sp.pos_ned, want_ned, atol=1e-5),
+                                   10.0, "the setpoint")
                     got.append(np.r_[ap.offboard_sp.pos_ned, ap.offboard_sp.yaw_rad,
                                      np.float32(sp.yaw_deg)])
             finally:

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from sim_helpers import free_base_port
+from sim_helpers import GUARD_SCALE, free_base_port
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink2
@@ -377,17 +377,26 @@ def test_garbage_and_malformed_commands_do_not_hurt(gcs_fleet) -> None:  # type:
     assert not fleet.errors
 
 
+# passes of a vehicle thread (each: its physics steps due, its socket) watched with the clock
+# standing still: the vehicle had that many chances to step
+_IDLE_PASSES = 50
+
+
+def _passes(fleet: SimFleet, n: int) -> None:
+    """Until the vehicle threads made ``n`` more passes (a hang guard, not a bound)."""
+    p0 = fleet.passes
+    assert fleet.wait_until(lambda: fleet.passes >= p0 + n, GUARD_SCALE * 30.0)
+
+
 def test_injected_clock_and_speed_drive_simulated_time() -> None:
     now = [100.0]
     fleet = SimFleet(sim_specs_for(np.zeros((1, 3)), GeoOrigin()), base_port=free_base_port(1),
                      clock=lambda: now[0])
     with fleet:
-        time.sleep(0.3)
+        _passes(fleet, _IDLE_PASSES)
         assert fleet.vehicle(1).t == 0.0  # the clock stands still: so does the vehicle
         now[0] += 1.5
-        deadline = time.monotonic() + 30.0  # a hang guard
-        while fleet.vehicle(1).t < 1.49 and time.monotonic() < deadline:
-            time.sleep(0.02)
+        assert fleet.wait_until(lambda: fleet.vehicle(1).t >= 1.49, GUARD_SCALE * 30.0)
         assert fleet.vehicle(1).t == pytest.approx(1.5, abs=0.011)
     # speed 4 on the same injected clock: 0.5 s of it is 2 s of simulated time (whether the
     # physics keeps up with the wall clock at x4 is a matter of CPU, not asserted here)
@@ -395,10 +404,8 @@ def test_injected_clock_and_speed_drive_simulated_time() -> None:
     fast = SimFleet(sim_specs_for(np.zeros((1, 3)), GeoOrigin()), base_port=free_base_port(1),
                     clock=lambda: now[0], speed=4.0)
     with fast:
-        time.sleep(0.3)
+        _passes(fast, _IDLE_PASSES)
         assert fast.vehicle(1).t == 0.0
         now[0] += 0.5
-        deadline = time.monotonic() + 30.0  # a hang guard
-        while fast.vehicle(1).t < 1.99 and time.monotonic() < deadline:
-            time.sleep(0.02)
+        assert fast.wait_until(lambda: fast.vehicle(1).t >= 1.99, GUARD_SCALE * 30.0)
         assert fast.vehicle(1).t == pytest.approx(2.0, abs=0.011)

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from sim_helpers import GUARD_SCALE, connect, free_base_port, until, wait_for
+from sim_helpers import GUARD_SCALE, connect, free_base_port, sim_seconds, until, wait_for
 
 from fleet.params import SimParams
 from fleet.sim import Px4Mode, SimFleet, sim_specs_for
@@ -100,10 +100,9 @@ async def _fly_three_scenario(fleet: SimFleet, systems: dict) -> None:
     # waits (a fixed 0.3 s wall sleep was too short on a loaded machine: it climbed to 2.5 m)
     t_written = max(fleet.vehicle(i).t for i in systems)
 
-    async def navigator_updated() -> bool:
-        return all(fleet.vehicle(i).t > t_written + NAV_PARAM_INTERVAL_S for i in systems)
-
-    await wait_for(navigator_updated, 10.0, "a navigator parameter update on every vehicle")
+    await wait_for(fleet, lambda: all(fleet.vehicle(i).t > t_written + NAV_PARAM_INTERVAL_S
+                                      for i in systems), 10.0,
+                   "a navigator parameter update on every vehicle")
     for i in systems:
         await act[i].arm()
         await act[i].takeoff()
@@ -175,7 +174,7 @@ async def _camera_and_gimbal(fleet: SimFleet, system: object, tel: TelemetryAsyn
 
     task = asyncio.ensure_future(listen())
     try:
-        await asyncio.sleep(0.2)
+        await asyncio.sleep(0)  # the generator's first step subscribes (as sim_helpers.until)
         pos = await tel.position()
         await cam.take_photo(100)
         info = await asyncio.wait_for(got.get(), 5.0)
@@ -229,31 +228,27 @@ async def _link_drop_scenario(fleet: SimFleet, s: object) -> None:
     await until(tel.subscribe_health(), lambda h: bool(h.is_armable), 10.0, "health", tel.health)
     await par.set_param_int("COM_OBL_RC_ACT", 5)
     await act.set_takeoff_altitude(3.0)
-    await asyncio.sleep(0.3)
+    v = fleet.vehicle(1)
+    t_written = v.t  # the navigator takes it at its next parameter update (as above)
+    await wait_for(fleet, lambda: v.t > t_written + NAV_PARAM_INTERVAL_S, 10.0,
+                   "a navigator parameter update")
     await act.arm()
     await act.takeoff()
     await _mode_is(tel, FlightMode.HOLD, 15.0, "hover", min_alt=2.6)
     await _stream_then_start(off, PositionNedYaw(0.0, 0.0, -3.0, 0.0))
     await _mode_is(tel, FlightMode.OFFBOARD, 3.0, "offboard")
-    v = fleet.vehicle(1)
     v.link_drop(2.0)
     with v.lock:  # the vehicle sends under its lock: nothing is half sent
         sent0, t_drop = v.link.sent, v.t
 
-    async def sim_time_past(t_s: float) -> bool:
-        return v.t >= t_s
-
-    async def sent_more() -> bool:
-        return v.link.sent > sent0
-
-    await wait_for(lambda: sim_time_past(t_drop + 1.0), 30.0, "1 s of simulated time")
+    await wait_for(fleet, lambda: v.t >= t_drop + 1.0, 30.0, "1 s of simulated time")
     with v.lock:
         assert v.link.sent == sent0 and v.link.dropped  # nothing leaves while the link is down
-    await wait_for(sent_more, 30.0, "link back after the drop")
+    await wait_for(fleet, lambda: v.link.sent > sent0, 30.0, "link back after the drop")
     # setpoints stopped arriving for 2 s > COM_OF_LOSS_T: Hold, and it stays in Hold
     await _mode_is(tel, FlightMode.HOLD, 15.0, "hold after offboard loss")
     assert v.true_state().mode is Px4Mode.LOITER and v.true_state().failsafe == "offboard loss"
-    await asyncio.sleep(0.5)
+    await sim_seconds(fleet, 1, 0.5)  # and stays there
     assert await tel.flight_mode() == FlightMode.HOLD
     # back to offboard on request (MAVSDK stopped streaming when it saw Hold: stream again),
     # then an operator switch to Position is kept
@@ -261,7 +256,7 @@ async def _link_drop_scenario(fleet: SimFleet, s: object) -> None:
     await _mode_is(tel, FlightMode.OFFBOARD, 3.0, "offboard again")
     v.operator_mode("posctl")
     await _mode_is(tel, FlightMode.POSCTL, 3.0, "operator position mode")
-    await asyncio.sleep(1.2)
+    await sim_seconds(fleet, 1, 1.2)
     assert await tel.flight_mode() == FlightMode.POSCTL  # MAVSDK still streams; no return
     await off.stop()
     await act.land()

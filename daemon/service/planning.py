@@ -20,6 +20,7 @@ import logging
 import multiprocessing as mp
 import os
 import queue as queue_mod
+import select
 import signal
 import threading
 import time
@@ -34,7 +35,7 @@ from daemon.errors import DaemonError
 log = logging.getLogger(__name__)
 
 DEFAULT_WORKER = "daemon.service.planning:plan_in_worker"
-PARENT_WATCH_S = 0.5  # how often the worker looks whether the daemon is still its parent
+PARENT_WATCH_S = 0.5  # without pidfds: how often a worker looks whether its parent lives
 PROGRESS_POLL_S = 0.1  # the loop side reads the progress queue at 10 Hz
 KILL_JOIN_S = 2.0  # per worker process stopped by ``kill``
 
@@ -67,7 +68,8 @@ def _init_worker(q: Any, parent_pid: int) -> None:
 
     A SIGKILLed daemon cannot stop its pool, so the worker watches for it: Linux
     ``PR_SET_PDEATHSIG`` (SIGKILL when the parent dies) and, everywhere, a thread that exits the
-    process once its parent pid changes (re-parented to init).
+    process once its parent exited (woken by a pidfd of the parent; where there is none, by
+    its parent pid changing: re-parented to init).
     """
     global _progress_queue
     _progress_queue = q
@@ -79,8 +81,14 @@ def _init_worker(q: Any, parent_pid: int) -> None:
         os._exit(0)
 
     def watch() -> None:
-        while os.getppid() == parent_pid:
-            time.sleep(PARENT_WATCH_S)
+        try:  # Linux >= 5.3: a pidfd of the parent turns readable when it exits
+            fd = os.pidfd_open(parent_pid)
+        except (AttributeError, OSError):  # elsewhere: look again every PARENT_WATCH_S
+            while os.getppid() == parent_pid:
+                time.sleep(PARENT_WATCH_S)
+            os._exit(0)
+        if os.getppid() == parent_pid:  # (else it died before the pidfd: a reused pid)
+            select.select([fd], [], [])
         os._exit(0)
 
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()

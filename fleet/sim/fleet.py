@@ -9,6 +9,11 @@ services; a thread more than ``MAX_LAG_S`` behind (a starved machine) skips ahea
 Determinism: every vehicle's noise comes from ``SeedSequence([seed, system_id])``; given the same
 sequence of received messages per physics step the trajectory is the same (real-time scheduling
 decides which step a datagram lands in).
+
+Waiting on the simulated vehicles' own state (their mode, their clock, what they received):
+``wait_until(pred, timeout_s)`` re-checks ``pred`` after every pass of a vehicle thread (its
+physics steps, its faults, its socket service); ``passes`` counts those passes. Nothing needs to
+sleep in a loop to look again.
 """
 
 from __future__ import annotations
@@ -83,6 +88,8 @@ class SimFleet:
         self.vehicles: list[SimVehicle] = []
         self._threads: list[threading.Thread] = []
         self._stop = threading.Event()
+        self._passed = threading.Condition()  # notified after every vehicle thread's pass
+        self._passes = 0
         self._thread_errors: list[BaseException] = []
         known = {s.id for s in specs} | {str(s.system_id) for s in specs}
         for f in self._faults:
@@ -150,6 +157,24 @@ class SimFleet:
         """Block until stop() is called (or the timeout passes); True if stopped."""
         return self._stop.wait(timeout_s)
 
+    @property
+    def passes(self) -> int:
+        """Passes of the vehicle threads so far (each: physics steps, faults, socket service)."""
+        return self._passes
+
+    def wait_until(self, pred: Callable[[], bool], timeout_s: float) -> bool:
+        """Block until ``pred()`` (True) or ``timeout_s`` of the real clock passed (False).
+        ``pred`` is checked now and after every pass of any vehicle thread, in the caller's
+        thread (it may read ``true_state()``; it must not wait on the simulator). From an
+        event loop: ``await asyncio.to_thread(fleet.wait_until, pred, timeout_s)``."""
+        with self._passed:
+            return self._passed.wait_for(pred, timeout_s)
+
+    def _pass_done(self) -> None:
+        with self._passed:
+            self._passes += 1
+            self._passed.notify_all()
+
     # ------------------------------------------------------------------ the loop
     def _run(self, v: SimVehicle, faults: list[FaultSpec]) -> None:
         dt = 1.0 / self.params.physics_rate_hz
@@ -175,6 +200,7 @@ class SimFleet:
                     log.warning("%s: fault %s %s at t=%.1f s", v.id, f.kind, f.arg, v.t)
                     f.apply(v)
                 v.service()
+                self._pass_done()
                 wake = t0 + (steps + 1) * dt / self.speed
                 timeout = max(0.0, wake - self.clock())
                 if timeout > 0:

@@ -2,6 +2,7 @@
 # Bootstraps a virtual environment in .venv (once per pyproject.toml change) and runs
 #   deploy/dev.sh demo [ARGS]   the embedded demo (reconfleet demo)
 #   deploy/dev.sh test [ARGS]   ruff, mypy and the test suite
+#   deploy/dev.sh faces [--check]  rewrite the subpackages' public faces (deploy/faces.py)
 #   deploy/dev.sh ARGS...       any reconfleet subcommand
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -22,12 +23,14 @@ case "$cmd" in
   demo) exec "$venv/bin/reconfleet" demo "$@" ;;
   test)
     cd "$root"
-    "$venv/bin/ruff" check planner fleet daemon tests bench
+    "$venv/bin/ruff" check planner fleet daemon tests bench deploy
     "$venv/bin/mypy"
+    "$venv/bin/mypy" --strict deploy/faces.py
     # flights and daemon runs mostly wait on real time: test files run in parallel workers
     # (one file per worker at a time, so a file's fixtures and PX4 instances stay its own;
     # tests/conftest.py: the files whose tests are independent flights are spread by test)
     exec "$venv/bin/pytest" -n "${RECONFLEET_TEST_WORKERS:-3}" --dist loadgroup "$@"
     ;;
+  faces) exec "$venv/bin/python" "$root/deploy/faces.py" "$root" "$@" ;;
   *) exec "$venv/bin/reconfleet" "$cmd" "$@" ;;
 esac

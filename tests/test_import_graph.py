@@ -212,7 +212,7 @@ def test_other_packages_are_imported_through_their_faces(
     known, _ = graph
     bad = internals_used(known)
     assert not bad, ("imports of another package's internals (use its face, the subpackage's "
-                     "__init__; /work/wt/faces.py rewrites them):\n" + "\n".join(bad))
+                     "__init__; `bash deploy/dev.sh faces` rewrites them):\n" + "\n".join(bad))
 
 
 def test_the_checker_finds_an_import_of_internals(tmp_path: Path) -> None:

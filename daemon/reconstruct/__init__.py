@@ -8,8 +8,8 @@ Modules: ``views`` (poses, intrinsics), ``texture`` + ``render`` (photos), ``spa
 time and memory), ``source`` (plan file or mission directory).
 """
 
-# The public face of daemon.reconstruct: written by faces.py (kept outside the repository); re-run
-# it instead of editing what follows the docstring.
+# The public face of daemon.reconstruct: written by deploy/faces.py (bash deploy/dev.sh faces);
+# re-run it instead of editing what follows the docstring.
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any

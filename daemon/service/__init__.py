@@ -5,8 +5,8 @@ Modules: command_gate, flight_gate, fly_runner, mission_context, mission_ops, pe
 planning, planning_ops, publishing, recovery, replan_ops, security, service, state, zenoh_iface.
 """
 
-# The public face of daemon.service: written by faces.py (kept outside the repository); re-run
-# it instead of editing what follows the docstring.
+# The public face of daemon.service: written by deploy/faces.py (bash deploy/dev.sh faces);
+# re-run it instead of editing what follows the docstring.
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any

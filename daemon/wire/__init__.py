@@ -4,8 +4,8 @@ models, the payload builders and the commands.
 Modules: commands, models, payloads.
 """
 
-# The public face of daemon.wire: written by faces.py (kept outside the repository); re-run
-# it instead of editing what follows the docstring.
+# The public face of daemon.wire: written by deploy/faces.py (bash deploy/dev.sh faces);
+# re-run it instead of editing what follows the docstring.
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any

@@ -6,8 +6,8 @@ gimbal), telemetry (the ground side's telemetry store, shared with the in-proces
 fleet.sim.inprocess), config, mavsdk_runtime, px4_rules.
 """
 
-# The public face of fleet.link: written by faces.py (kept outside the repository); re-run
-# it instead of editing what follows the docstring.
+# The public face of fleet.link: written by deploy/faces.py (bash deploy/dev.sh faces);
+# re-run it instead of editing what follows the docstring.
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any

@@ -4,8 +4,8 @@ Modules: captures, commands, connect, core, dropout, fleet_mission, handle, phas
 recovery, rejoin, report, sequence, sorties, state, types, vehicle_run, watch.
 """
 
-# The public face of fleet.mission: written by faces.py (kept outside the repository); re-run
-# it instead of editing what follows the docstring.
+# The public face of fleet.mission: written by deploy/faces.py (bash deploy/dev.sh faces);
+# re-run it instead of editing what follows the docstring.
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any

@@ -3,8 +3,8 @@
 Modules: deadman, monitor, plan_gate, preflight.
 """
 
-# The public face of fleet.safety: written by faces.py (kept outside the repository); re-run
-# it instead of editing what follows the docstring.
+# The public face of fleet.safety: written by deploy/faces.py (bash deploy/dev.sh faces);
+# re-run it instead of editing what follows the docstring.
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any

@@ -13,7 +13,7 @@ with grep); everything else is fleet.sim's own (import it from its module inside
 Names load on first use.
 """
 
-# The public face of fleet.sim, kept narrow by hand (see above): faces.py would list every
+# The public face of fleet.sim, kept narrow by hand (see above): deploy/faces.py would list every
 # public name of every module here.
 from __future__ import annotations
 

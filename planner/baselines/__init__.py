@@ -3,8 +3,8 @@
 Modules: oblique, paper.
 """
 
-# The public face of planner.baselines: written by faces.py (kept outside the repository); re-run
-# it instead of editing what follows the docstring.
+# The public face of planner.baselines: written by deploy/faces.py (bash deploy/dev.sh faces);
+# re-run it instead of editing what follows the docstring.
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any

@@ -5,8 +5,8 @@ Modules: balance, completion, flyable, legs, outer_loop, prep, replan, separatio
 track.
 """
 
-# The public face of planner.mission: written by faces.py (kept outside the repository); re-run
-# it instead of editing what follows the docstring.
+# The public face of planner.mission: written by deploy/faces.py (bash deploy/dev.sh faces);
+# re-run it instead of editing what follows the docstring.
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any

@@ -6,8 +6,8 @@ visibility (delta's caches and queries; its batch pass visible_pairs over sample
 occlusion; its reference twin visibility_reference).
 """
 
-# The public face of planner.recon: written by faces.py (kept outside the repository); re-run
-# it instead of editing what follows the docstring.
+# The public face of planner.recon: written by deploy/faces.py (bash deploy/dev.sh faces);
+# re-run it instead of editing what follows the docstring.
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any

@@ -29,7 +29,6 @@ import numpy as np
 import yaml
 
 from daemon.cli.processes import free_tcp_port, free_udp_base  # noqa: F401
-from daemon.cli.processes import wait_until as _wait_until
 from fleet.sim.profiles import QUICK_CLIMB_MPS, QUICK_LAND_MPS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -337,8 +336,17 @@ def alive(pid: int) -> bool:
 
 
 def wait_until(cond: Any, timeout_s: float, step_s: float = 0.05) -> bool:
-    """daemon.cli.processes.wait_until, polling every 50 ms by default."""
-    return _wait_until(cond, timeout_s, step_s)
+    """Until ``cond()``; False after ``timeout_s``. A poll (every ``step_s``): left for the
+    conditions that query the daemon over zenoh (``c.status()``) or read another process's
+    state, which send this process no event; a condition on what the daemon publishes is
+    awaited on the publications (``StatusTracker.wait_for``), on its files with
+    ``daemon.cli.file_events.FileEvents``, on its exit with ``DaemonProcess.wait_exit``."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(step_s)
+    return bool(cond())
 
 
 def record_runs(path: Path) -> set[int]:

@@ -23,9 +23,8 @@ from typing import Any
 
 import numpy as np
 import yaml
+from daemon_helpers import wait_until  # noqa: F401  (the ops tests' poll for zenoh queries)
 from sim_helpers import BUSY_DEADMAN_STALL_S
-
-from daemon.cli.processes import wait_until
 
 REPO = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
@@ -137,7 +136,7 @@ class PtyProcess:
         os.close(slave)
         self.master = master
         self._buf = bytearray()
-        self._lock = threading.Lock()
+        self._lock = threading.Condition()  # notified by the reader at every chunk
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
 
@@ -151,6 +150,7 @@ class PtyProcess:
                 return
             with self._lock:
                 self._buf.extend(chunk)
+                self._lock.notify_all()
 
     @property
     def raw_len(self) -> int:
@@ -163,8 +163,12 @@ class PtyProcess:
         return ANSI.sub("", data.decode("utf-8", errors="replace"))
 
     def wait_text(self, pattern: str, timeout_s: float, start: int = 0) -> bool:
+        """Until the output from ``start`` on matches ``pattern``: looked at again at every
+        chunk the process writes; False after ``timeout_s`` (a hang guard)."""
         rx = re.compile(pattern)
-        return wait_until(lambda: rx.search(self.text(start)) is not None, timeout_s)
+        with self._lock:
+            return self._lock.wait_for(lambda: rx.search(self.text(start)) is not None,
+                                       timeout_s)
 
     def signal(self, sig: int) -> None:
         if self.proc.poll() is None:

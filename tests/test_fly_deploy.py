@@ -10,8 +10,8 @@ import sys
 from pathlib import Path
 
 import pytest
-from file_events import FileEvents
 
+from daemon.cli.file_events import FileEvents
 from daemon.config import load_config
 from planner.frames import geodetic_to_enu
 from planner.params import GeoOrigin

@@ -26,9 +26,10 @@ from fleet.sim import Px4Mode, SimFleet
 from planner.io import write_plan
 
 sys.path.insert(0, str(Path(__file__).parent))
-from file_events import FileEvents
 from fly_helpers import QUICK_SIM, sim_for, synthetic_plan
 from sim_helpers import GUARD_SCALE, free_base_port
+
+from daemon.cli.file_events import FileEvents
 
 ROOT = Path(__file__).resolve().parents[1]
 HOLD_WITHIN_S = 1.5  # issue 10.4: a frozen ground process leaves every vehicle holding by then

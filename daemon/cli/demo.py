@@ -40,7 +40,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from daemon.cli.processes import DaemonProcess, free_tcp_port, free_udp_base, wait_until, write_yaml
+from daemon.cli.file_events import FileEvents
+from daemon.cli.processes import DaemonProcess, free_tcp_port, free_udp_base, write_yaml
 from daemon.errors import DaemonError
 
 log = logging.getLogger(__name__)
@@ -65,6 +66,8 @@ PLAN_TIMEOUT_S = 180.0
 FLIGHT_TIMEOUT_S = 600.0
 SHUTDOWN_TIMEOUT_S = 180.0
 PAUSE_RESUME_S = 15.0
+SUMMARY_WAIT_S = 30.0  # after the final state: the daemon's summary.json
+REPORT_WAIT_S = 60.0  # then its report (report.html last); else the demo builds it
 
 
 class DemoError(DaemonError):
@@ -155,7 +158,7 @@ class DemoRun:
                     self._show(lambda _m: not d.running, deadline - time.monotonic(),
                                transient=False)
                 else:
-                    wait_until(lambda: not d.running, deadline - time.monotonic())
+                    d.wait_exit(deadline - time.monotonic())
             except KeyboardInterrupt:
                 self.interrupts += 1
                 if self.interrupts == 2:
@@ -331,11 +334,13 @@ class DemoRun:
         md = self.mission_dir
         self.say(f"mission {mid} ended {st.get('state')}"
                  + (f": {st.get('last_error')}" if st.get("last_error") else ""))
-        if not wait_until(lambda: (md / "summary.json").exists(), 30.0):
-            self.say("no summary.json after 30 s", "bold red")
-        # The daemon writes the report after the final state (report.html last).
-        if not wait_until(lambda: (md / REPORT_HTML).exists(), 60.0):
-            build_report(md)
+        # woken by the daemon's writes below missions/ (inotify), not by looking again
+        with FileEvents(self.out / "missions") as wrote:
+            if not wrote.wait(lambda: (md / "summary.json").exists(), SUMMARY_WAIT_S):
+                self.say(f"no summary.json after {SUMMARY_WAIT_S:.0f} s", "bold red")
+            # The daemon writes the report after the final state (report.html last).
+            if not wrote.wait(lambda: (md / REPORT_HTML).exists(), REPORT_WAIT_S):
+                build_report(md)
         self.report = md / REPORT_PNG
         data = load_mission(md)
         tab = Table(title=f"mission {mid}", show_header=False)

@@ -1,7 +1,8 @@
 """Local processes and ports: what the demo (and the tests) use to run the daemon beside a
 simulated fleet on one machine. Free loopback ports, ``DaemonProcess`` (``reconfleet daemon`` in
-its own process group, which on Linux gets SIGTERM when its parent dies), atomic YAML writes and
-a polling ``wait_until``."""
+its own process group, which on Linux gets SIGTERM when its parent dies; ``wait_exit`` is woken by
+its exit) and atomic YAML writes. Files another process writes are awaited with
+``daemon.cli.file_events.FileEvents`` (inotify)."""
 
 from __future__ import annotations
 
@@ -9,11 +10,11 @@ import contextlib
 import itertools
 import logging
 import os
+import select
 import signal
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -97,6 +98,24 @@ class DaemonProcess:
     def running(self) -> bool:
         return self.proc is not None and self.proc.poll() is None
 
+    def wait_exit(self, timeout_s: float) -> bool:
+        """Until the daemon exited (True) or ``timeout_s`` passed (False): woken by a pidfd of
+        the process (Linux >= 5.3; elsewhere ``Popen.wait``). A signal handler's exception
+        (KeyboardInterrupt) ends the wait."""
+        if self.proc is None:
+            return True
+        try:
+            fd = os.pidfd_open(self.proc.pid)
+        except (AttributeError, OSError):  # no pidfds, or already reaped
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                self.proc.wait(max(0.0, timeout_s))
+            return not self.running
+        try:
+            select.select([fd], [], [], max(0.0, timeout_s))
+        finally:
+            os.close(fd)
+        return not self.running
+
     def terminate(self) -> None:
         """SIGTERM to the daemon (the first: safe shutdown; the second: land now)."""
         if self.running:
@@ -131,12 +150,3 @@ class DaemonProcess:
 
 def write_yaml(path: Path, data: dict[str, Any]) -> None:
     atomic.write_text(path, yaml.safe_dump(data, sort_keys=False))
-
-
-def wait_until(cond: Any, timeout_s: float, step_s: float = 0.1) -> bool:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(step_s)
-    return bool(cond())

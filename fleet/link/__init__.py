@@ -13,7 +13,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from fleet.link.camera import DISCOVERY_POLL_S, GIMBAL_EXTRA_S, CameraControl
+    from fleet.link.camera import GIMBAL_EXTRA_S, CameraControl
     from fleet.link.config import (
         DEFAULT_BASE_PORT,
         LISTEN_SCHEMES,
@@ -55,7 +55,6 @@ if TYPE_CHECKING:
 
 __all__ = [
     "DEFAULT_BASE_PORT",
-    "DISCOVERY_POLL_S",
     "DISCRETE",
     "GIMBAL_EXTRA_S",
     "KEEP_SAMPLES",
@@ -97,7 +96,6 @@ __all__ = [
 
 _LAZY = {
     "DEFAULT_BASE_PORT": "fleet.link.config",
-    "DISCOVERY_POLL_S": "fleet.link.camera",
     "DISCRETE": "fleet.link.telemetry",
     "GIMBAL_EXTRA_S": "fleet.link.camera",
     "KEEP_SAMPLES": "fleet.link.pose_history",

@@ -18,9 +18,8 @@ from mavsdk.plugins.gimbal import Gimbal, GimbalMode, SendMode
 
 from fleet.link.config import VehicleConfig
 from fleet.link.mavsdk_runtime import call_blocking, destroy_plugin, keep_plugin
+from fleet.stream.waits import wait_for_condition
 
-#: how often the camera and gimbal lists are read while waiting for discovery (s)
-DISCOVERY_POLL_S = 0.2
 #: how much longer than the camera the gimbal may take to be discovered (s)
 GIMBAL_EXTRA_S = 2.0
 
@@ -31,6 +30,31 @@ class _MavsdkVehicle(Protocol):
 
     @property
     def system_handle(self) -> Any: ...
+
+
+async def _first_listed(plugin: Any, stream: str, field: str, timeout_s: float) -> list[Any]:
+    """The first non-empty ``plugin.<stream>().<field>`` (MAVSDK's camera or gimbal list): read
+    now and again at every update of its subscription (``subscribe_<stream>``, released on
+    return); empty after ``timeout_s``."""
+    loop = asyncio.get_running_loop()
+    changed = asyncio.Event()
+    found: list[Any] = []
+
+    def on_update(_value: Any, _ud: Any) -> None:  # MAVSDK's thread
+        with contextlib.suppress(RuntimeError):  # the loop closed
+            loop.call_soon_threadsafe(changed.set)
+
+    def listed() -> bool:
+        with contextlib.suppress(Exception):  # not answered yet
+            found[:] = list(getattr(getattr(plugin, stream)(), field))
+        return bool(found)
+
+    handle = getattr(plugin, f"subscribe_{stream}")(on_update)
+    try:
+        await wait_for_condition(listed, changed, timeout_s)
+    finally:
+        getattr(plugin, f"unsubscribe_{stream}")(handle)
+    return found
 
 
 class CameraControl:
@@ -57,13 +81,10 @@ class CameraControl:
         self.camera = keep_plugin(Camera(raw))
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout_s
-        while loop.time() < deadline:
-            cams = self.camera.camera_list().cameras
-            if cams:
-                self.camera_id = int(cams[0].component_id)
-                self.virtual = False
-                break
-            await asyncio.sleep(DISCOVERY_POLL_S)
+        cams = await _first_listed(self.camera, "camera_list", "cameras", timeout_s)
+        if cams:
+            self.camera_id = int(cams[0].component_id)
+            self.virtual = False
         if self.virtual:
             # MAVSDK's camera plugin polls a vehicle without a camera every 5 s: release it
             self.reason = f"no camera discovered within {timeout_s:.0f} s"
@@ -71,13 +92,10 @@ class CameraControl:
             return
         self.reason = f"camera component {self.camera_id}"
         self.gimbal = keep_plugin(Gimbal(raw))
-        while loop.time() < deadline + GIMBAL_EXTRA_S:
-            with contextlib.suppress(Exception):
-                gl = self.gimbal.gimbal_list().gimbals
-                if gl:
-                    self.gimbal_id = int(gl[0].gimbal_id)
-                    break
-            await asyncio.sleep(DISCOVERY_POLL_S)
+        gimbals = await _first_listed(self.gimbal, "gimbal_list", "gimbals",
+                                      max(0.0, deadline + GIMBAL_EXTRA_S - loop.time()))
+        if gimbals:
+            self.gimbal_id = int(gimbals[0].gimbal_id)
 
     async def point(self, pitch_rad: float, timeout_s: float) -> str:
         if self.virtual or self.gimbal is None:

@@ -230,7 +230,7 @@ def test_tick_thread_sets_and_restores_the_switch_interval_and_stops_clean() -> 
     assert not after_stop and t.failed is None
     boom = TickThread(c, 100.0, lambda tick: 1 / 0)
     boom.start()
-    while boom.running:
-        ticked.wait(0.01)
-    assert isinstance(boom.failed, ZeroDivisionError)
+    assert boom._thread is not None
+    boom._thread.join(30.0)  # the first tick raises: the thread ends (a hang guard)
+    assert not boom.running and isinstance(boom.failed, ZeroDivisionError)
     boom.stop()

@@ -18,16 +18,22 @@ from fleet.mission import FleetMission, airborne_checks, enter_offboard
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import QUICK_SIM, fleet_for, safety, sim_for, synthetic_plan, tolerances
-from sim_helpers import free_base_port
+from sim_helpers import free_base_port, wait_for
 
 RESEND_WINDOW_S = 3.1  # MAVSDK stops re-sending the last setpoint this long after it (recorded)
+QUIET_S = 0.5  # no setpoint for this long (vehicle time; MAVSDK re-sends at 20 Hz): it stopped
 
 
 def test_offboard_entry_without_a_streaming_loop_sends_a_setpoint_first() -> None:
     plan = synthetic_plan(1, base_alt_m=2.0, n_captures=1)
     base = free_base_port(1)
-    with sim_for(plan, base, params=QUICK_SIM):
+    with sim_for(plan, base, params=QUICK_SIM) as sim:
         m = FleetMission(plan, fleet_for(1, base), tolerances(), safety())
+        sv = sim.vehicle("uav1")  # the simulated vehicle
+
+        def resend_stopped() -> bool:
+            with sv.lock:
+                return sv.t - float(sv.ap._sp_last_t) > QUIET_S
 
         async def main() -> str:
             await m.connect()
@@ -38,7 +44,8 @@ def test_offboard_entry_without_a_streaming_loop_sends_a_setpoint_first() -> Non
                 m.hover_enu["uav1"] = pv[0]  # on the ground: the start is refused by nothing
                 gen = m.generators["uav1"]  # an old setpoint: MAVSDK's re-send then stops
                 m.vehicles["uav1"].send_setpoint(gen.hold_at(pv[0], 0.0))
-                await asyncio.sleep(RESEND_WINDOW_S + 0.5)
+                await wait_for(sim, resend_stopped, 2.0 * RESEND_WINDOW_S,
+                               "MAVSDK's re-sends of the old setpoint to stop")
                 await enter_offboard(m)  # nothing streams: the loop is not running
                 return m.vehicles["uav1"].flight_mode
             finally:

@@ -335,6 +335,29 @@ def alive(pid: int) -> bool:
     return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
+class Arrivals:
+    """What a client's subscription delivers (pass ``append`` as its callback), and a wait on
+    it woken by every arrival (not a poll)."""
+
+    def __init__(self) -> None:
+        self.items: list[Any] = []
+        self._cv = threading.Condition()
+
+    def append(self, item: Any) -> None:
+        with self._cv:
+            self.items.append(item)
+            self._cv.notify_all()
+
+    def snapshot(self) -> list[Any]:
+        with self._cv:
+            return list(self.items)
+
+    def wait(self, pred: Any, timeout_s: float) -> bool:
+        """Until ``pred()`` (re-checked at every arrival); False after ``timeout_s``."""
+        with self._cv:
+            return self._cv.wait_for(pred, timeout_s)
+
+
 def wait_until(cond: Any, timeout_s: float, step_s: float = 0.05) -> bool:
     """Until ``cond()``; False after ``timeout_s``. A poll (every ``step_s``): left for the
     conditions that query the daemon over zenoh (``c.status()``) or read another process's

@@ -28,7 +28,6 @@ from daemon_helpers import (
     sim_fleet,
     start_flying,
     wait_daemon_up,
-    wait_until,
 )
 
 from daemon.ground import DaemonClient, StatusTracker
@@ -78,7 +77,8 @@ def test_junk_expiry_and_bursts_without_flying(tmp_path: Path) -> None:
         "commands": {"queue_max": 1, "rate_hz": 1.0, "burst": 10, "total_rate_hz": 1000.0}})
     with running_daemon(cfg, tmp_path / "daemon.log") as d, \
             DaemonClient("test", [f"tcp/127.0.0.1:{zport}"]) as c:
-        wait_daemon_up(StatusTracker(c).start(), d)
+        tr = StatusTracker(c).start()
+        wait_daemon_up(tr, d)
         # malformed: deep nesting (under the size cap), wrong types, oversize
         for verb, body, needle in [("plan", NESTED, "more than 256 arrays"),
                                    ("plan", b'{"params": ' + b'{"a": ' * 19 + b"1" + b"}" * 20,
@@ -109,8 +109,8 @@ def test_junk_expiry_and_bursts_without_flying(tmp_path: Path) -> None:
         kinds = b.wait_all()
         assert set(kinds) == {"state"}, kinds
         # counted in the status (published at 4 Hz: wait for the next one)
-        assert wait_until(lambda: ((c.status() or {}).get("commands") or {}).get(
-            "refused", {}).get("state", 0) >= 100, 10), c.status()
+        assert tr.wait_for(lambda t: ((t.latest or {}).get("commands") or {}).get(
+            "refused", {}).get("state", 0) >= 100, 10), tr.latest
         assert c.status()["state"] == "IDLE"
         # the operator's client is not affected by the others' limits
         r = c.command("plan", {"params": {"search": {"max_rounds": 1}}})

@@ -11,12 +11,12 @@ from pathlib import Path
 import pytest
 from daemon_helpers import (
     DAEMON_UP_GUARD_S,
+    Arrivals,
     daemon_config,
     free_tcp_port,
     free_udp_base,
     running_daemon,
     wait_daemon_up,
-    wait_until,
 )
 
 from daemon.ground import NO_REPLY, DaemonClient, StatusTracker
@@ -76,23 +76,23 @@ def test_bad_and_out_of_state_commands_change_nothing(tmp_path: Path) -> None:
             not list((tmp_path / "missions" / "plans").iterdir())
 
         # abort while planning cancels it (the worker process is stopped): back to IDLE
-        during: list[dict] = []
+        during = Arrivals()
         c.subscribe_status(during.append)
         c.subscribe_progress(during.append)
         r = c.command("plan", {"params": {"search": {"max_rounds": 30}}})
         assert r.ok and r.state == "PLANNING"
 
         def rounds() -> list[int]:
-            return [x["planning"]["round"] for x in list(during)
+            return [x["planning"]["round"] for x in during.snapshot()
                     if x["schema"] == "reconfleet.progress/1" and x.get("planning")]
 
         # planning runs in the worker process: status (4 Hz) and progress keep coming (waited
         # for as events: on a loaded machine the worker's rounds come later, not never)
         def statuses() -> list[dict]:
-            return [x for x in list(during) if x["schema"] == "reconfleet.status/1"
+            return [x for x in during.snapshot() if x["schema"] == "reconfleet.status/1"
                     and x["state"] == "PLANNING"]
 
-        assert wait_until(lambda: max(rounds(), default=0) >= 2 and len(statuses()) >= 4, 90), \
+        assert during.wait(lambda: max(rounds(), default=0) >= 2 and len(statuses()) >= 4, 90), \
             (rounds(), len(statuses()))
         assert c.command("pause").state == "PLANNING"  # and commands are answered
         r = c.command("abort")
@@ -125,7 +125,8 @@ def test_bad_and_out_of_state_commands_change_nothing(tmp_path: Path) -> None:
         d.signal(signal.SIGTERM)
         assert d.wait(30) == 0
         assert notify.recv(256) in (b"STOPPING=1", b"WATCHDOG=1")
-        assert wait_until(lambda: not c.daemon_alive(0.3), 5)
+        assert tr.wait_for(lambda t: any(k.endswith("/alive/daemon") and not live  # token gone
+                                         for _, k, live in t.liveliness), 5), tr.liveliness
         r = c.command("start", timeout_s=1.0)
         assert not r.replied and r.error == NO_REPLY
     notify.close()
@@ -141,12 +142,12 @@ def test_status_rates(tmp_path: Path) -> None:
     with running_daemon(cfg, tmp_path / "daemon.log") as d, \
             DaemonClient("test", [f"tcp/127.0.0.1:{zport}"]) as c:
         wait_daemon_up(StatusTracker(c).start(), d)
-        got: list[dict] = []
+        got = Arrivals()
         c.subscribe_status(got.append)
         # the periodic status keeps coming, every tick published (consecutive seq numbers);
         # its rate against the wall clock is a figure of bench/bench_daemon.py, not asserted here
-        assert wait_until(lambda: len(got) >= 10, 60), len(got)
-        seqs = [x["seq"] for x in list(got)[:10]]
+        assert got.wait(lambda: len(got.items) >= 10, 60), len(got.items)
+        seqs = [x["seq"] for x in got.snapshot()[:10]]
         assert seqs == sorted(set(seqs)), seqs
         st = c.status()
         assert json.loads(json.dumps(st)) == st

@@ -9,14 +9,14 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from ops_helpers import PY, REPO, child_env, wait_until, write_config
+from ops_helpers import PY, REPO, child_env, write_config
 
 from daemon.cli.processes import DaemonProcess, free_tcp_port, free_udp_base
 
 
 @pytest.fixture(scope="module")
 def daemon(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Path, int]]:
-    from daemon.ground import DaemonClient
+    from daemon.ground import DaemonClient, StatusTracker
 
     tmp = tmp_path_factory.mktemp("cmd")
     zport = free_tcp_port()
@@ -26,7 +26,8 @@ def daemon(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Path, int
         d = DaemonProcess(cfg, tmp / "daemon.log").start()
     try:
         with DaemonClient("ops", connect=[f"tcp/127.0.0.1:{zport}"]) as c:
-            assert wait_until(lambda: c.status() is not None, 60), d.tail()
+            assert StatusTracker(c).start().wait_for(lambda t: t.latest is not None, 60), \
+                d.tail()  # its first status published
         yield cfg, zport
     finally:
         d.terminate()

@@ -15,7 +15,6 @@ from ops_helpers import (
     PtyProcess,
     child_env,
     sim_fleet,
-    wait_until,
     write_config,
 )
 from rich.console import Console
@@ -148,7 +147,7 @@ def test_the_view_reads_d_safe_and_the_pause_margin_from_the_status() -> None:
 @pytest.mark.slow
 def test_watch_in_a_terminal_against_a_daemon_killed_and_restarted(tmp_path: Path) -> None:
     from daemon.cli.processes import DaemonProcess, free_tcp_port, free_udp_base
-    from daemon.ground import DaemonClient
+    from daemon.ground import DaemonClient, StatusTracker
 
     n = 3
     zport, udp = free_tcp_port(), free_udp_base(n)
@@ -171,12 +170,12 @@ def test_watch_in_a_terminal_against_a_daemon_killed_and_restarted(tmp_path: Pat
         for vid in ("uav1", "uav2", "uav3"):  # the vehicle rows come with the first telemetry
             assert watch.wait_text(vid, STEP_GUARD_S), watch.text()[-3000:]
         client = DaemonClient("ops", connect=[f"tcp/127.0.0.1:{zport}"]).open()
+        tr = StatusTracker(client).start()  # the states as published (events and status)
         assert client.command("plan", {}).ok
-        assert wait_until(lambda: (client.status() or {}).get("state") == "PLANNED", GUARD_S)
+        assert tr.wait_state("PLANNED", GUARD_S), tr.states
         r = client.command("start", {})
         assert r.ok, r.error
-        assert wait_until(lambda: (client.status() or {}).get("state") == "EXECUTING", GUARD_S), \
-            (client.status() or {}).get("reason")
+        assert tr.wait_state("EXECUTING", GUARD_S), (tr.latest or {}).get("reason")
         mark = watch.raw_len
         # the view shows live telemetry: flight mode, a capture bar, the separation line
         assert watch.wait_text(r"EXECUTING", STEP_GUARD_S, mark)
@@ -186,7 +185,7 @@ def test_watch_in_a_terminal_against_a_daemon_killed_and_restarted(tmp_path: Pat
         # plan flies ~15 s; it could have landed before the kill)
         r = client.command("pause", {})
         assert r.ok, r.error
-        assert wait_until(lambda: (client.status() or {}).get("state") == "PAUSED", GUARD_S)
+        assert tr.wait_state("PAUSED", GUARD_S), tr.states
         assert watch.wait_text(r"\d/2", STEP_GUARD_S, mark)
         assert watch.wait_text(r"min separation now: \d+\.\d m \(uav\d-uav\d\)", STEP_GUARD_S, mark)
         # SIGKILL: the liveliness token goes, the view says so
@@ -206,7 +205,7 @@ def test_watch_in_a_terminal_against_a_daemon_killed_and_restarted(tmp_path: Pat
         assert watch.wait_text(r"did not finish", STEP_GUARD_S, mark)  # the daemon's recovery event
         watch.signal(signal.SIGINT)
         # (over 30 s beside two busy loops at load ~20: the guard is the start-up one)
-        assert wait_until(lambda: watch.proc.poll() is not None, GUARD_S)  # type: ignore[union-attr]
+        watch.proc.wait(GUARD_S)  # (TimeoutExpired past the hang guard)
         assert watch.proc.returncode == 0
     finally:
         if client is not None:

@@ -6,11 +6,14 @@ and SWAP bring the fleet down (``return`` / ``land``); TAKEOFF, EXECUTING and PA
 mission clock (vehicles hold on their trajectory), wait ``daemon.signal_hold_s`` (or a second
 request), then land (``on_signal: land``) or fly the return legs and land (``return``; TAKEOFF
 always lands). It then waits until the flight task has ended (the fleet is down), at most
-``flight.land_timeout_s`` + ``LAND_GRACE_S`` on the injected clock; a second request during the
-return legs lands at once. The return / land is chosen as the state is after the hold (an
-operator's abort or land meanwhile is what is flown); a command that no longer fits is logged,
-never raised out of the sequence (``Shutdown._bring_down``). The exit status: 0, or 1 when the
-fleet was not down in time.
+``flight.land_timeout_s`` + ``LAND_GRACE_S`` on the injected clock (then the flight task is
+cancelled); a second request during the return legs lands at once. Whatever ended the flight,
+a vehicle still in the air with its link up is then landed by the daemon itself, again and
+again, until it is down (daemon.service.keep_landing: never given up silently); one without a
+link is named and left to PX4's failsafe. The return / land is chosen as the state is after
+the hold (an operator's abort or land meanwhile is what is flown); a command that no longer
+fits is logged, never raised out of the sequence (``Shutdown._bring_down``). The exit status:
+0, or 1 when a vehicle is not confirmed down (no link: left to its failsafe).
 
 The clock is the daemon's (daemon.service.fleet_backend.FleetBackend.time_source): a daemon
 driven in virtual time runs this same sequence in virtual time (tests/test_vt_daemon_*.py).
@@ -26,6 +29,7 @@ from collections.abc import Callable
 
 from daemon.config import ReconfleetConfig
 from daemon.errors import CommandRejected
+from daemon.service.keep_landing import keep_landing
 from daemon.service.mission_context import MissionContext, MissionOutput
 from daemon.service.mission_ops import MissionController
 from daemon.service.planning_ops import PlanningController
@@ -68,12 +72,14 @@ class Shutdown:
         self.requested.set()
 
     async def run(self) -> int:
-        """The stop sequence; returns the exit status (0, or 1: fleet not down in time)."""
+        """The stop sequence; returns the exit status (0, or 1: a vehicle not down)."""
         missions = self.missions
         ft = missions.flight_task
         self.planning.stop()
-        if self.ctx.mission is None or ft is None or ft.done():
+        if self.ctx.mission is None or ft is None:
             return 0
+        if ft.done():  # a flight that ended may have left a vehicle in the air
+            return await self._wait_down(ft)
         st = self.ctx.sm.state
         how = self.cfg.daemon.on_signal
         self.out.event("shutdown", f"stop requested in {st.value}: pause, hold, then {how}",
@@ -113,21 +119,48 @@ class Shutdown:
         self.out.event("shutdown", f"{verb} refused in {st.value}: waiting for the fleet",
                        level="warning")
 
+    async def land_now(self, reason: str) -> int:
+        """The failure path's stop (daemon.service.failure): no hold, land at once, then the
+        same wait as ``run``; the exit status as ``run``'s."""
+        ft = self.missions.flight_task
+        if self.ctx.mission is None or ft is None:
+            return 0
+        if ft.done():
+            return await self._wait_down(ft)
+        self.out.event("shutdown", f"{reason}: landing every vehicle now", level="error")
+        if self.ctx.sm.state is S.PREFLIGHT:
+            ft.cancel()  # not armed yet
+        else:
+            await self._bring_down("land")
+        return await self._wait_down(ft)
+
     async def _wait_down(self, ft: asyncio.Task[None]) -> int:
+        """Until the flight task ended (at most ``land_timeout_s`` + ``LAND_GRACE_S``; then it
+        is cancelled: its vehicles hold), then every vehicle still in the air with a link is
+        landed by the daemon itself (daemon.service.keep_landing). 1 when a vehicle is not
+        confirmed down (no link: left to PX4's failsafe)."""
         limit = self.cfg.flight.land_timeout_s + LAND_GRACE_S
         t0 = self._now()
         landed_now = False
         while not ft.done() and self._now() - t0 < limit:
             if self.requests >= 2 and not landed_now and self.ctx.sm.state is S.RETURNING:
                 landed_now = True
-                await self.missions.command("land", "second stop request")
+                with contextlib.suppress(CommandRejected):
+                    await self.missions.command("land", "second stop request")
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(asyncio.shield(ft), SHUTDOWN_POLL_S)
         if not ft.done():
-            log.error("fleet not down %.0f s after the stop request; exiting anyway", limit)
-            self.out.event("shutdown", "fleet not down in time; vehicles left to their "
-                           "failsafe", level="error")
+            log.error("fleet not down %.0f s after the stop request: the daemon lands each "
+                      "vehicle itself", limit)
+            self.out.event("shutdown", f"fleet not down {limit:.0f} s after the stop request: "
+                           "the flight is stopped, the daemon lands each vehicle itself",
+                           level="error")
             ft.cancel()
+            await asyncio.gather(ft, return_exceptions=True)
+        stuck = await keep_landing(self.ctx, self.out, self.cfg.flight.land_retry_s,
+                                   self._now)
+        if stuck:
+            log.error("exiting with vehicles not down: %s", stuck)
             return 1
         return 0
 

@@ -341,6 +341,12 @@ class MissionCore:
         """No more setpoints to ``vid`` (before Hold / Land, or when it left offboard)."""
         self.runs[vid].stop_stream()
 
+    async def land_vehicle(self, vid: str) -> None:
+        """PX4 Land on ``vid`` now, its setpoint stream stopped first (the daemon's stop
+        sequence, daemon.service.keep_landing); ``CommandFailed`` when refused."""
+        self.stop_stream(vid)
+        await self.vehicles[vid].land()
+
     def pause(self, reason: str = "operator") -> None:
         """Ramp the active clock (return legs' while returning) to a stop; EXECUTING -> PAUSED."""
         active = self.return_clock if self._phase is FleetPhase.RETURNING else self.clock

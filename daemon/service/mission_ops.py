@@ -93,14 +93,26 @@ class MissionController:
         self.flight_task: asyncio.Task[None] | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._last_phase: str | None = None
+        self._failure: str | None = None  # an internal error during the flight (``fail``)
 
     def flight_running(self) -> bool:
         return self.flight_task is not None and not self.flight_task.done()
+
+    def fail(self, text: str, info: dict[str, Any]) -> None:
+        """An internal error of the daemon during this flight (daemon.service.failure): the
+        flight, however it ends, ends FAILED, its summary says ``text`` (``error``) and
+        ``info`` (``daemon_error``). Nothing for a flight that already ended."""
+        ml = self.ctx.mission_log
+        if not self.flight_running() or ml is None or ml.finished or self._failure:
+            return
+        self._failure = text
+        ml.summary_extra["daemon_error"] = dict(info)
 
     def _begin(self, mission: MissionHandle, mlog: MissionLog) -> None:
         self._loop = asyncio.get_running_loop()
         self.ctx.mission_log, self.ctx.mission = mlog, mission
         self._last_phase = None
+        self._failure = None
         mission.on_event.append(self._on_flight_event)
 
     # ---- start ----------------------------------------------------------------------------
@@ -266,6 +278,11 @@ class MissionController:
             ctx.last_error = outcome.error_text
         summary = flight_summary(m, outcome, mission_id=mlog.directory.name,
                                  aborting=ctx.sm.aborting)
+        if self._failure is not None:  # the daemon failed meanwhile (daemon.service.failure)
+            ev, reason = "failed", self._failure
+            ctx.last_error = self._failure
+            summary.update(outcome="failed", final_state="FAILED", error="; ".join(
+                x for x in (self._failure, summary.get("error")) if x))
         final = ctx.sm.after(ev)
         if final is not None:  # state.json ends on the terminal state, not a periodic write's
             await self.out.write_final_state(final.value)

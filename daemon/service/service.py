@@ -22,9 +22,11 @@ vehicles may fly: never exit with vehicles in offboard and a stale stream
 (``daemon.service.shutdown.Shutdown``): the daemon pauses the mission clock (vehicles hold on
 their trajectory), waits ``daemon.signal_hold_s``, then lands (``on_signal: land``) or flies the
 return legs and lands (``return``), waits until the fleet is down, then exits. A second signal
-lands at once. The parts that reach the vehicles and read time come from a
-``daemon.service.fleet_backend.FleetBackend`` (MAVSDK by default), planning and plan checks run
-in a ``daemon.service.workers.Worker`` (the planning process by default).
+lands at once. An unexpected exception while a mission may fly lands every vehicle first, is
+recorded (status, event, the mission's summary) and makes the exit status non-zero
+(``daemon.service.failure.FailurePath``). The parts that reach the vehicles and read time come
+from a ``daemon.service.fleet_backend.FleetBackend`` (MAVSDK by default), planning and plan
+checks run in a ``daemon.service.workers.Worker`` (the planning process by default).
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ from typing import Any
 from daemon.config import ReconfleetConfig
 from daemon.errors import CommandRejected
 from daemon.service.commands import CommandHandler
+from daemon.service.failure import FailurePath
 from daemon.service.fleet_backend import FleetBackend
 from daemon.service.mission_context import MissionContext
 from daemon.service.mission_ops import MissionController, MissionFactory
@@ -107,6 +110,7 @@ class Daemon:
             recovery_factory=recovery_factory or backend.recovery, plan_loader=plan_loader)
         self.shutdown = Shutdown(config, self.ctx, self.publisher, self.planning, self.missions,
                                  backend.time_source.now)
+        self.failure = FailurePath(self.ctx, self.publisher, self.missions, self.shutdown)
         self.commands = CommandHandler(self.ctx, self.planning, self.missions,
                                        lambda: self.shutdown.stopping)
         self._tg: asyncio.TaskGroup | None = None
@@ -135,17 +139,21 @@ class Daemon:
                     (self._command_loop(), "command loop"),
                     (pub.status_loop(), "status loop"),
                     (pub.telemetry_loop(self.missions.follow_phase), "telemetry loop"))]
-                pub.report_unfinished()
-                await self.missions.start_recovery()
-                pub.publish_status()
-                self._notify("READY=1")
-                log.info("daemon ready: fleet %s, %d vehicles, state %s", self.cfg.fleet_id,
-                         len(self.ctx.vehicle_ids), self.ctx.sm.state.value)
-                await self.shutdown.requested.wait()
-                self._notify("STOPPING=1")
-                status = await self.shutdown.run()
+                async with self.failure.owning():  # an exception here lands the fleet first
+                    pub.report_unfinished()
+                    await self.missions.start_recovery()
+                    pub.publish_status()
+                    self._notify("READY=1")
+                    log.info("daemon ready: fleet %s, %d vehicles, state %s",
+                             self.cfg.fleet_id, len(self.ctx.vehicle_ids),
+                             self.ctx.sm.state.value)
+                    await self.shutdown.requested.wait()
+                    self._notify("STOPPING=1")
+                    status = await self.shutdown.run()
                 for t in forever:
                     t.cancel()
+            if self.failure.failed:
+                status = max(status, 1)
         finally:
             for sig in (signal.SIGINT, signal.SIGTERM):
                 with contextlib.suppress(Exception):
@@ -166,9 +174,9 @@ class Daemon:
             await coro
         except asyncio.CancelledError:
             raise
-        except Exception:
-            log.exception("%s failed; stopping the daemon safely", name)
-            self.ctx.last_error = f"internal error in {name}"
+        except Exception as err:
+            log.error("%s failed; stopping the daemon safely", name)
+            self.failure.record(err, name)  # the exit status is then 1
             self.shutdown.requested.set()
 
     def spawn(self, coro: Coroutine[Any, Any, None], name: str) -> asyncio.Task[None]:

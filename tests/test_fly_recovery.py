@@ -73,6 +73,12 @@ def test_a_vehicle_that_never_answers_is_left_out_and_not_reported_landed() -> N
     # its state in the summary says so too (never "landed": nobody saw it land)
     assert res.vehicle_state["uav3"].startswith("not connected"), res.vehicle_state
     assert any(e.kind == "not_connected" and "uav3" in e.message for e in m.events)
+    # the landing says who is confirmed down and who never answered (not "every vehicle")
+    landed = [e for e in m.events if e.kind == "landed"]
+    assert len(landed) == 1 and "every vehicle" not in landed[0].message, landed
+    assert landed[0].data["confirmed_down"] == ["uav1", "uav2"], landed[0].data
+    assert list(landed[0].data["not_confirmed"]) == ["uav3"], landed[0].data
+    assert "uav3 not connected (never answered" in landed[0].message, landed[0].message
 
 
 def test_reopened_mission_directory_appends_a_tagged_run(tmp_path: Path) -> None:

@@ -35,7 +35,6 @@ from fleet.mission.fleet_mission import FleetMission
 from fleet.mission.phases import _fly_return, _wait_until
 from fleet.mission.sequence import _land_all
 from fleet.mission.state import FleetPhase
-from fleet.mission.types import FlightResult
 from fleet.stream.setpoints import SetpointGenerator
 
 log = logging.getLogger(__name__)
@@ -68,15 +67,6 @@ class RecoveryMission(FleetMission):
     async def connect(self) -> None:
         self.unreachable = set()
         await _attach_fleet(self)
-
-    def result(self) -> FlightResult:
-        """As FleetMission's, but a vehicle that never answered is not reported landed (in
-        ``landed`` nor in ``vehicle_state``: its telemetry defaults read as disarmed)."""
-        res = super().result()
-        for vid in getattr(self, "unreachable", set()):
-            res.landed[vid] = False
-            res.vehicle_state[vid] = "not connected (never answered: left to its own failsafe)"
-        return res
 
     async def preflight(self) -> None:
         """No preflight and no arming: the vehicles may be flying. Reads and reports each one."""

@@ -14,9 +14,14 @@ from fleet.mission.state import FleetPhase
 from fleet.mission.types import FlightResult
 from planner.arrays import FloatArray
 
+#: the state word of a vehicle whose telemetry never came (its defaults read as disarmed)
+NEVER_ANSWERED_STATE = "not connected (never answered: left to its own failsafe)"
+
 
 def vehicle_state(v: VehicleLink) -> str:
-    """``landed`` (disarmed on the ground), else what the vehicle is doing, for reports."""
+    """``landed`` (seen disarmed on the ground), else what the vehicle is doing, for reports."""
+    if v.latest("armed") is None or v.latest("in_air") is None:
+        return NEVER_ANSWERED_STATE
     if not v.armed and not v.in_air:
         return "landed"
     where = "in the air" if v.in_air else "armed on the ground"
@@ -65,7 +70,7 @@ def _build_snapshot(m: MissionCore) -> FleetSnapshot:
 
 def _build_result(m: MissionCore) -> FlightResult:
     """The flight's result (landed per vehicle, captures, separation, tracking, ticks)."""
-    landed = {vid: (not v.armed and not v.in_air) for vid, v in m.vehicles.items()}
+    landed = {vid: vehicle_state(v) == "landed" for vid, v in m.vehicles.items()}
     return FlightResult(
         phase=m.phase.value, landed=landed, captures_taken=m.captures.taken,
         captures_planned=m.captures.planned + m.sorties.captures_not_loaded()

@@ -185,8 +185,24 @@ async def _land_all(m: MissionCore, final: str) -> None:
             for t in late:
                 t.cancel()
             await asyncio.gather(*disarms, return_exceptions=True)
-    m.emit("landed", "every vehicle landed and disarmed")
+    seen_down, unsure = _down_or_not(m)
+    if unsure:
+        m.emit("landed", f"landed and disarmed: {', '.join(seen_down) or 'none'}; not "
+               "confirmed down: " + "; ".join(f"{vid} {why}" for vid, why in unsure.items()),
+               level=logging.WARNING, confirmed_down=seen_down, not_confirmed=unsure)
+    else:
+        m.emit("landed", "every vehicle landed and disarmed", confirmed_down=seen_down,
+               not_confirmed={})
     m.set_phase(final)
+
+
+def _down_or_not(m: MissionCore) -> tuple[list[str], dict[str, str]]:
+    """The vehicles seen disarmed on the ground, and what each other one is doing (one that
+    never answered reads as disarmed by its telemetry defaults: it is not confirmed down; one
+    that left the mission without a link: its failsafe has it)."""
+    states = {vid: vehicle_state(m, vid) for vid in m.ids}
+    return ([vid for vid, s in states.items() if s == "landed"],
+            {vid: s for vid, s in states.items() if s != "landed"})
 
 
 def vehicle_state(m: MissionCore, vid: str) -> str:

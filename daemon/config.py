@@ -155,6 +155,13 @@ class CommandLimits(BaseModel):
     max_payload_bytes: int = Field(65536, ge=256, description="plan payloads")
     max_small_payload_bytes: int = Field(4096, ge=256, description="every other verb")
     max_json_depth: int = Field(16, ge=2, le=64, description="deeper nesting is malformed")
+    request_ids_per_client: int = Field(
+        1024, ge=1, le=100_000, description="per client (at most max_clients of them): the "
+        "request_ids of admitted commands remembered; a command naming one again is refused "
+        "'duplicate request_id' and never runs twice (oldest forgotten first)")
+    request_id_ttl_s: float = Field(
+        600.0, gt=0, le=86400, description="how long an admitted command's request_id is "
+        "remembered (a replay later than this and than its expires_unix is not recognised)")
 
 
 class DaemonConfig(BaseModel):

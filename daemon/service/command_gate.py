@@ -18,7 +18,10 @@ the asyncio loop sees anything, in this order (cheapest first):
 6. expiry: ``expires_unix`` in the past, or further ahead than ``max_ttl_s``, is refused;
    without one the command expires ``ttl_s`` after its arrival. The deadline is kept on the
    monotonic clock from arrival, so a wall-clock step does not revive a stale command;
-7. the queue: at most ``queue_max`` commands wait; ordered by priority (abort, land, return,
+7. replays: a ``request_id`` this client's admitted commands named already (the last
+   ``request_ids_per_client``, for ``request_id_ttl_s``; daemon.service.seen_requests) is
+   refused "duplicate request_id": a replayed command never runs twice;
+8. the queue: at most ``queue_max`` commands wait; ordered by priority (abort, land, return,
    pause, then the rest), arrival order within a priority. Full: a command of higher priority
    than the lowest queued displaces that one (which gets the "busy" reply), else it is refused
    "busy".
@@ -42,6 +45,7 @@ from typing import Any
 
 from daemon.config import CommandLimits
 from daemon.errors import CommandRejected
+from daemon.service.seen_requests import SeenRequests
 from daemon.service.state import COMMAND_TABLE, REFUSAL_REASONS, VERBS, MissionState
 from daemon.wire.commands import Command, parse_command
 
@@ -53,6 +57,7 @@ MAX_CLIENT_ID_BYTES = 64
 
 # refusal kinds (the reply's ``data.refused``)
 BUSY, RATE, INVALID, EXPIRED, STATE = "busy", "rate_limited", "invalid", "expired", "state"
+DUPLICATE = "duplicate"
 
 
 @dataclass
@@ -130,6 +135,8 @@ class CommandGate:
         self._buckets: OrderedDict[str, TokenBucket] = OrderedDict()
         self._total = TokenBucket(limits.total_rate_hz, max(1, round(limits.total_rate_hz)),
                                   mono())
+        self._seen = SeenRequests(limits.max_clients, limits.request_ids_per_client,
+                                  limits.request_id_ttl_s)
         self.refused: Counter[str] = Counter()  # kind -> count, since the start
         self._unreported: Counter[str] = Counter()
 
@@ -165,17 +172,23 @@ class CommandGate:
             expired = self._expiry(t, now)
             if expired:
                 return [self._refuse(t, EXPIRED, expired)]
+            if not self._seen.first(t.client_id, t.request_id, now):
+                return [self._refuse(t, DUPLICATE, f"duplicate request_id {t.request_id!r} "
+                                     f"from client {t.client_id}: already admitted, not run "
+                                     "again")]
             t.seq = next(self._seq)
             if len(self._heap) < lim.queue_max:
                 heapq.heappush(self._heap, (t.priority, t.seq, t))
                 return []
             worst = max(self._heap)
             if worst[0] <= t.priority:
+                self._seen.forget(t.client_id, t.request_id)
                 return [self._refuse(t, BUSY, f"busy: {lim.queue_max} commands waiting, "
                                      "try again")]
             self._heap.remove(worst)
             heapq.heapify(self._heap)
             heapq.heappush(self._heap, (t.priority, t.seq, t))
+            self._seen.forget(worst[2].client_id, worst[2].request_id)  # it never ran
             return [self._refuse(worst[2], BUSY, f"busy: displaced by {t.verb} from a full "
                                  "queue, try again")]
 

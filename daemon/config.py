@@ -111,6 +111,11 @@ class ZenohConfig(BaseModel):
         None, description="a zenoh json5 file applied first; the fields here override it"
     )
     security: SecurityConfig | None = None
+    event_queue_max: int = Field(
+        1000, ge=16, le=1_000_000, description="events waiting to be sent at most "
+        "(daemon.service.event_queue): when full, the oldest info event (telemetry-like: "
+        "status texts, flight modes, progress) is dropped, counted and logged; state changes, "
+        "phases, summaries and every warning or error are never dropped")
 
     @model_validator(mode="after")
     def _check_endpoints(self) -> ZenohConfig:

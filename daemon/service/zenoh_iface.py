@@ -7,7 +7,9 @@ reference with example payloads is in the README):
                          also a queryable answering the latest status at once (late joiners);
 - ``vehicles/<id>/telemetry``  put at ``daemon.telemetry_rate_hz`` (>= 10 Hz) while connected;
 - ``mission/progress``  put at ``daemon.progress_rate_hz`` and on changes;
-- ``events``            reliable, ``CongestionControl.BLOCK``: never dropped;
+- ``events``            reliable, ``CongestionControl.BLOCK``; queued in a bounded queue
+                         (``zenoh.event_queue_max``, daemon.service.event_queue: a full one
+                         drops the oldest info event, never a state or safety event);
 - ``plan``              queryable: the current plan file (``reconfleet.plan/1`` JSON);
 - ``cmd/<verb>``        queryables (one declaration on ``cmd/**``): see ``daemon.wire.commands``;
 - ``alive/daemon``, ``alive/vehicles/<id>``  liveliness tokens.
@@ -36,6 +38,7 @@ import zenoh
 from daemon.config import CommandLimits, ZenohConfig
 from daemon.errors import DaemonError
 from daemon.service.command_gate import CommandGate, Refusal, Ticket, client_id_of
+from daemon.service.event_queue import EventQueue
 from daemon.wire.commands import reply_body
 from daemon.wire.models import (  # noqa: F401  (the schema names, re-exported)
     EVENT_SCHEMA,
@@ -77,7 +80,8 @@ class DaemonZenoh:
         self.gate = CommandGate(limits or CommandLimits())
         self._state = "STARTING"  # for replies given on zenoh threads
         self._command_ready: asyncio.Event | None = None
-        self._events: asyncio.Queue[bytes] = asyncio.Queue()
+        #: events waiting for ``pump_events``: bounded, safety never dropped
+        self.events = EventQueue(zc.event_queue_max)
 
     # ---- lifetime -------------------------------------------------------------------------
     async def open(self) -> None:
@@ -257,8 +261,9 @@ class DaemonZenoh:
         self._put("progress", dumps(self._named(payload)))
 
     def publish_event(self, payload: EventPayload) -> None:
-        """Queue an event; ``pump_events`` sends it reliably, in order, off the loop."""
-        self._events.put_nowait(dumps(self._named(payload)))
+        """Queue an event; ``pump_events`` sends it reliably, in order, off the loop (a full
+        queue drops the oldest droppable one: daemon.service.event_queue)."""
+        self.events.put(dumps(self._named(payload)), payload.kind, payload.level)
 
     def _named(self, payload: WirePayload) -> dict[str, Any]:
         """Its JSON object naming this session (``daemon_zid``): clients admit only the
@@ -289,14 +294,14 @@ class DaemonZenoh:
     async def pump_events(self) -> None:
         """Runs for the daemon's lifetime: sends queued events with BLOCK congestion control."""
         while True:
-            data = await self._events.get()
+            data = await self.events.get()
             await asyncio.to_thread(self._put, "events", data)
 
     async def flush_events(self, timeout_s: float = 2.0) -> None:
         """Send every queued event now (used at shutdown, after ``pump_events`` is cancelled)."""
         deadline = time.monotonic() + timeout_s
-        while not self._events.empty() and time.monotonic() < deadline:
-            await asyncio.to_thread(self._put, "events", self._events.get_nowait())
+        while not self.events.empty() and time.monotonic() < deadline:
+            await asyncio.to_thread(self._put, "events", self.events.get_nowait())
 
     async def set_vehicle_alive(self, vehicle_id: str, alive: bool) -> None:
         s = self._session

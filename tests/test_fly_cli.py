@@ -45,3 +45,27 @@ def test_bad_config_value(tmp_path: Path, capsys: pytest.CaptureFixture[str],
     (tmp_path / "c.yaml").write_text("flight:\n  setpoint_rate_hz: 500\n")
     assert main(["fly", "p.json", "-c", "c.yaml"]) == 2
     assert "setpoint_rate_hz" in capsys.readouterr().err
+
+
+def test_the_plan_recorded_is_the_plan_read_and_checked_not_the_file_as_it_is_later(
+        tmp_path: Path) -> None:
+    """``reconfleet fly`` reads the plan once: the file replaced after it was read and checked
+    (someone else's edit) does not reach the mission directory; its plan.json is the plan
+    flown. It copied the file again when it made the directory."""
+    import json
+
+    from daemon.cli.fly import open_mission_dir
+    from planner.io import read_plan
+
+    path = tmp_path / "plan.json"
+    write_plan(synthetic_plan(2), path)
+    plan = read_plan(path)  # read and checked (fly's run), then the file is replaced:
+    other = synthetic_plan(2, spacing_m=35.0)
+    write_plan(other, path)
+    rec = open_mission_dir(tmp_path / "missions", plan, str(path), {"config": {}})
+    kept = json.loads((rec.dir / "plan.json").read_text())
+    rec.close()
+    flown = [[float(x) for x in v.launch_enu] for v in plan.vehicles]
+    assert [v["launch"] for v in kept["vehicles"]] == flown, kept["vehicles"]
+    assert flown != [[float(x) for x in v.launch_enu] for v in other.vehicles]
+    assert read_plan(rec.dir / "plan.json").vehicles[1].launch_enu.tolist() == flown[1]

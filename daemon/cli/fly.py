@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import json
 import logging
 import signal
 import sys
@@ -43,7 +44,7 @@ from fleet.errors import FleetError
 from fleet.link import default_fleet
 from fleet.mission import FleetMission, LocalReplanner, MissionRecorder, os_error_text
 from fleet.safety import gate_plan
-from planner.io import read_plan
+from planner.io import Plan, plan_to_json, read_plan
 
 log = logging.getLogger(__name__)
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -77,12 +78,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"reconfleet fly: note: {note}", file=sys.stderr)
     check.raise_if_refused(args.plan)
     root = Path(args.missions_dir or cfg.missions_dir)
-    recorder = MissionRecorder.create(root, Path(args.plan).stem)
-    recorder.write_plan(args.plan)
-    recorder.write_config_snapshot({"config": cfg.model_dump(mode="json"),
-                                    "fleet": fleet.model_dump(mode="json"),
-                                    "config_path": args.config, "plan_path": args.plan,
-                                    "plan_check": check.to_dict()})
+    recorder = open_mission_dir(root, plan, args.plan, {
+        "config": cfg.model_dump(mode="json"), "fleet": fleet.model_dump(mode="json"),
+        "config_path": args.config, "plan_path": args.plan, "plan_check": check.to_dict()})
     mission = FleetMission(plan, fleet, cfg.flight, cfg.planner.safety, recorder)
     replanner = None  # re-planning when a vehicle drops out
     if cfg.flight.dropout_link_timeout_s is not None or cfg.flight.dropout_on_takeover:
@@ -92,6 +90,19 @@ def run(args: argparse.Namespace) -> int:
     control = Path(args.control) if args.control else recorder.dir / "control.sock"
     return asyncio.run(_fly(mission, recorder, control, keys=not args.no_keys,
                             report=not args.no_report, replanner=replanner))
+
+
+def open_mission_dir(root: Path, plan: Plan, plan_path: str,
+                     config_snapshot: dict[str, Any]) -> MissionRecorder:
+    """``reconfleet fly``'s mission directory under ``root``: its plan.json is ``plan``, the
+    plan read (once), checked and flown, serialised from memory; not ``plan_path`` copied
+    again (the file may have changed since it was read), as the daemon does
+    (daemon.service.persistence.MissionLog.create)."""
+    recorder = MissionRecorder.create(root, Path(plan_path).stem)
+    dst = recorder.dir / "plan.json"
+    recorder.write_plan(json.loads(plan_to_json(plan, str(plan_path), plan_file=str(dst))))
+    recorder.write_config_snapshot(config_snapshot)
+    return recorder
 
 
 async def _fly(mission: FleetMission, recorder: MissionRecorder, control_path: Path,

@@ -3,8 +3,10 @@
 Each mission the daemon flies gets ``<missions_dir>/<UTC yyyymmddTHHMMSSZ>-<id>/`` with the plan,
 a config snapshot with secrets removed, ``events.jsonl``, 10 Hz telemetry per vehicle, the capture
 manifest, ``state.json`` (rewritten atomically at every state change and every 0.5 s: the last
-state and mission time) and, at the end, ``summary.json`` (atomic). Streams are flushed at least
-once a second, so a crash loses at most about a second.
+state and mission time; the daemon's states only, numbered so that a queued older write never
+replaces a newer one: the fleet's own phase writes are off, ``MissionRecorder.phase_states``)
+and, at the end, ``summary.json`` (atomic). Streams are flushed at least once a second, so a
+crash loses at most about a second.
 
 The end, in this order (daemon.service.mission_ops): the terminal state in state.json, then
 ``finish`` (summary.json; telemetry and state writes stop), then the ``summary`` event and the
@@ -163,6 +165,7 @@ class MissionLog:
 
     def __init__(self, recorder: MissionRecorder, write_telemetry: bool = True) -> None:
         self.recorder = recorder
+        recorder.phase_states = False  # state.json: the daemon's states only (``state``)
         self.stats = TelemetryStats()
         self.write_telemetry = write_telemetry
         #: summary.json is written (telemetry and state.json writes stop; events go on)
@@ -219,13 +222,19 @@ class MissionLog:
             log.error("cannot record event %s in %s: %s", event.get("kind"), self.directory,
                       os_error_text(err))
 
+    def state_seq(self) -> int:
+        """The number of a state.json write, taken on the loop with the state it writes."""
+        return self.recorder.state_seq()
+
     def state(self, state: str, mission_time_s: float, final: bool = False,
-              **extra: Any) -> None:
-        """state.json; ``final``: the mission's terminal state, written once, before its
-        summary: nothing written after it (a periodic write still queued) replaces it."""
+              seq: int | None = None, **extra: Any) -> None:
+        """state.json (the daemon's state, lower case; the fleet's phase is ``fleet_phase`` in
+        ``extra``): its one writer, the recorder, writes it only when ``seq`` (``state_seq``)
+        is newer than the state on disk. ``final``: the mission's terminal state, written
+        once, before its summary: nothing written after it replaces it."""
         if self.finished or self.state_final:
             return
-        self.recorder.state(state.lower(), mission_time_s, **extra)
+        self.recorder.state(state.lower(), mission_time_s, seq=seq, **extra)
         if final:
             self.state_final = True
 

@@ -176,10 +176,11 @@ class Publisher:
         snap = self.ctx.snapshot() or {}
         mt, phase = float(snap.get("mission_time_s") or 0.0), snap.get("phase")
         aborting = self.ctx.sm.aborting
+        seq = ml.state_seq()  # numbered now, with the state it writes (one writer, in order)
 
         def write() -> None:
             try:
-                ml.state(state, mt, final=final, fleet_phase=phase, aborting=aborting)
+                ml.state(state, mt, final=final, seq=seq, fleet_phase=phase, aborting=aborting)
             except (OSError, ValueError) as err:
                 log.warning("cannot write state.json: %s", err)
 

@@ -227,7 +227,7 @@ class MissionCore:
         old, self._phase = self._phase, nxt
         self._phase_changed.set()
         self.emit("phase", f"phase {old} -> {nxt}", phase=nxt.value, previous=old.value)
-        if self.recorder is not None:
+        if self.recorder is not None and self.recorder.phase_states:
             self.recorder.state(nxt.value, self.sorties.offset_s + self.mission_time_s)
 
     async def wait_phase(self, phases: frozenset[FleetPhase], timeout_s: float) -> bool:

@@ -8,7 +8,10 @@ Layout of ``<root>/<UTC yyyymmddTHHMMSSZ>-<label>/``:
   rate, 10 Hz by default), flushed about every second;
 - ``captures.csv`` and ``captures.json``: the capture manifest (geotags), CSV appended and flushed
   at each capture, JSON rewritten atomically;
-- ``state.json`` (atomic): the last phase and mission time, for crash recovery;
+- ``state.json`` (atomic): the last state and mission time, for crash recovery; one writer
+  (``state``: numbered, an older state never replaces a newer one, whatever thread writes),
+  one vocabulary (the fleet's phases, or the daemon's states when a daemon owns the directory:
+  ``phase_states`` False);
 - ``summary.json`` (atomic): written once at the end; its presence marks a finished mission.
   ``finish`` writes it and closes the streams; ``write_summary`` writes it and leaves
   ``events.jsonl`` open, so what ends the mission (its last state change) is appended after
@@ -34,6 +37,7 @@ from __future__ import annotations
 import csv
 import errno
 import io
+import itertools
 import json
 import logging
 import math
@@ -117,6 +121,12 @@ class MissionRecorder:
         #: called once per file, ``(file name, error)``, at its first failed write (maybe from
         #: the capture manifest's worker thread)
         self.on_write_error: Callable[[str, str], None] | None = None
+        #: the fleet's phase changes write state.json (fleet.mission.core.set_phase); False
+        #: when a daemon owns the directory: it writes its own states, one vocabulary
+        self.phase_states = True
+        self._state_seq = itertools.count(1)  # state.json's sequence numbers (``state``)
+        self._state_lock = threading.Lock()  # around "newer than the one on disk?" + write
+        self._state_written = 0
 
     def _write_failed(self, name: str, err: OSError) -> None:
         """A write of ``name`` failed: named once (see the module docstring), never raised."""
@@ -257,13 +267,35 @@ class MissionRecorder:
     def captures(self) -> list[dict[str, Any]]:
         return list(self._captures)
 
-    def state(self, state: str, mission_time_s: float, **extra: Any) -> None:
-        try:
-            atomic.write_text(self.dir / "state.json", json.dumps(_jsonable({
-                "state": state, "mission_time_s": mission_time_s, "run": self.run,
-                "updated_utc": datetime.now(UTC).isoformat(timespec="milliseconds"), **extra})))
-        except OSError as err:
-            self._write_failed("state.json", err)
+    def state_seq(self) -> int:
+        """The next state.json sequence number. Taken where the state is read (the event
+        loop), the write may run later in another thread (``state(..., seq=)``)."""
+        return next(self._state_seq)  # itertools.count: atomic under the GIL
+
+    def state(self, state: str, mission_time_s: float, seq: int | None = None,
+              **extra: Any) -> bool:
+        """state.json (atomic) with ``state``, its sequence number ``seq`` (``state_seq``; None:
+        the next one now) as ``write_seq``, ``run`` and ``extra``. One writer whatever the
+        thread: a state whose number is not newer than the one on disk is not written (a
+        write queued in an I/O thread never replaces a newer state). True: written."""
+        if seq is None:
+            seq = self.state_seq()
+        with self._state_lock:
+            if seq <= self._state_written:
+                log.debug("state.json: %s (write %d) is older than the one on disk (%d)",
+                          state, seq, self._state_written)
+                return False
+            try:
+                atomic.write_text(self.dir / "state.json", json.dumps(_jsonable({
+                    "state": state, "mission_time_s": mission_time_s, "run": self.run,
+                    "write_seq": seq,
+                    "updated_utc": datetime.now(UTC).isoformat(timespec="milliseconds"),
+                    **extra})))
+            except OSError as err:
+                self._write_failed("state.json", err)
+                return False
+            self._state_written = seq
+            return True
 
     def flush(self) -> None:
         if self.closed:

@@ -93,6 +93,29 @@ def test_an_exception_in_the_service_body_lands_the_fleet_and_is_recorded(
     assert d.ctx.last_error is not None and "NotifierBroke" in d.ctx.last_error
 
 
+def test_a_failed_lifetime_task_is_recorded_and_the_exit_status_is_not_zero(
+        tmp_path: Path) -> None:
+    """A lifetime task that fails (here the status loop: its notifier raises) stops the daemon
+    through its stop sequence; the failure is named with its type and message, and the exit
+    status says it (it was 0: "internal error in status loop" and a clean exit)."""
+    vd = VtDaemon(tmp_path, n=2)
+
+    def notify(msg: str) -> None:
+        if msg == "WATCHDOG=1":
+            raise NotifierBroke("watchdog socket gone")
+
+    d = Daemon(vd.cfg, backend=vd.backend, worker=vd.worker, notify=notify)
+
+    async def main() -> int:
+        async with vd.sim.running():
+            return await d.run()
+
+    assert run_virtual(main(), vd.vt) == 1
+    assert d.ctx.last_error == "status loop: NotifierBroke: watchdog socket gone", \
+        d.ctx.last_error
+    assert d.failure.error == d.ctx.last_error
+
+
 @pytest.fixture(autouse=True)
 def _restore_signals() -> Any:
     """Daemon.run installs SIGINT/SIGTERM handlers on its loop and removes them at its end."""

@@ -2,13 +2,10 @@
 missions (and recovers an interrupted one at start-up). It writes the ``MissionContext`` and
 tells the outside world through a ``MissionOutput`` (daemon.service.publishing.Publisher).
 
-- ``start``: the plan check (daemon.service.flight_gate: refused with every reason, nothing written
-or
-  connected), then the mission directory (daemon.service.persistence.MissionLog over
-  fleet.mission.records), a
-  ``fleet.mission.fleet_mission.FleetMission`` flown by ``daemon.service.fly_runner.fly_mission``
-  (connect, preflight,
-  run) in the flight task.
+- ``start``: the plan check (daemon.service.flight_gate: refused with every reason, nothing
+  written or connected), then the mission directory (daemon.service.persistence.MissionLog over
+  fleet.mission.records), a ``fleet.mission.fleet_mission.FleetMission`` flown by
+  ``daemon.service.fly_runner.fly_mission`` (connect, preflight, run) in the flight task.
 - ``pause``/``resume`` are synchronous on the FleetMission; ``abort``/``return``/``land`` are
   awaited in their own tasks (they return once the fleet switched phase). A resume lifts only
   the pause it names (``pause_id``).
@@ -16,10 +13,10 @@ or
 - At the end of a flight: summary.json first (daemon.service.fly_runner.flight_summary), then the
   final state, then the report; the mission log is closed when the flight task ends, after
   all of them, so events.jsonl holds the ``summary`` event, the final state change and the
-  report's event (daemon.service.persistence).
+  report's event (daemon.service.persistence). An internal error of the daemon meanwhile
+  (``fail``, daemon.service.failure) makes it end FAILED, named in the summary.
 - Recovery (daemon.service.recovery): an interrupted mission whose vehicles may fly is attached
-again
-  (state RECOVERING) and flown down the same way.
+  again (state RECOVERING) and flown down the same way.
 """
 
 from __future__ import annotations

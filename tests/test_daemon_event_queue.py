@@ -17,8 +17,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from daemon_helpers import daemon_config, free_tcp_port, free_udp_base
 
 from daemon.config import ZenohConfig, load_config
-from daemon.service import daemon_zenoh
-from daemon.service.event_queue import EventQueue
+from daemon.service import EventQueue, daemon_zenoh
 from daemon.wire import payloads
 
 MAX = 16

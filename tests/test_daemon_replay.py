@@ -18,8 +18,7 @@ from daemon_helpers import daemon_config, free_tcp_port, free_udp_base
 
 from daemon.config import load_config
 from daemon.ground import DaemonClient, StatusTracker
-from daemon.service import Daemon, InlineWorker
-from daemon.service.seen_requests import SeenRequests
+from daemon.service import Daemon, InlineWorker, SeenRequests
 
 UP_S = 60.0  # hang guards (a busy machine), not figures
 PLAN = {"params": {"search": {"max_rounds": 1}}}

@@ -33,6 +33,7 @@ if TYPE_CHECKING:
     from fleet.mission.recovery import RecoveryMission, vehicle_report
     from fleet.mission.rejoin import airborne_checks
     from fleet.mission.replanner import LocalReplanner
+    from fleet.mission.report import NEVER_ANSWERED_STATE
     from fleet.mission.setpoint_round import PreparedRound
     from fleet.mission.sortie_resume import read_swap, resume_in_swap
     from fleet.mission.state import (
@@ -50,6 +51,7 @@ __all__ = [
     "CAPTURE_FIELDS",
     "FULL_RATE",
     "GRID_STEP_S",
+    "NEVER_ANSWERED_STATE",
     "PHASE_TRANSITIONS",
     "TAKEOFF_REFUSAL",
     "TERMINAL_PHASES",
@@ -90,6 +92,7 @@ _LAZY = {
     "CAPTURE_FIELDS": "fleet.mission.records",
     "FULL_RATE": "fleet.mission.tracking_correction",
     "GRID_STEP_S": "fleet.mission.capture_closest",
+    "NEVER_ANSWERED_STATE": "fleet.mission.report",
     "PHASE_TRANSITIONS": "fleet.mission.state",
     "TAKEOFF_REFUSAL": "fleet.mission.fleet_mission",
     "TERMINAL_PHASES": "fleet.mission.state",

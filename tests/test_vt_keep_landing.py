@@ -9,6 +9,7 @@ status's ``last_error``) and ends only once it is down."""
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import signal
 import sys
@@ -18,6 +19,8 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 from vt_daemon_helpers import VtDaemon
+
+from daemon.service import LAND_GRACE_S
 
 PLAN = {"params": {"search": {"max_rounds": 1}}, "request_id": "plan-1"}
 SLOW_FACTOR = 0.5  # uav1's descent: half PX4's
@@ -56,3 +59,32 @@ def test_a_vehicle_still_in_the_air_after_the_flight_is_landed_before_the_daemon
     assert len(per["uav1"]) >= 2, per  # once a vehicle: WARNING, then DEBUG
     assert all(lv[:1] == [logging.WARNING] and set(lv[1:]) <= {logging.DEBUG}
                for lv in per.values() if lv), per
+
+
+def test_a_flight_not_down_in_time_is_stopped_and_its_vehicle_landed_by_the_daemon(
+        tmp_path: Path) -> None:
+    """The flight does not end within ``land_timeout_s`` + ``LAND_GRACE_S`` of the stop (the
+    return legs' clock was stopped: the vehicle hovers on them). The stop sequence cancelled the
+    flight and exited 1, the vehicle left in Hold in the air; now the cancelled flight's vehicle
+    is landed by the daemon itself."""
+    vd = VtDaemon(tmp_path, n=1, daemon={"on_signal": "return", "signal_hold_s": 0.5},
+                  flight={"land_timeout_s": LAND_TIMEOUT_S, "land_retry_s": LAND_RETRY_S,
+                          # the fleet's own wait for the end of the return legs: longer than
+                          # the stop sequence's (land_timeout_s + LAND_GRACE_S)
+                          "hover_timeout_s": 2.0 * LAND_GRACE_S})
+
+    async def scenario(vd: VtDaemon) -> int:
+        m = await vd.plan_and_fly(PLAN, 1.0)
+        vd.shutdown.request(signal.SIGTERM)
+        stop = asyncio.ensure_future(vd.shutdown.run())
+        await vd.state_is("RETURNING")
+        await vd.until(lambda: m.return_clock is not None and m.return_clock.started,
+                       "the return legs flown")
+        m.pause("the return legs' clock stops")  # the flight cannot end by itself now
+        return await stop
+
+    assert vd.run(scenario) == 0
+    assert vd.on_ground(), [v.true_state() for v in vd.sim.vehicles]
+    assert vd.state == "FAILED", vd.states()  # cancelled with a vehicle in the air: said so
+    said = [e["message"] for e in vd.recorded_events() if e["kind"] == "shutdown"]
+    assert any("the daemon lands each vehicle itself" in s for s in said), said

@@ -88,3 +88,26 @@ def test_a_flight_not_down_in_time_is_stopped_and_its_vehicle_landed_by_the_daem
     assert vd.state == "FAILED", vd.states()  # cancelled with a vehicle in the air: said so
     said = [e["message"] for e in vd.recorded_events() if e["kind"] == "shutdown"]
     assert any("the daemon lands each vehicle itself" in s for s in said), said
+
+
+def test_a_vehicle_in_the_air_without_a_link_is_named_and_left_to_its_failsafe(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    """Its link is down: the daemon cannot tell it anything. It says so (``not_down``: no link,
+    left to PX4's failsafe) and exits 1, instead of 0 as if the fleet were down."""
+    vd = VtDaemon(tmp_path, n=1, daemon={"on_signal": "land", "signal_hold_s": 0.5},
+                  flight={"land_timeout_s": LAND_TIMEOUT_S, "land_retry_s": LAND_RETRY_S})
+
+    async def scenario(vd: VtDaemon) -> int:
+        await vd.plan_and_fly(PLAN, 1.0)
+        vd.sim.vehicle("uav1").slow(SLOW_FACTOR)
+        vd.shutdown.request(signal.SIGTERM)
+        stop = asyncio.ensure_future(vd.shutdown.run())
+        await vd.state_is("RETURNING")  # land commanded
+        vd.sim.vehicle("uav1").link_drop(10 * LAND_GRACE_S)
+        return await stop
+
+    with caplog.at_level(logging.WARNING, logger="daemon.service"):
+        assert vd.run(scenario) == 1
+    said = [r.getMessage() for r in caplog.records if r.getMessage().startswith(
+        "event not_down")]
+    assert said and said[-1].endswith("uav1 in the air, no link: left to PX4's failsafe"), said

@@ -48,7 +48,8 @@ def test_a_vehicle_still_in_the_air_after_the_flight_is_landed_before_the_daemon
     assert rc == 0
     assert vd.on_ground(), [v.true_state() for v in vd.sim.vehicles]
     assert seen["state"] == "FAILED", seen  # the fleet's land timed out: said so
-    assert seen["last_error"] is None, seen  # "vehicles not down: ..." while it was not
+    # "vehicles not down: ..." while it was not; then again what ended the flight
+    assert "not down" not in str(seen["last_error"]) and seen["last_error"], seen
     said = [r.getMessage() for r in caplog.records if r.getMessage().startswith(
         "event not_down")]
     assert said and "uav1 in the air (mode" in said[0], said

@@ -234,7 +234,7 @@ class MissionCore:
         old, self._phase = self._phase, nxt
         self._phase_changed.set()
         self.emit("phase", f"phase {old} -> {nxt}", phase=nxt.value, previous=old.value)
-        if self.recorder is not None:
+        if self.recorder is not None and self.recorder.phase_states:
             self.recorder.state(nxt.value, self.sorties.offset_s + self.mission_time_s)
 
     async def wait_phase(self, phases: frozenset[FleetPhase], timeout_s: float) -> bool:
@@ -347,6 +347,12 @@ class MissionCore:
     def stop_stream(self, vid: str) -> None:
         """No more setpoints to ``vid`` (before Hold / Land, or when it left offboard)."""
         self.runs[vid].stop_stream()
+
+    async def land_vehicle(self, vid: str) -> None:
+        """PX4 Land on ``vid`` now, its setpoint stream stopped first (the daemon's stop
+        sequence, daemon.service.keep_landing); ``CommandFailed`` when refused."""
+        self.stop_stream(vid)
+        await self.vehicles[vid].land()
 
     def pause(self, reason: str = "operator") -> None:
         """Ramp the active clock (return legs' while returning) to a stop; EXECUTING -> PAUSED."""

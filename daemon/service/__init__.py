@@ -5,8 +5,8 @@ Modules: command_gate, flight_gate, fly_runner, mission_context, mission_ops, pe
 planning, planning_ops, publishing, recovery, replan_ops, security, service, state, zenoh_iface.
 """
 
-# The public face of daemon.service: written by faces.py (kept outside the repository); re-run
-# it instead of editing what follows the docstring.
+# The public face of daemon.service: written by deploy/faces.py (bash deploy/dev.sh faces);
+# re-run it instead of editing what follows the docstring.
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
@@ -15,6 +15,7 @@ if TYPE_CHECKING:
     from daemon.service.command_gate import (
         ANONYMOUS,
         BUSY,
+        DUPLICATE,
         EXPIRED,
         INVALID,
         MAX_CLIENT_ID_BYTES,
@@ -30,6 +31,8 @@ if TYPE_CHECKING:
         client_id_of,
     )
     from daemon.service.commands import WHILE_STOPPING, CommandHandler
+    from daemon.service.event_queue import KEPT_KINDS, EventQueue, droppable
+    from daemon.service.failure import FailurePath
     from daemon.service.fleet_backend import FleetBackend
     from daemon.service.flight_gate import (
         GATE_WORKER,
@@ -45,6 +48,15 @@ if TYPE_CHECKING:
         Outcome,
         flight_summary,
         fly_mission,
+    )
+    from daemon.service.keep_landing import (
+        DISARM_WAIT_S,
+        KEEP_LANDING_POLL_S,
+        NO_LINK,
+        NOT_DOWN,
+        ON_GROUND_ARMED,
+        PILOTED,
+        not_down_reason,
     )
     from daemon.service.mission_context import MissionContext, MissionOutput, Spawn
     from daemon.service.mission_ops import (
@@ -114,6 +126,7 @@ if TYPE_CHECKING:
         read_usernames,
         tls_entries,
     )
+    from daemon.service.seen_requests import SeenRequests
     from daemon.service.service import GIL_SWITCH_INTERVAL_S, Daemon, daemon_zenoh
     from daemon.service.shutdown import LAND_GRACE_S, SHUTDOWN_POLL_S, Shutdown
     from daemon.service.state import (
@@ -146,6 +159,8 @@ __all__ = [
     "BUSY",
     "COMMAND_TABLE",
     "DEFAULT_WORKER",
+    "DISARM_WAIT_S",
+    "DUPLICATE",
     "EVENTS",
     "EVENT_TABLE",
     "EXPIRED",
@@ -157,12 +172,18 @@ __all__ = [
     "INVALID",
     "JERK_GRID_HZ",
     "JERK_WINDOW",
+    "KEEP_LANDING_POLL_S",
+    "KEPT_KINDS",
     "KILL_JOIN_S",
     "LAND_GRACE_S",
     "MAX_CLIENT_ID_BYTES",
     "NORMAL_PRIORITY",
+    "NOT_DOWN",
+    "NO_LINK",
+    "ON_GROUND_ARMED",
     "PARENT_WATCH_S",
     "PHASE_EVENTS",
+    "PILOTED",
     "PRIORITY",
     "PROGRESS_POLL_S",
     "RATE",
@@ -183,6 +204,8 @@ __all__ = [
     "CommandHandler",
     "Daemon",
     "DaemonZenoh",
+    "EventQueue",
+    "FailurePath",
     "Finish",
     "FleetBackend",
     "FlyOutcome",
@@ -204,6 +227,7 @@ __all__ = [
     "RecoveryFactory",
     "RecoveryFailed",
     "Refusal",
+    "SeenRequests",
     "Shutdown",
     "Spawn",
     "StateMachine",
@@ -225,12 +249,14 @@ __all__ = [
     "default_plan_loader",
     "default_recovery_factory",
     "drop_command",
+    "droppable",
     "flight_summary",
     "fly_mission",
     "gate_for_start",
     "in_swap",
     "jerk_energy",
     "mission_fleet",
+    "not_down_reason",
     "plan_in_worker",
     "plan_info",
     "plan_safety_info",
@@ -257,6 +283,8 @@ _LAZY = {
     "BUSY": "daemon.service.command_gate",
     "COMMAND_TABLE": "daemon.service.state",
     "DEFAULT_WORKER": "daemon.service.planning",
+    "DISARM_WAIT_S": "daemon.service.keep_landing",
+    "DUPLICATE": "daemon.service.command_gate",
     "EVENTS": "daemon.service.state",
     "EVENT_TABLE": "daemon.service.state",
     "EXPIRED": "daemon.service.command_gate",
@@ -268,12 +296,18 @@ _LAZY = {
     "INVALID": "daemon.service.command_gate",
     "JERK_GRID_HZ": "daemon.service.persistence",
     "JERK_WINDOW": "daemon.service.persistence",
+    "KEEP_LANDING_POLL_S": "daemon.service.keep_landing",
+    "KEPT_KINDS": "daemon.service.event_queue",
     "KILL_JOIN_S": "daemon.service.planning",
     "LAND_GRACE_S": "daemon.service.shutdown",
     "MAX_CLIENT_ID_BYTES": "daemon.service.command_gate",
     "NORMAL_PRIORITY": "daemon.service.command_gate",
+    "NOT_DOWN": "daemon.service.keep_landing",
+    "NO_LINK": "daemon.service.keep_landing",
+    "ON_GROUND_ARMED": "daemon.service.keep_landing",
     "PARENT_WATCH_S": "daemon.service.planning",
     "PHASE_EVENTS": "daemon.service.state",
+    "PILOTED": "daemon.service.keep_landing",
     "PRIORITY": "daemon.service.command_gate",
     "PROGRESS_POLL_S": "daemon.service.planning",
     "RATE": "daemon.service.command_gate",
@@ -294,6 +328,8 @@ _LAZY = {
     "CommandHandler": "daemon.service.commands",
     "Daemon": "daemon.service.service",
     "DaemonZenoh": "daemon.service.zenoh_iface",
+    "EventQueue": "daemon.service.event_queue",
+    "FailurePath": "daemon.service.failure",
     "Finish": "daemon.service.fly_runner",
     "FleetBackend": "daemon.service.fleet_backend",
     "FlyOutcome": "daemon.service.fly_runner",
@@ -315,6 +351,7 @@ _LAZY = {
     "RecoveryFactory": "daemon.service.recovery",
     "RecoveryFailed": "daemon.service.recovery",
     "Refusal": "daemon.service.command_gate",
+    "SeenRequests": "daemon.service.seen_requests",
     "Shutdown": "daemon.service.shutdown",
     "Spawn": "daemon.service.mission_context",
     "StateMachine": "daemon.service.state",
@@ -336,12 +373,14 @@ _LAZY = {
     "default_plan_loader": "daemon.service.planning_ops",
     "default_recovery_factory": "daemon.service.recovery",
     "drop_command": "daemon.service.replan_ops",
+    "droppable": "daemon.service.event_queue",
     "flight_summary": "daemon.service.fly_runner",
     "fly_mission": "daemon.service.fly_runner",
     "gate_for_start": "daemon.service.flight_gate",
     "in_swap": "daemon.service.swap_recovery",
     "jerk_energy": "daemon.service.persistence",
     "mission_fleet": "daemon.service.recovery",
+    "not_down_reason": "daemon.service.keep_landing",
     "plan_in_worker": "daemon.service.planning",
     "plan_info": "daemon.service.planning_ops",
     "plan_safety_info": "daemon.service.flight_gate",

@@ -3,14 +3,14 @@
 Modules: deadman, monitor, plan_gate, preflight.
 """
 
-# The public face of fleet.safety: written by faces.py (kept outside the repository); re-run
-# it instead of editing what follows the docstring.
+# The public face of fleet.safety: written by deploy/faces.py (bash deploy/dev.sh faces);
+# re-run it instead of editing what follows the docstring.
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from fleet.safety.deadman import HOLD_JOIN_S, DeadMan, Holdable
+    from fleet.safety.deadman import HOLD_JOIN_S, DeadMan, Gate, Holdable
     from fleet.safety.monitor import (
         Action,
         MonitorEvent,
@@ -40,6 +40,7 @@ __all__ = [
     "Action",
     "DeadMan",
     "FailsafeParam",
+    "Gate",
     "Holdable",
     "MonitorEvent",
     "SafetyMonitor",
@@ -63,6 +64,7 @@ _LAZY = {
     "Action": "fleet.safety.monitor",
     "DeadMan": "fleet.safety.deadman",
     "FailsafeParam": "fleet.safety.preflight",
+    "Gate": "fleet.safety.deadman",
     "Holdable": "fleet.safety.deadman",
     "MonitorEvent": "fleet.safety.monitor",
     "SafetyMonitor": "fleet.safety.monitor",

@@ -1,0 +1,61 @@
+"""Held-out coverage per surface group of plan files (planner.recon.surface_groups).
+
+    .venv/bin/python bench/bench_surface_groups.py PLAN.json [PLAN.json ...] [--building 1]
+
+The yardstick's held-out samples (planner.yardstick.holdout: another seed, 1 per m^2) split by
+the planner's groups (building x orientation), each plan's captures committed to a fresh
+ReconState over them; prints h' >= 8 / 12 / 16 per group of the chosen building (all with
+``--building -1``) and the worst group at h' >= 12. Any method's plan file works (baselines
+too): the figures depend on the plan's captures and its scene only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("plans", nargs="+")
+    ap.add_argument("--building", type=int, default=1, help="-1: every building")
+    args = ap.parse_args(argv)
+    from planner.io.plan_json import read_plan
+    from planner.params import ReconParams
+    from planner.recon.camera import Camera
+    from planner.recon.reconstructability import ReconState
+    from planner.recon.surface_groups import surface_groups
+    from planner.recon.visibility import Visibility
+    from planner.yardstick.evaluate import plan_params, scene_of_plan
+    from planner.yardstick.holdout import HoldoutParams, holdout_samples
+
+    hp = HoldoutParams()
+    for path in args.plans:
+        plan = read_plan(path)
+        params = plan_params(plan)
+        scene = scene_of_plan(plan, params)
+        samples = holdout_samples(scene, hp)
+        camera = Camera(params.camera)
+        recon = ReconState(samples, camera, Visibility(scene.mesh, samples, camera),
+                           ReconParams())
+        caps = [c for v in plan.vehicles for c in v.captures]
+        for c in caps:
+            recon.commit(np.asarray(c.pos_enu, dtype=np.float64), c.yaw_rad, c.gimbal_pitch_rad)
+        groups = surface_groups(scene, samples, params.recon)
+        cov = {t: groups.coverage(recon.h_prime, t) for t in hp.thresholds}
+        print(f"{path}: {len(caps)} photos, max mission time {plan.max_time_s:.0f} s")
+        for g in range(groups.n_groups):
+            if args.building in (-1, int(groups.building[g])):
+                figs = " / ".join(f"{100 * cov[t][g]:.1f}" for t in hp.thresholds)
+                print(f"  {groups.name[g]:24s} {groups.size[g]:5d} held-out samples, "
+                      f"h' >= {' / '.join(f'{t:g}' for t in hp.thresholds)}: {figs} %")
+        c12 = groups.coverage(recon.h_prime, 12.0)
+        worst = int(np.argmin(c12))
+        print(f"  worst group at h' >= 12: {groups.name[worst]} {100 * c12[worst]:.1f} %")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

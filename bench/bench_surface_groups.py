@@ -22,14 +22,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("plans", nargs="+")
     ap.add_argument("--building", type=int, default=1, help="-1: every building")
     args = ap.parse_args(argv)
-    from planner.io.plan_json import read_plan
+    from planner.io import read_plan
     from planner.params import ReconParams
-    from planner.recon.camera import Camera
-    from planner.recon.reconstructability import ReconState
+    from planner.recon import Camera, ReconState, Visibility
     from planner.recon.surface_groups import surface_groups
-    from planner.recon.visibility import Visibility
-    from planner.yardstick.evaluate import plan_params, scene_of_plan
-    from planner.yardstick.holdout import HoldoutParams, holdout_samples
+    from planner.yardstick import HoldoutParams, holdout_samples, plan_params, scene_of_plan
 
     hp = HoldoutParams()
     for path in args.plans:

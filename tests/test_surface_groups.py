@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scene_helpers import box_scene
-from search_helpers import demo_prep, demo_scene
+from search_helpers import demo_prep
 
 from daemon.reconstruct import building_ids
 from planner.mission import (
@@ -24,6 +24,11 @@ from planner.recon.surface_groups import surface_groups
 from planner.scene import sample_surface
 
 TOWER_ROOF = "building 1 up"  # demo's 10 x 10 x 24 m tower at (4, 18)
+# the small scene of the end-to-end test: a slender tower beside a low building
+SMALL_HALF_M = 20.0
+SMALL_TOWER = ((0.0, 0.0), (8.0, 8.0, 28.0))
+SMALL_LOW = ((12.0, 0.0), (8.0, 8.0, 6.0))
+SMALL_ROOF = "building 0 up"  # the tower's
 
 
 def _on(params: PlannerParams, **recon: object) -> PlannerParams:
@@ -118,24 +123,30 @@ def test_group_tasks_go_to_the_vehicle_that_arrives_first_one_group_per_vehicle(
     assert seqs == [[0, 1], [], [2]]
 
 
-def test_demo_tower_roof_unseen_when_the_old_rule_stops_covered_with_the_new(
+def test_tower_roof_unseen_when_the_old_rule_stops_covered_with_the_new(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    """One demo plan with the rule: at the first round of group tasks (the moment the paper's
-    test alone stops, as on main) the tower's roof is unseen; at the end it is covered."""
+    """One plan with the rule, on a slender 8 x 8 x 28 m tower beside an 8 x 8 x 6 m building
+    (demo's tower roof in small, one vehicle): at the first round of group tasks (the moment the
+    paper's test alone stops, as without ``group_stop``) the tower's roof is unseen; at the end
+    it is covered."""
     seen: list[float] = []
     real = GroupRule.tasks
 
     def spy(self: GroupRule, h_prime: np.ndarray, n_tasks: int) -> object:
         if not seen:
-            seen.append(float(self.coverage(h_prime)[self.groups.name.index(TOWER_ROOF)]))
+            seen.append(float(self.coverage(h_prime)[self.groups.name.index(SMALL_ROOF)]))
         return real(self, h_prime, n_tasks)
 
     monkeypatch.setattr(GroupRule, "tasks", spy)
-    params = _on(PlannerParams(), group_stop=True)
-    plan = plan_mission(demo_scene(), params, 3, None, 0, None)
+    scene = box_scene(SMALL_HALF_M, (SMALL_TOWER, SMALL_LOW))
+    # the roof has about 22 samples: required here (demo's default 20 would be marginal)
+    params = _on(PlannerParams(), group_stop=True, group_min_samples=10)
+    launch = np.array([[-SMALL_HALF_M + 3.0, -SMALL_HALF_M + 3.0, 0.0]])
+    plan = plan_mission(scene, params, 1, launch, 0, None)
     rows = {r["name"]: r for r in plan.metrics["surface_groups"]}
     assert seen and seen[0] < 0.05  # what the old stop rule left: the roof unseen
-    assert rows[TOWER_ROOF]["coverage"] >= params.recon.target_fraction - \
+    assert rows[SMALL_ROOF]["status"] == REQUIRED
+    assert rows[SMALL_ROOF]["coverage"] >= params.recon.target_fraction - \
         params.recon.group_coverage_slack
     assert plan.completion is not None and plan.completion.complete
     assert all(r["coverage"] >= 0.6 or r["status"] != REQUIRED for r in rows.values())

@@ -191,8 +191,11 @@ def hold(tr: Track, T_s: float, prep: Any, others: list[Timeline], kos: list[Kee
 def _routes(tr: Track, prep: Any, others: list[Timeline], kos: list[Keepout]) -> bool:
     home = tr.start
     z_safe = prep.scene.top_z_m + prep.params.safety.d_clear_m + 3.0
-    # last resort: above every point the others fly or hover at (+ the planned separation)
-    z_top = max([z_safe, *[float(o.coeffs[:, 2, 0].max()) for o in others if len(o.T_s)]])
+    # last resort: above every point the others fly or hover at and every keep-out column's top
+    # (a dropped vehicle's column in a re-plan can stand higher than z_safe; + the planned
+    # separation)
+    z_top = max([z_safe, *[float(o.coeffs[:, 2, 0].max()) for o in others if len(o.T_s)],
+                 *[float(k.z_high_m) for k in kos]])
     z_top += prep.params.safety.planned_separation_m
     routes = [
         [home],

@@ -233,6 +233,11 @@ class SearchParams(_Model):
         None, description="a vehicle whose round's tasks are used up takes a queued task of "
         "one whose plan ends later (planner.mission.balance; None: on tall scenes only, "
         "False: never)")
+    steal_lag_s: float | None = Field(
+        None, ge=0, description="with work_stealing None, on flat scenes: a vehicle steals only "
+        "from one whose plan ends at least this long after its own (planner.mission.balance."
+        "stealing_lag_s; None: no stealing on flat scenes; tall scenes and work_stealing True "
+        "steal whenever the thief's plan ends earlier)")
     mission_time_budget_s: float | None = Field(
         None, gt=0, description="stop adding rounds once a vehicle's mission passes this")
     c_ref_samples: int = Field(120, ge=1, description="candidates sampled for c normalisation")

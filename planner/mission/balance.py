@@ -15,6 +15,12 @@ position from another vehicle's queue, if that vehicle's plan ends later; the do
 order of the rest. Every search still pops one task, so a round still ends after as many
 searches as it has tasks.
 
+Stealing only behind a lag (``SearchParams.steal_lag_s``, on flat scenes with ``work_stealing``
+None; ``stealing_lag_s``): the thief takes a task only from a vehicle whose plan ends at least
+the lag after its own, so vehicles that are level keep the allocation's sequences and only one
+left far behind (a round with one task, allocated to the same vehicle round after round) takes
+work.
+
 Hand-over (``hand_over``, on every scene; our rule). A task whose search gives its vehicle
 nothing (no path, or no prefix of it ends where the vehicle can hover safely while the others
 fly their plans, planner.mission.legs) is offered in the same round to the nearest other vehicle
@@ -27,19 +33,37 @@ scene stopped at 91.6 % of its 92 % target).
 
 from __future__ import annotations
 
-from collections.abc import Collection, Sequence
+from collections.abc import Collection, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from planner.params import SearchParams
+
+
+def stealing_lag_s(sp: SearchParams, tall: bool) -> float | None:
+    """The least lag (s) behind a donor's plan end at which a vehicle steals (``steal_task``'s
+    ``min_lag_s``), or None: no stealing. work_stealing False: None; True or a tall scene: 0
+    (whenever the thief's plan ends earlier); None on a flat scene: ``steal_lag_s``."""
+    if sp.work_stealing is False:
+        return None
+    if sp.work_stealing or tall:
+        return 0.0
+    return sp.steal_lag_s
+
 
 def steal_task(queues: list[list[int]], t_end_s: Sequence[float], pos_enu: ArrayLike,
-               tasks_xyz: ArrayLike, exclude: Collection[int] = ()) -> int | None:
+               tasks_xyz: ArrayLike, exclude: Collection[int] = (),
+               min_lag_s: float = 0.0,
+               tried: Mapping[int, Collection[int]] | None = None) -> int | None:
     """Move one queued task to the earliest idle vehicle, in place (see the module docstring).
 
     queues: per vehicle its remaining task indices; t_end_s: (n,) each vehicle's plan end;
     pos_enu: (n, 3) each vehicle's end position; tasks_xyz: (k, 3); exclude: vehicles that may
-    not steal. Returns the vehicle that took a task, or None."""
+    not steal; min_lag_s: only from a vehicle whose plan ends more than this after the thief's;
+    tried: task -> vehicles whose search for it appended nothing this round (a thief does not
+    take back a task it failed and handed over: it would fail it again, round after round of
+    searches until the work budget). Returns the vehicle that took a task, or None."""
     n = len(queues)
     free = [j for j in range(n) if not queues[j] and j not in exclude]
     busy = [j for j in range(n) if queues[j]]
@@ -48,10 +72,14 @@ def steal_task(queues: list[list[int]], t_end_s: Sequence[float], pos_enu: Array
     thief = min(free, key=lambda j: t_end_s[j])
     if t_end_s[thief] >= min(t_end_s[j] for j in busy):
         return None  # a vehicle with work left is earlier: it goes first anyway
+    failed = tried or {}
+    offers = [(j, t) for j in busy if t_end_s[j] > t_end_s[thief] + min_lag_s
+              for t in queues[j] if thief not in failed.get(t, ())]
+    if not offers:
+        return None  # every vehicle with work left is within the lag, or only tried tasks
     pos = np.asarray(pos_enu, dtype=np.float64)[thief]
     tasks = np.asarray(tasks_xyz, dtype=np.float64)
-    _, donor, task = min((float(np.linalg.norm(tasks[t] - pos)), j, t)
-                         for j in busy if t_end_s[j] > t_end_s[thief] for t in queues[j])
+    _, donor, task = min((float(np.linalg.norm(tasks[t] - pos)), j, t) for j, t in offers)
     queues[donor].remove(task)
     queues[thief].append(task)
     return thief

@@ -1,0 +1,52 @@
+"""Work stealing's guards (planner.mission.balance.steal_task, stealing_lag_s):
+
+- a thief does not take back a task it failed and handed over in the same round (before, on the
+  small GSD scene of tests/test_plan_gain_gsd.py with ``steal_lag_s`` 120, the idle vehicle
+  failed a task, handed it over, stole it back and failed it again, 179 times in one round,
+  until the planning work budget ended the plan at 82.7 % of its 92 % target);
+- with a lag, a vehicle steals only from one whose plan ends more than the lag after its own;
+- which lag a scene gets: none with work_stealing False, 0 with True or on a tall scene,
+  ``steal_lag_s`` on a flat scene with work_stealing None.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.mission import steal_task
+from planner.mission.balance import stealing_lag_s
+from planner.params import SearchParams
+
+TASKS = np.array([[0.0, 0.0, 10.0], [30.0, 0.0, 10.0], [60.0, 0.0, 10.0]])
+POS = np.array([[0.0, 0.0, 12.0], [30.0, 0.0, 12.0]])
+
+
+def test_a_thief_does_not_take_back_the_task_it_failed_this_round() -> None:
+    queues: list[list[int]] = [[], [0]]  # uav1 failed task 0 and handed it over to uav2
+    assert steal_task(queues, [50.0, 120.0], POS, TASKS, tried={0: {0}}) is None
+    assert queues == [[], [0]]
+    queues = [[], [0, 1]]  # another task of uav2's it may take: the nearest it has not tried
+    assert steal_task(queues, [50.0, 120.0], POS, TASKS, tried={0: {0}}) == 0
+    assert queues == [[1], [0]]
+    queues = [[], [0]]  # tried by uav2 only (it handed it back): uav1 may take it
+    assert steal_task(queues, [50.0, 120.0], POS, TASKS, tried={0: {1}}) == 0
+
+
+def test_with_a_lag_only_a_vehicle_far_enough_behind_steals() -> None:
+    queues: list[list[int]] = [[], [1, 2]]
+    assert steal_task(queues, [100.0, 150.0], POS, TASKS, min_lag_s=60.0) is None
+    assert queues == [[], [1, 2]]
+    assert steal_task(queues, [80.0, 150.0], POS, TASKS, min_lag_s=60.0) == 0
+    assert queues == [[1], [2]]  # the nearest of the donor's tasks to uav1's end
+
+
+def test_the_lag_each_setting_gives() -> None:
+    sp = SearchParams()
+    assert sp.work_stealing is None and sp.steal_lag_s is None
+    assert stealing_lag_s(sp, tall=False) is None and stealing_lag_s(sp, tall=True) == 0.0
+    lag = sp.model_copy(update={"steal_lag_s": 45.0})
+    assert stealing_lag_s(lag, tall=False) == 45.0 and stealing_lag_s(lag, tall=True) == 0.0
+    on = lag.model_copy(update={"work_stealing": True})
+    assert stealing_lag_s(on, tall=False) == 0.0
+    off = lag.model_copy(update={"work_stealing": False})
+    assert stealing_lag_s(off, tall=False) is None and stealing_lag_s(off, tall=True) is None

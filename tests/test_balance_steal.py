@@ -6,16 +6,20 @@
   until the planning work budget ended the plan at 82.7 % of its 92 % target);
 - with a lag, a vehicle steals only from one whose plan ends more than the lag after its own;
 - which lag a scene gets: none with work_stealing False, 0 with True or on a tall scene,
-  ``steal_lag_s`` on a flat scene with work_stealing None.
+  ``steal_lag_s`` on a flat scene with work_stealing None;
+- the small GSD scene (one task per round, which the allocation gives to the same vehicle round
+  after round: 772 / 86 s per vehicle without stealing) planned with stealing: both vehicles
+  busy (the shorter mission at least half the longer), the coverage target reached.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scene_helpers import box_scene
 
-from planner.mission import steal_task
+from planner.mission import plan_mission, steal_task
 from planner.mission.balance import stealing_lag_s
-from planner.params import SearchParams
+from planner.params import PlannerParams, SearchParams
 
 TASKS = np.array([[0.0, 0.0, 10.0], [30.0, 0.0, 10.0], [60.0, 0.0, 10.0]])
 POS = np.array([[0.0, 0.0, 12.0], [30.0, 0.0, 12.0]])
@@ -50,3 +54,18 @@ def test_the_lag_each_setting_gives() -> None:
     assert stealing_lag_s(on, tall=False) == 0.0
     off = lag.model_copy(update={"work_stealing": False})
     assert stealing_lag_s(off, tall=False) is None and stealing_lag_s(off, tall=True) is None
+
+
+def test_the_small_gsd_scene_planned_with_stealing_keeps_both_vehicles_busy() -> None:
+    p = PlannerParams()
+    params = p.model_copy(update={  # tests/test_plan_gain_gsd.py's small scene and settings
+        "search": p.search.model_copy(update={"prune_captures": False,
+                                              "capture_gain_gsd_factor": 1.0,
+                                              "work_stealing": True}),
+        "allocation": p.allocation.model_copy(update={"iterations": 30})})
+    scene = box_scene(22.0, (((0.0, 0.0), (10.0, 10.0, 12.0)),))
+    launch = np.array([[-15.0, -18.0, 0.0], [15.0, -18.0, 0.0]])
+    plan = plan_mission(scene, params, 2, launch, 4)
+    times = [v.trajectory.duration_s for v in plan.vehicles]
+    assert min(times) >= 0.5 * max(times), times
+    assert plan.completion is not None and plan.completion.complete, plan.completion

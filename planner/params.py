@@ -236,8 +236,12 @@ class SearchParams(_Model):
     steal_lag_s: float | None = Field(
         None, ge=0, description="with work_stealing None, on flat scenes: a vehicle steals only "
         "from one whose plan ends at least this long after its own (planner.mission.balance."
-        "stealing_lag_s; None: no stealing on flat scenes; tall scenes and work_stealing True "
+        "steal_rule; None: no stealing on flat scenes; tall scenes and work_stealing True "
         "steal whenever the thief's plan ends earlier)")
+    steal_unallocated: bool = Field(
+        False, description="with work_stealing None, on flat scenes: a vehicle the round's "
+        "allocation gave no task steals (planner.mission.balance.steal_rule; with steal_lag_s "
+        "only behind that lag)")
     mission_time_budget_s: float | None = Field(
         None, gt=0, description="stop adding rounds once a vehicle's mission passes this")
     c_ref_samples: int = Field(120, ge=1, description="candidates sampled for c normalisation")

@@ -1,12 +1,12 @@
-"""Work stealing's guards (planner.mission.balance.steal_task, stealing_lag_s):
+"""Work stealing's guards (planner.mission.balance.steal_task, steal_rule):
 
 - a thief does not take back a task it failed and handed over in the same round (before, on the
   small GSD scene of tests/test_plan_gain_gsd.py with ``steal_lag_s`` 120, the idle vehicle
   failed a task, handed it over, stole it back and failed it again, 179 times in one round,
   until the planning work budget ended the plan at 82.7 % of its 92 % target);
 - with a lag, a vehicle steals only from one whose plan ends more than the lag after its own;
-- which lag a scene gets: none with work_stealing False, 0 with True or on a tall scene,
-  ``steal_lag_s`` on a flat scene with work_stealing None;
+- which rule a scene gets: none with work_stealing False, any earlier vehicle with True or on a
+  tall scene, ``steal_lag_s`` / ``steal_unallocated`` on a flat scene with work_stealing None;
 - the small GSD scene (one task per round, which the allocation gives to the same vehicle round
   after round: 772 / 86 s per vehicle without stealing) planned with stealing: both vehicles
   busy (the shorter mission at least half the longer), the coverage target reached.
@@ -18,7 +18,7 @@ import numpy as np
 from scene_helpers import box_scene
 
 from planner.mission import plan_mission, steal_task
-from planner.mission.balance import stealing_lag_s
+from planner.mission.balance import steal_rule
 from planner.params import PlannerParams, SearchParams
 
 TASKS = np.array([[0.0, 0.0, 10.0], [30.0, 0.0, 10.0], [60.0, 0.0, 10.0]])
@@ -44,16 +44,20 @@ def test_with_a_lag_only_a_vehicle_far_enough_behind_steals() -> None:
     assert queues == [[1], [2]]  # the nearest of the donor's tasks to uav1's end
 
 
-def test_the_lag_each_setting_gives() -> None:
+def test_the_rule_each_setting_gives() -> None:
     sp = SearchParams()
     assert sp.work_stealing is None and sp.steal_lag_s is None
-    assert stealing_lag_s(sp, tall=False) is None and stealing_lag_s(sp, tall=True) == 0.0
+    assert steal_rule(sp, tall=False) is None and steal_rule(sp, tall=True) == (0.0, False)
     lag = sp.model_copy(update={"steal_lag_s": 45.0})
-    assert stealing_lag_s(lag, tall=False) == 45.0 and stealing_lag_s(lag, tall=True) == 0.0
+    assert steal_rule(lag, tall=False) == (45.0, False)
+    assert steal_rule(lag, tall=True) == (0.0, False)
+    idle = sp.model_copy(update={"steal_unallocated": True})
+    assert steal_rule(idle, tall=False) == (0.0, True)
+    assert steal_rule(idle.model_copy(update={"steal_lag_s": 45.0}), tall=False) == (45.0, True)
     on = lag.model_copy(update={"work_stealing": True})
-    assert stealing_lag_s(on, tall=False) == 0.0
-    off = lag.model_copy(update={"work_stealing": False})
-    assert stealing_lag_s(off, tall=False) is None and stealing_lag_s(off, tall=True) is None
+    assert steal_rule(on, tall=False) == (0.0, False)
+    off = idle.model_copy(update={"work_stealing": False})
+    assert steal_rule(off, tall=False) is None and steal_rule(off, tall=True) is None
 
 
 def test_the_small_gsd_scene_planned_with_stealing_keeps_both_vehicles_busy() -> None:

@@ -68,9 +68,16 @@ _INTERVAL_SLACK_S = 1e-4
 TSP_MAX_VIEWS = 3000
 # a piece that would break the separation waits at its start point in steps of this (s)
 START_DELAY_STEP_S = 5.0
-# points checked along each roadmap edge (evenly spaced, ends included): an edge is at most 1.8
-# lattice spacings long, so the probes are under 0.5 spacing apart
+# points checked along each roadmap edge (evenly spaced, ends included): at least this many, and
+# at most EDGE_PROBE_SPACING_M apart
 EDGE_PROBES = 5
+# the roadmap's probes are at most this far apart and must clear d_clear by the search's target
+# margin (TARGET_CLEARANCE_MARGIN_M): the clearance field is 1-Lipschitz, so the whole edge keeps
+# d_clear + margin - spacing / 2 on the field, above what the validity check's bound along a
+# trajectory needs. Before (5 probes at d_clear), a castle edge probed at 3.10 m had 3.08 m
+# between its probes and the check's bound along it (2.98 m) failed the TSP plan, with the mesh
+# 5.1 m away (2026-12-24; 51 of 204,582 castle edges dropped, the roadmap still connected).
+EDGE_PROBE_SPACING_M = 0.5
 
 
 @dataclass
@@ -227,10 +234,12 @@ def _roadmap(cands: FloatArray, space: Any, params: PlannerParams, step: float) 
     tree = cKDTree(cands)
     pairs = tree.query_pairs(1.8 * step, output_type="ndarray")
     # every edge checked along its length (flown rest to rest it is a straight line)
-    f = np.linspace(0.0, 1.0, EDGE_PROBES)[:, None, None]
+    n_probes = max(EDGE_PROBES, math.ceil(1.8 * step / EDGE_PROBE_SPACING_M) + 1)
+    f = np.linspace(0.0, 1.0, n_probes)[:, None, None]
     probes = cands[pairs[:, 0]][None] * (1.0 - f) + cands[pairs[:, 1]][None] * f
-    clr = np.asarray(space.clearance_m(probes.reshape(-1, 3))).reshape(EDGE_PROBES, -1)
-    ok = clr.min(axis=0) - float(space.error_bound_m) >= params.safety.d_clear_m
+    clr = np.asarray(space.clearance_m(probes.reshape(-1, 3))).reshape(n_probes, -1)
+    ok = clr.min(axis=0) - float(space.error_bound_m) >= (params.safety.d_clear_m
+                                                          + TARGET_CLEARANCE_MARGIN_M)
     pairs = pairs[ok]
     w = np.linalg.norm(cands[pairs[:, 0]] - cands[pairs[:, 1]], axis=1)
     m = len(cands)

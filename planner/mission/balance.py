@@ -16,10 +16,16 @@ order of the rest. Every search still pops one task, so a round still ends after
 searches as it has tasks.
 
 Stealing only behind a lag (``SearchParams.steal_lag_s``, on flat scenes with ``work_stealing``
-None; ``stealing_lag_s``): the thief takes a task only from a vehicle whose plan ends at least
+None; ``steal_rule``): the thief takes a task only from a vehicle whose plan ends at least
 the lag after its own, so vehicles that are level keep the allocation's sequences and only one
 left far behind (a round with one task, allocated to the same vehicle round after round) takes
 work.
+
+Stealing only by the unallocated (``SearchParams.steal_unallocated``, flat scenes with
+``work_stealing`` None): only a vehicle to which the round's allocation gave no task steals. A
+round with fewer tasks than vehicles (a small scene: one task per round) then goes to the
+vehicle whose plan ends earliest; a round in which every vehicle has tasks keeps the
+allocation's sequences.
 
 Hand-over (``hand_over``, on every scene; our rule). A task whose search gives its vehicle
 nothing (no path, or no prefix of it ends where the vehicle can hover safely while the others
@@ -41,15 +47,18 @@ from numpy.typing import ArrayLike
 from planner.params import SearchParams
 
 
-def stealing_lag_s(sp: SearchParams, tall: bool) -> float | None:
-    """The least lag (s) behind a donor's plan end at which a vehicle steals (``steal_task``'s
-    ``min_lag_s``), or None: no stealing. work_stealing False: None; True or a tall scene: 0
-    (whenever the thief's plan ends earlier); None on a flat scene: ``steal_lag_s``."""
+def steal_rule(sp: SearchParams, tall: bool) -> tuple[float, bool] | None:
+    """How a round steals: (``steal_task``'s ``min_lag_s``, only vehicles the round's allocation
+    gave no task), or None: no stealing. work_stealing False: None; True or a tall scene: (0,
+    False); None on a flat scene: ``steal_unallocated`` and ``steal_lag_s`` (both unset: None).
+    """
     if sp.work_stealing is False:
         return None
     if sp.work_stealing or tall:
-        return 0.0
-    return sp.steal_lag_s
+        return 0.0, False
+    if sp.steal_unallocated:
+        return (sp.steal_lag_s or 0.0), True
+    return None if sp.steal_lag_s is None else (sp.steal_lag_s, False)
 
 
 def steal_task(queues: list[list[int]], t_end_s: Sequence[float], pos_enu: ArrayLike,

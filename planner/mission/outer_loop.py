@@ -116,7 +116,7 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     PlanningError (no valid plan).
     """
     from planner.alloc.allocation import allocate, every_vehicle_busy
-    from planner.mission.balance import hand_over, steal_task, stealing_lag_s
+    from planner.mission.balance import hand_over, steal_rule, steal_task
     from planner.mission.prep import prepare, safe_start
     from planner.recon.candidates import lattice_spacing_m
     from planner.recon.rlm import loss_map, n_tasks_for, select_tasks
@@ -160,7 +160,7 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     # ones
     layers = tall_layers(scene, params, d_max, n_uavs, prep.candidates,
                          lattice_spacing_m(scene, params))
-    steal_lag = stealing_lag_s(sp, layers is not None)  # None: no work stealing
+    steal = steal_rule(sp, layers is not None)  # None: no work stealing
     busy = params.allocation.every_vehicle_busy
     stop = ""
     rnd = 0
@@ -198,15 +198,16 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
         # round's tasks
         # (the next round's RLM re-localises them), so the vehicles' mission times stay level
         queues = [list(q) for q in seqs]
+        allocated = {j for j, q in enumerate(queues) if q}  # steal_rule's "unallocated" others
         searched = 0  # a round always makes at least one search (no stall on the rule)
         stuck: set[int] = set()  # vehicles whose last search failed: not the balance reference
         tried: dict[int, set[int]] = {}  # task -> vehicles whose search for it failed this round
         while any(queues) and not stop:
-            if steal_lag is not None:  # the earliest vehicle with no task left takes one
+            if steal is not None:  # the earliest vehicle with no task left takes one
                 steal_task(queues, [t.t_end for t in tracks], [t.pos for t in tracks], tasks,
                            stuck | {j for j, t in enumerate(tracks) if sp.mission_time_budget_s
-                                    is not None and t.t_end >= sp.mission_time_budget_s},
-                           steal_lag, tried)
+                                    is not None and t.t_end >= sp.mission_time_budget_s}
+                           | (allocated if steal[1] else set()), steal[0], tried)
             vi = min((j for j in range(n_uavs) if queues[j]), key=lambda j: tracks[j].t_end)
             tr, ti = tracks[vi], queues[vi].pop(0)
             if sp.max_expansions_total is not None and expansions >= sp.max_expansions_total:

@@ -227,8 +227,9 @@ class SearchParams(_Model):
     balance_slack_s: float | None = Field(
         60.0, gt=0, description="a vehicle this far ahead of the earliest other skips the rest "
         "of its round's tasks (planner.mission.outer_loop; None: never)")
-    # None: on tall scenes only (planner.recon.tasks3d): measured on the flat ones it cost held-out
-    # coverage and photos (castle 92.9 -> 92.1 %, 1943 -> 2036 photos, 1699 -> 1880 s)
+    # None: on tall scenes only (planner.recon.tasks3d): measured on the flat ones it cost CPU,
+    # photos and time (castle 2026-12-24: 17.8 -> 21.9 s CPU, 870 -> 892 photos, 1149 -> 1273 s,
+    # 139 -> 151 Wh; planner.mission.balance)
     work_stealing: bool | None = Field(
         None, description="a vehicle whose round's tasks are used up takes a queued task of "
         "one whose plan ends later (planner.mission.balance; None: on tall scenes only, "

@@ -7,25 +7,38 @@ the next
 round while the others still work through theirs, and the round ends with it far behind: on a
 small tall scene, where a round has few tasks and climbing costs time, one vehicle flew 387 s
 and the others 68 and 104 s. With stealing (``SearchParams.work_stealing``; by default on tall
-scenes only, planner.recon.tasks3d: on castle it cost 0.8 points of held-out coverage, 5 % more
-photos
-and 11 % more time), when the vehicle whose plan ends earliest has no task left (and is not
-stuck or past the mission time budget), it takes the queued task nearest to its current end
-position from another vehicle's queue, if that vehicle's plan ends later; the donor keeps the
-order of the rest. Every search still pops one task, so a round still ends after as many
-searches as it has tasks.
+scenes only, planner.recon.tasks3d; its cost on castle below), when the vehicle whose plan
+ends earliest has no task left (and is not stuck or past the mission time budget), it takes
+the queued task nearest to its current end position from another vehicle's queue, if that
+vehicle's plan ends later; the donor keeps the order of the rest. Every search still pops one
+task, so a round still ends after as many searches as it has tasks.
+
+Why stealing costs on castle (measured 2026-12-24, one plan each, load 15-20, the niced busy
+loop beside it not running 68-81 % of the time): with ``work_stealing`` True 21.9 s CPU against
+17.8 s, 892 photos against 870, 1273 s max mission time against 1149 s, 151 Wh against 139, 9.9
+km against 9.2 (held-out h' >= 12 93.0 % against 91.3 %, own 93.7 %: it overshoots the target).
+Castle's rounds give every vehicle several tasks and the vehicles are level (the balance slack
+keeps them within about a minute), so whichever empties its queue first takes the task nearest
+to it out of another's PSO-ordered sequence: a longer transit for the thief, a broken order for
+the donor, more searches; it balances nothing that was unbalanced.
 
 Stealing only behind a lag (``SearchParams.steal_lag_s``, on flat scenes with ``work_stealing``
 None; ``steal_rule``): the thief takes a task only from a vehicle whose plan ends at least
-the lag after its own, so vehicles that are level keep the allocation's sequences and only one
-left far behind (a round with one task, allocated to the same vehicle round after round) takes
-work.
+the lag after its own. Measured, not the default: castle with 60 s 24.9 s CPU, 896 photos,
+1178 s, 141 Wh (92.0 %); the small GSD scene of tests/test_plan_gain_gsd.py (772 / 86 s per
+vehicle without stealing) 297 / 362 s with 60 s but 580 / 245 s with 30 s and 528 / 184 s with
+120 s: one task per round makes the lag rule erratic.
 
 Stealing only by the unallocated (``SearchParams.steal_unallocated``, flat scenes with
 ``work_stealing`` None): only a vehicle to which the round's allocation gave no task steals. A
-round with fewer tasks than vehicles (a small scene: one task per round) then goes to the
-vehicle whose plan ends earliest; a round in which every vehicle has tasks keeps the
-allocation's sequences.
+round with fewer tasks than vehicles (the small scene: one task per round, which the PSO gave
+to the same vehicle round after round) then goes to the vehicle whose plan ends earliest; a
+round in which every vehicle has tasks keeps the allocation's sequences. Measured: the small
+scene 271 / 266 s (as with ``work_stealing`` True; 2.6 s CPU against 4.5 s without stealing,
+coverage target reached); castle the same plan as without it, every figure equal (its rounds
+always give every vehicle a task), 20.2 s CPU against 17.8 s at a busier moment (busy loop not
+running 81 % against 69 %). Off by default: the CPU criterion (<= 5 %) was not shown under that
+load, and town and school were not planned with it.
 
 Hand-over (``hand_over``, on every scene; our rule). A task whose search gives its vehicle
 nothing (no path, or no prefix of it ends where the vehicle can hover safely while the others

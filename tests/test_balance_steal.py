@@ -17,8 +17,7 @@ from __future__ import annotations
 import numpy as np
 from scene_helpers import box_scene
 
-from planner.mission import plan_mission, steal_task
-from planner.mission.balance import steal_rule
+from planner.mission import plan_mission, steal_rule, steal_task
 from planner.params import PlannerParams, SearchParams
 
 TASKS = np.array([[0.0, 0.0, 10.0], [30.0, 0.0, 10.0], [60.0, 0.0, 10.0]])

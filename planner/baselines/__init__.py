@@ -19,6 +19,7 @@ if TYPE_CHECKING:
         survey_altitude_m,
     )
     from planner.baselines.paper import (
+        EDGE_PROBE_SPACING_M,
         EDGE_PROBES,
         START_DELAY_STEP_S,
         TSP_MAX_VIEWS,
@@ -32,6 +33,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "EDGE_PROBES",
+    "EDGE_PROBE_SPACING_M",
     "START_DELAY_STEP_S",
     "TSP_MAX_VIEWS",
     "TSP_SAMPLE",
@@ -50,6 +52,7 @@ __all__ = [
 
 _LAZY = {
     "EDGE_PROBES": "planner.baselines.paper",
+    "EDGE_PROBE_SPACING_M": "planner.baselines.paper",
     "START_DELAY_STEP_S": "planner.baselines.paper",
     "TSP_MAX_VIEWS": "planner.baselines.paper",
     "TSP_SAMPLE": "planner.baselines.paper",

@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from planner.mission.balance import hand_over, steal_task
+    from planner.mission.balance import hand_over, steal_rule, steal_task
     from planner.mission.completion import Completion, completion_from_dict
     from planner.mission.equal_coverage import photos_at_coverage
     from planner.mission.flyable import FlyCheck, PlanNotFlyable, check_flyable, planned_safety
@@ -139,6 +139,7 @@ __all__ = [
     "splice",
     "split_plan",
     "split_prepared",
+    "steal_rule",
     "steal_task",
     "turn_coeffs",
     "validate",
@@ -218,6 +219,7 @@ _LAZY = {
     "splice": "planner.mission.replan_legs",
     "split_plan": "planner.mission.sorties",
     "split_prepared": "planner.mission.sorties",
+    "steal_rule": "planner.mission.balance",
     "steal_task": "planner.mission.balance",
     "turn_coeffs": "planner.mission.track",
     "validate": "planner.mission.replan_result",

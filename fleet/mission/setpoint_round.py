@@ -24,15 +24,28 @@ With ``packed`` (``FlightTolerances.setpoint_send_gil_held``) ``prepare`` also p
 setpoint for the link (``VehicleLink.pack_setpoint``: MAVSDK's C structs) and ``send`` hands it
 over with ``send_packed``, which keeps the GIL through the C call (fleet.link.offboard_direct):
 the round then takes the GIL once at the wake-up instead of once more after every vehicle's send.
-``prepare`` binds each setpoint to its link's send (one ``functools.partial``) and keeps what the
-checks compare. The setpoint thread sends them with ``send_first`` (after ``arm(deadline_s,
-woke_s)``), the first thing it does after the wake-up, before the tick is even counted
+``prepare`` binds each setpoint to its link's send (one ``functools.partial``; for ``send_whole``
+the link's ``bind_packed``, with the link's lookups done too) and keeps what the checks compare.
+The setpoint thread sends them with ``send_first`` (after ``arm(deadline_s, woke_s)``), the first
+thing it does after the wake-up, before the tick is even counted
 (``Clock.run_ticks``' ``send_first``): after the wake-up the thread can be preempted, so every
 line there is send lateness (measured, bench/send_probe.py: before this the tick's bookkeeping
 and the round's set-up took as long as the three C calls). A prepared vehicle then costs a lock,
 a few identity checks and that one call. ``send(tick)`` sends the rest: every streaming vehicle
 ``send_first`` did not send for that deadline (called alone, e.g. by a test, it sends the
 prepared ones too, first).
+
+``send_whole`` is ``send_first`` with one check for the whole round instead of several per
+vehicle: every writer of what a prepared setpoint depends on (the stream modes, the plan
+generators and their inputs, the mission clock's schedule, the dead-man's trip) bumps the
+mission's ``SendGate`` epoch (fleet.stream.send_gate), ``prepare`` reads the epoch before it
+reads anything, and ``send_whole`` holds the gate's lock (every run's ``send_lock``) from
+comparing that one int (and the dead-man's ``tripped``) to the last send. An unchanged epoch
+means every ``_valid`` check would pass. It does not replace the dead-man's round: it runs only
+when ``DeadMan.quiet_at`` the wake-up (``stream_round`` would neither trip nor count a bridged
+round), and a trip sets ``tripped`` under the gate's lock (fleet.safety.deadman states the
+guarantee). When it cannot (epoch changed, late, not quiet) it sends nothing and the caller
+goes through ``send_first`` and the dead-man as before.
 
 Otherwise (late, another mode, anything changed, nothing prepared) the setpoint is computed
 for the time the tick runs, exactly as ``send_round`` does, so a late tick (a stall) never sends
@@ -127,6 +140,9 @@ class PreparedRound:
         self.max_late_s = max_late_s
         self.packed = packed
         self._deadline_s = math.nan  # what the prepared setpoints are for
+        self._epoch = -1  # the gate's epoch read before they were computed
+        self._whole: tuple[tuple[str, Callable[[], None]], ...] = ()  # their sends, in order
+        self._whole_ids: list[str] = []
         self._prepared: dict[str, _Prepared] = {}
         self._entries: tuple[_Prepared, ...] = ()
         self._armed = (math.nan, math.nan)  # arm(): the wake-up send_first is for
@@ -140,9 +156,11 @@ class PreparedRound:
         """The plan's setpoint at ``deadline_s`` of every vehicle streaming it now, packed and
         bound to its link's send call, so that the wake-up only checks and calls."""
         m = self.m
+        epoch = m.gate.epoch  # first: a change after this read bumps it again
         schedule = m.clock.schedule
         st = m.clock.state_at(deadline_s)
         out: dict[str, _Prepared] = {}
+        whole: list[tuple[str, Callable[[], None]]] = []  # send_whole's: the lookups done
         for vid, r in list(m.runs.items()):
             if r.stream != StreamMode.PLAN or r.generator is None:
                 continue
@@ -150,12 +168,20 @@ class PreparedRound:
             inputs = gen.inputs
             sp = gen.at(st)
             link = m.vehicles[vid]
-            send = partial(link.send_packed, link.pack_setpoint(sp)) if self.packed \
-                else partial(link.send_setpoint, sp)
+            if self.packed:
+                packed = link.pack_setpoint(sp)
+                send = partial(link.send_packed, packed)
+                whole.append((vid, link.bind_packed(packed)))
+            else:
+                send = partial(link.send_setpoint, sp)
+                whole.append((vid, send))
             out[vid] = _Prepared(vid, r, gen, inputs, schedule, sp, send)
         self._prepared = out
         self._entries = tuple(out.values())
+        self._whole = tuple(whole)
+        self._whole_ids = list(out)
         self._deadline_s = deadline_s
+        self._epoch = epoch
 
     def _valid(self, p: _Prepared, deadline_s: float, schedule: object) -> bool:
         """``p`` may go out for ``deadline_s`` (call with ``p.run.send_lock`` held)."""
@@ -188,6 +214,33 @@ class PreparedRound:
                         log.debug("%s: setpoint not sent: %s", p.vehicle_id, err)
                     sent.append(p.vehicle_id)
         self.sent_prepared += len(sent)
+
+    def send_whole(self, deadline_s: float, woke_s: float) -> bool:
+        """``send_first`` with one check (module docstring), for the wake-up at ``woke_s`` for
+        ``deadline_s``: if it is on time, the dead-man is ``quiet_at`` it and, under the gate's
+        lock, the epoch is the one the round was prepared with and the dead-man not tripped,
+        every prepared setpoint goes out (still under that lock) and it returns True; otherwise
+        nothing is sent and it returns False (then ``arm`` and ``send_first`` through the
+        dead-man's ``stream_round``)."""
+        if (woke_s - deadline_s > self.max_late_s or self._deadline_s != deadline_s
+                or not self._whole):
+            return False
+        m = self.m
+        dm = m.deadman
+        if not dm.quiet_at(woke_s):
+            return False
+        gate = m.gate
+        with gate.lock:
+            if gate.epoch != self._epoch or dm.tripped:
+                return False
+            for vid, send in self._whole:
+                try:
+                    send()
+                except Exception as err:
+                    log.debug("%s: setpoint not sent: %s", vid, err)
+        self._first_deadline_s, self._first_sent = deadline_s, self._whole_ids
+        self.sent_prepared += len(self._whole_ids)
+        return True
 
     @property
     def first_sent(self) -> int:

@@ -2,7 +2,8 @@
 persistence, zenoh side, security.
 
 Modules: command_gate, flight_gate, fly_runner, mission_context, mission_ops, persistence,
-planning, planning_ops, publishing, recovery, replan_ops, security, service, state, zenoh_iface.
+planning, planning_ops, publishing, recovery, recovery_flights, replan_ops, security, service,
+state, zenoh_iface.
 """
 
 # The public face of daemon.service: written by deploy/faces.py (bash deploy/dev.sh faces);
@@ -112,6 +113,7 @@ if TYPE_CHECKING:
         prepare_recovery,
         recoverable,
     )
+    from daemon.service.recovery_flights import RecoveryFlights
     from daemon.service.replan_ops import (
         APPLY_SPEC,
         WorkerPlanningExecutor,
@@ -226,6 +228,7 @@ __all__ = [
     "Recovered",
     "RecoveryFactory",
     "RecoveryFailed",
+    "RecoveryFlights",
     "Refusal",
     "SeenRequests",
     "Shutdown",
@@ -350,6 +353,7 @@ _LAZY = {
     "Recovered": "daemon.service.recovery",
     "RecoveryFactory": "daemon.service.recovery",
     "RecoveryFailed": "daemon.service.recovery",
+    "RecoveryFlights": "daemon.service.recovery_flights",
     "Refusal": "daemon.service.command_gate",
     "SeenRequests": "daemon.service.seen_requests",
     "Shutdown": "daemon.service.shutdown",

@@ -1,9 +1,9 @@
 """One vehicle over MAVSDK: connection, telemetry, commands, PX4's rules.
 
 Modules: protocol (``VehicleLink``, ``CameraLink``: what a mission needs from one vehicle),
-vehicle (the MAVSDK implementation; ``mavsdk_link`` its factory), camera (its camera and
-gimbal), telemetry (the ground side's telemetry store, shared with the in-process link of
-fleet.sim.inprocess), config, mavsdk_runtime, px4_rules.
+vehicle (the MAVSDK implementation; ``mavsdk_link`` its factory), setpoint_send (its offboard
+setpoint send), camera (its camera and gimbal), telemetry (the ground side's telemetry store,
+shared with the in-process link of fleet.sim.inprocess), config, mavsdk_runtime, px4_rules.
 """
 
 # The public face of fleet.link: written by deploy/faces.py (bash deploy/dev.sh faces);
@@ -42,6 +42,7 @@ if TYPE_CHECKING:
         announced_takeoff_alt_m,
         leave_offboard_on_ground,
     )
+    from fleet.link.setpoint_send import SetpointSend
     from fleet.link.telemetry import (
         DISCRETE,
         MAV_STATE_CRITICAL,
@@ -74,6 +75,7 @@ __all__ = [
     "Listener",
     "PackedSetpoint",
     "PoseHistory",
+    "SetpointSend",
     "Vehicle",
     "VehicleConfig",
     "VehicleLink",
@@ -115,6 +117,7 @@ _LAZY = {
     "Listener": "fleet.link.telemetry",
     "PackedSetpoint": "fleet.link.offboard_direct",
     "PoseHistory": "fleet.link.pose_history",
+    "SetpointSend": "fleet.link.setpoint_send",
     "Vehicle": "fleet.link.vehicle",
     "VehicleConfig": "fleet.link.config",
     "VehicleLink": "fleet.link.protocol",

@@ -24,10 +24,10 @@ Design (see /work/shared/reference/px4-mavsdk.md):
   is active (it stays set in a failsafe Hold until the next mode change), so ``failsafe_active``
   tells a failsafe's Hold from an RC pilot's mode switch (which clears it).
 - Blocking MAVSDK calls (commands, parameters) run through
-``fleet.link.mavsdk_runtime.call_blocking``
-  with the deadline ``command_timeout_s`` (``CommandTimeout`` past it); offboard setpoints are
-  sent directly (the call only queues a message). Instances and plugin objects are created and
-  released through ``fleet.link.mavsdk_runtime`` (explicitly, never by the garbage collector).
+  ``fleet.link.mavsdk_runtime.call_blocking`` with the deadline ``command_timeout_s``
+  (``CommandTimeout`` past it); offboard setpoints are sent directly (the call only queues a
+  message: fleet.link.setpoint_send). Instances and plugin objects are created and released
+  through ``fleet.link.mavsdk_runtime`` (explicitly, never by the garbage collector).
 - Every subscription is released in ``close()`` (called from ``finally`` by the owner).
 """
 
@@ -39,13 +39,12 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from functools import partial
 from typing import Any, TypeVar
 
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk, System
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.mavlink_direct import MavlinkDirect
-from mavsdk.plugins.offboard import AccelerationNed, Offboard, PositionNedYaw, VelocityNedYaw
+from mavsdk.plugins.offboard import Offboard
 from mavsdk.plugins.param import Param
 from mavsdk.plugins.telemetry import Telemetry
 
@@ -61,14 +60,14 @@ from fleet.link.mavsdk_runtime import (
     new_mavsdk,
     route_mavsdk_logs,
 )
-from fleet.link.offboard_direct import DirectOffboard, PackedSetpoint, pack
+from fleet.link.offboard_direct import DirectOffboard
 from fleet.link.protocol import CameraLink
+from fleet.link.setpoint_send import SetpointSend
 from fleet.link.telemetry import (
     STREAMS,
     VehicleTelemetry,
 )
 from fleet.params import FlightTolerances
-from fleet.stream.setpoints import Setpoint
 from fleet.stream.time_source import TimeSource
 from planner.frames import VehicleFrame
 from planner.params import GeoOrigin
@@ -77,10 +76,9 @@ log = logging.getLogger(__name__)
 T = TypeVar("T")
 
 
-
-class Vehicle(VehicleTelemetry):
-    """A vehicle: ``await connect()``, then telemetry properties (``VehicleTelemetry``) and
-    async commands."""
+class Vehicle(SetpointSend, VehicleTelemetry):
+    """A vehicle: ``await connect()``, then telemetry properties (``VehicleTelemetry``), async
+    commands and the offboard setpoint send (``SetpointSend``)."""
 
     def __init__(self, config: VehicleConfig, tol: FlightTolerances,
                  time_fn: Callable[[], float] = time.monotonic) -> None:
@@ -337,56 +335,7 @@ class Vehicle(VehicleTelemetry):
         finally:
             self.last_param_write_s = self._now()
 
-    # --- offboard ------------------------------------------------------------------------
-    def send_setpoint(self, sp: Setpoint) -> None:
-        """Position + velocity + acceleration feed-forward + yaw (degrees), vehicle NED."""
-        off = self._need(self.offboard)
-        p, v, a = sp.pos_ned, sp.vel_ned, sp.acc_ned
-        yaw = sp.yaw_deg
-        off.set_position_velocity_acceleration_ned(
-            PositionNedYaw(float(p[0]), float(p[1]), float(p[2]), yaw),
-            VelocityNedYaw(float(v[0]), float(v[1]), float(v[2]), yaw),
-            AccelerationNed(float(a[0]), float(a[1]), float(a[2])))
-        self.setpoints_sent += 1
-
-    def pack_setpoint(self, sp: Setpoint) -> PackedSetpoint:
-        """``sp`` in the C structs of MAVSDK's setpoint call (fleet.link.offboard_direct)."""
-        return pack(sp)
-
-    def send_packed(self, packed: PackedSetpoint) -> None:
-        """``packed`` sent as ``send_setpoint`` sends it, with the GIL kept through the call when
-        ``tol.setpoint_send_gil_held`` (fleet.link.offboard_direct), else through the binding."""
-        if not self.tol.setpoint_send_gil_held:
-            self.send_setpoint(packed.setpoint)
-            return
-        self._direct_for(self._need(self.offboard)).send(packed)
-        self.setpoints_sent += 1
-
-    def _direct_for(self, off: Offboard) -> DirectOffboard:
-        direct = self._direct_offboard
-        if direct is None or direct.plugin is not off:
-            direct = self._direct_offboard = DirectOffboard(off)
-        return direct
-
-    def bind_packed(self, packed: PackedSetpoint) -> Callable[[], None]:
-        """``send_packed(packed)`` as one call with the lookups done now (the setpoint thread's
-        prepared round binds it before its sleep: fleet.mission.setpoint_round). At the call:
-        if the offboard plugin is still the one bound, its handle, the C call and the count;
-        otherwise ``send_packed`` as it is then."""
-        if not self.tol.setpoint_send_gil_held:
-            return partial(self.send_setpoint, packed.setpoint)
-        off = self._need(self.offboard)
-        c_send = self._direct_for(off).bind(packed)
-
-        def send() -> None:
-            if self.offboard is not off:
-                self.send_packed(packed)
-                return
-            c_send()
-            self.setpoints_sent += 1
-
-        return send
-
+    # --- offboard (the setpoint send: fleet.link.setpoint_send.SetpointSend) ----------
     async def start_offboard(self) -> None:
         """Call only after streaming setpoints for > 1 s; confirms OFFBOARD in telemetry."""
         if self.setpoints_sent == 0:

@@ -1,7 +1,7 @@
 """FleetMission: flying a plan on the fleet, its phases, captures, records, recovery.
 
-Modules: captures, commands, connect, core, dropout, fleet_mission, handle, phases, records,
-recovery, rejoin, report, sequence, sorties, state, types, vehicle_run, watch.
+Modules: captures, commands, connect, core, dropout, fleet_mission, handle, operator_requests,
+phases, records, recovery, rejoin, report, sequence, sorties, state, types, vehicle_run, watch.
 """
 
 # The public face of fleet.mission: written by deploy/faces.py (bash deploy/dev.sh faces);

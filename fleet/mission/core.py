@@ -5,17 +5,16 @@
 vehicle (``runs``), the clocks, the safety monitor, the captures, the dead-man and the events.
 Its public methods are what the phase functions (fleet.mission.phases, sequence, watch, rejoin,
 recovery) may do to it: emit an event, set the phase, take an operator request, wait for one or
-for a condition, run a task in the mission's TaskGroup, stop streaming to a vehicle, Hold every
-vehicle. Its answer to a ground-process stall is ``stall`` (fleet.mission.stall); what is
-measured and planned now is computed in fleet.mission.planned.
-``fleet.mission.fleet_mission.FleetMission`` builds the run and the
-operator commands on it.
+for a condition (those two: fleet.mission.operator_requests, with ``_Interrupted``), run a task
+in the mission's TaskGroup, stop streaming to a vehicle, Hold every vehicle. Its answer to a
+ground-process stall is ``stall`` (fleet.mission.stall); what is measured and planned now is
+computed in fleet.mission.planned. ``fleet.mission.fleet_mission.FleetMission`` builds the run
+and the operator commands on it.
 """
 
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 from collections.abc import Callable, Coroutine
 from typing import TYPE_CHECKING, Any
@@ -28,6 +27,8 @@ from fleet.link.protocol import CameraLink, LinkFactory, VehicleLink
 from fleet.link.px4_rules import MANUAL_MODES
 from fleet.link.vehicle import mavsdk_link
 from fleet.mission.captures import _CaptureScheduler, wall_time_of
+from fleet.mission.operator_requests import _Interrupted as _Interrupted
+from fleet.mission.operator_requests import _OperatorRequests
 from fleet.mission.planned import _planned_pair_separation, _planned_positions, _vehicle_samples
 from fleet.mission.records import MissionRecorder
 from fleet.mission.sorties import _SortieRun
@@ -56,15 +57,7 @@ log = logging.getLogger(__name__)
 _TIME_SOURCE_SKEW_S = 0.5
 
 
-class _Interrupted(Exception):
-    """An operator request (``abort``, ``return``, ``land``) ends the current phase."""
-
-    def __init__(self, request: str) -> None:
-        super().__init__(request)
-        self.request = request
-
-
-class MissionCore:
+class MissionCore(_OperatorRequests):
     """A fleet mission's state and primitives (see the module docstring)."""
 
     def __init__(self, plan: Plan, fleet: FleetConfig, tol: FlightTolerances,
@@ -75,6 +68,7 @@ class MissionCore:
         times, the dead-man); it must be the event loop's clock (``MonotonicTime`` with
         asyncio's loop, ``fleet.stream.virtual_time.VirtualTime`` with its loop). ``links``
         makes each vehicle's ``VehicleLink`` (default: MAVSDK)."""
+        super().__init__()  # no operator request pending (fleet.mission.operator_requests)
         self.plan = plan
         self.fleet = fleet
         self.tol = tol
@@ -166,9 +160,6 @@ class MissionCore:
         # captures of the plan no vehicle will fly (a battery return without a re-plan):
         # still counted as planned in the result
         self.captures_not_flown = 0
-        self._request: str | None = None
-        self._wake = asyncio.Event()
-        self._request_wakers: list[asyncio.Event] = []  # MissionCore.wait_until's events
         self._phase_changed = asyncio.Event()
         self._tg: asyncio.TaskGroup | None = None
         self.duration_s = max(float(vp.trajectory.duration_s) for vp in self.vplans.values())
@@ -242,58 +233,12 @@ class MissionCore:
         return await wait_for_condition(lambda: self._phase in phases, self._phase_changed,
                                         timeout_s)
 
-    async def wait_until(self, cond: Callable[[], bool], timeout_s: float) -> bool:
-        """Until ``cond()`` (True) or ``timeout_s`` passed (False). ``cond`` is checked again at
-        every telemetry arrival from any vehicle (fleet.link.telemetry.WAKES), at every operator
-        request and, for what a clock drives, at least every ``tol.wait_recheck_s``."""
-        ev = asyncio.Event()
-        links = list(self.vehicles.values())
-        for v in links:
-            v.add_waker(ev)
-        self._request_wakers.append(ev)
-        try:
-            return await wait_for_condition(cond, ev, timeout_s, self.tol.wait_recheck_s)
-        finally:
-            self._request_wakers.remove(ev)
-            for v in links:
-                v.remove_waker(ev)
-
     def fault(self, point: str) -> None:
         """The injected-failure hook at ``point`` (tests); raising there fails that phase."""
         if self.fault_hook is not None:
             self.fault_hook(point)
 
-    # --- operator requests and the run's lifetime ------------------------------------------
-    def request(self, what: str) -> None:
-        """Ask the running phase to end: ``abort``, ``return`` or ``land`` (see ``Interrupted``)."""
-        self._request = what
-        self._wake.set()
-        for ev in self._request_wakers:
-            ev.set()
-
-    @property
-    def pending_request(self) -> str | None:
-        return self._request
-
-    def take_request(self) -> str | None:
-        """The pending request, now consumed (None: there is none)."""
-        req, self._request = self._request, None
-        return req
-
-    def check_request(self) -> None:
-        """Raise ``Interrupted`` with the pending request, if there is one (consumed)."""
-        req = self.take_request()
-        if req is not None:
-            raise _Interrupted(req)
-
-    async def wait_for_request(self, timeout_s: float) -> None:
-        """Until a request comes or ``timeout_s`` passed (the request stays pending)."""
-        if self._request is not None:
-            return
-        self._wake.clear()
-        with contextlib.suppress(TimeoutError):
-            await asyncio.wait_for(self._wake.wait(), timeout_s)
-
+    # --- the run's lifetime (operator requests: fleet.mission.operator_requests) -----------
     def bind_loop(self) -> None:
         """Remember the running event loop (the dead-man's thread calls back into it); a
         ``FleetError`` when the mission's time source is not the loop's clock (asyncio's waits

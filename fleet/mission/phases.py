@@ -14,7 +14,8 @@ import numpy as np
 
 from fleet.errors import CommandFailed, FleetError
 from fleet.link.px4_rules import announced_takeoff_alt_m, leave_offboard_on_ground
-from fleet.mission.core import MissionCore, _Interrupted
+from fleet.mission.core import MissionCore
+from fleet.mission.operator_requests import _Interrupted
 from fleet.mission.sortie_dropout import _flying
 from fleet.mission.state import FleetPhase
 from fleet.mission.vehicle_run import StreamMode

@@ -30,8 +30,9 @@ from typing import Any
 from fleet.errors import FleetError
 from fleet.link.protocol import VehicleLink
 from fleet.link.px4_rules import MANUAL_MODES
-from fleet.mission.core import MissionCore, _Interrupted
+from fleet.mission.core import MissionCore
 from fleet.mission.fleet_mission import FleetMission
+from fleet.mission.operator_requests import _Interrupted
 from fleet.mission.phases import _fly_return, _wait_until
 from fleet.mission.sequence import _land_all
 from fleet.mission.state import FleetPhase

@@ -17,7 +17,8 @@ import logging
 
 from fleet.errors import CommandFailed, FleetError
 from fleet.link.px4_rules import MANUAL_MODES
-from fleet.mission.core import MissionCore, _Interrupted
+from fleet.mission.core import MissionCore
+from fleet.mission.operator_requests import _Interrupted
 from fleet.mission.phases import (
     _execute,
     _fly_return,

@@ -2,8 +2,7 @@
 persistence, zenoh side, security.
 
 Modules: command_gate, flight_gate, fly_runner, mission_context, mission_ops, persistence,
-planning, planning_ops, publishing, recovery, recovery_flights, replan_ops, security, service,
-state, zenoh_iface.
+planning, planning_ops, publishing, recovery, replan_ops, security, service, state, zenoh_iface.
 """
 
 # The public face of daemon.service: written by deploy/faces.py (bash deploy/dev.sh faces);
@@ -113,7 +112,6 @@ if TYPE_CHECKING:
         prepare_recovery,
         recoverable,
     )
-    from daemon.service.recovery_flights import RecoveryFlights
     from daemon.service.replan_ops import (
         APPLY_SPEC,
         WorkerPlanningExecutor,
@@ -228,7 +226,6 @@ __all__ = [
     "Recovered",
     "RecoveryFactory",
     "RecoveryFailed",
-    "RecoveryFlights",
     "Refusal",
     "SeenRequests",
     "Shutdown",
@@ -353,7 +350,6 @@ _LAZY = {
     "Recovered": "daemon.service.recovery",
     "RecoveryFactory": "daemon.service.recovery",
     "RecoveryFailed": "daemon.service.recovery",
-    "RecoveryFlights": "daemon.service.recovery_flights",
     "Refusal": "daemon.service.command_gate",
     "SeenRequests": "daemon.service.seen_requests",
     "Shutdown": "daemon.service.shutdown",

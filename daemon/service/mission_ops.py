@@ -15,9 +15,8 @@ tells the outside world through a ``MissionOutput`` (daemon.service.publishing.P
   all of them, so events.jsonl holds the ``summary`` event, the final state change and the
   report's event (daemon.service.persistence). An internal error of the daemon meanwhile
   (``fail``, daemon.service.failure) makes it end FAILED, named in the summary.
-- Recovery (daemon.service.recovery reads it, daemon.service.recovery_flights flies it): an
-  interrupted mission whose vehicles may fly is attached again (state RECOVERING) and flown
-  down the same way.
+- Recovery (daemon.service.recovery): an interrupted mission whose vehicles may fly is attached
+  again (state RECOVERING) and flown down the same way.
 """
 
 from __future__ import annotations
@@ -36,10 +35,17 @@ from daemon.service.flight_gate import gate_for_start
 from daemon.service.fly_runner import FlyOutcome, flight_summary, fly_mission
 from daemon.service.mission_context import MissionContext, MissionOutput, Spawn
 from daemon.service.persistence import MissionLog
-from daemon.service.planning_ops import BUILTIN_SCENES, PlanLoader
-from daemon.service.recovery import RecoveryFactory, default_recovery_factory
-from daemon.service.recovery_flights import RecoveryFlights
+from daemon.service.planning_ops import BUILTIN_SCENES, PlanLoader, plan_info
+from daemon.service.recovery import (
+    Recovered,
+    RecoveryFactory,
+    RecoveryFailed,
+    default_recovery_factory,
+    prepare_recovery,
+    recoverable,
+)
 from daemon.service.state import PHASE_EVENTS, MissionState
+from daemon.service.swap_recovery import SwapRecovered, in_swap, prepare_swap_recovery
 from daemon.service.workers import Worker
 from daemon.wire.commands import ResumeCommand, StartCommand
 from fleet.errors import FleetError
@@ -64,9 +70,8 @@ def default_mission_factory(plan: Plan, cfg: ReconfleetConfig,
     return FleetBackend().mission(plan, cfg, recorder)
 
 
-class MissionController(RecoveryFlights):
-    """Flight operations of the daemon (see the module docstring); the recovery of an
-    interrupted mission at start-up: ``RecoveryFlights`` (daemon.service.recovery_flights)."""
+class MissionController:
+    """Flight operations of the daemon (see the module docstring)."""
 
     def __init__(self, cfg: ReconfleetConfig, ctx: MissionContext, out: MissionOutput,
                  worker: Worker, spawn: Spawn, missions_dir: Path, *,
@@ -324,3 +329,75 @@ class MissionController(RecoveryFlights):
         await self.out.release_vehicles()
         with contextlib.suppress(Exception):
             await m.close()
+
+    # ---- recovery -------------------------------------------------------------------------
+    async def start_recovery(self) -> None:
+        """Called once at start-up, inside the daemon's TaskGroup (daemon.service.recovery)."""
+        u = recoverable(self.ctx.unfinished) if self.cfg.daemon.recover_on_start else None
+        if u is None:
+            return
+        if in_swap(u):  # between two sorties: continue it (daemon.service.swap_recovery)
+            await self._continue_in_swap(u)
+            return
+        try:
+            rec = await prepare_recovery(u, self.cfg, self._plan_loader, self._recovery_factory)
+        except RecoveryFailed as err:
+            self._recovery_failed(err)
+            return
+        mid, run = rec.mission_id, rec.mission_log.recorder.run
+        self._fly_recovered(
+            rec, u, {}, f"recovering mission {mid} (interrupted in {u.get('state')}): "
+            "reconnecting its vehicles; return or land",
+            f"recovering mission {mid} as run {run}", "recovery flight")
+
+    async def _continue_in_swap(self, u: dict[str, Any]) -> None:
+        try:
+            rec = await prepare_swap_recovery(u, self.cfg, self._plan_loader,
+                                              self._mission_factory)
+        except RecoveryFailed as err:
+            self._recovery_failed(err)
+            return
+        mid, run, nxt = rec.mission_id, rec.mission_log.recorder.run, rec.record["next_sortie"]
+        self._fly_recovered(
+            rec, u, {"next_sortie": nxt, "mission_clock_s": rec.record["mission_clock_s"]},
+            f"continuing mission {mid} in SWAP before sortie {nxt}: reconnecting its vehicles",
+            f"continuing mission {mid} in SWAP as run {run}", "swap recovery flight")
+
+    def _recovery_failed(self, err: RecoveryFailed) -> None:
+        """An unfinished mission that cannot be recovered: said in the log, status and events."""
+        log.error("%s", err.reason)
+        self.ctx.recovery = {"mission_id": err.mission_id, "active": False, "error": err.reason}
+        self.ctx.last_error = err.reason
+        self.out.event("recovery", err.reason, level="error", data={"mission_id": err.mission_id})
+
+    def _fly_recovered(self, rec: Recovered | SwapRecovered, u: dict[str, Any],
+                       extra: dict[str, Any], transition: str, event: str,
+                       task_name: str) -> None:
+        """Make ``rec`` (of the unfinished mission ``u``) the daemon's mission, enter RECOVERING
+        with ``transition``, announce ``event`` and fly it in ``task_name``; ``extra`` goes
+        into the status's recovery record."""
+        ctx, mlog = self.ctx, rec.mission_log
+        ctx.plan, ctx.plan_meta = rec.plan, plan_info(rec.plan, str(rec.plan_path))
+        self._begin(rec.mission, mlog)
+        u["recovering"] = True
+        ctx.recovery = {"mission_id": rec.mission_id, "active": True, "run": mlog.recorder.run,
+                        "interrupted_state": u.get("state"),
+                        "interrupted_mission_time_s": u.get("mission_time_s"), **extra}
+        self.out.transition(ctx.sm.event("recovering", transition))
+        self.out.event("recovery", event, level="warning", data=dict(ctx.recovery))
+        self.flight_task = self._spawn(self._recovered_flight(rec.mission, mlog), task_name)
+
+    async def _recovered_flight(self, m: MissionHandle, mlog: MissionLog) -> None:
+        try:
+            await self._fly(m, mlog)
+        finally:
+            if self.ctx.recovery is not None:
+                self.ctx.recovery = {**self.ctx.recovery, "active": False,
+                                     "finished": mlog.finished}
+
+    def _recovery_finished(self) -> None:
+        """The recovered mission's summary is written: it is no longer unfinished."""
+        ctx = self.ctx
+        if ctx.recovery is not None and ctx.recovery.get("active"):
+            ctx.unfinished = [u for u in ctx.unfinished if not u.get("recovering")]
+            ctx.recovery = {**ctx.recovery, "active": False, "finished": True}

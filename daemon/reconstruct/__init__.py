@@ -17,10 +17,17 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from daemon.reconstruct.adjust import adjust_to_geotags
     from daemon.reconstruct.consistency import PairCloud, depth_map, keep_mask, vote_counts
-    from daemon.reconstruct.dense import DenseResult, run_dense, stereo_pairs
+    from daemon.reconstruct.dense import (
+        DenseResult,
+        fuse_voxels,
+        run_dense,
+        select_precise,
+        stereo_pairs,
+    )
     from daemon.reconstruct.errors import ReconstructError
     from daemon.reconstruct.figures import completeness_figure, error_figure
     from daemon.reconstruct.pair_quality import (
+        best_pairs_mask,
         best_precision_mask,
         depth_error_per_px_m,
         incidence_deg_image,
@@ -83,6 +90,7 @@ __all__ = [
     "TruthSamples",
     "View",
     "adjust_to_geotags",
+    "best_pairs_mask",
     "best_precision_mask",
     "building_ids",
     "completeness_figure",
@@ -90,6 +98,7 @@ __all__ = [
     "depth_map",
     "error_figure",
     "evaluate",
+    "fuse_voxels",
     "incidence_deg_image",
     "intrinsics_for",
     "keep_mask",
@@ -103,6 +112,7 @@ __all__ = [
     "run_dense",
     "run_sparse",
     "select_pairs",
+    "select_precise",
     "stereo_pairs",
     "thresholds_m",
     "triangulation_angle_deg",
@@ -138,6 +148,7 @@ _LAZY = {
     "TruthSamples": "daemon.reconstruct.score",
     "View": "daemon.reconstruct.views",
     "adjust_to_geotags": "daemon.reconstruct.adjust",
+    "best_pairs_mask": "daemon.reconstruct.pair_quality",
     "best_precision_mask": "daemon.reconstruct.pair_quality",
     "building_ids": "daemon.reconstruct.score",
     "completeness_figure": "daemon.reconstruct.figures",
@@ -145,6 +156,7 @@ _LAZY = {
     "depth_map": "daemon.reconstruct.consistency",
     "error_figure": "daemon.reconstruct.figures",
     "evaluate": "daemon.reconstruct.score",
+    "fuse_voxels": "daemon.reconstruct.dense",
     "incidence_deg_image": "daemon.reconstruct.pair_quality",
     "intrinsics_for": "daemon.reconstruct.views",
     "keep_mask": "daemon.reconstruct.consistency",
@@ -158,6 +170,7 @@ _LAZY = {
     "run_dense": "daemon.reconstruct.dense",
     "run_sparse": "daemon.reconstruct.sparse",
     "select_pairs": "daemon.reconstruct.sparse",
+    "select_precise": "daemon.reconstruct.dense",
     "stereo_pairs": "daemon.reconstruct.dense",
     "thresholds_m": "daemon.reconstruct.score",
     "triangulation_angle_deg": "daemon.reconstruct.pair_quality",

@@ -26,9 +26,24 @@ poses the sparse stage refined:
    (``pair_quality``): points whose rays meet at less than ``min_point_triangulation_deg``,
    whose surface is seen more grazing than ``max_incidence_deg``, or whose depth error per pixel
    of disparity exceeds ``max_depth_error_per_px_gsd`` GSD are dropped (each off by default);
-6. multi-view depth check (``consistency``, when ``min_consistent_pairs`` > 0): a point is kept
+6. best-precision selection (``pair_quality``; off when ``precision_ratio`` is inf): in every
+   cell of ``precision_cell_gsd`` x GSD, over all pairs together, a point is kept when its
+   depth error per pixel is within ``precision_ratio`` of the best one there, *or* when its
+   pair is one of the ``precision_min_pairs`` (3) most precise pairs there (a pair's
+   precision in a cell: its best point's; ties to the earlier pair). The ratio keeps the
+   far views' points out where close ones see the same surface; alone, where one close pair
+   sees a cell, it kept that pair only and the 2-pair vote of step 8 then dropped the surface
+   it measured best (demo building 1, walls E / W: every sample had raw points of >= 5 pairs
+   near it). The floor keeps the redundancy the vote needs, as a photogrammetrist asks of
+   every point (at least one check), one pair more than the vote since a pair need not reach
+   every voxel of the cell. Chosen on all three plans of demo building 1 alike (ours, oblique,
+   TSP: completeness down at no threshold for any, ours +9 points at 2 GSD, Error 95 at
+   most +3 %;
+   docs/benchmarks.md, h-dense7) over the k best pairs alone, a vote counting the pairs
+   before the selection and a wider ratio (each raised some plan's Error 95 by 12-58 %);
+7. multi-view depth check (``consistency``, when ``min_consistent_pairs`` > 0): a point is kept
    when that many other pairs' depth maps agree with it and no more see through it than agree;
-7. fusion: points fall into voxels of ``fuse_voxel_gsd`` x GSD (at the planner's d_max); a voxel
+8. fusion: points fall into voxels of ``fuse_voxel_gsd`` x GSD (at the planner's d_max); a voxel
    is kept when at least ``min_pairs_per_voxel`` different stereo pairs put a point in it (the
    multi-view agreement that keeps single-pair mismatches out); its point is the mean.
 
@@ -47,6 +62,7 @@ import numpy as np
 
 from daemon.reconstruct.consistency import PairCloud, keep_mask, vote_counts
 from daemon.reconstruct.pair_quality import (
+    best_pairs_mask,
     best_precision_mask,
     depth_error_per_px_m,
     incidence_deg_image,
@@ -221,21 +237,29 @@ def run_dense(views: list[View], intr: Intrinsics, image_dir: Path,
             clouds.append(PairCloud(i, poses[vi.name], pts, err_px))
     log.info("dense: %d stereo pairs, %d with points", len(pairs), len(clouds))
     names = [(views[i].name, views[j].name) for i, j in pairs]
-    if math.isfinite(params.precision_ratio) and clouds:
-        clouds = _best_precision(clouds, params.precision_cell_gsd * gsd_m, params)
+    clouds = select_precise(clouds, gsd_m, params)
     if params.min_consistent_pairs > 0 and clouds:
         clouds = _consistent(clouds, overlap, intr, params)
-    pts, sup = _fuse(clouds, params.fuse_voxel_gsd * gsd_m, params)
+    pts, sup = fuse_voxels(clouds, params.fuse_voxel_gsd * gsd_m, params)
     return DenseResult(pts, sup, len(pairs), names)
 
 
-def _best_precision(clouds: list[PairCloud], cell_m: float,
-                    params: DenseParams) -> list[PairCloud]:
-    """The clouds cut to the points within ``precision_ratio`` of the best depth precision in
-    their cell, over all pairs together (``pair_quality.best_precision_mask``)."""
-    keep = best_precision_mask(np.concatenate([c.points for c in clouds]),
-                               np.concatenate([c.err_per_px_m for c in clouds]), cell_m,
-                               params.precision_ratio)
+def select_precise(clouds: list[PairCloud], gsd_m: float,
+                   params: DenseParams) -> list[PairCloud]:
+    """The clouds cut to the points the best-precision selection keeps (step 6 of the module
+    docstring; all of them when ``precision_ratio`` is inf): in each cell of
+    ``precision_cell_gsd`` x ``gsd_m``, over all pairs together, those within
+    ``precision_ratio`` of the best depth precision there and those of the
+    ``precision_min_pairs`` most precise pairs there (``pair_quality``)."""
+    if not math.isfinite(params.precision_ratio) or not clouds:
+        return clouds
+    cell_m = params.precision_cell_gsd * gsd_m
+    pts = np.concatenate([c.points for c in clouds])
+    err = np.concatenate([c.err_per_px_m for c in clouds])
+    keep = best_precision_mask(pts, err, cell_m, params.precision_ratio)
+    if params.precision_min_pairs > 0:
+        pair_id = np.concatenate([np.full(len(c.points), k) for k, c in enumerate(clouds)])
+        keep |= best_pairs_mask(pts, err, pair_id, cell_m, params.precision_min_pairs)
     out, at = [], 0
     for c in clouds:
         k = keep[at:at + len(c.points)]
@@ -265,9 +289,11 @@ def _consistent(clouds: list[PairCloud], overlap: FloatArray, intr: Intrinsics,
     return out
 
 
-def _fuse(clouds: list[PairCloud], voxel_m: float,
-          params: DenseParams) -> tuple[FloatArray, np.ndarray]:
-    """Voxel fusion (see the module docstring): points (n, 3) and their support (n,)."""
+def fuse_voxels(clouds: list[PairCloud], voxel_m: float,
+                params: DenseParams) -> tuple[FloatArray, np.ndarray]:
+    """Voxel fusion (step 8 of the module docstring): points (n, 3) ENU, the mean of each kept
+    voxel's points, and their support (n,): the stereo pairs with a point in the voxel (each
+    cloud counts as one pair)."""
     keys_all, sums_all, cnt_all = [], [], []
     for c in clouds:
         if len(c.points) == 0:

@@ -69,22 +69,64 @@ def depth_error_per_px_m(points: FloatArray, c1: FloatArray, c2: FloatArray,
     return np.asarray(far / focal_px / sin)
 
 
+def _cell_index(points: FloatArray, cell_m: float) -> tuple[FloatArray, np.ndarray]:
+    """The points as (n, 3) float64 and the (n,) index of their cubic cell of edge ``cell_m``
+    (the cells a grid from the origin makes), indices 0..cells-1."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if cell_m <= 0:
+        raise ValueError(f"need cell_m > 0, got {cell_m}")
+    cells = np.floor(pts / cell_m)
+    if not np.isfinite(cells).all() or (len(pts) and np.abs(cells).max() >= _MAX_CELL):
+        raise ValueError("points must be finite and within 2^62 cells of the origin")
+    _, inv = np.unique(cells.astype(np.int64), axis=0, return_inverse=True)
+    return pts, np.asarray(inv).reshape(-1)
+
+
 def best_precision_mask(points: FloatArray, err_per_px_m: FloatArray, cell_m: float,
                         ratio: float) -> np.ndarray:
     """(n,) bool: the points whose ``err_per_px_m`` is within ``ratio`` of the best (smallest)
     one in their cubic cell of edge ``cell_m`` (the cells a grid from the origin makes), so
     that where precise points exist the imprecise ones over the same surface go, and where
     only imprecise ones exist they stay."""
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if ratio < 1:
+        raise ValueError(f"need ratio >= 1, got {ratio}")
+    pts, inv = _cell_index(points, cell_m)
     if len(pts) == 0:
         return np.zeros(0, dtype=bool)
-    if cell_m <= 0 or ratio < 1:
-        raise ValueError(f"need cell_m > 0 and ratio >= 1, got {cell_m}, {ratio}")
-    cells = np.floor(pts / cell_m)
-    if not np.isfinite(cells).all() or np.abs(cells).max() >= _MAX_CELL:
-        raise ValueError("points must be finite and within 2^62 cells of the origin")
-    _, inv = np.unique(cells.astype(np.int64), axis=0, return_inverse=True)
-    inv = inv.reshape(-1)
+    err = np.asarray(err_per_px_m, dtype=np.float64).reshape(-1)
     best = np.full(int(inv.max()) + 1, np.inf)
-    np.minimum.at(best, inv, err_per_px_m)
-    return np.asarray(err_per_px_m <= ratio * best[inv])
+    np.minimum.at(best, inv, err)
+    return np.asarray(err <= ratio * best[inv])
+
+
+def best_pairs_mask(points: FloatArray, err_per_px_m: FloatArray, pair_id: np.ndarray,
+                    cell_m: float, n_pairs: int) -> np.ndarray:
+    """(n,) bool: the points of the ``n_pairs`` stereo pairs most precise in their cell (cubic,
+    edge ``cell_m``, as ``best_precision_mask``); a pair's precision in a cell is its smallest
+    ``err_per_px_m`` there, ties go to the lower ``pair_id`` (n,) int. Unlike a ratio of the
+    best, this leaves every cell that many pairs wherever that many see it, so a vote of
+    several pairs downstream has pairs to count."""
+    if n_pairs < 1:
+        raise ValueError(f"need n_pairs >= 1, got {n_pairs}")
+    pts, inv = _cell_index(points, cell_m)
+    pid = np.asarray(pair_id).reshape(-1)
+    err = np.asarray(err_per_px_m, dtype=np.float64).reshape(-1)
+    if len(pid) != len(pts) or len(err) != len(pts):
+        raise ValueError(f"need one err and pair id per point, got {len(err)}, {len(pid)} for "
+                         f"{len(pts)} points")
+    if len(pts) == 0:
+        return np.zeros(0, dtype=bool)
+    _, pid_dense = np.unique(pid, return_inverse=True)
+    n_pid = int(pid_dense.max()) + 1
+    groups, g_inv = np.unique(inv * n_pid + pid_dense.reshape(-1), return_inverse=True)
+    g_inv = g_inv.reshape(-1)
+    g_err = np.full(len(groups), np.inf)
+    np.minimum.at(g_err, g_inv, err)
+    g_cell = groups // n_pid
+    order = np.lexsort((groups, g_err, g_cell))  # by cell, then precision, then pair id
+    cell_sorted = g_cell[order]
+    starts = np.r_[0, np.flatnonzero(np.diff(cell_sorted)) + 1]
+    rank_sorted = np.arange(len(order)) - np.repeat(starts, np.diff(np.r_[starts, len(order)]))
+    rank = np.empty(len(groups), dtype=np.int64)
+    rank[order] = rank_sorted
+    return np.asarray(rank[g_inv] < n_pairs)

@@ -91,6 +91,12 @@ class DenseParams(_Model):
         description="in each cell keep the points within this factor of the best depth "
                     "precision there (daemon.reconstruct.pair_quality); inf: off")
     precision_cell_gsd: float = Field(6.5, gt=0, description="that cell's edge, GSD at d_max")
+    precision_min_pairs: int = Field(
+        3, ge=0, description="in each cell keep too the points of this many stereo pairs, the "
+                             "most precise there (a pair's precision in a cell: its best point's), "
+                             "so the fusion's vote has pairs to count (one more than "
+                             "min_pairs_per_voxel: a pair need not reach every voxel of the "
+                             "cell); 0: the ratio alone")
     min_consistent_pairs: int = Field(
         0, ge=0, description="other pairs whose depth maps must agree with a point "
                              "(daemon.reconstruct.consistency); 0: no check")

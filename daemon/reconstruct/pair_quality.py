@@ -78,8 +78,13 @@ def _cell_index(points: FloatArray, cell_m: float) -> tuple[FloatArray, np.ndarr
     cells = np.floor(pts / cell_m)
     if not np.isfinite(cells).all() or (len(pts) and np.abs(cells).max() >= _MAX_CELL):
         raise ValueError("points must be finite and within 2^62 cells of the origin")
-    _, inv = np.unique(cells.astype(np.int64), axis=0, return_inverse=True)
-    return pts, np.asarray(inv).reshape(-1)
+    ijk = cells.astype(np.int64)
+    order = np.lexsort((ijk[:, 2], ijk[:, 1], ijk[:, 0]))  # what np.unique(axis=0) gives, 5x faster
+    first = np.r_[True, (np.diff(ijk[order], axis=0) != 0).any(axis=1)] if len(ijk) else \
+        np.zeros(0, dtype=bool)
+    inv = np.empty(len(ijk), dtype=np.int64)
+    inv[order] = np.cumsum(first) - 1
+    return pts, inv
 
 
 def best_precision_mask(points: FloatArray, err_per_px_m: FloatArray, cell_m: float,

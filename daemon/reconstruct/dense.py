@@ -37,9 +37,8 @@ poses the sparse stage refined:
    near it). The floor keeps the redundancy the vote needs, as a photogrammetrist asks of
    every point (at least one check), one pair more than the vote since a pair need not reach
    every voxel of the cell. Chosen on all three plans of demo building 1 alike (ours, oblique,
-   TSP: completeness down at no threshold for any, ours +9 points at 2 GSD, Error 95 at
-   most +3 %;
-   docs/benchmarks.md, h-dense7) over the k best pairs alone, a vote counting the pairs
+   TSP: completeness down at no threshold for any, ours +9 points at 2 GSD, Error 95 at most
+   +3 %; docs/benchmarks.md, h-dense7) over the k best pairs alone, a vote counting the pairs
    before the selection and a wider ratio (each raised some plan's Error 95 by 12-58 %);
 7. multi-view depth check (``consistency``, when ``min_consistent_pairs`` > 0): a point is kept
    when that many other pairs' depth maps agree with it and no more see through it than agree;

@@ -271,12 +271,22 @@ class SearchParams(_Model):
     balance_slack_s: float | None = Field(
         60.0, gt=0, description="a vehicle this far ahead of the earliest other skips the rest "
         "of its round's tasks (planner.mission.outer_loop; None: never)")
-    # None: on tall scenes only (planner.recon.tasks3d): measured on the flat ones it cost held-out
-    # coverage and photos (castle 92.9 -> 92.1 %, 1943 -> 2036 photos, 1699 -> 1880 s)
+    # None: on tall scenes only (planner.recon.tasks3d): measured on the flat ones it cost CPU,
+    # photos and time (castle 2026-12-24: 17.8 -> 21.9 s CPU, 870 -> 892 photos, 1149 -> 1273 s,
+    # 139 -> 151 Wh; planner.mission.balance)
     work_stealing: bool | None = Field(
         None, description="a vehicle whose round's tasks are used up takes a queued task of "
         "one whose plan ends later (planner.mission.balance; None: on tall scenes only, "
         "False: never)")
+    steal_lag_s: float | None = Field(
+        None, ge=0, description="with work_stealing None, on flat scenes: a vehicle steals only "
+        "from one whose plan ends at least this long after its own (planner.mission.balance."
+        "steal_rule; None: no stealing on flat scenes; tall scenes and work_stealing True "
+        "steal whenever the thief's plan ends earlier)")
+    steal_unallocated: bool = Field(
+        False, description="with work_stealing None, on flat scenes: a vehicle the round's "
+        "allocation gave no task steals (planner.mission.balance.steal_rule; with steal_lag_s "
+        "only behind that lag)")
     mission_time_budget_s: float | None = Field(
         None, gt=0, description="stop adding rounds once a vehicle's mission passes this")
     c_ref_samples: int = Field(120, ge=1, description="candidates sampled for c normalisation")

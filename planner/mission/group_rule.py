@@ -72,11 +72,13 @@ class GroupRule:
     z_tol_m: float
     strikes: IntArray = field(init=False)
     _task_group: IntArray = field(init=False)  # group of each task of the current round
+    _last_tasks: FloatArray = field(init=False)  # the current round's tasks (k, 3)
     _tasked: dict[int, float] = field(init=False, default_factory=dict)  # searched: progress
 
     def __post_init__(self) -> None:
         self.strikes = np.zeros(self.groups.n_groups, dtype=np.int64)
         self._task_group = np.zeros(0, dtype=np.int64)
+        self._last_tasks = np.zeros((0, 3))
 
     def progress(self, h_prime: ArrayLike) -> FloatArray:
         """(G,) mean of min(h', good_h) over each group's samples: rises with any h' below
@@ -151,8 +153,19 @@ class GroupRule:
             pts_k[:, 2] = np.clip(pts_k[:, 2], lo, hi)
             out[t * k:(t + 1) * k] = pts_k
         self._task_group = np.repeat(np.asarray(chosen, dtype=np.int64), k)
+        self._last_tasks = out.copy()
         self._tasked = {}
         return out, self._task_group.copy()
+
+    def start_round(self, h_prime: ArrayLike, n_tasks: int) -> tuple[FloatArray, PlannerParams]:
+        """A round of group tasks: its ``tasks`` (k, 3) metres ENU and its ``round_params``."""
+        return self.tasks(h_prime, n_tasks)[0], self.round_params()
+
+    def assign(self, starts_xyz: ArrayLike, t_end_s: ArrayLike,
+               speed_mps: float) -> list[list[int]]:
+        """The vehicles' task sequences for this round's ``tasks`` (``assign_earliest``)."""
+        return assign_earliest(self._last_tasks, self._task_group, starts_xyz, t_end_s,
+                               speed_mps)
 
     def searched(self, task: int, h_prime: ArrayLike) -> None:
         """Task ``task`` of this round's ``tasks`` is about to be searched (h_prime: before)."""

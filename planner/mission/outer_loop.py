@@ -119,7 +119,7 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     """
     from planner.alloc.allocation import allocate, every_vehicle_busy
     from planner.mission.balance import hand_over, steal_rule, steal_task
-    from planner.mission.group_rule import assign_earliest, group_rule
+    from planner.mission.group_rule import group_rule
     from planner.mission.prep import prepare, safe_start
     from planner.recon.candidates import lattice_spacing_m
     from planner.recon.rlm import loss_map, n_tasks_for, select_tasks
@@ -179,11 +179,10 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     for rnd in range(1, sp.max_rounds + 1):
         cov0, views0 = stop_coverage(prep.recon, prep.samples, layers), prep.recon.n_views
         h0 = prep.recon.mean_h_prime()
-        group_round = groups is not None and covered(False) and not covered()
-        if group_round:  # the global target holds, a surface group does not: its tasks
-            assert groups is not None
-            tasks, task_group = groups.tasks(prep.recon.h_prime, n_t)
-            prep.params = groups.round_params()  # its captures' gain rule, for this round
+        # the global target holds, a surface group does not: its tasks, its gain rule
+        group_round = groups if groups is not None and covered(False) and not covered() else None
+        if group_round is not None:
+            tasks, prep.params = group_round.start_round(prep.recon.h_prime, n_t)
             tasks_xy = tasks[:, :2]
         elif sp.task_mode == "uniform":
             tasks_xy = _uniform_tasks(scene, n_t, np.random.default_rng([seed, rnd]))
@@ -201,9 +200,9 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
             tasks = np.column_stack([tasks_xy, np.full(len(tasks_xy), task_z)])
         starts = np.array([t.pos for t in tracks])
         dirs = np.array([t.vel if np.linalg.norm(t.vel) > 1e-6 else np.zeros(3) for t in tracks])
-        if group_round:  # to the vehicle that arrives first (planner.mission.group_rule)
-            seqs = assign_earliest(tasks, task_group, starts, [t.t_end for t in tracks],
-                                   sp.cruise_fraction * params.limits.v_xy_mps)
+        if group_round is not None:  # to the vehicle that arrives first
+            seqs = group_round.assign(starts, [t.t_end for t in tracks],
+                                      sp.cruise_fraction * params.limits.v_xy_mps)
         elif sp.allocation_mode == "random":
             rng = np.random.default_rng([seed, rnd, 1])
             owner = rng.integers(0, n_uavs, size=len(tasks))
@@ -289,9 +288,8 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
         cov = stop_coverage(prep.recon, prep.samples, layers)  # tall: the structure's too
         energy = sum(t.energy(params) for t in tracks)
         report(rnd, f"round {rnd} done: coverage {cov:.3f}, energy {energy:.1f}")
-        if group_round:
-            assert groups is not None
-            groups.end_round(prep.recon.h_prime)
+        if group_round is not None:
+            group_round.end_round(prep.recon.h_prime)
         if stop:
             break
         if covered():

@@ -247,10 +247,9 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
             kos = [k for j, k in enumerate(keepouts) if j != vi]
             tz = None if layers is None or sp.task_mode == "uniform" else float(tasks[ti, 2])
             z_tol, d_end = layers.z_tolerance_m if layers else 0.0, None
-            if group_round:  # reached only near the task (planner.mission.group_rule)
-                assert groups is not None
-                tz, z_tol, d_end = float(tasks[ti, 2]), groups.z_tol_m, groups.d_end_m
-                groups.searched(ti, prep.recon.h_prime)
+            if group_round is not None:  # reached only near the task
+                tz, z_tol, d_end = float(tasks[ti, 2]), group_round.z_tol_m, group_round.d_end_m
+                group_round.searched(ti, prep.recon.h_prime)
             res = search.search(tr.state(), tasks_xy[ti], others, kos, d_end, deadline=deadline,
                                 task_z_m=tz, task_z_tol_m=z_tol)
             expansions += res.expansions

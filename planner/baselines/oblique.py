@@ -110,8 +110,8 @@ def clear_line_z(p0: FloatArray, p1: FloatArray, z: float, clearance: Any, error
 def oblique_survey(scene: Scene, params: PlannerParams, n_uavs: int = 3,
                    launch_enu: FloatArray | None = None, op: ObliqueParams | None = None) -> Plan:
     """The survey (see the module docstring) as a Plan, split into n_uavs pieces."""
-    from planner.mission.outer_loop import launch_points
     from planner.mission.prep import safe_space
+    from planner.scene import launch_points
 
     op = op or ObliqueParams()
     t0 = time.monotonic()

@@ -153,7 +153,7 @@ def split_legs(legs: list[Leg], n: int) -> list[list[Leg]]:
 
 
 def _starts(scene: Scene, params: PlannerParams, n: int, launch: FloatArray | None) -> FloatArray:
-    from planner.mission.outer_loop import launch_points
+    from planner.scene import launch_points
 
     lp = launch_points(scene, n, launch)
     sf = params.safety
@@ -252,9 +252,9 @@ def _roadmap(cands: FloatArray, space: Any, params: PlannerParams, step: float) 
 def tsp_plan(scene: Scene, params: PlannerParams, n_uavs: int = 3,
              launch_enu: FloatArray | None = None) -> Plan:
     """Smith-style greedy views + 2-opt tour, stop at each view, split into n_uavs pieces."""
-    from planner.mission.outer_loop import launch_points
     from planner.mission.prep import build_recon, safe_space
     from planner.recon.candidates import candidate_viewpoints, lattice_spacing_m
+    from planner.scene import launch_points
 
     t0 = time.monotonic()
     launch = launch_points(scene, n_uavs, launch_enu)

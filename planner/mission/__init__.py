@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     )
     from planner.mission.lazy_greedy import plain_greedy
     from planner.mission.legs import apply_search, brake, hold, return_home
-    from planner.mission.outer_loop import Progress, launch_points, plan_mission
+    from planner.mission.outer_loop import Progress, plan_mission
     from planner.mission.prep import Prepared, build_recon, prepare, safe_space, safe_start
     from planner.mission.prune_captures import PruneReport, keep_level_h, recon_of
     from planner.mission.reaim_captures import (
@@ -126,7 +126,6 @@ __all__ = [
     "interval_ok",
     "keep_level_h",
     "last_photo_before_s",
-    "launch_points",
     "make_tasks",
     "min_clearance",
     "min_separation",
@@ -213,7 +212,6 @@ _LAZY = {
     "interval_ok": "planner.mission.reaim_captures",
     "keep_level_h": "planner.mission.prune_captures",
     "last_photo_before_s": "planner.mission.replan_legs",
-    "launch_points": "planner.mission.outer_loop",
     "make_tasks": "planner.mission.sortie_tasks",
     "min_clearance": "planner.mission.separation",
     "min_separation": "planner.mission.separation",

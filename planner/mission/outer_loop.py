@@ -65,11 +65,12 @@ from typing import Any
 import numpy as np
 
 from planner.arrays import FloatArray
-from planner.errors import PlanningError, SceneError
+from planner.errors import PlanningError
 from planner.io.planfile import Capture, Completion, Plan, VehiclePlan, plan_params_dict
 from planner.mission.legs import apply_search, brake, hold, return_home
 from planner.mission.track import Track
 from planner.params import PlannerParams
+from planner.scene.launch import launch_points
 from planner.scene.scene import Scene
 from planner.search.kernels import Keepout
 from planner.search.search_types import Step
@@ -81,24 +82,6 @@ from planner.yardstick.evaluate import scene_reload_args
 log = logging.getLogger(__name__)
 
 Progress = Callable[[dict[str, Any]], None]
-
-
-def launch_points(scene: Scene, n_uavs: int, launch_enu: FloatArray | None) -> FloatArray:
-    """(n, 3) launch points: given, the scene's defaults, or the built-in scene's rule."""
-    if launch_enu is not None:
-        pts = np.asarray(launch_enu, dtype=np.float64)
-    elif scene.default_launch_enu_m is not None and len(scene.default_launch_enu_m) >= n_uavs:
-        pts = np.asarray(scene.default_launch_enu_m)[:n_uavs]
-    else:
-        from planner.scene.builtin import SCENE_NAMES, default_launch_points
-
-        if scene.source is not None or scene.name not in SCENE_NAMES:
-            raise SceneError(f"scene {scene.name!r} has no default launch points: give "
-                             f"{n_uavs} launch points in the config (fleet vehicles' launch_enu_m)")
-        pts = default_launch_points(scene.name, n_uavs)
-    if pts.shape != (n_uavs, 3) or not np.all(np.isfinite(pts)):
-        raise SceneError(f"launch points: expected ({n_uavs}, 3) finite values, got {pts.shape}")
-    return pts
 
 
 def _elapsed_msg(t0: float) -> float:
@@ -407,4 +390,4 @@ def _uniform_tasks(scene: Scene, n: int, rng: np.random.Generator) -> FloatArray
     return np.asarray(pts[rng.permutation(len(pts))[:n]])
 
 
-__all__ = ["Progress", "Step", "Track", "launch_points", "plan_mission"]
+__all__ = ["Progress", "Step", "Track", "plan_mission"]

@@ -19,6 +19,7 @@ if TYPE_CHECKING:
         resolve_scene,
     )
     from planner.scene.builtin_tall import statue, tower
+    from planner.scene.launch import launch_points
     from planner.scene.mesh_header import header_face_count
     from planner.scene.mesh_io import (
         FORMATS,
@@ -59,6 +60,7 @@ __all__ = [
     "ground_face_mask",
     "header_face_count",
     "inside_directions",
+    "launch_points",
     "load_scene",
     "mesh_sha256",
     "oriented",
@@ -92,6 +94,7 @@ _LAZY = {
     "ground_face_mask": "planner.scene.scene",
     "header_face_count": "planner.scene.mesh_header",
     "inside_directions": "planner.scene.space",
+    "launch_points": "planner.scene.launch",
     "load_scene": "planner.scene.mesh_io",
     "mesh_sha256": "planner.scene.scene",
     "oriented": "planner.scene.parts",

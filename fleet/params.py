@@ -223,8 +223,8 @@ class SimParams(_Model):
     takeoff/landing timing (healthy after 3 s, 1 s spool-up then MPC_TKO_SPEED, 1 s land
     detection); "quick" quicker still for end-to-end tests that are about neither (healthy after
     1 s, 0.3 s spool-up, climb at 3 m/s and land at 1.5 m/s all the way, 0.3 s land detection:
-    ~9 s less per 10 m flight than "fast"). ``boot_s`` / ``land_detect_s`` / ``spool_up_s``
-    override the profile's value.
+    ~9 s less per 10 m flight than "fast"). ``boot_s`` / ``land_detect_s`` / ``spool_up_s`` /
+    ``climb_mps`` / ``land_mps`` override the profile's value.
     ``battery_profile``: "realistic" (default: drains with flight over ~28 min, so the battery
     failsafes fire at their thresholds) or "sih" (PX4 SIH: 100 -> 50 % in 30 s armed, holds at
     50 %, refills within 8 s of disarm).
@@ -259,6 +259,13 @@ class SimParams(_Model):
         None, gt=0, description="on the ground this long -> landed; None: the profile's")
     spool_up_s: float | None = Field(
         None, ge=0, description="fast profile: takeoff command to lift-off; None: the profile's")
+    climb_mps: float | None = Field(
+        None, gt=0, description="takeoff climb rate, overriding the profile's (tests whose "
+        "subject is not the takeoff); still clamped to the vehicle's MPC_Z_VEL_MAX_UP")
+    land_mps: float | None = Field(
+        None, gt=0, description="landing descent rate all the way down (no slow band, no "
+        "crawl), overriding the profile's (tests whose subject is not the landing); still "
+        "clamped to the vehicle's MPC_Z_VEL_MAX_DN (PX4 parameters: SimVehicleSpec.params)")
 
 
 __all__ = ["FlightTolerances", "SimParams"]

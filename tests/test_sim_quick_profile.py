@@ -29,9 +29,10 @@ def _until(ap: Autopilot, cond: object) -> float:
     return t
 
 
-def _profile_times(profile: str) -> dict[str, float]:
+def _profile_times(profile: str, overrides: dict[str, float] | None = None,
+                   **sim: float) -> dict[str, float]:
     ap, texts = make_autopilot(SimParams(timing_profile=profile, gps_noise_m=0.0,
-                                         gust_std_mps2=0.0))
+                                         gust_std_mps2=0.0, **sim), overrides=overrides)
     out = {"boot": _until(ap, lambda: ap.booted)}
     assert ap.arm(True) == 0
     ap.store.set("MIS_TAKEOFF_ALT", ALT_M)
@@ -56,3 +57,16 @@ def test_quick_profile_is_quicker_than_fast_at_every_step_and_keeps_the_sequence
     assert quick["land_detected"] < ALT_M / QUICK_LAND_MPS + 1.0, quick
     # the disarm still waits COM_DISARM_LAND (2 s) after the landing
     assert quick["disarmed"] - quick["land_detected"] > 1.9, quick
+
+
+def test_climb_and_land_rate_overrides_with_the_vertical_speed_limits_raised() -> None:
+    """SimParams.climb_mps / land_mps (tests whose subject is not the takeoff or landing), with
+    the vehicle's MPC_Z_VEL_MAX_UP / _DN raised to match (the dynamics clamp to those): about
+    twice as fast up and down in simulated time, the same sequence."""
+    quick = _profile_times("quick")
+    limits = {"MPC_Z_VEL_MAX_UP": 2 * QUICK_CLIMB_MPS, "MPC_Z_VEL_MAX_DN": 2 * QUICK_LAND_MPS}
+    brisk = _profile_times("quick", limits, climb_mps=2 * QUICK_CLIMB_MPS,
+                           land_mps=2 * QUICK_LAND_MPS)
+    assert brisk["takeoff"] < ALT_M / (2 * QUICK_CLIMB_MPS) + 1.0 < quick["takeoff"], brisk
+    assert brisk["land_detected"] < ALT_M / (2 * QUICK_LAND_MPS) + 1.0 < quick["land_detected"]
+    assert brisk["disarmed"] - brisk["land_detected"] > 1.9, brisk  # COM_DISARM_LAND still

@@ -102,4 +102,9 @@ def timing_for(params: SimParams) -> TimingProfile:
         detect = prof.takeoff_detect_s
         prof = replace(prof, liftoff_s=params.spool_up_s, takeoff_detect_s=None if detect is None
                        else min(detect, params.spool_up_s))
+    if params.climb_mps is not None:
+        prof = replace(prof, climb_mps=params.climb_mps)
+    if params.land_mps is not None:
+        prof = replace(prof, land_slow_mps=params.land_mps, land_band_top_mps=params.land_mps,
+                       land_crawl_mps=None)
     return prof

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 import yaml
+from sim_helpers import QUICK_BRISK_SIM, with_vertical_limits
 
 from daemon.cli.processes import free_tcp_port, free_udp_base  # noqa: F401
 from daemon.cli.processes import wait_until as _wait_until
@@ -141,14 +142,15 @@ def quick_plan_worker(req: dict[str, Any]) -> dict[str, Any]:
 
 def sim_fleet(n: int, udp_base: int, launch: np.ndarray | None = None, **kw: Any) -> Any:
     """n simulated vehicles standing at ``launch`` (default: ``launch_points(n)``)."""
-    from fleet.params import SimParams
     from fleet.sim import SimFleet, sim_specs_for
     from planner.params import GeoOrigin
 
     pts = launch_points(n) if launch is None else launch
-    # the quick timing profile (fleet.sim.profiles): no daemon test is about takeoff/landing timing
-    kw.setdefault("params", SimParams(timing_profile="quick"))
-    return SimFleet(sim_specs_for(pts, GeoOrigin()), base_port=udp_base, **kw)
+    # the quick timing profile (fleet.sim.profiles), climbing and landing briskly
+    # (sim_helpers.QUICK_BRISK_SIM): no daemon test is about takeoff/landing timing
+    kw.setdefault("params", QUICK_BRISK_SIM)
+    return SimFleet(with_vertical_limits(sim_specs_for(pts, GeoOrigin()), kw["params"]),
+                    base_port=udp_base, **kw)
 
 
 class DaemonProcess:

@@ -9,7 +9,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
-from sim_helpers import GUARD_SCALE
+from sim_helpers import GUARD_SCALE, QUICK_BRISK_SIM, with_vertical_limits
 
 from fleet.link import FleetConfig, VehicleConfig
 from fleet.params import FlightTolerances, SimParams
@@ -22,10 +22,11 @@ ORIGIN = GeoOrigin(lat=47.397742, lon=8.545594, alt=489.4)
 #: the simulator's fast timing profile (3 s boot, quick takeoff and landing): flight tests whose
 #: subject is not takeoff/landing timing use it (fleet.sim.profiles; the default is PX4 SIH's)
 FAST_SIM = SimParams(timing_profile="fast")
-#: quicker still (1 s boot, 3 m/s climb, 1.5 m/s landing): the real-time flights over MAVSDK
-#: whose subject is neither takeoff/landing timing nor PX4's speed profiles
-#: (``sim_for(..., params=QUICK_SIM)``)
-QUICK_SIM = SimParams(timing_profile="quick")
+#: quicker still (1 s boot, 0.3 s spool-up, 0.3 s landing detection) and brisk (5 m/s climb,
+#: 3 m/s landing, PX4's vertical limits raised to match: sim_helpers.QUICK_BRISK_SIM): the
+#: real-time flights over MAVSDK whose subject is neither takeoff/landing timing nor PX4's
+#: speed profiles (``sim_for(..., params=QUICK_SIM)``)
+QUICK_SIM = QUICK_BRISK_SIM
 
 
 def synthetic_plan(n: int = 3, spacing_m: float = 20.0, base_alt_m: float = 4.0,
@@ -80,8 +81,8 @@ def launch_points(plan: Plan) -> np.ndarray:
 
 @contextlib.contextmanager
 def sim_for(plan: Plan, base_port: int, **kw: Any) -> Iterator[SimFleet]:
-    specs = sim_specs_for(launch_points(plan), plan.origin)
     kw.setdefault("params", FAST_SIM)
+    specs = with_vertical_limits(sim_specs_for(launch_points(plan), plan.origin), kw["params"])
     fleet = SimFleet(specs, base_port=base_port, **kw)
     fleet.start()
     try:

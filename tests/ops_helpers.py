@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 import yaml
-from sim_helpers import BUSY_DEADMAN_STALL_S
+from sim_helpers import BUSY_DEADMAN_STALL_S, QUICK_BRISK_SIM, with_vertical_limits
 
 from daemon.cli.processes import wait_until
 
@@ -112,12 +112,12 @@ def child_env() -> dict[str, str]:
 
 
 def sim_fleet(n: int, udp_base: int) -> Any:
-    from fleet.params import SimParams
     from fleet.sim import SimFleet, sim_specs_for
     from planner.params import GeoOrigin
 
-    return SimFleet(sim_specs_for(launch_points(n), GeoOrigin()), base_port=udp_base,
-                    params=SimParams(timing_profile="quick"))  # the quick timing profile
+    # the quick timing profile, climbing and landing briskly (sim_helpers.QUICK_BRISK_SIM)
+    specs = with_vertical_limits(sim_specs_for(launch_points(n), GeoOrigin()), QUICK_BRISK_SIM)
+    return SimFleet(specs, base_port=udp_base, params=QUICK_BRISK_SIM)
 
 
 class PtyProcess:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import itertools
 import os
 import socket
@@ -14,7 +15,8 @@ from typing import Any, TypeVar
 import numpy as np
 
 from fleet.params import SimParams
-from fleet.sim import Autopilot, ParamStore, Setpoint
+from fleet.sim import Autopilot, ParamStore, Setpoint, SimVehicleSpec
+from fleet.sim.profiles import QUICK_CLIMB_MPS, QUICK_LAND_MPS
 
 #: hang guards (the ``timeout_s`` of the waits below, of fly_helpers.wait_for and of the flight
 #: tests' process waits) are this many times what an idle machine needs: two busy loops beside
@@ -26,6 +28,31 @@ GUARD_SCALE = 5.0
 #: fly process's loop stalled 0.9 and 2.2 s, and a dead-man pause waits for an operator that
 #: these tests do not play (the dead-man thread streams fresh setpoints meanwhile)
 BUSY_DEADMAN_STALL_S = 5.0
+
+#: the real-time flights whose subject is neither the takeoff nor the landing (nor PX4's speed
+#: profiles) climb and land faster than PX4's defaults allow: the vehicles' vertical speed
+#: limits are raised within PX4's ranges (MPC_Z_VEL_MAX_UP 0.5-8 m/s, default 3;
+#: MPC_Z_VEL_MAX_DN 0.5-4 m/s, default 1.5: PX4 parameters of the simulated vehicles, as a
+#: config would set them) and the quick profile's takeoff and landing fly at them
+#: (SimParams.climb_mps / land_mps): a 16 m takeoff and landing take ~7 s less
+PX4_Z_VEL_MAX_UP_MPS = QUICK_CLIMB_MPS  # PX4's defaults (fleet.sim.params)
+PX4_Z_VEL_MAX_DN_MPS = QUICK_LAND_MPS
+BRISK_CLIMB_MPS = 5.0
+BRISK_LAND_MPS = 3.0
+QUICK_BRISK_SIM = SimParams(timing_profile="quick", climb_mps=BRISK_CLIMB_MPS,
+                            land_mps=BRISK_LAND_MPS)
+
+
+def with_vertical_limits(specs: list[SimVehicleSpec], params: SimParams) -> list[SimVehicleSpec]:
+    """``specs`` with PX4's vertical speed limits raised to ``params``' climb_mps / land_mps
+    (those set), so the dynamics let the vehicles climb and land at those rates."""
+    limits: dict[str, float] = {}
+    if params.climb_mps is not None:
+        limits["MPC_Z_VEL_MAX_UP"] = max(params.climb_mps, PX4_Z_VEL_MAX_UP_MPS)
+    if params.land_mps is not None:
+        limits["MPC_Z_VEL_MAX_DN"] = max(params.land_mps, PX4_Z_VEL_MAX_DN_MPS)
+    return [dataclasses.replace(s, params={**limits, **s.params}) for s in specs]
+
 
 _ports = itertools.count(15540 + (os.getpid() % 400) * 20, 10)
 

@@ -27,7 +27,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-from fly_helpers import fleet_for, safety, sim_for, tolerances, wait_for
+from fly_helpers import QUICK_SIM, fleet_for, safety, sim_for, tolerances, wait_for
 from replan_helpers import REPLAN, box_plan, box_prep, keep_resuming, min_pair_distance_m, scene
 from sim_helpers import free_base_port
 
@@ -47,7 +47,7 @@ def test_a_replan_from_the_planning_process_is_spliced_in_without_a_jump() -> No
     tol = tolerances(dropout_link_timeout_s=1.0, replan_splice_lead_s=SPLICE_LEAD_S,
                      deadman_stall_s=2.0)
     base = free_base_port(3)
-    with sim_for(plan, base) as sim:
+    with sim_for(plan, base, params=QUICK_SIM) as sim:  # neither takeoff nor landing is tested
         m = FleetMission(plan, fleet_for(3, base), tol, safety())
         rep = LocalReplanner(plan, REPLAN, scene=scene())  # a spawned planning process
         m.replanner = rep

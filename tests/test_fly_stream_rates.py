@@ -14,7 +14,7 @@ import pytest
 from fleet.mission import FleetMission
 
 sys.path.insert(0, str(Path(__file__).parent))
-from fly_helpers import fleet_for, safety, sim_for, synthetic_plan, tolerances
+from fly_helpers import QUICK_SIM, fleet_for, safety, sim_for, synthetic_plan, tolerances
 from sim_helpers import free_base_port
 
 
@@ -22,7 +22,7 @@ from sim_helpers import free_base_port
 def test_connect_sets_the_global_position_rate_only(rate_hz: float | None) -> None:
     plan = synthetic_plan(1, base_alt_m=2.0, n_captures=1)
     base = free_base_port(1)
-    with sim_for(plan, base) as sim:
+    with sim_for(plan, base, params=QUICK_SIM) as sim:  # the quick profile's 1 s boot
         tel = sim.vehicle("uav1").telemetry
         default_s = tel.interval_s("GLOBAL_POSITION_INT")
         local_s = tel.interval_s("LOCAL_POSITION_NED")

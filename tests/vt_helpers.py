@@ -37,7 +37,7 @@ from planner.io import Plan
 from planner.params import SafetyParams
 
 sys.path.insert(0, str(Path(__file__).parent))
-from fly_helpers import fleet_for, launch_points, safety, tolerances
+from fly_helpers import FAST_SIM, fleet_for, launch_points, safety, tolerances
 from sim_helpers import QUICK_BRISK_SIM, with_vertical_limits
 
 Scenario = Callable[["VtFlight", "asyncio.Task[FlightResult]"], Awaitable[None]]
@@ -48,6 +48,11 @@ Scenario = Callable[["VtFlight", "asyncio.Task[FlightResult]"], Awaitable[None]]
 #: physics' fidelity: tests/test_sim_*.py; takeoff and landing timing: test_sim_quick_profile,
 #: test_sim_fidelity*)
 VT_SIM = QUICK_BRISK_SIM.model_copy(update={"physics_rate_hz": 50.0})
+#: the fast timing profile at 50 Hz (the virtual-time flights' simulator before the brisk one):
+#: the scenarios whose steps fall in the takeoff or landing, timed by the fast profile's climb
+#: and descent (test_vt_correction_safety's take-off / landing fading, the RC hold and the SWAP
+#: restart of test_vt_daemon_recovery)
+VT_FAST_SIM = FAST_SIM.model_copy(update={"physics_rate_hz": 50.0})
 #: virtual seconds a scenario's wait may take by default (a bound on the simulated flight,
 #: not on the machine: virtual time does not pass while the loop works)
 WAIT_S = 120.0

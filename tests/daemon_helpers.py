@@ -30,7 +30,6 @@ import yaml
 from sim_helpers import QUICK_BRISK_SIM, with_vertical_limits
 
 from daemon.cli.processes import free_tcp_port, free_udp_base  # noqa: F401
-from daemon.cli.processes import wait_until as _wait_until
 from fleet.sim.profiles import QUICK_CLIMB_MPS, QUICK_LAND_MPS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -338,9 +337,41 @@ def alive(pid: int) -> bool:
     return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
+class Arrivals:
+    """What a client's subscription delivers (pass ``append`` as its callback), and a wait on
+    it woken by every arrival (not a poll)."""
+
+    def __init__(self) -> None:
+        self.items: list[Any] = []
+        self._cv = threading.Condition()
+
+    def append(self, item: Any) -> None:
+        with self._cv:
+            self.items.append(item)
+            self._cv.notify_all()
+
+    def snapshot(self) -> list[Any]:
+        with self._cv:
+            return list(self.items)
+
+    def wait(self, pred: Any, timeout_s: float) -> bool:
+        """Until ``pred()`` (re-checked at every arrival); False after ``timeout_s``."""
+        with self._cv:
+            return self._cv.wait_for(pred, timeout_s)
+
+
 def wait_until(cond: Any, timeout_s: float, step_s: float = 0.05) -> bool:
-    """daemon.cli.processes.wait_until, polling every 50 ms by default."""
-    return _wait_until(cond, timeout_s, step_s)
+    """Until ``cond()``; False after ``timeout_s``. A poll (every ``step_s``): left for the
+    conditions that query the daemon over zenoh (``c.status()``) or read another process's
+    state, which send this process no event; a condition on what the daemon publishes is
+    awaited on the publications (``StatusTracker.wait_for``), on its files with
+    ``daemon.cli.file_events.FileEvents``, on its exit with ``DaemonProcess.wait_exit``."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(step_s)
+    return bool(cond())
 
 
 def record_runs(path: Path) -> set[int]:

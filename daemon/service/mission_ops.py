@@ -2,13 +2,10 @@
 missions (and recovers an interrupted one at start-up). It writes the ``MissionContext`` and
 tells the outside world through a ``MissionOutput`` (daemon.service.publishing.Publisher).
 
-- ``start``: the plan check (daemon.service.flight_gate: refused with every reason, nothing written
-or
-  connected), then the mission directory (daemon.service.persistence.MissionLog over
-  fleet.mission.records), a
-  ``fleet.mission.fleet_mission.FleetMission`` flown by ``daemon.service.fly_runner.fly_mission``
-  (connect, preflight,
-  run) in the flight task.
+- ``start``: the plan check (daemon.service.flight_gate: refused with every reason, nothing
+  written or connected), then the mission directory (daemon.service.persistence.MissionLog over
+  fleet.mission.records), a ``fleet.mission.fleet_mission.FleetMission`` flown by
+  ``daemon.service.fly_runner.fly_mission`` (connect, preflight, run) in the flight task.
 - ``pause``/``resume`` are synchronous on the FleetMission; ``abort``/``return``/``land`` are
   awaited in their own tasks (they return once the fleet switched phase). A resume lifts only
   the pause it names (``pause_id``).
@@ -16,10 +13,10 @@ or
 - At the end of a flight: summary.json first (daemon.service.fly_runner.flight_summary), then the
   final state, then the report; the mission log is closed when the flight task ends, after
   all of them, so events.jsonl holds the ``summary`` event, the final state change and the
-  report's event (daemon.service.persistence).
+  report's event (daemon.service.persistence). An internal error of the daemon meanwhile
+  (``fail``, daemon.service.failure) makes it end FAILED, named in the summary.
 - Recovery (daemon.service.recovery): an interrupted mission whose vehicles may fly is attached
-again
-  (state RECOVERING) and flown down the same way.
+  again (state RECOVERING) and flown down the same way.
 """
 
 from __future__ import annotations
@@ -93,14 +90,26 @@ class MissionController:
         self.flight_task: asyncio.Task[None] | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._last_phase: str | None = None
+        self._failure: str | None = None  # an internal error during the flight (``fail``)
 
     def flight_running(self) -> bool:
         return self.flight_task is not None and not self.flight_task.done()
+
+    def fail(self, text: str, info: dict[str, Any]) -> None:
+        """An internal error of the daemon during this flight (daemon.service.failure): the
+        flight, however it ends, ends FAILED, its summary says ``text`` (``error``) and
+        ``info`` (``daemon_error``). Nothing for a flight that already ended."""
+        ml = self.ctx.mission_log
+        if not self.flight_running() or ml is None or ml.finished or self._failure:
+            return
+        self._failure = text
+        ml.summary_extra["daemon_error"] = dict(info)
 
     def _begin(self, mission: MissionHandle, mlog: MissionLog) -> None:
         self._loop = asyncio.get_running_loop()
         self.ctx.mission_log, self.ctx.mission = mlog, mission
         self._last_phase = None
+        self._failure = None
         mission.on_event.append(self._on_flight_event)
 
     # ---- start ----------------------------------------------------------------------------
@@ -266,6 +275,11 @@ class MissionController:
             ctx.last_error = outcome.error_text
         summary = flight_summary(m, outcome, mission_id=mlog.directory.name,
                                  aborting=ctx.sm.aborting)
+        if self._failure is not None:  # the daemon failed meanwhile (daemon.service.failure)
+            ev, reason = "failed", self._failure
+            ctx.last_error = self._failure
+            summary.update(outcome="failed", final_state="FAILED", error="; ".join(
+                x for x in (self._failure, summary.get("error")) if x))
         final = ctx.sm.after(ev)
         if final is not None:  # state.json ends on the terminal state, not a periodic write's
             await self.out.write_final_state(final.value)

@@ -1,19 +1,19 @@
 """One vehicle over MAVSDK: connection, telemetry, commands, PX4's rules.
 
 Modules: protocol (``VehicleLink``, ``CameraLink``: what a mission needs from one vehicle),
-vehicle (the MAVSDK implementation; ``mavsdk_link`` its factory), camera (its camera and
-gimbal), telemetry (the ground side's telemetry store, shared with the in-process link of
-fleet.sim.inprocess), config, mavsdk_runtime, px4_rules.
+vehicle (the MAVSDK implementation; ``mavsdk_link`` its factory), setpoint_send (its offboard
+setpoint send), camera (its camera and gimbal), telemetry (the ground side's telemetry store,
+shared with the in-process link of fleet.sim.inprocess), config, mavsdk_runtime, px4_rules.
 """
 
-# The public face of fleet.link: written by faces.py (kept outside the repository); re-run
-# it instead of editing what follows the docstring.
+# The public face of fleet.link: written by deploy/faces.py (bash deploy/dev.sh faces);
+# re-run it instead of editing what follows the docstring.
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from fleet.link.camera import DISCOVERY_POLL_S, GIMBAL_EXTRA_S, CameraControl
+    from fleet.link.camera import GIMBAL_EXTRA_S, CameraControl
     from fleet.link.config import (
         DEFAULT_BASE_PORT,
         LISTEN_SCHEMES,
@@ -42,6 +42,7 @@ if TYPE_CHECKING:
         announced_takeoff_alt_m,
         leave_offboard_on_ground,
     )
+    from fleet.link.setpoint_send import SetpointSend
     from fleet.link.telemetry import (
         DISCRETE,
         MAV_STATE_CRITICAL,
@@ -55,7 +56,6 @@ if TYPE_CHECKING:
 
 __all__ = [
     "DEFAULT_BASE_PORT",
-    "DISCOVERY_POLL_S",
     "DISCRETE",
     "GIMBAL_EXTRA_S",
     "KEEP_SAMPLES",
@@ -75,6 +75,7 @@ __all__ = [
     "Listener",
     "PackedSetpoint",
     "PoseHistory",
+    "SetpointSend",
     "Vehicle",
     "VehicleConfig",
     "VehicleLink",
@@ -97,7 +98,6 @@ __all__ = [
 
 _LAZY = {
     "DEFAULT_BASE_PORT": "fleet.link.config",
-    "DISCOVERY_POLL_S": "fleet.link.camera",
     "DISCRETE": "fleet.link.telemetry",
     "GIMBAL_EXTRA_S": "fleet.link.camera",
     "KEEP_SAMPLES": "fleet.link.pose_history",
@@ -117,6 +117,7 @@ _LAZY = {
     "Listener": "fleet.link.telemetry",
     "PackedSetpoint": "fleet.link.offboard_direct",
     "PoseHistory": "fleet.link.pose_history",
+    "SetpointSend": "fleet.link.setpoint_send",
     "Vehicle": "fleet.link.vehicle",
     "VehicleConfig": "fleet.link.config",
     "VehicleLink": "fleet.link.protocol",

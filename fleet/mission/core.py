@@ -5,17 +5,16 @@
 vehicle (``runs``), the clocks, the safety monitor, the captures, the dead-man and the events.
 Its public methods are what the phase functions (fleet.mission.phases, sequence, watch, rejoin,
 recovery) may do to it: emit an event, set the phase, take an operator request, wait for one or
-for a condition, run a task in the mission's TaskGroup, stop streaming to a vehicle, Hold every
-vehicle. Its answer to a ground-process stall is ``stall`` (fleet.mission.stall); what is
-measured and planned now is computed in fleet.mission.planned.
-``fleet.mission.fleet_mission.FleetMission`` builds the run and the
-operator commands on it.
+for a condition (those two: fleet.mission.operator_requests, with ``_Interrupted``), run a task
+in the mission's TaskGroup, stop streaming to a vehicle, Hold every vehicle. Its answer to a
+ground-process stall is ``stall`` (fleet.mission.stall); what is measured and planned now is
+computed in fleet.mission.planned. ``fleet.mission.fleet_mission.FleetMission`` builds the run
+and the operator commands on it.
 """
 
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 from collections.abc import Callable, Coroutine
 from typing import TYPE_CHECKING, Any
@@ -28,6 +27,8 @@ from fleet.link.protocol import CameraLink, LinkFactory, VehicleLink
 from fleet.link.px4_rules import MANUAL_MODES
 from fleet.link.vehicle import mavsdk_link
 from fleet.mission.captures import _CaptureScheduler, wall_time_of
+from fleet.mission.operator_requests import _Interrupted as _Interrupted
+from fleet.mission.operator_requests import _OperatorRequests
 from fleet.mission.planned import _planned_pair_separation, _planned_positions, _vehicle_samples
 from fleet.mission.records import MissionRecorder
 from fleet.mission.sorties import _SortieRun
@@ -40,6 +41,7 @@ from fleet.safety.deadman import DeadMan
 from fleet.safety.monitor import SafetyMonitor, VehicleSample
 from fleet.stream.clock import Clock
 from fleet.stream.off_beat import OffBeat
+from fleet.stream.send_gate import SendGate
 from fleet.stream.time_source import MonotonicTime, TimeSource
 from fleet.stream.waits import wait_for_condition
 from planner.arrays import FloatArray
@@ -55,15 +57,7 @@ log = logging.getLogger(__name__)
 _TIME_SOURCE_SKEW_S = 0.5
 
 
-class _Interrupted(Exception):
-    """An operator request (``abort``, ``return``, ``land``) ends the current phase."""
-
-    def __init__(self, request: str) -> None:
-        super().__init__(request)
-        self.request = request
-
-
-class MissionCore:
+class MissionCore(_OperatorRequests):
     """A fleet mission's state and primitives (see the module docstring)."""
 
     def __init__(self, plan: Plan, fleet: FleetConfig, tol: FlightTolerances,
@@ -74,6 +68,7 @@ class MissionCore:
         times, the dead-man); it must be the event loop's clock (``MonotonicTime`` with
         asyncio's loop, ``fleet.stream.virtual_time.VirtualTime`` with its loop). ``links``
         makes each vehicle's ``VehicleLink`` (default: MAVSDK)."""
+        super().__init__()  # no operator request pending (fleet.mission.operator_requests)
         self.plan = plan
         self.fleet = fleet
         self.tol = tol
@@ -90,6 +85,11 @@ class MissionCore:
         self.virtual_time = bool(getattr(time_source, "virtual", False))
         self.clock = clock or Clock(time_source, pause_decel_s=tol.pause_decel_s,
                                     resume_accel_s=tol.resume_accel_s)
+        # what the setpoint thread's prepared round depends on bumps this one epoch
+        # (fleet.stream.send_gate): the clock's schedule, the runs' stream modes and plan
+        # generators (and their inputs), the dead-man's trips; its lock is every run's send lock
+        self.gate = SendGate()
+        self.clock.gate = self.gate
         # the event loop's own ticks beside the setpoint thread (fleet.mission.fleet_mission):
         # only their timing statistics are read (the loop's lateness, bench/bench_fleet.py)
         self.loop_clock = Clock(self.clock.time_source)
@@ -106,7 +106,8 @@ class MissionCore:
                            for vp, vc in self.pairs}
         self.vehicles: dict[str, VehicleLink] = {vc.id: links(vc, tol, time_source)
                                                  for _, vc in self.pairs}
-        self.runs: dict[str, _VehicleRun] = {vid: _VehicleRun(vid) for vid in self.ids}
+        self.runs: dict[str, _VehicleRun] = {
+            vid: _VehicleRun(vid, self.gate) for vid in self.ids}
         self.on_event: list[Callable[[FlightEvent], None]] = []
         self._phase = FleetPhase.IDLE
         self.monitor = SafetyMonitor(self.ids, safety, tol)
@@ -128,7 +129,7 @@ class MissionCore:
                                bridge=None if tol.setpoint_thread else self._bridge_setpoints,
                                bridge_after_s=tol.stall_bridge_after_ticks * period_s,
                                bridge_period_s=period_s, time_fn=time_source.now,
-                               thread=not self.virtual_time)
+                               thread=not self.virtual_time, gate=self.gate)
         self.events: list[FlightEvent] = []
         self.rejoin_clock: Clock | None = None
         self.return_clock: Clock | None = None
@@ -159,9 +160,6 @@ class MissionCore:
         # captures of the plan no vehicle will fly (a battery return without a re-plan):
         # still counted as planned in the result
         self.captures_not_flown = 0
-        self._request: str | None = None
-        self._wake = asyncio.Event()
-        self._request_wakers: list[asyncio.Event] = []  # MissionCore.wait_until's events
         self._phase_changed = asyncio.Event()
         self._tg: asyncio.TaskGroup | None = None
         self.duration_s = max(float(vp.trajectory.duration_s) for vp in self.vplans.values())
@@ -227,7 +225,7 @@ class MissionCore:
         old, self._phase = self._phase, nxt
         self._phase_changed.set()
         self.emit("phase", f"phase {old} -> {nxt}", phase=nxt.value, previous=old.value)
-        if self.recorder is not None:
+        if self.recorder is not None and self.recorder.phase_states:
             self.recorder.state(nxt.value, self.sorties.offset_s + self.mission_time_s)
 
     async def wait_phase(self, phases: frozenset[FleetPhase], timeout_s: float) -> bool:
@@ -235,58 +233,12 @@ class MissionCore:
         return await wait_for_condition(lambda: self._phase in phases, self._phase_changed,
                                         timeout_s)
 
-    async def wait_until(self, cond: Callable[[], bool], timeout_s: float) -> bool:
-        """Until ``cond()`` (True) or ``timeout_s`` passed (False). ``cond`` is checked again at
-        every telemetry arrival from any vehicle (fleet.link.telemetry.WAKES), at every operator
-        request and, for what a clock drives, at least every ``tol.wait_recheck_s``."""
-        ev = asyncio.Event()
-        links = list(self.vehicles.values())
-        for v in links:
-            v.add_waker(ev)
-        self._request_wakers.append(ev)
-        try:
-            return await wait_for_condition(cond, ev, timeout_s, self.tol.wait_recheck_s)
-        finally:
-            self._request_wakers.remove(ev)
-            for v in links:
-                v.remove_waker(ev)
-
     def fault(self, point: str) -> None:
         """The injected-failure hook at ``point`` (tests); raising there fails that phase."""
         if self.fault_hook is not None:
             self.fault_hook(point)
 
-    # --- operator requests and the run's lifetime ------------------------------------------
-    def request(self, what: str) -> None:
-        """Ask the running phase to end: ``abort``, ``return`` or ``land`` (see ``Interrupted``)."""
-        self._request = what
-        self._wake.set()
-        for ev in self._request_wakers:
-            ev.set()
-
-    @property
-    def pending_request(self) -> str | None:
-        return self._request
-
-    def take_request(self) -> str | None:
-        """The pending request, now consumed (None: there is none)."""
-        req, self._request = self._request, None
-        return req
-
-    def check_request(self) -> None:
-        """Raise ``Interrupted`` with the pending request, if there is one (consumed)."""
-        req = self.take_request()
-        if req is not None:
-            raise _Interrupted(req)
-
-    async def wait_for_request(self, timeout_s: float) -> None:
-        """Until a request comes or ``timeout_s`` passed (the request stays pending)."""
-        if self._request is not None:
-            return
-        self._wake.clear()
-        with contextlib.suppress(TimeoutError):
-            await asyncio.wait_for(self._wake.wait(), timeout_s)
-
+    # --- the run's lifetime (operator requests: fleet.mission.operator_requests) -----------
     def bind_loop(self) -> None:
         """Remember the running event loop (the dead-man's thread calls back into it); a
         ``FleetError`` when the mission's time source is not the loop's clock (asyncio's waits
@@ -340,6 +292,12 @@ class MissionCore:
     def stop_stream(self, vid: str) -> None:
         """No more setpoints to ``vid`` (before Hold / Land, or when it left offboard)."""
         self.runs[vid].stop_stream()
+
+    async def land_vehicle(self, vid: str) -> None:
+        """PX4 Land on ``vid`` now, its setpoint stream stopped first (the daemon's stop
+        sequence, daemon.service.keep_landing); ``CommandFailed`` when refused."""
+        self.stop_stream(vid)
+        await self.vehicles[vid].land()
 
     def pause(self, reason: str = "operator") -> None:
         """Ramp the active clock (return legs' while returning) to a stop; EXECUTING -> PAUSED."""

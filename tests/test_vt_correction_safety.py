@@ -24,10 +24,10 @@ from fleet.stream import ClockState, Setpoint, TrackingCorrection
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import fleet_for, synthetic_plan, tolerances
-from vt_helpers import VT_FAST_SIM, VtFlight
+from vt_helpers import VT_SIM, VtFlight
 
 #: the wind of tests/test_vt_tracking_correction.py: a bias the correction integrates
-BIASED = VT_FAST_SIM.model_copy(update={"wind_mean_ned_mps2": (0.6, -0.4, 0.0), "vel_i_xy": 0.0,
+BIASED = VT_SIM.model_copy(update={"wind_mean_ned_mps2": (0.6, -0.4, 0.0), "vel_i_xy": 0.0,
                                    "gust_std_mps2": 0.0})
 #: the deployed gains (deploy/px4-sitl.yaml); the bound raised where a test needs the integral
 #: below it (a growth the bound would hide)

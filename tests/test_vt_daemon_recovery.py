@@ -29,7 +29,6 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from daemon_helpers import assert_recovered_records
 from vt_daemon_helpers import VtDaemon, copy_tree
-from vt_helpers import VT_FAST_SIM
 
 from fleet.sim import InProcessVehicle
 
@@ -37,7 +36,7 @@ PLAN = {"params": {"search": {"max_rounds": 1}}, "request_id": "plan-1"}
 
 
 def test_link_drop_hold_then_resume_rejoins_and_an_rc_hold_stays(tmp_path: Path) -> None:
-    vd = VtDaemon(tmp_path, n=2, flight={"deadman_stall_s": 2.0}, sim_params=VT_FAST_SIM)
+    vd = VtDaemon(tmp_path, n=2, flight={"deadman_stall_s": 2.0})
 
     def seen(kind: str, vid: str | None = None) -> bool:
         m = vd.ctx.mission
@@ -84,8 +83,7 @@ def _captures(mdir: Path) -> list[dict]:
 
 def test_killed_in_swap_restarts_into_swap_and_flies_the_next_sortie(tmp_path: Path) -> None:
     worker = {"planning_worker": "sortie_helpers:sortie_plan_worker"}
-    vd = VtDaemon(tmp_path, n=2, daemon=worker, flight={"deadman_stall_s": 2.0},
-                  sim_params=VT_FAST_SIM)
+    vd = VtDaemon(tmp_path, n=2, daemon=worker, flight={"deadman_stall_s": 2.0})
     seen: dict[str, object] = {}
 
     async def second(vd2: VtDaemon) -> None:

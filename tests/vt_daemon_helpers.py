@@ -35,7 +35,6 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).parent))
 from daemon_helpers import daemon_config, free_tcp_port, free_udp_base, launch_points
-from sim_helpers import with_vertical_limits
 from vt_helpers import VT_SIM, until_stepped
 
 from daemon.config import ReconfleetConfig, load_config
@@ -84,9 +83,8 @@ class VtDaemon:
         path = daemon_config(tmp, free_tcp_port(), free_udp_base(n), n=n, **cfg_extra)
         self.cfg: ReconfleetConfig = load_config(path)
         self.vt = vt or VirtualTime()
-        self.sim = sim or InProcessFleet(
-            with_vertical_limits(sim_specs_for(launch_points(n), GeoOrigin()), sim_params),
-            self.vt, params=sim_params, faults=faults)
+        self.sim = sim or InProcessFleet(sim_specs_for(launch_points(n), GeoOrigin()),
+                                         self.vt, params=sim_params, faults=faults)
         self.backend = FleetBackend(links_for(self.sim), self.vt)
         self._tg: asyncio.TaskGroup | None = None
         self._io = ThreadPoolExecutor(max_workers=1, thread_name_prefix="vt-daemon-io")

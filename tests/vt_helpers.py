@@ -38,21 +38,12 @@ from planner.params import SafetyParams
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import FAST_SIM, fleet_for, launch_points, safety, tolerances
-from sim_helpers import QUICK_BRISK_SIM, with_vertical_limits
 
 Scenario = Callable[["VtFlight", "asyncio.Task[FlightResult]"], Awaitable[None]]
-#: the simulator of the virtual-time flights: the quick timing profile climbing and landing
-#: briskly (sim_helpers.QUICK_BRISK_SIM: fewer simulated seconds before and after the mission,
-#: each costing CPU here), physics at 50 Hz (the least SimParams allows; the UDP flights step
-#: at 100 Hz): half the CPU of a flight, the scenarios' subject being the mission's logic (the
-#: physics' fidelity: tests/test_sim_*.py; takeoff and landing timing: test_sim_quick_profile,
-#: test_sim_fidelity*)
-VT_SIM = QUICK_BRISK_SIM.model_copy(update={"physics_rate_hz": 50.0})
-#: the fast timing profile at 50 Hz (the virtual-time flights' simulator before the brisk one):
-#: the scenarios whose steps fall in the takeoff or landing, timed by the fast profile's climb
-#: and descent (test_vt_correction_safety's take-off / landing fading, the RC hold and the SWAP
-#: restart of test_vt_daemon_recovery)
-VT_FAST_SIM = FAST_SIM.model_copy(update={"physics_rate_hz": 50.0})
+#: the simulator of the virtual-time flights: the fast timing profile, physics at 50 Hz (the
+#: least SimParams allows; the UDP flights step at 100 Hz): half the CPU of a flight, the
+#: scenarios' subject being the mission's logic (the physics' fidelity: tests/test_sim_*.py)
+VT_SIM = FAST_SIM.model_copy(update={"physics_rate_hz": 50.0})
 #: virtual seconds a scenario's wait may take by default (a bound on the simulated flight,
 #: not on the machine: virtual time does not pass while the loop works)
 WAIT_S = 120.0
@@ -104,9 +95,8 @@ class VtFlight:
                  recorder: MissionRecorder | None = None) -> None:
         self.plan = plan
         self.vt = VirtualTime()
-        self.sim = InProcessFleet(
-            with_vertical_limits(specs or sim_specs_for(launch_points(plan), plan.origin),
-                                 sim_params), self.vt, params=sim_params, faults=faults)
+        self.sim = InProcessFleet(specs or sim_specs_for(launch_points(plan), plan.origin),
+                                  self.vt, params=sim_params, faults=faults)
         self.m = FleetMission(plan, fleet or fleet_for(len(plan.vehicles), 0),
                               tol or tolerances(), safety_params or safety(), recorder,
                               time_source=self.vt, links=links_for(self.sim))

@@ -224,3 +224,57 @@ def test_killed_mid_flight_restart_recovers_and_returns(tmp_path: Path) -> None:
     assert isinstance(mdir, Path) and isinstance(run1, dict)
     assert all(run1.values()), {k: len(v) for k, v in run1.items()}
     assert_recovered_records(mdir, run1)
+
+
+def test_a_recovery_whose_return_fails_lands_the_vehicles(tmp_path: Path,
+                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """The restarted daemon's ``return`` fails (here: the planned return legs raise as when
+    PX4 refuses OFFBOARD because no setpoint got through in time, seen under load): the
+    vehicles it took over in the air are landed where they are, the mission ends FAILED, and
+    none is left in Hold in the air (the guide: after the first arm, every failure path ends
+    on the ground; a recovery owns vehicles that are flying)."""
+    import fleet.mission.recovery as recovery
+    from fleet.errors import FleetError
+
+    vd = VtDaemon(tmp_path, n=2, flight={"deadman_stall_s": 2.0})
+
+    def holding(v: InProcessVehicle) -> bool:
+        st = v.true_state()
+        return bool(st.in_air and st.mode.name in ("HOLD", "LOITER", "AUTO_LOITER"))
+
+    async def refused(m: object, **kw: object) -> None:
+        raise FleetError("uav1: offboard start denied (COMMAND_DENIED)")
+
+    async def second(vd2: VtDaemon) -> None:
+        def recovered() -> bool:
+            s = vd2.status()
+            return s["state"] == "RECOVERING" and all(
+                v["connected"] and v["in_air"] for v in s["vehicles"].values())
+
+        await vd2.until(recovered, "RECOVERING with every vehicle reconnected in the air")
+        monkeypatch.setattr(recovery, "_fly_return", refused)
+        r = await vd2.command("return", {"reason": "recover the fleet"})
+        assert r.ok, r
+        await vd2.state_is("FAILED")
+        await vd2.flight_done()
+        for v in vd2.sim.vehicles:
+            ts = v.true_state()
+            assert not ts.in_air and not ts.armed, ts
+        kinds = [e["kind"] for e in vd2.recorded_events() if e.get("run") == 2]
+        assert "safe_end" in kinds and "landed" in kinds, kinds
+
+    async def first(vd: VtDaemon) -> None:
+        await vd.plan_and_fly(PLAN, 3.0)
+        mdir = vd.mission_dir
+        left = tmp_path / "left-on-disk"  # the daemon dies here: its files stay as they are
+        copy_tree(mdir, left)
+        for v in vd.sim.vehicles:
+            v.link_drop(KILLED_LINKS_S)
+        await vd.stop_flight()
+        copy_tree(left, mdir)
+        await vd.until(lambda: all(holding(v) for v in vd.sim.vehicles), "failsafe holds")
+        await vd.until(lambda: all(v.link_up for v in vd.sim.vehicles), "links back")
+        vd2 = VtDaemon(tmp_path, n=2, sim=vd.sim, vt=vd.vt, flight={"deadman_stall_s": 2.0})
+        await vd2.serve(second)
+
+    vd.run(first)

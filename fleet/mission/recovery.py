@@ -34,7 +34,7 @@ from fleet.mission.core import MissionCore
 from fleet.mission.fleet_mission import FleetMission
 from fleet.mission.operator_requests import _Interrupted
 from fleet.mission.phases import _fly_return, _wait_until
-from fleet.mission.sequence import _land_all
+from fleet.mission.sequence import _land_all, _safe_end
 from fleet.mission.state import FleetPhase
 from fleet.stream.setpoints import SetpointGenerator
 
@@ -76,6 +76,10 @@ class RecoveryMission(FleetMission):
             if v.flight_mode in MANUAL_MODES and not v.failsafe_active:
                 self.runs[vid].controllable = False  # an RC pilot flies it
         airborne = [vid for vid, r in self.recovered.items() if r["in_air"]]
+        if any(r["in_air"] or r["armed"] for r in self.recovered.values()):
+            # it has taken over vehicles that are flying (or armed): from here on every failure
+            # ends in safe_end (land), as after the first arm of a mission of its own
+            self.armed_once = True
         self.emit("recovered", f"attached to {len(self.vehicles)} vehicles, "
                   f"{len(airborne)} in the air ({', '.join(airborne) or 'none'}); waiting "
                   "for return or land", level=logging.WARNING, vehicles=self.recovered)
@@ -148,5 +152,10 @@ async def _recovery_sequence(m: MissionCore) -> None:
                 if again.request != "land":
                     raise FleetError(f"unexpected request {again.request}") from None
         await _land_all(m, final)
+    except Exception as err:  # e.g. the return's OFFBOARD refused: land what is in the air
+        if not m.armed_once or m.safe_end_done:
+            raise
+        await _safe_end(m, err)
+        raise
     finally:
         m.deadman.disarm()

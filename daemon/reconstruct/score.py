@@ -38,31 +38,20 @@ from scipy.spatial import cKDTree
 from daemon.reconstruct.params import ScoreParams
 from planner.arrays import FloatArray, IntArray
 from planner.params import SamplingParams
+from planner.recon import face_buildings
 from planner.scene import Scene, sample_surface
 
-GROUND = -1  # building id of ground faces
+GROUND = -1  # building id of ground faces (planner.recon.NO_GROUP, whose numbering this is)
 _PAIR_BUDGET = 4_000_000  # point x face box tests per chunk
 _MAX_PROBES = 200_000
 
 
 def building_ids(scene: Scene) -> IntArray:
     """(F,) building id of every face of ``scene.mesh`` (connected non-ground components, in
-    order of their first face), ``GROUND`` for ground faces."""
-    ground = scene.ground_faces
-    ids = np.full(len(scene.mesh.faces), GROUND, dtype=np.int64)
-    b_faces = np.flatnonzero(~ground)
-    if b_faces.size == 0:
-        return ids
-    sub = trimesh.Trimesh(scene.mesh.vertices, scene.mesh.faces[b_faces], process=False)
-    sub.merge_vertices()
-    labels = trimesh.graph.connected_component_labels(sub.face_adjacency, node_count=len(b_faces))
-    # renumber by first appearance so ids are stable
-    _, first = np.unique(labels, return_index=True)
-    order = np.argsort(first)
-    remap = np.empty(order.size, dtype=np.int64)
-    remap[order] = np.arange(order.size)
-    ids[b_faces] = remap[labels]
-    return ids
+    order of their first face), ``GROUND`` for ground faces: the planner's own numbering
+    (``planner.recon.face_buildings``, its surface groups), so a building is the same one in
+    the plan's group report and in the reconstruction's score."""
+    return face_buildings(scene)
 
 
 class SurfaceDistance:

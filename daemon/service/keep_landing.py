@@ -94,13 +94,13 @@ async def keep_landing(ctx: MissionContext, out: MissionOutput, retry_s: float,
             if t - sent.get(vid, -math.inf) < retry_s:
                 continue
             sent[vid] = t
-            logf = log.debug if vid in warned else log.warning
+            logf = log.debug if vid in warned else log.warning  # a repeat at DEBUG
             warned.add(vid)
             logf("%s still %s after the land: land commanded again", vid, stuck[vid])
             try:
                 await m.land_vehicle(vid)
             except FleetError as err:
-                log.warning("land again on %s refused: %s", vid, err)
+                logf("land again on %s refused: %s", vid, err)
         await asyncio.sleep(KEEP_LANDING_POLL_S)
 
 

@@ -20,8 +20,10 @@ ROOT = Path(__file__).resolve().parents[1]
 START_GUARD_S = 120.0  # a hang guard: the script runs python (imports)
 
 FAKE_PX4 = """#!/bin/sh
-# stand-in for PX4: records its arguments and home, then runs until killed
-echo "$@ $PX4_SIM_MODEL $PX4_HOME_LAT $PX4_HOME_LON $PX4_HOME_ALT" > started.txt
+# stand-in for PX4: records its arguments and home, then runs until killed; the record is
+# written whole and renamed into place, so a reader never sees it half-written
+echo "$@ $PX4_SIM_MODEL $PX4_HOME_LAT $PX4_HOME_LON $PX4_HOME_ALT" > started.txt.part
+mv started.txt.part started.txt
 exec sleep 300
 """
 

@@ -1,7 +1,7 @@
 """The import graph of planner/fleet/daemon, read with ``ast`` (nothing is imported): no circles,
 imports only downwards (planner <- fleet <- daemon), and another top-level package only through
 its faces: a package's ``__init__`` (``from fleet.mission import FleetMission``) or a module
-directly in the top-level package (``planner.params``, ``fleet.errors``: the shared models).
+directly in the top-level package (``fleet.params``, ``fleet.errors``: the shared models).
 
 Every import counts: module level, inside functions (a lazy import is a circle deferred, not
 removed) and under ``if TYPE_CHECKING:`` (a circle for the reader and the type checker).

@@ -116,7 +116,8 @@ def report_progress(info: dict[str, Any]) -> None:
 
 def warm_up() -> bool:
     """Import the planner in the worker ahead of the first request (start-up takes seconds)."""
-    for name in ("numpy", "scipy.spatial", "trimesh", "planner.params"):
+    # planner.params.planner_params loads every parameter model (the face planner.params is lazy)
+    for name in ("numpy", "scipy.spatial", "trimesh", "planner.params.planner_params"):
         with contextlib.suppress(ImportError):
             importlib.import_module(name)
     return True

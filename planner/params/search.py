@@ -1,0 +1,182 @@
+"""The viewpoint search and the planning loop around it (``SearchParams``: paper 3.3.2, 3.3.3,
+Algorithm 1), with the stages after the search (refit, mid-segment captures, capture gain,
+pruning, re-aiming) and the planning budgets.
+
+Units are in the field names: ``_m`` metres, ``_s`` seconds, ``_deg`` degrees, ``_mps`` m/s,
+``_mps2`` m/s^2, ``_dps`` degrees per second.
+"""
+
+from __future__ import annotations
+
+from pydantic import Field
+
+from planner.params.base import _Model
+
+__all__ = ["SearchParams"]
+
+
+class SearchParams(_Model):
+    """Hybrid-A* path search (paper 3.3.2, 3.3.3, Algorithm 1)."""
+
+    # d_ext = 2 r_neib (paper: 7 / 5 small, 10 / 7 large): longer, straighter hops are faster and
+    # cheaper in jerk; the mid-segment captures fill in between the viewpoints
+    # (docs/design-choices.md, docs/benchmarks.md)
+    d_ext_small_m: float = Field(10.0, gt=0)
+    r_neib_small_m: float = Field(5.0, gt=0)
+    d_ext_large_m: float = Field(14.0, gt=0)
+    r_neib_large_m: float = Field(7.0, gt=0)
+    d_end_m: float = Field(30.0, gt=0)
+    b1: float = 9.0
+    b2: float = 15.0
+    b3: float = 1.0
+    max_expansions: int = Field(400, ge=1, description="per search towards one task")
+    # 60 (was 6): a round on a large scene adds only ~70 views; the paper ends on coverage or
+    # energy, so this is a safety bound (planner-search, helper C)
+    max_rounds: int = Field(60, ge=1, description="outer loop rounds (RLM, tasks, allocation)")
+    # The planning budget is work, not time, so a seed gives the same plan on any machine:
+    # school reaches its coverage target in about 3300 expansions (298 searches, 27 rounds);
+    # 6000 is roughly what the former 110 s wall-time budget allowed on an idle 2-core machine.
+    max_expansions_total: int | None = Field(
+        6000, ge=1, description="planning work budget: search expansions over the whole "
+        "planning run (checked before each search; None: no limit but max_rounds)")
+    workers: int = Field(
+        1, ge=1, le=64, description="threads for the visibility ray casts of large batches "
+        "(planner.recon.visibility; at least 16 positions per thread): the plan is the same "
+        "for any number (tested); 1 (default) computes in the calling thread. Measured on the "
+        "2-core machine under load: batches of a search (about 8 positions) were slower in "
+        "threads, so only large batches (the c_ref sample) are split")
+    max_wall_s: float | None = Field(
+        None, gt=0, description="optional planning wall-time cap (None: off). A cap makes the "
+        "result depend on machine load; a plan it cuts short is marked incomplete")
+    # The paper's budget "65" has unknown units; ours is the sum over vehicles of the normalised
+    # jerk energy J / J_ref (see planner.traj.trajectory), a dimensionless figure.
+    energy_budget: float = Field(65.0, gt=0)
+    # planner-search (helper C) additions; see planner.search.hybrid_astar and
+    # planner.mission.outer_loop.
+    cruise_fraction: float = Field(
+        0.8, gt=0.1, le=1.0, description="pass-through speed at viewpoints / speed limits")
+    yaw_rate_fraction: float = Field(
+        0.5, gt=0.05, le=1.0, description="yaw change allowed between captures / (rate * dt)")
+    neighbours_k: int = Field(10, ge=1, le=64, description="k of the k-NN around v_ext")
+    level_tangent: bool = Field(
+        True, description="v_ext along the horizontal part of the end tangent "
+        "(planner.search.hybrid_astar)")
+    neighbour_z_scale: float = Field(
+        1.2, ge=1.0, le=10.0, description="vertical distances count this many times in the "
+        "k-NN around v_ext (1: the paper's Euclidean ball; see planner.search.hybrid_astar)")
+    min_views_per_task: int = Field(3, ge=1, description="viewpoints before a task counts reached")
+    no_progress_rounds: int = Field(
+        2, ge=1, description="consecutive rounds without progress that end the planning")
+    stuck_wait_s: float = Field(
+        10.0, gt=0, description="a vehicle with no safe extension hovers this long (if safe) "
+        "before its next search, so that others can move away")
+    balance_slack_s: float | None = Field(
+        60.0, gt=0, description="a vehicle this far ahead of the earliest other skips the rest "
+        "of its round's tasks (planner.mission.outer_loop; None: never)")
+    # None: on tall scenes only (planner.recon.tasks3d): measured on the flat ones it cost CPU,
+    # photos and time (castle 2026-12-24: 17.8 -> 21.9 s CPU, 870 -> 892 photos, 1149 -> 1273 s,
+    # 139 -> 151 Wh; planner.mission.balance)
+    work_stealing: bool | None = Field(
+        None, description="a vehicle whose round's tasks are used up takes a queued task of "
+        "one whose plan ends later (planner.mission.balance; None: on tall scenes only, "
+        "False: never)")
+    steal_lag_s: float | None = Field(
+        None, ge=0, description="with work_stealing None, on flat scenes: a vehicle steals only "
+        "from one whose plan ends at least this long after its own (planner.mission.balance."
+        "steal_rule; None: no stealing on flat scenes; tall scenes and work_stealing True "
+        "steal whenever the thief's plan ends earlier)")
+    steal_unallocated: bool = Field(
+        False, description="with work_stealing None, on flat scenes: a vehicle the round's "
+        "allocation gave no task steals (planner.mission.balance.steal_rule; with steal_lag_s "
+        "only behind that lag)")
+    mission_time_budget_s: float | None = Field(
+        None, gt=0, description="stop adding rounds once a vehicle's mission passes this")
+    c_ref_samples: int = Field(120, ge=1, description="candidates sampled for c normalisation")
+    w1_norm_factor: float = Field(
+        3.0, gt=0, description="W1 energy scale: J_norm = 720 (factor * d_end)^2 "
+        "(planner.search.hybrid_astar)")
+    refit: bool = Field(
+        True, description="replace each search's path by the minimum-jerk spline through it")
+    smooth_iterations: int = Field(
+        0, ge=0, le=50, description="smoothing passes over a refit's knots (planner.traj.refit)")
+    smooth_max_shift_m: float = Field(
+        3.0, ge=0, description="a smoothed knot (capture) stays this close to its lattice point")
+    time_price_jref_per_s: float = Field(
+        0.02, ge=0, description="refit re-timing: energy (J_ref) one second of flight is worth "
+        "(planner.traj.refit.price_time; 0: as fast as the limits allow)")
+    time_price_max_stretch: float = Field(
+        3.0, ge=1.0, description="re-timing stretches a segment to at most this x its time")
+    mid_captures: bool = Field(
+        True, description="also capture inside refit segments (planner.traj.refit.mid_captures)")
+    min_capture_interval_s: float = Field(
+        2.0, gt=0, description="shortest time between two captures of one vehicle (camera)")
+    mid_capture_min_c: float = Field(
+        0.25, ge=0, description="a mid-segment capture needs c >= this * c_ref")
+    capture_gain_cap_h: float | None = Field(
+        14.0, gt=0, description="capture-gain rule (planner.recon.capture_gain): h' above which a "
+        "point gains nothing from another photo; None: every offered capture is taken")
+    capture_min_gain: float = Field(
+        0.25, ge=0, description="a capture (viewpoint or mid-segment) needs a marginal gain "
+        ">= this * c_ref (planner.recon.capture_gain)")
+    search_by_gain: bool = Field(
+        True, description="the search scores viewpoints by their marginal gain "
+        "(planner.recon.capture_gain, with capture_gain_cap_h) instead of eq. 15's c (False)")
+    # off by default: measured (docs/benchmarks.md, Part 2 and "Reconstruction quality") it
+    # saves photos at equal coverage (castle 1.18x -> 1.12x TSP's at 1.5) but costs mission time
+    # (castle +9 % at 1.5, +28 % at 1.0) and held-out coverage (demo h' >= 12: 92.8 -> 91.9 %
+    # at 1.5). Since the dense stage's framing fix it makes demo building 1's reconstruction
+    # more complete (C @ 30 cm 78.8 -> 85.1 %) with a lower Error 95 (43.4 -> 36.6 cm); the
+    # older figures (75.1 -> 57.8 %) predate that fix (docs/benchmarks.md, reconstruction)
+    capture_gain_gsd_factor: float | None = Field(
+        None, gt=0, description="GSD limit of the marginal gain (planner.recon.capture_gain): a "
+        "point counts only when d / cos(incidence) <= this * d_max (resolved at the target GSD); "
+        "None: every visible point counts (the default)")
+    # post-planning pruning of redundant photos (planner.mission.prune_captures)
+    prune_captures: bool = Field(
+        True, description="after planning, remove the photos whose removal keeps every "
+        "planner sample's h' at min(h' before, prune_keep_h) (planner.mission.prune_captures)")
+    prune_keep_h: float | None = Field(
+        None, gt=0, description="h' level the pruning keeps (None: capture_gain_cap_h, or "
+        "recon.good_h when that is None)")
+    # 1.0: measured on castle / town / school (docs/benchmarks.md, Part 2): 0 removes only 3-5 %
+    # of the photos (nearly every photo pairs with some point just above good_h), 1.5-2 cost
+    # more held-out coverage at h' >= 12 than the photos saved
+    prune_slack_h: float = Field(
+        1.0, ge=0, description="h' a point may lose below min(h' before, prune_keep_h)")
+    prune_protect_h: float | None = Field(
+        None, gt=0, description="points whose h' is below this before pruning are not "
+        "protected (None: every point is)")
+    # "coverage" (issue 13 part 2, candidate (a)): measured on castle it keeps no more held-out
+    # coverage per photo than "floor" (docs/benchmarks.md, Part 2), so "floor" stays the default
+    prune_objective: str = Field(
+        "floor", pattern="^(floor|coverage)$", description="what the pruning keeps: 'floor', "
+        "every planner sample's h' at min(h' before, prune_keep_h) - prune_slack_h; "
+        "'coverage', only the number of planner samples at h' >= good_h (the metric itself), "
+        "removing first the photos that uncover the fewest")
+    # re-aiming after planning (planner.mission.reaim_captures): off by default. Measured
+    # (docs/benchmarks.md, Part 2, "Re-aiming the camera" and "Re-aiming made cheaper"): castle
+    # 1.29x -> 1.23x TSP's photos, town 1.28x -> 1.14x, school 1.23x -> 1.21x, for 16-48 s more
+    # planning CPU (60-80 % of the planning's own); time and energy unchanged
+    reaim_captures: bool = Field(
+        False, description="after planning and before the pruning, choose the photos again "
+        "along the flown trajectories: greedy over (time x gimbal pitch) on the planner's "
+        "samples, trajectories unchanged (planner.mission.reaim_captures)")
+    reaim_dt_s: float = Field(
+        1.0, gt=0, description="re-aiming: time step of the candidate photos along each "
+        "trajectory (the planned photo times are candidates too)")
+    reaim_pitch_step_deg: float = Field(
+        10.0, gt=0, le=90, description="re-aiming: gimbal pitch step of the candidates over "
+        "the gimbal's range (CameraParams.gimbal_pitch_min_deg .. max), plus pitch_set_deg")
+    prune_min_overlap: float = Field(
+        0.3, gt=0, le=1.0, description="two photos are match partners when each shares this "
+        "fraction of its visible samples with the other")
+    prune_min_partners: int = Field(
+        2, ge=0, description="every remaining photo keeps min(this, its partners before) "
+        "match partners")
+    refit_speed_fraction: float = Field(
+        0.8, gt=0.1, le=1.0, description="speed limits of the refit's time allocation / limits")
+    # ablations of the paper's Figure 10 (bench/bench_plan.py); the defaults are the method
+    task_mode: str = Field(
+        "rlm", pattern="^(rlm|uniform)$", description="tasks from the loss map or a uniform grid")
+    allocation_mode: str = Field(
+        "pso", pattern="^(pso|random)$", description="PSO task sequences or random ones")

@@ -34,6 +34,7 @@ if TYPE_CHECKING:
     from daemon.service.event_queue import KEPT_KINDS, EventQueue, droppable
     from daemon.service.failure import FailurePath
     from daemon.service.fleet_backend import FleetBackend
+    from daemon.service.fleet_follow import WARNING_KINDS, FleetFollower
     from daemon.service.flight_gate import (
         GATE_WORKER,
         gate_for_start,
@@ -58,13 +59,8 @@ if TYPE_CHECKING:
         PILOTED,
         not_down_reason,
     )
-    from daemon.service.mission_context import MissionContext, MissionOutput, Spawn
-    from daemon.service.mission_ops import (
-        WARNING_KINDS,
-        MissionController,
-        MissionFactory,
-        default_mission_factory,
-    )
+    from daemon.service.mission_context import MissionContext, MissionFactory, MissionOutput, Spawn
+    from daemon.service.mission_ops import MissionController, default_mission_factory
     from daemon.service.persistence import (
         JERK_GRID_HZ,
         JERK_WINDOW,
@@ -112,6 +108,7 @@ if TYPE_CHECKING:
         prepare_recovery,
         recoverable,
     )
+    from daemon.service.recovery_ops import MissionRecovery, RecoveryFlight
     from daemon.service.replan_ops import (
         APPLY_SPEC,
         WorkerPlanningExecutor,
@@ -208,6 +205,7 @@ __all__ = [
     "FailurePath",
     "Finish",
     "FleetBackend",
+    "FleetFollower",
     "FlyOutcome",
     "FollowPhase",
     "InlineWorker",
@@ -216,6 +214,7 @@ __all__ = [
     "MissionFactory",
     "MissionLog",
     "MissionOutput",
+    "MissionRecovery",
     "MissionState",
     "Outcome",
     "PlanRequest",
@@ -226,6 +225,7 @@ __all__ = [
     "Recovered",
     "RecoveryFactory",
     "RecoveryFailed",
+    "RecoveryFlight",
     "Refusal",
     "SeenRequests",
     "Shutdown",
@@ -322,7 +322,7 @@ _LAZY = {
     "TELEMETRY_POLL_S": "daemon.service.publishing",
     "TERMINAL": "daemon.service.state",
     "VERBS": "daemon.service.state",
-    "WARNING_KINDS": "daemon.service.mission_ops",
+    "WARNING_KINDS": "daemon.service.fleet_follow",
     "WHILE_STOPPING": "daemon.service.commands",
     "CommandGate": "daemon.service.command_gate",
     "CommandHandler": "daemon.service.commands",
@@ -332,14 +332,16 @@ _LAZY = {
     "FailurePath": "daemon.service.failure",
     "Finish": "daemon.service.fly_runner",
     "FleetBackend": "daemon.service.fleet_backend",
+    "FleetFollower": "daemon.service.fleet_follow",
     "FlyOutcome": "daemon.service.fly_runner",
     "FollowPhase": "daemon.service.publishing",
     "InlineWorker": "daemon.service.workers",
     "MissionContext": "daemon.service.mission_context",
     "MissionController": "daemon.service.mission_ops",
-    "MissionFactory": "daemon.service.mission_ops",
+    "MissionFactory": "daemon.service.mission_context",
     "MissionLog": "daemon.service.persistence",
     "MissionOutput": "daemon.service.mission_context",
+    "MissionRecovery": "daemon.service.recovery_ops",
     "MissionState": "daemon.service.state",
     "Outcome": "daemon.service.fly_runner",
     "PlanRequest": "daemon.service.planning",
@@ -350,6 +352,7 @@ _LAZY = {
     "Recovered": "daemon.service.recovery",
     "RecoveryFactory": "daemon.service.recovery",
     "RecoveryFailed": "daemon.service.recovery",
+    "RecoveryFlight": "daemon.service.recovery_ops",
     "Refusal": "daemon.service.command_gate",
     "SeenRequests": "daemon.service.seen_requests",
     "Shutdown": "daemon.service.shutdown",

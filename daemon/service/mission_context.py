@@ -19,12 +19,14 @@ from collections.abc import Callable, Coroutine
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
 
+from daemon.config import ReconfleetConfig
 from daemon.service.persistence import MissionLog
 from daemon.service.state import StateMachine, Transition
 from daemon.wire.models import Level
 
 if TYPE_CHECKING:
     from fleet import MissionHandle
+    from fleet.mission import FleetMission, MissionRecorder
     from planner.io import Plan
 
 log = logging.getLogger(__name__)
@@ -32,6 +34,9 @@ log = logging.getLogger(__name__)
 #: start a task in the daemon's TaskGroup: (coroutine, name) -> task (a failure stops the
 #: daemon safely, see daemon.service.service.Daemon.spawn)
 Spawn = Callable[[Coroutine[Any, Any, None], str], "asyncio.Task[None]"]
+#: the FleetMission of a started (or SWAP-recovered) mission: (plan, config, recorder) -> mission
+#: (daemon.service.mission_ops.default_mission_factory: over MAVSDK)
+MissionFactory = Callable[["Plan", ReconfleetConfig, "MissionRecorder"], "FleetMission"]
 
 
 @dataclass

@@ -9,14 +9,16 @@ tells the outside world through a ``MissionOutput`` (daemon.service.publishing.P
 - ``pause``/``resume`` are synchronous on the FleetMission; ``abort``/``return``/``land`` are
   awaited in their own tasks (they return once the fleet switched phase). A resume lifts only
   the pause it names (``pause_id``).
-- The state machine follows the fleet's phase changes (``follow_phase``) and flight events.
+- The state machine follows the fleet's phase changes (``follow_phase``) and flight events
+  (daemon.service.fleet_follow.FleetFollower).
 - At the end of a flight: summary.json first (daemon.service.fly_runner.flight_summary), then the
   final state, then the report; the mission log is closed when the flight task ends, after
   all of them, so events.jsonl holds the ``summary`` event, the final state change and the
   report's event (daemon.service.persistence). An internal error of the daemon meanwhile
   (``fail``, daemon.service.failure) makes it end FAILED, named in the summary.
-- Recovery (daemon.service.recovery): an interrupted mission whose vehicles may fly is attached
-  again (state RECOVERING) and flown down the same way.
+- Recovery (daemon.service.recovery_ops.MissionRecovery over daemon.service.recovery): an
+  interrupted mission whose vehicles may fly is attached again (state RECOVERING) and flown down
+  the same way.
 """
 
 from __future__ import annotations
@@ -31,37 +33,29 @@ from typing import TYPE_CHECKING, Any
 from daemon.config import ReconfleetConfig
 from daemon.errors import CommandRejected, DaemonError
 from daemon.service.fleet_backend import FleetBackend
+from daemon.service.fleet_follow import FleetFollower
 from daemon.service.flight_gate import gate_for_start
 from daemon.service.fly_runner import FlyOutcome, flight_summary, fly_mission
-from daemon.service.mission_context import MissionContext, MissionOutput, Spawn
+from daemon.service.mission_context import MissionContext, MissionFactory, MissionOutput, Spawn
 from daemon.service.persistence import MissionLog
-from daemon.service.planning_ops import BUILTIN_SCENES, PlanLoader, plan_info
-from daemon.service.recovery import (
-    Recovered,
-    RecoveryFactory,
-    RecoveryFailed,
-    default_recovery_factory,
-    prepare_recovery,
-    recoverable,
-)
-from daemon.service.state import PHASE_EVENTS, MissionState
-from daemon.service.swap_recovery import SwapRecovered, in_swap, prepare_swap_recovery
+from daemon.service.planning_ops import BUILTIN_SCENES, PlanLoader
+from daemon.service.recovery import RecoveryFactory, default_recovery_factory
+from daemon.service.recovery_ops import MissionRecovery
+from daemon.service.state import MissionState
 from daemon.service.workers import Worker
 from daemon.wire.commands import ResumeCommand, StartCommand
 from fleet.errors import FleetError
 
 if TYPE_CHECKING:
     from fleet import MissionHandle
-    from fleet.mission import FleetMission, FlightEvent, MissionRecorder
+    from fleet.mission import FleetMission, MissionRecorder
     from planner.io import Plan
 
-__all__ = ["BUILTIN_SCENES", "MissionController", "MissionFactory", "default_mission_factory"]
+__all__ = ["BUILTIN_SCENES", "MissionController", "default_mission_factory"]
 
 log = logging.getLogger(__name__)
 S = MissionState
 
-MissionFactory = Callable[["Plan", ReconfleetConfig, "MissionRecorder"], "FleetMission"]
-WARNING_KINDS = ("warning", "separation", "failsafe", "fence")
 
 
 def default_mission_factory(plan: Plan, cfg: ReconfleetConfig,
@@ -85,11 +79,11 @@ class MissionController:
         self._spawn = spawn
         self._missions_dir = missions_dir
         self._mission_factory = mission_factory
-        self._recovery_factory = recovery_factory
-        self._plan_loader = plan_loader
+        self._follower = FleetFollower(ctx, out, self.flight_running)
+        self._recovery = MissionRecovery(cfg, ctx, out, plan_loader=plan_loader,
+                                         recovery_factory=recovery_factory,
+                                         mission_factory=mission_factory)
         self.flight_task: asyncio.Task[None] | None = None
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self._last_phase: str | None = None
         self._failure: str | None = None  # an internal error during the flight (``fail``)
 
     def flight_running(self) -> bool:
@@ -106,11 +100,9 @@ class MissionController:
         ml.summary_extra["daemon_error"] = dict(info)
 
     def _begin(self, mission: MissionHandle, mlog: MissionLog) -> None:
-        self._loop = asyncio.get_running_loop()
         self.ctx.mission_log, self.ctx.mission = mlog, mission
-        self._last_phase = None
         self._failure = None
-        mission.on_event.append(self._on_flight_event)
+        self._follower.attach(mission)
 
     # ---- start ----------------------------------------------------------------------------
     async def start(self, cmd: StartCommand | None = None) -> dict[str, Any]:
@@ -207,50 +199,10 @@ class MissionController:
             with contextlib.suppress(Exception):
                 m.pause()
 
-    # ---- following the fleet --------------------------------------------------------------
+    # ---- following the fleet (daemon.service.fleet_follow) ------------------------------
     def follow_phase(self, phase: str | None) -> None:
-        """Follow the fleet's phase CHANGES (edge-triggered: after an operator's resume the
-        fleet still says "paused" until its clock ramp ends; that is not a new pause). The
-        phase followed is the fleet's now: ``phase`` may have been read before an await (the
-        telemetry loop's snapshot) and be older than a pause that came meanwhile."""
-        m = self.ctx.mission
-        if m is not None:
-            phase = str(m.phase)
-        if not phase or phase == self._last_phase:
-            return
-        self._last_phase = str(phase)
-        ev = PHASE_EVENTS.get(str(phase))
-        if ev is None or (ev in ("landed", "aborted", "failed") and self.flight_running()):
-            return  # terminal phases are taken from run()'s result, not from a snapshot
-        self.out.transition(self.ctx.sm.event(ev, f"fleet phase {phase}"))
-
-    def _on_flight_event(self, ev: FlightEvent) -> None:
-        """FleetMission's event callback (on the loop, or a thread: handed to the loop)."""
-        loop = self._loop
-        if loop is None:
-            return
-        try:
-            on_loop = asyncio.get_running_loop() is loop
-        except RuntimeError:
-            on_loop = False
-        if on_loop:
-            self._flight_event(ev)
-        elif not loop.is_closed():
-            loop.call_soon_threadsafe(self._flight_event, ev)
-
-    def _flight_event(self, ev: FlightEvent) -> None:
-        kind, data = ev.kind, dict(ev.data or {})
-        self.out.event(kind, ev.message, vehicle_id=ev.vehicle_id, data=data,
-                       level="warning" if kind in WARNING_KINDS else "info",
-                       record=False)  # FleetMission records its own events
-        if kind == "phase":
-            self.follow_phase(data.get("phase") or data.get("to"))
-        if kind == "resume_failed":
-            self.out.transition(self.ctx.sm.event("paused", ev.message or "resume failed"))
-        if kind in ("paused", "resume_failed", "swap") or data.get("action") in ("pause",
-                                                                                 "hold"):
-            self.ctx.new_pause(str(data.get("reason") or kind))
-            self.out.publish_status()
+        """Follow the fleet's phase changes (``FleetFollower.follow_phase``)."""
+        self._follower.follow_phase(phase)
 
     # ---- the flight -----------------------------------------------------------------------
     async def _fly(self, m: MissionHandle, mlog: MissionLog) -> None:
@@ -291,7 +243,7 @@ class MissionController:
         except OSError as err:
             log.error("cannot write the mission summary: %s", err)
         if mlog.finished:
-            self._recovery_finished()
+            self._recovery.finished()
         # summary first, then the final state: a client that sees LANDED/ABORTED/FAILED
         # finds the summary on disk. The vehicles stay connected (telemetry and liveliness
         # go on) until the next mission or the daemon's exit closes them.
@@ -330,74 +282,14 @@ class MissionController:
         with contextlib.suppress(Exception):
             await m.close()
 
-    # ---- recovery -------------------------------------------------------------------------
+    # ---- recovery (daemon.service.recovery_ops) ------------------------------------------
     async def start_recovery(self) -> None:
-        """Called once at start-up, inside the daemon's TaskGroup (daemon.service.recovery)."""
-        u = recoverable(self.ctx.unfinished) if self.cfg.daemon.recover_on_start else None
-        if u is None:
+        """Called once at start-up, inside the daemon's TaskGroup: the interrupted mission to
+        fly down, if any, becomes the daemon's (state RECOVERING) and flies."""
+        flight = await self._recovery.prepare()
+        if flight is None:
             return
-        if in_swap(u):  # between two sorties: continue it (daemon.service.swap_recovery)
-            await self._continue_in_swap(u)
-            return
-        try:
-            rec = await prepare_recovery(u, self.cfg, self._plan_loader, self._recovery_factory)
-        except RecoveryFailed as err:
-            self._recovery_failed(err)
-            return
-        mid, run = rec.mission_id, rec.mission_log.recorder.run
-        self._fly_recovered(
-            rec, u, {}, f"recovering mission {mid} (interrupted in {u.get('state')}): "
-            "reconnecting its vehicles; return or land",
-            f"recovering mission {mid} as run {run}", "recovery flight")
-
-    async def _continue_in_swap(self, u: dict[str, Any]) -> None:
-        try:
-            rec = await prepare_swap_recovery(u, self.cfg, self._plan_loader,
-                                              self._mission_factory)
-        except RecoveryFailed as err:
-            self._recovery_failed(err)
-            return
-        mid, run, nxt = rec.mission_id, rec.mission_log.recorder.run, rec.record["next_sortie"]
-        self._fly_recovered(
-            rec, u, {"next_sortie": nxt, "mission_clock_s": rec.record["mission_clock_s"]},
-            f"continuing mission {mid} in SWAP before sortie {nxt}: reconnecting its vehicles",
-            f"continuing mission {mid} in SWAP as run {run}", "swap recovery flight")
-
-    def _recovery_failed(self, err: RecoveryFailed) -> None:
-        """An unfinished mission that cannot be recovered: said in the log, status and events."""
-        log.error("%s", err.reason)
-        self.ctx.recovery = {"mission_id": err.mission_id, "active": False, "error": err.reason}
-        self.ctx.last_error = err.reason
-        self.out.event("recovery", err.reason, level="error", data={"mission_id": err.mission_id})
-
-    def _fly_recovered(self, rec: Recovered | SwapRecovered, u: dict[str, Any],
-                       extra: dict[str, Any], transition: str, event: str,
-                       task_name: str) -> None:
-        """Make ``rec`` (of the unfinished mission ``u``) the daemon's mission, enter RECOVERING
-        with ``transition``, announce ``event`` and fly it in ``task_name``; ``extra`` goes
-        into the status's recovery record."""
-        ctx, mlog = self.ctx, rec.mission_log
-        ctx.plan, ctx.plan_meta = rec.plan, plan_info(rec.plan, str(rec.plan_path))
-        self._begin(rec.mission, mlog)
-        u["recovering"] = True
-        ctx.recovery = {"mission_id": rec.mission_id, "active": True, "run": mlog.recorder.run,
-                        "interrupted_state": u.get("state"),
-                        "interrupted_mission_time_s": u.get("mission_time_s"), **extra}
-        self.out.transition(ctx.sm.event("recovering", transition))
-        self.out.event("recovery", event, level="warning", data=dict(ctx.recovery))
-        self.flight_task = self._spawn(self._recovered_flight(rec.mission, mlog), task_name)
-
-    async def _recovered_flight(self, m: MissionHandle, mlog: MissionLog) -> None:
-        try:
-            await self._fly(m, mlog)
-        finally:
-            if self.ctx.recovery is not None:
-                self.ctx.recovery = {**self.ctx.recovery, "active": False,
-                                     "finished": mlog.finished}
-
-    def _recovery_finished(self) -> None:
-        """The recovered mission's summary is written: it is no longer unfinished."""
-        ctx = self.ctx
-        if ctx.recovery is not None and ctx.recovery.get("active"):
-            ctx.unfinished = [u for u in ctx.unfinished if not u.get("recovering")]
-            ctx.recovery = {**ctx.recovery, "active": False, "finished": True}
+        m, mlog = flight.rec.mission, flight.rec.mission_log
+        self._begin(m, mlog)
+        self._recovery.enter(flight)
+        self.flight_task = self._spawn(self._recovery.fly(self._fly, m, mlog), flight.task_name)

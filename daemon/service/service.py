@@ -46,8 +46,8 @@ from daemon.errors import CommandRejected
 from daemon.service.commands import CommandHandler
 from daemon.service.failure import FailurePath
 from daemon.service.fleet_backend import FleetBackend
-from daemon.service.mission_context import MissionContext
-from daemon.service.mission_ops import MissionController, MissionFactory
+from daemon.service.mission_context import MissionContext, MissionFactory
+from daemon.service.mission_ops import MissionController
 from daemon.service.persistence import unfinished_missions
 from daemon.service.planning import PlanningWorker
 from daemon.service.planning_ops import PlanLoader, PlanningController, default_plan_loader

@@ -24,16 +24,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from daemon.config import ReconfleetConfig
+from daemon.service.mission_context import MissionFactory
 from daemon.service.persistence import MissionLog
 from daemon.service.recovery import PlanLoader, RecoveryFailed, mission_fleet
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
-
-    from fleet.mission import FleetMission, MissionRecorder
+    from fleet.mission import FleetMission
     from planner.io import Plan
-
-    MissionFactory = Callable[[Plan, ReconfleetConfig, MissionRecorder], FleetMission]
 
 #: the last recorded state (lower case) of a mission recovered here
 SWAP_STATE = "swap"

@@ -57,7 +57,6 @@ log = logging.getLogger(__name__)
 S = MissionState
 
 
-
 def default_mission_factory(plan: Plan, cfg: ReconfleetConfig,
                             recorder: MissionRecorder) -> FleetMission:
     """The FleetMission over MAVSDK (daemon.service.fleet_backend.FleetBackend's default)."""

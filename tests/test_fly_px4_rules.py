@@ -39,12 +39,12 @@ def test_link_is_alive_on_any_message_not_heartbeats_alone() -> None:
     position keeps arriving (it paused real missions with false link_lost)."""
     now = FakeTime()
     v = _vehicle(now, link_timeout_s=1.5)
-    position_cb = v._make_cb("position_velocity_ned")
-    v._on_heartbeat(type("HB", (), {"system_id": 1, "component_id": 1})(), None)
+    position_cb = v.telemetry.make_callback("position_velocity_ned")
+    v.telemetry.on_heartbeat(type("HB", (), {"system_id": 1, "component_id": 1})(), None)
     for _ in range(60):  # 2 s of 30 Hz position, no heartbeat
         now.t += 1 / 30
         position_cb(object(), None)
-    assert now.t - v.last_heartbeat_s > 1.5
+    assert now.t - v.telemetry.last_heartbeat_s > 1.5
     assert v.link_ok and v.link_age_s == pytest.approx(0.0)
     now.t += 1.49
     assert v.link_ok
@@ -77,7 +77,7 @@ def test_takeoff_waits_for_the_navigator_parameter_update() -> None:
 def test_takeoff_altitude_announced_by_px4_is_parsed() -> None:
     now = FakeTime()
     v = _vehicle(now)
-    cb = v._make_cb("status_text")
+    cb = v.telemetry.make_callback("status_text")
     cb(type("T", (), {"text": "Using default takeoff altitude: 2.5 m\t"})(), None)
     t_cmd = now.t
     now.t += 0.1
@@ -224,12 +224,12 @@ def test_closed_vehicles_destroy_their_plugins_explicitly() -> None:
         async def main() -> tuple[int, int, list[Any]]:
             await m.connect()
             mine = [p for v in m.vehicles.values() for p in (
-                v.telemetry, v.action, v.offboard, v.param)]
+                v.telemetry_plugin, v.action, v.setpoints.offboard, v.param)]
             mine += [c for cam in m.cameras.values() for c in (cam.camera, cam.gimbal) if c]
             kept = sum(p in mavsdk_runtime._LIVE_PLUGINS for p in mine)
             await m.close()
             left = sum(p in mavsdk_runtime._LIVE_PLUGINS for p in mine)
-            return kept, left, [v.telemetry for v in m.vehicles.values()]
+            return kept, left, [v.telemetry_plugin for v in m.vehicles.values()]
 
         kept, left, tel = asyncio.run(main())
     assert kept >= 8 and left == 0

@@ -1,9 +1,10 @@
 """One vehicle over MAVSDK: connection, telemetry, commands, PX4's rules.
 
 Modules: protocol (``VehicleLink``, ``CameraLink``: what a mission needs from one vehicle),
-vehicle (the MAVSDK implementation; ``mavsdk_link`` its factory), setpoint_send (its offboard
-setpoint send), camera (its camera and gimbal), telemetry (the ground side's telemetry store,
-shared with the in-process link of fleet.sim.inprocess), config, mavsdk_runtime, px4_rules.
+vehicle (the MAVSDK implementation; ``mavsdk_link`` its factory), discovery (its wait for the
+autopilot), setpoint_send (its offboard setpoint send, ``Vehicle.setpoints``), camera (its camera
+and gimbal), telemetry (the ground side's telemetry store, ``Vehicle.telemetry``, shared with the
+in-process link of fleet.sim.inprocess), config, mavsdk_runtime, px4_rules.
 """
 
 # The public face of fleet.link: written by deploy/faces.py (bash deploy/dev.sh faces);
@@ -24,6 +25,7 @@ if TYPE_CHECKING:
         endpoint_key,
         same_endpoint,
     )
+    from fleet.link.discovery import discover_autopilot
     from fleet.link.mavsdk_runtime import (
         call_blocking,
         destroy_plugin,
@@ -42,7 +44,7 @@ if TYPE_CHECKING:
         announced_takeoff_alt_m,
         leave_offboard_on_ground,
     )
-    from fleet.link.setpoint_send import SetpointSend
+    from fleet.link.setpoint_send import SetpointSender
     from fleet.link.telemetry import (
         DISCRETE,
         MAV_STATE_CRITICAL,
@@ -75,7 +77,7 @@ __all__ = [
     "Listener",
     "PackedSetpoint",
     "PoseHistory",
-    "SetpointSend",
+    "SetpointSender",
     "Vehicle",
     "VehicleConfig",
     "VehicleLink",
@@ -84,6 +86,7 @@ __all__ = [
     "call_blocking",
     "default_fleet",
     "destroy_plugin",
+    "discover_autopilot",
     "endpoint_key",
     "ensure_thread_pool",
     "forget_mavsdk",
@@ -117,7 +120,7 @@ _LAZY = {
     "Listener": "fleet.link.telemetry",
     "PackedSetpoint": "fleet.link.offboard_direct",
     "PoseHistory": "fleet.link.pose_history",
-    "SetpointSend": "fleet.link.setpoint_send",
+    "SetpointSender": "fleet.link.setpoint_send",
     "Vehicle": "fleet.link.vehicle",
     "VehicleConfig": "fleet.link.config",
     "VehicleLink": "fleet.link.protocol",
@@ -126,6 +129,7 @@ _LAZY = {
     "call_blocking": "fleet.link.mavsdk_runtime",
     "default_fleet": "fleet.link.config",
     "destroy_plugin": "fleet.link.mavsdk_runtime",
+    "discover_autopilot": "fleet.link.discovery",
     "endpoint_key": "fleet.link.config",
     "ensure_thread_pool": "fleet.link.mavsdk_runtime",
     "forget_mavsdk": "fleet.link.mavsdk_runtime",

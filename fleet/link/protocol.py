@@ -11,7 +11,8 @@ drivers behind one interface. Two implementations:
 
 Both keep their telemetry in ``fleet.link.telemetry.VehicleTelemetry`` (the latest value of every
 stream with its arrival time on the link's clock, the link watch, status texts, listeners on
-change), so the snapshot half of the protocol has one implementation.
+change), so the snapshot half of the protocol has one implementation (the MAVSDK vehicle holds
+one as ``Vehicle.telemetry`` and reads it through; the in-process link is one).
 
 Semantics every implementation keeps (the mission relies on them):
 - commands (``arm`` ... ``return_to_launch``, parameters) raise ``fleet.errors.CommandFailed``
@@ -65,11 +66,19 @@ class VehicleLink(Protocol):
     id: str
     config: VehicleConfig
     tol: FlightTolerances
-    frame: VehicleFrame | None  # plan ENU <-> vehicle NED, set by ``read_origin``
     origin: GeoOrigin | None
     failsafe_report: dict[str, Any]  # what the preflight set (fleet.safety.preflight)
     last_param_write_s: float
-    setpoints_sent: int
+
+    @property
+    def frame(self) -> VehicleFrame | None:
+        """Plan ENU <-> vehicle NED, set by ``read_origin``."""
+        ...
+
+    @property
+    def setpoints_sent(self) -> int:
+        """Setpoints sent so far (``start_offboard`` refuses before the first)."""
+        ...
 
     # --- connection ------------------------------------------------------------------------
     async def connect(self, timeout_s: float | None = None) -> None: ...

@@ -1,8 +1,11 @@
 """The offboard setpoint send of a MAVSDK vehicle: through the binding, packed, or bound.
 
-``SetpointSend`` is the part of ``fleet.link.vehicle.Vehicle`` the setpoint thread calls, at
+``SetpointSender`` is the part of ``fleet.link.vehicle.Vehicle`` the setpoint thread calls, at
 ``FlightTolerances.setpoint_rate_hz`` per vehicle, under the mission's send lock
-(fleet.stream.send_gate):
+(fleet.stream.send_gate). The vehicle holds one (``Vehicle.setpoints``), attaches MAVSDK's
+``offboard`` plugin to it on connect and detaches it on close; its send calls are the sender's
+own bound methods (``Vehicle.send_setpoint`` is ``Vehicle.setpoints.send_setpoint``), so the
+vehicle adds no call level on the setpoint thread's path:
 
 - ``send_setpoint``: position + velocity + acceleration feed-forward + yaw through MAVSDK's
   Python binding (the call only queues a MAVLink message; MAVSDK re-sends the last one);
@@ -12,8 +15,8 @@
 - ``bind_packed``: ``send_packed`` as one call with its lookups done before the sleep
   (fleet.mission.setpoint_round's prepared round).
 
-Every send counts in ``setpoints_sent`` (``Vehicle.start_offboard`` refuses without any). It
-takes no lock of its own: the send lock is the caller's.
+Every send counts in ``sent`` (``Vehicle.start_offboard`` refuses without any). It takes no lock
+of its own: the send lock is the caller's.
 """
 
 from __future__ import annotations
@@ -29,15 +32,29 @@ from fleet.params import FlightTolerances
 from fleet.stream.setpoints import Setpoint
 
 
-class SetpointSend:
-    """The setpoint send of a vehicle with a MAVSDK ``offboard`` plugin (a mixin of
-    ``fleet.link.vehicle.Vehicle``, which sets the attributes below)."""
+class SetpointSender:
+    """The setpoint send of vehicle ``vehicle_id``. Owns the MAVSDK ``offboard`` plugin the
+    setpoints go through (``offboard``: None before ``attach`` and after ``detach``), the count
+    of setpoints sent (``sent``) and the GIL-held view of the plugin (``DirectOffboard``, made
+    at the first packed send and remade when the plugin changes)."""
 
-    id: str
-    tol: FlightTolerances
-    offboard: Offboard | None  # None before connect() and after close()
-    setpoints_sent: int
-    _direct_offboard: DirectOffboard | None  # send_packed's view of ``offboard``
+    def __init__(self, vehicle_id: str, tol: FlightTolerances) -> None:
+        self.id = vehicle_id
+        self.tol = tol
+        self.offboard: Offboard | None = None  # written by attach / detach only
+        self.sent = 0
+        self._direct: DirectOffboard | None = None  # send_packed's view of ``offboard``
+
+    def attach(self, offboard: Offboard) -> None:
+        """Send through ``offboard`` from now on (the vehicle connected)."""
+        self.offboard = offboard
+        self._direct = None
+
+    def detach(self) -> Offboard | None:
+        """Send nothing any more (``ConnectionFailed``; a bound send refuses too): the plugin
+        that was attached, for its owner to release."""
+        off, self.offboard, self._direct = self.offboard, None, None
+        return off
 
     def _need_offboard(self) -> Offboard:
         if self.offboard is None:
@@ -53,7 +70,7 @@ class SetpointSend:
             PositionNedYaw(float(p[0]), float(p[1]), float(p[2]), yaw),
             VelocityNedYaw(float(v[0]), float(v[1]), float(v[2]), yaw),
             AccelerationNed(float(a[0]), float(a[1]), float(a[2])))
-        self.setpoints_sent += 1
+        self.sent += 1
 
     def pack_setpoint(self, sp: Setpoint) -> PackedSetpoint:
         """``sp`` in the C structs of MAVSDK's setpoint call (fleet.link.offboard_direct)."""
@@ -66,12 +83,12 @@ class SetpointSend:
             self.send_setpoint(packed.setpoint)
             return
         self._direct_for(self._need_offboard()).send(packed)
-        self.setpoints_sent += 1
+        self.sent += 1
 
     def _direct_for(self, off: Offboard) -> DirectOffboard:
-        direct = self._direct_offboard
+        direct = self._direct
         if direct is None or direct.plugin is not off:
-            direct = self._direct_offboard = DirectOffboard(off)
+            direct = self._direct = DirectOffboard(off)
         return direct
 
     def bind_packed(self, packed: PackedSetpoint) -> Callable[[], None]:
@@ -89,6 +106,6 @@ class SetpointSend:
                 self.send_packed(packed)
                 return
             c_send()
-            self.setpoints_sent += 1
+            self.sent += 1
 
         return send

@@ -1,10 +1,11 @@
 """A vehicle's telemetry as the ground side keeps it: the latest value of every stream with its
 arrival time, the link watch, status texts, the heartbeat's failsafe flag, and the quantities
 read from them (flight mode, armed, position in the plan frame, ...). ``fleet.link.vehicle.Vehicle``
-(the MAVSDK connection and commands) subscribes the streams with ``make_callback`` (MAVSDK's
-thread: it stores; it queues onto the event loop only while someone waits) and the HEARTBEAT
-with ``on_heartbeat``; discrete streams are fanned out to listeners on the event loop, on change
-only (see fleet.link.vehicle).
+(the MAVSDK connection and commands) holds one as ``Vehicle.telemetry``: it binds it to the event
+loop on connect (``bind_loop``), subscribes the streams with ``make_callback`` (MAVSDK's thread:
+it stores; it queues onto the event loop only while someone waits) and the HEARTBEAT with
+``on_heartbeat``; discrete streams are fanned out to listeners on the event loop, on change only
+(see fleet.link.vehicle).
 
 Waits on telemetry are events, not polling: a waiter registers an ``asyncio.Event`` with
 ``add_waker``; every arrival of a stream in ``WAKES`` and every heartbeat sets the registered
@@ -49,7 +50,10 @@ STATUS_TEXT_KEEP = 64
 
 class VehicleTelemetry:
     """The latest telemetry of vehicle ``vehicle_id`` (MAVLink system ``system_id``); times from
-    ``time_fn`` (s). ``frame`` (the plan-to-vehicle frame) is set once the origin is known."""
+    ``time_fn`` (s). Owns the latest value and arrival time of every stream, the link watch's
+    times, the status texts, the heartbeat's status, the listeners and wakers (and the event
+    loop they run on), the pose history and ``frame`` (the plan-to-vehicle frame, set by the
+    link once the origin is known)."""
 
     def __init__(self, vehicle_id: str, system_id: int, tol: FlightTolerances,
                  time_fn: Callable[[], float] = time.monotonic) -> None:
@@ -72,6 +76,15 @@ class VehicleTelemetry:
     def now_s(self) -> float:
         """The link's clock (``time_fn``), seconds."""
         return self._now()
+
+    def bind_loop(self, loop: asyncio.AbstractEventLoop) -> None:
+        """Fan out and wake on ``loop`` (the link connected on it)."""
+        self._loop = loop
+
+    def heard_now(self) -> None:
+        """Count a message (and a heartbeat) as heard now: the link watch starts from the
+        connection."""
+        self.last_heartbeat_s = self.last_message_s = self._now()
 
     def on_heartbeat(self, msg: Any, _ud: Any) -> None:
         if msg.system_id == self.system_id and msg.component_id == 1:
@@ -120,6 +133,10 @@ class VehicleTelemetry:
 
     def add_listener(self, fn: Listener) -> None:
         self._listeners.append(fn)
+
+    def clear_listeners(self) -> None:
+        """No listener any more (the link closed)."""
+        self._listeners.clear()
 
     # --- waiting on telemetry --------------------------------------------------------------
     def arrived(self) -> None:
@@ -266,7 +283,3 @@ class VehicleTelemetry:
         if h is None or not math.isfinite(h.latitude_deg):
             return None
         return (float(h.latitude_deg), float(h.longitude_deg), float(h.absolute_altitude_m))
-
-    # the names before the split (callers and tests written against them)
-    _make_cb = make_callback
-    _on_heartbeat = on_heartbeat

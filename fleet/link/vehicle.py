@@ -4,10 +4,12 @@ Design (see /work/shared/reference/px4-mavsdk.md):
 - Each vehicle gets its own ``mavsdk.asyncio.Mavsdk`` (ground-station configuration) holding its
   one connection, so the system that answers on a vehicle's URL is known to be that vehicle: a
   wrong system id is reported with the URL it came from, and a vehicle that never answers is
-  named (``ConnectionFailed``) after ``connect_timeout_s``.
+  named (``ConnectionFailed``) after ``connect_timeout_s`` (fleet.link.discovery).
 - Telemetry: one subscription per stream on the synchronous plugin, whose callback (on MAVSDK's
-  thread) only stores the latest value and its arrival time. There is no queue at all, so nothing
-  accumulates when the event loop is slow or stalled, and the dead-man thread can read state.
+  thread) only stores the latest value and its arrival time in the vehicle's
+  ``fleet.link.telemetry.VehicleTelemetry`` (``Vehicle.telemetry``). There is no queue at all, so
+  nothing accumulates when the event loop is slow or stalled, and the dead-man thread can read
+  state.
   Discrete streams (flight mode, armed, landed state, status text) are fanned out to listeners on
   the event loop through ``call_soon_threadsafe``, on change only.
 - Link watch: the time of the last MAVLink message of any kind from the vehicle (every telemetry
@@ -26,8 +28,9 @@ Design (see /work/shared/reference/px4-mavsdk.md):
 - Blocking MAVSDK calls (commands, parameters) run through
   ``fleet.link.mavsdk_runtime.call_blocking`` with the deadline ``command_timeout_s``
   (``CommandTimeout`` past it); offboard setpoints are sent directly (the call only queues a
-  message: fleet.link.setpoint_send). Instances and plugin objects are created and released
-  through ``fleet.link.mavsdk_runtime`` (explicitly, never by the garbage collector).
+  message) by the vehicle's ``fleet.link.setpoint_send.SetpointSender`` (``Vehicle.setpoints``).
+  Instances and plugin objects are created and released through ``fleet.link.mavsdk_runtime``
+  (explicitly, never by the garbage collector).
 - Every subscription is released in ``close()`` (called from ``finally`` by the owner).
 """
 
@@ -51,6 +54,7 @@ from mavsdk.plugins.telemetry import Telemetry
 from fleet.errors import CommandFailed, CommandTimeout, ConnectionFailed, FleetError
 from fleet.link.camera import CameraControl
 from fleet.link.config import VehicleConfig
+from fleet.link.discovery import discover_autopilot
 from fleet.link.mavsdk_runtime import (
     call_blocking,
     destroy_plugin,
@@ -60,13 +64,9 @@ from fleet.link.mavsdk_runtime import (
     new_mavsdk,
     route_mavsdk_logs,
 )
-from fleet.link.offboard_direct import DirectOffboard
 from fleet.link.protocol import CameraLink
-from fleet.link.setpoint_send import SetpointSend
-from fleet.link.telemetry import (
-    STREAMS,
-    VehicleTelemetry,
-)
+from fleet.link.setpoint_send import SetpointSender
+from fleet.link.telemetry import STREAMS, VehicleTelemetry
 from fleet.params import FlightTolerances
 from fleet.stream.time_source import TimeSource
 from planner.frames import VehicleFrame
@@ -76,28 +76,51 @@ log = logging.getLogger(__name__)
 T = TypeVar("T")
 
 
-class Vehicle(SetpointSend, VehicleTelemetry):
-    """A vehicle: ``await connect()``, then telemetry properties (``VehicleTelemetry``), async
-    commands and the offboard setpoint send (``SetpointSend``)."""
+class Vehicle:
+    """A vehicle over MAVSDK: ``await connect()``, then async commands, its telemetry
+    (``telemetry``, a ``fleet.link.telemetry.VehicleTelemetry``, also read through the
+    ``VehicleLink`` snapshot below) and its offboard setpoint send (``setpoints``, a
+    ``fleet.link.setpoint_send.SetpointSender``, whose bound methods are the vehicle's send
+    calls). The vehicle owns the MAVSDK instance and system, the plugins (``telemetry_plugin``,
+    ``action``, ``param``, MAVLink-direct; the offboard plugin is attached to ``setpoints``), the
+    subscriptions, the GPS origin, the time of the last parameter write and what the preflight
+    set (``failsafe_report``)."""
 
     def __init__(self, config: VehicleConfig, tol: FlightTolerances,
                  time_fn: Callable[[], float] = time.monotonic) -> None:
         """``time_fn``: the link's clock (the mission's ``TimeSource.now``)."""
-        super().__init__(config.id, config.system_id, tol, time_fn)
+        self.id = config.id
         self.config = config
+        self.tol = tol
+        self._now = time_fn
+        self.telemetry = VehicleTelemetry(config.id, config.system_id, tol, time_fn)
+        # the telemetry snapshot's methods of ``VehicleLink`` are the store's own bound methods
+        # (its properties are read through below)
+        tel = self.telemetry
+        self.now_s, self.latest, self.age_s = tel.now_s, tel.latest, tel.age_s
+        self.add_listener, self.add_waker, self.remove_waker = (
+            tel.add_listener, tel.add_waker, tel.remove_waker)
+        self.wait_until, self.wait_healthy = tel.wait_until, tel.wait_healthy
+        self.status_texts_since = tel.status_texts_since
+        self.pos_vel_ned, self.pos_vel_enu = tel.pos_vel_ned, tel.pos_vel_enu
+        self.pos_vel_enu_at, self.lla, self.home_lla = tel.pos_vel_enu_at, tel.lla, tel.home_lla
+        self.setpoints = SetpointSender(config.id, tol)
+        # the setpoint thread's calls are the sender's own bound methods: the vehicle adds no
+        # call level between the prepared round and the C call (fleet.mission.setpoint_round)
+        self.send_setpoint = self.setpoints.send_setpoint
+        self.pack_setpoint = self.setpoints.pack_setpoint
+        self.send_packed = self.setpoints.send_packed
+        self.bind_packed = self.setpoints.bind_packed
         self._mavsdk: Mavsdk | None = None
         self._system: System | None = None
         self._subs: list[tuple[Any, Callable[[Any], None], Any]] = []
         self.last_param_write_s = -math.inf
         self.failsafe_report: dict[str, Any] = {}
         self.origin: GeoOrigin | None = None
-        self.telemetry: Telemetry | None = None
+        self.telemetry_plugin: Telemetry | None = None
         self.action: Action | None = None
-        self.offboard: Offboard | None = None
         self.param: Param | None = None
         self._direct: MavlinkDirect | None = None
-        self.setpoints_sent = 0
-        self._direct_offboard: DirectOffboard | None = None  # send_packed's view of offboard
 
     # --- connection ----------------------------------------------------------------------
     async def connect(self, timeout_s: float | None = None) -> None:
@@ -110,7 +133,7 @@ class Vehicle(SetpointSend, VehicleTelemetry):
 
     async def _connect(self, timeout_s: float | None) -> None:
         timeout = self.tol.connect_timeout_s if timeout_s is None else timeout_s
-        self._loop = asyncio.get_running_loop()
+        self.telemetry.bind_loop(asyncio.get_running_loop())
         ensure_thread_pool(self.tol.thread_pool_size)  # MAVSDK's blocking calls need threads
         route_mavsdk_logs()
         cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
@@ -119,21 +142,22 @@ class Vehicle(SetpointSend, VehicleTelemetry):
             await self._mavsdk.add_any_connection(self.config.url)
         except Exception as err:
             raise ConnectionFailed(f"cannot open {self.config.url}: {err}", self.id) from err
-        self._system = await self._discover(timeout)
+        self._system = await discover_autopilot(self._mavsdk, self.config, self._now, timeout,
+                                                self.tol.wait_recheck_s)
         raw = self._system._system
-        self.telemetry = keep_plugin(Telemetry(raw))
+        self.telemetry_plugin = keep_plugin(Telemetry(raw))
         self.action = keep_plugin(Action(raw))
-        self.offboard = keep_plugin(Offboard(raw))
+        self.setpoints.attach(keep_plugin(Offboard(raw)))
         self.param = keep_plugin(Param(raw))
         self._subscribe_all()
         try:
             self._direct = keep_plugin(MavlinkDirect(raw))
-            h = self._direct.subscribe_message("HEARTBEAT", self.on_heartbeat)
+            h = self._direct.subscribe_message("HEARTBEAT", self.telemetry.on_heartbeat)
             self._subs.append((self._direct, self._direct.unsubscribe_message, h))
         except Exception as err:  # pragma: no cover - depends on the library build
             log.warning("%s: no MAVLink-direct heartbeat watch (%s); using telemetry age",
                         self.id, err)
-        self.last_heartbeat_s = self.last_message_s = self._now()
+        self.telemetry.heard_now()
         await self._set_stream_rates()
         log.info("%s: connected on %s (system id %d)", self.id, self.config.url,
                  self.config.system_id)
@@ -143,7 +167,7 @@ class Vehicle(SetpointSend, VehicleTelemetry):
         Python callbacks holding the GIL. A refusal is logged, never fatal (the autopilot's own
         rate is then used, as before)."""
         rate_hz = self.tol.global_position_rate_hz
-        tel = self.telemetry
+        tel = self.telemetry_plugin
         if rate_hz is None or tel is None:
             return
         try:
@@ -155,12 +179,12 @@ class Vehicle(SetpointSend, VehicleTelemetry):
             log.info("%s: GLOBAL_POSITION_INT asked at %.0f Hz", self.id, rate_hz)
 
     def _subscribe_all(self) -> None:
-        tel = self.telemetry
+        tel = self.telemetry_plugin
         assert tel is not None
         for name in STREAMS:
             sub = getattr(tel, f"subscribe_{name}")
             unsub = getattr(tel, f"unsubscribe_{name}")
-            handle = sub(self.make_callback(name))
+            handle = sub(self.telemetry.make_callback(name))
             self._subs.append((tel, unsub, handle))
 
     def make_camera(self) -> CameraLink:
@@ -173,66 +197,16 @@ class Vehicle(SetpointSend, VehicleTelemetry):
         None before ``connect()``."""
         return None if self._system is None else self._system._system
 
-    async def _autopilot(self) -> Any:
-        """The system with an autopilot among those MAVSDK discovered (None: none yet);
-        ``ConnectionFailed`` when it has another system id than configured."""
-        assert self._mavsdk is not None
-        for s in await self._mavsdk.get_systems():
-            if not await s.has_autopilot():
-                continue
-            sysid = await s.get_system_id()
-            if sysid != self.config.system_id:
-                raise ConnectionFailed(f"{self.config.url} answered with system id {sysid}, "
-                                       f"expected {self.config.system_id}", self.id)
-            return s
-        return None
-
-    async def _discover(self, timeout_s: float) -> Any:
-        """Until MAVSDK discovers the autopilot: woken by MAVSDK's new-system notification
-        (``on_new_system``), looked at again every ``tol.wait_recheck_s`` for a system whose
-        autopilot component shows only after the system was discovered."""
-        mav = self._mavsdk
-        assert mav is not None
-        new_system = asyncio.Event()
-
-        async def notifications() -> None:
-            async for _ in mav.on_new_system():
-                new_system.set()
-
-        task = asyncio.get_running_loop().create_task(notifications(), name=f"{self.id}-discover")
-        try:
-            await asyncio.sleep(0)  # subscribed before the first look: nothing is missed
-            deadline = self._now() + timeout_s
-            while True:
-                new_system.clear()  # before the look: a discovery during it wakes the wait
-                s = await self._autopilot()
-                if s is not None:
-                    return s
-                left = deadline - self._now()
-                if left <= 0:
-                    raise ConnectionFailed(
-                        f"no autopilot answered on {self.config.url} (system id "
-                        f"{self.config.system_id}) within {timeout_s:.0f} s", self.id)
-                with contextlib.suppress(TimeoutError):
-                    await asyncio.wait_for(new_system.wait(),
-                                           min(left, self.tol.wait_recheck_s))
-        finally:
-            task.cancel()
-            await asyncio.wait([task])  # a cancellation of this call itself still propagates
-            if not task.cancelled() and task.exception() is not None:  # only wakes were lost
-                log.debug("%s: new-system notifications ended: %s", self.id, task.exception())
-
     async def close(self) -> None:
         """Release every subscription and the MAVSDK instance (idempotent)."""
         subs, self._subs = self._subs, []
         for _plugin, unsub, handle in subs:
             with contextlib.suppress(Exception):
                 unsub(handle)
-        self._listeners.clear()
-        plugins = [p for p in (self.telemetry, self.action, self.offboard, self.param,
-                               self._direct) if p is not None]
-        self.telemetry = self.action = self.offboard = self.param = None
-        self._direct_offboard = None
+        self.telemetry.clear_listeners()
+        plugins = [p for p in (self.telemetry_plugin, self.action, self.setpoints.detach(),
+                               self.param, self._direct) if p is not None]
+        self.telemetry_plugin = self.action = self.param = None
         self._direct = None
         for plugin in plugins:  # explicitly, never by the garbage collector (mavsdk_runtime)
             with contextlib.suppress(Exception):
@@ -268,12 +242,12 @@ class Vehicle(SetpointSend, VehicleTelemetry):
 
     async def read_origin(self, plan_origin: GeoOrigin) -> GeoOrigin:
         """Read the GPS global origin of the vehicle's local NED frame; sets ``frame``."""
-        tel = self._need(self.telemetry)
+        tel = self._need(self.telemetry_plugin)
         o = await self._call("reading the GPS global origin", tel.get_gps_global_origin)
         if not all(math.isfinite(x) for x in (o.latitude_deg, o.longitude_deg, o.altitude_m)):
             raise FleetError("the vehicle reports no GPS global origin", self.id)
         self.origin = GeoOrigin(lat=o.latitude_deg, lon=o.longitude_deg, alt=o.altitude_m)
-        self.frame = VehicleFrame(plan_origin, self.origin)
+        self.telemetry.frame = VehicleFrame(plan_origin, self.origin)
         return self.origin
 
     async def arm(self) -> None:
@@ -335,25 +309,32 @@ class Vehicle(SetpointSend, VehicleTelemetry):
         finally:
             self.last_param_write_s = self._now()
 
-    # --- offboard (the setpoint send: fleet.link.setpoint_send.SetpointSend) ----------
+    # --- offboard (the setpoint send: ``setpoints``, fleet.link.setpoint_send) ----------
+    @property
+    def setpoints_sent(self) -> int:
+        """Setpoints sent since the vehicle was made (``SetpointSender.sent``)."""
+        return self.setpoints.sent
+
     async def start_offboard(self) -> None:
         """Call only after streaming setpoints for > 1 s; confirms OFFBOARD in telemetry."""
-        if self.setpoints_sent == 0:
+        if self.setpoints.sent == 0:
             raise CommandFailed("offboard start without setpoints streaming", self.id)
-        await self._call("offboard start", self._need(self.offboard).start)
+        await self._call("offboard start", self._need(self.setpoints.offboard).start)
         limit_s = self.tol.offboard_confirm_timeout_s
-        if not await self.wait_until(lambda: self.flight_mode == "OFFBOARD", limit_s):
+        tel = self.telemetry
+        if not await tel.wait_until(lambda: tel.flight_mode == "OFFBOARD", limit_s):
             raise CommandFailed(f"not in OFFBOARD {limit_s:.0f} s after offboard start "
-                                f"(mode {self.flight_mode})", self.id)
+                                f"(mode {tel.flight_mode})", self.id)
 
     async def stop_offboard(self) -> None:
         """Ends MAVSDK's setpoint stream; PX4 goes to Hold."""
-        await self._call("offboard stop", self._need(self.offboard).stop)
+        await self._call("offboard stop", self._need(self.setpoints.offboard).stop)
 
     def emergency_hold_blocking(self) -> str:
         """Thread-safe Hold for the dead-man: stop the setpoint stream and command Hold."""
         results = []
-        for what, fn in (("offboard stop", self.offboard.stop if self.offboard else None),
+        off = self.setpoints.offboard
+        for what, fn in (("offboard stop", off.stop if off else None),
                          ("hold", self.action.hold if self.action else None)):
             if fn is None:
                 continue
@@ -363,6 +344,52 @@ class Vehicle(SetpointSend, VehicleTelemetry):
             except Exception as err:
                 results.append(f"{what}: {err}")
         return "; ".join(results)
+
+    # --- the telemetry snapshot of ``VehicleLink``: ``telemetry``'s properties, read through --
+    @property
+    def frame(self) -> VehicleFrame | None:
+        """Plan ENU <-> vehicle NED (``telemetry.frame``), set by ``read_origin``."""
+        return self.telemetry.frame
+
+    @property
+    def flight_mode(self) -> str:
+        return self.telemetry.flight_mode
+
+    @property
+    def armed(self) -> bool:
+        return self.telemetry.armed
+
+    @property
+    def in_air(self) -> bool:
+        return self.telemetry.in_air
+
+    @property
+    def landed_state(self) -> str:
+        return self.telemetry.landed_state
+
+    @property
+    def battery_pct(self) -> float:
+        return self.telemetry.battery_pct
+
+    @property
+    def gps_ok(self) -> bool:
+        return self.telemetry.gps_ok
+
+    @property
+    def yaw_rad(self) -> float:
+        return self.telemetry.yaw_rad
+
+    @property
+    def link_ok(self) -> bool:
+        return self.telemetry.link_ok
+
+    @property
+    def link_age_s(self) -> float:
+        return self.telemetry.link_age_s
+
+    @property
+    def failsafe_active(self) -> bool | None:
+        return self.telemetry.failsafe_active
 
 
 def mavsdk_link(config: VehicleConfig, tol: FlightTolerances, time_source: TimeSource) -> Vehicle:

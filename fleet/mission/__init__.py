@@ -23,6 +23,7 @@ if TYPE_CHECKING:
     from fleet.mission.dropout import enabled
     from fleet.mission.fleet_mission import FleetMission
     from fleet.mission.handle import FleetSnapshot, MissionHandle, VehicleSnapshot
+    from fleet.mission.operator_requests import OperatorRequests
     from fleet.mission.phases import enter_offboard
     from fleet.mission.planning_worker import InlinePlanningExecutor
     from fleet.mission.records import (
@@ -67,6 +68,7 @@ __all__ = [
     "MissionCore",
     "MissionHandle",
     "MissionRecorder",
+    "OperatorRequests",
     "PreparedRound",
     "RecoveryMission",
     "StreamMode",
@@ -108,6 +110,7 @@ _LAZY = {
     "MissionCore": "fleet.mission.core",
     "MissionHandle": "fleet.mission.handle",
     "MissionRecorder": "fleet.mission.records",
+    "OperatorRequests": "fleet.mission.operator_requests",
     "PreparedRound": "fleet.mission.setpoint_round",
     "RecoveryMission": "fleet.mission.recovery",
     "StreamMode": "fleet.mission.vehicle_run",

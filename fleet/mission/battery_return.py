@@ -349,7 +349,7 @@ def _check_battery(m: MissionCore) -> None:
                                        else "not on its plan: the fleet returns now"),
                vid, logging.WARNING, alone=alone, **detail)
         if not alone:
-            m.request("return")
+            m.requests.post("return")
             return
 
 

@@ -114,5 +114,5 @@ async def _ask(m: MissionCore, what: str) -> None:
     """Request ``what`` and wait (``_ASK_WAIT_S`` at most) until the fleet switched phase."""
     if m.phase in _ENDED_PHASES:
         raise CommandFailed(f"cannot {what} in phase {m.phase}")
-    m.request(what)
+    m.requests.post(what)
     await m.wait_phase(_ASKED, _ASK_WAIT_S)

@@ -4,12 +4,13 @@
 ``set_phase``, checked against ``fleet.mission.state.PHASE_TRANSITIONS``), one ``VehicleRun`` per
 vehicle (``runs``), the clocks, the safety monitor, the captures, the dead-man and the events.
 Its public methods are what the phase functions (fleet.mission.phases, sequence, watch, rejoin,
-recovery) may do to it: emit an event, set the phase, take an operator request, wait for one or
-for a condition (those two: fleet.mission.operator_requests, with ``_Interrupted``), run a task
-in the mission's TaskGroup, stop streaming to a vehicle, Hold every vehicle. Its answer to a
-ground-process stall is ``stall`` (fleet.mission.stall); what is measured and planned now is
-computed in fleet.mission.planned. ``fleet.mission.fleet_mission.FleetMission`` builds the run
-and the operator commands on it.
+recovery) may do to it: emit an event, set the phase, wait for a condition (``wait_until``, woken
+by telemetry and by operator requests), run a task in the mission's TaskGroup, stop streaming to
+a vehicle, Hold every vehicle. The operator requests are an object of their own (``requests``, a
+fleet.mission.operator_requests.OperatorRequests: post, take, check, wait; its ``_Interrupted``
+is re-exported here). Its answer to a ground-process stall is ``stall`` (fleet.mission.stall);
+what is measured and planned now is computed in fleet.mission.planned.
+``fleet.mission.fleet_mission.FleetMission`` builds the run and the operator commands on it.
 """
 
 from __future__ import annotations
@@ -27,8 +28,8 @@ from fleet.link.protocol import CameraLink, LinkFactory, VehicleLink
 from fleet.link.px4_rules import MANUAL_MODES
 from fleet.link.vehicle import mavsdk_link
 from fleet.mission.captures import _CaptureScheduler, wall_time_of
+from fleet.mission.operator_requests import OperatorRequests
 from fleet.mission.operator_requests import _Interrupted as _Interrupted
-from fleet.mission.operator_requests import _OperatorRequests
 from fleet.mission.planned import _planned_pair_separation, _planned_positions, _vehicle_samples
 from fleet.mission.records import MissionRecorder
 from fleet.mission.sorties import _SortieRun
@@ -57,7 +58,7 @@ log = logging.getLogger(__name__)
 _TIME_SOURCE_SKEW_S = 0.5
 
 
-class MissionCore(_OperatorRequests):
+class MissionCore:
     """A fleet mission's state and primitives (see the module docstring)."""
 
     def __init__(self, plan: Plan, fleet: FleetConfig, tol: FlightTolerances,
@@ -68,7 +69,6 @@ class MissionCore(_OperatorRequests):
         times, the dead-man); it must be the event loop's clock (``MonotonicTime`` with
         asyncio's loop, ``fleet.stream.virtual_time.VirtualTime`` with its loop). ``links``
         makes each vehicle's ``VehicleLink`` (default: MAVSDK)."""
-        super().__init__()  # no operator request pending (fleet.mission.operator_requests)
         self.plan = plan
         self.fleet = fleet
         self.tol = tol
@@ -106,6 +106,7 @@ class MissionCore(_OperatorRequests):
                            for vp, vc in self.pairs}
         self.vehicles: dict[str, VehicleLink] = {vc.id: links(vc, tol, time_source)
                                                  for _, vc in self.pairs}
+        self.requests = OperatorRequests()  # the operator's abort / return / land, pending
         self.runs: dict[str, _VehicleRun] = {
             vid: _VehicleRun(vid, self.gate) for vid in self.ids}
         self.on_event: list[Callable[[FlightEvent], None]] = []
@@ -238,7 +239,24 @@ class MissionCore(_OperatorRequests):
         if self.fault_hook is not None:
             self.fault_hook(point)
 
-    # --- the run's lifetime (operator requests: fleet.mission.operator_requests) -----------
+    async def wait_until(self, cond: Callable[[], bool], timeout_s: float) -> bool:
+        """Until ``cond()`` (True) or ``timeout_s`` passed (False). ``cond`` is checked again at
+        every telemetry arrival from any vehicle (fleet.link.telemetry.WAKES), at every operator
+        request (``requests``) and, for what a clock drives, at least every
+        ``tol.wait_recheck_s``."""
+        ev = asyncio.Event()
+        links = list(self.vehicles.values())
+        for v in links:
+            v.add_waker(ev)
+        self.requests.add_waker(ev)
+        try:
+            return await wait_for_condition(cond, ev, timeout_s, self.tol.wait_recheck_s)
+        finally:
+            self.requests.remove_waker(ev)
+            for v in links:
+                v.remove_waker(ev)
+
+    # --- the run's lifetime ----------------------------------------------------------------
     def bind_loop(self) -> None:
         """Remember the running event loop (the dead-man's thread calls back into it); a
         ``FleetError`` when the mission's time source is not the loop's clock (asyncio's waits

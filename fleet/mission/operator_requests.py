@@ -2,22 +2,17 @@
 
 An operator request (``abort``, ``return``, ``land``: fleet.mission.commands) does not act on
 the vehicles itself: it is left pending for the running phase (fleet.mission.phases, sequence,
-recovery, sorties), which takes it at its next check (``check_request`` raises
-``_Interrupted``; ``take_request`` consumes it) or is woken by it in a wait
-(``wait_for_request``, ``wait_until``). One request is pending at a time; a newer one replaces
-it. ``_OperatorRequests`` is that part of ``fleet.mission.core.MissionCore`` (a mixin; all of
-it runs on the mission's event loop).
+recovery, sorties), which takes it at its next check (``check`` raises ``_Interrupted``;
+``take`` consumes it) or is woken by it in a wait (``wait``, and ``MissionCore.wait_until``,
+whose event is registered with ``add_waker``). One request is pending at a time; a newer one
+replaces it. A mission holds one ``OperatorRequests`` (``MissionCore.requests``); all of it runs
+on the mission's event loop.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
-from collections.abc import Callable, Mapping
-
-from fleet.link.protocol import VehicleLink
-from fleet.params import FlightTolerances
-from fleet.stream.waits import wait_for_condition
 
 
 class _Interrupted(Exception):
@@ -28,60 +23,52 @@ class _Interrupted(Exception):
         self.request = request
 
 
-class _OperatorRequests:
-    """The pending operator request and the waits it wakes (see the module docstring); the
-    mission sets ``tol`` and ``vehicles``."""
-
-    tol: FlightTolerances
-    vehicles: Mapping[str, VehicleLink]
+class OperatorRequests:
+    """The pending operator request of a mission (see the module docstring). Owns the request
+    (``pending``), the event a ``wait`` waits on and the events registered with
+    ``add_waker``."""
 
     def __init__(self) -> None:
-        self._request: str | None = None
-        self._wake = asyncio.Event()
-        self._request_wakers: list[asyncio.Event] = []  # wait_until's events
+        self._pending: str | None = None
+        self._posted = asyncio.Event()  # set by post; cleared by wait before it waits
+        self._wakers: list[asyncio.Event] = []  # set by post (MissionCore.wait_until's)
 
-    def request(self, what: str) -> None:
-        """Ask the running phase to end: ``abort``, ``return`` or ``land`` (see ``Interrupted``)."""
-        self._request = what
-        self._wake.set()
-        for ev in self._request_wakers:
+    def post(self, what: str) -> None:
+        """Ask the running phase to end: ``abort``, ``return`` or ``land`` (``_Interrupted``);
+        replaces a request still pending."""
+        self._pending = what
+        self._posted.set()
+        for ev in self._wakers:
             ev.set()
 
     @property
-    def pending_request(self) -> str | None:
-        return self._request
+    def pending(self) -> str | None:
+        """The request pending (not consumed), or None."""
+        return self._pending
 
-    def take_request(self) -> str | None:
+    def take(self) -> str | None:
         """The pending request, now consumed (None: there is none)."""
-        req, self._request = self._request, None
+        req, self._pending = self._pending, None
         return req
 
-    def check_request(self) -> None:
-        """Raise ``Interrupted`` with the pending request, if there is one (consumed)."""
-        req = self.take_request()
+    def check(self) -> None:
+        """Raise ``_Interrupted`` with the pending request, if there is one (consumed)."""
+        req = self.take()
         if req is not None:
             raise _Interrupted(req)
 
-    async def wait_for_request(self, timeout_s: float) -> None:
+    async def wait(self, timeout_s: float) -> None:
         """Until a request comes or ``timeout_s`` passed (the request stays pending)."""
-        if self._request is not None:
+        if self._pending is not None:
             return
-        self._wake.clear()
+        self._posted.clear()
         with contextlib.suppress(TimeoutError):
-            await asyncio.wait_for(self._wake.wait(), timeout_s)
+            await asyncio.wait_for(self._posted.wait(), timeout_s)
 
-    async def wait_until(self, cond: Callable[[], bool], timeout_s: float) -> bool:
-        """Until ``cond()`` (True) or ``timeout_s`` passed (False). ``cond`` is checked again at
-        every telemetry arrival from any vehicle (fleet.link.telemetry.WAKES), at every operator
-        request and, for what a clock drives, at least every ``tol.wait_recheck_s``."""
-        ev = asyncio.Event()
-        links = list(self.vehicles.values())
-        for v in links:
-            v.add_waker(ev)
-        self._request_wakers.append(ev)
-        try:
-            return await wait_for_condition(cond, ev, timeout_s, self.tol.wait_recheck_s)
-        finally:
-            self._request_wakers.remove(ev)
-            for v in links:
-                v.remove_waker(ev)
+    def add_waker(self, event: asyncio.Event) -> None:
+        """Set ``event`` at every request until ``remove_waker``."""
+        self._wakers.append(event)
+
+    def remove_waker(self, event: asyncio.Event) -> None:
+        with contextlib.suppress(ValueError):
+            self._wakers.remove(event)

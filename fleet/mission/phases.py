@@ -39,7 +39,7 @@ async def _wait_until(m: MissionCore, cond: Callable[[], bool], timeout_s: float
         if cond():
             return True
         if interruptible:
-            m.check_request()
+            m.requests.check()
         return False
 
     if not await m.wait_until(done, timeout_s):
@@ -81,7 +81,7 @@ async def _takeoff_all(m: MissionCore) -> None:
                + ", ".join(v.id for v, s in zip(vs, switched, strict=True) if s))
     await asyncio.gather(*(m.vehicles[vid].set_takeoff_altitude(h) for vid, h in targets.items()))
     await asyncio.gather(*(v.wait_params_applied() for v in vs))
-    m.check_request()  # a land / abort asked meanwhile: nothing is armed
+    m.requests.check()  # a land / abort asked meanwhile: nothing is armed
     m.armed_once = True  # from here on every failure ends in safe_end
     res = await asyncio.gather(*(v.arm() for v in vs), return_exceptions=True)
     bad = [r for r in res if isinstance(r, BaseException)]
@@ -241,7 +241,7 @@ async def _wait_hover(m: MissionCore) -> None:
 async def _execute(m: MissionCore) -> None:
     """Until the end of the plan with every capture triggered and done (or a request)."""
     while True:
-        m.check_request()
+        m.requests.check()
         m.fault("execute")
         st = m.clock.state()
         # (and no vehicle still on its own return, fleet.mission.battery_return)
@@ -249,7 +249,7 @@ async def _execute(m: MissionCore) -> None:
             m.captures.inflight == 0 and not m.battery_returns
         if done:
             return
-        await m.wait_for_request(0.1)
+        await m.requests.wait(0.1)
 
 
 async def _fly_return(m: MissionCore, interruptible_by_land: bool = False) -> None:
@@ -283,7 +283,7 @@ async def _fly_return(m: MissionCore, interruptible_by_land: bool = False) -> No
 
     def at_end() -> bool:
         m.fault("return")
-        if interruptible_by_land and m.take_request() == "land":
+        if interruptible_by_land and m.requests.take() == "land":
             raise _Interrupted("land")
         if m.return_stalled and not m.deadman.tripped:
             return True  # the dead-man's Hold commands ran: continue the legs (below)

@@ -138,12 +138,12 @@ async def _recovery_sequence(m: MissionCore) -> None:
     """Wait for return / abort / land (or every vehicle down by itself), then do it."""
     final = "landed"
     try:
-        while m.pending_request is None:
+        while m.requests.pending is None:
             if not any(v.in_air or v.armed for v in m.vehicles.values()):
                 m.emit("recovery_down", "every vehicle is on the ground and disarmed")
                 break
-            await m.wait_for_request(0.1)
-        req = m.take_request()
+            await m.requests.wait(0.1)
+        req = m.requests.take()
         if req in ("abort", "return"):
             final = "aborted" if req == "abort" else "landed"
             try:

@@ -152,7 +152,7 @@ def _mission_clock_s(m: FleetMission) -> float:
 
 def _request_next(m: FleetMission) -> None:
     """The operator's ``resume`` in SWAP: fly the next sortie (after the preflight)."""
-    m.request("next_sortie")
+    m.requests.post("next_sortie")
 
 
 def _pct(x: float | None) -> float | None:
@@ -215,7 +215,7 @@ async def _swap(m: FleetMission) -> bool:
            next_sortie=nxt + 1, battery_need_pct=need)
     await _save_swap(m)  # a ground station restarted now flies the next sortie
     while True:
-        req = m.take_request()
+        req = m.requests.take()
         if req in ("land", "return", "abort"):
             final = "aborted" if req == "abort" else "landed"
             m.emit("mission_ended", f"the operator ended the mission in SWAP ({req}) after "
@@ -225,7 +225,7 @@ async def _swap(m: FleetMission) -> bool:
         if req == "next_sortie" and ids and await _ready(m, nxt, need):
             _load(m, nxt)
             return True
-        await m.wait_for_request(0.5)
+        await m.requests.wait(0.5)
 
 
 async def _ready(m: FleetMission, nxt: int, need: dict[str, float | None]) -> bool:

@@ -146,7 +146,7 @@ class InProcessLink(VehicleTelemetry):
     # --- connection ------------------------------------------------------------------------
     async def connect(self, timeout_s: float | None = None) -> None:
         timeout = self.tol.connect_timeout_s if timeout_s is None else timeout_s
-        self._loop = asyncio.get_running_loop()
+        self.bind_loop(asyncio.get_running_loop())
         found = next((v for v in self.fleet.vehicles if v.id == self.config.id), None)
         if found is None:  # nothing answers for this id: like a UDP port nobody sends to
             await asyncio.sleep(timeout)
@@ -167,7 +167,7 @@ class InProcessLink(VehicleTelemetry):
 
     async def close(self) -> None:
         self._streaming = False
-        self._listeners.clear()
+        self.clear_listeners()
         if self._connected:
             self._connected = False
             with contextlib.suppress(ValueError):

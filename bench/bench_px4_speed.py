@@ -82,7 +82,7 @@ async def fly(px4: Px4Fleet, t_boot: float) -> dict[str, Any]:
     async def watch_heartbeats() -> None:
         last = None
         while True:
-            hb = m.vehicles["uav1"].telemetry.last_heartbeat_s  # type: ignore[attr-defined]
+            hb = m.vehicles["uav1"].telemetry.last_heartbeat_s
             if hb != last:
                 beats.append(hb)
                 last = hb

@@ -60,9 +60,10 @@ def test_virtual_captures_fire_at_the_planned_time_with_the_pose_interpolated_th
     f = VtFlight(plan, fleet=fleet_for(1, 0, has_camera=False))
     samples: dict[str, list[tuple[float, Any]]] = {vid: [] for vid in f.m.ids}
     for vid, v in f.m.vehicles.items():  # a spy on the real history's input
-        real = v.pose_history.add
-        v.pose_history.add = (lambda t, val, vid=vid, real=real:  # type: ignore[method-assign]
-                              (samples[vid].append((t, val)), real(t, val))[1])
+        history = v.telemetry.pose_history
+        real = history.add
+        history.add = (lambda t, val, vid=vid, real=real:  # type: ignore[method-assign]
+                       (samples[vid].append((t, val)), real(t, val))[1])
     res = f.fly()
     assert res.success and res.captures_taken == 4
     start = f.m.clock.start_s

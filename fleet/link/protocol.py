@@ -11,8 +11,8 @@ drivers behind one interface. Two implementations:
 
 Both keep their telemetry in ``fleet.link.telemetry.VehicleTelemetry`` (the latest value of every
 stream with its arrival time on the link's clock, the link watch, status texts, listeners on
-change), so the snapshot half of the protocol has one implementation (the MAVSDK vehicle holds
-one as ``Vehicle.telemetry`` and reads it through; the in-process link is one).
+change), so the snapshot half of the protocol has one implementation: each link holds one
+(``telemetry``) and reads the snapshot below through it.
 
 Semantics every implementation keeps (the mission relies on them):
 - commands (``arm`` ... ``return_to_launch``, parameters) raise ``fleet.errors.CommandFailed``
@@ -33,7 +33,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from fleet.link.config import VehicleConfig
-from fleet.link.telemetry import Listener
+from fleet.link.telemetry import Listener, VehicleTelemetry
 from fleet.params import FlightTolerances
 from fleet.stream.setpoints import Setpoint
 from fleet.stream.time_source import TimeSource
@@ -69,6 +69,7 @@ class VehicleLink(Protocol):
     origin: GeoOrigin | None
     failsafe_report: dict[str, Any]  # what the preflight set (fleet.safety.preflight)
     last_param_write_s: float
+    telemetry: VehicleTelemetry  # the store the snapshot below reads (fleet.link.telemetry)
 
     @property
     def frame(self) -> VehicleFrame | None:

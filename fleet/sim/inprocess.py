@@ -8,7 +8,7 @@ difference where it matters:
   GLOBAL_POSITION_INT 50 Hz, NED position/velocity from LOCAL_POSITION_NED 30 Hz, flight mode
   and armed from the 1 Hz HEARTBEAT, health 5 Hz, landed state 5 Hz, battery 0.5 Hz, home
   0.5 Hz and on change, status texts as they come), with MAVSDK's value types, into the same
-  ``VehicleTelemetry`` the MAVSDK ``Vehicle`` fills (link watch, listeners on change);
+  kind of ``VehicleTelemetry`` the MAVSDK ``Vehicle`` holds (link watch, listeners on change);
 - nothing in either direction while the vehicle's link is dropped: commands and parameter
   reads get no answer and fail after ``NO_ANSWER_S`` (MAVSDK: 3 tries of 0.5 s);
 - offboard: ``send_setpoint`` hands the setpoint to the autopilot and re-sends the last one at
@@ -101,14 +101,29 @@ class InProcessCamera:
         self.virtual = True
 
 
-class InProcessLink(VehicleTelemetry):
-    """The ground side of one ``InProcessVehicle`` (see the module docstring)."""
+class InProcessLink:
+    """The ground side of one ``InProcessVehicle`` (see the module docstring). Like the MAVSDK
+    ``Vehicle`` it keeps its telemetry in a ``VehicleTelemetry`` (``telemetry``, filled by the
+    ``TelemetryFeed``) and reads the ``VehicleLink`` snapshot through it; it owns the simulated
+    vehicle found on connect, the offboard stream (the last setpoint, its next re-send, the
+    count), the ground station's heartbeat time, the origin, the last parameter write and what
+    the preflight set (``failsafe_report``)."""
 
     def __init__(self, config: VehicleConfig, tol: FlightTolerances, fleet: InProcessFleet,
                  time_fn: Callable[[], float]) -> None:
-        super().__init__(config.id, config.system_id, tol, time_fn)
+        self.id = config.id
         self.config = config
+        self.tol = tol
         self.fleet = fleet
+        self.telemetry = tel = VehicleTelemetry(config.id, config.system_id, tol, time_fn)
+        # the snapshot's methods are the store's own bound methods (as fleet.link.vehicle's)
+        self.now_s, self.latest, self.age_s = tel.now_s, tel.latest, tel.age_s
+        self.add_listener, self.add_waker, self.remove_waker = (
+            tel.add_listener, tel.add_waker, tel.remove_waker)
+        self.wait_until, self.wait_healthy = tel.wait_until, tel.wait_healthy
+        self.status_texts_since = tel.status_texts_since
+        self.pos_vel_ned, self.pos_vel_enu = tel.pos_vel_ned, tel.pos_vel_enu
+        self.pos_vel_enu_at, self.lla, self.home_lla = tel.pos_vel_enu_at, tel.lla, tel.home_lla
         self._sim: InProcessVehicle | None = None  # found on connect (by vehicle id)
         self.origin: GeoOrigin | None = None
         self.failsafe_report: dict[str, object] = {}
@@ -146,17 +161,18 @@ class InProcessLink(VehicleTelemetry):
     # --- connection ------------------------------------------------------------------------
     async def connect(self, timeout_s: float | None = None) -> None:
         timeout = self.tol.connect_timeout_s if timeout_s is None else timeout_s
-        self.bind_loop(asyncio.get_running_loop())
+        self.telemetry.bind_loop(asyncio.get_running_loop())
         found = next((v for v in self.fleet.vehicles if v.id == self.config.id), None)
         if found is None:  # nothing answers for this id: like a UDP port nobody sends to
             await asyncio.sleep(timeout)
         elif not self._connected:
             self._sim = found
-            self._feed = TelemetryFeed(found, self)
+            self._feed = TelemetryFeed(found, self.telemetry)
             self._connected = True
             self.fleet.served.append(self)
-        if found is None or not await self.wait_until(lambda: self.last_heartbeat_s > -math.inf,
-                                                  timeout):
+        tel = self.telemetry
+        if found is None or not await tel.wait_until(lambda: tel.last_heartbeat_s > -math.inf,
+                                                     timeout):
             raise ConnectionFailed(f"no autopilot answered on {self.config.url} (system id "
                                    f"{self.config.system_id}) within {timeout:.0f} s", self.id)
         if self.sim.system_id != self.config.system_id:
@@ -167,7 +183,7 @@ class InProcessLink(VehicleTelemetry):
 
     async def close(self) -> None:
         self._streaming = False
-        self.clear_listeners()
+        self.telemetry.clear_listeners()
         if self._connected:
             self._connected = False
             with contextlib.suppress(ValueError):
@@ -178,7 +194,7 @@ class InProcessLink(VehicleTelemetry):
         if not self.sim.ap.booted:
             raise FleetError("the vehicle reports no GPS global origin", self.id)
         self.origin = self.sim.spec.home  # the EKF origin is the home at boot
-        self.frame = VehicleFrame(plan_origin, self.origin)
+        self.telemetry.frame = VehicleFrame(plan_origin, self.origin)
         return self.origin
 
     def make_camera(self) -> CameraLink:
@@ -292,6 +308,51 @@ class InProcessLink(VehicleTelemetry):
             result = self.sim.ap.set_mode(Px4Mode.LOITER)
         return "offboard stop ok; hold ok" if result == ACCEPTED else \
             f"hold: {RESULT_NAMES.get(result, str(result))}"
+
+    # --- the telemetry snapshot of ``VehicleLink``: ``telemetry``'s properties, read through --
+    @property
+    def frame(self) -> VehicleFrame | None:
+        return self.telemetry.frame
+
+    @property
+    def flight_mode(self) -> str:
+        return self.telemetry.flight_mode
+
+    @property
+    def armed(self) -> bool:
+        return self.telemetry.armed
+
+    @property
+    def in_air(self) -> bool:
+        return self.telemetry.in_air
+
+    @property
+    def landed_state(self) -> str:
+        return self.telemetry.landed_state
+
+    @property
+    def battery_pct(self) -> float:
+        return self.telemetry.battery_pct
+
+    @property
+    def gps_ok(self) -> bool:
+        return self.telemetry.gps_ok
+
+    @property
+    def yaw_rad(self) -> float:
+        return self.telemetry.yaw_rad
+
+    @property
+    def link_ok(self) -> bool:
+        return self.telemetry.link_ok
+
+    @property
+    def link_age_s(self) -> float:
+        return self.telemetry.link_age_s
+
+    @property
+    def failsafe_active(self) -> bool | None:
+        return self.telemetry.failsafe_active
 
 
 def links_for(fleet: InProcessFleet) -> LinkFactory:

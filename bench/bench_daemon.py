@@ -50,14 +50,9 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(REPO), str(REPO / "tests"), str(REPO / "bench")]
 
 from daemon_flood import pct, print_flood, run_flood  # noqa: E402
-from daemon_helpers import (  # noqa: E402
-    DaemonProcess,
-    daemon_config,
-    free_tcp_port,
-    free_udp_base,
-    sim_fleet,
-    wait_until,
-)
+from daemon_helpers import daemon_config, free_tcp_port, free_udp_base, sim_fleet  # noqa: E402
+from daemon_waits import wait_daemon_up  # noqa: E402
+from process_helpers import DaemonProcess  # noqa: E402
 
 from daemon.ground import DaemonClient, StatusTracker  # noqa: E402
 
@@ -186,13 +181,11 @@ def run_kills(c: DaemonClient, tr: StatusTracker, d: DaemonProcess, cfg: Path, t
     kills = [kill_and_time(d, tr)]
     for k in range(1, n):
         d = DaemonProcess(cfg, tmp / f"daemon-{k}.log").start()
-        assert wait_until(lambda: c.daemon_alive(0.5), 30)
-        time.sleep(1.0)
+        wait_daemon_up(tr, d)  # its token, status queryable and first status
         kills.append(kill_and_time(d, tr))
     # a frozen daemon (SIGSTOP: its sockets stay open) is only detected by the lease
     d = DaemonProcess(cfg, tmp / "daemon-frozen.log").start()
-    assert wait_until(lambda: c.daemon_alive(0.5), 30)
-    time.sleep(1.0)
+    wait_daemon_up(tr, d)
     return kills, kill_and_time(d, tr, signal.SIGSTOP)
 
 
@@ -240,8 +233,7 @@ def main() -> int:
         d = DaemonProcess(cfg, tmp / "daemon-0.log").start()
         tr = StatusTracker(c).start()
         try:
-            assert wait_until(lambda: c.daemon_alive(0.5), 120), "daemon did not start"
-            assert tr.wait_for(lambda t: t.latest is not None, 10)
+            wait_daemon_up(tr, d)
             if not args.flood_only:
                 flight = run_flight(c, tr, d, ctx, zport, args.seconds, args.commands)
             if args.flood:

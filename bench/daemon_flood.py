@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 from bench_timer import timer_child
-from daemon_helpers import wait_until
+from daemon_waits import queryable_matched
 
 from daemon.ground import DaemonClient, StatusTracker
 
@@ -64,8 +64,10 @@ def flood_process(port: int, n: int, seconds: float, out: Any, go: Any) -> None:
             if sum(kinds.values()) == n:
                 done.set()
 
-    with DaemonClient("test", [f"tcp/127.0.0.1:{port}"]) as c:
-        assert wait_until(lambda: c.connected_peers() > 0, 10)
+    with DaemonClient("test", [f"tcp/127.0.0.1:{port}"]) as c, \
+            queryable_matched(c.session, c.keys.cmd("start")) as matched:
+        # the daemon's command queryable is reachable (zenoh's matching event)
+        assert matched.wait(10)
         out.put("ready")
         assert go.get(timeout=60) == "go"
         t0 = time.monotonic()

@@ -1,8 +1,10 @@
-"""Helpers of the daemon tests: ports, configs, a daemon subprocess, a quick planning worker.
+"""What a daemon test gives the daemon and what it checks the daemon left: ports, configs, a
+quick planning worker, the simulated fleet, the mission records of a recovered run.
 
-The end-to-end tests run the real daemon (``python -m daemon.cli daemon -c CONFIG``) in its own
-process, the real simulated fleet (fleet.sim.SimFleet, threads of the test process) reached by
-real MAVSDK from the daemon over UDP on 127.0.0.1, and real zenoh sessions on loopback.
+The end-to-end tests run the real daemon (``python -m daemon.cli daemon -c CONFIG``,
+tests/process_helpers.py) in its own process, the real simulated fleet (fleet.sim.SimFleet,
+threads of the test process) reached by real MAVSDK from the daemon over UDP on 127.0.0.1, and
+real zenoh sessions on loopback (the waits on them: tests/daemon_waits.py).
 
 ``quick_plan_worker`` is a planning worker for tests that need a plan fast: it runs in the
 daemon's planning process like the real one, reports progress, and writes a real plan file
@@ -12,16 +14,9 @@ planner (plan_in_worker on the demo scene) is used by ``test_daemon_e2e_planner`
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
-import os
-import signal
-import subprocess
-import sys
-import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -31,10 +26,6 @@ from sim_helpers import QUICK_BRISK_SIM, with_vertical_limits
 
 from daemon.cli.processes import free_tcp_port, free_udp_base  # noqa: F401
 from fleet.sim.profiles import QUICK_CLIMB_MPS, QUICK_LAND_MPS
-
-REPO = Path(__file__).resolve().parents[1]
-PY = sys.executable
-
 
 LAUNCH_SPACING_M = 25.0
 #: the vertical speed limits of every daemon test's config (``planner.limits``): the simulated
@@ -150,228 +141,6 @@ def sim_fleet(n: int, udp_base: int, launch: np.ndarray | None = None, **kw: Any
     kw.setdefault("params", QUICK_BRISK_SIM)
     return SimFleet(with_vertical_limits(sim_specs_for(pts, GeoOrigin()), kw["params"]),
                     base_port=udp_base, **kw)
-
-
-class DaemonProcess:
-    """``reconfleet daemon -c CONFIG`` in a subprocess, output in ``log_path``."""
-
-    def __init__(self, config: Path, log_path: Path, env: dict[str, str] | None = None) -> None:
-        self.config = config
-        self.log_path = log_path
-        self.extra_env = env or {}
-        self.proc: subprocess.Popen[bytes] | None = None
-        self.started_s = math.inf  # time.monotonic() at start()
-
-    def start(self) -> DaemonProcess:
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join([str(REPO), str(REPO / "tests"),
-                                             env.get("PYTHONPATH", "")])
-        env.pop("NOTIFY_SOCKET", None)
-        env.update(self.extra_env)
-        self._log = open(self.log_path, "ab")  # noqa: SIM115
-        self.started_s = time.monotonic()
-        self.proc = subprocess.Popen([PY, "-m", "daemon.cli", "-v", "daemon", "-c",
-                                      str(self.config)], cwd=self.config.parent, env=env,
-                                     stdout=self._log, stderr=subprocess.STDOUT)
-        return self
-
-    def signal(self, sig: int) -> None:
-        assert self.proc is not None
-        self.proc.send_signal(sig)
-
-    def wait(self, timeout_s: float) -> int:
-        assert self.proc is not None
-        return self.proc.wait(timeout_s)
-
-    def stop(self) -> None:
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
-        with contextlib.suppress(Exception):
-            self._log.close()
-
-    def output(self) -> str:
-        return self.log_path.read_text(errors="replace")
-
-
-@contextlib.contextmanager
-def running_daemon(config: Path, log_path: Path,
-                   env: dict[str, str] | None = None) -> Iterator[DaemonProcess]:
-    d = DaemonProcess(config, log_path, env).start()
-    try:
-        yield d
-    finally:
-        d.stop()
-
-
-#: hang guard of a daemon's start-up (interpreter, imports, zenoh, MAVSDK links): only a guard,
-#: ``wait_daemon_up`` returns on the daemon's liveliness token and first status. Start-up took
-#: over 30 s on the 2-core machine with two busy loops beside the suite.
-DAEMON_UP_GUARD_S = 180.0
-#: how often ``wait_daemon_up`` looks whether the daemon process has exited meanwhile
-_EXIT_CHECK_S = 1.0
-
-
-@contextlib.contextmanager
-def queryable_matched(session: Any, key: str) -> Iterator[threading.Event]:
-    """An Event set once a queryable on ``key`` is reachable from ``session`` (zenoh's
-    matching status of a querier: an event of the routing, not a retried query)."""
-    matched = threading.Event()
-    querier = session.declare_querier(key)
-    try:
-        listener = querier.declare_matching_listener(
-            lambda status: matched.set() if status.matching else None)
-        try:
-            if querier.matching_status.matching:
-                matched.set()
-            yield matched
-        finally:
-            listener.undeclare()
-    finally:
-        querier.undeclare()
-
-
-def wait_daemon_up(tr: Any, d: DaemonProcess, timeout_s: float = DAEMON_UP_GUARD_S) -> None:
-    """Wait until the client of ``tr`` (a started daemon.ground.status_tracker.StatusTracker)
-    sees the liveliness token (``.../alive/daemon``) that ``d`` declared (one put after ``d``
-    started: a restarted daemon's, not its predecessor's) and the daemon answers a status query.
-    Events, not a deadline: the wait ends when they arrive; ``timeout_s`` is a hang guard. Fails
-    at once, with the daemon's log, if the daemon process exits first."""
-
-    def token(t: Any) -> bool:
-        mine = [live for ts, k, live in t.liveliness
-                if k.endswith("/alive/daemon") and ts >= d.started_s]
-        return bool(mine) and mine[-1]
-
-    def check() -> None:
-        assert d.proc is not None
-        code = d.proc.poll()
-        assert code is None, f"the daemon exited ({code}) before it came up:\n" + \
-            d.output()[-3000:]
-        assert time.monotonic() < end, f"daemon did not come up in {timeout_s} s:\n" + \
-            d.output()[-3000:]
-
-    end = time.monotonic() + timeout_s
-    while not tr.wait_for(token, _EXIT_CHECK_S):
-        check()
-    # the route to the daemon's status queryable: zenoh's matching event, then one query
-    with queryable_matched(tr.client.session, tr.client.keys.status) as matched:
-        while not matched.wait(_EXIT_CHECK_S):
-            check()
-    st = tr.client.status(max(_EXIT_CHECK_S, end - time.monotonic()))
-    assert st is not None, "the daemon's status queryable matched but did not answer:\n" + \
-        d.output()[-3000:]
-    # and a published status sample: the tracker has seen the state the daemon is in (IDLE)
-    while not tr.wait_for(lambda t: t.latest is not None, _EXIT_CHECK_S):
-        check()
-
-
-#: hang guards of the steps of a daemon flight (events end the waits: these only bound a hang)
-PLAN_GUARD_S = 180.0
-TAKEOFF_GUARD_S = 240.0
-COMMAND_GUARD_S = 60.0
-
-
-def client_for(port: int) -> Any:
-    """An open daemon.ground.client.DaemonClient of fleet "test" on the daemon's zenoh port."""
-    from daemon.ground import DaemonClient
-
-    return DaemonClient("test", [f"tcp/127.0.0.1:{port}"]).open()
-
-
-def start_flying(c: Any, tr: Any, d: DaemonProcess, plan: dict[str, Any] | None = None,
-                 timeout_s: float = TAKEOFF_GUARD_S) -> None:
-    """Once daemon ``d`` is up (seen by client ``c`` and its started StatusTracker ``tr``): plan
-    (``plan``: the ``plan`` command's payload, default four quick rounds), start, and wait until
-    the mission executes."""
-    wait_daemon_up(tr, d)
-    r = c.command("plan", plan or {"params": {"search": {"max_rounds": 4}},
-                                   "request_id": "plan-1"})
-    assert r.ok, r
-    assert tr.wait_state("PLANNED", PLAN_GUARD_S), (tr.states, d.output()[-2000:])
-    r = c.command("start", timeout_s=COMMAND_GUARD_S)  # replied after the plan check
-    assert r.ok and r.state == "PREFLIGHT", r
-    assert tr.wait_state("EXECUTING", timeout_s), (tr.states, tr.latest, d.output()[-3000:])
-
-
-def live_processes() -> Iterator[tuple[int, list[str], str]]:
-    """(pid, /proc stat fields after the command name, command line) of every process that is
-    not a zombie (Linux /proc). Fields: [state, ppid, pgrp, ...]."""
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            stat = (d / "stat").read_text()
-            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-        except OSError:
-            continue
-        fields = stat[stat.rindex(")") + 2:].split()
-        if fields and fields[0] != "Z":
-            yield int(d.name), fields, cmd
-
-
-def children_of(pid: int) -> list[int]:
-    """Child process ids of ``pid`` (live ones)."""
-    return [p for p, fields, _ in live_processes() if int(fields[1]) == pid]
-
-
-def processes_mentioning(text: str) -> list[int]:
-    """Pids of live processes whose command line contains ``text``."""
-    return [p for p, _, cmd in live_processes() if text in cmd]
-
-
-def processes_in_group(pgid: int) -> list[int]:
-    """Pids of live processes in process group ``pgid``."""
-    return [p for p, fields, _ in live_processes() if int(fields[2]) == pgid]
-
-
-def alive(pid: int) -> bool:
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return False
-    return stat.rsplit(")", 1)[1].split()[0] != "Z"
-
-
-class Arrivals:
-    """What a client's subscription delivers (pass ``append`` as its callback), and a wait on
-    it woken by every arrival (not a poll)."""
-
-    def __init__(self) -> None:
-        self.items: list[Any] = []
-        self._cv = threading.Condition()
-
-    def append(self, item: Any) -> None:
-        with self._cv:
-            self.items.append(item)
-            self._cv.notify_all()
-
-    def snapshot(self) -> list[Any]:
-        with self._cv:
-            return list(self.items)
-
-    def wait(self, pred: Any, timeout_s: float) -> bool:
-        """Until ``pred()`` (re-checked at every arrival); False after ``timeout_s``."""
-        with self._cv:
-            return self._cv.wait_for(pred, timeout_s)
-
-
-def wait_until(cond: Any, timeout_s: float, step_s: float = 0.05) -> bool:
-    """Until ``cond()``; False after ``timeout_s``. A poll (every ``step_s``): left for the
-    conditions that query the daemon over zenoh (``c.status()``) or read another process's
-    state, which send this process no event; a condition on what the daemon publishes is
-    awaited on the publications (``StatusTracker.wait_for``), on its files with
-    ``daemon.cli.file_events.FileEvents``, on its exit with ``DaemonProcess.wait_exit``."""
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(step_s)
-    return bool(cond())
 
 
 def record_runs(path: Path) -> set[int]:

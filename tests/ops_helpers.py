@@ -2,8 +2,7 @@
 planning worker, daemon configs, and a tiny recorded flight.
 
 Everything real: the daemon in a subprocess (daemon.cli.processes.DaemonProcess), the simulated
-fleet
-(fleet.sim.SimFleet) in threads, real MAVSDK over UDP on 127.0.0.1, real zenoh on loopback.
+fleet (fleet.sim.SimFleet) in threads, real MAVSDK over UDP on 127.0.0.1, real zenoh on loopback.
 """
 
 from __future__ import annotations
@@ -23,7 +22,7 @@ from typing import Any
 
 import numpy as np
 import yaml
-from daemon_helpers import wait_until  # noqa: F401  (the ops tests' poll for zenoh queries)
+from process_helpers import wait_child
 from sim_helpers import BUSY_DEADMAN_STALL_S, QUICK_BRISK_SIM, with_vertical_limits
 
 REPO = Path(__file__).resolve().parents[1]
@@ -177,11 +176,9 @@ class PtyProcess:
     def close(self) -> None:
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
+            if wait_child(self.proc, 10) is None:  # woken by its exit
                 self.proc.kill()
-                self.proc.wait(5)
+                wait_child(self.proc, 5)
         os.close(self.master)
 
 

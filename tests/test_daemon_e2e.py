@@ -16,20 +16,23 @@ from pathlib import Path
 
 import pytest
 from daemon_helpers import (
-    COMMAND_GUARD_S,
-    PLAN_GUARD_S,
-    TAKEOFF_GUARD_S,
-    client_for,
     daemon_config,
     demo_launch_points,
     free_tcp_port,
     free_udp_base,
-    running_daemon,
     sim_fleet,
-    start_flying,
-    wait_daemon_up,
-    wait_until,
 )
+from daemon_waits import (
+    COMMAND_GUARD_S,
+    PLAN_GUARD_S,
+    TAKEOFF_GUARD_S,
+    client_for,
+    mission_time_s,
+    start_flying,
+    vehicles_alive,
+    wait_daemon_up,
+)
+from process_helpers import running_daemon
 
 from daemon.ground import StatusTracker
 
@@ -37,11 +40,6 @@ from daemon.ground import StatusTracker
 #: clock moving again shows the resume took effect)
 FLY_BEFORE_PAUSE_S = 2.0
 FLY_BEFORE_ABORT_S = 0.5
-
-
-def _mission_time_s(tr: StatusTracker) -> float:
-    """The mission time of the latest status sample the tracker holds (0 before any)."""
-    return float((tr.latest or {}).get("mission_time_s") or 0.0)
 
 
 # the timeout is a hang guard: ~2 min a test on an idle machine, more beside busy loops
@@ -84,7 +82,9 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
         r = c.command("start", {"accept_incomplete": True}, timeout_s=60.0)
         assert r.ok, r
         assert tr.wait_state("EXECUTING", TAKEOFF_GUARD_S), (tr.states, d.output()[-3000:])
-        assert wait_until(lambda: len(c.vehicles_alive(0.5)) == 3, 30)
+        # the vehicles' liveliness tokens (their PUT events)
+        assert tr.wait_for(lambda t: vehicles_alive(t) == {"uav1", "uav2", "uav3"}, 30), \
+            tr.liveliness
 
         # an out-of-state command in flight is refused over zenoh and changes nothing (every
         # verb and state: tests/test_vt_daemon_flight.py, in virtual time)
@@ -105,15 +105,15 @@ def test_plan_fly_pause_resume_abort(tmp_path: Path) -> None:
         # while paused, and the resume refusals: tests/test_vt_daemon_flight.py
         # (after FLY_BEFORE_PAUSE_S of mission time, then FLY_BEFORE_ABORT_S more: the daemon's
         # published mission clock, not the wall clock, which the steps above already used)
-        assert tr.wait_for(lambda t: _mission_time_s(t) >= FLY_BEFORE_PAUSE_S,
+        assert tr.wait_for(lambda t: mission_time_s(t) >= FLY_BEFORE_PAUSE_S,
                            COMMAND_GUARD_S), tr.latest
         r = c.command("pause", {"reason": "test pause"})
         assert r.ok and r.state == "PAUSED", (r, [e["message"] for e in tr.events][-10:])
         assert tr.wait_state("PAUSED", 5)
-        paused_at_s = _mission_time_s(tr)
+        paused_at_s = mission_time_s(tr)
         r = c.resume()
         assert r.ok and r.state == "EXECUTING", r
-        assert tr.wait_for(lambda t: _mission_time_s(t) >= paused_at_s + FLY_BEFORE_ABORT_S,
+        assert tr.wait_for(lambda t: mission_time_s(t) >= paused_at_s + FLY_BEFORE_ABORT_S,
                            COMMAND_GUARD_S), tr.latest
         r = c.command("abort", {"reason": "test abort"})
         assert r.ok and r.state == "RETURNING", r

@@ -10,15 +10,10 @@ import errno
 from pathlib import Path
 
 import pytest
-from daemon_helpers import (
-    PLAN_GUARD_S,
-    daemon_config,
-    free_tcp_port,
-    free_udp_base,
-    running_daemon,
-    wait_daemon_up,
-)
+from daemon_helpers import daemon_config, free_tcp_port, free_udp_base
+from daemon_waits import PLAN_GUARD_S, wait_daemon_up
 from fs_helpers import small_tmpfs
+from process_helpers import running_daemon
 
 from daemon.ground import DaemonClient, StatusTracker
 from daemon.service import MissionLog, unfinished_missions

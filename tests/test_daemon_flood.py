@@ -20,15 +20,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from daemon_helpers import (
-    daemon_config,
-    free_tcp_port,
-    free_udp_base,
-    running_daemon,
-    sim_fleet,
-    start_flying,
-    wait_daemon_up,
-)
+from daemon_helpers import daemon_config, free_tcp_port, free_udp_base, sim_fleet
+from daemon_waits import start_flying, wait_daemon_up
+from process_helpers import running_daemon
 
 from daemon.ground import DaemonClient, StatusTracker
 

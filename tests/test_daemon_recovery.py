@@ -19,20 +19,24 @@ from pathlib import Path
 
 import pytest
 from daemon_helpers import (
-    TAKEOFF_GUARD_S,
-    alive,
     assert_recovered_records,
-    children_of,
-    client_for,
     daemon_config,
     free_tcp_port,
     free_udp_base,
-    running_daemon,
     sim_fleet,
-    start_flying,
-    wait_daemon_up,
-    wait_until,
 )
+from daemon_waits import (
+    COMMAND_GUARD_S,
+    TAKEOFF_GUARD_S,
+    client_for,
+    daemon_gone,
+    mission_time_s,
+    start_flying,
+    vehicles_alive,
+    wait_daemon_up,
+)
+from process_helpers import children_of, running_daemon, wait_gone
+from sim_helpers import GUARD_SCALE
 
 from daemon.ground import StatusTracker
 
@@ -54,7 +58,7 @@ def test_sigkill_mid_flight_restart_recovers_and_returns(tmp_path: Path) -> None
         tr = StatusTracker(c).start()
         with running_daemon(cfg, tmp_path / "daemon1.log") as d:
             start_flying(c, tr, d)
-            assert wait_until(lambda: (c.status() or {}).get("mission_time_s", 0) > 1.0, 20)
+            assert tr.wait_for(lambda t: mission_time_s(t) > 1.0, COMMAND_GUARD_S), tr.latest
             # the link drop / failsafe hold / resume and RC-pilot hold scenario that ran here
             # before the kill: tests/test_vt_daemon_recovery.py (the daemon's controllers, in
             # virtual time)
@@ -64,18 +68,17 @@ def test_sigkill_mid_flight_restart_recovers_and_returns(tmp_path: Path) -> None
             workers = children_of(d.proc.pid)  # the planning worker process
             assert workers, "no planning worker process"
             d.signal(signal.SIGKILL)
-            d.wait(30)
+            d.wait(30)  # woken by its exit
             # clients see the liveliness loss (how fast: bench/bench_daemon.py, lease 2000 ms)
-            gone = tr.wait_for(lambda t: any(k.endswith("alive/daemon") and not alive
-                                             for _, k, alive in t.liveliness), 60)
-            assert gone, tr.liveliness
-            assert wait_until(lambda: c.vehicles_alive(0.3) == [], 30)
-            # the planning worker does not outlive its daemon
-            assert wait_until(lambda: not any(alive(p) for p in workers), 30), workers
+            assert tr.wait_for(daemon_gone, 60), tr.liveliness
+            # and the vehicles' tokens (the DELETE events of the dead daemon's session)
+            assert tr.wait_for(lambda t: not vehicles_alive(t), 30), tr.liveliness
+            # the planning worker does not outlive its daemon (woken by the workers' exits)
+            assert wait_gone(workers, 30), workers
         # the vehicles hold on their own (offboard loss failsafe), still in the air
-        assert wait_until(lambda: all(sim.vehicle(k + 1).true_state().mode.name in
-                                      ("HOLD", "LOITER", "AUTO_LOITER")
-                                      for k in range(2)), 15), \
+        assert sim.wait_until(lambda: all(sim.vehicle(k + 1).true_state().mode.name in
+                                          ("HOLD", "LOITER", "AUTO_LOITER")
+                                          for k in range(2)), GUARD_SCALE * 15), \
             [sim.vehicle(k + 1).true_state().mode for k in range(2)]
         assert all(sim.vehicle(k + 1).true_state().in_air for k in range(2))
         mdir = tmp_path / "missions" / mid
@@ -93,8 +96,9 @@ def test_sigkill_mid_flight_restart_recovers_and_returns(tmp_path: Path) -> None
                     v["connected"] and v["in_air"] and v["state"] == "hold"
                     for v in s["vehicles"].values())
 
-            assert wait_until(lambda: recovered(c.status()), 120), (c.status(),
-                                                                  d2.output()[-3000:])
+            # the recovered state in a published status (the tracker follows the new daemon)
+            assert tr.wait_for(lambda t: recovered(t.latest), 120), (tr.latest,
+                                                                     d2.output()[-3000:])
             st = c.status()
             assert st["mission_id"] == mid and st["fleet_phase"] == "recovering"
             assert st["recovery"]["active"] and st["recovery"]["run"] == 2
@@ -122,7 +126,8 @@ def test_sigkill_mid_flight_restart_recovers_and_returns(tmp_path: Path) -> None
                 assert not ts.in_air and not ts.armed, ts
                 # the planned return legs: down at its launch point (its home, NED origin)
                 assert float((ts.pos_ned[:2] ** 2).sum() ** 0.5) < 1.5, ts.pos_ned
-            assert wait_until(lambda: (c.status() or {}).get("unfinished") == [], 30)
+            assert tr.wait_for(lambda t: (t.latest or {}).get("unfinished") == [], 30), \
+                tr.latest
 
         # both runs' records: run 1 untouched (a prefix of each file), run 2 appended
         assert_recovered_records(mdir, run1)

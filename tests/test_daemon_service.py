@@ -9,15 +9,9 @@ import socket
 from pathlib import Path
 
 import pytest
-from daemon_helpers import (
-    DAEMON_UP_GUARD_S,
-    Arrivals,
-    daemon_config,
-    free_tcp_port,
-    free_udp_base,
-    running_daemon,
-    wait_daemon_up,
-)
+from daemon_helpers import daemon_config, free_tcp_port, free_udp_base
+from daemon_waits import DAEMON_UP_GUARD_S, Arrivals, wait_daemon_up
+from process_helpers import running_daemon
 
 from daemon.ground import NO_REPLY, DaemonClient, StatusTracker
 

@@ -36,16 +36,10 @@ from fleet.mission import FleetMission
 from planner.io import Plan
 
 sys.path.insert(0, str(Path(__file__).parent))
-from daemon_helpers import (
-    client_for,
-    daemon_config,
-    free_tcp_port,
-    running_daemon,
-    start_flying,
-    wait_daemon_up,
-    wait_until,
-)
-from fly_helpers import safety, synthetic_plan, tolerances, wait_for
+from daemon_helpers import daemon_config, free_tcp_port
+from daemon_waits import client_for, mission_time_s, start_flying, wait_daemon_up
+from fly_helpers import fly_for, safety, synthetic_plan, tolerances, wait_for
+from process_helpers import running_daemon
 from px4_helpers import Px4Fleet, homes_for, px4_api_port_base, px4_build_dir, px4_instance_base
 
 from daemon.ground import StatusTracker
@@ -211,15 +205,15 @@ def test_px4_second_mission_pause_resume_abort_returns_and_lands(rig: Rig) -> No
             await m.preflight()
             task = asyncio.create_task(m.run())
             assert await wait_for(m, lambda: m.phase == "executing" or task.done(), 60.0)
-            await asyncio.sleep(2.0)
+            await fly_for(m, 2.0)  # mission time flown before the pause
             m.pause("test")
             assert await wait_for(m, lambda: m.clock.stopped, STEP_GUARD_S)
             tau = m.clock.state().tau_s
-            await asyncio.sleep(1.5)
+            await asyncio.sleep(1.5)  # the pause the test holds: the mission clock stands
             assert m.clock.state().tau_s == pytest.approx(tau)
             m.resume()
             assert await wait_for(m, lambda: m.phase == "executing", STEP_GUARD_S)
-            await asyncio.sleep(1.5)
+            await fly_for(m, 1.5)  # the mission clock moves again: the resume took effect
             await m.abort()
             res = await asyncio.wait_for(task, 120.0)
             return was_offboard, res
@@ -255,11 +249,11 @@ def test_px4_link_loss_and_operator_mode_switch_pause_then_land(rig: Rig) -> Non
                                    for v in m.vehicles.values()))
             task = asyncio.create_task(m.run())
             assert await wait_for(m, lambda: m.phase == "executing" or task.done(), 60.0)
-            await asyncio.sleep(1.0)
+            await fly_for(m, 1.0)  # in flight before the link is cut
             rig.relay.blocked = True
             assert await wait_for(m, lambda: "link_lost" in _kinds(m), STEP_GUARD_S)
             seen["paused"] = m.phase == "paused"
-            await asyncio.sleep(1.0)
+            await asyncio.sleep(1.0)  # the cut the test holds (~2.5 s with the detection)
             rig.relay.blocked = False
             assert await wait_for(m, lambda: "link_regained" in _kinds(m), STEP_GUARD_S)
             m.resume()
@@ -273,7 +267,8 @@ def test_px4_link_loss_and_operator_mode_switch_pause_then_land(rig: Rig) -> Non
             assert await wait_for(m, lambda: any(e.kind == "left_offboard" and
                                                  e.vehicle_id == "uav2" for e in m.events),
                                   STEP_GUARD_S)
-            await asyncio.sleep(1.0)
+            # PX4's mode, as its telemetry reports it (the mode switch arrives at 1 Hz)
+            await wait_for(m, lambda: m.vehicles["uav2"].flight_mode == "HOLD", STEP_GUARD_S)
             seen["uav2_mode"] = m.vehicles["uav2"].flight_mode
             with pytest.raises(Exception, match="cannot resume"):
                 m.resume()
@@ -337,11 +332,11 @@ def test_px4_daemon_killed_px4_failsafe_holds_restarted_daemon_recovers(rig: Rig
             tr = StatusTracker(c).start()
             with running_daemon(cfg, tmp_path / "daemon1.log") as d:
                 start_flying(c, tr, d)
-                assert wait_until(lambda: (c.status() or {}).get("mission_time_s", 0) > 1.0,
-                                  30), d.output()[-2000:]
+                assert tr.wait_for(lambda t: mission_time_s(t) > 1.0, STEP_GUARD_S), \
+                    d.output()[-2000:]
                 mid = c.status()["mission_id"]
                 d.signal(signal.SIGKILL)
-                d.wait(10)
+                d.wait(10)  # woken by its exit
             mdir = tmp_path / "missions" / mid
             assert not (mdir / "summary.json").exists()
             assert json.loads((mdir / "state.json").read_text())["state"] == "executing"
@@ -353,8 +348,9 @@ def test_px4_daemon_killed_px4_failsafe_holds_restarted_daemon_recovers(rig: Rig
                         v["connected"] and v["in_air"] and v["state"] == "hold"
                         for v in s["vehicles"].values())
 
-                assert wait_until(lambda: recovered(c.status()), 60), (c.status(),
-                                                                      d2.output()[-3000:])
+                # the recovered state in a published status (the tracker follows the new daemon)
+                assert tr.wait_for(lambda t: recovered(t.latest), 60), (tr.latest,
+                                                                        d2.output()[-3000:])
                 st = c.status()
                 assert st["mission_id"] == mid and st["recovery"]["run"] == 2
                 assert set(st["recovery"]["vehicles"]) == {"uav1", "uav2", "uav3"}
@@ -363,7 +359,8 @@ def test_px4_daemon_killed_px4_failsafe_holds_restarted_daemon_recovers(rig: Rig
                 r = c.command("return", {"reason": "recover the fleet"})
                 assert r.ok and r.state == "RETURNING", r
                 assert tr.wait_state("LANDED", 150), (tr.states, d2.output()[-3000:])
-                assert wait_until(lambda: (c.status() or {}).get("unfinished") == [], STEP_GUARD_S)
+                assert tr.wait_for(lambda t: (t.latest or {}).get("unfinished") == [],
+                                   STEP_GUARD_S), tr.latest
         summary = json.loads((mdir / "summary.json").read_text())
         assert summary["outcome"] == "landed" and summary["recovered"] is True, summary
         kinds = [json.loads(line)["kind"] for line in

@@ -11,8 +11,10 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from daemon_helpers import processes_in_group, processes_mentioning
-from ops_helpers import PY, REPO, child_env, sigint_default, wait_until
+from ops_helpers import PY, REPO, child_env, sigint_default
+from process_helpers import processes_in_group, processes_mentioning, wait_child
+
+from daemon.cli.file_events import FileEvents
 
 # hang guards only (the waits end on the demo's output or exit): a --quick demo takes about a
 # minute on an idle machine, much longer beside busy loops
@@ -59,17 +61,20 @@ def test_interrupted_demo_lands_the_fleet_and_leaves_nothing_running(tmp_path: P
                              env=child_env(), start_new_session=True,
                              preexec_fn=sigint_default)
     try:
-        assert wait_until(lambda: "mission state EXECUTING" in log.read_text(), DEMO_GUARD_S), \
-            log.read_text()[-3000:]
+        # the demo's log, looked at again at every write to it (inotify), or its early exit
+        with FileEvents(tmp_path) as files:
+            files.wait(lambda: p.poll() is not None or
+                       "mission state EXECUTING" in log.read_text(), DEMO_GUARD_S)
+        assert "mission state EXECUTING" in log.read_text(), log.read_text()[-3000:]
         pids = processes_mentioning(str(out / "demo-config.yaml"))
         assert len(pids) == 1  # the daemon; its planning worker is in its process group
         assert len(processes_in_group(pids[0])) >= 2
         p.send_signal(signal.SIGINT)
-        p.wait(DEMO_GUARD_S)
+        wait_child(p, DEMO_GUARD_S)
     finally:
         if p.poll() is None:
             p.kill()
-            p.wait(10)
+            wait_child(p, 10)
     text = log.read_text()
     assert p.returncode == 130, text[-3000:]
     assert "interrupted: the daemon pauses, holds and lands the fleet" in text

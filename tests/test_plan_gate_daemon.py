@@ -11,13 +11,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from daemon_helpers import (
-    daemon_config,
-    free_tcp_port,
-    free_udp_base,
-    running_daemon,
-    wait_daemon_up,
-)
+from daemon_helpers import daemon_config, free_tcp_port, free_udp_base
+from daemon_waits import wait_daemon_up
+from process_helpers import running_daemon
 
 from daemon.ground import DaemonClient, StatusTracker
 

@@ -10,8 +10,8 @@ import sys
 from pathlib import Path
 
 import pytest
+from mavlink_gcs import RawGcs
 from sim_helpers import free_base_port
-from test_sim_link import RawGcs
 
 from daemon.cli import main
 from planner.frames import enu_to_geodetic

@@ -105,7 +105,15 @@ class StatusTracker:
             self.liveliness.append((time.monotonic(), key, alive))
             self._cv.notify_all()
 
+    def notify(self) -> None:
+        """Wake every ``wait_for`` to look at its predicate again: something it also reads
+        changed outside the tracker (a watched process exited, say). Any thread."""
+        with self._cv:
+            self._cv.notify_all()
+
     def wait_for(self, pred: Callable[[StatusTracker], bool], timeout_s: float) -> bool:
+        """Until ``pred(self)``, looked at again at every status, event and liveliness change
+        (and ``notify``); False after ``timeout_s``."""
         with self._cv:
             return self._cv.wait_for(lambda: pred(self), timeout=timeout_s)
 

@@ -64,22 +64,52 @@ def daemon_gone(tr: Any) -> bool:
 
 
 @contextlib.contextmanager
-def queryable_matched(session: Any, key: str) -> Iterator[threading.Event]:
-    """An Event set once a queryable on ``key`` is reachable from ``session`` (zenoh's
-    matching status of a querier: an event of the routing, not a retried query)."""
+def _matched(entity: Any) -> Iterator[threading.Event]:
+    """An Event set once zenoh's matching status of ``entity`` (a querier or a publisher) says
+    something matches it (a listener: an event of the routing, not a retry)."""
     matched = threading.Event()
+    listener = entity.declare_matching_listener(
+        lambda status: matched.set() if status.matching else None)
+    try:
+        if entity.matching_status.matching:
+            matched.set()
+        yield matched
+    finally:
+        listener.undeclare()
+
+
+@contextlib.contextmanager
+def queryable_matched(session: Any, key: str) -> Iterator[threading.Event]:
+    """An Event set once a queryable on ``key`` is reachable from ``session``."""
     querier = session.declare_querier(key)
     try:
-        listener = querier.declare_matching_listener(
-            lambda status: matched.set() if status.matching else None)
-        try:
-            if querier.matching_status.matching:
-                matched.set()
+        with _matched(querier) as matched:
             yield matched
-        finally:
-            listener.undeclare()
     finally:
         querier.undeclare()
+
+
+@contextlib.contextmanager
+def subscriber_matched(session: Any, key: str) -> Iterator[tuple[Any, threading.Event]]:
+    """A publisher of ``session`` on ``key`` and an Event set once a subscriber is reachable
+    from it (then what it puts reaches that subscriber)."""
+    publisher = session.declare_publisher(key)
+    try:
+        with _matched(publisher) as matched:
+            yield publisher, matched
+    finally:
+        publisher.undeclare()
+
+
+def status_once_matched(c: Any, guard_s: float) -> dict[str, Any] | None:
+    """The status that client ``c`` gets from the daemon (or a session playing it) once its
+    status queryable is reachable: zenoh's matching event, then one query (not a retried
+    query). None if nothing matched or answered within the hang guard ``guard_s``."""
+    with queryable_matched(c.session, c.keys.status) as matched:
+        if not matched.wait(guard_s):
+            return None
+    st: dict[str, Any] | None = c.status(guard_s)
+    return st
 
 
 def wait_event_or_exit(ev: threading.Event, d: DaemonProcess, what: str,

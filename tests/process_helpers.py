@@ -27,6 +27,7 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 PY = sys.executable
@@ -61,7 +62,7 @@ def wait_gone(pids: Iterable[int], timeout_s: float) -> bool:
             os.close(fd)
 
 
-def wait_child(proc: subprocess.Popen[bytes], timeout_s: float) -> int | None:
+def wait_child(proc: subprocess.Popen[Any], timeout_s: float) -> int | None:
     """Until the child ``proc`` exited: its return code (reaped), woken by its pidfd; None
     after ``timeout_s`` (a hang guard) with it still running."""
     if proc.returncode is not None:

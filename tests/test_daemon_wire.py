@@ -7,13 +7,13 @@ from __future__ import annotations
 
 import json
 import threading
-import time
 from typing import Any
 
 import numpy as np
 import pytest
 import zenoh
 from daemon_helpers import free_tcp_port
+from daemon_waits import status_once_matched, subscriber_matched
 
 from daemon.config import ZenohConfig
 from daemon.ground import DaemonClient, WatchModel
@@ -32,6 +32,8 @@ from daemon.wire import (
     session_config,
 )
 
+#: hang guard of a session reaching another over loopback (matching, one answer, a sample)
+REACH_GUARD_S = 10.0
 SNAP: dict[str, Any] = {
     "mission_time_s": 12.5, "clock_rate": 1.0, "phase": "executing", "min_separation_m": 9.0,
     "vehicles": {"uav1": {"pos_enu": np.array([1.0, 2.0, 10.0]), "vel_enu": [1.0, 0.0, 0.0],
@@ -125,20 +127,21 @@ def test_a_client_drops_malformed_samples_of_the_daemon_with_the_reason() -> Non
 
     try:
         with DaemonClient("wire", connect=[f"tcp/127.0.0.1:{port}"]) as c:
-            deadline = time.monotonic() + 10.0
-            while c.status(1.0) is None and time.monotonic() < deadline:
-                continue  # the client's session may take a moment to reach the fake daemon
+            # the client's session reaches the fake daemon's queryable: then one query
+            assert status_once_matched(c, REACH_GUARD_S) is not None
             assert c.daemon_zid == zid
             c.subscribe_telemetry(on_tm)
             good = {**payloads.build_telemetry("uav1", SNAP["vehicles"]["uav1"], 1.0, 1,
                                                1.0).wire(), "daemon_zid": zid}
             bad = {**good, "seq": "one", "pos_enu_m": "up"}
-            deadline = time.monotonic() + 10.0
-            with arrived:
-                while not got and time.monotonic() < deadline:
-                    fake.put(keys.telemetry("uav1"), dumps(bad))
-                    fake.put(keys.telemetry("uav1"), dumps(good))
-                    arrived.wait(0.5)
+            # once the client's subscription reaches the fake daemon, one bad and one good
+            # sample, in this order (one publisher: delivered in order)
+            with subscriber_matched(fake, keys.telemetry("uav1")) as (pub, matched):
+                assert matched.wait(REACH_GUARD_S)
+                pub.put(dumps(bad))
+                pub.put(dumps(good))
+                with arrived:
+                    assert arrived.wait_for(lambda: bool(got), REACH_GUARD_S)
             assert got and all(d["seq"] == 1 and d["pos_enu_m"] == [1.0, 2.0, 10.0]
                                for d in got)
             assert c.malformed_samples >= 1
@@ -170,11 +173,8 @@ def test_a_status_query_before_the_first_status_names_the_daemon_as_starting() -
         try:
             def ask() -> tuple[dict[str, Any] | None, str | None]:
                 with DaemonClient("early", connect=[f"tcp/127.0.0.1:{port}"]) as c:
-                    deadline = time.monotonic() + 10.0  # hang guard: the session may be slow
-                    st = c.status(1.0)
-                    while st is None and time.monotonic() < deadline:
-                        st = c.status(1.0)
-                    return st, c.daemon_zid
+                    # its status queryable matched (the session may be slow), one query
+                    return status_once_matched(c, REACH_GUARD_S), c.daemon_zid
             st, learnt = await asyncio.to_thread(ask)
             assert st is not None and st["state"] == "STARTING", st
             assert learnt == dz.zid

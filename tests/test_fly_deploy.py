@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from process_helpers import wait_child
 
 from daemon.cli.file_events import FileEvents
 from daemon.config import load_config
@@ -80,7 +81,7 @@ def test_sitl_script_starts_homes_and_stops_its_processes(tmp_path: Path) -> Non
         assert len({tuple(round(c, 1) for c in p) for p in enu}) == 3  # three distinct homes
         bystander = subprocess.Popen(["sleep", "300"])  # not started by the script
         proc.send_signal(signal.SIGTERM)
-        proc.wait(timeout=15)
+        assert wait_child(proc, 15) is not None  # woken by its exit
         assert not any(_alive(p) for p in pids)
         assert bystander.poll() is None
         bystander.kill()
@@ -88,7 +89,7 @@ def test_sitl_script_starts_homes_and_stops_its_processes(tmp_path: Path) -> Non
     finally:
         if proc.poll() is None:
             proc.kill()
-            proc.wait()
+            proc.wait()  # killed: reaped at once
         files.close()
 
 

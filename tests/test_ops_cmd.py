@@ -31,8 +31,7 @@ def daemon(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Path, int
         yield cfg, zport
     finally:
         d.terminate()
-        if d.proc is not None:
-            d.proc.wait(60)
+        d.wait_exit(60)  # woken by its exit (a pidfd)
         d.reap_group()
 
 

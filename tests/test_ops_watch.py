@@ -17,6 +17,7 @@ from ops_helpers import (
     sim_fleet,
     write_config,
 )
+from process_helpers import wait_child
 from rich.console import Console
 from rich.text import Text
 
@@ -190,7 +191,7 @@ def test_watch_in_a_terminal_against_a_daemon_killed_and_restarted(tmp_path: Pat
         assert watch.wait_text(r"min separation now: \d+\.\d m \(uav\d-uav\d\)", STEP_GUARD_S, mark)
         # SIGKILL: the liveliness token goes, the view says so
         daemons[0].proc.send_signal(signal.SIGKILL)  # type: ignore[union-attr]
-        daemons[0].proc.wait(10)  # type: ignore[union-attr]
+        assert daemons[0].wait_exit(10)  # woken by its exit (a pidfd)
         mark = watch.raw_len
         assert watch.wait_text(r"DAEMON GONE", STEP_GUARD_S, mark), watch.text(mark)[-3000:]
         # a restarted daemon: the view shows it alive again, with its (recovered) status
@@ -205,8 +206,7 @@ def test_watch_in_a_terminal_against_a_daemon_killed_and_restarted(tmp_path: Pat
         assert watch.wait_text(r"did not finish", STEP_GUARD_S, mark)  # the daemon's recovery event
         watch.signal(signal.SIGINT)
         # (over 30 s beside two busy loops at load ~20: the guard is the start-up one)
-        watch.proc.wait(GUARD_S)  # (TimeoutExpired past the hang guard)
-        assert watch.proc.returncode == 0
+        assert wait_child(watch.proc, GUARD_S) == 0  # (None past the hang guard)
     finally:
         if client is not None:
             client.close()
@@ -215,6 +215,6 @@ def test_watch_in_a_terminal_against_a_daemon_killed_and_restarted(tmp_path: Pat
         for d in daemons:
             if d.running:
                 d.terminate()
-                d.proc.wait(60)  # type: ignore[union-attr]
+                d.wait_exit(60)
             d.reap_group()
         sim.stop()

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 from mavlink_gcs import RawGcs
+from process_helpers import wait_child
 from sim_helpers import free_base_port
 
 from daemon.cli import main
@@ -137,7 +138,7 @@ def test_sigterm_stops_cleanly() -> None:
             lines.append(proc.stdout.readline())
         assert lines[-1].startswith("uav1: sysid 1"), lines  # (its SIGTERM handler is set)
         proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=10) == 0
+        assert wait_child(proc, 10) == 0  # woken by its exit
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -10,11 +10,11 @@ on every event): tests/test_vt_daemon_flight.py.
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import zenoh
 from daemon_helpers import free_tcp_port
+from daemon_waits import status_once_matched
 
 from daemon.config import ZenohConfig
 from daemon.ground import DaemonClient, StateOrder, StatusTracker
@@ -49,9 +49,8 @@ def test_states_never_go_back_when_status_and_events_arrive_out_of_order() -> No
         keys.status, lambda q: (q.reply(keys.status, dumps(current["status"])), q.drop()))
     try:
         with DaemonClient(FLEET, connect=[f"tcp/127.0.0.1:{port}"]) as c:
-            deadline = time.monotonic() + ARRIVAL_GUARD_S
-            while c.status(1.0) is None and time.monotonic() < deadline:
-                continue  # the client's session may take a moment to reach the fake daemon
+            # the client's session reaches the fake daemon's queryable: then one query
+            assert status_once_matched(c, ARRIVAL_GUARD_S) is not None
             assert c.daemon_zid == zid
             tr = StatusTracker(c).start()
             assert tr.wait_for(lambda t: t.states == ["PREFLIGHT"], ARRIVAL_GUARD_S), tr.states

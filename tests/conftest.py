@@ -43,12 +43,13 @@ LONGEST_S: dict[str, float] = {
     "test_vt_daemon_flight.py": 20.0,
     "test_fly_freeze.py": 25.0,
     "test_plan_reaim_captures.py": 16.0,
-    "test_daemon_security.py": 14.0,
     "test_daemon_service.py": 14.0,
     "test_fly_px4_rules.py": 12.0,
     "test_plan_prune_captures.py": 11.0,
     "test_fly_offboard_entry.py": 11.0,
     "test_daemon_replan.py": 11.0,
+    # test_daemon_security.py (14 s) split: the spoofing tests ~2/3 of it, the rest ~5 s
+    "test_daemon_spoofing.py": 10.0,
 }
 
 #: files whose tests share nothing (no module fixture, each flight on its own free ports and

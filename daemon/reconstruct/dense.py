@@ -7,10 +7,10 @@ poses the sparse stage refined:
 1. stereo partners: for each photo the ``pairs_per_image`` best partners (by the pose-based
    overlap of ``sparse.overlap_matrix``) whose baseline / depth ratio lies in
    [``min_base_depth_ratio``, ``max_base_depth_ratio``] and whose optical axes differ by at most
-   ``max_view_angle_deg``, preferring a ratio near 0.15; depth is the median depth of the sparse
-   points the photo sees; a candidate SGM cannot match (``stereo_match.rectify_pair``: too few
-   shared sparse points, or a disparity range over ``max_disparity_range_px``) takes no slot,
-   the next candidate does;
+   ``max_view_angle_deg``, preferring a ratio near ``preferred_base_depth_ratio``; depth is
+   the median depth of the sparse points the photo sees; a candidate SGM cannot match
+   (``stereo_match.rectify_pair``: too few shared sparse points, or a disparity range over
+   ``max_disparity_range_px``) takes no slot, the next candidate does;
 2. rectification (``cv2.stereoRectify``'s rotations; each rectified photo framed on its whole
    footprint at the photos' focal length, ``stereo_match._framing``) and the disparity range
    from the sparse points (``stereo_match``); SGM
@@ -74,7 +74,6 @@ from planner.arrays import FloatArray
 
 log = logging.getLogger(__name__)
 
-_PREFERRED_RATIO = 0.15
 _NONE = (np.zeros((0, 3)), np.zeros(0))
 _BITS = 21
 _OFF = 1 << (_BITS - 1)
@@ -139,7 +138,8 @@ def stereo_pairs(views: list[View], poses: dict[str, FloatArray], overlap: Float
                 continue
             if float(ri[2] @ rj[2]) < cos_max:
                 continue
-            cands.append((abs(math.log(ratio / _PREFERRED_RATIO)) - float(sym[i, j]), j))
+            cands.append((abs(math.log(ratio / params.preferred_base_depth_ratio))
+                          - float(sym[i, j]), j))
         filled = 0
         for _, j in sorted(cands):  # best first; only pairs SGM can match take a slot
             if filled >= params.pairs_per_image:

@@ -56,6 +56,9 @@ class DenseParams(_Model):
     min_base_depth_ratio: float = Field(0.04, gt=0, description="baseline / depth, lower bound")
     max_base_depth_ratio: float = Field(0.35, gt=0, description="baseline / depth, upper bound")
     max_view_angle_deg: float = Field(30.0, gt=0, le=90, description="between optical axes")
+    preferred_base_depth_ratio: float = Field(
+        0.15, gt=0, description="partners are ranked by how near their baseline / depth is to "
+                                "this (log ratio), less their overlap (dense.stereo_pairs)")
     min_shared_sparse_points: int = Field(
         12, ge=3, description="sparse points a stereo pair must see in both rectified images "
                               "(they set its disparity range); partners with fewer are skipped")

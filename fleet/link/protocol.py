@@ -11,7 +11,8 @@ drivers behind one interface. Two implementations:
 
 Both keep their telemetry in ``fleet.link.telemetry.VehicleTelemetry`` (the latest value of every
 stream with its arrival time on the link's clock, the link watch, status texts, listeners on
-change), so the snapshot half of the protocol has one implementation.
+change), so the snapshot half of the protocol has one implementation: each link holds one
+(``telemetry``) and reads the snapshot below through it.
 
 Semantics every implementation keeps (the mission relies on them):
 - commands (``arm`` ... ``return_to_launch``, parameters) raise ``fleet.errors.CommandFailed``
@@ -32,7 +33,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from fleet.link.config import VehicleConfig
-from fleet.link.telemetry import Listener
+from fleet.link.telemetry import Listener, VehicleTelemetry
 from fleet.params import FlightTolerances
 from fleet.stream.setpoints import Setpoint
 from fleet.stream.time_source import TimeSource
@@ -65,11 +66,20 @@ class VehicleLink(Protocol):
     id: str
     config: VehicleConfig
     tol: FlightTolerances
-    frame: VehicleFrame | None  # plan ENU <-> vehicle NED, set by ``read_origin``
     origin: GeoOrigin | None
     failsafe_report: dict[str, Any]  # what the preflight set (fleet.safety.preflight)
     last_param_write_s: float
-    setpoints_sent: int
+    telemetry: VehicleTelemetry  # the store the snapshot below reads (fleet.link.telemetry)
+
+    @property
+    def frame(self) -> VehicleFrame | None:
+        """Plan ENU <-> vehicle NED, set by ``read_origin``."""
+        ...
+
+    @property
+    def setpoints_sent(self) -> int:
+        """Setpoints sent so far (``start_offboard`` refuses before the first)."""
+        ...
 
     # --- connection ------------------------------------------------------------------------
     async def connect(self, timeout_s: float | None = None) -> None: ...

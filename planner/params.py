@@ -256,6 +256,11 @@ class SearchParams(_Model):
     yaw_rate_fraction: float = Field(
         0.5, gt=0.05, le=1.0, description="yaw change allowed between captures / (rate * dt)")
     neighbours_k: int = Field(10, ge=1, le=64, description="k of the k-NN around v_ext")
+    safe_check_coarse_spacing_m: float | None = Field(
+        None, gt=0, description="safe-move checks first sample each segment this far apart at "
+        "its own speed bound, and only the segments that fail get the fine 0.5 m test "
+        "(planner.search.safety; every accepted segment keeps a valid clearance and "
+        "separation bound; None: the fine test only)")
     level_tangent: bool = Field(
         True, description="v_ext along the horizontal part of the end tangent "
         "(planner.search.hybrid_astar)")

@@ -10,12 +10,11 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from planner.search.boxes import reference_segment_boxes, segment_boxes
+    from planner.search.boxes import reference_segment_boxes, segment_boxes, speed_bounds
     from planner.search.contributions import ContributionCache
     from planner.search.hybrid_astar import TARGET_CLEARANCE_MARGIN_M, PathSearch
     from planner.search.kernels import (
         Keepout,
-        SafetyChecker,
         Timeline,
         cruise_velocity,
         evaluate,
@@ -26,9 +25,18 @@ if TYPE_CHECKING:
         min_distance_to_others,
         nominal_time,
         quintic_coeffs,
+        reference_fit_segments,
         reference_within_limits,
         stop_segments,
         within_limits,
+    )
+    from planner.search.safety import (
+        CLEARANCE_SLACK_M,
+        COARSE_MIN_SAMPLES,
+        FINE_MIN_SAMPLES,
+        MAX_SAMPLES,
+        SEPARATION_SLACK_M,
+        SafetyChecker,
     )
     from planner.search.search_types import (
         ClearanceFn,
@@ -39,6 +47,11 @@ if TYPE_CHECKING:
     )
 
 __all__ = [
+    "CLEARANCE_SLACK_M",
+    "COARSE_MIN_SAMPLES",
+    "FINE_MIN_SAMPLES",
+    "MAX_SAMPLES",
+    "SEPARATION_SLACK_M",
     "TARGET_CLEARANCE_MARGIN_M",
     "ClearanceFn",
     "ContributionCache",
@@ -59,21 +72,28 @@ __all__ = [
     "min_distance_to_others",
     "nominal_time",
     "quintic_coeffs",
+    "reference_fit_segments",
     "reference_segment_boxes",
     "reference_within_limits",
     "segment_boxes",
+    "speed_bounds",
     "stop_segments",
     "within_limits",
 ]
 
 _LAZY = {
+    "CLEARANCE_SLACK_M": "planner.search.safety",
+    "COARSE_MIN_SAMPLES": "planner.search.safety",
+    "FINE_MIN_SAMPLES": "planner.search.safety",
+    "MAX_SAMPLES": "planner.search.safety",
+    "SEPARATION_SLACK_M": "planner.search.safety",
     "TARGET_CLEARANCE_MARGIN_M": "planner.search.hybrid_astar",
     "ClearanceFn": "planner.search.search_types",
     "ContributionCache": "planner.search.contributions",
     "ContributionSource": "planner.search.search_types",
     "Keepout": "planner.search.kernels",
     "PathSearch": "planner.search.hybrid_astar",
-    "SafetyChecker": "planner.search.kernels",
+    "SafetyChecker": "planner.search.safety",
     "SearchResult": "planner.search.search_types",
     "StartState": "planner.search.search_types",
     "Step": "planner.search.search_types",
@@ -87,9 +107,11 @@ _LAZY = {
     "min_distance_to_others": "planner.search.kernels",
     "nominal_time": "planner.search.kernels",
     "quintic_coeffs": "planner.search.kernels",
+    "reference_fit_segments": "planner.search.kernels",
     "reference_segment_boxes": "planner.search.boxes",
     "reference_within_limits": "planner.search.kernels",
     "segment_boxes": "planner.search.boxes",
+    "speed_bounds": "planner.search.boxes",
     "stop_segments": "planner.search.kernels",
     "within_limits": "planner.search.kernels",
 }

@@ -38,4 +38,17 @@ def reference_segment_boxes(coeffs: FloatArray, T_s: FloatArray, n_samples: int 
     return np.asarray(pts).min(axis=1), np.asarray(pts).max(axis=1)
 
 
-__all__ = ["reference_segment_boxes", "segment_boxes"]
+def speed_bounds(coeffs: FloatArray, T_s: FloatArray) -> FloatArray:
+    """(n,) m/s: a bound on each segment's speed over [0, T] (coeffs (n, 3, 6), T (n,) s). The
+    velocity d/dtau of a degree-5 Bernstein curve with control points P_0..P_5 (s = tau / T) is
+    the degree-4 Bernstein curve with control points 5 (P_{i+1} - P_i) / T, so it lies in their
+    convex hull, and its norm (convex) never exceeds the largest of their norms."""
+    T = np.asarray(T_s, dtype=np.float64)
+    scaled = np.asarray(coeffs, dtype=np.float64) * (T[:, None, None] ** np.arange(6))
+    ctrl = scaled @ _TO_BERNSTEIN.T  # (n, 3, 6)
+    dv = 5.0 * np.diff(ctrl, axis=-1)  # (n, 3, 5): T times the velocity's control points
+    norm = np.sqrt((dv * dv).sum(axis=1)).max(axis=1)
+    return np.asarray(norm / np.maximum(T, 1e-12))
+
+
+__all__ = ["reference_segment_boxes", "segment_boxes", "speed_bounds"]

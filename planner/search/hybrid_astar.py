@@ -90,7 +90,6 @@ from planner.params import PlannerParams, SearchParams
 from planner.search.contributions import ContributionCache
 from planner.search.kernels import (
     Keepout,
-    SafetyChecker,
     Timeline,
     cruise_velocity,
     fit_segments,
@@ -98,6 +97,7 @@ from planner.search.kernels import (
     quintic_coeffs,
     stop_segments,
 )
+from planner.search.safety import SafetyChecker
 from planner.search.search_types import (
     ClearanceFn,
     ContributionSource,

@@ -11,9 +11,8 @@ separation / clearance tests. Everything here works on arrays of segments:
   coordinate at local time tau in [0, T_i] is ``sum_j coeffs[i, d, j] * tau**j``;
 - ``T_s``: (k,) float, seconds.
 
-``SafetyChecker`` (moved here from planner.search.hybrid_astar) is the search's batch safety test
-of candidate
-segments (clearance, planned separation, keep-out columns); ``hover_safe`` checks that a vehicle
+The search's batch safety test of candidate segments (clearance, planned separation, keep-out
+columns) is ``planner.search.safety.SafetyChecker``; ``hover_safe`` here checks that a vehicle
 can stop and then wait where it stops while the others fly on.
 
 Energies. ``jerk_energy`` is eq. 13 in SI units (m^2 s^-5). The search's score uses the
@@ -26,14 +25,13 @@ costs 0, so it grows with distance still to go and with every turn. See planner.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from planner.arrays import BoolArray, FloatArray, row_norms
-from planner.params import PlannerParams, VehicleLimits
+from planner.params import VehicleLimits
 from planner.search.boxes import segment_boxes
 
 # 6x6 boundary-value solve of a quintic: unknowns c3, c4, c5 from end position, velocity and
@@ -173,7 +171,41 @@ def fit_segments(
     limits: VehicleLimits, fraction: float, grow: float = 1.25, tries: int = 10,
 ) -> tuple[FloatArray, FloatArray, BoolArray]:
     """Quintic legs from (p0, v0, a0) to (p1, v1, 0) with the shortest nominal time (stretched
-    by ``grow`` until within limits). All (k, 3). -> coeffs (k, 3, 6), T_s (k,), ok (k,)."""
+    by ``grow`` until within limits). All (k, 3). -> coeffs (k, 3, 6), T_s (k,), ok (k,).
+
+    Each row's times are T0, T0 grow, (T0 grow) grow, ... (up to ``tries`` stretches), the first
+    one within limits is kept (else the last, ok False): ``reference_fit_segments`` stretches
+    the failing rows one try at a time; here the rows that fail at T0 get all their stretches
+    in one batch (the same products, so the same bits: tested). Row by row the arithmetic does
+    not depend on the other rows, so the result is identical."""
+    T = nominal_time(p0, p1, limits, fraction)
+    zero = np.zeros_like(p1)
+    coeffs = quintic_coeffs(p0, v0, a0, p1, v1, zero, T)
+    ok = within_limits(coeffs, T, limits)
+    bad = np.flatnonzero(~ok)
+    if bad.size == 0 or tries < 1:
+        return coeffs, T, ok
+    steps = [T[bad] * grow]
+    for _ in range(tries - 1):
+        steps.append(steps[-1] * grow)
+    Tb = np.stack(steps)  # (tries, b): row r's j-th stretch
+    m = bad.size
+    rep = np.tile(bad, tries)  # try-major, as Tb.ravel()
+    cb = quintic_coeffs(p0[rep], v0[rep], a0[rep], p1[rep], v1[rep], zero[rep], Tb.ravel())
+    okb = within_limits(cb, Tb.ravel(), limits).reshape(tries, m)
+    first = np.where(okb.any(axis=0), okb.argmax(axis=0), tries - 1)
+    pick = first * m + np.arange(m)
+    coeffs[bad] = cb[pick]
+    T[bad] = Tb.ravel()[pick]
+    ok[bad] = okb.ravel()[pick]
+    return coeffs, T, ok
+
+
+def reference_fit_segments(
+    p0: FloatArray, v0: FloatArray, a0: FloatArray, p1: FloatArray, v1: FloatArray,
+    limits: VehicleLimits, fraction: float, grow: float = 1.25, tries: int = 10,
+) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """``fit_segments`` one stretch at a time (the former form; the tests compare)."""
     T = nominal_time(p0, p1, limits, fraction)
     zero = np.zeros_like(p1)
     coeffs = quintic_coeffs(p0, v0, a0, p1, v1, zero, T)
@@ -313,71 +345,3 @@ def hover_safe(pos: FloatArray, vel: FloatArray, t_s: float, others: list[Timeli
 
 
 ClearanceFn = Callable[[FloatArray], FloatArray]
-
-
-class SafetyChecker:
-    """Batch safety test of candidate segments (clearance, separation, keep-out columns)."""
-
-    def __init__(self, clearance_fn: ClearanceFn, clearance_error_m: float,
-                 params: PlannerParams, sample_spacing_m: float = 0.5) -> None:
-        self.clearance_fn = clearance_fn
-        self.err = float(clearance_error_m)
-        self.d_clear = params.safety.d_clear_m
-        # planned separation: d_safe + margin (params.SafetyParams.planned_separation_m)
-        self.d_safe = params.safety.planned_separation_m
-        self.v_max = params.limits.v_max_mps
-        self.spacing = sample_spacing_m
-        # extra distance beyond the test's own bound before a vehicle counts as far (float
-        # rounding of the box and of the samples)
-        self.box_margin_m = 0.5
-
-    def _near_others(self, pts: FloatArray, t0_s: FloatArray, T_s: FloatArray, step_m: float,
-                     others: list[Timeline]) -> tuple[list[Timeline], float]:
-        """The timelines that may come within the test's reach of the sampled points pts
-        (k, m, 3) during [min t0, max t0 + T], and the smallest box distance (metres) of the
-        others (inf if none): their sampled separation would pass the test for every row."""
-        if not others:
-            return others, math.inf
-        plo, phi = pts.reshape(-1, 3).min(axis=0), pts.reshape(-1, 3).max(axis=0)
-        t_lo, t_hi = float(t0_s.min()), float((t0_s + T_s).max())
-        need = self.d_safe + 0.05 + step_m + self.box_margin_m
-        near: list[Timeline] = []
-        far = math.inf
-        for tl in others:
-            box = tl.box_between(t_lo, t_hi)
-            if box is None:
-                continue
-            gap = np.maximum(0.0, np.maximum(box[0] - phi, plo - box[1]))
-            g = float(np.sqrt(gap @ gap))
-            if g >= need:
-                far = min(far, g)
-            else:
-                near.append(tl)
-        return near, far
-
-    def check(self, coeffs: FloatArray, T_s: FloatArray, t0_s: float | FloatArray,
-              others: list[Timeline], keepouts: list[Keepout]
-              ) -> tuple[BoolArray, FloatArray, FloatArray]:
-        """coeffs (k, 3, 6), T (k,) starting at mission time(s) t0 (scalar or (k,)) ->
-        (ok, clearance, separation) per segment."""
-        T = np.asarray(T_s, dtype=np.float64)
-        n = int(min(400, max(8, math.ceil(self.v_max * float(T.max()) / self.spacing) + 1)))
-        u = np.linspace(0.0, 1.0, n)
-        tau = u[None, :] * T[:, None]
-        pts = evaluate(coeffs, tau, 0)
-        step = (self.v_max * T / (n - 1))[:, None]  # max travel between samples
-        # Lipschitz bounds per sample gap: the clearance changes at most as fast as the vehicle
-        # moves, a distance to another vehicle (or a column) at most twice as fast
-        c = self.clearance_fn(pts.reshape(-1, 3)).reshape(len(T), n) - self.err
-        clr = ((c[:, :-1] + c[:, 1:] - step) / 2).min(axis=1)
-        t0 = np.broadcast_to(np.asarray(t0_s, dtype=np.float64), T.shape)
-        # another vehicle provably farther than the test needs over the segments' time window
-        # (bounding boxes, ``Timeline.box_between``) is not sampled: ``ok`` is the same, and its
-        # box distance stands in for its sampled one in ``separation`` (a lower bound still)
-        near, far_m = self._near_others(pts, t0, T, float(step.max()), others)
-        d = min_distance_to_others(pts, t0[:, None] + tau, near, keepouts, per_sample=True)
-        sep = ((d[:, :-1] + d[:, 1:] - 2 * step) / 2).min(axis=1)
-        sep = np.minimum(sep, far_m - step[:, 0])
-        # slack: the final check (planner.mission.separation) bounds clearance within 0.1 m
-        ok = (clr >= self.d_clear + 0.15) & (sep >= self.d_safe + 0.05)
-        return ok, clr, sep

@@ -1,0 +1,112 @@
+"""The safe-move check's levers (issue 13, part 2: planning time), each against its twin:
+
+- ``fit_segments`` (the failing rows' stretches in one batch) is ``reference_fit_segments``
+  (one stretch at a time), bit for bit;
+- ``speed_bounds`` (the velocity's Bernstein control points) is never below a segment's sampled
+  speed;
+- the coarse-first ``SafetyChecker`` (``SearchParams.safe_check_coarse_spacing_m``) accepts
+  every segment the fine test accepts, and every segment it accepts keeps d_clear (+ the
+  test's slack) from an obstacle whose clearance is exactly 1-Lipschitz, densely sampled, and
+  the planned separation from another vehicle.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planner.params import PlannerParams
+from planner.search import (
+    CLEARANCE_SLACK_M,
+    SEPARATION_SLACK_M,
+    SafetyChecker,
+    Timeline,
+    cruise_velocity,
+    evaluate,
+    fit_segments,
+    reference_fit_segments,
+    speed_bounds,
+    stop_segments,
+)
+
+PARAMS = PlannerParams()
+LIM = PARAMS.limits
+SPHERE_C = np.array([0.0, 0.0, 20.0])
+SPHERE_R_M = 8.0
+GROUND_Z_M = 0.0
+
+
+def _clearance(p: np.ndarray) -> np.ndarray:
+    """Distance to a sphere or to the ground, whichever is nearer: exactly 1-Lipschitz."""
+    q = np.asarray(p, dtype=np.float64)
+    return np.minimum(np.linalg.norm(q - SPHERE_C, axis=-1) - SPHERE_R_M, q[..., 2] - GROUND_Z_M)
+
+
+def _segments(seed: int, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """k search-like moves near the sphere: (p0, v0, a0, p1) (k, 3) each."""
+    rng = np.random.default_rng(seed)
+    direction = rng.normal(size=(k, 3))
+    direction /= np.linalg.norm(direction, axis=1)[:, None]
+    p0 = SPHERE_C + direction * rng.uniform(SPHERE_R_M + 2.0, SPHERE_R_M + 9.0, (k, 1))
+    p0[:, 2] = np.maximum(p0[:, 2], 4.0)
+    v0 = cruise_velocity(rng.normal(size=(k, 3)), LIM, 0.8) * rng.uniform(0, 1, (k, 1))
+    p1 = p0 + rng.normal(0.0, 6.0, (k, 3))
+    return p0, v0, rng.normal(0.0, 0.5, (k, 3)), p1
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.integers(1, 24))
+def test_the_batched_fit_is_the_stretch_by_stretch_fit_bit_for_bit(seed: int, k: int) -> None:
+    p0, v0, a0, p1 = _segments(seed, k)
+    v1 = cruise_velocity(p1 - p0, LIM, 0.8)
+    a = fit_segments(p0, v0, a0, p1, v1, LIM, 0.8)
+    b = reference_fit_segments(p0, v0, a0, p1, v1, LIM, 0.8)
+    for x, y in zip(a, b, strict=True):
+        assert np.array_equal(x, y)
+
+
+def test_the_speed_bound_is_never_below_the_sampled_speed() -> None:
+    p0, v0, a0, p1 = _segments(7, 60)
+    v1 = cruise_velocity(p1 - p0, LIM, 0.8)
+    co, T, ok = fit_segments(p0, v0, a0, p1, v1, LIM, 0.8)
+    sc, sT = stop_segments(p1, v1, LIM)
+    for c, t in ((co[ok], T[ok]), (sc, sT)):
+        tau = np.linspace(0.0, 1.0, 2001)[None, :] * t[:, None]
+        speed = np.linalg.norm(evaluate(c, tau, 1), axis=-1).max(axis=1)
+        bound = speed_bounds(c, t)
+        assert np.all(bound >= speed - 1e-9)
+        assert np.all(bound <= LIM.v_max_mps * 2)  # within limits: a bound, not a useless one
+
+
+def test_the_coarse_first_check_accepts_what_the_fine_one_does_and_only_safe_moves() -> None:
+    fine = SafetyChecker(_clearance, 0.0, PARAMS)
+    coarse = SafetyChecker(_clearance, 0.0, PARAMS, coarse_spacing_m=2.0)
+    assert fine.coarse_spacing_m is None
+    # another vehicle crossing the scene, so that separation decides some of the moves
+    other_co, other_T, _ = fit_segments(
+        np.array([[-30.0, 0.0, 12.0]]), np.zeros((1, 3)), np.zeros((1, 3)),
+        np.array([[30.0, 0.0, 12.0]]), np.zeros((1, 3)), LIM, 0.8)
+    other = Timeline(np.zeros(1), other_T, other_co)
+    n_ok = n_fine = 0
+    for seed in range(12):
+        p0, v0, a0, p1 = _segments(seed, 40)
+        v1 = cruise_velocity(p1 - p0, LIM, 0.8)
+        co, T, lim_ok = fit_segments(p0, v0, a0, p1, v1, LIM, 0.8)
+        co, T = co[lim_ok], T[lim_ok]
+        t0 = np.full(len(T), float(seed))
+        ok_f, _, _ = fine.check(co, T, t0, [other], [])
+        ok_c, clr, sep = coarse.check(co, T, t0, [other], [])
+        assert np.all(ok_c[ok_f])  # every move the fine test accepts
+        tau = np.linspace(0.0, 1.0, 4001)[None, :] * T[:, None]
+        pts = evaluate(co, tau, 0)
+        true_clr = _clearance(pts).min(axis=1)
+        true_sep = np.linalg.norm(pts - other.positions(t0[:, None] + tau), axis=-1).min(axis=1)
+        assert np.all(clr <= true_clr + 1e-9)  # the bounds are bounds
+        assert np.all(sep <= true_sep + 1e-9)
+        assert np.all(true_clr[ok_c] >= PARAMS.safety.d_clear_m + CLEARANCE_SLACK_M)
+        assert np.all(true_sep[ok_c] >= PARAMS.safety.planned_separation_m + SEPARATION_SLACK_M)
+        n_ok += int(ok_c.sum())
+        n_fine += int(ok_f.sum())
+    # the moves are near the obstacle: some are refused, most are not
+    assert 0 < n_fine <= n_ok < sum(40 for _ in range(12))

@@ -321,6 +321,11 @@ class SearchParams(_Model):
     capture_min_gain: float = Field(
         0.25, ge=0, description="a capture (viewpoint or mid-segment) needs a marginal gain "
         ">= this * c_ref (planner.recon.capture_gain)")
+    gain_stride: int = Field(
+        1, ge=1, le=16, description="the search's marginal gains (search_by_gain) estimated on "
+        "every gain_stride-th surface point, each counted gain_stride times "
+        "(planner.recon.strided_query; commits, photos' gains, the stop test and the pruning "
+        "use every point); 1: every point, the exact query")
     search_by_gain: bool = Field(
         True, description="the search scores viewpoints by their marginal gain "
         "(planner.recon.capture_gain, with capture_gain_cap_h) instead of eq. 15's c (False)")

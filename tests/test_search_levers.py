@@ -110,3 +110,30 @@ def test_the_coarse_first_check_accepts_what_the_fine_one_does_and_only_safe_mov
         n_fine += int(ok_f.sum())
     # the moves are near the obstacle: some are refused, most are not
     assert 0 < n_fine <= n_ok < sum(40 for _ in range(12))
+
+
+def test_the_strided_gain_is_the_query_at_stride_1_and_the_subsample_sum_otherwise() -> None:
+    from scene_helpers import box_scene
+
+    import planner.mission.prep as mission_prep
+    from planner.recon import reference_strided_gain, strided_gain_query
+
+    prep = mission_prep.prepare(box_scene(22.0, (((0.0, 0.0), (10.0, 10.0, 12.0)),)),
+                                PARAMS)
+    rs, cap = prep.recon, PARAMS.search.capture_gain_cap_h
+    assert cap is not None
+    rng = np.random.default_rng(11)
+    cands = prep.candidates[rng.choice(len(prep.candidates), 40, replace=False)]
+    for p in cands[:25]:  # some views stored, so that pair terms and the cap matter
+        rs.commit_direction(p, int(np.argmax(rs.query(p, cap)[0])))
+    rs.set_gain_gsd_limit(None)
+    differs = 0
+    for p in cands[25:]:
+        full = rs.query(p, cap)[0]
+        assert np.allclose(strided_gain_query(rs, p, cap, 1)[0], full, rtol=1e-5, atol=1e-3)
+        for stride in (2, 3):
+            est = strided_gain_query(rs, p, cap, stride)[0]
+            assert np.allclose(est, reference_strided_gain(rs, p, cap, stride), rtol=1e-5,
+                               atol=1e-3)
+            differs += int(not np.allclose(est, full, rtol=1e-3, atol=1e-2))
+    assert differs > 0  # an estimate, not the query

@@ -39,6 +39,7 @@ if TYPE_CHECKING:
     from planner.recon.rlm import LossMap, loss_map, n_tasks_for, reference_loss_map, select_tasks
     from planner.recon.sample_grid import NEAR_CELLS, SampleGrid
     from planner.recon.stored_obs import StoredObservations
+    from planner.recon.strided_query import reference_strided_gain, strided_gain_query
     from planner.recon.surface_groups import (
         DOWN,
         NO_GROUP,
@@ -98,12 +99,14 @@ __all__ = [
     "reference_h",
     "reference_loss_map",
     "reference_query",
+    "reference_strided_gain",
     "reference_visible",
     "scalar_camera_basis",
     "search_radii",
     "segment_hits_triangles",
     "select_tasks",
     "stop_coverage",
+    "strided_gain_query",
     "tall_layers",
     "view_geometry",
     "w_pair",
@@ -154,12 +157,14 @@ _LAZY = {
     "reference_h": "planner.recon.heuristic",
     "reference_loss_map": "planner.recon.rlm",
     "reference_query": "planner.recon.query_reference",
+    "reference_strided_gain": "planner.recon.strided_query",
     "reference_visible": "planner.recon.visibility_reference",
     "scalar_camera_basis": "planner.recon.camera",
     "search_radii": "planner.recon.candidates",
     "segment_hits_triangles": "planner.recon.visibility_reference",
     "select_tasks": "planner.recon.rlm",
     "stop_coverage": "planner.recon.tasks3d",
+    "strided_gain_query": "planner.recon.strided_query",
     "tall_layers": "planner.recon.tasks3d",
     "view_geometry": "planner.recon.pair_weights",
     "w_pair": "planner.recon.heuristic",

@@ -4,7 +4,9 @@
 ``ContributionCache`` asks the ReconState for a candidate's contribution per camera direction
 once and keeps it with the samples the candidate sees, so that a commit drops only the entries it
 can change (``invalidate``: exact); ``best_direction`` is the best direction the vehicle can yaw
-to since the previous capture at ``yaw_rate_fraction`` of its yaw-rate limit.
+to since the previous capture at ``yaw_rate_fraction`` of its yaw-rate limit. With
+``SearchParams.gain_stride`` > 1 the marginal gain is estimated on every gain_stride-th point
+(planner.recon.strided_query).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import numpy as np
 
 from planner.arrays import FloatArray, IntArray
 from planner.params import PlannerParams
+from planner.recon import ReconState, strided_gain_query
 from planner.search.search_types import ContributionSource
 
 
@@ -65,8 +68,12 @@ class ContributionCache:
         if hit is not None:
             return hit[0]
         cap = self.sp.capture_gain_cap_h if self.sp.search_by_gain else None
-        q = self.recon.query(self.cands[cand]) if cap is None else self.recon.query(
-            self.cands[cand], cap)
+        if cap is None:
+            q = self.recon.query(self.cands[cand])
+        elif self.sp.gain_stride > 1 and isinstance(self.recon, ReconState):
+            q = strided_gain_query(self.recon, self.cands[cand], cap, self.sp.gain_stride)
+        else:
+            q = self.recon.query(self.cands[cand], cap)
         c = np.asarray(q[0], dtype=np.float64)
         vis = getattr(self.recon, "visibility", None)
         idx = None if vis is None else vis.view_set(self.cands[cand]).indices

@@ -205,6 +205,10 @@ class AllocationParams(_Model):
     k6: float = 0.1
     n_particles: int = Field(40, ge=2)
     iterations: int = Field(150, ge=1)
+    stall_iterations: int | None = Field(
+        None, ge=1, description="stop the PSO once its best cost has not improved (by more "
+        "than planner.alloc.allocation.STALL_FTOL of itself) for this many iterations in a row "
+        "(pyswarms' ftol / ftol_iter); None: always ``iterations``")
     c1: float = 0.5
     c2: float = 0.3
     w: float = 0.9

@@ -7,16 +7,21 @@
 - the coarse-first ``SafetyChecker`` (``SearchParams.safe_check_coarse_spacing_m``) accepts
   every segment the fine test accepts, and every segment it accepts keeps d_clear (+ the
   test's slack) from an obstacle whose clearance is exactly 1-Lipschitz, densely sampled, and
-  the planned separation from another vehicle.
+  the planned separation from another vehicle;
+- the gains on every n-th point (``SearchParams.gain_stride``) are the query at stride 1 and the
+  direct sum over the subsample otherwise;
+- the PSO with ``AllocationParams.stall_iterations`` stops early and keeps at least the greedy
+  start's cost.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.params import PlannerParams
+from planner.params import AllocationParams, PlannerParams
 from planner.search import (
     CLEARANCE_SLACK_M,
     SEPARATION_SLACK_M,
@@ -137,3 +142,35 @@ def test_the_strided_gain_is_the_query_at_stride_1_and_the_subsample_sum_otherwi
                                atol=1e-3)
             differs += int(not np.allclose(est, full, rtol=1e-3, atol=1e-2))
     assert differs > 0  # an estimate, not the query
+
+
+def test_the_pso_stops_once_it_stalls_and_keeps_the_best_it_found(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    import planner.alloc.allocation as alloc
+
+    rng = np.random.default_rng(0)
+    tasks, starts = rng.uniform(0, 200, (18, 3)), rng.uniform(0, 10, (3, 3))
+    dirs = np.zeros((3, 3))
+    calls: list[int] = []
+    real = alloc.fitness
+
+    def counted(*a: object, **k: object) -> np.ndarray:
+        calls.append(1)
+        return real(*a, **k)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(alloc, "fitness", counted)
+    p = AllocationParams(stall_iterations=10)
+    seqs = alloc.allocate(tasks, starts, dirs, p)
+    assert 10 <= len(calls) < p.iterations  # stopped early
+    assert sorted(t for s in seqs for t in s) == list(range(18))
+    calls.clear()
+    full = alloc.allocate(tasks, starts, dirs, AllocationParams())
+    assert len(calls) == AllocationParams().iterations
+
+    def cost(s: list[list[int]]) -> float:
+        x = alloc.encode(s, 18)[None, :]
+        return float(real(x, tasks, starts, dirs, p, alloc._default_d_ref(tasks, starts))[0])
+
+    greedy = alloc.greedy_sequences(tasks, starts)
+    assert cost(seqs) <= cost(greedy) + 1e-12  # the greedy start is a particle
+    assert cost(full) <= cost(seqs) + 1e-12  # the full run only improves on it

@@ -59,6 +59,9 @@ from planner.params import AllocationParams
 log = logging.getLogger(__name__)
 
 _EPS = 1e-6
+#: with ``AllocationParams.stall_iterations``: a change of the best cost below this fraction of
+#: (1 + |cost|) counts as no improvement (pyswarms' ftol; the fitness is of order 1)
+STALL_FTOL = 1e-9
 _LOG_CFG_TEXT = "version: 1\nincremental: true\n"
 _log_cfg_path: str | None = None
 
@@ -218,10 +221,12 @@ def allocate(tasks_xyz: ArrayLike, starts_xyz: ArrayLike, start_dirs: ArrayLike,
         np.random.seed(seed % (2**32))
         init = np.random.uniform(lo, hi, (p.n_particles, n_t))
         init[0] = np.clip(encode(greedy_sequences(tasks, starts), n_t), lo, hi)
+        stall = ({} if p.stall_iterations is None
+                 else {"ftol": STALL_FTOL, "ftol_iter": p.stall_iterations})
         opt = pyswarms.single.GlobalBestPSO(
             n_particles=p.n_particles, dimensions=n_t,
             options={"c1": p.c1, "c2": p.c2, "w": p.w},
-            bounds=(np.full(n_t, lo), np.full(n_t, hi)), init_pos=init)
+            bounds=(np.full(n_t, lo), np.full(n_t, hi)), init_pos=init, **stall)
         best_cost, best_pos = opt.optimize(cost, iters=p.iterations, verbose=False)
     finally:
         np.random.set_state(state)

@@ -4,10 +4,10 @@
   (one stretch at a time), bit for bit;
 - ``speed_bounds`` (the velocity's Bernstein control points) is never below a segment's sampled
   speed;
-- the coarse-first ``SafetyChecker`` (``SearchParams.safe_check_coarse_spacing_m``) accepts
-  every segment the fine test accepts, and every segment it accepts keeps d_clear (+ the
-  test's slack) from an obstacle whose clearance is exactly 1-Lipschitz, densely sampled, and
-  the planned separation from another vehicle;
+- the coarse-first ``SafetyChecker`` (``SearchParams.safe_check_coarse_spacing_m``) decides
+  as the fine test does, and every segment it accepts keeps d_clear (+ the test's slack) from
+  an obstacle whose clearance is exactly 1-Lipschitz, densely sampled, and the planned
+  separation from another vehicle;
 - the gains on every n-th point (``SearchParams.gain_stride``) are the query at stride 1 and the
   direct sum over the subsample otherwise;
 - the PSO with ``AllocationParams.stall_iterations`` stops early and keeps at least the greedy
@@ -93,7 +93,7 @@ def test_the_coarse_first_check_accepts_what_the_fine_one_does_and_only_safe_mov
         np.array([[-30.0, 0.0, 12.0]]), np.zeros((1, 3)), np.zeros((1, 3)),
         np.array([[30.0, 0.0, 12.0]]), np.zeros((1, 3)), LIM, 0.8)
     other = Timeline(np.zeros(1), other_T, other_co)
-    n_ok = n_fine = 0
+    n_ok = n_coarse_only = 0
     for seed in range(12):
         p0, v0, a0, p1 = _segments(seed, 40)
         v1 = cruise_velocity(p1 - p0, LIM, 0.8)
@@ -102,7 +102,7 @@ def test_the_coarse_first_check_accepts_what_the_fine_one_does_and_only_safe_mov
         t0 = np.full(len(T), float(seed))
         ok_f, _, _ = fine.check(co, T, t0, [other], [])
         ok_c, clr, sep = coarse.check(co, T, t0, [other], [])
-        assert np.all(ok_c[ok_f])  # every move the fine test accepts
+        assert np.array_equal(ok_c, ok_f)  # the fine test's decisions (1-Lipschitz field)
         tau = np.linspace(0.0, 1.0, 4001)[None, :] * T[:, None]
         pts = evaluate(co, tau, 0)
         true_clr = _clearance(pts).min(axis=1)
@@ -112,9 +112,11 @@ def test_the_coarse_first_check_accepts_what_the_fine_one_does_and_only_safe_mov
         assert np.all(true_clr[ok_c] >= PARAMS.safety.d_clear_m + CLEARANCE_SLACK_M)
         assert np.all(true_sep[ok_c] >= PARAMS.safety.planned_separation_m + SEPARATION_SLACK_M)
         n_ok += int(ok_c.sum())
-        n_fine += int(ok_f.sum())
-    # the moves are near the obstacle: some are refused, most are not
-    assert 0 < n_fine <= n_ok < sum(40 for _ in range(12))
+        n_coarse_only += int((clr >= coarse.d_clear + CLEARANCE_SLACK_M + 0.3).sum())
+    # the moves are near the obstacle: some are refused, most are not, and most of those are
+    # decided by the coarse test alone
+    assert 0 < n_ok < 12 * 40
+    assert n_coarse_only > n_ok // 2
 
 
 def test_the_strided_gain_is_the_query_at_stride_1_and_the_subsample_sum_otherwise() -> None:

@@ -17,12 +17,15 @@ the vehicle's largest speed within its limits (at least 8 samples, at most 400).
 **Coarse first** (``SearchParams.safe_check_coarse_spacing_m``; None: off, the fine test only):
 every segment is first tested with samples that far apart at its *own* speed bound v (the
 largest norm of its velocity's Bernstein control points, ``planner.search.boxes.speed_bounds``:
-the velocity lies in their convex hull, so its norm never exceeds theirs), by the same bounds;
-a segment that passes is safe by that bound and is not sampled again. Only the segments that
-fail are given the fine test. So the check accepts every segment the fine test accepts, and
-every segment it accepts has a clearance and a separation bound that keep the thresholds; it
-may also accept a segment the fine test rejects (its bound is lower by up to half a fine step,
-0.25 m, than the coarse one, where the field is 1-Lipschitz), so plans can change. The final
+the velocity lies in their convex hull, so its norm never exceeds theirs), by the same bounds,
+and accepted only if its bounds keep the thresholds **plus** what the fine test can lose
+against them: every point of the curve, the fine samples included, keeps at least the coarse
+clearance bound B (1-Lipschitz), so the fine bound min (c_j + c_{j+1} - s_f) / 2 is at least
+B - s_f / 2 (s_f = v_max dt_f, the fine step), and likewise the fine separation bound is at
+least the coarse one minus s_f (relative speed 2 v_max). So a segment the coarse test accepts
+is one the fine test accepts, and the others get the fine test itself (with the sample count
+of the whole batch, as before): the decisions are the fine test's wherever the field is
+1-Lipschitz along the curve (tested; on castle's 3107 checks of a plan, all equal). The final
 validity check of a plan (planner.mission.separation, planner.yardstick.evaluate.check_plan)
 does not use this test.
 """
@@ -109,32 +112,42 @@ class SafetyChecker:
         (both tests' bounds are valid; a segment given both keeps the larger)."""
         T = np.asarray(T_s, dtype=np.float64)
         t0 = np.broadcast_to(np.asarray(t0_s, dtype=np.float64), T.shape)
+        n_fine = self._fine_samples(T)
         if self.coarse_spacing_m is None or len(T) == 0:
-            return self._test(coeffs, T, t0, others, keepouts, self.spacing, None)
+            return self._test(coeffs, T, t0, others, keepouts, n_fine, None)
         vb = speed_bounds(coeffs, T)
-        ok, clr, sep = self._test(coeffs, T, t0, others, keepouts, self.coarse_spacing_m, vb)
+        n = int(min(MAX_SAMPLES, max(COARSE_MIN_SAMPLES, math.ceil(
+            float((vb * T).max()) / self.coarse_spacing_m) + 1)))
+        _, clr, sep = self._test(coeffs, T, t0, others, keepouts, n, vb)
+        # accepted only where the fine test provably accepts too (module docstring)
+        step_f = self.v_max * T / (n_fine - 1)
+        ok = ((clr >= self.d_clear + CLEARANCE_SLACK_M + step_f / 2)
+              & (sep >= self.d_safe + SEPARATION_SLACK_M + step_f))
         bad = np.flatnonzero(~ok)
         if bad.size:
             ok_f, clr_f, sep_f = self._test(coeffs[bad], T[bad], t0[bad], others, keepouts,
-                                            self.spacing, None)
+                                            n_fine, None)
             ok[bad] = ok_f
             clr[bad] = np.maximum(clr[bad], clr_f)
             sep[bad] = np.maximum(sep[bad], sep_f)
         return ok, clr, sep
 
+    def _fine_samples(self, T: FloatArray) -> int:
+        """The fine test's number of samples for a batch of segment times T (k,)."""
+        if len(T) == 0:
+            return FINE_MIN_SAMPLES
+        return int(min(MAX_SAMPLES, max(FINE_MIN_SAMPLES, math.ceil(
+            self.v_max * float(T.max()) / self.spacing) + 1)))
+
     def _test(self, coeffs: FloatArray, T: FloatArray, t0: FloatArray, others: list[Timeline],
-              keepouts: list[Keepout], spacing_m: float, speed_mps: FloatArray | None
+              keepouts: list[Keepout], n: int, speed_mps: FloatArray | None
               ) -> tuple[BoolArray, FloatArray, FloatArray]:
-        """One sampled test (module docstring): speed_mps (k,) the segments' speed bounds, or
-        None for v_max with the fine test's sample count."""
+        """One sampled test (module docstring) with n samples per segment: speed_mps (k,) the
+        segments' speed bounds, or None for v_max (the fine test)."""
         if speed_mps is None:
-            n = int(min(MAX_SAMPLES, max(FINE_MIN_SAMPLES,
-                                         math.ceil(self.v_max * float(T.max()) / spacing_m) + 1)))
             step = (self.v_max * T / (n - 1))[:, None]  # max travel between samples
             rel = 2 * step  # another vehicle moves at most v_max too
         else:
-            n = int(min(MAX_SAMPLES, max(COARSE_MIN_SAMPLES,
-                                         math.ceil(float((speed_mps * T).max()) / spacing_m) + 1)))
             step = (speed_mps * T / (n - 1))[:, None]
             rel = ((speed_mps + self.v_max) * T / (n - 1))[:, None]
         u = np.linspace(0.0, 1.0, n)

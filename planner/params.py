@@ -260,11 +260,13 @@ class SearchParams(_Model):
     yaw_rate_fraction: float = Field(
         0.5, gt=0.05, le=1.0, description="yaw change allowed between captures / (rate * dt)")
     neighbours_k: int = Field(10, ge=1, le=64, description="k of the k-NN around v_ext")
+    # 2 m (2026-12-24, h-plantime8, docs/benchmarks.md): the same plans on castle, town and
+    # school (every figure of the yardstick), 0.87 / 0.92 / 0.93x their planning CPU
     safe_check_coarse_spacing_m: float | None = Field(
-        None, gt=0, description="safe-move checks first sample each segment this far apart at "
-        "its own speed bound, and only the segments that fail get the fine 0.5 m test "
-        "(planner.search.safety; every accepted segment keeps a valid clearance and "
-        "separation bound; None: the fine test only)")
+        2.0, gt=0, description="safe-move checks first sample each segment this far apart at "
+        "its own speed bound and accept it only where the fine 0.5 m test provably would; the "
+        "others get the fine test (planner.search.safety: the fine test's decisions where the "
+        "clearance is 1-Lipschitz; None: the fine test only)")
     level_tangent: bool = Field(
         True, description="v_ext along the horizontal part of the end tangent "
         "(planner.search.hybrid_astar)")

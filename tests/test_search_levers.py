@@ -85,9 +85,11 @@ def test_the_speed_bound_is_never_below_the_sampled_speed() -> None:
 
 
 def test_the_coarse_first_check_accepts_what_the_fine_one_does_and_only_safe_moves() -> None:
-    fine = SafetyChecker(_clearance, 0.0, PARAMS)
+    fine = SafetyChecker(_clearance, 0.0, PARAMS.model_copy(update={
+        "search": PARAMS.search.model_copy(update={"safe_check_coarse_spacing_m": None})}))
     coarse = SafetyChecker(_clearance, 0.0, PARAMS, coarse_spacing_m=2.0)
     assert fine.coarse_spacing_m is None
+    assert PARAMS.search.safe_check_coarse_spacing_m == 2.0  # the default
     # another vehicle crossing the scene, so that separation decides some of the moves
     other_co, other_T, _ = fit_segments(
         np.array([[-30.0, 0.0, 12.0]]), np.zeros((1, 3)), np.zeros((1, 3)),

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from planner.alloc.allocation import (
+        STALL_FTOL,
         allocate,
         decode,
         encode,
@@ -21,6 +22,7 @@ if TYPE_CHECKING:
     )
 
 __all__ = [
+    "STALL_FTOL",
     "allocate",
     "decode",
     "encode",
@@ -31,6 +33,7 @@ __all__ = [
 ]
 
 _LAZY = {
+    "STALL_FTOL": "planner.alloc.allocation",
     "allocate": "planner.alloc.allocation",
     "decode": "planner.alloc.allocation",
     "encode": "planner.alloc.allocation",

@@ -261,7 +261,7 @@ class SearchParams(_Model):
         0.5, gt=0.05, le=1.0, description="yaw change allowed between captures / (rate * dt)")
     neighbours_k: int = Field(10, ge=1, le=64, description="k of the k-NN around v_ext")
     # 2 m (2026-12-24, h-plantime8, docs/benchmarks.md): the same plans on castle, town and
-    # school (every figure of the yardstick), 0.87 / 0.92 / 0.93x their planning CPU
+    # school (byte-identical on castle and town); the checks replayed 0.87x, 2-3 % of a plan
     safe_check_coarse_spacing_m: float | None = Field(
         2.0, gt=0, description="safe-move checks first sample each segment this far apart at "
         "its own speed bound and accept it only where the fine 0.5 m test provably would; the "

@@ -58,6 +58,13 @@ class SearchParams(_Model):
     yaw_rate_fraction: float = Field(
         0.5, gt=0.05, le=1.0, description="yaw change allowed between captures / (rate * dt)")
     neighbours_k: int = Field(10, ge=1, le=64, description="k of the k-NN around v_ext")
+    # 2 m (2026-12-24, h-plantime8, docs/benchmarks.md): the same plans on castle, town and
+    # school (byte-identical on castle and town); the checks replayed 0.87x, 2-3 % of a plan
+    safe_check_coarse_spacing_m: float | None = Field(
+        2.0, gt=0, description="safe-move checks first sample each segment this far apart at "
+        "its own speed bound and accept it only where the fine 0.5 m test provably would; the "
+        "others get the fine test (planner.search.safety: the fine test's decisions where the "
+        "clearance is 1-Lipschitz; None: the fine test only)")
     level_tangent: bool = Field(
         True, description="v_ext along the horizontal part of the end tangent "
         "(planner.search.hybrid_astar)")
@@ -118,6 +125,11 @@ class SearchParams(_Model):
     capture_min_gain: float = Field(
         0.25, ge=0, description="a capture (viewpoint or mid-segment) needs a marginal gain "
         ">= this * c_ref (planner.recon.capture_gain)")
+    gain_stride: int = Field(
+        1, ge=1, le=16, description="the search's marginal gains (search_by_gain) estimated on "
+        "every gain_stride-th surface point, each counted gain_stride times "
+        "(planner.recon.strided_query; commits, photos' gains, the stop test and the pruning "
+        "use every point); 1: every point, the exact query")
     search_by_gain: bool = Field(
         True, description="the search scores viewpoints by their marginal gain "
         "(planner.recon.capture_gain, with capture_gain_cap_h) instead of eq. 15's c (False)")

@@ -5,7 +5,8 @@ latency during a 1000-command burst) are in bench/bench_daemon.py, not asserted 
 - junk (deep nesting, wrong types, oversize) is refused as malformed, no traceback in the log;
 - an expired or far-future command is refused and changes nothing;
 - a burst gets every query answered: per-client rate limit, out-of-state refused on arrival,
-  "busy" from a full queue;
+  "busy" from a full queue (when the burst outruns the loop; the bound itself is
+  tests/test_command_gate.py's);
 - in flight: a pause sent in the middle of a junk burst is honoured; a resume must name the
   pause it answers; one naming an older pause (sent before a safety pause) cannot lift it;
   no link-loss event from the bursts.
@@ -141,13 +142,17 @@ def test_resume_names_its_pause_and_safety_verbs_win_a_burst(tmp_path: Path) -> 
         assert st["state"] == "PAUSED" and st["pause_id"] == pid0 + 1, st
         assert "operator" in str(st["pause_reason"])
 
-        # stale resumes from many ids while paused: they fit the state, so they queue; the
-        # queue of two says "busy" to the rest; none lifts the pause
+        # stale resumes from many ids while paused: they fit the state, so they queue; a full
+        # queue of two says "busy", the others are refused as stale; none lifts the pause.
+        # Whether the queue fills depends on how fast the burst arrives against the daemon's
+        # loop (on a loaded machine the loop may drain it as fast: CI saw 150 "refused"), so
+        # the queue's bound is checked deterministically in tests/test_command_gate.py and
+        # here every answer must be one of the two
         b = Burst(c)
         for k in range(150):
             b.send("resume", json.dumps({"pause_id": pid0}).encode(), f"stale-{k}")
         kinds = b.wait_all()
-        assert "busy" in kinds and "refused" in kinds and "ok" not in kinds, kinds
+        assert "refused" in kinds and set(kinds) <= {"busy", "refused"}, kinds
         assert c.status()["state"] == "PAUSED"
 
         # resume must name the pause it answers

@@ -52,6 +52,7 @@ if TYPE_CHECKING:
         STREAMS,
         WAKES,
         Listener,
+        ReadThrough,
         VehicleTelemetry,
     )
     from fleet.link.vehicle import Vehicle, mavsdk_link
@@ -77,6 +78,7 @@ __all__ = [
     "Listener",
     "PackedSetpoint",
     "PoseHistory",
+    "ReadThrough",
     "SetpointSender",
     "Vehicle",
     "VehicleConfig",
@@ -120,6 +122,7 @@ _LAZY = {
     "Listener": "fleet.link.telemetry",
     "PackedSetpoint": "fleet.link.offboard_direct",
     "PoseHistory": "fleet.link.pose_history",
+    "ReadThrough": "fleet.link.telemetry",
     "SetpointSender": "fleet.link.setpoint_send",
     "Vehicle": "fleet.link.vehicle",
     "VehicleConfig": "fleet.link.config",

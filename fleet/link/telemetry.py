@@ -23,7 +23,7 @@ import math
 import time
 from collections import deque
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Generic, TypeVar, overload
 
 import numpy as np
 from mavsdk.plugins.telemetry import FlightMode, LandedState
@@ -46,6 +46,31 @@ DISCRETE = frozenset({"flight_mode", "armed", "landed_state", "status_text", "in
 WAKES = DISCRETE | {"position_velocity_ned", "health", "home"}
 Listener = Callable[[str, str, Any], None]  # (vehicle_id, stream, value), on the event loop
 STATUS_TEXT_KEEP = 64
+T = TypeVar("T")
+
+
+class ReadThrough(Generic[T]):
+    """A read-only attribute of a link that is its ``telemetry``'s attribute of the same name:
+    how ``Vehicle`` and the in-process link both give ``VehicleLink``'s telemetry snapshot
+    (``flight_mode``, ``armed``, ...) while ``VehicleTelemetry`` holds it. Declared as
+    ``flight_mode = ReadThrough[str]()`` in a class whose instances have ``telemetry``."""
+
+    name = ""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    @overload
+    def __get__(self, obj: None, owner: type | None = None) -> ReadThrough[T]: ...
+
+    @overload
+    def __get__(self, obj: object, owner: type | None = None) -> T: ...
+
+    def __get__(self, obj: object | None, owner: type | None = None) -> ReadThrough[T] | T:
+        if obj is None:
+            return self
+        value: T = getattr(obj.telemetry, self.name)  # type: ignore[attr-defined]
+        return value
 
 
 class VehicleTelemetry:

@@ -66,7 +66,7 @@ from fleet.link.mavsdk_runtime import (
 )
 from fleet.link.protocol import CameraLink
 from fleet.link.setpoint_send import SetpointSender
-from fleet.link.telemetry import STREAMS, VehicleTelemetry
+from fleet.link.telemetry import STREAMS, ReadThrough, VehicleTelemetry
 from fleet.params import FlightTolerances
 from fleet.stream.time_source import TimeSource
 from planner.frames import VehicleFrame
@@ -345,51 +345,19 @@ class Vehicle:
                 results.append(f"{what}: {err}")
         return "; ".join(results)
 
-    # --- the telemetry snapshot of ``VehicleLink``: ``telemetry``'s properties, read through --
-    @property
-    def frame(self) -> VehicleFrame | None:
-        """Plan ENU <-> vehicle NED (``telemetry.frame``), set by ``read_origin``."""
-        return self.telemetry.frame
-
-    @property
-    def flight_mode(self) -> str:
-        return self.telemetry.flight_mode
-
-    @property
-    def armed(self) -> bool:
-        return self.telemetry.armed
-
-    @property
-    def in_air(self) -> bool:
-        return self.telemetry.in_air
-
-    @property
-    def landed_state(self) -> str:
-        return self.telemetry.landed_state
-
-    @property
-    def battery_pct(self) -> float:
-        return self.telemetry.battery_pct
-
-    @property
-    def gps_ok(self) -> bool:
-        return self.telemetry.gps_ok
-
-    @property
-    def yaw_rad(self) -> float:
-        return self.telemetry.yaw_rad
-
-    @property
-    def link_ok(self) -> bool:
-        return self.telemetry.link_ok
-
-    @property
-    def link_age_s(self) -> float:
-        return self.telemetry.link_age_s
-
-    @property
-    def failsafe_active(self) -> bool | None:
-        return self.telemetry.failsafe_active
+    # --- the telemetry snapshot of ``VehicleLink``: ``telemetry``'s attributes, read through
+    # (``frame``: plan ENU <-> vehicle NED, set by ``read_origin``)
+    frame = ReadThrough[VehicleFrame | None]()
+    flight_mode = ReadThrough[str]()
+    armed = ReadThrough[bool]()
+    in_air = ReadThrough[bool]()
+    landed_state = ReadThrough[str]()
+    battery_pct = ReadThrough[float]()
+    gps_ok = ReadThrough[bool]()
+    yaw_rad = ReadThrough[float]()
+    link_ok = ReadThrough[bool]()
+    link_age_s = ReadThrough[float]()
+    failsafe_active = ReadThrough[bool | None]()
 
 
 def mavsdk_link(config: VehicleConfig, tol: FlightTolerances, time_source: TimeSource) -> Vehicle:

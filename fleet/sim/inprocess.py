@@ -36,7 +36,7 @@ import numpy as np
 from fleet.errors import CommandFailed, ConnectionFailed, FleetError
 from fleet.link.config import VehicleConfig
 from fleet.link.protocol import CameraLink, LinkFactory
-from fleet.link.telemetry import VehicleTelemetry
+from fleet.link.telemetry import ReadThrough, VehicleTelemetry
 from fleet.params import FlightTolerances
 from fleet.sim import dynamics, px4
 from fleet.sim.autopilot import ACCEPTED
@@ -309,50 +309,18 @@ class InProcessLink:
         return "offboard stop ok; hold ok" if result == ACCEPTED else \
             f"hold: {RESULT_NAMES.get(result, str(result))}"
 
-    # --- the telemetry snapshot of ``VehicleLink``: ``telemetry``'s properties, read through --
-    @property
-    def frame(self) -> VehicleFrame | None:
-        return self.telemetry.frame
-
-    @property
-    def flight_mode(self) -> str:
-        return self.telemetry.flight_mode
-
-    @property
-    def armed(self) -> bool:
-        return self.telemetry.armed
-
-    @property
-    def in_air(self) -> bool:
-        return self.telemetry.in_air
-
-    @property
-    def landed_state(self) -> str:
-        return self.telemetry.landed_state
-
-    @property
-    def battery_pct(self) -> float:
-        return self.telemetry.battery_pct
-
-    @property
-    def gps_ok(self) -> bool:
-        return self.telemetry.gps_ok
-
-    @property
-    def yaw_rad(self) -> float:
-        return self.telemetry.yaw_rad
-
-    @property
-    def link_ok(self) -> bool:
-        return self.telemetry.link_ok
-
-    @property
-    def link_age_s(self) -> float:
-        return self.telemetry.link_age_s
-
-    @property
-    def failsafe_active(self) -> bool | None:
-        return self.telemetry.failsafe_active
+    # --- the telemetry snapshot of ``VehicleLink``: ``telemetry``'s attributes, read through
+    frame = ReadThrough[VehicleFrame | None]()
+    flight_mode = ReadThrough[str]()
+    armed = ReadThrough[bool]()
+    in_air = ReadThrough[bool]()
+    landed_state = ReadThrough[str]()
+    battery_pct = ReadThrough[float]()
+    gps_ok = ReadThrough[bool]()
+    yaw_rad = ReadThrough[float]()
+    link_ok = ReadThrough[bool]()
+    link_age_s = ReadThrough[float]()
+    failsafe_active = ReadThrough[bool | None]()
 
 
 def links_for(fleet: InProcessFleet) -> LinkFactory:

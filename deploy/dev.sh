@@ -29,7 +29,7 @@ case "$cmd" in
     # flights and daemon runs mostly wait on real time: test files run in parallel workers
     # (one file per worker at a time, so a file's fixtures and PX4 instances stay its own;
     # tests/conftest.py: the files whose tests are independent flights are spread by test)
-    exec "$venv/bin/pytest" -n "${RECONFLEET_TEST_WORKERS:-5}" --dist loadgroup "$@"
+    exec "$venv/bin/pytest" -n "${RECONFLEET_TEST_WORKERS:-4}" --dist loadgroup "$@"
     ;;
   faces) exec "$venv/bin/python" "$root/deploy/faces.py" "$root" "$@" ;;
   *) exec "$venv/bin/reconfleet" "$cmd" "$@" ;;

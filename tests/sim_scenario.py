@@ -5,7 +5,10 @@ real PX4.
 
 Times are seconds of the autopilot's own clock (the latest ``time_boot_ms`` it sent, 50 Hz), so
 that neither a simulation speed factor nor a loaded machine changes them, relative to the
-command that starts the phase; altitudes are metres above home (GLOBAL_POSITION_INT).
+command that starts the phase; altitudes are metres above home (GLOBAL_POSITION_INT). What the
+ground sends is timed by the autopilot's answer to it (``ActedAt``), not by the latest time the
+ground had read when it sent it: a ground behind on reading (a loaded machine) would add its
+backlog to every duration measured from a command.
 """
 
 from __future__ import annotations
@@ -28,6 +31,8 @@ PREARM_BIT = 0x10000000
 TAKEOFF_MAIN_SUB = (4, 2)
 LOITER_MAIN_SUB = (4, 3)
 LAND_MAIN_SUB = (4, 6)
+#: read right behind a setpoint: the autopilot's answer times the setpoint (``ActedAt``)
+PROBE_PARAM = "MIS_TAKEOFF_ALT"
 
 
 def main_sub(custom_mode: int) -> tuple[int, int]:
@@ -59,6 +64,45 @@ class Record:
 
     def names(self, events: list[tuple[float, str]]) -> list[str]:
         return [n for _, n in events]
+
+
+class ActedAt:
+    """When the autopilot acted on what the ground sent, on the autopilot's clock: the
+    ``time_boot_ms`` of the first ATTITUDE that follows the answer to it (a COMMAND_ACK, a
+    PARAM_VALUE) in the autopilot's stream. The stream's order does not change with how late
+    the ground reads it; the latest time the ground has read when it sends does (by its receive
+    backlog: seconds on a loaded machine)."""
+
+    def __init__(self) -> None:
+        self.times_s: dict[object, float] = {}
+        self._answered: list[object] = []
+
+    def answered(self, key: object) -> None:
+        """The answer for ``key`` (e.g. ``("ack", 22)``) was read; the first only counts."""
+        if key not in self.times_s and key not in self._answered:
+            self._answered.append(key)
+
+    def attitude(self, t_s: float) -> None:
+        """An ATTITUDE of the autopilot at ``t_s`` was read."""
+        for key in self._answered:
+            self.times_s[key] = t_s
+        self._answered.clear()
+
+    def at(self, key: object) -> float:
+        if key not in self.times_s:
+            raise TimeoutError(f"no answer (and ATTITUDE after it) to {key}")
+        return self.times_s[key]
+
+    def forget(self, key: object) -> None:
+        """Time the next answer for ``key`` (the same command sent again)."""
+        self.times_s.pop(key, None)
+        if key in self._answered:
+            self._answered.remove(key)
+
+
+def since(events: list[tuple[float, str]], t0_s: float) -> list[tuple[float, str]]:
+    """``events`` stamped in autopilot time, relative to ``t0_s``."""
+    return [(t - t0_s, n) for t, n in events]
 
 
 class Gcs:
@@ -117,7 +161,7 @@ def fly_takeoff_land(port: int, takeoff_alt_m: float, timeout_s: float = 120.0,
     Raises TimeoutError naming the step that did not come.
     """
     rec = Record()
-
+    acted = ActedAt()
     boot_ms = [0]
 
     def clock() -> float:
@@ -126,12 +170,11 @@ def fly_takeoff_land(port: int, takeoff_alt_m: float, timeout_s: float = 120.0,
     with Gcs(port, 1.0 / speed) as g:
         end = time.monotonic() + timeout_s
         first_hb: float | None = None
-        t_trace = [0.0]
         state: dict[str, Any] = {"mode": None, "armed": False, "landed": 0, "alt": 0.0,
                                  "prearm": False}
 
-        def pump(until: Any, what: str, events: list[tuple[float, str]] | None = None,
-                 t0: float = 0.0) -> None:
+        def pump(until: Any, what: str, events: list[tuple[float, str]] | None = None) -> None:
+            """Read until ``until()``; ``events``: record the phase's events (autopilot time)."""
             nonlocal first_hb
             while not until():
                 if time.monotonic() > end:
@@ -144,6 +187,7 @@ def fly_takeoff_land(port: int, takeoff_alt_m: float, timeout_s: float = 120.0,
                     continue  # not the autopilot (its camera and gimbal have their own)
                 if typ == "ATTITUDE":
                     boot_ms[0] = max(boot_ms[0], msg.time_boot_ms)
+                    acted.attitude(clock())
                 if boot_ms[0] == 0:
                     continue  # no autopilot time yet
                 now = clock()
@@ -155,28 +199,29 @@ def fly_takeoff_land(port: int, takeoff_alt_m: float, timeout_s: float = 120.0,
                     ms = main_sub(msg.custom_mode)
                     armed = bool(msg.base_mode & 0x80)
                     if events is not None and ms != state["mode"]:
-                        events.append((now - t0, f"mode {ms[0]}/{ms[1]}"))
+                        events.append((now, f"mode {ms[0]}/{ms[1]}"))
                     if events is not None and armed != state["armed"]:
-                        events.append((now - t0, "armed" if armed else "disarmed"))
+                        events.append((now, "armed" if armed else "disarmed"))
                     state["mode"], state["armed"] = ms, armed
                 elif typ == "EXTENDED_SYS_STATE":
                     if msg.landed_state != state["landed"]:
                         rec.landed_states.append(msg.landed_state)
                         if events is not None:
-                            events.append((now - t0, f"landed_state {msg.landed_state}"))
+                            events.append((now, f"landed_state {msg.landed_state}"))
                     state["landed"] = msg.landed_state
                 elif typ == "SYS_STATUS":
                     state["prearm"] = bool(msg.onboard_control_sensors_health & PREARM_BIT)
                 elif typ == "GLOBAL_POSITION_INT":
                     state["alt"] = msg.relative_alt / 1000.0
                     if events is not None and len(rec.trace) < 100000:
-                        rec.trace.append((now - t_trace[0], state["alt"]))
+                        rec.trace.append((now, state["alt"]))
                     if events is not None:
                         for mark in alt_marks_m:
                             if mark not in rec.alt_reached_s and state["alt"] >= mark - 0.1:
-                                rec.alt_reached_s[mark] = now - t0
+                                rec.alt_reached_s[mark] = now
                 elif typ == "COMMAND_ACK":
                     rec.acks[msg.command] = msg.result
+                    acted.answered(("ack", msg.command))
                 elif typ == "STATUSTEXT":
                     rec.statustexts.append(msg.text)
 
@@ -192,18 +237,19 @@ def fly_takeoff_land(port: int, takeoff_alt_m: float, timeout_s: float = 120.0,
         pump(lambda: clock() - t_param > 1.5, "the navigator's parameter update")
         g.command(400, 1)
         pump(lambda: state["armed"], "armed")
-        t0 = clock()
-        t_trace[0] = t0
-        rec.takeoff_events.append((0.0, "takeoff command"))
+        takeoff: list[tuple[float, str]] = []
         g.command(22)
         pump(lambda: state["mode"] == LOITER_MAIN_SUB and state["alt"] > takeoff_alt_m - 0.6
-             and state["landed"] == 2, "takeoff to LOITER at the altitude", rec.takeoff_events,
-             t0)
-        rec.alt_reached_s[takeoff_alt_m] = clock() - t0
-        t1 = clock()
-        rec.land_events.append((0.0, "land command"))
+             and state["landed"] == 2, "takeoff to LOITER at the altitude", takeoff)
+        t0 = acted.at(("ack", 22))  # the takeoff command's time: its ACK in the stream
+        rec.alt_reached_s[takeoff_alt_m] = clock()
+        rec.alt_reached_s = {m: t - t0 for m, t in rec.alt_reached_s.items()}
+        rec.takeoff_events = [(0.0, "takeoff command"), *since(takeoff, t0)]
+        land: list[tuple[float, str]] = []
         g.command(21)
-        pump(lambda: not state["armed"], "landed and disarmed", rec.land_events, t1)
+        pump(lambda: not state["armed"], "landed and disarmed", land)
+        rec.land_events = [(0.0, "land command"), *since(land, acted.at(("ack", 21)))]
+        rec.trace = [(t - t0, alt_m) for t, alt_m in rec.trace]
         t2 = clock()
         pump(lambda: clock() - t2 > 2.0 and state["mode"] is not None, "mode after disarm")
         rec.mode_after_disarm = state["mode"]
@@ -232,6 +278,7 @@ def fly_offboard_loss_land(port: int, timeout_s: float = 150.0,
     COM_OBL_RC_ACT); resume; LAND without setpoints; then try to arm in the mode it is left in,
     switch to Hold and arm again (then disarm)."""
     out = OffboardRecord()
+    acted = ActedAt()
     boot_ms = [0]
     st: dict[str, Any] = {"mode": None, "armed": False, "landed": 0, "prearm": False,
                           "status": -1, "z": 0.0, "ack": {}, "texts": []}
@@ -241,19 +288,20 @@ def fly_offboard_loss_land(port: int, timeout_s: float = 150.0,
 
     with Gcs(port, 1.0 / speed) as g:
         end = time.monotonic() + timeout_s
-        stream: dict[str, Any] = {"on": False, "next": 0.0, "last": math.nan}
+        stream: dict[str, Any] = {"on": False, "next": 0.0}
+
+        def send_setpoint() -> None:
+            stream["next"] = time.monotonic() + 0.05 / speed
+            with g._lock:
+                g.m.mav.set_position_target_local_ned_send(
+                    0, g.target, 1, 1, 0x0DF8, 0.0, 0.0, st["hold_z"], 0, 0, 0, 0, 0, 0, 0, 0)
 
         def pump(until: Any, what: str) -> None:
             while not until():
                 if time.monotonic() > end:
                     raise TimeoutError(f"{what} did not happen (state {st})")
                 if stream["on"] and time.monotonic() >= stream["next"]:
-                    stream["next"] = time.monotonic() + 0.05 / speed
-                    with g._lock:
-                        g.m.mav.set_position_target_local_ned_send(
-                            0, g.target, 1, 1, 0x0DF8, 0.0, 0.0, st["hold_z"], 0, 0, 0, 0, 0,
-                            0, 0, 0)
-                    stream["last"] = clock()
+                    send_setpoint()
                 msg = g.recv(0.02)
                 if msg is None or msg.get_srcSystem() in (0, 245) or \
                         msg.get_srcComponent() != 1:
@@ -261,6 +309,7 @@ def fly_offboard_loss_land(port: int, timeout_s: float = 150.0,
                 typ = msg.get_type()
                 if typ == "ATTITUDE":
                     boot_ms[0] = max(boot_ms[0], msg.time_boot_ms)
+                    acted.attitude(clock())
                 if boot_ms[0] == 0:
                     continue
                 if typ == "HEARTBEAT":
@@ -276,8 +325,22 @@ def fly_offboard_loss_land(port: int, timeout_s: float = 150.0,
                     st["z"] = msg.z
                 elif typ == "COMMAND_ACK":
                     st["ack"][msg.command] = msg.result
+                elif typ == "PARAM_VALUE":
+                    acted.answered(("param", msg.param_id))
                 elif typ == "STATUSTEXT":
                     st["texts"].append((clock(), msg.text.strip()))
+
+        def setpoint_at(stream_on: bool) -> float:
+            """Send a setpoint and a PARAM_REQUEST_READ right behind it, and leave the stream
+            ``stream_on``; the setpoint's autopilot time is that of the read's answer."""
+            probe = ("param", PROBE_PARAM)
+            acted.forget(probe)
+            send_setpoint()
+            with g._lock:
+                g.m.mav.param_request_read_send(g.target, 1, PROBE_PARAM.encode(), -1)
+            stream["on"] = stream_on
+            pump(lambda: probe in acted.times_s, f"the answer to reading {PROBE_PARAM}")
+            return acted.at(probe)
 
         def command(cmd: int, *p: float) -> int:
             st["ack"].pop(cmd, None)
@@ -317,7 +380,7 @@ def fly_offboard_loss_land(port: int, timeout_s: float = 150.0,
         pump(lambda: st["mode"] == (6, 0), "OFFBOARD")
         wait(1.0)
         stream["on"] = False
-        last = stream["last"]
+        last = setpoint_at(stream_on=False)  # the last setpoint
         pump(lambda: any(t > last and t_.startswith("Failsafe activated")
                          for t, t_ in st["texts"]), "the offboard-loss failsafe")
         out.loss_to_failsafe_s = min(t for t, t_ in st["texts"]
@@ -325,8 +388,7 @@ def fly_offboard_loss_land(port: int, timeout_s: float = 150.0,
         pump(lambda: st["mode"] != (6, 0), "the failsafe mode")
         out.failsafe_mode = st["mode"]
         wait(1.0)
-        stream["on"] = True
-        t_resume = clock()
+        t_resume = setpoint_at(stream_on=True)  # the first resumed setpoint
         pump(lambda: st["mode"] == (6, 0), "OFFBOARD after the resume")
         out.resume_to_offboard_s = clock() - t_resume
         wait(1.0)

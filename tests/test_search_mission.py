@@ -17,6 +17,10 @@ from planner.mission import min_clearance, min_separation_fleet, plan_mission, s
 from planner.params import PlannerParams
 from planner.yardstick import METRIC_KEYS, evaluate_plan
 
+#: a hang guard, not a bound: planning is CPU only (the TSP-baseline test: 298 s in a 5-worker
+#: suite at load ~20, against the default guard of 300 s)
+pytestmark = pytest.mark.timeout(900)
+
 
 def test_demo_plan_for_three_vehicles_is_valid():
     plan = demo_plan()

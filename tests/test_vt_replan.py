@@ -46,6 +46,11 @@ from fleet.stream import ClockState, Setpoint, TrackingCorrection, VirtualTime, 
 from planner.frames import VehicleFrame
 from planner.params import BatteryParams
 
+#: a hang guard, not a bound: these flights are CPU only (virtual time, the re-planner inline,
+#: 7-15 s of CPU each); in a 5-worker suite at load ~20 one took 300 s (the default guard) while
+#: 2 s of its 112 s of virtual time were left
+pytestmark = pytest.mark.timeout(900)
+
 IDS = ("uav1", "uav2", "uav3")
 T_LINK_DROP_S = 3.0  # mission time
 #: virtual seconds a re-plan takes (inline): well within the 4 s splice lead

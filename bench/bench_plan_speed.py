@@ -10,7 +10,10 @@ worker counts) can be compared byte for byte.
 ``--compare`` prints whether the two plans' trajectories and captures are identical (bytes), and
 otherwise the largest difference of any number in them. Wall time is reported beside the load
 (``os.getloadavg``), CPU time as ``time.process_time`` plus the CPU time of finished child
-processes (a worker pool's) from ``resource.getrusage(RUSAGE_CHILDREN)``.
+processes (a worker pool's) from ``resource.getrusage(RUSAGE_CHILDREN)``; ``main_cpu_s`` is the
+calling thread's own CPU time (``time.thread_time``): with ``search.gain_threads`` 2 the
+planning work is shared with a worker thread, and on an idle 2-core machine the wall time is
+at least this (the critical path), whatever the load when measured.
 """
 
 from __future__ import annotations
@@ -56,6 +59,7 @@ def plan_once(scene_name: str, n_uavs: int, assignments: list[str], out: str | N
     params = _set(PlannerParams(), assignments)
     scene = build_scene(scene_name)
     t0, c0, k0 = time.monotonic(), time.process_time(), _children_cpu_s()
+    m0 = time.thread_time()
     if profile:
         import cProfile
 
@@ -65,11 +69,13 @@ def plan_once(scene_name: str, n_uavs: int, assignments: list[str], out: str | N
     else:
         plan = plan_mission(scene, params, n_uavs, None, params.seed, None)
     wall = time.monotonic() - t0
+    main_cpu = time.thread_time() - m0
     cpu = time.process_time() - c0
     child = _children_cpu_s() - k0
     if out:
         Path(out).write_text(plan_to_json(plan))
     return {"scene": scene_name, "wall_s": round(wall, 2), "cpu_s": round(cpu, 2),
+            "main_cpu_s": round(main_cpu, 2),
             "children_cpu_s": round(child, 2), "load": os.getloadavg()[0],
             "photos": sum(len(v.captures) for v in plan.vehicles),
             "rounds": plan.metrics.get("rounds"), "set": assignments}

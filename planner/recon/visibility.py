@@ -32,6 +32,7 @@ segment/triangle test against every triangle); the tests compare the two.
 from __future__ import annotations
 
 import logging
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Protocol
@@ -119,6 +120,8 @@ class Visibility:
         # every set ray-cast so far, by the exact bytes of its position (``_remembered``)
         self._exact: dict[bytes, Int32Array] = {}
         self._exact_indices = 0
+        # the caches are shared by the search's worker thread (planner.search.gain_ahead)
+        self._lock = threading.Lock()
         self.store_max_indices = int(store_max_indices)
         self._pairs = VisiblePairs(self.points, self.normals, self.targets, self.d_max_m,
                                    self.cos_min, occ, grid_subdivision, ray_batch, workers)
@@ -198,17 +201,22 @@ class Visibility:
         """The cached direction-independent ``VisibleSet`` of a position (3,) metres ENU."""
         p = _position(pos)
         key = self._key(p)
-        hit = self._lru.get(key)
-        if hit is not None:
-            self._lru.move_to_end(key)
-            return hit
-        return self._store(p, key, self._compute_indices(p))
+        with self._lock:
+            hit = self._lru.get(key)
+            if hit is not None:
+                self._lru.move_to_end(key)
+                return hit
+            return self._store(p, key, self._compute_indices(p))
 
     def prefetch(self, positions: ArrayLike) -> int:
         """Cache the ``view_set`` of many positions ((m, 3) metres ENU) at once: those neither
         cached nor precomputed are ray-cast in one batch (``_visible_pairs``), the same sets as
         one ``view_set`` call each (tested), for a fraction of the per-call overhead. Returns
         how many were computed. At most ``cache_size`` positions are kept."""
+        with self._lock:
+            return self._prefetch(positions)
+
+    def _prefetch(self, positions: ArrayLike) -> int:
         pts = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
         keys = np.round(pts * 1000.0).astype(np.int64).tolist()  # as ``_key``, at once
         todo: dict[tuple[int, int, int], int] = {}

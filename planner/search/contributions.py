@@ -67,6 +67,16 @@ class ContributionCache:
         hit = self._c_cache.get(cand)
         if hit is not None:
             return hit[0]
+        c, idx = self.compute(cand)
+        self._c_cache[cand] = (c, idx)
+        self.n_queries += 1
+        return c
+
+    def compute(self, cand: int) -> tuple[FloatArray, IntArray | None]:
+        """The contributions of candidate ``cand`` (k,) and the sample indices it sees (None:
+        the source has no ``visibility``), from the ReconState, without the cache: it reads
+        the state and the visibility only (``planner.search.gain_ahead`` calls it in a thread
+        while the state is held fixed)."""
         cap = self.sp.capture_gain_cap_h if self.sp.search_by_gain else None
         if cap is None:
             q = self.recon.query(self.cands[cand])
@@ -77,9 +87,26 @@ class ContributionCache:
         c = np.asarray(q[0], dtype=np.float64)
         vis = getattr(self.recon, "visibility", None)
         idx = None if vis is None else vis.view_set(self.cands[cand]).indices
-        self._c_cache[cand] = (c, idx)
-        self.n_queries += 1
-        return c
+        return c, idx
+
+    def uncached(self, cands: IntArray) -> list[int]:
+        """The candidates of ``cands`` (in order, each once) whose contribution is not cached."""
+        return list(dict.fromkeys(int(c) for c in cands if int(c) not in self._c_cache))
+
+    def prefetch_positions(self, cands: list[int]) -> None:
+        """Ray-cast the visibility of these candidates in one batch (as ``prefetch``, whether
+        their contribution is cached or not)."""
+        vis = getattr(self.recon, "visibility", None)
+        if len(cands) > 1 and vis is not None and hasattr(vis, "prefetch"):
+            vis.prefetch(self.cands[cands])
+
+    def store(self, results: list[tuple[int, FloatArray, IntArray | None]]) -> None:
+        """Cache what ``compute`` returned (the values ``contributions`` computes; an
+        entry cached meanwhile is kept)."""
+        for cand, c, idx in results:
+            if cand not in self._c_cache:
+                self._c_cache[cand] = (c, idx)
+                self.n_queries += 1
 
     def prefetch(self, cands: IntArray) -> None:
         """Ray-cast the visibility of the candidates whose contribution is not cached in one

@@ -88,6 +88,7 @@ from scipy.spatial import cKDTree
 from planner.arrays import FloatArray, IntArray, row_norms
 from planner.params import PlannerParams, SearchParams
 from planner.search.contributions import ContributionCache
+from planner.search.gain_ahead import GainsAhead
 from planner.search.kernels import (
     Keepout,
     Timeline,
@@ -146,6 +147,7 @@ class PathSearch:
         # the contribution cache holds the ReconState and the search parameters: ``recon`` and
         # ``sp`` below are its (a caller that swaps either swaps them for the cache too)
         self.gains = ContributionCache(self.cands, recon, self.dir_yaw, params)
+        self.ahead = GainsAhead(self.gains)
         self.d_ext = float(d_ext_m)
         self.r_neib = float(r_neib_m)
         self.c_ref = float(c_ref) if c_ref > 0 else 1.0
@@ -312,6 +314,7 @@ class PathSearch:
             transit = len(idx) == 0
             if transit:
                 if d_task3 < 1e-6:
+                    self.ahead.collect()
                     return
                 if transit_tried:  # the direct leg does not depend on the try: unsafe again
                     continue
@@ -319,12 +322,14 @@ class PathSearch:
                 targets = (pos + to_task3 / d_task3 * min(d_task3, 2 * self.d_ext))[None, :]
             else:
                 targets = self.cands[idx]
+                self.ahead.submit(idx)  # their contributions beside the check (gain_ahead)
             coeffs, T, v1, sel = self._safe_moves(pos, vel, targets, nodes.t_end[nid], others,
                                                   keepouts)
             if len(sel):
                 break
             if not transit:
                 log.debug("all %d neighbours unsafe at node %d", len(targets), nid)
+        self.ahead.collect()
         if len(sel) == 0:
             return
         e_seg = geometric_energy(coeffs[sel], T[sel])

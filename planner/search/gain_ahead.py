@@ -1,0 +1,99 @@
+"""The neighbours' contributions computed in a thread while the search checks their moves
+(``SearchParams.gain_threads``; planner.search.hybrid_astar).
+
+An expansion of the hybrid-A* search finds up to ``neighbours_k`` candidates, checks the moves to
+them (``_safe_moves``: time fits, clearance and separation) and then asks the ReconState for the
+contributions of the safe ones (a ray cast of their visibility and the pair terms of eq. 1-4,
+``ContributionCache.compute``). The two do not depend on each other: the state is held fixed
+during a search (the planner commits a search's views after it), and a candidate's contribution
+is a function of that state and the candidate only. So with ``gain_threads`` 2 the
+contributions of every neighbour not cached yet are computed in a worker thread while the
+calling thread checks the moves, and cached when both are done: numpy's loops and embree's
+ray casts release the GIL, so the two cores of a machine share an expansion's work. Every
+value is the one the serial search computes (``ContributionCache.compute`` is what
+``contributions`` calls, and a visibility set is the same from a batch or alone), so the plan
+is the same (tested: ``tests/test_plan_identical.py``); the cost is the contributions of the
+neighbours whose moves turn out unsafe, computed for nothing (they stay cached, exactly as if
+computed later: ``ContributionCache.invalidate`` drops them on the same rule).
+
+The worker first ray-casts the batch's visibility (one ``Visibility.prefetch``), then computes
+the candidates one by one; once the calling thread has checked the moves it takes the
+candidates left over from the same list (``collect``), so neither thread waits while the other
+works. A candidate's result goes to its own slot, so which thread computed it does not matter.
+``ReconState.query`` only reads the state, and ``Visibility`` locks its caches. The calling
+thread must not change the ReconState while a task runs: ``collect`` is called before the
+search's results are used.
+"""
+
+from __future__ import annotations
+
+import itertools
+import threading
+from concurrent.futures import Future, ThreadPoolExecutor
+
+from planner.arrays import FloatArray, IntArray
+from planner.search.contributions import ContributionCache
+
+Result = tuple[int, FloatArray, IntArray | None]
+
+
+class _Batch:
+    """The candidates of one submission, the next one to take, and a slot per result."""
+
+    def __init__(self, cands: list[int]) -> None:
+        self.cands = cands
+        self.out: list[Result | None] = [None] * len(cands)
+        self.next = itertools.count()  # next() is atomic under the GIL: each index once
+        self.ray_cast = threading.Event()
+
+
+class GainsAhead:
+    """Contributions of a batch of candidates in one worker thread (see the module docstring).
+    ``gains.sp.gain_threads`` < 2: ``submit`` computes nothing ahead (the serial search)."""
+
+    def __init__(self, gains: ContributionCache) -> None:
+        self.gains = gains
+        self._pool: ThreadPoolExecutor | None = None
+        self._pending: list[tuple[_Batch, Future[None]]] = []
+
+    @property
+    def on(self) -> bool:
+        return self.gains.sp.gain_threads >= 2
+
+    def submit(self, cands: IntArray) -> None:
+        """Start computing the contributions of those of ``cands`` not cached (after the
+        batches already submitted: one worker)."""
+        if not self.on:
+            return
+        todo = self.gains.uncached(cands)
+        if not todo:
+            return
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="search-gains")
+        batch = _Batch(todo)
+        self._pending.append((batch, self._pool.submit(self._run, batch)))
+
+    def _run(self, batch: _Batch) -> None:
+        try:
+            self.gains.prefetch_positions(batch.cands)
+        finally:
+            batch.ray_cast.set()
+        self._take(batch)
+
+    def _take(self, batch: _Batch) -> None:
+        """Compute the batch's candidates not taken yet, one at a time."""
+        for i in batch.next:
+            if i >= len(batch.cands):
+                return
+            c = batch.cands[i]
+            batch.out[i] = (c, *self.gains.compute(c))
+
+    def collect(self) -> None:
+        """Help with, then wait for, every submitted batch and cache its results (re-raises a
+        task's error)."""
+        pending, self._pending = self._pending, []
+        for batch, f in pending:
+            batch.ray_cast.wait()
+            self._take(batch)
+            f.result()
+            self.gains.store([r for r in batch.out if r is not None])

@@ -24,8 +24,7 @@ from scene_helpers import box_scene
 import planner.mission.prep as mission_prep
 from planner.params import PlannerParams
 from planner.recon import Visibility
-from planner.search.contributions import ContributionCache
-from planner.search.gain_ahead import GainsAhead
+from planner.search import ContributionCache, GainsAhead
 
 
 def _params(threads: int) -> PlannerParams:

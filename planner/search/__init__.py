@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from planner.search.boxes import reference_segment_boxes, segment_boxes, speed_bounds
     from planner.search.contributions import ContributionCache
+    from planner.search.gain_ahead import GainsAhead
     from planner.search.hybrid_astar import TARGET_CLEARANCE_MARGIN_M, PathSearch
     from planner.search.kernels import (
         Keepout,
@@ -56,6 +57,7 @@ __all__ = [
     "ClearanceFn",
     "ContributionCache",
     "ContributionSource",
+    "GainsAhead",
     "Keepout",
     "PathSearch",
     "SafetyChecker",
@@ -91,6 +93,7 @@ _LAZY = {
     "ClearanceFn": "planner.search.search_types",
     "ContributionCache": "planner.search.contributions",
     "ContributionSource": "planner.search.search_types",
+    "GainsAhead": "planner.search.gain_ahead",
     "Keepout": "planner.search.kernels",
     "PathSearch": "planner.search.hybrid_astar",
     "SafetyChecker": "planner.search.safety",

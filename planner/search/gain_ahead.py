@@ -34,7 +34,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from planner.arrays import FloatArray, IntArray
 from planner.search.contributions import ContributionCache
 
-Result = tuple[int, FloatArray, IntArray | None]
+_Result = tuple[int, FloatArray, IntArray | None]
 
 
 class _Batch:
@@ -42,7 +42,7 @@ class _Batch:
 
     def __init__(self, cands: list[int]) -> None:
         self.cands = cands
-        self.out: list[Result | None] = [None] * len(cands)
+        self.out: list[_Result | None] = [None] * len(cands)
         self.next = itertools.count()  # next() is atomic under the GIL: each index once
         self.ray_cast = threading.Event()
 

@@ -3,7 +3,7 @@ its simple twin:
 
 - ``Visibility`` remembers every set it ray-cast by the exact position: a position its LRU has
   evicted is not ray-cast again, and gets the set a store-less ``Visibility`` computes;
-- ``scalar_camera_basis`` (remembered) is ``camera_basis``;
+- ``scalar_camera_basis`` (remembered, written out for one direction) is ``camera_basis``;
 - ``row_norms`` and the search's ``_norm`` are ``np.linalg.norm``, ``Visibility._key`` is the
   millimetre rounding with numpy, bit for bit;
 - ``Visibility`` with 2 worker threads gives the pairs of 1 (``SearchParams.workers``), and a
@@ -53,7 +53,8 @@ def test_an_evicted_set_comes_back_identical_without_a_new_ray_cast() -> None:
 
 def test_the_remembered_camera_basis_is_the_computed_one() -> None:
     rng = np.random.default_rng(3)
-    for yaw, pitch in rng.uniform(-3.5, 3.5, (20, 2)):
+    special = [(0.0, 0.0), (np.pi / 2, -np.pi / 2), (-np.pi, 0.3), (2 * np.pi, -1.5707963)]
+    for yaw, pitch in [*rng.uniform(-7.0, 7.0, (500, 2)), *special]:
         for _ in range(2):  # computed, then remembered
             for a, b in zip(scalar_camera_basis(float(yaw), float(pitch)),
                             camera_basis(float(yaw), float(pitch)), strict=True):

@@ -63,7 +63,17 @@ def camera_basis(yaw_rad: ArrayLike, pitch_rad: ArrayLike) -> tuple[FloatArray, 
 def scalar_camera_basis(yaw_rad: float, pitch_rad: float) -> tuple[FloatArray, ...]:
     """``camera_basis`` of one (yaw, pitch), remembered (the same arrays, read-only): a plan asks
     for the few headings of its yaw rows and pitch set thousands of times."""
-    out = camera_basis(yaw_rad, pitch_rad)
+    # ``camera_basis`` written out for one direction: the same numpy sin / cos of the same
+    # float64 values, and np.cross's products and differences in float64 (no fused operation
+    # either way), so the same bits at a tenth of the cost (tested against camera_basis)
+    y, p = np.float64(yaw_rad), np.float64(pitch_rad)
+    cp = float(np.cos(p))
+    f0, f1, f2 = cp * float(np.sin(y)), cp * float(np.cos(y)), float(np.sin(p))
+    yr = y + math.pi / 2
+    c0 = float(np.cos(np.float64(0.0)))
+    r0, r1, r2 = c0 * float(np.sin(yr)), c0 * float(np.cos(yr)), float(np.sin(np.float64(0.0)))
+    out = (np.array([f0, f1, f2]), np.array([r0, r1, r2]),
+           np.array([r1 * f2 - r2 * f1, r2 * f0 - r0 * f2, r0 * f1 - r1 * f0]))
     for v in out:
         v.setflags(write=False)
     return out

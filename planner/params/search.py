@@ -130,10 +130,14 @@ class SearchParams(_Model):
         "every gain_stride-th surface point, each counted gain_stride times "
         "(planner.recon.strided_query; commits, photos' gains, the stop test and the pruning "
         "use every point); 1: every point, the exact query")
+    # 2 by default: the plan is the same (tested; byte-identical on castle, town and school)
+    # and the calling thread's CPU time, the critical path on an idle 2-core machine, fell to
+    # 0.66-0.86x for about the same total CPU (docs/benchmarks.md, h-plan9)
     gain_threads: int = Field(
-        1, ge=1, le=2, description="2: the neighbours' contributions of an expansion are "
-        "computed in a worker thread while the search checks the moves to them "
-        "(planner.search.gain_ahead; the same plan, tested); 1: all in the calling thread")
+        2, ge=1, le=2, description="2: the neighbours' contributions of an expansion are "
+        "computed in a worker thread while the search checks the moves to them, and shared "
+        "with the calling thread once it is done (planner.search.gain_ahead; the same plan, "
+        "tested); 1: all in the calling thread")
     search_by_gain: bool = Field(
         True, description="the search scores viewpoints by their marginal gain "
         "(planner.recon.capture_gain, with capture_gain_cap_h) instead of eq. 15's c (False)")

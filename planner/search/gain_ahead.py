@@ -18,8 +18,9 @@ computed later: ``ContributionCache.invalidate`` drops them on the same rule).
 
 The worker first ray-casts the batch's visibility (one ``Visibility.prefetch``), then computes
 the candidates one by one; once the calling thread has checked the moves it takes the
-candidates left over from the same list (``collect``), so neither thread waits while the other
-works. A candidate's result goes to its own slot, so which thread computed it does not matter.
+candidates left over from the same list (``collect``), and ray-casts the batch itself if the
+worker has not started it yet (a loaded machine), so neither thread waits while the other
+could work. A candidate's result goes to its own slot, so which thread computed it does not matter.
 ``ReconState.query`` only reads the state, and ``Visibility`` locks its caches. The calling
 thread must not change the ReconState while a task runs: ``collect`` is called before the
 search's results are used.
@@ -44,6 +45,7 @@ class _Batch:
         self.cands = cands
         self.out: list[_Result | None] = [None] * len(cands)
         self.next = itertools.count()  # next() is atomic under the GIL: each index once
+        self.claimed = threading.Lock()  # taken by the thread that ray-casts the batch
         self.ray_cast = threading.Event()
 
 
@@ -74,11 +76,19 @@ class GainsAhead:
         self._pending.append((batch, self._pool.submit(self._run, batch)))
 
     def _run(self, batch: _Batch) -> None:
-        try:
-            self.gains.prefetch_positions(batch.cands)
-        finally:
-            batch.ray_cast.set()
+        self._ray_cast(batch)
         self._take(batch)
+
+    def _ray_cast(self, batch: _Batch) -> None:
+        """Ray-cast the batch's visibility, in whichever thread comes first (the other waits
+        until it is done): the calling thread does it itself when the worker has not started."""
+        if batch.claimed.acquire(blocking=False):
+            try:
+                self.gains.prefetch_positions(batch.cands)
+            finally:
+                batch.ray_cast.set()
+        else:
+            batch.ray_cast.wait()
 
     def _take(self, batch: _Batch) -> None:
         """Compute the batch's candidates not taken yet, one at a time."""
@@ -93,7 +103,7 @@ class GainsAhead:
         task's error)."""
         pending, self._pending = self._pending, []
         for batch, f in pending:
-            batch.ray_cast.wait()
+            self._ray_cast(batch)
             self._take(batch)
             f.result()
             self.gains.store([r for r in batch.out if r is not None])

@@ -98,12 +98,21 @@ class GainsAhead:
             c = batch.cands[i]
             batch.out[i] = (c, *self.gains.compute(c))
 
+    def drain(self) -> None:
+        """Wait for every submitted batch and drop its results (errors included): called when
+        a search ends, so that no batch reads the state after it (a search that raised before
+        its ``collect``)."""
+        pending, self._pending = self._pending, []
+        for _, f in pending:
+            f.exception()
+
     def collect(self) -> None:
         """Help with, then wait for, every submitted batch and cache its results (re-raises a
         task's error)."""
-        pending, self._pending = self._pending, []
-        for batch, f in pending:
+        while self._pending:  # a batch stays pending until done (``drain`` after an error)
+            batch, f = self._pending[0]
             self._ray_cast(batch)
             self._take(batch)
             f.result()
+            self._pending.pop(0)
             self.gains.store([r for r in batch.out if r is not None])

@@ -195,6 +195,15 @@ class PathSearch:
         task_z_m: the task's height (a layered task of a tall scene, planner.recon.tasks3d): v_ext
         climbs towards it, W1's goal is at it, and the task counts reached only within
         task_z_tol_m of it vertically; None: the paper's horizontal task."""
+        try:
+            return self._search(start, task_xy, others, keepouts, d_end_m, deadline, task_z_m,
+                                task_z_tol_m)
+        finally:
+            self.ahead.drain()  # nothing left reading the state (planner.search.gain_ahead)
+
+    def _search(self, start: StartState, task_xy: FloatArray, others: list[Timeline],
+                keepouts: list[Keepout], d_end_m: float | None, deadline: float | None,
+                task_z_m: float | None, task_z_tol_m: float) -> SearchResult:
         sp = self.sp
         d_end = sp.d_end_m if d_end_m is None else d_end_m
         task_xy = np.asarray(task_xy, dtype=np.float64)[:2]

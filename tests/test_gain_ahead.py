@@ -4,8 +4,9 @@ planner.search.gain_ahead) against their simple twin, the serial ``ContributionC
 - the contributions (and the sample indices kept for the invalidation) the worker and the calling
   thread compute for batches of candidates are the serial cache's, bit for bit, on states with
   any number of committed views (hypothesis);
-- ``Visibility.view_set`` called from two threads at once, with a cache so small that it evicts
-  all the time, gives the sets of a store-less ``Visibility`` in one thread;
+- ``Visibility.view_set`` and ``prefetch`` hammered from two threads, with a cache so small that
+  it evicts all the time, give the sets of a store-less ``Visibility`` and keep its caches
+  consistent (what its lock protects);
 - a plan is the same for 1 and 2 gain threads (byte-identical vehicles).
 """
 
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import functools
 import json
+import sys
 import threading
 from typing import Any
 
@@ -59,6 +61,7 @@ def test_contributions_computed_ahead_are_the_serial_ones(seed: int, n_views: in
         asked.extend(int(c) for c in batch)
         ahead.submit(batch)
     ahead.collect()
+    ahead.close()
     assert set(ahead_cache._c_cache) == set(asked)
     for c in asked:
         got_c, got_idx = ahead_cache._c_cache[c]
@@ -69,38 +72,57 @@ def test_contributions_computed_ahead_are_the_serial_ones(seed: int, n_views: in
     assert ahead_cache.n_queries == len(set(asked))
 
 
-def test_view_sets_from_two_threads_are_the_serial_ones() -> None:
+def test_view_set_and_prefetch_hammered_from_two_threads_keep_the_caches_consistent() -> None:
+    """What ``Visibility._lock`` protects, under two threads that mix ``view_set`` and
+    ``prefetch`` on few positions with a 3-entry LRU (evictions all the time) and a thread
+    switch every microsecond (``sys.setswitchinterval``): every set returned is the fresh one,
+    the LRU keeps its bound and its keys, and the remembered store's size count is the sum of
+    what it holds. Without the lock this fails on every run tried (3 of 3): the count, since two
+    threads that both miss a position ray-cast it and both count it. A ``move_to_end`` of a key
+    the other thread evicted (a KeyError) is possible too but was not seen; a race that needs a
+    switch inside one C call of an OrderedDict cannot be reached from Python at all."""
     prep = _prep()
     rng = np.random.default_rng(11)
-    pos = prep.candidates[rng.choice(len(prep.candidates), 60, replace=False)]
+    pos = prep.candidates[rng.choice(len(prep.candidates), 24, replace=False)]
     shared = Visibility(prep.scene.mesh, prep.samples, prep.camera, cache_size=3)
     plain = Visibility(prep.scene.mesh, prep.samples, prep.camera, cache_size=3,
                        store_max_indices=0)
-    want = [plain.view_set(p).indices for p in pos]
-    got: dict[tuple[int, int], np.ndarray] = {}
+    want = {Visibility._key(p): plain.view_set(p).indices for p in pos}
+    bad: list[str] = []
     errors: list[BaseException] = []
     start = threading.Barrier(2)
 
     def work(t: int) -> None:
+        order = np.random.default_rng(t).permutation(np.repeat(np.arange(len(pos)), 8))
         try:
             start.wait()
-            for r in range(3):
-                for i in (range(len(pos)) if t == 0 else reversed(range(len(pos)))):
-                    got[(r * len(pos) + i, t)] = shared.view_set(pos[i]).indices
-                shared.prefetch(pos[r::3])
+            for n, i in enumerate(order):
+                if n % 7 == t:
+                    shared.prefetch(pos[[i, (i + 1) % len(pos), (i + 5) % len(pos)]])
+                got = shared.view_set(pos[i]).indices
+                if not np.array_equal(got, want[Visibility._key(pos[i])]):
+                    bad.append(f"thread {t}: position {i}")
         except BaseException as e:  # reported below
             errors.append(e)
 
-    threads = [threading.Thread(target=work, args=(t,)) for t in (0, 1)]
-    for th in threads:
-        th.start()
-    for th in threads:
-        th.join()
-    assert not errors
-    assert len(got) == 2 * 3 * len(pos)
-    for (k, _), idx in got.items():
-        assert np.array_equal(idx, want[k % len(pos)])
-    assert sum(w.size for w in want) > 0
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)
+    try:
+        threads = [threading.Thread(target=work, args=(t,)) for t in (0, 1)]
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join()
+    finally:
+        sys.setswitchinterval(interval)
+    assert not errors and not bad
+    assert len(shared._lru) <= shared.cache_size
+    for key, vs in shared._lru.items():
+        assert key == Visibility._key(vs.pos_enu)
+        assert np.array_equal(vs.indices, want[key])
+    assert shared._exact_indices == sum(v.size for v in shared._exact.values())
+    assert len(shared._exact) == len(pos)  # every position ray-cast, and kept, once
+    assert sum(w.size for w in want.values()) > 0
 
 
 def test_a_plan_is_the_same_for_one_and_two_gain_threads() -> None:

@@ -60,6 +60,7 @@ import logging
 import math
 import time
 from collections.abc import Callable
+from contextlib import ExitStack
 from typing import Any
 
 import numpy as np
@@ -93,6 +94,8 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
                  progress: Progress | None = None, *,
                  vehicle_ids: list[str] | None = None) -> Plan:
     """Plan a validated multi-vehicle capture mission. See the module docstring.
+    ``_plan_mission`` does the work; what it owns (the PathSearch's worker thread,
+    planner.search.gain_ahead) ends with the call, also when it raises.
 
     launch_enu: (n_uavs, 3) metres ENU on the ground, or None for the scene's defaults.
     seed: None uses ``params.seed``. vehicle_ids: the plan's vehicle ids (default uav1..uavN;
@@ -100,6 +103,15 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     mean_h, elapsed_s, n_views, message. Raises SceneError (bad scene / launch points),
     PlanningError (no valid plan).
     """
+    with ExitStack() as owned:
+        return _plan_mission(scene, params, n_uavs, launch_enu, seed, progress, vehicle_ids,
+                             owned)
+
+
+def _plan_mission(scene: Scene, params: PlannerParams, n_uavs: int,
+                  launch_enu: FloatArray | None, seed: int | None, progress: Progress | None,
+                  vehicle_ids: list[str] | None, owned: ExitStack) -> Plan:
+    """``plan_mission``'s work; ``owned`` closes the PathSearch when the call ends."""
     from planner.alloc.allocation import allocate, every_vehicle_busy
     from planner.mission.balance import hand_over, steal_rule, steal_task
     from planner.mission.group_rule import group_rule
@@ -129,6 +141,7 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
                       "n_views": prep.recon.n_views, "message": msg})
 
     prep = prepare(scene, params)
+    owned.callback(prep.search.close)
     report(0, f"prepared: {len(prep.candidates)} candidates, {prep.n_samples} surface points")
     launch = launch_points(scene, n_uavs, launch_enu)
     tracks: list[Track] = []

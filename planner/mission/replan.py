@@ -200,6 +200,7 @@ def replan(plan: Plan, prep: Any, done: Mapping[str, Sequence[Any]],
     finally:
         prep.recon = prep.search.recon = pristine
         prep.search.invalidate()
+        prep.search.close()  # its worker thread ends with the call (planner.search.gain_ahead)
     new_parts = {vid: tr.trajectory() for vid, tr in tracks.items()}
     res = ReplanResult(
         t_splice_s=ts, trajectories={vid: splice(vps[vid].trajectory, t, ts)

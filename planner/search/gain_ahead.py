@@ -24,6 +24,12 @@ could work. A candidate's result goes to its own slot, so which thread computed 
 ``ReconState.query`` only reads the state, and ``Visibility`` locks its caches. The calling
 thread must not change the ReconState while a task runs: ``collect`` is called before the
 search's results are used.
+
+The worker thread (named ``search-gains``) starts with the first batch submitted and lives until
+``close``: the owner of the PathSearch closes it when its planning call ends, also on an error
+(``PathSearch.close``; planner.mission.outer_loop.plan_mission, planner.mission.replan.replan).
+A closed GainsAhead starts a new thread when it is given a batch again (a re-planner's prepared
+scene serves many calls).
 """
 
 from __future__ import annotations
@@ -61,6 +67,11 @@ class GainsAhead:
     @property
     def on(self) -> bool:
         return self.gains.sp.gain_threads >= 2
+
+    @property
+    def idle(self) -> bool:
+        """No batch submitted and not yet collected or drained: nothing reads the state."""
+        return not self._pending
 
     def submit(self, cands: IntArray) -> None:
         """Start computing the contributions of those of ``cands`` not cached (after the
@@ -105,6 +116,14 @@ class GainsAhead:
         pending, self._pending = self._pending, []
         for _, f in pending:
             f.exception()
+
+    def close(self) -> None:
+        """Wait for every submitted batch (dropping its results, as ``drain``) and end the
+        worker thread: no thread of this GainsAhead is alive after it. Idempotent."""
+        self.drain()
+        pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.shutdown(wait=True)
 
     def collect(self) -> None:
         """Help with, then wait for, every submitted batch and cache its results (re-raises a

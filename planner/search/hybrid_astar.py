@@ -173,6 +173,18 @@ class PathSearch:
     def sp(self, sp: SearchParams) -> None:
         self.gains.sp = sp
 
+    def close(self) -> None:
+        """End the search's worker thread (``GainsAhead.close``): called by the owner of the
+        PathSearch when its planning call ends, also on an error. A later ``search`` starts a
+        new one."""
+        self.ahead.close()
+
+    def __enter__(self) -> PathSearch:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
     def invalidate(self) -> None:
         """Call after committing viewpoints to the ReconState (ContributionCache.invalidate)."""
         self.gains.invalidate()

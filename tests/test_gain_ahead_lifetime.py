@@ -1,0 +1,149 @@
+"""The lifetime and the errors of the search's worker thread (``SearchParams.gain_threads`` 2,
+planner.search.gain_ahead), on a real scene, ReconState and Visibility:
+
+- no ``search-gains`` thread outlives ``plan_mission``, neither a plan that ends nor one that
+  raises (here: its progress callback raises, as a caller cancelling does), and one was alive
+  while it planned;
+- a fault in the worker's computation of one candidate (a ``Visibility`` that raises for that
+  candidate's position) makes ``collect``, and so the search, raise that very error, with no
+  batch left reading the state, and ``close`` leaves no thread.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Any
+
+import numpy as np
+import pytest
+from numpy.typing import ArrayLike
+from scene_helpers import box_scene
+
+import planner.mission.prep as mission_prep
+from planner.mission import plan_mission
+from planner.params import PlannerParams
+from planner.recon import ReconState, Visibility, VisibleSet
+from planner.search import ContributionCache, GainsAhead, PathSearch, StartState
+
+_WAIT_S = 120.0  # an upper bound for an event, never a measured duration
+
+
+def _params(**search: Any) -> PlannerParams:
+    p = PlannerParams()
+    return p.model_copy(update={
+        "search": p.search.model_copy(update={"gain_threads": 2, **search}),
+        "allocation": p.allocation.model_copy(update={"iterations": 30})})
+
+
+def _scene() -> Any:
+    return box_scene(18.0, (((0.0, 0.0), (8.0, 8.0, 8.0)),))
+
+
+def _gain_threads() -> set[threading.Thread]:
+    return {t for t in threading.enumerate() if t.name.startswith("search-gains")}
+
+
+class _Cancelled(Exception):
+    pass
+
+
+class _Fault(Exception):
+    pass
+
+
+class _FaultyVisibility(Visibility):
+    """A real Visibility whose ``view_set`` raises ``_Fault`` for one position (set ``fault``),
+    after noting the thread and setting ``hit``."""
+
+    fault: tuple[int, int, int] | None = None
+
+    def __init__(self, *a: Any, **k: Any) -> None:
+        super().__init__(*a, **k)
+        self.hit = threading.Event()
+        self.hit_in: list[str] = []
+        self.asked: list[tuple[int, int, int]] = []
+
+    def view_set(self, pos: ArrayLike) -> VisibleSet:
+        key = self._key(np.asarray(pos, dtype=np.float64))
+        self.asked.append(key)
+        if key == self.fault:
+            self.hit_in.append(threading.current_thread().name)
+            self.hit.set()
+            raise _Fault(f"injected fault at {key}")
+        return super().view_set(pos)
+
+
+def _faulty(prep: Any) -> tuple[_FaultyVisibility, ReconState]:
+    vis = _FaultyVisibility(prep.scene.mesh, prep.samples, prep.camera)
+    return vis, ReconState(prep.samples, prep.camera, vis, prep.params.recon)
+
+
+def test_no_search_thread_outlives_a_plan_that_ends_or_raises() -> None:
+    launch = np.array([[-15.0, -15.0, 0.0], [15.0, -15.0, 0.0]])
+    before = _gain_threads()
+    during: list[int] = []
+
+    def watch(_: dict[str, Any]) -> None:
+        during.append(len(_gain_threads() - before))
+
+    plan = plan_mission(_scene(), _params(max_expansions_total=60), 2, launch, 5, watch)
+    assert sum(len(v.captures) for v in plan.vehicles) > 0
+    assert max(during) == 1  # the plan's worker was alive while it planned
+    assert not _gain_threads() - before
+
+    def cancel(_: dict[str, Any]) -> None:
+        if _gain_threads() - before:  # once the worker runs: the plan raises mid-search-loop
+            raise _Cancelled
+
+    with pytest.raises(_Cancelled):
+        plan_mission(_scene(), _params(max_expansions_total=60), 2, launch, 5, cancel)
+    assert not _gain_threads() - before
+
+
+def test_a_fault_in_the_worker_is_the_collected_error_and_nothing_stays_running() -> None:
+    prep = mission_prep.prepare(_scene(), _params())
+    vis, recon = _faulty(prep)
+    yaw, _ = prep.camera.directions()
+    ahead = GainsAhead(ContributionCache(prep.candidates, recon, yaw, prep.params))
+    before = _gain_threads()
+    vis.fault = Visibility._key(prep.candidates[7])
+    ahead.submit(np.array([7]))  # one candidate: no batch ray cast, the worker computes it
+    assert vis.hit.wait(_WAIT_S)  # before collect: only the worker can have computed it
+    assert vis.hit_in == [n for n in vis.hit_in if n.startswith("search-gains")] != []
+    with pytest.raises(_Fault, match="injected fault"):
+        ahead.collect()
+    ahead.close()
+    assert ahead.idle and not _gain_threads() - before
+    ahead.submit(np.array([3, 8]))  # closed, then given work again: a new worker
+    ahead.collect()
+    assert ahead.gains.uncached(np.array([3, 8])) == []
+    ahead.close()
+    assert not _gain_threads() - before
+
+
+def test_a_search_whose_worker_raises_raises_it_with_nothing_running() -> None:
+    prep = mission_prep.prepare(_scene(), _params())
+    at = prep.candidates[int(np.flatnonzero(prep.search.usable)[0])]
+    start = StartState(pos=at.copy(), vel=np.zeros(3), acc=np.zeros(3), t_s=0.0)
+    task = np.array([8.0, 8.0])
+    before = _gain_threads()
+
+    def path_search(recon: ReconState) -> PathSearch:
+        return PathSearch(prep.candidates, prep.space.clearance_m,
+                          float(prep.space.error_bound_m), recon, *prep.camera.directions(),
+                          prep.params, prep.search.d_ext, prep.search.r_neib, prep.c_ref)
+
+    vis, recon = _faulty(prep)
+    with path_search(recon) as clean:  # which candidates the first expansion asks about
+        assert clean.search(start, task, [], []).steps
+    first = list(dict.fromkeys(vis.asked))
+    assert first
+    vis2, recon2 = _faulty(prep)
+    vis2.fault = first[0]
+    with path_search(recon2) as faulty:
+        with pytest.raises(_Fault, match="injected fault"):
+            faulty.search(start, task, [], [])
+        assert vis2.hit.is_set() and faulty.ahead.idle
+        n_asked = len(vis2.asked)
+    assert len(vis2.asked) == n_asked  # nothing read the state after the search raised
+    assert not _gain_threads() - before

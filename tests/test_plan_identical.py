@@ -126,3 +126,46 @@ def test_a_plan_is_the_same_for_one_and_two_workers() -> None:
         plans.append(json.loads(plan_to_json(plan_mission(scene, q, 2, launch, 5))))
     assert sum(len(v["captures"]) for v in plans[0]["vehicles"]) > 0
     assert plans[0]["vehicles"] == plans[1]["vehicles"]
+
+
+def test_the_mid_captures_batch_ray_cast_gives_the_captures_of_one_at_a_time(
+        monkeypatch: Any) -> None:
+    """Every ``mid_captures`` call of a plan (batch: one ``prefetch`` of the positions first)
+    is run again on copies of the track and the state with its twin (batch=False) on a
+    store-less, 3-entry ``Visibility`` that ray-casts one position at a time: the same count,
+    the same captures and the same state, bit for bit."""
+    import copy
+    from types import SimpleNamespace
+
+    import planner.mission.legs as legs
+    from planner.mission import plan_mission
+    from planner.traj.refit import mid_captures
+
+    calls: list[int] = []
+
+    def both(tr: Any, first: int, prep: Any) -> int:
+        plain = Visibility(prep.scene.mesh, prep.samples, prep.camera, cache_size=3,
+                           store_max_indices=0)
+        state = prep.recon.copy()
+        state.visibility = plain
+        twin_tr = copy.deepcopy(tr)
+        twin = SimpleNamespace(params=prep.params, recon=state, c_ref=prep.c_ref)
+        want = mid_captures(twin_tr, first, twin, batch=False)
+        got = mid_captures(tr, first, prep)
+        assert got == want
+        assert len(tr.captures) == len(twin_tr.captures)
+        for a, b in zip(tr.captures, twin_tr.captures, strict=True):
+            assert a[0] == b[0] and np.array_equal(a[1], b[1]) and a[2:] == b[2:]
+        assert np.array_equal(prep.recon._h, state._h)
+        assert np.array_equal(prep.recon._seen, state._seen)
+        calls.append(got)
+        return got
+
+    monkeypatch.setattr(legs, "mid_captures", both)
+    p = PlannerParams()
+    q = p.model_copy(update={
+        "search": p.search.model_copy(update={"max_expansions_total": 60}),
+        "allocation": p.allocation.model_copy(update={"iterations": 30})})
+    launch = np.array([[-15.0, -15.0, 0.0], [15.0, -15.0, 0.0]])
+    plan_mission(box_scene(18.0, (((0.0, 0.0), (8.0, 8.0, 8.0)),)), q, 2, launch, 5)
+    assert calls and sum(calls) > 0

@@ -229,11 +229,29 @@ def _rest_safe(rest: list[Step], t0_s: float, end_pos: FloatArray, end_vel: Floa
     return bool(safety.check(sc, sT, t0_s, others, kos)[0][0])
 
 
-def mid_captures(tr: Any, first_segment: int, prep: Any) -> int:
+def _mid_times(tr: Any, first_segment: int, gap_s: float) -> list[tuple[int, float, float]]:
+    """(segment, tau, t) of every evenly spaced mid-segment time (``mid_captures``), in order."""
+    out = []
+    for k in range(first_segment, tr.n_segments()):
+        t0, T = float(tr.t0[k]), float(tr.T[k])
+        m = int(T // gap_s) - 1
+        if tr.yaw_rows[k] is None or m < 1:
+            continue
+        for j in range(1, m + 1):
+            tau = T * j / (m + 1)
+            out.append((k, tau, t0 + tau))
+    return out
+
+
+def mid_captures(tr: Any, first_segment: int, prep: Any, batch: bool = True) -> int:
     """Extra captures inside the refit segments from ``first_segment`` on (see the module
     docstring): at evenly spaced times at least ``min_capture_interval_s`` from every other
     capture, with the heading the yaw row has there and the gimbal pitch of the camera's set
-    that contributes most; committed when c >= ``mid_capture_min_c`` * c_ref. Returns the count."""
+    that contributes most; committed when c >= ``mid_capture_min_c`` * c_ref. Returns the count.
+    batch: ray-cast the visibility of every position that may be asked (those clear of the
+    photos before any is added: an added photo only takes times away) in one
+    ``Visibility.prefetch`` first, the same sets for less overhead; False: one at a time (the
+    same captures, tested)."""
     sp = prep.params.search
     if not sp.mid_captures:
         return 0
@@ -241,33 +259,30 @@ def mid_captures(tr: Any, first_segment: int, prep: Any) -> int:
     pitches = np.radians(np.asarray(prep.params.camera.pitch_set_deg, dtype=np.float64))
     times = sorted(tr.photo_times_s())
     added = 0
-    for k in range(first_segment, tr.n_segments()):
+    todo = [(k, tau, t, np.polynomial.polynomial.polyval(tau, np.asarray(tr.coeffs[k]).T))
+            for k, tau, t in _mid_times(tr, first_segment, gap) if interval_clear(times, t, gap)]
+    vis = getattr(prep.recon, "visibility", None)
+    if batch and len(todo) > 1 and hasattr(vis, "prefetch"):
+        vis.prefetch(np.array([p for *_, p in todo]))
+    for k, tau, t, pos in todo:
         row = tr.yaw_rows[k]
-        t0, T = float(tr.t0[k]), float(tr.T[k])
-        m = int(T // gap) - 1
-        if row is None or m < 1:
+        if not interval_clear(times, t, gap):
             continue
-        for j in range(1, m + 1):
-            tau = T * j / (m + 1)
-            t = t0 + tau
-            if not interval_clear(times, t, gap):
+        yaw = float(np.polynomial.polynomial.polyval(tau, row))
+        if gain_rule_on(prep):  # the submodular gain decides (planner.recon.capture_gain)
+            c = [capture_gain(prep, pos, yaw, float(p)) for p in pitches]
+            b = int(np.argmax(c))
+            if c[b] < sp.capture_min_gain:
                 continue
-            pos = np.polynomial.polynomial.polyval(tau, np.asarray(tr.coeffs[k]).T)
-            yaw = float(np.polynomial.polynomial.polyval(tau, row))
-            if gain_rule_on(prep):  # the submodular gain decides (planner.recon.capture_gain)
-                c = [capture_gain(prep, pos, yaw, float(p)) for p in pitches]
-                b = int(np.argmax(c))
-                if c[b] < sp.capture_min_gain:
-                    continue
-            else:
-                c = [prep.recon.contribution(pos, yaw, float(p)) for p in pitches]
-                b = int(np.argmax(c))
-                if c[b] < sp.mid_capture_min_c * prep.c_ref:
-                    continue
-            prep.recon.commit(pos, yaw, float(pitches[b]))
-            tr.insert_capture(t, pos, yaw, float(pitches[b]))
-            bisect.insort(times, t)
-            added += 1
+        else:
+            c = [prep.recon.contribution(pos, yaw, float(p)) for p in pitches]
+            b = int(np.argmax(c))
+            if c[b] < sp.mid_capture_min_c * prep.c_ref:
+                continue
+        prep.recon.commit(pos, yaw, float(pitches[b]))
+        tr.insert_capture(t, pos, yaw, float(pitches[b]))
+        bisect.insort(times, t)
+        added += 1
     return added
 
 

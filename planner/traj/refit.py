@@ -262,7 +262,7 @@ def mid_captures(tr: Any, first_segment: int, prep: Any, batch: bool = True) -> 
     todo = [(k, tau, t, np.polynomial.polynomial.polyval(tau, np.asarray(tr.coeffs[k]).T))
             for k, tau, t in _mid_times(tr, first_segment, gap) if interval_clear(times, t, gap)]
     vis = getattr(prep.recon, "visibility", None)
-    if batch and len(todo) > 1 and hasattr(vis, "prefetch"):
+    if batch and len(todo) > 1 and vis is not None and hasattr(vis, "prefetch"):
         vis.prefetch(np.array([p for *_, p in todo]))
     for k, tau, t, pos in todo:
         row = tr.yaw_rows[k]

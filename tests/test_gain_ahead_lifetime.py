@@ -3,7 +3,7 @@ planner.search.gain_ahead), on a real scene, ReconState and Visibility:
 
 - no ``search-gains`` thread outlives ``plan_mission``, neither a plan that ends nor one that
   raises (here: its progress callback raises, as a caller cancelling does), and one was alive
-  while it planned;
+  while it planned; none outlives a ``replan`` on a prepared scene either;
 - a fault in the worker's computation of one candidate (a ``Visibility`` that raises for that
   candidate's position) makes ``collect``, and so the search, raise that very error, with no
   batch left reading the state, and ``close`` leaves no thread.
@@ -146,4 +146,18 @@ def test_a_search_whose_worker_raises_raises_it_with_nothing_running() -> None:
         assert vis2.hit.is_set() and faulty.ahead.idle
         n_asked = len(vis2.asked)
     assert len(vis2.asked) == n_asked  # nothing read the state after the search raised
+    assert not _gain_threads() - before
+
+
+def test_no_search_thread_outlives_a_replan() -> None:
+    from replan_helpers import REPLAN, box_plan, box_prep, drop_inputs
+
+    from planner.mission.replan import replan
+
+    plan, prep = box_plan(), box_prep()
+    done, states, kos = drop_inputs(plan, "uav2", 6.0, 10.0)
+    prep.search.close()  # a shared prepared scene: no worker left by an earlier test either
+    before = _gain_threads()
+    res = replan(plan, prep, done, states, 10.0, ["uav2"], kos, REPLAN)
+    assert res.expansions > 0 and prep.search.ahead.gains.n_queries > 0
     assert not _gain_threads() - before

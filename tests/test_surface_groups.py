@@ -15,6 +15,7 @@ from planner.mission import (
     GroupRule,
     assign_earliest,
     build_rule,
+    pass_exit,
     plan_mission,
 )
 from planner.mission.group_rule import group_rule
@@ -22,6 +23,7 @@ from planner.params import PlannerParams, ReconParams
 from planner.recon import Camera, Occlusion, face_buildings, orientation_of, reachable_share
 from planner.recon.surface_groups import surface_groups
 from planner.scene import sample_surface
+from planner.search import StartState
 
 TOWER_ROOF = "building 1 up"  # demo's 10 x 10 x 24 m tower at (4, 18)
 # the small scene of the end-to-end test: a slender tower beside a low building
@@ -95,12 +97,9 @@ def test_rule_blocks_the_old_stop_on_an_unseen_roof_and_tasks_it_from_above() ->
     assert rule.short(hp).tolist() == [roof]
     tasks, groups = rule.tasks(hp, 7)
     pts = prep.samples.points[idx]
-    k = params.rlm.group_task_points
-    assert groups.tolist() == [roof] * k
-    ring = params.rlm.group_task_ring_factor * params.rlm.group_task_standoff_m
+    assert groups.tolist() == [roof]  # one standoff point per short group, above the roof
     assert np.allclose(tasks[:, 2], pts[:, 2].mean() + params.rlm.group_task_standoff_m)
-    centre = pts[:, :2].mean(axis=0)
-    assert np.allclose(np.linalg.norm(tasks[:, :2] - centre, axis=1), ring, atol=0.5)
+    assert np.allclose(tasks[0, :2], pts[:, :2].mean(axis=0), atol=0.5)
     hp[idx] = 20.0
     assert rule.satisfied(hp)
 
@@ -121,6 +120,54 @@ def test_group_tasks_go_to_the_vehicle_that_arrives_first_one_group_per_vehicle(
     starts = np.array([[0.0, 50, 10], [0, 10, 10], [100, 20, 10]])
     seqs = assign_earliest(tasks, [4, 4, 9], starts, [100.0, 300.0, 110.0], 4.0)
     assert seqs == [[0, 1], [], [2]]
+
+
+def test_a_pass_runs_on_over_a_roof_and_along_a_wall() -> None:
+    standoff = np.array([0.0, 0.0, 30.0])
+    up, east = np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0])
+    # a roof: straight on, the way the vehicle comes (from the south-west)
+    exit_xyz = pass_exit(standoff, up, [-30.0, -30.0, 10.0], 18.0)
+    assert np.allclose(exit_xyz, [18.0 / np.sqrt(2), 18.0 / np.sqrt(2), 30.0])
+    # a wall facing east, the vehicle in front of it and to the south: along the wall, north
+    exit_xyz = pass_exit(standoff, east, [30.0, -30.0, 10.0], 18.0)
+    assert np.allclose(exit_xyz, [0.0, 18.0 / np.sqrt(2), 30.0])
+    # straight at the wall: no pass; at the standoff point: no pass
+    assert np.allclose(pass_exit(standoff, east, [30.0, 0.0, 10.0], 18.0), standoff)
+    assert np.allclose(pass_exit(standoff, up, [0.0, 0.0, 12.0], 18.0), standoff)
+
+
+def test_a_round_of_group_tasks_is_one_pass_over_the_roof_not_a_loop() -> None:
+    """The tower roof's round of demo from a vehicle north-east of the tower at the task's
+    height, heading south-west (as demo's uav3 came, planner.mission.group_pass): its searches,
+    run as the planner runs them, fly over the roof and no more than 1.5 x the straight distance
+    to their last task. With the ring of three tasks it replaced, the third search, its task
+    behind the vehicle, flew 28 hops around the scene: 315 m for a task 42 m away."""
+    prep = demo_prep()
+    rule = group_rule(prep, _on(PlannerParams(), group_stop=True), 4.0)
+    assert rule is not None
+    roof = rule.groups.name.index(TOWER_ROOF)
+    hp = np.full(prep.n_samples, 20.0)
+    hp[rule.groups.members(roof)] = 0.0
+    standoffs, _ = rule.tasks(hp, 7)
+    start = np.array([30.0, 52.0, 36.0])
+    seqs, tasks = rule.assign(start[None, :], [0.0], 4.0)
+    state = StartState(start, np.array([-3.1, -2.5, 0.0]), np.zeros(3), 0.0, None)
+    path = [start]
+    for ti in seqs[0]:
+        res = prep.search.search(state, tasks[ti, :2], [], [], rule.d_end_m,
+                                 task_z_m=float(tasks[ti, 2]), task_z_tol_m=rule.z_tol_m)
+        assert res.reached, res.reason
+        end = res.steps[-1]
+        path += [s.end_pos for s in res.steps]
+        state = StartState(end.end_pos.copy(), end.end_vel.copy(), np.zeros(3),
+                           state.t_s + sum(s.T_s for s in res.steps), None)
+    pts = np.array(path)
+    length = np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()
+    assert length <= 1.5 * np.linalg.norm(tasks[seqs[0][-1], :2] - start[:2])
+    # a view above the roof: nearer its centre than its farthest sample (its corner)
+    roof_xy = prep.samples.points[rule.groups.members(roof), :2]
+    corner = np.linalg.norm(roof_xy - standoffs[0, :2], axis=1).max()
+    assert np.linalg.norm(pts[:, :2] - standoffs[0, :2], axis=1).min() <= corner
 
 
 def test_tower_roof_unseen_when_the_old_rule_stops_covered_with_the_new(

@@ -1,8 +1,8 @@
 """The planner's outer loop: preparation, tracks and legs, separation, the flyable check and the
 completion record.
 
-Modules: balance, completion, flyable, group_rule, legs, outer_loop, prep, replan, separation,
-sorties, track.
+Modules: balance, completion, flyable, group_pass, group_rule, legs, outer_loop, prep, replan,
+separation, sorties, track.
 """
 
 # The public face of planner.mission: written by deploy/faces.py (bash deploy/dev.sh faces);
@@ -16,6 +16,7 @@ if TYPE_CHECKING:
     from planner.mission.completion import Completion, completion_from_dict
     from planner.mission.equal_coverage import photos_at_coverage
     from planner.mission.flyable import FlyCheck, PlanNotFlyable, check_flyable, planned_safety
+    from planner.mission.group_pass import pass_exit, pass_exits
     from planner.mission.group_rule import (
         REQUIRED,
         SMALL,
@@ -130,6 +131,8 @@ __all__ = [
     "min_clearance",
     "min_separation",
     "min_separation_fleet",
+    "pass_exit",
+    "pass_exits",
     "photos_at_coverage",
     "piece_coeffs",
     "pitch_grid_rad",
@@ -216,6 +219,8 @@ _LAZY = {
     "min_clearance": "planner.mission.separation",
     "min_separation": "planner.mission.separation",
     "min_separation_fleet": "planner.mission.separation",
+    "pass_exit": "planner.mission.group_pass",
+    "pass_exits": "planner.mission.group_pass",
     "photos_at_coverage": "planner.mission.equal_coverage",
     "piece_coeffs": "planner.mission.separation",
     "pitch_grid_rad": "planner.mission.reaim_captures",

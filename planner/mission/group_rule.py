@@ -15,13 +15,16 @@ neither
 
 Tasks: while the global test holds and some required group is short, a round's tasks are not
 the loss map's but one per short group, worst covered first (ties: the larger group), at most
-N_t: the task lies ``RlmParams.group_task_standoff_m`` (12 m) from the loss-weighted centroid of
-the group's samples below good_h, along their mean normal (a roof's task is above it, so the
-camera looks down at it within its pitch set; a wall's in front of it, ``task_height_offset_m``
-higher since the camera looks down), its height clipped to the candidates' range; the search
-climbs to it and counts it reached within ``z_tol_m`` of it vertically (one lattice spacing) and
-within the standoff horizontally (not the paper's d_end, 30 m, from which a vehicle at the
-roof's height but beside the tower counts as there without looking at the roof).
+N_t. A group's standoff point lies ``RlmParams.group_task_standoff_m`` (12 m) from the
+loss-weighted centroid of its samples below good_h, along their mean normal (a roof's is above
+it, so the camera looks down at it within its pitch set; a wall's in front of it,
+``task_height_offset_m`` higher since the camera looks down), its height clipped to the
+candidates' range. The task itself is the exit of a straight pass over the standoff point in the
+direction its vehicle comes from (planner.mission.group_pass, which says why not a ring of tasks
+around it: the search cannot turn back, and looped around the scene). The search climbs to it and
+counts it reached within ``z_tol_m`` of it vertically (one lattice spacing) and within the
+standoff horizontally (not the paper's d_end, 30 m, from which a vehicle at the roof's height but
+beside the tower counts as there without looking at the roof).
 In such a round a capture needs a marginal gain of ``group_capture_min_gain`` c_ref (0.05)
 instead of ``capture_min_gain`` (0.25): a view of a surface no pair sees yet gains only k7 per
 point (eq. 15's coverage term), 0.08 c_ref for demo's tower roof, so with the usual threshold
@@ -46,6 +49,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from planner.arrays import FloatArray, IntArray
+from planner.mission.group_pass import pass_exits
 from planner.params import PlannerParams
 from planner.recon.occlusion import Occlusion
 from planner.recon.surface_groups import UP, SurfaceGroups, reachable_share, surface_groups
@@ -72,13 +76,15 @@ class GroupRule:
     z_tol_m: float
     strikes: IntArray = field(init=False)
     _task_group: IntArray = field(init=False)  # group of each task of the current round
-    _last_tasks: FloatArray = field(init=False)  # the current round's tasks (k, 3)
+    _last_tasks: FloatArray = field(init=False)  # the current round's standoff points (k, 3)
+    _last_normals: FloatArray = field(init=False)  # their groups' mean normals (k, 3)
     _tasked: dict[int, float] = field(init=False, default_factory=dict)  # searched: progress
 
     def __post_init__(self) -> None:
         self.strikes = np.zeros(self.groups.n_groups, dtype=np.int64)
         self._task_group = np.zeros(0, dtype=np.int64)
         self._last_tasks = np.zeros((0, 3))
+        self._last_normals = np.zeros((0, 3))
 
     def progress(self, h_prime: ArrayLike) -> FloatArray:
         """(G,) mean of min(h', good_h) over each group's samples: rises with any h' below
@@ -122,17 +128,16 @@ class GroupRule:
         return len(self.short(h_prime)) == 0
 
     def tasks(self, h_prime: ArrayLike, n_tasks: int) -> tuple[FloatArray, IntArray]:
-        """(positions (k, 3) metres ENU, groups (k,)): ``group_task_points`` tasks per short
-        group, worst first, at most n_tasks groups (module docstring). Remembers the groups for
-        ``searched``."""
+        """(standoff points (k, 3) metres ENU, groups (k,)): one per short group, worst first, at
+        most n_tasks groups (module docstring; ``assign`` turns them into the vehicles' pass
+        exits). Remembers the groups for ``searched``."""
         hp = np.asarray(h_prime, dtype=np.float64)
         rp, rlm = self.params.recon, self.params.rlm
         pts = np.asarray(self.samples.points, dtype=np.float64)
         nrm = np.asarray(self.samples.normals, dtype=np.float64)
         chosen = self.short(hp)[:n_tasks]
-        k = rlm.group_task_points
-        ring = 2 * np.pi * np.arange(k) / k
-        out = np.zeros((len(chosen) * k, 3))
+        out = np.zeros((len(chosen), 3))
+        normals = np.zeros((len(chosen), 3))
         lo, hi = self.z_range_m
         for t, g in enumerate(chosen):
             idx = self.groups.members(int(g))
@@ -144,28 +149,28 @@ class GroupRule:
             pos = centre + rlm.group_task_standoff_m * n_mean
             if self.groups.orientation[g] > UP:  # walls (and eaves): the camera looks down
                 pos[2] += rlm.task_height_offset_m
-            # k points on a ring across the normal, for parallax between the photos
-            e1 = np.cross(n_mean, [0.0, 0.0, 1.0] if abs(n_mean[2]) < 0.9 else [1.0, 0.0, 0.0])
-            e1 /= np.linalg.norm(e1)
-            e2 = np.cross(n_mean, e1)
-            r = rlm.group_task_ring_factor * rlm.group_task_standoff_m if k > 1 else 0.0
-            pts_k = pos + r * (np.cos(ring)[:, None] * e1 + np.sin(ring)[:, None] * e2)
-            pts_k[:, 2] = np.clip(pts_k[:, 2], lo, hi)
-            out[t * k:(t + 1) * k] = pts_k
-        self._task_group = np.repeat(np.asarray(chosen, dtype=np.int64), k)
-        self._last_tasks = out.copy()
+            pos[2] = np.clip(pos[2], lo, hi)
+            out[t], normals[t] = pos, n_mean
+        self._task_group = np.asarray(chosen, dtype=np.int64)
+        self._last_tasks, self._last_normals = out.copy(), normals
         self._tasked = {}
         return out, self._task_group.copy()
 
     def start_round(self, h_prime: ArrayLike, n_tasks: int) -> tuple[FloatArray, PlannerParams]:
-        """A round of group tasks: its ``tasks`` (k, 3) metres ENU and its ``round_params``."""
+        """A round of group tasks: its standoff points (k, 3) metres ENU (``tasks``) and its
+        ``round_params``."""
         return self.tasks(h_prime, n_tasks)[0], self.round_params()
 
     def assign(self, starts_xyz: ArrayLike, t_end_s: ArrayLike,
-               speed_mps: float) -> list[list[int]]:
-        """The vehicles' task sequences for this round's ``tasks`` (``assign_earliest``)."""
-        return assign_earliest(self._last_tasks, self._task_group, starts_xyz, t_end_s,
+               speed_mps: float) -> tuple[list[list[int]], FloatArray]:
+        """(the vehicles' task sequences, the tasks (k, 3) metres ENU) for this round: each
+        standoff point of ``tasks`` to the vehicle that would arrive first (``assign_earliest``),
+        then moved to the exit of that vehicle's pass over it (planner.mission.group_pass)."""
+        seqs = assign_earliest(self._last_tasks, self._task_group, starts_xyz, t_end_s,
                                speed_mps)
+        length = self.params.rlm.group_pass_factor * self.params.rlm.group_task_standoff_m
+        exits = pass_exits(self._last_tasks, self._last_normals, seqs, starts_xyz, length)
+        return seqs, exits
 
     def searched(self, task: int, h_prime: ArrayLike) -> None:
         """Task ``task`` of this round's ``tasks`` is about to be searched (h_prime: before)."""
@@ -205,8 +210,9 @@ def assign_earliest(tasks_xyz: ArrayLike, task_group: ArrayLike, starts_xyz: Arr
     """Task sequences for a round of group tasks (module docstring): each group's tasks, in
     order (worst group first), go to one vehicle, the one that would arrive first at the
     group's first task, t_end + straight distance / speed_mps, which then starts from its last
-    task at that time plus the ring's length. tasks_xyz (k, 3), starts_xyz (n, 3) metres ENU;
-    task_group (k,) group of each task (a group's tasks adjacent); t_end_s (n,) plan ends."""
+    task at that time plus the length between its tasks. tasks_xyz (k, 3), starts_xyz (n, 3)
+    metres ENU; task_group (k,) group of each task (a group's tasks adjacent); t_end_s (n,)
+    plan ends."""
     tasks = np.asarray(tasks_xyz, dtype=np.float64)
     tg = np.asarray(task_group)
     pos = np.array(starts_xyz, dtype=np.float64)

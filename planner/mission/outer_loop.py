@@ -183,9 +183,10 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
             tasks = np.column_stack([tasks_xy, np.full(len(tasks_xy), task_z)])
         starts = np.array([t.pos for t in tracks])
         dirs = np.array([t.vel if np.linalg.norm(t.vel) > 1e-6 else np.zeros(3) for t in tracks])
-        if group_round is not None:  # to the vehicle that arrives first
-            seqs = group_round.assign(starts, [t.t_end for t in tracks],
-                                      sp.cruise_fraction * params.limits.v_xy_mps)
+        if group_round is not None:  # to the vehicle that arrives first, a pass over each
+            seqs, tasks = group_round.assign(starts, [t.t_end for t in tracks],
+                                             sp.cruise_fraction * params.limits.v_xy_mps)
+            tasks_xy = tasks[:, :2]
         elif sp.allocation_mode == "random":
             rng = np.random.default_rng([seed, rnd, 1])
             owner = rng.integers(0, n_uavs, size=len(tasks))

@@ -90,10 +90,9 @@ class RlmParams(_Model):
         12.0, gt=0, description="a surface group's task (planner.mission.group_rule) is this far "
         "from the centroid of its uncovered samples along their mean normal (a roof's: above "
         "it; a wall's: in front of it, task_height_offset_m higher)")
-    group_task_points: int = Field(
-        3, ge=1, le=12, description="a short group gets this many tasks, on a ring across its "
-        "mean normal, all for one vehicle in a row: each search sees the previous one's "
-        "photos, so it chooses the pairs' second photos (h' needs pairs with parallax)")
-    group_task_ring_factor: float = Field(
-        0.5, ge=0, le=2.0, description="radius of that ring / group_task_standoff_m (0.5: 6 m "
-        "at 12 m, 28 deg of parallax between opposite points)")
+    group_pass_factor: float = Field(
+        1.5, ge=0, le=4.0, description="a short group's task is the exit of a straight pass "
+        "over its standoff point, this x group_task_standoff_m beyond it in the direction its "
+        "vehicle comes from (a wall's: only along the wall), and counts reached within the "
+        "standoff of that exit: 1.5 puts the zone's near edge 6 m past a roof's standoff "
+        "point, so the vehicle flies over the roof (planner.mission.group_pass)")

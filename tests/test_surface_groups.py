@@ -19,7 +19,7 @@ from planner.mission import (
     plan_mission,
 )
 from planner.mission.group_rule import group_rule
-from planner.params import PlannerParams, ReconParams
+from planner.params import PlannerParams, ReconParams, RlmParams
 from planner.recon import Camera, Occlusion, face_buildings, orientation_of, reachable_share
 from planner.recon.surface_groups import surface_groups
 from planner.scene import sample_surface
@@ -134,6 +134,13 @@ def test_a_pass_runs_on_over_a_roof_and_along_a_wall() -> None:
     # straight at the wall: no pass; at the standoff point: no pass
     assert np.allclose(pass_exit(standoff, east, [30.0, 0.0, 10.0], 18.0), standoff)
     assert np.allclose(pass_exit(standoff, up, [0.0, 0.0, 12.0], 18.0), standoff)
+
+
+def test_the_rings_retired_keys_of_older_plan_files_load_other_unknown_keys_do_not() -> None:
+    old = {"group_task_points": 3, "group_task_ring_factor": 0.5}
+    assert RlmParams.model_validate(old) == RlmParams()
+    with pytest.raises(ValueError, match="group_task_pointz"):
+        RlmParams.model_validate({"group_task_pointz": 3})
 
 
 def test_a_round_of_group_tasks_is_one_pass_over_the_roof_not_a_loop() -> None:

@@ -5,13 +5,22 @@ reconstructability loss map and task localisation, paper 3.1.2, eq. 9).
 
 from __future__ import annotations
 
+import logging
 import math
+from typing import Any
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from planner.params.base import _Model
 
 __all__ = ["ReconParams", "RlmParams"]
+
+log = logging.getLogger(__name__)
+
+#: RlmParams keys of the ring of group tasks that the pass replaced (2026-12-24,
+#: planner.mission.group_pass): every older plan file records them and a config may set them,
+#: so they are accepted and ignored (any other unknown key is still an error)
+RETIRED_RLM_KEYS = ("group_task_points", "group_task_ring_factor")
 
 
 class ReconParams(_Model):
@@ -96,3 +105,13 @@ class RlmParams(_Model):
         "vehicle comes from (a wall's: only along the wall), and counts reached within the "
         "standoff of that exit: 1.5 puts the zone's near edge 6 m past a roof's standoff "
         "point, so the vehicle flies over the roof (planner.mission.group_pass)")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _drop_retired(cls, data: Any) -> Any:
+        """RETIRED_RLM_KEYS out (older plan files and configs still load)."""
+        if isinstance(data, dict) and any(k in data for k in RETIRED_RLM_KEYS):
+            log.info("rlm: %s no longer used (the ring of group tasks is a pass now); ignored",
+                     ", ".join(k for k in RETIRED_RLM_KEYS if k in data))
+            data = {k: v for k, v in data.items() if k not in RETIRED_RLM_KEYS}
+        return data

@@ -20,7 +20,7 @@ log = logging.getLogger(__name__)
 #: RlmParams keys of the ring of group tasks that the pass replaced (2026-12-24,
 #: planner.mission.group_pass): every older plan file records them and a config may set them,
 #: so they are accepted and ignored (any other unknown key is still an error)
-RETIRED_RLM_KEYS = ("group_task_points", "group_task_ring_factor")
+_RETIRED_RLM_KEYS = ("group_task_points", "group_task_ring_factor")
 
 
 class ReconParams(_Model):
@@ -109,9 +109,9 @@ class RlmParams(_Model):
     @model_validator(mode="before")
     @classmethod
     def _drop_retired(cls, data: Any) -> Any:
-        """RETIRED_RLM_KEYS out (older plan files and configs still load)."""
-        if isinstance(data, dict) and any(k in data for k in RETIRED_RLM_KEYS):
+        """_RETIRED_RLM_KEYS out (older plan files and configs still load)."""
+        if isinstance(data, dict) and any(k in data for k in _RETIRED_RLM_KEYS):
             log.info("rlm: %s no longer used (the ring of group tasks is a pass now); ignored",
-                     ", ".join(k for k in RETIRED_RLM_KEYS if k in data))
-            data = {k: v for k, v in data.items() if k not in RETIRED_RLM_KEYS}
+                     ", ".join(k for k in _RETIRED_RLM_KEYS if k in data))
+            data = {k: v for k, v in data.items() if k not in _RETIRED_RLM_KEYS}
         return data

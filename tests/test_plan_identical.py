@@ -139,7 +139,7 @@ def test_the_mid_captures_batch_ray_cast_gives_the_captures_of_one_at_a_time(
 
     import planner.mission.legs as legs
     from planner.mission import plan_mission
-    from planner.traj.refit import mid_captures
+    from planner.traj import mid_captures
 
     calls: list[int] = []
 

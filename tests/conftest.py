@@ -16,6 +16,7 @@ other units after them in collection order; within a file the order is unchanged
 from __future__ import annotations
 
 import pytest
+from suite_timing import register as register_suite_timing
 
 #: worker-seconds of the longest work units (file, or file::test for the ``SPLIT`` files) as
 #: measured on the idle 2-core machine (``--durations``; PX4 SIH for the px4-marked files):
@@ -66,6 +67,7 @@ def unit_of(item: pytest.Item) -> str:
 
 
 def pytest_configure(config: pytest.Config) -> None:
+    register_suite_timing(config)  # opt-in: RECONFLEET_SUITE_TIMING=DIR (bench/bench_suite.py)
     if hasattr(config.option, "loadscopereorder"):  # pytest-xdist: keep the order made below
         config.option.loadscopereorder = False
 

@@ -79,6 +79,30 @@ def _planned_pair_separation(runs: Mapping[str, _VehicleRun], clock: Clock,
         elif r.stream == StreamMode.HOME and r.home_path is not None \
                 and r.home_clock is not None:
             paths[vid] = (r.home_path, r.home_clock.state().tau_s)
+    return _pair_min_distance(paths, horizon_s, n)
+
+
+def _pair_min_distance(paths: Mapping[str, tuple[Trajectory, float]], horizon_s: float,
+                       n: int) -> dict[tuple[str, str], float]:
+    """Per pair (sorted ids) of ``paths`` (vehicle id -> its path and its path time now, s),
+    the two paths' minimum distance (m) at ``n`` times over the next ``horizon_s`` of path time,
+    each clamped to its path's [0, duration]: every path evaluated in one call, every pair in
+    one array operation. ``_pair_min_distance_reference`` is its loop twin (the tests hold
+    them equal)."""
+    if len(paths) < 2:
+        return {}
+    ds = np.linspace(0.0, horizon_s, n)
+    ids = sorted(paths)
+    pts = np.stack([paths[v][0].positions(np.clip(paths[v][1] + ds, 0.0,
+                                                  paths[v][0].duration_s)) for v in ids])
+    ia, ib = np.triu_indices(len(ids), k=1)
+    d_min = np.min(np.linalg.norm(pts[ia] - pts[ib], axis=2), axis=1)  # (pairs,)
+    return {(ids[a], ids[b]): float(d) for a, b, d in zip(ia, ib, d_min, strict=True)}
+
+
+def _pair_min_distance_reference(paths: Mapping[str, tuple[Trajectory, float]],
+                                 horizon_s: float, n: int) -> dict[tuple[str, str], float]:
+    """``_pair_min_distance`` one position and one pair at a time (the reference)."""
     if len(paths) < 2:
         return {}
     ds = np.linspace(0.0, horizon_s, n)

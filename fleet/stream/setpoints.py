@@ -45,6 +45,10 @@ class Trajectory(Protocol):
 
     def position(self, t_s: float) -> FloatArray: ...
 
+    def positions(self, t_s: FloatArray) -> FloatArray:
+        """t_s (n,) seconds -> (n, 3) metres plan ENU: ``position`` at each time, in one call."""
+        ...
+
     def derivative(self, t_s: float, order: int) -> FloatArray: ...
 
     def yaw(self, t_s: float, order: int = 0) -> float | FloatArray: ...
@@ -232,6 +236,16 @@ class LegPath:
         i, u = self._leg(t_s)
         s, _, _ = _legs_profile(u)
         return self.waypoints[i] + s * (self.waypoints[i + 1] - self.waypoints[i])
+
+    def positions(self, t_s: FloatArray) -> FloatArray:
+        """t_s (n,) seconds -> (n, 3) metres plan ENU: ``position`` vectorised (same steps)."""
+        t = np.clip(np.asarray(t_s, dtype=np.float64).reshape(-1), 0.0, self.duration_s)
+        i = np.minimum(np.searchsorted(self.t_knots, t, side="right") - 1,
+                       len(self.durations) - 1)
+        u = np.clip((t - self.t_knots[i]) / np.asarray(self.durations)[i], 0.0, 1.0)
+        s = u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
+        w = self.waypoints
+        return w[i] + s[:, None] * (w[i + 1] - w[i])
 
     def derivative(self, t_s: float, order: int) -> FloatArray:
         if order == 0:

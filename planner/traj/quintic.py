@@ -169,6 +169,10 @@ class PiecewiseQuintic:
         """t_s (...) seconds -> (..., 3) metres ENU."""
         return self._eval(t_s, 0, slice(0, 3))
 
+    def positions(self, t_s: ArrayLike) -> FloatArray:
+        """t_s (n,) seconds -> (n, 3) metres ENU (``position`` on a flat array of times)."""
+        return self._eval(np.asarray(t_s, dtype=np.float64).reshape(-1), 0, slice(0, 3))
+
     def derivative(self, t_s: ArrayLike, order: int) -> FloatArray:
         """t_s (...) -> (..., 3): order 1 velocity m/s, 2 acceleration m/s^2, 3 jerk, ..."""
         if order < 0:

@@ -247,15 +247,33 @@ class PiecewiseQuintic:
         lo = float(np.max(poly_max_unit(-w)[0]))
         return math.degrees(max(hi, lo, 0.0))
 
+    def _limit_maxima(self) -> tuple[float, float, float, float, float]:
+        """(max horizontal speed m/s, climb m/s, descent m/s, acceleration m/s^2, yaw rate
+        deg/s): the values of ``max_horizontal_speed_mps``, ``max_vertical_speeds``,
+        ``max_accel_mps2`` and ``max_yaw_rate_dps``, to the last bit, from two
+        ``poly_max_unit`` calls instead of six (its rows are independent: stacking them changes
+        no row's arithmetic)."""
+        m = self.n_segments
+        sq_h = poly_sq_sum(self._unit(1, slice(0, 2)))  # (m, 11)
+        sq_a = poly_sq_sum(self._unit(2, slice(0, 3)))
+        vz = self._unit(1, slice(2, 3))[:, 0, :]  # (m, 6)
+        w = self._unit(1, slice(3, 4))[:, 0, :]
+        top2 = poly_max_unit(np.concatenate([sq_h, sq_a]))[0]
+        top1 = poly_max_unit(np.concatenate([vz, -vz, w, -w]))[0]
+        h, a = (math.sqrt(max(float(np.max(top2[k * m:(k + 1) * m])), 0.0)) for k in range(2))
+        climb, descent, w_hi, w_lo = (float(np.max(top1[k * m:(k + 1) * m])) for k in range(4))
+        return (h, max(climb, 0.0), max(descent, 0.0), a,
+                math.degrees(max(w_hi, w_lo, 0.0)))
+
     def check_limits(self, limits: VehicleLimits, rtol: float = 1e-6) -> list[str]:
         """Exact check; returns the violated limits as readable strings (empty when valid)."""
         out = []
-        climb, descent = self.max_vertical_speeds()
+        h, climb, descent, acc, yaw = self._limit_maxima()
         for name, val, lim in (
-            ("horizontal speed", self.max_horizontal_speed_mps(), limits.v_xy_mps),
+            ("horizontal speed", h, limits.v_xy_mps),
             ("climb", climb, limits.v_up_mps), ("descent", descent, limits.v_down_mps),
-            ("acceleration", self.max_accel_mps2(), limits.a_max_mps2),
-            ("yaw rate", self.max_yaw_rate_dps(), limits.yaw_rate_dps),
+            ("acceleration", acc, limits.a_max_mps2),
+            ("yaw rate", yaw, limits.yaw_rate_dps),
         ):
             if val > lim * (1 + rtol):
                 out.append(f"{name} {val:.3f} > {lim:g}")

@@ -29,6 +29,10 @@ case "$cmd" in
     # flights and daemon runs mostly wait on real time: test files run in parallel workers
     # (one file per worker at a time, so a file's fixtures and PX4 instances stay its own;
     # tests/conftest.py: the files whose tests are independent flights are spread by test)
+    # bytecode caches on even where the environment turns them off: otherwise every worker
+    # (pytest's assertion rewriting of ~150 test modules) and every daemon or CLI child they
+    # start compiles its modules from source again (collection 9.5 s CPU per worker, 4.1 s)
+    unset PYTHONDONTWRITEBYTECODE
     exec "$venv/bin/pytest" -n "${RECONFLEET_TEST_WORKERS:-4}" --dist loadgroup "$@"
     ;;
   faces) exec "$venv/bin/python" "$root/deploy/faces.py" "$root" "$@" ;;

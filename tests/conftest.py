@@ -18,39 +18,54 @@ from __future__ import annotations
 import pytest
 from suite_timing import register as register_suite_timing
 
-#: worker-seconds of the longest work units (file, or file::test for the ``SPLIT`` files) as
-#: measured on the idle 2-core machine (``--durations``; PX4 SIH for the px4-marked files):
-#: only their order matters, so keep the list roughly current when a long test is added or cut
+#: worker-seconds of the longest work units (file, or file::test for the ``SPLIT`` files) on the
+#: idle 2-core machine: only their order matters, so keep the list roughly current when a long
+#: test is added or cut. From ``bench/bench_suite.py`` (per-unit wall, 2026-12-24 12:10 at load
+#: ~15, scaled by 0.36, the idle / loaded ratio of the suite's span; never below the idle
+#: ``--durations`` figure of the real-time flights; PX4 SIH for the px4-marked files)
 LONGEST_S: dict[str, float] = {
     "test_fly_px4.py": 240.0,
-    "test_ops_demo.py::test_readme_demo_command_flies_and_reports": 70.0,
+    "test_vt_replan.py": 190.0,
+    "test_vt_sorties.py": 125.0,
     "test_sim_fidelity_px4.py": 120.0,
+    "test_search_mission.py": 95.0,
+    "test_plan_prune_captures.py": 80.0,
     "test_daemon_e2e.py::test_plan_fly_pause_resume_abort": 75.0,
-    "test_daemon_recovery.py": 45.0,
+    "test_ops_demo.py::test_readme_demo_command_flies_and_reports": 70.0,
     "test_fly_faults.py": 65.0,
-    "test_daemon_e2e.py::test_sigterm_mid_flight_lands_the_fleet": 40.0,
-    "test_ops_demo.py::test_interrupted_demo_lands_the_fleet_and_leaves_nothing_running": 50.0,
-    "test_fly_mission.py": 45.0,
-    "test_ops_report.py": 38.0,
+    "test_vt_daemon_recovery.py": 65.0,
+    "test_daemon_replan.py": 55.0,
+    "test_daemon_recovery.py": 50.0,
     "test_fly_dropout.py": 50.0,
-    "test_vt_replan.py": 50.0,
-    "test_vt_sorties.py": 45.0,
+    "test_ops_demo.py::test_interrupted_demo_lands_the_fleet_and_leaves_nothing_running": 50.0,
+    "test_ops_report.py": 50.0,
+    "test_vt_daemon_flight.py": 50.0,
+    "test_fly_mission.py": 45.0,
+    "test_daemon_e2e.py::test_sigterm_mid_flight_lands_the_fleet": 40.0,
     "test_daemon_flood.py": 35.0,
-    "test_sim_mavsdk.py": 28.0,
+    "test_plan_gain_gsd.py": 35.0,
     "test_ops_watch.py": 30.0,
     "test_sim_fidelity_link.py": 30.0,
-    "test_search_mission.py": 30.0,
-    "test_vt_daemon_recovery.py": 22.0,
-    "test_vt_daemon_flight.py": 20.0,
+    "test_sim_mavsdk.py": 30.0,
+    "test_vt_faults.py": 30.0,
     "test_fly_freeze.py": 25.0,
-    "test_plan_reaim_captures.py": 16.0,
-    "test_daemon_service.py": 14.0,
-    "test_fly_px4_rules.py": 12.0,
-    "test_plan_prune_captures.py": 11.0,
-    "test_fly_offboard_entry.py": 11.0,
-    "test_daemon_replan.py": 11.0,
-    # test_daemon_security.py (14 s) split: the spoofing tests ~2/3 of it, the rest ~5 s
-    "test_daemon_spoofing.py": 10.0,
+    "test_plan_reaim_captures.py": 25.0,
+    "test_surface_groups.py": 25.0,
+    "test_ops_cmd.py": 20.0,
+    "test_recon_loop_box.py": 20.0,
+    "test_vt_keep_landing.py": 20.0,
+    "test_capture_interval.py": 15.0,
+    "test_daemon_service.py": 15.0,
+    "test_daemon_spoofing.py": 15.0,
+    "test_plan_budget.py": 15.0,
+    "test_plan_capture_gain.py": 15.0,
+    "test_vt_correction_safety.py": 15.0,
+    "test_vt_mission.py": 15.0,
+    "test_faces.py": 10.0,
+    "test_fly_offboard_entry.py": 10.0,
+    "test_fly_px4_rules.py": 10.0,
+    "test_plan_gate.py": 10.0,
+    "test_vt_send_whole.py": 10.0,
 }
 
 #: files whose tests share nothing (no module fixture, each flight on its own free ports and

@@ -3,7 +3,7 @@ its simple twin:
 
 - ``Visibility`` remembers every set it ray-cast by the exact position: a position its LRU has
   evicted is not ray-cast again, and gets the set a store-less ``Visibility`` computes;
-- ``scalar_camera_basis`` (remembered) is ``camera_basis``;
+- ``scalar_camera_basis`` (remembered, written out for one direction) is ``camera_basis``;
 - ``row_norms`` and the search's ``_norm`` are ``np.linalg.norm``, ``Visibility._key`` is the
   millimetre rounding with numpy, bit for bit;
 - ``Visibility`` with 2 worker threads gives the pairs of 1 (``SearchParams.workers``), and a
@@ -53,7 +53,8 @@ def test_an_evicted_set_comes_back_identical_without_a_new_ray_cast() -> None:
 
 def test_the_remembered_camera_basis_is_the_computed_one() -> None:
     rng = np.random.default_rng(3)
-    for yaw, pitch in rng.uniform(-3.5, 3.5, (20, 2)):
+    special = [(0.0, 0.0), (np.pi / 2, -np.pi / 2), (-np.pi, 0.3), (2 * np.pi, -1.5707963)]
+    for yaw, pitch in [*rng.uniform(-7.0, 7.0, (500, 2)), *special]:
         for _ in range(2):  # computed, then remembered
             for a, b in zip(scalar_camera_basis(float(yaw), float(pitch)),
                             camera_basis(float(yaw), float(pitch)), strict=True):
@@ -125,3 +126,46 @@ def test_a_plan_is_the_same_for_one_and_two_workers() -> None:
         plans.append(json.loads(plan_to_json(plan_mission(scene, q, 2, launch, 5))))
     assert sum(len(v["captures"]) for v in plans[0]["vehicles"]) > 0
     assert plans[0]["vehicles"] == plans[1]["vehicles"]
+
+
+def test_the_mid_captures_batch_ray_cast_gives_the_captures_of_one_at_a_time(
+        monkeypatch: Any) -> None:
+    """Every ``mid_captures`` call of a plan (batch: one ``prefetch`` of the positions first)
+    is run again on copies of the track and the state with its twin (batch=False) on a
+    store-less, 3-entry ``Visibility`` that ray-casts one position at a time: the same count,
+    the same captures and the same state, bit for bit."""
+    import copy
+    from types import SimpleNamespace
+
+    import planner.mission.legs as legs
+    from planner.mission import plan_mission
+    from planner.traj import mid_captures
+
+    calls: list[int] = []
+
+    def both(tr: Any, first: int, prep: Any) -> int:
+        plain = Visibility(prep.scene.mesh, prep.samples, prep.camera, cache_size=3,
+                           store_max_indices=0)
+        state = prep.recon.copy()
+        state.visibility = plain
+        twin_tr = copy.deepcopy(tr)
+        twin = SimpleNamespace(params=prep.params, recon=state, c_ref=prep.c_ref)
+        want = mid_captures(twin_tr, first, twin, batch=False)
+        got = mid_captures(tr, first, prep)
+        assert got == want
+        assert len(tr.captures) == len(twin_tr.captures)
+        for a, b in zip(tr.captures, twin_tr.captures, strict=True):
+            assert a[0] == b[0] and np.array_equal(a[1], b[1]) and a[2:] == b[2:]
+        assert np.array_equal(prep.recon._h, state._h)
+        assert np.array_equal(prep.recon._seen, state._seen)
+        calls.append(got)
+        return got
+
+    monkeypatch.setattr(legs, "mid_captures", both)
+    p = PlannerParams()
+    q = p.model_copy(update={
+        "search": p.search.model_copy(update={"max_expansions_total": 60}),
+        "allocation": p.allocation.model_copy(update={"iterations": 30})})
+    launch = np.array([[-15.0, -15.0, 0.0], [15.0, -15.0, 0.0]])
+    plan_mission(box_scene(18.0, (((0.0, 0.0), (8.0, 8.0, 8.0)),)), q, 2, launch, 5)
+    assert calls and sum(calls) > 0

@@ -5,13 +5,22 @@ reconstructability loss map and task localisation, paper 3.1.2, eq. 9).
 
 from __future__ import annotations
 
+import logging
 import math
+from typing import Any
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from planner.params.base import _Model
 
 __all__ = ["ReconParams", "RlmParams"]
+
+log = logging.getLogger(__name__)
+
+#: RlmParams keys of the ring of group tasks that the pass replaced (2026-12-24,
+#: planner.mission.group_pass): every older plan file records them and a config may set them,
+#: so they are accepted and ignored (any other unknown key is still an error)
+_RETIRED_RLM_KEYS = ("group_task_points", "group_task_ring_factor")
 
 
 class ReconParams(_Model):
@@ -90,10 +99,19 @@ class RlmParams(_Model):
         12.0, gt=0, description="a surface group's task (planner.mission.group_rule) is this far "
         "from the centroid of its uncovered samples along their mean normal (a roof's: above "
         "it; a wall's: in front of it, task_height_offset_m higher)")
-    group_task_points: int = Field(
-        3, ge=1, le=12, description="a short group gets this many tasks, on a ring across its "
-        "mean normal, all for one vehicle in a row: each search sees the previous one's "
-        "photos, so it chooses the pairs' second photos (h' needs pairs with parallax)")
-    group_task_ring_factor: float = Field(
-        0.5, ge=0, le=2.0, description="radius of that ring / group_task_standoff_m (0.5: 6 m "
-        "at 12 m, 28 deg of parallax between opposite points)")
+    group_pass_factor: float = Field(
+        1.5, ge=0, le=4.0, description="a short group's task is the exit of a straight pass "
+        "over its standoff point, this x group_task_standoff_m beyond it in the direction its "
+        "vehicle comes from (a wall's: only along the wall), and counts reached within the "
+        "standoff of that exit: 1.5 puts the zone's near edge 6 m past a roof's standoff "
+        "point, so the vehicle flies over the roof (planner.mission.group_pass)")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _drop_retired(cls, data: Any) -> Any:
+        """_RETIRED_RLM_KEYS out (older plan files and configs still load)."""
+        if isinstance(data, dict) and any(k in data for k in _RETIRED_RLM_KEYS):
+            log.info("rlm: %s no longer used (the ring of group tasks is a pass now); ignored",
+                     ", ".join(k for k in _RETIRED_RLM_KEYS if k in data))
+            data = {k: v for k, v in data.items() if k not in _RETIRED_RLM_KEYS}
+        return data

@@ -33,7 +33,7 @@ case "$cmd" in
     # (pytest's assertion rewriting of ~150 test modules) and every daemon or CLI child they
     # start compiles its modules from source again (collection 9.5 s CPU per worker, 4.1 s)
     unset PYTHONDONTWRITEBYTECODE
-    exec "$venv/bin/pytest" -n "${RECONFLEET_TEST_WORKERS:-4}" --dist loadgroup "$@"
+    exec "$venv/bin/pytest" -n "${RECONFLEET_TEST_WORKERS:-5}" --dist loadgroup "$@"
     ;;
   faces) exec "$venv/bin/python" "$root/deploy/faces.py" "$root" "$@" ;;
   *) exec "$venv/bin/reconfleet" "$cmd" "$@" ;;

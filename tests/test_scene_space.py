@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scene_helpers import box, box_scene, ground
 
@@ -132,13 +132,23 @@ def test_coarsened_when_too_many_voxels() -> None:
 @settings(max_examples=40, deadline=None)
 @given(st.floats(-25, 25), st.floats(-25, 25), st.floats(0.5, 40),
        st.floats(-3, 3), st.floats(-3, 3), st.floats(-3, 3))
+@example(0.0, 24.0, 36.0, 0.0, 1.0, -1.0)  # across the grid top (found in a suite run)
 def test_field_lipschitz(x: float, y: float, z: float, dx: float, dy: float, dz: float) -> None:
-    """The fast field changes no faster than distance itself (plus twice the bound)."""
+    """The fast field changes no faster than distance itself (plus twice the bound) while both
+    points are on the same side of the grid's edge. Across the edge it may jump: outside the grid
+    the value is only a lower bound (distance to the mesh's box or the ground, planner.scene.space),
+    so there the outside point's value must not exceed its exact clearance."""
     space = _lipschitz_space()
     p = np.array([x, y, z])
     q = p + np.array([dx, dy, dz])
     fp, fq = space.clearance_m(np.stack([p, q]))
-    assert abs(fp - fq) <= np.linalg.norm(q - p) + 2 * space.error_bound_m
+    lo, hi = space.grid_bounds_m
+    p_in, q_in = (bool(np.all((v >= lo) & (v <= hi))) for v in (p, q))
+    if p_in == q_in:
+        assert abs(fp - fq) <= np.linalg.norm(q - p) + 2 * space.error_bound_m
+    else:
+        outside, f_out = (q, fq) if p_in else (p, fp)
+        assert f_out <= float(space.exact_clearance_m(outside)) + 1e-6
 
 
 _CACHE: dict[str, SafeSpace] = {}

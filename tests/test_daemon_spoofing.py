@@ -41,6 +41,12 @@ ROOT = "reconfleet/test"
 FAKE_SEQ = 10**9
 
 
+#: what the watch may have seen of the real daemon: its status queryable answers "STARTING"
+#: (named with its zid) until its first status, so a client attached as soon as it matches may
+#: see that first; the attacker's "EXECUTING" must never appear
+DAEMON_STATES = (["IDLE"], ["STARTING", "IDLE"])
+
+
 def _fake_status(zid: str) -> bytes:
     """What an attacker publishes: a status that copies the daemon's zid, with a higher seq."""
     return json.dumps({"schema": "reconfleet.status/1", "fleet_id": "test", "daemon_zid": zid,
@@ -128,7 +134,7 @@ def test_viewers_and_operators_cannot_speak_for_the_fleet(tmp_path: Path, certs:
             assert replies and all(r == zid and b'"fake"' not in p for r, p in replies), replies
             assert not op.vehicles_alive()
             v = model.copy()
-            assert model.states_seen == ["IDLE"], model.states_seen
+            assert model.states_seen in DAEMON_STATES, model.states_seen
             assert v["status"]["daemon_zid"] == zid and v["status"]["seq"] < FAKE_SEQ
             assert v["telemetry"] == {}, v["telemetry"]
             assert "fake" not in (v["progress"] or {})
@@ -181,7 +187,7 @@ def test_client_admits_only_the_daemon_and_follows_its_restart(tmp_path: Path) -
         assert got and all(st["daemon_zid"] == zid for st in got), got
         assert model.wait_for(lambda m: op.foreign_samples >= 5, 10), op.foreign_samples
         v = model.copy()
-        assert model.states_seen == ["IDLE"] and v["status"]["daemon_zid"] == zid
+        assert model.states_seen in DAEMON_STATES and v["status"]["daemon_zid"] == zid
         assert v["telemetry"] == {} and not any(ev.get("fake") for ev in v["events"])
         assert op.daemon_zid == zid
         # the operator's watch says so (it counts what the client drops; more may come meanwhile)

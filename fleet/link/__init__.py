@@ -53,6 +53,7 @@ if TYPE_CHECKING:
         WAKES,
         Listener,
         ReadThrough,
+        TelemetrySnapshot,
         VehicleTelemetry,
     )
     from fleet.link.vehicle import Vehicle, mavsdk_link
@@ -80,6 +81,7 @@ __all__ = [
     "PoseHistory",
     "ReadThrough",
     "SetpointSender",
+    "TelemetrySnapshot",
     "Vehicle",
     "VehicleConfig",
     "VehicleLink",
@@ -124,6 +126,7 @@ _LAZY = {
     "PoseHistory": "fleet.link.pose_history",
     "ReadThrough": "fleet.link.telemetry",
     "SetpointSender": "fleet.link.setpoint_send",
+    "TelemetrySnapshot": "fleet.link.telemetry",
     "Vehicle": "fleet.link.vehicle",
     "VehicleConfig": "fleet.link.config",
     "VehicleLink": "fleet.link.protocol",

@@ -73,6 +73,27 @@ class ReadThrough(Generic[T]):
         return value
 
 
+class TelemetrySnapshot:
+    """The telemetry snapshot of ``VehicleLink`` (``frame``, ``flight_mode``, ``armed``, ...),
+    each attribute read through the instance's ``telemetry`` (a ``VehicleTelemetry``): declared
+    once here for both links (``fleet.link.vehicle.Vehicle`` and
+    ``fleet.sim.inprocess.InProcessLink``). It holds no state of its own; ``frame`` (plan ENU
+    <-> vehicle NED) is set by the link once the origin is known."""
+
+    telemetry: VehicleTelemetry
+    frame = ReadThrough[VehicleFrame | None]()
+    flight_mode = ReadThrough[str]()
+    armed = ReadThrough[bool]()
+    in_air = ReadThrough[bool]()
+    landed_state = ReadThrough[str]()
+    battery_pct = ReadThrough[float]()
+    gps_ok = ReadThrough[bool]()
+    yaw_rad = ReadThrough[float]()
+    link_ok = ReadThrough[bool]()
+    link_age_s = ReadThrough[float]()
+    failsafe_active = ReadThrough[bool | None]()
+
+
 class VehicleTelemetry:
     """The latest telemetry of vehicle ``vehicle_id`` (MAVLink system ``system_id``); times from
     ``time_fn`` (s). Owns the latest value and arrival time of every stream, the link watch's

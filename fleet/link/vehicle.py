@@ -66,7 +66,7 @@ from fleet.link.mavsdk_runtime import (
 )
 from fleet.link.protocol import CameraLink
 from fleet.link.setpoint_send import SetpointSender
-from fleet.link.telemetry import STREAMS, ReadThrough, VehicleTelemetry
+from fleet.link.telemetry import STREAMS, TelemetrySnapshot, VehicleTelemetry
 from fleet.params import FlightTolerances
 from fleet.stream.time_source import TimeSource
 from planner.frames import VehicleFrame
@@ -76,10 +76,10 @@ log = logging.getLogger(__name__)
 T = TypeVar("T")
 
 
-class Vehicle:
+class Vehicle(TelemetrySnapshot):
     """A vehicle over MAVSDK: ``await connect()``, then async commands, its telemetry
     (``telemetry``, a ``fleet.link.telemetry.VehicleTelemetry``, also read through the
-    ``VehicleLink`` snapshot below) and its offboard setpoint send (``setpoints``, a
+    ``TelemetrySnapshot``) and its offboard setpoint send (``setpoints``, a
     ``fleet.link.setpoint_send.SetpointSender``, whose bound methods are the vehicle's send
     calls). The vehicle owns the MAVSDK instance and system, the plugins (``telemetry_plugin``,
     ``action``, ``param``, MAVLink-direct; the offboard plugin is attached to ``setpoints``), the
@@ -345,19 +345,6 @@ class Vehicle:
                 results.append(f"{what}: {err}")
         return "; ".join(results)
 
-    # --- the telemetry snapshot of ``VehicleLink``: ``telemetry``'s attributes, read through
-    # (``frame``: plan ENU <-> vehicle NED, set by ``read_origin``)
-    frame = ReadThrough[VehicleFrame | None]()
-    flight_mode = ReadThrough[str]()
-    armed = ReadThrough[bool]()
-    in_air = ReadThrough[bool]()
-    landed_state = ReadThrough[str]()
-    battery_pct = ReadThrough[float]()
-    gps_ok = ReadThrough[bool]()
-    yaw_rad = ReadThrough[float]()
-    link_ok = ReadThrough[bool]()
-    link_age_s = ReadThrough[float]()
-    failsafe_active = ReadThrough[bool | None]()
 
 
 def mavsdk_link(config: VehicleConfig, tol: FlightTolerances, time_source: TimeSource) -> Vehicle:

@@ -36,7 +36,7 @@ import numpy as np
 from fleet.errors import CommandFailed, ConnectionFailed, FleetError
 from fleet.link.config import VehicleConfig
 from fleet.link.protocol import CameraLink, LinkFactory
-from fleet.link.telemetry import ReadThrough, VehicleTelemetry
+from fleet.link.telemetry import TelemetrySnapshot, VehicleTelemetry
 from fleet.params import FlightTolerances
 from fleet.sim import dynamics, px4
 from fleet.sim.autopilot import ACCEPTED
@@ -101,7 +101,7 @@ class InProcessCamera:
         self.virtual = True
 
 
-class InProcessLink:
+class InProcessLink(TelemetrySnapshot):
     """The ground side of one ``InProcessVehicle`` (see the module docstring). Like the MAVSDK
     ``Vehicle`` it keeps its telemetry in a ``VehicleTelemetry`` (``telemetry``, filled by the
     ``TelemetryFeed``) and reads the ``VehicleLink`` snapshot through it; it owns the simulated
@@ -309,18 +309,6 @@ class InProcessLink:
         return "offboard stop ok; hold ok" if result == ACCEPTED else \
             f"hold: {RESULT_NAMES.get(result, str(result))}"
 
-    # --- the telemetry snapshot of ``VehicleLink``: ``telemetry``'s attributes, read through
-    frame = ReadThrough[VehicleFrame | None]()
-    flight_mode = ReadThrough[str]()
-    armed = ReadThrough[bool]()
-    in_air = ReadThrough[bool]()
-    landed_state = ReadThrough[str]()
-    battery_pct = ReadThrough[float]()
-    gps_ok = ReadThrough[bool]()
-    yaw_rad = ReadThrough[float]()
-    link_ok = ReadThrough[bool]()
-    link_age_s = ReadThrough[float]()
-    failsafe_active = ReadThrough[bool | None]()
 
 
 def links_for(fleet: InProcessFleet) -> LinkFactory:

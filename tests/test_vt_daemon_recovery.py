@@ -77,11 +77,20 @@ def test_link_drop_hold_then_resume_rejoins_and_an_rc_hold_stays(tmp_path: Path)
     vd.run(scenario)
 
 
+def _state(mdir: Path) -> dict:
+    return json.loads((mdir / "state.json").read_text())
+
+
 def _captures(mdir: Path) -> list[dict]:
     return json.loads((mdir / "captures.json").read_text())["captures"]
 
 
-def test_killed_in_swap_restarts_into_swap_and_flies_the_next_sortie(tmp_path: Path) -> None:
+@pytest.mark.parametrize("last_state", ["swap", "returning"])
+def test_killed_in_swap_restarts_into_swap_and_flies_the_next_sortie(tmp_path: Path,
+                                                                    last_state: str) -> None:
+    """``last_state`` "swap": killed once state.json says SWAP; "returning": killed after the
+    fleet wrote sorties.json but before the daemon's SWAP reached state.json (two threads write
+    them; the CI saw it), so state.json still holds sortie 1's RETURNING: SWAP all the same."""
     worker = {"planning_worker": "sortie_helpers:sortie_plan_worker"}
     vd = VtDaemon(tmp_path, n=2, daemon=worker, flight={"deadman_stall_s": 2.0})
     seen: dict[str, object] = {}
@@ -109,6 +118,7 @@ def test_killed_in_swap_restarts_into_swap_and_flies_the_next_sortie(tmp_path: P
         await vd.state_is("SWAP")
         mdir = vd.mission_dir
         await vd.until(lambda: (mdir / "sorties.json").exists(), "sorties.json")
+        await vd.until(lambda: _state(mdir)["state"] == "swap", "state.json: swap")
         rec = json.loads((mdir / "sorties.json").read_text())
         rows1 = _captures(mdir)
         assert rec["next_sortie"] == 2 and rec["sorties"] == 2 and rows1
@@ -121,6 +131,11 @@ def test_killed_in_swap_restarts_into_swap_and_flies_the_next_sortie(tmp_path: P
         await vd.stop_flight()
         copy_tree(left, mdir)
         assert not (mdir / "summary.json").exists()
+        st = _state(mdir)
+        assert st["sortie"] == 1, st
+        if last_state == "returning":  # what the last write before SWAP's left on disk
+            (mdir / "state.json").write_text(json.dumps({**st, "state": "returning",
+                                                         "fleet_phase": "landing"}))
         vd2 = VtDaemon(tmp_path, n=2, sim=vd.sim, vt=vd.vt, daemon=worker,
                        flight={"deadman_stall_s": 2.0})
         await vd2.serve(second)

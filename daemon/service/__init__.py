@@ -141,6 +141,7 @@ if TYPE_CHECKING:
         vehicle_state,
     )
     from daemon.service.swap_recovery import (
+        RETURNING_STATE,
         SWAP_STATE,
         SwapRecovered,
         in_swap,
@@ -187,6 +188,7 @@ __all__ = [
     "RECOVERABLE",
     "REFUSALS_REPORT_S",
     "REFUSAL_REASONS",
+    "RETURNING_STATE",
     "SAFETY_VERBS",
     "SHUTDOWN_POLL_S",
     "STATE",
@@ -314,6 +316,7 @@ _LAZY = {
     "RECOVERABLE": "daemon.service.recovery",
     "REFUSALS_REPORT_S": "daemon.service.publishing",
     "REFUSAL_REASONS": "daemon.service.state",
+    "RETURNING_STATE": "daemon.service.swap_recovery",
     "SAFETY_VERBS": "daemon.service.command_gate",
     "SHUTDOWN_POLL_S": "daemon.service.shutdown",
     "STATE": "daemon.service.command_gate",

@@ -176,11 +176,15 @@ class Publisher:
         snap = self.ctx.snapshot() or {}
         mt, phase = float(snap.get("mission_time_s") or 0.0), snap.get("phase")
         aborting = self.ctx.sm.aborting
+        #: the sortie flown (plans with sorties): a return recorded with it and a sorties.json
+        #: for the next one mean the fleet reached SWAP (daemon.service.swap_recovery)
+        sortie = {"sortie": snap["sortie"]} if isinstance(snap.get("sortie"), int) else {}
         seq = ml.state_seq()  # numbered now, with the state it writes (one writer, in order)
 
         def write() -> None:
             try:
-                ml.state(state, mt, final=final, seq=seq, fleet_phase=phase, aborting=aborting)
+                ml.state(state, mt, final=final, seq=seq, fleet_phase=phase, aborting=aborting,
+                         **sortie)
             except (OSError, ValueError) as err:
                 log.warning("cannot write state.json: %s", err)
 

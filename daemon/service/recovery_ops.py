@@ -14,6 +14,7 @@ prepares, as any mission).
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
@@ -73,7 +74,7 @@ class MissionRecovery:
         u = recoverable(self.ctx.unfinished) if self.cfg.daemon.recover_on_start else None
         if u is None:
             return None
-        if in_swap(u):  # between two sorties: continue it (daemon.service.swap_recovery)
+        if await asyncio.to_thread(in_swap, u):  # between two sorties: continue it
             return await self._continue_in_swap(u)
         try:
             rec = await prepare_recovery(u, self.cfg, self._plan_loader, self._recovery_factory)

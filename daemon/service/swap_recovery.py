@@ -1,7 +1,8 @@
 """Recovery of a mission interrupted between two sorties (issue 14: a daemon killed in SWAP).
 
 A daemon that starts and finds an unfinished mission whose last recorded state is SWAP (every
-vehicle was disarmed on the ground, waiting for the battery swap) continues it instead of
+vehicle was disarmed on the ground, waiting for the battery swap; or the return before it with
+the sortie record already written, ``in_swap``) continues it instead of
 attaching a RecoveryMission (daemon.service.recovery, for vehicles that may fly): the mission's
 plan (``plan.json``), the fleet section of its config snapshot, the sortie record
 (``sorties.json``, fleet.mission.sortie_resume: next sortie, mission clock, figures) and the
@@ -19,6 +20,7 @@ A record that is missing or does not fit the plan is a ``RecoveryFailed`` with t
 from __future__ import annotations
 
 import asyncio
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -28,18 +30,45 @@ from daemon.service.mission_context import MissionFactory
 from daemon.service.persistence import MissionLog
 from daemon.service.recovery import PlanLoader, RecoveryFailed, mission_fleet
 
+log = logging.getLogger(__name__)
+
 if TYPE_CHECKING:
     from fleet.mission import FleetMission
     from planner.io import Plan
 
 #: the last recorded state (lower case) of a mission recovered here
 SWAP_STATE = "swap"
+#: the state before SWAP (see ``in_swap``)
+RETURNING_STATE = "returning"
 
 
 def in_swap(u: dict[str, Any]) -> bool:
     """Was the unfinished mission ``u`` (daemon.service.persistence.unfinished_missions) in
-    SWAP when it stopped?"""
-    return str(u.get("state") or "").lower() == SWAP_STATE
+    SWAP when it stopped? Its last recorded state is SWAP, or it is the return of sortie k
+    (``sortie`` in state.json) and ``sorties.json`` was written for sortie k + 1: the fleet
+    entered SWAP (every vehicle landed and disarmed, fleet.mission.sorties._swap writes the
+    record only then) and the daemon stopped before its SWAP reached state.json (the two files
+    are written by different threads, so either can be the last one on disk). Reads a file:
+    call it off the event loop."""
+    from fleet.errors import FleetError
+    from fleet.mission import read_swap
+
+    state = str(u.get("state") or "").lower()
+    if state == SWAP_STATE:
+        return True
+    sortie = u.get("sortie")
+    if state != RETURNING_STATE or isinstance(sortie, bool) or not isinstance(sortie, int):
+        return False
+    try:
+        rec = read_swap(u["path"])
+    except FleetError:
+        return False
+    if rec["next_sortie"] != sortie + 1:
+        return False
+    log.warning("mission %s: last recorded state RETURNING of sortie %d, and its sorties.json "
+                "was written for sortie %d: it stopped in SWAP", u.get("mission_id"), sortie,
+                sortie + 1)
+    return True
 
 
 @dataclass(frozen=True)

@@ -94,7 +94,9 @@ class FleetSnapshot:
     ``mission_time_s``: plan time (s; clamped to ``duration_s`` outside EXECUTING / PAUSED);
     ``clock_rate``: d(mission time)/dt (0 paused, 1 running); ``min_separation_m``: the smallest
     vehicle-to-vehicle distance the monitor has seen (None: none yet); ``blocking``: the
-    monitor's active conditions that a resume would be refused for."""
+    monitor's active conditions that a resume would be refused for; ``sortie``: the sortie
+    flown or last flown, 1-based (None: a plan without sorties), recorded in state.json so that
+    a restarted daemon can tell a return that ended in SWAP (daemon.service.swap_recovery)."""
 
     phase: FleetPhase
     mission_time_s: float
@@ -106,6 +108,7 @@ class FleetSnapshot:
     captures_planned: int
     blocking: tuple[str, ...] = field(default=())
     dropout: Mapping[str, Any] | None = None  # fleet.mission.dropout._status while a vehicle left
+    sortie: int | None = None
 
 
     def as_dict(self) -> dict[str, Any]:
@@ -114,6 +117,7 @@ class FleetSnapshot:
                 "clock_rate": self.clock_rate, "phase": self.phase.value,
                 "min_separation_m": self.min_separation_m,
                 **({"dropout": dict(self.dropout)} if self.dropout is not None else {}),
+                **({"sortie": self.sortie} if self.sortie is not None else {}),
                 "vehicles": {vid: v.as_dict() for vid, v in self.vehicles.items()}}
 
     @property

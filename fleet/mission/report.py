@@ -65,7 +65,8 @@ def _build_snapshot(m: MissionCore) -> FleetSnapshot:
         captures_taken=m.captures.taken, captures_planned=m.captures.planned,
         blocking=tuple(m.monitor.blocking_reasons()),
         dropout={**dropout_status(m), "battery_returns": _battery_status(m)}
-        if m.dropped else None)
+        if m.dropped else None,
+        sortie=m.sorties.index + 1 if m.sorties.n > 1 else None)
 
 
 def _build_result(m: MissionCore) -> FlightResult:

@@ -9,16 +9,22 @@ developer's fleet on 14540+.
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import os
+import signal
 import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from process_helpers import KILL_GUARD_S, wait_gone
 
 from fleet.link import FleetConfig, VehicleConfig
 from fleet.sim import sim_specs_for
 from planner.io import Plan
 
 ROOT = Path(__file__).resolve().parents[1]
+log = logging.getLogger(__name__)
 
 
 #: env vars that move the suite's PX4 instances and API ports (so that a second run of the px4
@@ -73,6 +79,42 @@ def usable_build(build: Path, scratch: Path) -> Path:
     return shadow
 
 
+def px4_instances_running(instances: range) -> dict[int, int]:
+    """The running PX4 processes (``bin/px4 -i K ...``, as sih_start.sh starts them) whose
+    instance number K is in ``instances``: {pid: K}."""
+    found: dict[int, int] = {}
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            argv = (proc / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if not argv or not argv[0].endswith(b"bin/px4") or b"-i" not in argv[:-1]:
+            continue
+        arg = argv[argv.index(b"-i") + 1]
+        if arg.isdigit() and int(arg) in instances:
+            found[int(proc.name)] = int(arg)
+    return found
+
+
+def stop_leftover_px4(instances: range) -> list[int]:
+    """SIGKILL the PX4 processes left on ``instances`` by a run that was killed before its
+    fixtures' ``finally`` (a killed xdist worker never reaches it; the leftovers keep the
+    instance's ports and would answer the next run's MAVSDK in its place), and wait until they
+    are gone. -> their pids (logged as a WARNING). A live run on the same instance numbers
+    could not share their ports anyway."""
+    left = px4_instances_running(instances)
+    for pid, k in left.items():
+        log.warning("PX4 instance %d (pid %d) left by an earlier run: killed", k, pid)
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+    if left and not wait_gone(left, KILL_GUARD_S):
+        raise RuntimeError(f"PX4 left on instances {sorted(left.values())} still runs after "
+                           f"SIGKILL: pids {sorted(left)}")
+    return sorted(left)
+
+
 def homes_for(plan: Plan) -> str:
     """``HOMES`` for sih_start.sh: each vehicle's launch point in geodetic coordinates (the homes
     ``reconfleet sim`` uses), so the preflight's home check passes."""
@@ -106,6 +148,7 @@ class Px4Fleet:
         raise FileNotFoundError(f"no {name} in {self.build} or shared/px4-sih")
 
     def start(self) -> Px4Fleet:
+        stop_leftover_px4(range(self.instance_base, self.instance_base + self.n))
         build = usable_build(self.build, self.run_dir)
         env = {**os.environ, "RUN_DIR": str(self.run_dir), "PX4_BUILD_DIR": str(build),
                "INSTANCE_BASE": str(self.instance_base),

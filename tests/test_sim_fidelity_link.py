@@ -30,6 +30,11 @@ from sim_scenario import (
 TAKEOFF_ALT_M = 10.0
 SIM_SPEED = 4.0  # autopilot seconds per ground second: the recording is in autopilot time
 HEARTBEAT_TOL_S = 1.1  # a mode shows in the next 1 Hz heartbeat
+#: the last setpoint's autopilot time is that of the answer to a parameter read sent right
+#: behind it (sim_scenario.setpoint_at); PX4 answers reads from its parameter queue, so on a
+#: loaded machine the answer lags the setpoint: 0.988 s were measured from a 1.0 s
+#: COM_OF_LOSS_T at load 10 (2026-12-24), i.e. >= 12 ms of lag; 0.1 s of it is allowed
+ANSWER_LAG_TOL_S = 0.1
 #: measured on PX4 SIH, 10 m takeoff (command -> event, s) and the tolerance of the comparison;
 #: "Takeoff detected" came 1.0-2.0 s after the command in six runs here, 1.9 s in the ULog;
 #: landed_state 2 at 11.2-11.9 s (10.8 s once, 2026-12-23, the suite beside two busy loops),
@@ -103,10 +108,11 @@ def check_offboard_px4_like(rec: OffboardRecord) -> list[str]:
     if rec.takeoff_text != "Using default takeoff altitude: 2.5 m":
         bad.append(f"MIS_TAKEOFF_ALT written < 1 s after another write was used: "
                    f"{rec.takeoff_text!r}")
-    # SIH: 1.06-1.09 s on the wire (1.07 s in this scenario on PX4); the ground stamps its last
-    # setpoint with the autopilot time it has last seen, so its receive backlog adds to this
-    # (the simulator's 1.06 s itself is checked in virtual time, tests/test_sim_fidelity.py)
-    if not 1.0 <= rec.loss_to_failsafe_s <= 1.5:
+    # SIH: 1.06-1.09 s on the wire (1.07 s in this scenario on PX4); the last setpoint is
+    # stamped with the autopilot time of the answer to a read sent behind it, which may lag it
+    # (ANSWER_LAG_TOL_S); the simulator's 1.06 s itself is checked in virtual time
+    # (tests/test_sim_fidelity.py)
+    if not 1.0 - ANSWER_LAG_TOL_S <= rec.loss_to_failsafe_s <= 1.5:
         bad.append(f"offboard loss failsafe after {rec.loss_to_failsafe_s:.2f} s")
     if rec.failsafe_mode != (3, 0):
         bad.append(f"failsafe mode {rec.failsafe_mode}, not POSCTL")

@@ -12,7 +12,6 @@ RECONFLEET_PX4_INSTANCE_BASE + 3, beside test_fly_px4's three), its API link on 
 from __future__ import annotations
 
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -21,7 +20,7 @@ from typing import Any
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-from px4_helpers import px4_instance_base
+from px4_helpers import Px4Fleet, px4_instance_base
 from sim_helpers import free_base_port
 from sim_scenario import Record, fly_offboard_loss_land, fly_takeoff_land
 from test_sim_fidelity_link import (
@@ -34,7 +33,6 @@ from test_sim_fidelity_link import (
     fly_sim_offboard,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
 pytestmark = [pytest.mark.px4, pytest.mark.slow,
               pytest.mark.skipif(not os.environ.get("PX4_BUILD_DIR"),
                                  reason="PX4_BUILD_DIR not set (no PX4 SITL build)")]
@@ -45,48 +43,18 @@ TAKEOFF_CMP_TOL_S = 1.1
 INSTANCE_BASE = px4_instance_base(int(os.environ.get("PX4_INSTANCE_BASE", "5")), offset=3)
 
 
-def _build(build: Path, scratch: Path) -> Path:
-    """``build``, or a shadow whose bin/px4-* module clients are links to px4 (a copy can have
-    turned PX4's symlinks into small text files, which its startup scripts cannot run)."""
-    clients = [c for c in (build / "bin").glob("px4-*") if not c.name.endswith(".sh")]
-    if all(os.access(c, os.X_OK) for c in clients):
-        return build
-    shadow = scratch / "px4-build"
-    (shadow / "bin").mkdir(parents=True)
-    (shadow / "etc").symlink_to(build / "etc")
-    (shadow / "bin" / "px4").symlink_to(build / "bin" / "px4")
-    for c in clients:
-        (shadow / "bin" / c.name).symlink_to("px4")
-    for c in (build / "bin").glob("px4-*.sh"):
-        (shadow / "bin" / c.name).symlink_to(c)
-    return shadow
-
-
-def _script(build: Path, name: str) -> Path:
-    for d in (build, ROOT.parent / "shared" / "px4-sih", ROOT.parents[1] / "shared" / "px4-sih"):
-        if (d / name).exists():
-            return d / name
-    raise FileNotFoundError(f"no {name} beside {build}")
-
-
 def fly_px4(tmp: Path, scenario: Any = None) -> tuple[Any, str]:
     build = Path(os.environ["PX4_BUILD_DIR"]).resolve()
     port = free_base_port(41)  # PX4 sends to port and listens on port + 40
-    run_dir = tmp / "sih"
-    env = {**os.environ, "RUN_DIR": str(run_dir), "PX4_BUILD_DIR": str(_build(build, tmp)),
-           "INSTANCE_BASE": str(INSTANCE_BASE),
-           "API_PORT_BASE": str(port), "CLEAN": "1"}
+    px4 = Px4Fleet(build, tmp / "sih", 1, INSTANCE_BASE, port, homes="")
     started = time.monotonic()
-    subprocess.run(["bash", str(_script(build, "sih_start.sh")), "1"], env=env, check=True,
-                   capture_output=True, timeout=30)
+    px4.start()
     try:
         rec = (fly_takeoff_land(port, TAKEOFF_ALT_M, timeout_s=150.0, started_s=started)
                if scenario is None else scenario(port))
     finally:
-        subprocess.run(["bash", str(_script(build, "sih_stop.sh"))], env=env,
-                       capture_output=True, timeout=30)
-    logs = "\n".join(p.read_text(errors="replace") for p in run_dir.glob("instance_*/out.log"))
-    return rec, logs
+        px4.stop()
+    return rec, px4.log(0)
 
 
 def _compare(px4: list[tuple[float, str]], sim: list[tuple[float, str]], tol_s: float,

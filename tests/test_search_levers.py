@@ -157,12 +157,13 @@ def test_the_pso_stops_once_it_stalls_and_keeps_the_best_it_found(
     dirs = np.zeros((3, 3))
     calls: list[int] = []
     real = alloc.fitness
+    swarm_call = alloc.SwarmFitness.__call__  # what the PSO evaluates (= fitness, tested)
 
-    def counted(*a: object, **k: object) -> np.ndarray:
+    def counted(self: alloc.SwarmFitness, X: np.ndarray) -> np.ndarray:
         calls.append(1)
-        return real(*a, **k)  # type: ignore[arg-type]
+        return swarm_call(self, X)
 
-    monkeypatch.setattr(alloc, "fitness", counted)
+    monkeypatch.setattr(alloc.SwarmFitness, "__call__", counted)
     p = AllocationParams(stall_iterations=10)
     seqs = alloc.allocate(tasks, starts, dirs, p)
     assert 10 <= len(calls) < p.iterations  # stopped early

@@ -12,6 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import planner.alloc.allocation as alloc
 from planner.alloc import allocate, decode, encode, fitness, fitness_terms
 from planner.params import AllocationParams
 
@@ -85,6 +86,44 @@ def test_fitness_is_vectorised_over_particles() -> None:
     batch = fitness(X, tasks, starts, dirs)
     one = np.array([fitness(x[None], tasks, starts, dirs)[0] for x in X])
     assert np.allclose(batch, one)
+
+
+@settings(max_examples=150, deadline=None)
+@given(n_t=st.integers(1, 14), n_uav=st.integers(1, 5), n_p=st.integers(1, 45),
+       seed=st.integers(0, 2**32 - 1), repeat=st.booleans(), rest=st.booleans(),
+       coarse=st.booleans())
+def test_swarm_fitness_equals_the_reference_bit_for_bit(
+        n_t: int, n_uav: int, n_p: int, seed: int, repeat: bool, rest: bool,
+        coarse: bool) -> None:
+    # the table form the PSO evaluates (SwarmFitness) against fitness (the reference), with
+    # repeated points (zero-length legs), vehicles at rest (no start turn) and tied codes
+    rng = np.random.default_rng(seed)
+    tasks = rng.uniform(-150, 150, (n_t, 3))
+    starts = rng.uniform(-150, 150, (n_uav, 3))
+    if repeat:
+        tasks[-1] = tasks[0]
+        starts[0] = tasks[0]
+    dirs = rng.normal(size=(n_uav, 3))
+    if rest:
+        dirs[0] = 0.0
+    X = rng.uniform(1 + 1e-6, n_uav + 1 - 1e-6, (n_p, n_t))
+    if coarse:
+        X = np.round(X, 1)
+    p = AllocationParams()
+    d_ref = alloc._default_d_ref(tasks, starts)
+    want = fitness(X, tasks, starts, dirs, p, d_ref)
+    got = alloc.SwarmFitness(tasks, starts, dirs, p, d_ref)(X)
+    assert np.array_equal(got, want)
+
+
+def test_swarm_fitness_beyond_its_table_size_is_the_reference() -> None:
+    rng = np.random.default_rng(3)
+    tasks = rng.uniform(0, 100, (alloc.MAX_TABLE_POINTS, 3))
+    starts, dirs = rng.uniform(0, 100, (2, 3)), rng.normal(size=(2, 3))
+    X = rng.uniform(1, 3, (5, len(tasks)))
+    sf = alloc.SwarmFitness(tasks, starts, dirs, AllocationParams(), 150.0)
+    assert not sf.tables
+    assert np.array_equal(sf(X), fitness(X, tasks, starts, dirs, AllocationParams(), 150.0))
 
 
 def _clusters() -> tuple[np.ndarray, np.ndarray, np.ndarray]:

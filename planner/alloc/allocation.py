@@ -164,6 +164,80 @@ def fitness(X: ArrayLike, tasks_xyz: ArrayLike, starts_xyz: ArrayLike, start_dir
     return np.asarray(p.k4 * b + p.k5 * a + p.k6 * d)
 
 
+#: the most points (tasks + starts) for which ``SwarmFitness`` builds its (n, n, n) turn table
+#: (64: 2 MB); beyond, it evaluates ``fitness`` itself
+MAX_TABLE_POINTS = 64
+
+
+class SwarmFitness:
+    """``fitness`` of many particles against fixed tasks and starts, from tables: the same
+    values bit for bit (tested against ``fitness``, the reference), for a fraction of the numpy
+    calls, which are what the PSO's small swarms (40 particles x 7-12 tasks) cost.
+
+    The points are the tasks (0 .. n_t - 1) then the starts (n_t .. n_t + n_uav - 1). Every leg a
+    particle can have goes from point a to point b, and every turn is at b between legs a -> b
+    and b -> c (or at a start, from the vehicle's start direction onto the leg start -> c), so
+    the leg lengths (n, n), the turn angles (n, n, n) and the start turns (n_uav, n_t) are
+    computed once, by the reference's own operations on the same numbers (differences, norms,
+    unit rows, 3-term dot products, clip, arccos, the same masks), and a call only decodes and
+    gathers; the per-particle mean, bincount sums and extremes are the reference's. With more
+    than ``MAX_TABLE_POINTS`` points it calls ``fitness``."""
+
+    def __init__(self, tasks_xyz: FloatArray, starts_xyz: FloatArray, start_dirs: FloatArray,
+                 params: AllocationParams, d_ref_m: float) -> None:
+        self.tasks = np.asarray(tasks_xyz, dtype=np.float64)
+        self.starts = np.asarray(starts_xyz, dtype=np.float64)
+        self.dirs_raw = np.asarray(start_dirs, dtype=np.float64)
+        self.params = params
+        self.d_ref = float(d_ref_m)
+        self.n_t, self.n_uav = len(self.tasks), len(self.starts)
+        n = self.n_t + self.n_uav
+        self.tables = n <= MAX_TABLE_POINTS
+        if not self.tables:
+            return
+        pts = np.vstack([self.tasks, self.starts])
+        leg = pts[None, :, :] - pts[:, None, :]  # leg[a, b] = pts[b] - pts[a]
+        self.length = np.ascontiguousarray(row_norms(leg))  # (n, n)
+        unit = _unit_rows(leg)  # (n, n, 3)
+        moves = self.length > 1e-9
+        # turn at b: legs a -> b (u_prev = unit[a, b]) and b -> c (u = unit[b, c])
+        cos_t = np.clip(np.sum(unit[None, :, :, :] * unit[:, :, None, :], axis=-1), -1.0, 1.0)
+        self.turn = np.where(moves[None, :, :] & (row_norms(unit) > 0.5)[:, :, None],
+                             np.arccos(cos_t), 0.0)  # (n, n, n): [a, b, c]
+        dirs = _unit_rows(self.dirs_raw)
+        su = unit[self.n_t:, :self.n_t]  # (n_uav, n_t, 3): start v -> task c
+        cos_s = np.clip(np.sum(su * dirs[:, None, :], axis=-1), -1.0, 1.0)
+        self.start_turn = np.where(moves[self.n_t:, :self.n_t]
+                                   & (row_norms(dirs) > 0.5)[:, None],
+                                   np.arccos(cos_s), 0.0)  # (n_uav, n_t)
+
+    def __call__(self, X: FloatArray) -> FloatArray:
+        """Eq. 10, normalised, for particles X (P, n_t) -> (P,): ``fitness``'s values."""
+        if not self.tables:
+            return fitness(X, self.tasks, self.starts, self.dirs_raw, self.params, self.d_ref)
+        X = np.atleast_2d(np.asarray(X, dtype=np.float64))
+        P, n_t, n_uav = X.shape[0], self.n_t, self.n_uav
+        veh = np.clip(np.floor(X).astype(int) - 1, 0, n_uav - 1)
+        order = np.argsort(X, axis=1, kind="stable")  # sorts by vehicle, then by code
+        vs = np.take_along_axis(veh, order, axis=1)  # (P, n_t)
+        first = np.ones((P, n_t), dtype=bool)
+        first[:, 1:] = vs[:, 1:] != vs[:, :-1]
+        prev = np.where(first, vs + n_t, 0)  # the point each leg starts from
+        prev[:, 1:] = np.where(first[:, 1:], prev[:, 1:], order[:, :-1])
+        length = self.length[prev, order]
+        beta = self.start_turn[vs, order]
+        beta[:, 1:] = np.where(first[:, 1:], beta[:, 1:],
+                               self.turn[prev[:, :-1], order[:, :-1], order[:, 1:]])
+        beta_max = np.max(beta, axis=1) / math.pi
+        d_ave = np.mean(length, axis=1) / self.d_ref
+        flat = (np.arange(P)[:, None] * n_uav + vs).reshape(-1)
+        seq_len = np.bincount(flat, weights=length.reshape(-1), minlength=P * n_uav).reshape(
+            P, n_uav)
+        d_delta = (np.max(seq_len, axis=1) - np.min(seq_len, axis=1)) / self.d_ref
+        p = self.params
+        return np.asarray(p.k4 * beta_max + p.k5 * d_ave + p.k6 * d_delta)
+
+
 def greedy_sequences(tasks_xyz: FloatArray, starts_xyz: FloatArray) -> list[list[int]]:
     """Round-robin nearest-task assignment: a reasonable seed particle."""
     n_uav = starts_xyz.shape[0]
@@ -209,8 +283,10 @@ def allocate(tasks_xyz: ArrayLike, starts_xyz: ArrayLike, start_dirs: ArrayLike,
         return [[0]]
     d_ref = d_ref_m if d_ref_m is not None else _default_d_ref(tasks, starts)
 
+    swarm_fitness = SwarmFitness(tasks, starts, dirs, p, d_ref)  # = fitness (tested)
+
     def cost(X: FloatArray, **_: Any) -> FloatArray:
-        return fitness(X, tasks, starts, dirs, p, d_ref)
+        return swarm_fitness(X)
 
     lo, hi = 1.0 + _EPS, n_uav + 1.0 - _EPS
     _contain_pyswarms_logging()

@@ -63,7 +63,7 @@ def plan_once(scene_name: str, n_uavs: int, assignments: list[str], out: str | N
     if profile:
         import cProfile
 
-        prof = cProfile.Profile(time.process_time)
+        prof = cProfile.Profile(time.thread_time)  # the calling thread's CPU only
         plan = prof.runcall(plan_mission, scene, params, n_uavs, None, params.seed, None)
         prof.dump_stats(profile)
     else:

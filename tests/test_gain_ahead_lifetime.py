@@ -6,11 +6,15 @@ planner.search.gain_ahead), on a real scene, ReconState and Visibility:
   while it planned; none outlives a ``replan`` on a prepared scene either;
 - a fault in the worker's computation of one candidate (a ``Visibility`` that raises for that
   candidate's position) makes ``collect``, and so the search, raise that very error, with no
-  batch left reading the state, and ``close`` leaves no thread.
+  batch left reading the state, and ``close`` leaves no thread;
+- while a worker lives the interpreter's switch interval is ``gain_switch_interval_s``, and the
+  value found before is back once the last overlapping worker has closed.
 """
 
 from __future__ import annotations
 
+import math
+import sys
 import threading
 from typing import Any
 
@@ -161,3 +165,35 @@ def test_no_search_thread_outlives_a_replan() -> None:
     res = replan(plan, prep, done, states, 10.0, ["uav2"], kos, REPLAN)
     assert res.expansions > 0 and prep.search.ahead.gains.n_queries > 0
     assert not _gain_threads() - before
+
+
+def test_the_switch_interval_holds_while_a_worker_lives_and_is_restored() -> None:
+    prep = mission_prep.prepare(_scene(), _params())
+    yaw, _ = prep.camera.directions()
+    saved = sys.getswitchinterval()
+    try:
+        sys.setswitchinterval(0.004)
+        set_s = prep.params.search.gain_switch_interval_s
+        assert set_s is not None and set_s != 0.004
+        a = GainsAhead(ContributionCache(prep.candidates, prep.recon, yaw, prep.params))
+        b = GainsAhead(ContributionCache(prep.candidates, prep.recon, yaw, prep.params))
+        a.submit(np.array([3, 8]))
+        assert math.isclose(sys.getswitchinterval(), set_s, rel_tol=1e-6)
+        b.submit(np.array([4]))
+        a.collect()
+        a.close()  # b's worker still lives: the interval stays
+        assert math.isclose(sys.getswitchinterval(), set_s, rel_tol=1e-6)
+        b.collect()
+        b.close()
+        assert math.isclose(sys.getswitchinterval(), 0.004, rel_tol=1e-6)
+        b.close()  # idempotent: nothing restored twice
+        assert math.isclose(sys.getswitchinterval(), 0.004, rel_tol=1e-6)
+        off = prep.params.model_copy(update={"search": prep.params.search.model_copy(
+            update={"gain_switch_interval_s": None})})
+        c = GainsAhead(ContributionCache(prep.candidates, prep.recon, yaw, off))
+        c.submit(np.array([5, 6]))
+        assert math.isclose(sys.getswitchinterval(), 0.004, rel_tol=1e-6)
+        c.collect()
+        c.close()
+    finally:
+        sys.setswitchinterval(saved)

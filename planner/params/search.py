@@ -138,6 +138,12 @@ class SearchParams(_Model):
         "computed in a worker thread while the search checks the moves to them, and shared "
         "with the calling thread once it is done (planner.search.gain_ahead; the same plan, "
         "tested); 1: all in the calling thread")
+    gain_switch_interval_s: float | None = Field(
+        5e-4, gt=0, le=0.1, description="while the worker thread of gain_threads 2 lives, the "
+        "interpreter's thread switch interval (sys.setswitchinterval; Python's own default "
+        "5 ms), restored when it ends (planner.search.gain_ahead): a thread waiting for the "
+        "GIL gets it sooner, so the worker starts a batch while the calling thread checks the "
+        "moves (scheduling only: the plan is the same); None: left as it is")
     search_by_gain: bool = Field(
         True, description="the search scores viewpoints by their marginal gain "
         "(planner.recon.capture_gain, with capture_gain_cap_h) instead of eq. 15's c (False)")

@@ -30,11 +30,21 @@ The worker thread (named ``search-gains``) starts with the first batch submitted
 (``PathSearch.close``; planner.mission.outer_loop.plan_mission, planner.mission.replan.replan).
 A closed GainsAhead starts a new thread when it is given a batch again (a re-planner's prepared
 scene serves many calls).
+
+The GIL: most of an expansion's numpy calls are on small arrays and hold it, so the two threads
+take turns more than they run side by side, and a thread that asks for the GIL waits up to the
+interpreter's switch interval (5 ms by default) before the holder is made to drop it; an
+expansion's safe-move check takes about that long, so the worker often got to its batch only
+after the calling thread had ray-cast it itself. While a worker thread lives the switch interval
+is ``SearchParams.gain_switch_interval_s`` (``_SwitchInterval``: process-wide, counted, so
+overlapping GainsAhead restore the value the first one found when the last one closes). Which
+thread computes what never changes a value, so the plan is the same.
 """
 
 from __future__ import annotations
 
 import itertools
+import sys
 import threading
 from concurrent.futures import Future, ThreadPoolExecutor
 
@@ -42,6 +52,33 @@ from planner.arrays import FloatArray, IntArray
 from planner.search.contributions import ContributionCache
 
 _Result = tuple[int, FloatArray, IntArray | None]
+
+
+class _SwitchInterval:
+    """The interpreter's thread switch interval while at least one holder is in: the first
+    ``enter`` saves the value in force and sets the holder's, the last ``leave`` restores the
+    saved one (a later holder's own value is set too; the last set wins while they overlap)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._holders = 0
+        self._saved_s = 0.0
+
+    def enter(self, interval_s: float) -> None:
+        with self._lock:
+            if self._holders == 0:
+                self._saved_s = sys.getswitchinterval()
+            self._holders += 1
+            sys.setswitchinterval(interval_s)
+
+    def leave(self) -> None:
+        with self._lock:
+            self._holders -= 1
+            if self._holders == 0:
+                sys.setswitchinterval(self._saved_s)
+
+
+_SWITCH = _SwitchInterval()
 
 
 class _Batch:
@@ -62,6 +99,7 @@ class GainsAhead:
     def __init__(self, gains: ContributionCache) -> None:
         self.gains = gains
         self._pool: ThreadPoolExecutor | None = None
+        self._switch_set = False  # this GainsAhead holds _SWITCH (while its worker lives)
         self._pending: list[tuple[_Batch, Future[None]]] = []
 
     @property
@@ -82,6 +120,10 @@ class GainsAhead:
         if not todo:
             return
         if self._pool is None:
+            interval_s = self.gains.sp.gain_switch_interval_s
+            if interval_s is not None:
+                _SWITCH.enter(interval_s)
+                self._switch_set = True
             self._pool = ThreadPoolExecutor(1, thread_name_prefix="search-gains")
         batch = _Batch(todo)
         self._pending.append((batch, self._pool.submit(self._run, batch)))
@@ -124,6 +166,9 @@ class GainsAhead:
         pool, self._pool = self._pool, None
         if pool is not None:
             pool.shutdown(wait=True)
+        if self._switch_set:
+            self._switch_set = False
+            _SWITCH.leave()
 
     def collect(self) -> None:
         """Help with, then wait for, every submitted batch and cache its results (re-raises a

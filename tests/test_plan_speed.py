@@ -4,7 +4,8 @@
   the field of view only for points that gain: it gives what the full sum
   (``reference_query``) gives (up to float32 rounding of the sum), on a state where many points
   are at the cap;
-- ``within_limits`` (einsum over a fixed basis) gives the Horner reference's verdicts;
+- ``within_limits`` (einsum over a fixed basis) gives the Horner reference's verdicts, and its
+  two-operand contraction the former three-operand one's samples bit for bit;
 - ``Visibility.prefetch`` caches exactly the sets one ``view_set`` call each computes;
 - ``segment_boxes`` (Bernstein control points) holds every sampled point of its segment;
 - ``SafetyChecker.check`` skips the other vehicles its boxes prove far, with the same verdict as
@@ -17,6 +18,8 @@ import math
 from typing import Any
 
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scene_helpers import box_scene
 
 import planner.mission.prep as mission_prep
@@ -32,6 +35,7 @@ from planner.search import (
     segment_boxes,
     within_limits,
 )
+from planner.search.kernels import reference_scaled_limits, scaled_limits
 
 
 def _scene() -> Any:
@@ -143,6 +147,19 @@ def test_within_limits_gives_the_reference_verdicts() -> None:
     assert np.array_equal(fast, ref)
     assert 0 < int(fast.sum()) < len(T)  # both verdicts occur
     assert within_limits(co[:0], T[:0], limits).shape == (0,)
+
+
+@settings(max_examples=120, deadline=None)
+@given(k=st.integers(1, 120), n=st.sampled_from([3, 8, 24, 50]), seed=st.integers(0, 2**32 - 1),
+       scale=st.sampled_from([1e-3, 1.0, 100.0]))
+def test_within_limits_samples_equal_the_three_operand_form_bit_for_bit(
+        k: int, n: int, seed: int, scale: float) -> None:
+    rng = np.random.default_rng(seed)
+    co = rng.normal(size=(k, 3, 6)) * scale
+    T = rng.uniform(0.5, 40.0, k)
+    v, a = scaled_limits(co, T, n)
+    rv, ra = reference_scaled_limits(co, T, n)
+    assert np.array_equal(v, rv) and np.array_equal(a, ra)
 
 
 def test_marginal_gain_memo_equals_a_fresh_state() -> None:

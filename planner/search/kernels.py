@@ -114,6 +114,8 @@ def nominal_time(p0: FloatArray, p1: FloatArray, limits: VehicleLimits, fraction
 
 
 _LIMIT_BASES: dict[int, tuple[FloatArray, FloatArray]] = {}
+#: the exponents -2 .. 4 of T that ``within_limits`` scales the coefficients by
+_POWERS = np.arange(-2, 5)[None, :]
 
 
 def _limit_bases(n_samples: int) -> tuple[FloatArray, FloatArray]:
@@ -135,15 +137,16 @@ def within_limits(coeffs: FloatArray, T_s: FloatArray, limits: VehicleLimits, n_
     ``margin`` times the limits. The planner re-checks the final plan with
     planner.traj.trajectory. Fast form: each derivative at the n normalised sample times is
     one contraction with a fixed basis (``_limit_bases``; einsum, no BLAS); the same samples
-    as ``reference_within_limits`` (Horner), equal up to rounding (tested)."""
+    as ``reference_within_limits`` (Horner), equal up to rounding (tested). The coefficients
+    are scaled by their powers of T first and contracted with the basis by a two-operand
+    einsum: the products (c T^p) b_s summed over j in order, as the former three-operand
+    einsum formed them, the same bits (``reference_scaled_limits`` keeps that form; tested),
+    at about half its cost."""
     T = np.asarray(T_s, dtype=np.float64)
     k = len(T)
     if k == 0:
         return np.zeros(0, dtype=np.bool_)
-    b1, b2 = _limit_bases(n_samples)
-    powers = T[:, None] ** np.arange(-2, 5)[None, :]  # T^-2 .. T^4
-    v = np.einsum("kdj,kj,js->kds", coeffs, powers[:, 1:], b1)  # T^(j-1)
-    a = np.einsum("kdj,kj,js->kds", coeffs, powers[:, :6], b2)  # T^(j-2)
+    v, a = scaled_limits(coeffs, T, n_samples)
     vmax = margin * limits.v_xy_mps
     ok = (v[:, 0] ** 2 + v[:, 1] ** 2).max(axis=1) <= vmax * vmax
     ok &= v[:, 2].max(axis=1) <= margin * limits.v_up_mps
@@ -151,6 +154,28 @@ def within_limits(coeffs: FloatArray, T_s: FloatArray, limits: VehicleLimits, n_
     amax = margin * limits.a_max_mps2
     ok &= (a[:, 0] ** 2 + a[:, 1] ** 2 + a[:, 2] ** 2).max(axis=1) <= amax * amax
     return np.asarray(ok)
+
+
+def reference_scaled_limits(coeffs: FloatArray, T_s: FloatArray, n_samples: int = 24
+                            ) -> tuple[FloatArray, FloatArray]:
+    """The velocity and acceleration (k, 3, n) at ``within_limits``' samples by the former
+    three-operand einsum (the tests compare ``within_limits``' two-operand form with it)."""
+    T = np.asarray(T_s, dtype=np.float64)
+    b1, b2 = _limit_bases(n_samples)
+    powers = T[:, None] ** np.arange(-2, 5)[None, :]
+    return (np.einsum("kdj,kj,js->kds", coeffs, powers[:, 1:], b1),
+            np.einsum("kdj,kj,js->kds", coeffs, powers[:, :6], b2))
+
+
+def scaled_limits(coeffs: FloatArray, T_s: FloatArray, n_samples: int = 24
+                  ) -> tuple[FloatArray, FloatArray]:
+    """The velocity and acceleration (k, 3, n) ``within_limits`` tests, as it computes them:
+    d/dtau of tau^j is j u^(j-1) T^(j-1) at tau = u T (twice: j (j - 1) u^(j-2) T^(j-2))."""
+    T = np.asarray(T_s, dtype=np.float64)
+    b1, b2 = _limit_bases(n_samples)
+    powers = T[:, None] ** _POWERS  # T^-2 .. T^4
+    return (np.einsum("kdj,js->kds", coeffs * powers[:, None, 1:], b1),  # T^(j-1)
+            np.einsum("kdj,js->kds", coeffs * powers[:, None, :6], b2))  # T^(j-2)
 
 
 def reference_within_limits(coeffs: FloatArray, T_s: FloatArray, limits: VehicleLimits,

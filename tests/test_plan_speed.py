@@ -162,6 +162,22 @@ def test_within_limits_samples_equal_the_three_operand_form_bit_for_bit(
     assert np.array_equal(v, rv) and np.array_equal(a, ra)
 
 
+def test_clearance_inside_the_grid_equals_the_masked_path_bit_for_bit() -> None:
+    # all points inside the grid take the short path; one point outside makes the whole call
+    # take the masked one, whose values for the inside points must be the same bits
+    space = mission_prep.prepare(_scene(), PlannerParams()).space
+    rng = np.random.default_rng(8)
+    lo = space.origin_m
+    hi = lo + (np.array(space.shape) - 1) * space.voxel_m
+    pts = rng.uniform(lo, hi, (5000, 3))
+    inside = space.clearance_m(pts)
+    outside = hi + 50.0
+    both = space.clearance_m(np.vstack([pts, outside[None, :]]))
+    assert inside.dtype == both.dtype == np.float64
+    assert np.array_equal(inside, both[:-1])
+    assert space.clearance_m(pts.reshape(50, 100, 3)).shape == (50, 100)
+
+
 def test_marginal_gain_memo_equals_a_fresh_state() -> None:
     prep = mission_prep.prepare(_scene(), PlannerParams())
     recon, cap = prep.recon, 14.0

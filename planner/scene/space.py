@@ -215,6 +215,10 @@ class SafeSpace:
         g = (flat - self.origin_m) / self.voxel_m
         hi = np.array(self.shape) - 1
         in_grid = np.all((g >= 0) & (g <= hi), axis=1)
+        if in_grid.all():  # the usual case: the same values, without the masked copies
+            inner = ndimage.map_coordinates(self.field, g.T, order=1, mode="nearest",
+                                            prefilter=False)
+            return np.asarray(inner, dtype=np.float64).reshape(p.shape[:-1])
         out = np.empty(len(flat))
         if in_grid.any():
             out[in_grid] = ndimage.map_coordinates(self.field, g[in_grid].T, order=1,

@@ -66,8 +66,10 @@ def evaluate(coeffs: FloatArray, tau_s: FloatArray, order: int = 0) -> FloatArra
     tau = np.asarray(tau_s, dtype=np.float64)
     fac = _DERIV[order]
     out = np.zeros((*tau.shape, 3))
+    t = tau[..., None]
     for j in range(5, order - 1, -1):  # Horner on the differentiated polynomial
-        out = out * tau[..., None] + (coeffs[:, None, :, j] * fac[j])
+        c = coeffs[:, None, :, j]
+        out = out * t + (c if order == 0 else c * fac[j])  # fac 1 at order 0: c * 1.0 == c
     return out
 
 

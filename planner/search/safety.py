@@ -59,6 +59,19 @@ CLEARANCE_SLACK_M = 0.15
 SEPARATION_SLACK_M = 0.05
 
 
+_UNIT_TIMES: dict[int, FloatArray] = {}
+
+
+def _unit_times(n: int) -> FloatArray:
+    """``np.linspace(0, 1, n)``, computed once per n (read-only)."""
+    u = _UNIT_TIMES.get(n)
+    if u is None:
+        u = np.linspace(0.0, 1.0, n)
+        u.flags.writeable = False
+        _UNIT_TIMES[n] = u
+    return u
+
+
 class SafetyChecker:
     """Batch safety test of candidate segments (clearance, separation, keep-out columns). See
     the module docstring; ``coarse_spacing_m`` comes from
@@ -111,7 +124,8 @@ class SafetyChecker:
         (ok, clearance, separation) per segment: the lower bounds of the test that decided
         (both tests' bounds are valid; a segment given both keeps the larger)."""
         T = np.asarray(T_s, dtype=np.float64)
-        t0 = np.broadcast_to(np.asarray(t0_s, dtype=np.float64), T.shape)
+        t0 = (np.full(T.shape, float(t0_s)) if np.ndim(t0_s) == 0
+              else np.broadcast_to(np.asarray(t0_s, dtype=np.float64), T.shape))
         n_fine = self._fine_samples(T)
         if self.coarse_spacing_m is None or len(T) == 0:
             return self._test(coeffs, T, t0, others, keepouts, n_fine, None)
@@ -150,7 +164,7 @@ class SafetyChecker:
         else:
             step = (speed_mps * T / (n - 1))[:, None]
             rel = ((speed_mps + self.v_max) * T / (n - 1))[:, None]
-        u = np.linspace(0.0, 1.0, n)
+        u = _unit_times(n)
         tau = u[None, :] * T[:, None]
         pts = evaluate(coeffs, tau, 0)
         c = self.clearance_fn(pts.reshape(-1, 3)).reshape(len(T), n) - self.err

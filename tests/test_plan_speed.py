@@ -30,12 +30,13 @@ from planner.search import (
     Timeline,
     min_distance_to_others,
     quintic_coeffs,
+    reference_scaled_limits,
     reference_segment_boxes,
     reference_within_limits,
+    scaled_limits,
     segment_boxes,
     within_limits,
 )
-from planner.search.kernels import reference_scaled_limits, scaled_limits
 
 
 def _scene() -> Any:

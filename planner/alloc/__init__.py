@@ -11,7 +11,9 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from planner.alloc.allocation import (
+        MAX_TABLE_POINTS,
         STALL_FTOL,
+        SwarmFitness,
         allocate,
         decode,
         encode,
@@ -22,7 +24,9 @@ if TYPE_CHECKING:
     )
 
 __all__ = [
+    "MAX_TABLE_POINTS",
     "STALL_FTOL",
+    "SwarmFitness",
     "allocate",
     "decode",
     "encode",
@@ -33,7 +37,9 @@ __all__ = [
 ]
 
 _LAZY = {
+    "MAX_TABLE_POINTS": "planner.alloc.allocation",
     "STALL_FTOL": "planner.alloc.allocation",
+    "SwarmFitness": "planner.alloc.allocation",
     "allocate": "planner.alloc.allocation",
     "decode": "planner.alloc.allocation",
     "encode": "planner.alloc.allocation",

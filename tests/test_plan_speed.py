@@ -4,7 +4,8 @@
   the field of view only for points that gain: it gives what the full sum
   (``reference_query``) gives (up to float32 rounding of the sum), on a state where many points
   are at the cap;
-- ``within_limits`` (einsum over a fixed basis) gives the Horner reference's verdicts;
+- ``within_limits`` (einsum over a fixed basis) gives the Horner reference's verdicts, and its
+  two-operand contraction the former three-operand one's samples bit for bit;
 - ``Visibility.prefetch`` caches exactly the sets one ``view_set`` call each computes;
 - ``segment_boxes`` (Bernstein control points) holds every sampled point of its segment;
 - ``SafetyChecker.check`` skips the other vehicles its boxes prove far, with the same verdict as
@@ -17,6 +18,8 @@ import math
 from typing import Any
 
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scene_helpers import box_scene
 
 import planner.mission.prep as mission_prep
@@ -27,8 +30,10 @@ from planner.search import (
     Timeline,
     min_distance_to_others,
     quintic_coeffs,
+    reference_scaled_limits,
     reference_segment_boxes,
     reference_within_limits,
+    scaled_limits,
     segment_boxes,
     within_limits,
 )
@@ -143,6 +148,35 @@ def test_within_limits_gives_the_reference_verdicts() -> None:
     assert np.array_equal(fast, ref)
     assert 0 < int(fast.sum()) < len(T)  # both verdicts occur
     assert within_limits(co[:0], T[:0], limits).shape == (0,)
+
+
+@settings(max_examples=120, deadline=None)
+@given(k=st.integers(1, 120), n=st.sampled_from([3, 8, 24, 50]), seed=st.integers(0, 2**32 - 1),
+       scale=st.sampled_from([1e-3, 1.0, 100.0]))
+def test_within_limits_samples_equal_the_three_operand_form_bit_for_bit(
+        k: int, n: int, seed: int, scale: float) -> None:
+    rng = np.random.default_rng(seed)
+    co = rng.normal(size=(k, 3, 6)) * scale
+    T = rng.uniform(0.5, 40.0, k)
+    v, a = scaled_limits(co, T, n)
+    rv, ra = reference_scaled_limits(co, T, n)
+    assert np.array_equal(v, rv) and np.array_equal(a, ra)
+
+
+def test_clearance_inside_the_grid_equals_the_masked_path_bit_for_bit() -> None:
+    # all points inside the grid take the short path; one point outside makes the whole call
+    # take the masked one, whose values for the inside points must be the same bits
+    space = mission_prep.prepare(_scene(), PlannerParams()).space
+    rng = np.random.default_rng(8)
+    lo = space.origin_m
+    hi = lo + (np.array(space.shape) - 1) * space.voxel_m
+    pts = rng.uniform(lo, hi, (5000, 3))
+    inside = space.clearance_m(pts)
+    outside = hi + 50.0
+    both = space.clearance_m(np.vstack([pts, outside[None, :]]))
+    assert inside.dtype == both.dtype == np.float64
+    assert np.array_equal(inside, both[:-1])
+    assert space.clearance_m(pts.reshape(50, 100, 3)).shape == (50, 100)
 
 
 def test_marginal_gain_memo_equals_a_fresh_state() -> None:

@@ -13,7 +13,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import planner.alloc.allocation as alloc
-import planner.alloc.swarm as swarm
 from planner.alloc import allocate, decode, encode, fitness, fitness_terms
 from planner.params import AllocationParams
 
@@ -127,55 +126,6 @@ def test_swarm_fitness_beyond_its_table_size_is_the_reference() -> None:
     assert np.array_equal(sf(X), fitness(X, tasks, starts, dirs, AllocationParams(), 150.0))
 
 
-@settings(max_examples=60, deadline=None)
-@given(n_t=st.integers(1, 12), n_uav=st.integers(1, 4), n_p=st.integers(1, 30),
-       iters=st.integers(1, 60), seed=st.integers(0, 2**32 - 1),
-       stall=st.sampled_from([None, 1, 5]), wide=st.booleans())
-def test_the_written_out_swarm_is_pyswarms_bit_for_bit(
-        n_t: int, n_uav: int, n_p: int, iters: int, seed: int, stall: int | None,
-        wide: bool) -> None:
-    # the PSO allocate runs (swarm.global_best_pso) against pyswarms' GlobalBestPSO: the same
-    # best cost and position bits, the same number of cost calls (the stall rule) and the same
-    # number of draws from numpy's global RNG (its state afterwards); wide: large c1 / c2 / w,
-    # so that many particles leave the box and are wrapped (periodic boundary)
-    rng = np.random.default_rng(seed)
-    tasks = rng.uniform(-150, 150, (n_t, 3))
-    starts = rng.uniform(-150, 150, (n_uav, 3))
-    dirs = rng.normal(size=(n_uav, 3))
-    p = AllocationParams()
-    fit = alloc.SwarmFitness(tasks, starts, dirs, p, alloc._default_d_ref(tasks, starts))
-    lo, hi = 1.0 + 1e-6, n_uav + 1.0 - 1e-6
-    init = rng.uniform(lo, hi, (n_p, n_t))
-    c1, c2, w = (2.5, 2.5, 1.1) if wide else (p.c1, p.c2, p.w)
-    ftol, ftol_iter = (-np.inf, 1) if stall is None else (alloc.STALL_FTOL, stall)
-    runs = []
-    for run in (swarm.global_best_pso, swarm.reference_global_best_pso):
-        calls: list[np.ndarray] = []
-
-        def cost(X: np.ndarray, calls: list[np.ndarray] = calls) -> np.ndarray:
-            calls.append(X.copy())
-            return fit(X)
-
-        np.random.seed(seed % 1000)
-        best_cost, best_pos = run(cost, init.copy(), lo, hi, c1, c2, w, iters, ftol, ftol_iter)
-        runs.append((best_cost, best_pos, calls, np.random.get_state()[1].copy(),
-                     np.random.get_state()[2]))
-    (c_a, x_a, calls_a, key_a, pos_a), (c_b, x_b, calls_b, key_b, pos_b) = runs
-    assert np.array_equal(np.float64(c_a), np.float64(c_b)) and np.array_equal(x_a, x_b)
-    assert len(calls_a) == len(calls_b)
-    assert all(np.array_equal(a, b) for a, b in zip(calls_a, calls_b, strict=True))
-    assert np.array_equal(key_a, key_b) and pos_a == pos_b
-
-
-def test_the_written_out_swarm_refuses_what_pyswarms_refuses() -> None:
-    init = np.full((3, 2), 2.0)
-    with pytest.raises(ValueError, match="inside"):
-        swarm.global_best_pso(lambda X: X.sum(axis=1), init, 1.0, 1.5, 0.5, 0.3, 0.9, 5)
-    with pytest.raises(ValueError, match="ftol_iter"):
-        swarm.global_best_pso(lambda X: X.sum(axis=1), init, 1.0, 3.0, 0.5, 0.3, 0.9, 5,
-                              1e-9, 0)
-
-
 def _clusters() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     rng = np.random.default_rng(4)
     centres = np.array([[0.0, 0, 30], [200, 0, 30], [100, 180, 30]])
@@ -198,11 +148,6 @@ def test_allocation_is_sensible_and_seeded(tmp_path: Path, monkeypatch: pytest.M
     assert allocate(tasks, starts, dirs, AllocationParams(), seed=7) == seqs
     # the caller's RNG stream is untouched, logging is untouched, no report.log anywhere here
     assert np.array_equal(np.random.get_state()[1], before)
-    assert root.handlers == handlers and root.level == level
-    assert not (tmp_path / "report.log").exists()
-    # the reference swarm (pyswarms itself, for the twin test) leaves logging alone too
-    swarm.reference_global_best_pso(lambda X: X.sum(axis=1), np.full((4, 2), 1.5), 1.0, 3.0,
-                                    0.5, 0.3, 0.9, 3)
     assert root.handlers == handlers and root.level == level
     assert not (tmp_path / "report.log").exists()
     cfg = Path(os.environ["LOG_CFG"])

@@ -1,6 +1,6 @@
 """Task allocation by particle swarm over a real-coded vector (paper 3.2).
 
-Modules: allocation (codec, fitness, allocate), swarm (the PSO, pyswarms written out).
+Modules: allocation.
 """
 
 # The public face of planner.alloc: written by deploy/faces.py (bash deploy/dev.sh faces);
@@ -22,45 +22,31 @@ if TYPE_CHECKING:
         fitness_terms,
         greedy_sequences,
     )
-    from planner.alloc.swarm import (
-        CostFn,
-        contain_pyswarms_logging,
-        global_best_pso,
-        reference_global_best_pso,
-    )
 
 __all__ = [
     "MAX_TABLE_POINTS",
     "STALL_FTOL",
-    "CostFn",
     "SwarmFitness",
     "allocate",
-    "contain_pyswarms_logging",
     "decode",
     "encode",
     "every_vehicle_busy",
     "fitness",
     "fitness_terms",
-    "global_best_pso",
     "greedy_sequences",
-    "reference_global_best_pso",
 ]
 
 _LAZY = {
     "MAX_TABLE_POINTS": "planner.alloc.allocation",
     "STALL_FTOL": "planner.alloc.allocation",
-    "CostFn": "planner.alloc.swarm",
     "SwarmFitness": "planner.alloc.allocation",
     "allocate": "planner.alloc.allocation",
-    "contain_pyswarms_logging": "planner.alloc.swarm",
     "decode": "planner.alloc.allocation",
     "encode": "planner.alloc.allocation",
     "every_vehicle_busy": "planner.alloc.allocation",
     "fitness": "planner.alloc.allocation",
     "fitness_terms": "planner.alloc.allocation",
-    "global_best_pso": "planner.alloc.swarm",
     "greedy_sequences": "planner.alloc.allocation",
-    "reference_global_best_pso": "planner.alloc.swarm",
 }
 
 

@@ -19,12 +19,18 @@ d_ref is the diagonal of the bounding box of the tasks and start points (pass ``
 it, e.g. the scene diagonal). The return legs home are not part of the fitness (they are
 planned afterwards; the paper's fitness ends at the last task).
 
-Optimiser: pyswarms' GlobalBestPSO over the box [1 + eps, N_uav + 1 - eps]^N_t with the
+Optimiser: pyswarms GlobalBestPSO over the box [1 + eps, N_uav + 1 - eps]^N_t with the
 AllocationParams (particles, iterations, c1, c2, w), one particle seeded with the greedy
-nearest-task sequence encoding, as ``planner.alloc.swarm.global_best_pso`` (pyswarms' steps
-written out, its results and random draws bit for bit, tested against pyswarms itself). It draws
-from numpy's global RNG: ``allocate`` seeds it and restores the caller's RNG state afterwards,
-so the same seed gives the same allocation and the caller's random stream is untouched.
+nearest-task sequence encoding. pyswarms draws from numpy's global RNG: ``allocate`` seeds it and
+restores the caller's RNG state afterwards, so the same seed gives the same allocation and the
+caller's random stream is untouched.
+
+pyswarms' logging defect: constructing an optimiser runs ``logging.config.dictConfig`` on the
+root logger (replacing the application's handlers and writing ``report.log`` into the working
+directory) unless the environment variable LOG_CFG names a YAML file. We write a YAML file with
+``version: 1`` and ``incremental: true`` (a no-op configuration) to a private temporary
+directory and point LOG_CFG at it before pyswarms is imported and before every optimiser is
+constructed; pyswarms' own INFO chatter is set to WARNING.
 
 Idle vehicles (``every_vehicle_busy``, our rule, applied by planner.mission.outer_loop on tall
 scenes by
@@ -34,14 +40,18 @@ vehicle is left without a task; see the function.
 
 from __future__ import annotations
 
+import atexit
 import logging
 import math
+import os
+import shutil
+import tempfile
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from planner.alloc.swarm import global_best_pso
 from planner.arrays import FloatArray, row_norms
 from planner.errors import PlanningError
 from planner.params import AllocationParams
@@ -52,6 +62,22 @@ _EPS = 1e-6
 #: with ``AllocationParams.stall_iterations``: a change of the best cost below this fraction of
 #: (1 + |cost|) counts as no improvement (pyswarms' ftol; the fitness is of order 1)
 STALL_FTOL = 1e-9
+_LOG_CFG_TEXT = "version: 1\nincremental: true\n"
+_log_cfg_path: str | None = None
+
+
+def _contain_pyswarms_logging() -> None:
+    """Point LOG_CFG at a no-op logging config (created once in a private temp dir)."""
+    global _log_cfg_path
+    if _log_cfg_path is None or not os.path.exists(_log_cfg_path):
+        d = tempfile.mkdtemp(prefix="reconfleet-pyswarms-")
+        atexit.register(shutil.rmtree, d, True)
+        path = os.path.join(d, "logging.yaml")
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(_LOG_CFG_TEXT)
+        _log_cfg_path = path
+    os.environ["LOG_CFG"] = _log_cfg_path
+    logging.getLogger("pyswarms").setLevel(logging.WARNING)
 
 
 # ----------------------------------------------------------------------------- codec
@@ -259,17 +285,25 @@ def allocate(tasks_xyz: ArrayLike, starts_xyz: ArrayLike, start_dirs: ArrayLike,
 
     swarm_fitness = SwarmFitness(tasks, starts, dirs, p, d_ref)  # = fitness (tested)
 
+    def cost(X: FloatArray, **_: Any) -> FloatArray:
+        return swarm_fitness(X)
+
     lo, hi = 1.0 + _EPS, n_uav + 1.0 - _EPS
+    _contain_pyswarms_logging()
+    import pyswarms  # imported only after LOG_CFG is set
+
     state = np.random.get_state()
     try:
         np.random.seed(seed % (2**32))
         init = np.random.uniform(lo, hi, (p.n_particles, n_t))
         init[0] = np.clip(encode(greedy_sequences(tasks, starts), n_t), lo, hi)
-        no_stall = p.stall_iterations is None  # pyswarms' defaults: never stops early
-        best_cost, best_pos = global_best_pso(
-            swarm_fitness, init, lo, hi, p.c1, p.c2, p.w, p.iterations,
-            ftol=-np.inf if no_stall else STALL_FTOL,
-            ftol_iter=1 if p.stall_iterations is None else p.stall_iterations)
+        stall = ({} if p.stall_iterations is None
+                 else {"ftol": STALL_FTOL, "ftol_iter": p.stall_iterations})
+        opt = pyswarms.single.GlobalBestPSO(
+            n_particles=p.n_particles, dimensions=n_t,
+            options={"c1": p.c1, "c2": p.c2, "w": p.w},
+            bounds=(np.full(n_t, lo), np.full(n_t, hi)), init_pos=init, **stall)
+        best_cost, best_pos = opt.optimize(cost, iters=p.iterations, verbose=False)
     finally:
         np.random.set_state(state)
     seqs = decode(np.clip(best_pos, lo, hi), n_uav)

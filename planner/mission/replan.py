@@ -79,12 +79,14 @@ log = logging.getLogger(__name__)
 
 
 def warm_imports() -> None:
-    """Import what a re-plan uses (the first import takes a while): call it where the scene is
-    prepared, before a vehicle drops out. (The allocation no longer imports pyswarms:
-    planner.alloc.swarm.)"""
-    import planner.alloc.allocation
+    """Import what a re-plan uses (scipy.signal and pyswarms take seconds the first time):
+    call it where the scene is prepared, before a vehicle drops out."""
+    import planner.alloc.allocation as alloc
     import planner.mission.legs
     import planner.recon.rlm  # noqa: F401
+
+    alloc._contain_pyswarms_logging()  # allocate imports pyswarms after this, on first use
+    import pyswarms  # noqa: F401
 
 
 

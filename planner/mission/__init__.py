@@ -1,8 +1,8 @@
 """The planner's outer loop: preparation, tracks and legs, separation, the flyable check and the
 completion record.
 
-Modules: balance, completion, flyable, group_pass, group_rule, legs, outer_loop, prep, replan,
-separation, sorties, track.
+Modules: balance, completion, flyable, group_pass, group_rule, legs, outer_loop, plan_assembly,
+prep, replan, round_tasks, separation, sorties, track.
 """
 
 # The public face of planner.mission: written by deploy/faces.py (bash deploy/dev.sh faces);
@@ -29,6 +29,13 @@ if TYPE_CHECKING:
     from planner.mission.lazy_greedy import plain_greedy
     from planner.mission.legs import apply_search, brake, hold, return_home
     from planner.mission.outer_loop import Progress, plan_mission
+    from planner.mission.plan_assembly import (
+        LoopOutcome,
+        Note,
+        assemble_plan,
+        elapsed_s,
+        return_legs,
+    )
     from planner.mission.prep import Prepared, build_recon, prepare, safe_space, safe_start
     from planner.mission.prune_captures import PruneReport, keep_level_h, recon_of
     from planner.mission.reaim_captures import (
@@ -55,6 +62,7 @@ if TYPE_CHECKING:
     from planner.mission.replan_legs import drop_keepout, last_photo_before_s, splice
     from planner.mission.replan_result import CONTINUITY_TOL, ReplanError, ReplanResult, validate
     from planner.mission.replan_rounds import return_order, search_rounds
+    from planner.mission.round_tasks import round_sequences, round_task_points, uniform_tasks
     from planner.mission.separation import (
         AfterEnd,
         ClearanceFn,
@@ -90,7 +98,9 @@ __all__ = [
     "FlyCheck",
     "GroupGains",
     "GroupRule",
+    "LoopOutcome",
     "MinResult",
+    "Note",
     "PlanNotFlyable",
     "Prepared",
     "Progress",
@@ -106,6 +116,7 @@ __all__ = [
     "View",
     "ViewKey",
     "apply_search",
+    "assemble_plan",
     "assign_earliest",
     "brake",
     "build_recon",
@@ -118,6 +129,7 @@ __all__ = [
     "check_flyable",
     "completion_from_dict",
     "drop_keepout",
+    "elapsed_s",
     "fov_masks",
     "full_coverage",
     "ground_wh",
@@ -147,7 +159,10 @@ __all__ = [
     "reference_start_state",
     "replan_sorties",
     "return_home",
+    "return_legs",
     "return_order",
+    "round_sequences",
+    "round_task_points",
     "safe_space",
     "safe_start",
     "search_rounds",
@@ -160,6 +175,7 @@ __all__ = [
     "steal_rule",
     "steal_task",
     "turn_coeffs",
+    "uniform_tasks",
     "validate",
     "view_key",
     "warm_imports",
@@ -178,7 +194,9 @@ _LAZY = {
     "FlyCheck": "planner.mission.flyable",
     "GroupGains": "planner.mission.reaim_gains",
     "GroupRule": "planner.mission.group_rule",
+    "LoopOutcome": "planner.mission.plan_assembly",
     "MinResult": "planner.mission.separation",
+    "Note": "planner.mission.plan_assembly",
     "PlanNotFlyable": "planner.mission.flyable",
     "Prepared": "planner.mission.prep",
     "Progress": "planner.mission.outer_loop",
@@ -194,6 +212,7 @@ _LAZY = {
     "View": "planner.mission.replan_base",
     "ViewKey": "planner.mission.replan_base",
     "apply_search": "planner.mission.legs",
+    "assemble_plan": "planner.mission.plan_assembly",
     "assign_earliest": "planner.mission.group_rule",
     "brake": "planner.mission.legs",
     "build_recon": "planner.mission.prep",
@@ -206,6 +225,7 @@ _LAZY = {
     "check_flyable": "planner.mission.flyable",
     "completion_from_dict": "planner.mission.completion",
     "drop_keepout": "planner.mission.replan_legs",
+    "elapsed_s": "planner.mission.plan_assembly",
     "fov_masks": "planner.mission.reaim_gains",
     "full_coverage": "planner.mission.replan_base",
     "ground_wh": "planner.mission.sortie_legs",
@@ -235,7 +255,10 @@ _LAZY = {
     "reference_start_state": "planner.mission.replan_base",
     "replan_sorties": "planner.mission.sortie_replan",
     "return_home": "planner.mission.legs",
+    "return_legs": "planner.mission.plan_assembly",
     "return_order": "planner.mission.replan_rounds",
+    "round_sequences": "planner.mission.round_tasks",
+    "round_task_points": "planner.mission.round_tasks",
     "safe_space": "planner.mission.prep",
     "safe_start": "planner.mission.prep",
     "search_rounds": "planner.mission.replan_rounds",
@@ -248,6 +271,7 @@ _LAZY = {
     "steal_rule": "planner.mission.balance",
     "steal_task": "planner.mission.balance",
     "turn_coeffs": "planner.mission.track",
+    "uniform_tasks": "planner.mission.round_tasks",
     "validate": "planner.mission.replan_result",
     "view_key": "planner.mission.replan_base",
     "warm_imports": "planner.mission.replan",

@@ -57,7 +57,6 @@ another vehicle.
 from __future__ import annotations
 
 import logging
-import math
 import time
 from collections.abc import Callable
 from contextlib import ExitStack
@@ -67,26 +66,20 @@ import numpy as np
 
 from planner.arrays import FloatArray
 from planner.errors import PlanningError
-from planner.io.planfile import Capture, Completion, Plan, VehiclePlan, plan_params_dict
-from planner.mission.legs import apply_search, brake, hold, return_home
+from planner.io.planfile import Plan
+from planner.mission.legs import apply_search, brake, hold
+from planner.mission.plan_assembly import LoopOutcome, assemble_plan, elapsed_s, return_legs
+from planner.mission.round_tasks import round_sequences, round_task_points
 from planner.mission.track import Track
 from planner.params import PlannerParams
 from planner.scene.launch import launch_points
 from planner.scene.scene import Scene
 from planner.search.kernels import Keepout
 from planner.search.search_types import Step
-from planner.traj.trajectory import (
-    reference_jerk_energy,
-)
-from planner.yardstick.evaluate import scene_reload_args
 
 log = logging.getLogger(__name__)
 
 Progress = Callable[[dict[str, Any]], None]
-
-
-def _elapsed_msg(t0: float) -> float:
-    return round(time.monotonic() - t0, 3)
 
 
 def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
@@ -112,14 +105,12 @@ def _plan_mission(scene: Scene, params: PlannerParams, n_uavs: int,
                   launch_enu: FloatArray | None, seed: int | None, progress: Progress | None,
                   vehicle_ids: list[str] | None, owned: ExitStack) -> Plan:
     """``plan_mission``'s work; ``owned`` closes the PathSearch when the call ends."""
-    from planner.alloc.allocation import allocate, every_vehicle_busy
     from planner.mission.balance import hand_over, steal_rule, steal_task
     from planner.mission.group_rule import group_rule
     from planner.mission.prep import prepare, safe_start
     from planner.recon.candidates import lattice_spacing_m
-    from planner.recon.rlm import loss_map, n_tasks_for, select_tasks
-    from planner.recon.tasks3d import layered_tasks, stop_coverage, tall_layers
-    from planner.yardstick.evaluate import measure_plan, plan_metrics
+    from planner.recon.rlm import n_tasks_for
+    from planner.recon.tasks3d import stop_coverage, tall_layers
 
     if not 1 <= n_uavs <= 9:
         raise PlanningError(f"the fleet must have 1 to 9 vehicles, got {n_uavs}")
@@ -137,7 +128,7 @@ def _plan_mission(scene: Scene, params: PlannerParams, n_uavs: int,
         log.debug(msg)
         if progress is not None:
             progress({"round": rnd, "coverage": prep.recon.coverage_fraction(),
-                      "mean_h": prep.recon.mean_h_prime(), "elapsed_s": _elapsed_msg(t_start),
+                      "mean_h": prep.recon.mean_h_prime(), "elapsed_s": elapsed_s(t_start),
                       "n_views": prep.recon.n_views, "message": msg})
 
     prep = prepare(scene, params)
@@ -168,7 +159,6 @@ def _plan_mission(scene: Scene, params: PlannerParams, n_uavs: int,
             and (not groups_too or groups is None or groups.satisfied(prep.recon.h_prime))
     reached = f"coverage target {params.recon.target_fraction:.0%} reached" + (
         "" if groups is None else ", every surface group covered or reported")
-    busy = params.allocation.every_vehicle_busy
     stop = ""
     rnd = 0
     idle = 0  # consecutive rounds without progress
@@ -177,38 +167,12 @@ def _plan_mission(scene: Scene, params: PlannerParams, n_uavs: int,
         h0 = prep.recon.mean_h_prime()
         # the global target holds, a surface group does not: its tasks, its gain rule
         group_round = groups if groups is not None and covered(False) and not covered() else None
-        if group_round is not None:
-            tasks, prep.params = group_round.start_round(prep.recon.h_prime, n_t)
-            tasks_xy = tasks[:, :2]
-        elif sp.task_mode == "uniform":
-            tasks_xy = _uniform_tasks(scene, n_t, np.random.default_rng([seed, rnd]))
-        elif layers is not None:
-            tasks, _ = layered_tasks(prep.samples, prep.recon.h_prime, params, d_max, n_t,
-                                     layers)
-            tasks_xy = tasks[:, :2]
-        else:
-            lm = loss_map(prep.samples, prep.recon.h_prime, params.rlm, params.recon, d_max)
-            tasks_xy, _ = select_tasks(lm, n_t, d_max)
-        if len(tasks_xy) == 0:
+        tasks = round_task_points(scene, prep, params, layers, group_round, n_t, task_z, seed, rnd)
+        if len(tasks) == 0:
             stop = "no task left on the loss map"
             break
-        if not group_round and (layers is None or sp.task_mode == "uniform"):
-            tasks = np.column_stack([tasks_xy, np.full(len(tasks_xy), task_z)])
-        starts = np.array([t.pos for t in tracks])
-        dirs = np.array([t.vel if np.linalg.norm(t.vel) > 1e-6 else np.zeros(3) for t in tracks])
-        if group_round is not None:  # to the vehicle that arrives first, a pass over each
-            seqs, tasks = group_round.assign(starts, [t.t_end for t in tracks],
-                                             sp.cruise_fraction * params.limits.v_xy_mps)
-            tasks_xy = tasks[:, :2]
-        elif sp.allocation_mode == "random":
-            rng = np.random.default_rng([seed, rnd, 1])
-            owner = rng.integers(0, n_uavs, size=len(tasks))
-            order = rng.permutation(len(tasks))
-            seqs = [[int(i) for i in order if owner[i] == v] for v in range(n_uavs)]
-        else:
-            seqs = allocate(tasks, starts, dirs, params.allocation, seed + rnd)
-            if layers is not None if busy is None else busy:  # no vehicle idle (tall scenes)
-                seqs = every_vehicle_busy(seqs, tasks, starts)
+        seqs, tasks = round_sequences(tracks, tasks, params, layers, group_round, seed, rnd)
+        tasks_xy = tasks[:, :2]
         # interleaved: the vehicle whose plan ends earliest searches next; one that is more
         # than balance_slack_s ahead of the earliest other vehicle drops the rest of this
         # round's tasks
@@ -310,98 +274,13 @@ def _plan_mission(scene: Scene, params: PlannerParams, n_uavs: int,
     if prep.recon.n_views == 0:
         raise PlanningError("no viewpoint could be planned: every search failed (no safe, "
                             "reachable candidates within the limits)")
-    # return legs in vehicle order; one that is blocked (typically by another vehicle hovering
-    # at the end of its plan, which waiting cannot clear) is retried after the others returned
-    pending = list(range(n_uavs))
-    while pending:
-        failed: list[int] = []
-        error: PlanningError | None = None
-        for vi in pending:
-            tr = tracks[vi]
-            try:
-                return_home(tr, [o.timeline(params.limits) for o in tracks if o is not tr],
-                             [k for j, k in enumerate(keepouts) if j != vi], prep)
-            except PlanningError as e:
-                log.info("%s: return blocked, retried after the others (%s)", tr.vid, e)
-                failed.append(vi)
-                error = e
-                continue
-            report(rnd, f"{tr.vid}: return leg planned, mission {tr.t_end:.0f} s")
-        if len(failed) == len(pending):
-            assert error is not None
-            raise error
-        pending = failed
-    photos = [[Capture(t, p, y, g) for t, p, y, g in tr.captures] for tr in tracks]
-    pruned = reaimed = None
-    trajs = [tr.trajectory() for tr in tracks]
-    if sp.reaim_captures:  # the photos chosen again along the flown paths (time x pitch)
-        from planner.mission.reaim_captures import reaim_captures
 
-        photos, reaimed = reaim_captures(trajs, photos,
-                                         prep.samples, prep.camera, prep.visibility,
-                                         params.recon, sp)
-        report(rnd, f"capture re-aiming: {reaimed.n_before} -> {reaimed.n_after} photos")
-    if sp.prune_captures:  # redundant photos out, trajectories unchanged
-        from planner.mission.prune_captures import prune_captures, recon_of
+    def note(msg: str) -> None:
+        report(rnd, msg)
 
-        photos, pruned = prune_captures(photos, prep.camera, prep.visibility, params.recon, sp)
-        prep.recon = recon_of(photos, prep)  # the kept photos: coverage, progress, metrics
-        report(rnd, f"capture pruning: {pruned.n_before} -> {pruned.n_after} photos")
-    vehicles = [VehiclePlan(tr.vid, tr.launch.copy(), traj, caps)
-                for tr, traj, caps in zip(tracks, trajs, photos, strict=True)]
-    plan = Plan(origin=scene.origin, scene_path=scene.source, scene_sha256=scene.sha256,
-                params=plan_params_dict(
-                    params, n_uavs=n_uavs, launch_enu=launch.tolist(), d_ext_m=search.d_ext,
-                    r_neib_m=search.r_neib, c_ref=prep.c_ref, j_ref=reference_jerk_energy(
-                        params.limits), **scene_reload_args(scene)),
-                vehicles=vehicles, metrics={}, scene_name=scene.name)
-    measured = measure_plan(plan, params, prep.space.clearance_m, prep.space.error_bound_m)
-    problems = measured[1]  # check_plan's reasons, with plan_metrics' figures (computed once)
-    if problems:
-        raise PlanningError("the planned mission is invalid: " + "; ".join(problems))
-    plan.metrics.update(plan_metrics(plan, params, prep.space.clearance_m,
-                                     prep.space.error_bound_m, recon=prep.recon,
-                                     measured=measured))
-    if reaimed is not None:
-        plan.metrics["capture_reaiming"] = reaimed.to_dict()
-    if pruned is not None:
-        plan.metrics["capture_pruning"] = pruned.to_dict()
-    plan.metrics["planning_time_s"] = _elapsed_msg(t_start)
-    plan.metrics["stop_reason"] = stop
-    if groups is not None:
-        plan.metrics["surface_groups"] = groups.report(prep.recon.h_prime)
-    plan.metrics["rounds"] = rnd
-    plan.metrics["expansions"] = expansions
-    if layers is not None:
-        plan.metrics["stop_coverage"] = stop_coverage(prep.recon, prep.samples, layers)
-    plan.completion = Completion.of(float(plan.metrics["coverage"]),
-                                    params.recon.target_fraction, stop)
-    if plan.completion.complete:
-        report(rnd, f"plan complete: {stop}")
-    else:
-        log.warning("plan %s", plan.completion.describe())
-        report(rnd, f"plan incomplete: {plan.completion.describe()}")
-    if params.battery.capacity_wh is not None:  # missions longer than a battery
-        from planner.mission.sorties import split_prepared
-
-        plan = split_prepared(plan, params, prep)
-        report(rnd, f"{plan.metrics['sorties']['n']} sortie(s) for a "
-               f"{params.battery.capacity_wh:g} Wh battery")
-    return plan
-
-
-def _uniform_tasks(scene: Scene, n: int, rng: np.random.Generator) -> FloatArray:
-    """Ablation "uniform tasks": n points on a regular grid over the buildings' footprint,
-    shifted by a random fraction of a cell each round. (n, 2)."""
-    b = np.asarray(scene.buildings_mesh.bounds if len(scene.buildings_mesh.faces)
-                   else scene.bounds_m)
-    span = b[1, :2] - b[0, :2]
-    nx = max(1, round(math.sqrt(n * span[0] / max(span[1], 1e-9))))
-    ny = max(1, math.ceil(n / nx))
-    gx, gy = np.meshgrid((np.arange(nx) + rng.uniform()) / nx, (np.arange(ny) + rng.uniform())
-                         / ny, indexing="ij")
-    pts = b[0, :2] + np.column_stack([gx.ravel(), gy.ravel()]) * span
-    return np.asarray(pts[rng.permutation(len(pts))[:n]])
+    return_legs(tracks, keepouts, prep, params, note)
+    return assemble_plan(scene, params, prep, LoopOutcome(
+        tracks, keepouts, launch, rnd, stop, expansions, t_start, groups, layers), note)
 
 
 __all__ = ["Progress", "Step", "Track", "plan_mission"]

@@ -1,0 +1,155 @@
+"""The end of planner.mission.outer_loop: every vehicle's return leg, the photos chosen again
+(re-aimed, pruned), the Plan, its validation, metrics and completion record, and the split into
+sorties for a battery.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from planner.arrays import FloatArray
+from planner.errors import PlanningError
+from planner.io.planfile import Capture, Completion, Plan, VehiclePlan, plan_params_dict
+from planner.mission.legs import return_home
+from planner.mission.track import Track
+from planner.params import PlannerParams
+from planner.scene.scene import Scene
+from planner.search.kernels import Keepout
+from planner.traj.trajectory import reference_jerk_energy
+from planner.yardstick.evaluate import scene_reload_args
+
+if TYPE_CHECKING:
+    from planner.mission.group_rule import GroupRule
+    from planner.mission.prep import Prepared
+    from planner.recon.tasks3d import TaskLayers
+
+log = logging.getLogger(__name__)
+
+#: a progress note of the planning run (the round is the caller's)
+Note = Callable[[str], None]
+
+
+def elapsed_s(t0_monotonic_s: float) -> float:
+    """Seconds since ``t0_monotonic_s`` (``time.monotonic``), to the millisecond."""
+    return round(time.monotonic() - t0_monotonic_s, 3)
+
+
+@dataclass(frozen=True)
+class LoopOutcome:
+    """What the rounds of the outer loop leave for the plan's assembly.
+
+    launch_enu: (n, 3) metres ENU, the vehicles' launch points. ``groups``: the surface group
+    rule (None: ``recon.group_stop`` off); ``layers``: a tall scene's height layers (None: the
+    paper's horizontal tasks)."""
+
+    tracks: list[Track]
+    keepouts: list[Keepout]
+    launch_enu: FloatArray
+    rounds: int
+    stop_reason: str
+    expansions: int
+    t_start_monotonic_s: float
+    groups: GroupRule | None
+    layers: TaskLayers | None
+
+
+def return_legs(tracks: list[Track], keepouts: list[Keepout], prep: Prepared,
+                params: PlannerParams, note: Note) -> None:
+    """Every vehicle's return leg, in vehicle order; one that is blocked (typically by another
+    vehicle hovering at the end of its plan, which waiting cannot clear) is retried after the
+    others returned. Raises the PlanningError of the last blocked one when a pass returns none.
+    """
+    pending = list(range(len(tracks)))
+    while pending:
+        failed: list[int] = []
+        error: PlanningError | None = None
+        for vi in pending:
+            tr = tracks[vi]
+            try:
+                return_home(tr, [o.timeline(params.limits) for o in tracks if o is not tr],
+                            [k for j, k in enumerate(keepouts) if j != vi], prep)
+            except PlanningError as e:
+                log.info("%s: return blocked, retried after the others (%s)", tr.vid, e)
+                failed.append(vi)
+                error = e
+                continue
+            note(f"{tr.vid}: return leg planned, mission {tr.t_end:.0f} s")
+        if len(failed) == len(pending):
+            assert error is not None
+            raise error
+        pending = failed
+
+
+def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: LoopOutcome,
+                  note: Note) -> Plan:
+    """The validated Plan of the returned tracks ``out.tracks`` (planner.mission.outer_loop's
+    steps 3-5 after the return legs): photos re-aimed / pruned as ``params.search`` says,
+    validation (PlanningError when the plan breaks d_safe, d_clear or a limit), metrics, the
+    completion record, sorties for a battery."""
+    from planner.recon.tasks3d import stop_coverage
+    from planner.yardstick.evaluate import measure_plan, plan_metrics
+
+    sp, tracks, search = params.search, out.tracks, prep.search
+    photos = [[Capture(t, p, y, g) for t, p, y, g in tr.captures] for tr in tracks]
+    pruned = reaimed = None
+    trajs = [tr.trajectory() for tr in tracks]
+    if sp.reaim_captures:  # the photos chosen again along the flown paths (time x pitch)
+        from planner.mission.reaim_captures import reaim_captures
+
+        photos, reaimed = reaim_captures(trajs, photos, prep.samples, prep.camera,
+                                         prep.visibility, params.recon, sp)
+        note(f"capture re-aiming: {reaimed.n_before} -> {reaimed.n_after} photos")
+    if sp.prune_captures:  # redundant photos out, trajectories unchanged
+        from planner.mission.prune_captures import prune_captures, recon_of
+
+        photos, pruned = prune_captures(photos, prep.camera, prep.visibility, params.recon, sp)
+        prep.recon = recon_of(photos, prep)  # the kept photos: coverage, progress, metrics
+        note(f"capture pruning: {pruned.n_before} -> {pruned.n_after} photos")
+    vehicles = [VehiclePlan(tr.vid, tr.launch.copy(), traj, caps)
+                for tr, traj, caps in zip(tracks, trajs, photos, strict=True)]
+    plan = Plan(origin=scene.origin, scene_path=scene.source, scene_sha256=scene.sha256,
+                params=plan_params_dict(
+                    params, n_uavs=len(tracks), launch_enu=out.launch_enu.tolist(),
+                    d_ext_m=search.d_ext, r_neib_m=search.r_neib, c_ref=prep.c_ref,
+                    j_ref=reference_jerk_energy(params.limits), **scene_reload_args(scene)),
+                vehicles=vehicles, metrics={}, scene_name=scene.name)
+    measured = measure_plan(plan, params, prep.space.clearance_m, prep.space.error_bound_m)
+    problems = measured[1]  # check_plan's reasons, with plan_metrics' figures (computed once)
+    if problems:
+        raise PlanningError("the planned mission is invalid: " + "; ".join(problems))
+    plan.metrics.update(plan_metrics(plan, params, prep.space.clearance_m,
+                                     prep.space.error_bound_m, recon=prep.recon,
+                                     measured=measured))
+    if reaimed is not None:
+        plan.metrics["capture_reaiming"] = reaimed.to_dict()
+    if pruned is not None:
+        plan.metrics["capture_pruning"] = pruned.to_dict()
+    plan.metrics["planning_time_s"] = elapsed_s(out.t_start_monotonic_s)
+    plan.metrics["stop_reason"] = out.stop_reason
+    if out.groups is not None:
+        plan.metrics["surface_groups"] = out.groups.report(prep.recon.h_prime)
+    plan.metrics["rounds"] = out.rounds
+    plan.metrics["expansions"] = out.expansions
+    if out.layers is not None:
+        plan.metrics["stop_coverage"] = stop_coverage(prep.recon, prep.samples, out.layers)
+    plan.completion = Completion.of(float(plan.metrics["coverage"]),
+                                    params.recon.target_fraction, out.stop_reason)
+    if plan.completion.complete:
+        note(f"plan complete: {out.stop_reason}")
+    else:
+        log.warning("plan %s", plan.completion.describe())
+        note(f"plan incomplete: {plan.completion.describe()}")
+    if params.battery.capacity_wh is not None:  # missions longer than a battery
+        from planner.mission.sorties import split_prepared
+
+        plan = split_prepared(plan, params, prep)
+        note(f"{plan.metrics['sorties']['n']} sortie(s) for a "
+             f"{params.battery.capacity_wh:g} Wh battery")
+    return plan
+
+
+__all__ = ["LoopOutcome", "Note", "assemble_plan", "elapsed_s", "return_legs"]

@@ -10,16 +10,26 @@ short: uav2 of three (the box plan of tests/replan_helpers.py) loses its link fo
 into the plan; after ``dropout_link_timeout_s`` it leaves the mission, uav1 and uav3 are
 re-planned ``replan_splice_lead_s`` ahead; once the telemetry has covered the splice the operator
 lands the fleet. Checked: the re-plan was applied in time (no pause; on a machine too busy for
-the splice lead, its designed retry from the fleet paused), the splice from telemetry
-(the velocity changes within the acceleration limit, the vehicles track the spliced
+the splice lead, its designed retry from the fleet paused), no jump at the splice (the vehicles'
+velocity changes as the setpoints command it, and their telemetry is on the spliced
 trajectories), no pair of the three (simulator truth) closer than d_safe, the two land.
+
+The velocity check is judged on the simulator's clock, not the wall clock: MAVSDK's telemetry
+samples carry no time, and stamping them when the event loop reads them divides a velocity change
+by a wall interval that a busy machine stretches or shrinks (a late read, a simulator thread
+catching up). The sampler reads each vehicle's true state (``TrueState.t_s``, its velocity) at
+once instead, with the velocity the setpoints command then (the trajectory's, times the mission
+clock's rate). What is bounded is the flown change of velocity minus the commanded one: on the
+retry path the splice lies in the clock's pause and resume ramps, where the commanded
+acceleration itself reaches 3.2-3.3 m/s^2 (``traj' * rate_dot`` on top of ``traj''``: measured
+beside two busy loops), close to the old bound on the flown acceleration (1.5 a_max + 1 = 4.0)
+that did not count the ramp, while the flown-minus-commanded residual stayed at 0.6 m/s^2.
 """
 
 from __future__ import annotations
 
 import asyncio
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -29,45 +39,55 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import QUICK_SIM, fleet_for, safety, sim_for, tolerances, wait_for
 from replan_helpers import REPLAN, box_plan, box_prep, keep_resuming, min_pair_distance_m, scene
-from sim_helpers import free_base_port
+from sim_helpers import BUSY_DEADMAN_STALL_S, free_base_port
 
 from fleet.mission import FleetMission, LocalReplanner
-from planner.frames import geodetic_to_enu
+from planner.frames import VehicleFrame, geodetic_to_enu
 
 T_LINK_DROP_S = 1.0  # mission time
 SPLICE_LEAD_S = 4.0  # mission time from the re-plan's request to its splice
 AFTER_SPLICE_S = 2.5  # telemetry kept this long past the splice (mission time), then land
+CHECKED = ("uav1", "uav3")  # the two re-planned vehicles, whose splice is checked
+WINDOW_S = 0.3  # simulator seconds over which a change of velocity is taken
 
 
 @pytest.mark.slow
 def test_a_replan_from_the_planning_process_is_spliced_in_without_a_jump() -> None:
     plan = box_plan()
-    # the dead-man is not under test here: on this shared 2-core machine a 0.5 s stall of the
-    # loop happens, and its Hold of every vehicle is another test's subject
+    # the dead-man is not under test here (its Hold of every vehicle is another test's
+    # subject): beside two busy loops the loop stalls 0.9-2.2 s (sim_helpers), past the 2 s
+    # this test had; a Hold near the splice (the vehicles brake off their setpoints, the clock
+    # frozen) is a velocity change no setpoint commanded, which the splice check rejects
     tol = tolerances(dropout_link_timeout_s=1.0, replan_splice_lead_s=SPLICE_LEAD_S,
-                     deadman_stall_s=2.0)
+                     deadman_stall_s=BUSY_DEADMAN_STALL_S)
     base = free_base_port(3)
     with sim_for(plan, base, params=QUICK_SIM) as sim:  # neither takeoff nor landing is tested
         m = FleetMission(plan, fleet_for(3, base), tol, safety())
         rep = LocalReplanner(plan, REPLAN, scene=scene())  # a spawned planning process
         m.replanner = rep
         true_pos: list[np.ndarray] = []  # (3, 3) per sample: every vehicle, simulator truth
-        tele: dict[str, list[tuple[float, float, np.ndarray, np.ndarray]]] = {
-            "uav1": [], "uav3": []}  # (mono, tau, pos, vel) from MAVSDK telemetry
+        tele: dict[str, list[tuple[float, np.ndarray]]] = {
+            v: [] for v in CHECKED}  # (tau, pos_enu) of each new MAVSDK telemetry sample
+        # (simulator time t_s, tau, flown vel_enu, commanded vel_enu), simulator truth
+        flown: dict[str, list[tuple[float, float, np.ndarray, np.ndarray]]] = {
+            v: [] for v in CHECKED}
+        frames = {v: VehicleFrame(plan.origin, sim.vehicle(v).spec.home) for v in CHECKED}
 
         async def sample() -> None:
-            seen: dict[str, Any] = {}
             while True:
-                true_pos.append(np.array([geodetic_to_enu(
-                    np.asarray(sim.vehicle(v).true_state().lla), plan.origin)
-                    for v in ("uav1", "uav2", "uav3")]))
-                tau = m.clock.state().tau_s
-                for vid, out in tele.items():
+                truth = {v: sim.vehicle(v).true_state() for v in ("uav1", "uav2", "uav3")}
+                true_pos.append(np.array([geodetic_to_enu(np.asarray(st.lla), plan.origin)
+                                          for st in truth.values()]))
+                cs = m.clock.state()
+                for vid in CHECKED:
+                    traj = m.generators[vid].trajectory
+                    flown[vid].append((truth[vid].t_s, cs.tau_s,
+                                       frames[vid].vector_ned_to_enu(truth[vid].vel_ned),
+                                       np.asarray(traj.derivative(cs.tau_s, 1)) * cs.rate))
                     pv = m.vehicles[vid].pos_vel_enu()
-                    if pv is not None and (vid not in seen or not np.array_equal(seen[vid],
+                    if pv is not None and (not tele[vid] or not np.array_equal(tele[vid][-1][1],
                                                                                pv[0])):
-                        seen[vid] = pv[0].copy()
-                        out.append((time.monotonic(), tau, pv[0].copy(), pv[1].copy()))
+                        tele[vid].append((cs.tau_s, pv[0].copy()))
                 await asyncio.sleep(0.02)
 
         def replanned() -> Any:
@@ -113,19 +133,28 @@ def test_a_replan_from_the_planning_process_is_spliced_in_without_a_jump() -> No
     assert res.phase == "landed" and res.landed["uav1"] and res.landed["uav3"], res
     assert not res.landed["uav2"]  # still holding where it lost its link: reported, not landed
     assert min_pair_distance_m(true_pos) >= m.safety.d_safe_m
-    # no jump at the splice, from telemetry: around the splice time the velocity changes within
-    # the acceleration limit and the vehicles stay on the spliced trajectories
+    # no jump at the splice: around the splice time the velocity changes as commanded (on the
+    # simulator's clock, module docstring), within the tracking margin of the old bound (the
+    # 0.5 a_max + 1 it allowed on top of the trajectory's a_max), and the telemetry is on the
+    # spliced trajectories
     t_splice = ev.data["t_splice_s"]
-    a_max = 1.5 * box_prep().params.limits.a_max_mps2 + 1.0
-    for vid, rows in tele.items():
-        near = [r for r in rows if t_splice - 1.5 <= r[1] <= t_splice + AFTER_SPLICE_S]
+    a_track = 0.5 * box_prep().params.limits.a_max_mps2 + 1.0
+
+    def around(tau: float) -> bool:
+        return t_splice - 1.5 <= tau <= t_splice + AFTER_SPLICE_S
+
+    for vid in CHECKED:
+        rows = [r for r in flown[vid] if around(r[1])]
+        t_sim = np.array([r[0] for r in rows])
+        assert len(rows) > 20 and np.all(np.diff(t_sim) >= 0), (vid, len(rows))
+        for t0, _, v0, c0 in rows:  # over >= WINDOW_S of the simulator's time
+            j = int(np.searchsorted(t_sim, t0 + WINDOW_S))
+            if j < len(rows):
+                t1, _, v1, c1 = rows[j]
+                resid = float(np.linalg.norm((v1 - v0) - (c1 - c0))) / (t1 - t0)
+                assert resid <= a_track, (vid, t0, v0, v1, c0, c1)
+        near = [r for r in tele[vid] if around(r[0])]
         assert len(near) > 20, (vid, len(near))
         traj = m.generators[vid].trajectory
-        mono = np.array([r[0] for r in near])
-        for t0, _, _, v0 in near:  # velocity change over >= 0.3 s windows
-            j = int(np.searchsorted(mono, t0 + 0.3))
-            if j < len(near):
-                t1, v1 = near[j][0], near[j][3]
-                assert float(np.linalg.norm(v1 - v0)) / (t1 - t0) <= a_max, (vid, t0, v0, v1)
-        err = max(float(np.linalg.norm(p - traj.position(tau))) for _, tau, p, _ in near)
+        err = max(float(np.linalg.norm(p - traj.position(tau))) for tau, p in near)
         assert err < 1.0, (vid, err)

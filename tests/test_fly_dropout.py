@@ -12,18 +12,20 @@ re-planned ``replan_splice_lead_s`` ahead; once the telemetry has covered the sp
 lands the fleet. Checked: the re-plan was applied in time (no pause; on a machine too busy for
 the splice lead, its designed retry from the fleet paused), no jump at the splice (the vehicles'
 velocity changes as the setpoints command it, and their telemetry is on the spliced
-trajectories), no pair of the three (simulator truth) closer than d_safe, the two land.
+trajectories; the commanded trajectories are C2 there), no pair of the three (simulator truth)
+closer than d_safe, the two land.
 
 The velocity check is judged on the simulator's clock, not the wall clock: MAVSDK's telemetry
 samples carry no time, and stamping them when the event loop reads them divides a velocity change
 by a wall interval that a busy machine stretches or shrinks (a late read, a simulator thread
 catching up). The sampler reads each vehicle's true state (``TrueState.t_s``, its velocity) at
-once instead, with the velocity the setpoints command then (the trajectory's, times the mission
-clock's rate). What is bounded is the flown change of velocity minus the commanded one: on the
-retry path the splice lies in the clock's pause and resume ramps, where the commanded
-acceleration itself reaches 3.2-3.3 m/s^2 (``traj' * rate_dot`` on top of ``traj''``: measured
-beside two busy loops), close to the old bound on the flown acceleration (1.5 a_max + 1 = 4.0)
-that did not count the ramp, while the flown-minus-commanded residual stayed at 0.6 m/s^2.
+once instead, with the velocity the setpoints command then (the vehicle's SetpointGenerator at
+the mission clock's state: the trajectory's velocity times the clock's rate). What is bounded is
+the flown change of velocity minus the commanded one: on the retry path the splice lies in the
+clock's pause and resume ramps, where the commanded acceleration itself reaches 3.15-3.33 m/s^2
+(``traj' * rate_dot`` on top of ``traj''``: measured beside two busy loops), close to the old
+bound on the flown acceleration (1.5 a_max + 1 = 4.0) that did not count the ramp, while the
+flown-minus-commanded residual stayed at 0.6 m/s^2.
 """
 
 from __future__ import annotations
@@ -72,6 +74,12 @@ def test_a_replan_from_the_planning_process_is_spliced_in_without_a_jump() -> No
         flown: dict[str, list[tuple[float, float, np.ndarray, np.ndarray]]] = {
             v: [] for v in CHECKED}
         frames = {v: VehicleFrame(plan.origin, sim.vehicle(v).spec.home) for v in CHECKED}
+        before: dict[str, Any] = {}  # the trajectories flown when the applied re-plan started
+
+        def on_event(e: Any) -> None:
+            if e.kind == "replan_started" and replanned() is None:
+                before.update({v: m.generators[v].trajectory for v in e.data["vehicles"]})
+        m.on_event.append(on_event)
 
         async def sample() -> None:
             while True:
@@ -79,11 +87,10 @@ def test_a_replan_from_the_planning_process_is_spliced_in_without_a_jump() -> No
                 true_pos.append(np.array([geodetic_to_enu(np.asarray(st.lla), plan.origin)
                                           for st in truth.values()]))
                 cs = m.clock.state()
-                for vid in CHECKED:
-                    traj = m.generators[vid].trajectory
+                for vid in CHECKED:  # the setpoint's velocity: what the generator sends now
                     flown[vid].append((truth[vid].t_s, cs.tau_s,
                                        frames[vid].vector_ned_to_enu(truth[vid].vel_ned),
-                                       np.asarray(traj.derivative(cs.tau_s, 1)) * cs.rate))
+                                       m.generators[vid].at(cs).vel_enu))
                     pv = m.vehicles[vid].pos_vel_enu()
                     if pv is not None and (not tele[vid] or not np.array_equal(tele[vid][-1][1],
                                                                                pv[0])):
@@ -133,10 +140,10 @@ def test_a_replan_from_the_planning_process_is_spliced_in_without_a_jump() -> No
     assert res.phase == "landed" and res.landed["uav1"] and res.landed["uav3"], res
     assert not res.landed["uav2"]  # still holding where it lost its link: reported, not landed
     assert min_pair_distance_m(true_pos) >= m.safety.d_safe_m
-    # no jump at the splice: around the splice time the velocity changes as commanded (on the
-    # simulator's clock, module docstring), within the tracking margin of the old bound (the
-    # 0.5 a_max + 1 it allowed on top of the trajectory's a_max), and the telemetry is on the
-    # spliced trajectories
+    # no jump at the splice: the commanded trajectories are C2 there; around it the flown
+    # velocity changes as commanded (on the simulator's clock, module docstring), within the
+    # tracking margin of the old bound (the 0.5 a_max + 1 it allowed on top of the trajectory's
+    # a_max), and the telemetry is on the spliced trajectories
     t_splice = ev.data["t_splice_s"]
     a_track = 0.5 * box_prep().params.limits.a_max_mps2 + 1.0
 
@@ -144,6 +151,12 @@ def test_a_replan_from_the_planning_process_is_spliced_in_without_a_jump() -> No
         return t_splice - 1.5 <= tau <= t_splice + AFTER_SPLICE_S
 
     for vid in CHECKED:
+        old, new = before[vid], m.generators[vid].trajectory
+        assert new is not old, vid
+        for k in range(3):  # commanded: C2 at the splice (the re-plan crossed a process)
+            a = old.position(t_splice) if k == 0 else old.derivative(t_splice, k)
+            b = new.position(t_splice + 1e-6) if k == 0 else new.derivative(t_splice + 1e-6, k)
+            assert float(np.linalg.norm(np.asarray(a) - np.asarray(b))) < 1e-3, (vid, k, a, b)
         rows = [r for r in flown[vid] if around(r[1])]
         t_sim = np.array([r[0] for r in rows])
         assert len(rows) > 20 and np.all(np.diff(t_sim) >= 0), (vid, len(rows))
@@ -155,6 +168,5 @@ def test_a_replan_from_the_planning_process_is_spliced_in_without_a_jump() -> No
                 assert resid <= a_track, (vid, t0, v0, v1, c0, c1)
         near = [r for r in tele[vid] if around(r[0])]
         assert len(near) > 20, (vid, len(near))
-        traj = m.generators[vid].trajectory
-        err = max(float(np.linalg.norm(p - traj.position(tau))) for tau, p in near)
+        err = max(float(np.linalg.norm(p - new.position(tau))) for tau, p in near)
         assert err < 1.0, (vid, err)

@@ -14,8 +14,8 @@
    ``mission_time_budget_s`` (every vehicle past it; a vehicle past it gets no more searches),
    the work budget ``max_expansions_total`` (search expansions over the run, checked before each
    search, so a seed gives the same plan on any machine) or, only when set, 85 % of the optional
-   wall-time cap ``max_wall_s`` is reached. A round: the
-   RLM from the current h', the task locations (on a tall scene with heights, one loss map per
+   wall-time cap ``max_wall_s`` is reached. A round (its work list: planner.mission.round_tasks):
+   the RLM from the current h', the task locations (on a tall scene with heights, one loss map per
    height layer: planner.recon.tasks3d), the allocation (PSO, planner.alloc.allocation) from every
    vehicle's current end position and velocity direction, then the searches
    (planner.search.hybrid_astar), one
@@ -33,7 +33,8 @@
    rest and hovering ``stuck_wait_s`` (if safe) before its next try; a path of which no prefix
    ends where the vehicle can hover safely leaves the vehicle as it was, and neither counts as
    a search made (``no_progress_rounds``);
-3. the return legs (planner.mission.legs.return_home), in vehicle order; a vehicle whose return
+3. (steps 3-5: planner.mission.plan_assembly) the return legs (planner.mission.legs.return_home),
+   in vehicle order; a vehicle whose return
    is blocked is retried after the others have returned. Each vehicle starts at rest at
    ``start_alt_m + i * launch_stagger_m`` above its launch point and ends at rest there;
    then, with ``SearchParams.prune_captures``, the redundant photos are removed

@@ -1,6 +1,7 @@
 """The hybrid-A* search that grows each vehicle's quintic trajectory.
 
-Modules: hybrid_astar, contributions (the cache of the candidates' c), kernels.
+Modules: hybrid_astar, hops (the hop model), contributions (the cache of the candidates' c),
+kernels.
 """
 
 # The public face of planner.search: written by deploy/faces.py (bash deploy/dev.sh faces);
@@ -13,6 +14,7 @@ if TYPE_CHECKING:
     from planner.search.boxes import reference_segment_boxes, segment_boxes, speed_bounds
     from planner.search.contributions import ContributionCache
     from planner.search.gain_ahead import GainsAhead
+    from planner.search.hops import HOP_MODELS, Hops, hop_moves
     from planner.search.hybrid_astar import TARGET_CLEARANCE_MARGIN_M, PathSearch
     from planner.search.kernels import (
         Keepout,
@@ -51,6 +53,7 @@ __all__ = [
     "CLEARANCE_SLACK_M",
     "COARSE_MIN_SAMPLES",
     "FINE_MIN_SAMPLES",
+    "HOP_MODELS",
     "MAX_SAMPLES",
     "SEPARATION_SLACK_M",
     "TARGET_CLEARANCE_MARGIN_M",
@@ -58,6 +61,7 @@ __all__ = [
     "ContributionCache",
     "ContributionSource",
     "GainsAhead",
+    "Hops",
     "Keepout",
     "PathSearch",
     "SafetyChecker",
@@ -69,6 +73,7 @@ __all__ = [
     "evaluate",
     "fit_segments",
     "geometric_energy",
+    "hop_moves",
     "hover_safe",
     "jerk_energy",
     "min_distance_to_others",
@@ -87,6 +92,7 @@ _LAZY = {
     "CLEARANCE_SLACK_M": "planner.search.safety",
     "COARSE_MIN_SAMPLES": "planner.search.safety",
     "FINE_MIN_SAMPLES": "planner.search.safety",
+    "HOP_MODELS": "planner.search.hops",
     "MAX_SAMPLES": "planner.search.safety",
     "SEPARATION_SLACK_M": "planner.search.safety",
     "TARGET_CLEARANCE_MARGIN_M": "planner.search.hybrid_astar",
@@ -94,6 +100,7 @@ _LAZY = {
     "ContributionCache": "planner.search.contributions",
     "ContributionSource": "planner.search.search_types",
     "GainsAhead": "planner.search.gain_ahead",
+    "Hops": "planner.search.hops",
     "Keepout": "planner.search.kernels",
     "PathSearch": "planner.search.hybrid_astar",
     "SafetyChecker": "planner.search.safety",
@@ -105,6 +112,7 @@ _LAZY = {
     "evaluate": "planner.search.kernels",
     "fit_segments": "planner.search.kernels",
     "geometric_energy": "planner.search.kernels",
+    "hop_moves": "planner.search.hops",
     "hover_safe": "planner.search.kernels",
     "jerk_energy": "planner.search.kernels",
     "min_distance_to_others": "planner.search.kernels",

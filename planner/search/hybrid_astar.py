@@ -4,9 +4,11 @@ One call of ``PathSearch.search`` extends one vehicle's trajectory from its curr
 towards one task. Nodes are candidate viewpoints (V_candi); every node backtracks to a path whose
 continuous trajectory is known exactly: the parent's trajectory plus one quintic segment from the
 parent's end state (position, velocity, acceleration) to the node, ending with velocity along the
-chord at ``cruise_fraction`` of the speed limit and zero acceleration. So every path is C2
-(position, velocity, acceleration continuous) by construction and its time allocation respects the
-vehicle limits (``search_support.fit_segments``).
+chord at ``cruise_fraction`` of the speed limit and zero acceleration, or (``hop_model`` "turn",
+the default) also at the slower ``turn_speed_levels`` of it, down to rest, so that a turn towards a
+task behind the vehicle is a brake-turn-accelerate, not a wide loop (planner.search.hops; each
+variant scored as below). So every path is C2 (position, velocity, acceleration continuous) by
+construction and its time allocation respects the vehicle limits (``kernels.fit_segments``).
 
 Expansion of ``v_curr`` (the open-set node of lowest score): ``v_ext = v_curr + d_ext * u`` with u
 the unit end tangent of L_curr (the end velocity; at rest: towards the task). With
@@ -89,11 +91,10 @@ from planner.arrays import FloatArray, IntArray, row_norms
 from planner.params import PlannerParams, SearchParams
 from planner.search.contributions import ContributionCache
 from planner.search.gain_ahead import GainsAhead
+from planner.search.hops import hop_moves
 from planner.search.kernels import (
     Keepout,
     Timeline,
-    cruise_velocity,
-    fit_segments,
     geometric_energy,
     quintic_coeffs,
     stop_segments,
@@ -280,17 +281,15 @@ class PathSearch:
         return np.zeros(0, dtype=np.int64)
 
     def _safe_moves(self, pos: FloatArray, vel: FloatArray, targets: FloatArray, t0_s: float,
-                    others: list[Timeline], keepouts: list[Keepout]
-                    ) -> tuple[FloatArray, FloatArray, FloatArray, IntArray]:
-        """Segments from (pos, vel) to each target at cruise velocity, and the indices of those
-        within the limits, safe, and from whose end the vehicle can brake safely."""
-        k = len(targets)
-        p0 = np.repeat(pos[None, :], k, axis=0)
-        v0 = np.repeat(vel[None, :], k, axis=0)
-        a0 = np.zeros_like(p0)
-        v1 = cruise_velocity(targets - p0, self.params.limits, self.sp.cruise_fraction)
-        coeffs, T, ok = fit_segments(p0, v0, a0, targets, v1, self.params.limits,
-                                     self.sp.cruise_fraction)
+                    others: list[Timeline], keepouts: list[Keepout], aim: FloatArray
+                    ) -> tuple[FloatArray, FloatArray, FloatArray, IntArray, IntArray]:
+        """The hops from (pos, vel) to the targets (planner.search.hops: at cruise velocity,
+        and with hop_model "turn" also slower), and the indices of those within the limits,
+        safe, and from whose end the vehicle can brake safely. -> coeffs, T, v1 (one row per
+        hop), sel, and rows: each hop's index in targets. aim: the task (3,)."""
+        hops = hop_moves(pos, vel, targets, aim, self.params.limits, self.sp)
+        coeffs, T, v1, ok, rows = hops.coeffs, hops.T_s, hops.v1, hops.ok, hops.rows
+        targets = targets[rows]
         sel = np.flatnonzero(ok)
         if len(sel):
             safe, _, _ = self.safety.check(coeffs[sel], T[sel], t0_s, others, keepouts)
@@ -300,7 +299,7 @@ class PathSearch:
             sc, sT = stop_segments(targets[sel], v1[sel], self.params.limits)
             stop_ok, _, _ = self.safety.check(sc, sT, t0_s + T[sel], others, keepouts)
             sel = sel[stop_ok]
-        return coeffs, T, v1, sel
+        return coeffs, T, v1, sel, rows
 
     def _expand(self, nodes: _Nodes, nid: int, task_xy: FloatArray, others: list[Timeline],
                 keepouts: list[Keepout], closed: set[int], best_score: dict[int, float],
@@ -344,8 +343,8 @@ class PathSearch:
             else:
                 targets = self.cands[idx]
                 self.ahead.submit(idx)  # their contributions beside the check (gain_ahead)
-            coeffs, T, v1, sel = self._safe_moves(pos, vel, targets, nodes.t_end[nid], others,
-                                                  keepouts)
+            coeffs, T, v1, sel, rows = self._safe_moves(pos, vel, targets, nodes.t_end[nid],
+                                                        others, keepouts, pos + to_task3)
             if len(sel):
                 break
             if not transit:
@@ -353,6 +352,9 @@ class PathSearch:
         self.ahead.collect()
         if len(sel) == 0:
             return
+        targets = targets[rows]  # one row per hop (planner.search.hops)
+        if not transit:
+            idx = idx[rows]
         e_seg = geometric_energy(coeffs[sel], T[sel])
         e_neib = nodes.energy[nid] + e_seg
         goal_z = targets[sel, 2] if task_z is None else np.full(len(sel), task_z)
@@ -360,7 +362,8 @@ class PathSearch:
         e_pre = e_neib + self._rest_energy(targets[sel], v1[sel], goal)
         w1 = np.exp(np.clip(sp.b1 * e_pre / j_norm, -600.0, 600.0))
         if not transit:
-            self.gains.prefetch(idx[sel])
+            # a target's slower hops (planner.search.hops) share its ray casts: each once
+            self.gains.prefetch(np.array(list(dict.fromkeys(idx[sel].tolist())), np.int64))
         for r, s in enumerate(sel):
             cand = -1 if transit else int(idx[s])
             if transit:

@@ -3,7 +3,8 @@ nodes, and the captures along it.
 
 The path search (planner.search.hybrid_astar) returns a chain of quintic segments through lattice
 candidates,
-each a hop of d_ext +- r_neib ending at cruise speed with a = 0, with a turn at every node.
+each a hop of d_ext +- r_neib ending at cruise speed (or slower, planner.search.hops) with a = 0,
+with a turn at every node.
 ``refit`` replaces it by one minimum-jerk spline (planner.traj.trajectory.min_jerk_through, its own
 time allocation within ``refit_limits``, yaw knots = the captures' headings) from the track's end
 state with a free end velocity, when that is as safe as the search's segments were (clearance,

@@ -38,7 +38,7 @@ from planner.params import GeoOrigin, PlannerParams, SceneLimits
 from planner.scene import load_scene, write_scene_mesh
 
 LAUNCH = np.array([[-15.0, -15.0, 0.0], [15.0, -15.0, 0.0]])
-BUDGET = 30
+BUDGET = 15  # short of the target with either hop model (turn: 51 %, cruise: 33 %)
 
 
 def _tiny() -> Any:

@@ -33,16 +33,17 @@ coord = st.floats(-12.0, 12.0)
 @given(st.tuples(coord, coord, st.floats(-2.0, 2.0)).map(np.array),
        st.floats(0.0, 1.0), st.floats(-np.pi, np.pi), st.floats(-0.3, 0.3),
        st.lists(st.tuples(coord, coord, st.floats(-5.0, 5.0)), min_size=1, max_size=6),
-       st.tuples(coord, coord).map(np.array), st.sampled_from([None, 30.0, 90.0]))
+       st.tuples(coord, coord).map(np.array), st.sampled_from([None, 30.0, 90.0]),
+       st.sampled_from([(0.5,), (0.5, 0.0), (0.7, 0.3, 0.0)]))
 def test_every_hop_is_a_quintic_from_the_node_state_to_its_target_within_the_limits(
-        pos, speed_frac, heading, climb_frac, targets, aim_xy, offer_deg):
+        pos, speed_frac, heading, climb_frac, targets, aim_xy, offer_deg, levels):
     vel = np.array([np.cos(heading), np.sin(heading), 0.0]) * speed_frac * CRUISE_MPS
     vel[2] = climb_frac * LIM.v_down_mps
     tg = pos + np.array(targets, dtype=float)
     tg = tg[np.linalg.norm(tg - pos, axis=1) > 1.0]
     if len(tg) == 0:
         return
-    sp = SP.model_copy(update={"turn_offer_deg": offer_deg})
+    sp = SP.model_copy(update={"turn_offer_deg": offer_deg, "turn_speed_levels": levels})
     aim = np.array([aim_xy[0], aim_xy[1], pos[2]])
     hops = hop_moves(pos, vel, tg, aim, LIM, sp)
     k = len(tg)
@@ -95,7 +96,7 @@ def _length(start: np.ndarray, steps) -> float:
 
 def test_a_task_behind_the_vehicle_is_reached_by_a_shorter_path_than_with_cruise_hops():
     """Demo, a vehicle flying west at cruise over the tower's north side with its task 30 m
-    behind it (east-south-east): with the slower hops it brakes, turns and flies back; with the
+    behind it (east-south-east): with the slower hops it slows, turns and flies back; with the
     cruise hops it can only turn in wide arcs. Both paths reach the task and are continuous,
     within the limits."""
     prep = demo_prep()

@@ -193,14 +193,8 @@ def test_tower_roof_unseen_when_the_old_rule_stops_covered_with_the_new(
 
     monkeypatch.setattr(GroupRule, "tasks", spy)
     scene = box_scene(SMALL_HALF_M, (SMALL_TOWER, SMALL_LOW))
-    # the roof has about 22 samples: required here (demo's default 20 would be marginal).
-    # The cruise hop model (planner.search.hops): with the slower hops of "turn" this one
-    # vehicle's search already passes over the small tower before the first round (roof at
-    # 77 % then), so the scene no longer shows what the old stop rule left
-    base = PlannerParams()
-    base = base.model_copy(update={"search": base.search.model_copy(
-        update={"hop_model": "cruise"})})
-    params = _on(base, group_stop=True, group_min_samples=10)
+    # the roof has about 22 samples: required here (demo's default 20 would be marginal)
+    params = _on(PlannerParams(), group_stop=True, group_min_samples=10)
     launch = np.array([[-SMALL_HALF_M + 3.0, -SMALL_HALF_M + 3.0, 0.0]])
     plan = plan_mission(scene, params, 1, launch, 0, None)
     rows = {r["name"]: r for r in plan.metrics["surface_groups"]}

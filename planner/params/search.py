@@ -58,16 +58,16 @@ class SearchParams(_Model):
     cruise_fraction: float = Field(
         0.8, gt=0.1, le=1.0, description="pass-through speed at viewpoints / speed limits")
     # the hop model (planner.search.hops; 2026-12-24, h-turn10, docs/benchmarks.md): "turn"
-    # lets a hop end slower, so a turn towards a task behind is a brake-turn-accelerate, not a
+    # lets a hop end slower, so a turn towards a task behind is a slow-turn-accelerate, not a
     # wide loop; "cruise" is the former model (every hop ends at cruise along its chord)
     hop_model: str = Field(
         "turn", pattern="^(cruise|turn)$", description="'turn': hops may also end at the "
         "turn_speed_levels of the cruise speed; 'cruise': at cruise only (planner.search.hops)")
     turn_speed_levels: tuple[Annotated[float, Field(ge=0.0, lt=1.0)], ...] = Field(
-        (0.5, 0.0), description="hop_model 'turn': the slower end speeds offered, as fractions "
+        (0.5,), description="hop_model 'turn': the slower end speeds offered, as fractions "
         "of the cruise velocity along the hop's chord (0: at rest)")
     turn_offer_deg: float | None = Field(
-        30.0, gt=0, le=180, description="hop_model 'turn': a target gets the slow ends when "
+        90.0, gt=0, le=180, description="hop_model 'turn': a target gets the slow ends when "
         "its cruise hop had to be stretched or the task is more than this off its chord "
         "(None: every target)")
     yaw_rate_fraction: float = Field(

@@ -12,19 +12,24 @@ segment ends with. Two models (``SearchParams.hop_model``):
   (its time-normalised jerk energy grows a thousandfold: docs/benchmarks.md, h-group9). A task
   behind the vehicle is then reached by a wide arc: on demo a task 32 m behind took 211 m.
 - ``"turn"`` (default; our choice): a hop may also end slower, at each fraction of
-  ``turn_speed_levels`` (default 0.5 and 0: half the cruise speed, and at rest) of the cruise
-  velocity along the chord. Braking to rest and leaving from rest towards the task (the
-  search's tangent at rest points at the task) is then a short brake-turn-accelerate. Every
-  variant is scored as the paper scores (W1 on the jerk energy of the path so far plus the
-  predicted rest leg, W2 / W3 on the contributions): a slow end costs the jerk of braking, and a
-  straight pass at cruise costs almost nothing, so straight runs stay at cruise and the slow
-  ends win only where they make the way on cheaper (a turn, a task behind).
+  ``turn_speed_levels`` of the cruise velocity along the chord (default 0.5: half the cruise
+  speed). Every variant is scored as the paper scores (W1 on the jerk energy of the path so far
+  plus the predicted rest leg, W2 / W3 on the contributions): a slow end costs the jerk of
+  braking, and a straight pass at cruise costs almost nothing, so straight runs stay at cruise
+  and the slow ends win where they make the way on cheaper (a turn, a task behind). The same
+  task 32 m behind: 112 m, 39 s of flight (tests/test_search_hops.py).
 
-Which targets get the slow variants (``turn_offer_deg``): those whose cruise hop had to be
-stretched beyond its nominal time (a turn the cruise hop cannot make), and those whose task
-direction, seen from the target, is more than ``turn_offer_deg`` off the chord (the next hop
-must turn). The others keep the cruise hop only: on a straight run the slow ends would only
-cost safety checks (their score loses anyway). None: every target gets every level.
+Which targets get the slow variants (``turn_offer_deg``, default 90): those whose cruise hop had
+to be stretched beyond its nominal time (a turn the cruise hop cannot make), and those whose task
+direction, seen from the target, is more than ``turn_offer_deg`` off the chord (the task is
+behind: the next hop must turn back). The others keep the cruise hop only. None: every target
+gets every level.
+
+A level 0 (to rest; then the search's tangent at rest points at the task, a brake-turn-go) is
+possible but not the default: on demo and castle (0.5, 0) planned the shortest missions of all
+(0.63 / 0.52x TSP's), but on town 19 % of the hops ended at rest, each search reached its task
+in 3.8 hops with few views on the way, and the plan stopped on max_rounds (60) at 91.7 % in 2260
+s against cruise's 1423 s (docs/benchmarks.md, h-turn10).
 
 Every hop is a quintic from the node's state (position, velocity, acceleration 0) to the target
 with a = 0 at its end, fitted within the limits by ``fit_segments``: continuity (C2) and the

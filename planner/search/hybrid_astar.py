@@ -5,9 +5,9 @@ towards one task. Nodes are candidate viewpoints (V_candi); every node backtrack
 continuous trajectory is known exactly: the parent's trajectory plus one quintic segment from the
 parent's end state (position, velocity, acceleration) to the node, ending with velocity along the
 chord at ``cruise_fraction`` of the speed limit and zero acceleration, or (``hop_model`` "turn",
-the default) also at the slower ``turn_speed_levels`` of it, down to rest, so that a turn towards a
-task behind the vehicle is a brake-turn-accelerate, not a wide loop (planner.search.hops; each
-variant scored as below). So every path is C2 (position, velocity, acceleration continuous) by
+the default) also at the slower ``turn_speed_levels`` of it, so that a turn towards a task behind
+the vehicle is a slow-turn-accelerate, not a wide loop (planner.search.hops; each variant scored
+as below). So every path is C2 (position, velocity, acceleration continuous) by
 construction and its time allocation respects the vehicle limits (``kernels.fit_segments``).
 
 Expansion of ``v_curr`` (the open-set node of lowest score): ``v_ext = v_curr + d_ext * u`` with u

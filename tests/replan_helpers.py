@@ -33,10 +33,14 @@ def scene() -> Any:
 
 
 def params() -> PlannerParams:
+    """Three rounds of one task each, with the cruise hop model (planner.search.hops): with
+    "turn" round 3's one task went to uav2 again (with cruise: to uav3), so uav3 had no photo
+    (16 photos on uav1 / uav2 only), and the re-plan tests need photos on every vehicle."""
     p = PlannerParams()
     return p.model_copy(update={
         "search": p.search.model_copy(update={"max_rounds": 3, "mission_time_budget_s": 20.0,
-                                              "balance_slack_s": 5.0, "max_expansions": 8}),
+                                              "balance_slack_s": 5.0, "max_expansions": 8,
+                                              "hop_model": "cruise"}),
         "allocation": p.allocation.model_copy(update={"iterations": 30})})
 
 

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-from search_helpers import demo_plan, demo_prep
+from search_helpers import demo_prep, demo_scene, small_params
 
 from daemon.config import ReconfleetConfig
 from daemon.service import (
@@ -89,7 +89,13 @@ def test_the_executor_over_the_inline_worker() -> None:
 
 @pytest.fixture(scope="module")
 def plan() -> Any:
-    return demo_plan()
+    """search_helpers' short demo plan, with the cruise hop model (planner.search.hops): its
+    vehicles fly 150 / 108 / 115 s, which BATTERY splits into two sorties; with "turn" the short
+    plan's 109 / 102 / 76 s gave no two sorties at any capacity tried (7-8.5 Wh: one sortie;
+    6.5 Wh: sortie 2 cannot fly any of the rest)."""
+    from planner.mission import plan_mission
+
+    return plan_mission(demo_scene(), small_params(hop_model="cruise"), 3, None, 7, None)
 
 
 @pytest.fixture(scope="module")

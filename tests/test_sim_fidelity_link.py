@@ -37,10 +37,11 @@ HEARTBEAT_TOL_S = 1.1  # a mode shows in the next 1 Hz heartbeat
 ANSWER_LAG_TOL_S = 0.1
 #: measured on PX4 SIH, 10 m takeoff (command -> event, s) and the tolerance of the comparison;
 #: "Takeoff detected" came 1.0-2.0 s after the command in six runs here, 1.9 s in the ULog;
-#: landed_state 2 at 11.2-11.9 s (10.8 s once, 2026-12-23, the suite beside two busy loops),
-#: LOITER in the heartbeat at 12.0 s
+#: landed_state 2 at 11.2-11.9 s (10.8 s once, 2026-12-23, the suite beside two busy loops;
+#: 12.18 s once, 2026-12-24, a clean-clone CI at load ~10: the range 10.8-12.2 s, seen through
+#: EXTENDED_SYS_STATE's 0.2 s period), LOITER in the heartbeat at 12.0 s
 PX4_TAKEOFF_S = {"landed_state 3": (1.5, 0.6), "mode 4/3": (12.0, 0.75 + HEARTBEAT_TOL_S),
-                 "landed_state 2": (11.4, 0.75)}
+                 "landed_state 2": (11.5, 0.75)}
 #: landing from 10 m (LAND -> event, s, on PX4's own clock): PX4 SIH gave 18.4 / 19.5 / 22.8 /
 #: 22.9 / 24.2 / 27.0 s to landing detected and 21.0 / 21.7 / 25.4 / 27.0 / 29.8 s to disarmed in
 #: its runs here (README: 22-26 s from 10-16 m; 27.0 / 29.8 s in a CI run with other tests beside

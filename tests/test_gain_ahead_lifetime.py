@@ -24,6 +24,7 @@ from numpy.typing import ArrayLike
 from scene_helpers import box_scene
 
 import planner.mission.prep as mission_prep
+import planner.search.gain_ahead as gain_ahead
 from planner.mission import plan_mission
 from planner.params import PlannerParams
 from planner.recon import ReconState, Visibility, VisibleSet
@@ -167,7 +168,11 @@ def test_no_search_thread_outlives_a_replan() -> None:
     assert not _gain_threads() - before
 
 
-def test_the_switch_interval_holds_while_a_worker_lives_and_is_restored() -> None:
+def test_the_switch_interval_holds_while_a_worker_lives_and_is_restored(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # a fresh holder count: a search an earlier test in this process left open (its worker
+    # alive) holds the process-wide one, and the interval is then rightly not restored here
+    monkeypatch.setattr(gain_ahead, "_SWITCH", gain_ahead._SwitchInterval())
     prep = mission_prep.prepare(_scene(), _params())
     yaw, _ = prep.camera.directions()
     saved = sys.getswitchinterval()

@@ -152,9 +152,9 @@ def test_unreachable_task_is_reported_not_faked():
         update={"max_expansions": 30})})
     # a search over a small cluster of candidates far from the task cannot reach it
     near = prep.candidates[np.linalg.norm(prep.candidates[:, :2] - [0.0, -30.0], axis=1) < 12]
-    ps = PathSearch(near, prep.space.clearance_m, prep.space.error_bound_m, prep.recon,
-                    *prep.camera.directions(), params, 7.0, 5.0, prep.c_ref)
-    res = ps.search(_start(prep, z=float(near[0, 2])), np.array([0.0, 400.0]), [], [])
+    with PathSearch(near, prep.space.clearance_m, prep.space.error_bound_m, prep.recon,
+                    *prep.camera.directions(), params, 7.0, 5.0, prep.c_ref) as ps:
+        res = ps.search(_start(prep, z=float(near[0, 2])), np.array([0.0, 400.0]), [], [])
     assert not res.reached
     assert res.reason
     for s in res.steps:

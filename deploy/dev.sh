@@ -33,7 +33,17 @@ case "$cmd" in
     # (pytest's assertion rewriting of ~150 test modules) and every daemon or CLI child they
     # start compiles its modules from source again (collection 9.5 s CPU per worker, 4.1 s)
     unset PYTHONDONTWRITEBYTECODE
-    exec "$venv/bin/pytest" -n "${RECONFLEET_TEST_WORKERS:-5}" --dist loadgroup "$@"
+    workers=${RECONFLEET_TEST_WORKERS:-5}
+    if [ -n "${PX4_BUILD_DIR:-}" ] && [ $# -eq 0 ]; then
+        # with PX4: the PX4 SIH scenarios after the rest, two files at a time, so that real
+        # PX4 is not starved by five CPU-bound workers (a false mode report and a simulated
+        # landing late under that load failed a clean-clone run, 2026-12-24)
+        rc=0
+        "$venv/bin/pytest" -n "$workers" --dist loadgroup -m "not px4" || rc=$?
+        "$venv/bin/pytest" -n 2 --dist loadgroup -m px4 -p no:randomly || rc=$((rc ? rc : $?))
+        exit "$rc"
+    fi
+    exec "$venv/bin/pytest" -n "$workers" --dist loadgroup "$@"
     ;;
   faces) exec "$venv/bin/python" "$root/deploy/faces.py" "$root" "$@" ;;
   *) exec "$venv/bin/reconfleet" "$cmd" "$@" ;;

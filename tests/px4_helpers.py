@@ -79,17 +79,21 @@ def usable_build(build: Path, scratch: Path) -> Path:
     return shadow
 
 
+def _argv(pid: int) -> list[bytes]:
+    """The command line of ``pid``; empty when it is gone (or a zombie)."""
+    try:
+        raw = Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return []
+    return raw.split(b"\0") if raw else []
+
+
 def px4_instances_running(instances: range) -> dict[int, int]:
     """The running PX4 processes (``bin/px4 -i K ...``, as sih_start.sh starts them) whose
     instance number K is in ``instances``: {pid: K}."""
     found: dict[int, int] = {}
     for proc in Path("/proc").iterdir():
-        if not proc.name.isdigit():
-            continue
-        try:
-            argv = (proc / "cmdline").read_bytes().split(b"\0")
-        except OSError:
-            continue
+        argv = _argv(int(proc.name)) if proc.name.isdigit() else []
         if not argv or not argv[0].endswith(b"bin/px4") or b"-i" not in argv[:-1]:
             continue
         arg = argv[argv.index(b"-i") + 1]
@@ -164,10 +168,7 @@ class Px4Fleet:
     @staticmethod
     def is_px4(pid: int) -> bool:
         """``pid`` still runs PX4 (a zombie or a reused pid does not)."""
-        try:
-            return b"bin/px4" in Path(f"/proc/{pid}/cmdline").read_bytes()
-        except OSError:
-            return False
+        return any(b"bin/px4" in a for a in _argv(pid))
 
     def running(self) -> bool:
         return all(self.is_px4(p) for p in self.pids)

@@ -108,7 +108,8 @@ def _start(prep, xy=(0.0, -34.0), z=12.0) -> StartState:
 def test_search_reaches_its_task_safely():
     prep = demo_prep()
     task = np.array([-30.0, 30.0])
-    res = prep.search.search(_start(prep), task, [], [])
+    with prep.search:  # the shared prep's search: its worker thread ends with the test
+        res = prep.search.search(_start(prep), task, [], [])
     assert res.reached, res.reason
     end = res.steps[-1].end_pos
     assert np.linalg.norm(end[:2] - task) <= prep.params.search.d_end_m
@@ -127,6 +128,11 @@ def test_search_reaches_its_task_safely():
 def test_search_keeps_separation_from_another_vehicle():
     prep = demo_prep()
     task = np.array([0.0, 30.0])
+    with prep.search:
+        _search_around_a_blocker(prep, task)
+
+
+def _search_around_a_blocker(prep, task) -> None:
     free = prep.search.search(_start(prep), task, [], [])
     assert free.reached
     # another vehicle hovers on the free path's route for the whole time: the search must

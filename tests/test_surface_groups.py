@@ -161,8 +161,9 @@ def test_a_round_of_group_tasks_is_one_pass_over_the_roof_not_a_loop() -> None:
     state = StartState(start, np.array([-3.1, -2.5, 0.0]), np.zeros(3), 0.0, None)
     path = [start]
     for ti in seqs[0]:
-        res = prep.search.search(state, tasks[ti, :2], [], [], rule.d_end_m,
-                                 task_z_m=float(tasks[ti, 2]), task_z_tol_m=rule.z_tol_m)
+        with prep.search:  # its worker thread ends with each search
+            res = prep.search.search(state, tasks[ti, :2], [], [], rule.d_end_m,
+                                     task_z_m=float(tasks[ti, 2]), task_z_tol_m=rule.z_tol_m)
         assert res.reached, res.reason
         end = res.steps[-1]
         path += [s.end_pos for s in res.steps]

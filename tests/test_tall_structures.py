@@ -100,9 +100,10 @@ def test_search_climbs_to_a_layered_task() -> None:
     p = _fast()
     prep = prepare(tall_box(), p)
     start = StartState(np.array([0.0, -25.0, 10.0]), np.zeros(3), np.zeros(3), 0.0)
-    flat = prep.search.search(start, np.zeros(2), [], [])
+    with prep.search:  # its worker thread ends with the test
+        flat = prep.search.search(start, np.zeros(2), [], [])
+        res = prep.search.search(start, np.zeros(2), [], [], task_z_m=44.0, task_z_tol_m=8.0)
     assert flat.reached and max(s.end_pos[2] for s in flat.steps) < 30.0  # stays low
-    res = prep.search.search(start, np.zeros(2), [], [], task_z_m=44.0, task_z_tol_m=8.0)
     assert res.reached
     assert res.steps[-1].end_pos[2] >= 36.0
     assert sum(s.cand >= 0 for s in res.steps) >= p.search.min_views_per_task

@@ -70,11 +70,12 @@ def _params(update: dict[str, dict[str, Any]]) -> Any:
 
 
 def run_one(kind: str, scene_name: str, n_uavs: int, update: dict[str, Any],
-            equal_coverage: float | None = None) -> dict[str, Any]:
+            equal_coverage: float | None = None, plan_out: str | None = None) -> dict[str, Any]:
     """One plan in this process; returns its metrics plus time and peak memory. With
     ``equal_coverage`` (another method's share of the planner's samples at h' >= good_h) also
     the photos and held-out figures of the plan pruned down to it (``at_equal_coverage``,
-    planner.mission.equal_coverage)."""
+    planner.mission.equal_coverage). With ``plan_out`` the plan is also written there (a
+    cache: bench/bench_photo_coverage.py)."""
     import resource
 
     from planner.scene import build_scene
@@ -97,6 +98,10 @@ def run_one(kind: str, scene_name: str, n_uavs: int, update: dict[str, Any],
         plan = (oblique_plan if kind == "oblique" else tsp_plan)(scene, params, n_uavs, None)
     wall = time.monotonic() - t0
     cpu = time.process_time() - c0  # the planner is single-threaded: ~ its idle wall time
+    if plan_out:
+        from planner.io import write_plan
+
+        write_plan(plan, Path(plan_out))
     from planner.yardstick import evaluate_plan
 
     # every figure recomputed from the plan's trajectories and captures (``reconfleet evaluate``)
@@ -131,9 +136,11 @@ def _at_equal_coverage(plan: Any, scene: Any, params: Any, coverage: float) -> d
 
 
 def spawn(kind: str, scene: str, n: int, update: dict[str, Any], label: str = "",
-          equal_coverage: float | None = None) -> dict[str, Any]:
-    cmd = [sys.executable, __file__, "--single",
-           json.dumps([kind, scene, n, update, equal_coverage])]
+          equal_coverage: float | None = None, plan_out: str | None = None,
+          nice: int = 0) -> dict[str, Any]:
+    """``run_one`` in a child process (``nice``: its niceness increment, 0 for none)."""
+    cmd = [*(["nice", "-n", str(nice)] if nice else []), sys.executable, __file__, "--single",
+           json.dumps([kind, scene, n, update, equal_coverage, plan_out])]
     out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, check=False)
     lines = [ln for ln in out.stdout.splitlines() if ln.startswith("{")]
     if out.returncode != 0 or not lines:
@@ -295,8 +302,8 @@ def main(argv: list[str] | None = None) -> int:
         model, _, fld = key.partition(".")
         base.setdefault(model, {})[fld] = json.loads(val)
     if a.single:
-        kind, scene, n, update, eq = json.loads(a.single)
-        print(json.dumps(run_one(kind, scene, n, update, eq)))
+        kind, scene, n, update, eq, *out = json.loads(a.single)
+        print(json.dumps(run_one(kind, scene, n, update, eq, *out)))
         return 0
     rows: list[dict[str, Any]] = []
     if a.sweep_uavs:

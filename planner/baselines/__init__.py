@@ -1,6 +1,6 @@
 """The comparison plans: the paper's baselines and oblique photography as users fly it.
 
-Modules: oblique, paper.
+Modules: oblique, paper, tour.
 """
 
 # The public face of planner.baselines: written by deploy/faces.py (bash deploy/dev.sh faces);
@@ -24,12 +24,13 @@ if TYPE_CHECKING:
         START_DELAY_STEP_S,
         TSP_MAX_VIEWS,
         TSP_SAMPLE,
-        TWO_OPT_MAX_PASSES,
         Leg,
         finish_plan,
         split_legs,
         tsp_plan,
+        tsp_plans_at,
     )
+    from planner.baselines.tour import TWO_OPT_MAX_PASSES, open_tour
 
 __all__ = [
     "EDGE_PROBES",
@@ -44,10 +45,12 @@ __all__ = [
     "finish_plan",
     "oblique_plan",
     "oblique_survey",
+    "open_tour",
     "roof_level_m",
     "split_legs",
     "survey_altitude_m",
     "tsp_plan",
+    "tsp_plans_at",
 ]
 
 _LAZY = {
@@ -56,17 +59,19 @@ _LAZY = {
     "START_DELAY_STEP_S": "planner.baselines.paper",
     "TSP_MAX_VIEWS": "planner.baselines.paper",
     "TSP_SAMPLE": "planner.baselines.paper",
-    "TWO_OPT_MAX_PASSES": "planner.baselines.paper",
+    "TWO_OPT_MAX_PASSES": "planner.baselines.tour",
     "Leg": "planner.baselines.paper",
     "ObliqueParams": "planner.baselines.oblique",
     "clear_line_z": "planner.baselines.oblique",
     "finish_plan": "planner.baselines.paper",
     "oblique_plan": "planner.baselines.oblique",
     "oblique_survey": "planner.baselines.oblique",
+    "open_tour": "planner.baselines.tour",
     "roof_level_m": "planner.baselines.oblique",
     "split_legs": "planner.baselines.paper",
     "survey_altitude_m": "planner.baselines.oblique",
     "tsp_plan": "planner.baselines.paper",
+    "tsp_plans_at": "planner.baselines.paper",
 }
 
 

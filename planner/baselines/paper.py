@@ -14,6 +14,8 @@ module's
   stopping at each view; legs whose straight line is not clear of the mesh follow the shortest
   path on a roadmap of adjacent candidates. A view reached sooner than the camera's
   ``min_capture_interval_s`` after the previous photo is waited for (a hover at the leg's start).
+- ``tsp_plans_at``: ``tsp_plan``'s plans at several coverage targets from one greedy selection
+  (TSP's photo-coverage curve, bench/bench_photo_coverage.py); the tour is ``tour.open_tour``.
 
 Both tours are cut into N consecutive pieces of about equal length (at leg boundaries), one per
 vehicle, as the paper did for fairness; each vehicle climbs from its start point, flies its
@@ -48,6 +50,7 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from planner.arrays import FloatArray
+from planner.baselines.tour import open_tour
 from planner.errors import PlanningError
 from planner.frames import wrap_angle_rad
 from planner.io.planfile import Capture, Plan, VehiclePlan, plan_params_dict
@@ -252,10 +255,24 @@ def _roadmap(cands: FloatArray, space: Any, params: PlannerParams, step: float) 
 def tsp_plan(scene: Scene, params: PlannerParams, n_uavs: int = 3,
              launch_enu: FloatArray | None = None) -> Plan:
     """Smith-style greedy views + 2-opt tour, stop at each view, split into n_uavs pieces."""
+    return tsp_plans_at(scene, params, [params.recon.target_fraction], n_uavs, launch_enu)[0]
+
+
+def tsp_plans_at(scene: Scene, params: PlannerParams, targets: list[float], n_uavs: int = 3,
+                 launch_enu: FloatArray | None = None) -> list[Plan]:
+    """One TSP plan per coverage target (``recon.target_fraction`` in (0, 1]), from ONE greedy
+    selection run to the highest: the selection is sequential and seeded, so the plan at a
+    target is exactly the one ``tsp_plan`` makes with that ``target_fraction`` (its views are
+    the prefix up to the first view that reaches it; the test checks it). Each plan's
+    ``metrics["tsp_stop"]`` says why its selection ended: "coverage target", "view cap"
+    (``TSP_MAX_VIEWS``) or "no gain"; its ``planning_time_s`` counts from the start of the
+    shared selection."""
     from planner.mission.prep import build_recon, safe_space
     from planner.recon.candidates import candidate_viewpoints, lattice_spacing_m
     from planner.scene import launch_points
 
+    if not targets or not all(0.0 < t <= 1.0 for t in targets):
+        raise ValueError(f"coverage targets must be shares in (0, 1], got {targets!r}")
     t0 = time.monotonic()
     launch = launch_points(scene, n_uavs, launch_enu)
     _, camera, _, recon = build_recon(scene, params)
@@ -271,8 +288,9 @@ def tsp_plan(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     rng = np.random.default_rng(params.seed)
     yaw, pitch = camera.directions()
     views: list[tuple[int, int]] = []
+    cov_after: list[float] = []  # the planner's coverage after each view
     used: set[int] = set()
-    while len(views) < TSP_MAX_VIEWS and recon.coverage_fraction() < rp.target_fraction:
+    while len(views) < TSP_MAX_VIEWS and recon.coverage_fraction() < max(targets):
         pick = rng.choice(len(cands), size=min(TSP_SAMPLE, len(cands)), replace=False)
         best = (0.0, -1, -1)
         for i in pick:
@@ -287,9 +305,7 @@ def tsp_plan(scene: Scene, params: PlannerParams, n_uavs: int = 3,
         used.add(best[1])
         recon.commit_direction(cands[best[1]], best[2])
         views.append((best[1], best[2]))
-    pts = cands[[v[0] for v in views]]
-    order = _tour(pts, launch[0])
-    views = [views[i] for i in order]
+        cov_after.append(recon.coverage_fraction())
     step = float(lattice_spacing_m(scene, params))
     tree, graph = _roadmap(cands, space, params, step)
 
@@ -328,11 +344,6 @@ def tsp_plan(scene: Scene, params: PlannerParams, n_uavs: int = 3,
         return [Leg(pts[k:k + 2], yaw_rad, pitch_rad, at if k == n - 1 else [])
                 for k in range(n)]
 
-    legs = [Leg(np.zeros((2, 3)), float(yaw[k]), float(pitch[k]), [1.0]) for _, k in views]
-    for lg, (i, _) in zip(legs, views, strict=True):
-        lg.pts = np.array([cands[i], cands[i]])
-    pieces = _split_views(legs, n_uavs)
-
     def connect(start: FloatArray, piece: list[Leg]) -> list[Leg]:
         out, cur, cur_yaw = [], start, piece[0].yaw if piece else 0.0
         for lg in piece:
@@ -341,8 +352,24 @@ def tsp_plan(scene: Scene, params: PlannerParams, n_uavs: int = 3,
         out += legs_along(route(cur, start), cur_yaw, 0.0, [])
         return out
 
-    log.info("tsp baseline: %d views, coverage %.3f", len(views), recon.coverage_fraction())
-    return finish_plan(scene, params, launch, pieces, "tsp", t0, connect)
+    plans = []
+    for target in targets:
+        n_t = next((j + 1 for j, c in enumerate(cov_after) if c >= target), len(views))
+        stop = ("coverage target" if n_t and cov_after[n_t - 1] >= target
+                else "view cap" if n_t >= TSP_MAX_VIEWS else "no gain")
+        chosen = views[:n_t]
+        order = open_tour(cands[[v[0] for v in chosen]], launch[0])
+        chosen = [chosen[i] for i in order]
+        legs = [Leg(np.array([cands[i], cands[i]]), float(yaw[k]), float(pitch[k]), [1.0])
+                for i, k in chosen]
+        log.info("tsp baseline: %d views, coverage %.3f (%s)", n_t,
+                 cov_after[n_t - 1] if n_t else 0.0, stop)
+        p_t = params.model_copy(update={"recon": rp.model_copy(
+            update={"target_fraction": target})})
+        plan = finish_plan(scene, p_t, launch, _split_views(legs, n_uavs), "tsp", t0, connect)
+        plan.metrics["tsp_stop"] = stop
+        plans.append(plan)
+    return plans
 
 
 def _split_views(legs: list[Leg], n: int) -> list[list[Leg]]:
@@ -355,43 +382,3 @@ def _split_views(legs: list[Leg], n: int) -> list[list[Leg]]:
     total = max(float(cum[-1]), 1e-9)
     k = np.minimum((cum / total * n).astype(int), n - 1)
     return [[lg for lg, kk in zip(legs, k, strict=True) if kk == i] for i in range(n)]
-
-
-#: 2-opt passes at most (a work budget, not a time one: the same tour at any machine load; each
-#: pass tries every start i once, and the passes end earlier when one improves nothing)
-TWO_OPT_MAX_PASSES = 400
-
-
-def _tour(pts: FloatArray, start: FloatArray,
-          max_passes: int = TWO_OPT_MAX_PASSES) -> list[int]:
-    """Nearest-neighbour tour from ``start`` improved by 2-opt (open path), bounded in passes."""
-    n = len(pts)
-    if n <= 2:
-        return list(range(n))
-    left = set(range(n))
-    cur = int(np.argmin(np.linalg.norm(pts - start, axis=1)))
-    order = [cur]
-    left.remove(cur)
-    while left:
-        rest = np.fromiter(left, dtype=np.int64)
-        nxt = int(rest[np.argmin(np.linalg.norm(pts[rest] - pts[cur], axis=1))])
-        order.append(nxt)
-        left.remove(nxt)
-        cur = nxt
-    o = np.array(order)
-    improved, passes = True, 0
-    while improved and passes < max_passes:
-        improved, passes = False, passes + 1
-        for i in range(1, n - 1):
-            a, b = pts[o[i - 1]], pts[o[i]]
-            cs = pts[o[i + 1:]]  # candidate ends j = i+1 .. n-1 of the reversed run o[i..j]
-            ds = pts[o[i + 2:]]  # their successors (none for j = n-1: open path)
-            cd = np.append(np.linalg.norm(cs[:-1] - ds, axis=1), 0.0)
-            bd = np.append(np.linalg.norm(b - ds, axis=1), 0.0)
-            gain = np.linalg.norm(a - b) + cd - np.linalg.norm(a - cs, axis=1) - bd
-            j = int(np.argmax(gain))
-            if gain[j] > 1e-6:
-                jj = i + 1 + j
-                o[i:jj + 1] = o[i:jj + 1][::-1].copy()
-                improved = True
-    return [int(x) for x in o]

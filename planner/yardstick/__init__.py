@@ -1,7 +1,7 @@
 """Measuring any plan from its file alone: metrics, held-out coverage, the figures every method is
 compared on.
 
-Modules: evaluate, figures, holdout.
+Modules: evaluate, figures, holdout, matched.
 """
 
 # The public face of planner.yardstick: written by deploy/faces.py (bash deploy/dev.sh faces);
@@ -30,14 +30,17 @@ if TYPE_CHECKING:
         holdout_samples,
         plan_holdout,
     )
+    from planner.yardstick.matched import Bracket, coverage_bracket, value_at_coverage
 
 __all__ = [
     "METRIC_KEYS",
     "YARDSTICK_KEYS",
+    "Bracket",
     "ClearanceFn",
     "HoldoutParams",
     "capture_interval_problems",
     "check_plan",
+    "coverage_bracket",
     "evaluate_plan",
     "holdout_coverage",
     "holdout_samples",
@@ -47,16 +50,19 @@ __all__ = [
     "plan_params",
     "scene_of_plan",
     "scene_reload_args",
+    "value_at_coverage",
     "yardstick_figures",
 ]
 
 _LAZY = {
     "METRIC_KEYS": "planner.yardstick.evaluate",
     "YARDSTICK_KEYS": "planner.yardstick.figures",
+    "Bracket": "planner.yardstick.matched",
     "ClearanceFn": "planner.yardstick.evaluate",
     "HoldoutParams": "planner.yardstick.holdout",
     "capture_interval_problems": "planner.yardstick.evaluate",
     "check_plan": "planner.yardstick.evaluate",
+    "coverage_bracket": "planner.yardstick.matched",
     "evaluate_plan": "planner.yardstick.evaluate",
     "holdout_coverage": "planner.yardstick.holdout",
     "holdout_samples": "planner.yardstick.holdout",
@@ -66,6 +72,7 @@ _LAZY = {
     "plan_params": "planner.yardstick.evaluate",
     "scene_of_plan": "planner.yardstick.evaluate",
     "scene_reload_args": "planner.yardstick.evaluate",
+    "value_at_coverage": "planner.yardstick.matched",
     "yardstick_figures": "planner.yardstick.figures",
 }
 

@@ -142,12 +142,14 @@ def curve_table(curves: list[dict[str, Any]]) -> str:
     return "\n".join(out)
 
 
-def matched(curve: dict[str, Any], at: float) -> dict[str, Any]:
+def matched(curve: dict[str, Any], at: float, valid_only: bool = False) -> dict[str, Any]:
     """TSP's MATCHED_KEYS at held-out h' >= 12 coverage ``at`` (None where not reached) and
-    the targets between which it is read."""
+    the targets between which it is read; ``valid_only``: on the curve's valid plans only."""
     from planner.yardstick import coverage_bracket, value_at_coverage
 
-    rows = curve["rows"]
+    rows = [r for r in curve["rows"] if r["valid"] or not valid_only]
+    if not rows:
+        return {**dict.fromkeys(MATCHED_KEYS), "between": None, "valid": None}
     cov = [r["coverage_h12"] for r in rows]
     b = coverage_bracket(cov, at)
     out: dict[str, Any] = {k: value_at_coverage(cov, [r[k] for r in rows], at)
@@ -160,19 +162,25 @@ def matched(curve: dict[str, Any], at: float) -> dict[str, Any]:
 def matched_table(curves: list[dict[str, Any]], ours: list[dict[str, Any]]) -> str:
     out = ["| scene | ours | ours: photos / held-out h'>=12 / max time / energy | TSP at ours' "
            "h'>=12: photos / max time / energy (between targets) | ours / TSP: photos / max "
-           "time / energy |", "|" + "---|" * 5]
+           "time / energy | the same on TSP's valid plans only: ours / TSP |",
+           "|" + "---|" * 6]
     for c in curves:
         for o in (r for r in ours if r["scene"] == c["scene"] and "error" not in r):
             t = matched(c, o["coverage_h12"])
+            tv = matched(c, o["coverage_h12"], valid_only=True)
+            valid_only = ("-" if tv["between"] is None else
+                          " / ".join(_ratio(o[k], tv[k]) for k in MATCHED_KEYS)
+                          + f" ({tv['between'][0]:.2f}-{tv['between'][1]:.2f})")
             btw = ("not reached: curve max " + _pct(max(r["coverage_h12"] for r in c["rows"]))
-                   if t["between"] is None else f"{t['between'][0]:.2f}-{t['between'][1]:.2f}")
+                   if t["between"] is None else f"{t['between'][0]:.2f}-{t['between'][1]:.2f}"
+                   + ("" if t["valid"] else ", a neighbour NOT valid"))
             out.append(
                 f"| {c['scene']} | {o['variant']} | {o['n_views']} / {_pct(o['coverage_h12'])} "
                 f"/ {_num(o['max_time_s'])} s / {_num(o['energy_wh'])} Wh | "
                 f"{_num(t['n_views'])} / {_num(t['max_time_s'])} s / {_num(t['energy_wh'])} Wh "
                 f"({btw}) | {_ratio(o['n_views'], t['n_views'])} / "
                 f"{_ratio(o['max_time_s'], t['max_time_s'])} / "
-                f"{_ratio(o['energy_wh'], t['energy_wh'])} |")
+                f"{_ratio(o['energy_wh'], t['energy_wh'])} | {valid_only} |")
     return "\n".join(out)
 
 
@@ -182,13 +190,15 @@ def default_table(curves: list[dict[str, Any]], ours: list[dict[str, Any]], targ
     pruned down to TSP's planner-sample coverage)."""
     out = ["| scene | ours | photos ours / TSP (ratio) | held-out h'>=12 ours / TSP | max time "
            "ours / TSP | energy ours / TSP | ours pruned to TSP's planner coverage: photos "
-           "(/ TSP) / held-out h'>=12 |", "|" + "---|" * 7]
+           "(/ TSP) / held-out h'>=12 | TSP's photos at the pruned set's held-out h'>=12 "
+           "(pruned / it) |", "|" + "---|" * 8]
     for c in curves:
         b = next((r for r in c["rows"] if abs(r["target"] - target) < 1e-9), None)
         if b is None:
             continue
         for o in (r for r in ours if r["scene"] == c["scene"] and "error" not in r):
             e = o.get("at_equal_coverage") or {}
+            tp = matched(c, e["coverage_h12"])["n_views"] if e else None
             out.append(
                 f"| {c['scene']} | {o['variant']} | {o['n_views']} / {b['n_views']} "
                 f"({_ratio(o['n_views'], b['n_views'])}) | {_pct(o['coverage_h12'])} / "
@@ -196,7 +206,8 @@ def default_table(curves: list[dict[str, Any]], ours: list[dict[str, Any]], targ
                 f"{_num(b['max_time_s'])} s ({_ratio(o['max_time_s'], b['max_time_s'])}) | "
                 f"{_num(o['energy_wh'])} / {_num(b['energy_wh'])} Wh "
                 f"({_ratio(o['energy_wh'], b['energy_wh'])}) | {e.get('n_views', '-')} "
-                f"({_ratio(e.get('n_views'), b['n_views'])}) / {_pct(e.get('coverage_h12'))} |")
+                f"({_ratio(e.get('n_views'), b['n_views'])}) / {_pct(e.get('coverage_h12'))} | "
+                f"{_num(tp)} ({_ratio(e.get('n_views'), tp)}) |")
     return "\n".join(out)
 
 

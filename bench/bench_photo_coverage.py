@@ -133,7 +133,7 @@ def curve_table(curves: list[dict[str, Any]]) -> str:
            "max / mean time (s) | energy (Wh) | valid | stop |", "|" + "---|" * 9]
     for c in curves:
         for r in c["rows"]:
-            out.append(f"| {c['scene']} | {r['target']:.2f} | {r['n_views']} | "
+            out.append(f"| {c['scene']} | {r['target']:g} | {r['n_views']} | "
                        f"{_pct(r['coverage_h8'])} / {_pct(r['coverage_h12'])} / "
                        f"{_pct(r['coverage_h16'])} | {_pct(r['coverage'])} | "
                        f"{_num(r['max_time_s'])} / {_num(r['mean_time_s'])} | "
@@ -170,9 +170,9 @@ def matched_table(curves: list[dict[str, Any]], ours: list[dict[str, Any]]) -> s
             tv = matched(c, o["coverage_h12"], valid_only=True)
             valid_only = ("-" if tv["between"] is None else
                           " / ".join(_ratio(o[k], tv[k]) for k in MATCHED_KEYS)
-                          + f" ({tv['between'][0]:.2f}-{tv['between'][1]:.2f})")
+                          + f" ({tv['between'][0]:g}-{tv['between'][1]:g})")
             btw = ("not reached: curve max " + _pct(max(r["coverage_h12"] for r in c["rows"]))
-                   if t["between"] is None else f"{t['between'][0]:.2f}-{t['between'][1]:.2f}"
+                   if t["between"] is None else f"{t['between'][0]:g}-{t['between'][1]:g}"
                    + ("" if t["valid"] else ", a neighbour NOT valid"))
             out.append(
                 f"| {c['scene']} | {o['variant']} | {o['n_views']} / {_pct(o['coverage_h12'])} "
@@ -248,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
     print(curve_table(curves))
     print("\n### TSP at ours' held-out h' >= 12 coverage (linear between curve points)\n")
     print(matched_table(curves, ours))
-    print(f"\n### At the defaults (TSP at {default_target:.2f}) and ours pruned to TSP's "
+    print(f"\n### At the defaults (TSP at {default_target:g}) and ours pruned to TSP's "
           "coverage\n")
     print(default_table(curves, ours, default_target))
     if a.json_out:

@@ -32,7 +32,7 @@ def probe(scene_name: str, update: dict[str, dict[str, Any]], n_uavs: int = 3
     import numpy as np
 
     import planner.mission.outer_loop as ol
-    from planner.mission.group_rule import GroupRule
+    from planner.mission import GroupRule
     from planner.scene import build_scene
 
     recs: list[dict[str, Any]] = []

@@ -103,11 +103,16 @@ def run_tsp_curve(scene: str, n: int, targets: list[float], cache: Path, nice: i
     return res
 
 
-def run_ours(variant: str, scene: str, n: int, prune_to: float | None, cache: Path, nice: int
-             ) -> dict[str, Any]:
+def run_ours(variant: str, scene: str, n: int, prune_to: float | None, cache: Path, nice: int,
+             extra: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+    """Ours' plan of ``variant`` (VARIANTS; ``extra`` overrides on top, a variant of its own
+    then: name it so, e.g. "group_stop+service60"), cached under its name."""
+    upd = {k: {**VARIANTS[variant.split("+")[0]].get(k, {}), **(extra or {}).get(k, {})}
+           for k in {*VARIANTS[variant.split("+")[0]], *(extra or {})}}
+
     def make() -> dict[str, Any]:
         load0 = os.getloadavg()[0]
-        row = spawn("ours", scene, n, VARIANTS[variant], f"ours {variant}", prune_to,
+        row = spawn("ours", scene, n, upd, f"ours {variant}", prune_to,
                     str(cache / f"ours-{variant}-{scene}-n{n}.plan.json"), nice)
         row["load"] = [round(load0, 1), round(os.getloadavg()[0], 1)]
         return row
@@ -221,8 +226,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cache", default="photo_coverage_cache",
                     help="directory for the plans and rows (created; reused when present)")
     ap.add_argument("--nice", type=int, default=10, help="niceness increment of each child")
+    ap.add_argument("--set", action="append", default=[], metavar="MODEL.FIELD=VALUE",
+                    help="also ours' last variant with these overrides (JSON values), labelled "
+                    "VARIANT+TAG")
+    ap.add_argument("--tag", default="set", help="the label of the --set variant")
     ap.add_argument("--json-out", default=None)
     a = ap.parse_args(argv)
+    extra: dict[str, dict[str, Any]] = {}
+    for item in a.set:
+        key, _, val = item.partition("=")
+        model, _, fld = key.partition(".")
+        extra.setdefault(model, {})[fld] = json.loads(val)
     if a.tsp_curve:
         scene, n, targets, cache = json.loads(a.tsp_curve)
         print(json.dumps(tsp_curve(scene, n, targets, cache)))
@@ -243,6 +257,10 @@ def main(argv: list[str] | None = None) -> int:
         base = next(r for r in c["rows"] if abs(r["target"] - default_target) < 1e-9)
         for v in a.variants:
             row = run_ours(v, sc, a.uavs, base["coverage"], cache, a.nice)
+            ours.append({**row, "variant": v, "scene": sc})
+        if a.set:
+            v = f"{a.variants[-1]}+{a.tag}"
+            row = run_ours(v, sc, a.uavs, base["coverage"], cache, a.nice, extra)
             ours.append({**row, "variant": v, "scene": sc})
     print(f"### TSP's curve, {a.uavs} vehicles\n")
     print(curve_table(curves))

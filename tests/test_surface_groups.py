@@ -122,6 +122,18 @@ def test_group_tasks_go_to_the_vehicle_that_arrives_first_one_group_per_vehicle(
     assert seqs == [[0, 1], [], [2]]
 
 
+
+def test_group_service_time_shares_a_round_between_vehicles() -> None:
+    # three one-task groups 10 m apart, A 10 m before the first at t = 100 s, B at the last's
+    # side at 125 s; 4 m/s: A reaches them at 102.5 / 105 / 107.5 s counting travel only, so it
+    # gets all three (town's round 33, h-photo11); counting 30 s at each group, B (there at
+    # 130 s) is earlier for the second (A: 135 s), and A takes the third (137.5 against 162.5 s)
+    tasks = np.array([[10.0, 0, 10], [20, 0, 10], [30, 0, 10]])
+    starts = np.array([[0.0, 0, 10], [40, 0, 10]])
+    assert assign_earliest(tasks, [1, 2, 3], starts, [100.0, 125.0], 4.0) == [[0, 1, 2], []]
+    assert assign_earliest(tasks, [1, 2, 3], starts, [100.0, 125.0], 4.0, 30.0) == [[0, 2], [1]]
+
+
 def test_a_pass_runs_on_over_a_roof_and_along_a_wall() -> None:
     standoff = np.array([0.0, 0.0, 30.0])
     up, east = np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0])

@@ -167,7 +167,7 @@ class GroupRule:
         standoff point of ``tasks`` to the vehicle that would arrive first (``assign_earliest``),
         then moved to the exit of that vehicle's pass over it (planner.mission.group_pass)."""
         seqs = assign_earliest(self._last_tasks, self._task_group, starts_xyz, t_end_s,
-                               speed_mps)
+                               speed_mps, self.params.recon.group_service_s)
         length = self.params.rlm.group_pass_factor * self.params.rlm.group_task_standoff_m
         exits = pass_exits(self._last_tasks, self._last_normals, seqs, starts_xyz, length)
         return seqs, exits
@@ -206,13 +206,14 @@ class GroupRule:
 
 
 def assign_earliest(tasks_xyz: ArrayLike, task_group: ArrayLike, starts_xyz: ArrayLike,
-                    t_end_s: ArrayLike, speed_mps: float) -> list[list[int]]:
+                    t_end_s: ArrayLike, speed_mps: float, service_s: float = 0.0
+                    ) -> list[list[int]]:
     """Task sequences for a round of group tasks (module docstring): each group's tasks, in
     order (worst group first), go to one vehicle, the one that would arrive first at the
     group's first task, t_end + straight distance / speed_mps, which then starts from its last
-    task at that time plus the length between its tasks. tasks_xyz (k, 3), starts_xyz (n, 3)
-    metres ENU; task_group (k,) group of each task (a group's tasks adjacent); t_end_s (n,)
-    plan ends."""
+    task at that time plus the length between its tasks / speed_mps plus ``service_s`` per task
+    (``recon.group_service_s``). tasks_xyz (k, 3), starts_xyz (n, 3) metres ENU; task_group
+    (k,) group of each task (a group's tasks adjacent); t_end_s (n,) plan ends."""
     tasks = np.asarray(tasks_xyz, dtype=np.float64)
     tg = np.asarray(task_group)
     pos = np.array(starts_xyz, dtype=np.float64)
@@ -226,7 +227,7 @@ def assign_earliest(tasks_xyz: ArrayLike, task_group: ArrayLike, starts_xyz: Arr
         v = int(np.argmin(arrive))
         seqs[v].extend(int(i) for i in block)
         legs = np.linalg.norm(np.diff(tasks[block], axis=0), axis=1).sum()
-        t[v], pos[v] = arrive[v] + legs / speed_mps, tasks[block[-1]]
+        t[v], pos[v] = arrive[v] + legs / speed_mps + service_s * block.size, tasks[block[-1]]
     return seqs
 
 

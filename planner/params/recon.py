@@ -66,6 +66,11 @@ class ReconParams(_Model):
         "this x c_ref instead of search.capture_min_gain: the first photo of an unseen 27-sample "
         "roof gains only k7 x 27 = 0.08 c_ref (no pair yet), under the usual 0.25, so it was "
         "never taken (pruning removes what turns out redundant)")
+    group_service_s: float = Field(
+        0.0, ge=0, description="assign_earliest (planner.mission.group_rule) counts this much "
+        "time at each group task (the search near it and its views) before the vehicle's next "
+        "group; 0: straight travel only, so a vehicle that finishes early can be given every "
+        "group of a round (town, h-photo11: one vehicle's three groups set the max mission time)")
     group_stall_rounds: int = Field(
         2, ge=1, description="a group given tasks in this many consecutive rounds without its "
         "coverage rising is reported stalled and no longer required")

@@ -48,6 +48,17 @@ def px4_api_port_base(default: int, offset: int = 0) -> int:
     return int(env) + offset if env else default
 
 
+def px4_sitl_fixed_ports(k: int) -> set[int]:
+    """The UDP ports PX4 SITL instance ``k`` uses whatever its API port (its ROMFS's
+    px4-rc.mavlink): it listens on the wildcard address on 18570 + k (GCS link), 14280 + k
+    (payload), 13030 + k (gimbal), 19450 + k (SIH display) and 14580 + k (the standard API
+    link), and sends to 14550, 14030 + k, 13280 + k, 19410 + k and 14540 + k. A socket of
+    another test on a port PX4 sends to hears that autopilot; one on a port it listens on takes
+    its traffic."""
+    return {18570 + k, 14280 + k, 13030 + k, 19450 + k, 14580 + k,
+            14550, 14030 + k, 13280 + k, 19410 + k, 14540 + k, 14549}
+
+
 def px4_build_dir() -> Path | None:
     d = os.environ.get("PX4_BUILD_DIR")
     return Path(d).resolve() if d else None

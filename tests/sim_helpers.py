@@ -53,27 +53,52 @@ def with_vertical_limits(specs: list[SimVehicleSpec], params: SimParams) -> list
     return [dataclasses.replace(s, params={**limits, **s.params}) for s in specs]
 
 
-_ports = itertools.count(15540 + (os.getpid() % 400) * 20, 10)
+#: the UDP ports handed out to the simulated-fleet tests: a range no PX4 SITL instance sends to
+#: or listens on (tests/px4_helpers.px4_sitl_fixed_ports: 13030-19549 for instances 0-99), below
+#: the daemon's simulated vehicles (daemon.cli.processes.UDP_RANGE, 29000-32700) and Linux's
+#: ephemeral range. A port PX4 only sends to is bound by nobody, and PX4 binds the wildcard
+#: address, so no bind check can see either: the old range (15540-29000) held PX4 instance k's
+#: SIH-display port 19410 + k, and a simulated-fleet test that drew base 19430 while
+#: test_fly_px4 flew PX4 instances 20-22 heard those three autopilots (system ids 1-3, the same
+#: as its simulated vehicles) and MAVSDK sent them its commands: a CI run's PX4 vehicle left
+#: OFFBOARD for TAKEOFF in the middle of an abort (reproduced beside PX4 SIH: the foreign
+#: mission's commands in PX4's ULog; the ranges are checked in tests/test_sim_ports.py)
+SIM_PORT_RANGE = (20000, 29000)
+_PORT_STEP = 10
+_calls = itertools.count()
+_offset = (os.getpid() % 400) * 20  # parallel workers start apart
 
 
 def free_base_port(n: int = 3) -> int:
-    """A base port with n free consecutive UDP ports on 127.0.0.1 (pid-offset counter)."""
-    for base in _ports:
-        if base + n > 29000:
-            break
-        socks = []
-        try:
-            for i in range(n):
+    """A base port with n free consecutive UDP ports on 127.0.0.1, in ``SIM_PORT_RANGE``
+    (base + n within it); successive calls walk the range from this process's offset, wrapping
+    around. A port held on the wildcard address counts as taken too."""
+    lo, hi = SIM_PORT_RANGE
+    span = hi - lo - n
+    if span <= 0:
+        raise ValueError(f"{n} ports do not fit in {SIM_PORT_RANGE}")
+    for _ in range(span // _PORT_STEP + 1):
+        base = lo + (_offset + _PORT_STEP * next(_calls)) % span
+        if _ports_free(base, n):
+            return base
+    raise RuntimeError("no free UDP ports")
+
+
+def _ports_free(base: int, n: int) -> bool:
+    socks = []
+    try:
+        for i in range(n):
+            for addr in ("127.0.0.1", "0.0.0.0"):
                 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
                 socks.append(s)
-                s.bind(("127.0.0.1", base + i))
-        except OSError:
-            continue
-        finally:
-            for s in socks:
+                s.bind((addr, base + i))
                 s.close()
-        return base
-    raise RuntimeError("no free UDP ports")
+        return True
+    except OSError:
+        return False
+    finally:
+        for s in socks:
+            s.close()
 
 
 T = TypeVar("T")

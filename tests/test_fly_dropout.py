@@ -41,7 +41,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import QUICK_SIM, fleet_for, safety, sim_for, tolerances, wait_for
 from replan_helpers import REPLAN, box_plan, box_prep, keep_resuming, min_pair_distance_m, scene
-from sim_helpers import BUSY_DEADMAN_STALL_S, free_base_port
+from sim_helpers import BUSY_DEADMAN_STALL_S, GUARD_SCALE, free_base_port
 
 from fleet.mission import FleetMission, LocalReplanner
 from planner.frames import VehicleFrame, geodetic_to_enu
@@ -119,7 +119,7 @@ def test_a_replan_from_the_planning_process_is_spliced_in_without_a_jump() -> No
                                           or task.done(), 60.0)
                     if not task.done():
                         await m.land()  # the splice is what this flight shows
-                return await asyncio.wait_for(task, 180.0)
+                return await asyncio.wait_for(task, GUARD_SCALE * 180.0)
             finally:
                 sampler.cancel()
                 op.cancel()

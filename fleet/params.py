@@ -156,6 +156,12 @@ class FlightTolerances(_Model):
     land_timeout_s: float = Field(120.0, gt=0)
     land_retry_s: float = Field(3.0, gt=0, description="land commanded again this often to a "
                                 "vehicle still holding in the air while the fleet lands")
+    takeover_land_after_s: float | None = Field(
+        60.0, gt=0, description="a vehicle that left offboard in the air (an autopilot failsafe "
+        "or a mode switch that is not a pilot's manual mode) and still holds there this long "
+        "later, with no operator action bringing it back, is commanded to Land, and the "
+        "mission ends: the others fly the planned return and land (fleet.mission.takeover; "
+        "announced in the left_offboard event); None: the fleet waits for an operator")
     pause_decel_s: float = Field(3.0, gt=0, description="clock rate ramp 1 -> 0 on pause")
     resume_accel_s: float = Field(3.0, gt=0, description="clock rate ramp 0 -> 1 on resume")
     late_tick_s: float = Field(0.005, gt=0, description="a setpoint tick later than this is late")

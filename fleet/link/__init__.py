@@ -39,6 +39,7 @@ if TYPE_CHECKING:
     from fleet.link.pose_history import KEEP_SAMPLES, PoseHistory
     from fleet.link.protocol import CameraLink, LinkFactory, VehicleLink
     from fleet.link.px4_rules import (
+        HOLDING_MODES,
         MANUAL_MODES,
         TAKEOFF_ALT_TEXT,
         announced_takeoff_alt_m,
@@ -62,6 +63,7 @@ __all__ = [
     "DEFAULT_BASE_PORT",
     "DISCRETE",
     "GIMBAL_EXTRA_S",
+    "HOLDING_MODES",
     "KEEP_SAMPLES",
     "LISTEN_SCHEMES",
     "MANUAL_MODES",
@@ -107,6 +109,7 @@ _LAZY = {
     "DEFAULT_BASE_PORT": "fleet.link.config",
     "DISCRETE": "fleet.link.telemetry",
     "GIMBAL_EXTRA_S": "fleet.link.camera",
+    "HOLDING_MODES": "fleet.link.px4_rules",
     "KEEP_SAMPLES": "fleet.link.pose_history",
     "LISTEN_SCHEMES": "fleet.link.config",
     "MANUAL_MODES": "fleet.link.px4_rules",

@@ -20,6 +20,9 @@ from fleet.link.protocol import VehicleLink
 log = logging.getLogger(__name__)
 # modes an RC pilot flies in: a vehicle switched into one of them is left to the pilot
 MANUAL_MODES = frozenset({"MANUAL", "ALTCTL", "POSCTL", "ACRO", "STABILIZED", "RATTITUDE"})
+# modes in which a vehicle only holds in the air (its own or PX4's holding, or OFFBOARD with
+# nobody streaming): nobody flies it home or down
+HOLDING_MODES = frozenset({"HOLD", "TAKEOFF", "OFFBOARD", "READY"})
 TAKEOFF_ALT_TEXT = re.compile(r"takeoff altitude: (-?[0-9]+(?:\.[0-9]+)?) m")
 
 

@@ -45,6 +45,7 @@ if TYPE_CHECKING:
         IllegalPhaseTransition,
         check_transition,
     )
+    from fleet.mission.takeover import check, started
     from fleet.mission.tracking_correction import FULL_RATE, make_correction, update_corrections
     from fleet.mission.types import FlightEvent, FlightResult, match_vehicles
     from fleet.mission.vehicle_run import StreamMode
@@ -75,6 +76,7 @@ __all__ = [
     "VehicleSnapshot",
     "airborne_checks",
     "capture_window_tau",
+    "check",
     "check_transition",
     "closest_capture_time",
     "closest_time",
@@ -86,6 +88,7 @@ __all__ = [
     "os_error_text",
     "read_swap",
     "resume_in_swap",
+    "started",
     "update_corrections",
     "vehicle_report",
     "wall_time_of",
@@ -117,6 +120,7 @@ _LAZY = {
     "VehicleSnapshot": "fleet.mission.handle",
     "airborne_checks": "fleet.mission.rejoin",
     "capture_window_tau": "fleet.mission.capture_closest",
+    "check": "fleet.mission.takeover",
     "check_transition": "fleet.mission.state",
     "closest_capture_time": "fleet.mission.capture_closest",
     "closest_time": "fleet.mission.capture_closest",
@@ -128,6 +132,7 @@ _LAZY = {
     "os_error_text": "fleet.mission.records",
     "read_swap": "fleet.mission.sortie_resume",
     "resume_in_swap": "fleet.mission.sortie_resume",
+    "started": "fleet.mission.takeover",
     "update_corrections": "fleet.mission.tracking_correction",
     "vehicle_report": "fleet.mission.recovery",
     "wall_time_of": "fleet.mission.captures",

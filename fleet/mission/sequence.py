@@ -16,7 +16,7 @@ import asyncio
 import logging
 
 from fleet.errors import CommandFailed, FleetError
-from fleet.link.px4_rules import MANUAL_MODES
+from fleet.link.px4_rules import HOLDING_MODES, MANUAL_MODES
 from fleet.mission.core import MissionCore
 from fleet.mission.operator_requests import _Interrupted
 from fleet.mission.phases import (
@@ -35,7 +35,7 @@ from fleet.mission.state import FleetPhase
 log = logging.getLogger(__name__)
 
 # modes land_all commands a vehicle still in the air out of again (its own or PX4's holding)
-_RELAND_MODES = frozenset({"HOLD", "TAKEOFF", "OFFBOARD", "READY"})
+_RELAND_MODES = HOLDING_MODES
 
 
 async def _fly_sequence(m: MissionCore) -> None:

@@ -64,6 +64,9 @@ class _VehicleRun:
     held_by_us: bool = False  # we commanded its Hold: a resume re-enters OFFBOARD
     # left offboard by an autopilot failsafe (not a pilot) in this mode: a resume may rejoin it
     failsafe_mode: str | None = None
+    # when it left offboard in the air with no operator action since (mission time source, s):
+    # fleet.mission.takeover lands it ``takeover_land_after_s`` later
+    left_offboard_s: float | None = None
     generator: SetpointGenerator | None = None  # the plan's setpoints (set on connect)
     return_path: Trajectory | None = None
     return_gen: SetpointGenerator | None = None

@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from fleet.mission import dropout
+from fleet.mission import dropout, takeover
 from fleet.mission.battery_return import _check_battery
 from fleet.mission.core import MissionCore
 from fleet.mission.report import _build_snapshot
@@ -48,6 +48,7 @@ async def _monitor_loop(m: MissionCore) -> None:
         update_corrections(m)  # the setpoints' outer loop (fleet.mission.tracking_correction)
         for ev in events:
             await _act(m, ev)
+        takeover.check(m)  # a vehicle left out of offboard too long (fleet.mission.takeover)
         if m.link_lost_since:
             dropout._tick(m)
         _check_battery(m)  # the live battery against the model (fleet.mission.battery_return)
@@ -61,10 +62,15 @@ async def _act(m: MissionCore, ev: MonitorEvent) -> None:
                action="dropout", **ev.data)
         return
     lvl = logging.INFO if ev.action == "info" else logging.WARNING
+    taken = ev.kind == "left_offboard" and vid is not None
+    # the deadline after which nobody's action lands it (fleet.mission.takeover)
+    extra = {"land_after_s": m.tol.takeover_land_after_s} if taken else {}
     m.emit(ev.kind, ev.message, vid, lvl, vehicles=list(ev.vehicles),
-           action=ev.action, **ev.data)
-    if ev.kind == "left_offboard" and vid is not None:
+           action=ev.action, **ev.data, **extra)
+    if taken and vid is not None:
         run = m.runs[vid]
+        if m.vehicles[vid].in_air:
+            takeover.started(m, vid)
         run.controllable = False  # never forced back to offboard
         run.stop_stream()
         v = m.vehicles[vid]

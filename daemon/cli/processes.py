@@ -35,7 +35,8 @@ def free_tcp_port() -> int:
 #: UDP ports handed out for simulated vehicles: below Linux's ephemeral range (32768-60999), so
 #: a port found free cannot be taken between the check and the vehicle's bind by some other
 #: socket's automatic port (MAVSDK, zenoh, PX4 all open such sockets), and above PX4's own
-#: fixed ports (14540-14560, 18570+) and the tests' own allocator (tests/sim_helpers.py, < 29000)
+#: fixed ports (13030-19549 for instances 0-99: tests/px4_helpers.px4_sitl_fixed_ports) and the
+#: tests' own allocator (tests/sim_helpers.py, 20000-29000)
 UDP_RANGE = (29000, 32700)
 _calls = itertools.count()
 

@@ -36,6 +36,7 @@ from planner.frames import VehicleFrame
 
 log = logging.getLogger(__name__)
 MAV_STATE_CRITICAL = 5  # HEARTBEAT.system_status while a PX4 failsafe is active (6: emergency)
+PX4_MAIN_MODE_OFFBOARD = 6  # HEARTBEAT.custom_mode >> 16 in OFFBOARD
 STREAMS = ("position", "position_velocity_ned", "heading", "battery", "flight_mode",
            "health", "armed", "in_air", "landed_state", "status_text", "home")
 DISCRETE = frozenset({"flight_mode", "armed", "landed_state", "status_text", "in_air"})
@@ -116,6 +117,9 @@ class VehicleTelemetry:
         self.last_message_s = -math.inf
         self._texts: deque[tuple[float, str]] = deque(maxlen=STATUS_TEXT_KEEP)
         self.system_status: int | None = None  # HEARTBEAT.system_status (MAV_STATE), if seen
+        # the PX4 main mode of the last heartbeat and its arrival (mode_heard_since)
+        self.heartbeat_main_mode: int | None = None
+        self.heartbeat_mode_s = -math.inf
         self.frame: VehicleFrame | None = None
         self.pose_history = PoseHistory()  # LOCAL_POSITION_NED samples (pos_vel_enu_at)
 
@@ -136,8 +140,25 @@ class VehicleTelemetry:
         if msg.system_id == self.system_id and msg.component_id == 1:
             self.last_heartbeat_s = self.last_message_s = self._now()
             with contextlib.suppress(AttributeError, KeyError, TypeError, ValueError):
-                self.system_status = int(json.loads(msg.fields_json)["system_status"])
+                fields = json.loads(msg.fields_json)
+                self.system_status = int(fields["system_status"])
+                self.heartbeat_main_mode = (int(fields["custom_mode"]) >> 16) & 0xFF
+                self.heartbeat_mode_s = self.last_heartbeat_s
             self.arrived()
+
+    def mode_heard_since(self, main_mode: int, t_s: float) -> bool:
+        """True when the last heartbeat arrived at or after ``t_s`` (this link's clock) and
+        reports PX4 main mode ``main_mode`` (6: OFFBOARD); True as well on a link whose
+        heartbeats carry no mode (no MAVLink-direct watch: the flight-mode stream alone).
+
+        What confirms a mode switch: the flight-mode stream's latest value may be older than the
+        command (PX4 reports its mode at 1 Hz and the ground may read it late), e.g. the OFFBOARD
+        from before a Hold while the HOLD heartbeat is still on its way; a heartbeat that arrived
+        after the command was sent was sent after PX4 handled every earlier command, so it and
+        every later report are newer than the command (one link, in order)."""
+        if self.heartbeat_main_mode is None:
+            return True
+        return self.heartbeat_mode_s >= t_s and self.heartbeat_main_mode == main_mode
 
     @property
     def failsafe_active(self) -> bool | None:

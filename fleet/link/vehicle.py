@@ -66,7 +66,12 @@ from fleet.link.mavsdk_runtime import (
 )
 from fleet.link.protocol import CameraLink
 from fleet.link.setpoint_send import SetpointSender
-from fleet.link.telemetry import STREAMS, TelemetrySnapshot, VehicleTelemetry
+from fleet.link.telemetry import (
+    PX4_MAIN_MODE_OFFBOARD,
+    STREAMS,
+    TelemetrySnapshot,
+    VehicleTelemetry,
+)
 from fleet.params import FlightTolerances
 from fleet.stream.time_source import TimeSource
 from planner.frames import VehicleFrame
@@ -319,10 +324,15 @@ class Vehicle(TelemetrySnapshot):
         """Call only after streaming setpoints for > 1 s; confirms OFFBOARD in telemetry."""
         if self.setpoints.sent == 0:
             raise CommandFailed("offboard start without setpoints streaming", self.id)
+        tel = self.telemetry
+        t_sent = self._now()
         await self._call("offboard start", self._need(self.setpoints.offboard).start)
         limit_s = self.tol.offboard_confirm_timeout_s
-        tel = self.telemetry
-        if not await tel.wait_until(lambda: tel.flight_mode == "OFFBOARD", limit_s):
+        # OFFBOARD in a report newer than the command (VehicleTelemetry.mode_heard_since): a
+        # stale OFFBOARD from before a Hold would confirm at once, and the HOLD report on its way
+        # would then read as the vehicle leaving offboard
+        if not await tel.wait_until(lambda: tel.flight_mode == "OFFBOARD" and tel.mode_heard_since(
+                PX4_MAIN_MODE_OFFBOARD, t_sent), limit_s):
             raise CommandFailed(f"not in OFFBOARD {limit_s:.0f} s after offboard start "
                                 f"(mode {tel.flight_mode})", self.id)
 

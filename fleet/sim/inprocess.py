@@ -290,9 +290,14 @@ class InProcessLink(TelemetrySnapshot):
     async def start_offboard(self) -> None:
         if self.setpoints_sent == 0:
             raise CommandFailed("offboard start without setpoints streaming", self.id)
+        tel = self.telemetry
+        t_sent = self.now_s()
         await self._command("offboard start", lambda: self.sim.ap.set_mode(Px4Mode.OFFBOARD))
         limit_s = self.tol.offboard_confirm_timeout_s
-        if not await self.wait_until(lambda: self.flight_mode == "OFFBOARD", limit_s):
+        # as fleet.link.vehicle.Vehicle: OFFBOARD in a heartbeat newer than the command
+        if not await self.wait_until(lambda: self.flight_mode == "OFFBOARD" and
+                                     tel.mode_heard_since(Px4Mode.OFFBOARD.value[0], t_sent),
+                                     limit_s):
             raise CommandFailed(f"not in OFFBOARD {limit_s:.0f} s after offboard start "
                                 f"(mode {self.flight_mode})", self.id)
 

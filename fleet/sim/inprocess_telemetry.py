@@ -105,8 +105,9 @@ class TelemetryFeed:
         st = ap.body.state
         pos = ap.pos_est_ned()
         if "HEARTBEAT" in due:
-            link.last_heartbeat_s = now_s
+            link.last_heartbeat_s = link.heartbeat_mode_s = now_s
             link.system_status = ap.system_status()
+            link.heartbeat_main_mode = ap.mode.value[0]
             cb["flight_mode"](MAVSDK_MODE[ap.mode], None)
             cb["armed"](ap.armed, None)
         if "GLOBAL_POSITION_INT" in due and ap.gps_ok and ap.booted:

@@ -15,8 +15,7 @@ import json
 import threading
 from types import SimpleNamespace
 
-from fleet.link import VehicleConfig
-from fleet.link.vehicle import Vehicle
+from fleet.link import Vehicle, VehicleConfig
 from fleet.params import FlightTolerances
 
 OFFBOARD, HOLD = 7, 3  # mavsdk FlightMode values

@@ -49,6 +49,7 @@ if TYPE_CHECKING:
     from fleet.link.telemetry import (
         DISCRETE,
         MAV_STATE_CRITICAL,
+        PX4_MAIN_MODE_OFFBOARD,
         STATUS_TEXT_KEEP,
         STREAMS,
         WAKES,
@@ -68,6 +69,7 @@ __all__ = [
     "LISTEN_SCHEMES",
     "MANUAL_MODES",
     "MAV_STATE_CRITICAL",
+    "PX4_MAIN_MODE_OFFBOARD",
     "STATUS_TEXT_KEEP",
     "STREAMS",
     "TAKEOFF_ALT_TEXT",
@@ -114,6 +116,7 @@ _LAZY = {
     "LISTEN_SCHEMES": "fleet.link.config",
     "MANUAL_MODES": "fleet.link.px4_rules",
     "MAV_STATE_CRITICAL": "fleet.link.telemetry",
+    "PX4_MAIN_MODE_OFFBOARD": "fleet.link.telemetry",
     "STATUS_TEXT_KEEP": "fleet.link.telemetry",
     "STREAMS": "fleet.link.telemetry",
     "TAKEOFF_ALT_TEXT": "fleet.link.px4_rules",

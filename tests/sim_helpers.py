@@ -56,8 +56,10 @@ def with_vertical_limits(specs: list[SimVehicleSpec], params: SimParams) -> list
 #: the UDP ports handed out to the simulated-fleet tests: a range no PX4 SITL instance sends to
 #: or listens on (tests/px4_helpers.px4_sitl_fixed_ports: 13030-19549 for instances 0-99), below
 #: the daemon's simulated vehicles (daemon.cli.processes.UDP_RANGE, 29000-32700) and Linux's
-#: ephemeral range. A port PX4 only sends to is bound by nobody, and PX4 binds the wildcard
-#: address, so no bind check can see either: the old range (15540-29000) held PX4 instance k's
+#: ephemeral range. A port PX4 only sends to is bound by nobody, so no bind check can see it
+#: (the ports it listens on are seen: bound on the wildcard address; a PX4 instance started
+#: after the check can still take one), hence a disjoint range: the old one (15540-29000) held
+#: PX4 instance k's
 #: SIH-display port 19410 + k, and a simulated-fleet test that drew base 19430 while
 #: test_fly_px4 flew PX4 instances 20-22 heard those three autopilots (system ids 1-3, the same
 #: as its simulated vehicles) and MAVSDK sent them its commands: a CI run's PX4 vehicle left
@@ -72,7 +74,7 @@ _offset = (os.getpid() % 400) * 20  # parallel workers start apart
 def free_base_port(n: int = 3) -> int:
     """A base port with n free consecutive UDP ports on 127.0.0.1, in ``SIM_PORT_RANGE``
     (base + n within it); successive calls walk the range from this process's offset, wrapping
-    around. A port held on the wildcard address counts as taken too."""
+    around. Checked on 127.0.0.1 and on the wildcard address (as PX4 binds)."""
     lo, hi = SIM_PORT_RANGE
     span = hi - lo - n
     if span <= 0:

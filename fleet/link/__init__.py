@@ -39,6 +39,7 @@ if TYPE_CHECKING:
     from fleet.link.pose_history import KEEP_SAMPLES, PoseHistory
     from fleet.link.protocol import CameraLink, LinkFactory, VehicleLink
     from fleet.link.px4_rules import (
+        HOLDING_MODES,
         MANUAL_MODES,
         TAKEOFF_ALT_TEXT,
         announced_takeoff_alt_m,
@@ -48,6 +49,7 @@ if TYPE_CHECKING:
     from fleet.link.telemetry import (
         DISCRETE,
         MAV_STATE_CRITICAL,
+        PX4_MAIN_MODE_OFFBOARD,
         STATUS_TEXT_KEEP,
         STREAMS,
         WAKES,
@@ -62,10 +64,12 @@ __all__ = [
     "DEFAULT_BASE_PORT",
     "DISCRETE",
     "GIMBAL_EXTRA_S",
+    "HOLDING_MODES",
     "KEEP_SAMPLES",
     "LISTEN_SCHEMES",
     "MANUAL_MODES",
     "MAV_STATE_CRITICAL",
+    "PX4_MAIN_MODE_OFFBOARD",
     "STATUS_TEXT_KEEP",
     "STREAMS",
     "TAKEOFF_ALT_TEXT",
@@ -107,10 +111,12 @@ _LAZY = {
     "DEFAULT_BASE_PORT": "fleet.link.config",
     "DISCRETE": "fleet.link.telemetry",
     "GIMBAL_EXTRA_S": "fleet.link.camera",
+    "HOLDING_MODES": "fleet.link.px4_rules",
     "KEEP_SAMPLES": "fleet.link.pose_history",
     "LISTEN_SCHEMES": "fleet.link.config",
     "MANUAL_MODES": "fleet.link.px4_rules",
     "MAV_STATE_CRITICAL": "fleet.link.telemetry",
+    "PX4_MAIN_MODE_OFFBOARD": "fleet.link.telemetry",
     "STATUS_TEXT_KEEP": "fleet.link.telemetry",
     "STREAMS": "fleet.link.telemetry",
     "TAKEOFF_ALT_TEXT": "fleet.link.px4_rules",

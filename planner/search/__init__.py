@@ -1,7 +1,9 @@
 """The hybrid-A* search that grows each vehicle's quintic trajectory.
 
 Modules: hybrid_astar, hops (the hop model), contributions (the cache of the candidates' c),
-kernels.
+kernels (numpy), safety (the safe-move check), and the compiled kernels (numba, each the same bits
+as its numpy twin): compiled_fit (the quintic time fit), compiled_safety (the sampled safety
+test), jit (how they are compiled and cached).
 """
 
 # The public face of planner.search: written by deploy/faces.py (bash deploy/dev.sh faces);
@@ -12,11 +14,22 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from planner.search.boxes import reference_segment_boxes, segment_boxes, speed_bounds
+    from planner.search.compiled_fit import fit_segments_jit
+    from planner.search.compiled_safety import (
+        PackedTimelines,
+        keepout_rows,
+        sample_points,
+        sampled_bounds,
+    )
     from planner.search.contributions import ContributionCache
     from planner.search.gain_ahead import GainsAhead
     from planner.search.hops import HOP_MODELS, Hops, hop_moves
     from planner.search.hybrid_astar import TARGET_CLEARANCE_MARGIN_M, PathSearch
+    from planner.search.jit import njit
     from planner.search.kernels import (
+        LIMIT_MARGIN,
+        LIMIT_SAMPLES,
+        NOMINAL_MIN_S,
         Keepout,
         Timeline,
         cruise_velocity,
@@ -56,7 +69,10 @@ __all__ = [
     "COARSE_MIN_SAMPLES",
     "FINE_MIN_SAMPLES",
     "HOP_MODELS",
+    "LIMIT_MARGIN",
+    "LIMIT_SAMPLES",
     "MAX_SAMPLES",
+    "NOMINAL_MIN_S",
     "SEPARATION_SLACK_M",
     "TARGET_CLEARANCE_MARGIN_M",
     "ClearanceFn",
@@ -65,6 +81,7 @@ __all__ = [
     "GainsAhead",
     "Hops",
     "Keepout",
+    "PackedTimelines",
     "PathSearch",
     "SafetyChecker",
     "SearchResult",
@@ -74,17 +91,22 @@ __all__ = [
     "cruise_velocity",
     "evaluate",
     "fit_segments",
+    "fit_segments_jit",
     "geometric_energy",
     "hop_moves",
     "hover_safe",
     "jerk_energy",
+    "keepout_rows",
     "min_distance_to_others",
+    "njit",
     "nominal_time",
     "quintic_coeffs",
     "reference_fit_segments",
     "reference_scaled_limits",
     "reference_segment_boxes",
     "reference_within_limits",
+    "sample_points",
+    "sampled_bounds",
     "scaled_limits",
     "segment_boxes",
     "speed_bounds",
@@ -97,7 +119,10 @@ _LAZY = {
     "COARSE_MIN_SAMPLES": "planner.search.safety",
     "FINE_MIN_SAMPLES": "planner.search.safety",
     "HOP_MODELS": "planner.search.hops",
+    "LIMIT_MARGIN": "planner.search.kernels",
+    "LIMIT_SAMPLES": "planner.search.kernels",
     "MAX_SAMPLES": "planner.search.safety",
+    "NOMINAL_MIN_S": "planner.search.kernels",
     "SEPARATION_SLACK_M": "planner.search.safety",
     "TARGET_CLEARANCE_MARGIN_M": "planner.search.hybrid_astar",
     "ClearanceFn": "planner.search.search_types",
@@ -106,6 +131,7 @@ _LAZY = {
     "GainsAhead": "planner.search.gain_ahead",
     "Hops": "planner.search.hops",
     "Keepout": "planner.search.kernels",
+    "PackedTimelines": "planner.search.compiled_safety",
     "PathSearch": "planner.search.hybrid_astar",
     "SafetyChecker": "planner.search.safety",
     "SearchResult": "planner.search.search_types",
@@ -115,17 +141,22 @@ _LAZY = {
     "cruise_velocity": "planner.search.kernels",
     "evaluate": "planner.search.kernels",
     "fit_segments": "planner.search.kernels",
+    "fit_segments_jit": "planner.search.compiled_fit",
     "geometric_energy": "planner.search.kernels",
     "hop_moves": "planner.search.hops",
     "hover_safe": "planner.search.kernels",
     "jerk_energy": "planner.search.kernels",
+    "keepout_rows": "planner.search.compiled_safety",
     "min_distance_to_others": "planner.search.kernels",
+    "njit": "planner.search.jit",
     "nominal_time": "planner.search.kernels",
     "quintic_coeffs": "planner.search.kernels",
     "reference_fit_segments": "planner.search.kernels",
     "reference_scaled_limits": "planner.search.kernels",
     "reference_segment_boxes": "planner.search.boxes",
     "reference_within_limits": "planner.search.kernels",
+    "sample_points": "planner.search.compiled_safety",
+    "sampled_bounds": "planner.search.compiled_safety",
     "scaled_limits": "planner.search.kernels",
     "segment_boxes": "planner.search.boxes",
     "speed_bounds": "planner.search.boxes",

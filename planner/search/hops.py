@@ -32,7 +32,8 @@ in 3.8 hops with few views on the way, and the plan stopped on max_rounds (60) a
 s against cruise's 1423 s (docs/benchmarks.md, h-turn10).
 
 Every hop is a quintic from the node's state (position, velocity, acceleration 0) to the target
-with a = 0 at its end, fitted within the limits by ``fit_segments``: continuity (C2) and the
+with a = 0 at its end, fitted within the limits by ``fit_segments`` (compiled:
+``planner.search.compiled_fit.fit_segments_jit``, the same bits): continuity (C2) and the
 limits hold by construction, whichever end speed it has.
 """
 
@@ -45,7 +46,8 @@ import numpy as np
 
 from planner.arrays import BoolArray, FloatArray, IntArray, row_norms
 from planner.params import SearchParams, VehicleLimits
-from planner.search.kernels import cruise_velocity, fit_segments, nominal_time
+from planner.search.compiled_fit import fit_segments_jit
+from planner.search.kernels import cruise_velocity, nominal_time
 
 __all__ = ["HOP_MODELS", "Hops", "hop_moves"]
 
@@ -91,7 +93,7 @@ def hop_moves(pos: FloatArray, vel: FloatArray, targets: FloatArray, aim: FloatA
     v0 = np.repeat(vel[None, :], k, axis=0)
     a0 = np.zeros_like(p0)
     v1 = cruise_velocity(targets - p0, limits, sp.cruise_fraction)
-    coeffs, T, ok = fit_segments(p0, v0, a0, targets, v1, limits, sp.cruise_fraction)
+    coeffs, T, ok = fit_segments_jit(p0, v0, a0, targets, v1, limits, sp.cruise_fraction)
     rows = np.arange(k, dtype=np.int64)
     levels = sp.turn_speed_levels if sp.hop_model == "turn" else ()
     if not levels or k == 0:
@@ -104,8 +106,8 @@ def hop_moves(pos: FloatArray, vel: FloatArray, targets: FloatArray, aim: FloatA
     rep = np.tile(turn, len(levels))  # level-major
     scale = np.repeat(np.asarray(levels, dtype=np.float64), m)[:, None]
     v1s = v1[rep] * scale
-    cs, Ts, oks = fit_segments(p0[rep], v0[rep], a0[rep], targets[rep], v1s, limits,
-                               sp.cruise_fraction)
+    cs, Ts, oks = fit_segments_jit(p0[rep], v0[rep], a0[rep], targets[rep], v1s, limits,
+                                   sp.cruise_fraction)
     return Hops(np.concatenate([rows, rep]), np.concatenate([v1, v1s]),
                 np.concatenate([coeffs, cs]), np.concatenate([T, Ts]),
                 np.concatenate([ok, oks]))

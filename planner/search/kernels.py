@@ -104,8 +104,12 @@ def cruise_velocity(direction: FloatArray, limits: VehicleLimits, fraction: floa
     return out
 
 
+#: the shortest nominal time of a leg (``nominal_time``)
+NOMINAL_MIN_S = 0.5
+
+
 def nominal_time(p0: FloatArray, p1: FloatArray, limits: VehicleLimits, fraction: float,
-                 min_s: float = 0.5) -> FloatArray:
+                 min_s: float = NOMINAL_MIN_S) -> FloatArray:
     """Time allocation of legs p0 -> p1 ((k, 3) each): the slowest of horizontal, climb and
     descent at ``fraction`` of the limits, at least ``min_s``. -> (k,) seconds."""
     d = p1 - p0
@@ -116,6 +120,9 @@ def nominal_time(p0: FloatArray, p1: FloatArray, limits: VehicleLimits, fraction
 
 
 _LIMIT_BASES: dict[int, tuple[FloatArray, FloatArray]] = {}
+#: ``within_limits``' samples per segment and the fraction of the limits it allows
+LIMIT_SAMPLES = 24
+LIMIT_MARGIN = 0.97
 #: the exponents -2 .. 4 of T that ``within_limits`` scales the coefficients by
 _POWERS = np.arange(-2, 5)[None, :]
 
@@ -133,8 +140,8 @@ def _limit_bases(n_samples: int) -> tuple[FloatArray, FloatArray]:
     return hit
 
 
-def within_limits(coeffs: FloatArray, T_s: FloatArray, limits: VehicleLimits, n_samples: int = 24,
-                  margin: float = 0.97) -> BoolArray:
+def within_limits(coeffs: FloatArray, T_s: FloatArray, limits: VehicleLimits,
+                  n_samples: int = LIMIT_SAMPLES, margin: float = LIMIT_MARGIN) -> BoolArray:
     """(k,) bool: sampled speed (horizontal, up, down) and acceleration norm stay below
     ``margin`` times the limits. The planner re-checks the final plan with
     planner.traj.trajectory. Fast form: each derivative at the n normalised sample times is

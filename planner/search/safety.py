@@ -39,6 +39,12 @@ import numpy as np
 from planner.arrays import BoolArray, FloatArray
 from planner.params import PlannerParams
 from planner.search.boxes import speed_bounds
+from planner.search.compiled_safety import (
+    PackedTimelines,
+    keepout_rows,
+    sample_points,
+    sampled_bounds,
+)
 from planner.search.kernels import (
     ClearanceFn,
     Keepout,
@@ -79,7 +85,7 @@ class SafetyChecker:
 
     def __init__(self, clearance_fn: ClearanceFn, clearance_error_m: float,
                  params: PlannerParams, sample_spacing_m: float = 0.5,
-                 coarse_spacing_m: float | None = None) -> None:
+                 coarse_spacing_m: float | None = None, compiled: bool = True) -> None:
         self.clearance_fn = clearance_fn
         self.err = float(clearance_error_m)
         self.d_clear = params.safety.d_clear_m
@@ -92,6 +98,10 @@ class SafetyChecker:
         # extra distance beyond the test's own bound before a vehicle counts as far (float
         # rounding of the box and of the samples)
         self.box_margin_m = 0.5
+        # the sampled test compiled (planner.search.compiled_safety: the same bits); False: the
+        # numpy test, its reference twin
+        self.compiled = compiled
+        self._packed: PackedTimelines | None = None
 
     def _near_others(self, pts: FloatArray, t0_s: FloatArray, T_s: FloatArray, step_m: float,
                      others: list[Timeline]) -> tuple[list[Timeline], float]:
@@ -126,8 +136,10 @@ class SafetyChecker:
         T = np.asarray(T_s, dtype=np.float64)
         t0 = (np.full(T.shape, float(t0_s)) if np.ndim(t0_s) == 0
               else np.broadcast_to(np.asarray(t0_s, dtype=np.float64), T.shape))
+        if len(T) == 0:  # nothing to test (the sampled test needs a segment)
+            return np.zeros(0, dtype=np.bool_), np.zeros(0), np.zeros(0)
         n_fine = self._fine_samples(T)
-        if self.coarse_spacing_m is None or len(T) == 0:
+        if self.coarse_spacing_m is None:
             return self._test(coeffs, T, t0, others, keepouts, n_fine, None)
         vb = speed_bounds(coeffs, T)
         n = int(min(MAX_SAMPLES, max(COARSE_MIN_SAMPLES, math.ceil(
@@ -158,6 +170,8 @@ class SafetyChecker:
               ) -> tuple[BoolArray, FloatArray, FloatArray]:
         """One sampled test (module docstring) with n samples per segment: speed_mps (k,) the
         segments' speed bounds, or None for v_max (the fine test)."""
+        if self.compiled:
+            return self._test_compiled(coeffs, T, t0, others, keepouts, n, speed_mps)
         if speed_mps is None:
             step = (self.v_max * T / (n - 1))[:, None]  # max travel between samples
             rel = 2 * step  # another vehicle moves at most v_max too
@@ -178,3 +192,23 @@ class SafetyChecker:
         sep = np.minimum(sep, far_m - step[:, 0])
         ok = (clr >= self.d_clear + CLEARANCE_SLACK_M) & (sep >= self.d_safe + SEPARATION_SLACK_M)
         return ok, clr, sep
+
+    def _test_compiled(self, coeffs: FloatArray, T: FloatArray, t0: FloatArray,
+                       others: list[Timeline], keepouts: list[Keepout], n: int,
+                       speed_mps: FloatArray | None
+                       ) -> tuple[BoolArray, FloatArray, FloatArray]:
+        """``_test`` by the compiled kernels (planner.search.compiled_safety): the same bits."""
+        if speed_mps is None:
+            step = self.v_max * T / (n - 1)
+            rel = 2 * step
+        else:
+            step = speed_mps * T / (n - 1)
+            rel = (speed_mps + self.v_max) * T / (n - 1)
+        pts, tau = sample_points(coeffs, T, _unit_times(n))
+        c = self.clearance_fn(pts.reshape(-1, 3)).reshape(len(T), n)
+        if self._packed is None or not self._packed.holds(others):
+            self._packed = PackedTimelines(others)
+        return sampled_bounds(pts, c, tau, t0, T, step, rel, self.err,
+                              self.d_clear + CLEARANCE_SLACK_M, self.d_safe + SEPARATION_SLACK_M,
+                              self.d_safe + 0.05, self.box_margin_m, self._packed,
+                              keepout_rows(keepouts))

@@ -1,0 +1,34 @@
+"""How the search's compiled kernels are compiled (numba): ``njit``, numba's ``njit`` with
+``nogil=True`` (a kernel runs beside the search's gain worker thread, planner.search.gain_ahead)
+and ``cache=True`` (the machine code is written to __pycache__ beside the kernel's module, or to
+numba's user-wide cache directory when that is read-only, and loaded by later processes instead
+of compiling again). Where no cache location is writable at all numba refuses ``cache=True``;
+the kernel is then compiled in each process (a WARNING says so), never an error. No fast-math:
+the kernels compute the same bits as their numpy twins (see their modules).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from typing import TypeVar, cast
+
+import numba
+
+log = logging.getLogger(__name__)
+
+F = TypeVar("F", bound=Callable[..., object])
+
+
+def njit(fn: F) -> F:
+    """``numba.njit(cache=True, nogil=True)``, or without the cache where none can be written."""
+    try:
+        out = numba.njit(cache=True, nogil=True)(fn)
+    except RuntimeError as exc:  # numba: "cannot cache function ...: no locator available"
+        log.warning("compiled kernel %s is not cached (%s): compiled in each process",
+                    fn.__qualname__, exc)
+        out = numba.njit(nogil=True)(fn)
+    return cast(F, out)
+
+
+__all__ = ["njit"]

@@ -8,9 +8,9 @@ reference; tests/test_compiled_kernels.py compares them on random inputs, exactl
 is formed by the same IEEE operations in the same order as numpy forms it:
 
 - ``T**3``, ``T**4``, ``T**5`` and the powers ``T**(-2..4)`` of ``scaled_limits`` are C ``pow``
-  in numpy (an array or integer exponent other than 2 and -1), and ``pow`` here (the exponent a
-  run-time float, so LLVM does not rewrite it); ``T * T`` and ``x**2`` (numpy: ``square``) are
-  products;
+  in numpy (an array or integer exponent other than 2 and -1), and ``math.pow`` (C ``pow``)
+  here, the exponent a run-time float so that LLVM does not rewrite it; ``T * T`` and ``x**2``
+  (numpy: ``square``) are products;
 - numpy's reductions over the short axes here (3 coordinates, 6 coefficients) add in index order,
   as the loops here do; a maximum compared with a bound is "every sample within the bound"
   (a NaN fails both);
@@ -22,6 +22,8 @@ beside the search's gain worker thread, planner.search.gain_ahead).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -63,16 +65,16 @@ def _fit_rows(p0: FloatArray, v0: FloatArray, a0: FloatArray, p1: FloatArray, v1
         dx = p1[i, 0] - p0[i, 0]
         dy = p1[i, 1] - p0[i, 1]
         dz = p1[i, 2] - p0[i, 2]
-        t_xy = np.sqrt(dx * dx + dy * dy) / speeds[0]
+        t_xy = math.sqrt(dx * dx + dy * dy) / speeds[0]
         t_z = dz / speeds[1] if dz >= 0 else -dz / speeds[2]
         T = _np_maximum(_np_maximum(t_xy, t_z), min_s)
         for attempt in range(tries + 1):
             if attempt > 0:
                 T = T * grow
             T2 = T * T
-            T3 = T ** powers[7]
-            T4 = T ** powers[8]
-            T5 = T ** powers[9]
+            T3 = math.pow(T, powers[7])
+            T4 = math.pow(T, powers[8])
+            T5 = math.pow(T, powers[9])
             for d in range(3):
                 c2 = a0[i, d] / 2.0
                 dp = p1[i, d] - p0[i, d] - v0[i, d] * T - c2 * T2
@@ -85,7 +87,7 @@ def _fit_rows(p0: FloatArray, v0: FloatArray, a0: FloatArray, p1: FloatArray, v1
                 c[d, 4] = (-15 * dp + 7 * dv * T - da * T2) / T4
                 c[d, 5] = (6 * dp - 3 * dv * T + 0.5 * da * T2) / T5
             for j in range(7):
-                pw[j] = T ** powers[j]
+                pw[j] = math.pow(T, powers[j])
             for d in range(3):
                 for s in range(n):
                     sv = 0.0
@@ -107,7 +109,10 @@ def _fit_rows(p0: FloatArray, v0: FloatArray, a0: FloatArray, p1: FloatArray, v1
                         + acc[2, s] * acc[2, s] <= bounds[3]):
                     good = False
             if good or attempt == tries:
-                coeffs[i] = c
+                # element by element: a slice assignment takes seconds to compile
+                for d in range(3):
+                    for j in range(6):
+                        coeffs[i, d, j] = c[d, j]
                 T_out[i] = T
                 ok_out[i] = good
                 break

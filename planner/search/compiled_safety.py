@@ -46,6 +46,18 @@ def _np_maximum(a: float, b: float) -> float:
 
 
 @njit
+def _py_max(a: float, b: float) -> float:
+    """Python's ``max(a, b)`` of two floats (the first of equals; a NaN b is never larger)."""
+    return b if b > a else a
+
+
+@njit
+def _clip_index(i: int, lo: int, hi: int) -> int:
+    """``min(max(i, lo), hi)`` of ints."""
+    return hi if (lo if i < lo else i) > hi else (lo if i < lo else i)
+
+
+@njit
 def _sample_points(coeffs: FloatArray, T: FloatArray, u: FloatArray
                    ) -> tuple[FloatArray, FloatArray]:
     k, n = T.shape[0], u.shape[0]
@@ -167,14 +179,17 @@ def _sampled_bounds(pts: FloatArray, clear: FloatArray, tau: FloatArray, t0: Flo
         step_max = _np_maximum(step_max, step[i])
     need = need_sep + step_max + box_margin  # as SafetyChecker._near_others adds them
     far = math.inf
-    dist = np.full((k, n), math.inf)
+    dist = np.empty((k, n))
+    for i in range(k):  # element by element: a slice assignment takes seconds to compile
+        for s in range(n):
+            dist[i, s] = math.inf
     for m in range(offsets.shape[0] - 1):
         a, e = offsets[m], offsets[m + 1]
         nseg = e - a
         if nseg == 0 or t_hi < 0.0:
             continue
-        i0 = min(max(_searchsorted_right(tl_t0, a, e, max(t_lo, 0.0)) - 1, 0), nseg - 1)
-        i1 = min(max(_searchsorted_right(tl_t0, a, e, t_hi) - 1, i0), nseg - 1)
+        i0 = _clip_index(_searchsorted_right(tl_t0, a, e, _py_max(t_lo, 0.0)) - 1, 0, nseg - 1)
+        i1 = _clip_index(_searchsorted_right(tl_t0, a, e, t_hi) - 1, i0, nseg - 1)
         g2 = 0.0
         for d in range(3):
             blo = tl_lo[a + i0, d]
@@ -186,7 +201,7 @@ def _sampled_bounds(pts: FloatArray, clear: FloatArray, tau: FloatArray, t0: Flo
             g2 += gd * gd
         g = math.sqrt(g2)
         if g >= need:
-            far = min(far, g)
+            far = g if g < far else far  # Python's min(far, g)
             continue
         # near: sampled distance at the same mission times (Timeline.positions)
         for i in range(k):
@@ -195,10 +210,10 @@ def _sampled_bounds(pts: FloatArray, clear: FloatArray, tau: FloatArray, t0: Flo
                 if not (t >= 0.0):
                     continue
                 j = _searchsorted_right(tl_t0, a, e, t) - 1
-                j = min(max(j, 0), nseg - 1)
+                j = _clip_index(j, 0, nseg - 1)
                 r = a + j
                 lt = t - tl_t0[r]
-                lt = min(max(lt, 0.0), tl_T[r]) if lt == lt else lt
+                lt = _np_minimum(_np_maximum(lt, 0.0), tl_T[r])  # np.clip
                 sq = 0.0
                 for d in range(3):
                     q = 0.0

@@ -29,7 +29,7 @@ import numpy as np
 
 from planner.arrays import BoolArray, FloatArray
 from planner.params import VehicleLimits
-from planner.search.jit import njit
+from planner.search.jit import kernel_array, njit
 from planner.search.kernels import LIMIT_MARGIN, LIMIT_SAMPLES, NOMINAL_MIN_S, _limit_bases
 
 #: the exponents -2 .. 4 of T that the limit check scales the coefficients by, then 3, 4, 5 of
@@ -130,10 +130,9 @@ def fit_segments_jit(p0: FloatArray, v0: FloatArray, a0: FloatArray, p1: FloatAr
                        LIMIT_MARGIN * limits.v_down_mps, amax * amax])
     speeds = np.array([fraction * limits.v_xy_mps, fraction * limits.v_up_mps,
                        fraction * limits.v_down_mps])
-    c = np.ascontiguousarray
-    return _fit_rows(c(p0, np.float64), c(v0, np.float64), c(a0, np.float64),
-                     c(p1, np.float64), c(v1, np.float64), speeds, NOMINAL_MIN_S, b1, b2,
-                     _EXPONENTS, bounds, float(grow), max(int(tries), 0))
+    c = kernel_array
+    return _fit_rows(c(p0), c(v0), c(a0), c(p1), c(v1), speeds, float(NOMINAL_MIN_S), c(b1),
+                     c(b2), _EXPONENTS, bounds, float(grow), max(int(tries), 0))
 
 
 __all__ = ["fit_segments_jit"]

@@ -29,7 +29,7 @@ import numpy as np
 
 from planner.arrays import BoolArray, FloatArray, IntArray
 from planner.search.boxes import segment_boxes
-from planner.search.jit import njit
+from planner.search.jit import kernel_array, njit
 from planner.search.kernels import Keepout, Timeline
 
 
@@ -79,8 +79,7 @@ def sample_points(coeffs: FloatArray, T_s: FloatArray, u: FloatArray
                   ) -> tuple[FloatArray, FloatArray]:
     """coeffs (k, 3, 6), T (k,) s, u (n,) unit times -> positions (k, n, 3) metres ENU at the
     local times tau = u T, and tau (k, n) s (``evaluate(coeffs, u[None] * T[:, None], 0)``)."""
-    return _sample_points(np.ascontiguousarray(coeffs, np.float64),
-                          np.ascontiguousarray(T_s, np.float64), u)
+    return _sample_points(kernel_array(coeffs), kernel_array(T_s), kernel_array(u))
 
 
 class PackedTimelines:
@@ -97,17 +96,13 @@ class PackedTimelines:
             for tl in used:
                 if tl._boxes is None:
                     tl._boxes = segment_boxes(tl.coeffs, tl.T_s)
-            self.t0_s = np.ascontiguousarray(np.concatenate([tl.t0_s for tl in used]),
-                                             np.float64)
-            self.T_s = np.ascontiguousarray(np.concatenate([tl.T_s for tl in used]), np.float64)
-            self.coeffs = np.ascontiguousarray(np.concatenate([tl.coeffs for tl in used]),
-                                               np.float64)
-            self.box_lo = np.ascontiguousarray(
-                np.concatenate([tl._boxes[0] for tl in used if tl._boxes is not None]),
-                np.float64)
-            self.box_hi = np.ascontiguousarray(
-                np.concatenate([tl._boxes[1] for tl in used if tl._boxes is not None]),
-                np.float64)
+            self.t0_s = kernel_array(np.concatenate([tl.t0_s for tl in used]))
+            self.T_s = kernel_array(np.concatenate([tl.T_s for tl in used]))
+            self.coeffs = kernel_array(np.concatenate([tl.coeffs for tl in used]))
+            self.box_lo = kernel_array(
+                np.concatenate([tl._boxes[0] for tl in used if tl._boxes is not None]))
+            self.box_hi = kernel_array(
+                np.concatenate([tl._boxes[1] for tl in used if tl._boxes is not None]))
         else:
             self.t0_s = np.zeros(0)
             self.T_s = np.zeros(0)
@@ -253,8 +248,8 @@ def sampled_bounds(pts: FloatArray, clearance_m: FloatArray, tau_s: FloatArray,
     segments' start times t0 (k,), durations T (k,), the travel bounds between samples step
     (own) and rel (relative to another vehicle) (k,), the field's error bound, the thresholds
     and the far screen's reach without the largest step (``SafetyChecker._near_others``)."""
-    return _sampled_bounds(pts, np.ascontiguousarray(clearance_m, np.float64), tau_s,
-                           np.ascontiguousarray(t0_s, np.float64), T_s, step_m, rel_m,
+    c = kernel_array
+    return _sampled_bounds(c(pts), c(clearance_m), c(tau_s), c(t0_s), c(T_s), c(step_m), c(rel_m),
                            float(err_m), float(clr_min_m), float(sep_min_m), float(need_sep_m),
                            float(box_margin_m),
                            others.offsets, others.t0_s, others.T_s, others.coeffs,

@@ -14,6 +14,9 @@ from collections.abc import Callable
 from typing import TypeVar, cast
 
 import numba
+import numpy as np
+
+from planner.arrays import FloatArray
 
 log = logging.getLogger(__name__)
 
@@ -31,4 +34,11 @@ def njit(fn: F) -> F:
     return cast(F, out)
 
 
-__all__ = ["njit"]
+def kernel_array(x: object) -> FloatArray:
+    """x as a C-contiguous, aligned, writeable float64 array (a copy only where it is not one):
+    numba compiles a kernel once per argument type, and a read-only or strided view is another
+    type (another compilation, seconds on a cold cache)."""
+    return np.require(x, np.float64, ("C", "A", "W"))
+
+
+__all__ = ["kernel_array", "njit"]

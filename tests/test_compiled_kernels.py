@@ -22,6 +22,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import planner.search.jit as jit_module
 from planner.params import PlannerParams
 from planner.search import Keepout, SafetyChecker, Timeline, fit_segments, fit_segments_jit, njit
 
@@ -147,7 +148,8 @@ def test_the_safety_cases_are_exercised() -> None:
 
 
 def test_a_kernel_that_cannot_be_cached_is_compiled_without_the_cache(
-        caplog: pytest.LogCaptureFixture) -> None:
+        caplog: pytest.LogCaptureFixture, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(jit_module, "_warned", False)  # the process's first such kernel
     source = "def double(x):\n    return 2.0 * x\n"
     space: dict[str, Any] = {}
     exec(compile(source, "<no file>", "exec"), space)  # numba finds no file to cache beside

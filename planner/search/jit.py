@@ -21,6 +21,7 @@ from planner.arrays import FloatArray
 log = logging.getLogger(__name__)
 
 F = TypeVar("F", bound=Callable[..., object])
+_warned = False  # one WARNING per process for kernels that cannot be cached (the rest DEBUG)
 
 
 def njit(fn: F) -> F:
@@ -28,8 +29,11 @@ def njit(fn: F) -> F:
     try:
         out = numba.njit(cache=True, nogil=True)(fn)
     except RuntimeError as exc:  # numba: "cannot cache function ...: no locator available"
-        log.warning("compiled kernel %s is not cached (%s): compiled in each process",
-                    fn.__qualname__, exc)
+        global _warned
+        log.log(logging.DEBUG if _warned else logging.WARNING,
+                "compiled kernel %s is not cached (%s): compiled in each process",
+                fn.__qualname__, exc)
+        _warned = True
         out = numba.njit(nogil=True)(fn)
     return cast(F, out)
 

@@ -25,7 +25,7 @@ if TYPE_CHECKING:
     from planner.search.gain_ahead import GainsAhead
     from planner.search.hops import HOP_MODELS, Hops, hop_moves
     from planner.search.hybrid_astar import TARGET_CLEARANCE_MARGIN_M, PathSearch
-    from planner.search.jit import njit
+    from planner.search.jit import kernel_array, njit
     from planner.search.kernels import (
         LIMIT_MARGIN,
         LIMIT_SAMPLES,
@@ -97,6 +97,7 @@ __all__ = [
     "hover_safe",
     "jerk_energy",
     "keepout_rows",
+    "kernel_array",
     "min_distance_to_others",
     "njit",
     "nominal_time",
@@ -147,6 +148,7 @@ _LAZY = {
     "hover_safe": "planner.search.kernels",
     "jerk_energy": "planner.search.kernels",
     "keepout_rows": "planner.search.compiled_safety",
+    "kernel_array": "planner.search.jit",
     "min_distance_to_others": "planner.search.kernels",
     "njit": "planner.search.jit",
     "nominal_time": "planner.search.kernels",

@@ -157,3 +157,22 @@ def test_a_kernel_that_cannot_be_cached_is_compiled_without_the_cache(
         kernel = njit(space["double"])
     assert kernel(3.0) == 6.0
     assert "not cached" in caplog.text
+
+
+def test_the_warmup_thread_ends_with_close_and_hands_over_its_error(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from planner.search import kernel_warmup
+
+    warm = kernel_warmup.KernelWarmup(LIM)
+    warm.close()
+    assert not warm._thread.is_alive()
+
+    def broken(limits: object) -> None:
+        raise ValueError("no kernel")
+
+    monkeypatch.setattr(kernel_warmup, "warm_kernels", broken)
+    failed = kernel_warmup.KernelWarmup(LIM)
+    with pytest.raises(ValueError, match="no kernel"):
+        failed.close()
+    assert not failed._thread.is_alive()
+    failed.close()  # raised once

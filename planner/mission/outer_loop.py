@@ -112,6 +112,7 @@ def _plan_mission(scene: Scene, params: PlannerParams, n_uavs: int,
     from planner.recon.candidates import lattice_spacing_m
     from planner.recon.rlm import n_tasks_for
     from planner.recon.tasks3d import stop_coverage, tall_layers
+    from planner.search.kernel_warmup import KernelWarmup
 
     if not 1 <= n_uavs <= 9:
         raise PlanningError(f"the fleet must have 1 to 9 vehicles, got {n_uavs}")
@@ -132,8 +133,13 @@ def _plan_mission(scene: Scene, params: PlannerParams, n_uavs: int,
                       "mean_h": prep.recon.mean_h_prime(), "elapsed_s": elapsed_s(t_start),
                       "n_views": prep.recon.n_views, "message": msg})
 
+    # the compiled kernels load (or compile) in a thread of their own while the preparation,
+    # mostly GIL-free numpy / scipy / embree, runs here (planner.search.kernel_warmup)
+    warmup = KernelWarmup(params.limits)
+    owned.callback(warmup.close)
     prep = prepare(scene, params)
     owned.callback(prep.search.close)
+    warmup.close()
     report(0, f"prepared: {len(prep.candidates)} candidates, {prep.n_samples} surface points")
     launch = launch_points(scene, n_uavs, launch_enu)
     tracks: list[Track] = []

@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     from planner.search.hops import HOP_MODELS, Hops, hop_moves
     from planner.search.hybrid_astar import TARGET_CLEARANCE_MARGIN_M, PathSearch
     from planner.search.jit import kernel_array, njit
+    from planner.search.kernel_warmup import KernelWarmup, warm_kernels
     from planner.search.kernels import (
         LIMIT_MARGIN,
         LIMIT_SAMPLES,
@@ -81,6 +82,7 @@ __all__ = [
     "GainsAhead",
     "Hops",
     "Keepout",
+    "KernelWarmup",
     "PackedTimelines",
     "PathSearch",
     "SafetyChecker",
@@ -112,6 +114,7 @@ __all__ = [
     "segment_boxes",
     "speed_bounds",
     "stop_segments",
+    "warm_kernels",
     "within_limits",
 ]
 
@@ -132,6 +135,7 @@ _LAZY = {
     "GainsAhead": "planner.search.gain_ahead",
     "Hops": "planner.search.hops",
     "Keepout": "planner.search.kernels",
+    "KernelWarmup": "planner.search.kernel_warmup",
     "PackedTimelines": "planner.search.compiled_safety",
     "PathSearch": "planner.search.hybrid_astar",
     "SafetyChecker": "planner.search.safety",
@@ -163,6 +167,7 @@ _LAZY = {
     "segment_boxes": "planner.search.boxes",
     "speed_bounds": "planner.search.boxes",
     "stop_segments": "planner.search.kernels",
+    "warm_kernels": "planner.search.kernel_warmup",
     "within_limits": "planner.search.kernels",
 }
 

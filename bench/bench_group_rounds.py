@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from bench_plan import _params  # bench/ is on sys.path: the script directory
+from bench_plan import _params, parse_sets  # bench/ is on sys.path: the script directory
 
 
 def probe(scene_name: str, update: dict[str, dict[str, Any]], n_uavs: int = 3
@@ -104,11 +104,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="MODEL.FIELD=VALUE")
     ap.add_argument("--json-out", default=None)
     a = ap.parse_args(argv)
-    update: dict[str, dict[str, Any]] = {}
-    for item in a.set:
-        key, _, val = item.partition("=")
-        model, _, fld = key.partition(".")
-        update.setdefault(model, {})[fld] = json.loads(val)
+    update = parse_sets(a.set)
     out = probe(a.scene, update, a.uavs)
     print(summary(out))
     if a.json_out:

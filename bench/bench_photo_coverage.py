@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from bench_plan import ROOT, spawn  # bench/ is on sys.path: the script directory
+from bench_plan import ROOT, parse_sets, spawn  # bench/ is on sys.path: the script directory
 
 DEFAULT_TARGETS = (0.90, 0.92, 0.94, 0.96, 0.97, 0.98, 0.99)
 VARIANTS: dict[str, dict[str, Any]] = {"default": {}, "group_stop": {"recon": {"group_stop": True}}}
@@ -232,11 +232,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tag", default="set", help="the label of the --set variant")
     ap.add_argument("--json-out", default=None)
     a = ap.parse_args(argv)
-    extra: dict[str, dict[str, Any]] = {}
-    for item in a.set:
-        key, _, val = item.partition("=")
-        model, _, fld = key.partition(".")
-        extra.setdefault(model, {})[fld] = json.loads(val)
+    extra = parse_sets(a.set)
     if a.tsp_curve:
         scene, n, targets, cache = json.loads(a.tsp_curve)
         print(json.dumps(tsp_curve(scene, n, targets, cache)))

@@ -275,6 +275,18 @@ def per_area_budgets(base: dict[str, dict[str, Any]], scene: str, ref: str
     return {**base, "search": search}
 
 
+def parse_sets(items: list[str]) -> dict[str, dict[str, Any]]:
+    """``--set MODEL.FIELD=VALUE`` items (JSON values) as ``{model: {field: value}}``: the
+    parameter overrides of every bench that plans (bench_plan, bench_photo_coverage,
+    bench_group_rounds)."""
+    out: dict[str, dict[str, Any]] = {}
+    for item in items:
+        key, _, val = item.partition("=")
+        model, _, fld = key.partition(".")
+        out.setdefault(model, {})[fld] = json.loads(val)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--single", help=argparse.SUPPRESS)
@@ -296,11 +308,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="run this baseline first on each scene and report ours' photos "
                     "pruned down to its coverage on the planner's samples")
     a = ap.parse_args(argv)
-    base: dict[str, dict[str, Any]] = {}
-    for item in a.set:
-        key, _, val = item.partition("=")
-        model, _, fld = key.partition(".")
-        base.setdefault(model, {})[fld] = json.loads(val)
+    base = parse_sets(a.set)
     if a.single:
         kind, scene, n, update, eq, *out = json.loads(a.single)
         print(json.dumps(run_one(kind, scene, n, update, eq, *out)))

@@ -28,7 +28,6 @@ import math
 import numpy as np
 
 from planner.arrays import BoolArray, FloatArray, IntArray
-from planner.search.boxes import segment_boxes
 from planner.search.jit import kernel_array, njit
 from planner.search.kernels import Keepout, Timeline
 
@@ -93,16 +92,12 @@ class PackedTimelines:
         self.offsets: IntArray = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
         used = [tl for tl in timelines if len(tl.T_s)]
         if used:
-            for tl in used:
-                if tl._boxes is None:
-                    tl._boxes = segment_boxes(tl.coeffs, tl.T_s)
+            boxes = [tl.segment_boxes() for tl in used]
             self.t0_s = kernel_array(np.concatenate([tl.t0_s for tl in used]))
             self.T_s = kernel_array(np.concatenate([tl.T_s for tl in used]))
             self.coeffs = kernel_array(np.concatenate([tl.coeffs for tl in used]))
-            self.box_lo = kernel_array(
-                np.concatenate([tl._boxes[0] for tl in used if tl._boxes is not None]))
-            self.box_hi = kernel_array(
-                np.concatenate([tl._boxes[1] for tl in used if tl._boxes is not None]))
+            self.box_lo = kernel_array(np.concatenate([b[0] for b in boxes]))
+            self.box_hi = kernel_array(np.concatenate([b[1] for b in boxes]))
         else:
             self.t0_s = np.zeros(0)
             self.T_s = np.zeros(0)

@@ -282,6 +282,13 @@ class Timeline:
     _boxes: tuple[FloatArray, FloatArray] | None = field(default=None, init=False, repr=False,
                                                            compare=False)
 
+    def segment_boxes(self) -> tuple[FloatArray, FloatArray]:
+        """(lo (N, 3), hi (N, 3)) metres ENU: each segment's Bernstein box
+        (planner.search.boxes.segment_boxes), computed once per timeline."""
+        if self._boxes is None:
+            self._boxes = segment_boxes(self.coeffs, self.T_s)
+        return self._boxes
+
     def box_between(self, t_lo_s: float, t_hi_s: float) -> tuple[FloatArray, FloatArray] | None:
         """(lo (3,), hi (3,)) metres ENU: a box holding every position the vehicle has at a
         mission time in [max(t_lo, 0), t_hi] (after its end it holds its last point); None when
@@ -289,13 +296,11 @@ class Timeline:
         curve lies in their convex hull), so it is a guaranteed bound, not a sampled one."""
         if len(self.T_s) == 0 or t_hi_s < 0.0:
             return None
-        if self._boxes is None:
-            self._boxes = segment_boxes(self.coeffs, self.T_s)
         n = len(self.t0_s)
         i0 = min(max(int(np.searchsorted(self.t0_s, max(t_lo_s, 0.0), side="right")) - 1, 0),
                  n - 1)
         i1 = min(max(int(np.searchsorted(self.t0_s, t_hi_s, side="right")) - 1, i0), n - 1)
-        lo, hi = self._boxes
+        lo, hi = self.segment_boxes()
         return lo[i0:i1 + 1].min(axis=0), hi[i0:i1 + 1].max(axis=0)
 
     @property

@@ -143,6 +143,41 @@ class FlightTolerances(_Model):
         "which the monitor or the tracking use (they read LOCAL_POSITION_NED, 30 Hz on PX4); "
         "each message is two Python callbacks (position and heading) holding the GIL the "
         "setpoint thread needs: 300 of the ~400 callbacks a second for three vehicles at 50 Hz")
+    # the single-autopilot guard (fleet.safety.single_autopilot): before the first arm
+    single_autopilot_guard: bool = Field(
+        True, description="the preflight refuses to arm when a vehicle's link hears more "
+        "than one autopilot with its system id (DuplicateAutopilot); off: not looked at "
+        "(logged as a warning)")
+    single_autopilot_window_s: float = Field(
+        3.0, gt=0, le=30.0, description="the guard's observation: the link records from the "
+        "fleet's connection on (the health wait and the camera set-up count) and the "
+        "preflight ends no earlier than this after the recording started (two autopilots at "
+        "PX4's rates give hundreds of impossible reports in it; 3 s: 150 ATTITUDE reports "
+        "per autopilot at the simulator's 50 Hz, 30 positions at 10 Hz)")
+    single_autopilot_speed_mps: float = Field(
+        20.0, gt=0, description="two consecutive position reports farther apart than this "
+        "speed times their boot-time difference (plus single_autopilot_noise_m) are not "
+        "one vehicle's: above PX4's MPC_XY_VEL_MAX (12 m/s) and any speed of a vehicle on "
+        "the ground before its first arm")
+    single_autopilot_noise_m: float = Field(
+        1.0, gt=0, description="what one estimate may step between two reports without "
+        "moving (GPS noise: 0.15 m random walk in the simulator, cm on PX4 SIH; home "
+        "altitude varies 0.5 m between runs, not within one)")
+    single_autopilot_min_steps: int = Field(
+        5, ge=1, description="impossible steps (boot time back or a jump) in one stream that "
+        "flag a vehicle, at least: one autopilot's reboot, estimator reset or reordered "
+        "datagram gives one each (all three in one window: 3); two autopilots give tens")
+    single_autopilot_min_fraction: float = Field(
+        0.05, gt=0, le=1, description="... and at least this fraction of the stream's steps "
+        "(a lossy network's reordered datagrams give a few per thousand; two interleaved "
+        "autopilots a quarter to all of them)")
+    single_autopilot_heartbeat_hz: float = Field(
+        1.0, gt=0, description="one autopilot's HEARTBEAT rate (PX4 and the simulator: 1 Hz)")
+    single_autopilot_heartbeat_factor: float = Field(
+        1.5, gt=1, description="more heartbeats than this factor times the rate times the "
+        "recorded span, plus 2 (a late one and the first), flag a vehicle: two autopilots "
+        "send twice the rate (catches a second autopilot whose boot clock is within one "
+        "report period of the first at one place, on a recording longer than ~8 s)")
     connect_timeout_s: float = Field(20.0, gt=0)
     health_timeout_s: float = Field(40.0, gt=0)
     battery_min_pct: float = Field(30.0, ge=0, le=100, description="preflight and in flight")

@@ -45,6 +45,7 @@ if TYPE_CHECKING:
         announced_takeoff_alt_m,
         leave_offboard_on_ground,
     )
+    from fleet.link.report_watch import POSITION_STREAM, REPORTS_KEEP, STAMPED, Report, ReportWatch
     from fleet.link.setpoint_send import SetpointSender
     from fleet.link.telemetry import (
         DISCRETE,
@@ -69,7 +70,10 @@ __all__ = [
     "LISTEN_SCHEMES",
     "MANUAL_MODES",
     "MAV_STATE_CRITICAL",
+    "POSITION_STREAM",
     "PX4_MAIN_MODE_OFFBOARD",
+    "REPORTS_KEEP",
+    "STAMPED",
     "STATUS_TEXT_KEEP",
     "STREAMS",
     "TAKEOFF_ALT_TEXT",
@@ -84,6 +88,8 @@ __all__ = [
     "PackedSetpoint",
     "PoseHistory",
     "ReadThrough",
+    "Report",
+    "ReportWatch",
     "SetpointSender",
     "TelemetrySnapshot",
     "Vehicle",
@@ -116,7 +122,10 @@ _LAZY = {
     "LISTEN_SCHEMES": "fleet.link.config",
     "MANUAL_MODES": "fleet.link.px4_rules",
     "MAV_STATE_CRITICAL": "fleet.link.telemetry",
+    "POSITION_STREAM": "fleet.link.report_watch",
     "PX4_MAIN_MODE_OFFBOARD": "fleet.link.telemetry",
+    "REPORTS_KEEP": "fleet.link.report_watch",
+    "STAMPED": "fleet.link.report_watch",
     "STATUS_TEXT_KEEP": "fleet.link.telemetry",
     "STREAMS": "fleet.link.telemetry",
     "TAKEOFF_ALT_TEXT": "fleet.link.px4_rules",
@@ -131,6 +140,8 @@ _LAZY = {
     "PackedSetpoint": "fleet.link.offboard_direct",
     "PoseHistory": "fleet.link.pose_history",
     "ReadThrough": "fleet.link.telemetry",
+    "Report": "fleet.link.report_watch",
+    "ReportWatch": "fleet.link.report_watch",
     "SetpointSender": "fleet.link.setpoint_send",
     "TelemetrySnapshot": "fleet.link.telemetry",
     "Vehicle": "fleet.link.vehicle",

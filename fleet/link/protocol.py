@@ -98,6 +98,16 @@ class VehicleLink(Protocol):
 
     def make_camera(self) -> CameraLink: ...
 
+    def start_report_watch(self) -> bool:
+        """Record every report the link hears from the vehicle's system id into
+        ``telemetry.report_watch`` (fleet.link.report_watch) from now on (a no-op while on);
+        False when the link cannot."""
+        ...
+
+    def stop_report_watch(self) -> None:
+        """Stop that recording and release what it holds (idempotent)."""
+        ...
+
     # --- telemetry snapshot ----------------------------------------------------------------
     def now_s(self) -> float:
         """The link's clock (the mission's ``TimeSource``), seconds."""

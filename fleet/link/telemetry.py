@@ -30,6 +30,7 @@ from mavsdk.plugins.telemetry import FlightMode, LandedState
 
 from fleet.errors import FleetError
 from fleet.link.pose_history import PoseHistory
+from fleet.link.report_watch import POSITION_STREAM, Report, ReportWatch
 from fleet.params import FlightTolerances
 from fleet.stream.waits import wait_for_condition
 from planner.frames import VehicleFrame
@@ -122,6 +123,7 @@ class VehicleTelemetry:
         self.heartbeat_mode_s = -math.inf
         self.frame: VehicleFrame | None = None
         self.pose_history = PoseHistory()  # LOCAL_POSITION_NED samples (pos_vel_enu_at)
+        self.report_watch = ReportWatch()  # raw reports for the single-autopilot guard
 
     def now_s(self) -> float:
         """The link's clock (``time_fn``), seconds."""
@@ -144,7 +146,22 @@ class VehicleTelemetry:
                 self.system_status = int(fields["system_status"])
                 self.heartbeat_main_mode = (int(fields["custom_mode"]) >> 16) & 0xFF
                 self.heartbeat_mode_s = self.last_heartbeat_s
+            self.report_watch.add_heartbeat(self.last_heartbeat_s)
             self.arrived()
+
+    def on_stamped(self, msg: Any, _ud: Any) -> None:
+        """A MAVLink-direct message of ``fleet.link.report_watch.STAMPED`` (MAVSDK's thread):
+        its boot time (and position) into ``report_watch`` while that is on."""
+        watch = self.report_watch
+        if not watch.active or msg.system_id != self.system_id or msg.component_id != 1:
+            return
+        with contextlib.suppress(AttributeError, KeyError, TypeError, ValueError):
+            f = json.loads(msg.fields_json)
+            lla = None
+            if msg.message_name == POSITION_STREAM:
+                lla = (int(f["lat"]) * 1e-7, int(f["lon"]) * 1e-7, int(f["alt"]) * 1e-3)
+            watch.add_report(msg.message_name,
+                             Report(self._now(), int(f["time_boot_ms"]) * 1e-3, lla))
 
     def mode_heard_since(self, main_mode: int, t_s: float) -> bool:
         """True when the last heartbeat arrived at or after ``t_s`` (this link's clock) and

@@ -65,6 +65,7 @@ from fleet.link.mavsdk_runtime import (
     route_mavsdk_logs,
 )
 from fleet.link.protocol import CameraLink
+from fleet.link.report_watch import STAMPED
 from fleet.link.setpoint_send import SetpointSender
 from fleet.link.telemetry import (
     PX4_MAIN_MODE_OFFBOARD,
@@ -126,6 +127,7 @@ class Vehicle(TelemetrySnapshot):
         self.action: Action | None = None
         self.param: Param | None = None
         self._direct: MavlinkDirect | None = None
+        self._watch_subs: list[Any] = []  # MAVLink-direct handles of the report watch
 
     # --- connection ----------------------------------------------------------------------
     async def connect(self, timeout_s: float | None = None) -> None:
@@ -192,6 +194,39 @@ class Vehicle(TelemetrySnapshot):
             handle = sub(self.telemetry.make_callback(name))
             self._subs.append((tel, unsub, handle))
 
+    def start_report_watch(self) -> bool:
+        """Record what the link hears from the vehicle's system id (``telemetry.report_watch``:
+        the stamped streams over MAVLink-direct, and the heartbeats) from now on, for the
+        single-autopilot guard (fleet.safety.single_autopilot). A no-op while on; False when
+        this link cannot (not connected, no MAVLink-direct)."""
+        watch = self.telemetry.report_watch
+        if watch.active:
+            return True
+        direct = self._direct
+        if direct is None:
+            return False
+        watch.start(self._now())
+        try:
+            for name in STAMPED:
+                self._watch_subs.append(direct.subscribe_message(name,
+                                                                 self.telemetry.on_stamped))
+        except Exception as err:  # pragma: no cover - depends on the library build
+            log.warning("%s: no report watch (%s)", self.id, err)
+            self.stop_report_watch()
+            return False
+        return True
+
+    def stop_report_watch(self) -> None:
+        """Stop recording and release the watch's subscriptions (each is a Python callback per
+        message holding the GIL: ATTITUDE comes at 100 Hz from PX4). Idempotent."""
+        self.telemetry.report_watch.stop()
+        subs, self._watch_subs = self._watch_subs, []
+        direct = self._direct
+        for handle in subs:
+            if direct is not None:
+                with contextlib.suppress(Exception):
+                    direct.unsubscribe_message(handle)
+
     def make_camera(self) -> CameraLink:
         """The vehicle's MAVSDK camera and gimbal (``setup()`` discovers them)."""
         return CameraControl(self)
@@ -204,6 +239,7 @@ class Vehicle(TelemetrySnapshot):
 
     async def close(self) -> None:
         """Release every subscription and the MAVSDK instance (idempotent)."""
+        self.stop_report_watch()
         subs, self._subs = self._subs, []
         for _plugin, unsub, handle in subs:
             with contextlib.suppress(Exception):

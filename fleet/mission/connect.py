@@ -9,6 +9,7 @@ import logging
 from fleet.errors import ConnectionFailed, FleetError
 from fleet.mission.core import MissionCore
 from fleet.mission.state import FleetPhase
+from fleet.safety.single_autopilot import start_watches
 from fleet.stream.setpoints import SetpointGenerator
 
 
@@ -31,6 +32,7 @@ async def _connect_fleet(m: MissionCore) -> None:
                                + "; ".join(str(r) for _, r in errs))
     for v in vs:
         v.add_listener(m.on_telemetry_change)
+    start_watches(m.vehicles, m.tol)  # the single-autopilot guard's recording (the preflight)
     try:
         await asyncio.gather(*(v.wait_healthy() for v in vs))
         await asyncio.gather(*(v.read_origin(m.plan.origin) for v in vs))

@@ -30,9 +30,21 @@ if TYPE_CHECKING:
         check_vehicle,
         home_offset_m,
     )
+    from fleet.safety.single_autopilot import (
+        HEARTBEAT_SLACK,
+        evidence_of,
+        impossible_steps,
+        raise_if_duplicates,
+        reference_impossible_steps,
+        start_watches,
+        stop_watches,
+        wait_window,
+        window_left_s,
+    )
 
 __all__ = [
     "FAILSAFE_PARAMS",
+    "HEARTBEAT_SLACK",
     "HOLD_JOIN_S",
     "OFFBOARD_LOSS_HOLD",
     "OFFBOARD_LOSS_T_TOLERANCE_S",
@@ -47,16 +59,25 @@ __all__ = [
     "VehicleSample",
     "battery_reasons",
     "check_vehicle",
+    "evidence_of",
     "gate_in_worker",
     "gate_plan",
     "gate_request",
     "home_offset_m",
+    "impossible_steps",
     "pairwise_separation",
+    "raise_if_duplicates",
+    "reference_impossible_steps",
     "reference_pairwise_separation",
+    "start_watches",
+    "stop_watches",
+    "wait_window",
+    "window_left_s",
 ]
 
 _LAZY = {
     "FAILSAFE_PARAMS": "fleet.safety.preflight",
+    "HEARTBEAT_SLACK": "fleet.safety.single_autopilot",
     "HOLD_JOIN_S": "fleet.safety.deadman",
     "OFFBOARD_LOSS_HOLD": "fleet.safety.preflight",
     "OFFBOARD_LOSS_T_TOLERANCE_S": "fleet.safety.preflight",
@@ -71,12 +92,20 @@ _LAZY = {
     "VehicleSample": "fleet.safety.monitor",
     "battery_reasons": "fleet.safety.preflight",
     "check_vehicle": "fleet.safety.preflight",
+    "evidence_of": "fleet.safety.single_autopilot",
     "gate_in_worker": "fleet.safety.plan_gate",
     "gate_plan": "fleet.safety.plan_gate",
     "gate_request": "fleet.safety.plan_gate",
     "home_offset_m": "fleet.safety.preflight",
+    "impossible_steps": "fleet.safety.single_autopilot",
     "pairwise_separation": "fleet.safety.monitor",
+    "raise_if_duplicates": "fleet.safety.single_autopilot",
+    "reference_impossible_steps": "fleet.safety.single_autopilot",
     "reference_pairwise_separation": "fleet.safety.monitor",
+    "start_watches": "fleet.safety.single_autopilot",
+    "stop_watches": "fleet.safety.single_autopilot",
+    "wait_window": "fleet.safety.single_autopilot",
+    "window_left_s": "fleet.safety.single_autopilot",
 }
 
 

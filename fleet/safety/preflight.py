@@ -26,6 +26,10 @@ Checks per vehicle:
   clears a Hold failsafe only on a mode change; the Position fallback 0 returns to OFFBOARD by
   itself, see the recorded exchange section 6), so the mission stays paused until an operator
   resumes it.
+
+Before all of it, and again at its end: the single-autopilot guard (fleet.safety.single_autopilot):
+a vehicle whose link hears more than one autopilot with its system id fails the preflight with
+``DuplicateAutopilot`` and nothing is armed.
 """
 
 from __future__ import annotations
@@ -43,6 +47,13 @@ from fleet.errors import FleetError, PreflightFailed
 from fleet.link.protocol import VehicleLink
 from fleet.link.px4_rules import leave_offboard_on_ground
 from fleet.params import FlightTolerances
+from fleet.safety.single_autopilot import (
+    raise_if_duplicates,
+    start_watches,
+    stop_watches,
+    wait_window,
+    window_left_s,
+)
 from planner.frames import geodetic_to_enu
 from planner.params import GeoOrigin
 
@@ -214,11 +225,22 @@ async def _offboard_loss_timeout(v: VehicleLink, tol: FlightTolerances) -> list[
 
 async def preflight(vehicles: dict[str, VehicleLink], launch_enu: dict[str, np.ndarray],
                     plan_origin: GeoOrigin, tol: FlightTolerances) -> None:
-    """Run every check on every vehicle at once; raise ``PreflightFailed`` with all reasons."""
+    """Run every check on every vehicle at once; raise ``PreflightFailed`` with all reasons,
+    ``DuplicateAutopilot`` (a ``PreflightFailed``) first when a vehicle's link hears more than
+    one autopilot (the single-autopilot guard: looked at before the first command when its
+    window has passed, and at the end, which is no earlier than the window)."""
     ids = list(vehicles)
-    results = await asyncio.gather(*(check_vehicle(vehicles[i], launch_enu[i], plan_origin, tol)
-                                     for i in ids))
-    failures = {i: r for i, r in zip(ids, results, strict=True) if r}
+    start_watches(vehicles, tol)
+    try:
+        if window_left_s(vehicles, tol) <= 0:
+            raise_if_duplicates(vehicles, tol)  # before any command reaches the other one
+        *results, _ = await asyncio.gather(
+            *(check_vehicle(vehicles[i], launch_enu[i], plan_origin, tol) for i in ids),
+            wait_window(vehicles, tol))
+        failures = {i: r for i, r in zip(ids, results, strict=True) if r}
+        raise_if_duplicates(vehicles, tol, failures)
+    finally:
+        stop_watches(vehicles)
     if failures:
         raise PreflightFailed(failures)
     log.info("preflight passed for %s", ", ".join(ids))

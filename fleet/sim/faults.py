@@ -6,7 +6,12 @@ Kinds (AT_S = seconds of simulated time since the fleet started):
 - ``low_battery:AT:PCT``         remaining charge set to PCT %;
 - ``slow:AT:FACTOR``             velocity limits capped at FACTOR (0 < FACTOR <= 1);
 - ``drift:AT:VN,VE,VD``          unseen velocity bias in m/s (NED);
-- ``operator_mode:AT:MODE``      an RC operator switches to MODE (hold, posctl, land, rtl, ...).
+- ``operator_mode:AT:MODE``      an RC operator switches to MODE (hold, posctl, land, rtl, ...);
+- ``duplicate:AT[:EAST_M,NORTH_M]`` a second autopilot with the vehicle's system id boots and
+  sends to the vehicle's ground port from a home EAST_M, NORTH_M metres away (default
+  ``DUPLICATE_OFFSET_M``): a duplicated MAV_SYS_ID. Its clock starts at AT (AT = 0: booted with
+  the fleet, the two boot clocks alike); it answers commands as any autopilot does. Only the
+  UDP fleet (``fleet.sim.fleet.SimFleet``) has it: there is no second sender in process.
 VEHICLE is a vehicle id (``uav2``) or a system id (``2``).
 """
 
@@ -21,7 +26,11 @@ from fleet.sim.px4 import Px4Mode
 if TYPE_CHECKING:
     from fleet.sim.vehicle_core import VehicleCore
 
-FAULT_KINDS = ("link_drop", "gps_loss", "low_battery", "slow", "drift", "operator_mode")
+FAULT_KINDS = ("link_drop", "gps_loss", "low_battery", "slow", "drift", "operator_mode",
+               "duplicate")
+#: the kinds a fleet applies itself (a new sender), not ``FaultSpec.apply`` on one vehicle
+FLEET_KINDS = frozenset({"duplicate"})
+DUPLICATE_OFFSET_M = (25.0, 0.0)  # east, north: another place than any launch point's
 
 
 class FaultSpecError(FleetError):
@@ -42,7 +51,17 @@ class FaultSpec:
     def matches(self, vehicle_id: str, system_id: int) -> bool:
         return self.vehicle in (vehicle_id, str(system_id))
 
+    def offset_en_m(self) -> tuple[float, float]:
+        """A ``duplicate``'s home offset (east, north) in metres from the vehicle's."""
+        if not self.arg:
+            return DUPLICATE_OFFSET_M
+        east, north = (float(x) for x in self.arg.split(","))
+        return east, north
+
     def apply(self, vehicle: VehicleCore) -> None:
+        if self.kind in FLEET_KINDS:
+            raise FleetError(f"fault {self.kind} is the fleet's to apply (a second sender), "
+                             "not a vehicle's")
         a = self.arg
         if self.kind == "link_drop":
             vehicle.link_drop(float(a))
@@ -103,3 +122,8 @@ def _check_arg(kind: str, arg: str) -> None:
         [float(v) for v in vals]
     elif kind == "operator_mode":
         Px4Mode.parse(arg)
+    elif kind == "duplicate" and arg:
+        vals = arg.split(",")
+        if len(vals) != 2:
+            raise ValueError("duplicate takes EAST_M,NORTH_M in metres")
+        [float(v) for v in vals]

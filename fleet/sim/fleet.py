@@ -18,6 +18,7 @@ sleep in a loop to look again.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import select
 import threading
@@ -28,7 +29,7 @@ import numpy as np
 
 from fleet.errors import FleetError
 from fleet.params import SimParams
-from fleet.sim.faults import FaultSpec
+from fleet.sim.faults import FLEET_KINDS, FaultSpec
 from fleet.sim.vehicle import SimVehicle
 from fleet.sim.vehicle_core import SimVehicleSpec
 from planner.frames import enu_to_geodetic
@@ -91,6 +92,8 @@ class SimFleet:
         self._passed = threading.Condition()  # notified after every vehicle thread's pass
         self._passes = 0
         self._thread_errors: list[BaseException] = []
+        self.twins: list[SimVehicle] = []  # the "duplicate" faults' second autopilots
+        self._twin_lock = threading.Lock()
         known = {s.id for s in specs} | {str(s.system_id) for s in specs}
         for f in self._faults:
             if f.vehicle not in known:
@@ -102,6 +105,7 @@ class SimFleet:
             raise FleetError("simulated fleet already started")
         self._stop.clear()
         self.vehicles = []  # (kept after stop() for post-mortem true_state())
+        self.twins = []
         try:
             for i, spec in enumerate(self.specs):
                 seed = int(np.random.SeedSequence([self.seed, spec.system_id]).generate_state(1)[0])
@@ -123,11 +127,12 @@ class SimFleet:
         return self
 
     def stop(self) -> None:
-        self._stop.set()
-        for th in self._threads:
+        with self._twin_lock:  # no twin spawns after this (fleet.sim.fleet._spawn_twin)
+            self._stop.set()
+            threads, self._threads = self._threads, []
+        for th in threads:
             th.join(timeout=5.0)
-        self._threads.clear()
-        for v in self.vehicles:
+        for v in [*self.vehicles, *self.twins]:
             v.close()
         log.info("simulated fleet stopped")
 
@@ -175,6 +180,30 @@ class SimFleet:
             self._passes += 1
             self._passed.notify_all()
 
+    def _spawn_twin(self, v: SimVehicle, f: FaultSpec) -> None:
+        """The ``duplicate`` fault: a second autopilot with ``v``'s system id, booting now at
+        a home ``f.offset_en_m()`` from ``v``'s, sending to ``v``'s ground port, on its own
+        thread (fleet.sim.faults)."""
+        east_m, north_m = f.offset_en_m()
+        home = enu_to_geodetic(np.array([east_m, north_m, 0.0]), v.spec.home)
+        spec = dataclasses.replace(
+            v.spec, home=GeoOrigin(lat=float(home[0]), lon=float(home[1]), alt=float(home[2])),
+            target_port=v.port, has_camera=False)
+        seed = int(np.random.SeedSequence([self.seed, v.system_id, len(self.twins) + 1])
+                   .generate_state(1)[0])
+        twin = SimVehicle(spec, 0, self.base_port, seed, self.params)
+        th = threading.Thread(target=self._run, args=(twin, []), name=f"sim-{v.id}-twin",
+                              daemon=True)
+        with self._twin_lock:
+            if self._stop.is_set():
+                twin.close()
+                return
+            self.twins.append(twin)
+            self._threads.append(th)
+        th.start()
+        log.warning("%s: a second autopilot with system id %d sends to 127.0.0.1:%d from %.0f m "
+                    "east, %.0f m north of its home", v.id, v.system_id, v.port, east_m, north_m)
+
     # ------------------------------------------------------------------ the loop
     def _run(self, v: SimVehicle, faults: list[FaultSpec]) -> None:
         dt = 1.0 / self.params.physics_rate_hz
@@ -198,7 +227,10 @@ class SimFleet:
                 while pending and v.t >= pending[0].at_s:
                     f = pending.pop(0)
                     log.warning("%s: fault %s %s at t=%.1f s", v.id, f.kind, f.arg, v.t)
-                    f.apply(v)
+                    if f.kind in FLEET_KINDS:
+                        self._spawn_twin(v, f)
+                    else:
+                        f.apply(v)
                 v.service()
                 self._pass_done()
                 wake = t0 + (steps + 1) * dt / self.speed

@@ -197,6 +197,20 @@ class InProcessLink(TelemetrySnapshot):
         self.telemetry.frame = VehicleFrame(plan_origin, self.origin)
         return self.origin
 
+    def start_report_watch(self) -> bool:
+        """The simulated vehicle's GLOBAL_POSITION_INT reports (boot time, position) and
+        heartbeats into ``telemetry.report_watch``, as the MAVSDK link records them (one
+        autopilot per link here: what the guard reads is always one autopilot's)."""
+        watch = self.telemetry.report_watch
+        if self._feed is None:
+            return False
+        if not watch.active:
+            watch.start(self.now_s())
+        return True
+
+    def stop_report_watch(self) -> None:
+        self.telemetry.report_watch.stop()
+
     def make_camera(self) -> CameraLink:
         return InProcessCamera(self)
 

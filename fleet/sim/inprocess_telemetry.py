@@ -24,6 +24,7 @@ from mavsdk.plugins.telemetry import (
 )
 from mavsdk.plugins.telemetry import Position as GeoPosition
 
+from fleet.link.report_watch import POSITION_STREAM, Report
 from fleet.link.telemetry import VehicleTelemetry
 from fleet.sim.inprocess_vehicle import InProcessVehicle
 from fleet.sim.px4 import Px4Mode
@@ -104,8 +105,10 @@ class TelemetryFeed:
         cb = self._cb
         st = ap.body.state
         pos = ap.pos_est_ned()
+        watch = link.report_watch
         if "HEARTBEAT" in due:
             link.last_heartbeat_s = link.heartbeat_mode_s = now_s
+            watch.add_heartbeat(now_s)
             link.system_status = ap.system_status()
             link.heartbeat_main_mode = ap.mode.value[0]
             cb["flight_mode"](MAVSDK_MODE[ap.mode], None)
@@ -113,6 +116,10 @@ class TelemetryFeed:
         if "GLOBAL_POSITION_INT" in due and ap.gps_ok and ap.booted:
             cb["position"](LazyGeoPosition(v.geo, pos, float(v.home_lla[2])), None)
             cb["heading"](Heading(math.degrees(st.yaw_rad) % 360.0), None)
+            if watch.active:
+                g = v.geo.lla(pos)
+                watch.add_report(POSITION_STREAM, Report(
+                    now_s, ap.t, (float(g[0]), float(g[1]), float(g[2]))))
         if "LOCAL_POSITION_NED" in due and ap.gps_ok and ap.booted:
             vel = st.vel_ned
             cb["position_velocity_ned"](PositionVelocityNed(

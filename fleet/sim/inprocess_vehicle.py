@@ -29,7 +29,7 @@ import numpy as np
 
 from fleet.errors import FleetError
 from fleet.params import SimParams
-from fleet.sim.faults import FaultSpec
+from fleet.sim.faults import FLEET_KINDS, FaultSpec
 from fleet.sim.vehicle_core import SimVehicleSpec, VehicleCore
 from fleet.stream.time_source import TimeSource
 
@@ -114,6 +114,9 @@ class InProcessFleet:
         for f in self._faults:
             if f.vehicle not in known:
                 raise FleetError(f"fault {f.kind} names unknown vehicle {f.vehicle!r}")
+            if f.kind in FLEET_KINDS:
+                raise FleetError(f"fault {f.kind} needs a second MAVLink sender: the UDP "
+                                 "fleet (fleet.sim.fleet.SimFleet) has it, not the in-process one")
         self.served: list[Serviced] = []
         self.steps = 0
         self.started = False

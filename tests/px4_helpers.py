@@ -33,19 +33,37 @@ INSTANCE_BASE_ENV = "RECONFLEET_PX4_INSTANCE_BASE"
 API_PORT_BASE_ENV = "RECONFLEET_PX4_API_PORT_BASE"
 
 
+#: how far apart the PX4 instance numbers and API ports of two pytest-xdist workers are: each
+#: worker's px4 modules take their ranges shifted by ``worker index * stride`` (worker gw0 keeps
+#: the defaults), so ``pytest -m px4 -n 2`` without ``--dist loadgroup`` (a module's tests on two
+#: workers, each booting its own rig) never puts two rigs on one instance's lock files and
+#: ports. A module uses up to 6 instances and its API ports base..base+45 (PX4 listens on
+#: base+40+i); 200 ports keep clear of every PX4 instance's fixed ports (px4_sitl_fixed_ports)
+WORKER_INSTANCE_STRIDE = 40
+WORKER_PORT_STRIDE = 200
+
+
+def xdist_worker_index() -> int:
+    """This pytest-xdist worker's number (``PYTEST_XDIST_WORKER`` "gw3" -> 3); 0 outside xdist."""
+    w = os.environ.get("PYTEST_XDIST_WORKER", "")
+    return int(w[2:]) if w.startswith("gw") and w[2:].isdigit() else 0
+
+
 def px4_instance_base(default: int, offset: int = 0) -> int:
     """The first PX4 instance number of a test module: ``$RECONFLEET_PX4_INSTANCE_BASE`` +
     ``offset`` when that is set (modules that may run at the same time take disjoint offsets),
-    else ``default``."""
+    else ``default``; shifted by ``WORKER_INSTANCE_STRIDE`` per xdist worker."""
     env = os.environ.get(INSTANCE_BASE_ENV)
-    return int(env) + offset if env else default
+    base = int(env) + offset if env else default
+    return base + WORKER_INSTANCE_STRIDE * xdist_worker_index()
 
 
 def px4_api_port_base(default: int, offset: int = 0) -> int:
     """The first API (MAVLink) UDP port of a test module: ``$RECONFLEET_PX4_API_PORT_BASE`` +
-    ``offset`` when set, else ``default``."""
+    ``offset`` when set, else ``default``; shifted by ``WORKER_PORT_STRIDE`` per xdist worker."""
     env = os.environ.get(API_PORT_BASE_ENV)
-    return int(env) + offset if env else default
+    base = int(env) + offset if env else default
+    return base + WORKER_PORT_STRIDE * xdist_worker_index()
 
 
 def px4_sitl_fixed_ports(k: int) -> set[int]:

@@ -8,7 +8,8 @@ import dataclasses
 import itertools
 import os
 import socket
-from collections.abc import AsyncGenerator, Awaitable, Callable
+from collections.abc import AsyncGenerator, Awaitable, Callable, Sequence
+from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
@@ -74,7 +75,8 @@ _offset = (os.getpid() % 400) * 20  # parallel workers start apart
 def free_base_port(n: int = 3) -> int:
     """A base port with n free consecutive UDP ports on 127.0.0.1, in ``SIM_PORT_RANGE``
     (base + n within it); successive calls walk the range from this process's offset, wrapping
-    around. Checked on 127.0.0.1 and on the wildcard address (as PX4 binds)."""
+    around. Free: no socket bound to the port on any address (``_ports_free``: /proc/net/udp,
+as PX4 binds on the wildcard address)."""
     lo, hi = SIM_PORT_RANGE
     span = hi - lo - n
     if span <= 0:
@@ -86,7 +88,40 @@ def free_base_port(n: int = 3) -> int:
     raise RuntimeError("no free UDP ports")
 
 
-def _ports_free(base: int, n: int) -> bool:
+#: the kernel's tables of bound UDP sockets (IPv4, IPv6): local_address "HEXIP:HEXPORT"
+PROC_NET_UDP = (Path("/proc/net/udp"), Path("/proc/net/udp6"))
+
+
+def udp_ports_bound(tables: Sequence[Path] = PROC_NET_UDP) -> set[int] | None:
+    """Every UDP port a socket of this network namespace is bound to, on any address
+    (127.0.0.1, 0.0.0.0 as PX4 binds, ::), read from ``tables``; None when none of them can
+    be read (no /proc: the caller probes by binding instead)."""
+    ports: set[int] = set()
+    read = False
+    for table in tables:
+        try:
+            lines = table.read_text().splitlines()[1:]
+        except OSError:
+            continue
+        read = True
+        for line in lines:
+            fields = line.split()
+            if len(fields) > 1 and ":" in fields[1]:
+                ports.add(int(fields[1].rsplit(":", 1)[1], 16))
+    return ports if read else None
+
+
+def _ports_free(base: int, n: int, tables: Sequence[Path] = PROC_NET_UDP) -> bool:
+    """No socket is bound to any of base..base+n-1 (read from /proc/net/udp and udp6, which
+    bind nothing; where /proc is absent, by binding each port on 127.0.0.1 and on the wildcard
+    address for a moment)."""
+    bound = udp_ports_bound(tables)
+    if bound is not None:
+        return not any(base + i in bound for i in range(n))
+    return _ports_bindable(base, n)
+
+
+def _ports_bindable(base: int, n: int) -> bool:
     socks = []
     try:
         for i in range(n):

@@ -7,6 +7,7 @@ ports (instances 20-22, API link to 14760-14762, or from $RECONFLEET_PX4_INSTANC
 $RECONFLEET_PX4_API_PORT_BASE; uav3 through a UDP relay on 14765 that a test
 can stop forwarding), never on a developer's fleet at 14540+. Scenarios run in this order, each
 leaving the vehicles landed and disarmed near their launch points for the next:
+a second PX4 with uav1's system id on uav1's link (the preflight refuses, nothing arms);
 nominal mission with every (virtual) capture; a second mission on the same PX4 (PX4 is left in
 OFFBOARD on the ground after an offboard landing) with pause / resume and abort -> planned
 return -> land; link loss on one vehicle and an operator's mode switch, then land; last, the
@@ -28,12 +29,16 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import yaml
 
+from fleet.errors import DuplicateAutopilot
 from fleet.link import FleetConfig, Vehicle
 from fleet.mission import FleetMission
+from planner.frames import enu_to_geodetic
 from planner.io import Plan
+from planner.params import GeoOrigin
 
 sys.path.insert(0, str(Path(__file__).parent))
 from daemon_helpers import daemon_config, free_tcp_port
@@ -162,6 +167,57 @@ def _kinds(m: FleetMission) -> list[str]:
 async def _wait_disarmed(m: FleetMission, timeout_s: float = 60.0) -> bool:
     return await wait_for(m, lambda: all(not v.armed and not v.in_air
                                          for v in m.vehicles.values()), timeout_s)
+
+
+#: a second PX4 with uav1's system id (the single-autopilot guard's test): its instance (after
+#: the rig's three and test_sim_fidelity_px4's one) and API port (PX4 listens on it + 40)
+SECOND_INSTANCE = INSTANCE_BASE + 4
+SECOND_API_PORT = API_PORT_BASE + 10
+SECOND_OFFSET_EAST_M = 25.0
+
+
+def _home_east_of(homes: str, east_m: float) -> str:
+    """sih_start.sh's HOMES entry ``east_m`` metres east of the first of ``homes``."""
+    lat, lon, alt = (float(x) for x in homes.split(";")[0].split(","))
+    g = enu_to_geodetic(np.array([east_m, 0.0, 0.0]), GeoOrigin(lat=lat, lon=lon, alt=alt))
+    return f"{g[0]:.9f},{g[1]:.9f},{g[2]:.3f}"
+
+
+def test_px4_a_second_px4_with_uav1s_system_id_fails_the_preflight(rig: Rig,
+                                                                   tmp_path: Path) -> None:
+    """A second PX4 SIH with system id 1 (uav1's), 25 m east of uav1, sends its API link to
+    uav1's ground port through a relay (a duplicated MAV_SYS_ID): the preflight fails with
+    DuplicateAutopilot naming uav1 and no other, and neither PX4 is armed. First of the
+    module: the nominal mission after it is the guard's false-alarm check on three PX4."""
+    build = px4_build_dir()
+    assert build is not None
+    second = Px4Fleet(build, tmp_path / "second", 1, SECOND_INSTANCE, SECOND_API_PORT,
+                      _home_east_of(homes_for(rig.plan), SECOND_OFFSET_EAST_M))
+    relay = UdpRelay(SECOND_API_PORT, API_PORT_BASE).start()
+    m = FleetMission(rig.plan, rig.fleet, _tol(), safety())
+
+    async def main() -> DuplicateAutopilot:
+        try:
+            await m.connect()
+            with pytest.raises(DuplicateAutopilot) as exc:
+                await m.preflight()
+            return exc.value
+        finally:
+            await m.close()
+
+    try:
+        second.start()
+        err = asyncio.run(main())
+    finally:
+        second.stop()
+        relay.stop()
+    assert err.vehicle_ids == ["uav1"], err
+    ev = err.evidence["uav1"]
+    print(f"duplicate PX4: {ev.describe()}")  # the figures (pytest -s)
+    assert ev.system_id == 1 and ev.impossible_steps >= _tol().single_autopilot_min_steps
+    assert "armed" not in _kinds(m) and m.phase == "failed"
+    assert "Armed by external command" not in rig.px4.log(0) + second.log(0)
+    assert second.alive_pids() == []
 
 
 def test_px4_nominal_mission_all_virtual_captures(rig: Rig) -> None:

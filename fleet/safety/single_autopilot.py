@@ -102,7 +102,7 @@ def reference_impossible_steps(boot_s: list[float], pos_m: list[tuple[float, flo
     return back, jumps, worst
 
 
-def _positions_m(reports: list[Report]) -> np.ndarray | None:
+def report_positions_m(reports: list[Report]) -> np.ndarray | None:
     """(n, 3) ENU metres about the first report's position (None: a report without one)."""
     lla = [r.lla for r in reports]
     if not lla or any(p is None for p in lla):
@@ -119,7 +119,7 @@ def evidence_of(watch: ReportWatch, system_id: int, now_s: float,
     streams = []
     for stream in STAMPED:
         reports = watch.reports(stream)
-        pos = _positions_m(reports) if stream == POSITION_STREAM else None
+        pos = report_positions_m(reports) if stream == POSITION_STREAM else None
         back, jumps, worst = impossible_steps(np.array([r.boot_s for r in reports]), pos, tol)
         steps = max(0, len(reports) - 1)
         if back + jumps >= max(tol.single_autopilot_min_steps,
@@ -170,6 +170,8 @@ async def wait_window(vehicles: Mapping[str, VehicleLink], tol: FlightTolerances
     """Until the observation window has passed on every watched link (the link's clock)."""
     left_s = window_left_s(vehicles, tol)
     if left_s > 0:
+        log.info("single-autopilot guard: recording %.1f s more (window %.1f s)", left_s,
+                 tol.single_autopilot_window_s)
         await asyncio.sleep(left_s)
 
 

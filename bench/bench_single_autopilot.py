@@ -135,6 +135,8 @@ def run_px4(runs: int, instance_base: int, port_base: int) -> list[dict[str, Any
             relay = UdpRelay(port_base + 10, port_base).start()
             try:
                 second.start()
+                if not relay.heard.wait(60.0):  # talking before the fleet connects
+                    raise SystemExit("the second PX4 sent nothing")
                 rows.append({"case": "px4: a second PX4 (sysid 1, 25 m east) on uav1's port",
                              **asyncio.run(_preflight(plan, px4.fleet(), tol))})
             finally:
@@ -155,11 +157,12 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--px4", action="store_true", help="also on PX4 SIH (PX4_BUILD_DIR)")
+    ap.add_argument("--skip-sim", action="store_true", help="PX4 SIH only")
     ap.add_argument("--px4-instance-base", type=int, default=30)
     ap.add_argument("--px4-port-base", type=int, default=14860)
     args = ap.parse_args()
     logging.basicConfig(level=logging.ERROR)
-    rows = run_sim(args.runs)
+    rows = [] if args.skip_sim else run_sim(args.runs)
     if args.px4:
         rows += run_px4(args.runs, args.px4_instance_base, args.px4_port_base)
     for row in rows:

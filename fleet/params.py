@@ -149,11 +149,13 @@ class FlightTolerances(_Model):
         "than one autopilot with its system id (DuplicateAutopilot); off: not looked at "
         "(logged as a warning)")
     single_autopilot_window_s: float = Field(
-        3.0, gt=0, le=30.0, description="the guard's observation: the link records from the "
+        2.0, gt=0, le=30.0, description="the guard's observation: the link records from the "
         "fleet's connection on (the health wait and the camera set-up count) and the "
-        "preflight ends no earlier than this after the recording started (two autopilots at "
-        "PX4's rates give hundreds of impossible reports in it; 3 s: 150 ATTITUDE reports "
-        "per autopilot at the simulator's 50 Hz, 30 positions at 10 Hz)")
+        "preflight ends no earlier than this after the recording started. In 2 s: 200 "
+        "ATTITUDE reports per PX4 (100 at the simulator's 50 Hz), 20 positions at 10 Hz; "
+        "measured, two autopilots gave 36-253 impossible steps where the threshold was 5-25, "
+        "one gave none (bench/bench_single_autopilot.py). The connection of already healthy "
+        "PX4 SIH vehicles took 1.1-1.9 s: the guard adds at most the rest to the preflight")
     single_autopilot_speed_mps: float = Field(
         20.0, gt=0, description="two consecutive position reports farther apart than this "
         "speed times their boot-time difference (plus single_autopilot_noise_m) are not "

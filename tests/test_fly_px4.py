@@ -74,6 +74,7 @@ class UdpRelay:
         for s in (self.a, self.b):
             s.settimeout(0.2)
         self.px4: tuple[str, int] | None = None
+        self.heard = threading.Event()  # PX4's first datagram arrived
         self.blocked = False
         self._stop = threading.Event()
         self._threads = [threading.Thread(target=self._pump, args=(True,), daemon=True),
@@ -88,6 +89,7 @@ class UdpRelay:
                 continue
             if up:
                 self.px4 = addr
+                self.heard.set()
             if self.blocked:
                 continue
             try:
@@ -206,7 +208,8 @@ def test_px4_a_second_px4_with_uav1s_system_id_fails_the_preflight(rig: Rig,
             await m.close()
 
     try:
-        second.start()
+        second.start()  # talking before the fleet connects: the guard sees what was on the link
+        assert relay.heard.wait(STEP_GUARD_S), "the second PX4 sent nothing"
         err = asyncio.run(main())
     finally:
         second.stop()

@@ -19,7 +19,8 @@ import pytest
 
 from fleet.errors import DuplicateAutopilot, PreflightFailed
 from fleet.mission import FleetMission
-from fleet.sim import InProcessFleet, SimFleet, parse_fault, sim_specs_for
+from fleet.sim import FaultSpecError, InProcessFleet, SimFleet, parse_fault, sim_specs_for
+from fleet.sim.faults import DUPLICATE_OFFSET_M
 from fleet.stream import MonotonicTime
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -134,3 +135,11 @@ def test_the_in_process_fleet_has_no_second_sender() -> None:
     specs = sim_specs_for(launch_points(plan), plan.origin)
     with pytest.raises(Exception, match="second MAVLink sender"):
         InProcessFleet(specs, MonotonicTime(), faults=[parse_fault("uav1:duplicate:0")])
+
+
+def test_the_duplicate_fault_spec() -> None:
+    assert parse_fault("uav1:duplicate:0").offset_en_m() == DUPLICATE_OFFSET_M
+    assert parse_fault("2:duplicate:1.5:3,-4").offset_en_m() == (3.0, -4.0)
+    for bad in ("uav1:duplicate:0:3", "uav1:duplicate:0:a,b"):
+        with pytest.raises(FaultSpecError):
+            parse_fault(bad)

@@ -23,6 +23,9 @@ Fault injection: --fault VEHICLE:KIND:AT_S[:ARG] (repeatable), AT_S = seconds af
   uav1:slow:10:0.5            velocity limits halved
   uav2:drift:20:0,1.5,0       target slides east at 1.5 m/s (the vehicle wanders off)
   uav3:operator_mode:45:hold  an RC operator switches to Hold (also posctl, land, rtl)
+  uav1:duplicate:0[:25,0]     a second autopilot with uav1's system id boots and sends to
+                              uav1's port from 25 m east, 0 m north (a duplicated MAV_SYS_ID:
+                              the preflight's single-autopilot guard refuses to arm)
 """
 
 from __future__ import annotations

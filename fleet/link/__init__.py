@@ -4,7 +4,8 @@ Modules: protocol (``VehicleLink``, ``CameraLink``: what a mission needs from on
 vehicle (the MAVSDK implementation; ``mavsdk_link`` its factory), discovery (its wait for the
 autopilot), setpoint_send (its offboard setpoint send, ``Vehicle.setpoints``), camera (its camera
 and gimbal), telemetry (the ground side's telemetry store, ``Vehicle.telemetry``, shared with the
-in-process link of fleet.sim.inprocess), config, mavsdk_runtime, px4_rules.
+in-process link of fleet.sim.inprocess), report_watch (the raw reports the single-autopilot
+guard reads, ``VehicleTelemetry.report_watch``), config, mavsdk_runtime, px4_rules.
 """
 
 # The public face of fleet.link: written by deploy/faces.py (bash deploy/dev.sh faces);

@@ -1,6 +1,7 @@
-"""What keeps the vehicles safe: the plan gate, preflight, live monitor, dead-man.
+"""What keeps the vehicles safe: the plan gate, preflight (with the single-autopilot guard), live
+monitor, dead-man.
 
-Modules: deadman, monitor, plan_gate, preflight.
+Modules: deadman, monitor, plan_gate, preflight, single_autopilot.
 """
 
 # The public face of fleet.safety: written by deploy/faces.py (bash deploy/dev.sh faces);

@@ -10,7 +10,8 @@ The public face for the daemon and the CLI:
   (its JSON-ready dict); ``result()`` (``FlightResult``); close.
 - ``FleetPhase`` (fleet.mission.state): the mission's phase, moved only along
   ``PHASE_TRANSITIONS``; ``FlightEvent`` what ``on_event`` callbacks receive.
-- ``FleetError`` and its subclasses (fleet.errors), each with ``vehicle_id`` and ``reason``.
+- ``FleetError`` and its subclasses (fleet.errors), each with ``vehicle_id`` and ``reason``
+  (``DuplicateAutopilot``: the preflight heard two autopilots with one vehicle's system id).
 
 ``FleetMission`` and ``RecoveryMission`` are imported on first use (they load MAVSDK), so
 ``import fleet`` stays light for the simulator's processes.
@@ -24,6 +25,7 @@ from fleet.errors import (
     CommandFailed,
     CommandTimeout,
     ConnectionFailed,
+    DuplicateAutopilot,
     FleetError,
     PreflightFailed,
     SafetyStop,
@@ -42,7 +44,7 @@ if TYPE_CHECKING:
     from fleet.mission.recovery import RecoveryMission
 
 __all__ = ["PHASE_TRANSITIONS", "TERMINAL_PHASES", "CommandFailed", "CommandTimeout",
-           "ConnectionFailed",
+           "ConnectionFailed", "DuplicateAutopilot",
            "FleetError", "FleetMission", "FleetPhase", "FleetSnapshot", "FlightEvent",
            "FlightResult", "IllegalPhaseTransition", "MissionHandle", "PreflightFailed",
            "RecoveryMission", "SafetyStop", "VehicleSnapshot"]

@@ -11,6 +11,8 @@ tests fail without it). Each test uses its own free ports (tests/sim_helpers.fre
 from __future__ import annotations
 
 import asyncio
+import os
+import subprocess
 import sys
 from pathlib import Path
 from typing import Any
@@ -28,6 +30,10 @@ from fly_helpers import QUICK_SIM, fleet_for, launch_points, safety, sim_for, sy
 from fly_helpers import tolerances as fly_tolerances
 from fly_helpers import wait_for as mission_wait_for
 from sim_helpers import free_base_port, wait_for
+from test_fly_mission import FLY_GUARD_S, ROOT
+from test_fly_mission import _config as fly_config
+
+from planner.io import write_plan
 
 
 def tolerances(**kw: Any) -> Any:
@@ -143,3 +149,23 @@ def test_the_duplicate_fault_spec() -> None:
     for bad in ("uav1:duplicate:0:3", "uav1:duplicate:0:a,b"):
         with pytest.raises(FaultSpecError):
             parse_fault(bad)
+
+
+@pytest.mark.timeout(FLY_GUARD_S + 60.0)
+def test_fly_exits_2_naming_the_vehicle_and_nothing_arms(tmp_path: Path) -> None:
+    """``reconfleet fly`` against the simulated fleet with uav2's duplicate: the process
+    refuses with exit 2 (nothing armed: a user error), naming uav2 and the evidence."""
+    plan = synthetic_plan(3)
+    plan_path = tmp_path / "synthetic.plan.json"
+    write_plan(plan, plan_path)
+    base = free_base_port(3)
+    cfg = fly_config(tmp_path, base, 3)
+    with sim_for(plan, base, params=QUICK_SIM, faults=[parse_fault("uav2:duplicate:0")]) as sim:
+        proc = subprocess.run(
+            [sys.executable, "-m", "daemon.cli", "fly", str(plan_path), "-c", str(cfg)],
+            cwd=tmp_path, capture_output=True, text=True, timeout=FLY_GUARD_S,
+            env={**os.environ, "PYTHONPATH": str(ROOT)})
+        armed = _armed(sim)
+    assert proc.returncode == 2, proc.stderr[-3000:]
+    assert "uav2: two autopilots answer with system id 2" in proc.stderr, proc.stderr[-3000:]
+    assert armed == []

@@ -45,6 +45,7 @@ LONGEST_S: dict[str, float] = {
     "test_daemon_flood.py": 35.0,
     "test_plan_gain_gsd.py": 35.0,
     "test_ops_watch.py": 30.0,
+    "test_preflight_single_autopilot.py": 30.0,
     "test_sim_fidelity_link.py": 30.0,
     "test_sim_mavsdk.py": 30.0,
     "test_vt_faults.py": 30.0,

@@ -63,6 +63,8 @@ class SimFleet:
 
     bind_base_port: None binds ephemeral ports (safe for parallel tests); a number binds
     bind_base_port + i like PX4 SITL (14580 + i), falling back to ephemeral if busy.
+    ``twins``: the second autopilots the ``duplicate`` faults start (fleet.sim.faults), each on
+    a thread of its own, on an ephemeral port; kept after stop() like ``vehicles``.
     """
 
     def __init__(self, specs: Sequence[SimVehicleSpec], base_port: int = 14540, seed: int = 0,

@@ -11,7 +11,10 @@
   coverage asked for (property test), the share of points at h' >= good_h, recomputed from
   scratch, stays >= min(asked, before), every remaining photo keeps its match partners, and
   on a random set it removes more photos than the per-sample floor; ``photos_at_coverage`` (the
-  equal-coverage comparison) is that pass on a scene's planner samples.
+  equal-coverage comparison) is that pass on a scene's planner samples;
+- the split pass (``prune_objective`` "coverage_split"): the guard half is a fixed half of the
+  samples, and after the pass it still holds min(target, its share before), recomputed from
+  scratch, whatever the other half lost; the pass is deterministic.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from scene_helpers import box_scene
 
 import planner.mission.prep as mission_prep
 from planner.io import Capture
-from planner.mission import keep_level_h, photos_at_coverage, plan_mission
+from planner.mission import guard_half, keep_level_h, photos_at_coverage, plan_mission
 from planner.mission.prune_captures import prune_captures
 from planner.params import PlannerParams
 from planner.recon import h_prime_of, reference_h
@@ -202,3 +205,46 @@ def test_the_coverage_objective_removes_more_than_the_floor_and_equal_coverage_u
     assert rep_all.coverage_after == pytest.approx(share, abs=1e-9)  # never below "before"
     with pytest.raises(ValueError, match="coverage must be a share"):
         photos_at_coverage(photos, _scene(), params, 1.5)
+
+
+def test_the_guard_half_is_a_fixed_half_of_the_samples() -> None:
+    for n in (0, 1, 7, 1000):
+        g = guard_half(n)
+        assert g.shape == (n,) and g.dtype == bool and int(g.sum()) == n // 2
+        assert np.array_equal(g, guard_half(n))  # fixed: the same half every time
+
+
+@settings(max_examples=5, deadline=None)
+@given(seed=st.integers(0, 2**16), target=st.floats(0.3, 0.95))
+def test_the_split_pass_stops_on_the_half_it_did_not_choose_on(seed: int,
+                                                                target: float) -> None:
+    prep = _prep()
+    photos = _photos(prep, seed)
+    flat = [c for v in photos for c in v]
+    before = _h_prime(prep, flat)
+    rp = _covering_recon(prep, before).model_copy(update={"target_fraction": target})
+    sp = prep.params.search.model_copy(update={"prune_objective": "coverage_split"})
+    out, rep = prune_captures(photos, prep.camera, prep.visibility, rp, sp)
+    kept = [c for v in out for c in v]
+    ids = {id(c) for c in flat}
+    assert all(id(c) in ids for c in kept) and rep.n_after == len(kept)
+    after = _h_prime(prep, kept)
+    g = guard_half(before.size)
+    share_g = float(np.mean(before[g] >= rp.good_h))
+    # the guard half holds the target (or what it had), whatever the choosing half lost
+    assert np.mean(after[g] >= rp.good_h) >= min(share_g, target) - 1e-9
+    assert rep.coverage_after == pytest.approx(np.mean(after >= rp.good_h), abs=1e-9)
+    # deterministic
+    again, _ = prune_captures(photos, prep.camera, prep.visibility, rp, sp)
+    assert [[id(c) for c in v] for v in again] == [[id(c) for c in v] for v in out]
+
+
+def test_the_split_pass_prunes_where_the_guard_half_has_room() -> None:
+    prep = _prep()
+    photos = _photos(prep, 7)
+    before = _h_prime(prep, [c for v in photos for c in v])
+    rp = _covering_recon(prep, before).model_copy(update={"target_fraction": 0.3})
+    assert np.mean(before[guard_half(before.size)] >= rp.good_h) > 0.5
+    sp = prep.params.search.model_copy(update={"prune_objective": "coverage_split"})
+    out, rep = prune_captures(photos, prep.camera, prep.visibility, rp, sp)
+    assert rep.n_after == sum(len(v) for v in out) < N_VIEWS

@@ -37,7 +37,7 @@ if TYPE_CHECKING:
         return_legs,
     )
     from planner.mission.prep import Prepared, build_recon, prepare, safe_space, safe_start
-    from planner.mission.prune_captures import PruneReport, keep_level_h, recon_of
+    from planner.mission.prune_captures import PruneReport, guard_half, keep_level_h, recon_of
     from planner.mission.reaim_captures import (
         ReaimReport,
         candidate_times,
@@ -134,6 +134,7 @@ __all__ = [
     "full_coverage",
     "ground_wh",
     "group_bases",
+    "guard_half",
     "hand_over",
     "hold",
     "interval_ok",
@@ -230,6 +231,7 @@ _LAZY = {
     "full_coverage": "planner.mission.replan_base",
     "ground_wh": "planner.mission.sortie_legs",
     "group_bases": "planner.mission.reaim_gains",
+    "guard_half": "planner.mission.prune_captures",
     "hand_over": "planner.mission.balance",
     "hold": "planner.mission.legs",
     "interval_ok": "planner.mission.reaim_captures",

@@ -95,7 +95,7 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
 
     sp, tracks, search = params.search, out.tracks, prep.search
     photos = [[Capture(t, p, y, g) for t, p, y, g in tr.captures] for tr in tracks]
-    pruned = reaimed = None
+    pruned = reaimed = pruned_split = None
     trajs = [tr.trajectory() for tr in tracks]
     if sp.reaim_captures:  # the photos chosen again along the flown paths (time x pitch)
         from planner.mission.reaim_captures import reaim_captures
@@ -107,8 +107,14 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
         from planner.mission.prune_captures import prune_captures, recon_of
 
         photos, pruned = prune_captures(photos, prep.camera, prep.visibility, params.recon, sp)
-        prep.recon = recon_of(photos, prep)  # the kept photos: coverage, progress, metrics
         note(f"capture pruning: {pruned.n_before} -> {pruned.n_after} photos")
+        if sp.prune_split_pass:  # then down to the target on a half it did not choose on
+            split = sp.model_copy(update={"prune_objective": "coverage_split"})
+            photos, pruned_split = prune_captures(photos, prep.camera, prep.visibility,
+                                                  params.recon, split)
+            note(f"capture pruning, split pass: {pruned_split.n_before} -> "
+                 f"{pruned_split.n_after} photos")
+        prep.recon = recon_of(photos, prep)  # the kept photos: coverage, progress, metrics
     vehicles = [VehiclePlan(tr.vid, tr.launch.copy(), traj, caps)
                 for tr, traj, caps in zip(tracks, trajs, photos, strict=True)]
     plan = Plan(origin=scene.origin, scene_path=scene.source, scene_sha256=scene.sha256,
@@ -128,6 +134,8 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
         plan.metrics["capture_reaiming"] = reaimed.to_dict()
     if pruned is not None:
         plan.metrics["capture_pruning"] = pruned.to_dict()
+    if pruned_split is not None:
+        plan.metrics["capture_pruning_split"] = pruned_split.to_dict()
     plan.metrics["planning_time_s"] = elapsed_s(out.t_start_monotonic_s)
     plan.metrics["stop_reason"] = out.stop_reason
     if out.groups is not None:

@@ -35,6 +35,16 @@ but keeps less held-out coverage per photo (docs/benchmarks.md, Part 2): points 
 good_h on the planner's samples have fresh neighbours just below it. It serves the
 equal-coverage comparison (planner.mission.equal_coverage).
 
+"coverage_split" (the second pass of ``prune_split_pass``; issue 13 part 2, h-photo13): the
+coverage objective chosen on one fixed pseudo-random half of the planner's samples and stopped,
+at its first refusal, when the other half's share at h' >= good_h would fall below the target:
+the stop is read on samples the removals were not chosen on, so it cannot fit them the way the
+coverage objective fits its own (h-photo11: pruned to 92 % of the planner's samples, 90.3-90.9 %
+of the held-out ones). It only has room when the plan covers more than the target (the guard
+half starts at the plan's share): measured on the ``group_stop`` plans it removes 18-23 % of
+their photos at held-out h' >= 12 above TSP's (docs/benchmarks.md, h-photo13); the planner's
+samples were searched on, both halves, so neither is as fresh as the yardstick's.
+
 Matching (the reconstruction needs overlapping images, not only good pairs per point): two
 photos are *match partners* when each shares at least ``prune_min_overlap`` of the samples it
 sees with the other; a removal is refused if it would leave a remaining photo with fewer than
@@ -60,7 +70,7 @@ from typing import Any
 import numpy as np
 from scipy import sparse
 
-from planner.arrays import FloatArray, IntArray
+from planner.arrays import BoolArray, FloatArray, IntArray
 from planner.io.planfile import Capture
 from planner.params import ReconParams, SearchParams
 from planner.recon.camera import Camera
@@ -72,6 +82,7 @@ log = logging.getLogger(__name__)
 
 _PAIRS_PER_CHUNK = 2_000_000  # pair terms evaluated at once when h is built (memory bound)
 _EPS_H = 1e-9  # float slack of the h' comparison
+_SPLIT_SEED = 20261224  # the fixed split of "coverage_split" (any seed: the halves are random)
 
 
 @dataclass(frozen=True)
@@ -248,7 +259,11 @@ def prune_captures(vehicles: list[list[Capture]], camera: Camera, visibility: Vi
     obs = _Observations(flat, camera, visibility, recon)
     keep_h = keep_level_h(search, recon)
     h_before = h_prime_of(obs.h, recon)
-    by_coverage = search.prune_objective == "coverage"
+    split = search.prune_objective == "coverage_split"
+    by_coverage = search.prune_objective in ("coverage", "coverage_split")
+    # "coverage_split": the removals are chosen on one half of the planner's samples and the
+    # guard counts the other half (module docstring); otherwise both are every sample
+    choose, guard = _halves(h_before.size, split)
     floor = np.minimum(h_before, keep_h) - search.prune_slack_h - _EPS_H
     if search.prune_protect_h is not None:  # points below it may lose (module docstring)
         floor[h_before < search.prune_protect_h] = -np.inf
@@ -261,14 +276,17 @@ def prune_captures(vehicles: list[list[Capture]], camera: Camera, visibility: Vi
     # the coverage guard: the fraction of points at h' >= good_h never falls below the
     # planner's target (nor below its value before, when that is already short of it)
     covered = h_before >= recon.good_h
-    n_cov = int(np.count_nonzero(covered))
+    n_cov = int(np.count_nonzero(covered & guard))
     target = recon.target_fraction if min_coverage is None else min_coverage
-    min_cov = min(n_cov, math.ceil(target * covered.size))
+    min_cov = min(n_cov, math.ceil(target * int(np.count_nonzero(guard))))
     # "coverage": the photos that uncover the fewest points first, then the least h' lost
     weight_lost = recon.h_max * (covered.size + 1.0) if by_coverage else 0.0  # > any h' sum
 
     def score(k: int) -> float:
-        _, hb, ha = obs.h_prime_loss(k)
+        p, hb, ha = obs.h_prime_loss(k)
+        if split:
+            on = choose[p]
+            hb, ha = hb[on], ha[on]
         hpb, hpa = h_prime_of(hb, recon), h_prime_of(ha, recon)
         loss = float((hpb - hpa).sum())
         if by_coverage:
@@ -288,9 +306,12 @@ def prune_captures(vehicles: list[list[Capture]], camera: Camera, visibility: Vi
         p, hb, ha = obs.h_prime_loss(k)
         hpa = h_prime_of(ha, recon)
         lost = int(np.count_nonzero((h_prime_of(hb, recon) >= recon.good_h)
-                                    & (hpa < recon.good_h)))
+                                    & (hpa < recon.good_h) & guard[p]))
         if np.any(hpa < floor[p]) or n_cov - lost < min_cov:
             refused_h += 1
+            if split:  # the guard half reached its floor: the pass stops there
+                refused_h += len(heap)
+                break
             continue
         mates = part.indices[part.indptr[k]:part.indptr[k + 1]]
         mates = mates[kept[mates]]
@@ -305,11 +326,31 @@ def prune_captures(vehicles: list[list[Capture]], camera: Camera, visibility: Vi
     for i in np.flatnonzero(kept):
         out[int(owner[i])].append(flat[int(i)])
     frac = 1.0 / max(covered.size, 1)
+    n_after = (int(np.count_nonzero(h_prime_of(obs.h, recon) >= recon.good_h))
+               if split else n_cov)  # the guard counted half the samples: all of them here
     report = PruneReport(n, int(kept.sum()), before, [len(c) for c in out], refused_h, refused_m,
-                         float(covered.sum() * frac), float(n_cov * frac))
+                         float(covered.sum() * frac), float(n_after * frac))
     log.info("capture pruning: %d -> %d photos (refused: %d for h', %d for matching)",
              n, report.n_after, refused_h, refused_m)
     return out, report
+
+
+def guard_half(n_points: int) -> BoolArray:
+    """(n_points,) bool: the fixed pseudo-random half of the planner's samples (n_points // 2 of
+    them, ``_SPLIT_SEED``) that stops the "coverage_split" pass; the others choose."""
+    guard = np.zeros(n_points, dtype=bool)
+    guard[np.random.default_rng(_SPLIT_SEED).permutation(n_points)[: n_points // 2]] = True
+    return guard
+
+
+def _halves(n_points: int, split: bool) -> tuple[BoolArray, BoolArray]:
+    """(choose, guard) (n_points,) bool: with ``split``, ``guard_half`` and the rest, else every
+    point in both."""
+    if not split:
+        every = np.ones(n_points, dtype=bool)
+        return every, every
+    guard = guard_half(n_points)
+    return ~guard, guard
 
 
 def recon_of(vehicles: list[list[Capture]], prep: Any) -> ReconState:
@@ -322,4 +363,4 @@ def recon_of(vehicles: list[list[Capture]], prep: Any) -> ReconState:
     return recon
 
 
-__all__ = ["PruneReport", "keep_level_h", "prune_captures", "recon_of"]
+__all__ = ["PruneReport", "guard_half", "keep_level_h", "prune_captures", "recon_of"]

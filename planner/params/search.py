@@ -190,10 +190,20 @@ class SearchParams(_Model):
     # "coverage" (issue 13 part 2, candidate (a)): measured on castle it keeps no more held-out
     # coverage per photo than "floor" (docs/benchmarks.md, Part 2), so "floor" stays the default
     prune_objective: str = Field(
-        "floor", pattern="^(floor|coverage)$", description="what the pruning keeps: 'floor', "
-        "every planner sample's h' at min(h' before, prune_keep_h) - prune_slack_h; "
+        "floor", pattern="^(floor|coverage|coverage_split)$",
+        description="what the pruning keeps: 'floor', every planner sample's h' at "
+        "min(h' before, prune_keep_h) - prune_slack_h; "
         "'coverage', only the number of planner samples at h' >= good_h (the metric itself), "
-        "removing first the photos that uncover the fewest")
+        "removing first the photos that uncover the fewest; 'coverage_split', the same chosen "
+        "on one half of the planner's samples and stopped by the other half "
+        "(planner.mission.prune_captures)")
+    # off by default: measured (docs/benchmarks.md, h-photo13) it removes nothing on the default
+    # plans of town and 1-1.5 % on castle and school (their guard half starts near the target),
+    # and on the group_stop plans brings castle / town / school to 1.02 / 1.08 / 1.00x TSP's
+    # photos at matched held-out coverage: town's photos and time stay missed
+    prune_split_pass: bool = Field(
+        False, description="after the pruning pass, a second one with prune_objective "
+        "'coverage_split' (planner.mission.prune_captures)")
     # re-aiming after planning (planner.mission.reaim_captures): off by default. Measured
     # (docs/benchmarks.md, Part 2, "Re-aiming the camera" and "Re-aiming made cheaper"): castle
     # 1.29x -> 1.23x TSP's photos, town 1.28x -> 1.14x, school 1.23x -> 1.21x, for 16-48 s more

@@ -41,7 +41,7 @@ at its first refusal, when the other half's share at h' >= good_h would fall bel
 the stop is read on samples the removals were not chosen on, so it cannot fit them the way the
 coverage objective fits its own (h-photo11: pruned to 92 % of the planner's samples, 90.3-90.9 %
 of the held-out ones). It only has room when the plan covers more than the target (the guard
-half starts at the plan's share): measured on the ``group_stop`` plans it removes 18-23 % of
+half starts at the plan's share): measured on the ``group_stop`` plans it removes 19-23 % of
 their photos at held-out h' >= 12 above TSP's (docs/benchmarks.md, h-photo13); the planner's
 samples were searched on, both halves, so neither is as fresh as the yardstick's.
 

@@ -197,10 +197,11 @@ class SearchParams(_Model):
         "removing first the photos that uncover the fewest; 'coverage_split', the same chosen "
         "on one half of the planner's samples and stopped by the other half "
         "(planner.mission.prune_captures)")
-    # off by default: measured (docs/benchmarks.md, h-photo13) it removes nothing on the default
-    # plans of town and 1-1.5 % on castle and school (their guard half starts near the target),
-    # and on the group_stop plans brings castle / town / school to 1.02 / 1.08 / 1.00x TSP's
-    # photos at matched held-out coverage: town's photos and time stay missed
+    # off by default: measured (docs/benchmarks.md, h-photo13) on the default plans it removes
+    # 10 / 0 / 0.7 % of castle's / town's / school's photos (the guard half starts near the
+    # target) and castle's held-out h' >= 12 falls 0.06 point under TSP's; with group_stop (and
+    # group_service_s 60) castle / town / school take 1.02 / 1.08 / 1.00x TSP's photos at
+    # matched held-out coverage, but town's time is then 0.86x TSP's
     prune_split_pass: bool = Field(
         False, description="after the pruning pass, a second one with prune_objective "
         "'coverage_split' (planner.mission.prune_captures)")

@@ -190,10 +190,21 @@ class SearchParams(_Model):
     # "coverage" (issue 13 part 2, candidate (a)): measured on castle it keeps no more held-out
     # coverage per photo than "floor" (docs/benchmarks.md, Part 2), so "floor" stays the default
     prune_objective: str = Field(
-        "floor", pattern="^(floor|coverage)$", description="what the pruning keeps: 'floor', "
-        "every planner sample's h' at min(h' before, prune_keep_h) - prune_slack_h; "
+        "floor", pattern="^(floor|coverage|coverage_split)$",
+        description="what the pruning keeps: 'floor', every planner sample's h' at "
+        "min(h' before, prune_keep_h) - prune_slack_h; "
         "'coverage', only the number of planner samples at h' >= good_h (the metric itself), "
-        "removing first the photos that uncover the fewest")
+        "removing first the photos that uncover the fewest; 'coverage_split', the same chosen "
+        "on one half of the planner's samples and stopped by the other half "
+        "(planner.mission.prune_captures)")
+    # off by default: measured (docs/benchmarks.md, h-photo13) on the default plans it removes
+    # 10 / 0 / 0.7 % of castle's / town's / school's photos (the guard half starts near the
+    # target) and castle's held-out h' >= 12 falls 0.06 point under TSP's; with group_stop (and
+    # group_service_s 60) castle / town / school take 1.02 / 1.08 / 1.00x TSP's photos at
+    # matched held-out coverage, but town's time is then 0.86x TSP's
+    prune_split_pass: bool = Field(
+        False, description="after the pruning pass, a second one with prune_objective "
+        "'coverage_split' (planner.mission.prune_captures)")
     # re-aiming after planning (planner.mission.reaim_captures): off by default. Measured
     # (docs/benchmarks.md, Part 2, "Re-aiming the camera" and "Re-aiming made cheaper"): castle
     # 1.29x -> 1.23x TSP's photos, town 1.28x -> 1.14x, school 1.23x -> 1.21x, for 16-48 s more

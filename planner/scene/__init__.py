@@ -1,6 +1,7 @@
 """The scene: a proxy mesh loaded robustly (or built in), its surface samples and its safe space.
 
-Modules: builtin, builtin_tall, mesh_header, mesh_io, parts, sampling, scene, space.
+Modules: builtin, builtin_tall, compiled_clearance (the clearance look-up compiled, the same bits
+as scipy's), mesh_header, mesh_io, parts, sampling, scene, space.
 """
 
 # The public face of planner.scene: written by deploy/faces.py (bash deploy/dev.sh faces);
@@ -19,6 +20,7 @@ if TYPE_CHECKING:
         resolve_scene,
     )
     from planner.scene.builtin_tall import statue, tower
+    from planner.scene.compiled_clearance import trilinear_clearance
     from planner.scene.launch import launch_points
     from planner.scene.mesh_header import header_face_count
     from planner.scene.mesh_io import (
@@ -72,6 +74,7 @@ __all__ = [
     "statue",
     "surface_lattice",
     "tower",
+    "trilinear_clearance",
     "write_scene_mesh",
 ]
 
@@ -106,6 +109,7 @@ _LAZY = {
     "statue": "planner.scene.builtin_tall",
     "surface_lattice": "planner.scene.space",
     "tower": "planner.scene.builtin_tall",
+    "trilinear_clearance": "planner.scene.compiled_clearance",
     "write_scene_mesh": "planner.scene.mesh_io",
 }
 

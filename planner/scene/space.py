@@ -174,6 +174,9 @@ class SafeSpace:
         self.grid_bounds_m = np.stack([self.origin_m,
                                        self.origin_m + (np.array(shape) - 1) * h])
         self._mesh_box = np.asarray(self.mesh.bounds, dtype=np.float64)
+        # the in-grid look-up compiled (planner.scene.compiled_clearance: the same bits); False:
+        # scipy's map_coordinates, its reference twin
+        self.compiled = True
 
     def _shape(self, lo: FloatArray, hi: FloatArray, h: float) -> tuple[int, int, int]:
         z0 = self.ground_z_m - 2 * h
@@ -209,7 +212,22 @@ class SafeSpace:
 
     def clearance_m(self, points: ArrayLike) -> FloatArray:
         """(...,) fast signed clearance in metres (negative or 0 inside solid).
-        points: (..., 3) metres ENU. Within ``error_bound_m`` of the exact value in the grid."""
+        points: (..., 3) metres ENU. Within ``error_bound_m`` of the exact value in the grid.
+        Points all inside the grid are looked up by the compiled kernel
+        (planner.scene.compiled_clearance, imported at the first call: numba), the same bits as
+        ``reference_clearance_m``, which takes the rest."""
+        p = _points(points)
+        if self.compiled:
+            from planner.scene.compiled_clearance import trilinear_clearance
+
+            out = trilinear_clearance(self.field, p.reshape(-1, 3), self.origin_m,
+                                      self.voxel_m)
+            if out is not None:
+                return out.reshape(p.shape[:-1])
+        return self.reference_clearance_m(p)
+
+    def reference_clearance_m(self, points: ArrayLike) -> FloatArray:
+        """``clearance_m`` by scipy's ``map_coordinates`` (the compiled look-up's twin)."""
         p = _points(points)
         flat = p.reshape(-1, 3)
         g = (flat - self.origin_m) / self.voxel_m

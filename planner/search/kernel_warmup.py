@@ -22,6 +22,7 @@ from planner.params import VehicleLimits
 
 def warm_kernels(limits: VehicleLimits) -> None:
     """Call each compiled kernel once on tiny inputs (loads or compiles it)."""
+    from planner.scene.compiled_clearance import trilinear_clearance
     from planner.search.compiled_fit import fit_segments_jit
     from planner.search.compiled_safety import (
         PackedTimelines,
@@ -32,6 +33,7 @@ def warm_kernels(limits: VehicleLimits) -> None:
     from planner.search.kernels import Keepout, Timeline
 
     p = np.zeros((1, 3))
+    trilinear_clearance(np.zeros((2, 2, 2), dtype=np.float32), p, p[0], 1.0)
     coeffs, T_s, _ = fit_segments_jit(p, p, p, p + 1.0, p, limits, 1.0)
     u = np.linspace(0.0, 1.0, 3)
     pts, tau = sample_points(coeffs, T_s, u)

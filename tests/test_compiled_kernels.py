@@ -9,7 +9,8 @@ planning time):
   coarse-first and the fine-only test, a start time per segment or one for all, other vehicles
   near (sampled), far (screened by their boxes), not started, empty, and keep-out columns;
 - ``jit.njit`` compiles a kernel it cannot cache (no file to cache beside) without the cache,
-  with a WARNING.
+  with a WARNING;
+- the re-planner's and the daemon worker's warm-ups load every kernel in a fresh process.
 """
 
 from __future__ import annotations
@@ -176,3 +177,36 @@ def test_the_warmup_thread_ends_with_close_and_hands_over_its_error(
         failed.close()
     assert not failed._thread.is_alive()
     failed.close()  # raised once
+
+
+#: every compiled entry point: module, dispatcher name
+KERNELS = [("planner.search.compiled_fit", "_fit_rows"),
+           ("planner.search.compiled_safety", "_sample_points"),
+           ("planner.search.compiled_safety", "_sampled_bounds"),
+           ("planner.scene.compiled_clearance", "_trilinear")]
+
+
+@pytest.mark.parametrize("warm", ["planner.mission.replan:warm_imports",
+                                  "daemon.service.planning:warm_up"])
+def test_a_fresh_process_warmed_ahead_has_every_kernel_loaded(warm: str) -> None:
+    """The re-planner's and the daemon's planning worker's warm-ups load every compiled kernel
+    (numba's first-call cost off the first re-plan / plan); before them none is loaded."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    module, func = warm.split(":")
+    code = (
+        "import importlib, json\n"
+        f"kernels = {KERNELS!r}\n"
+        "def loaded():\n"
+        "    return [len(getattr(importlib.import_module(m), k).signatures) for m, k in kernels]\n"
+        "before = loaded()\n"
+        f"getattr(importlib.import_module({module!r}), {func!r})()\n"
+        "print(json.dumps([before, loaded()]))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env=os.environ.copy()).stdout
+    before, after = json.loads(out.strip().splitlines()[-1])
+    assert before == [0] * len(KERNELS)
+    assert all(n >= 1 for n in after)

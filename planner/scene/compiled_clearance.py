@@ -17,8 +17,7 @@ the same IEEE operations in scipy's order (``NI_GeometricTransform`` and
   field), then widened to float64.
 
 A batch with any point outside the grid is left to the numpy form (the kernel says so), which
-takes its lower bound there. Compiled as every kernel of planner.search.jit (cached, holding
-the GIL).
+takes its lower bound there. ``nogil`` as every kernel of planner.search.jit.
 """
 
 from __future__ import annotations

@@ -17,9 +17,8 @@ is formed by the same IEEE operations in the same order as numpy forms it:
 - no fast-math: LLVM neither reassociates nor fuses a multiply and an add (FMA) without it.
 
 Compiled with ``cache=True`` (the machine code is kept in __pycache__ beside this module, or
-numba's user-wide cache when that is read-only; ``planner.search.jit``), holding the GIL (a
-short kernel that released it waited for it to come back from the search's gain worker thread;
-planner.search.jit).
+numba's user-wide cache when that is read-only; ``planner.search.jit``) and ``nogil=True`` (it runs
+beside the search's gain worker thread, planner.search.gain_ahead).
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ reference; tests/test_compiled_kernels.py compares the two on random batches, ex
 value is formed by the same IEEE operations in the same order as numpy forms it (Horner from the
 highest coefficient, starting from 0; norms as ``row_norms``: the squares added in index order,
 then sqrt; ``np.hypot`` is C ``hypot`` in both; ``np.clip``, ``np.minimum`` and the reductions
-with numpy's handling of NaN). Not fast-math, ``cache=True``, holding the GIL
+with numpy's handling of NaN). Not fast-math, ``cache=True``, ``nogil=True``
 (planner.search.jit).
 
 Timelines are passed packed (``PackedTimelines``: every timeline's segments one after the other,

@@ -1,20 +1,10 @@
 """How the search's compiled kernels are compiled (numba): ``njit``, numba's ``njit`` with
-``cache=True`` (the machine code is written to __pycache__ beside the kernel's module, or to
+``nogil=True`` (a kernel runs beside the search's gain worker thread, planner.search.gain_ahead)
+and ``cache=True`` (the machine code is written to __pycache__ beside the kernel's module, or to
 numba's user-wide cache directory when that is read-only, and loaded by later processes instead
-of compiling again).
-
-The kernels **hold the GIL** (numba's default, ``nogil=False``). They are short (10-300 us a
-call) and called from the search's thread while the gain worker (planner.search.gain_ahead)
-waits for the GIL; a kernel that released it handed it to the worker at every call and then
-waited for it to come back (up to the switch interval, 0.5 ms in a search): on school, 19186
-kernel calls took 6.6 s of the calling thread's wall time for 0.54 s of its CPU with
-``nogil=True``, 0.46-1.08 s for 0.43-0.52 s holding the GIL (in one process, alternately, load
-4-5; docs/benchmarks.md, "Planning time III"). A kernel's flags are not in numba's cache key:
-change them together with the kernel's module (its source stamp), or clear __pycache__.
-
-Where no cache location is writable at all numba refuses ``cache=True``; the kernel is then
-compiled in each process (a WARNING says so), never an error. No fast-math: the kernels compute
-the same bits as their numpy twins (see their modules).
+of compiling again). Where no cache location is writable at all numba refuses ``cache=True``;
+the kernel is then compiled in each process (a WARNING says so), never an error. No fast-math:
+the kernels compute the same bits as their numpy twins (see their modules).
 """
 
 from __future__ import annotations
@@ -35,16 +25,16 @@ _warned = False  # one WARNING per process for kernels that cannot be cached (th
 
 
 def njit(fn: F) -> F:
-    """``numba.njit(cache=True)``, or without the cache where none can be written."""
+    """``numba.njit(cache=True, nogil=True)``, or without the cache where none can be written."""
     try:
-        out = numba.njit(cache=True)(fn)
+        out = numba.njit(cache=True, nogil=True)(fn)
     except RuntimeError as exc:  # numba: "cannot cache function ...: no locator available"
         global _warned
         log.log(logging.DEBUG if _warned else logging.WARNING,
                 "compiled kernel %s is not cached (%s): compiled in each process",
                 fn.__qualname__, exc)
         _warned = True
-        out = numba.njit(fn)
+        out = numba.njit(nogil=True)(fn)
     return cast(F, out)
 
 

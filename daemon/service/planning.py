@@ -120,10 +120,10 @@ def warm_up() -> bool:
     for name in ("numpy", "scipy.spatial", "trimesh", "planner.params.planner_params"):
         with contextlib.suppress(ImportError):
             importlib.import_module(name)
-    # the search's compiled kernels (numba's import and cache loads: 0.5-1 s per process), so
+    # the search's compiled kernels (numba's import and first calls: ~0.5 s per process), so
     # that the first plan's warm-up thread finds them loaded (planner.search.kernel_warmup)
     from planner.params import VehicleLimits
-    from planner.search.kernel_warmup import warm_kernels
+    from planner.search import warm_kernels
 
     warm_kernels(VehicleLimits())
     return True

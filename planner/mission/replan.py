@@ -80,9 +80,9 @@ log = logging.getLogger(__name__)
 
 def warm_imports() -> None:
     """Import what a re-plan uses (scipy.signal and pyswarms take seconds the first time) and
-    load the search's compiled kernels (numba: 0.5-1 s in a fresh process, on the re-plan's
-    critical path otherwise; planner.search.kernel_warmup): call it where the scene is
-    prepared, before a vehicle drops out."""
+    load the search's compiled kernels (numba's first calls: ~0.25 s in a fresh process, on
+    the re-plan's critical path otherwise; planner.search.kernel_warmup): call it where the
+    scene is prepared, before a vehicle drops out."""
     import planner.alloc.allocation as alloc
     import planner.mission.legs
     import planner.recon.rlm  # noqa: F401

@@ -14,7 +14,8 @@ from typing import Any
 import pytest
 
 from daemon.cli.processes import free_udp_base
-from fleet.mission import RecoveryMission
+from fleet.mission import FleetMission, RecoveryMission
+from fleet.sim import SimFleet, parse_fault
 
 sys.path.insert(0, str(Path(__file__).parent))
 from fly_helpers import QUICK_SIM, fleet_for, safety, sim_for, synthetic_plan, tolerances
@@ -108,3 +109,66 @@ def test_reopened_mission_directory_appends_a_tagged_run(tmp_path: Path) -> None
     assert find_unfinished(tmp_path) == []
     with pytest.raises(FleetError, match="finished"):
         MissionRecorder.reopen(rec.dir)
+
+
+def _in_air(sim: SimFleet) -> dict[str, bool]:
+    """Which simulated autopilots (the vehicles and the second ones) are armed or in the air."""
+    return {f"{v.id}{' (second)' if v in sim.twins else ''}":
+            v.true_state().armed or v.true_state().in_air for v in [*sim.vehicles, *sim.twins]}
+
+
+@pytest.mark.timeout(180)
+def test_a_recovered_vehicle_with_a_second_autopilot_lands_with_it_the_others_wait() -> None:
+    """The interrupted mission flew uav1 and uav2 while a second autopilot with uav2's system
+    id (the ``duplicate`` fault, 25 m east) heard uav2's commands and flew too: the recovery
+    hears both on uav2's link (positions jumping 25 m in the air), lands uav2 at once (both
+    land) and takes it out of mission control; uav1 waits in the air for the operator as
+    every recovered vehicle does, then lands. Fails with the recovery's guard off: no event,
+    uav2 and its twin keep hovering."""
+    plan = synthetic_plan(2)
+    base = free_udp_base(2)
+    tol = tolerances(health_timeout_s=30.0)
+    with sim_for(plan, base, params=QUICK_SIM, faults=[parse_fault("uav2:duplicate:0")]) as sim:
+        first = FleetMission(plan, fleet_for(2, base), tol, safety())
+
+        async def interrupted_flight() -> None:
+            try:
+                await first.connect()  # no preflight: it would refuse (the guard)
+                for v in first.vehicles.values():
+                    await v.arm()
+                    await v.takeoff()
+                assert await asyncio.to_thread(
+                    sim.wait_until, lambda: all(_in_air(sim).values())
+                    and all(v.true_state().in_air for v in sim.vehicles), 60.0), _in_air(sim)
+            finally:
+                await first.close()  # a crash: nobody lands them
+
+        asyncio.run(interrupted_flight())
+        assert len(sim.twins) == 1
+        m = RecoveryMission(plan, fleet_for(2, base), tol, safety())
+
+        async def recover() -> Any:
+            try:
+                await m.connect()
+                await m.preflight()
+                dup = [e for e in m.events if e.kind == "duplicate_autopilot"]
+                assert [e.vehicle_id for e in dup] == ["uav2"], [e.kind for e in m.events]
+                assert "two autopilots answer with system id 2" in dup[0].message
+                assert dup[0].data["landing"] and dup[0].data["evidence"]["system_id"] == 2
+                assert "uav2" in m.recovered and "jumped" in m.recovered["uav2"][
+                    "duplicate_autopilot"]
+                assert not m.runs["uav2"].controllable and m.runs["uav1"].controllable
+                run = asyncio.create_task(m.run())
+                # both autopilots of uav2 land and disarm; uav1 is left in the air, waiting
+                assert await asyncio.to_thread(
+                    sim.wait_until, lambda: not _in_air(sim)["uav2"]
+                    and not _in_air(sim)["uav2 (second)"], 60.0), _in_air(sim)
+                assert sim.vehicle("uav1").true_state().in_air and not run.done()
+                await m.land()
+                return await asyncio.wait_for(run, 90.0)
+            finally:
+                await m.close()
+
+        res = asyncio.run(recover())
+        assert not any(_in_air(sim).values()), _in_air(sim)
+    assert res.phase == "landed", res

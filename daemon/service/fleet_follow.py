@@ -20,7 +20,7 @@ if TYPE_CHECKING:
 
 __all__ = ["WARNING_KINDS", "FleetFollower"]
 
-WARNING_KINDS = ("warning", "separation", "failsafe", "fence")
+WARNING_KINDS = ("warning", "separation", "failsafe", "fence", "duplicate_autopilot")
 
 
 class FleetFollower:
@@ -77,6 +77,12 @@ class FleetFollower:
                        record=False)  # FleetMission records its own events
         if kind == "phase":
             self.follow_phase(data.get("phase") or data.get("to"))
+        if kind == "duplicate_autopilot" and self.ctx.recovery is not None:
+            # a recovered vehicle whose link hears two autopilots (fleet.mission.recovery_guard)
+            twins = {**(self.ctx.recovery.get("duplicate_autopilot") or {}),
+                     str(ev.vehicle_id): ev.message}
+            self.ctx.recovery = {**self.ctx.recovery, "duplicate_autopilot": twins}
+            self.out.publish_status()
         if kind == "resume_failed":
             self.out.transition(self.ctx.sm.event("paused", ev.message or "resume failed"))
         if kind in ("paused", "resume_failed", "swap") or data.get("action") in ("pause",

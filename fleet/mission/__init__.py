@@ -33,6 +33,7 @@ if TYPE_CHECKING:
         os_error_text,
     )
     from fleet.mission.recovery import RecoveryMission, vehicle_report
+    from fleet.mission.recovery_guard import check_recovered, start_watch
     from fleet.mission.rejoin import airborne_checks
     from fleet.mission.replanner import LocalReplanner
     from fleet.mission.report import NEVER_ANSWERED_STATE
@@ -77,6 +78,7 @@ __all__ = [
     "airborne_checks",
     "capture_window_tau",
     "check",
+    "check_recovered",
     "check_transition",
     "closest_capture_time",
     "closest_time",
@@ -88,6 +90,7 @@ __all__ = [
     "os_error_text",
     "read_swap",
     "resume_in_swap",
+    "start_watch",
     "started",
     "update_corrections",
     "vehicle_report",
@@ -121,6 +124,7 @@ _LAZY = {
     "airborne_checks": "fleet.mission.rejoin",
     "capture_window_tau": "fleet.mission.capture_closest",
     "check": "fleet.mission.takeover",
+    "check_recovered": "fleet.mission.recovery_guard",
     "check_transition": "fleet.mission.state",
     "closest_capture_time": "fleet.mission.capture_closest",
     "closest_time": "fleet.mission.capture_closest",
@@ -132,6 +136,7 @@ _LAZY = {
     "os_error_text": "fleet.mission.records",
     "read_swap": "fleet.mission.sortie_resume",
     "resume_in_swap": "fleet.mission.sortie_resume",
+    "start_watch": "fleet.mission.recovery_guard",
     "started": "fleet.mission.takeover",
     "update_corrections": "fleet.mission.tracking_correction",
     "vehicle_report": "fleet.mission.recovery",

@@ -7,7 +7,10 @@ Two cases, both on a ``fleet.mission.fleet_mission.FleetMission``:
   reads its GPS origin, without health wait, preflight, arming or camera set-up; a vehicle that
   does not answer within ``connect_timeout_s`` is left out (``unreachable``: reported, never
   counted as landed) so the others can be brought down (while none answers, it keeps trying).
-  ``preflight()`` only reads and reports each vehicle's state (event ``recovered``). PX4 held
+  ``preflight()`` only reads and reports each vehicle's state (event ``recovered``), after the
+  single-autopilot guard (fleet.mission.recovery_guard: the links record from their connection
+  over the preflight's window; a vehicle whose link hears two autopilots with its system id is
+  landed at once, both of them, and leaves mission control: event ``duplicate_autopilot``). PX4 held
   the vehicles when the old setpoint stream stopped (offboard-loss failsafe, COM_OBL_RC_ACT = 5
   Hold, set by the first run's preflight); the recovered mission streams nothing until told.
   ``run()`` then waits in phase ``recovering`` for ``return_home()`` (planned separated return
@@ -34,6 +37,7 @@ from fleet.mission.core import MissionCore
 from fleet.mission.fleet_mission import FleetMission
 from fleet.mission.operator_requests import _Interrupted
 from fleet.mission.phases import _fly_return, _wait_until
+from fleet.mission.recovery_guard import check_recovered, start_watch
 from fleet.mission.sequence import _land_all, _safe_end
 from fleet.mission.state import FleetPhase
 from fleet.stream.setpoints import SetpointGenerator
@@ -70,8 +74,12 @@ class RecoveryMission(FleetMission):
         await _attach_fleet(self)
 
     async def preflight(self) -> None:
-        """No preflight and no arming: the vehicles may be flying. Reads and reports each one."""
+        """No preflight and no arming: the vehicles may be flying. The single-autopilot guard
+        (landing a vehicle with a twin), then reads and reports each one."""
+        twins = await check_recovered(self)
         self.recovered = {vid: vehicle_report(v) for vid, v in self.vehicles.items()}
+        for vid, ev in twins.items():
+            self.recovered[vid]["duplicate_autopilot"] = ev.describe()
         for vid, v in self.vehicles.items():
             if v.flight_mode in MANUAL_MODES and not v.failsafe_active:
                 self.runs[vid].controllable = False  # an RC pilot flies it
@@ -81,8 +89,10 @@ class RecoveryMission(FleetMission):
             # ends in safe_end (land), as after the first arm of a mission of its own
             self.armed_once = True
         self.emit("recovered", f"attached to {len(self.vehicles)} vehicles, "
-                  f"{len(airborne)} in the air ({', '.join(airborne) or 'none'}); waiting "
-                  "for return or land", level=logging.WARNING, vehicles=self.recovered)
+                  f"{len(airborne)} in the air ({', '.join(airborne) or 'none'}); "
+                  + (f"{', '.join(sorted(twins))} landing (two autopilots); " if twins else "")
+                  + "waiting for return or land", level=logging.WARNING,
+                  vehicles=self.recovered)
 
     async def _sequence(self) -> None:
         await _recovery_sequence(self)
@@ -91,6 +101,7 @@ class RecoveryMission(FleetMission):
 async def _attach_one(m: MissionCore, v: VehicleLink) -> None:
     try:
         await v.connect()
+        start_watch(v, m.tol.single_autopilot_guard)  # fleet.mission.recovery_guard
         await v.read_origin(m.plan.origin)
 
         def seen() -> bool:

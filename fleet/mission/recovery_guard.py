@@ -1,0 +1,89 @@
+"""The single-autopilot guard of a recovery (fleet.mission.recovery.RecoveryMission): a ground
+station restarted after a crash reconnects to vehicles that may be in the air and runs no
+preflight, so the preflight's guard (fleet.safety.single_autopilot) would not look. Here it
+does, over the same window: each vehicle's link records its raw reports from its connection
+(``start_watch``, passive: nothing is sent), and before the recovery reports the vehicles
+(``check_recovered``) the same rule is read. The rule holds in the air: its speed bound
+(``single_autopilot_speed_mps``, 20 m/s) is above PX4's MPC_XY_VEL_MAX (12 m/s) and any speed
+the plans fly.
+
+The safe action when a vehicle's link hears two autopilots with its system id: Land on that
+system id at once (both autopilots get the command, so both land where they are; PX4's Land
+needs no setpoints and no position of ours), and the vehicle leaves mission control
+(``controllable`` False: no return legs, no setpoints, which would steer both on a mix of their
+telemetry). Rejected: Hold (both hover until their batteries say otherwise: not "on the
+ground"), the planned return (its legs are computed from a position that is a mix of two
+aircraft), RTL (two homes, one system: the return altitude and path are the autopilots', not
+separated from the fleet's). The other vehicles recover as before. Event
+``duplicate_autopilot`` (WARNING, the vehicle and the evidence), and the vehicle's recovery
+report (``RecoveryMission.recovered``) says it under ``duplicate_autopilot``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from typing import TYPE_CHECKING
+
+from fleet.errors import AutopilotEvidence
+from fleet.link.protocol import VehicleLink
+from fleet.safety.single_autopilot import evidence_of, stop_watches, wait_window
+
+if TYPE_CHECKING:
+    from fleet.mission.recovery import RecoveryMission
+
+log = logging.getLogger(__name__)
+__all__ = ["check_recovered", "start_watch"]
+
+
+def start_watch(v: VehicleLink, on: bool) -> None:
+    """Record ``v``'s reports from now on (its connection), when the guard is ``on``."""
+    if on and not v.start_report_watch():
+        log.warning("%s: its link cannot record its reports: the recovery is not guarded "
+                    "against a second autopilot with its system id", v.id)
+
+
+async def check_recovered(m: RecoveryMission) -> dict[str, AutopilotEvidence]:
+    """After the window: every connected vehicle whose link heard two autopilots is told to
+    land and leaves mission control (module docstring); returns their evidence. The recording
+    stops either way (its ATTITUDE callbacks hold the GIL)."""
+    tol = m.tol
+    if not tol.single_autopilot_guard:
+        log.warning("single-autopilot guard off (single_autopilot_guard): the recovery does not "
+                    "look for a second autopilot with a vehicle's system id")
+        return {}
+    linked = {vid: v for vid, v in m.vehicles.items() if vid not in m.unreachable}
+    try:
+        await wait_window(linked, tol)
+        found: dict[str, AutopilotEvidence] = {}
+        for vid, v in linked.items():
+            watch = v.telemetry.report_watch
+            if not math.isfinite(watch.started_s):
+                continue
+            ev = evidence_of(watch, v.telemetry.system_id, v.now_s(), tol)
+            if ev is not None:
+                found[vid] = ev
+    finally:
+        stop_watches(m.vehicles)
+    for vid, ev in sorted(found.items()):
+        await _land_twins(m, vid, ev)
+    return found
+
+
+async def _land_twins(m: RecoveryMission, vid: str, ev: AutopilotEvidence) -> None:
+    v = m.vehicles[vid]
+    m.runs[vid].controllable = False
+    m.stop_stream(vid)
+    flying = v.in_air or v.armed
+    action = ("landing it: a Land to this system id lands both" if flying
+              else "on the ground: it stays there, not commanded")
+    m.emit("duplicate_autopilot", f"{ev.describe()}: {action}; it leaves mission control",
+           vid, logging.WARNING, evidence=dataclasses.asdict(ev), landing=flying)
+    if not flying:
+        return
+    try:
+        await v.land()
+    except Exception as err:  # the landing of the rest (_land_all) asks again
+        m.emit("land_failed", f"Land for the two autopilots refused: {err}", vid,
+               logging.ERROR)

@@ -426,6 +426,9 @@ def test_px4_daemon_killed_px4_failsafe_holds_restarted_daemon_recovers(rig: Rig
                  (mdir / "events.jsonl").read_text().splitlines()
                  if json.loads(line).get("run") == 2]
         assert "recovered" in kinds and "return" in kinds and "landed" in kinds, kinds
+        # the recovery's single-autopilot guard (fleet.mission.recovery_guard) read each link
+        # over its window in the air: no false alarm on three PX4 SIH holding
+        assert "duplicate_autopilot" not in kinds, kinds
         ok = True
     finally:
         if not ok:

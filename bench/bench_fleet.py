@@ -232,7 +232,14 @@ def main() -> int:
                     "PreparedRound.send_whole (one epoch check under the send gate) and go "
                     "through the dead-man's round and each vehicle's checks; the report splits "
                     "the send figures by arm (fleet_figures.golden_arm)")
+    ap.add_argument("--watch-in-flight", choices=("on", "off"), default="off",
+                    help="keep the single-autopilot guard's report watch (ATTITUDE and "
+                    "GLOBAL_POSITION_INT over MAVLink-direct) on for the whole flight instead "
+                    "of stopping it at the preflight's end: the cost of a continuous check")
     args = ap.parse_args()
+    if args.watch_in_flight == "on":
+        import fleet.safety.preflight as preflight_mod
+        preflight_mod.stop_watches = lambda _vehicles: None  # type: ignore[assignment]
     flight.SEND_PROBE = args.send_probe
     flight.AB_SEND_FIRST = args.ab_send_first
     flight.AB_SEND_WHOLE = args.ab_send_whole

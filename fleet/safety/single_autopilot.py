@@ -34,7 +34,9 @@ Window: the fleet's connection starts the recording (fleet.mission.connect), so 
 wait, the GPS-origin read and the camera set-up count; the preflight looks once before its
 first command (when the window has already passed) and again at its end, which comes no
 earlier than ``single_autopilot_window_s`` after the recording started, then stops the
-recording (its callbacks hold the GIL). Measured figures: docs/design-choices.md.
+recording (its callbacks hold the GIL). A ground restarted after a crash reads the same rule
+over the same window while it reconnects (fleet.mission.recovery_guard: the vehicle is landed);
+nothing watches in flight. Measured figures: docs/design-choices.md.
 """
 
 from __future__ import annotations

@@ -33,10 +33,10 @@ from fly_helpers import QUICK_SIM, fleet_for, safety, sim_for, synthetic_plan, t
 from sim_helpers import free_base_port
 
 import fleet.safety.preflight as preflight_mod
-from fleet.link.report_watch import POSITION_STREAM, STAMPED
+from fleet.link import POSITION_STREAM, STAMPED
 from fleet.mission import FleetMission
 from fleet.params import FlightTolerances
-from fleet.safety.single_autopilot import report_positions_m
+from fleet.safety import report_positions_m
 from fleet.sim import parse_fault
 
 RUN_GUARD_S = 150.0  # a mission still running then is paused for good: the bench lands it

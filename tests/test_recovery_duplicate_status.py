@@ -7,10 +7,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from daemon.service.fleet_follow import FleetFollower
-from daemon.service.mission_context import MissionContext
-from daemon.service.state import StateMachine
-from fleet.mission.types import FlightEvent
+from daemon.service import FleetFollower, MissionContext, StateMachine
+from fleet.mission import FlightEvent
 
 
 class Out:

@@ -15,7 +15,9 @@ telemetry). Rejected: Hold (both hover until their batteries say otherwise: not 
 ground"), the planned return (its legs are computed from a position that is a mix of two
 aircraft), RTL (two homes, one system: the return altitude and path are the autopilots', not
 separated from the fleet's). The other vehicles recover as before. Event
-``duplicate_autopilot`` (WARNING, the vehicle and the evidence), and the vehicle's recovery
+``duplicate_autopilot`` (WARNING, the vehicle and the evidence; the Land is sent even when
+the link reports the vehicle on the ground and disarmed, since those reports are a mix of both
+autopilots'), and the vehicle's recovery
 report (``RecoveryMission.recovered``) says it under ``duplicate_autopilot``.
 """
 
@@ -75,13 +77,14 @@ async def _land_twins(m: RecoveryMission, vid: str, ev: AutopilotEvidence) -> No
     v = m.vehicles[vid]
     m.runs[vid].controllable = False
     m.stop_stream(vid)
-    flying = v.in_air or v.armed
-    action = ("landing it: a Land to this system id lands both" if flying
-              else "on the ground: it stays there, not commanded")
+    # Land whatever the link says: its armed / in-air reports are a mix of the two autopilots,
+    # so "on the ground" may be the parked twin's while the other one flies; a Land to an
+    # autopilot already on the ground and disarmed leaves it there
+    on_ground = not (v.in_air or v.armed)
+    action = "landing it: a Land to this system id lands both"
     m.emit("duplicate_autopilot", f"{ev.describe()}: {action}; it leaves mission control",
-           vid, logging.WARNING, evidence=dataclasses.asdict(ev), landing=flying)
-    if not flying:
-        return
+           vid, logging.WARNING, evidence=dataclasses.asdict(ev), landing=True,
+           reported_on_ground=on_ground)
     try:
         await v.land()
     except Exception as err:  # the landing of the rest (_land_all) asks again

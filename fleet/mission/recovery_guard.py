@@ -25,12 +25,11 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import math
 from typing import TYPE_CHECKING
 
 from fleet.errors import AutopilotEvidence
 from fleet.link.protocol import VehicleLink
-from fleet.safety.single_autopilot import evidence_of, stop_watches, wait_window
+from fleet.safety.single_autopilot import duplicates_heard, stop_watches, wait_window
 
 if TYPE_CHECKING:
     from fleet.mission.recovery import RecoveryMission
@@ -58,14 +57,7 @@ async def check_recovered(m: RecoveryMission) -> dict[str, AutopilotEvidence]:
     linked = {vid: v for vid, v in m.vehicles.items() if vid not in m.unreachable}
     try:
         await wait_window(linked, tol)
-        found: dict[str, AutopilotEvidence] = {}
-        for vid, v in linked.items():
-            watch = v.telemetry.report_watch
-            if not math.isfinite(watch.started_s):
-                continue
-            ev = evidence_of(watch, v.telemetry.system_id, v.now_s(), tol)
-            if ev is not None:
-                found[vid] = ev
+        found = duplicates_heard(linked, tol)
     finally:
         stop_watches(m.vehicles)
     for vid, ev in sorted(found.items()):

@@ -33,6 +33,7 @@ if TYPE_CHECKING:
     )
     from fleet.safety.single_autopilot import (
         HEARTBEAT_SLACK,
+        duplicates_heard,
         evidence_of,
         impossible_steps,
         raise_if_duplicates,
@@ -61,6 +62,7 @@ __all__ = [
     "VehicleSample",
     "battery_reasons",
     "check_vehicle",
+    "duplicates_heard",
     "evidence_of",
     "gate_in_worker",
     "gate_plan",
@@ -95,6 +97,7 @@ _LAZY = {
     "VehicleSample": "fleet.safety.monitor",
     "battery_reasons": "fleet.safety.preflight",
     "check_vehicle": "fleet.safety.preflight",
+    "duplicates_heard": "fleet.safety.single_autopilot",
     "evidence_of": "fleet.safety.single_autopilot",
     "gate_in_worker": "fleet.safety.plan_gate",
     "gate_plan": "fleet.safety.plan_gate",

@@ -177,12 +177,10 @@ async def wait_window(vehicles: Mapping[str, VehicleLink], tol: FlightTolerances
         await asyncio.sleep(left_s)
 
 
-def raise_if_duplicates(vehicles: Mapping[str, VehicleLink], tol: FlightTolerances,
-                        failures: Mapping[str, list[str]] | None = None) -> None:
-    """``DuplicateAutopilot`` (logged as a WARNING) naming every vehicle whose link heard more
-    than one autopilot, with the other preflight ``failures``; nothing when none did."""
-    if not tol.single_autopilot_guard:
-        return
+def duplicates_heard(vehicles: Mapping[str, VehicleLink],
+                     tol: FlightTolerances) -> dict[str, AutopilotEvidence]:
+    """The evidence of every vehicle whose link's recording (started) heard more than one
+    autopilot with its system id; links that never recorded are skipped."""
     evidence: dict[str, AutopilotEvidence] = {}
     for vid, v in vehicles.items():
         watch = v.telemetry.report_watch
@@ -191,6 +189,16 @@ def raise_if_duplicates(vehicles: Mapping[str, VehicleLink], tol: FlightToleranc
         ev = evidence_of(watch, v.telemetry.system_id, v.now_s(), tol)
         if ev is not None:
             evidence[vid] = ev
+    return evidence
+
+
+def raise_if_duplicates(vehicles: Mapping[str, VehicleLink], tol: FlightTolerances,
+                        failures: Mapping[str, list[str]] | None = None) -> None:
+    """``DuplicateAutopilot`` (logged as a WARNING) naming every vehicle whose link heard more
+    than one autopilot, with the other preflight ``failures``; nothing when none did."""
+    if not tol.single_autopilot_guard:
+        return
+    evidence = duplicates_heard(vehicles, tol)
     if not evidence:
         return
     for vid, ev in sorted(evidence.items()):

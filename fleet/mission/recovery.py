@@ -76,7 +76,7 @@ class RecoveryMission(FleetMission):
     async def preflight(self) -> None:
         """No preflight and no arming: the vehicles may be flying. The single-autopilot guard
         (landing a vehicle with a twin), then reads and reports each one."""
-        twins = await check_recovered(self)
+        twins = await check_recovered(self, self.unreachable)
         self.recovered = {vid: vehicle_report(v) for vid, v in self.vehicles.items()}
         for vid, ev in twins.items():
             self.recovered[vid]["duplicate_autopilot"] = ev.describe()

@@ -25,14 +25,12 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from typing import TYPE_CHECKING
+from collections.abc import Collection
 
 from fleet.errors import AutopilotEvidence
 from fleet.link.protocol import VehicleLink
+from fleet.mission.core import MissionCore
 from fleet.safety.single_autopilot import duplicates_heard, stop_watches, wait_window
-
-if TYPE_CHECKING:
-    from fleet.mission.recovery import RecoveryMission
 
 log = logging.getLogger(__name__)
 __all__ = ["check_recovered", "start_watch"]
@@ -45,16 +43,18 @@ def start_watch(v: VehicleLink, on: bool) -> None:
                     "against a second autopilot with its system id", v.id)
 
 
-async def check_recovered(m: RecoveryMission) -> dict[str, AutopilotEvidence]:
+async def check_recovered(m: MissionCore,
+                          unreachable: Collection[str]) -> dict[str, AutopilotEvidence]:
     """After the window: every connected vehicle whose link heard two autopilots is told to
-    land and leaves mission control (module docstring); returns their evidence. The recording
+    land and leaves mission control (module docstring); returns their evidence. The vehicles
+    in ``unreachable`` (the recovery's, never connected) are not looked at. The recording
     stops either way (its ATTITUDE callbacks hold the GIL)."""
     tol = m.tol
     if not tol.single_autopilot_guard:
         log.warning("single-autopilot guard off (single_autopilot_guard): the recovery does not "
                     "look for a second autopilot with a vehicle's system id")
         return {}
-    linked = {vid: v for vid, v in m.vehicles.items() if vid not in m.unreachable}
+    linked = {vid: v for vid, v in m.vehicles.items() if vid not in unreachable}
     try:
         await wait_window(linked, tol)
         found = duplicates_heard(linked, tol)
@@ -65,7 +65,7 @@ async def check_recovered(m: RecoveryMission) -> dict[str, AutopilotEvidence]:
     return found
 
 
-async def _land_twins(m: RecoveryMission, vid: str, ev: AutopilotEvidence) -> None:
+async def _land_twins(m: MissionCore, vid: str, ev: AutopilotEvidence) -> None:
     v = m.vehicles[vid]
     m.runs[vid].controllable = False
     m.stop_stream(vid)

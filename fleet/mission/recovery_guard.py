@@ -30,6 +30,7 @@ from collections.abc import Collection
 from fleet.errors import AutopilotEvidence
 from fleet.link.protocol import VehicleLink
 from fleet.mission.core import MissionCore
+from fleet.safety import single_autopilot
 from fleet.safety.single_autopilot import duplicates_heard, stop_watches, wait_window
 
 log = logging.getLogger(__name__)
@@ -38,9 +39,8 @@ __all__ = ["check_recovered", "start_watch"]
 
 def start_watch(v: VehicleLink, on: bool) -> None:
     """Record ``v``'s reports from now on (its connection), when the guard is ``on``."""
-    if on and not v.start_report_watch():
-        log.warning("%s: its link cannot record its reports: the recovery is not guarded "
-                    "against a second autopilot with its system id", v.id)
+    if on:
+        single_autopilot.start_watch(v)
 
 
 async def check_recovered(m: MissionCore,

@@ -143,10 +143,15 @@ def start_watches(vehicles: Mapping[str, VehicleLink], tol: FlightTolerances) ->
         log.warning("single-autopilot guard off (single_autopilot_guard): a second autopilot "
                     "with a vehicle's system id would not be seen")
         return
-    for vid, v in vehicles.items():
-        if not v.start_report_watch():
-            log.warning("%s: its link cannot record its reports: not guarded against a "
-                        "second autopilot with its system id", vid)
+    for v in vehicles.values():
+        start_watch(v)
+
+
+def start_watch(v: VehicleLink) -> None:
+    """``v``'s report watch on (a WARNING when its link cannot record: not guarded)."""
+    if not v.start_report_watch():
+        log.warning("%s: its link cannot record its reports: not guarded against a second "
+                    "autopilot with its system id", v.id)
 
 
 def stop_watches(vehicles: Mapping[str, VehicleLink]) -> None:

@@ -12,7 +12,9 @@ flown trajectories:
   check), its gimbal pitch inside the gimbal's range, two photos of one vehicle at least
   ``min_capture_interval_s`` apart;
 - in plan_mission (``reaim_captures`` on): the trajectories are the ones planned without it, the
-  plan is valid and complete, and its file reads back.
+  plan is valid and complete, and its file reads back; with ``reaim_keep_smaller`` (default)
+  a selection of more photos than planned gives way to the planned photos, and with it off
+  the selection is kept whatever its size.
 """
 
 from __future__ import annotations
@@ -123,7 +125,13 @@ def test_a_mission_planned_with_reaiming_keeps_its_trajectories_and_stays_valid(
     plan = plan_mission(_scene(), p, 2, LAUNCH, 4)
     rep = plan.metrics["capture_reaiming"]
     assert rep["n_before"] == sum(len(v.captures) for v in planned.vehicles)
-    assert rep["n_after"] == sum(len(v.captures) for v in plan.vehicles)
+    # reaim_keep_smaller (default): a selection with more photos than planned is not kept
+    assert rep["kept"] == ("planned" if rep["n_after"] > rep["n_before"] else "reaimed")
+    n_kept = rep["n_before"] if rep["kept"] == "planned" else rep["n_after"]
+    assert n_kept == sum(len(v.captures) for v in plan.vehicles)
+    if rep["kept"] == "planned":
+        assert [[(c.t_s, c.gimbal_pitch_rad) for c in v.captures] for v in plan.vehicles] == [
+            [(c.t_s, c.gimbal_pitch_rad) for c in v.captures] for v in planned.vehicles]
     for a, b in zip(plan.vehicles, planned.vehicles, strict=True):
         assert np.array_equal(a.trajectory.coeffs, b.trajectory.coeffs)
         assert np.array_equal(a.trajectory.T_s, b.trajectory.T_s)
@@ -132,3 +140,12 @@ def test_a_mission_planned_with_reaiming_keeps_its_trajectories_and_stays_valid(
     assert check_plan(plan, p, prep.space.clearance_m, prep.space.error_bound_m) == []
     back = read_plan(write_plan(plan, tmp_path / "reaimed.plan.json"))
     assert [len(v.captures) for v in back.vehicles] == [len(v.captures) for v in plan.vehicles]
+
+
+def test_without_keep_smaller_the_selection_is_kept_whatever_its_size(planned: Any) -> None:
+    p = _params(True)
+    p = p.model_copy(update={"search": p.search.model_copy(update={"reaim_keep_smaller": False})})
+    plan = plan_mission(_scene(), p, 2, LAUNCH, 4)
+    rep = plan.metrics["capture_reaiming"]
+    assert rep["kept"] == "reaimed"
+    assert rep["n_after"] == sum(len(v.captures) for v in plan.vehicles)

@@ -96,13 +96,18 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
     sp, tracks, search = params.search, out.tracks, prep.search
     photos = [[Capture(t, p, y, g) for t, p, y, g in tr.captures] for tr in tracks]
     pruned = reaimed = pruned_split = None
+    reaim_kept = "reaimed"
     trajs = [tr.trajectory() for tr in tracks]
     if sp.reaim_captures:  # the photos chosen again along the flown paths (time x pitch)
         from planner.mission.reaim_captures import reaim_captures
 
+        planned = photos
         photos, reaimed = reaim_captures(trajs, photos, prep.samples, prep.camera,
                                          prep.visibility, params.recon, sp)
         note(f"capture re-aiming: {reaimed.n_before} -> {reaimed.n_after} photos")
+        if sp.reaim_keep_smaller and reaimed.n_after > reaimed.n_before:
+            photos, reaim_kept = planned, "planned"  # the re-aiming took more: the search's
+            note("capture re-aiming: more photos than planned, the planned photos kept")
     if sp.prune_captures:  # redundant photos out, trajectories unchanged
         from planner.mission.prune_captures import prune_captures, recon_of
 
@@ -131,7 +136,7 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
                                      prep.space.error_bound_m, recon=prep.recon,
                                      measured=measured))
     if reaimed is not None:
-        plan.metrics["capture_reaiming"] = reaimed.to_dict()
+        plan.metrics["capture_reaiming"] = {**reaimed.to_dict(), "kept": reaim_kept}
     if pruned is not None:
         plan.metrics["capture_pruning"] = pruned.to_dict()
     if pruned_split is not None:

@@ -110,6 +110,15 @@ def prepare(scene: Scene, params: PlannerParams) -> Prepared:
     yaw, pitch = camera.directions()
     search = PathSearch(cands, space.clearance_m, float(space.error_bound_m), recon, yaw, pitch,
                         params, d_ext, r_neib, c_ref)
+    if params.search.roof_view_fraction is not None:
+        from planner.recon.candidates import lattice_spacing_m
+        from planner.search.roof_views import RoofViews
+
+        sp = params.search
+        search.roof = RoofViews(cands, samples.points, samples.normals,
+                                sp.roof_view_fraction * camera.d_max_m, camera.tan_half_v,
+                                sp.roof_normal_max_deg, lattice_spacing_m(scene, params),
+                                sp.roof_view_k, r_neib)
     log.info("prepared %s: %d samples, %d candidates, d_ext %.1f m, r_neib %.1f m, c_ref %.1f",
              scene.name, len(samples.points), len(cands), d_ext, r_neib, c_ref)
     return Prepared(scene, params, samples, space, cands, camera, vis, recon, search, c_ref)

@@ -70,6 +70,15 @@ class SearchParams(_Model):
         90.0, gt=0, le=180, description="hop_model 'turn': a target gets the slow ends when "
         "its cruise hop had to be stretched or the task is more than this off its chord "
         "(None: every target)")
+    # off by default (docs/benchmarks.md, "Photos at matched coverage III", h-view13)
+    roof_view_fraction: float | None = Field(
+        None, gt=0, le=1.0, description="roof views (planner.search.roof_views): every "
+        "expansion is also offered the roof_view_k candidates nearest the point above v_ext at "
+        "the column's highest upward-facing sample + this * d_max; None: off")
+    roof_view_k: int = Field(3, ge=1, le=32, description="roof views: extra neighbours offered")
+    roof_normal_max_deg: float = Field(
+        30.0, gt=0, lt=90, description="roof views: a sample faces up when its normal is "
+        "within this of the vertical")
     yaw_rate_fraction: float = Field(
         0.5, gt=0.05, le=1.0, description="yaw change allowed between captures / (rate * dt)")
     neighbours_k: int = Field(10, ge=1, le=64, description="k of the k-NN around v_ext")
@@ -213,6 +222,10 @@ class SearchParams(_Model):
         False, description="after planning and before the pruning, choose the photos again "
         "along the flown trajectories: greedy over (time x gimbal pitch) on the planner's "
         "samples, trajectories unchanged (planner.mission.reaim_captures)")
+    reaim_keep_smaller: bool = Field(
+        True, description="re-aiming: keep the planned photos when the re-aimed selection has "
+        "more (it stops at the planned photos' coverage and quality, so more is worse; "
+        "measured on school it took 2003 against 1931, docs/benchmarks.md h-photo13)")
     reaim_dt_s: float = Field(
         1.0, gt=0, description="re-aiming: time step of the candidate photos along each "
         "trajectory (the planned photo times are candidates too)")

@@ -49,6 +49,7 @@ if TYPE_CHECKING:
         stop_segments,
         within_limits,
     )
+    from planner.search.roof_views import RoofViews
     from planner.search.safety import (
         CLEARANCE_SLACK_M,
         COARSE_MIN_SAMPLES,
@@ -85,6 +86,7 @@ __all__ = [
     "KernelWarmup",
     "PackedTimelines",
     "PathSearch",
+    "RoofViews",
     "SafetyChecker",
     "SearchResult",
     "StartState",
@@ -138,6 +140,7 @@ _LAZY = {
     "KernelWarmup": "planner.search.kernel_warmup",
     "PackedTimelines": "planner.search.compiled_safety",
     "PathSearch": "planner.search.hybrid_astar",
+    "RoofViews": "planner.search.roof_views",
     "SafetyChecker": "planner.search.safety",
     "SearchResult": "planner.search.search_types",
     "StartState": "planner.search.search_types",

@@ -22,7 +22,8 @@ nearly straight above or below v_ext, but the same level is preferred, because c
 and above all descending (1 m/s) cost far more time than flying level (5 m/s) - with the plain
 ball, 70 % of the mission time went to level changes on castle. None there: the radius grows
 x1.5, up to 3 times; still none: a direct transit leg (no capture) of up to 2 d_ext towards the
-task is tried. If none of these is safe, the same is tried with the plain Euclidean ball (the
+task is tried (with ``roof_view_fraction`` set, each set of neighbours also gets a few at the
+column's roof view height: planner.search.roof_views). If none of these is safe, the same is tried with the plain Euclidean ball (the
 paper's), then with the ball half as far ahead (an obstacle between v_curr and v_ext); if that
 is unsafe too the node is a dead end. A neighbour whose
 extended trajectory L_neib breaks a limit, comes closer than d_clear to the mesh (fast clearance
@@ -99,6 +100,7 @@ from planner.search.kernels import (
     quintic_coeffs,
     stop_segments,
 )
+from planner.search.roof_views import RoofViews
 from planner.search.safety import SafetyChecker
 from planner.search.search_types import (
     ClearanceFn,
@@ -157,6 +159,7 @@ class PathSearch:
         # could not leave by any segment whose guaranteed clearance bound holds
         cc = np.asarray(clearance_fn(self.cands)) - float(clearance_error_m)
         self.usable = cc >= params.safety.d_clear_m + TARGET_CLEARANCE_MARGIN_M
+        self.roof: RoofViews | None = None  # extra neighbours at roof view heights (prep)
 
     @property
     def recon(self) -> ContributionSource:
@@ -331,6 +334,9 @@ class PathSearch:
             v_ext = pos + ahead * tangent
             v_ext[2] += float(np.clip(dz_task, -ahead, ahead))
             idx = self._neighbours(tree, v_ext * zs, closed, nodes.cand[nid])
+            if self.roof is not None and len(idx):
+                more = self.roof.extra(v_ext, self.usable, closed, nodes.cand[nid])
+                idx = np.array(list(dict.fromkeys([*idx.tolist(), *more.tolist()])), np.int64)
             transit = len(idx) == 0
             if transit:
                 if d_task3 < 1e-6:

@@ -24,8 +24,8 @@ ball, 70 % of the mission time went to level changes on castle. None there: the 
 x1.5, up to 3 times; still none: a direct transit leg (no capture) of up to 2 d_ext towards the
 task is tried (with ``roof_view_fraction`` set, each set of neighbours also gets a few at the
 column's roof view height: planner.search.roof_views). If none of these is safe, the same is
-tried with the plain Euclidean ball (the paper's), then with the ball half as far ahead (an obstacle between v_curr and v_ext); if that
-is unsafe too the node is a dead end. A neighbour whose
+tried with the plain Euclidean ball (the paper's), then with the ball half as far ahead (an
+obstacle between v_curr and v_ext); if that is unsafe too the node is a dead end. A neighbour whose
 extended trajectory L_neib breaks a limit, comes closer than d_clear to the mesh (fast clearance
 minus its error bound and a sampling margin), or closer than the planned separation
 (``SafetyParams.planned_separation_m``: d_safe plus the flight monitor's pause margin, so that a

@@ -33,6 +33,7 @@ from planner.mission import guard_half, keep_level_h, photos_at_coverage, plan_m
 from planner.mission.prune_captures import prune_captures
 from planner.params import PlannerParams
 from planner.recon import h_prime_of, reference_h
+from planner.yardstick import check_plan
 
 LAUNCH = np.array([[-15.0, -18.0, 0.0], [15.0, -18.0, 0.0]])
 N_VIEWS = 36
@@ -248,3 +249,21 @@ def test_the_split_pass_prunes_where_the_guard_half_has_room() -> None:
     sp = prep.params.search.model_copy(update={"prune_objective": "coverage_split"})
     out, rep = prune_captures(photos, prep.camera, prep.visibility, rp, sp)
     assert rep.n_after == sum(len(v) for v in out) < N_VIEWS
+
+
+def test_the_split_pass_of_a_mission_prunes_down_to_its_own_target() -> None:
+    """``prune_split_target``: the mission flown to its target_fraction, the split pass
+    prunes to the lower share asked (on its guard half), not to target_fraction."""
+    p = PlannerParams()
+    p = p.model_copy(update={"allocation": p.allocation.model_copy(update={"iterations": 30}),
+                             "search": p.search.model_copy(update={"prune_split_pass": True})})
+    low = p.model_copy(update={"search": p.search.model_copy(
+        update={"prune_split_target": 0.5})})
+    at_target, at_low = (plan_mission(_scene(), q, 2, LAUNCH, 4) for q in (p, low))
+    a, b = at_target.metrics["capture_pruning_split"], at_low.metrics["capture_pruning_split"]
+    assert a["n_before"] == b["n_before"]  # the same mission up to the split pass
+    assert b["n_after"] < a["n_after"]
+    assert a["coverage_after"] >= p.recon.target_fraction - 0.05  # the guard is half the samples
+    assert 0.45 <= b["coverage_after"] < a["coverage_after"]
+    prep = mission_prep.prepare(_scene(), low)
+    assert check_plan(at_low, low, prep.space.clearance_m, prep.space.error_bound_m) == []

@@ -116,7 +116,7 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
         if sp.prune_split_pass:  # then down to the target on a half it did not choose on
             split = sp.model_copy(update={"prune_objective": "coverage_split"})
             photos, pruned_split = prune_captures(photos, prep.camera, prep.visibility,
-                                                  params.recon, split)
+                                                  params.recon, split, sp.prune_split_target)
             note(f"capture pruning, split pass: {pruned_split.n_before} -> "
                  f"{pruned_split.n_after} photos")
         prep.recon = recon_of(photos, prep)  # the kept photos: coverage, progress, metrics

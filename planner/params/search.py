@@ -214,6 +214,10 @@ class SearchParams(_Model):
     prune_split_pass: bool = Field(
         False, description="after the pruning pass, a second one with prune_objective "
         "'coverage_split' (planner.mission.prune_captures)")
+    prune_split_target: float | None = Field(
+        None, gt=0, le=1.0, description="the share of the guard half at h' >= good_h the split "
+        "pass keeps (None: recon.target_fraction): with a mission flown to a higher "
+        "target_fraction, the photos pruned back down to this one")
     # re-aiming after planning (planner.mission.reaim_captures): off by default. Measured
     # (docs/benchmarks.md, Part 2, "Re-aiming the camera" and "Re-aiming made cheaper"): castle
     # 1.29x -> 1.23x TSP's photos, town 1.28x -> 1.14x, school 1.23x -> 1.21x, for 16-48 s more

@@ -13,7 +13,8 @@ flown trajectories:
   ``min_capture_interval_s`` apart;
 - in plan_mission (``reaim_captures`` on): the trajectories are the ones planned without it, the
   plan is valid and complete, and its file reads back; with ``reaim_keep_smaller`` (default)
-  a selection of more photos than planned gives way to the planned photos, and with it off
+  a selection that ends with more photos than planned (here: pruning off) gives way to the
+  planned photos, and with it off
   the selection is kept whatever its size.
 """
 

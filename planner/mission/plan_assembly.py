@@ -25,6 +25,7 @@ from planner.yardstick.evaluate import scene_reload_args
 if TYPE_CHECKING:
     from planner.mission.group_rule import GroupRule
     from planner.mission.prep import Prepared
+    from planner.mission.prune_captures import PruneReport
     from planner.recon.tasks3d import TaskLayers
 
 log = logging.getLogger(__name__)
@@ -95,30 +96,31 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
 
     sp, tracks, search = params.search, out.tracks, prep.search
     photos = [[Capture(t, p, y, g) for t, p, y, g in tr.captures] for tr in tracks]
-    pruned = reaimed = pruned_split = None
+    reaimed = None
     reaim_kept = "reaimed"
     trajs = [tr.trajectory() for tr in tracks]
+    pruned = pruned_split = None
+    photos_out = photos
+    if not sp.reaim_captures or sp.reaim_keep_smaller:
+        photos_out, pruned, pruned_split = _pruned(photos, prep, params, note)
     if sp.reaim_captures:  # the photos chosen again along the flown paths (time x pitch)
         from planner.mission.reaim_captures import reaim_captures
 
-        planned = photos
-        photos, reaimed = reaim_captures(trajs, photos, prep.samples, prep.camera,
-                                         prep.visibility, params.recon, sp)
+        again, reaimed = reaim_captures(trajs, photos, prep.samples, prep.camera,
+                                        prep.visibility, params.recon, sp)
         note(f"capture re-aiming: {reaimed.n_before} -> {reaimed.n_after} photos")
-        if sp.reaim_keep_smaller and reaimed.n_after > reaimed.n_before:
-            photos, reaim_kept = planned, "planned"  # the re-aiming took more: the search's
-            note("capture re-aiming: more photos than planned, the planned photos kept")
-    if sp.prune_captures:  # redundant photos out, trajectories unchanged
-        from planner.mission.prune_captures import prune_captures, recon_of
+        out_r = _pruned(again, prep, params, note)
+        n_r, n_p = sum(map(len, out_r[0])), sum(map(len, photos_out))
+        if sp.reaim_keep_smaller and n_r > n_p:  # after the pruning the search's are fewer
+            reaim_kept = "planned"
+            note(f"capture re-aiming: {n_r} photos after the pruning against the planned "
+                 f"photos' {n_p}: the planned photos kept")
+        else:
+            photos_out, pruned, pruned_split = out_r
+    photos = photos_out
+    if sp.prune_captures:
+        from planner.mission.prune_captures import recon_of
 
-        photos, pruned = prune_captures(photos, prep.camera, prep.visibility, params.recon, sp)
-        note(f"capture pruning: {pruned.n_before} -> {pruned.n_after} photos")
-        if sp.prune_split_pass:  # then down to the target on a half it did not choose on
-            split = sp.model_copy(update={"prune_objective": "coverage_split"})
-            photos, pruned_split = prune_captures(photos, prep.camera, prep.visibility,
-                                                  params.recon, split, sp.prune_split_target)
-            note(f"capture pruning, split pass: {pruned_split.n_before} -> "
-                 f"{pruned_split.n_after} photos")
         prep.recon = recon_of(photos, prep)  # the kept photos: coverage, progress, metrics
     vehicles = [VehiclePlan(tr.vid, tr.launch.copy(), traj, caps)
                 for tr, traj, caps in zip(tracks, trajs, photos, strict=True)]
@@ -163,6 +165,28 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
         note(f"{plan.metrics['sorties']['n']} sortie(s) for a "
              f"{params.battery.capacity_wh:g} Wh battery")
     return plan
+
+
+def _pruned(photos: list[list[Capture]], prep: Prepared, params: PlannerParams, note: Note
+            ) -> tuple[list[list[Capture]], PruneReport | None, PruneReport | None]:
+    """The photos after the pruning passes ``params.search`` asks for (planner.mission.
+    prune_captures: the floor pass, then the split pass), with their reports (None: not run)."""
+    sp = params.search
+    if not sp.prune_captures:
+        return photos, None, None
+    from planner.mission.prune_captures import prune_captures
+
+    photos, pruned = prune_captures(photos, prep.camera, prep.visibility, params.recon, sp)
+    note(f"capture pruning: {pruned.n_before} -> {pruned.n_after} photos")
+    if not sp.prune_split_pass:
+        return photos, pruned, None
+    # then down to the target on a half it did not choose on
+    split = sp.model_copy(update={"prune_objective": "coverage_split"})
+    photos, pruned_split = prune_captures(photos, prep.camera, prep.visibility, params.recon,
+                                          split, sp.prune_split_target)
+    note(f"capture pruning, split pass: {pruned_split.n_before} -> {pruned_split.n_after} "
+         "photos")
+    return photos, pruned, pruned_split
 
 
 __all__ = ["LoopOutcome", "Note", "assemble_plan", "elapsed_s", "return_legs"]

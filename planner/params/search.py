@@ -227,9 +227,10 @@ class SearchParams(_Model):
         "along the flown trajectories: greedy over (time x gimbal pitch) on the planner's "
         "samples, trajectories unchanged (planner.mission.reaim_captures)")
     reaim_keep_smaller: bool = Field(
-        True, description="re-aiming: keep the planned photos when the re-aimed selection has "
-        "more (it stops at the planned photos' coverage and quality, so more is worse; "
-        "measured on school it took 2003 against 1931, docs/benchmarks.md h-photo13)")
+        True, description="re-aiming: both the planned and the re-aimed photos go through "
+        "the pruning passes and the re-aimed are kept only when they end no more (on school "
+        "the re-aiming took 2003 photos against the search's 1931, 1826 against 1725 after "
+        "the pruning, docs/benchmarks.md h-photo13); False: the re-aimed, whatever their number")
     reaim_dt_s: float = Field(
         1.0, gt=0, description="re-aiming: time step of the candidate photos along each "
         "trajectory (the planned photo times are candidates too)")

@@ -267,3 +267,7 @@ def test_the_split_pass_of_a_mission_prunes_down_to_its_own_target() -> None:
     assert 0.45 <= b["coverage_after"] < a["coverage_after"]
     prep = mission_prep.prepare(_scene(), low)
     assert check_plan(at_low, low, prep.space.clearance_m, prep.space.error_bound_m) == []
+    # complete against the share it is meant to hold, the split pass's target
+    c = at_low.completion
+    assert c is not None and c.target == 0.5 and c.complete == (c.coverage >= 0.5)
+    assert at_target.completion is not None and at_target.completion.target == 0.92

@@ -151,8 +151,12 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
     plan.metrics["expansions"] = out.expansions
     if out.layers is not None:
         plan.metrics["stop_coverage"] = stop_coverage(prep.recon, prep.samples, out.layers)
-    plan.completion = Completion.of(float(plan.metrics["coverage"]),
-                                    params.recon.target_fraction, out.stop_reason)
+    # the share the plan is meant to hold: the split pass's own target when it has one (the
+    # mission then flies to target_fraction and its photos are pruned back down to it)
+    target = params.recon.target_fraction
+    if pruned_split is not None and sp.prune_split_target is not None:
+        target = sp.prune_split_target
+    plan.completion = Completion.of(float(plan.metrics["coverage"]), target, out.stop_reason)
     if plan.completion.complete:
         note(f"plan complete: {out.stop_reason}")
     else:

@@ -27,6 +27,20 @@ PRESETS: dict[str, dict[str, dict[str, object]]] = {
     # held-out h' >= 12 within 0.1 point, but on town more photos (1194 vs 1166) and held-out
     # h' >= 12 only at TSP's level (90.8 %), so it is not the default.
     "coarse-samples": {"sampling": {"density_per_m2": 0.18}},
+    # Fewer photos at the same coverage (issue 13 part 2; docs/benchmarks.md, "Photos at matched
+    # coverage III", h-view13): the mission flies on to 95 % of the planner's samples, its
+    # photos are chosen again along the flown paths (re-aiming, kept only when it ends with no
+    # more photos than the search's) and pruned back to 92 % by the split pass (stopped on a
+    # half of the samples it did not choose on); a second of flight is priced 0.1 J_ref in the
+    # re-timing instead of 0.02 (faster, jerkier turns: the longer flight's time comes back).
+    # Measured against TSP at ours' held-out h' >= 12 (bench/bench_photo_coverage.py):
+    # castle / town / school 0.96 / 1.00 (0.997) / 0.99x its photos, 0.75 / 0.80 (0.795) /
+    # 0.67x its max mission time, 0.70 / 0.77 / 0.66x its Wh, at 91.4 / 91.5 / 91.5 % (TSP's
+    # default 91.2 / 91.1 / 91.1 %); town's margins are thin. Not the default: planning CPU
+    # 1.8 / 2.4 / 1.9x the default's (the re-aiming pass 17 / 28 / 37 s) and a higher J.
+    "photo-economy": {"recon": {"target_fraction": 0.95},
+                      "search": {"prune_split_pass": True, "prune_split_target": 0.92,
+                                 "reaim_captures": True, "time_price_jref_per_s": 0.1}},
 }
 
 

@@ -212,3 +212,13 @@ def test_coarse_samples_preset_changes_only_the_planning_samples():
     assert p.sampling.model_copy(update={"density_per_m2": base.sampling.density_per_m2}) \
         == base.sampling
     assert p.model_copy(update={"sampling": base.sampling}) == base
+
+
+def test_photo_economy_preset_flies_further_and_prunes_back_to_the_default_target():
+    base = PlannerParams()
+    p = with_preset(base, "photo-economy")
+    assert p.recon.target_fraction > base.recon.target_fraction
+    assert p.search.prune_split_pass and p.search.reaim_captures and p.search.reaim_keep_smaller
+    assert p.search.prune_split_target == base.recon.target_fraction
+    assert p.search.time_price_jref_per_s > base.search.time_price_jref_per_s
+    assert p.model_copy(update={"recon": base.recon, "search": base.search}) == base

@@ -37,7 +37,8 @@ PRESETS: dict[str, dict[str, dict[str, object]]] = {
     # castle / town / school 0.96 / 1.00 (0.997) / 0.99x its photos, 0.75 / 0.80 (0.795) /
     # 0.67x its max mission time, 0.70 / 0.77 / 0.66x its Wh, at 91.4 / 91.5 / 91.5 % (TSP's
     # default 91.2 / 91.1 / 91.1 %); with the planner's samples drawn with seed 1 instead
-    # 1.01 / 1.004 / 1.004x, town 0.89x the time at 91.0 %: at the edge, not robust. Not the
+    # 1.01 / 1.004 / 1.004x, town 0.89x the time at 91.0 %, with seed 2 1.00 / 1.01 / 0.98x,
+    # castle at 91.1 %, town 0.83x the time: at the edge, not robust. Not the
     # default: planning CPU 1.8 / 2.4 / 1.9x the default's (the re-aiming pass 17 / 28 / 37 s)
     # and a higher J.
     "photo-economy": {"recon": {"target_fraction": 0.95},

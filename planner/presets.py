@@ -41,9 +41,13 @@ PRESETS: dict[str, dict[str, dict[str, object]]] = {
     # castle at 91.1 %, town 0.83x the time: at the edge, not robust. Not the
     # default: planning CPU 1.8 / 2.4 / 1.9x the default's (the re-aiming pass 17 / 28 / 37 s)
     # and a higher J.
+    # energy_budget 130: the faster turns double J (town 57.7-64.1 J_ref against the default
+    # budget 65, which would end the planning short); no measured plan reached 65 (each
+    # stopped on its coverage target), so the figures above hold with it.
     "photo-economy": {"recon": {"target_fraction": 0.95},
                       "search": {"prune_split_pass": True, "prune_split_target": 0.92,
-                                 "reaim_captures": True, "time_price_jref_per_s": 0.1}},
+                                 "reaim_captures": True, "time_price_jref_per_s": 0.1,
+                                 "energy_budget": 130.0}},
 }
 
 

@@ -221,4 +221,5 @@ def test_photo_economy_preset_flies_further_and_prunes_back_to_the_default_targe
     assert p.search.prune_split_pass and p.search.reaim_captures and p.search.reaim_keep_smaller
     assert p.search.prune_split_target == base.recon.target_fraction
     assert p.search.time_price_jref_per_s > base.search.time_price_jref_per_s
+    assert p.search.energy_budget > base.search.energy_budget  # J grows with the time price
     assert p.model_copy(update={"recon": base.recon, "search": base.search}) == base

@@ -180,6 +180,30 @@ class FlightTolerances(_Model):
         "recorded span, plus 2 (a late one and the first), flag a vehicle: two autopilots "
         "send twice the rate (catches a second autopilot whose boot clock is within one "
         "report period of the first at one place, on a recording longer than ~8 s)")
+    # ... and in flight (fleet.mission.flight_watch): GLOBAL_POSITION_INT only
+    single_autopilot_in_flight: bool = Field(
+        True, description="with single_autopilot_guard: from the end of the preflight to the "
+        "landing every vehicle's link records its GLOBAL_POSITION_INT reports (boot time, "
+        "position; ATTITUDE is not watched in flight: ~8 % of a core on PX4) and its "
+        "heartbeats, and the same rule is read over the last single_autopilot_flight_window_s; "
+        "a vehicle whose link hears two autopilots is landed at once, leaves mission control, "
+        "and the others hold, then fly the planned return above its column (event "
+        "duplicate_autopilot); off: a second autopilot that starts talking after the "
+        "preflight is not seen")
+    single_autopilot_flight_window_s: float = Field(
+        10.0, gt=1.0, le=60.0, description="the in-flight rule reads the reports that arrived "
+        "in the last this many seconds (100 GLOBAL_POSITION_INT at 10 Hz: threshold "
+        "max(min_steps, min_fraction x steps) = 5; two autopilots at 10 Hz each give ~20 "
+        "impossible steps a second, one autopilot gave none in whole simulated and PX4 SIH "
+        "flights: docs/benchmarks.md). A ground stall or a link loss leaves a gap, which the "
+        "rule bounds by the boot-time difference (a longer step is allowed a longer jump)")
+    single_autopilot_flight_check_s: float = Field(
+        1.0, gt=0, le=10.0, description="the in-flight rule is read this often (on the event "
+        "loop, off the setpoint beat)")
+    single_autopilot_down_quiet_s: float = Field(
+        3.0, gt=0, description="a vehicle whose link hears two autopilots counts as down only "
+        "when neither reported armed or in the air for this long (its armed / in-air values "
+        "are a mix of both: the latest may be the parked twin's; PX4 sends them at >= 1 Hz)")
     connect_timeout_s: float = Field(20.0, gt=0)
     health_timeout_s: float = Field(40.0, gt=0)
     battery_min_pct: float = Field(30.0, ge=0, le=100, description="preflight and in flight")

@@ -33,6 +33,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from fleet.link.config import VehicleConfig
+from fleet.link.report_watch import STAMPED
 from fleet.link.telemetry import Listener, VehicleTelemetry
 from fleet.params import FlightTolerances
 from fleet.stream.setpoints import Setpoint
@@ -98,10 +99,10 @@ class VehicleLink(Protocol):
 
     def make_camera(self) -> CameraLink: ...
 
-    def start_report_watch(self) -> bool:
-        """Record every report the link hears from the vehicle's system id into
-        ``telemetry.report_watch`` (fleet.link.report_watch) from now on (a no-op while on);
-        False when the link cannot."""
+    def start_report_watch(self, streams: tuple[str, ...] = STAMPED) -> bool:
+        """Record the reports of ``streams`` (of fleet.link.report_watch.STAMPED) and the
+        heartbeats the link hears from the vehicle's system id into ``telemetry.report_watch``
+        from now on (a no-op while on); False when the link cannot."""
         ...
 
     def stop_report_watch(self) -> None:

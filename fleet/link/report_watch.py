@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import TypeVar
 
 #: the MAVLink messages watched and the one with a position (fleet.link.vehicle subscribes
 #: them): ATTITUDE is always sent (PX4 100 Hz, with or without GPS), GLOBAL_POSITION_INT only
@@ -23,6 +25,7 @@ from dataclasses import dataclass
 STAMPED = ("ATTITUDE", "GLOBAL_POSITION_INT")
 POSITION_STREAM = "GLOBAL_POSITION_INT"
 REPORTS_KEEP = 4096  # per stream: 40 s of PX4's 100 Hz ATTITUDE
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -45,9 +48,9 @@ class ReportWatch:
         self.started_s = math.nan  # NaN: off
         self.active = False
 
-    def start(self, now_s: float) -> None:
-        """Forget what was heard and watch from ``now_s`` on."""
-        self._streams = {name: deque(maxlen=self._keep) for name in STAMPED}
+    def start(self, now_s: float, streams: tuple[str, ...] = STAMPED) -> None:
+        """Forget what was heard and watch ``streams`` (of ``STAMPED``) from ``now_s`` on."""
+        self._streams = {name: deque(maxlen=self._keep) for name in streams}
         self._heartbeats = deque(maxlen=self._keep)
         self.started_s = now_s
         self.active = True
@@ -73,3 +76,27 @@ class ReportWatch:
     def heartbeats(self) -> list[float]:
         """Arrival times of the system's HEARTBEATs since ``start`` (a copy)."""
         return list(self._heartbeats)
+
+    @property
+    def streams(self) -> tuple[str, ...]:
+        """The streams watched since the last ``start``."""
+        return tuple(self._streams)
+
+    def reports_since(self, stream: str, since_s: float) -> list[Report]:
+        """The reports of ``stream`` that arrived at or after ``since_s`` (link clock), in
+        arrival order (a copy: the link's thread appends meanwhile)."""
+        return _tail(self._streams.get(stream, ()), since_s, lambda r: r.t_s)
+
+    def heartbeats_since(self, since_s: float) -> list[float]:
+        """Arrival times of the HEARTBEATs at or after ``since_s``."""
+        return _tail(self._heartbeats, since_s, lambda t: t)
+
+
+def _tail(items: Iterable[T], since_s: float, t_of: Callable[[T], float]) -> list[T]:
+    """The items from the first at or after ``since_s`` (arrival order), from the newest back
+    over one copy (list() of a deque is one C call: no append from the link's thread inside)."""
+    copy = list(items)
+    k = len(copy)
+    while k > 0 and t_of(copy[k - 1]) >= since_s:
+        k -= 1
+    return copy[k:]

@@ -194,20 +194,20 @@ class Vehicle(TelemetrySnapshot):
             handle = sub(self.telemetry.make_callback(name))
             self._subs.append((tel, unsub, handle))
 
-    def start_report_watch(self) -> bool:
+    def start_report_watch(self, streams: tuple[str, ...] = STAMPED) -> bool:
         """Record what the link hears from the vehicle's system id (``telemetry.report_watch``:
-        the stamped streams over MAVLink-direct, and the heartbeats) from now on, for the
-        single-autopilot guard (fleet.safety.single_autopilot). A no-op while on; False when
-        this link cannot (not connected, no MAVLink-direct)."""
+        ``streams`` of the stamped ones over MAVLink-direct, and the heartbeats) from now on,
+        for the single-autopilot guard (fleet.safety.single_autopilot). A no-op while on;
+        False when this link cannot (not connected, no MAVLink-direct)."""
         watch = self.telemetry.report_watch
         if watch.active:
             return True
         direct = self._direct
         if direct is None:
             return False
-        watch.start(self._now())
+        watch.start(self._now(), streams)
         try:
-            for name in STAMPED:
+            for name in streams:
                 self._watch_subs.append(direct.subscribe_message(name,
                                                                  self.telemetry.on_stamped))
         except Exception as err:  # pragma: no cover - depends on the library build

@@ -22,6 +22,14 @@ if TYPE_CHECKING:
     from fleet.mission.core import MissionCore
     from fleet.mission.dropout import enabled
     from fleet.mission.fleet_mission import FleetMission
+    from fleet.mission.flight_watch import (
+        WATCHED,
+        check_links,
+        on_duplicate,
+        twins_down,
+        watch_enabled,
+        watch_in_flight,
+    )
     from fleet.mission.handle import FleetSnapshot, MissionHandle, VehicleSnapshot
     from fleet.mission.operator_requests import OperatorRequests
     from fleet.mission.phases import enter_offboard
@@ -59,6 +67,7 @@ __all__ = [
     "PHASE_TRANSITIONS",
     "TAKEOFF_REFUSAL",
     "TERMINAL_PHASES",
+    "WATCHED",
     "FleetMission",
     "FleetPhase",
     "FleetSnapshot",
@@ -78,6 +87,7 @@ __all__ = [
     "airborne_checks",
     "capture_window_tau",
     "check",
+    "check_links",
     "check_recovered",
     "check_transition",
     "closest_capture_time",
@@ -87,14 +97,18 @@ __all__ = [
     "find_unfinished",
     "make_correction",
     "match_vehicles",
+    "on_duplicate",
     "os_error_text",
     "read_swap",
     "resume_in_swap",
     "start_watch",
     "started",
+    "twins_down",
     "update_corrections",
     "vehicle_report",
     "wall_time_of",
+    "watch_enabled",
+    "watch_in_flight",
 ]
 
 _LAZY = {
@@ -105,6 +119,7 @@ _LAZY = {
     "PHASE_TRANSITIONS": "fleet.mission.state",
     "TAKEOFF_REFUSAL": "fleet.mission.commands",
     "TERMINAL_PHASES": "fleet.mission.state",
+    "WATCHED": "fleet.mission.flight_watch",
     "FleetMission": "fleet.mission.fleet_mission",
     "FleetPhase": "fleet.mission.state",
     "FleetSnapshot": "fleet.mission.handle",
@@ -124,6 +139,7 @@ _LAZY = {
     "airborne_checks": "fleet.mission.rejoin",
     "capture_window_tau": "fleet.mission.capture_closest",
     "check": "fleet.mission.takeover",
+    "check_links": "fleet.mission.flight_watch",
     "check_recovered": "fleet.mission.recovery_guard",
     "check_transition": "fleet.mission.state",
     "closest_capture_time": "fleet.mission.capture_closest",
@@ -133,14 +149,18 @@ _LAZY = {
     "find_unfinished": "fleet.mission.records",
     "make_correction": "fleet.mission.tracking_correction",
     "match_vehicles": "fleet.mission.types",
+    "on_duplicate": "fleet.mission.flight_watch",
     "os_error_text": "fleet.mission.records",
     "read_swap": "fleet.mission.sortie_resume",
     "resume_in_swap": "fleet.mission.sortie_resume",
     "start_watch": "fleet.mission.recovery_guard",
     "started": "fleet.mission.takeover",
+    "twins_down": "fleet.mission.flight_watch",
     "update_corrections": "fleet.mission.tracking_correction",
     "vehicle_report": "fleet.mission.recovery",
     "wall_time_of": "fleet.mission.captures",
+    "watch_enabled": "fleet.mission.flight_watch",
+    "watch_in_flight": "fleet.mission.flight_watch",
 }
 
 

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from fleet.errors import CommandFailed, FleetError
+from fleet.errors import AutopilotEvidence, CommandFailed, FleetError
 from fleet.link.config import FleetConfig, VehicleConfig
 from fleet.link.protocol import CameraLink, LinkFactory, VehicleLink
 from fleet.link.px4_rules import MANUAL_MODES
@@ -40,6 +40,7 @@ from fleet.mission.vehicle_run import _flags, _VehicleRun, _view
 from fleet.params import FlightTolerances
 from fleet.safety.deadman import DeadMan
 from fleet.safety.monitor import SafetyMonitor, VehicleSample
+from fleet.safety.single_autopilot import WatchMargin
 from fleet.stream.clock import Clock
 from fleet.stream.off_beat import OffBeat
 from fleet.stream.send_gate import SendGate
@@ -154,6 +155,12 @@ class MissionCore:
         self.link_lost_tau: dict[str, float] = {}  # mission time of the link loss
         self.dropout_paused: set[str] = set()  # the fleet paused for its pending dropout
         self.keepouts: list[Any] = []
+        # vehicles whose link heard two autopilots (fleet.mission.flight_watch, recovery_guard):
+        # landing, out of mission control; when either of them last reported armed / in the air
+        self.duplicates: dict[str, AutopilotEvidence] = {}
+        self.twin_airborne_s: dict[str, float] = {}
+        # per vehicle, how close the in-flight watch's readings came to its thresholds
+        self.watch_margin: dict[str, WatchMargin] = {}
         self.replans: list[dict[str, Any]] = []
         # vehicles on their own battery return, until landed and re-planned around
         # (fleet.mission.battery_return): the mission does not end before they are done
@@ -329,7 +336,7 @@ class MissionCore:
 
     async def hold_all(self, why: str) -> None:
         """PX4 Hold on every reachable vehicle at once; streaming stops first (a vehicle an RC
-        pilot flies is left alone)."""
+        pilot flies, or one landing with a second autopilot on its link, is left alone)."""
         self.clock.freeze()
         for c in (self.return_clock, self.rejoin_clock, *self.home_clocks()):
             if c is not None:
@@ -340,8 +347,10 @@ class MissionCore:
                 r.held_by_us = True
         piloted = [vid for vid in self.ids if not self.runs[vid].controllable
                    and self.vehicles[vid].flight_mode in MANUAL_MODES]
+        # a vehicle with two autopilots is landing (a Hold would stop both in the air)
         res = await asyncio.gather(*(self.vehicles[vid].hold() for vid in self.ids
-                                     if self.vehicles[vid].link_ok and vid not in piloted),
+                                     if self.vehicles[vid].link_ok and vid not in piloted
+                                     and vid not in self.duplicates),
                                    return_exceptions=True)
         bad = [str(r) for r in res if isinstance(r, BaseException)]
         if self._phase is FleetPhase.EXECUTING:
@@ -352,6 +361,10 @@ class MissionCore:
     # --- telemetry and the dead-man's bridge (a stall: fleet.mission.stall) ------------------
     def on_telemetry_change(self, vid: str, stream: str, value: Any) -> None:
         """The vehicles' listener (fleet.link.vehicle.Vehicle.add_listener), on the event loop."""
+        if vid in self.duplicates and stream in ("armed", "in_air") and value is True:
+            # its mixed stream flips between the two autopilots' values (fleet.mission
+            # .flight_watch.twins_down): each flip to True is fanned out
+            self.twin_airborne_s[vid] = self.clock.now_s()
         if stream == "status_text":
             self.emit("status_text", f"{getattr(value, 'type', '')}: "
                       f"{getattr(value, 'text', value)}", vid, logging.DEBUG)

@@ -48,6 +48,7 @@ from fleet.mission.commands import _abort, _ask, _hold, _resume
 from fleet.mission.connect import _connect_fleet
 from fleet.mission.core import MissionCore
 from fleet.mission.dropout import _start as start_dropout
+from fleet.mission.flight_watch import watch_in_flight
 from fleet.mission.handle import FleetSnapshot
 from fleet.mission.phases import _build_return_legs
 from fleet.mission.report import _build_result, _build_snapshot
@@ -169,7 +170,9 @@ class FleetMission(MissionCore):
                     loops = [tg.create_task(self._setpoint_loop() if stream is None
                                             else self._loop_beat(stream)),
                              tg.create_task(_monitor_loop(self)),
-                             tg.create_task(_telemetry_loop(self))]
+                             tg.create_task(_telemetry_loop(self)),
+                             # the single-autopilot guard in flight (GLOBAL_POSITION_INT)
+                             tg.create_task(watch_in_flight(self))]
                     if stream is not None:
                         if self.tol.setpoint_gc_freeze:
                             gc.collect()  # before the stream: one full pass, then none of

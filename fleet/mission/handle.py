@@ -109,6 +109,9 @@ class FleetSnapshot:
     blocking: tuple[str, ...] = field(default=())
     dropout: Mapping[str, Any] | None = None  # fleet.mission.dropout._status while a vehicle left
     sortie: int | None = None
+    #: vehicle -> what its link heard, for each vehicle whose link hears two autopilots
+    #: (fleet.mission.flight_watch); empty: none
+    duplicate_autopilot: Mapping[str, str] = field(default_factory=dict)
 
 
     def as_dict(self) -> dict[str, Any]:
@@ -118,6 +121,8 @@ class FleetSnapshot:
                 "min_separation_m": self.min_separation_m,
                 **({"dropout": dict(self.dropout)} if self.dropout is not None else {}),
                 **({"sortie": self.sortie} if self.sortie is not None else {}),
+                **({"duplicate_autopilot": dict(self.duplicate_autopilot)}
+                   if self.duplicate_autopilot else {}),
                 "vehicles": {vid: v.as_dict() for vid, v in self.vehicles.items()}}
 
     @property

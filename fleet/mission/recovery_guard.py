@@ -67,6 +67,8 @@ async def check_recovered(m: MissionCore,
 
 async def _land_twins(m: MissionCore, vid: str, ev: AutopilotEvidence) -> None:
     v = m.vehicles[vid]
+    m.duplicates[vid] = ev  # never held, down only after a quiet spell, not watched again
+    m.twin_airborne_s[vid] = m.clock.now_s()
     m.runs[vid].controllable = False
     m.stop_stream(vid)
     # Land whatever the link says: its armed / in-air reports are a mix of the two autopilots,

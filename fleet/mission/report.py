@@ -66,7 +66,8 @@ def _build_snapshot(m: MissionCore) -> FleetSnapshot:
         blocking=tuple(m.monitor.blocking_reasons()),
         dropout={**dropout_status(m), "battery_returns": _battery_status(m)}
         if m.dropped else None,
-        sortie=m.sorties.index + 1 if m.sorties.n > 1 else None)
+        sortie=m.sorties.index + 1 if m.sorties.n > 1 else None,
+        duplicate_autopilot={vid: ev.describe() for vid, ev in m.duplicates.items()})
 
 
 def _build_result(m: MissionCore) -> FlightResult:

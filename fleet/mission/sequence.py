@@ -18,6 +18,7 @@ import logging
 from fleet.errors import CommandFailed, FleetError
 from fleet.link.px4_rules import HOLDING_MODES, MANUAL_MODES
 from fleet.mission.core import MissionCore
+from fleet.mission.flight_watch import twins_down
 from fleet.mission.operator_requests import _Interrupted
 from fleet.mission.phases import (
     _execute,
@@ -152,6 +153,9 @@ async def _land_all(m: MissionCore, final: str) -> None:
                 continue  # left the mission without a link: its failsafe has it (not landed)
             if max(v.age_s("armed"), v.age_s("in_air")) >= now - t_start and v.link_ok:
                 all_down = False  # wait for telemetry newer than the land command
+                continue
+            if not twins_down(m, vid, now):
+                all_down = False  # two autopilots on its link: one may still fly
                 continue
             if v.in_air:
                 all_down = False

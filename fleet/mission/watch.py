@@ -35,7 +35,9 @@ async def _monitor_loop(m: MissionCore) -> None:
         now = m.clock.now_s()
         for vid, r in m.runs.items():
             m.monitor.expect_offboard[vid] = r.stream is not None and r.offboard_ok
-        now_samples = m.samples()
+        # a vehicle whose link hears two autopilots: its samples are a mix of two aircraft
+        # (fleet.mission.flight_watch: its column is kept out of the others' return instead)
+        now_samples = {k: s for k, s in m.samples().items() if k not in m.duplicates}
         planned = m.planned_now()
         fence = {k: p for k, p in planned.items()
                  if m.runs[k].stream in (StreamMode.PLAN, StreamMode.RETURN)}

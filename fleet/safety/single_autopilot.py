@@ -35,8 +35,10 @@ wait, the GPS-origin read and the camera set-up count; the preflight looks once 
 first command (when the window has already passed) and again at its end, which comes no
 earlier than ``single_autopilot_window_s`` after the recording started, then stops the
 recording (its callbacks hold the GIL). A ground restarted after a crash reads the same rule
-over the same window while it reconnects (fleet.mission.recovery_guard: the vehicle is landed);
-nothing watches in flight. Measured figures: docs/design-choices.md.
+over the same window while it reconnects (fleet.mission.recovery_guard: the vehicle is landed).
+In flight (fleet.mission.flight_watch, ``single_autopilot_in_flight``) the link records
+GLOBAL_POSITION_INT only and the rule reads the last ``single_autopilot_flight_window_s``
+(``evidence_of(..., window_s=...)``). Measured figures: docs/design-choices.md.
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ import asyncio
 import logging
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -113,28 +116,85 @@ def report_positions_m(reports: list[Report]) -> np.ndarray | None:
     return geodetic_to_enu(arr, GeoOrigin(lat=arr[0, 0], lon=arr[0, 1], alt=arr[0, 2]))
 
 
-def evidence_of(watch: ReportWatch, system_id: int, now_s: float,
-                tol: FlightTolerances) -> AutopilotEvidence | None:
-    """What ``watch`` heard that one autopilot cannot send (None: nothing; module docstring)."""
-    span_s = max(0.0, now_s - watch.started_s) if math.isfinite(watch.started_s) else 0.0
+def last_clean_report(reports: list[Report], tol: FlightTolerances) -> Report | None:
+    """The last report before the first impossible step of ``reports`` (arrival order): the
+    last one that is surely the autopilot heard before (None: no impossible step, or the first
+    step already is one)."""
+    if len(reports) < 2:
+        return None
+    boot = np.array([r.boot_s for r in reports])
+    dt = np.diff(boot)
+    bad = dt < 0
+    pos = report_positions_m(reports)
+    if pos is not None:
+        dist = np.linalg.norm(np.diff(pos, axis=0), axis=1)
+        bad |= dist > tol.single_autopilot_speed_mps * dt + tol.single_autopilot_noise_m
+    first = int(np.argmax(bad)) if bad.any() else -1
+    return reports[first] if first > 0 else None
+
+
+def steps_threshold(steps: int, tol: FlightTolerances) -> float:
+    """The impossible steps of one stream that flag it, out of ``steps`` steps."""
+    return max(tol.single_autopilot_min_steps, tol.single_autopilot_min_fraction * steps)
+
+
+def read_watch(watch: ReportWatch, system_id: int, now_s: float, tol: FlightTolerances,
+               window_s: float | None = None) -> tuple[AutopilotEvidence, bool]:
+    """The rule over what ``watch`` heard (module docstring): since its start, or
+    (``window_s``) over the reports that arrived in the last ``window_s`` (the in-flight watch,
+    fleet.mission.flight_watch); (the counts, whether they flag the vehicle)."""
+    started = watch.started_s if math.isfinite(watch.started_s) else now_s
+    since_s = started if window_s is None else max(started, now_s - window_s)
+    span_s = max(0.0, now_s - since_s)
     flagged = False
     streams = []
-    for stream in STAMPED:
-        reports = watch.reports(stream)
+    for stream in watch.streams:
+        reports = watch.reports_since(stream, since_s)
         pos = report_positions_m(reports) if stream == POSITION_STREAM else None
         back, jumps, worst = impossible_steps(np.array([r.boot_s for r in reports]), pos, tol)
-        steps = max(0, len(reports) - 1)
-        if back + jumps >= max(tol.single_autopilot_min_steps,
-                               tol.single_autopilot_min_fraction * steps):
+        if back + jumps >= steps_threshold(max(0, len(reports) - 1), tol):
             flagged = True
         streams.append(StreamSteps(stream, len(reports), back, jumps, worst))
-    heartbeats = len(watch.heartbeats())
+    heartbeats = len(watch.heartbeats_since(since_s))
     hb_max = (tol.single_autopilot_heartbeat_factor * tol.single_autopilot_heartbeat_hz * span_s
               + HEARTBEAT_SLACK)
-    if not (flagged or heartbeats > hb_max):
-        return None
-    return AutopilotEvidence(system_id=system_id, window_s=span_s, streams=tuple(streams),
-                             heartbeats=heartbeats, heartbeats_max=hb_max)
+    ev = AutopilotEvidence(system_id=system_id, window_s=span_s, streams=tuple(streams),
+                           heartbeats=heartbeats, heartbeats_max=hb_max)
+    return ev, flagged or heartbeats > hb_max
+
+
+def evidence_of(watch: ReportWatch, system_id: int, now_s: float, tol: FlightTolerances,
+                window_s: float | None = None) -> AutopilotEvidence | None:
+    """What ``watch`` heard that one autopilot cannot send (None: nothing; ``read_watch``)."""
+    ev, flagged = read_watch(watch, system_id, now_s, tol, window_s)
+    return ev if flagged else None
+
+
+@dataclass
+class WatchMargin:
+    """How close one vehicle's readings came to the rule's thresholds (the in-flight watch's
+    false-alarm margin, reported): ``reads`` readings; the most impossible steps of a stream
+    in one reading (``most_steps``) and that reading's threshold (``threshold_then``); the
+    most heartbeats in one reading against its bound (``most_heartbeats``,
+    ``heartbeats_max_then``); ``reports`` the most reports in one reading."""
+
+    reads: int = 0
+    most_steps: int = 0
+    threshold_then: float = math.inf
+    most_heartbeats: int = 0
+    heartbeats_max_then: float = math.inf
+    reports: int = 0
+
+    def add(self, ev: AutopilotEvidence, tol: FlightTolerances) -> None:
+        self.reads += 1
+        for st in ev.streams:
+            bad = st.clock_back + st.jumps
+            thr = steps_threshold(max(0, st.reports - 1), tol)
+            self.reports = max(self.reports, st.reports)
+            if bad > self.most_steps or (bad == self.most_steps and thr < self.threshold_then):
+                self.most_steps, self.threshold_then = bad, thr
+        if ev.heartbeats - ev.heartbeats_max > self.most_heartbeats - self.heartbeats_max_then:
+            self.most_heartbeats, self.heartbeats_max_then = ev.heartbeats, ev.heartbeats_max
 
 
 def start_watches(vehicles: Mapping[str, VehicleLink], tol: FlightTolerances) -> None:
@@ -147,9 +207,10 @@ def start_watches(vehicles: Mapping[str, VehicleLink], tol: FlightTolerances) ->
         start_watch(v)
 
 
-def start_watch(v: VehicleLink) -> None:
-    """``v``'s report watch on (a WARNING when its link cannot record: not guarded)."""
-    if not v.start_report_watch():
+def start_watch(v: VehicleLink, streams: tuple[str, ...] = STAMPED) -> None:
+    """``v``'s report watch of ``streams`` on (a WARNING when its link cannot record: not
+    guarded)."""
+    if not v.start_report_watch(streams):
         log.warning("%s: its link cannot record its reports: not guarded against a second "
                     "autopilot with its system id", v.id)
 

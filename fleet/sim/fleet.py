@@ -160,6 +160,17 @@ class SimFleet:
                 return v
         raise FleetError(f"no simulated vehicle {key!r}")
 
+    def start_duplicate(self, spec: FaultSpec) -> None:
+        """A ``duplicate`` fault now, whatever its AT (a test that needs the second autopilot
+        to start at a point of the mission rather than of simulated time): the twin boots now
+        (its clock from 0) on the vehicle's ground port."""
+        if spec.kind != "duplicate":
+            raise FleetError(f"not a duplicate fault: {spec.kind}")
+        v = next((v for v in self.vehicles if spec.matches(v.id, v.system_id)), None)
+        if v is None:
+            raise FleetError(f"no simulated vehicle {spec.vehicle!r}")
+        self._spawn_twin(v, spec)
+
     def wait(self, timeout_s: float | None = None) -> bool:
         """Block until stop() is called (or the timeout passes); True if stopped."""
         return self._stop.wait(timeout_s)

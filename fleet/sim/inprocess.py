@@ -36,6 +36,7 @@ import numpy as np
 from fleet.errors import CommandFailed, ConnectionFailed, FleetError
 from fleet.link.config import VehicleConfig
 from fleet.link.protocol import CameraLink, LinkFactory
+from fleet.link.report_watch import STAMPED
 from fleet.link.telemetry import TelemetrySnapshot, VehicleTelemetry
 from fleet.params import FlightTolerances
 from fleet.sim import dynamics, px4
@@ -197,7 +198,7 @@ class InProcessLink(TelemetrySnapshot):
         self.telemetry.frame = VehicleFrame(plan_origin, self.origin)
         return self.origin
 
-    def start_report_watch(self) -> bool:
+    def start_report_watch(self, streams: tuple[str, ...] = STAMPED) -> bool:
         """The simulated vehicle's GLOBAL_POSITION_INT reports (boot time, position) and
         heartbeats into ``telemetry.report_watch``, as the MAVSDK link records them (one
         autopilot per link here: what the guard reads is always one autopilot's)."""
@@ -205,7 +206,7 @@ class InProcessLink(TelemetrySnapshot):
         if self._feed is None:
             return False
         if not watch.active:
-            watch.start(self.now_s())
+            watch.start(self.now_s(), streams)
         return True
 
     def stop_report_watch(self) -> None:

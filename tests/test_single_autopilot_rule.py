@@ -14,7 +14,14 @@ from hypothesis import strategies as st
 from fleet.errors import DuplicateAutopilot, PreflightFailed
 from fleet.link import Report, ReportWatch
 from fleet.params import FlightTolerances
-from fleet.safety import evidence_of, impossible_steps, reference_impossible_steps
+from fleet.safety import (
+    WatchMargin,
+    evidence_of,
+    impossible_steps,
+    last_clean_report,
+    read_watch,
+    reference_impossible_steps,
+)
 from planner.frames import enu_to_geodetic
 from planner.params import GeoOrigin
 
@@ -170,3 +177,49 @@ def test_the_error_names_the_vehicle_and_the_evidence() -> None:
     assert err.failures["uav3"] == ["battery 20 % below 30 %"]
     assert "system id 2" in str(err) and "GLOBAL_POSITION_INT" in str(err)
     assert err.failures["uav2"][0] == ev.describe()
+
+
+def test_in_flight_reading_sees_only_its_window() -> None:
+    """The in-flight watch reads the last ``single_autopilot_flight_window_s``: a twin's burst
+    that ended longer ago than that no longer flags the link (it flagged it while in the window;
+    the watch acts then), while the whole recording still does; a twin now does."""
+    rng = np.random.default_rng(3)
+    win_s = TOL.single_autopilot_flight_window_s
+    ours = _autopilot(rng, 100.0, np.zeros(3), 10.0, 0.0, 40.0, 0.05)
+    twin = _autopilot(rng, 5.0, np.array([25.0, 0.0, 0.0]), 10.0, 2.0, 4.0, 0.05)  # t 2..6 s
+    w = _watch(ours + twin, _heartbeats(rng, 0.0, 40.0))
+    assert evidence_of(w, 2, 6.0, TOL, win_s) is not None
+    assert evidence_of(w, 2, 40.0, TOL, win_s) is None
+    assert evidence_of(w, 2, 40.0, TOL) is not None
+    late = _autopilot(rng, 5.0, np.array([25.0, 0.0, 0.0]), 10.0, 38.0, 2.0, 0.05)
+    assert evidence_of(_watch(ours + late, _heartbeats(rng, 0.0, 40.0)), 2, 40.0, TOL,
+                       win_s) is not None
+
+
+def test_last_clean_report_is_the_last_one_before_the_first_impossible_step() -> None:
+    """What the in-flight watch takes as the vehicle's own position when its stream had already
+    stopped: the last report before the twin's first one."""
+    rng = np.random.default_rng(4)
+    ours = _autopilot(rng, 100.0, np.zeros(3), 10.0, 0.0, 6.0, 0.05)
+    twin = _autopilot(rng, 5.0, np.array([25.0, 0.0, 0.0]), 10.0, 3.05, 3.0, 0.05)
+    reps = _watch(ours + twin, []).reports("GLOBAL_POSITION_INT")
+    clean = last_clean_report(reps, TOL)
+    assert clean is not None and clean.t_s == pytest.approx(3.0)  # ours, just before 3.05 s
+    assert last_clean_report(_watch(ours, []).reports("GLOBAL_POSITION_INT"), TOL) is None
+
+
+def test_watch_margin_keeps_the_closest_reading() -> None:
+    """``WatchMargin``: the most impossible steps of one reading with that reading's threshold,
+    and the heartbeats of the reading with the most for its bound."""
+    rng = np.random.default_rng(5)
+    ours = _autopilot(rng, 100.0, np.zeros(3), 10.0, 0.0, 20.0, 0.05)
+    hb = _heartbeats(rng, 0.0, 20.0)
+    margin = WatchMargin()
+    for now_s in (1.0, 10.0, 20.0):  # what had arrived by then
+        w = _watch([r for r in ours if r[0] <= now_s], [t for t in hb if t <= now_s])
+        ev, flagged = read_watch(w, 1, now_s, TOL, TOL.single_autopilot_flight_window_s)
+        assert not flagged
+        margin.add(ev, TOL)
+    assert margin.reads == 3 and margin.most_steps == 0
+    assert margin.threshold_then == pytest.approx(TOL.single_autopilot_min_steps)
+    assert 9 <= margin.most_heartbeats <= 11 and margin.heartbeats_max_then == pytest.approx(17.0)

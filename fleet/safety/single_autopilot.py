@@ -175,7 +175,7 @@ class WatchMargin:
     """How close one vehicle's readings came to the rule's thresholds (the in-flight watch's
     false-alarm margin, reported): ``reads`` readings; the most impossible steps of a stream
     in one reading (``most_steps``) and that reading's threshold (``threshold_then``); the
-    most heartbeats in one reading against its bound (``most_heartbeats``,
+    heartbeats of the reading with the most for its bound (``most_heartbeats``,
     ``heartbeats_max_then``); ``reports`` the most reports in one reading."""
 
     reads: int = 0
@@ -193,7 +193,10 @@ class WatchMargin:
             self.reports = max(self.reports, st.reports)
             if bad > self.most_steps or (bad == self.most_steps and thr < self.threshold_then):
                 self.most_steps, self.threshold_then = bad, thr
-        if ev.heartbeats - ev.heartbeats_max > self.most_heartbeats - self.heartbeats_max_then:
+        # the reading with the most heartbeats for its bound (a ratio: early short readings
+        # have few of both)
+        if ev.heartbeats * self.heartbeats_max_then > self.most_heartbeats * ev.heartbeats_max \
+                or self.reads == 1:
             self.most_heartbeats, self.heartbeats_max_then = ev.heartbeats, ev.heartbeats_max
 
 

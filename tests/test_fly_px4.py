@@ -46,6 +46,7 @@ from daemon_waits import client_for, mission_time_s, start_flying, wait_daemon_u
 from fly_helpers import fly_for, safety, synthetic_plan, tolerances, wait_for
 from process_helpers import running_daemon
 from px4_helpers import Px4Fleet, homes_for, px4_api_port_base, px4_build_dir, px4_instance_base
+from test_fly_twin_in_flight import flight_steps
 
 from daemon.ground import StatusTracker
 
@@ -178,6 +179,14 @@ SECOND_API_PORT = API_PORT_BASE + 10
 SECOND_OFFSET_EAST_M = 25.0
 
 
+def _no_second_autopilot(m: FleetMission) -> None:
+    """The single-autopilot watch in flight (fleet.mission.flight_watch) named nobody, and no
+    recorded GLOBAL_POSITION_INT step of the flight was impossible (the rule needs 5)."""
+    assert "duplicate_autopilot" not in _kinds(m)
+    steps = flight_steps(m)
+    assert all(n >= 50 and back == jumps == 0 for n, back, jumps in steps.values()), steps
+
+
 def _home_east_of(homes: str, east_m: float) -> str:
     """sih_start.sh's HOMES entry ``east_m`` metres east of the first of ``homes``."""
     lat, lon, alt = (float(x) for x in homes.split(";")[0].split(","))
@@ -247,6 +256,7 @@ def test_px4_nominal_mission_all_virtual_captures(rig: Rig) -> None:
     assert report["uav1"]["set"]["COM_OBL_RC_ACT"] == [0, 5]  # PX4's default 0 -> Hold
     assert res.tracking_rms_m and max(res.tracking_rms_m.values()) <= 1.0
     assert res.min_separation_m > 15.0
+    _no_second_autopilot(m)
 
 
 def test_px4_second_mission_pause_resume_abort_returns_and_lands(rig: Rig) -> None:
@@ -288,6 +298,7 @@ def test_px4_second_mission_pause_resume_abort_returns_and_lands(rig: Rig) -> No
     for k in ("paused", "resumed", "hold", "return", "landed"):
         assert k in kinds, (k, kinds)
     assert "link_lost" not in kinds
+    _no_second_autopilot(m)
 
 
 def test_px4_link_loss_and_operator_mode_switch_pause_then_land(rig: Rig) -> None:
@@ -344,6 +355,7 @@ def test_px4_link_loss_and_operator_mode_switch_pause_then_land(rig: Rig) -> Non
     assert ev.vehicle_id == "uav3"
     assert [e.vehicle_id for e in m.events if e.kind == "link_lost"] == ["uav3"]
     assert res.phase == "landed" and all(res.landed.values())
+    _no_second_autopilot(m)  # uav3's 2.5 s gap is one long step, not an impossible one
 
 
 def _daemon_config(rig: Rig, tmp: Path, zport: int) -> Path:

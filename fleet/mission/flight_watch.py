@@ -159,6 +159,7 @@ def on_duplicate(m: MissionCore, vid: str, ev: AutopilotEvidence) -> None:
     run.controllable = False
     run.held_by_us = False
     m.stop_stream(vid)
+    m.vehicles[vid].stop_report_watch()  # named: its recording (kept) costs callbacks only
     m.monitor.ignored.add(vid)
     m.monitor.active = {(k, vs) for k, vs in m.monitor.active if vid not in vs}
     ko = None

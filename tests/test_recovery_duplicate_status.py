@@ -7,7 +7,12 @@ from __future__ import annotations
 
 from typing import Any
 
-from daemon.service import FleetFollower, MissionContext, StateMachine
+from daemon.service import (
+    FleetFollower,
+    MissionContext,
+    StateMachine,
+    duplicate_autopilot_status,
+)
 from fleet.mission import FlightEvent
 
 
@@ -43,3 +48,20 @@ def test_duplicate_autopilot_event_is_a_warning_and_in_the_recovery_status() -> 
     assert out.events[-1] == ("duplicate_autopilot", "uav2", "warning")
     assert ctx.recovery["duplicate_autopilot"] == {"uav2": msg}
     assert ctx.recovery["mission_id"] == "m1" and out.statuses == 1
+
+
+def test_in_flight_duplicate_autopilot_is_a_warning_and_in_the_status() -> None:
+    """In flight (no recovery): the event is a WARNING, publishes the status at once, and the
+    status carries the snapshot's ``duplicate_autopilot`` (fleet.mission.flight_watch)."""
+    ctx = MissionContext(sm=StateMachine(), vehicle_ids=["uav1", "uav2"])
+    out = Out()
+    follow = FleetFollower(ctx, out, lambda: True)  # type: ignore[arg-type]
+    msg = "two autopilots answer with system id 2: in 10.0 s ...: landing it"
+    follow._flight_event(FlightEvent("duplicate_autopilot", msg, "uav2",
+                                     {"landing": True, "in_flight": True}, 0.0))
+    assert out.events[-1] == ("duplicate_autopilot", "uav2", "warning")
+    assert out.statuses == 1 and ctx.recovery is None
+    assert duplicate_autopilot_status({"duplicate_autopilot": {"uav2": msg}}) == {
+        "duplicate_autopilot": {"uav2": msg}}
+    assert duplicate_autopilot_status({"phase": "executing"}) == {}
+    assert duplicate_autopilot_status(None) == {}

@@ -97,6 +97,7 @@ if TYPE_CHECKING:
         TELEMETRY_POLL_S,
         FollowPhase,
         Publisher,
+        duplicate_autopilot_status,
     )
     from daemon.service.recovery import (
         RECOVERABLE,
@@ -252,6 +253,7 @@ __all__ = [
     "default_recovery_factory",
     "drop_command",
     "droppable",
+    "duplicate_autopilot_status",
     "flight_summary",
     "fly_mission",
     "gate_for_start",
@@ -380,6 +382,7 @@ _LAZY = {
     "default_recovery_factory": "daemon.service.recovery",
     "drop_command": "daemon.service.replan_ops",
     "droppable": "daemon.service.event_queue",
+    "duplicate_autopilot_status": "daemon.service.publishing",
     "flight_summary": "daemon.service.fly_runner",
     "fly_mission": "daemon.service.fly_runner",
     "gate_for_start": "daemon.service.flight_gate",

@@ -77,6 +77,8 @@ class FleetFollower:
                        record=False)  # FleetMission records its own events
         if kind == "phase":
             self.follow_phase(data.get("phase") or data.get("to"))
+        if kind == "duplicate_autopilot" and self.ctx.recovery is None:
+            self.out.publish_status()  # the status's duplicate_autopilot (the snapshot's)
         if kind == "duplicate_autopilot" and self.ctx.recovery is not None:
             # a recovered vehicle whose link hears two autopilots (fleet.mission.recovery_guard)
             twins = {**(self.ctx.recovery.get("duplicate_autopilot") or {}),

@@ -123,7 +123,8 @@ class Publisher:
             d_safe_m=self.cfg.planner.safety.d_safe_m, safety=safety_in_force(self.cfg),
             pause_id=ctx.pause_id, pause_reason=ctx.pause_reason,
             commands={"queued": gate.queued(), "refused": gate.refused_totals()},
-            **({"recovery": recovery} if recovery is not None else {}))
+            **({"recovery": recovery} if recovery is not None else {}),
+            **duplicate_autopilot_status(ctx.snapshot()))
 
     def publish_status(self) -> None:
         st = self.status()
@@ -297,3 +298,8 @@ class Publisher:
             ml.telemetry(self._now(), vs, records)
         self.write_state()
 
+
+def duplicate_autopilot_status(snap: dict[str, Any] | None) -> dict[str, Any]:
+    """The status's ``duplicate_autopilot`` from the mission's snapshot (none: absent)."""
+    twins = (snap or {}).get("duplicate_autopilot")
+    return {"duplicate_autopilot": dict(twins)} if twins else {}

@@ -123,6 +123,10 @@ class StatusPayload(WirePayload):
     commands: dict[str, Any] | None = None
     recovery: dict[str, Any] | None = None
     loop_lag_max_ms: float | None = None
+    duplicate_autopilot: dict[str, str] | None = Field(
+        None, description="vehicle -> what its link heard, for each vehicle of the mission "
+        "whose link hears two autopilots with its system id (fleet.mission.flight_watch: it is "
+        "landing, out of mission control); absent: none")
 
     def wire(self) -> dict[str, Any]:
         d = super().wire()

@@ -232,18 +232,17 @@ def main() -> int:
                     "PreparedRound.send_whole (one epoch check under the send gate) and go "
                     "through the dead-man's round and each vehicle's checks; the report splits "
                     "the send figures by arm (fleet_figures.golden_arm)")
-    ap.add_argument("--watch-in-flight", choices=("on", "position", "off"), default="off",
-                    help="keep the single-autopilot guard's report watch (ATTITUDE and "
-                    "GLOBAL_POSITION_INT over MAVLink-direct; position: GLOBAL_POSITION_INT "
-                    "only) on for the whole flight instead of stopping it at the preflight's "
-                    "end: the cost of a continuous check")
+    ap.add_argument("--watch-in-flight", choices=("on", "position", "off"), default="position",
+                    help="the single-autopilot guard in flight (fleet.mission.flight_watch): "
+                    "position, the default, GLOBAL_POSITION_INT only; on: ATTITUDE too (the "
+                    "preflight's streams); off: single_autopilot_in_flight false")
     args = ap.parse_args()
-    if args.watch_in_flight != "off":
-        import fleet.link.vehicle as vehicle_mod
-        import fleet.safety.preflight as preflight_mod
-        preflight_mod.stop_watches = lambda _vehicles: None  # type: ignore[assignment]
-        if args.watch_in_flight == "position":
-            vehicle_mod.STAMPED = ("GLOBAL_POSITION_INT",)  # type: ignore[misc]
+    if args.watch_in_flight == "off":
+        TICK_OPTIONS["single_autopilot_in_flight"] = False
+    elif args.watch_in_flight == "on":
+        import fleet.mission.flight_watch as flight_watch_mod
+        from fleet.link import STAMPED
+        flight_watch_mod.WATCHED = STAMPED  # type: ignore[misc]
     flight.SEND_PROBE = args.send_probe
     flight.AB_SEND_FIRST = args.ab_send_first
     flight.AB_SEND_WHOLE = args.ab_send_whole

@@ -245,5 +245,13 @@ def report(name: str, r: dict[str, Any], f: dict[str, Any], window_s: float,
     print(f"stall bridge: {r['bridged_rounds']} setpoint rounds sent by {who} while the event "
           "loop was late")
     print(f"link_lost events: {r['link_lost_events']}; all landed: {r['landed']}")
+    if "watch_margin" in r:  # the single-autopilot watch in flight (fleet.mission.flight_watch)
+        print(f"single-autopilot watch in flight: duplicate_autopilot events "
+              f"{r['duplicate_events']}; per vehicle, most impossible steps in one reading "
+              "(its threshold), most heartbeats (bound), readings, most reports in a reading: "
+              + "; ".join(f"{vid} {w['most_steps']} ({w['threshold_then']:.1f}), "
+                          f"{w['most_heartbeats']} ({w['heartbeats_max_then']:.1f}), "
+                          f"{w['reads']}, {w['reports']}"
+                          for vid, w in sorted(r["watch_margin"].items())))
     for line in r["gil_probe"]:
         print(f"gil probe: {line}")

@@ -5,6 +5,7 @@ the module constants below, which bench_fleet.main sets from the command line)."
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import math
 import os
 import resource
@@ -244,6 +245,8 @@ async def fly(plan: Plan, rate_hz: float, fleet: FleetConfig, conn: Any | None,
         "stall_growth_m": stall_growth,
         "stall_growth_phase_m": stall_growth_phase, "stall_placebo_m": stall_placebo,
         "link_lost_events": sum(1 for e in m.events if e.kind == "link_lost"),
+        "duplicate_events": sum(1 for e in m.events if e.kind == "duplicate_autopilot"),
+        "watch_margin": {vid: dataclasses.asdict(w) for vid, w in m.watch_margin.items()},
         "bridged_rounds": m.deadman.bridged,
         "errors_by_mission_time": errs_tau, "stall_mission_times_s": stall_tau,
         "loop_period_s": loop_period_s(plan),

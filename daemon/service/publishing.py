@@ -111,11 +111,12 @@ class Publisher:
                 recovery["vehicles"] = {vid: v.recovery_report()
                                         for vid, v in m.fleet_snapshot().vehicles.items()}
         gate = self.iface.gate
+        snap = ctx.snapshot()
         return payloads.build_status(
             fleet_id=self.cfg.fleet_id, zid=self.iface.zid, seq=self._seq["status"],
             state=ctx.sm.state.value, state_seq=ctx.sm.state_seq,
             since_unix=ctx.sm.since_unix, reason=ctx.sm.reason,
-            aborting=ctx.sm.aborting, snapshot=ctx.snapshot(), vehicle_ids=ctx.vehicle_ids,
+            aborting=ctx.sm.aborting, snapshot=snap, vehicle_ids=ctx.vehicle_ids,
             mission_id=ml.directory.name if ml else None,
             plan={k: v for k, v in ctx.plan_meta.items() if k != "metrics"}
             if ctx.plan_meta else None,
@@ -124,7 +125,7 @@ class Publisher:
             pause_id=ctx.pause_id, pause_reason=ctx.pause_reason,
             commands={"queued": gate.queued(), "refused": gate.refused_totals()},
             **({"recovery": recovery} if recovery is not None else {}),
-            **duplicate_autopilot_status(ctx.snapshot()))
+            **duplicate_autopilot_status(snap))
 
     def publish_status(self) -> None:
         st = self.status()

@@ -57,8 +57,9 @@ def test_a_second_autopilot_starting_mid_mission_lands_its_vehicle_the_others_re
     """uav2's twin (25 m east, on the ground) starts talking a third into the plan: the watch
     names uav2, which lands where it is (not at its launch point), the others are held and fly
     the planned return to their launch points (ABORTED), and every autopilot, the twin's
-    included, ends disarmed on the ground. Fails without the in-flight watch (no event; the
-    mixed telemetry paused the mission for good, bench/bench_twin_in_flight.py)."""
+    included, ends disarmed on the ground. Fails without the in-flight watch (checked with
+    single_autopilot_in_flight off: no event; the twin's HOLD heartbeats read as uav2 leaving
+    offboard and the fleet stayed paused for the 60 s looked at)."""
     plan = synthetic_plan(3)
     base = free_base_port(3)
     tol = tolerances(health_timeout_s=30.0)

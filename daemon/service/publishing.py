@@ -111,11 +111,12 @@ class Publisher:
                 recovery["vehicles"] = {vid: v.recovery_report()
                                         for vid, v in m.fleet_snapshot().vehicles.items()}
         gate = self.iface.gate
+        snap = ctx.snapshot()
         return payloads.build_status(
             fleet_id=self.cfg.fleet_id, zid=self.iface.zid, seq=self._seq["status"],
             state=ctx.sm.state.value, state_seq=ctx.sm.state_seq,
             since_unix=ctx.sm.since_unix, reason=ctx.sm.reason,
-            aborting=ctx.sm.aborting, snapshot=ctx.snapshot(), vehicle_ids=ctx.vehicle_ids,
+            aborting=ctx.sm.aborting, snapshot=snap, vehicle_ids=ctx.vehicle_ids,
             mission_id=ml.directory.name if ml else None,
             plan={k: v for k, v in ctx.plan_meta.items() if k != "metrics"}
             if ctx.plan_meta else None,
@@ -123,7 +124,8 @@ class Publisher:
             d_safe_m=self.cfg.planner.safety.d_safe_m, safety=safety_in_force(self.cfg),
             pause_id=ctx.pause_id, pause_reason=ctx.pause_reason,
             commands={"queued": gate.queued(), "refused": gate.refused_totals()},
-            **({"recovery": recovery} if recovery is not None else {}))
+            **({"recovery": recovery} if recovery is not None else {}),
+            **duplicate_autopilot_status(snap))
 
     def publish_status(self) -> None:
         st = self.status()
@@ -297,3 +299,8 @@ class Publisher:
             ml.telemetry(self._now(), vs, records)
         self.write_state()
 
+
+def duplicate_autopilot_status(snap: dict[str, Any] | None) -> dict[str, Any]:
+    """The status's ``duplicate_autopilot`` from the mission's snapshot (none: absent)."""
+    twins = (snap or {}).get("duplicate_autopilot")
+    return {"duplicate_autopilot": dict(twins)} if twins else {}

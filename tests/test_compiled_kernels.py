@@ -183,7 +183,9 @@ def test_the_warmup_thread_ends_with_close_and_hands_over_its_error(
 KERNELS = [("planner.search.compiled_fit", "_fit_rows"),
            ("planner.search.compiled_safety", "_sample_points"),
            ("planner.search.compiled_safety", "_sampled_bounds"),
-           ("planner.scene.compiled_clearance", "_trilinear")]
+           ("planner.scene.compiled_clearance", "_trilinear"),
+           ("planner.recon.compiled_pairs", "_pair_inputs"),
+           ("planner.recon.compiled_pairs", "_pair_products")]
 
 
 @pytest.mark.parametrize("warm", ["planner.mission.replan:warm_imports",

@@ -22,6 +22,7 @@ if TYPE_CHECKING:
         search_radii,
     )
     from planner.recon.capture_gain import gain_rule_on, worth_capturing
+    from planner.recon.compiled_pairs import pair_inputs, pair_products
     from planner.recon.fft_same import fft_convolve_same
     from planner.recon.gain_memo import GainMemo
     from planner.recon.heuristic import (
@@ -33,7 +34,7 @@ if TYPE_CHECKING:
     )
     from planner.recon.image_range import ImageRange, image_rays, reference_far_share
     from planner.recon.occlusion import Occlusion
-    from planner.recon.pair_weights import view_geometry
+    from planner.recon.pair_weights import reference_pair_weights, view_geometry
     from planner.recon.query_reference import reference_query
     from planner.recon.reconstructability import ReconState
     from planner.recon.rlm import LossMap, loss_map, n_tasks_for, reference_loss_map, select_tasks
@@ -93,11 +94,14 @@ __all__ = [
     "n_tasks_for",
     "orientation_names",
     "orientation_of",
+    "pair_inputs",
+    "pair_products",
     "point_contributions",
     "reachable_share",
     "reference_far_share",
     "reference_h",
     "reference_loss_map",
+    "reference_pair_weights",
     "reference_query",
     "reference_strided_gain",
     "reference_visible",
@@ -151,11 +155,14 @@ _LAZY = {
     "n_tasks_for": "planner.recon.rlm",
     "orientation_names": "planner.recon.surface_groups",
     "orientation_of": "planner.recon.surface_groups",
+    "pair_inputs": "planner.recon.compiled_pairs",
+    "pair_products": "planner.recon.compiled_pairs",
     "point_contributions": "planner.recon.heuristic",
     "reachable_share": "planner.recon.surface_groups",
     "reference_far_share": "planner.recon.image_range",
     "reference_h": "planner.recon.heuristic",
     "reference_loss_map": "planner.recon.rlm",
+    "reference_pair_weights": "planner.recon.pair_weights",
     "reference_query": "planner.recon.query_reference",
     "reference_strided_gain": "planner.recon.strided_query",
     "reference_visible": "planner.recon.visibility_reference",

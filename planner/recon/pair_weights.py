@@ -48,6 +48,47 @@ def pair_weights(
 
     Returns (rows (T,) positions in idx, lin (T,) flat index into the (n, max_obs) arrays,
     w (T,) float32). Flat rather than padded so that a few points with many observations
+    do not make every point pay for them. The gathers and products are compiled
+    (planner.recon.compiled_pairs: the same bits as ``reference_pair_weights``), numpy's
+    float32 arccos and tanh stay; a store that is not a writeable C-contiguous float32 array
+    (a read-only view, planner.recon.stored_obs) takes the numpy form."""
+    total = int(n_slots.sum())
+    if total == 0:
+        z = np.zeros(0, dtype=np.int64)
+        return z, z, np.zeros(0, dtype=np.float32)
+    if not all(a.dtype == np.float32 and a.flags.c_contiguous and a.flags.writeable
+               for a in (obs_u, obs_d, obs_cos)):
+        return reference_pair_weights(obs_u, obs_d, obs_cos, idx, u, d, cos_t, n_slots,
+                                      params, d_max_m)
+    from planner.recon.compiled_pairs import pair_inputs, pair_products
+
+    rows, lin, cos_a, w3, cmin = pair_inputs(obs_u, obs_d, obs_cos, idx, u, d, cos_t,
+                                             n_slots, total, d_max_m)
+    p = params
+    alpha = np.arccos(cos_a)
+    # sigmoid(x) = (1 + tanh(x / 2)) / 2, in float32 (scipy's expit is 7x slower here)
+    t1 = np.tanh(np.float32(0.5 * p.k1) * (alpha - np.float32(p.alpha1_rad)))
+    t2 = np.tanh(np.float32(-0.5 * p.k2) * (alpha - np.float32(p.alpha2_rad)))
+    return rows, lin, pair_products(t1, t2, w3, cmin)
+
+
+def reference_pair_weights(
+    obs_u: Float32Array,
+    obs_d: Float32Array,
+    obs_cos: Float32Array,
+    idx: IntArray,
+    u: Float32Array,
+    d: Float32Array,
+    cos_t: Float32Array,
+    n_slots: Int32Array,
+    params: ReconParams,
+    d_max_m: float,
+) -> tuple[IntArray, IntArray, Float32Array]:
+    """``pair_weights`` in numpy alone: the reference twin of the compiled form (the same
+    bits, tests/test_compiled_pairs.py), and the form taken for a read-only store.
+
+    Returns (rows (T,) positions in idx, lin (T,) flat index into the (n, max_obs) arrays,
+    w (T,) float32). Flat rather than padded so that a few points with many observations
     do not make every point pay for them; element-wise numpy only (no BLAS, whose threads
     stall on a loaded machine)."""
     total = int(n_slots.sum())

@@ -80,7 +80,10 @@ from planner.recon.visibility import Visibility
 
 log = logging.getLogger(__name__)
 
-_PAIRS_PER_CHUNK = 2_000_000  # pair terms evaluated at once when h is built (memory bound)
+# pair terms evaluated at once when h is built: a memory bound, and the fastest measured (town,
+# 9.05 M pairs: 2 M 0.74-0.80 s, 500 k 0.65-0.70 s, 100 k 0.83-0.88 s); any size gives the same
+# bits (a point's pairs are all in one chunk, in the same order)
+_PAIRS_PER_CHUNK = 500_000
 _EPS_H = 1e-9  # float slack of the h' comparison
 _SPLIT_SEED = 20261224  # the fixed split of "coverage_split" (any seed: the halves are random)
 
@@ -161,11 +164,12 @@ class _Observations:
                                         for k in range(len(captures))]
 
     def _w(self, a: IntArray, b: IntArray) -> FloatArray:
-        """w (eq. 1-4) of the observation pairs (a[i], b[i]) (same point)."""
-        cos_a = np.einsum("ij,ij->i", self.u[a], self.u[b])
-        return np.asarray(w_terms(cos_a, np.maximum(self.d[a], self.d[b]),
-                                  np.minimum(self.cos_t[a], self.cos_t[b]), self.params,
-                                  self.d_max_m), dtype=np.float64)
+        """w (eq. 1-4) of the observation pairs (a[i], b[i]) (same point). np.take rather than
+        fancy indexing: the same rows, gathered faster."""
+        cos_a = np.einsum("ij,ij->i", np.take(self.u, a, axis=0), np.take(self.u, b, axis=0))
+        return np.asarray(w_terms(cos_a, np.maximum(np.take(self.d, a), np.take(self.d, b)),
+                                  np.minimum(np.take(self.cos_t, a), np.take(self.cos_t, b)),
+                                  self.params, self.d_max_m), dtype=np.float64)
 
     def _initial_h0(self) -> FloatArray:
         """h0 of every observation: sum of w with every other observation of its point."""

@@ -185,7 +185,9 @@ KERNELS = [("planner.search.compiled_fit", "_fit_rows"),
            ("planner.search.compiled_safety", "_sampled_bounds"),
            ("planner.scene.compiled_clearance", "_trilinear"),
            ("planner.recon.compiled_pairs", "_pair_inputs"),
-           ("planner.recon.compiled_pairs", "_pair_products")]
+           ("planner.recon.compiled_pairs", "_pair_products"),
+           ("planner.recon.compiled_fov", "_fov_one"),
+           ("planner.recon.compiled_fov", "_fov_all32")]
 
 
 @pytest.mark.parametrize("warm", ["planner.mission.replan:warm_imports",

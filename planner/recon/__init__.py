@@ -22,6 +22,7 @@ if TYPE_CHECKING:
         search_radii,
     )
     from planner.recon.capture_gain import gain_rule_on, worth_capturing
+    from planner.recon.compiled_fov import fov_all32, fov_one
     from planner.recon.compiled_pairs import pair_inputs, pair_products
     from planner.recon.fft_same import fft_convolve_same
     from planner.recon.gain_memo import GainMemo
@@ -82,6 +83,8 @@ __all__ = [
     "candidate_viewpoints",
     "face_buildings",
     "fft_convolve_same",
+    "fov_all32",
+    "fov_one",
     "gain_rule_on",
     "h_prime_of",
     "image_rays",
@@ -143,6 +146,8 @@ _LAZY = {
     "candidate_viewpoints": "planner.recon.candidates",
     "face_buildings": "planner.recon.surface_groups",
     "fft_convolve_same": "planner.recon.fft_same",
+    "fov_all32": "planner.recon.compiled_fov",
+    "fov_one": "planner.recon.compiled_fov",
     "gain_rule_on": "planner.recon.capture_gain",
     "h_prime_of": "planner.recon.heuristic",
     "image_rays": "planner.recon.image_range",

@@ -124,6 +124,21 @@ class Camera:
         """Which points lie inside the image rectangle (any distance).
 
         pos: (3,) metres ENU; yaw_rad clockwise from north; pitch_rad negative down;
+        points: (n, 3) metres ENU. Returns (n,) bool. Compiled (planner.recon.compiled_fov:
+        the same bits as ``reference_in_fov``)."""
+        from planner.recon.compiled_fov import fov_one
+
+        p = _position(pos)
+        pts = _points(points)
+        fwd, right, up = scalar_camera_basis(float(yaw_rad), float(pitch_rad))
+        return fov_one(pts, p, fwd, right, up, self.tan_half_h, self.tan_half_v)
+
+    def reference_in_fov(
+        self, pos: ArrayLike, yaw_rad: float, pitch_rad: float, points: ArrayLike
+    ) -> BoolArray:
+        """``in_fov`` in numpy: which points lie inside the image rectangle (any distance).
+
+        pos: (3,) metres ENU; yaw_rad clockwise from north; pitch_rad negative down;
         points: (n, 3) metres ENU. Returns (n,) bool.
         """
         p = _position(pos)
@@ -144,6 +159,17 @@ class Camera:
 
     def in_fov_offsets_all(self, offsets: FloatingArray) -> BoolArray:
         """As ``in_fov_all`` from precomputed offsets ``points - pos`` ((n, 3), any float).
+        float32 offsets (the view sets') are tested compiled (planner.recon.compiled_fov: the
+        same bits as ``reference_in_fov_offsets_all``), others in numpy."""
+        if offsets.dtype != np.float32:
+            return self.reference_in_fov_offsets_all(offsets)
+        from planner.recon.compiled_fov import fov_all32
+
+        return fov_all32(offsets, self._sin_yaw, self._cos_yaw, self._sin_pitch,
+                         self._cos_pitch, self.tan_half_h, self.tan_half_v)
+
+    def reference_in_fov_offsets_all(self, offsets: FloatingArray) -> BoolArray:
+        """``in_fov_offsets_all`` in numpy, from offsets ``points - pos`` ((n, 3), any float).
 
         Uses the yaw x pitch structure of the set (element-wise numpy, no BLAS call: BLAS
         threads stall on a loaded 2-core machine): with ``hf = d . (sin yaw, cos yaw, 0)``,

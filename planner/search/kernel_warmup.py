@@ -22,6 +22,7 @@ from planner.params import VehicleLimits
 
 def warm_kernels(limits: VehicleLimits) -> None:
     """Call each compiled kernel once on tiny inputs (loads or compiles it)."""
+    from planner.recon.compiled_fov import fov_all32, fov_one
     from planner.recon.compiled_pairs import pair_inputs, pair_products
     from planner.scene.compiled_clearance import trilinear_clearance
     from planner.search.compiled_fit import fit_segments_jit
@@ -40,6 +41,9 @@ def warm_kernels(limits: VehicleLimits) -> None:
                                         np.ones((1, 3), dtype=np.float32), f1, f1,
                                         np.ones(1, dtype=np.int32), 1, 1.0)
     pair_products(cos_a, w3, w3, cmin)
+    fov_one(p, p[0], p[0], p[0], p[0], 1.0, 1.0)
+    one = np.ones(1)
+    fov_all32(np.zeros((1, 3), dtype=np.float32), one, one, one, one, 1.0, 1.0)
     trilinear_clearance(np.zeros((2, 2, 2), dtype=np.float32), p, p[0], 1.0)
     coeffs, T_s, _ = fit_segments_jit(p, p, p, p + 1.0, p, limits, 1.0)
     u = np.linspace(0.0, 1.0, 3)

@@ -214,3 +214,35 @@ def test_a_fresh_process_warmed_ahead_has_every_kernel_loaded(warm: str) -> None
     before, after = json.loads(out.strip().splitlines()[-1])
     assert before == [0] * len(KERNELS)
     assert all(n >= 1 for n in after)
+
+
+def test_the_recon_kernels_keep_one_specialisation_as_the_planner_calls_them() -> None:
+    """After the warm-up, the camera's and the pair terms' kernels called as the planner calls
+    them (the cached read-only camera basis, int32 slot counts, float32 view sets) compile no
+    second specialisation (another one would be compiled during a plan on a cold cache)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import json\n"
+        "import numpy as np\n"
+        "from planner.params import ReconParams, VehicleLimits\n"
+        "from planner.recon import Camera\n"
+        "from planner.recon.pair_weights import pair_weights\n"
+        "import planner.recon.compiled_fov as cf, planner.recon.compiled_pairs as cp\n"
+        "from planner.search.kernel_warmup import warm_kernels\n"
+        "warm_kernels(VehicleLimits())\n"
+        "cam = Camera()\n"
+        "off = np.ones((5, 3), dtype=np.float32)\n"
+        "cam.in_fov(np.zeros(3), 0.2, -0.3, off.astype(np.float64))\n"
+        "cam.in_fov_offsets_all(off)\n"
+        "store = np.ones((4, 3, 3), dtype=np.float32), np.ones((4, 3), dtype=np.float32)\n"
+        "pair_weights(store[0], store[1], store[1].copy(), np.arange(2), off[:2], off[:2, 0],\n"
+        "             off[:2, 1], np.array([1, 2], dtype=np.int32), ReconParams(), 40.0)\n"
+        "ks = [cf._fov_one, cf._fov_all32, cp._pair_inputs, cp._pair_products]\n"
+        "print(json.dumps([len(k.signatures) for k in ks]))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env=os.environ.copy()).stdout
+    assert json.loads(out.strip().splitlines()[-1]) == [1, 1, 1, 1]

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from planner.arrays import BoolArray, Float32Array, FloatArray
-from planner.search.jit import njit
+from planner.search.jit import kernel_array, njit
 
 
 @njit
@@ -38,9 +38,10 @@ def fov_one(pts: FloatArray, p: FloatArray, fwd: FloatArray, right: FloatArray,
     """(n,) bool: the points pts (n, 3) float64 inside the image rectangle of a camera at p (3,)
     with the basis rows fwd, right, up (3,) and half-angle tangents tan_h, tan_v."""
     out = np.empty(pts.shape[0], dtype=np.bool_)
-    _fov_one(np.ascontiguousarray(pts, dtype=np.float64), np.ascontiguousarray(p, np.float64),
-             np.ascontiguousarray(fwd, np.float64), np.ascontiguousarray(right, np.float64),
-             np.ascontiguousarray(up, np.float64), float(tan_h), float(tan_v), out)
+    # every array C-contiguous, aligned and writeable (a copy of the read-only cached basis):
+    # one compiled specialisation (planner.search.jit.kernel_array)
+    _fov_one(kernel_array(pts), kernel_array(p), kernel_array(fwd), kernel_array(right),
+             kernel_array(up), float(tan_h), float(tan_v), out)
     return out
 
 
@@ -71,7 +72,7 @@ def fov_all32(off: Float32Array, sin_yaw: FloatArray, cos_yaw: FloatArray,
     """(n_yaw * n_pitch, n) bool, direction k = i_yaw * n_pitch + i_pitch: the float32 offsets
     off (n, 3) (point - camera) inside the image rectangle of each direction."""
     out = np.empty((sin_yaw.size * sin_pitch.size, off.shape[0]), dtype=np.bool_)
-    _fov_all32(np.ascontiguousarray(off, dtype=np.float32), sin_yaw.astype(np.float32),
+    _fov_all32(np.require(off, np.float32, ("C", "A", "W")), sin_yaw.astype(np.float32),
                cos_yaw.astype(np.float32), sin_pitch.astype(np.float32),
                cos_pitch.astype(np.float32), np.float32(tan_h), np.float32(tan_v), out)
     return out

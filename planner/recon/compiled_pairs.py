@@ -88,12 +88,15 @@ def pair_inputs(obs_u: Float32Array, obs_d: Float32Array, obs_cos: Float32Array,
     (C-contiguous float32)."""
     max_obs = obs_d.shape[1]
     return _pair_inputs(obs_u.reshape(-1, 3), obs_d.reshape(-1), obs_cos.reshape(-1),
-                        np.ascontiguousarray(idx, dtype=np.int64),
-                        np.ascontiguousarray(u, dtype=np.float32),
-                        np.ascontiguousarray(d, dtype=np.float32),
-                        np.ascontiguousarray(cos_t, dtype=np.float32),
-                        np.ascontiguousarray(n_slots, dtype=np.int64), max_obs,
+                        _arg(idx, np.int64), _arg(u, np.float32), _arg(d, np.float32),
+                        _arg(cos_t, np.float32), _arg(n_slots, np.int64), max_obs,
                         np.float32(1.0 / d_max_m), total)
+
+
+def _arg(x: np.ndarray, dtype: type) -> np.ndarray:
+    """x as a C-contiguous, aligned, writeable array of dtype (a copy only where it is not one):
+    one compiled specialisation (as planner.search.jit.kernel_array)."""
+    return np.require(x, dtype, ("C", "A", "W"))
 
 
 @njit

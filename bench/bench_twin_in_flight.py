@@ -34,7 +34,6 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -43,26 +42,15 @@ from fly_helpers import QUICK_SIM, fleet_for, safety, sim_for, synthetic_plan, t
 from px4_helpers import Px4Fleet, homes_for, px4_build_dir
 from sim_helpers import free_base_port
 
-from fleet.link import POSITION_STREAM, FleetConfig
-from fleet.mission import FleetMission
+from fleet.link import FleetConfig
+from fleet.mission import FleetMission, recorded_steps
 from fleet.params import FlightTolerances
-from fleet.safety import impossible_steps, report_positions_m
 from fleet.sim import parse_fault
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_GUARD_S = 240.0  # a run still going then is landed by the bench
 Action = Callable[[FleetMission], Any]
 
-
-def whole_flight(m: FleetMission) -> dict[str, tuple[int, int, int]]:
-    """Per vehicle: (reports recorded, boot time back, jumps) over the in-flight recording."""
-    out = {}
-    for vid, v in m.vehicles.items():
-        reps = v.telemetry.report_watch.reports(POSITION_STREAM)
-        back, jumps, _ = impossible_steps(np.array([r.boot_s for r in reps]),
-                                          report_positions_m(reps), m.tol)
-        out[vid] = (len(reps), back, jumps)
-    return out
 
 
 async def fly(m: FleetMission, during: Action | None) -> dict[str, Any]:
@@ -87,7 +75,7 @@ async def fly(m: FleetMission, during: Action | None) -> dict[str, Any]:
         out["landed"] = all(res.landed.values())
     finally:
         await m.close()
-    out["steps"] = whole_flight(m)
+    out["steps"] = recorded_steps(m)
     out["margin"] = dict(m.watch_margin)
     out["duplicates"] = [(e.vehicle_id, e.data.get("phase"), e.data.get("others"),
                           round(float(e.data.get("mono_s", 0.0)), 2))

@@ -21,7 +21,7 @@ from typing import Any
 import pytest
 
 from fleet.errors import ConnectionFailed
-from fleet.mission import FleetMission, FlightEvent
+from fleet.mission import FleetMission, FlightEvent, recorded_steps
 from fleet.sim import Px4Mode, SimFleet, sim_specs_for
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -39,7 +39,6 @@ from fly_helpers import (
 )
 from sim_helpers import GUARD_SCALE, free_base_port
 from test_fly_stall_bridge import SetpointSpy, short_stall_moves_setpoints
-from test_fly_twin_in_flight import flight_steps
 
 
 def _kinds(m: FleetMission) -> list[str]:
@@ -131,7 +130,7 @@ def test_link_drop_pauses_the_fleet_and_the_link_comes_back() -> None:
     # the single-autopilot watch in flight (fleet.mission.flight_watch): the 3 s gap in uav1's
     # reports is one long step, not an impossible one
     assert "duplicate_autopilot" not in _kinds(m)
-    steps = flight_steps(m)
+    steps = recorded_steps(m)
     assert all(n >= 50 and back == jumps == 0 for n, back, jumps in steps.values()), steps
 
 

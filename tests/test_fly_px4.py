@@ -35,7 +35,7 @@ import yaml
 
 from fleet.errors import DuplicateAutopilot
 from fleet.link import FleetConfig, Vehicle
-from fleet.mission import FleetMission
+from fleet.mission import FleetMission, recorded_steps
 from planner.frames import enu_to_geodetic
 from planner.io import Plan
 from planner.params import GeoOrigin
@@ -46,7 +46,6 @@ from daemon_waits import client_for, mission_time_s, start_flying, wait_daemon_u
 from fly_helpers import fly_for, safety, synthetic_plan, tolerances, wait_for
 from process_helpers import running_daemon
 from px4_helpers import Px4Fleet, homes_for, px4_api_port_base, px4_build_dir, px4_instance_base
-from test_fly_twin_in_flight import flight_steps
 
 from daemon.ground import StatusTracker
 
@@ -183,7 +182,7 @@ def _no_second_autopilot(m: FleetMission) -> None:
     """The single-autopilot watch in flight (fleet.mission.flight_watch) named nobody, and no
     recorded GLOBAL_POSITION_INT step of the flight was impossible (the rule needs 5)."""
     assert "duplicate_autopilot" not in _kinds(m)
-    steps = flight_steps(m)
+    steps = recorded_steps(m)
     assert all(n >= 50 and back == jumps == 0 for n, back, jumps in steps.values()), steps
 
 

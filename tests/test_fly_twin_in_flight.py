@@ -17,9 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from fleet.link import POSITION_STREAM
-from fleet.mission import FleetMission
-from fleet.safety import impossible_steps, report_positions_m
+from fleet.mission import FleetMission, recorded_steps
 from fleet.sim import SimFleet, parse_fault
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -38,17 +36,6 @@ def _final_enu(sim: SimFleet, m: FleetMission, vid: str) -> np.ndarray:
     n, e, _ = sim.vehicle(vid).true_state().pos_ned
     return np.asarray(m.launch_enu[vid], dtype=np.float64)[:2] + np.array([e, n])
 
-
-def flight_steps(m: FleetMission) -> dict[str, tuple[int, int, int]]:
-    """Per vehicle, over its whole in-flight recording (GLOBAL_POSITION_INT): (reports, boot
-    time back, jumps)."""
-    out = {}
-    for vid, v in m.vehicles.items():
-        reps = v.telemetry.report_watch.reports(POSITION_STREAM)
-        back, jumps, _ = impossible_steps(np.array([r.boot_s for r in reps]),
-                                          report_positions_m(reps), m.tol)
-        out[vid] = (len(reps), back, jumps)
-    return out
 
 
 @pytest.mark.slow
@@ -147,7 +134,7 @@ def test_no_false_alarm_in_flight_with_gps_loss_wind_and_drift() -> None:
         assert not any(_airborne(sim).values()), _airborne(sim)
     kinds = [e.kind for e in m.events]
     assert "gps_lost" in kinds and "duplicate_autopilot" not in kinds, kinds
-    steps = flight_steps(m)
+    steps = recorded_steps(m)
     for n, back, jumps in steps.values():
         assert n >= 100 and back == 0 and jumps == 0, steps
     assert res.phase == "landed" and all(res.landed.values()), res

@@ -53,8 +53,10 @@ from fleet.mission.core import MissionCore
 from fleet.mission.state import FleetPhase
 from fleet.safety.single_autopilot import (
     WatchMargin,
+    impossible_steps,
     last_clean_report,
     read_watch,
+    report_positions_m,
     start_watch,
     stop_watches,
 )
@@ -206,3 +208,16 @@ def twins_down(m: MissionCore, vid: str, now_s: float) -> bool:
     ``single_autopilot_down_quiet_s`` (True for any other vehicle)."""
     last = m.twin_airborne_s.get(vid, -math.inf)
     return vid not in m.duplicates or now_s - last >= m.tol.single_autopilot_down_quiet_s
+
+
+def recorded_steps(m: MissionCore) -> dict[str, tuple[int, int, int]]:
+    """Per vehicle, over what its link recorded of GLOBAL_POSITION_INT (in flight: the whole
+    flight so far): (reports, boot time going back, jumps), the rule's counts without its
+    window; the false-alarm margin that tests and benches report."""
+    out = {}
+    for vid, v in m.vehicles.items():
+        reps = v.telemetry.report_watch.reports(POSITION_STREAM)
+        back, jumps, _ = impossible_steps(np.array([r.boot_s for r in reps]),
+                                          report_positions_m(reps), m.tol)
+        out[vid] = (len(reps), back, jumps)
+    return out

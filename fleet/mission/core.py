@@ -53,6 +53,7 @@ if TYPE_CHECKING:
     from fleet.mission.replanner import _Replanner
     from planner.io import Plan
     from planner.mission import SortieContext
+    from planner.search import Keepout
 
 log = logging.getLogger(__name__)
 #: how far the mission's time source may be off the event loop's clock (s)
@@ -317,6 +318,25 @@ class MissionCore:
     def stop_stream(self, vid: str) -> None:
         """No more setpoints to ``vid`` (before Hold / Land, or when it left offboard)."""
         self.runs[vid].stop_stream()
+
+    def flag_duplicate(self, vid: str, ev: AutopilotEvidence) -> None:
+        """``vid``'s link hears two autopilots (fleet.mission.flight_watch, recovery_guard): it
+        leaves mission control and gets no more setpoints, is never held, and counts as down
+        only after a quiet spell (fleet.mission.flight_watch.twins_down)."""
+        self.duplicates[vid] = ev
+        self.twin_airborne_s[vid] = self.clock.now_s()
+        self.runs[vid].controllable = False
+        self.stop_stream(vid)
+
+    def keepout_at(self, pos_enu: FloatArray) -> Keepout:
+        """The column kept clear below a vehicle that left the plan at ``pos_enu`` ((3,) plan
+        ENU, m): planner.mission.drop_keepout down to the lowest launch point, ReplanParams'
+        margins (a dropout, a sortie dropout, a vehicle with two autopilots)."""
+        from planner.mission import drop_keepout
+        from planner.params import ReplanParams
+
+        ground = float(min(self.launch_enu[v][2] for v in self.ids))
+        return drop_keepout(np.asarray(pos_enu, dtype=np.float64), ground, ReplanParams())
 
     async def land_vehicle(self, vid: str) -> None:
         """PX4 Land on ``vid`` now, its setpoint stream stopped first (the daemon's stop

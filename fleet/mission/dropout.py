@@ -44,8 +44,7 @@ from fleet.mission.replan_apply import _captures_done as captures_done
 from fleet.mission.replan_apply import _remaining as remaining
 from fleet.mission.sortie_dropout import _in_flight as sortie_in_flight
 from fleet.safety.monitor import MonitorEvent
-from planner.mission import ReplanResult, drop_keepout
-from planner.params import ReplanParams
+from planner.mission import ReplanResult
 from planner.search import Keepout
 
 if TYPE_CHECKING:
@@ -140,8 +139,7 @@ def _keepout_of(m: FleetMission, vid: str) -> Keepout | None:
     pv = m.vehicles[vid].pos_vel_enu()
     if pv is None:
         return None
-    ground = float(min(m.launch_enu[v][2] for v in m.ids))
-    return drop_keepout(pv[0], ground, ReplanParams())
+    return m.keepout_at(pv[0])
 
 
 def _conflict_ahead(m: FleetMission, ko: Keepout, ahead_s: float, lost: str | None = None

@@ -23,7 +23,7 @@ The action when it fires (``on_duplicate``; docs/design-choices.md, "In flight")
   fence can trust them), and it counts as down only once neither autopilot reported armed or
   in the air for ``single_autopilot_down_quiet_s`` (``MissionCore.twins_down``);
 - its keep-out is the column below the position our setpoints held it to (the plan's position
-  now; its own telemetry is the mix), as a dropped vehicle's (planner.mission.drop_keepout);
+  now; its own telemetry is the mix), as a dropped vehicle's (``MissionCore.keepout_at``);
 - the others: while the plan flies (or is paused, or before the mission clock: take-off,
   offboard entry, hover), they are held where they are (PX4 Hold, braking on the spot) and the
   mission ends with the planned return: each climbs vertically to its own transit altitude, all
@@ -61,8 +61,6 @@ from fleet.safety.single_autopilot import (
     stop_watches,
 )
 from planner.frames import geodetic_to_enu
-from planner.mission import drop_keepout
-from planner.params import ReplanParams
 from planner.search import Keepout
 
 log = logging.getLogger(__name__)
@@ -155,19 +153,14 @@ def on_duplicate(m: MissionCore, vid: str, ev: AutopilotEvidence) -> None:
     """``vid``'s link hears two autopilots: land it, take it out of the mission, and end the
     mission for the others (module docstring)."""
     pos, source = _held_position(m, vid)
-    run = m.runs[vid]
-    m.duplicates[vid] = ev
-    m.twin_airborne_s[vid] = m.clock.now_s()  # down only after a quiet spell (twins_down)
-    run.controllable = False
-    run.held_by_us = False
-    m.stop_stream(vid)
+    m.flag_duplicate(vid, ev)
+    m.runs[vid].held_by_us = False
     m.vehicles[vid].stop_report_watch()  # named: its recording (kept) costs callbacks only
     m.monitor.ignored.add(vid)
     m.monitor.active = {(k, vs) for k, vs in m.monitor.active if vid not in vs}
     ko = None
     if pos is not None:
-        ground = float(min(m.launch_enu[v][2] for v in m.ids))
-        ko = drop_keepout(pos, ground, ReplanParams())
+        ko = m.keepout_at(pos)
         m.keepouts.append(ko)
     phase = m.phase
     others = [o for o in m.ids if o not in m.duplicates]

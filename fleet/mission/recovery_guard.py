@@ -67,10 +67,7 @@ async def check_recovered(m: MissionCore,
 
 async def _land_twins(m: MissionCore, vid: str, ev: AutopilotEvidence) -> None:
     v = m.vehicles[vid]
-    m.duplicates[vid] = ev  # never held, down only after a quiet spell, not watched again
-    m.twin_airborne_s[vid] = m.clock.now_s()
-    m.runs[vid].controllable = False
-    m.stop_stream(vid)
+    m.flag_duplicate(vid, ev)  # not watched again
     # Land whatever the link says: its armed / in-air reports are a mix of the two autopilots,
     # so "on the ground" may be the parked twin's while the other one flies; a Land to an
     # autopilot already on the ground and disarmed leaves it there

@@ -40,10 +40,6 @@ import logging
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from planner.params import ReplanParams
-
 #: a planner.mission.SortieReplan (the planner's re-split is imported when first needed: the
 #: fleet's import stays as light as before, the daemon imports it on ``start``)
 SortieReplan = Any
@@ -103,14 +99,11 @@ def _in_flight(m: MissionCore, vid: str, conflict: bool) -> None:
 
 
 def _keepouts(m: MissionCore, vids: list[str]) -> list[Any]:
-    from planner.mission import drop_keepout
-
-    ground = float(min(m.launch_enu[v][2] for v in m.ids))
     out = []
     for vid in vids:
         pv = m.vehicles[vid].pos_vel_enu()
         if pv is not None:
-            out.append(drop_keepout(np.asarray(pv[0]), ground, ReplanParams()))
+            out.append(m.keepout_at(pv[0]))
     return out
 
 

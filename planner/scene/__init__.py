@@ -1,7 +1,8 @@
 """The scene: a proxy mesh loaded robustly (or built in), its surface samples and its safe space.
 
 Modules: builtin, builtin_tall, compiled_clearance (the clearance look-up compiled, the same bits
-as scipy's), mesh_header, mesh_io, parts, sampling, scene, space.
+as scipy's), compiled_field (the clearance field's marking and distance transform compiled, the
+same bits as numpy's and scipy's), mesh_header, mesh_io, parts, sampling, scene, space.
 """
 
 # The public face of planner.scene: written by deploy/faces.py (bash deploy/dev.sh faces);
@@ -21,6 +22,13 @@ if TYPE_CHECKING:
     )
     from planner.scene.builtin_tall import statue, tower
     from planner.scene.compiled_clearance import trilinear_clearance
+    from planner.scene.compiled_field import (
+        exact_power_of_two,
+        mark_nodes,
+        reference_mark_nodes,
+        reference_signed_field,
+        signed_field,
+    )
     from planner.scene.launch import launch_points
     from planner.scene.mesh_header import header_face_count
     from planner.scene.mesh_io import (
@@ -57,6 +65,7 @@ __all__ = [
     "SurfaceSamples",
     "build_scene",
     "default_launch_points",
+    "exact_power_of_two",
     "file_to_enu",
     "flight_volume_m",
     "ground_face_mask",
@@ -64,12 +73,16 @@ __all__ = [
     "inside_directions",
     "launch_points",
     "load_scene",
+    "mark_nodes",
     "mesh_sha256",
     "oriented",
     "prism",
     "rect",
+    "reference_mark_nodes",
+    "reference_signed_field",
     "resolve_scene",
     "sample_surface",
+    "signed_field",
     "solid_inside",
     "statue",
     "surface_lattice",
@@ -92,6 +105,7 @@ _LAZY = {
     "SurfaceSamples": "planner.scene.sampling",
     "build_scene": "planner.scene.builtin",
     "default_launch_points": "planner.scene.builtin",
+    "exact_power_of_two": "planner.scene.compiled_field",
     "file_to_enu": "planner.scene.mesh_io",
     "flight_volume_m": "planner.scene.space",
     "ground_face_mask": "planner.scene.scene",
@@ -99,12 +113,16 @@ _LAZY = {
     "inside_directions": "planner.scene.space",
     "launch_points": "planner.scene.launch",
     "load_scene": "planner.scene.mesh_io",
+    "mark_nodes": "planner.scene.compiled_field",
     "mesh_sha256": "planner.scene.scene",
     "oriented": "planner.scene.parts",
     "prism": "planner.scene.parts",
     "rect": "planner.scene.parts",
+    "reference_mark_nodes": "planner.scene.compiled_field",
+    "reference_signed_field": "planner.scene.compiled_field",
     "resolve_scene": "planner.scene.builtin",
     "sample_surface": "planner.scene.sampling",
+    "signed_field": "planner.scene.compiled_field",
     "solid_inside": "planner.scene.space",
     "statue": "planner.scene.builtin_tall",
     "surface_lattice": "planner.scene.space",

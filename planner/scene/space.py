@@ -11,7 +11,8 @@ Clearance field (built once per scene):
 - marking: points are laid on every face on a barycentric lattice ``s`` apart
   (``s = field_point_spacing_factor * h``); the node nearest each point is marked, and so is
   the whole node layer on the ground;
-- ``d`` = exact Euclidean distance transform (scipy) from every node to the nearest marked node;
+- ``d`` = exact Euclidean distance transform (scipy's bits; compiled when the voxel is a power
+  of two: planner.scene.compiled_field) from every node to the nearest marked node;
 - sign: nodes below the ground, and free nodes enclosed by marked nodes and the ground (flood fill
   from the grid border: building interiors), are negative;
 - query: trilinear interpolation of the node values (``clearance_m``).
@@ -186,12 +187,11 @@ class SafeSpace:
 
     def _build(self, spacing: float) -> Float32Array:
         h, o, shape = self.voxel_m, self.origin_m, self.shape
+        from planner.scene.compiled_field import mark_nodes, signed_field
+
         marked = np.zeros(shape, dtype=bool)
-        dims = np.array(shape)
         for pts in surface_lattice(self.mesh, spacing):
-            idx = np.rint((pts - o) / h).astype(np.int64)
-            ok = np.all((idx >= 0) & (idx < dims), axis=1)
-            marked[idx[ok, 0], idx[ok, 1], idx[ok, 2]] = True
+            mark_nodes(marked, pts, o, h)
         marked[:, :, 2] = True  # the ground plane, everywhere
         slab = np.zeros(shape, dtype=bool)
         slab[:, :, :2] = True  # node layers below the ground (layer 2 is on the ground)
@@ -202,8 +202,7 @@ class SafeSpace:
             labels[:, :, -1].ravel()]))
         interior = slab | (free & ~np.isin(labels, border))
         del labels, free
-        d = ndimage.distance_transform_edt(~marked, sampling=h)
-        field = np.where(interior, -d, d).astype(np.float32)
+        field = signed_field(marked, interior, h)  # scipy's exact transform, or its bits
         log.debug("clearance field %s at %.2f m: %d marked, %d interior nodes", shape, h,
                   int(marked.sum()), int(interior.sum()))
         return field

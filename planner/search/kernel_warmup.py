@@ -25,6 +25,7 @@ def warm_kernels(limits: VehicleLimits) -> None:
     from planner.recon.compiled_fov import fov_all32, fov_one
     from planner.recon.compiled_pairs import pair_inputs, pair_products
     from planner.scene.compiled_clearance import trilinear_clearance
+    from planner.scene.compiled_field import mark_nodes, signed_field
     from planner.search.compiled_fit import fit_segments_jit
     from planner.search.compiled_safety import (
         PackedTimelines,
@@ -35,6 +36,10 @@ def warm_kernels(limits: VehicleLimits) -> None:
     from planner.search.kernels import Keepout, Timeline
 
     p = np.zeros((1, 3))
+    # the clearance field's first: the preparation builds it while this thread runs
+    marked = np.zeros((2, 2, 2), dtype=bool)
+    mark_nodes(marked, p, p[0], 1.0)
+    signed_field(marked, marked, 1.0)
     f1 = np.ones(1, dtype=np.float32)
     _, _, cos_a, w3, cmin = pair_inputs(np.ones((1, 1, 3), dtype=np.float32), f1.reshape(1, 1),
                                         f1.reshape(1, 1), np.zeros(1, dtype=np.int64),

@@ -6,10 +6,19 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from recon_helpers import Samples
 
 from planner.params import ReconParams, RlmParams
-from planner.recon import loss_map, n_tasks_for, reference_loss_map, select_tasks
+from planner.recon import (
+    LossMap,
+    loss_map,
+    n_tasks_for,
+    reference_loss_map,
+    reference_select_tasks,
+    select_tasks,
+)
 
 RP = ReconParams()
 LP = RlmParams()
@@ -97,3 +106,18 @@ def test_n_tasks_accepts_planner_params() -> None:
     from planner.params import PlannerParams
 
     assert n_tasks_for(_FakeScene(40_000), PlannerParams()) == 12
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 30), st.integers(1, 30), st.integers(0, 15),
+       st.sampled_from([0.0, 4.9, 5.0, 7.1, 20.0, 200.0]), st.sampled_from([0.0, 0.3, 0.8]))
+def test_select_tasks_is_its_one_by_one_twin(seed: int, nx: int, ny: int, n: int,
+                                             spacing: float, zeros: float) -> None:
+    """The marked-once form against the candidate-by-candidate loop: the same tasks, bit for
+    bit, with ties of loss, cells without loss and spacings on the cell pitch (5 m)."""
+    rng = np.random.default_rng(seed)
+    vals = rng.choice([1.0, 2.0, 3.5], size=(nx, ny)) if seed % 3 == 0 else rng.random((nx, ny))
+    vals[rng.random((nx, ny)) < zeros] = 0.0
+    lm = LossMap(rng.normal(size=2) * 100.0, 5.0, 15.0, vals)
+    a, b = select_tasks(lm, n, spacing), reference_select_tasks(lm, n, spacing)
+    assert a[0].tobytes() == b[0].tobytes() and a[1].tobytes() == b[1].tobytes()

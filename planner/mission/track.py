@@ -60,6 +60,12 @@ class Track:
     # the last photo before the track's first segment (a re-plan's flown or kept part, which
     # is not in ``captures``): the camera's interval counts from it too (None: no such photo)
     t_prior_capture_s: float | None = None
+    # ``energy``'s last value and what it was computed from (the segments' version, which
+    # ``add`` and ``truncate`` advance, and the limits): the outer loop asks after every search
+    # for every vehicle, of which one has changed
+    _version: int = field(default=0, init=False, repr=False, compare=False)
+    _energy_memo: tuple[int, object, float] | None = field(default=None, init=False, repr=False,
+                                                           compare=False)
 
     def timeline(self, limits: VehicleLimits | None = None) -> Timeline:
         """The xyz trajectory for other vehicles' separation checks; with ``limits``, a moving
@@ -90,6 +96,7 @@ class Track:
     def truncate(self, n: int, pos: FloatArray, vel: FloatArray, t_end: float) -> None:
         """Drop segments after the first n (undo of rejected legs; never across captures)."""
         del self.t0[n:], self.T[n:], self.coeffs[n:], self.yaw_rows[n:]
+        self._version += 1
         self.pos, self.vel, self.t_end = pos, vel, t_end
 
     def add(self, coeffs: FloatArray, T_s: float, end_pos: FloatArray, end_vel: FloatArray,
@@ -106,6 +113,7 @@ class Track:
         if yaw_row is None and turn and capture is not None and self.yaw_cont is not None:
             d = float(wrap_angle_rad(capture[0] - self.yaw_cont))
             yaw_row = turn_coeffs(self.yaw_cont, d, float(T_s))
+        self._version += 1
         self.t0.append(self.t_end)
         self.T.append(float(T_s))
         self.coeffs.append(np.asarray(coeffs, dtype=np.float64))
@@ -146,6 +154,17 @@ class Track:
         return PiecewiseQuintic(self.t0, self.T, c)
 
     def energy(self, params: PlannerParams) -> float:
+        """J / J_ref of the xyz segments (``reference_energy``'s value, remembered until the
+        segments change through ``add`` or ``truncate``)."""
+        memo = self._energy_memo
+        if memo is not None and memo[0] == self._version and memo[1] is params.limits:
+            return memo[2]
+        value = self.reference_energy(params)
+        self._energy_memo = (self._version, params.limits, value)
+        return value
+
+    def reference_energy(self, params: PlannerParams) -> float:
+        """``energy`` computed afresh."""
         if not self.T:
             return 0.0
         c = np.zeros((len(self.T), 4, 6))

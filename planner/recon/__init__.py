@@ -38,7 +38,14 @@ if TYPE_CHECKING:
     from planner.recon.pair_weights import reference_pair_weights, view_geometry
     from planner.recon.query_reference import reference_query
     from planner.recon.reconstructability import ReconState
-    from planner.recon.rlm import LossMap, loss_map, n_tasks_for, reference_loss_map, select_tasks
+    from planner.recon.rlm import (
+        LossMap,
+        loss_map,
+        n_tasks_for,
+        reference_loss_map,
+        reference_select_tasks,
+        select_tasks,
+    )
     from planner.recon.sample_grid import NEAR_CELLS, SampleGrid
     from planner.recon.stored_obs import StoredObservations
     from planner.recon.strided_query import reference_strided_gain, strided_gain_query
@@ -106,6 +113,7 @@ __all__ = [
     "reference_loss_map",
     "reference_pair_weights",
     "reference_query",
+    "reference_select_tasks",
     "reference_strided_gain",
     "reference_visible",
     "scalar_camera_basis",
@@ -169,6 +177,7 @@ _LAZY = {
     "reference_loss_map": "planner.recon.rlm",
     "reference_pair_weights": "planner.recon.pair_weights",
     "reference_query": "planner.recon.query_reference",
+    "reference_select_tasks": "planner.recon.rlm",
     "reference_strided_gain": "planner.recon.strided_query",
     "reference_visible": "planner.recon.visibility_reference",
     "scalar_camera_basis": "planner.recon.camera",

@@ -36,6 +36,7 @@ from planner.params import ReconParams, RlmParams
 from planner.recon.fft_same import fft_convolve_same
 
 _FINE = 11  # fine bins per RLM cell side (odd: cell centres are fine-bin centres)
+_SELECT_BLOCK = 4  # task selection: candidate cells tested at a time, at first
 
 
 @dataclass(frozen=True)
@@ -178,6 +179,38 @@ def select_tasks(
 
     Returns (positions_xy (k, 2) metres ENU, losses (k,)), k <= n_tasks, highest loss first.
     """
+    centres = loss_map.cell_centres().reshape(-1, 2)
+    vals = loss_map.values.ravel()
+    order = np.argsort(-vals, kind="stable")
+    chosen: list[int] = []
+    stop = np.flatnonzero(vals[order] <= 0)  # the first cell without loss ends the list
+    live = order[:stop[0]] if len(stop) else order
+    # the candidates tested against the tasks taken a block at a time: the distances of
+    # ``reference_select_tasks`` (task centre minus candidate centre, the norm of each pair)
+    # (a block doubles while none of its cells is free, from _SELECT_BLOCK after each task)
+    pos, size = 0, _SELECT_BLOCK
+    while len(chosen) < n_tasks and pos < len(live):
+        if not chosen:
+            chosen.append(int(live[0]))
+            pos = 1
+            continue
+        block = live[pos:pos + size]
+        dist = np.linalg.norm(centres[chosen][None, :, :] - centres[block][:, None, :], axis=2)
+        free = np.flatnonzero(~np.any(dist <= min_spacing_m, axis=1))
+        if len(free) == 0:
+            pos += len(block)
+            size *= 2
+            continue
+        chosen.append(int(block[free[0]]))
+        pos += int(free[0]) + 1
+        size = _SELECT_BLOCK
+    return centres[chosen].copy(), vals[chosen].copy()
+
+
+def reference_select_tasks(
+    loss_map: LossMap, n_tasks: int, min_spacing_m: float
+) -> tuple[FloatArray, FloatArray]:
+    """``select_tasks`` one candidate at a time (its twin, for the tests)."""
     centres = loss_map.cell_centres().reshape(-1, 2)
     vals = loss_map.values.ravel()
     order = np.argsort(-vals, kind="stable")

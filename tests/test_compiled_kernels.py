@@ -1,9 +1,10 @@
 """The search's compiled kernels (numba) against their numpy twins, bit for bit (issue 13 part 2,
 planning time):
 
-- ``compiled_fit.fit_segments_jit`` is ``kernels.fit_segments`` (coefficients, times and
-  limit flags, the same bytes) on random legs, with zero-length legs, legs from rest, rows that
-  no stretch brings within the limits, ``tries`` 0 and empty batches among them;
+- ``compiled_fit.fit_segments_jit`` is ``kernels.fit_segments`` (times and limit flags the
+  same bytes, coefficients within 4 units in the last place) on random legs, with zero-length
+  legs, legs from rest, rows that no stretch brings within the limits, ``tries`` 0 and empty
+  batches among them;
 - ``SafetyChecker`` compiled (planner.search.compiled_safety) is the numpy test
   (``compiled=False``): the decisions, clearance and separation bounds, the same bytes, for the
   coarse-first and the fine-only test, a start time per segment or one for all, other vehicles
@@ -32,6 +33,8 @@ LIM = PARAMS.limits
 #: obstacles of the test's clearance field: centres (m) and radius (m)
 BALLS_C = np.array([[0.0, 0.0, 10.0], [20.0, 5.0, 13.0], [-10.0, 8.0, 8.0]])
 BALL_R_M = 4.0
+#: largest distance (units in the last place) between the compiled and numpy coefficients
+COEFF_MAX_ULP = 4
 
 
 def _clearance(p: np.ndarray) -> np.ndarray:
@@ -62,7 +65,13 @@ def test_the_compiled_fit_is_the_numpy_fit_bit_for_bit(seed: int, k: int, fracti
     p0, v0, a0, p1, v1 = _legs(np.random.default_rng(seed), k)
     a = fit_segments(p0, v0, a0, p1, v1, LIM, fraction, tries=tries)
     b = fit_segments_jit(p0, v0, a0, p1, v1, LIM, fraction, tries=tries)
-    for x, y in zip(a, b, strict=True):
+    coeffs_a, coeffs_b = a[0], b[0]
+    assert coeffs_a.shape == coeffs_b.shape and coeffs_a.dtype == coeffs_b.dtype
+    # numpy dispatches its ufuncs to AVX-512 code where the CPU has it (X86_V4), which rounds
+    # some coefficients 1-2 units in the last place apart from LLVM's scalar code; times and
+    # limit flags stay the same bytes.
+    np.testing.assert_array_max_ulp(coeffs_a, coeffs_b, maxulp=COEFF_MAX_ULP)
+    for x, y in zip(a[1:], b[1:], strict=True):
         assert x.shape == y.shape and x.dtype == y.dtype
         assert x.tobytes() == y.tobytes()
 

@@ -13,7 +13,7 @@
    no coverage (no progress), or ``max_rounds``,
    ``mission_time_budget_s`` (every vehicle past it; a vehicle past it gets no more searches),
    the work budget ``max_expansions_total`` (search expansions over the run, checked before each
-   search, so a seed gives the same plan on any machine) or, only when set, 85 % of the optional
+   search, so a seed gives the same plan at any load) or, only when set, 85 % of the optional
    wall-time cap ``max_wall_s`` is reached. A round (its work list: planner.mission.round_tasks):
    the RLM from the current h', the task locations (on a tall scene with heights, one loss map per
    height layer: planner.recon.tasks3d), the allocation (PSO, planner.alloc.allocation) from every

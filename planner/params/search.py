@@ -35,7 +35,8 @@ class SearchParams(_Model):
     # 60 (was 6): a round on a large scene adds only ~70 views; the paper ends on coverage or
     # energy, so this is a safety bound (planner-search, helper C)
     max_rounds: int = Field(60, ge=1, description="outer loop rounds (RLM, tasks, allocation)")
-    # The planning budget is work, not time, so a seed gives the same plan on any machine:
+    # The planning budget is work, not time, so a seed gives the same plan at any load (another
+    # CPU's numpy SIMD code may round the last bits apart):
     # school reaches its coverage target in about 3300 expansions (298 searches, 27 rounds);
     # 6000 is roughly what the former 110 s wall-time budget allowed on an idle 2-core machine.
     max_expansions_total: int | None = Field(

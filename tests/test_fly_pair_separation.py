@@ -12,6 +12,10 @@ from fleet.mission.planned import _pair_min_distance, _pair_min_distance_referen
 from fleet.stream import LegPath, Trajectory
 from planner.traj import PiecewiseQuintic
 
+#: a batch of positions against one-by-one evaluation: a few ulp of metres
+POSITION_RTOL = 1e-13
+POSITION_ATOL_M = 1e-12
+
 _coord = st.floats(-200.0, 200.0, allow_nan=False)
 _point = st.tuples(_coord, _coord, st.floats(0.0, 60.0, allow_nan=False))
 _duration = st.floats(0.5, 40.0, allow_nan=False)
@@ -71,7 +75,8 @@ def test_positions_is_position_at_each_time(traj: Trajectory, ts: list[float]) -
     batch = traj.positions(np.asarray(ts))
     assert batch.shape == (len(ts), 3)
     one_by_one = np.array([traj.position(t) for t in ts])
-    np.testing.assert_array_equal(batch, one_by_one)
+    # equal up to rounding: numpy's SIMD code (AVX-512 here) may round a batch 1 ulp apart
+    np.testing.assert_allclose(batch, one_by_one, rtol=POSITION_RTOL, atol=POSITION_ATOL_M)
 
 
 def test_two_paths_flying_apart_are_closest_now() -> None:

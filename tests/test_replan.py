@@ -28,13 +28,18 @@ from planner.search import Keepout
 from planner.traj import PiecewiseQuintic, deriv_coeffs, min_jerk_through, polyval
 
 T_DROP, T_SPLICE = 6.0, 10.0
+#: the re-plan of these tests: 40 expansions per search instead of the fixtures' 12, enough for
+#: uav2's work to come back (on the AVX-512 machine since 2026-12-25 its plan runs to 52 s with
+#: 12 photos, most after the drop: 12 expansions brought 0.29 of the full plan's 0.48 back, 40
+#: bring 0.465)
+_REPLAN = REPLAN.model_copy(update={"search_max_expansions": 40})
 
 
 @lru_cache(maxsize=1)
 def _result() -> Any:
     plan = box_plan()
     done, states, kos = drop_inputs(plan, "uav2", T_DROP, T_SPLICE)
-    return replan(plan, box_prep(), done, states, T_SPLICE, ["uav2"], kos, REPLAN), states, kos
+    return replan(plan, box_prep(), done, states, T_SPLICE, ["uav2"], kos, _REPLAN), states, kos
 
 
 def _side_limits(traj: PiecewiseQuintic, k: int) -> tuple[np.ndarray, np.ndarray]:

@@ -74,7 +74,13 @@ def test_a_replan_cut_just_after_a_photo_keeps_every_gap_at_the_interval() -> No
     ts = float(vp.captures[3].t_s) + PHOTO_LAG_S
     done, states, kos = drop_inputs(plan, "uav2", ts, ts)
     res = replan(plan, prep, done, states, ts, ["uav2"], kos, REPLAN)
-    assert res.new_captures["uav3"] > 0  # new photos after the cut: the guard can fail
+    # new photos after the cut on a vehicle that took one within the interval before it: the
+    # guard can fail (uav3, or uav1 whose photo came 0.55 s before the cut on the plan of the
+    # AVX-512 machine since 2026-12-25)
+    recent = [vid for vid in res.captures
+              if (t := last_photo_before_s(plan.vehicle(vid), done[vid], ts)) is not None
+              and ts - t < INTERVAL_S]
+    assert "uav3" in recent and any(res.new_captures[vid] > 0 for vid in recent), recent
     for vid, new in res.captures.items():
         old = plan.vehicle(vid)
         caps = [c for c in old.captures if c.t_s <= ts] + sorted(new, key=lambda c: c.t_s)

@@ -36,6 +36,11 @@ from planner.traj.capture_spacing import interval_clear
 from planner.traj.refit import mid_captures, prefix_lengths, refit
 
 log = logging.getLogger(__name__)
+#: the last-resort return route flies this much above the planned separation over the others
+#: and the keep-out columns: the safety test passes a segment on its sampled lower bound of the
+#: distance, which sits up to about a sample spacing (0.5 m) below the true one; at exactly the
+#: planned separation over a column (8 m) the bound read 7.8 m and the route was refused
+TOP_ROUTE_SLACK_M = 1.0
 
 
 
@@ -191,12 +196,14 @@ def hold(tr: Track, T_s: float, prep: Any, others: list[Timeline], kos: list[Kee
 def _routes(tr: Track, prep: Any, others: list[Timeline], kos: list[Keepout]) -> bool:
     home = tr.start
     z_safe = prep.scene.top_z_m + prep.params.safety.d_clear_m + 3.0
-    # last resort: above every point the others fly or hover at and every keep-out column's top
-    # (a dropped vehicle's column in a re-plan can stand higher than z_safe; + the planned
-    # separation)
-    z_top = max([z_safe, *[float(o.coeffs[:, 2, 0].max()) for o in others if len(o.T_s)],
+    # last resort: above every point the others fly or hover at from now on (their guaranteed
+    # boxes: a segment can peak between its knots) and every keep-out column's top (a dropped
+    # vehicle's column in a re-plan can stand higher than z_safe); + the planned separation and
+    # the safety test's slack (its sampled bound sits below the true distance)
+    boxes = [o.box_between(tr.t_end, math.inf) for o in others]
+    z_top = max([z_safe, *[float(b[1][2]) for b in boxes if b is not None],
                  *[float(k.z_high_m) for k in kos]])
-    z_top += prep.params.safety.planned_separation_m
+    z_top += prep.params.safety.planned_separation_m + TOP_ROUTE_SLACK_M
     routes = [
         [home],
         [np.array([home[0], home[1], max(tr.pos[2], home[2])]), home],

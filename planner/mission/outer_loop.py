@@ -147,8 +147,7 @@ def _plan_mission(scene: Scene, params: PlannerParams, n_uavs: int,
         start = safe_start(prep, launch, i, ids)
         tracks.append(Track(vid=ids[i], launch=launch[i].copy(), start=start,
                             pos=start.copy()))
-    keepouts = [Keepout(t.launch[:2].copy(), float(t.launch[2]) - 1.0,
-                        float(t.start[2])) for t in tracks]
+    keepouts = [Keepout.launch_column(t.launch, t.start) for t in tracks]
     search = prep.search
     d_max = prep.camera.d_max_m
     n_t = n_tasks_for(scene, params.rlm)

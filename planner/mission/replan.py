@@ -142,9 +142,8 @@ def replan(plan: Plan, prep: Any, done: Mapping[str, Sequence[Any]],
         own_after = [(vid, c) for vid in ids for c in vps[vid].captures if float(c.t_s) > ts]
         cov_without = float(start_state(done_views + own_after).coverage_fraction())
     try:
-        launch_kos = {vid: Keepout(np.asarray(v.launch_enu, float)[:2].copy(),
-                                   float(v.launch_enu[2]) - 1.0,
-                                   float(v.trajectory.position(0.0)[2]))
+        launch_kos = {vid: Keepout.launch_column(np.asarray(v.launch_enu, float),
+                                                 v.trajectory.position(0.0))
                       for vid, v in vps.items()}
         drop_kos = list(keepouts)
         tracks: dict[str, Track] = {}

@@ -94,8 +94,8 @@ class _Resplit:
         self.start = {v.id: np.asarray(v.trajectory.position(0.0), dtype=np.float64)
                       for v in plan.vehicles}
         self.launch = {v.id: np.asarray(v.launch_enu, dtype=np.float64) for v in plan.vehicles}
-        self.columns = {vid: Keepout(self.launch[vid][:2].copy(), float(self.launch[vid][2]) - 1.0,
-                                     float(self.start[vid][2])) for vid in self.rest}
+        self.columns = {vid: Keepout.launch_column(self.launch[vid], self.start[vid])
+                        for vid in self.rest}
         self.keepouts = list(keepouts)
         self.ground = {vid: ground_wh(float(self.start[vid][2] - self.launch[vid][2]), self.bp,
                                       ctx.energy) for vid in self.rest}

@@ -201,8 +201,7 @@ def split_plan(plan: Plan, params: PlannerParams, ctx: SortieContext) -> Plan:
     for vp in plan.vehicles:
         start = vp.trajectory.position(0.0)
         t, cum = _cumulative_wh(vp.trajectory, ep)
-        vs.append(_Vehicle(vp, start, Keepout(np.asarray(vp.launch_enu)[:2].copy(),
-                                              float(vp.launch_enu[2]) - 1.0, float(start[2])),
+        vs.append(_Vehicle(vp, start, Keepout.launch_column(np.asarray(vp.launch_enu), start),
                            t, cum))
     ground = {v.vp.id: ground_wh(float(v.start[2] - v.vp.launch_enu[2]), bp, ep) for v in vs}
     end = max(v.duration_s for v in vs)

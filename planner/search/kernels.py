@@ -329,6 +329,13 @@ class Keepout:
     z_low_m: float
     z_high_m: float
 
+    @classmethod
+    def launch_column(cls, launch_enu: FloatArray, start_enu: FloatArray) -> Keepout:
+        """A vehicle's launch column: above its launch point (3,), from 1 m below it to its
+        start point's height (3,); the planner's rule and the baselines' (planner.baselines)."""
+        p = np.asarray(launch_enu, dtype=np.float64)
+        return cls(p[:2].copy(), float(p[2]) - 1.0, float(np.asarray(start_enu)[2]))
+
     def distance(self, points: FloatArray) -> FloatArray:
         """Distance from points (..., 3) to the column's axis segment -> (...)."""
         dxy = row_norms(points[..., :2] - self.xy)

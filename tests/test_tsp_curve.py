@@ -1,4 +1,4 @@
-"""planner.baselines.paper.tsp_plans_at: TSP's plans at several coverage targets from one greedy
+"""planner.baselines.tsp.tsp_plans_at: TSP's plans at several coverage targets from one greedy
 selection are the plans ``tsp_plan`` makes at each target (bench/bench_photo_coverage.py reads a
 curve of them)."""
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scene_helpers import box_scene
 
-import planner.baselines.paper as paper
+import planner.baselines.tsp as tsp_module
 from planner.baselines import tsp_plan, tsp_plans_at
 from planner.params import PlannerParams
 
@@ -44,7 +44,7 @@ def test_each_curve_plan_is_the_plan_at_its_target():
 
 
 def test_the_view_cap_is_reported(monkeypatch):
-    monkeypatch.setattr(paper, "TSP_MAX_VIEWS", 20)
+    monkeypatch.setattr(tsp_module, "TSP_MAX_VIEWS", 20)
     plans = tsp_plans_at(box_scene(), PlannerParams(), [0.5, 0.8], 2, LAUNCH)
     low, high = (p.metrics for p in plans)
     assert low["tsp_stop"] == "coverage target" and low["n_views"] < 20

@@ -44,10 +44,15 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from planner.arrays import FloatArray
-from planner.baselines.paper import Leg, finish_plan, split_legs
+from planner.baselines.paper import Leg, baseline_separation_m, finish_plan, split_legs
+from planner.baselines.tsp_route import column_distance
 from planner.io.planfile import Plan
 from planner.params import PlannerParams
 from planner.scene.scene import Scene
+from planner.search.kernels import Keepout
+
+# a line is checked at points this far apart
+_PROBE_STEP_M = 0.5
 
 
 class ObliqueParams(BaseModel):
@@ -90,21 +95,34 @@ def survey_altitude_m(scene: Scene, params: PlannerParams,
 
 
 def clear_line_z(p0: FloatArray, p1: FloatArray, z: float, clearance: Any, error_bound_m: float,
-                 params: PlannerParams, z_top: float, op: ObliqueParams) -> float:
+                 params: PlannerParams, z_top: float, op: ObliqueParams,
+                 keepouts: list[Keepout] | None = None) -> float:
     """The lowest z >= z (in ``raise_step_m`` steps) at which the horizontal line p0-p1 clears
     the mesh by d_clear + error bound + ``clear_margin_m`` (at most z_top + that clearance, where
-    nothing is left to hit)."""
+    nothing is left to hit) and ``keepouts`` (the other vehicles' launch columns) by the
+    baselines' separation (``paper.baseline_separation_m``) + half the 0.5 m probe spacing
+    (the column distance is 1-Lipschitz), wherever that puts it."""
     need = params.safety.d_clear_m + op.clear_margin_m
-    n = max(2, int(np.linalg.norm(p1[:2] - p0[:2]) / 0.5) + 1)
+    n = max(2, int(np.linalg.norm(p1[:2] - p0[:2]) / _PROBE_STEP_M) + 1)
     s = np.linspace(0.0, 1.0, n)[:, None]
     xy = p0[:2] + s * (p1[:2] - p0[:2])
     ceiling = z_top + need + error_bound_m
+    kos = keepouts or []
+    col_need = baseline_separation_m(params) + _PROBE_STEP_M / 2
+
+    def cols_ok(zz: float) -> bool:
+        pts = np.column_stack([xy, np.full(n, zz)])
+        return bool(column_distance(pts, kos).min() >= col_need) if kos else True
+
     while z < ceiling:
         pts = np.column_stack([xy, np.full(n, z)])
-        if float(np.min(np.asarray(clearance(pts)))) - error_bound_m >= need:
+        if float(np.min(np.asarray(clearance(pts)))) - error_bound_m >= need and cols_ok(z):
             return z
         z += op.raise_step_m
-    return max(z, ceiling)
+    z = max(z, ceiling)
+    while not cols_ok(z):  # above the mesh: only a column left to clear
+        z += op.raise_step_m
+    return z
 
 
 def oblique_survey(scene: Scene, params: PlannerParams, n_uavs: int = 3,
@@ -161,32 +179,49 @@ def oblique_survey(scene: Scene, params: PlannerParams, n_uavs: int = 3,
                             list(np.linspace(0.0, 1.0, n_shot + 1)), v_cap))
     pieces = split_legs(legs, n_uavs)
 
-    def transit(a: FloatArray, b: FloatArray, yaw: float) -> list[Leg]:
+    def transit(a: FloatArray, b: FloatArray, yaw: float, kos: list[Keepout]) -> list[Leg]:
         """a to b: climb first (or descend last), the horizontal part at the higher altitude,
-        raised where it would not clear the mesh (each part rest to rest)."""
+        raised where it would not clear the mesh or the other vehicles' launch columns (each
+        part rest to rest)."""
         top = clear_line_z(a, b, max(a[2], b[2]), space.clearance_m, eb, params, scene.top_z_m,
-                           op)
+                           op, kos)
         pts = [a, np.array([a[0], a[1], top]), np.array([b[0], b[1], top]), b]
         keep = [pts[0]] + [q for p, q in itertools.pairwise(pts) if np.linalg.norm(q - p) > 0.1]
         return [Leg(np.array([p, q]), yaw, 0.0, []) for p, q in itertools.pairwise(keep)]
 
-    def connect(start: FloatArray, piece: list[Leg]) -> list[Leg]:
+    def over_columns(lg: Leg, kos: list[Keepout]) -> Leg:
+        """A survey line raised (as over an obstacle) where it passes over another vehicle's
+        launch column; the same leg when it keeps clear."""
+        p0, p1 = lg.pts[0], lg.pts[-1]
+        zc = clear_line_z(p0, p1, float(p0[2]), space.clearance_m, eb, params, scene.top_z_m,
+                          op, kos)
+        if zc <= float(p0[2]):
+            return lg
+        pts = lg.pts.copy()
+        pts[:, 2] = zc
+        return Leg(pts, lg.yaw, lg.pitch, lg.at, lg.v_cap_mps)
+
+    def connect(start: FloatArray, piece: list[Leg], kos: list[Keepout]) -> list[Leg]:
+        piece = [over_columns(lg, kos) for lg in piece]
         y0 = piece[0].yaw if piece else 0.0
         zs = [lg.pts[0, 2] for lg in piece] or [z]
         up = np.array([start[0], start[1], max(zs)])  # the column above the start
         out = [Leg(np.array([start, up]), y0, 0.0, [])]
         cur = up
         for lg in piece:
-            out += transit(cur, lg.pts[0], lg.yaw)
+            out += transit(cur, lg.pts[0], lg.yaw, kos)
             out.append(lg)
             cur = lg.pts[-1]
-        out += transit(cur, up, out[-1].yaw)
+        out += transit(cur, up, out[-1].yaw, kos)
         out.append(Leg(np.array([up, start]), out[-1].yaw, 0.0, []))
         return out
 
     plan = finish_plan(scene, params, launch, pieces, "oblique", t0, connect)
     plan.metrics["survey_altitude_m"] = z
-    plan.metrics["survey_altitude_max_m"] = max(float(lg.pts[0, 2]) for lg in legs)
+    # the highest line, raised over a launch column included (every line has photos)
+    plan.metrics["survey_altitude_max_m"] = max(
+        [float(lg.pts[0, 2]) for lg in legs]
+        + [float(c.pos_enu[2]) for v in plan.vehicles for c in v.captures])
     plan.metrics["roof_level_m"] = roof_level_m(scene, op)
     return plan
 

@@ -3,12 +3,13 @@ them ... all checked with the same validity check").
 
     cd /tmp/DIR && nice -n 10 /work/main/.venv/bin/python bench/bench_baseline_validity.py \\
         [--scenes castle town school demo tower statue] [--uavs 3] \\
-        [--targets 0.90 0.92 ...] [--methods tsp oblique] [--json-out rows.json]
+        [--targets 0.90 0.92 ...] [--methods tsp oblique [ours-paper]] [--json-out rows.json]
 
 For each scene and vehicle count: TSP's plans at every coverage target bench_photo_coverage
 reads its curve at (``DEFAULT_TARGETS`` there, the default ``recon.target_fraction`` and town's
 two extra targets 0.975 / 0.985; one greedy selection, ``planner.baselines.tsp_plans_at``) and
-the oblique survey (``planner.baselines.oblique_plan``), each checked by
+the oblique survey (``planner.baselines.oblique_plan``) and, with ``--methods ours-paper``,
+bench_plan's "ours-paper" (the planner with ``--preset paper``), each checked by
 ``planner.yardstick.evaluate``'s validity check (the ``valid`` / ``reasons`` its ``finish_plan``
 records: the same ``check_plan`` as ``reconfleet evaluate``). One row per plan: validity, the
 reasons (the first two and their count), photos, max mission time, total length, energy (Wh,
@@ -66,6 +67,15 @@ def scene_rows(scene_name: str, n: int, targets: list[float], methods: list[str]
         cpu = time.process_time() - t0
         for target, plan in zip(targets, plans, strict=True):
             rows.append({**_row(scene_name, n, "tsp", target, plan), "cpu_s": round(cpu, 1)})
+    if "ours-paper" in methods:  # bench_plan's method: the planner with --preset paper
+        from planner.mission import plan_mission
+        from planner.presets import with_preset
+
+        t0 = time.process_time()
+        pp = with_preset(params, "paper")
+        plan = plan_mission(scene, pp, n, None, pp.seed, None)
+        rows.append({**_row(scene_name, n, "ours-paper", None, plan),
+                     "cpu_s": round(time.process_time() - t0, 1)})
     if "oblique" in methods:
         t0 = time.process_time()
         plan = oblique_plan(scene, params, n)
@@ -104,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--uavs", nargs="+", type=int, default=[3])
     ap.add_argument("--targets", nargs="+", type=float, default=None)
     ap.add_argument("--methods", nargs="+", default=["tsp", "oblique"],
-                    choices=["tsp", "oblique"])
+                    choices=["tsp", "oblique", "ours-paper"])
     ap.add_argument("--nice", type=int, default=10, help="niceness increment of each child")
     ap.add_argument("--json-out", default=None)
     a = ap.parse_args(argv)

@@ -6,14 +6,15 @@ off at ours' held-out coverage.
         --cache CACHE [--scenes castle town school] [--uavs 3] \\
         [--targets 0.90 0.92 0.94 0.96 0.97 0.98 0.99] [--json-out rows.json]
 
-1. The TSP curve: ``planner.baselines.paper.tsp_plans_at`` runs TSP's greedy view selection
+1. The TSP curve: ``planner.baselines.tsp.tsp_plans_at`` runs TSP's greedy view selection
    once to the highest ``recon.target_fraction`` and builds one plan per target from the views
    chosen up to it (exactly the plan ``reconfleet baseline tsp`` makes with that target: the
    selection is sequential and seeded). Each plan is measured by the yardstick of
    bench/bench_plan.py (``evaluate_plan(plan, yardstick=True)``: held-out samples, the same
    rules for every method): photos, held-out coverage at h' >= 8 / 12 / 16, max mission time,
-   energy (Wh), validity; and why its selection stopped (coverage target, ``TSP_MAX_VIEWS``, no
-   gain).
+   energy (Wh) and the largest battery fraction, validity and the closest approach between
+   vehicles and to another vehicle's launch column; and why its selection stopped (coverage
+   target, ``TSP_MAX_VIEWS``, no gain).
 2. Ours: the default plan and the plan with ``recon.group_stop`` true (bench_plan's ``run_one``:
    the same yardstick), with their photos also pruned down to TSP's coverage of the planner's
    samples at the default target (bench_plan's ``--equal-coverage tsp``: the other direction).
@@ -46,7 +47,7 @@ VARIANTS: dict[str, dict[str, Any]] = {"default": {}, "group_stop": {"recon": {"
 ROW_KEYS = ("n_views", "coverage", "coverage_h8", "coverage_h12", "coverage_h16",
             "mean_h_holdout", "max_time_s", "mean_time_s", "energy_wh", "energy_wh_retimed",
             "max_time_retimed_s", "energy_retimed", "total_length_m", "valid", "reasons",
-            "tsp_stop")
+            "tsp_stop", "max_battery_fraction", "min_column_distance_m", "min_separation_m")
 MATCHED_KEYS = ("n_views", "max_time_s", "energy_wh")
 
 

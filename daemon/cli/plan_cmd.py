@@ -15,7 +15,7 @@ the
   target); exit 1 when the plan is invalid.
 - ``show PLAN.json -o FILE.png``: top and 3D views (daemon.reports.fig_plan).
 - ``export PLAN.json --format qgc|geojson -o DIR`` (planner.io.export).
-- ``baseline oblique|tsp SCENE -o PLAN.json [--uavs N]`` (planner.baselines.paper).
+- ``baseline oblique|tsp SCENE -o PLAN.json [--uavs N]`` (planner.baselines.oblique, .tsp).
 """
 
 from __future__ import annotations

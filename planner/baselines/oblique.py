@@ -29,8 +29,11 @@ the Phantom 4 RTK (the paper, section 4.4: five flights simulate a five-lens cam
 - **speed**: each line is flown rest to rest, no faster than the shot spacing allows with the
   camera's ``min_capture_interval_s`` (2 s) at the line's peak speed; photos at equal spacing.
 
-The lines are cut into one piece per vehicle (planner.baselines.paper), climbed to from the start
-point, and checked with the same validity check as every plan (planner.yardstick.evaluate).
+The lines are cut into one piece per vehicle (``paper.split_legs``), climbed to straight up from
+the start point (and descended to it at the end), and checked with the same validity check as
+every plan (planner.yardstick.evaluate). A line or transit that would pass within the baselines'
+separation (``paper.baseline_separation_m``) of another vehicle's launch column is raised over
+it like over an obstacle (``clear_line_z`` with the columns as keep-outs; ``paper.finish_plan``).
 """
 
 from __future__ import annotations
@@ -229,5 +232,5 @@ def oblique_survey(scene: Scene, params: PlannerParams, n_uavs: int = 3,
 def oblique_plan(scene: Scene, params: PlannerParams, n_uavs: int = 3,
                  launch_enu: FloatArray | None = None) -> Plan:
     """Oblique photography as users fly it, split into n_uavs pieces (the baseline of
-    ``reconfleet plan --baseline oblique``; ``planner.baselines.paper`` holds the TSP one)."""
+    ``reconfleet baseline oblique``; ``planner.baselines.tsp`` holds the TSP one)."""
     return oblique_survey(scene, params, n_uavs, launch_enu)

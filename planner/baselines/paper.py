@@ -1,7 +1,10 @@
-"""The paper's comparison plans (section 4.4), in the plan-file format: ``reconfleet baseline``.
+"""What the comparison plans (the paper's section 4.4; ``reconfleet baseline``) share, in the
+plan-file format. The methods themselves are in planner.baselines.oblique and .tsp.
 
-What the baselines share: ``Leg`` (waypoints flown rest to rest, photos along them), ``_fly``
-(the legs one after another, a hover where the camera is not ready), ``split_legs`` and
+Shared here: ``Leg`` (waypoints flown rest to rest, photos along them), ``_fly`` (the legs one
+after another, a hover where the camera is not ready), ``split_legs`` (a list of legs cut into
+pieces of about equal length), ``start_points``, ``launch_columns`` and
+``baseline_separation_m`` (where the vehicles start and what they keep out of) and
 ``finish_plan`` (the pieces flown by the vehicles, measured). The methods:
 
 - ``oblique_plan`` (planner.baselines.oblique): oblique photography as users fly it: a double
@@ -11,16 +14,20 @@ What the baselines share: ``Leg`` (waypoints flown rest to rest, photos along th
   a Smith-style plan (Smith et al. 2018): greedy views on the additive heuristic, a 2-opt tour
   (``tour.open_tour``), flown stopping at each view.
 
-Both tours are cut into N consecutive pieces of about equal length (at leg boundaries), one per
-vehicle, as the paper did for fairness; each vehicle climbs from its start point, flies its
-piece, returns and descends to its start point. The pieces are not planned around each other;
-what a crew flying them from a shared launch strip would do is done instead (``finish_plan``):
+Both are cut into N consecutive pieces of about equal length, one per vehicle, as the paper did
+for fairness (oblique: ``split_legs`` at line boundaries; TSP: by tour length between views,
+then a view within the separation of another vehicle's launch column is given to that column's
+vehicle, ``tsp._to_column_owner``); each vehicle flies from its start point to its piece, flies
+it and returns to its start point (oblique: straight up to the survey altitude and down at the
+end; TSP: straight or along its roadmap, ``tsp_route.Roadmap.connect``). The pieces are not
+planned around each other; what a crew flying them from a shared launch strip would do is done
+instead (``finish_plan``):
 
 - every vehicle's legs keep ``baseline_separation_m`` (d_safe + ``separation_margin_m``, where
   the monitor would pause) from the other vehicles' launch columns (``launch_columns``: the
-  planner's rule, ``Keepout.launch_column``: from the ground to the start point, where a vehicle
-  is before it leaves and after it is back); each method's ``connect`` routes its legs around
-  them (TSP) or over them (oblique);
+  planner's rule, ``Keepout.launch_column``: from 1 m below the launch point to the start
+  point's height, where a vehicle is before it leaves and after it is back); each method's
+  ``connect`` routes its legs around them (TSP) or over them (oblique);
 - a vehicle whose piece would come closer than that to an earlier vehicle's waits at its start
   point, in ``START_DELAY_STEP_S`` steps, until it does not (at most until every earlier vehicle
   is back: the columns are kept, so from then on it flies alone). Measured on demo (2026-12-24,

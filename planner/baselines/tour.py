@@ -1,6 +1,6 @@
 """The TSP baseline's visiting order: a nearest-neighbour open tour improved by 2-opt.
 
-``open_tour`` is the order ``planner.baselines.paper.tsp_plan`` flies its views in (moved here
+``open_tour`` is the order ``planner.baselines.tsp.tsp_plan`` flies its views in (moved here
 from paper.py unchanged, so that module stays within its size).
 """
 

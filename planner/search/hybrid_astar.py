@@ -116,7 +116,7 @@ log = logging.getLogger(__name__)
 #: a target (a view the search may stop at) keeps d_clear by this much more than the limit: a
 #: vehicle stopped just at d_clear could not leave by any segment whose guaranteed clearance
 #: bound holds, and the validity check's bound lies up to half its resolution below the field.
-#: The TSP baseline's views and roadmap nodes keep the same (planner.baselines.paper).
+#: The TSP baseline's views and roadmap nodes keep the same (planner.baselines.tsp, .tsp_route).
 TARGET_CLEARANCE_MARGIN_M = 0.5
 
 

@@ -64,3 +64,34 @@ def test_an_oblique_line_is_raised_over_another_vehicles_launch_column():
     assert beside == z0
     assert clear_line_z(np.array([-30.0, 0, 0]), np.array([30.0, 0, 0]), z0, clearance, 0.0,
                         params, 0.0, op) == z0  # no column: the line stays
+
+
+def test_a_view_near_two_columns_goes_to_the_nearer_columns_vehicle():
+    from planner.baselines import EDGE_PROBE_SPACING_M, Leg
+    from planner.baselines.tsp import _to_column_owner
+
+    params = PlannerParams()
+    sep = baseline_separation_m(params)
+    spacing = 10.0  # launch points this far apart: a view can be within sep of both columns
+    cols = [Keepout.launch_column(np.array([x, 0.0, 0.0]), np.array([x, 0.0, 12.0]))
+            for x in (0.0, spacing)]
+
+    def view(x):
+        return Leg(np.array([[x, 0.0, 6.0], [x, 0.0, 6.0]]), 0.0, 0.0, [1.0])
+
+    # (x of the view, the piece it is in) -> the piece that flies it
+    cases = [(5.2, 0, 1),  # 5.2 m from its own column, 4.8 m from the other's: the other's
+             (4.8, 1, 0),
+             (5.0, 0, 0), (5.0, 1, 1),  # as near to both: it stays
+             (2.0, 1, 0),  # within sep of the other's column only: moved there (as before)
+             (-20.0, 1, 1)]  # clear of both: stays
+    for x, i, want in cases:
+        pieces: list[list[Leg]] = [[], []]
+        pieces[i].append(view(x))
+        out = _to_column_owner(pieces, cols, sep)
+        assert [len(p) for p in out] == [int(want == 0), int(want == 1)], (x, i)
+        flown = out[want][0].pts[-1]
+        others = [float(c.distance(flown[None])[0]) for j, c in enumerate(cols) if j != want]
+        if float(cols[want].distance(flown[None])[0]) < sep + EDGE_PROBE_SPACING_M / 2:
+            # no other column nearer than the flying vehicle's own: at least half the spacing
+            assert min(others) >= spacing / 2 - 1e-9

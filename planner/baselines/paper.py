@@ -27,12 +27,18 @@ instead (``finish_plan``):
   the monitor would pause) from the other vehicles' launch columns (``launch_columns``: the
   planner's rule, ``Keepout.launch_column``: from 1 m below the launch point to the start
   point's height, where a vehicle is before it leaves and after it is back); each method's
-  ``connect`` routes its legs around them (TSP) or over them (oblique);
+  ``connect`` routes its legs around them (TSP) or over them (oblique). The one exception: a
+  TSP view within that of two columns is flown by the vehicle of the nearer one (a tie: the
+  vehicle whose piece it is in; ``tsp._to_column_owner``), so at least half the launch spacing
+  from the other (statue, launch points 12 m apart: 6.32 m at 0.975-0.99, 2026-12-25); the
+  validity check asks for d_safe there, and the vehicles' separation is kept as everywhere;
 - a vehicle whose piece would come closer than that to an earlier vehicle's waits at its start
   point, in ``START_DELAY_STEP_S`` steps, until it does not (at most until every earlier vehicle
-  is back: the columns are kept, so from then on it flies alone). Measured on demo (2026-12-24,
-  3 vehicles): the oblique survey's pieces 2 and 3 wait 65 s and 290 s (they came 0.66 m and
-  2.80 m apart; max mission time 1011 -> 1152 s), TSP's piece 2 10 s (2.35 m).
+  is back: the columns are kept, so from then on it flies alone). Measured on demo (3
+  vehicles): the oblique survey's pieces 2 and 3 wait 65 s and 290 s (2026-12-24: they came
+  0.66 m and 2.80 m apart; max mission time 1011 -> 1152 s; the same on 2026-12-25 with the
+  lines raised over the columns), TSP's piece 2 10 s (2026-12-24: 2.35 m), 15 s since its legs
+  keep out of the columns (2026-12-25; max mission time 471 s).
 
 ``metrics.valid``/``reasons`` still say whether the result is valid (the validity check of
 planner.yardstick.evaluate); ``reconfleet baseline`` writes the plan either way and prints the

@@ -7,12 +7,12 @@ min(dh, h_goal - h)+ (h_goal: the h at which h' reaches good_h) plus k7 per newl
 ``TSP_SAMPLE`` random candidates), until the coverage target, ``TSP_MAX_VIEWS`` or no gain
 (``tsp_select``); then a nearest-neighbour tour improved by 2-opt (``tour.open_tour``), cut into
 one piece per vehicle (``_split_views``; a view within the baselines' separation of another
-vehicle's launch column is flown by that column's vehicle, ``_to_column_owner``) and flown
-stopping at each view (the legs: planner.baselines.tsp_route, out of the other vehicles' launch
-columns). A view reached sooner than the camera's ``min_capture_interval_s`` after the
-previous photo is waited for (a hover at the leg's start). TSP's views and roadmap nodes keep
-d_clear with the search's margin for its targets (``TARGET_CLEARANCE_MARGIN_M``: a view just at
-d_clear failed the validity check at 2.93 m from the mesh on demo).
+vehicle's launch column is flown by the vehicle of the nearest column, ``_to_column_owner``)
+and flown stopping at each view (the legs: planner.baselines.tsp_route, out of the other
+vehicles' launch columns). A view reached sooner than the camera's ``min_capture_interval_s``
+after the previous photo is waited for (a hover at the leg's start). TSP's views and roadmap
+nodes keep d_clear with the search's margin for its targets (``TARGET_CLEARANCE_MARGIN_M``: a
+view just at d_clear failed the validity check at 2.93 m from the mesh on demo).
 
 ``tsp_plans_at``: ``tsp_plan``'s plans at several coverage targets from one greedy selection
 (TSP's photo-coverage curve, bench/bench_photo_coverage.py).
@@ -181,9 +181,15 @@ def _split_views(legs: list[Leg], n: int) -> list[list[Leg]]:
 def _to_column_owner(pieces: list[list[Leg]], columns: list[Keepout], sep_m: float
                      ) -> list[list[Leg]]:
     """The pieces with each view that lies within ``sep_m`` (+ half the probe spacing) of
-    another vehicle's launch column moved to that column's vehicle, into its piece where it
-    lengthens the tour least (a crew gives the photos above a launch point to the vehicle
-    launched there; no other may fly there). Unchanged when no view is that close."""
+    another vehicle's launch column moved to the vehicle of the nearest such column (its own
+    counts when the view is within that of it too; a tie keeps the view), into its piece where
+    it lengthens the tour least (a crew gives the photos above a launch point to the vehicle
+    launched there; no other may fly there). So a view is never flown nearer to another
+    vehicle's column than to the flying vehicle's own (at least half the launch spacing away
+    when both are that close). Unchanged when no view is that close. Before (to 2026-12-25) a
+    view within reach of its own column stayed even when another's was nearer: with launch
+    points closer than 2 x (sep_m + 0.25 m) it could be flown within d_safe of that column (no
+    plan of the benches had such a view; statue's views near two columns are ties)."""
     need = sep_m + EDGE_PROBE_SPACING_M / 2
     out = [list(p) for p in pieces]
     moves: list[tuple[Leg, int]] = []
@@ -192,10 +198,12 @@ def _to_column_owner(pieces: list[list[Leg]], columns: list[Keepout], sep_m: flo
         for lg in out[i]:
             d = [float(column_distance(lg.pts[-1:], [c])[0]) for c in columns]
             near = [j for j, dj in enumerate(d) if j != i and dj < need]
-            if not near or d[i] < need:  # clear, or within its own column's reach as well
+            # min keeps the first of equals: its own column first, so a tie stays
+            owner = min(([i] if d[i] < need else []) + near, key=lambda jj: d[jj], default=i)
+            if owner == i:  # clear of the others, or nearest its own column
                 stay.append(lg)
             else:
-                moves.append((lg, min(near, key=lambda jj: d[jj])))
+                moves.append((lg, owner))
         out[i] = stay
     for lg, j in moves:
         out[j].insert(_cheapest_slot(out[j], lg.pts[-1]), lg)

@@ -15,9 +15,11 @@ waypoints without stopping where that smooth curve keeps d_clear and the columns
 else rest to rest along the checked edges.
 
 Columns: what a crew flying these pieces from a shared launch strip keeps out of, as the
-planner's search does (planner.mission.outer_loop); before (to 2026-12-25) the legs ignored
-them and 5 of the 21 TSP plans of bench_photo_coverage failed the validity check (a leg 0.7-4.2
-m from another vehicle's column; docs/benchmarks.md, "TSP flown validly at every target").
+planner's search does (planner.mission.outer_loop). Before (to 2026-12-25) the legs ignored
+them: 8 of the 18 TSP plans of demo and statue (3 vehicles, bench_baseline_validity's nine
+targets) failed the validity check, 7 with a leg 0.71-4.23 m from another vehicle's column and
+one with two vehicles 4.90 m apart; since, all of them and those of castle, town, school and
+tower pass (docs/benchmarks.md, "Baselines flown validly at every target").
 """
 
 from __future__ import annotations

@@ -11,6 +11,13 @@ writes the rows as JSON.
 Example (what docs/benchmarks.md reports):
   nice -n 10 .venv/bin/python bench/bench_reconstruct.py --scene demo --buildings 3 \
       --scale 0.08 --plans-dir /tmp/plans --out /tmp/recon-bench
+
+Ours' plan made with a preset or parameter overrides (the baselines keep their defaults):
+``--ours-preset photo-economy --ours-set recon.group_stop=true --ours-tag econ-gs`` plans with
+``reconfleet plan --preset photo-economy -c CONFIG`` (CONFIG written beside the plan, holding the
+overrides), names the plan ``SCENE_ours-econ-gs.json``, the output ``SCENE_ours-econ-gs`` and the
+row's method ``ours-econ-gs``; a cached plan of that name made with other values of those
+parameters is refused.
 """
 
 from __future__ import annotations
@@ -24,6 +31,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 from daemon.reconstruct import (
     ReconstructParams,
     RenderParams,
@@ -35,18 +44,84 @@ from daemon.reconstruct import (
     reconstruct,
     views_seeing,
 )
+from planner.presets import PRESETS
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_plan import parse_sets  # bench/ is on sys.path: the script directory
 
 METHODS = ("ours", "oblique", "tsp")
 
 
-def ensure_plan(scene: str, method: str, plans_dir: Path) -> Path:
-    path = plans_dir / f"{scene}_{method}.json"
-    if path.is_file():
-        return path
-    plans_dir.mkdir(parents=True, exist_ok=True)
+class PlanOptions:
+    """How ours' plan is made: a ``reconfleet plan --preset`` and ``MODEL.FIELD`` overrides
+    (``{model: {field: value}}``, bench_plan.parse_sets' form) under a ``tag`` naming its files.
+    The default (no preset, no overrides, no tag) is the plain ``reconfleet plan``."""
+
+    def __init__(self, preset: str = "default",
+                 sets: dict[str, dict[str, Any]] | None = None, tag: str = "") -> None:
+        self.preset, self.sets, self.tag = preset, sets or {}, tag
+        if (preset != "default" or self.sets) and not tag:
+            raise ValueError("a preset or overrides of ours' plan need a tag (--ours-tag) to "
+                             "keep its plan and output apart from the default's")
+        from planner.presets import PRESETS
+
+        both = [f"{m}.{f}" for m, fs in self.sets.items() for f in fs
+                if f in PRESETS[preset].get(m, {})]
+        if both:
+            raise ValueError(f"{', '.join(both)}: set by the preset {preset!r}, which the CLI "
+                             "applies over the config, so the override would be ignored")
+
+    def label(self, method: str) -> str:
+        return f"{method}-{self.tag}" if method == "ours" and self.tag else method
+
+    def expected(self) -> dict[str, dict[str, Any]]:
+        """The parameters this plan must have been made with: the overrides' and the preset's
+        fields (disjoint)."""
+        from planner.presets import PRESETS
+
+        out = {m: dict(f) for m, f in self.sets.items()}
+        for m, f in PRESETS[self.preset].items():
+            out.setdefault(m, {}).update(f)
+        return out
+
+
+def plan_command(scene: str, method: str, path: Path, opts: PlanOptions) -> list[str]:
+    """The CLI command that writes ``method``'s plan of ``scene`` to ``path``; for ours with
+    overrides it writes their config to ``path`` with the suffix ``.yaml``."""
     cmd = [sys.executable, "-m", "daemon.cli"]
-    cmd += (["plan", scene, "--quiet"] if method == "ours" else ["baseline", method, scene])
-    subprocess.run([*cmd, "-o", str(path)], check=True)
+    if method != "ours":
+        return [*cmd, "baseline", method, scene, "-o", str(path)]
+    cmd += ["plan", scene, "--quiet", "-o", str(path)]
+    if opts.preset != "default":
+        cmd += ["--preset", opts.preset]
+    if opts.sets:
+        cfg = path.with_suffix(".yaml")
+        cfg.write_text(yaml.safe_dump({"planner": opts.sets}, sort_keys=True))
+        cmd += ["-c", str(cfg)]
+    return cmd
+
+
+def check_plan_params(path: Path, method: str, opts: PlanOptions) -> None:
+    """ValueError if the plan file at ``path`` was not made with ``opts``' parameter values."""
+    if method != "ours":
+        return
+    params = json.loads(path.read_text())["params"]
+    for model, fields in opts.expected().items():
+        for fld, want in fields.items():
+            got = params.get(model, {}).get(fld)
+            if got != want:
+                raise ValueError(f"{path}: {model}.{fld} is {got!r}, this run asks for {want!r}; "
+                                 "remove the file or choose another --ours-tag")
+
+
+def ensure_plan(scene: str, method: str, plans_dir: Path,
+                opts: PlanOptions | None = None) -> Path:
+    opts = opts or PlanOptions()
+    path = plans_dir / f"{scene}_{opts.label(method)}.json"
+    if not path.is_file():
+        plans_dir.mkdir(parents=True, exist_ok=True)
+        subprocess.run(plan_command(scene, method, path, opts), check=True)
+    check_plan_params(path, method, opts)
     return path
 
 
@@ -107,7 +182,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-features", type=int, default=2048)
     ap.add_argument("--plans-dir", type=Path, default=Path("bench-plans"))
     ap.add_argument("--out", type=Path, default=Path("bench-reconstruct"))
+    ap.add_argument("--ours-preset", choices=tuple(PRESETS), default="default",
+                    help="ours' plan made with this preset (reconfleet plan --preset)")
+    ap.add_argument("--ours-set", action="append", default=[], metavar="MODEL.FIELD=VALUE",
+                    help="override a planner parameter of ours' plan, e.g. "
+                    "recon.group_stop=true (JSON value; repeatable)")
+    ap.add_argument("--ours-tag", default="",
+                    help="names ours' plan, output and row when --ours-preset / --ours-set "
+                    "are given (required then)")
     args = ap.parse_args(argv)
+    try:
+        opts = PlanOptions(args.ours_preset, parse_sets(args.ours_set), args.ours_tag)
+    except ValueError as err:
+        ap.error(str(err))
     logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
     base = ReconstructParams()
     params = ReconstructParams(
@@ -117,9 +204,12 @@ def main(argv: list[str] | None = None) -> int:
     only = None if not args.buildings else {int(b) for b in args.buildings.split(",")}
     rows = []
     for method in args.methods.split(","):
-        plan = ensure_plan(args.scene, method, args.plans_dir)
-        row = run_one(args.scene, method, plan, args.out / f"{args.scene}_{method}", params,
+        plan = ensure_plan(args.scene, method, args.plans_dir, opts)
+        label = opts.label(method)
+        row = run_one(args.scene, label, plan, args.out / f"{args.scene}_{label}", params,
                       only, args.min_share)
+        if method == "ours":
+            row["plan_options"] = {"preset": opts.preset, "set": opts.sets}
         rows.append(row)
         rows_file = args.out / f"rows_{args.scene}_{args.methods.replace(',', '_')}.json"
         rows_file.write_text(json.dumps(rows, indent=1, default=float))

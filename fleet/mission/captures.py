@@ -93,6 +93,10 @@ class _CaptureScheduler:
     min_interval_s: float = 2.0
     #: waited past the window's end before the search, so a sample brackets its end (s)
     closest_settle_s: float = 0.05
+    #: the manifest's rows reach ``record`` in index order: two vehicles' rows written by two
+    #: worker threads could land swapped in the files (captures.json read 0, 1, 2, 3, 5, 4 on a
+    #: loaded machine); asyncio's lock wakes its waiters first come, first served
+    _record_lock: asyncio.Lock = field(default_factory=asyncio.Lock, repr=False)
 
     def set_next_index(self, index: int) -> None:
         """The manifest index of the next capture (a mission continued after a ground-station
@@ -214,8 +218,10 @@ class _CaptureScheduler:
         self._index += 1
         self.manifest.append(row)
         if self.record is not None:
-            # the manifest is fsynced: off the event loop, so setpoint ticks stay on time
-            await asyncio.to_thread(self.record, row)
+            # the manifest is fsynced: off the event loop, so setpoint ticks stay on time; one
+            # row at a time, in index order (no await between the index and the lock's queue)
+            async with self._record_lock:
+                await asyncio.to_thread(self.record, row)
 
     async def _closest(self, vehicle: VehicleLink, vc: _VehicleCaptures, k: int,
                        cap: _CaptureLike, tau_s: float

@@ -161,11 +161,23 @@ def _plan_mission(scene: Scene, params: PlannerParams, n_uavs: int,
     # no surface group left unseen (planner.mission.group_rule; None: recon.group_stop off)
     groups = group_rule(prep, params, lattice_spacing_m(scene, params))
 
+    over = params.recon.overshoot_time_fraction
+    reach_t_s: list[float] = []  # the longest mission time when the target was first reached
+
     def covered(groups_too: bool = True) -> bool:  # the stop test on coverage
-        return stop_coverage(prep.recon, prep.samples, layers) >= params.recon.target_fraction \
+        ok = stop_coverage(prep.recon, prep.samples, layers) >= params.recon.target_fraction \
             and (not groups_too or groups is None or groups.satisfied(prep.recon.h_prime))
+        if not ok or over is None or not groups_too:
+            return ok
+        t_s = max(t.t_end for t in tracks)  # then flown on (ReconParams)
+        if not reach_t_s:
+            reach_t_s.append(t_s)
+            log.info("coverage target reached at %.0f s: flown on to %.0f s", t_s,
+                     (1.0 + over) * t_s)
+        return t_s >= (1.0 + over) * reach_t_s[0]
     reached = f"coverage target {params.recon.target_fraction:.0%} reached" + (
-        "" if groups is None else ", every surface group covered or reported")
+        "" if groups is None else ", every surface group covered or reported") + (
+        "" if over is None else f", then flown on {over:.0%} of the mission time")
     stop = ""
     rnd = 0
     idle = 0  # consecutive rounds without progress

@@ -99,10 +99,10 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
     reaimed = None
     reaim_kept = "reaimed"
     trajs = [tr.trajectory() for tr in tracks]
-    pruned = pruned_split = None
+    pruned = pruned_split = swapped = None
     photos_out = photos
     if not sp.reaim_captures or sp.reaim_keep_smaller:
-        photos_out, pruned, pruned_split = _pruned(photos, prep, params, note)
+        photos_out, pruned, pruned_split, swapped = _pruned(photos, prep, params, note)
     if sp.reaim_captures:  # the photos chosen again along the flown paths (time x pitch)
         from planner.mission.reaim_captures import reaim_captures
 
@@ -116,7 +116,7 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
             note(f"capture re-aiming: {n_r} photos after the pruning against the planned "
                  f"photos' {n_p}: the planned photos kept")
         else:
-            photos_out, pruned, pruned_split = out_r
+            photos_out, pruned, pruned_split, swapped = out_r
     photos = photos_out
     if sp.prune_captures:
         from planner.mission.prune_captures import recon_of
@@ -143,6 +143,8 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
         plan.metrics["capture_pruning"] = pruned.to_dict()
     if pruned_split is not None:
         plan.metrics["capture_pruning_split"] = pruned_split.to_dict()
+    if swapped is not None:
+        plan.metrics["capture_exchanges"] = swapped
     plan.metrics["planning_time_s"] = elapsed_s(out.t_start_monotonic_s)
     plan.metrics["stop_reason"] = out.stop_reason
     if out.groups is not None:
@@ -172,25 +174,58 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
 
 
 def _pruned(photos: list[list[Capture]], prep: Prepared, params: PlannerParams, note: Note
-            ) -> tuple[list[list[Capture]], PruneReport | None, PruneReport | None]:
+            ) -> tuple[list[list[Capture]], PruneReport | None, PruneReport | None,
+                       dict[str, object] | None]:
     """The photos after the pruning passes ``params.search`` asks for (planner.mission.
-    prune_captures: the floor pass, then the split pass), with their reports (None: not run)."""
+    prune_captures: the floor pass, then the split pass; then the exchanges,
+    planner.mission.swap_captures), with their reports (None: not run)."""
     sp = params.search
     if not sp.prune_captures:
-        return photos, None, None
+        return photos, None, None, None
     from planner.mission.prune_captures import prune_captures
 
     photos, pruned = prune_captures(photos, prep.camera, prep.visibility, params.recon, sp)
     note(f"capture pruning: {pruned.n_before} -> {pruned.n_after} photos")
     if not sp.prune_split_pass:
-        return photos, pruned, None
+        return photos, pruned, None, None
     # then down to the target on a half it did not choose on
     split = sp.model_copy(update={"prune_objective": "coverage_split"})
-    photos, pruned_split = prune_captures(photos, prep.camera, prep.visibility, params.recon,
+    pool = photos
+    photos, pruned_split = prune_captures(pool, prep.camera, prep.visibility, params.recon,
                                           split, sp.prune_split_target)
     note(f"capture pruning, split pass: {pruned_split.n_before} -> {pruned_split.n_after} "
          "photos")
-    return photos, pruned, pruned_split
+    if not sp.prune_swap_pass:
+        return photos, pruned, pruned_split, None
+    photos, swapped = _swapped(pool, photos, prep, params, note)
+    return photos, pruned, pruned_split, swapped
+
+
+def _swapped(pool: list[list[Capture]], photos: list[list[Capture]], prep: Prepared,
+             params: PlannerParams, note: Note
+             ) -> tuple[list[list[Capture]], dict[str, object]]:
+    """The split pass's photos ``photos`` (of ``pool``, its input) after the exchanges
+    (planner.mission.swap_captures): the split pass run to ``swap_margin`` above its target,
+    the exchanges, the split pass again to its target; kept only when that ends with fewer
+    photos than ``photos`` (both hold the target on the guard half). The report: the exchange
+    pass's (planner.mission.swap_captures.SwapReport), the photos after the second split
+    pass and whether they were kept."""
+    from planner.mission.prune_captures import prune_captures
+    from planner.mission.swap_captures import swap_captures
+
+    sp = params.search
+    target = sp.prune_split_target if sp.prune_split_target is not None \
+        else params.recon.target_fraction
+    split = sp.model_copy(update={"prune_objective": "coverage_split"})
+    mid, _ = prune_captures(pool, prep.camera, prep.visibility, params.recon, split,
+                            min(target + sp.swap_margin, 1.0))
+    mid, rep = swap_captures(mid, pool, prep.camera, prep.visibility, params.recon, sp, target)
+    out, _ = prune_captures(mid, prep.camera, prep.visibility, params.recon, split, target)
+    n_out, n_in = sum(map(len, out)), sum(map(len, photos))
+    note(f"capture exchanges: {rep.exchanges} at {target + sp.swap_margin:.3f}, "
+         f"{n_out} photos against the split pass's {n_in}")
+    kept = n_out < n_in
+    return (out if kept else photos), {**rep.to_dict(), "n_final": n_out, "kept": kept}
 
 
 __all__ = ["LoopOutcome", "Note", "assemble_plan", "elapsed_s", "return_legs"]

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import bisect
 import logging
+import math
 import time
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -128,7 +129,7 @@ def reaim_captures(trajectories: list[Any], vehicles: list[list[Capture]], sampl
     module docstring) and the pass's report. trajectories[i] is vehicle i's flown trajectory
     (unchanged), vehicles[i] its planned photos; visibility: the planner's samples (never
     held-out)."""
-    from planner.mission.prune_captures import keep_level_h
+    from planner.mission.prune_captures import guard_half, keep_level_h
 
     if len(trajectories) != len(vehicles):
         raise ValueError("reaim_captures: one trajectory per vehicle's photo list")
@@ -150,9 +151,12 @@ def reaim_captures(trajectories: list[Any], vehicles: list[list[Capture]], sampl
     fwd, right, up = group_bases(np.array([g[3] for g in groups]), pitches)
     # each group's rows and pitch masks; the empty state: a candidate gains k7 per point it
     # sees (no pair yet)
-    cache = [GroupGains(visibility.view_set(pos), fov_masks(
-        camera, visibility.view_set(pos), (fwd[gi], right[gi], up[gi])), keep_h)
-        for gi, (_, _, pos, _) in enumerate(groups)]
+    stop_at = search.reaim_stop_fraction
+    guard = guard_half(visibility.n_samples)  # "reaim_stop_fraction": the split pass's halves
+    n_stop = math.ceil((stop_at or 0.0) * int(np.count_nonzero(guard)))
+    cache = [GroupGains(vs, fov_masks(camera, vs, (fwd[gi], right[gi], up[gi]))
+                        & (True if stop_at is None else ~guard[vs.indices][None, :]), keep_h)
+             for gi, vs in enumerate(visibility.view_set(g[2]) for g in groups)]
     first = [float(recon.k7 * s) for gg in cache for s in gg.n_seen()]
     state = ReconState(samples, camera, visibility, recon)
     fresh: dict[int, tuple[int, FloatArray]] = {}  # group -> (commits when scored, gains)
@@ -179,6 +183,8 @@ def reaim_captures(trajectories: list[Any], vehicles: list[list[Capture]], sampl
         state.commit(c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad)
         bisect.insort(chosen[vi], t)
         out[vi].append(c)
+        if stop_at is not None:  # the guard half's share, the gains on the other half only
+            return int(np.count_nonzero(guard & (state.h_prime >= recon.good_h))) >= n_stop
         return state.coverage_fraction() >= cov0 and capped_h_sum(state, keep_h) >= q0
 
     lazy_greedy(first, lambda k: float(gains(k // n_k)[k % n_k]), take, blocked, _EPS_GAIN)

@@ -35,6 +35,14 @@ class ReconParams(_Model):
     k7: float = Field(0.4, ge=0, description="coverage weight, eq. 15")
     good_h: float = Field(12.0, gt=0, description="h' at which a surface point counts as covered")
     target_fraction: float = Field(0.92, gt=0, le=1.0)
+    # the photo economy (issue 13 part 2, docs/benchmarks.md h-econ13): fly on past the target
+    # for a larger pool of photos to prune back from, by a share of the time it took, which
+    # keeps the mission time in proportion on every scene (a higher target_fraction lengthened
+    # town's mission by 14-29 % over three sample seeds, castle's by 6-28 %)
+    overshoot_time_fraction: float | None = Field(
+        None, ge=0, description="once target_fraction is reached, the planning goes on until "
+        "the longest vehicle's mission time is (1 + this) x what it was then (None: it stops "
+        "at the target; planner.mission.outer_loop)")
     max_obs_per_point: int = Field(64, ge=2, description="views kept per surface point")
     # surface groups (planner.recon.surface_groups, planner.mission.group_rule; not in the
     # paper): the stop test also asks every group of one building's surface facing one way to

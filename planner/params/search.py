@@ -218,6 +218,17 @@ class SearchParams(_Model):
         None, gt=0, le=1.0, description="the share of the guard half at h' >= good_h the split "
         "pass keeps (None: recon.target_fraction): with a mission flown to a higher "
         "target_fraction, the photos pruned back down to this one")
+    prune_swap_pass: bool = Field(
+        False, description="after the split pass, exchanges over the photos it started from: "
+        "one put back, two or more kept ones out, chosen on the choose half, stopped by the "
+        "guard half (planner.mission.swap_captures)")
+    swap_margin: float = Field(
+        0.01, ge=0, le=0.2, description="the exchange pass runs on the split pass's photos "
+        "pruned to this much above its target (at the target the guard half has no room for "
+        "an exchange), then the split pass prunes to the target")
+    swap_rounds: int = Field(
+        2, ge=1, description="the exchange pass's sweeps over the split pass's removed photos "
+        "at most")
     # re-aiming after planning (planner.mission.reaim_captures): off by default. Measured
     # (docs/benchmarks.md, Part 2, "Re-aiming the camera" and "Re-aiming made cheaper"): castle
     # 1.29x -> 1.23x TSP's photos, town 1.28x -> 1.14x, school 1.23x -> 1.21x, for 16-48 s more
@@ -231,6 +242,11 @@ class SearchParams(_Model):
         "the pruning passes and the re-aimed are kept only when they end no more (on school "
         "the re-aiming took 2003 photos against the search's 1931, 1826 against 1725 after "
         "the pruning, docs/benchmarks.md h-photo13); False: the re-aimed, whatever their number")
+    reaim_stop_fraction: float | None = Field(
+        None, gt=0, le=1.0, description="re-aiming: the gains counted on the split pass's "
+        "choose half only, and the greedy stopped once the guard half's share at h' >= "
+        "good_h reaches this (None: once the selection holds the planned photos' share and "
+        "sum of min(h', keep_h))")
     reaim_dt_s: float = Field(
         1.0, gt=0, description="re-aiming: time step of the candidate photos along each "
         "trajectory (the planned photo times are candidates too)")

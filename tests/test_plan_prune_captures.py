@@ -271,3 +271,28 @@ def test_the_split_pass_of_a_mission_prunes_down_to_its_own_target() -> None:
     c = at_low.completion
     assert c is not None and c.target == 0.5 and c.complete == (c.coverage >= 0.5)
     assert at_target.completion is not None and at_target.completion.target == 0.92
+
+
+def test_a_mission_flown_on_past_its_target_is_pruned_back_to_it() -> None:
+    """``recon.overshoot_time_fraction``: the same planning as without it up to the target,
+    then on until the longest vehicle's time is (1 + it) x what it was: more photos flown
+    (the same ones first), a longer mission, and the split pass prunes back to the target."""
+    p = PlannerParams()
+    p = p.model_copy(update={"allocation": p.allocation.model_copy(update={"iterations": 30}),
+                             "search": p.search.model_copy(update={"prune_split_pass": True})})
+    over = p.model_copy(update={"recon": p.recon.model_copy(
+        update={"overshoot_time_fraction": 0.3})})
+    at, on = (plan_mission(_scene(), q, 2, LAUNCH, 4) for q in (p, over))
+
+    def longest_s(plan: Any) -> float:
+        return max(float(v.trajectory.duration_s - v.trajectory.start_s) for v in plan.vehicles)
+
+    assert "flown on 30%" in on.metrics["stop_reason"]
+    assert "flown on" not in at.metrics["stop_reason"]
+    assert on.metrics["capture_pruning"]["n_before"] > at.metrics["capture_pruning"]["n_before"]
+    assert longest_s(on) > longest_s(at)
+    assert on.metrics["capture_pruning_split"]["coverage_after"] >= p.recon.target_fraction - 0.05
+    assert on.completion is not None and on.completion.target == p.recon.target_fraction
+    assert on.completion.complete
+    prep = mission_prep.prepare(_scene(), over)
+    assert check_plan(on, over, prep.space.clearance_m, prep.space.error_bound_m) == []

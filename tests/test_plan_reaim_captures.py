@@ -150,3 +150,36 @@ def test_without_keep_smaller_the_selection_is_kept_whatever_its_size(planned: A
     rep = plan.metrics["capture_reaiming"]
     assert rep["kept"] == "reaimed"
     assert rep["n_after"] == sum(len(v.captures) for v in plan.vehicles)
+
+
+def test_with_a_stop_fraction_the_guard_half_stops_it_and_the_other_half_chooses(
+        planned: Any) -> None:
+    """``reaim_stop_fraction``: the greedy stops at the first photo that brings the guard half
+    (planner.mission.prune_captures.guard_half) to the share asked, from scratch; before it,
+    the guard half was short of it; the gains count the other half only, so a selection
+    asked for more of the guard half takes more photos."""
+    from planner.mission import guard_half
+
+    prep = mission_prep.prepare(_scene(), _params(True))
+    trs = [v.trajectory for v in planned.vehicles]
+    photos = [list(v.captures) for v in planned.vehicles]
+    good = prep.params.recon.good_h
+    g = guard_half(len(prep.samples.points))
+    sizes = []
+    for frac in (0.6, 0.8):
+        sp = prep.params.search.model_copy(update={"reaim_stop_fraction": frac})
+        out, rep = reaim_captures(trs, photos, prep.samples, prep.camera, prep.visibility,
+                                  prep.params.recon, sp)
+        flat = [c for v in out for c in v]
+        assert rep.n_after == len(flat)
+        sizes.append(len(flat))
+        h_all = _h_prime_state(prep, flat)
+        assert np.mean(h_all[g] >= good) >= frac - 1e-9
+        # the pick order is not in the plan: drop each photo in turn, one of them leaves the
+        # guard half short (the greedy stopped as soon as it held)
+        short = [np.mean(_h_prime_state(prep, [c for c in flat if c is not k])[g] >= good)
+                 < frac for k in flat]
+        assert any(short)
+        for caps in out:
+            assert interval_ok(caps, sp.min_capture_interval_s)
+    assert sizes[0] < sizes[1]

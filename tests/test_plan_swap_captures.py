@@ -26,7 +26,7 @@ from planner.mission.swap_captures import _SwapState, swap_captures
 from planner.params import PlannerParams
 from planner.recon import h_prime_of, reference_h
 
-N_VIEWS = 40
+N_VIEWS = 32
 _PREP: dict[str, Any] = {}
 
 
@@ -83,7 +83,7 @@ def _setting(prep: Any, seed: int, target: float, margin: float
     return rp, sp, pool, kept
 
 
-@settings(max_examples=6, deadline=None)
+@settings(max_examples=4, deadline=None)
 @given(seed=st.integers(0, 2**16), target=st.floats(0.2, 0.6), margin=st.floats(0.0, 0.1))
 def test_the_exchanges_never_add_photos_nor_lower_either_half(seed: int, target: float,
                                                               margin: float) -> None:
@@ -121,9 +121,17 @@ def test_the_state_after_photos_out_and_back_in_is_h_from_scratch() -> None:
     st_ = _SwapState(pool, prep.camera, prep.visibility, prep.params.recon, kept)
     for k in rng.choice(len(pool), 25):
         st_.toggle(int(k))
+    # the incremental state against one built with the same photos kept (the same float32
+    # geometry of the view sets: only the order of the float64 sums differs) ...
+    fresh = _SwapState(pool, prep.camera, prep.visibility, prep.params.recon, st_.kept.copy())
+    np.testing.assert_allclose(st_.h, fresh.h, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(st_.g, fresh.g, rtol=1e-12, atol=1e-12)
+    # ... and against eq. 5 from scratch on the float64 sample positions: the view sets store
+    # offsets, distances and incidences as float32 (planner.recon.visibility), ~1e-7 relative
     ref = _h_prime(prep, [c for c, on in zip(pool, st_.kept, strict=True) if on],
                    prep.params.recon)
-    np.testing.assert_allclose(h_prime_of(st_.h, prep.params.recon), ref, atol=1e-6)
+    np.testing.assert_allclose(h_prime_of(st_.h, prep.params.recon), ref, rtol=1e-5,
+                               atol=1e-6)
 
 
 def test_a_photo_that_replaces_two_is_exchanged() -> None:

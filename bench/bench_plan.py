@@ -117,6 +117,7 @@ def run_one(kind: str, scene_name: str, n_uavs: int, update: dict[str, Any],
                                      *YARDSTICK_KEYS, "time_per_vehicle_s",
                                      "battery_fraction_per_vehicle", "survey_altitude_m",
                                      "capture_reaiming", "capture_pruning",
+                                     "capture_pruning_split", "capture_exchanges",
                                      "at_equal_coverage")},
             "reasons": m.get("reasons", [])[:2]}
 

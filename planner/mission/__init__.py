@@ -83,6 +83,7 @@ if TYPE_CHECKING:
         split_plan,
         split_prepared,
     )
+    from planner.mission.swap_captures import SwapReport
     from planner.mission.track import Track, turn_coeffs
 
 __all__ = [
@@ -112,6 +113,7 @@ __all__ = [
     "SortieContext",
     "SortieReplan",
     "SortieTask",
+    "SwapReport",
     "Track",
     "View",
     "ViewKey",
@@ -209,6 +211,7 @@ _LAZY = {
     "SortieContext": "planner.mission.sortie_legs",
     "SortieReplan": "planner.mission.sortie_replan",
     "SortieTask": "planner.mission.sortie_tasks",
+    "SwapReport": "planner.mission.swap_captures",
     "Track": "planner.mission.track",
     "View": "planner.mission.replan_base",
     "ViewKey": "planner.mission.replan_base",

@@ -33,17 +33,20 @@ PRESETS: dict[str, dict[str, dict[str, object]]] = {
     # more photos than the search's) and pruned back to 92 % by the split pass (stopped on a
     # half of the samples it did not choose on); a second of flight is priced 0.1 J_ref in the
     # re-timing instead of 0.02 (faster, jerkier turns: the longer flight's time comes back).
-    # Measured against TSP at ours' held-out h' >= 12 (bench/bench_photo_coverage.py):
-    # castle / town / school 0.96 / 1.00 (0.997) / 0.99x its photos, 0.75 / 0.80 (0.795) /
-    # 0.67x its max mission time, 0.70 / 0.77 / 0.66x its Wh, at 91.4 / 91.5 / 91.5 % (TSP's
-    # default 91.2 / 91.1 / 91.1 %); with the planner's samples drawn with seed 1 instead
-    # 1.01 / 1.004 / 1.004x, town 0.89x the time at 91.0 %, with seed 2 1.00 / 1.01 / 0.98x,
-    # castle at 91.1 %, town 0.83x the time: at the edge, not robust. Not the
-    # default: planning CPU 1.8 / 2.4 / 1.9x the default's (the re-aiming pass 17 / 28 / 37 s)
-    # and a higher J.
-    # energy_budget 130: the faster turns double J (town 57.7-64.1 J_ref against the default
-    # budget 65, which would end the planning short); no measured plan reached 65 (each
-    # stopped on its coverage target), so the figures above hold with it.
+    # Measured against TSP at ours' held-out h' >= 12 (bench/bench_photo_coverage.py;
+    # docs/benchmarks.md "Photos at matched coverage IV", h-econ13, on main da3f2f8): castle /
+    # town / school 0.96 / 0.997 / 0.98x its photos, 0.75 / 0.80 (0.798) / 0.70x its max
+    # mission time, 0.71 / 0.77 / 0.69x its Wh, at 91.4 / 91.5 / 91.4 % (TSP's default 91.2 /
+    # 91.1 / 91.1 %); with the planner's samples drawn with seed 1 instead 1.014 / 1.013 /
+    # 0.999x, town 0.82x the time; seed 2 0.99 / 1.025 / 0.98x, castle at 90.95 %, town 0.82x
+    # the time; seed 3 0.98 / 0.994 / 0.99x, town 0.85x the time at 91.02 %: met at seed 0
+    # only, at the edge, not robust. h-econ13's levers (recon.overshoot_time_fraction,
+    # search.reaim_stop_fraction, search.prune_swap_pass) did not close the gap and are not in
+    # it. Not the default: planning CPU about 2x the default's (1.8 / 2.4 / 1.9x side by side
+    # in III; the re-aiming pass 7-27 s) and a higher J.
+    # energy_budget 130: the faster turns double J (town 57.7-66.6 J_ref over seeds 0-3
+    # against the default budget 65, which would end the planning short: seed 2 reached 66.6,
+    # h-econ13); each measured plan stopped on its coverage target, not on the budget.
     "photo-economy": {"recon": {"target_fraction": 0.95},
                       "search": {"prune_split_pass": True, "prune_split_target": 0.92,
                                  "reaim_captures": True, "time_price_jref_per_s": 0.1,

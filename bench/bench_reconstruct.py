@@ -203,7 +203,10 @@ def main(argv: list[str] | None = None) -> int:
         dense=base.dense, score=base.score)
     only = None if not args.buildings else {int(b) for b in args.buildings.split(",")}
     rows = []
-    for method in args.methods.split(","):
+    methods = args.methods.split(",")
+    # named by the rows' labels, so a tagged run of ours does not overwrite the untagged one's
+    rows_file = args.out / f"rows_{args.scene}_{'_'.join(opts.label(m) for m in methods)}.json"
+    for method in methods:
         plan = ensure_plan(args.scene, method, args.plans_dir, opts)
         label = opts.label(method)
         row = run_one(args.scene, label, plan, args.out / f"{args.scene}_{label}", params,
@@ -211,7 +214,6 @@ def main(argv: list[str] | None = None) -> int:
         if method == "ours":
             row["plan_options"] = {"preset": opts.preset, "set": opts.sets}
         rows.append(row)
-        rows_file = args.out / f"rows_{args.scene}_{args.methods.replace(',', '_')}.json"
         rows_file.write_text(json.dumps(rows, indent=1, default=float))
         print(table(rows[-1:]), flush=True)
     print(table(rows))

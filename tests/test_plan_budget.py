@@ -4,7 +4,8 @@ part 8: a mesh over the face limit is refused from its header, a full disk is na
 - the default budget is work (search expansions): the same seed gives the same plan when the
   machine is a thousand times slower (the planner's clock is made to jump 50 s per reading);
 - a plan short of its coverage target is marked incomplete in the file, on the console and in
-  ``evaluate``, and ``reconfleet plan`` exits 3;
+  ``evaluate``, and ``reconfleet plan`` exits 3; ``evaluate`` judges a plan the split pass
+  pruned below ``recon.target_fraction`` against the share it keeps (its completion record);
 - a 250 MB binary STL (sparse: no disk used) whose header states 5 million faces is refused
   without its body being read; PLY and OFF headers likewise;
 - ENOSPC while writing a plan is named, and nothing is left half-written; from the daemon's
@@ -207,3 +208,28 @@ def test_enospc_in_the_daemons_planning_worker_is_named(tmp_path: Path) -> None:
             worker.kill()
         assert "ENOSPC" in str(info.value) and "process died" not in str(info.value)
         assert sorted(p.name for p in full.iterdir()) == ["filler"]  # nothing half-written
+
+
+def test_evaluate_judges_a_split_pass_plan_against_the_share_it_keeps(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A plan flown to recon.target_fraction and pruned by the split pass to a lower
+    prune_split_target (as --preset photo-economy does: 95 %, then 92 %) is complete against
+    the share it keeps: ``evaluate`` says so as the plan file does (it compared the coverage
+    with target_fraction and called such a plan incomplete)."""
+    mesh = write_scene_mesh(_tiny(), tmp_path / "boxes.ply")
+    cfg = {"scene": {"source": str(mesh)},
+           "fleet": {"vehicles": [{"id": f"uav{i + 1}", "url": f"udpin://127.0.0.1:{15600 + i}",
+                                   "system_id": i + 1, "launch_enu_m": LAUNCH[i].tolist()}
+                                  for i in range(2)]},
+           "planner": {"search": {"prune_split_pass": True, "prune_split_target": 0.5},
+                       "allocation": {"iterations": 30}}}
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(cfg))
+    out = tmp_path / "split.json"
+    assert main(["plan", "-c", str(tmp_path / "c.yaml"), "-o", str(out), "--quiet"]) == 0
+    capsys.readouterr()
+    raw = json.loads(out.read_text())["completion"]
+    assert raw["complete"] is True and raw["target"] == 0.5
+    assert main(["evaluate", str(out), "--json"]) == 0
+    done = json.loads(capsys.readouterr().out)["completion"]
+    assert done["target"] == 0.5 and done["coverage"] < PlannerParams().recon.target_fraction
+    assert done["complete"] is True

@@ -166,7 +166,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     m = evaluate_plan(plan, yardstick=True)
     keys = (*METRIC_KEYS, *YARDSTICK_KEYS, *_PER_VEHICLE)
     rec = plan.completion_status()
-    target = plan.planner_params().recon.target_fraction
+    # the share the plan is meant to hold: its completion record's target (the split pass's
+    # prune_split_target when it pruned below recon.target_fraction: --preset photo-economy
+    # flies to 95 % and keeps 92 %), else recon.target_fraction
+    target = rec.target if rec is not None else plan.planner_params().recon.target_fraction
     complete = {"complete": bool(m["coverage"] >= target), "coverage": m["coverage"],
                 "target": target, "record": None if rec is None else rec.to_dict()}
     if args.json:

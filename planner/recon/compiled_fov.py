@@ -19,7 +19,9 @@ from __future__ import annotations
 import numpy as np
 
 from planner.arrays import BoolArray, Float32Array, FloatArray
-from planner.search.jit import kernel_array, njit
+from planner.search.jit import kernel_array, kernel_ready, njit
+
+_FLOAT32 = np.dtype(np.float32)
 
 
 @njit
@@ -72,7 +74,7 @@ def fov_all32(off: Float32Array, sin_yaw: FloatArray, cos_yaw: FloatArray,
     """(n_yaw * n_pitch, n) bool, direction k = i_yaw * n_pitch + i_pitch: the float32 offsets
     off (n, 3) (point - camera) inside the image rectangle of each direction."""
     out = np.empty((sin_yaw.size * sin_pitch.size, off.shape[0]), dtype=np.bool_)
-    _fov_all32(np.require(off, np.float32, ("C", "A", "W")), sin_yaw.astype(np.float32),
+    _fov_all32(kernel_ready(off, _FLOAT32), sin_yaw.astype(np.float32),
                cos_yaw.astype(np.float32), sin_pitch.astype(np.float32),
                cos_pitch.astype(np.float32), np.float32(tan_h), np.float32(tan_v), out)
     return out

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.arrays import Float32Array, IntArray
-from planner.search.jit import njit
+from planner.search.jit import kernel_ready, njit
 
 _AnyInt: TypeAlias = NDArray[np.integer[Any]]
 
@@ -95,8 +95,8 @@ def pair_inputs(obs_u: Float32Array, obs_d: Float32Array, obs_cos: Float32Array,
 
 def _arg(x: np.ndarray, dtype: type) -> np.ndarray:
     """x as a C-contiguous, aligned, writeable array of dtype (a copy only where it is not one):
-    one compiled specialisation (as planner.search.jit.kernel_array)."""
-    return np.require(x, dtype, ("C", "A", "W"))
+    one compiled specialisation (planner.search.jit.kernel_ready)."""
+    return kernel_ready(x, dtype)
 
 
 @njit

@@ -21,11 +21,11 @@ if TYPE_CHECKING:
         sample_points,
         sampled_bounds,
     )
-    from planner.search.contributions import ContributionCache
+    from planner.search.contributions import YAW_MEMO_SIZE, ContributionCache
     from planner.search.gain_ahead import GainsAhead
     from planner.search.hops import HOP_MODELS, Hops, hop_moves
     from planner.search.hybrid_astar import TARGET_CLEARANCE_MARGIN_M, PathSearch
-    from planner.search.jit import kernel_array, njit
+    from planner.search.jit import kernel_array, kernel_ready, njit, reference_kernel_ready
     from planner.search.kernel_warmup import KernelWarmup, warm_kernels
     from planner.search.kernels import (
         LIMIT_MARGIN,
@@ -77,6 +77,7 @@ __all__ = [
     "NOMINAL_MIN_S",
     "SEPARATION_SLACK_M",
     "TARGET_CLEARANCE_MARGIN_M",
+    "YAW_MEMO_SIZE",
     "ClearanceFn",
     "ContributionCache",
     "ContributionSource",
@@ -102,11 +103,13 @@ __all__ = [
     "jerk_energy",
     "keepout_rows",
     "kernel_array",
+    "kernel_ready",
     "min_distance_to_others",
     "njit",
     "nominal_time",
     "quintic_coeffs",
     "reference_fit_segments",
+    "reference_kernel_ready",
     "reference_scaled_limits",
     "reference_segment_boxes",
     "reference_within_limits",
@@ -131,6 +134,7 @@ _LAZY = {
     "NOMINAL_MIN_S": "planner.search.kernels",
     "SEPARATION_SLACK_M": "planner.search.safety",
     "TARGET_CLEARANCE_MARGIN_M": "planner.search.hybrid_astar",
+    "YAW_MEMO_SIZE": "planner.search.contributions",
     "ClearanceFn": "planner.search.search_types",
     "ContributionCache": "planner.search.contributions",
     "ContributionSource": "planner.search.search_types",
@@ -156,11 +160,13 @@ _LAZY = {
     "jerk_energy": "planner.search.kernels",
     "keepout_rows": "planner.search.compiled_safety",
     "kernel_array": "planner.search.jit",
+    "kernel_ready": "planner.search.jit",
     "min_distance_to_others": "planner.search.kernels",
     "njit": "planner.search.jit",
     "nominal_time": "planner.search.kernels",
     "quintic_coeffs": "planner.search.kernels",
     "reference_fit_segments": "planner.search.kernels",
+    "reference_kernel_ready": "planner.search.jit",
     "reference_scaled_limits": "planner.search.kernels",
     "reference_segment_boxes": "planner.search.boxes",
     "reference_within_limits": "planner.search.kernels",

@@ -20,6 +20,9 @@ from planner.params import PlannerParams
 from planner.recon import ReconState, strided_gain_query
 from planner.search.search_types import ContributionSource
 
+#: the most previous yaws whose yaw changes ``ContributionCache.best_direction`` remembers
+YAW_MEMO_SIZE = 4096
+
 
 class ContributionCache:
     """Contributions per candidate. candidates: (m, 3) metres ENU; recon: the ReconState;
@@ -37,6 +40,8 @@ class ContributionCache:
         self._c_cache: dict[int, tuple[FloatArray, IntArray | None]] = {}
         self._views_seen = int(getattr(recon, "n_views", 0))
         self.n_queries = 0
+        # best_direction's yaw changes per previous yaw (a function of dir_yaw alone)
+        self._yaw_memo: dict[float, tuple[FloatArray, float]] = {}
 
     def invalidate(self) -> None:
         """Forget the cached contributions the views committed since the last call changed
@@ -119,13 +124,25 @@ class ContributionCache:
         if len(todo) > 1:
             vis.prefetch(self.cands[todo])
 
+    def _yaw_steps(self, prev_yaw: float) -> tuple[FloatArray, float]:
+        """(k,) |yaw change| (rad, wrapped to [0, pi]) from prev_yaw to each direction's yaw,
+        and its minimum: remembered per prev_yaw (a search's nodes carry the set's own yaws, so
+        a few dozen values serve every call; at most ``YAW_MEMO_SIZE`` kept)."""
+        hit = self._yaw_memo.get(prev_yaw)
+        if hit is None:
+            dyaw = np.abs((self.dir_yaw - prev_yaw + math.pi) % (2 * math.pi) - math.pi)
+            if len(self._yaw_memo) >= YAW_MEMO_SIZE:
+                self._yaw_memo.clear()
+            hit = self._yaw_memo[prev_yaw] = (dyaw, float(dyaw.min()))
+        return hit
+
     def best_direction(self, cand: int, prev_yaw: float | None, T_s: float) -> tuple[int, float]:
         c = self.contributions(cand)
         if prev_yaw is None:
             i = int(np.argmax(c))
             return i, float(c[i])
-        dyaw = np.abs((self.dir_yaw - prev_yaw + math.pi) % (2 * math.pi) - math.pi)
+        dyaw, dyaw_min = self._yaw_steps(prev_yaw)
         reach = math.radians(self.params.limits.yaw_rate_dps) * T_s * self.sp.yaw_rate_fraction
-        ok = dyaw <= max(reach, float(dyaw.min()) + 1e-9)
+        ok = dyaw <= max(reach, dyaw_min + 1e-9)
         i = int(np.argmax(np.where(ok, c, -np.inf)))
         return i, float(c[i])

@@ -71,9 +71,24 @@ class _Nodes:
     coeffs: list[FloatArray | None] = field(default_factory=list)
     T: list[float] = field(default_factory=list)
 
-    def add(self, **kw: object) -> int:
-        for k, v in kw.items():
-            getattr(self, k).append(v)
+    def add(self, *, pos: FloatArray, vel: FloatArray, t_end: float, parent: int, cand: int,
+            views: int, sum_c: float, energy: float, yaw: float | None, pitch: float | None,
+            c: float, coeffs: FloatArray | None, T: float) -> int:
+        """Append one node (every field given); returns its id. Written out field by field
+        (the search adds ~15 000 nodes a town plan)."""
+        self.pos.append(pos)
+        self.vel.append(vel)
+        self.t_end.append(t_end)
+        self.parent.append(parent)
+        self.cand.append(cand)
+        self.views.append(views)
+        self.sum_c.append(sum_c)
+        self.energy.append(energy)
+        self.yaw.append(yaw)
+        self.pitch.append(pitch)
+        self.c.append(c)
+        self.coeffs.append(coeffs)
+        self.T.append(T)
         return len(self.pos) - 1
 
 

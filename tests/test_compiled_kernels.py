@@ -198,7 +198,8 @@ KERNELS = [("planner.search.compiled_fit", "_fit_rows"),
            ("planner.recon.compiled_pairs", "_pair_inputs"),
            ("planner.recon.compiled_pairs", "_pair_products"),
            ("planner.recon.compiled_fov", "_fov_one"),
-           ("planner.recon.compiled_fov", "_fov_all32")]
+           ("planner.recon.compiled_fov", "_fov_all32"),
+           ("planner.recon.compiled_commit", "_store")]
 
 
 @pytest.mark.parametrize("warm", ["planner.mission.replan:warm_imports",

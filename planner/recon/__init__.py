@@ -22,6 +22,7 @@ if TYPE_CHECKING:
         search_radii,
     )
     from planner.recon.capture_gain import gain_rule_on, worth_capturing
+    from planner.recon.compiled_commit import reference_store_commit, state_ready, store_commit
     from planner.recon.compiled_fov import fov_all32, fov_one
     from planner.recon.compiled_pairs import pair_inputs, pair_products
     from planner.recon.fft_same import fft_convolve_same
@@ -114,13 +115,16 @@ __all__ = [
     "reference_pair_weights",
     "reference_query",
     "reference_select_tasks",
+    "reference_store_commit",
     "reference_strided_gain",
     "reference_visible",
     "scalar_camera_basis",
     "search_radii",
     "segment_hits_triangles",
     "select_tasks",
+    "state_ready",
     "stop_coverage",
+    "store_commit",
     "strided_gain_query",
     "tall_layers",
     "view_geometry",
@@ -178,13 +182,16 @@ _LAZY = {
     "reference_pair_weights": "planner.recon.pair_weights",
     "reference_query": "planner.recon.query_reference",
     "reference_select_tasks": "planner.recon.rlm",
+    "reference_store_commit": "planner.recon.compiled_commit",
     "reference_strided_gain": "planner.recon.strided_query",
     "reference_visible": "planner.recon.visibility_reference",
     "scalar_camera_basis": "planner.recon.camera",
     "search_radii": "planner.recon.candidates",
     "segment_hits_triangles": "planner.recon.visibility_reference",
     "select_tasks": "planner.recon.rlm",
+    "state_ready": "planner.recon.compiled_commit",
     "stop_coverage": "planner.recon.tasks3d",
+    "store_commit": "planner.recon.compiled_commit",
     "strided_gain_query": "planner.recon.strided_query",
     "tall_layers": "planner.recon.tasks3d",
     "view_geometry": "planner.recon.pair_weights",

@@ -341,21 +341,21 @@ class ReconState:
             sel = np.zeros(0, dtype=np.int64)
         idx, u, d, c = view_geometry(vs, sel)
         dh, ms, lin, w = self._delta_h(idx, u, d, c)
-        acc = self._acc.reshape(-1)
-        acc[lin] += w  # each (point, slot) once: the earlier views' h0
         h_before = self._h[idx].copy()
         n_new = int(np.count_nonzero(self._seen[idx] == 0))
-        self._h[idx] += dh
         slots = np.where(ms < self.max_obs, ms, -1).astype(np.int32)
-        st = np.flatnonzero(slots >= 0)
-        si, ss = idx[st], slots[st]
-        self._obs_u[si, ss] = u[st]
-        self._obs_d[si, ss] = d[st]
-        self._obs_cos[si, ss] = c[st]
-        self._obs_view[si, ss] = view_id
-        self._acc[si, ss] = dh[st]
-        self._m[si] += 1
-        self._seen[idx] += 1
+        # the earlier views' h0 (acc[lin] += w), h, this view's observation in each free slot,
+        # the counts: compiled (planner.recon.compiled_commit, the same bits as its numpy twin)
+        state = (self._acc, self._h, self._obs_u, self._obs_d, self._obs_cos, self._obs_view,
+                 self._m, self._seen)
+        from planner.recon.compiled_commit import (  # numba: imported on first use
+            reference_store_commit,
+            state_ready,
+            store_commit,
+        )
+
+        store = store_commit if state_ready(*state) else reference_store_commit
+        store(*state, lin, w, idx, dh, slots, u, d, c, view_id)
         self._views.append(
             _ViewRecord(p.copy(), float(yaw_rad), float(pitch_rad), idx, slots, ms, u, d, c,
                         h_before, dh, n_new)

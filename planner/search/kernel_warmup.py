@@ -22,6 +22,7 @@ from planner.params import VehicleLimits
 
 def warm_kernels(limits: VehicleLimits) -> None:
     """Call each compiled kernel once on tiny inputs (loads or compiles it)."""
+    from planner.recon.compiled_commit import store_commit
     from planner.recon.compiled_fov import fov_all32, fov_one
     from planner.recon.compiled_pairs import pair_inputs, pair_products
     from planner.scene.compiled_clearance import trilinear_clearance
@@ -46,6 +47,12 @@ def warm_kernels(limits: VehicleLimits) -> None:
                                         np.ones((1, 3), dtype=np.float32), f1, f1,
                                         np.ones(1, dtype=np.int32), 1, 1.0)
     pair_products(cos_a, w3, w3, cmin)
+    z1 = np.zeros(1, dtype=np.int64)
+    store_commit(np.zeros((1, 1)), np.zeros(1), np.zeros((1, 1, 3), dtype=np.float32),
+                 np.zeros((1, 1), dtype=np.float32), np.zeros((1, 1), dtype=np.float32),
+                 np.zeros((1, 1), dtype=np.int32), np.zeros(1, dtype=np.int32),
+                 np.zeros(1, dtype=np.int32), z1, f1, z1, np.zeros(1), np.zeros(1, np.int32),
+                 np.ones((1, 3), dtype=np.float32), f1, f1, 0)
     fov_one(p, p[0], p[0], p[0], p[0], 1.0, 1.0)
     one = np.ones(1)
     fov_all32(np.zeros((1, 3), dtype=np.float32), one, one, one, one, 1.0, 1.0)

@@ -66,11 +66,30 @@ class Track:
     _version: int = field(default=0, init=False, repr=False, compare=False)
     _energy_memo: tuple[int, object, float] | None = field(default=None, init=False, repr=False,
                                                            compare=False)
+    # ``timeline``'s last value and its key (version, limits, t_end, pos and vel bytes)
+    _timeline_memo: tuple[tuple[object, ...], Timeline] | None = field(
+        default=None, init=False, repr=False, compare=False)
 
     def timeline(self, limits: VehicleLimits | None = None) -> Timeline:
+        """``reference_timeline``'s Timeline, the same object again while nothing it is made of
+        changed (the segments' version, which ``add`` and ``truncate`` advance, the end state,
+        which ``_routes`` also sets directly, and the limits): each search asks for every other
+        vehicle's, of which one has changed since the last, and a Timeline keeps its segment
+        boxes (``Timeline.segment_boxes``). Readers must not modify it (none does)."""
+        key = (self._version, limits, self.t_end, self.pos.tobytes(), self.vel.tobytes())
+        memo = self._timeline_memo
+        if memo is not None and memo[0][0] == key[0] and memo[0][1] is limits \
+                and memo[0][2:] == key[2:]:
+            return memo[1]
+        value = self.reference_timeline(limits)
+        self._timeline_memo = (key, value)
+        return value
+
+    def reference_timeline(self, limits: VehicleLimits | None = None) -> Timeline:
         """The xyz trajectory for other vehicles' separation checks; with ``limits``, a moving
         end is followed by its braking leg (search_support.stop_segments), so the others keep
-        clear of where this vehicle would stop and hover if its next search fails."""
+        clear of where this vehicle would stop and hover if its next search fails (computed
+        afresh)."""
         if not self.T:
             return Timeline(np.zeros(0), np.zeros(0), np.zeros((0, 3, 6)))
         t0, T, co = list(self.t0), list(self.T), list(self.coeffs)

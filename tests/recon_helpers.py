@@ -66,3 +66,32 @@ def town_scene(n_side: int = 4, spacing: float = 30.0, seed: int = 0) -> trimesh
             h = rng.uniform(8, 40)
             parts.append(box((x0, y0, 0), (x0 + w, y0 + d, h)))
     return scene(parts)
+
+
+#: the arrays of a ReconState compared byte for byte by ``grown_state``
+STATE_ARRAYS = ("_h", "_m", "_seen", "_obs_u", "_obs_d", "_obs_cos", "_obs_view", "_acc")
+
+
+def grown_state(seed: int, *query_args: float) -> tuple[bytes, list[bytes]]:
+    """A ReconState on ``wall_scene`` grown by 40 random views with 6 observation slots per
+    point (they fill up: the storage rule is used), each view queried (``query(pos,
+    *query_args)``) before its commit, the last 30 rolled back -> (the state's arrays as bytes,
+    the queries as bytes). Two forms of a kernel patched in turn must give the same."""
+    from planner.params import ReconParams
+    from planner.recon import Camera, ReconState, Visibility
+
+    mesh, samples = wall_scene()
+    camera = Camera()
+    rng = np.random.default_rng(seed)
+    views = [(np.array([rng.uniform(0, 40), rng.uniform(0, 40), rng.uniform(12, 25)]),
+              float(rng.uniform(-np.pi, np.pi)), float(rng.uniform(-1.2, 0.0)))
+             for _ in range(40)]
+    state = ReconState(samples, camera, Visibility(mesh, samples, camera),
+                       ReconParams(max_obs_per_point=6))
+    queries = []
+    for pos, yaw, pitch in views:
+        queries.append(state.query(pos, *query_args)[0].tobytes())
+        state.commit(pos, yaw, pitch)
+    state.rollback(30)
+    assert np.count_nonzero(state.h) > 0 and int(state.n_observations.max()) > 6
+    return b"".join(getattr(state, n).tobytes() for n in STATE_ARRAYS), queries

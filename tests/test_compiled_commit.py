@@ -10,14 +10,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from recon_helpers import wall_scene
+from recon_helpers import grown_state
 
 import planner.recon.compiled_commit as compiled_commit
-from planner.params import ReconParams
 from planner.recon import (
-    Camera,
-    ReconState,
-    Visibility,
     reference_store_commit,
     state_ready,
     store_commit,
@@ -76,29 +72,9 @@ def test_a_state_that_is_not_writeable_takes_the_numpy_form() -> None:
     assert not state_ready(*state)
 
 
-def _state_bytes(r: ReconState) -> bytes:
-    return b"".join(getattr(r, n).tobytes() for n in (
-        "_h", "_m", "_seen", "_obs_u", "_obs_d", "_obs_cos", "_obs_view", "_acc"))
-
-
 def test_a_state_grown_with_either_form_is_the_same(monkeypatch: pytest.MonkeyPatch) -> None:
-    mesh, samples = wall_scene()
-    camera = Camera()
-    rng = np.random.default_rng(7)
-    views = [(np.array([rng.uniform(0, 40), rng.uniform(0, 40), rng.uniform(12, 25)]),
-              float(rng.uniform(-np.pi, np.pi)), float(rng.uniform(-1.2, 0.0)))
-             for _ in range(40)]
     out = []
     for form in (store_commit, reference_store_commit):
         monkeypatch.setattr(compiled_commit, "store_commit", form)
-        params = ReconParams(max_obs_per_point=6)  # slots fill up: the storage rule is used
-        state = ReconState(samples, camera, Visibility(mesh, samples, camera), params)
-        queries = []
-        for pos, yaw, pitch in views:
-            queries.append(state.query(pos, 14.0)[0].tobytes())
-            state.commit(pos, yaw, pitch)
-        state.rollback(30)
-        out.append((_state_bytes(state), queries))
-        assert np.count_nonzero(state.h) > 0 and int(state.n_observations.max()) > 6
-    assert out[0][0] == out[1][0]
-    assert out[0][1] == out[1][1]
+        out.append(grown_state(7, 14.0))
+    assert out[0] == out[1]

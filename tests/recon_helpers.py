@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import trimesh
@@ -95,3 +96,31 @@ def grown_state(seed: int, *query_args: float) -> tuple[bytes, list[bytes]]:
     state.rollback(30)
     assert np.count_nonzero(state.h) > 0 and int(state.n_observations.max()) > 6
     return b"".join(getattr(state, n).tobytes() for n in STATE_ARRAYS), queries
+
+
+def h_prime_from_scratch(prep: Any, caps: list[Any], rp: Any = None) -> NDArray[np.float64]:
+    """h' of every sample of a prepared scene from the captures ``caps`` (pos_enu, yaw_rad,
+    gimbal_pitch_rad), from scratch (eq. 5 over every pair: no storage cap); ``rp`` the
+    ReconParams (default: the scene's)."""
+    from planner.recon import h_prime_of, reference_h
+
+    rp = (prep.params.recon if rp is None else rp).model_copy(
+        update={"max_obs_per_point": 10**6})
+    views = [(c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad) for c in caps]
+    vis = [prep.visibility.visible(*v) for v in views]
+    h = reference_h(views, prep.samples.points, prep.samples.normals, vis, rp,
+                    prep.camera.d_max_m)
+    return np.asarray(h_prime_of(h, rp), dtype=np.float64)
+
+
+def overlap_partners(prep: Any, caps: list[Any], min_overlap: float) -> NDArray[np.int_]:
+    """For each capture, how many others share at least ``min_overlap`` of the larger one's
+    visible samples (the pruning's partner rule, brute force)."""
+    seen = [set(prep.visibility.visible(c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad).tolist())
+            for c in caps]
+    n = np.zeros(len(caps), dtype=int)
+    for i, a in enumerate(seen):
+        for j, b in enumerate(seen):
+            if i != j and a and b and len(a & b) >= min_overlap * max(len(a), len(b)):
+                n[i] += 1
+    return n

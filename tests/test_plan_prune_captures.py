@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from recon_helpers import h_prime_from_scratch, overlap_partners
 from scene_helpers import box_scene
 
 import planner.mission.prep as mission_prep
@@ -32,7 +33,6 @@ from planner.io import Capture
 from planner.mission import guard_half, keep_level_h, photos_at_coverage, plan_mission
 from planner.mission.prune_captures import prune_captures
 from planner.params import PlannerParams
-from planner.recon import h_prime_of, reference_h
 from planner.yardstick import check_plan
 
 LAUNCH = np.array([[-15.0, -18.0, 0.0], [15.0, -18.0, 0.0]])
@@ -55,24 +55,11 @@ def _photos(prep: Any, seed: int) -> list[list[Capture]]:
 
 
 def _h_prime(prep: Any, caps: list[Capture]) -> np.ndarray:
-    """h' of every sample from scratch (eq. 5 over every pair: no storage cap)."""
-    rp = prep.params.recon.model_copy(update={"max_obs_per_point": 10**6})
-    views = [(c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad) for c in caps]
-    vis = [prep.visibility.visible(*v) for v in views]
-    h = reference_h(views, prep.samples.points, prep.samples.normals, vis, rp,
-                    prep.camera.d_max_m)
-    return h_prime_of(h, rp)
+    return h_prime_from_scratch(prep, caps)
 
 
 def _partners(prep: Any, caps: list[Capture], min_overlap: float) -> np.ndarray:
-    seen = [set(prep.visibility.visible(c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad).tolist())
-            for c in caps]
-    n = np.zeros(len(caps), dtype=int)
-    for i, a in enumerate(seen):
-        for j, b in enumerate(seen):
-            if i != j and a and b and len(a & b) >= min_overlap * max(len(a), len(b)):
-                n[i] += 1
-    return n
+    return overlap_partners(prep, caps, min_overlap)
 
 
 def test_pruning_keeps_every_point_and_every_photo_matchable() -> None:

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from recon_helpers import h_prime_from_scratch, overlap_partners
 from scene_helpers import box_scene
 
 import planner.mission.prep as mission_prep
@@ -24,7 +25,7 @@ from planner.mission import guard_half
 from planner.mission.prune_captures import prune_captures
 from planner.mission.swap_captures import _SwapState, swap_captures
 from planner.params import PlannerParams
-from planner.recon import h_prime_of, reference_h
+from planner.recon import h_prime_of
 
 N_VIEWS = 32
 _PREP: dict[str, Any] = {}
@@ -49,24 +50,11 @@ def _photos(prep: Any, seed: int) -> list[list[Capture]]:
 
 
 def _h_prime(prep: Any, caps: list[Capture], rp: Any) -> np.ndarray:
-    """h' of every sample from scratch (eq. 5 over every pair: no storage cap)."""
-    rp = rp.model_copy(update={"max_obs_per_point": 10**6})
-    views = [(c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad) for c in caps]
-    vis = [prep.visibility.visible(*v) for v in views]
-    h = reference_h(views, prep.samples.points, prep.samples.normals, vis, rp,
-                    prep.camera.d_max_m)
-    return h_prime_of(h, rp)
+    return h_prime_from_scratch(prep, caps, rp)
 
 
 def _partners(prep: Any, caps: list[Capture], min_overlap: float) -> np.ndarray:
-    seen = [set(prep.visibility.visible(c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad).tolist())
-            for c in caps]
-    n = np.zeros(len(caps), dtype=int)
-    for i, a in enumerate(seen):
-        for j, b in enumerate(seen):
-            if i != j and a and b and len(a & b) >= min_overlap * max(len(a), len(b)):
-                n[i] += 1
-    return n
+    return overlap_partners(prep, caps, min_overlap)
 
 
 def _setting(prep: Any, seed: int, target: float, margin: float

@@ -124,3 +124,17 @@ def overlap_partners(prep: Any, caps: list[Any], min_overlap: float) -> NDArray[
             if i != j and a and b and len(a & b) >= min_overlap * max(len(a), len(b)):
                 n[i] += 1
     return n
+
+
+def random_photos(prep: Any, seed: int, n_views: int) -> list[list[Any]]:
+    """``n_views`` random candidates of a prepared scene, each at its best direction, as plan
+    captures split between two vehicles."""
+    from planner.io import Capture
+
+    rng = np.random.default_rng(seed)
+    pos = prep.candidates[rng.choice(len(prep.candidates), n_views, replace=False)]
+    caps = []
+    for i, p in enumerate(pos):
+        _, yaw, pitch = prep.recon.best_direction(p)
+        caps.append(Capture(float(i), p.copy(), yaw, pitch))
+    return [caps[: n_views // 2], caps[n_views // 2:]]

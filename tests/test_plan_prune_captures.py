@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from recon_helpers import h_prime_from_scratch, overlap_partners
+from recon_helpers import h_prime_from_scratch, overlap_partners, random_photos
 from scene_helpers import box_scene
 
 import planner.mission.prep as mission_prep
@@ -44,14 +44,7 @@ def _scene() -> Any:
 
 
 def _photos(prep: Any, seed: int) -> list[list[Capture]]:
-    """N_VIEWS random candidates, each at its best direction, split between two vehicles."""
-    rng = np.random.default_rng(seed)
-    pos = prep.candidates[rng.choice(len(prep.candidates), N_VIEWS, replace=False)]
-    caps = []
-    for i, p in enumerate(pos):
-        _, yaw, pitch = prep.recon.best_direction(p)
-        caps.append(Capture(float(i), p.copy(), yaw, pitch))
-    return [caps[: N_VIEWS // 2], caps[N_VIEWS // 2:]]
+    return random_photos(prep, seed, N_VIEWS)
 
 
 def _h_prime(prep: Any, caps: list[Capture]) -> np.ndarray:

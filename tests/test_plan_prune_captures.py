@@ -276,3 +276,17 @@ def test_a_mission_flown_on_past_its_target_is_pruned_back_to_it() -> None:
     assert on.completion.complete
     prep = mission_prep.prepare(_scene(), over)
     assert check_plan(on, over, prep.space.clearance_m, prep.space.error_bound_m) == []
+
+
+def test_a_mission_with_surface_groups_is_flown_on_past_its_target_too() -> None:
+    """``recon.overshoot_time_fraction`` with ``recon.group_stop``: once the target holds and
+    every group is covered, the rounds while flown on are the ordinary ones (RLM tasks), not
+    rounds of group tasks (there are none left: the planning stopped on 'no task left on the
+    loss map' at the end of the round that reached the target)."""
+    p = PlannerParams()
+    p = p.model_copy(update={
+        "allocation": p.allocation.model_copy(update={"iterations": 30}),
+        "recon": p.recon.model_copy(update={"group_stop": True,
+                                            "overshoot_time_fraction": 0.3})})
+    plan = plan_mission(_scene(), p, 2, LAUNCH, 4)
+    assert "then flown on 30%" in plan.metrics["stop_reason"]

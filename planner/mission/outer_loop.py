@@ -183,8 +183,11 @@ def _plan_mission(scene: Scene, params: PlannerParams, n_uavs: int,
     for rnd in range(1, sp.max_rounds + 1):
         cov0, views0 = stop_coverage(prep.recon, prep.samples, layers), prep.recon.n_views
         h0 = prep.recon.mean_h_prime()
-        # the global target holds, a surface group does not: its tasks, its gain rule
-        group_round = groups if groups is not None and covered(False) and not covered() else None
+        # the global target holds, a surface group does not: its tasks, its gain rule (not
+        # ``not covered()``: while flown on past the target, overshoot_time_fraction, that is
+        # False with every group covered, and a round of no group tasks would end the planning)
+        group_round = groups if groups is not None and covered(False) \
+            and not groups.satisfied(prep.recon.h_prime) else None
         tasks = round_task_points(scene, prep, params, layers, group_round, n_t, task_z, seed, rnd)
         if len(tasks) == 0:
             stop = "no task left on the loss map"

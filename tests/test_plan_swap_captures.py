@@ -6,7 +6,8 @@
   recomputed from scratch, pair by pair), keeps every photo's match partners, and is
   deterministic;
 - its state (h after photos taken out and put back) equals h from scratch (the reference);
-- on one of the first random sets it finds an exchange and ends with fewer photos.
+- on one of the first random sets it finds an exchange and ends with fewer photos;
+- the matching rule's partner counts follow every photo out and back in, removed ones too.
 """
 
 from __future__ import annotations
@@ -130,3 +131,28 @@ def test_a_photo_that_replaces_two_is_exchanged() -> None:
     rp, kept, out, rep = best
     assert rep.n_after < rep.n_before and sum(map(len, out)) < sum(map(len, kept))
     assert rep.guard_after >= min(rep.guard_before, rp.target_fraction) - 1e-9
+
+
+@settings(max_examples=30, deadline=None)
+@given(n=st.integers(2, 12), seed=st.integers(0, 2**16), steps=st.integers(1, 30))
+def test_partner_counts_follow_every_toggle_of_kept_and_removed_photos(n: int, seed: int,
+                                                                        steps: int) -> None:
+    """The matching rule's counts (each photo's partners among the kept ones) equal the count
+    from scratch after any sequence of photos out and back in, for removed photos too (a
+    removed photo's count is read again when the exchange puts it back)."""
+    from scipy import sparse
+
+    from planner.mission.swap_captures import _PartnerCounts
+
+    rng = np.random.default_rng(seed)
+    upper = np.triu(rng.random((n, n)) < 0.5, 1)
+    dense = upper | upper.T
+    kept = rng.random(n) < 0.6
+    counts = _PartnerCounts(sparse.csr_matrix(dense), kept)
+    for k in rng.integers(0, n, steps):
+        counts.toggle(int(k), bool(kept[k]))
+        kept[k] = not kept[k]
+        np.testing.assert_array_equal(counts.n, dense[:, kept].sum(axis=1))
+        for j in range(n):
+            mates = sorted(counts.mates(j, kept).tolist())
+            assert mates == np.flatnonzero(dense[j] & kept).tolist()

@@ -45,6 +45,7 @@ import time
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from scipy import sparse
 
 from planner.arrays import BoolArray, IntArray
 from planner.io.planfile import Capture
@@ -154,9 +155,8 @@ def swap_captures(kept: list[list[Capture]], pool: list[list[Capture]], camera: 
     n_choose = int(np.count_nonzero(cov & choose))
     cov_before = float(np.count_nonzero(cov)) / max(n_samples, 1)
     n0 = int(in_kept.sum())
-    part = _partners(st, len(flat), search.prune_min_overlap)
-    n_part = np.asarray(part[:, np.flatnonzero(in_kept)].sum(axis=1)).ravel().astype(np.int64)
-    need = np.minimum(n_part, search.prune_min_partners)
+    counts = _PartnerCounts(_partners(st, len(flat), search.prune_min_overlap), in_kept)
+    need = np.minimum(counts.n, search.prune_min_partners)
 
     def uncovered(k: int) -> tuple[int, float]:
         """The choose-half samples removing kept photo k takes below good_h, and the h' they
@@ -166,17 +166,12 @@ def swap_captures(kept: list[list[Capture]], pool: list[list[Capture]], camera: 
         hb, ha = hb[on], ha[on]
         return int(np.count_nonzero((hb >= good) & (ha < good))), float((hb - ha).sum())
 
-    def mates(k: int) -> IntArray:
-        m = part.indices[part.indptr[k]:part.indptr[k + 1]]
-        return np.asarray(m[st.kept[m]], dtype=np.int64)
-
     def removable(k: int) -> bool:
-        m = mates(k)
-        return not bool(np.any(n_part[m] - 1 < need[m]))
+        m = counts.mates(k, st.kept)
+        return not bool(np.any(counts.n[m] - 1 < need[m]))
 
     def toggle(k: int) -> None:
-        m = mates(k)
-        n_part[m] += -1 if st.kept[k] else 1
+        counts.toggle(k, bool(st.kept[k]))
         st.toggle(k)
 
     exchanges, sweeps, stopped = 0, 0, False
@@ -243,6 +238,33 @@ def swap_captures(kept: list[list[Capture]], pool: list[list[Capture]], camera: 
     log.info("capture exchanges: %d -> %d photos (%d exchanges, pool %d), %.1f s CPU",
              rep.n_before, rep.n_after, exchanges, rep.n_pool, rep.cpu_s)
     return out, rep
+
+
+class _PartnerCounts:
+    """Each pool photo's match partners among the kept photos, kept or removed itself: n (N,)
+    int64, for the matching rule (``removable``). part: (N, N) bool csr, the partner matrix
+    (planner.mission.prune_captures._partners, symmetric); kept: (N,) bool, the photos kept at
+    the start. A removed photo's count follows its partners' toggles too: it is read again
+    when the photo is put back (before, only kept photos' counts were updated, and a photo put
+    back carried the count of when it was removed)."""
+
+    def __init__(self, part: sparse.csr_matrix, kept: BoolArray) -> None:
+        self.part = sparse.csr_matrix(part)
+        self.n = np.asarray(self.part[:, np.flatnonzero(kept)].sum(axis=1)).ravel().astype(
+            np.int64)
+
+    def partners(self, k: int) -> IntArray:
+        return np.asarray(self.part.indices[self.part.indptr[k]:self.part.indptr[k + 1]],
+                          dtype=np.int64)
+
+    def mates(self, k: int, kept: BoolArray) -> IntArray:
+        """Photo k's partners among the kept photos."""
+        m = self.partners(k)
+        return m[kept[m]]
+
+    def toggle(self, k: int, was_kept: bool) -> None:
+        """Photo k out (``was_kept``) or back in: every partner's count, kept or not."""
+        self.n[self.partners(k)] += -1 if was_kept else 1
 
 
 def _key(c: Capture) -> tuple[float, float, float, float, float]:

@@ -6,7 +6,9 @@
    viewpoints, visibility, the ReconState, d_ext / r_neib (small/large scene rule), c_ref;
 2. rounds, until 92 % of the surface points reach h' >= 12 (ReconParams; on a tall scene also 92 %
    of the structure's own points, planner.recon.tasks3d.stop_coverage; with ``recon.group_stop``
-   also every surface group, planner.mission.group_rule, whose tasks then replace the RLM's), or
+   also every surface group, planner.mission.group_rule, whose tasks then replace the RLM's;
+   with ``recon.overshoot_time_fraction``, then on, RLM tasks again, until the longest
+   vehicle's mission time is (1 + it) x what it was when that first held), or
    the total normalised energy (sum over vehicles of J / J_ref,
    planner.traj.trajectory.normalised_energy) passes ``SearchParams.energy_budget`` (both
    tested after every search), or ``no_progress_rounds`` consecutive rounds add no viewpoint /

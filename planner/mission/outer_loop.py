@@ -6,7 +6,9 @@
    viewpoints, visibility, the ReconState, d_ext / r_neib (small/large scene rule), c_ref;
 2. rounds, until 92 % of the surface points reach h' >= 12 (ReconParams; on a tall scene also 92 %
    of the structure's own points, planner.recon.tasks3d.stop_coverage; with ``recon.group_stop``
-   also every surface group, planner.mission.group_rule, whose tasks then replace the RLM's), or
+   also every surface group, planner.mission.group_rule, whose tasks then replace the RLM's;
+   with ``recon.overshoot_time_fraction``, then on, RLM tasks again, until the longest
+   vehicle's mission time is (1 + it) x what it was when that first held), or
    the total normalised energy (sum over vehicles of J / J_ref,
    planner.traj.trajectory.normalised_energy) passes ``SearchParams.energy_budget`` (both
    tested after every search), or ``no_progress_rounds`` consecutive rounds add no viewpoint /
@@ -183,8 +185,11 @@ def _plan_mission(scene: Scene, params: PlannerParams, n_uavs: int,
     for rnd in range(1, sp.max_rounds + 1):
         cov0, views0 = stop_coverage(prep.recon, prep.samples, layers), prep.recon.n_views
         h0 = prep.recon.mean_h_prime()
-        # the global target holds, a surface group does not: its tasks, its gain rule
-        group_round = groups if groups is not None and covered(False) and not covered() else None
+        # the global target holds, a surface group does not: its tasks, its gain rule (not
+        # ``not covered()``: while flown on past the target, overshoot_time_fraction, that is
+        # False with every group covered, and a round of no group tasks would end the planning)
+        group_round = groups if groups is not None and covered(False) \
+            and not groups.satisfied(prep.recon.h_prime) else None
         tasks = round_task_points(scene, prep, params, layers, group_round, n_t, task_z, seed, rnd)
         if len(tasks) == 0:
             stop = "no task left on the loss map"

@@ -6,7 +6,7 @@ uav2's column (at (2.1, -2.5), up to 18.2 m) on the straight way to its start po
 (-18, -18, 10). The route over the top flew exactly the planned separation (8 m) above the
 column, where the safety test's sampled bound read 7.8 m: every route was refused and the
 re-plan failed ("no safe return leg"). The top route now flies a slack above it
-(legs.TOP_ROUTE_SLACK_M) over the others' guaranteed boxes and the columns.
+(SafetyParams.return_top_slack_m, 1 m) over the others' guaranteed boxes and the columns.
 """
 
 from __future__ import annotations

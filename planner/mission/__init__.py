@@ -27,7 +27,7 @@ if TYPE_CHECKING:
         build_rule,
     )
     from planner.mission.lazy_greedy import plain_greedy
-    from planner.mission.legs import TOP_ROUTE_SLACK_M, apply_search, brake, hold, return_home
+    from planner.mission.legs import apply_search, brake, hold, return_home
     from planner.mission.outer_loop import Progress, plan_mission
     from planner.mission.plan_assembly import (
         LoopOutcome,
@@ -91,7 +91,6 @@ __all__ = [
     "REQUIRED",
     "SMALL",
     "STALLED",
-    "TOP_ROUTE_SLACK_M",
     "UNREACHABLE",
     "AfterEnd",
     "Chain",
@@ -190,7 +189,6 @@ _LAZY = {
     "REQUIRED": "planner.mission.group_rule",
     "SMALL": "planner.mission.group_rule",
     "STALLED": "planner.mission.group_rule",
-    "TOP_ROUTE_SLACK_M": "planner.mission.legs",
     "UNREACHABLE": "planner.mission.group_rule",
     "AfterEnd": "planner.mission.separation",
     "Chain": "planner.mission.replan_base",

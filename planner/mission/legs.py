@@ -36,12 +36,6 @@ from planner.traj.capture_spacing import interval_clear
 from planner.traj.refit import mid_captures, prefix_lengths, refit
 
 log = logging.getLogger(__name__)
-#: the last-resort return route flies this much above the planned separation over the others
-#: and the keep-out columns: the safety test passes a segment on its sampled lower bound of the
-#: distance, which sits up to about a sample spacing (0.5 m) below the true one; at exactly the
-#: planned separation over a column (8 m) the bound read 7.8 m and the route was refused
-TOP_ROUTE_SLACK_M = 1.0
-
 
 
 def _hover_safe_prefix(tr: Track, steps: list[Step], prep: Any, others: list[Timeline] | None,
@@ -203,7 +197,7 @@ def _routes(tr: Track, prep: Any, others: list[Timeline], kos: list[Keepout]) ->
     boxes = [o.box_between(tr.t_end, math.inf) for o in others]
     z_top = max([z_safe, *[float(b[1][2]) for b in boxes if b is not None],
                  *[float(k.z_high_m) for k in kos]])
-    z_top += prep.params.safety.planned_separation_m + TOP_ROUTE_SLACK_M
+    z_top += prep.params.safety.planned_separation_m + prep.params.safety.return_top_slack_m
     routes = [
         [home],
         [np.array([home[0], home[1], max(tr.pos[2], home[2])]), home],

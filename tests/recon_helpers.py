@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -138,3 +139,16 @@ def random_photos(prep: Any, seed: int, n_views: int) -> list[list[Any]]:
         _, yaw, pitch = prep.recon.best_direction(p)
         caps.append(Capture(float(i), p.copy(), yaw, pitch))
     return [caps[: n_views // 2], caps[n_views // 2:]]
+
+
+@lru_cache(maxsize=1)
+def prepared_box() -> Any:
+    """The pruning tests' prepared scene: one 10 x 10 x 12 m box on 22 m of ground, default
+    PlannerParams (planner.mission.prep.prepare; cached: the tests only read it)."""
+    from scene_helpers import box_scene
+
+    from planner.mission import prep as mission_prep
+    from planner.params import PlannerParams
+
+    return mission_prep.prepare(box_scene(22.0, (((0.0, 0.0), (10.0, 10.0, 12.0)),)),
+                                PlannerParams())

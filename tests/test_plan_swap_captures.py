@@ -17,26 +17,17 @@ from typing import Any
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from recon_helpers import h_prime_from_scratch, overlap_partners, random_photos
-from scene_helpers import box_scene
+from recon_helpers import h_prime_from_scratch, overlap_partners, prepared_box, random_photos
 
-import planner.mission.prep as mission_prep
 from planner.io import Capture
 from planner.mission import guard_half
 from planner.mission.prune_captures import prune_captures
 from planner.mission.swap_captures import _SwapState, swap_captures
-from planner.params import PlannerParams
 from planner.recon import h_prime_of
 
 N_VIEWS = 32
-_PREP: dict[str, Any] = {}
-
-
 def _prep() -> Any:
-    if "prep" not in _PREP:
-        scene = box_scene(22.0, (((0.0, 0.0), (10.0, 10.0, 12.0)),))
-        _PREP["prep"] = mission_prep.prepare(scene, PlannerParams())
-    return _PREP["prep"]
+    return prepared_box()
 
 
 def _photos(prep: Any, seed: int) -> list[list[Capture]]:

@@ -11,32 +11,19 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scene_helpers import box_scene
+from recon_helpers import prepared_box, random_photos
 
-import planner.mission.prep as mission_prep
 import planner.mission.prune_captures as prune
 from planner.io import Capture
-from planner.params import PlannerParams
 from planner.recon import w_terms
-
-_PREP: dict[str, Any] = {}
 
 
 def _prep() -> Any:
-    if "prep" not in _PREP:
-        scene = box_scene(22.0, (((0.0, 0.0), (10.0, 10.0, 12.0)),))
-        _PREP["prep"] = mission_prep.prepare(scene, PlannerParams())
-    return _PREP["prep"]
+    return prepared_box()
 
 
 def _photos(prep: Any, seed: int, n: int) -> list[list[Capture]]:
-    rng = np.random.default_rng(seed)
-    pos = prep.candidates[rng.choice(len(prep.candidates), n, replace=False)]
-    caps = []
-    for i, p in enumerate(pos):
-        _, yaw, pitch = prep.recon.best_direction(p)
-        caps.append(Capture(float(i), p.copy(), yaw, pitch))
-    return [caps[: n // 2], caps[n // 2:]]
+    return random_photos(prep, seed, n)
 
 
 def _fancy_w(self: Any, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -189,7 +189,8 @@ def hold(tr: Track, T_s: float, prep: Any, others: list[Timeline], kos: list[Kee
 
 def _routes(tr: Track, prep: Any, others: list[Timeline], kos: list[Keepout]) -> bool:
     home = tr.start
-    z_safe = prep.scene.top_z_m + prep.params.safety.d_clear_m + 3.0
+    sf = prep.params.safety
+    z_safe = prep.scene.top_z_m + sf.d_clear_m + sf.return_over_top_m
     # last resort: above every point the others fly or hover at from now on (their guaranteed
     # boxes: a segment can peak between its knots) and every keep-out column's top (a dropped
     # vehicle's column in a re-plan can stand higher than z_safe); + the planned separation and
@@ -197,7 +198,7 @@ def _routes(tr: Track, prep: Any, others: list[Timeline], kos: list[Keepout]) ->
     boxes = [o.box_between(tr.t_end, math.inf) for o in others]
     z_top = max([z_safe, *[float(b[1][2]) for b in boxes if b is not None],
                  *[float(k.z_high_m) for k in kos]])
-    z_top += prep.params.safety.planned_separation_m + prep.params.safety.return_top_slack_m
+    z_top += sf.planned_separation_m + sf.return_top_slack_m
     routes = [
         [home],
         [np.array([home[0], home[1], max(tr.pos[2], home[2])]), home],

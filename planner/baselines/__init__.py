@@ -43,7 +43,6 @@ if TYPE_CHECKING:
         LINE_CLEAR_MARGIN_M,
         LINE_STEP_M,
         Roadmap,
-        column_distance,
     )
 
 __all__ = [
@@ -62,7 +61,6 @@ __all__ = [
     "TspSelection",
     "baseline_separation_m",
     "clear_line_z",
-    "column_distance",
     "finish_plan",
     "launch_columns",
     "oblique_plan",
@@ -93,7 +91,6 @@ _LAZY = {
     "TspSelection": "planner.baselines.tsp",
     "baseline_separation_m": "planner.baselines.paper",
     "clear_line_z": "planner.baselines.oblique",
-    "column_distance": "planner.baselines.tsp_route",
     "finish_plan": "planner.baselines.paper",
     "launch_columns": "planner.baselines.paper",
     "oblique_plan": "planner.baselines.oblique",

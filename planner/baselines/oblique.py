@@ -48,11 +48,10 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from planner.arrays import FloatArray
 from planner.baselines.paper import Leg, baseline_separation_m, finish_plan, split_legs
-from planner.baselines.tsp_route import column_distance
 from planner.io.planfile import Plan
 from planner.params import PlannerParams
 from planner.scene.scene import Scene
-from planner.search.kernels import Keepout
+from planner.search.kernels import Keepout, column_distance
 
 # a line is checked at points this far apart
 _PROBE_STEP_M = 0.5

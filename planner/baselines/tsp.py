@@ -37,7 +37,7 @@ from planner.baselines.paper import (
     start_points,
 )
 from planner.baselines.tour import open_tour
-from planner.baselines.tsp_route import EDGE_PROBE_SPACING_M, Roadmap, column_distance
+from planner.baselines.tsp_route import EDGE_PROBE_SPACING_M, Roadmap
 from planner.errors import PlanningError
 from planner.io.planfile import Plan
 from planner.params import PlannerParams
@@ -196,7 +196,7 @@ def _to_column_owner(pieces: list[list[Leg]], columns: list[Keepout], sep_m: flo
     for i in range(len(out)):
         stay = []
         for lg in out[i]:
-            d = [float(column_distance(lg.pts[-1:], [c])[0]) for c in columns]
+            d = [float(c.distance(lg.pts[-1:])[0]) for c in columns]
             near = [j for j, dj in enumerate(d) if j != i and dj < need]
             # min keeps the first of equals: its own column first, so a tie stays
             owner = min(([i] if d[i] < need else []) + near, key=lambda jj: d[jj], default=i)

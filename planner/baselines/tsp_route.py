@@ -37,7 +37,7 @@ from planner.arrays import BoolArray, FloatArray
 from planner.baselines.paper import Leg
 from planner.params import PlannerParams
 from planner.search.hybrid_astar import TARGET_CLEARANCE_MARGIN_M
-from planner.search.kernels import Keepout
+from planner.search.kernels import Keepout, column_distance
 from planner.traj.trajectory import min_jerk_through
 
 log = logging.getLogger(__name__)
@@ -58,14 +58,6 @@ LINE_STEP_M = 0.5
 LINE_CLEAR_MARGIN_M = 0.5
 # nearest roadmap nodes tried as a leg's entry / exit node (the first outside the columns)
 ENTRY_NODES = 16
-
-
-def column_distance(points: FloatArray, keepouts: list[Keepout]) -> FloatArray:
-    """(n,) metres: each point's (n, 3) distance to the nearest column (inf: no column)."""
-    out = np.full(len(points), np.inf)
-    for ko in keepouts:
-        out = np.minimum(out, ko.distance(points))
-    return out
 
 
 class Roadmap:
@@ -184,4 +176,4 @@ class Roadmap:
         return out
 
 
-__all__ = ["EDGE_PROBES", "EDGE_PROBE_SPACING_M", "Roadmap", "column_distance"]
+__all__ = ["EDGE_PROBES", "EDGE_PROBE_SPACING_M", "Roadmap"]

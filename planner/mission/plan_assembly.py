@@ -16,7 +16,7 @@ from planner.errors import PlanningError
 from planner.io.planfile import Capture, Completion, Plan, VehiclePlan, plan_params_dict
 from planner.mission.legs import return_home
 from planner.mission.track import Track
-from planner.params import PlannerParams
+from planner.params import PlannerParams, SearchParams
 from planner.scene.scene import Scene
 from planner.search.kernels import Keepout
 from planner.traj.trajectory import reference_jerk_energy
@@ -155,9 +155,7 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
         plan.metrics["stop_coverage"] = stop_coverage(prep.recon, prep.samples, out.layers)
     # the share the plan is meant to hold: the split pass's own target when it has one (the
     # mission then flies to target_fraction and its photos are pruned back down to it)
-    target = params.recon.target_fraction
-    if pruned_split is not None and sp.prune_split_target is not None:
-        target = sp.prune_split_target
+    target = _split_target(params) if pruned_split is not None else params.recon.target_fraction
     plan.completion = Completion.of(float(plan.metrics["coverage"]), target, out.stop_reason)
     if plan.completion.complete:
         note(f"plan complete: {out.stop_reason}")
@@ -189,16 +187,28 @@ def _pruned(photos: list[list[Capture]], prep: Prepared, params: PlannerParams, 
     if not sp.prune_split_pass:
         return photos, pruned, None, None
     # then down to the target on a half it did not choose on
-    split = sp.model_copy(update={"prune_objective": "coverage_split"})
     pool = photos
     photos, pruned_split = prune_captures(pool, prep.camera, prep.visibility, params.recon,
-                                          split, sp.prune_split_target)
+                                          _split_params(sp), sp.prune_split_target)
     note(f"capture pruning, split pass: {pruned_split.n_before} -> {pruned_split.n_after} "
          "photos")
     if not sp.prune_swap_pass:
         return photos, pruned, pruned_split, None
     photos, swapped = _swapped(pool, photos, prep, params, note)
     return photos, pruned, pruned_split, swapped
+
+
+def _split_params(sp: SearchParams) -> SearchParams:
+    """The search parameters of the split pass (the pruning's "coverage_split" objective)."""
+    return sp.model_copy(update={"prune_objective": "coverage_split"})
+
+
+def _split_target(params: PlannerParams) -> float:
+    """The share of the guard half the split pass keeps: ``prune_split_target``, else
+    ``recon.target_fraction``."""
+    sp = params.search
+    return params.recon.target_fraction if sp.prune_split_target is None \
+        else sp.prune_split_target
 
 
 def _swapped(pool: list[list[Capture]], photos: list[list[Capture]], prep: Prepared,
@@ -214,15 +224,13 @@ def _swapped(pool: list[list[Capture]], photos: list[list[Capture]], prep: Prepa
     from planner.mission.swap_captures import swap_captures
 
     sp = params.search
-    target = sp.prune_split_target if sp.prune_split_target is not None \
-        else params.recon.target_fraction
-    split = sp.model_copy(update={"prune_objective": "coverage_split"})
-    mid, _ = prune_captures(pool, prep.camera, prep.visibility, params.recon, split,
-                            min(target + sp.swap_margin, 1.0))
+    target, split = _split_target(params), _split_params(sp)
+    mid_target = min(target + sp.swap_margin, 1.0)
+    mid, _ = prune_captures(pool, prep.camera, prep.visibility, params.recon, split, mid_target)
     mid, rep = swap_captures(mid, pool, prep.camera, prep.visibility, params.recon, sp, target)
     out, _ = prune_captures(mid, prep.camera, prep.visibility, params.recon, split, target)
     n_out, n_in = sum(map(len, out)), sum(map(len, photos))
-    note(f"capture exchanges: {rep.exchanges} at {target + sp.swap_margin:.3f}, "
+    note(f"capture exchanges: {rep.exchanges} at {mid_target:.3f}, "
          f"{n_out} photos against the split pass's {n_in}")
     kept = n_out < n_in
     return (out if kept else photos), {**rep.to_dict(), "n_final": n_out, "kept": kept}

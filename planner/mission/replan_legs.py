@@ -14,7 +14,7 @@ import numpy as np
 from planner.arrays import FloatArray
 from planner.mission.track import Track
 from planner.params import ReplanParams
-from planner.search.kernels import Keepout, quintic_coeffs
+from planner.search.kernels import Keepout, column_distance, quintic_coeffs
 from planner.traj.polynomials import shift_coeffs
 from planner.traj.trajectory import PiecewiseQuintic
 
@@ -68,7 +68,7 @@ def _conflict_s(traj: PiecewiseQuintic, t_from: float, t_to: float, kos: Sequenc
     n = max(2, math.ceil(vmax * (t_to - t_from) / 0.2) + 1)
     t = np.linspace(t_from, t_to, n)
     pts = traj.position(t)
-    d = np.min([k.distance(pts) for k in kos], axis=0)
+    d = column_distance(pts, kos)
     bad = np.nonzero(d < sep_m + 0.2)[0]
     return float(t[bad[0]]) if len(bad) else math.inf
 

@@ -16,7 +16,7 @@ from planner.arrays import FloatArray
 from planner.errors import PlanningError
 from planner.io.planfile import Capture
 from planner.mission.separation import min_clearance, min_separation
-from planner.search.kernels import Keepout
+from planner.search.kernels import Keepout, column_distance
 from planner.traj.trajectory import PiecewiseQuintic
 
 CONTINUITY_TOL = 1e-6  # metres, m/s, m/s^2: "exactly" at the splice
@@ -100,7 +100,7 @@ def validate(res: ReplanResult, parts: dict[str, PiecewiseQuintic],
         n = max(2, math.ceil(vmax * (t.duration_s - ts) / 0.1) + 1)
         pts = t.position(np.linspace(ts, t.duration_s, n))
         kos = list(drop_kos) + [k for j, k in launch_kos.items() if j != vid]
-        dk = float(np.min([k.distance(pts) for k in kos])) if kos else math.inf
+        dk = float(column_distance(pts, kos).min())  # inf without a column
         res.min_keepout_m = min(res.min_keepout_m, dk)
         if dk < need:
             problems.append(f"{vid}: {dk:.2f} m from a keep-out column (< {need:g} m)")

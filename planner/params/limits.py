@@ -61,13 +61,13 @@ class SafetyParams(_Model):
     fence_time_s: float = Field(2.0, ge=0)
     launch_stagger_m: float = Field(3.0, ge=0, description="start altitude step between vehicles")
     start_alt_m: float = Field(10.0, gt=0, description="start altitude of the first vehicle")
+    return_over_top_m: float = Field(
+        3.0, ge=0, description="the return home's routes over the scene climb to the scene's "
+        "top + d_clear + this before flying across")
     # The safety test passes a segment on its sampled lower bound of the distance, which sits up
     # to about a sample spacing (0.5 m) below the true one: at exactly the planned separation over
     # a dropped vehicle's column (8 m) the bound read 7.8 m and every return route was refused
     # (planner.mission.legs, tests/test_return_route.py).
-    return_over_top_m: float = Field(
-        3.0, ge=0, description="the return home's routes over the scene climb to the scene's "
-        "top + d_clear + this before flying across")
     return_top_slack_m: float = Field(
         1.0, ge=0, description="the return home's last-resort route flies this much above the "
         "planned separation over the other vehicles and the keep-out columns")

@@ -25,7 +25,7 @@ costs 0, so it grows with distance still to go and with every turn. See planner.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -344,6 +344,15 @@ class Keepout:
         return np.asarray(np.hypot(dxy, dz))
 
 
+def column_distance(points: FloatArray, keepouts: Sequence[Keepout]) -> FloatArray:
+    """Distance (metres) of points (..., 3) to the nearest keep-out column -> (...) (inf: no
+    column)."""
+    out = np.full(np.shape(points)[:-1], np.inf)
+    for ko in keepouts:
+        out = np.minimum(out, ko.distance(points))
+    return out
+
+
 def min_distance_to_others(
     points: FloatArray, t_s: FloatArray, others: list[Timeline], keepouts: list[Keepout],
     per_sample: bool = False,
@@ -361,8 +370,7 @@ def min_distance_to_others(
         q = tl.positions(t_s)
         d = row_norms(points - q)
         best = np.minimum(best, np.where(inside, d, np.inf))
-    for ko in keepouts:
-        best = np.minimum(best, ko.distance(points))
+    best = np.minimum(best, column_distance(points, keepouts))
     return best if per_sample else np.asarray(best.min(axis=1))
 
 

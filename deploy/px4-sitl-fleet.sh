@@ -76,7 +76,8 @@ while read -r idx sysid lat lon alt; do
     PIDS+=("$!")
     echo "px4-sitl-fleet: instance $idx (sysid $sysid) pid $! home $lat $lon $alt -> udp 127.0.0.1:$((14540 + idx)), logs $wd" >&2
 done <<< "$HOMES"
-echo "${PIDS[*]}" > "$RUN_DIR/pids"
+# written whole, then renamed: a reader never sees the file created but not yet written
+echo "${PIDS[*]}" > "$RUN_DIR/pids.tmp" && mv -f "$RUN_DIR/pids.tmp" "$RUN_DIR/pids"
 
 # Run until stopped, or until one instance exits (then stop the others).
 wait -n "${PIDS[@]}" || true

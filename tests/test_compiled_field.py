@@ -70,7 +70,7 @@ def test_other_voxels_take_the_scipy_form() -> None:
 def test_the_compiled_marking_is_numpys(seed: int, shape: tuple[int, int, int], n: int,
                                         voxel: float) -> None:
     """Points anywhere around the grid, a third of them on half-way points between nodes
-    (rint's ties to even), some not finite."""
+    (rint's ties to even), some not finite, some beyond int64."""
     rng = np.random.default_rng(seed)
     origin = rng.normal(size=3) * 20.0
     g = rng.uniform(-2.0, np.array(shape) + 1.0, size=(n, 3))
@@ -78,6 +78,7 @@ def test_the_compiled_marking_is_numpys(seed: int, shape: tuple[int, int, int], 
     g[half] = np.floor(g[half]) + 0.5
     pts = origin + g * voxel
     pts[rng.random(n) < 0.02] = np.nan
+    pts[rng.random(n) < 0.02] = rng.choice([-1e300, 1e300])  # beyond int64: no node
     a, b = np.zeros(shape, dtype=bool), np.zeros(shape, dtype=bool)
     mark_nodes(a, pts, origin, voxel)
     reference_mark_nodes(b, pts, origin, voxel)

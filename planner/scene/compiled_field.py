@@ -48,8 +48,8 @@ def _mark(marked: np.ndarray, pts: FloatArray, origin: FloatArray, voxel: float)
         r0 = np.rint((pts[i, 0] - origin[0]) / voxel)
         r1 = np.rint((pts[i, 1] - origin[1]) / voxel)
         r2 = np.rint((pts[i, 2] - origin[2]) / voxel)
-        # in the float domain (NaN and huge values fail it, as their int64 casts fail numpy's
-        # bounds), then the exact casts of whole numbers
+        # in the float domain (NaN and huge values fail it), then the exact casts of whole
+        # numbers, as the reference does
         if 0.0 <= r0 < hi0 and 0.0 <= r1 < hi1 and 0.0 <= r2 < hi2:
             marked[int(r0), int(r1), int(r2)] = True
 
@@ -134,9 +134,11 @@ def _signed(marked: np.ndarray, interior: np.ndarray, h2: float) -> np.ndarray:
 def reference_mark_nodes(marked: BoolArray, pts: FloatArray, origin_m: FloatArray,
                          voxel_m: float) -> None:
     """``mark_nodes`` in numpy (its twin): marked (n0, n1, n2) bool, pts (m, 3) metres."""
-    idx = np.rint((pts - origin_m) / voxel_m).astype(np.int64)
-    ok = np.all((idx >= 0) & (idx < np.array(marked.shape)), axis=1)
-    marked[idx[ok, 0], idx[ok, 1], idx[ok, 2]] = True
+    r = np.rint((pts - origin_m) / voxel_m)
+    # bounds in the float domain (NaN and huge values fail them), then exact casts
+    ok = np.all((r >= 0) & (r < np.array(marked.shape)), axis=1)
+    idx = r[ok].astype(np.int64)
+    marked[idx[:, 0], idx[:, 1], idx[:, 2]] = True
 
 
 def mark_nodes(marked: BoolArray, pts: FloatArray, origin_m: FloatArray, voxel_m: float) -> None:

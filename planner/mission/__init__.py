@@ -16,6 +16,7 @@ if TYPE_CHECKING:
     from planner.mission.completion import Completion, completion_from_dict
     from planner.mission.equal_coverage import photos_at_coverage
     from planner.mission.flyable import FlyCheck, PlanNotFlyable, check_flyable, planned_safety
+    from planner.mission.gc_hold import FrozenBefore
     from planner.mission.group_pass import pass_exit, pass_exits
     from planner.mission.group_rule import (
         REQUIRED,
@@ -97,6 +98,7 @@ __all__ = [
     "ClearanceFn",
     "Completion",
     "FlyCheck",
+    "FrozenBefore",
     "GroupGains",
     "GroupRule",
     "LoopOutcome",
@@ -195,6 +197,7 @@ _LAZY = {
     "ClearanceFn": "planner.mission.separation",
     "Completion": "planner.mission.completion",
     "FlyCheck": "planner.mission.flyable",
+    "FrozenBefore": "planner.mission.gc_hold",
     "GroupGains": "planner.mission.reaim_gains",
     "GroupRule": "planner.mission.group_rule",
     "LoopOutcome": "planner.mission.plan_assembly",

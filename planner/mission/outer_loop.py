@@ -70,6 +70,7 @@ import numpy as np
 from planner.arrays import FloatArray
 from planner.errors import PlanningError
 from planner.io.planfile import Plan
+from planner.mission.gc_hold import FrozenBefore
 from planner.mission.legs import apply_search, brake, hold
 from planner.mission.plan_assembly import LoopOutcome, assemble_plan, elapsed_s, return_legs
 from planner.mission.round_tasks import round_sequences, round_task_points
@@ -100,6 +101,9 @@ def plan_mission(scene: Scene, params: PlannerParams, n_uavs: int = 3,
     PlanningError (no valid plan).
     """
     with ExitStack() as owned:
+        # the objects that exist before the call are not walked by the collector during it
+        # (planner.mission.gc_hold): the same plan, less time collecting
+        owned.enter_context(FrozenBefore())
         return _plan_mission(scene, params, n_uavs, launch_enu, seed, progress, vehicle_ids,
                              owned)
 

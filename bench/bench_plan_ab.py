@@ -5,6 +5,7 @@ plans), and the plans compared byte for byte.
 
     .venv/bin/python bench/bench_plan_ab.py town --a /work/main --b . --pairs 5
     .venv/bin/python bench/bench_plan_ab.py town --b . --pairs 10      # one tree only
+    .venv/bin/python bench/bench_plan_ab.py town --a . --b . --set-b search.gain_threads=1
 
 Prints one JSON line per process (tree, wall, process CPU, calling-thread CPU, load before and
 after, floor p99 ms), then per tree the median and range of each, the ratios B / A of the
@@ -77,7 +78,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--a", default=None, help="tree A (e.g. /work/main); none: B only")
     ap.add_argument("--b", default=str(HERE.parent), help="tree B (default: this one)")
     ap.add_argument("--pairs", type=int, default=3)
-    ap.add_argument("--set", action="append", default=[], metavar="MODEL.FIELD=JSON")
+    ap.add_argument("--set", action="append", default=[], metavar="MODEL.FIELD=JSON",
+                    help="a parameter for both trees' plans")
+    ap.add_argument("--set-b", action="append", default=[], metavar="MODEL.FIELD=JSON",
+                    help="a parameter for B's plans only (A vs B: one tree, two settings)")
     ap.add_argument("--out-dir", default="/tmp/bench_plan_ab")
     args = ap.parse_args(argv)
     out_dir = Path(args.out_dir)
@@ -88,7 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     for i in range(args.pairs):
         for key, tree in trees.items():
             path = out_dir / f"{args.scene}_{key}{i}.json"
-            row = run_one(tree, args.scene, path, args.set)
+            row = run_one(tree, args.scene, path,
+                          args.set + (args.set_b if key == "B" else []))
             print(json.dumps({"run": f"{key}{i}", **row}), flush=True)
             rows[key].append(row)
             plans.append(path)

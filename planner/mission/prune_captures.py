@@ -64,6 +64,7 @@ from __future__ import annotations
 import heapq
 import logging
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -84,6 +85,8 @@ log = logging.getLogger(__name__)
 # 9.05 M pairs: 2 M 0.74-0.80 s, 500 k 0.65-0.70 s, 100 k 0.83-0.88 s); any size gives the same
 # bits (a point's pairs are all in one chunk, in the same order)
 _PAIRS_PER_CHUNK = 500_000
+#: threads computing the chunks' pair terms (a 2-core machine: the second core is idle here)
+_H0_THREADS = 2
 _EPS_H = 1e-9  # float slack of the h' comparison
 _SPLIT_SEED = 20261224  # the fixed split of "coverage_split" (any seed: the halves are random)
 
@@ -172,11 +175,15 @@ class _Observations:
                                   self.params, self.d_max_m), dtype=np.float64)
 
     def _initial_h0(self) -> FloatArray:
-        """h0 of every observation: sum of w with every other observation of its point."""
+        """h0 of every observation: sum of w with every other observation of its point. The
+        points go in chunks whose pairs fit in memory; a chunk's pair terms (large numpy
+        operations, which release the GIL) are computed in ``_H0_THREADS`` threads, and added
+        to h0 here in chunk order: a chunk's points are its own, so h0 gets the same bits."""
         h0 = np.zeros(self.pt.size)
         m = np.diff(self.ptr)
         pairs = m * (m - 1) // 2
         cum = np.cumsum(pairs)
+        chunks: list[IntArray] = []
         start = 0
         while start < m.size:  # chunks of points whose pairs fit in memory
             base = cum[start - 1] if start else 0
@@ -185,11 +192,17 @@ class _Observations:
             sel = np.arange(start, stop)
             sel = sel[m[sel] > 1]
             if sel.size:
-                a, b = self._pairs_of(sel)
-                w = self._w(a, b)
+                chunks.append(sel)
+            start = stop
+
+        def terms(sel: IntArray) -> tuple[IntArray, IntArray, FloatArray]:
+            a, b = self._pairs_of(sel)
+            return a, b, self._w(a, b)
+
+        with ThreadPoolExecutor(_H0_THREADS, thread_name_prefix="prune-h0") as pool:
+            for a, b, w in pool.map(terms, chunks):  # in chunk order
                 np.add.at(h0, a, w)
                 np.add.at(h0, b, w)
-            start = stop
         return h0
 
     def _pairs_of(self, points: IntArray) -> tuple[IntArray, IntArray]:

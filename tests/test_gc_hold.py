@@ -9,7 +9,7 @@ import weakref
 
 import pytest
 
-from planner.mission.gc_hold import FrozenBefore
+from planner.mission import FrozenBefore
 
 
 class _Cycle:

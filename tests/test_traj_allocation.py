@@ -13,14 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import planner.alloc.allocation as alloc
-from planner.alloc import (
-    allocate,
-    decode,
-    encode,
-    fitness,
-    fitness_terms,
-    reference_global_best_pso,
-)
+from planner.alloc import allocate, decode, encode, fitness, fitness_terms
 from planner.params import AllocationParams
 
 PAPER_X = [1.56, 2.80, 1.23, 2.02, 1.79, 3.20, 2.91, 3.11]
@@ -154,12 +147,6 @@ def test_allocation_is_sensible_and_seeded(tmp_path: Path, monkeypatch: pytest.M
     assert [sorted(s) for s in seqs] == [[0, 1, 2, 3], [4, 5, 6, 7], [8, 9, 10, 11]]
     assert allocate(tasks, starts, dirs, AllocationParams(), seed=7) == seqs
     # the caller's RNG stream is untouched, logging is untouched, no report.log anywhere here
-    assert np.array_equal(np.random.get_state()[1], before)
-    assert root.handlers == handlers and root.level == level
-    assert not (tmp_path / "report.log").exists()
-    # pyswarms itself (the swarm's reference twin): the same sequences, its logging contained
-    assert allocate(tasks, starts, dirs, AllocationParams(), seed=7,
-                    pso=reference_global_best_pso) == seqs
     assert np.array_equal(np.random.get_state()[1], before)
     assert root.handlers == handlers and root.level == level
     assert not (tmp_path / "report.log").exists()

@@ -21,15 +21,11 @@ if TYPE_CHECKING:
         fitness,
         fitness_terms,
         greedy_sequences,
-        reference_global_best_pso,
     )
-    from planner.alloc.pso import Cost, PsoRun, global_best_pso
 
 __all__ = [
     "MAX_TABLE_POINTS",
     "STALL_FTOL",
-    "Cost",
-    "PsoRun",
     "SwarmFitness",
     "allocate",
     "decode",
@@ -37,16 +33,12 @@ __all__ = [
     "every_vehicle_busy",
     "fitness",
     "fitness_terms",
-    "global_best_pso",
     "greedy_sequences",
-    "reference_global_best_pso",
 ]
 
 _LAZY = {
     "MAX_TABLE_POINTS": "planner.alloc.allocation",
     "STALL_FTOL": "planner.alloc.allocation",
-    "Cost": "planner.alloc.pso",
-    "PsoRun": "planner.alloc.pso",
     "SwarmFitness": "planner.alloc.allocation",
     "allocate": "planner.alloc.allocation",
     "decode": "planner.alloc.allocation",
@@ -54,9 +46,7 @@ _LAZY = {
     "every_vehicle_busy": "planner.alloc.allocation",
     "fitness": "planner.alloc.allocation",
     "fitness_terms": "planner.alloc.allocation",
-    "global_best_pso": "planner.alloc.pso",
     "greedy_sequences": "planner.alloc.allocation",
-    "reference_global_best_pso": "planner.alloc.allocation",
 }
 
 

@@ -21,9 +21,7 @@ planned afterwards; the paper's fitness ends at the last task).
 
 Optimiser: pyswarms GlobalBestPSO over the box [1 + eps, N_uav + 1 - eps]^N_t with the
 AllocationParams (particles, iterations, c1, c2, w), one particle seeded with the greedy
-nearest-task sequence encoding, run by planner.alloc.pso.global_best_pso: pyswarms' arithmetic
-and random draws without its per-iteration bookkeeping, the same bits (tested against pyswarms).
-pyswarms draws from numpy's global RNG (and so does its twin): ``allocate`` seeds it and
+nearest-task sequence encoding. pyswarms draws from numpy's global RNG: ``allocate`` seeds it and
 restores the caller's RNG state afterwards, so the same seed gives the same allocation and the
 caller's random stream is untouched.
 
@@ -54,7 +52,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from planner.alloc.pso import Cost, PsoRun, global_best_pso
 from planner.arrays import FloatArray, row_norms
 from planner.errors import PlanningError
 from planner.params import AllocationParams
@@ -258,30 +255,10 @@ def greedy_sequences(tasks_xyz: FloatArray, starts_xyz: FloatArray) -> list[list
     return seqs
 
 
-def reference_global_best_pso(cost: Cost, init_pos: FloatArray, lb: FloatArray, ub: FloatArray,
-                              c1: float, c2: float, w: float, iters: int,
-                              ftol: float = -np.inf, ftol_iter: int = 1
-                              ) -> tuple[float, FloatArray]:
-    """``global_best_pso``'s twin: pyswarms' own GlobalBestPSO (its logging contained:
-    ``_contain_pyswarms_logging``)."""
-    _contain_pyswarms_logging()
-    import pyswarms  # imported only after LOG_CFG is set
-
-    n, dim = np.shape(init_pos)
-    opt = pyswarms.single.GlobalBestPSO(n_particles=n, dimensions=dim,
-                                        options={"c1": c1, "c2": c2, "w": w}, bounds=(lb, ub),
-                                        init_pos=init_pos, ftol=ftol, ftol_iter=ftol_iter)
-    best_cost, best_pos = opt.optimize(cost, iters=iters, verbose=False)
-    return float(best_cost), np.asarray(best_pos)
-
-
 def allocate(tasks_xyz: ArrayLike, starts_xyz: ArrayLike, start_dirs: ArrayLike,
              params: AllocationParams | None = None, seed: int = 0,
-             d_ref_m: float | None = None, *, pso: PsoRun = global_best_pso
-             ) -> list[list[int]]:
-    """Task sequences per vehicle (0-based task indices) minimising eq. 10 with pyswarms'
-    GlobalBestPSO (``pso``: planner.alloc.pso.global_best_pso, the same bits in less time;
-    ``reference_global_best_pso`` runs pyswarms itself).
+             d_ref_m: float | None = None) -> list[list[int]]:
+    """Task sequences per vehicle (0-based task indices) minimising eq. 10 with pyswarms.
 
     tasks_xyz (n_t, 3), starts_xyz (n_uav, 3) metres ENU, start_dirs (n_uav, 3) start velocity
     directions (any length; zero = at rest). Same inputs and seed -> same result.
@@ -312,6 +289,9 @@ def allocate(tasks_xyz: ArrayLike, starts_xyz: ArrayLike, start_dirs: ArrayLike,
         return swarm_fitness(X)
 
     lo, hi = 1.0 + _EPS, n_uav + 1.0 - _EPS
+    _contain_pyswarms_logging()
+    import pyswarms  # imported only after LOG_CFG is set
+
     state = np.random.get_state()
     try:
         np.random.seed(seed % (2**32))
@@ -319,8 +299,11 @@ def allocate(tasks_xyz: ArrayLike, starts_xyz: ArrayLike, start_dirs: ArrayLike,
         init[0] = np.clip(encode(greedy_sequences(tasks, starts), n_t), lo, hi)
         stall = ({} if p.stall_iterations is None
                  else {"ftol": STALL_FTOL, "ftol_iter": p.stall_iterations})
-        best_cost, best_pos = pso(cost, init, np.full(n_t, lo), np.full(n_t, hi), p.c1, p.c2,
-                                  p.w, p.iterations, **stall)
+        opt = pyswarms.single.GlobalBestPSO(
+            n_particles=p.n_particles, dimensions=n_t,
+            options={"c1": p.c1, "c2": p.c2, "w": p.w},
+            bounds=(np.full(n_t, lo), np.full(n_t, hi)), init_pos=init, **stall)
+        best_cost, best_pos = opt.optimize(cost, iters=p.iterations, verbose=False)
     finally:
         np.random.set_state(state)
     seqs = decode(np.clip(best_pos, lo, hi), n_uav)

@@ -79,16 +79,18 @@ log = logging.getLogger(__name__)
 
 
 def warm_imports() -> None:
-    """Import what a re-plan uses (scipy.signal takes seconds the first time; the allocation's
-    swarm no longer needs pyswarms, planner.alloc.pso) and load the search's compiled kernels
-    (numba's first calls: ~0.25 s in a fresh process, on the re-plan's critical path otherwise;
-    planner.search.kernel_warmup): call it where the scene is prepared, before a vehicle drops
-    out."""
-    import planner.alloc.allocation
+    """Import what a re-plan uses (scipy.signal and pyswarms take seconds the first time) and
+    load the search's compiled kernels (numba's first calls: ~0.25 s in a fresh process, on
+    the re-plan's critical path otherwise; planner.search.kernel_warmup): call it where the
+    scene is prepared, before a vehicle drops out."""
+    import planner.alloc.allocation as alloc
     import planner.mission.legs
     import planner.recon.rlm  # noqa: F401
     from planner.params import VehicleLimits
     from planner.search.kernel_warmup import warm_kernels
+
+    alloc._contain_pyswarms_logging()  # allocate imports pyswarms after this, on first use
+    import pyswarms  # noqa: F401
 
     warm_kernels(VehicleLimits())  # the kernels' types, not the limits' values, are loaded
 

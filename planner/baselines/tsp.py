@@ -5,7 +5,8 @@ ADDITIVE heuristic h (eq. 5): a view's gain is the sum over the points it sees o
 min(dh, h_goal - h)+ (h_goal: the h at which h' reaches good_h) plus k7 per newly seen point
 (without it the first view has no pair and no gain); stochastic greedy (each step evaluates
 ``TSP_SAMPLE`` random candidates), until the coverage target, ``TSP_MAX_VIEWS`` or no gain
-(``tsp_select``); then a nearest-neighbour tour improved by 2-opt (``tour.open_tour``), cut into
+(``tsp_select``; the loop is planner.recon.greedy_views, shared with the search's view
+attractors); then a nearest-neighbour tour improved by 2-opt (``tour.open_tour``), cut into
 one piece per vehicle (``_split_views``; a view within the baselines' separation of another
 vehicle's launch column is flown by the vehicle of the nearest column, ``_to_column_owner``)
 and flown stopping at each view (the legs: planner.baselines.tsp_route, out of the other
@@ -21,10 +22,8 @@ view just at d_clear failed the validity check at 2.93 m from the mesh on demo).
 from __future__ import annotations
 
 import logging
-import math
 import time
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -41,17 +40,17 @@ from planner.baselines.tsp_route import EDGE_PROBE_SPACING_M, Roadmap
 from planner.errors import PlanningError
 from planner.io.planfile import Plan
 from planner.params import PlannerParams
+from planner.recon.greedy_views import GREEDY_MAX_VIEWS, GREEDY_SAMPLE, greedy_views
 from planner.scene.scene import Scene
 from planner.search.hybrid_astar import TARGET_CLEARANCE_MARGIN_M
 from planner.search.kernels import Keepout
 
 log = logging.getLogger(__name__)
 
-TSP_SAMPLE = 80
-# A bound on planning time only: the greedy selection stops at the coverage target first on every
-# built-in scene (school needs about 1500 views for 92 %). At 900 it stopped school at 56 %, which
-# made the baseline's mission time incomparable with a plan that reaches the target.
-TSP_MAX_VIEWS = 3000
+# the greedy selection's sample per step and its cap on views (planner.recon.greedy_views, where
+# the cap's reason is written)
+TSP_SAMPLE = GREEDY_SAMPLE
+TSP_MAX_VIEWS = GREEDY_MAX_VIEWS
 
 
 @dataclass
@@ -62,15 +61,6 @@ class TspSelection:
     cands: FloatArray
     views: list[tuple[int, int]]
     cov_after: list[float]
-
-
-def _gains(recon: Any, pos: FloatArray, h_goal: float) -> FloatArray:
-    """Additive-heuristic gain of a view at pos for every direction (k,). Uses the ReconState's
-    per-point terms (``ReconState.view_terms``) so that the increments are exactly eq. 5's."""
-    vt = recon.view_terms(pos)
-    room = np.maximum(h_goal - vt.h, 0.0)
-    per = np.minimum(vt.delta_h, room) + recon.params.k7 * vt.is_new
-    return np.asarray(vt.fov.astype(np.float64) @ per)
 
 
 def tsp_select(scene: Scene, params: PlannerParams, target: float) -> TspSelection:
@@ -86,28 +76,7 @@ def tsp_select(scene: Scene, params: PlannerParams, target: float) -> TspSelecti
         cands = cands[clr >= params.safety.d_clear_m + TARGET_CLEARANCE_MARGIN_M]
     if len(cands) == 0:
         raise PlanningError("no safe candidate viewpoint for the baseline")
-    rp = params.recon
-    h_goal = 2.0 / rp.k3 * math.atanh(min(rp.good_h / rp.h_max, 0.999))
-    rng = np.random.default_rng(params.seed)
-    views: list[tuple[int, int]] = []
-    cov_after: list[float] = []  # the planner's coverage after each view
-    used: set[int] = set()
-    while len(views) < TSP_MAX_VIEWS and recon.coverage_fraction() < target:
-        pick = rng.choice(len(cands), size=min(TSP_SAMPLE, len(cands)), replace=False)
-        best = (0.0, -1, -1)
-        for i in pick:
-            if int(i) in used:
-                continue
-            g = _gains(recon, cands[i], h_goal)
-            k = int(np.argmax(g))
-            if g[k] > best[0]:
-                best = (float(g[k]), int(i), k)
-        if best[1] < 0:
-            break
-        used.add(best[1])
-        recon.commit_direction(cands[best[1]], best[2])
-        views.append((best[1], best[2]))
-        cov_after.append(recon.coverage_fraction())
+    views, cov_after = greedy_views(recon, cands, target, params.seed)
     return TspSelection(cands, views, cov_after)
 
 

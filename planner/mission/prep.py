@@ -119,6 +119,15 @@ def prepare(scene: Scene, params: PlannerParams) -> Prepared:
                                 sp.roof_view_fraction * camera.d_max_m, camera.tan_half_v,
                                 sp.roof_normal_max_deg, lattice_spacing_m(scene, params),
                                 sp.roof_view_k, r_neib)
+    if params.search.view_attractor_k is not None:
+        from planner.recon.candidates import lattice_spacing_m
+        from planner.search.view_attractors import ViewAttractors
+
+        # on the fresh state (nothing committed yet), the TSP baseline's selection and seed
+        search.attract = ViewAttractors.select(
+            cands, search.usable, recon, params.recon.target_fraction, params.seed,
+            params.search.view_attractor_k, r_neib, 0.5 * lattice_spacing_m(scene, params))
+        log.info("view attractors: %d selected views", len(search.attract.cand))
     log.info("prepared %s: %d samples, %d candidates, d_ext %.1f m, r_neib %.1f m, c_ref %.1f",
              scene.name, len(samples.points), len(cands), d_ext, r_neib, c_ref)
     return Prepared(scene, params, samples, space, cands, camera, vis, recon, search, c_ref)

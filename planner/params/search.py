@@ -80,6 +80,12 @@ class SearchParams(_Model):
     roof_normal_max_deg: float = Field(
         30.0, gt=0, lt=90, description="roof views: a sample faces up when its normal is "
         "within this of the vertical")
+    # off by default (docs/benchmarks.md, "Photos at matched coverage VI", h-attract13)
+    view_attractor_k: int | None = Field(
+        None, ge=1, le=32, description="view attractors (planner.search.view_attractors): the "
+        "TSP baseline's greedy view selection run once on the planner's samples to "
+        "recon.target_fraction, and every expansion also offered this many of its not yet "
+        "visited views nearest v_ext within r_neib; None: off")
     yaw_rate_fraction: float = Field(
         0.5, gt=0.05, le=1.0, description="yaw change allowed between captures / (rate * dt)")
     neighbours_k: int = Field(10, ge=1, le=64, description="k of the k-NN around v_ext")

@@ -27,6 +27,7 @@ if TYPE_CHECKING:
     from planner.recon.compiled_pairs import pair_inputs, pair_products
     from planner.recon.fft_same import fft_convolve_same
     from planner.recon.gain_memo import GainMemo
+    from planner.recon.greedy_views import GREEDY_MAX_VIEWS, GREEDY_SAMPLE, additive_gains
     from planner.recon.heuristic import (
         h_prime_of,
         point_contributions,
@@ -68,6 +69,8 @@ if TYPE_CHECKING:
 
 __all__ = [
     "DOWN",
+    "GREEDY_MAX_VIEWS",
+    "GREEDY_SAMPLE",
     "NEAR_CELLS",
     "NO_GROUP",
     "UP",
@@ -86,6 +89,7 @@ __all__ = [
     "Visibility",
     "VisiblePairs",
     "VisibleSet",
+    "additive_gains",
     "bool_fov",
     "camera_basis",
     "candidate_viewpoints",
@@ -135,6 +139,8 @@ __all__ = [
 
 _LAZY = {
     "DOWN": "planner.recon.surface_groups",
+    "GREEDY_MAX_VIEWS": "planner.recon.greedy_views",
+    "GREEDY_SAMPLE": "planner.recon.greedy_views",
     "NEAR_CELLS": "planner.recon.sample_grid",
     "NO_GROUP": "planner.recon.surface_groups",
     "UP": "planner.recon.surface_groups",
@@ -153,6 +159,7 @@ _LAZY = {
     "Visibility": "planner.recon.visibility",
     "VisiblePairs": "planner.recon.visible_pairs",
     "VisibleSet": "planner.recon.visibility",
+    "additive_gains": "planner.recon.greedy_views",
     "bool_fov": "planner.recon.camera",
     "camera_basis": "planner.recon.camera",
     "candidate_viewpoints": "planner.recon.candidates",

@@ -66,6 +66,7 @@ if TYPE_CHECKING:
         StartState,
         Step,
     )
+    from planner.search.view_attractors import CommittedViews, ViewAttractors
 
 __all__ = [
     "CLEARANCE_SLACK_M",
@@ -80,6 +81,7 @@ __all__ = [
     "TARGET_CLEARANCE_MARGIN_M",
     "YAW_MEMO_SIZE",
     "ClearanceFn",
+    "CommittedViews",
     "ContributionCache",
     "ContributionSource",
     "GainsAhead",
@@ -94,6 +96,7 @@ __all__ = [
     "StartState",
     "Step",
     "Timeline",
+    "ViewAttractors",
     "column_distance",
     "cruise_velocity",
     "evaluate",
@@ -138,6 +141,7 @@ _LAZY = {
     "TARGET_CLEARANCE_MARGIN_M": "planner.search.hybrid_astar",
     "YAW_MEMO_SIZE": "planner.search.contributions",
     "ClearanceFn": "planner.search.search_types",
+    "CommittedViews": "planner.search.view_attractors",
     "ContributionCache": "planner.search.contributions",
     "ContributionSource": "planner.search.search_types",
     "GainsAhead": "planner.search.gain_ahead",
@@ -152,6 +156,7 @@ _LAZY = {
     "StartState": "planner.search.search_types",
     "Step": "planner.search.search_types",
     "Timeline": "planner.search.kernels",
+    "ViewAttractors": "planner.search.view_attractors",
     "column_distance": "planner.search.kernels",
     "cruise_velocity": "planner.search.kernels",
     "evaluate": "planner.search.kernels",

@@ -23,9 +23,11 @@ and above all descending (1 m/s) cost far more time than flying level (5 m/s) - 
 ball, 70 % of the mission time went to level changes on castle. None there: the radius grows
 x1.5, up to 3 times; still none: a direct transit leg (no capture) of up to 2 d_ext towards the
 task is tried (with ``roof_view_fraction`` set, each set of neighbours also gets a few at the
-column's roof view height: planner.search.roof_views). If none of these is safe, the same is
-tried with the plain Euclidean ball (the paper's), then with the ball half as far ahead (an
-obstacle between v_curr and v_ext); if that is unsafe too the node is a dead end. A neighbour whose
+column's roof view height: planner.search.roof_views; with ``view_attractor_k`` set, a few at
+the not yet visited views of a global greedy selection: planner.search.view_attractors). If
+none of these is safe, the same is tried with the plain Euclidean ball (the paper's), then with
+the ball half as far ahead (an obstacle between v_curr and v_ext); if that is unsafe too the
+node is a dead end. A neighbour whose
 extended trajectory L_neib breaks a limit, comes closer than d_clear to the mesh (fast clearance
 minus its error bound and a sampling margin), or closer than the planned separation
 (``SafetyParams.planned_separation_m``: d_safe plus the flight monitor's pause margin, so that a
@@ -110,6 +112,7 @@ from planner.search.search_types import (
     Step,
     _Nodes,
 )
+from planner.search.view_attractors import ViewAttractors
 
 log = logging.getLogger(__name__)
 
@@ -160,6 +163,7 @@ class PathSearch:
         cc = np.asarray(clearance_fn(self.cands)) - float(clearance_error_m)
         self.usable = cc >= params.safety.d_clear_m + TARGET_CLEARANCE_MARGIN_M
         self.roof: RoofViews | None = None  # extra neighbours at roof view heights (prep)
+        self.attract: ViewAttractors | None = None  # extra neighbours at selected views (prep)
 
     @property
     def recon(self) -> ContributionSource:
@@ -336,6 +340,10 @@ class PathSearch:
             idx = self._neighbours(tree, v_ext * zs, closed, nodes.cand[nid])
             if self.roof is not None and len(idx):
                 more = self.roof.extra(v_ext, self.usable, closed, nodes.cand[nid])
+                idx = np.array(list(dict.fromkeys([*idx.tolist(), *more.tolist()])), np.int64)
+            if self.attract is not None and len(idx):
+                more = self.attract.extra(v_ext, self.usable, closed, nodes.cand[nid],
+                                          self.recon)  # type: ignore[arg-type]
                 idx = np.array(list(dict.fromkeys([*idx.tolist(), *more.tolist()])), np.int64)
             transit = len(idx) == 0
             if transit:

@@ -126,7 +126,8 @@ def prepare(scene: Scene, params: PlannerParams) -> Prepared:
         # on the fresh state (nothing committed yet), the TSP baseline's selection and seed
         search.attract = ViewAttractors.select(
             cands, search.usable, recon, params.recon.target_fraction, params.seed,
-            params.search.view_attractor_k, r_neib, 0.5 * lattice_spacing_m(scene, params))
+            params.search.view_attractor_k, params.search.view_attractor_radius_factor * r_neib,
+            0.5 * lattice_spacing_m(scene, params))
         log.info("view attractors: %d selected views", len(search.attract.cand))
     log.info("prepared %s: %d samples, %d candidates, d_ext %.1f m, r_neib %.1f m, c_ref %.1f",
              scene.name, len(samples.points), len(cands), d_ext, r_neib, c_ref)

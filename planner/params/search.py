@@ -85,7 +85,9 @@ class SearchParams(_Model):
         None, ge=1, le=32, description="view attractors (planner.search.view_attractors): the "
         "TSP baseline's greedy view selection run once on the planner's samples to "
         "recon.target_fraction, and every expansion also offered this many of its not yet "
-        "visited views nearest v_ext within r_neib; None: off")
+        "visited views nearest v_ext within view_attractor_radius_factor x r_neib; None: off")
+    view_attractor_radius_factor: float = Field(
+        1.0, gt=0, le=4.0, description="view attractors: offered within this x r_neib of v_ext")
     yaw_rate_fraction: float = Field(
         0.5, gt=0.05, le=1.0, description="yaw change allowed between captures / (rate * dt)")
     neighbours_k: int = Field(10, ge=1, le=64, description="k of the k-NN around v_ext")

@@ -8,9 +8,9 @@ flies, from the neighbours around v_ext. With this on, the same greedy selection
 planning run on a copy of the fresh ReconState (the planner's own samples, never the held-out
 ones; the copy: the planner's state is untouched), over the usable candidates, to the plan's
 ``recon.target_fraction``; every expansion is then also offered the ``view_attractor_k``
-selected candidates nearest v_ext (Euclidean, within r_neib) that no committed view has visited
-yet (a committed photo within half a lattice spacing: a refit moves a capture off its lattice
-point), like the roof views' extra neighbours (planner.search.roof_views). The score decides, as
+selected candidates nearest v_ext (Euclidean, within ``view_attractor_radius_factor`` x r_neib)
+that no committed view has visited yet (a committed photo within half a lattice spacing: a
+refit moves a capture off its lattice point), like the roof views' extra neighbours (planner.search.roof_views). The score decides, as
 for any neighbour; the direction is the search's own choice at the candidate (the selected
 view's aim is the best of the set there on a fresh state, and the search's c picks it when it
 still gains most).

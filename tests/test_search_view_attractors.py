@@ -72,6 +72,8 @@ def test_the_extra_neighbours_are_the_nearest_open_selected_views() -> None:
     assert int(got[0]) not in visited.tolist()
     assert visited.tolist() == near[1:4].tolist()
     assert va.n_open == len(sel) - 1
+    assert not va.is_open(int(got[0])) and va.is_open(int(got[1]))
+    assert not va.is_open(int(sel[0]) + 1)  # not a selected view
     # rolled back: open again; another state: from its own views
     views.pos.clear()
     assert va.extra(v_ext, usable, set(), -1, views).tolist() == near[:3].tolist()

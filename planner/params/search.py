@@ -88,6 +88,9 @@ class SearchParams(_Model):
         "visited views nearest v_ext within view_attractor_radius_factor x r_neib; None: off")
     view_attractor_radius_factor: float = Field(
         1.0, gt=0, le=4.0, description="view attractors: offered within this x r_neib of v_ext")
+    view_attractor_bonus: float = Field(
+        0.0, ge=0, description="view attractors: added to the contribution c (in c_ref) of a "
+        "neighbour at a not yet visited selected view, in the score's W2 and W3 only")
     yaw_rate_fraction: float = Field(
         0.5, gt=0.05, le=1.0, description="yaw change allowed between captures / (rate * dt)")
     neighbours_k: int = Field(10, ge=1, le=64, description="k of the k-NN around v_ext")

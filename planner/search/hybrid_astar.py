@@ -378,6 +378,7 @@ class PathSearch:
         if not transit:
             # a target's slower hops (planner.search.hops) share its ray casts: each once
             self.gains.prefetch(np.array(list(dict.fromkeys(idx[sel].tolist())), np.int64))
+        attract = self.attract if sp.view_attractor_bonus > 0 and not transit else None
         for r, s in enumerate(sel):
             cand = -1 if transit else int(idx[s])
             if transit:
@@ -387,7 +388,8 @@ class PathSearch:
                 cv = raw / self.c_ref
                 yaw, pitch = float(self.dir_yaw[di]), float(self.dir_pitch[di])
             views = nodes.views[nid] + (0 if transit else 1)
-            sum_c = nodes.sum_c[nid] + cv
+            sum_c = nodes.sum_c[nid] + cv + (
+                sp.view_attractor_bonus if attract is not None and attract.is_open(cand) else 0.0)
             w2 = sum_c / views if views else 0.0
             w3 = sum_c / (1.0 + float(e_neib[r]) / j_hop)
             score = float(w1[r]) - sp.b2 * w2 - sp.b3 * w3

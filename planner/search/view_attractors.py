@@ -10,10 +10,11 @@ ones; the copy: the planner's state is untouched), over the usable candidates, t
 ``recon.target_fraction``; every expansion is then also offered the ``view_attractor_k``
 selected candidates nearest v_ext (Euclidean, within ``view_attractor_radius_factor`` x r_neib)
 that no committed view has visited yet (a committed photo within half a lattice spacing: a
-refit moves a capture off its lattice point), like the roof views' extra neighbours (planner.search.roof_views). The score decides, as
-for any neighbour; the direction is the search's own choice at the candidate (the selected
-view's aim is the best of the set there on a fresh state, and the search's c picks it when it
-still gains most).
+refit moves a capture off its lattice point), like the roof views' extra neighbours
+(planner.search.roof_views). The score decides, as for any neighbour (with
+``view_attractor_bonus`` > 0 such a neighbour's c counts that much more in W2 and W3); the
+direction is the search's own choice at the candidate (the selected view's aim is the best of
+the set there on a fresh state, and the search's c picks it when it still gains most).
 
 Visited views are read off the ReconState the search holds at each call (its committed views
 since the last call; all of them again after a rollback), so a re-plan's state is followed too.
@@ -60,6 +61,7 @@ class ViewAttractors:
         self.r_neib = float(r_neib_m)
         self.visit_r = float(visit_radius_m)
         self.tree = cKDTree(self.pos) if len(self.pos) else None
+        self._row = {int(c): j for j, c in enumerate(self.cand)}
         self.visited = np.zeros(len(self.cand), dtype=bool)
         self._n_views = 0  # the recon's committed views already read
         self._recon_id = -1
@@ -92,6 +94,11 @@ class ViewAttractors:
         views, _ = greedy_views(recon.copy(), np.asarray(cands, np.float64)[rows], target, seed)
         sel = rows[np.array([i for i, _ in views], dtype=np.int64)]
         return cls(cands, sel, k, r_neib_m, visit_radius_m)
+
+    def is_open(self, cand: int) -> bool:
+        """Whether candidate ``cand`` is a selected view not visited (as of the last call)."""
+        j = self._row.get(int(cand))
+        return j is not None and not bool(self.visited[j])
 
     @property
     def n_open(self) -> int:

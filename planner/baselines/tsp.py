@@ -76,7 +76,8 @@ def tsp_select(scene: Scene, params: PlannerParams, target: float) -> TspSelecti
         cands = cands[clr >= params.safety.d_clear_m + TARGET_CLEARANCE_MARGIN_M]
     if len(cands) == 0:
         raise PlanningError("no safe candidate viewpoint for the baseline")
-    views, cov_after = greedy_views(recon, cands, target, params.seed)
+    views, cov_after = greedy_views(recon, cands, target, params.seed, TSP_SAMPLE,
+                                    TSP_MAX_VIEWS)
     return TspSelection(cands, views, cov_after)
 
 

@@ -16,6 +16,7 @@ if TYPE_CHECKING:
     from planner.mission.completion import Completion, completion_from_dict
     from planner.mission.equal_coverage import photos_at_coverage
     from planner.mission.flyable import FlyCheck, PlanNotFlyable, check_flyable, planned_safety
+    from planner.mission.group_floor import GroupFloor, group_labels
     from planner.mission.group_pass import pass_exit, pass_exits
     from planner.mission.group_rule import (
         REQUIRED,
@@ -97,6 +98,7 @@ __all__ = [
     "ClearanceFn",
     "Completion",
     "FlyCheck",
+    "GroupFloor",
     "GroupGains",
     "GroupRule",
     "LoopOutcome",
@@ -136,6 +138,7 @@ __all__ = [
     "full_coverage",
     "ground_wh",
     "group_bases",
+    "group_labels",
     "guard_half",
     "hand_over",
     "hold",
@@ -195,6 +198,7 @@ _LAZY = {
     "ClearanceFn": "planner.mission.separation",
     "Completion": "planner.mission.completion",
     "FlyCheck": "planner.mission.flyable",
+    "GroupFloor": "planner.mission.group_floor",
     "GroupGains": "planner.mission.reaim_gains",
     "GroupRule": "planner.mission.group_rule",
     "LoopOutcome": "planner.mission.plan_assembly",
@@ -234,6 +238,7 @@ _LAZY = {
     "full_coverage": "planner.mission.replan_base",
     "ground_wh": "planner.mission.sortie_legs",
     "group_bases": "planner.mission.reaim_gains",
+    "group_labels": "planner.mission.group_floor",
     "guard_half": "planner.mission.prune_captures",
     "hand_over": "planner.mission.balance",
     "hold": "planner.mission.legs",

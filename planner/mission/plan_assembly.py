@@ -11,7 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from planner.arrays import FloatArray
+from planner.arrays import FloatArray, IntArray
 from planner.errors import PlanningError
 from planner.io.planfile import Capture, Completion, Plan, VehiclePlan, plan_params_dict
 from planner.mission.legs import return_home
@@ -101,15 +101,20 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
     trajs = [tr.trajectory() for tr in tracks]
     pruned = pruned_split = swapped = None
     photos_out = photos
+    labels = None  # the surface groups held by search.prune_group_floor
+    if sp.prune_group_floor is not None and (sp.prune_captures or sp.reaim_captures):
+        from planner.mission.group_floor import group_labels
+
+        labels = group_labels(scene, prep.samples, params.recon)
     if not sp.reaim_captures or sp.reaim_keep_smaller:
-        photos_out, pruned, pruned_split, swapped = _pruned(photos, prep, params, note)
+        photos_out, pruned, pruned_split, swapped = _pruned(photos, prep, params, note, labels)
     if sp.reaim_captures:  # the photos chosen again along the flown paths (time x pitch)
         from planner.mission.reaim_captures import reaim_captures
 
         again, reaimed = reaim_captures(trajs, photos, prep.samples, prep.camera,
-                                        prep.visibility, params.recon, sp)
+                                        prep.visibility, params.recon, sp, labels)
         note(f"capture re-aiming: {reaimed.n_before} -> {reaimed.n_after} photos")
-        out_r = _pruned(again, prep, params, note)
+        out_r = _pruned(again, prep, params, note, labels)
         n_r, n_p = sum(map(len, out_r[0])), sum(map(len, photos_out))
         if sp.reaim_keep_smaller and n_r > n_p:  # after the pruning the search's are fewer
             reaim_kept = "planned"
@@ -171,25 +176,29 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
     return plan
 
 
-def _pruned(photos: list[list[Capture]], prep: Prepared, params: PlannerParams, note: Note
+def _pruned(photos: list[list[Capture]], prep: Prepared, params: PlannerParams, note: Note,
+            labels: IntArray | None = None
             ) -> tuple[list[list[Capture]], PruneReport | None, PruneReport | None,
                        dict[str, object] | None]:
     """The photos after the pruning passes ``params.search`` asks for (planner.mission.
     prune_captures: the floor pass, then the split pass; then the exchanges,
-    planner.mission.swap_captures), with their reports (None: not run)."""
+    planner.mission.swap_captures), with their reports (None: not run). labels: the samples'
+    surface groups for ``search.prune_group_floor`` (planner.mission.group_floor), held by
+    both pruning passes (not by the exchanges)."""
     sp = params.search
     if not sp.prune_captures:
         return photos, None, None, None
     from planner.mission.prune_captures import prune_captures
 
-    photos, pruned = prune_captures(photos, prep.camera, prep.visibility, params.recon, sp)
+    photos, pruned = prune_captures(photos, prep.camera, prep.visibility, params.recon, sp,
+                                    labels=labels)
     note(f"capture pruning: {pruned.n_before} -> {pruned.n_after} photos")
     if not sp.prune_split_pass:
         return photos, pruned, None, None
     # then down to the target on a half it did not choose on
     pool = photos
     photos, pruned_split = prune_captures(pool, prep.camera, prep.visibility, params.recon,
-                                          _split_params(sp), sp.prune_split_target)
+                                          _split_params(sp), sp.prune_split_target, labels)
     note(f"capture pruning, split pass: {pruned_split.n_before} -> {pruned_split.n_after} "
          "photos")
     if not sp.prune_swap_pass:

@@ -45,6 +45,13 @@ half starts at the plan's share): measured on the ``group_stop`` plans it remove
 their photos at held-out h' >= 12 above TSP's (docs/benchmarks.md, h-photo13); the planner's
 samples were searched on, both halves, so neither is as fresh as the yardstick's.
 
+Group floors (``SearchParams.prune_group_floor``, off by default; issue 15, h-wall15): given
+each sample's surface group (``labels``, planner.recon.surface_groups' labels, -1 for none),
+a removal is also refused when it would take a group's count of samples at h' >= good_h below
+min(its count before the pass, ceil(floor x its size)): the global guard keeps the plan's share,
+this keeps it spread over the buildings' faces (a refusal skips that photo, in every objective,
+the split pass included: the floor is a constraint on the photo, not the split pass's stop).
+
 Matching (the reconstruction needs overlapping images, not only good pairs per point): two
 photos are *match partners* when each shares at least ``prune_min_overlap`` of the samples it
 sees with the other; a removal is refused if it would leave a remaining photo with fewer than
@@ -72,6 +79,7 @@ from scipy import sparse
 
 from planner.arrays import BoolArray, FloatArray, IntArray
 from planner.io.planfile import Capture
+from planner.mission.group_floor import group_floor
 from planner.params import ReconParams, SearchParams
 from planner.recon.camera import Camera
 from planner.recon.heuristic import h_prime_of, w_terms
@@ -247,13 +255,14 @@ def _partners(obs: _Observations, n_views: int, min_overlap: float) -> sparse.cs
 
 def prune_captures(vehicles: list[list[Capture]], camera: Camera, visibility: Visibility,
                    recon: ReconParams, search: SearchParams,
-                   min_coverage: float | None = None) -> tuple[list[list[Capture]],
-                                                               PruneReport]:
+                   min_coverage: float | None = None, labels: IntArray | None = None
+                   ) -> tuple[list[list[Capture]], PruneReport]:
     """The photos of every vehicle (in time order) after the pass (see the module docstring),
     in the same order, and its report. visibility: the planner's samples (never held-out).
     min_coverage: the share of the planner's samples at h' >= good_h the pass keeps (None:
     ``recon.target_fraction``; an equal-coverage comparison passes another method's share on
-    the same samples, planner.mission.equal_coverage)."""
+    the same samples, planner.mission.equal_coverage). labels: (n_samples,) int, each sample's
+    surface group (-1: none) for ``search.prune_group_floor`` (None: no group floors)."""
     flat = [c for caps in vehicles for c in caps]
     owner = np.repeat(np.arange(len(vehicles)), [len(c) for c in vehicles])
     n = len(flat)
@@ -283,6 +292,7 @@ def prune_captures(vehicles: list[list[Capture]], camera: Camera, visibility: Vi
     n_cov = int(np.count_nonzero(covered & guard))
     target = recon.target_fraction if min_coverage is None else min_coverage
     min_cov = min(n_cov, math.ceil(target * int(np.count_nonzero(guard))))
+    grp = group_floor(labels, covered, search.prune_group_floor)
     # "coverage": the photos that uncover the fewest points first, then the least h' lost
     weight_lost = recon.h_max * (covered.size + 1.0) if by_coverage else 0.0  # > any h' sum
 
@@ -311,6 +321,9 @@ def prune_captures(vehicles: list[list[Capture]], camera: Camera, visibility: Vi
         hpa = h_prime_of(ha, recon)
         lost = int(np.count_nonzero((h_prime_of(hb, recon) >= recon.good_h)
                                     & (hpa < recon.good_h) & guard[p]))
+        if grp is not None and not grp.allows(p, h_prime_of(hb, recon), hpa, recon.good_h):
+            refused_h += 1
+            continue
         if np.any(hpa < floor[p]) or n_cov - lost < min_cov:
             refused_h += 1
             if split:  # the guard half reached its floor: the pass stops there
@@ -323,6 +336,8 @@ def prune_captures(vehicles: list[list[Capture]], camera: Camera, visibility: Vi
             refused_m += 1
             continue
         obs.remove(k)
+        if grp is not None:
+            grp.remove(p, h_prime_of(hb, recon), hpa, recon.good_h)
         kept[k] = False
         n_cov -= lost
         n_part[mates] -= 1

@@ -33,9 +33,12 @@ about a third of the CPU (castle 2026-12-24: 883 photos from 47,333 candidates e
 candidate of its vehicle closer than ``min_capture_interval_s`` in time (the camera's shortest
 interval; the gimbal is pointed ``gimbal_lead_s`` = 1 s before a capture, within that
 interval). It stops once the selection holds at least the planned photos' share of samples at
-h' >= good_h *and* their sum of min(h', keep_h) (or when no candidate gains anything); the
-caller then runs the pruning pass (planner.mission.prune_captures) on the result, as on the
-planned photos.
+h' >= good_h *and* their sum of min(h', keep_h) (or when no candidate gains anything); with
+``prune_group_floor`` (and the labels given) also every surface group's count at h' >= good_h at
+min(the planned photos', floor x its size) (planner.mission.group_floor; not with
+``reaim_stop_fraction``, whose stop is the guard half's alone). The caller then runs the pruning
+pass (planner.mission.prune_captures) on the result, as on the planned photos.
+``reaim_pitch_set_only``: the candidates' pitches are ``pitch_set_deg`` alone (no grid).
 
 Array contracts: trajectories with ``position(t)`` (3,) metres ENU, ``yaw(t)`` radians
 clockwise from north, ``start_s`` / ``duration_s``; captures as planner.io.planfile.Capture.
@@ -52,7 +55,7 @@ from typing import Any
 
 import numpy as np
 
-from planner.arrays import FloatArray
+from planner.arrays import FloatArray, IntArray
 from planner.io.planfile import Capture
 from planner.mission.lazy_greedy import lazy_greedy
 from planner.mission.reaim_gains import GroupGains, fov_masks, group_bases
@@ -124,11 +127,14 @@ def _fresh(samples: SampleSet, camera: Camera, visibility: Visibility,
 
 def reaim_captures(trajectories: list[Any], vehicles: list[list[Capture]], samples: SampleSet,
                    camera: Camera, visibility: Visibility, recon: ReconParams,
-                   search: SearchParams) -> tuple[list[list[Capture]], ReaimReport]:
+                   search: SearchParams, labels: IntArray | None = None
+                   ) -> tuple[list[list[Capture]], ReaimReport]:
     """The photos of every vehicle (time order) chosen again along its trajectory (see the
     module docstring) and the pass's report. trajectories[i] is vehicle i's flown trajectory
     (unchanged), vehicles[i] its planned photos; visibility: the planner's samples (never
-    held-out)."""
+    held-out). labels: (n_samples,) int, each sample's surface group (-1: none) for
+    ``search.prune_group_floor`` (None: no group floors)."""
+    from planner.mission.group_floor import group_floor
     from planner.mission.prune_captures import guard_half, keep_level_h
 
     if len(trajectories) != len(vehicles):
@@ -136,7 +142,9 @@ def reaim_captures(trajectories: list[Any], vehicles: list[list[Capture]], sampl
     cpu0_s = time.process_time()
     keep_h = keep_level_h(search, recon)
     flat = [c for caps in vehicles for c in caps]
-    pitches = pitch_grid_rad(camera.params, search.reaim_pitch_step_deg)
+    pitches = (np.radians(np.unique(np.asarray(camera.params.pitch_set_deg, dtype=np.float64)))
+               if search.reaim_pitch_set_only
+               else pitch_grid_rad(camera.params, search.reaim_pitch_step_deg))
     groups = [(vi, float(t), np.asarray(tr.position(float(t)), dtype=np.float64),
                float(tr.yaw(float(t))))
               for vi, (tr, caps) in enumerate(zip(trajectories, vehicles, strict=True))
@@ -147,6 +155,8 @@ def reaim_captures(trajectories: list[Any], vehicles: list[list[Capture]], sampl
     visibility.prefetch(positions)  # the planned photos' positions are among them
     ref = _fresh(samples, camera, visibility, recon, flat)
     cov0, q0 = ref.coverage_fraction(), capped_h_sum(ref, keep_h)
+    # the group floors: every group back at min(the planned photos' count, floor x size)
+    grp = group_floor(labels, ref.h_prime >= recon.good_h, search.prune_group_floor)
     del ref
     fwd, right, up = group_bases(np.array([g[3] for g in groups]), pitches)
     # each group's rows and pitch masks; the empty state: a candidate gains k7 per point it
@@ -185,7 +195,8 @@ def reaim_captures(trajectories: list[Any], vehicles: list[list[Capture]], sampl
         out[vi].append(c)
         if stop_at is not None:  # the guard half's share, the gains on the other half only
             return int(np.count_nonzero(guard & (state.h_prime >= recon.good_h))) >= n_stop
-        return state.coverage_fraction() >= cov0 and capped_h_sum(state, keep_h) >= q0
+        return (state.coverage_fraction() >= cov0 and capped_h_sum(state, keep_h) >= q0
+                and (grp is None or grp.reached(state.h_prime >= recon.good_h)))
 
     lazy_greedy(first, lambda k: float(gains(k // n_k)[k % n_k]), take, blocked, _EPS_GAIN)
     for caps in out:

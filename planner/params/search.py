@@ -254,6 +254,24 @@ class SearchParams(_Model):
     reaim_pitch_step_deg: float = Field(
         10.0, gt=0, le=90, description="re-aiming: gimbal pitch step of the candidates over "
         "the gimbal's range (CameraParams.gimbal_pitch_min_deg .. max), plus pitch_set_deg")
+    # per surface group floors of the photo passes (issue 15, h-wall15): off by default. The
+    # preset's re-aiming and pruning kept the plan's share of samples but let one wall go
+    # (town building 12's east wall at 83.6 % of the planner's samples at h' >= 12, 62 % of
+    # its true samples within 30 cm after reconstruction, docs/benchmarks.md h-town15). Measured
+    # at 0.9 with the preset and group_stop (docs/benchmarks.md "Town 12+17: the east wall",
+    # h-wall15): the wall back to 95 % of its planner samples but 66 % within 30 cm, another wall
+    # down, C @ 30 cm 94.6 % against 95.6 %; with reaim_pitch_set_only 76 % and 94.2 %: neither
+    # is in the preset
+    prune_group_floor: float | None = Field(
+        None, gt=0, le=1.0, description="re-aiming and pruning keep every surface group "
+        "(planner.recon.surface_groups, building x orientation, of at least "
+        "recon.group_min_samples samples) at min(its share at h' >= good_h before the pass, "
+        "this): the re-aiming goes on until every group is there, a pruning removal that "
+        "would take one below it is refused (None: no per-group floor)")
+    reaim_pitch_set_only: bool = Field(
+        False, description="re-aiming: the candidates' gimbal pitches are the camera's "
+        "pitch_set_deg only (the search's own pitches), not the grid of reaim_pitch_step_deg: "
+        "photos of a wall at like pitches, for like-pitch stereo pairs")
     prune_min_overlap: float = Field(
         0.3, gt=0, le=1.0, description="two photos are match partners when each shares this "
         "fraction of its visible samples with the other")

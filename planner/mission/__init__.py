@@ -17,6 +17,7 @@ if TYPE_CHECKING:
     from planner.mission.equal_coverage import photos_at_coverage
     from planner.mission.flyable import FlyCheck, PlanNotFlyable, check_flyable, planned_safety
     from planner.mission.gc_hold import FrozenBefore
+    from planner.mission.group_floor import GroupFloor, group_labels
     from planner.mission.group_pass import pass_exit, pass_exits
     from planner.mission.group_rule import (
         REQUIRED,
@@ -99,6 +100,7 @@ __all__ = [
     "Completion",
     "FlyCheck",
     "FrozenBefore",
+    "GroupFloor",
     "GroupGains",
     "GroupRule",
     "LoopOutcome",
@@ -138,6 +140,7 @@ __all__ = [
     "full_coverage",
     "ground_wh",
     "group_bases",
+    "group_labels",
     "guard_half",
     "hand_over",
     "hold",
@@ -198,6 +201,7 @@ _LAZY = {
     "Completion": "planner.mission.completion",
     "FlyCheck": "planner.mission.flyable",
     "FrozenBefore": "planner.mission.gc_hold",
+    "GroupFloor": "planner.mission.group_floor",
     "GroupGains": "planner.mission.reaim_gains",
     "GroupRule": "planner.mission.group_rule",
     "LoopOutcome": "planner.mission.plan_assembly",
@@ -237,6 +241,7 @@ _LAZY = {
     "full_coverage": "planner.mission.replan_base",
     "ground_wh": "planner.mission.sortie_legs",
     "group_bases": "planner.mission.reaim_gains",
+    "group_labels": "planner.mission.group_floor",
     "guard_half": "planner.mission.prune_captures",
     "hand_over": "planner.mission.balance",
     "hold": "planner.mission.legs",

@@ -166,11 +166,15 @@ class SearchParams(_Model):
         "every gain_stride-th surface point, each counted gain_stride times "
         "(planner.recon.strided_query; commits, photos' gains, the stop test and the pruning "
         "use every point); 1: every point, the exact query")
-    # 2 by default: the plan is the same (tested; byte-identical on castle, town and school)
-    # and the calling thread's CPU time, the critical path on an idle 2-core machine, fell to
-    # 0.66-0.86x for about the same total CPU (docs/benchmarks.md, h-plan9)
+    # 1 by default since 2026-12-25: the plan is the same either way (tested; byte-identical on
+    # castle, town and school). 2 was the default from h-plan9 (the calling thread's CPU, the
+    # critical path on an idle 2-core machine, 0.66-0.86x then); once the search's kernels were
+    # compiled, the worker's extra work (the contributions of neighbours whose moves turn out
+    # unsafe) and the two threads' GIL hand-overs cost more than it saves: idle, fresh
+    # processes, 1 against 2 threads, wall 0.77x castle, 0.87x town, 0.93x school, CPU
+    # 0.67-0.80x (docs/benchmarks.md, "Planning time VI: one search thread")
     gain_threads: int = Field(
-        2, ge=1, le=2, description="2: the neighbours' contributions of an expansion are "
+        1, ge=1, le=2, description="2: the neighbours' contributions of an expansion are "
         "computed in a worker thread while the search checks the moves to them, and shared "
         "with the calling thread once it is done (planner.search.gain_ahead; the same plan, "
         "tested); 1: all in the calling thread")

@@ -1,5 +1,6 @@
 """The neighbours' contributions computed in a thread while the search checks their moves
-(``SearchParams.gain_threads``; planner.search.hybrid_astar).
+(``SearchParams.gain_threads`` 2; off by default since 2026-12-25, when one thread measured faster:
+the field's comment; planner.search.hybrid_astar).
 
 An expansion of the hybrid-A* search finds up to ``neighbours_k`` candidates, checks the moves to
 them (``_safe_moves``: time fits, clearance and separation) and then asks the ReconState for the

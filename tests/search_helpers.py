@@ -5,7 +5,21 @@ from __future__ import annotations
 from functools import lru_cache
 from typing import Any
 
+import numpy as np
+
 from planner.params import PlannerParams
+
+#: the candidate lattice of the extra-neighbour tests (roof views, view attractors), metres
+LATTICE_SPACING_M = 4.0
+
+
+def lattice() -> np.ndarray:
+    """(n, 3) float, metres ENU: a candidate lattice LATTICE_SPACING_M apart, x and y in
+    [-20, 20], z in [8, 40]."""
+    ax = np.arange(-20.0, 20.1, LATTICE_SPACING_M)
+    zs = np.arange(8.0, 40.1, LATTICE_SPACING_M)
+    g = np.meshgrid(ax, ax, zs, indexing="ij")
+    return np.column_stack([a.ravel() for a in g])
 
 
 def small_params(**search: Any) -> PlannerParams:

@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 from scene_helpers import box_scene
+from search_helpers import LATTICE_SPACING_M, lattice
 
 import planner.mission.prep as mission_prep
 from planner.mission import plan_mission
@@ -21,14 +22,7 @@ from planner.params import PlannerParams
 from planner.search import RoofViews
 from planner.yardstick import check_plan
 
-SPACING = 4.0
-
-
-def _lattice() -> np.ndarray:
-    ax = np.arange(-20.0, 20.1, SPACING)
-    zs = np.arange(8.0, 40.1, SPACING)
-    g = np.meshgrid(ax, ax, zs, indexing="ij")
-    return np.column_stack([a.ravel() for a in g])
+SPACING = LATTICE_SPACING_M
 
 
 def _roof_and_wall() -> tuple[np.ndarray, np.ndarray]:
@@ -46,7 +40,7 @@ def _roof_and_wall() -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_roof_view_heights_and_the_extra_neighbours() -> None:
-    cands = _lattice()
+    cands = lattice()
     pts, nrm = _roof_and_wall()
     d_view, tan_half_v = 20.0, 0.5  # footprint half short side 10 m
     rv = RoofViews(cands, pts, nrm, d_view, tan_half_v, 30.0, SPACING, 3, 5.0)

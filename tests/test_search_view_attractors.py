@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 from scene_helpers import box_scene
+from search_helpers import LATTICE_SPACING_M, lattice
 
 import planner.mission.prep as mission_prep
 from planner.arrays import FloatArray
@@ -23,14 +24,7 @@ from planner.scene import Scene
 from planner.search import PathSearch, StartState, ViewAttractors
 from planner.yardstick import check_plan
 
-SPACING = 4.0
-
-
-def _lattice() -> np.ndarray:
-    ax = np.arange(-20.0, 20.1, SPACING)
-    zs = np.arange(8.0, 40.1, SPACING)
-    g = np.meshgrid(ax, ax, zs, indexing="ij")
-    return np.column_stack([a.ravel() for a in g])
+SPACING = LATTICE_SPACING_M
 
 
 class _Views:
@@ -48,7 +42,7 @@ class _Views:
 
 
 def test_the_extra_neighbours_are_the_nearest_open_selected_views() -> None:
-    cands = _lattice()
+    cands = lattice()
     sel = np.arange(0, len(cands), 7)
     va = ViewAttractors(cands, np.concatenate([sel, sel[:5]]), 3, 9.0, 0.5 * SPACING)
     assert len(va.cand) == len(sel)  # duplicates dropped, order kept

@@ -17,16 +17,20 @@ class _Cycle:
         self.me = self
 
 
-def test_frozen_inside_unfrozen_after_and_counted() -> None:
+def test_frozen_inside_unfrozen_after_and_counted(monkeypatch: pytest.MonkeyPatch) -> None:
+    # the calls are counted, not the frozen objects: a frozen object that dies leaves the
+    # permanent generation, so gc.get_freeze_count() can fall while frozen (seen in CI)
+    calls: list[str] = []
+    freeze, unfreeze = gc.freeze, gc.unfreeze
+    monkeypatch.setattr(gc, "freeze", lambda: (calls.append("freeze"), freeze())[1])
+    monkeypatch.setattr(gc, "unfreeze", lambda: (calls.append("unfreeze"), unfreeze())[1])
     assert gc.get_freeze_count() == 0
-    outer = FrozenBefore()
-    with outer:
-        n = gc.get_freeze_count()
-        assert n > 0
+    with FrozenBefore():
+        assert calls == ["freeze"] and gc.get_freeze_count() > 0
         with FrozenBefore():  # an overlapping holder: no second freeze, no early unfreeze
-            assert gc.get_freeze_count() == n
-        assert gc.get_freeze_count() == n
-    assert gc.get_freeze_count() == 0
+            assert calls == ["freeze"]
+        assert calls == ["freeze"] and gc.get_freeze_count() > 0
+    assert calls == ["freeze", "unfreeze"] and gc.get_freeze_count() == 0
 
 
 def test_unfrozen_after_an_error_and_the_frozen_garbage_collected_after() -> None:

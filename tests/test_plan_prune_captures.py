@@ -102,9 +102,16 @@ def test_a_larger_slack_removes_more_and_the_strict_pass_loses_nothing_below_the
     assert n_after[1] < n_after[0]
 
 
-def test_a_planned_mission_only_loses_photos_and_stays_complete() -> None:
+def _short_mission(**search: object) -> PlannerParams:
+    """The defaults with a 30-iteration swarm (the planned-mission tests) and these search
+    parameters."""
     p = PlannerParams()
-    p = p.model_copy(update={"allocation": p.allocation.model_copy(update={"iterations": 30})})
+    return p.model_copy(update={"allocation": p.allocation.model_copy(update={"iterations": 30}),
+                                "search": p.search.model_copy(update=search)})
+
+
+def test_a_planned_mission_only_loses_photos_and_stays_complete() -> None:
+    p = _short_mission()
     off = p.model_copy(update={"search": p.search.model_copy(update={"prune_captures": False})})
     pruned, full = (plan_mission(_scene(), q, 2, LAUNCH, 4) for q in (p, off))
     n_p = sum(len(v.captures) for v in pruned.vehicles)
@@ -234,9 +241,7 @@ def test_the_split_pass_prunes_where_the_guard_half_has_room() -> None:
 def test_the_split_pass_of_a_mission_prunes_down_to_its_own_target() -> None:
     """``prune_split_target``: the mission flown to its target_fraction, the split pass
     prunes to the lower share asked (on its guard half), not to target_fraction."""
-    p = PlannerParams()
-    p = p.model_copy(update={"allocation": p.allocation.model_copy(update={"iterations": 30}),
-                             "search": p.search.model_copy(update={"prune_split_pass": True})})
+    p = _short_mission(prune_split_pass=True)
     low = p.model_copy(update={"search": p.search.model_copy(
         update={"prune_split_target": 0.5})})
     at_target, at_low = (plan_mission(_scene(), q, 2, LAUNCH, 4) for q in (p, low))
@@ -257,9 +262,7 @@ def test_a_mission_flown_on_past_its_target_is_pruned_back_to_it() -> None:
     """``recon.overshoot_time_fraction``: the same planning as without it up to the target,
     then on until the longest vehicle's time is (1 + it) x what it was: more photos flown
     (the same ones first), a longer mission, and the split pass prunes back to the target."""
-    p = PlannerParams()
-    p = p.model_copy(update={"allocation": p.allocation.model_copy(update={"iterations": 30}),
-                             "search": p.search.model_copy(update={"prune_split_pass": True})})
+    p = _short_mission(prune_split_pass=True)
     over = p.model_copy(update={"recon": p.recon.model_copy(
         update={"overshoot_time_fraction": 0.3})})
     at, on = (plan_mission(_scene(), q, 2, LAUNCH, 4) for q in (p, over))

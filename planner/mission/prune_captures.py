@@ -331,10 +331,9 @@ def prune_captures(vehicles: list[list[Capture]], camera: Camera, visibility: Vi
             heapq.heappush(heap, (s_now, k))  # lazy greedy: no longer the least, re-queue
             continue
         p, hb, ha = obs.h_prime_loss(k)
-        hpa = h_prime_of(ha, recon)
-        lost = int(np.count_nonzero((h_prime_of(hb, recon) >= recon.good_h)
-                                    & (hpa < recon.good_h) & guard[p]))
-        if grp is not None and not grp.allows(p, h_prime_of(hb, recon), hpa, recon.good_h):
+        hpb, hpa = h_prime_of(hb, recon), h_prime_of(ha, recon)
+        lost = int(np.count_nonzero((hpb >= recon.good_h) & (hpa < recon.good_h) & guard[p]))
+        if grp is not None and not grp.allows(p, hpb, hpa, recon.good_h):
             refused_h += 1
             continue
         if np.any(hpa < floor[p]) or n_cov - lost < min_cov:
@@ -350,7 +349,7 @@ def prune_captures(vehicles: list[list[Capture]], camera: Camera, visibility: Vi
             continue
         obs.remove(k)
         if grp is not None:
-            grp.remove(p, h_prime_of(hb, recon), hpa, recon.good_h)
+            grp.remove(p, hpb, hpa, recon.good_h)
         kept[k] = False
         n_cov -= lost
         n_part[mates] -= 1

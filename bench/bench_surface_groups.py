@@ -1,12 +1,16 @@
 """Held-out coverage per surface group of plan files (planner.recon.surface_groups).
 
-    .venv/bin/python bench/bench_surface_groups.py PLAN.json [PLAN.json ...] [--building 1]
+    .venv/bin/python bench/bench_surface_groups.py PLAN.json [PLAN.json ...] [--building 1] \
+        [--count-max-incidence-deg 60]
 
 The yardstick's held-out samples (planner.yardstick.holdout: another seed, 1 per m^2) split by
 the planner's groups (building x orientation), each plan's captures committed to a fresh
 ReconState over them; prints h' >= 8 / 12 / 16 per group of the chosen building (all with
 ``--building -1``) and the worst group at h' >= 12. Any method's plan file works (baselines
-too): the figures depend on the plan's captures and its scene only.
+too): the figures depend on the plan's captures and its scene only. ``--count-max-incidence-deg``
+counts a photo towards a sample only within that incidence (the planner's
+``recon.count_max_incidence_deg``, planner.recon.visibility.counted_cos_min): the share of each
+group covered by the views the dense stage measures well (docs/benchmarks.md h-angle15).
 """
 
 from __future__ import annotations
@@ -20,7 +24,9 @@ import numpy as np
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("plans", nargs="+")
-    ap.add_argument("--building", type=int, default=1, help="-1: every building")
+    ap.add_argument("--building", type=int, nargs="+", default=[1], help="-1: every building")
+    ap.add_argument("--count-max-incidence-deg", type=float, default=None,
+                    help="count a view only within this incidence (default: the camera's)")
     args = ap.parse_args(argv)
     from planner.io import read_plan
     from planner.params import ReconParams
@@ -35,16 +41,20 @@ def main(argv: list[str] | None = None) -> int:
         scene = scene_of_plan(plan, params)
         samples = holdout_samples(scene, hp)
         camera = Camera(params.camera)
-        recon = ReconState(samples, camera, Visibility(scene.mesh, samples, camera),
-                           ReconParams())
+        vis = Visibility(scene.mesh, samples, camera,
+                         max_incidence_deg=args.count_max_incidence_deg)
+        recon = ReconState(samples, camera, vis, ReconParams())
         caps = [c for v in plan.vehicles for c in v.captures]
         for c in caps:
             recon.commit(np.asarray(c.pos_enu, dtype=np.float64), c.yaw_rad, c.gimbal_pitch_rad)
         groups = surface_groups(scene, samples, params.recon)
         cov = {t: groups.coverage(recon.h_prime, t) for t in hp.thresholds}
-        print(f"{path}: {len(caps)} photos, max mission time {plan.max_time_s:.0f} s")
+        lim = args.count_max_incidence_deg
+        print(f"{path}: {len(caps)} photos, max mission time {plan.max_time_s:.0f} s, views "
+              f"counted within {lim if lim is not None else params.camera.max_incidence_deg:g} "
+              "deg incidence")
         for g in range(groups.n_groups):
-            if args.building in (-1, int(groups.building[g])):
+            if -1 in args.building or int(groups.building[g]) in args.building:
                 figs = " / ".join(f"{100 * cov[t][g]:.1f}" for t in hp.thresholds)
                 print(f"  {groups.name[g]:24s} {groups.size[g]:5d} held-out samples, "
                       f"h' >= {' / '.join(f'{t:g}' for t in hp.thresholds)}: {figs} %")

@@ -56,7 +56,8 @@ def build_recon(scene: Scene, params: PlannerParams) -> tuple[Any, Any, Any, Any
     if np.asarray(samples.points).shape[0] == 0:
         raise SceneError(f"scene {scene.name!r} has no surface to capture")
     camera = Camera(params.camera)
-    vis = Visibility(scene.mesh, samples, camera, workers=params.search.workers)
+    vis = Visibility(scene.mesh, samples, camera, workers=params.search.workers,
+                     max_incidence_deg=params.recon.count_max_incidence_deg)
     recon = ReconState(samples, camera, vis, params.recon)
     return samples, camera, vis, recon
 

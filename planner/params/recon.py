@@ -44,6 +44,16 @@ class ReconParams(_Model):
         "the longest vehicle's mission time is (1 + this) x what it was then (None: it stops "
         "at the target; planner.mission.outer_loop)")
     max_obs_per_point: int = Field(64, ge=2, description="views kept per surface point")
+    # issue 15 (docs/benchmarks.md h-angle15): the dense stage measures a wall less completely
+    # from views more grazing than about 60 deg (town 12+17: C @ 30 cm 91-96 % of the wall
+    # samples whose second-best view is within 60 deg, 77-87 % for 60-70 deg)
+    count_max_incidence_deg: float | None = Field(
+        None, gt=0, le=90, description="a view counts towards a sample's h (eq. 5), so its "
+        "coverage, the capture gain, the group rule, floors and pruning guards and the "
+        "search's c, only when it sees the sample within this incidence (the planner's "
+        "visibility, planner.recon.visibility.counted_cos_min); None: the camera's "
+        "max_incidence_deg (85), the paper's rule. Photos, yardstick and reconstruction keep "
+        "the camera's")
     # surface groups (planner.recon.surface_groups, planner.mission.group_rule; not in the
     # paper): the stop test also asks every group of one building's surface facing one way to
     # be covered, so a small surface (demo's tower roof: 27 of 3189 samples) is not left unseen

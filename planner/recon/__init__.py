@@ -63,7 +63,7 @@ if TYPE_CHECKING:
     )
     from planner.recon.tasks3d import TaskLayers, is_tall, layered_tasks, stop_coverage, tall_layers
     from planner.recon.view_record import ViewTerms
-    from planner.recon.visibility import SampleSet, Visibility, VisibleSet
+    from planner.recon.visibility import SampleSet, Visibility, VisibleSet, counted_cos_min
     from planner.recon.visibility_reference import reference_visible, segment_hits_triangles
     from planner.recon.visible_pairs import VisiblePairs
 
@@ -93,6 +93,7 @@ __all__ = [
     "bool_fov",
     "camera_basis",
     "candidate_viewpoints",
+    "counted_cos_min",
     "face_buildings",
     "fft_convolve_same",
     "fov_all32",
@@ -163,6 +164,7 @@ _LAZY = {
     "bool_fov": "planner.recon.camera",
     "camera_basis": "planner.recon.camera",
     "candidate_viewpoints": "planner.recon.candidates",
+    "counted_cos_min": "planner.recon.visibility",
     "face_buildings": "planner.recon.surface_groups",
     "fft_convolve_same": "planner.recon.fft_same",
     "fov_all32": "planner.recon.compiled_fov",

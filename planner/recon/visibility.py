@@ -5,7 +5,12 @@ direction (yaw, pitch) when all of these hold:
 
 1. ``|v - s| <= d_max`` (``Camera.d_max_m``);
 2. the incidence angle between ``n`` and ``v - s`` is under ``max_incidence_deg`` (85 deg):
-   ``n . (v - s) / |v - s| > cos(85 deg)``; this also rejects back faces;
+   ``n . (v - s) / |v - s| > cos(85 deg)``; this also rejects back faces. The planner's own
+   visibility can use a tighter limit, ``ReconParams.count_max_incidence_deg`` (off by default;
+   issue 15: the dense stage measures a wall poorly from views more grazing than about 60 deg,
+   so with it a view counts towards a sample's h, and so its coverage, the capture gain, the
+   group rule, floors and pruning guards and the search's c, only within that angle; the photos'
+   images, the yardstick and the reconstruction keep the camera's 85 deg);
 3. the segment from the camera to ``s`` is not blocked by the mesh;
 4. ``s`` projects inside the image rectangle (``Camera.in_fov``).
 
@@ -32,6 +37,7 @@ segment/triangle test against every triangle); the tests compare the two.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -48,6 +54,17 @@ from planner.recon.visibility_reference import reference_visible
 from planner.recon.visible_pairs import VisiblePairs
 
 log = logging.getLogger(__name__)
+
+
+def counted_cos_min(camera: Camera, max_incidence_deg: float | None) -> float:
+    """cos of the incidence limit of test 2: the camera's ``max_incidence_deg``, or
+    ``max_incidence_deg`` when given and tighter (``ReconParams.count_max_incidence_deg``: the
+    views that count towards a sample's reconstructability, planner.recon.visibility)."""
+    if max_incidence_deg is None:
+        return camera.cos_max_incidence
+    if not 0.0 < max_incidence_deg <= 90.0:
+        raise ValueError(f"max_incidence_deg must be in (0, 90], got {max_incidence_deg!r}")
+    return max(camera.cos_max_incidence, math.cos(math.radians(max_incidence_deg)))
 
 
 class SampleSet(Protocol):
@@ -83,7 +100,8 @@ class Visibility:
     """delta(s, v) for one mesh and one sample set. See the module docstring.
 
     mesh: the scene mesh (metres, plan ENU, local coordinates); samples: points (n, 3) and unit
-    outward normals (n, 3); camera: the camera model.
+    outward normals (n, 3); camera: the camera model; max_incidence_deg: a tighter incidence
+    limit than the camera's for test 2 (``counted_cos_min``; None: the camera's).
     """
 
     def __init__(
@@ -97,6 +115,7 @@ class Visibility:
         grid_subdivision: int = 3,
         store_max_indices: int = 40_000_000,
         workers: int = 1,
+        max_incidence_deg: float | None = None,
     ) -> None:
         self.mesh = mesh
         self.camera = camera
@@ -108,7 +127,7 @@ class Visibility:
         self.normal_offset_m = float(normal_offset_m)
         self.targets = self.points + self.normal_offset_m * self.normals
         self.d_max_m = camera.d_max_m
-        self.cos_min = camera.cos_max_incidence
+        self.cos_min = counted_cos_min(camera, max_incidence_deg)
         occ = Occlusion(mesh)
         self.backend = occ.backend
         self.cache_size = int(cache_size)
@@ -281,4 +300,4 @@ class Visibility:
         """
         tris = np.asarray(self.mesh.triangles, dtype=np.float64)
         return reference_visible(self.points, self.normals, self.targets, tris, self.camera,
-                                 _position(pos), yaw_rad, pitch_rad)
+                                 _position(pos), yaw_rad, pitch_rad, cos_min=self.cos_min)

@@ -25,12 +25,15 @@ def reference_visible(
     pos_enu: FloatArray,
     yaw_rad: float | None = None,
     pitch_rad: float | None = None,
+    cos_min: float | None = None,
 ) -> IntArray:
     """The sample indices (ascending, int64) of points (n, 3) with unit normals (n, 3) seen
     from pos_enu (3,): within ``camera.d_max_m``, incidence under the camera's maximum, the
     segment to the sample's ray end point targets (n, 3) crossing none of triangles (t, 3, 3),
-    and, with yaw and pitch given, inside the image. All metres, plan ENU."""
-    cos_min = camera.cos_max_incidence
+    and, with yaw and pitch given, inside the image. All metres, plan ENU. cos_min: cos of a
+    tighter incidence limit (None: the camera's)."""
+    if cos_min is None:
+        cos_min = camera.cos_max_incidence
     out = []
     for i in range(points.shape[0]):
         s = points[i]

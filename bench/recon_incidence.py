@@ -31,12 +31,12 @@ from recon_surfaces import face_class  # bench/ is on sys.path: the script direc
 
 from daemon.reconstruct import (
     ReconstructParams,
+    Renderer,
     building_ids,
     intrinsics_for,
     load_source,
     views_seeing,
 )
-from daemon.reconstruct.render import Renderer
 from daemon.reconstruct.score import _ground_to_building
 from planner.params import SamplingParams
 from planner.scene import sample_surface

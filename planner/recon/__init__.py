@@ -25,6 +25,7 @@ if TYPE_CHECKING:
     from planner.recon.compiled_commit import reference_store_commit, state_ready, store_commit
     from planner.recon.compiled_fov import fov_all32, fov_one
     from planner.recon.compiled_pairs import pair_inputs, pair_products
+    from planner.recon.compiled_range import range_pairs, reference_range_pairs
     from planner.recon.fft_same import fft_convolve_same
     from planner.recon.gain_memo import GainMemo
     from planner.recon.greedy_views import GREEDY_MAX_VIEWS, GREEDY_SAMPLE, additive_gains
@@ -112,12 +113,14 @@ __all__ = [
     "pair_inputs",
     "pair_products",
     "point_contributions",
+    "range_pairs",
     "reachable_share",
     "reference_far_share",
     "reference_h",
     "reference_loss_map",
     "reference_pair_weights",
     "reference_query",
+    "reference_range_pairs",
     "reference_select_tasks",
     "reference_store_commit",
     "reference_strided_gain",
@@ -182,12 +185,14 @@ _LAZY = {
     "pair_inputs": "planner.recon.compiled_pairs",
     "pair_products": "planner.recon.compiled_pairs",
     "point_contributions": "planner.recon.heuristic",
+    "range_pairs": "planner.recon.compiled_range",
     "reachable_share": "planner.recon.surface_groups",
     "reference_far_share": "planner.recon.image_range",
     "reference_h": "planner.recon.heuristic",
     "reference_loss_map": "planner.recon.rlm",
     "reference_pair_weights": "planner.recon.pair_weights",
     "reference_query": "planner.recon.query_reference",
+    "reference_range_pairs": "planner.recon.compiled_range",
     "reference_select_tasks": "planner.recon.rlm",
     "reference_store_commit": "planner.recon.compiled_commit",
     "reference_strided_gain": "planner.recon.strided_query",

@@ -4,8 +4,9 @@ maximum, segment not blocked by the mesh), for many positions at once.
 
 ``Visibility`` owns one ``VisiblePairs`` and keeps what it finds (its caches, its table of
 precomputed positions); this module only computes. The range query reads a ``SampleGrid`` of the
-samples; the occlusion test is ``Occlusion.blocked`` (embree), batched about ``ray_batch`` rays at
-a time so memory stays bounded for any number of positions.
+samples and tests the pairs compiled (planner.recon.compiled_range: the same pairs in the same
+order as its numpy twin); the occlusion test is ``Occlusion.blocked`` (embree), batched about
+``ray_batch`` rays at a time so memory stays bounded for any number of positions.
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ from planner.recon.sample_grid import SampleGrid
 # below this many positions per thread a batch is computed in the calling thread (the thread
 # hand-off costs more than it saves)
 _MIN_POSITIONS_PER_THREAD = 16
-# a group's (positions, near samples, 3) temporaries are cut to about this many elements
+# a group's positions are tested against its near samples in chunks of about this many pairs
+# (the compiled range test's output buffers: planner.recon.compiled_range)
 _GROUP_TEMP_ELEMENTS = 1_000_000
 
 
@@ -52,8 +54,10 @@ class VisiblePairs:
             raise ValueError("grid_subdivision must be >= 1")
         if workers < 1:
             raise ValueError("workers must be >= 1")
-        self.points = points
-        self.normals = normals
+        # C-contiguous, aligned, writeable float64 once (the compiled range test's argument
+        # type: planner.search.jit.kernel_array, without importing numba here)
+        self.points = np.require(points, np.float64, ("C", "A", "W"))
+        self.normals = np.require(normals, np.float64, ("C", "A", "W"))
         self.targets = targets
         self.n_samples = int(points.shape[0])
         self.d_max_m = float(d_max_m)
@@ -90,6 +94,8 @@ class VisiblePairs:
 
     def _serial(self, positions: FloatArray) -> tuple[Int32Array, Int32Array]:
         """``find`` in this thread."""
+        from planner.recon.compiled_range import range_pairs  # numba: imported on first use
+
         empty = np.zeros(0, dtype=np.int32)
         if len(positions) == 0:
             return empty, empty
@@ -126,18 +132,13 @@ class VisiblePairs:
             near = self._grid.near_samples(ijk[g[0]])
             if near.size == 0:
                 continue
-            pts = np.take(self.points, near, axis=0)
-            nrm = np.take(self.normals, near, axis=0)
-            step = max(1, _GROUP_TEMP_ELEMENTS // near.size)  # (step, |near|, 3) temporaries
+            step = max(1, _GROUP_TEMP_ELEMENTS // near.size)  # (step * |near|) pair buffers
             for c0 in range(0, len(g), step):
                 gc = g[c0 : c0 + step]
-                vec = positions[gc][:, None, :] - pts[None, :, :]  # s -> v
-                d2 = np.einsum("cnj,cnj->cn", vec, vec)
-                dots = np.einsum("cnj,nj->cn", vec, nrm)
-                ok = (d2 <= d2max) & (dots > self.cos_min * np.sqrt(d2))
-                ci, si = np.nonzero(ok)
-                buf_c.append(gc[ci])
-                buf_s.append(near[si])
+                ci, si = range_pairs(positions, gc, self.points, self.normals, near, d2max,
+                                     self.cos_min)
+                buf_c.append(ci)
+                buf_s.append(si)
                 n_buf += ci.size
                 if n_buf >= self.ray_batch:
                     flush()

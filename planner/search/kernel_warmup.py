@@ -25,6 +25,7 @@ def warm_kernels(limits: VehicleLimits) -> None:
     from planner.recon.compiled_commit import store_commit
     from planner.recon.compiled_fov import fov_all32, fov_one
     from planner.recon.compiled_pairs import pair_inputs, pair_products
+    from planner.recon.compiled_range import range_pairs
     from planner.scene.compiled_clearance import trilinear_clearance
     from planner.scene.compiled_field import mark_nodes, signed_field
     from planner.search.compiled_fit import fit_segments_jit
@@ -41,13 +42,15 @@ def warm_kernels(limits: VehicleLimits) -> None:
     marked = np.zeros((2, 2, 2), dtype=bool)
     mark_nodes(marked, p, p[0], 1.0)
     signed_field(marked, marked, 1.0)
+    # then the visibility's range test: the preparation's first batch of view sets needs it
+    z1 = np.zeros(1, dtype=np.int64)
+    range_pairs(p, z1, p, p, z1, 1.0, 0.0)
     f1 = np.ones(1, dtype=np.float32)
     _, _, cos_a, w3, cmin = pair_inputs(np.ones((1, 1, 3), dtype=np.float32), f1.reshape(1, 1),
                                         f1.reshape(1, 1), np.zeros(1, dtype=np.int64),
                                         np.ones((1, 3), dtype=np.float32), f1, f1,
                                         np.ones(1, dtype=np.int32), 1, 1.0)
     pair_products(cos_a, w3, w3, cmin)
-    z1 = np.zeros(1, dtype=np.int64)
     store_commit(np.zeros((1, 1)), np.zeros(1), np.zeros((1, 1, 3), dtype=np.float32),
                  np.zeros((1, 1), dtype=np.float32), np.zeros((1, 1), dtype=np.float32),
                  np.zeros((1, 1), dtype=np.int32), np.zeros(1, dtype=np.int32),

@@ -72,7 +72,8 @@ def test_find_is_the_same_with_the_numpy_form(batch: int, monkeypatch: pytest.Mo
     vis = Visibility(mesh, smp, Camera(CameraParams()))
     rng = np.random.default_rng(batch)
     lo, hi = mesh.bounds
-    positions = rng.uniform(np.asarray(lo) + [0, 0, 3], np.asarray(hi) + [0, 0, 15], (batch, 3))
+    up = np.array([0.0, 0.0, 1.0])
+    positions = rng.uniform(np.asarray(lo) + 3 * up, np.asarray(hi) + 15 * up, (batch, 3))
     got = vis._pairs.find(positions)
     monkeypatch.setattr(compiled_range, "range_pairs", reference_range_pairs)
     ref = vis._pairs.find(positions)

@@ -10,9 +10,9 @@ order: ``v = pos - s`` per axis (float64), ``d2 = (v0 v0 + v2 v2) + v1 v1`` and
 ``dot = (v0 n0 + v2 n2) + v1 n1`` (the order numpy's einsum sums a length-3 axis in, measured
 on numpy 2.4 x86-64: its unrolled loop adds the first and third products first; left to right
 differs in the last bit for about a fifth of the pairs, and so decided a pair at the range
-boundary otherwise), the test ``d2 <= d2max and dot > cos_min sqrt(d2)``. No fast-math (planner.search.jit). Tested pair for
-pair on random positions, samples on the range and incidence boundaries, and empty inputs
-(tests/test_compiled_range.py).
+boundary otherwise), the test ``d2 <= d2max and dot > cos_min sqrt(d2)``. No fast-math
+(planner.search.jit). Tested pair for pair on random positions, samples on the range and
+incidence boundaries, and empty inputs (tests/test_compiled_range.py).
 """
 
 from __future__ import annotations

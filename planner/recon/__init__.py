@@ -24,6 +24,12 @@ if TYPE_CHECKING:
     from planner.recon.capture_gain import gain_rule_on, worth_capturing
     from planner.recon.compiled_commit import reference_store_commit, state_ready, store_commit
     from planner.recon.compiled_fov import fov_all32, fov_one
+    from planner.recon.compiled_geometry import (
+        reference_set_geometry,
+        reference_unit_to_view,
+        set_geometry,
+        unit_to_view,
+    )
     from planner.recon.compiled_pairs import pair_inputs, pair_products
     from planner.recon.compiled_range import range_pairs, reference_range_pairs
     from planner.recon.fft_same import fft_convolve_same
@@ -122,18 +128,22 @@ __all__ = [
     "reference_query",
     "reference_range_pairs",
     "reference_select_tasks",
+    "reference_set_geometry",
     "reference_store_commit",
     "reference_strided_gain",
+    "reference_unit_to_view",
     "reference_visible",
     "scalar_camera_basis",
     "search_radii",
     "segment_hits_triangles",
     "select_tasks",
+    "set_geometry",
     "state_ready",
     "stop_coverage",
     "store_commit",
     "strided_gain_query",
     "tall_layers",
+    "unit_to_view",
     "view_geometry",
     "w_pair",
     "w_terms",
@@ -194,18 +204,22 @@ _LAZY = {
     "reference_query": "planner.recon.query_reference",
     "reference_range_pairs": "planner.recon.compiled_range",
     "reference_select_tasks": "planner.recon.rlm",
+    "reference_set_geometry": "planner.recon.compiled_geometry",
     "reference_store_commit": "planner.recon.compiled_commit",
     "reference_strided_gain": "planner.recon.strided_query",
+    "reference_unit_to_view": "planner.recon.compiled_geometry",
     "reference_visible": "planner.recon.visibility_reference",
     "scalar_camera_basis": "planner.recon.camera",
     "search_radii": "planner.recon.candidates",
     "segment_hits_triangles": "planner.recon.visibility_reference",
     "select_tasks": "planner.recon.rlm",
+    "set_geometry": "planner.recon.compiled_geometry",
     "state_ready": "planner.recon.compiled_commit",
     "stop_coverage": "planner.recon.tasks3d",
     "store_commit": "planner.recon.compiled_commit",
     "strided_gain_query": "planner.recon.strided_query",
     "tall_layers": "planner.recon.tasks3d",
+    "unit_to_view": "planner.recon.compiled_geometry",
     "view_geometry": "planner.recon.pair_weights",
     "w_pair": "planner.recon.heuristic",
     "w_terms": "planner.recon.heuristic",

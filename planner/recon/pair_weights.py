@@ -27,8 +27,9 @@ def view_geometry(
         idx, off, d, c = vs.indices, vs.offsets, vs.dist_m, vs.cos_incidence
     else:
         idx, off, d, c = vs.indices[sel], vs.offsets[sel], vs.dist_m[sel], vs.cos_incidence[sel]
-    u = (-off / np.maximum(d, np.float32(1e-9))[:, None]).astype(np.float32)
-    return idx, u, d, c
+    from planner.recon.compiled_geometry import unit_to_view  # numba: on first use
+
+    return idx, unit_to_view(off, d), d, c  # -off / max(d, 1e-9), float32
 
 
 def pair_weights(

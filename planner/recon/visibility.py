@@ -35,7 +35,7 @@ import logging
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Literal, Protocol
 
 import numpy as np
 import trimesh
@@ -48,6 +48,8 @@ from planner.recon.visibility_reference import reference_visible
 from planner.recon.visible_pairs import VisiblePairs
 
 log = logging.getLogger(__name__)
+
+_KERNEL_READY: tuple[Literal["C"], Literal["A"], Literal["W"]] = ("C", "A", "W")
 
 
 class SampleSet(Protocol):
@@ -100,8 +102,11 @@ class Visibility:
     ) -> None:
         self.mesh = mesh
         self.camera = camera
-        self.points = _points(samples.points, "samples.points")
-        self.normals = _points(samples.normals, "samples.normals")
+        # C-contiguous, aligned, writeable float64 (the compiled kernels' argument type, so
+        # they never copy them: planner.search.jit.kernel_array)
+        self.points = np.require(_points(samples.points, "samples.points"), None, _KERNEL_READY)
+        self.normals = np.require(_points(samples.normals, "samples.normals"), None,
+                                  _KERNEL_READY)
         if self.normals.shape != self.points.shape:
             raise ValueError("samples.normals must have the shape of samples.points")
         self.n_samples = int(self.points.shape[0])
@@ -247,18 +252,12 @@ class Visibility:
 
     def _store(self, p: FloatArray, key: tuple[int, int, int], idx: IntArray) -> VisibleSet:
         """Build the ``VisibleSet`` of position p (3,) from its sample indices and cache it."""
-        off = np.take(self.points, idx, axis=0) - p  # np.take: faster than fancy indexing
-        nrm = np.take(self.normals, idx, axis=0)
-        dist = np.sqrt(off[:, 0] ** 2 + off[:, 1] ** 2 + off[:, 2] ** 2)
-        cos_inc = -(off[:, 0] * nrm[:, 0] + off[:, 1] * nrm[:, 1] + off[:, 2] * nrm[:, 2])
-        cos_inc /= np.maximum(dist, 1e-12)
-        vs = VisibleSet(
-            pos_enu=p.copy(),
-            indices=idx,
-            offsets=off.astype(np.float32),
-            dist_m=dist.astype(np.float32),
-            cos_incidence=cos_inc.astype(np.float32),
-        )
+        # compiled: the same bits as its numpy twin (planner.recon.compiled_geometry)
+        from planner.recon.compiled_geometry import set_geometry  # numba: on first use
+
+        off, dist, cos_inc = set_geometry(self.points, self.normals, idx, p)
+        vs = VisibleSet(pos_enu=p.copy(), indices=idx, offsets=off, dist_m=dist,
+                        cos_incidence=cos_inc)
         self._lru[key] = vs
         if len(self._lru) > self.cache_size:
             self._lru.popitem(last=False)

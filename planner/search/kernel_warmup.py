@@ -24,6 +24,7 @@ def warm_kernels(limits: VehicleLimits) -> None:
     """Call each compiled kernel once on tiny inputs (loads or compiles it)."""
     from planner.recon.compiled_commit import store_commit
     from planner.recon.compiled_fov import fov_all32, fov_one
+    from planner.recon.compiled_geometry import set_geometry, unit_to_view
     from planner.recon.compiled_pairs import pair_inputs, pair_products
     from planner.recon.compiled_range import range_pairs
     from planner.scene.compiled_clearance import trilinear_clearance
@@ -45,6 +46,8 @@ def warm_kernels(limits: VehicleLimits) -> None:
     # then the visibility's range test: the preparation's first batch of view sets needs it
     z1 = np.zeros(1, dtype=np.int64)
     range_pairs(p, z1, p, p, z1, 1.0, 0.0)
+    off32, d32, _ = set_geometry(p, p, z1, p[0])
+    unit_to_view(off32, d32)
     f1 = np.ones(1, dtype=np.float32)
     _, _, cos_a, w3, cmin = pair_inputs(np.ones((1, 1, 3), dtype=np.float32), f1.reshape(1, 1),
                                         f1.reshape(1, 1), np.zeros(1, dtype=np.int64),

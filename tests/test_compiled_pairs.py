@@ -15,7 +15,7 @@ from recon_helpers import grown_state
 
 import planner.recon.reconstructability as reconstructability
 from planner.params import ReconParams
-from planner.recon import reference_pair_weights
+from planner.recon import pair_delta_h, reference_pair_delta_h, reference_pair_weights, slot_sums
 from planner.recon.pair_weights import pair_weights
 
 
@@ -76,4 +76,49 @@ def test_a_state_grown_with_either_form_is_the_same(monkeypatch: pytest.MonkeyPa
     for form in (pair_weights, reference_pair_weights):
         monkeypatch.setattr(reconstructability, "pair_weights", form)
         out.append(grown_state(5))
+    assert out[0] == out[1]
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 40), st.integers(1, 70), st.integers(0, 40),
+       st.sampled_from([np.int32, np.int64]), st.sampled_from([20.0, 43.8, 1e6]))
+def test_pair_delta_h_is_the_reduceat_of_the_numpy_weights_byte_for_byte(
+        seed: int, n_points: int, max_obs: int, n_view: int, idx_dtype: type,
+        d_max_m: float) -> None:
+    """max_obs up to 70: runs of every length numpy's pairwise sum treats apart (under 8,
+    multiples of 8 and not, the planner's 64 slots)."""
+    args = _case(seed, n_points, max_obs, n_view, idx_dtype)
+    params = ReconParams()
+    got = pair_delta_h(*args, params, d_max_m)
+    ref = reference_pair_delta_h(*args, params, d_max_m)
+    assert got.dtype == ref.dtype == np.float64 and got.shape == ref.shape
+    assert got.tobytes() == ref.tobytes()
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(0, 30), st.sampled_from([3, 10, 70, 300]))
+def test_slot_sums_are_np_add_reduceat_byte_for_byte(seed: int, n: int, longest: int) -> None:
+    """Runs of 0 to 299 values (above 128 numpy's pairwise sum splits), signed zeros among
+    them (numpy's sum of -0.0 values is -0.0), magnitudes far apart."""
+    rng = np.random.default_rng(seed)
+    ms = rng.integers(0, longest, n).astype(np.int32)
+    w = (rng.normal(size=int(ms.sum())) * rng.choice([1e-3, 1.0, 1e6])).astype(np.float32)
+    w[rng.random(w.size) < 0.1] = -0.0
+    ref = np.zeros(n)
+    nz = ms > 0
+    if w.size:
+        ref[nz] = np.add.reduceat(w.astype(np.float64), (np.cumsum(ms) - ms)[nz])
+    assert slot_sums(w, ms).tobytes() == ref.tobytes()
+
+
+@pytest.mark.parametrize("cap_h", [None, 6.0])
+def test_a_state_queried_with_either_sum_is_the_same(cap_h: float | None,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """ReconState.query (eq. 15's c, and the marginal gain under a cap) through
+    pair_delta_h and through its numpy twin: the same queries, the same grown state."""
+    out = []
+    for form in (pair_delta_h, reference_pair_delta_h):
+        monkeypatch.setattr(reconstructability, "pair_delta_h", form)
+        out.append(grown_state(5) if cap_h is None else grown_state(5, cap_h))
+    assert len(out[0][1]) == 40
     assert out[0] == out[1]

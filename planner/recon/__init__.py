@@ -30,7 +30,7 @@ if TYPE_CHECKING:
         set_geometry,
         unit_to_view,
     )
-    from planner.recon.compiled_pairs import pair_inputs, pair_products
+    from planner.recon.compiled_pairs import pair_inputs, pair_products, slot_inputs, slot_sums
     from planner.recon.compiled_range import range_pairs, reference_range_pairs
     from planner.recon.fft_same import fft_convolve_same
     from planner.recon.gain_memo import GainMemo
@@ -44,7 +44,12 @@ if TYPE_CHECKING:
     )
     from planner.recon.image_range import ImageRange, image_rays, reference_far_share
     from planner.recon.occlusion import Occlusion
-    from planner.recon.pair_weights import reference_pair_weights, view_geometry
+    from planner.recon.pair_weights import (
+        pair_delta_h,
+        reference_pair_delta_h,
+        reference_pair_weights,
+        view_geometry,
+    )
     from planner.recon.query_reference import reference_query
     from planner.recon.reconstructability import ReconState
     from planner.recon.rlm import (
@@ -116,6 +121,7 @@ __all__ = [
     "n_tasks_for",
     "orientation_names",
     "orientation_of",
+    "pair_delta_h",
     "pair_inputs",
     "pair_products",
     "point_contributions",
@@ -124,6 +130,7 @@ __all__ = [
     "reference_far_share",
     "reference_h",
     "reference_loss_map",
+    "reference_pair_delta_h",
     "reference_pair_weights",
     "reference_query",
     "reference_range_pairs",
@@ -138,6 +145,8 @@ __all__ = [
     "segment_hits_triangles",
     "select_tasks",
     "set_geometry",
+    "slot_inputs",
+    "slot_sums",
     "state_ready",
     "stop_coverage",
     "store_commit",
@@ -192,6 +201,7 @@ _LAZY = {
     "n_tasks_for": "planner.recon.rlm",
     "orientation_names": "planner.recon.surface_groups",
     "orientation_of": "planner.recon.surface_groups",
+    "pair_delta_h": "planner.recon.pair_weights",
     "pair_inputs": "planner.recon.compiled_pairs",
     "pair_products": "planner.recon.compiled_pairs",
     "point_contributions": "planner.recon.heuristic",
@@ -200,6 +210,7 @@ _LAZY = {
     "reference_far_share": "planner.recon.image_range",
     "reference_h": "planner.recon.heuristic",
     "reference_loss_map": "planner.recon.rlm",
+    "reference_pair_delta_h": "planner.recon.pair_weights",
     "reference_pair_weights": "planner.recon.pair_weights",
     "reference_query": "planner.recon.query_reference",
     "reference_range_pairs": "planner.recon.compiled_range",
@@ -214,6 +225,8 @@ _LAZY = {
     "segment_hits_triangles": "planner.recon.visibility_reference",
     "select_tasks": "planner.recon.rlm",
     "set_geometry": "planner.recon.compiled_geometry",
+    "slot_inputs": "planner.recon.compiled_pairs",
+    "slot_sums": "planner.recon.compiled_pairs",
     "state_ready": "planner.recon.compiled_commit",
     "stop_coverage": "planner.recon.tasks3d",
     "store_commit": "planner.recon.compiled_commit",

@@ -28,7 +28,7 @@ from typing import Any, TypeAlias
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.arrays import Float32Array, IntArray
+from planner.arrays import Float32Array, FloatArray, IntArray
 from planner.search.jit import kernel_ready, njit
 
 _AnyInt: TypeAlias = NDArray[np.integer[Any]]
@@ -78,6 +78,47 @@ def _pair_inputs(obs_u: Float32Array, obs_d: Float32Array, obs_cos: Float32Array
     return rows, lin, cos_a, w3, cmin
 
 
+@njit
+def _slot_inputs(obs_u: Float32Array, obs_d: Float32Array, obs_cos: Float32Array,
+                 idx: IntArray, u: Float32Array, d: Float32Array, cos_t: Float32Array,
+                 n_slots: IntArray, max_obs: int, inv_d_max: np.float32, total: int
+                 ) -> tuple[Float32Array, Float32Array, Float32Array]:
+    """``_pair_inputs`` without the rows and flat indices (the gains need only the sums)."""
+    cos_a = np.empty(total, dtype=np.float32)
+    w3 = np.empty(total, dtype=np.float32)
+    cmin = np.empty(total, dtype=np.float32)
+    lo, hi = np.float32(-1.0), np.float32(1.0)
+    k = 0
+    for i in range(idx.shape[0]):
+        base = np.int64(idx[i]) * max_obs
+        ui0, ui1, ui2 = u[i, 0], u[i, 1], u[i, 2]
+        di, ci = d[i], cos_t[i]
+        for s in range(n_slots[i]):
+            j = base + s
+            c = obs_u[j, 0] * ui0
+            c += obs_u[j, 1] * ui1
+            c += obs_u[j, 2] * ui2
+            cos_a[k] = _min32(_max32(c, lo), hi)
+            dm = _max32(obs_d[j], di)
+            w3[k] = hi - _min32(dm * inv_d_max, hi)
+            cmin[k] = _min32(obs_cos[j], ci)
+            k += 1
+    return cos_a, w3, cmin
+
+
+def slot_inputs(obs_u: Float32Array, obs_d: Float32Array, obs_cos: Float32Array,
+                idx: _AnyInt, u: Float32Array, d: Float32Array, cos_t: Float32Array,
+                n_slots: _AnyInt, total: int, d_max_m: float
+                ) -> tuple[Float32Array, Float32Array, Float32Array]:
+    """``pair_inputs``' cos alpha, distance term and min cos theta (T,), without its rows and
+    flat indices."""
+    max_obs = obs_d.shape[1]
+    return _slot_inputs(obs_u.reshape(-1, 3), obs_d.reshape(-1), obs_cos.reshape(-1),
+                        _arg(idx, np.int64), _arg(u, np.float32), _arg(d, np.float32),
+                        _arg(cos_t, np.float32), _arg(n_slots, np.int64), max_obs,
+                        np.float32(1.0 / d_max_m), total)
+
+
 def pair_inputs(obs_u: Float32Array, obs_d: Float32Array, obs_cos: Float32Array,
                 idx: _AnyInt, u: Float32Array, d: Float32Array, cos_t: Float32Array,
                 n_slots: _AnyInt, total: int, d_max_m: float
@@ -121,4 +162,66 @@ def pair_products(t1: Float32Array, t2: Float32Array, w3: Float32Array,
     return t1
 
 
-__all__ = ["pair_inputs", "pair_products"]
+@njit
+def _pairwise_sum(w: Float32Array, a: int, n: int) -> float:
+    """numpy's pairwise sum (``pairwise_sum_DOUBLE``, what ``np.add.reduce`` runs on a
+    contiguous float64 run) of the n float32 values from w[a] promoted to float64: under 8
+    left to right from -0.0; up to 128 eight running sums of every eighth value, combined
+    ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7)), the rest added left to right; above,
+    the two halves (the first a multiple of 8 long) summed so and added."""
+    if n < 8:
+        res = -0.0  # numpy's start: -0.0 + x is x for every x, -0.0 included
+        for i in range(n):
+            res += np.float64(w[a + i])
+        return res
+    if n <= 128:
+        r0, r1 = np.float64(w[a]), np.float64(w[a + 1])
+        r2, r3 = np.float64(w[a + 2]), np.float64(w[a + 3])
+        r4, r5 = np.float64(w[a + 4]), np.float64(w[a + 5])
+        r6, r7 = np.float64(w[a + 6]), np.float64(w[a + 7])
+        i = 8
+        while i < n - (n % 8):
+            r0 += np.float64(w[a + i])
+            r1 += np.float64(w[a + i + 1])
+            r2 += np.float64(w[a + i + 2])
+            r3 += np.float64(w[a + i + 3])
+            r4 += np.float64(w[a + i + 4])
+            r5 += np.float64(w[a + i + 5])
+            r6 += np.float64(w[a + i + 6])
+            r7 += np.float64(w[a + i + 7])
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res += np.float64(w[a + i])
+            i += 1
+        return res
+    n2 = n // 2
+    n2 -= n2 % 8
+    return _pairwise_sum(w, a, n2) + _pairwise_sum(w, a + n2, n - n2)
+
+
+@njit
+def _slot_sums(w: Float32Array, n_slots: IntArray, out: FloatArray) -> None:
+    """out[i] = the sum of point i's n_slots[i] weights (float64), as ``np.add.reduceat``
+    sums a run: its first value, plus the pairwise sum of the others when there are any
+    (points without slots are left as they are)."""
+    k = 0
+    for i in range(n_slots.shape[0]):
+        m = n_slots[i]
+        if m == 0:
+            continue
+        first = np.float64(w[k])
+        out[i] = first if m == 1 else first + _pairwise_sum(w, k + 1, m - 1)
+        k += m
+
+
+def slot_sums(w: Float32Array, n_slots: _AnyInt) -> FloatArray:
+    """(p,) float64 per point the sum of its n_slots weights of w (T,) float32, in order (0
+    where it has none): ``np.add.reduceat(w.astype(float64), starts)`` on the points with
+    slots, bit for bit."""
+    out = np.zeros(n_slots.shape[0], dtype=np.float64)
+    _slot_sums(kernel_ready(w, np.float32), _arg(n_slots, np.int64), out)
+    return out
+
+
+__all__ = ["pair_inputs", "pair_products", "slot_inputs", "slot_sums"]

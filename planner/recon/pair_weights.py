@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.arrays import Float32Array, Int32Array, IntArray
+from planner.arrays import Float32Array, FloatArray, Int32Array, IntArray
 from planner.params import ReconParams
 from planner.recon.visibility import VisibleSet
 
@@ -71,6 +71,64 @@ def pair_weights(
     t1 = np.tanh(np.float32(0.5 * p.k1) * (alpha - np.float32(p.alpha1_rad)))
     t2 = np.tanh(np.float32(-0.5 * p.k2) * (alpha - np.float32(p.alpha2_rad)))
     return rows, lin, pair_products(t1, t2, w3, cmin)
+
+
+def pair_delta_h(
+    obs_u: Float32Array,
+    obs_d: Float32Array,
+    obs_cos: Float32Array,
+    idx: IntArray,
+    u: Float32Array,
+    d: Float32Array,
+    cos_t: Float32Array,
+    n_slots: Int32Array,
+    params: ReconParams,
+    d_max_m: float,
+) -> FloatArray:
+    """(p,) float64 per point the sum of its pair weights (``pair_weights``' w summed over
+    the point's n_slots slots; 0 without slots): the h increase a view would give (the
+    searches' gains need only this). The same bits as ``reference_pair_delta_h``: the weights
+    as ``pair_weights`` forms them, without its rows and flat indices, and the sums in
+    ``np.add.reduceat``'s order (planner.recon.compiled_pairs.slot_sums)."""
+    total = int(n_slots.sum())
+    if total == 0:
+        return np.zeros(idx.size, dtype=np.float64)
+    if not all(a.dtype == np.float32 and a.flags.c_contiguous and a.flags.writeable
+               for a in (obs_u, obs_d, obs_cos)):
+        return reference_pair_delta_h(obs_u, obs_d, obs_cos, idx, u, d, cos_t, n_slots,
+                                      params, d_max_m)
+    from planner.recon.compiled_pairs import pair_products, slot_inputs, slot_sums
+
+    cos_a, w3, cmin = slot_inputs(obs_u, obs_d, obs_cos, idx, u, d, cos_t, n_slots, total,
+                                  d_max_m)
+    p = params
+    alpha = np.arccos(cos_a)
+    t1 = np.tanh(np.float32(0.5 * p.k1) * (alpha - np.float32(p.alpha1_rad)))
+    t2 = np.tanh(np.float32(-0.5 * p.k2) * (alpha - np.float32(p.alpha2_rad)))
+    return slot_sums(pair_products(t1, t2, w3, cmin), n_slots)
+
+
+def reference_pair_delta_h(
+    obs_u: Float32Array,
+    obs_d: Float32Array,
+    obs_cos: Float32Array,
+    idx: IntArray,
+    u: Float32Array,
+    d: Float32Array,
+    cos_t: Float32Array,
+    n_slots: Int32Array,
+    params: ReconParams,
+    d_max_m: float,
+) -> FloatArray:
+    """``pair_delta_h`` in numpy: ``pair_weights`` summed per point by ``np.add.reduceat``
+    (the form ``ReconState._delta_h`` keeps)."""
+    _, _, w = pair_weights(obs_u, obs_d, obs_cos, idx, u, d, cos_t, n_slots, params, d_max_m)
+    dh = np.zeros(idx.size, dtype=np.float64)
+    nz = n_slots > 0
+    if w.size:
+        starts = (np.cumsum(n_slots) - n_slots)[nz]
+        dh[nz] = np.add.reduceat(w.astype(np.float64), starts)
+    return dh
 
 
 def reference_pair_weights(

@@ -52,7 +52,7 @@ from planner.params import ReconParams
 from planner.recon.camera import Camera, _position
 from planner.recon.gain_memo import GainMemo
 from planner.recon.heuristic import h_prime_of, point_contributions
-from planner.recon.pair_weights import pair_weights, view_geometry
+from planner.recon.pair_weights import pair_delta_h, pair_weights, view_geometry
 from planner.recon.stored_obs import StoredObservations, _read_only
 from planner.recon.view_record import ViewTerms, _ViewRecord
 from planner.recon.visibility import SampleSet, Visibility, VisibleSet
@@ -176,13 +176,8 @@ class ReconState:
         return self._views[view_id].points.copy()
 
     # ---------------------------------------------------------------- core math
-    def _delta_h(
-        self,
-        idx: IntArray,
-        u: Float32Array,
-        d: Float32Array,
-        cos_t: Float32Array,
-    ) -> tuple[FloatArray, Int32Array, IntArray, Float32Array]:
+    def _delta_h(self, idx: IntArray, u: Float32Array, d: Float32Array, cos_t: Float32Array
+                 ) -> tuple[FloatArray, Int32Array, IntArray, Float32Array]:
         """h increase at idx if a view with these per-point geometries were added.
 
         Returns (dh (p,), stored counts (p,), flat pair indices (T,), their w terms (T,))."""
@@ -194,6 +189,13 @@ class ReconState:
             starts = (np.cumsum(ms) - ms)[nz]
             dh[nz] = np.add.reduceat(w.astype(np.float64), starts)
         return dh, ms, lin, w
+
+    def _dh(self, idx: IntArray, u: Float32Array, d: Float32Array, cos_t: Float32Array
+            ) -> FloatArray:
+        """``_delta_h``'s dh alone, the same bits (``pair_delta_h``: no pair rows kept)."""
+        ms = np.minimum(self._m[idx], self.max_obs).astype(np.int32)
+        return pair_delta_h(self._obs_u, self._obs_d, self._obs_cos, idx, u, d, cos_t, ms,
+                            self.params, self.d_max_m)
 
     def _pair_w(self, idx: IntArray, u: Float32Array, d: Float32Array, cos_t: Float32Array,
                 n_slots: Int32Array) -> tuple[IntArray, IntArray, Float32Array]:
@@ -223,7 +225,7 @@ class ReconState:
             return np.zeros(self.camera.n_directions), 0
         if cap_h is None:
             idx, u, d, c = view_geometry(vs)
-            dh = self._delta_h(idx, u, d, c)[0]
+            dh = self._dh(idx, u, d, c)
             score = self._terms(idx, dh).astype(np.float32)
         else:
             # a point already at cap_h gains exactly 0 whatever dh is (h' rises with h), so
@@ -237,7 +239,7 @@ class ReconState:
             dh = np.zeros(idx.size, dtype=np.float64)
             if below.size:
                 bi, u, d, c = view_geometry(vs, below)
-                dh[below] = self._delta_h(bi, u, d, c)[0]
+                dh[below] = self._dh(bi, u, d, c)
             new = self._seen[idx] == 0
             score = (np.minimum(h_prime_of(h + dh, self.params), cap_h)
                      - np.minimum(hp, cap_h)
@@ -311,7 +313,7 @@ class ReconState:
 
         def compute(miss: IntArray) -> FloatArray:
             i, u, d, c = view_geometry(vs, miss)
-            return self._delta_h(i, u, d, c)[0]
+            return self._dh(i, u, d, c)
 
         return self._gain_memo.delta_h(self._version, vs, rows, compute)
 

@@ -45,7 +45,7 @@ def strided_gain_query(state: ReconState, pos: ArrayLike, cap_h: float, stride: 
     score = np.zeros(idx.size, dtype=np.float64)
     if below.size:
         bi, u, d, c = view_geometry(vs, below)
-        dh = state._delta_h(bi, u, d, c)[0]
+        dh = state._dh(bi, u, d, c)
         score[below] = stride * (np.minimum(h_prime_of(h[below] + dh, p), cap_h) - hp[below])
     new = state._seen[idx] == 0
     score += p.k7 * (new if res is None else new & res)

@@ -25,7 +25,7 @@ def warm_kernels(limits: VehicleLimits) -> None:
     from planner.recon.compiled_commit import store_commit
     from planner.recon.compiled_fov import fov_all32, fov_one
     from planner.recon.compiled_geometry import set_geometry, unit_to_view
-    from planner.recon.compiled_pairs import pair_inputs, pair_products
+    from planner.recon.compiled_pairs import pair_inputs, pair_products, slot_inputs, slot_sums
     from planner.recon.compiled_range import range_pairs
     from planner.scene.compiled_clearance import trilinear_clearance
     from planner.scene.compiled_field import mark_nodes, signed_field
@@ -54,6 +54,11 @@ def warm_kernels(limits: VehicleLimits) -> None:
                                         np.ones((1, 3), dtype=np.float32), f1, f1,
                                         np.ones(1, dtype=np.int32), 1, 1.0)
     pair_products(cos_a, w3, w3, cmin)
+    cos_a, w3, cmin = slot_inputs(np.ones((1, 1, 3), dtype=np.float32), f1.reshape(1, 1),
+                                  f1.reshape(1, 1), np.zeros(1, dtype=np.int64),
+                                  np.ones((1, 3), dtype=np.float32), f1, f1,
+                                  np.ones(1, dtype=np.int32), 1, 1.0)
+    slot_sums(pair_products(cos_a, w3, w3, cmin), np.ones(1, dtype=np.int32))
     store_commit(np.zeros((1, 1)), np.zeros(1), np.zeros((1, 1, 3), dtype=np.float32),
                  np.zeros((1, 1), dtype=np.float32), np.zeros((1, 1), dtype=np.float32),
                  np.zeros((1, 1), dtype=np.int32), np.zeros(1, dtype=np.int32),

@@ -14,7 +14,15 @@ from recon_helpers import grid_samples, town_scene
 
 import planner.recon.compiled_range as compiled_range
 from planner.params import CameraParams
-from planner.recon import Camera, Visibility, range_pairs, reference_range_pairs
+from planner.recon import (
+    Camera,
+    Occlusion,
+    Visibility,
+    range_pairs,
+    ray_inputs,
+    reference_range_pairs,
+    reference_ray_inputs,
+)
 
 
 def _case(seed: int, n_pos: int, n_samples: int) -> tuple[np.ndarray, ...]:
@@ -80,3 +88,37 @@ def test_find_is_the_same_with_the_numpy_form(batch: int, monkeypatch: pytest.Mo
     assert len(ref[0]) > 0
     for g, r in zip(got, ref, strict=True):
         assert g.dtype == r.dtype and g.tolist() == r.tolist()
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(0, 10), st.integers(0, 300))
+def test_ray_inputs_are_the_numpy_forms_bit_for_bit(seed: int, n_pos: int, n_rays: int) -> None:
+    rng = np.random.default_rng(seed)
+    positions = rng.uniform(-60, 60, size=(max(n_pos, 1), 3)) * rng.choice([1e-3, 1.0, 1e4])
+    targets = rng.uniform(-60, 60, size=(40, 3))
+    cand = rng.integers(0, len(positions), size=n_rays)
+    samp = rng.integers(0, len(targets), size=n_rays)
+    if n_rays:
+        targets[samp[0]] = positions[cand[0]]  # a zero-length ray: the 1e-12 floor
+    shift = rng.uniform(-100, 100, size=3)
+    got = ray_inputs(positions, cand, targets, samp, shift)
+    ref = reference_ray_inputs(positions, cand, targets, samp, shift)
+    for g, r in zip(got, ref, strict=True):
+        assert g.dtype == r.dtype == np.float32 and g.shape == r.shape
+        assert g.tobytes() == r.tobytes()
+
+
+def test_blocked_pairs_is_blocked_of_the_gathered_rays() -> None:
+    mesh = town_scene(2, 30.0, seed=3)
+    smp = grid_samples(mesh, 4.0, seed=1)
+    occ = Occlusion(mesh)
+    rng = np.random.default_rng(2)
+    lo, hi = mesh.bounds
+    up = np.array([0.0, 0.0, 1.0])
+    positions = rng.uniform(np.asarray(lo) + 3 * up, np.asarray(hi) + 15 * up, (20, 3))
+    cand = rng.integers(0, 20, size=3000)
+    samp = rng.integers(0, len(smp.points), size=3000)
+    got = occ.blocked_pairs(positions, cand, smp.points, samp)
+    ref = occ.blocked(positions[cand], smp.points[samp])
+    assert got.tolist() == ref.tolist()
+    assert 0 < int(got.sum()) < len(got)  # some rays blocked, some not

@@ -31,7 +31,12 @@ if TYPE_CHECKING:
         unit_to_view,
     )
     from planner.recon.compiled_pairs import pair_inputs, pair_products, slot_inputs, slot_sums
-    from planner.recon.compiled_range import range_pairs, reference_range_pairs
+    from planner.recon.compiled_range import (
+        range_pairs,
+        ray_inputs,
+        reference_range_pairs,
+        reference_ray_inputs,
+    )
     from planner.recon.fft_same import fft_convolve_same
     from planner.recon.gain_memo import GainMemo
     from planner.recon.greedy_views import GREEDY_MAX_VIEWS, GREEDY_SAMPLE, additive_gains
@@ -126,6 +131,7 @@ __all__ = [
     "pair_products",
     "point_contributions",
     "range_pairs",
+    "ray_inputs",
     "reachable_share",
     "reference_far_share",
     "reference_h",
@@ -134,6 +140,7 @@ __all__ = [
     "reference_pair_weights",
     "reference_query",
     "reference_range_pairs",
+    "reference_ray_inputs",
     "reference_select_tasks",
     "reference_set_geometry",
     "reference_store_commit",
@@ -206,6 +213,7 @@ _LAZY = {
     "pair_products": "planner.recon.compiled_pairs",
     "point_contributions": "planner.recon.heuristic",
     "range_pairs": "planner.recon.compiled_range",
+    "ray_inputs": "planner.recon.compiled_range",
     "reachable_share": "planner.recon.surface_groups",
     "reference_far_share": "planner.recon.image_range",
     "reference_h": "planner.recon.heuristic",
@@ -214,6 +222,7 @@ _LAZY = {
     "reference_pair_weights": "planner.recon.pair_weights",
     "reference_query": "planner.recon.query_reference",
     "reference_range_pairs": "planner.recon.compiled_range",
+    "reference_ray_inputs": "planner.recon.compiled_range",
     "reference_select_tasks": "planner.recon.rlm",
     "reference_set_geometry": "planner.recon.compiled_geometry",
     "reference_store_commit": "planner.recon.compiled_commit",

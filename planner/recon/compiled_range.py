@@ -1,9 +1,10 @@
-"""delta's range and incidence tests (1 and 2 of planner.recon.visibility) compiled (numba):
-``range_pairs``, the pairs of a group of positions and the samples near their grid cell that
-are within d_max and face the position (planner.recon.visible_pairs). The numpy form,
-``reference_range_pairs``, builds (positions, samples, 3) temporaries and takes two einsums and
-a nonzero over them: about two thirds of the visibility prefetches' time in a town plan; here
-one loop without temporaries, in the order ``np.nonzero`` reads the mask (position-major).
+"""delta's range and incidence tests (1 and 2 of planner.recon.visibility) and its occlusion
+rays' inputs compiled (numba): ``range_pairs``, the pairs of a group of positions and the
+samples near their grid cell that are within d_max and face the position
+(planner.recon.visible_pairs). The numpy form, ``reference_range_pairs``, builds (positions,
+samples, 3) temporaries and takes two einsums and a nonzero over them: about two thirds of the
+visibility prefetches' time in a town plan; here one loop without temporaries, in the order
+``np.nonzero`` reads the mask (position-major).
 
 **The same pairs in the same order as the numpy form**, by the same IEEE operations in the same
 order: ``v = pos - s`` per axis (float64), ``d2 = (v0 v0 + v2 v2) + v1 v1`` and
@@ -13,6 +14,12 @@ differs in the last bit for about a fifth of the pairs, and so decided a pair at
 boundary otherwise), the test ``d2 <= d2max and dot > cos_min sqrt(d2)``. No fast-math
 (planner.search.jit). Tested pair for pair on random positions, samples on the range and
 incidence boundaries, and empty inputs (tests/test_compiled_range.py).
+
+``ray_inputs`` forms the occlusion test's rays of those pairs (test 3) as embree takes them:
+the gathers of the positions and the ray end points and ``Occlusion.blocked``'s arithmetic, a
+dozen numpy calls on arrays of thousands of rays, in one loop with the same bits
+(``reference_ray_inputs``): ``v = t - o``, ``|v| = sqrt((v0 v0 + v1 v1) + v2 v2)`` (row_norms'
+order), ``v / max(|v|, 1e-12)``, ``o - shift``, each rounded to float32 as ``astype`` rounds.
 """
 
 from __future__ import annotations
@@ -21,7 +28,7 @@ import math
 
 import numpy as np
 
-from planner.arrays import FloatArray, IntArray
+from planner.arrays import Float32Array, FloatArray, IntArray, row_norms
 from planner.search.jit import kernel_array, kernel_ready, njit
 
 _INT64 = np.dtype(np.int64)
@@ -91,4 +98,49 @@ def reference_range_pairs(positions: FloatArray, rows: IntArray, points: FloatAr
     return np.asarray(rows)[ci], np.asarray(near)[si]
 
 
-__all__ = ["range_pairs", "reference_range_pairs"]
+@njit
+def _ray_inputs(positions: FloatArray, cand: IntArray, targets: FloatArray, samp: IntArray,
+                shift: FloatArray, org32: Float32Array, dir32: Float32Array,
+                len32: Float32Array) -> None:
+    for k in range(cand.shape[0]):
+        c, s = cand[k], samp[k]
+        o0, o1, o2 = positions[c, 0], positions[c, 1], positions[c, 2]
+        v0, v1, v2 = targets[s, 0] - o0, targets[s, 1] - o1, targets[s, 2] - o2
+        length = math.sqrt((v0 * v0 + v1 * v1) + v2 * v2)
+        m = max(length, 1e-12)
+        org32[k, 0] = o0 - shift[0]
+        org32[k, 1] = o1 - shift[1]
+        org32[k, 2] = o2 - shift[2]
+        dir32[k, 0] = v0 / m
+        dir32[k, 1] = v1 / m
+        dir32[k, 2] = v2 / m
+        len32[k] = length
+
+
+def ray_inputs(positions: FloatArray, cand: IntArray, targets: FloatArray, samp: IntArray,
+               shift: FloatArray) -> tuple[Float32Array, Float32Array, Float32Array]:
+    """The occlusion rays of the pairs (cand, samp) (T,): from positions[cand] (metres) to
+    targets[samp], as embree takes them: (origins - shift (T, 3), unit directions (T, 3),
+    lengths (T,)), float32 (planner.recon.occlusion.Occlusion.blocked_pairs)."""
+    n = cand.shape[0]
+    org32 = np.empty((n, 3), dtype=np.float32)
+    dir32 = np.empty((n, 3), dtype=np.float32)
+    len32 = np.empty(n, dtype=np.float32)
+    _ray_inputs(kernel_array(positions), kernel_ready(cand, _INT64), kernel_array(targets),
+                kernel_ready(samp, _INT64), kernel_array(shift), org32, dir32, len32)
+    return org32, dir32, len32
+
+
+def reference_ray_inputs(positions: FloatArray, cand: IntArray, targets: FloatArray,
+                         samp: IntArray, shift: FloatArray
+                         ) -> tuple[Float32Array, Float32Array, Float32Array]:
+    """``ray_inputs`` in numpy (its twin: the gathers and ``Occlusion.blocked``'s arithmetic)."""
+    origins = np.take(positions, cand, axis=0)
+    vec = np.take(targets, samp, axis=0) - origins
+    length = row_norms(vec)
+    dirs = vec / np.maximum(length, 1e-12)[:, None]
+    return ((origins - shift).astype(np.float32), dirs.astype(np.float32),
+            length.astype(np.float32))
+
+
+__all__ = ["range_pairs", "ray_inputs", "reference_range_pairs", "reference_ray_inputs"]

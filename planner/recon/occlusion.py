@@ -11,7 +11,7 @@ import logging
 import numpy as np
 import trimesh
 
-from planner.arrays import BoolArray, FloatArray, row_norms
+from planner.arrays import BoolArray, FloatArray, IntArray, row_norms
 
 log = logging.getLogger(__name__)
 
@@ -63,6 +63,18 @@ class Occlusion:
         hit_d = np.linalg.norm(loc - origins[ray], axis=1)  # pragma: no cover
         res[ray[hit_d < length[ray]]] = True  # pragma: no cover
         return res  # pragma: no cover
+
+    def blocked_pairs(self, positions: FloatArray, cand: IntArray, targets: FloatArray,
+                      samp: IntArray) -> BoolArray:
+        """(T,) bool: ``blocked(positions[cand], targets[samp])``, the same rays, with embree
+        formed in one compiled loop (planner.recon.compiled_range.ray_inputs: the same bits)."""
+        if self.backend != "embree":  # pragma: no cover - embreex is a dependency on x86_64
+            return self.blocked(np.take(positions, cand, axis=0), np.take(targets, samp, axis=0))
+        from planner.recon.compiled_range import ray_inputs  # numba: imported on first use
+
+        org32, dir32, len32 = ray_inputs(positions, cand, targets, samp, self.shift)
+        out = self._scene.run(org32, dir32, dists=len32, query="OCCLUDED")
+        return np.asarray(out) != -1
 
     def first_hit_m(self, origins: FloatArray, dirs: FloatArray) -> FloatArray:
         """(n,) distance in metres from origins[i] along the unit dirs[i] to the first triangle

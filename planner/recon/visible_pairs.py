@@ -58,7 +58,7 @@ class VisiblePairs:
         # type: planner.search.jit.kernel_array, without importing numba here)
         self.points = np.require(points, np.float64, ("C", "A", "W"))
         self.normals = np.require(normals, np.float64, ("C", "A", "W"))
-        self.targets = targets
+        self.targets = np.require(targets, np.float64, ("C", "A", "W"))
         self.n_samples = int(points.shape[0])
         self.d_max_m = float(d_max_m)
         self.cos_min = float(cos_min)
@@ -123,8 +123,7 @@ class VisiblePairs:
             buf_c.clear()
             buf_s.clear()
             n_buf = 0
-            keep = ~self._occ.blocked(np.take(positions, cand, axis=0),
-                                      np.take(self.targets, samp, axis=0))
+            keep = ~self._occ.blocked_pairs(positions, cand, self.targets, samp)
             out_c.append(cand[keep].astype(np.int32))
             out_s.append(samp[keep].astype(np.int32))
 

@@ -26,7 +26,7 @@ def warm_kernels(limits: VehicleLimits) -> None:
     from planner.recon.compiled_fov import fov_all32, fov_one
     from planner.recon.compiled_geometry import set_geometry, unit_to_view
     from planner.recon.compiled_pairs import pair_inputs, pair_products, slot_inputs, slot_sums
-    from planner.recon.compiled_range import range_pairs
+    from planner.recon.compiled_range import range_pairs, ray_inputs
     from planner.scene.compiled_clearance import trilinear_clearance
     from planner.scene.compiled_field import mark_nodes, signed_field
     from planner.search.compiled_fit import fit_segments_jit
@@ -46,6 +46,7 @@ def warm_kernels(limits: VehicleLimits) -> None:
     # then the visibility's range test: the preparation's first batch of view sets needs it
     z1 = np.zeros(1, dtype=np.int64)
     range_pairs(p, z1, p, p, z1, 1.0, 0.0)
+    ray_inputs(p, z1, p, z1, p[0])
     off32, d32, _ = set_geometry(p, p, z1, p[0])
     unit_to_view(off32, d32)
     f1 = np.ones(1, dtype=np.float32)

@@ -19,6 +19,7 @@ import threading
 from typing import Any
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scene_helpers import box_scene
@@ -125,7 +126,8 @@ def test_view_set_and_prefetch_hammered_from_two_threads_keep_the_caches_consist
     assert sum(w.size for w in want.values()) > 0
 
 
-def test_a_plan_is_the_same_for_one_and_two_gain_threads() -> None:
+@pytest.mark.parametrize("when", ["ahead", "after_check"])
+def test_a_plan_is_the_same_for_one_and_two_gain_threads(when: str) -> None:
     from planner.io import plan_to_json
     from planner.mission import plan_mission
 
@@ -134,7 +136,8 @@ def test_a_plan_is_the_same_for_one_and_two_gain_threads() -> None:
     for threads in (1, 2):
         p = _params(threads)
         q = p.model_copy(update={
-            "search": p.search.model_copy(update={"max_expansions_total": 60}),
+            "search": p.search.model_copy(update={"max_expansions_total": 60,
+                                                  "gain_when": when}),
             "allocation": p.allocation.model_copy(update={"iterations": 30})})
         scene = box_scene(18.0, (((0.0, 0.0), (8.0, 8.0, 8.0)),))
         plans.append(json.loads(plan_to_json(plan_mission(scene, q, 2, launch, 5))))

@@ -178,6 +178,15 @@ class SearchParams(_Model):
         "computed in a worker thread while the search checks the moves to them, and shared "
         "with the calling thread once it is done (planner.search.gain_ahead; the same plan, "
         "tested); 1: all in the calling thread")
+    # h-speed13 (docs/benchmarks.md, "Planning time VII"): the worker given only what the
+    # serial search computes (the safe neighbours' contributions), and the calling thread
+    # taking from the same batch; off by default until measured on an idle machine
+    gain_when: str = Field(
+        "ahead", pattern="^(ahead|after_check)$", description="with gain_threads 2, when the "
+        "worker gets an expansion's contributions (planner.search.gain_ahead): 'ahead', every "
+        "neighbour's while the calling thread checks the moves; 'after_check', only the safe "
+        "ones' once the check is done, the calling thread computing beside it (no work for "
+        "unsafe neighbours; the same plan either way)")
     gain_switch_interval_s: float | None = Field(
         5e-4, gt=0, le=0.1, description="while the worker thread of gain_threads 2 lives, the "
         "interpreter's thread switch interval (sys.setswitchinterval; Python's own default "

@@ -356,7 +356,8 @@ class PathSearch:
                 targets = (pos + to_task3 / d_task3 * min(d_task3, 2 * self.d_ext))[None, :]
             else:
                 targets = self.cands[idx]
-                self.ahead.submit(idx)  # their contributions beside the check (gain_ahead)
+                if sp.gain_when == "ahead":
+                    self.ahead.submit(idx)  # their contributions beside the check (gain_ahead)
             coeffs, T, v1, sel, rows = self._safe_moves(pos, vel, targets, nodes.t_end[nid],
                                                         others, keepouts, pos + to_task3)
             if len(sel):
@@ -377,7 +378,12 @@ class PathSearch:
         w1 = np.exp(np.clip(sp.b1 * e_pre / j_norm, -600.0, 600.0))
         if not transit:
             # a target's slower hops (planner.search.hops) share its ray casts: each once
-            self.gains.prefetch(np.array(list(dict.fromkeys(idx[sel].tolist())), np.int64))
+            safe = np.array(list(dict.fromkeys(idx[sel].tolist())), np.int64)
+            if sp.gain_when == "after_check" and self.ahead.on:
+                self.ahead.submit(safe)  # computed in two threads (gain_ahead), then cached
+                self.ahead.collect()
+            else:
+                self.gains.prefetch(safe)
         attract = self.attract if sp.view_attractor_bonus > 0 and not transit else None
         for r, s in enumerate(sel):
             cand = -1 if transit else int(idx[s])

@@ -24,7 +24,19 @@ if TYPE_CHECKING:
     from planner.recon.capture_gain import gain_rule_on, worth_capturing
     from planner.recon.compiled_commit import reference_store_commit, state_ready, store_commit
     from planner.recon.compiled_fov import fov_all32, fov_one
-    from planner.recon.compiled_pairs import pair_inputs, pair_products
+    from planner.recon.compiled_geometry import (
+        reference_set_geometry,
+        reference_unit_to_view,
+        set_geometry,
+        unit_to_view,
+    )
+    from planner.recon.compiled_pairs import pair_inputs, pair_products, slot_inputs, slot_sums
+    from planner.recon.compiled_range import (
+        range_pairs,
+        ray_inputs,
+        reference_range_pairs,
+        reference_ray_inputs,
+    )
     from planner.recon.fft_same import fft_convolve_same
     from planner.recon.gain_memo import GainMemo
     from planner.recon.greedy_views import GREEDY_MAX_VIEWS, GREEDY_SAMPLE, additive_gains
@@ -37,7 +49,12 @@ if TYPE_CHECKING:
     )
     from planner.recon.image_range import ImageRange, image_rays, reference_far_share
     from planner.recon.occlusion import Occlusion
-    from planner.recon.pair_weights import reference_pair_weights, view_geometry
+    from planner.recon.pair_weights import (
+        pair_delta_h,
+        reference_pair_delta_h,
+        reference_pair_weights,
+        view_geometry,
+    )
     from planner.recon.query_reference import reference_query
     from planner.recon.reconstructability import ReconState
     from planner.recon.rlm import (
@@ -110,28 +127,40 @@ __all__ = [
     "n_tasks_for",
     "orientation_names",
     "orientation_of",
+    "pair_delta_h",
     "pair_inputs",
     "pair_products",
     "point_contributions",
+    "range_pairs",
+    "ray_inputs",
     "reachable_share",
     "reference_far_share",
     "reference_h",
     "reference_loss_map",
+    "reference_pair_delta_h",
     "reference_pair_weights",
     "reference_query",
+    "reference_range_pairs",
+    "reference_ray_inputs",
     "reference_select_tasks",
+    "reference_set_geometry",
     "reference_store_commit",
     "reference_strided_gain",
+    "reference_unit_to_view",
     "reference_visible",
     "scalar_camera_basis",
     "search_radii",
     "segment_hits_triangles",
     "select_tasks",
+    "set_geometry",
+    "slot_inputs",
+    "slot_sums",
     "state_ready",
     "stop_coverage",
     "store_commit",
     "strided_gain_query",
     "tall_layers",
+    "unit_to_view",
     "view_geometry",
     "w_pair",
     "w_terms",
@@ -181,28 +210,40 @@ _LAZY = {
     "n_tasks_for": "planner.recon.rlm",
     "orientation_names": "planner.recon.surface_groups",
     "orientation_of": "planner.recon.surface_groups",
+    "pair_delta_h": "planner.recon.pair_weights",
     "pair_inputs": "planner.recon.compiled_pairs",
     "pair_products": "planner.recon.compiled_pairs",
     "point_contributions": "planner.recon.heuristic",
+    "range_pairs": "planner.recon.compiled_range",
+    "ray_inputs": "planner.recon.compiled_range",
     "reachable_share": "planner.recon.surface_groups",
     "reference_far_share": "planner.recon.image_range",
     "reference_h": "planner.recon.heuristic",
     "reference_loss_map": "planner.recon.rlm",
+    "reference_pair_delta_h": "planner.recon.pair_weights",
     "reference_pair_weights": "planner.recon.pair_weights",
     "reference_query": "planner.recon.query_reference",
+    "reference_range_pairs": "planner.recon.compiled_range",
+    "reference_ray_inputs": "planner.recon.compiled_range",
     "reference_select_tasks": "planner.recon.rlm",
+    "reference_set_geometry": "planner.recon.compiled_geometry",
     "reference_store_commit": "planner.recon.compiled_commit",
     "reference_strided_gain": "planner.recon.strided_query",
+    "reference_unit_to_view": "planner.recon.compiled_geometry",
     "reference_visible": "planner.recon.visibility_reference",
     "scalar_camera_basis": "planner.recon.camera",
     "search_radii": "planner.recon.candidates",
     "segment_hits_triangles": "planner.recon.visibility_reference",
     "select_tasks": "planner.recon.rlm",
+    "set_geometry": "planner.recon.compiled_geometry",
+    "slot_inputs": "planner.recon.compiled_pairs",
+    "slot_sums": "planner.recon.compiled_pairs",
     "state_ready": "planner.recon.compiled_commit",
     "stop_coverage": "planner.recon.tasks3d",
     "store_commit": "planner.recon.compiled_commit",
     "strided_gain_query": "planner.recon.strided_query",
     "tall_layers": "planner.recon.tasks3d",
+    "unit_to_view": "planner.recon.compiled_geometry",
     "view_geometry": "planner.recon.pair_weights",
     "w_pair": "planner.recon.heuristic",
     "w_terms": "planner.recon.heuristic",

@@ -40,6 +40,7 @@ if TYPE_CHECKING:
     )
     from planner.mission.prep import Prepared, build_recon, prepare, safe_space, safe_start
     from planner.mission.prune_captures import PruneReport, guard_half, keep_level_h, recon_of
+    from planner.mission.prune_samples import PruneSamples, fresh_prune_samples, fresh_seed
     from planner.mission.reaim_captures import (
         ReaimReport,
         candidate_times,
@@ -110,6 +111,7 @@ __all__ = [
     "Prepared",
     "Progress",
     "PruneReport",
+    "PruneSamples",
     "ReaimReport",
     "ReplanBase",
     "ReplanError",
@@ -137,6 +139,8 @@ __all__ = [
     "drop_keepout",
     "elapsed_s",
     "fov_masks",
+    "fresh_prune_samples",
+    "fresh_seed",
     "full_coverage",
     "ground_wh",
     "group_bases",
@@ -211,6 +215,7 @@ _LAZY = {
     "Prepared": "planner.mission.prep",
     "Progress": "planner.mission.outer_loop",
     "PruneReport": "planner.mission.prune_captures",
+    "PruneSamples": "planner.mission.prune_samples",
     "ReaimReport": "planner.mission.reaim_captures",
     "ReplanBase": "planner.mission.replan_base",
     "ReplanError": "planner.mission.replan_result",
@@ -238,6 +243,8 @@ _LAZY = {
     "drop_keepout": "planner.mission.replan_legs",
     "elapsed_s": "planner.mission.plan_assembly",
     "fov_masks": "planner.mission.reaim_gains",
+    "fresh_prune_samples": "planner.mission.prune_samples",
+    "fresh_seed": "planner.mission.prune_samples",
     "full_coverage": "planner.mission.replan_base",
     "ground_wh": "planner.mission.sortie_legs",
     "group_bases": "planner.mission.reaim_gains",

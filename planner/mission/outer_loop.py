@@ -128,6 +128,10 @@ def _plan_mission(scene: Scene, params: PlannerParams, n_uavs: int,
     seed = params.seed if seed is None else int(seed)
     params = params.model_copy(update={"seed": seed})
     sp = params.search
+    if sp.prune_fresh_density_per_m2 is not None:  # before the planning, not after it
+        from planner.mission.prune_samples import fresh_seed
+
+        fresh_seed(params)  # ValueError on the held-out yardstick's seed
     t_start = time.monotonic()
     deadline = None if sp.max_wall_s is None else t_start + 0.85 * sp.max_wall_s
     expansions = 0  # the work budget: search expansions over the whole run

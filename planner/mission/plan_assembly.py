@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     from planner.mission.group_rule import GroupRule
     from planner.mission.prep import Prepared
     from planner.mission.prune_captures import PruneReport
+    from planner.mission.prune_samples import PruneSamples
     from planner.recon.tasks3d import TaskLayers
 
 log = logging.getLogger(__name__)
@@ -106,15 +107,16 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
         from planner.mission.group_floor import group_labels
 
         labels = group_labels(scene, prep.samples, params.recon)
+    on = _prune_samples(scene, prep, params, labels, note)
     if not sp.reaim_captures or sp.reaim_keep_smaller:
-        photos_out, pruned, pruned_split, swapped = _pruned(photos, prep, params, note, labels)
+        photos_out, pruned, pruned_split, swapped = _pruned(photos, on, params, note)
     if sp.reaim_captures:  # the photos chosen again along the flown paths (time x pitch)
         from planner.mission.reaim_captures import reaim_captures
 
         again, reaimed = reaim_captures(trajs, photos, prep.samples, prep.camera,
                                         prep.visibility, params.recon, sp, labels)
         note(f"capture re-aiming: {reaimed.n_before} -> {reaimed.n_after} photos")
-        out_r = _pruned(again, prep, params, note, labels)
+        out_r = _pruned(again, on, params, note)
         n_r, n_p = sum(map(len, out_r[0])), sum(map(len, photos_out))
         if sp.reaim_keep_smaller and n_r > n_p:  # after the pruning the search's are fewer
             reaim_kept = "planned"
@@ -159,9 +161,13 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
     if out.layers is not None:
         plan.metrics["stop_coverage"] = stop_coverage(prep.recon, prep.samples, out.layers)
     # the share the plan is meant to hold: the split pass's own target when it has one (the
-    # mission then flies to target_fraction and its photos are pruned back down to it)
+    # mission then flies to target_fraction and its photos are pruned back down to it), read
+    # on the samples that pass held it on (the pruning's own, planner.mission.prune_samples,
+    # when it has them)
     target = _split_target(params) if pruned_split is not None else params.recon.target_fraction
-    plan.completion = Completion.of(float(plan.metrics["coverage"]), target, out.stop_reason)
+    held = (pruned_split.coverage_after if pruned_split is not None
+            and sp.prune_fresh_density_per_m2 is not None else plan.metrics["coverage"])
+    plan.completion = Completion.of(float(held), target, out.stop_reason)
     if plan.completion.complete:
         note(f"plan complete: {out.stop_reason}")
     else:
@@ -176,40 +182,54 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
     return plan
 
 
-def _pruned(photos: list[list[Capture]], prep: Prepared, params: PlannerParams, note: Note,
-            labels: IntArray | None = None
+def _prune_samples(scene: Scene, prep: Prepared, params: PlannerParams,
+                   labels: IntArray | None, note: Note) -> PruneSamples:
+    """What the pruning passes read h' on: the planner's samples (with ``labels``), or with
+    ``search.prune_fresh_density_per_m2`` a set of their own (planner.mission.prune_samples)."""
+    from planner.mission.prune_samples import PruneSamples, fresh_prune_samples
+
+    if params.search.prune_fresh_density_per_m2 is None or not params.search.prune_captures:
+        return PruneSamples(prep.samples, prep.camera, prep.visibility, labels)
+    on = fresh_prune_samples(scene, params, prep.camera)
+    note(f"capture pruning on {on.n_samples} samples of its own "
+         f"({params.search.prune_fresh_density_per_m2:g} per m^2)")
+    return on
+
+
+def _pruned(photos: list[list[Capture]], on: PruneSamples, params: PlannerParams, note: Note
             ) -> tuple[list[list[Capture]], PruneReport | None, PruneReport | None,
                        dict[str, object] | None]:
     """The photos after the pruning passes ``params.search`` asks for (planner.mission.
     prune_captures: the floor pass, then the split pass; then the exchanges,
-    planner.mission.swap_captures), with their reports (None: not run). labels: the samples'
-    surface groups for ``search.prune_group_floor`` (planner.mission.group_floor), held by
-    both pruning passes (not by the exchanges)."""
+    planner.mission.swap_captures), with their reports (None: not run), h' read on ``on``'s
+    samples. ``on.labels``: the samples' surface groups for ``search.prune_group_floor``
+    (planner.mission.group_floor), held by both pruning passes (not by the exchanges)."""
     sp = params.search
     if not sp.prune_captures:
         return photos, None, None, None
     from planner.mission.prune_captures import prune_captures
 
-    photos, pruned = prune_captures(photos, prep.camera, prep.visibility, params.recon, sp,
+    labels = on.labels
+    photos, pruned = prune_captures(photos, on.camera, on.visibility, params.recon, sp,
                                     labels=labels)
     note(f"capture pruning: {pruned.n_before} -> {pruned.n_after} photos")
     if not sp.prune_split_pass:
         return photos, pruned, None, None
     # then down to the target on a half it did not choose on
     pool = photos
-    photos, pruned_split = prune_captures(pool, prep.camera, prep.visibility, params.recon,
+    photos, pruned_split = prune_captures(pool, on.camera, on.visibility, params.recon,
                                           _split_params(sp), sp.prune_split_target, labels)
     note(f"capture pruning, split pass: {pruned_split.n_before} -> {pruned_split.n_after} "
          "photos")
     if not sp.prune_swap_pass:
         return photos, pruned, pruned_split, None
-    photos, swapped = _swapped(pool, photos, prep, params, note)
+    photos, swapped = _swapped(pool, photos, on, params, note)
     return photos, pruned, pruned_split, swapped
 
 
 def _split_params(sp: SearchParams) -> SearchParams:
     """The search parameters of the split pass (the pruning's "coverage_split" objective)."""
-    return sp.model_copy(update={"prune_objective": "coverage_split"})
+    return sp.model_copy(update={"prune_objective": sp.prune_split_objective})
 
 
 def _split_target(params: PlannerParams) -> float:
@@ -220,7 +240,7 @@ def _split_target(params: PlannerParams) -> float:
         else sp.prune_split_target
 
 
-def _swapped(pool: list[list[Capture]], photos: list[list[Capture]], prep: Prepared,
+def _swapped(pool: list[list[Capture]], photos: list[list[Capture]], on: PruneSamples,
              params: PlannerParams, note: Note
              ) -> tuple[list[list[Capture]], dict[str, object]]:
     """The split pass's photos ``photos`` (of ``pool``, its input) after the exchanges
@@ -235,9 +255,9 @@ def _swapped(pool: list[list[Capture]], photos: list[list[Capture]], prep: Prepa
     sp = params.search
     target, split = _split_target(params), _split_params(sp)
     mid_target = min(target + sp.swap_margin, 1.0)
-    mid, _ = prune_captures(pool, prep.camera, prep.visibility, params.recon, split, mid_target)
-    mid, rep = swap_captures(mid, pool, prep.camera, prep.visibility, params.recon, sp, target)
-    out, _ = prune_captures(mid, prep.camera, prep.visibility, params.recon, split, target)
+    mid, _ = prune_captures(pool, on.camera, on.visibility, params.recon, split, mid_target)
+    mid, rep = swap_captures(mid, pool, on.camera, on.visibility, params.recon, sp, target)
+    out, _ = prune_captures(mid, on.camera, on.visibility, params.recon, split, target)
     n_out, n_in = sum(map(len, out)), sum(map(len, photos))
     note(f"capture exchanges: {rep.exchanges} at {mid_target:.3f}, "
          f"{n_out} photos against the split pass's {n_in}")

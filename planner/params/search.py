@@ -234,6 +234,25 @@ class SearchParams(_Model):
         None, gt=0, le=1.0, description="the share of the guard half at h' >= good_h the split "
         "pass keeps (None: recon.target_fraction): with a mission flown to a higher "
         "target_fraction, the photos pruned back down to this one")
+    # off by default (issue 13 part 2, docs/benchmarks.md "Photos at matched coverage VII",
+    # h-photo13): the search and the re-aiming chose the photos on the planner's samples, so a
+    # pruning pass read on them again keeps less held-out coverage than it counts (castle's
+    # photo-economy plan: 92.75 % of them, 91.4 % held out); read on a set of its own the pass
+    # overfits less
+    prune_fresh_density_per_m2: float | None = Field(
+        None, gt=0, description="the pruning passes (and the exchanges) read h' on surface "
+        "samples of their own, drawn at this density with seed sampling.seed + "
+        "prune_fresh_seed_offset, not on the planner's samples (planner.mission."
+        "prune_samples); None: on the planner's samples")
+    prune_fresh_seed_offset: int = Field(
+        7_919, ge=1, description="the pruning's own samples are drawn with seed sampling.seed "
+        "+ this (an error when that is the held-out yardstick's seed, planner.yardstick."
+        "holdout)")
+    prune_split_objective: str = Field(
+        "coverage_split", pattern="^(coverage_split|coverage)$",
+        description="the split pass's objective: 'coverage_split' (chosen on one half, stopped "
+        "by the other) or 'coverage' (chosen and stopped on every sample: with "
+        "prune_fresh_density_per_m2 samples nothing else chose on)")
     prune_swap_pass: bool = Field(
         False, description="after the split pass, exchanges over the photos it started from: "
         "one put back, two or more kept ones out, chosen on the choose half, stopped by the "

@@ -1,0 +1,80 @@
+"""The surface samples the pruning passes read h' on (issue 13 part 2, h-photo13).
+
+The search commits each photo by its gain on the planner's samples (``prep.samples``) and the
+re-aiming pass chooses its photos on them again, so a pruning pass read on those samples meets
+points the photos were chosen for: it keeps what it counts, and the held-out coverage comes
+out lower (castle's ``--preset photo-economy`` plan: 92.75 % of the planner's samples at
+h' >= 12 after the split pass, 91.4 % of the held-out ones; docs/benchmarks.md "Photos at
+matched coverage VII"). With ``search.prune_fresh_density_per_m2`` set the passes read h' on a
+set of their own instead: ``planner.scene.sampling.sample_surface`` with the plan's sampling
+rules, that density and the seed ``sampling.seed + search.prune_fresh_seed_offset``. It is
+never the yardstick's held-out set (planner.yardstick.holdout): a seed equal to the held-out
+seed is refused, so the two sets are independent draws whatever the densities; the held-out
+samples stay a yardstick the planner has not seen.
+
+Array contracts: samples as planner.scene.sampling.SurfaceSamples; labels (n,) int as
+planner.mission.group_floor.group_labels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from planner.arrays import IntArray
+from planner.params import PlannerParams
+
+
+@dataclass(frozen=True)
+class PruneSamples:
+    """What a pruning pass reads h' on: the samples, their visibility (the planner's camera)
+    and, with ``search.prune_group_floor``, their surface groups (None otherwise)."""
+
+    samples: Any
+    camera: Any
+    visibility: Any
+    labels: IntArray | None
+
+    @property
+    def n_samples(self) -> int:
+        return int(np.asarray(self.samples.points).shape[0])
+
+
+def fresh_seed(params: PlannerParams) -> int:
+    """The sampling seed of the pruning's own samples; ValueError when it is the held-out
+    yardstick's."""
+    from planner.yardstick.holdout import HoldoutParams
+
+    seed = params.sampling.seed + params.search.prune_fresh_seed_offset
+    held_out = HoldoutParams().seed
+    if seed == held_out:
+        raise ValueError(f"search.prune_fresh_seed_offset: sampling.seed + it is {seed}, the "
+                         "held-out yardstick's seed (planner.yardstick.holdout); choose another")
+    return seed
+
+
+def fresh_prune_samples(scene: Any, params: PlannerParams, camera: Any) -> PruneSamples:
+    """The pruning's own samples of ``scene`` (see the module docstring); ValueError when
+    ``search.prune_fresh_density_per_m2`` is None or the seed is the held-out one."""
+    from planner.recon.visibility import Visibility
+    from planner.scene.sampling import sample_surface
+
+    sp = params.search
+    if sp.prune_fresh_density_per_m2 is None:
+        raise ValueError("fresh_prune_samples: search.prune_fresh_density_per_m2 is None")
+    sampling = params.sampling.model_copy(update={
+        "density_per_m2": sp.prune_fresh_density_per_m2, "count": None,
+        "seed": fresh_seed(params)})
+    samples = sample_surface(scene, sampling)
+    labels = None
+    if sp.prune_group_floor is not None:
+        from planner.mission.group_floor import group_labels
+
+        labels = group_labels(scene, samples, params.recon)
+    return PruneSamples(samples, camera, Visibility(scene.mesh, samples, camera,
+                                                    workers=sp.workers), labels)
+
+
+__all__ = ["PruneSamples", "fresh_prune_samples", "fresh_seed"]

@@ -1,0 +1,96 @@
+"""The pruning on samples of its own (``search.prune_fresh_density_per_m2``; planner.mission.
+prune_samples; issue 13 part 2, h-photo13).
+
+- the pruning's own samples are a new draw: not the planner's, not the held-out yardstick's,
+  about the density asked for, the same for the same parameters; a seed offset that would land
+  on the held-out seed is refused;
+- in a planned mission with the split pass on them (objective "coverage"), the kept photos hold
+  the split target on the pruning's own samples (recomputed from scratch), the completion reads
+  that share, only the pruning changed (the same trajectories and planned photos as without it),
+  and the plan is valid.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+from scene_helpers import box_scene
+
+import planner.mission.prep as mission_prep
+from planner.mission import fresh_prune_samples, fresh_seed, plan_mission
+from planner.params import PlannerParams
+from planner.recon import ReconState
+from planner.yardstick import HoldoutParams, check_plan, holdout_samples
+
+LAUNCH = np.array([[-15.0, -18.0, 0.0], [15.0, -18.0, 0.0]])
+DENSITY_PER_M2 = 0.7
+
+
+def _scene() -> Any:
+    return box_scene(22.0, (((0.0, 0.0), (10.0, 10.0, 12.0)),))
+
+
+def _params(**search: object) -> PlannerParams:
+    p = PlannerParams()
+    return p.model_copy(update={"allocation": p.allocation.model_copy(update={"iterations": 30}),
+                                "search": p.search.model_copy(update=search)})
+
+
+def test_the_pruning_samples_are_a_draw_of_their_own() -> None:
+    scene = _scene()
+    p = _params(prune_fresh_density_per_m2=DENSITY_PER_M2)
+    prep = mission_prep.prepare(scene, p)
+    on = fresh_prune_samples(scene, p, prep.camera)
+    again = fresh_prune_samples(scene, p, prep.camera)
+    pts, own = np.asarray(on.samples.points), np.asarray(prep.samples.points)
+    np.testing.assert_array_equal(pts, np.asarray(again.samples.points))
+    ratio = on.n_samples / own.shape[0]
+    assert ratio == pytest.approx(DENSITY_PER_M2 / p.sampling.density_per_m2, rel=0.05)
+    held = np.asarray(holdout_samples(scene).points)
+    for other in (own, held):  # no point shared with the planner's or the yardstick's samples
+        d = np.linalg.norm(pts[:, None, :] - other[None, :, :], axis=2).min(axis=1)
+        assert np.all(d > 1e-9)
+    assert on.visibility.n_samples == on.n_samples and on.labels is None
+
+
+def test_an_offset_onto_the_held_out_seed_is_refused() -> None:
+    p = _params(prune_fresh_density_per_m2=DENSITY_PER_M2)
+    bad = p.model_copy(update={"sampling": p.sampling.model_copy(
+        update={"seed": HoldoutParams().seed - p.search.prune_fresh_seed_offset})})
+    assert fresh_seed(p) == p.sampling.seed + p.search.prune_fresh_seed_offset
+    with pytest.raises(ValueError, match="held-out"):
+        fresh_seed(bad)
+    with pytest.raises(ValueError, match="held-out"):
+        plan_mission(_scene(), bad, 2, LAUNCH, 4)
+
+
+def test_a_mission_pruned_on_its_own_samples_holds_the_target_on_them() -> None:
+    target = 0.6
+    split = {"prune_split_pass": True, "prune_split_target": target,
+             "prune_split_objective": "coverage"}
+    base, fresh = _params(**split), _params(**split, prune_fresh_density_per_m2=DENSITY_PER_M2)
+    plan_b, plan_f = (plan_mission(_scene(), q, 2, LAUNCH, 4) for q in (base, fresh))
+    for a, b in zip(plan_b.vehicles, plan_f.vehicles, strict=True):  # only the pruning differs
+        assert a.trajectory.duration_s == b.trajectory.duration_s
+    mb, mf = plan_b.metrics, plan_f.metrics
+    assert mb["capture_pruning"]["n_before"] == mf["capture_pruning"]["n_before"]
+    split_rep = mf["capture_pruning_split"]
+    prep = mission_prep.prepare(_scene(), fresh)
+    on = fresh_prune_samples(_scene(), fresh, prep.camera)
+    rs = ReconState(on.samples, on.camera, on.visibility, fresh.recon)
+    for v in plan_f.vehicles:
+        for c in v.captures:
+            rs.commit(np.asarray(c.pos_enu, dtype=np.float64), c.yaw_rad, c.gimbal_pitch_rad)
+    share = float(np.mean(rs.h_prime >= fresh.recon.good_h))
+    assert share == pytest.approx(split_rep["coverage_after"], abs=1e-9)
+    before = split_rep["coverage_before"]
+    assert share >= min(before, math.ceil(target * on.n_samples) / on.n_samples) - 1e-9
+    assert split_rep["n_after"] < split_rep["n_before"]  # room above 0.6: it pruned
+    c = plan_f.completion
+    assert c is not None and c.target == target and c.coverage == pytest.approx(share)
+    assert c.complete
+    assert mb["capture_pruning_split"]["coverage_after"] != split_rep["coverage_after"]
+    assert check_plan(plan_f, fresh, prep.space.clearance_m, prep.space.error_bound_m) == []

@@ -85,6 +85,11 @@ if TYPE_CHECKING:
         split_plan,
         split_prepared,
     )
+    from planner.mission.stereo_partners import (
+        median_depth_m,
+        restrict_to_stereo,
+        stereo_compatible,
+    )
     from planner.mission.swap_captures import SwapReport
     from planner.mission.track import Track, turn_coeffs
 
@@ -148,6 +153,7 @@ __all__ = [
     "keep_level_h",
     "last_photo_before_s",
     "make_tasks",
+    "median_depth_m",
     "min_clearance",
     "min_separation",
     "min_separation_fleet",
@@ -166,6 +172,7 @@ __all__ = [
     "reference_min_separation",
     "reference_start_state",
     "replan_sorties",
+    "restrict_to_stereo",
     "return_home",
     "return_legs",
     "return_order",
@@ -182,6 +189,7 @@ __all__ = [
     "split_prepared",
     "steal_rule",
     "steal_task",
+    "stereo_compatible",
     "turn_coeffs",
     "uniform_tasks",
     "validate",
@@ -249,6 +257,7 @@ _LAZY = {
     "keep_level_h": "planner.mission.prune_captures",
     "last_photo_before_s": "planner.mission.replan_legs",
     "make_tasks": "planner.mission.sortie_tasks",
+    "median_depth_m": "planner.mission.stereo_partners",
     "min_clearance": "planner.mission.separation",
     "min_separation": "planner.mission.separation",
     "min_separation_fleet": "planner.mission.separation",
@@ -267,6 +276,7 @@ _LAZY = {
     "reference_min_separation": "planner.mission.separation",
     "reference_start_state": "planner.mission.replan_base",
     "replan_sorties": "planner.mission.sortie_replan",
+    "restrict_to_stereo": "planner.mission.stereo_partners",
     "return_home": "planner.mission.legs",
     "return_legs": "planner.mission.plan_assembly",
     "return_order": "planner.mission.replan_rounds",
@@ -283,6 +293,7 @@ _LAZY = {
     "split_prepared": "planner.mission.sorties",
     "steal_rule": "planner.mission.balance",
     "steal_task": "planner.mission.balance",
+    "stereo_compatible": "planner.mission.stereo_partners",
     "turn_coeffs": "planner.mission.track",
     "uniform_tasks": "planner.mission.round_tasks",
     "validate": "planner.mission.replan_result",

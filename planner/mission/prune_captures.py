@@ -81,6 +81,7 @@ from scipy import sparse
 from planner.arrays import BoolArray, FloatArray, IntArray
 from planner.io.planfile import Capture
 from planner.mission.group_floor import group_floor
+from planner.mission.stereo_partners import restrict_to_stereo
 from planner.params import ReconParams, SearchParams
 from planner.recon.camera import Camera
 from planner.recon.heuristic import h_prime_of, w_terms
@@ -295,7 +296,8 @@ def prune_captures(vehicles: list[list[Capture]], camera: Camera, visibility: Vi
         floor[h_before < search.prune_protect_h] = -np.inf
     if by_coverage:  # only the coverage guard below holds (module docstring, "Objectives")
         floor[:] = -np.inf
-    part = _partners(obs, n, search.prune_min_overlap)
+    part = restrict_to_stereo(_partners(obs, n, search.prune_min_overlap), flat, obs.view,
+                              obs.d, search)
     n_part = np.asarray(part.sum(axis=1)).ravel().astype(np.int64)
     need = np.minimum(n_part, search.prune_min_partners)
     kept = np.ones(n, dtype=bool)

@@ -50,6 +50,7 @@ from scipy import sparse
 from planner.arrays import BoolArray, IntArray
 from planner.io.planfile import Capture
 from planner.mission.prune_captures import _EPS_H, _Observations, _partners, guard_half
+from planner.mission.stereo_partners import restrict_to_stereo
 from planner.params import ReconParams, SearchParams
 from planner.recon.camera import Camera
 from planner.recon.heuristic import h_prime_of
@@ -155,7 +156,9 @@ def swap_captures(kept: list[list[Capture]], pool: list[list[Capture]], camera: 
     n_choose = int(np.count_nonzero(cov & choose))
     cov_before = float(np.count_nonzero(cov)) / max(n_samples, 1)
     n0 = int(in_kept.sum())
-    counts = _PartnerCounts(_partners(st, len(flat), search.prune_min_overlap), in_kept)
+    part = restrict_to_stereo(_partners(st, len(flat), search.prune_min_overlap), flat, st.view,
+                              st.d, search)
+    counts = _PartnerCounts(part, in_kept)
     need = np.minimum(counts.n, search.prune_min_partners)
 
     def uncovered(k: int) -> tuple[int, float]:

@@ -293,6 +293,16 @@ class SearchParams(_Model):
     prune_min_partners: int = Field(
         2, ge=0, description="every remaining photo keeps min(this, its partners before) "
         "match partners")
+    # stereo match partners (issue 15, h-e95; planner.mission.stereo_partners): off by default
+    prune_stereo_partners: bool = Field(
+        False, description="match partners must also be a stereo pair the dense stage measures "
+        "precisely: axes within prune_stereo_max_axis_deg, baseline / depth within "
+        "prune_stereo_base_depth (planner.mission.stereo_partners)")
+    prune_stereo_max_axis_deg: float = Field(
+        5.0, gt=0, le=90, description="stereo partners: largest angle between optical axes")
+    prune_stereo_base_depth: tuple[float, float] = Field(
+        (0.04, 0.35), description="stereo partners: baseline / median depth bounds (the "
+        "dense stage's min / max_base_depth_ratio)")
     refit_speed_fraction: float = Field(
         0.8, gt=0.1, le=1.0, description="speed limits of the refit's time allocation / limits")
     # ablations of the paper's Figure 10 (bench/bench_plan.py); the defaults are the method

@@ -8,9 +8,12 @@ pairs at one pitch and heading) and a baseline / depth ratio within
 ``prune_stereo_base_depth`` (the dense stage's ``min_base_depth_ratio`` .. ``max_base_depth_ratio``,
 daemon.reconstruct.params.DenseParams); depth is the median distance from the photo to the
 samples it sees. The matching rule then keeps every remaining photo min(``prune_min_partners``,
-its stereo partners before) such partners. Measured on town 12+17 (docs/benchmarks.md, "Town
-12+17: Error 95", h-e95): the dense points' Error 95 tail is not in the pairs' predicted
-precision (distance, triangulation angle) but in pairs of unlike photos.
+its stereo partners before) such partners. Why: on town 12+17 the dense points' Error 95 tail
+is not in the pairs' predicted precision (distance, triangulation angle), and our photos have
+far fewer like-oriented neighbours than TSP's. Measured there (docs/benchmarks.md, "Town 12+17:
+Error 95", h-e95) with ``recon.count_max_incidence_deg=60``: like-oriented neighbours 29 -> 39 %
+of the photos, but Error 95 35.3 -> 36.2 cm, 204 photos against 190, C @ 30 cm 96.68 -> 95.76 %;
+not in any preset.
 
 Array contracts: ``view`` (N,) int photo index and ``dist_m`` (N,) metres of every observation;
 captures as planner.io.planfile.Capture; partner matrices (n, n) bool csr, symmetric.

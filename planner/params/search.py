@@ -293,7 +293,8 @@ class SearchParams(_Model):
     prune_min_partners: int = Field(
         2, ge=0, description="every remaining photo keeps min(this, its partners before) "
         "match partners")
-    # stereo match partners (issue 15, h-e95; planner.mission.stereo_partners): off by default
+    # stereo match partners (issue 15, h-e95; planner.mission.stereo_partners): off by default;
+    # measured on town 12+17 with the incidence limit 60: Error 95 35.3 -> 36.2 cm, more photos
     prune_stereo_partners: bool = Field(
         False, description="match partners must also be a stereo pair the dense stage measures "
         "precisely: axes within prune_stereo_max_axis_deg, baseline / depth within "

@@ -56,6 +56,19 @@ def test_the_pruning_samples_are_a_draw_of_their_own() -> None:
     assert on.visibility.n_samples == on.n_samples and on.labels is None
 
 
+def test_the_pruning_samples_count_the_planners_incidence_limit() -> None:
+    """With recon.count_max_incidence_deg the pruning's own samples count views within that
+    incidence too (h-angle15 and h-photo13 meet here), as the planner's visibility does."""
+    scene = _scene()
+    p = _params(prune_fresh_density_per_m2=DENSITY_PER_M2)
+    p = p.model_copy(update={"recon": p.recon.model_copy(
+        update={"count_max_incidence_deg": 60.0})})
+    prep = mission_prep.prepare(scene, p)
+    on = fresh_prune_samples(scene, p, prep.camera)
+    assert prep.visibility.cos_min == pytest.approx(math.cos(math.radians(60.0)))
+    assert on.visibility.cos_min == prep.visibility.cos_min
+
+
 def test_an_offset_onto_the_held_out_seed_is_refused() -> None:
     p = _params(prune_fresh_density_per_m2=DENSITY_PER_M2)
     bad = p.model_copy(update={"sampling": p.sampling.model_copy(

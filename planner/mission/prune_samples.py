@@ -73,8 +73,11 @@ def fresh_prune_samples(scene: Any, params: PlannerParams, camera: Any) -> Prune
         from planner.mission.group_floor import group_labels
 
         labels = group_labels(scene, samples, params.recon)
-    return PruneSamples(samples, camera, Visibility(scene.mesh, samples, camera,
-                                                    workers=sp.workers), labels)
+    # the same counted incidence as the planner's visibility (ReconParams.
+    # count_max_incidence_deg, planner.mission.prep.build_recon)
+    vis = Visibility(scene.mesh, samples, camera, workers=sp.workers,
+                     max_incidence_deg=params.recon.count_max_incidence_deg)
+    return PruneSamples(samples, camera, vis, labels)
 
 
 __all__ = ["PruneSamples", "fresh_prune_samples", "fresh_seed"]

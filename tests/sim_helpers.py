@@ -5,9 +5,11 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import dataclasses
+import fcntl
 import itertools
 import os
 import socket
+import tempfile
 from collections.abc import AsyncGenerator, Awaitable, Callable, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
@@ -83,9 +85,43 @@ as PX4 binds on the wildcard address)."""
         raise ValueError(f"{n} ports do not fit in {SIM_PORT_RANGE}")
     for _ in range(span // _PORT_STEP + 1):
         base = lo + (_offset + _PORT_STEP * next(_calls)) % span
-        if _ports_free(base, n):
+        if _ports_free(base, n) and reserve_ports(base, n):
             return base
     raise RuntimeError("no free UDP ports")
+
+
+#: where the test processes reserve the simulated fleets' ports across processes: one lock
+#: file per port, flock'ed by the process that drew it for as long as it lives (released by the
+#: kernel when it exits, so nothing goes stale). Why: a simulated fleet sends to its client's
+#: ports, which nobody binds until the fly process under test connects, so two xdist workers
+#: could draw the same base in that window; a CI run's test_fly_freeze then heard two
+#: autopilots per system id (the other worker's armed vehicles) and its preflight refused
+PORT_LOCK_DIR = Path(tempfile.gettempdir()) / "reconfleet-sim-ports"
+_port_locks: dict[Path, int] = {}  # lock file -> the fd of it this process holds
+
+
+def reserve_ports(base: int, n: int, lock_dir: Path | None = None) -> bool:
+    """Reserve base..base+n-1 for this process against every other process that reserves
+    through ``lock_dir`` (default ``PORT_LOCK_DIR``); False, holding none of them, when another
+    process holds one. A port this process holds already stays its own."""
+    lock_dir = PORT_LOCK_DIR if lock_dir is None else lock_dir
+    lock_dir.mkdir(parents=True, exist_ok=True)
+    got: list[Path] = []
+    for port in range(base, base + n):
+        path = lock_dir / f"{port}.lock"
+        if path in _port_locks:
+            continue
+        fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o600)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            for p in got:
+                os.close(_port_locks.pop(p))  # closing the fd releases its lock
+            return False
+        _port_locks[path] = fd
+        got.append(path)
+    return True
 
 
 #: the kernel's tables of bound UDP sockets (IPv4, IPv6): local_address "HEXIP:HEXPORT"

@@ -13,7 +13,9 @@ offboard to LAND". No bind check can see a port PX4 only sends to, so the range 
 
 from __future__ import annotations
 
+import os
 import socket
+import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -32,6 +34,7 @@ from sim_helpers import (
     _ports_bindable,
     _ports_free,
     free_base_port,
+    reserve_ports,
     udp_ports_bound,
 )
 
@@ -60,6 +63,30 @@ def test_free_base_ports_stay_in_the_range_and_wrap_around() -> None:
             assert lo <= base and base + n <= hi, (n, base)
             seen.add(base)
     assert len(seen) > 100
+
+
+#: a child process's reservation: exit status 0 when it got the ports, 1 when refused
+_RESERVE_CHILD = ("import sys; from pathlib import Path; from sim_helpers import reserve_ports; "
+                  "sys.exit(0 if reserve_ports(int(sys.argv[2]), int(sys.argv[3]), "
+                  "Path(sys.argv[1])) else 1)")
+
+
+def test_a_port_reserved_by_one_process_is_refused_to_another(tmp_path: Path) -> None:
+    """Two xdist workers cannot draw the same simulated-fleet ports: the ports nobody binds
+    until the fly process connects are reserved across processes (sim_helpers.reserve_ports)."""
+    here = Path(__file__).resolve().parent
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join((str(here), str(here.parent)))}
+
+    def child(base: int, n: int) -> int:
+        return subprocess.run([sys.executable, "-c", _RESERVE_CHILD, str(tmp_path), str(base),
+                               str(n)], env=env, check=False).returncode
+
+    base = SIM_PORT_RANGE[0] + 7
+    assert reserve_ports(base, 3, tmp_path)
+    assert reserve_ports(base, 3, tmp_path)  # this process's own ports stay its own
+    assert child(base + 2, 3) == 1  # overlaps the last port held here
+    assert child(base + 3, 3) == 0  # beside them: free, and released when the child exits
+    assert child(base + 3, 3) == 0
 
 
 def test_a_port_held_on_the_wildcard_address_is_not_free() -> None:

@@ -65,12 +65,17 @@ def pair_weights(
 
     rows, lin, cos_a, w3, cmin = pair_inputs(obs_u, obs_d, obs_cos, idx, u, d, cos_t,
                                              n_slots, total, d_max_m)
-    p = params
+    t1, t2 = _angle_tanh(cos_a, params)
+    return rows, lin, pair_products(t1, t2, w3, cmin)
+
+
+def _angle_tanh(cos_a: Float32Array, p: ReconParams) -> tuple[Float32Array, Float32Array]:
+    """The two parallax terms' tanh of every pair (eq. 1-2's sigmoids as
+    sigmoid(x) = (1 + tanh(x / 2)) / 2, in float32: scipy's expit is 7x slower here)."""
     alpha = np.arccos(cos_a)
-    # sigmoid(x) = (1 + tanh(x / 2)) / 2, in float32 (scipy's expit is 7x slower here)
     t1 = np.tanh(np.float32(0.5 * p.k1) * (alpha - np.float32(p.alpha1_rad)))
     t2 = np.tanh(np.float32(-0.5 * p.k2) * (alpha - np.float32(p.alpha2_rad)))
-    return rows, lin, pair_products(t1, t2, w3, cmin)
+    return t1, t2
 
 
 def pair_delta_h(
@@ -101,10 +106,7 @@ def pair_delta_h(
 
     cos_a, w3, cmin = slot_inputs(obs_u, obs_d, obs_cos, idx, u, d, cos_t, n_slots, total,
                                   d_max_m)
-    p = params
-    alpha = np.arccos(cos_a)
-    t1 = np.tanh(np.float32(0.5 * p.k1) * (alpha - np.float32(p.alpha1_rad)))
-    t2 = np.tanh(np.float32(-0.5 * p.k2) * (alpha - np.float32(p.alpha2_rad)))
+    t1, t2 = _angle_tanh(cos_a, params)
     return slot_sums(pair_products(t1, t2, w3, cmin), n_slots)
 
 

@@ -20,6 +20,7 @@ if TYPE_CHECKING:
     from daemon.reconstruct.dense import (
         DenseResult,
         fuse_voxels,
+        fuse_voxels_with_pairs,
         run_dense,
         select_precise,
         stereo_pairs,
@@ -99,6 +100,7 @@ __all__ = [
     "error_figure",
     "evaluate",
     "fuse_voxels",
+    "fuse_voxels_with_pairs",
     "incidence_deg_image",
     "intrinsics_for",
     "keep_mask",
@@ -157,6 +159,7 @@ _LAZY = {
     "error_figure": "daemon.reconstruct.figures",
     "evaluate": "daemon.reconstruct.score",
     "fuse_voxels": "daemon.reconstruct.dense",
+    "fuse_voxels_with_pairs": "daemon.reconstruct.dense",
     "incidence_deg_image": "daemon.reconstruct.pair_quality",
     "intrinsics_for": "daemon.reconstruct.views",
     "keep_mask": "daemon.reconstruct.consistency",

@@ -29,13 +29,15 @@ from planner.arrays import FloatArray
 
 @dataclass
 class PairCloud:
-    """One stereo pair's points (n, 3) ENU, its reference photo (index, ``cam_from_world``)
-    and each point's depth error per pixel of disparity (n,) metres."""
+    """One stereo pair's points (n, 3) ENU, its reference photo (index, ``cam_from_world``),
+    each point's depth error per pixel of disparity (n,) metres, and the pair's index in the
+    dense stage's pair table (``dense.DenseResult.pairs``; -1 when not from one)."""
 
     ref: int
     cam_from_world: FloatArray
     points: FloatArray
     err_per_px_m: FloatArray
+    pair: int = -1
 
 
 def _project(points: FloatArray, cam_from_world: FloatArray,

@@ -46,6 +46,10 @@ poses the sparse stage refined:
    is kept when at least ``min_pairs_per_voxel`` different stereo pairs put a point in it (the
    multi-view agreement that keeps single-pair mismatches out); its point is the mean.
 
+Provenance (``DenseResult.pair_index``, read only for diagnosis; no point or score depends on
+it): each fused point's *main pair*, the stereo pair with the most points in its voxel (ties to
+the earlier pair in the table), as an index into ``DenseResult.pairs``.
+
 Array contracts: points (n, 3) float64 metres ENU; ``cam_from_world`` (3, 4) per photo name.
 """
 
@@ -81,12 +85,16 @@ _OFF = 1 << (_BITS - 1)
 
 @dataclass
 class DenseResult:
-    """points (n, 3) fused ENU; support (n,) stereo pairs per voxel; n_pairs used; pairs."""
+    """points (n, 3) fused ENU; support (n,) stereo pairs per voxel; n_pairs chosen; pairs:
+    the pair table, (first, second) photo names per chosen pair in ``stereo_pairs``' order;
+    pair_index (n,) int64: each point's main pair (the pair with the most points in its voxel,
+    ties to the earlier pair), an index into ``pairs``."""
 
     points: FloatArray
     support: np.ndarray
     n_pairs: int
     pairs: list[tuple[str, str]]
+    pair_index: np.ndarray
 
 
 def _split(m: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -224,7 +232,7 @@ def run_dense(views: list[View], intr: Intrinsics, image_dir: Path,
     """Dense cloud of the photos (see the module docstring); ``gsd_m`` the GSD at d_max."""
     pairs = stereo_pairs(views, poses, overlap, sparse_pts, intr, params)
     clouds: list[PairCloud] = []
-    for i, j in pairs:
+    for k, (i, j) in enumerate(pairs):
         vi, vj = views[i], views[j]
         a = cv2.imread(str(image_dir / f"{vi.name}.png"), cv2.IMREAD_GRAYSCALE)
         b = cv2.imread(str(image_dir / f"{vj.name}.png"), cv2.IMREAD_GRAYSCALE)
@@ -233,14 +241,14 @@ def run_dense(views: list[View], intr: Intrinsics, image_dir: Path,
         pts, err_px = _pair_points(a, b, poses[vi.name], poses[vj.name], intr, sparse_pts,
                                    params, gsd_m)
         if len(pts):
-            clouds.append(PairCloud(i, poses[vi.name], pts, err_px))
+            clouds.append(PairCloud(i, poses[vi.name], pts, err_px, k))
     log.info("dense: %d stereo pairs, %d with points", len(pairs), len(clouds))
     names = [(views[i].name, views[j].name) for i, j in pairs]
     clouds = select_precise(clouds, gsd_m, params)
     if params.min_consistent_pairs > 0 and clouds:
         clouds = _consistent(clouds, overlap, intr, params)
-    pts, sup = fuse_voxels(clouds, params.fuse_voxel_gsd * gsd_m, params)
-    return DenseResult(pts, sup, len(pairs), names)
+    pts, sup, main = fuse_voxels_with_pairs(clouds, params.fuse_voxel_gsd * gsd_m, params)
+    return DenseResult(pts, sup, len(pairs), names, main)
 
 
 def select_precise(clouds: list[PairCloud], gsd_m: float,
@@ -263,7 +271,7 @@ def select_precise(clouds: list[PairCloud], gsd_m: float,
     for c in clouds:
         k = keep[at:at + len(c.points)]
         at += len(c.points)
-        out.append(PairCloud(c.ref, c.cam_from_world, c.points[k], c.err_per_px_m[k]))
+        out.append(PairCloud(c.ref, c.cam_from_world, c.points[k], c.err_per_px_m[k], c.pair))
     log.info("dense: best-precision selection kept %d of %d points", int(keep.sum()), keep.size)
     return out
 
@@ -283,7 +291,8 @@ def _consistent(clouds: list[PairCloud], overlap: FloatArray, intr: Intrinsics,
         keep = keep_mask(agree, through, params.min_consistent_pairs)
         n_in += len(c.points)
         n_out += int(keep.sum())
-        out.append(PairCloud(c.ref, c.cam_from_world, c.points[keep], c.err_per_px_m[keep]))
+        out.append(PairCloud(c.ref, c.cam_from_world, c.points[keep], c.err_per_px_m[keep],
+                             c.pair))
     log.info("dense: multi-view check kept %d of %d points", n_out, n_in)
     return out
 
@@ -293,7 +302,15 @@ def fuse_voxels(clouds: list[PairCloud], voxel_m: float,
     """Voxel fusion (step 8 of the module docstring): points (n, 3) ENU, the mean of each kept
     voxel's points, and their support (n,): the stereo pairs with a point in the voxel (each
     cloud counts as one pair)."""
-    keys_all, sums_all, cnt_all = [], [], []
+    pts, sup, _main = fuse_voxels_with_pairs(clouds, voxel_m, params)
+    return pts, sup
+
+
+def fuse_voxels_with_pairs(clouds: list[PairCloud], voxel_m: float,
+                           params: DenseParams) -> tuple[FloatArray, np.ndarray, np.ndarray]:
+    """``fuse_voxels``' points and support, and each point's main pair (n,) int64: the
+    ``pair`` of the cloud with the most points in the voxel, ties to the earlier cloud."""
+    keys_all, sums_all, cnt_all, pair_all = [], [], [], []
     for c in clouds:
         if len(c.points) == 0:
             continue
@@ -306,18 +323,27 @@ def fuse_voxels(clouds: list[PairCloud], voxel_m: float,
         keys_all.append(uk)
         sums_all.append(sums)
         cnt_all.append(cnt)
+        pair_all.append(np.full(uk.size, c.pair, dtype=np.int64))
     if not keys_all:
-        return np.zeros((0, 3)), np.zeros(0, dtype=np.int64)
+        return np.zeros((0, 3)), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     keys = np.concatenate(keys_all)
     uk, inv, support = np.unique(keys, return_inverse=True, return_counts=True)
     sums = np.zeros((uk.size, 3))
     np.add.at(sums, inv, np.concatenate(sums_all))
+    cnt_cat = np.concatenate(cnt_all)
     n_in = np.zeros(uk.size)
-    np.add.at(n_in, inv, np.concatenate(cnt_all).astype(np.float64))
+    np.add.at(n_in, inv, cnt_cat.astype(np.float64))
+    # main pair: per voxel the entry with the most points, the earliest cloud on ties
+    order = np.lexsort((np.arange(inv.size), -cnt_cat, inv))
+    first = np.ones(order.size, dtype=bool)
+    first[1:] = inv[order][1:] != inv[order][:-1]
+    main = np.empty(uk.size, dtype=np.int64)
+    main[inv[order][first]] = np.concatenate(pair_all)[order][first]
     keep = support >= params.min_pairs_per_voxel
     pts = sums[keep] / n_in[keep, None]
     sup = support[keep]
+    main = main[keep]
     if len(pts) > params.max_points:
         order = np.argsort(-sup, kind="stable")[: params.max_points]
-        pts, sup = pts[order], sup[order]
-    return pts, sup
+        pts, sup, main = pts[order], sup[order], main[order]
+    return pts, sup, main

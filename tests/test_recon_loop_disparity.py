@@ -76,3 +76,43 @@ def test_offset_pair_fuses_onto_the_wall(tmp_path: Path) -> None:
     z_err_m = np.abs(out.points[:, 2] - _DEPTH_M)
     assert np.percentile(z_err_m, 95) < 0.1
     assert out.points[:, 0].min() > -_DEPTH_M * 0.7  # left edge of the overlap, plus slack
+
+
+#: a surface whose disparity changes down the image by this many px a row (a wall seen from
+#: above: nearer at the top), about the slope town 12+17's walls have in the rectified photos
+_SLOPE_PX_PER_ROW = 0.2
+
+
+def _sloped_photos() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Two photos of a textured surface whose disparity is ``_OFFSET_PX`` at mid-height and
+    changes by ``_SLOPE_PX_PER_ROW`` a row, and that true disparity per row, (height,) px."""
+    rng = np.random.default_rng(15)
+    noise = rng.uniform(0, 255, (_INTR.height_px, _INTR.width_px + _OFFSET_PX + 40))
+    tex = cv2.normalize(cv2.GaussianBlur(noise.astype(np.float32), (0, 0), 1.2), None, 0, 255,
+                        cv2.NORM_MINMAX)
+    rows = np.arange(_INTR.height_px, dtype=np.float32)
+    d_true = _OFFSET_PX + _SLOPE_PX_PER_ROW * (rows - _INTR.height_px / 2)
+    map_x = np.arange(_INTR.width_px, dtype=np.float32)[None, :] + d_true[:, None]
+    map_y = np.repeat(rows[:, None], _INTR.width_px, axis=1)
+    b = cv2.remap(tex, map_x.astype(np.float32), map_y, cv2.INTER_CUBIC)
+    return (tex[:, :_INTR.width_px].astype(np.uint8), np.clip(b, 0, 255).astype(np.uint8),
+            d_true.astype(np.float64))
+
+
+def test_the_default_sgm_mode_is_unbiased_on_a_sloped_surface() -> None:
+    """DenseParams.sgm_mode: OpenCV's single-pass MODE_SGBM lags towards the rows above on a
+    surface whose depth changes down the image (h-prov15: town 12+17's walls 11-14 cm in front
+    of the truth); the default eight-path MODE_HH does not."""
+    a, b, d_true = _sloped_photos()
+    m1, m2 = _poses()
+    median_err = {}
+    for mode in ("sgbm", "hh"):
+        params = DenseParams(sgm_mode=mode)
+        rect, why = rectify_pair(m1, m2, _INTR, _sparse_points(), params)
+        assert rect is not None and why == "ok"
+        rows, _cols, d = match_pair(a, b, rect, _INTR, params)
+        assert len(d) > 8000
+        median_err[mode] = float(np.median(d - d_true[rows]))
+    assert DenseParams().sgm_mode == "hh"
+    assert abs(median_err["hh"]) < 0.05  # px
+    assert median_err["sgbm"] < -0.1  # the single-pass mode's lag (-0.2 px here)

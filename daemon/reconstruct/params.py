@@ -6,6 +6,7 @@ The defaults are what the bench uses; every method scored is scored with the sam
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -74,6 +75,14 @@ class DenseParams(_Model):
     min_disparity_px: float = Field(
         0.5, gt=0, description="a matched pixel's disparity must have the sign of a point in "
                                "front of both cameras and at least this size")
+    # OpenCV's SGM modes: "sgbm" (MODE_SGBM) aggregates the costs along five paths, all from
+    # the rows above, and on a surface whose depth changes down the image it lags towards
+    # them: on town 12+17 every pair's walls came out ~0.5 px of disparity too near (11-14 cm
+    # in front) and ground and roofs 0.3-0.5 px too far; "hh" (MODE_HH, eight paths, ~70 MB of
+    # costs a pair at our sizes) removes it (walls within 1.1 cm; docs/benchmarks.md h-prov15)
+    sgm_mode: Literal["sgbm", "hh"] = Field(
+        "hh", description="SGM aggregation: 'hh' eight paths (unbiased on sloped surfaces), "
+                          "'sgbm' OpenCV's single-pass five paths (the stage before 2026-12-25)")
     block_size_px: int = Field(5, ge=3, le=15)
     uniqueness_ratio: int = Field(12, ge=0, le=100)
     min_texture_std: float = Field(2.0, ge=0, description="grey std in the block, at least")

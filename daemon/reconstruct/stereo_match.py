@@ -37,6 +37,8 @@ from planner.arrays import FloatArray
 
 _SGM_STEP_PX = 16  # OpenCV: numDisparities must be a multiple of 16
 _SGM_SUBPIXEL = 16.0  # OpenCV: disparities come as fixed point, 4 fractional bits
+#: DenseParams.sgm_mode -> OpenCV's StereoSGBM mode
+_SGM_MODES = {"sgbm": cv2.STEREO_SGBM_MODE_SGBM, "hh": cv2.STEREO_SGBM_MODE_HH}
 _RANGE_PERCENTILES = (2.0, 98.0)
 _BORDER_SAMPLES = 32  # points per side of a photo's border for its rectified footprint
 _MAX_RAY_DEG = 80.0  # border rays farther than this from the rectified axis are not framed
@@ -210,15 +212,14 @@ def match_pair(img1: np.ndarray, img2: np.ndarray, rect: PairRect, intr: Intrins
     pad = rect.ndisp_px
     a_pad = _shifted(a, pad, 0)
     b_pad = _shifted(b, pad, rect.dmin_px)
-    # MODE_SGBM is single-pass (5 paths, all from the rows above): on town 12+17 it biases the
-    # disparity by ~0.5 px towards the rows above (walls 11 cm in front, ground 7 cm below);
-    # MODE_HH (8 paths) removes it (walls within 1.1 cm, Error 95 35.3 -> 23.9 cm on plan (j));
-    # not switched yet (docs/benchmarks.md, h-prov15: it changes every method's numbers)
+    # the aggregation mode (DenseParams.sgm_mode): MODE_SGBM is single-pass (5 paths, all from
+    # the rows above) and biases a sloped surface's disparity by ~0.5 px towards the rows above
+    # (town 12+17: walls 11 cm in front, ground 7 cm below); MODE_HH (8 paths) removes it
     sgm = cv2.StereoSGBM.create(minDisparity=0, numDisparities=rect.ndisp_px, blockSize=bs,
                                 P1=8 * bs * bs, P2=32 * bs * bs, disp12MaxDiff=1,
                                 uniquenessRatio=params.uniqueness_ratio,
                                 speckleWindowSize=100, speckleRange=2,
-                                mode=cv2.STEREO_SGBM_MODE_SGBM)
+                                mode=_SGM_MODES[params.sgm_mode])
     d_raw = sgm.compute(a_pad, b_pad)[:, pad:]
     af = a.astype(np.float32)
     mean = cv2.blur(af, (bs, bs))

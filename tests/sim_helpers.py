@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import collections
 import contextlib
 import dataclasses
 import fcntl
@@ -91,24 +92,30 @@ as PX4 binds on the wildcard address)."""
 
 
 #: where the test processes reserve the simulated fleets' ports across processes: one lock
-#: file per port, flock'ed by the process that drew it for as long as it lives (released by the
-#: kernel when it exits, so nothing goes stale). Why: a simulated fleet sends to its client's
-#: ports, which nobody binds until the fly process under test connects, so two xdist workers
-#: could draw the same base in that window; a CI run's test_fly_freeze then heard two
-#: autopilots per system id (the other worker's armed vehicles) and its preflight refused
+#: file per port, flock'ed by the process that drew it (released by the kernel when it exits,
+#: so nothing goes stale). Why: a simulated fleet sends to its client's ports, which nobody
+#: binds until the fly process under test connects, so two xdist workers could draw the same
+#: base in that window; a CI run's test_fly_freeze then heard two autopilots per system id (the
+#: other worker's armed vehicles) and its preflight refused
 PORT_LOCK_DIR = Path(tempfile.gettempdir()) / "reconfleet-sim-ports"
+#: a process keeps the locks of its last this many draws (a test draws a few; the tests of one
+#: worker run one after another): older draws are released, or five workers' draws over the
+#: suite would fill the range (a CI run: "no free UDP ports")
+HELD_DRAWS_PER_PROCESS = 16
 _port_locks: dict[Path, int] = {}  # lock file -> the fd of it this process holds
+_draws: collections.deque[list[Path]] = collections.deque()  # the held draws, oldest first
 
 
 def reserve_ports(base: int, n: int, lock_dir: Path | None = None) -> bool:
     """Reserve base..base+n-1 for this process against every other process that reserves
     through ``lock_dir`` (default ``PORT_LOCK_DIR``); False, holding none of them, when another
-    process holds one. A port this process holds already stays its own."""
+    process holds one. A port this process holds already stays its own; the locks of draws
+    older than the last ``HELD_DRAWS_PER_PROCESS`` are released."""
     lock_dir = PORT_LOCK_DIR if lock_dir is None else lock_dir
     lock_dir.mkdir(parents=True, exist_ok=True)
+    paths = [lock_dir / f"{port}.lock" for port in range(base, base + n)]
     got: list[Path] = []
-    for port in range(base, base + n):
-        path = lock_dir / f"{port}.lock"
+    for path in paths:
         if path in _port_locks:
             continue
         fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o600)
@@ -121,6 +128,12 @@ def reserve_ports(base: int, n: int, lock_dir: Path | None = None) -> bool:
             return False
         _port_locks[path] = fd
         got.append(path)
+    for draw in _draws:  # a port drawn again belongs to this, the newest draw
+        draw[:] = [p for p in draw if p not in paths]
+    _draws.append(paths)
+    while len(_draws) > HELD_DRAWS_PER_PROCESS:
+        for p in _draws.popleft():
+            os.close(_port_locks.pop(p))
     return True
 
 

@@ -30,6 +30,7 @@ from px4_helpers import (
     px4_sitl_fixed_ports,
 )
 from sim_helpers import (
+    HELD_DRAWS_PER_PROCESS,
     SIM_PORT_RANGE,
     _ports_bindable,
     _ports_free,
@@ -87,6 +88,12 @@ def test_a_port_reserved_by_one_process_is_refused_to_another(tmp_path: Path) ->
     assert child(base + 2, 3) == 1  # overlaps the last port held here
     assert child(base + 3, 3) == 0  # beside them: free, and released when the child exits
     assert child(base + 3, 3) == 0
+    # a process holds only its last draws: older ones go back (the range does not fill up)
+    for k in range(1, HELD_DRAWS_PER_PROCESS):
+        assert reserve_ports(base + 10 * k, 3, tmp_path)
+    assert child(base, 3) == 1  # the first draw is still among the last ones held
+    assert reserve_ports(base + 10 * HELD_DRAWS_PER_PROCESS, 3, tmp_path)
+    assert child(base, 3) == 0  # now released
 
 
 def test_a_port_held_on_the_wildcard_address_is_not_free() -> None:

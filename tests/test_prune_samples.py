@@ -20,7 +20,14 @@ import pytest
 from scene_helpers import box_scene
 
 import planner.mission.prep as mission_prep
-from planner.mission import fresh_prune_samples, fresh_seed, plan_mission
+from planner.mission import (
+    PruneSamples,
+    fresh_prune_samples,
+    fresh_seed,
+    own_count_samples,
+    plan_mission,
+    prune_count_deg,
+)
 from planner.params import PlannerParams
 from planner.recon import ReconState
 from planner.yardstick import HoldoutParams, check_plan, holdout_samples
@@ -107,3 +114,65 @@ def test_a_mission_pruned_on_its_own_samples_holds_the_target_on_them() -> None:
     assert c.complete
     assert mb["capture_pruning_split"]["coverage_after"] != split_rep["coverage_after"]
     assert check_plan(plan_f, fresh, prep.space.clearance_m, prep.space.error_bound_m) == []
+
+
+def _limited(p: PlannerParams, deg: float = 60.0) -> PlannerParams:
+    return p.model_copy(update={"recon": p.recon.model_copy(
+        update={"count_max_incidence_deg": deg})})
+
+
+def test_the_pruning_count_limit_of_its_own_resolves_and_builds_its_visibility() -> None:
+    """search.prune_count_max_incidence_deg (h-yard60): None counts as the planner's
+    visibility does; 85 (the camera's) gives the pruning a visibility of its own on the
+    planner's samples, and the fresh samples count it too."""
+    scene = _scene()
+    p = _limited(_params())
+    assert prune_count_deg(p) == 60.0 and prune_count_deg(_params()) is None
+    own = _limited(_params(prune_count_max_incidence_deg=85.0))
+    assert prune_count_deg(own) == 85.0
+    prep = mission_prep.prepare(scene, own)
+    on = PruneSamples(prep.samples, prep.camera, prep.visibility, None)
+    assert own_count_samples(scene, p, on) is on  # the planner's limit: nothing new
+    mine = own_count_samples(scene, own, on)
+    assert mine is not on and mine.samples is on.samples
+    assert mine.visibility.cos_min == pytest.approx(prep.camera.cos_max_incidence)
+    assert prep.visibility.cos_min == pytest.approx(0.5)
+    fresh = own.model_copy(update={"search": own.search.model_copy(
+        update={"prune_fresh_density_per_m2": DENSITY_PER_M2})})
+    assert fresh_prune_samples(scene, fresh, prep.camera).visibility.cos_min == \
+        pytest.approx(prep.camera.cos_max_incidence)
+
+
+def test_a_mission_under_a_count_limit_pruned_on_the_cameras_count_holds_it() -> None:
+    """Planned with the planner counting views within 60 deg and pruned counting the camera's
+    85: the kept photos hold the split target on the planner's samples counted within 85 deg
+    (recomputed from scratch), the completion reads that share, the search is the same."""
+    target = 0.6
+    split = {"prune_split_pass": True, "prune_split_target": target,
+             "prune_split_objective": "coverage"}
+    base = _limited(_params(**split))
+    own = _limited(_params(**split, prune_count_max_incidence_deg=85.0))
+    plan_b, plan_o = (plan_mission(_scene(), q, 2, LAUNCH, 4) for q in (base, own))
+    for a, b in zip(plan_b.vehicles, plan_o.vehicles, strict=True):  # only the pruning differs
+        assert a.trajectory.duration_s == b.trajectory.duration_s
+    mb, mo = plan_b.metrics, plan_o.metrics
+    assert mb["capture_pruning"]["n_before"] == mo["capture_pruning"]["n_before"]
+    rep = mo["capture_pruning_split"]
+    prep = mission_prep.prepare(_scene(), own)
+    vis85 = own_count_samples(_scene(), own, PruneSamples(prep.samples, prep.camera,
+                                                          prep.visibility, None)).visibility
+    rs = ReconState(prep.samples, prep.camera, vis85, own.recon)
+    for v in plan_o.vehicles:
+        for c in v.captures:
+            rs.commit(np.asarray(c.pos_enu, dtype=np.float64), c.yaw_rad, c.gimbal_pitch_rad)
+    share = float(np.mean(rs.h_prime >= own.recon.good_h))
+    assert share == pytest.approx(rep["coverage_after"], abs=1e-9)
+    assert share >= min(rep["coverage_before"],
+                        math.ceil(target * prep.n_samples) / prep.n_samples) - 1e-9
+    # counted within 85 deg the same photos see more than within 60: the plan's own coverage
+    # (the planner's count) is lower than the share the pruning held
+    assert mo["coverage"] < share
+    c = plan_o.completion
+    assert c is not None and c.target == target and c.coverage == pytest.approx(share)
+    assert mb["capture_pruning_split"]["coverage_after"] != rep["coverage_after"]
+    assert check_plan(plan_o, own, prep.space.clearance_m, prep.space.error_bound_m) == []

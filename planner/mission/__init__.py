@@ -40,7 +40,13 @@ if TYPE_CHECKING:
     )
     from planner.mission.prep import Prepared, build_recon, prepare, safe_space, safe_start
     from planner.mission.prune_captures import PruneReport, guard_half, keep_level_h, recon_of
-    from planner.mission.prune_samples import PruneSamples, fresh_prune_samples, fresh_seed
+    from planner.mission.prune_samples import (
+        PruneSamples,
+        fresh_prune_samples,
+        fresh_seed,
+        own_count_samples,
+        prune_count_deg,
+    )
     from planner.mission.reaim_captures import (
         ReaimReport,
         candidate_times,
@@ -161,6 +167,7 @@ __all__ = [
     "min_clearance",
     "min_separation",
     "min_separation_fleet",
+    "own_count_samples",
     "pass_exit",
     "pass_exits",
     "photos_at_coverage",
@@ -171,6 +178,7 @@ __all__ = [
     "planned_safety",
     "prepare",
     "prepared_context",
+    "prune_count_deg",
     "recon_of",
     "reference_min_clearance",
     "reference_min_separation",
@@ -268,6 +276,7 @@ _LAZY = {
     "min_clearance": "planner.mission.separation",
     "min_separation": "planner.mission.separation",
     "min_separation_fleet": "planner.mission.separation",
+    "own_count_samples": "planner.mission.prune_samples",
     "pass_exit": "planner.mission.group_pass",
     "pass_exits": "planner.mission.group_pass",
     "photos_at_coverage": "planner.mission.equal_coverage",
@@ -278,6 +287,7 @@ _LAZY = {
     "planned_safety": "planner.mission.flyable",
     "prepare": "planner.mission.prep",
     "prepared_context": "planner.mission.sorties",
+    "prune_count_deg": "planner.mission.prune_samples",
     "recon_of": "planner.mission.prune_captures",
     "reference_min_clearance": "planner.mission.separation",
     "reference_min_separation": "planner.mission.separation",

@@ -163,10 +163,10 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
     # the share the plan is meant to hold: the split pass's own target when it has one (the
     # mission then flies to target_fraction and its photos are pruned back down to it), read
     # on the samples that pass held it on (the pruning's own, planner.mission.prune_samples,
-    # when it has them)
+    # when it has them, or the planner's counted within the pruning's own incidence limit)
     target = _split_target(params) if pruned_split is not None else params.recon.target_fraction
     held = (pruned_split.coverage_after if pruned_split is not None
-            and sp.prune_fresh_density_per_m2 is not None else plan.metrics["coverage"])
+            and on.visibility is not prep.visibility else plan.metrics["coverage"])
     plan.completion = Completion.of(float(held), target, out.stop_reason)
     if plan.completion.complete:
         note(f"plan complete: {out.stop_reason}")
@@ -186,10 +186,17 @@ def _prune_samples(scene: Scene, prep: Prepared, params: PlannerParams,
                    labels: IntArray | None, note: Note) -> PruneSamples:
     """What the pruning passes read h' on: the planner's samples (with ``labels``), or with
     ``search.prune_fresh_density_per_m2`` a set of their own (planner.mission.prune_samples)."""
-    from planner.mission.prune_samples import PruneSamples, fresh_prune_samples
+    from planner.mission.prune_samples import (
+        PruneSamples,
+        fresh_prune_samples,
+        own_count_samples,
+    )
 
     if params.search.prune_fresh_density_per_m2 is None or not params.search.prune_captures:
-        return PruneSamples(prep.samples, prep.camera, prep.visibility, labels)
+        on = PruneSamples(prep.samples, prep.camera, prep.visibility, labels)
+        if not params.search.prune_captures:
+            return on
+        return own_count_samples(scene, params, on)  # search.prune_count_max_incidence_deg
     on = fresh_prune_samples(scene, params, prep.camera)
     note(f"capture pruning on {on.n_samples} samples of its own "
          f"({params.search.prune_fresh_density_per_m2:g} per m^2)")

@@ -12,6 +12,12 @@ never the yardstick's held-out set (planner.yardstick.holdout): a seed equal to 
 seed is refused, so the two sets are independent draws whatever the densities; the held-out
 samples stay a yardstick the planner has not seen.
 
+The passes count the views the planner's visibility counts (``recon.count_max_incidence_deg``)
+unless ``search.prune_count_max_incidence_deg`` gives an incidence of their own
+(``prune_count_deg``): then their samples, the planner's or their own, get a visibility with
+that limit (``own_count_samples``); e.g. photos chosen under a 60-deg count pruned by the
+camera's 85 deg, the yardstick's count (docs/benchmarks.md "Photos at matched coverage IX").
+
 Array contracts: samples as planner.scene.sampling.SurfaceSamples; labels (n,) int as
 planner.mission.group_floor.group_labels.
 """
@@ -55,6 +61,27 @@ def fresh_seed(params: PlannerParams) -> int:
     return seed
 
 
+def prune_count_deg(params: PlannerParams) -> float | None:
+    """The incidence limit the pruning passes count views within:
+    ``search.prune_count_max_incidence_deg``, else the planner's
+    ``recon.count_max_incidence_deg`` (None: the camera's)."""
+    own = params.search.prune_count_max_incidence_deg
+    return params.recon.count_max_incidence_deg if own is None else own
+
+
+def own_count_samples(scene: Any, params: PlannerParams, on: PruneSamples) -> PruneSamples:
+    """``on`` (the planner's samples and visibility) with a visibility of their own counting
+    ``prune_count_deg``; ``on`` itself when that is the limit its visibility counts already."""
+    from planner.recon.visibility import Visibility, counted_cos_min
+
+    deg = prune_count_deg(params)
+    if counted_cos_min(on.camera, deg) == on.visibility.cos_min:
+        return on
+    vis = Visibility(scene.mesh, on.samples, on.camera, workers=params.search.workers,
+                     max_incidence_deg=deg)
+    return PruneSamples(on.samples, on.camera, vis, on.labels)
+
+
 def fresh_prune_samples(scene: Any, params: PlannerParams, camera: Any) -> PruneSamples:
     """The pruning's own samples of ``scene`` (see the module docstring); ValueError when
     ``search.prune_fresh_density_per_m2`` is None or the seed is the held-out one."""
@@ -74,10 +101,11 @@ def fresh_prune_samples(scene: Any, params: PlannerParams, camera: Any) -> Prune
 
         labels = group_labels(scene, samples, params.recon)
     # the same counted incidence as the planner's visibility (ReconParams.
-    # count_max_incidence_deg, planner.mission.prep.build_recon)
+    # count_max_incidence_deg, planner.mission.prep.build_recon) unless the pruning has its own
     vis = Visibility(scene.mesh, samples, camera, workers=sp.workers,
-                     max_incidence_deg=params.recon.count_max_incidence_deg)
+                     max_incidence_deg=prune_count_deg(params))
     return PruneSamples(samples, camera, vis, labels)
 
 
-__all__ = ["PruneSamples", "fresh_prune_samples", "fresh_seed"]
+__all__ = ["PruneSamples", "fresh_prune_samples", "fresh_seed", "own_count_samples",
+           "prune_count_deg"]

@@ -257,6 +257,17 @@ class SearchParams(_Model):
         7_919, ge=1, description="the pruning's own samples are drawn with seed sampling.seed "
         "+ this (an error when that is the held-out yardstick's seed, planner.yardstick."
         "holdout)")
+    # off by default (issue 13 part 2 with issue 15's limit, docs/benchmarks.md "Photos at
+    # matched coverage IX", h-yard60): under recon.count_max_incidence_deg 60 the pruning's
+    # guards count fewer views than the yardstick, so they keep photos its held-out h' does not
+    # need (castle, the search's 1074 photos: 718 at 91.7 % held out pruned on the 60-deg count,
+    # 665 at 91.6 % on the camera's 85 deg, 2 samples per m^2)
+    prune_count_max_incidence_deg: float | None = Field(
+        None, gt=0, le=90, description="the pruning passes (and the exchanges) count a view "
+        "towards a sample's h only within this incidence (planner.mission.prune_samples; 85, "
+        "the camera's, counts as the yardstick does); None: as the planner's visibility, "
+        "recon.count_max_incidence_deg. On the planner's samples a second visibility is "
+        "built for them (its own ray casts)")
     prune_split_objective: str = Field(
         "coverage_split", pattern="^(coverage_split|coverage)$",
         description="the split pass's objective: 'coverage_split' (chosen on one half, stopped "

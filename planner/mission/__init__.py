@@ -15,6 +15,7 @@ if TYPE_CHECKING:
     from planner.mission.balance import hand_over, steal_rule, steal_task
     from planner.mission.completion import Completion, completion_from_dict
     from planner.mission.equal_coverage import photos_at_coverage
+    from planner.mission.flight_cuts import SAME_TIME_S, CutReport, cut_flights, shift_poly
     from planner.mission.flyable import FlyCheck, PlanNotFlyable, check_flyable, planned_safety
     from planner.mission.gc_hold import FrozenBefore
     from planner.mission.group_floor import GroupFloor, group_labels
@@ -97,6 +98,7 @@ if TYPE_CHECKING:
 __all__ = [
     "CONTINUITY_TOL",
     "REQUIRED",
+    "SAME_TIME_S",
     "SMALL",
     "STALLED",
     "UNREACHABLE",
@@ -104,6 +106,7 @@ __all__ = [
     "Chain",
     "ClearanceFn",
     "Completion",
+    "CutReport",
     "FlyCheck",
     "FrozenBefore",
     "GroupFloor",
@@ -141,6 +144,7 @@ __all__ = [
     "chain_views",
     "check_flyable",
     "completion_from_dict",
+    "cut_flights",
     "drop_keepout",
     "elapsed_s",
     "fov_masks",
@@ -186,6 +190,7 @@ __all__ = [
     "safe_start",
     "search_rounds",
     "shift_coeffs",
+    "shift_poly",
     "slice_segments",
     "sortie_energy_check",
     "splice",
@@ -204,6 +209,7 @@ __all__ = [
 _LAZY = {
     "CONTINUITY_TOL": "planner.mission.replan_result",
     "REQUIRED": "planner.mission.group_rule",
+    "SAME_TIME_S": "planner.mission.flight_cuts",
     "SMALL": "planner.mission.group_rule",
     "STALLED": "planner.mission.group_rule",
     "UNREACHABLE": "planner.mission.group_rule",
@@ -211,6 +217,7 @@ _LAZY = {
     "Chain": "planner.mission.replan_base",
     "ClearanceFn": "planner.mission.separation",
     "Completion": "planner.mission.completion",
+    "CutReport": "planner.mission.flight_cuts",
     "FlyCheck": "planner.mission.flyable",
     "FrozenBefore": "planner.mission.gc_hold",
     "GroupFloor": "planner.mission.group_floor",
@@ -248,6 +255,7 @@ _LAZY = {
     "chain_views": "planner.mission.replan_base",
     "check_flyable": "planner.mission.flyable",
     "completion_from_dict": "planner.mission.completion",
+    "cut_flights": "planner.mission.flight_cuts",
     "drop_keepout": "planner.mission.replan_legs",
     "elapsed_s": "planner.mission.plan_assembly",
     "fov_masks": "planner.mission.reaim_gains",
@@ -293,6 +301,7 @@ _LAZY = {
     "safe_start": "planner.mission.prep",
     "search_rounds": "planner.mission.replan_rounds",
     "shift_coeffs": "planner.mission.sortie_legs",
+    "shift_poly": "planner.mission.flight_cuts",
     "slice_segments": "planner.mission.sortie_legs",
     "sortie_energy_check": "planner.mission.sorties",
     "splice": "planner.mission.replan_legs",

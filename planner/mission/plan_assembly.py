@@ -89,9 +89,10 @@ def return_legs(tracks: list[Track], keepouts: list[Keepout], prep: Prepared,
 def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: LoopOutcome,
                   note: Note) -> Plan:
     """The validated Plan of the returned tracks ``out.tracks`` (planner.mission.outer_loop's
-    steps 3-5 after the return legs): photos re-aimed / pruned as ``params.search`` says,
-    validation (PlanningError when the plan breaks d_safe, d_clear or a limit), metrics, the
-    completion record, sorties for a battery."""
+    steps 3-5 after the return legs): photos re-aimed / pruned as ``params.search`` says, the
+    flights cut between the photos kept (``search.cut_flights``), validation (PlanningError
+    when the plan breaks d_safe, d_clear or a limit), metrics, the completion record, sorties
+    for a battery."""
     from planner.recon.tasks3d import stop_coverage
     from planner.yardstick.evaluate import measure_plan, plan_metrics
 
@@ -129,6 +130,12 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
         from planner.mission.prune_captures import recon_of
 
         prep.recon = recon_of(photos, prep)  # the kept photos: coverage, progress, metrics
+    cut = None
+    if sp.cut_flights:  # the flights shortened between the photos kept
+        from planner.mission.flight_cuts import cut_flights
+
+        trajs, photos, cut = cut_flights(trajs, photos, out.keepouts, params, search.safety)
+        note(f"flight cuts: {sum(cut.cuts)} cuts, {sum(cut.saved_s):.0f} s of flight saved")
     vehicles = [VehiclePlan(tr.vid, tr.launch.copy(), traj, caps)
                 for tr, traj, caps in zip(tracks, trajs, photos, strict=True)]
     plan = Plan(origin=scene.origin, scene_path=scene.source, scene_sha256=scene.sha256,
@@ -152,6 +159,8 @@ def assemble_plan(scene: Scene, params: PlannerParams, prep: Prepared, out: Loop
         plan.metrics["capture_pruning_split"] = pruned_split.to_dict()
     if swapped is not None:
         plan.metrics["capture_exchanges"] = swapped
+    if cut is not None:
+        plan.metrics["flight_cuts"] = cut.to_dict()
     plan.metrics["planning_time_s"] = elapsed_s(out.t_start_monotonic_s)
     plan.metrics["stop_reason"] = out.stop_reason
     if out.groups is not None:

@@ -332,6 +332,18 @@ class SearchParams(_Model):
     prune_stereo_base_depth: tuple[float, float] = Field(
         (0.04, 0.35), description="stereo partners: baseline / median depth bounds (the "
         "dense stage's min / max_base_depth_ratio)")
+    # flights cut after the pruning (issue 13 part 2, h-short13; planner.mission.flight_cuts):
+    # off by default (the plans are the search's trajectories); measured in docs/benchmarks.md
+    # "Photos at matched coverage VIII"
+    cut_flights: bool = Field(
+        False, description="after the re-aiming and pruning, replace runs of trajectory knots "
+        "between kept captures by single quintics where that is shorter, within the refit's "
+        "limits and the search's safety test (planner.mission.flight_cuts)")
+    cut_time_grow: float = Field(
+        1.05, gt=1.0, le=2.0, description="flight cuts: the grid factor of a cut's duration, "
+        "from the straight line at the speed limit up")
+    cut_min_saving_s: float = Field(
+        0.2, ge=0, description="flight cuts: a cut saves at least this much flight time")
     refit_speed_fraction: float = Field(
         0.8, gt=0.1, le=1.0, description="speed limits of the refit's time allocation / limits")
     # ablations of the paper's Figure 10 (bench/bench_plan.py); the defaults are the method

@@ -1,0 +1,125 @@
+"""Flights cut after the pruning (``search.cut_flights``; planner.mission.flight_cuts; issue 13
+part 2, h-short13).
+
+- ``shift_poly`` is the same polynomial from a later origin;
+- in a planned mission (split pass on), the cut plan flies no vehicle longer and at least one
+  shorter, keeps every photo (same pose, position on the trajectory at its new time, in the
+  same order, the camera's interval), passes the validity check and the search's safety test
+  against the other vehicles, and reports the seconds it saved;
+- a cut does not go through a building: around a box, the pass with the real clearance keeps
+  d_clear, the same pass with a blind clearance field cuts through the box (so it is the
+  safety test that keeps it out).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+from scene_helpers import box_scene
+
+import planner.mission.prep as mission_prep
+from planner.io import Capture
+from planner.mission import cut_flights, min_clearance, plan_mission, shift_poly
+from planner.params import PlannerParams
+from planner.search import Keepout, SafetyChecker, Timeline
+from planner.traj import PiecewiseQuintic, min_jerk_through
+from planner.yardstick import check_plan
+
+LAUNCH = np.array([[-15.0, -18.0, 0.0], [15.0, -18.0, 0.0]])
+
+
+def _scene() -> Any:
+    return box_scene(22.0, (((0.0, 0.0), (10.0, 10.0, 12.0)),))
+
+
+def _params(**search: object) -> PlannerParams:
+    p = PlannerParams()
+    return p.model_copy(update={"allocation": p.allocation.model_copy(update={"iterations": 30}),
+                                "search": p.search.model_copy(update=search)})
+
+
+def test_shift_poly_is_the_same_polynomial_from_a_later_origin() -> None:
+    rng = np.random.default_rng(3)
+    c = rng.normal(size=(4, 6))
+    tau0, u = 0.7, np.linspace(0.0, 2.0, 9)
+    shifted = shift_poly(c, tau0)
+    for r in range(4):
+        want = np.polynomial.polynomial.polyval(tau0 + u, c[r])
+        np.testing.assert_allclose(np.polynomial.polynomial.polyval(u, shifted[r]), want,
+                                   rtol=1e-12, atol=1e-12)
+
+
+def test_a_cut_mission_is_shorter_keeps_its_photos_and_is_valid() -> None:
+    split = {"prune_split_pass": True, "prune_split_target": 0.6}
+    base, cut = _params(**split), _params(**split, cut_flights=True)
+    plan_b, plan_c = (plan_mission(_scene(), q, 2, LAUNCH, 4) for q in (base, cut))
+    assert "flight_cuts" not in plan_b.metrics
+    rep = plan_c.metrics["flight_cuts"]
+    saved = []
+    for a, b in zip(plan_b.vehicles, plan_c.vehicles, strict=True):
+        da, db = a.trajectory.duration_s, b.trajectory.duration_s
+        assert db <= da + 1e-9
+        saved.append(da - db)
+        assert len(a.captures) == len(b.captures) > 0
+        ca, cb = (sorted(v.captures, key=lambda c: c.t_s) for v in (a, b))
+        for x, y in zip(ca, cb, strict=True):  # the same photos, in the same order
+            np.testing.assert_array_equal(np.asarray(x.pos_enu), np.asarray(y.pos_enu))
+            assert (x.yaw_rad, x.gimbal_pitch_rad) == (y.yaw_rad, y.gimbal_pitch_rad)
+            assert y.t_s <= x.t_s + 1e-9
+            assert np.linalg.norm(b.trajectory.position(y.t_s) - y.pos_enu) < 1e-6
+            dyaw = (float(b.trajectory.yaw(y.t_s)) - y.yaw_rad + math.pi) % (2 * math.pi)
+            assert abs(dyaw - math.pi) < 1e-6
+        t = np.array([c.t_s for c in cb])
+        assert np.all(np.diff(t) >= cut.search.min_capture_interval_s - 1e-6)
+    assert max(saved) > 1.0  # it cut something
+    assert rep["saved_s"] == pytest.approx([round(s, 3) for s in saved], abs=2e-3)
+    assert sum(rep["cuts"]) > 0 and not rep["kept_uncut"]
+    assert plan_c.metrics["coverage"] == pytest.approx(plan_b.metrics["coverage"], abs=1e-12)
+    prep = mission_prep.prepare(_scene(), cut)
+    assert check_plan(plan_c, cut, prep.space.clearance_m, prep.space.error_bound_m) == []
+    safety = SafetyChecker(prep.space.clearance_m, float(prep.space.error_bound_m), cut)
+    vs = plan_c.vehicles
+    kos = [Keepout.launch_column(v.launch_enu, v.trajectory.position(0.0)) for v in vs]
+    for i, v in enumerate(vs):  # the search's own test, against the others' final flights
+        tr = v.trajectory
+        others = [Timeline(np.asarray(o.trajectory.t0_s), np.asarray(o.trajectory.T_s),
+                           np.asarray(o.trajectory.coeffs)[:, :3, :])
+                  for j, o in enumerate(vs) if j != i]
+        ok = safety.check(np.asarray(tr.coeffs)[:, :3, :], np.asarray(tr.T_s),
+                          np.asarray(tr.t0_s), others, [k for j, k in enumerate(kos) if j != i])
+        assert ok[0].all()
+
+
+def _around_the_box() -> tuple[PiecewiseQuintic, list[Capture]]:
+    """A flight from west of the box to east of it round its south side, photos at both
+    sides: the straight line between the photos goes through the box."""
+    pts = np.array([[-20.0, 0.0, 6.0], [-14.0, 0.0, 6.0], [-11.0, -11.0, 6.0],
+                    [0.0, -12.0, 6.0], [11.0, -11.0, 6.0], [14.0, 0.0, 6.0], [20.0, 0.0, 6.0]])
+    yaw = np.array([math.pi / 2] * 7)
+    tr = min_jerk_through(pts, None, limits=PlannerParams().limits, yaw_rad=yaw)
+    kt = tr.knot_times_s()
+    caps = [Capture(float(kt[k]), tr.position(kt[k]), float(tr.yaw(kt[k])), -0.3)
+            for k in (1, 5)]
+    return tr, caps
+
+
+def test_a_cut_keeps_out_of_the_building() -> None:
+    p = _params()
+    space = mission_prep.safe_space(_scene(), p)
+    tr, caps = _around_the_box()
+    err = float(space.error_bound_m)
+    assert min_clearance(tr, space.clearance_m, err)[0] >= p.safety.d_clear_m
+    real = SafetyChecker(space.clearance_m, err, p)
+    blind = SafetyChecker(lambda q: np.full(len(q), 100.0), 0.0, p)
+    ko = [Keepout.launch_column(np.array([-20.0, 0.0, 0.0]), tr.position(0.0))]
+    (safe,), (caps_s,), _ = cut_flights([tr], [caps], ko, p, real)
+    (thru,), _, _ = cut_flights([tr], [caps], ko, p, blind)
+    assert safe.duration_s <= tr.duration_s
+    assert min_clearance(safe, space.clearance_m, err)[0] >= p.safety.d_clear_m
+    for c in caps_s:
+        assert np.linalg.norm(safe.position(c.t_s) - c.pos_enu) < 1e-6
+    assert thru.duration_s < safe.duration_s  # the blind cut is shorter ...
+    assert min_clearance(thru, space.clearance_m, err)[0] < p.safety.d_clear_m  # ... inside

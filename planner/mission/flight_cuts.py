@@ -20,9 +20,12 @@ shortens each vehicle's trajectory between the photos it keeps:
   test (planner.search.safety.SafetyChecker: clearance and the other vehicles' launch
   columns). Between two photos the new flight keeps the camera's interval
   (``min_capture_interval_s``);
-- **separation**: everything after a cut is flown earlier, so each cut vehicle (in vehicle
-  order) is tested whole against the others' final timelines (the same test, the planned
-  separation); the last cut before the first failing segment is undone until it passes (a
+- **separation**: everything after a cut is flown earlier, so the cuts of each vehicle (in
+  vehicle order) are decided in time order on the flight from each to the next, tested
+  against the others' final timelines (the same test, the planned separation): kept when that
+  passes, else left out, else the last kept cut undone (``_in_time_order``); then the vehicle
+  is tested whole, and the last cut before the first failing segment is undone until it
+  passes (a
   failure before any cut: the vehicle keeps its trajectory, and if that fails against the
   others' cut ones, every vehicle keeps its own: the plan is the uncut one).
 
@@ -57,18 +60,20 @@ SAME_TIME_S = 1e-6
 @dataclass
 class CutReport:
     """What the pass did: per vehicle, cuts kept, knots they removed, seconds saved, cuts
-    undone for separation; ``kept_uncut``: the plan's trajectories left as they were."""
+    refused by the time-ordered separation test and undone by the whole one; ``kept_uncut``:
+    the plan's trajectories left as they were."""
 
     cuts: list[int] = field(default_factory=list)
     knots_removed: list[int] = field(default_factory=list)
     saved_s: list[float] = field(default_factory=list)
     undone: list[int] = field(default_factory=list)
+    refused: list[int] = field(default_factory=list)
     kept_uncut: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         return {"cuts": self.cuts, "knots_removed": self.knots_removed,
                 "saved_s": [round(s, 3) for s in self.saved_s], "undone": self.undone,
-                "kept_uncut": self.kept_uncut}
+                "refused": self.refused, "kept_uncut": self.kept_uncut}
 
 
 def shift_poly(c: FloatArray, tau_s: float) -> FloatArray:
@@ -251,45 +256,118 @@ def _first_unsafe_s(traj: PiecewiseQuintic, safety: SafetyChecker, others: list[
     return float(traj.t0_s[bad[0]]) if bad.size else None
 
 
+def _in_time_order(cutter: _Cutter, cands: list[tuple[int, int, FloatArray, float]],
+                   safety: SafetyChecker, others: list[Timeline], kos: list[Keepout]
+                   ) -> tuple[list[tuple[int, int, FloatArray, float]], int]:
+    """The cuts ``cands`` (in time order) decided one by one on the flight from a cut's start
+    to the next one's, with the cuts kept before it, against ``others`` (the safety test): the
+    cut is kept when that stretch passes with it, else left out when it passes without it, else
+    (the earlier cuts moved it into another vehicle's way) the last kept cut is undone and its
+    stretch decided again; -> (kept, refused: how many were left out or undone)."""
+    kept: list[int] = []
+    refused: set[int] = set()
+    n_refused = 0
+
+    def passes(idx: list[int], n: int) -> bool:
+        new, new_t = cutter.assemble([cands[k] for k in idx])
+        t_lo = float(new_t[cands[n][0]]) - SAME_TIME_S
+        t_hi = float(new_t[cands[n + 1][0]]) if n + 1 < len(cands) else new.duration_s
+        t0 = np.asarray(new.t0_s)
+        sel = np.flatnonzero((t0 >= t_lo) & (t0 < t_hi - SAME_TIME_S))
+        return bool(safety.check(np.asarray(new.coeffs)[sel, :3, :], np.asarray(new.T_s)[sel],
+                                 t0[sel], others, kos)[0].all())
+
+    n = 0
+    while n < len(cands):
+        if n not in refused and passes([*kept, n], n):
+            kept.append(n)
+        elif passes(kept, n):
+            n_refused += 1
+        elif kept:  # back to the last kept cut, without it
+            n = kept.pop()
+            refused.add(n)
+            n_refused += 1
+            continue
+        else:  # the stretch fails with no cut before it: left to the whole test
+            n_refused += 1
+        n += 1
+    return [cands[k] for k in kept], n_refused
+
+
+@dataclass
+class _Cut:
+    """One vehicle's cut flight: the trajectory, its breakpoints' new times, its cuts."""
+
+    traj: PiecewiseQuintic
+    new_t: FloatArray
+    cuts: list[tuple[int, int, FloatArray, float]]
+    refused: int
+    undone: int
+
+
+def _cut_one(cutter: _Cutter, cands: list[tuple[int, int, FloatArray, float]],
+             safety: SafetyChecker, others: list[Timeline]) -> _Cut | None:
+    """The vehicle's flight with the cuts of ``cands`` that pass against ``others``
+    (``_in_time_order``, then the whole test with cuts undone), or None when even the uncut
+    flight fails the whole test."""
+    kos = cutter.kos
+    cuts, refused = _in_time_order(cutter, cands, safety, others, kos)
+    undone = 0
+    while True:
+        new, new_t = (cutter.assemble(cuts) if cuts
+                      else (cutter.traj, np.asarray(cutter.bp, dtype=np.float64)))
+        t_bad = _first_unsafe_s(new, safety, others, kos)
+        if t_bad is None:
+            return _Cut(new, new_t, cuts, refused, undone)
+        before = [c for c in cuts if new_t[c[0]] <= t_bad + SAME_TIME_S]
+        if not cuts:
+            return None
+        if before:
+            cuts.remove(before[-1])
+        else:  # a failure before any cut: not this pass's
+            cuts = []
+        undone += 1
+
+
 def cut_flights(trajs: list[PiecewiseQuintic], photos: list[list[Capture]],
                 keepouts: list[Keepout], params: PlannerParams, safety: SafetyChecker
                 ) -> tuple[list[PiecewiseQuintic], list[list[Capture]], CutReport]:
     """The trajectories cut between their kept captures and the captures at their new times
     (see the module docstring). keepouts[i]: vehicle i's launch column (the others keep away
-    from it). Returns the inputs unchanged (``kept_uncut``) when the cut plan cannot be made
-    safe."""
+    from it). ``search.cut_rounds`` rounds over the vehicles: from the second on, a vehicle's
+    cuts are decided again against the others' cut flights (a vehicle ahead of it that now
+    flies earlier may let it through), kept when shorter. Returns the inputs unchanged
+    (``kept_uncut``) when the first round cannot make the plan safe."""
     rep = CutReport()
-    out_t, out_c = list(trajs), [list(c) for c in photos]
-    for vi, (traj, caps) in enumerate(zip(trajs, photos, strict=True)):
-        kos = [k for j, k in enumerate(keepouts) if j != vi]
-        cutter = _Cutter(traj, caps, params, safety, kos)
-        cuts = cutter.cuts()
-        others = [_timeline(t) for j, t in enumerate(out_t) if j != vi]
-        undone = 0
-        while True:
-            new, new_t = cutter.assemble(cuts) if cuts else (traj, np.asarray(cutter.bp))
-            t_bad = _first_unsafe_s(new, safety, others, kos)
-            if t_bad is None:
-                break
-            before = [c for c in cuts if new_t[c[0]] <= t_bad + SAME_TIME_S]
-            if not before:  # a failure before any cut: not this pass's
-                if not cuts:
-                    log.info("flight cuts: %d fails against the others' cut flights; the "
-                             "plan kept uncut", vi)
-                    rep.kept_uncut = True
-                    return list(trajs), [list(c) for c in photos], rep
-                cuts = []
-            else:
-                cuts.remove(before[-1])
-            undone += 1
-        times = {round(float(cutter.bp[i]), 9): float(new_t[i]) for i in cutter.anchor_idx}
-        out_c[vi] = [Capture(times.get(round(float(c.t_s), 9), _near(cutter, new_t, c.t_s)),
-                             c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad) for c in caps]
-        out_t[vi] = new
-        rep.cuts.append(len(cuts))
-        rep.knots_removed.append(sum(j - i - 1 for i, j, *_ in cuts))
-        rep.saved_s.append(traj.duration_s - new.duration_s)
-        rep.undone.append(undone)
+    cutters = [_Cutter(traj, caps, params, safety,
+                       [k for j, k in enumerate(keepouts) if j != vi])
+               for vi, (traj, caps) in enumerate(zip(trajs, photos, strict=True))]
+    cands = [c.cuts() for c in cutters]
+    best: list[_Cut | None] = [None] * len(trajs)
+    out_t = list(trajs)
+    for rnd in range(params.search.cut_rounds):
+        for vi, cutter in enumerate(cutters):
+            others = [_timeline(t) for j, t in enumerate(out_t) if j != vi]
+            got = _cut_one(cutter, cands[vi], safety, others)
+            if got is None and rnd == 0:
+                log.info("flight cuts: vehicle %d fails against the others' cut flights; the "
+                         "plan kept uncut", vi)
+                rep.kept_uncut = True
+                return list(trajs), [list(c) for c in photos], rep
+            old = best[vi]
+            if got is not None and (old is None or got.traj.duration_s < old.traj.duration_s):
+                best[vi], out_t[vi] = got, got.traj
+    out_c = []
+    for cutter, traj, caps, b in zip(cutters, trajs, photos, best, strict=True):
+        assert b is not None
+        times = {round(float(cutter.bp[i]), 9): float(b.new_t[i]) for i in cutter.anchor_idx}
+        out_c.append([Capture(times.get(round(float(c.t_s), 9), _near(cutter, b.new_t, c.t_s)),
+                              c.pos_enu, c.yaw_rad, c.gimbal_pitch_rad) for c in caps])
+        rep.cuts.append(len(b.cuts))
+        rep.knots_removed.append(sum(j - i - 1 for i, j, *_ in b.cuts))
+        rep.saved_s.append(traj.duration_s - b.traj.duration_s)
+        rep.undone.append(b.undone)
+        rep.refused.append(b.refused)
     return out_t, out_c, rep
 
 

@@ -342,6 +342,9 @@ class SearchParams(_Model):
     cut_time_grow: float = Field(
         1.05, gt=1.0, le=2.0, description="flight cuts: the grid factor of a cut's duration, "
         "from the straight line at the speed limit up")
+    cut_rounds: int = Field(
+        2, ge=1, le=5, description="flight cuts: rounds over the vehicles (from the second, "
+        "each decided again against the others' cut flights, kept when shorter)")
     cut_min_saving_s: float = Field(
         0.2, ge=0, description="flight cuts: a cut saves at least this much flight time")
     refit_speed_fraction: float = Field(

@@ -33,8 +33,7 @@ from scipy.spatial import cKDTree
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from recon_surfaces import face_class  # bench/ is on sys.path: the script directory
 
-from daemon.reconstruct import ScoreParams, building_ids, load_source
-from daemon.reconstruct.score import evaluate
+from daemon.reconstruct import ScoreParams, building_ids, evaluate, load_source
 from planner.params import SamplingParams
 from planner.scene import sample_surface
 

@@ -1,7 +1,7 @@
 """Held-out coverage per surface group of plan files (planner.recon.surface_groups).
 
     .venv/bin/python bench/bench_surface_groups.py PLAN.json [PLAN.json ...] [--building 1] \
-        [--count-max-incidence-deg 60]
+        [--count-max-incidence-deg 60] [--count-max-distance-m 27]
 
 The yardstick's held-out samples (planner.yardstick.holdout: another seed, 1 per m^2) split by
 the planner's groups (building x orientation), each plan's captures committed to a fresh
@@ -11,6 +11,9 @@ too): the figures depend on the plan's captures and its scene only. ``--count-ma
 counts a photo towards a sample only within that incidence (the planner's
 ``recon.count_max_incidence_deg``, planner.recon.visibility.counted_cos_min): the share of each
 group covered by the views the dense stage measures well (docs/benchmarks.md h-angle15).
+``--count-max-distance-m`` likewise counts a photo only within that distance of the sample
+(the planner's ``recon.count_max_distance_m``, counted_range_m; h's w3 keeps the camera's
+d_max; h-near15). Also prints the share of all held-out samples at h' >= 12.
 """
 
 from __future__ import annotations
@@ -27,6 +30,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--building", type=int, nargs="+", default=[1], help="-1: every building")
     ap.add_argument("--count-max-incidence-deg", type=float, default=None,
                     help="count a view only within this incidence (default: the camera's)")
+    ap.add_argument("--count-max-distance-m", type=float, default=None,
+                    help="count a view only within this distance (default: the camera's d_max)")
     args = ap.parse_args(argv)
     from planner.io import read_plan
     from planner.params import ReconParams
@@ -42,7 +47,8 @@ def main(argv: list[str] | None = None) -> int:
         samples = holdout_samples(scene, hp)
         camera = Camera(params.camera)
         vis = Visibility(scene.mesh, samples, camera,
-                         max_incidence_deg=args.count_max_incidence_deg)
+                         max_incidence_deg=args.count_max_incidence_deg,
+                         max_distance_m=args.count_max_distance_m)
         recon = ReconState(samples, camera, vis, ReconParams())
         caps = [c for v in plan.vehicles for c in v.captures]
         for c in caps:
@@ -52,7 +58,8 @@ def main(argv: list[str] | None = None) -> int:
         lim = args.count_max_incidence_deg
         print(f"{path}: {len(caps)} photos, max mission time {plan.max_time_s:.0f} s, views "
               f"counted within {lim if lim is not None else params.camera.max_incidence_deg:g} "
-              "deg incidence")
+              f"deg incidence and {vis.d_max_m:g} m; all samples at h' >= 12: "
+              f"{100 * float(np.mean(recon.h_prime >= 12.0)):.1f} %")
         for g in range(groups.n_groups):
             if -1 in args.building or int(groups.building[g]) in args.building:
                 figs = " / ".join(f"{100 * cov[t][g]:.1f}" for t in hp.thresholds)

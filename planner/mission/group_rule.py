@@ -53,7 +53,7 @@ from planner.mission.group_pass import pass_exits
 from planner.params import PlannerParams
 from planner.recon.occlusion import Occlusion
 from planner.recon.surface_groups import UP, SurfaceGroups, reachable_share, surface_groups
-from planner.recon.visibility import counted_cos_min
+from planner.recon.visibility import counted_cos_min, counted_range_m
 
 log = logging.getLogger(__name__)
 
@@ -256,13 +256,14 @@ def build_rule(scene: Any, samples: Any, camera: Any, candidates: ArrayLike,
     nrm = np.asarray(samples.normals, dtype=np.float64)
     # the incidence the planner's visibility counts (ReconParams.count_max_incidence_deg)
     cos_min = counted_cos_min(camera, rp.count_max_incidence_deg)
+    range_m = counted_range_m(camera, rp.count_max_distance_m)  # and its range
     reach = np.full(groups.n_groups, np.nan)
     status = [SMALL] * groups.n_groups
     target = max(0.0, rp.target_fraction - rp.group_coverage_slack)
     for g in np.flatnonzero(groups.size >= rp.group_min_samples):
         idx = groups.members(int(g))
         reach[g], _ = reachable_share(pts[idx], nrm[idx], cands, camera, occ,
-                                      rp.group_reach_min_views, cos_min)
+                                      rp.group_reach_min_views, cos_min, range_m)
         status[g] = REQUIRED if reach[g] >= target else UNREACHABLE
         if status[g] == UNREACHABLE:
             log.info("surface group %s: only %.1f %% of its %d samples reachable (target "

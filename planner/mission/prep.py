@@ -57,7 +57,8 @@ def build_recon(scene: Scene, params: PlannerParams) -> tuple[Any, Any, Any, Any
         raise SceneError(f"scene {scene.name!r} has no surface to capture")
     camera = Camera(params.camera)
     vis = Visibility(scene.mesh, samples, camera, workers=params.search.workers,
-                     max_incidence_deg=params.recon.count_max_incidence_deg)
+                     max_incidence_deg=params.recon.count_max_incidence_deg,
+                     max_distance_m=params.recon.count_max_distance_m)
     recon = ReconState(samples, camera, vis, params.recon)
     return samples, camera, vis, recon
 

@@ -12,11 +12,12 @@ never the yardstick's held-out set (planner.yardstick.holdout): a seed equal to 
 seed is refused, so the two sets are independent draws whatever the densities; the held-out
 samples stay a yardstick the planner has not seen.
 
-The passes count the views the planner's visibility counts (``recon.count_max_incidence_deg``)
-unless ``search.prune_count_max_incidence_deg`` gives an incidence of their own
-(``prune_count_deg``): then their samples, the planner's or their own, get a visibility with
-that limit (``own_count_samples``); e.g. photos chosen under a 60-deg count pruned by the
-camera's 85 deg, the yardstick's count (docs/benchmarks.md "Photos at matched coverage IX").
+The passes count the views the planner's visibility counts (``recon.count_max_incidence_deg``,
+``recon.count_max_distance_m``) unless ``search.prune_count_max_incidence_deg`` gives an
+incidence of their own (``prune_count_deg``; the range stays the planner's): then their
+samples, the planner's or their own, get a visibility with that limit (``own_count_samples``);
+e.g. photos chosen under a 60-deg count pruned by the camera's 85 deg, the yardstick's count
+(docs/benchmarks.md "Photos at matched coverage IX").
 
 Array contracts: samples as planner.scene.sampling.SurfaceSamples; labels (n,) int as
 planner.mission.group_floor.group_labels.
@@ -78,7 +79,7 @@ def own_count_samples(scene: Any, params: PlannerParams, on: PruneSamples) -> Pr
     if counted_cos_min(on.camera, deg) == on.visibility.cos_min:
         return on
     vis = Visibility(scene.mesh, on.samples, on.camera, workers=params.search.workers,
-                     max_incidence_deg=deg)
+                     max_incidence_deg=deg, max_distance_m=params.recon.count_max_distance_m)
     return PruneSamples(on.samples, on.camera, vis, on.labels)
 
 
@@ -103,7 +104,8 @@ def fresh_prune_samples(scene: Any, params: PlannerParams, camera: Any) -> Prune
     # the same counted incidence as the planner's visibility (ReconParams.
     # count_max_incidence_deg, planner.mission.prep.build_recon) unless the pruning has its own
     vis = Visibility(scene.mesh, samples, camera, workers=sp.workers,
-                     max_incidence_deg=prune_count_deg(params))
+                     max_incidence_deg=prune_count_deg(params),
+                     max_distance_m=params.recon.count_max_distance_m)
     return PruneSamples(samples, camera, vis, labels)
 
 

@@ -54,6 +54,15 @@ class ReconParams(_Model):
         "visibility, planner.recon.visibility.counted_cos_min); None: the camera's "
         "max_incidence_deg (85), the paper's rule. Photos, yardstick and reconstruction keep "
         "the camera's")
+    # issue 15 (docs/benchmarks.md h-demo15, h-near15): the per-pair feature that ranks town
+    # 12+17's Error 95 is the distance of a stereo pair's farther camera (ours 32-35 m from
+    # its points, oblique's 26-29 m); lowering d_max would move h's w3 and the GSD thresholds
+    count_max_distance_m: float | None = Field(
+        None, gt=0, description="a view counts towards a sample's h (eq. 5), so its coverage, "
+        "the capture gain, the group rule, floors and pruning guards and the search's c, only "
+        "when it is within this distance of the sample (the planner's visibility, "
+        "planner.recon.visibility.counted_range_m); None: the camera's d_max. h's distance "
+        "term w3, photos, yardstick and reconstruction keep the camera's d_max")
     # surface groups (planner.recon.surface_groups, planner.mission.group_rule; not in the
     # paper): the stop test also asks every group of one building's surface facing one way to
     # be covered, so a small surface (demo's tower roof: 27 of 3189 samples) is not left unseen

@@ -80,7 +80,13 @@ if TYPE_CHECKING:
     )
     from planner.recon.tasks3d import TaskLayers, is_tall, layered_tasks, stop_coverage, tall_layers
     from planner.recon.view_record import ViewTerms
-    from planner.recon.visibility import SampleSet, Visibility, VisibleSet, counted_cos_min
+    from planner.recon.visibility import (
+        SampleSet,
+        Visibility,
+        VisibleSet,
+        counted_cos_min,
+        counted_range_m,
+    )
     from planner.recon.visibility_reference import reference_visible, segment_hits_triangles
     from planner.recon.visible_pairs import VisiblePairs
 
@@ -111,6 +117,7 @@ __all__ = [
     "camera_basis",
     "candidate_viewpoints",
     "counted_cos_min",
+    "counted_range_m",
     "face_buildings",
     "fft_convolve_same",
     "fov_all32",
@@ -194,6 +201,7 @@ _LAZY = {
     "camera_basis": "planner.recon.camera",
     "candidate_viewpoints": "planner.recon.candidates",
     "counted_cos_min": "planner.recon.visibility",
+    "counted_range_m": "planner.recon.visibility",
     "face_buildings": "planner.recon.surface_groups",
     "fft_convolve_same": "planner.recon.fft_same",
     "fov_all32": "planner.recon.compiled_fov",

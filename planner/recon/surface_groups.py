@@ -139,11 +139,13 @@ def surface_groups(scene: Any, samples: Any, params: ReconParams) -> SurfaceGrou
 
 def reachable_share(points: ArrayLike, normals: ArrayLike, candidates: ArrayLike,
                     camera: Camera, occlusion: Occlusion, min_views: int,
-                    cos_min: float | None = None) -> tuple[float, BoolArray]:
+                    cos_min: float | None = None,
+                    d_max_m: float | None = None) -> tuple[float, BoolArray]:
     """(share, reachable (n,)) of one group's samples (points, normals: (n, 3)) that at least
     ``min_views`` of the candidates (m, 3) see (module docstring); cos_min: cos of the
     incidence limit (None: the camera's; the planner's visibility's when it counts a tighter
-    one, planner.recon.visibility.counted_cos_min)."""
+    one, planner.recon.visibility.counted_cos_min); d_max_m: the range (None: the camera's
+    d_max; the planner's visibility's when it counts a shorter one, counted_range_m)."""
     pts = np.asarray(points, dtype=np.float64)
     nrm = np.asarray(normals, dtype=np.float64)
     cands = np.asarray(candidates, dtype=np.float64)
@@ -151,9 +153,10 @@ def reachable_share(points: ArrayLike, normals: ArrayLike, candidates: ArrayLike
     if n == 0 or len(cands) == 0:
         return 0.0, np.zeros(n, dtype=bool)
     cos_lim = camera.cos_max_incidence if cos_min is None else float(cos_min)
+    range_m = camera.d_max_m if d_max_m is None else float(d_max_m)
     centre = pts.mean(axis=0)
     radius = float(np.linalg.norm(pts - centre, axis=1).max())
-    near = np.asarray(cKDTree(cands).query_ball_point(centre, camera.d_max_m + radius),
+    near = np.asarray(cKDTree(cands).query_ball_point(centre, range_m + radius),
                       dtype=np.int64)
     views = np.zeros(n, dtype=np.int64)
     targets = pts + _NORMAL_OFFSET_M * nrm
@@ -164,7 +167,7 @@ def reachable_share(points: ArrayLike, normals: ArrayLike, candidates: ArrayLike
         off = pts[None, :, :] - c[:, None, :]  # (k, n, 3) sample - camera
         dist = np.linalg.norm(off, axis=2)
         cos_inc = -np.einsum("knj,nj->kn", off, nrm) / np.maximum(dist, 1e-9)
-        ok = (dist <= camera.d_max_m) & (cos_inc > cos_lim)
+        ok = (dist <= range_m) & (cos_inc > cos_lim)
         ci, si = np.nonzero(ok)
         if ci.size == 0:
             continue

@@ -10,7 +10,10 @@ direction (yaw, pitch) when all of these hold:
    issue 15: the dense stage measures a wall poorly from views more grazing than about 60 deg,
    so with it a view counts towards a sample's h, and so its coverage, the capture gain, the
    group rule, floors and pruning guards and the search's c, only within that angle; the photos'
-   images, the yardstick and the reconstruction keep the camera's 85 deg);
+   images, the yardstick and the reconstruction keep the camera's 85 deg). Likewise test 1 can
+   use a shorter range, ``ReconParams.count_max_distance_m`` (off by default; issue 15, h-near15:
+   the farther camera of a stereo pair sets the depth error, so with it a view counts only
+   within that distance; h's distance term w3 keeps the camera's d_max);
 3. the segment from the camera to ``s`` is not blocked by the mesh;
 4. ``s`` projects inside the image rectangle (``Camera.in_fov``).
 
@@ -69,6 +72,17 @@ def counted_cos_min(camera: Camera, max_incidence_deg: float | None) -> float:
     return max(camera.cos_max_incidence, math.cos(math.radians(max_incidence_deg)))
 
 
+def counted_range_m(camera: Camera, max_distance_m: float | None) -> float:
+    """The range of test 1: the camera's ``d_max_m``, or ``max_distance_m`` when given and
+    shorter (``ReconParams.count_max_distance_m``: the views that count towards a sample's
+    reconstructability, planner.recon.visibility)."""
+    if max_distance_m is None:
+        return camera.d_max_m
+    if not max_distance_m > 0.0:
+        raise ValueError(f"max_distance_m must be > 0, got {max_distance_m!r}")
+    return min(camera.d_max_m, float(max_distance_m))
+
+
 class SampleSet(Protocol):
     """What visibility needs of ``planner.scene.sampling.SurfaceSamples``."""
 
@@ -103,7 +117,9 @@ class Visibility:
 
     mesh: the scene mesh (metres, plan ENU, local coordinates); samples: points (n, 3) and unit
     outward normals (n, 3); camera: the camera model; max_incidence_deg: a tighter incidence
-    limit than the camera's for test 2 (``counted_cos_min``; None: the camera's).
+    limit than the camera's for test 2 (``counted_cos_min``; None: the camera's);
+    max_distance_m: a shorter range than the camera's d_max for test 1 (``counted_range_m``;
+    None: the camera's).
     """
 
     def __init__(
@@ -118,6 +134,7 @@ class Visibility:
         store_max_indices: int = 40_000_000,
         workers: int = 1,
         max_incidence_deg: float | None = None,
+        max_distance_m: float | None = None,
     ) -> None:
         self.mesh = mesh
         self.camera = camera
@@ -131,7 +148,7 @@ class Visibility:
         self.n_samples = int(self.points.shape[0])
         self.normal_offset_m = float(normal_offset_m)
         self.targets = self.points + self.normal_offset_m * self.normals
-        self.d_max_m = camera.d_max_m
+        self.d_max_m = counted_range_m(camera, max_distance_m)
         self.cos_min = counted_cos_min(camera, max_incidence_deg)
         occ = Occlusion(mesh)
         self.backend = occ.backend
@@ -299,4 +316,5 @@ class Visibility:
         """
         tris = np.asarray(self.mesh.triangles, dtype=np.float64)
         return reference_visible(self.points, self.normals, self.targets, tris, self.camera,
-                                 _position(pos), yaw_rad, pitch_rad, cos_min=self.cos_min)
+                                 _position(pos), yaw_rad, pitch_rad, cos_min=self.cos_min,
+                                 d_max_m=self.d_max_m)

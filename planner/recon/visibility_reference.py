@@ -26,20 +26,24 @@ def reference_visible(
     yaw_rad: float | None = None,
     pitch_rad: float | None = None,
     cos_min: float | None = None,
+    d_max_m: float | None = None,
 ) -> IntArray:
     """The sample indices (ascending, int64) of points (n, 3) with unit normals (n, 3) seen
-    from pos_enu (3,): within ``camera.d_max_m``, incidence under the camera's maximum, the
+    from pos_enu (3,): within ``d_max_m``, incidence under the camera's maximum, the
     segment to the sample's ray end point targets (n, 3) crossing none of triangles (t, 3, 3),
     and, with yaw and pitch given, inside the image. All metres, plan ENU. cos_min: cos of a
-    tighter incidence limit (None: the camera's)."""
+    tighter incidence limit (None: the camera's); d_max_m: a shorter range (None: the
+    camera's ``d_max_m``)."""
     if cos_min is None:
         cos_min = camera.cos_max_incidence
+    if d_max_m is None:
+        d_max_m = camera.d_max_m
     out = []
     for i in range(points.shape[0]):
         s = points[i]
         to_cam = pos_enu - s
         dist = float(np.linalg.norm(to_cam))
-        if dist > camera.d_max_m or dist == 0.0:
+        if dist > d_max_m or dist == 0.0:
             continue
         if float(np.dot(normals[i], to_cam)) / dist <= cos_min:
             continue

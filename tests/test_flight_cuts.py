@@ -25,7 +25,7 @@ from planner.io import Capture
 from planner.mission import cut_flights, min_clearance, plan_mission, shift_poly
 from planner.params import PlannerParams
 from planner.search import Keepout, SafetyChecker, Timeline
-from planner.traj import PiecewiseQuintic, min_jerk_through
+from planner.traj import PiecewiseQuintic, min_jerk_through, reference_jerk_energy
 from planner.yardstick import check_plan
 
 LAUNCH = np.array([[-15.0, -18.0, 0.0], [15.0, -18.0, 0.0]])
@@ -123,3 +123,24 @@ def test_a_cut_keeps_out_of_the_building() -> None:
         assert np.linalg.norm(safe.position(c.t_s) - c.pos_enu) < 1e-6
     assert thru.duration_s < safe.duration_s  # the blind cut is shorter ...
     assert min_clearance(thru, space.clearance_m, err)[0] < p.safety.d_clear_m  # ... inside
+
+
+def test_priced_cuts_trade_time_for_jerk_energy() -> None:
+    """``cut_price_time``: the cuts flown slower where J + rho T falls: lower J, a longer
+    flight, still no longer than the uncut one, the photos at their poses."""
+    p = _params(time_price_jref_per_s=0.1)
+    q = _params(time_price_jref_per_s=0.1, cut_price_time=True)
+    space = mission_prep.safe_space(_scene(), p)
+    tr, caps = _around_the_box()
+    safety = SafetyChecker(space.clearance_m, float(space.error_bound_m), p)
+    ko = [Keepout.launch_column(np.array([-20.0, 0.0, 0.0]), tr.position(0.0))]
+    (fast,), _, _ = cut_flights([tr], [caps], ko, p, safety)
+    (slow,), (caps_s,), _ = cut_flights([tr], [caps], ko, q, safety)
+    assert fast.duration_s < slow.duration_s <= tr.duration_s
+    assert slow.jerk_energy() < fast.jerk_energy()
+    rho = 0.1 * reference_jerk_energy(p.limits)
+    assert (slow.jerk_energy() + rho * slow.duration_s
+            < fast.jerk_energy() + rho * fast.duration_s)
+    assert not slow.check_limits(p.limits)
+    for c in caps_s:
+        assert np.linalg.norm(slow.position(c.t_s) - c.pos_enu) < 1e-6

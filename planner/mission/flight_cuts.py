@@ -19,7 +19,8 @@ shortens each vehicle's trajectory between the photos it keeps:
   ``cut_min_saving_s``; greedy, the farthest end first; a cut must pass the search's safety
   test (planner.search.safety.SafetyChecker: clearance and the other vehicles' launch
   columns). Between two photos the new flight keeps the camera's interval
-  (``min_capture_interval_s``);
+  (``min_capture_interval_s``). ``cut_price_time`` (off; h-cut13b): the duration then goes on
+  up the grid while J + rho T falls (the refit's ``price_time`` rule and rho), tried first;
 - **separation**: everything after a cut is flown earlier, so the cuts of each vehicle (in
   vehicle order) are decided in time order on the flight from each to the next, tested
   against the others' final timelines (the same test, the planned separation): kept when that
@@ -47,9 +48,9 @@ import numpy as np
 from planner.arrays import FloatArray
 from planner.io.planfile import Capture
 from planner.params import PlannerParams, VehicleLimits
-from planner.search.kernels import Keepout, Timeline, quintic_coeffs
+from planner.search.kernels import Keepout, Timeline, jerk_energy, quintic_coeffs
 from planner.search.safety import SafetyChecker
-from planner.traj.trajectory import PiecewiseQuintic
+from planner.traj.trajectory import PiecewiseQuintic, reference_jerk_energy
 
 log = logging.getLogger(__name__)
 
@@ -132,6 +133,8 @@ class _Cutter:
         sp = params.search
         self.interval_s = sp.min_capture_interval_s
         self.grow, self.min_saving = sp.cut_time_grow, sp.cut_min_saving_s
+        self.rho_si = (sp.time_price_jref_per_s * reference_jerk_energy(params.limits)
+                       if sp.cut_price_time else 0.0)
         anchors = [traj.start_s, *sorted(float(c.t_s) for c in caps), traj.duration_s]
         self.bp, self.anchor_idx = _breakpoints(traj, anchors)
         self.is_capture = np.zeros(len(self.bp), dtype=bool)
@@ -160,20 +163,51 @@ class _Cutter:
 
     def piece(self, i: int, j: int, t_lo_s: float) -> tuple[FloatArray, float] | None:
         """One quintic (4, 6) from breakpoint i's state to j's and its duration, or None."""
-        (p0, v0, a0), (p1, v1, a1) = self.st[i], self.st[j]
+        (p0, v0, _), (p1, v1, _) = self.st[i], self.st[j]
         t_hi = float(self.bp[j] - self.bp[i]) - self.min_saving
         lim = self._limits(v0, v1)
         dist = float(np.linalg.norm(p1[:3] - p0[:3]))
         dur_s = max(dist / self.params.limits.v_xy_mps, self.params.limits.min_segment_s,
                     t_lo_s)
         while dur_s <= t_hi:
-            C = quintic_coeffs(p0[None], v0[None], a0[None], p1[None], v1[None], a1[None],
-                               np.array([dur_s]))[0]
+            C = self._quintic(i, j, dur_s)
             if not PiecewiseQuintic([0.0], [dur_s], C[None]).check_limits(lim):
-                ok = self.safety.check(C[None, :3, :], np.array([dur_s]), 0.0, [], self.kos)[0]
-                return (C, dur_s) if bool(ok[0]) else None
+                tries = [(C, dur_s)]
+                if self.rho_si > 0:  # the priced one first, else the shortest
+                    tries.insert(0, self._priced(i, j, C, dur_s, t_hi, lim))
+                for c, t in tries:
+                    if bool(self.safety.check(c[None, :3, :], np.array([t]), 0.0, [],
+                                              self.kos)[0][0]):
+                        return c, t
+                return None
             dur_s *= self.grow
         return None
+
+    def _quintic(self, i: int, j: int, dur_s: float) -> FloatArray:
+        """The quintic (4, 6) from breakpoint i's state to j's in dur_s."""
+        (p0, v0, a0), (p1, v1, a1) = self.st[i], self.st[j]
+        return quintic_coeffs(p0[None], v0[None], a0[None], p1[None], v1[None], a1[None],
+                              np.array([dur_s]))[0]
+
+    def _priced(self, i: int, j: int, C: FloatArray, dur_s: float, t_hi_s: float,
+                lim: VehicleLimits) -> tuple[FloatArray, float]:
+        """``cut_price_time``: from the shortest duration within the limits (C, dur_s) on up the
+        grid while J + rho T falls (at most ``time_price_max_stretch`` x dur_s, at most
+        t_hi_s, within ``lim``): the cheapest quintic and its duration."""
+        def cost(c: FloatArray, t: float) -> float:
+            return float(jerk_energy(c[None, :3, :], np.array([t]))[0]) + self.rho_si * t
+
+        best, best_t, best_cost = C, dur_s, cost(C, dur_s)
+        t_max = min(t_hi_s, dur_s * self.params.search.time_price_max_stretch)
+        t = dur_s * self.grow
+        while t <= t_max:
+            c = self._quintic(i, j, t)
+            k = cost(c, t)
+            if k >= best_cost or PiecewiseQuintic([0.0], [t], c[None]).check_limits(lim):
+                break
+            best, best_t, best_cost = c, t, k
+            t *= self.grow
+        return best, best_t
 
     def cuts(self) -> list[tuple[int, int, FloatArray, float]]:
         """Greedy cuts (i, j, coeffs, T) in time order, within each pair of anchors."""

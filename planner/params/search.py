@@ -358,6 +358,11 @@ class SearchParams(_Model):
         "each decided again against the others' cut flights, kept when shorter)")
     cut_min_saving_s: float = Field(
         0.2, ge=0, description="flight cuts: a cut saves at least this much flight time")
+    cut_price_time: bool = Field(
+        False, description="flight cuts: a cut's duration minimises J + rho T on its grid "
+        "(rho = time_price_jref_per_s J_ref, the refit's price_time rule) instead of being the "
+        "shortest within the limits, at most time_price_max_stretch x the shortest and still "
+        "saving cut_min_saving_s (h-cut13b)")
     refit_speed_fraction: float = Field(
         0.8, gt=0.1, le=1.0, description="speed limits of the refit's time allocation / limits")
     # ablations of the paper's Figure 10 (bench/bench_plan.py); the defaults are the method

@@ -14,8 +14,9 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from planner.mission.balance import hand_over, steal_rule, steal_task
     from planner.mission.completion import Completion, completion_from_dict
+    from planner.mission.cut_pieces import SAME_TIME_S, Cutter, shift_poly
     from planner.mission.equal_coverage import photos_at_coverage
-    from planner.mission.flight_cuts import SAME_TIME_S, CutReport, cut_flights, shift_poly
+    from planner.mission.flight_cuts import CutReport, cut_flights
     from planner.mission.flyable import FlyCheck, PlanNotFlyable, check_flyable, planned_safety
     from planner.mission.gc_hold import FrozenBefore
     from planner.mission.group_floor import GroupFloor, group_labels
@@ -113,6 +114,7 @@ __all__ = [
     "ClearanceFn",
     "Completion",
     "CutReport",
+    "Cutter",
     "FlyCheck",
     "FrozenBefore",
     "GroupFloor",
@@ -217,7 +219,7 @@ __all__ = [
 _LAZY = {
     "CONTINUITY_TOL": "planner.mission.replan_result",
     "REQUIRED": "planner.mission.group_rule",
-    "SAME_TIME_S": "planner.mission.flight_cuts",
+    "SAME_TIME_S": "planner.mission.cut_pieces",
     "SMALL": "planner.mission.group_rule",
     "STALLED": "planner.mission.group_rule",
     "UNREACHABLE": "planner.mission.group_rule",
@@ -226,6 +228,7 @@ _LAZY = {
     "ClearanceFn": "planner.mission.separation",
     "Completion": "planner.mission.completion",
     "CutReport": "planner.mission.flight_cuts",
+    "Cutter": "planner.mission.cut_pieces",
     "FlyCheck": "planner.mission.flyable",
     "FrozenBefore": "planner.mission.gc_hold",
     "GroupFloor": "planner.mission.group_floor",
@@ -311,7 +314,7 @@ _LAZY = {
     "safe_start": "planner.mission.prep",
     "search_rounds": "planner.mission.replan_rounds",
     "shift_coeffs": "planner.mission.sortie_legs",
-    "shift_poly": "planner.mission.flight_cuts",
+    "shift_poly": "planner.mission.cut_pieces",
     "slice_segments": "planner.mission.sortie_legs",
     "sortie_energy_check": "planner.mission.sorties",
     "splice": "planner.mission.replan_legs",

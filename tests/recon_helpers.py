@@ -152,3 +152,29 @@ def prepared_box() -> Any:
 
     return mission_prep.prepare(box_scene(22.0, (((0.0, 0.0), (10.0, 10.0, 12.0)),)),
                                 PlannerParams())
+
+
+def check_narrowed_visibility(**limit: float) -> None:
+    """A ``Visibility`` with a counting limit (``max_incidence_deg`` or ``max_distance_m``) on a
+    small town: its fast query equals its reference twin at random positions, sees a subset of
+    what the unlimited one sees, and strictly less somewhere (the limit is in force)."""
+    from planner.params import CameraParams
+    from planner.recon import Camera, Visibility
+
+    mesh = town_scene(2, 30.0, seed=3)
+    smp = grid_samples(mesh, 4.0, seed=1)
+    cam = Camera(CameraParams())
+    vis = Visibility(mesh, smp, cam, **limit)
+    wide = Visibility(mesh, smp, cam)
+    rng = np.random.default_rng(7)
+    lo, hi = mesh.bounds
+    positions = rng.uniform(np.asarray(lo) + np.array([0, 0, 3]),
+                            np.array([hi[0], hi[1], hi[2] + 15]), (6, 3))
+    positions = positions[~mesh.contains(positions)]
+    narrowed = 0
+    for pos in positions:
+        fast = vis.candidates_visible(pos)
+        assert np.array_equal(fast, vis.reference_visible(pos))
+        assert set(fast.tolist()) <= set(wide.candidates_visible(pos).tolist())
+        narrowed += len(wide.candidates_visible(pos)) - len(fast)
+    assert narrowed > 0

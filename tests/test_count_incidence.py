@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from recon_helpers import Samples, grid_samples, ground, town_scene
+from recon_helpers import Samples, check_narrowed_visibility, ground
 from scene_helpers import box_scene
 
 from planner.mission import build_recon
@@ -104,20 +104,4 @@ def test_reachability_counts_with_the_limit() -> None:
 
 
 def test_fast_equals_reference_under_the_limit() -> None:
-    mesh = town_scene(2, 30.0, seed=3)
-    smp = grid_samples(mesh, 4.0, seed=1)
-    cam = Camera(CameraParams())
-    vis = Visibility(mesh, smp, cam, max_incidence_deg=LIMIT_DEG)
-    wide = Visibility(mesh, smp, cam)
-    rng = np.random.default_rng(7)
-    lo, hi = mesh.bounds
-    positions = rng.uniform(np.asarray(lo) + np.array([0, 0, 3]),
-                            np.array([hi[0], hi[1], hi[2] + 15]), (6, 3))
-    positions = positions[~mesh.contains(positions)]
-    narrowed = 0
-    for pos in positions:
-        fast = vis.candidates_visible(pos)
-        assert np.array_equal(fast, vis.reference_visible(pos))
-        assert set(fast.tolist()) <= set(wide.candidates_visible(pos).tolist())
-        narrowed += len(wide.candidates_visible(pos)) - len(fast)
-    assert narrowed > 0
+    check_narrowed_visibility(max_incidence_deg=LIMIT_DEG)

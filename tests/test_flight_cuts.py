@@ -14,7 +14,7 @@ part 2, h-short13).
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -144,3 +144,48 @@ def test_priced_cuts_trade_time_for_jerk_energy() -> None:
     assert not slow.check_limits(p.limits)
     for c in caps_s:
         assert np.linalg.norm(slow.position(c.t_s) - c.pos_enu) < 1e-6
+
+
+class _LineCutter:
+    """A stand-in for cut_pieces.Cutter: breakpoints every 10 s, cut k replaces piece k
+    (k -> k+1) by a shorter one saving ``saving_s[k]``; coeffs[:, 0, 0] names the piece."""
+
+    def __init__(self, saving_s: list[float]) -> None:
+        self.bp = np.arange(len(saving_s) + 1) * 10.0
+        self.cands = [(k, k + 1, np.zeros((4, 6)), 10.0 - s) for k, s in enumerate(saving_s)]
+
+    def assemble(self, cuts: list[Any]) -> tuple[PiecewiseQuintic, np.ndarray]:
+        by = {c[0]: c[3] for c in cuts}
+        T = np.array([by.get(k, 10.0) for k in range(len(self.bp) - 1)])
+        t = np.concatenate([[0.0], np.cumsum(T)])
+        c = np.zeros((len(T), 4, 6))
+        c[:, 0, 0] = np.arange(len(T))
+        return PiecewiseQuintic(t[:-1], T, c), t
+
+
+class _ConflictAt:
+    """A stand-in for SafetyChecker: piece ``piece`` is refused when it starts in
+    [t_lo, t_hi) (another vehicle passes there then), every other piece passes."""
+
+    def __init__(self, piece: int, t_lo: float, t_hi: float) -> None:
+        self.piece, self.t_lo, self.t_hi = piece, t_lo, t_hi
+
+    def check(self, coeffs: np.ndarray, T_s: np.ndarray, t0_s: np.ndarray, *_: object
+              ) -> tuple[np.ndarray]:
+        hit = (coeffs[:, 0, 0] == self.piece) & (t0_s >= self.t_lo) & (t0_s < self.t_hi)
+        return (~hit,)
+
+
+def test_one_conflict_costs_one_cut_where_one_suffices() -> None:
+    """Cuts 0-4 save 8, 1, 1, 1, 1 s, so piece 5 starts at 38 s, in another vehicle's way
+    until 45 s. Undoing the last cuts one after another (the old rule) needs all five (to 50
+    s); undoing cut 0 alone (to 46 s) clears it: cuts 1-9 are kept, cut 0 refused."""
+    from planner.mission.flight_cuts import _in_time_order
+
+    cutter = _LineCutter([8.0, 1.0, 1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 2.0, 2.0])
+    safety = _ConflictAt(5, 36.0, 45.0)
+    kept, refused = _in_time_order(cast(Any, cutter), cutter.cands, cast(Any, safety), [], [])
+    assert [c[0] for c in kept] == list(range(1, 10))
+    _, new_t = cutter.assemble(kept)
+    assert not (36.0 <= new_t[5] < 45.0)
+    assert refused >= 1

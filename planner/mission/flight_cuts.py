@@ -21,14 +21,15 @@ shortens each vehicle's trajectory between the photos it keeps:
   columns). Between two photos the new flight keeps the camera's interval
   (``min_capture_interval_s``). ``cut_price_time`` (off; h-cut13b): the duration then goes on
   up the grid while J + rho T falls (the refit's ``price_time`` rule and rho), tried first;
-- **separation**: everything after a cut is flown earlier, so the cuts of each vehicle (in
-  vehicle order) are decided in time order on the flight from each to the next, tested
-  against the others' final timelines (the same test, the planned separation): kept when that
-  passes, else left out, else the last kept cut undone (``_in_time_order``); then the vehicle
-  is tested whole, and the last cut before the first failing segment is undone until it
-  passes (a
-  failure before any cut: the vehicle keeps its trajectory, and if that fails against the
-  others' cut ones, every vehicle keeps its own: the plan is the uncut one).
+- **separation**: everything after a cut is flown earlier, so the cuts of each vehicle (the
+  longest uncut flight first, h-order13) are decided in time order on the flight from each
+  to the next, tested against the others' final timelines (the same test, the planned
+  separation): kept when that passes, else left out, else one earlier kept cut undone, the
+  latest whose undoing alone clears the conflict, else the last kept one
+  (``_in_time_order``); then the vehicle is tested whole, and the last cut before the first
+  failing segment is undone until it passes (a failure before any cut: the vehicle keeps its
+  trajectory, and if that fails against the others' cut ones, every vehicle keeps its own:
+  the plan is the uncut one).
 
 Where no cut is made the search's segments are kept as they were (the uncut pieces of one
 segment joined again). The geometry of one vehicle's cuts (breakpoints, pieces, the cut
@@ -95,27 +96,48 @@ def _in_time_order(cutter: Cutter, cands: list[tuple[int, int, FloatArray, float
     """The cuts ``cands`` (in time order) decided one by one on the flight from a cut's start
     to the next one's, with the cuts kept before it, against ``others`` (the safety test): the
     cut is kept when that stretch passes with it, else left out when it passes without it, else
-    (the earlier cuts moved it into another vehicle's way) the last kept cut is undone and its
-    stretch decided again; -> (kept, refused: how many were left out or undone)."""
+    (the earlier cuts moved it into another vehicle's way) one kept cut is undone, the latest
+    whose undoing alone lets the flight from it to the end of this stretch pass (with this cut,
+    else without), so a conflict costs one cut where one suffices (h-order13); only when no
+    single one does is the last kept cut undone and its stretch decided again; -> (kept,
+    refused: how many were left out or undone)."""
     kept: list[int] = []
     refused: set[int] = set()
     n_refused = 0
 
-    def passes(idx: list[int], n: int) -> bool:
+    def passes(idx: list[int], first: int, n: int) -> bool:
+        """The flight with cuts ``idx`` passes from cut ``first``'s start to cut n+1's."""
         new, new_t = cutter.assemble([cands[k] for k in idx])
-        t_lo = float(new_t[cands[n][0]]) - SAME_TIME_S
+        t_lo = float(new_t[cands[first][0]]) - SAME_TIME_S
         t_hi = float(new_t[cands[n + 1][0]]) if n + 1 < len(cands) else new.duration_s
         t0 = np.asarray(new.t0_s)
         sel = np.flatnonzero((t0 >= t_lo) & (t0 < t_hi - SAME_TIME_S))
         return bool(safety.check(np.asarray(new.coeffs)[sel, :3, :], np.asarray(new.T_s)[sel],
                                  t0[sel], others, kos)[0].all())
 
+    def one_undo(n: int) -> tuple[int, bool] | None:
+        """(position in ``kept`` of the cut to undo, keep cut n) or None."""
+        for pos in range(len(kept) - 1, -1, -1):
+            rest = kept[:pos] + kept[pos + 1:]
+            if n not in refused and passes([*rest, n], kept[pos], n):
+                return pos, True
+            if passes(rest, kept[pos], n):
+                return pos, False
+        return None
+
     n = 0
     while n < len(cands):
-        if n not in refused and passes([*kept, n], n):
+        if n not in refused and passes([*kept, n], n, n):
             kept.append(n)
-        elif passes(kept, n):
+        elif passes(kept, n, n):
             n_refused += 1
+        elif kept and (got := one_undo(n)) is not None:
+            refused.add(kept.pop(got[0]))
+            n_refused += 1
+            if got[1]:
+                kept.append(n)
+            else:
+                n_refused += 1
         elif kept:  # back to the last kept cut, without it
             n = kept.pop()
             refused.add(n)
@@ -178,8 +200,12 @@ def cut_flights(trajs: list[PiecewiseQuintic], photos: list[list[Capture]],
     cands = [c.cuts() for c in cutters]
     best: list[_Cut | None] = [None] * len(trajs)
     out_t = list(trajs)
+    # the longest flight decided first (against the others' uncut flights, the most room):
+    # it sets the mission time (h-order13)
+    order = sorted(range(len(trajs)), key=lambda v: -trajs[v].duration_s)
     for rnd in range(params.search.cut_rounds):
-        for vi, cutter in enumerate(cutters):
+        for vi in order:
+            cutter = cutters[vi]
             others = [_timeline(t) for j, t in enumerate(out_t) if j != vi]
             got = _cut_one(cutter, cands[vi], safety, others)
             if got is None and rnd == 0:

@@ -22,7 +22,7 @@ shortens each vehicle's trajectory between the photos it keeps:
   (``min_capture_interval_s``). ``cut_price_time`` (off; h-cut13b): the duration then goes on
   up the grid while J + rho T falls (the refit's ``price_time`` rule and rho), tried first;
 - **separation**: everything after a cut is flown earlier, so the cuts of each vehicle (the
-  longest uncut flight first, h-order13) are decided in time order on the flight from each
+  longest uncut flight last, h-order13) are decided in time order on the flight from each
   to the next, tested against the others' final timelines (the same test, the planned
   separation): kept when that passes, else left out, else one earlier kept cut undone, the
   latest whose undoing alone clears the conflict, else the last kept one
@@ -105,24 +105,40 @@ def _in_time_order(cutter: Cutter, cands: list[tuple[int, int, FloatArray, float
     refused: set[int] = set()
     n_refused = 0
 
-    def passes(idx: list[int], first: int, n: int) -> bool:
-        """The flight with cuts ``idx`` passes from cut ``first``'s start to cut n+1's."""
+    def stretch(idx: list[int], first: int, n: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(coeffs, T_s, t0_s) of the flight with cuts ``idx`` from cut ``first``'s start to
+        cut n+1's."""
         new, new_t = cutter.assemble([cands[k] for k in idx])
         t_lo = float(new_t[cands[first][0]]) - SAME_TIME_S
         t_hi = float(new_t[cands[n + 1][0]]) if n + 1 < len(cands) else new.duration_s
         t0 = np.asarray(new.t0_s)
         sel = np.flatnonzero((t0 >= t_lo) & (t0 < t_hi - SAME_TIME_S))
-        return bool(safety.check(np.asarray(new.coeffs)[sel, :3, :], np.asarray(new.T_s)[sel],
-                                 t0[sel], others, kos)[0].all())
+        return np.asarray(new.coeffs)[sel, :3, :], np.asarray(new.T_s)[sel], t0[sel]
+
+    def safe(c: FloatArray, T: FloatArray, t0: FloatArray) -> bool:
+        return bool(safety.check(c, T, t0, others, kos)[0].all())
+
+    def passes(idx: list[int], first: int, n: int) -> bool:
+        """The flight with cuts ``idx`` passes from cut ``first``'s start to cut n+1's."""
+        return safe(*stretch(idx, first, n))
+
+    def saving_s(k: int) -> float:
+        i, j, _, T = cands[k]
+        return float(cutter.bp[j] - cutter.bp[i]) - T
 
     def one_undo(n: int) -> tuple[int, bool] | None:
-        """(position in ``kept`` of the cut to undo, keep cut n) or None."""
+        """(position in ``kept`` of the cut to undo, keep cut n) or None. Undoing kept cut k
+        moves stretch n later by k's saving: that shifted stretch is tested first, the
+        flight from k on (assembled) only where it passes."""
+        ways = [True, False] if n not in refused else [False]
+        got = {w: stretch([*kept, n] if w else kept, n, n) for w in ways}
         for pos in range(len(kept) - 1, -1, -1):
             rest = kept[:pos] + kept[pos + 1:]
-            if n not in refused and passes([*rest, n], kept[pos], n):
-                return pos, True
-            if passes(rest, kept[pos], n):
-                return pos, False
+            for w in ways:
+                c, T, t0 = got[w]
+                if safe(c, T, t0 + saving_s(kept[pos])) and passes(
+                        [*rest, n] if w else rest, kept[pos], n):
+                    return pos, w
         return None
 
     n = 0
@@ -200,9 +216,10 @@ def cut_flights(trajs: list[PiecewiseQuintic], photos: list[list[Capture]],
     cands = [c.cuts() for c in cutters]
     best: list[_Cut | None] = [None] * len(trajs)
     out_t = list(trajs)
-    # the longest flight decided first (against the others' uncut flights, the most room):
-    # it sets the mission time (h-order13)
-    order = sorted(range(len(trajs)), key=lambda v: -trajs[v].duration_s)
+    # the longest (uncut) flight decided last, against the others' final cut flights: it sets
+    # the mission time, and so meets its conflicts on the flights actually flown (h-order13;
+    # measured: docs/benchmarks.md "Photos at matched coverage XI")
+    order = sorted(range(len(trajs)), key=lambda v: trajs[v].duration_s)
     for rnd in range(params.search.cut_rounds):
         for vi in order:
             cutter = cutters[vi]

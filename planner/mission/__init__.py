@@ -48,6 +48,7 @@ if TYPE_CHECKING:
         fresh_seed,
         own_count_samples,
         prune_count_deg,
+        pruning_visibility,
     )
     from planner.mission.reaim_captures import (
         ReaimReport,
@@ -185,6 +186,7 @@ __all__ = [
     "prepare",
     "prepared_context",
     "prune_count_deg",
+    "pruning_visibility",
     "recon_of",
     "reference_min_clearance",
     "reference_min_separation",
@@ -299,6 +301,7 @@ _LAZY = {
     "prepare": "planner.mission.prep",
     "prepared_context": "planner.mission.sorties",
     "prune_count_deg": "planner.mission.prune_samples",
+    "pruning_visibility": "planner.mission.prune_samples",
     "recon_of": "planner.mission.prune_captures",
     "reference_min_clearance": "planner.mission.separation",
     "reference_min_separation": "planner.mission.separation",

@@ -201,11 +201,11 @@ def _prune_samples(scene: Scene, prep: Prepared, params: PlannerParams,
         own_count_samples,
     )
 
-    if params.search.prune_fresh_density_per_m2 is None or not params.search.prune_captures:
-        on = PruneSamples(prep.samples, prep.camera, prep.visibility, labels)
-        if not params.search.prune_captures:
-            return on
-        return own_count_samples(scene, params, on)  # search.prune_count_max_incidence_deg
+    planners = PruneSamples(prep.samples, prep.camera, prep.visibility, labels)
+    if not params.search.prune_captures:
+        return planners
+    if params.search.prune_fresh_density_per_m2 is None:
+        return own_count_samples(scene, params, planners)  # prune_count_max_incidence_deg
     on = fresh_prune_samples(scene, params, prep.camera)
     note(f"capture pruning on {on.n_samples} samples of its own "
          f"({params.search.prune_fresh_density_per_m2:g} per m^2)")

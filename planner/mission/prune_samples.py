@@ -70,23 +70,30 @@ def prune_count_deg(params: PlannerParams) -> float | None:
     return params.recon.count_max_incidence_deg if own is None else own
 
 
+def pruning_visibility(scene: Any, samples: Any, camera: Any, params: PlannerParams) -> Any:
+    """A visibility of ``samples`` that counts as the pruning passes count: within
+    ``prune_count_deg`` and the planner's range (``recon.count_max_distance_m``)."""
+    from planner.recon.visibility import Visibility
+
+    return Visibility(scene.mesh, samples, camera, workers=params.search.workers,
+                      max_incidence_deg=prune_count_deg(params),
+                      max_distance_m=params.recon.count_max_distance_m)
+
+
 def own_count_samples(scene: Any, params: PlannerParams, on: PruneSamples) -> PruneSamples:
     """``on`` (the planner's samples and visibility) with a visibility of their own counting
     ``prune_count_deg``; ``on`` itself when that is the limit its visibility counts already."""
-    from planner.recon.visibility import Visibility, counted_cos_min
+    from planner.recon.visibility import counted_cos_min
 
-    deg = prune_count_deg(params)
-    if counted_cos_min(on.camera, deg) == on.visibility.cos_min:
+    if counted_cos_min(on.camera, prune_count_deg(params)) == on.visibility.cos_min:
         return on
-    vis = Visibility(scene.mesh, on.samples, on.camera, workers=params.search.workers,
-                     max_incidence_deg=deg, max_distance_m=params.recon.count_max_distance_m)
+    vis = pruning_visibility(scene, on.samples, on.camera, params)
     return PruneSamples(on.samples, on.camera, vis, on.labels)
 
 
 def fresh_prune_samples(scene: Any, params: PlannerParams, camera: Any) -> PruneSamples:
     """The pruning's own samples of ``scene`` (see the module docstring); ValueError when
     ``search.prune_fresh_density_per_m2`` is None or the seed is the held-out one."""
-    from planner.recon.visibility import Visibility
     from planner.scene.sampling import sample_surface
 
     sp = params.search
@@ -103,11 +110,9 @@ def fresh_prune_samples(scene: Any, params: PlannerParams, camera: Any) -> Prune
         labels = group_labels(scene, samples, params.recon)
     # the same counted incidence as the planner's visibility (ReconParams.
     # count_max_incidence_deg, planner.mission.prep.build_recon) unless the pruning has its own
-    vis = Visibility(scene.mesh, samples, camera, workers=sp.workers,
-                     max_incidence_deg=prune_count_deg(params),
-                     max_distance_m=params.recon.count_max_distance_m)
-    return PruneSamples(samples, camera, vis, labels)
+    return PruneSamples(samples, camera, pruning_visibility(scene, samples, camera, params),
+                        labels)
 
 
 __all__ = ["PruneSamples", "fresh_prune_samples", "fresh_seed", "own_count_samples",
-           "prune_count_deg"]
+           "prune_count_deg", "pruning_visibility"]
